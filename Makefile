@@ -1,0 +1,130 @@
+# vfly — one entry point. See README.md.
+#
+#   make            build/vfly and build/libvfly.a
+#   make check      every Check suite (tests/test_*.c), ends with the summary
+#   make sanitize   the suites under ASan+UBSan, then under TSan
+#   make demo       the default flythrough
+#   make bench      benchmarks (tests/bench_*.c) -> out/bench/
+#   make fuzz       libFuzzer targets (tests/fuzz_*.c); FUZZ_SECONDS=N
+#   make lint       cppcheck
+#
+# Sources are found by wildcard: a module is engine/NAME.c (+ NAME.h), a vfly
+# subcommand is tools/cmd_NAME.c, a test suite is tests/test_NAME.c.
+
+CC      ?= cc
+BUILD   ?= build
+SAN     ?=
+OPT     ?= -O2
+PKGS    := check sdl2 libpng
+
+WARN    := -Wall -Wextra -Werror -Wshadow -Wstrict-prototypes -Wmissing-prototypes \
+           -Wpointer-arith -Wvla -Wformat=2 -Wundef
+CFLAGS  ?= $(OPT) -g
+ALL_CFLAGS := -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE $(WARN) $(CFLAGS) \
+           -Iengine -Iengine/include -Iplatform -Itools -pthread
+ifneq ($(SAN),)
+ALL_CFLAGS += -fsanitize=$(SAN) -fno-omit-frame-pointer -fno-sanitize-recover=all
+SAN_LD  := -fsanitize=$(SAN)
+endif
+
+PKG_CFLAGS = $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
+PKG_LIBS   = $(shell pkg-config --libs sdl2 libpng 2>/dev/null)
+CHECK_LIBS = $(shell pkg-config --libs check 2>/dev/null)
+LDLIBS  := -pthread -lm
+
+ENGINE_SRC   := $(wildcard engine/*.c)
+PLATFORM_SRC := $(wildcard platform/*.c)
+TOOL_SRC     := $(wildcard tools/*.c)
+TEST_SRC     := $(wildcard tests/test_*.c)
+BENCH_SRC    := $(wildcard tests/bench_*.c)
+FUZZ_SRC     := $(wildcard tests/fuzz_*.c)
+TESTLIB_SRC  := $(filter-out $(TEST_SRC) $(BENCH_SRC) $(FUZZ_SRC),$(wildcard tests/*.c))
+
+LIB_OBJ   := $(patsubst %.c,$(BUILD)/obj/%.o,$(ENGINE_SRC) $(PLATFORM_SRC))
+TOOL_OBJ  := $(patsubst %.c,$(BUILD)/obj/%.o,$(TOOL_SRC))
+CLI_OBJ   := $(filter-out $(BUILD)/obj/tools/vfly.o,$(TOOL_OBJ))
+TESTLIB_OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(TESTLIB_SRC))
+TESTS     := $(patsubst tests/%.c,$(BUILD)/tests/%,$(TEST_SRC))
+BENCHES   := $(patsubst tests/%.c,$(BUILD)/tests/%,$(BENCH_SRC))
+EXAMPLES  := $(patsubst tools/examples/%.c,$(BUILD)/examples/%,$(wildcard tools/examples/*.c))
+
+# The test binaries count malloc/calloc/realloc through the linker (tests/testutil.c).
+WRAP := -Wl,--wrap=malloc -Wl,--wrap=calloc -Wl,--wrap=realloc -Wl,--wrap=free
+
+.PHONY: all check sanitize bench fuzz lint clean bootstrap tests run-tests format
+.SUFFIXES:
+.DELETE_ON_ERROR:
+.SECONDARY:
+
+all: bootstrap-quiet $(BUILD)/vfly $(BUILD)/libvfly.a $(EXAMPLES)
+
+bootstrap:
+	@sh tools/bootstrap.sh
+bootstrap-quiet:
+	@sh tools/bootstrap.sh --quiet
+.PHONY: bootstrap-quiet
+
+$(BUILD)/obj/%.o: %.c
+	@mkdir -p $(dir $@)
+	@echo "  CC    $<"
+	@$(CC) $(ALL_CFLAGS) $(PKG_CFLAGS) -MMD -MP -c $< -o $@
+
+$(BUILD)/libvfly.a: $(LIB_OBJ)
+	@mkdir -p $(dir $@)
+	@echo "  AR    $@"
+	@rm -f $@ && ar rcs $@ $^
+
+$(BUILD)/vfly: $(BUILD)/obj/tools/vfly.o $(CLI_OBJ) $(BUILD)/libvfly.a
+	@echo "  LD    $@"
+	@$(CC) $(SAN_LD) -o $@ $(BUILD)/obj/tools/vfly.o $(CLI_OBJ) $(BUILD)/libvfly.a $(PKG_LIBS) $(LDLIBS)
+
+$(BUILD)/examples/%: tools/examples/%.c $(BUILD)/libvfly.a
+	@mkdir -p $(dir $@)
+	$(CC) $(ALL_CFLAGS) $(PKG_CFLAGS) -o $@ $< $(BUILD)/libvfly.a $(PKG_LIBS) $(LDLIBS) $(SAN_LD)
+
+# Test and bench binaries link the CLI objects too, so commands can be tested in-process.
+$(BUILD)/tests/%: $(BUILD)/obj/tests/%.o $(TESTLIB_OBJ) $(CLI_OBJ) $(BUILD)/libvfly.a
+	@mkdir -p $(dir $@)
+	@echo "  LD    $@"
+	@$(CC) $(SAN_LD) $(WRAP) -o $@ $< $(TESTLIB_OBJ) $(CLI_OBJ) $(BUILD)/libvfly.a $(CHECK_LIBS) $(PKG_LIBS) $(LDLIBS)
+
+tests: $(TESTS) $(BUILD)/vfly
+
+# Runs every suite, prints each suite's Check summary, then one closing line.
+run-tests: tests
+	@sh tools/run_tests.sh $(BUILD) $(TESTS)
+
+check: bootstrap-quiet
+	@$(MAKE) --no-print-directory run-tests
+
+sanitize: bootstrap-quiet
+	@$(MAKE) --no-print-directory BUILD=build/asan SAN=address,undefined OPT=-O1 run-tests
+	@VF_TSAN=1 $(MAKE) --no-print-directory BUILD=build/tsan SAN=thread OPT=-O1 CC=clang \
+	    run-tests
+
+bench: bootstrap-quiet $(BENCHES) $(BUILD)/vfly
+	@mkdir -p out/bench
+	@for b in $(BENCHES); do echo "== $$b"; $$b || exit 1; done
+
+FUZZ_SECONDS ?= 0
+FUZZERS := $(patsubst tests/%.c,build/fuzz/%,$(FUZZ_SRC))
+build/fuzz/%: tests/%.c $(ENGINE_SRC) $(PLATFORM_SRC)
+	@mkdir -p $(dir $@)
+	clang -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -g -O1 \
+	    -fsanitize=fuzzer,address,undefined -Iengine -Iengine/include -Iplatform \
+	    $(PKG_CFLAGS) -o $@ $< $(ENGINE_SRC) $(PLATFORM_SRC) $(PKG_LIBS) $(LDLIBS)
+fuzz: bootstrap-quiet $(FUZZERS)
+	@sh tools/run_fuzz.sh $(FUZZ_SECONDS) $(FUZZERS)
+
+lint:
+	cppcheck --quiet --error-exitcode=1 --std=c11 --enable=warning,performance,portability \
+	    --inline-suppr --suppress=missingIncludeSystem -Iengine -Iengine/include -Iplatform \
+	    engine platform tools
+
+format:
+	clang-format -i engine/*.c engine/*.h engine/include/*.h platform/*.c platform/*.h tools/*.c tools/*.h tests/*.c tests/*.h
+
+clean:
+	rm -rf build out
+
+-include $(shell find $(BUILD)/obj -name '*.d' 2>/dev/null)

@@ -1,0 +1,48 @@
+/* arena — bump allocation from a caller-owned block.
+ *
+ * An arena never frees piece by piece: it is rewound to a mark. Sub-arenas
+ * (frame scratch, tiles, scene) are carved from a parent once, at start, and
+ * then live their own life. Exhaustion returns NULL and records a message in
+ * the arena (arena_error); it never aborts. Not thread safe: each arena has
+ * one owner thread at a time (workers get their own scratch sub-arenas). */
+#ifndef VF_ARENA_H
+#define VF_ARENA_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "err.h"
+
+typedef struct arena {
+    unsigned char *base;
+    size_t cap;
+    size_t used;
+    size_t high;          /* high-water mark of used */
+    const char *name;     /* static string, for reports */
+    char error[96];       /* last exhaustion, "" when none */
+} arena;
+
+/* Starts an arena over [mem, mem+size). mem is aligned up to 64 bytes. */
+void arena_init(arena *a, void *mem, size_t size, const char *name);
+
+/* size bytes aligned to align (a power of two, <= 4096); NULL when the arena
+ * cannot hold them. Debug builds (VF_POISON) fill new memory with 0xCD. */
+void *arena_push(arena *a, size_t size, size_t align);
+
+/* As arena_push, zero-filled. */
+void *arena_push_zero(arena *a, size_t size, size_t align);
+
+/* count * size with overflow check; NULL on overflow or exhaustion. */
+void *arena_push_array(arena *a, size_t count, size_t size, size_t align);
+
+/* Carves a child arena of size bytes from a (64-byte aligned). */
+vf_status arena_sub(arena *a, arena *child, size_t size, const char *name, vf_err *e);
+
+typedef size_t arena_mark;
+static inline arena_mark arena_get_mark(const arena *a) { return a->used; }
+/* Frees everything pushed since m. Debug builds poison it with 0xDD. */
+void arena_rewind(arena *a, arena_mark m);
+
+static inline size_t arena_free_bytes(const arena *a) { return a->cap - a->used; }
+
+#endif

@@ -1,0 +1,48 @@
+/* plat — the operating-system services the engine and tools use.
+ *
+ * The engine proper (engine/) never calls the OS for files, clocks or
+ * windows: it gets buffers and times from here. Implementations:
+ * plat_posix.c (files, memory, clock), plat_sdl2.c (window, input) and a
+ * headless path (frame dump) in plat_dump.c. */
+#ifndef VF_PLAT_H
+#define VF_PLAT_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "err.h"
+
+/* Monotonic clock in nanoseconds. */
+uint64_t plat_now_ns(void);
+
+/* A read-only view of a whole file. */
+typedef struct plat_file {
+    const uint8_t *data;
+    size_t size;
+    void *priv_map; /* mmap base, or NULL */
+    size_t priv_len;
+} plat_file;
+
+/* Maps (or reads) a whole file. Errors are "FILE: reason" in e. */
+vf_status plat_file_map(const char *path, plat_file *f, vf_err *e);
+void plat_file_unmap(plat_file *f);
+
+/* Writes buf to path atomically: a temporary name in the same folder, fsync,
+ * rename. On failure nothing is left behind and path is untouched. */
+vf_status plat_write_atomic(const char *path, const void *buf, size_t len, vf_err *e);
+
+/* Positioned read of len bytes at offset (short reads are VF_ERR_IO). */
+vf_status plat_read_at(int fd, uint64_t offset, void *buf, size_t len, vf_err *e);
+
+/* A large zeroed block for an arena: reserved lazily (pages are committed on
+ * first touch), so tools can ask for generous sizes. NULL on failure. */
+void *plat_mem_reserve(size_t size);
+void plat_mem_release(void *p, size_t size);
+
+/* Number of online CPUs (>= 1). */
+int plat_cpu_count(void);
+
+/* Creates a directory and its parents (like mkdir -p). */
+vf_status plat_mkdir_p(const char *path, vf_err *e);
+
+#endif

@@ -1,0 +1,170 @@
+/* plat_posix — files, memory, clock and CPU count on POSIX systems.
+ *
+ * Files are mapped read-only; callers parse from the mapping with explicit
+ * bounds. Writes go to a temporary file beside the target and are renamed
+ * into place, so a failure never leaves a half-written file. */
+#include "plat.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+uint64_t plat_now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
+}
+
+vf_status plat_file_map(const char *path, plat_file *f, vf_err *e)
+{
+    memset(f, 0, sizeof *f);
+    int fd = open(path, O_RDONLY | O_CLOEXEC);
+    if (fd < 0)
+        return err_set(e, VF_ERR_IO, "%s: %s", path, strerror(errno));
+    struct stat st;
+    if (fstat(fd, &st) != 0) {
+        int en = errno;
+        close(fd);
+        return err_set(e, VF_ERR_IO, "%s: %s", path, strerror(en));
+    }
+    if (!S_ISREG(st.st_mode)) {
+        close(fd);
+        return err_set(e, VF_ERR_IO, "%s: not a regular file", path);
+    }
+    if (st.st_size == 0) {
+        close(fd);
+        static const uint8_t empty[1];
+        f->data = empty;
+        f->size = 0;
+        return VF_OK;
+    }
+    void *m = mmap(NULL, (size_t)st.st_size, PROT_READ, MAP_PRIVATE, fd, 0);
+    int en = errno;
+    close(fd);
+    if (m == MAP_FAILED)
+        return err_set(e, VF_ERR_IO, "%s: %s", path, strerror(en));
+    f->data = m;
+    f->size = (size_t)st.st_size;
+    f->priv_map = m;
+    f->priv_len = (size_t)st.st_size;
+    return VF_OK;
+}
+
+void plat_file_unmap(plat_file *f)
+{
+    if (f->priv_map)
+        munmap(f->priv_map, f->priv_len);
+    memset(f, 0, sizeof *f);
+}
+
+vf_status plat_write_atomic(const char *path, const void *buf, size_t len, vf_err *e)
+{
+    char tmp[PATH_MAX];
+    int n = snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid());
+    if (n < 0 || (size_t)n >= sizeof tmp)
+        return err_set(e, VF_ERR_INVALID, "%s: path too long", path);
+    int fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd < 0)
+        return err_set(e, VF_ERR_IO, "%s: %s", path, strerror(errno));
+    const uint8_t *p = buf;
+    size_t left = len;
+    while (left > 0) {
+        ssize_t w = write(fd, p, left);
+        if (w < 0 && errno == EINTR)
+            continue;
+        if (w <= 0) {
+            int en = w < 0 ? errno : EIO;
+            close(fd);
+            unlink(tmp);
+            return err_set(e, VF_ERR_IO, "%s: %s", path, strerror(en));
+        }
+        p += w;
+        left -= (size_t)w;
+    }
+    if (fsync(fd) != 0 && errno != EINVAL) {
+        int en = errno;
+        close(fd);
+        unlink(tmp);
+        return err_set(e, VF_ERR_IO, "%s: %s", path, strerror(en));
+    }
+    if (close(fd) != 0) {
+        int en = errno;
+        unlink(tmp);
+        return err_set(e, VF_ERR_IO, "%s: %s", path, strerror(en));
+    }
+    if (rename(tmp, path) != 0) {
+        int en = errno;
+        unlink(tmp);
+        return err_set(e, VF_ERR_IO, "%s: %s", path, strerror(en));
+    }
+    return VF_OK;
+}
+
+vf_status plat_read_at(int fd, uint64_t offset, void *buf, size_t len, vf_err *e)
+{
+    uint8_t *p = buf;
+    while (len > 0) {
+        ssize_t r = pread(fd, p, len, (off_t)offset);
+        if (r < 0 && errno == EINTR)
+            continue;
+        if (r < 0)
+            return err_set(e, VF_ERR_IO, "read at %llu: %s", (unsigned long long)offset,
+                           strerror(errno));
+        if (r == 0)
+            return err_set(e, VF_ERR_IO, "short read at %llu: %zu bytes missing",
+                           (unsigned long long)offset, len);
+        p += r;
+        len -= (size_t)r;
+        offset += (uint64_t)r;
+    }
+    return VF_OK;
+}
+
+void *plat_mem_reserve(size_t size)
+{
+    void *p = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_NORESERVE,
+                   -1, 0);
+    return p == MAP_FAILED ? NULL : p;
+}
+
+void plat_mem_release(void *p, size_t size)
+{
+    if (p)
+        munmap(p, size);
+}
+
+int plat_cpu_count(void)
+{
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : (int)n;
+}
+
+vf_status plat_mkdir_p(const char *path, vf_err *e)
+{
+    char buf[PATH_MAX];
+    size_t n = strlen(path);
+    if (n == 0 || n >= sizeof buf)
+        return err_set(e, VF_ERR_INVALID, "%s: bad directory name", path);
+    memcpy(buf, path, n + 1);
+    for (size_t i = 1; i <= n; i++) {
+        if (buf[i] == '/' || buf[i] == '\0') {
+            char c = buf[i];
+            buf[i] = '\0';
+            if (mkdir(buf, 0755) != 0 && errno != EEXIST)
+                return err_set(e, VF_ERR_IO, "%s: %s", buf, strerror(errno));
+            buf[i] = c;
+        }
+    }
+    struct stat st;
+    if (stat(path, &st) != 0 || !S_ISDIR(st.st_mode))
+        return err_set(e, VF_ERR_IO, "%s: not a directory", path);
+    return VF_OK;
+}

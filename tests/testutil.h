@@ -1,0 +1,31 @@
+/* testutil — shared test helpers: allocation counting and fixture paths.
+ *
+ * Test binaries are linked with --wrap=malloc/calloc/realloc/free, so every
+ * heap allocation made by code under test is counted here. A suite asserts
+ * "no allocation in the frame loop" by comparing test_alloc_count() before
+ * and after. */
+#ifndef VF_TESTUTIL_H
+#define VF_TESTUTIL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+/* Heap allocations (malloc + calloc + realloc) since the process started. */
+uint64_t test_alloc_count(void);
+
+/* The shared test data folder: $VF_DATA, else ../shared/data. */
+const char *test_data_dir(void);
+
+/* Joins test_data_dir() and rel into a static buffer (not thread safe). */
+const char *test_data_path(const char *rel);
+
+/* Reads a whole file into a malloc'ed buffer (caller frees); NULL if absent. */
+uint8_t *test_read_file(const char *path, size_t *len);
+
+/* A deterministic PRNG (splitmix64) for seeded tests. */
+uint64_t test_rand(uint64_t *state);
+
+/* 1 when the suite runs under TSan (VF_TSAN set): suites may shrink loops. */
+int test_under_tsan(void);
+
+#endif

@@ -1,0 +1,32 @@
+/* cli — the vfly subcommands and the helpers they share.
+ *
+ * Each subcommand is `int cmd_NAME(int argc, char **argv)` in
+ * tools/cmd_NAME.c, where argv[0] is the subcommand's name. It returns the
+ * process exit status (0 ok, 1 failure, 2 usage). Failures print exactly one
+ * line `vfly: FILE: what is wrong` (or `vfly: what is wrong`) on stderr, via
+ * cli_fail. Register new commands in the table in tools/vfly.c. */
+#ifndef VF_CLI_H
+#define VF_CLI_H
+
+#include <stddef.h>
+
+#include "err.h"
+
+typedef int (*cli_cmd_fn)(int argc, char **argv);
+
+/* Prints "vfly: MSG" (printf-style) on stderr; returns 1. */
+int cli_fail(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+
+/* Prints "vfly: " + e->msg; returns 1. */
+int cli_fail_err(const vf_err *e);
+
+/* Parses --threads N: N >= 0, or "auto"; returns -1 (and prints) when bad. */
+int cli_parse_threads(const char *s);
+
+/* Parses "WxH" (both in [1, max]); returns 0 on success. */
+int cli_parse_size(const char *s, int max, int *w, int *h);
+
+/* Parses "X,Y,Z" into three doubles; returns 0 on success (finite only). */
+int cli_parse_vec3(const char *s, double out[3]);
+
+#endif

@@ -1,0 +1,30 @@
+#!/bin/sh
+# Runs each Check suite; prints its summary; ends with one closing line.
+# usage: run_tests.sh BUILD_DIR SUITE...
+build=$1; shift
+passed=0; failed=0; bad=""
+for t in "$@"; do
+    name=$(basename "$t")
+    log="$build/tests/$name.log"
+    if "$t" >"$log" 2>&1; then
+        status=ok
+    else
+        status=FAIL; bad="$bad $name"
+    fi
+    # Check's own summary line, e.g. "100%: Checks: 12, Failures: 0, Errors: 0"
+    summary=$(grep -E '^[0-9]+%: Checks: ' "$log" | tail -n 1)
+    echo "$name: $summary"
+    n=$(echo "$summary" | sed -n 's/.*Checks: \([0-9]*\), Failures: \([0-9]*\), Errors: \([0-9]*\).*/\1 \2 \3/p')
+    if [ -n "$n" ]; then
+        set -- $n "$@"
+        c=$1; f=$2; e=$3; shift 3
+        passed=$((passed + c - f - e)); failed=$((failed + f + e))
+    fi
+    if [ $status = FAIL ]; then
+        [ -n "$n" ] || failed=$((failed + 1))
+        grep -v -E '^[0-9]+%: Checks: |^Running suite' "$log" | tail -n 40
+    fi
+done
+echo "$passed passed, $failed failed"
+[ -z "$bad" ] || { echo "failing suites:$bad"; exit 1; }
+exit 0

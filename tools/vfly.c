@@ -1,0 +1,47 @@
+/* vfly — the command-line front end: one binary, one subcommand per task.
+ * Each subcommand lives in tools/cmd_NAME.c (see cli.h). */
+#include <stdio.h>
+#include <string.h>
+
+#include "cli.h"
+
+/* Subcommands: add one line per tools/cmd_NAME.c. */
+int cmd_version(int argc, char **argv);
+
+static const struct {
+    const char *name;
+    cli_cmd_fn fn;
+    const char *help;
+} commands[] = {
+    {"version", cmd_version, "print the version"},
+};
+
+int cmd_version(int argc, char **argv)
+{
+    (void)argc;
+    (void)argv;
+    puts("vfly 0.1");
+    return 0;
+}
+
+static int usage(FILE *to)
+{
+    fputs("usage: vfly COMMAND [ARGS]\n\ncommands:\n", to);
+    for (size_t i = 0; i < sizeof commands / sizeof commands[0]; i++)
+        fprintf(to, "  %-14s %s\n", commands[i].name, commands[i].help);
+    fputs("\nEvery command that computes takes --threads N; see docs/.\n", to);
+    return to == stderr ? 2 : 0;
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 2)
+        return usage(stderr);
+    if (!strcmp(argv[1], "-h") || !strcmp(argv[1], "--help") || !strcmp(argv[1], "help"))
+        return usage(stdout);
+    for (size_t i = 0; i < sizeof commands / sizeof commands[0]; i++)
+        if (!strcmp(argv[1], commands[i].name))
+            return commands[i].fn(argc - 1, argv + 1);
+    cli_fail("unknown command '%s' (try 'vfly help')", argv[1]);
+    return 2;
+}
