@@ -1,11 +1,15 @@
 /* cli — shared argument parsing and error printing for the vfly commands. */
 #include "cli.h"
 
+#include "arena.h"
+#include "plat.h"
+
 #include <errno.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <stdint.h>
 #include <string.h>
 
 int cli_fail(const char *fmt, ...)
@@ -74,4 +78,36 @@ int cli_parse_vec3(const char *s, double out[3])
         }
     }
     return 0;
+}
+
+size_t cli_arena_default_bytes(void)
+{
+    const char *mb = getenv("VF_TOOL_ARENA_MB");
+    if (mb && *mb) {
+        long v = strtol(mb, NULL, 10);
+        if (v > 0)
+            return (size_t)v << 20;
+    }
+    return (size_t)16 << 30;
+}
+
+int cli_arena_init(struct arena *a, size_t bytes, const char *name)
+{
+    void *mem = plat_mem_reserve(bytes);
+    if (!mem) {
+        arena_init(a, NULL, 0, name);
+        return cli_fail("cannot reserve %zu MiB of memory", bytes >> 20);
+    }
+    arena_init(a, mem, bytes, name);
+    return 0;
+}
+
+void cli_arena_release(struct arena *a)
+{
+    /* base was aligned up from the mapping by < 64 bytes; recover it. */
+    if (a->base) {
+        uintptr_t base = (uintptr_t)a->base & ~(uintptr_t)4095u;
+        plat_mem_release((void *)base, a->cap + (size_t)((uintptr_t)a->base - base));
+    }
+    a->base = NULL;
 }

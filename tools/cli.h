@@ -29,4 +29,14 @@ int cli_parse_size(const char *s, int max, int *w, int *h);
 /* Parses "X,Y,Z" into three doubles; returns 0 on success (finite only). */
 int cli_parse_vec3(const char *s, double out[3]);
 
+/* Starts a tool arena of `bytes` (reserved lazily by the platform: pages
+ * are only committed when touched, so generous sizes cost nothing).
+ * Returns 0, or prints "vfly: cannot reserve ..." and returns 1. */
+struct arena;
+int cli_arena_init(struct arena *a, size_t bytes, const char *name);
+void cli_arena_release(struct arena *a);
+
+/* The default tool arena size: $VF_TOOL_ARENA_MB or 16 GiB of address space. */
+size_t cli_arena_default_bytes(void);
+
 #endif
