@@ -36,6 +36,7 @@
 #include "arena.h"
 
 #define VOLUME_MAX_LEVELS 16
+#define VOLUME_MAX_SIDE 32768 /* nx, ny limit: the pyramid then has <= 16 levels */
 
 typedef struct volume {
     int nx, ny, nz;
@@ -64,11 +65,36 @@ size_t volume_dense_bytes(int nx, int ny, int nz);
 
 /* A dense, zeroed volume (all empty) with an unbuilt pyramid. Refuses sizes
  * that do not fit the arena with VF_ERR_NOMEM, and nonsense with
- * VF_ERR_RANGE (any dimension < 1, nz > 65535). */
+ * VF_ERR_RANGE (any dimension < 1, nz > 65535, nx or ny > VOLUME_MAX_SIDE).
+ * spacing is set to 1,1,1 and origin to 0. */
 vf_status volume_create_dense(arena *a, int nx, int ny, int nz, volume *out, vf_err *e);
 
 /* Fills top[] from the voxels and builds maxmip[] (levels until 1x1). */
 void volume_build_accel(volume *v);
+
+/* --- additions (vtm) ---------------------------------------------------- */
+
+/* As volume_create_dense, but vox[] is not zeroed: the caller writes every
+ * voxel (the voxelizer does, so it skips a pass over memory). */
+vf_status volume_create_dense_uninit(arena *a, int nx, int ny, int nz, volume *out, vf_err *e);
+
+/* A sparse (thin-sheet) volume with room for `stored` voxels; col_off,
+ * col_lo, col_n zeroed, vox[] uninitialised. The caller fills the columns
+ * (col_off[c] ascending, col_lo[c] + col_n[c] <= nz) and then calls
+ * volume_build_accel. Errors as volume_create_dense. */
+vf_status volume_create_sparse(arena *a, int nx, int ny, int nz, size_t stored, volume *out,
+                               vf_err *e);
+
+/* Arena bytes of volume_create_sparse and of top[] + pyramid alone; 0 on
+ * overflow or a side outside 1..VOLUME_MAX_SIDE. */
+size_t volume_sparse_bytes(int nx, int ny, size_t stored);
+size_t volume_accel_bytes(int nx, int ny);
+
+/* Rebuilds maxmip[1..] from top[] (when top[] was filled by the caller). */
+void volume_build_pyramid(volume *v);
+
+/* Voxels held in vox[]: nx*ny*nz dense, the sum of col_n sparse. */
+size_t volume_stored_voxels(const volume *v);
 
 /* Voxel (i, j, k) with bounds handled: outside the volume is 0 (empty),
  * except below k = 0 of a column, which is solid (the ground continues). */
