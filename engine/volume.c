@@ -11,7 +11,10 @@
 
 #define VOL_ALIGN 64
 
-static size_t round_up64(size_t n) { return (n + (VOL_ALIGN - 1)) & ~(size_t)(VOL_ALIGN - 1); }
+static size_t round_up64(size_t n)
+{
+    return (n + (VOL_ALIGN - 1)) & ~(size_t)(VOL_ALIGN - 1);
+}
 
 /* Number of pyramid levels for an nx x ny grid: halve (rounding up) until 1x1. */
 static int pyramid_levels(int nx, int ny)
@@ -73,7 +76,8 @@ size_t volume_sparse_bytes(int nx, int ny, size_t stored)
     if (stored > (SIZE_MAX / 2) / sizeof(uint32_t))
         return 0;
     return round_up64((stored ? stored : 1) * sizeof(uint32_t)) +
-           round_up64(cols * sizeof(uint32_t)) + 2 * round_up64(cols * sizeof(uint16_t)) + volume_accel_bytes(nx, ny) + VOL_ALIGN;
+           round_up64(cols * sizeof(uint32_t)) + 2 * round_up64(cols * sizeof(uint16_t)) +
+           volume_accel_bytes(nx, ny) + VOL_ALIGN;
 }
 
 /* top[] and the pyramid levels, zeroed. */
@@ -98,8 +102,7 @@ static vf_status alloc_accel(arena *a, volume *v, vf_err *e)
     return VF_OK;
 }
 
-static vf_status create_dense(arena *a, int nx, int ny, int nz, int zero, volume *out,
-                              vf_err *e)
+static vf_status create_dense(arena *a, int nx, int ny, int nz, int zero, volume *out, vf_err *e)
 {
     memset(out, 0, sizeof *out);
     if (!dims_ok(nx, ny, nz))

@@ -57,7 +57,10 @@ static inline uint32_t vox_pack(unsigned r, unsigned g, unsigned b, unsigned a)
 {
     return (uint32_t)r | ((uint32_t)g << 8) | ((uint32_t)b << 16) | ((uint32_t)a << 24);
 }
-static inline unsigned vox_density(uint32_t v) { return v >> 24; }
+static inline unsigned vox_density(uint32_t v)
+{
+    return v >> 24;
+}
 
 /* Bytes a dense nx*ny*nz volume with its pyramid takes in an arena (for
  * budgeting before allocating). 0 if the size overflows. */
