@@ -91,7 +91,9 @@ $(BUILD)/tests/%: $(BUILD)/obj/tests/%.o $(TESTLIB_OBJ) $(CLI_OBJ) $(BUILD)/libv
 tests: $(TESTS) $(BUILD)/vfly
 
 # Runs every suite, prints each suite's Check summary, then one closing line.
+ENGINE_OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(ENGINE_SRC))
 run-tests: tests
+	@sh tools/check_nomalloc.sh $(ENGINE_OBJ)
 	@sh tools/run_tests.sh $(BUILD) $(TESTS)
 
 check: bootstrap-quiet
