@@ -1,0 +1,132 @@
+/* scene — the flat scene graph (volume instances with placement) and the
+ * plain-text scene file parser.
+ *
+ * An instance is a volume placed in the world: voxel-space point p (voxel
+ * units, voxel (i,j,k) spans [i,i+1) x [j,j+1) x [k,k+1)) maps to
+ *   world = translate + R * (scale * spacing * p)
+ * with R = Rz * Ry * Rx (degrees about X, then Y, then Z, around the
+ * volume's minimum corner). Each instance keeps its world bounding box and a
+ * conservative empty-space pyramid for the renderer (scene_accel, built at
+ * scene_add from the volume's top[]; see render_cast.c).
+ *
+ * Scene file (docs/formats.md, "Scene file"): parsed from a memory buffer
+ * by scene_parse into a scene_file (paths as written, relative to the
+ * file's folder); the tools load the volumes and call scene_add.
+ *
+ * Memory: everything comes from the arena given to scene_init / scene_parse.
+ * Not thread safe while being modified; read-only during rendering. */
+#ifndef VF_SCENE_H
+#define VF_SCENE_H
+
+#include <stdint.h>
+
+#include "arena.h"
+#include "volume.h"
+
+typedef enum scene_kind { SCENE_TERRAIN = 0, SCENE_OBJECT, SCENE_MEDIA } scene_kind;
+
+#define SCENE_NAME_MAX 64
+#define SCENE_DEFAULT_SUN_AZ 315.0
+#define SCENE_DEFAULT_SUN_EL 45.0
+#define SCENE_DEFAULT_SIGMA 0.01f
+
+/* A conservative bound on where trilinear (or nearest) density can be
+ * non-zero, on the dual grid (cell u covers voxel x in [u - 0.5, u + 0.5)):
+ * level 0 is (nx+1) x (ny+1), each the max top[] of the 2x2 columns it
+ * touches; level l is the max of 2x2 cells of level l-1. */
+typedef struct scene_accel {
+    int levels;
+    int w[VOLUME_MAX_LEVELS], h[VOLUME_MAX_LEVELS];
+    uint16_t *m[VOLUME_MAX_LEVELS];
+} scene_accel;
+
+/* What a caller fills to add an instance (zero = default where noted). */
+typedef struct scene_inst_desc {
+    const char *name;       /* copied (truncated to SCENE_NAME_MAX - 1); may be NULL */
+    scene_kind kind;
+    const volume *vol;      /* required; must outlive the scene */
+    const double *translate; /* world min corner; NULL = vol->origin */
+    double rotate[3];       /* degrees */
+    double scale[3];        /* 0 = 1 */
+    float albedo[3];        /* media; all 0 = 1,1,1 */
+    float sigma;            /* media; extinction per metre at density 255; 0 = default */
+} scene_inst_desc;
+
+typedef struct scene_inst {
+    char name[SCENE_NAME_MAX];
+    scene_kind kind;
+    const volume *vol;
+    double translate[3];
+    double to_world[9]; /* row-major 3x3: voxel units -> world metres */
+    double to_local[9]; /* its inverse */
+    double lo[3], hi[3]; /* world bounding box of the volume */
+    float albedo[3];
+    float sigma;
+    scene_accel accel;
+} scene_inst;
+
+typedef struct scene {
+    arena *a;
+    scene_inst *inst;
+    int count, cap;
+    double sun_az, sun_el; /* degrees: azimuth clockwise from north, elevation */
+    double sun_dir[3];     /* unit vector towards the sun */
+    double fog;            /* aerial perspective extinction per metre (0 = none) */
+} scene;
+
+/* Starts an empty scene with room for cap instances, sun at the default,
+ * no fog. Allocates the instance table from a; later scene_add calls also
+ * allocate from a. */
+vf_status scene_init(scene *s, arena *a, int cap, vf_err *e);
+
+/* Adds an instance; builds its bounds and empty-space pyramid (allocates
+ * from the scene's arena). VF_ERR_NOMEM when full or out of memory,
+ * VF_ERR_INVALID for a missing volume or a non-finite / non-positive value. */
+vf_status scene_add(scene *s, const scene_inst_desc *d, vf_err *e);
+
+/* Rebuilds instance idx's pyramid after its volume's voxels changed (a
+ * streamed tile refilled in place); the volume must keep its nx, ny.
+ * Allocates nothing. */
+vf_status scene_refresh(scene *s, int idx, vf_err *e);
+
+/* Sets the sun from azimuth / elevation in degrees. */
+void scene_set_sun(scene *s, double az_deg, double el_deg);
+
+/* Union of the instances' world boxes; 0 when the scene is empty. */
+int scene_bounds(const scene *s, double lo[3], double hi[3]);
+
+/* Transforms a world point to instance voxel space (double, exact). */
+void scene_to_local(const scene_inst *in, const double world[3], double out[3]);
+
+/* ---- scene file -------------------------------------------------------- */
+
+typedef struct scene_item {
+    char name[SCENE_NAME_MAX];
+    scene_kind kind;
+    const char *slc; /* as written (NUL-terminated copy in the arena) */
+    const char *tex; /* NULL when absent */
+    int has_translate;
+    double translate[3];
+    double rotate[3];
+    double scale[3];
+    float albedo[3];
+    float sigma;
+    int line; /* 1-based line number in the file */
+} scene_item;
+
+typedef struct scene_file {
+    scene_item *items;
+    int count;
+    int has_sun;
+    double sun_az, sun_el;
+    double fog;
+} scene_file;
+
+/* Parses a scene file held in [text, text + len) (need not be
+ * NUL-terminated). Errors are VF_ERR_FORMAT with "line N: what" in e. */
+vf_status scene_parse(const char *text, size_t len, arena *a, scene_file *out, vf_err *e);
+
+/* The kind's name in the file ("terrain", "object", "media"). */
+const char *scene_kind_name(scene_kind k);
+
+#endif
