@@ -1,0 +1,76 @@
+/* budget — quality ladder and the hysteresis controller (see budget.h).
+ *
+ * The ladder is ordered by cost: every step is cheaper than the one before
+ * it on every knob, so "degrade" always saves time. Resolution goes first
+ * because its cost is the most predictable (rays ~ scale^2); the step size
+ * and the LOD bias follow. */
+#include "budget.h"
+
+#include <string.h>
+
+static const budget_knobs ladder[BUDGET_STEPS] = {
+    {1.00f, 1.00f, 0.0f}, {0.85f, 1.00f, 0.0f}, {0.75f, 1.25f, 0.0f}, {0.65f, 1.25f, 0.5f},
+    {0.55f, 1.50f, 0.5f}, {0.50f, 1.75f, 1.0f}, {0.40f, 2.00f, 1.0f}, {0.33f, 2.50f, 1.5f},
+};
+
+#define EMA_ALPHA 0.25
+#define DOWN_FRACTION 0.90
+#define UP_FRACTION 0.65
+#define MAX_HOLD_MUL 64
+
+budget_knobs budget_knobs_at(int step)
+{
+    step = step < 0 ? 0 : step >= BUDGET_STEPS ? BUDGET_STEPS - 1 : step;
+    return ladder[step];
+}
+
+void budget_init(budget *b, double budget_ms)
+{
+    memset(b, 0, sizeof *b);
+    b->budget_ms = budget_ms > 0 ? budget_ms : 1000.0 / 60.0;
+    b->max_step = BUDGET_STEPS - 1;
+    b->down_hold = 3;
+    b->up_hold = 30;
+    b->last_restored = -1;
+    for (int i = 0; i < BUDGET_STEPS; i++)
+        b->hold_mul[i] = 1;
+}
+
+int budget_update(budget *b, double ms)
+{
+    b->frames++;
+    if (ms > b->budget_ms)
+        b->missed++;
+    b->ema_ms = b->frames == 1 ? ms : b->ema_ms + EMA_ALPHA * (ms - b->ema_ms);
+    b->since_change++;
+    int over = ms > b->budget_ms || b->ema_ms > DOWN_FRACTION * b->budget_ms;
+    if (over) {
+        b->good_run = 0;
+        if (b->step < b->max_step && b->since_change >= b->down_hold) {
+            /* undoing a recent restore: that finer step does not fit */
+            if (b->last_restored == b->step &&
+                b->frames - (uint64_t)b->restored_at < (uint64_t)(2 * b->up_hold) &&
+                b->hold_mul[b->step] < MAX_HOLD_MUL)
+                b->hold_mul[b->step] *= 2;
+            b->step++;
+            b->since_change = 0;
+            b->changes++;
+            /* the old smoothed time described the costlier step */
+            b->ema_ms = ms;
+        }
+        return b->step;
+    }
+    if (b->ema_ms < UP_FRACTION * b->budget_ms)
+        b->good_run++;
+    else
+        b->good_run = 0;
+    if (b->step > 0 && b->good_run >= b->up_hold * b->hold_mul[b->step - 1]) {
+        b->step--;
+        b->since_change = 0;
+        b->good_run = 0;
+        b->changes++;
+        b->last_restored = b->step;
+        b->restored_at = (int)b->frames;
+    }
+    return b->step;
+}

@@ -1,0 +1,57 @@
+/* budget — the frame-time controller: trades accuracy for time to hold a
+ * frame budget, and gives quality back when there is headroom.
+ *
+ * The controller walks a fixed ladder of quality steps (step 0 = the
+ * preset's full quality; each higher step lowers resolution scale, lengthens
+ * the ray step and biases LOD coarser). Each frame the host reports the
+ * frame's time; the controller answers with the step for the next frame.
+ *
+ * Rules (hysteresis, so it does not oscillate):
+ *  - degrade one step when a frame exceeds the budget, or the smoothed time
+ *    exceeds 90% of it; at most once every `down_hold` frames (default 3),
+ *    so the effect of a change is measured before the next one;
+ *  - restore one step only after `up_hold` consecutive frames (default 30)
+ *    with the smoothed time under 65% of the budget (the next finer step
+ *    must fit);
+ *  - a restore that is undone (degraded again within 2 * up_hold frames)
+ *    doubles that step's up_hold (up to 64x): the controller learns the
+ *    steps that do not fit and stops probing them every second.
+ * Missed deadlines (frame time > budget) are counted, never hidden.
+ * No allocation; the struct is the caller's (one per engine / loop). */
+#ifndef VF_BUDGET_H
+#define VF_BUDGET_H
+
+#include <stdint.h>
+
+#define BUDGET_STEPS 8
+
+typedef struct budget_knobs {
+    float res_scale;  /* render at this fraction of the output size (then upscale) */
+    float step_scale; /* ray step multiplier (1 = the preset's step) */
+    float lod_bias;   /* added to the LOD level the distance asks for */
+} budget_knobs;
+
+typedef struct budget {
+    double budget_ms;
+    double ema_ms;       /* smoothed frame time */
+    int step;            /* current ladder step, 0 = best */
+    int max_step;        /* BUDGET_STEPS - 1 unless capped */
+    int down_hold, up_hold;
+    int since_change;    /* frames since the last change */
+    int good_run;        /* consecutive frames with headroom */
+    int last_restored;   /* the step a restore went to (-1 = none) */
+    int restored_at;     /* frame count at that restore */
+    int hold_mul[BUDGET_STEPS]; /* learned restore delay per step */
+    uint64_t frames, missed, changes;
+} budget;
+
+/* Starts a controller for budget_ms (> 0). The step starts at 0. */
+void budget_init(budget *b, double budget_ms);
+
+/* Reports one frame's time; returns the step for the next frame. */
+int budget_update(budget *b, double frame_ms);
+
+/* The knobs of a ladder step (clamped to the ladder). */
+budget_knobs budget_knobs_at(int step);
+
+#endif

@@ -1,0 +1,135 @@
+/* Suite: budget — the controller holds a budget on a synthetic cost model,
+ * restores quality with headroom, does not oscillate, counts every miss. */
+#include <check.h>
+#include <stdlib.h>
+
+#include "budget.h"
+#include "testutil.h"
+
+/* A frame's cost at a step: base ms scaled by the knobs (rays ~ res^2,
+ * samples ~ 1/step), plus deterministic noise of +-noise_frac. */
+static double cost(double base, int step, uint64_t *rng, double noise_frac)
+{
+    budget_knobs k = budget_knobs_at(step);
+    double c = base * k.res_scale * k.res_scale / k.step_scale;
+    double u = (double)(test_rand(rng) >> 11) / (double)(1ull << 53);
+    return c * (1 + noise_frac * (2 * u - 1));
+}
+
+START_TEST(ladder_is_monotone)
+{
+    for (int s = 1; s < BUDGET_STEPS; s++) {
+        budget_knobs a = budget_knobs_at(s - 1), b = budget_knobs_at(s);
+        ck_assert(b.res_scale <= a.res_scale);
+        ck_assert(b.step_scale >= a.step_scale);
+        ck_assert(b.lod_bias >= a.lod_bias);
+        ck_assert(b.res_scale * b.res_scale / b.step_scale <
+                  a.res_scale * a.res_scale / a.step_scale);
+    }
+    ck_assert_float_eq(budget_knobs_at(-4).res_scale, 1.0f);
+    ck_assert_float_eq(budget_knobs_at(99).res_scale, budget_knobs_at(BUDGET_STEPS - 1).res_scale);
+}
+END_TEST
+
+START_TEST(fits_when_cheap)
+{
+    budget b;
+    budget_init(&b, 16.0);
+    for (int i = 0; i < 500; i++)
+        ck_assert_int_eq(budget_update(&b, 5.0), 0);
+    ck_assert_uint_eq(b.missed, 0);
+    ck_assert_uint_eq(b.changes, 0);
+}
+END_TEST
+
+START_TEST(degrades_to_hold_budget_then_settles)
+{
+    budget b;
+    budget_init(&b, 16.0);
+    uint64_t rng = 7;
+    int step = 0;
+    uint64_t misses_late = 0, changes_mid = 0;
+    for (int i = 0; i < 3000; i++) {
+        double ms = cost(40.0, step, &rng, 0.05); /* full quality costs 2.5x the budget */
+        if (i >= 300 && ms > 16.0)
+            misses_late++;
+        if (i == 300)
+            changes_mid = b.changes;
+        step = budget_update(&b, ms);
+    }
+    /* 40 * res^2/step <= 16 * 0.9 first holds at step 4 (40*0.3025/1.5 = 8.1) or 3 */
+    ck_assert_int_ge(step, 3);
+    ck_assert_int_le(step, 5);
+    ck_assert_uint_eq(misses_late, 0);
+    /* settled: at most a few learned probes after the first 300 frames */
+    ck_assert_msg(b.changes - changes_mid <= 12, "%llu changes after settling",
+                  (unsigned long long)(b.changes - changes_mid));
+    ck_assert_uint_gt(b.missed, 0); /* the first frames did miss, and are counted */
+}
+END_TEST
+
+START_TEST(restores_when_load_drops)
+{
+    budget b;
+    budget_init(&b, 16.0);
+    uint64_t rng = 1;
+    int step = 0;
+    for (int i = 0; i < 200; i++)
+        step = budget_update(&b, cost(50.0, step, &rng, 0.02));
+    ck_assert_int_gt(step, 3);
+    for (int i = 0; i < 2000; i++)
+        step = budget_update(&b, cost(6.0, step, &rng, 0.02));
+    ck_assert_int_eq(step, 0); /* the light scene fits at full quality */
+}
+END_TEST
+
+START_TEST(no_oscillation_at_a_boundary)
+{
+    /* Step 0 costs just over the budget, step 1 comfortably under. A naive
+     * controller flips every few frames; this one learns and backs off. */
+    budget b;
+    budget_init(&b, 16.0);
+    int step = 0, flips = 0, prev = 0;
+    uint64_t misses = 0;
+    for (int i = 0; i < 6000; i++) {
+        double ms = step == 0 ? 17.0 : 9.0;
+        misses += ms > 16.0;
+        step = budget_update(&b, ms);
+        flips += step != prev;
+        prev = step;
+    }
+    ck_assert_msg(flips < 30, "%d changes in 6000 frames", flips);
+    ck_assert_uint_eq(b.missed, misses);
+    ck_assert_uint_lt(misses, 60); /* 1% of frames */
+}
+END_TEST
+
+START_TEST(every_miss_counted)
+{
+    budget b;
+    budget_init(&b, 10.0);
+    double t[] = {5, 11, 10, 10.001, 30, 2};
+    for (int i = 0; i < 6; i++)
+        budget_update(&b, t[i]);
+    ck_assert_uint_eq(b.missed, 3);
+    ck_assert_uint_eq(b.frames, 6);
+}
+END_TEST
+
+int main(void)
+{
+    Suite *s = suite_create("budget");
+    TCase *tc = tcase_create("core");
+    tcase_add_test(tc, ladder_is_monotone);
+    tcase_add_test(tc, fits_when_cheap);
+    tcase_add_test(tc, degrades_to_hold_budget_then_settles);
+    tcase_add_test(tc, restores_when_load_drops);
+    tcase_add_test(tc, no_oscillation_at_a_boundary);
+    tcase_add_test(tc, every_miss_counted);
+    suite_add_tcase(s, tc);
+    SRunner *r = srunner_create(s);
+    srunner_run_all(r, CK_NORMAL);
+    int failed = srunner_ntests_failed(r);
+    srunner_free(r);
+    return failed ? EXIT_FAILURE : EXIT_SUCCESS;
+}
