@@ -1,0 +1,164 @@
+/* fmt — content detection, dispatch to the readers, and the shared raster
+ * helpers (allocation under the size limits, statistics).
+ *
+ * Detection looks at magic numbers only (the extension is never trusted),
+ * so a renamed file is still read correctly. Memory: rasters come from the
+ * caller's arena; nothing here allocates otherwise. */
+#include "fmt.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "fmt_dted.h"
+#include "fmt_hgt.h"
+#include "fmt_pnm.h"
+#include "fmt_raw.h"
+#include "fmt_sgi.h"
+
+static const char *const kind_names[FMT_KIND_COUNT] = {
+    [FMT_UNKNOWN] = "unknown", [FMT_DTED] = "dted", [FMT_SGI] = "sgi",
+    [FMT_RAW] = "raw",         [FMT_HGT] = "hgt",   [FMT_PNG] = "png",
+    [FMT_PGM] = "pgm",         [FMT_PPM] = "ppm",   [FMT_SLC] = "slc",
+    [FMT_TEX] = "tex",
+};
+
+const char *fmt_kind_name(fmt_kind k)
+{
+    if ((unsigned)k >= FMT_KIND_COUNT)
+        return "unknown";
+    return kind_names[k];
+}
+
+const char *fmt_type_name(vf_type t)
+{
+    switch (t) {
+    case VF_TYPE_U8:
+        return "u8";
+    case VF_TYPE_U16:
+        return "u16";
+    case VF_TYPE_S16:
+        return "s16";
+    case VF_TYPE_F32:
+        return "f32";
+    }
+    return "?";
+}
+
+static int is_space(uint8_t c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r'; }
+
+/* "MAGIC" as the first token of an ASCII header (leading blanks allowed). */
+static int ascii_magic(const uint8_t *buf, size_t len, const char *magic)
+{
+    size_t i = 0, n = strlen(magic);
+    while (i < len && i < 64 && is_space(buf[i]))
+        i++;
+    if (len - i < n + 1 || memcmp(buf + i, magic, n) != 0)
+        return 0;
+    return is_space(buf[i + n]);
+}
+
+fmt_kind fmt_detect(const uint8_t *buf, size_t len)
+{
+    static const uint8_t png_sig[8] = {0x89, 'P', 'N', 'G', 0x0d, 0x0a, 0x1a, 0x0a};
+    if (len >= 8 && memcmp(buf, png_sig, 8) == 0)
+        return FMT_PNG;
+    if (len >= 4 && memcmp(buf, "UHL1", 4) == 0)
+        return FMT_DTED;
+    if (len >= 3 && (memcmp(buf, "VOL", 3) == 0 || memcmp(buf, "HDR", 3) == 0)) {
+        /* tape labels: a UHL record must follow within a few 80-byte records */
+        for (size_t off = 80; off <= 4 * 80 && off + 3 <= len; off += 80)
+            if (memcmp(buf + off, "UHL", 3) == 0)
+                return FMT_DTED;
+    }
+    if (len >= 2 && fmt_be16(buf) == 474)
+        return FMT_SGI;
+    if (len >= 3 && buf[0] == 'P' && (buf[1] == '5' || buf[1] == '6') && is_space(buf[2]))
+        return buf[1] == '5' ? FMT_PGM : FMT_PPM;
+    if (ascii_magic(buf, len, "11111"))
+        return FMT_SLC;
+    if (ascii_magic(buf, len, "11112"))
+        return FMT_TEX;
+    if (len == (size_t)1201 * 1201 * 2 || len == (size_t)3601 * 3601 * 2)
+        return FMT_HGT;
+    return FMT_UNKNOWN;
+}
+
+vf_status fmt_decode(fmt_kind k, const uint8_t *buf, size_t len, const fmt_hint *hint, arena *a,
+                     raster *out, vf_err *e)
+{
+    switch (k) {
+    case FMT_DTED:
+        return fmt_dted_read(buf, len, a, out, e);
+    case FMT_SGI:
+        return fmt_sgi_read(buf, len, a, out, e);
+    case FMT_PGM:
+    case FMT_PPM:
+        return fmt_pnm_read(buf, len, a, out, e);
+    case FMT_HGT:
+        return fmt_hgt_read(buf, len, hint ? hint->name : NULL, a, out, e);
+    case FMT_RAW:
+        if (!hint || !hint->raw)
+            return err_set(e, VF_ERR_INVALID, "raw data needs a layout (ENVI .hdr or --raw)");
+        return fmt_raw_read(buf, len, hint->raw, a, out, e);
+    case FMT_PNG:
+        return err_set(e, VF_ERR_UNSUPPORTED, "PNG is decoded by the platform layer");
+    case FMT_SLC:
+    case FMT_TEX:
+        return err_set(e, VF_ERR_UNSUPPORTED, "%s is a volume, not a raster",
+                       fmt_kind_name(k));
+    default:
+        break;
+    }
+    return err_set(e, VF_ERR_FORMAT, "unrecognised format (no known signature)");
+}
+
+vf_status fmt_raster_alloc(arena *a, int w, int h, int ch, vf_type t, raster *out, vf_err *e)
+{
+    memset(out, 0, sizeof *out);
+    if (w < 1 || h < 1 || w > FMT_MAX_SIDE || h > FMT_MAX_SIDE)
+        return err_set(e, VF_ERR_RANGE, "size %dx%d outside 1..%d", w, h, FMT_MAX_SIDE);
+    if (ch < 1 || ch > 4)
+        return err_set(e, VF_ERR_RANGE, "%d channels (1 to 4 supported)", ch);
+    size_t n = (size_t)w * (size_t)h * (size_t)ch;
+    if (n > FMT_MAX_SAMPLES)
+        return err_set(e, VF_ERR_RANGE, "%dx%dx%d samples exceed the limit of %zu", w, h, ch,
+                       FMT_MAX_SAMPLES);
+    float *d = arena_push_array(a, n, sizeof(float), 64);
+    if (!d)
+        return err_set(e, VF_ERR_NOMEM, "%dx%dx%d raster: %s", w, h, ch, a->error);
+    out->width = w;
+    out->height = h;
+    out->channels = ch;
+    out->type = t;
+    out->data = d;
+    return VF_OK;
+}
+
+void fmt_stats_compute(const raster *r, fmt_stats *s)
+{
+    size_t n = (size_t)r->width * (size_t)r->height * (size_t)r->channels;
+    double mn = INFINITY, mx = -INFINITY, sum = 0;
+    size_t valid = 0, voids = 0;
+    for (size_t i = 0; i < n; i++) {
+        float v = r->data[i];
+        if (isnan(v)) {
+            voids++;
+            continue;
+        }
+        if (v < mn)
+            mn = v;
+        if (v > mx)
+            mx = v;
+        sum += v;
+        valid++;
+    }
+    s->valid = valid;
+    s->voids = voids;
+    if (valid) {
+        s->min = mn;
+        s->max = mx;
+        s->mean = sum / (double)valid;
+    } else {
+        s->min = s->max = s->mean = NAN;
+    }
+}
