@@ -89,7 +89,7 @@ static vf_status accel_alloc(arena *a, scene_accel *ac, int nx, int ny, vf_err *
 {
     int w = nx + 1, h = ny + 1, l = 0;
     for (;;) {
-        if (l >= VOLUME_MAX_LEVELS)
+        if (l >= SCENE_ACCEL_LEVELS)
             return err_set(e, VF_ERR_RANGE, "scene: volume %dx%d too wide for the pyramid", nx,
                            ny);
         ac->w[l] = w;

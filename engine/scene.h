@@ -34,10 +34,12 @@ typedef enum scene_kind { SCENE_TERRAIN = 0, SCENE_OBJECT, SCENE_MEDIA } scene_k
  * non-zero, on the dual grid (cell u covers voxel x in [u - 0.5, u + 0.5)):
  * level 0 is (nx+1) x (ny+1), each the max top[] of the 2x2 columns it
  * touches; level l is the max of 2x2 cells of level l-1. */
+#define SCENE_ACCEL_LEVELS 18 /* enough for nx + 1 = VOLUME_MAX_SIDE + 1 */
+
 typedef struct scene_accel {
     int levels;
-    int w[VOLUME_MAX_LEVELS], h[VOLUME_MAX_LEVELS];
-    uint16_t *m[VOLUME_MAX_LEVELS];
+    int w[SCENE_ACCEL_LEVELS], h[SCENE_ACCEL_LEVELS];
+    uint16_t *m[SCENE_ACCEL_LEVELS];
 } scene_accel;
 
 /* What a caller fills to add an instance (zero = default where noted). */

@@ -1,0 +1,329 @@
+/* render — the front end: options, frame setup, frustum culling, dispatch.
+ *
+ * Per frame: check the request, turn the camera into float vectors, and for
+ * every scene instance compute its box relative to the eye (in double, then
+ * float), cull it against the frustum's six planes, and prepare its
+ * camera-relative ray setup (the eye in voxel units, the world -> voxel
+ * matrix). The visible instances are sorted by distance to the eye so the
+ * back end can stop at the first instance farther than its hit. Then one
+ * pool job per scanline (render_cast.c).
+ *
+ * Memory: render_ctx_create carves every array once; render_frame writes
+ * into them and allocates nothing. */
+#include "render_local.h"
+
+#include <math.h>
+#include <string.h>
+
+static const char *const quality_names[VF_QUALITY_COUNT] = {"fast", "balanced", "high",
+                                                            "reference"};
+
+void render_opts_preset(render_opts *o, vf_quality q)
+{
+    memset(o, 0, sizeof *o);
+    o->skip = 1;
+    o->ssaa = 1;
+    o->threshold = 127.5f;
+    switch (q) {
+    case VF_QUALITY_FAST:
+        o->step = 1.0f;
+        o->interp = RENDER_NEAREST;
+        o->refine = 0;
+        o->normal = RENDER_NORMAL_CELL;
+        o->media_step = 2.0f;
+        break;
+    case VF_QUALITY_BALANCED:
+        o->step = 1.0f;
+        o->interp = RENDER_TRILINEAR;
+        o->refine = 4;
+        o->normal = RENDER_NORMAL_CELL;
+        o->media_step = 1.0f;
+        break;
+    case VF_QUALITY_HIGH:
+        o->step = 0.5f;
+        o->interp = RENDER_TRILINEAR;
+        o->refine = 8;
+        o->normal = RENDER_NORMAL_CENTRAL;
+        o->media_step = 0.5f;
+        break;
+    default:
+        o->step = 0.05f;
+        o->interp = RENDER_TRILINEAR;
+        o->refine = 24;
+        o->normal = RENDER_NORMAL_CENTRAL;
+        o->media_step = 0.1f;
+        break;
+    }
+}
+
+const char *render_quality_name(vf_quality q)
+{
+    return (unsigned)q < VF_QUALITY_COUNT ? quality_names[q] : "?";
+}
+
+int render_quality_parse(const char *name, vf_quality *q)
+{
+    for (int i = 0; i < VF_QUALITY_COUNT; i++)
+        if (name && strcmp(name, quality_names[i]) == 0) {
+            *q = (vf_quality)i;
+            return 0;
+        }
+    return -1;
+}
+
+vf_status render_opts_check(const render_opts *o, vf_err *e)
+{
+    if (!(o->step >= 0.001f && o->step <= 64.0f))
+        return err_set(e, VF_ERR_INVALID, "render: step %g voxels (want 0.001..64)", o->step);
+    if (!(o->media_step >= 0.001f && o->media_step <= 64.0f))
+        return err_set(e, VF_ERR_INVALID, "render: media step %g voxels (want 0.001..64)",
+                       o->media_step);
+    if (o->interp != RENDER_NEAREST && o->interp != RENDER_TRILINEAR)
+        return err_set(e, VF_ERR_INVALID, "render: bad interpolation %d", (int)o->interp);
+    if (o->normal != RENDER_NORMAL_CELL && o->normal != RENDER_NORMAL_CENTRAL)
+        return err_set(e, VF_ERR_INVALID, "render: bad normal mode %d", (int)o->normal);
+    if (o->refine < 0 || o->refine > 64)
+        return err_set(e, VF_ERR_INVALID, "render: refine %d (want 0..64)", o->refine);
+    if (o->ssaa < 1 || o->ssaa > 8)
+        return err_set(e, VF_ERR_INVALID, "render: ssaa %d (want 1..8)", o->ssaa);
+    if (!(o->threshold > 0.0f && o->threshold < 255.0f))
+        return err_set(e, VF_ERR_INVALID, "render: threshold %g (want 0 < t < 255)",
+                       o->threshold);
+    return VF_OK;
+}
+
+static void fill_desc(const render_desc *in, render_desc *d)
+{
+    *d = *in;
+    if (d->max_w <= 0)
+        d->max_w = 4096;
+    if (d->max_h <= 0)
+        d->max_h = 4096;
+    if (d->max_instances <= 0)
+        d->max_instances = 4096;
+    if (d->workers <= 0)
+        d->workers = 1;
+}
+
+size_t render_ctx_bytes(const render_desc *in)
+{
+    render_desc d;
+    fill_desc(in, &d);
+    size_t n = (size_t)d.max_instances;
+    return 4 * 64 + sizeof(render_ctx) + n * sizeof(rinst) +
+           (size_t)d.workers * n * sizeof(int) + (size_t)d.max_h * sizeof(uint64_t);
+}
+
+vf_status render_ctx_create(arena *a, const render_desc *in, render_ctx **out, vf_err *e)
+{
+    *out = NULL;
+    render_desc d;
+    fill_desc(in, &d);
+    if (d.max_w > 65536 || d.max_h > 65536 || d.max_instances > (1 << 20) || d.workers > 1024)
+        return err_set(e, VF_ERR_RANGE, "render: limits %dx%d, %d instances, %d workers too big",
+                       d.max_w, d.max_h, d.max_instances, d.workers);
+    arena_mark m = arena_get_mark(a);
+    render_ctx *rc = arena_push_zero(a, sizeof *rc, 64);
+    rinst *vis = rc ? arena_push_array(a, (size_t)d.max_instances, sizeof *vis, 64) : NULL;
+    int *rl = vis ? arena_push_array(a, (size_t)d.workers * (size_t)d.max_instances, sizeof(int), 64)
+                  : NULL;
+    uint64_t *rs = rl ? arena_push_array(a, (size_t)d.max_h, sizeof(uint64_t), 64) : NULL;
+    if (!rs) {
+        arena_rewind(a, m);
+        return err_set(e, VF_ERR_NOMEM, "render context: %s", a->error);
+    }
+    rc->d = d;
+    rc->vis = vis;
+    rc->rowlist = rl;
+    rc->row_steps = rs;
+    *out = rc;
+    return VF_OK;
+}
+
+static int finite3(const double v[3])
+{
+    return isfinite(v[0]) && isfinite(v[1]) && isfinite(v[2]);
+}
+
+static vf_status check_camera(const camera *c, vf_err *e)
+{
+    if (!c || !finite3(c->eye) || !finite3(c->fwd) || !finite3(c->right) || !finite3(c->up))
+        return err_set(e, VF_ERR_INVALID, "render: camera has non-finite values");
+    double lf = sqrt(c->fwd[0] * c->fwd[0] + c->fwd[1] * c->fwd[1] + c->fwd[2] * c->fwd[2]);
+    double lu = sqrt(c->up[0] * c->up[0] + c->up[1] * c->up[1] + c->up[2] * c->up[2]);
+    double lr = sqrt(c->right[0] * c->right[0] + c->right[1] * c->right[1] +
+                     c->right[2] * c->right[2]);
+    if (fabs(lf - 1) > 1e-6 || fabs(lu - 1) > 1e-6 || fabs(lr - 1) > 1e-6)
+        return err_set(e, VF_ERR_INVALID, "render: camera basis is not unit length");
+    if (!isfinite(c->fov_y) || c->fov_y <= 0 || c->fov_y >= 3.14159265358979)
+        return err_set(e, VF_ERR_INVALID, "render: camera field of view out of (0, 180) degrees");
+    if (!isfinite(c->near_m) || !isfinite(c->far_m) || c->near_m <= 0 || c->far_m <= c->near_m)
+        return err_set(e, VF_ERR_INVALID, "render: camera near/far out of range");
+    return VF_OK;
+}
+
+/* Inward plane through the eye containing a and b (double). */
+static void dplane(const double a[3], const double b[3], const double in[3], double n[3])
+{
+    n[0] = a[1] * b[2] - a[2] * b[1];
+    n[1] = a[2] * b[0] - a[0] * b[2];
+    n[2] = a[0] * b[1] - a[1] * b[0];
+    if (n[0] * in[0] + n[1] * in[1] + n[2] * in[2] < 0)
+        for (int i = 0; i < 3; i++)
+            n[i] = -n[i];
+}
+
+/* max over the box corners of n . corner (box relative to the eye). */
+static double box_max_dot(const double n[3], const double lo[3], const double hi[3])
+{
+    double s = 0;
+    for (int i = 0; i < 3; i++)
+        s += n[i] * (n[i] > 0 ? hi[i] : lo[i]);
+    return s;
+}
+
+static void prep_inst(rinst *ri, const scene_inst *si, const camera *c, const double lo[3],
+                      const double hi[3])
+{
+    memset(ri, 0, sizeof *ri);
+    ri->si = si;
+    ri->v = si->vol;
+    ri->ac = &si->accel;
+    ri->kind = si->kind;
+    ri->terrain = si->kind == SCENE_TERRAIN;
+    double o[3];
+    scene_to_local(si, c->eye, o); /* (eye - translate) in double, then the matrix */
+    double dd = 0;
+    for (int i = 0; i < 3; i++) {
+        ri->o[i] = (float)o[i];
+        ri->box_lo[i] = (float)lo[i];
+        ri->box_hi[i] = (float)hi[i];
+        double q = lo[i] > 0 ? lo[i] : (hi[i] < 0 ? hi[i] : 0);
+        dd += q * q;
+    }
+    for (int i = 0; i < 9; i++)
+        ri->m[i] = (float)si->to_local[i];
+    ri->mindist = (float)sqrt(dd);
+    ri->ext[0] = (float)si->vol->nx;
+    ri->ext[1] = (float)si->vol->ny;
+    ri->ext[2] = (float)si->vol->nz;
+    const scene_accel *ac = &si->accel;
+    ri->hmax = (float)ac->m[ac->levels - 1][0] + 0.5f;
+    ri->sigma = si->sigma;
+    memcpy(ri->albedo, si->albedo, sizeof ri->albedo);
+}
+
+vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
+                       const render_opts *o, uint8_t *rgb, int w, int h, size_t stride,
+                       render_stats *st, vf_err *e)
+{
+    vf_status r = check_camera(c, e);
+    if (r != VF_OK)
+        return r;
+    if ((r = render_opts_check(o, e)) != VF_OK)
+        return r;
+    if (!rgb || w < 1 || h < 1 || w > rc->d.max_w || h > rc->d.max_h || stride < (size_t)w * 3)
+        return err_set(e, VF_ERR_INVALID, "render: frame %dx%d (stride %zu) outside %dx%d", w, h,
+                       stride, rc->d.max_w, rc->d.max_h);
+    if (!s || s->count > rc->d.max_instances)
+        return err_set(e, VF_ERR_INVALID, "render: scene has %d instances, context holds %d",
+                       s ? s->count : 0, rc->d.max_instances);
+    if (p && pool_width(p) > (uint32_t)rc->d.workers)
+        return err_set(e, VF_ERR_INVALID, "render: pool has %u workers, context was made for %d",
+                       pool_width(p), rc->d.workers);
+    rframe *f = &rc->f;
+    f->w = w;
+    f->h = h;
+    f->stride = stride;
+    f->rgb = rgb;
+    f->o = *o;
+    double ty = tan(c->fov_y * 0.5), tx = ty * (double)w / (double)h;
+    f->tx = (float)tx;
+    f->ty = (float)ty;
+    for (int i = 0; i < 3; i++) {
+        f->fwd[i] = (float)c->fwd[i];
+        f->right[i] = (float)c->right[i];
+        f->up[i] = (float)c->up[i];
+        f->sun[i] = (float)s->sun_dir[i];
+    }
+    f->near_m = (float)c->near_m;
+    f->far_m = (float)c->far_m;
+    f->fog = (float)s->fog;
+    /* Frustum side planes (inward normals) through the eye. */
+    double corner[4][3], pl[4][3];
+    for (int k = 0; k < 4; k++) {
+        double sx = (k & 1) ? tx : -tx, sy = (k & 2) ? ty : -ty;
+        for (int i = 0; i < 3; i++)
+            corner[k][i] = c->fwd[i] + sx * c->right[i] + sy * c->up[i];
+    }
+    dplane(corner[0], corner[2], c->fwd, pl[0]); /* left */
+    dplane(corner[1], corner[3], c->fwd, pl[1]); /* right */
+    dplane(corner[0], corner[1], c->fwd, pl[2]); /* bottom */
+    dplane(corner[2], corner[3], c->fwd, pl[3]); /* top */
+    f->vis = rc->vis;
+    int nv = 0;
+    for (int k = 0; k < s->count; k++) {
+        const scene_inst *si = &s->inst[k];
+        double lo[3], hi[3];
+        for (int i = 0; i < 3; i++) {
+            lo[i] = si->lo[i] - c->eye[i];
+            hi[i] = si->hi[i] - c->eye[i];
+        }
+        int out = 0;
+        for (int q = 0; q < 4 && !out; q++)
+            out = box_max_dot(pl[q], lo, hi) < 0;
+        double mf[3] = {-c->fwd[0], -c->fwd[1], -c->fwd[2]};
+        out = out || box_max_dot(c->fwd, lo, hi) < c->near_m ||
+              box_max_dot(mf, lo, hi) < -c->far_m;
+        if (out)
+            continue;
+        prep_inst(&rc->vis[nv], si, c, lo, hi);
+        /* insertion by distance (stable: ties keep scene order) */
+        int j = nv++;
+        while (j > 0 && rc->vis[j - 1].mindist > rc->vis[j].mindist) {
+            rinst tmp = rc->vis[j - 1];
+            rc->vis[j - 1] = rc->vis[j];
+            rc->vis[j] = tmp;
+            j--;
+        }
+    }
+    f->nvis = nv;
+    rc->valid = 1;
+    if (p)
+        pool_run(p, render_cast_row, rc, (uint32_t)h);
+    else
+        for (int y = 0; y < h; y++)
+            render_cast_row(rc, (uint32_t)y, 0);
+    if (st) {
+        uint64_t steps = 0;
+        for (int y = 0; y < h; y++)
+            steps += rc->row_steps[y];
+        st->steps = steps;
+        st->rays = (uint64_t)w * (uint64_t)h * (uint64_t)o->ssaa * (uint64_t)o->ssaa;
+        st->visible = nv;
+    }
+    return VF_OK;
+}
+
+double render_pick(render_ctx *rc, double px, double py)
+{
+    if (!rc->valid)
+        return INFINITY;
+    const rframe *f = &rc->f;
+    float u = (float)((2.0 * px / f->w - 1.0) * f->tx);
+    float v = (float)((1.0 - 2.0 * py / f->h) * f->ty);
+    float d[3];
+    for (int i = 0; i < 3; i++)
+        d[i] = f->fwd[i] + u * f->right[i] + v * f->up[i];
+    float il = 1.0f / sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    for (int i = 0; i < 3; i++)
+        d[i] *= il;
+    int *list = rc->rowlist;
+    for (int k = 0; k < f->nvis; k++)
+        list[k] = k;
+    float cs = d[0] * f->fwd[0] + d[1] * f->fwd[1] + d[2] * f->fwd[2];
+    int hi;
+    float p[3];
+    uint64_t steps = 0;
+    return render_cast_opaque(f, list, f->nvis, d, f->near_m / cs, f->far_m / cs, &hi, p, &steps);
+}
