@@ -1,0 +1,156 @@
+/* cmd_format — `vfly format --elev FILE [--color FILE] --out DIR`: the
+ * report's terrain_format utility. Splits the terrain into components and
+ * writes each as an SGI RGB file in DIR: elev.rgb (16-bit unless the
+ * elevation is 8-bit), and with --color r.rgb, g.rgb, b.rgb (at the colour
+ * file's depth, 8 or 16 bits). Elevations must fit 0..65535 after adding
+ * --elev-offset M (default 0); voids are written as 0 and counted.
+ * Options: --raw SPEC / --color-raw SPEC for raw inputs, --verbatim for
+ * uncompressed SGI, --threads N (accepted; the work is sequential). */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "arena.h"
+#include "cli.h"
+#include "load.h"
+#include "plat.h"
+#include "save.h"
+
+int cmd_format(int argc, char **argv);
+
+static int usage(void)
+{
+    return cli_fail("format: usage: vfly format --elev FILE [--color FILE] --out DIR "
+                    "[--elev-offset M] [--raw SPEC] [--color-raw SPEC] [--verbatim]") +
+           1;
+}
+
+int cmd_format(int argc, char **argv)
+{
+    const char *elev = NULL, *color = NULL, *dir = NULL;
+    load_opts eo = {0}, co = {0};
+    double offset = 0;
+    int verbatim = 0;
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        int more = i + 1 < argc;
+        if (!strcmp(a, "--elev") && more)
+            elev = argv[++i];
+        else if (!strcmp(a, "--color") && more)
+            color = argv[++i];
+        else if (!strcmp(a, "--out") && more)
+            dir = argv[++i];
+        else if (!strcmp(a, "--raw") && more)
+            eo.raw_spec = argv[++i];
+        else if (!strcmp(a, "--color-raw") && more)
+            co.raw_spec = argv[++i];
+        else if (!strcmp(a, "--verbatim"))
+            verbatim = 1;
+        else if (!strcmp(a, "--elev-offset") && more) {
+            char *end;
+            offset = strtod(argv[++i], &end);
+            if (*end || !isfinite(offset))
+                return cli_fail("format: --elev-offset: '%s' is not a number", argv[i]) + 1;
+        } else if (!strcmp(a, "--threads") && more) {
+            if (cli_parse_threads(argv[++i]) < 0)
+                return 2;
+        } else
+            return usage();
+    }
+    if (!elev || !dir)
+        return usage();
+
+    arena ar;
+    if (cli_arena_init(&ar, cli_arena_default_bytes(), "format"))
+        return 1;
+    int rc = 1;
+    vf_err e;
+    raster er, cr;
+    char path[4096];
+    if (load_raster(elev, &eo, &ar, &er, &e)) {
+        rc = cli_fail_err(&e);
+        goto done;
+    }
+    if (er.channels != 1) {
+        rc = cli_fail("%s: elevation has %d channels, expected 1", elev, er.channels);
+        goto done;
+    }
+    if (color) {
+        if (load_raster(color, &co, &ar, &cr, &e)) {
+            rc = cli_fail_err(&e);
+            goto done;
+        }
+        if (cr.width != er.width || cr.height != er.height) {
+            rc = cli_fail("%s: colour is %dx%d, elevation %s is %dx%d", color, cr.width,
+                          cr.height, elev, er.width, er.height);
+            goto done;
+        }
+        if (cr.channels < 3) {
+            rc = cli_fail("%s: colour has %d channel(s), expected RGB", color, cr.channels);
+            goto done;
+        }
+    }
+    if (plat_mkdir_p(dir, &e)) {
+        rc = cli_fail_err(&e);
+        goto done;
+    }
+
+    /* elevation: shift, check the range, keep voids as 0 */
+    size_t n = (size_t)er.width * (size_t)er.height, voids = 0, frac = 0;
+    int bits = er.type == VF_TYPE_U8 && offset == 0 ? 8 : 16;
+    double hi = bits == 8 ? 255 : 65535;
+    for (size_t k = 0; k < n; k++) {
+        float v = er.data[k];
+        if (isnan(v)) {
+            voids++;
+            continue;
+        }
+        double s = (double)v + offset;
+        if (s < -0.5 || s >= hi + 0.5) {
+            rc = cli_fail("%s: elevation %g at column %zu row %zu does not fit 0..%.0f%s", elev,
+                          (double)v, k % (size_t)er.width, k / (size_t)er.width, hi,
+                          offset == 0 ? " (use --elev-offset M)" : " with that offset");
+            goto done;
+        }
+        if (s != floor(s))
+            frac++;
+        er.data[k] = (float)s;
+    }
+    save_opts so = {.bits = bits, .sgi_verbatim = verbatim};
+    snprintf(path, sizeof path, "%s/elev.rgb", dir);
+    if (save_raster(path, &er, &so, &e)) {
+        rc = cli_fail_err(&e);
+        goto done;
+    }
+    printf("elev: %s %dx%d %d-bit offset %g voids %zu rounded %zu\n", path, er.width, er.height,
+           bits, offset, voids, frac);
+
+    if (color) {
+        static const char *const names[3] = {"r", "g", "b"};
+        static const char *const keys[3] = {"red", "green", "blue"};
+        raster comp;
+        arena_mark m = arena_get_mark(&ar);
+        int cbits = cr.type == VF_TYPE_U8 ? 8 : 16;
+        for (int c = 0; c < 3; c++) {
+            arena_rewind(&ar, m);
+            if (fmt_raster_alloc(&ar, cr.width, cr.height, 1, cr.type, &comp, &e)) {
+                rc = cli_fail_err(&e);
+                goto done;
+            }
+            for (size_t k = 0; k < n; k++)
+                comp.data[k] = cr.data[k * (size_t)cr.channels + (size_t)c];
+            snprintf(path, sizeof path, "%s/%s.rgb", dir, names[c]);
+            so.bits = cbits;
+            if (save_raster(path, &comp, &so, &e)) {
+                rc = cli_fail_err(&e);
+                goto done;
+            }
+            printf("%s: %s %dx%d %d-bit\n", keys[c], path, comp.width, comp.height, cbits);
+        }
+    }
+    rc = 0;
+done:
+    cli_arena_release(&ar);
+    return rc;
+}

@@ -1,0 +1,121 @@
+/* load — the file side of the readers: mapping, sidecars, detection,
+ * dispatch (engine readers from memory; PNG through platform/plat_png). */
+#include "load.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "fmt_raw.h"
+#include "plat.h"
+#include "plat_png.h"
+
+/* Prefixes e->msg with "path: " unless it already starts with it. */
+static vf_status with_path(const char *path, vf_status st, vf_err *e)
+{
+    if (st == VF_OK || !e)
+        return st;
+    size_t pl = strlen(path);
+    if (strncmp(e->msg, path, pl) == 0 && e->msg[pl] == ':')
+        return st;
+    char tmp[VF_ERR_MSG];
+    memcpy(tmp, e->msg, sizeof tmp);
+    tmp[sizeof tmp - 1] = 0;
+    return err_set(e, st, "%s: %s", path, tmp);
+}
+
+/* Maps the ENVI sidecar of path if there is one; 1 when found. */
+static int find_sidecar(const char *path, plat_file *f, char *used, size_t cap)
+{
+    vf_err ignore;
+    snprintf(used, cap, "%s.hdr", path);
+    if (plat_file_map(used, f, &ignore) == VF_OK)
+        return 1;
+    const char *slash = strrchr(path, '/');
+    const char *dot = strrchr(path, '.');
+    if (dot && (!slash || dot > slash)) {
+        snprintf(used, cap, "%.*s.hdr", (int)(dot - path), path);
+        if (plat_file_map(used, f, &ignore) == VF_OK)
+            return 1;
+    }
+    return 0;
+}
+
+vf_status load_any(const char *path, const load_opts *opt, arena *a, load_result *out,
+                   vf_err *e)
+{
+    memset(out, 0, sizeof *out);
+    fmt_raw_layout layout;
+    int have_layout = 0;
+    vf_status st;
+    if (opt && opt->raw_spec) {
+        st = fmt_raw_parse_spec(opt->raw_spec, &layout, e);
+        if (st)
+            return with_path(path, st, e);
+        have_layout = 1;
+    }
+    plat_file f;
+    st = plat_file_map(path, &f, e);
+    if (st)
+        return with_path(path, st, e);
+    fmt_kind k = fmt_detect(f.data, f.size);
+    if (!have_layout && (k == FMT_UNKNOWN || k == FMT_HGT)) {
+        /* raw data has no signature: an ENVI sidecar describes it (a HGT-
+         * sized raw file with a header is raw, not HGT) */
+        plat_file hf;
+        char hpath[4096];
+        if (find_sidecar(path, &hf, hpath, sizeof hpath)) {
+            st = fmt_raw_parse_envi((const char *)hf.data, hf.size, &layout, e);
+            plat_file_unmap(&hf);
+            if (st) {
+                plat_file_unmap(&f);
+                return with_path(hpath, st, e);
+            }
+            have_layout = 1;
+        }
+    }
+    if (have_layout)
+        k = FMT_RAW;
+    out->kind = k;
+    if (k == FMT_PNG) {
+        st = plat_png_decode(f.data, f.size, a, &out->r, e);
+    } else if (k == FMT_SLC || k == FMT_TEX) {
+        out->is_volume = 1;
+        st = fmt_slc_read(f.data, f.size, a, &out->v, e);
+    } else if (k == FMT_UNKNOWN) {
+        st = err_set(e, VF_ERR_FORMAT,
+                     "unrecognised format (no known signature; raw data needs an ENVI .hdr "
+                     "or --raw WxH:TYPE)");
+    } else {
+        fmt_hint hint = {.name = path, .raw = have_layout ? &layout : NULL};
+        st = fmt_decode(k, f.data, f.size, &hint, a, &out->r, e);
+    }
+    plat_file_unmap(&f);
+    return with_path(path, st, e);
+}
+
+vf_status load_raster(const char *path, const load_opts *opt, arena *a, raster *out, vf_err *e)
+{
+    load_result res;
+    vf_status st = load_any(path, opt, a, &res, e);
+    if (st)
+        return st;
+    if (res.is_volume)
+        return err_set(e, VF_ERR_UNSUPPORTED, "%s: %s volume, not a raster", path,
+                       fmt_kind_name(res.kind));
+    *out = res.r;
+    return VF_OK;
+}
+
+const char *load_num(char *buf, size_t cap, double v, int digits)
+{
+    if (isnan(v))
+        snprintf(buf, cap, "void");
+    else if (v == 0)
+        snprintf(buf, cap, "0");
+    else if (v == floor(v) && fabs(v) < 1e15)
+        snprintf(buf, cap, "%.0f", v);
+    else
+        snprintf(buf, cap, "%.*g", digits, v);
+    return buf;
+}
