@@ -7,6 +7,10 @@
 
 /* Subcommands: add one line per tools/cmd_NAME.c. */
 int cmd_version(int argc, char **argv);
+int cmd_info(int argc, char **argv);
+int cmd_probe(int argc, char **argv);
+int cmd_format(int argc, char **argv);
+int cmd_model(int argc, char **argv);
 
 static const struct {
     const char *name;
@@ -14,6 +18,10 @@ static const struct {
     const char *help;
 } commands[] = {
     {"version", cmd_version, "print the version"},
+    {"info", cmd_info, "describe a terrain file: size, type, statistics, georeference"},
+    {"probe", cmd_probe, "print samples at COL ROW points of a terrain file"},
+    {"format", cmd_format, "split terrain into elev/r/g/b SGI RGB components"},
+    {"model", cmd_model, "fit Green/Tom/Amdahl/Gustafson models to a bench CSV"},
 };
 
 int cmd_version(int argc, char **argv)
