@@ -11,6 +11,7 @@ int cmd_info(int argc, char **argv);
 int cmd_probe(int argc, char **argv);
 int cmd_format(int argc, char **argv);
 int cmd_model(int argc, char **argv);
+int cmd_voxelize_grid(int argc, char **argv);
 
 static const struct {
     const char *name;
@@ -22,6 +23,7 @@ static const struct {
     {"probe", cmd_probe, "print samples at COL ROW points of a terrain file"},
     {"format", cmd_format, "split terrain into elev/r/g/b SGI RGB components"},
     {"model", cmd_model, "fit Green/Tom/Amdahl/Gustafson models to a bench CSV"},
+    {"voxelize-grid", cmd_voxelize_grid, "voxelize a VTK unstructured grid into an SLC (cva)"},
 };
 
 int cmd_version(int argc, char **argv)
