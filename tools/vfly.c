@@ -11,6 +11,7 @@ int cmd_info(int argc, char **argv);
 int cmd_probe(int argc, char **argv);
 int cmd_format(int argc, char **argv);
 int cmd_model(int argc, char **argv);
+int cmd_bench(int argc, char **argv);
 int cmd_voxelize_grid(int argc, char **argv);
 
 static const struct {
@@ -23,6 +24,7 @@ static const struct {
     {"probe", cmd_probe, "print samples at COL ROW points of a terrain file"},
     {"format", cmd_format, "split terrain into elev/r/g/b SGI RGB components"},
     {"model", cmd_model, "fit Green/Tom/Amdahl/Gustafson models to a bench CSV"},
+    {"bench", cmd_bench, "re-measure the report's Tables 2.1-2.3 (VTM, VTR, CVA vs threads)"},
     {"voxelize-grid", cmd_voxelize_grid, "voxelize a VTK unstructured grid into an SLC (cva)"},
 };
 
