@@ -111,7 +111,7 @@ size_t render_ctx_bytes(const render_desc *in)
     fill_desc(in, &d);
     size_t n = (size_t)d.max_instances;
     return 4 * 64 + sizeof(render_ctx) + n * sizeof(rinst) +
-           (size_t)d.workers * n * sizeof(int) + (size_t)d.max_h * sizeof(uint64_t);
+           (size_t)d.workers * n * sizeof(int) + 2 * (size_t)d.max_h * sizeof(uint64_t);
 }
 
 vf_status render_ctx_create(arena *a, const render_desc *in, render_ctx **out, vf_err *e)
@@ -128,7 +128,8 @@ vf_status render_ctx_create(arena *a, const render_desc *in, render_ctx **out, v
     int *rl = vis ? arena_push_array(a, (size_t)d.workers * (size_t)d.max_instances, sizeof(int), 64)
                   : NULL;
     uint64_t *rs = rl ? arena_push_array(a, (size_t)d.max_h, sizeof(uint64_t), 64) : NULL;
-    if (!rs) {
+    uint64_t *rm = rs ? arena_push_array(a, (size_t)d.max_h, sizeof(uint64_t), 64) : NULL;
+    if (!rm) {
         arena_rewind(a, m);
         return err_set(e, VF_ERR_NOMEM, "render context: %s", a->error);
     }
@@ -136,6 +137,7 @@ vf_status render_ctx_create(arena *a, const render_desc *in, render_ctx **out, v
     rc->vis = vis;
     rc->rowlist = rl;
     rc->row_steps = rs;
+    rc->row_miss = rm;
     *out = rc;
     return VF_OK;
 }
@@ -295,10 +297,13 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
         for (int y = 0; y < h; y++)
             render_cast_row(rc, (uint32_t)y, 0);
     if (st) {
-        uint64_t steps = 0;
-        for (int y = 0; y < h; y++)
+        uint64_t steps = 0, miss = 0;
+        for (int y = 0; y < h; y++) {
             steps += rc->row_steps[y];
+            miss += rc->row_miss[y];
+        }
         st->steps = steps;
+        st->misses = miss;
         st->rays = (uint64_t)w * (uint64_t)h * (uint64_t)o->ssaa * (uint64_t)o->ssaa;
         st->visible = nv;
     }
@@ -326,4 +331,19 @@ double render_pick(render_ctx *rc, double px, double py)
     float p[3];
     uint64_t steps = 0;
     return render_cast_opaque(f, list, f->nvis, d, f->near_m / cs, f->far_m / cs, &hi, p, &steps);
+}
+
+double render_psnr(const uint8_t *a, const uint8_t *b, int w, int h, size_t stride)
+{
+    double se = 0;
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < 3 * w; x++) {
+            double d = (double)a[(size_t)y * stride + (size_t)x] -
+                       (double)b[(size_t)y * stride + (size_t)x];
+            se += d * d;
+        }
+    if (se == 0)
+        return INFINITY;
+    double mse = se / (3.0 * (double)w * (double)h);
+    return 10.0 * log10(255.0 * 255.0 / mse);
 }

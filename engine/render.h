@@ -59,6 +59,7 @@ typedef struct render_desc {
 typedef struct render_stats {
     uint64_t rays;      /* primary samples cast (w * h * ssaa^2) */
     uint64_t steps;     /* traversal iterations + density samples, all rays */
+    uint64_t misses;    /* primary samples that hit no opaque instance (sky) */
     int visible;        /* instances left after frustum culling */
 } render_stats;
 
@@ -78,6 +79,9 @@ vf_status render_ctx_create(arena *a, const render_desc *d, render_ctx **out, vf
 vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
                        const render_opts *o, uint8_t *rgb, int w, int h, size_t stride,
                        render_stats *st, vf_err *e);
+
+/* PSNR in dB of two RGB8 images (w x h, same stride); INFINITY when equal. */
+double render_psnr(const uint8_t *a, const uint8_t *b, int w, int h, size_t stride);
 
 /* Casts one primary ray through image point (px, py) (pixel units) and
  * returns the world distance of the first opaque hit, or INFINITY. Uses

@@ -443,7 +443,7 @@ static float composite_media(const rframe *f, const int *list, int n, const floa
 
 /* Colour of one primary sample with unit world direction d. */
 static void trace(const rframe *f, const int *list, int n, const float d[3], float c[3],
-                  uint64_t *steps)
+                  uint64_t *steps, uint64_t *miss)
 {
     float cosf_ = d[0] * f->fwd[0] + d[1] * f->fwd[1] + d[2] * f->fwd[2];
     float t0 = f->near_m / cosf_, t1 = f->far_m / cosf_;
@@ -455,6 +455,7 @@ static void trace(const rframe *f, const int *list, int n, const float d[3], flo
     } else {
         sky(d, c);
         t = t1;
+        (*miss)++;
     }
     float acc[3] = {0, 0, 0};
     float T = composite_media(f, list, n, d, t0, t, acc, steps);
@@ -518,7 +519,7 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
     const rframe *f = &rc->f;
     int *list = rc->rowlist + (size_t)worker * (size_t)rc->d.max_instances;
     int n = row_list(f, (int)row, list);
-    uint64_t steps = 0;
+    uint64_t steps = 0, miss = 0;
     int ss = f->o.ssaa;
     float inv_ss = 1.0f / (float)ss;
     uint8_t *out = f->rgb + (size_t)row * f->stride;
@@ -538,7 +539,7 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
                 d[1] *= il;
                 d[2] *= il;
                 float c[3];
-                trace(f, list, n, d, c, &steps);
+                trace(f, list, n, d, c, &steps, &miss);
                 sum[0] += c[0];
                 sum[1] += c[1];
                 sum[2] += c[2];
@@ -549,4 +550,5 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
         out[3 * x + 2] = to_u8(sum[2] * k);
     }
     rc->row_steps[row] = steps;
+    rc->row_miss[row] = miss;
 }

@@ -43,6 +43,7 @@ struct render_ctx {
     rinst *vis;        /* max_instances */
     int *rowlist;      /* workers * max_instances */
     uint64_t *row_steps; /* max_h */
+    uint64_t *row_miss;  /* max_h */
     int valid;         /* a frame has been set up */
 };
 

@@ -100,6 +100,14 @@ int scene_bounds(const scene *s, double lo[3], double hi[3]);
 /* Transforms a world point to instance voxel space (double, exact). */
 void scene_to_local(const scene_inst *in, const double world[3], double out[3]);
 
+/* Builds a dense volume from an SLC density volume (slc, channels 1) and an
+ * optional TEX colour volume (tex, channels 3, same size; NULL = grey),
+ * with spacing from the SLC, origin 0, and its pyramid. Allocates from a.
+ * VF_ERR_INVALID when the sizes disagree. (vol8 is fmt_slc.h's.) */
+struct vol8;
+vf_status scene_volume_from_slc(arena *a, const struct vol8 *slc, const struct vol8 *tex,
+                                volume *out, vf_err *e);
+
 /* ---- scene file -------------------------------------------------------- */
 
 typedef struct scene_item {
