@@ -13,6 +13,7 @@ int cmd_format(int argc, char **argv);
 int cmd_model(int argc, char **argv);
 int cmd_bench(int argc, char **argv);
 int cmd_voxelize_grid(int argc, char **argv);
+int cmd_voxelize(int argc, char **argv);
 
 static const struct {
     const char *name;
@@ -25,6 +26,7 @@ static const struct {
     {"format", cmd_format, "split terrain into elev/r/g/b SGI RGB components"},
     {"model", cmd_model, "fit Green/Tom/Amdahl/Gustafson models to a bench CSV"},
     {"bench", cmd_bench, "re-measure the report's Tables 2.1-2.3 (VTM, VTR, CVA vs threads)"},
+    {"voxelize", cmd_voxelize, "voxelize terrain (+ colour) into SLC/TEX tiles and a scene (vtm)"},
     {"voxelize-grid", cmd_voxelize_grid, "voxelize a VTK unstructured grid into an SLC (cva)"},
 };
 

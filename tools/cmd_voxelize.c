@@ -1,0 +1,268 @@
+/* cmd_voxelize — `vfly voxelize`: terrain (+ colour) -> one SLC and one TEX per
+ * tile and a scene file listing them (the report's terrain_voxelize).
+ *
+ * Tiles are voxelized one at a time into the tool arena (rewound after each
+ * is written), so the peak memory is one tile, not the whole terrain. The
+ * SLC holds density, the TEX colour; with --thin the tile is modeled as a
+ * thin sheet in memory and written out dense (hidden voxels are solid, as
+ * the sheet defines them). Prints key: value lines at the end. */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "arena.h"
+#include "cli.h"
+#include "load.h"
+#include "plat.h"
+#include "pool.h"
+#include "save.h"
+#include "vtm.h"
+
+int cmd_voxelize(int argc, char **argv);
+
+#define USAGE                                                                                      \
+    "usage: vfly voxelize --elev FILE [--color FILE] [--tiles NXxNY] [--lod K] "                   \
+    "[--lod-filter box|gauss|decimate] [--splat SIGMA] [--splat-radius R] [--thin] "               \
+    "[--zscale M] [--exaggeration X] [--spacing SX[,SY]] [--threads N] --out DIR"
+
+static int parse_int(const char *s, int lo, int hi, int *out)
+{
+    if (!s || !*s)
+        return -1;
+    char *end;
+    long v = strtol(s, &end, 10);
+    if (*end || v < lo || v > hi)
+        return -1;
+    *out = (int)v;
+    return 0;
+}
+
+static int parse_double(const char *s, double *out)
+{
+    if (!s || !*s)
+        return -1;
+    char *end;
+    double v = strtod(s, &end);
+    if (*end || !(v == v) || v > 1e300 || v < -1e300)
+        return -1;
+    *out = v;
+    return 0;
+}
+
+/* Dense SLC + TEX planes of a tile (slice-major, x fastest) from its columns. */
+static void tile_to_vol8(const volume *v, uint8_t *slc, uint8_t *tex)
+{
+    size_t nx = (size_t)v->nx, ny = (size_t)v->ny;
+    for (int j = 0; j < v->ny; j++)
+        for (int i = 0; i < v->nx; i++)
+            for (int k = 0; k < v->nz; k++) {
+                uint32_t x = volume_get(v, i, j, k);
+                size_t at = ((size_t)k * ny + (size_t)j) * nx + (size_t)i;
+                slc[at] = (uint8_t)(x >> 24);
+                tex[at * 3] = (uint8_t)x;
+                tex[at * 3 + 1] = (uint8_t)(x >> 8);
+                tex[at * 3 + 2] = (uint8_t)(x >> 16);
+            }
+}
+
+int cmd_voxelize(int argc, char **argv)
+{
+    const char *elev_path = NULL, *color_path = NULL, *out = NULL;
+    vtm_params prm;
+    memset(&prm, 0, sizeof prm);
+    int threads = 0;
+    for (int i = 1; i < argc; i++) {
+        const char *o = argv[i];
+        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+        int bad = 0;
+        if (!strcmp(o, "--thin")) {
+            prm.thin = 1;
+            continue;
+        }
+        if (!v)
+            return cli_fail("voxelize: %s needs a value; " USAGE, o) + 1;
+        i++;
+        if (!strcmp(o, "--elev"))
+            elev_path = v;
+        else if (!strcmp(o, "--color") || !strcmp(o, "--colour"))
+            color_path = v;
+        else if (!strcmp(o, "--out"))
+            out = v;
+        else if (!strcmp(o, "--tiles"))
+            bad = cli_parse_size(v, VOLUME_MAX_SIDE, &prm.tiles_x, &prm.tiles_y);
+        else if (!strcmp(o, "--lod"))
+            bad = parse_int(v, 0, VTM_MAX_LOD, &prm.lod);
+        else if (!strcmp(o, "--lod-filter")) {
+            if (!strcmp(v, "box"))
+                prm.lod_filter = VTM_LOD_BOX;
+            else if (!strcmp(v, "gauss"))
+                prm.lod_filter = VTM_LOD_GAUSS;
+            else if (!strcmp(v, "decimate"))
+                prm.lod_filter = VTM_LOD_DECIMATE;
+            else
+                bad = 1;
+        } else if (!strcmp(o, "--splat"))
+            bad = parse_double(v, &prm.splat_sigma) || prm.splat_sigma < 0;
+        else if (!strcmp(o, "--splat-radius"))
+            bad = parse_int(v, 1, VTM_MAX_RADIUS, &prm.splat_radius);
+        else if (!strcmp(o, "--zscale"))
+            bad = parse_double(v, &prm.zscale) || !(prm.zscale > 0);
+        else if (!strcmp(o, "--exaggeration"))
+            bad = parse_double(v, &prm.exaggeration) || !(prm.exaggeration > 0);
+        else if (!strcmp(o, "--spacing")) {
+            char *end;
+            prm.spacing_x = strtod(v, &end);
+            prm.spacing_y = prm.spacing_x;
+            if (*end == ',')
+                prm.spacing_y = strtod(end + 1, &end);
+            bad = *end || !(prm.spacing_x > 0) || !(prm.spacing_y > 0);
+        } else if (!strcmp(o, "--threads")) {
+            threads = cli_parse_threads(v);
+            if (threads < 0)
+                return 2;
+        } else
+            return cli_fail("voxelize: unknown option '%s'; " USAGE, o) + 1;
+        if (bad)
+            return cli_fail("voxelize: bad value '%s' for %s", v, o) + 1;
+    }
+    if (!elev_path || !out)
+        return cli_fail("voxelize: " USAGE) + 1;
+    int cpus = plat_cpu_count();
+    if (threads > 4 * cpus)
+        threads = cpus > 1 ? cpus - 1 : 0;
+
+    arena a;
+    if (cli_arena_init(&a, cli_arena_default_bytes(), "voxelize"))
+        return 1;
+    int rc = 1;
+    vf_err e;
+    err_clear(&e);
+    pool *workers = NULL;
+    raster elev, color;
+    if (load_raster(elev_path, NULL, &a, &elev, &e)) {
+        cli_fail_err(&e);
+        goto done;
+    }
+    if (elev.channels != 1) {
+        cli_fail("%s: %d channels; an elevation needs 1", elev_path, elev.channels);
+        goto done;
+    }
+    if (color_path && load_raster(color_path, NULL, &a, &color, &e)) {
+        cli_fail_err(&e);
+        goto done;
+    }
+    vtm_plan plan;
+    if (vtm_plan_init(&plan, &elev, color_path ? &color : NULL, &prm, &e)) {
+        cli_fail("%s: %s", elev_path, e.msg);
+        goto done;
+    }
+    if (pool_create(&a, threads, &workers, &e) || plat_mkdir_p(out, &e)) {
+        cli_fail_err(&e);
+        goto done;
+    }
+    size_t scene_cap = 4096 + (size_t)plan.tiles_x * plan.tiles_y * 256;
+    char *scene = arena_push(&a, scene_cap, 1);
+    char *path = arena_push(&a, 4096 + strlen(out), 1);
+    if (!scene || !path) {
+        cli_fail("voxelize: %s", a.error);
+        goto done;
+    }
+    size_t sn =
+        (size_t)snprintf(scene, scene_cap,
+                         "vfly-scene 1\n# written by vfly voxelize from %s\n"
+                         "# %d x %d tiles, lod %d, %.6g x %.6g x %.6g m per voxel\n",
+                         elev_path, plan.tiles_x, plan.tiles_y, prm.lod, plan.sx, plan.sy, plan.dz);
+    int count = plan.tiles_x * plan.tiles_y, tty = isatty(2);
+    size_t voxels = 0, stored = 0, peak = 0, file_bytes = 0;
+    uint64_t t0 = plat_now_ns(), model_ns = 0;
+    for (int ty = 0; ty < plan.tiles_y; ty++)
+        for (int tx = 0; tx < plan.tiles_x; tx++) {
+            int n = ty * plan.tiles_x + tx;
+            if (tty)
+                fprintf(stderr, "\rvoxelize: tile %d/%d", n + 1, count);
+            arena_mark m = arena_get_mark(&a);
+            vtm_tile t;
+            volume v;
+            uint64_t m0 = plat_now_ns();
+            if (vtm_tile_measure(&plan, tx, ty, &a, workers, &t, &e) ||
+                vtm_voxelize_tile(&plan, &t, &a, workers, &v, &e)) {
+                if (tty)
+                    fputc('\n', stderr);
+                cli_fail("%s: %s", elev_path, e.msg);
+                goto done;
+            }
+            model_ns += plat_now_ns() - m0;
+            size_t nvox = (size_t)t.nx * t.ny * t.nz;
+            voxels += nvox;
+            stored += t.stored;
+            uint8_t *slc = arena_push(&a, nvox, 64);
+            uint8_t *tex = arena_push_array(&a, nvox, 3, 64);
+            if (!slc || !tex) {
+                if (tty)
+                    fputc('\n', stderr);
+                cli_fail("voxelize: tile %d,%d: %s", tx, ty, a.error);
+                goto done;
+            }
+            tile_to_vol8(&v, slc, tex);
+            vol8 sv = {.nx = t.nx, .ny = t.ny, .nz = t.nz, .channels = 1, .data = slc};
+            memcpy(sv.spacing, v.spacing, sizeof sv.spacing);
+            vol8 tv = sv;
+            tv.channels = 3;
+            tv.data = tex;
+            char name[64];
+            snprintf(name, sizeof name, "tile_%d_%d", tx, ty);
+            snprintf(path, 4096 + strlen(out), "%s/%s.slc", out, name);
+            if (save_slc(path, &sv, &e)) {
+                if (tty)
+                    fputc('\n', stderr);
+                cli_fail_err(&e);
+                goto done;
+            }
+            snprintf(path, 4096 + strlen(out), "%s/%s.tex", out, name);
+            if (save_tex(path, &tv, &e)) {
+                if (tty)
+                    fputc('\n', stderr);
+                cli_fail_err(&e);
+                goto done;
+            }
+            file_bytes += nvox * 4;
+            int w = snprintf(scene + sn, scene_cap - sn,
+                             "instance %s kind=terrain slc=%s.slc tex=%s.tex "
+                             "translate=%.17g,%.17g,%.17g\n",
+                             name, name, name, t.origin[0], t.origin[1], t.origin[2]);
+            if (w < 0 || (size_t)w >= scene_cap - sn) {
+                cli_fail("voxelize: scene too long");
+                goto done;
+            }
+            sn += (size_t)w;
+            size_t used = a.high;
+            peak = used > peak ? used : peak;
+            arena_rewind(&a, m);
+        }
+    if (tty)
+        fputc('\n', stderr);
+    snprintf(path, 4096 + strlen(out), "%s/terrain.scene", out);
+    if (plat_write_atomic(path, scene, sn, &e)) {
+        cli_fail_err(&e);
+        goto done;
+    }
+    double secs = (double)(plat_now_ns() - t0) * 1e-9;
+    printf("scene: %s\n", path);
+    printf("tiles: %d\n", count);
+    printf("grid: %dx%d\n", plan.w, plan.h);
+    printf("spacing: %.6g,%.6g,%.6g\n", plan.sx, plan.sy, plan.dz);
+    printf("voxels: %zu\n", voxels);
+    printf("stored_voxels: %zu\n", stored);
+    printf("model_ms: %.3f\n", (double)model_ns * 1e-6);
+    printf("total_ms: %.3f\n", secs * 1e3);
+    printf("arena_bytes: %zu\n", peak);
+    printf("threads: %d\n", threads);
+    printf("file_voxel_bytes: %zu\n", file_bytes);
+    rc = 0;
+done:
+    if (workers)
+        pool_destroy(workers);
+    cli_arena_release(&a);
+    return rc;
+}
