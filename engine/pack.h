@@ -1,0 +1,131 @@
+/* pack — the streamable terrain pack (.vfp): layout, writer, validating reader.
+ *
+ * A pack holds a terrain as fixed-size square tiles of height + colour at
+ * every LOD level, an index, and the georeference, so that reading one tile
+ * is one positioned read of index[i].bytes at index[i].offset.
+ *
+ * Layout (all little-endian):
+ *   header   PACK_HEADER_BYTES (see pack_write_header for every field;
+ *            it ends with a CRC-32 of the bytes before it)
+ *   index    tile_count entries of PACK_ENTRY_BYTES:
+ *              u64 offset, u32 bytes, u32 crc32, f32 hmin, f32 hmax,
+ *              u32 flags (bit 0: every post void), u32 reserved (0)
+ *   tiles    records, each record_bytes long: tile*tile u16 heights, then
+ *            (with colour) tile*tile*3 u8 RGB; rows north first.
+ * Levels: level l has w_l = ceil(width / 2^l) x h_l posts, each the mean of
+ * the valid posts of its 2x2 block one level down (box filter); its post
+ * spacing is spacing * 2^l. Levels continue until one tile holds the level.
+ * Tiles of level l are numbered after every tile of the finer levels, ty
+ * (counted from the SOUTH, as vtm does) major, tx minor. Tile (tx, ty) holds
+ * level posts [tx*T, tx*T+T) x rows-from-south [ty*T, ty*T+T); posts beyond
+ * the level grid are void. A height is q in 0..65534 mapped linearly onto
+ * the entry's [hmin, hmax]; 65535 is void.
+ *
+ * Everything parses from memory buffers with explicit lengths; the platform
+ * layer does the reads. No allocation here: callers pass the buffers. */
+#ifndef VF_PACK_H
+#define VF_PACK_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "err.h"
+#include "raster.h"
+
+#define PACK_MAGIC "VFLYPAK1"
+#define PACK_VERSION 1
+#define PACK_HEADER_BYTES 256
+#define PACK_ENTRY_BYTES 32
+#define PACK_MAX_LEVELS 16
+#define PACK_MIN_TILE 8
+#define PACK_MAX_TILE 1024
+#define PACK_VOID_Q 65535u
+
+typedef struct pack_info {
+    uint32_t width, height; /* level-0 posts */
+    uint32_t tile;          /* posts per tile side */
+    uint32_t levels;
+    uint32_t tile_count;
+    uint32_t has_color;
+    uint32_t record_bytes;  /* bytes of one tile record */
+    double spacing_x, spacing_y; /* metres per post at level 0 */
+    double dz;              /* metres per voxel vertically, all levels */
+    double hmin, hmax;      /* valid heights over the whole terrain */
+    uint64_t max_volume_bytes;  /* largest voxelized tile (volume part) */
+    uint64_t max_scratch_bytes; /* largest voxelizer scratch */
+    geo g;
+    uint64_t index_offset, data_offset, file_bytes;
+    /* derived, per level */
+    uint32_t lw[PACK_MAX_LEVELS], lh[PACK_MAX_LEVELS]; /* level grid */
+    uint32_t tx[PACK_MAX_LEVELS], ty[PACK_MAX_LEVELS]; /* tiles across, up */
+    uint32_t first[PACK_MAX_LEVELS];                   /* index of its first tile */
+} pack_info;
+
+typedef struct pack_entry {
+    uint64_t offset;
+    uint32_t bytes;
+    uint32_t crc;
+    float hmin, hmax;
+    uint32_t flags;
+} pack_entry;
+
+#define PACK_TILE_VOID 1u
+
+/* Plans a pack of a width x height grid in tiles of `tile` posts (a power
+ * of two in [PACK_MIN_TILE, PACK_MAX_TILE]); fills the level tables and the
+ * offsets. The caller sets hmin/hmax/dz/max_*_bytes/g afterwards. */
+vf_status pack_plan(pack_info *pi, uint32_t width, uint32_t height, uint32_t tile, int has_color,
+                    double spacing_x, double spacing_y, vf_err *e);
+
+/* Tile number of (level, tx, ty); the caller keeps them in range. */
+static inline uint32_t pack_tile_id(const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty)
+{
+    return pi->first[level] + ty * pi->tx[level] + tx;
+}
+
+/* Valid posts of a tile (edge tiles are cut by the level grid). */
+void pack_tile_extent(const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty, int *nx,
+                      int *ny);
+
+/* Serialises the header into out[PACK_HEADER_BYTES]. */
+void pack_write_header(const pack_info *pi, uint8_t *out);
+
+/* Serialises one index entry into out[PACK_ENTRY_BYTES]. */
+void pack_write_entry(const pack_entry *en, uint8_t *out);
+
+/* Encodes a tile from tile*tile heights (row 0 north, NaN void) and, with
+ * colour, tile*tile*3 bytes RGB, into out[record_bytes]; fills en (offset
+ * is the caller's). */
+void pack_encode_tile(const pack_info *pi, const float *h, const uint8_t *rgb, uint8_t *out,
+                      pack_entry *en);
+
+/* Parses and validates a header from buf[0..len); file_bytes is the file's
+ * real size (0 = do not check). VF_ERR_FORMAT with the reason. */
+vf_status pack_read_header(const uint8_t *buf, size_t len, uint64_t file_bytes, pack_info *pi,
+                           vf_err *e);
+
+/* Parses and validates the whole index (tile_count entries) from buf[0..len):
+ * every record inside the data area, exactly record_bytes long, hmin <= hmax. */
+vf_status pack_read_index(const pack_info *pi, const uint8_t *buf, size_t len, pack_entry *out,
+                          vf_err *e);
+
+/* Decodes a tile record (CRC checked) into tile*tile heights (NaN void)
+ * and, with colour, tile*tile*3 bytes. VF_ERR_IO for a short buffer,
+ * VF_ERR_FORMAT for a CRC mismatch. */
+vf_status pack_decode_tile(const pack_info *pi, const pack_entry *en, const uint8_t *buf,
+                           size_t len, float *h, uint8_t *rgb, vf_err *e);
+
+/* Box-filters level grid `in` (w x h, row 0 north, NaN void, `ch` channels)
+ * into out (ceil(w/2) x ceil(h/2)). For building levels from a raster. */
+void pack_downsample(const float *in, int w, int h, int ch, float *out);
+
+/* Copies tile (tx, ty) of a level grid (lw x lh, row 0 north) into tile*tile
+ * heights and RGB (grid channels 0..2, clamped to 0..255; rgb may be NULL). */
+void pack_extract_tile(const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty,
+                       const float *elev, const float *color, int color_ch, float *h,
+                       uint8_t *rgb);
+
+/* CRC-32 (IEEE, as zlib's crc32). */
+uint32_t pack_crc32(const uint8_t *p, size_t n);
+
+#endif

@@ -1,0 +1,736 @@
+/* stream — LOD selection, requests, loaders (see stream.h for the rules).
+ *
+ * Ownership: the owner thread runs the scheduler (begin/end/service) and is
+ * the only one to claim ring slots (tile_ring's rule). Loader threads pop
+ * requests from a bounded FIFO under a mutex, then work without the lock:
+ * read -> decode -> voxelize into the claimed slot -> publish (release
+ * store inside tile_ring_publish makes the slot's bytes visible to any
+ * thread that acquires it). Failures abandon the slot and set the tile's
+ * `failed` flag (relaxed is enough: the scheduler only uses it to skip
+ * re-requests, and a late view of it costs one harmless duplicate claim).
+ *
+ * Slot layout: a slot_hdr (volume + scene instance, both pointing into the
+ * slot) followed by an arena holding the voxels and the renderer pyramid,
+ * so a drawn tile costs the frame nothing but a struct copy. */
+#include "stream.h"
+
+#include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "vtm.h"
+
+#define PLAN_CAP 4096 /* needed tiles tracked per frame */
+
+typedef struct slot_hdr {
+    volume vol;
+    scene_inst inst;
+    uint64_t key;
+} slot_hdr;
+
+#define HDR_BYTES ((sizeof(slot_hdr) + 63u) & ~(size_t)63u)
+
+typedef struct need {
+    double pri;
+    uint64_t key;
+    uint32_t id;
+    uint32_t level, tx, ty;
+} need;
+
+typedef struct request {
+    tile_ref ref;
+    uint32_t id, level, tx, ty;
+} request;
+
+typedef struct loader {
+    stream *s;
+    pthread_t th;
+    arena scratch;
+    uint8_t *buf; /* record_bytes */
+    float *h;
+    uint8_t *rgb;
+    int started;
+} loader;
+
+struct stream {
+    const pack_info *pi;
+    const pack_entry *index;
+    stream_read_fn read;
+    void *user;
+    tile_ring *ring;
+    uint32_t nslots;
+    uint32_t max_requests;
+    double lod_px, lookahead_s;
+    _Atomic unsigned char *failed; /* per tile */
+    uint64_t *slot_key;            /* owner's shadow of each slot's key (evictions) */
+    /* frame plan */
+    need *needs;
+    uint32_t nneeds;
+    tile_ref *drawn;
+    uint32_t ndrawn;
+    uint32_t fallback, missing;
+    uint64_t *req_keys, *evicted;
+    uint32_t nreq, nevicted;
+    const stream_view *view;
+    double planes[5][4]; /* frustum: n . (p - eye) >= 0 inside */
+    /* queue */
+    pthread_mutex_t mu;
+    pthread_cond_t cv, idle;
+    request *q;
+    uint32_t qhead, qlen, qcap;
+    uint32_t busy; /* requests popped, not finished */
+    int stop;
+    int nloaders;
+    loader *loaders; /* nloaders, or 1 for the inline loader */
+    tile_ref *top_pins; /* the coarsest level, pinned for the stream's life */
+    uint32_t ntop;
+    _Atomic uint64_t loads, errors;
+    char last_error[160];
+};
+
+/* ---- tile modeling ------------------------------------------------------ */
+
+size_t stream_model_scratch_bytes(const pack_info *pi)
+{
+    return (size_t)pi->max_scratch_bytes + 4096;
+}
+
+size_t stream_slot_bytes(const pack_info *pi) { return HDR_BYTES + pi->max_volume_bytes + 4096; }
+
+vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty,
+                            const float *h, const uint8_t *rgb, arena *scratch, arena *out,
+                            volume *vol, scene_inst *inst, size_t *bytes, size_t *scratch_need,
+                            vf_err *e)
+{
+    int nx, ny;
+    pack_tile_extent(pi, level, tx, ty, &nx, &ny);
+    uint32_t T = pi->tile;
+    arena_mark sm = arena_get_mark(scratch);
+    size_t np = (size_t)nx * (size_t)ny;
+    float *eh = arena_push_array(scratch, np, sizeof(float), 64);
+    float *ec = arena_push_array(scratch, np * 3, sizeof(float), 64);
+    if (!eh || !ec) {
+        arena_rewind(scratch, sm);
+        return err_set(e, VF_ERR_NOMEM, "tile scratch: %s", scratch->error);
+    }
+    /* the valid posts are the tile's bottom-left (south-west) nx x ny */
+    for (int r = 0; r < ny; r++) {
+        size_t src = (size_t)(T - (uint32_t)ny + (uint32_t)r) * T;
+        for (int c = 0; c < nx; c++) {
+            size_t o = (size_t)r * (size_t)nx + (size_t)c;
+            eh[o] = h[src + (size_t)c];
+            for (int k = 0; k < 3; k++)
+                ec[o * 3 + (size_t)k] = rgb[(src + (size_t)c) * 3 + (size_t)k];
+        }
+    }
+    raster er = {.width = nx, .height = ny, .channels = 1, .type = VF_TYPE_F32, .data = eh};
+    raster cr = {.width = nx, .height = ny, .channels = 3, .type = VF_TYPE_U8, .data = ec};
+    for (size_t i = 0; i < np; i++)
+        er.voids += isnan(eh[i]) ? 1 : 0;
+    double f = ldexp(1.0, (int)level);
+    vtm_params prm = {.tiles_x = 1, .tiles_y = 1, .thin = 1, .zscale = pi->dz,
+                      .spacing_x = pi->spacing_x * f, .spacing_y = pi->spacing_y * f};
+    vtm_plan plan;
+    vtm_tile t;
+    vf_status s = vtm_plan_init(&plan, &er, &cr, &prm, e);
+    if (s == VF_OK)
+        s = vtm_tile_measure(&plan, 0, 0, scratch, NULL, &t, e);
+    if (s != VF_OK) {
+        arena_rewind(scratch, sm);
+        return s;
+    }
+    if (scratch_need)
+        *scratch_need = (scratch->used - sm) + vtm_measure_bytes(&plan, NULL) + 256;
+    arena *dst = out ? out : scratch;
+    size_t base = dst->used;
+    size_t high0 = dst->high;
+    dst->high = dst->used; /* measure this tile's own peak */
+    volume v;
+    s = vtm_voxelize_tile(&plan, &t, dst, NULL, &v, e);
+    if (s == VF_OK) {
+        v.origin[0] += (double)tx * T * prm.spacing_x;
+        v.origin[1] += (double)ty * T * prm.spacing_y;
+        *vol = v;
+        scene tmp;
+        s = scene_init(&tmp, dst, 1, e);
+        if (s == VF_OK) {
+            scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = vol};
+            s = scene_add(&tmp, &d, e);
+        }
+        if (s == VF_OK && inst)
+            *inst = tmp.inst[0];
+    }
+    if (bytes)
+        *bytes = dst->high - base;
+    if (dst->high < high0)
+        dst->high = high0;
+    if (!out)
+        arena_rewind(scratch, sm);
+    return s;
+}
+
+/* ---- view geometry ------------------------------------------------------ */
+
+static void cross3(const double a[3], const double b[3], double o[3])
+{
+    o[0] = a[1] * b[2] - a[2] * b[1];
+    o[1] = a[2] * b[0] - a[0] * b[2];
+    o[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static void build_frustum(stream *s, const stream_view *v)
+{
+    const camera *c = &v->cam;
+    double ty = tan(c->fov_y / 2), tx = ty * v->w / v->h;
+    double d[4][3];
+    static const int sg[4][2] = {{-1, -1}, {1, -1}, {1, 1}, {-1, 1}};
+    for (int k = 0; k < 4; k++)
+        for (int i = 0; i < 3; i++)
+            d[k][i] = c->fwd[i] + sg[k][0] * tx * c->right[i] + sg[k][1] * ty * c->up[i];
+    for (int k = 0; k < 4; k++) {
+        double n[3];
+        cross3(d[k], d[(k + 1) % 4], n);
+        double dot = n[0] * c->fwd[0] + n[1] * c->fwd[1] + n[2] * c->fwd[2];
+        double sgn = dot < 0 ? -1 : 1;
+        for (int i = 0; i < 3; i++)
+            s->planes[k][i] = n[i] * sgn;
+        s->planes[k][3] = 0;
+    }
+    for (int i = 0; i < 3; i++)
+        s->planes[4][i] = c->fwd[i];
+    s->planes[4][3] = 0;
+}
+
+/* 1 when the box is entirely outside one plane. */
+static int box_culled(const stream *s, const double eye[3], const double lo[3],
+                      const double hi[3])
+{
+    for (int k = 0; k < 5; k++) {
+        const double *n = s->planes[k];
+        double p[3]; /* the corner furthest along n */
+        for (int i = 0; i < 3; i++)
+            p[i] = (n[i] >= 0 ? hi[i] : lo[i]) - eye[i];
+        if (n[0] * p[0] + n[1] * p[1] + n[2] * p[2] < 0)
+            return 1;
+    }
+    return 0;
+}
+
+static double box_dist(const double eye[3], const double lo[3], const double hi[3])
+{
+    double d2 = 0;
+    for (int i = 0; i < 3; i++) {
+        double d = eye[i] < lo[i] ? lo[i] - eye[i] : eye[i] > hi[i] ? eye[i] - hi[i] : 0;
+        d2 += d * d;
+    }
+    return sqrt(d2);
+}
+
+int stream_want_level(const pack_info *pi, const stream_view *v, double d, double lod_px)
+{
+    double s0 = pi->spacing_x < pi->spacing_y ? pi->spacing_x : pi->spacing_y;
+    double px = 2 * tan(v->cam.fov_y / 2) / v->h; /* radians per pixel */
+    double foot = (d > s0 ? d : s0) * px * (lod_px > 0 ? lod_px : 2);
+    double l = floor(log2(foot / s0)) + v->lod_bias;
+    int L = (int)pi->levels - 1;
+    return l < 0 ? 0 : l > L ? L : (int)l;
+}
+
+static void tile_box(const stream *s, unsigned level, uint32_t tx, uint32_t ty, double lo[3],
+                     double hi[3])
+{
+    const pack_info *pi = s->pi;
+    double f = ldexp(1.0, (int)level);
+    int nx, ny;
+    pack_tile_extent(pi, level, tx, ty, &nx, &ny);
+    const pack_entry *en = &s->index[pack_tile_id(pi, level, tx, ty)];
+    lo[0] = (double)tx * pi->tile * pi->spacing_x * f;
+    lo[1] = (double)ty * pi->tile * pi->spacing_y * f;
+    hi[0] = lo[0] + nx * pi->spacing_x * f;
+    hi[1] = lo[1] + ny * pi->spacing_y * f;
+    lo[2] = (double)en->hmin - pi->dz;
+    hi[2] = (double)en->hmax + pi->dz;
+}
+
+/* ---- the plan ----------------------------------------------------------- */
+
+static void add_need(stream *s, double pri, unsigned level, uint32_t tx, uint32_t ty)
+{
+    if (s->nneeds == PLAN_CAP)
+        return;
+    need *n = &s->needs[s->nneeds++];
+    n->pri = pri;
+    n->key = tile_key(level, tx, ty);
+    n->id = pack_tile_id(s->pi, level, tx, ty);
+    n->level = level;
+    n->tx = tx;
+    n->ty = ty;
+}
+
+static int emit(stream *s, uint64_t key)
+{
+    if (s->ndrawn == s->nslots)
+        return 0;
+    tile_ref r;
+    if (!tile_ring_acquire(s->ring, key, &r))
+        return 0;
+    s->drawn[s->ndrawn++] = r;
+    return 1;
+}
+
+static void unemit_to(stream *s, uint32_t mark)
+{
+    while (s->ndrawn > mark)
+        tile_ring_release(s->ring, &s->drawn[--s->ndrawn]);
+}
+
+/* Returns 1 when the node's visible area is covered by drawn tiles.
+ * draw = 0: only collect needs (look-ahead). */
+static int visit(stream *s, const double eye[3], unsigned level, uint32_t tx, uint32_t ty,
+                 double pri_base, int draw)
+{
+    const pack_info *pi = s->pi;
+    uint32_t id = pack_tile_id(pi, level, tx, ty);
+    if (s->index[id].flags & PACK_TILE_VOID)
+        return 1;
+    double lo[3], hi[3];
+    tile_box(s, level, tx, ty, lo, hi);
+    if (box_culled(s, eye, lo, hi))
+        return 1;
+    double d = box_dist(eye, lo, hi);
+    int want = stream_want_level(pi, s->view, d, s->lod_px);
+    uint64_t key = tile_key(level, tx, ty);
+    if ((int)level <= want || level == 0) {
+        add_need(s, pri_base + d, level, tx, ty);
+        if (!draw)
+            return 1;
+        if (emit(s, key))
+            return 1;
+        s->missing++;
+        return 0;
+    }
+    uint32_t mark = s->ndrawn;
+    int all = 1;
+    for (uint32_t cy = 2 * ty; cy < 2 * ty + 2 && cy < pi->ty[level - 1]; cy++)
+        for (uint32_t cx = 2 * tx; cx < 2 * tx + 2 && cx < pi->tx[level - 1]; cx++)
+            all &= visit(s, eye, level - 1, cx, cy, pri_base, draw);
+    if (all || !draw)
+        return 1;
+    /* some finer tile is missing: the resident ancestor stands in */
+    unemit_to(s, mark);
+    if (emit(s, key)) {
+        s->fallback++;
+        return 1;
+    }
+    /* no ancestor here either: keep what the children had */
+    for (uint32_t cy = 2 * ty; cy < 2 * ty + 2 && cy < pi->ty[level - 1]; cy++)
+        for (uint32_t cx = 2 * tx; cx < 2 * tx + 2 && cx < pi->tx[level - 1]; cx++) {
+            uint64_t ck = tile_key(level - 1, cx, cy);
+            if (tile_ring_state(s->ring, ck) == TILE_READY)
+                emit(s, ck);
+        }
+    return 0;
+}
+
+/* Shell sort by priority (stable enough; no allocation). */
+static void sort_needs(need *a, uint32_t n)
+{
+    static const uint32_t gaps[] = {701, 301, 132, 57, 23, 10, 4, 1};
+    for (size_t g = 0; g < sizeof gaps / sizeof gaps[0]; g++) {
+        uint32_t gap = gaps[g];
+        for (uint32_t i = gap; i < n; i++) {
+            need t = a[i];
+            uint32_t j = i;
+            while (j >= gap && (a[j - gap].pri > t.pri ||
+                                (a[j - gap].pri == t.pri && a[j - gap].key > t.key))) {
+                a[j] = a[j - gap];
+                j -= gap;
+            }
+            a[j] = t;
+        }
+    }
+}
+
+/* ---- loaders ------------------------------------------------------------ */
+
+static void set_error(stream *s, const char msg[160])
+{
+    pthread_mutex_lock(&s->mu);
+    memcpy(s->last_error, msg, sizeof s->last_error);
+    s->last_error[sizeof s->last_error - 1] = 0;
+    pthread_mutex_unlock(&s->mu);
+}
+
+static void load_one(stream *s, loader *ld, const request *rq)
+{
+    const pack_info *pi = s->pi;
+    const pack_entry *en = &s->index[rq->id];
+    vf_err e;
+    err_clear(&e);
+    vf_status st = s->read(s->user, en->offset, ld->buf, en->bytes, &e);
+    if (st == VF_OK)
+        st = pack_decode_tile(pi, en, ld->buf, en->bytes, ld->h, ld->rgb, &e);
+    if (st == VF_OK) {
+        slot_hdr *hd = rq->ref.data;
+        arena out;
+        arena_init(&out, (unsigned char *)rq->ref.data + HDR_BYTES,
+                   tile_ring_slot_bytes(s->ring) - HDR_BYTES, "slot");
+        arena_mark m = arena_get_mark(&ld->scratch);
+        st = stream_model_tile(pi, rq->level, rq->tx, rq->ty, ld->h, ld->rgb, &ld->scratch, &out,
+                               &hd->vol, &hd->inst, NULL, NULL, &e);
+        arena_rewind(&ld->scratch, m);
+        if (st == VF_OK) {
+            hd->inst.vol = &hd->vol;
+            hd->key = rq->ref.key;
+        }
+    }
+    if (st == VF_OK) {
+        tile_ring_publish(s->ring, &rq->ref);
+        atomic_fetch_add_explicit(&s->loads, 1, memory_order_relaxed);
+        return;
+    }
+    atomic_store_explicit(&s->failed[rq->id], 1, memory_order_relaxed);
+    atomic_fetch_add_explicit(&s->errors, 1, memory_order_relaxed);
+    char msg[160];
+    snprintf(msg, sizeof msg, "tile %u/%u/%u: %.100s", rq->level, rq->tx, rq->ty,
+             e.msg[0] ? e.msg : vf_status_str(st));
+    set_error(s, msg);
+    tile_ring_abandon(s->ring, &rq->ref);
+}
+
+static void *loader_main(void *arg)
+{
+    loader *ld = arg;
+    stream *s = ld->s;
+    pthread_mutex_lock(&s->mu);
+    for (;;) {
+        while (!s->stop && s->qlen == 0)
+            pthread_cond_wait(&s->cv, &s->mu);
+        if (s->stop)
+            break;
+        request rq = s->q[s->qhead];
+        s->qhead = (s->qhead + 1) % s->qcap;
+        s->qlen--;
+        s->busy++;
+        pthread_mutex_unlock(&s->mu);
+        load_one(s, ld, &rq);
+        pthread_mutex_lock(&s->mu);
+        s->busy--;
+        if (s->qlen == 0 && s->busy == 0)
+            pthread_cond_broadcast(&s->idle);
+    }
+    pthread_mutex_unlock(&s->mu);
+    return NULL;
+}
+
+static vf_status loader_init(stream *s, arena *a, loader *ld, vf_err *e)
+{
+    const pack_info *pi = s->pi;
+    size_t n = (size_t)pi->tile * pi->tile;
+    ld->s = s;
+    ld->buf = arena_push(a, pi->record_bytes, 64);
+    ld->h = arena_push_array(a, n, sizeof(float), 64);
+    ld->rgb = arena_push_array(a, n, 3, 64);
+    if (!ld->buf || !ld->h || !ld->rgb)
+        return err_set(e, VF_ERR_NOMEM, "stream loader: %s", a->error);
+    return arena_sub(a, &ld->scratch, stream_model_scratch_bytes(pi), "loader", e);
+}
+
+size_t stream_fixed_bytes(const stream_desc *d)
+{
+    const pack_info *pi = d->pi;
+    size_t n = (size_t)pi->tile * pi->tile;
+    size_t per_loader = pi->record_bytes + n * 4 + n * 3 + stream_model_scratch_bytes(pi) + 4 * 64;
+    int nl = d->loaders > 0 ? d->loaders : 1;
+    size_t slots = d->slots ? d->slots : 65536;
+    return 4096 + (size_t)pi->tile_count + 64 + PLAN_CAP * sizeof(need) + 64 +
+           (size_t)nl * (per_loader + sizeof(loader) + 64) +
+           slots * (2 * sizeof(tile_ref) + 3 * sizeof(uint64_t) + sizeof(request)) + 8 * 64;
+}
+
+vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
+{
+    *out = NULL;
+    if (!d || !d->pi || !d->index || !d->read)
+        return err_set(e, VF_ERR_INVALID, "stream: pack, index and read callback are required");
+    if (d->loaders < 0 || d->loaders > 16)
+        return err_set(e, VF_ERR_RANGE, "stream: %d loader threads (0..16)", d->loaders);
+    const pack_info *pi = d->pi;
+    size_t slot_bytes = stream_slot_bytes(pi);
+    uint32_t slots = d->slots;
+    if (slots == 0) {
+        size_t per = tile_ring_bytes(1, slot_bytes);
+        size_t fit = per ? d->ring_bytes / (per + 128) : 0;
+        slots = (uint32_t)(fit > 65536 ? 65536 : fit);
+    }
+    /* the coarsest level must fit, plus room to refine */
+    uint32_t top = pi->tx[pi->levels - 1] * pi->ty[pi->levels - 1];
+    if (slots < top + 4)
+        return err_set(e, VF_ERR_NOMEM,
+                       "stream: %u ring slots of %zu bytes; need at least %u (arena too small)",
+                       slots, slot_bytes, top + 4);
+    stream *s = arena_push_zero(a, sizeof *s, 64);
+    if (!s)
+        return err_set(e, VF_ERR_NOMEM, "stream: %s", a->error);
+    s->pi = pi;
+    s->index = d->index;
+    s->read = d->read;
+    s->user = d->read_user;
+    s->nslots = slots;
+    s->max_requests = d->max_requests ? d->max_requests : 8;
+    s->lod_px = d->lod_px > 0 ? d->lod_px : 2;
+    s->lookahead_s = d->lookahead_s == 0 ? 1.0 : d->lookahead_s;
+    s->failed = arena_push_zero(a, pi->tile_count, 64);
+    s->needs = arena_push_array(a, PLAN_CAP, sizeof(need), 64);
+    s->drawn = arena_push_array(a, slots, sizeof(tile_ref), 64);
+    s->slot_key = arena_push_array(a, slots, sizeof(uint64_t), 64);
+    s->req_keys = arena_push_array(a, slots, sizeof(uint64_t), 64);
+    s->evicted = arena_push_array(a, slots, sizeof(uint64_t), 64);
+    s->q = arena_push_array(a, slots, sizeof(request), 64);
+    s->top_pins = arena_push_array(a, top, sizeof(tile_ref), 64);
+    s->qcap = slots;
+    s->nloaders = d->loaders;
+    int nl = d->loaders > 0 ? d->loaders : 1;
+    s->loaders = arena_push_zero(a, (size_t)nl * sizeof(loader), 64);
+    if (!s->failed || !s->needs || !s->drawn || !s->slot_key || !s->req_keys || !s->evicted ||
+        !s->q || !s->loaders || !s->top_pins)
+        return err_set(e, VF_ERR_NOMEM, "stream: %s", a->error);
+    for (uint32_t i = 0; i < pi->tile_count; i++)
+        atomic_init(&s->failed[i], 0);
+    for (uint32_t i = 0; i < slots; i++)
+        s->slot_key[i] = TILE_KEY_NONE;
+    atomic_init(&s->loads, 0);
+    atomic_init(&s->errors, 0);
+    for (int i = 0; i < nl; i++) {
+        vf_status st = loader_init(s, a, &s->loaders[i], e);
+        if (st != VF_OK)
+            return st;
+    }
+    vf_status st = tile_ring_create(a, slots, slot_bytes, &s->ring, e);
+    if (st != VF_OK)
+        return st;
+    if (pthread_mutex_init(&s->mu, NULL) || pthread_cond_init(&s->cv, NULL) ||
+        pthread_cond_init(&s->idle, NULL))
+        return err_set(e, VF_ERR_SYSTEM, "stream: cannot create the queue lock");
+    for (int i = 0; i < d->loaders; i++) {
+        if (pthread_create(&s->loaders[i].th, NULL, loader_main, &s->loaders[i]) != 0) {
+            stream_destroy(s);
+            return err_set(e, VF_ERR_SYSTEM, "stream: cannot start loader thread %d", i);
+        }
+        s->loaders[i].started = 1;
+    }
+    *out = s;
+    return VF_OK;
+}
+
+void stream_destroy(stream *s)
+{
+    if (!s)
+        return;
+    pthread_mutex_lock(&s->mu);
+    s->stop = 1;
+    pthread_cond_broadcast(&s->cv);
+    pthread_mutex_unlock(&s->mu);
+    for (uint32_t i = 0; i < s->ntop; i++)
+        tile_ring_release(s->ring, &s->top_pins[i]);
+    s->ntop = 0;
+    for (int i = 0; i < s->nloaders; i++)
+        if (s->loaders[i].started)
+            pthread_join(s->loaders[i].th, NULL);
+    s->nloaders = 0;
+    /* abandon what nobody loaded, so the ring is consistent */
+    while (s->qlen) {
+        tile_ring_abandon(s->ring, &s->q[s->qhead].ref);
+        s->qhead = (s->qhead + 1) % s->qcap;
+        s->qlen--;
+    }
+    pthread_cond_destroy(&s->cv);
+    pthread_cond_destroy(&s->idle);
+    pthread_mutex_destroy(&s->mu);
+}
+
+/* Claims a slot for a need and queues it; 0 when the ring is full. */
+static int request_tile(stream *s, const need *n)
+{
+    if (atomic_load_explicit(&s->failed[n->id], memory_order_relaxed))
+        return 1;
+    tile_ref ref;
+    ring_claim c = tile_ring_claim(s->ring, n->key, &ref);
+    if (c == RING_PRESENT)
+        return 1;
+    if (c == RING_FULL)
+        return 0;
+    uint64_t old = s->slot_key[ref.slot];
+    if (old != TILE_KEY_NONE && old != n->key)
+        s->evicted[s->nevicted++] = old;
+    s->slot_key[ref.slot] = n->key;
+    s->req_keys[s->nreq++] = n->key;
+    request rq = {.ref = ref, .id = n->id, .level = n->level, .tx = n->tx, .ty = n->ty};
+    pthread_mutex_lock(&s->mu);
+    s->q[(s->qhead + s->qlen) % s->qcap] = rq;
+    s->qlen++;
+    pthread_cond_signal(&s->cv);
+    pthread_mutex_unlock(&s->mu);
+    return 1;
+}
+
+uint32_t stream_service(stream *s, uint32_t max)
+{
+    if (s->nloaders > 0)
+        return 0;
+    uint32_t done = 0;
+    while (done < max) {
+        pthread_mutex_lock(&s->mu);
+        if (s->qlen == 0) {
+            pthread_mutex_unlock(&s->mu);
+            break;
+        }
+        request rq = s->q[s->qhead];
+        s->qhead = (s->qhead + 1) % s->qcap;
+        s->qlen--;
+        pthread_mutex_unlock(&s->mu);
+        load_one(s, &s->loaders[0], &rq);
+        done++;
+    }
+    return done;
+}
+
+void stream_drain(stream *s)
+{
+    if (s->nloaders == 0) {
+        while (stream_service(s, UINT32_MAX))
+            ;
+        return;
+    }
+    pthread_mutex_lock(&s->mu);
+    while (s->qlen || s->busy)
+        pthread_cond_wait(&s->idle, &s->mu);
+    pthread_mutex_unlock(&s->mu);
+}
+
+vf_status stream_prime(stream *s, vf_err *e)
+{
+    const pack_info *pi = s->pi;
+    unsigned L = pi->levels - 1;
+    s->nneeds = 0;
+    s->nreq = s->nevicted = 0;
+    for (uint32_t ty = 0; ty < pi->ty[L]; ty++)
+        for (uint32_t tx = 0; tx < pi->tx[L]; tx++)
+            if (!(s->index[pack_tile_id(pi, L, tx, ty)].flags & PACK_TILE_VOID))
+                add_need(s, 0, L, tx, ty);
+    for (uint32_t i = 0; i < s->nneeds; i++)
+        request_tile(s, &s->needs[i]);
+    stream_drain(s);
+    for (uint32_t i = 0; i < s->nneeds; i++) {
+        tile_ref r;
+        if (!tile_ring_acquire(s->ring, s->needs[i].key, &r)) {
+            pthread_mutex_lock(&s->mu);
+            vf_status st = err_set(e, VF_ERR_IO, "cannot load the coarsest level: %s",
+                                   s->last_error);
+            pthread_mutex_unlock(&s->mu);
+            return st;
+        }
+        /* pinned for good: every subtree's last fallback is never evicted */
+        s->top_pins[s->ntop++] = r;
+    }
+    return VF_OK;
+}
+
+vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scene *sc,
+                             stream_stats *st, vf_err *e)
+{
+    const pack_info *pi = s->pi;
+    tile_ring_tick(s->ring);
+    s->view = v;
+    s->nneeds = s->ndrawn = s->fallback = s->missing = 0;
+    s->nreq = s->nevicted = 0;
+    build_frustum(s, v);
+    unsigned L = pi->levels - 1;
+    for (uint32_t ty = 0; ty < pi->ty[L]; ty++)
+        for (uint32_t tx = 0; tx < pi->tx[L]; tx++)
+            visit(s, v->cam.eye, L, tx, ty, 0, 1);
+    uint32_t now = s->nneeds;
+    /* look-ahead: where the camera will be */
+    double la = s->lookahead_s;
+    double speed2 = v->vel[0] * v->vel[0] + v->vel[1] * v->vel[1] + v->vel[2] * v->vel[2];
+    if (la > 0 && speed2 > 0) {
+        double eye[3];
+        for (int i = 0; i < 3; i++)
+            eye[i] = v->cam.eye[i] + v->vel[i] * la;
+        for (uint32_t ty = 0; ty < pi->ty[L]; ty++)
+            for (uint32_t tx = 0; tx < pi->tx[L]; tx++)
+                visit(s, eye, L, tx, ty, 1e15, 0);
+    }
+    sort_needs(s->needs, now);
+    sort_needs(s->needs + now, s->nneeds - now);
+    /* coarse tiles first: they are every subtree's fallback */
+    for (uint32_t i = 0; i < s->nneeds && s->nreq < s->max_requests; i++) {
+        const need *n = &s->needs[i];
+        tile_state ts = tile_ring_state(s->ring, n->key);
+        if (ts == TILE_READY) {
+            tile_ref r; /* touch: keeps look-ahead tiles fresh in the LRU */
+            if (i >= now && tile_ring_acquire(s->ring, n->key, &r))
+                tile_ring_release(s->ring, &r);
+            continue;
+        }
+        if (ts == TILE_LOADING)
+            continue;
+        if (!request_tile(s, n))
+            break;
+    }
+    /* the frame's scene: the drawn tiles' prepared instances */
+    vf_status rs = scene_init(sc, frame, (int)(s->ndrawn ? s->ndrawn : 1), e);
+    if (rs != VF_OK) {
+        stream_end_frame(s);
+        return rs;
+    }
+    for (uint32_t i = 0; i < s->ndrawn; i++) {
+        const slot_hdr *hd = s->drawn[i].data;
+        sc->inst[sc->count++] = hd->inst;
+    }
+    if (st) {
+        memset(st, 0, sizeof *st);
+        st->needed = now;
+        st->drawn = s->ndrawn;
+        st->fallback = s->fallback;
+        st->missing = s->missing;
+        st->requested = s->nreq;
+        st->evicted = s->nevicted;
+        uint32_t pinned;
+        tile_ring_counts(s->ring, &st->resident, &st->loading, &pinned);
+        st->loads = atomic_load_explicit(&s->loads, memory_order_relaxed);
+        st->load_errors = atomic_load_explicit(&s->errors, memory_order_relaxed);
+        pthread_mutex_lock(&s->mu);
+        memcpy(st->last_error, s->last_error, sizeof st->last_error);
+        pthread_mutex_unlock(&s->mu);
+    }
+    return VF_OK;
+}
+
+void stream_end_frame(stream *s) { unemit_to(s, 0); }
+
+static uint32_t copy_keys(const uint64_t *src, uint32_t n, uint64_t *keys, uint32_t cap)
+{
+    for (uint32_t i = 0; i < n && i < cap; i++)
+        keys[i] = src[i];
+    return n;
+}
+
+uint32_t stream_last_drawn(const stream *s, uint64_t *keys, uint32_t cap)
+{
+    for (uint32_t i = 0; i < s->ndrawn && i < cap; i++)
+        keys[i] = s->drawn[i].key;
+    return s->ndrawn;
+}
+uint32_t stream_last_requests(const stream *s, uint64_t *keys, uint32_t cap)
+{
+    return copy_keys(s->req_keys, s->nreq, keys, cap);
+}
+uint32_t stream_last_evicted(const stream *s, uint64_t *keys, uint32_t cap)
+{
+    return copy_keys(s->evicted, s->nevicted, keys, cap);
+}
+tile_ring *stream_ring(stream *s) { return s->ring; }
+uint32_t stream_slot_count(const stream *s) { return s->nslots; }

@@ -1,0 +1,140 @@
+/* stream — the tile streaming scheduler and its loaders.
+ *
+ * Each frame the scheduler walks the pack's LOD quadtree from the coarsest
+ * level down: a tile outside the view frustum is skipped, a tile coarser
+ * than its distance asks for (post spacing > lod_px pixels on screen, plus
+ * the budget's LOD bias) is refined into its four children, otherwise it is
+ * needed. Needed tiles that are resident are drawn (pinned for the frame);
+ * a subtree that cannot be drawn completely at the level it wants is drawn
+ * by its nearest resident ancestor instead (the "coarser fallback", counted
+ * in stream_stats.fallback). The coarsest level is loaded before the first
+ * frame (stream_prime), so something always covers the view.
+ *
+ * Requests: needed tiles that are not resident, nearest first; then the
+ * tiles a look-ahead camera (eye + velocity * lookahead_s) will need, nearest
+ * first. At most max_requests ring slots are claimed per frame (the ring
+ * evicts its least recently used unpinned tile). A claimed slot goes to a
+ * loader: one positioned read (the host's read callback), decode (CRC
+ * checked), voxelize (vtm, thin sheet) and the renderer's pyramid, all into
+ * the slot; then the slot is published. A failed load abandons the slot,
+ * marks the tile failed (not retried) and is reported in the stats; the
+ * view keeps the coarser level.
+ *
+ * Loaders: `loaders` threads (their own, not the render pool, so a frame
+ * never waits for I/O), or 0: loads run only when the owner calls
+ * stream_service (deterministic; used by tests and --sync-stream).
+ *
+ * Memory: everything comes from the arena at stream_create: ring slots,
+ * loader scratch, plan lists. Nothing is allocated per frame. The owner
+ * thread calls begin/end/service; loaders only touch their slot and the
+ * queue (a mutex + condition variable, never held while loading). */
+#ifndef VF_STREAM_H
+#define VF_STREAM_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "arena.h"
+#include "camera.h"
+#include "pack.h"
+#include "scene.h"
+#include "tile_ring.h"
+#include "volume.h"
+
+/* Reads len bytes at offset into buf; returns VF_OK or an error (message
+ * in e). Called from loader threads: must be thread safe. A short read is
+ * an error. */
+typedef vf_status (*stream_read_fn)(void *user, uint64_t offset, void *buf, size_t len,
+                                    vf_err *e);
+
+typedef struct stream_desc {
+    const pack_info *pi;
+    const pack_entry *index; /* pi->tile_count entries; must outlive the stream */
+    stream_read_fn read;
+    void *read_user;
+    uint32_t slots;        /* ring slots; 0 = as many as fit in ring_bytes */
+    size_t ring_bytes;     /* used when slots == 0 */
+    int loaders;           /* loader threads, 0 = stream_service only */
+    uint32_t max_requests; /* slot claims per frame; 0 = 8 */
+    double lod_px;         /* on-screen post size that asks for a finer level; 0 = 2 */
+    double lookahead_s;    /* seconds of velocity to look ahead; 0 = 1, < 0 = none */
+} stream_desc;
+
+/* Arena bytes of one ring slot for this pack. */
+size_t stream_slot_bytes(const pack_info *pi);
+
+/* Arena bytes stream_create takes besides the ring (lists, loaders). */
+size_t stream_fixed_bytes(const stream_desc *d);
+
+typedef struct stream stream;
+
+/* What the scheduler sees of the frame. */
+typedef struct stream_view {
+    camera cam;
+    int w, h;        /* output size in pixels */
+    double vel[3];   /* camera velocity, m/s (look-ahead) */
+    double lod_bias; /* levels added to the wanted level (budget) */
+} stream_view;
+
+typedef struct stream_stats {
+    uint32_t needed;    /* tiles the view wants */
+    uint32_t drawn;     /* instances in the frame's scene */
+    uint32_t fallback;  /* drawn tiles standing in for finer ones */
+    uint32_t missing;   /* wanted tiles neither resident nor covered */
+    uint32_t requested; /* slots claimed this frame */
+    uint32_t evicted;   /* resident tiles evicted by this frame's claims */
+    uint32_t resident, loading;
+    uint64_t loads, load_errors; /* totals since creation */
+    char last_error[160];        /* last load failure, "" when none */
+} stream_stats;
+
+vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e);
+
+/* Stops and joins the loaders (pending requests are abandoned). */
+void stream_destroy(stream *s);
+
+/* Loads the coarsest level synchronously (before the first frame). */
+vf_status stream_prime(stream *s, vf_err *e);
+
+/* Plans the frame: pins the tiles to draw and fills sc (its instance table
+ * comes from `frame`, which the caller rewinds each frame), issues requests.
+ * Call stream_end_frame after rendering. Owner thread only. */
+vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scene *sc,
+                             stream_stats *st, vf_err *e);
+
+/* Unpins the frame's tiles. */
+void stream_end_frame(stream *s);
+
+/* Runs up to max queued loads on the calling thread; returns how many ran.
+ * With loader threads, returns 0 (they do the work). */
+uint32_t stream_service(stream *s, uint32_t max);
+
+/* Waits until no request is queued or loading (tests, shutdown). */
+void stream_drain(stream *s);
+
+/* The last frame's decisions, in order (tests): drawn tiles, requests,
+ * evicted keys. Each returns the full count and copies up to cap keys. */
+uint32_t stream_last_drawn(const stream *s, uint64_t *keys, uint32_t cap);
+uint32_t stream_last_requests(const stream *s, uint64_t *keys, uint32_t cap);
+uint32_t stream_last_evicted(const stream *s, uint64_t *keys, uint32_t cap);
+
+tile_ring *stream_ring(stream *s);
+uint32_t stream_slot_count(const stream *s);
+
+/* Decode + voxelize one tile's posts (as pack_decode_tile returns them)
+ * into `out` (a slot-sized arena), using `scratch` temporarily. With out
+ * NULL it only measures: *bytes gets the arena bytes the tile needs and
+ * *scratch_need the scratch it used. The pack writer uses this to record
+ * max_volume_bytes. vol/inst receive the volume and its scene instance. */
+vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty,
+                            const float *h, const uint8_t *rgb, arena *scratch, arena *out,
+                            volume *vol, scene_inst *inst, size_t *bytes, size_t *scratch_need,
+                            vf_err *e);
+
+/* Scratch bytes stream_model_tile needs for this pack's tiles. */
+size_t stream_model_scratch_bytes(const pack_info *pi);
+
+/* The level a tile at distance d (metres) wants for this view. */
+int stream_want_level(const pack_info *pi, const stream_view *v, double d, double lod_px);
+
+#endif

@@ -1,0 +1,226 @@
+/* Suite: pack — plan arithmetic, encode/decode round trip, the reader's
+ * validation (bad magic, CRC, truncation, index outside the data, tile CRC),
+ * and a pack of the real volcano DEM read back post for post. */
+#include <check.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "load.h"
+#include "pack.h"
+#include "packer.h"
+#include "testutil.h"
+
+static unsigned char *mem;
+#define MEM (256u << 20)
+
+static void synth(void *user, const pack_info *pi, unsigned l, uint32_t tx, uint32_t ty, float *h,
+                  uint8_t *rgb)
+{
+    (void)user;
+    uint32_t T = pi->tile;
+    for (uint32_t r = 0; r < T; r++)
+        for (uint32_t c = 0; c < T; c++) {
+            uint64_t js = (uint64_t)ty * T + (T - 1 - r), i = (uint64_t)tx * T + c;
+            size_t o = (size_t)r * T + c;
+            if (js >= pi->lh[l] || i >= pi->lw[l]) {
+                h[o] = NAN;
+                memset(rgb + 3 * o, 0, 3);
+                continue;
+            }
+            double x = (double)i * (1 << l), y = (double)js * (1 << l);
+            h[o] = (float)(100 + 40 * sin(x * 0.05) * cos(y * 0.07) + 0.1 * x);
+            rgb[3 * o] = (uint8_t)(i * 7);
+            rgb[3 * o + 1] = (uint8_t)(js * 3);
+            rgb[3 * o + 2] = (uint8_t)l;
+        }
+}
+
+static packer_mem build_synth(pack_info *pi, uint32_t w, uint32_t h, uint32_t tile)
+{
+    vf_err e;
+    ck_assert_int_eq(pack_plan(pi, w, h, tile, 1, 10, 12, &e), VF_OK);
+    static arena a;
+    arena_init(&a, mem, MEM, "t");
+    packer_mem m = {arena_push(&a, pi->file_bytes, 64), pi->file_bytes};
+    ck_assert_ptr_nonnull(m.buf);
+    ck_assert_int_eq(packer_build(pi, synth, NULL, packer_mem_write, &m, &a, 0, &e), VF_OK);
+    return m;
+}
+
+START_TEST(plan_levels)
+{
+    pack_info pi;
+    vf_err e;
+    ck_assert_int_eq(pack_plan(&pi, 1000, 300, 64, 1, 30, 30, &e), VF_OK);
+    /* 1000x300 -> 500x150 -> 250x75 -> 125x38 -> 63x19 (fits one tile) */
+    ck_assert_uint_eq(pi.levels, 5);
+    ck_assert_uint_eq(pi.tx[0], 16);
+    ck_assert_uint_eq(pi.ty[0], 5);
+    ck_assert_uint_eq(pi.lw[4], 63);
+    ck_assert_uint_eq(pi.lh[4], 19);
+    ck_assert_uint_eq(pi.tile_count, 16 * 5 + 8 * 3 + 4 * 2 + 2 * 1 + 1);
+    ck_assert_uint_eq(pi.first[1], 80);
+    ck_assert_uint_eq(pi.record_bytes, 64 * 64 * 5);
+    ck_assert_uint_eq(pi.file_bytes,
+                      256 + (uint64_t)pi.tile_count * (32 + pi.record_bytes));
+    int nx, ny;
+    pack_tile_extent(&pi, 0, 15, 4, &nx, &ny);
+    ck_assert_int_eq(nx, 1000 - 15 * 64);
+    ck_assert_int_eq(ny, 300 - 4 * 64);
+    ck_assert_int_eq(pack_plan(&pi, 100, 100, 48, 1, 1, 1, &e), VF_ERR_RANGE);
+    ck_assert_int_eq(pack_plan(&pi, 0, 100, 64, 1, 1, 1, &e), VF_ERR_RANGE);
+    ck_assert_int_eq(pack_plan(&pi, 10, 10, 64, 1, 0, 1, &e), VF_ERR_RANGE);
+}
+END_TEST
+
+START_TEST(crc32_known_value)
+{
+    /* the standard check value of CRC-32/IEEE */
+    ck_assert_uint_eq(pack_crc32((const uint8_t *)"123456789", 9), 0xCBF43926u);
+}
+END_TEST
+
+START_TEST(round_trip)
+{
+    pack_info pi, rd;
+    packer_mem m = build_synth(&pi, 300, 200, 64);
+    vf_err e;
+    ck_assert_int_eq(pack_read_header(m.buf, m.size, m.size, &rd, &e), VF_OK);
+    ck_assert_uint_eq(rd.levels, pi.levels);
+    ck_assert_double_eq(rd.spacing_y, 12);
+    ck_assert(rd.max_volume_bytes > 0);
+    ck_assert(rd.hmin < rd.hmax);
+    pack_entry *ix = malloc(rd.tile_count * sizeof *ix);
+    ck_assert_int_eq(pack_read_index(&rd, m.buf + rd.index_offset, m.size - rd.index_offset, ix,
+                                     &e),
+                     VF_OK);
+    float h[64 * 64], want[64 * 64];
+    uint8_t rgb[64 * 64 * 3], wrgb[64 * 64 * 3];
+    /* every tile decodes to its source within the quantisation step */
+    for (unsigned l = 0; l < rd.levels; l++)
+        for (uint32_t ty = 0; ty < rd.ty[l]; ty++)
+            for (uint32_t tx = 0; tx < rd.tx[l]; tx++) {
+                const pack_entry *en = &ix[pack_tile_id(&rd, l, tx, ty)];
+                ck_assert_int_eq(pack_decode_tile(&rd, en, m.buf + en->offset, en->bytes, h, rgb,
+                                                  &e),
+                                 VF_OK);
+                synth(NULL, &rd, l, tx, ty, want, wrgb);
+                double step = ((double)en->hmax - en->hmin) / 65534;
+                for (int i = 0; i < 64 * 64; i++) {
+                    if (isnan(want[i])) {
+                        ck_assert(isnan(h[i]));
+                        continue;
+                    }
+                    ck_assert_double_le_tol(fabs(h[i] - want[i]), step * 0.5 + 1e-3, 1e-9);
+                }
+                ck_assert_int_eq(memcmp(rgb, wrgb, sizeof rgb), 0);
+            }
+    free(ix);
+}
+END_TEST
+
+START_TEST(reader_rejects_damage)
+{
+    pack_info pi, rd;
+    packer_mem m = build_synth(&pi, 100, 100, 32);
+    vf_err e;
+    uint8_t *copy = malloc(m.size);
+    memcpy(copy, m.buf, m.size);
+    ck_assert_int_eq(pack_read_header(copy, 100, 0, &rd, &e), VF_ERR_FORMAT);
+    ck_assert_int_eq(pack_read_header(copy, m.size, m.size - 1, &rd, &e), VF_ERR_FORMAT);
+    ck_assert(strstr(e.msg, "truncated") != NULL);
+    copy[20] ^= 1; /* height changes: the CRC catches it */
+    ck_assert_int_eq(pack_read_header(copy, m.size, 0, &rd, &e), VF_ERR_FORMAT);
+    ck_assert_str_eq(e.msg, "pack header checksum mismatch");
+    copy[20] ^= 1;
+    copy[0] = 'X';
+    ck_assert_int_eq(pack_read_header(copy, m.size, 0, &rd, &e), VF_ERR_FORMAT);
+    copy[0] = 'V';
+    ck_assert_int_eq(pack_read_header(copy, m.size, 0, &rd, &e), VF_OK);
+    /* an index entry pointing past the end */
+    pack_entry *ix = malloc(rd.tile_count * sizeof *ix);
+    uint8_t *en0 = copy + rd.index_offset;
+    en0[7] = 0x7f;
+    ck_assert_int_eq(pack_read_index(&rd, en0, m.size - rd.index_offset, ix, &e), VF_ERR_FORMAT);
+    ck_assert(strstr(e.msg, "outside the data") != NULL);
+    en0[7] = 0;
+    ck_assert_int_eq(pack_read_index(&rd, en0, 31, ix, &e), VF_ERR_FORMAT);
+    ck_assert_int_eq(pack_read_index(&rd, en0, m.size - rd.index_offset, ix, &e), VF_OK);
+    /* a flipped bit in a tile: the tile CRC catches it; a short buffer is IO */
+    float h[32 * 32];
+    uint8_t rgb[32 * 32 * 3];
+    copy[ix[3].offset + 17] ^= 0x10;
+    ck_assert_int_eq(pack_decode_tile(&rd, &ix[3], copy + ix[3].offset, ix[3].bytes, h, rgb, &e),
+                     VF_ERR_FORMAT);
+    ck_assert_int_eq(pack_decode_tile(&rd, &ix[4], copy + ix[4].offset, ix[4].bytes - 1, h, rgb,
+                                      &e),
+                     VF_ERR_IO);
+    /* every truncation of the header is refused, none crashes */
+    for (size_t n = 0; n < PACK_HEADER_BYTES; n++)
+        ck_assert_int_ne(pack_read_header(m.buf, n, 0, &rd, &e), VF_OK);
+    free(ix);
+    free(copy);
+}
+END_TEST
+
+START_TEST(volcano_fixture_pack)
+{
+    static arena a;
+    arena_init(&a, mem, MEM, "t");
+    raster elev, color;
+    vf_err e;
+    ck_assert_int_eq(load_raster(test_data_path("raw/volcano_elev_61x87_s16le.raw"), NULL, &a,
+                                 &elev, &e),
+                     VF_OK);
+    ck_assert_int_eq(load_raster(test_data_path("raw/volcano_color_61x87_rgb_planar.raw"), NULL,
+                                 &a, &color, &e),
+                     VF_OK);
+    packer_mem m;
+    ck_assert_int_eq(packer_build_mem(&elev, &color, 32, &a, &m, &e), VF_OK);
+    pack_info pi;
+    ck_assert_int_eq(pack_read_header(m.buf, m.size, m.size, &pi, &e), VF_OK);
+    /* volcano: 61 x 87 posts, heights 94..195 m (MANIFEST), 10 m grid */
+    ck_assert_uint_eq(pi.width, 61);
+    ck_assert_uint_eq(pi.height, 87);
+    ck_assert_double_eq_tol(pi.hmin, 94, 0.01);
+    ck_assert_double_eq_tol(pi.hmax, 195, 0.01);
+    ck_assert_double_eq_tol(pi.spacing_x, 10, 1e-9);
+    ck_assert_uint_eq(pi.levels, 3); /* 61x87 -> 31x44 -> 16x22 */
+    pack_entry ix[64];
+    ck_assert_uint_le(pi.tile_count, 64);
+    ck_assert_int_eq(pack_read_index(&pi, m.buf + pi.index_offset, m.size - pi.index_offset, ix,
+                                     &e),
+                     VF_OK);
+    /* the north-west post is raster (0, 0): tile (0, ty_top), tile row T - (87 - 64 ... ) */
+    float h[32 * 32];
+    uint8_t rgb[32 * 32 * 3];
+    uint32_t ty = 86 / 32; /* the row from the south of raster row 0 is 86 */
+    const pack_entry *en = &ix[pack_tile_id(&pi, 0, 0, ty)];
+    ck_assert_int_eq(pack_decode_tile(&pi, en, m.buf + en->offset, en->bytes, h, rgb, &e), VF_OK);
+    uint32_t r = 32 - 1 - (86 - ty * 32);
+    double step = ((double)en->hmax - en->hmin) / 65534;
+    ck_assert_double_le_tol(fabs(h[r * 32] - raster_at(&elev, 0, 0, 0)), step, 1e-9);
+    ck_assert_uint_eq(rgb[r * 32 * 3], (unsigned)raster_at(&color, 0, 0, 0));
+}
+END_TEST
+
+int main(void)
+{
+    mem = malloc(MEM);
+    Suite *s = suite_create("pack");
+    TCase *tc = tcase_create("core");
+    tcase_set_timeout(tc, 60);
+    tcase_add_test(tc, plan_levels);
+    tcase_add_test(tc, crc32_known_value);
+    tcase_add_test(tc, round_trip);
+    tcase_add_test(tc, reader_rejects_damage);
+    tcase_add_test(tc, volcano_fixture_pack);
+    suite_add_tcase(s, tc);
+    SRunner *r = srunner_create(s);
+    srunner_run_all(r, CK_NORMAL);
+    int failed = srunner_ntests_failed(r);
+    srunner_free(r);
+    free(mem);
+    return failed ? EXIT_FAILURE : EXIT_SUCCESS;
+}

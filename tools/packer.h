@@ -1,0 +1,58 @@
+/* packer — builds a .vfp terrain pack (engine/pack.h) from a tile source.
+ *
+ * The source fills one tile's posts (tile*tile heights, row 0 north, NaN
+ * void, and RGB) for any (level, tx, ty); packer_raster_source serves them
+ * from a decoded raster (+ colour) by building every LOD level first, and
+ * tests/benchmarks use procedural sources for packs far larger than memory.
+ * Each tile is measured by the same voxelizer the stream uses, so the
+ * header's max tile bytes size the ring slots exactly. Output goes through
+ * a positioned write callback (a file, or a memory buffer). */
+#ifndef VF_PACKER_H
+#define VF_PACKER_H
+
+#include <stdint.h>
+
+#include "arena.h"
+#include "pack.h"
+
+typedef void (*packer_tile_fn)(void *user, const pack_info *pi, unsigned level, uint32_t tx,
+                               uint32_t ty, float *h, uint8_t *rgb);
+typedef vf_status (*packer_write_fn)(void *user, uint64_t offset, const void *buf, size_t len,
+                                     vf_err *e);
+
+/* Writes the pack planned in *pi (pack_plan; g set by the caller). Scratch
+ * comes from a (rewound before returning). progress: print "pack: N%" on
+ * stderr as tiles complete (for a terminal). Fills hmin/hmax/max bytes. */
+vf_status packer_build(pack_info *pi, packer_tile_fn src, void *src_user, packer_write_fn out,
+                       void *out_user, arena *a, int progress, vf_err *e);
+
+/* A source over a raster: every level is built in a (kept until done). */
+typedef struct packer_raster_src {
+    const float *lev_h[PACK_MAX_LEVELS];
+    const float *lev_c[PACK_MAX_LEVELS];
+    int color_ch;
+} packer_raster_src;
+
+vf_status packer_raster_prepare(packer_raster_src *src, const pack_info *pi, const raster *elev,
+                                const raster *color, arena *a, vf_err *e);
+void packer_raster_tile(void *user, const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty,
+                        float *h, uint8_t *rgb);
+
+/* A memory sink: buf of pi->file_bytes. */
+typedef struct packer_mem {
+    uint8_t *buf;
+    uint64_t size;
+} packer_mem;
+vf_status packer_mem_write(void *user, uint64_t offset, const void *buf, size_t len, vf_err *e);
+vf_status packer_mem_read(void *user, uint64_t offset, void *buf, size_t len, vf_err *e);
+
+/* Metres per post of a georeferenced raster (geographic: arc seconds at the
+ * grid's mid latitude on a sphere of radius 6371008.8 m); 1 m for none. */
+void packer_spacing(const raster *r, double *sx, double *sy);
+
+/* Builds a pack of a raster (+ optional colour) into a memory buffer from a
+ * (kept): the in-memory pack `vfly fly TERRAIN` streams from. */
+vf_status packer_build_mem(const raster *elev, const raster *color, uint32_t tile, arena *a,
+                           packer_mem *out, vf_err *e);
+
+#endif
