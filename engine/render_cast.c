@@ -213,6 +213,7 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
     float ox = oo[0] + 0.5f, oy = oo[1] + 0.5f, oz = oo[2];
     float idx = d[0] != 0.0f ? 1.0f / d[0] : INFINITY;
     float idy = d[1] != 0.0f ? 1.0f / d[1] : INFINITY;
+    float idz = d[2] != 0.0f ? 1.0f / d[2] : 0.0f;
     int top = ac->levels - 1, l = top;
     /* Minimum progress per iteration (1e-4 voxel sideways, and at least a
      * few float ulps of t), so boundary rounding cannot stall. */
@@ -220,9 +221,9 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
     float t = ta;
     while (t < tb) {
         (*steps)++;
-        float s = (float)(1 << l);
+        float s = (float)(1 << l), is = 1.0f / s; /* powers of two: exact */
         float px = ox + d[0] * t, py = oy + d[1] * t;
-        int cx = (int)floorf(px / s), cy = (int)floorf(py / s);
+        int cx = (int)floorf(px * is), cy = (int)floorf(py * is);
         int wl = ac->w[l], hl = ac->h[l];
         cx = cx < 0 ? 0 : (cx >= wl ? wl - 1 : cx);
         cy = cy < 0 ? 0 : (cy >= hl ? hl - 1 : cy);
@@ -257,13 +258,13 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
         }
         float sa = t, sb = te;
         if (d[2] < 0.0f) {
-            float tc = (H - oz) / d[2];
+            float tc = (H - oz) * idz;
             if (tc > sa) {
                 sa = tc;
                 m.t_below = tc;
             }
         } else if (d[2] > 0.0f) {
-            float tc = (H - oz) / d[2];
+            float tc = (H - oz) * idz;
             if (tc < sb)
                 sb = tc;
         }

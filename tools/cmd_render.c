@@ -1,0 +1,377 @@
+/* cmd_render — `vfly render`: one frame of a terrain file or a scene file.
+ *
+ * A terrain file (any format load_raster reads, optional --color) is
+ * voxelized by vtm into tiles of at most 256 x 256 columns; a scene file
+ * (`vfly-scene 1`, docs/formats.md) names SLC/TEX volumes relative to its
+ * folder. The frame is rendered --repeat times and `ms:` reports the median
+ * (rendering only: no loading, no voxelization). Everything lives in one
+ * tool arena; rendering itself allocates nothing. */
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "arena.h"
+#include "camera.h"
+#include "cli.h"
+#include "load.h"
+#include "plat.h"
+#include "pool.h"
+#include "render.h"
+#include "save.h"
+#include "scene.h"
+#include "vtm.h"
+
+int cmd_render(int argc, char **argv);
+
+#define USAGE                                                                                      \
+    "usage: vfly render INPUT [--color FILE] --size WxH [--eye X,Y,Z --look X,Y,Z [--up X,Y,Z]] " \
+    "[--fov DEG] [--quality fast|balanced|high|reference] [--ssaa N] [--step VOXELS] "            \
+    "[--interp nearest|trilinear] [--refine N] [--sun AZ,EL] [--fog PER_M] [--threads N] "        \
+    "[--repeat N] --out FILE.(png|ppm)"
+
+static int parse_num(const char *s, double lo, double hi, double *out)
+{
+    if (!s || !*s)
+        return -1;
+    char *end;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (errno || *end || !isfinite(v) || v < lo || v > hi)
+        return -1;
+    *out = v;
+    return 0;
+}
+
+static int is_scene_file(const plat_file *f)
+{
+    size_t i = 0;
+    while (i < f->size) {
+        char c = (char)f->data[i];
+        if (c == '#') {
+            while (i < f->size && f->data[i] != '\n')
+                i++;
+        } else if (c == ' ' || c == '\t' || c == '\r' || c == '\n') {
+            i++;
+        } else {
+            break;
+        }
+    }
+    return f->size - i >= 10 && memcmp(f->data + i, "vfly-scene", 10) == 0;
+}
+
+/* Folder of path + rel (rel as written in the scene file). */
+static void join_dir(char *out, size_t cap, const char *path, const char *rel)
+{
+    const char *slash = strrchr(path, '/');
+    if (rel[0] == '/' || !slash)
+        snprintf(out, cap, "%s", rel);
+    else
+        snprintf(out, cap, "%.*s/%s", (int)(slash - path), path, rel);
+}
+
+static int load_scene_file(const char *path, const plat_file *f, arena *a, scene *s)
+{
+    vf_err e;
+    err_clear(&e);
+    scene_file sf;
+    if (scene_parse((const char *)f->data, f->size, a, &sf, &e) != VF_OK)
+        return cli_fail("%s: %s", path, e.msg);
+    if (sf.count == 0)
+        return cli_fail("%s: the scene has no instances", path);
+    if (scene_init(s, a, sf.count, &e) != VF_OK)
+        return cli_fail("%s: %s", path, e.msg);
+    scene_set_sun(s, sf.sun_az, sf.sun_el);
+    s->fog = sf.fog;
+    for (int i = 0; i < sf.count; i++) {
+        const scene_item *it = &sf.items[i];
+        char p[4096];
+        vol8 slc, tex;
+        join_dir(p, sizeof p, path, it->slc);
+        if (load_vol8(p, a, &slc, &e) != VF_OK)
+            return cli_fail_err(&e);
+        if (slc.channels != 1)
+            return cli_fail("%s: line %d: slc= names a colour (TEX) volume", path, it->line);
+        if (it->tex) {
+            join_dir(p, sizeof p, path, it->tex);
+            if (load_vol8(p, a, &tex, &e) != VF_OK)
+                return cli_fail_err(&e);
+        }
+        volume *v = arena_push_zero(a, sizeof *v, 64);
+        if (!v)
+            return cli_fail("%s: %s", path, a->error);
+        if (scene_volume_from_slc(a, &slc, it->tex ? &tex : NULL, v, &e) != VF_OK)
+            return cli_fail("%s: line %d: %s", path, it->line, e.msg);
+        scene_inst_desc d = {.name = it->name, .kind = it->kind, .vol = v,
+                             .translate = it->has_translate ? it->translate : NULL,
+                             .sigma = it->sigma};
+        memcpy(d.rotate, it->rotate, sizeof d.rotate);
+        memcpy(d.scale, it->scale, sizeof d.scale);
+        memcpy(d.albedo, it->albedo, sizeof d.albedo);
+        if (scene_add(s, &d, &e) != VF_OK)
+            return cli_fail("%s: line %d: %s", path, it->line, e.msg);
+    }
+    return 0;
+}
+
+static int load_terrain(const char *path, const char *color, arena *a, pool *p, scene *s)
+{
+    vf_err e;
+    err_clear(&e);
+    raster *elev = arena_push_zero(a, sizeof *elev, 64);
+    raster *col = color ? arena_push_zero(a, sizeof *col, 64) : NULL;
+    if (!elev || (color && !col))
+        return cli_fail("%s: %s", path, a->error);
+    if (load_raster(path, NULL, a, elev, &e) != VF_OK)
+        return cli_fail_err(&e);
+    if (elev->channels != 1)
+        return cli_fail("%s: elevation must have 1 channel, not %d", path, elev->channels);
+    if (color && load_raster(color, NULL, a, col, &e) != VF_OK)
+        return cli_fail_err(&e);
+    vtm_params vp;
+    memset(&vp, 0, sizeof vp);
+    vp.tiles_x = (elev->width + 255) / 256;
+    vp.tiles_y = (elev->height + 255) / 256;
+    vtm_plan *plan = arena_push_zero(a, sizeof *plan, 64);
+    vtm_result *res = arena_push_zero(a, sizeof *res, 64);
+    if (!plan || !res)
+        return cli_fail("%s: %s", path, a->error);
+    if (vtm_plan_init(plan, elev, col, &vp, &e) != VF_OK)
+        return cli_fail("%s: %s", path, e.msg);
+    if (vtm_voxelize(plan, a, p, res, &e) != VF_OK)
+        return cli_fail("%s: %s", path, e.msg);
+    if (scene_init(s, a, res->count, &e) != VF_OK)
+        return cli_fail("%s: %s", path, e.msg);
+    for (int i = 0; i < res->count; i++) {
+        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &res->vols[i]};
+        if (scene_add(s, &d, &e) != VF_OK)
+            return cli_fail("%s: %s", path, e.msg);
+    }
+    return 0;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+int cmd_render(int argc, char **argv)
+{
+    const char *input = NULL, *color = NULL, *out = NULL, *quality = "balanced";
+    const char *interp = NULL;
+    int w = 0, h = 0, have_eye = 0, have_look = 0, have_up = 0, threads = -2, repeat = 1;
+    double eye[3], look[3], up[3] = {0, 0, 1}, fov = CAMERA_DEFAULT_FOV_DEG;
+    double ssaa = 0, step = 0, refine = -1, fog = -1, sun[3];
+    int have_sun = 0;
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+        int two = 1;
+        if (!strcmp(a, "--color"))
+            color = v;
+        else if (!strcmp(a, "--out"))
+            out = v;
+        else if (!strcmp(a, "--quality"))
+            quality = v;
+        else if (!strcmp(a, "--interp"))
+            interp = v;
+        else if (!strcmp(a, "--size")) {
+            if (!v || cli_parse_size(v, 16384, &w, &h))
+                return cli_fail("--size: expected WxH (1..16384), got '%s'", v ? v : "");
+        } else if (!strcmp(a, "--eye")) {
+            if (!v || cli_parse_vec3(v, eye))
+                return cli_fail("--eye: expected X,Y,Z, got '%s'", v ? v : "");
+            have_eye = 1;
+        } else if (!strcmp(a, "--look")) {
+            if (!v || cli_parse_vec3(v, look))
+                return cli_fail("--look: expected X,Y,Z, got '%s'", v ? v : "");
+            have_look = 1;
+        } else if (!strcmp(a, "--up")) {
+            if (!v || cli_parse_vec3(v, up))
+                return cli_fail("--up: expected X,Y,Z, got '%s'", v ? v : "");
+            have_up = 1;
+        } else if (!strcmp(a, "--sun")) {
+            if (!v || sscanf(v, "%lf,%lf", &sun[0], &sun[1]) != 2 || !isfinite(sun[0]) ||
+                !(sun[1] >= -90 && sun[1] <= 90))
+                return cli_fail("--sun: expected AZ,EL in degrees, got '%s'", v ? v : "");
+            have_sun = 1;
+        } else if (!strcmp(a, "--fov")) {
+            if (parse_num(v, -1e9, 1e9, &fov))
+                return cli_fail("--fov: expected degrees, got '%s'", v ? v : "");
+        } else if (!strcmp(a, "--fog")) {
+            if (parse_num(v, 0, 1, &fog))
+                return cli_fail("--fog: expected a density per metre 0..1, got '%s'", v ? v : "");
+        } else if (!strcmp(a, "--ssaa")) {
+            if (parse_num(v, 1, 8, &ssaa) || ssaa != floor(ssaa))
+                return cli_fail("--ssaa: expected 1..8, got '%s'", v ? v : "");
+        } else if (!strcmp(a, "--step")) {
+            if (parse_num(v, 0.001, 64, &step))
+                return cli_fail("--step: expected voxels 0.001..64, got '%s'", v ? v : "");
+        } else if (!strcmp(a, "--refine")) {
+            if (parse_num(v, 0, 64, &refine) || refine != floor(refine))
+                return cli_fail("--refine: expected 0..64, got '%s'", v ? v : "");
+        } else if (!strcmp(a, "--repeat")) {
+            double r;
+            if (parse_num(v, 1, 100000, &r) || r != floor(r))
+                return cli_fail("--repeat: expected 1..100000, got '%s'", v ? v : "");
+            repeat = (int)r;
+        } else if (!strcmp(a, "--threads")) {
+            threads = cli_parse_threads(v);
+            if (threads < 0)
+                return 2;
+        } else if (a[0] == '-' && a[1]) {
+            cli_fail("render: unknown option '%s'", a);
+            fputs(USAGE "\n", stderr);
+            return 2;
+        } else {
+            two = 0;
+            if (input)
+                return cli_fail("render: more than one INPUT ('%s', '%s')", input, a);
+            input = a;
+        }
+        if (two) {
+            if (!v)
+                return cli_fail("%s needs a value", a);
+            i++;
+        }
+    }
+    if (!input || !out || !w) {
+        fputs(USAGE "\n", stderr);
+        return 2;
+    }
+    if (have_eye != have_look)
+        return cli_fail("render: --eye and --look go together");
+    (void)have_up;
+    vf_quality q;
+    if (render_quality_parse(quality, &q))
+        return cli_fail("--quality: expected fast, balanced, high or reference, got '%s'",
+                        quality);
+    render_opts o;
+    render_opts_preset(&o, q);
+    if (ssaa > 0)
+        o.ssaa = (int)ssaa;
+    if (step > 0)
+        o.step = (float)step;
+    if (refine >= 0)
+        o.refine = (int)refine;
+    if (interp) {
+        if (!strcmp(interp, "nearest"))
+            o.interp = RENDER_NEAREST;
+        else if (!strcmp(interp, "trilinear"))
+            o.interp = RENDER_TRILINEAR;
+        else
+            return cli_fail("--interp: expected nearest or trilinear, got '%s'", interp);
+    }
+    int cpus = plat_cpu_count();
+    if (threads == -2 || threads > cpus - 1)
+        threads = threads == -2 || threads == 1024 ? cpus - 1 : threads;
+    arena a;
+    if (cli_arena_init(&a, cli_arena_default_bytes(), "render"))
+        return 1;
+    int rc = 1;
+    vf_err e;
+    err_clear(&e);
+    pool *p = NULL;
+    if (pool_create(&a, threads, &p, &e) != VF_OK) {
+        cli_fail_err(&e);
+        goto done;
+    }
+    plat_file f;
+    if (plat_file_map(input, &f, &e) != VF_OK) {
+        cli_fail_err(&e);
+        goto done;
+    }
+    scene s;
+    int scn = is_scene_file(&f);
+    int bad = scn ? load_scene_file(input, &f, &a, &s) : 0;
+    plat_file_unmap(&f);
+    if (!scn)
+        bad = load_terrain(input, color, &a, p, &s);
+    if (bad)
+        goto done;
+    if (scn && color) {
+        cli_fail("%s: --color applies to terrain files, not scene files", input);
+        goto done;
+    }
+    if (have_sun)
+        scene_set_sun(&s, sun[0], sun[1]);
+    if (fog >= 0)
+        s.fog = fog;
+    camera cam;
+    if (!have_eye) {
+        double lo[3], hi[3];
+        scene_bounds(&s, lo, hi);
+        double ex = hi[0] - lo[0], ey = hi[1] - lo[1], ez = hi[2] - lo[2];
+        double span = ex > ey ? ex : ey;
+        eye[0] = lo[0] + 0.5 * ex;
+        eye[1] = lo[1] - 0.02 * ey;
+        eye[2] = hi[2] + 0.12 * span;
+        look[0] = eye[0];
+        look[1] = lo[1] + 0.6 * ey;
+        look[2] = lo[2] + 0.3 * ez;
+    }
+    if (camera_look_at(&cam, eye, look, up, fov, &e) != VF_OK) {
+        cli_fail("render: %s", e.msg);
+        goto done;
+    }
+    {
+        double lo[3], hi[3];
+        scene_bounds(&s, lo, hi);
+        double far_m = 0;
+        for (int c = 0; c < 8; c++) {
+            double d2 = 0;
+            for (int i = 0; i < 3; i++) {
+                double q2 = ((c >> i) & 1 ? hi[i] : lo[i]) - eye[i];
+                d2 += q2 * q2;
+            }
+            far_m = fmax(far_m, sqrt(d2));
+        }
+        camera_set_range(&cam, CAMERA_DEFAULT_NEAR, fmax(far_m * 1.01, 1.0), &e);
+    }
+    render_desc rd = {.max_w = w, .max_h = h, .max_instances = s.count,
+                      .workers = (int)pool_width(p)};
+    render_ctx *rctx;
+    uint8_t *img = arena_push(&a, (size_t)w * h * 3, 64);
+    double *times = arena_push_array(&a, (size_t)repeat, sizeof(double), 64);
+    if (!img || !times) {
+        cli_fail("render: %s", a.error);
+        goto done;
+    }
+    if (render_ctx_create(&a, &rd, &rctx, &e) != VF_OK) {
+        cli_fail("render: %s", e.msg);
+        goto done;
+    }
+    render_stats st;
+    for (int r = 0; r < repeat; r++) {
+        uint64_t t0 = plat_now_ns();
+        if (render_frame(rctx, p, &s, &cam, &o, img, w, h, (size_t)w * 3, &st, &e) != VF_OK) {
+            cli_fail("render: %s", e.msg);
+            goto done;
+        }
+        times[r] = (double)(plat_now_ns() - t0) / 1e6;
+    }
+    qsort(times, (size_t)repeat, sizeof *times, cmp_double);
+    if (save_image(out, img, w, h, 3, &e) != VF_OK) {
+        cli_fail_err(&e);
+        goto done;
+    }
+    printf("quality: %s\n", render_quality_name(q));
+    printf("size: %dx%d\n", w, h);
+    printf("threads: %d\n", threads);
+    printf("instances: %d\n", s.count);
+    printf("visible: %d\n", st.visible);
+    printf("ms: %.3f\n", times[repeat / 2]);
+    printf("rays: %llu\n", (unsigned long long)st.rays);
+    printf("sky_rays: %llu\n", (unsigned long long)st.misses);
+    printf("steps_per_ray: %.2f\n", (double)st.steps / (double)st.rays);
+    printf("eye: %.3f,%.3f,%.3f\n", eye[0], eye[1], eye[2]);
+    printf("look: %.3f,%.3f,%.3f\n", look[0], look[1], look[2]);
+    rc = 0;
+done:
+    if (p)
+        pool_destroy(p);
+    cli_arena_release(&a);
+    return rc;
+}
