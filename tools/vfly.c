@@ -14,6 +14,7 @@ int cmd_model(int argc, char **argv);
 int cmd_bench(int argc, char **argv);
 int cmd_voxelize_grid(int argc, char **argv);
 int cmd_voxelize(int argc, char **argv);
+int cmd_render(int argc, char **argv);
 
 static const struct {
     const char *name;
@@ -28,6 +29,7 @@ static const struct {
     {"bench", cmd_bench, "re-measure the report's Tables 2.1-2.3 (VTM, VTR, CVA vs threads)"},
     {"voxelize", cmd_voxelize, "voxelize terrain (+ colour) into SLC/TEX tiles and a scene (vtm)"},
     {"voxelize-grid", cmd_voxelize_grid, "voxelize a VTK unstructured grid into an SLC (cva)"},
+    {"render", cmd_render, "render one frame of a terrain or scene file (vtr)"},
 };
 
 int cmd_version(int argc, char **argv)
