@@ -40,6 +40,7 @@ void vf_engine_destroy(vf_engine *e)
 {
     if (!e)
         return;
+    frame_shutdown(e);
     pool_destroy(e->pool);
 }
 

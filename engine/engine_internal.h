@@ -15,7 +15,11 @@ struct vf_engine {
     vf_config cfg;
     pool *pool;
     vf_err err;   /* last failure, read by vf_engine_error */
+    struct fly_state *fly; /* streamed terrain + frame loop (frame.c); NULL until a pack */
 };
+
+/* frame.c: stops the loaders of a loaded pack (called by vf_engine_destroy). */
+void frame_shutdown(vf_engine *e);
 
 /* Worker threads for threads = -1: one per online core, minus the caller. */
 int engine_default_threads(void);

@@ -76,6 +76,79 @@ const char *vf_engine_error(const vf_engine *e);
 size_t vf_engine_arena_used(const vf_engine *e);
 size_t vf_engine_arena_high(const vf_engine *e);
 
+
+/* ---- flythrough: streamed terrain packs, frames (engine/frame.c) -------- */
+
+/* Reads len bytes at offset of the pack into buf. Called from the engine's
+ * loader threads (or inside vf_engine_frame when loaders = 0): must be
+ * thread safe. Returns VF_OK, or VF_ERR_IO for a failed or short read. */
+typedef vf_status (*vf_read_fn)(void *user, uint64_t offset, void *buf, size_t len);
+
+/* How to stream a .vfp pack (docs/streaming.md). Zero means the default. */
+typedef struct vf_pack_desc {
+    vf_read_fn read;      /* required */
+    void *user;
+    int loaders;          /* loader threads; 0 = loads run in vf_engine_frame
+                             after rendering, max_loads per frame (deterministic) */
+    int max_width, max_height; /* largest frame; 0 = 1920 x 1080 */
+    size_t ring_bytes;    /* tile ring size; 0 = all the arena left after the
+                             renderer and the streamer's fixed state */
+    uint32_t max_loads;   /* ring slots claimed per frame; 0 = 8 */
+    double lod_px;        /* on-screen post size asking for a finer level; 0 = 2 */
+} vf_pack_desc;
+
+/* Opens a pack through d->read: validates its header and index, sizes the
+ * ring from the arena, starts the loaders and loads the coarsest level
+ * (the only blocking read). Once per engine. */
+vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d);
+
+typedef struct vf_terrain_info {
+    double width_m, height_m;  /* world extent from the south-west corner */
+    double hmin, hmax;         /* metres */
+    int levels;
+    uint32_t tiles, tile_posts;
+    uint32_t slots;            /* ring slots */
+    size_t slot_bytes;
+} vf_terrain_info;
+
+vf_status vf_engine_terrain(const vf_engine *e, vf_terrain_info *out);
+
+/* The camera for the next frames: eye (world metres), forward and up
+ * (need not be orthogonal; up only fixes the roll), vertical field of view
+ * in degrees, and the velocity in m/s (for look-ahead; may be NULL). */
+vf_status vf_engine_set_camera(vf_engine *e, const double eye[3], const double fwd[3],
+                               const double up[3], double fov_deg, const double vel[3]);
+
+/* A caller-owned RGB8 frame: width x height pixels, rows stride bytes apart
+ * (>= 3 * width), row 0 the top. */
+typedef struct vf_framebuffer {
+    uint8_t *rgb;
+    int width, height;
+    size_t stride;
+} vf_framebuffer;
+
+typedef struct vf_frame_stats {
+    double ms;              /* this frame: plan + render + upscale (+ inline loads) */
+    double render_ms;
+    int missed;             /* 1 when ms > budget */
+    int quality_step;       /* budget ladder step used (0 = full quality) */
+    float res_scale;        /* resolution the frame was rendered at */
+    uint32_t tiles_drawn, tiles_needed, tiles_fallback, tiles_missing;
+    uint32_t tiles_requested, tiles_resident, tiles_loading;
+    uint64_t tiles_loaded, load_errors; /* totals */
+    uint64_t rays;
+    uint64_t frames, frames_missed;     /* totals */
+    size_t arena_high;
+    char last_error[160];   /* last tile load failure, "" when none */
+} vf_frame_stats;
+
+/* Renders one frame into fb within budget_ms (> 0; the controller trades
+ * resolution, step and LOD for time). Never waits for a tile: missing
+ * tiles are drawn at the coarser resident level. Allocates nothing. st may
+ * be NULL. Call from the engine's thread. */
+vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_ms,
+                          vf_frame_stats *st);
+
 #ifdef __cplusplus
 }
 #endif
