@@ -365,7 +365,7 @@ static const char *num(char *buf, size_t cap, double x)
     return buf;
 }
 
-/* Table cell for seconds and other values: two decimals from 0.1 up, three
+/* Table cell for seconds and other values: two decimals from 1 up, three
  * significant digits below; truncated toward zero in report mode. */
 static const char *cell(char *buf, size_t cap, double x, int truncate)
 {
@@ -373,7 +373,7 @@ static const char *cell(char *buf, size_t cap, double x, int truncate)
         snprintf(buf, cap, "%s", isnan(x) ? "–" : "∞");
         return buf;
     }
-    if (fabs(x) >= 0.1 || x == 0.0) {
+    if (fabs(x) >= 1.0 || x == 0.0) {
         if (truncate) /* tiny bias: 31.88 is stored as 31.879999… */
             x = (x < 0 ? -1.0 : 1.0) * floor(fabs(x) * 100.0 + 1e-6) / 100.0;
         snprintf(buf, cap, "%.2f", x);
