@@ -16,9 +16,18 @@
  * oversubscribed. Every output is hashed and must be identical for all thread
  * counts (the engine's contract); a mismatch fails the command.
  *
+ * Speed versus accuracy (--only quality, accuracy; both on by default):
+ * every render preset and each knob varied alone from `balanced` (step,
+ * interpolation, refinement, normals, skipping, supersampling, resolution
+ * scale), timed and compared with the `reference` frame (PSNR, SSIM, Pareto
+ * front) on both scenes; and voxelization LOD x splat sigma, timed, against
+ * the surface position error in metres (every post against the iso-surface
+ * of the column covering it).
+ *
  * Writes DIR/bench.csv (algorithm,case,threads,seconds,min,max,runs,
- * oversubscribed — `vfly model` reads it) and DIR/bench.md; prints the
- * Markdown tables. Memory: one tool arena, rewound between cases. */
+ * oversubscribed — `vfly model` reads it), DIR/quality.csv,
+ * DIR/accuracy.csv and DIR/bench.md (all tables, also printed).
+ * Memory: one tool arena, rewound between cases. */
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
@@ -393,8 +402,6 @@ static int bench_cva(bench *b)
     return 0;
 }
 
-/* ---- output ---------------------------------------------------------------------- */
-
 typedef struct sbuf {
     char *s;
     size_t n, cap;
@@ -410,6 +417,301 @@ static void sb_printf(sbuf *b, const char *fmt, ...)
     if (k > 0)
         b->n += (size_t)k < b->cap - b->n ? (size_t)k : b->cap - b->n - 1;
 }
+
+/* ---- speed versus accuracy ------------------------------------------------------ */
+
+/* PSNR (dB) of a against b over RGB; 99 for identical images. */
+static double psnr(const uint8_t *a, const uint8_t *b, size_t n)
+{
+    double se = 0.0;
+    for (size_t i = 0; i < n; i++) {
+        double d = (double)a[i] - (double)b[i];
+        se += d * d;
+    }
+    if (se == 0.0)
+        return 99.0;
+    return 10.0 * log10(255.0 * 255.0 / (se / (double)n));
+}
+
+/* Mean SSIM of the luma (Rec. 601) over 8x8 windows, stride 4, with the usual
+ * constants C1 = (0.01 * 255)^2, C2 = (0.03 * 255)^2. */
+static double ssim(const uint8_t *a, const uint8_t *b, int w, int h)
+{
+    const double c1 = 6.5025, c2 = 58.5225;
+    double sum = 0.0;
+    int count = 0;
+    for (int y0 = 0; y0 + 8 <= h; y0 += 4)
+        for (int x0 = 0; x0 + 8 <= w; x0 += 4) {
+            double ma = 0, mb = 0, vaa = 0, vbb = 0, vab = 0;
+            for (int y = y0; y < y0 + 8; y++)
+                for (int x = x0; x < x0 + 8; x++) {
+                    const uint8_t *pa = a + 3 * ((size_t)y * w + x), *pb = b + 3 * ((size_t)y * w + x);
+                    double la = 0.299 * pa[0] + 0.587 * pa[1] + 0.114 * pa[2];
+                    double lb = 0.299 * pb[0] + 0.587 * pb[1] + 0.114 * pb[2];
+                    ma += la;
+                    mb += lb;
+                    vaa += la * la;
+                    vbb += lb * lb;
+                    vab += la * lb;
+                }
+            ma /= 64;
+            mb /= 64;
+            vaa = vaa / 64 - ma * ma;
+            vbb = vbb / 64 - mb * mb;
+            vab = vab / 64 - ma * mb;
+            sum += ((2 * ma * mb + c1) * (2 * vab + c2)) /
+                   ((ma * ma + mb * mb + c1) * (vaa + vbb + c2));
+            count++;
+        }
+    return count ? sum / count : 1.0;
+}
+
+typedef struct qrow {
+    char name[40];
+    render_opts o;
+    int scale_pct; /* resolution scale, percent */
+} qrow;
+
+static int quality_rows(qrow *rows)
+{
+    int n = 0;
+    static const char *pn[4] = {"preset fast", "preset balanced", "preset high",
+                                "preset reference"};
+    for (int q = 0; q < VF_QUALITY_COUNT; q++) {
+        snprintf(rows[n].name, sizeof rows[n].name, "%s", pn[q]);
+        render_opts_preset(&rows[n].o, (vf_quality)q);
+        rows[n++].scale_pct = 100;
+    }
+    render_opts base;
+    render_opts_preset(&base, VF_QUALITY_BALANCED);
+    static const float steps[] = {2.0f, 0.5f, 0.25f};
+    for (int i = 0; i < 3; i++) {
+        rows[n].o = base;
+        rows[n].o.step = steps[i];
+        rows[n].scale_pct = 100;
+        snprintf(rows[n++].name, sizeof rows[0].name, "balanced, step %g", steps[i]);
+    }
+    rows[n].o = base;
+    rows[n].o.interp = RENDER_NEAREST;
+    rows[n].scale_pct = 100;
+    snprintf(rows[n++].name, sizeof rows[0].name, "balanced, nearest");
+    static const int refine[] = {0, 8, 16};
+    for (int i = 0; i < 3; i++) {
+        rows[n].o = base;
+        rows[n].o.refine = refine[i];
+        rows[n].scale_pct = 100;
+        snprintf(rows[n++].name, sizeof rows[0].name, "balanced, refine %d", refine[i]);
+    }
+    rows[n].o = base;
+    rows[n].o.normal = RENDER_NORMAL_CENTRAL;
+    rows[n].scale_pct = 100;
+    snprintf(rows[n++].name, sizeof rows[0].name, "balanced, central normals");
+    rows[n].o = base;
+    rows[n].o.skip = 0;
+    rows[n].scale_pct = 100;
+    snprintf(rows[n++].name, sizeof rows[0].name, "balanced, no skipping");
+    rows[n].o = base;
+    rows[n].o.ssaa = 2;
+    rows[n].scale_pct = 100;
+    snprintf(rows[n++].name, sizeof rows[0].name, "balanced, ssaa 2");
+    static const int scale[] = {50, 75};
+    for (int i = 0; i < 2; i++) {
+        rows[n].o = base;
+        rows[n].scale_pct = scale[i];
+        snprintf(rows[n++].name, sizeof rows[0].name, "balanced, resolution %d%%", scale[i]);
+    }
+    return n;
+}
+
+static int bench_quality(bench *b, sbuf *md, sbuf *csv)
+{
+    enum { QW = 384, QH = 216, MAXROWS = 24 };
+    int tsize = b->quick ? 256 : 512;
+    int threads = b->threads[b->nthreads - 1];
+    qrow rows[MAXROWS];
+    int nrows = quality_rows(rows);
+    sb_printf(md, "\n### Speed versus accuracy: rendering (%dx%d, %d thread%s, median of %d)\n\n"
+                  "Error against the `reference` preset at full resolution. Reduced "
+                  "resolutions are upscaled (nearest) before comparing. P = on the Pareto front "
+                  "(nothing else is both faster and more accurate, by PSNR).\n",
+              QW, QH, threads, threads > 1 ? "s" : "", b->repeat);
+    for (uint32_t seed = 1; seed <= 2; seed++) {
+        arena_mark m0 = arena_get_mark(b->a);
+        raster r;
+        vf_err e;
+        if (make_terrain(b->a, tsize, seed, &r))
+            return cli_fail("bench: out of memory");
+        vtm_params prm;
+        vtm_bench_params(&prm);
+        vtm_plan plan;
+        vtm_result vr;
+        scene sc;
+        pool *p;
+        render_ctx *rc;
+        if (vtm_plan_init(&plan, &r, NULL, &prm, &e) || vtm_voxelize(&plan, b->a, NULL, &vr, &e) ||
+            scene_init(&sc, b->a, 4, &e) || pool_create(b->a, threads - 1, &p, &e))
+            return cli_fail("bench: quality scene %u: %s", seed, e.msg);
+        scene_inst_desc d = {.name = "terrain", .kind = SCENE_TERRAIN, .vol = &vr.vols[0]};
+        render_desc rd = {.max_w = QW, .max_h = QH, .max_instances = 4,
+                          .workers = (int)pool_width(p)};
+        if (scene_add(&sc, &d, &e) || render_ctx_create(b->a, &rd, &rc, &e)) {
+            pool_destroy(p);
+            return cli_fail("bench: quality scene %u: %s", seed, e.msg);
+        }
+        double wx = tsize * 30.0, wy = tsize * 30.0;
+        double eye[3] = {0.5 * wx, -0.05 * wy, 900.0}, look[3] = {0.5 * wx, 0.6 * wy, 0.0};
+        double up[3] = {0, 0, 1};
+        camera cam;
+        camera_look_at(&cam, eye, look, up, 60.0, &e);
+        uint8_t *ref = arena_push_array(b->a, QW * QH, 3, 64);
+        uint8_t *img = arena_push_array(b->a, QW * QH, 3, 64);
+        uint8_t *up_img = arena_push_array(b->a, QW * QH, 3, 64);
+        double ms[MAXROWS], pv[MAXROWS], sv[MAXROWS];
+        /* the reference frame first (row 3 is the reference preset) */
+        if (!ref || !img || !up_img ||
+            render_frame(rc, p, &sc, &cam, &rows[3].o, ref, QW, QH, (size_t)QW * 3, NULL, &e)) {
+            pool_destroy(p);
+            return cli_fail("bench: reference frame: %s", ref ? e.msg : "out of memory");
+        }
+        for (int i = 0; i < nrows; i++) {
+            int w = QW * rows[i].scale_pct / 100, h = QH * rows[i].scale_pct / 100;
+            double t[MAX_REPEAT];
+            for (int rep = -1; rep < b->repeat; rep++) {
+                uint64_t t0 = plat_now_ns();
+                vf_status st = render_frame(rc, p, &sc, &cam, &rows[i].o, img, w, h,
+                                            (size_t)w * 3, NULL, &e);
+                double dt = seconds_since(t0);
+                if (st) {
+                    pool_destroy(p);
+                    return cli_fail("bench: %s: %s", rows[i].name, e.msg);
+                }
+                if (rep >= 0)
+                    t[rep] = dt;
+            }
+            qsort(t, (size_t)b->repeat, sizeof t[0], cmp_double);
+            ms[i] = 1e3 * t[b->repeat / 2];
+            /* nearest upscale of a reduced frame to QW x QH */
+            for (int y = 0; y < QH; y++)
+                for (int x = 0; x < QW; x++) {
+                    int sx = x * w / QW, sy = y * h / QH;
+                    memcpy(up_img + 3 * ((size_t)y * QW + x), img + 3 * ((size_t)sy * w + sx), 3);
+                }
+            pv[i] = psnr(up_img, ref, (size_t)QW * QH * 3);
+            sv[i] = ssim(up_img, ref, QW, QH);
+            fprintf(stderr, "  quality scene%u %-28s %8.1f ms %6.2f dB\n", seed, rows[i].name,
+                    ms[i], pv[i]);
+        }
+        pool_destroy(p);
+        sb_printf(md, "\n#### scene%u\n\n| setting | ms/frame | PSNR (dB) | SSIM | Pareto |\n"
+                      "| --- | ---: | ---: | ---: | :---: |\n",
+                  seed);
+        for (int i = 0; i < nrows; i++) {
+            int front = 1;
+            for (int j = 0; j < nrows; j++)
+                if (j != i && ms[j] <= ms[i] && pv[j] >= pv[i] && (ms[j] < ms[i] || pv[j] > pv[i]))
+                    front = 0;
+            sb_printf(md, "| %s | %.1f | %.2f | %.4f | %s |\n", rows[i].name, ms[i], pv[i], sv[i],
+                      front ? "P" : "");
+            sb_printf(csv, "scene%u,%s,%d,%.3f,%.3f,%.5f,%d\n", seed, rows[i].name, threads, ms[i],
+                      pv[i], sv[i], front);
+        }
+        arena_rewind(b->a, m0);
+    }
+    return 0;
+}
+
+/* Height of column (i, j)'s iso-surface at the renderer's threshold: the
+ * topmost crossing of density 127.5 between voxel centres. */
+static double column_surface(const volume *v, int i, int j, double dz)
+{
+    const uint32_t *col = v->vox + ((size_t)j * v->nx + i) * v->nz;
+    for (int k = v->nz - 1; k > 0; k--) {
+        double hi = vox_density(col[k]), lo = vox_density(col[k - 1]);
+        if (lo >= 127.5 && hi < 127.5)
+            return v->origin[2] + (k - 0.5 + (lo - 127.5) / (lo - hi)) * dz;
+    }
+    return vox_density(col[v->nz - 1]) >= 127.5 ? v->origin[2] + v->nz * dz
+                                                 : v->origin[2] + 0.5 * dz;
+}
+
+static int bench_accuracy(bench *b, sbuf *md, sbuf *csv)
+{
+    int tsize = b->quick ? 256 : 512;
+    static const int lods[] = {0, 1, 2, 3};
+    static const double sigmas[] = {0.0, 0.5, 1.0, 2.0};
+    sb_printf(md, "\n### Speed versus accuracy: voxelization (TERR1 and TERR2, %d² posts, 30 m, "
+                  "zscale 10 m, %d thread%s)\n\n"
+                  "Surface error: every post's height against the iso-surface (density 127.5, "
+                  "linear between voxel centres) of the column that covers it.\n\n"
+                  "| terrain | LOD | splat sigma | ms | voxels | rms error (m) | max error (m) |\n"
+                  "| --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+              tsize, b->threads[b->nthreads - 1], b->threads[b->nthreads - 1] > 1 ? "s" : "");
+    for (uint32_t seed = 1; seed <= 2; seed++) {
+        arena_mark m0 = arena_get_mark(b->a);
+        raster r;
+        vf_err e;
+        pool *p;
+        if (make_terrain(b->a, tsize, seed, &r) ||
+            pool_create(b->a, b->threads[b->nthreads - 1] - 1, &p, &e))
+            return cli_fail("bench: accuracy: out of memory");
+        for (int li = 0; li < 4; li++)
+            for (int si = 0; si < 4; si++) {
+                vtm_params prm;
+                vtm_bench_params(&prm);
+                prm.lod = lods[li];
+                prm.splat_sigma = sigmas[si];
+                vtm_plan plan;
+                if (vtm_plan_init(&plan, &r, NULL, &prm, &e)) {
+                    pool_destroy(p);
+                    return cli_fail("bench: accuracy: %s", e.msg);
+                }
+                double t[MAX_REPEAT], rms = 0, maxe = 0;
+                size_t voxels = 0;
+                for (int rep = -1; rep < b->repeat; rep++) {
+                    arena_mark m1 = arena_get_mark(b->a);
+                    vtm_result res;
+                    uint64_t t0 = plat_now_ns();
+                    vf_status st = vtm_voxelize(&plan, b->a, p, &res, &e);
+                    double dt = seconds_since(t0);
+                    if (st) {
+                        pool_destroy(p);
+                        return cli_fail("bench: accuracy: %s", e.msg);
+                    }
+                    if (rep < 0) {
+                        const volume *v = &res.vols[0];
+                        voxels = volume_stored_voxels(v);
+                        double se = 0;
+                        for (int y = 0; y < tsize; y++)
+                            for (int x = 0; x < tsize; x++) {
+                                int jj = tsize - 1 - y; /* row 0 is north */
+                                int ci = x / plan.f, cj = jj / plan.f;
+                                if (ci >= v->nx || cj >= v->ny)
+                                    continue;
+                                double err = column_surface(v, ci, cj, plan.dz) -
+                                             r.data[(size_t)y * tsize + x];
+                                se += err * err;
+                                maxe = fabs(err) > maxe ? fabs(err) : maxe;
+                            }
+                        rms = sqrt(se / ((double)tsize * tsize));
+                    } else {
+                        t[rep] = dt;
+                    }
+                    arena_rewind(b->a, m1);
+                }
+                qsort(t, (size_t)b->repeat, sizeof t[0], cmp_double);
+                double ms = 1e3 * t[b->repeat / 2];
+                sb_printf(md, "| TERR%u | %d | %.1f | %.2f | %zu | %.2f | %.2f |\n", seed, lods[li],
+                          sigmas[si], ms, voxels, rms, maxe);
+                sb_printf(csv, "TERR%u,lod %d splat %.1f,%d,%.3f,%.4f,%.4f,%zu\n", seed, lods[li],
+                          sigmas[si], b->threads[b->nthreads - 1], ms, rms, maxe, voxels);
+            }
+        pool_destroy(p);
+        arena_rewind(b->a, m0);
+    }
+    return 0;
+}
+
+/* ---- output ---------------------------------------------------------------------- */
 
 static const bench_result *find(const bench *b, const char *alg, const char *cas, int threads)
 {
@@ -484,7 +786,7 @@ int cmd_bench(int argc, char **argv)
     memset(&b, 0, sizeof b);
     b.cpus = plat_cpu_count();
     b.repeat = 5;
-    const char *outdir = "out/bench", *only = "vtm,vtr,cva";
+    const char *outdir = "out/bench", *only = "vtm,vtr,cva,quality,accuracy";
     const char *env = getenv("VF_DATA");
     b.data = env && *env ? env : "../shared/data";
     for (int i = 1; i < argc; i++) {
@@ -516,7 +818,7 @@ int cmd_bench(int argc, char **argv)
                 b.repeat = 3;
         } else {
             fputs("usage: vfly bench [--threads 1,2,4] [--repeat N] [--out DIR] "
-                  "[--only vtm,vtr,cva] [--quick] [--data DIR]\n",
+                  "[--only vtm,vtr,cva,quality,accuracy] [--quick] [--data DIR]\n",
                   stderr);
             return 2;
         }
@@ -529,6 +831,13 @@ int cmd_bench(int argc, char **argv)
     if (cli_arena_init(&a, cli_arena_default_bytes(), "bench"))
         return 1;
     b.a = &a;
+    size_t cap = (size_t)1 << 20;
+    sbuf csv = {arena_push(&a, cap, 64), 0, cap}, md = {arena_push(&a, cap, 64), 0, cap};
+    sbuf qcsv = {arena_push(&a, cap, 64), 0, cap}, acsv = {arena_push(&a, cap, 64), 0, cap};
+    if (!csv.s || !md.s || !qcsv.s || !acsv.s) {
+        cli_arena_release(&a);
+        return cli_fail("bench: out of memory");
+    }
     int rc = 0;
     if (strstr(only, "vtm"))
         rc = bench_vtm(&b);
@@ -536,16 +845,18 @@ int cmd_bench(int argc, char **argv)
         rc = bench_vtr(&b);
     if (!rc && strstr(only, "cva"))
         rc = bench_cva(&b);
+    sb_printf(&md, "## vfly bench%s\n\n", b.quick ? " --quick" : "");
+    if (!rc && b.nres)
+        tables(&b, &md);
+    sb_printf(&qcsv, "scene,setting,threads,ms,psnr_db,ssim,pareto\n");
+    sb_printf(&acsv, "terrain,setting,threads,ms,rms_m,max_m,voxels\n");
+    if (!rc && strstr(only, "quality"))
+        rc = bench_quality(&b, &md, &qcsv);
+    if (!rc && strstr(only, "accuracy"))
+        rc = bench_accuracy(&b, &md, &acsv);
     if (rc) {
         cli_arena_release(&a);
         return rc;
-    }
-
-    size_t cap = (size_t)1 << 20;
-    sbuf csv = {arena_push(&a, cap, 64), 0, cap}, md = {arena_push(&a, cap, 64), 0, cap};
-    if (!csv.s || !md.s) {
-        cli_arena_release(&a);
-        return cli_fail("bench: out of memory");
     }
     sb_printf(&csv, "algorithm,case,threads,seconds,min,max,runs,oversubscribed\n");
     for (int i = 0; i < b.nres; i++) {
@@ -553,9 +864,8 @@ int cmd_bench(int argc, char **argv)
         sb_printf(&csv, "%s,%s,%d,%.6f,%.6f,%.6f,%d,%d\n", r->alg, r->cas, r->threads, r->median,
                   r->min, r->max, r->runs, r->threads > b.cpus);
     }
-    sb_printf(&md, "## vfly bench%s\n\n", b.quick ? " --quick" : "");
-    tables(&b, &md);
-    sb_printf(&md, "\nFit the models: `vfly model %s/bench.csv`.\n", outdir);
+    if (b.nres)
+        sb_printf(&md, "\nFit the models: `vfly model %s/bench.csv`.\n", outdir);
     fwrite(md.s, 1, md.n, stdout);
 
     vf_err e;
@@ -564,10 +874,16 @@ int cmd_bench(int argc, char **argv)
         rc = cli_fail_err(&e);
     } else {
         snprintf(path, sizeof path, "%s/bench.csv", outdir);
-        if (plat_write_atomic(path, csv.s, csv.n, &e))
+        if (b.nres && plat_write_atomic(path, csv.s, csv.n, &e))
             rc = cli_fail_err(&e);
         snprintf(path, sizeof path, "%s/bench.md", outdir);
         if (!rc && plat_write_atomic(path, md.s, md.n, &e))
+            rc = cli_fail_err(&e);
+        snprintf(path, sizeof path, "%s/quality.csv", outdir);
+        if (!rc && strstr(only, "quality") && plat_write_atomic(path, qcsv.s, qcsv.n, &e))
+            rc = cli_fail_err(&e);
+        snprintf(path, sizeof path, "%s/accuracy.csv", outdir);
+        if (!rc && strstr(only, "accuracy") && plat_write_atomic(path, acsv.s, acsv.n, &e))
             rc = cli_fail_err(&e);
     }
     cli_arena_release(&a);
