@@ -36,7 +36,7 @@ void render_opts_preset(render_opts *o, vf_quality q)
         o->step = 1.0f;
         o->interp = RENDER_TRILINEAR;
         o->refine = 4;
-        o->normal = RENDER_NORMAL_CELL;
+        o->normal = RENDER_NORMAL_CENTRAL; /* the cell gradient cost ~20 dB (bench) */
         o->media_step = 1.0f;
         break;
     case VF_QUALITY_HIGH:

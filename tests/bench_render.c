@@ -1,0 +1,359 @@
+/* Benchmark: VTR frame times and errors along a fixed flight path, with two
+ * baselines written for this benchmark over the same terrain:
+ *   - naive: a fixed-step (0.5 voxel) trilinear ray marcher, no skipping;
+ *   - column: a Comanche-style "voxel space" column renderer over the
+ *     heightfield (front-to-back per screen column with a y-buffer; no
+ *     pitch other than a horizon shift, no roll, nearest sampling): the
+ *     2.5D speed ceiling.
+ * Terrain: the fractal DTED fixture (N40W105, 1201^2 posts) cropped to the
+ * 1024^2 bundled size, voxelized by vtm into 4x4 tiles. For each frame size
+ * and preset at 1 and 2 threads: median and p99 ms/frame, PSNR against
+ * `reference` at the same frame. Writes out/bench/render.md and .csv.
+ * VF_BENCH_QUICK=1 renders fewer frames. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "camera.h"
+#include "load.h"
+#include "plat.h"
+#include "pool.h"
+#include "render.h"
+#include "scene.h"
+#include "testutil.h"
+#include "vtm.h"
+
+#define SIDE 1024
+#define TILES 4
+
+static int cmp_d(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+typedef struct terrain {
+    vtm_plan plan;
+    vtm_result res;
+    scene s;
+    float *hgt;      /* SIDE*SIDE heights (m), row J from the south */
+    uint32_t *col;   /* SIDE*SIDE top-voxel colours */
+    double sx, sy;
+} terrain;
+
+static terrain T;
+
+/* ---- naive fixed-step marcher ----------------------------------------- */
+
+static float naive_density(const volume *v, double lx, double ly, double lz)
+{
+    double u = lx - 0.5, w = ly - 0.5, s = lz - 0.5;
+    int i = (int)floor(u), j = (int)floor(w), k = (int)floor(s);
+    double fx = u - i, fy = w - j, fz = s - k;
+    float a[8];
+    for (int n = 0; n < 8; n++) {
+        int ii = i + (n & 1), jj = j + ((n >> 1) & 1), kk = k + ((n >> 2) & 1);
+        ii = ii < 0 ? 0 : (ii >= v->nx ? v->nx - 1 : ii);
+        jj = jj < 0 ? 0 : (jj >= v->ny ? v->ny - 1 : jj);
+        uint32_t vx;
+        if (kk < 0)
+            vx = 0xFF000000u;
+        else if (kk >= v->nz)
+            vx = 0;
+        else
+            vx = volume_get(v, ii, jj, kk);
+        a[n] = (float)(vx >> 24);
+    }
+    double x0 = a[0] + (a[1] - a[0]) * fx, x1 = a[2] + (a[3] - a[2]) * fx;
+    double x2 = a[4] + (a[5] - a[4]) * fx, x3 = a[6] + (a[7] - a[6]) * fx;
+    double y0 = x0 + (x1 - x0) * fy, y1 = x2 + (x3 - x2) * fy;
+    return (float)(y0 + (y1 - y0) * fz);
+}
+
+typedef struct naive_ctx {
+    const camera *c;
+    int w, h;
+    uint8_t *img;
+    double step, far_m;
+} naive_ctx;
+
+static void naive_row(void *cv, uint32_t row, uint32_t worker)
+{
+    (void)worker;
+    naive_ctx *n = cv;
+    int tw = SIDE / TILES;
+    for (int x = 0; x < n->w; x++) {
+        double d[3];
+        camera_ray_dir(n->c, n->w, n->h, x + 0.5, row + 0.5, d);
+        uint8_t *o = n->img + ((size_t)row * n->w + x) * 3;
+        o[0] = 180, o[1] = 200, o[2] = 230;
+        for (double t = 1.0; t < n->far_m; t += n->step) {
+            double p[3] = {n->c->eye[0] + d[0] * t, n->c->eye[1] + d[1] * t,
+                           n->c->eye[2] + d[2] * t};
+            int I = (int)floor(p[0] / T.sx), J = (int)floor(p[1] / T.sy);
+            if (I < 0 || J < 0 || I >= SIDE || J >= SIDE)
+                continue;
+            const volume *v = &T.res.vols[(J / tw) * TILES + I / tw];
+            double lx = (p[0] - v->origin[0]) / v->spacing[0];
+            double ly = (p[1] - v->origin[1]) / v->spacing[1];
+            double lz = (p[2] - v->origin[2]) / v->spacing[2];
+            if (naive_density(v, lx, ly, lz) > 127.5f) {
+                uint32_t c = T.col[(size_t)J * SIDE + I];
+                o[0] = c & 255, o[1] = (c >> 8) & 255, o[2] = (c >> 16) & 255;
+                break;
+            }
+        }
+    }
+}
+
+/* ---- Comanche-style column renderer ------------------------------------ */
+
+typedef struct column_ctx {
+    double eye[3], yaw, pitch, fov;
+    int w, h;
+    uint8_t *img;
+    double far_m;
+} column_ctx;
+
+static void column_job(void *cv, uint32_t xcol, uint32_t worker)
+{
+    (void)worker;
+    column_ctx *c = cv;
+    double tx = tan(c->fov * 0.5) * c->w / c->h;
+    double sxn = (2.0 * (xcol + 0.5) / c->w - 1.0) * tx;
+    double fx = sin(c->yaw), fy = cos(c->yaw), rx = cos(c->yaw), ry = -sin(c->yaw);
+    double dx = fx + sxn * rx, dy = fy + sxn * ry; /* per metre of depth */
+    double focal = (c->h * 0.5) / tan(c->fov * 0.5);
+    double horizon = c->h * 0.5 + tan(c->pitch) * focal;
+    int ybuf = c->h; /* lowest drawn row + 1 (rows grow downwards) */
+    double step = 0.5 * T.sx;
+    for (double z = 1.0; z < c->far_m && ybuf > 0; z += step, step *= 1.004) {
+        double px = c->eye[0] + dx * z, py = c->eye[1] + dy * z;
+        int I = (int)(px / T.sx), J = (int)(py / T.sy);
+        if (px < 0 || py < 0 || I >= SIDE || J >= SIDE)
+            continue;
+        size_t at = (size_t)J * SIDE + I;
+        double ys = (c->eye[2] - T.hgt[at]) / z * focal + horizon;
+        int y = ys < 0 ? 0 : (int)ys;
+        if (y >= ybuf)
+            continue;
+        uint32_t col = T.col[at];
+        for (int r = y; r < ybuf; r++) {
+            uint8_t *o = c->img + ((size_t)r * c->w + xcol) * 3;
+            o[0] = col & 255, o[1] = (col >> 8) & 255, o[2] = (col >> 16) & 255;
+        }
+        ybuf = y;
+    }
+    for (int r = 0; r < ybuf; r++) {
+        uint8_t *o = c->img + ((size_t)r * c->w + xcol) * 3;
+        o[0] = 180, o[1] = 200, o[2] = 230;
+    }
+}
+
+/* ---- flight path ------------------------------------------------------- */
+
+#define MAX_FRAMES 8
+typedef struct view {
+    double eye[3], yaw, pitch, roll;
+} view;
+
+static void path_view(int i, int n, view *v)
+{
+    double f = (i + 0.5) / n;
+    double ext = SIDE * T.sx;
+    v->eye[0] = ext * (0.15 + 0.6 * f);
+    v->eye[1] = ext * (0.1 + 0.5 * f);
+    int I = (int)(v->eye[0] / T.sx), J = (int)(v->eye[1] / T.sy);
+    v->eye[2] = T.hgt[(size_t)J * SIDE + I] + 120.0 + 200.0 * f;
+    v->yaw = 20.0 + 40.0 * f;
+    v->pitch = -8.0 - 6.0 * sin(f * 6.28);
+    v->roll = 12.0 * sin(f * 9.0);
+}
+
+int main(void)
+{
+    int quick = getenv("VF_BENCH_QUICK") != NULL;
+    int frames = quick ? 2 : 6, reps = quick ? 1 : 2;
+    size_t bytes = (size_t)12 << 30;
+    unsigned char *mem = plat_mem_reserve(bytes);
+    if (!mem) {
+        fprintf(stderr, "bench_render: cannot reserve memory\n");
+        return 1;
+    }
+    arena a;
+    arena_init(&a, mem, bytes, "bench");
+    vf_err e;
+    pool *p1, *p2;
+    if (pool_create(&a, 0, &p1, &e) || pool_create(&a, 1, &p2, &e)) {
+        fprintf(stderr, "bench_render: %s\n", e.msg);
+        return 1;
+    }
+    raster full, crop;
+    const char *path = test_data_path("dted/N40W105_fractal_l1.dt1");
+    if (load_raster(path, NULL, &a, &full, &e) != VF_OK) {
+        fprintf(stderr, "bench_render: %s\n", e.msg);
+        return 1;
+    }
+    crop = full;
+    crop.width = crop.height = SIDE;
+    crop.data = arena_push_array(&a, (size_t)SIDE * SIDE, sizeof(float), 64);
+    for (int r = 0; r < SIDE; r++)
+        memcpy(crop.data + (size_t)r * SIDE, full.data + (size_t)(full.height - SIDE + r) * full.width,
+               SIDE * sizeof(float));
+    crop.voids = 0;
+    vtm_params vp;
+    memset(&vp, 0, sizeof vp);
+    vp.tiles_x = vp.tiles_y = TILES;
+    uint64_t t0 = plat_now_ns();
+    if (vtm_plan_init(&T.plan, &crop, NULL, &vp, &e) || vtm_voxelize(&T.plan, &a, p2, &T.res, &e) ||
+        scene_init(&T.s, &a, T.res.count, &e)) {
+        fprintf(stderr, "bench_render: %s\n", e.msg);
+        return 1;
+    }
+    double vox_ms = (double)(plat_now_ns() - t0) / 1e6;
+    for (int i = 0; i < T.res.count; i++) {
+        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &T.res.vols[i]};
+        if (scene_add(&T.s, &d, &e)) {
+            fprintf(stderr, "bench_render: %s\n", e.msg);
+            return 1;
+        }
+    }
+    T.sx = T.plan.sx;
+    T.sy = T.plan.sy;
+    T.hgt = arena_push_array(&a, (size_t)SIDE * SIDE, sizeof(float), 64);
+    T.col = arena_push_array(&a, (size_t)SIDE * SIDE, sizeof(uint32_t), 64);
+    int tw = SIDE / TILES;
+    for (int J = 0; J < SIDE; J++)
+        for (int I = 0; I < SIDE; I++) {
+            T.hgt[(size_t)J * SIDE + I] = (float)(vtm_height_at(&T.plan, I, J) * T.plan.vscale *
+                                                  T.plan.dz);
+            const volume *v = &T.res.vols[(J / tw) * TILES + I / tw];
+            int i = I % tw, j = J % tw;
+            int k = v->top[(size_t)j * v->nx + i];
+            T.col[(size_t)J * SIDE + I] = volume_get(v, i, j, k > 0 ? k - 1 : 0);
+        }
+    double lo[3], hi[3];
+    scene_bounds(&T.s, lo, hi);
+    double far_m = sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1])) + 1000;
+
+    FILE *md = fopen("out/bench/render.md", "w");
+    FILE *csv = fopen("out/bench/render.csv", "w");
+    if (!md || !csv) {
+        fprintf(stderr, "bench_render: cannot write out/bench/\n");
+        return 1;
+    }
+    printf("terrain %dx%d posts (%.1f x %.1f m), %d tiles, voxelized in %.0f ms; %d frames x %d\n",
+           SIDE, SIDE, T.sx, T.sy, T.res.count, vox_ms, frames, reps);
+    fprintf(md, "# VTR benchmark\n\nTerrain: fractal DTED fixture cropped to %dx%d posts "
+                "(%.1f m x %.1f m, dz %.1f m), %d vtm tiles. Flight path: %d frames (yaw, pitch "
+                "and roll vary), %d renders each. %d cores.\n\n",
+            SIDE, SIDE, T.sx, T.sy, T.plan.dz, T.res.count, frames, reps, plat_cpu_count());
+    fprintf(md, "| renderer | size | threads | median ms | p99 ms | fps | PSNR vs reference dB | "
+                "steps/ray |\n|---|---|---|---|---|---|---|---|\n");
+    fprintf(csv, "renderer,width,height,threads,median_ms,p99_ms,psnr_db,steps_per_ray\n");
+    static const int sizes[2][2] = {{640, 480}, {1280, 720}};
+    int nsizes = quick ? 1 : 2;
+    render_desc rd = {.max_w = 1280, .max_h = 720, .max_instances = T.res.count, .workers = 2};
+    render_ctx *rc;
+    if (render_ctx_create(&a, &rd, &rc, &e)) {
+        fprintf(stderr, "bench_render: %s\n", e.msg);
+        return 1;
+    }
+    size_t fb = (size_t)1280 * 720 * 3;
+    uint8_t *ref = arena_push(&a, fb * MAX_FRAMES, 64), *img = arena_push(&a, fb, 64);
+    double times[MAX_FRAMES * 4];
+    for (int si = 0; si < nsizes; si++) {
+        int w = sizes[si][0], h = sizes[si][1];
+        camera cams[MAX_FRAMES];
+        view views[MAX_FRAMES];
+        for (int f = 0; f < frames; f++) {
+            path_view(f, frames, &views[f]);
+            camera_from_angles(&cams[f], views[f].eye, views[f].yaw, views[f].pitch,
+                               views[f].roll, 60, &e);
+            camera_set_range(&cams[f], 0.5, far_m, &e);
+            render_opts o;
+            render_opts_preset(&o, VF_QUALITY_REFERENCE);
+            render_frame(rc, p2, &T.s, &cams[f], &o, ref + fb * f, w, h, (size_t)w * 3, NULL, &e);
+        }
+        for (int q = 0; q <= VF_QUALITY_REFERENCE; q++)
+            for (int th = 1; th <= 2; th++) {
+                render_opts o;
+                render_opts_preset(&o, (vf_quality)q);
+                int n = 0;
+                double se = 0;
+                uint64_t steps = 0, rays = 0;
+                int rr = q == VF_QUALITY_REFERENCE ? 1 : reps;
+                for (int f = 0; f < frames; f++)
+                    for (int r = 0; r < rr; r++) {
+                        render_stats st;
+                        uint64_t a0 = plat_now_ns();
+                        render_frame(rc, th == 1 ? p1 : p2, &T.s, &cams[f], &o, img, w, h,
+                                     (size_t)w * 3, &st, &e);
+                        times[n++] = (double)(plat_now_ns() - a0) / 1e6;
+                        steps += st.steps;
+                        rays += st.rays;
+                        if (r == 0) {
+                            double ps = render_psnr(ref + fb * f, img, w, h, (size_t)w * 3);
+                            se += isinf(ps) ? 0 : pow(10.0, -ps / 10.0);
+                        }
+                    }
+                qsort(times, (size_t)n, sizeof times[0], cmp_d);
+                double med = times[n / 2], p99 = times[(int)ceil(0.99 * n) - 1];
+                double psnr = se == 0 ? INFINITY : -10.0 * log10(se / frames);
+                printf("%-10s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
+                       "%.1f steps/ray\n",
+                       render_quality_name((vf_quality)q), w, h, th, med, p99, psnr,
+                       (double)steps / (double)rays);
+                fprintf(md, "| vtr %s | %dx%d | %d | %.2f | %.2f | %.1f | %.2f | %.1f |\n",
+                        render_quality_name((vf_quality)q), w, h, th, med, p99, 1000.0 / med,
+                        psnr, (double)steps / (double)rays);
+                fprintf(csv, "vtr_%s,%d,%d,%d,%.3f,%.3f,%.3f,%.2f\n",
+                        render_quality_name((vf_quality)q), w, h, th, med, p99, psnr,
+                        (double)steps / (double)rays);
+                fflush(stdout);
+            }
+        /* baselines, same path */
+        for (int th = 1; th <= 2; th++) {
+            int n = 0;
+            for (int f = 0; f < frames; f++)
+                for (int r = 0; r < reps; r++) {
+                    column_ctx cc = {.yaw = views[f].yaw * M_PI / 180,
+                                     .pitch = views[f].pitch * M_PI / 180, .fov = M_PI / 3,
+                                     .w = w, .h = h, .img = img, .far_m = far_m};
+                    memcpy(cc.eye, views[f].eye, sizeof cc.eye);
+                    uint64_t a0 = plat_now_ns();
+                    pool_run(th == 1 ? p1 : p2, column_job, &cc, (uint32_t)w);
+                    times[n++] = (double)(plat_now_ns() - a0) / 1e6;
+                }
+            qsort(times, (size_t)n, sizeof times[0], cmp_d);
+            double med = times[n / 2], p99 = times[(int)ceil(0.99 * n) - 1];
+            printf("%-10s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f\n", "column", w, h, th, med,
+                   p99);
+            fprintf(md, "| column (Comanche) | %dx%d | %d | %.2f | %.2f | %.1f | - | - |\n", w, h,
+                    th, med, p99, 1000.0 / med);
+            fprintf(csv, "column,%d,%d,%d,%.3f,%.3f,,\n", w, h, th, med, p99);
+        }
+        if (si == 0) { /* the naive marcher is slow: one size, 2 frames, 2 threads */
+            int n = 0;
+            for (int f = 0; f < (quick ? 1 : 2) && f < frames; f++) {
+                naive_ctx nc = {.c = &cams[f], .w = w, .h = h, .img = img,
+                                .step = 0.5 * fmin(T.sx, T.plan.dz), .far_m = far_m};
+                uint64_t a0 = plat_now_ns();
+                pool_run(p2, naive_row, &nc, (uint32_t)h);
+                times[n++] = (double)(plat_now_ns() - a0) / 1e6;
+            }
+            qsort(times, (size_t)n, sizeof times[0], cmp_d);
+            printf("%-10s %4dx%-4d 2 thr: median %8.2f ms\n", "naive", w, h, times[n / 2]);
+            fprintf(md, "| naive fixed-step marcher | %dx%d | 2 | %.2f | %.2f | %.2f | - | - |\n",
+                    w, h, times[n / 2], times[n - 1], 1000.0 / times[n / 2]);
+            fprintf(csv, "naive,%d,%d,2,%.3f,%.3f,,\n", w, h, times[n / 2], times[n - 1]);
+        }
+    }
+    fclose(md);
+    fclose(csv);
+    pool_destroy(p1);
+    pool_destroy(p2);
+    plat_mem_release(mem, bytes);
+    return 0;
+}
