@@ -44,6 +44,7 @@ typedef struct cctx {
     uint8_t *slc;
     float *val;
     double *buf; /* pool width x 2 x foot */
+    int *rows;   /* pool width x 2 x ny: row spans */
     size_t foot; /* floats per depth buffer */
     uint32_t cpj;
     jstat *js;
@@ -361,7 +362,8 @@ size_t cva_scratch_bytes(const vtk_grid *g, const cva_desc *d, uint32_t workers)
     uint32_t cpj = d->cells_per_job ? d->cells_per_job : 256;
     size_t jobs = g->ncells / cpj + 1;
     return (size_t)(d->dims[0] + d->dims[1] + d->dims[2]) * sizeof(double) +
-           (size_t)workers * 2 * foot * sizeof(double) + jobs * sizeof(jstat) + 4 * 64;
+           (size_t)workers * 2 * foot * sizeof(double) +
+           (size_t)workers * 2 * (size_t)d->dims[1] * sizeof(int) + jobs * sizeof(jstat) + 6 * 64;
 }
 
 /* One projected edge u->v (u < v by id) of a face. */
@@ -389,9 +391,41 @@ static void edge_make(edge *e, const double *u, const double *v, const double *w
     e->sig = s > 0 ? 1 : s < 0 ? -1 : 0;
 }
 
+/* Per-worker scratch of one tetrahedron: the two depth buffers over its
+ * footprint (w columns per row) and, per row, the span [lo, hi) of columns
+ * initialised so far (only spans are cleared, so cost follows the covered
+ * area, not the bounding box). */
+typedef struct tbuf {
+    double *F, *B;
+    int *lo, *hi;
+    int i0, i1, j0, j1, w;
+} tbuf;
+
+/* Makes columns [a, b) of row j valid in F and B (NaN = not covered). */
+static void span_cover(tbuf *tb, int j, int a, int b)
+{
+    int r = j - tb->j0;
+    double *F = tb->F + (size_t)r * (size_t)tb->w - tb->i0;
+    double *B = tb->B + (size_t)r * (size_t)tb->w - tb->i0;
+    if (tb->lo[r] >= tb->hi[r]) {
+        for (int i = a; i < b; i++)
+            F[i] = B[i] = NAN;
+        tb->lo[r] = a;
+        tb->hi[r] = b;
+        return;
+    }
+    for (int i = a; i < tb->lo[r]; i++)
+        F[i] = B[i] = NAN;
+    for (int i = tb->hi[r]; i < b; i++)
+        F[i] = B[i] = NAN;
+    if (a < tb->lo[r])
+        tb->lo[r] = a;
+    if (b > tb->hi[r])
+        tb->hi[r] = b;
+}
+
 /* Scan-converts the face of t opposite vertex `opp` into F (front) or B. */
-static void raster_face(const cctx *x, const tet *t, int opp, double *F, double *B, int i0, int i1,
-                        int j0, int j1)
+static void raster_face(const cctx *x, const tet *t, int opp, tbuf *tb)
 {
     int q[3], n = 0;
     for (int k = 0; k < 4; k++)
@@ -416,34 +450,56 @@ static void raster_face(const cctx *x, const tet *t, int opp, double *F, double 
     double side = dot3(nn, d);
     if (side == 0)
         return;
-    double *dst = ((side > 0) == (nn[2] > 0)) ? F : B;
+    int front = (side > 0) == (nn[2] > 0);
     edge e[3];
     edge_make(&e[0], A, Bp, C);
     edge_make(&e[1], Bp, C, A);
     edge_make(&e[2], A, C, Bp);
     if (e[0].sig == 0 || e[1].sig == 0 || e[2].sig == 0)
         return;
-    /* the face's own column range */
-    double bx0 = fmin(A[0], fmin(Bp[0], C[0])), bx1 = fmax(A[0], fmax(Bp[0], C[0]));
     double by0 = fmin(A[1], fmin(Bp[1], C[1])), by1 = fmax(A[1], fmax(Bp[1], C[1]));
-    int fi0 = first_at(x->xc, x->nx, x->org[0] + 0.5 * x->step[0], x->step[0], bx0, 0);
-    int fi1 = first_at(x->xc, x->nx, x->org[0] + 0.5 * x->step[0], x->step[0], bx1, 1);
-    int fj0 = first_at(x->yc, x->ny, x->org[1] + 0.5 * x->step[1], x->step[1], by0, 0);
-    int fj1 = first_at(x->yc, x->ny, x->org[1] + 0.5 * x->step[1], x->step[1], by1, 1);
-    if (fi0 < i0)
-        fi0 = i0;
-    if (fi1 > i1)
-        fi1 = i1;
-    if (fj0 < j0)
-        fj0 = j0;
-    if (fj1 > j1)
-        fj1 = j1;
-    int wdt = i1 - i0;
+    const double yorg = x->org[1] + 0.5 * x->step[1], xorg = x->org[0] + 0.5 * x->step[0];
+    int fj0 = first_at(x->yc, x->ny, yorg, x->step[1], by0, 0);
+    int fj1 = first_at(x->yc, x->ny, yorg, x->step[1], by1, 1);
+    if (fj0 < tb->j0)
+        fj0 = tb->j0;
+    if (fj1 > tb->j1)
+        fj1 = tb->j1;
     double gx = -nn[0] / nn[2], gy = -nn[1] / nn[2];
+    const double *V[3] = {A, Bp, C};
     for (int j = fj0; j < fj1; j++) {
         double yy = x->yc[j];
-        double *row = dst + (size_t)(j - j0) * (size_t)wdt - i0;
-        for (int i = fi0; i < fi1; i++) {
+        /* the row's x extent from the edge crossings (approximate: the exact
+         * edge test below decides; one column of margin absorbs rounding) */
+        double xl = INFINITY, xr = -INFINITY;
+        for (int k = 0; k < 3; k++) {
+            const double *P0 = V[k], *P1 = V[(k + 1) % 3];
+            double ylo = fmin(P0[1], P1[1]), yhi = fmax(P0[1], P1[1]);
+            if (yy < ylo || yy > yhi)
+                continue;
+            double xx;
+            if (P1[1] == P0[1]) {
+                xl = fmin(xl, fmin(P0[0], P1[0]));
+                xr = fmax(xr, fmax(P0[0], P1[0]));
+                continue;
+            }
+            xx = P0[0] + (yy - P0[1]) * (P1[0] - P0[0]) / (P1[1] - P0[1]);
+            xl = fmin(xl, xx);
+            xr = fmax(xr, xx);
+        }
+        if (!(xl <= xr))
+            continue;
+        int ia = first_at(x->xc, x->nx, xorg, x->step[0], xl, 0) - 1;
+        int ib = first_at(x->xc, x->nx, xorg, x->step[0], xr, 1) + 1;
+        if (ia < tb->i0)
+            ia = tb->i0;
+        if (ib > tb->i1)
+            ib = tb->i1;
+        if (ia >= ib)
+            continue;
+        span_cover(tb, j, ia, ib);
+        double *row = (front ? tb->F : tb->B) + (size_t)(j - tb->j0) * (size_t)tb->w - tb->i0;
+        for (int i = ia; i < ib; i++) {
             double xx = x->xc[i];
             if (e[0].sig * edge_eval(&e[0], xx, yy) > 0 && e[1].sig * edge_eval(&e[1], xx, yy) > 0 &&
                 e[2].sig * edge_eval(&e[2], xx, yy) > 0)
@@ -452,7 +508,7 @@ static void raster_face(const cctx *x, const tet *t, int opp, double *F, double 
     }
 }
 
-static void voxelize_tet(const cctx *x, const tet *t, double *F, double *B, jstat *st)
+static void voxelize_tet(const cctx *x, const tet *t, tbuf *tb, jstat *st)
 {
     double b[4] = {INFINITY, -INFINITY, INFINITY, -INFINITY};
     for (int k = 0; k < 4; k++) {
@@ -468,11 +524,15 @@ static void voxelize_tet(const cctx *x, const tet *t, double *F, double *B, jsta
     st->tets++;
     if (i1 <= i0 || j1 <= j0)
         return;
-    size_t w = (size_t)(i1 - i0), h = (size_t)(j1 - j0);
-    for (size_t k = 0; k < w * h; k++)
-        F[k] = B[k] = NAN;
+    tb->i0 = i0;
+    tb->i1 = i1;
+    tb->j0 = j0;
+    tb->j1 = j1;
+    tb->w = i1 - i0;
+    for (int r = 0; r < j1 - j0; r++)
+        tb->lo[r] = tb->hi[r] = 0;
     for (int f = 0; f < 4; f++)
-        raster_face(x, t, f, F, B, i0, i1, j0, j1);
+        raster_face(x, t, f, tb);
 
     /* the linear scalar: s(p) = s0 + g . (p - p0), clamped to the vertex range */
     double r1[3], r2[3], r3[3], c23[3], c31[3], c12[3];
@@ -492,10 +552,12 @@ static void voxelize_tet(const cctx *x, const tet *t, double *F, double *B, jsta
 
     const double zorg = x->org[2] + 0.5 * x->step[2];
     size_t plane = (size_t)x->nx * (size_t)x->ny;
-    for (int j = j0; j < j1; j++)
-        for (int i = i0; i < i1; i++) {
-            size_t at = (size_t)(j - j0) * w + (size_t)(i - i0);
-            double zf = F[at], zb = B[at];
+    for (int j = j0; j < j1; j++) {
+        int r = j - j0;
+        const double *F = tb->F + (size_t)r * (size_t)tb->w - i0;
+        const double *B = tb->B + (size_t)r * (size_t)tb->w - i0;
+        for (int i = tb->lo[r]; i < tb->hi[r]; i++) {
+            double zf = F[i], zb = B[i];
             if (!(zf < zb))
                 continue; /* NaN (not covered by both) or empty */
             int k0 = first_at(x->zc, x->nz, zorg, x->step[2], zf, 0);
@@ -530,13 +592,17 @@ static void voxelize_tet(const cctx *x, const tet *t, double *F, double *B, jsta
             }
             st->writes += (uint64_t)(k1 - k0);
         }
+    }
 }
 
 static void cva_job(void *vctx, uint32_t job, uint32_t worker)
 {
     const cctx *x = vctx;
-    double *F = x->buf + (size_t)worker * 2 * x->foot;
-    double *B = F + x->foot;
+    tbuf tb;
+    tb.F = x->buf + (size_t)worker * 2 * x->foot;
+    tb.B = tb.F + x->foot;
+    tb.lo = x->rows + (size_t)worker * 2 * (size_t)x->ny;
+    tb.hi = tb.lo + x->ny;
     jstat *st = &x->js[job];
     st->writes = st->tets = 0;
     st->sum = 0;
@@ -550,7 +616,7 @@ static void cva_job(void *vctx, uint32_t job, uint32_t worker)
     for (uint64_t c = c0; c < c1; c++) {
         int nt = cell_tets(x->g, (uint32_t)c, t);
         for (int k = 0; k < nt; k++)
-            voxelize_tet(x, &t[k], F, B, st);
+            voxelize_tet(x, &t[k], &tb, st);
     }
 }
 
@@ -596,7 +662,8 @@ vf_status cva_voxelize(const vtk_grid *g, const cva_desc *d, pool *p, arena *a, 
     x.zc = zc;
     x.foot = max_footprint(g, d, xc, yc, x.org, x.step);
     x.buf = arena_push_array(a, (size_t)width * 2, x.foot * sizeof(double), 64);
-    if (!x.buf) {
+    x.rows = arena_push_array(a, (size_t)width * 2, (size_t)x.ny * sizeof(int), 64);
+    if (!x.buf || !x.rows) {
         vf_status s = err_set(e, VF_ERR_NOMEM,
                               "voxelizer depth buffers (%u workers x 2 x %zu columns): %s", width,
                               x.foot, a->error);
