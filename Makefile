@@ -76,7 +76,7 @@ $(BUILD)/libvfly.a: $(LIB_OBJ)
 
 $(BUILD)/vfly: $(BUILD)/obj/tools/vfly.o $(CLI_OBJ) $(BUILD)/libvfly.a
 	@echo "  LD    $@"
-	@$(CC) $(SAN_LD) -o $@ $(BUILD)/obj/tools/vfly.o $(CLI_OBJ) $(BUILD)/libvfly.a $(PKG_LIBS) $(LDLIBS)
+	@$(CC) $(SAN_LD) $(WRAP) -o $@ $(BUILD)/obj/tools/vfly.o $(CLI_OBJ) $(BUILD)/libvfly.a $(PKG_LIBS) $(LDLIBS)
 
 $(BUILD)/examples/%: tools/examples/%.c $(BUILD)/libvfly.a
 	@mkdir -p $(dir $@)

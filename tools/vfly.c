@@ -15,6 +15,8 @@ int cmd_bench(int argc, char **argv);
 int cmd_voxelize_grid(int argc, char **argv);
 int cmd_voxelize(int argc, char **argv);
 int cmd_render(int argc, char **argv);
+int cmd_pack(int argc, char **argv);
+int cmd_fly(int argc, char **argv);
 
 static const struct {
     const char *name;
@@ -22,6 +24,8 @@ static const struct {
     const char *help;
 } commands[] = {
     {"version", cmd_version, "print the version"},
+    {"pack", cmd_pack, "build a streamable terrain pack (.vfp): tiles at every LOD + index"},
+    {"fly", cmd_fly, "fixed-rate flythrough: streaming, frame budget, window or --dump"},
     {"info", cmd_info, "describe a terrain file: size, type, statistics, georeference"},
     {"probe", cmd_probe, "print samples at COL ROW points of a terrain file"},
     {"format", cmd_format, "split terrain into elev/r/g/b SGI RGB components"},

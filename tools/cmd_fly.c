@@ -1,0 +1,421 @@
+/* cmd_fly — `vfly fly`: the fixed-rate flythrough (contract in DESIGN.md).
+ *
+ * INPUT is a .vfp pack (streamed from the file with positioned reads) or
+ * any terrain vfly reads (packed in memory first, then streamed from
+ * there); without INPUT the bundled terrain in assets/ and
+ * assets/default.path. Simulated time advances 1/fps per frame; the camera
+ * follows the path (or the keyboard in a window once touched). Headless
+ * runs go as fast as they can and every frame is measured against the
+ * budget; a window paces to the wall clock.
+ *
+ * allocs_in_loop counts malloc/calloc/realloc calls made by vfly's code
+ * between the first and the last frame (tools/alloc_count.h). */
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "alloc_count.h"
+#include "arena.h"
+#include "cli.h"
+#include "load.h"
+#include "packer.h"
+#include "path.h"
+#include "plat.h"
+#include "plat_dump.h"
+#include "plat_sdl2.h"
+#include "render.h"
+#include "save.h"
+#include "vfly.h"
+
+int cmd_fly(int argc, char **argv);
+
+#define DEFAULT_ELEV "assets/jacksboro_elev_403x344_s16le.raw"
+#define DEFAULT_COLOR "assets/jacksboro_color_403x344_rgb_planar.raw"
+#define DEFAULT_PATH "assets/default.path"
+
+typedef struct fd_src {
+    int fd;
+} fd_src;
+
+static vf_status fd_read(void *user, uint64_t off, void *buf, size_t len)
+{
+    vf_err e;
+    return plat_read_at(((fd_src *)user)->fd, off, buf, len, &e);
+}
+
+static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
+{
+    vf_err e;
+    return packer_mem_read(user, off, buf, len, &e);
+}
+
+static int is_pack(const char *fname)
+{
+    int fd = open(fname, O_RDONLY | O_CLOEXEC);
+    if (fd < 0)
+        return 0;
+    char m[8];
+    int ok = read(fd, m, 8) == 8 && !memcmp(m, PACK_MAGIC, 8);
+    close(fd);
+    return ok;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+static void sleep_until(uint64_t t_ns)
+{
+    uint64_t now = plat_now_ns();
+    if (t_ns <= now)
+        return;
+    struct timespec ts = {(time_t)((t_ns - now) / 1000000000u), (long)((t_ns - now) % 1000000000u)};
+    nanosleep(&ts, NULL);
+}
+
+typedef struct opts {
+    const char *input, *color, *path, *dump, *stats, *png;
+    int w, h, frames, window, vsync, loaders, threads, arena_mb, tile;
+    double fps, budget_ms, fov;
+    vf_quality quality;
+} opts;
+
+static int parse(int argc, char **argv, opts *o)
+{
+    memset(o, 0, sizeof *o);
+    o->w = 1280;
+    o->h = 720;
+    o->fps = 60;
+    o->frames = -1;
+    o->loaders = 1;
+    o->threads = 1;
+    o->arena_mb = 512;
+    o->fov = 60;
+    o->tile = 64;
+    o->quality = VF_QUALITY_BALANCED;
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+        if (!strcmp(a, "--window")) {
+            o->window = 1;
+            continue;
+        }
+        if (!strcmp(a, "--vsync")) {
+            o->vsync = 1;
+            continue;
+        }
+        if (a[0] != '-') {
+            if (o->input)
+                return cli_fail("fly: more than one INPUT ('%s')", a) + 1;
+            o->input = a;
+            continue;
+        }
+        if (!v)
+            return cli_fail("fly: %s needs a value", a) + 1;
+        i++;
+        char *end = NULL;
+        if (!strcmp(a, "--size")) {
+            if (cli_parse_size(v, 8192, &o->w, &o->h))
+                return 2;
+        } else if (!strcmp(a, "--fps")) {
+            o->fps = strtod(v, &end);
+            if (*end || !(o->fps >= 1 && o->fps <= 1000))
+                return cli_fail("fly: --fps expects 1..1000, got '%s'", v) + 1;
+        } else if (!strcmp(a, "--budget-ms")) {
+            o->budget_ms = strtod(v, &end);
+            if (*end || !(o->budget_ms > 0 && o->budget_ms < 1e6))
+                return cli_fail("fly: --budget-ms expects a positive number, got '%s'", v) + 1;
+        } else if (!strcmp(a, "--frames")) {
+            o->frames = (int)strtol(v, &end, 10);
+            if (*end || o->frames < 1)
+                return cli_fail("fly: --frames expects a positive count, got '%s'", v) + 1;
+        } else if (!strcmp(a, "--arena-mb")) {
+            o->arena_mb = (int)strtol(v, &end, 10);
+            if (*end || o->arena_mb < 8 || o->arena_mb > 1 << 20)
+                return cli_fail("fly: --arena-mb expects 8 or more, got '%s'", v) + 1;
+        } else if (!strcmp(a, "--loaders")) {
+            o->loaders = (int)strtol(v, &end, 10);
+            if (*end || o->loaders < 0 || o->loaders > 16)
+                return cli_fail("fly: --loaders expects 0..16, got '%s'", v) + 1;
+        } else if (!strcmp(a, "--tile")) {
+            o->tile = (int)strtol(v, &end, 10);
+        } else if (!strcmp(a, "--fov")) {
+            o->fov = strtod(v, &end);
+        } else if (!strcmp(a, "--threads")) {
+            o->threads = cli_parse_threads(v);
+            if (o->threads < 0)
+                return 2;
+            if (o->threads == 1024)
+                o->threads = -1;
+        } else if (!strcmp(a, "--quality")) {
+            if (render_quality_parse(v, &o->quality))
+                return cli_fail("fly: --quality expects fast|balanced|high|reference") + 1;
+        } else if (!strcmp(a, "--path")) {
+            o->path = v;
+        } else if (!strcmp(a, "--color")) {
+            o->color = v;
+        } else if (!strcmp(a, "--dump")) {
+            o->dump = v;
+        } else if (!strcmp(a, "--stats")) {
+            o->stats = v;
+        } else if (!strcmp(a, "--png")) {
+            o->png = v;
+        } else {
+            return cli_fail("fly: unknown option '%s'", a) + 1;
+        }
+    }
+    if (!o->budget_ms)
+        o->budget_ms = 1000.0 / o->fps;
+    return 0;
+}
+
+/* Free-flight camera for the window once the user takes over. */
+typedef struct freecam {
+    double eye[3], yaw, pitch, roll;
+} freecam;
+
+int cmd_fly(int argc, char **argv)
+{
+    opts o;
+    int rc = parse(argc, argv, &o);
+    if (rc)
+        return rc;
+    arena ta;
+    if (cli_arena_init(&ta, cli_arena_default_bytes(), "fly"))
+        return 1;
+    vf_err e;
+    err_clear(&e);
+    const char *input = o.input ? o.input : DEFAULT_ELEV;
+    const char *color = o.color ? o.color : (o.input ? NULL : DEFAULT_COLOR);
+    fd_src fsrc = {-1};
+    packer_mem msrc = {0};
+    vf_pack_desc pd = {.loaders = o.loaders, .max_width = o.w, .max_height = o.h};
+    if (is_pack(input)) {
+        fsrc.fd = open(input, O_RDONLY | O_CLOEXEC);
+        if (fsrc.fd < 0) {
+            cli_arena_release(&ta);
+            return cli_fail("%s: %s", input, strerror(errno));
+        }
+        pd.read = fd_read;
+        pd.user = &fsrc;
+    } else {
+        raster elev, col;
+        if (load_raster(input, NULL, &ta, &elev, &e) != VF_OK ||
+            (color && load_raster(color, NULL, &ta, &col, &e) != VF_OK)) {
+            cli_arena_release(&ta);
+            return cli_fail_err(&e);
+        }
+        if (packer_build_mem(&elev, color ? &col : NULL, (uint32_t)o.tile, &ta, &msrc, &e) !=
+            VF_OK) {
+            cli_arena_release(&ta);
+            return cli_fail("%s: %s", input, e.msg);
+        }
+        pd.read = mem_read;
+        pd.user = &msrc;
+    }
+    size_t mem_bytes = (size_t)o.arena_mb << 20;
+    void *mem = plat_mem_reserve(mem_bytes);
+    vf_engine *eng = NULL;
+    vf_config cfg = {.memory = mem, .memory_size = mem_bytes, .threads = o.threads,
+                     .quality = o.quality};
+    vf_status s = mem ? vf_engine_create(&cfg, &eng) : VF_ERR_NOMEM;
+    if (s != VF_OK) {
+        rc = cli_fail("fly: cannot create the engine: %s", vf_status_str(s));
+        goto done;
+    }
+    if (vf_engine_load_pack(eng, &pd) != VF_OK) {
+        rc = cli_fail("%s: %s", input, vf_engine_error(eng));
+        goto done;
+    }
+    vf_terrain_info ti;
+    vf_engine_terrain(eng, &ti);
+    /* the camera path */
+    const char *path_name = o.path ? o.path : DEFAULT_PATH;
+    plat_file pf;
+    path cp;
+    if (plat_file_map(path_name, &pf, &e) != VF_OK) {
+        rc = cli_fail_err(&e);
+        goto done;
+    }
+    s = path_parse(&ta, (const char *)pf.data, pf.size, &cp, &e);
+    plat_file_unmap(&pf);
+    if (s == VF_OK)
+        s = path_resolve(&ta, &cp, ti.width_m, ti.height_m, ti.hmax, &e);
+    if (s != VF_OK) {
+        rc = cli_fail("%s: %s", path_name, e.msg);
+        goto done;
+    }
+    int frames = o.frames;
+    if (frames < 0)
+        frames = o.window ? 1 << 30 : (int)ceil(cp.length / cp.speed * o.fps);
+    if (frames < 1)
+        frames = 1;
+    /* sinks, buffers: everything before the loop */
+    size_t fb_bytes = (size_t)o.w * (size_t)o.h * 3;
+    uint8_t *fbmem = arena_push(&ta, fb_bytes, 64);
+    uint8_t *keep = o.png ? arena_push(&ta, fb_bytes, 64) : NULL;
+    int cap = frames < (1 << 20) ? frames : (1 << 20);
+    double *times = arena_push_array(&ta, (size_t)cap, sizeof(double), 8);
+    if (!fbmem || !times || (o.png && !keep)) {
+        rc = cli_fail("fly: %s", ta.error);
+        goto done;
+    }
+    plat_dump dump = {.fd = -1};
+    if (o.dump && plat_dump_open(&dump, o.dump, o.w, o.h, (int)lround(o.fps), &e) != VF_OK) {
+        rc = cli_fail_err(&e);
+        goto done;
+    }
+    FILE *csv = NULL;
+    static char csv_buf[1 << 16];
+    if (o.stats) {
+        csv = fopen(o.stats, "w");
+        if (!csv) {
+            rc = cli_fail("%s: %s", o.stats, strerror(errno));
+            goto done_dump;
+        }
+        setvbuf(csv, csv_buf, _IOFBF, sizeof csv_buf); /* no lazy buffer malloc in the loop */
+        fputs("frame,t_s,ms,render_ms,missed,quality_step,res_scale,tiles_drawn,tiles_needed,"
+              "tiles_fallback,tiles_missing,tiles_requested,tiles_resident,tiles_loaded,"
+              "load_errors,rays\n",
+              csv);
+    }
+    plat_window *win = NULL;
+    if (o.window && plat_window_open(&win, "vfly", o.w, o.h, o.vsync, &e) != VF_OK) {
+        rc = cli_fail_err(&e);
+        goto done_csv;
+    }
+    vf_framebuffer fb = {fbmem, o.w, o.h, (size_t)o.w * 3};
+    vf_frame_stats st = {0};
+    double t = 0, dt = 1.0 / o.fps;
+    int paused = 0, hud = 1, free_fly = 0, n = 0;
+    freecam fc = {{0}, 0, 0, 0};
+    uint64_t max_loaded = 0, errors = 0, fallback_frames = 0;
+    uint64_t allocs0 = alloc_count_now();
+    uint64_t wall0 = plat_now_ns();
+    for (n = 0; n < frames; n++) {
+        path_pose p, q;
+        if (win) {
+            plat_input in;
+            plat_window_poll(win, &in);
+            if (in.quit)
+                break;
+            paused ^= in.pause_toggled;
+            hud ^= in.hud_toggled;
+            if (in.interacted && !free_fly) {
+                path_at_time(&cp, t, &p);
+                memcpy(fc.eye, p.eye, sizeof fc.eye);
+                fc.yaw = atan2(p.fwd[0], p.fwd[1]) * 180 / M_PI;
+                fc.pitch = asin(p.fwd[2]) * 180 / M_PI;
+                free_fly = 1;
+            }
+            if (free_fly) {
+                double speed = cp.speed * (in.fast ? 4 : 1) * dt;
+                fc.yaw += in.look[0] * 0.15;
+                fc.pitch -= in.look[1] * 0.15;
+                fc.pitch = fc.pitch > 89 ? 89 : fc.pitch < -89 ? -89 : fc.pitch;
+                fc.roll += in.roll * 60 * dt;
+                path_frame_from_angles(fc.yaw, fc.pitch, fc.roll, &p);
+                for (int c = 0; c < 3; c++)
+                    fc.eye[c] += speed * (in.move[0] * p.right[c] + in.move[1] * p.fwd[c] +
+                                          in.move[2] * (c == 2));
+            }
+        }
+        if (free_fly) {
+            path_frame_from_angles(fc.yaw, fc.pitch, fc.roll, &p);
+            memcpy(p.eye, fc.eye, sizeof p.eye);
+            q = p;
+        } else {
+            path_at_time(&cp, t, &p);
+            path_at_time(&cp, t + dt, &q);
+        }
+        double vel[3];
+        for (int c = 0; c < 3; c++)
+            vel[c] = (q.eye[c] - p.eye[c]) / dt;
+        if (vf_engine_set_camera(eng, p.eye, p.fwd, p.up, o.fov, vel) != VF_OK ||
+            vf_engine_frame(eng, &fb, o.budget_ms, &st) != VF_OK) {
+            rc = cli_fail("fly: frame %d: %s", n, vf_engine_error(eng));
+            break;
+        }
+        if (n < cap)
+            times[n] = st.ms;
+        max_loaded = st.tiles_loaded;
+        errors = st.load_errors;
+        fallback_frames += st.tiles_fallback > 0;
+        if (keep && n == frames / 2)
+            memcpy(keep, fbmem, fb_bytes);
+        if (csv)
+            fprintf(csv, "%d,%.4f,%.3f,%.3f,%d,%d,%.3f,%u,%u,%u,%u,%u,%u,%llu,%llu,%llu\n", n, t,
+                    st.ms, st.render_ms, st.missed, st.quality_step, (double)st.res_scale,
+                    st.tiles_drawn, st.tiles_needed, st.tiles_fallback, st.tiles_missing,
+                    st.tiles_requested, st.tiles_resident, (unsigned long long)st.tiles_loaded,
+                    (unsigned long long)st.load_errors, (unsigned long long)st.rays);
+        if (o.dump && plat_dump_frame(&dump, fbmem, &e) != VF_OK) {
+            rc = cli_fail_err(&e);
+            break;
+        }
+        if (win) {
+            if (hud) {
+                char line[96];
+                snprintf(line, sizeof line, "FPS %.0f MS %.1f TILES %u Q %d%s", 1000.0 / st.ms,
+                         st.ms, st.tiles_resident, st.quality_step, paused ? " PAUSED" : "");
+                plat_hud_text(fbmem, o.w, o.h, fb.stride, 8, 8, 2, line);
+            }
+            if (plat_window_present(win, fbmem, o.w, o.h, fb.stride, &e) != VF_OK) {
+                rc = cli_fail_err(&e);
+                break;
+            }
+            sleep_until(wall0 + (uint64_t)((n + 1) * dt * 1e9));
+        }
+        if (!paused)
+            t += dt;
+    }
+    uint64_t allocs1 = alloc_count_now();
+    if (rc == 0) {
+        int m = n < cap ? n : cap;
+        qsort(times, (size_t)m, sizeof *times, cmp_double);
+        double med = m ? times[m / 2] : 0, p99 = m ? times[(size_t)((m - 1) * 0.99)] : 0;
+        double mx = m ? times[m - 1] : 0;
+        printf("frames: %d\n", n);
+        printf("median_ms: %.3f\n", med);
+        printf("p99_ms: %.3f\n", p99);
+        printf("max_ms: %.3f\n", mx);
+        printf("missed: %llu\n", (unsigned long long)st.frames_missed);
+        printf("arena_bytes: %zu\n", vf_engine_arena_high(eng));
+        if (allocs0 == UINT64_MAX || allocs1 == UINT64_MAX)
+            printf("allocs_in_loop: unmeasured\n");
+        else
+            printf("allocs_in_loop: %llu\n", (unsigned long long)(allocs1 - allocs0));
+        printf("budget_ms: %.3f\n", o.budget_ms);
+        printf("tiles_loaded: %llu\n", (unsigned long long)max_loaded);
+        printf("load_errors: %llu\n", (unsigned long long)errors);
+        if (errors)
+            printf("last_load_error: %s\n", st.last_error);
+        printf("fallback_frames: %llu\n", (unsigned long long)fallback_frames);
+        printf("ring_slots: %u\n", ti.slots);
+        printf("slot_bytes: %zu\n", ti.slot_bytes);
+        printf("final_quality_step: %d\n", st.quality_step);
+        if (keep && save_image(o.png, keep, o.w, o.h, 3, &e) != VF_OK)
+            rc = cli_fail_err(&e);
+    }
+    plat_window_close(win);
+done_csv:
+    if (csv && fclose(csv) != 0 && rc == 0)
+        rc = cli_fail("%s: write failed", o.stats);
+done_dump:
+    if (plat_dump_close(&dump, &e) != VF_OK && rc == 0)
+        rc = cli_fail_err(&e);
+done:
+    vf_engine_destroy(eng);
+    if (mem)
+        plat_mem_release(mem, mem_bytes);
+    if (fsrc.fd >= 0)
+        close(fsrc.fd);
+    cli_arena_release(&ta);
+    return rc;
+}

@@ -1,0 +1,173 @@
+/* cmd_pack — `vfly pack INPUT... [--color FILE] [--tile N] --out FILE.vfp`.
+ *
+ * One input, or a mosaic of georeferenced cells with the same post spacing
+ * (DTED/HGT cells side by side; shared edge posts are taken once). The pack
+ * is written to FILE.vfp.tmp with positioned writes and renamed into place
+ * when complete, so an interrupted build never leaves a pack behind. */
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "arena.h"
+#include "cli.h"
+#include "load.h"
+#include "packer.h"
+
+int cmd_pack(int argc, char **argv);
+
+#define MAX_INPUTS 64
+
+static vf_status fd_write(void *user, uint64_t off, const void *buf, size_t len, vf_err *e)
+{
+    int fd = *(int *)user;
+    const uint8_t *p = buf;
+    while (len) {
+        ssize_t n = pwrite(fd, p, len, (off_t)off);
+        if (n < 0 && errno == EINTR)
+            continue;
+        if (n <= 0)
+            return err_set(e, VF_ERR_IO, "write failed: %s", n < 0 ? strerror(errno) : "disk full");
+        p += n;
+        len -= (size_t)n;
+        off += (uint64_t)n;
+    }
+    return VF_OK;
+}
+
+/* Places georeferenced cells into one raster (posts on a common lattice). */
+static int mosaic(raster *in, int n, const char **names, arena *a, raster *out)
+{
+    if (n == 1) {
+        *out = in[0];
+        return 0;
+    }
+    double dx = in[0].g.dx, dy = in[0].g.dy;
+    double W = 1e30, S = 1e30, E = -1e30, N = -1e30;
+    for (int i = 0; i < n; i++) {
+        if (!in[i].g.valid || in[i].channels != 1)
+            return cli_fail("%s: a mosaic needs georeferenced single-channel inputs", names[i]);
+        if (fabs(in[i].g.dx - dx) > 1e-9 * dx || fabs(in[i].g.dy - dy) > 1e-9 * dy)
+            return cli_fail("%s: post spacing %gx%g differs from %s (%gx%g)", names[i],
+                            in[i].g.dx, in[i].g.dy, names[0], dx, dy);
+        W = fmin(W, in[i].g.west);
+        S = fmin(S, in[i].g.south);
+        E = fmax(E, in[i].g.east);
+        N = fmax(N, in[i].g.north);
+    }
+    double k = in[0].g.geographic ? 3600.0 : 1.0; /* degrees -> arc seconds */
+    long w = lround((E - W) * k / dx) + 1, h = lround((N - S) * k / dy) + 1;
+    if (w < 1 || h < 1 || w > 65536 || h > 65536)
+        return cli_fail("mosaic: %ldx%ld posts", w, h);
+    *out = in[0];
+    out->width = (int)w;
+    out->height = (int)h;
+    out->g.west = W;
+    out->g.south = S;
+    out->g.east = E;
+    out->g.north = N;
+    out->data = arena_push_array(a, (size_t)w * (size_t)h, sizeof(float), 64);
+    if (!out->data)
+        return cli_fail("mosaic: %s", a->error);
+    for (size_t i = 0; i < (size_t)w * (size_t)h; i++)
+        out->data[i] = NAN;
+    for (int i = 0; i < n; i++) {
+        long x0 = lround((in[i].g.west - W) * k / dx), y0 = lround((N - in[i].g.north) * k / dy);
+        for (int y = 0; y < in[i].height; y++)
+            for (int x = 0; x < in[i].width; x++)
+                out->data[(size_t)(y0 + y) * (size_t)w + (size_t)(x0 + x)] = raster_at(&in[i], x, y, 0);
+    }
+    out->voids = 0;
+    for (size_t i = 0; i < (size_t)w * (size_t)h; i++)
+        out->voids += isnan(out->data[i]) ? 1 : 0;
+    return 0;
+}
+
+int cmd_pack(int argc, char **argv)
+{
+    const char *names[MAX_INPUTS], *out = NULL, *color = NULL;
+    int n = 0;
+    uint32_t tile = 128;
+    for (int i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--out") && i + 1 < argc) {
+            out = argv[++i];
+        } else if (!strcmp(argv[i], "--color") && i + 1 < argc) {
+            color = argv[++i];
+        } else if (!strcmp(argv[i], "--tile") && i + 1 < argc) {
+            tile = (uint32_t)strtoul(argv[++i], NULL, 10);
+        } else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
+            if (cli_parse_threads(argv[++i]) < 0)
+                return 2; /* packing is single threaded; accepted for the contract */
+        } else if (argv[i][0] == '-' && argv[i][1]) {
+            cli_fail("pack: unknown option '%s'", argv[i]);
+            return 2;
+        } else if (n == MAX_INPUTS) {
+            return cli_fail("pack: more than %d inputs", MAX_INPUTS);
+        } else {
+            names[n++] = argv[i];
+        }
+    }
+    if (!n || !out) {
+        fputs("usage: vfly pack INPUT... [--color FILE] [--tile N] --out FILE.vfp\n", stderr);
+        return 2;
+    }
+    if (color && n > 1)
+        return cli_fail("pack: --color goes with a single input");
+    arena a;
+    if (cli_arena_init(&a, cli_arena_default_bytes(), "pack"))
+        return 1;
+    raster in[MAX_INPUTS], elev, col;
+    vf_err e;
+    int rc = 0;
+    for (int i = 0; i < n && !rc; i++)
+        if (load_raster(names[i], NULL, &a, &in[i], &e) != VF_OK)
+            rc = cli_fail_err(&e);
+    if (!rc && color && load_raster(color, NULL, &a, &col, &e) != VF_OK)
+        rc = cli_fail_err(&e);
+    if (!rc)
+        rc = mosaic(in, n, names, &a, &elev);
+    pack_info pi;
+    double sx, sy;
+    packer_spacing(&elev, &sx, &sy);
+    if (!rc && pack_plan(&pi, (uint32_t)elev.width, (uint32_t)elev.height, tile, color != NULL, sx,
+                         sy, &e) != VF_OK)
+        rc = cli_fail("%s: %s", names[0], e.msg);
+    packer_raster_src src;
+    if (!rc) {
+        pi.g = elev.g;
+        if (packer_raster_prepare(&src, &pi, &elev, color ? &col : NULL, &a, &e) != VF_OK)
+            rc = cli_fail("%s: %s", names[0], e.msg);
+    }
+    char tmp[4200];
+    snprintf(tmp, sizeof tmp, "%s.tmp", out);
+    int fd = -1;
+    if (!rc) {
+        fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+        if (fd < 0)
+            rc = cli_fail("%s: %s", out, strerror(errno));
+    }
+    if (!rc) {
+        vf_status s = packer_build(&pi, packer_raster_tile, &src, fd_write, &fd, &a, 1, &e);
+        if (s == VF_OK && fsync(fd) != 0)
+            s = err_set(&e, VF_ERR_IO, "fsync: %s", strerror(errno));
+        if (close(fd) != 0 && s == VF_OK)
+            s = err_set(&e, VF_ERR_IO, "close: %s", strerror(errno));
+        if (s == VF_OK && rename(tmp, out) != 0)
+            s = err_set(&e, VF_ERR_IO, "rename: %s", strerror(errno));
+        if (s != VF_OK) {
+            unlink(tmp);
+            rc = cli_fail("%s: %s", out, e.msg);
+        }
+    }
+    if (!rc)
+        printf("pack: %s\nwidth: %u\nheight: %u\ntile: %u\nlevels: %u\ntiles: %u\n"
+               "bytes: %llu\nmin: %g\nmax: %g\nslot_bytes: %llu\n",
+               out, pi.width, pi.height, pi.tile, pi.levels, pi.tile_count,
+               (unsigned long long)pi.file_bytes, pi.hmin, pi.hmax,
+               (unsigned long long)pi.max_volume_bytes);
+    cli_arena_release(&a);
+    return rc;
+}
