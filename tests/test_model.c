@@ -365,6 +365,23 @@ START_TEST(cmd_repeats_take_the_median)
 }
 END_TEST
 
+START_TEST(cmd_skips_oversubscribed)
+{
+    /* vfly bench's CSV: rows with oversubscribed=1 are not fitted */
+    const char *path = write_tmp("algorithm,case,threads,seconds,min,max,runs,oversubscribed\n"
+                                 "X,c,1,10,0,0,5,0\nX,c,2,6,0,0,5,0\nX,c,4,9,0,0,5,1\n");
+    const char *args[] = {path};
+    run_out r = run_model(1, args);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    ck_assert_ptr_nonnull(strstr(r.out, "Ignored 1 rows marked oversubscribed"));
+    /* two points, two parameters: Tom's fit is exact, t(2) = 6 */
+    ck_assert_double_eq_tol(value_of(r.out, "green X c ", "R1="), 10.0, 1e-6);
+    ck_assert_ptr_null(strstr(r.out, "| measured | 9.00"));
+    unlink(path);
+    run_free(&r);
+}
+END_TEST
+
 START_TEST(cmd_bad_input)
 {
     static const struct {
@@ -474,6 +491,7 @@ int main(void)
     tcase_add_test(tc, cmd_report_fixture);
     tcase_add_test(tc, cmd_lsq_default);
     tcase_add_test(tc, cmd_repeats_take_the_median);
+    tcase_add_test(tc, cmd_skips_oversubscribed);
     tcase_add_test(tc, cmd_bad_input);
     tcase_add_test(tc, cmd_plot_files);
     suite_add_tcase(s, tc);

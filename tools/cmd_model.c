@@ -15,7 +15,10 @@
  * report printed its figures, so they compare digit for digit.
  *
  * Several rows at the same (algorithm, case, threads) are repeats: their
- * median is the time at that thread count.
+ * median is the time at that thread count. When the header has an
+ * `oversubscribed` column (vfly bench writes one), rows with 1 there are
+ * left out: more threads than CPUs measures the scheduler, not the
+ * algorithm.
  *
  * --plot DIR writes DIR/speedup.dat and DIR/speedup.gp (speedup against p,
  * measured and both models) and, when gnuplot is installed, runs it to make
@@ -40,7 +43,7 @@
 
 int cmd_model(int argc, char **argv);
 
-enum { MAX_CASES = 4096, HASH_SLOTS = 8192, MAX_NAME = 64 };
+enum { MAX_CASES = 4096, HASH_SLOTS = 8192, MAX_NAME = 64, MAX_FIELDS = 16 };
 
 static const int predict_p[] = {4, 8, 12, 16, 32, 64};
 #define NPRED ((int)(sizeof predict_p / sizeof predict_p[0]))
@@ -74,6 +77,8 @@ typedef struct model_run {
     size_t ngroups;
     int32_t *slots; /* hash of (alg, case) -> group index, -1 empty */
     int report;
+    int over_col;       /* index of an `oversubscribed` column, -1 if none */
+    size_t over_rows;   /* rows skipped because they were oversubscribed */
 } model_run;
 
 /* ---- CSV ------------------------------------------------------------------ */
@@ -230,13 +235,17 @@ static int parse_csv(model_run *m, const char *data, size_t size)
         for (size_t i = 0; i < line.n; i++)
             if (line.s[i] == 0)
                 return fail_line(m, lineno, "NUL byte in a text file");
-        text f[4];
-        int k = split(line, f, 4);
+        text f[MAX_FIELDS];
+        int k = split(line, f, MAX_FIELDS);
         if (!have_header) {
             if (k < 4 || !text_eq(f[0], "algorithm") || !text_eq(f[1], "case") ||
                 !text_eq(f[2], "threads") || !text_eq(f[3], "seconds"))
                 return fail_line(m, lineno,
                                  "expected the header algorithm,case,threads,seconds");
+            m->over_col = -1;
+            for (int c = 4; c < k && c < MAX_FIELDS; c++)
+                if (text_eq(f[c], "oversubscribed"))
+                    m->over_col = c;
             have_header = 1;
             continue;
         }
@@ -255,6 +264,11 @@ static int parse_csv(model_run *m, const char *data, size_t size)
         if (parse_double(f[3], &r.t) || !(r.t > 0.0))
             return fail_line(m, lineno, "seconds must be a positive number, got '%.*s'",
                              (int)(f[3].n > 32 ? 32 : f[3].n), f[3].s);
+        /* more threads than CPUs measures the scheduler, not the algorithm */
+        if (m->over_col >= 0 && m->over_col < k && text_eq(f[m->over_col], "1")) {
+            m->over_rows++;
+            continue;
+        }
         int32_t g = group_of(m, f[0], f[1]);
         if (g < 0)
             return fail_line(m, lineno, "more than %d (algorithm, case) pairs", MAX_CASES);
@@ -265,7 +279,8 @@ static int parse_csv(model_run *m, const char *data, size_t size)
     if (!have_header)
         return cli_fail("%s: no header line algorithm,case,threads,seconds", m->path);
     if (m->nrows == 0)
-        return cli_fail("%s: no measurements after the header", m->path);
+        return cli_fail("%s: no measurements after the header%s", m->path,
+                        m->over_rows ? " (all marked oversubscribed)" : "");
     return 0;
 }
 
@@ -420,6 +435,9 @@ static void print_tables(const model_run *m)
                             "printed them"
                           : "least squares over every measured p (relative residuals)";
 
+    if (m->over_rows)
+        printf("\nIgnored %zu rows marked oversubscribed (more threads than CPUs).\n",
+               m->over_rows);
     printf("\n## Green's model (like the report's Table 2.4)\n\nFit: %s.\n\n", how);
     printf("| algorithm | case | R1 (s) | R2 (s) | alpha (s) | p_max | s_max |\n");
     printf("| --- | --- | ---: | ---: | ---: | ---: | ---: |\n");
