@@ -51,7 +51,7 @@ EXAMPLES  := $(patsubst tools/examples/%.c,$(BUILD)/examples/%,$(wildcard tools/
 # The test binaries count malloc/calloc/realloc through the linker (tests/testutil.c).
 WRAP := -Wl,--wrap=malloc -Wl,--wrap=calloc -Wl,--wrap=realloc -Wl,--wrap=free
 
-.PHONY: all check sanitize bench fuzz lint clean bootstrap tests run-tests format
+.PHONY: all check sanitize bench fuzz lint clean bootstrap tests run-tests format demo
 .SUFFIXES:
 .DELETE_ON_ERROR:
 .SECONDARY:
@@ -103,6 +103,19 @@ sanitize: bootstrap-quiet
 	@$(MAKE) --no-print-directory BUILD=build/asan SAN=address,undefined OPT=-O1 run-tests
 	@VF_TSAN=1 $(MAKE) --no-print-directory BUILD=build/tsan SAN=thread OPT=-O1 CC=clang \
 	    run-tests
+
+# The default flythrough: a window when a display exists and SDL opens it,
+# else headless frames to out/demo.y4m and one frame to out/demo.png.
+DEMO_FRAMES ?= 240
+demo: bootstrap-quiet $(BUILD)/vfly
+	@mkdir -p out
+	@if [ -n "$$DISPLAY" ] && $(BUILD)/vfly fly --window --frames 1 --size 320x180 >/dev/null 2>&1; then \
+	    $(BUILD)/vfly fly --window; \
+	else \
+	    echo "demo: no display; writing out/demo.y4m and out/demo.png"; \
+	    $(BUILD)/vfly fly --frames $(DEMO_FRAMES) --dump out/demo.y4m --png out/demo.png \
+	        --stats out/demo.csv; \
+	fi
 
 bench: bootstrap-quiet $(BENCHES) $(BUILD)/vfly
 	@mkdir -p out/bench
