@@ -110,15 +110,27 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                       .loaders = d->loaders,
                       .max_requests = f->max_loads,
                       .lod_px = d->lod_px};
-    /* the renderer sees at most one instance per ring slot */
+    /* The ring takes what is left after the fixed parts, which themselves
+     * grow with the slot count (renderer instances, plan lists): iterate. */
     size_t slot_bytes = stream_slot_bytes(&f->pi);
     size_t left = arena_free_bytes(a);
-    size_t fixed_guess = stream_fixed_bytes(&sd) + 2 * render_ctx_bytes(&(render_desc){
-                             .max_w = f->max_w, .max_h = f->max_h, .max_instances = 4096,
-                             .workers = (int)pool_width(e->pool)}) +
-                         (size_t)f->max_w * f->max_h * 3 + (1u << 20);
-    size_t ring = d->ring_bytes ? d->ring_bytes : (left > fixed_guess ? left - fixed_guess : 0);
-    uint32_t slots = (uint32_t)(ring / (slot_bytes + 256));
+    uint32_t slots = 0;
+    if (d->ring_bytes) {
+        slots = (uint32_t)(d->ring_bytes / (slot_bytes + 256));
+    } else {
+        size_t guess = left / (slot_bytes + 256);
+        for (int it = 0; it < 4; it++) {
+            uint32_t g = (uint32_t)(guess > 4096 ? 4096 : guess < 1 ? 1 : guess);
+            sd.slots = g;
+            render_desc gd = {.max_w = f->max_w, .max_h = f->max_h, .max_instances = (int)g,
+                              .workers = (int)pool_width(e->pool)};
+            size_t fixed = stream_fixed_bytes(&sd) + render_ctx_bytes(&gd) +
+                           (size_t)f->max_w * f->max_h * 3 + (size_t)(g + 1) * sizeof(scene_inst) +
+                           (64u << 10);
+            guess = left > fixed ? (left - fixed) / (slot_bytes + 256) : 0;
+        }
+        slots = (uint32_t)(guess > 4096 ? 4096 : guess);
+    }
     if (slots > 4096)
         slots = 4096;
     sd.slots = slots;

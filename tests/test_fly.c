@@ -1,0 +1,379 @@
+/* Suite: fly — the flythrough end to end: `vfly fly` Y4M output decodes to
+ * the expected frames and size; a flight over a generated pack several
+ * times larger than the engine arena keeps the arena's high-water mark and
+ * the allocation count constant; a fault-injected pack keeps flying and
+ * reports the error; two engines in one process; the example simulator
+ * loop runs N ticks; the SDL window under Xvfb shows the terrain. */
+#include <check.h>
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "pack.h"
+#include "packer.h"
+#include "plat.h"
+#include "plat_dump.h"
+#include "plat_sdl2.h"
+#include "testutil.h"
+#include "vfly.h"
+
+int cmd_fly(int argc, char **argv);
+int cmd_pack(int argc, char **argv);
+
+static void synth(void *user, const pack_info *p, unsigned l, uint32_t tx, uint32_t ty, float *h,
+                  uint8_t *rgb)
+{
+    (void)user;
+    uint32_t T = p->tile;
+    for (uint32_t r = 0; r < T; r++)
+        for (uint32_t c = 0; c < T; c++) {
+            uint64_t js = (uint64_t)ty * T + (T - 1 - r), i = (uint64_t)tx * T + c;
+            size_t o = (size_t)r * T + c;
+            double x = ((double)i + 0.5) * (1 << l), y = ((double)js + 0.5) * (1 << l);
+            h[o] = js >= p->lh[l] || i >= p->lw[l]
+                       ? NAN
+                       : (float)(300 + 80 * sin(x * 0.02) * cos(y * 0.017) + 20 * sin(x * 0.11));
+            rgb[3 * o] = (uint8_t)(80 + 60 * sin(x * 0.01));
+            rgb[3 * o + 1] = 140;
+            rgb[3 * o + 2] = 70;
+        }
+}
+
+/* A generated pack in memory: side x side posts of 10 m, tiles of 32. */
+static packer_mem gen_pack(uint32_t side, pack_info *pi)
+{
+    static unsigned char *scratch;
+    size_t sb = 64u << 20;
+    scratch = malloc(sb);
+    arena a;
+    arena_init(&a, scratch, sb, "gen");
+    vf_err e;
+    ck_assert_int_eq(pack_plan(pi, side, side, 32, 1, 10, 10, &e), VF_OK);
+    packer_mem m = {malloc(pi->file_bytes), pi->file_bytes};
+    ck_assert_int_eq(packer_build(pi, synth, NULL, packer_mem_write, &m, &a, 0, &e), VF_OK);
+    free(scratch);
+    return m;
+}
+
+typedef struct faulty {
+    packer_mem *m;
+    uint64_t bad_lo, bad_hi; /* reads starting in [lo, hi) fail */
+    int shorten;             /* 1: return VF_ERR_IO as a short read would */
+} faulty;
+
+static vf_status faulty_read(void *user, uint64_t off, void *buf, size_t len)
+{
+    faulty *f = user;
+    if (off >= f->bad_lo && off < f->bad_hi)
+        return VF_ERR_IO;
+    vf_err e;
+    return packer_mem_read(f->m, off, buf, len, &e);
+}
+
+static vf_engine *make_engine(void **mem, size_t bytes, int threads)
+{
+    *mem = malloc(bytes);
+    vf_config cfg = {.memory = *mem, .memory_size = bytes, .threads = threads,
+                     .quality = VF_QUALITY_FAST};
+    vf_engine *e;
+    ck_assert_int_eq(vf_engine_create(&cfg, &e), VF_OK);
+    return e;
+}
+
+START_TEST(y4m_dump_decodes)
+{
+    const char *out = "build/test_fly.y4m";
+    char *argv[] = {"fly", "--frames", "5", "--size", "96x54", "--dump", (char *)out,
+                    "--threads", "1", NULL};
+    ck_assert_int_eq(cmd_fly(9, argv), 0);
+    size_t n;
+    uint8_t *d = test_read_file(out, &n);
+    ck_assert_ptr_nonnull(d);
+    int w = 0, h = 0, fps = 0;
+    ck_assert_int_eq(sscanf((const char *)d, "YUV4MPEG2 W%d H%d F%d:1", &w, &h, &fps), 3);
+    ck_assert_int_eq(w, 96);
+    ck_assert_int_eq(h, 54);
+    ck_assert_int_eq(fps, 60);
+    const uint8_t *p = memchr(d, '\n', n);
+    ck_assert_ptr_nonnull(p);
+    size_t hdr = (size_t)(p + 1 - d), frame = 6 + 96 * 54 + 2 * 48 * 27;
+    ck_assert_uint_eq((n - hdr) % frame, 0);
+    ck_assert_uint_eq((n - hdr) / frame, 5);
+    /* every frame starts with FRAME and its luma is neither black nor flat */
+    for (int f = 0; f < 5; f++) {
+        const uint8_t *fr = d + hdr + (size_t)f * frame;
+        ck_assert_int_eq(memcmp(fr, "FRAME\n", 6), 0);
+        double sum = 0, sum2 = 0;
+        for (int i = 0; i < 96 * 54; i++) {
+            sum += fr[6 + i];
+            sum2 += (double)fr[6 + i] * fr[6 + i];
+        }
+        double mean = sum / (96 * 54), var = sum2 / (96 * 54) - mean * mean;
+        ck_assert_msg(mean > 40 && mean < 235, "frame %d luma mean %g", f, mean);
+        ck_assert_msg(var > 20, "frame %d is flat (variance %g)", f, var);
+    }
+    free(d);
+    unlink(out);
+}
+END_TEST
+
+START_TEST(rgb_to_i420_values)
+{
+    /* BT.601 studio range: white 235, black 16, red Y 81 Cr 240 */
+    uint8_t rgb[4 * 3] = {255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255};
+    uint8_t y[4], u, v;
+    plat_rgb_to_i420(rgb, 2, 2, y, &u, &v);
+    ck_assert_uint_eq(y[0], 235);
+    ck_assert_uint_eq(u, 128);
+    memset(rgb, 0, sizeof rgb);
+    plat_rgb_to_i420(rgb, 2, 2, y, &u, &v);
+    ck_assert_uint_eq(y[3], 16);
+    for (int i = 0; i < 4; i++) {
+        rgb[3 * i] = 255;
+        rgb[3 * i + 1] = rgb[3 * i + 2] = 0;
+    }
+    plat_rgb_to_i420(rgb, 2, 2, y, &u, &v);
+    ck_assert_uint_eq(y[0], 81); /* 16 + 0.2568 * 255 = 81.5, rounded down in 16.16 */
+    ck_assert_uint_eq(v, 240);
+}
+END_TEST
+
+START_TEST(flight_over_pack_larger_than_arena)
+{
+    pack_info pi;
+    packer_mem m = gen_pack(2048, &pi); /* ~28 MB of tiles */
+    void *mem;
+    size_t arena_bytes = 3u << 20;
+    vf_engine *e = make_engine(&mem, arena_bytes, 1);
+    faulty src = {&m, 0, 0, 0};
+    vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 0, .max_width = 160,
+                       .max_height = 90, .max_loads = 4};
+    ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
+    ck_assert_uint_gt(m.size, 8 * arena_bytes);
+    vf_terrain_info ti;
+    ck_assert_int_eq(vf_engine_terrain(e, &ti), VF_OK);
+    ck_assert_double_eq_tol(ti.width_m, 20480, 1e-9);
+    uint8_t *px = malloc(160 * 90 * 3);
+    vf_framebuffer fb = {px, 160, 90, 160 * 3};
+    size_t high0 = vf_engine_arena_high(e);
+    vf_frame_stats st;
+    int frames = test_under_tsan() ? 60 : 240, bad = 0;
+    uint64_t allocs = test_alloc_count();
+    for (int f = 0; f < frames; f++) {
+        /* fly diagonally across the whole terrain, low */
+        double s = (double)f / frames;
+        double eye[3] = {1000 + 18000 * s, 1000 + 18000 * s, 700};
+        double fwd[3] = {1, 1, -0.5}, up[3] = {0, 0, 1}, vel[3] = {1000, 1000, 0};
+        bad |= vf_engine_set_camera(e, eye, fwd, up, 60, vel) != VF_OK;
+        bad |= vf_engine_frame(e, &fb, 1000, &st) != VF_OK;
+    }
+    uint64_t allocs_after = test_alloc_count();
+    ck_assert_int_eq(bad, 0);
+    ck_assert_uint_eq(allocs_after, allocs);
+    ck_assert_uint_eq(vf_engine_arena_high(e), high0);
+    ck_assert_uint_le(high0, arena_bytes);
+    /* streaming really happened: more tiles loaded than the ring holds */
+    ck_assert_uint_gt(st.tiles_loaded, ti.slots);
+    ck_assert_uint_eq(st.load_errors, 0);
+    ck_assert_uint_gt(st.tiles_drawn, 0);
+    vf_engine_destroy(e);
+    free(mem);
+    free(px);
+    free(m.buf);
+}
+END_TEST
+
+START_TEST(fault_injected_pack_keeps_flying)
+{
+    pack_info pi;
+    packer_mem m = gen_pack(512, &pi);
+    /* every level-0 and level-1 tile read fails; coarser levels work */
+    faulty src = {&m, pi.data_offset, pi.data_offset + (uint64_t)pi.first[2] * pi.record_bytes, 0};
+    void *mem;
+    vf_engine *e = make_engine(&mem, 32u << 20, 1);
+    vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 1, .max_width = 96,
+                       .max_height = 64};
+    ck_assert_int_eq(vf_engine_load_pack(e, &pd), VF_OK);
+    uint8_t *px = malloc(96 * 64 * 3);
+    vf_framebuffer fb = {px, 96, 64, 96 * 3};
+    vf_frame_stats st;
+    for (int f = 0; f < 30; f++) {
+        double eye[3] = {2560, 200, 500}, fwd[3] = {0, 1, -0.5}, up[3] = {0, 0, 1};
+        ck_assert_int_eq(vf_engine_set_camera(e, eye, fwd, up, 60, NULL), VF_OK);
+        ck_assert_int_eq(vf_engine_frame(e, &fb, 1000, &st), VF_OK);
+        usleep(2000);
+    }
+    ck_assert_uint_gt(st.load_errors, 0);
+    ck_assert(strstr(st.last_error, "read") != NULL);
+    ck_assert_uint_gt(st.tiles_drawn, 0);
+    ck_assert_uint_gt(st.tiles_fallback + st.tiles_missing, 0);
+    /* the frame still shows terrain, not just sky */
+    double g = 0;
+    for (int i = 0; i < 96 * 64; i++)
+        g += px[3 * i + 1] - px[3 * i + 2]; /* green terrain vs blue sky */
+    ck_assert_msg(g > 0, "no terrain visible (green - blue = %g)", g);
+    vf_engine_destroy(e);
+    /* a pack whose coarsest level cannot be read refuses to load, cleanly */
+    e = make_engine(&mem, 32u << 20, 0);
+    faulty all = {&m, pi.data_offset, pi.file_bytes, 0};
+    pd.user = &all;
+    ck_assert_int_eq(vf_engine_load_pack(e, &pd), VF_ERR_IO);
+    ck_assert(strstr(vf_engine_error(e), "coarsest") != NULL);
+    vf_engine_destroy(e);
+    free(mem);
+    free(px);
+    free(m.buf);
+}
+END_TEST
+
+START_TEST(two_engines_one_process)
+{
+    pack_info pi;
+    packer_mem m = gen_pack(256, &pi);
+    faulty src = {&m, 0, 0, 0};
+    void *m1, *m2;
+    vf_engine *a = make_engine(&m1, 16u << 20, 0), *b = make_engine(&m2, 16u << 20, 1);
+    vf_pack_desc pd = {.read = faulty_read, .user = &src, .max_width = 64, .max_height = 48};
+    ck_assert_int_eq(vf_engine_load_pack(a, &pd), VF_OK);
+    ck_assert_int_eq(vf_engine_load_pack(b, &pd), VF_OK);
+    uint8_t pa[64 * 48 * 3], pb[64 * 48 * 3];
+    vf_framebuffer fa = {pa, 64, 48, 192}, fbb = {pb, 64, 48, 192};
+    vf_frame_stats st;
+    double eye[3] = {1280, -300, 700}, fwd[3] = {0, 1, -0.4}, up[3] = {0, 0, 1};
+    for (int f = 0; f < 10; f++) {
+        ck_assert_int_eq(vf_engine_set_camera(a, eye, fwd, up, 60, NULL), VF_OK);
+        ck_assert_int_eq(vf_engine_set_camera(b, eye, fwd, up, 60, NULL), VF_OK);
+        ck_assert_int_eq(vf_engine_frame(a, &fa, 1e5, &st), VF_OK);
+        ck_assert_int_eq(vf_engine_frame(b, &fbb, 1e5, &st), VF_OK);
+    }
+    /* same pack, same camera, everything loaded: the same picture from 0 and 1 workers */
+    ck_assert_int_eq(memcmp(pa, pb, sizeof pa), 0);
+    /* misuse is refused */
+    ck_assert_int_eq(vf_engine_load_pack(a, &pd), VF_ERR_INVALID);
+    vf_framebuffer big = {pa, 4096, 48, 4096 * 3};
+    ck_assert_int_eq(vf_engine_frame(a, &big, 16, &st), VF_ERR_INVALID);
+    ck_assert_int_eq(vf_engine_frame(a, &fa, 0, &st), VF_ERR_INVALID);
+    vf_engine_destroy(a);
+    vf_engine_destroy(b);
+    free(m1);
+    free(m2);
+    free(m.buf);
+}
+END_TEST
+
+START_TEST(pack_command_and_sim_loop)
+{
+    const char *out = "build/test_fly.vfp";
+    char *argv[] = {"pack", "assets/jacksboro_elev_403x344_s16le.raw", "--color",
+                    "assets/jacksboro_color_403x344_rgb_planar.raw", "--tile", "64", "--out",
+                    (char *)out, NULL};
+    ck_assert_int_eq(cmd_pack(8, argv), 0);
+    struct stat sb;
+    ck_assert_int_eq(stat(out, &sb), 0);
+    /* bad input: one clean error, non-zero */
+    char *bad[] = {"pack", "tests/test_fly.c", "--out", "build/bad.vfp", NULL};
+    ck_assert_int_ne(cmd_pack(4, bad), 0);
+    ck_assert_int_ne(stat("build/bad.vfp", &sb), 0);
+    const char *sim = "build/examples/sim_loop";
+    if (access(sim, X_OK) != 0)
+        ck_assert_int_eq(system("make --no-print-directory -s build/examples/sim_loop >/dev/null"),
+                         0);
+    FILE *p = popen("build/examples/sim_loop build/test_fly.vfp 90 64x36", "r");
+    ck_assert_ptr_nonnull(p);
+    char line[256];
+    int ticks = -1;
+    long errors = -1;
+    while (fgets(line, sizeof line, p)) {
+        sscanf(line, "ticks: %d", &ticks);
+        sscanf(line, "load_errors: %ld", &errors);
+    }
+    ck_assert_int_eq(pclose(p), 0);
+    ck_assert_int_eq(ticks, 90);
+    ck_assert_int_eq(errors, 0);
+    unlink(out);
+}
+END_TEST
+
+START_TEST(window_under_xvfb_shows_terrain)
+{
+    if (system("command -v Xvfb >/dev/null 2>&1") != 0) {
+        fprintf(stderr, "fly: Xvfb not installed; window test skipped\n");
+        return;
+    }
+    pid_t x = fork();
+    if (x == 0) {
+        execlp("Xvfb", "Xvfb", ":87", "-screen", "0", "320x240x24", "-nolisten", "tcp",
+               (char *)NULL);
+        _exit(127);
+    }
+    for (int i = 0; i < 100 && access("/tmp/.X11-unix/X87", F_OK) != 0; i++)
+        usleep(50000);
+    setenv("DISPLAY", ":87", 1);
+    pack_info pi;
+    packer_mem m = gen_pack(256, &pi);
+    faulty src = {&m, 0, 0, 0};
+    void *mem;
+    vf_engine *e = make_engine(&mem, 16u << 20, 0);
+    vf_pack_desc pd = {.read = faulty_read, .user = &src, .max_width = 160, .max_height = 90};
+    ck_assert_int_eq(vf_engine_load_pack(e, &pd), VF_OK);
+    static uint8_t px[160 * 90 * 3], back[160 * 90 * 3];
+    vf_framebuffer fb = {px, 160, 90, 480};
+    vf_frame_stats st;
+    double eye[3] = {1280, -300, 700}, fwd[3] = {0, 1, -0.4}, up[3] = {0, 0, 1};
+    for (int f = 0; f < 5; f++) {
+        ck_assert_int_eq(vf_engine_set_camera(e, eye, fwd, up, 60, NULL), VF_OK);
+        ck_assert_int_eq(vf_engine_frame(e, &fb, 1e5, &st), VF_OK);
+    }
+    plat_window *w;
+    vf_err err;
+    ck_assert_msg(plat_window_open(&w, "vfly test", 160, 90, 0, &err) == VF_OK, "%s", err.msg);
+    plat_input in;
+    for (int i = 0; i < 3; i++) {
+        plat_window_poll(w, &in);
+        ck_assert_int_eq(plat_window_present(w, px, 160, 90, 480, &err), VF_OK);
+    }
+    /* read back what is on screen: the frame, not black */
+    ck_assert_int_eq(plat_window_present(w, px, 160, 90, 480, &err), VF_OK);
+    ck_assert_int_eq(plat_window_read(w, back, 160, 90, &err), VF_OK);
+    double mean = 0, diff = 0;
+    for (size_t i = 0; i < sizeof back; i++) {
+        mean += back[i];
+        diff += abs((int)back[i] - (int)px[i]);
+    }
+    mean /= sizeof back;
+    diff /= sizeof back;
+    plat_window_close(w);
+    kill(x, SIGTERM);
+    waitpid(x, NULL, 0);
+    ck_assert_msg(mean > 30, "window is black (mean %g)", mean);
+    ck_assert_msg(diff < 8, "window differs from the frame by %g on average", diff);
+    vf_engine_destroy(e);
+    free(mem);
+    free(m.buf);
+}
+END_TEST
+
+int main(void)
+{
+    Suite *s = suite_create("fly");
+    TCase *tc = tcase_create("core");
+    tcase_set_timeout(tc, 180);
+    tcase_add_test(tc, rgb_to_i420_values);
+    tcase_add_test(tc, y4m_dump_decodes);
+    tcase_add_test(tc, flight_over_pack_larger_than_arena);
+    tcase_add_test(tc, fault_injected_pack_keeps_flying);
+    tcase_add_test(tc, two_engines_one_process);
+    tcase_add_test(tc, pack_command_and_sim_loop);
+    tcase_add_test(tc, window_under_xvfb_shows_terrain);
+    suite_add_tcase(s, tc);
+    SRunner *r = srunner_create(s);
+    srunner_run_all(r, CK_NORMAL);
+    int failed = srunner_ntests_failed(r);
+    srunner_free(r);
+    return failed ? EXIT_FAILURE : EXIT_SUCCESS;
+}
