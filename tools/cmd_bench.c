@@ -35,6 +35,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "arena.h"
 #include "camera.h"
@@ -167,6 +168,15 @@ static void record(bench *b, const char *alg, const char *cas, int threads, doub
     r->max = t[n - 1];
     r->median = n % 2 ? t[n / 2] : 0.5 * (t[n / 2 - 1] + t[n / 2]);
     r->runs = n;
+}
+
+/* CPU seconds of the whole process (all threads): unlike the wall clock it
+ * barely moves when other processes compete for the CPUs. */
+static double cpu_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
 static double seconds_since(uint64_t t0)
@@ -533,7 +543,7 @@ static int bench_quality(bench *b, sbuf *md, sbuf *csv)
     sb_printf(md, "\n### Speed versus accuracy: rendering (%dx%d, %d thread%s, median of %d)\n\n"
                   "Error against the `reference` preset at full resolution. Reduced "
                   "resolutions are upscaled (nearest) before comparing. P = on the Pareto front "
-                  "(nothing else is both faster and more accurate, by PSNR).\n",
+                  "(nothing else costs less CPU time and has a higher PSNR).\n",
               QW, QH, threads, threads > 1 ? "s" : "", b->repeat);
     for (uint32_t seed = 1; seed <= 2; seed++) {
         arena_mark m0 = arena_get_mark(b->a);
@@ -566,7 +576,7 @@ static int bench_quality(bench *b, sbuf *md, sbuf *csv)
         uint8_t *ref = arena_push_array(b->a, QW * QH, 3, 64);
         uint8_t *img = arena_push_array(b->a, QW * QH, 3, 64);
         uint8_t *up_img = arena_push_array(b->a, QW * QH, 3, 64);
-        double ms[MAXROWS], pv[MAXROWS], sv[MAXROWS];
+        double ms[MAXROWS], cms[MAXROWS], pv[MAXROWS], sv[MAXROWS];
         /* the reference frame first (row 3 is the reference preset) */
         if (!ref || !img || !up_img ||
             render_frame(rc, p, &sc, &cam, &rows[3].o, ref, QW, QH, (size_t)QW * 3, NULL, &e)) {
@@ -575,21 +585,26 @@ static int bench_quality(bench *b, sbuf *md, sbuf *csv)
         }
         for (int i = 0; i < nrows; i++) {
             int w = QW * rows[i].scale_pct / 100, h = QH * rows[i].scale_pct / 100;
-            double t[MAX_REPEAT];
+            double t[MAX_REPEAT], c[MAX_REPEAT];
             for (int rep = -1; rep < b->repeat; rep++) {
                 uint64_t t0 = plat_now_ns();
+                double c0 = cpu_now();
                 vf_status st = render_frame(rc, p, &sc, &cam, &rows[i].o, img, w, h,
                                             (size_t)w * 3, NULL, &e);
-                double dt = seconds_since(t0);
+                double dt = seconds_since(t0), dc = cpu_now() - c0;
                 if (st) {
                     pool_destroy(p);
                     return cli_fail("bench: %s: %s", rows[i].name, e.msg);
                 }
-                if (rep >= 0)
+                if (rep >= 0) {
                     t[rep] = dt;
+                    c[rep] = dc;
+                }
             }
             qsort(t, (size_t)b->repeat, sizeof t[0], cmp_double);
+            qsort(c, (size_t)b->repeat, sizeof c[0], cmp_double);
             ms[i] = 1e3 * t[b->repeat / 2];
+            cms[i] = 1e3 * c[b->repeat / 2];
             /* nearest upscale of a reduced frame to QW x QH */
             for (int y = 0; y < QH; y++)
                 for (int x = 0; x < QW; x++) {
@@ -602,18 +617,19 @@ static int bench_quality(bench *b, sbuf *md, sbuf *csv)
                     ms[i], pv[i]);
         }
         pool_destroy(p);
-        sb_printf(md, "\n#### scene%u\n\n| setting | ms/frame | PSNR (dB) | SSIM | Pareto |\n"
-                      "| --- | ---: | ---: | ---: | :---: |\n",
+        sb_printf(md, "\n#### scene%u\n\n| setting | ms/frame (wall) | CPU ms/frame | PSNR (dB) | "
+                      "SSIM | Pareto |\n| --- | ---: | ---: | ---: | ---: | :---: |\n",
                   seed);
         for (int i = 0; i < nrows; i++) {
             int front = 1;
             for (int j = 0; j < nrows; j++)
-                if (j != i && ms[j] <= ms[i] && pv[j] >= pv[i] && (ms[j] < ms[i] || pv[j] > pv[i]))
+                if (j != i && cms[j] <= cms[i] && pv[j] >= pv[i] &&
+                    (cms[j] < cms[i] || pv[j] > pv[i]))
                     front = 0;
-            sb_printf(md, "| %s | %.1f | %.2f | %.4f | %s |\n", rows[i].name, ms[i], pv[i], sv[i],
-                      front ? "P" : "");
-            sb_printf(csv, "scene%u,%s,%d,%.3f,%.3f,%.5f,%d\n", seed, rows[i].name, threads, ms[i],
-                      pv[i], sv[i], front);
+            sb_printf(md, "| %s | %.1f | %.1f | %.2f | %.4f | %s |\n", rows[i].name, ms[i], cms[i],
+                      pv[i], sv[i], front ? "P" : "");
+            sb_printf(csv, "scene%u,%s,%d,%.3f,%.3f,%.3f,%.5f,%d\n", seed, rows[i].name, threads,
+                      ms[i], cms[i], pv[i], sv[i], front);
         }
         arena_rewind(b->a, m0);
     }
@@ -643,7 +659,7 @@ static int bench_accuracy(bench *b, sbuf *md, sbuf *csv)
                   "zscale 10 m, %d thread%s)\n\n"
                   "Surface error: every post's height against the iso-surface (density 127.5, "
                   "linear between voxel centres) of the column that covers it.\n\n"
-                  "| terrain | LOD | splat sigma | ms | voxels | rms error (m) | max error (m) |\n"
+                  "| terrain | LOD | splat sigma | CPU ms | voxels | rms error (m) | max error (m) |\n"
                   "| --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
               tsize, b->threads[b->nthreads - 1], b->threads[b->nthreads - 1] > 1 ? "s" : "");
     for (uint32_t seed = 1; seed <= 2; seed++) {
@@ -670,9 +686,9 @@ static int bench_accuracy(bench *b, sbuf *md, sbuf *csv)
                 for (int rep = -1; rep < b->repeat; rep++) {
                     arena_mark m1 = arena_get_mark(b->a);
                     vtm_result res;
-                    uint64_t t0 = plat_now_ns();
+                    double c0 = cpu_now();
                     vf_status st = vtm_voxelize(&plan, b->a, p, &res, &e);
-                    double dt = seconds_since(t0);
+                    double dt = cpu_now() - c0;
                     if (st) {
                         pool_destroy(p);
                         return cli_fail("bench: accuracy: %s", e.msg);
@@ -712,6 +728,27 @@ static int bench_accuracy(bench *b, sbuf *md, sbuf *csv)
 }
 
 /* ---- output ---------------------------------------------------------------------- */
+
+/* The Pareto plot of quality.csv (run: cd out/bench && gnuplot quality.gp):
+ * CPU time per frame against PSNR, every setting labelled, the front marked. */
+static const char pareto_gp[] =
+    "# written by vfly bench; run: gnuplot quality.gp\n"
+    "set datafile separator ','\n"
+    "set xlabel 'CPU ms per frame'\nset ylabel 'PSNR against reference (dB)'\n"
+    "set grid\nset key bottom right\nset yrange [15:100]\n"
+    "do for [fmt in 'png svg'] {\n"
+    "  if (fmt eq 'png') { if (strstrt(GPVAL_TERMINALS, 'pngcairo') > 0) "
+    "{ set terminal pngcairo size 900,600 } else { set terminal png size 900,600 } } "
+    "else { set terminal svg size 900,600 }\n"
+    "  do for [sc in 'scene1 scene2'] {\n"
+    "    set output 'pareto-'.sc.'.'.fmt\n    set title 'speed vs accuracy, '.sc\n"
+    "    plot 'quality.csv' every ::1 using (strcol(1) eq sc ? $5 : NaN):6 with points pt 7 "
+    "title 'setting', \\\n"
+    "         '' every ::1 using (strcol(1) eq sc && $8 == 1 ? $5 : NaN):6 with points pt 6 "
+    "ps 2.5 title 'Pareto front', \\\n"
+    "         '' every ::1 using (strcol(1) eq sc ? $5 : NaN):6:2 with labels left offset 1,0 "
+    "font ',7' notitle\n"
+    "  }\n}\n";
 
 static const bench_result *find(const bench *b, const char *alg, const char *cas, int threads)
 {
@@ -848,8 +885,8 @@ int cmd_bench(int argc, char **argv)
     sb_printf(&md, "## vfly bench%s\n\n", b.quick ? " --quick" : "");
     if (!rc && b.nres)
         tables(&b, &md);
-    sb_printf(&qcsv, "scene,setting,threads,ms,psnr_db,ssim,pareto\n");
-    sb_printf(&acsv, "terrain,setting,threads,ms,rms_m,max_m,voxels\n");
+    sb_printf(&qcsv, "scene,setting,threads,ms,cpu_ms,psnr_db,ssim,pareto\n");
+    sb_printf(&acsv, "terrain,setting,threads,cpu_ms,rms_m,max_m,voxels\n");
     if (!rc && strstr(only, "quality"))
         rc = bench_quality(&b, &md, &qcsv);
     if (!rc && strstr(only, "accuracy"))
@@ -881,6 +918,10 @@ int cmd_bench(int argc, char **argv)
             rc = cli_fail_err(&e);
         snprintf(path, sizeof path, "%s/quality.csv", outdir);
         if (!rc && strstr(only, "quality") && plat_write_atomic(path, qcsv.s, qcsv.n, &e))
+            rc = cli_fail_err(&e);
+        snprintf(path, sizeof path, "%s/quality.gp", outdir);
+        if (!rc && strstr(only, "quality") &&
+            plat_write_atomic(path, pareto_gp, strlen(pareto_gp), &e))
             rc = cli_fail_err(&e);
         snprintf(path, sizeof path, "%s/accuracy.csv", outdir);
         if (!rc && strstr(only, "accuracy") && plat_write_atomic(path, acsv.s, acsv.n, &e))
