@@ -280,6 +280,10 @@ START_TEST(vertical_and_grazing_rays)
     ck_assert_int_eq(camera_from_angles(&c, eye, 0, -90, 0, 30, &e), VF_OK);
     double d = pick_centre(&w, &c, VF_QUALITY_BALANCED);
     ck_assert_msg(fabs((1000 - d) - 200) <= 0.5, "straight down: hit at z %g", 1000 - d);
+    /* near-vertical: 0.5 degrees off the nadir, towards the north-east */
+    ck_assert_int_eq(camera_from_angles(&c, eye, 45, -89.5, 0, 30, &e), VF_OK);
+    d = pick_centre(&w, &c, VF_QUALITY_BALANCED);
+    ck_assert_msg(fabs((1000 - d * sin(89.5 * M_PI / 180.0)) - 200) <= 0.5, "near-vertical: %g", d);
     ck_assert_int_eq(camera_from_angles(&c, eye, 0, 90, 0, 30, &e), VF_OK);
     ck_assert(isinf(pick_centre(&w, &c, VF_QUALITY_BALANCED))); /* straight up: sky */
     /* grazing: 10 m above the ground, 2 and 1 degrees down, looking north */

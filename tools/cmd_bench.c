@@ -283,7 +283,7 @@ static int bench_vtr(bench *b)
         scene_inst_desc d = {.name = "terrain", .kind = SCENE_TERRAIN, .vol = &vr.vols[0]};
         if (scene_add(&sc, &d, &e))
             return cli_fail("bench: VTR scene %u: %s", seed, e.msg);
-        /* The default view: from the south edge, 300 m up, across the terrain. */
+        /* A fixed view: from just south of the terrain, 900 m up, looking north across it. */
         double wx = tsize * 30.0, wy = tsize * 30.0;
         double eye[3] = {0.5 * wx, -0.05 * wy, 900.0}, look[3] = {0.5 * wx, 0.6 * wy, 0.0};
         double up[3] = {0, 0, 1};
