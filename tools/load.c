@@ -74,24 +74,29 @@ vf_status load_any(const char *path, const load_opts *opt, arena *a, load_result
             have_layout = 1;
         }
     }
-    if (have_layout)
-        k = FMT_RAW;
-    out->kind = k;
-    if (k == FMT_PNG) {
-        st = plat_png_decode(f.data, f.size, a, &out->r, e);
-    } else if (k == FMT_SLC || k == FMT_TEX) {
-        out->is_volume = 1;
-        st = fmt_slc_read(f.data, f.size, a, &out->v, e);
-    } else if (k == FMT_UNKNOWN) {
-        st = err_set(e, VF_ERR_FORMAT,
-                     "unrecognised format (no known signature; raw data needs an ENVI .hdr "
-                     "or --raw WxH:TYPE)");
-    } else {
-        fmt_hint hint = {.name = path, .raw = have_layout ? &layout : NULL};
-        st = fmt_decode(k, f.data, f.size, &hint, a, &out->r, e);
-    }
+    st = load_mem(f.data, f.size, path, have_layout ? &layout : NULL, a, out, e);
     plat_file_unmap(&f);
     return with_path(path, st, e);
+}
+
+vf_status load_mem(const uint8_t *buf, size_t len, const char *name,
+                   const struct fmt_raw_layout *raw, arena *a, load_result *out, vf_err *e)
+{
+    memset(out, 0, sizeof *out);
+    fmt_kind k = raw ? FMT_RAW : fmt_detect(buf, len);
+    out->kind = k;
+    if (k == FMT_PNG)
+        return plat_png_decode(buf, len, a, &out->r, e);
+    if (k == FMT_SLC || k == FMT_TEX) {
+        out->is_volume = 1;
+        return fmt_slc_read(buf, len, a, &out->v, e);
+    }
+    if (k == FMT_UNKNOWN)
+        return err_set(e, VF_ERR_FORMAT,
+                       "unrecognised format (no known signature; raw data needs an ENVI .hdr "
+                       "or --raw WxH:TYPE)");
+    fmt_hint hint = {.name = name, .raw = raw};
+    return fmt_decode(k, buf, len, &hint, a, &out->r, e);
 }
 
 vf_status load_raster(const char *path, const load_opts *opt, arena *a, raster *out, vf_err *e)

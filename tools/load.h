@@ -30,6 +30,13 @@ typedef struct load_result {
 vf_status load_any(const char *path, const load_opts *opt, arena *a, load_result *out,
                    vf_err *e);
 
+/* The memory half of load_any: detects and decodes buf (name supplies the
+ * HGT origin; raw, when not NULL, forces a raw layout). Messages name no
+ * file. Used by load_any and by the hostile-input tests. */
+struct fmt_raw_layout;
+vf_status load_mem(const uint8_t *buf, size_t len, const char *name,
+                   const struct fmt_raw_layout *raw, arena *a, load_result *out, vf_err *e);
+
 /* Formats a number the way info/probe print them: integers without a
  * fraction ("-1", "65535"), others with `digits` significant digits;
  * NaN as "void". Returns buf. */
