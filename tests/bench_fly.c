@@ -1,0 +1,240 @@
+/* bench_fly — frame-time distribution of the default flythrough.
+ *
+ * Two runs at 1280x720, 60 Hz budget (16.7 ms), 2 threads (caller + 1
+ * worker), quality balanced, the bundled default path:
+ *   resident:  the bundled terrain, every tile loaded before timing
+ *              (no streaming during the measured lap);
+ *   streaming: a generated SIDE x SIDE pack (default 16384, 10 m posts)
+ *              written to out/bench/fly_SIDE.vfp (reused when present),
+ *              streamed from the file by one loader thread.
+ * Prints and writes out/bench/fly.md and out/bench/fly.csv: median, p99,
+ * max, misses, final quality step, tiles loaded.
+ * Environment: VF_BENCH_SIDE (pack side), VF_BENCH_FRAMES (default 600),
+ * VF_BENCH_SIZE (WxH, default 1280x720). */
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "arena.h"
+#include "load.h"
+#include "pack.h"
+#include "packer.h"
+#include "path.h"
+#include "plat.h"
+#include "vfly.h"
+
+typedef struct run_result {
+    const char *name;
+    int frames;
+    double median, p99, max;
+    uint64_t missed, loaded, errors;
+    int step;
+    size_t arena_high;
+} run_result;
+
+static vf_status fd_read(void *user, uint64_t off, void *buf, size_t len)
+{
+    vf_err e;
+    return plat_read_at(*(int *)user, off, buf, len, &e);
+}
+static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
+{
+    vf_err e;
+    return packer_mem_read(user, off, buf, len, &e);
+}
+
+static int cmp(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+static void synth(void *user, const pack_info *p, unsigned l, uint32_t tx, uint32_t ty, float *h,
+                  uint8_t *rgb)
+{
+    (void)user;
+    uint32_t T = p->tile;
+    for (uint32_t r = 0; r < T; r++)
+        for (uint32_t c = 0; c < T; c++) {
+            uint64_t js = (uint64_t)ty * T + (T - 1 - r), i = (uint64_t)tx * T + c;
+            size_t o = (size_t)r * T + c;
+            if (js >= p->lh[l] || i >= p->lw[l]) {
+                h[o] = NAN;
+                memset(rgb + 3 * o, 0, 3);
+                continue;
+            }
+            double x = ((double)i + 0.5) * (1 << l) * 10, y = ((double)js + 0.5) * (1 << l) * 10;
+            double z = 400 + 300 * sin(x * 1.1e-4) * cos(y * 0.9e-4) +
+                       120 * sin(x * 7e-4 + 1) * sin(y * 6e-4) + 30 * cos(x * 3e-3) * sin(y * 2.7e-3);
+            h[o] = (float)z;
+            double g = (z - 100) / 700;
+            rgb[3 * o] = (uint8_t)(70 + 120 * g);
+            rgb[3 * o + 1] = (uint8_t)(110 + 60 * g);
+            rgb[3 * o + 2] = (uint8_t)(50 + 90 * g);
+        }
+}
+
+static vf_status fd_write(void *user, uint64_t off, const void *buf, size_t len, vf_err *e)
+{
+    if (pwrite(*(int *)user, buf, len, (off_t)off) != (ssize_t)len)
+        return err_set(e, VF_ERR_IO, "write: %s", strerror(errno));
+    return VF_OK;
+}
+
+static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int warm_lap,
+               run_result *out)
+{
+    size_t mem_bytes = (size_t)1 << 30;
+    void *mem = plat_mem_reserve(mem_bytes);
+    vf_config cfg = {.memory = mem, .memory_size = mem_bytes, .threads = 1,
+                     .quality = VF_QUALITY_BALANCED};
+    vf_engine *e;
+    if (vf_engine_create(&cfg, &e) != VF_OK || vf_engine_load_pack(e, pd) != VF_OK) {
+        fprintf(stderr, "bench_fly: %s: %s\n", name, e ? vf_engine_error(e) : "engine");
+        return 1;
+    }
+    vf_terrain_info ti;
+    vf_engine_terrain(e, &ti);
+    static unsigned char pmem[1 << 20];
+    arena pa;
+    arena_init(&pa, pmem, sizeof pmem, "path");
+    size_t n;
+    plat_file pf;
+    vf_err err;
+    path p;
+    if (plat_file_map("assets/default.path", &pf, &err) != VF_OK ||
+        path_parse(&pa, (const char *)pf.data, pf.size, &p, &err) != VF_OK ||
+        path_resolve(&pa, &p, ti.width_m, ti.height_m, ti.hmax, &err) != VF_OK) {
+        fprintf(stderr, "bench_fly: path: %s\n", err.msg);
+        return 1;
+    }
+    plat_file_unmap(&pf);
+    (void)n;
+    uint8_t *px = malloc((size_t)w * h * 3);
+    double *t = malloc(sizeof(double) * (size_t)frames);
+    vf_framebuffer fb = {px, w, h, (size_t)w * 3};
+    vf_frame_stats st = {0};
+    double dt = 1.0 / 60;
+    int lap = (int)ceil(p.length / p.speed * 60);
+    for (int pass = warm_lap ? 0 : 1; pass < 2; pass++) {
+        int count = pass == 0 ? lap : frames;
+        uint64_t miss0 = st.frames_missed;
+        for (int f = 0; f < count; f++) {
+            path_pose a, b;
+            path_at_time(&p, f * dt, &a);
+            path_at_time(&p, (f + 1) * dt, &b);
+            double vel[3] = {(b.eye[0] - a.eye[0]) / dt, (b.eye[1] - a.eye[1]) / dt,
+                             (b.eye[2] - a.eye[2]) / dt};
+            vf_engine_set_camera(e, a.eye, a.fwd, a.up, 60, vel);
+            if (vf_engine_frame(e, &fb, 1000.0 / 60, &st) != VF_OK) {
+                fprintf(stderr, "bench_fly: %s\n", vf_engine_error(e));
+                return 1;
+            }
+            if (pass == 1)
+                t[f] = st.ms;
+        }
+        if (pass == 1)
+            out->missed = st.frames_missed - miss0;
+    }
+    qsort(t, (size_t)frames, sizeof *t, cmp);
+    out->name = name;
+    out->frames = frames;
+    out->median = t[frames / 2];
+    out->p99 = t[(int)((frames - 1) * 0.99)];
+    out->max = t[frames - 1];
+    out->loaded = st.tiles_loaded;
+    out->errors = st.load_errors;
+    out->step = st.quality_step;
+    out->arena_high = vf_engine_arena_high(e);
+    vf_engine_destroy(e);
+    plat_mem_release(mem, mem_bytes);
+    free(px);
+    free(t);
+    return 0;
+}
+
+int main(void)
+{
+    const char *s_side = getenv("VF_BENCH_SIDE"), *s_frames = getenv("VF_BENCH_FRAMES"),
+               *s_size = getenv("VF_BENCH_SIZE");
+    uint32_t side = s_side ? (uint32_t)atoi(s_side) : 16384;
+    int frames = s_frames ? atoi(s_frames) : 600, w = 1280, h = 720;
+    if (s_size)
+        sscanf(s_size, "%dx%d", &w, &h);
+    mkdir("out", 0755);
+    mkdir("out/bench", 0755);
+    run_result res[2];
+    /* resident: the bundled terrain, packed in memory */
+    size_t ab = (size_t)1 << 30;
+    void *amem = plat_mem_reserve(ab);
+    arena a;
+    arena_init(&a, amem, ab, "bench");
+    raster el, co;
+    vf_err e;
+    packer_mem pm;
+    if (load_raster("assets/jacksboro_elev_403x344_s16le.raw", NULL, &a, &el, &e) != VF_OK ||
+        load_raster("assets/jacksboro_color_403x344_rgb_planar.raw", NULL, &a, &co, &e) != VF_OK ||
+        packer_build_mem(&el, &co, 64, &a, &pm, &e) != VF_OK) {
+        fprintf(stderr, "bench_fly: %s\n", e.msg);
+        return 1;
+    }
+    vf_pack_desc pd = {.read = mem_read, .user = &pm, .loaders = 1, .max_width = w,
+                       .max_height = h};
+    if (run("resident (bundled terrain, warm)", &pd, w, h, frames, 1, &res[0]))
+        return 1;
+    /* streaming: a generated pack on disk */
+    char name[256];
+    snprintf(name, sizeof name, "out/bench/fly_%u.vfp", side);
+    if (access(name, R_OK) != 0) {
+        pack_info pi;
+        if (pack_plan(&pi, side, side, 128, 1, 10, 10, &e) != VF_OK)
+            return 1;
+        fprintf(stderr, "bench_fly: generating %s (%.1f GB)\n", name, pi.file_bytes / 1e9);
+        char tmp[300];
+        snprintf(tmp, sizeof tmp, "%s.tmp", name);
+        int fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+        if (fd < 0 || packer_build(&pi, synth, NULL, fd_write, &fd, &a, 1, &e) != VF_OK ||
+            close(fd) != 0 || rename(tmp, name) != 0) {
+            fprintf(stderr, "bench_fly: %s: %s\n", name, e.msg);
+            return 1;
+        }
+    }
+    int fd = open(name, O_RDONLY);
+    vf_pack_desc ps = {.read = fd_read, .user = &fd, .loaders = 1, .max_width = w,
+                       .max_height = h};
+    char label[300];
+    snprintf(label, sizeof label, "streaming (%ux%u pack from disk)", side, side);
+    if (run(label, &ps, w, h, frames, 0, &res[1]))
+        return 1;
+    close(fd);
+    FILE *md = fopen("out/bench/fly.md", "w"), *csv = fopen("out/bench/fly.csv", "w");
+    if (!md || !csv)
+        return 1;
+    fprintf(md, "# bench_fly: default flythrough, %dx%d, 60 Hz budget (16.67 ms), 2 threads, balanced\n\n", w, h);
+    fprintf(md, "| run | frames | median ms | p99 ms | max ms | missed | p99/median | final step | tiles loaded | arena MB |\n");
+    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+    fprintf(csv, "run,frames,median_ms,p99_ms,max_ms,missed,final_step,tiles_loaded,load_errors,arena_bytes\n");
+    for (int i = 0; i < 2; i++) {
+        run_result *r = &res[i];
+        fprintf(md, "| %s | %d | %.2f | %.2f | %.2f | %llu | %.2f | %d | %llu | %.1f |\n", r->name,
+                r->frames, r->median, r->p99, r->max, (unsigned long long)r->missed,
+                r->p99 / r->median, r->step, (unsigned long long)r->loaded, r->arena_high / 1048576.0);
+        fprintf(csv, "\"%s\",%d,%.3f,%.3f,%.3f,%llu,%d,%llu,%llu,%zu\n", r->name, r->frames,
+                r->median, r->p99, r->max, (unsigned long long)r->missed, r->step,
+                (unsigned long long)r->loaded, (unsigned long long)r->errors, r->arena_high);
+    }
+    fclose(md);
+    fclose(csv);
+    FILE *in = fopen("out/bench/fly.md", "r");
+    char line[512];
+    while (in && fgets(line, sizeof line, in))
+        fputs(line, stdout);
+    if (in)
+        fclose(in);
+    return 0;
+}
