@@ -29,7 +29,11 @@ int cmd_render(int argc, char **argv);
     "usage: vfly render INPUT [--color FILE] --size WxH [--eye X,Y,Z --look X,Y,Z [--up X,Y,Z]] " \
     "[--fov DEG] [--quality fast|balanced|high|reference] [--ssaa N] [--step VOXELS] "            \
     "[--interp nearest|trilinear] [--refine N] [--sun AZ,EL] [--fog PER_M] [--threads N] "        \
-    "[--repeat N] --out FILE.(png|ppm)"
+    "[--splat SIGMA] [--zscale M] [--repeat N] --out FILE.(png|ppm)"
+
+/* Terrain inputs are voxelized with the report's Gaussian splat by default:
+ * without it the surface is stair-stepped at the vertical voxel size. */
+#define RENDER_DEFAULT_SPLAT 1.0
 
 static int parse_num(const char *s, double lo, double hi, double *out)
 {
@@ -115,7 +119,8 @@ static int load_scene_file(const char *path, const plat_file *f, arena *a, scene
     return 0;
 }
 
-static int load_terrain(const char *path, const char *color, arena *a, pool *p, scene *s)
+static int load_terrain(const char *path, const char *color, double splat, double zscale, arena *a,
+                        pool *p, scene *s)
 {
     vf_err e;
     err_clear(&e);
@@ -133,6 +138,8 @@ static int load_terrain(const char *path, const char *color, arena *a, pool *p, 
     memset(&vp, 0, sizeof vp);
     vp.tiles_x = (elev->width + 255) / 256;
     vp.tiles_y = (elev->height + 255) / 256;
+    vp.splat_sigma = splat;
+    vp.zscale = zscale;
     vtm_plan *plan = arena_push_zero(a, sizeof *plan, 64);
     vtm_result *res = arena_push_zero(a, sizeof *res, 64);
     if (!plan || !res)
@@ -164,6 +171,7 @@ int cmd_render(int argc, char **argv)
     int w = 0, h = 0, have_eye = 0, have_look = 0, have_up = 0, threads = -2, repeat = 1;
     double eye[3], look[3], up[3] = {0, 0, 1}, fov = CAMERA_DEFAULT_FOV_DEG;
     double ssaa = 0, step = 0, refine = -1, fog = -1, sun[3];
+    double splat = RENDER_DEFAULT_SPLAT, zscale = 0;
     int have_sun = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -209,6 +217,13 @@ int cmd_render(int argc, char **argv)
         } else if (!strcmp(a, "--step")) {
             if (parse_num(v, 0.001, 64, &step))
                 return cli_fail("--step: expected voxels 0.001..64, got '%s'", v ? v : "");
+        } else if (!strcmp(a, "--splat")) {
+            if (parse_num(v, 0, 8, &splat))
+                return cli_fail("--splat: expected a sigma in voxels 0..8, got '%s'", v ? v : "");
+        } else if (!strcmp(a, "--zscale")) {
+            if (parse_num(v, 1e-3, 1e5, &zscale))
+                return cli_fail("--zscale: expected metres per voxel 0.001..100000, got '%s'",
+                                v ? v : "");
         } else if (!strcmp(a, "--refine")) {
             if (parse_num(v, 0, 64, &refine) || refine != floor(refine))
                 return cli_fail("--refine: expected 0..64, got '%s'", v ? v : "");
@@ -288,7 +303,7 @@ int cmd_render(int argc, char **argv)
     int bad = scn ? load_scene_file(input, &f, &a, &s) : 0;
     plat_file_unmap(&f);
     if (!scn)
-        bad = load_terrain(input, color, &a, p, &s);
+        bad = load_terrain(input, color, splat, zscale, &a, p, &s);
     if (bad)
         goto done;
     if (scn && color) {
