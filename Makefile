@@ -120,6 +120,10 @@ demo: bootstrap-quiet $(BUILD)/vfly
 bench: bootstrap-quiet $(BENCHES) $(BUILD)/vfly
 	@mkdir -p out/bench
 	@for b in $(BENCHES); do echo "== $$b"; $$b || exit 1; done
+	@echo "== vfly bench (the report's Tables 2.1-2.3 re-measured; then the models fitted)"
+	@$(BUILD)/vfly bench --out out/bench $(VFLY_BENCH_FLAGS)
+	@$(BUILD)/vfly model out/bench/bench.csv --plot out/bench > out/bench/model.txt && \
+	    echo "models: out/bench/model.txt"
 
 FUZZ_SECONDS ?= 0
 FUZZERS := $(patsubst tests/%.c,build/fuzz/%,$(FUZZ_SRC))
