@@ -550,68 +550,30 @@ static void voxelize_tet(const cctx *x, const tet *t, tbuf *tb, jstat *st)
     double smin = fmin(fmin(t->s[0], t->s[1]), fmin(t->s[2], t->s[3]));
     double smax = fmax(fmax(t->s[0], t->s[1]), fmax(t->s[2], t->s[3]));
 
-    /* Pass 1: per column, the voxel range [k0, k1) between the buffers,
-     * stored back into F and B. Pass 2 walks slice by slice (k outermost) so
-     * the writes run along x in the slice-major output instead of striding a
-     * whole slice per voxel. */
     const double zorg = x->org[2] + 0.5 * x->step[2];
-    int kmin = x->nz, kmax = 0;
+    size_t plane = (size_t)x->nx * (size_t)x->ny;
     for (int j = j0; j < j1; j++) {
         int r = j - j0;
-        double *F = tb->F + (size_t)r * (size_t)tb->w - i0;
-        double *B = tb->B + (size_t)r * (size_t)tb->w - i0;
-        int lo = tb->hi[r], hi = tb->lo[r];
+        const double *F = tb->F + (size_t)r * (size_t)tb->w - i0;
+        const double *B = tb->B + (size_t)r * (size_t)tb->w - i0;
         for (int i = tb->lo[r]; i < tb->hi[r]; i++) {
             double zf = F[i], zb = B[i];
-            int k0 = 0, k1 = 0;
-            if (zf < zb) { /* false for NaN: not covered by both */
-                k0 = first_at(x->zc, x->nz, zorg, x->step[2], zf, 0);
-                k1 = first_at(x->zc, x->nz, zorg, x->step[2], zb, 0);
-            }
+            if (!(zf < zb))
+                continue; /* NaN (not covered by both) or empty */
+            int k0 = first_at(x->zc, x->nz, zorg, x->step[2], zf, 0);
+            int k1 = first_at(x->zc, x->nz, zorg, x->step[2], zb, 0);
             if (k1 <= k0)
-                k0 = k1 = 0;
-            F[i] = k0;
-            B[i] = k1;
-            if (k1 > k0) {
-                if (k0 < kmin)
-                    kmin = k0;
-                if (k1 > kmax)
-                    kmax = k1;
-                if (i < lo)
-                    lo = i;
-                if (i + 1 > hi)
-                    hi = i + 1;
-            }
-        }
-        /* shrink the span to the columns that fill */
-        if (lo < hi) {
-            tb->lo[r] = lo;
-            tb->hi[r] = hi;
-        } else {
-            tb->lo[r] = tb->hi[r] = 0;
-        }
-    }
-    size_t plane = (size_t)x->nx * (size_t)x->ny;
-    for (int k = kmin; k < kmax; k++) {
-        double zz = x->zc[k];
-        for (int j = j0; j < j1; j++) {
-            int r = j - j0;
-            if (tb->lo[r] >= tb->hi[r])
                 continue;
-            const double *F = tb->F + (size_t)r * (size_t)tb->w - i0;
-            const double *B = tb->B + (size_t)r * (size_t)tb->w - i0;
-            double rowbase = t->s[0] + gr[1] * (x->yc[j] - t->p[0][1]) - gr[2] * t->p[0][2] +
-                             gr[2] * zz;
-            size_t at = (size_t)k * plane + (size_t)j * (size_t)x->nx;
-            for (int i = tb->lo[r]; i < tb->hi[r]; i++) {
-                if (!(F[i] <= k && k < B[i]))
-                    continue;
-                double v = rowbase + gr[0] * (x->xc[i] - t->p[0][0]);
+            double base = t->s[0] + gr[0] * (x->xc[i] - t->p[0][0]) +
+                          gr[1] * (x->yc[j] - t->p[0][1]) - gr[2] * t->p[0][2];
+            size_t col = (size_t)j * (size_t)x->nx + (size_t)i;
+            for (int k = k0; k < k1; k++) {
+                double v = base + gr[2] * x->zc[k];
                 if (v < smin)
                     v = smin;
                 if (v > smax)
                     v = smax;
-                size_t idx = at + (size_t)i;
+                size_t idx = col + (size_t)k * plane;
                 if (x->slc) {
                     int code = 255;
                     if (!x->flat) {
@@ -627,8 +589,8 @@ static void voxelize_tet(const cctx *x, const tet *t, tbuf *tb, jstat *st)
                     st->mn = v;
                 if (v > st->mx)
                     st->mx = v;
-                st->writes++;
             }
+            st->writes += (uint64_t)(k1 - k0);
         }
     }
 }
