@@ -25,6 +25,14 @@
 int cmd_fly(int argc, char **argv);
 int cmd_pack(int argc, char **argv);
 
+/* LeakSanitizer (make sanitize): SDL's X11/D-Bus back ends keep process-wide
+ * allocations after SDL_Quit; they are not vfly's. */
+const char *__lsan_default_suppressions(void);
+const char *__lsan_default_suppressions(void)
+{
+    return "leak:libdbus-1.so\nleak:libSDL2\nleak:libX11\nleak:libxcb\nleak:libubsan\n";
+}
+
 static void synth(void *user, const pack_info *p, unsigned l, uint32_t tx, uint32_t ty, float *h,
                   uint8_t *rgb)
 {
@@ -218,6 +226,7 @@ START_TEST(fault_injected_pack_keeps_flying)
         g += px[3 * i + 1] - px[3 * i + 2]; /* green terrain vs blue sky */
     ck_assert_msg(g > 0, "no terrain visible (green - blue = %g)", g);
     vf_engine_destroy(e);
+    free(mem);
     /* a pack whose coarsest level cannot be read refuses to load, cleanly */
     e = make_engine(&mem, 32u << 20, 0);
     faulty all = {&m, pi.data_offset, pi.file_bytes, 0};
