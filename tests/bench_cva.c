@@ -6,7 +6,8 @@
  * warped) of 40x32x32 nodes, each hexahedron split into 5 tetrahedra with the
  * alternating (checkerboard) pattern so neighbours share face diagonals:
  * 39*31*31*5 = 187,395 tetrahedra, as in the issue. A larger one has
- * 80x64x64 nodes (1,567,755 tetrahedra). Times are medians of repeats of
+ * 80x64x64 nodes (1,567,755 tetrahedra). Times are medians of 3 runs (one at
+ * 1000x1000x160) of
  * cva_voxelize alone (reading and checking excluded). Writes
  * out/bench/cva.md and out/bench/cva.csv (algorithm,case,threads,seconds
  * rows, which `vfly model` reads; threads = processors, as in the report). */
@@ -146,7 +147,7 @@ int main(void)
                 fprintf(stderr, "bench_cva: %s\n", a.error);
                 return 1;
             }
-            int reps = total > 50000000 ? 3 : 5;
+            int reps = total > 50000000 ? 1 : 3; /* 2 shared cores: keep make bench short */
             for (size_t ti = 0; ti < sizeof threads / sizeof threads[0]; ti++) {
                 arena_mark pm = arena_get_mark(&a);
                 pool *p;
@@ -188,7 +189,7 @@ int main(void)
         arena_rewind(&a, gm);
     }
     fprintf(md, "\nTimes are cva_voxelize alone (clearing the output, scan conversion, "
-                "filling), median of 3-5 runs. Report Table 2.3 (16-CPU R10000, 1998): BFIN "
+                "filling), median of 3 runs at 256x256x40, one run at 1000x1000x160. Report Table 2.3 (16-CPU R10000, 1998): BFIN "
                 "3.78 / 14.23 / 94.86 s on 1 CPU at its three resolutions.\n");
     fclose(md);
     fclose(csv);
