@@ -21,6 +21,7 @@
 
 int cmd_info(int argc, char **argv);
 int cmd_probe(int argc, char **argv);
+int cmd_format(int argc, char **argv);
 
 /* ---- a minimal JSON tree: enough for the manifest ---------------------- */
 enum { J_NULL, J_BOOL, J_NUM, J_STR, J_ARR, J_OBJ };
@@ -448,6 +449,39 @@ START_TEST(raw_without_layout_is_refused_with_a_reason)
 }
 END_TEST
 
+START_TEST(format_splits_into_sgi_components)
+{
+    char dir[] = "/tmp/vfly_format_XXXXXX";
+    ck_assert_ptr_nonnull(mkdtemp(dir));
+    char elev[1024], color[1024], out[8192], path[1200];
+    snprintf(elev, sizeof elev, "%s", test_data_path("raw/volcano_elev_61x87_s16le.raw"));
+    snprintf(color, sizeof color, "%s", test_data_path("raw/volcano_color_61x87_rgb_planar.raw"));
+    char *argv[] = {"format", "--elev", elev, "--color", color, "--out", dir};
+    ck_assert_int_eq(run_captured(cmd_format, 7, argv, out, sizeof out), 0);
+    raster e0, c0, comp;
+    vf_err e;
+    ck_assert_int_eq(load_raster(elev, NULL, &A, &e0, &e), VF_OK);
+    ck_assert_int_eq(load_raster(color, NULL, &A, &c0, &e), VF_OK);
+    static const char *const names[] = {"elev", "r", "g", "b"};
+    for (int k = 0; k < 4; k++) {
+        snprintf(path, sizeof path, "%s/%s.rgb", dir, names[k]);
+        load_result res;
+        ck_assert_msg(load_any(path, NULL, &A, &res, &e) == VF_OK, "%s", e.msg);
+        ck_assert_int_eq(res.kind, FMT_SGI);
+        comp = res.r;
+        ck_assert_int_eq(comp.type, k ? VF_TYPE_U8 : VF_TYPE_U16);
+        for (int i = 0; i < 61 * 87; i++)
+            ck_assert(comp.data[i] == (k ? c0.data[i * 3 + k - 1] : e0.data[i]));
+        unlink(path);
+    }
+    ck_assert_int_eq(rmdir(dir), 0);
+    /* negative elevations are refused unless shifted */
+    snprintf(elev, sizeof elev, "%s", test_data_path("raw/olinda_elev_111x111_f32le.raw"));
+    char *bad[] = {"format", "--elev", elev, "--out", dir};
+    ck_assert_int_eq(run_captured(cmd_format, 5, bad, out, sizeof out), 1);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("fmt_manifest");
@@ -459,6 +493,7 @@ int main(void)
     tcase_add_test(tc, dted_headers_match_the_manifest);
     tcase_add_test(tc, content_detection_ignores_the_extension);
     tcase_add_test(tc, raw_without_layout_is_refused_with_a_reason);
+    tcase_add_test(tc, format_splits_into_sgi_components);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);
     srunner_run_all(sr, CK_NORMAL);
