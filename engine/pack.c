@@ -8,8 +8,10 @@
  *    72 f64 dz               80 u64 max volume bytes   88 u64 max scratch bytes
  *    96 u32 geo valid       100 u32 geographic  104 f64 west, south, east,
  *   north, dx, dy (to 152)  152 u64 index offset 160 u64 data offset
- *   168 u64 file bytes      176 u32 record bytes 180..251 zero
- *   252 u32 CRC-32 of bytes 0..251
+ *   168 u64 file bytes      176 u32 record bytes 180 u32 apron
+ *   184 f64 splat sigma     192..251 zero       252 u32 CRC-32 of bytes 0..251
+ * Version 2 added the apron, the splat sigma and the pack-wide height
+ * lattice (qstep is derived from hmin/hmax, not stored).
  * The reader recomputes the plan from width/height/tile and refuses a
  * header whose stored counts or offsets disagree: every later offset check
  * can then trust the level tables. */
@@ -75,8 +77,25 @@ uint32_t pack_crc32(const uint8_t *p, size_t n)
     return c ^ 0xFFFFFFFFu;
 }
 
+uint32_t pack_apron_for(double sigma)
+{
+    uint32_t r = 0;
+    if (sigma > 0) {
+        double c = ceil(2.0 * sigma);
+        r = c < 1 ? 1 : c > 8 ? 8 : (uint32_t)c;
+    }
+    return r + 2;
+}
+
+void pack_set_range(pack_info *pi, double hmin, double hmax)
+{
+    pi->hmin = hmin;
+    pi->hmax = hmax;
+    pi->qstep = hmax > hmin ? (hmax - hmin) / 65534.0 : 1.0;
+}
+
 vf_status pack_plan(pack_info *pi, uint32_t width, uint32_t height, uint32_t tile, int has_color,
-                    double sx, double sy, vf_err *e)
+                    double sx, double sy, double sigma, vf_err *e)
 {
     memset(pi, 0, sizeof *pi);
     if (width < 1 || height < 1 || width > (1u << 24) || height > (1u << 24))
@@ -86,13 +105,20 @@ vf_status pack_plan(pack_info *pi, uint32_t width, uint32_t height, uint32_t til
                        PACK_MIN_TILE, PACK_MAX_TILE);
     if (!(sx > 0) || !(sy > 0) || !isfinite(sx) || !isfinite(sy))
         return err_set(e, VF_ERR_RANGE, "pack: post spacing %g x %g m", sx, sy);
+    if (!(sigma >= 0) || sigma > PACK_MAX_SIGMA)
+        return err_set(e, VF_ERR_RANGE, "pack: splat sigma %g outside 0..%g", sigma,
+                       PACK_MAX_SIGMA);
     pi->width = width;
     pi->height = height;
     pi->tile = tile;
     pi->has_color = has_color ? 1 : 0;
     pi->spacing_x = sx;
     pi->spacing_y = sy;
-    pi->record_bytes = tile * tile * (has_color ? 5u : 2u);
+    pi->splat_sigma = sigma;
+    pi->apron = pack_apron_for(sigma);
+    pi->side = tile + 2 * pi->apron;
+    pi->record_bytes = pi->side * pi->side * (has_color ? 5u : 2u);
+    pi->qstep = 1.0;
     uint64_t count = 0;
     uint32_t w = width, h = height, l = 0;
     for (;;) {
@@ -161,6 +187,8 @@ void pack_write_header(const pack_info *pi, uint8_t *o)
     put64(o + 160, pi->data_offset);
     put64(o + 168, pi->file_bytes);
     put32(o + 176, pi->record_bytes);
+    put32(o + 180, pi->apron);
+    putf64(o + 184, pi->splat_sigma);
     put32(o + 252, pack_crc32(o, 252));
 }
 
@@ -178,23 +206,25 @@ void pack_write_entry(const pack_entry *en, uint8_t *o)
 void pack_encode_tile(const pack_info *pi, const float *h, const uint8_t *rgb, uint8_t *out,
                       pack_entry *en)
 {
-    size_t n = (size_t)pi->tile * pi->tile;
+    size_t n = (size_t)pi->side * pi->side;
     float lo = INFINITY, hi = -INFINITY;
+    int own = 0; /* valid posts of the tile itself (not the apron) */
+    uint32_t a = pi->apron, T = pi->tile;
     for (size_t i = 0; i < n; i++)
         if (!isnan(h[i])) {
             lo = h[i] < lo ? h[i] : lo;
             hi = h[i] > hi ? h[i] : hi;
+            uint32_t r = (uint32_t)(i / pi->side), c = (uint32_t)(i % pi->side);
+            own |= r >= a && r < a + T && c >= a && c < a + T;
         }
-    en->flags = 0;
-    if (lo > hi) {
-        lo = hi = 0;
-        en->flags = PACK_TILE_VOID;
-    }
-    double scale = hi > lo ? 65534.0 / ((double)hi - lo) : 0;
+    en->flags = own ? 0 : PACK_TILE_VOID;
+    if (lo > hi)
+        lo = hi = (float)pi->hmin;
+    double inv = 1.0 / pi->qstep;
     for (size_t i = 0; i < n; i++) {
         uint32_t q = PACK_VOID_Q;
         if (!isnan(h[i])) {
-            double v = floor(((double)h[i] - lo) * scale + 0.5);
+            double v = floor(((double)h[i] - pi->hmin) * inv + 0.5);
             q = (uint32_t)(v < 0 ? 0 : v > 65534 ? 65534 : v);
         }
         out[2 * i] = (uint8_t)q;
@@ -228,14 +258,14 @@ vf_status pack_read_header(const uint8_t *b, size_t len, uint64_t file_bytes, pa
         return err_set(e, VF_ERR_FORMAT, "pack flags 0x%x", flags);
     vf_err pe;
     if (pack_plan(pi, get32(b + 16), get32(b + 20), get32(b + 24), (int)flags, getf64(b + 40),
-                  getf64(b + 48), &pe) != VF_OK)
+                  getf64(b + 48), getf64(b + 184), &pe) != VF_OK)
         return err_set(e, VF_ERR_FORMAT, "pack header: %s", pe.msg);
     if (get32(b + 28) != pi->levels || get32(b + 32) != pi->tile_count ||
         get64(b + 152) != pi->index_offset || get64(b + 160) != pi->data_offset ||
-        get64(b + 168) != pi->file_bytes || get32(b + 176) != pi->record_bytes)
+        get64(b + 168) != pi->file_bytes || get32(b + 176) != pi->record_bytes ||
+        get32(b + 180) != pi->apron)
         return err_set(e, VF_ERR_FORMAT, "pack header: counts or offsets disagree with the grid");
-    pi->hmin = getf64(b + 56);
-    pi->hmax = getf64(b + 64);
+    pack_set_range(pi, getf64(b + 56), getf64(b + 64));
     pi->dz = getf64(b + 72);
     pi->max_volume_bytes = get64(b + 80);
     pi->max_scratch_bytes = get64(b + 88);
@@ -301,11 +331,10 @@ vf_status pack_decode_tile(const pack_info *pi, const pack_entry *en, const uint
     if (crc != en->crc)
         return err_set(e, VF_ERR_FORMAT, "pack tile at %llu: checksum mismatch",
                        (unsigned long long)en->offset);
-    size_t n = (size_t)pi->tile * pi->tile;
-    double step = ((double)en->hmax - en->hmin) / 65534.0;
+    size_t n = (size_t)pi->side * pi->side;
     for (size_t i = 0; i < n; i++) {
         uint32_t q = (uint32_t)b[2 * i] | (uint32_t)b[2 * i + 1] << 8;
-        h[i] = q == PACK_VOID_Q ? NAN : (float)(en->hmin + q * step);
+        h[i] = q == PACK_VOID_Q ? NAN : (float)(pi->hmin + q * pi->qstep);
     }
     if (rgb && pi->has_color)
         memcpy(rgb, b + 2 * n, n * 3);
@@ -341,14 +370,12 @@ void pack_downsample(const float *in, int w, int h, int ch, float *out)
 void pack_extract_tile(const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty,
                        const float *elev, const float *color, int color_ch, float *h, uint8_t *rgb)
 {
-    uint32_t T = pi->tile, lw = pi->lw[level], lh = pi->lh[level];
-    for (uint32_t r = 0; r < T; r++) {
-        /* tile row r (0 = north) is level row-from-south ty*T + T-1-r */
-        uint64_t js = (uint64_t)ty * T + (T - 1 - r);
-        for (uint32_t c = 0; c < T; c++) {
-            uint64_t i = (uint64_t)tx * T + c;
-            size_t o = (size_t)r * T + c;
-            if (js >= lh || i >= lw) {
+    uint32_t S = pi->side, lh = pi->lh[level], lw = pi->lw[level];
+    for (uint32_t r = 0; r < S; r++)
+        for (uint32_t c = 0; c < S; c++) {
+            int64_t i, js;
+            size_t o = (size_t)r * S + c;
+            if (!pack_rec_post(pi, level, tx, ty, r, c, &i, &js)) {
                 h[o] = NAN;
                 if (rgb)
                     memset(rgb + 3 * o, 0, 3);
@@ -366,5 +393,4 @@ void pack_extract_tile(const pack_info *pi, unsigned level, uint32_t tx, uint32_
                     rgb[3 * o + (size_t)k] = (uint8_t)(v + 0.5f);
                 }
         }
-    }
 }

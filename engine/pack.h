@@ -10,8 +10,13 @@
  *   index    tile_count entries of PACK_ENTRY_BYTES:
  *              u64 offset, u32 bytes, u32 crc32, f32 hmin, f32 hmax,
  *              u32 flags (bit 0: every post void), u32 reserved (0)
- *   tiles    records, each record_bytes long: tile*tile u16 heights, then
- *            (with colour) tile*tile*3 u8 RGB; rows north first.
+ *   tiles    records, each record_bytes long: side*side u16 heights, then
+ *            (with colour) side*side*3 u8 RGB; rows north first. side is
+ *            tile + 2 * apron: a record holds its tile's posts plus an apron
+ *            of `apron` posts of each neighbour (void beyond the level grid),
+ *            so a streamed tile is voxelized exactly like the same region of
+ *            the untiled level (the splat, thin sheet and void rule of vtm
+ *            read up to radius + 2 posts around a column).
  * Levels: level l has w_l = ceil(width / 2^l) x h_l posts, each the mean of
  * the valid posts of its 2x2 block one level down (box filter); its post
  * spacing is spacing * 2^l. Levels continue until one tile holds the level.
@@ -33,7 +38,7 @@
 #include "raster.h"
 
 #define PACK_MAGIC "VFLYPAK1"
-#define PACK_VERSION 1
+#define PACK_VERSION 2
 #define PACK_HEADER_BYTES 256
 #define PACK_ENTRY_BYTES 32
 #define PACK_MAX_LEVELS 16
@@ -48,6 +53,10 @@ typedef struct pack_info {
     uint32_t tile_count;
     uint32_t has_color;
     uint32_t record_bytes;  /* bytes of one tile record */
+    uint32_t apron;         /* neighbour posts stored on each side */
+    uint32_t side;          /* tile + 2 * apron: posts per record side */
+    double splat_sigma;     /* vtm splat the tiles are modelled with (0 = none) */
+    double qstep;           /* metres per height quantum (hmin + q * qstep) */
     double spacing_x, spacing_y; /* metres per post at level 0 */
     double dz;              /* metres per voxel vertically, all levels */
     double hmin, hmax;      /* valid heights over the whole terrain */
@@ -71,11 +80,34 @@ typedef struct pack_entry {
 
 #define PACK_TILE_VOID 1u
 
+#define PACK_DEFAULT_SIGMA 1.0 /* as `vfly render` */
+#define PACK_MAX_SIGMA 4.0
+
 /* Plans a pack of a width x height grid in tiles of `tile` posts (a power
- * of two in [PACK_MIN_TILE, PACK_MAX_TILE]); fills the level tables and the
- * offsets. The caller sets hmin/hmax/dz/max_*_bytes/g afterwards. */
+ * of two in [PACK_MIN_TILE, PACK_MAX_TILE]) whose tiles are modelled with
+ * splat sigma (0 = hard fill, up to PACK_MAX_SIGMA); fills the level tables,
+ * the apron and the offsets. The caller sets g; packer_build sets hmin, hmax,
+ * qstep, dz and max_*_bytes. */
 vf_status pack_plan(pack_info *pi, uint32_t width, uint32_t height, uint32_t tile, int has_color,
-                    double spacing_x, double spacing_y, vf_err *e);
+                    double spacing_x, double spacing_y, double splat_sigma, vf_err *e);
+
+/* Apron posts a splat sigma needs: vtm's radius ceil(2 sigma) (0 without
+ * splat), + 1 for the thin sheet's window, + 1 for the void rule. */
+uint32_t pack_apron_for(double splat_sigma);
+
+/* Sets hmin/hmax and the quantum qstep = (hmax - hmin) / 65534 (1 when flat). */
+void pack_set_range(pack_info *pi, double hmin, double hmax);
+
+/* Level post of record post (r, c) (r = 0 the north row) of tile (tx, ty):
+ * column *i and row-from-south *js. Returns 0 when it lies outside the
+ * level grid (the post is void). */
+static inline int pack_rec_post(const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty,
+                                uint32_t r, uint32_t c, int64_t *i, int64_t *js)
+{
+    *i = (int64_t)tx * pi->tile - pi->apron + c;
+    *js = (int64_t)ty * pi->tile - pi->apron + (pi->side - 1 - r);
+    return *i >= 0 && *js >= 0 && *i < pi->lw[level] && *js < pi->lh[level];
+}
 
 /* Tile number of (level, tx, ty); the caller keeps them in range. */
 static inline uint32_t pack_tile_id(const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty)
@@ -93,9 +125,11 @@ void pack_write_header(const pack_info *pi, uint8_t *out);
 /* Serialises one index entry into out[PACK_ENTRY_BYTES]. */
 void pack_write_entry(const pack_entry *en, uint8_t *out);
 
-/* Encodes a tile from tile*tile heights (row 0 north, NaN void) and, with
- * colour, tile*tile*3 bytes RGB, into out[record_bytes]; fills en (offset
- * is the caller's). */
+/* Encodes a record from side*side heights (row 0 north, NaN void) and,
+ * with colour, side*side*3 bytes RGB, into out[record_bytes]; fills en
+ * (offset is the caller's): hmin/hmax over the whole record (the tile's
+ * volume may reach into the apron's heights), flag VOID when the tile's own
+ * posts are all void. Needs pi->hmin and qstep (pack_set_range). */
 void pack_encode_tile(const pack_info *pi, const float *h, const uint8_t *rgb, uint8_t *out,
                       pack_entry *en);
 
@@ -109,8 +143,8 @@ vf_status pack_read_header(const uint8_t *buf, size_t len, uint64_t file_bytes, 
 vf_status pack_read_index(const pack_info *pi, const uint8_t *buf, size_t len, pack_entry *out,
                           vf_err *e);
 
-/* Decodes a tile record (CRC checked) into tile*tile heights (NaN void)
- * and, with colour, tile*tile*3 bytes. VF_ERR_IO for a short buffer,
+/* Decodes a tile record (CRC checked) into side*side heights (NaN void)
+ * and, with colour, side*side*3 bytes. VF_ERR_IO for a short buffer,
  * VF_ERR_FORMAT for a CRC mismatch. */
 vf_status pack_decode_tile(const pack_info *pi, const pack_entry *en, const uint8_t *buf,
                            size_t len, float *h, uint8_t *rgb, vf_err *e);
@@ -119,8 +153,9 @@ vf_status pack_decode_tile(const pack_info *pi, const pack_entry *en, const uint
  * into out (ceil(w/2) x ceil(h/2)). For building levels from a raster. */
 void pack_downsample(const float *in, int w, int h, int ch, float *out);
 
-/* Copies tile (tx, ty) of a level grid (lw x lh, row 0 north) into tile*tile
- * heights and RGB (grid channels 0..2, clamped to 0..255; rgb may be NULL). */
+/* Copies the record of tile (tx, ty) of a level grid (lw x lh, row 0 north)
+ * into side*side heights and RGB (grid channels 0..2, clamped to 0..255;
+ * rgb may be NULL). */
 void pack_extract_tile(const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty,
                        const float *elev, const float *color, int color_ch, float *h,
                        uint8_t *rgb);

@@ -99,6 +99,56 @@ size_t stream_model_scratch_bytes(const pack_info *pi)
 
 size_t stream_slot_bytes(const pack_info *pi) { return HDR_BYTES + pi->max_volume_bytes + 4096; }
 
+/* Crops the columns [ci, ci + nx) x [cj, cj + ny) of a thin-sheet volume
+ * (the voxelized window) into a new thin-sheet volume in `out`, with its own
+ * z range (the lowest stored voxel of the kept columns). Values are copied
+ * unchanged, so the crop holds exactly the window's voxels there. */
+static vf_status crop_sheet(const volume *w, int ci, int cj, int nx, int ny, arena *out,
+                            volume *v, vf_err *e)
+{
+    int zlo = 1 << 30, zhi = -(1 << 30);
+    size_t stored = 0;
+    for (int j = 0; j < ny; j++)
+        for (int i = 0; i < nx; i++) {
+            size_t c = (size_t)(cj + j) * (size_t)w->nx + (size_t)(ci + i);
+            int lo = w->col_lo[c], n = w->col_n[c];
+            zlo = lo < zlo ? lo : zlo;
+            zhi = lo + n > zhi ? lo + n : zhi;
+            stored += (size_t)n;
+        }
+    if (zhi <= zlo) { /* nothing stored (cannot happen for vtm's sheets): keep one voxel */
+        zlo = 0;
+        zhi = 1;
+    }
+    vf_status s = volume_create_sparse(out, nx, ny, zhi - zlo, stored, v, e);
+    if (s != VF_OK)
+        return s;
+    size_t off = 0;
+    for (int j = 0; j < ny; j++)
+        for (int i = 0; i < nx; i++) {
+            size_t c = (size_t)(cj + j) * (size_t)w->nx + (size_t)(ci + i);
+            size_t d = (size_t)j * (size_t)nx + (size_t)i;
+            int n = w->col_n[c];
+            v->col_off[d] = (uint32_t)off;
+            v->col_lo[d] = (uint16_t)(w->col_lo[c] - zlo);
+            v->col_n[d] = (uint16_t)n;
+            memcpy(v->vox + off, w->vox + w->col_off[c], (size_t)n * sizeof(uint32_t));
+            off += (size_t)n;
+            v->top[d] = (uint16_t)(w->top[c] ? w->top[c] - zlo : 0);
+        }
+    volume_build_pyramid(v);
+    v->origin[0] = w->origin[0] + ci * (double)w->spacing[0];
+    v->origin[1] = w->origin[1] + cj * (double)w->spacing[1];
+    v->origin[2] = w->origin[2] + zlo * (double)w->spacing[2];
+    memcpy(v->spacing, w->spacing, sizeof v->spacing);
+    return VF_OK;
+}
+
+/* The window: the record's posts that lie inside the level grid (the tile
+ * and the apron that exists). vtm voxelizes it as one tile; its posts
+ * outside the window would be clamped, but the apron is wide enough that
+ * no voxel of the tile's own columns depends on them, so the crop equals
+ * the untiled level's voxels there (tests/test_stream.c checks it). */
 vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty,
                             const float *h, const uint8_t *rgb, arena *scratch, arena *out,
                             volume *vol, scene_inst *inst, size_t *bytes, size_t *scratch_need,
@@ -106,32 +156,38 @@ vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, ui
 {
     int nx, ny;
     pack_tile_extent(pi, level, tx, ty, &nx, &ny);
-    uint32_t T = pi->tile;
+    int64_t T = pi->tile, A = pi->apron, S = pi->side;
+    int64_t x0 = tx * T - A, y0 = ty * T - A; /* record's SW post: column, row from south */
+    int64_t wx0 = x0 < 0 ? 0 : x0, wy0 = y0 < 0 ? 0 : y0;
+    int64_t wx1 = x0 + S < (int64_t)pi->lw[level] ? x0 + S : (int64_t)pi->lw[level];
+    int64_t wy1 = y0 + S < (int64_t)pi->lh[level] ? y0 + S : (int64_t)pi->lh[level];
+    int ww = (int)(wx1 - wx0), wh = (int)(wy1 - wy0);
     arena_mark sm = arena_get_mark(scratch);
-    size_t np = (size_t)nx * (size_t)ny;
+    size_t np = (size_t)ww * (size_t)wh;
     float *eh = arena_push_array(scratch, np, sizeof(float), 64);
     float *ec = arena_push_array(scratch, np * 3, sizeof(float), 64);
     if (!eh || !ec) {
         arena_rewind(scratch, sm);
         return err_set(e, VF_ERR_NOMEM, "tile scratch: %s", scratch->error);
     }
-    /* the valid posts are the tile's bottom-left (south-west) nx x ny */
-    for (int r = 0; r < ny; r++) {
-        size_t src = (size_t)(T - (uint32_t)ny + (uint32_t)r) * T;
-        for (int c = 0; c < nx; c++) {
-            size_t o = (size_t)r * (size_t)nx + (size_t)c;
+    /* window row r (0 = north) is row-from-south wy1 - 1 - r = record row S-1-(js - y0) */
+    for (int r = 0; r < wh; r++) {
+        int64_t js = wy1 - 1 - r;
+        size_t src = (size_t)(S - 1 - (js - y0)) * (size_t)S + (size_t)(wx0 - x0);
+        for (int c = 0; c < ww; c++) {
+            size_t o = (size_t)r * (size_t)ww + (size_t)c;
             eh[o] = h[src + (size_t)c];
             for (int k = 0; k < 3; k++)
                 ec[o * 3 + (size_t)k] = rgb[(src + (size_t)c) * 3 + (size_t)k];
         }
     }
-    raster er = {.width = nx, .height = ny, .channels = 1, .type = VF_TYPE_F32, .data = eh};
-    raster cr = {.width = nx, .height = ny, .channels = 3, .type = VF_TYPE_U8, .data = ec};
+    raster er = {.width = ww, .height = wh, .channels = 1, .type = VF_TYPE_F32, .data = eh};
+    raster cr = {.width = ww, .height = wh, .channels = 3, .type = VF_TYPE_U8, .data = ec};
     for (size_t i = 0; i < np; i++)
         er.voids += isnan(eh[i]) ? 1 : 0;
     double f = ldexp(1.0, (int)level);
-    vtm_params prm = {.tiles_x = 1, .tiles_y = 1, .thin = 1, .zscale = pi->dz,
-                      .spacing_x = pi->spacing_x * f, .spacing_y = pi->spacing_y * f};
+    vtm_params prm;
+    stream_tile_params(pi, level, &prm);
     vtm_plan plan;
     vtm_tile t;
     vf_status s = vtm_plan_init(&plan, &er, &cr, &prm, e);
@@ -141,17 +197,25 @@ vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, ui
         arena_rewind(scratch, sm);
         return s;
     }
-    if (scratch_need)
-        *scratch_need = (scratch->used - sm) + vtm_measure_bytes(&plan, NULL) + 256;
+    volume wv;
+    s = vtm_voxelize_tile(&plan, &t, scratch, NULL, &wv, e);
+    if (s != VF_OK) {
+        arena_rewind(scratch, sm);
+        return s;
+    }
+    if (scratch_need) {
+        size_t mb = vtm_measure_bytes(&plan, NULL);
+        *scratch_need = (scratch->used - sm) + (t.scratch_bytes > mb ? t.scratch_bytes : mb) + 256;
+    }
     arena *dst = out ? out : scratch;
     size_t base = dst->used;
     size_t high0 = dst->high;
     dst->high = dst->used; /* measure this tile's own peak */
     volume v;
-    s = vtm_voxelize_tile(&plan, &t, dst, NULL, &v, e);
+    s = crop_sheet(&wv, (int)(tx * T - wx0), (int)(ty * T - wy0), nx, ny, dst, &v, e);
     if (s == VF_OK) {
-        v.origin[0] += (double)tx * T * prm.spacing_x;
-        v.origin[1] += (double)ty * T * prm.spacing_y;
+        v.origin[0] += (double)wx0 * pi->spacing_x * f;
+        v.origin[1] += (double)wy0 * pi->spacing_y * f;
         *vol = v;
         scene tmp;
         s = scene_init(&tmp, dst, 1, e);
@@ -169,6 +233,18 @@ vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, ui
     if (!out)
         arena_rewind(scratch, sm);
     return s;
+}
+
+void stream_tile_params(const pack_info *pi, unsigned level, vtm_params *prm)
+{
+    double f = ldexp(1.0, (int)level);
+    memset(prm, 0, sizeof *prm);
+    prm->tiles_x = prm->tiles_y = 1;
+    prm->thin = 1;
+    prm->zscale = pi->dz;
+    prm->splat_sigma = pi->splat_sigma;
+    prm->spacing_x = pi->spacing_x * f;
+    prm->spacing_y = pi->spacing_y * f;
 }
 
 /* ---- view geometry ------------------------------------------------------ */
@@ -250,8 +326,10 @@ static void tile_box(const stream *s, unsigned level, uint32_t tx, uint32_t ty, 
     lo[1] = (double)ty * pi->tile * pi->spacing_y * f;
     hi[0] = lo[0] + nx * pi->spacing_x * f;
     hi[1] = lo[1] + ny * pi->spacing_y * f;
-    lo[2] = (double)en->hmin - pi->dz;
-    hi[2] = (double)en->hmax + pi->dz;
+    /* the splat reaches radius voxels past the heights (apron = radius + 2) */
+    double m = ((double)pi->apron - 1) * pi->dz;
+    lo[2] = (double)en->hmin - m;
+    hi[2] = (double)en->hmax + m;
 }
 
 /* ---- the plan ----------------------------------------------------------- */
@@ -428,7 +506,7 @@ static void *loader_main(void *arg)
 static vf_status loader_init(stream *s, arena *a, loader *ld, vf_err *e)
 {
     const pack_info *pi = s->pi;
-    size_t n = (size_t)pi->tile * pi->tile;
+    size_t n = (size_t)pi->side * pi->side;
     ld->s = s;
     ld->buf = arena_push(a, pi->record_bytes, 64);
     ld->h = arena_push_array(a, n, sizeof(float), 64);
@@ -441,7 +519,7 @@ static vf_status loader_init(stream *s, arena *a, loader *ld, vf_err *e)
 size_t stream_fixed_bytes(const stream_desc *d)
 {
     const pack_info *pi = d->pi;
-    size_t n = (size_t)pi->tile * pi->tile;
+    size_t n = (size_t)pi->side * pi->side;
     size_t per_loader = pi->record_bytes + n * 4 + n * 3 + stream_model_scratch_bytes(pi) + 4 * 64;
     int nl = d->loaders > 0 ? d->loaders : 1;
     size_t slots = d->slots ? d->slots : 65536;

@@ -40,6 +40,7 @@
 #include "scene.h"
 #include "tile_ring.h"
 #include "volume.h"
+#include "vtm.h"
 
 /* Reads len bytes at offset into buf; returns VF_OK or an error (message
  * in e). Called from loader threads: must be thread safe. A short read is
@@ -121,8 +122,10 @@ uint32_t stream_last_evicted(const stream *s, uint64_t *keys, uint32_t cap);
 tile_ring *stream_ring(stream *s);
 uint32_t stream_slot_count(const stream *s);
 
-/* Decode + voxelize one tile's posts (as pack_decode_tile returns them)
- * into `out` (a slot-sized arena), using `scratch` temporarily. With out
+/* Decode + voxelize one tile's record (side*side posts, as pack_decode_tile
+ * returns them) into `out` (a slot-sized arena), using `scratch`
+ * temporarily: the record's window is voxelized and the tile's own columns
+ * are cropped out, so its voxels equal the untiled level's. With out
  * NULL it only measures: *bytes gets the arena bytes the tile needs and
  * *scratch_need the scratch it used. The pack writer uses this to record
  * max_volume_bytes. vol/inst receive the volume and its scene instance. */
@@ -130,6 +133,11 @@ vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, ui
                             const float *h, const uint8_t *rgb, arena *scratch, arena *out,
                             volume *vol, scene_inst *inst, size_t *bytes, size_t *scratch_need,
                             vf_err *e);
+
+/* The vtm parameters a streamed tile of `level` is modelled with (thin
+ * sheet, the pack's splat sigma and dz, the level's spacing; one tile). The
+ * untiled level voxelized with these gives the same voxels (tests). */
+void stream_tile_params(const pack_info *pi, unsigned level, vtm_params *prm);
 
 /* Scratch bytes stream_model_tile needs for this pack's tiles. */
 size_t stream_model_scratch_bytes(const pack_info *pi);

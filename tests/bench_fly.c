@@ -58,12 +58,13 @@ static void synth(void *user, const pack_info *p, unsigned l, uint32_t tx, uint3
                   uint8_t *rgb)
 {
     (void)user;
-    uint32_t T = p->tile;
-    for (uint32_t r = 0; r < T; r++)
-        for (uint32_t c = 0; c < T; c++) {
-            uint64_t js = (uint64_t)ty * T + (T - 1 - r), i = (uint64_t)tx * T + c;
-            size_t o = (size_t)r * T + c;
-            if (js >= p->lh[l] || i >= p->lw[l]) {
+    uint32_t S = p->side;
+    for (uint32_t r = 0; r < S; r++)
+        for (uint32_t c = 0; c < S; c++) {
+            int64_t i, js;
+            int in = pack_rec_post(p, l, tx, ty, r, c, &i, &js);
+            size_t o = (size_t)r * S + c;
+            if (!in) {
                 h[o] = NAN;
                 memset(rgb + 3 * o, 0, 3);
                 continue;
@@ -192,7 +193,7 @@ int main(void)
     snprintf(name, sizeof name, "out/bench/fly_%u.vfp", side);
     if (access(name, R_OK) != 0) {
         pack_info pi;
-        if (pack_plan(&pi, side, side, 128, 1, 10, 10, &e) != VF_OK)
+        if (pack_plan(&pi, side, side, 128, 1, 10, 10, PACK_DEFAULT_SIGMA, &e) != VF_OK)
             return 1;
         fprintf(stderr, "bench_fly: generating %s (%.1f GB)\n", name, pi.file_bytes / 1e9);
         char tmp[300];

@@ -37,13 +37,14 @@ static void synth(void *user, const pack_info *p, unsigned l, uint32_t tx, uint3
                   uint8_t *rgb)
 {
     (void)user;
-    uint32_t T = p->tile;
-    for (uint32_t r = 0; r < T; r++)
-        for (uint32_t c = 0; c < T; c++) {
-            uint64_t js = (uint64_t)ty * T + (T - 1 - r), i = (uint64_t)tx * T + c;
-            size_t o = (size_t)r * T + c;
+    uint32_t S = p->side;
+    for (uint32_t r = 0; r < S; r++)
+        for (uint32_t c = 0; c < S; c++) {
+            int64_t i, js;
+            int in = pack_rec_post(p, l, tx, ty, r, c, &i, &js);
+            size_t o = (size_t)r * S + c;
             double x = ((double)i + 0.5) * (1 << l), y = ((double)js + 0.5) * (1 << l);
-            h[o] = js >= p->lh[l] || i >= p->lw[l]
+            h[o] = !in
                        ? NAN
                        : (float)(300 + 80 * sin(x * 0.02) * cos(y * 0.017) + 20 * sin(x * 0.11));
             rgb[3 * o] = (uint8_t)(80 + 60 * sin(x * 0.01));
@@ -61,7 +62,7 @@ static packer_mem gen_pack(uint32_t side, pack_info *pi)
     arena a;
     arena_init(&a, scratch, sb, "gen");
     vf_err e;
-    ck_assert_int_eq(pack_plan(pi, side, side, 32, 1, 10, 10, &e), VF_OK);
+    ck_assert_int_eq(pack_plan(pi, side, side, 32, 1, 10, 10, PACK_DEFAULT_SIGMA, &e), VF_OK);
     packer_mem m = {malloc(pi->file_bytes), pi->file_bytes};
     ck_assert_int_eq(packer_build(pi, synth, NULL, packer_mem_write, &m, &a, 0, &e), VF_OK);
     free(scratch);

@@ -18,12 +18,13 @@ static void synth(void *user, const pack_info *pi, unsigned l, uint32_t tx, uint
                   uint8_t *rgb)
 {
     (void)user;
-    uint32_t T = pi->tile;
-    for (uint32_t r = 0; r < T; r++)
-        for (uint32_t c = 0; c < T; c++) {
-            uint64_t js = (uint64_t)ty * T + (T - 1 - r), i = (uint64_t)tx * T + c;
-            size_t o = (size_t)r * T + c;
-            if (js >= pi->lh[l] || i >= pi->lw[l]) {
+    uint32_t S = pi->side;
+    for (uint32_t r = 0; r < S; r++)
+        for (uint32_t c = 0; c < S; c++) {
+            int64_t i, js;
+            int in = pack_rec_post(pi, l, tx, ty, r, c, &i, &js);
+            size_t o = (size_t)r * S + c;
+            if (!in) {
                 h[o] = NAN;
                 memset(rgb + 3 * o, 0, 3);
                 continue;
@@ -39,7 +40,7 @@ static void synth(void *user, const pack_info *pi, unsigned l, uint32_t tx, uint
 static packer_mem build_synth(pack_info *pi, uint32_t w, uint32_t h, uint32_t tile)
 {
     vf_err e;
-    ck_assert_int_eq(pack_plan(pi, w, h, tile, 1, 10, 12, &e), VF_OK);
+    ck_assert_int_eq(pack_plan(pi, w, h, tile, 1, 10, 12, PACK_DEFAULT_SIGMA, &e), VF_OK);
     static arena a;
     arena_init(&a, mem, MEM, "t");
     packer_mem m = {arena_push(&a, pi->file_bytes, 64), pi->file_bytes};
@@ -52,7 +53,7 @@ START_TEST(plan_levels)
 {
     pack_info pi;
     vf_err e;
-    ck_assert_int_eq(pack_plan(&pi, 1000, 300, 64, 1, 30, 30, &e), VF_OK);
+    ck_assert_int_eq(pack_plan(&pi, 1000, 300, 64, 1, 30, 30, 1.0, &e), VF_OK);
     /* 1000x300 -> 500x150 -> 250x75 -> 125x38 -> 63x19 (fits one tile) */
     ck_assert_uint_eq(pi.levels, 5);
     ck_assert_uint_eq(pi.tx[0], 16);
@@ -61,16 +62,25 @@ START_TEST(plan_levels)
     ck_assert_uint_eq(pi.lh[4], 19);
     ck_assert_uint_eq(pi.tile_count, 16 * 5 + 8 * 3 + 4 * 2 + 2 * 1 + 1);
     ck_assert_uint_eq(pi.first[1], 80);
-    ck_assert_uint_eq(pi.record_bytes, 64 * 64 * 5);
+    /* sigma 1: radius 2, apron 4 posts, records of 72 x 72 */
+    ck_assert_uint_eq(pi.apron, 4);
+    ck_assert_uint_eq(pi.side, 72);
+    ck_assert_uint_eq(pi.record_bytes, 72 * 72 * 5);
     ck_assert_uint_eq(pi.file_bytes,
                       256 + (uint64_t)pi.tile_count * (32 + pi.record_bytes));
     int nx, ny;
     pack_tile_extent(&pi, 0, 15, 4, &nx, &ny);
     ck_assert_int_eq(nx, 1000 - 15 * 64);
     ck_assert_int_eq(ny, 300 - 4 * 64);
-    ck_assert_int_eq(pack_plan(&pi, 100, 100, 48, 1, 1, 1, &e), VF_ERR_RANGE);
-    ck_assert_int_eq(pack_plan(&pi, 0, 100, 64, 1, 1, 1, &e), VF_ERR_RANGE);
-    ck_assert_int_eq(pack_plan(&pi, 10, 10, 64, 1, 0, 1, &e), VF_ERR_RANGE);
+    ck_assert_int_eq(pack_plan(&pi, 100, 100, 48, 1, 1, 1, 1, &e), VF_ERR_RANGE);
+    ck_assert_int_eq(pack_plan(&pi, 0, 100, 64, 1, 1, 1, 1, &e), VF_ERR_RANGE);
+    ck_assert_int_eq(pack_plan(&pi, 10, 10, 64, 1, 0, 1, 1, &e), VF_ERR_RANGE);
+    ck_assert_int_eq(pack_plan(&pi, 10, 10, 64, 1, 1, 1, -1, &e), VF_ERR_RANGE);
+    ck_assert_int_eq(pack_plan(&pi, 10, 10, 64, 1, 1, 1, 9, &e), VF_ERR_RANGE);
+    /* no splat: the thin sheet and the void rule still need 2 posts */
+    ck_assert_int_eq(pack_plan(&pi, 10, 10, 64, 1, 1, 1, 0, &e), VF_OK);
+    ck_assert_uint_eq(pi.apron, 2);
+    ck_assert_uint_eq(pack_apron_for(2.0), 6);
 }
 END_TEST
 
@@ -95,9 +105,12 @@ START_TEST(round_trip)
     ck_assert_int_eq(pack_read_index(&rd, m.buf + rd.index_offset, m.size - rd.index_offset, ix,
                                      &e),
                      VF_OK);
-    float h[64 * 64], want[64 * 64];
-    uint8_t rgb[64 * 64 * 3], wrgb[64 * 64 * 3];
-    /* every tile decodes to its source within the quantisation step */
+    enum { N = 72 * 72 };
+    ck_assert_uint_eq(rd.side * rd.side, N);
+    static float h[N], want[N];
+    static uint8_t rgb[N * 3], wrgb[N * 3];
+    /* every record decodes to its source within half the pack's quantum,
+     * and a post decodes to the same float in every record holding it */
     for (unsigned l = 0; l < rd.levels; l++)
         for (uint32_t ty = 0; ty < rd.ty[l]; ty++)
             for (uint32_t tx = 0; tx < rd.tx[l]; tx++) {
@@ -106,13 +119,16 @@ START_TEST(round_trip)
                                                   &e),
                                  VF_OK);
                 synth(NULL, &rd, l, tx, ty, want, wrgb);
-                double step = ((double)en->hmax - en->hmin) / 65534;
-                for (int i = 0; i < 64 * 64; i++) {
+                double step = rd.qstep;
+                for (int i = 0; i < N; i++) {
                     if (isnan(want[i])) {
                         ck_assert(isnan(h[i]));
                         continue;
                     }
                     ck_assert_double_le_tol(fabs(h[i] - want[i]), step * 0.5 + 1e-3, 1e-9);
+                    /* on the lattice: exactly the float of hmin + q * qstep */
+                    double q = floor(((double)h[i] - rd.hmin) / step + 0.5);
+                    ck_assert(h[i] == (float)(rd.hmin + q * step));
                 }
                 ck_assert_int_eq(memcmp(rgb, wrgb, sizeof rgb), 0);
             }
@@ -148,8 +164,8 @@ START_TEST(reader_rejects_damage)
     ck_assert_int_eq(pack_read_index(&rd, en0, 31, ix, &e), VF_ERR_FORMAT);
     ck_assert_int_eq(pack_read_index(&rd, en0, m.size - rd.index_offset, ix, &e), VF_OK);
     /* a flipped bit in a tile: the tile CRC catches it; a short buffer is IO */
-    float h[32 * 32];
-    uint8_t rgb[32 * 32 * 3];
+    static float h[40 * 40];
+    static uint8_t rgb[40 * 40 * 3];
     copy[ix[3].offset + 17] ^= 0x10;
     ck_assert_int_eq(pack_decode_tile(&rd, &ix[3], copy + ix[3].offset, ix[3].bytes, h, rgb, &e),
                      VF_ERR_FORMAT);
@@ -193,15 +209,17 @@ START_TEST(volcano_fixture_pack)
                                      &e),
                      VF_OK);
     /* the north-west post is raster (0, 0): tile (0, ty_top), tile row T - (87 - 64 ... ) */
-    float h[32 * 32];
-    uint8_t rgb[32 * 32 * 3];
+    static float h[40 * 40];
+    static uint8_t rgb[40 * 40 * 3];
+    ck_assert_uint_eq(pi.side, 40); /* 32 + 2 * 4 */
     uint32_t ty = 86 / 32; /* the row from the south of raster row 0 is 86 */
     const pack_entry *en = &ix[pack_tile_id(&pi, 0, 0, ty)];
     ck_assert_int_eq(pack_decode_tile(&pi, en, m.buf + en->offset, en->bytes, h, rgb, &e), VF_OK);
-    uint32_t r = 32 - 1 - (86 - ty * 32);
-    double step = ((double)en->hmax - en->hmin) / 65534;
-    ck_assert_double_le_tol(fabs(h[r * 32] - raster_at(&elev, 0, 0, 0)), step, 1e-9);
-    ck_assert_uint_eq(rgb[r * 32 * 3], (unsigned)raster_at(&color, 0, 0, 0));
+    uint32_t S = pi.side, r = S - 1 - (86 - (ty * 32 - pi.apron)), c = pi.apron;
+    ck_assert_double_le_tol(fabs(h[r * S + c] - raster_at(&elev, 0, 0, 0)), pi.qstep, 1e-9);
+    ck_assert_uint_eq(rgb[(r * S + c) * 3], (unsigned)raster_at(&color, 0, 0, 0));
+    /* west of the terrain is void apron */
+    ck_assert(isnan(h[r * S + c - 1]));
 }
 END_TEST
 

@@ -11,6 +11,7 @@
 #include "packer.h"
 #include "stream.h"
 #include "testutil.h"
+#include "vtm.h"
 
 #define MEM (192u << 20)
 static unsigned char *mem;
@@ -23,13 +24,14 @@ static void synth(void *user, const pack_info *p, unsigned l, uint32_t tx, uint3
                   uint8_t *rgb)
 {
     (void)user;
-    uint32_t T = p->tile;
-    for (uint32_t r = 0; r < T; r++)
-        for (uint32_t c = 0; c < T; c++) {
-            uint64_t js = (uint64_t)ty * T + (T - 1 - r), i = (uint64_t)tx * T + c;
-            size_t o = (size_t)r * T + c;
+    uint32_t S = p->side;
+    for (uint32_t r = 0; r < S; r++)
+        for (uint32_t c = 0; c < S; c++) {
+            int64_t i, js;
+            int in = pack_rec_post(p, l, tx, ty, r, c, &i, &js);
+            size_t o = (size_t)r * S + c;
             double x = ((double)i + 0.5) * (1 << l), y = ((double)js + 0.5) * (1 << l);
-            h[o] = js >= p->lh[l] || i >= p->lw[l]
+            h[o] = !in
                        ? NAN
                        : (float)(200 + 60 * sin(x * 0.03) * cos(y * 0.021));
             rgb[3 * o] = 90;
@@ -44,7 +46,7 @@ static void setup(void)
     mem = malloc(MEM);
     arena_init(&a, mem, MEM, "t");
     vf_err e;
-    ck_assert_int_eq(pack_plan(&pi, 512, 512, 32, 1, 10, 10, &e), VF_OK);
+    ck_assert_int_eq(pack_plan(&pi, 512, 512, 32, 1, 10, 10, PACK_DEFAULT_SIGMA, &e), VF_OK);
     pk.size = pi.file_bytes;
     pk.buf = arena_push(&a, pk.size, 64);
     ck_assert_int_eq(packer_build(&pi, synth, NULL, packer_mem_write, &pk, &a, 0, &e), VF_OK);
@@ -76,7 +78,8 @@ static stream *make(uint32_t slots, double lookahead)
     stream *s;
     vf_err e;
     ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
-    ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+    vf_status ps = stream_prime(s, &e);
+    ck_assert_msg(ps == VF_OK, "prime: %s", e.msg);
     return s;
 }
 
@@ -275,6 +278,166 @@ START_TEST(threaded_loaders_publish)
 }
 END_TEST
 
+/* The untiled level l (every record's own posts, decoded) voxelized as one
+ * vtm tile with the stream's parameters, into a. */
+static void untiled_level(unsigned l, raster *er, raster *cr, vtm_plan *plan, volume *v)
+{
+    uint32_t W = pi.lw[l], H = pi.lh[l], T = pi.tile, S = pi.side;
+    float *gh = arena_push_array(&a, (size_t)W * H, sizeof(float), 64);
+    float *gc = arena_push_array(&a, (size_t)W * H * 3, sizeof(float), 64);
+    float *h = arena_push_array(&a, (size_t)S * S, sizeof(float), 64);
+    uint8_t *rgb = arena_push_array(&a, (size_t)S * S, 3, 64);
+    ck_assert(gh && gc && h && rgb);
+    vf_err e;
+    for (uint32_t ty = 0; ty < pi.ty[l]; ty++)
+        for (uint32_t tx = 0; tx < pi.tx[l]; tx++) {
+            const pack_entry *en = &ix[pack_tile_id(&pi, l, tx, ty)];
+            ck_assert_int_eq(pack_decode_tile(&pi, en, pk.buf + en->offset, en->bytes, h, rgb, &e),
+                             VF_OK);
+            for (uint32_t r = 0; r < S; r++)
+                for (uint32_t c = 0; c < S; c++) {
+                    int64_t i, js;
+                    if (!pack_rec_post(&pi, l, tx, ty, r, c, &i, &js) || i < (int64_t)(tx * T) ||
+                        i >= (int64_t)(tx * T + T) || js < (int64_t)(ty * T) ||
+                        js >= (int64_t)(ty * T + T))
+                        continue; /* only the tile's own posts */
+                    size_t o = (size_t)(H - 1 - js) * W + (size_t)i, q = (size_t)r * S + c;
+                    gh[o] = h[q];
+                    for (int k = 0; k < 3; k++)
+                        gc[o * 3 + (size_t)k] = rgb[q * 3 + (size_t)k];
+                }
+        }
+    *er = (raster){.width = (int)W, .height = (int)H, .channels = 1, .type = VF_TYPE_F32,
+                   .data = gh};
+    *cr = (raster){.width = (int)W, .height = (int)H, .channels = 3, .type = VF_TYPE_U8,
+                   .data = gc};
+    vtm_params prm;
+    stream_tile_params(&pi, l, &prm);
+    ck_assert_double_eq(prm.splat_sigma, 1.0); /* the splat is on for streamed tiles */
+    vtm_tile t;
+    ck_assert_int_eq(vtm_plan_init(plan, er, cr, &prm, &e), VF_OK);
+    ck_assert_int_eq(vtm_tile_measure(plan, 0, 0, &a, NULL, &t, &e), VF_OK);
+    ck_assert_int_eq(vtm_voxelize_tile(plan, &t, &a, NULL, v, &e), VF_OK);
+}
+
+START_TEST(streamed_tile_voxels_equal_the_untiled_level)
+{
+    /* corner, edge and interior tiles at levels 0 and 1 */
+    static const uint32_t cases[][3] = {{0, 0, 0}, {0, 7, 5}, {0, 15, 9}, {0, 6, 15},
+                                        {1, 3, 4}, {1, 0, 7}, {2, 1, 2}};
+    arena_mark m0 = arena_get_mark(&a);
+    unsigned cur = 99;
+    raster er, cr;
+    vtm_plan plan;
+    volume ref = {0};
+    uint32_t S = pi.side, T = pi.tile;
+    float *h = arena_push_array(&a, (size_t)S * S, sizeof(float), 64);
+    uint8_t *rgb = arena_push_array(&a, (size_t)S * S, 3, 64);
+    arena scratch, slot;
+    vf_err e;
+    ck_assert_int_eq(arena_sub(&a, &scratch, stream_model_scratch_bytes(&pi), "scratch", &e),
+                     VF_OK);
+    ck_assert_int_eq(arena_sub(&a, &slot, stream_slot_bytes(&pi), "slot", &e), VF_OK);
+    arena_mark m1 = arena_get_mark(&a);
+    for (size_t n = 0; n < sizeof cases / sizeof cases[0]; n++) {
+        unsigned l = cases[n][0];
+        uint32_t tx = cases[n][1], ty = cases[n][2];
+        if (l != cur) {
+            arena_rewind(&a, m1);
+            untiled_level(l, &er, &cr, &plan, &ref);
+            cur = l;
+        }
+        const pack_entry *en = &ix[pack_tile_id(&pi, l, tx, ty)];
+        ck_assert_int_eq(pack_decode_tile(&pi, en, pk.buf + en->offset, en->bytes, h, rgb, &e),
+                         VF_OK);
+        arena_rewind(&slot, 0);
+        volume v;
+        scene_inst inst;
+        size_t bytes = 0;
+        vf_status st = stream_model_tile(&pi, l, tx, ty, h, rgb, &scratch, &slot, &v, &inst,
+                                         &bytes, NULL, &e);
+        ck_assert_msg(st == VF_OK, "%s", e.msg);
+        arena_rewind(&scratch, 0);
+        ck_assert_uint_le(bytes, pi.max_volume_bytes); /* the header sizes slots exactly */
+        /* placed on the untiled lattice */
+        ck_assert_double_eq_tol(v.origin[0], ref.origin[0] + (double)tx * T * ref.spacing[0],
+                                1e-6);
+        ck_assert_double_eq_tol(v.origin[1], ref.origin[1] + (double)ty * T * ref.spacing[1],
+                                1e-6);
+        double dz = ref.spacing[2];
+        int kv = (int)lround(v.origin[2] / dz), kr = (int)lround(ref.origin[2] / dz);
+        ck_assert_double_eq_tol(v.origin[2], kv * dz, 1e-6);
+        long diffs = 0, solid = 0, partial = 0;
+        for (int j = 0; j < v.ny; j++)
+            for (int i = 0; i < v.nx; i++) {
+                int I = (int)(tx * T) + i, J = (int)(ty * T) + j;
+                int top = kv + v.nz + 2, bot = kv - 3;
+                for (int kg = bot; kg < top; kg++) {
+                    uint32_t a1 = volume_get(&v, i, j, kg - kv);
+                    uint32_t a2 = volume_get(&ref, I, J, kg - kr);
+                    diffs += a1 != a2;
+                    unsigned d = vox_density(a1);
+                    solid += d == 255;
+                    partial += d > 0 && d < 255;
+                }
+            }
+        ck_assert_msg(diffs == 0, "tile %u/%u/%u: %ld voxels differ from the untiled level", l,
+                      tx, ty, diffs);
+        ck_assert_int_gt(partial, v.nx * v.ny); /* the splat made fractional densities */
+        ck_assert_int_gt(solid, 0);
+    }
+    arena_rewind(&a, m0);
+}
+END_TEST
+
+START_TEST(without_the_apron_a_tile_differs)
+{
+    /* the control: voxelizing only the tile's own posts (no neighbours)
+     * changes the border columns, which is what the apron is for */
+    arena_mark m0 = arena_get_mark(&a);
+    raster er, cr;
+    vtm_plan plan;
+    volume ref;
+    untiled_level(0, &er, &cr, &plan, &ref);
+    uint32_t T = pi.tile, tx = 7, ty = 5;
+    float *th = arena_push_array(&a, (size_t)T * T, sizeof(float), 64);
+    float *tc = arena_push_array(&a, (size_t)T * T * 3, sizeof(float), 64);
+    for (uint32_t r = 0; r < T; r++)
+        for (uint32_t c = 0; c < T; c++) {
+            size_t src = (size_t)(er.height - 1 - (int)(ty * T + T - 1 - r)) * (size_t)er.width +
+                         tx * T + c;
+            th[r * T + c] = er.data[src];
+            for (int k = 0; k < 3; k++)
+                tc[(r * T + c) * 3 + (size_t)k] = cr.data[src * 3 + (size_t)k];
+        }
+    raster ter = {.width = (int)T, .height = (int)T, .channels = 1, .data = th};
+    raster tcr = {.width = (int)T, .height = (int)T, .channels = 3, .type = VF_TYPE_U8, .data = tc};
+    vtm_params prm;
+    stream_tile_params(&pi, 0, &prm);
+    vtm_plan tp;
+    vtm_tile t;
+    volume v;
+    vf_err e;
+    ck_assert_int_eq(vtm_plan_init(&tp, &ter, &tcr, &prm, &e), VF_OK);
+    ck_assert_int_eq(vtm_tile_measure(&tp, 0, 0, &a, NULL, &t, &e), VF_OK);
+    ck_assert_int_eq(vtm_voxelize_tile(&tp, &t, &a, NULL, &v, &e), VF_OK);
+    int kv = (int)lround(v.origin[2] / ref.spacing[2]), kr = (int)lround(ref.origin[2] / ref.spacing[2]);
+    long border = 0, inner = 0;
+    for (int j = 0; j < v.ny; j++)
+        for (int i = 0; i < v.nx; i++)
+            for (int k = 0; k < v.nz; k++) {
+                int d = volume_get(&v, i, j, k) != volume_get(&ref, (int)(tx * T) + i,
+                                                              (int)(ty * T) + j, k + kv - kr);
+                int edge = i < 3 || j < 3 || i >= v.nx - 3 || j >= v.ny - 3;
+                border += edge ? d : 0;
+                inner += edge ? 0 : d;
+            }
+    ck_assert_int_gt(border, 0);
+    ck_assert_int_eq(inner, 0);
+    arena_rewind(&a, m0);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("stream");
@@ -287,6 +450,8 @@ int main(void)
     tcase_add_test(tc, look_ahead_requests_follow_velocity);
     tcase_add_test(tc, failed_or_short_reads_keep_the_coarser_level);
     tcase_add_test(tc, threaded_loaders_publish);
+    tcase_add_test(tc, streamed_tile_voxels_equal_the_untiled_level);
+    tcase_add_test(tc, without_the_apron_a_tile_differs);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);

@@ -1,4 +1,4 @@
-/* cmd_pack — `vfly pack INPUT... [--color FILE] [--tile N] --out FILE.vfp`.
+/* cmd_pack — `vfly pack INPUT... [--color FILE] [--tile N] [--splat SIGMA] --out FILE.vfp`.
  *
  * One input, or a mosaic of georeferenced cells with the same post spacing
  * (DTED/HGT cells side by side; shared edge posts are taken once). The pack
@@ -91,6 +91,7 @@ int cmd_pack(int argc, char **argv)
     const char *names[MAX_INPUTS], *out = NULL, *color = NULL;
     int n = 0;
     uint32_t tile = 128;
+    double sigma = PACK_DEFAULT_SIGMA;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--out") && i + 1 < argc) {
             out = argv[++i];
@@ -98,6 +99,12 @@ int cmd_pack(int argc, char **argv)
             color = argv[++i];
         } else if (!strcmp(argv[i], "--tile") && i + 1 < argc) {
             tile = (uint32_t)strtoul(argv[++i], NULL, 10);
+        } else if (!strcmp(argv[i], "--splat") && i + 1 < argc) {
+            char *end;
+            sigma = strtod(argv[++i], &end);
+            if (*end || !(sigma >= 0 && sigma <= PACK_MAX_SIGMA))
+                return cli_fail("pack: --splat expects a sigma in 0..%g voxels, got '%s'",
+                                PACK_MAX_SIGMA, argv[i]);
         } else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
             if (cli_parse_threads(argv[++i]) < 0)
                 return 2; /* packing is single threaded; accepted for the contract */
@@ -111,7 +118,8 @@ int cmd_pack(int argc, char **argv)
         }
     }
     if (!n || !out) {
-        fputs("usage: vfly pack INPUT... [--color FILE] [--tile N] --out FILE.vfp\n", stderr);
+        fputs("usage: vfly pack INPUT... [--color FILE] [--tile N] [--splat SIGMA] --out FILE.vfp\n",
+              stderr);
         return 2;
     }
     if (color && n > 1)
@@ -133,7 +141,7 @@ int cmd_pack(int argc, char **argv)
     double sx, sy;
     packer_spacing(&elev, &sx, &sy);
     if (!rc && pack_plan(&pi, (uint32_t)elev.width, (uint32_t)elev.height, tile, color != NULL, sx,
-                         sy, &e) != VF_OK)
+                         sy, sigma, &e) != VF_OK)
         rc = cli_fail("%s: %s", names[0], e.msg);
     packer_raster_src src;
     if (!rc) {
@@ -164,9 +172,9 @@ int cmd_pack(int argc, char **argv)
     }
     if (!rc)
         printf("pack: %s\nwidth: %u\nheight: %u\ntile: %u\nlevels: %u\ntiles: %u\n"
-               "bytes: %llu\nmin: %g\nmax: %g\nslot_bytes: %llu\n",
+               "bytes: %llu\nmin: %g\nmax: %g\nsplat: %g\napron: %u\nslot_bytes: %llu\n",
                out, pi.width, pi.height, pi.tile, pi.levels, pi.tile_count,
-               (unsigned long long)pi.file_bytes, pi.hmin, pi.hmax,
+               (unsigned long long)pi.file_bytes, pi.hmin, pi.hmax, pi.splat_sigma, pi.apron,
                (unsigned long long)pi.max_volume_bytes);
     cli_arena_release(&a);
     return rc;

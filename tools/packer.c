@@ -18,7 +18,7 @@ vf_status packer_build(pack_info *pi, packer_tile_fn src, void *src_user, packer
                        void *out_user, arena *a, int progress, vf_err *e)
 {
     arena_mark m = arena_get_mark(a);
-    size_t n = (size_t)pi->tile * pi->tile;
+    size_t n = (size_t)pi->side * pi->side;
     pack_entry *ent = arena_push_array(a, pi->tile_count, sizeof *ent, 64);
     float *h = arena_push_array(a, n, sizeof(float), 64);
     uint8_t *rgb = arena_push_array(a, n, 3, 64);
@@ -28,7 +28,25 @@ vf_status packer_build(pack_info *pi, packer_tile_fn src, void *src_user, packer
         arena_rewind(a, m);
         return err_set(e, VF_ERR_NOMEM, "pack: %s", a->error);
     }
+    /* pass 1: the height range, for the pack-wide quantisation lattice */
     double lo = INFINITY, hi = -INFINITY;
+    for (unsigned l = 0; l < pi->levels; l++)
+        for (uint32_t ty = 0; ty < pi->ty[l]; ty++)
+            for (uint32_t tx = 0; tx < pi->tx[l]; tx++) {
+                src(src_user, pi, l, tx, ty, h, rgb);
+                for (size_t i = 0; i < n; i++)
+                    if (!isnan(h[i])) {
+                        lo = h[i] < lo ? h[i] : lo;
+                        hi = h[i] > hi ? h[i] : hi;
+                    }
+            }
+    if (lo > hi)
+        lo = hi = 0;
+    if (!isfinite(lo) || !isfinite(hi) || fabs(lo) > 1e6 || fabs(hi) > 1e6) {
+        arena_rewind(a, m);
+        return err_set(e, VF_ERR_RANGE, "pack: heights %g..%g m", lo, hi);
+    }
+    pack_set_range(pi, lo, hi);
     size_t max_bytes = 0, max_scratch = 0;
     int tty = progress && isatty(2);
     int last_pct = -1;
@@ -43,8 +61,6 @@ vf_status packer_build(pack_info *pi, packer_tile_fn src, void *src_user, packer
                 pack_encode_tile(pi, h, rgb, rec, en);
                 en->offset = pi->data_offset + (uint64_t)id * pi->record_bytes;
                 if (!(en->flags & PACK_TILE_VOID)) {
-                    lo = en->hmin < lo ? en->hmin : lo;
-                    hi = en->hmax > hi ? en->hmax : hi;
                     /* measure on the decoded (quantised) posts, as loaded */
                     pack_decode_tile(pi, en, rec, pi->record_bytes, h, rgb, NULL);
                     volume v;
@@ -68,8 +84,6 @@ vf_status packer_build(pack_info *pi, packer_tile_fn src, void *src_user, packer
     if (tty)
         fputc('\n', stderr);
     if (s == VF_OK) {
-        pi->hmin = lo <= hi ? lo : 0;
-        pi->hmax = lo <= hi ? hi : 0;
         pi->max_volume_bytes = max_bytes ? max_bytes : 4096;
         pi->max_scratch_bytes = max_scratch;
         uint8_t hdr[PACK_HEADER_BYTES];
@@ -178,7 +192,7 @@ vf_status packer_build_mem(const raster *elev, const raster *color, uint32_t til
     double sx, sy;
     packer_spacing(elev, &sx, &sy);
     vf_status s = pack_plan(&pi, (uint32_t)elev->width, (uint32_t)elev->height, tile,
-                            color != NULL, sx, sy, e);
+                            color != NULL, sx, sy, PACK_DEFAULT_SIGMA, e);
     if (s != VF_OK)
         return s;
     pi.g = elev->g;
