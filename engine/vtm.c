@@ -239,6 +239,40 @@ static void tile_span(int n, int tiles, int t, int *start, int *len)
     *len = b - a;
 }
 
+/* Exact floor and ceil for |x| < 2^31 (heights stay below 2^29 voxels, checked
+ * in vtm_plan_init). The libm calls cost more than the rest of a column. */
+static inline int ifloor(double x)
+{
+    int i = (int)x;
+    return i > x ? i - 1 : i;
+}
+static inline int iceil(double x)
+{
+    int i = (int)x;
+    return i < x ? i + 1 : i;
+}
+
+/* x / d with d fixed. A power of two divides exactly as a multiply by its
+ * reciprocal (both round the same real number), so that case skips the
+ * divider; any other d divides. Results are identical either way. */
+typedef struct divisor {
+    double d, inv;
+    int pow2;
+} divisor;
+
+static divisor divisor_of(double d)
+{
+    int ex;
+    divisor q = {d, 1.0 / d, 0};
+    q.pow2 = isfinite(d) && d > 0 && frexp(d, &ex) == 0.5 && isfinite(q.inv) && q.inv != 0;
+    return q;
+}
+
+static inline double div_by(double x, const divisor *q)
+{
+    return q->pow2 ? x * q->inv : x / q->d;
+}
+
 typedef struct row_stat {
     int lo_min, hi_max;
     long long edge_n;
@@ -246,19 +280,34 @@ typedef struct row_stat {
     long long inner_sum;
 } row_stat;
 
+/* Dense measure: raw level heights of one level row over the apron windows. */
+typedef struct hstat {
+    double mn1;    /* min over the tile dilated by R + 1 posts */
+    double mn, mx; /* min, max over the tile dilated by R posts (+-inf outside) */
+} hstat;
+
+#define FILL_BAND 8 /* splat: tile rows per fill job (profile rows are reused) */
+
 /* Everything the jobs of one tile share. Read-only during a phase except the
  * rows/columns each job owns. */
 typedef struct tile_ctx {
     const vtm_plan *pl;
     int col0, j0, nx, ny, A, gw, gh, R;
     int z0, nz;
+    int pw;          /* splat: profile doubles per post, 2R + 2 rounded up to 4 */
     double *grid;    /* gw * gh, hv in voxel units; row gy = level row j0 - A + gy */
     int *wrows;      /* per worker: 3 * gw ints (vertical window passes) */
     int *wcols;      /* per worker: 3 * nx ints (lo, blo, bhi of one tile row) */
-    double *wband;   /* per worker: 2 * (nz + 2) doubles (splat accumulators) */
-    row_stat *stats; /* measure: one per tile row */
+    double *wband;   /* per worker: 2 * (nz + pw + 2) doubles (splat accumulators) */
+    double *wprof;   /* per worker: (2R + 1) grid rows * gw * pw doubles (profile ring) */
+    int *wplo;       /* per worker: (2R + 1) * gw: global k of each profile's entry 0 */
+    row_stat *stats; /* thin measure: one per tile row */
+    hstat *hst;      /* dense measure: one per level row of the dilated tile */
+    int hJ0, hJR0, hJR1, hI[4]; /* dense measure: row and column ranges */
     volume *v;
-    double pk[2 * VTM_MAX_RADIUS + 3]; /* P at integer knots m = -R-1 .. R+1 */
+    divisor dz, dx2, dy2, vscale, hrange, seg[4]; /* colour and grid divisors */
+    double pk[2 * VTM_MAX_RADIUS + 3];            /* P at integer knots m = -R-1 .. R+1 */
+    double wt[(2 * VTM_MAX_RADIUS + 1) * (2 * VTM_MAX_RADIUS + 1)]; /* g(u) g(v) */
 } tile_ctx;
 
 static uint32_t width_of(pool *p)
@@ -271,15 +320,46 @@ static size_t a64(size_t n)
     return (n + 63) & ~(size_t)63;
 }
 
+static int prof_width(int R)
+{
+    return (2 * R + 2 + 3) & ~3;
+}
+
 static size_t grid_bytes(int nx, int ny, int A)
 {
     return a64((size_t)(nx + 2 * A) * (size_t)(ny + 2 * A) * sizeof(double));
 }
 
-static size_t worker_bytes(int nx, int A, int nz)
+/* Per-worker row scratch of the window passes (thin sheet and splat only). */
+static size_t window_bytes(int nx, int A)
 {
-    return a64(3 * (size_t)(nx + 2 * A) * sizeof(int)) + a64(3 * (size_t)nx * sizeof(int)) +
-           a64(2 * (size_t)(nz + 2) * sizeof(double));
+    return a64(3 * (size_t)(nx + 2 * A) * sizeof(int)) + a64(3 * (size_t)nx * sizeof(int));
+}
+
+/* Per-worker scratch of the fill: window rows, splat accumulators and the
+ * profile ring (splat), nothing for a dense hard fill. */
+static size_t fill_worker_bytes(int nx, int R, int nz, int thin)
+{
+    int A = R + 1, gw = nx + 2 * A, pw = prof_width(R);
+    if (R == 0)
+        return thin ? window_bytes(nx, A) : 0;
+    return window_bytes(nx, A) + a64(2 * (size_t)(nz + pw + 2) * sizeof(double)) +
+           a64((size_t)(2 * R + 1) * (size_t)gw * (size_t)pw * sizeof(double)) +
+           a64((size_t)(2 * R + 1) * (size_t)gw * sizeof(int));
+}
+
+static size_t fill_scratch_bytes(int nx, int ny, int R, int nz, int thin, uint32_t width)
+{
+    return grid_bytes(nx, ny, R + 1) + 64 + (size_t)width * fill_worker_bytes(nx, R, nz, thin);
+}
+
+static size_t measure_scratch_bytes(int nx, int ny, int R, int thin, uint32_t width)
+{
+    int A = R + 1;
+    if (!thin)
+        return a64((size_t)(ny + 2 * A) * sizeof(hstat)) + 64;
+    return grid_bytes(nx, ny, A) + a64((size_t)ny * sizeof(row_stat)) + 64 +
+           (size_t)width * window_bytes(nx, A);
 }
 
 size_t vtm_measure_bytes(const vtm_plan *plan, pool *workers)
@@ -287,9 +367,7 @@ size_t vtm_measure_bytes(const vtm_plan *plan, pool *workers)
     /* the largest tile: spans differ by at most one post */
     int nx = (plan->w + plan->tiles_x - 1) / plan->tiles_x;
     int ny = (plan->h + plan->tiles_y - 1) / plan->tiles_y;
-    int A = plan->radius + 1;
-    return grid_bytes(nx, ny, A) + a64((size_t)ny * sizeof(row_stat)) + 64 +
-           (size_t)width_of(workers) * worker_bytes(nx, A, 0);
+    return measure_scratch_bytes(nx, ny, plan->radius, plan->p.thin != 0, width_of(workers));
 }
 
 static void run(pool *p, pool_job_fn fn, void *ctx, uint32_t count)
@@ -302,6 +380,26 @@ static void run(pool *p, pool_job_fn fn, void *ctx, uint32_t count)
         fn(ctx, i, 0);
 }
 
+/* Raw level height of post (I, J) inside the level grid, voids filled: what
+ * vtm_height_at returns, read straight from the raster when no filter runs. */
+static inline double level_height(const vtm_plan *pl, const float *src, int I, int J)
+{
+    if (src) {
+        double h = src[(size_t)I * (size_t)pl->f];
+        return h == h ? h : vtm_height_at(pl, I, J);
+    }
+    return vtm_height_at(pl, I, J);
+}
+
+/* Raster row of level row J when a level post is one raster post, else NULL. */
+static const float *level_row(const vtm_plan *pl, int J)
+{
+    const raster *r = pl->elev;
+    if (pl->f != 1 && pl->p.lod_filter != VTM_LOD_DECIMATE)
+        return NULL;
+    return r->data + (size_t)(r->height - 1 - J * pl->f) * (size_t)r->width;
+}
+
 static void grid_job(void *c, uint32_t gy, uint32_t worker)
 {
     (void)worker;
@@ -309,27 +407,29 @@ static void grid_job(void *c, uint32_t gy, uint32_t worker)
     const vtm_plan *pl = t->pl;
     int J = clampi(t->j0 - t->A + (int)gy, 0, pl->h - 1);
     double *row = t->grid + (size_t)gy * (size_t)t->gw;
-    for (int gx = 0; gx < t->gw; gx++) {
-        int I = clampi(t->col0 - t->A + gx, 0, pl->w - 1);
-        /* neighbours clamped at the terrain's edge repeat the edge post */
-        if (gx > 0 && I == clampi(t->col0 - t->A + gx - 1, 0, pl->w - 1)) {
-            row[gx] = row[gx - 1];
-            continue;
-        }
-        /* divide (not * vscale) so hv is exactly h / zscale without exaggeration */
-        row[gx] = vtm_height_at(pl, I, J) * pl->exag / pl->dz;
-    }
+    const float *src = level_row(pl, J);
+    double exag = pl->exag;
+    /* posts beyond the terrain's edge repeat the edge post */
+    int ia = t->col0 - t->A;
+    int g0 = ia < 0 ? -ia : 0, g1 = pl->w - ia < t->gw ? pl->w - ia : t->gw;
+    /* divide (not * vscale) so hv is exactly h / zscale without exaggeration */
+    for (int gx = g0; gx < g1; gx++)
+        row[gx] = div_by(level_height(pl, src, ia + gx, J) * exag, &t->dz);
+    for (int gx = 0; gx < g0; gx++)
+        row[gx] = row[g0];
+    for (int gx = g1; gx < t->gw; gx++)
+        row[gx] = row[g1 - 1];
 }
 
 /* Integer band bounds of one grid post: below L density is 255 as far as
  * this post is concerned, from Hh up it contributes nothing. */
 static inline int post_lo(double hv, int R)
 {
-    return R ? (int)floor(hv) - R : (int)floor(hv + 0.5);
+    return R ? ifloor(hv) - R : ifloor(hv + 0.5);
 }
 static inline int post_hi(double hv, int R)
 {
-    return R ? (int)ceil(hv) + R : (int)floor(hv + 0.5);
+    return R ? iceil(hv) + R : ifloor(hv + 0.5);
 }
 
 /* Column ranges of tile row j, global voxel indices: lo[i] (thin floor, not
@@ -342,38 +442,54 @@ static void row_ranges(const tile_ctx *t, int j, uint32_t worker, int **lo_out, 
     int *vminR1 = vminR + gw, *vmaxR = vminR1 + gw;
     int *lo = t->wcols + (size_t)worker * 3 * (size_t)t->nx;
     int *blo = lo + t->nx, *bhi = blo + t->nx;
-    int gyc = j + t->A; /* grid row of tile row j */
-    for (int gx = 0; gx < gw; gx++) {
-        int mn = 1 << 30, mn1 = 1 << 30, mx = -(1 << 30);
-        for (int d = -(R + 1); d <= R + 1; d++) {
-            double hv = t->grid[(size_t)(gyc + d) * (size_t)gw + (size_t)gx];
-            int l = post_lo(hv, R), h = post_hi(hv, R);
-            mn1 = l < mn1 ? l : mn1;
-            if (d >= -R && d <= R) {
+    const double *g0 = t->grid + (size_t)j * (size_t)gw; /* grid row of d = -(R + 1) */
+    if (R == 0) {
+        const double *g1 = g0 + gw, *g2 = g1 + gw;
+        for (int gx = 0; gx < gw; gx++) {
+            int a = ifloor(g0[gx] + 0.5), b = ifloor(g1[gx] + 0.5), c = ifloor(g2[gx] + 0.5);
+            int m = a < b ? a : b;
+            vminR1[gx] = m < c ? m : c;
+            vminR[gx] = b;
+        }
+        for (int i = 0; i < t->nx; i++) {
+            int m = vminR1[i] < vminR1[i + 1] ? vminR1[i] : vminR1[i + 1];
+            m = m < vminR1[i + 2] ? m : vminR1[i + 2];
+            int h = vminR[i + 1];
+            blo[i] = bhi[i] = h;
+            lo[i] = h - 1 < m ? h - 1 : m;
+        }
+    } else {
+        for (int gx = 0; gx < gw; gx++) {
+            const double *g = g0 + gx;
+            int mn1 = post_lo(g[0], R), mn = 1 << 30, mx = -(1 << 30);
+            for (int d = 1; d <= 2 * R + 1; d++) {
+                double hv = g[(size_t)d * (size_t)gw];
+                int l = post_lo(hv, R), h = post_hi(hv, R);
                 mn = l < mn ? l : mn;
                 mx = h > mx ? h : mx;
             }
+            int l = post_lo(g[(size_t)(2 * R + 2) * (size_t)gw], R);
+            mn1 = mn < mn1 ? mn : mn1;
+            vminR[gx] = mn;
+            vminR1[gx] = l < mn1 ? l : mn1;
+            vmaxR[gx] = mx;
         }
-        vminR[gx] = mn;
-        vminR1[gx] = mn1;
-        vmaxR[gx] = mx;
-    }
-    for (int i = 0; i < t->nx; i++) {
-        int gxc = i + t->A;
-        int mn = 1 << 30, mn1 = 1 << 30, mx = -(1 << 30);
-        for (int d = -(R + 1); d <= R + 1; d++) {
-            int g = gxc + d;
-            mn1 = vminR1[g] < mn1 ? vminR1[g] : mn1;
-            if (d >= -R && d <= R) {
-                mn = vminR[g] < mn ? vminR[g] : mn;
-                mx = vmaxR[g] > mx ? vmaxR[g] : mx;
+        for (int i = 0; i < t->nx; i++) {
+            /* window of column i: grid columns i .. i + 2R + 2 */
+            int mn = 1 << 30, mx = -(1 << 30);
+            for (int d = 1; d <= 2 * R + 1; d++) {
+                mn = vminR[i + d] < mn ? vminR[i + d] : mn;
+                mx = vmaxR[i + d] > mx ? vmaxR[i + d] : mx;
             }
+            int mn1 = vminR1[i] < vminR1[i + 2 * R + 2] ? vminR1[i] : vminR1[i + 2 * R + 2];
+            for (int d = 1; d <= 2 * R + 1; d++)
+                mn1 = vminR1[i + d] < mn1 ? vminR1[i + d] : mn1;
+            blo[i] = mn;
+            bhi[i] = mx;
+            /* hidden iff the voxel above (own column) and the 4 lateral neighbours
+             * are surely 255: own blo - 1, neighbours' blo (within the wider window) */
+            lo[i] = mn - 1 < mn1 ? mn - 1 : mn1;
         }
-        blo[i] = mn;
-        bhi[i] = mx;
-        /* hidden iff the voxel above (own column) and the 4 lateral neighbours
-         * are surely 255: own blo - 1, neighbours' blo (within the wider window) */
-        lo[i] = mn - 1 < mn1 ? mn - 1 : mn1;
     }
     *lo_out = lo;
     *blo_out = blo;
@@ -405,6 +521,38 @@ static void measure_job(void *c, uint32_t j, uint32_t worker)
     t->stats[j] = s;
 }
 
+/* Dense measure, one level row: every window bound is a monotone function of
+ * the height (hv, floor, ceil all are), so the tile's z range follows from
+ * the min and max height over the dilated tile, with no per-column windows. */
+static void hrange_job(void *c, uint32_t n, uint32_t worker)
+{
+    (void)worker;
+    tile_ctx *t = c;
+    const vtm_plan *pl = t->pl;
+    int J = t->hJ0 + (int)n;
+    const float *src = level_row(pl, J);
+    double mn1 = INFINITY, mn = INFINITY, mx = -INFINITY;
+    for (int I = t->hI[0]; I < t->hI[1]; I++) {
+        double h = level_height(pl, src, I, J);
+        mn1 = h < mn1 ? h : mn1;
+    }
+    for (int I = t->hI[1]; I <= t->hI[2]; I++) {
+        double h = level_height(pl, src, I, J);
+        mn = h < mn ? h : mn;
+        mx = h > mx ? h : mx;
+    }
+    for (int I = t->hI[2] + 1; I <= t->hI[3]; I++) {
+        double h = level_height(pl, src, I, J);
+        mn1 = h < mn1 ? h : mn1;
+    }
+    mn1 = mn < mn1 ? mn : mn1;
+    if (J < t->hJR0 || J > t->hJR1) {
+        mn = INFINITY;
+        mx = -INFINITY;
+    }
+    t->hst[n] = (hstat){mn1, mn, mx};
+}
+
 static void ctx_init(tile_ctx *t, const vtm_plan *pl, int tx, int ty)
 {
     memset(t, 0, sizeof *t);
@@ -415,6 +563,8 @@ static void ctx_init(tile_ctx *t, const vtm_plan *pl, int tx, int ty)
     t->A = pl->radius + 1;
     t->gw = t->nx + 2 * t->A;
     t->gh = t->ny + 2 * t->A;
+    t->pw = prof_width(t->R);
+    t->dz = divisor_of(pl->dz);
 }
 
 vf_status vtm_tile_measure(const vtm_plan *pl, int tx, int ty, arena *scratch, pool *workers,
@@ -427,26 +577,57 @@ vf_status vtm_tile_measure(const vtm_plan *pl, int tx, int ty, arena *scratch, p
     tile_ctx t;
     ctx_init(&t, pl, tx, ty);
     uint32_t width = width_of(workers);
+    int thin = pl->p.thin != 0;
     arena_mark m = arena_get_mark(scratch);
-    t.grid = arena_push(scratch, (size_t)t.gw * (size_t)t.gh * sizeof(double), 64);
-    t.wrows = arena_push_array(scratch, (size_t)width * 3 * (size_t)t.gw, sizeof(int), 64);
-    t.wcols = arena_push_array(scratch, (size_t)width * 3 * (size_t)t.nx, sizeof(int), 64);
-    t.stats = arena_push_array(scratch, (size_t)t.ny, sizeof(row_stat), 64);
-    if (!t.grid || !t.wrows || !t.wcols || !t.stats) {
+    long long z0 = 1 << 30, ztop = -(1 << 30), stored = 0, edge_n = 0, edge_hi = 0;
+    if (thin) {
+        t.grid = arena_push(scratch, (size_t)t.gw * (size_t)t.gh * sizeof(double), 64);
+        t.wrows = arena_push_array(scratch, (size_t)width * 3 * (size_t)t.gw, sizeof(int), 64);
+        t.wcols = arena_push_array(scratch, (size_t)width * 3 * (size_t)t.nx, sizeof(int), 64);
+        t.stats = arena_push_array(scratch, (size_t)t.ny, sizeof(row_stat), 64);
+    } else {
+        t.hst = arena_push_array(scratch, (size_t)t.gh, sizeof(hstat), 64);
+    }
+    if (thin ? (!t.grid || !t.wrows || !t.wcols || !t.stats) : !t.hst) {
         vf_status s =
             err_set(e, VF_ERR_NOMEM, "vtm: measuring tile %d,%d: %s", tx, ty, scratch->error);
         arena_rewind(scratch, m);
         return s;
     }
-    run(workers, grid_job, &t, (uint32_t)t.gh);
-    run(workers, measure_job, &t, (uint32_t)t.ny);
-    long long z0 = 1 << 30, ztop = -(1 << 30), stored = 0, edge_n = 0, edge_hi = 0;
-    for (int j = 0; j < t.ny; j++) {
-        z0 = t.stats[j].lo_min < z0 ? t.stats[j].lo_min : z0;
-        ztop = t.stats[j].hi_max > ztop ? t.stats[j].hi_max : ztop;
-        stored += t.stats[j].inner_sum;
-        edge_n += t.stats[j].edge_n;
-        edge_hi += t.stats[j].edge_hi_sum;
+    if (thin) {
+        run(workers, grid_job, &t, (uint32_t)t.gh);
+        run(workers, measure_job, &t, (uint32_t)t.ny);
+        for (int j = 0; j < t.ny; j++) {
+            z0 = t.stats[j].lo_min < z0 ? t.stats[j].lo_min : z0;
+            ztop = t.stats[j].hi_max > ztop ? t.stats[j].hi_max : ztop;
+            stored += t.stats[j].inner_sum;
+            edge_n += t.stats[j].edge_n;
+            edge_hi += t.stats[j].edge_hi_sum;
+        }
+    } else {
+        /* the windows of the tile's columns cover the tile dilated by R (band)
+         * and R + 1 (floor) posts, clamped to the terrain */
+        int R = t.R, A = t.A;
+        t.hJ0 = clampi(t.j0 - A, 0, pl->h - 1);
+        t.hJR0 = clampi(t.j0 - R, 0, pl->h - 1);
+        t.hJR1 = clampi(t.j0 + t.ny - 1 + R, 0, pl->h - 1);
+        int rows = clampi(t.j0 + t.ny - 1 + A, 0, pl->h - 1) - t.hJ0 + 1;
+        t.hI[0] = clampi(t.col0 - A, 0, pl->w - 1);
+        t.hI[1] = clampi(t.col0 - R, 0, pl->w - 1);
+        t.hI[2] = clampi(t.col0 + t.nx - 1 + R, 0, pl->w - 1);
+        t.hI[3] = clampi(t.col0 + t.nx - 1 + A, 0, pl->w - 1);
+        run(workers, hrange_job, &t, (uint32_t)rows);
+        double mn1 = INFINITY, mn = INFINITY, mx = -INFINITY;
+        for (int n = 0; n < rows; n++) {
+            mn1 = t.hst[n].mn1 < mn1 ? t.hst[n].mn1 : mn1;
+            mn = t.hst[n].mn < mn ? t.hst[n].mn : mn;
+            mx = t.hst[n].mx > mx ? t.hst[n].mx : mx;
+        }
+        /* the same hv as the grid: h * exaggeration / zscale */
+        int lR = post_lo(div_by(mn * pl->exag, &t.dz), R);
+        int lR1 = post_lo(div_by(mn1 * pl->exag, &t.dz), R);
+        z0 = lR - 1 < lR1 ? lR - 1 : lR1;
+        ztop = post_hi(div_by(mx * pl->exag, &t.dz), R);
     }
     arena_rewind(scratch, m);
     stored += edge_hi - edge_n * z0;
@@ -458,7 +639,7 @@ vf_status vtm_tile_measure(const vtm_plan *pl, int tx, int ty, arena *scratch, p
     out->nx = t.nx;
     out->ny = t.ny;
     out->z0 = (int)z0;
-    out->sparse = pl->p.thin != 0;
+    out->sparse = thin;
     out->origin[0] = t.col0 * pl->sx;
     out->origin[1] = t.j0 * pl->sy;
     out->origin[2] = (double)z0 * pl->dz;
@@ -469,14 +650,13 @@ vf_status vtm_tile_measure(const vtm_plan *pl, int tx, int ty, arena *scratch, p
                        tx, ty, nz, pl->dz, (double)z0 / pl->vscale, (double)ztop / pl->vscale);
     }
     out->nz = (int)nz;
-    out->stored = pl->p.thin ? (size_t)stored : (size_t)t.nx * (size_t)t.ny * (size_t)nz;
-    out->volume_bytes = pl->p.thin ? volume_sparse_bytes(t.nx, t.ny, out->stored)
-                                   : volume_dense_bytes(t.nx, t.ny, out->nz);
+    out->stored = thin ? (size_t)stored : (size_t)t.nx * (size_t)t.ny * (size_t)nz;
+    out->volume_bytes = thin ? volume_sparse_bytes(t.nx, t.ny, out->stored)
+                             : volume_dense_bytes(t.nx, t.ny, out->nz);
     if (out->volume_bytes == 0)
         return err_set(e, VF_ERR_RANGE, "vtm: tile %d,%d: %dx%dx%d voxels overflow", tx, ty, t.nx,
                        t.ny, out->nz);
-    out->scratch_bytes =
-        grid_bytes(t.nx, t.ny, t.A) + 64 + (size_t)width * worker_bytes(t.nx, t.A, out->nz);
+    out->scratch_bytes = fill_scratch_bytes(t.nx, t.ny, t.R, out->nz, thin, width);
     out->bytes = out->volume_bytes + out->scratch_bytes;
     return VF_OK;
 }
@@ -490,70 +670,164 @@ static unsigned q8(double v)
     return (unsigned)(v + 0.5);
 }
 
-static uint32_t ramp(const vtm_plan *pl, double h, double shade)
-{
-    static const double stops[][4] = {{0.00, 46, 94, 52},
-                                      {0.30, 104, 140, 66},
-                                      {0.55, 150, 126, 84},
-                                      {0.80, 140, 134, 128},
-                                      {1.00, 248, 248, 250}};
-    double t = pl->hmax > pl->hmin ? (h - pl->hmin) / (pl->hmax - pl->hmin) : 0.3;
-    t = t < 0 ? 0 : t > 1 ? 1 : t;
-    int s = 0;
-    while (s < 3 && t > stops[s + 1][0])
-        s++;
-    double u = (t - stops[s][0]) / (stops[s + 1][0] - stops[s][0]);
-    double rgb[3];
-    for (int ch = 0; ch < 3; ch++)
-        rgb[ch] = (stops[s][ch + 1] + u * (stops[s + 1][ch + 1] - stops[s][ch + 1])) * shade;
-    return vox_pack(q8(rgb[0]), q8(rgb[1]), q8(rgb[2]), 0);
-}
+static const double ramp_stops[][4] = {{0.00, 46, 94, 52},
+                                       {0.30, 104, 140, 66},
+                                       {0.55, 150, 126, 84},
+                                       {0.80, 140, 134, 128},
+                                       {1.00, 248, 248, 250}};
 
-/* Colour raster value of source post (c, rs), rs from the south; channel ch. */
-static double color_at(const raster *col, const raster *el, int c, int rs, int ch, double scale)
-{
-    int row = el->height - 1 - rs;
-    int x = (int)(((double)c + 0.5) * col->width / el->width);
-    int y = (int)(((double)row + 0.5) * col->height / el->height);
-    x = clampi(x, 0, col->width - 1);
-    y = clampi(y, 0, col->height - 1);
-    int cc = col->channels >= 3 ? ch : 0;
-    double v = raster_at(col, x, y, cc);
-    return v == v ? v * scale : 0.0;
-}
-
-static uint32_t column_color(const tile_ctx *t, int i, int j)
+static uint32_t ramp(const tile_ctx *t, double h, double shade)
 {
     const vtm_plan *pl = t->pl;
-    int I = t->col0 + i, J = t->j0 + j;
+    double tt = pl->hmax > pl->hmin ? div_by(h - pl->hmin, &t->hrange) : 0.3;
+    tt = tt < 0 ? 0 : tt > 1 ? 1 : tt;
+    /* the stops ascend: the segment is the number of inner stops below tt */
+    int s = (tt > ramp_stops[1][0]) + (tt > ramp_stops[2][0]) + (tt > ramp_stops[3][0]);
+    const double *a = ramp_stops[s], *b = ramp_stops[s + 1];
+    double u = div_by(tt - a[0], &t->seg[s]);
+    unsigned rgb[3];
+    for (int ch = 0; ch < 3; ch++)
+        rgb[ch] = q8((a[ch + 1] + u * (b[ch + 1] - a[ch + 1])) * shade);
+    return vox_pack(rgb[0], rgb[1], rgb[2], 0);
+}
+
+static void colour_init(tile_ctx *t)
+{
+    const vtm_plan *pl = t->pl;
+    t->dx2 = divisor_of(2 * pl->sx);
+    t->dy2 = divisor_of(2 * pl->sy);
+    t->vscale = divisor_of(pl->vscale);
+    t->hrange = divisor_of(pl->hmax - pl->hmin);
+    for (int s = 0; s < 4; s++)
+        t->seg[s] = divisor_of(ramp_stops[s + 1][0] - ramp_stops[s][0]);
+}
+
+/* Colour raster pixel of source post column c (x) and row-from-south rs (y). */
+static inline int color_x(const raster *col, const raster *el, int c)
+{
+    if (col->width == el->width)
+        return c; /* (c + 0.5) * w / w is exact */
+    return clampi((int)(((double)c + 0.5) * col->width / el->width), 0, col->width - 1);
+}
+static inline int color_y(const raster *col, const raster *el, int rs)
+{
+    int row = el->height - 1 - rs;
+    if (col->height == el->height)
+        return row;
+    return clampi((int)(((double)row + 0.5) * col->height / el->height), 0, col->height - 1);
+}
+
+/* Colours of columns i0 .. i0 + n - 1 of tile row j (alpha 0). */
+static void row_colours(const tile_ctx *t, int i0, int j, int n, uint32_t *out)
+{
+    const vtm_plan *pl = t->pl;
     if (!pl->color) {
         /* height/slope ramp: brightness follows the exaggerated surface normal */
-        const double *g = t->grid;
-        size_t gw = (size_t)t->gw, gx = (size_t)(i + t->A), gy = (size_t)(j + t->A);
-        double dzdx = (g[gy * gw + gx + 1] - g[gy * gw + gx - 1]) * pl->dz / (2 * pl->sx);
-        double dzdy = (g[(gy + 1) * gw + gx] - g[(gy - 1) * gw + gx]) * pl->dz / (2 * pl->sy);
-        double shade = 0.55 + 0.45 / sqrt(1 + dzdx * dzdx + dzdy * dzdy);
-        return ramp(pl, g[gy * gw + gx] / pl->vscale, shade);
+        size_t gw = (size_t)t->gw;
+        const double *g = t->grid + (size_t)(j + t->A) * gw + (size_t)(i0 + t->A);
+        for (int l = 0; l < n; l++) {
+            const double *p = g + l;
+            double dzdx = div_by((p[1] - p[-1]) * pl->dz, &t->dx2);
+            double dzdy = div_by((p[gw] - p[-(ptrdiff_t)gw]) * pl->dz, &t->dy2);
+            double shade = 0.55 + 0.45 / sqrt(1 + dzdx * dzdx + dzdy * dzdy);
+            out[l] = ramp(t, div_by(p[0], &t->vscale), shade);
+        }
+        return;
     }
     const raster *el = pl->elev, *col = pl->color;
     double scale = col->type == VF_TYPE_U16 ? 1.0 / 257.0 : 1.0;
-    int f = pl->f;
-    int c0 = I * f, r0 = J * f, c1 = c0 + 1, r1 = r0 + 1;
-    if (pl->p.lod_filter != VTM_LOD_DECIMATE) {
-        c1 = c0 + f < el->width ? c0 + f : el->width;
+    int f = pl->f, J = t->j0 + j, cc = col->channels >= 3;
+    size_t cs = (size_t)col->channels;
+    int r0 = J * f, r1 = r0 + 1;
+    if (pl->p.lod_filter != VTM_LOD_DECIMATE)
         r1 = r0 + f < el->height ? r0 + f : el->height;
+    for (int l = 0; l < n; l++) {
+        int c0 = (t->col0 + i0 + l) * f, c1 = c0 + 1;
+        if (pl->p.lod_filter != VTM_LOD_DECIMATE)
+            c1 = c0 + f < el->width ? c0 + f : el->width;
+        double rgb[3] = {0, 0, 0};
+        for (int rs = r0; rs < r1; rs++) {
+            const float *crow = col->data + (size_t)color_y(col, el, rs) * (size_t)col->width * cs;
+            for (int c = c0; c < c1; c++) {
+                const float *px = crow + (size_t)color_x(col, el, c) * cs;
+                for (int ch = 0; ch < 3; ch++) {
+                    double v = px[cc ? ch : 0];
+                    rgb[ch] += v == v ? v * scale : 0.0;
+                }
+            }
+        }
+        double m = (double)(r1 - r0) * (c1 - c0);
+        out[l] = vox_pack(q8(rgb[0] / m), q8(rgb[1] / m), q8(rgb[2] / m), 0);
     }
-    double rgb[3] = {0, 0, 0};
-    for (int rs = r0; rs < r1; rs++)
-        for (int c = c0; c < c1; c++)
-            for (int ch = 0; ch < 3; ch++)
-                rgb[ch] += color_at(col, el, c, rs, ch, scale);
-    double n = (double)(r1 - r0) * (c1 - c0);
-    return vox_pack(q8(rgb[0] / n), q8(rgb[1] / n), q8(rgb[2] / n), 0);
 }
 
 /* ------------------------------------------------------------------------ */
 /* fill */
+
+/* Writes val to dst[0 .. n) in 16-byte stores; may write up to 3 voxels past
+ * n (the caller overwrites them or keeps them inside its own row). */
+static inline void run4(uint32_t *dst, int n, uint32_t val)
+{
+    uint32_t pat[4] = {val, val, val, val};
+    for (int k = 0; k < n; k += 4)
+        memcpy(dst + k, pat, sizeof pat);
+}
+
+static inline void run1(uint32_t *dst, int n, uint32_t val)
+{
+    for (int k = 0; k < n; k++)
+        dst[k] = val;
+}
+
+/* Column storage of tile column cidx: voxels indexed by local k, [k0, k1). */
+static inline uint32_t *column_of(const tile_ctx *t, size_t cidx, int *k0, int *k1)
+{
+    const volume *v = t->v;
+    if (v->sparse) {
+        *k0 = v->col_lo[cidx];
+        *k1 = *k0 + v->col_n[cidx];
+        return v->vox + v->col_off[cidx] - *k0;
+    }
+    *k0 = 0;
+    *k1 = t->nz;
+    return v->vox + cidx * (size_t)t->nz;
+}
+
+/* End of row j's storage: over-writes past a column must stay below it. */
+static inline const uint32_t *row_end(const tile_ctx *t, int j)
+{
+    const volume *v = t->v;
+    size_t last = (size_t)j * (size_t)t->nx + (size_t)t->nx - 1;
+    if (v->sparse)
+        return v->vox + v->col_off[last] + v->col_n[last];
+    return v->vox + (last + 1) * (size_t)t->nz;
+}
+
+/* Profiles of grid row gy into its ring slot: per post the vertical splat
+ * P(hv - k) at k = lo .. lo + pw - 1 (zero past hi), as the band sum uses it. */
+static void profile_row(const tile_ctx *t, int gy, uint32_t worker)
+{
+    int R = t->R, pw = t->pw, gw = t->gw, slot = gy % (2 * R + 1);
+    double *prof = t->wprof + ((size_t)worker * (size_t)(2 * R + 1) + (size_t)slot) *
+                                  (size_t)gw * (size_t)pw;
+    int *plo = t->wplo + ((size_t)worker * (size_t)(2 * R + 1) + (size_t)slot) * (size_t)gw;
+    const double *grow = t->grid + (size_t)gy * (size_t)gw;
+    for (int gx = 1; gx < gw - 1; gx++) {
+        double hv = grow[gx];
+        int fl = ifloor(hv);
+        double fr = hv - fl;
+        int cnt = iceil(hv) + R - (fl - R);
+        double *p = prof + (size_t)gx * (size_t)pw;
+        plo[gx] = fl - R;
+        /* P(t) at t = fl - k + fr: knot m = fl - k = R - idx, table index m + R + 1 */
+        for (int idx = 0; idx < cnt; idx++) {
+            double p0 = t->pk[2 * R + 1 - idx], p1 = t->pk[2 * R + 2 - idx];
+            p[idx] = p0 + fr * (p1 - p0);
+        }
+        for (int idx = cnt; idx < pw; idx++)
+            p[idx] = 0;
+    }
+}
 
 /* Splat densities of column (i, j), global k in [blo, bhi), written as voxels
  * into col (indexed by global k - z0). Returns 1 + the highest local k with
@@ -561,27 +835,28 @@ static uint32_t column_color(const tile_ctx *t, int i, int j)
 static int splat_band(const tile_ctx *t, int i, int j, int blo, int bhi, uint32_t worker,
                       uint32_t rgb, uint32_t *col)
 {
-    int R = t->R, n = bhi - blo;
-    double *drop = t->wband + (size_t)worker * 2 * (size_t)(t->nz + 2);
-    double *extra = drop + t->nz + 2;
-    for (int k = 0; k < n; k++)
+    int R = t->R, n = bhi - blo, pw = t->pw, gw = t->gw, nw = 2 * R + 1;
+    double *drop = t->wband + (size_t)worker * 2 * (size_t)(t->nz + pw + 2);
+    double *extra = drop + t->nz + pw + 2;
+    for (int k = 0; k < n + pw; k++)
         drop[k] = extra[k] = 0;
-    const double *g = t->pl->g;
+    const double *ring = t->wprof + (size_t)worker * (size_t)nw * (size_t)gw * (size_t)pw;
+    const int *lring = t->wplo + (size_t)worker * (size_t)nw * (size_t)gw;
+    /* neighbours in the order v, u: the sums below add in that order per k */
     for (int v = -R; v <= R; v++) {
-        const double *grow = t->grid + (size_t)(j + t->A + v) * (size_t)t->gw + (size_t)(i + t->A);
+        int slot = (j + t->A + v) % nw;
+        const double *prow = ring + (size_t)slot * (size_t)gw * (size_t)pw;
+        const int *lrow = lring + (size_t)slot * (size_t)gw;
+        const double *w = t->wt + (size_t)(v + R) * (size_t)nw;
         for (int u = -R; u <= R; u++) {
-            double w = g[u + R] * g[v + R];
-            double hv = grow[u];
-            int fl = (int)floor(hv);
-            double fr = hv - fl;
-            int lo = fl - R, hi = (int)ceil(hv) + R;
-            drop[lo - blo] += w;
-            /* P(t) at t = fl - k + fr: knot m = fl - k, table index m + R + 1 */
-            for (int k = lo; k < hi; k++) {
-                int m = fl - k;
-                double p0 = t->pk[m + R + 1], p1 = t->pk[m + R + 2];
-                extra[k - blo] += w * (p0 + fr * (p1 - p0));
-            }
+            int gx = i + t->A + u, off = lrow[gx] - blo;
+            double wu = w[u + R];
+            const double *p = prow + (size_t)gx * (size_t)pw;
+            double *x = extra + off;
+            drop[off] += wu;
+            for (int m0 = 0; m0 < pw; m0 += 4)
+                for (int l = 0; l < 4; l++)
+                    x[m0 + l] += wu * p[m0 + l]; /* + 0 past the post's band: exact */
         }
     }
     int b0 = blo - t->z0, top = b0;
@@ -595,36 +870,60 @@ static int splat_band(const tile_ctx *t, int i, int j, int blo, int bhi, uint32_
     return top;
 }
 
+/* One tile row: columns bottom to top, solid, band, empty. */
+static void fill_row(const tile_ctx *t, int j, uint32_t worker)
+{
+    volume *v = t->v;
+    int z0 = t->z0, nx = t->nx, R = t->R;
+    int *lo = NULL, *blo = NULL, *bhi = NULL;
+    if (R)
+        row_ranges(t, j, worker, &lo, &blo, &bhi);
+    const double *g = t->grid + (size_t)(j + t->A) * (size_t)t->gw + (size_t)t->A;
+    const uint32_t *end = row_end(t, j);
+    size_t cbase = (size_t)j * (size_t)nx;
+    uint32_t rgb[8];
+    for (int i0 = 0; i0 < nx; i0 += 8) {
+        int n = nx - i0 < 8 ? nx - i0 : 8;
+        row_colours(t, i0, j, n, rgb);
+        for (int l = 0; l < n; l++) {
+            int i = i0 + l, k0, k1;
+            size_t cidx = cbase + (size_t)i;
+            uint32_t *col = column_of(t, cidx, &k0, &k1);
+            uint32_t solid = rgb[l] | 0xFF000000u;
+            /* local band [b0, b1); hard fill: empty, b0 = H - z0 */
+            int b0 = R ? blo[i] - z0 : ifloor(g[i] + 0.5) - z0;
+            int b1 = R ? bhi[i] - z0 : b0;
+            int wide = col + k1 + 3 <= end; /* 3 voxels of slack before the row ends */
+            if (wide)
+                run4(col + k0, b0 - k0, solid);
+            else
+                run1(col + k0, b0 - k0, solid);
+            int top = b0;
+            if (b1 > b0)
+                top = splat_band(t, i, j, blo[i], bhi[i], worker, rgb[l], col);
+            if (wide)
+                run4(col + b1, k1 - b1, 0);
+            else
+                run1(col + b1, k1 - b1, 0);
+            v->top[cidx] = (uint16_t)top;
+        }
+    }
+}
+
 static void fill_job(void *c, uint32_t jj, uint32_t worker)
 {
     tile_ctx *t = c;
-    int j = (int)jj;
-    volume *v = t->v;
-    int *lo, *blo, *bhi;
-    row_ranges(t, j, worker, &lo, &blo, &bhi);
-    int nz = t->nz, z0 = t->z0;
-    for (int i = 0; i < t->nx; i++) {
-        size_t cidx = (size_t)j * (size_t)t->nx + (size_t)i;
-        uint32_t rgb = column_color(t, i, j);
-        uint32_t solid = rgb | 0xFF000000u;
-        int b0 = blo[i] - z0, b1 = bhi[i] - z0; /* local band [b0, b1) */
-        int k0 = 0, k1 = nz;
-        uint32_t *col;
-        if (v->sparse) {
-            k0 = v->col_lo[cidx];
-            k1 = k0 + v->col_n[cidx];
-            col = v->vox + v->col_off[cidx] - k0; /* indexed by local k */
-        } else {
-            col = v->vox + cidx * (size_t)nz;
-        }
-        for (int k = k0; k < b0; k++)
-            col[k] = solid;
-        int top = b0;
-        if (b1 > b0)
-            top = splat_band(t, i, j, blo[i], bhi[i], worker, rgb, col);
-        for (int k = b1; k < k1; k++)
-            col[k] = 0;
-        v->top[cidx] = (uint16_t)top;
+    if (t->R == 0) {
+        fill_row(t, (int)jj, worker);
+        return;
+    }
+    /* a band of rows: each grid row's profiles are computed once per band */
+    int ja = (int)jj * FILL_BAND, jz = ja + FILL_BAND < t->ny ? ja + FILL_BAND : t->ny;
+    for (int j = ja; j < jz; j++) {
+        /* tile row j reads grid rows j + A - R .. j + A + R = j + 1 .. j + 2R + 1 */
+        for (int gy = j == ja ? j + 1 : j + 2 * t->R + 1; gy <= j + 2 * t->R + 1; gy++)
+            profile_row(t, gy, worker);
+        fill_row(t, j, worker);
     }
 }
 
@@ -656,25 +955,37 @@ vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, 
     t.z0 = tile->z0;
     t.nz = tile->nz;
     uint32_t width = width_of(workers);
-    size_t scratch =
-        grid_bytes(t.nx, t.ny, t.A) + 64 + (size_t)width * worker_bytes(t.nx, t.A, t.nz);
+    int thin = tile->sparse != 0;
+    size_t scratch = fill_scratch_bytes(t.nx, t.ny, t.R, t.nz, thin, width);
     if (tile->volume_bytes + scratch > arena_free_bytes(a))
         return err_set(e, VF_ERR_NOMEM,
                        "vtm: tile %d,%d needs %zu bytes (%dx%dx%d voxels), arena %s has %zu free",
                        tile->tx, tile->ty, tile->volume_bytes + scratch, t.nx, t.ny, t.nz, a->name,
                        arena_free_bytes(a));
     arena_mark m0 = arena_get_mark(a);
-    vf_status s = tile->sparse ? volume_create_sparse(a, t.nx, t.ny, t.nz, tile->stored, out, e)
-                               : volume_create_dense_uninit(a, t.nx, t.ny, t.nz, out, e);
+    vf_status s = thin ? volume_create_sparse(a, t.nx, t.ny, t.nz, tile->stored, out, e)
+                       : volume_create_dense_uninit(a, t.nx, t.ny, t.nz, out, e);
     if (s != VF_OK)
         return s;
     arena_mark m1 = arena_get_mark(a);
     t.v = out;
+    int nw = 2 * t.R + 1, ok;
     t.grid = arena_push(a, (size_t)t.gw * (size_t)t.gh * sizeof(double), 64);
-    t.wrows = arena_push_array(a, (size_t)width * 3 * (size_t)t.gw, sizeof(int), 64);
-    t.wcols = arena_push_array(a, (size_t)width * 3 * (size_t)t.nx, sizeof(int), 64);
-    t.wband = arena_push_array(a, (size_t)width * 2 * (size_t)(t.nz + 2), sizeof(double), 64);
-    if (!t.grid || !t.wrows || !t.wcols || !t.wband) {
+    ok = t.grid != NULL;
+    if (t.R || thin) {
+        t.wrows = arena_push_array(a, (size_t)width * 3 * (size_t)t.gw, sizeof(int), 64);
+        t.wcols = arena_push_array(a, (size_t)width * 3 * (size_t)t.nx, sizeof(int), 64);
+        ok = ok && t.wrows && t.wcols;
+    }
+    if (t.R) {
+        t.wband = arena_push_array(a, (size_t)width * 2 * (size_t)(t.nz + t.pw + 2),
+                                   sizeof(double), 64);
+        t.wprof = arena_push_array(a, (size_t)width * (size_t)nw * (size_t)t.gw,
+                                   (size_t)t.pw * sizeof(double), 64);
+        t.wplo = arena_push_array(a, (size_t)width * (size_t)nw * (size_t)t.gw, sizeof(int), 64);
+        ok = ok && t.wband && t.wprof && t.wplo;
+    }
+    if (!ok) {
         s = err_set(e, VF_ERR_NOMEM, "vtm: tile %d,%d scratch: %s", tile->tx, tile->ty, a->error);
         arena_rewind(a, m0);
         memset(out, 0, sizeof *out);
@@ -687,8 +998,12 @@ vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, 
             p += (m + w >= 1) ? pl->g[w + t.R] : 0;
         t.pk[m + t.R + 1] = p;
     }
+    for (int v = 0; v < nw; v++)
+        for (int u = 0; u < nw; u++)
+            t.wt[v * nw + u] = pl->g[u] * pl->g[v];
+    colour_init(&t);
     run(workers, grid_job, &t, (uint32_t)t.gh);
-    if (tile->sparse) {
+    if (thin) {
         run(workers, sheet_job, &t, (uint32_t)t.ny);
         size_t off = 0, cols = (size_t)t.nx * (size_t)t.ny;
         for (size_t c = 0; c < cols; c++) {
@@ -703,7 +1018,8 @@ vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, 
             return s;
         }
     }
-    run(workers, fill_job, &t, (uint32_t)t.ny);
+    uint32_t jobs = t.R ? (uint32_t)((t.ny + FILL_BAND - 1) / FILL_BAND) : (uint32_t)t.ny;
+    run(workers, fill_job, &t, jobs);
     volume_build_pyramid(out);
     arena_rewind(a, m1);
     out->origin[0] = tile->origin[0];
