@@ -69,6 +69,14 @@ void path_eval(const path *p, double s, path_pose *out);
 /* The pose at time t seconds (distance = speed * t). */
 void path_at_time(const path *p, double t, path_pose *out);
 
+/* The simulated time of fixed-rate frame n: n / fps, computed from the
+ * frame count, never accumulated (summing 1/fps drifts: after 10^6 frames
+ * at 60 Hz the sum is off by ~1e-8 s and grows with n). */
+static inline double path_frame_time(unsigned long long n, double fps)
+{
+    return (double)n / fps;
+}
+
 /* Orientation frame from yaw/pitch/roll in degrees (see the file format). */
 void path_frame_from_angles(double yaw, double pitch, double roll, path_pose *out);
 

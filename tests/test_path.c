@@ -207,6 +207,40 @@ START_TEST(bundled_default_path)
 }
 END_TEST
 
+START_TEST(million_frames_land_where_the_path_says)
+{
+    /* a straight 2000 km line at 100 m/s, flown at 60 Hz: frame 10^6 is at
+     * t = 10^6 / 60 s, x = 100 * t. The counted clock lands there; summing
+     * dt per frame (the old loop) drifts. */
+    path p;
+    vf_err e;
+    ck_assert_int_eq(parse("speed 100\nkey 0 0 500\nkey 2000000 0 500\n", &p, &e), VF_OK);
+    const unsigned long long n = 1000000;
+    const double fps = 60, dt = 1.0 / fps;
+    double acc = 0;
+    for (unsigned long long i = 0; i < n; i++)
+        acc += dt;
+    double t = path_frame_time(n, fps);
+    ck_assert(t == 1e6 / 60.0); /* exact: one correctly rounded division */
+    ck_assert(acc != t);        /* the accumulated clock is off */
+    path_pose o, oa;
+    path_at_time(&p, t, &o);
+    path_at_time(&p, acc, &oa);
+    double want = 100.0 * 1e6 / 60.0;
+    ck_assert_double_eq_tol(o.eye[0], want, 1e-6);
+    ck_assert_double_gt(fabs(oa.eye[0] - want), fabs(o.eye[0] - want));
+    /* and on a loop: lap k of frame 60 * k * duration is back at the start */
+    path q;
+    ck_assert_int_eq(parse("duration 40\nloop\nkey 0 0 100\nkey 1000 0 100\nkey 1000 1000 100\n",
+                           &q, &e),
+                     VF_OK);
+    path_pose a0, a1;
+    path_at_time(&q, path_frame_time(0, fps), &a0);
+    path_at_time(&q, path_frame_time(60ull * 40 * 416, fps), &a1); /* 998400 frames, 416 laps */
+    ck_assert_double_lt(dist3(a0.eye, a1.eye), 1e-6);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("path");
@@ -219,6 +253,7 @@ int main(void)
     tcase_add_test(tc, relative_keys);
     tcase_add_test(tc, errors_name_the_line);
     tcase_add_test(tc, bundled_default_path);
+    tcase_add_test(tc, million_frames_land_where_the_path_says);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);

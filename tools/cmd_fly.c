@@ -3,7 +3,8 @@
  * INPUT is a .vfp pack (streamed from the file with positioned reads) or
  * any terrain vfly reads (packed in memory first, then streamed from
  * there); without INPUT the bundled terrain in assets/ and
- * assets/default.path. Simulated time advances 1/fps per frame; the camera
+ * assets/default.path. Simulated time is frame_count / fps (path_frame_time:
+ * counted, not accumulated, so long runs do not drift); the camera
  * follows the path (or the keyboard in a window once touched). Headless
  * runs go as fast as they can and every frame is measured against the
  * budget; a window paces to the wall clock.
@@ -293,6 +294,7 @@ int cmd_fly(int argc, char **argv)
     vf_framebuffer fb = {fbmem, o.w, o.h, (size_t)o.w * 3};
     vf_frame_stats st = {0};
     double t = 0, dt = 1.0 / o.fps;
+    unsigned long long tick = 0; /* frames of simulated time (paused frames do not count) */
     int paused = 0, hud = 1, free_fly = 0, n = 0;
     freecam fc = {{0}, 0, 0, 0};
     uint64_t max_loaded = 0, errors = 0, fallback_frames = 0;
@@ -373,7 +375,7 @@ int cmd_fly(int argc, char **argv)
             sleep_until(wall0 + (uint64_t)((n + 1) * dt * 1e9));
         }
         if (!paused)
-            t += dt;
+            t = path_frame_time(++tick, o.fps);
     }
     uint64_t allocs1 = alloc_count_now();
     if (rc == 0) {

@@ -61,13 +61,15 @@ int main(int argc, char **argv)
     const double dt = 1.0 / 60;
     double cx = ti.width_m / 2, cy = ti.height_m / 2, r = 0.3 * fmin(ti.width_m, ti.height_m);
     double pos[3] = {cx + r, cy, ti.hmax + 0.05 * fmax(ti.width_m, ti.height_m)};
-    double heading = 0, speed = 2 * M_PI * r / 60; /* one lap a minute */
+    double speed = 2 * M_PI * r / 60; /* one lap a minute */
     vf_frame_stats st = {0};
     for (int t = 0; t < ticks; t++) {
-        heading += dt * 2 * M_PI / 60; /* physics: turn, then move */
+        /* the tick's time is counted, not summed (no drift over long runs);
+         * the body's state on its circle is a function of that time */
+        double time = (double)(t + 1) / 60.0, heading = time * 2 * M_PI / 60;
         double vel[3] = {-sin(heading) * speed, cos(heading) * speed, 0};
-        for (int i = 0; i < 3; i++)
-            pos[i] += vel[i] * dt;
+        pos[0] = cx + r * cos(heading);
+        pos[1] = cy + r * sin(heading);
         double fwd[3] = {vel[0], vel[1], -0.3 * speed}, up[3] = {0, 0, 1};
         if (vf_engine_set_camera(eng, pos, fwd, up, 60, vel) != VF_OK ||
             vf_engine_frame(eng, &fb, 1000.0 * dt, &st) != VF_OK) {
