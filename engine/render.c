@@ -22,25 +22,28 @@ void render_opts_preset(render_opts *o, vf_quality q)
 {
     memset(o, 0, sizeof *o);
     o->skip = 1;
+    o->packets = 1;
     o->ssaa = 1;
     o->threshold = 127.5f;
     switch (q) {
     case VF_QUALITY_FAST:
-        o->step = 1.0f;
-        o->interp = RENDER_NEAREST;
-        o->refine = 0;
-        o->normal = RENDER_NORMAL_CELL;
+        /* trilinear + 1 refine + central differences: 33-35 dB for ~15% over
+         * nearest + cell gradient (21-24 dB); see docs/rendering.md */
+        o->step = 0.75f;
+        o->interp = RENDER_TRILINEAR;
+        o->refine = 1;
+        o->normal = RENDER_NORMAL_CENTRAL;
         o->media_step = 2.0f;
         break;
     case VF_QUALITY_BALANCED:
-        o->step = 1.0f;
+        o->step = 0.5f;
         o->interp = RENDER_TRILINEAR;
         o->refine = 4;
-        o->normal = RENDER_NORMAL_CENTRAL; /* the cell gradient cost ~20 dB (bench) */
+        o->normal = RENDER_NORMAL_CENTRAL; /* the cell gradient cost ~10 dB (bench) */
         o->media_step = 1.0f;
         break;
     case VF_QUALITY_HIGH:
-        o->step = 0.5f;
+        o->step = 0.25f;
         o->interp = RENDER_TRILINEAR;
         o->refine = 8;
         o->normal = RENDER_NORMAL_CENTRAL;
@@ -213,6 +216,15 @@ static void prep_inst(rinst *ri, const scene_inst *si, const camera *c, const do
     ri->hmax = (float)ac->m[ac->levels - 1][0] + 0.5f;
     ri->sigma = si->sigma;
     memcpy(ri->albedo, si->albedo, sizeof ri->albedo);
+    ri->dense = !si->vol->sparse;
+    ri->vox = si->vol->vox;
+    ri->nx = si->vol->nx;
+    ri->ny = si->vol->ny;
+    ri->nz = si->vol->nz;
+    ri->sj = (size_t)si->vol->nx * (size_t)si->vol->nz;
+    double mf[3] = {-c->fwd[0], -c->fwd[1], -c->fwd[2]};
+    ri->zbox_lo = (float)-box_max_dot(mf, lo, hi);
+    ri->zbox_hi = (float)box_max_dot(c->fwd, lo, hi);
 }
 
 vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,

@@ -36,6 +36,8 @@ typedef struct render_opts {
     int ssaa;             /* N: N x N samples per pixel, 1..8 */
     float media_step;     /* media sample spacing, voxels, > 0 */
     float threshold;      /* surface density, in (0, 255) */
+    int packets;          /* 1: scanline packets bound where rays may start (with skip);
+                             the image is bit-identical either way, only faster */
 } render_opts;
 
 /* The knobs of a quality preset (VF_QUALITY_* from vfly.h); see

@@ -20,6 +20,7 @@
 #include "render_local.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
 #define SKY_ZENITH_R 0.24f
@@ -57,6 +58,14 @@ static inline uint32_t fetch(const volume *v, int terrain, int i, int j, int k)
     return k < 0 ? (col[0] | 0xFF000000u) : col[k];
 }
 
+/* floorf without a libm call (the x86-64 baseline has no roundss); |x| is
+ * far below 2^31 here: sample points lie inside (or 1 voxel around) a box. */
+static inline int ifloor(float x)
+{
+    int i = (int)x;
+    return i - (x < (float)i);
+}
+
 /* The 8 voxels around p (cell-centred: voxel k's sample sits at k + 0.5)
  * and the fractional position inside that cell. */
 typedef struct cell8 {
@@ -67,11 +76,10 @@ typedef struct cell8 {
 static inline void gather(const volume *v, int terrain, float x, float y, float z, cell8 *g)
 {
     float u = x - 0.5f, w = y - 0.5f, s = z - 0.5f;
-    float fu = floorf(u), fw = floorf(w), fs = floorf(s);
-    int i = (int)fu, j = (int)fw, k = (int)fs;
-    g->fx = u - fu;
-    g->fy = w - fw;
-    g->fz = s - fs;
+    int i = ifloor(u), j = ifloor(w), k = ifloor(s);
+    g->fx = u - (float)i;
+    g->fy = w - (float)j;
+    g->fz = s - (float)k;
     if (!v->sparse && i >= 0 && j >= 0 && k >= 0 && i + 1 < v->nx && j + 1 < v->ny &&
         k + 1 < v->nz) {
         size_t si = (size_t)v->nz, sj = (size_t)v->nx * (size_t)v->nz;
@@ -102,11 +110,31 @@ static inline float tri_alpha(const cell8 *g)
     return lerp(lerp(x0, x1, g->fy), lerp(x2, x3, g->fy), g->fz);
 }
 
+#define A8(p) ((float)((p) >> 24))
+
+/* Density at voxel-space point (x, y, z). The dense interior (all 8
+ * neighbours inside the volume) is read directly; everything else goes
+ * through fetch() with the edge rules. Same value either way. */
 static inline float density(const rinst *ri, int interp, float x, float y, float z)
 {
     if (interp == RENDER_NEAREST) {
-        return (float)(fetch(ri->v, ri->terrain, (int)floorf(x), (int)floorf(y), (int)floorf(z)) >>
-                       24);
+        int i = ifloor(x), j = ifloor(y), k = ifloor(z);
+        if (ri->dense && (unsigned)i < (unsigned)ri->nx && (unsigned)j < (unsigned)ri->ny &&
+            (unsigned)k < (unsigned)ri->nz)
+            return A8(ri->vox[(size_t)j * ri->sj + (size_t)i * (size_t)ri->nz + (size_t)k]);
+        return A8(fetch(ri->v, ri->terrain, i, j, k));
+    }
+    float u = x - 0.5f, w = y - 0.5f, s = z - 0.5f;
+    int i = ifloor(u), j = ifloor(w), k = ifloor(s);
+    if (ri->dense && (unsigned)i < (unsigned)(ri->nx - 1) && (unsigned)j < (unsigned)(ri->ny - 1) &&
+        (unsigned)k < (unsigned)(ri->nz - 1)) {
+        float fx = u - (float)i, fy = w - (float)j, fz = s - (float)k;
+        size_t si = (size_t)ri->nz, sj = ri->sj;
+        const uint32_t *p = ri->vox + (size_t)j * sj + (size_t)i * si + (size_t)k;
+        float x0 = lerp(A8(p[0]), A8(p[si]), fx), x1 = lerp(A8(p[sj]), A8(p[sj + si]), fx);
+        float x2 = lerp(A8(p[1]), A8(p[si + 1]), fx);
+        float x3 = lerp(A8(p[sj + 1]), A8(p[sj + si + 1]), fx);
+        return lerp(lerp(x0, x1, fy), lerp(x2, x3, fy), fz);
     }
     cell8 g;
     gather(ri->v, ri->terrain, x, y, z, &g);
@@ -141,11 +169,6 @@ static inline int clip_box(const float o[3], const float d[3], const float ext[3
     return a <= b;
 }
 
-typedef struct march {
-    float t_below; /* last t known to be below the threshold; < 0: none */
-    float hit;
-} march;
-
 /* Bisection between a point below and one above the threshold. */
 static float refine(const rinst *ri, const render_opts *o, const float oo[3], const float d[3],
                     float lo, float hi)
@@ -162,93 +185,144 @@ static float refine(const rinst *ri, const render_opts *o, const float oo[3], co
     return hi;
 }
 
-/* Samples [ta, tb] every st (world metres); returns 1 on a hit (m->hit). */
-static int march_span(const rinst *ri, const render_opts *o, const float d[3], float ta, float tb,
-                      float st, march *m, uint64_t *steps)
+/* The samples of a ray sit on a fixed lattice t = k * st (k integer, t in
+ * world metres from the eye), wherever the traversal enters: a sample's
+ * position does not depend on which pyramid cells or boxes were skipped on
+ * the way, so skipping (and any conservative start bound) changes nothing in
+ * the image. The first lattice sample above the threshold is the hit; it is
+ * refined between the lattice point before it (density below the threshold:
+ * either sampled or inside a skipped, empty stretch) and itself, never
+ * before tmin (the near plane) and, when tz (a point of the same level-0
+ * cell where the ray is above the cell's bound, so density 0; a property of
+ * the cell, not of the traversal) is nearer, from tz. Samples [sa, sb];
+ * returns 1 on a hit. */
+static int march_span_z(const rinst *ri, const render_opts *o, const float d[3], float sa,
+                        float sb, float st, float tmin, float tz, float *hit, uint64_t *steps)
 {
     const float *oo = ri->o;
-    /* t from an integer count: no drift, and no stall when st < ulp(t). */
-    float span = (tb - ta) / st;
-    uint32_t kmax = span < 4.0e9f ? (uint32_t)span + 1u : 4000000000u;
-    for (uint32_t k = 0;; k++) {
-        float t = k >= kmax ? tb : ta + (float)k * st;
-        if (t > tb)
-            t = tb;
+    float kf = sa / st;
+    if (!(sb / st < 4.0e9f)) {
+        /* beyond the integer lattice (absurd step/range): plain march from sa */
+        for (float t = sa;; t += st) {
+            if (t > sb)
+                t = sb;
+            (*steps)++;
+            if (density(ri, o->interp, oo[0] + d[0] * t, oo[1] + d[1] * t, oo[2] + d[2] * t) >
+                o->threshold) {
+                *hit = t;
+                return 1;
+            }
+            if (t >= sb || t + st == t)
+                return 0;
+        }
+    }
+    uint32_t k = kf > 0.0f ? (uint32_t)kf : 0u;
+    if ((float)k * st < sa)
+        k++;
+    for (;; k++) {
+        float t = (float)k * st;
+        if (t > sb)
+            return 0;
         float dn = density(ri, o->interp, oo[0] + d[0] * t, oo[1] + d[1] * t, oo[2] + d[2] * t);
         (*steps)++;
         if (dn > o->threshold) {
-            m->hit = m->t_below >= 0.0f ? refine(ri, o, oo, d, m->t_below, t) : t;
+            float lo = k ? (float)(k - 1) * st : 0.0f;
+            lo = lo < tmin ? tmin : lo;
+            lo = lo < tz && tz < t ? tz : lo;
+            *hit = lo < t ? refine(ri, o, oo, d, lo, t) : t;
             return 1;
         }
-        m->t_below = t;
-        if (t >= tb)
-            return 0;
     }
 }
 
-/* One opaque instance; returns 1 with *t_hit when the ray hits in [t0, t1]. */
+static int march_span(const rinst *ri, const render_opts *o, const float d[3], float sa, float sb,
+                      float st, float tmin, float *hit, uint64_t *steps)
+{
+    return march_span_z(ri, o, d, sa, sb, st, tmin, -INFINITY, hit, steps);
+}
+
+/* The lattice point before t (never before tmin): the refinement's start
+ * for a hit found at a non-lattice sample t. */
+static inline float lattice_before(float t, float st, float tmin)
+{
+    float kf = t / st;
+    float lo = kf < 4.0e9f ? (float)(uint32_t)kf * st : t - st;
+    lo = lo >= t ? lo - st : lo;
+    return lo < tmin ? tmin : lo;
+}
+
+/* One opaque instance; returns 1 with *t_hit when the ray hits in [t0, t1].
+ * tmin is the ray's near-plane distance (refinement never goes before it). */
 static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], float t0, float t1,
-                     float *t_hit, uint64_t *steps)
+                     float tmin, int l0, float *t_hit, uint64_t *steps)
 {
     float d[3];
     for (int i = 0; i < 3; i++)
         d[i] = ri->m[i * 3] * dw[0] + ri->m[i * 3 + 1] * dw[1] + ri->m[i * 3 + 2] * dw[2];
     float ext[3] = {ri->ext[0], ri->ext[1], ri->hmax < ri->ext[2] ? ri->hmax : ri->ext[2]};
-    float ta = t0, tb = t1;
+    float ta = -INFINITY, tb = t1;
     const float *oo = ri->o;
-    if (!clip_box(oo, d, ext, &ta, &tb))
+    if (!clip_box(oo, d, ext, &ta, &tb) || tb < t0)
         return 0;
     float dlen = sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
     float st = o->step / dlen;
-    march m = {-1.0f, 0.0f}; /* the box entry point may already be solid */
-    if (!o->skip) {
-        if (march_span(ri, o, d, ta, tb, st, &m, steps)) {
-            *t_hit = m.hit;
+    if (ta >= t0) {
+        /* Entering the box (a property of the ray, not of the traversal):
+         * sample the entry too, so a sliver shorter than a step is not lost.
+         * When a start bound lies past it, it was empty anyway. */
+        (*steps)++;
+        if (density(ri, o->interp, oo[0] + d[0] * ta, oo[1] + d[1] * ta, oo[2] + d[2] * ta) >
+            o->threshold) {
+            float lo = lattice_before(ta, st, tmin);
+            *t_hit = lo < ta ? refine(ri, o, oo, d, lo, ta) : ta;
             return 1;
         }
-        return 0;
+    } else {
+        ta = t0;
     }
+    if (!o->skip)
+        return march_span(ri, o, d, ta, tb, st, tmin, t_hit, steps);
     const scene_accel *ac = ri->ac;
     /* Dual grid: x' = x + 0.5. */
-    float ox = oo[0] + 0.5f, oy = oo[1] + 0.5f, oz = oo[2];
-    float idx = d[0] != 0.0f ? 1.0f / d[0] : INFINITY;
-    float idy = d[1] != 0.0f ? 1.0f / d[1] : INFINITY;
-    float idz = d[2] != 0.0f ? 1.0f / d[2] : 0.0f;
-    int top = ac->levels - 1, l = top;
+    const float dx = d[0], dy = d[1], dz = d[2];
+    const float ox = oo[0] + 0.5f, oy = oo[1] + 0.5f, oz = oo[2];
+    const float idx = dx != 0.0f ? 1.0f / dx : INFINITY;
+    const float idy = dy != 0.0f ? 1.0f / dy : INFINITY;
+    const float idz = dz != 0.0f ? 1.0f / dz : 0.0f;
+    const int ax = dx > 0.0f, ay = dy > 0.0f; /* exit through the far (+) edge */
+    int top = ac->levels - 1, l = l0 < top ? l0 : top;
     /* Minimum progress per iteration (1e-4 voxel sideways, and at least a
      * few float ulps of t), so boundary rounding cannot stall. */
-    float eps = 1e-4f / (fabsf(d[0]) + fabsf(d[1]) + 1e-20f);
+    const float eps = 1e-4f / (fabsf(dx) + fabsf(dy) + 1e-20f);
     float t = ta;
     while (t < tb) {
         (*steps)++;
-        float s = (float)(1 << l), is = 1.0f / s; /* powers of two: exact */
-        float px = ox + d[0] * t, py = oy + d[1] * t;
-        int cx = (int)floorf(px * is), cy = (int)floorf(py * is);
-        int wl = ac->w[l], hl = ac->h[l];
-        cx = cx < 0 ? 0 : (cx >= wl ? wl - 1 : cx);
-        cy = cy < 0 ? 0 : (cy >= hl ? hl - 1 : cy);
-        float x0 = (float)cx * s, y0 = (float)cy * s;
-        float tx = d[0] > 0.0f ? (x0 + s - ox) * idx : (d[0] < 0.0f ? (x0 - ox) * idx : INFINITY);
-        float ty = d[1] > 0.0f ? (y0 + s - oy) * idy : (d[1] < 0.0f ? (y0 - oy) * idy : INFINITY);
+        float px = ox + dx * t, py = oy + dy * t;
+        int ix = ifloor(px), iy = ifloor(py);
+        ix = ix < 0 ? 0 : ix;
+        iy = iy < 0 ? 0 : iy;
+        int cx = ix >> l, cy = iy >> l;
+        int wl = ac->w[l];
+        cx = cx >= wl ? wl - 1 : cx;
+        cy = cy >= ac->h[l] ? ac->h[l] - 1 : cy;
+        float tx = dx != 0.0f ? ((float)((cx + ax) << l) - ox) * idx : INFINITY;
+        float ty = dy != 0.0f ? ((float)((cy + ay) << l) - oy) * idy : INFINITY;
         int xexit = tx <= ty;
         float te = xexit ? tx : ty;
-        float minstep = fmaxf(eps, fabsf(t) * 2.5e-7f);
+        float minstep = t * 2.5e-7f;
+        minstep = minstep > eps ? minstep : eps;
         if (te < t + minstep)
             te = t + minstep;
         if (te > tb)
             te = tb;
         float H = (float)ac->m[l][(size_t)cy * (size_t)wl + (size_t)cx] + 0.5f;
-        float z0 = oz + d[2] * t, z1 = oz + d[2] * te;
+        float z0 = oz + dz * t, z1 = oz + dz * te;
         float zmin = z0 < z1 ? z0 : z1;
+        /* Leaving the parent cell too: carry on one level up. */
+        int c = xexit ? cx : cy;
+        int up = l < top && (c & 1) == (xexit ? ax : ay);
         if (zmin >= H) {
-            m.t_below = te; /* density is 0 all along a skipped stretch */
-            /* Go up a level when leaving the parent cell. */
-            if (l < top) {
-                int c = xexit ? cx : cy;
-                int dir = xexit ? (d[0] > 0.0f) : (d[1] > 0.0f);
-                if ((dir && (c & 1)) || (!dir && !(c & 1)))
-                    l++;
-            }
+            l += up;
             t = te;
             continue;
         }
@@ -256,30 +330,46 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
             l--;
             continue;
         }
-        float sa = t, sb = te;
-        if (d[2] < 0.0f) {
+        float sa = t, sb = te, tz = -INFINITY;
+        if (dz < 0.0f) {
             float tc = (H - oz) * idz;
-            if (tc > sa) {
-                sa = tc;
-                m.t_below = tc;
+            sa = tc > sa ? tc : sa;
+            /* the cell's entry (dual grid lines): above H from there to tc */
+            float ex = dx != 0.0f ? ((float)(cx + 1 - ax) - ox) * idx : -INFINITY;
+            float ey = dy != 0.0f ? ((float)(cy + 1 - ay) - oy) * idy : -INFINITY;
+            float en = ex > ey ? ex : ey;
+            tz = tc > en ? tc : -INFINITY;
+        } else if (dz > 0.0f) {
+            float tc = (H - oz) * idz;
+            sb = tc < sb ? tc : sb;
+        }
+        if (sa == t && t > ta) {
+            /* The ray is already below the bound where it enters this cell
+             * (a dual grid line: geometric, not traversal-dependent): sample
+             * the entry, which catches thin ridges between lattice points. */
+            (*steps)++;
+            if (density(ri, o->interp, oo[0] + dx * t, oo[1] + dy * t, oo[2] + dz * t) >
+                o->threshold) {
+                float lo = lattice_before(t, st, tmin);
+                *t_hit = lo < t ? refine(ri, o, oo, d, lo, t) : t;
+                return 1;
             }
-        } else if (d[2] > 0.0f) {
-            float tc = (H - oz) * idz;
-            if (tc < sb)
-                sb = tc;
         }
-        if (march_span(ri, o, d, sa, sb, st, &m, steps)) {
-            *t_hit = m.hit;
+        if (march_span_z(ri, o, d, sa, sb, st, tmin, tz, t_hit, steps))
             return 1;
+        if (sb >= tb && sb > sa) {
+            /* Leaving the box below the bound: sample the exit too (a corner
+             * sliver may hold no lattice point). */
+            (*steps)++;
+            if (density(ri, o->interp, oo[0] + dx * sb, oo[1] + dy * sb, oo[2] + dz * sb) >
+                o->threshold) {
+                float lo = lattice_before(sb, st, tmin);
+                lo = lo < tz ? tz : lo;
+                *t_hit = lo < sb ? refine(ri, o, oo, d, lo, sb) : sb;
+                return 1;
+            }
         }
-        if (sb < te)
-            m.t_below = te;
-        {
-            int c = xexit ? cx : cy;
-            int dir = xexit ? (d[0] > 0.0f) : (d[1] > 0.0f);
-            if ((dir && (c & 1)) || (!dir && !(c & 1)))
-                l++;
-        }
+        l += up;
         t = te;
     }
     return 0;
@@ -297,7 +387,7 @@ float render_cast_opaque(const rframe *f, const int *list, int n, const float d[
         if (ri->kind == SCENE_MEDIA)
             continue;
         float th;
-        if (cast_inst(ri, &f->o, d, t0, best, &th, steps) && th < best) {
+        if (cast_inst(ri, &f->o, d, t0, best, t0, SCENE_ACCEL_LEVELS, &th, steps) && th < best) {
             best = th;
             bi = list[k];
         }
@@ -361,6 +451,24 @@ static void surface(const rframe *f, const rinst *ri, const float p[3], float co
         col[2] = sb * inv;
     }
     if (f->o.normal == RENDER_NORMAL_CENTRAL) {
+        /* f(p + e) - f(p - e) for a whole-voxel offset e keeps the cell
+         * fractions, so it is the trilinear blend (weights w) of the voxel
+         * central differences: 32 reads instead of 6 x 8. */
+        float u = p[0] - 0.5f, vv = p[1] - 0.5f, s = p[2] - 0.5f;
+        int i = ifloor(u), j = ifloor(vv), k = ifloor(s);
+        if (ri->dense && i >= 1 && j >= 1 && k >= 1 && i + 2 < ri->nx && j + 2 < ri->ny &&
+            k + 2 < ri->nz) {
+            size_t si = (size_t)ri->nz, sj = ri->sj;
+            const uint32_t *q0 = ri->vox + (size_t)j * sj + (size_t)i * si + (size_t)k;
+            g[0] = g[1] = g[2] = 0.0f;
+            for (int n = 0; n < 8; n++) {
+                const uint32_t *q = q0 + ((n & 1) ? si : 0) + ((n & 2) ? sj : 0) + ((n & 4) ? 1 : 0);
+                g[0] += w[n] * (A8(q[si]) - A8(q[-(ptrdiff_t)si]));
+                g[1] += w[n] * (A8(q[sj]) - A8(q[-(ptrdiff_t)sj]));
+                g[2] += w[n] * (A8(q[1]) - A8(q[-1]));
+            }
+            return;
+        }
         const int in = RENDER_TRILINEAR;
         g[0] = density(ri, in, p[0] + 1, p[1], p[2]) - density(ri, in, p[0] - 1, p[1], p[2]);
         g[1] = density(ri, in, p[0], p[1] + 1, p[2]) - density(ri, in, p[0], p[1] - 1, p[2]);
@@ -442,29 +550,6 @@ static float composite_media(const rframe *f, const int *list, int n, const floa
     return T;
 }
 
-/* Colour of one primary sample with unit world direction d. */
-static void trace(const rframe *f, const int *list, int n, const float d[3], float c[3],
-                  uint64_t *steps, uint64_t *miss)
-{
-    float cosf_ = d[0] * f->fwd[0] + d[1] * f->fwd[1] + d[2] * f->fwd[2];
-    float t0 = f->near_m / cosf_, t1 = f->far_m / cosf_;
-    int hi;
-    float p[3];
-    float t = render_cast_opaque(f, list, n, d, t0, t1, &hi, p, steps);
-    if (hi >= 0) {
-        shade_hit(f, &f->vis[hi], p, d, t, c);
-    } else {
-        sky(d, c);
-        t = t1;
-        (*miss)++;
-    }
-    float acc[3] = {0, 0, 0};
-    float T = composite_media(f, list, n, d, t0, t, acc, steps);
-    if (T < 1.0f)
-        for (int i = 0; i < 3; i++)
-            c[i] = acc[i] + T * c[i];
-}
-
 static inline uint8_t to_u8(float v)
 {
     v = v < 0.0f ? 0.0f : (v > 1.0f ? 1.0f : v);
@@ -514,6 +599,102 @@ static int row_list(const rframe *f, int row, int *list)
     return n;
 }
 
+/* ---- packets --------------------------------------------------------- */
+
+/* A packet is a run of up to PACKET_W pixels of one scanline (all their
+ * ssaa samples). Their directions (unnormalised, dir . fwd = 1, so a point
+ * at view depth z is eye + z * dir) are convex combinations of the packet's
+ * corner directions, and every coordinate of eye + z * dir is multilinear in
+ * (z, u, v): over a depth slab [z0, z1] the packet lies inside the box of its
+ * corner points, and its lowest point is one of them. packet_start walks the
+ * slab through an instance's pyramid: a slab whose lowest corner is above
+ * the max height of every cell its footprint touches is empty for every ray
+ * of the packet (density is 0 there), so each ray may start at the depth
+ * where the first non-empty slab begins. Because samples sit on the fixed
+ * lattice (march_span), starting there leaves every pixel bit-identical to
+ * starting at the near plane: the bound only saves traversal. */
+#define PACKET_W 16
+#define PACKET_MAX (PACKET_W * 64)
+
+static float packet_start(const rinst *ri, const float cw[4][3], int nc, float zlo, float zhi,
+                          uint64_t *steps)
+{
+    float D[4][3];
+    float cen[3] = {0, 0, 0};
+    for (int c = 0; c < nc; c++)
+        for (int i = 0; i < 3; i++) {
+            D[c][i] = ri->m[i * 3] * cw[c][0] + ri->m[i * 3 + 1] * cw[c][1] +
+                      ri->m[i * 3 + 2] * cw[c][2];
+            cen[i] += D[c][i] / (float)nc;
+        }
+    float len = sqrtf(cen[0] * cen[0] + cen[1] * cen[1] + cen[2] * cen[2]);
+    if (!(len > 0.0f))
+        return zlo;
+    const scene_accel *ac = ri->ac;
+    const float ox = ri->o[0] + 0.5f, oy = ri->o[1] + 0.5f, oz = ri->o[2];
+    const float X1 = ri->ext[0] + 0.5f, Y1 = ri->ext[1] + 0.5f, zt = ri->hmax;
+    const int top = ac->levels - 1;
+    int L = top < 4 ? top : 4;
+    float z = zlo;
+    while (z < zhi) {
+        (*steps)++;
+        float z1 = z + (float)(1 << L) / len;
+        z1 = z1 > zhi ? zhi : z1;
+        float xmin = INFINITY, xmax = -INFINITY, ymin = INFINITY, ymax = -INFINITY;
+        float zmin = INFINITY;
+        for (int c = 0; c < nc; c++) {
+            float xa = ox + D[c][0] * z, xb = ox + D[c][0] * z1;
+            float ya = oy + D[c][1] * z, yb = oy + D[c][1] * z1;
+            float za = oz + D[c][2] * z, zb = oz + D[c][2] * z1;
+            xmin = fminf(xmin, fminf(xa, xb));
+            xmax = fmaxf(xmax, fmaxf(xa, xb));
+            ymin = fminf(ymin, fminf(ya, yb));
+            ymax = fmaxf(ymax, fmaxf(ya, yb));
+            zmin = fminf(zmin, fminf(za, zb));
+        }
+        /* Rounding margin: the rays compute their points differently. */
+        float mx = 1e-3f + 1e-6f * (fabsf(xmin) + fabsf(xmax));
+        float my = 1e-3f + 1e-6f * (fabsf(ymin) + fabsf(ymax));
+        xmin -= mx, xmax += mx, ymin -= my, ymax += my;
+        zmin -= 1e-3f + 1e-6f * fabsf(zmin);
+        int empty = xmax < 0.5f || xmin > X1 || ymax < 0.5f || ymin > Y1 || zmin >= zt;
+        if (!empty) {
+            xmin = xmin < 0.5f ? 0.5f : xmin;
+            ymin = ymin < 0.5f ? 0.5f : ymin;
+            xmax = xmax > X1 ? X1 : xmax;
+            ymax = ymax > Y1 ? Y1 : ymax;
+            float span = fmaxf(xmax - xmin, ymax - ymin);
+            int l = 0;
+            while (l < top && (float)(1 << l) < span)
+                l++;
+            int wl = ac->w[l], hl = ac->h[l];
+            int cx0 = ifloor(xmin) >> l, cx1 = ifloor(xmax) >> l;
+            int cy0 = ifloor(ymin) >> l, cy1 = ifloor(ymax) >> l;
+            cx1 = cx1 >= wl ? wl - 1 : cx1;
+            cy1 = cy1 >= hl ? hl - 1 : cy1;
+            cx0 = cx0 > cx1 ? cx1 : cx0;
+            cy0 = cy0 > cy1 ? cy1 : cy0;
+            unsigned H = 0;
+            const uint16_t *m = ac->m[l];
+            for (int cy = cy0; cy <= cy1; cy++)
+                for (int cx = cx0; cx <= cx1; cx++) {
+                    unsigned hv = m[(size_t)cy * (size_t)wl + (size_t)cx];
+                    H = hv > H ? hv : H;
+                }
+            empty = zmin >= (float)H + 0.5f;
+        }
+        if (empty) {
+            z = z1;
+            L += L < top;
+            continue;
+        }
+        if (L == 0)
+            return z;
+        L--;
+    }
+    return INFINITY;
+}
+
 void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
 {
     render_ctx *rc = ctx;
@@ -524,31 +705,109 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
     int ss = f->o.ssaa;
     float inv_ss = 1.0f / (float)ss;
     uint8_t *out = f->rgb + (size_t)row * f->stride;
-    for (int x = 0; x < f->w; x++) {
-        float sum[3] = {0, 0, 0};
-        for (int sy = 0; sy < ss; sy++)
-            for (int sx = 0; sx < ss; sx++) {
-                float px = (float)x + ((float)sx + 0.5f) * inv_ss;
-                float py = (float)row + ((float)sy + 0.5f) * inv_ss;
-                float u = (2.0f * px / (float)f->w - 1.0f) * f->tx;
-                float v = (1.0f - 2.0f * py / (float)f->h) * f->ty;
-                float d[3];
-                for (int i = 0; i < 3; i++)
-                    d[i] = f->fwd[i] + u * f->right[i] + v * f->up[i];
-                float il = 1.0f / sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-                d[0] *= il;
-                d[1] *= il;
-                d[2] *= il;
+    float pd[PACKET_MAX][3], ptn[PACKET_MAX], pbest[PACKET_MAX], pcos[PACKET_MAX];
+    int phit[PACKET_MAX];
+    for (int x0 = 0; x0 < f->w; x0 += PACKET_W) {
+        int x1 = x0 + PACKET_W < f->w ? x0 + PACKET_W : f->w;
+        int np = 0;
+        for (int x = x0; x < x1; x++)
+            for (int sy = 0; sy < ss; sy++)
+                for (int sx = 0; sx < ss; sx++) {
+                    float px = (float)x + ((float)sx + 0.5f) * inv_ss;
+                    float py = (float)row + ((float)sy + 0.5f) * inv_ss;
+                    float u = (2.0f * px / (float)f->w - 1.0f) * f->tx;
+                    float v = (1.0f - 2.0f * py / (float)f->h) * f->ty;
+                    float *d = pd[np];
+                    for (int i = 0; i < 3; i++)
+                        d[i] = f->fwd[i] + u * f->right[i] + v * f->up[i];
+                    float il = 1.0f / sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+                    d[0] *= il;
+                    d[1] *= il;
+                    d[2] *= il;
+                    float cs = d[0] * f->fwd[0] + d[1] * f->fwd[1] + d[2] * f->fwd[2];
+                    pcos[np] = cs;
+                    ptn[np] = f->near_m / cs;
+                    pbest[np] = f->far_m / cs;
+                    phit[np] = -1;
+                    np++;
+                }
+        /* Corner directions of the packet (depth-parameterised). */
+        float cw[4][3];
+        int nc = ss > 1 ? 4 : 2;
+        for (int c = 0; c < nc; c++) {
+            float px = (c & 1) ? (float)(x1 - 1) + ((float)ss - 0.5f) * inv_ss
+                               : (float)x0 + 0.5f * inv_ss;
+            float py = (c & 2) ? (float)row + ((float)ss - 0.5f) * inv_ss
+                               : (float)row + 0.5f * inv_ss;
+            float u = (2.0f * px / (float)f->w - 1.0f) * f->tx;
+            float v = (1.0f - 2.0f * py / (float)f->h) * f->ty;
+            for (int i = 0; i < 3; i++)
+                cw[c][i] = f->fwd[i] + u * f->right[i] + v * f->up[i];
+        }
+        for (int k = 0; k < n; k++) {
+            const rinst *ri = &f->vis[list[k]];
+            if (ri->kind == SCENE_MEDIA)
+                continue;
+            float worst = 0.0f;
+            for (int r = 0; r < np; r++)
+                worst = pbest[r] > worst ? pbest[r] : worst;
+            if (ri->mindist >= worst)
+                break; /* sorted by mindist: no ray can find a nearer hit */
+            float zlo = ri->zbox_lo > f->near_m ? ri->zbox_lo : f->near_m;
+            float zhi = ri->zbox_hi < f->far_m ? ri->zbox_hi : f->far_m;
+            int pk = f->o.skip && f->o.packets;
+            float zs = pk ? packet_start(ri, cw, nc, zlo, zhi, &steps) : 0.0f;
+            if (zs == INFINITY)
+                continue;
+            for (int r = 0; r < np; r++) {
+                if (ri->mindist >= pbest[r])
+                    continue;
+                /* a ray starting at the packet bound is near the surface:
+                 * its walk starts at level 0 and climbs while it skips */
+                float ts = zs / pcos[r] * (1.0f - 1e-5f);
+                int l0 = pk && ts > ptn[r] ? 0 : SCENE_ACCEL_LEVELS;
+                float t0 = ts > ptn[r] ? ts : ptn[r];
+                float th;
+                if (t0 < pbest[r] &&
+                    cast_inst(ri, &f->o, pd[r], t0, pbest[r], ptn[r], l0, &th, &steps) &&
+                    th < pbest[r]) {
+                    pbest[r] = th;
+                    phit[r] = list[k];
+                }
+            }
+        }
+        int r = 0;
+        for (int x = x0; x < x1; x++) {
+            float sum[3] = {0, 0, 0};
+            for (int q = 0; q < ss * ss; q++, r++) {
                 float c[3];
-                trace(f, list, n, d, c, &steps, &miss);
+                const float *d = pd[r];
+                float t = pbest[r];
+                if (phit[r] >= 0) {
+                    const rinst *ri = &f->vis[phit[r]];
+                    float p[3];
+                    for (int i = 0; i < 3; i++)
+                        p[i] = ri->o[i] + (ri->m[i * 3] * d[0] + ri->m[i * 3 + 1] * d[1] +
+                                           ri->m[i * 3 + 2] * d[2]) * t;
+                    shade_hit(f, ri, p, d, t, c);
+                } else {
+                    sky(d, c);
+                    miss++;
+                }
+                float acc[3] = {0, 0, 0};
+                float T = composite_media(f, list, n, d, ptn[r], t, acc, &steps);
+                if (T < 1.0f)
+                    for (int i = 0; i < 3; i++)
+                        c[i] = acc[i] + T * c[i];
                 sum[0] += c[0];
                 sum[1] += c[1];
                 sum[2] += c[2];
             }
-        float k = inv_ss * inv_ss;
-        out[3 * x] = to_u8(sum[0] * k);
-        out[3 * x + 1] = to_u8(sum[1] * k);
-        out[3 * x + 2] = to_u8(sum[2] * k);
+            float kk = inv_ss * inv_ss;
+            out[3 * x] = to_u8(sum[0] * kk);
+            out[3 * x + 1] = to_u8(sum[1] * kk);
+            out[3 * x + 2] = to_u8(sum[2] * kk);
+        }
     }
     rc->row_steps[row] = steps;
     rc->row_miss[row] = miss;

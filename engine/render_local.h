@@ -21,6 +21,12 @@ typedef struct rinst {
     float hmax;        /* top of the pyramid + 0.5: nothing above */
     float sigma;
     float albedo[3];
+    /* Direct voxel access for dense volumes (the hot path skips fetch()). */
+    int dense;
+    const uint32_t *vox;
+    int nx, ny, nz;
+    size_t sj; /* nx * nz: voxels between rows j and j + 1 */
+    float zbox_lo, zbox_hi; /* depth range (along the view) of the box */
 } rinst;
 
 typedef struct rframe {

@@ -617,6 +617,59 @@ START_TEST(culling_counts)
 }
 END_TEST
 
+/* Packet start bounds only skip traversal: with the fixed sample lattice the
+ * image is bit-identical with and without them, for rolled, pitched,
+ * straight-down, grazing and inside-the-ground views, every preset, ssaa,
+ * a rotated object in the scene; and they must actually save steps. */
+START_TEST(packet_bounds_invariant)
+{
+    rig r;
+    rig_init(&r, 97, 61, 1); /* odd width: a partial packet at the row end */
+    volume vols[16], ball;
+    make_tiles(&r, 4, 32, vols);
+    make_sdf(&ball, 64, 64, 64, sphere);
+    double btr[3] = {200, 260, 30};
+    add(&r, &ball, SCENE_OBJECT, btr, 30, 0.5);
+    uint8_t *with = arena_push(&A, (size_t)r.w * r.h * 3, 64);
+    ck_assert_ptr_nonnull(with);
+    static const double views[][6] = {
+        /* eye, yaw, pitch, roll */
+        {20, 20, 45, 45, -10, 25},   /* grazing, rolled */
+        {256, 256, 300, 10, -90, 0}, /* straight down */
+        {100, 300, 70, 120, -30, -40},
+        {300, 100, 9, 300, 5, 10}, /* eye inside the ground */
+        {-60, -60, 80, 45, -20, 170},
+    };
+    uint64_t st_with = 0, st_without = 0; /* balanced */
+    for (int vi = 0; vi < 5; vi++) {
+        camera c;
+        vf_err e;
+        const double *vw = views[vi];
+        ck_assert_int_eq(camera_from_angles(&c, vw, vw[3], vw[4], vw[5], 60, &e), VF_OK);
+        for (int q = 0; q < VF_QUALITY_COUNT; q++)
+            for (int ss = 1; ss <= 2; ss++) {
+                render_opts o;
+                render_opts_preset(&o, (vf_quality)q);
+                o.ssaa = ss;
+                render_stats st;
+                ck_assert_int_eq(render_frame(r.rc, r.p, &r.s, &c, &o, with, r.w, r.h,
+                                              (size_t)r.w * 3, &st, &e), VF_OK);
+                if (q == VF_QUALITY_BALANCED)
+                    st_with += st.steps;
+                o.packets = 0;
+                ck_assert_int_eq(render_frame(r.rc, r.p, &r.s, &c, &o, r.img, r.w, r.h,
+                                              (size_t)r.w * 3, &st, &e), VF_OK);
+                if (q == VF_QUALITY_BALANCED)
+                    st_without += st.steps;
+                ck_assert_msg(memcmp(with, r.img, (size_t)r.w * r.h * 3) == 0,
+                              "view %d quality %d ssaa %d: packets change the image", vi, q, ss);
+            }
+    }
+    ck_assert_msg(st_with * 10 < st_without * 9, "packets save too little: %llu vs %llu steps",
+                  (unsigned long long)st_with, (unsigned long long)st_without);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("render");
@@ -634,6 +687,7 @@ int main(void)
     tcase_add_test(tc, bad_camera_and_options);
     tcase_add_test(tc, media_composite_and_occlusion);
     tcase_add_test(tc, culling_counts);
+    tcase_add_test(tc, packet_bounds_invariant);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);
