@@ -191,10 +191,10 @@ static float refine(const rinst *ri, const render_opts *o, const float oo[3], co
  * the way, so skipping (and any conservative start bound) changes nothing in
  * the image. The first lattice sample above the threshold is the hit; it is
  * refined between the lattice point before it (density below the threshold:
- * either sampled or inside a skipped, empty stretch) and itself, never
+ * either sampled or inside a skipped stretch) and itself, never
  * before tmin (the near plane) and, when tz (a point of the same level-0
- * cell where the ray is above the cell's bound, so density 0; a property of
- * the cell, not of the traversal) is nearer, from tz. Samples [sa, sb];
+ * cell where the ray is above the cell's bound, so below the threshold; a
+ * property of the cell, not of the traversal) is nearer, from tz. Samples [sa, sb];
  * returns 1 on a hit. */
 static int march_span_z(const rinst *ri, const render_opts *o, const float d[3], float sa,
                         float sb, float st, float tmin, float tz, float *hit, uint64_t *steps)
@@ -239,6 +239,19 @@ static int march_span(const rinst *ri, const render_opts *o, const float d[3], f
                       float st, float tmin, float *hit, uint64_t *steps)
 {
     return march_span_z(ri, o, d, sa, sb, st, tmin, -INFINITY, hit, steps);
+}
+
+/* Height above a column's top (voxel units) from which density can no
+ * longer exceed the threshold: trilinear density at z is at most
+ * 255 (top + 0.5 - z) (the top voxel blends with the empty one above),
+ * nearest density is 0 from z = top. Pyramid tests use top + this offset,
+ * with a 0.01 voxel margin so a sample the bound skips stays below the
+ * threshold by 2.5 density units whatever the rounding. */
+static inline float bound_off(const render_opts *o)
+{
+    float off = o->interp == RENDER_NEAREST ? 0.0f : 0.5f - o->threshold / 255.0f;
+    off += 0.01f;
+    return off < 0.5f ? off : 0.5f;
 }
 
 /* The lattice point before t (never before tmin): the refinement's start
@@ -294,6 +307,7 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
     /* Minimum progress per iteration (1e-4 voxel sideways, and at least a
      * few float ulps of t), so boundary rounding cannot stall. */
     const float eps = 1e-4f / (fabsf(dx) + fabsf(dy) + 1e-20f);
+    const float hoff = bound_off(o);
     float t = ta;
     while (t < tb) {
         (*steps)++;
@@ -315,7 +329,7 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
             te = t + minstep;
         if (te > tb)
             te = tb;
-        float H = (float)ac->m[l][(size_t)cy * (size_t)wl + (size_t)cx] + 0.5f;
+        float H = (float)ac->m[l][(size_t)cy * (size_t)wl + (size_t)cx] + hoff;
         float z0 = oz + dz * t, z1 = oz + dz * te;
         float zmin = z0 < z1 ? z0 : z1;
         /* Leaving the parent cell too: carry on one level up. */
@@ -608,8 +622,8 @@ static int row_list(const rframe *f, int row, int *list)
  * (z, u, v): over a depth slab [z0, z1] the packet lies inside the box of its
  * corner points, and its lowest point is one of them. packet_start walks the
  * slab through an instance's pyramid: a slab whose lowest corner is above
- * the max height of every cell its footprint touches is empty for every ray
- * of the packet (density is 0 there), so each ray may start at the depth
+ * the bound (bound_off) of every cell its footprint touches holds no hit for
+ * any ray of the packet, so each ray may start at the depth
  * where the first non-empty slab begins. Because samples sit on the fixed
  * lattice (march_span), starting there leaves every pixel bit-identical to
  * starting at the near plane: the bound only saves traversal. */
@@ -617,7 +631,7 @@ static int row_list(const rframe *f, int row, int *list)
 #define PACKET_MAX (PACKET_W * 64)
 
 static float packet_start(const rinst *ri, const float cw[4][3], int nc, float zlo, float zhi,
-                          uint64_t *steps)
+                          float hoff, uint64_t *steps)
 {
     float D[4][3];
     float cen[3] = {0, 0, 0};
@@ -681,7 +695,7 @@ static float packet_start(const rinst *ri, const float cw[4][3], int nc, float z
                     unsigned hv = m[(size_t)cy * (size_t)wl + (size_t)cx];
                     H = hv > H ? hv : H;
                 }
-            empty = zmin >= (float)H + 0.5f;
+            empty = zmin >= (float)H + hoff;
         }
         if (empty) {
             z = z1;
@@ -706,6 +720,7 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
     float inv_ss = 1.0f / (float)ss;
     uint8_t *out = f->rgb + (size_t)row * f->stride;
     float pd[PACKET_MAX][3], ptn[PACKET_MAX], pbest[PACKET_MAX], pcos[PACKET_MAX];
+    const float hoff = bound_off(&f->o);
     int phit[PACKET_MAX];
     for (int x0 = 0; x0 < f->w; x0 += PACKET_W) {
         int x1 = x0 + PACKET_W < f->w ? x0 + PACKET_W : f->w;
@@ -756,7 +771,7 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
             float zlo = ri->zbox_lo > f->near_m ? ri->zbox_lo : f->near_m;
             float zhi = ri->zbox_hi < f->far_m ? ri->zbox_hi : f->far_m;
             int pk = f->o.skip && f->o.packets;
-            float zs = pk ? packet_start(ri, cw, nc, zlo, zhi, &steps) : 0.0f;
+            float zs = pk ? packet_start(ri, cw, nc, zlo, zhi, hoff, &steps) : 0.0f;
             if (zs == INFINITY)
                 continue;
             for (int r = 0; r < np; r++) {
