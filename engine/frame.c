@@ -277,6 +277,7 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
         st->tiles_drawn = ss.drawn;
         st->tiles_needed = ss.needed;
         st->tiles_fallback = ss.fallback;
+        st->fallback_depth = ss.fallback_depth;
         st->tiles_missing = ss.missing;
         st->tiles_requested = ss.requested;
         st->tiles_resident = ss.resident;

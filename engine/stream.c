@@ -37,6 +37,7 @@ typedef struct need {
     uint64_t key;
     uint32_t id;
     uint32_t level, tx, ty;
+    uint32_t missing; /* a wanted tile not resident: its ancestors get queued */
 } need;
 
 typedef struct request {
@@ -71,6 +72,9 @@ struct stream {
     tile_ref *drawn;
     uint32_t ndrawn;
     uint32_t fallback, missing;
+    uint32_t nwanted, nancestors, fallback_depth;
+    uint32_t *stamp;   /* per tile: the frame that last queued it as an ancestor */
+    uint32_t frame_no;
     uint64_t *req_keys, *evicted;
     uint32_t nreq, nevicted;
     const stream_view *view;
@@ -345,6 +349,7 @@ static void add_need(stream *s, double pri, unsigned level, uint32_t tx, uint32_
     n->level = level;
     n->tx = tx;
     n->ty = ty;
+    n->missing = 0;
 }
 
 static int emit(stream *s, uint64_t key)
@@ -364,10 +369,42 @@ static void unemit_to(stream *s, uint32_t mark)
         tile_ring_release(s->ring, &s->drawn[--s->ndrawn]);
 }
 
+/* The fallback chain of a wanted tile: its ancestors below the pinned top.
+ * Resident ones are touched (so the LRU keeps them while their subtree is
+ * in view: they are what a missing tile falls back to); for a missing tile
+ * the ones not resident are queued, each once per frame (stamp). A stand-in
+ * must cover its whole subtree, so one absent ancestor makes its complete
+ * siblings fall back with it: the chain is queued before every wanted tile,
+ * coarsest level first, then nearest first (priority d - level * 1e12). */
+#define PRI_LEVEL 1e12
+static void walk_ancestors(stream *s, const need *n)
+{
+    const pack_info *pi = s->pi;
+    for (unsigned lv = n->level + 1; lv + 1 < pi->levels; lv++) {
+        uint32_t ax = n->tx >> (lv - n->level), ay = n->ty >> (lv - n->level);
+        uint32_t id = pack_tile_id(pi, lv, ax, ay);
+        if (s->stamp[id] == s->frame_no)
+            return; /* handled this frame, and so are its ancestors */
+        uint64_t key = tile_key(lv, ax, ay);
+        tile_ref r;
+        if (tile_ring_acquire(s->ring, key, &r)) {
+            tile_ring_release(s->ring, &r); /* touch */
+            s->stamp[id] = s->frame_no;
+            continue;
+        }
+        if (!n->missing)
+            continue;
+        s->stamp[id] = s->frame_no;
+        add_need(s, n->pri - lv * PRI_LEVEL, lv, ax, ay);
+        s->nancestors++;
+    }
+}
+
 /* Returns 1 when the node's visible area is covered by drawn tiles.
- * draw = 0: only collect needs (look-ahead). */
+ * draw = 0: only collect needs (look-ahead). *minlev gets the finest level
+ * of a wanted tile that is missing below the node (for fallback_depth). */
 static int visit(stream *s, const double eye[3], unsigned level, uint32_t tx, uint32_t ty,
-                 double pri_base, int draw)
+                 double pri_base, int draw, unsigned *minlev)
 {
     const pack_info *pi = s->pi;
     uint32_t id = pack_tile_id(pi, level, tx, ty);
@@ -384,24 +421,32 @@ static int visit(stream *s, const double eye[3], unsigned level, uint32_t tx, ui
         add_need(s, pri_base + d, level, tx, ty);
         if (!draw)
             return 1;
+        s->nwanted++;
         if (emit(s, key))
             return 1;
         s->missing++;
+        *minlev = level < *minlev ? level : *minlev;
+        if (s->nneeds && s->needs[s->nneeds - 1].key == key)
+            s->needs[s->nneeds - 1].missing = 1;
         return 0;
     }
     uint32_t mark = s->ndrawn;
     int all = 1;
+    unsigned sub = UINT32_MAX;
     for (uint32_t cy = 2 * ty; cy < 2 * ty + 2 && cy < pi->ty[level - 1]; cy++)
         for (uint32_t cx = 2 * tx; cx < 2 * tx + 2 && cx < pi->tx[level - 1]; cx++)
-            all &= visit(s, eye, level - 1, cx, cy, pri_base, draw);
+            all &= visit(s, eye, level - 1, cx, cy, pri_base, draw, &sub);
     if (all || !draw)
         return 1;
-    /* some finer tile is missing: the resident ancestor stands in */
+    /* some finer tile is missing: the nearest resident ancestor stands in */
     unemit_to(s, mark);
     if (emit(s, key)) {
         s->fallback++;
+        uint32_t depth = level - sub;
+        s->fallback_depth = depth > s->fallback_depth ? depth : s->fallback_depth;
         return 1;
     }
+    *minlev = sub < *minlev ? sub : *minlev;
     /* no ancestor here either: keep what the children had */
     for (uint32_t cy = 2 * ty; cy < 2 * ty + 2 && cy < pi->ty[level - 1]; cy++)
         for (uint32_t cx = 2 * tx; cx < 2 * tx + 2 && cx < pi->tx[level - 1]; cx++) {
@@ -421,8 +466,11 @@ static void sort_needs(need *a, uint32_t n)
         for (uint32_t i = gap; i < n; i++) {
             need t = a[i];
             uint32_t j = i;
+            /* nearest first; on a tie the coarser tile (the fallback) first */
             while (j >= gap && (a[j - gap].pri > t.pri ||
-                                (a[j - gap].pri == t.pri && a[j - gap].key > t.key))) {
+                                (a[j - gap].pri == t.pri && (a[j - gap].level < t.level ||
+                                                             (a[j - gap].level == t.level &&
+                                                              a[j - gap].key > t.key))))) {
                 a[j] = a[j - gap];
                 j -= gap;
             }
@@ -523,7 +571,7 @@ size_t stream_fixed_bytes(const stream_desc *d)
     size_t per_loader = pi->record_bytes + n * 4 + n * 3 + stream_model_scratch_bytes(pi) + 4 * 64;
     int nl = d->loaders > 0 ? d->loaders : 1;
     size_t slots = d->slots ? d->slots : 65536;
-    return 4096 + (size_t)pi->tile_count + 64 + PLAN_CAP * sizeof(need) + 64 +
+    return 4096 + (size_t)pi->tile_count * 5 + 128 + PLAN_CAP * sizeof(need) + 64 +
            (size_t)nl * (per_loader + sizeof(loader) + 64) +
            slots * (2 * sizeof(tile_ref) + 3 * sizeof(uint64_t) + sizeof(request)) + 8 * 64;
 }
@@ -561,6 +609,7 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
     s->lod_px = d->lod_px > 0 ? d->lod_px : 2;
     s->lookahead_s = d->lookahead_s == 0 ? 1.0 : d->lookahead_s;
     s->failed = arena_push_zero(a, pi->tile_count, 64);
+    s->stamp = arena_push_zero(a, (size_t)pi->tile_count * sizeof(uint32_t), 64);
     s->needs = arena_push_array(a, PLAN_CAP, sizeof(need), 64);
     s->drawn = arena_push_array(a, slots, sizeof(tile_ref), 64);
     s->slot_key = arena_push_array(a, slots, sizeof(uint64_t), 64);
@@ -572,7 +621,7 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
     s->nloaders = d->loaders;
     int nl = d->loaders > 0 ? d->loaders : 1;
     s->loaders = arena_push_zero(a, (size_t)nl * sizeof(loader), 64);
-    if (!s->failed || !s->needs || !s->drawn || !s->slot_key || !s->req_keys || !s->evicted ||
+    if (!s->failed || !s->stamp || !s->needs || !s->drawn || !s->slot_key || !s->req_keys || !s->evicted ||
         !s->q || !s->loaders || !s->top_pins)
         return err_set(e, VF_ERR_NOMEM, "stream: %s", a->error);
     for (uint32_t i = 0; i < pi->tile_count; i++)
@@ -723,12 +772,23 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
     tile_ring_tick(s->ring);
     s->view = v;
     s->nneeds = s->ndrawn = s->fallback = s->missing = 0;
+    s->nwanted = s->nancestors = s->fallback_depth = 0;
     s->nreq = s->nevicted = 0;
+    if (++s->frame_no == 0) { /* wrapped (after 2^32 frames): stale stamps could match */
+        memset(s->stamp, 0, (size_t)pi->tile_count * sizeof(uint32_t));
+        s->frame_no = 1;
+    }
     build_frustum(s, v);
     unsigned L = pi->levels - 1;
+    unsigned minlev = UINT32_MAX;
     for (uint32_t ty = 0; ty < pi->ty[L]; ty++)
         for (uint32_t tx = 0; tx < pi->tx[L]; tx++)
-            visit(s, v->cam.eye, L, tx, ty, 0, 1);
+            visit(s, v->cam.eye, L, tx, ty, 0, 1, &minlev);
+    /* the missing tiles' ancestors, nearest missing tile first */
+    sort_needs(s->needs, s->nneeds);
+    uint32_t nview = s->nneeds;
+    for (uint32_t i = 0; i < nview; i++)
+        walk_ancestors(s, &s->needs[i]);
     uint32_t now = s->nneeds;
     /* look-ahead: where the camera will be */
     double la = s->lookahead_s;
@@ -739,9 +799,10 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
             eye[i] = v->cam.eye[i] + v->vel[i] * la;
         for (uint32_t ty = 0; ty < pi->ty[L]; ty++)
             for (uint32_t tx = 0; tx < pi->tx[L]; tx++)
-                visit(s, eye, L, tx, ty, 1e15, 0);
+                visit(s, eye, L, tx, ty, 1e15, 0, &minlev);
     }
-    sort_needs(s->needs, now);
+    if (now > nview)
+        sort_needs(s->needs, now);
     sort_needs(s->needs + now, s->nneeds - now);
     /* coarse tiles first: they are every subtree's fallback */
     for (uint32_t i = 0; i < s->nneeds && s->nreq < s->max_requests; i++) {
@@ -770,9 +831,11 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
     }
     if (st) {
         memset(st, 0, sizeof *st);
-        st->needed = now;
+        st->needed = s->nwanted;
+        st->ancestors = s->nancestors;
         st->drawn = s->ndrawn;
         st->fallback = s->fallback;
+        st->fallback_depth = s->fallback_depth;
         st->missing = s->missing;
         st->requested = s->nreq;
         st->evicted = s->nevicted;

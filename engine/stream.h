@@ -10,7 +10,11 @@
  * in stream_stats.fallback). The coarsest level is loaded before the first
  * frame (stream_prime), so something always covers the view.
  *
- * Requests: needed tiles that are not resident, nearest first; then the
+ * Requests: first the fallback chain (the ancestors of missing needed
+ * tiles that are not resident, coarsest level first, then nearest: a
+ * stand-in must cover its whole subtree, so they decide how coarse the
+ * frame falls back), then the needed tiles that are not resident, nearest
+ * first; then the
  * tiles a look-ahead camera (eye + velocity * lookahead_s) will need, nearest
  * first. At most max_requests ring slots are claimed per frame (the ring
  * evicts its least recently used unpinned tile). A claimed slot goes to a
@@ -80,7 +84,9 @@ typedef struct stream_view {
 typedef struct stream_stats {
     uint32_t needed;    /* tiles the view wants */
     uint32_t drawn;     /* instances in the frame's scene */
-    uint32_t fallback;  /* drawn tiles standing in for finer ones */
+    uint32_t fallback;  /* drawn tiles standing in for finer ones (nearest resident ancestor) */
+    uint32_t fallback_depth; /* most levels a stand-in is coarser than the tile it covers */
+    uint32_t ancestors; /* intermediate levels queued because a wanted tile was missing */
     uint32_t missing;   /* wanted tiles neither resident nor covered */
     uint32_t requested; /* slots claimed this frame */
     uint32_t evicted;   /* resident tiles evicted by this frame's claims */

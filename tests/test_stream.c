@@ -4,6 +4,7 @@
  * fault-injected read that keeps the view at the coarser level. */
 #include <check.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -97,7 +98,7 @@ static unsigned key_level(uint64_t k) { return (unsigned)(k >> 48); }
 
 START_TEST(first_frame_falls_back_then_refines)
 {
-    stream *s = make(64, -1);
+    stream *s = make(128, -1);
     arena_mark m = arena_get_mark(&a);
     stream_view v = view_at(2560, -800, 1200, 0, -25); /* south of the terrain, looking north */
     scene sc;
@@ -108,14 +109,30 @@ START_TEST(first_frame_falls_back_then_refines)
     ck_assert_uint_eq(st.drawn, 1);
     ck_assert_uint_eq(st.fallback, 1);
     ck_assert_uint_gt(st.needed, 4);
-    uint64_t req[64];
-    uint32_t nr = stream_last_requests(s, req, 64);
-    ck_assert_uint_eq(nr, st.needed);
-    /* nearest first: the first request is a level-0 tile on the south row */
-    ck_assert_uint_eq(key_level(req[0]), 0);
+    ck_assert_uint_eq(st.fallback_depth, pi.levels - 1); /* the top stands in for level 0 */
+    uint64_t req[128];
+    uint32_t nr = stream_last_requests(s, req, 128);
+    /* the wanted tiles and the intermediate levels above them, each once */
+    ck_assert_uint_gt(st.ancestors, 0);
+    ck_assert_uint_eq(nr, st.needed + st.ancestors);
+    for (uint32_t i = 0; i < nr; i++)
+        for (uint32_t j = i + 1; j < nr; j++)
+            ck_assert(req[i] != req[j]);
+    /* the fallback chain first (coarsest level first): levels 3, 2, 1
+     * come before the first level-0 tile, which is on the south row */
+    ck_assert_uint_eq(key_level(req[0]), pi.levels - 2);
     ck_assert_uint_eq(req[0] & 0xffffff, 0); /* ty = 0 */
-    /* requested levels never get finer with distance: the last is coarse */
-    ck_assert_uint_ge(key_level(req[nr - 1]), key_level(req[0]));
+    uint32_t first0 = 0;
+    while (first0 < nr && key_level(req[first0]) != 0)
+        first0++;
+    ck_assert_uint_lt(first0, nr);
+    ck_assert_uint_eq(req[first0] & 0xffffff, 0);
+    for (unsigned l = 1; l + 1 < pi.levels; l++) {
+        int seen = 0;
+        for (uint32_t i = 0; i < first0; i++)
+            seen |= key_level(req[i]) == l;
+        ck_assert_msg(seen, "level %u is not requested before the first level-0 tile", l);
+    }
     stream_end_frame(s);
     ck_assert_uint_eq(stream_service(s, 1000), nr);
     arena_rewind(&a, m);
@@ -208,14 +225,14 @@ START_TEST(look_ahead_requests_follow_velocity)
     ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
     uint64_t req[256];
     uint32_t nr = stream_last_requests(s, req, 256);
-    ck_assert_uint_gt(nr, st.needed); /* look-ahead tiles come after the view's */
+    ck_assert_uint_gt(nr, st.needed + st.ancestors); /* look-ahead tiles come after the view's */
     stream_end_frame(s);
     arena_rewind(&a, m);
     stream_destroy(s);
     /* without look-ahead: exactly the view's tiles */
     s = make(200, -1);
     ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
-    ck_assert_uint_eq(stream_last_requests(s, req, 256), st.needed);
+    ck_assert_uint_eq(stream_last_requests(s, req, 256), st.needed + st.ancestors);
     stream_end_frame(s);
     arena_rewind(&a, m);
     stream_destroy(s);
@@ -224,7 +241,7 @@ END_TEST
 
 START_TEST(failed_or_short_reads_keep_the_coarser_level)
 {
-    stream *s = make(64, -1);
+    stream *s = make(128, -1); /* the view: ~50 wanted tiles + their fallback chain */
     stream_view v = view_at(2560, -800, 1200, 0, -25);
     scene sc;
     stream_stats st;
@@ -319,6 +336,60 @@ static void untiled_level(unsigned l, raster *er, raster *cr, vtm_plan *plan, vo
     ck_assert_int_eq(vtm_tile_measure(plan, 0, 0, &a, NULL, &t, &e), VF_OK);
     ck_assert_int_eq(vtm_voxelize_tile(plan, &t, &a, NULL, v, &e), VF_OK);
 }
+
+START_TEST(fallback_is_the_nearest_resident_ancestor)
+{
+    /* a scripted view refined one load per frame: the first claims are the
+     * intermediate levels (coarse first), so the stand-ins get finer level
+     * by level (depth 4 -> 3 -> 2 -> 1 -> 0) instead of the top level
+     * standing in until every level-0 tile has arrived */
+    stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 300, .loaders = 0,
+                     .max_requests = 1, .lookahead_s = -1};
+    stream *s;
+    vf_err e;
+    ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+    ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+    stream_view v = view_at(2500, -300, 500, 0, -20);
+    scene sc;
+    stream_stats st;
+    arena_mark m = arena_get_mark(&a);
+    uint64_t drawn[512], req[4];
+    uint32_t prev_depth = 99, top_last = 0, frames = 0, wanted = 0;
+    int depth_seen[8] = {0};
+    for (uint32_t f = 0; f < 400; f++) {
+        ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+        if (f == 0) {
+            ck_assert_uint_eq(st.fallback_depth, pi.levels - 1);
+            ck_assert_uint_eq(stream_last_requests(s, req, 4), 1);
+            ck_assert_uint_eq(key_level(req[0]), pi.levels - 2); /* an intermediate level first */
+            wanted = st.needed;
+        }
+        ck_assert_uint_le(st.fallback_depth, prev_depth); /* never coarser than the last frame */
+        prev_depth = st.fallback_depth;
+        depth_seen[st.fallback_depth < 8 ? st.fallback_depth : 7] = 1;
+        uint32_t nd = stream_last_drawn(s, drawn, 512);
+        for (uint32_t i = 0; i < nd && i < 512; i++)
+            if (key_level(drawn[i]) == pi.levels - 1)
+                top_last = f;
+        frames = f;
+        stream_end_frame(s);
+        if (st.fallback == 0 && st.missing == 0)
+            break;
+        ck_assert_uint_eq(stream_service(s, 8), 1);
+        arena_rewind(&a, m);
+    }
+    ck_assert_uint_eq(st.fallback, 0);
+    ck_assert_uint_eq(st.drawn, st.needed);
+    for (unsigned l = 1; l < pi.levels; l++)
+        ck_assert_msg(depth_seen[l], "no frame fell back exactly %u level(s)", l);
+    /* the top level stops standing in after the few level-3 tiles in view */
+    ck_assert_uint_le(top_last, 4);
+    ck_assert_uint_lt(top_last * 10, frames);
+    ck_assert_uint_gt(frames, wanted / 2);
+    arena_rewind(&a, m);
+    stream_destroy(s);
+}
+END_TEST
 
 START_TEST(streamed_tile_voxels_equal_the_untiled_level)
 {
@@ -450,6 +521,7 @@ int main(void)
     tcase_add_test(tc, look_ahead_requests_follow_velocity);
     tcase_add_test(tc, failed_or_short_reads_keep_the_coarser_level);
     tcase_add_test(tc, threaded_loaders_publish);
+    tcase_add_test(tc, fallback_is_the_nearest_resident_ancestor);
     tcase_add_test(tc, streamed_tile_voxels_equal_the_untiled_level);
     tcase_add_test(tc, without_the_apron_a_tile_differs);
     suite_add_tcase(s, tc);

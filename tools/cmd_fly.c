@@ -282,8 +282,8 @@ int cmd_fly(int argc, char **argv)
         }
         setvbuf(csv, csv_buf, _IOFBF, sizeof csv_buf); /* no lazy buffer malloc in the loop */
         fputs("frame,t_s,ms,render_ms,missed,quality_step,res_scale,tiles_drawn,tiles_needed,"
-              "tiles_fallback,tiles_missing,tiles_requested,tiles_resident,tiles_loaded,"
-              "load_errors,rays\n",
+              "tiles_fallback,fallback_depth,tiles_missing,tiles_requested,tiles_resident,"
+              "tiles_loaded,load_errors,rays\n",
               csv);
     }
     plat_window *win = NULL;
@@ -352,9 +352,10 @@ int cmd_fly(int argc, char **argv)
         if (keep && n == frames / 2)
             memcpy(keep, fbmem, fb_bytes);
         if (csv)
-            fprintf(csv, "%d,%.4f,%.3f,%.3f,%d,%d,%.3f,%u,%u,%u,%u,%u,%u,%llu,%llu,%llu\n", n, t,
-                    st.ms, st.render_ms, st.missed, st.quality_step, (double)st.res_scale,
-                    st.tiles_drawn, st.tiles_needed, st.tiles_fallback, st.tiles_missing,
+            fprintf(csv, "%d,%.4f,%.3f,%.3f,%d,%d,%.3f,%u,%u,%u,%u,%u,%u,%u,%llu,%llu,%llu\n", n,
+                    t, st.ms, st.render_ms, st.missed, st.quality_step, (double)st.res_scale,
+                    st.tiles_drawn, st.tiles_needed, st.tiles_fallback, st.fallback_depth,
+                    st.tiles_missing,
                     st.tiles_requested, st.tiles_resident, (unsigned long long)st.tiles_loaded,
                     (unsigned long long)st.load_errors, (unsigned long long)st.rays);
         if (o.dump && plat_dump_frame(&dump, fbmem, &e) != VF_OK) {

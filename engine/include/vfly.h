@@ -135,6 +135,9 @@ typedef struct vf_frame_stats {
     float res_scale;        /* resolution the frame was rendered at */
     uint32_t tiles_drawn, tiles_needed, tiles_fallback, tiles_missing;
     uint32_t tiles_requested, tiles_resident, tiles_loading;
+    uint32_t fallback_depth; /* most levels a drawn stand-in is coarser than the tile it
+                                covers (0 = every wanted tile drawn); a stand-in is the
+                                nearest resident ancestor, not simply the coarsest level */
     uint64_t tiles_loaded, load_errors; /* totals */
     uint64_t rays;
     uint64_t frames, frames_missed;     /* totals */
