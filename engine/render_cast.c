@@ -99,6 +99,9 @@ static inline void gather(const volume *v, int terrain, float x, float y, float 
 }
 
 static inline float lerp(float a, float b, float t) { return a + (b - a) * t; }
+/* fminf/fmaxf are libm calls on the x86-64 baseline; no NaNs reach these. */
+static inline float minf(float a, float b) { return a < b ? a : b; }
+static inline float maxf(float a, float b) { return a > b ? a : b; }
 
 static inline float tri_alpha(const cell8 *g)
 {
@@ -475,11 +478,13 @@ static void surface(const rframe *f, const rinst *ri, const float p[3], float co
             size_t si = (size_t)ri->nz, sj = ri->sj;
             const uint32_t *q0 = ri->vox + (size_t)j * sj + (size_t)i * si + (size_t)k;
             g[0] = g[1] = g[2] = 0.0f;
+            const size_t off[8] = {0, si, sj, sj + si, 1, si + 1, sj + 1, sj + si + 1};
             for (int n = 0; n < 8; n++) {
-                const uint32_t *q = q0 + ((n & 1) ? si : 0) + ((n & 2) ? sj : 0) + ((n & 4) ? 1 : 0);
-                g[0] += w[n] * (A8(q[si]) - A8(q[-(ptrdiff_t)si]));
-                g[1] += w[n] * (A8(q[sj]) - A8(q[-(ptrdiff_t)sj]));
-                g[2] += w[n] * (A8(q[1]) - A8(q[-1]));
+                const uint32_t *q = q0 + off[n];
+                /* integer differences: one conversion each, exact */
+                g[0] += w[n] * (float)((int)(q[si] >> 24) - (int)(q[-(ptrdiff_t)si] >> 24));
+                g[1] += w[n] * (float)((int)(q[sj] >> 24) - (int)(q[-(ptrdiff_t)sj] >> 24));
+                g[2] += w[n] * (float)((int)(q[1] >> 24) - (int)(q[-1] >> 24));
             }
             return;
         }
@@ -627,11 +632,12 @@ static int row_list(const rframe *f, int row, int *list)
  * where the first non-empty slab begins. Because samples sit on the fixed
  * lattice (march_span), starting there leaves every pixel bit-identical to
  * starting at the near plane: the bound only saves traversal. */
-#define PACKET_W 16
+#define PACKET_W 32
+#define PACKET_SUB 8
 #define PACKET_MAX (PACKET_W * 64)
 
 static float packet_start(const rinst *ri, const float cw[4][3], int nc, float zlo, float zhi,
-                          float hoff, uint64_t *steps)
+                          float hoff, int L0, uint64_t *steps)
 {
     float D[4][3];
     float cen[3] = {0, 0, 0};
@@ -648,7 +654,7 @@ static float packet_start(const rinst *ri, const float cw[4][3], int nc, float z
     const float ox = ri->o[0] + 0.5f, oy = ri->o[1] + 0.5f, oz = ri->o[2];
     const float X1 = ri->ext[0] + 0.5f, Y1 = ri->ext[1] + 0.5f, zt = ri->hmax;
     const int top = ac->levels - 1;
-    int L = top < 4 ? top : 4;
+    int L = top < L0 ? top : L0;
     float z = zlo;
     while (z < zhi) {
         (*steps)++;
@@ -660,11 +666,11 @@ static float packet_start(const rinst *ri, const float cw[4][3], int nc, float z
             float xa = ox + D[c][0] * z, xb = ox + D[c][0] * z1;
             float ya = oy + D[c][1] * z, yb = oy + D[c][1] * z1;
             float za = oz + D[c][2] * z, zb = oz + D[c][2] * z1;
-            xmin = fminf(xmin, fminf(xa, xb));
-            xmax = fmaxf(xmax, fmaxf(xa, xb));
-            ymin = fminf(ymin, fminf(ya, yb));
-            ymax = fmaxf(ymax, fmaxf(ya, yb));
-            zmin = fminf(zmin, fminf(za, zb));
+            xmin = minf(xmin, minf(xa, xb));
+            xmax = maxf(xmax, maxf(xa, xb));
+            ymin = minf(ymin, minf(ya, yb));
+            ymax = maxf(ymax, maxf(ya, yb));
+            zmin = minf(zmin, minf(za, zb));
         }
         /* Rounding margin: the rays compute their points differently. */
         float mx = 1e-3f + 1e-6f * (fabsf(xmin) + fabsf(xmax));
@@ -677,7 +683,7 @@ static float packet_start(const rinst *ri, const float cw[4][3], int nc, float z
             ymin = ymin < 0.5f ? 0.5f : ymin;
             xmax = xmax > X1 ? X1 : xmax;
             ymax = ymax > Y1 ? Y1 : ymax;
-            float span = fmaxf(xmax - xmin, ymax - ymin);
+            float span = maxf(xmax - xmin, ymax - ymin);
             int l = 0;
             while (l < top && (float)(1 << l) < span)
                 l++;
@@ -707,6 +713,26 @@ static float packet_start(const rinst *ri, const float cw[4][3], int nc, float z
         L--;
     }
     return INFINITY;
+}
+
+/* Corner directions (depth-parameterised) of the samples of pixels
+ * [x0, x1) of a row: 2 for one sample row (ssaa 1), else 4. */
+static int packet_corners(const rframe *f, int row, int x0, int x1, float cw[4][3])
+{
+    int ss = f->o.ssaa;
+    float inv_ss = 1.0f / (float)ss;
+    int nc = ss > 1 ? 4 : 2;
+    for (int c = 0; c < nc; c++) {
+        float px = (c & 1) ? (float)(x1 - 1) + ((float)ss - 0.5f) * inv_ss
+                           : (float)x0 + 0.5f * inv_ss;
+        float py = (c & 2) ? (float)row + ((float)ss - 0.5f) * inv_ss
+                           : (float)row + 0.5f * inv_ss;
+        float u = (2.0f * px / (float)f->w - 1.0f) * f->tx;
+        float v = (1.0f - 2.0f * py / (float)f->h) * f->ty;
+        for (int i = 0; i < 3; i++)
+            cw[c][i] = f->fwd[i] + u * f->right[i] + v * f->up[i];
+    }
+    return nc;
 }
 
 void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
@@ -746,19 +772,10 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
                     phit[np] = -1;
                     np++;
                 }
-        /* Corner directions of the packet (depth-parameterised). */
         float cw[4][3];
-        int nc = ss > 1 ? 4 : 2;
-        for (int c = 0; c < nc; c++) {
-            float px = (c & 1) ? (float)(x1 - 1) + ((float)ss - 0.5f) * inv_ss
-                               : (float)x0 + 0.5f * inv_ss;
-            float py = (c & 2) ? (float)row + ((float)ss - 0.5f) * inv_ss
-                               : (float)row + 0.5f * inv_ss;
-            float u = (2.0f * px / (float)f->w - 1.0f) * f->tx;
-            float v = (1.0f - 2.0f * py / (float)f->h) * f->ty;
-            for (int i = 0; i < 3; i++)
-                cw[c][i] = f->fwd[i] + u * f->right[i] + v * f->up[i];
-        }
+        int nc = packet_corners(f, (int)row, x0, x1, cw);
+        int pk = f->o.skip && f->o.packets;
+        int per = ss * ss;
         for (int k = 0; k < n; k++) {
             const rinst *ri = &f->vis[list[k]];
             if (ri->kind == SCENE_MEDIA)
@@ -770,24 +787,36 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
                 break; /* sorted by mindist: no ray can find a nearer hit */
             float zlo = ri->zbox_lo > f->near_m ? ri->zbox_lo : f->near_m;
             float zhi = ri->zbox_hi < f->far_m ? ri->zbox_hi : f->far_m;
-            int pk = f->o.skip && f->o.packets;
-            float zs = pk ? packet_start(ri, cw, nc, zlo, zhi, hoff, &steps) : 0.0f;
+            float zs = pk ? packet_start(ri, cw, nc, zlo, zhi, hoff, 4, &steps) : 0.0f;
             if (zs == INFINITY)
                 continue;
-            for (int r = 0; r < np; r++) {
-                if (ri->mindist >= pbest[r])
-                    continue;
-                /* a ray starting at the packet bound is near the surface:
-                 * its walk starts at level 0 and climbs while it skips */
-                float ts = zs / pcos[r] * (1.0f - 1e-5f);
-                int l0 = pk && ts > ptn[r] ? 0 : SCENE_ACCEL_LEVELS;
-                float t0 = ts > ptn[r] ? ts : ptn[r];
-                float th;
-                if (t0 < pbest[r] &&
-                    cast_inst(ri, &f->o, pd[r], t0, pbest[r], ptn[r], l0, &th, &steps) &&
-                    th < pbest[r]) {
-                    pbest[r] = th;
-                    phit[r] = list[k];
+            /* then sub-packets of PACKET_SUB pixels, each from the bound of
+             * the whole packet, tighten it where the footprint is wide */
+            for (int xs = x0; xs < x1; xs += PACKET_SUB) {
+                int xe = xs + PACKET_SUB < x1 ? xs + PACKET_SUB : x1;
+                float zsub = zs;
+                if (pk && x1 - x0 > PACKET_SUB) {
+                    float cws[4][3];
+                    packet_corners(f, (int)row, xs, xe, cws);
+                    zsub = packet_start(ri, cws, nc, zs, zhi, hoff, 0, &steps);
+                    if (zsub == INFINITY)
+                        continue;
+                }
+                for (int r = (xs - x0) * per; r < (xe - x0) * per; r++) {
+                    if (ri->mindist >= pbest[r])
+                        continue;
+                    /* a ray starting at the packet bound is near the surface:
+                     * its walk starts at level 0 and climbs while it skips */
+                    float ts = zsub / pcos[r] * (1.0f - 1e-5f);
+                    int l0 = pk && ts > ptn[r] ? 0 : SCENE_ACCEL_LEVELS;
+                    float t0 = ts > ptn[r] ? ts : ptn[r];
+                    float th;
+                    if (t0 < pbest[r] &&
+                        cast_inst(ri, &f->o, pd[r], t0, pbest[r], ptn[r], l0, &th, &steps) &&
+                        th < pbest[r]) {
+                        pbest[r] = th;
+                        phit[r] = list[k];
+                    }
                 }
             }
         }
