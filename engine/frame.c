@@ -133,6 +133,23 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
     }
     if (slots > 4096)
         slots = 4096;
+    if (!d->ring_bytes) {
+        /* Not more than the view can use: every tile of a small pack, or a
+         * bound on one view's tiles (each wanted tile spans about tile *
+         * lod_px pixels; x levels for the fallback chain, x 2 for look-ahead
+         * and the LRU's reuse), so the arena high-water mark reports what the
+         * flight needs, not the whole block. */
+        double lp = d->lod_px > 0 ? d->lod_px : 2;
+        double span = f->pi.tile * lp / 2;
+        uint32_t top = f->pi.tx[f->pi.levels - 1] * f->pi.ty[f->pi.levels - 1];
+        double bound = top + 16 + 2.0 * f->pi.levels * (ceil(f->max_w / span) + 2) *
+                                      (ceil(f->max_h / span) + 2);
+        uint32_t cap = f->pi.tile_count + 4;
+        if (bound < cap)
+            cap = (uint32_t)bound;
+        if (slots > cap)
+            slots = cap;
+    }
     sd.slots = slots;
     render_desc rd = {.max_w = f->max_w,
                       .max_h = f->max_h,

@@ -53,8 +53,10 @@ static void synth(void *user, const pack_info *p, unsigned l, uint32_t tx, uint3
         }
 }
 
-/* A generated pack in memory: side x side posts of 10 m, tiles of 32. */
-static packer_mem gen_pack(uint32_t side, pack_info *pi)
+/* A generated pack in memory: side x side posts of 10 m, tiles of `tile`. */
+static packer_mem gen_pack_tiles(uint32_t side, uint32_t tile, pack_info *pi);
+static packer_mem gen_pack(uint32_t side, pack_info *pi) { return gen_pack_tiles(side, 32, pi); }
+static packer_mem gen_pack_tiles(uint32_t side, uint32_t tile, pack_info *pi)
 {
     static unsigned char *scratch;
     size_t sb = 64u << 20;
@@ -62,7 +64,7 @@ static packer_mem gen_pack(uint32_t side, pack_info *pi)
     arena a;
     arena_init(&a, scratch, sb, "gen");
     vf_err e;
-    ck_assert_int_eq(pack_plan(pi, side, side, 32, 1, 10, 10, PACK_DEFAULT_SIGMA, &e), VF_OK);
+    ck_assert_int_eq(pack_plan(pi, side, side, tile, 1, 10, 10, PACK_DEFAULT_SIGMA, &e), VF_OK);
     packer_mem m = {malloc(pi->file_bytes), pi->file_bytes};
     ck_assert_int_eq(packer_build(pi, synth, NULL, packer_mem_write, &m, &a, 0, &e), VF_OK);
     free(scratch);
@@ -188,6 +190,58 @@ START_TEST(flight_over_pack_larger_than_arena)
     ck_assert_uint_le(high0, arena_bytes);
     /* streaming really happened: more tiles loaded than the ring holds */
     ck_assert_uint_gt(st.tiles_loaded, ti.slots);
+    ck_assert_uint_eq(st.load_errors, 0);
+    ck_assert_uint_gt(st.tiles_drawn, 0);
+    vf_engine_destroy(e);
+    free(mem);
+    free(px);
+    free(m.buf);
+}
+END_TEST
+
+START_TEST(flight_over_pack_fifty_times_the_arena)
+{
+    /* 3072^2 posts in tiles of 32 (12289 records, 99 MB) through a 1.9 MB
+     * engine arena: the high-water mark is set by load_pack and never moves,
+     * nothing is allocated, tiles stream through a ring of a few slots */
+    pack_info pi;
+    packer_mem m = gen_pack_tiles(3072, 32, &pi);
+    void *mem;
+    size_t arena_bytes = 1900u << 10;
+    vf_engine *e = make_engine(&mem, arena_bytes, 1);
+    faulty src = {&m, 0, 0, 0};
+    vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 0, .max_width = 96,
+                       .max_height = 54, .max_loads = 2};
+    ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
+    ck_assert_uint_ge(m.size, 50 * (uint64_t)arena_bytes);
+    vf_terrain_info ti;
+    ck_assert_int_eq(vf_engine_terrain(e, &ti), VF_OK);
+    uint8_t *px = malloc(96 * 54 * 3);
+    vf_framebuffer fb = {px, 96, 54, 96 * 3};
+    size_t high0 = vf_engine_arena_high(e);
+    vf_frame_stats st;
+    int frames = test_under_tsan() ? 40 : 200, bad = 0;
+    size_t high_max = 0, high_min = SIZE_MAX;
+    uint64_t allocs = test_alloc_count();
+    for (int f = 0; f < frames; f++) {
+        /* across the whole 31 km terrain, low, looking ahead and down */
+        double s = (double)f / frames;
+        double eye[3] = {1500 + 28000 * s, 2000 + 27000 * s, 900};
+        double fwd[3] = {1, 1, -0.6}, up[3] = {0, 0, 1}, vel[3] = {1900, 1800, 0};
+        bad |= vf_engine_set_camera(e, eye, fwd, up, 60, vel) != VF_OK;
+        bad |= vf_engine_frame(e, &fb, 1000, &st) != VF_OK;
+        size_t hi = vf_engine_arena_high(e);
+        high_max = hi > high_max ? hi : high_max;
+        high_min = hi < high_min ? hi : high_min;
+    }
+    uint64_t allocs_after = test_alloc_count();
+    ck_assert_int_eq(bad, 0);
+    ck_assert_uint_eq(allocs_after, allocs); /* allocs_in_loop: 0 */
+    ck_assert_uint_eq(high_min, high0);      /* arena_bytes constant across the flight */
+    ck_assert_uint_eq(high_max, high0);
+    ck_assert_uint_le(high0, arena_bytes);
+    ck_assert_uint_eq(st.arena_high, high0);
+    ck_assert_uint_gt(st.tiles_loaded, 3 * (uint64_t)ti.slots); /* the ring turned over */
     ck_assert_uint_eq(st.load_errors, 0);
     ck_assert_uint_gt(st.tiles_drawn, 0);
     vf_engine_destroy(e);
@@ -376,6 +430,7 @@ int main(void)
     tcase_add_test(tc, rgb_to_i420_values);
     tcase_add_test(tc, y4m_dump_decodes);
     tcase_add_test(tc, flight_over_pack_larger_than_arena);
+    tcase_add_test(tc, flight_over_pack_fifty_times_the_arena);
     tcase_add_test(tc, fault_injected_pack_keeps_flying);
     tcase_add_test(tc, two_engines_one_process);
     tcase_add_test(tc, pack_command_and_sim_loop);
