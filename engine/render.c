@@ -27,9 +27,10 @@ void render_opts_preset(render_opts *o, vf_quality q)
     o->threshold = 127.5f;
     switch (q) {
     case VF_QUALITY_FAST:
-        /* trilinear + 1 refine + central differences: 33-35 dB for ~15% over
-         * nearest + cell gradient (21-24 dB); see docs/rendering.md */
-        o->step = 0.75f;
+        /* trilinear + central differences + 1 false-position step: 47 dB on
+         * the bench for ~5% less than balanced; nearest costs 14% less at
+         * 31 dB, the cell gradient 9% less at 27 dB (docs/rendering.md) */
+        o->step = 1.0f;
         o->interp = RENDER_TRILINEAR;
         o->refine = 1;
         o->normal = RENDER_NORMAL_CENTRAL;
@@ -38,14 +39,14 @@ void render_opts_preset(render_opts *o, vf_quality q)
     case VF_QUALITY_BALANCED:
         o->step = 0.5f;
         o->interp = RENDER_TRILINEAR;
-        o->refine = 4;
-        o->normal = RENDER_NORMAL_CENTRAL; /* the cell gradient cost ~10 dB (bench) */
+        o->refine = 2;
+        o->normal = RENDER_NORMAL_CENTRAL;
         o->media_step = 1.0f;
         break;
     case VF_QUALITY_HIGH:
         o->step = 0.25f;
         o->interp = RENDER_TRILINEAR;
-        o->refine = 8;
+        o->refine = 4;
         o->normal = RENDER_NORMAL_CENTRAL;
         o->media_step = 0.5f;
         break;

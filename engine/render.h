@@ -29,7 +29,8 @@ typedef enum render_normal { RENDER_NORMAL_CELL = 0, RENDER_NORMAL_CENTRAL } ren
 typedef struct render_opts {
     float step;           /* near-surface sample spacing, voxels along the ray, > 0 */
     render_interp interp; /* density and colour interpolation */
-    int refine;           /* bisection steps on the threshold crossing, 0..64 */
+    int refine;           /* refinement steps on the threshold crossing (false position;
+                             bisection for nearest), 0..64 */
     render_normal normal; /* CELL: gradient of the trilinear cell at the hit;
                              CENTRAL: central differences, 1 voxel apart */
     int skip;             /* 1: empty-space skipping over the max-height pyramid */

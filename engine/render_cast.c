@@ -172,20 +172,60 @@ static inline int clip_box(const float o[3], const float d[3], const float ext[3
     return a <= b;
 }
 
-/* Bisection between a point below and one above the threshold. */
+/* Refines a threshold crossing between lo (below) and hi (above, density
+ * dhi); dlo is the density at lo when the caller sampled it, else NAN (it is
+ * then evaluated: the result must not depend on what the traversal happened
+ * to sample). Trilinear density along a ray is smooth inside a cell, so the
+ * crossing is found by false position (Illinois variant: the stale end's
+ * value is halved so both ends move) and the answer is the interpolated root
+ * of the final bracket; nearest density is a step function: bisection,
+ * answering the point above. refine = 0 returns hi. */
 static float refine(const rinst *ri, const render_opts *o, const float oo[3], const float d[3],
-                    float lo, float hi)
+                    float lo, float hi, float dlo, float dhi)
 {
-    for (int it = 0; it < o->refine; it++) {
-        float mid = 0.5f * (lo + hi);
-        float dn = density(ri, o->interp, oo[0] + d[0] * mid, oo[1] + d[1] * mid,
-                           oo[2] + d[2] * mid);
-        if (dn > o->threshold)
-            hi = mid;
-        else
-            lo = mid;
+    if (o->refine == 0)
+        return hi;
+    const float thr = o->threshold;
+    if (o->interp == RENDER_NEAREST) {
+        for (int it = 0; it < o->refine; it++) {
+            float mid = 0.5f * (lo + hi);
+            float dn = density(ri, o->interp, oo[0] + d[0] * mid, oo[1] + d[1] * mid,
+                               oo[2] + d[2] * mid);
+            if (dn > thr)
+                hi = mid;
+            else
+                lo = mid;
+        }
+        return hi;
     }
-    return hi;
+    if (dlo != dlo)
+        dlo = density(ri, o->interp, oo[0] + d[0] * lo, oo[1] + d[1] * lo, oo[2] + d[2] * lo);
+    float fa = dlo - thr, fb = dhi - thr; /* fa <= 0 < fb */
+    if (fa > 0.0f)
+        fa = 0.0f; /* lo is a skipped point: below the threshold by construction */
+    int side = 0;
+    for (int it = 0; it < o->refine; it++) {
+        float m = (fa * hi - fb * lo) / (fa - fb);
+        if (!(m > lo && m < hi))
+            m = 0.5f * (lo + hi);
+        float fm = density(ri, o->interp, oo[0] + d[0] * m, oo[1] + d[1] * m,
+                           oo[2] + d[2] * m) - thr;
+        if (fm > 0.0f) {
+            hi = m;
+            fb = fm;
+            if (side < 0)
+                fa *= 0.5f;
+            side = -1;
+        } else {
+            lo = m;
+            fa = fm;
+            if (side > 0)
+                fb *= 0.5f;
+            side = 1;
+        }
+    }
+    float r = (fa * hi - fb * lo) / (fa - fb);
+    return r >= lo && r <= hi ? r : hi;
 }
 
 /* The samples of a ray sit on a fixed lattice t = k * st (k integer, t in
@@ -222,6 +262,7 @@ static int march_span_z(const rinst *ri, const render_opts *o, const float d[3],
     uint32_t k = kf > 0.0f ? (uint32_t)kf : 0u;
     if ((float)k * st < sa)
         k++;
+    float pt = -INFINITY, pdn = 0.0f; /* the previous sample of this span */
     for (;; k++) {
         float t = (float)k * st;
         if (t > sb)
@@ -232,9 +273,11 @@ static int march_span_z(const rinst *ri, const render_opts *o, const float d[3],
             float lo = k ? (float)(k - 1) * st : 0.0f;
             lo = lo < tmin ? tmin : lo;
             lo = lo < tz && tz < t ? tz : lo;
-            *hit = lo < t ? refine(ri, o, oo, d, lo, t) : t;
+            *hit = lo < t ? refine(ri, o, oo, d, lo, t, lo == pt ? pdn : NAN, dn) : t;
             return 1;
         }
+        pt = t;
+        pdn = dn;
     }
 }
 
@@ -287,10 +330,10 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
          * sample the entry too, so a sliver shorter than a step is not lost.
          * When a start bound lies past it, it was empty anyway. */
         (*steps)++;
-        if (density(ri, o->interp, oo[0] + d[0] * ta, oo[1] + d[1] * ta, oo[2] + d[2] * ta) >
-            o->threshold) {
+        float dn = density(ri, o->interp, oo[0] + d[0] * ta, oo[1] + d[1] * ta, oo[2] + d[2] * ta);
+        if (dn > o->threshold) {
             float lo = lattice_before(ta, st, tmin);
-            *t_hit = lo < ta ? refine(ri, o, oo, d, lo, ta) : ta;
+            *t_hit = lo < ta ? refine(ri, o, oo, d, lo, ta, NAN, dn) : ta;
             return 1;
         }
     } else {
@@ -365,10 +408,10 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
              * (a dual grid line: geometric, not traversal-dependent): sample
              * the entry, which catches thin ridges between lattice points. */
             (*steps)++;
-            if (density(ri, o->interp, oo[0] + dx * t, oo[1] + dy * t, oo[2] + dz * t) >
-                o->threshold) {
+            float dn = density(ri, o->interp, oo[0] + dx * t, oo[1] + dy * t, oo[2] + dz * t);
+            if (dn > o->threshold) {
                 float lo = lattice_before(t, st, tmin);
-                *t_hit = lo < t ? refine(ri, o, oo, d, lo, t) : t;
+                *t_hit = lo < t ? refine(ri, o, oo, d, lo, t, NAN, dn) : t;
                 return 1;
             }
         }
@@ -378,11 +421,11 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
             /* Leaving the box below the bound: sample the exit too (a corner
              * sliver may hold no lattice point). */
             (*steps)++;
-            if (density(ri, o->interp, oo[0] + dx * sb, oo[1] + dy * sb, oo[2] + dz * sb) >
-                o->threshold) {
+            float dn = density(ri, o->interp, oo[0] + dx * sb, oo[1] + dy * sb, oo[2] + dz * sb);
+            if (dn > o->threshold) {
                 float lo = lattice_before(sb, st, tmin);
                 lo = lo < tz ? tz : lo;
-                *t_hit = lo < sb ? refine(ri, o, oo, d, lo, sb) : sb;
+                *t_hit = lo < sb ? refine(ri, o, oo, d, lo, sb, NAN, dn) : sb;
                 return 1;
             }
         }
