@@ -480,6 +480,43 @@ static void surface(const rframe *f, const rinst *ri, const float p[3], float co
 {
     const volume *v = ri->v;
     cell8 c8;
+    if (f->o.interp == RENDER_TRILINEAR && f->o.normal == RENDER_NORMAL_CENTRAL && ri->dense) {
+        /* The common case in one pass over the 2x2x2 block and its 24
+         * face neighbours (same arithmetic as the general path below). */
+        float u = p[0] - 0.5f, vv = p[1] - 0.5f, s = p[2] - 0.5f;
+        int i = ifloor(u), j = ifloor(vv), k = ifloor(s);
+        if (i >= 1 && j >= 1 && k >= 1 && i + 2 < ri->nx && j + 2 < ri->ny && k + 2 < ri->nz) {
+            float fx = u - (float)i, fy = vv - (float)j, fz = s - (float)k;
+            size_t si = (size_t)ri->nz, sj = ri->sj;
+            const uint32_t *q0 = ri->vox + (size_t)j * sj + (size_t)i * si + (size_t)k;
+            const size_t off[8] = {0, si, sj, sj + si, 1, si + 1, sj + 1, sj + si + 1};
+            float sr = 0, sg = 0, sb = 0, sw = 0, g0 = 0, g1 = 0, g2 = 0;
+            for (int n = 0; n < 8; n++) {
+                float wx = (n & 1) ? fx : 1.0f - fx;
+                float wy = (n & 2) ? fy : 1.0f - fy;
+                float wz = (n & 4) ? fz : 1.0f - fz;
+                float wn = wx * wy * wz;
+                const uint32_t *q = q0 + off[n];
+                uint32_t c = q[0];
+                float wa = wn * A8(c);
+                sr += wa * (float)(c & 255);
+                sg += wa * (float)((c >> 8) & 255);
+                sb += wa * (float)((c >> 16) & 255);
+                sw += wa;
+                g0 += wn * (float)((int)(q[si] >> 24) - (int)(q[-(ptrdiff_t)si] >> 24));
+                g1 += wn * (float)((int)(q[sj] >> 24) - (int)(q[-(ptrdiff_t)sj] >> 24));
+                g2 += wn * (float)((int)(q[1] >> 24) - (int)(q[-1] >> 24));
+            }
+            float inv = sw > 0.0f ? 1.0f / (255.0f * sw) : 0.0f;
+            col[0] = sr * inv;
+            col[1] = sg * inv;
+            col[2] = sb * inv;
+            g[0] = g0;
+            g[1] = g1;
+            g[2] = g2;
+            return;
+        }
+    }
     if (f->o.interp == RENDER_NEAREST) {
         uint32_t vx =
             fetch(v, ri->terrain, (int)floorf(p[0]), (int)floorf(p[1]), (int)floorf(p[2]));
@@ -784,6 +821,9 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
     const rframe *f = &rc->f;
     int *list = rc->rowlist + (size_t)worker * (size_t)rc->d.max_instances;
     int n = row_list(f, (int)row, list);
+    int media = 0;
+    for (int k = 0; k < n; k++)
+        media |= f->vis[list[k]].kind == SCENE_MEDIA;
     uint64_t steps = 0, miss = 0;
     int ss = f->o.ssaa;
     float inv_ss = 1.0f / (float)ss;
@@ -830,7 +870,7 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
                 break; /* sorted by mindist: no ray can find a nearer hit */
             float zlo = ri->zbox_lo > f->near_m ? ri->zbox_lo : f->near_m;
             float zhi = ri->zbox_hi < f->far_m ? ri->zbox_hi : f->far_m;
-            float zs = pk ? packet_start(ri, cw, nc, zlo, zhi, hoff, 4, &steps) : 0.0f;
+            float zs = pk ? packet_start(ri, cw, nc, zlo, zhi, hoff, 2, &steps) : 0.0f;
             if (zs == INFINITY)
                 continue;
             /* then sub-packets of PACKET_SUB pixels, each from the bound of
@@ -881,11 +921,13 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
                     sky(d, c);
                     miss++;
                 }
-                float acc[3] = {0, 0, 0};
-                float T = composite_media(f, list, n, d, ptn[r], t, acc, &steps);
-                if (T < 1.0f)
-                    for (int i = 0; i < 3; i++)
-                        c[i] = acc[i] + T * c[i];
+                if (media) {
+                    float acc[3] = {0, 0, 0};
+                    float T = composite_media(f, list, n, d, ptn[r], t, acc, &steps);
+                    if (T < 1.0f)
+                        for (int i = 0; i < 3; i++)
+                            c[i] = acc[i] + T * c[i];
+                }
                 sum[0] += c[0];
                 sum[1] += c[1];
                 sum[2] += c[2];
