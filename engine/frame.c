@@ -108,6 +108,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                       .read = read_tramp,
                       .read_user = f,
                       .loaders = d->loaders,
+                      .loader_priority = d->loader_priority,
                       .max_requests = f->max_loads,
                       .lod_px = d->lod_px};
     /* The ring takes what is left after the fixed parts, which themselves

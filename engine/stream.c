@@ -20,6 +20,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "plat_thread.h"
 #include "vtm.h"
 
 #define PLAN_CAP 4096 /* needed tiles tracked per frame */
@@ -86,6 +87,7 @@ struct stream {
     uint32_t qhead, qlen, qcap;
     uint32_t busy; /* requests popped, not finished */
     int stop;
+    int background; /* loaders at the lowest thread priority */
     int nloaders;
     loader *loaders; /* nloaders, or 1 for the inline loader */
     tile_ref *top_pins; /* the coarsest level, pinned for the stream's life */
@@ -530,6 +532,8 @@ static void *loader_main(void *arg)
 {
     loader *ld = arg;
     stream *s = ld->s;
+    if (s->background)
+        plat_thread_background(); /* best effort: the frame's workers come first */
     pthread_mutex_lock(&s->mu);
     for (;;) {
         while (!s->stop && s->qlen == 0)
@@ -619,6 +623,7 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
     s->top_pins = arena_push_array(a, top, sizeof(tile_ref), 64);
     s->qcap = slots;
     s->nloaders = d->loaders;
+    s->background = d->loader_priority == 0;
     int nl = d->loaders > 0 ? d->loaders : 1;
     s->loaders = arena_push_zero(a, (size_t)nl * sizeof(loader), 64);
     if (!s->failed || !s->stamp || !s->needs || !s->drawn || !s->slot_key || !s->req_keys || !s->evicted ||

@@ -60,6 +60,7 @@ typedef struct stream_desc {
     uint32_t slots;        /* ring slots; 0 = as many as fit in ring_bytes */
     size_t ring_bytes;     /* used when slots == 0 */
     int loaders;           /* loader threads, 0 = stream_service only */
+    int loader_priority;   /* 0 = background (plat_thread_background), 1 = normal */
     uint32_t max_requests; /* slot claims per frame; 0 = 8 */
     double lod_px;         /* on-screen post size that asks for a finer level; 0 = 2 */
     double lookahead_s;    /* seconds of velocity to look ahead; 0 = 1, < 0 = none */

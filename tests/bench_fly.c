@@ -1,12 +1,14 @@
 /* bench_fly — frame-time distribution of the default flythrough.
  *
- * Two runs at 1280x720, 60 Hz budget (16.7 ms), 2 threads (caller + 1
+ * Runs at 1280x720, 60 Hz budget (16.7 ms), 2 threads (caller + 1
  * worker), quality balanced, the bundled default path:
  *   resident:  the bundled terrain, every tile loaded before timing
  *              (no streaming during the measured lap);
  *   streaming: a generated SIDE x SIDE pack (default 16384, 10 m posts)
  *              written to out/bench/fly_SIDE.vfp (reused when present),
- *              streamed from the file by one loader thread.
+ *              streamed from the file: one loader thread at normal and at
+ *              background priority, loads inline after each frame, and the
+ *              default with an arena of 1/50 of the pack.
  * Prints and writes out/bench/fly.md and out/bench/fly.csv: median, p99,
  * max, misses, final quality step, tiles loaded.
  * Environment: VF_BENCH_SIDE (pack side), VF_BENCH_FRAMES (default 600),
@@ -34,7 +36,8 @@ typedef struct run_result {
     double median, p99, max;
     uint64_t missed, loaded, errors;
     int step;
-    size_t arena_high;
+    size_t arena_high, mem;
+    uint32_t slots;
 } run_result;
 
 static vf_status fd_read(void *user, uint64_t off, void *buf, size_t len)
@@ -87,10 +90,22 @@ static vf_status fd_write(void *user, uint64_t off, const void *buf, size_t len,
     return VF_OK;
 }
 
-static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int warm_lap,
-               run_result *out)
+static int pack_is_current(const char *name)
 {
-    size_t mem_bytes = (size_t)1 << 30;
+    uint8_t hdr[PACK_HEADER_BYTES];
+    int fd = open(name, O_RDONLY);
+    if (fd < 0)
+        return 0;
+    int ok = read(fd, hdr, sizeof hdr) == (ssize_t)sizeof hdr;
+    close(fd);
+    pack_info pi;
+    vf_err e;
+    return ok && pack_read_header(hdr, sizeof hdr, 0, &pi, &e) == VF_OK;
+}
+
+static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int warm_lap,
+               size_t mem_bytes, run_result *out)
+{
     void *mem = plat_mem_reserve(mem_bytes);
     vf_config cfg = {.memory = mem, .memory_size = mem_bytes, .threads = 1,
                      .quality = VF_QUALITY_BALANCED};
@@ -127,8 +142,8 @@ static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int
         uint64_t miss0 = st.frames_missed;
         for (int f = 0; f < count; f++) {
             path_pose a, b;
-            path_at_time(&p, f * dt, &a);
-            path_at_time(&p, (f + 1) * dt, &b);
+            path_at_time(&p, path_frame_time((unsigned long long)f, 60), &a);
+            path_at_time(&p, path_frame_time((unsigned long long)f + 1, 60), &b);
             double vel[3] = {(b.eye[0] - a.eye[0]) / dt, (b.eye[1] - a.eye[1]) / dt,
                              (b.eye[2] - a.eye[2]) / dt};
             vf_engine_set_camera(e, a.eye, a.fwd, a.up, 60, vel);
@@ -152,6 +167,8 @@ static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int
     out->errors = st.load_errors;
     out->step = st.quality_step;
     out->arena_high = vf_engine_arena_high(e);
+    out->slots = ti.slots;
+    out->mem = mem_bytes;
     vf_engine_destroy(e);
     plat_mem_release(mem, mem_bytes);
     free(px);
@@ -169,7 +186,9 @@ int main(void)
         sscanf(s_size, "%dx%d", &w, &h);
     mkdir("out", 0755);
     mkdir("out/bench", 0755);
-    run_result res[2];
+    enum { NRUN = 5 };
+    static run_result res[NRUN];
+    static char labels[NRUN][160];
     /* resident: the bundled terrain, packed in memory */
     size_t ab = (size_t)1 << 30;
     void *amem = plat_mem_reserve(ab);
@@ -186,12 +205,12 @@ int main(void)
     }
     vf_pack_desc pd = {.read = mem_read, .user = &pm, .loaders = 1, .max_width = w,
                        .max_height = h};
-    if (run("resident (bundled terrain, warm)", &pd, w, h, frames, 1, &res[0]))
+    if (run("resident (bundled terrain, warm)", &pd, w, h, frames, 1, (size_t)1 << 30, &res[0]))
         return 1;
     /* streaming: a generated pack on disk */
     char name[256];
     snprintf(name, sizeof name, "out/bench/fly_%u.vfp", side);
-    if (access(name, R_OK) != 0) {
+    if (!pack_is_current(name)) { /* absent, or an older pack version: rebuild */
         pack_info pi;
         if (pack_plan(&pi, side, side, 128, 1, 10, 10, PACK_DEFAULT_SIGMA, &e) != VF_OK)
             return 1;
@@ -206,25 +225,46 @@ int main(void)
         }
     }
     int fd = open(name, O_RDONLY);
-    vf_pack_desc ps = {.read = fd_read, .user = &fd, .loaders = 1, .max_width = w,
-                       .max_height = h};
-    char label[300];
-    snprintf(label, sizeof label, "streaming (%ux%u pack from disk)", side, side);
-    if (run(label, &ps, w, h, frames, 0, &res[1]))
+    struct stat sb;
+    if (fd < 0 || fstat(fd, &sb) != 0)
         return 1;
+    /* the spike study: where the loads run, and at which priority */
+    static const struct {
+        const char *what;
+        int loaders, prio;
+        uint32_t max_loads;
+        int fifty;
+    } cases[NRUN - 1] = {
+        {"1 loader thread, normal priority", 1, 1, 8, 0},
+        {"1 loader thread, background priority (default)", 1, 0, 8, 0},
+        {"inline loads after the frame, <= 2 per frame", 0, 0, 2, 0},
+        {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1},
+    };
+    for (int c = 0; c < NRUN - 1; c++) {
+        vf_pack_desc ps = {.read = fd_read, .user = &fd, .loaders = cases[c].loaders,
+                           .loader_priority = cases[c].prio, .max_loads = cases[c].max_loads,
+                           .max_width = w, .max_height = h};
+        size_t mb = cases[c].fifty ? (size_t)sb.st_size / 50 : (size_t)1 << 30;
+        snprintf(labels[c + 1], sizeof labels[c + 1], "streaming %ux%u (%.2f GB): %s", side, side,
+                 sb.st_size / 1e9, cases[c].what);
+        posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED); /* cold cache where the OS allows */
+        if (run(labels[c + 1], &ps, w, h, frames, 0, mb, &res[c + 1]))
+            return 1;
+    }
     close(fd);
     FILE *md = fopen("out/bench/fly.md", "w"), *csv = fopen("out/bench/fly.csv", "w");
     if (!md || !csv)
         return 1;
     fprintf(md, "# bench_fly: default flythrough, %dx%d, 60 Hz budget (16.67 ms), 2 threads, balanced\n\n", w, h);
-    fprintf(md, "| run | frames | median ms | p99 ms | max ms | missed | p99/median | final step | tiles loaded | arena MB |\n");
-    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+    fprintf(md, "| run | frames | median ms | p99 ms | max ms | missed | p99/median | final step | tiles loaded | ring slots | arena MB (high / block) |\n");
+    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
     fprintf(csv, "run,frames,median_ms,p99_ms,max_ms,missed,final_step,tiles_loaded,load_errors,arena_bytes\n");
-    for (int i = 0; i < 2; i++) {
+    for (int i = 0; i < NRUN; i++) {
         run_result *r = &res[i];
-        fprintf(md, "| %s | %d | %.2f | %.2f | %.2f | %llu | %.2f | %d | %llu | %.1f |\n", r->name,
-                r->frames, r->median, r->p99, r->max, (unsigned long long)r->missed,
-                r->p99 / r->median, r->step, (unsigned long long)r->loaded, r->arena_high / 1048576.0);
+        fprintf(md, "| %s | %d | %.2f | %.2f | %.2f | %llu | %.2f | %d | %llu | %u | %.1f / %.0f |\n",
+                r->name, r->frames, r->median, r->p99, r->max, (unsigned long long)r->missed,
+                r->p99 / r->median, r->step, (unsigned long long)r->loaded, r->slots,
+                r->arena_high / 1048576.0, r->mem / 1048576.0);
         fprintf(csv, "\"%s\",%d,%.3f,%.3f,%.3f,%llu,%d,%llu,%llu,%zu\n", r->name, r->frames,
                 r->median, r->p99, r->max, (unsigned long long)r->missed, r->step,
                 (unsigned long long)r->loaded, (unsigned long long)r->errors, r->arena_high);

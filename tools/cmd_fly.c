@@ -83,7 +83,7 @@ static void sleep_until(uint64_t t_ns)
 
 typedef struct opts {
     const char *input, *color, *path, *dump, *stats, *png;
-    int w, h, frames, window, vsync, loaders, threads, arena_mb, tile;
+    int w, h, frames, window, vsync, loaders, threads, arena_mb, tile, loader_prio;
     double fps, budget_ms, fov;
     vf_quality quality;
 } opts;
@@ -144,6 +144,13 @@ static int parse(int argc, char **argv, opts *o)
             o->loaders = (int)strtol(v, &end, 10);
             if (*end || o->loaders < 0 || o->loaders > 16)
                 return cli_fail("fly: --loaders expects 0..16, got '%s'", v) + 1;
+        } else if (!strcmp(a, "--loader-priority")) {
+            if (!strcmp(v, "background"))
+                o->loader_prio = 0;
+            else if (!strcmp(v, "normal"))
+                o->loader_prio = 1;
+            else
+                return cli_fail("fly: --loader-priority expects background|normal") + 1;
         } else if (!strcmp(a, "--tile")) {
             o->tile = (int)strtol(v, &end, 10);
         } else if (!strcmp(a, "--fov")) {
@@ -196,7 +203,8 @@ int cmd_fly(int argc, char **argv)
     const char *color = o.color ? o.color : (o.input ? NULL : DEFAULT_COLOR);
     fd_src fsrc = {-1};
     packer_mem msrc = {0};
-    vf_pack_desc pd = {.loaders = o.loaders, .max_width = o.w, .max_height = o.h};
+    vf_pack_desc pd = {.loaders = o.loaders, .loader_priority = o.loader_prio,
+                       .max_width = o.w, .max_height = o.h};
     if (is_pack(input)) {
         fsrc.fd = open(input, O_RDONLY | O_CLOEXEC);
         if (fsrc.fd < 0) {

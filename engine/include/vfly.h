@@ -95,6 +95,9 @@ typedef struct vf_pack_desc {
                              renderer and the streamer's fixed state */
     uint32_t max_loads;   /* ring slots claimed per frame; 0 = 8 */
     double lod_px;        /* on-screen post size asking for a finer level; 0 = 2 */
+    int loader_priority;  /* 0 = loader threads run at background priority (they
+                             take the gaps the render workers leave; see
+                             docs/streaming.md), 1 = normal priority */
 } vf_pack_desc;
 
 /* Opens a pack through d->read: validates its header and index, sizes the
