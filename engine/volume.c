@@ -206,27 +206,30 @@ void volume_build_accel(volume *v)
     volume_build_pyramid(v);
 }
 
+void volume_build_pyramid_rows(volume *v, int l, int y0, int y1)
+{
+    const uint16_t *src = v->maxmip[l - 1];
+    uint16_t *dst = v->maxmip[l];
+    int sw = v->mip_w[l - 1], sh = v->mip_h[l - 1], dw = v->mip_w[l], pairs = sw / 2;
+    for (int y = y0; y < y1; y++) {
+        /* an odd last row or column pairs with itself */
+        const uint16_t *a = src + (size_t)(2 * y) * (size_t)sw;
+        const uint16_t *b = 2 * y + 1 < sh ? a + sw : a;
+        uint16_t *d = dst + (size_t)y * (size_t)dw;
+        for (int x = 0; x < pairs; x++) {
+            uint16_t m = a[2 * x] > a[2 * x + 1] ? a[2 * x] : a[2 * x + 1];
+            uint16_t n = b[2 * x] > b[2 * x + 1] ? b[2 * x] : b[2 * x + 1];
+            d[x] = m > n ? m : n;
+        }
+        if (pairs < dw)
+            d[pairs] = a[2 * pairs] > b[2 * pairs] ? a[2 * pairs] : b[2 * pairs];
+    }
+}
+
 void volume_build_pyramid(volume *v)
 {
-    for (int l = 1; l < v->levels; l++) {
-        const uint16_t *src = v->maxmip[l - 1];
-        uint16_t *dst = v->maxmip[l];
-        int sw = v->mip_w[l - 1], sh = v->mip_h[l - 1];
-        for (int y = 0; y < v->mip_h[l]; y++) {
-            int y0 = 2 * y, y1 = 2 * y + 1 < sh ? 2 * y + 1 : 2 * y;
-            for (int x = 0; x < v->mip_w[l]; x++) {
-                int x0 = 2 * x, x1 = 2 * x + 1 < sw ? 2 * x + 1 : 2 * x;
-                uint16_t m = src[(size_t)y0 * sw + x0];
-                uint16_t t = src[(size_t)y0 * sw + x1];
-                m = t > m ? t : m;
-                t = src[(size_t)y1 * sw + x0];
-                m = t > m ? t : m;
-                t = src[(size_t)y1 * sw + x1];
-                m = t > m ? t : m;
-                dst[(size_t)y * v->mip_w[l] + x] = m;
-            }
-        }
-    }
+    for (int l = 1; l < v->levels; l++)
+        volume_build_pyramid_rows(v, l, 0, v->mip_h[l]);
 }
 
 uint32_t volume_get(const volume *v, int i, int j, int k)

@@ -96,6 +96,11 @@ size_t volume_accel_bytes(int nx, int ny);
 /* Rebuilds maxmip[1..] from top[] (when top[] was filled by the caller). */
 void volume_build_pyramid(volume *v);
 
+/* Rows [y0, y1) of pyramid level l (1 <= l < levels) from level l - 1: the
+ * piece volume_build_pyramid does per level. Disjoint row ranges of one level
+ * may be built concurrently (after level l - 1 is complete). */
+void volume_build_pyramid_rows(volume *v, int l, int y0, int y1);
+
 /* Voxels held in vox[]: nx*ny*nz dense, the sum of col_n sparse. */
 size_t volume_stored_voxels(const volume *v);
 

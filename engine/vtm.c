@@ -28,6 +28,19 @@
 #include <math.h>
 #include <string.h>
 
+/* SIMD: SSE2 (baseline on x86-64) and AVX2 (picked at run time) paths do the
+ * same IEEE operations in the same order as the portable code, so every path
+ * writes the same bits. VTM_NO_SIMD / VTM_NO_AVX2 force the others (tests). */
+#if defined(__SSE2__) && !defined(VTM_NO_SIMD)
+#define VTM_SSE2 1
+#include <emmintrin.h>
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(VTM_NO_AVX2)
+#define VTM_AVX2 1
+#include <immintrin.h>
+#define VTM_AVX2_FN __attribute__((target("avx2")))
+#endif
+#endif
+
 /* metres per arc second on the mean-radius sphere (6371008.8 m): 2 pi r / 1296000 */
 #define VTM_M_PER_ARCSEC (2.0 * M_PI * 6371008.8 / 1296000.0)
 
@@ -294,7 +307,7 @@ typedef struct tile_ctx {
     const vtm_plan *pl;
     int col0, j0, nx, ny, A, gw, gh, R;
     int z0, nz;
-    int pw;          /* splat: profile doubles per post, 2R + 2 rounded up to 4 */
+    int pw;          /* splat: profile doubles per post, 2R + 2 */
     double *grid;    /* gw * gh, hv in voxel units; row gy = level row j0 - A + gy */
     int *wrows;      /* per worker: 3 * gw ints (vertical window passes) */
     int *wcols;      /* per worker: 3 * nx ints (lo, blo, bhi of one tile row) */
@@ -306,6 +319,9 @@ typedef struct tile_ctx {
     int hJ0, hJR0, hJR1, hI[4]; /* dense measure: row and column ranges */
     volume *v;
     divisor dz, dx2, dy2, vscale, hrange, seg[4]; /* colour and grid divisors */
+    double rt[4][8]; /* ramp segment s: stop, width, colour at the stop, colour change */
+    double rq[8][4]; /* rt transposed: quantity q of segments 0..3 */
+    int avx2;        /* the CPU runs the AVX2 paths */
     double pk[2 * VTM_MAX_RADIUS + 3];            /* P at integer knots m = -R-1 .. R+1 */
     double wt[(2 * VTM_MAX_RADIUS + 1) * (2 * VTM_MAX_RADIUS + 1)]; /* g(u) g(v) */
 } tile_ctx;
@@ -322,7 +338,7 @@ static size_t a64(size_t n)
 
 static int prof_width(int R)
 {
-    return (2 * R + 2 + 3) & ~3;
+    return 2 * R + 2; /* even: whole pairs of doubles */
 }
 
 static size_t grid_bytes(int nx, int ny, int A)
@@ -400,6 +416,82 @@ static const float *level_row(const vtm_plan *pl, int J)
     return r->data + (size_t)(r->height - 1 - J * pl->f) * (size_t)r->width;
 }
 
+#ifdef VTM_SSE2
+/* 1 when src[0 .. 4) holds a void (NaN). */
+static inline int any_void4(__m128 v)
+{
+    return _mm_movemask_ps(_mm_cmpunord_ps(v, v)) != 0;
+}
+#endif
+
+/* hv of level posts I0 .. I0 + n - 1 of row J into row[0 .. n): h * exaggeration / dz. */
+static void grid_span(const tile_ctx *t, const float *src, int I0, int J, int n, double *row)
+{
+    const vtm_plan *pl = t->pl;
+    double exag = pl->exag;
+    int k = 0;
+#ifdef VTM_SSE2
+    if (src && pl->f == 1) {
+        __m128d ve = _mm_set1_pd(exag), vd = _mm_set1_pd(t->dz.d), vi = _mm_set1_pd(t->dz.inv);
+        for (; k + 4 <= n; k += 4) {
+            __m128 v = _mm_loadu_ps(src + I0 + k);
+            if (any_void4(v))
+                break; /* the void rule from here on, post by post */
+            __m128d lo = _mm_mul_pd(_mm_cvtps_pd(v), ve);
+            __m128d hi = _mm_mul_pd(_mm_cvtps_pd(_mm_movehl_ps(v, v)), ve);
+            if (t->dz.pow2) {
+                lo = _mm_mul_pd(lo, vi);
+                hi = _mm_mul_pd(hi, vi);
+            } else {
+                lo = _mm_div_pd(lo, vd);
+                hi = _mm_div_pd(hi, vd);
+            }
+            _mm_storeu_pd(row + k, lo);
+            _mm_storeu_pd(row + k + 2, hi);
+        }
+    }
+#endif
+    /* divide (not * vscale) so hv is exactly h / zscale without exaggeration */
+    for (; k < n; k++)
+        row[k] = div_by(level_height(pl, src, I0 + k, J) * exag, &t->dz);
+}
+
+/* min (and, with mx, max) of the raw level heights of row J over I in [a, b]. */
+static void span_range(const vtm_plan *pl, const float *src, int a, int b, int J, double *mn,
+                       double *mx)
+{
+    int I = a;
+#ifdef VTM_SSE2
+    if (src && pl->f == 1 && b - a >= 4) {
+        __m128 vmn = _mm_set1_ps(INFINITY), vmx = _mm_set1_ps(-INFINITY), bad = _mm_setzero_ps();
+        for (; I + 3 <= b; I += 4) {
+            __m128 v = _mm_loadu_ps(src + I);
+            bad = _mm_or_ps(bad, _mm_cmpunord_ps(v, v));
+            vmn = _mm_min_ps(vmn, v);
+            vmx = _mm_max_ps(vmx, v);
+        }
+        if (_mm_movemask_ps(bad)) {
+            I = a; /* voids: the slow path below for the whole span */
+        } else {
+            float l[4], h[4];
+            _mm_storeu_ps(l, vmn);
+            _mm_storeu_ps(h, vmx);
+            for (int k = 0; k < 4; k++) {
+                *mn = l[k] < *mn ? l[k] : *mn;
+                if (mx)
+                    *mx = h[k] > *mx ? h[k] : *mx;
+            }
+        }
+    }
+#endif
+    for (; I <= b; I++) {
+        double h = level_height(pl, src, I, J);
+        *mn = h < *mn ? h : *mn;
+        if (mx)
+            *mx = h > *mx ? h : *mx;
+    }
+}
+
 static void grid_job(void *c, uint32_t gy, uint32_t worker)
 {
     (void)worker;
@@ -408,13 +500,10 @@ static void grid_job(void *c, uint32_t gy, uint32_t worker)
     int J = clampi(t->j0 - t->A + (int)gy, 0, pl->h - 1);
     double *row = t->grid + (size_t)gy * (size_t)t->gw;
     const float *src = level_row(pl, J);
-    double exag = pl->exag;
     /* posts beyond the terrain's edge repeat the edge post */
     int ia = t->col0 - t->A;
     int g0 = ia < 0 ? -ia : 0, g1 = pl->w - ia < t->gw ? pl->w - ia : t->gw;
-    /* divide (not * vscale) so hv is exactly h / zscale without exaggeration */
-    for (int gx = g0; gx < g1; gx++)
-        row[gx] = div_by(level_height(pl, src, ia + gx, J) * exag, &t->dz);
+    grid_span(t, src, ia + g0, J, g1 - g0, row + g0);
     for (int gx = 0; gx < g0; gx++)
         row[gx] = row[g0];
     for (int gx = g1; gx < t->gw; gx++)
@@ -532,19 +621,9 @@ static void hrange_job(void *c, uint32_t n, uint32_t worker)
     int J = t->hJ0 + (int)n;
     const float *src = level_row(pl, J);
     double mn1 = INFINITY, mn = INFINITY, mx = -INFINITY;
-    for (int I = t->hI[0]; I < t->hI[1]; I++) {
-        double h = level_height(pl, src, I, J);
-        mn1 = h < mn1 ? h : mn1;
-    }
-    for (int I = t->hI[1]; I <= t->hI[2]; I++) {
-        double h = level_height(pl, src, I, J);
-        mn = h < mn ? h : mn;
-        mx = h > mx ? h : mx;
-    }
-    for (int I = t->hI[2] + 1; I <= t->hI[3]; I++) {
-        double h = level_height(pl, src, I, J);
-        mn1 = h < mn1 ? h : mn1;
-    }
+    span_range(pl, src, t->hI[0], t->hI[1] - 1, J, &mn1, NULL);
+    span_range(pl, src, t->hI[1], t->hI[2], J, &mn, &mx);
+    span_range(pl, src, t->hI[2] + 1, t->hI[3], J, &mn1, NULL);
     mn1 = mn < mn1 ? mn : mn1;
     if (J < t->hJR0 || J > t->hJR1) {
         mn = INFINITY;
@@ -686,8 +765,10 @@ static uint32_t ramp(const tile_ctx *t, double h, double shade)
     const double *a = ramp_stops[s], *b = ramp_stops[s + 1];
     double u = div_by(tt - a[0], &t->seg[s]);
     unsigned rgb[3];
+    /* stops within 46..250, u in [0, 1], shade in [0.55, 1]: already inside
+     * q8's clamp, so only its rounding is applied */
     for (int ch = 0; ch < 3; ch++)
-        rgb[ch] = q8((a[ch + 1] + u * (b[ch + 1] - a[ch + 1])) * shade);
+        rgb[ch] = (unsigned)((a[ch + 1] + u * (b[ch + 1] - a[ch + 1])) * shade + 0.5);
     return vox_pack(rgb[0], rgb[1], rgb[2], 0);
 }
 
@@ -698,9 +779,119 @@ static void colour_init(tile_ctx *t)
     t->dy2 = divisor_of(2 * pl->sy);
     t->vscale = divisor_of(pl->vscale);
     t->hrange = divisor_of(pl->hmax - pl->hmin);
-    for (int s = 0; s < 4; s++)
+    for (int s = 0; s < 4; s++) {
         t->seg[s] = divisor_of(ramp_stops[s + 1][0] - ramp_stops[s][0]);
+        t->rt[s][0] = ramp_stops[s][0];
+        t->rt[s][1] = ramp_stops[s + 1][0] - ramp_stops[s][0];
+        for (int ch = 0; ch < 3; ch++) {
+            t->rt[s][2 + ch] = ramp_stops[s][ch + 1];
+            t->rt[s][5 + ch] = ramp_stops[s + 1][ch + 1] - ramp_stops[s][ch + 1];
+        }
+        for (int q = 0; q < 8; q++)
+            t->rq[q][s] = t->rt[s][q];
+    }
+#ifdef VTM_AVX2
+    t->avx2 = __builtin_cpu_supports("avx2");
+#endif
 }
+
+#ifdef VTM_SSE2
+static inline __m128d div_by2(__m128d x, const divisor *q)
+{
+    return q->pow2 ? _mm_mul_pd(x, _mm_set1_pd(q->inv)) : _mm_div_pd(x, _mm_set1_pd(q->d));
+}
+
+/* ramp() of grid posts p[0] and p[1] with their slopes, two at a time: the
+ * same IEEE operations in the same order, so the same bits. */
+static void ramp_pair(const tile_ctx *t, const double *p, ptrdiff_t gw, uint32_t *out)
+{
+    const vtm_plan *pl = t->pl;
+    __m128d dz = _mm_set1_pd(pl->dz);
+    __m128d dzdx =
+        div_by2(_mm_mul_pd(_mm_sub_pd(_mm_loadu_pd(p + 1), _mm_loadu_pd(p - 1)), dz), &t->dx2);
+    __m128d dzdy =
+        div_by2(_mm_mul_pd(_mm_sub_pd(_mm_loadu_pd(p + gw), _mm_loadu_pd(p - gw)), dz), &t->dy2);
+    __m128d q = _mm_add_pd(_mm_add_pd(_mm_set1_pd(1.0), _mm_mul_pd(dzdx, dzdx)),
+                           _mm_mul_pd(dzdy, dzdy));
+    __m128d shade = _mm_add_pd(_mm_set1_pd(0.55), _mm_div_pd(_mm_set1_pd(0.45), _mm_sqrt_pd(q)));
+    __m128d tt = _mm_set1_pd(0.3);
+    if (pl->hmax > pl->hmin) {
+        __m128d h = div_by2(_mm_loadu_pd(p), &t->vscale);
+        tt = div_by2(_mm_sub_pd(h, _mm_set1_pd(pl->hmin)), &t->hrange);
+        tt = _mm_andnot_pd(_mm_cmplt_pd(tt, _mm_setzero_pd()), tt); /* < 0: +0 */
+        __m128d gt = _mm_cmpgt_pd(tt, _mm_set1_pd(1.0));
+        tt = _mm_or_pd(_mm_and_pd(gt, _mm_set1_pd(1.0)), _mm_andnot_pd(gt, tt));
+    }
+    int m1 = _mm_movemask_pd(_mm_cmpgt_pd(tt, _mm_set1_pd(ramp_stops[1][0])));
+    int m2 = _mm_movemask_pd(_mm_cmpgt_pd(tt, _mm_set1_pd(ramp_stops[2][0])));
+    int m3 = _mm_movemask_pd(_mm_cmpgt_pd(tt, _mm_set1_pd(ramp_stops[3][0])));
+    const double *r0 = t->rt[(m1 & 1) + (m2 & 1) + (m3 & 1)];
+    const double *r1 = t->rt[(m1 >> 1) + (m2 >> 1) + (m3 >> 1)];
+    /* a power-of-two width divides exactly like div_by's multiply */
+    __m128d u = _mm_div_pd(_mm_sub_pd(tt, _mm_set_pd(r1[0], r0[0])), _mm_set_pd(r1[1], r0[1]));
+    __m128i c[3];
+    for (int ch = 0; ch < 3; ch++) {
+        __m128d a = _mm_set_pd(r1[2 + ch], r0[2 + ch]), d = _mm_set_pd(r1[5 + ch], r0[5 + ch]);
+        __m128d v = _mm_mul_pd(_mm_add_pd(a, _mm_mul_pd(u, d)), shade);
+        c[ch] = _mm_cvttpd_epi32(_mm_add_pd(v, _mm_set1_pd(0.5)));
+    }
+    __m128i rgb = _mm_or_si128(c[0], _mm_or_si128(_mm_slli_epi32(c[1], 8), _mm_slli_epi32(c[2], 16)));
+    _mm_storel_epi64((__m128i *)(void *)out, rgb);
+}
+#endif
+
+#ifdef VTM_AVX2
+VTM_AVX2_FN static inline __m256d div_by4(__m256d x, const divisor *q)
+{
+    return q->pow2 ? _mm256_mul_pd(x, _mm256_set1_pd(q->inv))
+                   : _mm256_div_pd(x, _mm256_set1_pd(q->d));
+}
+
+/* ramp_pair for four posts p[0 .. 3]. The segment's constants are picked
+ * per lane by a 32-bit permute of the 4-entry tables (bits move, no math). */
+VTM_AVX2_FN static inline void ramp_quad(const tile_ctx *t, const double *p, ptrdiff_t gw,
+                                         uint32_t *out)
+{
+    const vtm_plan *pl = t->pl;
+    __m256d dz = _mm256_set1_pd(pl->dz), one = _mm256_set1_pd(1.0);
+    __m256d dzdx = div_by4(
+        _mm256_mul_pd(_mm256_sub_pd(_mm256_loadu_pd(p + 1), _mm256_loadu_pd(p - 1)), dz), &t->dx2);
+    __m256d dzdy = div_by4(
+        _mm256_mul_pd(_mm256_sub_pd(_mm256_loadu_pd(p + gw), _mm256_loadu_pd(p - gw)), dz),
+        &t->dy2);
+    __m256d q = _mm256_add_pd(_mm256_add_pd(one, _mm256_mul_pd(dzdx, dzdx)),
+                              _mm256_mul_pd(dzdy, dzdy));
+    __m256d shade = _mm256_add_pd(_mm256_set1_pd(0.55),
+                                  _mm256_div_pd(_mm256_set1_pd(0.45), _mm256_sqrt_pd(q)));
+    __m256d tt = _mm256_set1_pd(0.3);
+    if (pl->hmax > pl->hmin) {
+        __m256d h = div_by4(_mm256_loadu_pd(p), &t->vscale);
+        tt = div_by4(_mm256_sub_pd(h, _mm256_set1_pd(pl->hmin)), &t->hrange);
+        tt = _mm256_andnot_pd(_mm256_cmp_pd(tt, _mm256_setzero_pd(), _CMP_LT_OQ), tt);
+        __m256d gt = _mm256_cmp_pd(tt, one, _CMP_GT_OQ);
+        tt = _mm256_or_pd(_mm256_and_pd(gt, one), _mm256_andnot_pd(gt, tt));
+    }
+    /* segment s = number of inner stops below tt; masks are -1 per lane */
+    __m256i s = _mm256_setzero_si256();
+    for (int k = 1; k <= 3; k++)
+        s = _mm256_sub_epi64(s, _mm256_castpd_si256(_mm256_cmp_pd(
+                                    tt, _mm256_set1_pd(ramp_stops[k][0]), _CMP_GT_OQ)));
+    __m256i s2 = _mm256_add_epi64(s, s); /* 32-bit words 2s, 2s + 1 of double s */
+    __m256i idx = _mm256_or_si256(s2, _mm256_slli_epi64(_mm256_add_epi64(s2, _mm256_set1_epi64x(1)), 32));
+    __m256d pick[8];
+    for (int k = 0; k < 8; k++)
+        pick[k] = _mm256_castps_pd(
+            _mm256_permutevar8x32_ps(_mm256_castpd_ps(_mm256_loadu_pd(t->rq[k])), idx));
+    __m256d u = _mm256_div_pd(_mm256_sub_pd(tt, pick[0]), pick[1]);
+    __m128i c[3];
+    for (int ch = 0; ch < 3; ch++) {
+        __m256d v = _mm256_mul_pd(_mm256_add_pd(pick[2 + ch], _mm256_mul_pd(u, pick[5 + ch])), shade);
+        c[ch] = _mm256_cvttpd_epi32(_mm256_add_pd(v, _mm256_set1_pd(0.5)));
+    }
+    __m128i rgb = _mm_or_si128(c[0], _mm_or_si128(_mm_slli_epi32(c[1], 8), _mm_slli_epi32(c[2], 16)));
+    _mm_storeu_si128((__m128i *)(void *)out, rgb);
+}
+#endif
 
 /* Colour raster pixel of source post column c (x) and row-from-south rs (y). */
 static inline int color_x(const raster *col, const raster *el, int c)
@@ -725,6 +916,13 @@ static void row_colours(const tile_ctx *t, int i0, int j, int n, uint32_t *out)
         /* height/slope ramp: brightness follows the exaggerated surface normal */
         size_t gw = (size_t)t->gw;
         const double *g = t->grid + (size_t)(j + t->A) * gw + (size_t)(i0 + t->A);
+#ifdef VTM_SSE2
+        /* pairs; an odd n computes one extra lane from posts the grid holds
+         * (apron >= 1 and rows below the last), into out[n] (out has 8) */
+        for (int l = 0; l < n; l += 2)
+            ramp_pair(t, g + l, (ptrdiff_t)gw, out + l);
+        return;
+#endif
         for (int l = 0; l < n; l++) {
             const double *p = g + l;
             double dzdx = div_by((p[1] - p[-1]) * pl->dz, &t->dx2);
@@ -771,6 +969,23 @@ static inline void run4(uint32_t *dst, int n, uint32_t val)
     uint32_t pat[4] = {val, val, val, val};
     for (int k = 0; k < n; k += 4)
         memcpy(dst + k, pat, sizeof pat);
+}
+
+/* Hard fill of local k in [k0, k1): solid below b, empty from b; may write
+ * up to 3 voxels past k1, like run4. */
+static inline void column_hard4(uint32_t *col, int k0, int k1, int b, uint32_t solid)
+{
+#ifdef VTM_SSE2
+    __m128i vs = _mm_set1_epi32((int)solid), vb = _mm_set1_epi32(b), four = _mm_set1_epi32(4);
+    __m128i k = _mm_setr_epi32(k0, k0 + 1, k0 + 2, k0 + 3);
+    for (int kk = k0; kk < k1; kk += 4) {
+        _mm_storeu_si128((__m128i *)(void *)(col + kk), _mm_and_si128(_mm_cmplt_epi32(k, vb), vs));
+        k = _mm_add_epi32(k, four);
+    }
+#else
+    run4(col + k0, b - k0, solid);
+    run4(col + b, k1 - b, 0);
+#endif
 }
 
 static inline void run1(uint32_t *dst, int n, uint32_t val)
@@ -829,35 +1044,89 @@ static void profile_row(const tile_ctx *t, int gy, uint32_t worker)
     }
 }
 
+#if defined(__GNUC__) || defined(__clang__)
+#define VTM_INLINE static inline __attribute__((always_inline))
+#else
+#define VTM_INLINE static inline
+#endif
+
+/* x[m], x[m + 1] += w * p[m], w * p[m + 1]; each rounds as x + (w * p). */
+VTM_INLINE void axpy2(double *x, const double *p, double w, int m)
+{
+#ifdef VTM_SSE2
+    _mm_storeu_pd(x + m, _mm_add_pd(_mm_loadu_pd(x + m), _mm_mul_pd(_mm_set1_pd(w),
+                                                                       _mm_loadu_pd(p + m))));
+#else
+    double a = x[m] + w * p[m], b = x[m + 1] + w * p[m + 1];
+    x[m] = a;
+    x[m + 1] = b;
+#endif
+}
+
+/* x[0 .. n) += w * p[0 .. n) for n = 2R + 2 >= 4 (unrolled when n is known). */
+VTM_INLINE void axpy_pairs(double *x, const double *p, double w, int n)
+{
+    axpy2(x, p, w, 0);
+    axpy2(x, p, w, 2);
+    if (n > 4)
+        axpy2(x, p, w, 4);
+    if (n > 6)
+        axpy2(x, p, w, 6);
+    for (int m = 8; m < n; m += 2)
+        axpy2(x, p, w, m);
+}
+
+/* The profile rows a tile row's splat reads: v = -R .. R at index v + R,
+ * each pointing at grid column 1 (u = -R of tile column 0). */
+typedef struct splat_rows {
+    const double *p[2 * VTM_MAX_RADIUS + 1];
+    const int *lo[2 * VTM_MAX_RADIUS + 1];
+} splat_rows;
+
+/* drop[k] and extra[k] of column i: the weighted profiles of its (2R+1)^2
+ * neighbours, added in the order v, u (the order fixes the rounding).
+ * Inlined with a constant R for the common radii. */
+VTM_INLINE void splat_sum(const tile_ctx *t, const splat_rows *sr, int i, int blo, double *drop,
+                          double *extra, int R)
+{
+    int pw = 2 * R + 2, nw = 2 * R + 1;
+    for (int v = 0; v < nw; v++) {
+        const double *prow = sr->p[v] + (size_t)i * (size_t)pw;
+        const int *lrow = sr->lo[v] + i;
+        const double *w = t->wt + (size_t)v * (size_t)nw;
+        for (int u = 0; u < nw; u++) {
+            int off = lrow[u] - blo;
+            drop[off] += w[u];
+            axpy_pairs(extra + off, prow + (size_t)u * (size_t)pw, w[u], pw); /* + 0 past the
+                                                                   post's band: exact */
+        }
+    }
+}
+
 /* Splat densities of column (i, j), global k in [blo, bhi), written as voxels
  * into col (indexed by global k - z0). Returns 1 + the highest local k with
  * density > 0, or b0 when the band is empty throughout. */
-static int splat_band(const tile_ctx *t, int i, int j, int blo, int bhi, uint32_t worker,
-                      uint32_t rgb, uint32_t *col)
+static int splat_band(const tile_ctx *t, const splat_rows *sr, int i, int blo, int bhi,
+                      uint32_t worker, uint32_t rgb, uint32_t *col)
 {
-    int R = t->R, n = bhi - blo, pw = t->pw, gw = t->gw, nw = 2 * R + 1;
+    int R = t->R, n = bhi - blo, pw = t->pw;
     double *drop = t->wband + (size_t)worker * 2 * (size_t)(t->nz + pw + 2);
     double *extra = drop + t->nz + pw + 2;
     for (int k = 0; k < n + pw; k++)
         drop[k] = extra[k] = 0;
-    const double *ring = t->wprof + (size_t)worker * (size_t)nw * (size_t)gw * (size_t)pw;
-    const int *lring = t->wplo + (size_t)worker * (size_t)nw * (size_t)gw;
-    /* neighbours in the order v, u: the sums below add in that order per k */
-    for (int v = -R; v <= R; v++) {
-        int slot = (j + t->A + v) % nw;
-        const double *prow = ring + (size_t)slot * (size_t)gw * (size_t)pw;
-        const int *lrow = lring + (size_t)slot * (size_t)gw;
-        const double *w = t->wt + (size_t)(v + R) * (size_t)nw;
-        for (int u = -R; u <= R; u++) {
-            int gx = i + t->A + u, off = lrow[gx] - blo;
-            double wu = w[u + R];
-            const double *p = prow + (size_t)gx * (size_t)pw;
-            double *x = extra + off;
-            drop[off] += wu;
-            for (int m0 = 0; m0 < pw; m0 += 4)
-                for (int l = 0; l < 4; l++)
-                    x[m0 + l] += wu * p[m0 + l]; /* + 0 past the post's band: exact */
-        }
+    switch (R) {
+    case 1:
+        splat_sum(t, sr, i, blo, drop, extra, 1);
+        break;
+    case 2:
+        splat_sum(t, sr, i, blo, drop, extra, 2);
+        break;
+    case 3:
+        splat_sum(t, sr, i, blo, drop, extra, 3);
+        break;
+    default:
+        splat_sum(t, sr, i, blo, drop, extra, R);
+        break;
     }
     int b0 = blo - t->z0, top = b0;
     double full = 1.0;
@@ -870,14 +1139,109 @@ static int splat_band(const tile_ctx *t, int i, int j, int blo, int bhi, uint32_
     return top;
 }
 
+/* Dense hard fill of tile row j, the common case: each column is solid below
+ * H - z0 and empty above, written whole in 16-byte stores (two per step, so
+ * up to 7 voxels past a column, kept inside the row). */
+static void fill_row_dense_hard(const tile_ctx *t, int j)
+{
+    int nx = t->nx, nz = t->nz, z0 = t->z0;
+    const double *g = t->grid + (size_t)(j + t->A) * (size_t)t->gw + (size_t)t->A;
+    uint32_t *col = t->v->vox + (size_t)j * (size_t)nx * (size_t)nz;
+    uint16_t *top = t->v->top + (size_t)j * (size_t)nx;
+    int nwide = nx - (7 + nz - 1) / nz; /* columns followed by >= 7 voxels of the row */
+    uint32_t rgb[8];
+    for (int i0 = 0; i0 < nx; i0 += 8) {
+        int n = nx - i0 < 8 ? nx - i0 : 8;
+        row_colours(t, i0, j, n, rgb);
+        for (int l = 0; l < n; l++, col += nz) {
+            int i = i0 + l, b = ifloor(g[i] + 0.5) - z0;
+            uint32_t solid = rgb[l] | 0xFF000000u;
+            top[i] = (uint16_t)b;
+#ifdef VTM_SSE2
+            if (i < nwide) {
+                __m128i vs = _mm_set1_epi32((int)solid), vb = _mm_set1_epi32(b);
+                __m128i four = _mm_set1_epi32(4), k = _mm_setr_epi32(0, 1, 2, 3);
+                for (int kk = 0; kk < nz; kk += 8) {
+                    __m128i m0 = _mm_cmplt_epi32(k, vb);
+                    k = _mm_add_epi32(k, four);
+                    __m128i m1 = _mm_cmplt_epi32(k, vb);
+                    k = _mm_add_epi32(k, four);
+                    _mm_storeu_si128((__m128i *)(void *)(col + kk), _mm_and_si128(m0, vs));
+                    _mm_storeu_si128((__m128i *)(void *)(col + kk + 4), _mm_and_si128(m1, vs));
+                }
+                continue;
+            }
+#endif
+            if (i < nwide) {
+                run4(col, b, solid);
+                run4(col + b, nz - b, 0);
+            } else {
+                run1(col, b, solid);
+                run1(col + b, nz - b, 0);
+            }
+        }
+    }
+}
+
+#ifdef VTM_AVX2
+/* fill_row_dense_hard with four-post ramps and 32-byte stores (the ramp of
+ * a colour raster and the last posts of a row go through row_colours). */
+VTM_AVX2_FN static void fill_row_dense_hard_avx2(const tile_ctx *t, int j)
+{
+    int nx = t->nx, nz = t->nz, z0 = t->z0, ramp = !t->pl->color;
+    ptrdiff_t gw = t->gw;
+    const double *g = t->grid + (size_t)(j + t->A) * (size_t)gw + (size_t)t->A;
+    uint32_t *col = t->v->vox + (size_t)j * (size_t)nx * (size_t)nz;
+    uint16_t *top = t->v->top + (size_t)j * (size_t)nx;
+    int nwide = nx - (7 + nz - 1) / nz; /* columns followed by >= 7 voxels of the row */
+    uint32_t rgb[8];
+    for (int i0 = 0; i0 < nx; i0 += 8) {
+        int n = nx - i0 < 8 ? nx - i0 : 8;
+        if (ramp && n == 8) {
+            ramp_quad(t, g + i0, gw, rgb);
+            ramp_quad(t, g + i0 + 4, gw, rgb + 4);
+        } else {
+            row_colours(t, i0, j, n, rgb);
+        }
+        for (int l = 0; l < n; l++, col += nz) {
+            int i = i0 + l, b = ifloor(g[i] + 0.5) - z0;
+            uint32_t solid = rgb[l] | 0xFF000000u;
+            top[i] = (uint16_t)b;
+            if (i < nwide) {
+                __m256i vs = _mm256_set1_epi32((int)solid), vb = _mm256_set1_epi32(b);
+                __m256i eight = _mm256_set1_epi32(8), k = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+                for (int kk = 0; kk < nz; kk += 8) {
+                    _mm256_storeu_si256((__m256i *)(void *)(col + kk),
+                                        _mm256_and_si256(_mm256_cmpgt_epi32(vb, k), vs));
+                    k = _mm256_add_epi32(k, eight);
+                }
+            } else {
+                run1(col, b, solid);
+                run1(col + b, nz - b, 0);
+            }
+        }
+    }
+}
+#endif
+
 /* One tile row: columns bottom to top, solid, band, empty. */
 static void fill_row(const tile_ctx *t, int j, uint32_t worker)
 {
     volume *v = t->v;
     int z0 = t->z0, nx = t->nx, R = t->R;
     int *lo = NULL, *blo = NULL, *bhi = NULL;
-    if (R)
+    splat_rows sr;
+    if (R) {
         row_ranges(t, j, worker, &lo, &blo, &bhi);
+        int nw = 2 * R + 1, gw = t->gw, pw = t->pw;
+        const double *ring = t->wprof + (size_t)worker * (size_t)nw * (size_t)gw * (size_t)pw;
+        const int *lring = t->wplo + (size_t)worker * (size_t)nw * (size_t)gw;
+        for (int r = 0; r < nw; r++) {
+            int slot = (j + t->A - R + r) % nw; /* grid row j + A + (r - R) */
+            sr.p[r] = ring + ((size_t)slot * (size_t)gw + 1) * (size_t)pw;
+            sr.lo[r] = lring + (size_t)slot * (size_t)gw + 1;
+        }
+    }
     const double *g = t->grid + (size_t)(j + t->A) * (size_t)t->gw + (size_t)t->A;
     const uint32_t *end = row_end(t, j);
     size_t cbase = (size_t)j * (size_t)nx;
@@ -894,13 +1258,18 @@ static void fill_row(const tile_ctx *t, int j, uint32_t worker)
             int b0 = R ? blo[i] - z0 : ifloor(g[i] + 0.5) - z0;
             int b1 = R ? bhi[i] - z0 : b0;
             int wide = col + k1 + 3 <= end; /* 3 voxels of slack before the row ends */
+            if (wide && !R) {
+                column_hard4(col, k0, k1, b0, solid);
+                v->top[cidx] = (uint16_t)b0;
+                continue;
+            }
             if (wide)
                 run4(col + k0, b0 - k0, solid);
             else
                 run1(col + k0, b0 - k0, solid);
             int top = b0;
             if (b1 > b0)
-                top = splat_band(t, i, j, blo[i], bhi[i], worker, rgb[l], col);
+                top = splat_band(t, &sr, i, blo[i], bhi[i], worker, rgb[l], col);
             if (wide)
                 run4(col + b1, k1 - b1, 0);
             else
@@ -914,7 +1283,14 @@ static void fill_job(void *c, uint32_t jj, uint32_t worker)
 {
     tile_ctx *t = c;
     if (t->R == 0) {
-        fill_row(t, (int)jj, worker);
+        if (t->v->sparse)
+            fill_row(t, (int)jj, worker);
+#ifdef VTM_AVX2
+        else if (t->avx2)
+            fill_row_dense_hard_avx2(t, (int)jj);
+#endif
+        else
+            fill_row_dense_hard(t, (int)jj);
         return;
     }
     /* a band of rows: each grid row's profiles are computed once per band */
@@ -939,6 +1315,34 @@ static void sheet_job(void *c, uint32_t jj, uint32_t worker)
         int l = is_edge(t, i, j) ? t->z0 : lo[i];
         t->v->col_lo[cidx] = (uint16_t)(l - t->z0);
         t->v->col_n[cidx] = (uint16_t)(bhi[i] - l);
+    }
+}
+
+/* The max pyramid, level by level; the big levels in row bands on the pool. */
+#define PYRAMID_BAND 16
+typedef struct pyramid_ctx {
+    volume *v;
+    int l;
+} pyramid_ctx;
+
+static void pyramid_job(void *c, uint32_t n, uint32_t worker)
+{
+    (void)worker;
+    pyramid_ctx *pc = c;
+    int y0 = (int)n * PYRAMID_BAND, y1 = y0 + PYRAMID_BAND;
+    volume_build_pyramid_rows(pc->v, pc->l, y0, y1 < pc->v->mip_h[pc->l] ? y1 : pc->v->mip_h[pc->l]);
+}
+
+static void build_pyramid(volume *v, pool *workers)
+{
+    for (int l = 1; l < v->levels; l++) {
+        int rows = v->mip_h[l];
+        if (workers && rows >= 4 * PYRAMID_BAND) {
+            pyramid_ctx pc = {v, l};
+            run(workers, pyramid_job, &pc, (uint32_t)((rows + PYRAMID_BAND - 1) / PYRAMID_BAND));
+        } else {
+            volume_build_pyramid_rows(v, l, 0, rows);
+        }
     }
 }
 
@@ -1020,7 +1424,7 @@ vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, 
     }
     uint32_t jobs = t.R ? (uint32_t)((t.ny + FILL_BAND - 1) / FILL_BAND) : (uint32_t)t.ny;
     run(workers, fill_job, &t, jobs);
-    volume_build_pyramid(out);
+    build_pyramid(out, workers);
     arena_rewind(a, m1);
     out->origin[0] = tile->origin[0];
     out->origin[1] = tile->origin[1];
