@@ -118,7 +118,8 @@ static inline float tri_alpha(const cell8 *g)
 /* Density at voxel-space point (x, y, z). The dense interior (all 8
  * neighbours inside the volume) is read directly; everything else goes
  * through fetch() with the edge rules. Same value either way. */
-static inline float density(const rinst *ri, int interp, float x, float y, float z)
+static inline __attribute__((always_inline)) float density(const rinst *ri, int interp, float x,
+                                                             float y, float z)
 {
     if (interp == RENDER_NEAREST) {
         int i = ifloor(x), j = ifloor(y), k = ifloor(z);
@@ -491,11 +492,11 @@ static void surface(const rframe *f, const rinst *ri, const float p[3], float co
             const uint32_t *q0 = ri->vox + (size_t)j * sj + (size_t)i * si + (size_t)k;
             const size_t off[8] = {0, si, sj, sj + si, 1, si + 1, sj + 1, sj + si + 1};
             float sr = 0, sg = 0, sb = 0, sw = 0, g0 = 0, g1 = 0, g2 = 0;
+            float gx = 1.0f - fx, gy = 1.0f - fy, gz = 1.0f - fz;
+            const float wt[8] = {gx * gy * gz, fx * gy * gz, gx * fy * gz, fx * fy * gz,
+                                 gx * gy * fz, fx * gy * fz, gx * fy * fz, fx * fy * fz};
             for (int n = 0; n < 8; n++) {
-                float wx = (n & 1) ? fx : 1.0f - fx;
-                float wy = (n & 2) ? fy : 1.0f - fy;
-                float wz = (n & 4) ? fz : 1.0f - fz;
-                float wn = wx * wy * wz;
+                float wn = wt[n];
                 const uint32_t *q = q0 + off[n];
                 uint32_t c = q[0];
                 float wa = wn * A8(c);

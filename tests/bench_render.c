@@ -44,6 +44,22 @@ typedef struct terrain {
 
 static terrain T;
 
+/* The 1-minute load average (the machine is shared: numbers are read with it). */
+static double load_avg(void)
+{
+    double l = -1;
+    FILE *f = fopen("/proc/loadavg", "r");
+    if (f) {
+        if (fscanf(f, "%lf", &l) != 1)
+            l = -1;
+        fclose(f);
+    }
+    return l;
+}
+
+/* Medians kept for the target summary: [size][preset][threads - 1]. */
+static double med_vtr[2][4][2], psnr_vtr[2][4], med_col[2][2], med_naive = -1;
+
 /* ---- naive fixed-step marcher ----------------------------------------- */
 
 static float naive_density(const volume *v, double lx, double ly, double lz)
@@ -249,6 +265,8 @@ int main(void)
                 "(%.1f m x %.1f m, dz %.1f m), %d vtm tiles. Flight path: %d frames (yaw, pitch "
                 "and roll vary), %d renders each. %d cores.\n\n",
             SIDE, SIDE, T.sx, T.sy, T.plan.dz, T.res.count, frames, reps, plat_cpu_count());
+    fprintf(md, "Load average at start: %.2f (other jobs share the cores; wall-clock times "
+                "are pessimistic when it exceeds the core count).\n\n", load_avg());
     fprintf(md, "| renderer | size | threads | median ms | p99 ms | fps | PSNR vs reference dB | "
                 "steps/ray |\n|---|---|---|---|---|---|---|---|\n");
     fprintf(csv, "renderer,width,height,threads,median_ms,p99_ms,psnr_db,steps_per_ray\n");
@@ -305,6 +323,8 @@ int main(void)
                        "%.1f steps/ray\n",
                        render_quality_name((vf_quality)q), w, h, th, med, p99, psnr,
                        (double)steps / (double)rays);
+                med_vtr[si][q][th - 1] = med;
+                psnr_vtr[si][q] = psnr;
                 fprintf(md, "| vtr %s | %dx%d | %d | %.2f | %.2f | %.1f | %.2f | %.1f |\n",
                         render_quality_name((vf_quality)q), w, h, th, med, p99, 1000.0 / med,
                         psnr, (double)steps / (double)rays);
@@ -328,6 +348,7 @@ int main(void)
                 }
             qsort(times, (size_t)n, sizeof times[0], cmp_d);
             double med = times[n / 2], p99 = times[(int)ceil(0.99 * n) - 1];
+            med_col[si][th - 1] = med;
             printf("%-10s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f\n", "column", w, h, th, med,
                    p99);
             fprintf(md, "| column (Comanche) | %dx%d | %d | %.2f | %.2f | %.1f | - | - |\n", w, h,
@@ -344,12 +365,31 @@ int main(void)
                 times[n++] = (double)(plat_now_ns() - a0) / 1e6;
             }
             qsort(times, (size_t)n, sizeof times[0], cmp_d);
+            med_naive = times[n / 2];
             printf("%-10s %4dx%-4d 2 thr: median %8.2f ms\n", "naive", w, h, times[n / 2]);
             fprintf(md, "| naive fixed-step marcher | %dx%d | 2 | %.2f | %.2f | %.2f | - | - |\n",
                     w, h, times[n / 2], times[n - 1], 1000.0 / times[n / 2]);
             fprintf(csv, "naive,%d,%d,2,%.3f,%.3f,,\n", w, h, times[n / 2], times[n - 1]);
         }
     }
+    /* The targets, 2 threads, against this run's own baselines. */
+    int big = nsizes - 1;
+    const char *sz = big ? "1280x720" : "640x480";
+    double bal = med_vtr[big][VF_QUALITY_BALANCED][1], fst = med_vtr[big][VF_QUALITY_FAST][1];
+    double fst0 = med_vtr[0][VF_QUALITY_FAST][1];
+    fprintf(md, "\n## Targets (%s, 2 threads)\n\n| target | measured | met |\n|---|---|---|\n", sz);
+    fprintf(md, "| balanced >= 60 frames/s | %.1f frames/s | %s |\n", 1000.0 / bal,
+            1000.0 / bal >= 60 ? "yes" : "no");
+    fprintf(md, "| balanced PSNR >= 35 dB | %.2f dB | %s |\n", psnr_vtr[big][VF_QUALITY_BALANCED],
+            psnr_vtr[big][VF_QUALITY_BALANCED] >= 35 ? "yes" : "no");
+    fprintf(md, "| fast >= 120 frames/s | %.1f frames/s | %s |\n", 1000.0 / fst,
+            1000.0 / fst >= 120 ? "yes" : "no");
+    if (med_naive > 0)
+        fprintf(md, "| fast >= 20x naive marcher (640x480) | %.1fx | %s |\n", med_naive / fst0,
+                med_naive / fst0 >= 20 ? "yes" : "no");
+    fprintf(md, "| balanced within 2x of the column renderer | %.1fx its time | %s |\n",
+            bal / med_col[big][1], bal <= 2 * med_col[big][1] ? "yes" : "no");
+    fprintf(md, "\nLoad average at end: %.2f.\n", load_avg());
     fclose(md);
     fclose(csv);
     pool_destroy(p1);
