@@ -715,7 +715,7 @@ static int row_list(const rframe *f, int row, int *list)
  * starting at the near plane: the bound only saves traversal. */
 #define PACKET_W 32
 #define PACKET_SUB 8
-#define PACKET_MAX (PACKET_W * 64)
+#define PACKET_MAX 512 /* samples per packet: 14 KB of job stack; fewer pixels at ssaa > 4 */
 
 static float packet_start(const rinst *ri, const float cw[4][3], int nc, float zlo, float zhi,
                           float hoff, int L0, uint64_t *steps)
@@ -832,8 +832,10 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
     float pd[PACKET_MAX][3], ptn[PACKET_MAX], pbest[PACKET_MAX], pcos[PACKET_MAX];
     const float hoff = bound_off(&f->o);
     int phit[PACKET_MAX];
-    for (int x0 = 0; x0 < f->w; x0 += PACKET_W) {
-        int x1 = x0 + PACKET_W < f->w ? x0 + PACKET_W : f->w;
+    int pw = PACKET_MAX / (ss * ss);
+    pw = pw < PACKET_W ? pw : PACKET_W;
+    for (int x0 = 0; x0 < f->w; x0 += pw) {
+        int x1 = x0 + pw < f->w ? x0 + pw : f->w;
         int np = 0;
         for (int x = x0; x < x1; x++)
             for (int sy = 0; sy < ss; sy++)

@@ -665,6 +665,22 @@ START_TEST(packet_bounds_invariant)
                               "view %d quality %d ssaa %d: packets change the image", vi, q, ss);
             }
     }
+    {
+        /* ssaa 5: 25 samples a pixel, so a packet holds 20 pixels (not a multiple of the
+         * 8-pixel sub-packets) */
+        camera c;
+        vf_err e;
+        ck_assert_int_eq(camera_from_angles(&c, views[0], 45, -10, 25, 60, &e), VF_OK);
+        render_opts o;
+        render_opts_preset(&o, VF_QUALITY_BALANCED);
+        o.ssaa = 5;
+        ck_assert_int_eq(render_frame(r.rc, r.p, &r.s, &c, &o, with, r.w, r.h, (size_t)r.w * 3,
+                                      NULL, &e), VF_OK);
+        o.packets = 0;
+        ck_assert_int_eq(render_frame(r.rc, r.p, &r.s, &c, &o, r.img, r.w, r.h, (size_t)r.w * 3,
+                                      NULL, &e), VF_OK);
+        ck_assert_msg(memcmp(with, r.img, (size_t)r.w * r.h * 3) == 0, "ssaa 5: packets differ");
+    }
     ck_assert_msg(st_with * 10 < st_without * 9, "packets save too little: %llu vs %llu steps",
                   (unsigned long long)st_with, (unsigned long long)st_without);
 }
