@@ -248,8 +248,15 @@ int main(void)
         snprintf(labels[c + 1], sizeof labels[c + 1], "streaming %ux%u (%.2f GB): %s", side, side,
                  sb.st_size / 1e9, cases[c].what);
         posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED); /* cold cache where the OS allows */
-        if (run(labels[c + 1], &ps, w, h, frames, 0, mb, &res[c + 1]))
-            return 1;
+        if (run(labels[c + 1], &ps, w, h, frames, 0, mb, &res[c + 1])) {
+            if (!cases[c].fifty)
+                return 1;
+            /* a small pack's 1/50 does not hold the 5 slots a flight needs */
+            snprintf(labels[c + 1], sizeof labels[c + 1],
+                     "streaming %ux%u: arena = pack / 50 does not fit 5 slots (skipped)", side,
+                     side);
+            res[c + 1] = (run_result){.name = labels[c + 1], .mem = mb};
+        }
     }
     close(fd);
     FILE *md = fopen("out/bench/fly.md", "w"), *csv = fopen("out/bench/fly.csv", "w");
@@ -263,7 +270,7 @@ int main(void)
         run_result *r = &res[i];
         fprintf(md, "| %s | %d | %.2f | %.2f | %.2f | %llu | %.2f | %d | %llu | %u | %.1f / %.0f |\n",
                 r->name, r->frames, r->median, r->p99, r->max, (unsigned long long)r->missed,
-                r->p99 / r->median, r->step, (unsigned long long)r->loaded, r->slots,
+                r->median > 0 ? r->p99 / r->median : 0, r->step, (unsigned long long)r->loaded, r->slots,
                 r->arena_high / 1048576.0, r->mem / 1048576.0);
         fprintf(csv, "\"%s\",%d,%.3f,%.3f,%.3f,%llu,%d,%llu,%llu,%zu\n", r->name, r->frames,
                 r->median, r->p99, r->max, (unsigned long long)r->missed, r->step,
