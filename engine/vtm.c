@@ -1184,37 +1184,91 @@ static void fill_row_dense_hard(const tile_ctx *t, int j)
 }
 
 #ifdef VTM_AVX2
+/* Colours and local heights H - z0 of tile columns i0 .. i0 + 7 of row j
+ * (fewer at the row's end). */
+VTM_AVX2_FN static void dense_prep_avx2(const tile_ctx *t, int j, int i0, int ramp, uint32_t *rgb,
+                                        int *hb)
+{
+    ptrdiff_t gw = t->gw;
+    const double *g = t->grid + (size_t)(j + t->A) * (size_t)gw + (size_t)(t->A + i0);
+    int n = t->nx - i0 < 8 ? t->nx - i0 : 8;
+    if (n == 8) {
+        if (ramp) {
+            ramp_quad(t, g, gw, rgb);
+            ramp_quad(t, g + 4, gw, rgb + 4);
+        } else {
+            row_colours(t, i0, j, n, rgb);
+        }
+        /* ifloor(hv + 0.5): floor is exact, so is the conversion of an integer */
+        __m256d half = _mm256_set1_pd(0.5);
+        __m128i z0 = _mm_set1_epi32(t->z0);
+        for (int q = 0; q < 8; q += 4) {
+            __m256d h = _mm256_floor_pd(_mm256_add_pd(_mm256_loadu_pd(g + q), half));
+            _mm_storeu_si128((__m128i *)(void *)(hb + q), _mm_sub_epi32(_mm256_cvttpd_epi32(h), z0));
+        }
+        return;
+    }
+    row_colours(t, i0, j, n, rgb);
+    for (int l = 0; l < n; l++)
+        hb[l] = ifloor(g[l] + 0.5) - t->z0;
+}
+
 /* fill_row_dense_hard with four-post ramps and 32-byte stores (the ramp of
  * a colour raster and the last posts of a row go through row_colours). */
 VTM_AVX2_FN static void fill_row_dense_hard_avx2(const tile_ctx *t, int j)
 {
-    int nx = t->nx, nz = t->nz, z0 = t->z0, ramp = !t->pl->color;
-    ptrdiff_t gw = t->gw;
-    const double *g = t->grid + (size_t)(j + t->A) * (size_t)gw + (size_t)t->A;
+    int nx = t->nx, nz = t->nz, ramp = !t->pl->color;
     uint32_t *col = t->v->vox + (size_t)j * (size_t)nx * (size_t)nz;
     uint16_t *top = t->v->top + (size_t)j * (size_t)nx;
     int nwide = nx - (7 + nz - 1) / nz; /* columns followed by >= 7 voxels of the row */
-    uint32_t rgb[8];
-    for (int i0 = 0; i0 < nx; i0 += 8) {
+    int chunks = (nz + 7) / 8;
+    __m256i kv[4]; /* local k of each lane of chunks 0 .. 3 */
+    for (int c = 0; c < 4; c++)
+        kv[c] = _mm256_setr_epi32(8 * c, 8 * c + 1, 8 * c + 2, 8 * c + 3, 8 * c + 4, 8 * c + 5,
+                                  8 * c + 6, 8 * c + 7);
+    /* software pipeline: the colours and heights of the next 8 columns are
+     * computed before the current 8 are stored, so the ramp's divider latency
+     * overlaps the stores instead of waiting behind them */
+    uint32_t rgb[2][8];
+    int hb[2][8];
+    dense_prep_avx2(t, j, 0, ramp, rgb[0], hb[0]);
+    for (int i0 = 0, c = 0; i0 < nx; i0 += 8, c ^= 1) {
         int n = nx - i0 < 8 ? nx - i0 : 8;
-        if (ramp && n == 8) {
-            ramp_quad(t, g + i0, gw, rgb);
-            ramp_quad(t, g + i0 + 4, gw, rgb + 4);
-        } else {
-            row_colours(t, i0, j, n, rgb);
-        }
+        if (i0 + 8 < nx)
+            dense_prep_avx2(t, j, i0 + 8, ramp, rgb[c ^ 1], hb[c ^ 1]);
         for (int l = 0; l < n; l++, col += nz) {
-            int i = i0 + l, b = ifloor(g[i] + 0.5) - z0;
-            uint32_t solid = rgb[l] | 0xFF000000u;
+            int i = i0 + l, b = hb[c][l];
+            uint32_t solid = rgb[c][l] | 0xFF000000u;
             top[i] = (uint16_t)b;
             if (i < nwide) {
                 __m256i vs = _mm256_set1_epi32((int)solid), vb = _mm256_set1_epi32(b);
-                __m256i eight = _mm256_set1_epi32(8), k = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-                for (int kk = 0; kk < nz; kk += 8) {
-                    _mm256_storeu_si256((__m256i *)(void *)(col + kk),
-                                        _mm256_and_si256(_mm256_cmpgt_epi32(vb, k), vs));
-                    k = _mm256_add_epi32(k, eight);
+#define VTM_CHUNK(c)                                                                               \
+    _mm256_storeu_si256((__m256i *)(void *)(col + 8 * (c)),                                        \
+                        _mm256_and_si256(_mm256_cmpgt_epi32(vb, kv[c]), vs))
+                switch (chunks) { /* each voxel once; the last chunk may run past nz */
+                case 4:
+                    VTM_CHUNK(3);
+                    /* fall through */
+                case 3:
+                    VTM_CHUNK(2);
+                    /* fall through */
+                case 2:
+                    VTM_CHUNK(1);
+                    /* fall through */
+                case 1:
+                    VTM_CHUNK(0);
+                    break;
+                default: {
+                    __m256i k = kv[0];
+                    for (int kk = 0; kk < nz; kk += 8) {
+                        _mm256_storeu_si256((__m256i *)(void *)(col + kk),
+                                            _mm256_and_si256(_mm256_cmpgt_epi32(vb, k), vs));
+                        k = _mm256_add_epi32(k, kv[1]); /* kv[1] - kv[0] = 8 */
+                        k = _mm256_sub_epi32(k, kv[0]);
+                    }
                 }
+                }
+#undef VTM_CHUNK
             } else {
                 run1(col, b, solid);
                 run1(col + b, nz - b, 0);
