@@ -1372,32 +1372,34 @@ static void sheet_job(void *c, uint32_t jj, uint32_t worker)
     }
 }
 
-/* The max pyramid, level by level; the big levels in row bands on the pool. */
-#define PYRAMID_BAND 16
-typedef struct pyramid_ctx {
-    volume *v;
-    int l;
-} pyramid_ctx;
+/* The max pyramid. Job n builds level-1 rows [32n, 32n + 32) and from them
+ * levels 2 .. 6 rows [32n / 2^(l-1), ...): every level's band needs only the
+ * band below it (even sizes; an odd last row pairs with itself inside its
+ * band), so one pool run covers six levels; the rest are tiny. */
+#define PYRAMID_BAND_LEVELS 6
+#define PYRAMID_BAND (1 << (PYRAMID_BAND_LEVELS - 1))
 
 static void pyramid_job(void *c, uint32_t n, uint32_t worker)
 {
     (void)worker;
-    pyramid_ctx *pc = c;
-    int y0 = (int)n * PYRAMID_BAND, y1 = y0 + PYRAMID_BAND;
-    volume_build_pyramid_rows(pc->v, pc->l, y0, y1 < pc->v->mip_h[pc->l] ? y1 : pc->v->mip_h[pc->l]);
+    volume *v = c;
+    for (int l = 1; l <= PYRAMID_BAND_LEVELS && l < v->levels; l++) {
+        int band = PYRAMID_BAND >> (l - 1), y0 = (int)n * band, y1 = y0 + band;
+        if (y0 >= v->mip_h[l])
+            break;
+        volume_build_pyramid_rows(v, l, y0, y1 < v->mip_h[l] ? y1 : v->mip_h[l]);
+    }
 }
 
 static void build_pyramid(volume *v, pool *workers)
 {
-    for (int l = 1; l < v->levels; l++) {
-        int rows = v->mip_h[l];
-        if (workers && rows >= 4 * PYRAMID_BAND) {
-            pyramid_ctx pc = {v, l};
-            run(workers, pyramid_job, &pc, (uint32_t)((rows + PYRAMID_BAND - 1) / PYRAMID_BAND));
-        } else {
-            volume_build_pyramid_rows(v, l, 0, rows);
-        }
+    int l = 1;
+    if (workers && v->levels > PYRAMID_BAND_LEVELS && v->mip_h[1] >= 2 * PYRAMID_BAND) {
+        run(workers, pyramid_job, v, (uint32_t)((v->mip_h[1] + PYRAMID_BAND - 1) / PYRAMID_BAND));
+        l = PYRAMID_BAND_LEVELS + 1;
     }
+    for (; l < v->levels; l++)
+        volume_build_pyramid_rows(v, l, 0, v->mip_h[l]);
 }
 
 vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, pool *workers,

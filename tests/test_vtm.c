@@ -478,6 +478,49 @@ START_TEST(deterministic_threads)
 }
 END_TEST
 
+/* Large odd-sized tiles take the pooled pyramid (row bands over six levels)
+ * and the SIMD column paths: the pyramid must equal a serial rebuild from the
+ * voxels and the output must not depend on the pool. */
+START_TEST(pooled_pyramid)
+{
+    raster el = make_raster(301, 263, 1);
+    hilly(&el, 13, 90);
+    static unsigned char pool_mem[1 << 16];
+    static const vtm_params ps[] = {{.zscale = 0.9}, {.zscale = 1.1, .thin = 1}};
+    for (size_t k = 0; k < sizeof ps / sizeof ps[0]; k++) {
+        big_reset();
+        vtm_plan plan;
+        vtm_result ref = voxelize_ok(&el, NULL, &ps[k], NULL, &plan);
+        arena pa;
+        vf_err e;
+        pool *pl;
+        arena_init(&pa, pool_mem, sizeof pool_mem, "pool");
+        ck_assert_int_eq(pool_create(&pa, 2, &pl, &e), VF_OK);
+        vtm_result got = voxelize_ok(&el, NULL, &ps[k], pl, &plan);
+        const volume *a = &ref.vols[0], *b = &got.vols[0];
+        ck_assert_int_gt(b->levels, 7);
+        ck_assert_int_eq(memcmp(a->vox, b->vox, volume_stored_voxels(a) * 4), 0);
+        volume copy = *b;
+        for (int l = 0; l < b->levels; l++) {
+            size_t n = (size_t)b->mip_w[l] * b->mip_h[l];
+            uint16_t *m = malloc(n * 2);
+            memcpy(m, b->maxmip[l], n * 2);
+            copy.maxmip[l] = m;
+        }
+        copy.top = copy.maxmip[0];
+        volume_build_accel(&copy); /* serial, from the voxels */
+        for (int l = 0; l < b->levels; l++) {
+            size_t n = (size_t)b->mip_w[l] * b->mip_h[l];
+            ck_assert_msg(memcmp(copy.maxmip[l], b->maxmip[l], n * 2) == 0, "level %d", l);
+            ck_assert_int_eq(memcmp(a->maxmip[l], b->maxmip[l], n * 2), 0);
+            free(copy.maxmip[l]);
+        }
+        pool_destroy(pl);
+    }
+    free(el.data);
+}
+END_TEST
+
 START_TEST(extremes)
 {
     big_reset();
@@ -580,6 +623,7 @@ int main(void)
     tcase_add_test(tc, lod_matches_average);
     tcase_add_test(tc, thin_keeps_visible);
     tcase_add_test(tc, deterministic_threads);
+    tcase_add_test(tc, pooled_pyramid);
     tcase_add_test(tc, extremes);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
