@@ -301,6 +301,15 @@ static inline float bound_off(const render_opts *o)
     return off < 0.5f ? off : 0.5f;
 }
 
+/* The instance's surface pyramid (scene_accel.s) when it applies: built,
+ * and a threshold it bounds (density >= 128 needed to exceed it). From a
+ * column's s up (+0.5 for trilinear, whose corners reach half a voxel down)
+ * every sample stays at or below 127. */
+static inline uint16_t *const *surface_pyr(const render_opts *o, const scene_accel *ac)
+{
+    return o->threshold >= 127.5f && ac->s[0] ? ac->s : NULL;
+}
+
 /* The lattice point before t (never before tmin): the refinement's start
  * for a hit found at a non-lattice sample t. */
 static inline float lattice_before(float t, float st, float tmin)
@@ -355,6 +364,8 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
      * few float ulps of t), so boundary rounding cannot stall. */
     const float eps = 1e-4f / (fabsf(dx) + fabsf(dy) + 1e-20f);
     const float hoff = bound_off(o);
+    uint16_t *const *sp = surface_pyr(o, ac);
+    const float soff = o->interp == RENDER_NEAREST ? 0.01f : 0.51f;
     float t = ta;
     while (t < tb) {
         (*steps)++;
@@ -376,7 +387,12 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
             te = t + minstep;
         if (te > tb)
             te = tb;
-        float H = (float)ac->m[l][(size_t)cy * (size_t)wl + (size_t)cx] + hoff;
+        size_t at = (size_t)cy * (size_t)wl + (size_t)cx;
+        float H = (float)ac->m[l][at] + hoff;
+        if (sp) {
+            float hs = (float)sp[l][at] + soff;
+            H = hs < H ? hs : H;
+        }
         float z0 = oz + dz * t, z1 = oz + dz * te;
         float zmin = z0 < z1 ? z0 : z1;
         /* Leaving the parent cell too: carry on one level up. */
@@ -717,9 +733,11 @@ static int row_list(const rframe *f, int row, int *list)
 #define PACKET_SUB 8
 #define PACKET_MAX 512 /* samples per packet: 14 KB of job stack; fewer pixels at ssaa > 4 */
 
-static float packet_start(const rinst *ri, const float cw[4][3], int nc, float zlo, float zhi,
-                          float hoff, int L0, uint64_t *steps)
+static float packet_start(const rinst *ri, const render_opts *o, const float cw[4][3], int nc,
+                          float zlo, float zhi, float hoff, int L0, uint64_t *steps)
 {
+    uint16_t *const *sp = surface_pyr(o, ri->ac);
+    const float soff = o->interp == RENDER_NEAREST ? 0.01f : 0.51f;
     float D[4][3];
     float cen[3] = {0, 0, 0};
     for (int c = 0; c < nc; c++)
@@ -775,14 +793,22 @@ static float packet_start(const rinst *ri, const float cw[4][3], int nc, float z
             cy1 = cy1 >= hl ? hl - 1 : cy1;
             cx0 = cx0 > cx1 ? cx1 : cx0;
             cy0 = cy0 > cy1 ? cy1 : cy0;
-            unsigned H = 0;
-            const uint16_t *m = ac->m[l];
+            unsigned H = 0, HS = 0;
+            const uint16_t *m = ac->m[l], *sm = sp ? sp[l] : NULL;
             for (int cy = cy0; cy <= cy1; cy++)
                 for (int cx = cx0; cx <= cx1; cx++) {
-                    unsigned hv = m[(size_t)cy * (size_t)wl + (size_t)cx];
+                    size_t at = (size_t)cy * (size_t)wl + (size_t)cx;
+                    unsigned hv = m[at];
                     H = hv > H ? hv : H;
+                    if (sm)
+                        HS = sm[at] > HS ? sm[at] : HS;
                 }
-            empty = zmin >= (float)H + hoff;
+            float hb = (float)H + hoff;
+            if (sm) {
+                float hs = (float)HS + soff;
+                hb = hs < hb ? hs : hb;
+            }
+            empty = zmin >= hb;
         }
         if (empty) {
             z = z1;
@@ -873,7 +899,7 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
                 break; /* sorted by mindist: no ray can find a nearer hit */
             float zlo = ri->zbox_lo > f->near_m ? ri->zbox_lo : f->near_m;
             float zhi = ri->zbox_hi < f->far_m ? ri->zbox_hi : f->far_m;
-            float zs = pk ? packet_start(ri, cw, nc, zlo, zhi, hoff, 2, &steps) : 0.0f;
+            float zs = pk ? packet_start(ri, &f->o, cw, nc, zlo, zhi, hoff, 2, &steps) : 0.0f;
             if (zs == INFINITY)
                 continue;
             /* then sub-packets of PACKET_SUB pixels, each from the bound of
@@ -884,7 +910,7 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
                 if (pk && x1 - x0 > PACKET_SUB) {
                     float cws[4][3];
                     packet_corners(f, (int)row, xs, xe, cws);
-                    zsub = packet_start(ri, cws, nc, zs, zhi, hoff, 0, &steps);
+                    zsub = packet_start(ri, &f->o, cws, nc, zs, zhi, hoff, 0, &steps);
                     if (zsub == INFINITY)
                         continue;
                 }

@@ -53,9 +53,60 @@ void scene_set_sun(scene *s, double az_deg, double el_deg)
 
 /* Fills the dual-grid pyramid from the volume's top[] (edge columns
  * replicated: conservative for both edge modes the renderer uses). */
+/* 1 + the highest k of column (i, j) with density >= 128 (0 if none),
+ * searched from top[] down (the fuzz above a splatted surface is thin). */
+static uint16_t surface_top(const volume *v, int i, int j)
+{
+    size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
+    for (int k = (int)v->top[c] - 1; k >= 0; k--)
+        if (vox_density(volume_get(v, i, j, k)) >= 128)
+            return (uint16_t)(k + 1);
+    return 0;
+}
+
+/* accel.s from the volume: level 0 is the max of the 2x2 columns each dual
+ * cell touches (edge columns replicated, as for m[]), computed row by row
+ * with the column to the left carried along; levels above take 2x2 maxima. */
+static void surface_fill(scene_accel *ac, const volume *v)
+{
+    int nx = v->nx, ny = v->ny;
+    uint16_t *s0 = ac->s[0];
+    for (int y = 0; y <= ny; y++) {
+        int j0 = y - 1 < 0 ? 0 : y - 1, j1 = y > ny - 1 ? ny - 1 : y;
+        uint16_t prev = 0;
+        for (int x = 0; x <= nx; x++) {
+            int i1 = x > nx - 1 ? nx - 1 : x;
+            uint16_t a = surface_top(v, i1, j0), b = surface_top(v, i1, j1);
+            uint16_t cur = a > b ? a : b;
+            if (x == 0)
+                prev = cur;
+            s0[(size_t)y * (nx + 1) + x] = cur > prev ? cur : prev;
+            prev = cur;
+        }
+    }
+    for (int l = 1; l < ac->levels; l++) {
+        const uint16_t *src = ac->s[l - 1];
+        uint16_t *dst = ac->s[l];
+        int sw = ac->w[l - 1], sh = ac->h[l - 1];
+        for (int y = 0; y < ac->h[l]; y++)
+            for (int x = 0; x < ac->w[l]; x++) {
+                uint16_t mx = 0;
+                for (int dy = 0; dy < 2; dy++)
+                    for (int dx = 0; dx < 2; dx++) {
+                        int sx = 2 * x + dx, sy = 2 * y + dy;
+                        if (sx < sw && sy < sh && src[(size_t)sy * sw + sx] > mx)
+                            mx = src[(size_t)sy * sw + sx];
+                    }
+                dst[(size_t)y * ac->w[l] + x] = mx;
+            }
+    }
+}
+
 static void accel_fill(scene_accel *ac, const volume *v)
 {
     int nx = v->nx, ny = v->ny;
+    if (ac->s[0])
+        surface_fill(ac, v);
     uint16_t *m0 = ac->m[0];
     for (int y = 0; y <= ny; y++) {
         int j0 = y - 1 < 0 ? 0 : y - 1, j1 = y > ny - 1 ? ny - 1 : y;
@@ -87,7 +138,7 @@ static void accel_fill(scene_accel *ac, const volume *v)
     }
 }
 
-static vf_status accel_alloc(arena *a, scene_accel *ac, int nx, int ny, vf_err *e)
+static vf_status accel_alloc(arena *a, scene_accel *ac, int nx, int ny, int surface, vf_err *e)
 {
     int w = nx + 1, h = ny + 1, l = 0;
     for (;;) {
@@ -99,6 +150,11 @@ static vf_status accel_alloc(arena *a, scene_accel *ac, int nx, int ny, vf_err *
         ac->m[l] = arena_push_array(a, (size_t)w * (size_t)h, sizeof(uint16_t), 64);
         if (!ac->m[l])
             return err_set(e, VF_ERR_NOMEM, "scene: pyramid: %s", a->error);
+        if (surface) {
+            ac->s[l] = arena_push_array(a, (size_t)w * (size_t)h, sizeof(uint16_t), 64);
+            if (!ac->s[l])
+                return err_set(e, VF_ERR_NOMEM, "scene: surface pyramid: %s", a->error);
+        }
         l++;
         if (w == 1 && h == 1)
             break;
@@ -146,7 +202,7 @@ vf_status scene_add(scene *s, const scene_inst_desc *d, vf_err *e)
     scene_inst *in = &s->inst[s->count];
     memset(in, 0, sizeof *in);
     arena_mark mark = arena_get_mark(s->a);
-    vf_status st = accel_alloc(s->a, &in->accel, v->nx, v->ny, e);
+    vf_status st = accel_alloc(s->a, &in->accel, v->nx, v->ny, d->surface_accel != 0, e);
     if (st != VF_OK) {
         arena_rewind(s->a, mark);
         return st;

@@ -40,6 +40,12 @@ typedef struct scene_accel {
     int levels;
     int w[SCENE_ACCEL_LEVELS], h[SCENE_ACCEL_LEVELS];
     uint16_t *m[SCENE_ACCEL_LEVELS];
+    /* Optional (scene_inst_desc.surface_accel), same grid: the max over the
+     * cell's columns of 1 + the highest k with density >= 128, so density
+     * above 127.5 is impossible from there up (NULL when not built). For
+     * splatted terrain it sits near the iso surface while m[] sits on top
+     * of the thin fuzz above it. */
+    uint16_t *s[SCENE_ACCEL_LEVELS];
 } scene_accel;
 
 /* What a caller fills to add an instance (zero = default where noted). */
@@ -52,6 +58,9 @@ typedef struct scene_inst_desc {
     double scale[3];        /* 0 = 1 */
     float albedo[3];        /* media; all 0 = 1,1,1 */
     float sigma;            /* media; extinction per metre at density 255; 0 = default */
+    int surface_accel;      /* 1: also build accel.s (2 more bytes per dual cell and level,
+                               about 2.7 bytes per column); renderers with a threshold
+                               >= 127.5 then skip the low-density fuzz of splatted terrain */
 } scene_inst_desc;
 
 typedef struct scene_inst {

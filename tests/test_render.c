@@ -686,6 +686,100 @@ START_TEST(packet_bounds_invariant)
 }
 END_TEST
 
+/* A splat-like terrain (density ramps over ~3 voxels above the surface):
+ * the optional surface pyramid bounds where density can reach 128, is exact
+ * at level 0, follows scene_refresh, and skipping with it leaves every image
+ * bit-identical while saving steps. */
+START_TEST(surface_pyramid)
+{
+    volume v;
+    make_sdf(&v, 64, 64, 40, tilted);
+    scene sa, sb;
+    vf_err e;
+    ck_assert_int_eq(scene_init(&sa, &A, 2, &e), VF_OK);
+    ck_assert_int_eq(scene_init(&sb, &A, 2, &e), VF_OK);
+    scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &v};
+    ck_assert_int_eq(scene_add(&sa, &d, &e), VF_OK);
+    d.surface_accel = 1;
+    ck_assert_int_eq(scene_add(&sb, &d, &e), VF_OK);
+    const scene_accel *ac = &sb.inst[0].accel;
+    ck_assert_ptr_null(sa.inst[0].accel.s[0]);
+    ck_assert_ptr_nonnull(ac->s[0]);
+    /* level 0: max over the 2x2 columns of 1 + highest k with density >= 128 */
+    int below = 0;
+    for (int y = 0; y <= v.ny; y++)
+        for (int x = 0; x <= v.nx; x++) {
+            int want = 0;
+            for (int dy = -1; dy <= 0; dy++)
+                for (int dx = -1; dx <= 0; dx++) {
+                    int i = x + dx < 0 ? 0 : (x + dx >= v.nx ? v.nx - 1 : x + dx);
+                    int j = y + dy < 0 ? 0 : (y + dy >= v.ny ? v.ny - 1 : y + dy);
+                    for (int k = v.nz - 1; k >= 0; k--)
+                        if (vox_density(v.vox[((size_t)j * v.nx + i) * v.nz + k]) >= 128) {
+                            want = k + 1 > want ? k + 1 : want;
+                            break;
+                        }
+                }
+            int got = ac->s[0][(size_t)y * (v.nx + 1) + x];
+            ck_assert_int_eq(got, want);
+            below += got < ac->m[0][(size_t)y * (v.nx + 1) + x];
+        }
+    ck_assert_int_gt(below, v.nx * v.ny / 2); /* tighter than m[] almost everywhere */
+    for (int l = 1; l < ac->levels; l++)
+        for (int y = 0; y < ac->h[l]; y++)
+            for (int x = 0; x < ac->w[l]; x++) {
+                int mx = 0;
+                for (int q = 0; q < 4; q++) {
+                    int cx = 2 * x + (q & 1), cy = 2 * y + (q >> 1);
+                    if (cx < ac->w[l - 1] && cy < ac->h[l - 1] &&
+                        ac->s[l - 1][(size_t)cy * ac->w[l - 1] + cx] > mx)
+                        mx = ac->s[l - 1][(size_t)cy * ac->w[l - 1] + cx];
+                }
+                ck_assert_int_eq(ac->s[l][(size_t)y * ac->w[l] + x], mx);
+            }
+    pool *p;
+    ck_assert_int_eq(pool_create(&A, 1, &p, &e), VF_OK);
+    render_desc rd = {.max_w = 80, .max_h = 60, .max_instances = 2, .workers = 2};
+    render_ctx *rc;
+    ck_assert_int_eq(render_ctx_create(&A, &rd, &rc, &e), VF_OK);
+    uint8_t *ia = arena_push(&A, 80 * 60 * 3, 64), *ib = arena_push(&A, 80 * 60 * 3, 64);
+    ck_assert_ptr_nonnull(ib);
+    static const double views[][6] = {{-10, -10, 45, 45, -12, 10}, {32, 32, 60, 0, -90, 0},
+                                      {70, 10, 22, 300, -3, -20}};
+    uint64_t st_a = 0, st_b = 0;
+    for (int vi = 0; vi < 3; vi++) {
+        camera c;
+        ck_assert_int_eq(camera_from_angles(&c, views[vi], views[vi][3], views[vi][4],
+                                            views[vi][5], 60, &e), VF_OK);
+        for (int q = 0; q < VF_QUALITY_COUNT; q++) {
+            render_opts o;
+            render_opts_preset(&o, (vf_quality)q);
+            render_stats ra, rb;
+            ck_assert_int_eq(render_frame(rc, p, &sa, &c, &o, ia, 80, 60, 240, &ra, &e), VF_OK);
+            ck_assert_int_eq(render_frame(rc, p, &sb, &c, &o, ib, 80, 60, 240, &rb, &e), VF_OK);
+            ck_assert_msg(memcmp(ia, ib, 80 * 60 * 3) == 0,
+                          "view %d quality %d: the surface pyramid changes the image", vi, q);
+            st_a += ra.steps;
+            st_b += rb.steps;
+        }
+    }
+    ck_assert_msg(st_b * 10 < st_a * 8, "surface pyramid saves too little: %llu vs %llu steps",
+                  (unsigned long long)st_b, (unsigned long long)st_a);
+    /* refresh: lower the whole surface by 4 voxels, the pyramid follows */
+    for (size_t c = 0; c < (size_t)v.nx * v.ny; c++) {
+        uint32_t *col = v.vox + c * v.nz;
+        memmove(col, col + 4, (size_t)(v.nz - 4) * sizeof *col);
+        for (int k = v.nz - 4; k < v.nz; k++)
+            col[k] = 0;
+    }
+    int before = ac->s[0][33 * (v.nx + 1) + 33];
+    volume_build_accel(&v);
+    ck_assert_int_eq(scene_refresh(&sb, 0, &e), VF_OK);
+    ck_assert_int_eq(ac->s[0][33 * (v.nx + 1) + 33], before - 4);
+    pool_destroy(p);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("render");
@@ -704,6 +798,7 @@ int main(void)
     tcase_add_test(tc, media_composite_and_occlusion);
     tcase_add_test(tc, culling_counts);
     tcase_add_test(tc, packet_bounds_invariant);
+    tcase_add_test(tc, surface_pyramid);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);
