@@ -299,7 +299,14 @@ typedef struct hstat {
     double mn, mx; /* min, max over the tile dilated by R posts (+-inf outside) */
 } hstat;
 
-#define FILL_BAND 8 /* splat: tile rows per fill job (profile rows are reused) */
+#define FILL_BAND 8   /* splat: tile rows per fill job (profile rows are reused) */
+#define DENSE_BAND 16 /* dense hard fill: tile rows per fill job (hv rows are reused) */
+
+/* doubles per ring row: gw and a padding the SIMD pairs may read, 64-byte rows */
+static int ring_stride(int gw)
+{
+    return (gw + 8 + 7) & ~7;
+}
 
 /* Everything the jobs of one tile share. Read-only during a phase except the
  * rows/columns each job owns. */
@@ -314,6 +321,7 @@ typedef struct tile_ctx {
     double *wband;   /* per worker: 2 * (nz + pw + 2) doubles (splat accumulators) */
     double *wprof;   /* per worker: (2R + 1) grid rows * gw * pw doubles (profile ring) */
     int *wplo;       /* per worker: (2R + 1) * gw: global k of each profile's entry 0 */
+    double *wring;   /* dense hard fill, per worker: 3 hv rows of ring_stride(gw) */
     row_stat *stats; /* thin measure: one per tile row */
     hstat *hst;      /* dense measure: one per level row of the dilated tile */
     int hJ0, hJR0, hJR1, hI[4]; /* dense measure: row and column ranges */
@@ -358,7 +366,7 @@ static size_t fill_worker_bytes(int nx, int R, int nz, int thin)
 {
     int A = R + 1, gw = nx + 2 * A, pw = prof_width(R);
     if (R == 0)
-        return thin ? window_bytes(nx, A) : 0;
+        return thin ? window_bytes(nx, A) : a64(3 * (size_t)ring_stride(gw) * sizeof(double));
     return window_bytes(nx, A) + a64(2 * (size_t)(nz + pw + 2) * sizeof(double)) +
            a64((size_t)(2 * R + 1) * (size_t)gw * (size_t)pw * sizeof(double)) +
            a64((size_t)(2 * R + 1) * (size_t)gw * sizeof(int));
@@ -366,7 +374,8 @@ static size_t fill_worker_bytes(int nx, int R, int nz, int thin)
 
 static size_t fill_scratch_bytes(int nx, int ny, int R, int nz, int thin, uint32_t width)
 {
-    return grid_bytes(nx, ny, R + 1) + 64 + (size_t)width * fill_worker_bytes(nx, R, nz, thin);
+    size_t grid = R == 0 && !thin ? 0 : grid_bytes(nx, ny, R + 1); /* dense hard fill: none */
+    return grid + 64 + (size_t)width * fill_worker_bytes(nx, R, nz, thin);
 }
 
 static size_t measure_scratch_bytes(int nx, int ny, int R, int thin, uint32_t width)
@@ -492,13 +501,11 @@ static void span_range(const vtm_plan *pl, const float *src, int a, int b, int J
     }
 }
 
-static void grid_job(void *c, uint32_t gy, uint32_t worker)
+/* Grid row gy (level row j0 - A + gy, clamped) into row[0 .. gw). */
+static void grid_row(const tile_ctx *t, int gy, double *row)
 {
-    (void)worker;
-    tile_ctx *t = c;
     const vtm_plan *pl = t->pl;
-    int J = clampi(t->j0 - t->A + (int)gy, 0, pl->h - 1);
-    double *row = t->grid + (size_t)gy * (size_t)t->gw;
+    int J = clampi(t->j0 - t->A + gy, 0, pl->h - 1);
     const float *src = level_row(pl, J);
     /* posts beyond the terrain's edge repeat the edge post */
     int ia = t->col0 - t->A;
@@ -508,6 +515,13 @@ static void grid_job(void *c, uint32_t gy, uint32_t worker)
         row[gx] = row[g0];
     for (int gx = g1; gx < t->gw; gx++)
         row[gx] = row[g1 - 1];
+}
+
+static void grid_job(void *c, uint32_t gy, uint32_t worker)
+{
+    (void)worker;
+    tile_ctx *t = c;
+    grid_row(t, (int)gy, t->grid + (size_t)gy * (size_t)t->gw);
 }
 
 /* Integer band bounds of one grid post: below L density is 255 as far as
@@ -803,14 +817,15 @@ static inline __m128d div_by2(__m128d x, const divisor *q)
 
 /* ramp() of grid posts p[0] and p[1] with their slopes, two at a time: the
  * same IEEE operations in the same order, so the same bits. */
-static void ramp_pair(const tile_ctx *t, const double *p, ptrdiff_t gw, uint32_t *out)
+static void ramp_pair(const tile_ctx *t, const double *p, const double *pn, const double *ps,
+                      uint32_t *out)
 {
     const vtm_plan *pl = t->pl;
     __m128d dz = _mm_set1_pd(pl->dz);
     __m128d dzdx =
         div_by2(_mm_mul_pd(_mm_sub_pd(_mm_loadu_pd(p + 1), _mm_loadu_pd(p - 1)), dz), &t->dx2);
     __m128d dzdy =
-        div_by2(_mm_mul_pd(_mm_sub_pd(_mm_loadu_pd(p + gw), _mm_loadu_pd(p - gw)), dz), &t->dy2);
+        div_by2(_mm_mul_pd(_mm_sub_pd(_mm_loadu_pd(pn), _mm_loadu_pd(ps)), dz), &t->dy2);
     __m128d q = _mm_add_pd(_mm_add_pd(_mm_set1_pd(1.0), _mm_mul_pd(dzdx, dzdx)),
                            _mm_mul_pd(dzdy, dzdy));
     __m128d shade = _mm_add_pd(_mm_set1_pd(0.55), _mm_div_pd(_mm_set1_pd(0.45), _mm_sqrt_pd(q)));
@@ -849,15 +864,15 @@ VTM_AVX2_FN static inline __m256d div_by4(__m256d x, const divisor *q)
 
 /* ramp_pair for four posts p[0 .. 3]. The segment's constants are picked
  * per lane by a 32-bit permute of the 4-entry tables (bits move, no math). */
-VTM_AVX2_FN static inline void ramp_quad(const tile_ctx *t, const double *p, ptrdiff_t gw,
-                                         uint32_t *out)
+VTM_AVX2_FN static inline void ramp_quad(const tile_ctx *t, const double *p, const double *pn,
+                                         const double *ps, uint32_t *out)
 {
     const vtm_plan *pl = t->pl;
     __m256d dz = _mm256_set1_pd(pl->dz), one = _mm256_set1_pd(1.0);
     __m256d dzdx = div_by4(
         _mm256_mul_pd(_mm256_sub_pd(_mm256_loadu_pd(p + 1), _mm256_loadu_pd(p - 1)), dz), &t->dx2);
     __m256d dzdy = div_by4(
-        _mm256_mul_pd(_mm256_sub_pd(_mm256_loadu_pd(p + gw), _mm256_loadu_pd(p - gw)), dz),
+        _mm256_mul_pd(_mm256_sub_pd(_mm256_loadu_pd(pn), _mm256_loadu_pd(ps)), dz),
         &t->dy2);
     __m256d q = _mm256_add_pd(_mm256_add_pd(one, _mm256_mul_pd(dzdx, dzdx)),
                               _mm256_mul_pd(dzdy, dzdy));
@@ -908,27 +923,38 @@ static inline int color_y(const raster *col, const raster *el, int rs)
     return clampi((int)(((double)row + 0.5) * col->height / el->height), 0, col->height - 1);
 }
 
+/* hv rows of tile row j: centre, north and south, each at tile column 0
+ * (apron to the west). The centre row is readable to tile column nx + 1,
+ * north and south to nx (the SIMD pairs read one lane past the tile). */
+typedef struct rows3 {
+    const double *c, *n, *s;
+} rows3;
+
+static rows3 grid_rows(const tile_ctx *t, int j)
+{
+    const double *c = t->grid + (size_t)(j + t->A) * (size_t)t->gw + (size_t)t->A;
+    return (rows3){c, c + t->gw, c - t->gw};
+}
+
 /* Colours of columns i0 .. i0 + n - 1 of tile row j (alpha 0). */
-static void row_colours(const tile_ctx *t, int i0, int j, int n, uint32_t *out)
+static void row_colours(const tile_ctx *t, int i0, int j, int n, rows3 g, uint32_t *out)
 {
     const vtm_plan *pl = t->pl;
     if (!pl->color) {
         /* height/slope ramp: brightness follows the exaggerated surface normal */
-        size_t gw = (size_t)t->gw;
-        const double *g = t->grid + (size_t)(j + t->A) * gw + (size_t)(i0 + t->A);
 #ifdef VTM_SSE2
-        /* pairs; an odd n computes one extra lane from posts the grid holds
-         * (apron >= 1 and rows below the last), into out[n] (out has 8) */
+        /* pairs; an odd n computes one extra lane from posts the rows hold
+         * past the tile (apron and padding), into out[n] (out has 8) */
         for (int l = 0; l < n; l += 2)
-            ramp_pair(t, g + l, (ptrdiff_t)gw, out + l);
+            ramp_pair(t, g.c + i0 + l, g.n + i0 + l, g.s + i0 + l, out + l);
         return;
 #endif
-        for (int l = 0; l < n; l++) {
-            const double *p = g + l;
+        for (int l = i0; l < i0 + n; l++) {
+            const double *p = g.c + l;
             double dzdx = div_by((p[1] - p[-1]) * pl->dz, &t->dx2);
-            double dzdy = div_by((p[gw] - p[-(ptrdiff_t)gw]) * pl->dz, &t->dy2);
+            double dzdy = div_by((g.n[l] - g.s[l]) * pl->dz, &t->dy2);
             double shade = 0.55 + 0.45 / sqrt(1 + dzdx * dzdx + dzdy * dzdy);
-            out[l] = ramp(t, div_by(p[0], &t->vscale), shade);
+            out[l - i0] = ramp(t, div_by(p[0], &t->vscale), shade);
         }
         return;
     }
@@ -1142,17 +1168,17 @@ static int splat_band(const tile_ctx *t, const splat_rows *sr, int i, int blo, i
 /* Dense hard fill of tile row j, the common case: each column is solid below
  * H - z0 and empty above, written whole in 16-byte stores (two per step, so
  * up to 7 voxels past a column, kept inside the row). */
-static void fill_row_dense_hard(const tile_ctx *t, int j)
+static void fill_row_dense_hard(const tile_ctx *t, int j, rows3 gr)
 {
     int nx = t->nx, nz = t->nz, z0 = t->z0;
-    const double *g = t->grid + (size_t)(j + t->A) * (size_t)t->gw + (size_t)t->A;
+    const double *g = gr.c;
     uint32_t *col = t->v->vox + (size_t)j * (size_t)nx * (size_t)nz;
     uint16_t *top = t->v->top + (size_t)j * (size_t)nx;
     int nwide = nx - (7 + nz - 1) / nz; /* columns followed by >= 7 voxels of the row */
     uint32_t rgb[8];
     for (int i0 = 0; i0 < nx; i0 += 8) {
         int n = nx - i0 < 8 ? nx - i0 : 8;
-        row_colours(t, i0, j, n, rgb);
+        row_colours(t, i0, j, n, gr, rgb);
         for (int l = 0; l < n; l++, col += nz) {
             int i = i0 + l, b = ifloor(g[i] + 0.5) - z0;
             uint32_t solid = rgb[l] | 0xFF000000u;
@@ -1186,18 +1212,17 @@ static void fill_row_dense_hard(const tile_ctx *t, int j)
 #ifdef VTM_AVX2
 /* Colours and local heights H - z0 of tile columns i0 .. i0 + 7 of row j
  * (fewer at the row's end). */
-VTM_AVX2_FN static void dense_prep_avx2(const tile_ctx *t, int j, int i0, int ramp, uint32_t *rgb,
-                                        int *hb)
+VTM_AVX2_FN static void dense_prep_avx2(const tile_ctx *t, int j, rows3 gr, int i0, int ramp,
+                                        uint32_t *rgb, int *hb)
 {
-    ptrdiff_t gw = t->gw;
-    const double *g = t->grid + (size_t)(j + t->A) * (size_t)gw + (size_t)(t->A + i0);
+    const double *g = gr.c + i0;
     int n = t->nx - i0 < 8 ? t->nx - i0 : 8;
     if (n == 8) {
         if (ramp) {
-            ramp_quad(t, g, gw, rgb);
-            ramp_quad(t, g + 4, gw, rgb + 4);
+            ramp_quad(t, g, gr.n + i0, gr.s + i0, rgb);
+            ramp_quad(t, g + 4, gr.n + i0 + 4, gr.s + i0 + 4, rgb + 4);
         } else {
-            row_colours(t, i0, j, n, rgb);
+            row_colours(t, i0, j, n, gr, rgb);
         }
         /* ifloor(hv + 0.5): floor is exact, so is the conversion of an integer */
         __m256d half = _mm256_set1_pd(0.5);
@@ -1208,14 +1233,14 @@ VTM_AVX2_FN static void dense_prep_avx2(const tile_ctx *t, int j, int i0, int ra
         }
         return;
     }
-    row_colours(t, i0, j, n, rgb);
+    row_colours(t, i0, j, n, gr, rgb);
     for (int l = 0; l < n; l++)
         hb[l] = ifloor(g[l] + 0.5) - t->z0;
 }
 
 /* fill_row_dense_hard with four-post ramps and 32-byte stores (the ramp of
  * a colour raster and the last posts of a row go through row_colours). */
-VTM_AVX2_FN static void fill_row_dense_hard_avx2(const tile_ctx *t, int j)
+VTM_AVX2_FN static void fill_row_dense_hard_avx2(const tile_ctx *t, int j, rows3 gr)
 {
     int nx = t->nx, nz = t->nz, ramp = !t->pl->color;
     uint32_t *col = t->v->vox + (size_t)j * (size_t)nx * (size_t)nz;
@@ -1231,11 +1256,11 @@ VTM_AVX2_FN static void fill_row_dense_hard_avx2(const tile_ctx *t, int j)
      * overlaps the stores instead of waiting behind them */
     uint32_t rgb[2][8];
     int hb[2][8];
-    dense_prep_avx2(t, j, 0, ramp, rgb[0], hb[0]);
+    dense_prep_avx2(t, j, gr, 0, ramp, rgb[0], hb[0]);
     for (int i0 = 0, c = 0; i0 < nx; i0 += 8, c ^= 1) {
         int n = nx - i0 < 8 ? nx - i0 : 8;
         if (i0 + 8 < nx)
-            dense_prep_avx2(t, j, i0 + 8, ramp, rgb[c ^ 1], hb[c ^ 1]);
+            dense_prep_avx2(t, j, gr, i0 + 8, ramp, rgb[c ^ 1], hb[c ^ 1]);
         for (int l = 0; l < n; l++, col += nz) {
             int i = i0 + l, b = hb[c][l];
             uint32_t solid = rgb[c][l] | 0xFF000000u;
@@ -1296,13 +1321,14 @@ static void fill_row(const tile_ctx *t, int j, uint32_t worker)
             sr.lo[r] = lring + (size_t)slot * (size_t)gw + 1;
         }
     }
-    const double *g = t->grid + (size_t)(j + t->A) * (size_t)t->gw + (size_t)t->A;
+    rows3 gr = grid_rows(t, j);
+    const double *g = gr.c;
     const uint32_t *end = row_end(t, j);
     size_t cbase = (size_t)j * (size_t)nx;
     uint32_t rgb[8];
     for (int i0 = 0; i0 < nx; i0 += 8) {
         int n = nx - i0 < 8 ? nx - i0 : 8;
-        row_colours(t, i0, j, n, rgb);
+        row_colours(t, i0, j, n, gr, rgb);
         for (int l = 0; l < n; l++) {
             int i = i0 + l, k0, k1;
             size_t cidx = cbase + (size_t)i;
@@ -1336,15 +1362,35 @@ static void fill_row(const tile_ctx *t, int j, uint32_t worker)
 static void fill_job(void *c, uint32_t jj, uint32_t worker)
 {
     tile_ctx *t = c;
+    if (t->R == 0 && t->v->sparse) {
+        fill_row(t, (int)jj, worker);
+        return;
+    }
     if (t->R == 0) {
-        if (t->v->sparse)
-            fill_row(t, (int)jj, worker);
+        /* dense hard fill: no grid; a band of rows keeps the three hv rows
+         * it reads in a per-worker ring, each computed once per band */
+        int ja = (int)jj * DENSE_BAND, jz = ja + DENSE_BAND < t->ny ? ja + DENSE_BAND : t->ny;
+        size_t stride = (size_t)ring_stride(t->gw);
+        double *ring = t->wring + (size_t)worker * 3 * stride;
+        for (int j = ja; j < jz; j++) {
+            /* tile row j reads grid rows j, j + 1, j + 2 (A = 1) */
+            for (int gy = j == ja ? j : j + 2; gy <= j + 2; gy++) {
+                double *row = ring + (size_t)(gy % 3) * stride;
+                grid_row(t, gy, row);
+                for (size_t x = (size_t)t->gw; x < stride; x++)
+                    row[x] = row[t->gw - 1]; /* the pad the SIMD pairs may read */
+            }
+            rows3 gr = {ring + (size_t)((j + 1) % 3) * stride + 1,
+                        ring + (size_t)((j + 2) % 3) * stride + 1,
+                        ring + (size_t)(j % 3) * stride + 1};
 #ifdef VTM_AVX2
-        else if (t->avx2)
-            fill_row_dense_hard_avx2(t, (int)jj);
+            if (t->avx2) {
+                fill_row_dense_hard_avx2(t, j, gr);
+                continue;
+            }
 #endif
-        else
-            fill_row_dense_hard(t, (int)jj);
+            fill_row_dense_hard(t, j, gr);
+        }
         return;
     }
     /* a band of rows: each grid row's profiles are computed once per band */
@@ -1429,9 +1475,15 @@ vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, 
         return s;
     arena_mark m1 = arena_get_mark(a);
     t.v = out;
-    int nw = 2 * t.R + 1, ok;
-    t.grid = arena_push(a, (size_t)t.gw * (size_t)t.gh * sizeof(double), 64);
-    ok = t.grid != NULL;
+    int nw = 2 * t.R + 1, ok = 1, dense_hard = t.R == 0 && !thin;
+    if (dense_hard) {
+        t.wring = arena_push_array(a, (size_t)width * 3 * (size_t)ring_stride(t.gw),
+                                   sizeof(double), 64);
+        ok = t.wring != NULL;
+    } else {
+        t.grid = arena_push(a, (size_t)t.gw * (size_t)t.gh * sizeof(double), 64);
+        ok = t.grid != NULL;
+    }
     if (t.R || thin) {
         t.wrows = arena_push_array(a, (size_t)width * 3 * (size_t)t.gw, sizeof(int), 64);
         t.wcols = arena_push_array(a, (size_t)width * 3 * (size_t)t.nx, sizeof(int), 64);
@@ -1462,7 +1514,8 @@ vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, 
         for (int u = 0; u < nw; u++)
             t.wt[v * nw + u] = pl->g[u] * pl->g[v];
     colour_init(&t);
-    run(workers, grid_job, &t, (uint32_t)t.gh);
+    if (!dense_hard)
+        run(workers, grid_job, &t, (uint32_t)t.gh);
     if (thin) {
         run(workers, sheet_job, &t, (uint32_t)t.ny);
         size_t off = 0, cols = (size_t)t.nx * (size_t)t.ny;
@@ -1478,7 +1531,8 @@ vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, 
             return s;
         }
     }
-    uint32_t jobs = t.R ? (uint32_t)((t.ny + FILL_BAND - 1) / FILL_BAND) : (uint32_t)t.ny;
+    int band = t.R ? FILL_BAND : dense_hard ? DENSE_BAND : 1;
+    uint32_t jobs = (uint32_t)((t.ny + band - 1) / band);
     run(workers, fill_job, &t, jobs);
     build_pyramid(out, workers);
     arena_rewind(a, m1);
