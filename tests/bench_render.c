@@ -229,7 +229,7 @@ int main(void)
     }
     double vox_ms = (double)(plat_now_ns() - t0) / 1e6;
     for (int i = 0; i < T.res.count; i++) {
-        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &T.res.vols[i]};
+        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &T.res.vols[i], .surface_accel = 1};
         if (scene_add(&T.s, &d, &e)) {
             fprintf(stderr, "bench_render: %s\n", e.msg);
             return 1;
@@ -372,6 +372,86 @@ int main(void)
             fprintf(csv, "naive,%d,%d,2,%.3f,%.3f,,\n", w, h, times[n / 2], times[n - 1]);
         }
     }
+    /* The same terrain with vfly render's default Gaussian splat (sigma 1
+     * voxel): density ramps over a few voxels above the iso surface, so the
+     * density > 0 pyramid is loose there; the surface pyramid is not. */
+    {
+        vtm_params sp = vp;
+        sp.splat_sigma = 1.0;
+        vtm_plan splan;
+        vtm_result sres;
+        scene s_off, s_on;
+        if (vtm_plan_init(&splan, &crop, NULL, &sp, &e) ||
+            vtm_voxelize(&splan, &a, p2, &sres, &e) || scene_init(&s_off, &a, sres.count, &e) ||
+            scene_init(&s_on, &a, sres.count, &e)) {
+            fprintf(stderr, "bench_render: splat: %s\n", e.msg);
+            return 1;
+        }
+        for (int i = 0; i < sres.count; i++) {
+            scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &sres.vols[i]};
+            if (scene_add(&s_off, &d, &e)) {
+                fprintf(stderr, "bench_render: %s\n", e.msg);
+                return 1;
+            }
+            d.surface_accel = 1;
+            if (scene_add(&s_on, &d, &e)) {
+                fprintf(stderr, "bench_render: %s\n", e.msg);
+                return 1;
+            }
+        }
+        int w = sizes[nsizes - 1][0], h = sizes[nsizes - 1][1];
+        camera cams[MAX_FRAMES];
+        for (int f = 0; f < frames; f++) {
+            view vw;
+            path_view(f, frames, &vw);
+            camera_from_angles(&cams[f], vw.eye, vw.yaw, vw.pitch, vw.roll, 60, &e);
+            camera_set_range(&cams[f], 0.5, far_m, &e);
+            render_opts o;
+            render_opts_preset(&o, VF_QUALITY_REFERENCE);
+            render_frame(rc, p2, &s_on, &cams[f], &o, ref + fb * f, w, h, (size_t)w * 3, NULL,
+                         &e);
+        }
+        fprintf(md, "\n## Splatted terrain (sigma 1 voxel, as `vfly render`), %dx%d, 2 threads\n\n"
+                    "| preset | surface pyramid | median ms | p99 ms | PSNR vs reference dB | "
+                    "steps/ray |\n|---|---|---|---|---|---|\n", w, h);
+        for (int q = VF_QUALITY_FAST; q <= VF_QUALITY_BALANCED; q++)
+            for (int on = 0; on <= 1; on++) {
+                render_opts o;
+                render_opts_preset(&o, (vf_quality)q);
+                int n = 0;
+                double se = 0;
+                uint64_t steps = 0, rays = 0;
+                for (int f = 0; f < frames; f++)
+                    for (int r = 0; r < reps; r++) {
+                        render_stats st;
+                        uint64_t a0 = plat_now_ns();
+                        render_frame(rc, p2, on ? &s_on : &s_off, &cams[f], &o, img, w, h,
+                                     (size_t)w * 3, &st, &e);
+                        times[n++] = (double)(plat_now_ns() - a0) / 1e6;
+                        steps += st.steps;
+                        rays += st.rays;
+                        if (r == 0) {
+                            double ps = render_psnr(ref + fb * f, img, w, h, (size_t)w * 3);
+                            se += isinf(ps) ? 0 : pow(10.0, -ps / 10.0);
+                        }
+                    }
+                qsort(times, (size_t)n, sizeof times[0], cmp_d);
+                double med = times[n / 2], p99 = times[(int)ceil(0.99 * n) - 1];
+                double psnr = se == 0 ? INFINITY : -10.0 * log10(se / frames);
+                printf("splat %-8s %s %4dx%-4d 2 thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
+                       "%.1f steps/ray\n",
+                       render_quality_name((vf_quality)q), on ? "surf" : "----", w, h, med, p99,
+                       psnr, (double)steps / (double)rays);
+                fprintf(md, "| %s | %s | %.2f | %.2f | %.2f | %.1f |\n",
+                        render_quality_name((vf_quality)q), on ? "yes" : "no", med, p99, psnr,
+                        (double)steps / (double)rays);
+                fprintf(csv, "vtr_%s_splat%s,%d,%d,2,%.3f,%.3f,%.3f,%.2f\n",
+                        render_quality_name((vf_quality)q), on ? "_surface" : "", w, h, med, p99,
+                        psnr, (double)steps / (double)rays);
+                fflush(stdout);
+            }
+    }
+
     /* The targets, 2 threads, against this run's own baselines. */
     int big = nsizes - 1;
     const char *sz = big ? "1280x720" : "640x480";
