@@ -58,6 +58,13 @@ void scene_set_sun(scene *s, double az_deg, double el_deg)
 static uint16_t surface_top(const volume *v, int i, int j)
 {
     size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
+    if (!v->sparse) {
+        const uint32_t *col = v->vox + c * (size_t)v->nz;
+        for (int k = (int)v->top[c] - 1; k >= 0; k--)
+            if (vox_density(col[k]) >= 128)
+                return (uint16_t)(k + 1);
+        return 0;
+    }
     for (int k = (int)v->top[c] - 1; k >= 0; k--)
         if (vox_density(volume_get(v, i, j, k)) >= 128)
             return (uint16_t)(k + 1);
@@ -202,7 +209,8 @@ vf_status scene_add(scene *s, const scene_inst_desc *d, vf_err *e)
     scene_inst *in = &s->inst[s->count];
     memset(in, 0, sizeof *in);
     arena_mark mark = arena_get_mark(s->a);
-    vf_status st = accel_alloc(s->a, &in->accel, v->nx, v->ny, d->surface_accel != 0, e);
+    int surf = d->surface_accel > 0 || (d->surface_accel == 0 && !v->sparse);
+    vf_status st = accel_alloc(s->a, &in->accel, v->nx, v->ny, surf, e);
     if (st != VF_OK) {
         arena_rewind(s->a, mark);
         return st;

@@ -58,9 +58,10 @@ typedef struct scene_inst_desc {
     double scale[3];        /* 0 = 1 */
     float albedo[3];        /* media; all 0 = 1,1,1 */
     float sigma;            /* media; extinction per metre at density 255; 0 = default */
-    int surface_accel;      /* 1: also build accel.s (2 more bytes per dual cell and level,
-                               about 2.7 bytes per column); renderers with a threshold
-                               >= 127.5 then skip the low-density fuzz of splatted terrain */
+    int surface_accel;      /* accel.s, the surface pyramid (about 2.7 more bytes per
+                               column; renderers with a threshold >= 127.5 then skip the
+                               low-density fuzz of splatted terrain): 0 = built for dense
+                               volumes only, 1 = always, -1 = never */
 } scene_inst_desc;
 
 typedef struct scene_inst {

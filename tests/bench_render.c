@@ -388,7 +388,7 @@ int main(void)
             return 1;
         }
         for (int i = 0; i < sres.count; i++) {
-            scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &sres.vols[i]};
+            scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &sres.vols[i], .surface_accel = -1};
             if (scene_add(&s_off, &d, &e)) {
                 fprintf(stderr, "bench_render: %s\n", e.msg);
                 return 1;

@@ -698,9 +698,9 @@ START_TEST(surface_pyramid)
     vf_err e;
     ck_assert_int_eq(scene_init(&sa, &A, 2, &e), VF_OK);
     ck_assert_int_eq(scene_init(&sb, &A, 2, &e), VF_OK);
-    scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &v};
+    scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &v, .surface_accel = -1};
     ck_assert_int_eq(scene_add(&sa, &d, &e), VF_OK);
-    d.surface_accel = 1;
+    d.surface_accel = 0; /* the default: built for a dense volume */
     ck_assert_int_eq(scene_add(&sb, &d, &e), VF_OK);
     const scene_accel *ac = &sb.inst[0].accel;
     ck_assert_ptr_null(sa.inst[0].accel.s[0]);
