@@ -1,22 +1,28 @@
 /* render_cast — the scanline back end: per-pixel rays through the visible
  * instances.
  *
- * Per ray and instance: clip to the volume box in voxel space, then walk the
- * instance's dual-grid max-height pyramid (scene_accel) from the coarsest
- * level: a cell the ray stays above is skipped whole, a cell it dips into
- * is split into its four children, and at level 0 only the part of the ray
- * below the cell's bound is sampled, every `step` voxels. A sample above the
- * density threshold is refined by bisection between it and the last point
- * known to be below (a sample, or the end of a skipped stretch, where
- * density is exactly 0). Colour is density-weighted trilinear (no dark
- * fringe from empty neighbours), shading is Lambert + ambient from the
- * density gradient, then distance fog towards the horizon colour. Media
- * instances are composited front to back in front of the opaque hit with
- * early termination.
+ * A row is cut into packets of pixels; per packet and instance a
+ * conservative walk of the packet's footprint through the instance's
+ * pyramid gives the depth where any of its rays can first hit (packet_start),
+ * refined per 8-pixel sub-packet. Per ray and instance: clip to the volume
+ * box in voxel space, then walk the dual-grid max-height pyramid
+ * (scene_accel, and its surface pyramid when built): a cell the ray stays
+ * above is skipped, a cell it dips into is split, and at level 0 the part of
+ * the ray below the cell's bound is sampled on a fixed lattice t = k * step
+ * plus geometric points (box entry, level-0 cell entry below the bound, box
+ * exit). Since no sample position depends on where the walk started, the
+ * packet bounds change no pixel. The first sample above the threshold is
+ * refined by false position from the lattice point before it. Colour is
+ * density-weighted trilinear (no dark fringe from empty neighbours),
+ * shading is Lambert + ambient from the density gradient (central
+ * differences, one pass over the voxels), then distance fog towards the
+ * horizon colour. Media instances are composited front to back in front of
+ * the opaque hit with early termination.
  *
  * Everything is float in voxel units relative to the eye (the front end
  * subtracts the eye in double), so far-away cameras lose no precision.
- * Reads the frame state only; writes only its own row. */
+ * Reads the frame state only; writes only its own row; per-job scratch
+ * (the packet's rays, < 16 KB) is on the stack. */
 #include "render_local.h"
 
 #include <math.h>
