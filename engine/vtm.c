@@ -535,6 +535,48 @@ static inline int post_hi(double hv, int R)
     return R ? iceil(hv) + R : ifloor(hv + 0.5);
 }
 
+#ifdef VTM_AVX2
+/* The R = 0 window passes of row_ranges, 4 posts at a time: floor is exact
+ * and H = floor(hv + 0.5) fits an int32, so the bounds are the same. */
+VTM_AVX2_FN static void row_ranges_hard_avx2(const tile_ctx *t, const double *g0, int *vminR,
+                                             int *vminR1, int *lo, int *blo, int *bhi)
+{
+    int gw = t->gw, nx = t->nx, gx = 0, i = 0;
+    const double *g1 = g0 + gw, *g2 = g1 + gw;
+    __m256d half = _mm256_set1_pd(0.5);
+    for (; gx + 4 <= gw; gx += 4) {
+        __m128i a = _mm256_cvttpd_epi32(_mm256_floor_pd(_mm256_add_pd(_mm256_loadu_pd(g0 + gx), half)));
+        __m128i b = _mm256_cvttpd_epi32(_mm256_floor_pd(_mm256_add_pd(_mm256_loadu_pd(g1 + gx), half)));
+        __m128i c = _mm256_cvttpd_epi32(_mm256_floor_pd(_mm256_add_pd(_mm256_loadu_pd(g2 + gx), half)));
+        _mm_storeu_si128((__m128i *)(void *)(vminR1 + gx), _mm_min_epi32(_mm_min_epi32(a, b), c));
+        _mm_storeu_si128((__m128i *)(void *)(vminR + gx), b);
+    }
+    for (; gx < gw; gx++) {
+        int a = ifloor(g0[gx] + 0.5), b = ifloor(g1[gx] + 0.5), c = ifloor(g2[gx] + 0.5);
+        int m = a < b ? a : b;
+        vminR1[gx] = m < c ? m : c;
+        vminR[gx] = b;
+    }
+    __m128i one = _mm_set1_epi32(1);
+    for (; i + 4 <= nx; i += 4) {
+        __m128i m = _mm_min_epi32(_mm_loadu_si128((const __m128i *)(const void *)(vminR1 + i)),
+                                  _mm_loadu_si128((const __m128i *)(const void *)(vminR1 + i + 1)));
+        m = _mm_min_epi32(m, _mm_loadu_si128((const __m128i *)(const void *)(vminR1 + i + 2)));
+        __m128i h = _mm_loadu_si128((const __m128i *)(const void *)(vminR + i + 1));
+        _mm_storeu_si128((__m128i *)(void *)(blo + i), h);
+        _mm_storeu_si128((__m128i *)(void *)(bhi + i), h);
+        _mm_storeu_si128((__m128i *)(void *)(lo + i), _mm_min_epi32(_mm_sub_epi32(h, one), m));
+    }
+    for (; i < nx; i++) {
+        int m = vminR1[i] < vminR1[i + 1] ? vminR1[i] : vminR1[i + 1];
+        m = m < vminR1[i + 2] ? m : vminR1[i + 2];
+        int h = vminR[i + 1];
+        blo[i] = bhi[i] = h;
+        lo[i] = h - 1 < m ? h - 1 : m;
+    }
+}
+#endif
+
 /* Column ranges of tile row j, global voxel indices: lo[i] (thin floor, not
  * yet edge-adjusted), blo[i], bhi[i]. Separable window min/max. */
 static void row_ranges(const tile_ctx *t, int j, uint32_t worker, int **lo_out, int **blo_out,
@@ -546,7 +588,12 @@ static void row_ranges(const tile_ctx *t, int j, uint32_t worker, int **lo_out, 
     int *lo = t->wcols + (size_t)worker * 3 * (size_t)t->nx;
     int *blo = lo + t->nx, *bhi = blo + t->nx;
     const double *g0 = t->grid + (size_t)j * (size_t)gw; /* grid row of d = -(R + 1) */
-    if (R == 0) {
+#ifdef VTM_AVX2
+    if (R == 0 && t->avx2) {
+        row_ranges_hard_avx2(t, g0, vminR, vminR1, lo, blo, bhi);
+    } else
+#endif
+        if (R == 0) {
         const double *g1 = g0 + gw, *g2 = g1 + gw;
         for (int gx = 0; gx < gw; gx++) {
             int a = ifloor(g0[gx] + 0.5), b = ifloor(g1[gx] + 0.5), c = ifloor(g2[gx] + 0.5);
@@ -658,6 +705,9 @@ static void ctx_init(tile_ctx *t, const vtm_plan *pl, int tx, int ty)
     t->gh = t->ny + 2 * t->A;
     t->pw = prof_width(t->R);
     t->dz = divisor_of(pl->dz);
+#ifdef VTM_AVX2
+    t->avx2 = __builtin_cpu_supports("avx2");
+#endif
 }
 
 vf_status vtm_tile_measure(const vtm_plan *pl, int tx, int ty, arena *scratch, pool *workers,
@@ -804,9 +854,6 @@ static void colour_init(tile_ctx *t)
         for (int q = 0; q < 8; q++)
             t->rq[q][s] = t->rt[s][q];
     }
-#ifdef VTM_AVX2
-    t->avx2 = __builtin_cpu_supports("avx2");
-#endif
 }
 
 #ifdef VTM_SSE2
@@ -1301,6 +1348,45 @@ VTM_AVX2_FN static void fill_row_dense_hard_avx2(const tile_ctx *t, int j, rows3
         }
     }
 }
+
+/* Thin sheet, hard fill: column c holds local k in [col_lo, col_lo + col_n),
+ * solid below H - z0; one or two 32-byte stores per column (up to 7 voxels
+ * past it, kept inside the row), the colours as in the dense row. */
+VTM_AVX2_FN static void fill_row_thin_hard_avx2(const tile_ctx *t, int j)
+{
+    const volume *v = t->v;
+    int nx = t->nx, ramp = !t->pl->color;
+    rows3 gr = grid_rows(t, j);
+    const uint32_t *end = row_end(t, j);
+    size_t cbase = (size_t)j * (size_t)nx;
+    __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), eight = _mm256_set1_epi32(8);
+    uint32_t rgb[2][8];
+    int hb[2][8];
+    dense_prep_avx2(t, j, gr, 0, ramp, rgb[0], hb[0]);
+    for (int i0 = 0, c = 0; i0 < nx; i0 += 8, c ^= 1) {
+        int n = nx - i0 < 8 ? nx - i0 : 8;
+        if (i0 + 8 < nx)
+            dense_prep_avx2(t, j, gr, i0 + 8, ramp, rgb[c ^ 1], hb[c ^ 1]);
+        for (int l = 0; l < n; l++) {
+            size_t cidx = cbase + (size_t)(i0 + l);
+            int b = hb[c][l], k0 = v->col_lo[cidx], k1 = k0 + v->col_n[cidx];
+            uint32_t *col = v->vox + v->col_off[cidx] - k0, solid = rgb[c][l] | 0xFF000000u;
+            v->top[cidx] = (uint16_t)b;
+            if (col + k1 + 7 <= end) {
+                __m256i vs = _mm256_set1_epi32((int)solid), vb = _mm256_set1_epi32(b);
+                __m256i k = _mm256_add_epi32(_mm256_set1_epi32(k0), lane);
+                for (int kk = k0; kk < k1; kk += 8) {
+                    _mm256_storeu_si256((__m256i *)(void *)(col + kk),
+                                        _mm256_and_si256(_mm256_cmpgt_epi32(vb, k), vs));
+                    k = _mm256_add_epi32(k, eight);
+                }
+            } else {
+                run1(col + k0, b - k0, solid);
+                run1(col + b, k1 - b, 0);
+            }
+        }
+    }
+}
 #endif
 
 /* One tile row: columns bottom to top, solid, band, empty. */
@@ -1363,6 +1449,12 @@ static void fill_job(void *c, uint32_t jj, uint32_t worker)
 {
     tile_ctx *t = c;
     if (t->R == 0 && t->v->sparse) {
+#ifdef VTM_AVX2
+        if (t->avx2) {
+            fill_row_thin_hard_avx2(t, (int)jj);
+            return;
+        }
+#endif
         fill_row(t, (int)jj, worker);
         return;
     }
