@@ -765,6 +765,8 @@ static float packet_start(const rinst *ri, const render_opts *o, const float cw[
         (*steps)++;
         float z1 = z + (float)(1 << L) / len;
         z1 = z1 > zhi ? zhi : z1;
+        if (!(z1 > z))
+            return z; /* slab below float resolution at this depth: no bound */
         float xmin = INFINITY, xmax = -INFINITY, ymin = INFINITY, ymax = -INFINITY;
         float zmin = INFINITY;
         for (int c = 0; c < nc; c++) {
