@@ -39,6 +39,9 @@ typedef struct render_opts {
     float threshold;      /* surface density, in (0, 255) */
     int packets;          /* 1: scanline packets bound where rays may start (with skip);
                              the image is bit-identical either way, only faster */
+    const struct render_hf *coherent; /* terrain fast path (render_hf.h): terrain instances
+                             it maps for this threshold are cast against their 2.5D
+                             surface map instead of the volume; NULL (default) = off */
 } render_opts;
 
 /* The knobs of a quality preset (VF_QUALITY_* from vfly.h); see

@@ -24,6 +24,7 @@
  * Reads the frame state only; writes only its own row; per-job scratch
  * (the packet's rays, < 16 KB) is on the stack. */
 #include "render_local.h"
+#include "render_hf.h"
 
 #include <math.h>
 #include <stddef.h>
@@ -458,6 +459,19 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
     return 0;
 }
 
+/* cast_inst, or the instance's surface map when render_opts.coherent has one. */
+static int cast_any(const rinst *ri, const render_opts *o, const float dw[3], float t0, float t1,
+                    float tmin, int l0, float *t_hit, uint64_t *steps)
+{
+    if (ri->hf) {
+        float d[3];
+        for (int i = 0; i < 3; i++)
+            d[i] = ri->m[i * 3] * dw[0] + ri->m[i * 3 + 1] * dw[1] + ri->m[i * 3 + 2] * dw[2];
+        return render_hf_cast(ri->hf, ri->o, d, t0, t1, l0, t_hit, steps);
+    }
+    return cast_inst(ri, o, dw, t0, t1, tmin, l0, t_hit, steps);
+}
+
 float render_cast_opaque(const rframe *f, const int *list, int n, const float d[3], float t0,
                          float t1, int *hit_inst, float hit_p[3], uint64_t *steps)
 {
@@ -470,7 +484,7 @@ float render_cast_opaque(const rframe *f, const int *list, int n, const float d[
         if (ri->kind == SCENE_MEDIA)
             continue;
         float th;
-        if (cast_inst(ri, &f->o, d, t0, best, t0, SCENE_ACCEL_LEVELS, &th, steps) && th < best) {
+        if (cast_any(ri, &f->o, d, t0, best, t0, SCENE_ACCEL_LEVELS, &th, steps) && th < best) {
             best = th;
             bi = list[k];
         }
@@ -932,7 +946,7 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
                     float t0 = ts > ptn[r] ? ts : ptn[r];
                     float th;
                     if (t0 < pbest[r] &&
-                        cast_inst(ri, &f->o, pd[r], t0, pbest[r], ptn[r], l0, &th, &steps) &&
+                        cast_any(ri, &f->o, pd[r], t0, pbest[r], ptn[r], l0, &th, &steps) &&
                         th < pbest[r]) {
                         pbest[r] = th;
                         phit[r] = list[k];

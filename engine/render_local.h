@@ -27,6 +27,7 @@ typedef struct rinst {
     int nx, ny, nz;
     size_t sj; /* nx * nz: voxels between rows j and j + 1 */
     float zbox_lo, zbox_hi; /* depth range (along the view) of the box */
+    const struct render_hf_inst *hf; /* render_opts.coherent's map of it, or NULL */
 } rinst;
 
 typedef struct rframe {
