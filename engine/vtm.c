@@ -9,6 +9,16 @@
  *      (below blo it is 255, from bhi up 0) and the thin-sheet floor lo, from
  *      separable window minima/maxima of the grid.
  *   3. fill: columns written contiguously, bottom to top: solid, band, empty.
+ * The dense hard fill (no splat) skips the grid: each job, a band of rows,
+ * computes the three height rows it reads. Its measure skips the windows: all
+ * bounds are monotone in the height, so the min and max height of the dilated
+ * tile give the z range.
+ *
+ * Speed (docs/modeling.md): integer floor/ceil instead of libm, division by
+ * a power of two as a multiply (the same rounding), SSE2 and run-time AVX2
+ * paths for the ramp, the column stores and the height spans. Every path does
+ * the same IEEE operations in the same order, so the bytes never depend on
+ * the path, the compiler or the thread count.
  *
  * Density with splat: the partial-volume occupancy O(k) = clamp(hv - k, 0, 1)
  * of every column convolved with a separable discrete Gaussian g (sum 1,
