@@ -585,7 +585,7 @@ static int bench_quality(bench *b, sbuf *md, sbuf *csv)
         }
         for (int i = 0; i < nrows; i++) {
             int w = QW * rows[i].scale_pct / 100, h = QH * rows[i].scale_pct / 100;
-            double t[MAX_REPEAT], c[MAX_REPEAT];
+            double t[MAX_REPEAT] = {0}, c[MAX_REPEAT] = {0};
             for (int rep = -1; rep < b->repeat; rep++) {
                 uint64_t t0 = plat_now_ns();
                 double c0 = cpu_now();
@@ -681,7 +681,7 @@ static int bench_accuracy(bench *b, sbuf *md, sbuf *csv)
                     pool_destroy(p);
                     return cli_fail("bench: accuracy: %s", e.msg);
                 }
-                double t[MAX_REPEAT], rms = 0, maxe = 0;
+                double t[MAX_REPEAT] = {0}, rms = 0, maxe = 0;
                 size_t voxels = 0;
                 for (int rep = -1; rep < b->repeat; rep++) {
                     arena_mark m1 = arena_get_mark(b->a);

@@ -128,6 +128,7 @@ int cmd_pack(int argc, char **argv)
     if (cli_arena_init(&a, cli_arena_default_bytes(), "pack"))
         return 1;
     raster in[MAX_INPUTS], elev, col;
+    memset(&elev, 0, sizeof elev);
     vf_err e;
     int rc = 0;
     for (int i = 0; i < n && !rc; i++)
@@ -138,8 +139,9 @@ int cmd_pack(int argc, char **argv)
     if (!rc)
         rc = mosaic(in, n, names, &a, &elev);
     pack_info pi;
-    double sx, sy;
-    packer_spacing(&elev, &sx, &sy);
+    double sx = 1, sy = 1;
+    if (!rc)
+        packer_spacing(&elev, &sx, &sy);
     if (!rc && pack_plan(&pi, (uint32_t)elev.width, (uint32_t)elev.height, tile, color != NULL, sx,
                          sy, sigma, &e) != VF_OK)
         rc = cli_fail("%s: %s", names[0], e.msg);
