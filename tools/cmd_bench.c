@@ -568,7 +568,7 @@ static int bench_quality(bench *b, sbuf *md, sbuf *csv)
             pool_destroy(p);
             return cli_fail("bench: quality scene %u: %s", seed, e.msg);
         }
-        double wx = tsize * 30.0, wy = tsize * 30.0;
+        double wx = tsize * 30.0, wy = wx; /* a square terrain, 30 m posts */
         double eye[3] = {0.5 * wx, -0.05 * wy, 900.0}, look[3] = {0.5 * wx, 0.6 * wy, 0.0};
         double up[3] = {0, 0, 1};
         camera cam;
