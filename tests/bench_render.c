@@ -20,6 +20,7 @@
 #include "plat.h"
 #include "pool.h"
 #include "render.h"
+#include "render_hf.h"
 #include "scene.h"
 #include "testutil.h"
 #include "vtm.h"
@@ -59,6 +60,7 @@ static double load_avg(void)
 
 /* Medians kept for the target summary: [size][preset][threads - 1]. */
 static double med_vtr[2][4][2], psnr_vtr[2][4], med_col[2][2], med_naive = -1;
+static double med_coh[2][2], psnr_coh[2]; /* balanced + render_opts.coherent */
 
 /* ---- naive fixed-step marcher ----------------------------------------- */
 
@@ -278,6 +280,14 @@ int main(void)
         fprintf(stderr, "bench_render: %s\n", e.msg);
         return 1;
     }
+    render_hf *hf;
+    uint64_t h0 = plat_now_ns();
+    if (render_hf_build(&a, &T.s, 127.5f, &hf, &e)) {
+        fprintf(stderr, "bench_render: %s\n", e.msg);
+        return 1;
+    }
+    printf("surface map (render_hf) built in %.1f ms, %zu bytes\n",
+           (double)(plat_now_ns() - h0) / 1e6, render_hf_bytes(&T.s));
     size_t fb = (size_t)1280 * 720 * 3;
     uint8_t *ref = arena_push(&a, fb * MAX_FRAMES, 64), *img = arena_push(&a, fb, 64);
     double times[MAX_FRAMES * 4];
@@ -333,6 +343,43 @@ int main(void)
                         (double)steps / (double)rays);
                 fflush(stdout);
             }
+        /* the terrain fast path (render_hf), balanced knobs */
+        for (int th = 1; th <= 2; th++) {
+            render_opts o;
+            render_opts_preset(&o, VF_QUALITY_BALANCED);
+            o.coherent = hf;
+            int n = 0;
+            double se = 0;
+            uint64_t steps = 0, rays = 0;
+            for (int f = 0; f < frames; f++)
+                for (int r = 0; r < reps; r++) {
+                    render_stats st;
+                    uint64_t a0 = plat_now_ns();
+                    render_frame(rc, th == 1 ? p1 : p2, &T.s, &cams[f], &o, img, w, h,
+                                 (size_t)w * 3, &st, &e);
+                    times[n++] = (double)(plat_now_ns() - a0) / 1e6;
+                    steps += st.steps;
+                    rays += st.rays;
+                    if (r == 0) {
+                        double ps = render_psnr(ref + fb * f, img, w, h, (size_t)w * 3);
+                        se += isinf(ps) ? 0 : pow(10.0, -ps / 10.0);
+                    }
+                }
+            qsort(times, (size_t)n, sizeof times[0], cmp_d);
+            double med = times[n / 2], p99 = times[(int)ceil(0.99 * n) - 1];
+            double psnr = se == 0 ? INFINITY : -10.0 * log10(se / frames);
+            med_coh[si][th - 1] = med;
+            psnr_coh[si] = psnr;
+            printf("%-10s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
+                   "%.1f steps/ray\n", "coherent", w, h, th, med, p99, psnr,
+                   (double)steps / (double)rays);
+            fprintf(md, "| vtr balanced --coherent | %dx%d | %d | %.2f | %.2f | %.1f | %.2f | "
+                        "%.1f |\n", w, h, th, med, p99, 1000.0 / med, psnr,
+                    (double)steps / (double)rays);
+            fprintf(csv, "vtr_balanced_coherent,%d,%d,%d,%.3f,%.3f,%.3f,%.2f\n", w, h, th, med,
+                    p99, psnr, (double)steps / (double)rays);
+            fflush(stdout);
+        }
         /* baselines, same path */
         for (int th = 1; th <= 2; th++) {
             int n = 0;
@@ -399,6 +446,11 @@ int main(void)
                 return 1;
             }
         }
+        render_hf *shf; /* the fast path's surface map of the splatted tiles */
+        if (render_hf_build(&a, &s_on, 127.5f, &shf, &e)) {
+            fprintf(stderr, "bench_render: %s\n", e.msg);
+            return 1;
+        }
         int w = sizes[nsizes - 1][0], h = sizes[nsizes - 1][1];
         camera cams[MAX_FRAMES];
         for (int f = 0; f < frames; f++) {
@@ -415,9 +467,10 @@ int main(void)
                     "| preset | surface pyramid | median ms | p99 ms | PSNR vs reference dB | "
                     "steps/ray |\n|---|---|---|---|---|---|\n", w, h);
         for (int q = VF_QUALITY_FAST; q <= VF_QUALITY_BALANCED; q++)
-            for (int on = 0; on <= 1; on++) {
+            for (int on = 0; on <= 2; on++) { /* 2: surface pyramid + coherent */
                 render_opts o;
                 render_opts_preset(&o, (vf_quality)q);
+                o.coherent = on == 2 ? shf : NULL;
                 int n = 0;
                 double se = 0;
                 uint64_t steps = 0, rays = 0;
@@ -440,13 +493,16 @@ int main(void)
                 double psnr = se == 0 ? INFINITY : -10.0 * log10(se / frames);
                 printf("splat %-8s %s %4dx%-4d 2 thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
                        "%.1f steps/ray\n",
-                       render_quality_name((vf_quality)q), on ? "surf" : "----", w, h, med, p99,
-                       psnr, (double)steps / (double)rays);
+                       render_quality_name((vf_quality)q),
+                       on == 2 ? "coh " : (on ? "surf" : "----"), w, h, med, p99, psnr,
+                       (double)steps / (double)rays);
                 fprintf(md, "| %s | %s | %.2f | %.2f | %.2f | %.1f |\n",
-                        render_quality_name((vf_quality)q), on ? "yes" : "no", med, p99, psnr,
+                        render_quality_name((vf_quality)q),
+                        on == 2 ? "yes, --coherent" : (on ? "yes" : "no"), med, p99, psnr,
                         (double)steps / (double)rays);
                 fprintf(csv, "vtr_%s_splat%s,%d,%d,2,%.3f,%.3f,%.3f,%.2f\n",
-                        render_quality_name((vf_quality)q), on ? "_surface" : "", w, h, med, p99,
+                        render_quality_name((vf_quality)q),
+                        on == 2 ? "_surface_coherent" : (on ? "_surface" : ""), w, h, med, p99,
                         psnr, (double)steps / (double)rays);
                 fflush(stdout);
             }
@@ -469,6 +525,13 @@ int main(void)
                 med_naive / fst0 >= 20 ? "yes" : "no");
     fprintf(md, "| balanced within 2x of the column renderer | %.1fx its time | %s |\n",
             bal / med_col[big][1], bal <= 2 * med_col[big][1] ? "yes" : "no");
+    double coh = med_coh[big][1];
+    fprintf(md, "| balanced --coherent >= 60 frames/s | %.1f frames/s | %s |\n", 1000.0 / coh,
+            1000.0 / coh >= 60 ? "yes" : "no");
+    fprintf(md, "| balanced --coherent PSNR >= 35 dB | %.2f dB | %s |\n", psnr_coh[big],
+            psnr_coh[big] >= 35 ? "yes" : "no");
+    fprintf(md, "| balanced --coherent within 2x of the column renderer | %.1fx its time | %s |\n",
+            coh / med_col[big][1], coh <= 2 * med_col[big][1] ? "yes" : "no");
     fprintf(md, "\nLoad average at end: %.2f.\n", load_avg());
     fclose(md);
     fclose(csv);

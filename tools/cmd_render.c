@@ -19,6 +19,7 @@
 #include "plat.h"
 #include "pool.h"
 #include "render.h"
+#include "render_hf.h"
 #include "save.h"
 #include "scene.h"
 #include "vtm.h"
@@ -29,7 +30,7 @@ int cmd_render(int argc, char **argv);
     "usage: vfly render INPUT [--color FILE] --size WxH [--eye X,Y,Z --look X,Y,Z [--up X,Y,Z]] " \
     "[--fov DEG] [--quality fast|balanced|high|reference] [--ssaa N] [--step VOXELS] "            \
     "[--interp nearest|trilinear] [--refine N] [--sun AZ,EL] [--fog PER_M] [--threads N] "        \
-    "[--splat SIGMA] [--zscale M] [--repeat N] --out FILE.(png|ppm)"
+    "[--splat SIGMA] [--zscale M] [--repeat N] [--coherent] --out FILE.(png|ppm)"
 
 /* Terrain inputs are voxelized with the report's Gaussian splat by default:
  * without it the surface is stair-stepped at the vertical voxel size. */
@@ -172,7 +173,7 @@ int cmd_render(int argc, char **argv)
     double eye[3], look[3], up[3] = {0, 0, 1}, fov = CAMERA_DEFAULT_FOV_DEG;
     double ssaa = 0, step = 0, refine = -1, fog = -1, sun[3];
     double splat = RENDER_DEFAULT_SPLAT, zscale = 0;
-    int have_sun = 0;
+    int have_sun = 0, coherent = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -185,6 +186,10 @@ int cmd_render(int argc, char **argv)
             quality = v;
         else if (!strcmp(a, "--interp"))
             interp = v;
+        else if (!strcmp(a, "--coherent")) {
+            coherent = 1;
+            two = 0;
+        }
         else if (!strcmp(a, "--size")) {
             if (!v || cli_parse_size(v, 16384, &w, &h))
                 return cli_fail("--size: expected WxH (1..16384), got '%s'", v ? v : "");
@@ -345,6 +350,18 @@ int cmd_render(int argc, char **argv)
         }
         camera_set_range(&cam, CAMERA_DEFAULT_NEAR, fmax(far_m * 1.01, 1.0), &e);
     }
+    double map_ms = 0;
+    if (coherent) {
+        /* the terrain surface map, once, before any frame */
+        render_hf *hf;
+        uint64_t t0 = plat_now_ns();
+        if (render_hf_build(&a, &s, o.threshold, &hf, &e) != VF_OK) {
+            cli_fail("render: %s", e.msg);
+            goto done;
+        }
+        map_ms = (double)(plat_now_ns() - t0) / 1e6;
+        o.coherent = hf;
+    }
     render_desc rd = {.max_w = w, .max_h = h, .max_instances = s.count,
                       .workers = (int)pool_width(p)};
     render_ctx *rctx;
@@ -381,6 +398,8 @@ int cmd_render(int argc, char **argv)
     printf("rays: %llu\n", (unsigned long long)st.rays);
     printf("sky_rays: %llu\n", (unsigned long long)st.misses);
     printf("steps_per_ray: %.2f\n", (double)st.steps / (double)st.rays);
+    if (coherent)
+        printf("coherent_map_ms: %.3f\n", map_ms);
     printf("eye: %.3f,%.3f,%.3f\n", eye[0], eye[1], eye[2]);
     printf("look: %.3f,%.3f,%.3f\n", look[0], look[1], look[2]);
     rc = 0;
