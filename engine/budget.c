@@ -3,7 +3,7 @@
  * The ladder is ordered by cost: every step is cheaper than the one before
  * it on every knob, so "degrade" always saves time. Resolution goes first
  * because its cost is the most predictable (rays ~ scale^2); the step size
- * and the LOD bias follow. */
+ * and the LOD bias follow. The last steps trade resolution only. */
 #include "budget.h"
 
 #include <string.h>
@@ -11,6 +11,10 @@
 static const budget_knobs ladder[BUDGET_STEPS] = {
     {1.00f, 1.00f, 0.0f}, {0.85f, 1.00f, 0.0f}, {0.75f, 1.25f, 0.0f}, {0.65f, 1.25f, 0.5f},
     {0.55f, 1.50f, 0.5f}, {0.50f, 1.75f, 1.0f}, {0.40f, 2.00f, 1.0f}, {0.33f, 2.50f, 1.5f},
+    /* Resolution is the knob that still buys time once the renderer samples
+     * a fixed lattice (step size changes its cost by only a few percent), so
+     * the cheapest steps go further down in resolution. */
+    {0.25f, 2.50f, 2.0f}, {0.20f, 2.50f, 2.0f},
 };
 
 #define EMA_ALPHA 0.25

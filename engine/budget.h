@@ -23,7 +23,7 @@
 
 #include <stdint.h>
 
-#define BUDGET_STEPS 8
+#define BUDGET_STEPS 10
 
 typedef struct budget_knobs {
     float res_scale;  /* render at this fraction of the output size (then upscale) */
