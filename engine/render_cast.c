@@ -65,13 +65,6 @@ static inline uint32_t fetch(const volume *v, int terrain, int i, int j, int k)
     return k < 0 ? (col[0] | 0xFF000000u) : col[k];
 }
 
-/* floorf without a libm call (the x86-64 baseline has no roundss); |x| is
- * far below 2^31 here: sample points lie inside (or 1 voxel around) a box. */
-static inline int ifloor(float x)
-{
-    int i = (int)x;
-    return i - (x < (float)i);
-}
 
 /* The 8 voxels around p (cell-centred: voxel k's sample sits at k + 0.5)
  * and the fractional position inside that cell. */
@@ -83,7 +76,7 @@ typedef struct cell8 {
 static inline void gather(const volume *v, int terrain, float x, float y, float z, cell8 *g)
 {
     float u = x - 0.5f, w = y - 0.5f, s = z - 0.5f;
-    int i = ifloor(u), j = ifloor(w), k = ifloor(s);
+    int i = render_ifloor(u), j = render_ifloor(w), k = render_ifloor(s);
     g->fx = u - (float)i;
     g->fy = w - (float)j;
     g->fz = s - (float)k;
@@ -129,14 +122,14 @@ static inline __attribute__((always_inline)) float density(const rinst *ri, int 
                                                              float y, float z)
 {
     if (interp == RENDER_NEAREST) {
-        int i = ifloor(x), j = ifloor(y), k = ifloor(z);
+        int i = render_ifloor(x), j = render_ifloor(y), k = render_ifloor(z);
         if (ri->dense && (unsigned)i < (unsigned)ri->nx && (unsigned)j < (unsigned)ri->ny &&
             (unsigned)k < (unsigned)ri->nz)
             return A8(ri->vox[(size_t)j * ri->sj + (size_t)i * (size_t)ri->nz + (size_t)k]);
         return A8(fetch(ri->v, ri->terrain, i, j, k));
     }
     float u = x - 0.5f, w = y - 0.5f, s = z - 0.5f;
-    int i = ifloor(u), j = ifloor(w), k = ifloor(s);
+    int i = render_ifloor(u), j = render_ifloor(w), k = render_ifloor(s);
     if (ri->dense && (unsigned)i < (unsigned)(ri->nx - 1) && (unsigned)j < (unsigned)(ri->ny - 1) &&
         (unsigned)k < (unsigned)(ri->nz - 1)) {
         float fx = u - (float)i, fy = w - (float)j, fz = s - (float)k;
@@ -376,24 +369,10 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
     float t = ta;
     while (t < tb) {
         (*steps)++;
-        float px = ox + dx * t, py = oy + dy * t;
-        int ix = ifloor(px), iy = ifloor(py);
-        ix = ix < 0 ? 0 : ix;
-        iy = iy < 0 ? 0 : iy;
-        int cx = ix >> l, cy = iy >> l;
         int wl = ac->w[l];
-        cx = cx >= wl ? wl - 1 : cx;
-        cy = cy >= ac->h[l] ? ac->h[l] - 1 : cy;
-        float tx = dx != 0.0f ? ((float)((cx + ax) << l) - ox) * idx : INFINITY;
-        float ty = dy != 0.0f ? ((float)((cy + ay) << l) - oy) * idy : INFINITY;
-        int xexit = tx <= ty;
-        float te = xexit ? tx : ty;
-        float minstep = t * 2.5e-7f;
-        minstep = minstep > eps ? minstep : eps;
-        if (te < t + minstep)
-            te = t + minstep;
-        if (te > tb)
-            te = tb;
+        pyr_step ps = pyr_cell_exit(ox, oy, dx, dy, idx, idy, ax, ay, eps, l, wl, ac->h[l], t, tb);
+        int cx = ps.cx, cy = ps.cy, xexit = ps.xexit;
+        float te = ps.te;
         size_t at = (size_t)cy * (size_t)wl + (size_t)cx;
         float H = (float)ac->m[l][at] + hoff;
         if (sp) {
@@ -521,7 +500,7 @@ static void surface(const rframe *f, const rinst *ri, const float p[3], float co
         /* The common case in one pass over the 2x2x2 block and its 24
          * face neighbours (same arithmetic as the general path below). */
         float u = p[0] - 0.5f, vv = p[1] - 0.5f, s = p[2] - 0.5f;
-        int i = ifloor(u), j = ifloor(vv), k = ifloor(s);
+        int i = render_ifloor(u), j = render_ifloor(vv), k = render_ifloor(s);
         if (i >= 1 && j >= 1 && k >= 1 && i + 2 < ri->nx && j + 2 < ri->ny && k + 2 < ri->nz) {
             float fx = u - (float)i, fy = vv - (float)j, fz = s - (float)k;
             size_t si = (size_t)ri->nz, sj = ri->sj;
@@ -589,7 +568,7 @@ static void surface(const rframe *f, const rinst *ri, const float p[3], float co
          * fractions, so it is the trilinear blend (weights w) of the voxel
          * central differences: 32 reads instead of 6 x 8. */
         float u = p[0] - 0.5f, vv = p[1] - 0.5f, s = p[2] - 0.5f;
-        int i = ifloor(u), j = ifloor(vv), k = ifloor(s);
+        int i = render_ifloor(u), j = render_ifloor(vv), k = render_ifloor(s);
         if (ri->dense && i >= 1 && j >= 1 && k >= 1 && i + 2 < ri->nx && j + 2 < ri->ny &&
             k + 2 < ri->nz) {
             size_t si = (size_t)ri->nz, sj = ri->sj;
@@ -809,8 +788,8 @@ static float packet_start(const rinst *ri, const render_opts *o, const float cw[
             while (l < top && (float)(1 << l) < span)
                 l++;
             int wl = ac->w[l], hl = ac->h[l];
-            int cx0 = ifloor(xmin) >> l, cx1 = ifloor(xmax) >> l;
-            int cy0 = ifloor(ymin) >> l, cy1 = ifloor(ymax) >> l;
+            int cx0 = render_ifloor(xmin) >> l, cx1 = render_ifloor(xmax) >> l;
+            int cy0 = render_ifloor(ymin) >> l, cy1 = render_ifloor(ymax) >> l;
             cx1 = cx1 >= wl ? wl - 1 : cx1;
             cy1 = cy1 >= hl ? hl - 1 : cy1;
             cx0 = cx0 > cx1 ? cx1 : cx0;

@@ -22,14 +22,11 @@
  * reads them only (any number of threads). */
 #include "render_hf.h"
 
+#include "render_local.h"
+
 #include <math.h>
 #include <string.h>
 
-static inline int ifloor(float x)
-{
-    int i = (int)x;
-    return i - (x < (float)i);
-}
 
 static inline int clampi(int v, int lo, int hi)
 {
@@ -246,24 +243,11 @@ int render_hf_cast(const render_hf_inst *h, const float o[3], const float d[3], 
     float t = ta;
     while (t < tb) {
         (*steps)++;
-        float px = ox + dx * t, py = oy + dy * t;
-        int ix = ifloor(px), iy = ifloor(py);
-        ix = ix < 0 ? 0 : ix;
-        iy = iy < 0 ? 0 : iy;
-        int cx = ix >> l, cy = iy >> l;
         int wl = h->w[l];
-        cx = cx >= wl ? wl - 1 : cx;
-        cy = cy >= h->h[l] ? h->h[l] - 1 : cy;
-        float tx = dx != 0.0f ? ((float)((cx + ax) << l) - ox) * idx : INFINITY;
-        float ty = dy != 0.0f ? ((float)((cy + ay) << l) - oy) * idy : INFINITY;
-        int xexit = tx <= ty;
-        float te = xexit ? tx : ty;
-        float minstep = t * 2.5e-7f;
-        minstep = minstep > eps ? minstep : eps;
-        if (te < t + minstep)
-            te = t + minstep;
-        if (te > tb)
-            te = tb;
+        pyr_step ps = pyr_cell_exit(ox, oy, dx, dy, idx, idy, ax, ay, eps, l, wl, h->h[l], t, tb);
+        int cx = ps.cx, cy = ps.cy, xexit = ps.xexit;
+        float te = ps.te;
+        float px = ox + dx * t, py = oy + dy * t;
         float H = h->mx[l][(size_t)cy * (size_t)wl + (size_t)cx] + 1e-3f;
         float z0 = oz + dz * t, z1 = oz + dz * te;
         float zmin = z0 < z1 ? z0 : z1;

@@ -3,6 +3,8 @@
 #ifndef VF_RENDER_LOCAL_H
 #define VF_RENDER_LOCAL_H
 
+#include <math.h>
+
 #include "render.h"
 
 /* One visible instance, prepared camera-relative for this frame. */
@@ -62,5 +64,53 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker);
  * the instance index and voxel-space point of the hit. */
 float render_cast_opaque(const rframe *f, const int *list, int n, const float d[3], float t0,
                          float t1, int *hit_inst, float hit_p[3], uint64_t *steps);
+
+/* floorf without a libm call (the x86-64 baseline has no roundss); |x| is
+ * far below 2^31 here: sample points lie inside (or 1 voxel around) a box. */
+static inline int render_ifloor(float x)
+{
+    int i = (int)x;
+    return i - (x < (float)i);
+}
+
+/* One step of a max-pyramid walk in the xy plane, shared by the volume and
+ * the heightfield casters. The ray is (ox + dx t, oy + dy t) in pyramid-grid
+ * units; idx, idy are 1/dx, 1/dy (INFINITY where 0); ax, ay are 1 when the
+ * ray leaves cells through their + edge; eps is the minimum sideways
+ * progress. Returns the level-l cell under the ray at t, clamped to the
+ * wl x hl grid, and te, where the ray leaves it: at least a minimum step
+ * past t (so rounding cannot stall), at most tb. */
+typedef struct pyr_step {
+    int cx, cy, xexit;
+    float te;
+} pyr_step;
+
+static inline pyr_step pyr_cell_exit(float ox, float oy, float dx, float dy, float idx, float idy,
+                                     int ax, int ay, float eps, int l, int wl, int hl, float t,
+                                     float tb)
+{
+    pyr_step s;
+    float px = ox + dx * t, py = oy + dy * t;
+    int ix = render_ifloor(px), iy = render_ifloor(py);
+    ix = ix < 0 ? 0 : ix;
+    iy = iy < 0 ? 0 : iy;
+    int cx = ix >> l, cy = iy >> l;
+    cx = cx >= wl ? wl - 1 : cx;
+    cy = cy >= hl ? hl - 1 : cy;
+    float tx = dx != 0.0f ? ((float)((cx + ax) << l) - ox) * idx : INFINITY;
+    float ty = dy != 0.0f ? ((float)((cy + ay) << l) - oy) * idy : INFINITY;
+    s.xexit = tx <= ty;
+    float te = s.xexit ? tx : ty;
+    float minstep = t * 2.5e-7f;
+    minstep = minstep > eps ? minstep : eps;
+    if (te < t + minstep)
+        te = t + minstep;
+    if (te > tb)
+        te = tb;
+    s.cx = cx;
+    s.cy = cy;
+    s.te = te;
+    return s;
+}
 
 #endif
