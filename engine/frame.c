@@ -6,8 +6,10 @@
  * scale, a per-frame arena (the scene's instance table, rewound every
  * frame), and the streamer (loader scratch + the tile ring, which takes
  * what is left unless ring_bytes says otherwise). vf_engine_frame then
- * allocates nothing: plan (stream) -> render -> nearest upscale -> unpin ->
- * inline loads (loaders = 0) -> budget update. */
+ * allocates nothing: plan (stream) -> the drawn tiles' surface maps
+ * (coherent: struct copies into the per-frame arena; the loaders built the
+ * maps into the slots) -> render -> nearest upscale -> unpin -> inline
+ * loads (loaders = 0) -> budget update. */
 #include <math.h>
 #include <string.h>
 
@@ -30,6 +32,7 @@ typedef struct fly_state {
     uint8_t *low; /* max_w * max_h * 3 */
     int max_w, max_h;
     int loaders;
+    int coherent; /* 1: render through the tiles' surface maps */
     uint32_t max_loads;
     camera cam;
     double vel[3];
@@ -76,6 +79,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
     f->loaders = d->loaders;
     f->max_loads = d->max_loads ? d->max_loads : 8;
     f->quality = e->cfg.quality;
+    f->coherent = d->coherent >= 0;
     vf_err *er = &e->err;
     uint8_t hdr[PACK_HEADER_BYTES];
     vf_status s = read_tramp(f, 0, hdr, sizeof hdr, er);
@@ -111,6 +115,11 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                       .loader_priority = d->loader_priority,
                       .max_requests = f->max_loads,
                       .lod_px = d->lod_px};
+    if (f->coherent) {
+        render_opts po;
+        render_opts_preset(&po, f->quality);
+        sd.hf_threshold = po.threshold; /* the maps must match the frames' threshold */
+    }
     /* The ring takes what is left after the fixed parts, which themselves
      * grow with the slot count (renderer instances, plan lists): iterate. */
     size_t slot_bytes = stream_slot_bytes(&f->pi);
@@ -127,7 +136,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                               .workers = (int)pool_width(e->pool)};
             size_t fixed = stream_fixed_bytes(&sd) + render_ctx_bytes(&gd) +
                            (size_t)f->max_w * f->max_h * 3 + (size_t)(g + 1) * sizeof(scene_inst) +
-                           (64u << 10);
+                           stream_frame_hf_bytes(g + 1) + (64u << 10);
             guess = left > fixed ? (left - fixed) / (slot_bytes + 256) : 0;
         }
         slots = (uint32_t)(guess > 4096 ? 4096 : guess);
@@ -164,7 +173,9 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         s = err_set(er, VF_ERR_NOMEM, "load pack: frame buffer: %s", a->error);
         goto fail;
     }
-    s = arena_sub(a, &f->frame, (size_t)(slots + 1) * sizeof(scene_inst) + 4096, "frame", er);
+    s = arena_sub(a, &f->frame,
+                  (size_t)(slots + 1) * sizeof(scene_inst) + stream_frame_hf_bytes(slots + 1) + 4096,
+                  "frame", er);
     if (s == VF_OK)
         s = stream_create(a, &sd, &f->st, er);
     if (s == VF_OK)
@@ -270,6 +281,15 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
     render_opts o;
     render_opts_preset(&o, f->quality);
     o.step *= k.step_scale;
+    if (f->coherent) {
+        render_hf *hf = NULL;
+        s = stream_frame_hf(f->st, &f->frame, &sc, &hf, &e->err);
+        if (s != VF_OK) {
+            stream_end_frame(f->st);
+            return s;
+        }
+        o.coherent = hf;
+    }
     render_stats rs = {0};
     uint64_t tr = plat_now_ns();
     int direct = rw == fb->width && rh == fb->height;

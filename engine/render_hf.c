@@ -116,6 +116,43 @@ static void fill(render_hf_inst *h)
     }
 }
 
+size_t render_hf_inst_bytes(int nx, int ny)
+{
+    if (nx < 1 || ny < 1 || (size_t)nx > SIZE_MAX / 16 / (size_t)ny)
+        return 0;
+    return inst_bytes(nx, ny);
+}
+
+/* Allocates h's map for si (zs + the max-mip levels) from a and fills it;
+ * NULL-free result or VF_ERR_NOMEM (the caller rewinds). */
+static vf_status alloc_fill(arena *a, const scene_inst *si, float thr, render_hf_inst *h)
+{
+    memset(h, 0, sizeof *h);
+    h->nx = si->vol->nx;
+    h->ny = si->vol->ny;
+    h->thr = thr;
+    h->zs = arena_push_array(a, (size_t)h->nx * (size_t)h->ny, sizeof(float), 64);
+    if (!h->zs)
+        return VF_ERR_NOMEM;
+    int w = h->nx + 1, hh = h->ny + 1, l = 0;
+    while (l < SCENE_ACCEL_LEVELS) {
+        h->w[l] = w;
+        h->h[l] = hh;
+        h->mx[l] = arena_push_array(a, (size_t)w * (size_t)hh, sizeof(float), 64);
+        if (!h->mx[l])
+            return VF_ERR_NOMEM;
+        l++;
+        if (w == 1 && hh == 1)
+            break;
+        w = (w + 1) / 2;
+        hh = (hh + 1) / 2;
+    }
+    h->levels = l;
+    h->si = si;
+    fill(h);
+    return VF_OK;
+}
+
 vf_status render_hf_build(arena *a, const scene *s, float thr, render_hf **out, vf_err *e)
 {
     *out = NULL;
@@ -134,36 +171,48 @@ vf_status render_hf_build(arena *a, const scene *s, float thr, render_hf **out, 
         render_hf_inst *h = &in[k];
         memset(h, 0, sizeof *h);
         const scene_inst *si = &s->inst[k];
-        if (!is_mapped(si))
-            continue;
-        h->nx = si->vol->nx;
-        h->ny = si->vol->ny;
-        h->thr = thr;
-        h->zs = arena_push_array(a, (size_t)h->nx * (size_t)h->ny, sizeof(float), 64);
-        if (!h->zs)
+        if (is_mapped(si) && alloc_fill(a, si, thr, h) != VF_OK)
             goto nomem;
-        int w = h->nx + 1, hh = h->ny + 1, l = 0;
-        while (l < SCENE_ACCEL_LEVELS) {
-            h->w[l] = w;
-            h->h[l] = hh;
-            h->mx[l] = arena_push_array(a, (size_t)w * (size_t)hh, sizeof(float), 64);
-            if (!h->mx[l])
-                goto nomem;
-            l++;
-            if (w == 1 && hh == 1)
-                break;
-            w = (w + 1) / 2;
-            hh = (hh + 1) / 2;
-        }
-        h->levels = l;
-        h->si = si;
-        fill(h);
     }
     *out = hf;
     return VF_OK;
 nomem:
     arena_rewind(a, mk);
     return err_set(e, VF_ERR_NOMEM, "render_hf: surface map: %s", a->error);
+}
+
+vf_status render_hf_build_inst(arena *a, const scene_inst *si, float thr, render_hf_inst *out,
+                               vf_err *e)
+{
+    memset(out, 0, sizeof *out);
+    if (!(thr > 0.0f && thr < 255.0f))
+        return err_set(e, VF_ERR_INVALID, "render_hf: threshold %g (want 0 < t < 255)", thr);
+    if (!si || !si->vol || !is_mapped(si))
+        return err_set(e, VF_ERR_INVALID, "render_hf: not a terrain instance");
+    arena_mark mk = arena_get_mark(a);
+    if (alloc_fill(a, si, thr, out) != VF_OK) {
+        arena_rewind(a, mk);
+        memset(out, 0, sizeof *out);
+        return err_set(e, VF_ERR_NOMEM, "render_hf: surface map: %s", a->error);
+    }
+    return VF_OK;
+}
+
+void render_hf_view(render_hf *hf, const scene *s, render_hf_inst *inst,
+                    const render_hf_inst *const *maps)
+{
+    hf->s = s;
+    hf->count = s->count;
+    hf->inst = inst;
+    for (int k = 0; k < s->count; k++) {
+        if (maps[k] && maps[k]->si && maps[k]->nx == s->inst[k].vol->nx &&
+            maps[k]->ny == s->inst[k].vol->ny) {
+            inst[k] = *maps[k];
+            inst[k].si = &s->inst[k];
+        } else {
+            memset(&inst[k], 0, sizeof inst[k]);
+        }
+    }
 }
 
 vf_status render_hf_refresh(render_hf *hf, int idx, vf_err *e)

@@ -50,6 +50,25 @@ size_t render_hf_bytes(const scene *s);
  * threshold outside (0, 255). */
 vf_status render_hf_build(arena *a, const scene *s, float thr, render_hf **out, vf_err *e);
 
+/* Arena bytes render_hf_build_inst takes for an nx x ny volume (0 when
+ * the size is invalid or overflows). */
+size_t render_hf_inst_bytes(int nx, int ny);
+
+/* Builds the surface map of one terrain instance si (its volume) for
+ * threshold thr into *out, its arrays from a (e.g. a streamed tile's ring
+ * slot, at load time). *out->si = si. VF_ERR_INVALID for a threshold
+ * outside (0, 255) or a non-terrain instance, VF_ERR_NOMEM (a rewound). */
+vf_status render_hf_build_inst(arena *a, const scene_inst *si, float thr, render_hf_inst *out,
+                               vf_err *e);
+
+/* Assembles hf over scene s from prebuilt per-instance maps (maps[k] for
+ * s->inst[k], NULL = none): inst (s->count entries, caller memory, e.g. a
+ * per-frame arena) gets struct copies rebound to s's instances, so
+ * render_hf_find matches them; the map arrays stay shared (read-only). A
+ * map whose nx/ny differ from the instance's volume is dropped. */
+void render_hf_view(render_hf *hf, const scene *s, render_hf_inst *inst,
+                    const render_hf_inst *const *maps);
+
 /* Recomputes instance idx's map from its volume (after scene_refresh; the
  * volume keeps its nx, ny). Allocates nothing. */
 vf_status render_hf_refresh(render_hf *hf, int idx, vf_err *e);

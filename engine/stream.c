@@ -11,7 +11,8 @@
  *
  * Slot layout: a slot_hdr (volume + scene instance, both pointing into the
  * slot) followed by an arena holding the voxels and the renderer pyramid,
- * so a drawn tile costs the frame nothing but a struct copy. */
+ * and (stream_desc.hf_threshold) the terrain surface map, so a drawn tile
+ * costs the frame nothing but struct copies. */
 #include "stream.h"
 
 #include <math.h>
@@ -28,6 +29,7 @@
 typedef struct slot_hdr {
     volume vol;
     scene_inst inst;
+    render_hf_inst hf; /* hf.si == &inst when the tile has its surface map */
     uint64_t key;
 } slot_hdr;
 
@@ -65,6 +67,7 @@ struct stream {
     uint32_t nslots;
     uint32_t max_requests;
     double lod_px, lookahead_s;
+    float hf_thr; /* 0: no surface maps */
     _Atomic unsigned char *failed; /* per tile */
     uint64_t *slot_key;            /* owner's shadow of each slot's key (evictions) */
     /* frame plan */
@@ -103,7 +106,11 @@ size_t stream_model_scratch_bytes(const pack_info *pi)
     return (size_t)pi->max_scratch_bytes + 4096;
 }
 
-size_t stream_slot_bytes(const pack_info *pi) { return HDR_BYTES + pi->max_volume_bytes + 4096; }
+size_t stream_slot_bytes(const pack_info *pi)
+{
+    return HDR_BYTES + pi->max_volume_bytes + 4096 +
+           render_hf_inst_bytes((int)pi->tile, (int)pi->tile) + 256;
+}
 
 /* Crops the columns [ci, ci + nx) x [cj, cj + ny) of a thin-sheet volume
  * (the voxelized window) into a new thin-sheet volume in `out`, with its own
@@ -514,6 +521,14 @@ static void load_one(stream *s, loader *ld, const request *rq)
         if (st == VF_OK) {
             hd->inst.vol = &hd->vol;
             hd->key = rq->ref.key;
+            memset(&hd->hf, 0, sizeof hd->hf);
+            /* the surface map after the voxels (the slot is sized for it);
+             * a tile without one is drawn through the volume path */
+            if (s->hf_thr > 0) {
+                vf_err he;
+                if (render_hf_build_inst(&out, &hd->inst, s->hf_thr, &hd->hf, &he) != VF_OK)
+                    memset(&hd->hf, 0, sizeof hd->hf);
+            }
         }
     }
     if (st == VF_OK) {
@@ -614,6 +629,10 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
     s->max_requests = d->max_requests ? d->max_requests : 8;
     s->lod_px = d->lod_px > 0 ? d->lod_px : 2;
     s->lookahead_s = d->lookahead_s == 0 ? 1.0 : d->lookahead_s;
+    if (d->hf_threshold != 0 && !(d->hf_threshold > 0 && d->hf_threshold < 255))
+        return err_set(e, VF_ERR_INVALID, "stream: surface map threshold %g (0 < t < 255)",
+                       (double)d->hf_threshold);
+    s->hf_thr = d->hf_threshold;
     s->failed = arena_push_zero(a, pi->tile_count, 64);
     s->stamp = arena_push_zero(a, (size_t)pi->tile_count * sizeof(uint32_t), 64);
     s->needs = arena_push_array(a, PLAN_CAP, sizeof(need), 64);
@@ -854,6 +873,33 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
         memcpy(st->last_error, s->last_error, sizeof st->last_error);
         pthread_mutex_unlock(&s->mu);
     }
+    return VF_OK;
+}
+
+size_t stream_frame_hf_bytes(uint32_t n)
+{
+    return sizeof(render_hf) + (size_t)n * (sizeof(render_hf_inst) + sizeof(void *)) + 3 * 64;
+}
+
+vf_status stream_frame_hf(stream *s, arena *frame, const scene *sc, render_hf **out, vf_err *e)
+{
+    *out = NULL;
+    if (s->hf_thr <= 0)
+        return VF_OK;
+    if ((uint32_t)sc->count != s->ndrawn)
+        return err_set(e, VF_ERR_INVALID, "stream: surface maps: scene is not this frame's");
+    uint32_t n = s->ndrawn;
+    render_hf *hf = arena_push_zero(frame, sizeof *hf, 64);
+    render_hf_inst *in = arena_push_array(frame, n ? n : 1, sizeof *in, 64);
+    const render_hf_inst **maps = arena_push_array(frame, n ? n : 1, sizeof *maps, 64);
+    if (!hf || !in || !maps)
+        return err_set(e, VF_ERR_NOMEM, "stream: surface maps: %s", frame->error);
+    for (uint32_t i = 0; i < n; i++) {
+        const slot_hdr *hd = s->drawn[i].data;
+        maps[i] = hd->hf.si ? &hd->hf : NULL;
+    }
+    render_hf_view(hf, sc, in, maps);
+    *out = hf;
     return VF_OK;
 }
 

@@ -41,6 +41,7 @@
 #include "arena.h"
 #include "camera.h"
 #include "pack.h"
+#include "render_hf.h"
 #include "scene.h"
 #include "tile_ring.h"
 #include "volume.h"
@@ -64,9 +65,14 @@ typedef struct stream_desc {
     uint32_t max_requests; /* slot claims per frame; 0 = 8 */
     double lod_px;         /* on-screen post size that asks for a finer level; 0 = 2 */
     double lookahead_s;    /* seconds of velocity to look ahead; 0 = 1, < 0 = none */
+    float hf_threshold;    /* > 0: the loader also builds each tile's terrain surface map
+                              (render_hf) for this density threshold, into the slot;
+                              0 = no maps (stream_frame_hf gives NULL) */
 } stream_desc;
 
-/* Arena bytes of one ring slot for this pack. */
+/* Arena bytes of one ring slot for this pack: header, the largest tile's
+ * volume + pyramid (pi->max_volume_bytes) and its surface map
+ * (render_hf_inst_bytes of a full tile), built or not. */
 size_t stream_slot_bytes(const pack_info *pi);
 
 /* Arena bytes stream_create takes besides the ring (lists, loaders). */
@@ -109,6 +115,16 @@ vf_status stream_prime(stream *s, vf_err *e);
  * Call stream_end_frame after rendering. Owner thread only. */
 vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scene *sc,
                              stream_stats *st, vf_err *e);
+
+/* Bytes stream_frame_hf takes from the frame arena for n drawn tiles. */
+size_t stream_frame_hf_bytes(uint32_t n);
+
+/* The surface maps of the frame's drawn tiles, for render_opts.coherent:
+ * after stream_begin_frame filled sc (unchanged since), assembles a
+ * render_hf over sc from `frame` (render_hf_view; the maps stay in the
+ * slots, built by the loaders). *out = NULL when the stream builds no maps.
+ * Allocates only stream_frame_hf_bytes(sc->count) from frame. */
+vf_status stream_frame_hf(stream *s, arena *frame, const scene *sc, render_hf **out, vf_err *e);
 
 /* Unpins the frame's tiles. */
 void stream_end_frame(stream *s);

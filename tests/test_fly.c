@@ -3,7 +3,8 @@
  * times larger than the engine arena keeps the arena's high-water mark and
  * the allocation count constant; a fault-injected pack keeps flying and
  * reports the error; two engines in one process; the example simulator
- * loop runs N ticks; the SDL window under Xvfb shows the terrain. */
+ * loop runs N ticks; the SDL window under Xvfb shows the terrain; the
+ * coherent (surface map) flight stays within 40 dB of the volume path. */
 #include <check.h>
 #include <math.h>
 #include <signal.h>
@@ -422,6 +423,80 @@ START_TEST(window_under_xvfb_shows_terrain)
 }
 END_TEST
 
+/* One flight of `frames` frames (loaders = 0: deterministic) at 160x90 over
+ * m, coherent = vf_pack_desc.coherent; the frames go to out (frames * 160 *
+ * 90 * 3). Returns the allocations counted during the loop. */
+static uint64_t fly_frames(packer_mem *m, int coherent, int threads, int frames, uint8_t *out,
+                           size_t *slot_bytes)
+{
+    void *mem;
+    vf_engine *e = make_engine(&mem, 24u << 20, threads);
+    faulty src = {m, 0, 0, 0};
+    vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 0, .max_width = 160,
+                       .max_height = 90, .max_loads = 4, .coherent = coherent};
+    ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
+    vf_terrain_info ti;
+    ck_assert_int_eq(vf_engine_terrain(e, &ti), VF_OK);
+    *slot_bytes = ti.slot_bytes;
+    vf_frame_stats st;
+    int bad = 0;
+    uint64_t allocs = test_alloc_count();
+    for (int f = 0; f < frames; f++) {
+        double s = (double)f / frames;
+        double eye[3] = {600 + 3000 * s, 500 + 2500 * s, 650};
+        double fwd[3] = {1, 0.8, -0.45}, up[3] = {0, 0, 1}, vel[3] = {300, 250, 0};
+        vf_framebuffer fb = {out + (size_t)f * 160 * 90 * 3, 160, 90, 160 * 3};
+        bad |= vf_engine_set_camera(e, eye, fwd, up, 60, vel) != VF_OK;
+        bad |= vf_engine_frame(e, &fb, 1000, &st) != VF_OK;
+        bad |= st.quality_step != 0; /* full quality: the paths are compared, not the ladder */
+    }
+    uint64_t n = test_alloc_count() - allocs;
+    ck_assert_int_eq(bad, 0);
+    ck_assert_uint_eq(st.load_errors, 0);
+    vf_engine_destroy(e);
+    free(mem);
+    return n;
+}
+
+/* The flythrough through the tiles' surface maps (the default) against the
+ * volume path: allocation-free, bit-identical for 1 and 2 threads, the
+ * images within 40 dB PSNR of the volume path per frame (worst frame
+ * measured 43.6 dB here), and really different from it (the maps are used). */
+START_TEST(coherent_flight_matches_volume_path)
+{
+    pack_info pi;
+    packer_mem m = gen_pack(512, &pi);
+    int frames = test_under_tsan() ? 6 : 24;
+    size_t fb = (size_t)160 * 90 * 3, n = (size_t)frames * fb, sb_on, sb_off, sb2;
+    uint8_t *on = malloc(n), *on2 = malloc(n), *off = malloc(n);
+    ck_assert_uint_eq(fly_frames(&m, 0, 1, frames, on, &sb_on), 0);
+    ck_assert_uint_eq(fly_frames(&m, 1, 2, frames, on2, &sb2), 0);
+    ck_assert_uint_eq(fly_frames(&m, -1, 1, frames, off, &sb_off), 0);
+    ck_assert_uint_eq(sb_on, sb_off); /* the slot always has room for the map */
+    ck_assert_int_eq(memcmp(on, on2, n), 0);
+    double worst = 1e9;
+    size_t differ = 0;
+    for (int f = 0; f < frames; f++) {
+        double se = 0;
+        for (size_t i = 0; i < fb; i++) {
+            double d = (double)on[(size_t)f * fb + i] - off[(size_t)f * fb + i];
+            se += d * d;
+            differ += d != 0;
+        }
+        double psnr = se > 0 ? 10 * log10(255.0 * 255.0 / (se / (double)fb)) : 99;
+        worst = psnr < worst ? psnr : worst;
+    }
+    ck_assert_msg(worst >= 40, "coherent vs volume path: worst frame %.2f dB", worst);
+    ck_assert_msg(differ > 0, "coherent frames are identical to the volume path's");
+    fprintf(stderr, "coherent vs volume path: worst frame %.2f dB, %zu bytes differ\n", worst,
+            differ);
+    free(on);
+    free(on2);
+    free(off);
+    free(m.buf);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("fly");
@@ -431,6 +506,7 @@ int main(void)
     tcase_add_test(tc, y4m_dump_decodes);
     tcase_add_test(tc, flight_over_pack_larger_than_arena);
     tcase_add_test(tc, flight_over_pack_fifty_times_the_arena);
+    tcase_add_test(tc, coherent_flight_matches_volume_path);
     tcase_add_test(tc, fault_injected_pack_keeps_flying);
     tcase_add_test(tc, two_engines_one_process);
     tcase_add_test(tc, pack_command_and_sim_loop);

@@ -84,6 +84,7 @@ static void sleep_until(uint64_t t_ns)
 typedef struct opts {
     const char *input, *color, *path, *dump, *stats, *png;
     int w, h, frames, window, vsync, loaders, threads, arena_mb, tile, loader_prio;
+    int coherent; /* vf_pack_desc.coherent: 0 default, 1 on, -1 off */
     double fps, budget_ms, fov;
     vf_quality quality;
 } opts;
@@ -151,6 +152,13 @@ static int parse(int argc, char **argv, opts *o)
                 o->loader_prio = 1;
             else
                 return cli_fail("fly: --loader-priority expects background|normal") + 1;
+        } else if (!strcmp(a, "--coherent")) {
+            if (!strcmp(v, "on"))
+                o->coherent = 1;
+            else if (!strcmp(v, "off"))
+                o->coherent = -1;
+            else
+                return cli_fail("fly: --coherent expects on|off, got '%s'", v) + 1;
         } else if (!strcmp(a, "--tile")) {
             o->tile = (int)strtol(v, &end, 10);
         } else if (!strcmp(a, "--fov")) {
@@ -204,7 +212,7 @@ int cmd_fly(int argc, char **argv)
     fd_src fsrc = {-1};
     packer_mem msrc = {0};
     vf_pack_desc pd = {.loaders = o.loaders, .loader_priority = o.loader_prio,
-                       .max_width = o.w, .max_height = o.h};
+                       .max_width = o.w, .max_height = o.h, .coherent = o.coherent};
     if (is_pack(input)) {
         fsrc.fd = open(input, O_RDONLY | O_CLOEXEC);
         if (fsrc.fd < 0) {

@@ -98,6 +98,9 @@ typedef struct vf_pack_desc {
     int loader_priority;  /* 0 = loader threads run at background priority (they
                              take the gaps the render workers leave; see
                              docs/streaming.md), 1 = normal priority */
+    int coherent;         /* terrain surface-map fast path (render_hf, maps built by the
+                             loaders into the ring slots): 0 = default (on), 1 = on,
+                             -1 = off (every tile through the volume path) */
 } vf_pack_desc;
 
 /* Opens a pack through d->read: validates its header and index, sizes the
