@@ -173,9 +173,9 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         s = err_set(er, VF_ERR_NOMEM, "load pack: frame buffer: %s", a->error);
         goto fail;
     }
-    s = arena_sub(a, &f->frame,
-                  (size_t)(slots + 1) * sizeof(scene_inst) + stream_frame_hf_bytes(slots + 1) + 4096,
-                  "frame", er);
+    size_t frame_bytes =
+        (size_t)(slots + 1) * sizeof(scene_inst) + stream_frame_hf_bytes(slots + 1) + 4096;
+    s = arena_sub(a, &f->frame, frame_bytes, "frame", er);
     if (s == VF_OK)
         s = stream_create(a, &sd, &f->st, er);
     if (s == VF_OK)

@@ -509,6 +509,65 @@ START_TEST(without_the_apron_a_tile_differs)
 }
 END_TEST
 
+/* The loaders build each tile's surface map into its slot (hf_threshold):
+ * the frame's maps equal a fresh render_hf_build over the frame's scene,
+ * bit for bit; without a threshold there are no maps; a bad one is refused. */
+START_TEST(slot_surface_maps_equal_a_fresh_build)
+{
+    stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 128, .loaders = 0,
+                     .max_requests = 512, .lookahead_s = -1, .hf_threshold = 127.5f};
+    stream *s;
+    vf_err e;
+    ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+    ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+    stream_view v = view_at(2560, -800, 1200, 0, -25);
+    scene sc;
+    stream_stats st;
+    ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    stream_drain(s);
+    ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+    ck_assert_int_gt(sc.count, 4);
+    render_hf *hf, *ref;
+    ck_assert_int_eq(stream_frame_hf(s, &a, &sc, &hf, &e), VF_OK);
+    ck_assert_ptr_nonnull(hf);
+    ck_assert_int_eq(render_hf_build(&a, &sc, 127.5f, &ref, &e), VF_OK);
+    for (int k = 0; k < sc.count; k++) {
+        const render_hf_inst *h = render_hf_find(hf, &sc.inst[k], 127.5f);
+        const render_hf_inst *r = render_hf_find(ref, &sc.inst[k], 127.5f);
+        ck_assert_ptr_nonnull(h);
+        ck_assert_ptr_nonnull(r);
+        ck_assert_int_eq(h->nx, r->nx);
+        ck_assert_int_eq(h->ny, r->ny);
+        ck_assert_int_eq(h->levels, r->levels);
+        ck_assert_int_eq(memcmp(h->zs, r->zs, (size_t)h->nx * h->ny * sizeof(float)), 0);
+        for (int l = 0; l < h->levels; l++)
+            ck_assert_int_eq(memcmp(h->mx[l], r->mx[l], (size_t)h->w[l] * h->h[l] * 4), 0);
+        /* a plausible surface: inside the volume's z range */
+        ck_assert_float_ge(h->zs[0], -1.0f);
+        ck_assert_float_le(h->zs[0], (float)sc.inst[k].vol->nz);
+    }
+    ck_assert_ptr_null(render_hf_find(hf, &sc.inst[0], 100.0f));
+    /* the slot has room for the voxels and a full tile's map */
+    size_t map = render_hf_inst_bytes((int)pi.tile, (int)pi.tile);
+    ck_assert_uint_gt(map, 0);
+    ck_assert_uint_ge(stream_slot_bytes(&pi), (size_t)pi.max_volume_bytes + map);
+    stream_end_frame(s);
+    stream_destroy(s);
+    d.hf_threshold = 0;
+    ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+    ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+    ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+    hf = ref;
+    ck_assert_int_eq(stream_frame_hf(s, &a, &sc, &hf, &e), VF_OK);
+    ck_assert_ptr_null(hf);
+    stream_end_frame(s);
+    stream_destroy(s);
+    d.hf_threshold = 300;
+    ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_ERR_INVALID);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("stream");
@@ -524,6 +583,7 @@ int main(void)
     tcase_add_test(tc, fallback_is_the_nearest_resident_ancestor);
     tcase_add_test(tc, streamed_tile_voxels_equal_the_untiled_level);
     tcase_add_test(tc, without_the_apron_a_tile_differs);
+    tcase_add_test(tc, slot_surface_maps_equal_a_fresh_build);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);
