@@ -101,7 +101,8 @@ check: bootstrap-quiet
 
 sanitize: bootstrap-quiet
 	@$(MAKE) --no-print-directory BUILD=build/asan SAN=address,undefined OPT=-O1 run-tests
-	@VF_TSAN=1 $(MAKE) --no-print-directory BUILD=build/tsan SAN=thread OPT=-O1 CC=clang \
+	@VF_TSAN=1 TSAN_OPTIONS="suppressions=$(CURDIR)/tests/tsan.supp $(TSAN_OPTIONS)" \
+	    $(MAKE) --no-print-directory BUILD=build/tsan SAN=thread OPT=-O1 CC=clang \
 	    run-tests
 
 # The default flythrough: a window when a display exists and SDL opens it,
