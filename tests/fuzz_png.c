@@ -1,28 +1,11 @@
-/* libFuzzer target: the png reader on arbitrary bytes. Any status is fine;
- * a crash, leak, hang or out-of-bounds access is not. Seeds: tests/corpus/png/. */
-#include <stddef.h>
-#include <stdint.h>
-
-#include "arena.h"
-#include "fmt.h"
+/* libFuzzer target: the png reader on arbitrary bytes (see fuzz_raster.h).
+ * Seeds: tests/corpus/png/. */
 #include "plat_png.h"
-#include "plat.h"
+#include "fuzz_raster.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
-    static void *mem;
-    static const size_t cap = (size_t)1 << 30;
-    if (!mem && !(mem = plat_mem_reserve(cap)))
-        return 0;
-    arena a;
-    arena_init(&a, mem, cap, "fuzz");
-    raster r;
-    vf_err e;
-    if (plat_png_decode(data, size, &a, &r, &e) == VF_OK) {
-        fmt_stats s;
-        fmt_stats_compute(&r, &s);
-    }
-    return 0;
+    return fuzz_raster(data, size, plat_png_decode);
 }

@@ -1,27 +1,11 @@
-/* libFuzzer target: the sgi reader on arbitrary bytes. Any status is fine;
- * a crash, leak, hang or out-of-bounds access is not. Seeds: tests/corpus/sgi/. */
-#include <stddef.h>
-#include <stdint.h>
-
-#include "arena.h"
+/* libFuzzer target: the sgi reader on arbitrary bytes (see fuzz_raster.h).
+ * Seeds: tests/corpus/sgi/. */
 #include "fmt_sgi.h"
-#include "plat.h"
+#include "fuzz_raster.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
-    static void *mem;
-    static const size_t cap = (size_t)1 << 30;
-    if (!mem && !(mem = plat_mem_reserve(cap)))
-        return 0;
-    arena a;
-    arena_init(&a, mem, cap, "fuzz");
-    raster r;
-    vf_err e;
-    if (fmt_sgi_read(data, size, &a, &r, &e) == VF_OK) {
-        fmt_stats s;
-        fmt_stats_compute(&r, &s);
-    }
-    return 0;
+    return fuzz_raster(data, size, fmt_sgi_read);
 }
