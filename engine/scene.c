@@ -74,6 +74,28 @@ static uint16_t surface_top(const volume *v, int i, int j)
 /* accel.s from the volume: level 0 is the max of the 2x2 columns each dual
  * cell touches (edge columns replicated, as for m[]), computed row by row
  * with the column to the left carried along; levels above take 2x2 maxima. */
+/* Levels 1.. of a pyramid from level 0: each entry the max of the 2x2
+ * block below it (both the density and the surface pyramid). */
+static void accel_reduce(const scene_accel *ac, uint16_t *const *lv)
+{
+    for (int l = 1; l < ac->levels; l++) {
+        const uint16_t *src = lv[l - 1];
+        uint16_t *dst = lv[l];
+        int sw = ac->w[l - 1], sh = ac->h[l - 1];
+        for (int y = 0; y < ac->h[l]; y++)
+            for (int x = 0; x < ac->w[l]; x++) {
+                uint16_t mx = 0;
+                for (int dy = 0; dy < 2; dy++)
+                    for (int dx = 0; dx < 2; dx++) {
+                        int sx = 2 * x + dx, sy = 2 * y + dy;
+                        if (sx < sw && sy < sh && src[(size_t)sy * sw + sx] > mx)
+                            mx = src[(size_t)sy * sw + sx];
+                    }
+                dst[(size_t)y * ac->w[l] + x] = mx;
+            }
+    }
+}
+
 static void surface_fill(scene_accel *ac, const volume *v)
 {
     int nx = v->nx, ny = v->ny;
@@ -91,22 +113,7 @@ static void surface_fill(scene_accel *ac, const volume *v)
             prev = cur;
         }
     }
-    for (int l = 1; l < ac->levels; l++) {
-        const uint16_t *src = ac->s[l - 1];
-        uint16_t *dst = ac->s[l];
-        int sw = ac->w[l - 1], sh = ac->h[l - 1];
-        for (int y = 0; y < ac->h[l]; y++)
-            for (int x = 0; x < ac->w[l]; x++) {
-                uint16_t mx = 0;
-                for (int dy = 0; dy < 2; dy++)
-                    for (int dx = 0; dx < 2; dx++) {
-                        int sx = 2 * x + dx, sy = 2 * y + dy;
-                        if (sx < sw && sy < sh && src[(size_t)sy * sw + sx] > mx)
-                            mx = src[(size_t)sy * sw + sx];
-                    }
-                dst[(size_t)y * ac->w[l] + x] = mx;
-            }
-    }
+    accel_reduce(ac, ac->s);
 }
 
 static void accel_fill(scene_accel *ac, const volume *v)
@@ -127,22 +134,7 @@ static void accel_fill(scene_accel *ac, const volume *v)
             m0[(size_t)y * (nx + 1) + x] = mx;
         }
     }
-    for (int l = 1; l < ac->levels; l++) {
-        const uint16_t *src = ac->m[l - 1];
-        uint16_t *dst = ac->m[l];
-        int sw = ac->w[l - 1], sh = ac->h[l - 1];
-        for (int y = 0; y < ac->h[l]; y++)
-            for (int x = 0; x < ac->w[l]; x++) {
-                uint16_t mx = 0;
-                for (int dy = 0; dy < 2; dy++)
-                    for (int dx = 0; dx < 2; dx++) {
-                        int sx = 2 * x + dx, sy = 2 * y + dy;
-                        if (sx < sw && sy < sh && src[(size_t)sy * sw + sx] > mx)
-                            mx = src[(size_t)sy * sw + sx];
-                    }
-                dst[(size_t)y * ac->w[l] + x] = mx;
-            }
-    }
+    accel_reduce(ac, ac->m);
 }
 
 static vf_status accel_alloc(arena *a, scene_accel *ac, int nx, int ny, int surface, vf_err *e)
