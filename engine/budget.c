@@ -21,6 +21,8 @@ static const budget_knobs ladder[BUDGET_STEPS] = {
 #define DOWN_FRACTION 0.90
 #define UP_FRACTION 0.65
 #define MAX_HOLD_MUL 64
+#define JUMP_OVER 1.5   /* two frames over this x budget jump */
+#define JUMP_TARGET 0.7 /* to the step predicted at this x budget */
 
 budget_knobs budget_knobs_at(int step)
 {
@@ -40,6 +42,18 @@ void budget_init(budget *b, double budget_ms)
         b->hold_mul[i] = 1;
 }
 
+/* The finest step after `from` whose predicted time is JUMP_TARGET x the
+ * budget, from a frame of ms at `from` (rays ~ res_scale^2). */
+static int jump_step(const budget *b, int from, double ms)
+{
+    double r0 = ladder[from].res_scale;
+    int s = from + 1;
+    while (s < b->max_step &&
+           ms * ladder[s].res_scale * ladder[s].res_scale / (r0 * r0) > JUMP_TARGET * b->budget_ms)
+        s++;
+    return s;
+}
+
 int budget_update(budget *b, double ms)
 {
     b->frames++;
@@ -47,6 +61,18 @@ int budget_update(budget *b, double ms)
         b->missed++;
     b->ema_ms = b->frames == 1 ? ms : b->ema_ms + EMA_ALPHA * (ms - b->ema_ms);
     b->since_change++;
+    double prev = b->prev_ms;
+    b->prev_ms = ms;
+    if (b->frames > 1 && ms > JUMP_OVER * b->budget_ms && prev > JUMP_OVER * b->budget_ms &&
+        b->step < b->max_step) {
+        b->step = jump_step(b, b->step, ms < prev ? ms : prev);
+        b->since_change = 0;
+        b->good_run = 0;
+        b->changes++;
+        b->ema_ms = ms;
+        b->prev_ms = 0; /* the next jump needs two frames at the new step */
+        return b->step;
+    }
     int over = ms > b->budget_ms || b->ema_ms > DOWN_FRACTION * b->budget_ms;
     if (over) {
         b->good_run = 0;

@@ -15,7 +15,12 @@
  *    must fit);
  *  - a restore that is undone (degraded again within 2 * up_hold frames)
  *    doubles that step's up_hold (up to 64x): the controller learns the
- *    steps that do not fit and stops probing them every second.
+ *    steps that do not fit and stops probing them every second;
+ *  - two consecutive frames over 1.5x the budget (a cold start at full
+ *    quality, a scene far heavier than the last) jump at once to the finest
+ *    step whose predicted time (rays ~ res_scale^2) is 70% of the budget,
+ *    instead of one step every down_hold frames; one slow frame alone (a
+ *    preempted thread) never jumps.
  * Missed deadlines (frame time > budget) are counted, never hidden.
  * No allocation; the struct is the caller's (one per engine / loop). */
 #ifndef VF_BUDGET_H
@@ -34,6 +39,7 @@ typedef struct budget_knobs {
 typedef struct budget {
     double budget_ms;
     double ema_ms;       /* smoothed frame time */
+    double prev_ms;      /* the last frame's time */
     int step;            /* current ladder step, 0 = best */
     int max_step;        /* BUDGET_STEPS - 1 unless capped */
     int down_hold, up_hold;

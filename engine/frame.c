@@ -9,7 +9,8 @@
  * allocates nothing: plan (stream) -> the drawn tiles' surface maps
  * (coherent: struct copies into the per-frame arena; the loaders built the
  * maps into the slots) -> render -> nearest upscale -> unpin -> inline
- * loads (loaders = 0) -> budget update. */
+ * load chunks in the frame's slack (loaders = 0, run_slices) -> budget
+ * update. */
 #include <math.h>
 #include <string.h>
 
@@ -39,7 +40,15 @@ typedef struct fly_state {
     int have_cam;
     budget bud;
     vf_quality quality;
+    double chunk_ms[STREAM_CHUNK_KINDS]; /* inline loads: smoothed cost of each chunk kind */
 } fly_state;
+
+/* Inline loads (loaders = 0) use the frame's slack: chunks run after the
+ * frame while the frame + the next chunk's expected cost stays under
+ * SLICE_FILL x budget; at least one chunk runs per frame with work pending
+ * (progress even when the render fills the budget; such a frame can miss,
+ * and is counted). The controller sees the whole time, chunks included. */
+#define SLICE_FILL 0.80
 
 static vf_status read_tramp(void *user, uint64_t off, void *buf, size_t len, vf_err *e)
 {
@@ -244,6 +253,23 @@ static void upscale(const uint8_t *lo, int lw, int lh, const vf_framebuffer *fb)
     }
 }
 
+static void run_slices(fly_state *f, uint64_t t0, double budget_ms)
+{
+    double fill = budget_ms * SLICE_FILL;
+    for (int first = 1;; first = 0) {
+        stream_chunk k = stream_next_chunk(f->st);
+        if (k == STREAM_CHUNK_NONE)
+            return;
+        uint64_t c0 = plat_now_ns();
+        if (!first && (double)(c0 - t0) / 1e6 + f->chunk_ms[k] > fill)
+            return;
+        stream_slice(f->st, 1, NULL);
+        double c = (double)(plat_now_ns() - c0) / 1e6;
+        /* smoothed, but a slower chunk raises the estimate at once */
+        f->chunk_ms[k] = c > f->chunk_ms[k] ? c : f->chunk_ms[k] + 0.125 * (c - f->chunk_ms[k]);
+    }
+}
+
 vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_ms,
                           vf_frame_stats *st)
 {
@@ -299,10 +325,10 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
     if (s == VF_OK && !direct)
         upscale(f->low, rw, rh, fb);
     stream_end_frame(f->st);
-    if (f->loaders == 0)
-        stream_service(f->st, f->max_loads);
     if (s != VF_OK)
         return s;
+    if (f->loaders == 0)
+        run_slices(f, t0, budget_ms);
     double ms = (double)(plat_now_ns() - t0) / 1e6;
     budget_update(&f->bud, ms);
     if (st) {

@@ -25,6 +25,7 @@
 #include "vtm.h"
 
 #define PLAN_CAP 4096 /* needed tiles tracked per frame */
+#define STREAM_MAX_BANDS 64 /* bands per sliced load */
 
 typedef struct slot_hdr {
     volume vol;
@@ -48,6 +49,41 @@ typedef struct request {
     uint32_t id, level, tx, ty;
 } request;
 
+/* A record's window: its posts inside the level grid (the tile and the
+ * apron that exists), columns from the west, rows from the south. */
+typedef struct window {
+    int64_t x0, y0;   /* the record's SW post */
+    int64_t wx0, wy0; /* the window's SW post */
+    int ww, wh;       /* window posts */
+    int nx, ny;       /* the tile's own posts */
+} window;
+
+/* An inline load in progress (loaders = 0): prepared one bounded chunk at a
+ * time (stream_slice), resumed where it stopped. */
+typedef struct job {
+    request rq;
+    stream_chunk next; /* STREAM_CHUNK_NONE: no load in progress */
+    window wd;
+    int ci, cj;              /* the tile's SW post in the window */
+    int band, nbands, rows;  /* tile rows per band */
+    float *eh, *ec;          /* the window's posts, in the loader's scratch */
+    raster er, cr;
+    vtm_plan plan;           /* the window, as nbands vtm tiles (rows) */
+    vtm_tile bt[STREAM_MAX_BANDS];
+    int z0w;                 /* the window's lowest voxel (min over the bands) */
+    arena_mark mark;         /* the loader's scratch before the job */
+    arena out;               /* the slot's arena */
+    /* the tile's columns as the bands deliver them; z global (voxel index) */
+    int32_t *lo, *top;       /* top INT32_MIN: empty column */
+    uint16_t *n;
+    uint32_t *off;
+    uint32_t *vox;
+    size_t stored, cap;
+    double dz;
+    float spacing[3];
+    uint32_t chunks;         /* chunks this load took so far */
+} job;
+
 typedef struct loader {
     stream *s;
     pthread_t th;
@@ -56,6 +92,7 @@ typedef struct loader {
     float *h;
     uint8_t *rgb;
     int started;
+    job jb; /* the inline loader's sliced load */
 } loader;
 
 struct stream {
@@ -97,6 +134,9 @@ struct stream {
     uint32_t ntop;
     _Atomic uint64_t loads, errors;
     char last_error[160];
+    uint32_t slice_rows;  /* inline loads: tile rows voxelized per band chunk */
+    uint64_t chunks_run;  /* inline chunks since creation */
+    uint32_t last_chunks; /* chunks the last completed inline load took */
 };
 
 /* ---- tile modeling ------------------------------------------------------ */
@@ -113,11 +153,12 @@ size_t stream_slot_bytes(const pack_info *pi)
 }
 
 /* Crops the columns [ci, ci + nx) x [cj, cj + ny) of a thin-sheet volume
- * (the voxelized window) into a new thin-sheet volume in `out`, with its own
- * z range (the lowest stored voxel of the kept columns). Values are copied
- * unchanged, so the crop holds exactly the window's voxels there. */
-static vf_status crop_sheet(const volume *w, int ci, int cj, int nx, int ny, arena *out,
-                            volume *v, vf_err *e)
+ * (the voxelized window, whose k = 0 is global voxel z0 of height dz) into a
+ * new thin-sheet volume in `out`, with its own z range (the lowest stored
+ * voxel of the kept columns). Values are copied unchanged, so the crop holds
+ * exactly the window's voxels there. */
+static vf_status crop_sheet(const volume *w, int z0, double dz, int ci, int cj, int nx, int ny,
+                            arena *out, volume *v, vf_err *e)
 {
     int zlo = 1 << 30, zhi = -(1 << 30);
     size_t stored = 0;
@@ -152,9 +193,51 @@ static vf_status crop_sheet(const volume *w, int ci, int cj, int nx, int ny, are
     volume_build_pyramid(v);
     v->origin[0] = w->origin[0] + ci * (double)w->spacing[0];
     v->origin[1] = w->origin[1] + cj * (double)w->spacing[1];
-    v->origin[2] = w->origin[2] + zlo * (double)w->spacing[2];
+    /* from the global voxel index (w's k = 0 is z0), as the sliced loads do */
+    v->origin[2] = (double)(z0 + zlo) * dz;
     memcpy(v->spacing, w->spacing, sizeof v->spacing);
     return VF_OK;
+}
+
+
+static void window_of(const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty, window *w)
+{
+    int64_t T = pi->tile, A = pi->apron, S = pi->side;
+    pack_tile_extent(pi, level, tx, ty, &w->nx, &w->ny);
+    w->x0 = tx * T - A;
+    w->y0 = ty * T - A;
+    w->wx0 = w->x0 < 0 ? 0 : w->x0;
+    w->wy0 = w->y0 < 0 ? 0 : w->y0;
+    int64_t wx1 = w->x0 + S < (int64_t)pi->lw[level] ? w->x0 + S : (int64_t)pi->lw[level];
+    int64_t wy1 = w->y0 + S < (int64_t)pi->lh[level] ? w->y0 + S : (int64_t)pi->lh[level];
+    w->ww = (int)(wx1 - w->wx0);
+    w->wh = (int)(wy1 - w->wy0);
+}
+
+/* Copies the window's posts out of the record (h, rgb: side^2, row 0 north)
+ * into eh (ww x wh heights) and ec (RGB as floats), row 0 north, and
+ * describes them as rasters. */
+static void window_fill(const pack_info *pi, const window *w, const float *h, const uint8_t *rgb,
+                        float *eh, float *ec, raster *er, raster *cr)
+{
+    int64_t S = pi->side, wy1 = w->wy0 + w->wh;
+    int ww = w->ww, wh = w->wh;
+    /* window row r (0 = north) is row-from-south wy1 - 1 - r = record row S-1-(js - y0) */
+    for (int r = 0; r < wh; r++) {
+        int64_t js = wy1 - 1 - r;
+        size_t src = (size_t)(S - 1 - (js - w->y0)) * (size_t)S + (size_t)(w->wx0 - w->x0);
+        for (int c = 0; c < ww; c++) {
+            size_t o = (size_t)r * (size_t)ww + (size_t)c;
+            eh[o] = h[src + (size_t)c];
+            for (int k = 0; k < 3; k++)
+                ec[o * 3 + (size_t)k] = rgb[(src + (size_t)c) * 3 + (size_t)k];
+        }
+    }
+    *er = (raster){.width = ww, .height = wh, .channels = 1, .type = VF_TYPE_F32, .data = eh};
+    *cr = (raster){.width = ww, .height = wh, .channels = 3, .type = VF_TYPE_U8, .data = ec};
+    size_t np = (size_t)ww * (size_t)wh;
+    for (size_t i = 0; i < np; i++)
+        er->voids += isnan(eh[i]) ? 1 : 0;
 }
 
 /* The window: the record's posts that lie inside the level grid (the tile
@@ -167,14 +250,10 @@ vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, ui
                             volume *vol, scene_inst *inst, size_t *bytes, size_t *scratch_need,
                             vf_err *e)
 {
-    int nx, ny;
-    pack_tile_extent(pi, level, tx, ty, &nx, &ny);
-    int64_t T = pi->tile, A = pi->apron, S = pi->side;
-    int64_t x0 = tx * T - A, y0 = ty * T - A; /* record's SW post: column, row from south */
-    int64_t wx0 = x0 < 0 ? 0 : x0, wy0 = y0 < 0 ? 0 : y0;
-    int64_t wx1 = x0 + S < (int64_t)pi->lw[level] ? x0 + S : (int64_t)pi->lw[level];
-    int64_t wy1 = y0 + S < (int64_t)pi->lh[level] ? y0 + S : (int64_t)pi->lh[level];
-    int ww = (int)(wx1 - wx0), wh = (int)(wy1 - wy0);
+    window wd;
+    window_of(pi, level, tx, ty, &wd);
+    int nx = wd.nx, ny = wd.ny, ww = wd.ww, wh = wd.wh;
+    int64_t wx0 = wd.wx0, wy0 = wd.wy0, T = pi->tile;
     arena_mark sm = arena_get_mark(scratch);
     size_t np = (size_t)ww * (size_t)wh;
     float *eh = arena_push_array(scratch, np, sizeof(float), 64);
@@ -183,21 +262,8 @@ vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, ui
         arena_rewind(scratch, sm);
         return err_set(e, VF_ERR_NOMEM, "tile scratch: %s", scratch->error);
     }
-    /* window row r (0 = north) is row-from-south wy1 - 1 - r = record row S-1-(js - y0) */
-    for (int r = 0; r < wh; r++) {
-        int64_t js = wy1 - 1 - r;
-        size_t src = (size_t)(S - 1 - (js - y0)) * (size_t)S + (size_t)(wx0 - x0);
-        for (int c = 0; c < ww; c++) {
-            size_t o = (size_t)r * (size_t)ww + (size_t)c;
-            eh[o] = h[src + (size_t)c];
-            for (int k = 0; k < 3; k++)
-                ec[o * 3 + (size_t)k] = rgb[(src + (size_t)c) * 3 + (size_t)k];
-        }
-    }
-    raster er = {.width = ww, .height = wh, .channels = 1, .type = VF_TYPE_F32, .data = eh};
-    raster cr = {.width = ww, .height = wh, .channels = 3, .type = VF_TYPE_U8, .data = ec};
-    for (size_t i = 0; i < np; i++)
-        er.voids += isnan(eh[i]) ? 1 : 0;
+    raster er, cr;
+    window_fill(pi, &wd, h, rgb, eh, ec, &er, &cr);
     double f = ldexp(1.0, (int)level);
     vtm_params prm;
     stream_tile_params(pi, level, &prm);
@@ -225,7 +291,8 @@ vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, ui
     size_t high0 = dst->high;
     dst->high = dst->used; /* measure this tile's own peak */
     volume v;
-    s = crop_sheet(&wv, (int)(tx * T - wx0), (int)(ty * T - wy0), nx, ny, dst, &v, e);
+    s = crop_sheet(&wv, t.z0, plan.dz, (int)(tx * T - wx0), (int)(ty * T - wy0), nx, ny, dst,
+                   &v, e);
     if (s == VF_OK) {
         v.origin[0] += (double)wx0 * pi->spacing_x * f;
         v.origin[1] += (double)wy0 * pi->spacing_y * f;
@@ -545,6 +612,299 @@ static void load_one(stream *s, loader *ld, const request *rq)
     tile_ring_abandon(s->ring, &rq->ref);
 }
 
+/* ---- sliced inline loads ------------------------------------------------- *
+ *
+ * A tile is prepared in chunks: READ (the positioned read, CRC + decode, the
+ * window copy, the window's vtm plan cut into nbands row tiles of about
+ * slice_rows rows), MEASURE x nbands (each band's z range), BAND x nbands
+ * (vtm voxelizes one band; the tile's columns in it go to the job's
+ * staging), FINISH (the slot volume from the staging, its pyramid, the scene
+ * instance) and MAP (the surface map; publish). vtm's row tiles of one plan
+ * hold the plan's voxels (test_vtm: tiled_equals_untiled), and every band is
+ * voxelized from the window's lowest voxel, so the slot is byte-identical to
+ * load_one's (tests/test_stream.c: sliced_load_is_byte_identical). */
+
+static void job_fail(stream *s, loader *ld, vf_status st, const vf_err *e)
+{
+    job *j = &ld->jb;
+    atomic_store_explicit(&s->failed[j->rq.id], 1, memory_order_relaxed);
+    atomic_fetch_add_explicit(&s->errors, 1, memory_order_relaxed);
+    char msg[160];
+    snprintf(msg, sizeof msg, "tile %u/%u/%u: %.100s", j->rq.level, j->rq.tx, j->rq.ty,
+             e->msg[0] ? e->msg : vf_status_str(st));
+    set_error(s, msg);
+    tile_ring_abandon(s->ring, &j->rq.ref);
+    arena_rewind(&ld->scratch, j->mark);
+    j->next = STREAM_CHUNK_NONE;
+    s->last_chunks = j->chunks;
+}
+
+static vf_status job_read(stream *s, loader *ld, vf_err *e)
+{
+    const pack_info *pi = s->pi;
+    job *j = &ld->jb;
+    const pack_entry *en = &s->index[j->rq.id];
+    vf_status st = s->read(s->user, en->offset, ld->buf, en->bytes, e);
+    if (st == VF_OK)
+        st = pack_decode_tile(pi, en, ld->buf, en->bytes, ld->h, ld->rgb, e);
+    if (st != VF_OK)
+        return st;
+    window_of(pi, j->rq.level, j->rq.tx, j->rq.ty, &j->wd);
+    size_t np = (size_t)j->wd.ww * (size_t)j->wd.wh;
+    j->eh = arena_push_array(&ld->scratch, np, sizeof(float), 64);
+    j->ec = arena_push_array(&ld->scratch, np * 3, sizeof(float), 64);
+    if (!j->eh || !j->ec)
+        return err_set(e, VF_ERR_NOMEM, "tile scratch: %s", ld->scratch.error);
+    window_fill(pi, &j->wd, ld->h, ld->rgb, j->eh, j->ec, &j->er, &j->cr);
+    j->ci = (int)((int64_t)j->rq.tx * pi->tile - j->wd.wx0);
+    j->cj = (int)((int64_t)j->rq.ty * pi->tile - j->wd.wy0);
+    int rows = (int)s->slice_rows;
+    j->nbands = (j->wd.wh + rows - 1) / rows;
+    j->nbands = j->nbands > STREAM_MAX_BANDS ? STREAM_MAX_BANDS : j->nbands;
+    vtm_params prm;
+    stream_tile_params(pi, j->rq.level, &prm);
+    prm.tiles_y = j->nbands; /* vtm's own row tiles of the window's plan */
+    st = vtm_plan_init(&j->plan, &j->er, &j->cr, &prm, e);
+    if (st != VF_OK)
+        return st;
+    j->band = 0;
+    j->stored = 0;
+    j->z0w = INT32_MAX;
+    arena_init(&j->out, (unsigned char *)j->rq.ref.data + HDR_BYTES,
+               tile_ring_slot_bytes(s->ring) - HDR_BYTES, "slot");
+    return VF_OK;
+}
+
+/* Measures band j->band (a vtm tile: its z range and stored voxels). */
+static vf_status job_measure(loader *ld, vf_err *e)
+{
+    job *j = &ld->jb;
+    vtm_tile *t = &j->bt[j->band];
+    vf_status st = vtm_tile_measure(&j->plan, 0, j->band, &ld->scratch, NULL, t, e);
+    if (st != VF_OK)
+        return st;
+    j->z0w = t->z0 < j->z0w ? t->z0 : j->z0w;
+    j->band++;
+    return VF_OK;
+}
+
+/* Voxelizes band j->band and stages the tile's columns in it. vtm stores
+ * a column on the plan's edge from its tile's lowest voxel up, so every
+ * band is voxelized from the window's lowest voxel (z0w), as the whole
+ * window is: its z range and stored count grow by what that adds. */
+static vf_status job_band(loader *ld, vf_err *e)
+{
+    job *j = &ld->jb;
+    int ww = j->wd.ww, nx = j->wd.nx;
+    vtm_tile t = j->bt[j->band];
+    int dz0 = t.z0 - j->z0w;
+    if (dz0 > 0) {
+        size_t edge = 0;
+        for (int jj = t.j0; jj < t.j0 + t.ny; jj++)
+            edge += jj == 0 || jj == j->plan.h - 1 ? (size_t)t.nx : (t.nx > 1 ? 2u : 1u);
+        t.z0 = j->z0w;
+        t.nz += dz0;
+        t.stored += edge * (size_t)dz0;
+        t.volume_bytes = volume_sparse_bytes(t.nx, t.ny, t.stored);
+        t.bytes = t.volume_bytes + t.scratch_bytes;
+        if (t.nz > 65535)
+            return err_set(e, VF_ERR_RANGE, "tile band spans %d voxels", t.nz);
+    }
+    arena_mark bm = arena_get_mark(&ld->scratch);
+    volume bv;
+    vf_status st = vtm_voxelize_tile(&j->plan, &t, &ld->scratch, NULL, &bv, e);
+    if (st != VF_OK)
+        return st;
+    /* kept rows: the band's [j0, j0 + ny) within the tile's [cj, cj + ny) */
+    int r0 = t.j0 > j->cj ? t.j0 : j->cj;
+    int r1 = t.j0 + t.ny < j->cj + j->wd.ny ? t.j0 + t.ny : j->cj + j->wd.ny;
+    for (int jr = r0; jr < r1 && st == VF_OK; jr++) {
+        size_t c = (size_t)(jr - t.j0) * (size_t)ww + (size_t)j->ci;
+        size_t d = (size_t)(jr - j->cj) * (size_t)nx;
+        for (int i = 0; i < nx; i++, c++, d++) {
+            int n = bv.col_n[c];
+            if (j->stored + (size_t)n > j->cap) {
+                st = err_set(e, VF_ERR_NOMEM, "tile staging: %zu voxels do not fit %zu",
+                             j->stored + (size_t)n, j->cap);
+                break;
+            }
+            j->lo[d] = (int32_t)bv.col_lo[c] + t.z0;
+            j->n[d] = (uint16_t)n;
+            j->top[d] = bv.top[c] ? (int32_t)bv.top[c] + t.z0 : INT32_MIN;
+            j->off[d] = (uint32_t)j->stored;
+            memcpy(j->vox + j->stored, bv.vox + bv.col_off[c], (size_t)n * sizeof(uint32_t));
+            j->stored += (size_t)n;
+        }
+    }
+    j->dz = j->plan.dz;
+    memcpy(j->spacing, bv.spacing, sizeof j->spacing);
+    arena_rewind(&ld->scratch, bm);
+    j->band++;
+    return st;
+}
+
+/* The slot's volume from the staging: what crop_sheet makes of the window. */
+static vf_status job_finish(stream *s, loader *ld, vf_err *e)
+{
+    const pack_info *pi = s->pi;
+    job *j = &ld->jb;
+    int nx = j->wd.nx, ny = j->wd.ny;
+    size_t cols = (size_t)nx * (size_t)ny;
+    int64_t zlo = INT64_MAX, zhi = INT64_MIN;
+    for (size_t d = 0; d < cols; d++) {
+        zlo = j->lo[d] < zlo ? j->lo[d] : zlo;
+        zhi = j->lo[d] + j->n[d] > zhi ? j->lo[d] + j->n[d] : zhi;
+    }
+    if (zhi <= zlo) { /* nothing stored (cannot happen for vtm's sheets): keep one voxel */
+        zlo = 0;
+        zhi = 1;
+    }
+    slot_hdr *hd = j->rq.ref.data;
+    volume v;
+    vf_status st = volume_create_sparse(&j->out, nx, ny, (int)(zhi - zlo), j->stored, &v, e);
+    if (st != VF_OK)
+        return st;
+    memcpy(v.vox, j->vox, j->stored * sizeof(uint32_t));
+    for (size_t d = 0; d < cols; d++) {
+        v.col_off[d] = j->off[d];
+        v.col_lo[d] = (uint16_t)(j->lo[d] - zlo);
+        v.col_n[d] = j->n[d];
+        v.top[d] = (uint16_t)(j->top[d] != INT32_MIN ? j->top[d] - zlo : 0);
+    }
+    volume_build_pyramid(&v);
+    double f = ldexp(1.0, (int)j->rq.level);
+    v.origin[0] = j->ci * (double)j->spacing[0];
+    v.origin[1] = j->cj * (double)j->spacing[1];
+    v.origin[2] = (double)zlo * j->dz;
+    memcpy(v.spacing, j->spacing, sizeof v.spacing);
+    v.origin[0] += (double)j->wd.wx0 * pi->spacing_x * f;
+    v.origin[1] += (double)j->wd.wy0 * pi->spacing_y * f;
+    hd->vol = v;
+    scene tmp;
+    st = scene_init(&tmp, &j->out, 1, e);
+    if (st == VF_OK) {
+        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &hd->vol, .surface_accel = 1};
+        st = scene_add(&tmp, &d, e);
+    }
+    if (st != VF_OK)
+        return st;
+    hd->inst = tmp.inst[0];
+    hd->inst.vol = &hd->vol;
+    hd->key = j->rq.ref.key;
+    memset(&hd->hf, 0, sizeof hd->hf);
+    return VF_OK;
+}
+
+static void job_publish(stream *s, loader *ld)
+{
+    job *j = &ld->jb;
+    slot_hdr *hd = j->rq.ref.data;
+    if (s->hf_thr > 0) {
+        vf_err he;
+        if (render_hf_build_inst(&j->out, &hd->inst, s->hf_thr, &hd->hf, &he) != VF_OK)
+            memset(&hd->hf, 0, sizeof hd->hf);
+    }
+    arena_rewind(&ld->scratch, j->mark);
+    tile_ring_publish(s->ring, &j->rq.ref);
+    atomic_fetch_add_explicit(&s->loads, 1, memory_order_relaxed);
+    j->next = STREAM_CHUNK_NONE;
+    s->last_chunks = j->chunks;
+}
+
+/* Starts the next queued load; 0 when the queue is empty. */
+static int job_start(stream *s, loader *ld)
+{
+    pthread_mutex_lock(&s->mu);
+    if (s->qlen == 0) {
+        pthread_mutex_unlock(&s->mu);
+        return 0;
+    }
+    job *j = &ld->jb;
+    j->rq = s->q[s->qhead];
+    s->qhead = (s->qhead + 1) % s->qcap;
+    s->qlen--;
+    pthread_mutex_unlock(&s->mu);
+    j->next = STREAM_CHUNK_READ;
+    j->chunks = 0;
+    j->mark = arena_get_mark(&ld->scratch);
+    return 1;
+}
+
+/* Runs the job's next chunk; returns 1 when the load ended (ready or failed). */
+static int job_step(stream *s, loader *ld)
+{
+    job *j = &ld->jb;
+    vf_err e;
+    err_clear(&e);
+    vf_status st = VF_OK;
+    j->chunks++;
+    s->chunks_run++;
+    switch (j->next) {
+    case STREAM_CHUNK_READ:
+        st = job_read(s, ld, &e);
+        j->next = STREAM_CHUNK_MEASURE;
+        break;
+    case STREAM_CHUNK_MEASURE:
+        st = job_measure(ld, &e);
+        if (j->band == j->nbands) {
+            j->next = STREAM_CHUNK_BAND;
+            j->band = 0;
+        }
+        break;
+    case STREAM_CHUNK_BAND:
+        st = job_band(ld, &e);
+        if (j->band == j->nbands)
+            j->next = STREAM_CHUNK_FINISH;
+        break;
+    case STREAM_CHUNK_FINISH:
+        st = job_finish(s, ld, &e);
+        j->next = STREAM_CHUNK_MAP;
+        break;
+    case STREAM_CHUNK_MAP:
+        job_publish(s, ld);
+        return 1;
+    default:
+        return 0;
+    }
+    if (st != VF_OK) {
+        job_fail(s, ld, st, &e);
+        return 1;
+    }
+    return 0;
+}
+
+stream_chunk stream_next_chunk(stream *s)
+{
+    if (s->nloaders > 0)
+        return STREAM_CHUNK_NONE;
+    const job *j = &s->loaders[0].jb;
+    if (j->next != STREAM_CHUNK_NONE)
+        return j->next;
+    pthread_mutex_lock(&s->mu);
+    uint32_t q = s->qlen;
+    pthread_mutex_unlock(&s->mu);
+    return q ? STREAM_CHUNK_READ : STREAM_CHUNK_NONE;
+}
+
+uint32_t stream_slice(stream *s, uint32_t chunks, uint32_t *loads_done)
+{
+    uint32_t done = 0, ended = 0;
+    if (s->nloaders == 0) {
+        loader *ld = &s->loaders[0];
+        while (done < chunks) {
+            if (ld->jb.next == STREAM_CHUNK_NONE && !job_start(s, ld))
+                break;
+            ended += (uint32_t)job_step(s, ld);
+            done++;
+        }
+    }
+    if (loads_done)
+        *loads_done = ended;
+    return done;
+}
+
+uint32_t stream_last_load_chunks(const stream *s) { return s->last_chunks; }
+
 static void *loader_main(void *arg)
 {
     loader *ld = arg;
@@ -572,6 +932,8 @@ static void *loader_main(void *arg)
     return NULL;
 }
 
+static size_t staging_voxels(const pack_info *pi);
+
 static vf_status loader_init(stream *s, arena *a, loader *ld, vf_err *e)
 {
     const pack_info *pi = s->pi;
@@ -585,12 +947,38 @@ static vf_status loader_init(stream *s, arena *a, loader *ld, vf_err *e)
     return arena_sub(a, &ld->scratch, stream_model_scratch_bytes(pi), "loader", e);
 }
 
+/* The sliced loads' staging: one tile's columns. Carved after the ring, so
+ * the ring sits at the same place with and without it (tests compare slots
+ * of a threaded and a sliced stream byte for byte). */
+static vf_status staging_init(stream *s, arena *a, job *j, vf_err *e)
+{
+    const pack_info *pi = s->pi;
+    size_t cols = (size_t)pi->tile * pi->tile;
+    j->cap = staging_voxels(pi);
+    j->lo = arena_push_array(a, cols, sizeof(int32_t), 64);
+    j->top = arena_push_array(a, cols, sizeof(int32_t), 64);
+    j->n = arena_push_array(a, cols, sizeof(uint16_t), 64);
+    j->off = arena_push_array(a, cols, sizeof(uint32_t), 64);
+    j->vox = arena_push_array(a, j->cap, sizeof(uint32_t), 64);
+    if (!j->lo || !j->top || !j->n || !j->off || !j->vox)
+        return err_set(e, VF_ERR_NOMEM, "stream loader staging: %s", a->error);
+    return VF_OK;
+}
+
+/* Voxels a tile holds at most (its volume's bytes bound them). */
+static size_t staging_voxels(const pack_info *pi)
+{
+    return (size_t)(pi->max_volume_bytes / sizeof(uint32_t)) + 1;
+}
+
 size_t stream_fixed_bytes(const stream_desc *d)
 {
     const pack_info *pi = d->pi;
     size_t n = (size_t)pi->side * pi->side;
     size_t per_loader = pi->record_bytes + n * 4 + n * 3 + stream_model_scratch_bytes(pi) + 4 * 64;
     int nl = d->loaders > 0 ? d->loaders : 1;
+    if (d->loaders == 0) /* the sliced loads' staging */
+        per_loader += (size_t)pi->tile * pi->tile * 14 + staging_voxels(pi) * 4 + 5 * 64;
     size_t slots = d->slots ? d->slots : 65536;
     return 4096 + (size_t)pi->tile_count * 5 + 128 + PLAN_CAP * sizeof(need) + 64 +
            (size_t)nl * (per_loader + sizeof(loader) + 64) +
@@ -629,6 +1017,11 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
     s->max_requests = d->max_requests ? d->max_requests : 8;
     s->lod_px = d->lod_px > 0 ? d->lod_px : 2;
     s->lookahead_s = d->lookahead_s == 0 ? 1.0 : d->lookahead_s;
+    s->slice_rows = d->slice_rows ? d->slice_rows : 4096 / pi->side;
+    s->slice_rows = !d->slice_rows && s->slice_rows < 16 ? 16 : s->slice_rows;
+    s->slice_rows = s->slice_rows > pi->side ? pi->side : s->slice_rows;
+    if (s->slice_rows * STREAM_MAX_BANDS < pi->side)
+        s->slice_rows = (pi->side + STREAM_MAX_BANDS - 1) / STREAM_MAX_BANDS;
     if (d->hf_threshold != 0 && !(d->hf_threshold > 0 && d->hf_threshold < 255))
         return err_set(e, VF_ERR_INVALID, "stream: surface map threshold %g (0 < t < 255)",
                        (double)d->hf_threshold);
@@ -662,6 +1055,8 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
             return st;
     }
     vf_status st = tile_ring_create(a, slots, slot_bytes, &s->ring, e);
+    if (st == VF_OK && s->nloaders == 0)
+        st = staging_init(s, a, &s->loaders[0].jb, e);
     if (st != VF_OK)
         return st;
     if (pthread_mutex_init(&s->mu, NULL) || pthread_cond_init(&s->cv, NULL) ||
@@ -693,6 +1088,11 @@ void stream_destroy(stream *s)
         if (s->loaders[i].started)
             pthread_join(s->loaders[i].th, NULL);
     s->nloaders = 0;
+    job *j = &s->loaders[0].jb; /* an inline load in progress */
+    if (j->next != STREAM_CHUNK_NONE) {
+        tile_ring_abandon(s->ring, &j->rq.ref);
+        j->next = STREAM_CHUNK_NONE;
+    }
     /* abandon what nobody loaded, so the ring is consistent */
     while (s->qlen) {
         tile_ring_abandon(s->ring, &s->q[s->qhead].ref);
@@ -735,17 +1135,10 @@ uint32_t stream_service(stream *s, uint32_t max)
         return 0;
     uint32_t done = 0;
     while (done < max) {
-        pthread_mutex_lock(&s->mu);
-        if (s->qlen == 0) {
-            pthread_mutex_unlock(&s->mu);
+        uint32_t ended;
+        if (stream_slice(s, 1, &ended) == 0)
             break;
-        }
-        request rq = s->q[s->qhead];
-        s->qhead = (s->qhead + 1) % s->qcap;
-        s->qlen--;
-        pthread_mutex_unlock(&s->mu);
-        load_one(s, &s->loaders[0], &rq);
-        done++;
+        done += ended;
     }
     return done;
 }
@@ -830,6 +1223,14 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
     if (now > nview)
         sort_needs(s->needs, now);
     sort_needs(s->needs + now, s->nneeds - now);
+    /* Claims this frame: max_requests; inline (sliced) loads keep at most
+     * max_requests outstanding, so the queue never holds stale requests
+     * that the slices would take frames to reach. */
+    uint32_t room = s->max_requests;
+    if (s->nloaders == 0) {
+        uint32_t out = s->qlen + (s->loaders[0].jb.next != STREAM_CHUNK_NONE);
+        room = out >= room ? 0 : room - out;
+    }
     /* coarse tiles first: they are every subtree's fallback */
     for (uint32_t i = 0; i < s->nneeds && s->nreq < s->max_requests; i++) {
         const need *n = &s->needs[i];
@@ -840,7 +1241,7 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
                 tile_ring_release(s->ring, &r);
             continue;
         }
-        if (ts == TILE_LOADING)
+        if (ts == TILE_LOADING || s->nreq >= room)
             continue;
         if (!request_tile(s, n))
             break;

@@ -25,8 +25,13 @@
  * view keeps the coarser level.
  *
  * Loaders: `loaders` threads (their own, not the render pool, so a frame
- * never waits for I/O), or 0: loads run only when the owner calls
- * stream_service (deterministic; used by tests and --sync-stream).
+ * never waits for I/O), or 0: loads run on the owner thread, in bounded
+ * chunks (stream_slice: the read + decode, each band's measure, each band of
+ * about slice_rows window rows voxelized, the slot's volume + pyramid, the
+ * surface map), resumed where
+ * they stopped; the frame loop runs them in the frame's slack. At most
+ * max_requests inline loads are outstanding. stream_service runs whole loads
+ * (deterministic; tests).
  *
  * Memory: everything comes from the arena at stream_create: ring slots,
  * loader scratch, plan lists. Nothing is allocated per frame. The owner
@@ -65,6 +70,8 @@ typedef struct stream_desc {
     uint32_t max_requests; /* slot claims per frame; 0 = 8 */
     double lod_px;         /* on-screen post size that asks for a finer level; 0 = 2 */
     double lookahead_s;    /* seconds of velocity to look ahead; 0 = 1, < 0 = none */
+    uint32_t slice_rows;   /* loaders = 0: record rows voxelized per chunk; 0 = 4096 /
+                              side, at least 16 */
     float hf_threshold;    /* > 0: the loader also builds each tile's terrain surface map
                               (render_hf) for this density threshold, into the slot;
                               0 = no maps (stream_frame_hf gives NULL) */
@@ -129,9 +136,33 @@ vf_status stream_frame_hf(stream *s, arena *frame, const scene *sc, render_hf **
 /* Unpins the frame's tiles. */
 void stream_end_frame(stream *s);
 
-/* Runs up to max queued loads on the calling thread; returns how many ran.
- * With loader threads, returns 0 (they do the work). */
+/* Runs up to max queued loads on the calling thread (a load in progress
+ * first); returns how many ended (ready or failed). With loader threads,
+ * returns 0 (they do the work). */
 uint32_t stream_service(stream *s, uint32_t max);
+
+/* The chunks of an inline load, in order. */
+typedef enum stream_chunk {
+    STREAM_CHUNK_NONE = 0, /* nothing to do */
+    STREAM_CHUNK_READ,     /* positioned read, CRC, decode, window copy, plan */
+    STREAM_CHUNK_MEASURE,  /* one band's z range (vtm_tile_measure) */
+    STREAM_CHUNK_BAND,     /* vtm voxelizes one band of about slice_rows window rows */
+    STREAM_CHUNK_FINISH,   /* the slot's volume, pyramid and scene instance */
+    STREAM_CHUNK_MAP,      /* the surface map; publish */
+    STREAM_CHUNK_KINDS
+} stream_chunk;
+
+/* Runs at most `chunks` chunks of inline loads (loaders = 0), resuming the
+ * load in progress, then starting queued ones; returns the chunks run and
+ * (loads_done, may be NULL) how many loads ended. 0 with loader threads.
+ * Owner thread only; allocates nothing. */
+uint32_t stream_slice(stream *s, uint32_t chunks, uint32_t *loads_done);
+
+/* The chunk stream_slice would run next (NONE: no inline work pending). */
+stream_chunk stream_next_chunk(stream *s);
+
+/* Chunks the last completed inline load took (tests). */
+uint32_t stream_last_load_chunks(const stream *s);
 
 /* Waits until no request is queued or loading (tests, shutdown). */
 void stream_drain(stream *s);

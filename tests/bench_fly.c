@@ -136,6 +136,17 @@ static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int
     vf_framebuffer fb = {px, w, h, (size_t)w * 3};
     vf_frame_stats st = {0};
     double dt = 1.0 / 60;
+    static int run_no;
+    FILE *trace = NULL;
+    if (getenv("VF_BENCH_TRACE")) {
+        char tn[64];
+        snprintf(tn, sizeof tn, "out/bench/fly_trace_%d.csv", run_no);
+        trace = fopen(tn, "w");
+        if (trace)
+            fprintf(trace, "frame,ms,render_ms,step,res,drawn,needed,fallback,depth,missing,"
+                           "requested,loading,loaded\n");
+    }
+    run_no++;
     int lap = (int)ceil(p.length / p.speed * 60);
     for (int pass = warm_lap ? 0 : 1; pass < 2; pass++) {
         int count = pass == 0 ? lap : frames;
@@ -153,10 +164,17 @@ static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int
             }
             if (pass == 1)
                 t[f] = st.ms;
+            if (pass == 1 && trace)
+                fprintf(trace, "%d,%.3f,%.3f,%d,%.2f,%u,%u,%u,%u,%u,%u,%u,%llu\n", f, st.ms,
+                        st.render_ms, st.quality_step, st.res_scale, st.tiles_drawn,
+                        st.tiles_needed, st.tiles_fallback, st.fallback_depth, st.tiles_missing,
+                        st.tiles_requested, st.tiles_loading, (unsigned long long)st.tiles_loaded);
         }
         if (pass == 1)
             out->missed = st.frames_missed - miss0;
     }
+    if (trace)
+        fclose(trace);
     qsort(t, (size_t)frames, sizeof *t, cmp);
     out->name = name;
     out->frames = frames;
@@ -237,7 +255,7 @@ int main(void)
     } cases[NRUN - 1] = {
         {"1 loader thread, normal priority", 1, 1, 8, 0},
         {"1 loader thread, background priority (default)", 1, 0, 8, 0},
-        {"inline loads after the frame, <= 2 per frame", 0, 0, 2, 0},
+        {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0},
         {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1},
     };
     for (int c = 0; c < NRUN - 1; c++) {

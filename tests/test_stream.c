@@ -568,6 +568,161 @@ START_TEST(slot_surface_maps_equal_a_fresh_build)
 }
 END_TEST
 
+/* Sliced inline loads (loaders = 0, slice_rows 4: 8 bands per 32-post tile)
+ * fill their slots byte for byte as the threaded loader's whole-window load
+ * (stream_model_tile + the map): the same view on two streams carved at the
+ * same arena place (so the same slot addresses), every slot compared. */
+static uint32_t slice_until_idle(stream *s, uint32_t per_call, uint32_t *loads)
+{
+    uint32_t chunks = 0, n, done;
+    *loads = 0;
+    while ((n = stream_slice(s, per_call, &done)) > 0) {
+        ck_assert_uint_le(n, per_call); /* the quota holds */
+        chunks += n;
+        *loads += done;
+    }
+    return chunks;
+}
+
+START_TEST(sliced_load_is_byte_identical)
+{
+    stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 96, .loaders = 1,
+                     .max_requests = 512, .lookahead_s = -1, .hf_threshold = 127.5f,
+                     .slice_rows = 4};
+    stream_view v = view_at(2560, -800, 1200, 0, -25);
+    arena_mark m = arena_get_mark(&a);
+    size_t sb = stream_slot_bytes(&pi), region = arena_free_bytes(&a);
+    uint8_t *ref = arena_push(&a, (size_t)96 * sb, 64);
+    uint64_t keys[96];
+    arena_mark m2 = arena_get_mark(&a);
+    region -= m2 - m;
+    uint32_t nres = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        arena_rewind(&a, m2);
+        memset(a.base + m2, 0x5A, region); /* no leftovers from the other pass */
+        d.loaders = pass == 0 ? 1 : 0;
+        stream *s;
+        vf_err e;
+        ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+        ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+        scene sc;
+        stream_stats st;
+        arena fr;
+        ck_assert_int_eq(arena_sub(&a, &fr, 1 << 20, "frame", &e), VF_OK);
+        ck_assert_int_eq(stream_begin_frame(s, &v, &fr, &sc, &st, &e), VF_OK);
+        stream_end_frame(s);
+        ck_assert_int_gt(st.requested, 8);
+        if (pass == 0) {
+            stream_drain(s);
+        } else {
+            uint32_t loads, chunks = slice_until_idle(s, 1, &loads);
+            ck_assert_uint_eq(loads, st.requested);
+            /* read + measures + bands + finish + map; windows of <= 40 rows: <= 10 bands */
+            ck_assert_uint_ge(chunks, loads * 5);
+            ck_assert_uint_le(chunks, loads * (2 * 10 + 3));
+            ck_assert_uint_eq(stream_next_chunk(s), STREAM_CHUNK_NONE);
+        }
+        uint64_t got[96];
+        uint32_t n = stream_last_requests(s, got, 96);
+        if (pass == 0) {
+            nres = n;
+            memcpy(keys, got, n * sizeof *keys);
+        } else {
+            ck_assert_uint_eq(n, nres);
+        }
+        for (uint32_t k = 0; k < n; k++) {
+            tile_ref r;
+            ck_assert_uint_eq(got[k], keys[k]);
+            ck_assert(tile_ring_acquire(stream_ring(s), got[k], &r));
+            if (pass == 0)
+                memcpy(ref + (size_t)k * sb, r.data, sb);
+            else
+                ck_assert_msg(memcmp(ref + (size_t)k * sb, r.data, sb) == 0,
+                              "tile %u/%u/%u: the sliced slot differs", key_level(got[k]),
+                              (unsigned)((got[k] >> 24) & 0xFFFFFF), (unsigned)(got[k] & 0xFFFFFF));
+            tile_ring_release(stream_ring(s), &r);
+        }
+        stream_destroy(s);
+    }
+    ck_assert_uint_gt(nres, 8);
+    arena_rewind(&a, m);
+}
+END_TEST
+
+/* A load in progress is never drawn (the coarser level stands in), each
+ * stream_slice call runs at most its quota of chunks, a full tile takes
+ * read + tile/slice_rows bands + finish + map, and a flight that slices two
+ * chunks per frame allocates nothing and keeps the arena's high-water mark. */
+START_TEST(slices_respect_the_quota_and_allocate_nothing)
+{
+    stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 160, .loaders = 0,
+                     .max_requests = 4, .lookahead_s = 1, .hf_threshold = 127.5f,
+                     .slice_rows = 8};
+    stream *s;
+    vf_err e;
+    ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+    ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+    arena fr;
+    ck_assert_int_eq(arena_sub(&a, &fr, 1 << 20, "frame", &e), VF_OK);
+    scene sc;
+    stream_stats st;
+    stream_view v = view_at(2560, -800, 1200, 0, -25);
+    ck_assert_int_eq(stream_begin_frame(s, &v, &fr, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    ck_assert_uint_eq(st.requested, 4); /* max_requests outstanding */
+    uint32_t drawn0 = st.drawn, done;
+    /* the first load, one chunk at a time: read, measures, bands, finish, map */
+    stream_chunk seq[64];
+    uint32_t n = 0;
+    do {
+        seq[n++] = stream_next_chunk(s);
+        ck_assert_uint_eq(stream_slice(s, 1, &done), 1);
+        if (n == 4) { /* mid-load: the next frame claims nothing and draws what it drew */
+            arena_rewind(&fr, 0);
+            ck_assert_int_eq(stream_begin_frame(s, &v, &fr, &sc, &st, &e), VF_OK);
+            stream_end_frame(s);
+            ck_assert_uint_eq(st.requested, 0);
+            ck_assert_uint_eq(st.drawn, drawn0);
+            ck_assert_uint_eq(st.loading, 4);
+        }
+    } while (!done && n < 64);
+    ck_assert_uint_eq(done, 1);
+    ck_assert_uint_eq(n, stream_last_load_chunks(s));
+    uint32_t bands = (n - 3) / 2;
+    ck_assert_uint_ge(bands, 4); /* a window of 36..40 rows, 8 a band */
+    ck_assert_uint_le(bands, 5);
+    ck_assert_uint_eq(n, 2 * bands + 3);
+    ck_assert_uint_eq(seq[0], STREAM_CHUNK_READ);
+    for (uint32_t k = 0; k < bands; k++) {
+        ck_assert_uint_eq(seq[1 + k], STREAM_CHUNK_MEASURE);
+        ck_assert_uint_eq(seq[1 + bands + k], STREAM_CHUNK_BAND);
+    }
+    ck_assert_uint_eq(seq[n - 2], STREAM_CHUNK_FINISH);
+    ck_assert_uint_eq(seq[n - 1], STREAM_CHUNK_MAP);
+    ck_assert_uint_eq(stream_slice(s, 3, &done), 3); /* the quota holds */
+    ck_assert_uint_eq(done, 0);
+    /* a flight: two chunks a frame, no allocation, constant high-water mark */
+    size_t high = a.high;
+    uint64_t allocs = test_alloc_count();
+    uint64_t loads0 = st.loads;
+    for (int f = 0; f < 300; f++) {
+        stream_view fv = view_at(500 + 12 * f, 300 + 9 * f, 700, 0.6, -20);
+        fv.vel[0] = 720;
+        fv.vel[1] = 540;
+        arena_rewind(&fr, 0);
+        if (stream_begin_frame(s, &fv, &fr, &sc, &st, &e) != VF_OK)
+            abort();
+        stream_end_frame(s);
+        stream_slice(s, 2, NULL);
+    }
+    ck_assert_uint_eq(test_alloc_count() - allocs, 0);
+    ck_assert_uint_eq(a.high, high);
+    ck_assert_uint_gt(st.loads - loads0, 20);
+    ck_assert_uint_eq(st.load_errors, 0);
+    stream_destroy(s);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("stream");
@@ -584,6 +739,8 @@ int main(void)
     tcase_add_test(tc, streamed_tile_voxels_equal_the_untiled_level);
     tcase_add_test(tc, without_the_apron_a_tile_differs);
     tcase_add_test(tc, slot_surface_maps_equal_a_fresh_build);
+    tcase_add_test(tc, sliced_load_is_byte_identical);
+    tcase_add_test(tc, slices_respect_the_quota_and_allocate_nothing);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);
