@@ -71,6 +71,7 @@ typedef struct job {
     vtm_plan plan;           /* the window, as nbands vtm tiles (rows) */
     vtm_tile bt[STREAM_MAX_BANDS];
     int z0w;                 /* the window's lowest voxel (min over the bands) */
+    size_t est, touch;       /* the bands' stored voxels; slot bytes to pre-touch */
     arena_mark mark;         /* the loader's scratch before the job */
     arena out;               /* the slot's arena */
     /* the tile's columns as the bands deliver them; z global (voxel index) */
@@ -670,6 +671,7 @@ static vf_status job_read(stream *s, loader *ld, vf_err *e)
     j->band = 0;
     j->stored = 0;
     j->z0w = INT32_MAX;
+    j->est = 0;
     arena_init(&j->out, (unsigned char *)j->rq.ref.data + HDR_BYTES,
                tile_ring_slot_bytes(s->ring) - HDR_BYTES, "slot");
     return VF_OK;
@@ -684,7 +686,15 @@ static vf_status job_measure(loader *ld, vf_err *e)
     if (st != VF_OK)
         return st;
     j->z0w = t->z0 < j->z0w ? t->z0 : j->z0w;
+    j->est += t->stored;
     j->band++;
+    if (j->band == j->nbands) { /* the slot bytes this tile will write, about */
+        double kept = (double)j->wd.nx * j->wd.ny / ((double)j->wd.ww * j->wd.wh);
+        size_t cols = (size_t)j->wd.nx * (size_t)j->wd.ny;
+        size_t est = volume_sparse_bytes(j->wd.nx, j->wd.ny, (size_t)(j->est * kept)) +
+                     render_hf_inst_bytes(j->wd.nx, j->wd.ny) + cols * 8 + 8192;
+        j->touch = est < j->out.cap ? est : j->out.cap;
+    }
     return VF_OK;
 }
 
@@ -739,6 +749,14 @@ static vf_status job_band(loader *ld, vf_err *e)
     j->dz = j->plan.dz;
     memcpy(j->spacing, bv.spacing, sizeof j->spacing);
     arena_rewind(&ld->scratch, bm);
+    /* Touch this band's share of the slot's pages (each byte rewritten with
+     * itself): a slot written for the first time page-faults, ~1 ms per MB
+     * measured, which would otherwise land in the FINISH chunk at once. */
+    size_t cap = j->touch, share = cap / (size_t)j->nbands + 1;
+    size_t p0 = share * (size_t)j->band, p1 = p0 + share < cap ? p0 + share : cap;
+    volatile unsigned char *base = j->out.base;
+    for (size_t q = p0 & ~(size_t)4095; q < p1; q += 4096)
+        base[q] = base[q];
     j->band++;
     return st;
 }
