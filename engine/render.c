@@ -12,6 +12,7 @@
  * into them and allocates nothing. */
 #include "render_local.h"
 #include "render_hf.h"
+#include "render_sweep.h"
 
 #include <math.h>
 #include <string.h>
@@ -115,8 +116,12 @@ size_t render_ctx_bytes(const render_desc *in)
     render_desc d;
     fill_desc(in, &d);
     size_t n = (size_t)d.max_instances;
-    return 4 * 64 + sizeof(render_ctx) + n * sizeof(rinst) +
-           (size_t)d.workers * n * sizeof(int) + 2 * (size_t)d.max_h * sizeof(uint64_t);
+    size_t b = 4 * 64 + sizeof(render_ctx) + n * sizeof(rinst) +
+               (size_t)d.workers * n * sizeof(int) + 2 * (size_t)d.max_h * sizeof(uint64_t);
+    if (d.sweep)
+        b += 2 * 64 + render_sweep_buffer_bytes(d.max_w, d.max_h) +
+             (size_t)d.workers * 8 * sizeof(uint64_t);
+    return b;
 }
 
 vf_status render_ctx_create(arena *a, const render_desc *in, render_ctx **out, vf_err *e)
@@ -134,6 +139,15 @@ vf_status render_ctx_create(arena *a, const render_desc *in, render_ctx **out, v
                   : NULL;
     uint64_t *rs = rl ? arena_push_array(a, (size_t)d.max_h, sizeof(uint64_t), 64) : NULL;
     uint64_t *rm = rs ? arena_push_array(a, (size_t)d.max_h, sizeof(uint64_t), 64) : NULL;
+    if (rm && d.sweep) {
+        size_t sb = render_sweep_buffer_bytes(d.max_w, d.max_h);
+        rc->swbuf = arena_push(a, sb, 64);
+        rc->swcap = sb / sizeof(uint32_t);
+        rc->wsteps = rc->swbuf ? arena_push_array(a, (size_t)d.workers * 8, sizeof(uint64_t), 64)
+                               : NULL;
+        if (!rc->wsteps)
+            rm = NULL;
+    }
     if (!rm) {
         arena_rewind(a, m);
         return err_set(e, VF_ERR_NOMEM, "render context: %s", a->error);
@@ -306,6 +320,18 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
     }
     f->nvis = nv;
     rc->valid = 1;
+    if (o->sweep && o->ssaa == 1 && rc->swbuf && render_sweep_matches(o->sweep, s, o->threshold)) {
+        uint64_t steps = 0, miss = 0;
+        render_sweep_run(rc, p, o->sweep, c, &steps, &miss);
+        if (st) {
+            st->steps = steps;
+            st->misses = miss;
+            st->rays = (uint64_t)w * (uint64_t)h;
+            st->visible = nv;
+            st->swept = 1;
+        }
+        return VF_OK;
+    }
     if (p)
         pool_run(p, render_cast_row, rc, (uint32_t)h);
     else
@@ -321,6 +347,7 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
         st->misses = miss;
         st->rays = (uint64_t)w * (uint64_t)h * (uint64_t)o->ssaa * (uint64_t)o->ssaa;
         st->visible = nv;
+        st->swept = 0;
     }
     return VF_OK;
 }

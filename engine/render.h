@@ -42,6 +42,10 @@ typedef struct render_opts {
     const struct render_hf *coherent; /* terrain fast path (render_hf.h): terrain instances
                              it maps for this threshold are cast against their 2.5D
                              surface map instead of the volume; NULL (default) = off */
+    const struct render_sweep *sweep; /* terrain line sweep (render_sweep.h): used when it
+                             was built for this scene, sun and threshold, ssaa is 1 and
+                             the ctx reserved its buffer; else the ray path runs.
+                             NULL (default) = off */
 } render_opts;
 
 /* The knobs of a quality preset (VF_QUALITY_* from vfly.h); see
@@ -60,6 +64,8 @@ typedef struct render_desc {
     int max_w, max_h;  /* largest frame; 0 = 4096 */
     int max_instances; /* largest scene; 0 = 4096 */
     int workers;       /* pool_width() of the pool that will run frames; 0 = 1 */
+    int sweep;         /* 1: reserve the line sweep's sample buffer (render_sweep.h;
+                          render_sweep_buffer_bytes(max_w, max_h), ~17 MB at 1280x720) */
 } render_desc;
 
 typedef struct render_stats {
@@ -67,6 +73,7 @@ typedef struct render_stats {
     uint64_t steps;     /* traversal iterations + density samples, all rays */
     uint64_t misses;    /* primary samples that hit no opaque instance (sky) */
     int visible;        /* instances left after frustum culling */
+    int swept;          /* 1: the frame was rendered by the line sweep */
 } render_stats;
 
 typedef struct render_ctx render_ctx;

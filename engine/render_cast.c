@@ -30,14 +30,6 @@
 #include <stddef.h>
 #include <string.h>
 
-#define SKY_ZENITH_R 0.24f
-#define SKY_ZENITH_G 0.42f
-#define SKY_ZENITH_B 0.78f
-#define SKY_HORIZON_R 0.72f
-#define SKY_HORIZON_G 0.80f
-#define SKY_HORIZON_B 0.90f
-#define AMBIENT 0.35f
-#define DIFFUSE 0.75f
 
 /* ---- voxel access ------------------------------------------------------ */
 
@@ -482,14 +474,7 @@ float render_cast_opaque(const rframe *f, const int *list, int n, const float d[
 
 /* ---- shading ----------------------------------------------------------- */
 
-static void sky(const float d[3], float c[3])
-{
-    float z = d[2] > 0.0f ? d[2] : 0.0f;
-    float k = sqrtf(z);
-    c[0] = lerp(SKY_HORIZON_R, SKY_ZENITH_R, k);
-    c[1] = lerp(SKY_HORIZON_G, SKY_ZENITH_G, k);
-    c[2] = lerp(SKY_HORIZON_B, SKY_ZENITH_B, k);
-}
+static inline void sky(const float d[3], float c[3]) { render_sky(d, c); }
 
 /* Density-weighted trilinear colour and the local gradient at p. */
 static void surface(const rframe *f, const rinst *ri, const float p[3], float col[3], float g[3])
@@ -628,6 +613,35 @@ static void shade_hit(const rframe *f, const rinst *ri, const float p[3], const 
         for (int i = 0; i < 3; i++)
             c[i] = c[i] * fo + hz[i] * (1.0f - fo);
     }
+}
+
+vf_status render_shade_local(const scene_inst *si, const float sun[3], const float p[3],
+                             float c[3])
+{
+    if (!si || !si->vol || si->vol->nx < 1 || si->vol->ny < 1 || si->vol->nz < 1)
+        return VF_ERR_INVALID;
+    rframe f;
+    memset(&f, 0, sizeof f);
+    f.o.interp = RENDER_TRILINEAR;
+    f.o.normal = RENDER_NORMAL_CENTRAL;
+    memcpy(f.sun, sun, sizeof f.sun);
+    rinst ri;
+    memset(&ri, 0, sizeof ri);
+    ri.si = si;
+    ri.v = si->vol;
+    ri.kind = si->kind;
+    ri.terrain = si->kind == SCENE_TERRAIN;
+    for (int i = 0; i < 9; i++)
+        ri.m[i] = (float)si->to_local[i];
+    ri.dense = !si->vol->sparse;
+    ri.vox = si->vol->vox;
+    ri.nx = si->vol->nx;
+    ri.ny = si->vol->ny;
+    ri.nz = si->vol->nz;
+    ri.sj = (size_t)si->vol->nx * (size_t)si->vol->nz;
+    const float d[3] = {0.0f, 0.0f, -1.0f};
+    shade_hit(&f, &ri, p, d, 0.0f, c); /* f.fog = 0: no fog */
+    return VF_OK;
 }
 
 /* Front-to-back emission/absorption through the media instances in list,

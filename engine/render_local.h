@@ -46,6 +46,33 @@ typedef struct rframe {
     int nvis;
 } rframe;
 
+/* One region of a sweep frame (render_sweep.c): region coordinates (u, v)
+ * put V at (vu, vv) with the region's pixels at v > vv, |u - vu| <= v - vv;
+ * line k runs from V through (x0 + k dx, vref). */
+typedef struct sweep_region {
+    int id;          /* 0 below V, 1 above, 2 right, 3 left */
+    int wu, hv;      /* region extent along u and v, pixels */
+    double vu, vv, vref;
+    double x0, dx;
+    int k;           /* lines */
+} sweep_region;
+
+#define SWEEP_FOG_STEPS 256 /* fog table steps per unit of optical depth */
+#define SWEEP_FOG_LUT (16 * SWEEP_FOG_STEPS)
+
+typedef struct sweep_frame {
+    const struct render_sweep *sw;
+    double vx, vy;   /* V in pixel coordinates */
+    int nadir;       /* V is the nadir: elevation grows away from V */
+    double ex, ey;   /* the eye in sweep-grid cell units */
+    double ez;       /* eye height above the grid's gz0, metres */
+    sweep_region r;  /* the region being rendered */
+    uint32_t *buf;   /* r.k x r.hv samples */
+    uint64_t *wsteps; /* per worker, 8 apart */
+    uint32_t horizon; /* the fog colour, RGB8 */
+    uint16_t fog_lut[SWEEP_FOG_LUT + 1]; /* exp(-depth) in 1/256 */
+} sweep_frame;
+
 struct render_ctx {
     render_desc d;
     rframe f;
@@ -54,7 +81,31 @@ struct render_ctx {
     uint64_t *row_steps; /* max_h */
     uint64_t *row_miss;  /* max_h */
     int valid;         /* a frame has been set up */
+    uint32_t *swbuf;   /* sweep samples (render_desc.sweep), swcap entries */
+    size_t swcap;
+    uint64_t *wsteps;  /* workers * 8 */
+    sweep_frame sf;
 };
+
+/* Sky and lighting constants shared by the ray and sweep back ends. */
+#define SKY_ZENITH_R 0.24f
+#define SKY_ZENITH_G 0.42f
+#define SKY_ZENITH_B 0.78f
+#define SKY_HORIZON_R 0.72f
+#define SKY_HORIZON_G 0.80f
+#define SKY_HORIZON_B 0.90f
+#define AMBIENT 0.35f
+#define DIFFUSE 0.75f
+
+/* Sky colour (linear 0..1) seen along unit direction d. */
+static inline void render_sky(const float d[3], float c[3])
+{
+    float z = d[2] > 0.0f ? d[2] : 0.0f;
+    float k = sqrtf(z);
+    c[0] = SKY_HORIZON_R + (SKY_ZENITH_R - SKY_HORIZON_R) * k;
+    c[1] = SKY_HORIZON_G + (SKY_ZENITH_G - SKY_HORIZON_G) * k;
+    c[2] = SKY_HORIZON_B + (SKY_ZENITH_B - SKY_HORIZON_B) * k;
+}
 
 /* Pool job: renders scanline `row` of rc->f (ctx is the render_ctx). */
 void render_cast_row(void *ctx, uint32_t row, uint32_t worker);
@@ -64,6 +115,18 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker);
  * the instance index and voxel-space point of the hit. */
 float render_cast_opaque(const rframe *f, const int *list, int n, const float d[3], float t0,
                          float t1, int *hit_inst, float hit_p[3], uint64_t *steps);
+
+/* The lit colour (linear RGB, no fog) of terrain/object instance si at
+ * voxel-space point p under unit sun direction sun: the volume path's
+ * shading (density-weighted trilinear colour, central-difference normal,
+ * Lambert + ambient). VF_ERR_INVALID for an empty instance. */
+vf_status render_shade_local(const scene_inst *si, const float sun[3], const float p[3],
+                             float c[3]);
+
+/* Renders rc->f (set up by render_frame) with the line sweep of sw; adds
+ * cells walked and sky samples to *steps and *miss. */
+void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw, const camera *c,
+                      uint64_t *steps, uint64_t *miss);
 
 /* floorf without a libm call (the x86-64 baseline has no roundss); |x| is
  * far below 2^31 here: sample points lie inside (or 1 voxel around) a box. */

@@ -14,6 +14,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "camera.h"
 #include "load.h"
@@ -21,6 +22,7 @@
 #include "pool.h"
 #include "render.h"
 #include "render_hf.h"
+#include "render_sweep.h"
 #include "scene.h"
 #include "testutil.h"
 #include "vtm.h"
@@ -61,6 +63,7 @@ static double load_avg(void)
 /* Medians kept for the target summary: [size][preset][threads - 1]. */
 static double med_vtr[2][4][2], psnr_vtr[2][4], med_col[2][2], med_naive = -1;
 static double med_coh[2][2], psnr_coh[2]; /* balanced + render_opts.coherent */
+static double med_swp[2][2], psnr_swp[2]; /* balanced + render_opts.sweep */
 
 /* ---- naive fixed-step marcher ----------------------------------------- */
 
@@ -189,6 +192,37 @@ static void path_view(int i, int n, view *v)
     v->roll = 12.0 * sin(f * 9.0);
 }
 
+/* Renders frames x reps views with o: median and p99 ms, PSNR against the
+ * reference frames (first render of each view), steps per ray. */
+static void measure(render_ctx *rc, pool *p, const scene *s, const camera *cams, int frames,
+                    int reps, const render_opts *o, const uint8_t *ref, uint8_t *img, int w, int h,
+                    double *times, double *med, double *p99, double *psnr, double *spr)
+{
+    size_t fb = (size_t)1280 * 720 * 3;
+    int n = 0;
+    double se = 0;
+    uint64_t steps = 0, rays = 0;
+    vf_err e;
+    for (int f = 0; f < frames; f++)
+        for (int r = 0; r < reps; r++) {
+            render_stats st;
+            uint64_t a0 = plat_now_ns();
+            render_frame(rc, p, s, &cams[f], o, img, w, h, (size_t)w * 3, &st, &e);
+            times[n++] = (double)(plat_now_ns() - a0) / 1e6;
+            steps += st.steps;
+            rays += st.rays;
+            if (r == 0) {
+                double ps = render_psnr(ref + fb * f, img, w, h, (size_t)w * 3);
+                se += isinf(ps) ? 0 : pow(10.0, -ps / 10.0);
+            }
+        }
+    qsort(times, (size_t)n, sizeof times[0], cmp_d);
+    *med = times[n / 2];
+    *p99 = times[(int)ceil(0.99 * n) - 1];
+    *psnr = se == 0 ? INFINITY : -10.0 * log10(se / frames);
+    *spr = (double)steps / (double)rays;
+}
+
 int main(void)
 {
     int quick = getenv("VF_BENCH_QUICK") != NULL;
@@ -274,7 +308,8 @@ int main(void)
     fprintf(csv, "renderer,width,height,threads,median_ms,p99_ms,psnr_db,steps_per_ray\n");
     static const int sizes[2][2] = {{640, 480}, {1280, 720}};
     int nsizes = quick ? 1 : 2;
-    render_desc rd = {.max_w = 1280, .max_h = 720, .max_instances = T.res.count, .workers = 2};
+    render_desc rd = {.max_w = 1280, .max_h = 720, .max_instances = T.res.count, .workers = 2,
+                      .sweep = 1};
     render_ctx *rc;
     if (render_ctx_create(&a, &rd, &rc, &e)) {
         fprintf(stderr, "bench_render: %s\n", e.msg);
@@ -288,8 +323,44 @@ int main(void)
     }
     printf("surface map (render_hf) built in %.1f ms, %zu bytes\n",
            (double)(plat_now_ns() - h0) / 1e6, render_hf_bytes(&T.s));
+    render_sweep *sw;
+    h0 = plat_now_ns();
+    if (render_sweep_build(&a, &T.s, hf, &sw, &e)) {
+        fprintf(stderr, "bench_render: %s\n", e.msg);
+        return 1;
+    }
+    printf("sweep grid (render_sweep) built in %.1f ms, %zu bytes\n",
+           (double)(plat_now_ns() - h0) / 1e6, render_sweep_bytes(&T.s));
     size_t fb = (size_t)1280 * 720 * 3;
     uint8_t *ref = arena_push(&a, fb * MAX_FRAMES, 64), *img = arena_push(&a, fb, 64);
+    if (getenv("VF_BENCH_SWEEP_ONLY")) { /* profiling aid: sweep frames only, 1280x720 */
+        int n = atoi(getenv("VF_BENCH_SWEEP_ONLY"));
+        render_opts o;
+        render_opts_preset(&o, VF_QUALITY_BALANCED);
+        o.coherent = hf;
+        o.sweep = sw;
+        uint64_t a0 = plat_now_ns();
+        struct timespec c0, c1;
+        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
+        for (int r = 0; r < n; r++) {
+            view vw;
+            camera cam;
+            path_view(r % frames, frames, &vw);
+            camera_from_angles(&cam, vw.eye, vw.yaw, vw.pitch, vw.roll, 60, &e);
+            camera_set_range(&cam, 0.5, far_m, &e);
+            render_stats st;
+            render_frame(rc, getenv("VF_BENCH_P2") ? p2 : p1, &T.s, &cam, &o, img, 1280, 720,
+                         1280 * 3, &st, &e);
+            if (r < frames)
+                printf("frame %d: cells %.2f M, sky samples %.2f M\n", r, st.steps / 1e6,
+                       st.misses / 1e6);
+        }
+        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
+        printf("sweep only: %.2f ms/frame wall, %.2f ms cpu (1 thread)\n",
+               (double)(plat_now_ns() - a0) / 1e6 / n,
+               ((double)(c1.tv_sec - c0.tv_sec) * 1e3 + (double)(c1.tv_nsec - c0.tv_nsec) / 1e6) / n);
+        return 0;
+    }
     double times[MAX_FRAMES * 4];
     for (int si = 0; si < nsizes; si++) {
         int w = sizes[si][0], h = sizes[si][1];
@@ -343,43 +414,27 @@ int main(void)
                         (double)steps / (double)rays);
                 fflush(stdout);
             }
-        /* the terrain fast path (render_hf), balanced knobs */
-        for (int th = 1; th <= 2; th++) {
-            render_opts o;
-            render_opts_preset(&o, VF_QUALITY_BALANCED);
-            o.coherent = hf;
-            int n = 0;
-            double se = 0;
-            uint64_t steps = 0, rays = 0;
-            for (int f = 0; f < frames; f++)
-                for (int r = 0; r < reps; r++) {
-                    render_stats st;
-                    uint64_t a0 = plat_now_ns();
-                    render_frame(rc, th == 1 ? p1 : p2, &T.s, &cams[f], &o, img, w, h,
-                                 (size_t)w * 3, &st, &e);
-                    times[n++] = (double)(plat_now_ns() - a0) / 1e6;
-                    steps += st.steps;
-                    rays += st.rays;
-                    if (r == 0) {
-                        double ps = render_psnr(ref + fb * f, img, w, h, (size_t)w * 3);
-                        se += isinf(ps) ? 0 : pow(10.0, -ps / 10.0);
-                    }
-                }
-            qsort(times, (size_t)n, sizeof times[0], cmp_d);
-            double med = times[n / 2], p99 = times[(int)ceil(0.99 * n) - 1];
-            double psnr = se == 0 ? INFINITY : -10.0 * log10(se / frames);
-            med_coh[si][th - 1] = med;
-            psnr_coh[si] = psnr;
-            printf("%-10s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
-                   "%.1f steps/ray\n", "coherent", w, h, th, med, p99, psnr,
-                   (double)steps / (double)rays);
-            fprintf(md, "| vtr balanced --coherent | %dx%d | %d | %.2f | %.2f | %.1f | %.2f | "
-                        "%.1f |\n", w, h, th, med, p99, 1000.0 / med, psnr,
-                    (double)steps / (double)rays);
-            fprintf(csv, "vtr_balanced_coherent,%d,%d,%d,%.3f,%.3f,%.3f,%.2f\n", w, h, th, med,
-                    p99, psnr, (double)steps / (double)rays);
-            fflush(stdout);
-        }
+        /* the terrain fast paths (render_hf, render_sweep), balanced knobs */
+        for (int pk = 0; pk < 2; pk++)
+            for (int th = 1; th <= 2; th++) {
+                render_opts o;
+                render_opts_preset(&o, VF_QUALITY_BALANCED);
+                o.coherent = hf;
+                o.sweep = pk ? sw : NULL;
+                double psnr, med, p99, spr;
+                measure(rc, th == 1 ? p1 : p2, &T.s, cams, frames, reps, &o, ref, img, w, h, times,
+                        &med, &p99, &psnr, &spr);
+                const char *nm = pk ? "sweep" : "coherent";
+                (pk ? med_swp : med_coh)[si][th - 1] = med;
+                (pk ? psnr_swp : psnr_coh)[si] = psnr;
+                printf("%-10s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
+                       "%.1f steps/ray\n", nm, w, h, th, med, p99, psnr, spr);
+                fprintf(md, "| vtr balanced --%s | %dx%d | %d | %.2f | %.2f | %.1f | %.2f | "
+                            "%.1f |\n", nm, w, h, th, med, p99, 1000.0 / med, psnr, spr);
+                fprintf(csv, "vtr_balanced_%s,%d,%d,%d,%.3f,%.3f,%.3f,%.2f\n", nm, w, h, th, med,
+                        p99, psnr, spr);
+                fflush(stdout);
+            }
         /* baselines, same path */
         for (int th = 1; th <= 2; th++) {
             int n = 0;

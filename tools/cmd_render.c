@@ -20,6 +20,7 @@
 #include "pool.h"
 #include "render.h"
 #include "render_hf.h"
+#include "render_sweep.h"
 #include "save.h"
 #include "scene.h"
 #include "vtm.h"
@@ -30,7 +31,7 @@ int cmd_render(int argc, char **argv);
     "usage: vfly render INPUT [--color FILE] --size WxH [--eye X,Y,Z --look X,Y,Z [--up X,Y,Z]] " \
     "[--fov DEG] [--quality fast|balanced|high|reference] [--ssaa N] [--step VOXELS] "            \
     "[--interp nearest|trilinear] [--refine N] [--sun AZ,EL] [--fog PER_M] [--threads N] "        \
-    "[--splat SIGMA] [--zscale M] [--repeat N] [--coherent] --out FILE.(png|ppm)"
+    "[--splat SIGMA] [--zscale M] [--repeat N] [--coherent] [--sweep] --out FILE.(png|ppm)"
 
 /* Terrain inputs are voxelized with the report's Gaussian splat by default:
  * without it the surface is stair-stepped at the vertical voxel size. */
@@ -173,7 +174,7 @@ int cmd_render(int argc, char **argv)
     double eye[3], look[3], up[3] = {0, 0, 1}, fov = CAMERA_DEFAULT_FOV_DEG;
     double ssaa = 0, step = 0, refine = -1, fog = -1, sun[3];
     double splat = RENDER_DEFAULT_SPLAT, zscale = 0;
-    int have_sun = 0, coherent = 0;
+    int have_sun = 0, coherent = 0, sweep = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -188,6 +189,9 @@ int cmd_render(int argc, char **argv)
             interp = v;
         else if (!strcmp(a, "--coherent")) {
             coherent = 1;
+            two = 0;
+        } else if (!strcmp(a, "--sweep")) {
+            coherent = sweep = 1;
             two = 0;
         }
         else if (!strcmp(a, "--size")) {
@@ -359,11 +363,22 @@ int cmd_render(int argc, char **argv)
             cli_fail("render: %s", e.msg);
             goto done;
         }
-        map_ms = (double)(plat_now_ns() - t0) / 1e6;
         o.coherent = hf;
+        if (sweep) {
+            render_sweep *sw;
+            vf_status sst = render_sweep_build(&a, &s, hf, &sw, &e);
+            if (sst == VF_ERR_UNSUPPORTED)
+                fprintf(stderr, "vfly: render: %s; using the ray path\n", e.msg);
+            else if (sst != VF_OK) {
+                cli_fail("render: %s", e.msg);
+                goto done;
+            } else
+                o.sweep = sw;
+        }
+        map_ms = (double)(plat_now_ns() - t0) / 1e6;
     }
     render_desc rd = {.max_w = w, .max_h = h, .max_instances = s.count,
-                      .workers = (int)pool_width(p)};
+                      .workers = (int)pool_width(p), .sweep = o.sweep != NULL};
     render_ctx *rctx;
     uint8_t *img = arena_push(&a, (size_t)w * h * 3, 64);
     double *times = arena_push_array(&a, (size_t)repeat, sizeof(double), 64);
@@ -398,6 +413,7 @@ int cmd_render(int argc, char **argv)
     printf("rays: %llu\n", (unsigned long long)st.rays);
     printf("sky_rays: %llu\n", (unsigned long long)st.misses);
     printf("steps_per_ray: %.2f\n", (double)st.steps / (double)st.rays);
+    printf("path: %s\n", st.swept ? "sweep" : (o.coherent ? "coherent" : "volume"));
     if (coherent)
         printf("coherent_map_ms: %.3f\n", map_ms);
     printf("eye: %.3f,%.3f,%.3f\n", eye[0], eye[1], eye[2]);

@@ -1,0 +1,845 @@
+/* render_sweep — the terrain line sweep (see render_sweep.h for the idea).
+ *
+ * Frame: V = the image of the world vertical. With the camera basis
+ * (fwd F, right R, up U) and pixel direction F + a tx R + b ty U, the
+ * vertical Z = F_z F + R_z R + U_z U is seen at a = R_z / (tx F_z),
+ * b = U_z / (ty F_z); F_z < 0 makes it the nadir. (F_z = 0 is nudged to
+ * -1e-12: V then lies 10^12 pixels away and the lines are parallel to the
+ * precision that matters.) Per region (below, above, right, left of V,
+ * split by the diagonals through it) the lines are parametrized by where
+ * they cross the region's far edge v = vref, dx pixels apart; on a row
+ * v (region coordinates) they are dx (v - vv) / (vref - vv) <= dx apart.
+ *
+ * Line job: the line's pixel-row crossings are rays in one vertical plane
+ * (horizontal direction h from the eye, elevation slope z'/s per ground
+ * metre s). In order of increasing slope (away from the nadir, towards the
+ * zenith) they are resolved by one walk along the ground line through the
+ * level-0 cells of the grid: the pending ray is the lowest one still above
+ * the terrain; a cell whose corner maximum lies below the pending ray's
+ * lowest point in the cell is passed, else the ray's first root of
+ * bilinear(s) - ray(s) (a quadratic) in the cell is its hit, and the next
+ * ray is tried in the same cell. Rays still pending when the walk leaves
+ * the grid, or above the grid's highest point while rising, see sky.
+ * Walking is in double, relative to the eye (x, y in cell units, z in
+ * metres above the grid's base), so cameras 10^7 m from the origin lose
+ * nothing.
+ *
+ * Row job: each pixel of the region's row finds the two lines around its
+ * centre and blends their samples (8-bit fixed-point weights). */
+#include "render_sweep.h"
+
+#include "render_local.h"
+
+#include <math.h>
+#include <string.h>
+
+/* Lines are pool jobs in groups of SWEEP_GROUP; the sample buffer keeps a
+ * group's samples of one row together (index (k / G * hv + v) * G + k % G),
+ * so a row's pixels read neighbouring lines from one cache line. */
+#define SWEEP_GROUP 16
+
+static inline size_t sample_at(unsigned k, unsigned v, unsigned hv)
+{
+    return ((size_t)(k / SWEEP_GROUP) * hv + v) * SWEEP_GROUP + (k % SWEEP_GROUP);
+}
+
+static inline size_t lit_at(const render_sweep *sw, int p, int q)
+{
+    return (size_t)q * (size_t)sw->lw + (size_t)p;
+}
+
+static inline int clampi(int v, int lo, int hi)
+{
+    return v < lo ? lo : (v > hi ? hi : v);
+}
+
+/* ---- the grid ----------------------------------------------------------- */
+
+typedef struct grid_geom {
+    double gx0, gy0, gz0, sx, sy;
+    int nx, ny;
+} grid_geom;
+
+/* Column offset of translate t on the lattice gx0 + i sx, or -1. */
+static long lattice_index(double t, double g0, double sp)
+{
+    double q = (t - g0) / sp;
+    double r = floor(q + 0.5);
+    if (fabs(q - r) > 1e-3 || r < 0 || r > (double)(1 << 20))
+        return -1;
+    return (long)r;
+}
+
+static vf_status grid_extent(const scene *s, grid_geom *g, vf_err *e)
+{
+    memset(g, 0, sizeof *g);
+    int terr = 0;
+    for (int k = 0; k < s->count; k++) {
+        const scene_inst *si = &s->inst[k];
+        if (si->kind != SCENE_TERRAIN)
+            return err_set(e, VF_ERR_UNSUPPORTED,
+                           "sweep: instance '%s' is not terrain (the ray path renders it)",
+                           si->name);
+        const double *m = si->to_world;
+        double sc = fabs(m[0]) + fabs(m[4]) + fabs(m[8]);
+        if (!(m[0] > 0 && m[4] > 0 && m[8] > 0) || fabs(m[1]) + fabs(m[2]) + fabs(m[3]) +
+                                                           fabs(m[5]) + fabs(m[6]) +
+                                                           fabs(m[7]) > 1e-12 * sc)
+            return err_set(e, VF_ERR_UNSUPPORTED, "sweep: terrain instance '%s' is rotated",
+                           si->name);
+        if (!terr) {
+            g->sx = m[0];
+            g->sy = m[4];
+            g->gx0 = si->translate[0];
+            g->gy0 = si->translate[1];
+            g->gz0 = si->translate[2];
+        } else if (fabs(m[0] - g->sx) > 1e-9 * g->sx || fabs(m[4] - g->sy) > 1e-9 * g->sy) {
+            return err_set(e, VF_ERR_UNSUPPORTED,
+                           "sweep: terrain instance '%s' has another column spacing", si->name);
+        }
+        g->gx0 = si->translate[0] < g->gx0 ? si->translate[0] : g->gx0;
+        g->gy0 = si->translate[1] < g->gy0 ? si->translate[1] : g->gy0;
+        g->gz0 = si->translate[2] < g->gz0 ? si->translate[2] : g->gz0;
+        terr++;
+    }
+    if (!terr)
+        return err_set(e, VF_ERR_UNSUPPORTED, "sweep: the scene has no terrain");
+    for (int k = 0; k < s->count; k++) {
+        const scene_inst *si = &s->inst[k];
+        long i0 = lattice_index(si->translate[0], g->gx0, g->sx);
+        long j0 = lattice_index(si->translate[1], g->gy0, g->sy);
+        if (i0 < 0 || j0 < 0)
+            return err_set(e, VF_ERR_UNSUPPORTED,
+                           "sweep: terrain instance '%s' is off the column lattice", si->name);
+        long ex = i0 + si->vol->nx, ey = j0 + si->vol->ny;
+        if (ex > 65536 || ey > 65536)
+            return err_set(e, VF_ERR_UNSUPPORTED, "sweep: terrain grid over 65536 columns");
+        g->nx = ex > g->nx ? (int)ex : g->nx;
+        g->ny = ey > g->ny ? (int)ey : g->ny;
+    }
+    return VF_OK;
+}
+
+static size_t grid_bytes(int nx, int ny)
+{
+    size_t bw = (size_t)nx + 2, bh = (size_t)ny + 2;
+    size_t b = 3 * 64 + sizeof(render_sweep) + bw * bh * sizeof(float) +
+               (size_t)nx * (size_t)ny * sizeof(int32_t) + 64 +
+               ((size_t)RENDER_SWEEP_SUB * (size_t)nx + 1) *
+                   ((size_t)RENDER_SWEEP_SUB * (size_t)ny + 1) * sizeof(uint32_t);
+    int w = nx + 1, h = ny + 1;
+    for (int l = 0; l < RENDER_SWEEP_LEVELS; l++) {
+        b += (size_t)w * (size_t)h * sizeof(float) + 64;
+        if (w == 1 && h == 1)
+            break;
+        w = (w + 1) / 2;
+        h = (h + 1) / 2;
+    }
+    return b;
+}
+
+size_t render_sweep_bytes(const scene *s)
+{
+    grid_geom g;
+    vf_err e;
+    if (!s || grid_extent(s, &g, &e) != VF_OK)
+        return 0;
+    return grid_bytes(g.nx, g.ny);
+}
+
+static inline uint32_t pack_rgb(const float c[3])
+{
+    uint32_t r = 0;
+    for (int i = 0; i < 3; i++) {
+        float v = c[i] < 0.0f ? 0.0f : (c[i] > 1.0f ? 1.0f : c[i]);
+        r |= (uint32_t)(v * 255.0f + 0.5f) << (8 * i);
+    }
+    return r;
+}
+
+/* a + (b - a) wb / 256 per 8-bit channel of 0x00BBGGRR, rounded. */
+static inline uint32_t blend(uint32_t a, uint32_t b, uint32_t wb)
+{
+    uint32_t wa = 256 - wb;
+    uint32_t rb = ((a & 0xFF00FFu) * wa + (b & 0xFF00FFu) * wb + 0x800080u) >> 8;
+    uint32_t g = ((a & 0xFF00u) * wa + (b & 0xFF00u) * wb + 0x8000u) >> 8;
+    return (rb & 0xFF00FFu) | (g & 0xFF00u);
+}
+
+/* Copies the outer ring of the bh x bw array from its neighbours. */
+#define BORDER(arr, bw, bh)                                                                    \
+    do {                                                                                       \
+        for (int x_ = 1; x_ < (bw) - 1; x_++) {                                                \
+            (arr)[x_] = (arr)[(size_t)(bw) + x_];                                              \
+            (arr)[(size_t)((bh) - 1) * (bw) + x_] = (arr)[(size_t)((bh) - 2) * (bw) + x_];     \
+        }                                                                                      \
+        for (int y_ = 0; y_ < (bh); y_++) {                                                    \
+            (arr)[(size_t)y_ * (bw)] = (arr)[(size_t)y_ * (bw) + 1];                           \
+            (arr)[(size_t)y_ * (bw) + (bw) - 1] = (arr)[(size_t)y_ * (bw) + (bw) - 2];         \
+        }                                                                                      \
+    } while (0)
+
+vf_status render_sweep_build(arena *a, const scene *s, const render_hf *hf, render_sweep **out,
+                             vf_err *e)
+{
+    *out = NULL;
+    if (!s || !hf || hf->s != s || hf->count != s->count)
+        return err_set(e, VF_ERR_INVALID, "sweep: surface maps missing or for another scene");
+    grid_geom g;
+    vf_status st = grid_extent(s, &g, e);
+    if (st != VF_OK)
+        return st;
+    arena_mark mk = arena_get_mark(a);
+    render_sweep *sw = arena_push_zero(a, sizeof *sw, 64);
+    int bw = g.nx + 2, bh = g.ny + 2;
+    float *z = sw ? arena_push_array(a, (size_t)bw * (size_t)bh, sizeof(float), 64) : NULL;
+    const int S = RENDER_SWEEP_SUB;
+    int lw = S * (g.nx - 1) + 1, lh = S * (g.ny - 1) + 1;
+    size_t lit_n = (size_t)lw * (size_t)lh;
+    uint32_t *lit = z ? arena_push_array(a, lit_n, sizeof(uint32_t), 64) : NULL;
+    if (!lit)
+        goto nomem;
+    sw->sub = S;
+    sw->lw = lw;
+    sw->lh = lh;
+    sw->s = s;
+    sw->count = s->count;
+    sw->gx0 = g.gx0;
+    sw->gy0 = g.gy0;
+    sw->gz0 = g.gz0;
+    sw->sx = g.sx;
+    sw->sy = g.sy;
+    sw->nx = g.nx;
+    sw->ny = g.ny;
+    sw->bw = bw;
+    sw->bh = bh;
+    sw->z = z;
+    sw->lit = lit;
+    for (int i = 0; i < 3; i++)
+        sw->sun[i] = (float)s->sun_dir[i];
+    int w = g.nx + 1, h = g.ny + 1, l = 0;
+    while (l < RENDER_SWEEP_LEVELS) {
+        sw->w[l] = w;
+        sw->h[l] = h;
+        sw->mx[l] = arena_push_array(a, (size_t)w * (size_t)h, sizeof(float), 64);
+        if (!sw->mx[l])
+            goto nomem;
+        l++;
+        if (w == 1 && h == 1)
+            break;
+        w = (w + 1) / 2;
+        h = (h + 1) / 2;
+    }
+    sw->levels = l;
+    arena_mark scratch = arena_get_mark(a);
+    int32_t *cover = arena_push_array(a, (size_t)g.nx * (size_t)g.ny, sizeof(int32_t), 64);
+    if (!cover)
+        goto nomem;
+    for (size_t c = 0; c < (size_t)g.nx * (size_t)g.ny; c++)
+        cover[c] = -1;
+    float thr = -1.0f;
+    for (int k = 0; k < s->count; k++) {
+        const scene_inst *si = &s->inst[k];
+        const render_hf_inst *hi = &hf->inst[k];
+        if (hi->si != si || !hi->zs || hi->nx != si->vol->nx || hi->ny != si->vol->ny) {
+            arena_rewind(a, mk);
+            return err_set(e, VF_ERR_INVALID, "sweep: no surface map for instance '%s'",
+                           si->name);
+        }
+        if (thr < 0.0f)
+            thr = hi->thr;
+        int i0 = (int)lattice_index(si->translate[0], g.gx0, g.sx);
+        int j0 = (int)lattice_index(si->translate[1], g.gy0, g.sy);
+        double dz = si->to_world[8], tz = si->translate[2] - g.gz0;
+        for (int lj = 0; lj < hi->ny; lj++)
+            for (int li = 0; li < hi->nx; li++) {
+                float zs = hi->zs[(size_t)lj * (size_t)hi->nx + (size_t)li];
+                size_t at = (size_t)(j0 + lj + 1) * (size_t)bw + (size_t)(i0 + li + 1);
+                z[at] = (float)(tz + (double)zs * dz);
+                cover[(size_t)(j0 + lj) * (size_t)g.nx + (size_t)(i0 + li)] = k;
+            }
+    }
+    for (int j = 0; j < g.ny; j++)
+        for (int i = 0; i < g.nx; i++)
+            if (cover[(size_t)j * (size_t)g.nx + (size_t)i] < 0) {
+                arena_rewind(a, mk);
+                return err_set(e, VF_ERR_UNSUPPORTED,
+                               "sweep: the terrain tiles leave a hole at column (%d, %d)", i, j);
+            }
+    sw->thr = thr;
+    BORDER(z, bw, bh);
+    /* lit colours on the S x finer lattice through the column centres */
+    for (int q = 0; q < lh; q++)
+        for (int pp = 0; pp < lw; pp++) {
+            double cx = 1.0 + (double)pp / S, cy = 1.0 + (double)q / S;
+            int I = clampi((int)floor(cx), 0, g.nx), J = clampi((int)floor(cy), 0, g.ny);
+            double fx = cx - I, fy = cy - J;
+            const float *z0 = z + (size_t)J * (size_t)bw + (size_t)I, *z1 = z0 + bw;
+            double zz = z0[0] * (1 - fx) * (1 - fy) + z0[1] * fx * (1 - fy) +
+                        z1[0] * (1 - fx) * fy + z1[1] * fx * fy;
+            int ci = clampi((int)floor(cx - 0.5), 0, g.nx - 1);
+            int cj = clampi((int)floor(cy - 0.5), 0, g.ny - 1);
+            const scene_inst *si = &s->inst[cover[(size_t)cj * (size_t)g.nx + (size_t)ci]];
+            double wx = g.gx0 + (cx - 0.5) * g.sx, wy = g.gy0 + (cy - 0.5) * g.sy;
+            const float p[3] = {(float)((wx - si->translate[0]) / si->to_world[0]),
+                                (float)((wy - si->translate[1]) / si->to_world[4]),
+                                (float)((zz + g.gz0 - si->translate[2]) / si->to_world[8])};
+            float c[3];
+            render_shade_local(si, sw->sun, p, c);
+            lit[lit_at(sw, pp, q)] = pack_rgb(c);
+        }
+    arena_rewind(a, scratch);
+    float *m0 = sw->mx[0];
+    for (int J = 0; J <= g.ny; J++) {
+        const float *r0 = z + (size_t)J * (size_t)bw, *r1 = r0 + bw;
+        for (int I = 0; I <= g.nx; I++) {
+            float m = r0[I];
+            m = r0[I + 1] > m ? r0[I + 1] : m;
+            m = r1[I] > m ? r1[I] : m;
+            m = r1[I + 1] > m ? r1[I + 1] : m;
+            m0[(size_t)J * (size_t)(g.nx + 1) + (size_t)I] = m;
+        }
+    }
+    for (int q = 1; q < sw->levels; q++) {
+        const float *src = sw->mx[q - 1];
+        float *dst = sw->mx[q];
+        int sw_ = sw->w[q - 1], sh = sw->h[q - 1];
+        for (int y = 0; y < sw->h[q]; y++)
+            for (int x = 0; x < sw->w[q]; x++) {
+                float m = -INFINITY;
+                for (int c = 0; c < 4; c++) {
+                    int xx = 2 * x + (c & 1), yy = 2 * y + (c >> 1);
+                    if (xx < sw_ && yy < sh) {
+                        float v = src[(size_t)yy * (size_t)sw_ + (size_t)xx];
+                        m = v > m ? v : m;
+                    }
+                }
+                dst[(size_t)y * (size_t)sw->w[q] + (size_t)x] = m;
+            }
+    }
+    sw->zmax = sw->mx[sw->levels - 1][0];
+    for (int i = 0; i <= RENDER_SWEEP_SKY_LUT; i++) {
+        float k = (float)i / (float)RENDER_SWEEP_SKY_LUT;
+        const float d[3] = {0.0f, 0.0f, k * k};
+        float c[3];
+        render_sky(d, c);
+        sw->sky[i] = pack_rgb(c);
+    }
+    *out = sw;
+    return VF_OK;
+nomem:
+    arena_rewind(a, mk);
+    return err_set(e, VF_ERR_NOMEM, "sweep: grid: %s", a->error);
+}
+
+int render_sweep_matches(const render_sweep *sw, const scene *s, float thr)
+{
+    if (!sw || sw->s != s || sw->count != s->count || sw->thr != thr)
+        return 0;
+    for (int i = 0; i < 3; i++)
+        if (sw->sun[i] != (float)s->sun_dir[i])
+            return 0;
+    return 1;
+}
+
+static size_t region_cap(int wu, int hv)
+{
+    return ((size_t)2 * (size_t)hv + (size_t)wu + 8 + SWEEP_GROUP) * (size_t)hv;
+}
+
+size_t render_sweep_buffer_bytes(int max_w, int max_h)
+{
+    if (max_w < 1 || max_h < 1)
+        return 0;
+    size_t a = region_cap(max_w, max_h), b = region_cap(max_h, max_w);
+    return (a > b ? a : b) * sizeof(uint32_t);
+}
+
+/* ---- frame -------------------------------------------------------------- */
+
+/* Region coordinates (u, v) -> pixel coordinates (x, y), continuous. */
+static inline void region_to_px(const sweep_region *r, int w, int h, double u, double v, double *x,
+                                double *y)
+{
+    switch (r->id) {
+    case 0: *x = u, *y = v; break;
+    case 1: *x = u, *y = (double)h - v; break;
+    case 2: *x = v, *y = u; break;
+    default: *x = (double)w - v, *y = u; break;
+    }
+}
+
+/* The first region row whose centre is at or past V. */
+static int first_row(const sweep_region *r)
+{
+    if (r->vv < 0.0)
+        return 0;
+    double f = ceil(r->vv - 0.5);
+    return f > (double)r->hv ? r->hv : (int)f;
+}
+
+/* Sets up region id; 0 when it holds no pixel. */
+static int region_setup(sweep_frame *sf, const rframe *f, int id, size_t cap)
+{
+    sweep_region *r = &sf->r;
+    memset(r, 0, sizeof *r);
+    r->id = id;
+    int w = f->w, h = f->h;
+    switch (id) {
+    case 0: r->wu = w, r->hv = h, r->vu = sf->vx, r->vv = sf->vy; break;
+    case 1: r->wu = w, r->hv = h, r->vu = sf->vx, r->vv = (double)h - sf->vy; break;
+    case 2: r->wu = h, r->hv = w, r->vu = sf->vy, r->vv = sf->vx; break;
+    default: r->wu = h, r->hv = w, r->vu = sf->vy, r->vv = (double)w - sf->vx; break;
+    }
+    r->vref = (double)r->hv;
+    int v0 = first_row(r);
+    double xmin = INFINITY, xmax = -INFINITY;
+    for (int vi = v0; vi < r->hv; vi++) {
+        double dv = (double)vi + 0.5 - r->vv;
+        double ulo = r->vu - dv > 0.5 ? r->vu - dv : 0.5;
+        double uhi = r->vu + dv < (double)r->wu - 0.5 ? r->vu + dv : (double)r->wu - 0.5;
+        if (ulo > uhi)
+            continue;
+        double q = dv > 0.0 ? (r->vref - r->vv) / dv : 0.0;
+        double xa = r->vu + (ulo - r->vu) * q, xb = r->vu + (uhi - r->vu) * q;
+        xmin = xa < xmin ? xa : xmin;
+        xmax = xb > xmax ? xb : xmax;
+    }
+    if (!(xmin <= xmax))
+        return 0;
+    size_t kmax = cap / (size_t)r->hv / SWEEP_GROUP * SWEEP_GROUP;
+    double dx = 1.0, range = xmax - xmin;
+    if (range / dx + 4.0 > (double)kmax) /* cannot happen within region_cap; stay safe */
+        dx = range / ((double)kmax - 4.0);
+    r->dx = dx;
+    r->k = (int)ceil(range / dx) + 4;
+    r->x0 = xmin - 1.5 * dx;
+    return 1;
+}
+
+/* First sigma in [0, len] with A s^2 + B s + C = 0, given C < 0. The
+ * roots are q / A and C / q with q = -(B + sign(B) sqrt(disc)) / 2 (no
+ * cancellation, A may be 0): with C < 0, A > 0 has one positive root and
+ * A <= 0 has positive roots only when B > 0, C / q the smaller. */
+static inline int first_root(double A, double B, double C, double len, double *out)
+{
+    double disc = B * B - 4.0 * A * C;
+    if (disc < 0.0)
+        return 0;
+    double sq = sqrt(disc);
+    double q = -0.5 * (B >= 0.0 ? B + sq : B - sq);
+    double r;
+    if (A > 0.0)
+        r = q > 0.0 ? q / A : C / q;
+    else if (B <= 0.0)
+        return 0;
+    else
+        r = C / q;
+    if (!(r >= 0.0) || r > len * (1.0 + 1e-9) + 1e-12)
+        return 0;
+    *out = r < len ? r : len;
+    return 1;
+}
+
+/* Sky colour for a ray whose unit direction has height component z: the
+ * table holds render_sky at k = sqrt(z) in steps of 1/SKY_LUT (colour
+ * error < 0.1 of an 8-bit step). */
+static inline uint32_t sky_rgb(const render_sweep *sw, double z)
+{
+    float k = z > 0.0 ? sqrtf((float)z) : 0.0f;
+    int i = (int)(k * (float)RENDER_SWEEP_SKY_LUT + 0.5f);
+    return sw->sky[i > RENDER_SWEEP_SKY_LUT ? RENDER_SWEEP_SKY_LUT : i];
+}
+
+/* Bilinear blend of four 0x00BBGGRR colours, weights wx, wy in 1/256. */
+static inline uint32_t blend4(uint32_t c00, uint32_t c10, uint32_t c01, uint32_t c11, uint32_t wx,
+                              uint32_t wy)
+{
+    uint32_t w11 = (wx * wy + 128u) >> 8, w10 = wx - w11, w01 = wy - w11;
+    uint32_t w00 = 256u - wx - wy + w11; /* the four sum to 256 */
+    const uint32_t M = 0xFF00FFu, G = 0xFF00u;
+    uint32_t rb = ((c00 & M) * w00 + (c10 & M) * w10 + (c01 & M) * w01 + (c11 & M) * w11 +
+                   0x800080u) >> 8;
+    uint32_t g = ((c00 & G) * w00 + (c10 & G) * w10 + (c01 & G) * w01 + (c11 & G) * w11 +
+                  0x8000u) >> 8;
+    return (rb & M) | (g & G);
+}
+
+static inline uint32_t hit_rgb(const rframe *f, const render_sweep *sw, double cx, double cy)
+{
+    /* lattice position in 1/256 steps, clamped to the lattice */
+    const double us = (double)sw->sub * 256.0;
+    double u = cx * us + (0.5 - us), v = cy * us + (0.5 - us);
+    int umax = (sw->lw - 1) << 8, vmax = (sw->lh - 1) << 8;
+    int ui = u <= 0.0 ? 0 : (u >= (double)umax ? umax : (int)u);
+    int vi = v <= 0.0 ? 0 : (v >= (double)vmax ? vmax : (int)v);
+    int pu = ui >> 8, pv = vi >> 8;
+    int pu1 = pu + (pu < sw->lw - 1);
+    const uint32_t *r0 = sw->lit + (size_t)pv * (size_t)sw->lw;
+    const uint32_t *r1 = r0 + (pv < sw->lh - 1 ? sw->lw : 0);
+    uint32_t c = blend4(r0[pu], r0[pu1], r1[pu], r1[pu1], (uint32_t)ui & 255u,
+                        (uint32_t)vi & 255u);
+    (void)f;
+    return c;
+}
+
+typedef struct sweep_job {
+    render_ctx *rc;
+    double fw[3], rt[3], up[3];
+} sweep_job;
+
+/* The unnormalized direction through pixel point (x, y); d . fwd = 1. */
+static inline void pixel_dir(const rframe *f, const sweep_job *jb, double x, double y,
+                             double d[3])
+{
+    double a = (2.0 * x / f->w - 1.0) * f->tx, b = (1.0 - 2.0 * y / f->h) * f->ty;
+    for (int i = 0; i < 3; i++)
+        d[i] = jb->fw[i] + a * jb->rt[i] + b * jb->up[i];
+}
+
+/* Walk levels tried above level 0 (cells of 2^l x 2^l). */
+static const int skip_levels[] = {6, 3};
+#define NSKIP ((int)(sizeof skip_levels / sizeof skip_levels[0]))
+
+/* Output of one line: sample v goes to out[v * SWEEP_GROUP]. */
+#define OUT(v) out[(size_t)(v) * SWEEP_GROUP]
+
+static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
+{
+    render_ctx *rc = jb->rc;
+    const rframe *f = &rc->f;
+    const sweep_frame *sf = &rc->sf;
+    const sweep_region *r = &sf->r;
+    const render_sweep *sw = sf->sw;
+    uint32_t *out = sf->buf + sample_at(k, 0, (unsigned)r->hv);
+    double pu = r->x0 + (double)k * r->dx;
+    double g = (pu - r->vu) / (r->vref - r->vv); /* u = vu + g (v - vv) */
+    /* rows whose crossing lies in [-1.5, wu + 1.5] (pixels interpolate
+     * between lines at most one pixel on either side) */
+    double dvlo = 0.0, dvhi = INFINITY;
+    double lo = -1.5 - r->vu, hi = (double)r->wu + 1.5 - r->vu;
+    if (g > 0.0) {
+        dvlo = lo / g > dvlo ? lo / g : dvlo;
+        dvhi = hi / g;
+    } else if (g < 0.0) {
+        dvlo = hi / g > dvlo ? hi / g : dvlo;
+        dvhi = lo / g;
+    } else if (lo > 0.0 || hi < 0.0) {
+        return;
+    }
+    int v0 = first_row(r), v1 = r->hv - 1;
+    double a0 = ceil(r->vv + dvlo - 0.5), a1 = floor(r->vv + dvhi - 0.5);
+    if (a0 > (double)v0)
+        v0 = a0 > (double)r->hv ? r->hv : (int)a0;
+    if (a1 < (double)v1)
+        v1 = a1 < -1.0 ? -1 : (int)a1;
+    if (v0 > v1)
+        return;
+    /* Directions along the line are affine in the row: d(v) = dA + v dB
+     * (v the row centre), with d . fwd = 1. */
+    double xa, ya, xb, yb, dA[3], dB[3], d1[3];
+    region_to_px(r, f->w, f->h, r->vu + g * (0.5 - r->vv), 0.5, &xa, &ya);
+    region_to_px(r, f->w, f->h, r->vu + g * (1.5 - r->vv), 1.5, &xb, &yb);
+    pixel_dir(f, jb, xa, ya, dA);
+    pixel_dir(f, jb, xb, yb, d1);
+    for (int i = 0; i < 3; i++) {
+        dB[i] = d1[i] - dA[i];
+        dA[i] -= 0.5 * dB[i];
+    }
+    /* the plane's horizontal direction, from the crossing farthest from V */
+    double vf = (double)v1 + 0.5;
+    double hx = dA[0] + vf * dB[0], hy = dA[1] + vf * dB[1], hl = sqrt(hx * hx + hy * hy);
+    if (hl < 1e-300) {
+        hx = 1.0;
+        hy = 0.0;
+    } else {
+        hx /= hl;
+        hy /= hl;
+    }
+    /* horizontal run per unit d: dxy(v) = pA + v pB (exactly affine on the plane) */
+    const double pA = dA[0] * hx + dA[1] * hy, pB = dB[0] * hx + dB[1] * hy;
+    const double zA = dA[2], zB = dB[2];
+    const double near_m = f->near_m, far_m = f->far_m;
+    const double fogk = (double)f->fog * SWEEP_FOG_STEPS; /* LUT steps per metre */
+    double gdx = hx / sw->sx, gdy = hy / sw->sy; /* cells per ground metre */
+    /* clip the ground line to the grid's cells: x, y in [0.5, n + 0.5] */
+    double s0 = 0.0, s1 = INFINITY;
+    const double bx[2] = {0.5, (double)sw->nx + 0.5}, by[2] = {0.5, (double)sw->ny + 0.5};
+    const double oc[2] = {sf->ex, sf->ey}, dc[2] = {gdx, gdy};
+    for (int ax = 0; ax < 2 && s0 <= s1; ax++) {
+        const double *b = ax ? by : bx;
+        if (dc[ax] == 0.0) {
+            if (oc[ax] < b[0] || oc[ax] > b[1])
+                s1 = -1.0;
+            continue;
+        }
+        double ta = (b[0] - oc[ax]) / dc[ax], tb = (b[1] - oc[ax]) / dc[ax];
+        if (ta > tb) {
+            double t = ta;
+            ta = tb;
+            tb = t;
+        }
+        s0 = ta > s0 ? ta : s0;
+        s1 = tb < s1 ? tb : s1;
+    }
+    int step = sf->nadir ? 1 : -1;
+    int vi = sf->nadir ? v0 : v1, vend = sf->nadir ? v1 + 1 : v0 - 1;
+    uint64_t cells = 0, skies = 0;
+    double slope = 0.0, dxy = 1.0;
+#define SETUP_RAY()                                                                            \
+    do {                                                                                       \
+        double vc_ = (double)vi + 0.5;                                                         \
+        dxy = pA + vc_ * pB;                                                                   \
+        double dz_ = zA + vc_ * zB, lim_ = 1e-9 * (fabs(dz_) + 1e-300);                        \
+        dxy = dxy > lim_ ? dxy : lim_; /* straight up or down: a vanishing sideways run */     \
+        slope = dz_ / dxy;                                                                     \
+    } while (0)
+    if (s0 <= s1) {
+        SETUP_RAY();
+        const double ez = sf->ez, zmax = (double)sw->zmax, ex = sf->ex, ey = sf->ey;
+        const int nx = sw->nx, ny = sw->ny, bw = sw->bw;
+        double s = s0;
+        int I = clampi((int)floor(ex + gdx * s), 0, nx), J = clampi((int)floor(ey + gdy * s), 0, ny);
+        const int si = gdx > 0.0 ? 1 : -1, sj = gdy > 0.0 ? 1 : -1;
+        const int ax = gdx > 0.0, ay = gdy > 0.0;
+        const double tdx = gdx != 0.0 ? 1.0 / fabs(gdx) : INFINITY;
+        const double tdy = gdy != 0.0 ? 1.0 / fabs(gdy) : INFINITY;
+        const double igx = gdx != 0.0 ? 1.0 / gdx : 0.0, igy = gdy != 0.0 ? 1.0 / gdy : 0.0;
+        double tmx = gdx != 0.0 ? ((double)(I + ax) - ex) * igx : INFINITY;
+        double tmy = gdy != 0.0 ? ((double)(J + ay) - ey) * igy : INFINITY;
+        const float *m0 = sw->mx[0];
+        int checked[NSKIP];
+        for (int q = 0; q < NSKIP; q++)
+            checked[q] = -1;
+        for (;;) {
+            /* coarse skips: a block the pending ray stays above is passed whole */
+            int skipped = 0;
+            for (int q = 0; q < NSKIP && !skipped; q++) {
+                int L = skip_levels[q];
+                if (L >= sw->levels)
+                    continue;
+                int bi = I >> L, bj = J >> L, id = bj * sw->w[L] + bi;
+                if (id == checked[q])
+                    continue;
+                checked[q] = id;
+                double sbx = gdx != 0.0 ? ((double)((bi + ax) << L) - ex) * igx : INFINITY;
+                double sby = gdy != 0.0 ? ((double)((bj + ay) << L) - ey) * igy : INFINITY;
+                double se = sbx < sby ? sbx : sby;
+                se = se < s1 ? se : s1;
+                double zl = ez + slope * (slope >= 0.0 ? s : se);
+                if ((double)sw->mx[L][id] >= zl)
+                    continue;
+                cells++;
+                if (se >= s1)
+                    goto walked;
+                s = se;
+                if (sbx < sby) {
+                    I = ax ? (bi + 1) << L : (bi << L) - 1;
+                    J = clampi((int)floor(ey + gdy * s), bj << L, ((bj + 1) << L) - 1);
+                } else {
+                    J = ay ? (bj + 1) << L : (bj << L) - 1;
+                    I = clampi((int)floor(ex + gdx * s), bi << L, ((bi + 1) << L) - 1);
+                }
+                if (I < 0 || I > nx || J < 0 || J > ny)
+                    goto walked;
+                tmx = gdx != 0.0 ? ((double)(I + ax) - ex) * igx : INFINITY;
+                tmy = gdy != 0.0 ? ((double)(J + ay) - ey) * igy : INFINITY;
+                skipped = 1;
+            }
+            if (skipped)
+                continue;
+            double so = tmx < tmy ? tmx : tmy;
+            so = so < s1 ? so : s1;
+            so = so > s ? so : s;
+            float cmax = m0[(size_t)J * (size_t)(nx + 1) + (size_t)I];
+            cells++;
+            while (vi != vend) {
+                if (slope > 0.0 && ez + slope * s > zmax)
+                    goto walked; /* rising above everything: this and all later rays */
+                double zl = ez + slope * (slope >= 0.0 ? s : so);
+                if ((double)cmax < zl)
+                    break;
+                const float *z0 = sw->z + (size_t)J * (size_t)bw + (size_t)I, *z1 = z0 + bw;
+                double z00 = z0[0], z10 = z0[1], z01 = z1[0], z11 = z1[1];
+                double fx0 = ex + gdx * s - (double)I, fy0 = ey + gdy * s - (double)J;
+                double kx = z10 - z00, ky = z01 - z00, kk = z11 - z10 - z01 + z00;
+                double b0 = z00 + kx * fx0 + ky * fy0 + kk * fx0 * fy0;
+                double C = b0 - (ez + slope * s);
+                double B = kx * gdx + ky * gdy + kk * (fx0 * gdy + fy0 * gdx) - slope;
+                double A = kk * gdx * gdy, sig;
+                if (C >= 0.0)
+                    sig = 0.0;
+                else if (!first_root(A, B, C, so - s, &sig))
+                    break;
+                double sh = s + sig, sn = near_m * dxy;
+                sh = sh > sn ? sh : sn;
+                if (sh > far_m * dxy) {
+                    OUT(vi) = sky_rgb(sw, slope / sqrt(1.0 + slope * slope));
+                    skies++;
+                } else {
+                    uint32_t c = hit_rgb(f, sw, ex + gdx * sh, ey + gdy * sh);
+                    if (fogk > 0.0) { /* towards the horizon colour with distance */
+                        double x = fogk * sh * sqrt(1.0 + slope * slope);
+                        int fi = x < (double)SWEEP_FOG_LUT ? (int)x : SWEEP_FOG_LUT;
+                        c = blend(sf->horizon, c, sf->fog_lut[fi]);
+                    }
+                    OUT(vi) = c;
+                }
+                vi += step;
+                if (vi == vend)
+                    goto walked;
+                SETUP_RAY();
+                for (int q = 0; q < NSKIP; q++)
+                    checked[q] = -1; /* a new pending ray: blocks may pass again */
+            }
+            if (so >= s1)
+                break;
+            s = so;
+            if (tmx < tmy) {
+                I += si;
+                tmx += tdx;
+                if (I < 0 || I > nx)
+                    break;
+            } else {
+                J += sj;
+                tmy += tdy;
+                if (J < 0 || J > ny)
+                    break;
+            }
+        }
+    }
+walked:
+    for (; vi != vend; vi += step) {
+        SETUP_RAY();
+        OUT(vi) = sky_rgb(sw, slope / sqrt(1.0 + slope * slope));
+        skies++;
+    }
+#undef SETUP_RAY
+    rc->wsteps[(size_t)worker * 8] += cells;
+    rc->wsteps[(size_t)worker * 8 + 1] += skies;
+}
+#undef OUT
+
+static void line_job(void *ctx, uint32_t grp, uint32_t worker)
+{
+    const sweep_job *jb = ctx;
+    int k1 = (int)(grp + 1) * SWEEP_GROUP, kn = jb->rc->sf.r.k;
+    for (int k = (int)grp * SWEEP_GROUP; k < k1 && k < kn; k++)
+        line_one(jb, (uint32_t)k, worker);
+}
+
+static void row_job(void *ctx, uint32_t vi, uint32_t worker)
+{
+    (void)worker;
+    const sweep_job *jb = ctx;
+    render_ctx *rc = jb->rc;
+    const rframe *f = &rc->f;
+    const sweep_frame *sf = &rc->sf;
+    const sweep_region *r = &sf->r;
+    double dv = (double)vi + 0.5 - r->vv;
+    if (dv < 0.0)
+        return;
+    /* the row's pixels: |u - vu| <= dv (< dv right and left of V: ties on
+     * the diagonals belong to the regions below and above) */
+    double a = ceil(r->vu - dv - 0.5), b = floor(r->vu + dv - 0.5);
+    int u0 = a < 0.0 ? 0 : (a > (double)r->wu ? r->wu : (int)a);
+    int u1 = b > (double)(r->wu - 1) ? r->wu - 1 : (b < -1.0 ? -1 : (int)b);
+    if (r->id >= 2) {
+        if (u0 <= u1 && fabs((double)u0 + 0.5 - r->vu) >= dv)
+            u0++;
+        if (u0 <= u1 && fabs((double)u1 + 0.5 - r->vu) >= dv)
+            u1--;
+    }
+    if (u0 > u1)
+        return;
+    /* line index at pixel u in 1/256 steps: kf = c0 + u c1 */
+    double c0, c1;
+    if (dv > 0.0) {
+        double q = (r->vref - r->vv) / dv;
+        c0 = (r->vu + (0.5 - r->vu) * q - r->x0) / r->dx * 256.0 + 0.5;
+        c1 = q / r->dx * 256.0;
+    } else {
+        c0 = (r->vu - r->x0) / r->dx * 256.0 + 0.5;
+        c1 = 0.0;
+    }
+    const uint32_t *row = sf->buf + (size_t)vi * SWEEP_GROUP;
+    const size_t gstride = (size_t)r->hv * SWEEP_GROUP;
+    const unsigned kmax = (unsigned)r->k - 2;
+    uint8_t *o;
+    ptrdiff_t step;
+    switch (r->id) {
+    case 0: o = f->rgb + (size_t)vi * f->stride + (size_t)u0 * 3, step = 3; break;
+    case 1: o = f->rgb + (size_t)(f->h - 1 - (int)vi) * f->stride + (size_t)u0 * 3, step = 3; break;
+    case 2: o = f->rgb + (size_t)u0 * f->stride + (size_t)vi * 3, step = (ptrdiff_t)f->stride; break;
+    default:
+        o = f->rgb + (size_t)u0 * f->stride + (size_t)(f->w - 1 - (int)vi) * 3;
+        step = (ptrdiff_t)f->stride;
+        break;
+    }
+    for (int ui = u0; ui <= u1; ui++, o += step) {
+        /* kf >= 1 line by construction (x0 sits 1.5 lines below the lowest) */
+        unsigned kf = (unsigned)(c0 + (double)ui * c1);
+        unsigned k0 = kf >> 8, wb = kf & 255u;
+        k0 = k0 > kmax ? kmax : k0;
+        unsigned k1 = k0 + 1;
+        uint32_t c = blend(row[(k0 / SWEEP_GROUP) * gstride + k0 % SWEEP_GROUP],
+                           row[(k1 / SWEEP_GROUP) * gstride + k1 % SWEEP_GROUP], wb);
+        o[0] = (uint8_t)(c & 255);
+        o[1] = (uint8_t)((c >> 8) & 255);
+        o[2] = (uint8_t)((c >> 16) & 255);
+    }
+}
+
+void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw, const camera *c,
+                      uint64_t *steps, uint64_t *miss)
+{
+    rframe *f = &rc->f;
+    sweep_frame *sf = &rc->sf;
+    sweep_job jb;
+    jb.rc = rc;
+    for (int i = 0; i < 3; i++) {
+        jb.fw[i] = c->fwd[i];
+        jb.rt[i] = c->right[i];
+        jb.up[i] = c->up[i];
+    }
+    sf->sw = sw;
+    sf->buf = rc->swbuf;
+    sf->wsteps = rc->wsteps;
+    double zf = c->fwd[2];
+    if (fabs(zf) < 1e-12)
+        zf = zf > 0.0 ? 1e-12 : -1e-12;
+    double av = c->right[2] / ((double)f->tx * zf), bv = c->up[2] / ((double)f->ty * zf);
+    sf->vx = (av + 1.0) * 0.5 * f->w;
+    sf->vy = (1.0 - bv) * 0.5 * f->h;
+    sf->nadir = zf < 0.0;
+    sf->ex = (c->eye[0] - sw->gx0) / sw->sx + 0.5;
+    sf->ey = (c->eye[1] - sw->gy0) / sw->sy + 0.5;
+    sf->ez = c->eye[2] - sw->gz0;
+    for (int w = 0; w < rc->d.workers; w++)
+        rc->wsteps[(size_t)w * 8] = rc->wsteps[(size_t)w * 8 + 1] = 0;
+    if (f->fog > 0.0f) { /* transmittance exp(-x) in 1/256, x in 1/SWEEP_FOG_STEPS */
+        const float hz[3] = {SKY_HORIZON_R, SKY_HORIZON_G, SKY_HORIZON_B};
+        sf->horizon = pack_rgb(hz);
+        for (int i = 0; i <= SWEEP_FOG_LUT; i++)
+            sf->fog_lut[i] =
+                (uint16_t)(expf(-((float)i + 0.5f) / (float)SWEEP_FOG_STEPS) * 256.0f + 0.5f);
+        sf->fog_lut[SWEEP_FOG_LUT] = 0;
+    }
+    for (int id = 0; id < 4; id++) {
+        if (!region_setup(sf, f, id, rc->swcap))
+            continue;
+        if (p) {
+            pool_run(p, line_job, &jb, (uint32_t)((sf->r.k + SWEEP_GROUP - 1) / SWEEP_GROUP));
+            pool_run(p, row_job, &jb, (uint32_t)sf->r.hv);
+        } else {
+            for (int k = 0; k < (sf->r.k + SWEEP_GROUP - 1) / SWEEP_GROUP; k++)
+                line_job(&jb, (uint32_t)k, 0);
+            for (int v = 0; v < sf->r.hv; v++)
+                row_job(&jb, (uint32_t)v, 0);
+        }
+    }
+    for (int w = 0; w < rc->d.workers; w++) {
+        *steps += rc->wsteps[(size_t)w * 8];
+        *miss += rc->wsteps[(size_t)w * 8 + 1];
+    }
+}

@@ -1,0 +1,95 @@
+/* render_sweep — the terrain line sweep of the VTR renderer
+ * (render_opts.sweep): vertical ray coherence in image space.
+ *
+ * Every vertical plane through the eye projects to an image line through
+ * the vanishing point V of the world vertical (the nadir or the zenith on
+ * the image plane, possibly far outside the frame, Lee and Shin 1997). The
+ * rays of one such line cross the same ground cells, and their hit
+ * distances grow with their elevation, so one front-to-back walk along the
+ * plane's ground line resolves all of them (the rays are ordered, each hit
+ * is the first root of ray minus terrain in the cell where it occurs).
+ * That is the voxel-space column renderer's y-buffer, done with true
+ * perspective, pitch and roll and an exact hit on the bilinear surface.
+ *
+ * The frame is cut into up to four regions by the two diagonals through V;
+ * in a region the lines run from V towards its far edge, at most `spacing`
+ * pixels apart on every pixel row (column) of the region, and are sampled
+ * where they cross the pixel rows. A pixel is then linearly interpolated
+ * between the two lines on either side of it in its row: that resampling
+ * (at most half a line spacing) is the only approximation beyond the
+ * surface and shading maps below, and it is measured (docs/rendering.md).
+ *
+ * Built once per scene (render_sweep_build, from an arena): one scene-wide
+ * grid over the terrain instances (they must tile an axis-aligned
+ * rectangle with one column spacing): per column the iso-surface height
+ * (render_hf's z_s, in metres) and the lit colour the volume path gives at
+ * that surface point (render_shade_local, the scene's sun), a border of
+ * clamped columns, and a max-mip of the bilinear patches. A hit's colour is
+ * the bilinear blend of its cell's four lit colours, then fog.
+ *
+ * The image is bit-identical for any thread count: lines and rows are pool
+ * jobs that read the shared maps and write only their own samples/pixels.
+ * Nothing is allocated per frame (the sample buffer is the render_ctx's,
+ * render_desc.sweep). */
+#ifndef VF_RENDER_SWEEP_H
+#define VF_RENDER_SWEEP_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "arena.h"
+#include "err.h"
+#include "render_hf.h"
+#include "scene.h"
+
+#define RENDER_SWEEP_LEVELS 16
+#define RENDER_SWEEP_SKY_LUT 1024
+/* Lit-colour lattice points per column spacing: 2 measured 39.9 dB against
+ * the volume reference on the bench (1: 32.7 dB, 4: 40.1 dB at 4x the
+ * build time and memory). */
+#define RENDER_SWEEP_SUB 2
+
+typedef struct render_sweep {
+    const scene *s;
+    int count;          /* s->count at build time */
+    float thr;          /* the threshold the map was built for */
+    float sun[3];       /* the sun the lit colours were built for */
+    double gx0, gy0;    /* world x, y of the grid's minimum corner */
+    double gz0;         /* heights are stored minus gz0 (metres) */
+    double sx, sy;      /* column spacing, metres */
+    int nx, ny;         /* columns */
+    int bw, bh;         /* nx + 2, ny + 2: with a border of clamped columns */
+    float *z;           /* bh x bw surface heights, metres above gz0 */
+    int sub, lw, lh;    /* lit lattice: sub points per column spacing, lw x lh points
+                           from the first to the last column centre */
+    uint32_t *lit;      /* lw x lh lit colours, RGB8 (R in the low byte) */
+    int levels;
+    int w[RENDER_SWEEP_LEVELS], h[RENDER_SWEEP_LEVELS];
+    float *mx[RENDER_SWEEP_LEVELS]; /* level 0: (nx+1) x (ny+1) cells, the max of
+                                       their 4 corners; level l: max of 2x2 */
+    float zmax;         /* highest surface point */
+    uint32_t sky[RENDER_SWEEP_SKY_LUT + 1]; /* sky colour by sqrt of the ray's height */
+} render_sweep;
+
+/* Arena bytes render_sweep_build may take for s (0 on overflow). */
+size_t render_sweep_bytes(const scene *s);
+
+/* Builds the sweep grid of s's terrain from hf (its surface maps, built for
+ * the same scene and threshold) and the scene's sun, from a.
+ * VF_ERR_UNSUPPORTED (message says why; the renderer then keeps the ray
+ * path) when s has no terrain, a non-terrain instance, a rotated or
+ * differently spaced tile, or tiles that leave a hole in their rectangle;
+ * VF_ERR_INVALID when hf is missing or for another scene; VF_ERR_NOMEM
+ * (a rewound). Serial. */
+vf_status render_sweep_build(arena *a, const scene *s, const render_hf *hf,
+                             render_sweep **out, vf_err *e);
+
+/* 1 when sw can render scene s at threshold thr (same scene, instance
+ * count and sun as at build time). */
+int render_sweep_matches(const render_sweep *sw, const scene *s, float thr);
+
+/* Sample-buffer bytes a render_ctx needs for frames up to max_w x max_h
+ * at line spacing 1 pixel (render_desc.sweep). */
+size_t render_sweep_buffer_bytes(int max_w, int max_h);
+
+#endif
