@@ -465,22 +465,25 @@ static inline uint32_t blend4(uint32_t c00, uint32_t c10, uint32_t c01, uint32_t
     return (rb & M) | (g & G);
 }
 
-static inline uint32_t hit_rgb(const rframe *f, const render_sweep *sw, double cx, double cy)
+/* Lit-lattice constants a line job keeps in registers. */
+typedef struct lit_view {
+    const uint32_t *lit;
+    double us;        /* lattice steps (1/256) per cell unit */
+    int lw, lh;
+    int umax, vmax;   /* last lattice point, 1/256 steps */
+} lit_view;
+
+static inline uint32_t hit_rgb(const lit_view *lv, double cx, double cy)
 {
     /* lattice position in 1/256 steps, clamped to the lattice */
-    const double us = (double)sw->sub * 256.0;
-    double u = cx * us + (0.5 - us), v = cy * us + (0.5 - us);
-    int umax = (sw->lw - 1) << 8, vmax = (sw->lh - 1) << 8;
-    int ui = u <= 0.0 ? 0 : (u >= (double)umax ? umax : (int)u);
-    int vi = v <= 0.0 ? 0 : (v >= (double)vmax ? vmax : (int)v);
+    double u = cx * lv->us + (0.5 - lv->us), v = cy * lv->us + (0.5 - lv->us);
+    int ui = u <= 0.0 ? 0 : (u >= (double)lv->umax ? lv->umax : (int)u);
+    int vi = v <= 0.0 ? 0 : (v >= (double)lv->vmax ? lv->vmax : (int)v);
     int pu = ui >> 8, pv = vi >> 8;
-    int pu1 = pu + (pu < sw->lw - 1);
-    const uint32_t *r0 = sw->lit + (size_t)pv * (size_t)sw->lw;
-    const uint32_t *r1 = r0 + (pv < sw->lh - 1 ? sw->lw : 0);
-    uint32_t c = blend4(r0[pu], r0[pu1], r1[pu], r1[pu1], (uint32_t)ui & 255u,
-                        (uint32_t)vi & 255u);
-    (void)f;
-    return c;
+    int pu1 = pu + (pu < lv->lw - 1);
+    const uint32_t *r0 = lv->lit + (size_t)pv * (size_t)lv->lw;
+    const uint32_t *r1 = r0 + (pv < lv->lh - 1 ? lv->lw : 0);
+    return blend4(r0[pu], r0[pu1], r1[pu], r1[pu1], (uint32_t)ui & 255u, (uint32_t)vi & 255u);
 }
 
 typedef struct sweep_job {
@@ -608,6 +611,8 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
         double tmx = gdx != 0.0 ? ((double)(I + ax) - ex) * igx : INFINITY;
         double tmy = gdy != 0.0 ? ((double)(J + ay) - ey) * igy : INFINITY;
         const float *m0 = sw->mx[0];
+        const lit_view lv = {sw->lit, (double)sw->sub * 256.0, sw->lw, sw->lh,
+                             (sw->lw - 1) << 8, (sw->lh - 1) << 8};
         int checked[NSKIP];
         for (int q = 0; q < NSKIP; q++)
             checked[q] = -1;
@@ -653,20 +658,26 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
             so = so > s ? so : s;
             float cmax = m0[(size_t)J * (size_t)(nx + 1) + (size_t)I];
             cells++;
+            int open = 0; /* the cell's patch along the line, set up on first use */
+            double b0 = 0.0, B0 = 0.0, A = 0.0;
             while (vi != vend) {
                 if (slope > 0.0 && ez + slope * s > zmax)
                     goto walked; /* rising above everything: this and all later rays */
                 double zl = ez + slope * (slope >= 0.0 ? s : so);
                 if ((double)cmax < zl)
                     break;
-                const float *z0 = sw->z + (size_t)J * (size_t)bw + (size_t)I, *z1 = z0 + bw;
-                double z00 = z0[0], z10 = z0[1], z01 = z1[0], z11 = z1[1];
-                double fx0 = ex + gdx * s - (double)I, fy0 = ey + gdy * s - (double)J;
-                double kx = z10 - z00, ky = z01 - z00, kk = z11 - z10 - z01 + z00;
-                double b0 = z00 + kx * fx0 + ky * fy0 + kk * fx0 * fy0;
-                double C = b0 - (ez + slope * s);
-                double B = kx * gdx + ky * gdy + kk * (fx0 * gdy + fy0 * gdx) - slope;
-                double A = kk * gdx * gdy, sig;
+                if (!open) {
+                    /* bilinear(s + sigma) = b0 + B0 sigma + A sigma^2 in this cell */
+                    const float *z0 = sw->z + (size_t)J * (size_t)bw + (size_t)I, *z1 = z0 + bw;
+                    double z00 = z0[0], z10 = z0[1], z01 = z1[0], z11 = z1[1];
+                    double fx0 = ex + gdx * s - (double)I, fy0 = ey + gdy * s - (double)J;
+                    double kx = z10 - z00, ky = z01 - z00, kk = z11 - z10 - z01 + z00;
+                    b0 = z00 + kx * fx0 + ky * fy0 + kk * fx0 * fy0;
+                    B0 = kx * gdx + ky * gdy + kk * (fx0 * gdy + fy0 * gdx);
+                    A = kk * gdx * gdy;
+                    open = 1;
+                }
+                double C = b0 - (ez + slope * s), B = B0 - slope, sig;
                 if (C >= 0.0)
                     sig = 0.0;
                 else if (!first_root(A, B, C, so - s, &sig))
@@ -677,7 +688,7 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
                     OUT(vi) = sky_rgb(sw, slope / sqrt(1.0 + slope * slope));
                     skies++;
                 } else {
-                    uint32_t c = hit_rgb(f, sw, ex + gdx * sh, ey + gdy * sh);
+                    uint32_t c = hit_rgb(&lv, ex + gdx * sh, ey + gdy * sh);
                     if (fogk > 0.0) { /* towards the horizon colour with distance */
                         double x = fogk * sh * sqrt(1.0 + slope * slope);
                         int fi = x < (double)SWEEP_FOG_LUT ? (int)x : SWEEP_FOG_LUT;
