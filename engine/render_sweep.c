@@ -32,6 +32,9 @@
 
 #include <math.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 /* Lines are pool jobs in groups of SWEEP_GROUP; the sample buffer keeps a
  * group's samples of one row together (index (k / G * hv + v) * G + k % G),
@@ -787,7 +790,60 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
         step = (ptrdiff_t)f->stride;
         break;
     }
-    for (int ui = u0; ui <= u1; ui++, o += step) {
+    int ui = u0;
+#if defined(__SSE2__)
+    /* four pixels at a time: 16-bit lane blends; rows (regions 0, 1) store
+     * 12 bytes as three words */
+    const __m128i zero = _mm_setzero_si128(), c256 = _mm_set1_epi16(256),
+                  half = _mm_set1_epi16(128);
+    const __m128d step2 = _mm_set1_pd(2.0 * c1), lane = _mm_set_pd(c1, 0.0);
+    for (; ui + 3 <= u1; ui += 4) {
+        __m128d ka = _mm_add_pd(_mm_set1_pd(c0 + (double)ui * c1), lane);
+        __m128i kv = _mm_unpacklo_epi64(_mm_cvttpd_epi32(ka),
+                                        _mm_cvttpd_epi32(_mm_add_pd(ka, step2)));
+        uint32_t kfs[4], ca[4], cb[4];
+        _mm_storeu_si128((__m128i *)kfs, kv);
+        uint16_t w[8];
+        for (int j = 0; j < 4; j++) {
+            unsigned k0 = kfs[j] >> 8, k1;
+            k0 = k0 > kmax ? kmax : k0;
+            k1 = k0 + 1;
+            ca[j] = row[(k0 / SWEEP_GROUP) * gstride + k0 % SWEEP_GROUP];
+            cb[j] = row[(k1 / SWEEP_GROUP) * gstride + k1 % SWEEP_GROUP];
+        }
+        for (int j = 0; j < 4; j++) {
+            w[2 * j] = w[2 * j + 1] = (uint16_t)(kfs[j] & 255u);
+        }
+        __m128i A = _mm_loadu_si128((const __m128i *)ca), B = _mm_loadu_si128((const __m128i *)cb);
+        __m128i W = _mm_loadu_si128((const __m128i *)w); /* w0 w0 w1 w1 w2 w2 w3 w3 */
+        __m128i Wlo = _mm_unpacklo_epi16(W, W), Whi = _mm_unpackhi_epi16(W, W);
+        __m128i lo = _mm_add_epi16(
+            _mm_add_epi16(_mm_mullo_epi16(_mm_unpacklo_epi8(A, zero), _mm_sub_epi16(c256, Wlo)),
+                          _mm_mullo_epi16(_mm_unpacklo_epi8(B, zero), Wlo)),
+            half);
+        __m128i hi = _mm_add_epi16(
+            _mm_add_epi16(_mm_mullo_epi16(_mm_unpackhi_epi8(A, zero), _mm_sub_epi16(c256, Whi)),
+                          _mm_mullo_epi16(_mm_unpackhi_epi8(B, zero), Whi)),
+            half);
+        uint32_t px[4];
+        _mm_storeu_si128((__m128i *)px,
+                         _mm_packus_epi16(_mm_srli_epi16(lo, 8), _mm_srli_epi16(hi, 8)));
+        if (step == 3) {
+            uint32_t w3[3] = {(px[0] & 0xFFFFFFu) | (px[1] << 24),
+                              ((px[1] >> 8) & 0xFFFFu) | (px[2] << 16),
+                              ((px[2] >> 16) & 0xFFu) | (px[3] << 8)};
+            memcpy(o, w3, 12);
+            o += 12;
+        } else {
+            for (int j = 0; j < 4; j++, o += step) {
+                o[0] = (uint8_t)(px[j] & 255);
+                o[1] = (uint8_t)((px[j] >> 8) & 255);
+                o[2] = (uint8_t)((px[j] >> 16) & 255);
+            }
+        }
+    }
+#endif
+    for (; ui <= u1; ui++, o += step) {
         /* kf >= 1 line by construction (x0 sits 1.5 lines below the lowest) */
         unsigned kf = (unsigned)(c0 + (double)ui * c1);
         unsigned k0 = kf >> 8, wb = kf & 255u;
