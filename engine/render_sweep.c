@@ -182,8 +182,50 @@ static inline uint32_t blend(uint32_t a, uint32_t b, uint32_t wb)
         }                                                                                      \
     } while (0)
 
+typedef struct lit_build {
+    render_sweep *sw;
+    const scene *s;
+    const grid_geom *g;
+    const int32_t *cover; /* instance of each column */
+} lit_build;
+
+/* Pool job: lattice row q of the lit colours (the volume path's shading at
+ * the bilinear surface over each lattice point). */
+static void lit_row(void *ctx, uint32_t q, uint32_t worker)
+{
+    (void)worker;
+    const lit_build *lb = ctx;
+    render_sweep *sw = lb->sw;
+    const grid_geom *g = lb->g;
+    const int S = sw->sub, bw = sw->bw;
+    for (int pp = 0; pp < sw->lw; pp++) {
+        double cx = 1.0 + (double)pp / S, cy = 1.0 + (double)q / S;
+        int I = clampi((int)floor(cx), 0, g->nx), J = clampi((int)floor(cy), 0, g->ny);
+        double fx = cx - I, fy = cy - J;
+        const float *z0 = sw->z + (size_t)J * (size_t)bw + (size_t)I, *z1 = z0 + bw;
+        double zz = z0[0] * (1 - fx) * (1 - fy) + z0[1] * fx * (1 - fy) + z1[0] * (1 - fx) * fy +
+                    z1[1] * fx * fy;
+        int ci = clampi((int)floor(cx - 0.5), 0, g->nx - 1);
+        int cj = clampi((int)floor(cy - 0.5), 0, g->ny - 1);
+        const scene_inst *si = &lb->s->inst[lb->cover[(size_t)cj * (size_t)g->nx + (size_t)ci]];
+        double wx = g->gx0 + (cx - 0.5) * g->sx, wy = g->gy0 + (cy - 0.5) * g->sy;
+        const float pt[3] = {(float)((wx - si->translate[0]) / si->to_world[0]),
+                             (float)((wy - si->translate[1]) / si->to_world[4]),
+                             (float)((zz + g->gz0 - si->translate[2]) / si->to_world[8])};
+        float c[3];
+        render_shade_local(si, sw->sun, pt, c);
+        sw->lit[lit_at(sw, pp, (int)q)] = pack_rgb(c);
+    }
+}
+
 vf_status render_sweep_build(arena *a, const scene *s, const render_hf *hf, render_sweep **out,
                              vf_err *e)
+{
+    return render_sweep_build_pool(a, s, hf, NULL, out, e);
+}
+
+vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf, pool *p,
+                                  render_sweep **out, vf_err *e)
 {
     *out = NULL;
     if (!s || !hf || hf->s != s || hf->count != s->count)
@@ -272,25 +314,12 @@ vf_status render_sweep_build(arena *a, const scene *s, const render_hf *hf, rend
     sw->thr = thr;
     BORDER(z, bw, bh);
     /* lit colours on the S x finer lattice through the column centres */
-    for (int q = 0; q < lh; q++)
-        for (int pp = 0; pp < lw; pp++) {
-            double cx = 1.0 + (double)pp / S, cy = 1.0 + (double)q / S;
-            int I = clampi((int)floor(cx), 0, g.nx), J = clampi((int)floor(cy), 0, g.ny);
-            double fx = cx - I, fy = cy - J;
-            const float *z0 = z + (size_t)J * (size_t)bw + (size_t)I, *z1 = z0 + bw;
-            double zz = z0[0] * (1 - fx) * (1 - fy) + z0[1] * fx * (1 - fy) +
-                        z1[0] * (1 - fx) * fy + z1[1] * fx * fy;
-            int ci = clampi((int)floor(cx - 0.5), 0, g.nx - 1);
-            int cj = clampi((int)floor(cy - 0.5), 0, g.ny - 1);
-            const scene_inst *si = &s->inst[cover[(size_t)cj * (size_t)g.nx + (size_t)ci]];
-            double wx = g.gx0 + (cx - 0.5) * g.sx, wy = g.gy0 + (cy - 0.5) * g.sy;
-            const float p[3] = {(float)((wx - si->translate[0]) / si->to_world[0]),
-                                (float)((wy - si->translate[1]) / si->to_world[4]),
-                                (float)((zz + g.gz0 - si->translate[2]) / si->to_world[8])};
-            float c[3];
-            render_shade_local(si, sw->sun, p, c);
-            lit[lit_at(sw, pp, q)] = pack_rgb(c);
-        }
+    lit_build lb = {sw, s, &g, cover};
+    if (p)
+        pool_run(p, lit_row, &lb, (uint32_t)lh);
+    else
+        for (int q = 0; q < lh; q++)
+            lit_row(&lb, (uint32_t)q, 0);
     arena_rewind(a, scratch);
     float *m0 = sw->mx[0];
     for (int J = 0; J <= g.ny; J++) {

@@ -39,6 +39,7 @@
 
 #include "arena.h"
 #include "err.h"
+#include "pool.h"
 #include "render_hf.h"
 #include "scene.h"
 
@@ -83,6 +84,12 @@ size_t render_sweep_bytes(const scene *s);
  * (a rewound). Serial. */
 vf_status render_sweep_build(arena *a, const scene *s, const render_hf *hf,
                              render_sweep **out, vf_err *e);
+
+/* The same, with the lit lattice (most of the build: the volume shading at
+ * sub^2 points per column) filled by pool jobs on p (NULL: inline). The
+ * result does not depend on p. Call from p's owner thread. */
+vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf, struct pool *p,
+                                  render_sweep **out, vf_err *e);
 
 /* 1 when sw can render scene s at threshold thr (same scene, instance
  * count and sun as at build time). */

@@ -325,7 +325,7 @@ int main(void)
            (double)(plat_now_ns() - h0) / 1e6, render_hf_bytes(&T.s));
     render_sweep *sw;
     h0 = plat_now_ns();
-    if (render_sweep_build(&a, &T.s, hf, &sw, &e)) {
+    if (render_sweep_build_pool(&a, &T.s, hf, p2, &sw, &e)) {
         fprintf(stderr, "bench_render: %s\n", e.msg);
         return 1;
     }
@@ -587,6 +587,13 @@ int main(void)
             psnr_coh[big] >= 35 ? "yes" : "no");
     fprintf(md, "| balanced --coherent within 2x of the column renderer | %.1fx its time | %s |\n",
             coh / med_col[big][1], coh <= 2 * med_col[big][1] ? "yes" : "no");
+    double swp = med_swp[big][1];
+    fprintf(md, "| balanced --sweep (vfly render's default path for terrain) >= 60 frames/s | "
+                "%.1f frames/s | %s |\n", 1000.0 / swp, 1000.0 / swp >= 60 ? "yes" : "no");
+    fprintf(md, "| balanced --sweep PSNR >= 35 dB | %.2f dB | %s |\n", psnr_swp[big],
+            psnr_swp[big] >= 35 ? "yes" : "no");
+    fprintf(md, "| balanced --sweep within 2x of the column renderer | %.1fx its time | %s |\n",
+            swp / med_col[big][1], swp <= 2 * med_col[big][1] ? "yes" : "no");
     fprintf(md, "\nLoad average at end: %.2f.\n", load_avg());
     fclose(md);
     fclose(csv);

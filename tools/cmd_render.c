@@ -31,7 +31,7 @@ int cmd_render(int argc, char **argv);
     "usage: vfly render INPUT [--color FILE] --size WxH [--eye X,Y,Z --look X,Y,Z [--up X,Y,Z]] " \
     "[--fov DEG] [--quality fast|balanced|high|reference] [--ssaa N] [--step VOXELS] "            \
     "[--interp nearest|trilinear] [--refine N] [--sun AZ,EL] [--fog PER_M] [--threads N] "        \
-    "[--splat SIGMA] [--zscale M] [--repeat N] [--coherent] [--sweep] --out FILE.(png|ppm)"
+    "[--splat SIGMA] [--zscale M] [--repeat N] [--path auto|volume|coherent|sweep] --out FILE.(png|ppm)"
 
 /* Terrain inputs are voxelized with the report's Gaussian splat by default:
  * without it the surface is stair-stepped at the vertical voxel size. */
@@ -174,7 +174,8 @@ int cmd_render(int argc, char **argv)
     double eye[3], look[3], up[3] = {0, 0, 1}, fov = CAMERA_DEFAULT_FOV_DEG;
     double ssaa = 0, step = 0, refine = -1, fog = -1, sun[3];
     double splat = RENDER_DEFAULT_SPLAT, zscale = 0;
-    int have_sun = 0, coherent = 0, sweep = 0;
+    int have_sun = 0;
+    const char *path = "auto";
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -187,13 +188,14 @@ int cmd_render(int argc, char **argv)
             quality = v;
         else if (!strcmp(a, "--interp"))
             interp = v;
-        else if (!strcmp(a, "--coherent")) {
-            coherent = 1;
+        else if (!strcmp(a, "--coherent")) { /* = --path coherent */
+            path = "coherent";
             two = 0;
-        } else if (!strcmp(a, "--sweep")) {
-            coherent = sweep = 1;
+        } else if (!strcmp(a, "--sweep")) { /* = --path sweep */
+            path = "sweep";
             two = 0;
-        }
+        } else if (!strcmp(a, "--path"))
+            path = v;
         else if (!strcmp(a, "--size")) {
             if (!v || cli_parse_size(v, 16384, &w, &h))
                 return cli_fail("--size: expected WxH (1..16384), got '%s'", v ? v : "");
@@ -276,6 +278,20 @@ int cmd_render(int argc, char **argv)
     render_opts_preset(&o, q);
     if (ssaa > 0)
         o.ssaa = (int)ssaa;
+    /* Path: auto takes the terrain line sweep for fast and balanced (measured
+     * >= 36 dB against reference, docs/rendering.md) when the scene is
+     * terrain tiles only, else the volume ray path. */
+    int coherent = 0, sweep = 0, auto_path = 0;
+    if (!path)
+        return cli_fail("--path: expected auto, volume, coherent or sweep");
+    if (!strcmp(path, "auto"))
+        auto_path = coherent = sweep = q <= VF_QUALITY_BALANCED && o.ssaa == 1;
+    else if (!strcmp(path, "coherent"))
+        coherent = 1;
+    else if (!strcmp(path, "sweep"))
+        coherent = sweep = 1;
+    else if (strcmp(path, "volume"))
+        return cli_fail("--path: expected auto, volume, coherent or sweep, got '%s'", path);
     if (step > 0)
         o.step = (float)step;
     if (refine >= 0)
@@ -356,9 +372,10 @@ int cmd_render(int argc, char **argv)
     }
     double map_ms = 0;
     if (coherent) {
-        /* the terrain surface map, once, before any frame */
+        /* the terrain surface map (and sweep grid), once, before any frame */
         render_hf *hf;
         uint64_t t0 = plat_now_ns();
+        arena_mark mk = arena_get_mark(&a);
         if (render_hf_build(&a, &s, o.threshold, &hf, &e) != VF_OK) {
             cli_fail("render: %s", e.msg);
             goto done;
@@ -366,14 +383,18 @@ int cmd_render(int argc, char **argv)
         o.coherent = hf;
         if (sweep) {
             render_sweep *sw;
-            vf_status sst = render_sweep_build(&a, &s, hf, &sw, &e);
-            if (sst == VF_ERR_UNSUPPORTED)
-                fprintf(stderr, "vfly: render: %s; using the ray path\n", e.msg);
-            else if (sst != VF_OK) {
+            vf_status sst = render_sweep_build_pool(&a, &s, hf, p, &sw, &e);
+            if (sst == VF_ERR_UNSUPPORTED && auto_path) {
+                arena_rewind(&a, mk); /* not terrain tiles only: the volume path */
+                o.coherent = NULL;
+            } else if (sst == VF_ERR_UNSUPPORTED) {
+                fprintf(stderr, "vfly: render: %s; using the coherent ray path\n", e.msg);
+            } else if (sst != VF_OK) {
                 cli_fail("render: %s", e.msg);
                 goto done;
-            } else
+            } else {
                 o.sweep = sw;
+            }
         }
         map_ms = (double)(plat_now_ns() - t0) / 1e6;
     }
@@ -414,8 +435,8 @@ int cmd_render(int argc, char **argv)
     printf("sky_rays: %llu\n", (unsigned long long)st.misses);
     printf("steps_per_ray: %.2f\n", (double)st.steps / (double)st.rays);
     printf("path: %s\n", st.swept ? "sweep" : (o.coherent ? "coherent" : "volume"));
-    if (coherent)
-        printf("coherent_map_ms: %.3f\n", map_ms);
+    if (o.coherent)
+        printf("map_ms: %.3f\n", map_ms);
     printf("eye: %.3f,%.3f,%.3f\n", eye[0], eye[1], eye[2]);
     printf("look: %.3f,%.3f,%.3f\n", look[0], look[1], look[2]);
     rc = 0;
