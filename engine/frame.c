@@ -10,8 +10,21 @@
  * (coherent: struct copies into the per-frame arena; the loaders built the
  * maps into the slots) -> render -> nearest upscale -> unpin -> inline
  * load chunks in the frame's slack (loaders = 0, run_slices) -> budget
- * update. */
+ * update.
+ *
+ * Resident mode (vf_pack_desc.resident, default auto): when the pack's
+ * finest level fits the ring next to the pinned top level and is at most
+ * VF_RESIDENT_MAX_POSTS posts, load_pack also loads every level-0 tile
+ * (blocking, like the top level), pins them for the engine's life,
+ * assembles one static scene of them and builds their line-sweep grid
+ * (render_sweep_build) once from the engine arena; every frame then
+ * renders that scene with render_opts.sweep (no planning, no loads; the
+ * budget's resolution scale still applies). Anything that refuses (ring
+ * too small, a tile that fails to load, the sweep's VF_ERR_UNSUPPORTED,
+ * its arena share) falls back to the streamed path, once, at load time
+ * (vf_terrain_info.resident_why says why). */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "budget.h"
@@ -20,6 +33,7 @@
 #include "pack.h"
 #include "plat.h"
 #include "render.h"
+#include "render_sweep.h"
 #include "stream.h"
 
 typedef struct fly_state {
@@ -31,6 +45,7 @@ typedef struct fly_state {
     render_ctx *rc;
     arena frame;
     uint8_t *low; /* max_w * max_h * 3 */
+    uint32_t *xmap; /* max_w: the upscale's source column byte offsets */
     int max_w, max_h;
     int loaders;
     int coherent; /* 1: render through the tiles' surface maps */
@@ -41,7 +56,24 @@ typedef struct fly_state {
     budget bud;
     vf_quality quality;
     double chunk_ms[STREAM_CHUNK_KINDS]; /* inline loads: smoothed cost of each chunk kind */
+    /* resident mode */
+    int resident;          /* 1: frames render rscene through rsweep */
+    scene rscene;          /* the pinned level-0 tiles' instances */
+    render_hf *rhf;        /* their surface maps */
+    render_sweep *rsweep;  /* their line-sweep grid */
+    char why[160];         /* why resident mode was refused ("" when not tried or on) */
+    double calib_ms;       /* load-time sweep time of a full max_w x max_h frame (worst view) */
 } fly_state;
+
+/* Arena bytes set aside (before the ring is sized) for resident mode
+ * besides the renderer's sweep buffer: the sweep grid per level-0 post
+ * (render_sweep.c: heights, lit colours, the max-mip and the build's
+ * scratch on a lattice of RENDER_SWEEP_SUB^2 points a post, ~14 bytes a
+ * point: 56 a post at SUB 2; 128 leaves room), and per tile its scene
+ * instance, map view and pin. A grid that still does not fit is
+ * VF_ERR_NOMEM at the build: the streamed path then runs. */
+#define RESIDENT_BYTES_PER_POST 128
+#define RESIDENT_BYTES_PER_TILE 1024
 
 /* Inline loads (loaders = 0) use the frame's slack: chunks run after the
  * frame while the frame + the next chunk's expected cost stays under
@@ -66,6 +98,145 @@ void frame_shutdown(vf_engine *e)
         stream_destroy(e->fly->st);
         e->fly->st = NULL;
     }
+}
+
+/* Ring slots for the pack: d->ring_bytes' worth, or what is left of the
+ * arena (`left`, minus `reserve`) after the fixed parts, which themselves
+ * grow with the slot count (renderer instances, plan lists): iterate. Then
+ * not more than the view can use (at least `want`). */
+static uint32_t ring_slots(const fly_state *f, const vf_pack_desc *d, stream_desc *sd,
+                           size_t left, int workers, int sweep, size_t reserve, uint32_t want)
+{
+    size_t slot_bytes = stream_slot_bytes(&f->pi);
+    left = left > reserve ? left - reserve : 0;
+    uint32_t slots = 0;
+    if (d->ring_bytes) {
+        size_t n = d->ring_bytes / (slot_bytes + 256);
+        slots = (uint32_t)(n > 4096 ? 4096 : n);
+    } else {
+        size_t guess = left / (slot_bytes + 256);
+        for (int it = 0; it < 4; it++) {
+            uint32_t g = (uint32_t)(guess > 4096 ? 4096 : guess < 1 ? 1 : guess);
+            sd->slots = g;
+            render_desc gd = {.max_w = f->max_w, .max_h = f->max_h, .max_instances = (int)g,
+                              .workers = workers, .sweep = sweep};
+            size_t fixed = stream_fixed_bytes(sd) + render_ctx_bytes(&gd) +
+                           (size_t)f->max_w * f->max_h * 3 + (size_t)f->max_w * 4 + 64 +
+                           (size_t)(g + 1) * sizeof(scene_inst) +
+                           stream_frame_hf_bytes(g + 1) + (64u << 10);
+            guess = left > fixed ? (left - fixed) / (slot_bytes + 256) : 0;
+        }
+        slots = (uint32_t)(guess > 4096 ? 4096 : guess);
+    }
+    if (!d->ring_bytes) {
+        /* Not more than the view can use: every tile of a small pack, or a
+         * bound on one view's tiles (each wanted tile spans about tile *
+         * lod_px pixels; x levels for the fallback chain, x 2 for look-ahead
+         * and the LRU's reuse), so the arena high-water mark reports what the
+         * flight needs, not the whole block. Resident mode wants the finest
+         * level besides the top. */
+        const pack_info *pi = &f->pi;
+        double lp = d->lod_px > 0 ? d->lod_px : 2;
+        double span = pi->tile * lp / 2;
+        uint32_t top = pi->tx[pi->levels - 1] * pi->ty[pi->levels - 1];
+        double bound = top + 16 + 2.0 * pi->levels * (ceil(f->max_w / span) + 2) *
+                                      (ceil(f->max_h / span) + 2);
+        bound = bound < want ? want : bound;
+        uint32_t cap = pi->tile_count + 4;
+        if (bound < cap)
+            cap = (uint32_t)bound;
+        if (slots > cap)
+            slots = cap;
+    }
+    return slots;
+}
+
+/* Resident mode's calibration (at load): one untimed frame touches the
+ * sweep's sample buffer (its first-touch page faults would land in the
+ * first frame), then CALIB_VIEWS frames at max_w x max_h from the middle of
+ * each terrain edge, above the highest point by 3 % of the longer side,
+ * looking across and 14 degrees down (the bundled path's attitude); the
+ * slowest sets calib_ms. The first frame starts at the finest ladder step
+ * predicted (time ~ res_scale^2, the sweep's cost is per pixel) to fit
+ * CALIB_TARGET x its budget, instead of missing its way down from step 0. */
+#define CALIB_VIEWS 4
+#define CALIB_TARGET 0.7
+
+static void resident_calibrate(fly_state *f, pool *p)
+{
+    const pack_info *pi = &f->pi;
+    double wm = pi->width * pi->spacing_x, hm = pi->height * pi->spacing_y;
+    double z = pi->hmax + 0.03 * (wm > hm ? wm : hm), dz = -tan(14 * M_PI / 180);
+    render_opts o;
+    render_opts_preset(&o, f->quality);
+    o.coherent = f->rhf;
+    o.sweep = f->rsweep;
+    double worst = 0;
+    for (int v = -1; v < CALIB_VIEWS; v++) {
+        int k = v < 0 ? 0 : v;
+        double ex = k == 0 ? 0.5 : k == 1 ? 0.98 : k == 2 ? 0.5 : 0.02;
+        double ey = k == 0 ? 0.02 : k == 1 ? 0.5 : k == 2 ? 0.98 : 0.5;
+        double eye[3] = {ex * wm, ey * hm, z};
+        double look[3] = {eye[0] + (0.5 - ex), eye[1] + (0.5 - ey), z + dz * 0.5};
+        double up[3] = {0, 0, 1};
+        camera c;
+        vf_err ce;
+        if (camera_look_at(&c, eye, look, up, 60, &ce) != VF_OK)
+            continue;
+        render_stats rs;
+        uint64_t t0 = plat_now_ns();
+        if (render_frame(f->rc, p, &f->rscene, &c, &o, f->low, f->max_w, f->max_h,
+                         (size_t)f->max_w * 3, &rs, &ce) != VF_OK)
+            continue;
+        double ms = (double)(plat_now_ns() - t0) / 1e6;
+        if (v >= 0 && ms > worst)
+            worst = ms;
+    }
+    f->calib_ms = worst;
+}
+
+/* The finest step predicted to render a w x h frame in CALIB_TARGET x
+ * budget_ms from the calibration (0 without one). */
+static int calibrated_step(const fly_state *f, int w, int h, double budget_ms)
+{
+    if (!(f->calib_ms > 0))
+        return 0;
+    double full = f->calib_ms * ((double)w * h) / ((double)f->max_w * f->max_h);
+    int s = 0;
+    while (s < BUDGET_STEPS - 1) {
+        double r = budget_knobs_at(s).res_scale;
+        if (full * r * r <= CALIB_TARGET * budget_ms)
+            break;
+        s++;
+    }
+    return s;
+}
+
+/* Resident mode: pins the finest level, builds its sweep grid. On any
+ * refusal the arena is rewound, nothing stays pinned and f->why says why:
+ * the streamed path renders the frames. */
+static void resident_setup(fly_state *f, arena *a)
+{
+    arena_mark m = arena_get_mark(a);
+    vf_err re;
+    err_clear(&re);
+    render_hf *hf = NULL;
+    vf_status s = stream_pin_level(f->st, a, 0, &f->rscene, &hf, &re);
+    if (s == VF_OK && !hf)
+        s = err_set(&re, VF_ERR_UNSUPPORTED, "no surface maps");
+    if (s == VF_OK)
+        s = render_sweep_build(a, &f->rscene, hf, &f->rsweep, &re);
+    if (s == VF_OK) {
+        f->rhf = hf;
+        f->resident = 1;
+        f->why[0] = 0;
+        return;
+    }
+    stream_unpin_level(f->st);
+    arena_rewind(a, m);
+    memset(&f->rscene, 0, sizeof f->rscene);
+    f->rsweep = NULL;
+    snprintf(f->why, sizeof f->why, "%s: %.120s", vf_status_str(s), re.msg);
 }
 
 vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
@@ -129,56 +300,43 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         render_opts_preset(&po, f->quality);
         sd.hf_threshold = po.threshold; /* the maps must match the frames' threshold */
     }
-    /* The ring takes what is left after the fixed parts, which themselves
-     * grow with the slot count (renderer instances, plan lists): iterate. */
-    size_t slot_bytes = stream_slot_bytes(&f->pi);
-    size_t left = arena_free_bytes(a);
-    uint32_t slots = 0;
-    if (d->ring_bytes) {
-        slots = (uint32_t)(d->ring_bytes / (slot_bytes + 256));
-    } else {
-        size_t guess = left / (slot_bytes + 256);
-        for (int it = 0; it < 4; it++) {
-            uint32_t g = (uint32_t)(guess > 4096 ? 4096 : guess < 1 ? 1 : guess);
-            sd.slots = g;
-            render_desc gd = {.max_w = f->max_w, .max_h = f->max_h, .max_instances = (int)g,
-                              .workers = (int)pool_width(e->pool)};
-            size_t fixed = stream_fixed_bytes(&sd) + render_ctx_bytes(&gd) +
-                           (size_t)f->max_w * f->max_h * 3 + (size_t)(g + 1) * sizeof(scene_inst) +
-                           stream_frame_hf_bytes(g + 1) + (64u << 10);
-            guess = left > fixed ? (left - fixed) / (slot_bytes + 256) : 0;
-        }
-        slots = (uint32_t)(guess > 4096 ? 4096 : guess);
-    }
-    if (slots > 4096)
-        slots = 4096;
-    if (!d->ring_bytes) {
-        /* Not more than the view can use: every tile of a small pack, or a
-         * bound on one view's tiles (each wanted tile spans about tile *
-         * lod_px pixels; x levels for the fallback chain, x 2 for look-ahead
-         * and the LRU's reuse), so the arena high-water mark reports what the
-         * flight needs, not the whole block. */
-        double lp = d->lod_px > 0 ? d->lod_px : 2;
-        double span = f->pi.tile * lp / 2;
-        uint32_t top = f->pi.tx[f->pi.levels - 1] * f->pi.ty[f->pi.levels - 1];
-        double bound = top + 16 + 2.0 * f->pi.levels * (ceil(f->max_w / span) + 2) *
-                                      (ceil(f->max_h / span) + 2);
-        uint32_t cap = f->pi.tile_count + 4;
-        if (bound < cap)
-            cap = (uint32_t)bound;
-        if (slots > cap)
-            slots = cap;
+    /* Resident mode is a candidate when the surface maps are on and the
+     * finest level is small enough; it needs the finest level's tiles in
+     * the ring besides the pinned top level. */
+    const pack_info *pi = &f->pi;
+    uint32_t top = pi->tx[pi->levels - 1] * pi->ty[pi->levels - 1], n0 = 0;
+    for (uint32_t i = 0; i < pi->tx[0] * pi->ty[0]; i++)
+        n0 += !(f->index[pack_tile_id(pi, 0, i % pi->tx[0], i / pi->tx[0])].flags &
+                PACK_TILE_VOID);
+    uint64_t posts0 = (uint64_t)pi->width * pi->height;
+    int cand = d->resident >= 0 && f->coherent && posts0 <= VF_RESIDENT_MAX_POSTS;
+    if (d->resident >= 0 && !cand)
+        snprintf(f->why, sizeof f->why, "%s",
+                 f->coherent ? "the finest level is over VF_RESIDENT_MAX_POSTS posts"
+                             : "surface maps are off");
+    uint32_t need = (pi->levels > 1 ? top : 0) + n0 + 4;
+    size_t reserve = (size_t)posts0 * RESIDENT_BYTES_PER_POST +
+                     (size_t)n0 * RESIDENT_BYTES_PER_TILE + (64u << 10);
+    uint32_t slots = ring_slots(f, d, &sd, arena_free_bytes(a), (int)pool_width(e->pool), cand,
+                                cand ? reserve : 0, cand ? need : 0);
+    if (cand && slots < need) {
+        snprintf(f->why, sizeof f->why, "%u ring slots fit, the finest level needs %u", slots,
+                 need);
+        cand = 0;
+        slots = ring_slots(f, d, &sd, arena_free_bytes(a), (int)pool_width(e->pool), 0, 0, 0);
     }
     sd.slots = slots;
     render_desc rd = {.max_w = f->max_w,
                       .max_h = f->max_h,
                       .max_instances = (int)(slots ? slots : 1),
-                      .workers = (int)pool_width(e->pool)};
+                      .workers = (int)pool_width(e->pool),
+                      .sweep = cand};
     s = render_ctx_create(a, &rd, &f->rc, er);
     if (s != VF_OK)
         goto fail;
     f->low = arena_push(a, (size_t)f->max_w * f->max_h * 3, 64);
-    if (!f->low) {
+    f->xmap = arena_push_array(a, (size_t)f->max_w, sizeof(uint32_t), 64);
+    if (!f->low || !f->xmap) {
         s = err_set(er, VF_ERR_NOMEM, "load pack: frame buffer: %s", a->error);
         goto fail;
     }
@@ -194,6 +352,10 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
             stream_destroy(f->st);
         goto fail;
     }
+    if (cand)
+        resident_setup(f, a);
+    if (f->resident)
+        resident_calibrate(f, e->pool);
     budget_init(&f->bud, 1000.0 / 60);
     e->fly = f;
     return VF_OK;
@@ -217,6 +379,8 @@ vf_status vf_engine_terrain(const vf_engine *e, vf_terrain_info *o)
     o->tile_posts = pi->tile;
     o->slots = stream_slot_count(e->fly->st);
     o->slot_bytes = stream_slot_bytes(pi);
+    o->resident = e->fly->resident;
+    snprintf(o->resident_why, sizeof o->resident_why, "%s", e->fly->why);
     return VF_OK;
 }
 
@@ -239,18 +403,51 @@ vf_status vf_engine_set_camera(vf_engine *e, const double eye[3], const double f
     return VF_OK;
 }
 
-/* Nearest upscale of a lw x lh image into the frame buffer. */
-static void upscale(const uint8_t *lo, int lw, int lh, const vf_framebuffer *fb)
+/* Nearest upscale of a lw x lh image into the frame buffer, on the pool in
+ * bands of rows: a source column map (f->xmap, carved at load) is filled
+ * once per frame, an output row whose source row repeats the row above it
+ * is a copy of that row. Each output byte depends only on the source image,
+ * so the result does not depend on the thread count. */
+#define UPSCALE_BANDS 32
+typedef struct upscale_job {
+    const uint8_t *lo;
+    int lw, lh;
+    const vf_framebuffer *fb;
+    const uint32_t *xmap;
+} upscale_job;
+
+static void upscale_band(void *ctx, uint32_t band, uint32_t worker)
 {
-    for (int y = 0; y < fb->height; y++) {
-        int sy = (int)(((int64_t)y * lh) / fb->height);
-        const uint8_t *src = lo + (size_t)sy * (size_t)lw * 3;
+    (void)worker;
+    const upscale_job *u = ctx;
+    const vf_framebuffer *fb = u->fb;
+    int y0 = (int)((int64_t)fb->height * band / UPSCALE_BANDS);
+    int y1 = (int)((int64_t)fb->height * (band + 1) / UPSCALE_BANDS);
+    int prev = -1;
+    for (int y = y0; y < y1; y++) {
+        int sy = (int)(((int64_t)y * u->lh) / fb->height);
         uint8_t *dst = fb->rgb + (size_t)y * fb->stride;
+        if (sy == prev) {
+            memcpy(dst, dst - fb->stride, (size_t)fb->width * 3);
+            continue;
+        }
+        prev = sy;
+        const uint8_t *src = u->lo + (size_t)sy * (size_t)u->lw * 3;
         for (int x = 0; x < fb->width; x++) {
-            int sx = (int)(((int64_t)x * lw) / fb->width);
-            memcpy(dst + 3 * x, src + 3 * sx, 3);
+            const uint8_t *p = src + u->xmap[x];
+            dst[3 * x] = p[0];
+            dst[3 * x + 1] = p[1];
+            dst[3 * x + 2] = p[2];
         }
     }
+}
+
+static void upscale(fly_state *f, pool *p, int lw, int lh, const vf_framebuffer *fb)
+{
+    for (int x = 0; x < fb->width; x++)
+        f->xmap[x] = 3u * (uint32_t)(((int64_t)x * lw) / fb->width);
+    upscale_job u = {f->low, lw, lh, fb, f->xmap};
+    pool_run(p, upscale_band, &u, UPSCALE_BANDS);
 }
 
 static void run_slices(fly_state *f, uint64_t t0, double budget_ms)
@@ -289,6 +486,8 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
         f->bud.budget_ms = budget_ms;
         f->bud.step = step;
     }
+    if (f->resident && f->bud.frames == 0)
+        f->bud.step = calibrated_step(f, fb->width, fb->height, budget_ms);
     uint64_t t0 = plat_now_ns();
     int step = f->bud.step;
     budget_knobs k = budget_knobs_at(step);
@@ -296,35 +495,48 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
     int rh = (int)lround(fb->height * (double)k.res_scale);
     rw = rw < 8 ? (fb->width < 8 ? fb->width : 8) : rw;
     rh = rh < 8 ? (fb->height < 8 ? fb->height : 8) : rh;
-    stream_view v = {.cam = f->cam, .w = rw, .h = rh, .lod_bias = k.lod_bias};
-    memcpy(v.vel, f->vel, sizeof v.vel);
-    arena_rewind(&f->frame, 0);
-    scene sc;
-    stream_stats ss;
-    vf_status s = stream_begin_frame(f->st, &v, &f->frame, &sc, &ss, &e->err);
-    if (s != VF_OK)
-        return s;
     render_opts o;
     render_opts_preset(&o, f->quality);
     o.step *= k.step_scale;
-    if (f->coherent) {
-        render_hf *hf = NULL;
-        s = stream_frame_hf(f->st, &f->frame, &sc, &hf, &e->err);
-        if (s != VF_OK) {
-            stream_end_frame(f->st);
-            return s;
+    const scene *drawn = &f->rscene;
+    scene sc;
+    stream_stats ss;
+    if (f->resident) {
+        /* the static scene of the pinned finest level, swept */
+        o.coherent = f->rhf;
+        o.sweep = f->rsweep;
+    } else {
+        stream_view v = {.cam = f->cam, .w = rw, .h = rh, .lod_bias = k.lod_bias};
+        memcpy(v.vel, f->vel, sizeof v.vel);
+        arena_rewind(&f->frame, 0);
+        vf_status ps = stream_begin_frame(f->st, &v, &f->frame, &sc, &ss, &e->err);
+        if (ps != VF_OK)
+            return ps;
+        if (f->coherent) {
+            render_hf *hf = NULL;
+            ps = stream_frame_hf(f->st, &f->frame, &sc, &hf, &e->err);
+            if (ps != VF_OK) {
+                stream_end_frame(f->st);
+                return ps;
+            }
+            o.coherent = hf;
         }
-        o.coherent = hf;
+        drawn = &sc;
     }
     render_stats rs = {0};
     uint64_t tr = plat_now_ns();
     int direct = rw == fb->width && rh == fb->height;
-    s = render_frame(f->rc, e->pool, &sc, &f->cam, &o, direct ? fb->rgb : f->low, rw, rh,
-                     direct ? fb->stride : (size_t)rw * 3, &rs, &e->err);
+    vf_status s = render_frame(f->rc, e->pool, drawn, &f->cam, &o, direct ? fb->rgb : f->low, rw,
+                               rh, direct ? fb->stride : (size_t)rw * 3, &rs, &e->err);
     uint64_t tr1 = plat_now_ns();
     if (s == VF_OK && !direct)
-        upscale(f->low, rw, rh, fb);
-    stream_end_frame(f->st);
+        upscale(f, e->pool, rw, rh, fb);
+    if (f->resident) {
+        stream_counts(f->st, &ss);
+        ss.needed = ss.drawn = (uint32_t)f->rscene.count;
+    } else {
+        stream_end_frame(f->st);
+    }
     if (s != VF_OK)
         return s;
     if (f->loaders == 0)
@@ -353,6 +565,7 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
         st->frames_missed = f->bud.missed;
         st->arena_high = e->root.high;
         memcpy(st->last_error, ss.last_error, sizeof st->last_error);
+        st->swept = rs.swept;
     }
     return VF_OK;
 }

@@ -133,6 +133,8 @@ struct stream {
     loader *loaders; /* nloaders, or 1 for the inline loader */
     tile_ref *top_pins; /* the coarsest level, pinned for the stream's life */
     uint32_t ntop;
+    tile_ref *lvl_pins; /* stream_pin_level's tiles (resident mode) */
+    uint32_t nlvl;
     _Atomic uint64_t loads, errors;
     char last_error[160];
     uint32_t slice_rows;  /* inline loads: tile rows voxelized per band chunk */
@@ -1102,6 +1104,7 @@ void stream_destroy(stream *s)
     for (uint32_t i = 0; i < s->ntop; i++)
         tile_ring_release(s->ring, &s->top_pins[i]);
     s->ntop = 0;
+    stream_unpin_level(s);
     for (int i = 0; i < s->nloaders; i++)
         if (s->loaders[i].started)
             pthread_join(s->loaders[i].th, NULL);
@@ -1323,6 +1326,104 @@ vf_status stream_frame_hf(stream *s, arena *frame, const scene *sc, render_hf **
 }
 
 void stream_end_frame(stream *s) { unemit_to(s, 0); }
+
+vf_status stream_pin_level(stream *s, arena *a, unsigned level, scene *sc, render_hf **hf,
+                           vf_err *e)
+{
+    const pack_info *pi = s->pi;
+    *hf = NULL;
+    if (level >= pi->levels || s->lvl_pins)
+        return err_set(e, VF_ERR_INVALID, "stream: pin level %u (levels %u, once)", level,
+                       pi->levels);
+    uint32_t n = 0;
+    for (uint32_t ty = 0; ty < pi->ty[level]; ty++)
+        for (uint32_t tx = 0; tx < pi->tx[level]; tx++)
+            n += !(s->index[pack_tile_id(pi, level, tx, ty)].flags & PACK_TILE_VOID);
+    arena_mark m0 = arena_get_mark(a);
+    tile_ref *pins = arena_push_array(a, n ? n : 1, sizeof *pins, 64);
+    if (!pins)
+        return err_set(e, VF_ERR_NOMEM, "stream: pin level: %s", a->error);
+    s->nneeds = 0;
+    s->nreq = s->nevicted = 0;
+    for (uint32_t ty = 0; ty < pi->ty[level]; ty++)
+        for (uint32_t tx = 0; tx < pi->tx[level]; tx++)
+            if (!(s->index[pack_tile_id(pi, level, tx, ty)].flags & PACK_TILE_VOID))
+                add_need(s, 0, level, tx, ty);
+    /* pin what is already resident first, so the claims below cannot evict it */
+    uint32_t np = 0;
+    vf_status st = VF_OK;
+    for (uint32_t i = 0; i < s->nneeds; i++)
+        if (tile_ring_acquire(s->ring, s->needs[i].key, &pins[np]))
+            np++;
+    for (uint32_t i = 0; i < s->nneeds && st == VF_OK; i++)
+        if (tile_ring_state(s->ring, s->needs[i].key) == TILE_FREE && !request_tile(s, &s->needs[i]))
+            st = err_set(e, VF_ERR_BUSY, "stream: %u ring slots cannot hold level %u's %u tiles",
+                         s->nslots, level, n);
+    stream_drain(s);
+    for (uint32_t i = 0; i < np; i++)
+        tile_ring_release(s->ring, &pins[i]);
+    np = 0;
+    for (uint32_t i = 0; i < s->nneeds && st == VF_OK; i++) {
+        if (tile_ring_acquire(s->ring, s->needs[i].key, &pins[np])) {
+            np++;
+            continue;
+        }
+        pthread_mutex_lock(&s->mu);
+        st = err_set(e, VF_ERR_IO, "stream: level %u tile %u/%u not loaded: %s", level,
+                     s->needs[i].tx, s->needs[i].ty, s->last_error);
+        pthread_mutex_unlock(&s->mu);
+    }
+    s->lvl_pins = pins;
+    s->nlvl = np;
+    if (st == VF_OK)
+        st = scene_init(sc, a, (int)(np ? np : 1), e);
+    for (uint32_t i = 0; i < np && st == VF_OK; i++) {
+        const slot_hdr *hd = pins[i].data;
+        sc->inst[sc->count++] = hd->inst;
+    }
+    if (st == VF_OK && s->hf_thr > 0) {
+        render_hf *h = arena_push_zero(a, sizeof *h, 64);
+        render_hf_inst *in = arena_push_array(a, np ? np : 1, sizeof *in, 64);
+        const render_hf_inst **maps = arena_push_array(a, np ? np : 1, sizeof *maps, 64);
+        if (!h || !in || !maps) {
+            st = err_set(e, VF_ERR_NOMEM, "stream: pin level: %s", a->error);
+        } else {
+            for (uint32_t i = 0; i < np; i++) {
+                const slot_hdr *hd = pins[i].data;
+                maps[i] = hd->hf.si ? &hd->hf : NULL;
+            }
+            render_hf_view(h, sc, in, maps);
+            *hf = h;
+        }
+    }
+    if (st != VF_OK) {
+        stream_unpin_level(s);
+        *hf = NULL;
+        arena_rewind(a, m0);
+    }
+    s->nneeds = 0;
+    return st;
+}
+
+void stream_unpin_level(stream *s)
+{
+    for (uint32_t i = 0; i < s->nlvl; i++)
+        tile_ring_release(s->ring, &s->lvl_pins[i]);
+    s->nlvl = 0;
+    s->lvl_pins = NULL;
+}
+
+void stream_counts(stream *s, stream_stats *st)
+{
+    memset(st, 0, sizeof *st);
+    uint32_t pinned;
+    tile_ring_counts(s->ring, &st->resident, &st->loading, &pinned);
+    st->loads = atomic_load_explicit(&s->loads, memory_order_relaxed);
+    st->load_errors = atomic_load_explicit(&s->errors, memory_order_relaxed);
+    pthread_mutex_lock(&s->mu);
+    memcpy(st->last_error, s->last_error, sizeof st->last_error);
+    pthread_mutex_unlock(&s->mu);
+}
 
 static uint32_t copy_keys(const uint64_t *src, uint32_t n, uint64_t *keys, uint32_t cap)
 {

@@ -136,6 +136,27 @@ vf_status stream_frame_hf(stream *s, arena *frame, const scene *sc, render_hf **
 /* Unpins the frame's tiles. */
 void stream_end_frame(stream *s);
 
+/* Resident mode (the whole finest level pinned; docs/streaming.md): loads
+ * every non-void tile of `level` now, blocking like stream_prime (the
+ * loader threads do the reads, or the calling thread with loaders = 0),
+ * and pins them for the stream's life (or stream_unpin_level). sc gets a
+ * scene of their instances (scene_init from a, default sun, no fog) and
+ * *hf (from a) their surface maps (render_hf_view; NULL when the stream
+ * builds no maps). VF_ERR_BUSY when the ring cannot hold them besides the
+ * pinned top, VF_ERR_IO when a tile fails to load; on any error nothing
+ * stays pinned. Owner thread, before the first frame; once per stream. */
+vf_status stream_pin_level(stream *s, arena *a, unsigned level, scene *sc, render_hf **hf,
+                           vf_err *e);
+
+/* Releases the tiles stream_pin_level pinned (they stay resident until
+ * evicted). */
+void stream_unpin_level(stream *s);
+
+/* The stream's totals without planning a frame (resident mode): fills
+ * st's resident, loading, loads, load_errors and last_error; zeroes the
+ * rest. */
+void stream_counts(stream *s, stream_stats *st);
+
 /* Runs up to max queued loads on the calling thread (a load in progress
  * first); returns how many ended (ready or failed). With loader threads,
  * returns 0 (they do the work). */

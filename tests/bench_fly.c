@@ -3,7 +3,10 @@
  * Runs at 1280x720, 60 Hz budget (16.7 ms), 2 threads (caller + 1
  * worker), quality balanced, the bundled default path:
  *   resident:  the bundled terrain, every tile loaded before timing
- *              (no streaming during the measured lap);
+ *              (no streaming during the measured lap): in resident mode
+ *              (the default: the finest level pinned, frames by the line
+ *              sweep) and with resident mode off (the streamed path with
+ *              the tiles' surface maps, as before resident mode);
  *   streaming: a generated SIDE x SIDE pack (default 16384, 10 m posts)
  *              written to out/bench/fly_SIDE.vfp (reused when present),
  *              streamed from the file: one loader thread at normal and at
@@ -12,7 +15,8 @@
  * Prints and writes out/bench/fly.md and out/bench/fly.csv: median, p99,
  * max, misses, final quality step, tiles loaded.
  * Environment: VF_BENCH_SIDE (pack side), VF_BENCH_FRAMES (default 600),
- * VF_BENCH_SIZE (WxH, default 1280x720). */
+ * VF_BENCH_SIZE (WxH, default 1280x720), VF_BENCH_RESIDENT_ONLY=1 (only
+ * the two resident runs). */
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
@@ -34,7 +38,7 @@ typedef struct run_result {
     const char *name;
     int frames;
     double median, p99, max;
-    uint64_t missed, loaded, errors;
+    uint64_t missed, loaded, errors, swept;
     int step;
     size_t arena_high, mem;
     uint32_t slots;
@@ -151,6 +155,7 @@ static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int
     for (int pass = warm_lap ? 0 : 1; pass < 2; pass++) {
         int count = pass == 0 ? lap : frames;
         uint64_t miss0 = st.frames_missed;
+        out->swept = 0;
         for (int f = 0; f < count; f++) {
             path_pose a, b;
             path_at_time(&p, path_frame_time((unsigned long long)f, 60), &a);
@@ -162,8 +167,10 @@ static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int
                 fprintf(stderr, "bench_fly: %s\n", vf_engine_error(e));
                 return 1;
             }
-            if (pass == 1)
+            if (pass == 1) {
                 t[f] = st.ms;
+                out->swept += st.swept != 0;
+            }
             if (pass == 1 && trace)
                 fprintf(trace, "%d,%.3f,%.3f,%d,%.2f,%u,%u,%u,%u,%u,%u,%u,%llu\n", f, st.ms,
                         st.render_ms, st.quality_step, st.res_scale, st.tiles_drawn,
@@ -204,7 +211,7 @@ int main(void)
         sscanf(s_size, "%dx%d", &w, &h);
     mkdir("out", 0755);
     mkdir("out/bench", 0755);
-    enum { NRUN = 5 };
+    enum { NRUN = 6, NRES = 2 };
     static run_result res[NRUN];
     static char labels[NRUN][160];
     /* resident: the bundled terrain, packed in memory */
@@ -223,8 +230,18 @@ int main(void)
     }
     vf_pack_desc pd = {.read = mem_read, .user = &pm, .loaders = 1, .max_width = w,
                        .max_height = h};
-    if (run("resident (bundled terrain, warm)", &pd, w, h, frames, 1, (size_t)1 << 30, &res[0]))
+    if (run("resident (bundled terrain, warm): resident mode, line sweep", &pd, w, h, frames, 1,
+            (size_t)1 << 30, &res[0]))
         return 1;
+    pd.resident = -1;
+    if (run("resident (bundled terrain, warm): resident mode off, streamed path", &pd, w, h, frames,
+            1, (size_t)1 << 30, &res[1]))
+        return 1;
+    int nrun = NRUN;
+    if (getenv("VF_BENCH_RESIDENT_ONLY") && atoi(getenv("VF_BENCH_RESIDENT_ONLY"))) {
+        nrun = NRES;
+        goto report;
+    }
     /* streaming: a generated pack on disk */
     char name[256];
     snprintf(name, sizeof name, "out/bench/fly_%u.vfp", side);
@@ -252,47 +269,51 @@ int main(void)
         int loaders, prio;
         uint32_t max_loads;
         int fifty;
-    } cases[NRUN - 1] = {
+    } cases[NRUN - NRES] = {
         {"1 loader thread, normal priority", 1, 1, 8, 0},
         {"1 loader thread, background priority (default)", 1, 0, 8, 0},
         {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0},
         {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1},
     };
-    for (int c = 0; c < NRUN - 1; c++) {
+    for (int c = 0; c < NRUN - NRES; c++) {
+        int ri = c + NRES;
         vf_pack_desc ps = {.read = fd_read, .user = &fd, .loaders = cases[c].loaders,
                            .loader_priority = cases[c].prio, .max_loads = cases[c].max_loads,
                            .max_width = w, .max_height = h};
         size_t mb = cases[c].fifty ? (size_t)sb.st_size / 50 : (size_t)1 << 30;
-        snprintf(labels[c + 1], sizeof labels[c + 1], "streaming %ux%u (%.2f GB): %s", side, side,
+        snprintf(labels[ri], sizeof labels[ri], "streaming %ux%u (%.2f GB): %s", side, side,
                  sb.st_size / 1e9, cases[c].what);
         posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED); /* cold cache where the OS allows */
-        if (run(labels[c + 1], &ps, w, h, frames, 0, mb, &res[c + 1])) {
+        if (run(labels[ri], &ps, w, h, frames, 0, mb, &res[ri])) {
             if (!cases[c].fifty)
                 return 1;
             /* a small pack's 1/50 does not hold the 5 slots a flight needs */
-            snprintf(labels[c + 1], sizeof labels[c + 1],
+            snprintf(labels[ri], sizeof labels[ri],
                      "streaming %ux%u: arena = pack / 50 does not fit 5 slots (skipped)", side,
                      side);
-            res[c + 1] = (run_result){.name = labels[c + 1], .mem = mb};
+            res[ri] = (run_result){.name = labels[ri], .mem = mb};
         }
     }
     close(fd);
+report:;
     FILE *md = fopen("out/bench/fly.md", "w"), *csv = fopen("out/bench/fly.csv", "w");
     if (!md || !csv)
         return 1;
     fprintf(md, "# bench_fly: default flythrough, %dx%d, 60 Hz budget (16.67 ms), 2 threads, balanced\n\n", w, h);
-    fprintf(md, "| run | frames | median ms | p99 ms | max ms | missed | p99/median | final step | tiles loaded | ring slots | arena MB (high / block) |\n");
-    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
-    fprintf(csv, "run,frames,median_ms,p99_ms,max_ms,missed,final_step,tiles_loaded,load_errors,arena_bytes\n");
-    for (int i = 0; i < NRUN; i++) {
+    fprintf(md, "| run | frames | median ms | p99 ms | max ms | missed | p99/median | final step | swept frames | tiles loaded | ring slots | arena MB (high / block) |\n");
+    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+    fprintf(csv, "run,frames,median_ms,p99_ms,max_ms,missed,final_step,swept_frames,tiles_loaded,load_errors,arena_bytes\n");
+    for (int i = 0; i < nrun; i++) {
         run_result *r = &res[i];
-        fprintf(md, "| %s | %d | %.2f | %.2f | %.2f | %llu | %.2f | %d | %llu | %u | %.1f / %.0f |\n",
+        fprintf(md, "| %s | %d | %.2f | %.2f | %.2f | %llu | %.2f | %d | %llu | %llu | %u | %.1f / %.0f |\n",
                 r->name, r->frames, r->median, r->p99, r->max, (unsigned long long)r->missed,
-                r->median > 0 ? r->p99 / r->median : 0, r->step, (unsigned long long)r->loaded, r->slots,
-                r->arena_high / 1048576.0, r->mem / 1048576.0);
-        fprintf(csv, "\"%s\",%d,%.3f,%.3f,%.3f,%llu,%d,%llu,%llu,%zu\n", r->name, r->frames,
+                r->median > 0 ? r->p99 / r->median : 0, r->step, (unsigned long long)r->swept,
+                (unsigned long long)r->loaded, r->slots, r->arena_high / 1048576.0,
+                r->mem / 1048576.0);
+        fprintf(csv, "\"%s\",%d,%.3f,%.3f,%.3f,%llu,%d,%llu,%llu,%llu,%zu\n", r->name, r->frames,
                 r->median, r->p99, r->max, (unsigned long long)r->missed, r->step,
-                (unsigned long long)r->loaded, (unsigned long long)r->errors, r->arena_high);
+                (unsigned long long)r->swept, (unsigned long long)r->loaded,
+                (unsigned long long)r->errors, r->arena_high);
     }
     fclose(md);
     fclose(csv);

@@ -85,6 +85,7 @@ typedef struct opts {
     const char *input, *color, *path, *dump, *stats, *png;
     int w, h, frames, window, vsync, loaders, threads, arena_mb, tile, loader_prio;
     int coherent; /* vf_pack_desc.coherent: 0 default, 1 on, -1 off */
+    int resident; /* vf_pack_desc.resident: 0 auto, -1 off */
     double fps, budget_ms, fov;
     vf_quality quality;
 } opts;
@@ -159,6 +160,13 @@ static int parse(int argc, char **argv, opts *o)
                 o->coherent = -1;
             else
                 return cli_fail("fly: --coherent expects on|off, got '%s'", v) + 1;
+        } else if (!strcmp(a, "--resident")) {
+            if (!strcmp(v, "auto"))
+                o->resident = 0;
+            else if (!strcmp(v, "off"))
+                o->resident = -1;
+            else
+                return cli_fail("fly: --resident expects auto|off, got '%s'", v) + 1;
         } else if (!strcmp(a, "--tile")) {
             o->tile = (int)strtol(v, &end, 10);
         } else if (!strcmp(a, "--fov")) {
@@ -212,7 +220,8 @@ int cmd_fly(int argc, char **argv)
     fd_src fsrc = {-1};
     packer_mem msrc = {0};
     vf_pack_desc pd = {.loaders = o.loaders, .loader_priority = o.loader_prio,
-                       .max_width = o.w, .max_height = o.h, .coherent = o.coherent};
+                       .max_width = o.w, .max_height = o.h, .coherent = o.coherent,
+                       .resident = o.resident};
     if (is_pack(input)) {
         fsrc.fd = open(input, O_RDONLY | O_CLOEXEC);
         if (fsrc.fd < 0) {
@@ -313,7 +322,7 @@ int cmd_fly(int argc, char **argv)
     unsigned long long tick = 0; /* frames of simulated time (paused frames do not count) */
     int paused = 0, hud = 1, free_fly = 0, n = 0;
     freecam fc = {{0}, 0, 0, 0};
-    uint64_t max_loaded = 0, errors = 0, fallback_frames = 0;
+    uint64_t max_loaded = 0, errors = 0, fallback_frames = 0, swept_frames = 0;
     uint64_t allocs0 = alloc_count_now();
     uint64_t wall0 = plat_now_ns();
     for (n = 0; n < frames; n++) {
@@ -365,6 +374,7 @@ int cmd_fly(int argc, char **argv)
         max_loaded = st.tiles_loaded;
         errors = st.load_errors;
         fallback_frames += st.tiles_fallback > 0;
+        swept_frames += st.swept != 0;
         if (keep && n == frames / 2)
             memcpy(keep, fbmem, fb_bytes);
         if (csv)
@@ -419,6 +429,11 @@ int cmd_fly(int argc, char **argv)
         printf("ring_slots: %u\n", ti.slots);
         printf("slot_bytes: %zu\n", ti.slot_bytes);
         printf("final_quality_step: %d\n", st.quality_step);
+        /* which renderer ran: the resident line sweep or the streamed ray path */
+        printf("path: %s\n", ti.resident ? "resident-sweep" : "streamed");
+        if (!ti.resident && ti.resident_why[0])
+            printf("resident_refused: %s\n", ti.resident_why);
+        printf("swept_frames: %llu\n", (unsigned long long)swept_frames);
         if (keep && save_image(o.png, keep, o.w, o.h, 3, &e) != VF_OK)
             rc = cli_fail_err(&e);
     }

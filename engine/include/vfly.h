@@ -101,7 +101,15 @@ typedef struct vf_pack_desc {
     int coherent;         /* terrain surface-map fast path (render_hf, maps built by the
                              loaders into the ring slots): 0 = default (on), 1 = on,
                              -1 = off (every tile through the volume path) */
+    int resident;         /* resident mode (docs/streaming.md): 0 = auto (default): a pack
+                             whose finest level fits the ring and the size cap
+                             (VF_RESIDENT_MAX_POSTS) has that level loaded and pinned by
+                             vf_engine_load_pack and every frame rendered by the terrain
+                             line sweep; -1 = never (always the streamed path) */
 } vf_pack_desc;
+
+/* Resident mode's size cap: posts of the pack's finest level (2048^2). */
+#define VF_RESIDENT_MAX_POSTS ((uint64_t)1 << 22)
 
 /* Opens a pack through d->read: validates its header and index, sizes the
  * ring from the arena, starts the loaders and loads the coarsest level
@@ -115,6 +123,8 @@ typedef struct vf_terrain_info {
     uint32_t tiles, tile_posts;
     uint32_t slots;            /* ring slots */
     size_t slot_bytes;
+    int resident;              /* 1: resident mode (the finest level pinned, frames swept) */
+    char resident_why[160];    /* why not, when resident mode was tried and refused ("" else) */
 } vf_terrain_info;
 
 vf_status vf_engine_terrain(const vf_engine *e, vf_terrain_info *out);
@@ -149,6 +159,8 @@ typedef struct vf_frame_stats {
     uint64_t frames, frames_missed;     /* totals */
     size_t arena_high;
     char last_error[160];   /* last tile load failure, "" when none */
+    int swept;              /* 1: rendered by the terrain line sweep (resident mode),
+                               0: by the per-pixel ray path */
 } vf_frame_stats;
 
 /* Renders one frame into fb within budget_ms (> 0; the controller trades

@@ -1,0 +1,270 @@
+/* Suite: fly_sweep — resident mode (docs/streaming.md): a pack whose finest
+ * level fits the ring is pinned at load and every frame is rendered by the
+ * terrain line sweep. The resident flight uses the sweep on every frame,
+ * allocates nothing and keeps the arena's high-water mark, gives the same
+ * bytes on 1 and 2 threads, stays close to the streamed path's frames
+ * (PSNR), works at a smaller frame than the maximum (the budget's
+ * resolution scale); a pack too large for the ring, a pack with a void
+ * tile (the sweep refuses the hole) and resident = -1 fly on the streamed
+ * path. */
+#include <check.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "pack.h"
+#include "packer.h"
+#include "testutil.h"
+#include "vfly.h"
+
+#define W 160
+#define H 90
+
+static int void_tile; /* 1: the generated pack's south-west tile is all void */
+
+static void synth(void *user, const pack_info *p, unsigned l, uint32_t tx, uint32_t ty, float *h,
+                  uint8_t *rgb)
+{
+    (void)user;
+    uint32_t S = p->side;
+    for (uint32_t r = 0; r < S; r++)
+        for (uint32_t c = 0; c < S; c++) {
+            int64_t i, js;
+            int in = pack_rec_post(p, l, tx, ty, r, c, &i, &js);
+            size_t o = (size_t)r * S + c;
+            double x = ((double)i + 0.5) * (1 << l), y = ((double)js + 0.5) * (1 << l);
+            int hole = void_tile && l == 0 && i < (int64_t)p->tile && js < (int64_t)p->tile;
+            h[o] = !in || hole
+                       ? NAN
+                       : (float)(300 + 80 * sin(x * 0.02) * cos(y * 0.017) + 20 * sin(x * 0.11));
+            rgb[3 * o] = (uint8_t)(80 + 60 * sin(x * 0.01));
+            rgb[3 * o + 1] = 140;
+            rgb[3 * o + 2] = 70;
+        }
+}
+
+/* side x side posts of 10 m in tiles of `tile`, in memory */
+static packer_mem gen_pack(uint32_t side, uint32_t tile, pack_info *pi)
+{
+    size_t sb = 64u << 20;
+    unsigned char *scratch = malloc(sb);
+    arena a;
+    arena_init(&a, scratch, sb, "gen");
+    vf_err e;
+    ck_assert_int_eq(pack_plan(pi, side, side, tile, 1, 10, 10, PACK_DEFAULT_SIGMA, &e), VF_OK);
+    packer_mem m = {malloc(pi->file_bytes), pi->file_bytes};
+    ck_assert_int_eq(packer_build(pi, synth, NULL, packer_mem_write, &m, &a, 0, &e), VF_OK);
+    free(scratch);
+    return m;
+}
+
+static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
+{
+    vf_err e;
+    return packer_mem_read(user, off, buf, len, &e);
+}
+
+typedef struct flight {
+    int resident;     /* vf_terrain_info.resident */
+    char why[160];
+    uint64_t allocs;  /* counted during the measured pass */
+    int swept;        /* frames of the measured pass the sweep rendered */
+    int steps;        /* frames not at ladder step 0 */
+    size_t high_load, high_end;
+    uint64_t loaded;
+} flight;
+
+/* The camera of frame f of n: low across the terrain (side_m metres),
+ * looking ahead and down, turning. */
+static void pose(int f, int n, double side_m, double eye[3], double fwd[3])
+{
+    double s = (double)f / n, a = 0.6 + 1.2 * s;
+    eye[0] = side_m * (0.15 + 0.6 * s);
+    eye[1] = side_m * (0.10 + 0.5 * s);
+    eye[2] = 650;
+    fwd[0] = cos(a);
+    fwd[1] = sin(a);
+    fwd[2] = -0.45;
+}
+
+/* Flies `frames` frames (loaders = 0, a budget of 1 s: full quality, the
+ * paths are compared, not the ladder) at fw x fh (<= W x H) over m into
+ * out (frames * fw * fh * 3, may be NULL); resident = vf_pack_desc.resident.
+ * A first pass over the same poses warms the streamed path's tiles; the
+ * second is measured. */
+static void fly(packer_mem *m, int resident, int threads, size_t arena_bytes, int frames, int fw,
+                int fh, uint8_t *out, flight *r)
+{
+    void *mem = malloc(arena_bytes);
+    vf_config cfg = {.memory = mem, .memory_size = arena_bytes, .threads = threads,
+                     .quality = VF_QUALITY_BALANCED};
+    vf_engine *e;
+    ck_assert_int_eq(vf_engine_create(&cfg, &e), VF_OK);
+    vf_pack_desc pd = {.read = mem_read, .user = m, .loaders = 0, .max_width = W,
+                       .max_height = H, .max_loads = 8, .resident = resident};
+    ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
+    vf_terrain_info ti;
+    ck_assert_int_eq(vf_engine_terrain(e, &ti), VF_OK);
+    memset(r, 0, sizeof *r);
+    r->resident = ti.resident;
+    memcpy(r->why, ti.resident_why, sizeof r->why);
+    r->high_load = vf_engine_arena_high(e);
+    uint8_t *tmp = malloc((size_t)fw * fh * 3);
+    vf_frame_stats st;
+    int bad = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        uint64_t a0 = test_alloc_count();
+        for (int f = 0; f < frames; f++) {
+            double eye[3], fwd[3], up[3] = {0, 0, 1}, vel[3] = {300, 250, 0};
+            pose(f, frames, ti.width_m, eye, fwd);
+            uint8_t *dst = pass && out ? out + (size_t)f * fw * fh * 3 : tmp;
+            vf_framebuffer fb = {dst, fw, fh, (size_t)fw * 3};
+            bad |= vf_engine_set_camera(e, eye, fwd, up, 60, vel) != VF_OK;
+            bad |= vf_engine_frame(e, &fb, 1000, &st) != VF_OK;
+            if (pass) {
+                r->swept += st.swept;
+                r->steps += st.quality_step != 0;
+            }
+        }
+        if (pass)
+            r->allocs = test_alloc_count() - a0;
+    }
+    ck_assert_msg(!bad, "%s", vf_engine_error(e));
+    ck_assert_uint_eq(st.load_errors, 0);
+    ck_assert_uint_gt(st.tiles_drawn, 0);
+    r->loaded = st.tiles_loaded;
+    r->high_end = vf_engine_arena_high(e);
+    ck_assert_uint_eq(st.arena_high, r->high_end);
+    vf_engine_destroy(e);
+    free(mem);
+    free(tmp);
+}
+
+static double psnr(const uint8_t *a, const uint8_t *b, size_t n)
+{
+    double se = 0;
+    for (size_t i = 0; i < n; i++) {
+        double d = (double)a[i] - b[i];
+        se += d * d;
+    }
+    return se > 0 ? 10 * log10(255.0 * 255.0 / (se / (double)n)) : 99;
+}
+
+/* 384^2 posts in tiles of 64: 36 level-0 tiles, 3 levels. */
+START_TEST(resident_flight_uses_the_sweep)
+{
+    pack_info pi;
+    void_tile = 0;
+    packer_mem m = gen_pack(384, 64, &pi);
+    int frames = test_under_tsan() ? 4 : 16;
+    size_t fb = (size_t)W * H * 3, n = (size_t)frames * fb;
+    uint8_t *one = malloc(n), *two = malloc(n), *str = malloc(n);
+    flight a, b, c;
+    fly(&m, 0, 0, 64u << 20, frames, W, H, one, &a);
+    fly(&m, 0, 1, 64u << 20, frames, W, H, two, &b);
+    fly(&m, -1, 1, 64u << 20, frames, W, H, str, &c);
+    /* resident mode: on, every frame swept, full quality, nothing allocated, arena constant */
+    ck_assert_msg(a.resident && b.resident, "resident mode refused: %s", a.why);
+    ck_assert_str_eq(a.why, "");
+    ck_assert_int_eq(a.swept, frames);
+    ck_assert_int_eq(b.swept, frames);
+    ck_assert_int_eq(a.steps, 0);
+    ck_assert_uint_eq(a.allocs, 0);
+    ck_assert_uint_eq(b.allocs, 0);
+    ck_assert_uint_eq(a.high_end, a.high_load);
+    ck_assert_uint_eq(b.high_end, b.high_load);
+    /* every level-0 tile plus the top level, loaded at load_pack, none after */
+    ck_assert_uint_eq(a.loaded, 36 + 1);
+    /* the same bytes on 1 and 2 threads */
+    ck_assert_int_eq(memcmp(one, two, n), 0);
+    /* resident = -1: the streamed path, never swept */
+    ck_assert_int_eq(c.resident, 0);
+    ck_assert_int_eq(c.swept, 0);
+    ck_assert_uint_eq(c.allocs, 0);
+    /* close to the streamed path's frames (LOD and surface maps), not identical */
+    double worst = 99, sum = 0;
+    for (int f = 0; f < frames; f++) {
+        double p = psnr(one + (size_t)f * fb, str + (size_t)f * fb, fb);
+        worst = p < worst ? p : worst;
+        sum += p;
+    }
+    fprintf(stderr, "fly_sweep: resident sweep vs streamed path: worst frame %.2f dB, mean %.2f dB\n",
+            worst, sum / frames);
+    ck_assert_msg(worst >= 30, "sweep vs streamed path: worst frame %.2f dB", worst);
+    ck_assert_msg(worst < 99, "sweep frames are identical to the streamed path's");
+    free(one);
+    free(two);
+    free(str);
+    free(m.buf);
+}
+END_TEST
+
+/* The budget's resolution scale: frames smaller than max_width x max_height
+ * are swept too. */
+START_TEST(resident_sweeps_smaller_frames)
+{
+    pack_info pi;
+    void_tile = 0;
+    packer_mem m = gen_pack(256, 64, &pi);
+    flight a;
+    uint8_t *out = malloc((size_t)4 * 64 * 36 * 3);
+    fly(&m, 0, 1, 48u << 20, 4, 64, 36, out, &a);
+    ck_assert_int_eq(a.resident, 1);
+    ck_assert_int_eq(a.swept, 4);
+    ck_assert_uint_eq(a.allocs, 0);
+    /* the frame shows terrain (green) and sky (blue) */
+    double g = 0;
+    for (int i = 0; i < 64 * 36; i++)
+        g += out[3 * i + 1] - out[3 * i + 2];
+    ck_assert_msg(g > 0, "no terrain visible (green - blue = %g)", g);
+    free(out);
+    free(m.buf);
+}
+END_TEST
+
+/* A pack whose finest level does not fit the ring (a 3 MB arena for 28 MB of
+ * tiles) flies on the streamed path; so does a pack with an all-void tile
+ * (the sweep refuses the hole in its rectangle: VF_ERR_UNSUPPORTED). */
+START_TEST(too_large_or_holed_packs_stream)
+{
+    pack_info pi;
+    void_tile = 0;
+    packer_mem m = gen_pack(2048, 32, &pi);
+    flight a;
+    int frames = test_under_tsan() ? 4 : 12;
+    fly(&m, 0, 1, 3u << 20, frames, W, H, NULL, &a);
+    ck_assert_int_eq(a.resident, 0);
+    ck_assert_msg(strstr(a.why, "ring slots") != NULL, "why: %s", a.why);
+    ck_assert_int_eq(a.swept, 0);
+    ck_assert_uint_eq(a.allocs, 0);
+    ck_assert_uint_eq(a.high_end, a.high_load);
+    ck_assert_uint_gt(a.loaded, 1);
+    free(m.buf);
+    void_tile = 1;
+    m = gen_pack(256, 64, &pi);
+    fly(&m, 0, 1, 48u << 20, 4, W, H, NULL, &a);
+    ck_assert_int_eq(a.resident, 0);
+    ck_assert_msg(strstr(a.why, "hole") != NULL, "why: %s", a.why);
+    fprintf(stderr, "fly_sweep: holed pack streams: %s\n", a.why);
+    ck_assert_int_eq(a.swept, 0);
+    void_tile = 0;
+    free(m.buf);
+}
+END_TEST
+
+int main(void)
+{
+    Suite *s = suite_create("fly_sweep");
+    TCase *tc = tcase_create("core");
+    tcase_set_timeout(tc, 180);
+    tcase_add_test(tc, resident_flight_uses_the_sweep);
+    tcase_add_test(tc, resident_sweeps_smaller_frames);
+    tcase_add_test(tc, too_large_or_holed_packs_stream);
+    suite_add_tcase(s, tc);
+    SRunner *r = srunner_create(s);
+    srunner_run_all(r, CK_NORMAL);
+    int failed = srunner_ntests_failed(r);
+    srunner_free(r);
+    return failed ? EXIT_FAILURE : EXIT_SUCCESS;
+}
