@@ -615,33 +615,69 @@ static void shade_hit(const rframe *f, const rinst *ri, const float p[3], const 
     }
 }
 
+/* A frame-independent rinst of si (voxel access only; no eye). */
+static int local_inst(const scene_inst *si, rinst *ri)
+{
+    if (!si || !si->vol || si->vol->nx < 1 || si->vol->ny < 1 || si->vol->nz < 1)
+        return 0;
+    memset(ri, 0, sizeof *ri);
+    ri->si = si;
+    ri->v = si->vol;
+    ri->kind = si->kind;
+    ri->terrain = si->kind == SCENE_TERRAIN;
+    for (int i = 0; i < 9; i++)
+        ri->m[i] = (float)si->to_local[i];
+    ri->dense = !si->vol->sparse;
+    ri->vox = si->vol->vox;
+    ri->nx = si->vol->nx;
+    ri->ny = si->vol->ny;
+    ri->nz = si->vol->nz;
+    ri->sj = (size_t)si->vol->nx * (size_t)si->vol->nz;
+    return 1;
+}
+
 vf_status render_shade_local(const scene_inst *si, const float sun[3], const float p[3],
                              float c[3])
 {
-    if (!si || !si->vol || si->vol->nx < 1 || si->vol->ny < 1 || si->vol->nz < 1)
+    rinst ri;
+    if (!local_inst(si, &ri))
         return VF_ERR_INVALID;
     rframe f;
     memset(&f, 0, sizeof f);
     f.o.interp = RENDER_TRILINEAR;
     f.o.normal = RENDER_NORMAL_CENTRAL;
     memcpy(f.sun, sun, sizeof f.sun);
-    rinst ri;
-    memset(&ri, 0, sizeof ri);
-    ri.si = si;
-    ri.v = si->vol;
-    ri.kind = si->kind;
-    ri.terrain = si->kind == SCENE_TERRAIN;
-    for (int i = 0; i < 9; i++)
-        ri.m[i] = (float)si->to_local[i];
-    ri.dense = !si->vol->sparse;
-    ri.vox = si->vol->vox;
-    ri.nx = si->vol->nx;
-    ri.ny = si->vol->ny;
-    ri.nz = si->vol->nz;
-    ri.sj = (size_t)si->vol->nx * (size_t)si->vol->nz;
     const float d[3] = {0.0f, 0.0f, -1.0f};
     shade_hit(&f, &ri, p, d, 0.0f, c); /* f.fog = 0: no fog */
     return VF_OK;
+}
+
+float render_iso_local(const scene_inst *si, float thr, float x, float y)
+{
+    rinst ri;
+    if (!local_inst(si, &ri))
+        return 0.0f;
+    const volume *v = si->vol;
+    /* highest voxel with any density among the (clamped) columns the
+     * trilinear blend at (x, y) reads */
+    int i0 = render_ifloor(x - 0.5f), j0 = render_ifloor(y - 0.5f), kt = 0;
+    for (int q = 0; q < 4; q++) {
+        int i = i0 + (q & 1), j = j0 + (q >> 1);
+        i = i < 0 ? 0 : (i >= v->nx ? v->nx - 1 : i);
+        j = j < 0 ? 0 : (j >= v->ny ? v->ny - 1 : j);
+        int t = (int)v->top[(size_t)j * (size_t)v->nx + (size_t)i];
+        kt = t > kt ? t : kt;
+    }
+    /* at fixed (x, y) trilinear density is linear in z between voxel
+     * centres: the first centre from the top above thr brackets the crossing */
+    float above = 0.0f;
+    for (int k = kt; k >= 0; k--) {
+        float a = density(&ri, RENDER_TRILINEAR, x, y, (float)k + 0.5f);
+        if (a > thr)
+            return (float)k + 0.5f + (a - thr) / (a - above);
+        above = a;
+    }
+    return -0.5f + (255.0f - thr) / (255.0f - above); /* solid below the volume */
 }
 
 /* Front-to-back emission/absorption through the media instances in list,

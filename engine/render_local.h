@@ -128,6 +128,12 @@ vf_status render_shade_local(const scene_inst *si, const float sun[3], const flo
 void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw, const camera *c,
                       uint64_t *steps, uint64_t *miss);
 
+/* Height (voxel units) where the trilinear density of terrain instance si
+ * along the vertical through voxel-space (x, y) first exceeds thr from
+ * above (the volume path's iso surface there; linear in z between voxel
+ * centres, so exact); below the volume it is solid. */
+float render_iso_local(const scene_inst *si, float thr, float x, float y);
+
 /* floorf without a libm call (the x86-64 baseline has no roundss); |x| is
  * far below 2^31 here: sample points lie inside (or 1 voxel around) a box. */
 static inline int render_ifloor(float x)

@@ -46,11 +46,6 @@ static inline size_t sample_at(unsigned k, unsigned v, unsigned hv)
     return ((size_t)(k / SWEEP_GROUP) * hv + v) * SWEEP_GROUP + (k % SWEEP_GROUP);
 }
 
-static inline size_t lit_at(const render_sweep *sw, int p, int q)
-{
-    return (size_t)q * (size_t)sw->lw + (size_t)p;
-}
-
 static inline int clampi(int v, int lo, int hi)
 {
     return v < lo ? lo : (v > hi ? hi : v);
@@ -123,13 +118,12 @@ static vf_status grid_extent(const scene *s, grid_geom *g, vf_err *e)
     return VF_OK;
 }
 
-static size_t grid_bytes(int nx, int ny)
+static size_t grid_bytes(int ncx, int ncy)
 {
+    int nx = RENDER_SWEEP_SUB * (ncx - 1) + 1, ny = RENDER_SWEEP_SUB * (ncy - 1) + 1;
     size_t bw = (size_t)nx + 2, bh = (size_t)ny + 2;
-    size_t b = 3 * 64 + sizeof(render_sweep) + bw * bh * sizeof(float) +
-               (size_t)nx * (size_t)ny * sizeof(int32_t) + 64 +
-               ((size_t)RENDER_SWEEP_SUB * (size_t)nx + 1) *
-                   ((size_t)RENDER_SWEEP_SUB * (size_t)ny + 1) * sizeof(uint32_t);
+    size_t b = 5 * 64 + sizeof(render_sweep) + bw * bh * (sizeof(float) + sizeof(uint32_t)) +
+               (size_t)ncx * (size_t)ncy * (sizeof(uint32_t) + sizeof(int32_t)); /* side, scratch */
     int w = nx + 1, h = ny + 1;
     for (int l = 0; l < RENDER_SWEEP_LEVELS; l++) {
         b += (size_t)w * (size_t)h * sizeof(float) + 64;
@@ -182,39 +176,40 @@ static inline uint32_t blend(uint32_t a, uint32_t b, uint32_t wb)
         }                                                                                      \
     } while (0)
 
-typedef struct lit_build {
+typedef struct post_build {
     render_sweep *sw;
     const scene *s;
     const grid_geom *g;
     const int32_t *cover; /* instance of each column */
-} lit_build;
+} post_build;
 
-/* Pool job: lattice row q of the lit colours (the volume path's shading at
- * the bilinear surface over each lattice point). */
-static void lit_row(void *ctx, uint32_t q, uint32_t worker)
+/* Pool job: post row q — the iso-surface height of the volume path over
+ * each post (exact: trilinear density is linear in z at fixed x, y) and the
+ * volume path's lit colour there. Posts sit RENDER_SWEEP_SUB per column
+ * spacing, through the column centres; a post on a column boundary belongs
+ * to the column (and tile) on its +x / +y side. */
+static void post_row(void *ctx, uint32_t q, uint32_t worker)
 {
     (void)worker;
-    const lit_build *lb = ctx;
-    render_sweep *sw = lb->sw;
-    const grid_geom *g = lb->g;
-    const int S = sw->sub, bw = sw->bw;
-    for (int pp = 0; pp < sw->lw; pp++) {
-        double cx = 1.0 + (double)pp / S, cy = 1.0 + (double)q / S;
-        int I = clampi((int)floor(cx), 0, g->nx), J = clampi((int)floor(cy), 0, g->ny);
-        double fx = cx - I, fy = cy - J;
-        const float *z0 = sw->z + (size_t)J * (size_t)bw + (size_t)I, *z1 = z0 + bw;
-        double zz = z0[0] * (1 - fx) * (1 - fy) + z0[1] * fx * (1 - fy) + z1[0] * (1 - fx) * fy +
-                    z1[1] * fx * fy;
-        int ci = clampi((int)floor(cx - 0.5), 0, g->nx - 1);
-        int cj = clampi((int)floor(cy - 0.5), 0, g->ny - 1);
-        const scene_inst *si = &lb->s->inst[lb->cover[(size_t)cj * (size_t)g->nx + (size_t)ci]];
-        double wx = g->gx0 + (cx - 0.5) * g->sx, wy = g->gy0 + (cy - 0.5) * g->sy;
-        const float pt[3] = {(float)((wx - si->translate[0]) / si->to_world[0]),
-                             (float)((wy - si->translate[1]) / si->to_world[4]),
-                             (float)((zz + g->gz0 - si->translate[2]) / si->to_world[8])};
+    const post_build *pb = ctx;
+    render_sweep *sw = pb->sw;
+    const grid_geom *g = pb->g;
+    const int S = RENDER_SWEEP_SUB;
+    int cj = clampi((2 * (int)q + S) / (2 * S), 0, g->ny - 1);
+    double wy = g->gy0 + (0.5 + (double)q / S) * g->sy;
+    for (int pp = 0; pp < sw->nx; pp++) {
+        int ci = clampi((2 * pp + S) / (2 * S), 0, g->nx - 1);
+        const scene_inst *si = &pb->s->inst[pb->cover[(size_t)cj * (size_t)g->nx + (size_t)ci]];
+        double wx = g->gx0 + (0.5 + (double)pp / S) * g->sx;
+        float lx = (float)((wx - si->translate[0]) / si->to_world[0]);
+        float ly = (float)((wy - si->translate[1]) / si->to_world[4]);
+        float lz = render_iso_local(si, sw->thr, lx, ly);
+        size_t at = (size_t)(q + 1) * (size_t)sw->bw + (size_t)pp + 1;
+        sw->z[at] = (float)(si->translate[2] - g->gz0 + (double)lz * si->to_world[8]);
+        const float pt[3] = {lx, ly, lz};
         float c[3];
         render_shade_local(si, sw->sun, pt, c);
-        sw->lit[lit_at(sw, pp, (int)q)] = pack_rgb(c);
+        sw->lit[at] = pack_rgb(c);
     }
 }
 
@@ -236,33 +231,39 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
         return st;
     arena_mark mk = arena_get_mark(a);
     render_sweep *sw = arena_push_zero(a, sizeof *sw, 64);
-    int bw = g.nx + 2, bh = g.ny + 2;
-    float *z = sw ? arena_push_array(a, (size_t)bw * (size_t)bh, sizeof(float), 64) : NULL;
     const int S = RENDER_SWEEP_SUB;
-    int lw = S * (g.nx - 1) + 1, lh = S * (g.ny - 1) + 1;
-    size_t lit_n = (size_t)lw * (size_t)lh;
-    uint32_t *lit = z ? arena_push_array(a, lit_n, sizeof(uint32_t), 64) : NULL;
-    if (!lit)
+    int np_x = S * (g.nx - 1) + 1, np_y = S * (g.ny - 1) + 1; /* posts */
+    int bw = np_x + 2, bh = np_y + 2;
+    float *z = sw ? arena_push_array(a, (size_t)bw * (size_t)bh, sizeof(float), 64) : NULL;
+    uint32_t *lit = z ? arena_push_array(a, (size_t)bw * (size_t)bh, sizeof(uint32_t), 64) : NULL;
+    uint32_t *side = lit ? arena_push_array(a, (size_t)g.nx * (size_t)g.ny, sizeof(uint32_t), 64)
+                         : NULL;
+    if (!side)
         goto nomem;
-    sw->sub = S;
-    sw->lw = lw;
-    sw->lh = lh;
+    sw->side = side;
+    sw->cols_x = g.nx;
+    sw->cols_y = g.ny;
     sw->s = s;
     sw->count = s->count;
     sw->gx0 = g.gx0;
     sw->gy0 = g.gy0;
     sw->gz0 = g.gz0;
-    sw->sx = g.sx;
-    sw->sy = g.sy;
-    sw->nx = g.nx;
-    sw->ny = g.ny;
+    sw->sx = g.sx / S;
+    sw->sy = g.sy / S;
+    sw->nx = np_x;
+    sw->ny = np_y;
+    /* grid units: post p at p + 1 (after the border), the tiles' outer box
+     * edges half a column (S / 2 posts) beyond the first and last posts */
+    sw->c0 = 1.0 - 0.5 * S;
+    sw->cx1 = (double)np_x + 0.5 * S;
+    sw->cy1 = (double)np_y + 0.5 * S;
     sw->bw = bw;
     sw->bh = bh;
     sw->z = z;
     sw->lit = lit;
     for (int i = 0; i < 3; i++)
         sw->sun[i] = (float)s->sun_dir[i];
-    int w = g.nx + 1, h = g.ny + 1, l = 0;
+    int w = np_x + 1, h = np_y + 1, l = 0;
     while (l < RENDER_SWEEP_LEVELS) {
         sw->w[l] = w;
         sw->h[l] = h;
@@ -295,13 +296,16 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
             thr = hi->thr;
         int i0 = (int)lattice_index(si->translate[0], g.gx0, g.sx);
         int j0 = (int)lattice_index(si->translate[1], g.gy0, g.sy);
-        double dz = si->to_world[8], tz = si->translate[2] - g.gz0;
         for (int lj = 0; lj < hi->ny; lj++)
             for (int li = 0; li < hi->nx; li++) {
-                float zs = hi->zs[(size_t)lj * (size_t)hi->nx + (size_t)li];
-                size_t at = (size_t)(j0 + lj + 1) * (size_t)bw + (size_t)(i0 + li + 1);
-                z[at] = (float)(tz + (double)zs * dz);
-                cover[(size_t)(j0 + lj) * (size_t)g.nx + (size_t)(i0 + li)] = k;
+                size_t at = (size_t)(j0 + lj) * (size_t)g.nx + (size_t)(i0 + li);
+                cover[at] = k;
+                /* two voxels inside the solid: the shade a side face shows */
+                float zs = hi->zs[(size_t)lj * (size_t)hi->nx + (size_t)li] - 2.0f;
+                const float pt[3] = {(float)li + 0.5f, (float)lj + 0.5f, zs > 0.5f ? zs : 0.5f};
+                float c[3];
+                render_shade_local(si, sw->sun, pt, c);
+                side[at] = pack_rgb(c);
             }
     }
     for (int j = 0; j < g.ny; j++)
@@ -312,24 +316,24 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
                                "sweep: the terrain tiles leave a hole at column (%d, %d)", i, j);
             }
     sw->thr = thr;
-    BORDER(z, bw, bh);
-    /* lit colours on the S x finer lattice through the column centres */
-    lit_build lb = {sw, s, &g, cover};
+    post_build pb = {sw, s, &g, cover};
     if (p)
-        pool_run(p, lit_row, &lb, (uint32_t)lh);
+        pool_run(p, post_row, &pb, (uint32_t)np_y);
     else
-        for (int q = 0; q < lh; q++)
-            lit_row(&lb, (uint32_t)q, 0);
+        for (int q = 0; q < np_y; q++)
+            post_row(&pb, (uint32_t)q, 0);
     arena_rewind(a, scratch);
+    BORDER(z, bw, bh);
+    BORDER(lit, bw, bh);
     float *m0 = sw->mx[0];
-    for (int J = 0; J <= g.ny; J++) {
+    for (int J = 0; J <= np_y; J++) {
         const float *r0 = z + (size_t)J * (size_t)bw, *r1 = r0 + bw;
-        for (int I = 0; I <= g.nx; I++) {
+        for (int I = 0; I <= np_x; I++) {
             float m = r0[I];
             m = r0[I + 1] > m ? r0[I + 1] : m;
             m = r1[I] > m ? r1[I] : m;
             m = r1[I + 1] > m ? r1[I + 1] : m;
-            m0[(size_t)J * (size_t)(g.nx + 1) + (size_t)I] = m;
+            m0[(size_t)J * (size_t)(np_x + 1) + (size_t)I] = m;
         }
     }
     for (int q = 1; q < sw->levels; q++) {
@@ -404,9 +408,12 @@ static inline void region_to_px(const sweep_region *r, int w, int h, double u, d
 /* The first region row whose centre is at or past V. */
 static int first_row(const sweep_region *r)
 {
-    if (r->vv < 0.0)
+    if (r->vv < 1.0)
         return 0;
-    double f = ceil(r->vv - 0.5);
+    double f = ceil(r->vv - 0.5) - 1.0; /* one row early: the row jobs decide
+                                           ownership in unmirrored pixel
+                                           coordinates, which may round the
+                                           other way */
     return f > (double)r->hv ? r->hv : (int)f;
 }
 
@@ -497,25 +504,25 @@ static inline uint32_t blend4(uint32_t c00, uint32_t c10, uint32_t c01, uint32_t
     return (rb & M) | (g & G);
 }
 
-/* Lit-lattice constants a line job keeps in registers. */
-typedef struct lit_view {
-    const uint32_t *lit;
-    double us;        /* lattice steps (1/256) per cell unit */
-    int lw, lh;
-    int umax, vmax;   /* last lattice point, 1/256 steps */
-} lit_view;
-
-static inline uint32_t hit_rgb(const lit_view *lv, double cx, double cy)
+/* Colour of a hit at fractions (fx, fy) of cell (I, J): the bilinear blend
+ * of the lit colours at the cell's four posts. */
+static inline uint32_t hit_rgb(const uint32_t *lit, int bw, int I, int J, double fx, double fy)
 {
-    /* lattice position in 1/256 steps, clamped to the lattice */
-    double u = cx * lv->us + (0.5 - lv->us), v = cy * lv->us + (0.5 - lv->us);
-    int ui = u <= 0.0 ? 0 : (u >= (double)lv->umax ? lv->umax : (int)u);
-    int vi = v <= 0.0 ? 0 : (v >= (double)lv->vmax ? lv->vmax : (int)v);
-    int pu = ui >> 8, pv = vi >> 8;
-    int pu1 = pu + (pu < lv->lw - 1);
-    const uint32_t *r0 = lv->lit + (size_t)pv * (size_t)lv->lw;
-    const uint32_t *r1 = r0 + (pv < lv->lh - 1 ? lv->lw : 0);
-    return blend4(r0[pu], r0[pu1], r1[pu], r1[pu1], (uint32_t)ui & 255u, (uint32_t)vi & 255u);
+    double u = fx * 256.0 + 0.5, v = fy * 256.0 + 0.5;
+    uint32_t wx = u <= 0.0 ? 0u : (u >= 256.0 ? 256u : (uint32_t)u);
+    uint32_t wy = v <= 0.0 ? 0u : (v >= 256.0 ? 256u : (uint32_t)v);
+    const uint32_t *r0 = lit + (size_t)J * (size_t)bw + (size_t)I, *r1 = r0 + bw;
+    return blend4(r0[0], r0[1], r1[0], r1[1], wx, wy);
+}
+
+/* Colour of the block's side or bottom face at grid point (cx, cy): the
+ * volume path's shade inside the solid below that column (ambient only). */
+static inline uint32_t side_rgb(const render_sweep *sw, double cx, double cy)
+{
+    double u = (cx - sw->c0) / RENDER_SWEEP_SUB, v = (cy - sw->c0) / RENDER_SWEEP_SUB;
+    int i = u <= 0.0 ? 0 : (u >= (double)(sw->cols_x - 1) ? sw->cols_x - 1 : (int)u);
+    int j = v <= 0.0 ? 0 : (v >= (double)(sw->cols_y - 1) ? sw->cols_y - 1 : (int)v);
+    return sw->side[(size_t)j * (size_t)sw->cols_x + (size_t)i];
 }
 
 typedef struct sweep_job {
@@ -551,7 +558,7 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
     double g = (pu - r->vu) / (r->vref - r->vv); /* u = vu + g (v - vv) */
     /* rows whose crossing lies in [-1.5, wu + 1.5] (pixels interpolate
      * between lines at most one pixel on either side) */
-    double dvlo = 0.0, dvhi = INFINITY;
+    double dvlo = -1.0, dvhi = INFINITY;
     double lo = -1.5 - r->vu, hi = (double)r->wu + 1.5 - r->vu;
     if (g > 0.0) {
         dvlo = lo / g > dvlo ? lo / g : dvlo;
@@ -599,7 +606,7 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
     double gdx = hx / sw->sx, gdy = hy / sw->sy; /* cells per ground metre */
     /* clip the ground line to the grid's cells: x, y in [0.5, n + 0.5] */
     double s0 = 0.0, s1 = INFINITY;
-    const double bx[2] = {0.5, (double)sw->nx + 0.5}, by[2] = {0.5, (double)sw->ny + 0.5};
+    const double bx[2] = {sw->c0, sw->cx1}, by[2] = {sw->c0, sw->cy1};
     const double oc[2] = {sf->ex, sf->ey}, dc[2] = {gdx, gdy};
     for (int ax = 0; ax < 2 && s0 <= s1; ax++) {
         const double *b = ax ? by : bx;
@@ -643,8 +650,6 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
         double tmx = gdx != 0.0 ? ((double)(I + ax) - ex) * igx : INFINITY;
         double tmy = gdy != 0.0 ? ((double)(J + ay) - ey) * igy : INFINITY;
         const float *m0 = sw->mx[0];
-        const lit_view lv = {sw->lit, (double)sw->sub * 256.0, sw->lw, sw->lh,
-                             (sw->lw - 1) << 8, (sw->lh - 1) << 8};
         int checked[NSKIP];
         for (int q = 0; q < NSKIP; q++)
             checked[q] = -1;
@@ -710,17 +715,29 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
                     open = 1;
                 }
                 double C = b0 - (ez + slope * s), B = B0 - slope, sig;
-                if (C >= 0.0)
+                int side = 0; /* 1: the block's side or bottom face (ambient colour) */
+                if (C >= 0.0) {
                     sig = 0.0;
-                else if (!first_root(A, B, C, so - s, &sig))
+                    side = s == s0 && s0 > 0.0; /* entering the block from the side */
+                } else if (!first_root(A, B, C, so - s, &sig)) {
                     break;
+                }
                 double sh = s + sig, sn = near_m * dxy;
                 sh = sh > sn ? sh : sn;
+                if (side && ez + slope * s0 < 0.0) {
+                    /* below the block's base: it passes under, or rises into
+                     * the bottom face */
+                    sh = slope > 0.0 ? s0 - (ez + slope * s0) / slope : INFINITY;
+                    if (!(sh < s1))
+                        sh = INFINITY;
+                }
                 if (sh > far_m * dxy) {
                     OUT(vi) = sky_rgb(sw, slope / sqrt(1.0 + slope * slope));
                     skies++;
                 } else {
-                    uint32_t c = hit_rgb(&lv, ex + gdx * sh, ey + gdy * sh);
+                    uint32_t c = side ? side_rgb(sw, ex + gdx * sh, ey + gdy * sh)
+                                      : hit_rgb(sw->lit, bw, I, J, ex + gdx * sh - (double)I,
+                                                ey + gdy * sh - (double)J);
                     if (fogk > 0.0) { /* towards the horizon colour with distance */
                         double x = fogk * sh * sqrt(1.0 + slope * slope);
                         int fi = x < (double)SWEEP_FOG_LUT ? (int)x : SWEEP_FOG_LUT;
@@ -731,9 +748,7 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
                 vi += step;
                 if (vi == vend)
                     goto walked;
-                SETUP_RAY();
-                for (int q = 0; q < NSKIP; q++)
-                    checked[q] = -1; /* a new pending ray: blocks may pass again */
+                SETUP_RAY(); /* (blocks are re-tried when the walk enters the next one) */
             }
             if (so >= s1)
                 break;
@@ -779,22 +794,35 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
     const rframe *f = &rc->f;
     const sweep_frame *sf = &rc->sf;
     const sweep_region *r = &sf->r;
-    double dv = (double)vi + 0.5 - r->vv;
-    if (dv < 0.0)
+    /* Ownership is decided in pixel coordinates, with the same numbers in
+     * every region: pixel centre (x, y), dx = x - Vx, dy = y - Vy; below V
+     * (region 0): dy >= 0 and |dx| <= dy; above (1): dy < 0 and |dx| <= -dy;
+     * right (2) / left (3): |dy| < |dx|. Exclusive and complete. */
+    double dvp; /* the pixel-coordinate distance from V along v */
+    switch (r->id) {
+    case 0: dvp = (double)vi + 0.5 - sf->vy; break;
+    case 1: dvp = sf->vy - ((double)(f->h - 1 - (int)vi) + 0.5); break;
+    case 2: dvp = (double)vi + 0.5 - sf->vx; break;
+    default: dvp = sf->vx - ((double)(f->w - 1 - (int)vi) + 0.5); break;
+    }
+    const double vup = r->id < 2 ? sf->vx : sf->vy; /* V along u (u is not mirrored) */
+    if (r->id == 0 ? dvp < 0.0 : dvp <= 0.0)
         return;
-    /* the row's pixels: |u - vu| <= dv (< dv right and left of V: ties on
-     * the diagonals belong to the regions below and above) */
-    double a = ceil(r->vu - dv - 0.5), b = floor(r->vu + dv - 0.5);
+    int strict = r->id >= 2;
+    double a = ceil(vup - dvp - 0.5) - 1.0, b = floor(vup + dvp - 0.5) + 1.0;
     int u0 = a < 0.0 ? 0 : (a > (double)r->wu ? r->wu : (int)a);
     int u1 = b > (double)(r->wu - 1) ? r->wu - 1 : (b < -1.0 ? -1 : (int)b);
-    if (r->id >= 2) {
-        if (u0 <= u1 && fabs((double)u0 + 0.5 - r->vu) >= dv)
-            u0++;
-        if (u0 <= u1 && fabs((double)u1 + 0.5 - r->vu) >= dv)
-            u1--;
-    }
+    while (u0 <= u1 && (strict ? fabs((double)u0 + 0.5 - vup) >= dvp
+                               : fabs((double)u0 + 0.5 - vup) > dvp))
+        u0++;
+    while (u0 <= u1 && (strict ? fabs((double)u1 + 0.5 - vup) >= dvp
+                               : fabs((double)u1 + 0.5 - vup) > dvp))
+        u1--;
     if (u0 > u1)
         return;
+    double dv = (double)vi + 0.5 - r->vv; /* the same in region coordinates */
+    if (dv < 1e-9)
+        dv = 0.0; /* the pixel at V: every line passes through it */
     /* line index at pixel u in 1/256 steps: kf = c0 + u c1 */
     double c0, c1;
     if (dv > 0.0) {
@@ -908,8 +936,8 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw, const cam
     sf->vx = (av + 1.0) * 0.5 * f->w;
     sf->vy = (1.0 - bv) * 0.5 * f->h;
     sf->nadir = zf < 0.0;
-    sf->ex = (c->eye[0] - sw->gx0) / sw->sx + 0.5;
-    sf->ey = (c->eye[1] - sw->gy0) / sw->sy + 0.5;
+    sf->ex = (c->eye[0] - sw->gx0) / sw->sx + sw->c0;
+    sf->ey = (c->eye[1] - sw->gy0) / sw->sy + sw->c0;
     sf->ez = c->eye[2] - sw->gz0;
     for (int w = 0; w < rc->d.workers; w++)
         rc->wsteps[(size_t)w * 8] = rc->wsteps[(size_t)w * 8 + 1] = 0;

@@ -21,11 +21,14 @@
  *
  * Built once per scene (render_sweep_build, from an arena): one scene-wide
  * grid over the terrain instances (they must tile an axis-aligned
- * rectangle with one column spacing): per column the iso-surface height
- * (render_hf's z_s, in metres) and the lit colour the volume path gives at
- * that surface point (render_shade_local, the scene's sun), a border of
- * clamped columns, and a max-mip of the bilinear patches. A hit's colour is
- * the bilinear blend of its cell's four lit colours, then fog.
+ * rectangle with one column spacing) of posts, RENDER_SWEEP_SUB per column
+ * spacing through the column centres: per post the volume path's
+ * iso-surface height over it (exact: trilinear density is linear in z at a
+ * fixed x, y) and the lit colour the volume path gives there
+ * (render_shade_local, the scene's sun); a border of clamped posts; a
+ * max-mip of the bilinear patches between posts. A hit is the exact first
+ * root on those patches; its colour the bilinear blend of the cell's four
+ * lit colours, then fog.
  *
  * The image is bit-identical for any thread count: lines and rows are pool
  * jobs that read the shared maps and write only their own samples/pixels.
@@ -45,9 +48,10 @@
 
 #define RENDER_SWEEP_LEVELS 16
 #define RENDER_SWEEP_SKY_LUT 1024
-/* Lit-colour lattice points per column spacing: 2 measured 39.9 dB against
- * the volume reference on the bench (1: 32.7 dB, 4: 40.1 dB at 4x the
- * build time and memory). */
+/* Posts (height + lit colour samples) per column spacing. Measured against
+ * the volume reference (bench terrain 640x480 / TERR2 384x216): heights at
+ * the column centres only (lit colours at 2) 39.9 / 27.9 dB, 2: 40.3 /
+ * 29.0 dB, 4: 43.9 / 31.2 dB at 4x the memory and 8x the build time. */
 #define RENDER_SWEEP_SUB 2
 
 typedef struct render_sweep {
@@ -55,19 +59,22 @@ typedef struct render_sweep {
     int count;          /* s->count at build time */
     float thr;          /* the threshold the map was built for */
     float sun[3];       /* the sun the lit colours were built for */
-    double gx0, gy0;    /* world x, y of the grid's minimum corner */
+    double gx0, gy0;    /* world x, y of the terrain rectangle's minimum corner */
     double gz0;         /* heights are stored minus gz0 (metres) */
-    double sx, sy;      /* column spacing, metres */
-    int nx, ny;         /* columns */
-    int bw, bh;         /* nx + 2, ny + 2: with a border of clamped columns */
-    float *z;           /* bh x bw surface heights, metres above gz0 */
-    int sub, lw, lh;    /* lit lattice: sub points per column spacing, lw x lh points
-                           from the first to the last column centre */
-    uint32_t *lit;      /* lw x lh lit colours, RGB8 (R in the low byte) */
+    double sx, sy;      /* post spacing, metres (column spacing / RENDER_SWEEP_SUB) */
+    int nx, ny;         /* posts */
+    double c0, cx1, cy1; /* grid units x = (world x - gx0) / sx + c0: post p at p + 1,
+                            the terrain in [c0, cx1] x [c0, cy1] */
+    int bw, bh;         /* nx + 2, ny + 2: posts with a border of clamped copies */
+    float *z;           /* bh x bw iso-surface heights, metres above gz0 */
+    uint32_t *lit;      /* bh x bw lit colours, RGB8 (R in the low byte) */
+    int cols_x, cols_y; /* terrain columns */
+    uint32_t *side;     /* per column: the colour its side shows (the volume path's
+                           ambient-only shade inside the solid), RGB8 */
     int levels;
     int w[RENDER_SWEEP_LEVELS], h[RENDER_SWEEP_LEVELS];
     float *mx[RENDER_SWEEP_LEVELS]; /* level 0: (nx+1) x (ny+1) cells, the max of
-                                       their 4 corners; level l: max of 2x2 */
+                                       their 4 posts; level l: max of 2x2 */
     float zmax;         /* highest surface point */
     uint32_t sky[RENDER_SWEEP_SKY_LUT + 1]; /* sky colour by sqrt of the ray's height */
 } render_sweep;

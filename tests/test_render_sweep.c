@@ -271,20 +271,18 @@ START_TEST(coverage_random_cameras)
             camera c;
             double p = pitch;
             if (ci >= nfixed && ci < nfixed + 8 && h > 1) {
-                /* roll 0: V on the centre of row y0 of the frame (its
-                 * vertical position is cot(pitch) / ty in NDC; the engine
-                 * rounds ty to float). Roll 180 is left out: there the
-                 * pixel at V can be skipped by all four regions (rounding
-                 * of h - vy), e.g. 1x7, eye 256,256,200, yaw 170, pitch
-                 * -71.741531301858373, roll 180, fov 60: pixel 0,1 is not
-                 * written (reported; add `(ci & 1) ? 180 : 0` back when
-                 * fixed). */
+                /* V on the centre of row y0 of the frame (its vertical
+                 * position is cot(pitch) / ty in NDC; the engine rounds ty
+                 * to float), at roll 0 and 180 (180 once left a pixel at V
+                 * unowned by all four regions: the regions' mirrored
+                 * coordinates rounded apart; ownership is now decided in
+                 * pixel coordinates) */
                 int y0 = (int)(test_rand(&seed) % (unsigned)h);
                 double b = 1.0 - 2.0 * (y0 + 0.5) / h;
                 double ty = (double)(float)tan(fov * M_PI / 360.0);
                 if (fabs(b) > 1e-9) {
                     p = atan(1.0 / (b * ty)) * 180 / M_PI; /* below the horizon: p < 0 for b < 0 */
-                    roll = 0;
+                    roll = (ci & 1) ? 180 : 0;
                 }
             }
             cam_angles(&c, eye, yaw, p, roll, fov);
@@ -298,6 +296,21 @@ START_TEST(coverage_random_cameras)
         }
     }
     ck_assert_int_eq(checked, ncam * nsizes);
+    /* regressions: V on a pixel centre at roll 180 (the pixel was skipped
+     * by all four regions before ownership moved to pixel coordinates) */
+    static const struct {
+        int w, h;
+        double yaw, pitch, fov;
+    } vc[] = {{1, 7, 170, -71.741531301858373, 60}, {5, 9, 200, -63.30175932866576, 59}};
+    for (int i = 0; i < 2; i++) {
+        camera c;
+        double eye[3] = {256, 256, 200};
+        cam_angles(&c, eye, vc[i].yaw, vc[i].pitch, 180, vc[i].fov);
+        int fx = -1, fy = -1;
+        int bad = unwritten(&r, &c, vc[i].w, vc[i].h, keep, &fx, &fy);
+        ck_assert_msg(bad == 0, "V-on-centre regression %d: %d pixels unwritten, first %d,%d", i,
+                      bad, fx, fy);
+    }
     rig_done(&r);
 }
 END_TEST
@@ -872,6 +885,22 @@ START_TEST(fallbacks_to_ray_path)
     double ps = render_psnr(ray, swp, W, H, (size_t)W * 3);
     printf("bumpy tiles: sweep %.2f dB vs the coherent ray path\n", ps);
     ck_assert_msg(ps >= 35.0, "sweep vs coherent ray path: %.2f dB", ps); /* measured 39.2 */
+    /* from outside the footprint: the block's side faces (ambient shade of
+     * the solid) and the sky under its base, as the ray path draws them.
+     * Measured 27.0 dB (21.4 before the sweep drew side faces): some side
+     * rays still take the top surface's colour (docs/rendering.md, gaps). */
+    {
+        double out_eye[3] = {30, -40, 90};
+        camera co;
+        cam_angles(&co, out_eye, 40, -15, 10, 55);
+        rig_render_o(&r, r.p, &co, &onone, W, H);
+        memcpy(ray, r.img, n);
+        st = rig_render_o(&r, r.p, &co, &o, W, H);
+        ck_assert_int_eq(st.swept, 1);
+        double po = render_psnr(ray, r.img, W, H, (size_t)W * 3);
+        printf("bumpy tiles, eye outside the footprint: sweep %.2f dB vs the ray path\n", po);
+        ck_assert_msg(po >= 25.0, "outside view: %.2f dB", po);
+    }
 
     /* another sun: no longer matching; the ray path renders, as without the sweep */
     scene_set_sun(&r.s, 120, 30);

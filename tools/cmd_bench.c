@@ -45,6 +45,8 @@
 #include "pool.h"
 #include "raster.h"
 #include "render.h"
+#include "render_hf.h"
+#include "render_sweep.h"
 #include "scene.h"
 #include "volume.h"
 #include "vtk.h"
@@ -480,10 +482,12 @@ typedef struct qrow {
     char name[40];
     render_opts o;
     int scale_pct; /* resolution scale, percent */
+    int path;      /* 0 volume, 1 coherent (render_hf), 2 line sweep (render_sweep) */
 } qrow;
 
-static int quality_rows(qrow *rows)
+static int quality_rows(qrow *rows, int max)
 {
+    memset(rows, 0, (size_t)max * sizeof *rows);
     int n = 0;
     static const char *pn[4] = {"preset fast", "preset balanced", "preset high",
                                 "preset reference"};
@@ -530,6 +534,13 @@ static int quality_rows(qrow *rows)
         rows[n].scale_pct = scale[i];
         snprintf(rows[n++].name, sizeof rows[0].name, "balanced, resolution %d%%", scale[i]);
     }
+    for (int i = 1; i <= 2; i++) { /* the terrain fast paths (set up per scene) */
+        rows[n].o = base;
+        rows[n].scale_pct = 100;
+        rows[n].path = i;
+        snprintf(rows[n++].name, sizeof rows[0].name, "balanced, %s path",
+                 i == 1 ? "coherent" : "sweep");
+    }
     return n;
 }
 
@@ -539,7 +550,7 @@ static int bench_quality(bench *b, sbuf *md, sbuf *csv)
     int tsize = b->quick ? 256 : 512;
     int threads = b->threads[b->nthreads - 1];
     qrow rows[MAXROWS];
-    int nrows = quality_rows(rows);
+    int nrows = quality_rows(rows, MAXROWS);
     sb_printf(md, "\n### Speed versus accuracy: rendering (%dx%d, %d thread%s, median of %d)\n\n"
                   "Error against the `reference` preset at full resolution. Reduced "
                   "resolutions are upscaled (nearest) before comparing. P = on the Pareto front "
@@ -563,10 +574,18 @@ static int bench_quality(bench *b, sbuf *md, sbuf *csv)
             return cli_fail("bench: quality scene %u: %s", seed, e.msg);
         scene_inst_desc d = {.name = "terrain", .kind = SCENE_TERRAIN, .vol = &vr.vols[0]};
         render_desc rd = {.max_w = QW, .max_h = QH, .max_instances = 4,
-                          .workers = (int)pool_width(p)};
-        if (scene_add(&sc, &d, &e) || render_ctx_create(b->a, &rd, &rc, &e)) {
+                          .workers = (int)pool_width(p), .sweep = 1};
+        render_hf *hf = NULL;
+        render_sweep *sw = NULL;
+        if (scene_add(&sc, &d, &e) || render_ctx_create(b->a, &rd, &rc, &e) ||
+            render_hf_build(b->a, &sc, rows[0].o.threshold, &hf, &e) ||
+            render_sweep_build_pool(b->a, &sc, hf, p, &sw, &e)) {
             pool_destroy(p);
             return cli_fail("bench: quality scene %u: %s", seed, e.msg);
+        }
+        for (int i = 0; i < nrows; i++) {
+            rows[i].o.coherent = rows[i].path ? hf : NULL;
+            rows[i].o.sweep = rows[i].path == 2 ? sw : NULL;
         }
         double wx = tsize * 30.0, wy = wx; /* a square terrain, 30 m posts */
         double eye[3] = {0.5 * wx, -0.05 * wy, 900.0}, look[3] = {0.5 * wx, 0.6 * wy, 0.0};

@@ -278,14 +278,15 @@ int cmd_render(int argc, char **argv)
     render_opts_preset(&o, q);
     if (ssaa > 0)
         o.ssaa = (int)ssaa;
-    /* Path: auto takes the terrain line sweep for fast and balanced (measured
-     * >= 36 dB against reference, docs/rendering.md) when the scene is
-     * terrain tiles only, else the volume ray path. */
+    /* Path: auto takes the terrain line sweep for `fast` when the scene is
+     * terrain tiles only (5-10x faster than the volume path; 29-40 dB against
+     * reference on the measured terrains, docs/rendering.md), else the
+     * volume ray path (42-56 dB at fast and balanced). */
     int coherent = 0, sweep = 0, auto_path = 0;
     if (!path)
         return cli_fail("--path: expected auto, volume, coherent or sweep");
     if (!strcmp(path, "auto"))
-        auto_path = coherent = sweep = q <= VF_QUALITY_BALANCED && o.ssaa == 1;
+        auto_path = coherent = sweep = q == VF_QUALITY_FAST && o.ssaa == 1;
     else if (!strcmp(path, "coherent"))
         coherent = 1;
     else if (!strcmp(path, "sweep"))
