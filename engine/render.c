@@ -207,11 +207,8 @@ static void prep_inst(rinst *ri, const scene_inst *si, const camera *c, const do
                       const double hi[3])
 {
     memset(ri, 0, sizeof *ri);
-    ri->si = si;
-    ri->v = si->vol;
+    render_inst_voxels(ri, si);
     ri->ac = &si->accel;
-    ri->kind = si->kind;
-    ri->terrain = si->kind == SCENE_TERRAIN;
     double o[3];
     scene_to_local(si, c->eye, o); /* (eye - translate) in double, then the matrix */
     double dd = 0;
@@ -222,8 +219,6 @@ static void prep_inst(rinst *ri, const scene_inst *si, const camera *c, const do
         double q = lo[i] > 0 ? lo[i] : (hi[i] < 0 ? hi[i] : 0);
         dd += q * q;
     }
-    for (int i = 0; i < 9; i++)
-        ri->m[i] = (float)si->to_local[i];
     ri->mindist = (float)sqrt(dd);
     ri->ext[0] = (float)si->vol->nx;
     ri->ext[1] = (float)si->vol->ny;
@@ -232,12 +227,6 @@ static void prep_inst(rinst *ri, const scene_inst *si, const camera *c, const do
     ri->hmax = (float)ac->m[ac->levels - 1][0] + 0.5f;
     ri->sigma = si->sigma;
     memcpy(ri->albedo, si->albedo, sizeof ri->albedo);
-    ri->dense = !si->vol->sparse;
-    ri->vox = si->vol->vox;
-    ri->nx = si->vol->nx;
-    ri->ny = si->vol->ny;
-    ri->nz = si->vol->nz;
-    ri->sj = (size_t)si->vol->nx * (size_t)si->vol->nz;
     double mf[3] = {-c->fwd[0], -c->fwd[1], -c->fwd[2]};
     ri->zbox_lo = (float)-box_max_dot(mf, lo, hi);
     ri->zbox_hi = (float)box_max_dot(c->fwd, lo, hi);

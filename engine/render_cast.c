@@ -621,18 +621,7 @@ static int local_inst(const scene_inst *si, rinst *ri)
     if (!si || !si->vol || si->vol->nx < 1 || si->vol->ny < 1 || si->vol->nz < 1)
         return 0;
     memset(ri, 0, sizeof *ri);
-    ri->si = si;
-    ri->v = si->vol;
-    ri->kind = si->kind;
-    ri->terrain = si->kind == SCENE_TERRAIN;
-    for (int i = 0; i < 9; i++)
-        ri->m[i] = (float)si->to_local[i];
-    ri->dense = !si->vol->sparse;
-    ri->vox = si->vol->vox;
-    ri->nx = si->vol->nx;
-    ri->ny = si->vol->ny;
-    ri->nz = si->vol->nz;
-    ri->sj = (size_t)si->vol->nx * (size_t)si->vol->nz;
+    render_inst_voxels(ri, si);
     return 1;
 }
 

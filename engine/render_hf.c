@@ -97,23 +97,8 @@ static void fill(render_hf_inst *h)
             m0[(size_t)w * (size_t)(h->nx + 1) + (size_t)u] = z;
         }
     }
-    for (int l = 1; l < h->levels; l++) {
-        const float *src = h->mx[l - 1];
-        float *dst = h->mx[l];
-        int sw = h->w[l - 1], sh = h->h[l - 1];
-        for (int y = 0; y < h->h[l]; y++)
-            for (int x = 0; x < h->w[l]; x++) {
-                float z = -INFINITY;
-                for (int q = 0; q < 4; q++) {
-                    int xx = 2 * x + (q & 1), yy = 2 * y + (q >> 1);
-                    if (xx < sw && yy < sh) {
-                        float s = src[(size_t)yy * (size_t)sw + (size_t)xx];
-                        z = s > z ? s : z;
-                    }
-                }
-                dst[(size_t)y * (size_t)h->w[l] + (size_t)x] = z;
-            }
-    }
+    for (int l = 1; l < h->levels; l++)
+        render_max2x2(h->mx[l - 1], h->w[l - 1], h->h[l - 1], h->mx[l], h->w[l], h->h[l]);
 }
 
 size_t render_hf_inst_bytes(int nx, int ny)

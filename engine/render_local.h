@@ -87,6 +87,41 @@ struct render_ctx {
     sweep_frame sf;
 };
 
+/* The voxel-access part of an rinst for instance si (the rest untouched). */
+static inline void render_inst_voxels(rinst *ri, const scene_inst *si)
+{
+    ri->si = si;
+    ri->v = si->vol;
+    ri->kind = si->kind;
+    ri->terrain = si->kind == SCENE_TERRAIN;
+    for (int i = 0; i < 9; i++)
+        ri->m[i] = (float)si->to_local[i];
+    ri->dense = !si->vol->sparse;
+    ri->vox = si->vol->vox;
+    ri->nx = si->vol->nx;
+    ri->ny = si->vol->ny;
+    ri->nz = si->vol->nz;
+    ri->sj = (size_t)si->vol->nx * (size_t)si->vol->nz;
+}
+
+/* One level of a float max pyramid: dst (dw x dh) cell = the max of the
+ * (up to) 2x2 cells of src (sw x sh) below it. */
+static inline void render_max2x2(const float *src, int sw, int sh, float *dst, int dw, int dh)
+{
+    for (int y = 0; y < dh; y++)
+        for (int x = 0; x < dw; x++) {
+            float m = -INFINITY;
+            for (int q = 0; q < 4; q++) {
+                int xx = 2 * x + (q & 1), yy = 2 * y + (q >> 1);
+                if (xx < sw && yy < sh) {
+                    float v = src[(size_t)yy * (size_t)sw + (size_t)xx];
+                    m = v > m ? v : m;
+                }
+            }
+            dst[(size_t)y * (size_t)dw + (size_t)x] = m;
+        }
+}
+
 /* Sky and lighting constants shared by the ray and sweep back ends. */
 #define SKY_ZENITH_R 0.24f
 #define SKY_ZENITH_G 0.42f

@@ -336,23 +336,8 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
             m0[(size_t)J * (size_t)(np_x + 1) + (size_t)I] = m;
         }
     }
-    for (int q = 1; q < sw->levels; q++) {
-        const float *src = sw->mx[q - 1];
-        float *dst = sw->mx[q];
-        int sw_ = sw->w[q - 1], sh = sw->h[q - 1];
-        for (int y = 0; y < sw->h[q]; y++)
-            for (int x = 0; x < sw->w[q]; x++) {
-                float m = -INFINITY;
-                for (int c = 0; c < 4; c++) {
-                    int xx = 2 * x + (c & 1), yy = 2 * y + (c >> 1);
-                    if (xx < sw_ && yy < sh) {
-                        float v = src[(size_t)yy * (size_t)sw_ + (size_t)xx];
-                        m = v > m ? v : m;
-                    }
-                }
-                dst[(size_t)y * (size_t)sw->w[q] + (size_t)x] = m;
-            }
-    }
+    for (int q = 1; q < sw->levels; q++)
+        render_max2x2(sw->mx[q - 1], sw->w[q - 1], sw->h[q - 1], sw->mx[q], sw->w[q], sw->h[q]);
     sw->zmax = sw->mx[sw->levels - 1][0];
     for (int i = 0; i <= RENDER_SWEEP_SKY_LUT; i++) {
         float k = (float)i / (float)RENDER_SWEEP_SKY_LUT;
