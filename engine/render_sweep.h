@@ -49,7 +49,7 @@
 #define RENDER_SWEEP_LEVELS 16
 #define RENDER_SWEEP_SKY_LUT 1024
 /* Posts (height + lit colour samples) per column spacing. Measured against
- * the volume reference (bench terrain 640x480 / TERR2 384x216): heights at
+ * the volume reference (bench terrain 640x480 / TERR2 256² at 384x216): heights at
  * the column centres only (lit colours at 2) 39.9 / 27.9 dB, 2: 40.3 /
  * 29.0 dB, 4: 43.9 / 31.2 dB at 4x the memory and 8x the build time. */
 #define RENDER_SWEEP_SUB 2
