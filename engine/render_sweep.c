@@ -118,12 +118,23 @@ static vf_status grid_extent(const scene *s, grid_geom *g, vf_err *e)
     return VF_OK;
 }
 
-static size_t grid_bytes(int ncx, int ncy)
+/* Depth steps of the side-face tables: the tallest volume, in
+ * 1 / RENDER_SWEEP_FACE_RES voxels, plus one. */
+static int face_depths(const scene *s)
+{
+    int nz = 1;
+    for (int k = 0; k < s->count; k++)
+        nz = s->inst[k].vol->nz > nz ? s->inst[k].vol->nz : nz;
+    return nz * RENDER_SWEEP_FACE_RES + 2;
+}
+
+static size_t grid_bytes(int ncx, int ncy, int nd)
 {
     int nx = RENDER_SWEEP_SUB * (ncx - 1) + 1, ny = RENDER_SWEEP_SUB * (ncy - 1) + 1;
     size_t bw = (size_t)nx + 2, bh = (size_t)ny + 2;
-    size_t b = 5 * 64 + sizeof(render_sweep) + bw * bh * (sizeof(float) + sizeof(uint32_t)) +
-               (size_t)ncx * (size_t)ncy * (sizeof(uint32_t) + sizeof(int32_t)); /* side, scratch */
+    size_t b = 9 * 64 + sizeof(render_sweep) + bw * bh * (sizeof(float) + sizeof(uint32_t)) +
+               (size_t)ncx * (size_t)ncy * (sizeof(uint32_t) + sizeof(int32_t)) + /* side, scratch */
+               2 * ((size_t)ncx + (size_t)ncy) * (size_t)nd * sizeof(uint32_t);
     int w = nx + 1, h = ny + 1;
     for (int l = 0; l < RENDER_SWEEP_LEVELS; l++) {
         b += (size_t)w * (size_t)h * sizeof(float) + 64;
@@ -141,7 +152,7 @@ size_t render_sweep_bytes(const scene *s)
     vf_err e;
     if (!s || grid_extent(s, &g, &e) != VF_OK)
         return 0;
-    return grid_bytes(g.nx, g.ny);
+    return grid_bytes(g.nx, g.ny, face_depths(s));
 }
 
 static inline uint32_t pack_rgb(const float c[3])
@@ -238,8 +249,16 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
     uint32_t *lit = z ? arena_push_array(a, (size_t)bw * (size_t)bh, sizeof(uint32_t), 64) : NULL;
     uint32_t *side = lit ? arena_push_array(a, (size_t)g.nx * (size_t)g.ny, sizeof(uint32_t), 64)
                          : NULL;
+    int nd = face_depths(s);
+    for (int fc = 0; fc < 4 && side; fc++) {
+        int n = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? g.nx : g.ny;
+        sw->face[fc] = arena_push_array(a, (size_t)n * (size_t)nd, sizeof(uint32_t), 64);
+        if (!sw->face[fc])
+            side = NULL;
+    }
     if (!side)
         goto nomem;
+    sw->face_depths = nd;
     sw->side = side;
     sw->cols_x = g.nx;
     sw->cols_y = g.ny;
@@ -300,8 +319,8 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
             for (int li = 0; li < hi->nx; li++) {
                 size_t at = (size_t)(j0 + lj) * (size_t)g.nx + (size_t)(i0 + li);
                 cover[at] = k;
-                /* two voxels inside the solid: the shade a side face shows */
-                float zs = hi->zs[(size_t)lj * (size_t)hi->nx + (size_t)li] - 2.0f;
+                /* deep inside the solid: the shade its bottom face shows */
+                float zs = hi->zs[(size_t)lj * (size_t)hi->nx + (size_t)li] - 8.0f;
                 const float pt[3] = {(float)li + 0.5f, (float)lj + 0.5f, zs > 0.5f ? zs : 0.5f};
                 float c[3];
                 render_shade_local(si, sw->sun, pt, c);
@@ -316,6 +335,31 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
                                "sweep: the terrain tiles leave a hole at column (%d, %d)", i, j);
             }
     sw->thr = thr;
+    sw->dzv = s->inst[cover[0]].to_world[8];
+    /* side faces: per boundary column the volume path's shade on the face at
+     * depths 0, 1/RES, ... voxels below the face's iso height */
+    for (int fc = 0; fc < 4; fc++) {
+        int n = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? g.nx : g.ny;
+        for (int c = 0; c < n; c++) {
+            int ci = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? c : (fc == SWEEP_FACE_W ? 0 : g.nx - 1);
+            int cj = fc == SWEEP_FACE_W || fc == SWEEP_FACE_E ? c : (fc == SWEEP_FACE_S ? 0 : g.ny - 1);
+            const scene_inst *si = &s->inst[cover[(size_t)cj * (size_t)g.nx + (size_t)ci]];
+            double wx = fc == SWEEP_FACE_W ? g.gx0 : fc == SWEEP_FACE_E ? g.gx0 + g.nx * g.sx
+                                                                    : g.gx0 + (ci + 0.5) * g.sx;
+            double wy = fc == SWEEP_FACE_S ? g.gy0 : fc == SWEEP_FACE_N ? g.gy0 + g.ny * g.sy
+                                                                    : g.gy0 + (cj + 0.5) * g.sy;
+            float lx = (float)((wx - si->translate[0]) / si->to_world[0]);
+            float ly = (float)((wy - si->translate[1]) / si->to_world[4]);
+            float top = render_iso_local(si, thr, lx, ly);
+            for (int d = 0; d < nd; d++) {
+                float zz = top - (float)d / RENDER_SWEEP_FACE_RES;
+                const float pt[3] = {lx, ly, zz > 0.0f ? zz : 0.0f};
+                float cc[3];
+                render_shade_local(si, sw->sun, pt, cc);
+                sw->face[fc][(size_t)c * (size_t)nd + (size_t)d] = pack_rgb(cc);
+            }
+        }
+    }
     post_build pb = {sw, s, &g, cover};
     if (p)
         pool_run(p, post_row, &pb, (uint32_t)np_y);
@@ -510,6 +554,24 @@ static inline uint32_t side_rgb(const render_sweep *sw, double cx, double cy)
     return sw->side[(size_t)j * (size_t)sw->cols_x + (size_t)i];
 }
 
+/* Colour of side face `face` at grid point (cx, cy), depth metres below
+ * the surface: the volume path's shade there, from the face's table (by
+ * column along the face and depth in half voxels). */
+static inline uint32_t face_rgb(const render_sweep *sw, int face, double cx, double cy,
+                                double depth)
+{
+    double u = ((face == SWEEP_FACE_S || face == SWEEP_FACE_N) ? cx : cy) - sw->c0;
+    int n = (face == SWEEP_FACE_S || face == SWEEP_FACE_N) ? sw->cols_x : sw->cols_y;
+    u /= RENDER_SWEEP_SUB;
+    int c = u <= 0.0 ? 0 : (u >= (double)(n - 1) ? n - 1 : (int)u);
+    const int nd = sw->face_depths;
+    double d = depth / sw->dzv * (double)RENDER_SWEEP_FACE_RES * 256.0;
+    int di = d <= 0.0 ? 0 : (d >= (double)((nd - 1) << 8) ? (nd - 1) << 8 : (int)d);
+    const uint32_t *t = sw->face[face] + (size_t)c * (size_t)nd;
+    int k = di >> 8, k1 = k + (k < nd - 1);
+    return blend(t[k], t[k1], (uint32_t)di & 255u);
+}
+
 typedef struct sweep_job {
     render_ctx *rc;
     double fw[3], rt[3], up[3];
@@ -591,6 +653,7 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
     double gdx = hx / sw->sx, gdy = hy / sw->sy; /* cells per ground metre */
     /* clip the ground line to the grid's cells: x, y in [0.5, n + 0.5] */
     double s0 = 0.0, s1 = INFINITY;
+    int face = -1; /* the side face the ground line enters through (s0 > 0) */
     const double bx[2] = {sw->c0, sw->cx1}, by[2] = {sw->c0, sw->cy1};
     const double oc[2] = {sf->ex, sf->ey}, dc[2] = {gdx, gdy};
     for (int ax = 0; ax < 2 && s0 <= s1; ax++) {
@@ -606,7 +669,11 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
             ta = tb;
             tb = t;
         }
-        s0 = ta > s0 ? ta : s0;
+        if (ta > s0) {
+            s0 = ta;
+            face = ax ? (dc[1] > 0.0 ? SWEEP_FACE_S : SWEEP_FACE_N)
+                      : (dc[0] > 0.0 ? SWEEP_FACE_W : SWEEP_FACE_E);
+        }
         s1 = tb < s1 ? tb : s1;
     }
     int step = sf->nadir ? 1 : -1;
@@ -700,10 +767,10 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
                     open = 1;
                 }
                 double C = b0 - (ez + slope * s), B = B0 - slope, sig;
-                int side = 0; /* 1: the block's side or bottom face (ambient colour) */
+                int side = 0; /* 1: a side face, 2: the bottom face */
                 if (C >= 0.0) {
                     sig = 0.0;
-                    side = s == s0 && s0 > 0.0; /* entering the block from the side */
+                    side = s == s0 && face >= 0; /* entering the block from the side */
                 } else if (!first_root(A, B, C, so - s, &sig)) {
                     break;
                 }
@@ -712,6 +779,7 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
                 if (side && ez + slope * s0 < 0.0) {
                     /* below the block's base: it passes under, or rises into
                      * the bottom face */
+                    side = 2;
                     sh = slope > 0.0 ? s0 - (ez + slope * s0) / slope : INFINITY;
                     if (!(sh < s1))
                         sh = INFINITY;
@@ -720,9 +788,14 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
                     OUT(vi) = sky_rgb(sw, slope / sqrt(1.0 + slope * slope));
                     skies++;
                 } else {
-                    uint32_t c = side ? side_rgb(sw, ex + gdx * sh, ey + gdy * sh)
-                                      : hit_rgb(sw->lit, bw, I, J, ex + gdx * sh - (double)I,
-                                                ey + gdy * sh - (double)J);
+                    uint32_t c;
+                    if (side == 1) /* C: the depth below the surface at the entry */
+                        c = face_rgb(sw, face, ex + gdx * sh, ey + gdy * sh, C);
+                    else if (side == 2)
+                        c = side_rgb(sw, ex + gdx * sh, ey + gdy * sh);
+                    else
+                        c = hit_rgb(sw->lit, bw, I, J, ex + gdx * sh - (double)I,
+                                    ey + gdy * sh - (double)J);
                     if (fogk > 0.0) { /* towards the horizon colour with distance */
                         double x = fogk * sh * sqrt(1.0 + slope * slope);
                         int fi = x < (double)SWEEP_FOG_LUT ? (int)x : SWEEP_FOG_LUT;

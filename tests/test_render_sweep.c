@@ -887,8 +887,8 @@ START_TEST(fallbacks_to_ray_path)
     ck_assert_msg(ps >= 35.0, "sweep vs coherent ray path: %.2f dB", ps); /* measured 39.2 */
     /* from outside the footprint: the block's side faces (ambient shade of
      * the solid) and the sky under its base, as the ray path draws them.
-     * Measured 27.0 dB (21.4 before the sweep drew side faces): some side
-     * rays still take the top surface's colour (docs/rendering.md, gaps). */
+     * Measured 29.5 dB (21.4 before the sweep drew side faces, 27.0 with one
+     * shade per face column instead of its depth table). */
     {
         double out_eye[3] = {30, -40, 90};
         camera co;
@@ -899,7 +899,7 @@ START_TEST(fallbacks_to_ray_path)
         ck_assert_int_eq(st.swept, 1);
         double po = render_psnr(ray, r.img, W, H, (size_t)W * 3);
         printf("bumpy tiles, eye outside the footprint: sweep %.2f dB vs the ray path\n", po);
-        ck_assert_msg(po >= 25.0, "outside view: %.2f dB", po);
+        ck_assert_msg(po >= 28.0, "outside view: %.2f dB", po);
     }
 
     /* another sun: no longer matching; the ray path renders, as without the sweep */

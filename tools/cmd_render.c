@@ -279,7 +279,7 @@ int cmd_render(int argc, char **argv)
     if (ssaa > 0)
         o.ssaa = (int)ssaa;
     /* Path: auto takes the terrain line sweep for `fast` when the scene is
-     * terrain tiles only (5-10x faster than the volume path; 25-40 dB against
+     * terrain tiles only (5-10x faster than the volume path; 29-40 dB against
      * reference on the measured terrains, docs/rendering.md), else the
      * volume ray path (42-56 dB at fast and balanced). */
     int coherent = 0, sweep = 0, auto_path = 0;
