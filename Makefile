@@ -88,7 +88,7 @@ $(BUILD)/tests/%: $(BUILD)/obj/tests/%.o $(TESTLIB_OBJ) $(CLI_OBJ) $(BUILD)/libv
 	@echo "  LD    $@"
 	@$(CC) $(SAN_LD) $(WRAP) -o $@ $< $(TESTLIB_OBJ) $(CLI_OBJ) $(BUILD)/libvfly.a $(CHECK_LIBS) $(PKG_LIBS) $(LDLIBS)
 
-tests: $(TESTS) $(BUILD)/vfly
+tests: $(TESTS) $(BUILD)/vfly $(EXAMPLES)
 
 # Runs every suite, prints each suite's Check summary, then one closing line.
 ENGINE_OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(ENGINE_SRC))

@@ -97,10 +97,20 @@ static vf_engine *make_engine(void **mem, size_t bytes, int threads)
     return e;
 }
 
+/* The build folder of this run (tools/run_tests.sh sets VF_BUILD; "build"
+ * when a suite is run by hand): scratch files go there, and the example
+ * binaries the Makefile built with the suites. */
+static const char *build_dir(void)
+{
+    const char *b = getenv("VF_BUILD");
+    return b && *b ? b : "build";
+}
+
 START_TEST(y4m_dump_decodes)
 {
-    const char *out = "build/test_fly.y4m";
-    char *argv[] = {"fly", "--frames", "5", "--size", "96x54", "--dump", (char *)out,
+    char out[512];
+    snprintf(out, sizeof out, "%s/test_fly.y4m", build_dir());
+    char *argv[] = {"fly", "--frames", "5", "--size", "96x54", "--dump", out,
                     "--threads", "1", NULL};
     ck_assert_int_eq(cmd_fly(9, argv), 0);
     size_t n;
@@ -333,22 +343,23 @@ END_TEST
 
 START_TEST(pack_command_and_sim_loop)
 {
-    const char *out = "build/test_fly.vfp";
+    char out[512], badp[512], sim[512], cmd[1200];
+    snprintf(out, sizeof out, "%s/test_fly.vfp", build_dir());
+    snprintf(badp, sizeof badp, "%s/bad.vfp", build_dir());
+    snprintf(sim, sizeof sim, "%s/examples/sim_loop", build_dir());
     char *argv[] = {"pack", "assets/jacksboro_elev_403x344_s16le.raw", "--color",
                     "assets/jacksboro_color_403x344_rgb_planar.raw", "--tile", "64", "--out",
-                    (char *)out, NULL};
+                    out, NULL};
     ck_assert_int_eq(cmd_pack(8, argv), 0);
     struct stat sb;
     ck_assert_int_eq(stat(out, &sb), 0);
     /* bad input: one clean error, non-zero */
-    char *bad[] = {"pack", "tests/test_fly.c", "--out", "build/bad.vfp", NULL};
+    char *bad[] = {"pack", "tests/test_fly.c", "--out", badp, NULL};
     ck_assert_int_ne(cmd_pack(4, bad), 0);
-    ck_assert_int_ne(stat("build/bad.vfp", &sb), 0);
-    const char *sim = "build/examples/sim_loop";
-    if (access(sim, X_OK) != 0)
-        ck_assert_int_eq(system("make --no-print-directory -s build/examples/sim_loop >/dev/null"),
-                         0);
-    FILE *p = popen("build/examples/sim_loop build/test_fly.vfp 90 64x36", "r");
+    ck_assert_int_ne(stat(badp, &sb), 0);
+    ck_assert_msg(access(sim, X_OK) == 0, "%s is not built (make tests builds it)", sim);
+    snprintf(cmd, sizeof cmd, "%s %s 90 64x36", sim, out);
+    FILE *p = popen(cmd, "r");
     ck_assert_ptr_nonnull(p);
     char line[256];
     int ticks = -1;

@@ -2,6 +2,9 @@
 # Runs each Check suite; prints its summary; ends with one closing line.
 # usage: run_tests.sh BUILD_DIR SUITE...
 build=$1; shift
+# suites that run other built programs (tests/test_fly.c: the example
+# simulator loop) or write scratch files find this build's folder here
+VF_BUILD=$build; export VF_BUILD
 passed=0; failed=0; bad=""
 for t in "$@"; do
     name=$(basename "$t")
