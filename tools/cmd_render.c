@@ -408,7 +408,14 @@ int cmd_render(int argc, char **argv)
         cli_fail("render: %s", a.error);
         goto done;
     }
-    if (render_ctx_create(&a, &rd, &rctx, &e) != VF_OK) {
+    vf_status cst = render_ctx_create(&a, &rd, &rctx, &e);
+    if (cst == VF_ERR_NOMEM && auto_path && rd.sweep) {
+        /* the sweep's sample buffer does not fit: the volume path needs none */
+        rd.sweep = 0;
+        o.sweep = NULL;
+        cst = render_ctx_create(&a, &rd, &rctx, &e);
+    }
+    if (cst != VF_OK) {
         cli_fail("render: %s", e.msg);
         goto done;
     }
