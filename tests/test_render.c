@@ -13,6 +13,7 @@
 #include "pool.h"
 #include "render.h"
 #include "scene.h"
+#include "render_rig.h"
 #include "testutil.h"
 #include "volume.h"
 
@@ -25,11 +26,6 @@ static void setup(void)
     if (!mem)
         mem = malloc(MEM_BYTES);
     arena_init(&A, mem, MEM_BYTES, "test");
-}
-
-static uint8_t clamp_u8(double v)
-{
-    return v <= 0 ? 0 : (v >= 255 ? 255 : (uint8_t)lrint(v));
 }
 
 /* Flat ground: solid below k = level (hard fill), colour by column. */
@@ -57,7 +53,7 @@ static void make_sdf(volume *v, int nx, int ny, int nz, sdf_fn f)
             for (int k = 0; k < nz; k++) {
                 double d = f(i + 0.5, j + 0.5, k + 0.5);
                 v->vox[((size_t)j * nx + i) * nz + k] =
-                    vox_pack(200, 180, 160, clamp_u8(127.5 - 40.0 * d));
+                    vox_pack(200, 180, 160, rig_clamp_u8(127.5 - 40.0 * d));
             }
     volume_build_accel(v);
 }
@@ -243,36 +239,12 @@ START_TEST(sphere_rotated_scaled)
 END_TEST
 
 /* A bumpy terrain split into 4x4 tiles (each its own instance). */
-static double bump(double x, double y)
-{
-    return 12 + 6 * sin(x * 0.09) * cos(y * 0.07) + 3 * sin((x + y) * 0.21);
-}
-
 static void make_tiles(rig *r, int tiles, int side, volume *vols)
 {
-    int nz = 32;
     for (int ty = 0; ty < tiles; ty++)
         for (int tx = 0; tx < tiles; tx++) {
             volume *v = &vols[ty * tiles + tx];
-            vf_err e;
-            ck_assert_int_eq(volume_create_dense(&A, side, side, nz, v, &e), VF_OK);
-            for (int j = 0; j < side; j++)
-                for (int i = 0; i < side; i++) {
-                    double gx = tx * side + i + 0.5, gy = ty * side + j + 0.5;
-                    double hgt = bump(gx, gy);
-                    for (int k = 0; k < nz; k++) {
-                        double a = hgt - k; /* fraction of voxel k below the surface */
-                        a = a < 0 ? 0 : (a > 1 ? 1 : a);
-                        v->vox[((size_t)j * side + i) * nz + k] =
-                            vox_pack(90 + (unsigned)(gx) % 60, 140, 70, clamp_u8(a * 255));
-                    }
-                }
-            v->origin[0] = tx * side * 4.0;
-            v->origin[1] = ty * side * 4.0;
-            v->origin[2] = 0;
-            v->spacing[0] = v->spacing[1] = 4;
-            v->spacing[2] = 2;
-            volume_build_accel(v);
+            rig_bump_tile(&A, v, tx, ty, side);
             add(r, v, SCENE_TERRAIN, NULL, 0, 1);
         }
 }
@@ -420,7 +392,7 @@ START_TEST(camera_extremes)
     ck_assert_int_gt(count_colour_runs(r.img, 64 * 48), 100); /* shaded, not flat */
     /* the centre ray hits the surface under the eye */
     double t = render_pick(r.rc, 32, 24);
-    double hz = bump(256 / 4.0, 256 / 4.0) * 2; /* height in metres near there */
+    double hz = rig_bump(256 / 4.0, 256 / 4.0) * 2; /* height in metres near there */
     ck_assert_msg(fabs((200 - t) - hz) < 2.5, "down: hit z %g, surface near %g", 200 - t, hz);
     /* straight up from above the terrain: all sky */
     double upl[3] = {256, 256, 400};

@@ -16,6 +16,7 @@
 #include "render.h"
 #include "render_hf.h"
 #include "scene.h"
+#include "render_rig.h"
 #include "testutil.h"
 #include "volume.h"
 #include "vtm.h"
@@ -29,11 +30,6 @@ static void setup(void)
     if (!mem)
         mem = malloc(MEM_BYTES);
     arena_init(&A, mem, MEM_BYTES, "test");
-}
-
-static uint8_t clamp_u8(double v)
-{
-    return v <= 0 ? 0 : (v >= 255 ? 255 : (uint8_t)lrint(v));
 }
 
 typedef struct rig {
@@ -192,7 +188,7 @@ START_TEST(tilted_plane_hits)
             for (int k = 0; k < nz; k++) {
                 double dd = (k + 0.5) - (8.0 + 0.3 * (i + 0.5) + 0.1 * (j + 0.5));
                 v.vox[((size_t)j * nx + i) * nz + k] =
-                    vox_pack(200, 180, 160, clamp_u8(127.5 - 40.0 * dd));
+                    vox_pack(200, 180, 160, rig_clamp_u8(127.5 - 40.0 * dd));
             }
     volume_build_accel(&v);
     double tr[3] = {100, 200, 5};
@@ -227,36 +223,12 @@ START_TEST(tilted_plane_hits)
 END_TEST
 
 /* A bumpy terrain split into tiles x tiles instances of side^2 columns. */
-static double bump(double x, double y)
-{
-    return 12 + 6 * sin(x * 0.09) * cos(y * 0.07) + 3 * sin((x + y) * 0.21);
-}
-
 static void make_tiles(rig *r, int tiles, int side, volume *vols)
 {
-    int nz = 32;
     for (int ty = 0; ty < tiles; ty++)
         for (int tx = 0; tx < tiles; tx++) {
             volume *v = &vols[ty * tiles + tx];
-            vf_err e;
-            ck_assert_int_eq(volume_create_dense(&A, side, side, nz, v, &e), VF_OK);
-            for (int j = 0; j < side; j++)
-                for (int i = 0; i < side; i++) {
-                    double gx = tx * side + i + 0.5, gy = ty * side + j + 0.5;
-                    double hgt = bump(gx, gy);
-                    for (int k = 0; k < nz; k++) {
-                        double a = hgt - k;
-                        a = a < 0 ? 0 : (a > 1 ? 1 : a);
-                        v->vox[((size_t)j * side + i) * nz + k] =
-                            vox_pack(90 + (unsigned)(gx) % 60, 140, 70, clamp_u8(a * 255));
-                    }
-                }
-            v->origin[0] = tx * side * 4.0;
-            v->origin[1] = ty * side * 4.0;
-            v->origin[2] = 0;
-            v->spacing[0] = v->spacing[1] = 4;
-            v->spacing[2] = 2;
-            volume_build_accel(v);
+            rig_bump_tile(&A, v, tx, ty, side);
             add(r, v, NULL);
         }
 }

@@ -21,6 +21,7 @@
 #include "render_hf.h"
 #include "render_sweep.h"
 #include "scene.h"
+#include "render_rig.h"
 #include "testutil.h"
 #include "volume.h"
 #include "vtm.h"
@@ -34,11 +35,6 @@ static void setup(void)
     if (!mem)
         mem = malloc(MEM_BYTES);
     arena_init(&A, mem, MEM_BYTES, "test");
-}
-
-static uint8_t clamp_u8(double v)
-{
-    return v <= 0 ? 0 : (v >= 255 ? 255 : (uint8_t)lrint(v));
 }
 
 static double urand(uint64_t *st)
@@ -158,36 +154,12 @@ static void make_flat(volume *v, int nx, int ny, int nz, int level, const float 
 /* A bumpy terrain (heights in voxels of 2 m) split into tiles x tiles
  * instances of side^2 columns of 4 m; colours green-dominant (B < G), so a
  * pixel with B > G is sky. */
-static double bump(double x, double y)
-{
-    return 12 + 6 * sin(x * 0.09) * cos(y * 0.07) + 3 * sin((x + y) * 0.21);
-}
-
 static void make_tiles(rig *r, int tiles, int side, volume *vols, double shift)
 {
-    int nz = 32;
     for (int ty = 0; ty < tiles; ty++)
         for (int tx = 0; tx < tiles; tx++) {
             volume *v = &vols[ty * tiles + tx];
-            vf_err e;
-            ck_assert_int_eq(volume_create_dense(&A, side, side, nz, v, &e), VF_OK);
-            for (int j = 0; j < side; j++)
-                for (int i = 0; i < side; i++) {
-                    double gx = tx * side + i + 0.5, gy = ty * side + j + 0.5;
-                    double hgt = bump(gx, gy);
-                    for (int k = 0; k < nz; k++) {
-                        double a = hgt - k;
-                        a = a < 0 ? 0 : (a > 1 ? 1 : a);
-                        v->vox[((size_t)j * side + i) * nz + k] =
-                            vox_pack(90 + (unsigned)(gx) % 60, 140, 70, clamp_u8(a * 255));
-                    }
-                }
-            v->origin[0] = tx * side * 4.0;
-            v->origin[1] = ty * side * 4.0;
-            v->origin[2] = 0;
-            v->spacing[0] = v->spacing[1] = 4;
-            v->spacing[2] = 2;
-            volume_build_accel(v);
+            rig_bump_tile(&A, v, tx, ty, side);
             double tr[3] = {v->origin[0] + shift, v->origin[1] + shift, 0};
             add(r, v, tr);
         }
@@ -252,7 +224,7 @@ START_TEST(coverage_random_cameras)
     for (int ci = 0; ci < ncam; ci++) {
         double ex = -150 + 812 * urand(&seed), ey = -150 + 812 * urand(&seed);
         double gx = fmin(fmax(ex / 4, 0.5), 127.5), gy = fmin(fmax(ey / 4, 0.5), 127.5);
-        double ez = 2 * bump(gx, gy) + 1 + 300 * urand(&seed) * urand(&seed);
+        double ez = 2 * rig_bump(gx, gy) + 1 + 300 * urand(&seed) * urand(&seed);
         double eye[3] = {ex, ey, ez};
         double yaw = 360 * urand(&seed), pitch, roll;
         if (ci < nfixed) {
