@@ -88,8 +88,11 @@ typedef vf_status (*vf_read_fn)(void *user, uint64_t offset, void *buf, size_t l
 typedef struct vf_pack_desc {
     vf_read_fn read;      /* required */
     void *user;
-    int loaders;          /* loader threads; 0 = loads run in vf_engine_frame
-                             after rendering, max_loads per frame (deterministic) */
+    int loaders;          /* loader threads; 0 = loads prepared inside vf_engine_frame
+                             after rendering, in bounded chunks in the frame's slack
+                             (up to 0.8 x budget, at least one chunk a frame), at most
+                             max_loads outstanding; deterministic when the budget
+                             covers the queued work */
     int max_width, max_height; /* largest frame; 0 = 1920 x 1080 */
     size_t ring_bytes;    /* tile ring size; 0 = all the arena left after the
                              renderer and the streamer's fixed state */
