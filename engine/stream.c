@@ -757,8 +757,10 @@ static vf_status job_band(loader *ld, vf_err *e)
     size_t cap = j->touch, share = cap / (size_t)j->nbands + 1;
     size_t p0 = share * (size_t)j->band, p1 = p0 + share < cap ? p0 + share : cap;
     volatile unsigned char *base = j->out.base;
-    for (size_t q = p0 & ~(size_t)4095; q < p1; q += 4096)
-        base[q] = base[q];
+    for (size_t q = p0 & ~(size_t)4095; q < p1; q += 4096) {
+        unsigned char b = base[q];
+        base[q] = b;
+    }
     j->band++;
     return st;
 }
