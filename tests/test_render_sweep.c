@@ -13,6 +13,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "camera.h"
 #include "load.h"
@@ -935,6 +936,70 @@ START_TEST(fallbacks_to_ray_path)
 }
 END_TEST
 
+/* ---- vfly render --path ------------------------------------------------ */
+
+int cmd_render(int argc, char **argv);
+
+/* Runs vfly render with argv, its stdout into buf; returns the exit code. */
+static int run_render(int argc, char **argv, char *buf, size_t cap)
+{
+    char path[512];
+    const char *b = getenv("VF_BUILD");
+    snprintf(path, sizeof path, "%s/test_render_sweep.out", b && *b ? b : "build");
+    fflush(stdout);
+    int keep = dup(1);
+    FILE *f = fopen(path, "w+");
+    ck_assert_ptr_nonnull(f);
+    dup2(fileno(f), 1);
+    int rc = cmd_render(argc, argv);
+    fflush(stdout);
+    dup2(keep, 1);
+    close(keep);
+    rewind(f);
+    size_t n = fread(buf, 1, cap - 1, f);
+    buf[n] = 0;
+    fclose(f);
+    unlink(path);
+    return rc;
+}
+
+START_TEST(render_command_paths)
+{
+    char img[512], out[8192];
+    const char *b = getenv("VF_BUILD");
+    snprintf(img, sizeof img, "%s/test_render_sweep.ppm", b && *b ? b : "build");
+    static const struct {
+        const char *quality, *path, *want;
+    } cases[] = {
+        {"fast", "auto", "path: sweep"},         /* auto: the sweep for fast on terrain */
+        {"balanced", "auto", "path: volume"},    /* and the volume path above fast */
+        {"balanced", "sweep", "path: sweep"},
+        {"balanced", "coherent", "path: coherent"},
+        {"fast", "volume", "path: volume"},
+    };
+    for (int i = 0; i < 5; i++) {
+        char *argv[] = {"render", "assets/jacksboro_elev_403x344_s16le.raw", "--color",
+                        "assets/jacksboro_color_403x344_rgb_planar.raw", "--size", "64x36",
+                        "--quality", (char *)cases[i].quality, "--path", (char *)cases[i].path,
+                        "--threads", "1", "--out", img, NULL};
+        ck_assert_int_eq(run_render(14, argv, out, sizeof out), 0);
+        ck_assert_msg(strstr(out, cases[i].want) != NULL, "%s %s: want '%s' in:\n%s",
+                      cases[i].quality, cases[i].path, cases[i].want, out);
+        ck_assert_ptr_nonnull(strstr(out, "ms: "));
+        ck_assert_ptr_nonnull(strstr(out, "rays: 2304"));
+    }
+    /* bad input: one clean error, non-zero, no frame written */
+    unlink(img);
+    char *bad[] = {"render", "assets/jacksboro_elev_403x344_s16le.raw", "--size", "64x36",
+                   "--path", "fastest", "--out", img, NULL};
+    ck_assert_int_ne(run_render(8, bad, out, sizeof out), 0);
+    ck_assert_int_ne(access(img, F_OK), 0);
+    char *bad2[] = {"render", "assets/jacksboro_elev_403x344_s16le.raw", "--size", "64x36",
+                    "--out", img, "--path", NULL};
+    ck_assert_int_ne(run_render(7, bad2, out, sizeof out), 0);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("render_sweep");
@@ -950,6 +1015,7 @@ int main(void)
     tcase_add_test(tc, no_allocation_per_frame);
     tcase_add_test(tc, build_refusals);
     tcase_add_test(tc, fallbacks_to_ray_path);
+    tcase_add_test(tc, render_command_paths);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);
     srunner_run_all(sr, CK_NORMAL);
