@@ -90,8 +90,10 @@ typedef struct render_sweep {
 /* Arena bytes render_sweep_build may take for s (0 on overflow). */
 size_t render_sweep_bytes(const scene *s);
 
-/* Builds the sweep grid of s's terrain from hf (its surface maps, built for
- * the same scene and threshold) and the scene's sun, from a.
+/* Builds the sweep grid of s's terrain, from a, for the threshold of hf
+ * (the scene's surface maps: the sweep takes their threshold, their column
+ * heights for the bottom-face shade, and checks they match s) and the
+ * scene's sun.
  * VF_ERR_UNSUPPORTED (message says why; the renderer then keeps the ray
  * path) when s has no terrain, a non-terrain instance, a rotated or
  * differently spaced tile, or tiles that leave a hole in their rectangle;
@@ -100,9 +102,10 @@ size_t render_sweep_bytes(const scene *s);
 vf_status render_sweep_build(arena *a, const scene *s, const render_hf *hf,
                              render_sweep **out, vf_err *e);
 
-/* The same, with the lit lattice (most of the build: the volume shading at
- * sub^2 points per column) filled by pool jobs on p (NULL: inline). The
- * result does not depend on p. Call from p's owner thread. */
+/* The same, with the posts (most of the build: the volume path's iso height
+ * and shading at RENDER_SWEEP_SUB^2 posts per column) filled by pool jobs on
+ * p (NULL: inline). The result does not depend on p. Call from p's owner
+ * thread. */
 vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf, struct pool *p,
                                   render_sweep **out, vf_err *e);
 
