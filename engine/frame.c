@@ -8,7 +8,7 @@
  * what is left unless ring_bytes says otherwise). vf_engine_frame then
  * allocates nothing: plan (stream) -> the drawn tiles' surface maps
  * (coherent: struct copies into the per-frame arena; the loaders built the
- * maps into the slots) -> render -> nearest upscale -> unpin -> inline
+ * maps into the slots) -> render -> bilinear upscale -> unpin -> inline
  * load chunks in the frame's slack (loaders = 0, run_slices) -> budget
  * update.
  *
@@ -45,7 +45,7 @@ typedef struct fly_state {
     render_ctx *rc;
     arena frame;
     uint8_t *low; /* max_w * max_h * 3 */
-    uint32_t *xmap; /* max_w: the upscale's source column byte offsets */
+    uint32_t *xmap; /* max_w: the upscale's source column (byte offset << 8 | weight) */
     int max_w, max_h;
     int loaders;
     int coherent; /* 1: render through the tiles' surface maps */
@@ -403,11 +403,11 @@ vf_status vf_engine_set_camera(vf_engine *e, const double eye[3], const double f
     return VF_OK;
 }
 
-/* Nearest upscale of a lw x lh image into the frame buffer, on the pool in
- * bands of rows: a source column map (f->xmap, carved at load) is filled
- * once per frame, an output row whose source row repeats the row above it
- * is a copy of that row. Each output byte depends only on the source image,
- * so the result does not depend on the thread count. */
+/* Bilinear upscale of a lw x lh image into the frame buffer (pixel centres
+ * aligned, edges clamped), on the pool in bands of rows: a source column
+ * map (f->xmap, carved at load: byte offset << 8 | 8-bit weight of the next
+ * column) is filled once per frame. Each output byte depends only on the
+ * source image, so the result does not depend on the thread count. */
 #define UPSCALE_BANDS 32
 typedef struct upscale_job {
     const uint8_t *lo;
@@ -416,6 +416,22 @@ typedef struct upscale_job {
     const uint32_t *xmap;
 } upscale_job;
 
+/* Source sample and 8-bit weight of the next one for output coordinate o of
+ * n, from a source of m: centre (o + 0.5) m / n - 0.5, clamped. */
+static inline void up_coord(int o, int n, int m, int *s0, uint32_t *w)
+{
+    int64_t q = ((2 * (int64_t)o + 1) * m * 256) / (2 * (int64_t)n) - 128; /* 1/256 units */
+    if (q < 0)
+        q = 0;
+    int i = (int)(q >> 8);
+    *w = (uint32_t)(q & 255);
+    if (i >= m - 1) {
+        i = m - 1;
+        *w = 0;
+    }
+    *s0 = i;
+}
+
 static void upscale_band(void *ctx, uint32_t band, uint32_t worker)
 {
     (void)worker;
@@ -423,29 +439,34 @@ static void upscale_band(void *ctx, uint32_t band, uint32_t worker)
     const vf_framebuffer *fb = u->fb;
     int y0 = (int)((int64_t)fb->height * band / UPSCALE_BANDS);
     int y1 = (int)((int64_t)fb->height * (band + 1) / UPSCALE_BANDS);
-    int prev = -1;
     for (int y = y0; y < y1; y++) {
-        int sy = (int)(((int64_t)y * u->lh) / fb->height);
+        int sy;
+        uint32_t wy;
+        up_coord(y, fb->height, u->lh, &sy, &wy);
         uint8_t *dst = fb->rgb + (size_t)y * fb->stride;
-        if (sy == prev) {
-            memcpy(dst, dst - fb->stride, (size_t)fb->width * 3);
-            continue;
-        }
-        prev = sy;
-        const uint8_t *src = u->lo + (size_t)sy * (size_t)u->lw * 3;
+        const uint8_t *r0 = u->lo + (size_t)sy * (size_t)u->lw * 3;
+        const uint8_t *r1 = wy ? r0 + (size_t)u->lw * 3 : r0;
         for (int x = 0; x < fb->width; x++) {
-            const uint8_t *p = src + u->xmap[x];
-            dst[3 * x] = p[0];
-            dst[3 * x + 1] = p[1];
-            dst[3 * x + 2] = p[2];
+            uint32_t m = u->xmap[x], off = m >> 8, wx = m & 255u;
+            uint32_t nx = wx ? 3u : 0u;
+            const uint8_t *a = r0 + off, *b = r1 + off;
+            for (int c = 0; c < 3; c++) {
+                uint32_t top = a[c] * (256u - wx) + a[c + nx] * wx;
+                uint32_t bot = b[c] * (256u - wx) + b[c + nx] * wx;
+                dst[3 * x + c] = (uint8_t)((top * (256u - wy) + bot * wy + 32768u) >> 16);
+            }
         }
     }
 }
 
 static void upscale(fly_state *f, pool *p, int lw, int lh, const vf_framebuffer *fb)
 {
-    for (int x = 0; x < fb->width; x++)
-        f->xmap[x] = 3u * (uint32_t)(((int64_t)x * lw) / fb->width);
+    for (int x = 0; x < fb->width; x++) {
+        int sx;
+        uint32_t wx;
+        up_coord(x, fb->width, lw, &sx, &wx);
+        f->xmap[x] = (3u * (uint32_t)sx) << 8 | wx;
+    }
     upscale_job u = {f->low, lw, lh, fb, f->xmap};
     pool_run(p, upscale_band, &u, UPSCALE_BANDS);
 }

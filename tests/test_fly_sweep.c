@@ -223,6 +223,55 @@ START_TEST(resident_sweeps_smaller_frames)
 }
 END_TEST
 
+/* Reduced-resolution frames are upscaled bilinearly: under a budget no
+ * frame can meet, the ladder goes to its coarsest resolution (0.2). A
+ * nearest upscale repeats each source row 5 times: 84% of the vertically
+ * adjacent terrain pixels were equal with it; 51% with the bilinear one
+ * (the smooth test terrain rounds many small steps to equal bytes). */
+START_TEST(reduced_frames_upscale_bilinearly)
+{
+    pack_info pi;
+    void_tile = 0;
+    packer_mem m = gen_pack(256, 64, &pi);
+    size_t bytes = 48u << 20;
+    void *mem = malloc(bytes);
+    vf_config cfg = {.memory = mem, .memory_size = bytes, .threads = 1,
+                     .quality = VF_QUALITY_BALANCED};
+    vf_engine *e;
+    ck_assert_int_eq(vf_engine_create(&cfg, &e), VF_OK);
+    vf_pack_desc pd = {.read = mem_read, .user = &m, .loaders = 0, .max_width = W,
+                       .max_height = H, .max_loads = 8};
+    ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
+    vf_terrain_info ti;
+    ck_assert_int_eq(vf_engine_terrain(e, &ti), VF_OK);
+    uint8_t *img = malloc((size_t)W * H * 3);
+    vf_framebuffer fb = {img, W, H, (size_t)W * 3};
+    vf_frame_stats st;
+    for (int f = 0; f < 40; f++) {
+        double eye[3], fwd[3], up[3] = {0, 0, 1}, vel[3] = {0, 0, 0};
+        pose(f, 40, ti.width_m, eye, fwd);
+        ck_assert_int_eq(vf_engine_set_camera(e, eye, fwd, up, 60, vel), VF_OK);
+        ck_assert_int_eq(vf_engine_frame(e, &fb, 0.001, &st), VF_OK);
+    }
+    ck_assert_msg(st.res_scale < 0.3f, "resolution %g", st.res_scale);
+    size_t same = 0, pairs = 0;
+    for (int y = H / 2; y + 1 < H; y++)
+        for (int x = 0; x < W; x++) {
+            const uint8_t *a = img + ((size_t)y * W + x) * 3, *b = a + (size_t)W * 3;
+            same += a[0] == b[0] && a[1] == b[1] && a[2] == b[2];
+            pairs++;
+        }
+    double frac = (double)same / (double)pairs;
+    printf("res %.2f: %.1f%% of vertical pixel pairs equal\n", st.res_scale, 100 * frac);
+    fflush(stdout);
+    ck_assert_msg(frac < 0.65, "%.1f%% of vertical pixel pairs equal at res %.2f: not bilinear", 100 * frac, st.res_scale);
+    vf_engine_destroy(e);
+    free(img);
+    free(mem);
+    free(m.buf);
+}
+END_TEST
+
 /* A pack whose finest level does not fit the ring (a 3 MB arena for 28 MB of
  * tiles) flies on the streamed path; so does a pack with an all-void tile
  * (the sweep refuses the hole in its rectangle: VF_ERR_UNSUPPORTED). */
@@ -261,6 +310,7 @@ int main(void)
     tcase_add_test(tc, resident_flight_uses_the_sweep);
     tcase_add_test(tc, resident_sweeps_smaller_frames);
     tcase_add_test(tc, too_large_or_holed_packs_stream);
+    tcase_add_test(tc, reduced_frames_upscale_bilinearly);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);
