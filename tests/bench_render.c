@@ -379,39 +379,22 @@ int main(void)
             for (int th = 1; th <= 2; th++) {
                 render_opts o;
                 render_opts_preset(&o, (vf_quality)q);
-                int n = 0;
-                double se = 0;
-                uint64_t steps = 0, rays = 0;
-                int rr = q == VF_QUALITY_REFERENCE ? 1 : reps;
-                for (int f = 0; f < frames; f++)
-                    for (int r = 0; r < rr; r++) {
-                        render_stats st;
-                        uint64_t a0 = plat_now_ns();
-                        render_frame(rc, th == 1 ? p1 : p2, &T.s, &cams[f], &o, img, w, h,
-                                     (size_t)w * 3, &st, &e);
-                        times[n++] = (double)(plat_now_ns() - a0) / 1e6;
-                        steps += st.steps;
-                        rays += st.rays;
-                        if (r == 0) {
-                            double ps = render_psnr(ref + fb * f, img, w, h, (size_t)w * 3);
-                            se += isinf(ps) ? 0 : pow(10.0, -ps / 10.0);
-                        }
-                    }
-                qsort(times, (size_t)n, sizeof times[0], cmp_d);
-                double med = times[n / 2], p99 = times[(int)ceil(0.99 * n) - 1];
-                double psnr = se == 0 ? INFINITY : -10.0 * log10(se / frames);
+                double med, p99, psnr, spr;
+                measure(rc, th == 1 ? p1 : p2, &T.s, cams, frames,
+                        q == VF_QUALITY_REFERENCE ? 1 : reps, &o, ref, img, w, h, times, &med,
+                        &p99, &psnr, &spr);
                 printf("%-10s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
                        "%.1f steps/ray\n",
                        render_quality_name((vf_quality)q), w, h, th, med, p99, psnr,
-                       (double)steps / (double)rays);
+                       spr);
                 med_vtr[si][q][th - 1] = med;
                 psnr_vtr[si][q] = psnr;
                 fprintf(md, "| vtr %s | %dx%d | %d | %.2f | %.2f | %.1f | %.2f | %.1f |\n",
                         render_quality_name((vf_quality)q), w, h, th, med, p99, 1000.0 / med,
-                        psnr, (double)steps / (double)rays);
+                        psnr, spr);
                 fprintf(csv, "vtr_%s,%d,%d,%d,%.3f,%.3f,%.3f,%.2f\n",
                         render_quality_name((vf_quality)q), w, h, th, med, p99, psnr,
-                        (double)steps / (double)rays);
+                        spr);
                 fflush(stdout);
             }
         /* the terrain fast paths (render_hf, render_sweep), balanced knobs */
@@ -526,39 +509,22 @@ int main(void)
                 render_opts o;
                 render_opts_preset(&o, (vf_quality)q);
                 o.coherent = on == 2 ? shf : NULL;
-                int n = 0;
-                double se = 0;
-                uint64_t steps = 0, rays = 0;
-                for (int f = 0; f < frames; f++)
-                    for (int r = 0; r < reps; r++) {
-                        render_stats st;
-                        uint64_t a0 = plat_now_ns();
-                        render_frame(rc, p2, on ? &s_on : &s_off, &cams[f], &o, img, w, h,
-                                     (size_t)w * 3, &st, &e);
-                        times[n++] = (double)(plat_now_ns() - a0) / 1e6;
-                        steps += st.steps;
-                        rays += st.rays;
-                        if (r == 0) {
-                            double ps = render_psnr(ref + fb * f, img, w, h, (size_t)w * 3);
-                            se += isinf(ps) ? 0 : pow(10.0, -ps / 10.0);
-                        }
-                    }
-                qsort(times, (size_t)n, sizeof times[0], cmp_d);
-                double med = times[n / 2], p99 = times[(int)ceil(0.99 * n) - 1];
-                double psnr = se == 0 ? INFINITY : -10.0 * log10(se / frames);
+                double med, p99, psnr, spr;
+                measure(rc, p2, on ? &s_on : &s_off, cams, frames, reps, &o, ref, img, w, h,
+                        times, &med, &p99, &psnr, &spr);
                 printf("splat %-8s %s %4dx%-4d 2 thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
                        "%.1f steps/ray\n",
                        render_quality_name((vf_quality)q),
                        on == 2 ? "coh " : (on ? "surf" : "----"), w, h, med, p99, psnr,
-                       (double)steps / (double)rays);
+                       spr);
                 fprintf(md, "| %s | %s | %.2f | %.2f | %.2f | %.1f |\n",
                         render_quality_name((vf_quality)q),
                         on == 2 ? "yes, --coherent" : (on ? "yes" : "no"), med, p99, psnr,
-                        (double)steps / (double)rays);
+                        spr);
                 fprintf(csv, "vtr_%s_splat%s,%d,%d,2,%.3f,%.3f,%.3f,%.2f\n",
                         render_quality_name((vf_quality)q),
                         on == 2 ? "_surface_coherent" : (on ? "_surface" : ""), w, h, med, p99,
-                        psnr, (double)steps / (double)rays);
+                        psnr, spr);
                 fflush(stdout);
             }
     }
