@@ -119,20 +119,10 @@ static vf_status alloc_fill(arena *a, const scene_inst *si, float thr, render_hf
     h->zs = arena_push_array(a, (size_t)h->nx * (size_t)h->ny, sizeof(float), 64);
     if (!h->zs)
         return VF_ERR_NOMEM;
-    int w = h->nx + 1, hh = h->ny + 1, l = 0;
-    while (l < SCENE_ACCEL_LEVELS) {
-        h->w[l] = w;
-        h->h[l] = hh;
-        h->mx[l] = arena_push_array(a, (size_t)w * (size_t)hh, sizeof(float), 64);
-        if (!h->mx[l])
-            return VF_ERR_NOMEM;
-        l++;
-        if (w == 1 && hh == 1)
-            break;
-        w = (w + 1) / 2;
-        hh = (hh + 1) / 2;
-    }
-    h->levels = l;
+    h->levels = render_pyramid_alloc(a, h->nx + 1, h->ny + 1, SCENE_ACCEL_LEVELS, h->w, h->h,
+                                     h->mx);
+    if (!h->levels)
+        return VF_ERR_NOMEM;
     h->si = si;
     fill(h);
     return VF_OK;

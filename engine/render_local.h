@@ -122,6 +122,28 @@ static inline void render_max2x2(const float *src, int sw, int sh, float *dst, i
         }
 }
 
+/* Carves the levels of a float max pyramid over a w x h level 0 from a:
+ * each level half the one below (rounded up) until 1 x 1, at most maxl;
+ * fills ws, hs, mx. Returns the level count, 0 when a push failed. */
+static inline int render_pyramid_alloc(arena *a, int w, int h, int maxl, int *ws, int *hs,
+                                       float **mx)
+{
+    int l = 0;
+    while (l < maxl) {
+        ws[l] = w;
+        hs[l] = h;
+        mx[l] = arena_push_array(a, (size_t)w * (size_t)h, sizeof(float), 64);
+        if (!mx[l])
+            return 0;
+        l++;
+        if (w == 1 && h == 1)
+            break;
+        w = (w + 1) / 2;
+        h = (h + 1) / 2;
+    }
+    return l;
+}
+
 /* Sky and lighting constants shared by the ray and sweep back ends. */
 #define SKY_ZENITH_R 0.24f
 #define SKY_ZENITH_G 0.42f

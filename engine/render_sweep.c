@@ -282,20 +282,10 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
     sw->lit = lit;
     for (int i = 0; i < 3; i++)
         sw->sun[i] = (float)s->sun_dir[i];
-    int w = np_x + 1, h = np_y + 1, l = 0;
-    while (l < RENDER_SWEEP_LEVELS) {
-        sw->w[l] = w;
-        sw->h[l] = h;
-        sw->mx[l] = arena_push_array(a, (size_t)w * (size_t)h, sizeof(float), 64);
-        if (!sw->mx[l])
-            goto nomem;
-        l++;
-        if (w == 1 && h == 1)
-            break;
-        w = (w + 1) / 2;
-        h = (h + 1) / 2;
-    }
-    sw->levels = l;
+    sw->levels = render_pyramid_alloc(a, np_x + 1, np_y + 1, RENDER_SWEEP_LEVELS, sw->w, sw->h,
+                                      sw->mx);
+    if (!sw->levels)
+        goto nomem;
     arena_mark scratch = arena_get_mark(a);
     int32_t *cover = arena_push_array(a, (size_t)g.nx * (size_t)g.ny, sizeof(int32_t), 64);
     if (!cover)
