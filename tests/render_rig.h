@@ -1,15 +1,21 @@
 /* render_rig — terrain fixtures shared by the render suites (test_render,
  * test_render_hf, test_render_sweep): a smooth bumpy heightfield cut into
- * dense hard-filled tiles. Header-only (static inline), so each suite takes
- * what it uses. */
+ * dense hard-filled tiles; and the checks two of them run alike over their
+ * own rigs: bit-identical frames for 0..N threads, no allocation per frame.
+ * Header-only (static inline), so each suite takes what it uses. */
 #ifndef VF_TEST_RENDER_RIG_H
 #define VF_TEST_RENDER_RIG_H
 
 #include <check.h>
 #include <math.h>
 #include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
 
 #include "arena.h"
+#include "camera.h"
+#include "render.h"
+#include "testutil.h"
 #include "volume.h"
 
 static inline uint8_t rig_clamp_u8(double v)
@@ -48,6 +54,109 @@ static inline void rig_bump_tile(arena *a, volume *v, int tx, int ty, int side)
     v->spacing[0] = v->spacing[1] = 4;
     v->spacing[2] = 2;
     volume_build_accel(v);
+}
+
+/* What the checks below render through: a suite's scene, renderer, pool and
+ * image (w x h, stride w * 3), and the surface maps its frames use. */
+typedef struct rig_target {
+    const scene *s;
+    render_ctx *rc;
+    pool *p;
+    uint8_t *img;
+    int w, h;
+    const struct render_hf *coherent; /* render_opts.coherent (NULL: the volume path) */
+} rig_target;
+
+/* The preset q with t's surface maps. */
+static inline void rig_target_opts(const rig_target *t, vf_quality q, render_opts *o)
+{
+    render_opts_preset(o, q);
+    o->coherent = t->coherent;
+}
+
+/* Builds a suite's scene from scratch (its arena rewound) on a new pool of
+ * `threads` workers and describes it in *t; the same scene and frame size
+ * for every thread count. */
+typedef void (*rig_make_fn)(void *user, int threads, rig_target *t);
+
+/* The view of the bumpy tiles the checks below render: from beyond their
+ * south-west corner, 60 m up, across to (300, 300, 10), fov 55; frame i of
+ * a sequence has the eye 3 i m further east. Asserts nothing (callable in
+ * an allocation-counting loop): returns camera_look_at's status. */
+static inline vf_status rig_tiles_view(camera *c, int i, const double up[3])
+{
+    double eye[3] = {30 + 3.0 * i, -40, 60}, look[3] = {300, 300, 10};
+    vf_err e;
+    return camera_look_at(c, eye, look, up, 55, &e);
+}
+
+/* Thread-count determinism: for 0..max_threads workers, make() a rig and
+ * render rig_tiles_view (up tilted to (0.2, 0, 1)) at every quality below
+ * nq (high at ssaa 2); each frame must be byte-identical to the inline
+ * (0 threads) one. Destroys each rig's pool. */
+static inline void rig_check_threads(rig_make_fn make, void *user, int nq, int max_threads)
+{
+    const double up[3] = {0.2, 0, 1};
+    camera c;
+    ck_assert_int_eq(rig_tiles_view(&c, 0, up), VF_OK);
+    uint8_t *ref = NULL;
+    size_t n = 0;
+    for (int t = 0; t <= max_threads; t++) {
+        rig_target r;
+        make(user, t, &r);
+        if (t == 0) {
+            n = (size_t)r.w * r.h * 3;
+            ref = malloc(n * (size_t)nq);
+            ck_assert_ptr_nonnull(ref);
+        }
+        ck_assert_uint_eq((size_t)r.w * r.h * 3, n);
+        for (int q = 0; q < nq; q++) {
+            render_opts o;
+            rig_target_opts(&r, (vf_quality)q, &o);
+            if (q == VF_QUALITY_HIGH)
+                o.ssaa = 2;
+            vf_err e;
+            ck_assert_msg(render_frame(r.rc, r.p, r.s, &c, &o, r.img, r.w, r.h, (size_t)r.w * 3,
+                                       NULL, &e) == VF_OK,
+                          "%s", e.msg);
+            if (t == 0)
+                memcpy(ref + n * q, r.img, n);
+            else
+                ck_assert_msg(memcmp(ref + n * q, r.img, n) == 0,
+                              "quality %d differs with %d threads", q, t);
+        }
+        pool_destroy(r.p);
+    }
+    free(ref);
+}
+
+/* No allocation per frame: renders `frames` frames of t with o, frame i
+ * (from 1) at rig_tiles_view i (z up); asserts they took nothing from the
+ * heap nor from a and cast one ray a pixel. Returns the last frame's stats
+ * for the suite's own checks. */
+static inline render_stats rig_check_no_alloc(const rig_target *t, const arena *a,
+                                              const render_opts *o, int frames)
+{
+    const double up[3] = {0, 0, 1};
+    camera c;
+    ck_assert_int_eq(rig_tiles_view(&c, 0, up), VF_OK);
+    render_stats st;
+    memset(&st, 0, sizeof st);
+    size_t used = a->used;
+    uint64_t before = test_alloc_count();
+    int bad = 0; /* (Check's assertions themselves allocate: assert after the loop) */
+    for (int i = 1; i <= frames; i++) {
+        vf_err e;
+        bad += rig_tiles_view(&c, i, up) != VF_OK;
+        bad += render_frame(t->rc, t->p, t->s, &c, o, t->img, t->w, t->h, (size_t)t->w * 3, &st,
+                            &e) != VF_OK;
+    }
+    uint64_t after = test_alloc_count();
+    ck_assert_int_eq(bad, 0);
+    ck_assert_uint_eq(after, before);
+    ck_assert_uint_eq(a->used, used); /* nor from the arena */
+    ck_assert_uint_eq(st.rays, (uint64_t)t->w * (uint64_t)t->h);
+    return st;
 }
 
 #endif

@@ -15,6 +15,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "fly_rig.h"
 #include "pack.h"
 #include "packer.h"
 #include "plat.h"
@@ -34,44 +35,6 @@ const char *__lsan_default_suppressions(void)
     return "leak:libdbus-1.so\nleak:libSDL2\nleak:libX11\nleak:libxcb\nleak:libubsan\n";
 }
 
-static void synth(void *user, const pack_info *p, unsigned l, uint32_t tx, uint32_t ty, float *h,
-                  uint8_t *rgb)
-{
-    (void)user;
-    uint32_t S = p->side;
-    for (uint32_t r = 0; r < S; r++)
-        for (uint32_t c = 0; c < S; c++) {
-            int64_t i, js;
-            int in = pack_rec_post(p, l, tx, ty, r, c, &i, &js);
-            size_t o = (size_t)r * S + c;
-            double x = ((double)i + 0.5) * (1 << l), y = ((double)js + 0.5) * (1 << l);
-            h[o] = !in
-                       ? NAN
-                       : (float)(300 + 80 * sin(x * 0.02) * cos(y * 0.017) + 20 * sin(x * 0.11));
-            rgb[3 * o] = (uint8_t)(80 + 60 * sin(x * 0.01));
-            rgb[3 * o + 1] = 140;
-            rgb[3 * o + 2] = 70;
-        }
-}
-
-/* A generated pack in memory: side x side posts of 10 m, tiles of `tile`. */
-static packer_mem gen_pack_tiles(uint32_t side, uint32_t tile, pack_info *pi);
-static packer_mem gen_pack(uint32_t side, pack_info *pi) { return gen_pack_tiles(side, 32, pi); }
-static packer_mem gen_pack_tiles(uint32_t side, uint32_t tile, pack_info *pi)
-{
-    static unsigned char *scratch;
-    size_t sb = 64u << 20;
-    scratch = malloc(sb);
-    arena a;
-    arena_init(&a, scratch, sb, "gen");
-    vf_err e;
-    ck_assert_int_eq(pack_plan(pi, side, side, tile, 1, 10, 10, PACK_DEFAULT_SIGMA, &e), VF_OK);
-    packer_mem m = {malloc(pi->file_bytes), pi->file_bytes};
-    ck_assert_int_eq(packer_build(pi, synth, NULL, packer_mem_write, &m, &a, 0, &e), VF_OK);
-    free(scratch);
-    return m;
-}
-
 typedef struct faulty {
     packer_mem *m;
     uint64_t bad_lo, bad_hi; /* reads starting in [lo, hi) fail */
@@ -85,16 +48,6 @@ static vf_status faulty_read(void *user, uint64_t off, void *buf, size_t len)
         return VF_ERR_IO;
     vf_err e;
     return packer_mem_read(f->m, off, buf, len, &e);
-}
-
-static vf_engine *make_engine(void **mem, size_t bytes, int threads)
-{
-    *mem = malloc(bytes);
-    vf_config cfg = {.memory = *mem, .memory_size = bytes, .threads = threads,
-                     .quality = VF_QUALITY_FAST};
-    vf_engine *e;
-    ck_assert_int_eq(vf_engine_create(&cfg, &e), VF_OK);
-    return e;
 }
 
 /* The build folder of this run (tools/run_tests.sh sets VF_BUILD; "build"
@@ -168,10 +121,10 @@ END_TEST
 START_TEST(flight_over_pack_larger_than_arena)
 {
     pack_info pi;
-    packer_mem m = gen_pack(2048, &pi); /* ~28 MB of tiles */
+    packer_mem m = fly_rig_pack(2048, 32, 0, &pi); /* ~28 MB of tiles */
     void *mem;
     size_t arena_bytes = 3u << 20;
-    vf_engine *e = make_engine(&mem, arena_bytes, 1);
+    vf_engine *e = fly_rig_engine(&mem, arena_bytes, 1, VF_QUALITY_FAST);
     faulty src = {&m, 0, 0, 0};
     vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 0, .max_width = 160,
                        .max_height = 90, .max_loads = 4};
@@ -216,10 +169,10 @@ START_TEST(flight_over_pack_fifty_times_the_arena)
      * engine arena: the high-water mark is set by load_pack and never moves,
      * nothing is allocated, tiles stream through a ring of a few slots */
     pack_info pi;
-    packer_mem m = gen_pack_tiles(3072, 32, &pi);
+    packer_mem m = fly_rig_pack(3072, 32, 0, &pi);
     void *mem;
     size_t arena_bytes = 1900u << 10;
-    vf_engine *e = make_engine(&mem, arena_bytes, 1);
+    vf_engine *e = fly_rig_engine(&mem, arena_bytes, 1, VF_QUALITY_FAST);
     faulty src = {&m, 0, 0, 0};
     vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 0, .max_width = 96,
                        .max_height = 54, .max_loads = 2};
@@ -265,11 +218,11 @@ END_TEST
 START_TEST(fault_injected_pack_keeps_flying)
 {
     pack_info pi;
-    packer_mem m = gen_pack(512, &pi);
+    packer_mem m = fly_rig_pack(512, 32, 0, &pi);
     /* every level-0 and level-1 tile read fails; coarser levels work */
     faulty src = {&m, pi.data_offset, pi.data_offset + (uint64_t)pi.first[2] * pi.record_bytes, 0};
     void *mem;
-    vf_engine *e = make_engine(&mem, 32u << 20, 1);
+    vf_engine *e = fly_rig_engine(&mem, 32u << 20, 1, VF_QUALITY_FAST);
     vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 1, .max_width = 96,
                        .max_height = 64};
     ck_assert_int_eq(vf_engine_load_pack(e, &pd), VF_OK);
@@ -294,7 +247,7 @@ START_TEST(fault_injected_pack_keeps_flying)
     vf_engine_destroy(e);
     free(mem);
     /* a pack whose coarsest level cannot be read refuses to load, cleanly */
-    e = make_engine(&mem, 32u << 20, 0);
+    e = fly_rig_engine(&mem, 32u << 20, 0, VF_QUALITY_FAST);
     faulty all = {&m, pi.data_offset, pi.file_bytes, 0};
     pd.user = &all;
     ck_assert_int_eq(vf_engine_load_pack(e, &pd), VF_ERR_IO);
@@ -309,10 +262,11 @@ END_TEST
 START_TEST(two_engines_one_process)
 {
     pack_info pi;
-    packer_mem m = gen_pack(256, &pi);
+    packer_mem m = fly_rig_pack(256, 32, 0, &pi);
     faulty src = {&m, 0, 0, 0};
     void *m1, *m2;
-    vf_engine *a = make_engine(&m1, 16u << 20, 0), *b = make_engine(&m2, 16u << 20, 1);
+    vf_engine *a = fly_rig_engine(&m1, 16u << 20, 0, VF_QUALITY_FAST);
+    vf_engine *b = fly_rig_engine(&m2, 16u << 20, 1, VF_QUALITY_FAST);
     vf_pack_desc pd = {.read = faulty_read, .user = &src, .max_width = 64, .max_height = 48};
     ck_assert_int_eq(vf_engine_load_pack(a, &pd), VF_OK);
     ck_assert_int_eq(vf_engine_load_pack(b, &pd), VF_OK);
@@ -391,10 +345,10 @@ START_TEST(window_under_xvfb_shows_terrain)
         usleep(50000);
     setenv("DISPLAY", ":87", 1);
     pack_info pi;
-    packer_mem m = gen_pack(256, &pi);
+    packer_mem m = fly_rig_pack(256, 32, 0, &pi);
     faulty src = {&m, 0, 0, 0};
     void *mem;
-    vf_engine *e = make_engine(&mem, 16u << 20, 0);
+    vf_engine *e = fly_rig_engine(&mem, 16u << 20, 0, VF_QUALITY_FAST);
     vf_pack_desc pd = {.read = faulty_read, .user = &src, .max_width = 160, .max_height = 90};
     ck_assert_int_eq(vf_engine_load_pack(e, &pd), VF_OK);
     static uint8_t px[160 * 90 * 3], back[160 * 90 * 3];
@@ -441,7 +395,7 @@ static uint64_t fly_frames(packer_mem *m, int coherent, int threads, int frames,
                            size_t *slot_bytes)
 {
     void *mem;
-    vf_engine *e = make_engine(&mem, 24u << 20, threads);
+    vf_engine *e = fly_rig_engine(&mem, 24u << 20, threads, VF_QUALITY_FAST);
     faulty src = {m, 0, 0, 0};
     vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 0, .max_width = 160,
                        .max_height = 90, .max_loads = 4, .coherent = coherent};
@@ -476,7 +430,7 @@ static uint64_t fly_frames(packer_mem *m, int coherent, int threads, int frames,
 START_TEST(coherent_flight_matches_volume_path)
 {
     pack_info pi;
-    packer_mem m = gen_pack(512, &pi);
+    packer_mem m = fly_rig_pack(512, 32, 0, &pi);
     int frames = test_under_tsan() ? 6 : 24;
     size_t fb = (size_t)160 * 90 * 3, n = (size_t)frames * fb, sb_on, sb_off, sb2;
     uint8_t *on = malloc(n), *on2 = malloc(n), *off = malloc(n);

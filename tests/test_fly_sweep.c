@@ -13,6 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "fly_rig.h"
 #include "pack.h"
 #include "packer.h"
 #include "testutil.h"
@@ -20,44 +21,6 @@
 
 #define W 160
 #define H 90
-
-static int void_tile; /* 1: the generated pack's south-west tile is all void */
-
-static void synth(void *user, const pack_info *p, unsigned l, uint32_t tx, uint32_t ty, float *h,
-                  uint8_t *rgb)
-{
-    (void)user;
-    uint32_t S = p->side;
-    for (uint32_t r = 0; r < S; r++)
-        for (uint32_t c = 0; c < S; c++) {
-            int64_t i, js;
-            int in = pack_rec_post(p, l, tx, ty, r, c, &i, &js);
-            size_t o = (size_t)r * S + c;
-            double x = ((double)i + 0.5) * (1 << l), y = ((double)js + 0.5) * (1 << l);
-            int hole = void_tile && l == 0 && i < (int64_t)p->tile && js < (int64_t)p->tile;
-            h[o] = !in || hole
-                       ? NAN
-                       : (float)(300 + 80 * sin(x * 0.02) * cos(y * 0.017) + 20 * sin(x * 0.11));
-            rgb[3 * o] = (uint8_t)(80 + 60 * sin(x * 0.01));
-            rgb[3 * o + 1] = 140;
-            rgb[3 * o + 2] = 70;
-        }
-}
-
-/* side x side posts of 10 m in tiles of `tile`, in memory */
-static packer_mem gen_pack(uint32_t side, uint32_t tile, pack_info *pi)
-{
-    size_t sb = 64u << 20;
-    unsigned char *scratch = malloc(sb);
-    arena a;
-    arena_init(&a, scratch, sb, "gen");
-    vf_err e;
-    ck_assert_int_eq(pack_plan(pi, side, side, tile, 1, 10, 10, PACK_DEFAULT_SIGMA, &e), VF_OK);
-    packer_mem m = {malloc(pi->file_bytes), pi->file_bytes};
-    ck_assert_int_eq(packer_build(pi, synth, NULL, packer_mem_write, &m, &a, 0, &e), VF_OK);
-    free(scratch);
-    return m;
-}
 
 static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
 {
@@ -96,11 +59,8 @@ static void pose(int f, int n, double side_m, double eye[3], double fwd[3])
 static void fly(packer_mem *m, int resident, int threads, size_t arena_bytes, int frames, int fw,
                 int fh, uint8_t *out, flight *r)
 {
-    void *mem = malloc(arena_bytes);
-    vf_config cfg = {.memory = mem, .memory_size = arena_bytes, .threads = threads,
-                     .quality = VF_QUALITY_BALANCED};
-    vf_engine *e;
-    ck_assert_int_eq(vf_engine_create(&cfg, &e), VF_OK);
+    void *mem;
+    vf_engine *e = fly_rig_engine(&mem, arena_bytes, threads, VF_QUALITY_BALANCED);
     vf_pack_desc pd = {.read = mem_read, .user = m, .loaders = 0, .max_width = W,
                        .max_height = H, .max_loads = 8, .resident = resident};
     ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
@@ -155,8 +115,7 @@ static double psnr(const uint8_t *a, const uint8_t *b, size_t n)
 START_TEST(resident_flight_uses_the_sweep)
 {
     pack_info pi;
-    void_tile = 0;
-    packer_mem m = gen_pack(384, 64, &pi);
+    packer_mem m = fly_rig_pack(384, 64, 0, &pi);
     int frames = test_under_tsan() ? 4 : 16;
     size_t fb = (size_t)W * H * 3, n = (size_t)frames * fb;
     uint8_t *one = malloc(n), *two = malloc(n), *str = malloc(n);
@@ -205,8 +164,7 @@ END_TEST
 START_TEST(resident_sweeps_smaller_frames)
 {
     pack_info pi;
-    void_tile = 0;
-    packer_mem m = gen_pack(256, 64, &pi);
+    packer_mem m = fly_rig_pack(256, 64, 0, &pi);
     flight a;
     uint8_t *out = malloc((size_t)4 * 64 * 36 * 3);
     fly(&m, 0, 1, 48u << 20, 4, 64, 36, out, &a);
@@ -231,14 +189,10 @@ END_TEST
 START_TEST(reduced_frames_upscale_bilinearly)
 {
     pack_info pi;
-    void_tile = 0;
-    packer_mem m = gen_pack(256, 64, &pi);
+    packer_mem m = fly_rig_pack(256, 64, 0, &pi);
     size_t bytes = 48u << 20;
-    void *mem = malloc(bytes);
-    vf_config cfg = {.memory = mem, .memory_size = bytes, .threads = 1,
-                     .quality = VF_QUALITY_BALANCED};
-    vf_engine *e;
-    ck_assert_int_eq(vf_engine_create(&cfg, &e), VF_OK);
+    void *mem;
+    vf_engine *e = fly_rig_engine(&mem, bytes, 1, VF_QUALITY_BALANCED);
     vf_pack_desc pd = {.read = mem_read, .user = &m, .loaders = 0, .max_width = W,
                        .max_height = H, .max_loads = 8};
     ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
@@ -278,8 +232,7 @@ END_TEST
 START_TEST(too_large_or_holed_packs_stream)
 {
     pack_info pi;
-    void_tile = 0;
-    packer_mem m = gen_pack(2048, 32, &pi);
+    packer_mem m = fly_rig_pack(2048, 32, 0, &pi);
     flight a;
     int frames = test_under_tsan() ? 4 : 12;
     fly(&m, 0, 1, 3u << 20, frames, W, H, NULL, &a);
@@ -290,14 +243,12 @@ START_TEST(too_large_or_holed_packs_stream)
     ck_assert_uint_eq(a.high_end, a.high_load);
     ck_assert_uint_gt(a.loaded, 1);
     free(m.buf);
-    void_tile = 1;
-    m = gen_pack(256, 64, &pi);
+    m = fly_rig_pack(256, 64, 1, &pi); /* the south-west tile void */
     fly(&m, 0, 1, 48u << 20, 4, W, H, NULL, &a);
     ck_assert_int_eq(a.resident, 0);
     ck_assert_msg(strstr(a.why, "hole") != NULL, "why: %s", a.why);
     fprintf(stderr, "fly_sweep: holed pack streams: %s\n", a.why);
     ck_assert_int_eq(a.swept, 0);
-    void_tile = 0;
     free(m.buf);
 }
 END_TEST

@@ -289,41 +289,32 @@ START_TEST(no_holes_tiles_grazing)
 }
 END_TEST
 
+/* The frame target of a rig. */
+static rig_target target(rig *r)
+{
+    return (rig_target){.s = &r->s, .rc = r->rc, .p = r->p, .img = r->img, .w = r->w, .h = r->h};
+}
+
+/* The determinism scene: 4 x 4 bumpy tiles with fog at 120 x 80. */
+typedef struct tiles_rig {
+    rig r;
+    volume vols[16];
+} tiles_rig;
+
+static void tiles_make(void *user, int threads, rig_target *t)
+{
+    tiles_rig *tr = user;
+    setup();
+    rig_init(&tr->r, 120, 80, threads);
+    make_tiles(&tr->r, 4, 32, tr->vols);
+    tr->r.s.fog = 0.002;
+    *t = target(&tr->r);
+}
+
 START_TEST(thread_count_determinism)
 {
-    volume vols[16];
-    uint8_t *ref = NULL;
-    size_t n = 0;
-    for (int t = 0; t <= 3; t++) {
-        setup();
-        rig r;
-        rig_init(&r, 120, 80, t);
-        make_tiles(&r, 4, 32, vols);
-        r.s.fog = 0.002;
-        camera c;
-        vf_err e;
-        double eye[3] = {30, -40, 60}, look[3] = {300, 300, 10}, up[3] = {0.2, 0, 1};
-        ck_assert_int_eq(camera_look_at(&c, eye, look, up, 55, &e), VF_OK);
-        for (int q = 0; q < VF_QUALITY_COUNT; q++) {
-            render_opts o;
-            render_opts_preset(&o, (vf_quality)q);
-            if (q == VF_QUALITY_HIGH)
-                o.ssaa = 2;
-            ck_assert_int_eq(render_frame(r.rc, r.p, &r.s, &c, &o, r.img, r.w, r.h, 360, NULL, &e),
-                             VF_OK);
-            n = (size_t)r.w * r.h * 3;
-            if (t == 0) {
-                if (!ref)
-                    ref = malloc(n * VF_QUALITY_COUNT);
-                memcpy(ref + n * q, r.img, n);
-            } else {
-                ck_assert_msg(memcmp(ref + n * q, r.img, n) == 0,
-                              "quality %d differs with %d threads", q, t);
-            }
-        }
-        pool_destroy(r.p);
-    }
-    free(ref);
+    tiles_rig tr;
+    rig_check_threads(tiles_make, &tr, VF_QUALITY_COUNT, 3);
 }
 END_TEST
 
@@ -333,26 +324,10 @@ START_TEST(no_allocation_per_frame)
     rig_init(&r, 80, 60, 2);
     volume vols[16];
     make_tiles(&r, 4, 32, vols);
-    camera c;
-    vf_err e;
-    double eye[3] = {30, -40, 60}, look[3] = {300, 300, 10}, up[3] = {0, 0, 1};
-    ck_assert_int_eq(camera_look_at(&c, eye, look, up, 55, &e), VF_OK);
+    rig_target t = target(&r);
     render_opts o;
-    render_opts_preset(&o, VF_QUALITY_BALANCED);
-    size_t used = A.used;
-    uint64_t before = test_alloc_count();
-    render_stats st;
-    int bad = 0; /* (Check's assertions themselves allocate: assert after the loop) */
-    for (int i = 0; i < 20; i++) {
-        eye[0] += 3;
-        bad += camera_look_at(&c, eye, look, up, 55, &e) != VF_OK;
-        bad += render_frame(r.rc, r.p, &r.s, &c, &o, r.img, 80, 60, 240, &st, &e) != VF_OK;
-    }
-    uint64_t after = test_alloc_count();
-    ck_assert_int_eq(bad, 0);
-    ck_assert_uint_eq(after, before);
-    ck_assert_uint_eq(A.used, used); /* nor from the arena */
-    ck_assert_uint_eq(st.rays, 80 * 60);
+    rig_target_opts(&t, VF_QUALITY_BALANCED, &o);
+    render_stats st = rig_check_no_alloc(&t, &A, &o, 20);
     ck_assert_int_gt(st.visible, 0);
     pool_destroy(r.p);
 }

@@ -706,22 +706,22 @@ START_TEST(build_refusals)
     make_flat(&obj, 4, 4, 4, 4, sp, 10, 10, 10);
     make_flat(&med, 4, 4, 4, 2, sp, 200, 200, 200);
     vf_err e;
-    { /* an object instance */
-        rig r;
-        rig_init(&r, 8, 8, -1, 1);
-        add(&r, &t0, NULL);
-        scene_inst_desc d = {.name = "house", .kind = SCENE_OBJECT, .vol = &obj};
-        ck_assert_int_eq(scene_add(&r.s, &d, &e), VF_OK);
-        expect_refused(&r, VF_ERR_UNSUPPORTED, "not terrain");
-        expect_refused(&r, VF_ERR_UNSUPPORTED, "house");
-    }
-    { /* a media instance */
-        rig r;
-        rig_init(&r, 8, 8, -1, 1);
-        add(&r, &t0, NULL);
-        scene_inst_desc d = {.name = "cloud", .kind = SCENE_MEDIA, .vol = &med};
-        ck_assert_int_eq(scene_add(&r.s, &d, &e), VF_OK);
-        expect_refused(&r, VF_ERR_UNSUPPORTED, "cloud");
+    { /* beside a terrain tile, an instance that is not terrain: named in the refusal */
+        const struct {
+            const char *name;
+            scene_kind kind;
+            const volume *vol;
+        } others[] = {{"house", SCENE_OBJECT, &obj}, {"cloud", SCENE_MEDIA, &med}};
+        for (int i = 0; i < (int)(sizeof others / sizeof others[0]); i++) {
+            rig r;
+            rig_init(&r, 8, 8, -1, 1);
+            add(&r, &t0, NULL);
+            scene_inst_desc d = {.name = others[i].name, .kind = others[i].kind,
+                                 .vol = others[i].vol};
+            ck_assert_int_eq(scene_add(&r.s, &d, &e), VF_OK);
+            expect_refused(&r, VF_ERR_UNSUPPORTED, "not terrain");
+            expect_refused(&r, VF_ERR_UNSUPPORTED, others[i].name);
+        }
     }
     { /* a rotated terrain instance, and one at a quarter turn */
         for (int q = 0; q < 2; q++) {
@@ -744,39 +744,37 @@ START_TEST(build_refusals)
         }
         expect_refused(&r, VF_ERR_UNSUPPORTED, "hole");
     }
-    { /* tiles apart: a gap of one column */
-        rig r;
-        rig_init(&r, 8, 8, -1, 1);
-        double a[3] = {0, 0, 0}, b[3] = {68, 0, 0};
-        add(&r, &t0, a);
-        add(&r, &t1, b);
-        expect_refused(&r, VF_ERR_UNSUPPORTED, "hole");
-    }
-    { /* mixed column spacing: a second tile with 8 m columns, and one scaled */
-        rig r;
-        rig_init(&r, 8, 8, -1, 1);
+    { /* t0 at the origin and a second tile east of it (t0 is 64 m wide) */
         volume wide;
         float sp2[3] = {8, 8, 2};
         make_flat(&wide, 16, 16, 8, 3, sp2, 200, 150, 100);
-        double a[3] = {0, 0, 0}, b[3] = {64, 0, 0};
-        add(&r, &t0, a);
-        add(&r, &wide, b);
-        expect_refused(&r, VF_ERR_UNSUPPORTED, "spacing");
-        rig r2;
-        rig_init(&r2, 8, 8, -1, 1);
-        add(&r2, &t0, a);
-        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &t1, .translate = b,
-                             .scale = {1.5, 1, 1}};
-        ck_assert_int_eq(scene_add(&r2.s, &d, &e), VF_OK);
-        expect_refused(&r2, VF_ERR_UNSUPPORTED, "spacing");
+        const struct {
+            const volume *second;
+            double x;
+            const char *reason;
+        } pairs[] = {
+            {&t1, 68, "hole"},      /* tiles apart: a gap of one column */
+            {&wide, 64, "spacing"}, /* mixed column spacing: 8 m columns */
+            {&t1, 66, "lattice"},   /* off the column lattice: half a column over */
+        };
+        for (int i = 0; i < (int)(sizeof pairs / sizeof pairs[0]); i++) {
+            rig r;
+            rig_init(&r, 8, 8, -1, 1);
+            double a[3] = {0, 0, 0}, b[3] = {pairs[i].x, 0, 0};
+            add(&r, &t0, a);
+            add(&r, pairs[i].second, b);
+            expect_refused(&r, VF_ERR_UNSUPPORTED, pairs[i].reason);
+        }
     }
-    { /* off the column lattice: half a column over */
+    { /* mixed column spacing again: a second tile scaled */
         rig r;
         rig_init(&r, 8, 8, -1, 1);
-        double a[3] = {0, 0, 0}, b[3] = {66, 0, 0};
+        double a[3] = {0, 0, 0}, b[3] = {64, 0, 0};
         add(&r, &t0, a);
-        add(&r, &t1, b);
-        expect_refused(&r, VF_ERR_UNSUPPORTED, "lattice");
+        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &t1, .translate = b,
+                             .scale = {1.5, 1, 1}};
+        ck_assert_int_eq(scene_add(&r.s, &d, &e), VF_OK);
+        expect_refused(&r, VF_ERR_UNSUPPORTED, "spacing");
     }
     { /* no terrain at all */
         rig r;
