@@ -32,7 +32,8 @@
 
 typedef struct budget_knobs {
     float res_scale;  /* render at this fraction of the output size (then upscale) */
-    float step_scale; /* ray step multiplier (1 = the preset's step) */
+    float step_scale; /* ray step multiplier (1 = the preset's step); on swept frames
+                         the line spacing multiplier */
     float lod_bias;   /* added to the LOD level the distance asks for */
 } budget_knobs;
 

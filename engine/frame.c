@@ -519,6 +519,9 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
     render_opts o;
     render_opts_preset(&o, f->quality);
     o.step *= k.step_scale;
+    /* swept frames: the ladder's step scale widens the line spacing */
+    float sp = (o.sweep_spacing > 0.0f ? o.sweep_spacing : 1.0f) * k.step_scale;
+    o.sweep_spacing = sp < 4.0f ? sp : 4.0f;
     const scene *drawn = &f->rscene;
     scene sc;
     stream_stats ss;

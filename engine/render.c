@@ -37,6 +37,9 @@ void render_opts_preset(render_opts *o, vf_quality q)
         o->refine = 1;
         o->normal = RENDER_NORMAL_CENTRAL;
         o->media_step = 2.0f;
+        /* the sweep's lines 2 px apart: 1.7x fewer instructions per frame
+         * for -0.6 dB on the 1024^2 bench at 1280x720, -3 dB at 384x216 */
+        o->sweep_spacing = 2.0f;
         break;
     case VF_QUALITY_BALANCED:
         o->step = 0.5f;
@@ -95,6 +98,9 @@ vf_status render_opts_check(const render_opts *o, vf_err *e)
     if (!(o->threshold > 0.0f && o->threshold < 255.0f))
         return err_set(e, VF_ERR_INVALID, "render: threshold %g (want 0 < t < 255)",
                        o->threshold);
+    if (!(o->sweep_spacing == 0.0f || (o->sweep_spacing >= 1.0f && o->sweep_spacing <= 4.0f)))
+        return err_set(e, VF_ERR_INVALID, "render: sweep spacing %g pixels (want 1..4, or 0)",
+                       o->sweep_spacing);
     return VF_OK;
 }
 
@@ -311,7 +317,8 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
     rc->valid = 1;
     if (o->sweep && o->ssaa == 1 && rc->swbuf && render_sweep_matches(o->sweep, s, o->threshold)) {
         uint64_t steps = 0, miss = 0;
-        render_sweep_run(rc, p, o->sweep, c, &steps, &miss);
+        render_sweep_run(rc, p, o->sweep, c, o->sweep_spacing > 0.0f ? o->sweep_spacing : 1.0,
+                         &steps, &miss);
         if (st) {
             st->steps = steps;
             st->misses = miss;

@@ -46,6 +46,8 @@ typedef struct render_opts {
                              was built for this scene, sun and threshold, ssaa is 1 and
                              the ctx reserved its buffer; else the ray path runs.
                              NULL (default) = off */
+    float sweep_spacing;  /* line sweep: the most pixels between two lines on a pixel row,
+                             1..4 (0 = 1); wider is faster and blurs across the lines */
 } render_opts;
 
 /* The knobs of a quality preset (VF_QUALITY_* from vfly.h); see

@@ -180,10 +180,11 @@ float render_cast_opaque(const rframe *f, const int *list, int n, const float d[
 vf_status render_shade_local(const scene_inst *si, const float sun[3], const float p[3],
                              float c[3]);
 
-/* Renders rc->f (set up by render_frame) with the line sweep of sw; adds
- * cells walked and sky samples to *steps and *miss. */
+/* Renders rc->f (set up by render_frame) with the line sweep of sw, lines
+ * at most spacing (>= 1) pixels apart on a row; adds cells walked and sky
+ * samples to *steps and *miss. */
 void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw, const camera *c,
-                      uint64_t *steps, uint64_t *miss);
+                      double spacing, uint64_t *steps, uint64_t *miss);
 
 /* Height (voxel units) where the trilinear density of terrain instance si
  * along the vertical through voxel-space (x, y) first exceeds thr from

@@ -437,7 +437,7 @@ static int first_row(const sweep_region *r)
 }
 
 /* Sets up region id; 0 when it holds no pixel. */
-static int region_setup(sweep_frame *sf, const rframe *f, int id, size_t cap)
+static int region_setup(sweep_frame *sf, const rframe *f, int id, size_t cap, double spacing)
 {
     sweep_region *r = &sf->r;
     memset(r, 0, sizeof *r);
@@ -466,7 +466,7 @@ static int region_setup(sweep_frame *sf, const rframe *f, int id, size_t cap)
     if (!(xmin <= xmax))
         return 0;
     size_t kmax = cap / (size_t)r->hv / SWEEP_GROUP * SWEEP_GROUP;
-    double dx = 1.0, range = xmax - xmin;
+    double dx = spacing, range = xmax - xmin;
     if (range / dx + 4.0 > (double)kmax) /* cannot happen within region_cap; stay safe */
         dx = range / ((double)kmax - 4.0);
     r->dx = dx;
@@ -509,29 +509,37 @@ static inline uint32_t sky_rgb(const render_sweep *sw, double z)
     return sw->sky[i > RENDER_SWEEP_SKY_LUT ? RENDER_SWEEP_SKY_LUT : i];
 }
 
-/* Bilinear blend of four 0x00BBGGRR colours, weights wx, wy in 1/256. */
-static inline uint32_t blend4(uint32_t c00, uint32_t c10, uint32_t c01, uint32_t c11, uint32_t wx,
-                              uint32_t wy)
-{
-    uint32_t w11 = (wx * wy + 128u) >> 8, w10 = wx - w11, w01 = wy - w11;
-    uint32_t w00 = 256u - wx - wy + w11; /* the four sum to 256 */
-    const uint32_t M = 0xFF00FFu, G = 0xFF00u;
-    uint32_t rb = ((c00 & M) * w00 + (c10 & M) * w10 + (c01 & M) * w01 + (c11 & M) * w11 +
-                   0x800080u) >> 8;
-    uint32_t g = ((c00 & G) * w00 + (c10 & G) * w10 + (c01 & G) * w01 + (c11 & G) * w11 +
-                  0x8000u) >> 8;
-    return (rb & M) | (g & G);
-}
-
 /* Colour of a hit at fractions (fx, fy) of cell (I, J): the bilinear blend
- * of the lit colours at the cell's four posts. */
+ * of the lit colours at the cell's four posts, separable and rounded at
+ * each stage (per channel: t = (a (256 - wy) + b wy + 128) >> 8 down each
+ * post column, then the same across with wx). The SSE2 and scalar forms
+ * give the same bytes. */
 static inline uint32_t hit_rgb(const uint32_t *lit, int bw, int I, int J, double fx, double fy)
 {
     double u = fx * 256.0 + 0.5, v = fy * 256.0 + 0.5;
-    uint32_t wx = u <= 0.0 ? 0u : (u >= 256.0 ? 256u : (uint32_t)u);
-    uint32_t wy = v <= 0.0 ? 0u : (v >= 256.0 ? 256u : (uint32_t)v);
+    u = u > 0.0 ? u : 0.0;
+    u = u < 256.0 ? u : 256.0;
+    v = v > 0.0 ? v : 0.0;
+    v = v < 256.0 ? v : 256.0;
+    uint32_t wx = (uint32_t)u, wy = (uint32_t)v;
     const uint32_t *r0 = lit + (size_t)J * (size_t)bw + (size_t)I, *r1 = r0 + bw;
-    return blend4(r0[0], r0[1], r1[0], r1[1], wx, wy);
+#if defined(__SSE2__)
+    const __m128i zero = _mm_setzero_si128(), half = _mm_set1_epi16(128);
+    __m128i a = _mm_unpacklo_epi8(_mm_loadl_epi64((const __m128i *)(const void *)r0), zero);
+    __m128i b = _mm_unpacklo_epi8(_mm_loadl_epi64((const __m128i *)(const void *)r1), zero);
+    __m128i t = _mm_srli_epi16(
+        _mm_add_epi16(_mm_add_epi16(_mm_mullo_epi16(a, _mm_set1_epi16((short)(256u - wy))),
+                                    _mm_mullo_epi16(b, _mm_set1_epi16((short)wy))),
+                      half),
+        8); /* lanes 0-3: the I column, 4-7: the I + 1 column */
+    __m128i wxv = _mm_unpacklo_epi64(_mm_set1_epi16((short)(256u - wx)),
+                                     _mm_set1_epi16((short)wx));
+    __m128i m = _mm_mullo_epi16(t, wxv);
+    __m128i c = _mm_srli_epi16(_mm_add_epi16(_mm_add_epi16(m, _mm_unpackhi_epi64(m, m)), half), 8);
+    return (uint32_t)_mm_cvtsi128_si32(_mm_packus_epi16(c, c));
+#else
+    return blend(blend(r0[0], r1[0], wy), blend(r0[1], r1[1], wy), wx);
+#endif
 }
 
 /* Colour of the block's side or bottom face at grid point (cx, cy): the
@@ -579,6 +587,7 @@ static inline void pixel_dir(const rframe *f, const sweep_job *jb, double x, dou
 /* Walk levels tried above level 0 (cells of 2^l x 2^l). */
 static const int skip_levels[] = {6, 3};
 #define NSKIP ((int)(sizeof skip_levels / sizeof skip_levels[0]))
+#define SKIP_FINEST 3 /* the last of skip_levels: each contains the next */
 
 /* Output of one line: sample v goes to out[v * SWEEP_GROUP]. */
 #define OUT(v) out[(size_t)(v) * SWEEP_GROUP]
@@ -593,10 +602,10 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
     uint32_t *out = sf->buf + sample_at(k, 0, (unsigned)r->hv);
     double pu = r->x0 + (double)k * r->dx;
     double g = (pu - r->vu) / (r->vref - r->vv); /* u = vu + g (v - vv) */
-    /* rows whose crossing lies in [-1.5, wu + 1.5] (pixels interpolate
-     * between lines at most one pixel on either side) */
+    /* rows whose crossing lies in [-0.5 - dx, wu + 0.5 + dx] (pixels
+     * interpolate between lines at most dx pixels on either side) */
     double dvlo = -1.0, dvhi = INFINITY;
-    double lo = -1.5 - r->vu, hi = (double)r->wu + 1.5 - r->vu;
+    double lo = -0.5 - r->dx - r->vu, hi = (double)r->wu + 0.5 + r->dx - r->vu;
     if (g > 0.0) {
         dvlo = lo / g > dvlo ? lo / g : dvlo;
         dvhi = hi / g;
@@ -695,9 +704,17 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
         int checked[NSKIP];
         for (int q = 0; q < NSKIP; q++)
             checked[q] = -1;
+        int fine_i = -1, fine_j = -1; /* the finest skip block last tried */
         for (;;) {
-            /* coarse skips: a block the pending ray stays above is passed whole */
+            /* coarse skips: a block the pending ray stays above is passed
+             * whole (each block is tried once, when the walk enters it) */
             int skipped = 0;
+            if ((I >> SKIP_FINEST) != fine_i || (J >> SKIP_FINEST) != fine_j) {
+                fine_i = I >> SKIP_FINEST;
+                fine_j = J >> SKIP_FINEST;
+            } else {
+                skipped = -1;
+            }
             for (int q = 0; q < NSKIP && !skipped; q++) {
                 int L = skip_levels[q];
                 if (L >= sw->levels)
@@ -730,7 +747,7 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
                 tmy = gdy != 0.0 ? ((double)(J + ay) - ey) * igy : INFINITY;
                 skipped = 1;
             }
-            if (skipped)
+            if (skipped > 0)
                 continue;
             double so = tmx < tmy ? tmx : tmy;
             so = so < s1 ? so : s1;
@@ -883,6 +900,7 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
     }
     const uint32_t *row = sf->buf + (size_t)vi * SWEEP_GROUP;
     const size_t gstride = (size_t)r->hv * SWEEP_GROUP;
+    const ptrdiff_t gnext = (ptrdiff_t)gstride - (SWEEP_GROUP - 1);
     const unsigned kmax = (unsigned)r->k - 2;
     uint8_t *o;
     ptrdiff_t step;
@@ -910,11 +928,12 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
         _mm_storeu_si128((__m128i *)kfs, kv);
         uint16_t w[8];
         for (int j = 0; j < 4; j++) {
-            unsigned k0 = kfs[j] >> 8, k1;
+            unsigned k0 = kfs[j] >> 8;
             k0 = k0 > kmax ? kmax : k0;
-            k1 = k0 + 1;
-            ca[j] = row[(k0 / SWEEP_GROUP) * gstride + k0 % SWEEP_GROUP];
-            cb[j] = row[(k1 / SWEEP_GROUP) * gstride + k1 % SWEEP_GROUP];
+            const uint32_t *p0 = row + (k0 / SWEEP_GROUP) * gstride + k0 % SWEEP_GROUP;
+            ca[j] = p0[0];
+            /* line k0 + 1: the next slot, or the next group's first */
+            cb[j] = p0[k0 % SWEEP_GROUP == SWEEP_GROUP - 1 ? gnext : 1];
         }
         for (int j = 0; j < 4; j++) {
             w[2 * j] = w[2 * j + 1] = (uint16_t)(kfs[j] & 255u);
@@ -963,7 +982,7 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
 }
 
 void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw, const camera *c,
-                      uint64_t *steps, uint64_t *miss)
+                      double spacing, uint64_t *steps, uint64_t *miss)
 {
     rframe *f = &rc->f;
     sweep_frame *sf = &rc->sf;
@@ -998,7 +1017,7 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw, const cam
         sf->fog_lut[SWEEP_FOG_LUT] = 0;
     }
     for (int id = 0; id < 4; id++) {
-        if (!region_setup(sf, f, id, rc->swcap))
+        if (!region_setup(sf, f, id, rc->swcap, spacing))
             continue;
         if (p) {
             pool_run(p, line_job, &jb, (uint32_t)((sf->r.k + SWEEP_GROUP - 1) / SWEEP_GROUP));

@@ -541,6 +541,15 @@ static int quality_rows(qrow *rows, int max)
         snprintf(rows[n++].name, sizeof rows[0].name, "balanced, %s path",
                  i == 1 ? "coherent" : "sweep");
     }
+    static const float spacing[] = {1.0f, 2.0f, 3.0f};
+    for (int i = 0; i < 3; i++) { /* the sweep's line spacing */
+        rows[n].o = base;
+        rows[n].o.sweep_spacing = spacing[i];
+        rows[n].scale_pct = 100;
+        rows[n].path = 2;
+        snprintf(rows[n++].name, sizeof rows[0].name, "balanced, sweep, lines %g px",
+                 spacing[i]);
+    }
     return n;
 }
 

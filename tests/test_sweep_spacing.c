@@ -1,0 +1,246 @@
+/* Suite: sweep_spacing — the line sweep's line spacing knob
+ * (render_opts.sweep_spacing, vfly render --sweep-spacing): frames at 1, 2
+ * and 3 px are byte-identical inline and on pools of 1 and 2 workers; a
+ * wider spacing changes the image (the knob acts) but stays close to the
+ * 1 px frame; the presets carry their documented spacing; values outside
+ * 1..4 (and NaN) are VF_ERR_INVALID with the frame left untouched, and the
+ * command line refuses them with one clean error. */
+#include <check.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "camera.h"
+#include "pool.h"
+#include "render.h"
+#include "render_hf.h"
+#include "render_rig.h"
+#include "render_sweep.h"
+#include "scene.h"
+#include "testutil.h"
+#include "volume.h"
+
+#define MEM_BYTES ((size_t)256 << 20)
+#define W 160
+#define H 96
+#define TILE 32
+
+static unsigned char *mem;
+static arena A;
+
+static void setup(void)
+{
+    if (!mem)
+        mem = malloc(MEM_BYTES);
+    ck_assert_ptr_nonnull(mem);
+    arena_init(&A, mem, MEM_BYTES, "test");
+}
+
+typedef struct spacing_rig {
+    scene s;
+    render_ctx *rc;
+    render_hf *hf;
+    render_sweep *sw;
+    volume v[4];
+} spacing_rig;
+
+/* 2 x 2 bumpy tiles, the surface map and the sweep grid. */
+static void rig_make(spacing_rig *r)
+{
+    vf_err e;
+    memset(r, 0, sizeof *r);
+    ck_assert_int_eq(scene_init(&r->s, &A, 4, &e), VF_OK);
+    for (int t = 0; t < 4; t++) {
+        rig_bump_tile(&A, &r->v[t], t % 2, t / 2, TILE);
+        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &r->v[t], .surface_accel = 1};
+        ck_assert_int_eq(scene_add(&r->s, &d, &e), VF_OK);
+    }
+    render_desc rd = {.max_w = W, .max_h = H, .max_instances = 4, .workers = 4, .sweep = 1};
+    ck_assert_msg(render_ctx_create(&A, &rd, &r->rc, &e) == VF_OK, "%s", e.msg);
+    ck_assert_msg(render_hf_build(&A, &r->s, 127.5f, &r->hf, &e) == VF_OK, "%s", e.msg);
+    ck_assert_msg(render_sweep_build_pool(&A, &r->s, r->hf, NULL, &r->sw, &e) == VF_OK, "%s",
+                  e.msg);
+}
+
+/* Three views over the 256 m square: forward and rolled, steep down, and
+ * pitched up across the terrain. */
+static void view_cam(int i, camera *c)
+{
+    static const double v[3][6] = {
+        {-20, -30, 60, 30, -12, 25}, {128, 100, 150, 70, -65, -10}, {250, 240, 40, 225, 5, 0}};
+    vf_err e;
+    double eye[3] = {v[i][0], v[i][1], v[i][2]};
+    ck_assert_int_eq(camera_from_angles(c, eye, v[i][3], v[i][4], v[i][5], 60, &e), VF_OK);
+    ck_assert_int_eq(camera_set_range(c, 0.5, 2000, &e), VF_OK);
+}
+
+static void render_at(spacing_rig *r, pool *p, const camera *c, float spacing, uint8_t *img)
+{
+    render_opts o;
+    render_opts_preset(&o, VF_QUALITY_BALANCED);
+    o.coherent = r->hf;
+    o.sweep = r->sw;
+    o.sweep_spacing = spacing;
+    render_stats st;
+    vf_err e;
+    ck_assert_msg(render_frame(r->rc, p, &r->s, c, &o, img, W, H, (size_t)W * 3, &st, &e) ==
+                      VF_OK,
+                  "%s", e.msg);
+    ck_assert_int_eq(st.swept, 1);
+}
+
+START_TEST(spacing_deterministic_and_close)
+{
+    spacing_rig r;
+    rig_make(&r);
+    size_t fb = (size_t)W * H * 3;
+    uint8_t *base = arena_push(&A, fb, 64), *img = arena_push(&A, fb, 64);
+    uint8_t *other = arena_push(&A, fb, 64);
+    ck_assert_ptr_nonnull(other);
+    pool *p1, *p2;
+    vf_err e;
+    ck_assert_int_eq(pool_create(&A, 1, &p1, &e), VF_OK);
+    ck_assert_int_eq(pool_create(&A, 2, &p2, &e), VF_OK);
+    static const float sp[] = {1.0f, 2.0f, 3.0f};
+    for (int vi = 0; vi < 3; vi++) {
+        camera c;
+        view_cam(vi, &c);
+        render_at(&r, NULL, &c, 1.0f, base);
+        for (int k = 0; k < 3; k++) {
+            render_at(&r, NULL, &c, sp[k], img);
+            pool *ps[2] = {p1, p2};
+            for (int q = 0; q < 2; q++) {
+                render_at(&r, ps[q], &c, sp[k], other);
+                ck_assert_msg(memcmp(img, other, fb) == 0, "view %d spacing %g: %d workers differ",
+                              vi, sp[k], q + 1);
+            }
+            double ps_db = render_psnr(base, img, W, H, (size_t)W * 3);
+            if (k == 0) {
+                ck_assert_msg(isinf(ps_db), "view %d: spacing 1 is not the default", vi);
+                continue;
+            }
+            /* the knob acts, and only blurs across the lines */
+            ck_assert_msg(isfinite(ps_db), "view %d spacing %g: same image as 1 px", vi, sp[k]);
+            ck_assert_msg(ps_db > 27.0, "view %d spacing %g: %.2f dB from the 1 px frame", vi,
+                          sp[k], ps_db);
+        }
+        /* 0 is the default (1 px) */
+        render_at(&r, NULL, &c, 0.0f, img);
+        ck_assert_int_eq(memcmp(img, base, fb), 0);
+    }
+    pool_destroy(p1);
+    pool_destroy(p2);
+}
+END_TEST
+
+START_TEST(spacing_presets)
+{
+    render_opts o;
+    render_opts_preset(&o, VF_QUALITY_FAST);
+    ck_assert(o.sweep_spacing == 2.0f);
+    for (int q = VF_QUALITY_BALANCED; q <= VF_QUALITY_REFERENCE; q++) {
+        render_opts_preset(&o, (vf_quality)q);
+        ck_assert(o.sweep_spacing == 0.0f);
+    }
+}
+END_TEST
+
+START_TEST(spacing_bad_values)
+{
+    spacing_rig r;
+    rig_make(&r);
+    size_t fb = (size_t)W * H * 3;
+    uint8_t *img = arena_push(&A, fb, 64);
+    ck_assert_ptr_nonnull(img);
+    camera c;
+    view_cam(0, &c);
+    static const float bad[] = {0.5f, -1.0f, 4.5f, 100.0f, NAN, INFINITY};
+    for (int i = 0; i < 6; i++) {
+        render_opts o;
+        render_opts_preset(&o, VF_QUALITY_BALANCED);
+        o.coherent = r.hf;
+        o.sweep = r.sw;
+        o.sweep_spacing = bad[i];
+        memset(img, 0xA5, fb);
+        vf_err e;
+        ck_assert_int_eq(render_frame(r.rc, NULL, &r.s, &c, &o, img, W, H, (size_t)W * 3, NULL, &e),
+                         VF_ERR_INVALID);
+        ck_assert_msg(strstr(e.msg, "sweep spacing") != NULL, "%s", e.msg);
+        for (size_t k = 0; k < fb; k++)
+            ck_assert_int_eq(img[k], 0xA5);
+    }
+}
+END_TEST
+
+/* Runs build/vfly with argv; its stdout+stderr into out; the exit status. */
+static int run_vfly(char *const argv[], char *out, size_t cap)
+{
+    const char *b = getenv("VF_BUILD");
+    char exe[512], log[512];
+    snprintf(exe, sizeof exe, "%s/vfly", b && *b ? b : "build");
+    snprintf(log, sizeof log, "%s/test_sweep_spacing.log", b && *b ? b : "build");
+    pid_t pid = fork();
+    ck_assert_int_ge(pid, 0);
+    if (pid == 0) {
+        FILE *f = freopen(log, "w", stdout);
+        if (!f || dup2(fileno(stdout), 2) < 0)
+            _exit(127);
+        execv(exe, argv);
+        _exit(127);
+    }
+    int st = 0;
+    ck_assert_int_eq(waitpid(pid, &st, 0), pid);
+    size_t n = 0;
+    uint8_t *txt = test_read_file(log, &n);
+    n = n < cap - 1 ? n : cap - 1;
+    memcpy(out, txt ? (const char *)txt : "", txt ? n : 0);
+    out[txt ? n : 0] = 0;
+    free(txt);
+    unlink(log);
+    return WIFEXITED(st) ? WEXITSTATUS(st) : 128;
+}
+
+START_TEST(spacing_command_line)
+{
+    char img[512], out[8192];
+    const char *b = getenv("VF_BUILD");
+    snprintf(img, sizeof img, "%s/test_sweep_spacing.ppm", b && *b ? b : "build");
+    char *ok[] = {"vfly", "render", "assets/jacksboro_elev_403x344_s16le.raw", "--size", "64x36",
+                  "--path", "sweep", "--sweep-spacing", "2.5", "--threads", "1", "--out", img,
+                  NULL};
+    ck_assert_msg(run_vfly(ok, out, sizeof out) == 0, "%s", out);
+    ck_assert_msg(strstr(out, "path: sweep") != NULL, "%s", out);
+    ck_assert_int_eq(access(img, F_OK), 0);
+    unlink(img);
+    static const char *bad[] = {"0.5", "5", "x", "nan", ""};
+    for (int i = 0; i < 5; i++) {
+        char *argv[] = {"vfly", "render", "assets/jacksboro_elev_403x344_s16le.raw", "--size",
+                        "64x36", "--sweep-spacing", (char *)bad[i], "--out", img, NULL};
+        ck_assert_int_ne(run_vfly(argv, out, sizeof out), 0);
+        ck_assert_msg(strstr(out, "vfly: --sweep-spacing: expected pixels 1..4") != NULL,
+                      "'%s': %s", bad[i], out);
+        ck_assert_int_ne(access(img, F_OK), 0);
+    }
+}
+END_TEST
+
+int main(void)
+{
+    Suite *s = suite_create("sweep_spacing");
+    TCase *tc = tcase_create("core");
+    tcase_set_timeout(tc, 120);
+    tcase_add_checked_fixture(tc, setup, NULL);
+    tcase_add_test(tc, spacing_deterministic_and_close);
+    tcase_add_test(tc, spacing_presets);
+    tcase_add_test(tc, spacing_bad_values);
+    tcase_add_test(tc, spacing_command_line);
+    suite_add_tcase(s, tc);
+    SRunner *sr = srunner_create(s);
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed ? EXIT_FAILURE : EXIT_SUCCESS;
+}
