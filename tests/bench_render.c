@@ -9,7 +9,21 @@
  * 1024^2 bundled size, voxelized by vtm into 4x4 tiles. For each frame size
  * and preset at 1 and 2 threads: median and p99 ms/frame, PSNR against
  * `reference` at the same frame. Writes out/bench/render.md and .csv.
- * VF_BENCH_QUICK=1 renders fewer frames. */
+ *
+ * 4096^2 terrain (issue 5's larger size; no fixture is that large, the
+ * biggest in ../shared/data is 1201^2 posts): the same 1024^2 crop tiled 4x4
+ * with mirrored copies (copies in odd columns reflected east-west, in odd
+ * rows north-south), so neighbouring copies meet at equal posts and there is
+ * no seam; same post spacing and dz as the 1024^2 terrain, voxelized by vtm
+ * into 16x16 tiles (256^2 posts each, the 1024^2 terrain's tile size). The
+ * flight path is the 1024^2 one scaled to the 4x larger extent (same height
+ * above ground, angles and frame count). Rows: fast, balanced and high
+ * against `reference`, the --coherent and --sweep paths and the column
+ * renderer, at 1 and 2 threads. VF_BENCH_SKIP_4K=1 skips it.
+ *
+ * CSV columns: renderer, width, height, threads, median_ms, p99_ms, psnr_db,
+ * steps_per_ray, terrain (1024 or 4096, the terrain's side in posts).
+ * VF_BENCH_QUICK=1 renders fewer frames (both terrains). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -29,6 +43,8 @@
 
 #define SIDE 1024
 #define TILES 4
+#define SIDE4 4096 /* the mirrored 4x4 tiling of the 1024^2 crop */
+#define TILES4 16
 
 static int cmp_d(const void *a, const void *b)
 {
@@ -40,12 +56,13 @@ typedef struct terrain {
     vtm_plan plan;
     vtm_result res;
     scene s;
-    float *hgt;      /* SIDE*SIDE heights (m), row J from the south */
-    uint32_t *col;   /* SIDE*SIDE top-voxel colours */
+    float *hgt;      /* side*side heights (m), row J from the south */
+    uint32_t *col;   /* side*side top-voxel colours */
     double sx, sy;
+    int side, tiles; /* posts per side, tiles per side */
 } terrain;
 
-static terrain T;
+static terrain T, T4; /* 1024^2, 4096^2 */
 
 /* The 1-minute load average (the machine is shared: numbers are read with it). */
 static double load_avg(void)
@@ -131,6 +148,7 @@ static void naive_row(void *cv, uint32_t row, uint32_t worker)
 /* ---- Comanche-style column renderer ------------------------------------ */
 
 typedef struct column_ctx {
+    const terrain *t;
     double eye[3], yaw, pitch, fov;
     int w, h;
     uint8_t *img;
@@ -141,6 +159,8 @@ static void column_job(void *cv, uint32_t xcol, uint32_t worker)
 {
     (void)worker;
     column_ctx *c = cv;
+    const terrain *t = c->t;
+    const int side = t->side;
     double tx = tan(c->fov * 0.5) * c->w / c->h;
     double sxn = (2.0 * (xcol + 0.5) / c->w - 1.0) * tx;
     double fx = sin(c->yaw), fy = cos(c->yaw), rx = cos(c->yaw), ry = -sin(c->yaw);
@@ -148,18 +168,18 @@ static void column_job(void *cv, uint32_t xcol, uint32_t worker)
     double focal = (c->h * 0.5) / tan(c->fov * 0.5);
     double horizon = c->h * 0.5 + tan(c->pitch) * focal;
     int ybuf = c->h; /* lowest drawn row + 1 (rows grow downwards) */
-    double step = 0.5 * T.sx;
+    double step = 0.5 * t->sx;
     for (double z = 1.0; z < c->far_m && ybuf > 0; z += step, step *= 1.004) {
         double px = c->eye[0] + dx * z, py = c->eye[1] + dy * z;
-        int I = (int)(px / T.sx), J = (int)(py / T.sy);
-        if (px < 0 || py < 0 || I >= SIDE || J >= SIDE)
+        int I = (int)(px / t->sx), J = (int)(py / t->sy);
+        if (px < 0 || py < 0 || I >= side || J >= side)
             continue;
-        size_t at = (size_t)J * SIDE + I;
-        double ys = (c->eye[2] - T.hgt[at]) / z * focal + horizon;
+        size_t at = (size_t)J * side + I;
+        double ys = (c->eye[2] - t->hgt[at]) / z * focal + horizon;
         int y = ys < 0 ? 0 : (int)ys;
         if (y >= ybuf)
             continue;
-        uint32_t col = T.col[at];
+        uint32_t col = t->col[at];
         for (int r = y; r < ybuf; r++) {
             uint8_t *o = c->img + ((size_t)r * c->w + xcol) * 3;
             o[0] = col & 255, o[1] = (col >> 8) & 255, o[2] = (col >> 16) & 255;
@@ -179,14 +199,16 @@ typedef struct view {
     double eye[3], yaw, pitch, roll;
 } view;
 
-static void path_view(int i, int n, view *v)
+/* View i of n along t's path: the same fractions of the terrain's extent for
+ * every terrain, the same height above the ground and the same angles. */
+static void path_view(const terrain *t, int i, int n, view *v)
 {
     double f = (i + 0.5) / n;
-    double ext = SIDE * T.sx;
+    double ext = t->side * t->sx;
     v->eye[0] = ext * (0.15 + 0.6 * f);
     v->eye[1] = ext * (0.1 + 0.5 * f);
-    int I = (int)(v->eye[0] / T.sx), J = (int)(v->eye[1] / T.sy);
-    v->eye[2] = T.hgt[(size_t)J * SIDE + I] + 120.0 + 200.0 * f;
+    int I = (int)(v->eye[0] / t->sx), J = (int)(v->eye[1] / t->sy);
+    v->eye[2] = t->hgt[(size_t)J * t->side + I] + 120.0 + 200.0 * f;
     v->yaw = 20.0 + 40.0 * f;
     v->pitch = -8.0 - 6.0 * sin(f * 6.28);
     v->roll = 12.0 * sin(f * 9.0);
@@ -221,6 +243,232 @@ static void measure(render_ctx *rc, pool *p, const scene *s, const camera *cams,
     *p99 = times[(int)ceil(0.99 * n) - 1];
     *psnr = se == 0 ? INFINITY : -10.0 * log10(se / frames);
     *spr = (double)steps / (double)rays;
+}
+
+/* Heights (m) and top-voxel colours per post of t (tiles already voxelized),
+ * for the column renderer, the naive marcher and the flight path. */
+static int terrain_maps(terrain *t, arena *a)
+{
+    size_t n = (size_t)t->side * (size_t)t->side;
+    t->sx = t->plan.sx;
+    t->sy = t->plan.sy;
+    t->hgt = arena_push_array(a, n, sizeof(float), 64);
+    t->col = arena_push_array(a, n, sizeof(uint32_t), 64);
+    if (!t->hgt || !t->col)
+        return -1;
+    int tw = t->side / t->tiles;
+    for (int J = 0; J < t->side; J++)
+        for (int I = 0; I < t->side; I++) {
+            t->hgt[(size_t)J * t->side + I] = (float)(vtm_height_at(&t->plan, I, J) *
+                                                      t->plan.vscale * t->plan.dz);
+            const volume *v = &t->res.vols[(J / tw) * t->tiles + I / tw];
+            int i = I % tw, j = J % tw;
+            int k = v->top[(size_t)j * v->nx + i];
+            t->col[(size_t)J * t->side + I] = volume_get(v, i, j, k > 0 ? k - 1 : 0);
+        }
+    return 0;
+}
+
+/* The column renderer over t along the views: median and p99 ms. */
+static void measure_column(pool *p, const terrain *t, const view *views, int frames, int reps,
+                           int w, int h, uint8_t *img, double far_m, double *times, double *med,
+                           double *p99)
+{
+    int n = 0;
+    for (int f = 0; f < frames; f++)
+        for (int r = 0; r < reps; r++) {
+            column_ctx cc = {.t = t, .yaw = views[f].yaw * M_PI / 180,
+                             .pitch = views[f].pitch * M_PI / 180, .fov = M_PI / 3,
+                             .w = w, .h = h, .img = img, .far_m = far_m};
+            memcpy(cc.eye, views[f].eye, sizeof cc.eye);
+            uint64_t a0 = plat_now_ns();
+            pool_run(p, column_job, &cc, (uint32_t)w);
+            times[n++] = (double)(plat_now_ns() - a0) / 1e6;
+        }
+    qsort(times, (size_t)n, sizeof times[0], cmp_d);
+    *med = times[n / 2];
+    *p99 = times[(int)ceil(0.99 * n) - 1];
+}
+
+static double ms_since(uint64_t t0) { return (double)(plat_now_ns() - t0) / 1e6; }
+
+/* The 4096^2 section (see the header comment): md gets its own heading and
+ * table, csv rows carry terrain 4096. 0, or 1 on an error (printed). */
+static int bench_4k(arena *a, pool *p1, pool *p2, const raster *crop, FILE *md, FILE *csv,
+                    int frames, int reps, int nsizes, uint8_t *ref, uint8_t *img)
+{
+    vf_err e;
+    size_t used0 = a->used;
+    double load0 = load_avg();
+    uint64_t sec0 = plat_now_ns();
+    /* post (c, r) of the big raster (row 0 north) is crop post (m(c), m(r)):
+     * m(u) = u mod 1024, reflected (1023 - it) in odd copies. */
+    raster big = *crop;
+    big.width = big.height = SIDE4;
+    big.voids = 0;
+    big.g.valid = 0; /* spacing given below: the 1024^2 terrain's */
+    big.data = arena_push_array(a, (size_t)SIDE4 * SIDE4, sizeof(float), 64);
+    if (!big.data) {
+        fprintf(stderr, "bench_render: 4096: no memory for the raster\n");
+        return 1;
+    }
+    for (int r = 0; r < SIDE4; r++) {
+        int sr = (r / SIDE) & 1 ? SIDE - 1 - r % SIDE : r % SIDE;
+        const float *src = crop->data + (size_t)sr * SIDE;
+        float *dst = big.data + (size_t)r * SIDE4;
+        for (int c = 0; c < SIDE4; c++)
+            dst[c] = src[(c / SIDE) & 1 ? SIDE - 1 - c % SIDE : c % SIDE];
+    }
+    terrain *t = &T4;
+    t->side = SIDE4;
+    t->tiles = TILES4;
+    vtm_params vp;
+    memset(&vp, 0, sizeof vp);
+    vp.tiles_x = vp.tiles_y = TILES4;
+    vp.spacing_x = T.plan.sx;
+    vp.spacing_y = T.plan.sy;
+    vp.zscale = T.plan.dz;
+    uint64_t t0 = plat_now_ns();
+    if (vtm_plan_init(&t->plan, &big, NULL, &vp, &e) ||
+        vtm_voxelize(&t->plan, a, p2, &t->res, &e) || scene_init(&t->s, a, t->res.count, &e)) {
+        fprintf(stderr, "bench_render: 4096: %s\n", e.msg);
+        return 1;
+    }
+    double vox_ms = ms_since(t0);
+    for (int i = 0; i < t->res.count; i++) {
+        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &t->res.vols[i], .surface_accel = 1};
+        if (scene_add(&t->s, &d, &e)) {
+            fprintf(stderr, "bench_render: 4096: %s\n", e.msg);
+            return 1;
+        }
+    }
+    if (terrain_maps(t, a)) {
+        fprintf(stderr, "bench_render: 4096: no memory for the height map\n");
+        return 1;
+    }
+    double lo[3], hi[3];
+    scene_bounds(&t->s, lo, hi);
+    double far_m = sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1])) +
+                   1000;
+    render_desc rd = {.max_w = 1280, .max_h = 720, .max_instances = t->res.count, .workers = 2,
+                      .sweep = 1};
+    render_ctx *rc;
+    if (render_ctx_create(a, &rd, &rc, &e)) {
+        fprintf(stderr, "bench_render: 4096: %s\n", e.msg);
+        return 1;
+    }
+    render_hf *hf;
+    t0 = plat_now_ns();
+    if (render_hf_build(a, &t->s, 127.5f, &hf, &e)) {
+        fprintf(stderr, "bench_render: 4096: %s\n", e.msg);
+        return 1;
+    }
+    double hf_ms = ms_since(t0);
+    render_sweep *sw = NULL;
+    char refused[sizeof e.msg + 1] = "";
+    t0 = plat_now_ns();
+    if (render_sweep_build_pool(a, &t->s, hf, p2, &sw, &e)) {
+        /* reported, not fatal: the other rows still run */
+        fprintf(stderr, "bench_render: 4096: sweep refused: %s\n", e.msg);
+        snprintf(refused, sizeof refused, "%s", e.msg);
+        sw = NULL;
+    }
+    double sw_ms = ms_since(t0);
+    printf("terrain %dx%d posts (mirrored 4x4 tiling of the %d^2 crop), %d tiles, voxelized "
+           "in %.0f ms (%zu bytes); far %.0f m\n", SIDE4, SIDE4, SIDE, t->res.count, vox_ms,
+           t->res.bytes, far_m);
+    printf("4096: surface map (render_hf) built in %.1f ms, %zu bytes\n", hf_ms,
+           render_hf_bytes(&t->s));
+    if (sw)
+        printf("4096: sweep grid (render_sweep) built in %.1f ms, %zu bytes\n", sw_ms,
+               render_sweep_bytes(&t->s));
+    fflush(stdout);
+    fprintf(md, "\n## 4096x4096 terrain\n\nNo fixture is that large (the largest is 1201^2 "
+                "posts), so this terrain is the %dx%d crop above tiled 4x4 with mirrored copies "
+                "(odd columns of copies reflected east-west, odd rows north-south: neighbouring "
+                "copies meet at equal posts, no seam), same post spacing and dz, %d vtm tiles "
+                "of %dx%d posts, voxelized in %.0f ms (%.0f MB of tiles). Surface map "
+                "(render_hf) built in %.0f ms (%.1f MB)", SIDE, SIDE, t->res.count,
+            SIDE4 / TILES4, SIDE4 / TILES4, vox_ms, t->res.bytes / 1e6, hf_ms,
+            render_hf_bytes(&t->s) / 1e6);
+    if (sw)
+        fprintf(md, ", sweep grid (render_sweep, on 2 threads) in %.0f ms (%.1f MB)", sw_ms,
+                render_sweep_bytes(&t->s) / 1e6);
+    fprintf(md, ". Flight path: the one above scaled to the 4x extent (same height above "
+                "ground and angles), %d frames, %d renders each. Load average at the start of "
+                "this section: %.2f.\n\n", frames, reps, load0);
+    if (refused[0])
+        fprintf(md, "The engine refused the sweep grid (no --sweep rows): %s\n\n", refused);
+    fprintf(md, "| renderer | size | threads | median ms | p99 ms | fps | PSNR vs reference dB | "
+                "steps/ray |\n|---|---|---|---|---|---|---|---|\n");
+    static const int sizes[2][2] = {{640, 480}, {1280, 720}};
+    static const vf_quality qs[] = {VF_QUALITY_FAST, VF_QUALITY_BALANCED, VF_QUALITY_HIGH};
+    size_t fb = (size_t)1280 * 720 * 3;
+    double times[MAX_FRAMES * 4];
+    for (int si = 0; si < nsizes; si++) {
+        int w = sizes[si][0], h = sizes[si][1];
+        camera cams[MAX_FRAMES];
+        view views[MAX_FRAMES];
+        for (int f = 0; f < frames; f++) {
+            path_view(t, f, frames, &views[f]);
+            camera_from_angles(&cams[f], views[f].eye, views[f].yaw, views[f].pitch,
+                               views[f].roll, 60, &e);
+            camera_set_range(&cams[f], 0.5, far_m, &e);
+            render_opts o;
+            render_opts_preset(&o, VF_QUALITY_REFERENCE);
+            t0 = plat_now_ns();
+            render_frame(rc, p2, &t->s, &cams[f], &o, ref + fb * f, w, h, (size_t)w * 3, NULL,
+                         &e);
+            times[f] = ms_since(t0);
+        }
+        qsort(times, (size_t)frames, sizeof times[0], cmp_d);
+        printf("4096 reference %4dx%-4d 2 thr: median %8.2f ms (the reference frames, one "
+               "render each)\n", w, h, times[frames / 2]);
+        fprintf(md, "| vtr reference (the reference frames, 1 render each) | %dx%d | 2 | %.2f | "
+                    "%.2f | %.2f | - | - |\n", w, h, times[frames / 2], times[frames - 1],
+                1000.0 / times[frames / 2]);
+        for (int pk = 0; pk < 5; pk++) /* fast, balanced, high, --coherent, --sweep */
+            for (int th = 1; th <= 2; th++) {
+                if (pk == 4 && !sw)
+                    continue;
+                render_opts o;
+                render_opts_preset(&o, pk < 3 ? qs[pk] : VF_QUALITY_BALANCED);
+                o.coherent = pk >= 3 ? hf : NULL;
+                o.sweep = pk == 4 ? sw : NULL;
+                double med, p99, psnr, spr;
+                measure(rc, th == 1 ? p1 : p2, &t->s, cams, frames, reps, &o, ref, img, w, h,
+                        times, &med, &p99, &psnr, &spr);
+                char nm[48], cn[48]; /* md name, CSV name (as the 1024^2 rows') */
+                const char *q = pk < 3 ? render_quality_name(qs[pk]) : "balanced";
+                const char *x = pk == 4 ? "sweep" : "coherent";
+                snprintf(nm, sizeof nm, pk < 3 ? "vtr %s" : "vtr %s --%s", q, x);
+                snprintf(cn, sizeof cn, pk < 3 ? "vtr_%s" : "vtr_%s_%s", q, x);
+                printf("4096 %-22s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
+                       "%.1f steps/ray\n", nm, w, h, th, med, p99, psnr, spr);
+                fprintf(md, "| %s | %dx%d | %d | %.2f | %.2f | %.1f | %.2f | %.1f |\n", nm, w, h,
+                        th, med, p99, 1000.0 / med, psnr, spr);
+                fprintf(csv, "%s,%d,%d,%d,%.3f,%.3f,%.3f,%.2f,%d\n", cn, w, h, th, med, p99, psnr,
+                        spr, SIDE4);
+                fflush(stdout);
+            }
+        for (int th = 1; th <= 2; th++) {
+            double med, p99;
+            measure_column(th == 1 ? p1 : p2, t, views, frames, reps, w, h, img, far_m, times,
+                           &med, &p99);
+            printf("4096 %-22s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f\n", "column", w, h, th,
+                   med, p99);
+            fprintf(md, "| column (Comanche) | %dx%d | %d | %.2f | %.2f | %.1f | - | - |\n", w, h,
+                    th, med, p99, 1000.0 / med);
+            fprintf(csv, "column,%d,%d,%d,%.3f,%.3f,,,%d\n", w, h, th, med, p99, SIDE4);
+        }
+    }
+    double sec_s = ms_since(sec0) / 1e3;
+    fprintf(md, "\nArena bytes taken by this section: %.2f GB (raster, tiles, maps, render "
+                "state); the section took %.0f s. Load average at the end of this section: "
+                "%.2f.\n", (a->used - used0) / 1e9, sec_s, load_avg());
+    printf("4096: arena bytes for this section %.2f GB, %.0f s\n", (a->used - used0) / 1e9,
+           sec_s);
+    return 0;
 }
 
 int main(void)
@@ -271,20 +519,12 @@ int main(void)
             return 1;
         }
     }
-    T.sx = T.plan.sx;
-    T.sy = T.plan.sy;
-    T.hgt = arena_push_array(&a, (size_t)SIDE * SIDE, sizeof(float), 64);
-    T.col = arena_push_array(&a, (size_t)SIDE * SIDE, sizeof(uint32_t), 64);
-    int tw = SIDE / TILES;
-    for (int J = 0; J < SIDE; J++)
-        for (int I = 0; I < SIDE; I++) {
-            T.hgt[(size_t)J * SIDE + I] = (float)(vtm_height_at(&T.plan, I, J) * T.plan.vscale *
-                                                  T.plan.dz);
-            const volume *v = &T.res.vols[(J / tw) * TILES + I / tw];
-            int i = I % tw, j = J % tw;
-            int k = v->top[(size_t)j * v->nx + i];
-            T.col[(size_t)J * SIDE + I] = volume_get(v, i, j, k > 0 ? k - 1 : 0);
-        }
+    T.side = SIDE;
+    T.tiles = TILES;
+    if (terrain_maps(&T, &a)) {
+        fprintf(stderr, "bench_render: no memory for the height map\n");
+        return 1;
+    }
     double lo[3], hi[3];
     scene_bounds(&T.s, lo, hi);
     double far_m = sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1])) + 1000;
@@ -305,7 +545,7 @@ int main(void)
                 "are pessimistic when it exceeds the core count).\n\n", load_avg());
     fprintf(md, "| renderer | size | threads | median ms | p99 ms | fps | PSNR vs reference dB | "
                 "steps/ray |\n|---|---|---|---|---|---|---|---|\n");
-    fprintf(csv, "renderer,width,height,threads,median_ms,p99_ms,psnr_db,steps_per_ray\n");
+    fprintf(csv, "renderer,width,height,threads,median_ms,p99_ms,psnr_db,steps_per_ray,terrain\n");
     static const int sizes[2][2] = {{640, 480}, {1280, 720}};
     int nsizes = quick ? 1 : 2;
     render_desc rd = {.max_w = 1280, .max_h = 720, .max_instances = T.res.count, .workers = 2,
@@ -345,7 +585,7 @@ int main(void)
         for (int r = 0; r < n; r++) {
             view vw;
             camera cam;
-            path_view(r % frames, frames, &vw);
+            path_view(&T, r % frames, frames, &vw);
             camera_from_angles(&cam, vw.eye, vw.yaw, vw.pitch, vw.roll, 60, &e);
             camera_set_range(&cam, 0.5, far_m, &e);
             render_stats st;
@@ -367,7 +607,7 @@ int main(void)
         camera cams[MAX_FRAMES];
         view views[MAX_FRAMES];
         for (int f = 0; f < frames; f++) {
-            path_view(f, frames, &views[f]);
+            path_view(&T, f, frames, &views[f]);
             camera_from_angles(&cams[f], views[f].eye, views[f].yaw, views[f].pitch,
                                views[f].roll, 60, &e);
             camera_set_range(&cams[f], 0.5, far_m, &e);
@@ -392,9 +632,9 @@ int main(void)
                 fprintf(md, "| vtr %s | %dx%d | %d | %.2f | %.2f | %.1f | %.2f | %.1f |\n",
                         render_quality_name((vf_quality)q), w, h, th, med, p99, 1000.0 / med,
                         psnr, spr);
-                fprintf(csv, "vtr_%s,%d,%d,%d,%.3f,%.3f,%.3f,%.2f\n",
+                fprintf(csv, "vtr_%s,%d,%d,%d,%.3f,%.3f,%.3f,%.2f,%d\n",
                         render_quality_name((vf_quality)q), w, h, th, med, p99, psnr,
-                        spr);
+                        spr, SIDE);
                 fflush(stdout);
             }
         /* the terrain fast paths (render_hf, render_sweep), balanced knobs */
@@ -414,31 +654,21 @@ int main(void)
                        "%.1f steps/ray\n", nm, w, h, th, med, p99, psnr, spr);
                 fprintf(md, "| vtr balanced --%s | %dx%d | %d | %.2f | %.2f | %.1f | %.2f | "
                             "%.1f |\n", nm, w, h, th, med, p99, 1000.0 / med, psnr, spr);
-                fprintf(csv, "vtr_balanced_%s,%d,%d,%d,%.3f,%.3f,%.3f,%.2f\n", nm, w, h, th, med,
-                        p99, psnr, spr);
+                fprintf(csv, "vtr_balanced_%s,%d,%d,%d,%.3f,%.3f,%.3f,%.2f,%d\n", nm, w, h, th,
+                        med, p99, psnr, spr, SIDE);
                 fflush(stdout);
             }
         /* baselines, same path */
         for (int th = 1; th <= 2; th++) {
-            int n = 0;
-            for (int f = 0; f < frames; f++)
-                for (int r = 0; r < reps; r++) {
-                    column_ctx cc = {.yaw = views[f].yaw * M_PI / 180,
-                                     .pitch = views[f].pitch * M_PI / 180, .fov = M_PI / 3,
-                                     .w = w, .h = h, .img = img, .far_m = far_m};
-                    memcpy(cc.eye, views[f].eye, sizeof cc.eye);
-                    uint64_t a0 = plat_now_ns();
-                    pool_run(th == 1 ? p1 : p2, column_job, &cc, (uint32_t)w);
-                    times[n++] = (double)(plat_now_ns() - a0) / 1e6;
-                }
-            qsort(times, (size_t)n, sizeof times[0], cmp_d);
-            double med = times[n / 2], p99 = times[(int)ceil(0.99 * n) - 1];
+            double med, p99;
+            measure_column(th == 1 ? p1 : p2, &T, views, frames, reps, w, h, img, far_m, times,
+                           &med, &p99);
             med_col[si][th - 1] = med;
             printf("%-10s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f\n", "column", w, h, th, med,
                    p99);
             fprintf(md, "| column (Comanche) | %dx%d | %d | %.2f | %.2f | %.1f | - | - |\n", w, h,
                     th, med, p99, 1000.0 / med);
-            fprintf(csv, "column,%d,%d,%d,%.3f,%.3f,,\n", w, h, th, med, p99);
+            fprintf(csv, "column,%d,%d,%d,%.3f,%.3f,,,%d\n", w, h, th, med, p99, SIDE);
         }
         if (si == 0) { /* the naive marcher is slow: one size, 2 frames, 2 threads */
             int n = 0;
@@ -454,7 +684,7 @@ int main(void)
             printf("%-10s %4dx%-4d 2 thr: median %8.2f ms\n", "naive", w, h, times[n / 2]);
             fprintf(md, "| naive fixed-step marcher | %dx%d | 2 | %.2f | %.2f | %.2f | - | - |\n",
                     w, h, times[n / 2], times[n - 1], 1000.0 / times[n / 2]);
-            fprintf(csv, "naive,%d,%d,2,%.3f,%.3f,,\n", w, h, times[n / 2], times[n - 1]);
+            fprintf(csv, "naive,%d,%d,2,%.3f,%.3f,,,%d\n", w, h, times[n / 2], times[n - 1], SIDE);
         }
     }
     /* The same terrain with vfly render's default Gaussian splat (sigma 1
@@ -493,7 +723,7 @@ int main(void)
         camera cams[MAX_FRAMES];
         for (int f = 0; f < frames; f++) {
             view vw;
-            path_view(f, frames, &vw);
+            path_view(&T, f, frames, &vw);
             camera_from_angles(&cams[f], vw.eye, vw.yaw, vw.pitch, vw.roll, 60, &e);
             camera_set_range(&cams[f], 0.5, far_m, &e);
             render_opts o;
@@ -521,10 +751,10 @@ int main(void)
                         render_quality_name((vf_quality)q),
                         on == 2 ? "yes, --coherent" : (on ? "yes" : "no"), med, p99, psnr,
                         spr);
-                fprintf(csv, "vtr_%s_splat%s,%d,%d,2,%.3f,%.3f,%.3f,%.2f\n",
+                fprintf(csv, "vtr_%s_splat%s,%d,%d,2,%.3f,%.3f,%.3f,%.2f,%d\n",
                         render_quality_name((vf_quality)q),
                         on == 2 ? "_surface_coherent" : (on ? "_surface" : ""), w, h, med, p99,
-                        psnr, spr);
+                        psnr, spr, SIDE);
                 fflush(stdout);
             }
     }
@@ -560,6 +790,13 @@ int main(void)
             psnr_swp[big] >= 35 ? "yes" : "no");
     fprintf(md, "| balanced --sweep within 2x of the column renderer | %.1fx its time | %s |\n",
             swp / med_col[big][1], swp <= 2 * med_col[big][1] ? "yes" : "no");
+    const char *skip = getenv("VF_BENCH_SKIP_4K");
+    if (skip && *skip && strcmp(skip, "0")) {
+        printf("4096^2 terrain skipped (VF_BENCH_SKIP_4K)\n");
+        fprintf(md, "\n4096x4096 terrain skipped (VF_BENCH_SKIP_4K).\n");
+    } else if (bench_4k(&a, p1, p2, &crop, md, csv, frames, reps, nsizes, ref, img)) {
+        return 1;
+    }
     fprintf(md, "\nLoad average at end: %.2f.\n", load_avg());
     fclose(md);
     fclose(csv);
