@@ -37,9 +37,11 @@ void render_opts_preset(render_opts *o, vf_quality q)
         o->refine = 1;
         o->normal = RENDER_NORMAL_CENTRAL;
         o->media_step = 2.0f;
-        /* the sweep's lines 2 px apart: 1.7x fewer instructions per frame
-         * for -0.6 dB on the 1024^2 bench at 1280x720, -3 dB at 384x216 */
+        /* the sweep: lines 2 px apart, refined at tolerance 8: 2.6x fewer
+         * instructions per 1280x720 bench frame than every 1 px line walked,
+         * for -1.4 dB (docs/rendering.md) */
         o->sweep_spacing = 2.0f;
+        o->sweep_tol = 8;
         break;
     case VF_QUALITY_BALANCED:
         o->step = 0.5f;
@@ -47,6 +49,8 @@ void render_opts_preset(render_opts *o, vf_quality q)
         o->refine = 2;
         o->normal = RENDER_NORMAL_CENTRAL;
         o->media_step = 1.0f;
+        /* the sweep refined at tolerance 8: 1.65x fewer instructions, -0.4 dB */
+        o->sweep_tol = 8;
         break;
     case VF_QUALITY_HIGH:
         o->step = 0.25f;
@@ -98,6 +102,9 @@ vf_status render_opts_check(const render_opts *o, vf_err *e)
     if (!(o->threshold > 0.0f && o->threshold < 255.0f))
         return err_set(e, VF_ERR_INVALID, "render: threshold %g (want 0 < t < 255)",
                        o->threshold);
+    if (o->sweep_tol < 0 || o->sweep_tol > 255)
+        return err_set(e, VF_ERR_INVALID, "render: sweep tolerance %d (want 0..255)",
+                       o->sweep_tol);
     if (!(o->sweep_spacing == 0.0f || (o->sweep_spacing >= 1.0f && o->sweep_spacing <= 4.0f)))
         return err_set(e, VF_ERR_INVALID, "render: sweep spacing %g pixels (want 1..4, or 0)",
                        o->sweep_spacing);
@@ -318,7 +325,7 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
     if (o->sweep && o->ssaa == 1 && rc->swbuf && render_sweep_matches(o->sweep, s, o->threshold)) {
         uint64_t steps = 0, miss = 0;
         render_sweep_run(rc, p, o->sweep, c, o->sweep_spacing > 0.0f ? o->sweep_spacing : 1.0,
-                         &steps, &miss);
+                         o->sweep_tol, &steps, &miss);
         if (st) {
             st->steps = steps;
             st->misses = miss;

@@ -48,6 +48,10 @@ typedef struct render_opts {
                              NULL (default) = off */
     float sweep_spacing;  /* line sweep: the most pixels between two lines on a pixel row,
                              1..4 (0 = 1); wider is faster and blurs across the lines */
+    int sweep_tol;        /* line sweep refinement: 0 = every line walked; 1..255 = the
+                             even lines first, then on each odd line the rows where its
+                             two neighbours differ by less than this on every channel
+                             take their mean instead of a walk (edges are still walked) */
 } render_opts;
 
 /* The knobs of a quality preset (VF_QUALITY_* from vfly.h); see

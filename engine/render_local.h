@@ -68,6 +68,12 @@ typedef struct sweep_frame {
     double ez;       /* eye height above the grid's gz0, metres */
     sweep_region r;  /* the region being rendered */
     uint32_t *buf;   /* r.k x r.hv samples */
+    int32_t *rows;   /* per line: the first and last row it sampled (v0 > v1: none) */
+    int32_t nrows;   /* lines rows holds */
+    int pass;        /* 0: every line; -n: every n-th line; n > 0: refining the lines
+                        halfway between lines 2n apart (walked before) */
+    uint32_t tol;    /* refining: a row whose two neighbour samples differ by less than
+                        this on every channel takes their mean instead of a walk */
     uint64_t *wsteps; /* per worker, 8 apart */
     uint32_t horizon; /* the fog colour, RGB8 */
     uint16_t fog_lut[SWEEP_FOG_LUT + 1]; /* exp(-depth) in 1/256 */
@@ -181,10 +187,11 @@ vf_status render_shade_local(const scene_inst *si, const float sun[3], const flo
                              float c[3]);
 
 /* Renders rc->f (set up by render_frame) with the line sweep of sw, lines
- * at most spacing (>= 1) pixels apart on a row; adds cells walked and sky
- * samples to *steps and *miss. */
+ * at most spacing (>= 1) pixels apart on a row, refined with tolerance tol
+ * (render_opts.sweep_tol; 0 = every line walked); adds cells walked and
+ * sky samples to *steps and *miss. */
 void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw, const camera *c,
-                      double spacing, uint64_t *steps, uint64_t *miss);
+                      double spacing, int tol, uint64_t *steps, uint64_t *miss);
 
 /* Height (voxel units) where the trilinear density of terrain instance si
  * along the vertical through voxel-space (x, y) first exceeds thr from

@@ -40,6 +40,11 @@
  * group's samples of one row together (index (k / G * hv + v) * G + k % G),
  * so a row's pixels read neighbouring lines from one cache line. */
 #define SWEEP_GROUP 16
+/* Refinement (render_opts.sweep_tol): the first pass walks every
+ * SWEEP_REFINE-th line (a power of two, at most SWEEP_GROUP). */
+#ifndef SWEEP_REFINE
+#define SWEEP_REFINE 4
+#endif
 
 static inline size_t sample_at(unsigned k, unsigned v, unsigned hv)
 {
@@ -402,12 +407,19 @@ static size_t region_cap(int wu, int hv)
     return ((size_t)2 * (size_t)hv + (size_t)wu + 8 + SWEEP_GROUP) * (size_t)hv;
 }
 
+/* Lines whose row ranges the buffer's tail keeps (regions with more lines
+ * are swept without refinement). */
+static size_t range_lines(int max_w, int max_h)
+{
+    return 3 * (size_t)(max_w > max_h ? max_w : max_h) + 64;
+}
+
 size_t render_sweep_buffer_bytes(int max_w, int max_h)
 {
     if (max_w < 1 || max_h < 1)
         return 0;
     size_t a = region_cap(max_w, max_h), b = region_cap(max_h, max_w);
-    return (a > b ? a : b) * sizeof(uint32_t);
+    return ((a > b ? a : b) + 2 * range_lines(max_w, max_h)) * sizeof(uint32_t);
 }
 
 /* ---- frame -------------------------------------------------------------- */
@@ -589,6 +601,29 @@ static const int skip_levels[] = {6, 3};
 #define NSKIP ((int)(sizeof skip_levels / sizeof skip_levels[0]))
 #define SKIP_FINEST 3 /* the last of skip_levels: each contains the next */
 
+/* Refinement: 1 when samples a and b differ by less than tol (1..255) on
+ * every channel, with their rounded mean (blend(a, b, 128)) in *m. */
+static inline int smooth_mean(uint32_t a, uint32_t b, uint32_t tol, uint32_t *m)
+{
+#if defined(__SSE2__)
+    __m128i x = _mm_cvtsi32_si128((int)a), y = _mm_cvtsi32_si128((int)b);
+    __m128i d = _mm_or_si128(_mm_subs_epu8(x, y), _mm_subs_epu8(y, x));
+    __m128i over = _mm_subs_epu8(d, _mm_set1_epi8((char)(tol - 1u)));
+    if ((uint32_t)_mm_cvtsi128_si32(over) & 0xFFFFFFu)
+        return 0;
+    *m = (uint32_t)_mm_cvtsi128_si32(_mm_avg_epu8(x, y)); /* (a + b + 1) >> 1 */
+    return 1;
+#else
+    for (int c = 0; c < 24; c += 8) {
+        int d = (int)((a >> c) & 255u) - (int)((b >> c) & 255u);
+        if ((uint32_t)(d < 0 ? -d : d) >= tol)
+            return 0;
+    }
+    *m = blend(a, b, 128u);
+    return 1;
+#endif
+}
+
 /* Output of one line: sample v goes to out[v * SWEEP_GROUP]. */
 #define OUT(v) out[(size_t)(v) * SWEEP_GROUP]
 
@@ -600,6 +635,9 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
     const sweep_region *r = &sf->r;
     const render_sweep *sw = sf->sw;
     uint32_t *out = sf->buf + sample_at(k, 0, (unsigned)r->hv);
+    int32_t *rows = (int)k < sf->nrows ? sf->rows + 2 * (size_t)k : NULL;
+    if (rows)
+        rows[0] = 1, rows[1] = 0; /* none, until the rows are known */
     double pu = r->x0 + (double)k * r->dx;
     double g = (pu - r->vu) / (r->vref - r->vv); /* u = vu + g (v - vv) */
     /* rows whose crossing lies in [-0.5 - dx, wu + 0.5 + dx] (pixels
@@ -623,6 +661,29 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
         v1 = a1 < -1.0 ? -1 : (int)a1;
     if (v0 > v1)
         return;
+    if (rows)
+        rows[0] = v0, rows[1] = v1;
+    /* Refinement (pass 2, odd lines): rows sampled by both neighbours whose
+     * samples differ by less than tol per channel take their mean instead
+     * of a walk. Skipping a ray leaves the walk where it is: the next
+     * ray's hit lies no nearer (rays are in order of elevation). */
+    int rlo = 1, rhi = 0;
+    const uint32_t *na = NULL, *nb = NULL;
+    const uint32_t tol = sf->tol;
+    const int hn = sf->pass; /* neighbours k - hn and k + hn */
+    if (hn > 0 && (int)k + hn < r->k && (int)k + hn < sf->nrows) {
+        const int32_t *ra = sf->rows + 2 * (size_t)(k - (unsigned)hn), *rb = ra + 4 * hn;
+        rlo = ra[0] > rb[0] ? ra[0] : rb[0];
+        rhi = ra[1] < rb[1] ? ra[1] : rb[1];
+        rlo = rlo > v0 ? rlo : v0;
+        rhi = rhi < v1 ? rhi : v1;
+        na = sf->buf + sample_at(k - (unsigned)hn, 0, (unsigned)r->hv);
+        nb = sf->buf + sample_at(k + (unsigned)hn, 0, (unsigned)r->hv);
+    }
+    uint32_t mean = 0;
+#define SMOOTH(v) ((v) >= rlo && (v) <= rhi &&                                                  \
+                   smooth_mean(na[(size_t)(v) * SWEEP_GROUP], nb[(size_t)(v) * SWEEP_GROUP], tol, \
+                               &mean))
     /* Directions along the line are affine in the row: d(v) = dA + v dB
      * (v the row centre), with d . fwd = 1. */
     double xa, ya, xb, yb, dA[3], dB[3], d1[3];
@@ -687,6 +748,12 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
         dxy = dxy > lim_ ? dxy : lim_; /* straight up or down: a vanishing sideways run */     \
         slope = dz_ / dxy;                                                                     \
     } while (0)
+    while (vi != vend && SMOOTH(vi)) {
+        OUT(vi) = mean;
+        vi += step;
+    }
+    if (vi == vend)
+        goto walked;
     if (s0 <= s1) {
         SETUP_RAY();
         const double ez = sf->ez, zmax = (double)sw->zmax, ex = sf->ex, ey = sf->ey;
@@ -811,6 +878,10 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
                     OUT(vi) = c;
                 }
                 vi += step;
+                while (vi != vend && SMOOTH(vi)) {
+                    OUT(vi) = mean;
+                    vi += step;
+                }
                 if (vi == vend)
                     goto walked;
                 SETUP_RAY(); /* (blocks are re-tried when the walk enters the next one) */
@@ -833,11 +904,16 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
     }
 walked:
     for (; vi != vend; vi += step) {
+        if (SMOOTH(vi)) {
+            OUT(vi) = mean;
+            continue;
+        }
         SETUP_RAY();
         OUT(vi) = sky_rgb(sw, slope / sqrt(1.0 + slope * slope));
         skies++;
     }
 #undef SETUP_RAY
+#undef SMOOTH
     rc->wsteps[(size_t)worker * 8] += cells;
     rc->wsteps[(size_t)worker * 8 + 1] += skies;
 }
@@ -846,8 +922,11 @@ walked:
 static void line_job(void *ctx, uint32_t grp, uint32_t worker)
 {
     const sweep_job *jb = ctx;
-    int k1 = (int)(grp + 1) * SWEEP_GROUP, kn = jb->rc->sf.r.k;
-    for (int k = (int)grp * SWEEP_GROUP; k < k1 && k < kn; k++)
+    /* pass 0: every line; -n: every n-th line; n > 0: the lines between
+     * those n before and after them */
+    int k1 = (int)(grp + 1) * SWEEP_GROUP, kn = jb->rc->sf.r.k, pass = jb->rc->sf.pass;
+    int inc = pass < 0 ? -pass : (pass > 0 ? 2 * pass : 1);
+    for (int k = (int)grp * SWEEP_GROUP + (pass > 0 ? pass : 0); k < k1 && k < kn; k += inc)
         line_one(jb, (uint32_t)k, worker);
 }
 
@@ -920,26 +999,38 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
     const __m128i zero = _mm_setzero_si128(), c256 = _mm_set1_epi16(256),
                   half = _mm_set1_epi16(128);
     const __m128d step2 = _mm_set1_pd(2.0 * c1), lane = _mm_set_pd(c1, 0.0);
+    const __m128i kmaxv = _mm_set1_epi32((int)kmax), gmask = _mm_set1_epi32(SWEEP_GROUP - 1),
+                  gsv = _mm_set1_epi32((int)gstride), gnextv = _mm_set1_epi32((int)gnext),
+                  one32 = _mm_set1_epi32(1), wmask = _mm_set1_epi32(255);
     for (; ui + 3 <= u1; ui += 4) {
         __m128d ka = _mm_add_pd(_mm_set1_pd(c0 + (double)ui * c1), lane);
         __m128i kv = _mm_unpacklo_epi64(_mm_cvttpd_epi32(ka),
                                         _mm_cvttpd_epi32(_mm_add_pd(ka, step2)));
-        uint32_t kfs[4], ca[4], cb[4];
-        _mm_storeu_si128((__m128i *)kfs, kv);
-        uint16_t w[8];
-        for (int j = 0; j < 4; j++) {
-            unsigned k0 = kfs[j] >> 8;
-            k0 = k0 > kmax ? kmax : k0;
-            const uint32_t *p0 = row + (k0 / SWEEP_GROUP) * gstride + k0 % SWEEP_GROUP;
-            ca[j] = p0[0];
-            /* line k0 + 1: the next slot, or the next group's first */
-            cb[j] = p0[k0 % SWEEP_GROUP == SWEEP_GROUP - 1 ? gnext : 1];
-        }
-        for (int j = 0; j < 4; j++) {
-            w[2 * j] = w[2 * j + 1] = (uint16_t)(kfs[j] & 255u);
-        }
-        __m128i A = _mm_loadu_si128((const __m128i *)ca), B = _mm_loadu_si128((const __m128i *)cb);
-        __m128i W = _mm_loadu_si128((const __m128i *)w); /* w0 w0 w1 w1 w2 w2 w3 w3 */
+        /* k0 = min(kf >> 8, kmax); its slot (k0 / G) gstride + k0 % G and
+         * line k0 + 1's: the next slot, or the next group's first */
+        __m128i k0v = _mm_srli_epi32(kv, 8);
+        __m128i gt = _mm_cmpgt_epi32(k0v, kmaxv);
+        k0v = _mm_or_si128(_mm_and_si128(gt, kmaxv), _mm_andnot_si128(gt, k0v));
+        _Static_assert(SWEEP_GROUP == 16, "the shift below is log2 SWEEP_GROUP");
+        __m128i grp = _mm_srli_epi32(k0v, 4), slot = _mm_and_si128(k0v, gmask);
+        __m128i m02 = _mm_mul_epu32(grp, gsv), m13 = _mm_mul_epu32(_mm_srli_epi64(grp, 32), gsv);
+        __m128i off = _mm_add_epi32(
+            _mm_unpacklo_epi32(_mm_shuffle_epi32(m02, _MM_SHUFFLE(3, 1, 2, 0)),
+                               _mm_shuffle_epi32(m13, _MM_SHUFFLE(3, 1, 2, 0))),
+            slot);
+        __m128i last = _mm_cmpeq_epi32(slot, gmask);
+        __m128i off1 = _mm_add_epi32(
+            off, _mm_or_si128(_mm_and_si128(last, gnextv), _mm_andnot_si128(last, one32)));
+        uint32_t oa[4], ob[4];
+        _mm_storeu_si128((__m128i *)oa, off);
+        _mm_storeu_si128((__m128i *)ob, off1);
+        __m128i A = _mm_set_epi32((int)row[oa[3]], (int)row[oa[2]], (int)row[oa[1]],
+                                  (int)row[oa[0]]);
+        __m128i B = _mm_set_epi32((int)row[ob[3]], (int)row[ob[2]], (int)row[ob[1]],
+                                  (int)row[ob[0]]);
+        /* weights kf & 255 as w0 w0 w1 w1 w2 w2 w3 w3 */
+        __m128i w4 = _mm_and_si128(kv, wmask);
+        __m128i W = _mm_unpacklo_epi16(_mm_packs_epi32(w4, w4), _mm_packs_epi32(w4, w4));
         __m128i Wlo = _mm_unpacklo_epi16(W, W), Whi = _mm_unpackhi_epi16(W, W);
         __m128i lo = _mm_add_epi16(
             _mm_add_epi16(_mm_mullo_epi16(_mm_unpacklo_epi8(A, zero), _mm_sub_epi16(c256, Wlo)),
@@ -982,7 +1073,7 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
 }
 
 void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw, const camera *c,
-                      double spacing, uint64_t *steps, uint64_t *miss)
+                      double spacing, int tol, uint64_t *steps, uint64_t *miss)
 {
     rframe *f = &rc->f;
     sweep_frame *sf = &rc->sf;
@@ -994,7 +1085,11 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw, const cam
         jb.up[i] = c->up[i];
     }
     sf->sw = sw;
+    size_t nr = range_lines(rc->d.max_w, rc->d.max_h), cap = rc->swcap - 2 * nr;
     sf->buf = rc->swbuf;
+    sf->rows = (int32_t *)(rc->swbuf + cap);
+    sf->nrows = (int32_t)nr;
+    sf->tol = tol > 0 ? (uint32_t)tol : 0u;
     sf->wsteps = rc->wsteps;
     double zf = c->fwd[2];
     if (fabs(zf) < 1e-12)
@@ -1017,17 +1112,27 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw, const cam
         sf->fog_lut[SWEEP_FOG_LUT] = 0;
     }
     for (int id = 0; id < 4; id++) {
-        if (!region_setup(sf, f, id, rc->swcap, spacing))
+        if (!region_setup(sf, f, id, cap, spacing))
             continue;
-        if (p) {
-            pool_run(p, line_job, &jb, (uint32_t)((sf->r.k + SWEEP_GROUP - 1) / SWEEP_GROUP));
+        /* refining: every SWEEP_REFINE-th line, then the lines halfway
+         * between, down to every line */
+        int refine = sf->tol > 0 && sf->r.k <= sf->nrows;
+        uint32_t groups = (uint32_t)((sf->r.k + SWEEP_GROUP - 1) / SWEEP_GROUP);
+        for (int h = refine ? SWEEP_REFINE : 0; h >= 0; h = h > 1 ? h / 2 : -1) {
+            sf->pass = h == SWEEP_REFINE ? -h : h;
+            if (p)
+                pool_run(p, line_job, &jb, groups);
+            else
+                for (uint32_t g = 0; g < groups; g++)
+                    line_job(&jb, g, 0);
+            if (!refine)
+                break;
+        }
+        if (p)
             pool_run(p, row_job, &jb, (uint32_t)sf->r.hv);
-        } else {
-            for (int k = 0; k < (sf->r.k + SWEEP_GROUP - 1) / SWEEP_GROUP; k++)
-                line_job(&jb, (uint32_t)k, 0);
+        else
             for (int v = 0; v < sf->r.hv; v++)
                 row_job(&jb, (uint32_t)v, 0);
-        }
     }
     for (int w = 0; w < rc->d.workers; w++) {
         *steps += rc->wsteps[(size_t)w * 8];

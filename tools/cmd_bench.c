@@ -550,6 +550,14 @@ static int quality_rows(qrow *rows, int max)
         snprintf(rows[n++].name, sizeof rows[0].name, "balanced, sweep, lines %g px",
                  spacing[i]);
     }
+    static const int tol[] = {4, 8, 16};
+    for (int i = 0; i < 3; i++) { /* the sweep's refinement tolerance */
+        rows[n].o = base;
+        rows[n].o.sweep_tol = tol[i];
+        rows[n].scale_pct = 100;
+        rows[n].path = 2;
+        snprintf(rows[n++].name, sizeof rows[0].name, "balanced, sweep, refine tol %d", tol[i]);
+    }
     return n;
 }
 

@@ -1,10 +1,16 @@
-/* Suite: sweep_spacing — the line sweep's line spacing knob
- * (render_opts.sweep_spacing, vfly render --sweep-spacing): frames at 1, 2
- * and 3 px are byte-identical inline and on pools of 1 and 2 workers; a
- * wider spacing changes the image (the knob acts) but stays close to the
- * 1 px frame; the presets carry their documented spacing; values outside
- * 1..4 (and NaN) are VF_ERR_INVALID with the frame left untouched, and the
- * command line refuses them with one clean error. */
+/* Suite: sweep_knobs — the line sweep's speed/accuracy knobs:
+ *   - line spacing (render_opts.sweep_spacing, vfly render --sweep-spacing):
+ *     frames at 1, 2 and 3 px are byte-identical inline and on pools of 1
+ *     and 2 workers; a wider spacing changes the image (the knob acts) but
+ *     stays close to the 1 px frame;
+ *   - refinement (render_opts.sweep_tol, --sweep-tol): the same for
+ *     tolerances 1, 8 and 32, which walk fewer cells and trace fewer sky
+ *     samples as the tolerance grows, and tolerance 8 stays above 40 dB
+ *     against every line walked;
+ *   - the presets carry their documented values;
+ *   - bad values (spacing outside 1..4, NaN; tolerance outside 0..255) are
+ *     VF_ERR_INVALID with the frame left untouched, and the command line
+ *     refuses them with one clean error. */
 #include <check.h>
 #include <math.h>
 #include <stdio.h>
@@ -77,19 +83,28 @@ static void view_cam(int i, camera *c)
     ck_assert_int_eq(camera_set_range(c, 0.5, 2000, &e), VF_OK);
 }
 
-static void render_at(spacing_rig *r, pool *p, const camera *c, float spacing, uint8_t *img)
+static render_stats render_with(spacing_rig *r, pool *p, const camera *c, float spacing, int tol,
+                                uint8_t *img)
 {
     render_opts o;
     render_opts_preset(&o, VF_QUALITY_BALANCED);
     o.coherent = r->hf;
     o.sweep = r->sw;
     o.sweep_spacing = spacing;
+    o.sweep_tol = tol;
     render_stats st;
     vf_err e;
     ck_assert_msg(render_frame(r->rc, p, &r->s, c, &o, img, W, H, (size_t)W * 3, &st, &e) ==
                       VF_OK,
                   "%s", e.msg);
     ck_assert_int_eq(st.swept, 1);
+    return st;
+}
+
+/* Spacing alone: every line walked. */
+static void render_at(spacing_rig *r, pool *p, const camera *c, float spacing, uint8_t *img)
+{
+    render_with(r, p, c, spacing, 0, img);
 }
 
 START_TEST(spacing_deterministic_and_close)
@@ -136,14 +151,65 @@ START_TEST(spacing_deterministic_and_close)
 }
 END_TEST
 
+START_TEST(refine_deterministic_and_close)
+{
+    spacing_rig r;
+    rig_make(&r);
+    size_t fb = (size_t)W * H * 3;
+    uint8_t *base = arena_push(&A, fb, 64), *img = arena_push(&A, fb, 64);
+    uint8_t *other = arena_push(&A, fb, 64);
+    ck_assert_ptr_nonnull(other);
+    pool *p1, *p2;
+    vf_err e;
+    ck_assert_int_eq(pool_create(&A, 1, &p1, &e), VF_OK);
+    ck_assert_int_eq(pool_create(&A, 2, &p2, &e), VF_OK);
+    static const int tol[] = {1, 8, 32};
+    for (int vi = 0; vi < 3; vi++) {
+        camera c;
+        view_cam(vi, &c);
+        render_stats s0 = render_with(&r, NULL, &c, 1.0f, 0, base);
+        uint64_t prev_cells = s0.steps, prev_sky = s0.misses;
+        for (int k = 0; k < 3; k++) {
+            render_stats st = render_with(&r, NULL, &c, 1.0f, tol[k], img);
+            pool *ps[2] = {p1, p2};
+            for (int q = 0; q < 2; q++) {
+                render_with(&r, ps[q], &c, 1.0f, tol[k], other);
+                ck_assert_msg(memcmp(img, other, fb) == 0, "view %d tol %d: %d workers differ", vi,
+                              tol[k], q + 1);
+            }
+            /* fewer walks as the tolerance grows */
+            ck_assert_msg(st.steps <= prev_cells && st.misses <= prev_sky,
+                          "view %d tol %d: %llu cells %llu sky after %llu %llu", vi, tol[k],
+                          (unsigned long long)st.steps, (unsigned long long)st.misses,
+                          (unsigned long long)prev_cells, (unsigned long long)prev_sky);
+            prev_cells = st.steps;
+            prev_sky = st.misses;
+            double ps_db = render_psnr(base, img, W, H, (size_t)W * 3);
+            if (tol[k] == 8)
+                ck_assert_msg(ps_db > 40.0, "view %d tol 8: %.2f dB from every line walked", vi,
+                              ps_db);
+        }
+        ck_assert_msg(prev_cells + prev_sky < s0.steps + s0.misses,
+                      "view %d: tolerance 32 walked as much as 0", vi);
+    }
+    pool_destroy(p1);
+    pool_destroy(p2);
+}
+END_TEST
+
 START_TEST(spacing_presets)
 {
     render_opts o;
     render_opts_preset(&o, VF_QUALITY_FAST);
     ck_assert(o.sweep_spacing == 2.0f);
-    for (int q = VF_QUALITY_BALANCED; q <= VF_QUALITY_REFERENCE; q++) {
+    ck_assert_int_eq(o.sweep_tol, 8);
+    render_opts_preset(&o, VF_QUALITY_BALANCED);
+    ck_assert(o.sweep_spacing == 0.0f);
+    ck_assert_int_eq(o.sweep_tol, 8);
+    for (int q = VF_QUALITY_HIGH; q <= VF_QUALITY_REFERENCE; q++) {
         render_opts_preset(&o, (vf_quality)q);
         ck_assert(o.sweep_spacing == 0.0f);
+        ck_assert_int_eq(o.sweep_tol, 0);
     }
 }
 END_TEST
@@ -172,6 +238,21 @@ START_TEST(spacing_bad_values)
         for (size_t k = 0; k < fb; k++)
             ck_assert_int_eq(img[k], 0xA5);
     }
+    static const int badtol[] = {-1, 256, 1000};
+    for (int i = 0; i < 3; i++) {
+        render_opts o;
+        render_opts_preset(&o, VF_QUALITY_BALANCED);
+        o.coherent = r.hf;
+        o.sweep = r.sw;
+        o.sweep_tol = badtol[i];
+        memset(img, 0xA5, fb);
+        vf_err e;
+        ck_assert_int_eq(render_frame(r.rc, NULL, &r.s, &c, &o, img, W, H, (size_t)W * 3, NULL, &e),
+                         VF_ERR_INVALID);
+        ck_assert_msg(strstr(e.msg, "sweep tolerance") != NULL, "%s", e.msg);
+        for (size_t k = 0; k < fb; k++)
+            ck_assert_int_eq(img[k], 0xA5);
+    }
 }
 END_TEST
 
@@ -181,7 +262,7 @@ static int run_vfly(char *const argv[], char *out, size_t cap)
     const char *b = getenv("VF_BUILD");
     char exe[512], log[512];
     snprintf(exe, sizeof exe, "%s/vfly", b && *b ? b : "build");
-    snprintf(log, sizeof log, "%s/test_sweep_spacing.log", b && *b ? b : "build");
+    snprintf(log, sizeof log, "%s/test_sweep_knobs.log", b && *b ? b : "build");
     pid_t pid = fork();
     ck_assert_int_ge(pid, 0);
     if (pid == 0) {
@@ -207,10 +288,10 @@ START_TEST(spacing_command_line)
 {
     char img[512], out[8192];
     const char *b = getenv("VF_BUILD");
-    snprintf(img, sizeof img, "%s/test_sweep_spacing.ppm", b && *b ? b : "build");
+    snprintf(img, sizeof img, "%s/test_sweep_knobs.ppm", b && *b ? b : "build");
     char *ok[] = {"vfly", "render", "assets/jacksboro_elev_403x344_s16le.raw", "--size", "64x36",
-                  "--path", "sweep", "--sweep-spacing", "2.5", "--threads", "1", "--out", img,
-                  NULL};
+                  "--path", "sweep", "--sweep-spacing", "2.5", "--sweep-tol", "12", "--threads",
+                  "1", "--out", img, NULL};
     ck_assert_msg(run_vfly(ok, out, sizeof out) == 0, "%s", out);
     ck_assert_msg(strstr(out, "path: sweep") != NULL, "%s", out);
     ck_assert_int_eq(access(img, F_OK), 0);
@@ -224,16 +305,26 @@ START_TEST(spacing_command_line)
                       "'%s': %s", bad[i], out);
         ck_assert_int_ne(access(img, F_OK), 0);
     }
+    static const char *badtol[] = {"-1", "256", "2.5", "x"};
+    for (int i = 0; i < 4; i++) {
+        char *argv[] = {"vfly", "render", "assets/jacksboro_elev_403x344_s16le.raw", "--size",
+                        "64x36", "--sweep-tol", (char *)badtol[i], "--out", img, NULL};
+        ck_assert_int_ne(run_vfly(argv, out, sizeof out), 0);
+        ck_assert_msg(strstr(out, "vfly: --sweep-tol: expected 0..255") != NULL, "'%s': %s",
+                      badtol[i], out);
+        ck_assert_int_ne(access(img, F_OK), 0);
+    }
 }
 END_TEST
 
 int main(void)
 {
-    Suite *s = suite_create("sweep_spacing");
+    Suite *s = suite_create("sweep_knobs");
     TCase *tc = tcase_create("core");
     tcase_set_timeout(tc, 120);
     tcase_add_checked_fixture(tc, setup, NULL);
     tcase_add_test(tc, spacing_deterministic_and_close);
+    tcase_add_test(tc, refine_deterministic_and_close);
     tcase_add_test(tc, spacing_presets);
     tcase_add_test(tc, spacing_bad_values);
     tcase_add_test(tc, spacing_command_line);
