@@ -26,6 +26,9 @@
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "budget.h"
 #include "camera.h"
@@ -46,6 +49,7 @@ typedef struct fly_state {
     arena frame;
     uint8_t *low; /* max_w * max_h * 3 */
     uint32_t *xmap; /* max_w: the upscale's source column (byte offset << 8 | weight) */
+    uint16_t *hrows; /* per worker 2 x max_w x 3: horizontally upscaled source rows */
     int max_w, max_h;
     int loaders;
     int coherent; /* 1: render through the tiles' surface maps */
@@ -336,7 +340,9 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         goto fail;
     f->low = arena_push(a, (size_t)f->max_w * f->max_h * 3, 64);
     f->xmap = arena_push_array(a, (size_t)f->max_w, sizeof(uint32_t), 64);
-    if (!f->low || !f->xmap) {
+    f->hrows = arena_push_array(a, (size_t)pool_width(e->pool) * 2 * (size_t)f->max_w * 3,
+                                sizeof(uint16_t), 64);
+    if (!f->low || !f->xmap || !f->hrows) {
         s = err_set(er, VF_ERR_NOMEM, "load pack: frame buffer: %s", a->error);
         goto fail;
     }
@@ -404,16 +410,21 @@ vf_status vf_engine_set_camera(vf_engine *e, const double eye[3], const double f
 }
 
 /* Bilinear upscale of a lw x lh image into the frame buffer (pixel centres
- * aligned, edges clamped), on the pool in bands of rows: a source column
+ * aligned, edges clamped), on the pool in bands of rows. A source column
  * map (f->xmap, carved at load: byte offset << 8 | 8-bit weight of the next
- * column) is filled once per frame. Each output byte depends only on the
- * source image, so the result does not depend on the thread count. */
+ * column) is filled once per frame; a band expands each source row it needs
+ * once, across (h = a (256 - wx) + b wx, exact in 16 bits, two rows kept per
+ * worker), then each output row is the rounded vertical blend
+ * (h0 (256 - wy) + h1 wy + 2^15) >> 16 of its two rows. Each output byte
+ * depends only on the source image, so the result does not depend on the
+ * thread count. */
 #define UPSCALE_BANDS 32
 typedef struct upscale_job {
     const uint8_t *lo;
     int lw, lh;
     const vf_framebuffer *fb;
     const uint32_t *xmap;
+    uint16_t *hrows;
 } upscale_job;
 
 /* Source sample and 8-bit weight of the next one for output coordinate o of
@@ -432,43 +443,93 @@ static inline void up_coord(int o, int n, int m, int *s0, uint32_t *w)
     *s0 = i;
 }
 
+/* Source row sy expanded across to the output width. */
+static void up_across(const upscale_job *u, int sy, uint16_t *h)
+{
+    const uint8_t *src = u->lo + (size_t)sy * (size_t)u->lw * 3;
+    for (int x = 0; x < u->fb->width; x++, h += 3) {
+        uint32_t m = u->xmap[x], wx = m & 255u, nx = wx ? 3u : 0u;
+        const uint8_t *a = src + (m >> 8);
+        for (int c = 0; c < 3; c++)
+            h[c] = (uint16_t)(a[c] * (256u - wx) + a[c + nx] * wx);
+    }
+}
+
 static void upscale_band(void *ctx, uint32_t band, uint32_t worker)
 {
-    (void)worker;
     const upscale_job *u = ctx;
     const vf_framebuffer *fb = u->fb;
+    const size_t n = (size_t)fb->width * 3;
+    uint16_t *buf[2] = {u->hrows + (size_t)worker * 2 * n, u->hrows + ((size_t)worker * 2 + 1) * n};
+    int tag[2] = {-1, -1}; /* the source row each buffer holds */
     int y0 = (int)((int64_t)fb->height * band / UPSCALE_BANDS);
     int y1 = (int)((int64_t)fb->height * (band + 1) / UPSCALE_BANDS);
     for (int y = y0; y < y1; y++) {
         int sy;
         uint32_t wy;
         up_coord(y, fb->height, u->lh, &sy, &wy);
-        uint8_t *dst = fb->rgb + (size_t)y * fb->stride;
-        const uint8_t *r0 = u->lo + (size_t)sy * (size_t)u->lw * 3;
-        const uint8_t *r1 = wy ? r0 + (size_t)u->lw * 3 : r0;
-        for (int x = 0; x < fb->width; x++) {
-            uint32_t m = u->xmap[x], off = m >> 8, wx = m & 255u;
-            uint32_t nx = wx ? 3u : 0u;
-            const uint8_t *a = r0 + off, *b = r1 + off;
-            for (int c = 0; c < 3; c++) {
-                uint32_t top = a[c] * (256u - wx) + a[c + nx] * wx;
-                uint32_t bot = b[c] * (256u - wx) + b[c + nx] * wx;
-                dst[3 * x + c] = (uint8_t)((top * (256u - wy) + bot * wy + 32768u) >> 16);
-            }
+        int s1 = wy ? sy + 1 : sy;
+        int i0 = tag[0] == sy ? 0 : (tag[1] == sy ? 1 : -1);
+        if (i0 < 0) {
+            i0 = tag[0] == s1 ? 1 : 0;
+            up_across(u, sy, buf[i0]);
+            tag[i0] = sy;
         }
+        int i1 = s1 == sy ? i0 : (tag[0] == s1 ? 0 : (tag[1] == s1 ? 1 : -1));
+        if (i1 < 0) {
+            i1 = 1 - i0;
+            up_across(u, s1, buf[i1]);
+            tag[i1] = s1;
+        }
+        const uint16_t *h0 = buf[i0], *h1 = buf[i1];
+        uint8_t *dst = fb->rgb + (size_t)y * fb->stride;
+        size_t i = 0;
+#if defined(__SSE2__)
+        const __m128i w0 = _mm_set1_epi16((short)(256u - wy)), w1 = _mm_set1_epi16((short)wy);
+        const __m128i rnd = _mm_set1_epi32(32768);
+        for (; i + 16 <= n; i += 16) {
+            __m128i r[2];
+            for (int k = 0; k < 2; k++) {
+                __m128i a = _mm_loadu_si128((const __m128i *)(const void *)(h0 + i + 8 * k));
+                __m128i b = _mm_loadu_si128((const __m128i *)(const void *)(h1 + i + 8 * k));
+                __m128i al = _mm_mullo_epi16(a, w0), ah = _mm_mulhi_epu16(a, w0);
+                __m128i bl = _mm_mullo_epi16(b, w1), bh = _mm_mulhi_epu16(b, w1);
+                __m128i lo = _mm_add_epi32(_mm_add_epi32(_mm_unpacklo_epi16(al, ah),
+                                                         _mm_unpacklo_epi16(bl, bh)),
+                                           rnd);
+                __m128i hi = _mm_add_epi32(_mm_add_epi32(_mm_unpackhi_epi16(al, ah),
+                                                         _mm_unpackhi_epi16(bl, bh)),
+                                           rnd);
+                r[k] = _mm_packs_epi32(_mm_srli_epi32(lo, 16), _mm_srli_epi32(hi, 16));
+            }
+            _mm_storeu_si128((__m128i *)(void *)(dst + i), _mm_packus_epi16(r[0], r[1]));
+        }
+#endif
+        for (; i < n; i++)
+            dst[i] = (uint8_t)((h0[i] * (256u - wy) + h1[i] * wy + 32768u) >> 16);
     }
 }
 
-static void upscale(fly_state *f, pool *p, int lw, int lh, const vf_framebuffer *fb)
+void frame_upscale(const uint8_t *lo, int lw, int lh, const vf_framebuffer *fb, uint32_t *xmap,
+                   uint16_t *hrows, pool *p)
 {
     for (int x = 0; x < fb->width; x++) {
         int sx;
         uint32_t wx;
         up_coord(x, fb->width, lw, &sx, &wx);
-        f->xmap[x] = (3u * (uint32_t)sx) << 8 | wx;
+        xmap[x] = (3u * (uint32_t)sx) << 8 | wx;
     }
-    upscale_job u = {f->low, lw, lh, fb, f->xmap};
-    pool_run(p, upscale_band, &u, UPSCALE_BANDS);
+    upscale_job u = {lo, lw, lh, fb, xmap, hrows};
+    if (p)
+        pool_run(p, upscale_band, &u, UPSCALE_BANDS);
+    else
+        for (uint32_t b = 0; b < UPSCALE_BANDS; b++)
+            upscale_band(&u, b, 0);
+}
+
+static void upscale(fly_state *f, pool *p, int lw, int lh, const vf_framebuffer *fb)
+{
+    frame_upscale(f->low, lw, lh, fb, f->xmap, f->hrows, p);
 }
 
 static void run_slices(fly_state *f, uint64_t t0, double budget_ms)

@@ -13,6 +13,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "arena.h"
+#include "engine_internal.h"
 #include "fly_rig.h"
 #include "pack.h"
 #include "packer.h"
@@ -226,6 +228,76 @@ START_TEST(reduced_frames_upscale_bilinearly)
 }
 END_TEST
 
+/* The upscale itself: every output byte is the exact bilinear blend
+ * (sum of the four taps x their 8-bit weights, rounded once) of the
+ * source, for random images, sizes (1-pixel sources, odd sizes, padded
+ * output rows) and inline or on a pool of 2 workers; the padding is left
+ * alone. */
+START_TEST(upscale_is_exact_bilinear)
+{
+    uint64_t rs = 7;
+    vf_err e;
+    unsigned char *pm = malloc(1 << 20);
+    ck_assert_ptr_nonnull(pm);
+    arena pa;
+    arena_init(&pa, pm, 1 << 20, "pool");
+    pool *p;
+    ck_assert_int_eq(pool_create(&pa, 2, &p, &e), VF_OK);
+    for (int t = 0; t < 60; t++) {
+        int w = 8 + (int)(test_rand(&rs) % 200), h = 8 + (int)(test_rand(&rs) % 120);
+        int lw = t == 0 ? 1 : 1 + (int)(test_rand(&rs) % (uint64_t)w);
+        int lh = t == 1 ? 1 : 1 + (int)(test_rand(&rs) % (uint64_t)h);
+        size_t stride = (size_t)w * 3 + (size_t)(t % 4);
+        uint8_t *lo = malloc((size_t)lw * lh * 3), *out = malloc(stride * h);
+        uint32_t *xmap = malloc((size_t)w * sizeof *xmap);
+        uint16_t *hrows = malloc((size_t)3 * 2 * w * 3 * sizeof *hrows);
+        ck_assert(lo && out && xmap && hrows);
+        for (size_t i = 0; i < (size_t)lw * lh * 3; i++)
+            lo[i] = (uint8_t)test_rand(&rs);
+        for (int run = 0; run < 2; run++) {
+            memset(out, 0x5A, stride * h);
+            vf_framebuffer fb = {out, w, h, stride};
+            frame_upscale(lo, lw, lh, &fb, xmap, hrows, run ? p : NULL);
+            for (int y = 0; y < h; y++) {
+                /* centre (o + 0.5) m / n - 0.5 in 1/256, clamped */
+                int64_t qy = ((2 * (int64_t)y + 1) * lh * 256) / (2 * (int64_t)h) - 128;
+                qy = qy < 0 ? 0 : qy;
+                int sy = (int)(qy >> 8), wy = (int)(qy & 255);
+                if (sy >= lh - 1)
+                    sy = lh - 1, wy = 0;
+                for (int x = 0; x < w; x++) {
+                    int64_t qx = ((2 * (int64_t)x + 1) * lw * 256) / (2 * (int64_t)w) - 128;
+                    qx = qx < 0 ? 0 : qx;
+                    int sx = (int)(qx >> 8), wx = (int)(qx & 255);
+                    if (sx >= lw - 1)
+                        sx = lw - 1, wx = 0;
+                    int sx1 = wx ? sx + 1 : sx, sy1 = wy ? sy + 1 : sy;
+                    for (int c = 0; c < 3; c++) {
+                        const uint8_t *r0 = lo + (size_t)sy * lw * 3, *r1 = lo + (size_t)sy1 * lw * 3;
+                        uint32_t v = (uint32_t)(r0[sx * 3 + c] * (256 - wx) * (256 - wy) +
+                                                r0[sx1 * 3 + c] * wx * (256 - wy) +
+                                                r1[sx * 3 + c] * (256 - wx) * wy +
+                                                r1[sx1 * 3 + c] * wx * wy + 32768) >> 16;
+                        ck_assert_msg(out[(size_t)y * stride + (size_t)x * 3 + c] == v,
+                                      "%dx%d from %dx%d, %s: pixel %d,%d channel %d is %d, want %u",
+                                      w, h, lw, lh, run ? "pool" : "inline", x, y, c,
+                                      out[(size_t)y * stride + (size_t)x * 3 + c], v);
+                    }
+                }
+                for (size_t k = (size_t)w * 3; k < stride; k++)
+                    ck_assert_int_eq(out[(size_t)y * stride + k], 0x5A);
+            }
+        }
+        free(lo);
+        free(out);
+        free(xmap);
+        free(hrows);
+    }
+    pool_destroy(p);
+    free(pm);
+}
+END_TEST
+
 /* A pack whose finest level does not fit the ring (a 3 MB arena for 28 MB of
  * tiles) flies on the streamed path; so does a pack with an all-void tile
  * (the sweep refuses the hole in its rectangle: VF_ERR_UNSUPPORTED). */
@@ -262,6 +334,7 @@ int main(void)
     tcase_add_test(tc, resident_sweeps_smaller_frames);
     tcase_add_test(tc, too_large_or_holed_packs_stream);
     tcase_add_test(tc, reduced_frames_upscale_bilinearly);
+    tcase_add_test(tc, upscale_is_exact_bilinear);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);
