@@ -81,6 +81,7 @@ static double load_avg(void)
 static double med_vtr[2][4][2], psnr_vtr[2][4], med_col[2][2], med_naive = -1;
 static double med_coh[2][2], psnr_coh[2]; /* balanced + render_opts.coherent */
 static double med_swp[2][2], psnr_swp[2]; /* balanced + render_opts.sweep */
+static double med_fsw[2][2], psnr_fsw[2]; /* fast + render_opts.sweep */
 
 /* ---- naive fixed-step marcher ----------------------------------------- */
 
@@ -637,24 +638,25 @@ int main(void)
                         spr, SIDE);
                 fflush(stdout);
             }
-        /* the terrain fast paths (render_hf, render_sweep), balanced knobs */
-        for (int pk = 0; pk < 2; pk++)
+        /* the terrain fast paths (render_hf, render_sweep) with balanced's
+         * knobs, and the sweep with fast's (2 px lines, refined) */
+        for (int pk = 0; pk < 3; pk++)
             for (int th = 1; th <= 2; th++) {
                 render_opts o;
-                render_opts_preset(&o, VF_QUALITY_BALANCED);
+                render_opts_preset(&o, pk == 2 ? VF_QUALITY_FAST : VF_QUALITY_BALANCED);
                 o.coherent = hf;
                 o.sweep = pk ? sw : NULL;
                 double psnr, med, p99, spr;
                 measure(rc, th == 1 ? p1 : p2, &T.s, cams, frames, reps, &o, ref, img, w, h, times,
                         &med, &p99, &psnr, &spr);
-                const char *nm = pk ? "sweep" : "coherent";
-                (pk ? med_swp : med_coh)[si][th - 1] = med;
-                (pk ? psnr_swp : psnr_coh)[si] = psnr;
-                printf("%-10s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
-                       "%.1f steps/ray\n", nm, w, h, th, med, p99, psnr, spr);
-                fprintf(md, "| vtr balanced --%s | %dx%d | %d | %.2f | %.2f | %.1f | %.2f | "
-                            "%.1f |\n", nm, w, h, th, med, p99, 1000.0 / med, psnr, spr);
-                fprintf(csv, "vtr_balanced_%s,%d,%d,%d,%.3f,%.3f,%.3f,%.2f,%d\n", nm, w, h, th,
+                const char *nm = pk ? "sweep" : "coherent", *pre = pk == 2 ? "fast" : "balanced";
+                (pk == 2 ? med_fsw : pk ? med_swp : med_coh)[si][th - 1] = med;
+                (pk == 2 ? psnr_fsw : pk ? psnr_swp : psnr_coh)[si] = psnr;
+                printf("%-8s %-8s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
+                       "%.1f steps/ray\n", pre, nm, w, h, th, med, p99, psnr, spr);
+                fprintf(md, "| vtr %s --%s | %dx%d | %d | %.2f | %.2f | %.1f | %.2f | "
+                            "%.1f |\n", pre, nm, w, h, th, med, p99, 1000.0 / med, psnr, spr);
+                fprintf(csv, "vtr_%s_%s,%d,%d,%d,%.3f,%.3f,%.3f,%.2f,%d\n", pre, nm, w, h, th,
                         med, p99, psnr, spr, SIDE);
                 fflush(stdout);
             }
@@ -784,12 +786,18 @@ int main(void)
     fprintf(md, "| balanced --coherent within 2x of the column renderer | %.1fx its time | %s |\n",
             coh / med_col[big][1], coh <= 2 * med_col[big][1] ? "yes" : "no");
     double swp = med_swp[big][1];
-    fprintf(md, "| balanced --sweep (vfly render's default path for terrain) >= 60 frames/s | "
+    fprintf(md, "| balanced --sweep (`vfly fly`'s path for resident terrain) >= 60 frames/s | "
                 "%.1f frames/s | %s |\n", 1000.0 / swp, 1000.0 / swp >= 60 ? "yes" : "no");
     fprintf(md, "| balanced --sweep PSNR >= 35 dB | %.2f dB | %s |\n", psnr_swp[big],
             psnr_swp[big] >= 35 ? "yes" : "no");
     fprintf(md, "| balanced --sweep within 2x of the column renderer | %.1fx its time | %s |\n",
             swp / med_col[big][1], swp <= 2 * med_col[big][1] ? "yes" : "no");
+    double fsw = med_fsw[big][1];
+    fprintf(md, "| fast --sweep (`vfly render`'s path for fast on terrain) >= 120 frames/s | "
+                "%.1f frames/s (%.2f dB) | %s |\n", 1000.0 / fsw, psnr_fsw[big],
+            1000.0 / fsw >= 120 ? "yes" : "no");
+    fprintf(md, "| fast --sweep within 2x of the column renderer | %.1fx its time | %s |\n",
+            fsw / med_col[big][1], fsw <= 2 * med_col[big][1] ? "yes" : "no");
     const char *skip = getenv("VF_BENCH_SKIP_4K");
     if (skip && *skip && strcmp(skip, "0")) {
         printf("4096^2 terrain skipped (VF_BENCH_SKIP_4K)\n");
