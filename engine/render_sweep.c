@@ -199,6 +199,35 @@ typedef struct post_build {
     const int32_t *cover; /* instance of each column */
 } post_build;
 
+typedef struct side_build {
+    render_sweep *sw;
+    const scene *s;
+    const render_hf *hf;
+    const grid_geom *g;
+    const int32_t *cover;
+} side_build;
+
+/* Pool job: column row j's bottom-face shade (sw->side): the volume path's
+ * shade deep inside each column's solid, 8 voxels below its surface. */
+static void side_row(void *ctx, uint32_t j, uint32_t worker)
+{
+    (void)worker;
+    const side_build *b = ctx;
+    for (int i = 0; i < b->g->nx; i++) {
+        size_t at = (size_t)j * (size_t)b->g->nx + (size_t)i;
+        int k = b->cover[at];
+        const scene_inst *si = &b->s->inst[k];
+        const render_hf_inst *hi = &b->hf->inst[k];
+        int li = i - (int)lattice_index(si->translate[0], b->g->gx0, b->g->sx);
+        int lj = (int)j - (int)lattice_index(si->translate[1], b->g->gy0, b->g->sy);
+        float zs = hi->zs[(size_t)lj * (size_t)hi->nx + (size_t)li] - 8.0f;
+        const float pt[3] = {(float)li + 0.5f, (float)lj + 0.5f, zs > 0.5f ? zs : 0.5f};
+        float c[3];
+        render_shade_local(si, b->sw->sun, pt, c);
+        b->sw->side[at] = pack_rgb(c);
+    }
+}
+
 /* Pool job: post row q — the iso-surface height of the volume path over
  * each post (exact: trilinear density is linear in z at fixed x, y) and the
  * volume path's lit colour there. Posts sit RENDER_SWEEP_SUB per column
@@ -311,16 +340,8 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
         int i0 = (int)lattice_index(si->translate[0], g.gx0, g.sx);
         int j0 = (int)lattice_index(si->translate[1], g.gy0, g.sy);
         for (int lj = 0; lj < hi->ny; lj++)
-            for (int li = 0; li < hi->nx; li++) {
-                size_t at = (size_t)(j0 + lj) * (size_t)g.nx + (size_t)(i0 + li);
-                cover[at] = k;
-                /* deep inside the solid: the shade its bottom face shows */
-                float zs = hi->zs[(size_t)lj * (size_t)hi->nx + (size_t)li] - 8.0f;
-                const float pt[3] = {(float)li + 0.5f, (float)lj + 0.5f, zs > 0.5f ? zs : 0.5f};
-                float c[3];
-                render_shade_local(si, sw->sun, pt, c);
-                side[at] = pack_rgb(c);
-            }
+            for (int li = 0; li < hi->nx; li++)
+                cover[(size_t)(j0 + lj) * (size_t)g.nx + (size_t)(i0 + li)] = k;
     }
     for (int j = 0; j < g.ny; j++)
         for (int i = 0; i < g.nx; i++)
@@ -331,6 +352,12 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
             }
     sw->thr = thr;
     sw->dzv = s->inst[cover[0]].to_world[8];
+    side_build sb = {sw, s, hf, &g, cover};
+    if (p)
+        pool_run(p, side_row, &sb, (uint32_t)g.ny);
+    else
+        for (int j = 0; j < g.ny; j++)
+            side_row(&sb, (uint32_t)j, 0);
     /* side faces: per boundary column the volume path's shade on the face at
      * depths 0, 1/RES, ... voxels below the face's iso height */
     for (int fc = 0; fc < 4; fc++) {
