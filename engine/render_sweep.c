@@ -123,23 +123,13 @@ static vf_status grid_extent(const scene *s, grid_geom *g, vf_err *e)
     return VF_OK;
 }
 
-/* Depth steps of the side-face tables: the tallest volume, in
- * 1 / RENDER_SWEEP_FACE_RES voxels, plus one. */
-static int face_depths(const scene *s)
-{
-    int nz = 1;
-    for (int k = 0; k < s->count; k++)
-        nz = s->inst[k].vol->nz > nz ? s->inst[k].vol->nz : nz;
-    return nz * RENDER_SWEEP_FACE_RES + 2;
-}
-
-static size_t grid_bytes(int ncx, int ncy, int nd)
+static size_t grid_bytes(int ncx, int ncy)
 {
     int nx = RENDER_SWEEP_SUB * (ncx - 1) + 1, ny = RENDER_SWEEP_SUB * (ncy - 1) + 1;
     size_t bw = (size_t)nx + 2, bh = (size_t)ny + 2;
     size_t b = 9 * 64 + sizeof(render_sweep) + bw * bh * (sizeof(float) + sizeof(uint32_t)) +
                (size_t)ncx * (size_t)ncy * (sizeof(uint32_t) + sizeof(int32_t)) + /* side, scratch */
-               2 * ((size_t)ncx + (size_t)ncy) * (size_t)nd * sizeof(uint32_t);
+               2 * ((size_t)ncx + (size_t)ncy) * sizeof(int32_t) + 4 * 64;
     int w = nx + 1, h = ny + 1;
     for (int l = 0; l < RENDER_SWEEP_LEVELS; l++) {
         b += (size_t)w * (size_t)h * sizeof(float) + 64;
@@ -157,7 +147,7 @@ size_t render_sweep_bytes(const scene *s)
     vf_err e;
     if (!s || grid_extent(s, &g, &e) != VF_OK)
         return 0;
-    return grid_bytes(g.nx, g.ny, face_depths(s));
+    return grid_bytes(g.nx, g.ny);
 }
 
 static inline uint32_t pack_rgb(const float c[3])
@@ -283,16 +273,14 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
     uint32_t *lit = z ? arena_push_array(a, (size_t)bw * (size_t)bh, sizeof(uint32_t), 64) : NULL;
     uint32_t *side = lit ? arena_push_array(a, (size_t)g.nx * (size_t)g.ny, sizeof(uint32_t), 64)
                          : NULL;
-    int nd = face_depths(s);
     for (int fc = 0; fc < 4 && side; fc++) {
         int n = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? g.nx : g.ny;
-        sw->face[fc] = arena_push_array(a, (size_t)n * (size_t)nd, sizeof(uint32_t), 64);
-        if (!sw->face[fc])
+        sw->face_inst[fc] = arena_push_array(a, (size_t)n, sizeof(int32_t), 64);
+        if (!sw->face_inst[fc])
             side = NULL;
     }
     if (!side)
         goto nomem;
-    sw->face_depths = nd;
     sw->side = side;
     sw->cols_x = g.nx;
     sw->cols_y = g.ny;
@@ -351,35 +339,19 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
                                "sweep: the terrain tiles leave a hole at column (%d, %d)", i, j);
             }
     sw->thr = thr;
-    sw->dzv = s->inst[cover[0]].to_world[8];
     side_build sb = {sw, s, hf, &g, cover};
     if (p)
         pool_run(p, side_row, &sb, (uint32_t)g.ny);
     else
         for (int j = 0; j < g.ny; j++)
             side_row(&sb, (uint32_t)j, 0);
-    /* side faces: per boundary column the volume path's shade on the face at
-     * depths 0, 1/RES, ... voxels below the face's iso height */
+    /* side faces: the instance of each boundary column */
     for (int fc = 0; fc < 4; fc++) {
         int n = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? g.nx : g.ny;
         for (int c = 0; c < n; c++) {
             int ci = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? c : (fc == SWEEP_FACE_W ? 0 : g.nx - 1);
             int cj = fc == SWEEP_FACE_W || fc == SWEEP_FACE_E ? c : (fc == SWEEP_FACE_S ? 0 : g.ny - 1);
-            const scene_inst *si = &s->inst[cover[(size_t)cj * (size_t)g.nx + (size_t)ci]];
-            double wx = fc == SWEEP_FACE_W ? g.gx0 : fc == SWEEP_FACE_E ? g.gx0 + g.nx * g.sx
-                                                                    : g.gx0 + (ci + 0.5) * g.sx;
-            double wy = fc == SWEEP_FACE_S ? g.gy0 : fc == SWEEP_FACE_N ? g.gy0 + g.ny * g.sy
-                                                                    : g.gy0 + (cj + 0.5) * g.sy;
-            float lx = (float)((wx - si->translate[0]) / si->to_world[0]);
-            float ly = (float)((wy - si->translate[1]) / si->to_world[4]);
-            float top = render_iso_local(si, thr, lx, ly);
-            for (int d = 0; d < nd; d++) {
-                float zz = top - (float)d / RENDER_SWEEP_FACE_RES;
-                const float pt[3] = {lx, ly, zz > 0.0f ? zz : 0.0f};
-                float cc[3];
-                render_shade_local(si, sw->sun, pt, cc);
-                sw->face[fc][(size_t)c * (size_t)nd + (size_t)d] = pack_rgb(cc);
-            }
+            sw->face_inst[fc][c] = cover[(size_t)cj * (size_t)g.nx + (size_t)ci];
         }
     }
     post_build pb = {sw, s, &g, cover};
@@ -591,22 +563,32 @@ static inline uint32_t side_rgb(const render_sweep *sw, double cx, double cy)
     return sw->side[(size_t)j * (size_t)sw->cols_x + (size_t)i];
 }
 
-/* Colour of side face `face` at grid point (cx, cy), depth metres below
- * the surface: the volume path's shade there, from the face's table (by
- * column along the face and depth in half voxels). */
-static inline uint32_t face_rgb(const render_sweep *sw, int face, double cx, double cy,
-                                double depth)
+/* Colour of side face `face` at grid point (cx, cy), height z metres above
+ * gz0: the volume path's shade there (render_shade_local on the instance of
+ * that boundary column, at the face's own coordinate across it). The shade
+ * inside the face changes abruptly (full Lambert while a voxel of the
+ * trilinear cell has a density gradient, ambient below), which per-column
+ * depth tables blurred: on TERR2 (384x216, eye outside the footprint) the
+ * face pixels were 23.4 dB with them, 38.8 dB so. */
+static uint32_t face_rgb(const render_sweep *sw, int face, double cx, double cy, double z)
 {
-    double u = ((face == SWEEP_FACE_S || face == SWEEP_FACE_N) ? cx : cy) - sw->c0;
-    int n = (face == SWEEP_FACE_S || face == SWEEP_FACE_N) ? sw->cols_x : sw->cols_y;
-    u /= RENDER_SWEEP_SUB;
+    int ns = face == SWEEP_FACE_S || face == SWEEP_FACE_N;
+    double u = ((ns ? cx : cy) - sw->c0) / RENDER_SWEEP_SUB;
+    int n = ns ? sw->cols_x : sw->cols_y;
     int c = u <= 0.0 ? 0 : (u >= (double)(n - 1) ? n - 1 : (int)u);
-    const int nd = sw->face_depths;
-    double d = depth / sw->dzv * (double)RENDER_SWEEP_FACE_RES * 256.0;
-    int di = d <= 0.0 ? 0 : (d >= (double)((nd - 1) << 8) ? (nd - 1) << 8 : (int)d);
-    const uint32_t *t = sw->face[face] + (size_t)c * (size_t)nd;
-    int k = di >> 8, k1 = k + (k < nd - 1);
-    return blend(t[k], t[k1], (uint32_t)di & 255u);
+    const scene_inst *si = &sw->s->inst[sw->face_inst[face][c]];
+    double wx = face == SWEEP_FACE_W ? sw->gx0
+              : face == SWEEP_FACE_E ? sw->gx0 + (double)sw->cols_x * sw->sx * RENDER_SWEEP_SUB
+                                     : sw->gx0 + (cx - sw->c0) * sw->sx;
+    double wy = face == SWEEP_FACE_S ? sw->gy0
+              : face == SWEEP_FACE_N ? sw->gy0 + (double)sw->cols_y * sw->sy * RENDER_SWEEP_SUB
+                                     : sw->gy0 + (cy - sw->c0) * sw->sy;
+    const float p[3] = {(float)((wx - si->translate[0]) / si->to_world[0]),
+                        (float)((wy - si->translate[1]) / si->to_world[4]),
+                        (float)((z + sw->gz0 - si->translate[2]) / si->to_world[8])};
+    float c3[3];
+    render_shade_local(si, sw->sun, p, c3);
+    return pack_rgb(c3);
 }
 
 typedef struct sweep_job {
@@ -890,8 +872,8 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
                     skies++;
                 } else {
                     uint32_t c;
-                    if (side == 1) /* C: the depth below the surface at the entry */
-                        c = face_rgb(sw, face, ex + gdx * sh, ey + gdy * sh, C);
+                    if (side == 1)
+                        c = face_rgb(sw, face, ex + gdx * sh, ey + gdy * sh, ez + slope * sh);
                     else if (side == 2)
                         c = side_rgb(sw, ex + gdx * sh, ey + gdy * sh);
                     else

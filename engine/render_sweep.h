@@ -52,10 +52,9 @@
  * the volume reference (bench terrain 640x480 / TERR2 256² at 384x216): heights at
  * the column centres only (lit colours at 2) 39.9 / 27.9 dB, 2: 40.3 /
  * 29.0 dB, 4: 43.9 / 31.2 dB at 4x the memory and 8x the build time. */
+#ifndef RENDER_SWEEP_SUB
 #define RENDER_SWEEP_SUB 2
-/* Side-face shading tables: depths 0, 1/RES, 2/RES, ... voxels below the
- * face's iso height, down to the volume's base. */
-#define RENDER_SWEEP_FACE_RES 1
+#endif
 enum { SWEEP_FACE_S = 0, SWEEP_FACE_N, SWEEP_FACE_W, SWEEP_FACE_E };
 
 typedef struct render_sweep {
@@ -75,10 +74,9 @@ typedef struct render_sweep {
     int cols_x, cols_y; /* terrain columns */
     uint32_t *side;     /* per column: the shade deep inside its solid (what the
                            bottom face shows), RGB8 */
-    uint32_t *face[4];  /* side faces S, N, W, E: per boundary column the volume path's
-                           shade on the face by depth, face_depths entries each */
-    int face_depths;
-    double dzv;         /* voxel height, metres */
+    int32_t *face_inst[4]; /* side faces S, N, W, E: per boundary column the instance
+                              whose face it is (a face hit is shaded there, by
+                              render_shade_local: the volume path's own shade) */
     int levels;
     int w[RENDER_SWEEP_LEVELS], h[RENDER_SWEEP_LEVELS];
     float *mx[RENDER_SWEEP_LEVELS]; /* level 0: (nx+1) x (ny+1) cells, the max of
