@@ -58,6 +58,9 @@ void render_opts_preset(render_opts *o, vf_quality q)
         o->refine = 4;
         o->normal = RENDER_NORMAL_CENTRAL;
         o->media_step = 0.5f;
+        /* the sweep: every line walked, silhouettes re-cast (TERR1 / TERR2
+         * 384x216: 43.5 / 32.0 dB against 37.8 / 30.4 without) */
+        o->sweep_recast = 2;
         break;
     default:
         o->step = 0.05f;
@@ -65,6 +68,7 @@ void render_opts_preset(render_opts *o, vf_quality q)
         o->refine = 24;
         o->normal = RENDER_NORMAL_CENTRAL;
         o->media_step = 0.1f;
+        o->sweep_recast = 2;
         break;
     }
 }
@@ -102,6 +106,9 @@ vf_status render_opts_check(const render_opts *o, vf_err *e)
     if (!(o->threshold > 0.0f && o->threshold < 255.0f))
         return err_set(e, VF_ERR_INVALID, "render: threshold %g (want 0 < t < 255)",
                        o->threshold);
+    if (o->sweep_recast < 0 || o->sweep_recast > 255)
+        return err_set(e, VF_ERR_INVALID, "render: sweep re-cast %d depth codes (want 0..255)",
+                       o->sweep_recast);
     if (o->sweep_tol < 0 || o->sweep_tol > 255)
         return err_set(e, VF_ERR_INVALID, "render: sweep tolerance %d (want 0..255)",
                        o->sweep_tol);
@@ -325,7 +332,7 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
     if (o->sweep && o->ssaa == 1 && rc->swbuf && render_sweep_matches(o->sweep, s, o->threshold)) {
         uint64_t steps = 0, miss = 0;
         render_sweep_run(rc, p, o->sweep, c, o->sweep_spacing > 0.0f ? o->sweep_spacing : 1.0,
-                         o->sweep_tol, &steps, &miss);
+                         o->sweep_tol, o->sweep_recast, &steps, &miss);
         if (st) {
             st->steps = steps;
             st->misses = miss;

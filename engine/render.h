@@ -52,6 +52,10 @@ typedef struct render_opts {
                              even lines first, then on each odd line the rows where its
                              two neighbours differ by less than this on every channel
                              take their mean instead of a walk (edges are still walked) */
+    int sweep_recast;     /* line sweep silhouettes: 0 = off; N in 1..255 = a pixel whose
+                             two lines hit N or more depth codes apart (1/16 octave of
+                             view depth each), or sky beside terrain, walks its own ray
+                             instead of blending them */
 } render_opts;
 
 /* The knobs of a quality preset (VF_QUALITY_* from vfly.h); see

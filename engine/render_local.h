@@ -74,6 +74,9 @@ typedef struct sweep_frame {
                         halfway between lines 2n apart (walked before) */
     uint32_t tol;    /* refining: a row whose two neighbour samples differ by less than
                         this on every channel takes their mean instead of a walk */
+    uint32_t recast; /* > 0: a pixel whose two lines' depth codes differ by this or
+                        more (or sky next to terrain) walks its own ray; refining
+                        also needs the codes closer than this */
     uint64_t *wsteps; /* per worker, 8 apart */
     uint32_t horizon; /* the fog colour, RGB8 */
     uint16_t fog_lut[SWEEP_FOG_LUT + 1]; /* exp(-depth) in 1/256 */
@@ -188,10 +191,11 @@ vf_status render_shade_local(const scene_inst *si, const float sun[3], const flo
 
 /* Renders rc->f (set up by render_frame) with the line sweep of sw, lines
  * at most spacing (>= 1) pixels apart on a row, refined with tolerance tol
- * (render_opts.sweep_tol; 0 = every line walked); adds cells walked and
- * sky samples to *steps and *miss. */
+ * (render_opts.sweep_tol; 0 = every line walked), silhouette pixels
+ * re-cast at recast depth codes (render_opts.sweep_recast; 0 = off); adds
+ * cells walked and sky samples to *steps and *miss. */
 void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw, const camera *c,
-                      double spacing, int tol, uint64_t *steps, uint64_t *miss);
+                      double spacing, int tol, int recast, uint64_t *steps, uint64_t *miss);
 
 /* Height (voxel units) where the trilinear density of terrain instance si
  * along the vertical through voxel-space (x, y) first exceeds thr from

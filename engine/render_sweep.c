@@ -611,38 +611,72 @@ static const int skip_levels[] = {6, 3};
 #define SKIP_FINEST 3 /* the last of skip_levels: each contains the next */
 
 /* Refinement: 1 when samples a and b differ by less than tol (1..255) on
- * every channel, with their rounded mean (blend(a, b, 128)) in *m. */
-static inline int smooth_mean(uint32_t a, uint32_t b, uint32_t tol, uint32_t *m)
+ * every colour channel and, with codes > 0, their depth codes (top byte)
+ * by less than codes; their rounded mean (blend(a, b, 128) per channel)
+ * in *m. */
+static inline uint32_t smooth_lim(uint32_t tol, uint32_t codes)
+{
+    return (tol - 1u) * 0x010101u | (codes ? (codes - 1u) << 24 : 0xFF000000u);
+}
+
+static inline int smooth_mean(uint32_t a, uint32_t b, uint32_t tol, uint32_t codes, uint32_t lim,
+                              uint32_t *m)
 {
 #if defined(__SSE2__)
+    (void)tol;
+    (void)codes;
     __m128i x = _mm_cvtsi32_si128((int)a), y = _mm_cvtsi32_si128((int)b);
     __m128i d = _mm_or_si128(_mm_subs_epu8(x, y), _mm_subs_epu8(y, x));
-    __m128i over = _mm_subs_epu8(d, _mm_set1_epi8((char)(tol - 1u)));
-    if ((uint32_t)_mm_cvtsi128_si32(over) & 0xFFFFFFu)
+    __m128i over = _mm_subs_epu8(d, _mm_cvtsi32_si128((int)lim));
+    if ((uint32_t)_mm_cvtsi128_si32(over))
         return 0;
     *m = (uint32_t)_mm_cvtsi128_si32(_mm_avg_epu8(x, y)); /* (a + b + 1) >> 1 */
     return 1;
 #else
-    for (int c = 0; c < 24; c += 8) {
+    (void)lim;
+    for (int c = 0; c < 32; c += 8) {
         int d = (int)((a >> c) & 255u) - (int)((b >> c) & 255u);
-        if ((uint32_t)(d < 0 ? -d : d) >= tol)
+        uint32_t t = c < 24 ? tol : (codes ? codes : 256u);
+        if ((uint32_t)(d < 0 ? -d : d) >= t)
             return 0;
     }
-    *m = blend(a, b, 128u);
+    *m = blend(a, b, 128u) | ((((a >> 24) + (b >> 24) + 1u) >> 1) << 24);
     return 1;
 #endif
 }
 
-/* Output of one line: sample v goes to out[v * SWEEP_GROUP]. */
-#define OUT(v) out[(size_t)(v) * SWEEP_GROUP]
+/* 16 x log2 of the ground distance sh (metres, >= 1), piecewise linear from
+ * the float's exponent and top mantissa bits: 0..254 (1 m .. 60 km), in the
+ * top byte (the depth code a sample carries; 255 is sky). */
+static inline uint32_t depth_code(double sh)
+{
+    float t = (float)sh;
+    uint32_t b;
+    memcpy(&b, &t, sizeof b);
+    int c = (int)(b >> 19) - (127 << 4);
+    c = c < 0 ? 0 : (c > 254 ? 254 : c);
+    return (uint32_t)c << 24;
+}
+#define SKY_CODE 0xFF000000u
+
+/* Rows v of the walk take the mean of two neighbour lines' samples (na, nb:
+ * line sample arrays) where smooth_mean says so, for v in [lo, hi]. */
+typedef struct refine_rows {
+    int lo, hi;
+    const uint32_t *na, *nb;
+} refine_rows;
+
+/* Output of a walk: sample v goes to out[(v - vbase) * ostride]. */
+#define OUT(v) out[(size_t)((v) - vbase) * ostride]
+
+static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refine_rows *rf,
+                      uint32_t *out, int vbase, size_t ostride, uint32_t worker);
 
 static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
 {
     render_ctx *rc = jb->rc;
-    const rframe *f = &rc->f;
     const sweep_frame *sf = &rc->sf;
     const sweep_region *r = &sf->r;
-    const render_sweep *sw = sf->sw;
     uint32_t *out = sf->buf + sample_at(k, 0, (unsigned)r->hv);
     int32_t *rows = (int)k < sf->nrows ? sf->rows + 2 * (size_t)k : NULL;
     if (rows)
@@ -676,23 +710,38 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
      * samples differ by less than tol per channel take their mean instead
      * of a walk. Skipping a ray leaves the walk where it is: the next
      * ray's hit lies no nearer (rays are in order of elevation). */
-    int rlo = 1, rhi = 0;
-    const uint32_t *na = NULL, *nb = NULL;
-    const uint32_t tol = sf->tol;
+    refine_rows rf = {1, 0, NULL, NULL};
     const int hn = sf->pass; /* neighbours k - hn and k + hn */
     if (hn > 0 && (int)k + hn < r->k && (int)k + hn < sf->nrows) {
         const int32_t *ra = sf->rows + 2 * (size_t)(k - (unsigned)hn), *rb = ra + 4 * hn;
-        rlo = ra[0] > rb[0] ? ra[0] : rb[0];
-        rhi = ra[1] < rb[1] ? ra[1] : rb[1];
-        rlo = rlo > v0 ? rlo : v0;
-        rhi = rhi < v1 ? rhi : v1;
-        na = sf->buf + sample_at(k - (unsigned)hn, 0, (unsigned)r->hv);
-        nb = sf->buf + sample_at(k + (unsigned)hn, 0, (unsigned)r->hv);
+        rf.lo = ra[0] > rb[0] ? ra[0] : rb[0];
+        rf.hi = ra[1] < rb[1] ? ra[1] : rb[1];
+        rf.lo = rf.lo > v0 ? rf.lo : v0;
+        rf.hi = rf.hi < v1 ? rf.hi : v1;
+        rf.na = sf->buf + sample_at(k - (unsigned)hn, 0, (unsigned)r->hv);
+        rf.nb = sf->buf + sample_at(k + (unsigned)hn, 0, (unsigned)r->hv);
     }
+    walk_line(jb, g, v0, v1, &rf, out, 0, SWEEP_GROUP, worker);
+}
+
+/* The walk of the line u = vu + g (v - vv) (region coordinates) for its
+ * rows v0..v1, refined over rf's rows: sample v (colour, depth code in the
+ * top byte) goes to out[(v - vbase) * ostride]. */
+static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refine_rows *rf,
+                      uint32_t *out, int vbase, size_t ostride, uint32_t worker)
+{
+    render_ctx *rc = jb->rc;
+    const rframe *f = &rc->f;
+    const sweep_frame *sf = &rc->sf;
+    const sweep_region *r = &sf->r;
+    const render_sweep *sw = sf->sw;
+    const int rlo = rf->lo, rhi = rf->hi;
+    const uint32_t *na = rf->na, *nb = rf->nb;
+    const uint32_t tol = sf->tol, codes = sf->recast, lim = smooth_lim(tol, codes);
     uint32_t mean = 0;
 #define SMOOTH(v) ((v) >= rlo && (v) <= rhi &&                                                  \
                    smooth_mean(na[(size_t)(v) * SWEEP_GROUP], nb[(size_t)(v) * SWEEP_GROUP], tol, \
-                               &mean))
+                               codes, lim, &mean))
     /* Directions along the line are affine in the row: d(v) = dA + v dB
      * (v the row centre), with d . fwd = 1. */
     double xa, ya, xb, yb, dA[3], dB[3], d1[3];
@@ -868,7 +917,7 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
                         sh = INFINITY;
                 }
                 if (sh > far_m * dxy) {
-                    OUT(vi) = sky_rgb(sw, slope / sqrt(1.0 + slope * slope));
+                    OUT(vi) = sky_rgb(sw, slope / sqrt(1.0 + slope * slope)) | SKY_CODE;
                     skies++;
                 } else {
                     uint32_t c;
@@ -884,7 +933,7 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
                         int fi = x < (double)SWEEP_FOG_LUT ? (int)x : SWEEP_FOG_LUT;
                         c = blend(sf->horizon, c, sf->fog_lut[fi]);
                     }
-                    OUT(vi) = c;
+                    OUT(vi) = codes ? c | depth_code(sh / dxy) : c;
                 }
                 vi += step;
                 while (vi != vend && SMOOTH(vi)) {
@@ -918,7 +967,7 @@ walked:
             continue;
         }
         SETUP_RAY();
-        OUT(vi) = sky_rgb(sw, slope / sqrt(1.0 + slope * slope));
+        OUT(vi) = sky_rgb(sw, slope / sqrt(1.0 + slope * slope)) | SKY_CODE;
         skies++;
     }
 #undef SETUP_RAY
@@ -941,7 +990,6 @@ static void line_job(void *ctx, uint32_t grp, uint32_t worker)
 
 static void row_job(void *ctx, uint32_t vi, uint32_t worker)
 {
-    (void)worker;
     const sweep_job *jb = ctx;
     render_ctx *rc = jb->rc;
     const rframe *f = &rc->f;
@@ -1001,6 +1049,7 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
         step = (ptrdiff_t)f->stride;
         break;
     }
+    uint8_t *const o_first = o;
     int ui = u0;
 #if defined(__SSE2__)
     /* four pixels at a time: 16-bit lane blends; rows (regions 0, 1) store
@@ -1079,10 +1128,35 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
         o[1] = (uint8_t)((c >> 8) & 255);
         o[2] = (uint8_t)((c >> 16) & 255);
     }
+    /* Re-cast (sf->recast > 0): a pixel between two lines whose hits lie at
+     * depths recast or more codes apart (a silhouette), or sky next to
+     * terrain, is not their blend: its own ray (the line through V and its
+     * centre, this row only) is walked. */
+    const uint32_t codes = sf->recast;
+    if (!codes || dv <= 0.0)
+        return;
+    const refine_rows none = {1, 0, NULL, NULL};
+    o = o_first;
+    for (ui = u0; ui <= u1; ui++, o += step) {
+        unsigned kf = (unsigned)(c0 + (double)ui * c1);
+        unsigned k0 = kf >> 8;
+        k0 = k0 > kmax ? kmax : k0;
+        const uint32_t *p0 = row + (k0 / SWEEP_GROUP) * gstride + k0 % SWEEP_GROUP;
+        uint32_t ca = p0[0] >> 24, cb = p0[k0 % SWEEP_GROUP == SWEEP_GROUP - 1 ? gnext : 1] >> 24;
+        uint32_t dc = ca > cb ? ca - cb : cb - ca;
+        if (dc < codes && (ca == 255u) == (cb == 255u))
+            continue;
+        uint32_t c;
+        walk_line(jb, ((double)ui + 0.5 - r->vu) / dv, (int)vi, (int)vi, &none, &c, (int)vi, 0,
+                  worker);
+        o[0] = (uint8_t)(c & 255);
+        o[1] = (uint8_t)((c >> 8) & 255);
+        o[2] = (uint8_t)((c >> 16) & 255);
+    }
 }
 
 void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw, const camera *c,
-                      double spacing, int tol, uint64_t *steps, uint64_t *miss)
+                      double spacing, int tol, int recast, uint64_t *steps, uint64_t *miss)
 {
     rframe *f = &rc->f;
     sweep_frame *sf = &rc->sf;
@@ -1099,6 +1173,7 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw, const cam
     sf->rows = (int32_t *)(rc->swbuf + cap);
     sf->nrows = (int32_t)nr;
     sf->tol = tol > 0 ? (uint32_t)tol : 0u;
+    sf->recast = recast > 0 ? (uint32_t)recast : 0u;
     sf->wsteps = rc->wsteps;
     double zf = c->fwd[2];
     if (fabs(zf) < 1e-12)

@@ -7,10 +7,13 @@
  *     tolerances 1, 8 and 32, which walk fewer cells and trace fewer sky
  *     samples as the tolerance grows, and tolerance 8 stays above 40 dB
  *     against every line walked;
+ *   - silhouette re-cast (render_opts.sweep_recast, --sweep-recast): byte-
+ *     identical for any thread count (refined or not), and closer to the
+ *     `reference` volume path than the plain sweep on every view;
  *   - the presets carry their documented values;
- *   - bad values (spacing outside 1..4, NaN; tolerance outside 0..255) are
- *     VF_ERR_INVALID with the frame left untouched, and the command line
- *     refuses them with one clean error. */
+ *   - bad values (spacing outside 1..4, NaN; tolerance or re-cast outside
+ *     0..255) are VF_ERR_INVALID with the frame left untouched, and the
+ *     command line refuses them with one clean error. */
 #include <check.h>
 #include <math.h>
 #include <stdio.h>
@@ -83,8 +86,8 @@ static void view_cam(int i, camera *c)
     ck_assert_int_eq(camera_set_range(c, 0.5, 2000, &e), VF_OK);
 }
 
-static render_stats render_with(spacing_rig *r, pool *p, const camera *c, float spacing, int tol,
-                                uint8_t *img)
+static render_stats render_rc(spacing_rig *r, pool *p, const camera *c, float spacing, int tol,
+                              int recast, uint8_t *img)
 {
     render_opts o;
     render_opts_preset(&o, VF_QUALITY_BALANCED);
@@ -92,6 +95,7 @@ static render_stats render_with(spacing_rig *r, pool *p, const camera *c, float 
     o.sweep = r->sw;
     o.sweep_spacing = spacing;
     o.sweep_tol = tol;
+    o.sweep_recast = recast;
     render_stats st;
     vf_err e;
     ck_assert_msg(render_frame(r->rc, p, &r->s, c, &o, img, W, H, (size_t)W * 3, &st, &e) ==
@@ -99,6 +103,12 @@ static render_stats render_with(spacing_rig *r, pool *p, const camera *c, float 
                   "%s", e.msg);
     ck_assert_int_eq(st.swept, 1);
     return st;
+}
+
+static render_stats render_with(spacing_rig *r, pool *p, const camera *c, float spacing, int tol,
+                                uint8_t *img)
+{
+    return render_rc(r, p, c, spacing, tol, 0, img);
 }
 
 /* Spacing alone: every line walked. */
@@ -197,6 +207,45 @@ START_TEST(refine_deterministic_and_close)
 }
 END_TEST
 
+START_TEST(recast_deterministic_and_closer)
+{
+    spacing_rig r;
+    rig_make(&r);
+    size_t fb = (size_t)W * H * 3;
+    uint8_t *ray = arena_push(&A, fb, 64), *plain = arena_push(&A, fb, 64);
+    uint8_t *rc = arena_push(&A, fb, 64), *other = arena_push(&A, fb, 64);
+    ck_assert_ptr_nonnull(other);
+    pool *p2;
+    vf_err e;
+    ck_assert_int_eq(pool_create(&A, 2, &p2, &e), VF_OK);
+    double gain = 0;
+    for (int vi = 0; vi < 3; vi++) {
+        camera c;
+        view_cam(vi, &c);
+        render_opts o;
+        render_opts_preset(&o, VF_QUALITY_REFERENCE); /* the volume ray path */
+        ck_assert_int_eq(render_frame(r.rc, p2, &r.s, &c, &o, ray, W, H, (size_t)W * 3, NULL, &e),
+                         VF_OK);
+        render_rc(&r, NULL, &c, 1.0f, 0, 0, plain);
+        render_rc(&r, NULL, &c, 1.0f, 0, 2, rc);
+        render_rc(&r, p2, &c, 1.0f, 0, 2, other);
+        ck_assert_msg(memcmp(rc, other, fb) == 0, "view %d: re-cast differs on 2 workers", vi);
+        double a = render_psnr(ray, plain, W, H, (size_t)W * 3);
+        double b = render_psnr(ray, rc, W, H, (size_t)W * 3);
+        /* measured: +9 to +10 dB on each view */
+        ck_assert_msg(b >= a + 3.0, "view %d: re-cast %.2f dB, plain %.2f dB against reference",
+                      vi, b, a);
+        gain += b - a;
+        /* with refinement too */
+        render_rc(&r, p2, &c, 1.0f, 8, 2, other);
+        render_rc(&r, NULL, &c, 1.0f, 8, 2, plain);
+        ck_assert_msg(memcmp(plain, other, fb) == 0, "view %d: refined re-cast differs", vi);
+    }
+    ck_assert_msg(gain > 15.0, "re-cast gained %.2f dB over 3 views", gain);
+    pool_destroy(p2);
+}
+END_TEST
+
 START_TEST(spacing_presets)
 {
     render_opts o;
@@ -206,10 +255,12 @@ START_TEST(spacing_presets)
     render_opts_preset(&o, VF_QUALITY_BALANCED);
     ck_assert(o.sweep_spacing == 0.0f);
     ck_assert_int_eq(o.sweep_tol, 8);
+    ck_assert_int_eq(o.sweep_recast, 0);
     for (int q = VF_QUALITY_HIGH; q <= VF_QUALITY_REFERENCE; q++) {
         render_opts_preset(&o, (vf_quality)q);
         ck_assert(o.sweep_spacing == 0.0f);
         ck_assert_int_eq(o.sweep_tol, 0);
+        ck_assert_int_eq(o.sweep_recast, 2);
     }
 }
 END_TEST
@@ -252,6 +303,13 @@ START_TEST(spacing_bad_values)
         ck_assert_msg(strstr(e.msg, "sweep tolerance") != NULL, "%s", e.msg);
         for (size_t k = 0; k < fb; k++)
             ck_assert_int_eq(img[k], 0xA5);
+        o.sweep_tol = 0;
+        o.sweep_recast = badtol[i];
+        ck_assert_int_eq(render_frame(r.rc, NULL, &r.s, &c, &o, img, W, H, (size_t)W * 3, NULL, &e),
+                         VF_ERR_INVALID);
+        ck_assert_msg(strstr(e.msg, "sweep re-cast") != NULL, "%s", e.msg);
+        for (size_t k = 0; k < fb; k++)
+            ck_assert_int_eq(img[k], 0xA5);
     }
 }
 END_TEST
@@ -290,8 +348,8 @@ START_TEST(spacing_command_line)
     const char *b = getenv("VF_BUILD");
     snprintf(img, sizeof img, "%s/test_sweep_knobs.ppm", b && *b ? b : "build");
     char *ok[] = {"vfly", "render", "assets/jacksboro_elev_403x344_s16le.raw", "--size", "64x36",
-                  "--path", "sweep", "--sweep-spacing", "2.5", "--sweep-tol", "12", "--threads",
-                  "1", "--out", img, NULL};
+                  "--path", "sweep", "--sweep-spacing", "2.5", "--sweep-tol", "12",
+                  "--sweep-recast", "3", "--threads", "1", "--out", img, NULL};
     ck_assert_msg(run_vfly(ok, out, sizeof out) == 0, "%s", out);
     ck_assert_msg(strstr(out, "path: sweep") != NULL, "%s", out);
     ck_assert_int_eq(access(img, F_OK), 0);
@@ -313,6 +371,11 @@ START_TEST(spacing_command_line)
         ck_assert_msg(strstr(out, "vfly: --sweep-tol: expected 0..255") != NULL, "'%s': %s",
                       badtol[i], out);
         ck_assert_int_ne(access(img, F_OK), 0);
+        argv[5] = "--sweep-recast";
+        ck_assert_int_ne(run_vfly(argv, out, sizeof out), 0);
+        ck_assert_msg(strstr(out, "vfly: --sweep-recast: expected depth codes 0..255") != NULL,
+                      "'%s': %s", badtol[i], out);
+        ck_assert_int_ne(access(img, F_OK), 0);
     }
 }
 END_TEST
@@ -325,6 +388,7 @@ int main(void)
     tcase_add_checked_fixture(tc, setup, NULL);
     tcase_add_test(tc, spacing_deterministic_and_close);
     tcase_add_test(tc, refine_deterministic_and_close);
+    tcase_add_test(tc, recast_deterministic_and_closer);
     tcase_add_test(tc, spacing_presets);
     tcase_add_test(tc, spacing_bad_values);
     tcase_add_test(tc, spacing_command_line);

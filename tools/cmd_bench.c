@@ -479,7 +479,7 @@ static double ssim(const uint8_t *a, const uint8_t *b, int w, int h)
 }
 
 typedef struct qrow {
-    char name[40];
+    char name[56];
     render_opts o;
     int scale_pct; /* resolution scale, percent */
     int path;      /* 0 volume, 1 coherent (render_hf), 2 line sweep (render_sweep) */
@@ -545,9 +545,10 @@ static int quality_rows(qrow *rows, int max)
     for (int i = 0; i < 3; i++) { /* the sweep's line spacing */
         rows[n].o = base;
         rows[n].o.sweep_spacing = spacing[i];
+        rows[n].o.sweep_tol = 0; /* every line walked */
         rows[n].scale_pct = 100;
         rows[n].path = 2;
-        snprintf(rows[n++].name, sizeof rows[0].name, "balanced, sweep, lines %g px",
+        snprintf(rows[n++].name, sizeof rows[0].name, "balanced, sweep, lines %g px, tol 0",
                  spacing[i]);
     }
     static const int tol[] = {4, 8, 16};
@@ -558,12 +559,21 @@ static int quality_rows(qrow *rows, int max)
         rows[n].path = 2;
         snprintf(rows[n++].name, sizeof rows[0].name, "balanced, sweep, refine tol %d", tol[i]);
     }
+    for (int i = 0; i < 2; i++) { /* silhouette re-cast, refined (balanced) or not */
+        rows[n].o = base;
+        rows[n].o.sweep_recast = 2;
+        rows[n].o.sweep_tol = i ? 0 : base.sweep_tol;
+        rows[n].scale_pct = 100;
+        rows[n].path = 2;
+        snprintf(rows[n++].name, sizeof rows[0].name, "balanced, sweep, re-cast 2%s",
+                 i ? ", tol 0" : "");
+    }
     return n;
 }
 
 static int bench_quality(bench *b, sbuf *md, sbuf *csv)
 {
-    enum { QW = 384, QH = 216, MAXROWS = 24 };
+    enum { QW = 384, QH = 216, MAXROWS = 28 };
     int tsize = b->quick ? 256 : 512;
     int threads = b->threads[b->nthreads - 1];
     qrow rows[MAXROWS];

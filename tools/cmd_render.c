@@ -32,7 +32,7 @@ int cmd_render(int argc, char **argv);
     "[--fov DEG] [--quality fast|balanced|high|reference] [--ssaa N] [--step VOXELS] "            \
     "[--interp nearest|trilinear] [--refine N] [--sun AZ,EL] [--fog PER_M] [--threads N] "        \
     "[--splat SIGMA] [--zscale M] [--repeat N] [--path auto|volume|coherent|sweep] "            \
-    "[--sweep-spacing PX] [--sweep-tol N] --out FILE.(png|ppm)"
+    "[--sweep-spacing PX] [--sweep-tol N] [--sweep-recast N] --out FILE.(png|ppm)"
 
 /* Terrain inputs are voxelized with the report's Gaussian splat by default:
  * without it the surface is stair-stepped at the vertical voxel size. */
@@ -174,6 +174,7 @@ int cmd_render(int argc, char **argv)
     int w = 0, h = 0, have_eye = 0, have_look = 0, have_up = 0, threads = -2, repeat = 1;
     double eye[3], look[3], up[3] = {0, 0, 1}, fov = CAMERA_DEFAULT_FOV_DEG;
     double ssaa = 0, step = 0, refine = -1, fog = -1, sun[3], spacing = 0, tol = -1;
+    double recast = -1;
     double splat = RENDER_DEFAULT_SPLAT, zscale = 0;
     int have_sun = 0;
     const char *path = "auto";
@@ -229,6 +230,10 @@ int cmd_render(int argc, char **argv)
         } else if (!strcmp(a, "--sweep-spacing")) {
             if (parse_num(v, 1, 4, &spacing))
                 return cli_fail("--sweep-spacing: expected pixels 1..4, got '%s'", v ? v : "");
+        } else if (!strcmp(a, "--sweep-recast")) {
+            if (parse_num(v, 0, 255, &recast) || recast != floor(recast))
+                return cli_fail("--sweep-recast: expected depth codes 0..255, got '%s'",
+                                v ? v : "");
         } else if (!strcmp(a, "--sweep-tol")) {
             if (parse_num(v, 0, 255, &tol) || tol != floor(tol))
                 return cli_fail("--sweep-tol: expected 0..255, got '%s'", v ? v : "");
@@ -289,6 +294,8 @@ int cmd_render(int argc, char **argv)
         o.sweep_spacing = (float)spacing;
     if (tol >= 0)
         o.sweep_tol = (int)tol;
+    if (recast >= 0)
+        o.sweep_recast = (int)recast;
     /* Path: auto takes the terrain line sweep for `fast` when the scene is
      * terrain tiles only (5-10x faster than the volume path; 29-40 dB against
      * reference on the measured terrains, docs/rendering.md), else the
