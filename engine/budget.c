@@ -23,6 +23,11 @@ static const budget_knobs ladder[BUDGET_STEPS] = {
 #define MAX_HOLD_MUL 64
 #define JUMP_OVER 1.5   /* two frames over this x budget jump */
 #define JUMP_TARGET 0.7 /* to the step predicted at this x budget */
+#define JITTER_CAP 1.6
+#define JITTER_DECAY 0.9996 /* per frame, of jitter - 1 */
+#define JITTER_WARMUP 30
+#define JITTER_DOWN 0.97 /* smoothed x jitter over this x budget: degrade */
+#define JITTER_UP 0.72   /* and under this: restore (the finer step ~1.3x) */
 
 budget_knobs budget_knobs_at(int step)
 {
@@ -38,6 +43,7 @@ void budget_init(budget *b, double budget_ms)
     b->down_hold = 3;
     b->up_hold = 30;
     b->last_restored = -1;
+    b->jitter = 1.0;
     for (int i = 0; i < BUDGET_STEPS; i++)
         b->hold_mul[i] = 1;
 }
@@ -59,6 +65,12 @@ int budget_update(budget *b, double ms)
     b->frames++;
     if (ms > b->budget_ms)
         b->missed++;
+    b->jitter = 1.0 + (b->jitter - 1.0) * JITTER_DECAY;
+    if (b->frames > JITTER_WARMUP && b->since_change >= 2 && b->ema_ms > 0 && ms > b->ema_ms) {
+        double r = ms / b->ema_ms;
+        r = r < JITTER_CAP ? r : JITTER_CAP;
+        b->jitter = r > b->jitter ? r : b->jitter;
+    }
     b->ema_ms = b->frames == 1 ? ms : b->ema_ms + EMA_ALPHA * (ms - b->ema_ms);
     b->since_change++;
     double prev = b->prev_ms;
@@ -73,7 +85,8 @@ int budget_update(budget *b, double ms)
         b->prev_ms = 0; /* the next jump needs two frames at the new step */
         return b->step;
     }
-    int over = ms > b->budget_ms || b->ema_ms > DOWN_FRACTION * b->budget_ms;
+    int over = ms > b->budget_ms || b->ema_ms > DOWN_FRACTION * b->budget_ms ||
+               b->ema_ms * b->jitter > JITTER_DOWN * b->budget_ms;
     if (over) {
         b->good_run = 0;
         if (b->step < b->max_step && b->since_change >= b->down_hold) {
@@ -90,7 +103,8 @@ int budget_update(budget *b, double ms)
         }
         return b->step;
     }
-    if (b->ema_ms < UP_FRACTION * b->budget_ms)
+    if (b->ema_ms < UP_FRACTION * b->budget_ms &&
+        b->ema_ms * b->jitter < JITTER_UP * b->budget_ms)
         b->good_run++;
     else
         b->good_run = 0;

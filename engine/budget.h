@@ -21,6 +21,13 @@
  *    step whose predicted time (rays ~ res_scale^2) is 70% of the budget,
  *    instead of one step every down_hold frames; one slow frame alone (a
  *    preempted thread) never jumps.
+ *  - the machine's jitter is learnt: the largest recent ratio of a frame's
+ *    time to the smoothed time before it (capped at 1.6, decaying towards 1
+ *    with a half-life of ~1700 frames, ~29 s at 60 Hz; steady frames only:
+ *    not in the first 30 frames or right after a step change). Both rules
+ *    above compare smoothed time x jitter, so on a machine where a frame
+ *    now and then takes 1.5x its neighbours (a preempted worker), the
+ *    controller holds the step whose spikes still fit.
  * Missed deadlines (frame time > budget) are counted, never hidden.
  * No allocation; the struct is the caller's (one per engine / loop). */
 #ifndef VF_BUDGET_H
@@ -40,6 +47,7 @@ typedef struct budget_knobs {
 typedef struct budget {
     double budget_ms;
     double ema_ms;       /* smoothed frame time */
+    double jitter;       /* learnt spike factor (>= 1), see above */
     double prev_ms;      /* the last frame's time */
     int step;            /* current ladder step, 0 = best */
     int max_step;        /* BUDGET_STEPS - 1 unless capped */

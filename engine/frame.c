@@ -199,6 +199,22 @@ static void resident_calibrate(fly_state *f, pool *p)
     f->calib_ms = worst;
 }
 
+/* The budget ladder of swept (resident) frames: the sweep's line spacing
+ * (times the preset's) and refinement tolerance (at least) first, at full
+ * resolution, then resolution as on budget.h's ladder. Per-step cost
+ * relative to step 0, measured on the bench terrain at 1280x720 (callgrind,
+ * upscale included): about 1, .8, .65, .55, .45, .36, .27, .16, .08, .04,
+ * which tracks the generic ladder's res^2 / step model closely enough for
+ * its jumps and the cold-start calibration. */
+typedef struct sweep_step {
+    float res_scale, spacing;
+    int tol;
+} sweep_step;
+static const sweep_step sweep_ladder[BUDGET_STEPS] = {
+    {1.00f, 1.0f, 0},  {1.00f, 1.5f, 0},  {1.00f, 2.0f, 0},  {1.00f, 2.5f, 12}, {0.85f, 2.0f, 12},
+    {0.75f, 2.0f, 12}, {0.65f, 2.0f, 12}, {0.50f, 2.0f, 16}, {0.33f, 2.0f, 16}, {0.20f, 2.0f, 16},
+};
+
 /* The finest step predicted to render a w x h frame in CALIB_TARGET x
  * budget_ms from the calibration (0 without one). */
 static int calibrated_step(const fly_state *f, int w, int h, double budget_ms)
@@ -573,16 +589,22 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
     uint64_t t0 = plat_now_ns();
     int step = f->bud.step;
     budget_knobs k = budget_knobs_at(step);
+    render_opts o;
+    render_opts_preset(&o, f->quality);
+    o.step *= k.step_scale;
+    if (f->resident) {
+        /* swept frames: the sweep's own ladder (wider lines first, at full
+         * resolution, where no upscale is paid) */
+        const sweep_step *ss = &sweep_ladder[step < 0 ? 0 : (step >= BUDGET_STEPS ? BUDGET_STEPS - 1 : step)];
+        k.res_scale = ss->res_scale;
+        float sp = (o.sweep_spacing > 0.0f ? o.sweep_spacing : 1.0f) * ss->spacing;
+        o.sweep_spacing = sp < 4.0f ? sp : 4.0f;
+        o.sweep_tol = o.sweep_tol > ss->tol ? o.sweep_tol : ss->tol;
+    }
     int rw = (int)lround(fb->width * (double)k.res_scale);
     int rh = (int)lround(fb->height * (double)k.res_scale);
     rw = rw < 8 ? (fb->width < 8 ? fb->width : 8) : rw;
     rh = rh < 8 ? (fb->height < 8 ? fb->height : 8) : rh;
-    render_opts o;
-    render_opts_preset(&o, f->quality);
-    o.step *= k.step_scale;
-    /* swept frames: the ladder's step scale widens the line spacing */
-    float sp = (o.sweep_spacing > 0.0f ? o.sweep_spacing : 1.0f) * k.step_scale;
-    o.sweep_spacing = sp < 4.0f ? sp : 4.0f;
     const scene *drawn = &f->rscene;
     scene sc;
     stream_stats ss;

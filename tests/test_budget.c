@@ -104,6 +104,43 @@ START_TEST(no_oscillation_at_a_boundary)
 }
 END_TEST
 
+/* A machine that now and then preempts a worker: every 150th frame takes
+ * 1.45x its neighbours. Step 1 (12 ms steady) fits the budget but its
+ * spikes (17.4 ms) do not; step 2 (10 ms, spikes 14.5 ms) fits both. The
+ * controller learns the jitter from the first spikes and holds a step
+ * whose spikes fit: after the first 1000 frames no frame misses. Without
+ * spikes the same costs settle at step 1 (the jitter stays near 1). */
+START_TEST(learns_jitter)
+{
+    static const double steady[4] = {17.0, 12.0, 10.0, 8.0};
+    for (int spikes = 0; spikes <= 1; spikes++) {
+        budget b;
+        budget_init(&b, 16.667);
+        int step = 0;
+        uint64_t late = 0;
+        int at1 = 0;
+        for (int i = 0; i < 6000; i++) {
+            double ms = steady[step < 3 ? step : 3];
+            if (spikes && i % 150 == 149)
+                ms *= 1.45;
+            if (i >= 1000) {
+                late += ms > 16.667;
+                at1 += step == 1;
+            }
+            step = budget_update(&b, ms);
+        }
+        if (spikes) {
+            ck_assert_msg(late == 0, "%llu misses after learning the jitter",
+                          (unsigned long long)late);
+            ck_assert_msg(b.jitter > 1.3 && b.jitter <= 1.6, "jitter %g", b.jitter);
+        } else {
+            ck_assert_msg(at1 >= 4900, "steady: %d of 5000 late frames at step 1", at1);
+            ck_assert_msg(b.jitter < 1.05, "steady jitter %g", b.jitter);
+        }
+    }
+}
+END_TEST
+
 START_TEST(every_miss_counted)
 {
     budget b;
@@ -125,6 +162,7 @@ int main(void)
     tcase_add_test(tc, degrades_to_hold_budget_then_settles);
     tcase_add_test(tc, restores_when_load_drops);
     tcase_add_test(tc, no_oscillation_at_a_boundary);
+    tcase_add_test(tc, learns_jitter);
     tcase_add_test(tc, every_miss_counted);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
