@@ -30,6 +30,13 @@
  * root on those patches; its colour the bilinear blend of the cell's four
  * lit colours, then fog.
  *
+ * Knobs (render_opts): sweep_spacing widens the lines; sweep_tol walks
+ * every 4th line first, then the lines halfway between, where a row whose
+ * two neighbours agree within the tolerance takes their mean instead of a
+ * walk (a skipped ray leaves the walk where it is: later rays hit no
+ * nearer); sweep_recast walks a pixel's own ray where its two lines hit at
+ * different depths (silhouettes) instead of blending them.
+ *
  * The image is bit-identical for any thread count: lines and rows are pool
  * jobs that read the shared maps and write only their own samples/pixels.
  * Nothing is allocated per frame (the sample buffer is the render_ctx's,

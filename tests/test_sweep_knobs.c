@@ -117,31 +117,61 @@ static void render_at(spacing_rig *r, pool *p, const camera *c, float spacing, u
     render_with(r, p, c, spacing, 0, img);
 }
 
+/* The rig, three frame buffers and pools of 1 and 2 workers. */
+typedef struct knob_fix {
+    spacing_rig r;
+    uint8_t *base, *img, *other;
+    pool *p[2];
+} knob_fix;
+
+static void fix_make(knob_fix *k)
+{
+    rig_make(&k->r);
+    size_t fb = (size_t)W * H * 3;
+    k->base = arena_push(&A, fb, 64);
+    k->img = arena_push(&A, fb, 64);
+    k->other = arena_push(&A, fb, 64);
+    ck_assert_ptr_nonnull(k->other);
+    vf_err e;
+    for (int q = 0; q < 2; q++)
+        ck_assert_int_eq(pool_create(&A, q + 1, &k->p[q], &e), VF_OK);
+}
+
+static void fix_done(knob_fix *k)
+{
+    for (int q = 0; q < 2; q++)
+        pool_destroy(k->p[q]);
+}
+
+/* Renders the knobs inline into k->img and asserts the same bytes on both
+ * pools; the inline frame's stats. */
+static render_stats same_on_pools(knob_fix *k, const camera *c, float spacing, int tol,
+                                  int recast, int view)
+{
+    render_stats st = render_rc(&k->r, NULL, c, spacing, tol, recast, k->img);
+    for (int q = 0; q < 2; q++) {
+        render_rc(&k->r, k->p[q], c, spacing, tol, recast, k->other);
+        ck_assert_msg(memcmp(k->img, k->other, (size_t)W * H * 3) == 0,
+                      "view %d spacing %g tol %d re-cast %d: %d workers differ", view, spacing,
+                      tol, recast, q + 1);
+    }
+    return st;
+}
+
 START_TEST(spacing_deterministic_and_close)
 {
-    spacing_rig r;
-    rig_make(&r);
+    knob_fix kf;
+    fix_make(&kf);
+    spacing_rig *rp = &kf.r;
+    uint8_t *base = kf.base, *img = kf.img;
     size_t fb = (size_t)W * H * 3;
-    uint8_t *base = arena_push(&A, fb, 64), *img = arena_push(&A, fb, 64);
-    uint8_t *other = arena_push(&A, fb, 64);
-    ck_assert_ptr_nonnull(other);
-    pool *p1, *p2;
-    vf_err e;
-    ck_assert_int_eq(pool_create(&A, 1, &p1, &e), VF_OK);
-    ck_assert_int_eq(pool_create(&A, 2, &p2, &e), VF_OK);
     static const float sp[] = {1.0f, 2.0f, 3.0f};
     for (int vi = 0; vi < 3; vi++) {
         camera c;
         view_cam(vi, &c);
-        render_at(&r, NULL, &c, 1.0f, base);
+        render_at(rp, NULL, &c, 1.0f, base);
         for (int k = 0; k < 3; k++) {
-            render_at(&r, NULL, &c, sp[k], img);
-            pool *ps[2] = {p1, p2};
-            for (int q = 0; q < 2; q++) {
-                render_at(&r, ps[q], &c, sp[k], other);
-                ck_assert_msg(memcmp(img, other, fb) == 0, "view %d spacing %g: %d workers differ",
-                              vi, sp[k], q + 1);
-            }
+            same_on_pools(&kf, &c, sp[k], 0, 0, vi);
             double ps_db = render_psnr(base, img, W, H, (size_t)W * 3);
             if (k == 0) {
                 ck_assert_msg(isinf(ps_db), "view %d: spacing 1 is not the default", vi);
@@ -153,40 +183,25 @@ START_TEST(spacing_deterministic_and_close)
                           sp[k], ps_db);
         }
         /* 0 is the default (1 px) */
-        render_at(&r, NULL, &c, 0.0f, img);
+        render_at(rp, NULL, &c, 0.0f, img);
         ck_assert_int_eq(memcmp(img, base, fb), 0);
     }
-    pool_destroy(p1);
-    pool_destroy(p2);
+    fix_done(&kf);
 }
 END_TEST
 
 START_TEST(refine_deterministic_and_close)
 {
-    spacing_rig r;
-    rig_make(&r);
-    size_t fb = (size_t)W * H * 3;
-    uint8_t *base = arena_push(&A, fb, 64), *img = arena_push(&A, fb, 64);
-    uint8_t *other = arena_push(&A, fb, 64);
-    ck_assert_ptr_nonnull(other);
-    pool *p1, *p2;
-    vf_err e;
-    ck_assert_int_eq(pool_create(&A, 1, &p1, &e), VF_OK);
-    ck_assert_int_eq(pool_create(&A, 2, &p2, &e), VF_OK);
+    knob_fix kf;
+    fix_make(&kf);
     static const int tol[] = {1, 8, 32};
     for (int vi = 0; vi < 3; vi++) {
         camera c;
         view_cam(vi, &c);
-        render_stats s0 = render_with(&r, NULL, &c, 1.0f, 0, base);
+        render_stats s0 = render_with(&kf.r, NULL, &c, 1.0f, 0, kf.base);
         uint64_t prev_cells = s0.steps, prev_sky = s0.misses;
         for (int k = 0; k < 3; k++) {
-            render_stats st = render_with(&r, NULL, &c, 1.0f, tol[k], img);
-            pool *ps[2] = {p1, p2};
-            for (int q = 0; q < 2; q++) {
-                render_with(&r, ps[q], &c, 1.0f, tol[k], other);
-                ck_assert_msg(memcmp(img, other, fb) == 0, "view %d tol %d: %d workers differ", vi,
-                              tol[k], q + 1);
-            }
+            render_stats st = same_on_pools(&kf, &c, 1.0f, tol[k], 0, vi);
             /* fewer walks as the tolerance grows */
             ck_assert_msg(st.steps <= prev_cells && st.misses <= prev_sky,
                           "view %d tol %d: %llu cells %llu sky after %llu %llu", vi, tol[k],
@@ -194,7 +209,7 @@ START_TEST(refine_deterministic_and_close)
                           (unsigned long long)prev_cells, (unsigned long long)prev_sky);
             prev_cells = st.steps;
             prev_sky = st.misses;
-            double ps_db = render_psnr(base, img, W, H, (size_t)W * 3);
+            double ps_db = render_psnr(kf.base, kf.img, W, H, (size_t)W * 3);
             if (tol[k] == 8)
                 ck_assert_msg(ps_db > 40.0, "view %d tol 8: %.2f dB from every line walked", vi,
                               ps_db);
@@ -202,47 +217,40 @@ START_TEST(refine_deterministic_and_close)
         ck_assert_msg(prev_cells + prev_sky < s0.steps + s0.misses,
                       "view %d: tolerance 32 walked as much as 0", vi);
     }
-    pool_destroy(p1);
-    pool_destroy(p2);
+    fix_done(&kf);
 }
 END_TEST
 
 START_TEST(recast_deterministic_and_closer)
 {
-    spacing_rig r;
-    rig_make(&r);
+    knob_fix kf;
+    fix_make(&kf);
     size_t fb = (size_t)W * H * 3;
-    uint8_t *ray = arena_push(&A, fb, 64), *plain = arena_push(&A, fb, 64);
-    uint8_t *rc = arena_push(&A, fb, 64), *other = arena_push(&A, fb, 64);
-    ck_assert_ptr_nonnull(other);
-    pool *p2;
+    uint8_t *ray = kf.base, *plain = arena_push(&A, fb, 64), *rc = arena_push(&A, fb, 64);
+    ck_assert_ptr_nonnull(rc);
     vf_err e;
-    ck_assert_int_eq(pool_create(&A, 2, &p2, &e), VF_OK);
     double gain = 0;
     for (int vi = 0; vi < 3; vi++) {
         camera c;
         view_cam(vi, &c);
         render_opts o;
         render_opts_preset(&o, VF_QUALITY_REFERENCE); /* the volume ray path */
-        ck_assert_int_eq(render_frame(r.rc, p2, &r.s, &c, &o, ray, W, H, (size_t)W * 3, NULL, &e),
-                         VF_OK);
-        render_rc(&r, NULL, &c, 1.0f, 0, 0, plain);
-        render_rc(&r, NULL, &c, 1.0f, 0, 2, rc);
-        render_rc(&r, p2, &c, 1.0f, 0, 2, other);
-        ck_assert_msg(memcmp(rc, other, fb) == 0, "view %d: re-cast differs on 2 workers", vi);
+        ck_assert_int_eq(
+            render_frame(kf.r.rc, kf.p[1], &kf.r.s, &c, &o, ray, W, H, (size_t)W * 3, NULL, &e),
+            VF_OK);
+        render_rc(&kf.r, NULL, &c, 1.0f, 0, 0, plain);
+        same_on_pools(&kf, &c, 1.0f, 0, 2, vi);
+        memcpy(rc, kf.img, fb);
         double a = render_psnr(ray, plain, W, H, (size_t)W * 3);
         double b = render_psnr(ray, rc, W, H, (size_t)W * 3);
         /* measured: +9 to +10 dB on each view */
         ck_assert_msg(b >= a + 3.0, "view %d: re-cast %.2f dB, plain %.2f dB against reference",
                       vi, b, a);
         gain += b - a;
-        /* with refinement too */
-        render_rc(&r, p2, &c, 1.0f, 8, 2, other);
-        render_rc(&r, NULL, &c, 1.0f, 8, 2, plain);
-        ck_assert_msg(memcmp(plain, other, fb) == 0, "view %d: refined re-cast differs", vi);
+        same_on_pools(&kf, &c, 1.0f, 8, 2, vi); /* with refinement too */
     }
     ck_assert_msg(gain > 15.0, "re-cast gained %.2f dB over 3 views", gain);
-    pool_destroy(p2);
+    fix_done(&kf);
 }
 END_TEST
 
@@ -265,51 +273,46 @@ START_TEST(spacing_presets)
 }
 END_TEST
 
+/* render_frame refuses o with VF_ERR_INVALID naming `what`, img untouched. */
+static void refused(spacing_rig *r, const camera *c, const render_opts *o, uint8_t *img,
+                    const char *what)
+{
+    size_t fb = (size_t)W * H * 3;
+    memset(img, 0xA5, fb);
+    vf_err e;
+    ck_assert_int_eq(render_frame(r->rc, NULL, &r->s, c, o, img, W, H, (size_t)W * 3, NULL, &e),
+                     VF_ERR_INVALID);
+    ck_assert_msg(strstr(e.msg, what) != NULL, "want '%s': %s", what, e.msg);
+    for (size_t k = 0; k < fb; k++)
+        ck_assert_int_eq(img[k], 0xA5);
+}
+
 START_TEST(spacing_bad_values)
 {
     spacing_rig r;
     rig_make(&r);
-    size_t fb = (size_t)W * H * 3;
-    uint8_t *img = arena_push(&A, fb, 64);
+    uint8_t *img = arena_push(&A, (size_t)W * H * 3, 64);
     ck_assert_ptr_nonnull(img);
     camera c;
     view_cam(0, &c);
+    render_opts base;
+    render_opts_preset(&base, VF_QUALITY_BALANCED);
+    base.coherent = r.hf;
+    base.sweep = r.sw;
     static const float bad[] = {0.5f, -1.0f, 4.5f, 100.0f, NAN, INFINITY};
     for (int i = 0; i < 6; i++) {
-        render_opts o;
-        render_opts_preset(&o, VF_QUALITY_BALANCED);
-        o.coherent = r.hf;
-        o.sweep = r.sw;
+        render_opts o = base;
         o.sweep_spacing = bad[i];
-        memset(img, 0xA5, fb);
-        vf_err e;
-        ck_assert_int_eq(render_frame(r.rc, NULL, &r.s, &c, &o, img, W, H, (size_t)W * 3, NULL, &e),
-                         VF_ERR_INVALID);
-        ck_assert_msg(strstr(e.msg, "sweep spacing") != NULL, "%s", e.msg);
-        for (size_t k = 0; k < fb; k++)
-            ck_assert_int_eq(img[k], 0xA5);
+        refused(&r, &c, &o, img, "sweep spacing");
     }
-    static const int badtol[] = {-1, 256, 1000};
+    static const int badint[] = {-1, 256, 1000};
     for (int i = 0; i < 3; i++) {
-        render_opts o;
-        render_opts_preset(&o, VF_QUALITY_BALANCED);
-        o.coherent = r.hf;
-        o.sweep = r.sw;
-        o.sweep_tol = badtol[i];
-        memset(img, 0xA5, fb);
-        vf_err e;
-        ck_assert_int_eq(render_frame(r.rc, NULL, &r.s, &c, &o, img, W, H, (size_t)W * 3, NULL, &e),
-                         VF_ERR_INVALID);
-        ck_assert_msg(strstr(e.msg, "sweep tolerance") != NULL, "%s", e.msg);
-        for (size_t k = 0; k < fb; k++)
-            ck_assert_int_eq(img[k], 0xA5);
-        o.sweep_tol = 0;
-        o.sweep_recast = badtol[i];
-        ck_assert_int_eq(render_frame(r.rc, NULL, &r.s, &c, &o, img, W, H, (size_t)W * 3, NULL, &e),
-                         VF_ERR_INVALID);
-        ck_assert_msg(strstr(e.msg, "sweep re-cast") != NULL, "%s", e.msg);
-        for (size_t k = 0; k < fb; k++)
-            ck_assert_int_eq(img[k], 0xA5);
+        render_opts o = base;
+        o.sweep_tol = badint[i];
+        refused(&r, &c, &o, img, "sweep tolerance");
+        o = base;
+        o.sweep_recast = badint[i];
+        refused(&r, &c, &o, img, "sweep re-cast");
     }
 }
 END_TEST
