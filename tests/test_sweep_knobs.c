@@ -258,8 +258,8 @@ START_TEST(spacing_presets)
 {
     render_opts o;
     render_opts_preset(&o, VF_QUALITY_FAST);
-    ck_assert(o.sweep_spacing == 2.0f);
-    ck_assert_int_eq(o.sweep_tol, 8);
+    ck_assert(o.sweep_spacing == 2.5f);
+    ck_assert_int_eq(o.sweep_tol, 12);
     render_opts_preset(&o, VF_QUALITY_BALANCED);
     ck_assert(o.sweep_spacing == 0.0f);
     ck_assert_int_eq(o.sweep_tol, 8);
