@@ -595,7 +595,8 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
     if (f->resident) {
         /* swept frames: the sweep's own ladder (wider lines first, at full
          * resolution, where no upscale is paid) */
-        const sweep_step *ss = &sweep_ladder[step < 0 ? 0 : (step >= BUDGET_STEPS ? BUDGET_STEPS - 1 : step)];
+        int si = step < 0 ? 0 : (step >= BUDGET_STEPS ? BUDGET_STEPS - 1 : step);
+        const sweep_step *ss = &sweep_ladder[si];
         k.res_scale = ss->res_scale;
         float sp = (o.sweep_spacing > 0.0f ? o.sweep_spacing : 1.0f) * ss->spacing;
         o.sweep_spacing = sp < 4.0f ? sp : 4.0f;

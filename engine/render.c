@@ -139,8 +139,9 @@ size_t render_ctx_bytes(const render_desc *in)
     size_t b = 4 * 64 + sizeof(render_ctx) + n * sizeof(rinst) +
                (size_t)d.workers * n * sizeof(int) + 2 * (size_t)d.max_h * sizeof(uint64_t);
     if (d.sweep)
-        b += 2 * 64 + render_sweep_buffer_bytes(d.max_w, d.max_h) +
-             (size_t)d.workers * 8 * sizeof(uint64_t);
+        b += 3 * 64 + render_sweep_buffer_bytes(d.max_w, d.max_h) +
+             (size_t)d.workers * 8 * sizeof(uint64_t) +
+             (size_t)d.workers * render_sweep_line_row(d.max_w, d.max_h) * sizeof(uint32_t);
     return b;
 }
 
@@ -165,7 +166,11 @@ vf_status render_ctx_create(arena *a, const render_desc *in, render_ctx **out, v
         rc->swcap = sb / sizeof(uint32_t);
         rc->wsteps = rc->swbuf ? arena_push_array(a, (size_t)d.workers * 8, sizeof(uint64_t), 64)
                                : NULL;
-        if (!rc->wsteps)
+        rc->swline_n = render_sweep_line_row(d.max_w, d.max_h);
+        rc->swline = rc->wsteps ? arena_push_array(a, (size_t)d.workers * rc->swline_n,
+                                                   sizeof(uint32_t), 64)
+                                : NULL;
+        if (!rc->swline)
             rm = NULL;
     }
     if (!rm) {

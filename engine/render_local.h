@@ -92,6 +92,8 @@ struct render_ctx {
     int valid;         /* a frame has been set up */
     uint32_t *swbuf;   /* sweep samples (render_desc.sweep), swcap entries */
     size_t swcap;
+    uint32_t *swline;  /* per worker swline_n entries: one row's samples in line order */
+    size_t swline_n;
     uint64_t *wsteps;  /* workers * 8 */
     sweep_frame sf;
 };

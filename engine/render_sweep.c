@@ -413,6 +413,13 @@ static size_t range_lines(int max_w, int max_h)
     return 3 * (size_t)(max_w > max_h ? max_w : max_h) + 64;
 }
 
+size_t render_sweep_line_row(int max_w, int max_h)
+{
+    if (max_w < 1 || max_h < 1)
+        return 0;
+    return (range_lines(max_w, max_h) + 2 * SWEEP_GROUP) / SWEEP_GROUP * SWEEP_GROUP;
+}
+
 size_t render_sweep_buffer_bytes(int max_w, int max_h)
 {
     if (max_w < 1 || max_h < 1)
@@ -1051,6 +1058,22 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
     }
     uint8_t *const o_first = o;
     int ui = u0;
+    /* The row's samples in line order (lr[k]: line k), copied group by group
+     * from the group-blocked buffer for the lines its pixels read; regions
+     * with more lines than the ctx's row holds use the buffer directly. */
+    uint32_t *lr = NULL;
+    if ((size_t)r->k + SWEEP_GROUP <= rc->swline_n) {
+        lr = rc->swline + (size_t)worker * rc->swline_n;
+        unsigned ka = (unsigned)(c0 + (double)u0 * c1) >> 8;
+        unsigned kb = (unsigned)(c0 + (double)u1 * c1) >> 8;
+        /* one line of margin each side: the SSE lanes' kf may round across */
+        ka = ka > kmax ? kmax : ka;
+        ka = ka > 0 ? ka - 1 : 0;
+        kb = kb + 2 > kmax + 1 ? kmax + 1 : kb + 2;
+        for (unsigned g = ka / SWEEP_GROUP; g <= kb / SWEEP_GROUP; g++)
+            memcpy(lr + (size_t)g * SWEEP_GROUP, row + (size_t)g * gstride,
+                   SWEEP_GROUP * sizeof(uint32_t));
+    }
 #if defined(__SSE2__)
     /* four pixels at a time: 16-bit lane blends; rows (regions 0, 1) store
      * 12 bytes as three words */
@@ -1069,23 +1092,37 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
         __m128i k0v = _mm_srli_epi32(kv, 8);
         __m128i gt = _mm_cmpgt_epi32(k0v, kmaxv);
         k0v = _mm_or_si128(_mm_and_si128(gt, kmaxv), _mm_andnot_si128(gt, k0v));
-        _Static_assert(SWEEP_GROUP == 16, "the shift below is log2 SWEEP_GROUP");
-        __m128i grp = _mm_srli_epi32(k0v, 4), slot = _mm_and_si128(k0v, gmask);
-        __m128i m02 = _mm_mul_epu32(grp, gsv), m13 = _mm_mul_epu32(_mm_srli_epi64(grp, 32), gsv);
-        __m128i off = _mm_add_epi32(
-            _mm_unpacklo_epi32(_mm_shuffle_epi32(m02, _MM_SHUFFLE(3, 1, 2, 0)),
-                               _mm_shuffle_epi32(m13, _MM_SHUFFLE(3, 1, 2, 0))),
-            slot);
-        __m128i last = _mm_cmpeq_epi32(slot, gmask);
-        __m128i off1 = _mm_add_epi32(
-            off, _mm_or_si128(_mm_and_si128(last, gnextv), _mm_andnot_si128(last, one32)));
-        uint32_t oa[4], ob[4];
-        _mm_storeu_si128((__m128i *)oa, off);
-        _mm_storeu_si128((__m128i *)ob, off1);
-        __m128i A = _mm_set_epi32((int)row[oa[3]], (int)row[oa[2]], (int)row[oa[1]],
-                                  (int)row[oa[0]]);
-        __m128i B = _mm_set_epi32((int)row[ob[3]], (int)row[ob[2]], (int)row[ob[1]],
-                                  (int)row[ob[0]]);
+        __m128i A, B;
+        if (lr) { /* lines k0 and k0 + 1 side by side: one 8-byte load a pixel */
+            uint32_t kk[4];
+            _mm_storeu_si128((__m128i *)kk, k0v);
+            __m128 l01 = _mm_castsi128_ps(_mm_unpacklo_epi64(
+                _mm_loadl_epi64((const __m128i *)(const void *)(lr + kk[0])),
+                _mm_loadl_epi64((const __m128i *)(const void *)(lr + kk[1]))));
+            __m128 l23 = _mm_castsi128_ps(_mm_unpacklo_epi64(
+                _mm_loadl_epi64((const __m128i *)(const void *)(lr + kk[2])),
+                _mm_loadl_epi64((const __m128i *)(const void *)(lr + kk[3]))));
+            A = _mm_castps_si128(_mm_shuffle_ps(l01, l23, _MM_SHUFFLE(2, 0, 2, 0)));
+            B = _mm_castps_si128(_mm_shuffle_ps(l01, l23, _MM_SHUFFLE(3, 1, 3, 1)));
+        } else { /* (k0 / G) gstride + k0 % G, and the next slot or group */
+            _Static_assert(SWEEP_GROUP == 16, "the shift below is log2 SWEEP_GROUP");
+            __m128i grp = _mm_srli_epi32(k0v, 4), slot = _mm_and_si128(k0v, gmask);
+            __m128i m02 = _mm_mul_epu32(grp, gsv);
+            __m128i m13 = _mm_mul_epu32(_mm_srli_epi64(grp, 32), gsv);
+            __m128i off = _mm_add_epi32(
+                _mm_unpacklo_epi32(_mm_shuffle_epi32(m02, _MM_SHUFFLE(3, 1, 2, 0)),
+                                   _mm_shuffle_epi32(m13, _MM_SHUFFLE(3, 1, 2, 0))),
+                slot);
+            __m128i last = _mm_cmpeq_epi32(slot, gmask);
+            __m128i off1 = _mm_add_epi32(
+                off, _mm_or_si128(_mm_and_si128(last, gnextv), _mm_andnot_si128(last, one32)));
+            uint32_t oa[4], ob[4];
+            _mm_storeu_si128((__m128i *)oa, off);
+            _mm_storeu_si128((__m128i *)ob, off1);
+            A = _mm_set_epi32((int)row[oa[3]], (int)row[oa[2]], (int)row[oa[1]], (int)row[oa[0]]);
+            B = _mm_set_epi32((int)row[ob[3]], (int)row[ob[2]], (int)row[ob[1]],
+                              (int)row[ob[0]]);
+        }
         /* weights kf & 255 as w0 w0 w1 w1 w2 w2 w3 w3 */
         __m128i w4 = _mm_and_si128(kv, wmask);
         __m128i W = _mm_unpacklo_epi16(_mm_packs_epi32(w4, w4), _mm_packs_epi32(w4, w4));
@@ -1098,9 +1135,22 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
             _mm_add_epi16(_mm_mullo_epi16(_mm_unpackhi_epi8(A, zero), _mm_sub_epi16(c256, Whi)),
                           _mm_mullo_epi16(_mm_unpackhi_epi8(B, zero), Whi)),
             half);
+        __m128i pv = _mm_packus_epi16(_mm_srli_epi16(lo, 8), _mm_srli_epi16(hi, 8));
+        if (step == 3 && ui + 4 <= u1) {
+            /* p0 | p1 << 24 and p2 | p3 << 24 in the two 64-bit lanes, stored
+             * 8 bytes each at o and o + 6: the 2 bytes past the 12 land on
+             * pixel ui + 4 of this row, which is written after */
+            __m128i y = _mm_or_si128(
+                _mm_and_si128(pv, _mm_set_epi32(0, 0xFFFFFF, 0, 0xFFFFFF)),
+                _mm_and_si128(_mm_srli_epi64(pv, 8), _mm_set_epi32(0xFFFF, (int)0xFF000000u, 0xFFFF,
+                                                                   (int)0xFF000000u)));
+            _mm_storel_epi64((__m128i *)(void *)o, y);
+            _mm_storel_epi64((__m128i *)(void *)(o + 6), _mm_unpackhi_epi64(y, y));
+            o += 12;
+            continue;
+        }
         uint32_t px[4];
-        _mm_storeu_si128((__m128i *)px,
-                         _mm_packus_epi16(_mm_srli_epi16(lo, 8), _mm_srli_epi16(hi, 8)));
+        _mm_storeu_si128((__m128i *)px, pv);
         if (step == 3) {
             uint32_t w3[3] = {(px[0] & 0xFFFFFFu) | (px[1] << 24),
                               ((px[1] >> 8) & 0xFFFFu) | (px[2] << 16),
@@ -1122,8 +1172,9 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
         unsigned k0 = kf >> 8, wb = kf & 255u;
         k0 = k0 > kmax ? kmax : k0;
         unsigned k1 = k0 + 1;
-        uint32_t c = blend(row[(k0 / SWEEP_GROUP) * gstride + k0 % SWEEP_GROUP],
-                           row[(k1 / SWEEP_GROUP) * gstride + k1 % SWEEP_GROUP], wb);
+        uint32_t c = lr ? blend(lr[k0], lr[k1], wb)
+                        : blend(row[(k0 / SWEEP_GROUP) * gstride + k0 % SWEEP_GROUP],
+                                row[(k1 / SWEEP_GROUP) * gstride + k1 % SWEEP_GROUP], wb);
         o[0] = (uint8_t)(c & 255);
         o[1] = (uint8_t)((c >> 8) & 255);
         o[2] = (uint8_t)((c >> 16) & 255);

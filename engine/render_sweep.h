@@ -118,6 +118,10 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
  * count and sun as at build time). */
 int render_sweep_matches(const render_sweep *sw, const scene *s, float thr);
 
+/* Entries per worker of the row resample's contiguous line row (a
+ * render_ctx with render_desc.sweep holds workers x this many uint32). */
+size_t render_sweep_line_row(int max_w, int max_h);
+
 /* Sample-buffer bytes a render_ctx needs for frames up to max_w x max_h
  * at line spacing 1 pixel (render_desc.sweep). */
 size_t render_sweep_buffer_bytes(int max_w, int max_h);

@@ -273,7 +273,8 @@ START_TEST(upscale_is_exact_bilinear)
                         sx = lw - 1, wx = 0;
                     int sx1 = wx ? sx + 1 : sx, sy1 = wy ? sy + 1 : sy;
                     for (int c = 0; c < 3; c++) {
-                        const uint8_t *r0 = lo + (size_t)sy * lw * 3, *r1 = lo + (size_t)sy1 * lw * 3;
+                        const uint8_t *r0 = lo + (size_t)sy * lw * 3;
+                        const uint8_t *r1 = lo + (size_t)sy1 * lw * 3;
                         uint32_t v = (uint32_t)(r0[sx * 3 + c] * (256 - wx) * (256 - wy) +
                                                 r0[sx1 * 3 + c] * wx * (256 - wy) +
                                                 r1[sx * 3 + c] * (256 - wx) * wy +
