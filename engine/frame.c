@@ -202,10 +202,12 @@ static void resident_calibrate(fly_state *f, pool *p)
 /* The budget ladder of swept (resident) frames: the sweep's line spacing
  * (times the preset's) and refinement tolerance (at least) first, at full
  * resolution, then resolution as on budget.h's ladder. Per-step cost
- * relative to step 0, measured on the bench terrain at 1280x720 (callgrind,
- * upscale included): about 1, .8, .65, .55, .45, .36, .27, .16, .08, .04,
- * which tracks the generic ladder's res^2 / step model closely enough for
- * its jumps and the cold-start calibration. */
+ * relative to step 0, estimated (not measured step by step): 2 px lines
+ * cost 0.61 of 1 px on the bench terrain (callgrind instructions per
+ * 1280x720 frame, every line walked), 1.5 px is taken as ~0.8, the later
+ * steps ~res^2 of that plus the upscale; close enough to the generic
+ * ladder's res^2 / step model that its jumps and the cold-start
+ * calibration use. */
 typedef struct sweep_step {
     float res_scale, spacing;
     int tol;
