@@ -617,47 +617,46 @@ static const int skip_levels[] = {6, 3};
 #define NSKIP ((int)(sizeof skip_levels / sizeof skip_levels[0]))
 #define SKIP_FINEST 3 /* the last of skip_levels: each contains the next */
 
-/* Refinement: 1 when samples a and b differ by less than tol (1..255) on
- * every colour channel and, with codes > 0, their depth codes (top byte)
- * by less than codes; their rounded mean (blend(a, b, 128) per channel)
- * in *m. */
+/* Refinement: per-byte limits for smooth_mean: tol - 1 on the colour
+ * channels and, with codes > 0, codes - 1 on the depth code (top byte;
+ * 255, never exceeded, without). */
 static inline uint32_t smooth_lim(uint32_t tol, uint32_t codes)
 {
     return (tol - 1u) * 0x010101u | (codes ? (codes - 1u) << 24 : 0xFF000000u);
 }
 
-static inline int smooth_mean(uint32_t a, uint32_t b, uint32_t tol, uint32_t codes, uint32_t lim,
-                              uint32_t *m)
+/* 1 when samples a and b differ by at most lim's byte on every byte, with
+ * their rounded mean ((a + b + 1) >> 1 per byte, = blend(a, b, 128)) in *m. */
+static inline int smooth_mean(uint32_t a, uint32_t b, uint32_t lim, uint32_t *m)
 {
 #if defined(__SSE2__)
-    (void)tol;
-    (void)codes;
     __m128i x = _mm_cvtsi32_si128((int)a), y = _mm_cvtsi32_si128((int)b);
     __m128i d = _mm_or_si128(_mm_subs_epu8(x, y), _mm_subs_epu8(y, x));
     __m128i over = _mm_subs_epu8(d, _mm_cvtsi32_si128((int)lim));
     if ((uint32_t)_mm_cvtsi128_si32(over))
         return 0;
-    *m = (uint32_t)_mm_cvtsi128_si32(_mm_avg_epu8(x, y)); /* (a + b + 1) >> 1 */
+    *m = (uint32_t)_mm_cvtsi128_si32(_mm_avg_epu8(x, y));
     return 1;
 #else
-    (void)lim;
+    uint32_t r = 0;
     for (int c = 0; c < 32; c += 8) {
-        int d = (int)((a >> c) & 255u) - (int)((b >> c) & 255u);
-        uint32_t t = c < 24 ? tol : (codes ? codes : 256u);
-        if ((uint32_t)(d < 0 ? -d : d) >= t)
+        uint32_t p = (a >> c) & 255u, q = (b >> c) & 255u;
+        if ((p > q ? p - q : q - p) > ((lim >> c) & 255u))
             return 0;
+        r |= ((p + q + 1u) >> 1) << c;
     }
-    *m = blend(a, b, 128u) | ((((a >> 24) + (b >> 24) + 1u) >> 1) << 24);
+    *m = r;
     return 1;
 #endif
 }
 
-/* 16 x log2 of the ground distance sh (metres, >= 1), piecewise linear from
- * the float's exponent and top mantissa bits: 0..254 (1 m .. 60 km), in the
- * top byte (the depth code a sample carries; 255 is sky). */
-static inline uint32_t depth_code(double sh)
+/* 16 x log2 of the view depth t (metres along the view axis, >= 1),
+ * piecewise linear from the float's exponent and top mantissa bits:
+ * 0..254 (1 m .. 60 km), in the top byte (the depth code a sample carries
+ * with sweep_recast; 255 is sky). */
+static inline uint32_t depth_code(double depth)
 {
-    float t = (float)sh;
+    float t = (float)depth;
     uint32_t b;
     memcpy(&b, &t, sizeof b);
     int c = (int)(b >> 19) - (127 << 4);
@@ -713,10 +712,11 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
         return;
     if (rows)
         rows[0] = v0, rows[1] = v1;
-    /* Refinement (pass 2, odd lines): rows sampled by both neighbours whose
-     * samples differ by less than tol per channel take their mean instead
-     * of a walk. Skipping a ray leaves the walk where it is: the next
-     * ray's hit lies no nearer (rays are in order of elevation). */
+    /* Refinement (pass hn > 0: the lines halfway between lines 2 hn apart,
+     * walked in the passes before): rows sampled by both neighbours whose
+     * samples agree within the tolerance take their mean instead of a
+     * walk. Skipping a ray leaves the walk where it is: the next ray's hit
+     * lies no nearer (rays are in order of elevation). */
     refine_rows rf = {1, 0, NULL, NULL};
     const int hn = sf->pass; /* neighbours k - hn and k + hn */
     if (hn > 0 && (int)k + hn < r->k && (int)k + hn < sf->nrows) {
@@ -744,11 +744,11 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
     const render_sweep *sw = sf->sw;
     const int rlo = rf->lo, rhi = rf->hi;
     const uint32_t *na = rf->na, *nb = rf->nb;
-    const uint32_t tol = sf->tol, codes = sf->recast, lim = smooth_lim(tol, codes);
+    const uint32_t codes = sf->recast, lim = smooth_lim(sf->tol, codes);
     uint32_t mean = 0;
 #define SMOOTH(v) ((v) >= rlo && (v) <= rhi &&                                                  \
-                   smooth_mean(na[(size_t)(v) * SWEEP_GROUP], nb[(size_t)(v) * SWEEP_GROUP], tol, \
-                               codes, lim, &mean))
+                   smooth_mean(na[(size_t)(v) * SWEEP_GROUP], nb[(size_t)(v) * SWEEP_GROUP], lim, \
+                               &mean))
     /* Directions along the line are affine in the row: d(v) = dA + v dB
      * (v the row centre), with d . fwd = 1. */
     double xa, ya, xb, yb, dA[3], dB[3], d1[3];
@@ -995,6 +995,34 @@ static void line_job(void *ctx, uint32_t grp, uint32_t worker)
         line_one(jb, (uint32_t)k, worker);
 }
 
+/* One line pass (sweep_frame.pass) of the region on p (NULL: inline). */
+static void run_lines(sweep_job *jb, pool *p, int pass)
+{
+    sweep_frame *sf = &jb->rc->sf;
+    uint32_t groups = (uint32_t)((sf->r.k + SWEEP_GROUP - 1) / SWEEP_GROUP);
+    sf->pass = pass;
+    if (p)
+        pool_run(p, line_job, jb, groups);
+    else
+        for (uint32_t g = 0; g < groups; g++)
+            line_job(jb, g, 0);
+}
+
+/* Samples of lines k0 and k0 + 1 on the row: from lr (the row in line
+ * order) or from the group-blocked buffer (row, groups gstride apart). */
+static inline void line_pair(const uint32_t *lr, const uint32_t *row, size_t gstride,
+                             unsigned k0, uint32_t *a, uint32_t *b)
+{
+    if (lr) {
+        *a = lr[k0];
+        *b = lr[k0 + 1];
+        return;
+    }
+    unsigned k1 = k0 + 1;
+    *a = row[(k0 / SWEEP_GROUP) * gstride + k0 % SWEEP_GROUP];
+    *b = row[(k1 / SWEEP_GROUP) * gstride + k1 % SWEEP_GROUP];
+}
+
 static void row_job(void *ctx, uint32_t vi, uint32_t worker)
 {
     const sweep_job *jb = ctx;
@@ -1043,7 +1071,6 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
     }
     const uint32_t *row = sf->buf + (size_t)vi * SWEEP_GROUP;
     const size_t gstride = (size_t)r->hv * SWEEP_GROUP;
-    const ptrdiff_t gnext = (ptrdiff_t)gstride - (SWEEP_GROUP - 1);
     const unsigned kmax = (unsigned)r->k - 2;
     uint8_t *o;
     ptrdiff_t step;
@@ -1080,6 +1107,7 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
     const __m128i zero = _mm_setzero_si128(), c256 = _mm_set1_epi16(256),
                   half = _mm_set1_epi16(128);
     const __m128d step2 = _mm_set1_pd(2.0 * c1), lane = _mm_set_pd(c1, 0.0);
+    const ptrdiff_t gnext = (ptrdiff_t)gstride - (SWEEP_GROUP - 1); /* k % G = G - 1 -> k + 1 */
     const __m128i kmaxv = _mm_set1_epi32((int)kmax), gmask = _mm_set1_epi32(SWEEP_GROUP - 1),
                   gsv = _mm_set1_epi32((int)gstride), gnextv = _mm_set1_epi32((int)gnext),
                   one32 = _mm_set1_epi32(1), wmask = _mm_set1_epi32(255);
@@ -1171,10 +1199,9 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
         unsigned kf = (unsigned)(c0 + (double)ui * c1);
         unsigned k0 = kf >> 8, wb = kf & 255u;
         k0 = k0 > kmax ? kmax : k0;
-        unsigned k1 = k0 + 1;
-        uint32_t c = lr ? blend(lr[k0], lr[k1], wb)
-                        : blend(row[(k0 / SWEEP_GROUP) * gstride + k0 % SWEEP_GROUP],
-                                row[(k1 / SWEEP_GROUP) * gstride + k1 % SWEEP_GROUP], wb);
+        uint32_t sa, sb;
+        line_pair(lr, row, gstride, k0, &sa, &sb);
+        uint32_t c = blend(sa, sb, wb);
         o[0] = (uint8_t)(c & 255);
         o[1] = (uint8_t)((c >> 8) & 255);
         o[2] = (uint8_t)((c >> 16) & 255);
@@ -1192,8 +1219,10 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
         unsigned kf = (unsigned)(c0 + (double)ui * c1);
         unsigned k0 = kf >> 8;
         k0 = k0 > kmax ? kmax : k0;
-        const uint32_t *p0 = row + (k0 / SWEEP_GROUP) * gstride + k0 % SWEEP_GROUP;
-        uint32_t ca = p0[0] >> 24, cb = p0[k0 % SWEEP_GROUP == SWEEP_GROUP - 1 ? gnext : 1] >> 24;
+        uint32_t ca, cb;
+        line_pair(lr, row, gstride, k0, &ca, &cb);
+        ca >>= 24;
+        cb >>= 24;
         uint32_t dc = ca > cb ? ca - cb : cb - ca;
         if (dc < codes && (ca == 255u) == (cb == 255u))
             continue;
@@ -1250,18 +1279,13 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw, const cam
         if (!region_setup(sf, f, id, cap, spacing))
             continue;
         /* refining: every SWEEP_REFINE-th line, then the lines halfway
-         * between, down to every line */
-        int refine = sf->tol > 0 && sf->r.k <= sf->nrows;
-        uint32_t groups = (uint32_t)((sf->r.k + SWEEP_GROUP - 1) / SWEEP_GROUP);
-        for (int h = refine ? SWEEP_REFINE : 0; h >= 0; h = h > 1 ? h / 2 : -1) {
-            sf->pass = h == SWEEP_REFINE ? -h : h;
-            if (p)
-                pool_run(p, line_job, &jb, groups);
-            else
-                for (uint32_t g = 0; g < groups; g++)
-                    line_job(&jb, g, 0);
-            if (!refine)
-                break;
+         * between, down to every line; else every line at once */
+        if (sf->tol > 0 && sf->r.k <= sf->nrows) {
+            run_lines(&jb, p, -SWEEP_REFINE);
+            for (int h = SWEEP_REFINE / 2; h >= 1; h /= 2)
+                run_lines(&jb, p, h);
+        } else {
+            run_lines(&jb, p, 0);
         }
         if (p)
             pool_run(p, row_job, &jb, (uint32_t)sf->r.hv);
