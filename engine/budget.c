@@ -48,14 +48,21 @@ void budget_init(budget *b, double budget_ms)
         b->hold_mul[i] = 1;
 }
 
+double budget_step_cost(const budget *b, int step)
+{
+    step = step < 0 ? 0 : step >= BUDGET_STEPS ? BUDGET_STEPS - 1 : step;
+    if (b->cost)
+        return b->cost[step];
+    return (double)ladder[step].res_scale * ladder[step].res_scale;
+}
+
 /* The finest step after `from` whose predicted time is JUMP_TARGET x the
- * budget, from a frame of ms at `from` (rays ~ res_scale^2). */
+ * budget, from a frame of ms at `from` (budget_step_cost). */
 static int jump_step(const budget *b, int from, double ms)
 {
-    double r0 = ladder[from].res_scale;
+    double c0 = budget_step_cost(b, from);
     int s = from + 1;
-    while (s < b->max_step &&
-           ms * ladder[s].res_scale * ladder[s].res_scale / (r0 * r0) > JUMP_TARGET * b->budget_ms)
+    while (s < b->max_step && ms * budget_step_cost(b, s) / c0 > JUMP_TARGET * b->budget_ms)
         s++;
     return s;
 }

@@ -18,7 +18,8 @@
  *    steps that do not fit and stops probing them every second;
  *  - two consecutive frames over 1.5x the budget (a cold start at full
  *    quality, a scene far heavier than the last) jump at once to the finest
- *    step whose predicted time (rays ~ res_scale^2) is 70% of the budget,
+ *    step whose predicted time (budget_step_cost: rays ~ res_scale^2, or
+ *    the host's own ladder's costs) is 70% of the budget,
  *    instead of one step every down_hold frames; one slow frame alone (a
  *    preempted thread) never jumps.
  *  - the machine's jitter is learnt: the largest recent ratio of a frame's
@@ -48,6 +49,9 @@ typedef struct budget {
     double budget_ms;
     double ema_ms;       /* smoothed frame time */
     double jitter;       /* learnt spike factor (>= 1), see above */
+    const float *cost;   /* BUDGET_STEPS relative costs of a host's own ladder (step 0 =
+                            1), for the jump; NULL (budget_init): res_scale^2 of the
+                            ladder below */
     double prev_ms;      /* the last frame's time */
     int step;            /* current ladder step, 0 = best */
     int max_step;        /* BUDGET_STEPS - 1 unless capped */
@@ -68,5 +72,9 @@ int budget_update(budget *b, double frame_ms);
 
 /* The knobs of a ladder step (clamped to the ladder). */
 budget_knobs budget_knobs_at(int step);
+
+/* The predicted cost of a step (clamped) relative to step 0: b->cost's, or
+ * res_scale^2 of budget_knobs_at. */
+double budget_step_cost(const budget *b, int step);
 
 #endif

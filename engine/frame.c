@@ -67,6 +67,7 @@ typedef struct fly_state {
     render_sweep *rsweep;  /* their line-sweep grid */
     char why[160];         /* why resident mode was refused ("" when not tried or on) */
     double calib_ms;       /* load-time sweep time of a full max_w x max_h frame (worst view) */
+    float sweep_costs[BUDGET_STEPS]; /* the sweep ladder's costs (bud.cost when resident) */
 } fly_state;
 
 /* Arena bytes set aside (before the ring is sized) for resident mode
@@ -161,7 +162,7 @@ static uint32_t ring_slots(const fly_state *f, const vf_pack_desc *d, stream_des
  * each terrain edge, above the highest point by 3 % of the longer side,
  * looking across and 14 degrees down (the bundled path's attitude); the
  * slowest sets calib_ms. The first frame starts at the finest ladder step
- * predicted (time ~ res_scale^2, the sweep's cost is per pixel) to fit
+ * predicted (the sweep ladder's cost model, sweep_cost) to fit
  * CALIB_TARGET x its budget, instead of missing its way down from step 0. */
 #define CALIB_VIEWS 4
 #define CALIB_TARGET 0.7
@@ -201,13 +202,11 @@ static void resident_calibrate(fly_state *f, pool *p)
 
 /* The budget ladder of swept (resident) frames: the sweep's line spacing
  * (times the preset's) and refinement tolerance (at least) first, at full
- * resolution, then resolution as on budget.h's ladder. Per-step cost
- * relative to step 0, estimated (not measured step by step): 2 px lines
- * cost 0.61 of 1 px on the bench terrain (callgrind instructions per
- * 1280x720 frame, every line walked), 1.5 px is taken as ~0.8, the later
- * steps ~res^2 of that plus the upscale; close enough to the generic
- * ladder's res^2 / step model that its jumps and the cold-start
- * calibration use. */
+ * resolution, then resolution as on budget.h's ladder. Its cost model
+ * (sweep_cost, the controller's jumps and the cold-start calibration):
+ * res^2 x spacing^-0.7, fitted to 2 px lines costing 0.61 of 1 px on the
+ * bench terrain (callgrind instructions per 1280x720 frame, every line
+ * walked); the tolerance's saving is left out (conservative). */
 typedef struct sweep_step {
     float res_scale, spacing;
     int tol;
@@ -217,6 +216,13 @@ static const sweep_step sweep_ladder[BUDGET_STEPS] = {
     {0.75f, 2.0f, 12}, {0.65f, 2.0f, 12}, {0.50f, 2.0f, 16}, {0.33f, 2.0f, 16}, {0.20f, 2.0f, 16},
 };
 
+static void sweep_cost(float cost[BUDGET_STEPS])
+{
+    for (int s = 0; s < BUDGET_STEPS; s++)
+        cost[s] = sweep_ladder[s].res_scale * sweep_ladder[s].res_scale *
+                  powf(sweep_ladder[s].spacing, -0.7f);
+}
+
 /* The finest step predicted to render a w x h frame in CALIB_TARGET x
  * budget_ms from the calibration (0 without one). */
 static int calibrated_step(const fly_state *f, int w, int h, double budget_ms)
@@ -225,12 +231,8 @@ static int calibrated_step(const fly_state *f, int w, int h, double budget_ms)
         return 0;
     double full = f->calib_ms * ((double)w * h) / ((double)f->max_w * f->max_h);
     int s = 0;
-    while (s < BUDGET_STEPS - 1) {
-        double r = budget_knobs_at(s).res_scale;
-        if (full * r * r <= CALIB_TARGET * budget_ms)
-            break;
+    while (s < BUDGET_STEPS - 1 && full * budget_step_cost(&f->bud, s) > CALIB_TARGET * budget_ms)
         s++;
-    }
     return s;
 }
 
@@ -381,6 +383,10 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
     if (f->resident)
         resident_calibrate(f, e->pool);
     budget_init(&f->bud, 1000.0 / 60);
+    if (f->resident) { /* swept frames walk the sweep's own ladder */
+        sweep_cost(f->sweep_costs);
+        f->bud.cost = f->sweep_costs;
+    }
     e->fly = f;
     return VF_OK;
 fail:

@@ -141,6 +141,29 @@ START_TEST(learns_jitter)
 }
 END_TEST
 
+/* A host's own ladder costs (budget.cost) decide where a jump lands: two
+ * frames of 40 ms against 16 jump to the finest step predicted at 0.7 x
+ * 16 = 11.2 ms: step 5 on the generic res^2 model (40 x 0.25 = 10), step 2
+ * with costs 1, .5, .25, ... (40 x .25 = 10). */
+START_TEST(host_costs_guide_the_jump)
+{
+    static const float cost[BUDGET_STEPS] = {1.0f,  0.5f,  0.25f,  0.12f,  0.06f,
+                                             0.03f, 0.02f, 0.01f, 0.005f, 0.002f};
+    for (int own = 0; own <= 1; own++) {
+        budget b;
+        budget_init(&b, 16.0);
+        ck_assert_ptr_null(b.cost);
+        if (own)
+            b.cost = cost;
+        budget_update(&b, 40.0);
+        int step = budget_update(&b, 40.0);
+        ck_assert_int_eq(step, own ? 2 : 5);
+        ck_assert(budget_step_cost(&b, -3) == budget_step_cost(&b, 0));
+        ck_assert(budget_step_cost(&b, 99) == budget_step_cost(&b, BUDGET_STEPS - 1));
+    }
+}
+END_TEST
+
 START_TEST(every_miss_counted)
 {
     budget b;
@@ -163,6 +186,7 @@ int main(void)
     tcase_add_test(tc, restores_when_load_drops);
     tcase_add_test(tc, no_oscillation_at_a_boundary);
     tcase_add_test(tc, learns_jitter);
+    tcase_add_test(tc, host_costs_guide_the_jump);
     tcase_add_test(tc, every_miss_counted);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
