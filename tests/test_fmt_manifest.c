@@ -283,21 +283,8 @@ END_TEST
 /* Runs a command in-process with stdout captured into out. */
 static int run_captured(int (*cmd)(int, char **), int argc, char **argv, char *out, size_t cap)
 {
-    char tmpl[] = "/tmp/vfly_test_XXXXXX";
-    int fd = mkstemp(tmpl);
-    ck_assert_int_ge(fd, 0);
-    fflush(stdout);
-    int saved = dup(1);
-    dup2(fd, 1);
-    int rc = cmd(argc, argv);
-    fflush(stdout);
-    dup2(saved, 1);
-    close(saved);
-    lseek(fd, 0, SEEK_SET);
-    ssize_t n = read(fd, out, cap - 1);
-    out[n > 0 ? n : 0] = 0;
-    close(fd);
-    unlink(tmpl);
+    int rc = test_run_captured(cmd, argc, argv, 0, out, cap);
+    ck_assert_int_ge(rc, 0);
     return rc;
 }
 

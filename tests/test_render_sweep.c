@@ -941,23 +941,8 @@ int cmd_render(int argc, char **argv);
 /* Runs vfly render with argv, its stdout into buf; returns the exit code. */
 static int run_render(int argc, char **argv, char *buf, size_t cap)
 {
-    char path[512];
-    const char *b = getenv("VF_BUILD");
-    snprintf(path, sizeof path, "%s/test_render_sweep.out", b && *b ? b : "build");
-    fflush(stdout);
-    int keep = dup(1);
-    FILE *f = fopen(path, "w+");
-    ck_assert_ptr_nonnull(f);
-    dup2(fileno(f), 1);
-    int rc = cmd_render(argc, argv);
-    fflush(stdout);
-    dup2(keep, 1);
-    close(keep);
-    rewind(f);
-    size_t n = fread(buf, 1, cap - 1, f);
-    buf[n] = 0;
-    fclose(f);
-    unlink(path);
+    int rc = test_run_captured(cmd_render, argc, argv, 0, buf, cap);
+    ck_assert_int_ge(rc, 0);
     return rc;
 }
 

@@ -19,7 +19,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include "camera.h"
@@ -317,32 +316,18 @@ START_TEST(spacing_bad_values)
 }
 END_TEST
 
-/* Runs build/vfly with argv; its stdout+stderr into out; the exit status. */
-static int run_vfly(char *const argv[], char *out, size_t cap)
+int cmd_render(int argc, char **argv);
+
+/* `vfly render ...` (argv NULL-terminated, argv[0] "render") in-process,
+ * stdout and stderr into out; its status. */
+static int run_render(char **argv, char *out, size_t cap)
 {
-    const char *b = getenv("VF_BUILD");
-    char exe[512], log[512];
-    snprintf(exe, sizeof exe, "%s/vfly", b && *b ? b : "build");
-    snprintf(log, sizeof log, "%s/test_sweep_knobs.log", b && *b ? b : "build");
-    pid_t pid = fork();
-    ck_assert_int_ge(pid, 0);
-    if (pid == 0) {
-        FILE *f = freopen(log, "w", stdout);
-        if (!f || dup2(fileno(stdout), 2) < 0)
-            _exit(127);
-        execv(exe, argv);
-        _exit(127);
-    }
-    int st = 0;
-    ck_assert_int_eq(waitpid(pid, &st, 0), pid);
-    size_t n = 0;
-    uint8_t *txt = test_read_file(log, &n);
-    n = n < cap - 1 ? n : cap - 1;
-    memcpy(out, txt ? (const char *)txt : "", txt ? n : 0);
-    out[txt ? n : 0] = 0;
-    free(txt);
-    unlink(log);
-    return WIFEXITED(st) ? WEXITSTATUS(st) : 128;
+    int argc = 0;
+    while (argv[argc])
+        argc++;
+    int rc = test_run_captured(cmd_render, argc, argv, 1, out, cap);
+    ck_assert_int_ge(rc, 0);
+    return rc;
 }
 
 START_TEST(spacing_command_line)
@@ -350,32 +335,32 @@ START_TEST(spacing_command_line)
     char img[512], out[8192];
     const char *b = getenv("VF_BUILD");
     snprintf(img, sizeof img, "%s/test_sweep_knobs.ppm", b && *b ? b : "build");
-    char *ok[] = {"vfly", "render", "assets/jacksboro_elev_403x344_s16le.raw", "--size", "64x36",
+    char *ok[] = {"render", "assets/jacksboro_elev_403x344_s16le.raw", "--size", "64x36",
                   "--path", "sweep", "--sweep-spacing", "2.5", "--sweep-tol", "12",
                   "--sweep-recast", "3", "--threads", "1", "--out", img, NULL};
-    ck_assert_msg(run_vfly(ok, out, sizeof out) == 0, "%s", out);
+    ck_assert_msg(run_render(ok, out, sizeof out) == 0, "%s", out);
     ck_assert_msg(strstr(out, "path: sweep") != NULL, "%s", out);
     ck_assert_int_eq(access(img, F_OK), 0);
     unlink(img);
     static const char *bad[] = {"0.5", "5", "x", "nan", ""};
     for (int i = 0; i < 5; i++) {
-        char *argv[] = {"vfly", "render", "assets/jacksboro_elev_403x344_s16le.raw", "--size",
+        char *argv[] = {"render", "assets/jacksboro_elev_403x344_s16le.raw", "--size",
                         "64x36", "--sweep-spacing", (char *)bad[i], "--out", img, NULL};
-        ck_assert_int_ne(run_vfly(argv, out, sizeof out), 0);
+        ck_assert_int_ne(run_render(argv, out, sizeof out), 0);
         ck_assert_msg(strstr(out, "vfly: --sweep-spacing: expected pixels 1..4") != NULL,
                       "'%s': %s", bad[i], out);
         ck_assert_int_ne(access(img, F_OK), 0);
     }
     static const char *badtol[] = {"-1", "256", "2.5", "x"};
     for (int i = 0; i < 4; i++) {
-        char *argv[] = {"vfly", "render", "assets/jacksboro_elev_403x344_s16le.raw", "--size",
+        char *argv[] = {"render", "assets/jacksboro_elev_403x344_s16le.raw", "--size",
                         "64x36", "--sweep-tol", (char *)badtol[i], "--out", img, NULL};
-        ck_assert_int_ne(run_vfly(argv, out, sizeof out), 0);
+        ck_assert_int_ne(run_render(argv, out, sizeof out), 0);
         ck_assert_msg(strstr(out, "vfly: --sweep-tol: expected 0..255") != NULL, "'%s': %s",
                       badtol[i], out);
         ck_assert_int_ne(access(img, F_OK), 0);
-        argv[5] = "--sweep-recast";
-        ck_assert_int_ne(run_vfly(argv, out, sizeof out), 0);
+        argv[4] = "--sweep-recast";
+        ck_assert_int_ne(run_render(argv, out, sizeof out), 0);
         ck_assert_msg(strstr(out, "vfly: --sweep-recast: expected depth codes 0..255") != NULL,
                       "'%s': %s", badtol[i], out);
         ck_assert_int_ne(access(img, F_OK), 0);

@@ -4,6 +4,7 @@
 #include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <unistd.h>
 
 static _Atomic uint64_t alloc_count;
 
@@ -86,4 +87,33 @@ int test_under_tsan(void)
 {
     const char *t = getenv("VF_TSAN");
     return t && *t && *t != '0';
+}
+
+int test_run_captured(int (*cmd)(int, char **), int argc, char **argv, int with_stderr, char *out,
+                      size_t cap)
+{
+    char tmpl[] = "/tmp/vfly_test_XXXXXX";
+    int fd = mkstemp(tmpl);
+    if (fd < 0 || cap < 1)
+        return -1;
+    unlink(tmpl);
+    fflush(stdout);
+    fflush(stderr);
+    int so = dup(1), se = with_stderr ? dup(2) : -1;
+    dup2(fd, 1);
+    if (with_stderr)
+        dup2(fd, 2);
+    int rc = cmd(argc, argv);
+    fflush(stdout);
+    fflush(stderr);
+    dup2(so, 1);
+    close(so);
+    if (with_stderr) {
+        dup2(se, 2);
+        close(se);
+    }
+    ssize_t n = pread(fd, out, cap - 1, 0);
+    out[n > 0 ? n : 0] = 0;
+    close(fd);
+    return rc;
 }

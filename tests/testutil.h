@@ -28,4 +28,11 @@ uint64_t test_rand(uint64_t *state);
 /* 1 when the suite runs under TSan (VF_TSAN set): suites may shrink loops. */
 int test_under_tsan(void);
 
+/* Runs a vfly command in-process (cmd_render, cmd_info, ...) with its
+ * stdout, and with with_stderr its stderr too, captured into out (NUL-
+ * terminated, at most cap - 1 bytes); the command's return value, or -1
+ * when the capture could not be set up. */
+int test_run_captured(int (*cmd)(int, char **), int argc, char **argv, int with_stderr, char *out,
+                      size_t cap);
+
 #endif
