@@ -215,6 +215,19 @@ static void path_view(const terrain *t, int i, int n, view *v)
     v->roll = 12.0 * sin(f * 9.0);
 }
 
+/* The camera of view i of n along t's path (60 degrees, 0.5 m .. far_m);
+ * the view itself into *v (for the column renderer) unless NULL. */
+static void path_camera(const terrain *t, int i, int n, double far_m, view *v, camera *c)
+{
+    view vw;
+    vf_err e;
+    path_view(t, i, n, &vw);
+    camera_from_angles(c, vw.eye, vw.yaw, vw.pitch, vw.roll, 60, &e);
+    camera_set_range(c, 0.5, far_m, &e);
+    if (v)
+        *v = vw;
+}
+
 /* Renders frames x reps views with o: median and p99 ms, PSNR against the
  * reference frames (first render of each view), steps per ray. */
 static void measure(render_ctx *rc, pool *p, const scene *s, const camera *cams, int frames,
@@ -411,10 +424,7 @@ static int bench_4k(arena *a, pool *p1, pool *p2, const raster *crop, FILE *md, 
         camera cams[MAX_FRAMES];
         view views[MAX_FRAMES];
         for (int f = 0; f < frames; f++) {
-            path_view(t, f, frames, &views[f]);
-            camera_from_angles(&cams[f], views[f].eye, views[f].yaw, views[f].pitch,
-                               views[f].roll, 60, &e);
-            camera_set_range(&cams[f], 0.5, far_m, &e);
+            path_camera(t, f, frames, far_m, &views[f], &cams[f]);
             render_opts o;
             render_opts_preset(&o, VF_QUALITY_REFERENCE);
             t0 = plat_now_ns();
@@ -584,11 +594,8 @@ int main(void)
         struct timespec c0, c1;
         clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
         for (int r = 0; r < n; r++) {
-            view vw;
             camera cam;
-            path_view(&T, r % frames, frames, &vw);
-            camera_from_angles(&cam, vw.eye, vw.yaw, vw.pitch, vw.roll, 60, &e);
-            camera_set_range(&cam, 0.5, far_m, &e);
+            path_camera(&T, r % frames, frames, far_m, NULL, &cam);
             render_stats st;
             render_frame(rc, getenv("VF_BENCH_P2") ? p2 : p1, &T.s, &cam, &o, img, 1280, 720,
                          1280 * 3, &st, &e);
@@ -608,10 +615,7 @@ int main(void)
         camera cams[MAX_FRAMES];
         view views[MAX_FRAMES];
         for (int f = 0; f < frames; f++) {
-            path_view(&T, f, frames, &views[f]);
-            camera_from_angles(&cams[f], views[f].eye, views[f].yaw, views[f].pitch,
-                               views[f].roll, 60, &e);
-            camera_set_range(&cams[f], 0.5, far_m, &e);
+            path_camera(&T, f, frames, far_m, &views[f], &cams[f]);
             render_opts o;
             render_opts_preset(&o, VF_QUALITY_REFERENCE);
             render_frame(rc, p2, &T.s, &cams[f], &o, ref + fb * f, w, h, (size_t)w * 3, NULL, &e);
@@ -724,10 +728,7 @@ int main(void)
         int w = sizes[nsizes - 1][0], h = sizes[nsizes - 1][1];
         camera cams[MAX_FRAMES];
         for (int f = 0; f < frames; f++) {
-            view vw;
-            path_view(&T, f, frames, &vw);
-            camera_from_angles(&cams[f], vw.eye, vw.yaw, vw.pitch, vw.roll, 60, &e);
-            camera_set_range(&cams[f], 0.5, far_m, &e);
+            path_camera(&T, f, frames, far_m, NULL, &cams[f]);
             render_opts o;
             render_opts_preset(&o, VF_QUALITY_REFERENCE);
             render_frame(rc, p2, &s_on, &cams[f], &o, ref + fb * f, w, h, (size_t)w * 3, NULL,
