@@ -48,10 +48,11 @@ typedef struct render_opts {
                              NULL (default) = off */
     float sweep_spacing;  /* line sweep: the most pixels between two lines on a pixel row,
                              1..4 (0 = 1); wider is faster and blurs across the lines */
-    int sweep_tol;        /* line sweep refinement: 0 = every line walked; 1..255 = the
-                             even lines first, then on each odd line the rows where its
-                             two neighbours differ by less than this on every channel
-                             take their mean instead of a walk (edges are still walked) */
+    int sweep_tol;        /* line sweep refinement: 0 = every line walked; 1..255 = every
+                             4th line first, then the lines halfway between (2, then 1
+                             apart), where a row whose two neighbours differ by less than
+                             this on every channel takes their mean instead of a walk
+                             (edges are still walked) */
     int sweep_recast;     /* line sweep silhouettes: 0 = off; N in 1..255 = a pixel whose
                              two lines hit N or more depth codes apart (1/16 octave of
                              view depth each), or sky beside terrain, walks its own ray

@@ -297,8 +297,9 @@ int cmd_render(int argc, char **argv)
     if (recast >= 0)
         o.sweep_recast = (int)recast;
     /* Path: auto takes the terrain line sweep for `fast` when the scene is
-     * terrain tiles only (5-10x faster than the volume path; 29-40 dB against
-     * reference on the measured terrains, docs/rendering.md), else the
+     * terrain tiles only (~24x faster than the volume path at 1280x720 with
+     * fast's knobs, 37.5 dB against reference on the bench terrain and less
+     * on ridged terrain at small sizes, docs/rendering.md), else the
      * volume ray path (42-56 dB at fast and balanced). */
     int coherent = 0, sweep = 0, auto_path = 0;
     if (!path)
