@@ -2,6 +2,7 @@
  * publish/acquire (run under TSan by `make sanitize`). */
 #include <check.h>
 #include <pthread.h>
+#include <sched.h>
 #include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
@@ -123,7 +124,11 @@ START_TEST(bad_sizes)
 }
 END_TEST
 
-/* Loader threads publish tiles whose bytes all equal a function of the key
+/* Every wait below yields: four spinning threads on a loaded (or one-core)
+ * machine otherwise hand off once per scheduler quantum, and a CI run
+ * timed out that way.
+ *
+ * Loader threads publish tiles whose bytes all equal a function of the key
  * while reader threads acquire them and verify every byte: a reader must
  * never see a partly written tile, nor one whose key changed under its pin. */
 #define CONC_SLOTS 8
@@ -145,8 +150,10 @@ static void *reader(void *p)
     while (!atomic_load(&c->stop)) {
         uint64_t k = tile_key(0, (uint32_t)(test_rand(&s) % CONC_KEYS), 0);
         tile_ref ref;
-        if (!tile_ring_acquire(c->r, k, &ref))
+        if (!tile_ring_acquire(c->r, k, &ref)) {
+            sched_yield();
             continue;
+        }
         const unsigned char *d = ref.data;
         for (int i = 0; i < CONC_BYTES; i++)
             if (d[i] != key_byte(k)) {
@@ -169,8 +176,10 @@ static void *loader(void *p)
 {
     load_job *j = p;
     while (!atomic_load(&j->c->stop)) {
-        if (!atomic_load_explicit(&j->have, memory_order_acquire))
+        if (!atomic_load_explicit(&j->have, memory_order_acquire)) {
+            sched_yield();
             continue;
+        }
         memset(j->ref.data, key_byte(j->ref.key), CONC_BYTES);
         tile_ring_publish(j->c->r, &j->ref);
         atomic_store_explicit(&j->have, 0, memory_order_release);
@@ -195,14 +204,14 @@ START_TEST(concurrent_publish_and_acquire)
     int rounds = test_under_tsan() ? 3000 : 30000;
     for (int n = 0; n < rounds; n++) {
         while (atomic_load_explicit(&job.have, memory_order_acquire))
-            ;
+            sched_yield();
         uint64_t k = tile_key(0, (uint32_t)(test_rand(&s) % CONC_KEYS), 0);
         if (tile_ring_claim(c.r, k, &job.ref) == RING_CLAIMED)
             atomic_store_explicit(&job.have, 1, memory_order_release);
         tile_ring_tick(c.r);
     }
     while (atomic_load_explicit(&job.have, memory_order_acquire))
-        ;
+        sched_yield();
     atomic_store(&c.stop, 1);
     for (int i = 0; i < 2; i++)
         pthread_join(rd[i], NULL);
