@@ -49,7 +49,12 @@ void render_opts_preset(render_opts *o, vf_quality q)
         o->refine = 2;
         o->normal = RENDER_NORMAL_CENTRAL;
         o->media_step = 1.0f;
-        /* the sweep refined at tolerance 8: 1.65x fewer instructions, -0.4 dB */
+        /* the sweep: lines 1.5 px apart, refined at tolerance 8. On the
+         * 1280x720 bench (bench_render's trade table, one run): 9.5 ms and
+         * 38.6 dB against 17.7 ms / 39.5 dB for every 1 px line walked and
+         * 12.8 ms / 39.1 dB for 1 px refined; 1.7x the column renderer's
+         * time where 1 px refined is 2.3x (docs/rendering.md) */
+        o->sweep_spacing = 1.5f;
         o->sweep_tol = 8;
         break;
     case VF_QUALITY_HIGH:

@@ -304,6 +304,54 @@ static void measure_column(pool *p, const terrain *t, const view *views, int fra
     *p99 = times[(int)ceil(0.99 * n) - 1];
 }
 
+/* The sweep's speed/accuracy trade at one size, 2 threads: each knob
+ * setting's median and PSNR against reference, and its time as a multiple
+ * of the column renderer's, measured before and after the grid (their
+ * mean), so the ratios come from one stretch of the run. */
+static void knob_trade(render_ctx *rc, pool *p2, const render_hf *hf, const render_sweep *sw, const camera *cams,
+                       const view *views, int frames, const uint8_t *ref, uint8_t *img, int w,
+                       int h, double far_m, double *times, FILE *md, FILE *csv)
+{
+    static const struct { float spacing; int tol, recast; } k[] = {
+        {1.0f, 0, 0},  {1.0f, 8, 0},  {1.0f, 12, 0}, {1.0f, 16, 0}, {1.5f, 0, 0},
+        {1.5f, 8, 0},  {1.5f, 12, 0}, {2.0f, 0, 0},  {2.0f, 8, 0},  {2.0f, 12, 0},
+        {2.5f, 12, 0}, {3.0f, 12, 0}, {1.0f, 8, 2},  {1.5f, 8, 2},  {1.5f, 8, 4},
+        {1.5f, 8, 8},  {1.5f, 8, 16}, {1.5f, 8, 64}, {2.0f, 12, 2},
+    };
+    const int nk = (int)(sizeof k / sizeof k[0]), reps = 3;
+    double c0, c1, p99;
+    measure_column(p2, &T, views, frames, reps, w, h, img, far_m, times, &c0, &p99);
+    double med[sizeof k / sizeof k[0]], psnr[sizeof k / sizeof k[0]];
+    for (int i = 0; i < nk; i++) {
+        render_opts o;
+        render_opts_preset(&o, VF_QUALITY_BALANCED);
+        o.coherent = hf;
+        o.sweep = sw;
+        o.sweep_spacing = k[i].spacing;
+        o.sweep_tol = k[i].tol;
+        o.sweep_recast = k[i].recast;
+        double spr;
+        measure(rc, p2, &T.s, cams, frames, reps, &o, ref, img, w, h, times, &med[i], &p99,
+                &psnr[i], &spr);
+    }
+    measure_column(p2, &T, views, frames, reps, w, h, img, far_m, times, &c1, &p99);
+    double col = 0.5 * (c0 + c1);
+    fprintf(md, "\n## Line sweep speed/accuracy trade (%dx%d, 2 threads)\n\n"
+                "Column renderer in the same stretch: %.2f ms before, %.2f ms after the grid.\n\n"
+                "| spacing px | tol | recast | median ms | x column | PSNR vs reference dB |\n"
+                "|---|---|---|---|---|---|\n", w, h, c0, c1);
+    for (int i = 0; i < nk; i++) {
+        printf("sweep spacing %.1f tol %2d recast %d %4dx%-4d 2 thr: median %7.2f ms  "
+               "%.2fx column  PSNR %6.2f dB\n", k[i].spacing, k[i].tol, k[i].recast, w, h,
+               med[i], med[i] / col, psnr[i]);
+        fprintf(md, "| %.1f | %d | %d | %.2f | %.2f | %.2f |\n", k[i].spacing, k[i].tol,
+                k[i].recast, med[i], med[i] / col, psnr[i]);
+        fprintf(csv, "sweep_s%.1f_t%d_r%d,%d,%d,2,%.3f,,%.3f,,%d\n", k[i].spacing, k[i].tol,
+                k[i].recast, w, h, med[i], psnr[i], SIDE);
+    }
+    fflush(stdout);
+}
+
 static double ms_since(uint64_t t0) { return (double)(plat_now_ns() - t0) / 1e6; }
 
 /* The 4096^2 section (see the header comment): md gets its own heading and
@@ -610,6 +658,20 @@ int main(void)
         return 0;
     }
     double times[MAX_FRAMES * 4];
+    if (getenv("VF_BENCH_KNOBS_ONLY")) { /* only the sweep's trade table, 1280x720 */
+        camera cams[MAX_FRAMES];
+        view views[MAX_FRAMES];
+        for (int f = 0; f < frames; f++) {
+            path_camera(&T, f, frames, far_m, &views[f], &cams[f]);
+            render_opts o;
+            render_opts_preset(&o, VF_QUALITY_REFERENCE);
+            render_frame(rc, p2, &T.s, &cams[f], &o, ref + fb * f, 1280, 720, 1280 * 3, NULL, &e);
+        }
+        knob_trade(rc, p2, hf, sw, cams, views, frames, ref, img, 1280, 720, far_m, times, md, csv);
+        fclose(md);
+        fclose(csv);
+        return 0;
+    }
     for (int si = 0; si < nsizes; si++) {
         int w = sizes[si][0], h = sizes[si][1];
         camera cams[MAX_FRAMES];
@@ -692,6 +754,8 @@ int main(void)
                     w, h, times[n / 2], times[n - 1], 1000.0 / times[n / 2]);
             fprintf(csv, "naive,%d,%d,2,%.3f,%.3f,,,%d\n", w, h, times[n / 2], times[n - 1], SIDE);
         }
+        if (si == nsizes - 1)
+            knob_trade(rc, p2, hf, sw, cams, views, frames, ref, img, w, h, far_m, times, md, csv);
     }
     /* The same terrain with vfly render's default Gaussian splat (sigma 1
      * voxel): density ramps over a few voxels above the iso surface, so the

@@ -357,14 +357,15 @@ START_TEST(dem_psnr_vs_reference)
                vw[4], vw[5], ps);
         worst = ps < worst ? ps : worst;
         se += isinf(ps) ? 0 : pow(10.0, -ps / 10.0);
-        /* measured at 200x150: 33.8 (pitch -60, roll 20) .. 38.6 dB per view,
-         * 35.8 dB over all (posts at column centres; with 2 posts per column
-         * 36.8 .. 43.6, 38.7 dB); the bench's 640x480 / 1280x720 path: 36-40 dB */
+        /* measured at 200x150 with balanced's knobs (1.5 px lines, tol 8):
+         * 34.0 .. 38.7 dB per view, 35.6 dB over all (lines 1 px apart, tol 8,
+         * before: 36.8 .. 43.6, 38.7 dB); the bench's 640x480 / 1280x720
+         * path: 38-40 dB */
         ck_assert_msg(ps >= 32.0, "view %d: %.2f dB", v, ps);
     }
     double mean = -10.0 * log10(se / nv);
     printf("dem sweep: worst %.2f dB, mean-MSE %.2f dB\n", worst, mean);
-    ck_assert_msg(mean >= 34.0, "mean %.2f dB", mean); /* measured 35.8 / 38.7 */
+    ck_assert_msg(mean >= 34.0, "mean %.2f dB", mean); /* measured 35.6 */
     rig_done(&r);
 }
 END_TEST
@@ -845,6 +846,7 @@ START_TEST(fallbacks_to_ray_path)
     cam_angles(&c, eye, 40, -15, 10, 55);
     render_opts o, onone;
     opts_sweep(&r, &o, 1);
+    o.sweep_spacing = 1.0f; /* the geometry, not balanced's 1.5 px lines on a 90 px frame */
     opts_sweep(&r, &onone, 0);
     render_stats st = rig_render_o(&r, r.p, &c, &onone, W, H);
     ck_assert_int_eq(st.swept, 0);
@@ -855,7 +857,7 @@ START_TEST(fallbacks_to_ray_path)
     ck_assert_msg(memcmp(ray, swp, n) != 0, "the sweep frame equals the ray path's");
     double ps = render_psnr(ray, swp, W, H, (size_t)W * 3);
     printf("bumpy tiles: sweep %.2f dB vs the coherent ray path\n", ps);
-    ck_assert_msg(ps >= 35.0, "sweep vs coherent ray path: %.2f dB", ps); /* measured 39.2 */
+    ck_assert_msg(ps >= 35.0, "sweep vs coherent ray path: %.2f dB", ps); /* measured 38.5 */
     /* from outside the footprint: the block's side faces (ambient shade of
      * the solid) and the sky under its base, as the ray path draws them.
      * Measured 29.5 dB (21.4 before the sweep drew side faces, 27.0 with one
@@ -954,13 +956,14 @@ START_TEST(render_command_paths)
     static const struct {
         const char *quality, *path, *want;
     } cases[] = {
-        {"fast", "auto", "path: sweep"},         /* auto: the sweep for fast on terrain */
-        {"balanced", "auto", "path: volume"},    /* and the volume path above fast */
+        {"fast", "auto", "path: sweep"},      /* auto: the sweep for fast and */
+        {"balanced", "auto", "path: sweep"},  /* balanced on terrain, */
+        {"high", "auto", "path: volume"},     /* the volume path above them */
         {"balanced", "sweep", "path: sweep"},
         {"balanced", "coherent", "path: coherent"},
         {"fast", "volume", "path: volume"},
     };
-    for (int i = 0; i < 5; i++) {
+    for (int i = 0; i < 6; i++) {
         char *argv[] = {"render", "assets/jacksboro_elev_403x344_s16le.raw", "--color",
                         "assets/jacksboro_color_403x344_rgb_planar.raw", "--size", "64x36",
                         "--quality", (char *)cases[i].quality, "--path", (char *)cases[i].path,

@@ -260,7 +260,7 @@ START_TEST(spacing_presets)
     ck_assert(o.sweep_spacing == 2.5f);
     ck_assert_int_eq(o.sweep_tol, 12);
     render_opts_preset(&o, VF_QUALITY_BALANCED);
-    ck_assert(o.sweep_spacing == 0.0f);
+    ck_assert(o.sweep_spacing == 1.5f);
     ck_assert_int_eq(o.sweep_tol, 8);
     ck_assert_int_eq(o.sweep_recast, 0);
     for (int q = VF_QUALITY_HIGH; q <= VF_QUALITY_REFERENCE; q++) {

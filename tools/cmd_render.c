@@ -296,16 +296,20 @@ int cmd_render(int argc, char **argv)
         o.sweep_tol = (int)tol;
     if (recast >= 0)
         o.sweep_recast = (int)recast;
-    /* Path: auto takes the terrain line sweep for `fast` when the scene is
-     * terrain tiles only (~24x faster than the volume path at 1280x720 with
-     * fast's knobs, 37.5 dB against reference on the bench terrain and less
-     * on ridged terrain at small sizes, docs/rendering.md), else the
-     * volume ray path (42-56 dB at fast and balanced). */
+    /* Path: auto takes the terrain line sweep for `fast` and `balanced`
+     * when the scene is terrain tiles only, else the volume ray path (and
+     * for `high`, `reference` and --ssaa). At 1280x720 the sweep is ~25x
+     * (fast) and ~15x (balanced) faster than the volume path, at 37.5 / 38.6
+     * dB against reference on the bench flight and 40-47 dB (balanced) on
+     * the default views of the six DEMs in ../shared/data; the volume
+     * path's trilinear staircase on relief exaggerated 10x (--zscale 10) is
+     * where they part most (23-29 dB there): docs/rendering.md. */
     int coherent = 0, sweep = 0, auto_path = 0;
     if (!path)
         return cli_fail("--path: expected auto, volume, coherent or sweep");
     if (!strcmp(path, "auto"))
-        auto_path = coherent = sweep = q == VF_QUALITY_FAST && o.ssaa == 1;
+        auto_path = coherent = sweep =
+            (q == VF_QUALITY_FAST || q == VF_QUALITY_BALANCED) && o.ssaa == 1;
     else if (!strcmp(path, "coherent"))
         coherent = 1;
     else if (!strcmp(path, "sweep"))
