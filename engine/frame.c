@@ -53,6 +53,7 @@ typedef struct fly_state {
     int max_w, max_h;
     int loaders;
     int coherent; /* 1: render through the tiles' surface maps */
+    int sweep_tiles; /* 1: streamed tiles carry sweep grids; their frames are swept */
     uint32_t max_loads;
     camera cam;
     double vel[3];
@@ -112,7 +113,7 @@ void frame_shutdown(vf_engine *e)
 static uint32_t ring_slots(const fly_state *f, const vf_pack_desc *d, stream_desc *sd,
                            size_t left, int workers, int sweep, size_t reserve, uint32_t want)
 {
-    size_t slot_bytes = stream_slot_bytes(&f->pi);
+    size_t slot_bytes = stream_slot_bytes(&f->pi, sd->sweep_tiles);
     left = left > reserve ? left - reserve : 0;
     uint32_t slots = 0;
     if (d->ring_bytes) {
@@ -128,7 +129,9 @@ static uint32_t ring_slots(const fly_state *f, const vf_pack_desc *d, stream_des
             size_t fixed = stream_fixed_bytes(sd) + render_ctx_bytes(&gd) +
                            (size_t)f->max_w * f->max_h * 3 + (size_t)f->max_w * 4 + 64 +
                            (size_t)(g + 1) * sizeof(scene_inst) +
-                           stream_frame_hf_bytes(g + 1) + (64u << 10);
+                           stream_frame_hf_bytes(g + 1) +
+                           (sd->sweep_tiles ? stream_frame_sweep_bytes(&f->pi, g + 1) : 0) +
+                           (64u << 10);
             guess = left > fixed ? (left - fixed) / (slot_bytes + 256) : 0;
         }
         slots = (uint32_t)(guess > 4096 ? 4096 : guess);
@@ -338,6 +341,9 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         snprintf(f->why, sizeof f->why, "%s",
                  f->coherent ? "the finest level is over VF_RESIDENT_MAX_POSTS posts"
                              : "surface maps are off");
+    /* Streamed frames are swept through the tiles' own grids (built by the
+     * loaders) when the maps are on and resident mode is not a candidate. */
+    sd.sweep_tiles = f->sweep_tiles = f->coherent && !cand && d->tile_sweep >= 0;
     uint32_t need = (pi->levels > 1 ? top : 0) + n0 + 4;
     size_t reserve = (size_t)posts0 * RESIDENT_BYTES_PER_POST +
                      (size_t)n0 * RESIDENT_BYTES_PER_TILE + (64u << 10);
@@ -354,7 +360,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                       .max_h = f->max_h,
                       .max_instances = (int)(slots ? slots : 1),
                       .workers = (int)pool_width(e->pool),
-                      .sweep = cand};
+                      .sweep = cand || f->sweep_tiles};
     s = render_ctx_create(a, &rd, &f->rc, er);
     if (s != VF_OK)
         goto fail;
@@ -367,7 +373,8 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         goto fail;
     }
     size_t frame_bytes =
-        (size_t)(slots + 1) * sizeof(scene_inst) + stream_frame_hf_bytes(slots + 1) + 4096;
+        (size_t)(slots + 1) * sizeof(scene_inst) + stream_frame_hf_bytes(slots + 1) +
+        (f->sweep_tiles ? stream_frame_sweep_bytes(&f->pi, slots + 1) : 0) + 4096;
     s = arena_sub(a, &f->frame, frame_bytes, "frame", er);
     if (s == VF_OK)
         s = stream_create(a, &sd, &f->st, er);
@@ -383,7 +390,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
     if (f->resident)
         resident_calibrate(f, e->pool);
     budget_init(&f->bud, 1000.0 / 60);
-    if (f->resident) { /* swept frames walk the sweep's own ladder */
+    if (f->resident || f->sweep_tiles) { /* swept frames walk the sweep's own ladder */
         sweep_cost(f->sweep_costs);
         f->bud.cost = f->sweep_costs;
     }
@@ -408,7 +415,7 @@ vf_status vf_engine_terrain(const vf_engine *e, vf_terrain_info *o)
     o->tiles = pi->tile_count;
     o->tile_posts = pi->tile;
     o->slots = stream_slot_count(e->fly->st);
-    o->slot_bytes = stream_slot_bytes(pi);
+    o->slot_bytes = stream_slot_bytes(pi, e->fly->sweep_tiles);
     o->resident = e->fly->resident;
     snprintf(o->resident_why, sizeof o->resident_why, "%s", e->fly->why);
     return VF_OK;
@@ -600,7 +607,7 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
     render_opts o;
     render_opts_preset(&o, f->quality);
     o.step *= k.step_scale;
-    if (f->resident) {
+    if (f->resident || f->sweep_tiles) {
         /* swept frames: the sweep's own ladder (wider lines first, at full
          * resolution, where no upscale is paid) */
         int si = step < 0 ? 0 : (step >= BUDGET_STEPS ? BUDGET_STEPS - 1 : step);
@@ -636,6 +643,15 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
                 return ps;
             }
             o.coherent = hf;
+        }
+        if (f->sweep_tiles) {
+            render_sweep_set *set = NULL;
+            ps = stream_frame_sweep(f->st, &f->frame, &sc, &set, &e->err);
+            if (ps != VF_OK) {
+                stream_end_frame(f->st);
+                return ps;
+            }
+            o.sweep_set = set; /* NULL (a tile without its grid): the ray path */
         }
         drawn = &sc;
     }

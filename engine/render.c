@@ -339,10 +339,13 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
     }
     f->nvis = nv;
     rc->valid = 1;
-    if (o->sweep && o->ssaa == 1 && rc->swbuf && render_sweep_matches(o->sweep, s, o->threshold)) {
+    const render_sweep_set *set = o->sweep_set && o->sweep_set->count > 0 ? o->sweep_set : NULL;
+    if ((set || (o->sweep && render_sweep_matches(o->sweep, s, o->threshold))) &&
+        o->ssaa == 1 && rc->swbuf) {
         uint64_t steps = 0, miss = 0;
-        render_sweep_run(rc, p, o->sweep, c, o->sweep_spacing > 0.0f ? o->sweep_spacing : 1.0,
-                         o->sweep_tol, o->sweep_recast, &steps, &miss);
+        render_sweep_run(rc, p, o->sweep, set, c,
+                         o->sweep_spacing > 0.0f ? o->sweep_spacing : 1.0, o->sweep_tol,
+                         o->sweep_recast, &steps, &miss);
         if (st) {
             st->steps = steps;
             st->misses = miss;

@@ -46,6 +46,10 @@ typedef struct render_opts {
                              was built for this scene, sun and threshold, ssaa is 1 and
                              the ctx reserved its buffer; else the ray path runs.
                              NULL (default) = off */
+    const struct render_sweep_set *sweep_set; /* streamed terrain tiles with their own
+                             grids (render_sweep.h): when set (and ssaa is 1 and the
+                             ctx reserved the buffer) the frame is swept through them,
+                             whatever the scene holds; NULL (default) = off */
     float sweep_spacing;  /* line sweep: the most pixels between two lines on a pixel row,
                              1..4 (0 = 1); wider is faster and blurs across the lines */
     int sweep_tol;        /* line sweep refinement: 0 = every line walked; 1..255 = every

@@ -61,7 +61,9 @@ typedef struct sweep_region {
 #define SWEEP_FOG_LUT (16 * SWEEP_FOG_STEPS)
 
 typedef struct sweep_frame {
-    const struct render_sweep *sw;
+    const struct render_sweep *sw; /* the grid (with set: the first tile's, for the sky) */
+    const struct render_sweep_set *set; /* NULL: sw alone */
+    double eye[3];   /* the camera's eye, world metres */
     double vx, vy;   /* V in pixel coordinates */
     int nadir;       /* V is the nadir: elevation grows away from V */
     double ex, ey;   /* the eye in sweep-grid cell units */
@@ -191,13 +193,15 @@ float render_cast_opaque(const rframe *f, const int *list, int n, const float d[
 vf_status render_shade_local(const scene_inst *si, const float sun[3], const float p[3],
                              float c[3]);
 
-/* Renders rc->f (set up by render_frame) with the line sweep of sw, lines
+/* Renders rc->f (set up by render_frame) with the line sweep of sw (or,
+ * with set non-NULL, the set's tiles; sw is then ignored), lines
  * at most spacing (>= 1) pixels apart on a row, refined with tolerance tol
  * (render_opts.sweep_tol; 0 = every line walked), silhouette pixels
  * re-cast at recast depth codes (render_opts.sweep_recast; 0 = off); adds
  * cells walked and sky samples to *steps and *miss. */
-void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw, const camera *c,
-                      double spacing, int tol, int recast, uint64_t *steps, uint64_t *miss);
+void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw,
+                      const struct render_sweep_set *set, const camera *c, double spacing,
+                      int tol, int recast, uint64_t *steps, uint64_t *miss);
 
 /* Height (voxel units) where the trilinear density of terrain instance si
  * along the vertical through voxel-space (x, y) first exceeds thr from

@@ -123,13 +123,17 @@ static vf_status grid_extent(const scene *s, grid_geom *g, vf_err *e)
     return VF_OK;
 }
 
-static size_t grid_bytes(int ncx, int ncy)
+/* Bytes of a grid over ncx x ncy columns with sub posts a column; tile:
+ * a streamed tile's grid (no bottom / side face tables). */
+static size_t grid_bytes(int ncx, int ncy, int sub, int tile)
 {
-    int nx = RENDER_SWEEP_SUB * (ncx - 1) + 1, ny = RENDER_SWEEP_SUB * (ncy - 1) + 1;
+    int nx = sub * (ncx - 1) + 1, ny = sub * (ncy - 1) + 1;
     size_t bw = (size_t)nx + 2, bh = (size_t)ny + 2;
     size_t b = 9 * 64 + sizeof(render_sweep) + bw * bh * (sizeof(float) + sizeof(uint32_t)) +
-               (size_t)ncx * (size_t)ncy * (sizeof(uint32_t) + sizeof(int32_t)) + /* side, scratch */
-               2 * ((size_t)ncx + (size_t)ncy) * sizeof(int32_t) + 4 * 64;
+               (size_t)ncx * (size_t)ncy * sizeof(int32_t) + /* cover (scratch) */
+               (tile ? 0
+                     : (size_t)ncx * (size_t)ncy * sizeof(uint32_t) + /* side */
+                           2 * ((size_t)ncx + (size_t)ncy) * sizeof(int32_t) + 4 * 64);
     int w = nx + 1, h = ny + 1;
     for (int l = 0; l < RENDER_SWEEP_LEVELS; l++) {
         b += (size_t)w * (size_t)h * sizeof(float) + 64;
@@ -147,7 +151,14 @@ size_t render_sweep_bytes(const scene *s)
     vf_err e;
     if (!s || grid_extent(s, &g, &e) != VF_OK)
         return 0;
-    return grid_bytes(g.nx, g.ny);
+    return grid_bytes(g.nx, g.ny, RENDER_SWEEP_SUB, 0);
+}
+
+size_t render_sweep_tile_bytes(int nx, int ny)
+{
+    if (nx < 1 || ny < 1 || nx > 65536 || ny > 65536)
+        return 0;
+    return grid_bytes(nx, ny, RENDER_SWEEP_TILE_SUB, 1);
 }
 
 static inline uint32_t pack_rgb(const float c[3])
@@ -229,7 +240,7 @@ static void post_row(void *ctx, uint32_t q, uint32_t worker)
     const post_build *pb = ctx;
     render_sweep *sw = pb->sw;
     const grid_geom *g = pb->g;
-    const int S = RENDER_SWEEP_SUB;
+    const int S = sw->sub;
     int cj = clampi((2 * (int)q + S) / (2 * S), 0, g->ny - 1);
     double wy = g->gy0 + (0.5 + (double)q / S) * g->sy;
     for (int pp = 0; pp < sw->nx; pp++) {
@@ -248,14 +259,44 @@ static void post_row(void *ctx, uint32_t q, uint32_t worker)
     }
 }
 
+static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, int tile,
+                       render_sweep **out, vf_err *e);
+
 vf_status render_sweep_build(arena *a, const scene *s, const render_hf *hf, render_sweep **out,
                              vf_err *e)
 {
-    return render_sweep_build_pool(a, s, hf, NULL, out, e);
+    return build(a, s, hf, NULL, 0, out, e);
 }
 
 vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf, pool *p,
                                   render_sweep **out, vf_err *e)
+{
+    return build(a, s, hf, p, 0, out, e);
+}
+
+vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const render_hf_inst *hi,
+                                  const double sun_dir[3], render_sweep **out, vf_err *e)
+{
+    *out = NULL;
+    if (!si || !hi || hi->si != si)
+        return err_set(e, VF_ERR_INVALID, "sweep tile: no surface map for the instance");
+    /* a one-instance scene and map set on the stack, for the build only */
+    scene ts;
+    memset(&ts, 0, sizeof ts);
+    ts.inst = (scene_inst *)si;
+    ts.count = ts.cap = 1;
+    memcpy(ts.sun_dir, sun_dir, sizeof ts.sun_dir);
+    render_hf th = {.s = &ts, .count = 1, .inst = (render_hf_inst *)hi};
+    vf_status st = build(a, &ts, &th, NULL, 1, out, e);
+    if (st == VF_OK) {
+        (*out)->s = NULL; /* the stack scene is gone: tiles are drawn through sets */
+        (*out)->count = 0;
+    }
+    return st;
+}
+
+static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, int tile,
+                       render_sweep **out, vf_err *e)
 {
     *out = NULL;
     if (!s || !hf || hf->s != s || hf->count != s->count)
@@ -266,21 +307,23 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
         return st;
     arena_mark mk = arena_get_mark(a);
     render_sweep *sw = arena_push_zero(a, sizeof *sw, 64);
-    const int S = RENDER_SWEEP_SUB;
+    const int S = tile ? RENDER_SWEEP_TILE_SUB : RENDER_SWEEP_SUB;
     int np_x = S * (g.nx - 1) + 1, np_y = S * (g.ny - 1) + 1; /* posts */
     int bw = np_x + 2, bh = np_y + 2;
     float *z = sw ? arena_push_array(a, (size_t)bw * (size_t)bh, sizeof(float), 64) : NULL;
     uint32_t *lit = z ? arena_push_array(a, (size_t)bw * (size_t)bh, sizeof(uint32_t), 64) : NULL;
-    uint32_t *side = lit ? arena_push_array(a, (size_t)g.nx * (size_t)g.ny, sizeof(uint32_t), 64)
-                         : NULL;
+    uint32_t *side = lit && !tile ? arena_push_array(a, (size_t)g.nx * (size_t)g.ny,
+                                                     sizeof(uint32_t), 64)
+                                  : NULL;
     for (int fc = 0; fc < 4 && side; fc++) {
         int n = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? g.nx : g.ny;
         sw->face_inst[fc] = arena_push_array(a, (size_t)n, sizeof(int32_t), 64);
         if (!sw->face_inst[fc])
             side = NULL;
     }
-    if (!side)
+    if (!lit || (!tile && !side))
         goto nomem;
+    sw->sub = S;
     sw->side = side;
     sw->cols_x = g.nx;
     sw->cols_y = g.ny;
@@ -340,13 +383,15 @@ vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf,
             }
     sw->thr = thr;
     side_build sb = {sw, s, hf, &g, cover};
-    if (p)
+    if (!side)
+        ; /* a tile's grid: no bottom or side faces */
+    else if (p)
         pool_run(p, side_row, &sb, (uint32_t)g.ny);
     else
         for (int j = 0; j < g.ny; j++)
             side_row(&sb, (uint32_t)j, 0);
     /* side faces: the instance of each boundary column */
-    for (int fc = 0; fc < 4; fc++) {
+    for (int fc = 0; fc < 4 && side; fc++) {
         int n = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? g.nx : g.ny;
         for (int c = 0; c < n; c++) {
             int ci = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? c : (fc == SWEEP_FACE_W ? 0 : g.nx - 1);
@@ -564,7 +609,7 @@ static inline uint32_t hit_rgb(const uint32_t *lit, int bw, int I, int J, double
  * volume path's shade inside the solid below that column (ambient only). */
 static inline uint32_t side_rgb(const render_sweep *sw, double cx, double cy)
 {
-    double u = (cx - sw->c0) / RENDER_SWEEP_SUB, v = (cy - sw->c0) / RENDER_SWEEP_SUB;
+    double u = (cx - sw->c0) / sw->sub, v = (cy - sw->c0) / sw->sub;
     int i = u <= 0.0 ? 0 : (u >= (double)(sw->cols_x - 1) ? sw->cols_x - 1 : (int)u);
     int j = v <= 0.0 ? 0 : (v >= (double)(sw->cols_y - 1) ? sw->cols_y - 1 : (int)v);
     return sw->side[(size_t)j * (size_t)sw->cols_x + (size_t)i];
@@ -580,15 +625,15 @@ static inline uint32_t side_rgb(const render_sweep *sw, double cx, double cy)
 static uint32_t face_rgb(const render_sweep *sw, int face, double cx, double cy, double z)
 {
     int ns = face == SWEEP_FACE_S || face == SWEEP_FACE_N;
-    double u = ((ns ? cx : cy) - sw->c0) / RENDER_SWEEP_SUB;
+    double u = ((ns ? cx : cy) - sw->c0) / sw->sub;
     int n = ns ? sw->cols_x : sw->cols_y;
     int c = u <= 0.0 ? 0 : (u >= (double)(n - 1) ? n - 1 : (int)u);
     const scene_inst *si = &sw->s->inst[sw->face_inst[face][c]];
     double wx = face == SWEEP_FACE_W ? sw->gx0
-              : face == SWEEP_FACE_E ? sw->gx0 + (double)sw->cols_x * sw->sx * RENDER_SWEEP_SUB
+              : face == SWEEP_FACE_E ? sw->gx0 + (double)sw->cols_x * sw->sx * sw->sub
                                      : sw->gx0 + (cx - sw->c0) * sw->sx;
     double wy = face == SWEEP_FACE_S ? sw->gy0
-              : face == SWEEP_FACE_N ? sw->gy0 + (double)sw->cols_y * sw->sy * RENDER_SWEEP_SUB
+              : face == SWEEP_FACE_N ? sw->gy0 + (double)sw->cols_y * sw->sy * sw->sub
                                      : sw->gy0 + (cy - sw->c0) * sw->sy;
     const float p[3] = {(float)((wx - si->translate[0]) / si->to_world[0]),
                         (float)((wy - si->translate[1]) / si->to_world[4]),
@@ -731,6 +776,279 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
     walk_line(jb, g, v0, v1, &rf, out, 0, SWEEP_GROUP, worker);
 }
 
+/* One line's walk state, shared by the walks of its grids (one grid, or a
+ * set's tiles one after another). */
+typedef struct line_walk {
+    const sweep_frame *sf;
+    int rlo, rhi;            /* refined rows (refine_rows) */
+    const uint32_t *na, *nb;
+    uint32_t lim, codes, mean;
+    uint32_t *out;
+    int vbase;
+    size_t ostride;
+    double pA, pB, zA, zB;   /* dxy(v) = pA + v pB, dz(v) = zA + v zB */
+    double hx, hy;           /* the plane's horizontal direction */
+    double near_m, far_m, fogk;
+    int vi, vend, step;      /* the pending ray, the end, the direction */
+    double slope, dxy;       /* the pending ray's elevation slope, horizontal run */
+    uint64_t cells, skies;
+} line_walk;
+
+#define LW_OUT(v) lw->out[(size_t)((v) - lw->vbase) * lw->ostride]
+#define LW_SMOOTH(v)                                                                           \
+    ((v) >= lw->rlo && (v) <= lw->rhi &&                                                       \
+     smooth_mean(lw->na[(size_t)(v) * SWEEP_GROUP], lw->nb[(size_t)(v) * SWEEP_GROUP], lw->lim, \
+                 &lw->mean))
+#define LW_SETUP_RAY()                                                                         \
+    do {                                                                                       \
+        double vc_ = (double)lw->vi + 0.5;                                                     \
+        double dxy_ = lw->pA + vc_ * lw->pB;                                                   \
+        double dz_ = lw->zA + vc_ * lw->zB, lim_ = 1e-9 * (fabs(dz_) + 1e-300);                \
+        lw->dxy = dxy_ > lim_ ? dxy_ : lim_; /* straight up or down: a vanishing sideways run */ \
+        lw->slope = dz_ / lw->dxy;                                                             \
+    } while (0)
+
+/* Walks the pending rays of lw through grid sw from ground distance s_from
+ * (metres from the eye along the line) to where the line leaves the grid,
+ * all rays are resolved, or the pending ray rises above the grid's highest
+ * point. (ex, ey): the eye in sw's grid units, ez its height above sw's
+ * gz0. faces: a line entering the grid from outside sees its side faces.
+ * Returns the ground distance where the line leaves the grid (s_from when
+ * it misses it). */
+static inline __attribute__((always_inline)) double
+walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez, double s_from,
+          int faces)
+{
+    const sweep_frame *sf = lw->sf;
+    const double gdx = lw->hx / sw->sx, gdy = lw->hy / sw->sy; /* cells per ground metre */
+    /* clip the ground line to the grid's cells: x, y in [c0, cx1] x [c0, cy1] */
+    double s0 = s_from, s1 = INFINITY;
+    int face = -1; /* the side face the ground line enters through (s0 > 0) */
+    const double bx[2] = {sw->c0, sw->cx1}, by[2] = {sw->c0, sw->cy1};
+    const double oc[2] = {ex, ey}, dc[2] = {gdx, gdy};
+    for (int ax = 0; ax < 2 && s0 <= s1; ax++) {
+        const double *b = ax ? by : bx;
+        if (dc[ax] == 0.0) {
+            if (oc[ax] < b[0] || oc[ax] > b[1])
+                s1 = -1.0;
+            continue;
+        }
+        double ta = (b[0] - oc[ax]) / dc[ax], tb = (b[1] - oc[ax]) / dc[ax];
+        if (ta > tb) {
+            double t = ta;
+            ta = tb;
+            tb = t;
+        }
+        if (ta > s0) {
+            s0 = ta;
+            face = ax ? (dc[1] > 0.0 ? SWEEP_FACE_S : SWEEP_FACE_N)
+                      : (dc[0] > 0.0 ? SWEEP_FACE_W : SWEEP_FACE_E);
+        }
+        s1 = tb < s1 ? tb : s1;
+    }
+    if (!(s0 <= s1))
+        return s_from;
+    if (!faces)
+        face = -1;
+    const double near_m = lw->near_m, far_m = lw->far_m, fogk = lw->fogk;
+    const double zmax = (double)sw->zmax;
+    const int nx = sw->nx, ny = sw->ny, bw = sw->bw;
+    double s = s0;
+    int I = clampi((int)floor(ex + gdx * s), 0, nx), J = clampi((int)floor(ey + gdy * s), 0, ny);
+    const int si = gdx > 0.0 ? 1 : -1, sj = gdy > 0.0 ? 1 : -1;
+    const int ax = gdx > 0.0, ay = gdy > 0.0;
+    const double tdx = gdx != 0.0 ? 1.0 / fabs(gdx) : INFINITY;
+    const double tdy = gdy != 0.0 ? 1.0 / fabs(gdy) : INFINITY;
+    const double igx = gdx != 0.0 ? 1.0 / gdx : 0.0, igy = gdy != 0.0 ? 1.0 / gdy : 0.0;
+    double tmx = gdx != 0.0 ? ((double)(I + ax) - ex) * igx : INFINITY;
+    double tmy = gdy != 0.0 ? ((double)(J + ay) - ey) * igy : INFINITY;
+    const float *m0 = sw->mx[0];
+    int checked[NSKIP];
+    for (int q = 0; q < NSKIP; q++)
+        checked[q] = -1;
+    int fine_i = -1, fine_j = -1; /* the finest skip block last tried */
+    for (;;) {
+        /* coarse skips: a block the pending ray stays above is passed
+         * whole (each block is tried once, when the walk enters it) */
+        int skipped = 0;
+        if ((I >> SKIP_FINEST) != fine_i || (J >> SKIP_FINEST) != fine_j) {
+            fine_i = I >> SKIP_FINEST;
+            fine_j = J >> SKIP_FINEST;
+        } else {
+            skipped = -1;
+        }
+        for (int q = 0; q < NSKIP && !skipped; q++) {
+            int L = skip_levels[q];
+            if (L >= sw->levels)
+                continue;
+            int bi = I >> L, bj = J >> L, id = bj * sw->w[L] + bi;
+            if (id == checked[q])
+                continue;
+            checked[q] = id;
+            double sbx = gdx != 0.0 ? ((double)((bi + ax) << L) - ex) * igx : INFINITY;
+            double sby = gdy != 0.0 ? ((double)((bj + ay) << L) - ey) * igy : INFINITY;
+            double se = sbx < sby ? sbx : sby;
+            se = se < s1 ? se : s1;
+            double zl = ez + lw->slope * (lw->slope >= 0.0 ? s : se);
+            if ((double)sw->mx[L][id] >= zl)
+                continue;
+            lw->cells++;
+            if (se >= s1)
+                return s1;
+            s = se;
+            if (sbx < sby) {
+                I = ax ? (bi + 1) << L : (bi << L) - 1;
+                J = clampi((int)floor(ey + gdy * s), bj << L, ((bj + 1) << L) - 1);
+            } else {
+                J = ay ? (bj + 1) << L : (bj << L) - 1;
+                I = clampi((int)floor(ex + gdx * s), bi << L, ((bi + 1) << L) - 1);
+            }
+            if (I < 0 || I > nx || J < 0 || J > ny)
+                return s1;
+            tmx = gdx != 0.0 ? ((double)(I + ax) - ex) * igx : INFINITY;
+            tmy = gdy != 0.0 ? ((double)(J + ay) - ey) * igy : INFINITY;
+            skipped = 1;
+        }
+        if (skipped > 0)
+            continue;
+        double so = tmx < tmy ? tmx : tmy;
+        so = so < s1 ? so : s1;
+        so = so > s ? so : s;
+        float cmax = m0[(size_t)J * (size_t)(nx + 1) + (size_t)I];
+        lw->cells++;
+        int open = 0; /* the cell's patch along the line, set up on first use */
+        double b0 = 0.0, B0 = 0.0, A = 0.0;
+        while (lw->vi != lw->vend) {
+            const double slope = lw->slope;
+            if (slope > 0.0 && ez + slope * s > zmax)
+                return s1; /* rising above everything here: this and all later rays */
+            double zl = ez + slope * (slope >= 0.0 ? s : so);
+            if ((double)cmax < zl)
+                break;
+            if (!open) {
+                /* bilinear(s + sigma) = b0 + B0 sigma + A sigma^2 in this cell */
+                const float *z0 = sw->z + (size_t)J * (size_t)bw + (size_t)I, *z1 = z0 + bw;
+                double z00 = z0[0], z10 = z0[1], z01 = z1[0], z11 = z1[1];
+                double fx0 = ex + gdx * s - (double)I, fy0 = ey + gdy * s - (double)J;
+                double kx = z10 - z00, ky = z01 - z00, kk = z11 - z10 - z01 + z00;
+                b0 = z00 + kx * fx0 + ky * fy0 + kk * fx0 * fy0;
+                B0 = kx * gdx + ky * gdy + kk * (fx0 * gdy + fy0 * gdx);
+                A = kk * gdx * gdy;
+                open = 1;
+            }
+            double C = b0 - (ez + slope * s), B = B0 - slope, sig;
+            int side = 0; /* 1: a side face, 2: the bottom face */
+            if (C >= 0.0) {
+                sig = 0.0;
+                side = s == s0 && face >= 0; /* entering the block from the side */
+            } else if (!first_root(A, B, C, so - s, &sig)) {
+                break;
+            }
+            const double dxy = lw->dxy;
+            double sh = s + sig, sn = near_m * dxy;
+            sh = sh > sn ? sh : sn;
+            if (side && ez + slope * s0 < 0.0) {
+                /* below the block's base: it passes under, or rises into
+                 * the bottom face */
+                side = 2;
+                sh = slope > 0.0 ? s0 - (ez + slope * s0) / slope : INFINITY;
+                if (!(sh < s1))
+                    sh = INFINITY;
+            }
+            if (sh > far_m * dxy) {
+                LW_OUT(lw->vi) = sky_rgb(sf->sw, slope / sqrt(1.0 + slope * slope)) | SKY_CODE;
+                lw->skies++;
+            } else {
+                uint32_t c;
+                if (side == 1)
+                    c = face_rgb(sw, face, ex + gdx * sh, ey + gdy * sh, ez + slope * sh);
+                else if (side == 2)
+                    c = side_rgb(sw, ex + gdx * sh, ey + gdy * sh);
+                else
+                    c = hit_rgb(sw->lit, bw, I, J, ex + gdx * sh - (double)I,
+                                ey + gdy * sh - (double)J);
+                if (fogk > 0.0) { /* towards the horizon colour with distance */
+                    double x = fogk * sh * sqrt(1.0 + slope * slope);
+                    int fi = x < (double)SWEEP_FOG_LUT ? (int)x : SWEEP_FOG_LUT;
+                    c = blend(sf->horizon, c, sf->fog_lut[fi]);
+                }
+                LW_OUT(lw->vi) = lw->codes ? c | depth_code(sh / dxy) : c;
+            }
+            lw->vi += lw->step;
+            while (lw->vi != lw->vend && LW_SMOOTH(lw->vi)) {
+                LW_OUT(lw->vi) = lw->mean;
+                lw->vi += lw->step;
+            }
+            if (lw->vi == lw->vend)
+                return s1;
+            LW_SETUP_RAY(); /* (blocks are re-tried when the walk enters the next one) */
+        }
+        if (so >= s1)
+            return s1;
+        s = so;
+        if (tmx < tmy) {
+            I += si;
+            tmx += tdx;
+            if (I < 0 || I > nx)
+                return s1;
+        } else {
+            J += sj;
+            tmy += tdy;
+            if (J < 0 || J > ny)
+                return s1;
+        }
+    }
+}
+
+/* The set's tiles along the line, nearest first: each walked from where the
+ * line enters it (cells of the lookup without a tile are passed). */
+static void walk_set(line_walk *lw, const render_sweep_set *st, const double eye[3])
+{
+    const double gx = (eye[0] - st->x0) / st->cw, gy = (eye[1] - st->y0) / st->ch;
+    const double ux = lw->hx / st->cw, uy = lw->hy / st->ch; /* cells per ground metre */
+    double t0 = 0.0, t1 = INFINITY;
+    const double o[2] = {gx, gy}, d[2] = {ux, uy}, n[2] = {(double)st->cx, (double)st->cy};
+    for (int ax = 0; ax < 2; ax++) {
+        if (d[ax] == 0.0) {
+            if (o[ax] < 0.0 || o[ax] > n[ax])
+                return;
+            continue;
+        }
+        double ta = (0.0 - o[ax]) / d[ax], tb = (n[ax] - o[ax]) / d[ax];
+        if (ta > tb) {
+            double t = ta;
+            ta = tb;
+            tb = t;
+        }
+        t0 = ta > t0 ? ta : t0;
+        t1 = tb < t1 ? tb : t1;
+    }
+    double s = t0;
+    while (s < t1 && lw->vi != lw->vend) {
+        if (lw->slope > 0.0 && eye[2] + lw->slope * s > st->zmax)
+            return; /* above every tile from here on */
+        /* the cell the line is in just after s (on a boundary: the next one) */
+        double px = gx + ux * s, py = gy + uy * s;
+        int ci = ux > 0.0 ? (int)floor(px) : (int)ceil(px) - 1;
+        int cj = uy > 0.0 ? (int)floor(py) : (int)ceil(py) - 1;
+        ci = clampi(ci, 0, st->cx - 1);
+        cj = clampi(cj, 0, st->cy - 1);
+        double ex_ = ux > 0.0 ? ((double)(ci + 1) - gx) / ux
+                   : ux < 0.0 ? ((double)ci - gx) / ux : INFINITY;
+        double ey_ = uy > 0.0 ? ((double)(cj + 1) - gy) / uy
+                   : uy < 0.0 ? ((double)cj - gy) / uy : INFINITY;
+        double cell_exit = ex_ < ey_ ? ex_ : ey_;
+        int t = st->cell[(size_t)cj * (size_t)st->cx + (size_t)ci];
+        if (t >= 0) {
+            const render_sweep *sw = st->grid[t];
+            double se = walk_grid(lw, sw, (eye[0] - sw->gx0) / sw->sx + sw->c0,
+                                  (eye[1] - sw->gy0) / sw->sy + sw->c0, eye[2] - sw->gz0, s, 0);
+            cell_exit = se > cell_exit ? se : cell_exit;
+        }
+        s = cell_exit > s ? cell_exit : nextafter(s, INFINITY);
+    }
+}
+
 /* The walk of the line u = vu + g (v - vv) (region coordinates) for its
  * rows v0..v1, refined over rf's rows: sample v (colour, depth code in the
  * top byte) goes to out[(v - vbase) * ostride]. */
@@ -741,14 +1059,18 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
     const rframe *f = &rc->f;
     const sweep_frame *sf = &rc->sf;
     const sweep_region *r = &sf->r;
-    const render_sweep *sw = sf->sw;
-    const int rlo = rf->lo, rhi = rf->hi;
-    const uint32_t *na = rf->na, *nb = rf->nb;
-    const uint32_t codes = sf->recast, lim = smooth_lim(sf->tol, codes);
-    uint32_t mean = 0;
-#define SMOOTH(v) ((v) >= rlo && (v) <= rhi &&                                                  \
-                   smooth_mean(na[(size_t)(v) * SWEEP_GROUP], nb[(size_t)(v) * SWEEP_GROUP], lim, \
-                               &mean))
+    line_walk lwv, *lw = &lwv;
+    lw->sf = sf;
+    lw->rlo = rf->lo;
+    lw->rhi = rf->hi;
+    lw->na = rf->na;
+    lw->nb = rf->nb;
+    lw->codes = sf->recast;
+    lw->lim = smooth_lim(sf->tol, lw->codes);
+    lw->mean = 0;
+    lw->out = out;
+    lw->vbase = vbase;
+    lw->ostride = ostride;
     /* Directions along the line are affine in the row: d(v) = dA + v dB
      * (v the row centre), with d . fwd = 1. */
     double xa, ya, xb, yb, dA[3], dB[3], d1[3];
@@ -770,218 +1092,48 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
         hx /= hl;
         hy /= hl;
     }
+    lw->hx = hx;
+    lw->hy = hy;
     /* horizontal run per unit d: dxy(v) = pA + v pB (exactly affine on the plane) */
-    const double pA = dA[0] * hx + dA[1] * hy, pB = dB[0] * hx + dB[1] * hy;
-    const double zA = dA[2], zB = dB[2];
-    const double near_m = f->near_m, far_m = f->far_m;
-    const double fogk = (double)f->fog * SWEEP_FOG_STEPS; /* LUT steps per metre */
-    double gdx = hx / sw->sx, gdy = hy / sw->sy; /* cells per ground metre */
-    /* clip the ground line to the grid's cells: x, y in [0.5, n + 0.5] */
-    double s0 = 0.0, s1 = INFINITY;
-    int face = -1; /* the side face the ground line enters through (s0 > 0) */
-    const double bx[2] = {sw->c0, sw->cx1}, by[2] = {sw->c0, sw->cy1};
-    const double oc[2] = {sf->ex, sf->ey}, dc[2] = {gdx, gdy};
-    for (int ax = 0; ax < 2 && s0 <= s1; ax++) {
-        const double *b = ax ? by : bx;
-        if (dc[ax] == 0.0) {
-            if (oc[ax] < b[0] || oc[ax] > b[1])
-                s1 = -1.0;
+    lw->pA = dA[0] * hx + dA[1] * hy;
+    lw->pB = dB[0] * hx + dB[1] * hy;
+    lw->zA = dA[2];
+    lw->zB = dB[2];
+    lw->near_m = f->near_m;
+    lw->far_m = f->far_m;
+    lw->fogk = (double)f->fog * SWEEP_FOG_STEPS; /* LUT steps per metre */
+    lw->step = sf->nadir ? 1 : -1;
+    lw->vi = sf->nadir ? v0 : v1;
+    lw->vend = sf->nadir ? v1 + 1 : v0 - 1;
+    lw->cells = lw->skies = 0;
+    lw->slope = 0.0;
+    lw->dxy = 1.0;
+    while (lw->vi != lw->vend && LW_SMOOTH(lw->vi)) {
+        LW_OUT(lw->vi) = lw->mean;
+        lw->vi += lw->step;
+    }
+    if (lw->vi != lw->vend) {
+        LW_SETUP_RAY();
+        if (sf->set)
+            walk_set(lw, sf->set, sf->eye);
+        else
+            walk_grid(lw, sf->sw, sf->ex, sf->ey, sf->ez, 0.0, 1);
+    }
+    for (; lw->vi != lw->vend; lw->vi += lw->step) {
+        if (LW_SMOOTH(lw->vi)) {
+            LW_OUT(lw->vi) = lw->mean;
             continue;
         }
-        double ta = (b[0] - oc[ax]) / dc[ax], tb = (b[1] - oc[ax]) / dc[ax];
-        if (ta > tb) {
-            double t = ta;
-            ta = tb;
-            tb = t;
-        }
-        if (ta > s0) {
-            s0 = ta;
-            face = ax ? (dc[1] > 0.0 ? SWEEP_FACE_S : SWEEP_FACE_N)
-                      : (dc[0] > 0.0 ? SWEEP_FACE_W : SWEEP_FACE_E);
-        }
-        s1 = tb < s1 ? tb : s1;
+        LW_SETUP_RAY();
+        LW_OUT(lw->vi) = sky_rgb(sf->sw, lw->slope / sqrt(1.0 + lw->slope * lw->slope)) | SKY_CODE;
+        lw->skies++;
     }
-    int step = sf->nadir ? 1 : -1;
-    int vi = sf->nadir ? v0 : v1, vend = sf->nadir ? v1 + 1 : v0 - 1;
-    uint64_t cells = 0, skies = 0;
-    double slope = 0.0, dxy = 1.0;
-#define SETUP_RAY()                                                                            \
-    do {                                                                                       \
-        double vc_ = (double)vi + 0.5;                                                         \
-        dxy = pA + vc_ * pB;                                                                   \
-        double dz_ = zA + vc_ * zB, lim_ = 1e-9 * (fabs(dz_) + 1e-300);                        \
-        dxy = dxy > lim_ ? dxy : lim_; /* straight up or down: a vanishing sideways run */     \
-        slope = dz_ / dxy;                                                                     \
-    } while (0)
-    while (vi != vend && SMOOTH(vi)) {
-        OUT(vi) = mean;
-        vi += step;
-    }
-    if (vi == vend)
-        goto walked;
-    if (s0 <= s1) {
-        SETUP_RAY();
-        const double ez = sf->ez, zmax = (double)sw->zmax, ex = sf->ex, ey = sf->ey;
-        const int nx = sw->nx, ny = sw->ny, bw = sw->bw;
-        double s = s0;
-        int I = clampi((int)floor(ex + gdx * s), 0, nx), J = clampi((int)floor(ey + gdy * s), 0, ny);
-        const int si = gdx > 0.0 ? 1 : -1, sj = gdy > 0.0 ? 1 : -1;
-        const int ax = gdx > 0.0, ay = gdy > 0.0;
-        const double tdx = gdx != 0.0 ? 1.0 / fabs(gdx) : INFINITY;
-        const double tdy = gdy != 0.0 ? 1.0 / fabs(gdy) : INFINITY;
-        const double igx = gdx != 0.0 ? 1.0 / gdx : 0.0, igy = gdy != 0.0 ? 1.0 / gdy : 0.0;
-        double tmx = gdx != 0.0 ? ((double)(I + ax) - ex) * igx : INFINITY;
-        double tmy = gdy != 0.0 ? ((double)(J + ay) - ey) * igy : INFINITY;
-        const float *m0 = sw->mx[0];
-        int checked[NSKIP];
-        for (int q = 0; q < NSKIP; q++)
-            checked[q] = -1;
-        int fine_i = -1, fine_j = -1; /* the finest skip block last tried */
-        for (;;) {
-            /* coarse skips: a block the pending ray stays above is passed
-             * whole (each block is tried once, when the walk enters it) */
-            int skipped = 0;
-            if ((I >> SKIP_FINEST) != fine_i || (J >> SKIP_FINEST) != fine_j) {
-                fine_i = I >> SKIP_FINEST;
-                fine_j = J >> SKIP_FINEST;
-            } else {
-                skipped = -1;
-            }
-            for (int q = 0; q < NSKIP && !skipped; q++) {
-                int L = skip_levels[q];
-                if (L >= sw->levels)
-                    continue;
-                int bi = I >> L, bj = J >> L, id = bj * sw->w[L] + bi;
-                if (id == checked[q])
-                    continue;
-                checked[q] = id;
-                double sbx = gdx != 0.0 ? ((double)((bi + ax) << L) - ex) * igx : INFINITY;
-                double sby = gdy != 0.0 ? ((double)((bj + ay) << L) - ey) * igy : INFINITY;
-                double se = sbx < sby ? sbx : sby;
-                se = se < s1 ? se : s1;
-                double zl = ez + slope * (slope >= 0.0 ? s : se);
-                if ((double)sw->mx[L][id] >= zl)
-                    continue;
-                cells++;
-                if (se >= s1)
-                    goto walked;
-                s = se;
-                if (sbx < sby) {
-                    I = ax ? (bi + 1) << L : (bi << L) - 1;
-                    J = clampi((int)floor(ey + gdy * s), bj << L, ((bj + 1) << L) - 1);
-                } else {
-                    J = ay ? (bj + 1) << L : (bj << L) - 1;
-                    I = clampi((int)floor(ex + gdx * s), bi << L, ((bi + 1) << L) - 1);
-                }
-                if (I < 0 || I > nx || J < 0 || J > ny)
-                    goto walked;
-                tmx = gdx != 0.0 ? ((double)(I + ax) - ex) * igx : INFINITY;
-                tmy = gdy != 0.0 ? ((double)(J + ay) - ey) * igy : INFINITY;
-                skipped = 1;
-            }
-            if (skipped > 0)
-                continue;
-            double so = tmx < tmy ? tmx : tmy;
-            so = so < s1 ? so : s1;
-            so = so > s ? so : s;
-            float cmax = m0[(size_t)J * (size_t)(nx + 1) + (size_t)I];
-            cells++;
-            int open = 0; /* the cell's patch along the line, set up on first use */
-            double b0 = 0.0, B0 = 0.0, A = 0.0;
-            while (vi != vend) {
-                if (slope > 0.0 && ez + slope * s > zmax)
-                    goto walked; /* rising above everything: this and all later rays */
-                double zl = ez + slope * (slope >= 0.0 ? s : so);
-                if ((double)cmax < zl)
-                    break;
-                if (!open) {
-                    /* bilinear(s + sigma) = b0 + B0 sigma + A sigma^2 in this cell */
-                    const float *z0 = sw->z + (size_t)J * (size_t)bw + (size_t)I, *z1 = z0 + bw;
-                    double z00 = z0[0], z10 = z0[1], z01 = z1[0], z11 = z1[1];
-                    double fx0 = ex + gdx * s - (double)I, fy0 = ey + gdy * s - (double)J;
-                    double kx = z10 - z00, ky = z01 - z00, kk = z11 - z10 - z01 + z00;
-                    b0 = z00 + kx * fx0 + ky * fy0 + kk * fx0 * fy0;
-                    B0 = kx * gdx + ky * gdy + kk * (fx0 * gdy + fy0 * gdx);
-                    A = kk * gdx * gdy;
-                    open = 1;
-                }
-                double C = b0 - (ez + slope * s), B = B0 - slope, sig;
-                int side = 0; /* 1: a side face, 2: the bottom face */
-                if (C >= 0.0) {
-                    sig = 0.0;
-                    side = s == s0 && face >= 0; /* entering the block from the side */
-                } else if (!first_root(A, B, C, so - s, &sig)) {
-                    break;
-                }
-                double sh = s + sig, sn = near_m * dxy;
-                sh = sh > sn ? sh : sn;
-                if (side && ez + slope * s0 < 0.0) {
-                    /* below the block's base: it passes under, or rises into
-                     * the bottom face */
-                    side = 2;
-                    sh = slope > 0.0 ? s0 - (ez + slope * s0) / slope : INFINITY;
-                    if (!(sh < s1))
-                        sh = INFINITY;
-                }
-                if (sh > far_m * dxy) {
-                    OUT(vi) = sky_rgb(sw, slope / sqrt(1.0 + slope * slope)) | SKY_CODE;
-                    skies++;
-                } else {
-                    uint32_t c;
-                    if (side == 1)
-                        c = face_rgb(sw, face, ex + gdx * sh, ey + gdy * sh, ez + slope * sh);
-                    else if (side == 2)
-                        c = side_rgb(sw, ex + gdx * sh, ey + gdy * sh);
-                    else
-                        c = hit_rgb(sw->lit, bw, I, J, ex + gdx * sh - (double)I,
-                                    ey + gdy * sh - (double)J);
-                    if (fogk > 0.0) { /* towards the horizon colour with distance */
-                        double x = fogk * sh * sqrt(1.0 + slope * slope);
-                        int fi = x < (double)SWEEP_FOG_LUT ? (int)x : SWEEP_FOG_LUT;
-                        c = blend(sf->horizon, c, sf->fog_lut[fi]);
-                    }
-                    OUT(vi) = codes ? c | depth_code(sh / dxy) : c;
-                }
-                vi += step;
-                while (vi != vend && SMOOTH(vi)) {
-                    OUT(vi) = mean;
-                    vi += step;
-                }
-                if (vi == vend)
-                    goto walked;
-                SETUP_RAY(); /* (blocks are re-tried when the walk enters the next one) */
-            }
-            if (so >= s1)
-                break;
-            s = so;
-            if (tmx < tmy) {
-                I += si;
-                tmx += tdx;
-                if (I < 0 || I > nx)
-                    break;
-            } else {
-                J += sj;
-                tmy += tdy;
-                if (J < 0 || J > ny)
-                    break;
-            }
-        }
-    }
-walked:
-    for (; vi != vend; vi += step) {
-        if (SMOOTH(vi)) {
-            OUT(vi) = mean;
-            continue;
-        }
-        SETUP_RAY();
-        OUT(vi) = sky_rgb(sw, slope / sqrt(1.0 + slope * slope)) | SKY_CODE;
-        skies++;
-    }
-#undef SETUP_RAY
-#undef SMOOTH
-    rc->wsteps[(size_t)worker * 8] += cells;
-    rc->wsteps[(size_t)worker * 8 + 1] += skies;
+    rc->wsteps[(size_t)worker * 8] += lw->cells;
+    rc->wsteps[(size_t)worker * 8 + 1] += lw->skies;
 }
+#undef LW_SETUP_RAY
+#undef LW_SMOOTH
+#undef LW_OUT
 #undef OUT
 
 static void line_job(void *ctx, uint32_t grp, uint32_t worker)
@@ -1235,8 +1387,9 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
     }
 }
 
-void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw, const camera *c,
-                      double spacing, int tol, int recast, uint64_t *steps, uint64_t *miss)
+void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
+                      const render_sweep_set *set, const camera *c, double spacing, int tol,
+                      int recast, uint64_t *steps, uint64_t *miss)
 {
     rframe *f = &rc->f;
     sweep_frame *sf = &rc->sf;
@@ -1247,7 +1400,12 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw, const cam
         jb.rt[i] = c->right[i];
         jb.up[i] = c->up[i];
     }
+    if (set)
+        sw = set->grid[0];
     sf->sw = sw;
+    sf->set = set;
+    for (int i = 0; i < 3; i++)
+        sf->eye[i] = c->eye[i];
     size_t nr = range_lines(rc->d.max_w, rc->d.max_h), cap = rc->swcap - 2 * nr;
     sf->buf = rc->swbuf;
     sf->rows = (int32_t *)(rc->swbuf + cap);

@@ -62,11 +62,17 @@
 #ifndef RENDER_SWEEP_SUB
 #define RENDER_SWEEP_SUB 2
 #endif
+/* Posts per column of a streamed tile's own grid (render_sweep_build_tile):
+ * 1 keeps the slot small (a 128^2 tile's grid ~0.23 MB, 2 would be ~0.9 MB). */
+#ifndef RENDER_SWEEP_TILE_SUB
+#define RENDER_SWEEP_TILE_SUB 1
+#endif
 enum { SWEEP_FACE_S = 0, SWEEP_FACE_N, SWEEP_FACE_W, SWEEP_FACE_E };
 
 typedef struct render_sweep {
-    const scene *s;
+    const scene *s;     /* NULL for a tile's grid (drawn through a render_sweep_set) */
     int count;          /* s->count at build time */
+    int sub;            /* posts per column spacing */
     float thr;          /* the threshold the map was built for */
     float sun[3];       /* the sun the lit colours were built for */
     double gx0, gy0;    /* world x, y of the terrain rectangle's minimum corner */
@@ -80,7 +86,7 @@ typedef struct render_sweep {
     uint32_t *lit;      /* bh x bw lit colours, RGB8 (R in the low byte) */
     int cols_x, cols_y; /* terrain columns */
     uint32_t *side;     /* per column: the shade deep inside its solid (what the
-                           bottom face shows), RGB8 */
+                           bottom face shows), RGB8; NULL for a tile's grid */
     int32_t *face_inst[4]; /* side faces S, N, W, E: per boundary column the instance
                               whose face it is (a face hit is shaded there, by
                               render_shade_local: the volume path's own shade) */
@@ -113,6 +119,40 @@ vf_status render_sweep_build(arena *a, const scene *s, const render_hf *hf,
  * thread. */
 vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf, struct pool *p,
                                   render_sweep **out, vf_err *e);
+
+/* Streamed terrain: each tile gets its own grid when it is loaded
+ * (render_sweep_build_tile: posts at its column centres, no bottom or
+ * side faces), and a frame draws whatever tiles the stream resolved, at
+ * whatever levels, through a render_sweep_set: a line's ground ray walks
+ * from tile to tile (a lookup of cells over the terrain gives the tile
+ * under a point), each tile's cells through its own max-mip, the pending
+ * ray carried across. Where two tiles meet the surface steps from one's
+ * edge height to the other's (a wall, never a gap: a ray below the next
+ * tile's surface where it enters hits there). */
+
+/* Arena bytes render_sweep_build_tile takes for an nx x ny tile (0 when
+ * invalid). */
+size_t render_sweep_tile_bytes(int nx, int ny);
+
+/* Builds one terrain instance's grid (si with its surface map hi, as a
+ * stream slot holds them) for the sun direction sun_dir (unit, towards the
+ * sun), from a. VF_ERR_INVALID when hi is not si's map, VF_ERR_NOMEM (a
+ * rewound); VF_ERR_UNSUPPORTED as render_sweep_build. Serial. */
+vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const render_hf_inst *hi,
+                                  const double sun_dir[3], render_sweep **out, vf_err *e);
+
+/* A frame's tiles (render_opts.sweep_set). Grids' footprints must not
+ * overlap, and each must lie on the lookup cells (a tile of level L covers
+ * 2^L x 2^L cells of the finest tile size). */
+typedef struct render_sweep_set {
+    const render_sweep *const *grid; /* count grids */
+    int count;
+    double x0, y0;     /* world x, y of the lookup's minimum corner */
+    double cw, ch;     /* lookup cell size, metres */
+    int cx, cy;        /* lookup cells */
+    const int32_t *cell; /* cy x cx: the grid over each cell, -1 = none */
+    double zmax;       /* world height of the highest point of any grid */
+} render_sweep_set;
 
 /* 1 when sw can render scene s at threshold thr (same scene, instance
  * count and sun as at build time). */

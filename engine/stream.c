@@ -15,6 +15,8 @@
  * costs the frame nothing but struct copies. */
 #include "stream.h"
 
+#include "render_sweep.h"
+
 #include <math.h>
 #include <pthread.h>
 #include <stdatomic.h>
@@ -31,6 +33,7 @@ typedef struct slot_hdr {
     volume vol;
     scene_inst inst;
     render_hf_inst hf; /* hf.si == &inst when the tile has its surface map */
+    render_sweep *sw;  /* the tile's own sweep grid (stream_desc.sweep_tiles), or NULL */
     uint64_t key;
 } slot_hdr;
 
@@ -140,6 +143,8 @@ struct stream {
     uint32_t slice_rows;  /* inline loads: tile rows voxelized per band chunk */
     uint64_t chunks_run;  /* inline chunks since creation */
     uint32_t last_chunks; /* chunks the last completed inline load took */
+    int sweep_tiles;      /* loaders build each tile's sweep grid (stream_desc.sweep_tiles) */
+    double sun_dir[3];    /* the sun those grids are lit by: the frames' scenes' default */
 };
 
 /* ---- tile modeling ------------------------------------------------------ */
@@ -149,10 +154,23 @@ size_t stream_model_scratch_bytes(const pack_info *pi)
     return (size_t)pi->max_scratch_bytes + 4096;
 }
 
-size_t stream_slot_bytes(const pack_info *pi)
+size_t stream_slot_bytes(const pack_info *pi, int sweep_tiles)
 {
     return HDR_BYTES + pi->max_volume_bytes + 4096 +
-           render_hf_inst_bytes((int)pi->tile, (int)pi->tile) + 256;
+           render_hf_inst_bytes((int)pi->tile, (int)pi->tile) + 256 +
+           (sweep_tiles ? render_sweep_tile_bytes((int)pi->tile, (int)pi->tile) + 128 : 0);
+}
+
+/* The tile's sweep grid after its surface map (the slot is sized for it);
+ * a tile without one keeps the frame on the ray path. */
+static void build_tile_sweep(stream *s, arena *out, slot_hdr *hd)
+{
+    hd->sw = NULL;
+    if (!s->sweep_tiles || !hd->hf.si)
+        return;
+    vf_err se;
+    if (render_sweep_build_tile(out, &hd->inst, &hd->hf, s->sun_dir, &hd->sw, &se) != VF_OK)
+        hd->sw = NULL;
 }
 
 /* Crops the columns [ci, ci + nx) x [cj, cj + ny) of a thin-sheet volume
@@ -599,6 +617,7 @@ static void load_one(stream *s, loader *ld, const request *rq)
                 if (render_hf_build_inst(&out, &hd->inst, s->hf_thr, &hd->hf, &he) != VF_OK)
                     memset(&hd->hf, 0, sizeof hd->hf);
             }
+            build_tile_sweep(s, &out, hd);
         }
     }
     if (st == VF_OK) {
@@ -814,6 +833,7 @@ static vf_status job_finish(stream *s, loader *ld, vf_err *e)
     hd->inst.vol = &hd->vol;
     hd->key = j->rq.ref.key;
     memset(&hd->hf, 0, sizeof hd->hf);
+    hd->sw = NULL;
     return VF_OK;
 }
 
@@ -826,6 +846,7 @@ static void job_publish(stream *s, loader *ld)
         if (render_hf_build_inst(&j->out, &hd->inst, s->hf_thr, &hd->hf, &he) != VF_OK)
             memset(&hd->hf, 0, sizeof hd->hf);
     }
+    build_tile_sweep(s, &j->out, hd);
     arena_rewind(&ld->scratch, j->mark);
     tile_ring_publish(s->ring, &j->rq.ref);
     atomic_fetch_add_explicit(&s->loads, 1, memory_order_relaxed);
@@ -1015,7 +1036,9 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
     if (d->loaders < 0 || d->loaders > 16)
         return err_set(e, VF_ERR_RANGE, "stream: %d loader threads (0..16)", d->loaders);
     const pack_info *pi = d->pi;
-    size_t slot_bytes = stream_slot_bytes(pi);
+    if (d->sweep_tiles && !(d->hf_threshold > 0))
+        return err_set(e, VF_ERR_INVALID, "stream: sweep grids need the surface maps");
+    size_t slot_bytes = stream_slot_bytes(pi, d->sweep_tiles);
     uint32_t slots = d->slots;
     if (slots == 0) {
         size_t per = tile_ring_bytes(1, slot_bytes);
@@ -1048,6 +1071,13 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
         return err_set(e, VF_ERR_INVALID, "stream: surface map threshold %g (0 < t < 255)",
                        (double)d->hf_threshold);
     s->hf_thr = d->hf_threshold;
+    s->sweep_tiles = d->sweep_tiles != 0;
+    {
+        scene sun; /* the frames' scenes keep the default sun (scene_init) */
+        memset(&sun, 0, sizeof sun);
+        scene_set_sun(&sun, SCENE_DEFAULT_SUN_AZ, SCENE_DEFAULT_SUN_EL);
+        memcpy(s->sun_dir, sun.sun_dir, sizeof s->sun_dir);
+    }
     s->failed = arena_push_zero(a, pi->tile_count, 64);
     s->stamp = arena_push_zero(a, (size_t)pi->tile_count * sizeof(uint32_t), 64);
     s->needs = arena_push_array(a, PLAN_CAP, sizeof(need), 64);
@@ -1324,6 +1354,69 @@ vf_status stream_frame_hf(stream *s, arena *frame, const scene *sc, render_hf **
     }
     render_hf_view(hf, sc, in, maps);
     *out = hf;
+    return VF_OK;
+}
+
+size_t stream_frame_sweep_bytes(const pack_info *pi, uint32_t n)
+{
+    return sizeof(render_sweep_set) + (size_t)n * sizeof(void *) +
+           (size_t)pi->tx[0] * (size_t)pi->ty[0] * sizeof(int32_t) + 3 * 64;
+}
+
+vf_status stream_frame_sweep(stream *s, arena *frame, const scene *sc, render_sweep_set **out,
+                             vf_err *e)
+{
+    *out = NULL;
+    if (!s->sweep_tiles)
+        return VF_OK;
+    if ((uint32_t)sc->count != s->ndrawn)
+        return err_set(e, VF_ERR_INVALID, "stream: sweep set: scene is not this frame's");
+    uint32_t n = s->ndrawn;
+    for (uint32_t i = 0; i < n; i++)
+        if (!((const slot_hdr *)s->drawn[i].data)->sw)
+            return VF_OK; /* a tile without its grid: the ray path draws the frame */
+    if (n == 0)
+        return VF_OK;
+    const pack_info *pi = s->pi;
+    int cx = (int)pi->tx[0], cy = (int)pi->ty[0];
+    arena_mark m = arena_get_mark(frame);
+    render_sweep_set *set = arena_push_zero(frame, sizeof *set, 64);
+    const render_sweep **grid = arena_push_array(frame, n, sizeof *grid, 64);
+    int32_t *cell = arena_push_array(frame, (size_t)cx * (size_t)cy, sizeof(int32_t), 64);
+    if (!set || !grid || !cell) {
+        arena_rewind(frame, m);
+        return err_set(e, VF_ERR_NOMEM, "stream: sweep set: %s", frame->error);
+    }
+    for (size_t c = 0; c < (size_t)cx * (size_t)cy; c++)
+        cell[c] = -1;
+    double zmax = -INFINITY;
+    for (uint32_t i = 0; i < n; i++) {
+        const slot_hdr *hd = s->drawn[i].data;
+        uint64_t k = hd->key;
+        unsigned lv = (unsigned)(k >> 48) & 0xffu;
+        uint32_t tx = (uint32_t)(k >> 24) & 0xffffffu, ty = (uint32_t)k & 0xffffffu;
+        grid[i] = hd->sw;
+        double zt = hd->sw->gz0 + (double)hd->sw->zmax;
+        zmax = zt > zmax ? zt : zmax;
+        uint64_t i0 = (uint64_t)tx << lv, j0 = (uint64_t)ty << lv;
+        uint64_t i1 = ((uint64_t)tx + 1) << lv, j1 = ((uint64_t)ty + 1) << lv;
+        i1 = i1 < (uint64_t)cx ? i1 : (uint64_t)cx;
+        j1 = j1 < (uint64_t)cy ? j1 : (uint64_t)cy;
+        for (uint64_t jj = j0; jj < j1; jj++)
+            for (uint64_t ii = i0; ii < i1; ii++)
+                cell[jj * (uint64_t)cx + ii] = (int32_t)i;
+    }
+    set->grid = grid;
+    set->count = (int)n;
+    set->x0 = 0.0; /* tiles sit from the world origin (level-0 tile (0, 0)'s SW corner) */
+    set->y0 = 0.0;
+    set->cw = (double)pi->tile * pi->spacing_x;
+    set->ch = (double)pi->tile * pi->spacing_y;
+    set->cx = cx;
+    set->cy = cy;
+    set->cell = cell;
+    set->zmax = zmax;
+    *out = set;
     return VF_OK;
 }
 

@@ -75,12 +75,16 @@ typedef struct stream_desc {
     float hf_threshold;    /* > 0: the loader also builds each tile's terrain surface map
                               (render_hf) for this density threshold, into the slot;
                               0 = no maps (stream_frame_hf gives NULL) */
+    int sweep_tiles;       /* 1 (needs hf_threshold): the loader also builds each tile's
+                              line-sweep grid (render_sweep_build_tile, the frames'
+                              default sun) into the slot, for stream_frame_sweep */
 } stream_desc;
 
 /* Arena bytes of one ring slot for this pack: header, the largest tile's
- * volume + pyramid (pi->max_volume_bytes) and its surface map
- * (render_hf_inst_bytes of a full tile), built or not. */
-size_t stream_slot_bytes(const pack_info *pi);
+ * volume + pyramid (pi->max_volume_bytes), its surface map
+ * (render_hf_inst_bytes of a full tile) and with sweep_tiles its sweep grid
+ * (render_sweep_tile_bytes), built or not. */
+size_t stream_slot_bytes(const pack_info *pi, int sweep_tiles);
 
 /* Arena bytes stream_create takes besides the ring (lists, loaders). */
 size_t stream_fixed_bytes(const stream_desc *d);
@@ -132,6 +136,18 @@ size_t stream_frame_hf_bytes(uint32_t n);
  * slots, built by the loaders). *out = NULL when the stream builds no maps.
  * Allocates only stream_frame_hf_bytes(sc->count) from frame. */
 vf_status stream_frame_hf(stream *s, arena *frame, const scene *sc, render_hf **out, vf_err *e);
+
+/* Bytes stream_frame_sweep takes from the frame arena for n drawn tiles. */
+size_t stream_frame_sweep_bytes(const pack_info *pi, uint32_t n);
+
+/* The frame's drawn tiles as a render_sweep_set (render_opts.sweep_set),
+ * from `frame`: their grids and a lookup over the level-0 tile cells, after
+ * stream_begin_frame filled sc. *out = NULL (VF_OK) when the stream builds
+ * no grids or a drawn tile has none (the frame then takes the ray path).
+ * Allocates only stream_frame_sweep_bytes from frame. */
+struct render_sweep_set;
+vf_status stream_frame_sweep(stream *s, arena *frame, const scene *sc,
+                             struct render_sweep_set **out, vf_err *e);
 
 /* Unpins the frame's tiles. */
 void stream_end_frame(stream *s);

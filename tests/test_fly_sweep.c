@@ -58,13 +58,16 @@ static void pose(int f, int n, double side_m, double eye[3], double fwd[3])
  * out (frames * fw * fh * 3, may be NULL); resident = vf_pack_desc.resident.
  * A first pass over the same poses warms the streamed path's tiles; the
  * second is measured. */
+static int tile_sweep; /* vf_pack_desc.tile_sweep of the next fly() */
+
 static void fly(packer_mem *m, int resident, int threads, size_t arena_bytes, int frames, int fw,
                 int fh, uint8_t *out, flight *r)
 {
     void *mem;
     vf_engine *e = fly_rig_engine(&mem, arena_bytes, threads, VF_QUALITY_BALANCED);
     vf_pack_desc pd = {.read = mem_read, .user = m, .loaders = 0, .max_width = W,
-                       .max_height = H, .max_loads = 8, .resident = resident};
+                       .max_height = H, .max_loads = 8, .resident = resident,
+                       .tile_sweep = tile_sweep};
     ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
     vf_terrain_info ti;
     ck_assert_int_eq(vf_engine_terrain(e, &ti), VF_OK);
@@ -120,11 +123,16 @@ START_TEST(resident_flight_uses_the_sweep)
     packer_mem m = fly_rig_pack(384, 64, 0, &pi);
     int frames = test_under_tsan() ? 4 : 16;
     size_t fb = (size_t)W * H * 3, n = (size_t)frames * fb;
-    uint8_t *one = malloc(n), *two = malloc(n), *str = malloc(n);
-    flight a, b, c;
+    uint8_t *one = malloc(n), *two = malloc(n), *str = malloc(n), *ts1 = malloc(n),
+            *ts2 = malloc(n);
+    flight a, b, c, d1, d2;
     fly(&m, 0, 0, 64u << 20, frames, W, H, one, &a);
     fly(&m, 0, 1, 64u << 20, frames, W, H, two, &b);
+    tile_sweep = -1;
     fly(&m, -1, 1, 64u << 20, frames, W, H, str, &c);
+    tile_sweep = 0;
+    fly(&m, -1, 0, 64u << 20, frames, W, H, ts1, &d1);
+    fly(&m, -1, 1, 64u << 20, frames, W, H, ts2, &d2);
     /* resident mode: on, every frame swept, full quality, nothing allocated, arena constant */
     ck_assert_msg(a.resident && b.resident, "resident mode refused: %s", a.why);
     ck_assert_str_eq(a.why, "");
@@ -139,10 +147,33 @@ START_TEST(resident_flight_uses_the_sweep)
     ck_assert_uint_eq(a.loaded, 36 + 1);
     /* the same bytes on 1 and 2 threads */
     ck_assert_int_eq(memcmp(one, two, n), 0);
-    /* resident = -1: the streamed path, never swept */
+    /* resident = -1, tile_sweep = -1: the streamed per-ray path, never swept */
     ck_assert_int_eq(c.resident, 0);
     ck_assert_int_eq(c.swept, 0);
     ck_assert_uint_eq(c.allocs, 0);
+    /* resident = -1 with the tiles' own grids (the default): every frame
+     * swept through the drawn tiles, the same bytes on 1 and 2 threads,
+     * nothing allocated, close to the resident sweep */
+    ck_assert_int_eq(d1.resident, 0);
+    ck_assert_int_eq(d1.swept, frames);
+    ck_assert_int_eq(d2.swept, frames);
+    ck_assert_uint_eq(d1.allocs, 0);
+    ck_assert_uint_eq(d2.allocs, 0);
+    ck_assert_uint_eq(d1.high_end, d1.high_load);
+    ck_assert_int_eq(memcmp(ts1, ts2, n), 0);
+    {
+        double tw = 99, tsum = 0;
+        for (int f = 0; f < frames; f++) {
+            double p = psnr(one + (size_t)f * fb, ts1 + (size_t)f * fb, fb);
+            tw = p < tw ? p : tw;
+            tsum += p;
+        }
+        fprintf(stderr, "fly_sweep: resident sweep vs tile sweep: worst frame %.2f dB, mean "
+                        "%.2f dB\n", tw, tsum / frames);
+        ck_assert_msg(tw >= 28, "tile sweep vs resident sweep: worst frame %.2f dB", tw);
+    }
+    free(ts1);
+    free(ts2);
     /* close to the streamed path's frames (LOD and surface maps), not identical */
     double worst = 99, sum = 0;
     for (int f = 0; f < frames; f++) {

@@ -408,7 +408,7 @@ START_TEST(streamed_tile_voxels_equal_the_untiled_level)
     vf_err e;
     ck_assert_int_eq(arena_sub(&a, &scratch, stream_model_scratch_bytes(&pi), "scratch", &e),
                      VF_OK);
-    ck_assert_int_eq(arena_sub(&a, &slot, stream_slot_bytes(&pi), "slot", &e), VF_OK);
+    ck_assert_int_eq(arena_sub(&a, &slot, stream_slot_bytes(&pi, 0), "slot", &e), VF_OK);
     arena_mark m1 = arena_get_mark(&a);
     for (size_t n = 0; n < sizeof cases / sizeof cases[0]; n++) {
         unsigned l = cases[n][0];
@@ -551,7 +551,7 @@ START_TEST(slot_surface_maps_equal_a_fresh_build)
     /* the slot has room for the voxels and a full tile's map */
     size_t map = render_hf_inst_bytes((int)pi.tile, (int)pi.tile);
     ck_assert_uint_gt(map, 0);
-    ck_assert_uint_ge(stream_slot_bytes(&pi), (size_t)pi.max_volume_bytes + map);
+    ck_assert_uint_ge(stream_slot_bytes(&pi, 0), (size_t)pi.max_volume_bytes + map);
     stream_end_frame(s);
     stream_destroy(s);
     d.hf_threshold = 0;
@@ -591,7 +591,7 @@ START_TEST(sliced_load_is_byte_identical)
                      .slice_rows = 4};
     stream_view v = view_at(2560, -800, 1200, 0, -25);
     arena_mark m = arena_get_mark(&a);
-    size_t sb = stream_slot_bytes(&pi), region = arena_free_bytes(&a);
+    size_t sb = stream_slot_bytes(&pi, 0), region = arena_free_bytes(&a);
     uint8_t *ref = arena_push(&a, (size_t)96 * sb, 64);
     uint64_t keys[96];
     arena_mark m2 = arena_get_mark(&a);

@@ -86,6 +86,7 @@ typedef struct opts {
     int w, h, frames, window, vsync, loaders, threads, arena_mb, tile, loader_prio;
     int coherent; /* vf_pack_desc.coherent: 0 default, 1 on, -1 off */
     int resident; /* vf_pack_desc.resident: 0 auto, -1 off */
+    int tile_sweep; /* vf_pack_desc.tile_sweep: 0 default (on), -1 off */
     double fps, budget_ms, fov;
     vf_quality quality;
 } opts;
@@ -167,6 +168,13 @@ static int parse(int argc, char **argv, opts *o)
                 o->resident = -1;
             else
                 return cli_fail("fly: --resident expects auto|off, got '%s'", v) + 1;
+        } else if (!strcmp(a, "--tile-sweep")) {
+            if (!strcmp(v, "on"))
+                o->tile_sweep = 0;
+            else if (!strcmp(v, "off"))
+                o->tile_sweep = -1;
+            else
+                return cli_fail("fly: --tile-sweep expects on|off, got '%s'", v) + 1;
         } else if (!strcmp(a, "--tile")) {
             o->tile = (int)strtol(v, &end, 10);
         } else if (!strcmp(a, "--fov")) {
@@ -221,7 +229,8 @@ int cmd_fly(int argc, char **argv)
     packer_mem msrc = {0};
     vf_pack_desc pd = {.loaders = o.loaders, .loader_priority = o.loader_prio,
                        .max_width = o.w, .max_height = o.h, .coherent = o.coherent,
-                       .resident = o.resident};
+                       .resident = o.resident,
+                       .tile_sweep = o.tile_sweep};
     if (is_pack(input)) {
         fsrc.fd = open(input, O_RDONLY | O_CLOEXEC);
         if (fsrc.fd < 0) {

@@ -109,6 +109,11 @@ typedef struct vf_pack_desc {
                              (VF_RESIDENT_MAX_POSTS) has that level loaded and pinned by
                              vf_engine_load_pack and every frame rendered by the terrain
                              line sweep; -1 = never (always the streamed path) */
+    int tile_sweep;       /* streamed frames (not resident) with the surface maps on:
+                             0 = default: the loaders also build each tile's line-sweep
+                             grid into its slot and frames are swept through the drawn
+                             tiles, whatever their levels (docs/streaming.md); -1 = off
+                             (the per-ray surface-map path) */
 } vf_pack_desc;
 
 /* Resident mode's size cap: posts of the pack's finest level (2048^2). */
