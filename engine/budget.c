@@ -67,10 +67,12 @@ static int jump_step(const budget *b, int from, double ms)
     return s;
 }
 
-int budget_update(budget *b, double ms)
+int budget_update(budget *b, double ms) { return budget_update_split(b, ms, ms); }
+
+int budget_update_split(budget *b, double ms, double total_ms)
 {
     b->frames++;
-    if (ms > b->budget_ms)
+    if (total_ms > b->budget_ms)
         b->missed++;
     b->jitter = 1.0 + (b->jitter - 1.0) * JITTER_DECAY;
     if (b->frames > JITTER_WARMUP && b->since_change >= 2 && b->ema_ms > 0 && ms > b->ema_ms) {

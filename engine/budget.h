@@ -70,6 +70,11 @@ void budget_init(budget *b, double budget_ms);
 /* Reports one frame's time; returns the step for the next frame. */
 int budget_update(budget *b, double frame_ms);
 
+/* The same for a frame whose total_ms includes elastic work the host fits
+ * into the slack (inline tile loads): the controller steers by frame_ms
+ * (the frame's own work), a miss is counted on total_ms. */
+int budget_update_split(budget *b, double frame_ms, double total_ms);
+
 /* The knobs of a ladder step (clamped to the ladder). */
 budget_knobs budget_knobs_at(int step);
 

@@ -61,6 +61,7 @@ typedef struct fly_state {
     budget bud;
     vf_quality quality;
     double chunk_ms[STREAM_CHUNK_KINDS]; /* inline loads: smoothed cost of each chunk kind */
+    int slice_waits; /* frames since the last one with a chunk, while loads wait */
     /* resident mode */
     int resident;          /* 1: frames render rscene through rsweep */
     scene rscene;          /* the pinned level-0 tiles' instances */
@@ -83,10 +84,13 @@ typedef struct fly_state {
 
 /* Inline loads (loaders = 0) use the frame's slack: chunks run after the
  * frame while the frame + the next chunk's expected cost stays under
- * SLICE_FILL x budget; at least one chunk runs per frame with work pending
- * (progress even when the render fills the budget; such a frame can miss,
- * and is counted). The controller sees the whole time, chunks included. */
+ * SLICE_FILL x budget. The first chunk of a frame runs when it is expected
+ * to fit the budget, or after SLICE_WAIT frames with work pending and no
+ * chunk (progress even when the render fills the budget; such a frame can
+ * miss, and is counted). The controller steers by the frame's own time
+ * plus that first chunk; misses count the whole time, chunks included. */
 #define SLICE_FILL 0.80
+#define SLICE_WAIT 8
 
 static vf_status read_tramp(void *user, uint64_t off, void *buf, size_t len, vf_err *e)
 {
@@ -347,13 +351,15 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
     uint32_t need = (pi->levels > 1 ? top : 0) + n0 + 4;
     size_t reserve = (size_t)posts0 * RESIDENT_BYTES_PER_POST +
                      (size_t)n0 * RESIDENT_BYTES_PER_TILE + (64u << 10);
-    uint32_t slots = ring_slots(f, d, &sd, arena_free_bytes(a), (int)pool_width(e->pool), cand,
-                                cand ? reserve : 0, cand ? need : 0);
+    uint32_t slots = ring_slots(f, d, &sd, arena_free_bytes(a), (int)pool_width(e->pool),
+                                cand || f->sweep_tiles, cand ? reserve : 0, cand ? need : 0);
     if (cand && slots < need) {
         snprintf(f->why, sizeof f->why, "%u ring slots fit, the finest level needs %u", slots,
                  need);
         cand = 0;
-        slots = ring_slots(f, d, &sd, arena_free_bytes(a), (int)pool_width(e->pool), 0, 0, 0);
+        sd.sweep_tiles = f->sweep_tiles = f->coherent && d->tile_sweep >= 0;
+        slots = ring_slots(f, d, &sd, arena_free_bytes(a), (int)pool_width(e->pool),
+                           f->sweep_tiles, 0, 0);
     }
     sd.slots = slots;
     render_desc rd = {.max_w = f->max_w,
@@ -563,20 +569,33 @@ static void upscale(fly_state *f, pool *p, int lw, int lh, const vf_framebuffer 
     frame_upscale(f->low, lw, lh, fb, f->xmap, f->hrows, p);
 }
 
-static void run_slices(fly_state *f, uint64_t t0, double budget_ms)
+/* Returns the time of the first chunk: it runs when it is expected to fit
+ * the budget, or after SLICE_WAIT frames without one (progress when the
+ * render fills the budget; such a frame can miss, and is counted); the
+ * rest only fill the slack up to SLICE_FILL x budget. */
+static double run_slices(fly_state *f, uint64_t t0, double budget_ms)
 {
-    double fill = budget_ms * SLICE_FILL;
+    double fill = budget_ms * SLICE_FILL, forced = 0.0;
     for (int first = 1;; first = 0) {
         stream_chunk k = stream_next_chunk(f->st);
         if (k == STREAM_CHUNK_NONE)
-            return;
+            return forced;
         uint64_t c0 = plat_now_ns();
-        if (!first && (double)(c0 - t0) / 1e6 + f->chunk_ms[k] > fill)
-            return;
+        double at = (double)(c0 - t0) / 1e6;
+        if (first && at + f->chunk_ms[k] > budget_ms && f->slice_waits < SLICE_WAIT) {
+            f->slice_waits++;
+            return 0.0;
+        }
+        if (first)
+            f->slice_waits = 0;
+        if (!first && at + f->chunk_ms[k] > fill)
+            return forced;
         stream_slice(f->st, 1, NULL);
         double c = (double)(plat_now_ns() - c0) / 1e6;
         /* smoothed, but a slower chunk raises the estimate at once */
         f->chunk_ms[k] = c > f->chunk_ms[k] ? c : f->chunk_ms[k] + 0.125 * (c - f->chunk_ms[k]);
+        if (first)
+            forced = c;
     }
 }
 
@@ -671,10 +690,14 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
     }
     if (s != VF_OK)
         return s;
+    /* The controller steers by the frame's own work and its first chunk:
+     * the other chunks only fill the slack it leaves, so they must not push
+     * quality down. Misses count the whole time. */
+    double own = (double)(plat_now_ns() - t0) / 1e6;
     if (f->loaders == 0)
-        run_slices(f, t0, budget_ms);
+        own += run_slices(f, t0, budget_ms);
     double ms = (double)(plat_now_ns() - t0) / 1e6;
-    budget_update(&f->bud, ms);
+    budget_update_split(&f->bud, own, ms);
     if (st) {
         memset(st, 0, sizeof *st);
         st->ms = ms;

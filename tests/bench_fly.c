@@ -5,15 +5,18 @@
  *   resident:  the bundled terrain, every tile loaded before timing
  *              (no streaming during the measured lap): in resident mode
  *              (the default: the finest level pinned, frames by the line
- *              sweep) and with resident mode off (the streamed path with
- *              the tiles' surface maps, as before resident mode);
+ *              sweep) and with resident mode off (the streamed path: the
+ *              drawn tiles swept through their own grids);
  *   streaming: a generated SIDE x SIDE pack (default 16384, 10 m posts)
  *              written to out/bench/fly_SIDE.vfp (reused when present),
  *              streamed from the file: one loader thread at normal and at
- *              background priority, loads inline after each frame, and the
- *              default with an arena of 1/50 of the pack.
+ *              background priority (and the latter with the tile sweep off:
+ *              the per-ray surface-map path), loads inline after each
+ *              frame, and the default with an arena of 1/50 of the pack.
+ * Frames start on 60 Hz ticks (a fixed-rate loop: the rest of a tick is
+ * idle, which a background loader needs).
  * Prints and writes out/bench/fly.md and out/bench/fly.csv: median, p99,
- * max, misses, final quality step, tiles loaded.
+ * max, misses, final quality step, fallback frames, tiles loaded.
  * Environment: VF_BENCH_SIDE (pack side), VF_BENCH_FRAMES (default 600),
  * VF_BENCH_SIZE (WxH, default 1280x720), VF_BENCH_RESIDENT_ONLY=1 (only
  * the two resident runs). */
@@ -24,6 +27,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "arena.h"
@@ -38,7 +42,7 @@ typedef struct run_result {
     const char *name;
     int frames;
     double median, p99, max;
-    uint64_t missed, loaded, errors, swept;
+    uint64_t missed, loaded, errors, swept, fallback;
     int step;
     size_t arena_high, mem;
     uint32_t slots;
@@ -152,10 +156,14 @@ static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int
     }
     run_no++;
     int lap = (int)ceil(p.length / p.speed * 60);
+    /* a fixed-rate loop: each frame starts on its 60 Hz tick (a late frame
+     * starts the next at once); the idle rest of a tick is what a loader
+     * thread at background priority gets, as in vfly fly's window */
+    uint64_t tick = plat_now_ns(), dt_ns = 1000000000ull / 60;
     for (int pass = warm_lap ? 0 : 1; pass < 2; pass++) {
         int count = pass == 0 ? lap : frames;
         uint64_t miss0 = st.frames_missed;
-        out->swept = 0;
+        out->swept = out->fallback = 0;
         for (int f = 0; f < count; f++) {
             path_pose a, b;
             path_at_time(&p, path_frame_time((unsigned long long)f, 60), &a);
@@ -170,6 +178,16 @@ static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int
             if (pass == 1) {
                 t[f] = st.ms;
                 out->swept += st.swept != 0;
+                out->fallback += st.tiles_fallback > 0 || st.tiles_missing > 0;
+            }
+            tick += dt_ns;
+            uint64_t now = plat_now_ns();
+            if (now < tick) {
+                struct timespec ts = {(time_t)((tick - now) / 1000000000u),
+                                      (long)((tick - now) % 1000000000u)};
+                nanosleep(&ts, NULL);
+            } else {
+                tick = now;
             }
             if (pass == 1 && trace)
                 fprintf(trace, "%d,%.3f,%.3f,%d,%.2f,%u,%u,%u,%u,%u,%u,%u,%llu\n", f, st.ms,
@@ -211,7 +229,7 @@ int main(void)
         sscanf(s_size, "%dx%d", &w, &h);
     mkdir("out", 0755);
     mkdir("out/bench", 0755);
-    enum { NRUN = 6, NRES = 2 };
+    enum { NRUN = 7, NRES = 2 };
     static run_result res[NRUN];
     static char labels[NRUN][160];
     /* resident: the bundled terrain, packed in memory */
@@ -268,18 +286,20 @@ int main(void)
         const char *what;
         int loaders, prio;
         uint32_t max_loads;
-        int fifty;
+        int fifty, tile_sweep;
     } cases[NRUN - NRES] = {
-        {"1 loader thread, normal priority", 1, 1, 8, 0},
-        {"1 loader thread, background priority (default)", 1, 0, 8, 0},
-        {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0},
-        {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1},
+        {"1 loader thread, normal priority", 1, 1, 8, 0, 0},
+        {"1 loader thread, background priority (default)", 1, 0, 8, 0, 0},
+        {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1},
+        {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0},
+        {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0},
     };
     for (int c = 0; c < NRUN - NRES; c++) {
         int ri = c + NRES;
         vf_pack_desc ps = {.read = fd_read, .user = &fd, .loaders = cases[c].loaders,
                            .loader_priority = cases[c].prio, .max_loads = cases[c].max_loads,
-                           .max_width = w, .max_height = h};
+                           .max_width = w, .max_height = h,
+                           .tile_sweep = cases[c].tile_sweep};
         size_t mb = cases[c].fifty ? (size_t)sb.st_size / 50 : (size_t)1 << 30;
         snprintf(labels[ri], sizeof labels[ri], "streaming %ux%u (%.2f GB): %s", side, side,
                  sb.st_size / 1e9, cases[c].what);
@@ -300,14 +320,16 @@ report:;
     if (!md || !csv)
         return 1;
     fprintf(md, "# bench_fly: default flythrough, %dx%d, 60 Hz budget (16.67 ms), 2 threads, balanced\n\n", w, h);
-    fprintf(md, "| run | frames | median ms | p99 ms | max ms | missed | p99/median | final step | swept frames | tiles loaded | ring slots | arena MB (high / block) |\n");
-    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+    fprintf(md, "Frames paced to 60 Hz ticks. Fallback frames: a drawn tile stands in for finer ones, or a wanted tile is missing.\n\n");
+    fprintf(md, "| run | frames | median ms | p99 ms | max ms | missed | p99/median | final step | swept frames | fallback frames | tiles loaded | ring slots | arena MB (high / block) |\n");
+    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
     fprintf(csv, "run,frames,median_ms,p99_ms,max_ms,missed,final_step,swept_frames,tiles_loaded,load_errors,arena_bytes\n");
     for (int i = 0; i < nrun; i++) {
         run_result *r = &res[i];
-        fprintf(md, "| %s | %d | %.2f | %.2f | %.2f | %llu | %.2f | %d | %llu | %llu | %u | %.1f / %.0f |\n",
+        fprintf(md, "| %s | %d | %.2f | %.2f | %.2f | %llu | %.2f | %d | %llu | %llu | %llu | %u | %.1f / %.0f |\n",
                 r->name, r->frames, r->median, r->p99, r->max, (unsigned long long)r->missed,
                 r->median > 0 ? r->p99 / r->median : 0, r->step, (unsigned long long)r->swept,
+                (unsigned long long)r->fallback,
                 (unsigned long long)r->loaded, r->slots, r->arena_high / 1048576.0,
                 r->mem / 1048576.0);
         fprintf(csv, "\"%s\",%d,%.3f,%.3f,%.3f,%llu,%d,%llu,%llu,%llu,%zu\n", r->name, r->frames,

@@ -164,6 +164,28 @@ START_TEST(host_costs_guide_the_jump)
 }
 END_TEST
 
+/* Elastic work in the slack (inline loads) does not push quality down:
+ * steering by the frame's own 5 ms while the whole frame takes 13 ms keeps
+ * step 0; a whole frame over the budget is a miss all the same. The same
+ * totals through budget_update step down. */
+START_TEST(elastic_work_does_not_degrade)
+{
+    budget b, plain;
+    budget_init(&b, 16.0);
+    budget_init(&plain, 16.0);
+    for (int i = 0; i < 600; i++) {
+        double own = 5.0 + (i % 7) * 0.1, total = i % 100 == 50 ? 17.0 : 13.0;
+        budget_update_split(&b, own, total);
+        budget_update(&plain, total);
+    }
+    ck_assert_int_eq(b.step, 0);
+    ck_assert_uint_eq(b.changes, 0);
+    ck_assert_uint_eq(b.missed, 6);
+    ck_assert_int_gt(plain.step, 0);
+    ck_assert_uint_eq(plain.missed, 6);
+}
+END_TEST
+
 START_TEST(every_miss_counted)
 {
     budget b;
@@ -188,6 +210,7 @@ int main(void)
     tcase_add_test(tc, learns_jitter);
     tcase_add_test(tc, host_costs_guide_the_jump);
     tcase_add_test(tc, every_miss_counted);
+    tcase_add_test(tc, elastic_work_does_not_degrade);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);

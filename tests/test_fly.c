@@ -165,13 +165,14 @@ END_TEST
 
 START_TEST(flight_over_pack_fifty_times_the_arena)
 {
-    /* 3072^2 posts in tiles of 32 (12289 records, 99 MB) through a 1.9 MB
-     * engine arena: the high-water mark is set by load_pack and never moves,
-     * nothing is allocated, tiles stream through a ring of a few slots */
+    /* 3584^2 posts in tiles of 32 (~16700 records, 135 MB) through a 2.5 MB
+     * engine arena (the tiles' sweep grids make slots ~1.5x larger): the
+     * high-water mark is set by load_pack and never moves, nothing is
+     * allocated, tiles stream through a ring of a few slots */
     pack_info pi;
-    packer_mem m = fly_rig_pack(3072, 32, 0, &pi);
+    packer_mem m = fly_rig_pack(3584, 32, 0, &pi);
     void *mem;
-    size_t arena_bytes = 1900u << 10;
+    size_t arena_bytes = 2560u << 10;
     vf_engine *e = fly_rig_engine(&mem, arena_bytes, 1, VF_QUALITY_FAST);
     faulty src = {&m, 0, 0, 0};
     vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 0, .max_width = 96,
@@ -188,7 +189,7 @@ START_TEST(flight_over_pack_fifty_times_the_arena)
     size_t high_max = 0, high_min = SIZE_MAX;
     uint64_t allocs = test_alloc_count();
     for (int f = 0; f < frames; f++) {
-        /* across the whole 31 km terrain, low, looking ahead and down */
+        /* across most of the 36 km terrain, low, looking ahead and down */
         double s = (double)f / frames;
         double eye[3] = {1500 + 28000 * s, 2000 + 27000 * s, 900};
         double fwd[3] = {1, 1, -0.6}, up[3] = {0, 0, 1}, vel[3] = {1900, 1800, 0};
@@ -398,7 +399,8 @@ static uint64_t fly_frames(packer_mem *m, int coherent, int threads, int frames,
     vf_engine *e = fly_rig_engine(&mem, 24u << 20, threads, VF_QUALITY_FAST);
     faulty src = {m, 0, 0, 0};
     vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 0, .max_width = 160,
-                       .max_height = 90, .max_loads = 4, .coherent = coherent};
+                       .max_height = 90, .max_loads = 4, .coherent = coherent,
+                       .tile_sweep = -1}; /* the per-ray map path, not the tiles' sweep */
     ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
     vf_terrain_info ti;
     ck_assert_int_eq(vf_engine_terrain(e, &ti), VF_OK);

@@ -331,8 +331,10 @@ START_TEST(upscale_is_exact_bilinear)
 END_TEST
 
 /* A pack whose finest level does not fit the ring (a 3 MB arena for 28 MB of
- * tiles) flies on the streamed path; so does a pack with an all-void tile
- * (the sweep refuses the hole in its rectangle: VF_ERR_UNSUPPORTED). */
+ * tiles) flies on the streamed path, swept through the tiles' own grids; so
+ * does a pack with an all-void tile (the sweep refuses the hole in its
+ * rectangle: VF_ERR_UNSUPPORTED), on the per-ray path (the stream was made
+ * for resident mode, without tile grids). */
 START_TEST(too_large_or_holed_packs_stream)
 {
     pack_info pi;
@@ -342,7 +344,7 @@ START_TEST(too_large_or_holed_packs_stream)
     fly(&m, 0, 1, 3u << 20, frames, W, H, NULL, &a);
     ck_assert_int_eq(a.resident, 0);
     ck_assert_msg(strstr(a.why, "ring slots") != NULL, "why: %s", a.why);
-    ck_assert_int_eq(a.swept, 0);
+    ck_assert_int_eq(a.swept, frames); /* refused at the ring's sizing: the tiles' own grids */
     ck_assert_uint_eq(a.allocs, 0);
     ck_assert_uint_eq(a.high_end, a.high_load);
     ck_assert_uint_gt(a.loaded, 1);
@@ -352,6 +354,7 @@ START_TEST(too_large_or_holed_packs_stream)
     ck_assert_int_eq(a.resident, 0);
     ck_assert_msg(strstr(a.why, "hole") != NULL, "why: %s", a.why);
     fprintf(stderr, "fly_sweep: holed pack streams: %s\n", a.why);
+    /* refused after the stream was made (without tile grids): the per-ray path */
     ck_assert_int_eq(a.swept, 0);
     free(m.buf);
 }

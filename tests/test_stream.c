@@ -10,6 +10,7 @@
 
 #include "pack.h"
 #include "packer.h"
+#include "render_sweep.h"
 #include "stream.h"
 #include "testutil.h"
 #include "vtm.h"
@@ -565,6 +566,46 @@ START_TEST(slot_surface_maps_equal_a_fresh_build)
     stream_destroy(s);
     d.hf_threshold = 300;
     ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_ERR_INVALID);
+    /* sweep grids need the maps */
+    d.hf_threshold = 0;
+    d.sweep_tiles = 1;
+    ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_ERR_INVALID);
+    ck_assert(strstr(e.msg, "surface maps") != NULL);
+    /* with them: the frame's set holds every drawn tile's grid, and the
+     * lookup names a drawn tile wherever one is */
+    d.hf_threshold = 127.5f;
+    ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+    ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+    ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    stream_drain(s);
+    ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+    ck_assert_int_gt(sc.count, 1);
+    render_sweep_set *set = NULL;
+    ck_assert_int_eq(stream_frame_sweep(s, &a, &sc, &set, &e), VF_OK);
+    ck_assert_ptr_nonnull(set);
+    ck_assert_int_eq(set->count, sc.count);
+    ck_assert_int_eq(set->cx, (int)pi.tx[0]);
+    ck_assert_int_eq(set->cy, (int)pi.ty[0]);
+    int covered = 0, used[64] = {0};
+    for (int c = 0; c < set->cx * set->cy; c++) {
+        ck_assert_int_ge(set->cell[c], -1);
+        ck_assert_int_lt(set->cell[c], set->count);
+        if (set->cell[c] >= 0) {
+            covered++;
+            if (set->cell[c] < 64)
+                used[set->cell[c]] = 1;
+        }
+    }
+    ck_assert_int_gt(covered, 0);
+    for (int k = 0; k < set->count && k < 64; k++) {
+        ck_assert_msg(used[k], "drawn tile %d has no lookup cell", k);
+        ck_assert_ptr_nonnull(set->grid[k]);
+        ck_assert_ptr_null(set->grid[k]->s);
+        ck_assert_double_le(set->grid[k]->gz0 + set->grid[k]->zmax, set->zmax);
+    }
+    stream_end_frame(s);
+    stream_destroy(s);
 }
 END_TEST
 
@@ -588,10 +629,12 @@ START_TEST(sliced_load_is_byte_identical)
 {
     stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 96, .loaders = 1,
                      .max_requests = 512, .lookahead_s = -1, .hf_threshold = 127.5f,
-                     .slice_rows = 4};
+                     .slice_rows = 4, .sweep_tiles = 1}; /* the slot's sweep grid too */
     stream_view v = view_at(2560, -800, 1200, 0, -25);
     arena_mark m = arena_get_mark(&a);
-    size_t sb = stream_slot_bytes(&pi, 0), region = arena_free_bytes(&a);
+    size_t sb = stream_slot_bytes(&pi, 1), region = arena_free_bytes(&a);
+    ck_assert_uint_ge(sb, stream_slot_bytes(&pi, 0) + render_sweep_tile_bytes((int)pi.tile,
+                                                                              (int)pi.tile));
     uint8_t *ref = arena_push(&a, (size_t)96 * sb, 64);
     uint64_t keys[96];
     arena_mark m2 = arena_get_mark(&a);

@@ -7,7 +7,9 @@
  * counted, not accumulated, so long runs do not drift); the camera
  * follows the path (or the keyboard in a window once touched). Headless
  * runs go as fast as they can and every frame is measured against the
- * budget; a window paces to the wall clock.
+ * budget (while loader threads have tiles in flight a frame waits out the
+ * rest of its tick, the time a fixed-rate loop leaves them); a window
+ * paces to the wall clock.
  *
  * allocs_in_loop counts malloc/calloc/realloc calls made by vfly's code
  * between the first and the last frame (tools/alloc_count.h). */
@@ -409,6 +411,11 @@ int cmd_fly(int argc, char **argv)
                 break;
             }
             sleep_until(wall0 + (uint64_t)((n + 1) * dt * 1e9));
+        } else if (o.loaders > 0 && st.tiles_loading > 0 && st.ms < dt * 1e3) {
+            /* headless with loads in flight: the rest of the tick, as a
+             * fixed-rate loop leaves it, is the loader threads' (at
+             * background priority they get no other time) */
+            sleep_until(plat_now_ns() + (uint64_t)((dt * 1e3 - st.ms) * 1e6));
         }
         if (!paused)
             t = path_frame_time(++tick, o.fps);
