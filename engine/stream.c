@@ -1276,14 +1276,19 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
     if (now > nview)
         sort_needs(s->needs, now);
     sort_needs(s->needs + now, s->nneeds - now);
-    /* Claims this frame: max_requests; inline (sliced) loads keep at most
-     * max_requests outstanding, so the queue never holds stale requests
-     * that the slices would take frames to reach. */
-    uint32_t room = s->max_requests;
+    /* Claims this frame: at most max_requests loads outstanding (queued or
+     * loading), so the queue never holds stale requests that the loaders
+     * would take frames to reach: a fast camera that outruns the loaders
+     * then asks for what it needs now, not for where it was seconds ago. */
+    uint32_t room = s->max_requests, out;
     if (s->nloaders == 0) {
-        uint32_t out = s->qlen + (s->loaders[0].jb.next != STREAM_CHUNK_NONE);
-        room = out >= room ? 0 : room - out;
+        out = s->qlen + (s->loaders[0].jb.next != STREAM_CHUNK_NONE);
+    } else {
+        pthread_mutex_lock(&s->mu);
+        out = s->qlen + s->busy;
+        pthread_mutex_unlock(&s->mu);
     }
+    room = out >= room ? 0 : room - out;
     /* coarse tiles first: they are every subtree's fallback */
     for (uint32_t i = 0; i < s->nneeds && s->nreq < s->max_requests; i++) {
         const need *n = &s->needs[i];

@@ -16,8 +16,10 @@
  * frame falls back), then the needed tiles that are not resident, nearest
  * first; then the
  * tiles a look-ahead camera (eye + velocity * lookahead_s) will need, nearest
- * first. At most max_requests ring slots are claimed per frame (the ring
- * evicts its least recently used unpinned tile). A claimed slot goes to a
+ * first. At most max_requests loads are outstanding (queued or loading;
+ * claims stop there, so requests stay fresh when the camera outruns the
+ * loaders), each claiming a ring slot (the ring evicts its least recently
+ * used unpinned tile). A claimed slot goes to a
  * loader: one positioned read (the host's read callback), decode (CRC
  * checked), voxelize (vtm, thin sheet) and the renderer's pyramid, all into
  * the slot; then the slot is published. A failed load abandons the slot,
@@ -29,8 +31,8 @@
  * chunks (stream_slice: the read + decode, each band's measure, each band of
  * about slice_rows window rows voxelized, the slot's volume + pyramid, the
  * surface map), resumed where
- * they stopped; the frame loop runs them in the frame's slack. At most
- * max_requests inline loads are outstanding. stream_service runs whole loads
+ * they stopped; the frame loop runs them in the frame's slack.
+ * stream_service runs whole loads
  * (deterministic; tests).
  *
  * Memory: everything comes from the arena at stream_create: ring slots,
@@ -67,7 +69,7 @@ typedef struct stream_desc {
     size_t ring_bytes;     /* used when slots == 0 */
     int loaders;           /* loader threads, 0 = stream_service only */
     int loader_priority;   /* 0 = background (plat_thread_background), 1 = normal */
-    uint32_t max_requests; /* slot claims per frame; 0 = 8 */
+    uint32_t max_requests; /* loads outstanding (queued or loading) at most; 0 = 8 */
     double lod_px;         /* on-screen post size that asks for a finer level; 0 = 2 */
     double lookahead_s;    /* seconds of velocity to look ahead; 0 = 1, < 0 = none */
     uint32_t slice_rows;   /* loaders = 0: record rows voxelized per chunk; 0 = 4096 /

@@ -832,16 +832,17 @@ int main(void)
     double bal = med_vtr[big][VF_QUALITY_BALANCED][1], fst = med_vtr[big][VF_QUALITY_FAST][1];
     double fst0 = med_vtr[0][VF_QUALITY_FAST][1];
     fprintf(md, "\n## Targets (%s, 2 threads)\n\n| target | measured | met |\n|---|---|---|\n", sz);
-    fprintf(md, "| balanced >= 60 frames/s | %.1f frames/s | %s |\n", 1000.0 / bal,
-            1000.0 / bal >= 60 ? "yes" : "no");
-    fprintf(md, "| balanced PSNR >= 35 dB | %.2f dB | %s |\n", psnr_vtr[big][VF_QUALITY_BALANCED],
+    fprintf(md, "| balanced, volume path (`--path volume`) >= 60 frames/s | %.1f frames/s | %s |\n",
+            1000.0 / bal, 1000.0 / bal >= 60 ? "yes" : "no");
+    fprintf(md, "| balanced, volume path PSNR >= 35 dB | %.2f dB | %s |\n",
+            psnr_vtr[big][VF_QUALITY_BALANCED],
             psnr_vtr[big][VF_QUALITY_BALANCED] >= 35 ? "yes" : "no");
-    fprintf(md, "| fast >= 120 frames/s | %.1f frames/s | %s |\n", 1000.0 / fst,
+    fprintf(md, "| fast, volume path >= 120 frames/s | %.1f frames/s | %s |\n", 1000.0 / fst,
             1000.0 / fst >= 120 ? "yes" : "no");
     if (med_naive > 0)
-        fprintf(md, "| fast >= 20x naive marcher (640x480) | %.1fx | %s |\n", med_naive / fst0,
-                med_naive / fst0 >= 20 ? "yes" : "no");
-    fprintf(md, "| balanced within 2x of the column renderer | %.1fx its time | %s |\n",
+        fprintf(md, "| fast, volume path >= 20x naive marcher (640x480) | %.1fx | %s |\n",
+                med_naive / fst0, med_naive / fst0 >= 20 ? "yes" : "no");
+    fprintf(md, "| balanced, volume path within 2x of the column renderer | %.1fx its time | %s |\n",
             bal / med_col[big][1], bal <= 2 * med_col[big][1] ? "yes" : "no");
     double coh = med_coh[big][1];
     fprintf(md, "| balanced --coherent >= 60 frames/s | %.1f frames/s | %s |\n", 1000.0 / coh,
@@ -851,7 +852,7 @@ int main(void)
     fprintf(md, "| balanced --coherent within 2x of the column renderer | %.1fx its time | %s |\n",
             coh / med_col[big][1], coh <= 2 * med_col[big][1] ? "yes" : "no");
     double swp = med_swp[big][1];
-    fprintf(md, "| balanced --sweep (`vfly fly`'s path for resident terrain) >= 60 frames/s | "
+    fprintf(md, "| balanced --sweep (`vfly render`'s and `vfly fly`'s path for terrain) >= 60 frames/s | "
                 "%.1f frames/s | %s |\n", 1000.0 / swp, 1000.0 / swp >= 60 ? "yes" : "no");
     fprintf(md, "| balanced --sweep PSNR >= 35 dB | %.2f dB | %s |\n", psnr_swp[big],
             psnr_swp[big] >= 35 ? "yes" : "no");
