@@ -1,6 +1,6 @@
 /* render_rig — terrain fixtures shared by the render suites (test_render,
  * test_render_hf, test_render_sweep): a smooth bumpy heightfield cut into
- * dense hard-filled tiles; and the checks two of them run alike over their
+ * dense hard-filled tiles; a real DEM crop; and the checks two of them run alike over their
  * own rigs: bit-identical frames for 0..N threads, no allocation per frame.
  * Header-only (static inline), so each suite takes what it uses. */
 #ifndef VF_TEST_RENDER_RIG_H
@@ -14,6 +14,7 @@
 
 #include "arena.h"
 #include "camera.h"
+#include "load.h"
 #include "render.h"
 #include "testutil.h"
 #include "volume.h"
@@ -157,6 +158,29 @@ static inline render_stats rig_check_no_alloc(const rig_target *t, const arena *
     ck_assert_uint_eq(a->used, used); /* nor from the arena */
     ck_assert_uint_eq(st.rays, (uint64_t)t->w * (uint64_t)t->h);
     return st;
+}
+
+/* A real DEM for the accuracy checks: the side x side posts at the south
+ * end of ../shared/data's N40W105 fractal DTED cell (rows from the north,
+ * as the reader gives them), no voids, from a. */
+static inline void rig_dem_crop(arena *a, int side, raster *crop)
+{
+    vf_err e;
+    raster full;
+    ck_assert_msg(load_raster(test_data_path("dted/N40W105_fractal_l1.dt1"), NULL, a, &full,
+                              &e) == VF_OK,
+                  "%s", e.msg);
+    ck_assert_int_ge(full.width, side);
+    ck_assert_int_ge(full.height, side);
+    *crop = full;
+    crop->width = crop->height = side;
+    crop->data = arena_push_array(a, (size_t)side * side, sizeof(float), 64);
+    ck_assert_ptr_nonnull(crop->data);
+    for (int row = 0; row < side; row++)
+        memcpy(crop->data + (size_t)row * side,
+               full.data + (size_t)(full.height - side + row) * full.width,
+               (size_t)side * sizeof(float));
+    crop->voids = 0;
 }
 
 #endif

@@ -294,21 +294,8 @@ START_TEST(dem_psnr_vs_reference)
 {
     const int SIDE = 256, W = 200, H = 150;
     vf_err e;
-    raster full, crop;
-    ck_assert_msg(load_raster(test_data_path("dted/N40W105_fractal_l1.dt1"), NULL, &A, &full,
-                              &e) == VF_OK,
-                  "%s", e.msg);
-    ck_assert_int_ge(full.width, SIDE);
-    ck_assert_int_ge(full.height, SIDE);
-    crop = full;
-    crop.width = crop.height = SIDE;
-    crop.data = arena_push_array(&A, (size_t)SIDE * SIDE, sizeof(float), 64);
-    ck_assert_ptr_nonnull(crop.data);
-    for (int row = 0; row < SIDE; row++)
-        memcpy(crop.data + (size_t)row * SIDE,
-               full.data + (size_t)(full.height - SIDE + row) * full.width,
-               (size_t)SIDE * sizeof(float));
-    crop.voids = 0;
+    raster crop;
+    rig_dem_crop(&A, SIDE, &crop);
     vtm_params vp;
     memset(&vp, 0, sizeof vp);
     vp.tiles_x = vp.tiles_y = 2;

@@ -17,6 +17,7 @@
 #include "pool.h"
 #include "render.h"
 #include "render_hf.h"
+#include "render_rig.h"
 #include "render_sweep.h"
 #include "scene.h"
 #include "testutil.h"
@@ -86,19 +87,8 @@ static void fix_make(fix *f)
 {
     vf_err e;
     memset(f, 0, sizeof *f);
-    raster full, crop;
-    ck_assert_msg(load_raster(test_data_path("dted/N40W105_fractal_l1.dt1"), NULL, &A, &full,
-                              &e) == VF_OK,
-                  "%s", e.msg);
-    crop = full;
-    crop.width = crop.height = SIDE;
-    crop.data = arena_push_array(&A, (size_t)SIDE * SIDE, sizeof(float), 64);
-    ck_assert_ptr_nonnull(crop.data);
-    for (int row = 0; row < SIDE; row++)
-        memcpy(crop.data + (size_t)row * SIDE,
-               full.data + (size_t)(full.height - SIDE + row) * full.width,
-               (size_t)SIDE * sizeof(float));
-    crop.voids = 0;
+    raster crop;
+    rig_dem_crop(&A, SIDE, &crop);
     ck_assert_int_eq(pool_create(&A, 1, &f->p[1], &e), VF_OK);
     ck_assert_int_eq(pool_create(&A, 3, &f->p[2], &e), VF_OK);
     voxelize(&crop, 0, T0, &f->s0, &f->hf0, f->p[1]);
