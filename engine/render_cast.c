@@ -90,6 +90,31 @@ static inline void gather(const volume *v, int terrain, float x, float y, float 
         g->c[n] = fetch(v, terrain, i + (n & 1), j + ((n >> 1) & 1), k + ((n >> 2) & 1));
 }
 
+/* gather for a pure trilinear blend (tri_alpha) only: at a voxel centre in
+ * x and y (fx = fy = 0: the sweep's posts and their central differences,
+ * render_iso_local) the blend reads one column, so off the dense fast path
+ * only its two voxels are fetched and copied to the corners of zero weight
+ * (lerp(a, b, 0) = a exactly: the same value, 2 fetches instead of 8). Not
+ * for the cell-gradient normal, which reads the differences across x, y. */
+static inline void gather_blend(const volume *v, int terrain, float x, float y, float z,
+                                cell8 *g)
+{
+    float u = x - 0.5f, w = y - 0.5f;
+    int i = render_ifloor(u), j = render_ifloor(w);
+    if ((v->sparse || i < 0 || j < 0 || i + 1 >= v->nx || j + 1 >= v->ny) && u == (float)i &&
+        w == (float)j) {
+        float s = z - 0.5f;
+        int k = render_ifloor(s);
+        g->fx = 0.0f;
+        g->fy = 0.0f;
+        g->fz = s - (float)k;
+        g->c[0] = g->c[1] = g->c[2] = g->c[3] = fetch(v, terrain, i, j, k);
+        g->c[4] = g->c[5] = g->c[6] = g->c[7] = fetch(v, terrain, i, j, k + 1);
+        return;
+    }
+    gather(v, terrain, x, y, z, g);
+}
+
 static inline float lerp(float a, float b, float t) { return a + (b - a) * t; }
 /* fminf/fmaxf are libm calls on the x86-64 baseline; no NaNs reach these. */
 static inline float minf(float a, float b) { return a < b ? a : b; }
@@ -133,7 +158,7 @@ static inline __attribute__((always_inline)) float density(const rinst *ri, int 
         return lerp(lerp(x0, x1, fy), lerp(x2, x3, fy), fz);
     }
     cell8 g;
-    gather(ri->v, ri->terrain, x, y, z, &g);
+    gather_blend(ri->v, ri->terrain, x, y, z, &g);
     return tri_alpha(&g);
 }
 
