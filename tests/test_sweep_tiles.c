@@ -5,7 +5,8 @@
  * a set mixing levels (one quadrant drawn by a level-1 tile covering 2x2
  * cells) leaves no sky below the horizon from above; lookup cells without
  * a tile are passed; byte-identical frames inline and on pools of 1 and 3
- * workers; no allocation per frame; the builder's refusals. */
+ * workers; no allocation per frame; a sparse copy of a tile builds the
+ * same grid; the builder's refusals. */
 #include <check.h>
 #include <math.h>
 #include <stdio.h>
@@ -386,6 +387,53 @@ START_TEST(no_allocation_per_frame)
 }
 END_TEST
 
+/* A tile's grid from the same voxels stored sparse (every column whole:
+ * col_lo 0, col_n nz) equals the dense tile's byte for byte: the posts'
+ * density samples on the sparse path read one column (gather_blend), the
+ * dense path reads the 8 corners directly, the blend is the same. */
+START_TEST(sparse_copy_builds_the_same_grid)
+{
+    fix f;
+    fix_make(&f);
+    vf_err e;
+    for (int k = 0; k < 3; k++) {
+        const volume *dv = f.s0.inst[k * 5].vol;
+        ck_assert_int_eq(dv->sparse, 0);
+        size_t cols = (size_t)dv->nx * (size_t)dv->ny, n = cols * (size_t)dv->nz;
+        volume sv;
+        ck_assert_int_eq(volume_create_sparse(&A, dv->nx, dv->ny, dv->nz, n, &sv, &e), VF_OK);
+        memcpy(sv.vox, dv->vox, n * sizeof(uint32_t)); /* the dense layout: whole columns */
+        for (size_t c = 0; c < cols; c++) {
+            sv.col_off[c] = (uint32_t)(c * (size_t)dv->nz);
+            sv.col_lo[c] = 0;
+            sv.col_n[c] = (uint16_t)dv->nz;
+        }
+        volume_build_accel(&sv);
+        memcpy(sv.origin, dv->origin, sizeof sv.origin);
+        memcpy(sv.spacing, dv->spacing, sizeof sv.spacing);
+        scene ss;
+        ck_assert_int_eq(scene_init(&ss, &A, 1, &e), VF_OK);
+        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &sv, .surface_accel = 1};
+        ck_assert_msg(scene_add(&ss, &d, &e) == VF_OK, "%s", e.msg);
+        render_hf *shf;
+        ck_assert_int_eq(render_hf_build(&A, &ss, 127.5f, &shf, &e), VF_OK);
+        render_sweep *sg;
+        ck_assert_msg(render_sweep_build_tile(&A, &ss.inst[0], &shf->inst[0], f.s0.sun_dir, &sg,
+                                              &e) == VF_OK,
+                      "%s", e.msg);
+        const render_sweep *dg = f.g0[k * 5];
+        ck_assert_int_eq(sg->bw, dg->bw);
+        ck_assert_int_eq(sg->bh, dg->bh);
+        size_t np = (size_t)sg->bw * (size_t)sg->bh;
+        ck_assert_msg(memcmp(sg->z, dg->z, np * sizeof(float)) == 0, "tile %d: heights differ",
+                      k * 5);
+        ck_assert_msg(memcmp(sg->lit, dg->lit, np * sizeof(uint32_t)) == 0,
+                      "tile %d: lit colours differ", k * 5);
+    }
+    fix_done(&f);
+}
+END_TEST
+
 START_TEST(build_refusals)
 {
     fix f;
@@ -426,6 +474,7 @@ int main(void)
     tcase_add_test(tc, cells_without_a_tile_are_passed);
     tcase_add_test(tc, thread_count_determinism);
     tcase_add_test(tc, no_allocation_per_frame);
+    tcase_add_test(tc, sparse_copy_builds_the_same_grid);
     tcase_add_test(tc, build_refusals);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);
