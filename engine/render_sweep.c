@@ -776,6 +776,38 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
     walk_line(jb, g, v0, v1, &rf, out, 0, SWEEP_GROUP, worker);
 }
 
+/* Clips the ground line o + s d (s from *s0 on) to the box lo..hi: 1 with
+ * [*s0, *s1] the part inside, 0 when it misses; *entry is the axis (0 = x,
+ * 1 = y) of the box face the line enters through after the given *s0, or
+ * -1 when it starts inside. */
+static inline int clip_ground(const double o[2], const double d[2], const double lo[2],
+                              const double hi[2], double *s0, double *s1, int *entry)
+{
+    double a = *s0, b = INFINITY;
+    *entry = -1;
+    for (int ax = 0; ax < 2 && a <= b; ax++) {
+        if (d[ax] == 0.0) {
+            if (o[ax] < lo[ax] || o[ax] > hi[ax])
+                return 0;
+            continue;
+        }
+        double ta = (lo[ax] - o[ax]) / d[ax], tb = (hi[ax] - o[ax]) / d[ax];
+        if (ta > tb) {
+            double t = ta;
+            ta = tb;
+            tb = t;
+        }
+        if (ta > a) {
+            a = ta;
+            *entry = ax;
+        }
+        b = tb < b ? tb : b;
+    }
+    *s0 = a;
+    *s1 = b;
+    return a <= b;
+}
+
 /* One line's walk state, shared by the walks of its grids (one grid, or a
  * set's tiles one after another). */
 typedef struct line_walk {
@@ -822,34 +854,16 @@ walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez
     const sweep_frame *sf = lw->sf;
     const double gdx = lw->hx / sw->sx, gdy = lw->hy / sw->sy; /* cells per ground metre */
     /* clip the ground line to the grid's cells: x, y in [c0, cx1] x [c0, cy1] */
-    double s0 = s_from, s1 = INFINITY;
-    int face = -1; /* the side face the ground line enters through (s0 > 0) */
-    const double bx[2] = {sw->c0, sw->cx1}, by[2] = {sw->c0, sw->cy1};
+    const double lo[2] = {sw->c0, sw->c0}, hi[2] = {sw->cx1, sw->cy1};
     const double oc[2] = {ex, ey}, dc[2] = {gdx, gdy};
-    for (int ax = 0; ax < 2 && s0 <= s1; ax++) {
-        const double *b = ax ? by : bx;
-        if (dc[ax] == 0.0) {
-            if (oc[ax] < b[0] || oc[ax] > b[1])
-                s1 = -1.0;
-            continue;
-        }
-        double ta = (b[0] - oc[ax]) / dc[ax], tb = (b[1] - oc[ax]) / dc[ax];
-        if (ta > tb) {
-            double t = ta;
-            ta = tb;
-            tb = t;
-        }
-        if (ta > s0) {
-            s0 = ta;
-            face = ax ? (dc[1] > 0.0 ? SWEEP_FACE_S : SWEEP_FACE_N)
-                      : (dc[0] > 0.0 ? SWEEP_FACE_W : SWEEP_FACE_E);
-        }
-        s1 = tb < s1 ? tb : s1;
-    }
-    if (!(s0 <= s1))
+    double s0 = s_from, s1;
+    int entry;
+    if (!clip_ground(oc, dc, lo, hi, &s0, &s1, &entry))
         return s_from;
-    if (!faces)
-        face = -1;
+    /* the side face the ground line enters through (s0 > s_from) */
+    int face = !faces || entry < 0 ? -1
+             : entry ? (gdy > 0.0 ? SWEEP_FACE_S : SWEEP_FACE_N)
+                     : (gdx > 0.0 ? SWEEP_FACE_W : SWEEP_FACE_E);
     const double near_m = lw->near_m, far_m = lw->far_m, fogk = lw->fogk;
     const double zmax = (double)sw->zmax;
     const int nx = sw->nx, ny = sw->ny, bw = sw->bw;
@@ -1006,24 +1020,12 @@ static void walk_set(line_walk *lw, const render_sweep_set *st, const double eye
 {
     const double gx = (eye[0] - st->x0) / st->cw, gy = (eye[1] - st->y0) / st->ch;
     const double ux = lw->hx / st->cw, uy = lw->hy / st->ch; /* cells per ground metre */
-    double t0 = 0.0, t1 = INFINITY;
-    const double o[2] = {gx, gy}, d[2] = {ux, uy}, n[2] = {(double)st->cx, (double)st->cy};
-    for (int ax = 0; ax < 2; ax++) {
-        if (d[ax] == 0.0) {
-            if (o[ax] < 0.0 || o[ax] > n[ax])
-                return;
-            continue;
-        }
-        double ta = (0.0 - o[ax]) / d[ax], tb = (n[ax] - o[ax]) / d[ax];
-        if (ta > tb) {
-            double t = ta;
-            ta = tb;
-            tb = t;
-        }
-        t0 = ta > t0 ? ta : t0;
-        t1 = tb < t1 ? tb : t1;
-    }
-    double s = t0;
+    const double o[2] = {gx, gy}, d[2] = {ux, uy}, lo[2] = {0.0, 0.0},
+                 hi[2] = {(double)st->cx, (double)st->cy};
+    double s = 0.0, t1;
+    int entry;
+    if (!clip_ground(o, d, lo, hi, &s, &t1, &entry))
+        return;
     while (s < t1 && lw->vi != lw->vend) {
         if (lw->slope > 0.0 && eye[2] + lw->slope * s > st->zmax)
             return; /* above every tile from here on */
