@@ -1397,9 +1397,8 @@ vf_status stream_frame_sweep(stream *s, arena *frame, const scene *sc, render_sw
     double zmax = -INFINITY;
     for (uint32_t i = 0; i < n; i++) {
         const slot_hdr *hd = s->drawn[i].data;
-        uint64_t k = hd->key;
-        unsigned lv = (unsigned)(k >> 48) & 0xffu;
-        uint32_t tx = (uint32_t)(k >> 24) & 0xffffffu, ty = (uint32_t)k & 0xffffffu;
+        unsigned lv = tile_key_level(hd->key);
+        uint32_t tx = tile_key_x(hd->key), ty = tile_key_y(hd->key);
         grid[i] = hd->sw;
         double zt = hd->sw->gz0 + (double)hd->sw->zmax;
         zmax = zt > zmax ? zt : zmax;

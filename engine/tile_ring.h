@@ -34,6 +34,10 @@ static inline uint64_t tile_key(unsigned level, uint32_t x, uint32_t y)
     return ((uint64_t)(level & 0xffu) << 48) | ((uint64_t)(x & 0xffffffu) << 24) |
            (uint64_t)(y & 0xffffffu);
 }
+/* The parts of a tile_key. */
+static inline unsigned tile_key_level(uint64_t k) { return (unsigned)(k >> 48) & 0xffu; }
+static inline uint32_t tile_key_x(uint64_t k) { return (uint32_t)(k >> 24) & 0xffffffu; }
+static inline uint32_t tile_key_y(uint64_t k) { return (uint32_t)k & 0xffffffu; }
 #define TILE_KEY_NONE UINT64_MAX
 
 typedef struct tile_ref {

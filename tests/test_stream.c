@@ -95,7 +95,6 @@ static stream_view view_at(double x, double y, double z, double yaw, double pitc
     return v;
 }
 
-static unsigned key_level(uint64_t k) { return (unsigned)(k >> 48); }
 
 START_TEST(first_frame_falls_back_then_refines)
 {
@@ -121,17 +120,17 @@ START_TEST(first_frame_falls_back_then_refines)
             ck_assert(req[i] != req[j]);
     /* the fallback chain first (coarsest level first): levels 3, 2, 1
      * come before the first level-0 tile, which is on the south row */
-    ck_assert_uint_eq(key_level(req[0]), pi.levels - 2);
+    ck_assert_uint_eq(tile_key_level(req[0]), pi.levels - 2);
     ck_assert_uint_eq(req[0] & 0xffffff, 0); /* ty = 0 */
     uint32_t first0 = 0;
-    while (first0 < nr && key_level(req[first0]) != 0)
+    while (first0 < nr && tile_key_level(req[first0]) != 0)
         first0++;
     ck_assert_uint_lt(first0, nr);
     ck_assert_uint_eq(req[first0] & 0xffffff, 0);
     for (unsigned l = 1; l + 1 < pi.levels; l++) {
         int seen = 0;
         for (uint32_t i = 0; i < first0; i++)
-            seen |= key_level(req[i]) == l;
+            seen |= tile_key_level(req[i]) == l;
         ck_assert_msg(seen, "level %u is not requested before the first level-0 tile", l);
     }
     stream_end_frame(s);
@@ -199,7 +198,7 @@ START_TEST(evicts_least_recent_along_a_path)
                 evicted_drawn |= ev[i] == drawn[j];
         /* the coarsest level is never evicted */
         for (uint32_t i = 0; i < ne && i < 64; i++)
-            evicted_top |= key_level(ev[i]) == pi.levels - 1;
+            evicted_top |= tile_key_level(ev[i]) == pi.levels - 1;
         stream_end_frame(s);
         stream_service(s, 64);
     }
@@ -362,7 +361,7 @@ START_TEST(fallback_is_the_nearest_resident_ancestor)
         if (f == 0) {
             ck_assert_uint_eq(st.fallback_depth, pi.levels - 1);
             ck_assert_uint_eq(stream_last_requests(s, req, 4), 1);
-            ck_assert_uint_eq(key_level(req[0]), pi.levels - 2); /* an intermediate level first */
+            ck_assert_uint_eq(tile_key_level(req[0]), pi.levels - 2); /* an intermediate level first */
             wanted = st.needed;
         }
         ck_assert_uint_le(st.fallback_depth, prev_depth); /* never coarser than the last frame */
@@ -370,7 +369,7 @@ START_TEST(fallback_is_the_nearest_resident_ancestor)
         depth_seen[st.fallback_depth < 8 ? st.fallback_depth : 7] = 1;
         uint32_t nd = stream_last_drawn(s, drawn, 512);
         for (uint32_t i = 0; i < nd && i < 512; i++)
-            if (key_level(drawn[i]) == pi.levels - 1)
+            if (tile_key_level(drawn[i]) == pi.levels - 1)
                 top_last = f;
         frames = f;
         stream_end_frame(s);
@@ -681,8 +680,8 @@ START_TEST(sliced_load_is_byte_identical)
                 memcpy(ref + (size_t)k * sb, r.data, sb);
             else
                 ck_assert_msg(memcmp(ref + (size_t)k * sb, r.data, sb) == 0,
-                              "tile %u/%u/%u: the sliced slot differs", key_level(got[k]),
-                              (unsigned)((got[k] >> 24) & 0xFFFFFF), (unsigned)(got[k] & 0xFFFFFF));
+                              "tile %u/%u/%u: the sliced slot differs", tile_key_level(got[k]),
+                              tile_key_x(got[k]), tile_key_y(got[k]));
             tile_ring_release(stream_ring(s), &r);
         }
         stream_destroy(s);
