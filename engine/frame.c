@@ -347,7 +347,8 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                              : "surface maps are off");
     /* Streamed frames are swept through the tiles' own grids (built by the
      * loaders) when the maps are on and resident mode is not a candidate. */
-    sd.sweep_tiles = f->sweep_tiles = f->coherent && !cand && d->tile_sweep >= 0;
+    const int tile_grids = f->coherent && d->tile_sweep >= 0;
+    sd.sweep_tiles = f->sweep_tiles = tile_grids && !cand;
     uint32_t need = (pi->levels > 1 ? top : 0) + n0 + 4;
     size_t reserve = (size_t)posts0 * RESIDENT_BYTES_PER_POST +
                      (size_t)n0 * RESIDENT_BYTES_PER_TILE + (64u << 10);
@@ -357,7 +358,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         snprintf(f->why, sizeof f->why, "%u ring slots fit, the finest level needs %u", slots,
                  need);
         cand = 0;
-        sd.sweep_tiles = f->sweep_tiles = f->coherent && d->tile_sweep >= 0;
+        sd.sweep_tiles = f->sweep_tiles = tile_grids;
         slots = ring_slots(f, d, &sd, arena_free_bytes(a), (int)pool_width(e->pool),
                            f->sweep_tiles, 0, 0);
     }
