@@ -228,6 +228,26 @@ static void path_camera(const terrain *t, int i, int n, double far_m, view *v, c
         *v = vw;
 }
 
+/* The cameras (and views, unless NULL) of frames 0..frames-1 along t's
+ * path, and each one's `reference` frame of scene s (w x h) at ref + frame
+ * x 1280x720x3, on p; each render's time into times[frame] unless NULL. */
+static void path_refs(render_ctx *rc, pool *p, const terrain *t, const scene *s, int frames,
+                      double far_m, int w, int h, camera *cams, view *views, uint8_t *ref,
+                      double *times)
+{
+    vf_err e;
+    for (int f = 0; f < frames; f++) {
+        path_camera(t, f, frames, far_m, views ? &views[f] : NULL, &cams[f]);
+        render_opts o;
+        render_opts_preset(&o, VF_QUALITY_REFERENCE);
+        uint64_t t0 = plat_now_ns();
+        render_frame(rc, p, s, &cams[f], &o, ref + (size_t)1280 * 720 * 3 * f, w, h,
+                     (size_t)w * 3, NULL, &e);
+        if (times)
+            times[f] = (double)(plat_now_ns() - t0) / 1e6;
+    }
+}
+
 /* Renders frames x reps views with o: median and p99 ms, PSNR against the
  * reference frames (first render of each view), steps per ray. */
 static void measure(render_ctx *rc, pool *p, const scene *s, const camera *cams, int frames,
@@ -465,21 +485,12 @@ static int bench_4k(arena *a, pool *p1, pool *p2, const raster *crop, FILE *md, 
                 "steps/ray |\n|---|---|---|---|---|---|---|---|\n");
     static const int sizes[2][2] = {{640, 480}, {1280, 720}};
     static const vf_quality qs[] = {VF_QUALITY_FAST, VF_QUALITY_BALANCED, VF_QUALITY_HIGH};
-    size_t fb = (size_t)1280 * 720 * 3;
     double times[MAX_FRAMES * 4];
     for (int si = 0; si < nsizes; si++) {
         int w = sizes[si][0], h = sizes[si][1];
         camera cams[MAX_FRAMES];
         view views[MAX_FRAMES];
-        for (int f = 0; f < frames; f++) {
-            path_camera(t, f, frames, far_m, &views[f], &cams[f]);
-            render_opts o;
-            render_opts_preset(&o, VF_QUALITY_REFERENCE);
-            t0 = plat_now_ns();
-            render_frame(rc, p2, &t->s, &cams[f], &o, ref + fb * f, w, h, (size_t)w * 3, NULL,
-                         &e);
-            times[f] = ms_since(t0);
-        }
+        path_refs(rc, p2, t, &t->s, frames, far_m, w, h, cams, views, ref, times);
         qsort(times, (size_t)frames, sizeof times[0], cmp_d);
         printf("4096 reference %4dx%-4d 2 thr: median %8.2f ms (the reference frames, one "
                "render each)\n", w, h, times[frames / 2]);
@@ -661,12 +672,7 @@ int main(void)
     if (getenv("VF_BENCH_KNOBS_ONLY")) { /* only the sweep's trade table, 1280x720 */
         camera cams[MAX_FRAMES];
         view views[MAX_FRAMES];
-        for (int f = 0; f < frames; f++) {
-            path_camera(&T, f, frames, far_m, &views[f], &cams[f]);
-            render_opts o;
-            render_opts_preset(&o, VF_QUALITY_REFERENCE);
-            render_frame(rc, p2, &T.s, &cams[f], &o, ref + fb * f, 1280, 720, 1280 * 3, NULL, &e);
-        }
+        path_refs(rc, p2, &T, &T.s, frames, far_m, 1280, 720, cams, views, ref, NULL);
         knob_trade(rc, p2, hf, sw, cams, views, frames, ref, img, 1280, 720, far_m, times, md, csv);
         fclose(md);
         fclose(csv);
@@ -676,12 +682,7 @@ int main(void)
         int w = sizes[si][0], h = sizes[si][1];
         camera cams[MAX_FRAMES];
         view views[MAX_FRAMES];
-        for (int f = 0; f < frames; f++) {
-            path_camera(&T, f, frames, far_m, &views[f], &cams[f]);
-            render_opts o;
-            render_opts_preset(&o, VF_QUALITY_REFERENCE);
-            render_frame(rc, p2, &T.s, &cams[f], &o, ref + fb * f, w, h, (size_t)w * 3, NULL, &e);
-        }
+        path_refs(rc, p2, &T, &T.s, frames, far_m, w, h, cams, views, ref, NULL);
         for (int q = 0; q <= VF_QUALITY_REFERENCE; q++)
             for (int th = 1; th <= 2; th++) {
                 render_opts o;
@@ -791,13 +792,7 @@ int main(void)
         }
         int w = sizes[nsizes - 1][0], h = sizes[nsizes - 1][1];
         camera cams[MAX_FRAMES];
-        for (int f = 0; f < frames; f++) {
-            path_camera(&T, f, frames, far_m, NULL, &cams[f]);
-            render_opts o;
-            render_opts_preset(&o, VF_QUALITY_REFERENCE);
-            render_frame(rc, p2, &s_on, &cams[f], &o, ref + fb * f, w, h, (size_t)w * 3, NULL,
-                         &e);
-        }
+        path_refs(rc, p2, &T, &s_on, frames, far_m, w, h, cams, NULL, ref, NULL);
         fprintf(md, "\n## Splatted terrain (sigma 1 voxel, as `vfly render`), %dx%d, 2 threads\n\n"
                     "| preset | surface pyramid | median ms | p99 ms | PSNR vs reference dB | "
                     "steps/ray |\n|---|---|---|---|---|---|\n", w, h);
