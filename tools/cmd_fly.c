@@ -93,6 +93,18 @@ typedef struct opts {
     vf_quality quality;
 } opts;
 
+/* *out = va for the word a, vb for b; -1 (*out untouched) for anything else. */
+static int two_way(const char *v, const char *a, int va, const char *b, int vb, int *out)
+{
+    if (!strcmp(v, a))
+        *out = va;
+    else if (!strcmp(v, b))
+        *out = vb;
+    else
+        return -1;
+    return 0;
+}
+
 static int parse(int argc, char **argv, opts *o)
 {
     memset(o, 0, sizeof *o);
@@ -150,32 +162,16 @@ static int parse(int argc, char **argv, opts *o)
             if (*end || o->loaders < 0 || o->loaders > 16)
                 return cli_fail("fly: --loaders expects 0..16, got '%s'", v) + 1;
         } else if (!strcmp(a, "--loader-priority")) {
-            if (!strcmp(v, "background"))
-                o->loader_prio = 0;
-            else if (!strcmp(v, "normal"))
-                o->loader_prio = 1;
-            else
+            if (two_way(v, "background", 0, "normal", 1, &o->loader_prio))
                 return cli_fail("fly: --loader-priority expects background|normal") + 1;
         } else if (!strcmp(a, "--coherent")) {
-            if (!strcmp(v, "on"))
-                o->coherent = 1;
-            else if (!strcmp(v, "off"))
-                o->coherent = -1;
-            else
+            if (two_way(v, "on", 1, "off", -1, &o->coherent))
                 return cli_fail("fly: --coherent expects on|off, got '%s'", v) + 1;
         } else if (!strcmp(a, "--resident")) {
-            if (!strcmp(v, "auto"))
-                o->resident = 0;
-            else if (!strcmp(v, "off"))
-                o->resident = -1;
-            else
+            if (two_way(v, "auto", 0, "off", -1, &o->resident))
                 return cli_fail("fly: --resident expects auto|off, got '%s'", v) + 1;
         } else if (!strcmp(a, "--tile-sweep")) {
-            if (!strcmp(v, "on"))
-                o->tile_sweep = 0;
-            else if (!strcmp(v, "off"))
-                o->tile_sweep = -1;
-            else
+            if (two_way(v, "on", 0, "off", -1, &o->tile_sweep))
                 return cli_fail("fly: --tile-sweep expects on|off, got '%s'", v) + 1;
         } else if (!strcmp(a, "--tile")) {
             o->tile = (int)strtol(v, &end, 10);
