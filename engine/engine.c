@@ -14,7 +14,8 @@ vf_status vf_engine_create(const vf_config *cfg, vf_engine **out)
     *out = NULL;
     if (!cfg || !cfg->memory || cfg->memory_size < ENGINE_MIN_MEMORY)
         return VF_ERR_INVALID;
-    if (cfg->threads < -1 || cfg->threads > 256 || (unsigned)cfg->quality >= VF_QUALITY_COUNT)
+    if (cfg->threads < -1 || cfg->threads > 256 || (unsigned)cfg->quality >= VF_QUALITY_COUNT ||
+        cfg->pin_threads < 0 || cfg->pin_threads > 1)
         return VF_ERR_INVALID;
     arena root;
     arena_init(&root, cfg->memory, cfg->memory_size, "engine");
@@ -32,6 +33,8 @@ vf_status vf_engine_create(const vf_config *cfg, vf_engine **out)
     if (pool_create(&e->root, threads, &e->pool, &err) != VF_OK) {
         return err.code;
     }
+    if (cfg->pin_threads == 1)
+        pool_pin(e->pool);
     *out = e;
     return VF_OK;
 }

@@ -2,15 +2,25 @@
  *
  * One run = one batch of `count` jobs. The owner publishes the batch under the
  * mutex (fn, ctx, count, a fresh epoch) and wakes the workers; then every
- * thread, the owner included, claims job indices with one atomic fetch-add on
- * `next` until the counter passes `count`. No lock is taken per job. A worker
- * that runs out of jobs reports once per run under the mutex; the owner waits
- * until all have reported, so every job's writes happen-before pool_run
- * returns (the mutex unlock/lock pair orders them).
+ * thread, the owner included, claims job indices from `next` with a
+ * compare-and-swap until the counter passes `count`. No lock is taken per job.
+ *
+ * A run ends when its jobs have finished, not when every worker has checked
+ * in: a worker the OS has not scheduled yet (another process on its core, a
+ * slow wake-up) costs the frame nothing once the others have claimed every
+ * job. So a worker that wakes late must not claim from a later run with an
+ * earlier run's fn: `next` carries the run's epoch (low 32 bits) in its high
+ * half, and a claim succeeds only while that tag is the epoch the worker read
+ * fn and ctx under. Each finished job adds to `finished` (acq_rel); the owner
+ * returns once it reads `count` there (acquire), so every job's writes
+ * happen-before pool_run returns. The thread that finishes the last job wakes
+ * the owner under the mutex.
  *
  * Between runs workers sleep on `wake` (no spinning). The pool lives in the
  * arena given to pool_create; the threads are joined by pool_destroy. */
 #include "pool.h"
+
+#include "plat_thread.h"
 
 #include <pthread.h>
 #include <stdatomic.h>
@@ -21,19 +31,19 @@
 struct pool {
     pthread_mutex_t mu;
     pthread_cond_t wake; /* owner -> workers: a new epoch or stop */
-    pthread_cond_t done; /* workers -> owner: pending reached 0 */
+    pthread_cond_t done; /* last job -> owner: finished reached count */
     int nthreads;
     int started;
     int stop;
     uint64_t epoch;      /* guarded by mu */
-    int pending;         /* workers still in this epoch; guarded by mu */
     pool_job_fn fn;      /* guarded by mu (published with the epoch) */
     void *ctx;
     uint32_t count;
-    /* The scanline queue: the next unclaimed job index. Relaxed is enough
-     * for claiming (fetch_add hands out each value once); the batch it
-     * indexes was published under mu before any thread could see it. */
-    _Atomic uint32_t next;
+    /* The scanline queue: (epoch tag << 32) | the next unclaimed index. The
+     * batch it indexes was published under mu before any thread could read
+     * the tag, so claiming itself needs no ordering (relaxed). */
+    _Atomic uint64_t next;
+    _Atomic uint32_t finished; /* jobs of the current run that have returned */
     struct worker_arg {
         pool *p;
         uint32_t id;
@@ -41,13 +51,33 @@ struct pool {
     pthread_t threads[POOL_MAX_THREADS];
 };
 
-static void drain(pool *p, pool_job_fn fn, void *ctx, uint32_t count, uint32_t worker)
+/* Claims the next job of the run tagged `tag`; 0 when that run has none left
+ * (or is over). */
+static int claim(pool *p, uint32_t tag, uint32_t count, uint32_t *index)
 {
+    uint64_t v = atomic_load_explicit(&p->next, memory_order_relaxed);
     for (;;) {
-        uint32_t i = atomic_fetch_add_explicit(&p->next, 1, memory_order_relaxed);
-        if (i >= count)
-            break;
+        if ((uint32_t)(v >> 32) != tag || (uint32_t)v >= count)
+            return 0;
+        if (atomic_compare_exchange_weak_explicit(&p->next, &v, v + 1, memory_order_relaxed,
+                                                  memory_order_relaxed)) {
+            *index = (uint32_t)v;
+            return 1;
+        }
+    }
+}
+
+static void drain(pool *p, uint32_t tag, pool_job_fn fn, void *ctx, uint32_t count,
+                  uint32_t worker)
+{
+    uint32_t i;
+    while (claim(p, tag, count, &i)) {
         fn(ctx, i, worker);
+        if (atomic_fetch_add_explicit(&p->finished, 1, memory_order_acq_rel) + 1 == count) {
+            pthread_mutex_lock(&p->mu); /* the owner checks finished under mu */
+            pthread_cond_signal(&p->done);
+            pthread_mutex_unlock(&p->mu);
+        }
     }
 }
 
@@ -67,10 +97,8 @@ static void *worker_main(void *argp)
         void *ctx = p->ctx;
         uint32_t count = p->count;
         pthread_mutex_unlock(&p->mu);
-        drain(p, fn, ctx, count, arg->id);
+        drain(p, (uint32_t)seen, fn, ctx, count, arg->id);
         pthread_mutex_lock(&p->mu);
-        if (--p->pending == 0)
-            pthread_cond_signal(&p->done);
     }
     pthread_mutex_unlock(&p->mu);
     return NULL;
@@ -89,6 +117,7 @@ vf_status pool_create(arena *a, int threads, pool **out, vf_err *e)
         pthread_cond_init(&p->done, NULL) != 0)
         return err_set(e, VF_ERR_SYSTEM, "pool: cannot create a mutex");
     atomic_init(&p->next, 0);
+    atomic_init(&p->finished, 0);
     p->nthreads = threads;
     for (int i = 0; i < threads; i++) {
         p->args[i].p = p;
@@ -118,18 +147,29 @@ void pool_run(pool *p, pool_job_fn fn, void *ctx, uint32_t count)
     p->fn = fn;
     p->ctx = ctx;
     p->count = count;
-    atomic_store_explicit(&p->next, 0, memory_order_relaxed);
-    p->pending = p->nthreads;
     p->epoch++;
+    uint32_t tag = (uint32_t)p->epoch;
+    atomic_store_explicit(&p->finished, 0, memory_order_relaxed);
+    atomic_store_explicit(&p->next, (uint64_t)tag << 32, memory_order_relaxed);
     pthread_cond_broadcast(&p->wake);
     pthread_mutex_unlock(&p->mu);
 
-    drain(p, fn, ctx, count, 0);
+    drain(p, tag, fn, ctx, count, 0);
 
-    pthread_mutex_lock(&p->mu);
-    while (p->pending > 0)
-        pthread_cond_wait(&p->done, &p->mu);
-    pthread_mutex_unlock(&p->mu);
+    if (atomic_load_explicit(&p->finished, memory_order_acquire) != count) {
+        pthread_mutex_lock(&p->mu);
+        while (atomic_load_explicit(&p->finished, memory_order_acquire) != count)
+            pthread_cond_wait(&p->done, &p->mu);
+        pthread_mutex_unlock(&p->mu);
+    }
+}
+
+int pool_pin(pool *p)
+{
+    int n = 0;
+    for (int i = 0; i < p->nthreads; i++)
+        n += plat_thread_pin(p->threads[i], p->args[i].id) == 0;
+    return n;
 }
 
 uint32_t pool_width(const pool *p) { return (uint32_t)p->nthreads + 1; }

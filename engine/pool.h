@@ -24,6 +24,11 @@ typedef struct pool pool;
  * started (the ones already started are joined). Call from one thread. */
 vf_status pool_create(arena *a, int threads, pool **out, vf_err *e);
 
+/* Binds worker w (1..threads) to CPU slot w of the calling thread's allowed
+ * set (plat_thread_pin), leaving slot 0 to the caller: call it from the
+ * owner before the owner pins itself. Returns the workers pinned. */
+int pool_pin(pool *p);
+
 /* Runs count jobs and waits for them. Call from the owner thread only; not
  * reentrant (a job must not call pool_run on the same pool). */
 void pool_run(pool *p, pool_job_fn fn, void *ctx, uint32_t count);

@@ -56,6 +56,11 @@ START_TEST(bad_configs)
     c.threads = 0;
     c.quality = VF_QUALITY_COUNT;
     ck_assert_int_eq(vf_engine_create(&c, &e), VF_ERR_INVALID);
+    c.quality = 0;
+    c.pin_threads = 2; /* 0 or 1 */
+    ck_assert_int_eq(vf_engine_create(&c, &e), VF_ERR_INVALID);
+    c.pin_threads = -1;
+    ck_assert_int_eq(vf_engine_create(&c, &e), VF_ERR_INVALID);
     ck_assert_int_eq(vf_engine_create(&c, NULL), VF_ERR_INVALID);
     vf_engine_destroy(NULL); /* harmless */
 }

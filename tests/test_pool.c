@@ -1,10 +1,16 @@
-/* Suite: pool — every index exactly once, back-to-back dispatch, thread-count
- * independence, no allocation per run. Run under TSan by `make sanitize`. */
+#define _GNU_SOURCE /* sched_getaffinity, CPU_* */
+/* Suite: pool — every index exactly once, back-to-back dispatch, a late
+ * worker never runs a finished batch, thread-count independence, pinning,
+ * no allocation per run.
+ * Run under TSan by `make sanitize`. */
 #include <check.h>
 #include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include <sched.h>
+
+#include "plat_thread.h"
 #include "pool.h"
 #include "testutil.h"
 
@@ -117,6 +123,71 @@ START_TEST(thread_count_independent)
 }
 END_TEST
 
+/* A run ends when its jobs have, and the next run reuses the queue at
+ * once: a worker that wakes late (count 2: the owner often takes both jobs
+ * before it is scheduled) must never run the finished batch's fn on the new
+ * run's indices. Two batches alternate; each job counts itself in its
+ * batch's own array, so a stale execution shows as a 2 two runs later. */
+typedef struct {
+    _Atomic uint32_t hits[4];
+} batch;
+
+static void batch_job(void *c, uint32_t i, uint32_t w)
+{
+    (void)w;
+    batch *b = c;
+    atomic_fetch_add_explicit(&b->hits[i], 1, memory_order_relaxed);
+}
+
+START_TEST(late_workers_never_run_a_finished_batch)
+{
+    arena a;
+    vf_err e;
+    pool *p;
+    arena_init(&a, mem, sizeof mem, "t");
+    ck_assert_int_eq(pool_create(&a, 3, &p, &e), VF_OK);
+    static batch bt[2];
+    memset(bt, 0, sizeof bt);
+    int runs = test_under_tsan() ? 20000 : 200000;
+    for (int r = 0; r < runs; r++) {
+        batch *b = &bt[r & 1];
+        uint32_t n = 1 + (uint32_t)(r % 3 == 0) + (uint32_t)(r % 5 == 0) * 2; /* 1..4 */
+        pool_run(p, batch_job, b, n);
+        for (uint32_t i = 0; i < 4; i++) {
+            uint32_t h = atomic_load_explicit(&b->hits[i], memory_order_relaxed);
+            if (h != (i < n))
+                ck_abort_msg("run %d: job %u of %u ran %u times", r, i, n, h);
+            atomic_store_explicit(&b->hits[i], 0, memory_order_relaxed);
+        }
+    }
+    pool_destroy(p);
+}
+END_TEST
+
+/* plat_thread_pin binds to the slot-th allowed CPU (modulo the set). */
+START_TEST(pin_binds_to_the_slot)
+{
+    cpu_set_t all, now;
+    ck_assert_int_eq(sched_getaffinity(0, sizeof all, &all), 0);
+    int n = CPU_COUNT(&all), first = -1, last = -1;
+    for (int c = 0; c < CPU_SETSIZE; c++)
+        if (CPU_ISSET(c, &all)) {
+            first = first < 0 ? c : first;
+            last = c;
+        }
+    ck_assert_int_eq(plat_thread_pin_self(0), 0);
+    ck_assert_int_eq(sched_getaffinity(0, sizeof now, &now), 0);
+    ck_assert_int_eq(CPU_COUNT(&now), 1);
+    ck_assert(CPU_ISSET(first, &now));
+    ck_assert_int_eq(sched_setaffinity(0, sizeof all, &all), 0);
+    ck_assert_int_eq(plat_thread_pin_self((unsigned)(n - 1) + (unsigned)n), 0); /* wraps */
+    ck_assert_int_eq(sched_getaffinity(0, sizeof now, &now), 0);
+    ck_assert_int_eq(CPU_COUNT(&now), 1);
+    ck_assert(CPU_ISSET(last, &now));
+    ck_assert_int_eq(sched_setaffinity(0, sizeof all, &all), 0);
+}
+END_TEST
+
 START_TEST(bad_thread_count)
 {
     arena a;
@@ -138,6 +209,8 @@ int main(void)
     tcase_set_timeout(tc, 120);
     tcase_add_test(tc, every_index_once);
     tcase_add_test(tc, back_to_back_dispatch);
+    tcase_add_test(tc, late_workers_never_run_a_finished_batch);
+    tcase_add_test(tc, pin_binds_to_the_slot);
     tcase_add_test(tc, thread_count_independent);
     tcase_add_test(tc, bad_thread_count);
     suite_add_tcase(s, tc);

@@ -57,6 +57,11 @@ typedef struct vf_config {
     int threads;        /* worker threads besides the caller; 0 = run every job
                            inline on the calling thread; -1 = one per core - 1 */
     vf_quality quality; /* default VF_QUALITY_FAST (0); see docs/tuning.md */
+    int pin_threads;    /* 1 = bind worker w to the w-th CPU of the creating thread's
+                           allowed set (w = 1..threads), leaving the first to the
+                           thread that calls vf_engine_frame, which the host pins
+                           itself (docs/embedding.md); 0 = default: the OS places
+                           the workers. Best effort: a refused pin is not an error */
 } vf_config;
 
 typedef struct vf_engine vf_engine;
@@ -101,6 +106,11 @@ typedef struct vf_pack_desc {
     int loader_priority;  /* 0 = loader threads run at background priority (they
                              take the gaps the render workers leave; see
                              docs/streaming.md), 1 = normal priority */
+    int loader_gate;      /* 0 = default: while vf_engine_frame renders, loader threads
+                             finish the phase they are in and wait (reads go on), so a
+                             frame has the cores; each frame's end lets every loader
+                             start one phase at least, even when frames come back to
+                             back; -1 = off (loaders run through frames) */
     int coherent;         /* terrain surface-map fast path (render_hf, maps built by the
                              loaders into the ring slots): 0 = default (on), 1 = on,
                              -1 = off (every tile through the volume path) */
