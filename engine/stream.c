@@ -96,6 +96,7 @@ typedef struct loader {
     float *h;
     uint8_t *rgb;
     int started;
+    uint64_t gate_seen; /* the gate's epoch at this loader's last phase start */
     job jb; /* the inline loader's sliced load */
 } loader;
 
@@ -126,7 +127,10 @@ struct stream {
     double planes[5][4]; /* frustum: n . (p - eye) >= 0 inside */
     /* queue */
     pthread_mutex_t mu;
-    pthread_cond_t cv, idle;
+    pthread_cond_t cv, idle, gate_cv;
+    int gated;           /* loader threads pause between phases while a frame renders */
+    int gate_closed;     /* a frame is rendering (stream_frame_gate) */
+    uint64_t gate_epoch; /* openings so far */
     request *q;
     uint32_t qhead, qlen, qcap;
     uint32_t busy; /* requests popped, not finished */
@@ -588,13 +592,44 @@ static void set_error(stream *s, const char msg[160])
     pthread_mutex_unlock(&s->mu);
 }
 
+/* A phase boundary of a threaded load: while a frame renders (the gate is
+ * closed) the loader waits here, so the frame has the cores to itself; but
+ * every opening lets each loader start one phase, so a host that renders
+ * back to back (no slack) still gets its tiles, one phase a frame. */
+static void gate_wait(stream *s, loader *ld)
+{
+    if (!s->gated)
+        return;
+    pthread_mutex_lock(&s->mu);
+    while (s->gate_closed && ld->gate_seen == s->gate_epoch && !s->stop)
+        pthread_cond_wait(&s->gate_cv, &s->mu);
+    ld->gate_seen = s->gate_epoch;
+    pthread_mutex_unlock(&s->mu);
+}
+
+void stream_frame_gate(stream *s, int closed)
+{
+    if (!s->gated)
+        return;
+    pthread_mutex_lock(&s->mu);
+    s->gate_closed = closed != 0;
+    if (!closed) {
+        s->gate_epoch++;
+        pthread_cond_broadcast(&s->gate_cv);
+    }
+    pthread_mutex_unlock(&s->mu);
+}
+
 static void load_one(stream *s, loader *ld, const request *rq)
 {
     const pack_info *pi = s->pi;
     const pack_entry *en = &s->index[rq->id];
     vf_err e;
     err_clear(&e);
+    /* the read overlaps frames (the disk, not a core, is busy); the decode,
+     * the voxels, the map and the grid wait for the frame's slack */
     vf_status st = s->read(s->user, en->offset, ld->buf, en->bytes, &e);
+    gate_wait(s, ld);
     if (st == VF_OK)
         st = pack_decode_tile(pi, en, ld->buf, en->bytes, ld->h, ld->rgb, &e);
     if (st == VF_OK) {
@@ -612,11 +647,13 @@ static void load_one(stream *s, loader *ld, const request *rq)
             memset(&hd->hf, 0, sizeof hd->hf);
             /* the surface map after the voxels (the slot is sized for it);
              * a tile without one is drawn through the volume path */
+            gate_wait(s, ld);
             if (s->hf_thr > 0) {
                 vf_err he;
                 if (render_hf_build_inst(&out, &hd->inst, s->hf_thr, &hd->hf, &he) != VF_OK)
                     memset(&hd->hf, 0, sizeof hd->hf);
             }
+            gate_wait(s, ld);
             build_tile_sweep(s, &out, hd);
         }
     }
@@ -964,6 +1001,7 @@ static void *loader_main(void *arg)
         s->qhead = (s->qhead + 1) % s->qcap;
         s->qlen--;
         s->busy++;
+        ld->gate_seen = s->gate_epoch; /* a load begun in a frame waits for its end */
         pthread_mutex_unlock(&s->mu);
         load_one(s, ld, &rq);
         pthread_mutex_lock(&s->mu);
@@ -1090,6 +1128,7 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
     s->qcap = slots;
     s->nloaders = d->loaders;
     s->background = d->loader_priority == 0;
+    s->gated = d->loaders > 0 && d->loader_gate >= 0;
     int nl = d->loaders > 0 ? d->loaders : 1;
     s->loaders = arena_push_zero(a, (size_t)nl * sizeof(loader), 64);
     if (!s->failed || !s->stamp || !s->needs || !s->drawn || !s->slot_key || !s->req_keys || !s->evicted ||
@@ -1112,7 +1151,7 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
     if (st != VF_OK)
         return st;
     if (pthread_mutex_init(&s->mu, NULL) || pthread_cond_init(&s->cv, NULL) ||
-        pthread_cond_init(&s->idle, NULL))
+        pthread_cond_init(&s->idle, NULL) || pthread_cond_init(&s->gate_cv, NULL))
         return err_set(e, VF_ERR_SYSTEM, "stream: cannot create the queue lock");
     for (int i = 0; i < d->loaders; i++) {
         if (pthread_create(&s->loaders[i].th, NULL, loader_main, &s->loaders[i]) != 0) {
@@ -1132,6 +1171,7 @@ void stream_destroy(stream *s)
     pthread_mutex_lock(&s->mu);
     s->stop = 1;
     pthread_cond_broadcast(&s->cv);
+    pthread_cond_broadcast(&s->gate_cv);
     pthread_mutex_unlock(&s->mu);
     for (uint32_t i = 0; i < s->ntop; i++)
         tile_ring_release(s->ring, &s->top_pins[i]);
@@ -1154,6 +1194,7 @@ void stream_destroy(stream *s)
     }
     pthread_cond_destroy(&s->cv);
     pthread_cond_destroy(&s->idle);
+    pthread_cond_destroy(&s->gate_cv);
     pthread_mutex_destroy(&s->mu);
 }
 
@@ -1204,6 +1245,11 @@ void stream_drain(stream *s)
         return;
     }
     pthread_mutex_lock(&s->mu);
+    if (s->gate_closed) { /* no frame renders while the caller waits: open it */
+        s->gate_closed = 0;
+        s->gate_epoch++;
+        pthread_cond_broadcast(&s->gate_cv);
+    }
     while (s->qlen || s->busy)
         pthread_cond_wait(&s->idle, &s->mu);
     pthread_mutex_unlock(&s->mu);

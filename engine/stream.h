@@ -69,6 +69,10 @@ typedef struct stream_desc {
     size_t ring_bytes;     /* used when slots == 0 */
     int loaders;           /* loader threads, 0 = stream_service only */
     int loader_priority;   /* 0 = background (plat_thread_background), 1 = normal */
+    int loader_gate;       /* loaders > 0: 0 = default: a loader thread pauses between the
+                              phases of a load (after the read; before the voxels, the
+                              map, the grid) while stream_frame_gate says a frame
+                              renders, taking one phase per opening at least; -1 = off */
     uint32_t max_requests; /* loads outstanding (queued or loading) at most; 0 = 8 */
     double lod_px;         /* on-screen post size that asks for a finer level; 0 = 2 */
     double lookahead_s;    /* seconds of velocity to look ahead; 0 = 1, < 0 = none */
@@ -153,6 +157,11 @@ vf_status stream_frame_sweep(stream *s, arena *frame, const scene *sc,
 
 /* Unpins the frame's tiles. */
 void stream_end_frame(stream *s);
+
+/* The host's frame is rendering (closed = 1) or done (0): with loader_gate
+ * on, loader threads hold their next phase while closed (see stream_desc).
+ * Call from the frame's thread; a no-op without loader threads. */
+void stream_frame_gate(stream *s, int closed);
 
 /* Resident mode (the whole finest level pinned; docs/streaming.md): loads
  * every non-void tile of `level` now, blocking like stream_prime (the

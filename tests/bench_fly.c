@@ -12,14 +12,17 @@
  *              streamed from the file: one loader thread at normal and at
  *              background priority (and the latter with the tile sweep off:
  *              the per-ray surface-map path), loads inline after each
- *              frame, and the default with an arena of 1/50 of the pack.
+ *              frame, the default with an arena of 1/50 of the pack, and
+ *              the default with the loader gate off (loads run through
+ *              frames).
  * Frames start on 60 Hz ticks (a fixed-rate loop: the rest of a tick is
  * idle, which a background loader needs).
  * Prints and writes out/bench/fly.md and out/bench/fly.csv: median, p99,
  * max, misses, final quality step, fallback frames, tiles loaded.
  * Environment: VF_BENCH_SIDE (pack side), VF_BENCH_FRAMES (default 600),
  * VF_BENCH_SIZE (WxH, default 1280x720), VF_BENCH_RESIDENT_ONLY=1 (only
- * the two resident runs). */
+ * the two resident runs), VF_BENCH_RUNS (the runs to time, by index from 0
+ * in the table's order, e.g. "3,5"; the others are listed as skipped). */
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
@@ -36,6 +39,7 @@
 #include "packer.h"
 #include "path.h"
 #include "plat.h"
+#include "plat_thread.h"
 #include "vfly.h"
 
 typedef struct run_result {
@@ -57,6 +61,26 @@ static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
 {
     vf_err e;
     return packer_mem_read(user, off, buf, len, &e);
+}
+
+/* VF_BENCH_RUNS: a comma list of run indices; unset or empty: every run */
+static int run_wanted(int i)
+{
+    const char *l = getenv("VF_BENCH_RUNS");
+    if (!l || !*l)
+        return 1;
+    for (const char *p = l; *p;) {
+        char *end;
+        long v = strtol(p, &end, 10);
+        if (end == p)
+            return 0;
+        if (v == i)
+            return 1;
+        p = *end == ',' ? end + 1 : end;
+        if (*end && *end != ',')
+            return 0;
+    }
+    return 0;
 }
 
 static int cmp(const void *a, const void *b)
@@ -114,14 +138,24 @@ static int pack_is_current(const char *name)
 static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int warm_lap,
                size_t mem_bytes, run_result *out)
 {
+    static int run_no;
+    if (!run_wanted(run_no++)) {
+        *out = (run_result){.name = name, .mem = mem_bytes};
+        return 0;
+    }
     void *mem = plat_mem_reserve(mem_bytes);
+    /* VF_BENCH_PIN=1: the worker on CPU slot 1, this thread on slot 0
+     * (vfly fly --pin on); default: the OS places them, as vfly fly does */
+    int pin = getenv("VF_BENCH_PIN") && atoi(getenv("VF_BENCH_PIN"));
     vf_config cfg = {.memory = mem, .memory_size = mem_bytes, .threads = 1,
-                     .quality = VF_QUALITY_BALANCED};
+                     .quality = VF_QUALITY_BALANCED, .pin_threads = pin};
     vf_engine *e;
     if (vf_engine_create(&cfg, &e) != VF_OK || vf_engine_load_pack(e, pd) != VF_OK) {
         fprintf(stderr, "bench_fly: %s: %s\n", name, e ? vf_engine_error(e) : "engine");
         return 1;
     }
+    if (pin)
+        plat_thread_pin_self(0);
     vf_terrain_info ti;
     vf_engine_terrain(e, &ti);
     static unsigned char pmem[1 << 20];
@@ -144,17 +178,15 @@ static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int
     vf_framebuffer fb = {px, w, h, (size_t)w * 3};
     vf_frame_stats st = {0};
     double dt = 1.0 / 60;
-    static int run_no;
     FILE *trace = NULL;
     if (getenv("VF_BENCH_TRACE")) {
         char tn[64];
-        snprintf(tn, sizeof tn, "out/bench/fly_trace_%d.csv", run_no);
+        snprintf(tn, sizeof tn, "out/bench/fly_trace_%d.csv", run_no - 1);
         trace = fopen(tn, "w");
         if (trace)
             fprintf(trace, "frame,ms,render_ms,step,res,drawn,needed,fallback,depth,missing,"
                            "requested,loading,loaded\n");
     }
-    run_no++;
     int lap = (int)ceil(p.length / p.speed * 60);
     /* a fixed-rate loop: each frame starts on its 60 Hz tick (a late frame
      * starts the next at once); the idle rest of a tick is what a loader
@@ -229,7 +261,7 @@ int main(void)
         sscanf(s_size, "%dx%d", &w, &h);
     mkdir("out", 0755);
     mkdir("out/bench", 0755);
-    enum { NRUN = 7, NRES = 2 };
+    enum { NRUN = 8, NRES = 2 };
     static run_result res[NRUN];
     static char labels[NRUN][160];
     /* resident: the bundled terrain, packed in memory */
@@ -286,20 +318,21 @@ int main(void)
         const char *what;
         int loaders, prio;
         uint32_t max_loads;
-        int fifty, tile_sweep;
+        int fifty, tile_sweep, gate;
     } cases[NRUN - NRES] = {
-        {"1 loader thread, normal priority", 1, 1, 8, 0, 0},
-        {"1 loader thread, background priority (default)", 1, 0, 8, 0, 0},
-        {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1},
-        {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0},
-        {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0},
+        {"1 loader thread, normal priority", 1, 1, 8, 0, 0, 0},
+        {"1 loader thread, background priority (default)", 1, 0, 8, 0, 0, 0},
+        {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1, 0},
+        {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0, 0},
+        {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0, 0},
+        {"the default with the loader gate off (loads run through frames)", 1, 0, 8, 0, 0, -1},
     };
     for (int c = 0; c < NRUN - NRES; c++) {
         int ri = c + NRES;
         vf_pack_desc ps = {.read = fd_read, .user = &fd, .loaders = cases[c].loaders,
                            .loader_priority = cases[c].prio, .max_loads = cases[c].max_loads,
                            .max_width = w, .max_height = h,
-                           .tile_sweep = cases[c].tile_sweep};
+                           .tile_sweep = cases[c].tile_sweep, .loader_gate = cases[c].gate};
         size_t mb = cases[c].fifty ? (size_t)sb.st_size / 50 : (size_t)1 << 30;
         snprintf(labels[ri], sizeof labels[ri], "streaming %ux%u (%.2f GB): %s", side, side,
                  sb.st_size / 1e9, cases[c].what);
@@ -326,6 +359,8 @@ report:;
     fprintf(csv, "run,frames,median_ms,p99_ms,max_ms,missed,final_step,swept_frames,tiles_loaded,load_errors,arena_bytes\n");
     for (int i = 0; i < nrun; i++) {
         run_result *r = &res[i];
+        if (!run_wanted(i))
+            continue;
         fprintf(md, "| %s | %d | %.2f | %.2f | %.2f | %llu | %.2f | %d | %llu | %llu | %llu | %u | %.1f / %.0f |\n",
                 r->name, r->frames, r->median, r->p99, r->max, (unsigned long long)r->missed,
                 r->median > 0 ? r->p99 / r->median : 0, r->step, (unsigned long long)r->swept,

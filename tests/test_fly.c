@@ -97,6 +97,40 @@ START_TEST(y4m_dump_decodes)
 }
 END_TEST
 
+/* --pin on binds the worker and the caller to CPUs; the frames must be the
+ * same bytes (inline loads: the flight is deterministic). The new options
+ * refuse bad values with the option's own message. */
+START_TEST(pin_and_gate_options)
+{
+    char out[2][512];
+    for (int k = 0; k < 2; k++) {
+        snprintf(out[k], sizeof out[k], "%s/test_fly_pin%d.y4m", build_dir(), k);
+        char *argv[] = {"fly", "--frames", "4", "--size", "96x54", "--dump", out[k],
+                        "--threads", "1", "--loaders", "0", "--pin", k ? "on" : "off", NULL};
+        ck_assert_int_eq(cmd_fly(13, argv), 0);
+    }
+    size_t n0, n1;
+    uint8_t *d0 = test_read_file(out[0], &n0), *d1 = test_read_file(out[1], &n1);
+    ck_assert_ptr_nonnull(d0);
+    ck_assert_ptr_nonnull(d1);
+    ck_assert_uint_eq(n0, n1);
+    ck_assert_msg(memcmp(d0, d1, n0) == 0, "pinned frames differ");
+    free(d0);
+    free(d1);
+    unlink(out[0]);
+    unlink(out[1]);
+    static const char *bad[][3] = {{"--pin", "2", "--pin expects on|off"},
+                                   {"--loader-gate", "maybe", "--loader-gate expects on|off"}};
+    for (int k = 0; k < 2; k++) {
+        char *argv[] = {"fly", "--frames", "1", (char *)bad[k][0], (char *)bad[k][1], NULL};
+        char msg[4096];
+        int rc = test_run_captured(cmd_fly, 5, argv, 1, msg, sizeof msg);
+        ck_assert_int_ne(rc, 0);
+        ck_assert_msg(strstr(msg, bad[k][2]) != NULL, "message: %s", msg);
+    }
+}
+END_TEST
+
 START_TEST(rgb_to_i420_values)
 {
     /* BT.601 studio range: white 235, black 16, red Y 81 Cr 240 */
@@ -471,6 +505,7 @@ int main(void)
     tcase_set_timeout(tc, 180);
     tcase_add_test(tc, rgb_to_i420_values);
     tcase_add_test(tc, y4m_dump_decodes);
+    tcase_add_test(tc, pin_and_gate_options);
     tcase_add_test(tc, flight_over_pack_larger_than_arena);
     tcase_add_test(tc, flight_over_pack_fifty_times_the_arena);
     tcase_add_test(tc, coherent_flight_matches_volume_path);

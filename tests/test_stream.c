@@ -3,6 +3,7 @@
  * what is evicted, the coarser fallback, look-ahead, culling, and a
  * fault-injected read that keeps the view at the coarser level. */
 #include <check.h>
+#include <time.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -292,6 +293,64 @@ START_TEST(threaded_loaders_publish)
     stream_end_frame(s);
     arena_rewind(&a, m);
     stream_destroy(s);
+}
+END_TEST
+
+static uint64_t loads_of(stream *s)
+{
+    stream_stats st;
+    stream_counts(s, &st);
+    return st.loads;
+}
+
+/* The loader gate: while a frame renders (closed) a threaded load stops
+ * at its next phase boundary, so no tile can finish however long the frame
+ * takes; each opening lets a loader start one phase, so frames back to back
+ * with no slack still load; with the gate off, loads finish through a
+ * closed frame. */
+START_TEST(loader_gate_holds_loads_during_frames)
+{
+    for (int gate = 0; gate >= -1; gate--) {
+        stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 128, .loaders = 1,
+                         .lookahead_s = -1, .loader_gate = gate};
+        stream *s;
+        vf_err e;
+        ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+        ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+        uint64_t primed = loads_of(s);
+        stream_view v = view_at(2560, -800, 1200, 0, -25);
+        scene sc;
+        stream_stats st;
+        arena_mark m = arena_get_mark(&a);
+        stream_frame_gate(s, 1);
+        ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+        ck_assert_uint_gt(st.requested, 0);
+        stream_end_frame(s);
+        arena_rewind(&a, m);
+        uint64_t got = primed;
+        if (gate == 0) {
+            struct timespec ts = {0, 200 * 1000 * 1000};
+            nanosleep(&ts, NULL); /* a long frame: nothing may finish in it */
+            ck_assert_uint_eq(loads_of(s), primed);
+            /* frames back to back: the gate is open for no time at all */
+            for (long i = 0; i < 2000000 && got == primed; i++) {
+                stream_frame_gate(s, 0);
+                stream_frame_gate(s, 1);
+                got = loads_of(s);
+            }
+            ck_assert_msg(got > primed, "no load finished over back-to-back frames");
+        } else {
+            for (long i = 0; i < 400 && got == primed; i++) { /* up to ~4 s */
+                struct timespec ts = {0, 10 * 1000 * 1000};
+                nanosleep(&ts, NULL);
+                got = loads_of(s);
+            }
+            ck_assert_msg(got > primed, "gate off: no load finished in a closed frame");
+        }
+        stream_frame_gate(s, 0);
+        stream_drain(s);
+        stream_destroy(s);
+    }
 }
 END_TEST
 
@@ -777,6 +836,7 @@ int main(void)
     tcase_add_test(tc, look_ahead_requests_follow_velocity);
     tcase_add_test(tc, failed_or_short_reads_keep_the_coarser_level);
     tcase_add_test(tc, threaded_loaders_publish);
+    tcase_add_test(tc, loader_gate_holds_loads_during_frames);
     tcase_add_test(tc, fallback_is_the_nearest_resident_ancestor);
     tcase_add_test(tc, streamed_tile_voxels_equal_the_untiled_level);
     tcase_add_test(tc, without_the_apron_a_tile_differs);

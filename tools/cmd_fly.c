@@ -31,6 +31,7 @@
 #include "plat.h"
 #include "plat_dump.h"
 #include "plat_sdl2.h"
+#include "plat_thread.h"
 #include "render.h"
 #include "save.h"
 #include "vfly.h"
@@ -85,7 +86,7 @@ static void sleep_until(uint64_t t_ns)
 
 typedef struct opts {
     const char *input, *color, *path, *dump, *stats, *png;
-    int w, h, frames, window, vsync, loaders, threads, arena_mb, tile, loader_prio;
+    int w, h, frames, window, vsync, loaders, threads, arena_mb, tile, loader_prio, pin, gate;
     int coherent; /* vf_pack_desc.coherent: 0 default, 1 on, -1 off */
     int resident; /* vf_pack_desc.resident: 0 auto, -1 off */
     int tile_sweep; /* vf_pack_desc.tile_sweep: 0 default (on), -1 off */
@@ -173,6 +174,12 @@ static int parse(int argc, char **argv, opts *o)
         } else if (!strcmp(a, "--tile-sweep")) {
             if (two_way(v, "on", 0, "off", -1, &o->tile_sweep))
                 return cli_fail("fly: --tile-sweep expects on|off, got '%s'", v) + 1;
+        } else if (!strcmp(a, "--loader-gate")) {
+            if (two_way(v, "on", 0, "off", -1, &o->gate))
+                return cli_fail("fly: --loader-gate expects on|off, got '%s'", v) + 1;
+        } else if (!strcmp(a, "--pin")) {
+            if (two_way(v, "on", 1, "off", 0, &o->pin))
+                return cli_fail("fly: --pin expects on|off, got '%s'", v) + 1;
         } else if (!strcmp(a, "--tile")) {
             o->tile = (int)strtol(v, &end, 10);
         } else if (!strcmp(a, "--fov")) {
@@ -226,6 +233,7 @@ int cmd_fly(int argc, char **argv)
     fd_src fsrc = {-1};
     packer_mem msrc = {0};
     vf_pack_desc pd = {.loaders = o.loaders, .loader_priority = o.loader_prio,
+                       .loader_gate = o.gate,
                        .max_width = o.w, .max_height = o.h, .coherent = o.coherent,
                        .resident = o.resident,
                        .tile_sweep = o.tile_sweep};
@@ -256,12 +264,14 @@ int cmd_fly(int argc, char **argv)
     void *mem = plat_mem_reserve(mem_bytes);
     vf_engine *eng = NULL;
     vf_config cfg = {.memory = mem, .memory_size = mem_bytes, .threads = o.threads,
-                     .quality = o.quality};
+                     .quality = o.quality, .pin_threads = o.pin};
     vf_status s = mem ? vf_engine_create(&cfg, &eng) : VF_ERR_NOMEM;
     if (s != VF_OK) {
         rc = cli_fail("fly: cannot create the engine: %s", vf_status_str(s));
         goto done;
     }
+    if (o.pin) /* the worker took CPU slots 1.., this thread renders on slot 0 */
+        plat_thread_pin_self(0);
     if (vf_engine_load_pack(eng, &pd) != VF_OK) {
         rc = cli_fail("%s: %s", input, vf_engine_error(eng));
         goto done;
