@@ -17,12 +17,18 @@
  *              frames).
  * Frames start on 60 Hz ticks (a fixed-rate loop: the rest of a tick is
  * idle, which a background loader needs).
- * Prints and writes out/bench/fly.md and out/bench/fly.csv: median, p99,
- * max, misses, final quality step, fallback frames, tiles loaded.
+ * Every run is repeated (VF_BENCH_REPS, default 3), the repetitions
+ * interleaved so a shared machine's drift falls on all runs alike.
+ * Prints and writes out/bench/fly.md (medians over the repetitions: median,
+ * p99, each repetition's p99/median; max; every repetition's misses; final
+ * quality step, fallback frames, tiles loaded) and out/bench/fly.csv (one
+ * line per repetition).
  * Environment: VF_BENCH_SIDE (pack side), VF_BENCH_FRAMES (default 600),
- * VF_BENCH_SIZE (WxH, default 1280x720), VF_BENCH_RESIDENT_ONLY=1 (only
- * the two resident runs), VF_BENCH_RUNS (the runs to time, by index from 0
- * in the table's order, e.g. "3,5"; the others are listed as skipped). */
+ * VF_BENCH_SIZE (WxH, default 1280x720), VF_BENCH_REPS (1..15),
+ * VF_BENCH_RESIDENT_ONLY=1 (only the two resident runs), VF_BENCH_RUNS (the
+ * runs to time, by index from 0 in the table's order, e.g. "1,3"),
+ * VF_BENCH_PIN=1 (pinned threads, vfly fly --pin on), VF_BENCH_TRACE=1
+ * (per-frame CSVs out/bench/fly_trace_RUN.csv, the last repetition's). */
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
@@ -135,14 +141,9 @@ static int pack_is_current(const char *name)
     return ok && pack_read_header(hdr, sizeof hdr, 0, &pi, &e) == VF_OK;
 }
 
-static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int warm_lap,
-               size_t mem_bytes, run_result *out)
+static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int frames,
+               int warm_lap, size_t mem_bytes, run_result *out)
 {
-    static int run_no;
-    if (!run_wanted(run_no++)) {
-        *out = (run_result){.name = name, .mem = mem_bytes};
-        return 0;
-    }
     void *mem = plat_mem_reserve(mem_bytes);
     /* VF_BENCH_PIN=1: the worker on CPU slot 1, this thread on slot 0
      * (vfly fly --pin on); default: the OS places them, as vfly fly does */
@@ -181,7 +182,7 @@ static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int
     FILE *trace = NULL;
     if (getenv("VF_BENCH_TRACE")) {
         char tn[64];
-        snprintf(tn, sizeof tn, "out/bench/fly_trace_%d.csv", run_no - 1);
+        snprintf(tn, sizeof tn, "out/bench/fly_trace_%d.csv", run_no);
         trace = fopen(tn, "w");
         if (trace)
             fprintf(trace, "frame,ms,render_ms,step,res,drawn,needed,fallback,depth,missing,"
@@ -251,18 +252,42 @@ static int run(const char *name, vf_pack_desc *pd, int w, int h, int frames, int
     return 0;
 }
 
+static double median_of(double *v, int n)
+{
+    qsort(v, (size_t)n, sizeof *v, cmp);
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+enum { NRUN = 8, NRES = 2, MAXREP = 15 };
+
+/* the spike study: where the loads run, and at which priority */
+static const struct {
+    const char *what;
+    int loaders, prio;
+    uint32_t max_loads;
+    int fifty, tile_sweep, gate;
+} cases[NRUN - NRES] = {
+    {"1 loader thread, normal priority", 1, 1, 8, 0, 0, 0},
+    {"1 loader thread, background priority (default)", 1, 0, 8, 0, 0, 0},
+    {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1, 0},
+    {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0, 0},
+    {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0, 0},
+    {"the default with the loader gate off (loads run through frames)", 1, 0, 8, 0, 0, -1},
+};
+
 int main(void)
 {
     const char *s_side = getenv("VF_BENCH_SIDE"), *s_frames = getenv("VF_BENCH_FRAMES"),
-               *s_size = getenv("VF_BENCH_SIZE");
+               *s_size = getenv("VF_BENCH_SIZE"), *s_reps = getenv("VF_BENCH_REPS");
     uint32_t side = s_side ? (uint32_t)atoi(s_side) : 16384;
     int frames = s_frames ? atoi(s_frames) : 600, w = 1280, h = 720;
+    int reps = s_reps ? atoi(s_reps) : 3;
+    reps = reps < 1 ? 1 : (reps > MAXREP ? MAXREP : reps);
     if (s_size)
         sscanf(s_size, "%dx%d", &w, &h);
     mkdir("out", 0755);
     mkdir("out/bench", 0755);
-    enum { NRUN = 8, NRES = 2 };
-    static run_result res[NRUN];
+    static run_result res[NRUN][MAXREP];
     static char labels[NRUN][160];
     /* resident: the bundled terrain, packed in memory */
     size_t ab = (size_t)1 << 30;
@@ -278,104 +303,132 @@ int main(void)
         fprintf(stderr, "bench_fly: %s\n", e.msg);
         return 1;
     }
-    vf_pack_desc pd = {.read = mem_read, .user = &pm, .loaders = 1, .max_width = w,
-                       .max_height = h};
-    if (run("resident (bundled terrain, warm): resident mode, line sweep", &pd, w, h, frames, 1,
-            (size_t)1 << 30, &res[0]))
-        return 1;
-    pd.resident = -1;
-    if (run("resident (bundled terrain, warm): resident mode off, streamed path", &pd, w, h, frames,
-            1, (size_t)1 << 30, &res[1]))
-        return 1;
-    int nrun = NRUN;
+    snprintf(labels[0], sizeof labels[0], "resident (bundled terrain, warm): resident mode, line sweep");
+    snprintf(labels[1], sizeof labels[1],
+             "resident (bundled terrain, warm): resident mode off, streamed path");
+    int nrun = NRUN, fd = -1;
+    struct stat sb = {0};
     if (getenv("VF_BENCH_RESIDENT_ONLY") && atoi(getenv("VF_BENCH_RESIDENT_ONLY"))) {
         nrun = NRES;
-        goto report;
-    }
-    /* streaming: a generated pack on disk */
-    char name[256];
-    snprintf(name, sizeof name, "out/bench/fly_%u.vfp", side);
-    if (!pack_is_current(name)) { /* absent, or an older pack version: rebuild */
-        pack_info pi;
-        if (pack_plan(&pi, side, side, 128, 1, 10, 10, PACK_DEFAULT_SIGMA, &e) != VF_OK)
-            return 1;
-        fprintf(stderr, "bench_fly: generating %s (%.1f GB)\n", name, pi.file_bytes / 1e9);
-        char tmp[300];
-        snprintf(tmp, sizeof tmp, "%s.tmp", name);
-        int fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC, 0644);
-        if (fd < 0 || packer_build(&pi, synth, NULL, fd_write, &fd, &a, 1, &e) != VF_OK ||
-            close(fd) != 0 || rename(tmp, name) != 0) {
-            fprintf(stderr, "bench_fly: %s: %s\n", name, e.msg);
-            return 1;
-        }
-    }
-    int fd = open(name, O_RDONLY);
-    struct stat sb;
-    if (fd < 0 || fstat(fd, &sb) != 0)
-        return 1;
-    /* the spike study: where the loads run, and at which priority */
-    static const struct {
-        const char *what;
-        int loaders, prio;
-        uint32_t max_loads;
-        int fifty, tile_sweep, gate;
-    } cases[NRUN - NRES] = {
-        {"1 loader thread, normal priority", 1, 1, 8, 0, 0, 0},
-        {"1 loader thread, background priority (default)", 1, 0, 8, 0, 0, 0},
-        {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1, 0},
-        {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0, 0},
-        {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0, 0},
-        {"the default with the loader gate off (loads run through frames)", 1, 0, 8, 0, 0, -1},
-    };
-    for (int c = 0; c < NRUN - NRES; c++) {
-        int ri = c + NRES;
-        vf_pack_desc ps = {.read = fd_read, .user = &fd, .loaders = cases[c].loaders,
-                           .loader_priority = cases[c].prio, .max_loads = cases[c].max_loads,
-                           .max_width = w, .max_height = h,
-                           .tile_sweep = cases[c].tile_sweep, .loader_gate = cases[c].gate};
-        size_t mb = cases[c].fifty ? (size_t)sb.st_size / 50 : (size_t)1 << 30;
-        snprintf(labels[ri], sizeof labels[ri], "streaming %ux%u (%.2f GB): %s", side, side,
-                 sb.st_size / 1e9, cases[c].what);
-        posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED); /* cold cache where the OS allows */
-        if (run(labels[ri], &ps, w, h, frames, 0, mb, &res[ri])) {
-            if (!cases[c].fifty)
+    } else {
+        /* streaming: a generated pack on disk */
+        char name[256];
+        snprintf(name, sizeof name, "out/bench/fly_%u.vfp", side);
+        if (!pack_is_current(name)) { /* absent, or an older pack version: rebuild */
+            pack_info pi;
+            if (pack_plan(&pi, side, side, 128, 1, 10, 10, PACK_DEFAULT_SIGMA, &e) != VF_OK)
                 return 1;
-            /* a small pack's 1/50 does not hold the 5 slots a flight needs */
-            snprintf(labels[ri], sizeof labels[ri],
-                     "streaming %ux%u: arena = pack / 50 does not fit 5 slots (skipped)", side,
-                     side);
-            res[ri] = (run_result){.name = labels[ri], .mem = mb};
+            fprintf(stderr, "bench_fly: generating %s (%.1f GB)\n", name, pi.file_bytes / 1e9);
+            char tmp[300];
+            snprintf(tmp, sizeof tmp, "%s.tmp", name);
+            int wfd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+            if (wfd < 0 || packer_build(&pi, synth, NULL, fd_write, &wfd, &a, 1, &e) != VF_OK ||
+                close(wfd) != 0 || rename(tmp, name) != 0) {
+                fprintf(stderr, "bench_fly: %s: %s\n", name, e.msg);
+                return 1;
+            }
         }
+        fd = open(name, O_RDONLY);
+        if (fd < 0 || fstat(fd, &sb) != 0)
+            return 1;
+        for (int c = 0; c < NRUN - NRES; c++)
+            snprintf(labels[c + NRES], sizeof labels[c + NRES], "streaming %ux%u (%.2f GB): %s",
+                     side, side, sb.st_size / 1e9, cases[c].what);
     }
-    close(fd);
-report:;
+    /* repetitions interleaved (every run once, then again), so the VM's
+     * drift falls on every configuration alike; the table gives medians */
+    for (int rep = 0; rep < reps; rep++)
+        for (int i = 0; i < nrun; i++) {
+            if (!run_wanted(i))
+                continue;
+            run_result *r = &res[i][rep];
+            if (i < NRES) {
+                vf_pack_desc pd = {.read = mem_read, .user = &pm, .loaders = 1, .max_width = w,
+                                   .max_height = h, .resident = i == 0 ? 0 : -1};
+                if (run(i, labels[i], &pd, w, h, frames, 1, (size_t)1 << 30, r))
+                    return 1;
+                continue;
+            }
+            int c = i - NRES;
+            vf_pack_desc ps = {.read = fd_read, .user = &fd, .loaders = cases[c].loaders,
+                               .loader_priority = cases[c].prio, .max_loads = cases[c].max_loads,
+                               .max_width = w, .max_height = h,
+                               .tile_sweep = cases[c].tile_sweep, .loader_gate = cases[c].gate};
+            size_t mb = cases[c].fifty ? (size_t)sb.st_size / 50 : (size_t)1 << 30;
+            posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED); /* cold cache where the OS allows */
+            if (run(i, labels[i], &ps, w, h, frames, 0, mb, r)) {
+                if (!cases[c].fifty)
+                    return 1;
+                /* a small pack's 1/50 does not hold the 5 slots a flight needs */
+                snprintf(labels[i], sizeof labels[i],
+                         "streaming %ux%u: arena = pack / 50 does not fit 5 slots (skipped)", side,
+                         side);
+                *r = (run_result){.name = labels[i], .mem = mb};
+            }
+        }
+    if (fd >= 0)
+        close(fd);
     FILE *md = fopen("out/bench/fly.md", "w"), *csv = fopen("out/bench/fly.csv", "w");
     if (!md || !csv)
         return 1;
     fprintf(md, "# bench_fly: default flythrough, %dx%d, 60 Hz budget (16.67 ms), 2 threads, balanced\n\n", w, h);
-    fprintf(md, "Frames paced to 60 Hz ticks. Fallback frames: a drawn tile stands in for finer ones, or a wanted tile is missing.\n\n");
-    fprintf(md, "| run | frames | median ms | p99 ms | max ms | missed | p99/median | final step | swept frames | fallback frames | tiles loaded | ring slots | arena MB (high / block) |\n");
+    fprintf(md, "Frames paced to 60 Hz ticks. %d repetitions of %d frames, interleaved; medians over the repetitions, "
+                "except max (the largest) and missed (every repetition's count). p99/median is each "
+                "repetition's own ratio, then the median; \"÷ resident's\" divides it by the resident flight's "
+                "ratio in the same repetition (what streaming adds to the machine's own tail). Fallback frames: a drawn tile stands in for "
+                "finer ones, or a wanted tile is missing.\n\n", reps, frames);
+    fprintf(md, "| run | median ms | p99 ms | max ms | missed | p99/median | ÷ resident's | final step | swept frames | fallback frames | tiles loaded | ring slots | arena MB (high / block) |\n");
     fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
-    fprintf(csv, "run,frames,median_ms,p99_ms,max_ms,missed,final_step,swept_frames,tiles_loaded,load_errors,arena_bytes\n");
+    fprintf(csv, "run,rep,frames,median_ms,p99_ms,max_ms,missed,final_step,swept_frames,tiles_loaded,load_errors,arena_bytes\n");
     for (int i = 0; i < nrun; i++) {
-        run_result *r = &res[i];
         if (!run_wanted(i))
             continue;
-        fprintf(md, "| %s | %d | %.2f | %.2f | %.2f | %llu | %.2f | %d | %llu | %llu | %llu | %u | %.1f / %.0f |\n",
-                r->name, r->frames, r->median, r->p99, r->max, (unsigned long long)r->missed,
-                r->median > 0 ? r->p99 / r->median : 0, r->step, (unsigned long long)r->swept,
-                (unsigned long long)r->fallback,
-                (unsigned long long)r->loaded, r->slots, r->arena_high / 1048576.0,
-                r->mem / 1048576.0);
-        fprintf(csv, "\"%s\",%d,%.3f,%.3f,%.3f,%llu,%d,%llu,%llu,%llu,%zu\n", r->name, r->frames,
-                r->median, r->p99, r->max, (unsigned long long)r->missed, r->step,
-                (unsigned long long)r->swept, (unsigned long long)r->loaded,
-                (unsigned long long)r->errors, r->arena_high);
+        double med[MAXREP], p99[MAXREP], ratio[MAXREP], step[MAXREP], swept[MAXREP],
+            fb[MAXREP], loaded[MAXREP], rel[MAXREP], mx = 0;
+        int nrel = 0;
+        char missed[128] = "";
+        int n = 0;
+        for (int k = 0; k < reps; k++) {
+            run_result *r = &res[i][k];
+            fprintf(csv, "\"%s\",%d,%d,%.3f,%.3f,%.3f,%llu,%d,%llu,%llu,%llu,%zu\n", labels[i], k,
+                    r->frames, r->median, r->p99, r->max, (unsigned long long)r->missed, r->step,
+                    (unsigned long long)r->swept, (unsigned long long)r->loaded,
+                    (unsigned long long)r->errors, r->arena_high);
+            if (!r->frames)
+                continue;
+            med[n] = r->median;
+            p99[n] = r->p99;
+            ratio[n] = r->p99 / r->median;
+            const run_result *b = &res[0][k]; /* the resident flight of the same repetition */
+            if (b->frames && b->median > 0)
+                rel[nrel++] = ratio[n] / (b->p99 / b->median);
+            step[n] = r->step;
+            swept[n] = (double)r->swept;
+            fb[n] = (double)r->fallback;
+            loaded[n] = (double)r->loaded;
+            mx = r->max > mx ? r->max : mx;
+            size_t l = strlen(missed);
+            snprintf(missed + l, sizeof missed - l, "%s%llu", n ? "/" : "",
+                     (unsigned long long)r->missed);
+            n++;
+        }
+        const run_result *r0 = &res[i][0];
+        if (!n) {
+            fprintf(md, "| %s | | | | | | | | | | | | |\n", labels[i]);
+            continue;
+        }
+        char relc[16] = "";
+        if (nrel)
+            snprintf(relc, sizeof relc, "%.2f", median_of(rel, nrel));
+        fprintf(md, "| %s | %.2f | %.2f | %.2f | %s | %.2f | %s | %.0f | %.0f | %.0f | %.0f | %u | %.1f / %.0f |\n",
+                labels[i], median_of(med, n), median_of(p99, n), mx, missed, median_of(ratio, n), relc,
+                median_of(step, n), median_of(swept, n), median_of(fb, n), median_of(loaded, n),
+                r0->slots, r0->arena_high / 1048576.0, r0->mem / 1048576.0);
     }
     fclose(md);
     fclose(csv);
     FILE *in = fopen("out/bench/fly.md", "r");
-    char line[512];
+    char line[1024];
     while (in && fgets(line, sizeof line, in))
         fputs(line, stdout);
     if (in)
