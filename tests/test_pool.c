@@ -16,6 +16,17 @@
 
 static unsigned char mem[1 << 20];
 
+/* A pool of `threads` workers in mem (one at a time: each call reuses it). */
+static pool *make_pool(int threads)
+{
+    arena a;
+    vf_err e;
+    pool *p;
+    arena_init(&a, mem, sizeof mem, "t");
+    ck_assert_int_eq(pool_create(&a, threads, &p, &e), VF_OK);
+    return p;
+}
+
 typedef struct {
     _Atomic uint32_t *hits;
     _Atomic uint32_t bad_worker;
@@ -32,11 +43,7 @@ static void count_job(void *c, uint32_t i, uint32_t w)
 
 static void check_counts(int threads, uint32_t n)
 {
-    arena a;
-    vf_err e;
-    pool *p;
-    arena_init(&a, mem, sizeof mem, "t");
-    ck_assert_int_eq(pool_create(&a, threads, &p, &e), VF_OK);
+    pool *p = make_pool(threads);
     _Atomic uint32_t *hits = calloc(n ? n : 1, sizeof *hits);
     count_ctx c = {.hits = hits, .width = pool_width(p)};
     atomic_init(&c.bad_worker, 0);
@@ -71,11 +78,7 @@ static void sum_job(void *c, uint32_t i, uint32_t w)
 
 START_TEST(back_to_back_dispatch)
 {
-    arena a;
-    vf_err e;
-    pool *p;
-    arena_init(&a, mem, sizeof mem, "t");
-    ck_assert_int_eq(pool_create(&a, 2, &p, &e), VF_OK);
+    pool *p = make_pool(2);
     uint64_t out[16];
     int runs = test_under_tsan() ? 10000 : 100000;
     uint64_t before = test_alloc_count();
@@ -110,11 +113,7 @@ START_TEST(thread_count_independent)
 {
     static uint32_t ref[256 * 256], img[256 * 256];
     for (int t = 0; t <= 4; t++) {
-        arena a;
-        vf_err e;
-        pool *p;
-        arena_init(&a, mem, sizeof mem, "t");
-        ck_assert_int_eq(pool_create(&a, t, &p, &e), VF_OK);
+        pool *p = make_pool(t);
         pool_run(p, band_job, t == 0 ? ref : img, 256);
         if (t > 0)
             ck_assert_int_eq(memcmp(ref, img, sizeof img), 0);
@@ -141,11 +140,7 @@ static void batch_job(void *c, uint32_t i, uint32_t w)
 
 START_TEST(late_workers_never_run_a_finished_batch)
 {
-    arena a;
-    vf_err e;
-    pool *p;
-    arena_init(&a, mem, sizeof mem, "t");
-    ck_assert_int_eq(pool_create(&a, 3, &p, &e), VF_OK);
+    pool *p = make_pool(3);
     static batch bt[2];
     memset(bt, 0, sizeof bt);
     int runs = test_under_tsan() ? 20000 : 200000;
