@@ -14,7 +14,7 @@
  *              the per-ray surface-map path), loads inline after each
  *              frame, the default with an arena of 1/50 of the pack, and
  *              the default with the loader gate off (loads run through
- *              frames).
+ *              frames), and two gated loader threads.
  * Frames start on 60 Hz ticks (a fixed-rate loop: the rest of a tick is
  * idle, which a background loader needs).
  * Every run is repeated (VF_BENCH_REPS, default 3), the repetitions
@@ -258,7 +258,7 @@ static double median_of(double *v, int n)
     return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
-enum { NRUN = 8, NRES = 2, MAXREP = 15 };
+enum { NRUN = 9, NRES = 2, MAXREP = 15 };
 
 /* the spike study: where the loads run, and at which priority */
 static const struct {
@@ -268,11 +268,12 @@ static const struct {
     int fifty, tile_sweep, gate;
 } cases[NRUN - NRES] = {
     {"1 loader thread, normal priority", 1, 1, 8, 0, 0, 0},
-    {"1 loader thread, background priority (default)", 1, 0, 8, 0, 0, 0},
+    {"1 loader thread, background priority, gated (the engine's defaults)", 1, 0, 8, 0, 0, 0},
     {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1, 0},
     {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0, 0},
     {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0, 0},
     {"the default with the loader gate off (loads run through frames)", 1, 0, 8, 0, 0, -1},
+    {"2 loader threads, background, gated (vfly fly's default on 2 CPUs)", 2, 0, 8, 0, 0, 0},
 };
 
 int main(void)
