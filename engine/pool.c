@@ -11,10 +11,11 @@
  * job. So a worker that wakes late must not claim from a later run with an
  * earlier run's fn: `next` carries the run's epoch (low 32 bits) in its high
  * half, and a claim succeeds only while that tag is the epoch the worker read
- * fn and ctx under. Each finished job adds to `finished` (acq_rel); the owner
- * returns once it reads `count` there (acquire), so every job's writes
- * happen-before pool_run returns. The thread that finishes the last job wakes
- * the owner under the mutex.
+ * fn and ctx under. A thread that runs out of claims adds the jobs it
+ * finished to `finished` (acq_rel, once per run); the owner returns once it
+ * reads `count` there (acquire), so every job's writes happen-before pool_run
+ * returns. The thread whose add completes the count wakes the owner under the
+ * mutex.
  *
  * Between runs workers sleep on `wake` (no spinning). The pool lives in the
  * arena given to pool_create; the threads are joined by pool_destroy. */
@@ -43,7 +44,8 @@ struct pool {
      * batch it indexes was published under mu before any thread could read
      * the tag, so claiming itself needs no ordering (relaxed). */
     _Atomic uint64_t next;
-    _Atomic uint32_t finished; /* jobs of the current run that have returned */
+    _Atomic uint32_t finished; /* jobs of the current run that have returned, added by
+                                  each thread when it runs out of claims */
     struct worker_arg {
         pool *p;
         uint32_t id;
@@ -70,14 +72,16 @@ static int claim(pool *p, uint32_t tag, uint32_t count, uint32_t *index)
 static void drain(pool *p, uint32_t tag, pool_job_fn fn, void *ctx, uint32_t count,
                   uint32_t worker)
 {
-    uint32_t i;
+    uint32_t i, ran = 0;
     while (claim(p, tag, count, &i)) {
         fn(ctx, i, worker);
-        if (atomic_fetch_add_explicit(&p->finished, 1, memory_order_acq_rel) + 1 == count) {
-            pthread_mutex_lock(&p->mu); /* the owner checks finished under mu */
-            pthread_cond_signal(&p->done);
-            pthread_mutex_unlock(&p->mu);
-        }
+        ran++;
+    }
+    /* one add per thread and run: the jobs this thread finished */
+    if (ran && atomic_fetch_add_explicit(&p->finished, ran, memory_order_acq_rel) + ran == count) {
+        pthread_mutex_lock(&p->mu); /* the owner checks finished under mu */
+        pthread_cond_signal(&p->done);
+        pthread_mutex_unlock(&p->mu);
     }
 }
 
