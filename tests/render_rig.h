@@ -1,7 +1,8 @@
 /* render_rig — terrain fixtures shared by the render suites (test_render,
  * test_render_hf, test_render_sweep): a smooth bumpy heightfield cut into
  * dense hard-filled tiles; a real DEM crop; and the checks two of them run alike over their
- * own rigs: bit-identical frames for 0..N threads, no allocation per frame.
+ * own rigs: bit-identical frames for 0..N threads, no allocation per frame
+ * (rig_check_no_alloc; rig_run_no_alloc for a suite's own views).
  * Header-only (static inline), so each suite takes what it uses. */
 #ifndef VF_TEST_RENDER_RIG_H
 #define VF_TEST_RENDER_RIG_H
@@ -131,6 +132,59 @@ static inline void rig_check_threads(rig_make_fn make, void *user, int nq, int m
     free(ref);
 }
 
+/* Frame i (from 0) of a no-allocation loop: sets its camera and may change
+ * the pool and the frame size (*p, *w, *h come in as the target's; the
+ * stride stays the target's w * 3). Returns non-zero on failure. Runs inside
+ * the counted loop: must not assert nor allocate. */
+typedef int (*rig_frame_fn)(void *user, int i, camera *c, pool **p, int *w, int *h);
+
+/* What a no-allocation loop saw: failed calls, swept frames, the last
+ * frame's stats (for the suite's own checks). */
+typedef struct rig_alloc_run {
+    int bad, swept;
+    render_stats last;
+} rig_alloc_run;
+
+/* No allocation per frame: renders `frames` frames of t with o, each set up
+ * by fn; asserts they took nothing from the heap nor from a. */
+static inline rig_alloc_run rig_run_no_alloc(const rig_target *t, const arena *a,
+                                             const render_opts *o, int frames, rig_frame_fn fn,
+                                             void *user)
+{
+    rig_alloc_run r;
+    memset(&r, 0, sizeof r);
+    size_t used = a->used;
+    uint64_t before = test_alloc_count(); /* (Check's assertions allocate: assert after) */
+    for (int i = 0; i < frames; i++) {
+        camera c;
+        pool *p = t->p;
+        int w = t->w, h = t->h;
+        vf_err e;
+        if (fn(user, i, &c, &p, &w, &h)) {
+            r.bad++;
+            continue;
+        }
+        r.bad += render_frame(t->rc, p, t->s, &c, o, t->img, w, h, (size_t)t->w * 3, &r.last,
+                              &e) != VF_OK;
+        r.swept += r.last.swept;
+    }
+    uint64_t after = test_alloc_count();
+    ck_assert_uint_eq(after, before);
+    ck_assert_uint_eq(a->used, used); /* nor from the arena */
+    return r;
+}
+
+/* rig_check_no_alloc's frames: frame i at rig_tiles_view i + 1, z up. */
+static inline int rig_tiles_frame(void *user, int i, camera *c, pool **p, int *w, int *h)
+{
+    (void)user;
+    (void)p;
+    (void)w;
+    (void)h;
+    const double up[3] = {0, 0, 1};
+    return rig_tiles_view(c, i + 1, up) != VF_OK;
+}
+
 /* No allocation per frame: renders `frames` frames of t with o, frame i
  * (from 1) at rig_tiles_view i (z up); asserts they took nothing from the
  * heap nor from a and cast one ray a pixel. Returns the last frame's stats
@@ -141,23 +195,10 @@ static inline render_stats rig_check_no_alloc(const rig_target *t, const arena *
     const double up[3] = {0, 0, 1};
     camera c;
     ck_assert_int_eq(rig_tiles_view(&c, 0, up), VF_OK);
-    render_stats st;
-    memset(&st, 0, sizeof st);
-    size_t used = a->used;
-    uint64_t before = test_alloc_count();
-    int bad = 0; /* (Check's assertions themselves allocate: assert after the loop) */
-    for (int i = 1; i <= frames; i++) {
-        vf_err e;
-        bad += rig_tiles_view(&c, i, up) != VF_OK;
-        bad += render_frame(t->rc, t->p, t->s, &c, o, t->img, t->w, t->h, (size_t)t->w * 3, &st,
-                            &e) != VF_OK;
-    }
-    uint64_t after = test_alloc_count();
-    ck_assert_int_eq(bad, 0);
-    ck_assert_uint_eq(after, before);
-    ck_assert_uint_eq(a->used, used); /* nor from the arena */
-    ck_assert_uint_eq(st.rays, (uint64_t)t->w * (uint64_t)t->h);
-    return st;
+    rig_alloc_run r = rig_run_no_alloc(t, a, o, frames, rig_tiles_frame, NULL);
+    ck_assert_int_eq(r.bad, 0);
+    ck_assert_uint_eq(r.last.rays, (uint64_t)t->w * (uint64_t)t->h);
+    return r.last;
 }
 
 /* A real DEM for the accuracy checks: the side x side posts at the south

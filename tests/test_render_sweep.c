@@ -626,6 +626,19 @@ END_TEST
 
 /* ---- 6. no allocation per frame ---------------------------------------- */
 
+/* Frame i: the eye climbs and turns, every third frame inline, the size
+ * shrinking by up to 1 x 2 pixels (the stride stays the full width's). */
+static int moving_frame(void *user, int i, camera *c, pool **p, int *w, int *h)
+{
+    (void)user;
+    double eye[3] = {30 + 15 * i, -40 + 10 * i, 60 + 5 * i};
+    vf_err e;
+    *p = i % 3 ? *p : NULL;
+    *w -= i % 2;
+    *h -= i % 3;
+    return camera_from_angles(c, eye, 15 * i, -90 + 7.5 * i, 30 * i, 55, &e) != VF_OK;
+}
+
 START_TEST(no_allocation_per_frame)
 {
     const int W = 80, H = 60;
@@ -637,24 +650,10 @@ START_TEST(no_allocation_per_frame)
     r.s.fog = 0.001;
     render_opts o;
     opts_sweep(&r, &o, 1);
-    size_t used = A.used;
-    vf_err e;
-    int bad = 0, swept = 0;
-    render_stats st;
-    uint64_t before = test_alloc_count();
-    for (int i = 0; i < 24; i++) {
-        double eye[3] = {30 + 15 * i, -40 + 10 * i, 60 + 5 * i};
-        camera c;
-        bad += camera_from_angles(&c, eye, 15 * i, -90 + 7.5 * i, 30 * i, 55, &e) != VF_OK;
-        bad += render_frame(r.rc, i % 3 ? r.p : NULL, &r.s, &c, &o, r.img, W - i % 2, H - i % 3,
-                            (size_t)W * 3, &st, &e) != VF_OK;
-        swept += st.swept;
-    }
-    uint64_t after = test_alloc_count();
-    ck_assert_int_eq(bad, 0);
-    ck_assert_int_eq(swept, 24);
-    ck_assert_uint_eq(after, before);
-    ck_assert_uint_eq(A.used, used);
+    rig_target t = {.s = &r.s, .rc = r.rc, .p = r.p, .img = r.img, .w = W, .h = H};
+    rig_alloc_run run = rig_run_no_alloc(&t, &A, &o, 24, moving_frame, NULL);
+    ck_assert_int_eq(run.bad, 0);
+    ck_assert_int_eq(run.swept, 24);
     rig_done(&r);
 }
 END_TEST

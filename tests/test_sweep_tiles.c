@@ -356,6 +356,22 @@ START_TEST(thread_count_determinism)
 }
 END_TEST
 
+/* Frames of one view, through f's pools in turn (inline, 1, 3 workers). */
+typedef struct pool_cycle {
+    const fix *f;
+    camera c;
+} pool_cycle;
+
+static int cycle_frame(void *user, int i, camera *c, pool **p, int *w, int *h)
+{
+    (void)w;
+    (void)h;
+    const pool_cycle *cy = user;
+    *c = cy->c;
+    *p = cy->f->p[i % 3];
+    return 0;
+}
+
 START_TEST(no_allocation_per_frame)
 {
     fix f;
@@ -368,21 +384,11 @@ START_TEST(no_allocation_per_frame)
     render_opts_preset(&o, VF_QUALITY_BALANCED);
     o.coherent = f.hf0;
     o.sweep_set = &f.set;
-    size_t used = A.used;
-    vf_err e;
-    int bad = 0, swept = 0;
-    uint64_t allocs = test_alloc_count(); /* (Check's assertions allocate: none in the loop) */
-    for (int i = 0; i < 8; i++) {
-        render_stats st;
-        bad += render_frame(f.rc, i % 3 ? f.p[i % 3] : NULL, &f.s0, &c, &o, f.img, W, H,
-                            (size_t)W * 3, &st, &e) != VF_OK;
-        swept += st.swept;
-    }
-    uint64_t after = test_alloc_count();
-    ck_assert_int_eq(bad, 0);
-    ck_assert_int_eq(swept, 8);
-    ck_assert_uint_eq(after, allocs);
-    ck_assert_uint_eq(A.used, used);
+    rig_target t = {.s = &f.s0, .rc = f.rc, .p = NULL, .img = f.img, .w = W, .h = H};
+    pool_cycle cy = {&f, c};
+    rig_alloc_run run = rig_run_no_alloc(&t, &A, &o, 8, cycle_frame, &cy);
+    ck_assert_int_eq(run.bad, 0);
+    ck_assert_int_eq(run.swept, 8);
     fix_done(&f);
 }
 END_TEST
