@@ -20,6 +20,22 @@
 #include "testutil.h"
 #include "volume.h"
 
+/* The suites' fixture arena: a over one heap block of `bytes`, allocated on
+ * the first call and reused by every later test's setup (each starts the
+ * arena over). */
+static inline void rig_arena(arena *a, size_t bytes)
+{
+    static unsigned char *block;
+    static size_t size;
+    if (!block) {
+        block = malloc(bytes);
+        size = bytes;
+    }
+    ck_assert_ptr_nonnull(block);
+    ck_assert_uint_eq(size, bytes);
+    arena_init(a, block, bytes, "test");
+}
+
 static inline uint8_t rig_clamp_u8(double v)
 {
     return v <= 0 ? 0 : (v >= 255 ? 255 : (uint8_t)lrint(v));

@@ -18,15 +18,9 @@
 #include "volume.h"
 
 #define MEM_BYTES ((size_t)256 << 20)
-static unsigned char *mem;
 static arena A;
 
-static void setup(void)
-{
-    if (!mem)
-        mem = malloc(MEM_BYTES);
-    arena_init(&A, mem, MEM_BYTES, "test");
-}
+static void setup(void) { rig_arena(&A, MEM_BYTES); }
 
 /* Flat ground: solid below k = level (hard fill), colour by column. */
 static void make_flat(volume *v, int nx, int ny, int nz, int level, float sp[3])
@@ -751,6 +745,5 @@ int main(void)
     srunner_run_all(r, CK_NORMAL);
     int failed = srunner_ntests_failed(r);
     srunner_free(r);
-    free(mem);
     return failed ? EXIT_FAILURE : EXIT_SUCCESS;
 }

@@ -22,15 +22,9 @@
 #include "vtm.h"
 
 #define MEM_BYTES ((size_t)256 << 20)
-static unsigned char *mem;
 static arena A;
 
-static void setup(void)
-{
-    if (!mem)
-        mem = malloc(MEM_BYTES);
-    arena_init(&A, mem, MEM_BYTES, "test");
-}
+static void setup(void) { rig_arena(&A, MEM_BYTES); }
 
 typedef struct rig {
     scene s;

@@ -36,16 +36,9 @@
 #define H 96
 #define TILE 32
 
-static unsigned char *mem;
 static arena A;
 
-static void setup(void)
-{
-    if (!mem)
-        mem = malloc(MEM_BYTES);
-    ck_assert_ptr_nonnull(mem);
-    arena_init(&A, mem, MEM_BYTES, "test");
-}
+static void setup(void) { rig_arena(&A, MEM_BYTES); }
 
 typedef struct spacing_rig {
     scene s;

@@ -31,15 +31,9 @@
 #define W 240
 #define H 160
 
-static unsigned char *mem;
 static arena A;
 
-static void setup(void)
-{
-    if (!mem)
-        mem = malloc(MEM_BYTES);
-    arena_init(&A, mem, MEM_BYTES, "test");
-}
+static void setup(void) { rig_arena(&A, MEM_BYTES); }
 
 typedef struct fix {
     scene s0, s1;                  /* level-0 tiles (16), level-1 tiles (4) */
