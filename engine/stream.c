@@ -607,16 +607,24 @@ static void gate_wait(stream *s, loader *ld)
     pthread_mutex_unlock(&s->mu);
 }
 
+/* Opens the gate (a new epoch: every waiting loader may start a phase).
+ * Called with s->mu held. */
+static void gate_open_locked(stream *s)
+{
+    s->gate_closed = 0;
+    s->gate_epoch++;
+    pthread_cond_broadcast(&s->gate_cv);
+}
+
 void stream_frame_gate(stream *s, int closed)
 {
     if (!s->gated)
         return;
     pthread_mutex_lock(&s->mu);
-    s->gate_closed = closed != 0;
-    if (!closed) {
-        s->gate_epoch++;
-        pthread_cond_broadcast(&s->gate_cv);
-    }
+    if (closed)
+        s->gate_closed = 1;
+    else
+        gate_open_locked(s);
     pthread_mutex_unlock(&s->mu);
 }
 
@@ -1245,11 +1253,8 @@ void stream_drain(stream *s)
         return;
     }
     pthread_mutex_lock(&s->mu);
-    if (s->gate_closed) { /* no frame renders while the caller waits: open it */
-        s->gate_closed = 0;
-        s->gate_epoch++;
-        pthread_cond_broadcast(&s->gate_cv);
-    }
+    if (s->gate_closed) /* no frame renders while the caller waits: open it */
+        gate_open_locked(s);
     while (s->qlen || s->busy)
         pthread_cond_wait(&s->idle, &s->mu);
     pthread_mutex_unlock(&s->mu);
