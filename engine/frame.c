@@ -602,25 +602,6 @@ static double run_slices(fly_state *f, uint64_t t0, double budget_ms)
 }
 
 static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget_ms,
-                           vf_frame_stats *st);
-
-/* The frame proper in frame_run; loader threads hold their next phase while
- * it renders (stream_frame_gate; a no-op with the gate off or no loaders),
- * and the gate opens on every return, so a failed frame never parks them. */
-vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_ms,
-                          vf_frame_stats *st)
-{
-    if (!e)
-        return VF_ERR_INVALID;
-    if (!e->fly || !e->fly->st)
-        return frame_run(e, fb, budget_ms, st);
-    stream_frame_gate(e->fly->st, 1);
-    vf_status s = frame_run(e, fb, budget_ms, st);
-    stream_frame_gate(e->fly->st, 0);
-    return s;
-}
-
-static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget_ms,
                            vf_frame_stats *st)
 {
     fly_state *f = e->fly;
@@ -742,4 +723,20 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
         st->swept = rs.swept;
     }
     return VF_OK;
+}
+
+/* The frame proper in frame_run; loader threads hold their next phase while
+ * it renders (stream_frame_gate; a no-op with the gate off or no loaders),
+ * and the gate opens on every return, so a failed frame never parks them. */
+vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_ms,
+                          vf_frame_stats *st)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!e->fly || !e->fly->st)
+        return frame_run(e, fb, budget_ms, st);
+    stream_frame_gate(e->fly->st, 1);
+    vf_status s = frame_run(e, fb, budget_ms, st);
+    stream_frame_gate(e->fly->st, 0);
+    return s;
 }
