@@ -115,8 +115,8 @@ static int parse(int argc, char **argv, opts *o)
     o->frames = -1;
     /* one gated loader per CPU, up to 4: they load in the tick's slack on
      * every core and wait while a frame renders (docs/streaming.md) */
-    int cpus = plat_cpu_count();
-    o->loaders = cpus < 1 ? 1 : (cpus > 4 ? 4 : cpus);
+    int cpus = plat_cpu_count(); /* at least 1 */
+    o->loaders = cpus > 4 ? 4 : cpus;
     o->threads = 1;
     o->arena_mb = 512;
     o->fov = 60;
