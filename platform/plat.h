@@ -15,6 +15,9 @@
 /* Monotonic clock in nanoseconds. */
 uint64_t plat_now_ns(void);
 
+/* Sleeps until plat_now_ns() reaches t_ns (returns at once when it has). */
+void plat_sleep_until(uint64_t t_ns);
+
 /* A read-only view of a whole file. */
 typedef struct plat_file {
     const uint8_t *data;

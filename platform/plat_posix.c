@@ -23,6 +23,15 @@ uint64_t plat_now_ns(void)
     return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
 }
 
+void plat_sleep_until(uint64_t t_ns)
+{
+    uint64_t now = plat_now_ns();
+    if (t_ns <= now)
+        return;
+    struct timespec ts = {(time_t)((t_ns - now) / 1000000000u), (long)((t_ns - now) % 1000000000u)};
+    nanosleep(&ts, NULL);
+}
+
 vf_status plat_file_map(const char *path, plat_file *f, vf_err *e)
 {
     memset(f, 0, sizeof *f);

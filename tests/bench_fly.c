@@ -12,8 +12,8 @@
  *              streamed from the file: one loader thread at normal and at
  *              background priority (and the latter with the tile sweep off:
  *              the per-ray surface-map path), loads inline after each
- *              frame, the default with an arena of 1/50 of the pack, and
- *              the default with the loader gate off (loads run through
+ *              frame, the default with an arena of 1/50 of the pack, the
+ *              default with the loader gate off (loads run through
  *              frames), and two gated loader threads.
  * Frames start on 60 Hz ticks (a fixed-rate loop: the rest of a tick is
  * idle, which a background loader needs).
@@ -36,7 +36,6 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
-#include <time.h>
 #include <unistd.h>
 
 #include "arena.h"
@@ -215,13 +214,10 @@ static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int
             }
             tick += dt_ns;
             uint64_t now = plat_now_ns();
-            if (now < tick) {
-                struct timespec ts = {(time_t)((tick - now) / 1000000000u),
-                                      (long)((tick - now) % 1000000000u)};
-                nanosleep(&ts, NULL);
-            } else {
+            if (now < tick)
+                plat_sleep_until(tick);
+            else
                 tick = now;
-            }
             if (pass == 1 && trace)
                 fprintf(trace, "%d,%.3f,%.3f,%d,%.2f,%u,%u,%u,%u,%u,%u,%u,%llu\n", f, st.ms,
                         st.render_ms, st.quality_step, st.res_scale, st.tiles_drawn,

@@ -19,7 +19,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 #include <unistd.h>
 
 #include "alloc_count.h"
@@ -73,15 +72,6 @@ static int cmp_double(const void *a, const void *b)
 {
     double x = *(const double *)a, y = *(const double *)b;
     return x < y ? -1 : x > y;
-}
-
-static void sleep_until(uint64_t t_ns)
-{
-    uint64_t now = plat_now_ns();
-    if (t_ns <= now)
-        return;
-    struct timespec ts = {(time_t)((t_ns - now) / 1000000000u), (long)((t_ns - now) % 1000000000u)};
-    nanosleep(&ts, NULL);
 }
 
 typedef struct opts {
@@ -419,12 +409,12 @@ int cmd_fly(int argc, char **argv)
                 rc = cli_fail_err(&e);
                 break;
             }
-            sleep_until(wall0 + (uint64_t)((n + 1) * dt * 1e9));
+            plat_sleep_until(wall0 + (uint64_t)((n + 1) * dt * 1e9));
         } else if (o.loaders > 0 && st.tiles_loading > 0 && st.ms < dt * 1e3) {
             /* headless with loads in flight: the rest of the tick, as a
              * fixed-rate loop leaves it, is the loader threads' (at
              * background priority they get no other time) */
-            sleep_until(plat_now_ns() + (uint64_t)((dt * 1e3 - st.ms) * 1e6));
+            plat_sleep_until(plat_now_ns() + (uint64_t)((dt * 1e3 - st.ms) * 1e6));
         }
         if (!paused)
             t = path_frame_time(++tick, o.fps);
