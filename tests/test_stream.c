@@ -3,7 +3,6 @@
  * what is evicted, the coarser fallback, look-ahead, culling, and a
  * fault-injected read that keeps the view at the coarser level. */
 #include <check.h>
-#include <time.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -11,6 +10,7 @@
 
 #include "pack.h"
 #include "packer.h"
+#include "plat.h"
 #include "render_sweep.h"
 #include "stream.h"
 #include "testutil.h"
@@ -329,8 +329,7 @@ START_TEST(loader_gate_holds_loads_during_frames)
         arena_rewind(&a, m);
         uint64_t got = primed;
         if (gate == 0) {
-            struct timespec ts = {0, 200 * 1000 * 1000};
-            nanosleep(&ts, NULL); /* a long frame: nothing may finish in it */
+            plat_sleep_until(plat_now_ns() + 200000000u); /* a long frame: nothing may finish */
             ck_assert_uint_eq(loads_of(s), primed);
             /* frames back to back: the gate is open for no time at all */
             for (long i = 0; i < 2000000 && got == primed; i++) {
@@ -341,8 +340,7 @@ START_TEST(loader_gate_holds_loads_during_frames)
             ck_assert_msg(got > primed, "no load finished over back-to-back frames");
         } else {
             for (long i = 0; i < 400 && got == primed; i++) { /* up to ~4 s */
-                struct timespec ts = {0, 10 * 1000 * 1000};
-                nanosleep(&ts, NULL);
+                plat_sleep_until(plat_now_ns() + 10000000u);
                 got = loads_of(s);
             }
             ck_assert_msg(got > primed, "gate off: no load finished in a closed frame");
