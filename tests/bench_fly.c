@@ -15,6 +15,12 @@
  *              frame, the default with an arena of 1/50 of the pack, the
  *              default with the loader gate off (loads run through
  *              frames), and two gated loader threads.
+ * machine floor: no engine; the same two threads (a pool of one worker)
+ *              run a fixed amount of work per tick, calibrated to take about
+ *              the resident flight's median, over a 64 MB table read at
+ *              scattered places as rays read a volume: its p99/median is the
+ *              tail this machine gives any 2-thread frame, the floor under
+ *              every other row.
  * Frames start on 60 Hz ticks (a fixed-rate loop: the rest of a tick is
  * idle, which a background loader needs).
  * Every run is repeated (VF_BENCH_REPS, default 3), the repetitions
@@ -25,7 +31,7 @@
  * line per repetition).
  * Environment: VF_BENCH_SIDE (pack side), VF_BENCH_FRAMES (default 600),
  * VF_BENCH_SIZE (WxH, default 1280x720), VF_BENCH_REPS (1..15),
- * VF_BENCH_RESIDENT_ONLY=1 (only the two resident runs), VF_BENCH_RUNS (the
+ * VF_BENCH_RESIDENT_ONLY=1 (only the two resident runs and the floor), VF_BENCH_RUNS (the
  * runs to time, by index from 0 in the table's order, e.g. "1,3"),
  * VF_BENCH_PIN=1 (pinned threads, vfly fly --pin on), VF_BENCH_TRACE=1
  * (per-frame CSVs out/bench/fly_trace_RUN.csv, the last repetition's). */
@@ -45,6 +51,7 @@
 #include "path.h"
 #include "plat.h"
 #include "plat_thread.h"
+#include "pool.h"
 #include "vfly.h"
 
 typedef struct run_result {
@@ -248,13 +255,89 @@ static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int
     return 0;
 }
 
+/* The machine floor: fixed work per 60 Hz tick on the caller and one
+ * worker, rows of `w` scattered reads from a 64 MB table, `iters` reads a
+ * pixel; no engine, no loads. */
+typedef struct floor_ctx {
+    const uint32_t *table;
+    uint32_t mask, w, iters;
+    uint32_t sink[4096];
+} floor_ctx;
+
+static void floor_row(void *ctx, uint32_t row, uint32_t worker)
+{
+    (void)worker;
+    floor_ctx *c = ctx;
+    uint32_t acc = row * 2654435761u;
+    for (uint32_t x = 0; x < c->w; x++)
+        for (uint32_t k = 0; k < c->iters; k++)
+            acc += c->table[(acc ^ (x * 40503u + k)) & c->mask];
+    c->sink[row & 4095] = acc;
+}
+
+static int run_floor(const char *name, int w, int h, int frames, double target_ms,
+                     run_result *out)
+{
+    size_t ab = (size_t)1 << 20, tn = (size_t)1 << 24; /* 16M entries: 64 MB */
+    void *amem = malloc(ab);
+    floor_ctx *c = malloc(sizeof *c);
+    uint32_t *table = malloc(tn * sizeof *table);
+    double *t = malloc(sizeof(double) * (size_t)frames);
+    arena a;
+    arena_init(&a, amem, ab, "floor");
+    pool *p;
+    vf_err e;
+    if (!amem || !c || !table || !t || pool_create(&a, 1, &p, &e) != VF_OK) {
+        fprintf(stderr, "bench_fly: floor: no memory or no worker\n");
+        return 1;
+    }
+    for (size_t i = 0; i < tn; i++)
+        table[i] = (uint32_t)(i * 2246822519u) >> 7;
+    *c = (floor_ctx){.table = table, .mask = (uint32_t)(tn - 1), .w = (uint32_t)w, .iters = 4};
+    /* calibrate: scale the reads per pixel until a frame takes ~target_ms */
+    for (int k = 0; k < 6; k++) {
+        uint64_t t0 = plat_now_ns();
+        pool_run(p, floor_row, c, (uint32_t)h);
+        double ms = (double)(plat_now_ns() - t0) / 1e6;
+        double it = c->iters * target_ms / (ms > 0.01 ? ms : 0.01);
+        c->iters = it < 1 ? 1 : it > 4096 ? 4096 : (uint32_t)it;
+    }
+    uint64_t tick = plat_now_ns(), dt_ns = 1000000000ull / 60, missed = 0;
+    for (int f = -60; f < frames; f++) { /* one warm second, then the timed frames */
+        uint64_t t0 = plat_now_ns();
+        pool_run(p, floor_row, c, (uint32_t)h);
+        double ms = (double)(plat_now_ns() - t0) / 1e6;
+        if (f >= 0) {
+            t[f] = ms;
+            missed += ms > 1000.0 / 60;
+        }
+        tick += dt_ns;
+        uint64_t now = plat_now_ns();
+        if (now < tick)
+            plat_sleep_until(tick);
+        else
+            tick = now;
+    }
+    pool_destroy(p);
+    qsort(t, (size_t)frames, sizeof *t, cmp);
+    *out = (run_result){.name = name, .frames = frames, .median = t[frames / 2],
+                        .p99 = t[(int)((frames - 1) * 0.99)], .max = t[frames - 1],
+                        .missed = missed};
+    free(t);
+    free(table);
+    free(c);
+    free(amem);
+    return 0;
+}
+
 static double median_of(double *v, int n)
 {
     qsort(v, (size_t)n, sizeof *v, cmp);
     return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
-enum { NRUN = 9, NRES = 2, MAXREP = 15 };
+/* runs 0 and 1: resident; 2..8: the cases below; 9: the machine floor */
+enum { NRES = 2, NCASE = 7, FLOOR = NRES + NCASE, NRUN = FLOOR + 1, MAXREP = 15 };
 
 /* the spike study: where the loads run, and at which priority */
 static const struct {
@@ -262,7 +345,7 @@ static const struct {
     int loaders, prio;
     uint32_t max_loads;
     int fifty, tile_sweep, gate;
-} cases[NRUN - NRES] = {
+} cases[NCASE] = {
     {"1 loader thread, normal priority", 1, 1, 8, 0, 0, 0},
     {"1 loader thread, background priority, gated (the engine's defaults)", 1, 0, 8, 0, 0, 0},
     {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1, 0},
@@ -303,10 +386,12 @@ int main(void)
     snprintf(labels[0], sizeof labels[0], "resident (bundled terrain, warm): resident mode, line sweep");
     snprintf(labels[1], sizeof labels[1],
              "resident (bundled terrain, warm): resident mode off, streamed path");
-    int nrun = NRUN, fd = -1;
+    snprintf(labels[FLOOR], sizeof labels[FLOOR],
+             "machine floor: no engine, the same 2 threads, fixed work per tick");
+    int fd = -1, resident_only = 0;
     struct stat sb = {0};
     if (getenv("VF_BENCH_RESIDENT_ONLY") && atoi(getenv("VF_BENCH_RESIDENT_ONLY"))) {
-        nrun = NRES;
+        resident_only = 1;
     } else {
         /* streaming: a generated pack on disk */
         char name[256];
@@ -328,17 +413,24 @@ int main(void)
         fd = open(name, O_RDONLY);
         if (fd < 0 || fstat(fd, &sb) != 0)
             return 1;
-        for (int c = 0; c < NRUN - NRES; c++)
+        for (int c = 0; c < NCASE; c++)
             snprintf(labels[c + NRES], sizeof labels[c + NRES], "streaming %ux%u (%.2f GB): %s",
                      side, side, sb.st_size / 1e9, cases[c].what);
     }
     /* repetitions interleaved (every run once, then again), so the VM's
      * drift falls on every configuration alike; the table gives medians */
     for (int rep = 0; rep < reps; rep++)
-        for (int i = 0; i < nrun; i++) {
-            if (!run_wanted(i))
+        for (int i = 0; i < NRUN; i++) {
+            if (!run_wanted(i) || (resident_only && i >= NRES && i != FLOOR))
                 continue;
             run_result *r = &res[i][rep];
+            if (i == FLOOR) {
+                /* as long as this repetition's resident flight took, or 7 ms */
+                double target = res[0][rep].frames ? res[0][rep].median : 7.0;
+                if (run_floor(labels[i], w, h, frames, target, r))
+                    return 1;
+                continue;
+            }
             if (i < NRES) {
                 vf_pack_desc pd = {.read = mem_read, .user = &pm, .loaders = 1, .max_width = w,
                                    .max_height = h, .resident = i == 0 ? 0 : -1};
@@ -377,8 +469,8 @@ int main(void)
     fprintf(md, "| run | median ms | p99 ms | max ms | missed | p99/median | ÷ resident's | final step | swept frames | fallback frames | tiles loaded | ring slots | arena MB (high / block) |\n");
     fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
     fprintf(csv, "run,rep,frames,median_ms,p99_ms,max_ms,missed,final_step,swept_frames,tiles_loaded,load_errors,arena_bytes\n");
-    for (int i = 0; i < nrun; i++) {
-        if (!run_wanted(i))
+    for (int i = 0; i < NRUN; i++) {
+        if (!run_wanted(i) || (resident_only && i >= NRES && i != FLOOR))
             continue;
         double med[MAXREP], p99[MAXREP], ratio[MAXREP], step[MAXREP], swept[MAXREP],
             fb[MAXREP], loaded[MAXREP], rel[MAXREP], mx = 0;
@@ -417,10 +509,14 @@ int main(void)
         char relc[16] = "";
         if (nrel)
             snprintf(relc, sizeof relc, "%.2f", median_of(rel, nrel));
-        fprintf(md, "| %s | %.2f | %.2f | %.2f | %s | %.2f | %s | %.0f | %.0f | %.0f | %.0f | %u | %.1f / %.0f |\n",
-                labels[i], median_of(med, n), median_of(p99, n), mx, missed, median_of(ratio, n), relc,
-                median_of(step, n), median_of(swept, n), median_of(fb, n), median_of(loaded, n),
-                r0->slots, r0->arena_high / 1048576.0, r0->mem / 1048576.0);
+        fprintf(md, "| %s | %.2f | %.2f | %.2f | %s | %.2f | %s |", labels[i], median_of(med, n),
+                median_of(p99, n), mx, missed, median_of(ratio, n), relc);
+        if (i == FLOOR) /* no engine: no step, tiles or arena */
+            fprintf(md, " | | | | | |\n");
+        else
+            fprintf(md, " %.0f | %.0f | %.0f | %.0f | %u | %.1f / %.0f |\n", median_of(step, n),
+                    median_of(swept, n), median_of(fb, n), median_of(loaded, n), r0->slots,
+                    r0->arena_high / 1048576.0, r0->mem / 1048576.0);
     }
     fclose(md);
     fclose(csv);

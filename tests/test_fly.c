@@ -35,6 +35,14 @@ const char *__lsan_default_suppressions(void)
     return "leak:libdbus-1.so\nleak:libSDL2\nleak:libX11\nleak:libxcb\nleak:libubsan\n";
 }
 
+/* Mesa's GL driver, which SDL's renderer loads under Xvfb, keeps a few
+ * allocations and is unloaded by SDL_Quit, so its frames have no module
+ * name left for the suppressions above to match: the window's life is left
+ * out of leak checking (LeakSanitizer's own switch; weak, so absent outside
+ * ASan builds). */
+void __lsan_disable(void) __attribute__((weak));
+void __lsan_enable(void) __attribute__((weak));
+
 typedef struct faulty {
     packer_mem *m;
     uint64_t bad_lo, bad_hi; /* reads starting in [lo, hi) fail */
@@ -98,7 +106,8 @@ START_TEST(y4m_dump_decodes)
 END_TEST
 
 /* --pin on binds the worker and the caller to CPUs; the frames must be the
- * same bytes (inline loads: the flight is deterministic). The new options
+ * same bytes (inline loads, and a budget no frame reaches, so the
+ * controller never changes step: the flight is deterministic). The new options
  * refuse bad values with the option's own message. */
 START_TEST(pin_and_gate_options)
 {
@@ -106,8 +115,9 @@ START_TEST(pin_and_gate_options)
     for (int k = 0; k < 2; k++) {
         snprintf(out[k], sizeof out[k], "%s/test_fly_pin%d.y4m", build_dir(), k);
         char *argv[] = {"fly", "--frames", "4", "--size", "96x54", "--dump", out[k],
-                        "--threads", "1", "--loaders", "0", "--pin", k ? "on" : "off", NULL};
-        ck_assert_int_eq(cmd_fly(13, argv), 0);
+                        "--threads", "1", "--loaders", "0", "--budget-ms", "1000",
+                        "--pin", k ? "on" : "off", NULL};
+        ck_assert_int_eq(cmd_fly(15, argv), 0);
     }
     size_t n0, n1;
     uint8_t *d0 = test_read_file(out[0], &n0), *d1 = test_read_file(out[1], &n1);
@@ -264,7 +274,14 @@ START_TEST(fault_injected_pack_keeps_flying)
     uint8_t *px = malloc(96 * 64 * 3);
     vf_framebuffer fb = {px, 96, 64, 96 * 3};
     vf_frame_stats st;
-    for (int f = 0; f < 30; f++) {
+    /* 30 frames at least, then on until the failed reads show, for up to
+     * 60 s: the loader runs at background priority, and on a busy machine
+     * (a shared CI host) it gets little CPU. The deadline only stops a
+     * broken build from hanging; a working one passes in a few frames. */
+    uint64_t until = plat_now_ns() + 60000000000ull;
+    for (int f = 0; f < 30 || ((st.load_errors == 0 || st.tiles_fallback + st.tiles_missing == 0) &&
+                               plat_now_ns() < until);
+         f++) {
         double eye[3] = {2560, 200, 500}, fwd[3] = {0, 1, -0.5}, up[3] = {0, 0, 1};
         ck_assert_int_eq(vf_engine_set_camera(e, eye, fwd, up, 60, NULL), VF_OK);
         ck_assert_int_eq(vf_engine_frame(e, &fb, 1000, &st), VF_OK);
@@ -396,6 +413,8 @@ START_TEST(window_under_xvfb_shows_terrain)
     }
     plat_window *w;
     vf_err err;
+    if (__lsan_disable)
+        __lsan_disable();
     ck_assert_msg(plat_window_open(&w, "vfly test", 160, 90, 0, &err) == VF_OK, "%s", err.msg);
     plat_input in;
     for (int i = 0; i < 3; i++) {
@@ -413,6 +432,8 @@ START_TEST(window_under_xvfb_shows_terrain)
     mean /= sizeof back;
     diff /= sizeof back;
     plat_window_close(w);
+    if (__lsan_enable)
+        __lsan_enable();
     kill(x, SIGTERM);
     waitpid(x, NULL, 0);
     ck_assert_msg(mean > 30, "window is black (mean %g)", mean);

@@ -271,8 +271,10 @@ END_TEST
 
 START_TEST(threaded_loaders_publish)
 {
+    /* normal priority: what is tested is the publishing, and a background
+     * loader on a busy host (CI) can take minutes to drain */
     stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 128, .loaders = 2,
-                     .lookahead_s = -1};
+                     .loader_priority = 1, .lookahead_s = -1};
     stream *s;
     vf_err e;
     ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
@@ -332,14 +334,17 @@ START_TEST(loader_gate_holds_loads_during_frames)
             plat_sleep_until(plat_now_ns() + 200000000u); /* a long frame: nothing may finish */
             ck_assert_uint_eq(loads_of(s), primed);
             /* frames back to back: the gate is open for no time at all */
-            for (long i = 0; i < 2000000 && got == primed; i++) {
+            uint64_t until = plat_now_ns() + 60000000000ull; /* only against a hang */
+            while (got == primed && plat_now_ns() < until) {
                 stream_frame_gate(s, 0);
                 stream_frame_gate(s, 1);
                 got = loads_of(s);
             }
             ck_assert_msg(got > primed, "no load finished over back-to-back frames");
         } else {
-            for (long i = 0; i < 400 && got == primed; i++) { /* up to ~4 s */
+            /* up to 60 s: a background loader on a busy host is slow to start */
+            uint64_t until = plat_now_ns() + 60000000000ull;
+            while (got == primed && plat_now_ns() < until) {
                 plat_sleep_until(plat_now_ns() + 10000000u);
                 got = loads_of(s);
             }
@@ -684,6 +689,7 @@ static uint32_t slice_until_idle(stream *s, uint32_t per_call, uint32_t *loads)
 START_TEST(sliced_load_is_byte_identical)
 {
     stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 96, .loaders = 1,
+                     .loader_priority = 1, /* the reference pass drains it: see above */
                      .max_requests = 512, .lookahead_s = -1, .hf_threshold = 127.5f,
                      .slice_rows = 4, .sweep_tiles = 1}; /* the slot's sweep grid too */
     stream_view v = view_at(2560, -800, 1200, 0, -25);

@@ -29,5 +29,14 @@ for t in "$@"; do
     fi
 done
 echo "$passed passed, $failed failed"
-[ -z "$bad" ] || { echo "failing suites:$bad"; exit 1; }
+[ -z "$bad" ] || {
+    # CI keeps only the end of the output: the failing checks again, last
+    for name in $bad; do
+        echo "--- $name: its failing checks and last lines ($build/tests/$name.log)"
+        grep -E ':[FE]:' "$build/tests/$name.log" | tail -n 10
+        tail -n 8 "$build/tests/$name.log"
+    done
+    echo "failing suites:$bad"
+    exit 1
+}
 exit 0
