@@ -17,8 +17,8 @@
  *              frames), and two gated loader threads.
  * machine floor: no engine; the same two threads (a pool of one worker)
  *              run a fixed amount of work per tick, calibrated to take about
- *              the resident flight's median, over a 64 MB table read at
- *              scattered places as rays read a volume: its p99/median is the
+ *              the resident flight's median, a read from a 64 MB table and
+ *              a fixed amount of arithmetic per pixel: its p99/median is the
  *              tail this machine gives any 2-thread frame, the floor under
  *              every other row.
  * Frames start on 60 Hz ticks (a fixed-rate loop: the rest of a tick is
@@ -256,8 +256,8 @@ static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int
 }
 
 /* The machine floor: fixed work per 60 Hz tick on the caller and one
- * worker, rows of `w` scattered reads from a 64 MB table, `iters` reads a
- * pixel; no engine, no loads. */
+ * worker: rows of `w` pixels, each one read from a 64 MB table and `iters`
+ * rounds of arithmetic; no engine, no loads. */
 typedef struct floor_ctx {
     const uint32_t *table;
     uint32_t mask, w, iters;
@@ -269,9 +269,12 @@ static void floor_row(void *ctx, uint32_t row, uint32_t worker)
     (void)worker;
     floor_ctx *c = ctx;
     uint32_t acc = row * 2654435761u;
-    for (uint32_t x = 0; x < c->w; x++)
-        for (uint32_t k = 0; k < c->iters; k++)
-            acc += c->table[(acc ^ (x * 40503u + k)) & c->mask];
+    for (uint32_t x = 0; x < c->w; x++) {
+        /* one read a pixel, 52 bytes apart: a frame streams through the table */
+        uint32_t v = c->table[((row * c->w + x) * 13u) & c->mask];
+        for (uint32_t k = 0; k < c->iters; k++) /* then the pixel's arithmetic */
+            acc = acc * 1664525u + (v ^ k);
+    }
     c->sink[row & 4095] = acc;
 }
 
@@ -293,14 +296,14 @@ static int run_floor(const char *name, int w, int h, int frames, double target_m
     }
     for (size_t i = 0; i < tn; i++)
         table[i] = (uint32_t)(i * 2246822519u) >> 7;
-    *c = (floor_ctx){.table = table, .mask = (uint32_t)(tn - 1), .w = (uint32_t)w, .iters = 4};
+    *c = (floor_ctx){.table = table, .mask = (uint32_t)(tn - 1), .w = (uint32_t)w, .iters = 64};
     /* calibrate: scale the reads per pixel until a frame takes ~target_ms */
     for (int k = 0; k < 6; k++) {
         uint64_t t0 = plat_now_ns();
         pool_run(p, floor_row, c, (uint32_t)h);
         double ms = (double)(plat_now_ns() - t0) / 1e6;
         double it = c->iters * target_ms / (ms > 0.01 ? ms : 0.01);
-        c->iters = it < 1 ? 1 : it > 4096 ? 4096 : (uint32_t)it;
+        c->iters = it < 1 ? 1 : it > 4096 ? 4096 : (uint32_t)(it + 0.5);
     }
     uint64_t tick = plat_now_ns(), dt_ns = 1000000000ull / 60, missed = 0;
     for (int f = -60; f < frames; f++) { /* one warm second, then the timed frames */
