@@ -147,6 +147,28 @@ static int pack_is_current(const char *name)
     return ok && pack_read_header(hdr, sizeof hdr, 0, &pi, &e) == VF_OK;
 }
 
+/* A fixed-rate loop's wait: until the next tick, or on at once when late
+ * (the next tick counts from now). */
+static void next_tick(uint64_t *tick, uint64_t dt_ns)
+{
+    *tick += dt_ns;
+    uint64_t now = plat_now_ns();
+    if (now < *tick)
+        plat_sleep_until(*tick);
+    else
+        *tick = now;
+}
+
+/* Sorts the frame times t and fills out's distribution. */
+static void distribution(double *t, int frames, run_result *out)
+{
+    qsort(t, (size_t)frames, sizeof *t, cmp);
+    out->frames = frames;
+    out->median = t[frames / 2];
+    out->p99 = t[(int)((frames - 1) * 0.99)];
+    out->max = t[frames - 1];
+}
+
 static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int frames,
                int warm_lap, size_t mem_bytes, run_result *out)
 {
@@ -219,12 +241,7 @@ static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int
                 out->swept += st.swept != 0;
                 out->fallback += st.tiles_fallback > 0 || st.tiles_missing > 0;
             }
-            tick += dt_ns;
-            uint64_t now = plat_now_ns();
-            if (now < tick)
-                plat_sleep_until(tick);
-            else
-                tick = now;
+            next_tick(&tick, dt_ns);
             if (pass == 1 && trace)
                 fprintf(trace, "%d,%.3f,%.3f,%d,%.2f,%u,%u,%u,%u,%u,%u,%u,%llu\n", f, st.ms,
                         st.render_ms, st.quality_step, st.res_scale, st.tiles_drawn,
@@ -236,12 +253,8 @@ static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int
     }
     if (trace)
         fclose(trace);
-    qsort(t, (size_t)frames, sizeof *t, cmp);
+    distribution(t, frames, out);
     out->name = name;
-    out->frames = frames;
-    out->median = t[frames / 2];
-    out->p99 = t[(int)((frames - 1) * 0.99)];
-    out->max = t[frames - 1];
     out->loaded = st.tiles_loaded;
     out->errors = st.load_errors;
     out->step = st.quality_step;
@@ -314,18 +327,11 @@ static int run_floor(const char *name, int w, int h, int frames, double target_m
             t[f] = ms;
             missed += ms > 1000.0 / 60;
         }
-        tick += dt_ns;
-        uint64_t now = plat_now_ns();
-        if (now < tick)
-            plat_sleep_until(tick);
-        else
-            tick = now;
+        next_tick(&tick, dt_ns);
     }
     pool_destroy(p);
-    qsort(t, (size_t)frames, sizeof *t, cmp);
-    *out = (run_result){.name = name, .frames = frames, .median = t[frames / 2],
-                        .p99 = t[(int)((frames - 1) * 0.99)], .max = t[frames - 1],
-                        .missed = missed};
+    *out = (run_result){.name = name, .missed = missed};
+    distribution(t, frames, out);
     free(t);
     free(table);
     free(c);
