@@ -96,14 +96,22 @@ run-tests: tests
 	@sh tools/check_nomalloc.sh $(ENGINE_OBJ)
 	@sh tools/run_tests.sh $(BUILD) $(TESTS)
 
+# The builds use every CPU; the suites run one at a time (several of them
+# measure threads against each other, and one at a time is what they expect).
+JOBS ?= $(shell nproc 2>/dev/null || echo 1)
+
 check: bootstrap-quiet
+	@$(MAKE) --no-print-directory -j$(JOBS) tests
 	@$(MAKE) --no-print-directory run-tests
 
+ASAN_MAKE = $(MAKE) --no-print-directory BUILD=build/asan SAN=address,undefined OPT=-O1
+TSAN_MAKE = $(MAKE) --no-print-directory BUILD=build/tsan SAN=thread OPT=-O1 CC=clang
 sanitize: bootstrap-quiet
-	@$(MAKE) --no-print-directory BUILD=build/asan SAN=address,undefined OPT=-O1 run-tests
+	@$(ASAN_MAKE) -j$(JOBS) tests
+	@$(ASAN_MAKE) run-tests
+	@$(TSAN_MAKE) -j$(JOBS) tests
 	@VF_TSAN=1 TSAN_OPTIONS="suppressions=$(CURDIR)/tests/tsan.supp $(TSAN_OPTIONS)" \
-	    $(MAKE) --no-print-directory BUILD=build/tsan SAN=thread OPT=-O1 CC=clang \
-	    run-tests
+	    $(TSAN_MAKE) run-tests
 
 # The default flythrough: a window when a display exists and SDL opens it,
 # else headless frames to out/demo.y4m and one frame to out/demo.png.
