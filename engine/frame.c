@@ -402,6 +402,8 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         sweep_cost(f->sweep_costs);
         f->bud.cost = f->sweep_costs;
     }
+    /* the loads this call waited for are done: from here loaders yield to frames */
+    stream_loaders_to_background(f->st);
     e->fly = f;
     return VF_OK;
 fail:

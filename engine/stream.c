@@ -96,6 +96,7 @@ typedef struct loader {
     float *h;
     uint8_t *rgb;
     int started;
+    int lowered;        /* this thread has put itself at background priority */
     uint64_t gate_seen; /* the gate's epoch at this loader's last phase start */
     job jb; /* the inline loader's sliced load */
 } loader;
@@ -135,7 +136,8 @@ struct stream {
     uint32_t qhead, qlen, qcap;
     uint32_t busy; /* requests popped, not finished */
     int stop;
-    int background; /* loaders at the lowest thread priority */
+    int background; /* loaders at the lowest thread priority, once lower_now */
+    int lower_now;  /* stream_loaders_to_background was called (under mu) */
     int nloaders;
     loader *loaders; /* nloaders, or 1 for the inline loader */
     tile_ref *top_pins; /* the coarsest level, pinned for the stream's life */
@@ -997,14 +999,20 @@ static void *loader_main(void *arg)
 {
     loader *ld = arg;
     stream *s = ld->s;
-    if (s->background)
-        plat_thread_background(); /* best effort: the frame's workers come first */
     pthread_mutex_lock(&s->mu);
     for (;;) {
-        while (!s->stop && s->qlen == 0)
+        while (!s->stop && s->qlen == 0 && !(s->lower_now && !ld->lowered))
             pthread_cond_wait(&s->cv, &s->mu);
         if (s->stop)
             break;
+        if (s->lower_now && !ld->lowered) {
+            /* best effort: the frame's workers come first from now on */
+            ld->lowered = 1;
+            pthread_mutex_unlock(&s->mu);
+            plat_thread_background();
+            pthread_mutex_lock(&s->mu);
+            continue;
+        }
         request rq = s->q[s->qhead];
         s->qhead = (s->qhead + 1) % s->qcap;
         s->qlen--;
@@ -1243,6 +1251,16 @@ uint32_t stream_service(stream *s, uint32_t max)
         done += ended;
     }
     return done;
+}
+
+void stream_loaders_to_background(stream *s)
+{
+    pthread_mutex_lock(&s->mu);
+    if (s->background && !s->lower_now) {
+        s->lower_now = 1;
+        pthread_cond_broadcast(&s->cv); /* idle loaders lower themselves now */
+    }
+    pthread_mutex_unlock(&s->mu);
 }
 
 void stream_drain(stream *s)

@@ -68,7 +68,8 @@ typedef struct stream_desc {
     uint32_t slots;        /* ring slots; 0 = as many as fit in ring_bytes */
     size_t ring_bytes;     /* used when slots == 0 */
     int loaders;           /* loader threads, 0 = stream_service only */
-    int loader_priority;   /* 0 = background (plat_thread_background), 1 = normal */
+    int loader_priority;   /* 0 = background (plat_thread_background) from
+                              stream_loaders_to_background on, 1 = normal */
     int loader_gate;       /* loaders > 0: 0 = default: a loader thread pauses between the
                               phases of a load (after the read; before the voxels, the
                               map, the grid) while stream_frame_gate says a frame
@@ -214,6 +215,13 @@ uint32_t stream_last_load_chunks(const stream *s);
 
 /* Waits until no request is queued or loading (tests, shutdown). */
 void stream_drain(stream *s);
+
+/* Loader threads start at normal priority, so the loads a caller waits for
+ * (stream_prime, stream_pin_level: vf_engine_load_pack) are not left to
+ * threads that get only the CPU time nothing else wants. From this call
+ * on, with loader_priority 0, each loader lowers itself before its next
+ * load. One-way: an unprivileged thread cannot raise itself back. */
+void stream_loaders_to_background(stream *s);
 
 /* The last frame's decisions, in order (tests): drawn tiles, requests,
  * evicted keys. Each returns the full count and copies up to cap keys. */

@@ -5,9 +5,15 @@
  * reports the error; two engines in one process; the example simulator
  * loop runs N ticks; the SDL window under Xvfb shows the terrain; the
  * coherent (surface map) flight stays within 40 dB of the volume path. */
+#define _GNU_SOURCE /* SCHED_IDLE */
 #include <check.h>
 #include <math.h>
+#include <pthread.h>
+#include <sched.h>
 #include <signal.h>
+#include <stdatomic.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -311,6 +317,70 @@ START_TEST(fault_injected_pack_keeps_flying)
 }
 END_TEST
 
+/* A read callback that sorts the loader threads' reads by the thread's
+ * priority at the time (background: SCHED_IDLE, or the nice-19 fallback),
+ * and by phase: 0 while vf_engine_load_pack runs, 1 during the flight. */
+typedef struct prio_probe {
+    packer_mem *m;
+    pthread_t caller;
+    atomic_int phase;
+    atomic_uint low[2], normal[2];
+} prio_probe;
+
+static vf_status probe_read(void *user, uint64_t off, void *buf, size_t len)
+{
+    prio_probe *p = user;
+    if (!pthread_equal(pthread_self(), p->caller)) {
+        int low = sched_getscheduler(0) == SCHED_IDLE ||
+                  getpriority(PRIO_PROCESS, (id_t)syscall(SYS_gettid)) > 0;
+        int ph = atomic_load(&p->phase);
+        atomic_fetch_add(low ? &p->low[ph] : &p->normal[ph], 1);
+    }
+    vf_err e;
+    return packer_mem_read(p->m, off, buf, len, &e);
+}
+
+/* The loads vf_engine_load_pack waits for run at normal priority (a
+ * waiting caller must not depend on threads that get only idle time: on a
+ * busy host that took minutes); the flight's loads run at background
+ * priority (loader_priority 0, the default). */
+START_TEST(load_waits_at_normal_priority_then_loaders_yield)
+{
+    pack_info pi;
+    packer_mem m = fly_rig_pack(512, 32, 0, &pi);
+    prio_probe pr = {.m = &m, .caller = pthread_self()};
+    void *mem;
+    vf_engine *e = fly_rig_engine(&mem, 32u << 20, 1, VF_QUALITY_FAST);
+    vf_pack_desc pd = {.read = probe_read, .user = &pr, .loaders = 1, .max_width = 96,
+                       .max_height = 64, .resident = -1};
+    ck_assert_int_eq(vf_engine_load_pack(e, &pd), VF_OK);
+    atomic_store(&pr.phase, 1);
+    unsigned normal0 = atomic_load(&pr.normal[0]), low0 = atomic_load(&pr.low[0]);
+    ck_assert_uint_gt(normal0, 0); /* the coarsest level, primed */
+    ck_assert_uint_eq(low0, 0);
+    uint8_t *px = malloc(96 * 64 * 3);
+    vf_framebuffer fb = {px, 96, 64, 96 * 3};
+    vf_frame_stats st;
+    /* low and looking down: finer tiles are wanted; on until some are read
+     * (60 s only against a hang: a background loader on a busy host is slow) */
+    uint64_t until = plat_now_ns() + 60000000000ull;
+    for (int f = 0; atomic_load(&pr.low[1]) < 4 && plat_now_ns() < until; f++) {
+        double eye[3] = {600 + 40.0 * (f % 100), 800, 400}, fwd[3] = {0.3, 1, -0.6},
+               up[3] = {0, 0, 1};
+        ck_assert_int_eq(vf_engine_set_camera(e, eye, fwd, up, 60, NULL), VF_OK);
+        ck_assert_int_eq(vf_engine_frame(e, &fb, 1000, &st), VF_OK);
+        usleep(2000);
+    }
+    vf_engine_destroy(e);
+    unsigned low1 = atomic_load(&pr.low[1]), normal1 = atomic_load(&pr.normal[1]);
+    ck_assert_uint_ge(low1, 4);
+    ck_assert_uint_eq(normal1, 0);
+    free(mem);
+    free(px);
+    free(m.buf);
+}
+END_TEST
+
 START_TEST(two_engines_one_process)
 {
     pack_info pi;
@@ -531,6 +601,7 @@ int main(void)
     tcase_add_test(tc, flight_over_pack_fifty_times_the_arena);
     tcase_add_test(tc, coherent_flight_matches_volume_path);
     tcase_add_test(tc, fault_injected_pack_keeps_flying);
+    tcase_add_test(tc, load_waits_at_normal_priority_then_loaders_yield);
     tcase_add_test(tc, two_engines_one_process);
     tcase_add_test(tc, pack_command_and_sim_loop);
     tcase_add_test(tc, window_under_xvfb_shows_terrain);
