@@ -95,6 +95,16 @@ static int run_wanted(int i)
     return 0;
 }
 
+/* runs 0 and 1: resident; 2..8: the cases below; 9: the machine floor */
+enum { NRES = 2, NCASE = 7, FLOOR = NRES + NCASE, NRUN = FLOOR + 1, MAXREP = 15 };
+
+/* Run i is timed: VF_BENCH_RUNS names it, and VF_BENCH_RESIDENT_ONLY does
+ * not leave it out (it keeps the resident runs and the floor). */
+static int timed(int i, int resident_only)
+{
+    return run_wanted(i) && (!resident_only || i < NRES || i == FLOOR);
+}
+
 static int cmp(const void *a, const void *b)
 {
     double x = *(const double *)a, y = *(const double *)b;
@@ -310,7 +320,7 @@ static int run_floor(const char *name, int w, int h, int frames, double target_m
     for (size_t i = 0; i < tn; i++)
         table[i] = (uint32_t)(i * 2246822519u) >> 7;
     *c = (floor_ctx){.table = table, .mask = (uint32_t)(tn - 1), .w = (uint32_t)w, .iters = 64};
-    /* calibrate: scale the reads per pixel until a frame takes ~target_ms */
+    /* calibrate: scale the arithmetic per pixel until a frame takes ~target_ms */
     for (int k = 0; k < 6; k++) {
         uint64_t t0 = plat_now_ns();
         pool_run(p, floor_row, c, (uint32_t)h);
@@ -344,9 +354,6 @@ static double median_of(double *v, int n)
     qsort(v, (size_t)n, sizeof *v, cmp);
     return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
-
-/* runs 0 and 1: resident; 2..8: the cases below; 9: the machine floor */
-enum { NRES = 2, NCASE = 7, FLOOR = NRES + NCASE, NRUN = FLOOR + 1, MAXREP = 15 };
 
 /* the spike study: where the loads run, and at which priority */
 static const struct {
@@ -430,7 +437,7 @@ int main(void)
      * drift falls on every configuration alike; the table gives medians */
     for (int rep = 0; rep < reps; rep++)
         for (int i = 0; i < NRUN; i++) {
-            if (!run_wanted(i) || (resident_only && i >= NRES && i != FLOOR))
+            if (!timed(i, resident_only))
                 continue;
             run_result *r = &res[i][rep];
             if (i == FLOOR) {
@@ -479,7 +486,7 @@ int main(void)
     fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
     fprintf(csv, "run,rep,frames,median_ms,p99_ms,max_ms,missed,final_step,swept_frames,tiles_loaded,load_errors,arena_bytes\n");
     for (int i = 0; i < NRUN; i++) {
-        if (!run_wanted(i) || (resident_only && i >= NRES && i != FLOOR))
+        if (!timed(i, resident_only))
             continue;
         double med[MAXREP], p99[MAXREP], ratio[MAXREP], step[MAXREP], swept[MAXREP],
             fb[MAXREP], loaded[MAXREP], rel[MAXREP], mx = 0;

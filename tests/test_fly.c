@@ -280,11 +280,9 @@ START_TEST(fault_injected_pack_keeps_flying)
     uint8_t *px = malloc(96 * 64 * 3);
     vf_framebuffer fb = {px, 96, 64, 96 * 3};
     vf_frame_stats st;
-    /* 30 frames at least, then on until the failed reads show, for up to
-     * 60 s: the loader runs at background priority, and on a busy machine
-     * (a shared CI host) it gets little CPU. The deadline only stops a
-     * broken build from hanging; a working one passes in a few frames. */
-    uint64_t until = plat_now_ns() + 60000000000ull;
+    /* 30 frames at least, then on until the failed reads show: the loader
+     * runs at background priority (test_hang_deadline) */
+    uint64_t until = test_hang_deadline();
     for (int f = 0; f < 30 || ((st.load_errors == 0 || st.tiles_fallback + st.tiles_missing == 0) &&
                                plat_now_ns() < until);
          f++) {
@@ -361,9 +359,8 @@ START_TEST(load_waits_at_normal_priority_then_loaders_yield)
     uint8_t *px = malloc(96 * 64 * 3);
     vf_framebuffer fb = {px, 96, 64, 96 * 3};
     vf_frame_stats st;
-    /* low and looking down: finer tiles are wanted; on until some are read
-     * (60 s only against a hang: a background loader on a busy host is slow) */
-    uint64_t until = plat_now_ns() + 60000000000ull;
+    /* low and looking down: finer tiles are wanted; on until some are read */
+    uint64_t until = test_hang_deadline();
     for (int f = 0; atomic_load(&pr.low[1]) < 4 && plat_now_ns() < until; f++) {
         double eye[3] = {600 + 40.0 * (f % 100), 800, 400}, fwd[3] = {0.3, 1, -0.6},
                up[3] = {0, 0, 1};

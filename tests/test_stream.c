@@ -334,7 +334,7 @@ START_TEST(loader_gate_holds_loads_during_frames)
             plat_sleep_until(plat_now_ns() + 200000000u); /* a long frame: nothing may finish */
             ck_assert_uint_eq(loads_of(s), primed);
             /* frames back to back: the gate is open for no time at all */
-            uint64_t until = plat_now_ns() + 60000000000ull; /* only against a hang */
+            uint64_t until = test_hang_deadline();
             while (got == primed && plat_now_ns() < until) {
                 stream_frame_gate(s, 0);
                 stream_frame_gate(s, 1);
@@ -342,8 +342,7 @@ START_TEST(loader_gate_holds_loads_during_frames)
             }
             ck_assert_msg(got > primed, "no load finished over back-to-back frames");
         } else {
-            /* up to 60 s: a background loader on a busy host is slow to start */
-            uint64_t until = plat_now_ns() + 60000000000ull;
+            uint64_t until = test_hang_deadline();
             while (got == primed && plat_now_ns() < until) {
                 plat_sleep_until(plat_now_ns() + 10000000u);
                 got = loads_of(s);

@@ -6,6 +6,8 @@
 #include <stdlib.h>
 #include <unistd.h>
 
+#include "plat.h"
+
 static _Atomic uint64_t alloc_count;
 
 void *__real_malloc(size_t n);
@@ -117,3 +119,5 @@ int test_run_captured(int (*cmd)(int, char **), int argc, char **argv, int with_
     close(fd);
     return rc;
 }
+
+uint64_t test_hang_deadline(void) { return plat_now_ns() + 60000000000ull; }

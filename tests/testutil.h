@@ -25,6 +25,12 @@ uint8_t *test_read_file(const char *path, size_t *len);
 /* A deterministic PRNG (splitmix64) for seeded tests. */
 uint64_t test_rand(uint64_t *state);
 
+/* plat_now_ns() 60 s from now: the bound of a test's wait for loader
+ * threads, against a hang only. Such waits loop until their condition or
+ * this; a working build is done long before, even with a background
+ * loader on a busy host (CI), where fixed frame counts were too few. */
+uint64_t test_hang_deadline(void);
+
 /* 1 when the suite runs under TSan (VF_TSAN set): suites may shrink loops. */
 int test_under_tsan(void);
 

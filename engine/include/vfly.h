@@ -103,9 +103,11 @@ typedef struct vf_pack_desc {
                              renderer and the streamer's fixed state */
     uint32_t max_loads;   /* ring slots claimed per frame; 0 = 8 */
     double lod_px;        /* on-screen post size asking for a finer level; 0 = 2 */
-    int loader_priority;  /* 0 = loader threads run at background priority (they
-                             take the gaps the render workers leave; see
-                             docs/streaming.md), 1 = normal priority */
+    int loader_priority;  /* 0 = loader threads run at background priority once
+                             vf_engine_load_pack has returned (they take the gaps
+                             the render workers leave; the loads it waits for run
+                             at normal priority; see docs/streaming.md), 1 = normal
+                             priority throughout */
     int loader_gate;      /* 0 = default: while vf_engine_frame renders, loader threads
                              finish the phase they are in and wait (reads go on), so a
                              frame has the cores; each frame's end lets every loader
