@@ -78,6 +78,16 @@ vf_status arena_sub(arena *a, arena *child, size_t size, const char *name, vf_er
     return VF_OK;
 }
 
+void arena_prefault(const arena *a, size_t from, size_t to)
+{
+    to = to < a->cap ? to : a->cap;
+    volatile unsigned char *base = a->base;
+    for (size_t q = from & ~(size_t)4095; q < to; q += 4096) {
+        unsigned char b = base[q];
+        base[q] = b;
+    }
+}
+
 void arena_rewind(arena *a, arena_mark m)
 {
     if (m > a->used)

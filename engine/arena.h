@@ -45,4 +45,10 @@ void arena_rewind(arena *a, arena_mark m);
 
 static inline size_t arena_free_bytes(const arena *a) { return a->cap - a->used; }
 
+/* Rewrites one byte of every page of a's bytes [from, to) (offsets from
+ * its base, clamped to its capacity) with its own value, so the OS commits
+ * the pages now, not in the first frame or chunk that writes them (a first
+ * write faults: ~1 ms per MB measured). Contents are unchanged. */
+void arena_prefault(const arena *a, size_t from, size_t to);
+
 #endif

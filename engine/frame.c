@@ -369,6 +369,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                       .max_instances = (int)(slots ? slots : 1),
                       .workers = (int)pool_width(e->pool),
                       .sweep = cand || f->sweep_tiles};
+    arena_mark frame_mem = arena_get_mark(a);
     s = render_ctx_create(a, &rd, &f->rc, er);
     if (s != VF_OK)
         goto fail;
@@ -384,6 +385,12 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         (size_t)(slots + 1) * sizeof(scene_inst) + stream_frame_hf_bytes(slots + 1) +
         (f->sweep_tiles ? stream_frame_sweep_bytes(&f->pi, slots + 1) : 0) + 4096;
     s = arena_sub(a, &f->frame, frame_bytes, "frame", er);
+    /* what every frame writes (the render context with the sweep's sample
+     * buffer, the low-resolution frame, the frame arena): committed now,
+     * or the first frame pays the page faults (measured: 2.7-3x a normal
+     * frame in the streamed flight) */
+    if (s == VF_OK)
+        arena_prefault(a, frame_mem, arena_get_mark(a));
     if (s == VF_OK)
         s = stream_create(a, &sd, &f->st, er);
     if (s == VF_OK)
@@ -727,7 +734,7 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
     return VF_OK;
 }
 
-/* The frame proper in frame_run; loader threads hold their next phase while
+/* The frame proper in frame_run; loader threads hold their next chunk while
  * it renders (stream_frame_gate; a no-op with the gate off or no loaders),
  * and the gate opens on every return, so a failed frame never parks them. */
 vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_ms,

@@ -58,10 +58,7 @@ static inline int clampi(int v, int lo, int hi)
 
 /* ---- the grid ----------------------------------------------------------- */
 
-typedef struct grid_geom {
-    double gx0, gy0, gz0, sx, sy;
-    int nx, ny;
-} grid_geom;
+typedef render_sweep_geom grid_geom;
 
 /* Column offset of translate t on the lattice gx0 + i sx, or -1. */
 static long lattice_index(double t, double g0, double sp)
@@ -197,7 +194,8 @@ typedef struct post_build {
     render_sweep *sw;
     const scene *s;
     const grid_geom *g;
-    const int32_t *cover; /* instance of each column */
+    const int32_t *cover;  /* instance of each column; NULL: `one` (a tile's grid) */
+    const scene_inst *one;
 } post_build;
 
 typedef struct side_build {
@@ -245,7 +243,8 @@ static void post_row(void *ctx, uint32_t q, uint32_t worker)
     double wy = g->gy0 + (0.5 + (double)q / S) * g->sy;
     for (int pp = 0; pp < sw->nx; pp++) {
         int ci = clampi((2 * pp + S) / (2 * S), 0, g->nx - 1);
-        const scene_inst *si = &pb->s->inst[pb->cover[(size_t)cj * (size_t)g->nx + (size_t)ci]];
+        const scene_inst *si =
+            pb->cover ? &pb->s->inst[pb->cover[(size_t)cj * (size_t)g->nx + (size_t)ci]] : pb->one;
         double wx = g->gx0 + (0.5 + (double)pp / S) * g->sx;
         float lx = (float)((wx - si->translate[0]) / si->to_world[0]);
         float ly = (float)((wy - si->translate[1]) / si->to_world[4]);
@@ -278,33 +277,29 @@ vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const render_h
                                   const double sun_dir[3], render_sweep **out, vf_err *e)
 {
     *out = NULL;
-    if (!si || !hi || hi->si != si)
-        return err_set(e, VF_ERR_INVALID, "sweep tile: no surface map for the instance");
-    /* a one-instance scene and map set on the stack, for the build only */
-    scene ts;
-    memset(&ts, 0, sizeof ts);
-    ts.inst = (scene_inst *)si;
-    ts.count = ts.cap = 1;
-    memcpy(ts.sun_dir, sun_dir, sizeof ts.sun_dir);
-    render_hf th = {.s = &ts, .count = 1, .inst = (render_hf_inst *)hi};
-    vf_status st = build(a, &ts, &th, NULL, 1, out, e);
-    if (st == VF_OK) {
-        (*out)->s = NULL; /* the stack scene is gone: tiles are drawn through sets */
-        (*out)->count = 0;
-    }
-    return st;
+    render_sweep_tile_build b;
+    vf_status st = render_sweep_tile_begin(a, si, hi, sun_dir, &b, e);
+    if (st != VF_OK)
+        return st;
+    render_sweep_tile_rows(&b, b.sw->ny);
+    *out = render_sweep_tile_end(&b);
+    return VF_OK;
 }
 
-static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, int tile,
-                       render_sweep **out, vf_err *e)
+/* The grid's layout in a (everything but the posts and the max-mip), its
+ * column geometry *gp, and the instance of each column (*cover_out, in
+ * scratch after *scratch_out: the caller rewinds it after the posts). */
+static vf_status layout(arena *a, const scene *s, const render_hf *hf, int tile, grid_geom *gp,
+                        render_sweep **out, int32_t **cover_out, arena_mark *scratch_out,
+                        vf_err *e)
 {
     *out = NULL;
     if (!s || !hf || hf->s != s || hf->count != s->count)
         return err_set(e, VF_ERR_INVALID, "sweep: surface maps missing or for another scene");
-    grid_geom g;
-    vf_status st = grid_extent(s, &g, e);
+    vf_status st = grid_extent(s, gp, e);
     if (st != VF_OK)
         return st;
+    grid_geom g = *gp;
     arena_mark mk = arena_get_mark(a);
     render_sweep *sw = arena_push_zero(a, sizeof *sw, 64);
     const int S = tile ? RENDER_SWEEP_TILE_SUB : RENDER_SWEEP_SUB;
@@ -351,7 +346,7 @@ static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, i
                                       sw->mx);
     if (!sw->levels)
         goto nomem;
-    arena_mark scratch = arena_get_mark(a);
+    *scratch_out = arena_get_mark(a);
     int32_t *cover = arena_push_array(a, (size_t)g.nx * (size_t)g.ny, sizeof(int32_t), 64);
     if (!cover)
         goto nomem;
@@ -382,14 +377,6 @@ static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, i
                                "sweep: the terrain tiles leave a hole at column (%d, %d)", i, j);
             }
     sw->thr = thr;
-    side_build sb = {sw, s, hf, &g, cover};
-    if (!side)
-        ; /* a tile's grid: no bottom or side faces */
-    else if (p)
-        pool_run(p, side_row, &sb, (uint32_t)g.ny);
-    else
-        for (int j = 0; j < g.ny; j++)
-            side_row(&sb, (uint32_t)j, 0);
     /* side faces: the instance of each boundary column */
     for (int fc = 0; fc < 4 && side; fc++) {
         int n = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? g.nx : g.ny;
@@ -399,13 +386,20 @@ static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, i
             sw->face_inst[fc][c] = cover[(size_t)cj * (size_t)g.nx + (size_t)ci];
         }
     }
-    post_build pb = {sw, s, &g, cover};
-    if (p)
-        pool_run(p, post_row, &pb, (uint32_t)np_y);
-    else
-        for (int q = 0; q < np_y; q++)
-            post_row(&pb, (uint32_t)q, 0);
-    arena_rewind(a, scratch);
+    *cover_out = cover;
+    *out = sw;
+    return VF_OK;
+nomem:
+    arena_rewind(a, mk);
+    return err_set(e, VF_ERR_NOMEM, "sweep: grid: %s", a->error);
+}
+
+/* After the posts: the border copies, the max-mip and the sky table. */
+static void finish(render_sweep *sw)
+{
+    int np_x = sw->nx, np_y = sw->ny, bw = sw->bw, bh = sw->bh;
+    float *z = sw->z;
+    uint32_t *lit = sw->lit;
     BORDER(z, bw, bh);
     BORDER(lit, bw, bh);
     float *m0 = sw->mx[0];
@@ -429,11 +423,85 @@ static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, i
         render_sky(d, c);
         sw->sky[i] = pack_rgb(c);
     }
+}
+
+static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, int tile,
+                       render_sweep **out, vf_err *e)
+{
+    *out = NULL;
+    grid_geom g;
+    render_sweep *sw;
+    int32_t *cover;
+    arena_mark scratch;
+    vf_status st = layout(a, s, hf, tile, &g, &sw, &cover, &scratch, e);
+    if (st != VF_OK)
+        return st;
+    side_build sb = {sw, s, hf, &g, cover};
+    if (!sw->side)
+        ; /* a tile's grid: no bottom or side faces */
+    else if (p)
+        pool_run(p, side_row, &sb, (uint32_t)g.ny);
+    else
+        for (int j = 0; j < g.ny; j++)
+            side_row(&sb, (uint32_t)j, 0);
+    post_build pb = {sw, s, &g, cover, NULL};
+    if (p)
+        pool_run(p, post_row, &pb, (uint32_t)sw->ny);
+    else
+        for (int q = 0; q < sw->ny; q++)
+            post_row(&pb, (uint32_t)q, 0);
+    arena_rewind(a, scratch);
+    finish(sw);
     *out = sw;
     return VF_OK;
-nomem:
-    arena_rewind(a, mk);
-    return err_set(e, VF_ERR_NOMEM, "sweep: grid: %s", a->error);
+}
+
+vf_status render_sweep_tile_begin(arena *a, const scene_inst *si, const render_hf_inst *hi,
+                                  const double sun_dir[3], render_sweep_tile_build *b,
+                                  vf_err *e)
+{
+    memset(b, 0, sizeof *b);
+    if (!si || !hi || hi->si != si)
+        return err_set(e, VF_ERR_INVALID, "sweep tile: no surface map for the instance");
+    /* a one-instance scene and map set on the stack, for the layout only */
+    scene ts;
+    memset(&ts, 0, sizeof ts);
+    ts.inst = (scene_inst *)si;
+    ts.count = ts.cap = 1;
+    memcpy(ts.sun_dir, sun_dir, sizeof ts.sun_dir);
+    render_hf th = {.s = &ts, .count = 1, .inst = (render_hf_inst *)hi};
+    render_sweep *sw;
+    int32_t *cover;
+    arena_mark scratch;
+    vf_status st = layout(a, &ts, &th, 1, &b->g, &sw, &cover, &scratch, e);
+    if (st != VF_OK)
+        return st;
+    arena_rewind(a, scratch); /* one instance covers every column */
+    sw->s = NULL; /* the stack scene is gone: tiles are drawn through sets */
+    sw->count = 0;
+    b->sw = sw;
+    b->si = si;
+    return VF_OK;
+}
+
+int render_sweep_tile_rows(render_sweep_tile_build *b, int rows)
+{
+    if (!b->sw)
+        return 0;
+    post_build pb = {b->sw, NULL, &b->g, NULL, b->si};
+    for (; rows > 0 && b->row < b->sw->ny; rows--, b->row++)
+        post_row(&pb, (uint32_t)b->row, 0);
+    return b->sw->ny - b->row;
+}
+
+render_sweep *render_sweep_tile_end(render_sweep_tile_build *b)
+{
+    render_sweep *sw = b->sw;
+    if (!sw || b->row < sw->ny)
+        return NULL;
+    finish(sw);
+    b->sw = NULL;
+    return sw;
 }
 
 int render_sweep_matches(const render_sweep *sw, const scene *s, float thr)

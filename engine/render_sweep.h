@@ -141,6 +141,30 @@ size_t render_sweep_tile_bytes(int nx, int ny);
 vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const render_hf_inst *hi,
                                   const double sun_dir[3], render_sweep **out, vf_err *e);
 
+/* The same in steps, so a stream loader can bound each chunk of its work
+ * (docs/streaming.md): begin lays the grid out in a (cheap); each
+ * render_sweep_tile_rows call fills up to `rows` more post rows (the iso
+ * height and the lit colour of each post: nearly all the build's time) and
+ * returns how many are left; end, once none are, makes the max-mip and
+ * returns the grid (NULL before). si and hi must stay put until the end;
+ * b may move between calls. The grid equals render_sweep_build_tile's for
+ * any split. */
+typedef struct render_sweep_geom {
+    double gx0, gy0, gz0, sx, sy; /* the column lattice (world metres) */
+    int nx, ny;                   /* columns */
+} render_sweep_geom;
+typedef struct render_sweep_tile_build {
+    struct render_sweep *sw; /* the grid being built; NULL once ended */
+    const scene_inst *si;
+    render_sweep_geom g;
+    int row; /* post rows filled */
+} render_sweep_tile_build;
+vf_status render_sweep_tile_begin(arena *a, const scene_inst *si, const render_hf_inst *hi,
+                                  const double sun_dir[3], render_sweep_tile_build *b,
+                                  vf_err *e);
+int render_sweep_tile_rows(render_sweep_tile_build *b, int rows);
+struct render_sweep *render_sweep_tile_end(render_sweep_tile_build *b);
+
 /* A frame's tiles (render_opts.sweep_set). Grids' footprints must not
  * overlap, and each must lie on the lookup cells (a tile of level L covers
  * 2^L x 2^L cells of the finest tile size). */

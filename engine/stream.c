@@ -61,8 +61,9 @@ typedef struct window {
     int nx, ny;       /* the tile's own posts */
 } window;
 
-/* An inline load in progress (loaders = 0): prepared one bounded chunk at a
- * time (stream_slice), resumed where it stopped. */
+/* A load in progress, prepared one bounded chunk at a time and resumed
+ * where it stopped: by stream_slice (inline, loaders = 0) or by a loader
+ * thread, which waits at the loader gate between chunks. */
 typedef struct job {
     request rq;
     stream_chunk next; /* STREAM_CHUNK_NONE: no load in progress */
@@ -86,6 +87,9 @@ typedef struct job {
     double dz;
     float spacing[3];
     uint32_t chunks;         /* chunks this load took so far */
+    render_sweep_tile_build grid; /* the tile's sweep grid, built in GRID chunks */
+    int fetched;             /* the record is in the loader's buffer (a loader thread
+                                reads it before the first chunk, outside the gate) */
 } job;
 
 typedef struct loader {
@@ -97,8 +101,8 @@ typedef struct loader {
     uint8_t *rgb;
     int started;
     int lowered;        /* this thread has put itself at background priority */
-    uint64_t gate_seen; /* the gate's epoch at this loader's last phase start */
-    job jb; /* the inline loader's sliced load */
+    uint64_t gate_seen; /* the gate's epoch at this loader's last chunk start */
+    job jb; /* the load in progress */
 } loader;
 
 struct stream {
@@ -129,7 +133,7 @@ struct stream {
     /* queue */
     pthread_mutex_t mu;
     pthread_cond_t cv, idle, gate_cv;
-    int gated;           /* loader threads pause between phases while a frame renders */
+    int gated;           /* loader threads pause between chunks while a frame renders */
     int gate_closed;     /* a frame is rendering (stream_frame_gate) */
     uint64_t gate_epoch; /* openings so far */
     request *q;
@@ -147,8 +151,8 @@ struct stream {
     _Atomic uint64_t loads, errors;
     char last_error[160];
     uint32_t slice_rows;  /* inline loads: tile rows voxelized per band chunk */
-    uint64_t chunks_run;  /* inline chunks since creation */
     uint32_t last_chunks; /* chunks the last completed inline load took */
+    _Atomic uint64_t chunks; /* chunks run by every load (stream_chunks_run) */
     int sweep_tiles;      /* loaders build each tile's sweep grid (stream_desc.sweep_tiles) */
     double sun_dir[3];    /* the sun those grids are lit by: the frames' scenes' default */
 };
@@ -165,18 +169,6 @@ size_t stream_slot_bytes(const pack_info *pi, int sweep_tiles)
     return HDR_BYTES + pi->max_volume_bytes + 4096 +
            render_hf_inst_bytes((int)pi->tile, (int)pi->tile) + 256 +
            (sweep_tiles ? render_sweep_tile_bytes((int)pi->tile, (int)pi->tile) + 128 : 0);
-}
-
-/* The tile's sweep grid after its surface map (the slot is sized for it);
- * a tile without one keeps the frame on the ray path. */
-static void build_tile_sweep(stream *s, arena *out, slot_hdr *hd)
-{
-    hd->sw = NULL;
-    if (!s->sweep_tiles || !hd->hf.si)
-        return;
-    vf_err se;
-    if (render_sweep_build_tile(out, &hd->inst, &hd->hf, s->sun_dir, &hd->sw, &se) != VF_OK)
-        hd->sw = NULL;
 }
 
 /* Crops the columns [ci, ci + nx) x [cj, cj + ny) of a thin-sheet volume
@@ -594,10 +586,10 @@ static void set_error(stream *s, const char msg[160])
     pthread_mutex_unlock(&s->mu);
 }
 
-/* A phase boundary of a threaded load: while a frame renders (the gate is
+/* Before each chunk of a threaded load: while a frame renders (the gate is
  * closed) the loader waits here, so the frame has the cores to itself; but
- * every opening lets each loader start one phase, so a host that renders
- * back to back (no slack) still gets its tiles, one phase a frame. */
+ * every opening lets each loader start one chunk, so a host that renders
+ * back to back (no slack) still gets its tiles, one chunk a frame. */
 static void gate_wait(stream *s, loader *ld)
 {
     if (!s->gated)
@@ -609,7 +601,7 @@ static void gate_wait(stream *s, loader *ld)
     pthread_mutex_unlock(&s->mu);
 }
 
-/* Opens the gate (a new epoch: every waiting loader may start a phase).
+/* Opens the gate (a new epoch: every waiting loader may start a chunk).
  * Called with s->mu held. */
 static void gate_open_locked(stream *s)
 {
@@ -630,58 +622,7 @@ void stream_frame_gate(stream *s, int closed)
     pthread_mutex_unlock(&s->mu);
 }
 
-static void load_one(stream *s, loader *ld, const request *rq)
-{
-    const pack_info *pi = s->pi;
-    const pack_entry *en = &s->index[rq->id];
-    vf_err e;
-    err_clear(&e);
-    /* the read overlaps frames (the disk, not a core, is busy); the decode,
-     * the voxels, the map and the grid wait for the frame's slack */
-    vf_status st = s->read(s->user, en->offset, ld->buf, en->bytes, &e);
-    gate_wait(s, ld);
-    if (st == VF_OK)
-        st = pack_decode_tile(pi, en, ld->buf, en->bytes, ld->h, ld->rgb, &e);
-    if (st == VF_OK) {
-        slot_hdr *hd = rq->ref.data;
-        arena out;
-        arena_init(&out, (unsigned char *)rq->ref.data + HDR_BYTES,
-                   tile_ring_slot_bytes(s->ring) - HDR_BYTES, "slot");
-        arena_mark m = arena_get_mark(&ld->scratch);
-        st = stream_model_tile(pi, rq->level, rq->tx, rq->ty, ld->h, ld->rgb, &ld->scratch, &out,
-                               &hd->vol, &hd->inst, NULL, NULL, &e);
-        arena_rewind(&ld->scratch, m);
-        if (st == VF_OK) {
-            hd->inst.vol = &hd->vol;
-            hd->key = rq->ref.key;
-            memset(&hd->hf, 0, sizeof hd->hf);
-            /* the surface map after the voxels (the slot is sized for it);
-             * a tile without one is drawn through the volume path */
-            gate_wait(s, ld);
-            if (s->hf_thr > 0) {
-                vf_err he;
-                if (render_hf_build_inst(&out, &hd->inst, s->hf_thr, &hd->hf, &he) != VF_OK)
-                    memset(&hd->hf, 0, sizeof hd->hf);
-            }
-            gate_wait(s, ld);
-            build_tile_sweep(s, &out, hd);
-        }
-    }
-    if (st == VF_OK) {
-        tile_ring_publish(s->ring, &rq->ref);
-        atomic_fetch_add_explicit(&s->loads, 1, memory_order_relaxed);
-        return;
-    }
-    atomic_store_explicit(&s->failed[rq->id], 1, memory_order_relaxed);
-    atomic_fetch_add_explicit(&s->errors, 1, memory_order_relaxed);
-    char msg[160];
-    snprintf(msg, sizeof msg, "tile %u/%u/%u: %.100s", rq->level, rq->tx, rq->ty,
-             e.msg[0] ? e.msg : vf_status_str(st));
-    set_error(s, msg);
-    tile_ring_abandon(s->ring, &rq->ref);
-}
-
-/* ---- sliced inline loads ------------------------------------------------- *
+/* ---- sliced loads ------------------------------------------------------- *
  *
  * A tile is prepared in chunks: READ (the positioned read, CRC + decode, the
  * window copy, the window's vtm plan cut into nbands row tiles of about
@@ -690,8 +631,10 @@ static void load_one(stream *s, loader *ld, const request *rq)
  * staging), FINISH (the slot volume from the staging, its pyramid, the scene
  * instance) and MAP (the surface map; publish). vtm's row tiles of one plan
  * hold the plan's voxels (test_vtm: tiled_equals_untiled), and every band is
- * voxelized from the window's lowest voxel, so the slot is byte-identical to
- * load_one's (tests/test_stream.c: sliced_load_is_byte_identical). */
+ * voxelized from the window's lowest voxel, so the slot is byte-identical for
+ * any band count, and its voxels are stream_model_tile's
+ * (tests/test_stream.c: sliced_load_is_byte_identical). Loader threads and
+ * stream_slice run the same jobs, one per loader. */
 
 static void job_fail(stream *s, loader *ld, vf_status st, const vf_err *e)
 {
@@ -705,7 +648,8 @@ static void job_fail(stream *s, loader *ld, vf_status st, const vf_err *e)
     tile_ring_abandon(s->ring, &j->rq.ref);
     arena_rewind(&ld->scratch, j->mark);
     j->next = STREAM_CHUNK_NONE;
-    s->last_chunks = j->chunks;
+    if (s->nloaders == 0)
+        s->last_chunks = j->chunks;
 }
 
 static vf_status job_read(stream *s, loader *ld, vf_err *e)
@@ -713,7 +657,7 @@ static vf_status job_read(stream *s, loader *ld, vf_err *e)
     const pack_info *pi = s->pi;
     job *j = &ld->jb;
     const pack_entry *en = &s->index[j->rq.id];
-    vf_status st = s->read(s->user, en->offset, ld->buf, en->bytes, e);
+    vf_status st = j->fetched ? VF_OK : s->read(s->user, en->offset, ld->buf, en->bytes, e);
     if (st == VF_OK)
         st = pack_decode_tile(pi, en, ld->buf, en->bytes, ld->h, ld->rgb, e);
     if (st != VF_OK)
@@ -821,12 +765,8 @@ static vf_status job_band(loader *ld, vf_err *e)
      * itself): a slot written for the first time page-faults, ~1 ms per MB
      * measured, which would otherwise land in the FINISH chunk at once. */
     size_t cap = j->touch, share = cap / (size_t)j->nbands + 1;
-    size_t p0 = share * (size_t)j->band, p1 = p0 + share < cap ? p0 + share : cap;
-    volatile unsigned char *base = j->out.base;
-    for (size_t q = p0 & ~(size_t)4095; q < p1; q += 4096) {
-        unsigned char b = base[q];
-        base[q] = b;
-    }
+    size_t p0 = share * (size_t)j->band;
+    arena_prefault(&j->out, p0, p0 + share < cap ? p0 + share : cap);
     j->band++;
     return st;
 }
@@ -887,18 +827,44 @@ static vf_status job_finish(stream *s, loader *ld, vf_err *e)
 static void job_publish(stream *s, loader *ld)
 {
     job *j = &ld->jb;
+    arena_rewind(&ld->scratch, j->mark);
+    tile_ring_publish(s->ring, &j->rq.ref);
+    atomic_fetch_add_explicit(&s->loads, 1, memory_order_relaxed);
+    j->next = STREAM_CHUNK_NONE;
+    if (s->nloaders == 0)
+        s->last_chunks = j->chunks;
+}
+
+/* The MAP chunk: the tile's surface map after its voxels (the slot is
+ * sized for it; a tile without one is drawn through the volume path), then
+ * its sweep grid's layout, whose posts the GRID chunks fill (a tile without
+ * a grid keeps the frame on the ray path). Returns 1 when the load is
+ * published here (no grid to build). */
+static int job_map(stream *s, loader *ld)
+{
+    job *j = &ld->jb;
     slot_hdr *hd = j->rq.ref.data;
     if (s->hf_thr > 0) {
         vf_err he;
         if (render_hf_build_inst(&j->out, &hd->inst, s->hf_thr, &hd->hf, &he) != VF_OK)
             memset(&hd->hf, 0, sizeof hd->hf);
     }
-    build_tile_sweep(s, &j->out, hd);
-    arena_rewind(&ld->scratch, j->mark);
-    tile_ring_publish(s->ring, &j->rq.ref);
-    atomic_fetch_add_explicit(&s->loads, 1, memory_order_relaxed);
-    j->next = STREAM_CHUNK_NONE;
-    s->last_chunks = j->chunks;
+    hd->sw = NULL;
+    vf_err se;
+    if (s->sweep_tiles && hd->hf.si &&
+        render_sweep_tile_begin(&j->out, &hd->inst, &hd->hf, s->sun_dir, &j->grid, &se) == VF_OK)
+        return 0;
+    job_publish(s, ld);
+    return 1;
+}
+
+static void job_begin(loader *ld, int fetched)
+{
+    job *j = &ld->jb;
+    j->next = STREAM_CHUNK_READ;
+    j->chunks = 0;
+    j->fetched = fetched;
+    j->mark = arena_get_mark(&ld->scratch);
 }
 
 /* Starts the next queued load; 0 when the queue is empty. */
@@ -914,9 +880,7 @@ static int job_start(stream *s, loader *ld)
     s->qhead = (s->qhead + 1) % s->qcap;
     s->qlen--;
     pthread_mutex_unlock(&s->mu);
-    j->next = STREAM_CHUNK_READ;
-    j->chunks = 0;
-    j->mark = arena_get_mark(&ld->scratch);
+    job_begin(ld, 0);
     return 1;
 }
 
@@ -928,7 +892,7 @@ static int job_step(stream *s, loader *ld)
     err_clear(&e);
     vf_status st = VF_OK;
     j->chunks++;
-    s->chunks_run++;
+    atomic_fetch_add_explicit(&s->chunks, 1, memory_order_relaxed);
     switch (j->next) {
     case STREAM_CHUNK_READ:
         st = job_read(s, ld, &e);
@@ -951,6 +915,14 @@ static int job_step(stream *s, loader *ld)
         j->next = STREAM_CHUNK_MAP;
         break;
     case STREAM_CHUNK_MAP:
+        if (job_map(s, ld))
+            return 1;
+        j->next = STREAM_CHUNK_GRID;
+        break;
+    case STREAM_CHUNK_GRID:
+        if (render_sweep_tile_rows(&j->grid, (int)s->slice_rows) > 0)
+            break;
+        ((slot_hdr *)j->rq.ref.data)->sw = render_sweep_tile_end(&j->grid);
         job_publish(s, ld);
         return 1;
     default:
@@ -995,6 +967,11 @@ uint32_t stream_slice(stream *s, uint32_t chunks, uint32_t *loads_done)
 
 uint32_t stream_last_load_chunks(const stream *s) { return s->last_chunks; }
 
+uint64_t stream_chunks_run(const stream *s)
+{
+    return atomic_load_explicit(&s->chunks, memory_order_relaxed);
+}
+
 static void *loader_main(void *arg)
 {
     loader *ld = arg;
@@ -1013,13 +990,27 @@ static void *loader_main(void *arg)
             pthread_mutex_lock(&s->mu);
             continue;
         }
-        request rq = s->q[s->qhead];
+        job *j = &ld->jb;
+        j->rq = s->q[s->qhead];
         s->qhead = (s->qhead + 1) % s->qcap;
         s->qlen--;
         s->busy++;
         ld->gate_seen = s->gate_epoch; /* a load begun in a frame waits for its end */
         pthread_mutex_unlock(&s->mu);
-        load_one(s, ld, &rq);
+        /* The positioned read overlaps frames (it keeps the disk busy, not a
+         * core); every chunk after it waits for the frame's slack, so a frame
+         * that starts mid-load shares its cores with one chunk at most. */
+        const pack_entry *en = &s->index[j->rq.id];
+        vf_err e;
+        err_clear(&e);
+        vf_status st = s->read(s->user, en->offset, ld->buf, en->bytes, &e);
+        job_begin(ld, 1);
+        if (st != VF_OK)
+            job_fail(s, ld, st, &e);
+        else
+            do
+                gate_wait(s, ld);
+            while (!job_step(s, ld));
         pthread_mutex_lock(&s->mu);
         s->busy--;
         if (s->qlen == 0 && s->busy == 0)
@@ -1044,9 +1035,9 @@ static vf_status loader_init(stream *s, arena *a, loader *ld, vf_err *e)
     return arena_sub(a, &ld->scratch, stream_model_scratch_bytes(pi), "loader", e);
 }
 
-/* The sliced loads' staging: one tile's columns. Carved after the ring, so
- * the ring sits at the same place with and without it (tests compare slots
- * of a threaded and a sliced stream byte for byte). */
+/* A loader's staging: one tile's columns. Carved after the ring, so the
+ * ring sits at the same place for any loader count (tests compare slots of
+ * a threaded and an inline stream byte for byte). */
 static vf_status staging_init(stream *s, arena *a, job *j, vf_err *e)
 {
     const pack_info *pi = s->pi;
@@ -1074,8 +1065,8 @@ size_t stream_fixed_bytes(const stream_desc *d)
     size_t n = (size_t)pi->side * pi->side;
     size_t per_loader = pi->record_bytes + n * 4 + n * 3 + stream_model_scratch_bytes(pi) + 4 * 64;
     int nl = d->loaders > 0 ? d->loaders : 1;
-    if (d->loaders == 0) /* the sliced loads' staging */
-        per_loader += (size_t)pi->tile * pi->tile * 14 + staging_voxels(pi) * 4 + 5 * 64;
+    /* the sliced loads' staging */
+    per_loader += (size_t)pi->tile * pi->tile * 14 + staging_voxels(pi) * 4 + 5 * 64;
     size_t slots = d->slots ? d->slots : 65536;
     return 4096 + (size_t)pi->tile_count * 5 + 128 + PLAN_CAP * sizeof(need) + 64 +
            (size_t)nl * (per_loader + sizeof(loader) + 64) +
@@ -1116,8 +1107,8 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
     s->max_requests = d->max_requests ? d->max_requests : 8;
     s->lod_px = d->lod_px > 0 ? d->lod_px : 2;
     s->lookahead_s = d->lookahead_s == 0 ? 1.0 : d->lookahead_s;
-    s->slice_rows = d->slice_rows ? d->slice_rows : 4096 / pi->side;
-    s->slice_rows = !d->slice_rows && s->slice_rows < 16 ? 16 : s->slice_rows;
+    s->slice_rows = d->slice_rows ? d->slice_rows : 2048 / pi->side;
+    s->slice_rows = !d->slice_rows && s->slice_rows < 8 ? 8 : s->slice_rows;
     s->slice_rows = s->slice_rows > pi->side ? pi->side : s->slice_rows;
     if (s->slice_rows * STREAM_MAX_BANDS < pi->side)
         s->slice_rows = (pi->side + STREAM_MAX_BANDS - 1) / STREAM_MAX_BANDS;
@@ -1156,14 +1147,15 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
         s->slot_key[i] = TILE_KEY_NONE;
     atomic_init(&s->loads, 0);
     atomic_init(&s->errors, 0);
+    atomic_init(&s->chunks, 0);
     for (int i = 0; i < nl; i++) {
         vf_status st = loader_init(s, a, &s->loaders[i], e);
         if (st != VF_OK)
             return st;
     }
     vf_status st = tile_ring_create(a, slots, slot_bytes, &s->ring, e);
-    if (st == VF_OK && s->nloaders == 0)
-        st = staging_init(s, a, &s->loaders[0].jb, e);
+    for (int i = 0; i < nl && st == VF_OK; i++)
+        st = staging_init(s, a, &s->loaders[i].jb, e);
     if (st != VF_OK)
         return st;
     if (pthread_mutex_init(&s->mu, NULL) || pthread_cond_init(&s->cv, NULL) ||

@@ -26,12 +26,15 @@
  * marks the tile failed (not retried) and is reported in the stats; the
  * view keeps the coarser level.
  *
- * Loaders: `loaders` threads (their own, not the render pool, so a frame
- * never waits for I/O), or 0: loads run on the owner thread, in bounded
- * chunks (stream_slice: the read + decode, each band's measure, each band of
- * about slice_rows window rows voxelized, the slot's volume + pyramid, the
- * surface map), resumed where
- * they stopped; the frame loop runs them in the frame's slack.
+ * Loads run in bounded chunks (the read + decode, each band's measure, each
+ * band of about slice_rows window rows voxelized, the slot's volume +
+ * pyramid, the surface map), resumed where they stopped, on one of two
+ * kinds of worker. `loaders` threads (their own, not the render pool, so a
+ * frame never waits for I/O) do the positioned read at once and then wait
+ * at the loader gate before every chunk (stream_frame_gate), so a frame
+ * that starts mid-load shares its cores with one chunk per loader at most.
+ * Or 0: loads run on the owner thread (stream_slice); the frame loop runs
+ * them in the frame's slack.
  * stream_service runs whole loads
  * (deterministic; tests).
  *
@@ -70,15 +73,16 @@ typedef struct stream_desc {
     int loaders;           /* loader threads, 0 = stream_service only */
     int loader_priority;   /* 0 = background (plat_thread_background) from
                               stream_loaders_to_background on, 1 = normal */
-    int loader_gate;       /* loaders > 0: 0 = default: a loader thread pauses between the
-                              phases of a load (after the read; before the voxels, the
-                              map, the grid) while stream_frame_gate says a frame
-                              renders, taking one phase per opening at least; -1 = off */
+    int loader_gate;       /* loaders > 0: 0 = default: a loader thread pauses before
+                              every chunk of a load (the read goes on) while
+                              stream_frame_gate says a frame renders, taking one chunk
+                              per opening at least; -1 = off */
     uint32_t max_requests; /* loads outstanding (queued or loading) at most; 0 = 8 */
     double lod_px;         /* on-screen post size that asks for a finer level; 0 = 2 */
     double lookahead_s;    /* seconds of velocity to look ahead; 0 = 1, < 0 = none */
-    uint32_t slice_rows;   /* loaders = 0: record rows voxelized per chunk; 0 = 4096 /
-                              side, at least 16 */
+    uint32_t slice_rows;   /* rows a chunk voxelizes (window rows) or shades (sweep-grid
+                              post rows); 0 = 2048 / side, at least 8: chunks of about
+                              0.5 ms for a 128-post tile (docs/streaming.md) */
     float hf_threshold;    /* > 0: the loader also builds each tile's terrain surface map
                               (render_hf) for this density threshold, into the slot;
                               0 = no maps (stream_frame_hf gives NULL) */
@@ -160,7 +164,7 @@ vf_status stream_frame_sweep(stream *s, arena *frame, const scene *sc,
 void stream_end_frame(stream *s);
 
 /* The host's frame is rendering (closed = 1) or done (0): with loader_gate
- * on, loader threads hold their next phase while closed (see stream_desc).
+ * on, loader threads hold their next chunk while closed (see stream_desc).
  * Call from the frame's thread; a no-op without loader threads. */
 void stream_frame_gate(stream *s, int closed);
 
@@ -197,7 +201,10 @@ typedef enum stream_chunk {
     STREAM_CHUNK_MEASURE,  /* one band's z range (vtm_tile_measure) */
     STREAM_CHUNK_BAND,     /* vtm voxelizes one band of about slice_rows window rows */
     STREAM_CHUNK_FINISH,   /* the slot's volume, pyramid and scene instance */
-    STREAM_CHUNK_MAP,      /* the surface map; publish */
+    STREAM_CHUNK_MAP,      /* the surface map (and the sweep grid's layout); publish when
+                              the tile has no grid */
+    STREAM_CHUNK_GRID,     /* the sweep grid's posts, slice_rows post rows; publish after
+                              the last */
     STREAM_CHUNK_KINDS
 } stream_chunk;
 
@@ -212,6 +219,10 @@ stream_chunk stream_next_chunk(stream *s);
 
 /* Chunks the last completed inline load took (tests). */
 uint32_t stream_last_load_chunks(const stream *s);
+
+/* Chunks run by every load since stream_create, threaded or inline (any
+ * thread; tests, stats). */
+uint64_t stream_chunks_run(const stream *s);
 
 /* Waits until no request is queued or loading (tests, shutdown). */
 void stream_drain(stream *s);

@@ -356,6 +356,47 @@ START_TEST(loader_gate_holds_loads_during_frames)
 }
 END_TEST
 
+/* Loader threads wait at the gate before every chunk of a load, so a frame
+ * that closes it mid-load shares its cores with the chunk each loader is in,
+ * and no more: two loaders, closed a few chunks into a view's loads. */
+START_TEST(closed_gate_stops_loaders_within_a_chunk)
+{
+    stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 128, .loaders = 2,
+                     .loader_priority = 1, .max_requests = 512, .lookahead_s = -1,
+                     .slice_rows = 4};
+    stream *s;
+    vf_err e;
+    ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+    ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+    uint64_t primed = loads_of(s), c0 = stream_chunks_run(s);
+    ck_assert_uint_gt(c0, 0); /* the prime's loads ran in chunks too */
+    stream_view v = view_at(2560, -800, 1200, 0, -25);
+    scene sc;
+    stream_stats st;
+    arena_mark m = arena_get_mark(&a);
+    ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    arena_rewind(&a, m);
+    ck_assert_uint_gt(st.requested, 8);
+    uint64_t until = test_hang_deadline();
+    while (stream_chunks_run(s) < c0 + 3 && plat_now_ns() < until)
+        plat_sleep_until(plat_now_ns() + 100000u);
+    stream_frame_gate(s, 1);
+    uint64_t at = stream_chunks_run(s);
+    /* loads of 8 bands take ~19 chunks: most of the view's are still to run */
+    ck_assert_uint_lt(loads_of(s) - primed, st.requested / 2);
+    plat_sleep_until(plat_now_ns() + 200000000u); /* a long frame */
+    uint64_t after = stream_chunks_run(s);
+    ck_assert_msg(after - at <= 2, "%llu chunks ran in a closed frame (2 loaders: at most 2)",
+                  (unsigned long long)(after - at));
+    stream_frame_gate(s, 0);
+    stream_drain(s);
+    ck_assert_uint_eq(loads_of(s) - primed, st.requested);
+    ck_assert_uint_gt(stream_chunks_run(s), after + st.requested);
+    stream_destroy(s);
+}
+END_TEST
+
 /* The untiled level l (every record's own posts, decoded) voxelized as one
  * vtm tile with the stream's parameters, into a. */
 static void untiled_level(unsigned l, raster *er, raster *cr, vtm_plan *plan, volume *v)
@@ -670,9 +711,12 @@ START_TEST(slot_surface_maps_equal_a_fresh_build)
 END_TEST
 
 /* Sliced inline loads (loaders = 0, slice_rows 4: 8 bands per 32-post tile)
- * fill their slots byte for byte as the threaded loader's whole-window load
- * (stream_model_tile + the map): the same view on two streams carved at the
- * same arena place (so the same slot addresses), every slot compared. */
+ * fill their slots byte for byte as a loader thread's load of the window in
+ * one band (slice_rows = side: vtm's whole-window voxelization): the same
+ * view on two streams carved at the same arena place (so the same slot
+ * addresses), every slot compared. The one-band slots' voxels are in turn
+ * stream_model_tile's (the packer's model of a tile, which
+ * streamed_tile_voxels_equal_the_untiled_level checks against the level). */
 static uint32_t slice_until_idle(stream *s, uint32_t per_call, uint32_t *loads)
 {
     uint32_t chunks = 0, n, done;
@@ -683,6 +727,58 @@ static uint32_t slice_until_idle(stream *s, uint32_t per_call, uint32_t *loads)
         *loads += done;
     }
     return chunks;
+}
+
+/* Every tile the view draws from s holds stream_model_tile's voxels. */
+static void model_matches_slots(stream *s, const stream_view *v)
+{
+    arena_mark m = arena_get_mark(&a);
+    uint32_t S = pi.side;
+    float *h = arena_push_array(&a, (size_t)S * S, sizeof(float), 64);
+    uint8_t *rgb = arena_push_array(&a, (size_t)S * S, 3, 64);
+    arena scratch, slot, fr;
+    vf_err e;
+    ck_assert(h && rgb);
+    ck_assert_int_eq(arena_sub(&a, &scratch, stream_model_scratch_bytes(&pi), "scratch", &e),
+                     VF_OK);
+    ck_assert_int_eq(arena_sub(&a, &slot, stream_slot_bytes(&pi, 0), "slot", &e), VF_OK);
+    ck_assert_int_eq(arena_sub(&a, &fr, 1 << 20, "frame", &e), VF_OK);
+    scene sc;
+    stream_stats st;
+    ck_assert_int_eq(stream_begin_frame(s, v, &fr, &sc, &st, &e), VF_OK);
+    uint64_t keys[96];
+    uint32_t n = stream_last_drawn(s, keys, 96);
+    ck_assert_uint_eq(n, (uint32_t)sc.count);
+    ck_assert_uint_gt(n, 8);
+    for (uint32_t k = 0; k < n; k++) {
+        unsigned l = tile_key_level(keys[k]);
+        uint32_t tx = tile_key_x(keys[k]), ty = tile_key_y(keys[k]);
+        const pack_entry *en = &ix[pack_tile_id(&pi, l, tx, ty)];
+        ck_assert_int_eq(pack_decode_tile(&pi, en, pk.buf + en->offset, en->bytes, h, rgb, &e),
+                         VF_OK);
+        arena_rewind(&scratch, 0);
+        arena_rewind(&slot, 0);
+        volume ref;
+        scene_inst inst;
+        ck_assert_int_eq(stream_model_tile(&pi, l, tx, ty, h, rgb, &scratch, &slot, &ref, &inst,
+                                           NULL, NULL, &e),
+                         VF_OK);
+        const volume *got = sc.inst[k].vol;
+        ck_assert_int_eq(got->nx, ref.nx);
+        ck_assert_int_eq(got->ny, ref.ny);
+        ck_assert_int_eq(got->nz, ref.nz);
+        for (int c = 0; c < 3; c++)
+            ck_assert_double_eq(got->origin[c], ref.origin[c]);
+        long diffs = 0;
+        for (int j = 0; j < ref.ny; j++)
+            for (int i = 0; i < ref.nx; i++)
+                for (int z = 0; z < ref.nz; z++)
+                    diffs += volume_get(got, i, j, z) != volume_get(&ref, i, j, z);
+        ck_assert_msg(diffs == 0, "tile %u/%u/%u: %ld voxels differ from stream_model_tile", l,
+                      tx, ty, diffs);
+    }
+    stream_end_frame(s);
+    arena_rewind(&a, m);
 }
 
 START_TEST(sliced_load_is_byte_identical)
@@ -705,6 +801,7 @@ START_TEST(sliced_load_is_byte_identical)
         arena_rewind(&a, m2);
         memset(a.base + m2, 0x5A, region); /* no leftovers from the other pass */
         d.loaders = pass == 0 ? 1 : 0;
+        d.slice_rows = pass == 0 ? pi.side : 4;
         stream *s;
         vf_err e;
         ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
@@ -721,9 +818,10 @@ START_TEST(sliced_load_is_byte_identical)
         } else {
             uint32_t loads, chunks = slice_until_idle(s, 1, &loads);
             ck_assert_uint_eq(loads, st.requested);
-            /* read + measures + bands + finish + map; windows of <= 40 rows: <= 10 bands */
-            ck_assert_uint_ge(chunks, loads * 5);
-            ck_assert_uint_le(chunks, loads * (2 * 10 + 3));
+            /* read + measures + bands + finish + map + grid rows; windows of <= 40
+             * rows: <= 10 bands; the grid's 32 post rows, 4 a chunk: 8 */
+            ck_assert_uint_ge(chunks, loads * (5 + 8));
+            ck_assert_uint_le(chunks, loads * (2 * 10 + 3 + 8));
             ck_assert_uint_eq(stream_next_chunk(s), STREAM_CHUNK_NONE);
         }
         uint64_t got[96];
@@ -746,6 +844,8 @@ START_TEST(sliced_load_is_byte_identical)
                               tile_key_x(got[k]), tile_key_y(got[k]));
             tile_ring_release(stream_ring(s), &r);
         }
+        if (pass == 0)
+            model_matches_slots(s, &v);
         stream_destroy(s);
     }
     ck_assert_uint_gt(nres, 8);
@@ -840,6 +940,7 @@ int main(void)
     tcase_add_test(tc, failed_or_short_reads_keep_the_coarser_level);
     tcase_add_test(tc, threaded_loaders_publish);
     tcase_add_test(tc, loader_gate_holds_loads_during_frames);
+    tcase_add_test(tc, closed_gate_stops_loaders_within_a_chunk);
     tcase_add_test(tc, fallback_is_the_nearest_resident_ancestor);
     tcase_add_test(tc, streamed_tile_voxels_equal_the_untiled_level);
     tcase_add_test(tc, without_the_apron_a_tile_differs);

@@ -434,6 +434,54 @@ START_TEST(sparse_copy_builds_the_same_grid)
 }
 END_TEST
 
+/* A grid built a few post rows at a time (a stream loader's GRID chunks)
+ * equals the one-call build, for every split; before the last rows are in,
+ * end gives nothing. */
+START_TEST(stepped_build_equals_the_whole)
+{
+    fix f;
+    fix_make(&f);
+    vf_err e;
+    const scene_inst *si = &f.s1.inst[1];
+    const render_hf_inst *hi = &f.hf1->inst[1];
+    const render_sweep *ref = f.g1[1];
+    static const int steps[] = {1, 3, 7, 1000};
+    for (size_t n = 0; n < sizeof steps / sizeof steps[0]; n++) {
+        arena_mark m = arena_get_mark(&A);
+        render_sweep_tile_build b;
+        ck_assert_int_eq(render_sweep_tile_begin(&A, si, hi, f.s1.sun_dir, &b, &e), VF_OK);
+        ck_assert_ptr_null(render_sweep_tile_end(&b));
+        int left = b.sw->ny, calls = 0;
+        while (left > 0) {
+            render_sweep_tile_build moved = b; /* the state may move between calls */
+            int now = render_sweep_tile_rows(&moved, steps[n]);
+            ck_assert_int_eq(now, left > steps[n] ? left - steps[n] : 0);
+            left = now;
+            b = moved;
+            calls++;
+        }
+        ck_assert_int_eq(calls, (ref->ny + steps[n] - 1) / steps[n]);
+        const render_sweep *sw = render_sweep_tile_end(&b);
+        ck_assert_ptr_nonnull(sw);
+        ck_assert_int_eq(sw->nx, ref->nx);
+        ck_assert_int_eq(sw->ny, ref->ny);
+        size_t np = (size_t)sw->bw * (size_t)sw->bh;
+        ck_assert_int_eq(memcmp(sw->z, ref->z, np * sizeof(float)), 0);
+        ck_assert_int_eq(memcmp(sw->lit, ref->lit, np * sizeof(uint32_t)), 0);
+        ck_assert_int_eq(sw->levels, ref->levels);
+        for (int l = 0; l < sw->levels; l++)
+            ck_assert_int_eq(memcmp(sw->mx[l], ref->mx[l],
+                                    (size_t)sw->w[l] * (size_t)sw->h[l] * sizeof(float)),
+                             0);
+        ck_assert(sw->zmax == ref->zmax);
+        ck_assert_int_eq(memcmp(sw->sky, ref->sky, sizeof sw->sky), 0);
+        ck_assert_int_eq(render_sweep_tile_rows(&b, 1), 0); /* ended */
+        arena_rewind(&A, m);
+    }
+    fix_done(&f);
+}
+END_TEST
+
 START_TEST(build_refusals)
 {
     fix f;
@@ -475,6 +523,7 @@ int main(void)
     tcase_add_test(tc, thread_count_determinism);
     tcase_add_test(tc, no_allocation_per_frame);
     tcase_add_test(tc, sparse_copy_builds_the_same_grid);
+    tcase_add_test(tc, stepped_build_equals_the_whole);
     tcase_add_test(tc, build_refusals);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);

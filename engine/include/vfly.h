@@ -109,10 +109,11 @@ typedef struct vf_pack_desc {
                              at normal priority; see docs/streaming.md), 1 = normal
                              priority throughout */
     int loader_gate;      /* 0 = default: while vf_engine_frame renders, loader threads
-                             finish the phase they are in and wait (reads go on), so a
-                             frame has the cores; each frame's end lets every loader
-                             start one phase at least, even when frames come back to
-                             back; -1 = off (loaders run through frames) */
+                             finish the chunk of a load they are in (2 ms at most,
+                             docs/streaming.md) and wait (reads go on), so a frame has
+                             the cores; each frame's end lets every loader start one
+                             chunk at least, even when frames come back to back;
+                             -1 = off (loaders run through frames) */
     int coherent;         /* terrain surface-map fast path (render_hf, maps built by the
                              loaders into the ring slots): 0 = default (on), 1 = on,
                              -1 = off (every tile through the volume path) */
