@@ -4,7 +4,7 @@
  * tools/cmd_NAME.c, where argv[0] is the subcommand's name. It returns the
  * process exit status (0 ok, 1 failure, 2 usage). Failures print exactly one
  * line `vfly: FILE: what is wrong` (or `vfly: what is wrong`) on stderr, via
- * cli_fail. Register new commands in the table in tools/vfly.c. */
+ * cli_fail. Register new commands in the table in tools/cli.c. */
 #ifndef VF_CLI_H
 #define VF_CLI_H
 
@@ -13,6 +13,23 @@
 #include "err.h"
 
 typedef int (*cli_cmd_fn)(int argc, char **argv);
+
+/* One registered subcommand: its name, its function, and the line
+ * `vfly help` prints beside it. */
+typedef struct cli_command {
+    const char *name;
+    cli_cmd_fn fn;
+    const char *summary;
+} cli_command;
+
+/* The subcommands in `vfly help` order, ended by an entry whose name is NULL. */
+extern const cli_command cli_commands[];
+
+/* The command called name, or NULL. */
+const cli_command *cli_find_command(const char *name);
+
+/* vfly's main: argv[0] is the program, argv[1] the subcommand (or help). */
+int cli_main(int argc, char **argv);
 
 /* Prints "vfly: MSG" (printf-style) on stderr; returns 1. */
 int cli_fail(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
