@@ -49,6 +49,25 @@ const cli_command *cli_find_command(const char *name)
     return NULL;
 }
 
+static int is_help(const char *s)
+{
+    return !strcmp(s, "--help") || !strcmp(s, "-h");
+}
+
+int cli_help(int argc, char **argv, const char *usage)
+{
+    int asked = 0;
+    for (int i = 1; i < argc && !asked; i++)
+        asked = is_help(argv[i]);
+    if (!asked)
+        return 0;
+    const cli_command *c = argc > 0 ? cli_find_command(argv[0]) : NULL;
+    printf("%s\n", usage);
+    if (c)
+        printf("\n%s\n", c->summary);
+    return 1;
+}
+
 static int usage(FILE *to)
 {
     fputs("usage: vfly COMMAND [ARGS]\n\ncommands:\n", to);
@@ -62,8 +81,21 @@ int cli_main(int argc, char **argv)
 {
     if (argc < 2)
         return usage(stderr);
-    if (!strcmp(argv[1], "-h") || !strcmp(argv[1], "--help") || !strcmp(argv[1], "help"))
-        return usage(stdout);
+    if (is_help(argv[1]) || !strcmp(argv[1], "help")) {
+        if (argc == 2 || is_help(argv[2]) || !strcmp(argv[2], "help"))
+            return usage(stdout);
+        if (argc > 3) {
+            cli_fail("%s: one COMMAND at most, got '%s' and '%s'", argv[1], argv[2], argv[3]);
+            return 2;
+        }
+        const cli_command *c = cli_find_command(argv[2]);
+        if (!c) {
+            cli_fail("%s: unknown command '%s' (try 'vfly help')", argv[1], argv[2]);
+            return 2;
+        }
+        char *args[] = {(char *)c->name, (char *)"--help", NULL};
+        return c->fn(2, args);
+    }
     const cli_command *c = cli_find_command(argv[1]);
     if (c)
         return c->fn(argc - 1, argv + 1);

@@ -28,8 +28,23 @@ extern const cli_command cli_commands[];
 /* The command called name, or NULL. */
 const cli_command *cli_find_command(const char *name);
 
-/* vfly's main: argv[0] is the program, argv[1] the subcommand (or help). */
+/* vfly's main: argv[0] is the program, argv[1] the subcommand. `vfly help`,
+ * `--help` or `-h` print the command list on stdout (exit 0); `vfly help
+ * NAME` (or --help/-h NAME) prints NAME's --help; an unknown NAME exits 2. */
 int cli_main(int argc, char **argv);
+
+/* A command's --help. Every command starts with
+ *     if (cli_help(argc, argv, USAGE))
+ *         return 0;
+ * before it parses anything, where USAGE is its one usage string
+ * ("usage: vfly NAME ...", a synopsis of every option on one line), the same
+ * string its usage errors print. When any of argv[1..argc-1] is exactly
+ * "--help" or "-h", wherever it stands (first, after other options, even in
+ * an option's value position), it prints usage and the command's summary
+ * from cli_commands on stdout and returns 1; else it returns 0. Only whole
+ * arguments count: "--help=x" or "-hx" are not help; a file named -h is
+ * given as ./-h. `vfly help NAME` runs the command with argv {NAME, "--help"}. */
+int cli_help(int argc, char **argv, const char *usage);
 
 /* Prints "vfly: MSG" (printf-style) on stderr; returns 1. */
 int cli_fail(const char *fmt, ...) __attribute__((format(printf, 1, 2)));

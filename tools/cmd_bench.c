@@ -863,8 +863,14 @@ static int parse_list(const char *s, int *out, int max, int *n)
     return *n > 0 ? 0 : -1;
 }
 
+#define USAGE                                                                                      \
+    "usage: vfly bench [--threads 1,2,4] [--repeat N] [--out DIR] "                                \
+    "[--only vtm,vtr,cva,quality,accuracy] [--quick] [--data DIR]"
+
 int cmd_bench(int argc, char **argv)
 {
+    if (cli_help(argc, argv, USAGE))
+        return 0;
     static bench b; /* large result table: keep it off the stack */
     memset(&b, 0, sizeof b);
     b.cpus = plat_cpu_count();
@@ -900,9 +906,7 @@ int cmd_bench(int argc, char **argv)
             if (b.repeat == 5)
                 b.repeat = 3;
         } else {
-            fputs("usage: vfly bench [--threads 1,2,4] [--repeat N] [--out DIR] "
-                  "[--only vtm,vtr,cva,quality,accuracy] [--quick] [--data DIR]\n",
-                  stderr);
+            fputs(USAGE "\n", stderr);
             return 2;
         }
     }

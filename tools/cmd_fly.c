@@ -41,6 +41,14 @@ int cmd_fly(int argc, char **argv);
 #define DEFAULT_COLOR "assets/jacksboro_color_403x344_rgb_planar.raw"
 #define DEFAULT_PATH "assets/default.path"
 
+#define USAGE                                                                                      \
+    "usage: vfly fly [INPUT] [--color FILE] [--path FILE] [--size WxH] [--fps HZ] [--frames N] "   \
+    "[--budget-ms MS] [--window] [--vsync] [--dump FILE.y4m|FILE.raw|FILE.png|-] "                 \
+    "[--stats FILE.csv] [--png FILE] [--arena-mb MB] [--threads N] [--loaders N] "                 \
+    "[--quality fast|balanced|high|reference] [--tile N] [--fov DEG] [--coherent on|off] "         \
+    "[--resident auto|off] [--tile-sweep on|off] [--loader-priority background|normal] "           \
+    "[--loader-gate on|off] [--pin on|off]"
+
 typedef struct fd_src {
     int fd;
 } fd_src;
@@ -212,6 +220,8 @@ typedef struct freecam {
 
 int cmd_fly(int argc, char **argv)
 {
+    if (cli_help(argc, argv, USAGE))
+        return 0;
     opts o;
     int rc = parse(argc, argv, &o);
     if (rc)

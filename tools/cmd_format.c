@@ -19,15 +19,19 @@
 
 int cmd_format(int argc, char **argv);
 
+#define USAGE                                                                                      \
+    "usage: vfly format --elev FILE [--color FILE] --out DIR [--elev-offset M] [--raw SPEC] "      \
+    "[--color-raw SPEC] [--verbatim] [--threads N]"
+
 static int usage(void)
 {
-    return cli_fail("format: usage: vfly format --elev FILE [--color FILE] --out DIR "
-                    "[--elev-offset M] [--raw SPEC] [--color-raw SPEC] [--verbatim]") +
-           1;
+    return cli_fail("format: " USAGE) + 1;
 }
 
 int cmd_format(int argc, char **argv)
 {
+    if (cli_help(argc, argv, USAGE))
+        return 0;
     const char *elev = NULL, *color = NULL, *dir = NULL;
     load_opts eo = {0}, co = {0};
     double offset = 0;

@@ -12,6 +12,8 @@
 
 int cmd_info(int argc, char **argv);
 
+#define USAGE "usage: vfly info FILE [--raw WxH:TYPE[:le|be][:planar|interleaved]] [--threads N]"
+
 static void key(const char *k, double v, int digits)
 {
     char b[64];
@@ -20,6 +22,8 @@ static void key(const char *k, double v, int digits)
 
 int cmd_info(int argc, char **argv)
 {
+    if (cli_help(argc, argv, USAGE))
+        return 0;
     const char *path = NULL;
     load_opts opt = {0};
     for (int i = 1; i < argc; i++) {
@@ -29,15 +33,14 @@ int cmd_info(int argc, char **argv)
             if (cli_parse_threads(argv[++i]) < 0)
                 return 2;
         } else if (argv[i][0] == '-' && argv[i][1]) {
-            return cli_fail("info: unknown option '%s' (usage: vfly info FILE [--raw SPEC])",
-                            argv[i]) + 1;
+            return cli_fail("info: unknown option '%s' (" USAGE ")", argv[i]) + 1;
         } else if (!path)
             path = argv[i];
         else
-            return cli_fail("info: one FILE only (usage: vfly info FILE [--raw SPEC])") + 1;
+            return cli_fail("info: one FILE only (" USAGE ")") + 1;
     }
     if (!path)
-        return cli_fail("info: usage: vfly info FILE [--raw WxH:TYPE[:le|be][:planar|interleaved]]") + 1;
+        return cli_fail("info: " USAGE) + 1;
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "info"))
         return 1;

@@ -682,14 +682,18 @@ static int write_plots(const model_run *m, const char *dir)
 
 /* ---- command ---------------------------------------------------------------- */
 
+#define USAGE "usage: vfly model FILE.csv [--fit report|lsq] [--plot DIR] [--threads N]"
+
 static int usage(void)
 {
-    fputs("usage: vfly model FILE.csv [--fit report|lsq] [--plot DIR] [--threads N]\n", stderr);
+    fputs(USAGE "\n", stderr);
     return 2;
 }
 
 int cmd_model(int argc, char **argv)
 {
+    if (cli_help(argc, argv, USAGE))
+        return 0;
     const char *path = NULL, *plot = NULL;
     int report = 0;
     for (int i = 1; i < argc; i++) {
@@ -706,10 +710,6 @@ int cmd_model(int argc, char **argv)
         } else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
             if (cli_parse_threads(argv[++i]) < 0) /* accepted; the fits are serial */
                 return 1;
-        } else if (!strcmp(argv[i], "-h") || !strcmp(argv[i], "--help")) {
-            fputs("usage: vfly model FILE.csv [--fit report|lsq] [--plot DIR] [--threads N]\n",
-                  stdout);
-            return 0;
         } else if (argv[i][0] == '-' && argv[i][1]) {
             cli_fail("model: unknown or incomplete option '%s'", argv[i]);
             return usage();

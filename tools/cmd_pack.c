@@ -21,6 +21,10 @@ int cmd_pack(int argc, char **argv);
 
 #define MAX_INPUTS 64
 
+#define USAGE                                                                                      \
+    "usage: vfly pack INPUT... [--color FILE] [--tile N] [--splat SIGMA] [--threads N] "           \
+    "--out FILE.vfp"
+
 static vf_status fd_write(void *user, uint64_t off, const void *buf, size_t len, vf_err *e)
 {
     int fd = *(int *)user;
@@ -88,6 +92,8 @@ static int mosaic(raster *in, int n, const char **names, arena *a, raster *out)
 
 int cmd_pack(int argc, char **argv)
 {
+    if (cli_help(argc, argv, USAGE))
+        return 0;
     const char *names[MAX_INPUTS], *out = NULL, *color = NULL;
     int n = 0;
     uint32_t tile = 128;
@@ -118,8 +124,7 @@ int cmd_pack(int argc, char **argv)
         }
     }
     if (!n || !out) {
-        fputs("usage: vfly pack INPUT... [--color FILE] [--tile N] [--splat SIGMA] --out FILE.vfp\n",
-              stderr);
+        fputs(USAGE "\n", stderr);
         return 2;
     }
     if (color && n > 1)

@@ -13,6 +13,8 @@
 
 int cmd_probe(int argc, char **argv);
 
+#define USAGE "usage: vfly probe FILE COL ROW [COL ROW ...] [--raw SPEC] [--threads N]"
+
 static int parse_index(const char *s, long *v)
 {
     char *end;
@@ -23,6 +25,8 @@ static int parse_index(const char *s, long *v)
 
 int cmd_probe(int argc, char **argv)
 {
+    if (cli_help(argc, argv, USAGE))
+        return 0;
     const char *path = NULL;
     load_opts opt = {0};
     long pts[2 * 4096];
@@ -44,7 +48,7 @@ int cmd_probe(int argc, char **argv)
         }
     }
     if (!path || np == 0)
-        return cli_fail("probe: usage: vfly probe FILE COL ROW [COL ROW ...] [--raw SPEC]") + 1;
+        return cli_fail("probe: " USAGE) + 1;
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "probe"))
         return 1;

@@ -169,6 +169,8 @@ static int cmp_double(const void *a, const void *b)
 
 int cmd_render(int argc, char **argv)
 {
+    if (cli_help(argc, argv, USAGE))
+        return 0;
     const char *input = NULL, *color = NULL, *out = NULL, *quality = "balanced";
     const char *interp = NULL;
     int w = 0, h = 0, have_eye = 0, have_look = 0, have_up = 0, threads = -2, repeat = 1;

@@ -5,10 +5,14 @@
 
 int cmd_version(int argc, char **argv);
 
+#define USAGE "usage: vfly version"
+
 int cmd_version(int argc, char **argv)
 {
-    (void)argc;
-    (void)argv;
+    if (cli_help(argc, argv, USAGE))
+        return 0;
+    if (argc > 1)
+        return cli_fail("version: unexpected argument '%s' (" USAGE ")", argv[1]) + 1;
     puts("vfly 0.1");
     return 0;
 }

@@ -68,6 +68,8 @@ static void tile_to_vol8(const volume *v, uint8_t *slc, uint8_t *tex)
 
 int cmd_voxelize(int argc, char **argv)
 {
+    if (cli_help(argc, argv, USAGE))
+        return 0;
     const char *elev_path = NULL, *color_path = NULL, *out = NULL;
     vtm_params prm;
     memset(&prm, 0, sizeof prm);

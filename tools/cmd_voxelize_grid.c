@@ -117,6 +117,8 @@ static int write_scene(const char *scene_path, const char *base_path, const char
 
 int cmd_voxelize_grid(int argc, char **argv)
 {
+    if (cli_help(argc, argv, USAGE))
+        return 0;
     const char *in = NULL, *out = NULL, *media = NULL, *tex = NULL, *scene_path = NULL;
     const char *scene_base = NULL, *scalar = NULL, *name = "cloud";
     cva_desc d;
