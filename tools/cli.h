@@ -4,7 +4,7 @@
  * tools/cmd_NAME.c, where argv[0] is the subcommand's name. It returns the
  * process exit status (0 ok, 1 failure, 2 usage). Failures print exactly one
  * line `vfly: FILE: what is wrong` (or `vfly: what is wrong`) on stderr, via
- * cli_fail. Register new commands in the table in tools/vfly.c. */
+ * cli_fail. Register new commands in the table in tools/cli.c. */
 #ifndef VF_CLI_H
 #define VF_CLI_H
 
@@ -13,6 +13,38 @@
 #include "err.h"
 
 typedef int (*cli_cmd_fn)(int argc, char **argv);
+
+/* One registered subcommand: its name, its function, and the line
+ * `vfly help` prints beside it. */
+typedef struct cli_command {
+    const char *name;
+    cli_cmd_fn fn;
+    const char *summary;
+} cli_command;
+
+/* The subcommands in `vfly help` order, ended by an entry whose name is NULL. */
+extern const cli_command cli_commands[];
+
+/* The command called name, or NULL. */
+const cli_command *cli_find_command(const char *name);
+
+/* vfly's main: argv[0] is the program, argv[1] the subcommand. `vfly help`,
+ * `--help` or `-h` print the command list on stdout (exit 0); `vfly help
+ * NAME` (or --help/-h NAME) prints NAME's --help; an unknown NAME exits 2. */
+int cli_main(int argc, char **argv);
+
+/* A command's --help. Every command starts with
+ *     if (cli_help(argc, argv, USAGE))
+ *         return 0;
+ * before it parses anything, where USAGE is its one usage string
+ * ("usage: vfly NAME ...", a synopsis of every option on one line), the same
+ * string its usage errors print. When any of argv[1..argc-1] is exactly
+ * "--help" or "-h", wherever it stands (first, after other options, even in
+ * an option's value position), it prints usage and the command's summary
+ * from cli_commands on stdout and returns 1; else it returns 0. Only whole
+ * arguments count: "--help=x" or "-hx" are not help; a file named -h is
+ * given as ./-h. `vfly help NAME` runs the command with argv {NAME, "--help"}. */
+int cli_help(int argc, char **argv, const char *usage);
 
 /* Prints "vfly: MSG" (printf-style) on stderr; returns 1. */
 int cli_fail(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
