@@ -82,7 +82,7 @@ typedef struct job {
     int32_t *lo, *top;       /* top INT32_MIN: empty column */
     uint16_t *n;
     uint32_t *off;
-    uint32_t *vox;
+    uint32_t *vox;           /* in the slot itself, where FINISH's volume puts its voxels */
     size_t stored, cap;
     double dz;
     float spacing[3];
@@ -652,6 +652,12 @@ static void job_fail(stream *s, loader *ld, vf_status st, const vf_err *e)
         s->last_chunks = j->chunks;
 }
 
+/* Voxels a tile holds at most (its volume's bytes bound them). */
+static size_t staging_voxels(const pack_info *pi)
+{
+    return (size_t)(pi->max_volume_bytes / sizeof(uint32_t)) + 1;
+}
+
 static vf_status job_read(stream *s, loader *ld, vf_err *e)
 {
     const pack_info *pi = s->pi;
@@ -686,6 +692,12 @@ static vf_status job_read(stream *s, loader *ld, vf_err *e)
     j->est = 0;
     arena_init(&j->out, (unsigned char *)j->rq.ref.data + HDR_BYTES,
                tile_ring_slot_bytes(s->ring) - HDR_BYTES, "slot");
+    /* The bands stage the voxels at the slot's start: the sparse volume FINISH
+     * carves there first puts its voxel array at that very place (volume.c:
+     * voxels, then the column tables), so no copy. The slot holds the
+     * largest tile's volume (max_volume_bytes), so cap voxels fit. */
+    j->vox = (uint32_t *)(void *)j->out.base;
+    j->cap = staging_voxels(pi);
     return VF_OK;
 }
 
@@ -792,7 +804,8 @@ static vf_status job_finish(stream *s, loader *ld, vf_err *e)
     vf_status st = volume_create_sparse(&j->out, nx, ny, (int)(zhi - zlo), j->stored, &v, e);
     if (st != VF_OK)
         return st;
-    memcpy(v.vox, j->vox, j->stored * sizeof(uint32_t));
+    if (v.vox != j->vox) /* another layout: the column tables follow the voxels */
+        memmove(v.vox, j->vox, j->stored * sizeof(uint32_t));
     for (size_t d = 0; d < cols; d++) {
         v.col_off[d] = j->off[d];
         v.col_lo[d] = (uint16_t)(j->lo[d] - zlo);
@@ -1020,8 +1033,6 @@ static void *loader_main(void *arg)
     return NULL;
 }
 
-static size_t staging_voxels(const pack_info *pi);
-
 static vf_status loader_init(stream *s, arena *a, loader *ld, vf_err *e)
 {
     const pack_info *pi = s->pi;
@@ -1035,28 +1046,21 @@ static vf_status loader_init(stream *s, arena *a, loader *ld, vf_err *e)
     return arena_sub(a, &ld->scratch, stream_model_scratch_bytes(pi), "loader", e);
 }
 
-/* A loader's staging: one tile's columns. Carved after the ring, so the
- * ring sits at the same place for any loader count (tests compare slots of
- * a threaded and an inline stream byte for byte). */
+/* A loader's staging: one tile's column tables (the voxels go straight
+ * into the slot, job_read). Carved after the ring, so the ring sits at the
+ * same place for any loader count (tests compare slots of a threaded and an
+ * inline stream byte for byte). */
 static vf_status staging_init(stream *s, arena *a, job *j, vf_err *e)
 {
     const pack_info *pi = s->pi;
     size_t cols = (size_t)pi->tile * pi->tile;
-    j->cap = staging_voxels(pi);
     j->lo = arena_push_array(a, cols, sizeof(int32_t), 64);
     j->top = arena_push_array(a, cols, sizeof(int32_t), 64);
     j->n = arena_push_array(a, cols, sizeof(uint16_t), 64);
     j->off = arena_push_array(a, cols, sizeof(uint32_t), 64);
-    j->vox = arena_push_array(a, j->cap, sizeof(uint32_t), 64);
-    if (!j->lo || !j->top || !j->n || !j->off || !j->vox)
+    if (!j->lo || !j->top || !j->n || !j->off)
         return err_set(e, VF_ERR_NOMEM, "stream loader staging: %s", a->error);
     return VF_OK;
-}
-
-/* Voxels a tile holds at most (its volume's bytes bound them). */
-static size_t staging_voxels(const pack_info *pi)
-{
-    return (size_t)(pi->max_volume_bytes / sizeof(uint32_t)) + 1;
 }
 
 size_t stream_fixed_bytes(const stream_desc *d)
@@ -1065,8 +1069,8 @@ size_t stream_fixed_bytes(const stream_desc *d)
     size_t n = (size_t)pi->side * pi->side;
     size_t per_loader = pi->record_bytes + n * 4 + n * 3 + stream_model_scratch_bytes(pi) + 4 * 64;
     int nl = d->loaders > 0 ? d->loaders : 1;
-    /* the sliced loads' staging */
-    per_loader += (size_t)pi->tile * pi->tile * 14 + staging_voxels(pi) * 4 + 5 * 64;
+    /* the loader's staging: a tile's column tables */
+    per_loader += (size_t)pi->tile * pi->tile * 14 + 4 * 64;
     size_t slots = d->slots ? d->slots : 65536;
     return 4096 + (size_t)pi->tile_count * 5 + 128 + PLAN_CAP * sizeof(need) + 64 +
            (size_t)nl * (per_loader + sizeof(loader) + 64) +

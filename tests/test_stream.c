@@ -356,6 +356,26 @@ START_TEST(loader_gate_holds_loads_during_frames)
 }
 END_TEST
 
+/* What each loader thread adds to the stream's fixed memory: its record
+ * buffer, the decoded posts, the voxelizer's scratch and a tile's column
+ * tables; the voxels stage in the slot itself, so a small arena (a pack 50x
+ * larger) keeps its slots. */
+START_TEST(loader_memory_is_bounded)
+{
+    stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 64, .loaders = 1};
+    size_t one = stream_fixed_bytes(&d);
+    d.loaders = 2;
+    size_t two = stream_fixed_bytes(&d);
+    size_t side2 = (size_t)pi.side * pi.side, tile2 = (size_t)pi.tile * pi.tile;
+    /* + 16 KB for the loader's own state (its job, vtm's band table) */
+    size_t bound = pi.record_bytes + side2 * 7 + stream_model_scratch_bytes(&pi) + tile2 * 14 +
+                   16384;
+    ck_assert_uint_gt(pi.max_volume_bytes, 16384); /* a voxel staging would not fit in it */
+    ck_assert_uint_gt(two, one);
+    ck_assert_uint_le(two - one, bound);
+}
+END_TEST
+
 /* Loader threads wait at the gate before every chunk of a load, so a frame
  * that closes it mid-load shares its cores with the chunk each loader is in,
  * and no more: two loaders, closed a few chunks into a view's loads. */
@@ -941,6 +961,7 @@ int main(void)
     tcase_add_test(tc, threaded_loaders_publish);
     tcase_add_test(tc, loader_gate_holds_loads_during_frames);
     tcase_add_test(tc, closed_gate_stops_loaders_within_a_chunk);
+    tcase_add_test(tc, loader_memory_is_bounded);
     tcase_add_test(tc, fallback_is_the_nearest_resident_ancestor);
     tcase_add_test(tc, streamed_tile_voxels_equal_the_untiled_level);
     tcase_add_test(tc, without_the_apron_a_tile_differs);
