@@ -9,6 +9,7 @@ passed=0; failed=0; bad=""
 for t in "$@"; do
     name=$(basename "$t")
     log="$build/tests/$name.log"
+    t0=$(date +%s)
     if "$t" >"$log" 2>&1; then
         status=ok
     else
@@ -16,7 +17,7 @@ for t in "$@"; do
     fi
     # Check's own summary line, e.g. "100%: Checks: 12, Failures: 0, Errors: 0"
     summary=$(grep -E '^[0-9]+%: Checks: ' "$log" | tail -n 1)
-    echo "$name: $summary"
+    echo "$name: $summary ($(( $(date +%s) - t0 )) s)"
     n=$(echo "$summary" | sed -n 's/.*Checks: \([0-9]*\), Failures: \([0-9]*\), Errors: \([0-9]*\).*/\1 \2 \3/p')
     if [ -n "$n" ]; then
         set -- $n "$@"
