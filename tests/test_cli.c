@@ -14,47 +14,23 @@
 #include <unistd.h>
 
 #include "cli.h"
+#include "testutil.h"
 
 typedef struct run_out {
     int rc;
     char out[16384], err[16384];
 } run_out;
 
-/* Reads what fd holds (from offset 0) into buf, NUL-terminated. */
-static void slurp(int fd, char *buf, size_t cap)
-{
-    ssize_t n = pread(fd, buf, cap - 1, 0);
-    buf[n > 0 ? n : 0] = 0;
-    close(fd);
-}
-
 /* Runs fn(argc, argv) with stdout and stderr each captured into r. */
 static void run(cli_cmd_fn fn, int argc, const char **args, run_out *r)
 {
-    char o[] = "/tmp/vf_cli_outXXXXXX", e[] = "/tmp/vf_cli_errXXXXXX";
-    int fo = mkstemp(o), fe = mkstemp(e);
-    ck_assert(fo >= 0 && fe >= 0);
-    unlink(o);
-    unlink(e);
     char *argv[16];
     ck_assert_int_lt(argc, 16);
     for (int i = 0; i < argc; i++)
         argv[i] = (char *)args[i];
     argv[argc] = NULL;
-    fflush(stdout);
-    fflush(stderr);
-    int so = dup(1), se = dup(2);
-    dup2(fo, 1);
-    dup2(fe, 2);
-    r->rc = fn(argc, argv);
-    fflush(stdout);
-    fflush(stderr);
-    dup2(so, 1);
-    dup2(se, 2);
-    close(so);
-    close(se);
-    slurp(fo, r->out, sizeof r->out);
-    slurp(fe, r->err, sizeof r->err);
+    ck_assert_uint_eq(sizeof r->out, sizeof r->err);
+    r->rc = test_run_split(fn, argc, argv, r->out, r->err, sizeof r->out);
 }
 
 static int count_lines(const char *s)

@@ -212,44 +212,20 @@ typedef struct run_out {
     char *out, *err;
 } run_out;
 
-static char *slurp_fd(int fd)
-{
-    off_t n = lseek(fd, 0, SEEK_END);
-    char *buf = malloc((size_t)n + 1);
-    ck_assert_ptr_nonnull(buf);
-    ck_assert_int_eq(pread(fd, buf, (size_t)n, 0), n);
-    buf[n] = 0;
-    close(fd);
-    return buf;
-}
-
 /* Runs cmd_model in-process with stdout and stderr captured. */
 static run_out run_model(int argc, const char **args)
 {
-    char o[] = "/tmp/vf_model_outXXXXXX", r[] = "/tmp/vf_model_errXXXXXX";
-    int fo = mkstemp(o), fe = mkstemp(r);
-    ck_assert(fo >= 0 && fe >= 0);
-    unlink(o);
-    unlink(r);
-    fflush(stdout);
-    fflush(stderr);
-    int so = dup(1), se = dup(2);
-    dup2(fo, 1);
-    dup2(fe, 2);
     char *argv[16];
     argv[0] = (char *)"model";
     for (int i = 0; i < argc; i++)
         argv[i + 1] = (char *)args[i];
     run_out res;
-    res.rc = cmd_model(argc + 1, argv);
-    fflush(stdout);
-    fflush(stderr);
-    dup2(so, 1);
-    dup2(se, 2);
-    close(so);
-    close(se);
-    res.out = slurp_fd(fo);
-    res.err = slurp_fd(fe);
+    size_t cap = (size_t)1 << 20;
+    res.out = malloc(cap);
+    res.err = malloc(cap);
+    ck_assert(res.out && res.err);
+    res.rc = test_run_split(cmd_model, argc + 1, argv, res.out, res.err, cap);
+    ck_assert_int_ge(res.rc, 0);
     return res;
 }
 

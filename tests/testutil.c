@@ -91,32 +91,69 @@ int test_under_tsan(void)
     return t && *t && *t != '0';
 }
 
-int test_run_captured(int (*cmd)(int, char **), int argc, char **argv, int with_stderr, char *out,
-                      size_t cap)
+/* Runs cmd with stdout on fd_out and stderr on fd_err (-1: left alone;
+ * fd_out: merged in order). */
+static int run_redirected(int (*cmd)(int, char **), int argc, char **argv, int fd_out, int fd_err)
 {
-    char tmpl[] = "/tmp/vfly_test_XXXXXX";
-    int fd = mkstemp(tmpl);
-    if (fd < 0 || cap < 1)
-        return -1;
-    unlink(tmpl);
     fflush(stdout);
     fflush(stderr);
-    int so = dup(1), se = with_stderr ? dup(2) : -1;
-    dup2(fd, 1);
-    if (with_stderr)
-        dup2(fd, 2);
+    int so = dup(1), se = fd_err >= 0 ? dup(2) : -1;
+    dup2(fd_out, 1);
+    if (fd_err >= 0)
+        dup2(fd_err, 2);
     int rc = cmd(argc, argv);
     fflush(stdout);
     fflush(stderr);
     dup2(so, 1);
     close(so);
-    if (with_stderr) {
+    if (se >= 0) {
         dup2(se, 2);
         close(se);
     }
-    ssize_t n = pread(fd, out, cap - 1, 0);
-    out[n > 0 ? n : 0] = 0;
+    return rc;
+}
+
+/* A scratch file, already unlinked; -1 on failure. */
+static int scratch_fd(void)
+{
+    char tmpl[] = "/tmp/vfly_test_XXXXXX";
+    int fd = mkstemp(tmpl);
+    if (fd >= 0)
+        unlink(tmpl);
+    return fd;
+}
+
+/* What fd holds from offset 0 into buf (NUL-terminated); closes fd. */
+static void read_back(int fd, char *buf, size_t cap)
+{
+    ssize_t n = pread(fd, buf, cap - 1, 0);
+    buf[n > 0 ? n : 0] = 0;
     close(fd);
+}
+
+int test_run_captured(int (*cmd)(int, char **), int argc, char **argv, int with_stderr, char *out,
+                      size_t cap)
+{
+    int fd = cap >= 1 ? scratch_fd() : -1;
+    if (fd < 0)
+        return -1;
+    int rc = run_redirected(cmd, argc, argv, fd, with_stderr ? fd : -1);
+    read_back(fd, out, cap);
+    return rc;
+}
+
+int test_run_split(int (*cmd)(int, char **), int argc, char **argv, char *out, char *err,
+                   size_t cap)
+{
+    int fo = cap >= 1 ? scratch_fd() : -1, fe = fo >= 0 ? scratch_fd() : -1;
+    if (fe < 0) {
+        if (fo >= 0)
+            close(fo);
+        return -1;
+    }
+    int rc = run_redirected(cmd, argc, argv, fo, fe);
+    read_back(fo, out, cap);
+    read_back(fe, err, cap);
     return rc;
 }
 

@@ -41,4 +41,9 @@ int test_under_tsan(void);
 int test_run_captured(int (*cmd)(int, char **), int argc, char **argv, int with_stderr, char *out,
                       size_t cap);
 
+/* The same with stdout into out and stderr into err, apart (each NUL-
+ * terminated, at most cap - 1 bytes). */
+int test_run_split(int (*cmd)(int, char **), int argc, char **argv, char *out, char *err,
+                   size_t cap);
+
 #endif
