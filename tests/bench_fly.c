@@ -214,6 +214,12 @@ static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int
     (void)n;
     uint8_t *px = malloc((size_t)w * h * 3);
     double *t = malloc(sizeof(double) * (size_t)frames);
+    /* the host's buffer, written once before the first frame, as a host's
+     * would have been: its first-touch page faults (~340 on the caller's
+     * rows at 1280x720) are not the engine's. Not 0: malloc + memset 0 may
+     * become calloc, which leaves the pages untouched. */
+    if (px)
+        memset(px, 0x40, (size_t)w * h * 3);
     vf_framebuffer fb = {px, w, h, (size_t)w * 3};
     vf_frame_stats st = {0};
     double dt = 1.0 / 60;

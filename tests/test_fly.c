@@ -378,6 +378,53 @@ START_TEST(load_waits_at_normal_priority_then_loaders_yield)
 }
 END_TEST
 
+/* The memory every frame writes (the render context with the sweep's
+ * sample buffer, the low-resolution frame, the frame arena) is committed at
+ * load: a host that has written its own framebuffer once takes (almost) no
+ * page faults in its first streamed frame. Jobs inline (threads 0), so the
+ * caller's count is the frame's. Without arena_prefault in
+ * vf_engine_load_pack: hundreds (the 640x360 sweep buffer alone is ~1 MB). */
+static long thread_faults(void)
+{
+    struct rusage ru;
+    ck_assert_int_eq(getrusage(RUSAGE_THREAD, &ru), 0);
+    return ru.ru_minflt + ru.ru_majflt;
+}
+
+START_TEST(first_frame_takes_no_page_faults)
+{
+    pack_info pi;
+    packer_mem m = fly_rig_pack(512, 64, 0, &pi);
+    faulty src = {&m, 0, 0, 0};
+    void *mem;
+    vf_engine *e = fly_rig_engine(&mem, 96u << 20, 0, VF_QUALITY_BALANCED);
+    enum { W = 640, H = 360 };
+    vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 1, .max_width = W,
+                       .max_height = H, .resident = -1}; /* streamed frames, swept */
+    ck_assert_int_eq(vf_engine_load_pack(e, &pd), VF_OK);
+    uint8_t *px = malloc((size_t)W * H * 3);
+    ck_assert_ptr_nonnull(px);
+    memset(px, 0x40, (size_t)W * H * 3); /* the host's buffer, written once (not 0: calloc) */
+    vf_framebuffer fb = {px, W, H, (size_t)W * 3};
+    double eye[3] = {2560, -600, 900}, fwd[3] = {0, 1, -0.3}, up[3] = {0, 0, 1};
+    ck_assert_int_eq(vf_engine_set_camera(e, eye, fwd, up, 60, NULL), VF_OK);
+    vf_frame_stats st;
+    long f0 = thread_faults();
+    ck_assert_int_eq(vf_engine_frame(e, &fb, 1e5, &st), VF_OK);
+    long faults = thread_faults() - f0;
+    ck_assert_int_eq(st.swept, 1);
+    ck_assert_uint_gt(st.tiles_drawn, 0);
+    /* TSan writes shadow memory for every word the frame first touches: its
+     * pages fault whatever the engine committed */
+    if (!test_under_tsan())
+        ck_assert_msg(faults <= 32, "the first frame took %ld page faults", faults);
+    vf_engine_destroy(e);
+    free(px);
+    free(mem);
+    free(m.buf);
+}
+END_TEST
+
 START_TEST(two_engines_one_process)
 {
     pack_info pi;
@@ -599,6 +646,7 @@ int main(void)
     tcase_add_test(tc, coherent_flight_matches_volume_path);
     tcase_add_test(tc, fault_injected_pack_keeps_flying);
     tcase_add_test(tc, load_waits_at_normal_priority_then_loaders_yield);
+    tcase_add_test(tc, first_frame_takes_no_page_faults);
     tcase_add_test(tc, two_engines_one_process);
     tcase_add_test(tc, pack_command_and_sim_loop);
     tcase_add_test(tc, window_under_xvfb_shows_terrain);

@@ -312,6 +312,10 @@ int cmd_fly(int argc, char **argv)
         rc = cli_fail("fly: %s", ta.error);
         goto done;
     }
+    /* written once now, so the first frames do not pay the page faults of
+     * the tool arena's lazily committed pages */
+    memset(fbmem, 0, fb_bytes);
+    memset(times, 0, (size_t)cap * sizeof(double));
     plat_dump dump = {.fd = -1};
     if (o.dump && plat_dump_open(&dump, o.dump, o.w, o.h, (int)lround(o.fps), &e) != VF_OK) {
         rc = cli_fail_err(&e);

@@ -56,6 +56,11 @@ int main(int argc, char **argv)
     vf_terrain_info ti;
     vf_engine_terrain(eng, &ti);
     uint8_t *fb_mem = malloc((size_t)w * h * 3); /* the host's buffer, allocated once */
+    if (!fb_mem)
+        return 1;
+    /* written once now, so the first frame does not pay its page faults
+     * (not 0: malloc + memset 0 may become calloc, which does not touch) */
+    memset(fb_mem, 0x40, (size_t)w * h * 3);
     vf_framebuffer fb = {fb_mem, w, h, (size_t)w * 3};
     /* the body: position, heading, speed; a 60 Hz tick */
     const double dt = 1.0 / 60;
