@@ -28,6 +28,7 @@
 
 #define PLAN_CAP 4096 /* needed tiles tracked per frame */
 #define STREAM_MAX_BANDS 64 /* bands per sliced load */
+#define GATE_CHUNKS STREAM_GATE_CHUNKS
 
 typedef struct slot_hdr {
     volume vol;
@@ -101,7 +102,8 @@ typedef struct loader {
     uint8_t *rgb;
     int started;
     int lowered;        /* this thread has put itself at background priority */
-    uint64_t gate_seen; /* the gate's epoch at this loader's last chunk start */
+    uint64_t gate_seen;    /* the gate's epoch at this loader's last chunk start */
+    uint32_t epoch_chunks; /* chunks this loader started in that epoch */
     job jb; /* the load in progress */
 } loader;
 
@@ -588,16 +590,26 @@ static void set_error(stream *s, const char msg[160])
 
 /* Before each chunk of a threaded load: while a frame renders (the gate is
  * closed) the loader waits here, so the frame has the cores to itself; but
- * every opening lets each loader start one chunk, so a host that renders
- * back to back (no slack) still gets its tiles, one chunk a frame. */
+ * every opening (a new epoch) lets each loader start GATE_CHUNKS chunks in
+ * all, open or closed, so a host that renders back to back (no slack) still
+ * gets its tiles, GATE_CHUNKS chunks a frame (~2 ms). A host with slack
+ * spends that allowance in the slack: the frame that closes the gate then
+ * waits for nothing but the chunk in flight. */
 static void gate_wait(stream *s, loader *ld)
 {
     if (!s->gated)
         return;
     pthread_mutex_lock(&s->mu);
-    while (s->gate_closed && ld->gate_seen == s->gate_epoch && !s->stop)
+    for (;;) {
+        if (ld->gate_seen != s->gate_epoch) {
+            ld->gate_seen = s->gate_epoch;
+            ld->epoch_chunks = 0;
+        }
+        if (!s->gate_closed || ld->epoch_chunks < GATE_CHUNKS || s->stop)
+            break;
         pthread_cond_wait(&s->gate_cv, &s->mu);
-    ld->gate_seen = s->gate_epoch;
+    }
+    ld->epoch_chunks++;
     pthread_mutex_unlock(&s->mu);
 }
 
@@ -1008,7 +1020,10 @@ static void *loader_main(void *arg)
         s->qhead = (s->qhead + 1) % s->qcap;
         s->qlen--;
         s->busy++;
-        ld->gate_seen = s->gate_epoch; /* a load begun in a frame waits for its end */
+        if (ld->gate_seen != s->gate_epoch) { /* idle since an earlier opening: a load */
+            ld->gate_seen = s->gate_epoch;    /* begun in a frame waits for its end */
+            ld->epoch_chunks = GATE_CHUNKS;
+        }
         pthread_mutex_unlock(&s->mu);
         /* The positioned read overlaps frames (it keeps the disk busy, not a
          * core); every chunk after it waits for the frame's slack, so a frame

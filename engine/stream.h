@@ -75,8 +75,8 @@ typedef struct stream_desc {
                               stream_loaders_to_background on, 1 = normal */
     int loader_gate;       /* loaders > 0: 0 = default: a loader thread pauses before
                               every chunk of a load (the read goes on) while
-                              stream_frame_gate says a frame renders, taking one chunk
-                              per opening at least; -1 = off */
+                              stream_frame_gate says a frame renders, after its
+                              STREAM_GATE_CHUNKS chunks per opening; -1 = off */
     uint32_t max_requests; /* loads outstanding (queued or loading) at most; 0 = 8 */
     double lod_px;         /* on-screen post size that asks for a finer level; 0 = 2 */
     double lookahead_s;    /* seconds of velocity to look ahead; 0 = 1, < 0 = none */
@@ -219,6 +219,10 @@ stream_chunk stream_next_chunk(stream *s);
 
 /* Chunks the last completed inline load took (tests). */
 uint32_t stream_last_load_chunks(const stream *s);
+
+/* Chunks a loader thread may start per opening of the loader gate, even
+ * while it is closed again (stream_frame_gate). */
+#define STREAM_GATE_CHUNKS 4
 
 /* Chunks run by every load since stream_create, threaded or inline (any
  * thread; tests, stats). */

@@ -377,11 +377,20 @@ START_TEST(loader_memory_is_bounded)
 END_TEST
 
 /* Loader threads wait at the gate before every chunk of a load, so a frame
- * that closes it mid-load shares its cores with the chunk each loader is in,
- * and no more: two loaders, closed a few chunks into a view's loads. */
+ * that closes it mid-load shares its cores with the chunk the loader is in,
+ * and no more, once the loader has spent its allowance of
+ * STREAM_GATE_CHUNKS for the opening; each opening grants it afresh, even
+ * when the gate closes again at once (frames back to back). */
+static void wait_chunks(stream *s, uint64_t n)
+{
+    uint64_t until = test_hang_deadline();
+    while (stream_chunks_run(s) < n && plat_now_ns() < until)
+        plat_sleep_until(plat_now_ns() + 100000u);
+}
+
 START_TEST(closed_gate_stops_loaders_within_a_chunk)
 {
-    stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 128, .loaders = 2,
+    stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 128, .loaders = 1,
                      .loader_priority = 1, .max_requests = 512, .lookahead_s = -1,
                      .slice_rows = 4};
     stream *s;
@@ -398,21 +407,25 @@ START_TEST(closed_gate_stops_loaders_within_a_chunk)
     stream_end_frame(s);
     arena_rewind(&a, m);
     ck_assert_uint_gt(st.requested, 8);
-    uint64_t until = test_hang_deadline();
-    while (stream_chunks_run(s) < c0 + 3 && plat_now_ns() < until)
-        plat_sleep_until(plat_now_ns() + 100000u);
+    /* past this opening's allowance, then a long closed frame */
+    wait_chunks(s, c0 + STREAM_GATE_CHUNKS + 2);
     stream_frame_gate(s, 1);
     uint64_t at = stream_chunks_run(s);
-    /* loads of 8 bands take ~19 chunks: most of the view's are still to run */
+    /* loads of 8 bands take ~27 chunks: most of the view's are still to run */
     ck_assert_uint_lt(loads_of(s) - primed, st.requested / 2);
-    plat_sleep_until(plat_now_ns() + 200000000u); /* a long frame */
+    plat_sleep_until(plat_now_ns() + 200000000u);
     uint64_t after = stream_chunks_run(s);
-    ck_assert_msg(after - at <= 2, "%llu chunks ran in a closed frame (2 loaders: at most 2)",
+    ck_assert_msg(after - at <= 1, "%llu chunks started in a closed frame (at most 1)",
                   (unsigned long long)(after - at));
+    /* a frame's end and the next frame's start at once: the allowance */
+    stream_frame_gate(s, 0);
+    stream_frame_gate(s, 1);
+    wait_chunks(s, after + STREAM_GATE_CHUNKS);
+    plat_sleep_until(plat_now_ns() + 100000000u);
+    ck_assert_uint_eq(stream_chunks_run(s), after + STREAM_GATE_CHUNKS);
     stream_frame_gate(s, 0);
     stream_drain(s);
     ck_assert_uint_eq(loads_of(s) - primed, st.requested);
-    ck_assert_uint_gt(stream_chunks_run(s), after + st.requested);
     stream_destroy(s);
 }
 END_TEST

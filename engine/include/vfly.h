@@ -111,8 +111,8 @@ typedef struct vf_pack_desc {
     int loader_gate;      /* 0 = default: while vf_engine_frame renders, loader threads
                              finish the chunk of a load they are in (2 ms at most,
                              docs/streaming.md) and wait (reads go on), so a frame has
-                             the cores; each frame's end lets every loader start one
-                             chunk at least, even when frames come back to back;
+                             the cores; each frame's end lets every loader start 4
+                             chunks (~2 ms) in all, even when frames come back to back;
                              -1 = off (loaders run through frames) */
     int coherent;         /* terrain surface-map fast path (render_hf, maps built by the
                              loaders into the ring slots): 0 = default (on), 1 = on,
