@@ -195,6 +195,39 @@ START_TEST(usage_errors_stay_on_stderr)
 }
 END_TEST
 
+/* Numbers are read whole and checked: a tile that is not a power of two in
+ * 8..1024, trailing junk, a field of view out of 1..170 degrees are usage
+ * errors that name the option, before any file is opened. */
+START_TEST(numeric_options_are_checked_whole)
+{
+    static struct {
+        const char *opt, *value;
+        const char *argv[8];
+    } cases[] = {
+        {"--tile", "abc", {"pack", "in.dem", "--tile", "abc", "--out", "x.vfp", NULL}},
+        {"--tile", "96", {"pack", "in.dem", "--tile", "96", "--out", "x.vfp", NULL}},
+        {"--tile", "-8", {"pack", "in.dem", "--tile", "-8", "--out", "x.vfp", NULL}},
+        {"--tile", "2048", {"pack", "in.dem", "--tile", "2048", "--out", "x.vfp", NULL}},
+        {"--tile", "64x", {"fly", "--tile", "64x", NULL}},
+        {"--fov", "abc", {"fly", "--fov", "abc", NULL}},
+        {"--fov", "0", {"fly", "--fov", "0", NULL}},
+        {"--fov", "60deg", {"fly", "--fov", "60deg", NULL}},
+    };
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        int argc = 0;
+        while (cases[k].argv[argc])
+            argc++;
+        run_out r;
+        run(cli_find_command(cases[k].argv[0])->fn, argc, cases[k].argv, &r);
+        char how[64];
+        snprintf(how, sizeof how, "vfly %s %s %s", cases[k].argv[0], cases[k].opt,
+                 cases[k].value);
+        assert_one_line_error(&r, cases[k].opt, how);
+        ck_assert_msg(strstr(r.err, cases[k].value) != NULL, "%s: the value is not named", how);
+    }
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("cli");
@@ -206,6 +239,7 @@ int main(void)
     tcase_add_test(tc, help_lists_commands);
     tcase_add_test(tc, help_unknown_command);
     tcase_add_test(tc, usage_errors_stay_on_stderr);
+    tcase_add_test(tc, numeric_options_are_checked_whole);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);

@@ -3,6 +3,7 @@
 #include "cli.h"
 
 #include "arena.h"
+#include "pack.h"
 #include "plat.h"
 
 #include <errno.h>
@@ -101,6 +102,20 @@ int cli_main(int argc, char **argv)
         return c->fn(argc - 1, argv + 1);
     cli_fail("unknown command '%s' (try 'vfly help')", argv[1]);
     return 2;
+}
+
+int cli_parse_tile(const char *cmd, const char *s, unsigned *out)
+{
+    char *end;
+    errno = 0;
+    long v = strtol(s, &end, 10);
+    if (end == s || *end || errno || v < PACK_MIN_TILE || v > PACK_MAX_TILE || (v & (v - 1))) {
+        cli_fail("%s: --tile expects a power of two in %d..%d, got '%s'", cmd, PACK_MIN_TILE,
+                 PACK_MAX_TILE, s);
+        return 2;
+    }
+    *out = (unsigned)v;
+    return 0;
 }
 
 int cli_fail(const char *fmt, ...)

@@ -55,6 +55,11 @@ int cli_fail_err(const vf_err *e);
 /* Parses --threads N: N >= 0, or "auto"; returns -1 (and prints) when bad. */
 int cli_parse_threads(const char *s);
 
+/* Parses a pack's --tile for command cmd: the whole string, a power of two
+ * in PACK_MIN_TILE..PACK_MAX_TILE (8..1024). Returns 0, or prints
+ * "vfly: CMD: --tile expects ..." and returns 2 (a usage error). */
+int cli_parse_tile(const char *cmd, const char *s, unsigned *out);
+
 /* Parses "WxH" (both in [1, max]); returns 0 on success. */
 int cli_parse_size(const char *s, int max, int *w, int *h);
 

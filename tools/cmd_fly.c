@@ -182,9 +182,14 @@ static int parse(int argc, char **argv, opts *o)
             if (two_way(v, "on", 1, "off", 0, &o->pin))
                 return cli_fail("fly: --pin expects on|off, got '%s'", v) + 1;
         } else if (!strcmp(a, "--tile")) {
-            o->tile = (int)strtol(v, &end, 10);
+            unsigned t;
+            if (cli_parse_tile("fly", v, &t))
+                return 2;
+            o->tile = (int)t;
         } else if (!strcmp(a, "--fov")) {
             o->fov = strtod(v, &end);
+            if (*end || !(o->fov >= 1 && o->fov <= 170))
+                return cli_fail("fly: --fov expects degrees in 1..170, got '%s'", v) + 1;
         } else if (!strcmp(a, "--threads")) {
             o->threads = cli_parse_threads(v);
             if (o->threads < 0)

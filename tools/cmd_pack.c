@@ -104,7 +104,10 @@ int cmd_pack(int argc, char **argv)
         } else if (!strcmp(argv[i], "--color") && i + 1 < argc) {
             color = argv[++i];
         } else if (!strcmp(argv[i], "--tile") && i + 1 < argc) {
-            tile = (uint32_t)strtoul(argv[++i], NULL, 10);
+            unsigned t;
+            if (cli_parse_tile("pack", argv[++i], &t))
+                return 2;
+            tile = t;
         } else if (!strcmp(argv[i], "--splat") && i + 1 < argc) {
             char *end;
             sigma = strtod(argv[++i], &end);
