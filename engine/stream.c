@@ -28,7 +28,6 @@
 
 #define PLAN_CAP 4096 /* needed tiles tracked per frame */
 #define STREAM_MAX_BANDS 64 /* bands per sliced load */
-#define GATE_CHUNKS STREAM_GATE_CHUNKS
 
 typedef struct slot_hdr {
     volume vol;
@@ -590,11 +589,11 @@ static void set_error(stream *s, const char msg[160])
 
 /* Before each chunk of a threaded load: while a frame renders (the gate is
  * closed) the loader waits here, so the frame has the cores to itself; but
- * every opening (a new epoch) lets each loader start GATE_CHUNKS chunks in
- * all, open or closed, so a host that renders back to back (no slack) still
- * gets its tiles, GATE_CHUNKS chunks a frame (~2 ms). A host with slack
- * spends that allowance in the slack: the frame that closes the gate then
- * waits for nothing but the chunk in flight. */
+ * every opening (a new epoch) lets each loader start STREAM_GATE_CHUNKS
+ * chunks in all, open or closed, so a host that renders back to back (no
+ * slack) still gets its tiles, that many chunks a frame (~2 ms). A host with
+ * slack spends the allowance in the slack: the frame that closes the gate
+ * then waits for nothing but the chunk in flight. */
 static void gate_wait(stream *s, loader *ld)
 {
     if (!s->gated)
@@ -605,7 +604,7 @@ static void gate_wait(stream *s, loader *ld)
             ld->gate_seen = s->gate_epoch;
             ld->epoch_chunks = 0;
         }
-        if (!s->gate_closed || ld->epoch_chunks < GATE_CHUNKS || s->stop)
+        if (!s->gate_closed || ld->epoch_chunks < STREAM_GATE_CHUNKS || s->stop)
             break;
         pthread_cond_wait(&s->gate_cv, &s->mu);
     }
@@ -639,9 +638,13 @@ void stream_frame_gate(stream *s, int closed)
  * A tile is prepared in chunks: READ (the positioned read, CRC + decode, the
  * window copy, the window's vtm plan cut into nbands row tiles of about
  * slice_rows rows), MEASURE x nbands (each band's z range), BAND x nbands
- * (vtm voxelizes one band; the tile's columns in it go to the job's
- * staging), FINISH (the slot volume from the staging, its pyramid, the scene
- * instance) and MAP (the surface map; publish). vtm's row tiles of one plan
+ * (vtm voxelizes one band; its voxels are staged in the slot, their column
+ * tables in the loader's staging), FINISH (the slot volume around the staged
+ * voxels, its pyramid, the scene instance), MAP (the surface map and the
+ * sweep grid's layout; publish when the tile gets no grid) and GRID (the
+ * grid's posts, slice_rows rows a chunk; publish after the last). A loader
+ * thread does the positioned read before READ, outside the gate (fetched).
+ * vtm's row tiles of one plan
  * hold the plan's voxels (test_vtm: tiled_equals_untiled), and every band is
  * voxelized from the window's lowest voxel, so the slot is byte-identical for
  * any band count, and its voxels are stream_model_tile's
@@ -874,8 +877,7 @@ static int job_map(stream *s, loader *ld)
         if (render_hf_build_inst(&j->out, &hd->inst, s->hf_thr, &hd->hf, &he) != VF_OK)
             memset(&hd->hf, 0, sizeof hd->hf);
     }
-    hd->sw = NULL;
-    vf_err se;
+    vf_err se; /* hd->sw is NULL since FINISH */
     if (s->sweep_tiles && hd->hf.si &&
         render_sweep_tile_begin(&j->out, &hd->inst, &hd->hf, s->sun_dir, &j->grid, &se) == VF_OK)
         return 0;
@@ -892,6 +894,15 @@ static void job_begin(loader *ld, int fetched)
     j->mark = arena_get_mark(&ld->scratch);
 }
 
+/* The queue's oldest request, taken off (s->mu held, qlen > 0). */
+static request queue_pop_locked(stream *s)
+{
+    request rq = s->q[s->qhead];
+    s->qhead = (s->qhead + 1) % s->qcap;
+    s->qlen--;
+    return rq;
+}
+
 /* Starts the next queued load; 0 when the queue is empty. */
 static int job_start(stream *s, loader *ld)
 {
@@ -900,10 +911,7 @@ static int job_start(stream *s, loader *ld)
         pthread_mutex_unlock(&s->mu);
         return 0;
     }
-    job *j = &ld->jb;
-    j->rq = s->q[s->qhead];
-    s->qhead = (s->qhead + 1) % s->qcap;
-    s->qlen--;
+    ld->jb.rq = queue_pop_locked(s);
     pthread_mutex_unlock(&s->mu);
     job_begin(ld, 0);
     return 1;
@@ -1016,13 +1024,11 @@ static void *loader_main(void *arg)
             continue;
         }
         job *j = &ld->jb;
-        j->rq = s->q[s->qhead];
-        s->qhead = (s->qhead + 1) % s->qcap;
-        s->qlen--;
+        j->rq = queue_pop_locked(s);
         s->busy++;
         if (ld->gate_seen != s->gate_epoch) { /* idle since an earlier opening: a load */
             ld->gate_seen = s->gate_epoch;    /* begun in a frame waits for its end */
-            ld->epoch_chunks = GATE_CHUNKS;
+            ld->epoch_chunks = STREAM_GATE_CHUNKS;
         }
         pthread_mutex_unlock(&s->mu);
         /* The positioned read overlaps frames (it keeps the disk busy, not a
