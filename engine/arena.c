@@ -5,8 +5,27 @@
  * The block belongs to whoever called arena_init; the arena never frees it. */
 #include "arena.h"
 
+#include <stdatomic.h>
 #include <stdio.h>
 #include <string.h>
+
+void arena_fault_arm(arena_fault *f, long n)
+{
+    atomic_store_explicit(&f->fired, 0, memory_order_relaxed);
+    atomic_store_explicit(&f->left, n > 0 ? n : 0, memory_order_relaxed);
+}
+
+/* 1 when this push is the armed one. The load keeps a disarmed countdown
+ * from being decremented below zero on every push. */
+static int fault_fires(arena_fault *f)
+{
+    if (atomic_load_explicit(&f->left, memory_order_relaxed) <= 0)
+        return 0;
+    if (atomic_fetch_sub_explicit(&f->left, 1, memory_order_relaxed) != 1)
+        return 0;
+    atomic_fetch_add_explicit(&f->fired, 1, memory_order_relaxed);
+    return 1;
+}
 
 void arena_init(arena *a, void *mem, size_t size, const char *name)
 {
@@ -27,6 +46,11 @@ void *arena_push(arena *a, size_t size, size_t align)
         align = 1;
     if ((align & (align - 1)) != 0 || align > 4096) {
         snprintf(a->error, sizeof a->error, "%s: bad alignment %zu", a->name, align);
+        return NULL;
+    }
+    if (a->fault && fault_fires(a->fault)) {
+        snprintf(a->error, sizeof a->error, "%s: %zu bytes requested: injected fault", a->name,
+                 size);
         return NULL;
     }
     /* Align the address, not the offset: base is only 64-byte aligned. */
@@ -75,6 +99,7 @@ vf_status arena_sub(arena *a, arena *child, size_t size, const char *name, vf_er
                        size, a->error);
     }
     arena_init(child, mem, size, name);
+    child->fault = a->fault;
     return VF_OK;
 }
 

@@ -13,6 +13,20 @@
 
 #include "err.h"
 
+/* Fault injection for tests (as SQLite's faultsim): a countdown shared by an
+ * arena and every sub-arena carved from it after it is set. Armed with n, the
+ * n-th push counted from then fails once, as if the arena were full, with the
+ * message "injected fault"; later pushes succeed again, so a path that went on
+ * after a failure instead of returning shows up. Pushes on any thread count
+ * (relaxed atomics: the count only needs to be exact when one thread pushes). */
+typedef struct arena_fault {
+    _Atomic long left;  /* pushes until the failing one; <= 0 = disarmed */
+    _Atomic long fired; /* failures injected since armed */
+} arena_fault;
+
+/* Arms f so that the n-th push from now fails (n >= 1); n <= 0 disarms. */
+void arena_fault_arm(arena_fault *f, long n);
+
 typedef struct arena {
     unsigned char *base;
     size_t cap;
@@ -20,6 +34,8 @@ typedef struct arena {
     size_t high;          /* high-water mark of used */
     const char *name;     /* static string, for reports */
     char error[96];       /* last exhaustion, "" when none */
+    arena_fault *fault;   /* tests only: NULL, or the countdown this arena and its
+                             later sub-arenas share (arena_fault_arm) */
 } arena;
 
 /* Starts an arena over [mem, mem+size). mem is aligned up to 64 bytes. */

@@ -151,6 +151,8 @@ struct stream {
     uint32_t nlvl;
     _Atomic uint64_t loads, errors;
     char last_error[160];
+    vf_status last_status; /* last_error's status (a load that ran out of memory
+                              is VF_ERR_NOMEM, not a read error) */
     uint32_t slice_rows;  /* inline loads: tile rows voxelized per band chunk */
     uint32_t last_chunks; /* chunks the last completed inline load took */
     _Atomic uint64_t chunks; /* chunks run by every load (stream_chunks_run) */
@@ -579,9 +581,10 @@ static void sort_needs(need *a, uint32_t n)
 
 /* ---- loaders ------------------------------------------------------------ */
 
-static void set_error(stream *s, const char msg[160])
+static void set_error(stream *s, vf_status st, const char msg[160])
 {
     pthread_mutex_lock(&s->mu);
+    s->last_status = st;
     memcpy(s->last_error, msg, sizeof s->last_error);
     s->last_error[sizeof s->last_error - 1] = 0;
     pthread_mutex_unlock(&s->mu);
@@ -659,7 +662,7 @@ static void job_fail(stream *s, loader *ld, vf_status st, const vf_err *e)
     char msg[160];
     snprintf(msg, sizeof msg, "tile %u/%u/%u: %.100s", j->rq.level, j->rq.tx, j->rq.ty,
              e->msg[0] ? e->msg : vf_status_str(st));
-    set_error(s, msg);
+    set_error(s, st, msg);
     tile_ring_abandon(s->ring, &j->rq.ref);
     arena_rewind(&ld->scratch, j->mark);
     j->next = STREAM_CHUNK_NONE;
@@ -1312,8 +1315,8 @@ vf_status stream_prime(stream *s, vf_err *e)
         tile_ref r;
         if (!tile_ring_acquire(s->ring, s->needs[i].key, &r)) {
             pthread_mutex_lock(&s->mu);
-            vf_status st = err_set(e, VF_ERR_IO, "cannot load the coarsest level: %s",
-                                   s->last_error);
+            vf_status st = err_set(e, s->last_status == VF_ERR_NOMEM ? VF_ERR_NOMEM : VF_ERR_IO,
+                                   "cannot load the coarsest level: %s", s->last_error);
             pthread_mutex_unlock(&s->mu);
             return st;
         }

@@ -45,6 +45,13 @@ void plat_mem_release(void *p, size_t size);
 /* Number of online CPUs (>= 1). */
 int plat_cpu_count(void);
 
+/* Fault injection for tests: armed with n >= 1, the n-th file operation
+ * from now (plat_file_map, plat_read_at, plat_write_atomic) fails once with
+ * VF_ERR_IO and "injected fault" in its message; n <= 0 disarms.
+ * plat_fault_fired() counts the failures injected since the last arm. */
+void plat_fault_arm(long n);
+long plat_fault_fired(void);
+
 /* Creates a directory and its parents (like mkdir -p). */
 vf_status plat_mkdir_p(const char *path, vf_err *e);
 

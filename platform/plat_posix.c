@@ -6,6 +6,7 @@
 #include "plat.h"
 
 #include <errno.h>
+#include <stdatomic.h>
 #include <fcntl.h>
 #include <limits.h>
 #include <stdio.h>
@@ -32,9 +33,34 @@ void plat_sleep_until(uint64_t t_ns)
     nanosleep(&ts, NULL);
 }
 
+/* The file-fault countdown (plat_fault_arm). Process-wide, as the files
+ * are; relaxed atomics: the count is exact only when one thread does I/O,
+ * which is how the fault loops run. */
+static _Atomic long fault_left, fault_fired;
+
+void plat_fault_arm(long n)
+{
+    atomic_store_explicit(&fault_fired, 0, memory_order_relaxed);
+    atomic_store_explicit(&fault_left, n > 0 ? n : 0, memory_order_relaxed);
+}
+
+long plat_fault_fired(void) { return atomic_load_explicit(&fault_fired, memory_order_relaxed); }
+
+static int fault_fires(void)
+{
+    if (atomic_load_explicit(&fault_left, memory_order_relaxed) <= 0)
+        return 0;
+    if (atomic_fetch_sub_explicit(&fault_left, 1, memory_order_relaxed) != 1)
+        return 0;
+    atomic_fetch_add_explicit(&fault_fired, 1, memory_order_relaxed);
+    return 1;
+}
+
 vf_status plat_file_map(const char *path, plat_file *f, vf_err *e)
 {
     memset(f, 0, sizeof *f);
+    if (fault_fires())
+        return err_set(e, VF_ERR_IO, "%s: injected fault", path);
     int fd = open(path, O_RDONLY | O_CLOEXEC);
     if (fd < 0)
         return err_set(e, VF_ERR_IO, "%s: %s", path, strerror(errno));
@@ -76,6 +102,8 @@ void plat_file_unmap(plat_file *f)
 
 vf_status plat_write_atomic(const char *path, const void *buf, size_t len, vf_err *e)
 {
+    if (fault_fires())
+        return err_set(e, VF_ERR_IO, "%s: injected fault", path);
     char tmp[PATH_MAX];
     int n = snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid());
     if (n < 0 || (size_t)n >= sizeof tmp)
@@ -119,6 +147,8 @@ vf_status plat_write_atomic(const char *path, const void *buf, size_t len, vf_er
 
 vf_status plat_read_at(int fd, uint64_t offset, void *buf, size_t len, vf_err *e)
 {
+    if (fault_fires())
+        return err_set(e, VF_ERR_IO, "read at %llu: injected fault", (unsigned long long)offset);
     uint8_t *p = buf;
     while (len > 0) {
         ssize_t r = pread(fd, p, len, (off_t)offset);

@@ -197,6 +197,9 @@ size_t cli_arena_default_bytes(void)
     return (size_t)16 << 30;
 }
 
+static struct arena_fault *tool_fault;
+void cli_arena_fault(struct arena_fault *f) { tool_fault = f; }
+
 int cli_arena_init(struct arena *a, size_t bytes, const char *name)
 {
     void *mem = plat_mem_reserve(bytes);
@@ -205,6 +208,7 @@ int cli_arena_init(struct arena *a, size_t bytes, const char *name)
         return cli_fail("cannot reserve %zu MiB of memory", bytes >> 20);
     }
     arena_init(a, mem, bytes, name);
+    a->fault = tool_fault;
     return 0;
 }
 

@@ -71,6 +71,12 @@ int cli_parse_vec3(const char *s, double out[3]);
  * Returns 0, or prints "vfly: cannot reserve ..." and returns 1. */
 struct arena;
 int cli_arena_init(struct arena *a, size_t bytes, const char *name);
+
+/* Tests only: every tool arena cli_arena_init starts from now on shares the
+ * countdown f (arena_fault_arm), so a fault loop reaches the commands' own
+ * arenas and the sub-arenas carved from them; NULL turns it off. */
+struct arena_fault;
+void cli_arena_fault(struct arena_fault *f);
 void cli_arena_release(struct arena *a);
 
 /* The default tool arena size: $VF_TOOL_ARENA_MB or 16 GiB of address space. */
