@@ -317,10 +317,13 @@ END_TEST
 
 /* A read callback that sorts the loader threads' reads by the thread's
  * priority at the time (background: SCHED_IDLE, or the nice-19 fallback),
- * and by phase: 0 while vf_engine_load_pack runs, 1 during the flight. */
+ * and by phase: 0 while vf_engine_load_pack runs, 1 during the flight.
+ * Niceness counts against the test's own (base_nice), so the suite means
+ * the same under `nice -n 19` as at the default priority. */
 typedef struct prio_probe {
     packer_mem *m;
     pthread_t caller;
+    int base_nice;
     atomic_int phase;
     atomic_uint low[2], normal[2];
 } prio_probe;
@@ -330,7 +333,7 @@ static vf_status probe_read(void *user, uint64_t off, void *buf, size_t len)
     prio_probe *p = user;
     if (!pthread_equal(pthread_self(), p->caller)) {
         int low = sched_getscheduler(0) == SCHED_IDLE ||
-                  getpriority(PRIO_PROCESS, (id_t)syscall(SYS_gettid)) > 0;
+                  getpriority(PRIO_PROCESS, (id_t)syscall(SYS_gettid)) > p->base_nice;
         int ph = atomic_load(&p->phase);
         atomic_fetch_add(low ? &p->low[ph] : &p->normal[ph], 1);
     }
@@ -346,7 +349,9 @@ START_TEST(load_waits_at_normal_priority_then_loaders_yield)
 {
     pack_info pi;
     packer_mem m = fly_rig_pack(512, 32, 0, &pi);
-    prio_probe pr = {.m = &m, .caller = pthread_self()};
+    prio_probe pr = {.m = &m,
+                     .caller = pthread_self(),
+                     .base_nice = getpriority(PRIO_PROCESS, (id_t)syscall(SYS_gettid))};
     void *mem;
     vf_engine *e = fly_rig_engine(&mem, 32u << 20, 1, VF_QUALITY_FAST);
     vf_pack_desc pd = {.read = probe_read, .user = &pr, .loaders = 1, .max_width = 96,
