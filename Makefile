@@ -23,7 +23,8 @@ CFLAGS  ?= $(OPT) -g
 ALL_CFLAGS := -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE $(WARN) $(CFLAGS) \
            -Iengine -Iengine/include -Iplatform -Itools -pthread
 ifneq ($(SAN),)
-ALL_CFLAGS += -fsanitize=$(SAN) -fno-omit-frame-pointer -fno-sanitize-recover=all
+# the sanitizer builds also poison new and rewound arena memory (engine/arena.h)
+ALL_CFLAGS += -fsanitize=$(SAN) -fno-omit-frame-pointer -fno-sanitize-recover=all -DVF_POISON
 SAN_LD  := -fsanitize=$(SAN)
 endif
 
