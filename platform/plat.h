@@ -45,6 +45,11 @@ void plat_mem_release(void *p, size_t size);
 /* Number of online CPUs (>= 1). */
 int plat_cpu_count(void);
 
+/* The folder holding the running executable (Linux: /proc/self/exe, links
+ * resolved), without a trailing slash, in buf. Returns 0, or -1 when the
+ * system cannot say or cap is too small. */
+int plat_exe_dir(char *buf, size_t cap);
+
 /* Creates a directory and its parents (like mkdir -p). */
 vf_status plat_mkdir_p(const char *path, vf_err *e);
 

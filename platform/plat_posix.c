@@ -156,6 +156,24 @@ int plat_cpu_count(void)
     return n < 1 ? 1 : (int)n;
 }
 
+int plat_exe_dir(char *buf, size_t cap)
+{
+    if (cap < 2)
+        return -1;
+    ssize_t n = readlink("/proc/self/exe", buf, cap - 1);
+    if (n <= 0 || (size_t)n >= cap - 1)
+        return -1;
+    buf[n] = '\0';
+    char *slash = strrchr(buf, '/');
+    if (!slash)
+        return -1;
+    if (slash == buf)
+        slash[1] = '\0';
+    else
+        *slash = '\0';
+    return 0;
+}
+
 vf_status plat_mkdir_p(const char *path, vf_err *e)
 {
     char buf[PATH_MAX];

@@ -11,7 +11,7 @@
  * `reference` at the same frame. Writes out/bench/render.md and .csv.
  *
  * 4096^2 terrain (issue 5's larger size; no fixture is that large, the
- * biggest in ../shared/data is 1201^2 posts): the same 1024^2 crop tiled 4x4
+ * biggest in tests/data is 1201^2 posts): the same 1024^2 crop tiled 4x4
  * with mirrored copies (copies in odd columns reflected east-west, in odd
  * rows north-south), so neighbouring copies meet at equal posts and there is
  * no seam; same post spacing and dz as the 1024^2 terrain, voxelized by vtm

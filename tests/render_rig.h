@@ -218,7 +218,7 @@ static inline render_stats rig_check_no_alloc(const rig_target *t, const arena *
 }
 
 /* A real DEM for the accuracy checks: the side x side posts at the south
- * end of ../shared/data's N40W105 fractal DTED cell (rows from the north,
+ * end of tests/data's N40W105 fractal DTED cell (rows from the north,
  * as the reader gives them), no voids, from a. */
 static inline void rig_dem_crop(arena *a, int side, raster *crop)
 {

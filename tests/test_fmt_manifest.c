@@ -1,4 +1,4 @@
-/* Suite: fmt_manifest — every fixture in ../shared/data (except the ugrid/ meshes)
+/* Suite: fmt_manifest — every fixture in tests/data (except the ugrid/ meshes)
  * read by load_any and by the `vfly info` / `vfly probe` commands, compared
  * with MANIFEST.json (written by GDAL/ImageMagick, not by us): format,
  * size, type, min/max/mean, voids, georeference and the oracle's samples.

@@ -4,6 +4,7 @@
 #include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <unistd.h>
 
 #include "plat.h"
@@ -41,10 +42,58 @@ uint64_t test_alloc_count(void)
     return atomic_load_explicit(&alloc_count, memory_order_relaxed);
 }
 
+/* Whether DIR/MANIFEST.json exists (the mark of a fixture folder). */
+static int is_data_dir(const char *dir)
+{
+    char p[2200];
+    snprintf(p, sizeof p, "%s/MANIFEST.json", dir);
+    return access(p, R_OK) == 0;
+}
+
+/* The repository's tests/data, found from the working directory (the root,
+ * or any folder below it) or from the test binary (BUILD/tests/NAME, any
+ * depth of BUILD). Computed once; a missing folder gives "tests/data", so
+ * the failing suite names the path it looked for. */
+static const char *find_repo_data(void)
+{
+    static char found[2200];
+    if (found[0])
+        return found;
+    char base[2048];
+    for (int from = 0; from < 2 && !found[0]; from++) {
+        if (from == 0) {
+            if (!getcwd(base, sizeof base - 64))
+                continue;
+        } else {
+            ssize_t n = readlink("/proc/self/exe", base, sizeof base - 64);
+            if (n <= 0)
+                continue;
+            base[n] = 0;
+            char *slash = strrchr(base, '/');
+            if (!slash)
+                continue;
+            *slash = 0;
+        }
+        for (int up = 0; up < 8 && !found[0]; up++) {
+            char cand[2100];
+            snprintf(cand, sizeof cand, "%s/tests/data", base);
+            if (is_data_dir(cand))
+                snprintf(found, sizeof found, "%s", cand);
+            char *slash = strrchr(base, '/');
+            if (!slash || slash == base)
+                break;
+            *slash = 0;
+        }
+    }
+    if (!found[0])
+        snprintf(found, sizeof found, "tests/data");
+    return found;
+}
+
 const char *test_data_dir(void)
 {
     const char *d = getenv("VF_DATA");
-    return d && *d ? d : "../shared/data";
+    return d && *d ? d : find_repo_data();
 }
 
 const char *test_data_path(const char *rel)

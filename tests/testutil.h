@@ -13,7 +13,8 @@
 /* Heap allocations (malloc + calloc + realloc) since the process started. */
 uint64_t test_alloc_count(void);
 
-/* The shared test data folder: $VF_DATA, else ../shared/data. */
+/* The test fixture folder: $VF_DATA, else the repository's tests/data
+ * (found from the working directory or the test binary's location). */
 const char *test_data_dir(void);
 
 /* Joins test_data_dir() and rel into a static buffer (not thread safe). */

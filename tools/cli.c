@@ -13,6 +13,8 @@
 #include <stdlib.h>
 #include <stdint.h>
 #include <string.h>
+#include <limits.h>
+#include <unistd.h>
 
 /* Subcommands: add one line per tools/cmd_NAME.c. */
 int cmd_version(int argc, char **argv);
@@ -184,6 +186,47 @@ int cli_parse_vec3(const char *s, double out[3])
         }
     }
     return 0;
+}
+
+#ifndef VF_DATADIR
+#define VF_DATADIR "/usr/local/share"
+#endif
+
+static int readable(const char *p)
+{
+    return access(p, R_OK) == 0;
+}
+
+const char *cli_find_resource(const char *rel, char *buf, size_t cap)
+{
+    char exe[PATH_MAX];
+    int have_exe = plat_exe_dir(exe, sizeof exe) == 0;
+    const char *in_assets = strncmp(rel, "assets/", 7) == 0 ? rel + 7 : NULL;
+    if (rel[0] == '/')
+        return readable(rel) && snprintf(buf, cap, "%s", rel) < (int)cap ? buf : NULL;
+    /* 1: the source tree, from build/vfly. */
+    if (have_exe && snprintf(buf, cap, "%s/../%s", exe, rel) < (int)cap && readable(buf))
+        return buf;
+    /* 2: an installed tree, PREFIX/bin/vfly beside PREFIX/share/vfly, then
+     * the datadir this binary was built for. */
+    if (in_assets) {
+        if (have_exe && snprintf(buf, cap, "%s/../share/vfly/%s", exe, in_assets) < (int)cap &&
+            readable(buf))
+            return buf;
+        if (snprintf(buf, cap, "%s/vfly/%s", VF_DATADIR, in_assets) < (int)cap && readable(buf))
+            return buf;
+    }
+    /* 3: deeper source-tree builds (build/tests/NAME, build/asan/tests/NAME). */
+    if (have_exe) {
+        if (snprintf(buf, cap, "%s/../../%s", exe, rel) < (int)cap && readable(buf))
+            return buf;
+        if (snprintf(buf, cap, "%s/../../../%s", exe, rel) < (int)cap && readable(buf))
+            return buf;
+    }
+    /* 4: the working directory. */
+    if (snprintf(buf, cap, "%s", rel) < (int)cap && readable(buf))
+        return buf;
+    return NULL;
 }
 
 size_t cli_arena_default_bytes(void)

@@ -66,6 +66,14 @@ int cli_parse_size(const char *s, int max, int *w, int *h);
 /* Parses "X,Y,Z" into three doubles; returns 0 on success (finite only). */
 int cli_parse_vec3(const char *s, double out[3]);
 
+/* Finds a bundled file or folder by its path in the source tree (e.g.
+ * "assets/default.path", "tests/data"), wherever vfly runs from: beside the
+ * executable's folder (build/vfly in a checkout), in PREFIX/share/vfly for
+ * "assets/..." (an installed vfly: PREFIX/bin/vfly, then the datadir it was
+ * built for), then in the working directory. Writes the path found to buf
+ * and returns buf, or NULL when no candidate is readable. */
+const char *cli_find_resource(const char *rel, char *buf, size_t cap);
+
 /* Starts a tool arena of `bytes` (reserved lazily by the platform: pages
  * are only committed when touched, so generous sizes cost nothing).
  * Returns 0, or prints "vfly: cannot reserve ..." and returns 1. */

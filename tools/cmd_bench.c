@@ -7,8 +7,9 @@
  * every machine voxelizes the same posts) at three sizes, dense volumes with
  * a Gaussian splat. VTR: those two terrains (the middle size) as two scenes,
  * rendered at 256², 512², 1024² (balanced preset, fixed camera). CVA: the two
- * shared unstructured grids (a Gaussian-puff blob and disk_out_ref, from
- * $VF_DATA or ../shared/data, or --data) voxelized at three sizes.
+ * fixture unstructured grids (a Gaussian-puff blob and disk_out_ref, from
+ * --data, else $VF_DATA, else the repository's tests/data) voxelized at
+ * three sizes.
  *
  * Each (case, thread count) runs once to warm up, then --repeat times; the
  * median is reported with the min–max. Thread count N means the calling
@@ -877,7 +878,10 @@ int cmd_bench(int argc, char **argv)
     b.repeat = 5;
     const char *outdir = "out/bench", *only = "vtm,vtr,cva,quality,accuracy";
     const char *env = getenv("VF_DATA");
-    b.data = env && *env ? env : "../shared/data";
+    static char data_buf[PATH_MAX];
+    b.data = env && *env ? env : cli_find_resource("tests/data", data_buf, sizeof data_buf);
+    if (!b.data)
+        b.data = "tests/data"; /* named in the CVA lines' "skipped" note */
     for (int i = 1; i < argc; i++) {
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(argv[i], "--threads") && v) {

@@ -303,7 +303,7 @@ int cmd_render(int argc, char **argv)
      * for `high`, `reference` and --ssaa). At 1280x720 the sweep is ~25x
      * (fast) and ~15x (balanced) faster than the volume path, at 37.5 / 38.6
      * dB against reference on the bench flight and 40-47 dB (balanced) on
-     * the default views of the six DEMs in ../shared/data; the volume
+     * the default views of the six DEMs in tests/data; the volume
      * path's trilinear staircase on relief exaggerated 10x (--zscale 10) is
      * where they part most (23-29 dB there): docs/rendering.md. */
     int coherent = 0, sweep = 0, auto_path = 0;
