@@ -7,6 +7,7 @@
 #   make bench      benchmarks (tests/bench_*.c) -> out/bench/
 #   make fuzz       libFuzzer targets (tests/fuzz_*.c); FUZZ_SECONDS=N
 #   make lint       cppcheck
+#   make install    vfly, libvfly.a, vfly.h, assets/ under PREFIX (/usr/local); DESTDIR
 #
 # Sources are found by wildcard: a module is engine/NAME.c (+ NAME.h), a vfly
 # subcommand is tools/cmd_NAME.c, a test suite is tests/test_NAME.c.
@@ -133,6 +134,32 @@ bench: bootstrap-quiet $(BENCHES) $(BUILD)/vfly
 	@$(BUILD)/vfly bench --out out/bench $(VFLY_BENCH_FLAGS)
 	@$(BUILD)/vfly model out/bench/bench.csv --plot out/bench > out/bench/model.txt && \
 	    echo "models: out/bench/model.txt"
+
+# make install: GNU directory variables; DESTDIR for staged installs. The
+# binary finds its assets beside itself (PREFIX/bin/../share/vfly) or in the
+# datadir it was built for (cli_find_resource in tools/cli.c).
+PREFIX      ?= /usr/local
+prefix      ?= $(PREFIX)
+exec_prefix ?= $(prefix)
+bindir      ?= $(exec_prefix)/bin
+libdir      ?= $(exec_prefix)/lib
+includedir  ?= $(prefix)/include
+datarootdir ?= $(prefix)/share
+datadir     ?= $(datarootdir)
+INSTALL     ?= install
+$(BUILD)/obj/tools/cli.o: ALL_CFLAGS += -DVF_DATADIR='"$(datadir)"'
+install: $(BUILD)/vfly $(BUILD)/libvfly.a
+	$(INSTALL) -d $(DESTDIR)$(bindir) $(DESTDIR)$(libdir) $(DESTDIR)$(includedir) \
+	    $(DESTDIR)$(datadir)/vfly/clouds
+	$(INSTALL) -m 755 $(BUILD)/vfly $(DESTDIR)$(bindir)/vfly
+	$(INSTALL) -m 644 $(BUILD)/libvfly.a $(DESTDIR)$(libdir)/libvfly.a
+	$(INSTALL) -m 644 engine/include/vfly.h $(DESTDIR)$(includedir)/vfly.h
+	$(INSTALL) -m 644 $(wildcard assets/*.*) $(DESTDIR)$(datadir)/vfly/
+	$(INSTALL) -m 644 $(wildcard assets/clouds/*) $(DESTDIR)$(datadir)/vfly/clouds/
+uninstall:
+	rm -f $(DESTDIR)$(bindir)/vfly $(DESTDIR)$(libdir)/libvfly.a $(DESTDIR)$(includedir)/vfly.h
+	rm -rf $(DESTDIR)$(datadir)/vfly
+.PHONY: install uninstall
 
 FUZZ_SECONDS ?= 0
 FUZZERS := $(patsubst tests/%.c,build/fuzz/%,$(FUZZ_SRC))

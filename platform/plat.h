@@ -31,7 +31,9 @@ vf_status plat_file_map(const char *path, plat_file *f, vf_err *e);
 void plat_file_unmap(plat_file *f);
 
 /* Writes buf to path atomically: a temporary name in the same folder, fsync,
- * rename. On failure nothing is left behind and path is untouched. */
+ * rename. On failure nothing is left behind and path is untouched. "-" is
+ * standard output, and a path that names a device or a pipe (/dev/null, a
+ * FIFO) is written in place. */
 vf_status plat_write_atomic(const char *path, const void *buf, size_t len, vf_err *e);
 
 /* Positioned read of len bytes at offset (short reads are VF_ERR_IO). */

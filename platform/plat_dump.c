@@ -47,14 +47,32 @@ static vf_status write_all(plat_dump *d, const void *buf, size_t len, vf_err *e)
     return VF_OK;
 }
 
+int plat_dump_kind_parse(const char *fmt)
+{
+    if (!strcmp(fmt, "y4m"))
+        return DUMP_Y4M;
+    if (!strcmp(fmt, "raw"))
+        return DUMP_RAW;
+    if (!strcmp(fmt, "png"))
+        return DUMP_PNG;
+    return -1;
+}
+
 vf_status plat_dump_open(plat_dump *d, const char *name, int w, int h, int fps, vf_err *e)
+{
+    return plat_dump_open_as(d, name, plat_dump_kind_of(name), w, h, fps, e);
+}
+
+vf_status plat_dump_open_as(plat_dump *d, const char *name, int kind, int w, int h, int fps,
+                            vf_err *e)
 {
     memset(d, 0, sizeof *d);
     d->fd = -1;
     snprintf(d->path, sizeof d->path, "%s", name);
-    int kind = plat_dump_kind_of(name);
+    if (kind == DUMP_PNG && !strcmp(name, "-"))
+        return err_set(e, VF_ERR_UNSUPPORTED, "-: PNG frames go one file each, not to stdout");
     if (kind < 0)
-        return err_set(e, VF_ERR_UNSUPPORTED, "%s: unknown frame format (use .y4m, .raw, .png or -)",
+        return err_set(e, VF_ERR_UNSUPPORTED, "%s: unknown frame format (use .y4m, .raw, .png, - or --format y4m|raw|png)",
                        name);
     if (w < 1 || h < 1 || w > 16384 || h > 16384 || fps < 1)
         return err_set(e, VF_ERR_RANGE, "%s: bad frame size %dx%d at %d fps", name, w, h, fps);

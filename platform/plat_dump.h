@@ -41,6 +41,14 @@ int plat_dump_kind_of(const char *name);
  * "NAME: reason" in e. */
 vf_status plat_dump_open(plat_dump *d, const char *name, int w, int h, int fps, vf_err *e);
 
+/* The kind a --format word names ("y4m", "raw", "png"); -1 for others. */
+int plat_dump_kind_parse(const char *fmt);
+
+/* plat_dump_open with the kind given (a plat_dump_kind; -1 is refused)
+ * instead of taken from the name: for "-", /dev/null or a pipe. */
+vf_status plat_dump_open_as(plat_dump *d, const char *name, int kind, int w, int h, int fps,
+                            vf_err *e);
+
 /* Writes one frame of w*h*3 bytes RGB24, rows top first. */
 vf_status plat_dump_frame(plat_dump *d, const uint8_t *rgb, vf_err *e);
 

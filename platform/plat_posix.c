@@ -5,7 +5,9 @@
  * into place, so a failure never leaves a half-written file. */
 #include "plat.h"
 
+#include <dirent.h>
 #include <errno.h>
+#include <signal.h>
 #include <fcntl.h>
 #include <limits.h>
 #include <stdio.h>
@@ -74,8 +76,81 @@ void plat_file_unmap(plat_file *f)
     memset(f, 0, sizeof *f);
 }
 
+/* Writes all of buf to fd (EINTR retried); 0, or an errno value. */
+static int write_fd_all(int fd, const uint8_t *p, size_t left)
+{
+    while (left > 0) {
+        ssize_t w = write(fd, p, left);
+        if (w < 0 && errno == EINTR)
+            continue;
+        if (w <= 0)
+            return w < 0 ? errno : EIO;
+        p += w;
+        left -= (size_t)w;
+    }
+    return 0;
+}
+
+/* Removes PATH.tmp.PID files left by writers that were killed (their PID
+ * no longer runs), so a rerun to the same output cleans up after them. */
+static void remove_stale_tmp(const char *path)
+{
+    char dir[PATH_MAX];
+    const char *slash = strrchr(path, '/');
+    const char *base = slash ? slash + 1 : path;
+    if (slash) {
+        size_t n = (size_t)(slash - path);
+        if (n >= sizeof dir)
+            return;
+        memcpy(dir, path, n);
+        dir[n ? n : 1] = '\0';
+        if (!n)
+            dir[0] = '/';
+    } else {
+        dir[0] = '.';
+        dir[1] = '\0';
+    }
+    size_t bl = strlen(base);
+    DIR *d = opendir(dir);
+    if (!d)
+        return;
+    struct dirent *de;
+    while ((de = readdir(d)) != NULL) {
+        const char *nm = de->d_name;
+        if (strncmp(nm, base, bl) != 0 || strncmp(nm + bl, ".tmp.", 5) != 0)
+            continue;
+        char *end;
+        errno = 0;
+        long pid = strtol(nm + bl + 5, &end, 10);
+        if (errno || *end || end == nm + bl + 5 || pid <= 0 || pid == (long)getpid())
+            continue;
+        if (kill((pid_t)pid, 0) == 0 || errno != ESRCH)
+            continue; /* still running (or not ours to judge) */
+        char full[PATH_MAX];
+        if (snprintf(full, sizeof full, "%s/%s", dir, nm) < (int)sizeof full)
+            unlink(full);
+    }
+    closedir(d);
+}
+
 vf_status plat_write_atomic(const char *path, const void *buf, size_t len, vf_err *e)
 {
+    /* "-" is standard output; a device or a pipe (/dev/null, a FIFO) is
+     * written in place: there is no file to replace. */
+    struct stat st;
+    int is_stdout = !strcmp(path, "-");
+    if (is_stdout || (stat(path, &st) == 0 && !S_ISREG(st.st_mode) && !S_ISDIR(st.st_mode))) {
+        int fd = is_stdout ? STDOUT_FILENO : open(path, O_WRONLY | O_CLOEXEC);
+        if (fd < 0)
+            return err_set(e, VF_ERR_IO, "%s: %s", path, strerror(errno));
+        int en = write_fd_all(fd, buf, len);
+        if (!is_stdout && close(fd) != 0 && !en)
+            en = errno;
+        if (en)
+            return err_set(e, VF_ERR_IO, "%s: %s", is_stdout ? "stdout" : path, strerror(en));
+        return VF_OK;
+    }
+    remove_stale_tmp(path);
     char tmp[PATH_MAX];
     int n = snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid());
     if (n < 0 || (size_t)n >= sizeof tmp)

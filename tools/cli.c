@@ -3,6 +3,7 @@
 #include "cli.h"
 
 #include "arena.h"
+#include "fmt_raw.h"
 #include "pack.h"
 #include "plat.h"
 
@@ -76,25 +77,30 @@ static int usage(FILE *to)
     fputs("usage: vfly COMMAND [ARGS]\n\ncommands:\n", to);
     for (const cli_command *c = cli_commands; c->name; c++)
         fprintf(to, "  %-14s %s\n", c->name, c->summary);
-    fputs("\nEvery command that computes takes --threads N; see docs/.\n", to);
+    fputs("\nEvery command takes --threads N (threads in all, the caller included; default: every\n"
+          "CPU). 'vfly help COMMAND' shows its options and their defaults. Usage errors exit 2,\n"
+          "failures exit 1, each with one 'vfly: ...' line on stderr.\n",
+          to);
     return to == stderr ? 2 : 0;
 }
 
 int cli_main(int argc, char **argv)
 {
-    if (argc < 2)
+    if (argc < 2) {
+        cli_fail("no COMMAND given");
         return usage(stderr);
+    }
     if (is_help(argv[1]) || !strcmp(argv[1], "help")) {
         if (argc == 2 || is_help(argv[2]) || !strcmp(argv[2], "help"))
             return usage(stdout);
         if (argc > 3) {
             cli_fail("%s: one COMMAND at most, got '%s' and '%s'", argv[1], argv[2], argv[3]);
-            return 2;
+            return usage(stderr);
         }
         const cli_command *c = cli_find_command(argv[2]);
         if (!c) {
-            cli_fail("%s: unknown command '%s' (try 'vfly help')", argv[1], argv[2]);
-            return 2;
+            cli_fail("%s: unknown command '%s'", argv[1], argv[2]);
+            return usage(stderr);
         }
         char *args[] = {(char *)c->name, (char *)"--help", NULL};
         return c->fn(2, args);
@@ -102,8 +108,8 @@ int cli_main(int argc, char **argv)
     const cli_command *c = cli_find_command(argv[1]);
     if (c)
         return c->fn(argc - 1, argv + 1);
-    cli_fail("unknown command '%s' (try 'vfly help')", argv[1]);
-    return 2;
+    cli_fail("unknown command '%s'", argv[1]);
+    return usage(stderr);
 }
 
 int cli_parse_tile(const char *cmd, const char *s, unsigned *out)
@@ -136,20 +142,57 @@ int cli_fail_err(const vf_err *e)
     return cli_fail("%s", e->msg[0] ? e->msg : vf_status_str(e->code));
 }
 
+int cli_usage_error(const char *usage, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fputs("vfly: ", stderr);
+    vfprintf(stderr, fmt, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+    if (usage)
+        fprintf(stderr, "%s\n", usage);
+    return 2;
+}
+
 int cli_parse_threads(const char *s)
 {
     if (!s)
         return -1;
     if (strcmp(s, "auto") == 0)
-        return 1024; /* callers clamp to the machine */
+        return plat_cpu_count();
     char *end;
     errno = 0;
     long v = strtol(s, &end, 10);
-    if (errno || end == s || *end || v < 0 || v > 256) {
-        cli_fail("--threads: expected a number from 0 to 256, got '%s'", s);
+    if (errno || end == s || *end || v < 1 || v > 256)
         return -1;
-    }
     return (int)v;
+}
+
+int cli_threads_opt(const char *cmd, const char *usage, const char *s, int *workers)
+{
+    int n = cli_parse_threads(s);
+    if (n < 1)
+        return cli_usage_error(usage,
+                               "%s: --threads expects N threads in all, 1..256 or auto, got '%s'",
+                               cmd, s ? s : "");
+    *workers = n - 1;
+    return 0;
+}
+
+int cli_default_workers(void)
+{
+    return plat_cpu_count() - 1;
+}
+
+int cli_raw_opt(const char *cmd, const char *usage, const char *opt, const char *spec)
+{
+    fmt_raw_layout l;
+    vf_err e;
+    err_clear(&e);
+    if (fmt_raw_parse_spec(spec, &l, &e) != VF_OK)
+        return cli_usage_error(usage, "%s: %s: %s", cmd, opt, e.msg);
+    return 0;
 }
 
 int cli_parse_size(const char *s, int max, int *w, int *h)
@@ -242,10 +285,20 @@ size_t cli_arena_default_bytes(void)
 
 int cli_arena_init(struct arena *a, size_t bytes, const char *name)
 {
+    /* The reservation is address space only (pages are committed when
+     * touched). Under an address-space limit (ulimit -v, containers, batch
+     * schedulers) the default does not fit: halve it down to 64 MiB, and
+     * the command's own arena checks then say what does not fit. */
     void *mem = plat_mem_reserve(bytes);
+    size_t floor_bytes = (size_t)64 << 20;
+    while (!mem && bytes / 2 >= floor_bytes) {
+        bytes /= 2;
+        mem = plat_mem_reserve(bytes);
+    }
     if (!mem) {
         arena_init(a, NULL, 0, name);
-        return cli_fail("cannot reserve %zu MiB of memory", bytes >> 20);
+        return cli_fail("%s: cannot reserve %zu MiB of address space (ulimit -v?)", name,
+                        bytes >> 20);
     }
     arena_init(a, mem, bytes, name);
     return 0;

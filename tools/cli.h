@@ -52,8 +52,25 @@ int cli_fail(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 /* Prints "vfly: " + e->msg; returns 1. */
 int cli_fail_err(const vf_err *e);
 
-/* Parses --threads N: N >= 0, or "auto"; returns -1 (and prints) when bad. */
+/* The usage-error exit: prints "vfly: MSG" (printf-style) and then usage
+ * (when not NULL) on stderr; returns 2. */
+int cli_usage_error(const char *usage, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
+/* --threads N counts threads in all, the calling thread included (as make
+ * -j, ffmpeg -threads and OpenMP do): N in 1..256, or "auto" = every CPU.
+ * cli_parse_threads returns N, or -1 when s is malformed (prints nothing). */
 int cli_parse_threads(const char *s);
+
+/* Parses command cmd's --threads value into the engine's count of workers
+ * besides the caller (N - 1). Returns 0, or a usage error (2, printed). */
+int cli_threads_opt(const char *cmd, const char *usage, const char *s, int *workers);
+
+/* The default: every CPU in all, i.e. plat_cpu_count() - 1 workers. */
+int cli_default_workers(void);
+
+/* Checks a --raw / --color-raw layout SPEC at parse time; 0, or a usage
+ * error (2, printed as "vfly: CMD: OPT: reason" plus the usage). */
+int cli_raw_opt(const char *cmd, const char *usage, const char *opt, const char *spec);
 
 /* Parses a pack's --tile for command cmd: the whole string, a power of two
  * in PACK_MIN_TILE..PACK_MAX_TILE (8..1024). Returns 0, or prints

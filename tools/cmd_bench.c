@@ -865,8 +865,10 @@ static int parse_list(const char *s, int *out, int max, int *n)
 }
 
 #define USAGE                                                                                      \
-    "usage: vfly bench [--threads 1,2,4] [--repeat N] [--out DIR] "                                \
-    "[--only vtm,vtr,cva,quality,accuracy] [--quick] [--data DIR]"
+    "usage: vfly bench [--threads 1,2,4 (threads in all; default: 1, 2, ... every CPU)] "          \
+    "[--repeat N (default: 5; 3 with --quick)] [--out DIR (default: out/bench)] "                 \
+    "[--only vtm,vtr,cva,quality,accuracy (default: all)] [--quick] "                             \
+    "[--data DIR (default: $VF_DATA, else tests/data)]"
 
 int cmd_bench(int argc, char **argv)
 {
@@ -886,14 +888,15 @@ int cmd_bench(int argc, char **argv)
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(argv[i], "--threads") && v) {
             if (parse_list(v, b.threads, MAX_THREADS, &b.nthreads))
-                return cli_fail("--threads: expected a list like 1,2,4 (each 1..256), got '%s'",
-                                v);
+                return cli_usage_error(
+                    USAGE, "bench: --threads expects a list like 1,2,4 (each 1..256), got '%s'", v);
             i++;
         } else if (!strcmp(argv[i], "--repeat") && v) {
             char *end;
             long r = strtol(v, &end, 10);
             if (*end || r < 1 || r > MAX_REPEAT - 1)
-                return cli_fail("--repeat: expected 1..%d, got '%s'", MAX_REPEAT - 1, v);
+                return cli_usage_error(USAGE, "bench: --repeat expects 1..%d, got '%s'",
+                                       MAX_REPEAT - 1, v);
             b.repeat = (int)r;
             i++;
         } else if (!strcmp(argv[i], "--out") && v) {
@@ -901,6 +904,18 @@ int cmd_bench(int argc, char **argv)
             i++;
         } else if (!strcmp(argv[i], "--only") && v) {
             only = v;
+            for (const char *p = v; *p;) {
+                size_t k = strcspn(p, ",");
+                static const char *const parts[] = {"vtm", "vtr", "cva", "quality", "accuracy"};
+                int ok = 0;
+                for (int j = 0; j < 5; j++)
+                    ok |= strlen(parts[j]) == k && !strncmp(p, parts[j], k);
+                if (!ok)
+                    return cli_usage_error(
+                        USAGE, "bench: --only expects names from vtm,vtr,cva,quality,accuracy, got '%s'",
+                        v);
+                p += k + (p[k] == ',');
+            }
             i++;
         } else if (!strcmp(argv[i], "--data") && v) {
             b.data = v;
@@ -910,8 +925,13 @@ int cmd_bench(int argc, char **argv)
             if (b.repeat == 5)
                 b.repeat = 3;
         } else {
-            fputs(USAGE "\n", stderr);
-            return 2;
+            int known = !strcmp(argv[i], "--threads") || !strcmp(argv[i], "--repeat") ||
+                        !strcmp(argv[i], "--out") || !strcmp(argv[i], "--only") ||
+                        !strcmp(argv[i], "--data");
+            return cli_usage_error(USAGE, known ? "bench: %s needs a value"
+                                                : argv[i][0] == '-' ? "bench: unknown option '%s'"
+                                                                    : "bench: unexpected argument '%s'",
+                                   argv[i]);
         }
     }
     if (b.nthreads == 0) /* 1, 2, ... P */

@@ -14,6 +14,7 @@
  * allocs_in_loop counts malloc/calloc/realloc calls made by vfly's code
  * between the first and the last frame (tools/alloc_count.h). */
 #include <errno.h>
+#include <limits.h>
 #include <fcntl.h>
 #include <math.h>
 #include <stdio.h>
@@ -42,12 +43,17 @@ int cmd_fly(int argc, char **argv);
 #define DEFAULT_PATH "assets/default.path"
 
 #define USAGE                                                                                      \
-    "usage: vfly fly [INPUT] [--color FILE] [--path FILE] [--size WxH] [--fps HZ] [--frames N] "   \
-    "[--budget-ms MS] [--window] [--vsync] [--dump FILE.y4m|FILE.raw|FILE.png|-] "                 \
-    "[--stats FILE.csv] [--png FILE] [--arena-mb MB] [--threads N] [--loaders N] "                 \
-    "[--quality fast|balanced|high|reference] [--tile N] [--fov DEG] [--coherent on|off] "         \
-    "[--resident auto|off] [--tile-sweep on|off] [--loader-priority background|normal] "           \
-    "[--loader-gate on|off] [--pin on|off]"
+    "usage: vfly fly [INPUT (default: the bundled Jacksboro terrain)] [--color FILE] "             \
+    "[--path FILE (default: the bundled default.path)] [--size WxH (default: 1280x720)] "         \
+    "[--fps HZ (default: 60)] [--frames N (default: the whole path)] "                            \
+    "[--budget-ms MS (default: 1000/HZ)] [--window] [--vsync] "                                   \
+    "[--dump FILE.y4m|FILE.raw|FILE.png|- (default: none)] [--format y4m|raw|png (default: "      \
+    "from the --dump name)] [--stats FILE.csv] [--png FILE] [--arena-mb MB (default: 512)] "      \
+    "[--threads N (default: every CPU)] [--loaders N (default: one per CPU, up to 4)] "           \
+    "[--quality fast|balanced|high|reference (default: balanced)] [--tile N (default: 64)] "      \
+    "[--fov DEG (default: 60)] [--coherent on|off] [--resident auto|off (default: auto)] "        \
+    "[--tile-sweep on|off (default: on)] [--loader-priority background|normal (default: "         \
+    "background)] [--loader-gate on|off (default: on)] [--pin on|off (default: off)]"
 
 typedef struct fd_src {
     int fd;
@@ -85,6 +91,7 @@ static int cmp_double(const void *a, const void *b)
 typedef struct opts {
     const char *input, *color, *path, *dump, *stats, *png;
     int w, h, frames, window, vsync, loaders, threads, arena_mb, tile, loader_prio, pin, gate;
+    int dump_kind; /* plat_dump_kind: from --format, else from the --dump name */
     int coherent; /* vf_pack_desc.coherent: 0 default, 1 on, -1 off */
     int resident; /* vf_pack_desc.resident: 0 auto, -1 off */
     int tile_sweep; /* vf_pack_desc.tile_sweep: 0 default (on), -1 off */
@@ -115,11 +122,12 @@ static int parse(int argc, char **argv, opts *o)
      * every core and wait while a frame renders (docs/streaming.md) */
     int cpus = plat_cpu_count(); /* at least 1 */
     o->loaders = cpus > 4 ? 4 : cpus;
-    o->threads = 1;
+    o->threads = cli_default_workers(); /* workers besides the caller */
     o->arena_mb = 512;
     o->fov = 60;
     o->tile = 64;
     o->quality = VF_QUALITY_BALANCED;
+    o->dump_kind = -1;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(a, "--window")) {
@@ -132,55 +140,56 @@ static int parse(int argc, char **argv, opts *o)
         }
         if (a[0] != '-') {
             if (o->input)
-                return cli_fail("fly: more than one INPUT ('%s')", a) + 1;
+                return cli_usage_error(USAGE, "fly: more than one INPUT ('%s')", a);
             o->input = a;
             continue;
         }
         if (!v)
-            return cli_fail("fly: %s needs a value", a) + 1;
+            return cli_usage_error(USAGE, "fly: %s needs a value", a);
         i++;
         char *end = NULL;
         if (!strcmp(a, "--size")) {
             if (cli_parse_size(v, 8192, &o->w, &o->h))
-                return 2;
+                return cli_usage_error(USAGE, "fly: --size expects WxH, each 1..8192, got '%s'",
+                                       v);
         } else if (!strcmp(a, "--fps")) {
             o->fps = strtod(v, &end);
             if (*end || !(o->fps >= 1 && o->fps <= 1000))
-                return cli_fail("fly: --fps expects 1..1000, got '%s'", v) + 1;
+                return cli_usage_error(USAGE, "fly: --fps expects 1..1000, got '%s'", v);
         } else if (!strcmp(a, "--budget-ms")) {
             o->budget_ms = strtod(v, &end);
             if (*end || !(o->budget_ms > 0 && o->budget_ms < 1e6))
-                return cli_fail("fly: --budget-ms expects a positive number, got '%s'", v) + 1;
+                return cli_usage_error(USAGE, "fly: --budget-ms expects a positive number, got '%s'", v);
         } else if (!strcmp(a, "--frames")) {
             o->frames = (int)strtol(v, &end, 10);
             if (*end || o->frames < 1)
-                return cli_fail("fly: --frames expects a positive count, got '%s'", v) + 1;
+                return cli_usage_error(USAGE, "fly: --frames expects a positive count, got '%s'", v);
         } else if (!strcmp(a, "--arena-mb")) {
             o->arena_mb = (int)strtol(v, &end, 10);
             if (*end || o->arena_mb < 8 || o->arena_mb > 1 << 20)
-                return cli_fail("fly: --arena-mb expects 8 or more, got '%s'", v) + 1;
+                return cli_usage_error(USAGE, "fly: --arena-mb expects 8 or more, got '%s'", v);
         } else if (!strcmp(a, "--loaders")) {
             o->loaders = (int)strtol(v, &end, 10);
             if (*end || o->loaders < 0 || o->loaders > 16)
-                return cli_fail("fly: --loaders expects 0..16, got '%s'", v) + 1;
+                return cli_usage_error(USAGE, "fly: --loaders expects 0..16, got '%s'", v);
         } else if (!strcmp(a, "--loader-priority")) {
             if (two_way(v, "background", 0, "normal", 1, &o->loader_prio))
-                return cli_fail("fly: --loader-priority expects background|normal") + 1;
+                return cli_usage_error(USAGE, "fly: --loader-priority expects background|normal");
         } else if (!strcmp(a, "--coherent")) {
             if (two_way(v, "on", 1, "off", -1, &o->coherent))
-                return cli_fail("fly: --coherent expects on|off, got '%s'", v) + 1;
+                return cli_usage_error(USAGE, "fly: --coherent expects on|off, got '%s'", v);
         } else if (!strcmp(a, "--resident")) {
             if (two_way(v, "auto", 0, "off", -1, &o->resident))
-                return cli_fail("fly: --resident expects auto|off, got '%s'", v) + 1;
+                return cli_usage_error(USAGE, "fly: --resident expects auto|off, got '%s'", v);
         } else if (!strcmp(a, "--tile-sweep")) {
             if (two_way(v, "on", 0, "off", -1, &o->tile_sweep))
-                return cli_fail("fly: --tile-sweep expects on|off, got '%s'", v) + 1;
+                return cli_usage_error(USAGE, "fly: --tile-sweep expects on|off, got '%s'", v);
         } else if (!strcmp(a, "--loader-gate")) {
             if (two_way(v, "on", 0, "off", -1, &o->gate))
-                return cli_fail("fly: --loader-gate expects on|off, got '%s'", v) + 1;
+                return cli_usage_error(USAGE, "fly: --loader-gate expects on|off, got '%s'", v);
         } else if (!strcmp(a, "--pin")) {
             if (two_way(v, "on", 1, "off", 0, &o->pin))
-                return cli_fail("fly: --pin expects on|off, got '%s'", v) + 1;
+                return cli_usage_error(USAGE, "fly: --pin expects on|off, got '%s'", v);
         } else if (!strcmp(a, "--tile")) {
             unsigned t;
             if (cli_parse_tile("fly", v, &t))
@@ -189,33 +198,51 @@ static int parse(int argc, char **argv, opts *o)
         } else if (!strcmp(a, "--fov")) {
             o->fov = strtod(v, &end);
             if (*end || !(o->fov >= 1 && o->fov <= 170))
-                return cli_fail("fly: --fov expects degrees in 1..170, got '%s'", v) + 1;
+                return cli_usage_error(USAGE, "fly: --fov expects degrees in 1..170, got '%s'", v);
         } else if (!strcmp(a, "--threads")) {
-            o->threads = cli_parse_threads(v);
-            if (o->threads < 0)
+            if (cli_threads_opt("fly", USAGE, v, &o->threads))
                 return 2;
-            if (o->threads == 1024)
-                o->threads = -1;
         } else if (!strcmp(a, "--quality")) {
             if (render_quality_parse(v, &o->quality))
-                return cli_fail("fly: --quality expects fast|balanced|high|reference") + 1;
+                return cli_usage_error(USAGE, "fly: --quality expects fast|balanced|high|reference");
         } else if (!strcmp(a, "--path")) {
             o->path = v;
         } else if (!strcmp(a, "--color")) {
             o->color = v;
         } else if (!strcmp(a, "--dump")) {
             o->dump = v;
+        } else if (!strcmp(a, "--format")) {
+            o->dump_kind = plat_dump_kind_parse(v);
+            if (o->dump_kind < 0)
+                return cli_usage_error(USAGE, "fly: --format expects y4m|raw|png, got '%s'", v);
         } else if (!strcmp(a, "--stats")) {
             o->stats = v;
         } else if (!strcmp(a, "--png")) {
             o->png = v;
         } else {
-            return cli_fail("fly: unknown option '%s'", a) + 1;
+            return cli_usage_error(USAGE, "fly: unknown option '%s'", a);
         }
     }
     if (!o->budget_ms)
         o->budget_ms = 1000.0 / o->fps;
+    if (o->dump && o->dump_kind < 0)
+        o->dump_kind = plat_dump_kind_of(o->dump);
+    if (o->dump && o->dump_kind < 0)
+        return cli_usage_error(USAGE,
+                               "fly: --dump %s: unknown frame format (name it .y4m, .raw or .png, "
+                               "or give --format y4m|raw|png)",
+                               o->dump);
+    if (o->dump && o->dump_kind == DUMP_PNG && !strcmp(o->dump, "-"))
+        return cli_usage_error(USAGE, "fly: --dump -: PNG frames go one file each, not to stdout");
     return 0;
+}
+
+/* The bundled file rel (an "assets/..." path) wherever it is installed;
+ * rel itself when none is found, so the error names it. */
+static const char *bundled(const char *rel, char buf[PATH_MAX])
+{
+    const char *p = cli_find_resource(rel, buf, PATH_MAX);
+    return p ? p : rel;
 }
 
 /* Free-flight camera for the window once the user takes over. */
@@ -231,13 +258,25 @@ int cmd_fly(int argc, char **argv)
     int rc = parse(argc, argv, &o);
     if (rc)
         return rc;
+    /* the engine's block first: under an address-space limit the tool
+     * arena then takes what is left (cli_arena_init halves its request) */
+    size_t mem_bytes = (size_t)o.arena_mb << 20;
+    void *mem = plat_mem_reserve(mem_bytes);
+    if (!mem)
+        return cli_fail("fly: cannot reserve the engine's %d MiB (--arena-mb) of address space",
+                        o.arena_mb);
     arena ta;
-    if (cli_arena_init(&ta, cli_arena_default_bytes(), "fly"))
+    if (cli_arena_init(&ta, cli_arena_default_bytes(), "fly")) {
+        plat_mem_release(mem, mem_bytes);
         return 1;
+    }
     vf_err e;
     err_clear(&e);
-    const char *input = o.input ? o.input : DEFAULT_ELEV;
-    const char *color = o.color ? o.color : (o.input ? NULL : DEFAULT_COLOR);
+    /* the bundled terrain and path: beside the executable, in the install
+     * prefix or in the working directory (cli_find_resource) */
+    char def_elev[PATH_MAX], def_color[PATH_MAX], def_path[PATH_MAX];
+    const char *input = o.input ? o.input : bundled(DEFAULT_ELEV, def_elev);
+    const char *color = o.color ? o.color : (o.input ? NULL : bundled(DEFAULT_COLOR, def_color));
     fd_src fsrc = {-1};
     packer_mem msrc = {0};
     vf_pack_desc pd = {.loaders = o.loaders, .loader_priority = o.loader_prio,
@@ -249,6 +288,7 @@ int cmd_fly(int argc, char **argv)
         fsrc.fd = open(input, O_RDONLY | O_CLOEXEC);
         if (fsrc.fd < 0) {
             cli_arena_release(&ta);
+            plat_mem_release(mem, mem_bytes);
             return cli_fail("%s: %s", input, strerror(errno));
         }
         pd.read = fd_read;
@@ -258,18 +298,18 @@ int cmd_fly(int argc, char **argv)
         if (load_raster(input, NULL, &ta, &elev, &e) != VF_OK ||
             (color && load_raster(color, NULL, &ta, &col, &e) != VF_OK)) {
             cli_arena_release(&ta);
+            plat_mem_release(mem, mem_bytes);
             return cli_fail_err(&e);
         }
         if (packer_build_mem(&elev, color ? &col : NULL, (uint32_t)o.tile, &ta, &msrc, &e) !=
             VF_OK) {
             cli_arena_release(&ta);
+            plat_mem_release(mem, mem_bytes);
             return cli_fail("%s: %s", input, e.msg);
         }
         pd.read = mem_read;
         pd.user = &msrc;
     }
-    size_t mem_bytes = (size_t)o.arena_mb << 20;
-    void *mem = plat_mem_reserve(mem_bytes);
     vf_engine *eng = NULL;
     vf_config cfg = {.memory = mem, .memory_size = mem_bytes, .threads = o.threads,
                      .quality = o.quality, .pin_threads = o.pin};
@@ -287,7 +327,7 @@ int cmd_fly(int argc, char **argv)
     vf_terrain_info ti;
     vf_engine_terrain(eng, &ti);
     /* the camera path */
-    const char *path_name = o.path ? o.path : DEFAULT_PATH;
+    const char *path_name = o.path ? o.path : bundled(DEFAULT_PATH, def_path);
     plat_file pf;
     path cp;
     if (plat_file_map(path_name, &pf, &e) != VF_OK) {
@@ -322,7 +362,8 @@ int cmd_fly(int argc, char **argv)
     memset(fbmem, 0, fb_bytes);
     memset(times, 0, (size_t)cap * sizeof(double));
     plat_dump dump = {.fd = -1};
-    if (o.dump && plat_dump_open(&dump, o.dump, o.w, o.h, (int)lround(o.fps), &e) != VF_OK) {
+    if (o.dump && plat_dump_open_as(&dump, o.dump, o.dump_kind, o.w, o.h, (int)lround(o.fps), &e) !=
+                      VF_OK) {
         rc = cli_fail_err(&e);
         goto done;
     }
@@ -444,30 +485,32 @@ int cmd_fly(int argc, char **argv)
         qsort(times, (size_t)m, sizeof *times, cmp_double);
         double med = m ? times[m / 2] : 0, p99 = m ? times[(size_t)((m - 1) * 0.99)] : 0;
         double mx = m ? times[m - 1] : 0;
-        printf("frames: %d\n", n);
-        printf("median_ms: %.3f\n", med);
-        printf("p99_ms: %.3f\n", p99);
-        printf("max_ms: %.3f\n", mx);
-        printf("missed: %llu\n", (unsigned long long)st.frames_missed);
-        printf("arena_bytes: %zu\n", vf_engine_arena_high(eng));
+        /* the report goes to stderr when the frames go to stdout */
+        FILE *rep = o.dump && !strcmp(o.dump, "-") ? stderr : stdout;
+        fprintf(rep, "frames: %d\n", n);
+        fprintf(rep, "median_ms: %.3f\n", med);
+        fprintf(rep, "p99_ms: %.3f\n", p99);
+        fprintf(rep, "max_ms: %.3f\n", mx);
+        fprintf(rep, "missed: %llu\n", (unsigned long long)st.frames_missed);
+        fprintf(rep, "arena_bytes: %zu\n", vf_engine_arena_high(eng));
         if (allocs0 == UINT64_MAX || allocs1 == UINT64_MAX)
-            printf("allocs_in_loop: unmeasured\n");
+            fprintf(rep, "allocs_in_loop: unmeasured\n");
         else
-            printf("allocs_in_loop: %llu\n", (unsigned long long)(allocs1 - allocs0));
-        printf("budget_ms: %.3f\n", o.budget_ms);
-        printf("tiles_loaded: %llu\n", (unsigned long long)max_loaded);
-        printf("load_errors: %llu\n", (unsigned long long)errors);
+            fprintf(rep, "allocs_in_loop: %llu\n", (unsigned long long)(allocs1 - allocs0));
+        fprintf(rep, "budget_ms: %.3f\n", o.budget_ms);
+        fprintf(rep, "tiles_loaded: %llu\n", (unsigned long long)max_loaded);
+        fprintf(rep, "load_errors: %llu\n", (unsigned long long)errors);
         if (errors)
-            printf("last_load_error: %s\n", st.last_error);
-        printf("fallback_frames: %llu\n", (unsigned long long)fallback_frames);
-        printf("ring_slots: %u\n", ti.slots);
-        printf("slot_bytes: %zu\n", ti.slot_bytes);
-        printf("final_quality_step: %d\n", st.quality_step);
+            fprintf(rep, "last_load_error: %s\n", st.last_error);
+        fprintf(rep, "fallback_frames: %llu\n", (unsigned long long)fallback_frames);
+        fprintf(rep, "ring_slots: %u\n", ti.slots);
+        fprintf(rep, "slot_bytes: %zu\n", ti.slot_bytes);
+        fprintf(rep, "final_quality_step: %d\n", st.quality_step);
         /* which renderer ran: the resident line sweep or the streamed ray path */
-        printf("path: %s\n", ti.resident ? "resident-sweep" : "streamed");
+        fprintf(rep, "path: %s\n", ti.resident ? "resident-sweep" : "streamed");
         if (!ti.resident && ti.resident_why[0])
-            printf("resident_refused: %s\n", ti.resident_why);
-        printf("swept_frames: %llu\n", (unsigned long long)swept_frames);
+            fprintf(rep, "resident_refused: %s\n", ti.resident_why);
+        fprintf(rep, "swept_frames: %llu\n", (unsigned long long)swept_frames);
         if (keep && save_image(o.png, keep, o.w, o.h, 3, &e) != VF_OK)
             rc = cli_fail_err(&e);
     }

@@ -3,7 +3,10 @@
  * writes each as an SGI RGB file in DIR: elev.rgb (16-bit unless the
  * elevation is 8-bit), and with --color r.rgb, g.rgb, b.rgb (at the colour
  * file's depth, 8 or 16 bits). Elevations must fit 0..65535 after adding
- * --elev-offset M (default 0); voids are written as 0 and counted.
+ * --elev-offset M. Without --elev-offset, heights below zero (bathymetry, the
+ * Dead Sea shore) choose the offset: the whole metres that lift the lowest
+ * post to 0; it is printed on the elev line and recorded in elev.rgb's SGI
+ * image name ("vfly elev-offset M"). Voids are written as 0 and counted.
  * Options: --raw SPEC / --color-raw SPEC for raw inputs, --verbatim for
  * uncompressed SGI, --threads N (accepted; the work is sequential). */
 #include <math.h>
@@ -20,13 +23,10 @@
 int cmd_format(int argc, char **argv);
 
 #define USAGE                                                                                      \
-    "usage: vfly format --elev FILE [--color FILE] --out DIR [--elev-offset M] [--raw SPEC] "      \
-    "[--color-raw SPEC] [--verbatim] [--threads N]"
-
-static int usage(void)
-{
-    return cli_fail("format: " USAGE) + 1;
-}
+    "usage: vfly format --elev FILE [--color FILE] --out DIR [--elev-offset M (default: 0, or "   \
+    "what lifts heights below zero to 0)] [--raw SPEC (default: by content)] "                    \
+    "[--color-raw SPEC (default: by content)] [--verbatim (default: RLE)] "                       \
+    "[--threads N (default: every CPU; the work is serial)]"
 
 int cmd_format(int argc, char **argv)
 {
@@ -35,35 +35,47 @@ int cmd_format(int argc, char **argv)
     const char *elev = NULL, *color = NULL, *dir = NULL;
     load_opts eo = {0}, co = {0};
     double offset = 0;
-    int verbatim = 0;
+    int verbatim = 0, have_offset = 0;
     for (int i = 1; i < argc; i++) {
-        const char *a = argv[i];
-        int more = i + 1 < argc;
-        if (!strcmp(a, "--elev") && more)
-            elev = argv[++i];
-        else if (!strcmp(a, "--color") && more)
-            color = argv[++i];
-        else if (!strcmp(a, "--out") && more)
-            dir = argv[++i];
-        else if (!strcmp(a, "--raw") && more)
-            eo.raw_spec = argv[++i];
-        else if (!strcmp(a, "--color-raw") && more)
-            co.raw_spec = argv[++i];
-        else if (!strcmp(a, "--verbatim"))
+        const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+        int workers;
+        if (!strcmp(a, "--verbatim")) {
             verbatim = 1;
-        else if (!strcmp(a, "--elev-offset") && more) {
-            char *end;
-            offset = strtod(argv[++i], &end);
-            if (*end || !isfinite(offset))
-                return cli_fail("format: --elev-offset: '%s' is not a number", argv[i]) + 1;
-        } else if (!strcmp(a, "--threads") && more) {
-            if (cli_parse_threads(argv[++i]) < 0)
+            continue;
+        }
+        if (strcmp(a, "--elev") && strcmp(a, "--color") && strcmp(a, "--out") &&
+            strcmp(a, "--raw") && strcmp(a, "--color-raw") && strcmp(a, "--elev-offset") &&
+            strcmp(a, "--threads"))
+            return cli_usage_error(USAGE, a[0] == '-' ? "format: unknown option '%s'"
+                                                      : "format: unexpected argument '%s'",
+                                   a);
+        if (!v)
+            return cli_usage_error(USAGE, "format: %s needs a value", a);
+        i++;
+        if (!strcmp(a, "--elev"))
+            elev = v;
+        else if (!strcmp(a, "--color"))
+            color = v;
+        else if (!strcmp(a, "--out"))
+            dir = v;
+        else if (!strcmp(a, "--raw") || !strcmp(a, "--color-raw")) {
+            if (cli_raw_opt("format", USAGE, a, v))
                 return 2;
-        } else
-            return usage();
+            (a[2] == 'r' ? &eo : &co)->raw_spec = v;
+        } else if (!strcmp(a, "--elev-offset")) {
+            char *end;
+            offset = strtod(v, &end);
+            if (end == v || *end || !isfinite(offset) || fabs(offset) > 1e6)
+                return cli_usage_error(USAGE, "format: --elev-offset: '%s' is not a number", v);
+            have_offset = 1;
+        } else if (cli_threads_opt("format", USAGE, v, &workers)) {
+            return 2;
+        }
     }
-    if (!elev || !dir)
-        return usage();
+    if (!elev)
+        return cli_usage_error(USAGE, "format: --elev FILE is required");
+    if (!dir)
+        return cli_usage_error(USAGE, "format: --out DIR is required");
 
     arena ar;
     if (cli_arena_init(&ar, cli_arena_default_bytes(), "format"))
@@ -102,6 +114,13 @@ int cmd_format(int argc, char **argv)
 
     /* elevation: shift, check the range, keep voids as 0 */
     size_t n = (size_t)er.width * (size_t)er.height, voids = 0, frac = 0;
+    if (!have_offset) {
+        double lo = 0;
+        for (size_t k = 0; k < n; k++)
+            if (!isnan(er.data[k]) && er.data[k] < lo)
+                lo = er.data[k];
+        offset = lo < 0 ? ceil(-lo) : 0;
+    }
     int bits = er.type == VF_TYPE_U8 && offset == 0 ? 8 : 16;
     double hi = bits == 8 ? 255 : 65535;
     for (size_t k = 0; k < n; k++) {
@@ -121,7 +140,9 @@ int cmd_format(int argc, char **argv)
             frac++;
         er.data[k] = (float)s;
     }
-    save_opts so = {.bits = bits, .sgi_verbatim = verbatim};
+    char name[80];
+    snprintf(name, sizeof name, "vfly elev-offset %g", offset);
+    save_opts so = {.bits = bits, .sgi_verbatim = verbatim, .sgi_name = offset != 0 ? name : NULL};
     snprintf(path, sizeof path, "%s/elev.rgb", dir);
     if (save_raster(path, &er, &so, &e)) {
         rc = cli_fail_err(&e);
@@ -146,6 +167,7 @@ int cmd_format(int argc, char **argv)
                 comp.data[k] = cr.data[k * (size_t)cr.channels + (size_t)c];
             snprintf(path, sizeof path, "%s/%s.rgb", dir, names[c]);
             so.bits = cbits;
+            so.sgi_name = NULL;
             if (save_raster(path, &comp, &so, &e)) {
                 rc = cli_fail_err(&e);
                 goto done;

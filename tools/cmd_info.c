@@ -12,7 +12,9 @@
 
 int cmd_info(int argc, char **argv);
 
-#define USAGE "usage: vfly info FILE [--raw WxH:TYPE[:le|be][:planar|interleaved]] [--threads N]"
+#define USAGE                                                                                      \
+    "usage: vfly info FILE [--raw WxH:TYPE[:le|be][:planar|interleaved] (default: by content)] "  \
+    "[--threads N (default: every CPU; the statistics are serial)]"
 
 static void key(const char *k, double v, int digits)
 {
@@ -27,20 +29,26 @@ int cmd_info(int argc, char **argv)
     const char *path = NULL;
     load_opts opt = {0};
     for (int i = 1; i < argc; i++) {
-        if (!strcmp(argv[i], "--raw") && i + 1 < argc)
-            opt.raw_spec = argv[++i];
-        else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
-            if (cli_parse_threads(argv[++i]) < 0)
+        const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+        int workers;
+        if ((!strcmp(a, "--raw") || !strcmp(a, "--threads")) && !v)
+            return cli_usage_error(USAGE, "info: %s needs a value", a);
+        if (!strcmp(a, "--raw")) {
+            if (cli_raw_opt("info", USAGE, a, v))
                 return 2;
-        } else if (argv[i][0] == '-' && argv[i][1]) {
-            return cli_fail("info: unknown option '%s' (" USAGE ")", argv[i]) + 1;
+            opt.raw_spec = argv[++i];
+        } else if (!strcmp(a, "--threads")) {
+            if (cli_threads_opt("info", USAGE, argv[++i], &workers))
+                return 2;
+        } else if (a[0] == '-' && a[1]) {
+            return cli_usage_error(USAGE, "info: unknown option '%s'", a);
         } else if (!path)
-            path = argv[i];
+            path = a;
         else
-            return cli_fail("info: one FILE only (" USAGE ")") + 1;
+            return cli_usage_error(USAGE, "info: one FILE only, got '%s' and '%s'", path, a);
     }
     if (!path)
-        return cli_fail("info: " USAGE) + 1;
+        return cli_usage_error(USAGE, "info: no FILE given");
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "info"))
         return 1;

@@ -682,13 +682,9 @@ static int write_plots(const model_run *m, const char *dir)
 
 /* ---- command ---------------------------------------------------------------- */
 
-#define USAGE "usage: vfly model FILE.csv [--fit report|lsq] [--plot DIR] [--threads N]"
-
-static int usage(void)
-{
-    fputs(USAGE "\n", stderr);
-    return 2;
-}
+#define USAGE                                                                                      \
+    "usage: vfly model FILE.csv [--fit report|lsq (default: lsq)] [--plot DIR (default: none)] "  \
+    "[--threads N (default: every CPU; the fits are serial)]"
 
 int cmd_model(int argc, char **argv)
 {
@@ -704,24 +700,23 @@ int cmd_model(int argc, char **argv)
             else if (!strcmp(v, "lsq"))
                 report = 0;
             else
-                return cli_fail("--fit: expected report or lsq, got '%s'", v);
+                return cli_usage_error(USAGE, "model: --fit expects report or lsq, got '%s'", v);
         } else if (!strcmp(argv[i], "--plot") && i + 1 < argc) {
             plot = argv[++i];
         } else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
-            if (cli_parse_threads(argv[++i]) < 0) /* accepted; the fits are serial */
-                return 1;
+            int workers; /* accepted; the fits are serial */
+            if (cli_threads_opt("model", USAGE, argv[++i], &workers))
+                return 2;
         } else if (argv[i][0] == '-' && argv[i][1]) {
-            cli_fail("model: unknown or incomplete option '%s'", argv[i]);
-            return usage();
+            return cli_usage_error(USAGE, "model: unknown or incomplete option '%s'", argv[i]);
         } else if (!path) {
             path = argv[i];
         } else {
-            cli_fail("model: more than one input file ('%s')", argv[i]);
-            return usage();
+            return cli_usage_error(USAGE, "model: more than one input file ('%s')", argv[i]);
         }
     }
     if (!path)
-        return usage();
+        return cli_usage_error(USAGE, "model: no FILE.csv given");
 
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "model"))

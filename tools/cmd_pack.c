@@ -22,8 +22,8 @@ int cmd_pack(int argc, char **argv);
 #define MAX_INPUTS 64
 
 #define USAGE                                                                                      \
-    "usage: vfly pack INPUT... [--color FILE] [--tile N] [--splat SIGMA] [--threads N] "           \
-    "--out FILE.vfp"
+    "usage: vfly pack INPUT... [--color FILE (default: none)] [--tile N (default: 128)] "          \
+    "[--splat SIGMA (default: 1)] [--threads N (default: every CPU)] --out FILE.vfp"
 
 static vf_status fd_write(void *user, uint64_t off, const void *buf, size_t len, vf_err *e)
 {
@@ -112,26 +112,30 @@ int cmd_pack(int argc, char **argv)
             char *end;
             sigma = strtod(argv[++i], &end);
             if (*end || !(sigma >= 0 && sigma <= PACK_MAX_SIGMA))
-                return cli_fail("pack: --splat expects a sigma in 0..%g voxels, got '%s'",
-                                PACK_MAX_SIGMA, argv[i]);
+                return cli_usage_error(USAGE, "pack: --splat expects a sigma in 0..%g voxels, got '%s'",
+                                       PACK_MAX_SIGMA, argv[i]);
         } else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
-            if (cli_parse_threads(argv[++i]) < 0)
-                return 2; /* packing is single threaded; accepted for the contract */
+            int workers; /* packing is single threaded; accepted for the contract */
+            if (cli_threads_opt("pack", USAGE, argv[++i], &workers))
+                return 2;
         } else if (argv[i][0] == '-' && argv[i][1]) {
-            cli_fail("pack: unknown option '%s'", argv[i]);
-            return 2;
+            int known = !strcmp(argv[i], "--out") || !strcmp(argv[i], "--color") ||
+                        !strcmp(argv[i], "--tile") || !strcmp(argv[i], "--splat") ||
+                        !strcmp(argv[i], "--threads");
+            return cli_usage_error(USAGE, known ? "pack: %s needs a value"
+                                                : "pack: unknown option '%s'", argv[i]);
         } else if (n == MAX_INPUTS) {
-            return cli_fail("pack: more than %d inputs", MAX_INPUTS);
+            return cli_usage_error(USAGE, "pack: more than %d inputs", MAX_INPUTS);
         } else {
             names[n++] = argv[i];
         }
     }
-    if (!n || !out) {
-        fputs(USAGE "\n", stderr);
-        return 2;
-    }
+    if (!n)
+        return cli_usage_error(USAGE, "pack: no INPUT given");
+    if (!out)
+        return cli_usage_error(USAGE, "pack: --out FILE.vfp is required");
     if (color && n > 1)
-        return cli_fail("pack: --color goes with a single input");
+        return cli_usage_error(USAGE, "pack: --color goes with a single input");
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "pack"))
         return 1;

@@ -13,7 +13,9 @@
 
 int cmd_probe(int argc, char **argv);
 
-#define USAGE "usage: vfly probe FILE COL ROW [COL ROW ...] [--raw SPEC] [--threads N]"
+#define USAGE                                                                                      \
+    "usage: vfly probe FILE COL ROW [COL ROW ...] [--raw WxH:TYPE[:le|be][:planar|interleaved] "  \
+    "(default: by content)] [--threads N (default: every CPU; probing is serial)]"
 
 static int parse_index(const char *s, long *v)
 {
@@ -32,23 +34,34 @@ int cmd_probe(int argc, char **argv)
     long pts[2 * 4096];
     int np = 0;
     for (int i = 1; i < argc; i++) {
-        if (!strcmp(argv[i], "--raw") && i + 1 < argc) {
-            opt.raw_spec = argv[++i];
-        } else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
-            if (cli_parse_threads(argv[++i]) < 0)
+        const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+        int workers;
+        if ((!strcmp(a, "--raw") || !strcmp(a, "--threads")) && !v)
+            return cli_usage_error(USAGE, "probe: %s needs a value", a);
+        if (!strcmp(a, "--raw")) {
+            if (cli_raw_opt("probe", USAGE, a, v))
                 return 2;
+            opt.raw_spec = argv[++i];
+        } else if (!strcmp(a, "--threads")) {
+            if (cli_threads_opt("probe", USAGE, argv[++i], &workers))
+                return 2;
+        } else if (a[0] == '-' && a[1] && !(a[1] >= '0' && a[1] <= '9')) {
+            return cli_usage_error(USAGE, "probe: unknown option '%s'", a);
         } else if (!path) {
-            path = argv[i];
+            path = a;
         } else {
             if (np >= (int)(sizeof pts / sizeof pts[0]))
-                return cli_fail("probe: at most %zu coordinates", sizeof pts / sizeof pts[0]);
-            if (parse_index(argv[i], &pts[np]))
-                return cli_fail("probe: '%s' is not an integer coordinate", argv[i]) + 1;
+                return cli_usage_error(USAGE, "probe: at most %zu coordinates",
+                                       sizeof pts / sizeof pts[0]);
+            if (parse_index(a, &pts[np]))
+                return cli_usage_error(USAGE, "probe: '%s' is not an integer coordinate", a);
             np++;
         }
     }
-    if (!path || np == 0)
-        return cli_fail("probe: " USAGE) + 1;
+    if (!path)
+        return cli_usage_error(USAGE, "probe: no FILE given");
+    if (np == 0)
+        return cli_usage_error(USAGE, "probe: no COL ROW given");
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "probe"))
         return 1;

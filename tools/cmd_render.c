@@ -38,6 +38,12 @@ int cmd_render(int argc, char **argv);
  * without it the surface is stair-stepped at the vertical voxel size. */
 #define RENDER_DEFAULT_SPLAT 1.0
 
+static const char *ext_of(const char *path)
+{
+    const char *slash = strrchr(path, '/'), *dot = strrchr(path, '.');
+    return dot && (!slash || dot > slash) ? dot + 1 : "";
+}
+
 static int parse_num(const char *s, double lo, double hi, double *out)
 {
     if (!s || !*s)
@@ -172,8 +178,8 @@ int cmd_render(int argc, char **argv)
     if (cli_help(argc, argv, USAGE))
         return 0;
     const char *input = NULL, *color = NULL, *out = NULL, *quality = "balanced";
-    const char *interp = NULL;
-    int w = 0, h = 0, have_eye = 0, have_look = 0, have_up = 0, threads = -2, repeat = 1;
+    const char *interp = NULL, *format = NULL;
+    int w = 0, h = 0, have_eye = 0, have_look = 0, have_up = 0, threads = cli_default_workers(), repeat = 1;
     double eye[3], look[3], up[3] = {0, 0, 1}, fov = CAMERA_DEFAULT_FOV_DEG;
     double ssaa = 0, step = 0, refine = -1, fog = -1, sun[3], spacing = 0, tol = -1;
     double recast = -1;
@@ -202,91 +208,98 @@ int cmd_render(int argc, char **argv)
             path = v;
         else if (!strcmp(a, "--size")) {
             if (!v || cli_parse_size(v, 16384, &w, &h))
-                return cli_fail("--size: expected WxH (1..16384), got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --size: expected WxH (1..16384), got '%s'", v ? v : "");
         } else if (!strcmp(a, "--eye")) {
             if (!v || cli_parse_vec3(v, eye))
-                return cli_fail("--eye: expected X,Y,Z, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --eye: expected X,Y,Z, got '%s'", v ? v : "");
             have_eye = 1;
         } else if (!strcmp(a, "--look")) {
             if (!v || cli_parse_vec3(v, look))
-                return cli_fail("--look: expected X,Y,Z, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --look: expected X,Y,Z, got '%s'", v ? v : "");
             have_look = 1;
         } else if (!strcmp(a, "--up")) {
             if (!v || cli_parse_vec3(v, up))
-                return cli_fail("--up: expected X,Y,Z, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --up: expected X,Y,Z, got '%s'", v ? v : "");
             have_up = 1;
         } else if (!strcmp(a, "--sun")) {
             if (!v || sscanf(v, "%lf,%lf", &sun[0], &sun[1]) != 2 || !isfinite(sun[0]) ||
                 !(sun[1] >= -90 && sun[1] <= 90))
-                return cli_fail("--sun: expected AZ,EL in degrees, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --sun: expected AZ,EL in degrees, got '%s'", v ? v : "");
             have_sun = 1;
         } else if (!strcmp(a, "--fov")) {
-            if (parse_num(v, -1e9, 1e9, &fov))
-                return cli_fail("--fov: expected degrees, got '%s'", v ? v : "");
+            if (parse_num(v, 1, 170, &fov))
+                return cli_usage_error(USAGE, "render: --fov: expected degrees in 1..170, got '%s'", v ? v : "");
         } else if (!strcmp(a, "--fog")) {
             if (parse_num(v, 0, 1, &fog))
-                return cli_fail("--fog: expected a density per metre 0..1, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --fog: expected a density per metre 0..1, got '%s'", v ? v : "");
         } else if (!strcmp(a, "--ssaa")) {
             if (parse_num(v, 1, 8, &ssaa) || ssaa != floor(ssaa))
-                return cli_fail("--ssaa: expected 1..8, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --ssaa: expected 1..8, got '%s'", v ? v : "");
         } else if (!strcmp(a, "--sweep-spacing")) {
             if (parse_num(v, 1, 4, &spacing))
-                return cli_fail("--sweep-spacing: expected pixels 1..4, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --sweep-spacing: expected pixels 1..4, got '%s'", v ? v : "");
         } else if (!strcmp(a, "--sweep-recast")) {
             if (parse_num(v, 0, 255, &recast) || recast != floor(recast))
-                return cli_fail("--sweep-recast: expected depth codes 0..255, got '%s'",
+                return cli_usage_error(USAGE, "render: --sweep-recast: expected depth codes 0..255, got '%s'",
                                 v ? v : "");
         } else if (!strcmp(a, "--sweep-tol")) {
             if (parse_num(v, 0, 255, &tol) || tol != floor(tol))
-                return cli_fail("--sweep-tol: expected 0..255, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --sweep-tol: expected 0..255, got '%s'", v ? v : "");
         } else if (!strcmp(a, "--step")) {
             if (parse_num(v, 0.001, 64, &step))
-                return cli_fail("--step: expected voxels 0.001..64, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --step: expected voxels 0.001..64, got '%s'", v ? v : "");
         } else if (!strcmp(a, "--splat")) {
             if (parse_num(v, 0, 8, &splat))
-                return cli_fail("--splat: expected a sigma in voxels 0..8, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --splat: expected a sigma in voxels 0..8, got '%s'", v ? v : "");
         } else if (!strcmp(a, "--zscale")) {
             if (parse_num(v, 1e-3, 1e5, &zscale))
-                return cli_fail("--zscale: expected metres per voxel 0.001..100000, got '%s'",
+                return cli_usage_error(USAGE, "render: --zscale: expected metres per voxel 0.001..100000, got '%s'",
                                 v ? v : "");
         } else if (!strcmp(a, "--refine")) {
             if (parse_num(v, 0, 64, &refine) || refine != floor(refine))
-                return cli_fail("--refine: expected 0..64, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --refine: expected 0..64, got '%s'", v ? v : "");
         } else if (!strcmp(a, "--repeat")) {
             double r;
             if (parse_num(v, 1, 100000, &r) || r != floor(r))
-                return cli_fail("--repeat: expected 1..100000, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "render: --repeat: expected 1..100000, got '%s'", v ? v : "");
             repeat = (int)r;
         } else if (!strcmp(a, "--threads")) {
-            threads = cli_parse_threads(v);
-            if (threads < 0)
+            if (cli_threads_opt("render", USAGE, v, &threads))
                 return 2;
+        } else if (!strcmp(a, "--format")) {
+            format = v;
+            if (v && strcmp(v, "png") && strcmp(v, "ppm"))
+                return cli_usage_error(USAGE, "render: --format expects png|ppm, got '%s'", v);
         } else if (a[0] == '-' && a[1]) {
-            cli_fail("render: unknown option '%s'", a);
-            fputs(USAGE "\n", stderr);
-            return 2;
+            return cli_usage_error(USAGE, "render: unknown option '%s'", a);
         } else {
             two = 0;
             if (input)
-                return cli_fail("render: more than one INPUT ('%s', '%s')", input, a);
+                return cli_usage_error(USAGE, "render: more than one INPUT ('%s', '%s')", input, a);
             input = a;
         }
         if (two) {
             if (!v)
-                return cli_fail("%s needs a value", a);
+                return cli_usage_error(USAGE, "render: %s needs a value", a);
             i++;
         }
     }
-    if (!input || !out || !w) {
-        fputs(USAGE "\n", stderr);
-        return 2;
-    }
+    if (!input)
+        return cli_usage_error(USAGE, "render: no INPUT given");
+    if (!out)
+        return cli_usage_error(USAGE, "render: --out FILE is required");
+    if (!w)
+        return cli_usage_error(USAGE, "render: --size WxH is required");
+    if (!format && (!strcmp(out, "-") || (strcmp(ext_of(out), "png") && strcmp(ext_of(out), "ppm"))))
+        return cli_usage_error(USAGE,
+                               "render: --out %s: name it .png or .ppm, or give --format png|ppm",
+                               out);
     if (have_eye != have_look)
-        return cli_fail("render: --eye and --look go together");
+        return cli_usage_error(USAGE, "render: --eye and --look go together");
     (void)have_up;
     vf_quality q;
     if (render_quality_parse(quality, &q))
-        return cli_fail("--quality: expected fast, balanced, high or reference, got '%s'",
+        return cli_usage_error(USAGE, "render: --quality: expected fast, balanced, high or reference, got '%s'",
                         quality);
     render_opts o;
     render_opts_preset(&o, q);
@@ -308,7 +321,7 @@ int cmd_render(int argc, char **argv)
      * where they part most (23-29 dB there): docs/rendering.md. */
     int coherent = 0, sweep = 0, auto_path = 0;
     if (!path)
-        return cli_fail("--path: expected auto, volume, coherent or sweep");
+        return cli_usage_error(USAGE, "render: --path: expected auto, volume, coherent or sweep");
     if (!strcmp(path, "auto"))
         auto_path = coherent = sweep =
             (q == VF_QUALITY_FAST || q == VF_QUALITY_BALANCED) && o.ssaa == 1;
@@ -317,7 +330,7 @@ int cmd_render(int argc, char **argv)
     else if (!strcmp(path, "sweep"))
         coherent = sweep = 1;
     else if (strcmp(path, "volume"))
-        return cli_fail("--path: expected auto, volume, coherent or sweep, got '%s'", path);
+        return cli_usage_error(USAGE, "render: --path: expected auto, volume, coherent or sweep, got '%s'", path);
     if (step > 0)
         o.step = (float)step;
     if (refine >= 0)
@@ -328,11 +341,8 @@ int cmd_render(int argc, char **argv)
         else if (!strcmp(interp, "trilinear"))
             o.interp = RENDER_TRILINEAR;
         else
-            return cli_fail("--interp: expected nearest or trilinear, got '%s'", interp);
+            return cli_usage_error(USAGE, "render: --interp: expected nearest or trilinear, got '%s'", interp);
     }
-    int cpus = plat_cpu_count();
-    if (threads == -2 || threads > cpus - 1)
-        threads = threads == -2 || threads == 1024 ? cpus - 1 : threads;
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "render"))
         return 1;
@@ -454,24 +464,26 @@ int cmd_render(int argc, char **argv)
         times[r] = (double)(plat_now_ns() - t0) / 1e6;
     }
     qsort(times, (size_t)repeat, sizeof *times, cmp_double);
-    if (save_image(out, img, w, h, 3, &e) != VF_OK) {
+    if (save_image_as(out, format, img, w, h, 3, &e) != VF_OK) {
         cli_fail_err(&e);
         goto done;
     }
-    printf("quality: %s\n", render_quality_name(q));
-    printf("size: %dx%d\n", w, h);
-    printf("threads: %d\n", threads);
-    printf("instances: %d\n", s.count);
-    printf("visible: %d\n", st.visible);
-    printf("ms: %.3f\n", times[repeat / 2]);
-    printf("rays: %llu\n", (unsigned long long)st.rays);
-    printf("sky_rays: %llu\n", (unsigned long long)st.misses);
-    printf("steps_per_ray: %.2f\n", (double)st.steps / (double)st.rays);
-    printf("path: %s\n", st.swept ? "sweep" : (o.coherent ? "coherent" : "volume"));
+    /* the report goes to stderr when the image goes to stdout */
+    FILE *rep = !strcmp(out, "-") ? stderr : stdout;
+    fprintf(rep, "quality: %s\n", render_quality_name(q));
+    fprintf(rep, "size: %dx%d\n", w, h);
+    fprintf(rep, "threads: %d\n", threads + 1);
+    fprintf(rep, "instances: %d\n", s.count);
+    fprintf(rep, "visible: %d\n", st.visible);
+    fprintf(rep, "ms: %.3f\n", times[repeat / 2]);
+    fprintf(rep, "rays: %llu\n", (unsigned long long)st.rays);
+    fprintf(rep, "sky_rays: %llu\n", (unsigned long long)st.misses);
+    fprintf(rep, "steps_per_ray: %.2f\n", (double)st.steps / (double)st.rays);
+    fprintf(rep, "path: %s\n", st.swept ? "sweep" : (o.coherent ? "coherent" : "volume"));
     if (o.coherent)
-        printf("map_ms: %.3f\n", map_ms);
-    printf("eye: %.3f,%.3f,%.3f\n", eye[0], eye[1], eye[2]);
-    printf("look: %.3f,%.3f,%.3f\n", look[0], look[1], look[2]);
+        fprintf(rep, "map_ms: %.3f\n", map_ms);
+    fprintf(rep, "eye: %.3f,%.3f,%.3f\n", eye[0], eye[1], eye[2]);
+    fprintf(rep, "look: %.3f,%.3f,%.3f\n", look[0], look[1], look[2]);
     rc = 0;
 done:
     if (p)

@@ -22,9 +22,12 @@
 int cmd_voxelize(int argc, char **argv);
 
 #define USAGE                                                                                      \
-    "usage: vfly voxelize --elev FILE [--color FILE] [--tiles NXxNY] [--lod K] "                   \
-    "[--lod-filter box|gauss|decimate] [--splat SIGMA] [--splat-radius R] [--thin] "               \
-    "[--zscale M] [--exaggeration X] [--spacing SX[,SY]] [--threads N] --out DIR"
+    "usage: vfly voxelize --elev FILE [--color FILE (default: none)] [--tiles NXxNY (default: "   \
+    "1x1)] [--lod K (default: 0)] [--lod-filter box|gauss|decimate (default: box)] "              \
+    "[--splat SIGMA (default: 0, no splat)] [--splat-radius R (default: 2 SIGMA)] [--thin] "    \
+    "[--zscale M (default: the post spacing)] [--exaggeration X (default: 1)] "                 \
+    "[--spacing SX[,SY] (default: from the georeference, else 1)] "                               \
+    "[--threads N (default: every CPU)] --out DIR"
 
 static int parse_int(const char *s, int lo, int hi, int *out)
 {
@@ -73,7 +76,7 @@ int cmd_voxelize(int argc, char **argv)
     const char *elev_path = NULL, *color_path = NULL, *out = NULL;
     vtm_params prm;
     memset(&prm, 0, sizeof prm);
-    int threads = 0;
+    int threads = cli_default_workers(); /* workers besides the caller */
     for (int i = 1; i < argc; i++) {
         const char *o = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -83,7 +86,7 @@ int cmd_voxelize(int argc, char **argv)
             continue;
         }
         if (!v)
-            return cli_fail("voxelize: %s needs a value; " USAGE, o) + 1;
+            return cli_usage_error(USAGE, "voxelize: %s needs a value", o);
         i++;
         if (!strcmp(o, "--elev"))
             elev_path = v;
@@ -120,19 +123,17 @@ int cmd_voxelize(int argc, char **argv)
                 prm.spacing_y = strtod(end + 1, &end);
             bad = *end || !(prm.spacing_x > 0) || !(prm.spacing_y > 0);
         } else if (!strcmp(o, "--threads")) {
-            threads = cli_parse_threads(v);
-            if (threads < 0)
+            if (cli_threads_opt("voxelize", USAGE, v, &threads))
                 return 2;
         } else
-            return cli_fail("voxelize: unknown option '%s'; " USAGE, o) + 1;
+            return cli_usage_error(USAGE, "voxelize: unknown option '%s'", o);
         if (bad)
-            return cli_fail("voxelize: bad value '%s' for %s", v, o) + 1;
+            return cli_usage_error(USAGE, "voxelize: bad value '%s' for %s", v, o);
     }
-    if (!elev_path || !out)
-        return cli_fail("voxelize: " USAGE) + 1;
-    int cpus = plat_cpu_count();
-    if (threads > 4 * cpus)
-        threads = cpus > 1 ? cpus - 1 : 0;
+    if (!elev_path)
+        return cli_usage_error(USAGE, "voxelize: --elev FILE is required");
+    if (!out)
+        return cli_usage_error(USAGE, "voxelize: --out DIR is required");
 
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "voxelize"))
@@ -259,7 +260,7 @@ int cmd_voxelize(int argc, char **argv)
     printf("model_ms: %.3f\n", (double)model_ns * 1e-6);
     printf("total_ms: %.3f\n", secs * 1e3);
     printf("arena_bytes: %zu\n", peak);
-    printf("threads: %d\n", threads);
+    printf("threads: %d\n", threads + 1);
     printf("file_voxel_bytes: %zu\n", file_bytes);
     rc = 0;
 done:

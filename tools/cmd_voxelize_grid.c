@@ -23,9 +23,12 @@ int cmd_voxelize_grid(int argc, char **argv);
 
 #define USAGE                                                                                  \
     "usage: vfly voxelize-grid GRID.vtk --dims XxYxZ --out VOL.slc [--bounds "                 \
-    "X0,X1,Y0,Y1,Z0,Z1] [--range LO,HI] [--scalar NAME] [--threads N] [--media MEDIA.slc "     \
-    "[--tex MEDIA.tex] [--tf LO,HI[,GAMMA]] [--scene OUT.scene [--scene-base BASE.scene] "     \
-    "[--name NAME] [--translate X,Y,Z] [--scale S] [--sigma S] [--albedo R,G,B]]]"
+    "X0,X1,Y0,Y1,Z0,Z1 (default: the points' box)] [--range LO,HI (default: the scalar's)] "   \
+    "[--scalar NAME (default: the first)] [--threads N (default: every CPU)] "                 \
+    "[--media MEDIA.slc [--tex MEDIA.tex] [--tf LO,HI[,GAMMA] (default: the range, 1)] "       \
+    "[--scene OUT.scene [--scene-base BASE.scene] [--name NAME (default: cloud)] "             \
+    "[--translate X,Y,Z (default: 0,0,0)] [--scale S (default: 1)] [--sigma S (default: "      \
+    "0.01)] [--albedo R,G,B (default: 1,1,1)]]]"
 
 static int parse_doubles(const char *s, double *out, int min, int max)
 {
@@ -125,63 +128,62 @@ int cmd_voxelize_grid(int argc, char **argv)
     memset(&d, 0, sizeof d);
     cva_tf tf = {.gamma = 1, .rgb_lo = {255, 255, 255}, .rgb_hi = {255, 255, 255}};
     double tr[3] = {0, 0, 0}, scale = 1, sigma = 0.01, albedo[3] = {1, 1, 1};
-    int have_tr = 0, have_dims = 0, threads = 0;
+    int have_tr = 0, have_dims = 0, threads = cli_default_workers();
     for (int i = 1; i < argc; i++) {
         const char *o = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
         double tmp[6];
         if (o[0] != '-' || !o[1]) {
             if (in)
-                return cli_fail("voxelize-grid: one GRID only; " USAGE) + 1;
+                return cli_usage_error(USAGE, "voxelize-grid: one GRID only, got '%s' and '%s'", in, o);
             in = o;
             continue;
         }
         if (!v)
-            return cli_fail("voxelize-grid: %s needs a value; " USAGE, o) + 1;
+            return cli_usage_error(USAGE, "voxelize-grid: %s needs a value", o);
         i++;
         if (!strcmp(o, "--dims")) {
             if (parse_dims(v, d.dims))
-                return cli_fail("voxelize-grid: --dims: expected XxYxZ, each 1..%d, got '%s'",
-                                CVA_MAX_SIDE, v) + 1;
+                return cli_usage_error(USAGE, "voxelize-grid: --dims: expected XxYxZ, each 1..%d, got '%s'",
+                                CVA_MAX_SIDE, v);
             have_dims = 1;
         } else if (!strcmp(o, "--bounds")) {
             if (parse_doubles(v, d.bounds, 6, 6) != 6)
-                return cli_fail("voxelize-grid: --bounds: expected X0,X1,Y0,Y1,Z0,Z1") + 1;
+                return cli_usage_error(USAGE, "voxelize-grid: --bounds: expected X0,X1,Y0,Y1,Z0,Z1");
             for (int k = 0; k < 3; k++)
                 if (!(d.bounds[2 * k + 1] > d.bounds[2 * k]))
-                    return cli_fail("voxelize-grid: --bounds: max must exceed min on %c",
-                                    'x' + k) + 1;
+                    return cli_usage_error(USAGE, "voxelize-grid: --bounds: max must exceed min on %c",
+                                    'x' + k);
             d.have_bounds = 1;
         } else if (!strcmp(o, "--range")) {
             if (parse_doubles(v, d.range, 2, 2) != 2 || !(d.range[1] > d.range[0]))
-                return cli_fail("voxelize-grid: --range: expected LO,HI with HI > LO") + 1;
+                return cli_usage_error(USAGE, "voxelize-grid: --range: expected LO,HI with HI > LO");
             d.have_range = 1;
         } else if (!strcmp(o, "--tf")) {
             int n = parse_doubles(v, tmp, 2, 3);
             if (n < 2 || !(tmp[1] > tmp[0]) || (n == 3 && !(tmp[2] > 0)))
-                return cli_fail("voxelize-grid: --tf: expected LO,HI[,GAMMA] with HI > LO") + 1;
+                return cli_usage_error(USAGE, "voxelize-grid: --tf: expected LO,HI[,GAMMA] with HI > LO");
             tf.lo = tmp[0];
             tf.hi = tmp[1];
             tf.gamma = n == 3 ? tmp[2] : 1;
         } else if (!strcmp(o, "--translate")) {
             if (cli_parse_vec3(v, tr))
-                return cli_fail("voxelize-grid: --translate: expected X,Y,Z") + 1;
+                return cli_usage_error(USAGE, "voxelize-grid: --translate: expected X,Y,Z");
             have_tr = 1;
         } else if (!strcmp(o, "--scale")) {
             if (parse_doubles(v, tmp, 1, 1) != 1 || !(tmp[0] > 0))
-                return cli_fail("voxelize-grid: --scale: expected a number > 0") + 1;
+                return cli_usage_error(USAGE, "voxelize-grid: --scale: expected a number > 0");
             scale = tmp[0];
         } else if (!strcmp(o, "--sigma")) {
             if (parse_doubles(v, tmp, 1, 1) != 1 || !(tmp[0] >= 0))
-                return cli_fail("voxelize-grid: --sigma: expected a number >= 0") + 1;
+                return cli_usage_error(USAGE, "voxelize-grid: --sigma: expected a number >= 0");
             sigma = tmp[0];
         } else if (!strcmp(o, "--albedo")) {
             if (cli_parse_vec3(v, albedo) || albedo[0] < 0 || albedo[0] > 1 || albedo[1] < 0 ||
                 albedo[1] > 1 || albedo[2] < 0 || albedo[2] > 1)
-                return cli_fail("voxelize-grid: --albedo: expected R,G,B in 0..1") + 1;
+                return cli_usage_error(USAGE, "voxelize-grid: --albedo: expected R,G,B in 0..1");
         } else if (!strcmp(o, "--threads")) {
-            threads = cli_parse_threads(v);
-            if (threads < 0)
+            if (cli_threads_opt("voxelize-grid", USAGE, v, &threads))
                 return 2;
         } else if (!strcmp(o, "--out"))
             out = v;
@@ -198,22 +200,20 @@ int cmd_voxelize_grid(int argc, char **argv)
         else if (!strcmp(o, "--name")) {
             for (const char *c = v; *c; c++)
                 if (*c == ' ' || *c == '\t' || *c == '=' || *c == '#')
-                    return cli_fail("voxelize-grid: --name: no spaces, '=' or '#'") + 1;
+                    return cli_usage_error(USAGE, "voxelize-grid: --name: no spaces, '=' or '#'");
             if (!*v || strlen(v) > 60)
-                return cli_fail("voxelize-grid: --name: 1..60 characters") + 1;
+                return cli_usage_error(USAGE, "voxelize-grid: --name: 1..60 characters");
             name = v;
         } else
-            return cli_fail("voxelize-grid: unknown option '%s'; " USAGE, o) + 1;
+            return cli_usage_error(USAGE, "voxelize-grid: unknown option '%s'", o);
     }
     if (!in || !out || !have_dims)
-        return cli_fail("voxelize-grid: " USAGE) + 1;
+        return cli_usage_error(USAGE, "voxelize-grid: %s is required",
+                               !in ? "GRID.vtk" : !out ? "--out VOL.slc" : "--dims XxYxZ");
     if ((tex || scene_path) && !media)
-        return cli_fail("voxelize-grid: --tex and --scene need --media") + 1;
+        return cli_usage_error(USAGE, "voxelize-grid: --tex and --scene need --media");
     if (scene_base && !scene_path)
-        return cli_fail("voxelize-grid: --scene-base needs --scene") + 1;
-    int cpus = plat_cpu_count();
-    if (threads > 4 * cpus)
-        threads = cpus > 1 ? cpus - 1 : 0;
+        return cli_usage_error(USAGE, "voxelize-grid: --scene-base needs --scene");
 
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "voxelize-grid"))
@@ -283,7 +283,7 @@ int cmd_voxelize_grid(int argc, char **argv)
     if (vo.writes)
         printf("value_min: %.9g\nvalue_max: %.9g\nvalue_mean: %.9g\n", vo.vmin, vo.vmax,
                vo.vsum / (double)vo.writes);
-    printf("threads: %d\n", threads);
+    printf("threads: %d\n", threads + 1);
     printf("read_ms: %.3f\nvoxelize_ms: %.3f\n", (double)(t1 - t0) / 1e6,
            (double)(t2 - t1) / 1e6);
 

@@ -50,7 +50,7 @@ static const char *ext_of(const char *path)
 static vf_status encode(const char *path, const raster *r, const save_opts *o, arena *a,
                         uint8_t **buf, size_t *len, vf_err *e)
 {
-    const char *x = ext_of(path);
+    const char *x = o && o->format ? o->format : ext_of(path);
     int bits = o && o->bits ? o->bits : 8;
     if (bits != 8 && bits != 16)
         return err_set(e, VF_ERR_INVALID, "%s: %d bits (8 or 16)", path, bits);
@@ -68,9 +68,17 @@ static vf_status encode(const char *path, const raster *r, const save_opts *o, a
     } else if (!strcasecmp(x, "rgb") || !strcasecmp(x, "sgi") || !strcasecmp(x, "bw") ||
                !strcasecmp(x, "rgba") || !strcasecmp(x, "int") || !strcasecmp(x, "inta")) {
         st = fmt_sgi_encode(r, bits / 8, !(o && o->sgi_verbatim), a, buf, len, e);
+        /* the header's 80-byte image name (bytes 24..103, NUL-terminated) */
+        if (!st && o && o->sgi_name && *len >= 104) {
+            size_t nl = strlen(o->sgi_name);
+            nl = nl > 79 ? 79 : nl;
+            memset(*buf + 24, 0, 80);
+            memcpy(*buf + 24, o->sgi_name, nl);
+        }
     } else {
         return err_set(e, VF_ERR_INVALID,
-                       "%s: unknown image extension '.%s' (png ppm pgm rgb sgi bw)", path, x);
+                       "%s: unknown image format '%s' (png ppm pgm rgb sgi bw; by extension or --format)",
+                       path, x);
     }
     if (st && strncmp(e->msg, path, strlen(path)) != 0) {
         char tmp[VF_ERR_MSG];
@@ -101,6 +109,13 @@ vf_status save_raster(const char *path, const raster *r, const save_opts *o, vf_
 vf_status save_image(const char *path, const uint8_t *pix, int w, int h, int channels,
                      vf_err *e)
 {
+    return save_image_as(path, NULL, pix, w, h, channels, e);
+}
+
+vf_status save_image_as(const char *path, const char *format, const uint8_t *pix, int w, int h,
+                        int channels, vf_err *e)
+{
+    save_opts so = {.format = format};
     if (w < 1 || h < 1 || channels < 1 || channels > 4 || !pix)
         return err_set(e, VF_ERR_INVALID, "%s: bad image %dx%dx%d", path, w, h, channels);
     size_t n = (size_t)w * (size_t)h * (size_t)channels;
@@ -116,7 +131,7 @@ vf_status save_image(const char *path, const uint8_t *pix, int w, int h, int cha
             r.data[k] = pix[k];
         uint8_t *buf = NULL;
         size_t len = 0;
-        st = encode(path, &r, NULL, &sc.a, &buf, &len, e);
+        st = encode(path, &r, &so, &sc.a, &buf, &len, e);
         if (!st)
             st = plat_write_atomic(path, buf, len, e);
     }

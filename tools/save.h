@@ -22,7 +22,14 @@ vf_status save_image(const char *path, const uint8_t *pix, int w, int h, int cha
 typedef struct save_opts {
     int bits;
     int sgi_verbatim;
+    const char *format; /* "png", "ppm", ...: overrides the extension; NULL = extension */
+    const char *sgi_name; /* SGI only: the header's image name (79 chars kept), or NULL */
 } save_opts;
+/* save_image with the format named ("png", "ppm", ...; NULL = from the
+ * extension): for "-" (stdout), /dev/null or a pipe (plat_write_atomic). */
+vf_status save_image_as(const char *path, const char *format, const uint8_t *pix, int w, int h,
+                        int channels, vf_err *e);
+
 vf_status save_raster(const char *path, const raster *r, const save_opts *o, vf_err *e);
 
 vf_status save_slc(const char *path, const vol8 *v, vf_err *e); /* channels 1 */
