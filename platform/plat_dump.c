@@ -72,7 +72,8 @@ vf_status plat_dump_open_as(plat_dump *d, const char *name, int kind, int w, int
     if (kind == DUMP_PNG && !strcmp(name, "-"))
         return err_set(e, VF_ERR_UNSUPPORTED, "-: PNG frames go one file each, not to stdout");
     if (kind < 0)
-        return err_set(e, VF_ERR_UNSUPPORTED, "%s: unknown frame format (use .y4m, .raw, .png, - or --format y4m|raw|png)",
+        return err_set(e, VF_ERR_UNSUPPORTED,
+                       "%s: unknown frame format (use .y4m, .raw, .png, - or --format y4m|raw|png)",
                        name);
     if (w < 1 || h < 1 || w > 16384 || h > 16384 || fps < 1)
         return err_set(e, VF_ERR_RANGE, "%s: bad frame size %dx%d at %d fps", name, w, h, fps);

@@ -6,11 +6,20 @@
  * wherever they stand among the arguments, and `vfly help CMD` print the
  * command's usage on stdout, nothing on stderr, and exit 0. An unknown
  * command exits 2 with one `vfly: ...` line; usage errors stay on stderr
- * with exit 2. Commands run in-process, stdout and stderr captured apart. */
+ * with exit 2: one `vfly: ...` line, then the usage. The convention in every
+ * command (table-driven): malformed values are usage errors, --threads N
+ * counts threads in all, outputs take --format and "-" or /dev/null, the
+ * bundled assets are found from any directory, stale temporaries of a
+ * killed writer are removed, commands run under a 1 GB address-space limit.
+ * Commands run in-process, stdout and stderr captured apart. */
 #include <check.h>
+#include <fcntl.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include "cli.h"
@@ -57,16 +66,43 @@ static void assert_help(const run_out *r, const char *name, const char *how)
     ck_assert_msg(r->err[0] == 0, "%s: stderr: %s", how, r->err);
 }
 
-/* A failure of vfly itself: exit 2, nothing on stdout, one `vfly: ` line
- * on stderr that names what. */
+/* A usage error: exit 2, nothing on stdout, on stderr exactly one `vfly: `
+ * line that names what, then the usage ("usage: vfly ..."). */
 static void assert_one_line_error(const run_out *r, const char *what, const char *how)
 {
-    ck_assert_msg(r->rc == 2, "%s: exit %d", how, r->rc);
+    ck_assert_msg(r->rc == 2, "%s: exit %d (stderr: %s)", how, r->rc, r->err);
     ck_assert_msg(r->out[0] == 0, "%s: stdout: %s", how, r->out);
-    ck_assert_msg(!strncmp(r->err, "vfly: ", 6) && count_lines(r->err) == 1 &&
-                      r->err[strlen(r->err) - 1] == '\n',
+    const char *nl = strchr(r->err, '\n');
+    ck_assert_msg(!strncmp(r->err, "vfly: ", 6) && nl,
+                  "%s: stderr does not open with a 'vfly: ' line: %s", how, r->err);
+    ck_assert_msg(strstr(nl, "\nvfly: ") == NULL, "%s: more than one 'vfly: ' line: %s", how,
+                  r->err);
+    ck_assert_msg(!strncmp(nl + 1, "usage: vfly", 11), "%s: the usage does not follow: %s", how,
+                  r->err);
+    ck_assert_msg(r->err[strlen(r->err) - 1] == '\n', "%s: stderr ends mid-line", how);
+    char first[4096];
+    snprintf(first, sizeof first, "%.*s", (int)(nl - r->err), r->err);
+    ck_assert_msg(strstr(first, what) != NULL, "%s: '%s' not named: %s", how, what, first);
+}
+
+/* A runtime failure: exit 1, exactly one `vfly: ` line that names what. */
+static void assert_runtime_error(const run_out *r, const char *what, const char *how)
+{
+    ck_assert_msg(r->rc == 1, "%s: exit %d (stderr: %s)", how, r->rc, r->err);
+    ck_assert_msg(!strncmp(r->err, "vfly: ", 6) && count_lines(r->err) == 1,
                   "%s: stderr is not one 'vfly: ' line: %s", how, r->err);
     ck_assert_msg(strstr(r->err, what) != NULL, "%s: '%s' not named: %s", how, what, r->err);
+}
+
+/* Runs the NULL-terminated argv (argv[0] a command name) in-process. */
+static void run_cmd(const char *const *argv, run_out *r)
+{
+    int argc = 0;
+    while (argv[argc])
+        argc++;
+    const cli_command *c = cli_find_command(argv[0]);
+    ck_assert_msg(c != NULL, "no command %s", argv[0]);
+    run(c->fn, argc, (const char **)argv, r);
 }
 
 START_TEST(table_is_reachable)
@@ -156,9 +192,8 @@ START_TEST(help_lists_commands)
     const char *none[] = {"vfly"};
     run_out r;
     run(cli_main, 1, none, &r);
-    ck_assert_int_eq(r.rc, 2);
-    ck_assert_str_eq(r.out, "");
-    ck_assert(!strncmp(r.err, "usage: vfly COMMAND", 19));
+    assert_one_line_error(&r, "no COMMAND", "vfly");
+    ck_assert(strstr(r.err, "\nusage: vfly COMMAND") != NULL);
 }
 END_TEST
 
@@ -177,21 +212,412 @@ START_TEST(help_unknown_command)
 }
 END_TEST
 
-/* Usage errors still go to stderr with exit 2 and nothing on stdout: a
- * `vfly: ` line, or (for the commands that print it there) the usage. */
+/* An unknown option: exit 2, one `vfly: ` line naming it, then the usage. */
 START_TEST(usage_errors_stay_on_stderr)
 {
     for (const cli_command *c = cli_commands; c->name; c++) {
         const char *args[] = {c->name, "--no-such-option", "x"};
         run_out r;
         run(c->fn, 3, args, &r);
-        char want[64];
-        int n = snprintf(want, sizeof want, "usage: vfly %s", c->name);
-        ck_assert_msg(r.rc == 2, "vfly %s --no-such-option: exit %d", c->name, r.rc);
-        ck_assert_msg(r.out[0] == 0, "vfly %s --no-such-option: stdout: %s", c->name, r.out);
-        ck_assert_msg(!strncmp(r.err, "vfly: ", 6) || !strncmp(r.err, want, (size_t)n),
-                      "vfly %s --no-such-option: stderr: %s", c->name, r.err);
+        char how[64], want[64];
+        snprintf(how, sizeof how, "vfly %s --no-such-option", c->name);
+        assert_one_line_error(&r, "--no-such-option", how);
+        snprintf(want, sizeof want, "\nusage: vfly %s", c->name);
+        ck_assert_msg(strstr(r.err, want) != NULL, "%s: not its usage: %s", how, r.err);
     }
+}
+END_TEST
+
+#define VOLCANO "tests/data/raw/volcano_elev_61x87_s16le.raw"
+#define OLINDA "tests/data/raw/olinda_elev_111x111_f32le.raw"
+
+/* Every malformed value or missing argument is a usage error in every
+ * command: exit 2, one `vfly: ` line naming the option (or what is
+ * missing), then the usage; nothing is read or written first. */
+START_TEST(usage_errors_table)
+{
+    static const struct {
+        const char *what;
+        const char *argv[12];
+    } cases[] = {
+        {"--size", {"render", VOLCANO, "--size", "0x0", "--out", "x.png", NULL}},
+        {"--size", {"render", VOLCANO, "--size", "10", "--out", "x.png", NULL}},
+        {"--eye",
+         {"render", VOLCANO, "--size", "8x8", "--eye", "nan,0,0", "--look", "1,1,1", "--out",
+          "x.png", NULL}},
+        {"--look", {"render", VOLCANO, "--size", "8x8", "--look", "1,2", "--out", "x.png", NULL}},
+        {"--up", {"render", VOLCANO, "--size", "8x8", "--up", "inf,0,1", "--out", "x.png", NULL}},
+        {"--fov", {"render", VOLCANO, "--size", "8x8", "--fov", "180", "--out", "x.png", NULL}},
+        {"--fov", {"render", VOLCANO, "--size", "8x8", "--fov", "0", "--out", "x.png", NULL}},
+        {"--quality",
+         {"render", VOLCANO, "--size", "8x8", "--quality", "bogus", "--out", "x.png", NULL}},
+        {"--step", {"render", VOLCANO, "--size", "8x8", "--step", "0", "--out", "x.png", NULL}},
+        {"--ssaa", {"render", VOLCANO, "--size", "8x8", "--ssaa", "1.5", "--out", "x.png", NULL}},
+        {"--sun", {"render", VOLCANO, "--size", "8x8", "--sun", "10,91", "--out", "x.png", NULL}},
+        {"--fog", {"render", VOLCANO, "--size", "8x8", "--fog", "-1", "--out", "x.png", NULL}},
+        {"--path",
+         {"render", VOLCANO, "--size", "8x8", "--path", "zigzag", "--out", "x.png", NULL}},
+        {"--interp",
+         {"render", VOLCANO, "--size", "8x8", "--interp", "cubic", "--out", "x.png", NULL}},
+        {"--format", {"render", VOLCANO, "--size", "8x8", "--format", "gif", "--out", "-", NULL}},
+        {"--out -", {"render", VOLCANO, "--size", "8x8", "--out", "-", NULL}},
+        {".png or .ppm", {"render", VOLCANO, "--size", "8x8", "--out", "x.gif", NULL}},
+        {"--threads",
+         {"render", VOLCANO, "--size", "8x8", "--threads", "0", "--out", "x.png", NULL}},
+        {"--threads",
+         {"render", VOLCANO, "--size", "8x8", "--threads", "two", "--out", "x.png", NULL}},
+        {"--eye and --look",
+         {"render", VOLCANO, "--size", "8x8", "--eye", "1,1,1", "--out", "x.png", NULL}},
+        {"--out", {"render", VOLCANO, "--size", "8x8", NULL}},
+        {"--size", {"render", VOLCANO, "--out", "x.png", NULL}},
+        {"INPUT", {"render", "--size", "8x8", "--out", "x.png", NULL}},
+        {"--raw", {"info", VOLCANO, "--raw", "10x10:bogus", NULL}},
+        {"--raw", {"info", VOLCANO, "--raw", "0x10:u8", NULL}},
+        {"--threads", {"info", VOLCANO, "--threads", "-1", NULL}},
+        {"FILE", {"info", NULL}},
+        {"one FILE", {"info", VOLCANO, VOLCANO, NULL}},
+        {"--raw", {"probe", VOLCANO, "0", "0", "--raw", "10x10:bogus", NULL}},
+        {"'x'", {"probe", VOLCANO, "x", "0", NULL}},
+        {"COL ROW", {"probe", VOLCANO, NULL}},
+        {"--elev-offset", {"format", "--elev", VOLCANO, "--out", "d", "--elev-offset", "1m", NULL}},
+        {"--color-raw",
+         {"format", "--elev", VOLCANO, "--out", "d", "--color-raw", "3x3:rgb:sideways", NULL}},
+        {"--out", {"format", "--elev", VOLCANO, NULL}},
+        {"--elev", {"format", "--out", "d", NULL}},
+        {"--threads", {"format", "--elev", VOLCANO, "--out", "d", "--threads", "0", NULL}},
+        {"--tiles", {"voxelize", "--elev", VOLCANO, "--tiles", "0x2", "--out", "d", NULL}},
+        {"--lod-filter", {"voxelize", "--elev", VOLCANO, "--lod-filter", "x", "--out", "d", NULL}},
+        {"--zscale", {"voxelize", "--elev", VOLCANO, "--zscale", "0", "--out", "d", NULL}},
+        {"--threads", {"voxelize", "--elev", VOLCANO, "--threads", "300", "--out", "d", NULL}},
+        {"--out", {"voxelize", "--elev", VOLCANO, NULL}},
+        {"--dims", {"voxelize-grid", "g.vtk", "--dims", "0x4x4", "--out", "c.slc", NULL}},
+        {"--dims", {"voxelize-grid", "g.vtk", "--out", "c.slc", NULL}},
+        {"--bounds",
+         {"voxelize-grid", "g.vtk", "--dims", "4x4x4", "--bounds", "1,0,0,1,0,1", "--out", "c.slc",
+          NULL}},
+        {"--threads",
+         {"voxelize-grid", "g.vtk", "--dims", "4x4x4", "--threads", "0", "--out", "c.slc", NULL}},
+        {"--media",
+         {"voxelize-grid", "g.vtk", "--dims", "4x4x4", "--tex", "t.tex", "--out", "c.slc", NULL}},
+        {"--out", {"pack", VOLCANO, NULL}},
+        {"INPUT", {"pack", "--out", "x.vfp", NULL}},
+        {"--splat", {"pack", VOLCANO, "--splat", "-1", "--out", "x.vfp", NULL}},
+        {"--threads", {"pack", VOLCANO, "--threads", "0", "--out", "x.vfp", NULL}},
+        {"--out", {"pack", VOLCANO, "--out", NULL}},
+        {"--size", {"fly", "--size", "0x0", NULL}},
+        {"--fps", {"fly", "--fps", "0", NULL}},
+        {"--frames", {"fly", "--frames", "0", NULL}},
+        {"--quality", {"fly", "--quality", "bogus", NULL}},
+        {"--threads", {"fly", "--threads", "0", NULL}},
+        {"--format", {"fly", "--dump", "-", "--format", "gif", NULL}},
+        {"unknown frame format", {"fly", "--dump", "/dev/null", NULL}},
+        {"PNG", {"fly", "--dump", "-", "--format", "png", NULL}},
+        {"needs a value", {"fly", "--dump", NULL}},
+        {"--threads", {"bench", "--threads", "0,1", NULL}},
+        {"--repeat", {"bench", "--repeat", "0", NULL}},
+        {"--only", {"bench", "--only", "vtm,bogus", NULL}},
+        {"'bogus'", {"bench", "bogus", NULL}},
+        {"--fit", {"model", "x.csv", "--fit", "bogus", NULL}},
+        {"--threads", {"model", "x.csv", "--threads", "0", NULL}},
+        {"FILE.csv", {"model", NULL}},
+        {"'x'", {"version", "x", NULL}},
+    };
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        char how[256] = "vfly";
+        for (int i = 0; cases[k].argv[i]; i++)
+            snprintf(how + strlen(how), sizeof how - strlen(how), " %s", cases[k].argv[i]);
+        run_out r;
+        run_cmd(cases[k].argv, &r);
+        assert_one_line_error(&r, cases[k].what, how);
+        char want[64];
+        snprintf(want, sizeof want, "\nusage: vfly %s", cases[k].argv[0]);
+        ck_assert_msg(strstr(r.err, want) != NULL, "%s: not its usage: %s", how, r.err);
+    }
+}
+END_TEST
+
+/* A file that cannot be read is a runtime error: exit 1, one line naming it. */
+START_TEST(runtime_errors_name_the_file)
+{
+    static const char *const cases[][8] = {
+        {"info", "/nonexistent/a.dt1", NULL},
+        {"probe", "/nonexistent/a.dt1", "0", "0", NULL},
+        {"render", "/nonexistent/a.dt1", "--size", "8x8", "--out", "/tmp/x.png", NULL},
+        {"pack", "/nonexistent/a.dt1", "--out", "/tmp/x.vfp", NULL},
+        {"fly", "/nonexistent/a.dt1", "--frames", "1", NULL},
+        {"format", "--elev", "/nonexistent/a.dt1", "--out", "/tmp/vfly_fmt_never", NULL},
+        {"voxelize", "--elev", "/nonexistent/a.dt1", "--out", "/tmp/vfly_vox_never", NULL},
+        {"model", "/nonexistent/a.csv", NULL},
+    };
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        run_out r;
+        run_cmd(cases[k], &r);
+        char how[128];
+        snprintf(how, sizeof how, "vfly %s on a missing file", cases[k][0]);
+        assert_runtime_error(&r, "/nonexistent/a.", how);
+    }
+}
+END_TEST
+
+/* The "threads: N" line a command prints. */
+static int threads_line(const char *out)
+{
+    const char *t = strstr(out, "threads: ");
+    return t ? atoi(t + 9) : -1;
+}
+
+/* --threads N counts threads in all, the caller included: render and
+ * voxelize report N for N = 1 and 2 (the engine gets N - 1 workers), the
+ * default is every CPU, and the images are the same for every N. */
+START_TEST(threads_count_the_caller)
+{
+    char dir[] = "/tmp/vfly_cli_thr_XXXXXX";
+    ck_assert_ptr_nonnull(mkdtemp(dir));
+    char img[2][256], vox[256];
+    long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+    for (int n = 1; n <= 3; n++) {
+        char nt[8];
+        snprintf(nt, sizeof nt, "%d", n);
+        snprintf(img[n > 1], sizeof img[0], "%s/r%d.ppm", dir, n);
+        const char *rend[] = {"render", VOLCANO, "--size",   "24x16", "--threads",
+                              nt,       "--out", img[n > 1], NULL};
+        const char *dflt[] = {"render", VOLCANO, "--size", "24x16", "--out", img[n > 1], NULL};
+        run_out r;
+        run_cmd(n == 3 ? dflt : rend, &r);
+        ck_assert_msg(r.rc == 0, "render --threads %d: %s", n, r.err);
+        ck_assert_int_eq(threads_line(r.out), n == 3 ? (int)cpus : n);
+        snprintf(vox, sizeof vox, "%s/v%d", dir, n);
+        const char *vx[] = {"voxelize", "--elev", VOLCANO, "--threads", nt, "--out", vox, NULL};
+        const char *vxd[] = {"voxelize", "--elev", VOLCANO, "--out", vox, NULL};
+        run_cmd(n == 3 ? vxd : vx, &r);
+        ck_assert_msg(r.rc == 0, "voxelize --threads %d: %s", n, r.err);
+        ck_assert_int_eq(threads_line(r.out), n == 3 ? (int)cpus : n);
+        char cmd[600];
+        snprintf(cmd, sizeof cmd, "rm -rf '%s'", vox);
+        ck_assert_int_eq(system(cmd), 0);
+        if (n == 2) {
+            size_t la, lb;
+            uint8_t *a = test_read_file(img[0], &la), *b = test_read_file(img[1], &lb);
+            ck_assert(a && b && la == lb && !memcmp(a, b, la));
+            free(a);
+            free(b);
+        }
+    }
+    const char *auto_[] = {"render", VOLCANO, "--size", "8x8", "--threads",
+                           "auto",   "--out", img[0],   NULL};
+    run_out r;
+    run_cmd(auto_, &r);
+    ck_assert_int_eq(threads_line(r.out), (int)cpus);
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    ck_assert_int_eq(system(cmd), 0);
+}
+END_TEST
+
+/* --format names the output's format when the name has none: "-" is
+ * stdout (the report then goes to stderr), /dev/null and pipes are written
+ * in place. */
+START_TEST(outputs_take_format_and_special_files)
+{
+    run_out r;
+    const char *to_stdout[] = {"render", VOLCANO,    "--size", "24x16", "--out",
+                               "-",      "--format", "ppm",    NULL};
+    run_cmd(to_stdout, &r);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    ck_assert_msg(!strncmp(r.out, "P6\n24 16\n255\n", 13), "stdout: %.20s", r.out);
+    ck_assert_msg(strstr(r.err, "size: 24x16") != NULL, "report not on stderr: %s", r.err);
+    const char *devnull[] = {"render",    VOLCANO,    "--size", "24x16", "--out",
+                             "/dev/null", "--format", "png",    NULL};
+    run_cmd(devnull, &r);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    struct stat st;
+    ck_assert_int_eq(stat("/dev/null", &st), 0);
+    ck_assert(S_ISCHR(st.st_mode)); /* written in place, not replaced */
+    const char *fly[] = {"fly",    "--frames",  "2",        "--size", "32x18",
+                         "--dump", "/dev/null", "--format", "y4m",    NULL};
+    run_cmd(fly, &r);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    ck_assert_msg(strstr(r.out, "frames: 2") != NULL, "%s", r.out);
+    const char *fly_out[] = {"fly", "--frames", "1", "--size", "32x18", "--dump", "-", NULL};
+    run_cmd(fly_out, &r);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    ck_assert_msg(!strncmp(r.out, "YUV4MPEG2 W32 H18", 17), "stdout: %.40s", r.out);
+    ck_assert_msg(strstr(r.out, "frames:") == NULL, "report mixed into the frames");
+    ck_assert_msg(strstr(r.err, "frames: 1") != NULL, "report not on stderr: %s", r.err);
+    /* a FIFO: a reader in a child, the render writes into the pipe */
+    char fifo[] = "/tmp/vfly_cli_fifo_XXXXXX";
+    ck_assert_ptr_nonnull(mkdtemp(fifo));
+    char pipe_path[64];
+    snprintf(pipe_path, sizeof pipe_path, "%s/p", fifo);
+    ck_assert_int_eq(mkfifo(pipe_path, 0600), 0);
+    pid_t pid = fork();
+    if (pid == 0) {
+        FILE *f = fopen(pipe_path, "rb");
+        char head[16] = {0};
+        size_t n = f ? fread(head, 1, 13, f) : 0;
+        while (f && fgetc(f) != EOF)
+            ;
+        _exit(n == 13 && !memcmp(head, "P6\n24 16\n255\n", 13) ? 0 : 3);
+    }
+    const char *to_fifo[] = {"render",  VOLCANO,    "--size", "24x16", "--out",
+                             pipe_path, "--format", "ppm",    NULL};
+    run_cmd(to_fifo, &r);
+    int status = 0;
+    ck_assert_int_eq(waitpid(pid, &status, 0), pid);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    ck_assert_msg(WIFEXITED(status) && WEXITSTATUS(status) == 0, "the FIFO reader saw no PPM");
+    unlink(pipe_path);
+    rmdir(fifo);
+}
+END_TEST
+
+/* format: heights below zero choose the offset by default, print it and
+ * record it in elev.rgb's SGI image name; --elev-offset 0 still refuses. */
+START_TEST(format_shifts_heights_below_zero)
+{
+    char dir[] = "/tmp/vfly_cli_fmt_XXXXXX";
+    ck_assert_ptr_nonnull(mkdtemp(dir));
+    const char *args[] = {"format", "--elev", OLINDA, "--out", dir, NULL};
+    run_out r;
+    run_cmd(args, &r);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    ck_assert_msg(strstr(r.out, " offset 1 ") != NULL, "%s", r.out); /* olinda's lowest is -1 m */
+    char path[128];
+    snprintf(path, sizeof path, "%s/elev.rgb", dir);
+    size_t n;
+    uint8_t *b = test_read_file(path, &n);
+    ck_assert(b && n > 104);
+    ck_assert_str_eq((const char *)b + 24, "vfly elev-offset 1");
+    free(b);
+    unlink(path);
+    const char *zero[] = {"format", "--elev", OLINDA, "--out", dir, "--elev-offset", "0", NULL};
+    run_cmd(zero, &r);
+    assert_runtime_error(&r, "--elev-offset", "format --elev-offset 0 on heights below 0");
+    rmdir(dir);
+}
+END_TEST
+
+/* The bundled terrain and path are found beside the executable, so `vfly
+ * fly` runs from any directory. */
+START_TEST(fly_runs_from_any_directory)
+{
+    char cwd[2048];
+    ck_assert_ptr_nonnull(getcwd(cwd, sizeof cwd));
+    char dir[] = "/tmp/vfly_cli_cwd_XXXXXX";
+    ck_assert_ptr_nonnull(mkdtemp(dir));
+    ck_assert_int_eq(chdir(dir), 0);
+    const char *fly[] = {"fly",    "--frames",  "2",        "--size", "32x18",
+                         "--dump", "/dev/null", "--format", "raw",    NULL};
+    run_out r;
+    run_cmd(fly, &r);
+    ck_assert_int_eq(chdir(cwd), 0);
+    rmdir(dir);
+    ck_assert_msg(r.rc == 0, "fly from %s: %s", dir, r.err);
+    ck_assert_msg(strstr(r.out, "frames: 2") != NULL, "%s", r.out);
+}
+END_TEST
+
+/* A writer killed mid-write leaves PATH.tmp.PID; the next write to the same
+ * output removes it (its PID no longer runs); a live writer's is kept. The
+ * pack writer reuses OUT.tmp, which the rename then takes away. */
+START_TEST(stale_temporaries_are_removed)
+{
+    char dir[] = "/tmp/vfly_cli_tmp_XXXXXX";
+    ck_assert_ptr_nonnull(mkdtemp(dir));
+    pid_t dead = fork();
+    if (dead == 0)
+        _exit(0);
+    ck_assert_int_eq(waitpid(dead, NULL, 0), dead);
+    char vox[128], stale[256], live[256], cmd[300];
+    snprintf(vox, sizeof vox, "%s/v", dir);
+    ck_assert_int_eq(mkdir(vox, 0755), 0);
+    snprintf(stale, sizeof stale, "%s/terrain.scene.tmp.%ld", vox, (long)dead);
+    snprintf(live, sizeof live, "%s/terrain.scene.tmp.%ld", vox, (long)getppid());
+    FILE *f = fopen(stale, "w");
+    ck_assert_ptr_nonnull(f);
+    fputs("half", f);
+    fclose(f);
+    f = fopen(live, "w");
+    ck_assert_ptr_nonnull(f);
+    fclose(f);
+    const char *vx[] = {"voxelize", "--elev", VOLCANO, "--out", vox, NULL};
+    run_out r;
+    run_cmd(vx, &r);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    ck_assert_msg(access(stale, F_OK) != 0, "%s survived the rerun", stale);
+    ck_assert_msg(access(live, F_OK) == 0, "a running writer's temporary was removed");
+    unlink(live);
+    char pack[128], ptmp[160];
+    snprintf(pack, sizeof pack, "%s/t.vfp", dir);
+    snprintf(ptmp, sizeof ptmp, "%s.tmp", pack);
+    f = fopen(ptmp, "w");
+    ck_assert_ptr_nonnull(f);
+    fputs("half a pack", f);
+    fclose(f);
+    const char *pk[] = {"pack", VOLCANO, "--tile", "32", "--out", pack, NULL};
+    run_cmd(pk, &r);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    ck_assert_msg(access(ptmp, F_OK) != 0, "%s survived the rerun", ptmp);
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    ck_assert_int_eq(system(cmd), 0);
+}
+END_TEST
+
+/* Every command runs under a 1 GB address-space limit (ulimit -v 1000000)
+ * on the bundled and fixture terrain: each runs in a child process with
+ * RLIMIT_AS set. */
+START_TEST(commands_run_under_1gb_address_space)
+{
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+    return; /* the sanitizers' shadow memory needs terabytes of address space */
+#endif
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+    return;
+#endif
+#endif
+    char dir[] = "/tmp/vfly_cli_as_XXXXXX";
+    ck_assert_ptr_nonnull(mkdtemp(dir));
+    char o1[128], o2[128], o3[128], o4[128], o5[128];
+    snprintf(o1, sizeof o1, "%s/r.png", dir);
+    snprintf(o2, sizeof o2, "%s/p.vfp", dir);
+    snprintf(o3, sizeof o3, "%s/v", dir);
+    snprintf(o4, sizeof o4, "%s/f", dir);
+    snprintf(o5, sizeof o5, "%s/c.slc", dir);
+    const char *hgt = "tests/data/raw/jacksboro_elev_403x344_s16le.raw";
+    const char *const cases[][12] = {
+        {"info", hgt, NULL},
+        {"probe", hgt, "0", "0", NULL},
+        {"render", hgt, "--size", "64x36", "--out", o1, NULL},
+        {"pack", hgt, "--out", o2, NULL},
+        {"fly", o2, "--frames", "2", "--size", "64x36", NULL},
+        {"fly", "--frames", "2", "--size", "64x36", NULL},
+        {"voxelize", "--elev", hgt, "--tiles", "2x2", "--out", o3, NULL},
+        {"format", "--elev", hgt, "--out", o4, NULL},
+        {"voxelize-grid", "tests/data/ugrid/blob_density_v51_binary.vtk", "--dims", "64x64x64",
+         "--out", o5, NULL},
+    };
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        pid_t pid = fork();
+        if (pid == 0) {
+            struct rlimit rl = {1000000ull * 1024, 1000000ull * 1024};
+            if (setrlimit(RLIMIT_AS, &rl) != 0)
+                _exit(4);
+            int devnull = open("/dev/null", O_WRONLY);
+            dup2(devnull, 1);
+            int argc = 0;
+            while (cases[k][argc])
+                argc++;
+            _exit(cli_find_command(cases[k][0])->fn(argc, (char **)cases[k]));
+        }
+        int status = 0;
+        ck_assert_int_eq(waitpid(pid, &status, 0), pid);
+        ck_assert_msg(WIFEXITED(status) && WEXITSTATUS(status) == 0,
+                      "vfly %s under ulimit -v 1000000: status %d", cases[k][0], status);
+    }
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    ck_assert_int_eq(system(cmd), 0);
 }
 END_TEST
 
@@ -240,6 +666,14 @@ int main(void)
     tcase_add_test(tc, help_unknown_command);
     tcase_add_test(tc, usage_errors_stay_on_stderr);
     tcase_add_test(tc, numeric_options_are_checked_whole);
+    tcase_add_test(tc, usage_errors_table);
+    tcase_add_test(tc, runtime_errors_name_the_file);
+    tcase_add_test(tc, threads_count_the_caller);
+    tcase_add_test(tc, outputs_take_format_and_special_files);
+    tcase_add_test(tc, format_shifts_heights_below_zero);
+    tcase_add_test(tc, fly_runs_from_any_directory);
+    tcase_add_test(tc, stale_temporaries_are_removed);
+    tcase_add_test(tc, commands_run_under_1gb_address_space);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);

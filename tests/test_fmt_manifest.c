@@ -462,10 +462,15 @@ START_TEST(format_splits_into_sgi_components)
         unlink(path);
     }
     ck_assert_int_eq(rmdir(dir), 0);
-    /* negative elevations are refused unless shifted */
+    /* negative elevations are refused with --elev-offset 0; by default they
+     * are shifted (test_cli checks the offset chosen and recorded) */
     snprintf(elev, sizeof elev, "%s", test_data_path("raw/olinda_elev_111x111_f32le.raw"));
-    char *bad[] = {"format", "--elev", elev, "--out", dir};
-    ck_assert_int_eq(run_captured(cmd_format, 5, bad, out, sizeof out), 1);
+    char *bad[] = {"format", "--elev", elev, "--out", dir, "--elev-offset", "0"};
+    ck_assert_int_eq(run_captured(cmd_format, 7, bad, out, sizeof out), 1);
+    ck_assert_int_eq(run_captured(cmd_format, 5, bad, out, sizeof out), 0);
+    snprintf(path, sizeof path, "%s/elev.rgb", dir);
+    ck_assert_int_eq(unlink(path), 0);
+    ck_assert_int_eq(rmdir(dir), 0);
 }
 END_TEST
 

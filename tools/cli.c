@@ -8,13 +8,13 @@
 #include "plat.h"
 
 #include <errno.h>
+#include <limits.h>
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
-#include <stdint.h>
 #include <string.h>
-#include <limits.h>
 #include <unistd.h>
 
 /* Subcommands: add one line per tools/cmd_NAME.c. */

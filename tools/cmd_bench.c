@@ -866,8 +866,8 @@ static int parse_list(const char *s, int *out, int max, int *n)
 
 #define USAGE                                                                                      \
     "usage: vfly bench [--threads 1,2,4 (threads in all; default: 1, 2, ... every CPU)] "          \
-    "[--repeat N (default: 5; 3 with --quick)] [--out DIR (default: out/bench)] "                 \
-    "[--only vtm,vtr,cva,quality,accuracy (default: all)] [--quick] "                             \
+    "[--repeat N (default: 5; 3 with --quick)] [--out DIR (default: out/bench)] "                  \
+    "[--only vtm,vtr,cva,quality,accuracy (default: all)] [--quick] "                              \
     "[--data DIR (default: $VF_DATA, else tests/data)]"
 
 int cmd_bench(int argc, char **argv)
@@ -912,7 +912,8 @@ int cmd_bench(int argc, char **argv)
                     ok |= strlen(parts[j]) == k && !strncmp(p, parts[j], k);
                 if (!ok)
                     return cli_usage_error(
-                        USAGE, "bench: --only expects names from vtm,vtr,cva,quality,accuracy, got '%s'",
+                        USAGE,
+                        "bench: --only expects names from vtm,vtr,cva,quality,accuracy, got '%s'",
                         v);
                 p += k + (p[k] == ',');
             }
@@ -928,9 +929,10 @@ int cmd_bench(int argc, char **argv)
             int known = !strcmp(argv[i], "--threads") || !strcmp(argv[i], "--repeat") ||
                         !strcmp(argv[i], "--out") || !strcmp(argv[i], "--only") ||
                         !strcmp(argv[i], "--data");
-            return cli_usage_error(USAGE, known ? "bench: %s needs a value"
-                                                : argv[i][0] == '-' ? "bench: unknown option '%s'"
-                                                                    : "bench: unexpected argument '%s'",
+            return cli_usage_error(USAGE,
+                                   known               ? "bench: %s needs a value"
+                                   : argv[i][0] == '-' ? "bench: unknown option '%s'"
+                                                       : "bench: unexpected argument '%s'",
                                    argv[i]);
         }
     }

@@ -14,8 +14,8 @@
  * allocs_in_loop counts malloc/calloc/realloc calls made by vfly's code
  * between the first and the last frame (tools/alloc_count.h). */
 #include <errno.h>
-#include <limits.h>
 #include <fcntl.h>
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -44,15 +44,15 @@ int cmd_fly(int argc, char **argv);
 
 #define USAGE                                                                                      \
     "usage: vfly fly [INPUT (default: the bundled Jacksboro terrain)] [--color FILE] "             \
-    "[--path FILE (default: the bundled default.path)] [--size WxH (default: 1280x720)] "         \
-    "[--fps HZ (default: 60)] [--frames N (default: the whole path)] "                            \
-    "[--budget-ms MS (default: 1000/HZ)] [--window] [--vsync] "                                   \
-    "[--dump FILE.y4m|FILE.raw|FILE.png|- (default: none)] [--format y4m|raw|png (default: "      \
-    "from the --dump name)] [--stats FILE.csv] [--png FILE] [--arena-mb MB (default: 512)] "      \
-    "[--threads N (default: every CPU)] [--loaders N (default: one per CPU, up to 4)] "           \
-    "[--quality fast|balanced|high|reference (default: balanced)] [--tile N (default: 64)] "      \
-    "[--fov DEG (default: 60)] [--coherent on|off] [--resident auto|off (default: auto)] "        \
-    "[--tile-sweep on|off (default: on)] [--loader-priority background|normal (default: "         \
+    "[--path FILE (default: the bundled default.path)] [--size WxH (default: 1280x720)] "          \
+    "[--fps HZ (default: 60)] [--frames N (default: the whole path)] "                             \
+    "[--budget-ms MS (default: 1000/HZ)] [--window] [--vsync] "                                    \
+    "[--dump FILE.y4m|FILE.raw|FILE.png|- (default: none)] [--format y4m|raw|png (default: "       \
+    "from the --dump name)] [--stats FILE.csv] [--png FILE] [--arena-mb MB (default: 512)] "       \
+    "[--threads N (default: every CPU)] [--loaders N (default: one per CPU, up to 4)] "            \
+    "[--quality fast|balanced|high|reference (default: balanced)] [--tile N (default: 64)] "       \
+    "[--fov DEG (default: 60)] [--coherent on|off] [--resident auto|off (default: auto)] "         \
+    "[--tile-sweep on|off (default: on)] [--loader-priority background|normal (default: "          \
     "background)] [--loader-gate on|off (default: on)] [--pin on|off (default: off)]"
 
 typedef struct fd_src {
@@ -150,8 +150,7 @@ static int parse(int argc, char **argv, opts *o)
         char *end = NULL;
         if (!strcmp(a, "--size")) {
             if (cli_parse_size(v, 8192, &o->w, &o->h))
-                return cli_usage_error(USAGE, "fly: --size expects WxH, each 1..8192, got '%s'",
-                                       v);
+                return cli_usage_error(USAGE, "fly: --size expects WxH, each 1..8192, got '%s'", v);
         } else if (!strcmp(a, "--fps")) {
             o->fps = strtod(v, &end);
             if (*end || !(o->fps >= 1 && o->fps <= 1000))
@@ -159,11 +158,13 @@ static int parse(int argc, char **argv, opts *o)
         } else if (!strcmp(a, "--budget-ms")) {
             o->budget_ms = strtod(v, &end);
             if (*end || !(o->budget_ms > 0 && o->budget_ms < 1e6))
-                return cli_usage_error(USAGE, "fly: --budget-ms expects a positive number, got '%s'", v);
+                return cli_usage_error(USAGE,
+                                       "fly: --budget-ms expects a positive number, got '%s'", v);
         } else if (!strcmp(a, "--frames")) {
             o->frames = (int)strtol(v, &end, 10);
             if (*end || o->frames < 1)
-                return cli_usage_error(USAGE, "fly: --frames expects a positive count, got '%s'", v);
+                return cli_usage_error(USAGE, "fly: --frames expects a positive count, got '%s'",
+                                       v);
         } else if (!strcmp(a, "--arena-mb")) {
             o->arena_mb = (int)strtol(v, &end, 10);
             if (*end || o->arena_mb < 8 || o->arena_mb > 1 << 20)
@@ -192,8 +193,10 @@ static int parse(int argc, char **argv, opts *o)
                 return cli_usage_error(USAGE, "fly: --pin expects on|off, got '%s'", v);
         } else if (!strcmp(a, "--tile")) {
             unsigned t;
-            if (cli_parse_tile("fly", v, &t))
+            if (cli_parse_tile("fly", v, &t)) {
+                fputs(USAGE "\n", stderr); /* after its "vfly: ..." line */
                 return 2;
+            }
             o->tile = (int)t;
         } else if (!strcmp(a, "--fov")) {
             o->fov = strtod(v, &end);
@@ -204,7 +207,8 @@ static int parse(int argc, char **argv, opts *o)
                 return 2;
         } else if (!strcmp(a, "--quality")) {
             if (render_quality_parse(v, &o->quality))
-                return cli_usage_error(USAGE, "fly: --quality expects fast|balanced|high|reference");
+                return cli_usage_error(USAGE,
+                                       "fly: --quality expects fast|balanced|high|reference");
         } else if (!strcmp(a, "--path")) {
             o->path = v;
         } else if (!strcmp(a, "--color")) {
@@ -362,8 +366,8 @@ int cmd_fly(int argc, char **argv)
     memset(fbmem, 0, fb_bytes);
     memset(times, 0, (size_t)cap * sizeof(double));
     plat_dump dump = {.fd = -1};
-    if (o.dump && plat_dump_open_as(&dump, o.dump, o.dump_kind, o.w, o.h, (int)lround(o.fps), &e) !=
-                      VF_OK) {
+    if (o.dump &&
+        plat_dump_open_as(&dump, o.dump, o.dump_kind, o.w, o.h, (int)lround(o.fps), &e) != VF_OK) {
         rc = cli_fail_err(&e);
         goto done;
     }

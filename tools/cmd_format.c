@@ -23,9 +23,9 @@
 int cmd_format(int argc, char **argv);
 
 #define USAGE                                                                                      \
-    "usage: vfly format --elev FILE [--color FILE] --out DIR [--elev-offset M (default: 0, or "   \
-    "what lifts heights below zero to 0)] [--raw SPEC (default: by content)] "                    \
-    "[--color-raw SPEC (default: by content)] [--verbatim (default: RLE)] "                       \
+    "usage: vfly format --elev FILE [--color FILE] --out DIR [--elev-offset M (default: 0, or "    \
+    "what lifts heights below zero to 0)] [--raw SPEC (default: by content)] "                     \
+    "[--color-raw SPEC (default: by content)] [--verbatim (default: RLE)] "                        \
     "[--threads N (default: every CPU; the work is serial)]"
 
 int cmd_format(int argc, char **argv)
@@ -46,8 +46,9 @@ int cmd_format(int argc, char **argv)
         if (strcmp(a, "--elev") && strcmp(a, "--color") && strcmp(a, "--out") &&
             strcmp(a, "--raw") && strcmp(a, "--color-raw") && strcmp(a, "--elev-offset") &&
             strcmp(a, "--threads"))
-            return cli_usage_error(USAGE, a[0] == '-' ? "format: unknown option '%s'"
-                                                      : "format: unexpected argument '%s'",
+            return cli_usage_error(USAGE,
+                                   a[0] == '-' ? "format: unknown option '%s'"
+                                               : "format: unexpected argument '%s'",
                                    a);
         if (!v)
             return cli_usage_error(USAGE, "format: %s needs a value", a);

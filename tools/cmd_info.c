@@ -13,7 +13,7 @@
 int cmd_info(int argc, char **argv);
 
 #define USAGE                                                                                      \
-    "usage: vfly info FILE [--raw WxH:TYPE[:le|be][:planar|interleaved] (default: by content)] "  \
+    "usage: vfly info FILE [--raw WxH:TYPE[:le|be][:planar|interleaved] (default: by content)] "   \
     "[--threads N (default: every CPU; the statistics are serial)]"
 
 static void key(const char *k, double v, int digits)

@@ -683,7 +683,7 @@ static int write_plots(const model_run *m, const char *dir)
 /* ---- command ---------------------------------------------------------------- */
 
 #define USAGE                                                                                      \
-    "usage: vfly model FILE.csv [--fit report|lsq (default: lsq)] [--plot DIR (default: none)] "  \
+    "usage: vfly model FILE.csv [--fit report|lsq (default: lsq)] [--plot DIR (default: none)] "   \
     "[--threads N (default: every CPU; the fits are serial)]"
 
 int cmd_model(int argc, char **argv)

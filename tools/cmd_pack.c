@@ -105,14 +105,17 @@ int cmd_pack(int argc, char **argv)
             color = argv[++i];
         } else if (!strcmp(argv[i], "--tile") && i + 1 < argc) {
             unsigned t;
-            if (cli_parse_tile("pack", argv[++i], &t))
+            if (cli_parse_tile("pack", argv[++i], &t)) {
+                fputs(USAGE "\n", stderr); /* after its "vfly: ..." line */
                 return 2;
+            }
             tile = t;
         } else if (!strcmp(argv[i], "--splat") && i + 1 < argc) {
             char *end;
             sigma = strtod(argv[++i], &end);
             if (*end || !(sigma >= 0 && sigma <= PACK_MAX_SIGMA))
-                return cli_usage_error(USAGE, "pack: --splat expects a sigma in 0..%g voxels, got '%s'",
+                return cli_usage_error(USAGE,
+                                       "pack: --splat expects a sigma in 0..%g voxels, got '%s'",
                                        PACK_MAX_SIGMA, argv[i]);
         } else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
             int workers; /* packing is single threaded; accepted for the contract */
@@ -122,8 +125,8 @@ int cmd_pack(int argc, char **argv)
             int known = !strcmp(argv[i], "--out") || !strcmp(argv[i], "--color") ||
                         !strcmp(argv[i], "--tile") || !strcmp(argv[i], "--splat") ||
                         !strcmp(argv[i], "--threads");
-            return cli_usage_error(USAGE, known ? "pack: %s needs a value"
-                                                : "pack: unknown option '%s'", argv[i]);
+            return cli_usage_error(
+                USAGE, known ? "pack: %s needs a value" : "pack: unknown option '%s'", argv[i]);
         } else if (n == MAX_INPUTS) {
             return cli_usage_error(USAGE, "pack: more than %d inputs", MAX_INPUTS);
         } else {

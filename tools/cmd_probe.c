@@ -14,7 +14,7 @@
 int cmd_probe(int argc, char **argv);
 
 #define USAGE                                                                                      \
-    "usage: vfly probe FILE COL ROW [COL ROW ...] [--raw WxH:TYPE[:le|be][:planar|interleaved] "  \
+    "usage: vfly probe FILE COL ROW [COL ROW ...] [--raw WxH:TYPE[:le|be][:planar|interleaved] "   \
     "(default: by content)] [--threads N (default: every CPU; probing is serial)]"
 
 static int parse_index(const char *s, long *v)

@@ -179,7 +179,8 @@ int cmd_render(int argc, char **argv)
         return 0;
     const char *input = NULL, *color = NULL, *out = NULL, *quality = "balanced";
     const char *interp = NULL, *format = NULL;
-    int w = 0, h = 0, have_eye = 0, have_look = 0, have_up = 0, threads = cli_default_workers(), repeat = 1;
+    int w = 0, h = 0, have_eye = 0, have_look = 0, have_up = 0, threads = cli_default_workers(),
+        repeat = 1;
     double eye[3], look[3], up[3] = {0, 0, 1}, fov = CAMERA_DEFAULT_FOV_DEG;
     double ssaa = 0, step = 0, refine = -1, fog = -1, sun[3], spacing = 0, tol = -1;
     double recast = -1;
@@ -208,60 +209,68 @@ int cmd_render(int argc, char **argv)
             path = v;
         else if (!strcmp(a, "--size")) {
             if (!v || cli_parse_size(v, 16384, &w, &h))
-                return cli_usage_error(USAGE, "render: --size: expected WxH (1..16384), got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--size: expected WxH (1..16384), got '%s'",
+                                       v ? v : "");
         } else if (!strcmp(a, "--eye")) {
             if (!v || cli_parse_vec3(v, eye))
-                return cli_usage_error(USAGE, "render: --eye: expected X,Y,Z, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--eye: expected X,Y,Z, got '%s'", v ? v : "");
             have_eye = 1;
         } else if (!strcmp(a, "--look")) {
             if (!v || cli_parse_vec3(v, look))
-                return cli_usage_error(USAGE, "render: --look: expected X,Y,Z, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--look: expected X,Y,Z, got '%s'", v ? v : "");
             have_look = 1;
         } else if (!strcmp(a, "--up")) {
             if (!v || cli_parse_vec3(v, up))
-                return cli_usage_error(USAGE, "render: --up: expected X,Y,Z, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--up: expected X,Y,Z, got '%s'", v ? v : "");
             have_up = 1;
         } else if (!strcmp(a, "--sun")) {
             if (!v || sscanf(v, "%lf,%lf", &sun[0], &sun[1]) != 2 || !isfinite(sun[0]) ||
                 !(sun[1] >= -90 && sun[1] <= 90))
-                return cli_usage_error(USAGE, "render: --sun: expected AZ,EL in degrees, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--sun: expected AZ,EL in degrees, got '%s'",
+                                       v ? v : "");
             have_sun = 1;
         } else if (!strcmp(a, "--fov")) {
             if (parse_num(v, 1, 170, &fov))
-                return cli_usage_error(USAGE, "render: --fov: expected degrees in 1..170, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--fov: expected degrees in 1..170, got '%s'",
+                                       v ? v : "");
         } else if (!strcmp(a, "--fog")) {
             if (parse_num(v, 0, 1, &fog))
-                return cli_usage_error(USAGE, "render: --fog: expected a density per metre 0..1, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--fog: expected a density per metre 0..1, got '%s'",
+                                       v ? v : "");
         } else if (!strcmp(a, "--ssaa")) {
             if (parse_num(v, 1, 8, &ssaa) || ssaa != floor(ssaa))
-                return cli_usage_error(USAGE, "render: --ssaa: expected 1..8, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--ssaa: expected 1..8, got '%s'", v ? v : "");
         } else if (!strcmp(a, "--sweep-spacing")) {
             if (parse_num(v, 1, 4, &spacing))
-                return cli_usage_error(USAGE, "render: --sweep-spacing: expected pixels 1..4, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--sweep-spacing: expected pixels 1..4, got '%s'",
+                                       v ? v : "");
         } else if (!strcmp(a, "--sweep-recast")) {
             if (parse_num(v, 0, 255, &recast) || recast != floor(recast))
-                return cli_usage_error(USAGE, "render: --sweep-recast: expected depth codes 0..255, got '%s'",
-                                v ? v : "");
+                return cli_usage_error(
+                    USAGE, "--sweep-recast: expected depth codes 0..255, got '%s'", v ? v : "");
         } else if (!strcmp(a, "--sweep-tol")) {
             if (parse_num(v, 0, 255, &tol) || tol != floor(tol))
-                return cli_usage_error(USAGE, "render: --sweep-tol: expected 0..255, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--sweep-tol: expected 0..255, got '%s'", v ? v : "");
         } else if (!strcmp(a, "--step")) {
             if (parse_num(v, 0.001, 64, &step))
-                return cli_usage_error(USAGE, "render: --step: expected voxels 0.001..64, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--step: expected voxels 0.001..64, got '%s'",
+                                       v ? v : "");
         } else if (!strcmp(a, "--splat")) {
             if (parse_num(v, 0, 8, &splat))
-                return cli_usage_error(USAGE, "render: --splat: expected a sigma in voxels 0..8, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--splat: expected a sigma in voxels 0..8, got '%s'",
+                                       v ? v : "");
         } else if (!strcmp(a, "--zscale")) {
             if (parse_num(v, 1e-3, 1e5, &zscale))
-                return cli_usage_error(USAGE, "render: --zscale: expected metres per voxel 0.001..100000, got '%s'",
-                                v ? v : "");
+                return cli_usage_error(
+                    USAGE, "--zscale: expected metres per voxel 0.001..100000, got '%s'",
+                    v ? v : "");
         } else if (!strcmp(a, "--refine")) {
             if (parse_num(v, 0, 64, &refine) || refine != floor(refine))
-                return cli_usage_error(USAGE, "render: --refine: expected 0..64, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--refine: expected 0..64, got '%s'", v ? v : "");
         } else if (!strcmp(a, "--repeat")) {
             double r;
             if (parse_num(v, 1, 100000, &r) || r != floor(r))
-                return cli_usage_error(USAGE, "render: --repeat: expected 1..100000, got '%s'", v ? v : "");
+                return cli_usage_error(USAGE, "--repeat: expected 1..100000, got '%s'", v ? v : "");
             repeat = (int)r;
         } else if (!strcmp(a, "--threads")) {
             if (cli_threads_opt("render", USAGE, v, &threads))
@@ -290,17 +299,17 @@ int cmd_render(int argc, char **argv)
         return cli_usage_error(USAGE, "render: --out FILE is required");
     if (!w)
         return cli_usage_error(USAGE, "render: --size WxH is required");
-    if (!format && (!strcmp(out, "-") || (strcmp(ext_of(out), "png") && strcmp(ext_of(out), "ppm"))))
-        return cli_usage_error(USAGE,
-                               "render: --out %s: name it .png or .ppm, or give --format png|ppm",
-                               out);
+    if (!format &&
+        (!strcmp(out, "-") || (strcmp(ext_of(out), "png") && strcmp(ext_of(out), "ppm"))))
+        return cli_usage_error(
+            USAGE, "render: --out %s: name it .png or .ppm, or give --format png|ppm", out);
     if (have_eye != have_look)
         return cli_usage_error(USAGE, "render: --eye and --look go together");
     (void)have_up;
     vf_quality q;
     if (render_quality_parse(quality, &q))
-        return cli_usage_error(USAGE, "render: --quality: expected fast, balanced, high or reference, got '%s'",
-                        quality);
+        return cli_usage_error(
+            USAGE, "--quality: expected fast, balanced, high or reference, got '%s'", quality);
     render_opts o;
     render_opts_preset(&o, q);
     if (ssaa > 0)
@@ -321,7 +330,7 @@ int cmd_render(int argc, char **argv)
      * where they part most (23-29 dB there): docs/rendering.md. */
     int coherent = 0, sweep = 0, auto_path = 0;
     if (!path)
-        return cli_usage_error(USAGE, "render: --path: expected auto, volume, coherent or sweep");
+        return cli_usage_error(USAGE, "--path: expected auto, volume, coherent or sweep");
     if (!strcmp(path, "auto"))
         auto_path = coherent = sweep =
             (q == VF_QUALITY_FAST || q == VF_QUALITY_BALANCED) && o.ssaa == 1;
@@ -330,7 +339,8 @@ int cmd_render(int argc, char **argv)
     else if (!strcmp(path, "sweep"))
         coherent = sweep = 1;
     else if (strcmp(path, "volume"))
-        return cli_usage_error(USAGE, "render: --path: expected auto, volume, coherent or sweep, got '%s'", path);
+        return cli_usage_error(USAGE, "--path: expected auto, volume, coherent or sweep, got '%s'",
+                               path);
     if (step > 0)
         o.step = (float)step;
     if (refine >= 0)
@@ -341,7 +351,8 @@ int cmd_render(int argc, char **argv)
         else if (!strcmp(interp, "trilinear"))
             o.interp = RENDER_TRILINEAR;
         else
-            return cli_usage_error(USAGE, "render: --interp: expected nearest or trilinear, got '%s'", interp);
+            return cli_usage_error(USAGE, "--interp: expected nearest or trilinear, got '%s'",
+                                   interp);
     }
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "render"))

@@ -22,11 +22,11 @@
 int cmd_voxelize(int argc, char **argv);
 
 #define USAGE                                                                                      \
-    "usage: vfly voxelize --elev FILE [--color FILE (default: none)] [--tiles NXxNY (default: "   \
-    "1x1)] [--lod K (default: 0)] [--lod-filter box|gauss|decimate (default: box)] "              \
-    "[--splat SIGMA (default: 0, no splat)] [--splat-radius R (default: 2 SIGMA)] [--thin] "    \
-    "[--zscale M (default: the post spacing)] [--exaggeration X (default: 1)] "                 \
-    "[--spacing SX[,SY] (default: from the georeference, else 1)] "                               \
+    "usage: vfly voxelize --elev FILE [--color FILE (default: none)] [--tiles NXxNY (default: "    \
+    "1x1)] [--lod K (default: 0)] [--lod-filter box|gauss|decimate (default: box)] "               \
+    "[--splat SIGMA (default: 0, no splat)] [--splat-radius R (default: 2 SIGMA)] [--thin] "       \
+    "[--zscale M (default: the post spacing)] [--exaggeration X (default: 1)] "                    \
+    "[--spacing SX[,SY] (default: from the georeference, else 1)] "                                \
     "[--threads N (default: every CPU)] --out DIR"
 
 static int parse_int(const char *s, int lo, int hi, int *out)

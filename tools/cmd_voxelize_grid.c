@@ -21,13 +21,13 @@
 
 int cmd_voxelize_grid(int argc, char **argv);
 
-#define USAGE                                                                                  \
-    "usage: vfly voxelize-grid GRID.vtk --dims XxYxZ --out VOL.slc [--bounds "                 \
-    "X0,X1,Y0,Y1,Z0,Z1 (default: the points' box)] [--range LO,HI (default: the scalar's)] "   \
-    "[--scalar NAME (default: the first)] [--threads N (default: every CPU)] "                 \
-    "[--media MEDIA.slc [--tex MEDIA.tex] [--tf LO,HI[,GAMMA] (default: the range, 1)] "       \
-    "[--scene OUT.scene [--scene-base BASE.scene] [--name NAME (default: cloud)] "             \
-    "[--translate X,Y,Z (default: 0,0,0)] [--scale S (default: 1)] [--sigma S (default: "      \
+#define USAGE                                                                                      \
+    "usage: vfly voxelize-grid GRID.vtk --dims XxYxZ --out VOL.slc [--bounds "                     \
+    "X0,X1,Y0,Y1,Z0,Z1 (default: the points' box)] [--range LO,HI (default: the scalar's)] "       \
+    "[--scalar NAME (default: the first)] [--threads N (default: every CPU)] "                     \
+    "[--media MEDIA.slc [--tex MEDIA.tex] [--tf LO,HI[,GAMMA] (default: the range, 1)] "           \
+    "[--scene OUT.scene [--scene-base BASE.scene] [--name NAME (default: cloud)] "                 \
+    "[--translate X,Y,Z (default: 0,0,0)] [--scale S (default: 1)] [--sigma S (default: "          \
     "0.01)] [--albedo R,G,B (default: 1,1,1)]]]"
 
 static int parse_doubles(const char *s, double *out, int min, int max)
@@ -135,7 +135,8 @@ int cmd_voxelize_grid(int argc, char **argv)
         double tmp[6];
         if (o[0] != '-' || !o[1]) {
             if (in)
-                return cli_usage_error(USAGE, "voxelize-grid: one GRID only, got '%s' and '%s'", in, o);
+                return cli_usage_error(USAGE, "voxelize-grid: one GRID only, got '%s' and '%s'", in,
+                                       o);
             in = o;
             continue;
         }
@@ -144,25 +145,29 @@ int cmd_voxelize_grid(int argc, char **argv)
         i++;
         if (!strcmp(o, "--dims")) {
             if (parse_dims(v, d.dims))
-                return cli_usage_error(USAGE, "voxelize-grid: --dims: expected XxYxZ, each 1..%d, got '%s'",
-                                CVA_MAX_SIDE, v);
+                return cli_usage_error(
+                    USAGE, "voxelize-grid: --dims: expected XxYxZ, each 1..%d, got '%s'",
+                    CVA_MAX_SIDE, v);
             have_dims = 1;
         } else if (!strcmp(o, "--bounds")) {
             if (parse_doubles(v, d.bounds, 6, 6) != 6)
-                return cli_usage_error(USAGE, "voxelize-grid: --bounds: expected X0,X1,Y0,Y1,Z0,Z1");
+                return cli_usage_error(USAGE,
+                                       "voxelize-grid: --bounds: expected X0,X1,Y0,Y1,Z0,Z1");
             for (int k = 0; k < 3; k++)
                 if (!(d.bounds[2 * k + 1] > d.bounds[2 * k]))
-                    return cli_usage_error(USAGE, "voxelize-grid: --bounds: max must exceed min on %c",
-                                    'x' + k);
+                    return cli_usage_error(
+                        USAGE, "voxelize-grid: --bounds: max must exceed min on %c", 'x' + k);
             d.have_bounds = 1;
         } else if (!strcmp(o, "--range")) {
             if (parse_doubles(v, d.range, 2, 2) != 2 || !(d.range[1] > d.range[0]))
-                return cli_usage_error(USAGE, "voxelize-grid: --range: expected LO,HI with HI > LO");
+                return cli_usage_error(USAGE,
+                                       "voxelize-grid: --range: expected LO,HI with HI > LO");
             d.have_range = 1;
         } else if (!strcmp(o, "--tf")) {
             int n = parse_doubles(v, tmp, 2, 3);
             if (n < 2 || !(tmp[1] > tmp[0]) || (n == 3 && !(tmp[2] > 0)))
-                return cli_usage_error(USAGE, "voxelize-grid: --tf: expected LO,HI[,GAMMA] with HI > LO");
+                return cli_usage_error(USAGE,
+                                       "voxelize-grid: --tf: expected LO,HI[,GAMMA] with HI > LO");
             tf.lo = tmp[0];
             tf.hi = tmp[1];
             tf.gamma = n == 3 ? tmp[2] : 1;
@@ -209,7 +214,9 @@ int cmd_voxelize_grid(int argc, char **argv)
     }
     if (!in || !out || !have_dims)
         return cli_usage_error(USAGE, "voxelize-grid: %s is required",
-                               !in ? "GRID.vtk" : !out ? "--out VOL.slc" : "--dims XxYxZ");
+                               !in    ? "GRID.vtk"
+                               : !out ? "--out VOL.slc"
+                                      : "--dims XxYxZ");
     if ((tex || scene_path) && !media)
         return cli_usage_error(USAGE, "voxelize-grid: --tex and --scene need --media");
     if (scene_base && !scene_path)

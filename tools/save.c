@@ -76,9 +76,10 @@ static vf_status encode(const char *path, const raster *r, const save_opts *o, a
             memcpy(*buf + 24, o->sgi_name, nl);
         }
     } else {
-        return err_set(e, VF_ERR_INVALID,
-                       "%s: unknown image format '%s' (png ppm pgm rgb sgi bw; by extension or --format)",
-                       path, x);
+        return err_set(
+            e, VF_ERR_INVALID,
+            "%s: unknown image format '%s' (png ppm pgm rgb sgi bw; by extension or --format)",
+            path, x);
     }
     if (st && strncmp(e->msg, path, strlen(path)) != 0) {
         char tmp[VF_ERR_MSG];

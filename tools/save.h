@@ -22,7 +22,7 @@ vf_status save_image(const char *path, const uint8_t *pix, int w, int h, int cha
 typedef struct save_opts {
     int bits;
     int sgi_verbatim;
-    const char *format; /* "png", "ppm", ...: overrides the extension; NULL = extension */
+    const char *format;   /* "png", "ppm", ...: overrides the extension; NULL = extension */
     const char *sgi_name; /* SGI only: the header's image name (79 chars kept), or NULL */
 } save_opts;
 /* save_image with the format named ("png", "ppm", ...; NULL = from the
