@@ -94,15 +94,36 @@ static void assert_runtime_error(const run_out *r, const char *what, const char 
     ck_assert_msg(strstr(r->err, what) != NULL, "%s: '%s' not named: %s", how, what, r->err);
 }
 
+/* Arguments "@data/REL" name fixture REL (test_data_path: tests/data or
+ * $VF_DATA), so the suite runs from any directory. */
+static char fixture_args[16][2048];
+
+/* The NULL-terminated argv with "@data/" arguments resolved into
+ * fixture_args; returns argc. */
+static int resolve_args(const char *const *argv, const char **out)
+{
+    int argc = 0;
+    for (; argv[argc]; argc++) {
+        ck_assert_int_lt(argc, 15);
+        out[argc] = argv[argc];
+        if (!strncmp(argv[argc], "@data/", 6)) {
+            snprintf(fixture_args[argc], sizeof fixture_args[argc], "%s",
+                     test_data_path(argv[argc] + 6));
+            out[argc] = fixture_args[argc];
+        }
+    }
+    out[argc] = NULL;
+    return argc;
+}
+
 /* Runs the NULL-terminated argv (argv[0] a command name) in-process. */
 static void run_cmd(const char *const *argv, run_out *r)
 {
-    int argc = 0;
-    while (argv[argc])
-        argc++;
-    const cli_command *c = cli_find_command(argv[0]);
-    ck_assert_msg(c != NULL, "no command %s", argv[0]);
-    run(c->fn, argc, (const char **)argv, r);
+    const char *args[16];
+    int argc = resolve_args(argv, args);
+    const cli_command *c = cli_find_command(args[0]);
+    ck_assert_msg(c != NULL, "no command %s", args[0]);
+    run(c->fn, argc, args, r);
 }
 
 START_TEST(table_is_reachable)
@@ -228,8 +249,8 @@ START_TEST(usage_errors_stay_on_stderr)
 }
 END_TEST
 
-#define VOLCANO "tests/data/raw/volcano_elev_61x87_s16le.raw"
-#define OLINDA "tests/data/raw/olinda_elev_111x111_f32le.raw"
+#define VOLCANO "@data/raw/volcano_elev_61x87_s16le.raw"
+#define OLINDA "@data/raw/olinda_elev_111x111_f32le.raw"
 
 /* Every malformed value or missing argument is a usage error in every
  * command: exit 2, one `vfly: ` line naming the option (or what is
@@ -584,7 +605,7 @@ START_TEST(commands_run_under_1gb_address_space)
     snprintf(o3, sizeof o3, "%s/v", dir);
     snprintf(o4, sizeof o4, "%s/f", dir);
     snprintf(o5, sizeof o5, "%s/c.slc", dir);
-    const char *hgt = "tests/data/raw/jacksboro_elev_403x344_s16le.raw";
+    const char *hgt = "@data/raw/jacksboro_elev_403x344_s16le.raw";
     const char *const cases[][12] = {
         {"info", hgt, NULL},
         {"probe", hgt, "0", "0", NULL},
@@ -594,7 +615,7 @@ START_TEST(commands_run_under_1gb_address_space)
         {"fly", "--frames", "2", "--size", "64x36", NULL},
         {"voxelize", "--elev", hgt, "--tiles", "2x2", "--out", o3, NULL},
         {"format", "--elev", hgt, "--out", o4, NULL},
-        {"voxelize-grid", "tests/data/ugrid/blob_density_v51_binary.vtk", "--dims", "64x64x64",
+        {"voxelize-grid", "@data/ugrid/blob_density_v51_binary.vtk", "--dims", "64x64x64",
          "--out", o5, NULL},
     };
     for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
@@ -605,10 +626,9 @@ START_TEST(commands_run_under_1gb_address_space)
                 _exit(4);
             int devnull = open("/dev/null", O_WRONLY);
             dup2(devnull, 1);
-            int argc = 0;
-            while (cases[k][argc])
-                argc++;
-            _exit(cli_find_command(cases[k][0])->fn(argc, (char **)cases[k]));
+            const char *args[16];
+            int argc = resolve_args(cases[k], args);
+            _exit(cli_find_command(args[0])->fn(argc, (char **)args));
         }
         int status = 0;
         ck_assert_int_eq(waitpid(pid, &status, 0), pid);
