@@ -325,6 +325,8 @@ START_TEST(usage_errors_table)
         {"--splat", {"pack", VOLCANO, "--splat", "-1", "--out", "x.vfp", NULL}},
         {"--threads", {"pack", VOLCANO, "--threads", "0", "--out", "x.vfp", NULL}},
         {"--out", {"pack", VOLCANO, "--out", NULL}},
+        {"positioned writes", {"pack", VOLCANO, "--out", "-", NULL}},
+        {"both want stdout", {"fly", "--dump", "-", "--stats", "-", NULL}},
         {"--size", {"fly", "--size", "0x0", NULL}},
         {"--fps", {"fly", "--fps", "0", NULL}},
         {"--frames", {"fly", "--frames", "0", NULL}},
@@ -459,6 +461,14 @@ START_TEST(outputs_take_format_and_special_files)
     run_cmd(fly, &r);
     ck_assert_msg(r.rc == 0, "%s", r.err);
     ck_assert_msg(strstr(r.out, "frames: 2") != NULL, "%s", r.out);
+    const char *pack[] = {"pack", VOLCANO, "--tile", "32", "--out", "/dev/null", NULL};
+    run_cmd(pack, &r);
+    ck_assert_msg(r.rc == 0, "pack --out /dev/null: %s", r.err);
+    const char *png[] = {"fly", "--frames", "1", "--size", "32x18", "--png", "/dev/null", NULL};
+    run_cmd(png, &r);
+    ck_assert_msg(r.rc == 0, "fly --png /dev/null: %s", r.err);
+    ck_assert_int_eq(stat("/dev/null", &st), 0);
+    ck_assert(S_ISCHR(st.st_mode));
     const char *fly_out[] = {"fly", "--frames", "1", "--size", "32x18", "--dump", "-", NULL};
     run_cmd(fly_out, &r);
     ck_assert_msg(r.rc == 0, "%s", r.err);

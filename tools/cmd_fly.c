@@ -236,6 +236,8 @@ static int parse(int argc, char **argv, opts *o)
                                "fly: --dump %s: unknown frame format (name it .y4m, .raw or .png, "
                                "or give --format y4m|raw|png)",
                                o->dump);
+    if (o->stats && o->dump && !strcmp(o->stats, "-") && !strcmp(o->dump, "-"))
+        return cli_usage_error(USAGE, "fly: --stats - and --dump - both want stdout");
     if (o->dump && o->dump_kind == DUMP_PNG && !strcmp(o->dump, "-"))
         return cli_usage_error(USAGE, "fly: --dump -: PNG frames go one file each, not to stdout");
     return 0;
@@ -374,7 +376,8 @@ int cmd_fly(int argc, char **argv)
     FILE *csv = NULL;
     static char csv_buf[1 << 16];
     if (o.stats) {
-        csv = fopen(o.stats, "w");
+        /* "-" is stdout, unless the frames go there */
+        csv = strcmp(o.stats, "-") ? fopen(o.stats, "w") : fdopen(dup(STDOUT_FILENO), "w");
         if (!csv) {
             rc = cli_fail("%s: %s", o.stats, strerror(errno));
             goto done_dump;
@@ -515,7 +518,7 @@ int cmd_fly(int argc, char **argv)
         if (!ti.resident && ti.resident_why[0])
             fprintf(rep, "resident_refused: %s\n", ti.resident_why);
         fprintf(rep, "swept_frames: %llu\n", (unsigned long long)swept_frames);
-        if (keep && save_image(o.png, keep, o.w, o.h, 3, &e) != VF_OK)
+        if (keep && save_image_as(o.png, "png", keep, o.w, o.h, 3, &e) != VF_OK)
             rc = cli_fail_err(&e);
     }
     plat_window_close(win);

@@ -10,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "arena.h"
@@ -137,6 +138,12 @@ int cmd_pack(int argc, char **argv)
         return cli_usage_error(USAGE, "pack: no INPUT given");
     if (!out)
         return cli_usage_error(USAGE, "pack: --out FILE.vfp is required");
+    struct stat pst;
+    if (!strcmp(out, "-") || (stat(out, &pst) == 0 && S_ISFIFO(pst.st_mode)))
+        return cli_usage_error(USAGE,
+                               "pack: --out %s: a pack is written with positioned "
+                               "writes, to a file or a device, not a pipe",
+                               out);
     if (color && n > 1)
         return cli_usage_error(USAGE, "pack: --color goes with a single input");
     arena a;
@@ -169,21 +176,30 @@ int cmd_pack(int argc, char **argv)
     char tmp[4200];
     snprintf(tmp, sizeof tmp, "%s.tmp", out);
     int fd = -1;
-    if (!rc) {
+    /* a device (/dev/null) is written in place: there is no file to replace */
+    struct stat ost;
+    int in_place = stat(out, &ost) == 0 && S_ISCHR(ost.st_mode);
+    if (!rc && in_place) {
+        fd = open(out, O_WRONLY | O_CLOEXEC);
+        if (fd < 0)
+            rc = cli_fail("%s: %s", out, strerror(errno));
+        snprintf(tmp, sizeof tmp, "%s", out);
+    } else if (!rc) {
         fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
         if (fd < 0)
             rc = cli_fail("%s: %s", out, strerror(errno));
     }
     if (!rc) {
         vf_status s = packer_build(&pi, packer_raster_tile, &src, fd_write, &fd, &a, 1, &e);
-        if (s == VF_OK && fsync(fd) != 0)
+        if (s == VF_OK && !in_place && fsync(fd) != 0)
             s = err_set(&e, VF_ERR_IO, "fsync: %s", strerror(errno));
         if (close(fd) != 0 && s == VF_OK)
             s = err_set(&e, VF_ERR_IO, "close: %s", strerror(errno));
-        if (s == VF_OK && rename(tmp, out) != 0)
+        if (s == VF_OK && !in_place && rename(tmp, out) != 0)
             s = err_set(&e, VF_ERR_IO, "rename: %s", strerror(errno));
         if (s != VF_OK) {
-            unlink(tmp);
+            if (!in_place)
+                unlink(tmp);
             rc = cli_fail("%s: %s", out, e.msg);
         }
     }

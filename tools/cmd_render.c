@@ -28,11 +28,15 @@
 int cmd_render(int argc, char **argv);
 
 #define USAGE                                                                                      \
-    "usage: vfly render INPUT [--color FILE] --size WxH [--eye X,Y,Z --look X,Y,Z [--up X,Y,Z]] " \
-    "[--fov DEG] [--quality fast|balanced|high|reference] [--ssaa N] [--step VOXELS] "            \
-    "[--interp nearest|trilinear] [--refine N] [--sun AZ,EL] [--fog PER_M] [--threads N] "        \
-    "[--splat SIGMA] [--zscale M] [--repeat N] [--path auto|volume|coherent|sweep] "            \
-    "[--sweep-spacing PX] [--sweep-tol N] [--sweep-recast N] --out FILE.(png|ppm)"
+    "usage: vfly render INPUT [--color FILE (default: none)] --size WxH "                          \
+    "[--eye X,Y,Z --look X,Y,Z (default: south of the terrain, looking north) [--up X,Y,Z "        \
+    "(default: 0,0,1)]] [--fov DEG (default: 60)] [--quality fast|balanced|high|reference "        \
+    "(default: balanced)] [--ssaa N] [--step VOXELS] [--interp nearest|trilinear] [--refine N] "   \
+    "(defaults: the preset's) [--sun AZ,EL] [--fog PER_M] (default: the scene's) "                 \
+    "[--threads N (default: every CPU)] [--splat SIGMA (default: 1)] [--zscale M (default: the "   \
+    "post spacing)] [--repeat N (default: 1)] [--path auto|volume|coherent|sweep (default: "       \
+    "auto)] [--sweep-spacing PX] [--sweep-tol N] [--sweep-recast N] (defaults: the preset's) "     \
+    "--out FILE.png|FILE.ppm|- [--format png|ppm (default: from the --out name)]"
 
 /* Terrain inputs are voxelized with the report's Gaussian splat by default:
  * without it the surface is stair-stepped at the vertical voxel size. */
