@@ -31,7 +31,9 @@ vf_status plat_file_map(const char *path, plat_file *f, vf_err *e);
 void plat_file_unmap(plat_file *f);
 
 /* Writes buf to path atomically: a temporary name in the same folder, fsync,
- * rename. On failure nothing is left behind and path is untouched. */
+ * rename. On failure nothing is left behind and path is untouched. "-" is
+ * standard output, and a path that names a device or a pipe (/dev/null, a
+ * FIFO) is written in place. */
 vf_status plat_write_atomic(const char *path, const void *buf, size_t len, vf_err *e);
 
 /* Positioned read of len bytes at offset (short reads are VF_ERR_IO). */
@@ -51,6 +53,11 @@ int plat_cpu_count(void);
  * plat_fault_fired() counts the failures injected since the last arm. */
 void plat_fault_arm(long n);
 long plat_fault_fired(void);
+
+/* The folder holding the running executable (Linux: /proc/self/exe, links
+ * resolved), without a trailing slash, in buf. Returns 0, or -1 when the
+ * system cannot say or cap is too small. */
+int plat_exe_dir(char *buf, size_t cap);
 
 /* Creates a directory and its parents (like mkdir -p). */
 vf_status plat_mkdir_p(const char *path, vf_err *e);

@@ -52,8 +52,25 @@ int cli_fail(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 /* Prints "vfly: " + e->msg; returns 1. */
 int cli_fail_err(const vf_err *e);
 
-/* Parses --threads N: N >= 0, or "auto"; returns -1 (and prints) when bad. */
+/* The usage-error exit: prints "vfly: MSG" (printf-style) and then usage
+ * (when not NULL) on stderr; returns 2. */
+int cli_usage_error(const char *usage, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
+/* --threads N counts threads in all, the calling thread included (as make
+ * -j, ffmpeg -threads and OpenMP do): N in 1..256, or "auto" = every CPU.
+ * cli_parse_threads returns N, or -1 when s is malformed (prints nothing). */
 int cli_parse_threads(const char *s);
+
+/* Parses command cmd's --threads value into the engine's count of workers
+ * besides the caller (N - 1). Returns 0, or a usage error (2, printed). */
+int cli_threads_opt(const char *cmd, const char *usage, const char *s, int *workers);
+
+/* The default: every CPU in all, i.e. plat_cpu_count() - 1 workers. */
+int cli_default_workers(void);
+
+/* Checks a --raw / --color-raw layout SPEC at parse time; 0, or a usage
+ * error (2, printed as "vfly: CMD: OPT: reason" plus the usage). */
+int cli_raw_opt(const char *cmd, const char *usage, const char *opt, const char *spec);
 
 /* Parses a pack's --tile for command cmd: the whole string, a power of two
  * in PACK_MIN_TILE..PACK_MAX_TILE (8..1024). Returns 0, or prints
@@ -65,6 +82,14 @@ int cli_parse_size(const char *s, int max, int *w, int *h);
 
 /* Parses "X,Y,Z" into three doubles; returns 0 on success (finite only). */
 int cli_parse_vec3(const char *s, double out[3]);
+
+/* Finds a bundled file or folder by its path in the source tree (e.g.
+ * "assets/default.path", "tests/data"), wherever vfly runs from: beside the
+ * executable's folder (build/vfly in a checkout), in PREFIX/share/vfly for
+ * "assets/..." (an installed vfly: PREFIX/bin/vfly, then the datadir it was
+ * built for), then in the working directory. Writes the path found to buf
+ * and returns buf, or NULL when no candidate is readable. */
+const char *cli_find_resource(const char *rel, char *buf, size_t cap);
 
 /* Starts a tool arena of `bytes` (reserved lazily by the platform: pages
  * are only committed when touched, so generous sizes cost nothing).

@@ -10,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "arena.h"
@@ -22,8 +23,8 @@ int cmd_pack(int argc, char **argv);
 #define MAX_INPUTS 64
 
 #define USAGE                                                                                      \
-    "usage: vfly pack INPUT... [--color FILE] [--tile N] [--splat SIGMA] [--threads N] "           \
-    "--out FILE.vfp"
+    "usage: vfly pack INPUT... [--color FILE (default: none)] [--tile N (default: 128)] "          \
+    "[--splat SIGMA (default: 1)] [--threads N (default: every CPU)] --out FILE.vfp"
 
 static vf_status fd_write(void *user, uint64_t off, const void *buf, size_t len, vf_err *e)
 {
@@ -105,33 +106,46 @@ int cmd_pack(int argc, char **argv)
             color = argv[++i];
         } else if (!strcmp(argv[i], "--tile") && i + 1 < argc) {
             unsigned t;
-            if (cli_parse_tile("pack", argv[++i], &t))
+            if (cli_parse_tile("pack", argv[++i], &t)) {
+                fputs(USAGE "\n", stderr); /* after its "vfly: ..." line */
                 return 2;
+            }
             tile = t;
         } else if (!strcmp(argv[i], "--splat") && i + 1 < argc) {
             char *end;
             sigma = strtod(argv[++i], &end);
             if (*end || !(sigma >= 0 && sigma <= PACK_MAX_SIGMA))
-                return cli_fail("pack: --splat expects a sigma in 0..%g voxels, got '%s'",
-                                PACK_MAX_SIGMA, argv[i]);
+                return cli_usage_error(USAGE,
+                                       "pack: --splat expects a sigma in 0..%g voxels, got '%s'",
+                                       PACK_MAX_SIGMA, argv[i]);
         } else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
-            if (cli_parse_threads(argv[++i]) < 0)
-                return 2; /* packing is single threaded; accepted for the contract */
+            int workers; /* packing is single threaded; accepted for the contract */
+            if (cli_threads_opt("pack", USAGE, argv[++i], &workers))
+                return 2;
         } else if (argv[i][0] == '-' && argv[i][1]) {
-            cli_fail("pack: unknown option '%s'", argv[i]);
-            return 2;
+            int known = !strcmp(argv[i], "--out") || !strcmp(argv[i], "--color") ||
+                        !strcmp(argv[i], "--tile") || !strcmp(argv[i], "--splat") ||
+                        !strcmp(argv[i], "--threads");
+            return cli_usage_error(
+                USAGE, known ? "pack: %s needs a value" : "pack: unknown option '%s'", argv[i]);
         } else if (n == MAX_INPUTS) {
-            return cli_fail("pack: more than %d inputs", MAX_INPUTS);
+            return cli_usage_error(USAGE, "pack: more than %d inputs", MAX_INPUTS);
         } else {
             names[n++] = argv[i];
         }
     }
-    if (!n || !out) {
-        fputs(USAGE "\n", stderr);
-        return 2;
-    }
+    if (!n)
+        return cli_usage_error(USAGE, "pack: no INPUT given");
+    if (!out)
+        return cli_usage_error(USAGE, "pack: --out FILE.vfp is required");
+    struct stat pst;
+    if (!strcmp(out, "-") || (stat(out, &pst) == 0 && S_ISFIFO(pst.st_mode)))
+        return cli_usage_error(USAGE,
+                               "pack: --out %s: a pack is written with positioned "
+                               "writes, to a file or a device, not a pipe",
+                               out);
     if (color && n > 1)
-        return cli_fail("pack: --color goes with a single input");
+        return cli_usage_error(USAGE, "pack: --color goes with a single input");
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "pack"))
         return 1;
@@ -162,21 +176,30 @@ int cmd_pack(int argc, char **argv)
     char tmp[4200];
     snprintf(tmp, sizeof tmp, "%s.tmp", out);
     int fd = -1;
-    if (!rc) {
+    /* a device (/dev/null) is written in place: there is no file to replace */
+    struct stat ost;
+    int in_place = stat(out, &ost) == 0 && S_ISCHR(ost.st_mode);
+    if (!rc && in_place) {
+        fd = open(out, O_WRONLY | O_CLOEXEC);
+        if (fd < 0)
+            rc = cli_fail("%s: %s", out, strerror(errno));
+        snprintf(tmp, sizeof tmp, "%s", out);
+    } else if (!rc) {
         fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
         if (fd < 0)
             rc = cli_fail("%s: %s", out, strerror(errno));
     }
     if (!rc) {
         vf_status s = packer_build(&pi, packer_raster_tile, &src, fd_write, &fd, &a, 1, &e);
-        if (s == VF_OK && fsync(fd) != 0)
+        if (s == VF_OK && !in_place && fsync(fd) != 0)
             s = err_set(&e, VF_ERR_IO, "fsync: %s", strerror(errno));
         if (close(fd) != 0 && s == VF_OK)
             s = err_set(&e, VF_ERR_IO, "close: %s", strerror(errno));
-        if (s == VF_OK && rename(tmp, out) != 0)
+        if (s == VF_OK && !in_place && rename(tmp, out) != 0)
             s = err_set(&e, VF_ERR_IO, "rename: %s", strerror(errno));
         if (s != VF_OK) {
-            unlink(tmp);
+            if (!in_place)
+                unlink(tmp);
             rc = cli_fail("%s: %s", out, e.msg);
         }
     }
