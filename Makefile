@@ -32,6 +32,13 @@ PKG_LIBS   = $(shell pkg-config --libs sdl2 libpng 2>/dev/null)
 CHECK_LIBS = $(shell pkg-config --libs check 2>/dev/null)
 LDLIBS  := -pthread -lm
 
+# GDAL input (tools/gdal_in.c) when libgdal is installed; without it vfly
+# reads its native formats only and says so for the others.
+ifeq ($(shell pkg-config --exists gdal 2>/dev/null && echo yes),yes)
+ALL_CFLAGS += -DVF_HAVE_GDAL $(patsubst -I%,-isystem %,$(shell pkg-config --cflags gdal))
+LDLIBS  += $(shell pkg-config --libs gdal)
+endif
+
 ENGINE_SRC   := $(wildcard engine/*.c)
 PLATFORM_SRC := $(wildcard platform/*.c)
 TOOL_SRC     := $(wildcard tools/*.c)

@@ -24,6 +24,7 @@
 #include "alloc_count.h"
 #include "arena.h"
 #include "cli.h"
+#include "georef.h"
 #include "load.h"
 #include "packer.h"
 #include "path.h"
@@ -256,7 +257,7 @@ int cmd_fly(int argc, char **argv)
     } else {
         raster elev, col;
         if (load_raster(input, NULL, &ta, &elev, &e) != VF_OK ||
-            (color && load_raster(color, NULL, &ta, &col, &e) != VF_OK)) {
+            (color && load_color(color, NULL, &elev, &ta, &col, &e) != VF_OK)) {
             cli_arena_release(&ta);
             return cli_fail_err(&e);
         }

@@ -13,6 +13,7 @@
 
 #include "arena.h"
 #include "cli.h"
+#include "georef.h"
 #include "load.h"
 #include "plat.h"
 #include "save.h"
@@ -81,7 +82,7 @@ int cmd_format(int argc, char **argv)
         goto done;
     }
     if (color) {
-        if (load_raster(color, &co, &ar, &cr, &e)) {
+        if (load_color(color, &co, &er, &ar, &cr, &e)) {
             rc = cli_fail_err(&e);
             goto done;
         }

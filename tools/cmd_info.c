@@ -68,7 +68,7 @@ int cmd_info(int argc, char **argv)
     } else {
         fmt_stats_compute(&res.r, &s);
     }
-    printf("format: %s\n", fmt_kind_name(res.kind));
+    printf("format: %s\n", res.driver[0] ? res.driver : fmt_kind_name(res.kind));
     if (res.is_volume) {
         printf("width: %d\nheight: %d\ndepth: %d\nchannels: %d\ntype: u8\n", res.v.nx, res.v.ny,
                res.v.nz, res.v.channels);

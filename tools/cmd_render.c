@@ -15,6 +15,7 @@
 #include "arena.h"
 #include "camera.h"
 #include "cli.h"
+#include "georef.h"
 #include "load.h"
 #include "plat.h"
 #include "pool.h"
@@ -135,7 +136,7 @@ static int load_terrain(const char *path, const char *color, double splat, doubl
         return cli_fail_err(&e);
     if (elev->channels != 1)
         return cli_fail("%s: elevation must have 1 channel, not %d", path, elev->channels);
-    if (color && load_raster(color, NULL, a, col, &e) != VF_OK)
+    if (color && load_color(color, NULL, elev, a, col, &e) != VF_OK)
         return cli_fail_err(&e);
     vtm_params vp;
     memset(&vp, 0, sizeof vp);

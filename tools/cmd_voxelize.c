@@ -13,6 +13,7 @@
 
 #include "arena.h"
 #include "cli.h"
+#include "georef.h"
 #include "load.h"
 #include "plat.h"
 #include "pool.h"
@@ -150,7 +151,7 @@ int cmd_voxelize(int argc, char **argv)
         cli_fail("%s: %d channels; an elevation needs 1", elev_path, elev.channels);
         goto done;
     }
-    if (color_path && load_raster(color_path, NULL, &a, &color, &e)) {
+    if (color_path && load_color(color_path, NULL, &elev, &a, &color, &e)) {
         cli_fail_err(&e);
         goto done;
     }

@@ -7,6 +7,8 @@
 #include <string.h>
 
 #include "fmt_raw.h"
+#include "gdal_in.h"
+#include "georef.h"
 #include "plat.h"
 #include "plat_png.h"
 
@@ -74,9 +76,36 @@ vf_status load_any(const char *path, const load_opts *opt, arena *a, load_result
             have_layout = 1;
         }
     }
+    if (!have_layout && k == FMT_UNKNOWN && (gdal_available() || gdal_looks_foreign(f.data, f.size))) {
+        plat_file_unmap(&f); /* GDAL reads the file itself, by windows */
+        st = gdal_load(path, a, &out->r, out->driver, e);
+        return with_path(path, st, e);
+    }
     st = load_mem(f.data, f.size, path, have_layout ? &layout : NULL, a, out, e);
     plat_file_unmap(&f);
+    if (st == VF_OK && !out->is_volume && !out->r.g.valid)
+        georef_world_file(path, &out->r);
     return with_path(path, st, e);
+}
+
+int load_is_native(const char *path, const load_opts *opt)
+{
+    if (opt && opt->raw_spec)
+        return 1;
+    plat_file f, hf;
+    vf_err ignore;
+    if (plat_file_map(path, &f, &ignore) != VF_OK)
+        return 1; /* load_any names the error */
+    fmt_kind k = fmt_detect(f.data, f.size);
+    plat_file_unmap(&f);
+    if (k != FMT_UNKNOWN)
+        return 1;
+    char hpath[4096];
+    if (find_sidecar(path, &hf, hpath, sizeof hpath)) {
+        plat_file_unmap(&hf);
+        return 1;
+    }
+    return 0;
 }
 
 vf_status load_mem(const uint8_t *buf, size_t len, const char *name,

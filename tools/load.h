@@ -16,8 +16,10 @@ typedef struct load_opts {
     const char *raw_spec; /* NULL, or "WxH:TYPE[:le|be][:planar|interleaved]" */
 } load_opts;
 
-/* Decodes a raster (DTED, SGI, raw, HGT, PNG, PGM/PPM) into a. Volumes
- * (SLC/TEX) are refused: use load_vol8. opt may be NULL. */
+/* Decodes a raster (DTED, SGI, raw, HGT, PNG, PGM/PPM natively; anything
+ * else GDAL opens, when built with it: tools/gdal_in.h) into a. A native
+ * raster without georeference takes it from a world file (georef.h).
+ * Volumes (SLC/TEX) are refused: use load_vol8. opt may be NULL. */
 vf_status load_raster(const char *path, const load_opts *opt, arena *a, raster *out, vf_err *e);
 
 /* A raster or a volume, whichever the file holds. */
@@ -26,9 +28,14 @@ typedef struct load_result {
     int is_volume;
     raster r; /* when !is_volume */
     vol8 v;   /* when is_volume */
+    char driver[32]; /* read through GDAL: its driver ("gtiff"); else "" */
 } load_result;
 vf_status load_any(const char *path, const load_opts *opt, arena *a, load_result *out,
                    vf_err *e);
+
+/* 1 when a native reader takes path (a signature, an ENVI sidecar or a
+ * raw layout): load_any then never asks GDAL. */
+int load_is_native(const char *path, const load_opts *opt);
 
 /* The memory half of load_any: detects and decodes buf (name supplies the
  * HGT origin; raw, when not NULL, forces a raw layout). Messages name no

@@ -1,0 +1,351 @@
+/* gdal_in — libgdal behind vfly's raster struct (see gdal_in.h). */
+#include "gdal_in.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmt.h"
+
+int gdal_looks_foreign(const unsigned char *buf, size_t len)
+{
+    if (len >= 4 && ((buf[0] == 'I' && buf[1] == 'I' && (buf[2] == 42 || buf[2] == 43) && !buf[3]) ||
+                     (buf[0] == 'M' && buf[1] == 'M' && !buf[2] && (buf[3] == 42 || buf[3] == 43))))
+        return 1; /* TIFF, BigTIFF */
+    if (len >= 3 && buf[0] == 0xFF && buf[1] == 0xD8 && buf[2] == 0xFF)
+        return 1; /* JPEG */
+    if (len >= 12 && !memcmp(buf, "\0\0\0\x0cjP  ", 8))
+        return 1; /* JPEG 2000 */
+    if (len >= 6 && (!memcmp(buf, "GIF87a", 6) || !memcmp(buf, "GIF89a", 6)))
+        return 1;
+    if (len >= 2 && buf[0] == 'B' && buf[1] == 'M')
+        return 1;
+    size_t n = len < 512 ? len : 512;
+    for (size_t i = 0; i + 11 <= n; i++)
+        if (!memcmp(buf + i, "<VRTDataset", 11))
+            return 1;
+    return 0;
+}
+
+#ifndef VF_HAVE_GDAL
+
+#define NO_GDAL "not a format vfly reads natively; this vfly was built without GDAL"
+
+int gdal_available(void) { return 0; }
+
+vf_status gdal_open(const char *const *paths, int n, gdal_ds **out, vf_err *e)
+{
+    *out = NULL;
+    return err_set(e, VF_ERR_UNSUPPORTED, "%s: " NO_GDAL, n > 0 ? paths[0] : "input");
+}
+
+void gdal_close(gdal_ds *ds) { (void)ds; }
+
+const gdal_desc *gdal_describe(const gdal_ds *ds)
+{
+    (void)ds;
+    return NULL;
+}
+
+vf_status gdal_read(gdal_ds *ds, int nbands, double x0, double y0, double w, double h, int bw,
+                    int bh, float *out, vf_err *e)
+{
+    (void)ds, (void)nbands, (void)x0, (void)y0, (void)w, (void)h, (void)bw, (void)bh, (void)out;
+    return err_set(e, VF_ERR_UNSUPPORTED, NO_GDAL);
+}
+
+vf_status gdal_load(const char *path, arena *a, raster *out, char *driver, vf_err *e)
+{
+    (void)path, (void)a, (void)out, (void)driver;
+    return err_set(e, VF_ERR_UNSUPPORTED, NO_GDAL);
+}
+
+#else
+
+#include <pthread.h>
+
+#include <cpl_error.h>
+#include <gdal.h>
+#include <gdal_utils.h>
+#include <ogr_srs_api.h>
+
+struct gdal_ds {
+    GDALDatasetH h;
+    gdal_desc d;
+    int has_nodata[4];
+    double nodata[4];
+    int masked; /* band 1's mask is a per-dataset mask or alpha */
+};
+
+static pthread_once_t once = PTHREAD_ONCE_INIT;
+
+static void init_gdal(void)
+{
+    CPLSetErrorHandler(CPLQuietErrorHandler); /* messages go through vf_err */
+    GDALAllRegister();
+}
+
+int gdal_available(void) { return 1; }
+
+/* GDAL's last message, on one line. */
+static const char *last_msg(char *buf, size_t cap)
+{
+    const char *m = CPLGetLastErrorMsg();
+    snprintf(buf, cap, "%s", m && *m ? m : "unknown error");
+    for (char *p = buf; *p; p++)
+        if (*p == '\n' || *p == '\r')
+            *p = ' ';
+    return buf;
+}
+
+static vf_type type_of(GDALDataType t)
+{
+    switch (t) {
+    case GDT_Byte:
+        return VF_TYPE_U8;
+    case GDT_UInt16:
+        return VF_TYPE_U16;
+    case GDT_Int16:
+        return VF_TYPE_S16;
+    default:
+        return VF_TYPE_F32;
+    }
+}
+
+static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
+{
+    gdal_desc *d = &ds->d;
+    memset(d, 0, sizeof *d);
+    d->width = GDALGetRasterXSize(ds->h);
+    d->height = GDALGetRasterYSize(ds->h);
+    int bands = GDALGetRasterCount(ds->h);
+    if (bands < 1)
+        return err_set(e, VF_ERR_FORMAT, "%s: no raster bands", name);
+    if (bands > 4)
+        return err_set(e, VF_ERR_UNSUPPORTED, "%s: %d bands (1 to 4 supported)", name, bands);
+    if (d->width < 1 || d->height < 1 || d->width > FMT_MAX_SIDE || d->height > FMT_MAX_SIDE)
+        return err_set(e, VF_ERR_RANGE, "%s: size %dx%d outside 1..%d", name, d->width, d->height,
+                       FMT_MAX_SIDE);
+    d->channels = bands;
+    GDALRasterBandH b1 = GDALGetRasterBand(ds->h, 1);
+    GDALDataType t = GDALGetRasterDataType(b1);
+    if (GDALDataTypeIsComplex(t))
+        return err_set(e, VF_ERR_UNSUPPORTED, "%s: complex samples", name);
+    d->type = type_of(t);
+    d->overviews = GDALGetOverviewCount(b1);
+    GDALDriverH drv = GDALGetDatasetDriver(ds->h);
+    const char *dn = drv ? GDALGetDriverShortName(drv) : "gdal";
+    size_t k = 0;
+    for (; dn[k] && k + 1 < sizeof d->driver; k++)
+        d->driver[k] = (char)(dn[k] >= 'A' && dn[k] <= 'Z' ? dn[k] - 'A' + 'a' : dn[k]);
+    d->driver[k] = 0;
+    for (int i = 0; i < bands; i++)
+        ds->nodata[i] = GDALGetRasterNoDataValue(GDALGetRasterBand(ds->h, i + 1),
+                                                 &ds->has_nodata[i]);
+    int mf = GDALGetMaskFlags(b1);
+    ds->masked = !(mf & (GMF_ALL_VALID | GMF_NODATA)) && (mf & (GMF_PER_DATASET | GMF_ALPHA));
+
+    double gt[6];
+    if (GDALGetGeoTransform(ds->h, gt) != CE_None)
+        return VF_OK; /* no georeference */
+    if (gt[2] != 0 || gt[4] != 0 || !(gt[1] > 0) || !(gt[5] < 0))
+        return err_set(e, VF_ERR_UNSUPPORTED,
+                       "%s: rotated or south-up geotransform (make it north-up first, e.g. "
+                       "gdalwarp)",
+                       name);
+    OGRSpatialReferenceH srs = GDALGetSpatialRef(ds->h);
+    int geographic;
+    if (srs)
+        geographic = OSRIsGeographic(srs) != 0;
+    else
+        geographic = gt[0] >= -180.5 && gt[0] + gt[1] * d->width <= 360.5 && gt[3] <= 90.5 &&
+                     gt[3] + gt[5] * d->height >= -90.5 && gt[1] < 0.1 && -gt[5] < 0.1;
+    geo *g = &d->g;
+    g->valid = 1;
+    g->geographic = geographic;
+    g->west = gt[0] + 0.5 * gt[1];
+    g->north = gt[3] + 0.5 * gt[5];
+    g->east = g->west + (d->width - 1) * gt[1];
+    g->south = g->north + (d->height - 1) * gt[5];
+    double k2 = geographic ? 3600.0 : 1.0;
+    g->dx = gt[1] * k2;
+    g->dy = -gt[5] * k2;
+    return VF_OK;
+}
+
+vf_status gdal_open(const char *const *paths, int n, gdal_ds **out, vf_err *e)
+{
+    pthread_once(&once, init_gdal);
+    *out = NULL;
+    char msg[200];
+    gdal_ds *ds = calloc(1, sizeof *ds);
+    if (!ds)
+        return err_set(e, VF_ERR_NOMEM, "%s: out of memory", paths[0]);
+    CPLErrorReset();
+    if (n == 1) {
+        ds->h = GDALOpenEx(paths[0], GDAL_OF_RASTER | GDAL_OF_READONLY, NULL, NULL, NULL);
+        if (!ds->h) {
+            free(ds);
+            return err_set(e, VF_ERR_FORMAT,
+                           "%s: unrecognised format (raw data needs an ENVI .hdr or --raw "
+                           "WxH:TYPE; GDAL: %s)",
+                           paths[0], last_msg(msg, sizeof msg));
+        }
+    } else {
+        /* every input must open on its own first, for a message naming it */
+        for (int i = 0; i < n; i++) {
+            GDALDatasetH t = GDALOpenEx(paths[i], GDAL_OF_RASTER | GDAL_OF_READONLY, NULL, NULL,
+                                        NULL);
+            if (!t) {
+                free(ds);
+                return err_set(e, VF_ERR_FORMAT, "%s: not a raster GDAL reads (GDAL: %s)",
+                               paths[i], last_msg(msg, sizeof msg));
+            }
+            GDALClose(t);
+        }
+        GDALBuildVRTOptions *o = GDALBuildVRTOptionsNew(NULL, NULL);
+        int usage = 0;
+        ds->h = GDALBuildVRT("", n, NULL, paths, o, &usage);
+        GDALBuildVRTOptionsFree(o);
+        if (!ds->h) {
+            free(ds);
+            return err_set(e, VF_ERR_FORMAT, "%s: cannot mosaic with the other inputs (GDAL: %s)",
+                           paths[0], last_msg(msg, sizeof msg));
+        }
+    }
+    vf_status st = describe(ds, paths[0], e);
+    if (st) {
+        gdal_close(ds);
+        return st;
+    }
+    *out = ds;
+    return VF_OK;
+}
+
+void gdal_close(gdal_ds *ds)
+{
+    if (!ds)
+        return;
+    if (ds->h)
+        GDALClose(ds->h);
+    free(ds);
+}
+
+const gdal_desc *gdal_describe(const gdal_ds *ds) { return &ds->d; }
+
+/* nodata and mask -> NaN over a buffer of bw x bh x nb samples. */
+static vf_status apply_voids(gdal_ds *ds, int nb, int xo, int yo, int xs, int ys, int bw, int bh,
+                             GDALRasterIOExtraArg *ex, float *out, int stride, vf_err *e)
+{
+    for (int b = 0; b < nb; b++) {
+        if (!ds->has_nodata[b])
+            continue;
+        float nd = (float)ds->nodata[b];
+        for (int y = 0; y < bh; y++)
+            for (int x = 0; x < bw; x++) {
+                float *v = &out[((size_t)y * (size_t)stride + (size_t)x) * (size_t)nb + (size_t)b];
+                if (*v == nd)
+                    *v = NAN;
+            }
+    }
+    if (!ds->masked)
+        return VF_OK;
+    unsigned char *m = malloc((size_t)bw * (size_t)bh);
+    if (!m)
+        return err_set(e, VF_ERR_NOMEM, "mask: out of memory");
+    GDALRasterBandH mb = GDALGetMaskBand(GDALGetRasterBand(ds->h, 1));
+    char msg[200];
+    CPLErrorReset();
+    if (GDALRasterIOEx(mb, GF_Read, xo, yo, xs, ys, m, bw, bh, GDT_Byte, 1, bw, ex) != CE_None) {
+        free(m);
+        return err_set(e, VF_ERR_IO, "GDAL: %s", last_msg(msg, sizeof msg));
+    }
+    for (int y = 0; y < bh; y++)
+        for (int x = 0; x < bw; x++)
+            if (!m[(size_t)y * (size_t)bw + (size_t)x])
+                for (int b = 0; b < nb; b++)
+                    out[((size_t)y * (size_t)stride + (size_t)x) * (size_t)nb + (size_t)b] = NAN;
+    free(m);
+    return VF_OK;
+}
+
+vf_status gdal_read(gdal_ds *ds, int nb, double x0, double y0, double w, double h, int bw, int bh,
+                    float *out, vf_err *e)
+{
+    const gdal_desc *d = &ds->d;
+    if (nb < 1 || nb > d->channels)
+        nb = d->channels;
+    size_t total = (size_t)bw * (size_t)bh * (size_t)nb;
+    for (size_t i = 0; i < total; i++)
+        out[i] = NAN;
+    double fx = w / bw, fy = h / bh;
+    /* the buffer pixels that touch the raster: [kx0, kx1) x [ky0, ky1) */
+    int kx0 = x0 >= 0 ? 0 : (int)ceil(-x0 / fx - 1e-9);
+    int ky0 = y0 >= 0 ? 0 : (int)ceil(-y0 / fy - 1e-9);
+    int kx1 = (int)ceil((d->width - x0) / fx - 1e-9), ky1 = (int)ceil((d->height - y0) / fy - 1e-9);
+    kx1 = kx1 < bw ? kx1 : bw;
+    ky1 = ky1 < bh ? ky1 : bh;
+    if (kx1 <= kx0 || ky1 <= ky0)
+        return VF_OK;
+    double wx0 = fmax(0, x0 + kx0 * fx), wy0 = fmax(0, y0 + ky0 * fy);
+    double wx1 = fmin(d->width, x0 + kx1 * fx), wy1 = fmin(d->height, y0 + ky1 * fy);
+    int ix0 = (int)floor(wx0 + 1e-9), iy0 = (int)floor(wy0 + 1e-9);
+    int ix1 = (int)ceil(wx1 - 1e-9), iy1 = (int)ceil(wy1 - 1e-9);
+    int nbw = kx1 - kx0, nbh = ky1 - ky0;
+    GDALRasterIOExtraArg ex;
+    INIT_RASTERIO_EXTRA_ARG(ex);
+    if (nbw != ix1 - ix0 || nbh != iy1 - iy0) {
+        ex.eResampleAlg = GRIORA_Average;
+        ex.bFloatingPointWindowValidity = TRUE;
+        ex.dfXOff = wx0;
+        ex.dfYOff = wy0;
+        ex.dfXSize = wx1 - wx0;
+        ex.dfYSize = wy1 - wy0;
+    }
+    float *dst = out + ((size_t)ky0 * (size_t)bw + (size_t)kx0) * (size_t)nb;
+    GSpacing ps = (GSpacing)sizeof(float) * nb, ls = ps * bw;
+    char msg[200];
+    CPLErrorReset();
+    if (GDALDatasetRasterIOEx(ds->h, GF_Read, ix0, iy0, ix1 - ix0, iy1 - iy0, dst, nbw, nbh,
+                              GDT_Float32, nb, NULL, ps, ls, sizeof(float), &ex) != CE_None)
+        return err_set(e, VF_ERR_IO, "GDAL: %s", last_msg(msg, sizeof msg));
+    return apply_voids(ds, nb, ix0, iy0, ix1 - ix0, iy1 - iy0, nbw, nbh, &ex, dst, bw, e);
+}
+
+vf_status gdal_load(const char *path, arena *a, raster *out, char *driver, vf_err *e)
+{
+    gdal_ds *ds;
+    vf_status st = gdal_open(&path, 1, &ds, e);
+    if (st)
+        return st;
+    const gdal_desc *d = &ds->d;
+    st = fmt_raster_alloc(a, d->width, d->height, d->channels, d->type, out, e);
+    if (st) {
+        gdal_close(ds);
+        return st;
+    }
+    out->g = d->g;
+    if (driver)
+        snprintf(driver, 32, "%s", d->driver);
+    /* strips of whole block rows, about 4 Mi samples each */
+    int bx = 0, by = 0;
+    GDALGetBlockSize(GDALGetRasterBand(ds->h, 1), &bx, &by);
+    by = by < 1 ? 1 : by;
+    size_t row = (size_t)d->width * (size_t)d->channels;
+    int strip = by * (int)((((size_t)1 << 22) / row / (size_t)by) + 1);
+    for (int y = 0; y < d->height && st == VF_OK; y += strip) {
+        int hh = d->height - y < strip ? d->height - y : strip;
+        st = gdal_read(ds, d->channels, 0, y, d->width, hh, d->width, hh,
+                       out->data + (size_t)y * row, e);
+    }
+    size_t n = row * (size_t)d->height;
+    gdal_close(ds);
+    if (st)
+        return st;
+    for (size_t i = 0; i < n; i++)
+        out->voids += isnan(out->data[i]) ? 1 : 0;
+    return VF_OK;
+}
+
+#endif
