@@ -14,8 +14,10 @@
 
 #include "arena.h"
 #include "cli.h"
+#include "georef.h"
 #include "load.h"
 #include "packer.h"
+#include "source.h"
 
 int cmd_pack(int argc, char **argv);
 
@@ -130,7 +132,11 @@ int cmd_pack(int argc, char **argv)
         fputs(USAGE "\n", stderr);
         return 2;
     }
-    if (color && n > 1)
+    /* an input no native reader takes: every input through GDAL, by windows */
+    int gdal = 0;
+    for (int i = 0; i < n; i++)
+        gdal |= !load_is_native(names[i], NULL);
+    if (color && n > 1 && !gdal)
         return cli_fail("pack: --color goes with a single input");
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "pack"))
@@ -139,13 +145,21 @@ int cmd_pack(int argc, char **argv)
     memset(&elev, 0, sizeof elev);
     vf_err e;
     int rc = 0;
-    for (int i = 0; i < n && !rc; i++)
+    pack_source gsrc;
+    if (gdal) {
+        if (source_open(&gsrc, names, n, color, &a, &e) != VF_OK)
+            rc = cli_fail_err(&e);
+        elev.width = gsrc.ed.width;
+        elev.height = gsrc.ed.height;
+        elev.g = gsrc.ed.g;
+    }
+    for (int i = 0; i < n && !rc && !gdal; i++)
         if (load_raster(names[i], NULL, &a, &in[i], &e) != VF_OK)
             rc = cli_fail_err(&e);
-    if (!rc && color && load_raster(color, NULL, &a, &col, &e) != VF_OK)
-        rc = cli_fail_err(&e);
-    if (!rc)
+    if (!rc && !gdal)
         rc = mosaic(in, n, names, &a, &elev);
+    if (!rc && !gdal && color && load_color(color, NULL, &elev, &a, &col, &e) != VF_OK)
+        rc = cli_fail_err(&e);
     pack_info pi;
     double sx = 1, sy = 1;
     if (!rc)
@@ -156,7 +170,7 @@ int cmd_pack(int argc, char **argv)
     packer_raster_src src;
     if (!rc) {
         pi.g = elev.g;
-        if (packer_raster_prepare(&src, &pi, &elev, color ? &col : NULL, &a, &e) != VF_OK)
+        if (!gdal && packer_raster_prepare(&src, &pi, &elev, color ? &col : NULL, &a, &e) != VF_OK)
             rc = cli_fail("%s: %s", names[0], e.msg);
     }
     char tmp[4200];
@@ -168,7 +182,10 @@ int cmd_pack(int argc, char **argv)
             rc = cli_fail("%s: %s", out, strerror(errno));
     }
     if (!rc) {
-        vf_status s = packer_build(&pi, packer_raster_tile, &src, fd_write, &fd, &a, 1, &e);
+        vf_status s = gdal ? packer_build(&pi, source_tile, &gsrc, fd_write, &fd, &a, 1, &e)
+                           : packer_build(&pi, packer_raster_tile, &src, fd_write, &fd, &a, 1, &e);
+        if (s == VF_OK && gdal)
+            s = source_status(&gsrc, &e);
         if (s == VF_OK && fsync(fd) != 0)
             s = err_set(&e, VF_ERR_IO, "fsync: %s", strerror(errno));
         if (close(fd) != 0 && s == VF_OK)
@@ -186,6 +203,8 @@ int cmd_pack(int argc, char **argv)
                out, pi.width, pi.height, pi.tile, pi.levels, pi.tile_count,
                (unsigned long long)pi.file_bytes, pi.hmin, pi.hmax, pi.splat_sigma, pi.apron,
                (unsigned long long)pi.max_volume_bytes);
+    if (gdal)
+        source_close(&gsrc);
     cli_arena_release(&a);
     return rc;
 }
