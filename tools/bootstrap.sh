@@ -20,6 +20,9 @@ have_pc libpng || need="$need libpng-dev"
 [ -n "$(ls /usr/lib/llvm-*/lib/clang/*/lib/linux/libclang_rt.fuzzer-x86_64.a 2>/dev/null)" ] ||
     need="$need libclang-rt-14-dev"
 have_cmd Xvfb || need="$need xvfb"
+# GDAL input (GeoTIFF, COG, VRT, ...) and the GDAL tools tests/test_gdal.c runs
+have_pc gdal || need="$need libgdal-dev"
+have_cmd gdal_translate || need="$need gdal-bin"
 
 if [ -z "$need" ]; then
     [ $quiet -eq 1 ] || echo "bootstrap: everything is installed"

@@ -184,8 +184,9 @@ int cmd_pack(int argc, char **argv)
     if (!rc) {
         vf_status s = gdal ? packer_build(&pi, source_tile, &gsrc, fd_write, &fd, &a, 1, &e)
                            : packer_build(&pi, packer_raster_tile, &src, fd_write, &fd, &a, 1, &e);
-        if (s == VF_OK && gdal)
-            s = source_status(&gsrc, &e);
+        int src_bad = gdal && source_status(&gsrc, &e) != VF_OK; /* "INPUT: reason" */
+        if (src_bad)
+            s = e.code;
         if (s == VF_OK && fsync(fd) != 0)
             s = err_set(&e, VF_ERR_IO, "fsync: %s", strerror(errno));
         if (close(fd) != 0 && s == VF_OK)
@@ -194,7 +195,7 @@ int cmd_pack(int argc, char **argv)
             s = err_set(&e, VF_ERR_IO, "rename: %s", strerror(errno));
         if (s != VF_OK) {
             unlink(tmp);
-            rc = cli_fail("%s: %s", out, e.msg);
+            rc = src_bad ? cli_fail_err(&e) : cli_fail("%s: %s", out, e.msg);
         }
     }
     if (!rc)

@@ -113,6 +113,14 @@ static vf_type type_of(GDALDataType t)
     }
 }
 
+/* v, or v rounded to a multiple of 1/scale when it lies within 1e-3 of
+ * that step of it. */
+static double snap(double v, double scale)
+{
+    double r = round(v * scale) / scale;
+    return fabs(r - v) < 1e-3 / scale ? r : v;
+}
+
 static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
 {
     gdal_desc *d = &ds->d;
@@ -164,13 +172,16 @@ static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
     geo *g = &d->g;
     g->valid = 1;
     g->geographic = geographic;
-    g->west = gt[0] + 0.5 * gt[1];
-    g->north = gt[3] + 0.5 * gt[5];
-    g->east = g->west + (d->width - 1) * gt[1];
-    g->south = g->north + (d->height - 1) * gt[5];
+    /* pixel centres; values within rounding of a round number (5 for
+     * 4.9958333 + 0.0041666) are taken as that number, as the native
+     * readers state them */
     double k2 = geographic ? 3600.0 : 1.0;
-    g->dx = gt[1] * k2;
-    g->dy = -gt[5] * k2;
+    g->west = snap(gt[0] + 0.5 * gt[1], 1e9);
+    g->north = snap(gt[3] + 0.5 * gt[5], 1e9);
+    g->dx = snap(gt[1] * k2, 1e6);
+    g->dy = snap(-gt[5] * k2, 1e6);
+    g->east = g->west + (double)(d->width - 1) * g->dx / k2;
+    g->south = g->north - (double)(d->height - 1) * g->dy / k2;
     return VF_OK;
 }
 

@@ -2,17 +2,21 @@
 #include "source.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "georef.h"
 #include "load.h"
 
+size_t source_exact_samples = SOURCE_EXACT_SAMPLES;
+
 vf_status source_open(pack_source *s, const char *const *paths, int n, const char *color,
                       arena *a, vf_err *e)
 {
     memset(s, 0, sizeof *s);
     pthread_mutex_init(&s->mu, NULL);
+    snprintf(s->name, sizeof s->name, "%s", n > 0 ? paths[0] : "input");
     vf_status st = gdal_open(paths, n, &s->elev, e);
     if (st)
         return st;
@@ -64,7 +68,7 @@ void source_close(pack_source *s)
 vf_status source_status(pack_source *s, vf_err *e)
 {
     if (s->st && e)
-        *e = s->err;
+        err_set(e, s->st, "%s: %s", s->name, s->err.msg);
     return s->st;
 }
 
@@ -151,7 +155,7 @@ static vf_status read_tile(pack_source *s, const pack_info *pi, unsigned level, 
     int64_t top = (int64_t)pi->lh[level] - ((int64_t)ty * pi->tile - pi->apron) - S;
     int64_t n0 = (int64_t)S * f;
     vf_status st;
-    if ((size_t)n0 * (size_t)n0 <= SOURCE_EXACT_SAMPLES) {
+    if ((size_t)n0 * (size_t)n0 <= source_exact_samples) {
         /* exact: the level-0 window, box filtered as packer_raster_prepare does */
         size_t m = (size_t)n0 * (size_t)n0;
         float *a0 = malloc(m * sizeof(float)), *c0 = NULL;

@@ -25,6 +25,10 @@
 
 #define SOURCE_EXACT_SAMPLES ((size_t)1 << 24)
 
+/* The bound in force (SOURCE_EXACT_SAMPLES; tests lower it to reach the
+ * coarse path on small files). */
+extern size_t source_exact_samples;
+
 typedef struct pack_source {
     gdal_ds *elev;
     gdal_desc ed;
@@ -34,6 +38,7 @@ typedef struct pack_source {
     int cw, ch, cnc;     /* colour size, channels */
     geo cg;
     double cscale;       /* 1/257 for 16-bit colour */
+    char name[512];      /* the first input, for messages */
     pthread_mutex_t mu;
     vf_status st;
     vf_err err;
@@ -50,7 +55,7 @@ void source_close(pack_source *s);
 void source_tile(void *user, const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty,
                  float *h, uint8_t *rgb);
 
-/* VF_OK, or the first read error of source_tile (copied into e). */
+/* VF_OK, or the first read error of source_tile (into e, as "INPUT: reason"). */
 vf_status source_status(pack_source *s, vf_err *e);
 
 #endif
