@@ -501,6 +501,24 @@ START_TEST(colour_resampled_onto_posts)
     run("render", &r, tmp("je.tif"), "--color", tmp("jc_half.tif"), "--size", "64x36", "--out",
         tmp("r.png"), NULL);
     ck_assert_msg(r.rc == 0, "%s", r.err);
+    run("format", &r, "--elev", tmp("je.tif"), "--color", tmp("jc_half.tif"), "--out",
+        tmp("fmt"), NULL);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    ck_assert_ptr_nonnull(strstr(r.out, "red: "));
+    /* JPEG imagery with a world file: georeferenced as the image it came from */
+    ck_assert_int_eq(sh("gdal_translate -q -of JPEG -co WORLDFILE=YES '%s' '%s'",
+                        test_data_path("raw/jacksboro_color_403x344_rgb_planar.raw"),
+                        tmp("c.jpg")),
+                     0);
+    char drv[32];
+    raster jp = load(tmp("c.jpg"), drv);
+    ck_assert_str_eq(drv, "jpeg");
+    ck_assert(jp.width == full.width && jp.height == full.height && jp.channels == 3);
+    ck_assert(jp.g.valid && jp.g.geographic);
+    ck_assert_msg(fabs(jp.g.west - full.g.west) < 1e-7 && fabs(jp.g.north - full.g.north) < 1e-7 &&
+                      fabs(jp.g.dx - full.g.dx) < 1e-5,
+                  "JPEG %.12g %.12g %.12g vs %.12g %.12g %.12g", jp.g.west, jp.g.north, jp.g.dx,
+                  full.g.west, full.g.north, full.g.dx);
 }
 END_TEST
 

@@ -20,14 +20,22 @@ have_pc libpng || need="$need libpng-dev"
 [ -n "$(ls /usr/lib/llvm-*/lib/clang/*/lib/linux/libclang_rt.fuzzer-x86_64.a 2>/dev/null)" ] ||
     need="$need libclang-rt-14-dev"
 have_cmd Xvfb || need="$need xvfb"
-# GDAL input (GeoTIFF, COG, VRT, ...) and the GDAL tools tests/test_gdal.c runs
-have_pc gdal || need="$need libgdal-dev"
-have_cmd gdal_translate || need="$need gdal-bin"
+# Optional: GDAL input (GeoTIFF, COG, VRT, ...) and the GDAL tools that
+# tests/test_gdal.c runs. Installed as root; without them vfly builds with
+# its native readers only.
+opt=""
+have_pc gdal || opt="$opt libgdal-dev"
+have_cmd gdal_translate || opt="$opt gdal-bin"
 
-if [ -z "$need" ]; then
+if [ -z "$need$opt" ]; then
     [ $quiet -eq 1 ] || echo "bootstrap: everything is installed"
     exit 0
 fi
+if [ -z "$need" ] && ! { [ "$(id -u)" = "0" ] && have_cmd apt-get; }; then
+    [ $quiet -eq 1 ] || echo "bootstrap: optional, for GDAL input: sudo apt-get install$opt"
+    exit 0
+fi
+need="$need$opt"
 
 if [ "$(id -u)" = "0" ] && have_cmd apt-get; then
     echo "bootstrap: installing$need"
