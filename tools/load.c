@@ -61,7 +61,8 @@ vf_status load_any(const char *path, const load_opts *opt, arena *a, load_result
     if (st)
         return with_path(path, st, e);
     fmt_kind k = fmt_detect(f.data, f.size);
-    if (!have_layout && (k == FMT_UNKNOWN || k == FMT_HGT)) {
+    int foreign = k == FMT_UNKNOWN && gdal_looks_foreign(f.data, f.size);
+    if (!have_layout && !foreign && (k == FMT_UNKNOWN || k == FMT_HGT)) {
         /* raw data has no signature: an ENVI sidecar describes it (a HGT-
          * sized raw file with a header is raw, not HGT) */
         plat_file hf;
@@ -76,7 +77,7 @@ vf_status load_any(const char *path, const load_opts *opt, arena *a, load_result
             have_layout = 1;
         }
     }
-    if (!have_layout && k == FMT_UNKNOWN && (gdal_available() || gdal_looks_foreign(f.data, f.size))) {
+    if (!have_layout && k == FMT_UNKNOWN && (gdal_available() || foreign)) {
         plat_file_unmap(&f); /* GDAL reads the file itself, by windows */
         st = gdal_load(path, a, &out->r, out->driver, e);
         return with_path(path, st, e);
@@ -97,9 +98,12 @@ int load_is_native(const char *path, const load_opts *opt)
     if (plat_file_map(path, &f, &ignore) != VF_OK)
         return 1; /* load_any names the error */
     fmt_kind k = fmt_detect(f.data, f.size);
+    int foreign = gdal_looks_foreign(f.data, f.size);
     plat_file_unmap(&f);
     if (k != FMT_UNKNOWN)
         return 1;
+    if (foreign) /* a TIFF beside an ENVI header of its name is still a TIFF */
+        return 0;
     char hpath[4096];
     if (find_sidecar(path, &hf, hpath, sizeof hpath)) {
         plat_file_unmap(&hf);

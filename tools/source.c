@@ -107,9 +107,9 @@ static vf_status color_posts(pack_source *s, double i0, double j0, double step, 
         double ww = ceil(u1) + 2 - ox, hh = ceil(v1) + 2 - oy;
         if (ww < 1 || hh < 1 || ww > 1e7 || hh > 1e7)
             goto fill;
-        /* no finer than about 2 colour samples per post */
-        iw = (int)fmin(ww, 2.0 * nx + 4);
-        ih = (int)fmin(hh, 2.0 * ny + 4);
+        /* no finer than the posts: finer colour is averaged down by GDAL */
+        iw = (int)fmin(ww, nx + 4.0);
+        ih = (int)fmin(hh, ny + 4.0);
         fx = ww / iw;
         fy = hh / ih;
         buf = malloc((size_t)iw * (size_t)ih * (size_t)s->cnc * sizeof(float));
@@ -155,7 +155,7 @@ static vf_status read_tile(pack_source *s, const pack_info *pi, unsigned level, 
     int64_t top = (int64_t)pi->lh[level] - ((int64_t)ty * pi->tile - pi->apron) - S;
     int64_t n0 = (int64_t)S * f;
     vf_status st;
-    if ((size_t)n0 * (size_t)n0 <= source_exact_samples) {
+    if ((size_t)n0 * (size_t)n0 * (s->has_color ? 4u : 1u) <= source_exact_samples) {
         /* exact: the level-0 window, box filtered as packer_raster_prepare does */
         size_t m = (size_t)n0 * (size_t)n0;
         float *a0 = malloc(m * sizeof(float)), *c0 = NULL;

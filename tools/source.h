@@ -4,8 +4,10 @@
  * several GDAL files: one mosaic, an in-memory VRT). Each tile of level l
  * reads the level-0 window under it (tile + apron posts, times 2^l) and box
  * filters it l times with pack_downsample, so its posts equal those of the
- * whole-raster levels packer_raster_prepare builds. When that window would
- * exceed SOURCE_EXACT_SAMPLES, the tile is read at its level's resolution
+ * whole-raster levels packer_raster_prepare builds. When that window's
+ * samples (heights + 3 colour channels) would exceed SOURCE_EXACT_SAMPLES
+ * (32 Mi: a tile then needs at most ~170 MB, ~270 MB with colour), the
+ * tile is read at its level's resolution
  * instead: GDAL's average resampling, from the file's overviews where it
  * has them. Memory per tile stays below that bound, whatever the input's size.
  * Colour comes from a GDAL file (read by windows) or a decoded raster, and
@@ -23,7 +25,7 @@
 #include "pack.h"
 #include "raster.h"
 
-#define SOURCE_EXACT_SAMPLES ((size_t)1 << 24)
+#define SOURCE_EXACT_SAMPLES ((size_t)1 << 25)
 
 /* The bound in force (SOURCE_EXACT_SAMPLES; tests lower it to reach the
  * coarse path on small files). */
