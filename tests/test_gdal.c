@@ -449,7 +449,7 @@ START_TEST(coarse_levels_from_overviews)
         if (l == 0)
             ck_assert_msg(mad < 0.02, "level 0 differs: %g m", mad); /* quantisation only */
         else
-            ck_assert_msg(mad < 8, "level %u: mean |exact - coarse| %g m", l, mad);
+            ck_assert_msg(mad < 1.5, "level %u: mean |exact - coarse| %g m", l, mad);
         ck_assert_uint_gt(cnt, 0);
     }
     free(ha);

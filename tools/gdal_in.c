@@ -281,6 +281,37 @@ static vf_status apply_voids(gdal_ds *ds, int nb, int xo, int yo, int xs, int ys
     return VF_OK;
 }
 
+/* Buffer pixels [b0, b1) of one axis that touch [0, n), split where a
+ * pixel is cut by the raster's edge: up to 3 segments, each with its
+ * window [w0, w1) in raster posts. Returns the segment count. */
+typedef struct seg {
+    int b0, b1;
+    double w0, w1;
+} seg;
+static int segments(double x0, double f, int bw, int n, seg out[3])
+{
+    int k0 = (int)floor(-x0 / f + 1e-9), k1 = (int)ceil((n - x0) / f - 1e-9);
+    k0 = k0 < 0 ? 0 : k0;
+    k1 = k1 > bw ? bw : k1;
+    if (k1 <= k0)
+        return 0;
+    /* full pixels lie inside [0, n) */
+    int f0 = (int)ceil(-x0 / f - 1e-9), f1 = (int)floor((n - x0) / f + 1e-9);
+    f0 = f0 < k0 ? k0 : f0;
+    f1 = f1 > k1 ? k1 : f1;
+    int m = 0;
+    if (f1 <= f0) { /* one pixel covers the whole raster span */
+        out[m++] = (seg){k0, k1, fmax(0, x0 + k0 * f), fmin(n, x0 + k1 * f)};
+        return m;
+    }
+    if (k0 < f0)
+        out[m++] = (seg){k0, f0, 0, x0 + f0 * f};
+    out[m++] = (seg){f0, f1, x0 + f0 * f, x0 + f1 * f};
+    if (f1 < k1)
+        out[m++] = (seg){f1, k1, x0 + f1 * f, n};
+    return m;
+}
+
 vf_status gdal_read(gdal_ds *ds, int nb, double x0, double y0, double w, double h, int bw, int bh,
                     float *out, vf_err *e)
 {
@@ -291,37 +322,39 @@ vf_status gdal_read(gdal_ds *ds, int nb, double x0, double y0, double w, double 
     for (size_t i = 0; i < total; i++)
         out[i] = NAN;
     double fx = w / bw, fy = h / bh;
-    /* the buffer pixels that touch the raster: [kx0, kx1) x [ky0, ky1) */
-    int kx0 = x0 >= 0 ? 0 : (int)ceil(-x0 / fx - 1e-9);
-    int ky0 = y0 >= 0 ? 0 : (int)ceil(-y0 / fy - 1e-9);
-    int kx1 = (int)ceil((d->width - x0) / fx - 1e-9), ky1 = (int)ceil((d->height - y0) / fy - 1e-9);
-    kx1 = kx1 < bw ? kx1 : bw;
-    ky1 = ky1 < bh ? ky1 : bh;
-    if (kx1 <= kx0 || ky1 <= ky0)
-        return VF_OK;
-    double wx0 = fmax(0, x0 + kx0 * fx), wy0 = fmax(0, y0 + ky0 * fy);
-    double wx1 = fmin(d->width, x0 + kx1 * fx), wy1 = fmin(d->height, y0 + ky1 * fy);
-    int ix0 = (int)floor(wx0 + 1e-9), iy0 = (int)floor(wy0 + 1e-9);
-    int ix1 = (int)ceil(wx1 - 1e-9), iy1 = (int)ceil(wy1 - 1e-9);
-    int nbw = kx1 - kx0, nbh = ky1 - ky0;
-    GDALRasterIOExtraArg ex;
-    INIT_RASTERIO_EXTRA_ARG(ex);
-    if (nbw != ix1 - ix0 || nbh != iy1 - iy0) {
-        ex.eResampleAlg = GRIORA_Average;
-        ex.bFloatingPointWindowValidity = TRUE;
-        ex.dfXOff = wx0;
-        ex.dfYOff = wy0;
-        ex.dfXSize = wx1 - wx0;
-        ex.dfYSize = wy1 - wy0;
-    }
-    float *dst = out + ((size_t)ky0 * (size_t)bw + (size_t)kx0) * (size_t)nb;
-    GSpacing ps = (GSpacing)sizeof(float) * nb, ls = ps * bw;
-    char msg[200];
-    CPLErrorReset();
-    if (GDALDatasetRasterIOEx(ds->h, GF_Read, ix0, iy0, ix1 - ix0, iy1 - iy0, dst, nbw, nbh,
-                              GDT_Float32, nb, NULL, ps, ls, sizeof(float), &ex) != CE_None)
-        return err_set(e, VF_ERR_IO, "GDAL: %s", last_msg(msg, sizeof msg));
-    return apply_voids(ds, nb, ix0, iy0, ix1 - ix0, iy1 - iy0, nbw, nbh, &ex, dst, bw, e);
+    seg sx[3], sy[3];
+    int nx = segments(x0, fx, bw, d->width, sx), ny = segments(y0, fy, bh, d->height, sy);
+    /* each rectangle maps its window exactly onto its buffer pixels */
+    for (int j = 0; j < ny; j++)
+        for (int i = 0; i < nx; i++) {
+            int nbw = sx[i].b1 - sx[i].b0, nbh = sy[j].b1 - sy[j].b0;
+            double wx0 = sx[i].w0, wx1 = sx[i].w1, wy0 = sy[j].w0, wy1 = sy[j].w1;
+            int ix0 = (int)floor(wx0 + 1e-9), iy0 = (int)floor(wy0 + 1e-9);
+            int ix1 = (int)ceil(wx1 - 1e-9), iy1 = (int)ceil(wy1 - 1e-9);
+            GDALRasterIOExtraArg ex;
+            INIT_RASTERIO_EXTRA_ARG(ex);
+            if (nbw != ix1 - ix0 || nbh != iy1 - iy0) {
+                ex.eResampleAlg = GRIORA_Average;
+                ex.bFloatingPointWindowValidity = TRUE;
+                ex.dfXOff = wx0;
+                ex.dfYOff = wy0;
+                ex.dfXSize = wx1 - wx0;
+                ex.dfYSize = wy1 - wy0;
+            }
+            float *dst = out + ((size_t)sy[j].b0 * (size_t)bw + (size_t)sx[i].b0) * (size_t)nb;
+            GSpacing ps = (GSpacing)sizeof(float) * nb, ls = ps * bw;
+            char msg[200];
+            CPLErrorReset();
+            if (GDALDatasetRasterIOEx(ds->h, GF_Read, ix0, iy0, ix1 - ix0, iy1 - iy0, dst, nbw,
+                                      nbh, GDT_Float32, nb, NULL, ps, ls, sizeof(float),
+                                      &ex) != CE_None)
+                return err_set(e, VF_ERR_IO, "GDAL: %s", last_msg(msg, sizeof msg));
+            vf_status st =
+                apply_voids(ds, nb, ix0, iy0, ix1 - ix0, iy1 - iy0, nbw, nbh, &ex, dst, bw, e);
+            if (st)
+                return st;
+        }
+    return VF_OK;
 }
 
 vf_status gdal_load(const char *path, arena *a, raster *out, char *driver, vf_err *e)
