@@ -65,6 +65,7 @@ vf_status gdal_load(const char *path, arena *a, raster *out, char *driver, vf_er
 
 #include <pthread.h>
 
+#include <cpl_conv.h>
 #include <cpl_error.h>
 #include <gdal.h>
 #include <gdal_utils.h>
@@ -80,10 +81,17 @@ struct gdal_ds {
 
 static pthread_once_t once = PTHREAD_ONCE_INIT;
 
+#define GDAL_IN_CACHE_MB 96
+
 static void init_gdal(void)
 {
     CPLSetErrorHandler(CPLQuietErrorHandler); /* messages go through vf_err */
     GDALAllRegister();
+    /* GDAL's block cache defaults to 5% of RAM, which holds a whole mid-size
+     * file decoded; vfly reads windows, so a bounded cache suffices (the
+     * GDAL_CACHEMAX setting still overrides) */
+    if (!CPLGetConfigOption("GDAL_CACHEMAX", NULL))
+        GDALSetCacheMax64((GIntBig)GDAL_IN_CACHE_MB << 20);
 }
 
 int gdal_available(void) { return 1; }
