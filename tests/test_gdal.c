@@ -505,6 +505,12 @@ START_TEST(colour_resampled_onto_posts)
         tmp("fmt"), NULL);
     ck_assert_msg(r.rc == 0, "%s", r.err);
     ck_assert_ptr_nonnull(strstr(r.out, "red: "));
+    run("voxelize", &r, "--elev", tmp("je.tif"), "--color", tmp("jc_half.tif"), "--out",
+        tmp("vox"), NULL);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    run("fly", &r, tmp("je.tif"), "--color", tmp("jc_half.tif"), "--frames", "2", "--size",
+        "64x36", "--threads", "1", "--loaders", "0", "--dump", tmp("je.y4m"), NULL);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
     /* JPEG imagery with a world file: georeferenced as the image it came from */
     ck_assert_int_eq(sh("gdal_translate -q -of JPEG -co WORLDFILE=YES '%s' '%s'",
                         test_data_path("raw/jacksboro_color_403x344_rgb_planar.raw"),

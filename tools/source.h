@@ -6,7 +6,7 @@
  * filters it l times with pack_downsample, so its posts equal those of the
  * whole-raster levels packer_raster_prepare builds. When that window's
  * samples (heights + 3 colour channels) would exceed SOURCE_EXACT_SAMPLES
- * (32 Mi: a tile then needs at most ~170 MB, ~270 MB with colour), the
+ * (8 Mi: a tile then needs at most ~42 MB, ~64 MB with colour), the
  * tile is read at its level's resolution
  * instead: GDAL's average resampling, from the file's overviews where it
  * has them. Memory per tile stays below that bound, whatever the input's size.
@@ -25,7 +25,7 @@
 #include "pack.h"
 #include "raster.h"
 
-#define SOURCE_EXACT_SAMPLES ((size_t)1 << 25)
+#define SOURCE_EXACT_SAMPLES ((size_t)1 << 23)
 
 /* The bound in force (SOURCE_EXACT_SAMPLES; tests lower it to reach the
  * coarse path on small files). */
