@@ -1,7 +1,10 @@
 /* cmd_pack — `vfly pack INPUT... [--color FILE] [--tile N] [--splat SIGMA] --out FILE.vfp`.
  *
  * One input, or a mosaic of georeferenced cells with the same post spacing
- * (DTED/HGT cells side by side; shared edge posts are taken once). The pack
+ * (DTED/HGT cells side by side; shared edge posts are taken once). When an
+ * input is not a native format, every input goes through GDAL instead (one
+ * in-memory VRT for several) and is read by windows per tile
+ * (tools/source.c), never decoded whole. The pack
  * is written to FILE.vfp.tmp with positioned writes and renamed into place
  * when complete, so an interrupted build never leaves a pack behind. */
 #include <errno.h>
