@@ -1,7 +1,10 @@
 /* cmd_pack — `vfly pack INPUT... [--color FILE] [--tile N] [--splat SIGMA] --out FILE.vfp`.
  *
  * One input, or a mosaic of georeferenced cells with the same post spacing
- * (DTED/HGT cells side by side; shared edge posts are taken once). The pack
+ * (DTED/HGT cells side by side; shared edge posts are taken once). When an
+ * input is not a native format, every input goes through GDAL instead (one
+ * in-memory VRT for several) and is read by windows per tile
+ * (tools/source.c), never decoded whole. The pack
  * is written to FILE.vfp.tmp with positioned writes and renamed into place
  * when complete, so an interrupted build never leaves a pack behind. */
 #include <errno.h>
@@ -15,8 +18,10 @@
 
 #include "arena.h"
 #include "cli.h"
+#include "georef.h"
 #include "load.h"
 #include "packer.h"
+#include "source.h"
 
 int cmd_pack(int argc, char **argv);
 
@@ -144,7 +149,11 @@ int cmd_pack(int argc, char **argv)
                                "pack: --out %s: a pack is written with positioned "
                                "writes, to a file or a device, not a pipe",
                                out);
-    if (color && n > 1)
+    /* an input no native reader takes: every input through GDAL, by windows */
+    int gdal = 0;
+    for (int i = 0; i < n; i++)
+        gdal |= !load_is_native(names[i], NULL);
+    if (color && n > 1 && !gdal)
         return cli_usage_error(USAGE, "pack: --color goes with a single input");
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "pack"))
@@ -153,13 +162,21 @@ int cmd_pack(int argc, char **argv)
     memset(&elev, 0, sizeof elev);
     vf_err e;
     int rc = 0;
-    for (int i = 0; i < n && !rc; i++)
+    pack_source gsrc;
+    if (gdal) {
+        if (source_open(&gsrc, names, n, color, &a, &e) != VF_OK)
+            rc = cli_fail_err(&e);
+        elev.width = gsrc.ed.width;
+        elev.height = gsrc.ed.height;
+        elev.g = gsrc.ed.g;
+    }
+    for (int i = 0; i < n && !rc && !gdal; i++)
         if (load_raster(names[i], NULL, &a, &in[i], &e) != VF_OK)
             rc = cli_fail_err(&e);
-    if (!rc && color && load_raster(color, NULL, &a, &col, &e) != VF_OK)
-        rc = cli_fail_err(&e);
-    if (!rc)
+    if (!rc && !gdal)
         rc = mosaic(in, n, names, &a, &elev);
+    if (!rc && !gdal && color && load_color(color, NULL, &elev, &a, &col, &e) != VF_OK)
+        rc = cli_fail_err(&e);
     pack_info pi;
     double sx = 1, sy = 1;
     if (!rc)
@@ -170,7 +187,7 @@ int cmd_pack(int argc, char **argv)
     packer_raster_src src;
     if (!rc) {
         pi.g = elev.g;
-        if (packer_raster_prepare(&src, &pi, &elev, color ? &col : NULL, &a, &e) != VF_OK)
+        if (!gdal && packer_raster_prepare(&src, &pi, &elev, color ? &col : NULL, &a, &e) != VF_OK)
             rc = cli_fail("%s: %s", names[0], e.msg);
     }
     char tmp[4200];
@@ -190,7 +207,11 @@ int cmd_pack(int argc, char **argv)
             rc = cli_fail("%s: %s", out, strerror(errno));
     }
     if (!rc) {
-        vf_status s = packer_build(&pi, packer_raster_tile, &src, fd_write, &fd, &a, 1, &e);
+        vf_status s = gdal ? packer_build(&pi, source_tile, &gsrc, fd_write, &fd, &a, 1, &e)
+                           : packer_build(&pi, packer_raster_tile, &src, fd_write, &fd, &a, 1, &e);
+        int src_bad = gdal && source_status(&gsrc, &e) != VF_OK; /* "INPUT: reason" */
+        if (src_bad)
+            s = e.code;
         if (s == VF_OK && !in_place && fsync(fd) != 0)
             s = err_set(&e, VF_ERR_IO, "fsync: %s", strerror(errno));
         if (close(fd) != 0 && s == VF_OK)
@@ -200,7 +221,7 @@ int cmd_pack(int argc, char **argv)
         if (s != VF_OK) {
             if (!in_place)
                 unlink(tmp);
-            rc = cli_fail("%s: %s", out, e.msg);
+            rc = src_bad ? cli_fail_err(&e) : cli_fail("%s: %s", out, e.msg);
         }
     }
     if (!rc)
@@ -209,6 +230,8 @@ int cmd_pack(int argc, char **argv)
                out, pi.width, pi.height, pi.tile, pi.levels, pi.tile_count,
                (unsigned long long)pi.file_bytes, pi.hmin, pi.hmax, pi.splat_sigma, pi.apron,
                (unsigned long long)pi.max_volume_bytes);
+    if (gdal)
+        source_close(&gsrc);
     cli_arena_release(&a);
     return rc;
 }
