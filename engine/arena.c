@@ -40,7 +40,8 @@ void arena_init(arena *a, void *mem, size_t size, const char *name)
     a->cap = size - skip;
 }
 
-void *arena_push(arena *a, size_t size, size_t align)
+/* arena_push without the poison fill. */
+static void *push_raw(arena *a, size_t size, size_t align)
 {
     if (align == 0)
         align = 1;
@@ -65,12 +66,20 @@ void *arena_push(arena *a, size_t size, size_t align)
     a->used = start + size;
     if (a->used > a->high)
         a->high = a->used;
-    void *p = a->base + start;
+    return a->base + start;
+}
+
+void *arena_push(arena *a, size_t size, size_t align)
+{
+    void *p = push_raw(a, size, align);
 #ifdef VF_POISON
-    memset(p, 0xCD, size);
+    if (p)
+        memset(p, 0xCD, size);
 #endif
     return p;
 }
+
+void *arena_push_keep(arena *a, size_t size, size_t align) { return push_raw(a, size, align); }
 
 void *arena_push_zero(arena *a, size_t size, size_t align)
 {

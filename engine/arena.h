@@ -45,6 +45,11 @@ void arena_init(arena *a, void *mem, size_t size, const char *name);
  * cannot hold them. Debug builds (VF_POISON) fill new memory with 0xCD. */
 void *arena_push(arena *a, size_t size, size_t align);
 
+/* As arena_push, but the bytes keep what they held, in debug builds too:
+ * for a caller that staged data past the arena's top (at base + used, in
+ * memory it owns) and now claims it in place, without a copy. */
+void *arena_push_keep(arena *a, size_t size, size_t align);
+
 /* As arena_push, zero-filled. */
 void *arena_push_zero(arena *a, size_t size, size_t align);
 

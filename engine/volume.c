@@ -159,7 +159,8 @@ vf_status volume_create_sparse(arena *a, int nx, int ny, int nz, size_t stored, 
     out->nz = nz;
     out->sparse = 1;
     out->spacing[0] = out->spacing[1] = out->spacing[2] = 1.0f;
-    out->vox = arena_push(a, (stored ? stored : 1) * sizeof(uint32_t), VOL_ALIGN);
+    /* kept, not poisoned: a loader stages a tile's voxels at this very place */
+    out->vox = arena_push_keep(a, (stored ? stored : 1) * sizeof(uint32_t), VOL_ALIGN);
     out->col_off = arena_push_zero(a, cols * sizeof(uint32_t), VOL_ALIGN);
     out->col_lo = arena_push_zero(a, cols * sizeof(uint16_t), VOL_ALIGN);
     out->col_n = arena_push_zero(a, cols * sizeof(uint16_t), VOL_ALIGN);

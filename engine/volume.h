@@ -82,7 +82,9 @@ void volume_build_accel(volume *v);
 vf_status volume_create_dense_uninit(arena *a, int nx, int ny, int nz, volume *out, vf_err *e);
 
 /* A sparse (thin-sheet) volume with room for `stored` voxels; col_off,
- * col_lo, col_n zeroed, vox[] uninitialised. The caller fills the columns
+ * col_lo, col_n zeroed, vox[] as the arena held it (arena_push_keep: voxels
+ * staged at the arena's top before the call are vox[]'s, as the stream's
+ * loaders stage them). The caller fills the columns
  * (col_off[c] ascending, col_lo[c] + col_n[c] <= nz) and then calls
  * volume_build_accel. Errors as volume_create_dense. */
 vf_status volume_create_sparse(arena *a, int nx, int ny, int nz, size_t stored, volume *out,

@@ -235,8 +235,8 @@ START_TEST(look_ahead_requests_follow_velocity)
     ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
     ck_assert_uint_eq(stream_last_requests(s, req, 256), st.needed + st.ancestors);
     stream_end_frame(s);
+    stream_destroy(s); /* before the rewind: this stream lives above m */
     arena_rewind(&a, m);
-    stream_destroy(s);
 }
 END_TEST
 
