@@ -32,6 +32,17 @@ PKG_LIBS   = $(shell pkg-config --libs sdl2 libpng 2>/dev/null)
 CHECK_LIBS = $(shell pkg-config --libs check 2>/dev/null)
 LDLIBS  := -pthread -lm
 
+# Open MPI (optional): tools/mpi_job.c is compiled with it (VF_HAVE_MPI) where
+# `pkg-config ompi-c` or `mpicc` is found; MPI=0 builds without. The binary
+# only initialises MPI under mpirun (docs/scale-out.md).
+MPI ?= $(shell (pkg-config --exists ompi-c || command -v mpicc) >/dev/null 2>&1 && echo 1 || echo 0)
+ifeq ($(MPI),1)
+MPI_CFLAGS := $(shell pkg-config --cflags ompi-c 2>/dev/null || mpicc --showme:compile 2>/dev/null)
+MPI_LIBS   := $(shell pkg-config --libs ompi-c 2>/dev/null || mpicc --showme:link 2>/dev/null)
+$(BUILD)/obj/tools/mpi_job.o: PKG_CFLAGS += $(patsubst -I%,-isystem %,$(MPI_CFLAGS)) -DVF_HAVE_MPI
+LDLIBS  += $(MPI_LIBS)
+endif
+
 ENGINE_SRC   := $(wildcard engine/*.c)
 PLATFORM_SRC := $(wildcard platform/*.c)
 TOOL_SRC     := $(wildcard tools/*.c)

@@ -610,8 +610,39 @@ static double run_slices(fly_state *f, uint64_t t0, double budget_ms)
     }
 }
 
+/* Complete frames (vf_engine_frame_complete): plans the view until every
+ * wanted tile is resident, waiting for the loads (stream_drain) between
+ * plans; the last plan's scene is the frame's. VF_ERR_IO when a wanted tile
+ * failed to load, VF_ERR_BUSY when a plan can claim nothing more and tiles
+ * are still missing (the ring cannot hold the view). */
+static vf_status plan_complete(vf_engine *e, fly_state *f, const stream_view *v, scene *sc,
+                               stream_stats *ss)
+{
+    uint64_t errs0 = 0;
+    for (int first = 1;; first = 0) {
+        arena_rewind(&f->frame, 0);
+        vf_status ps = stream_begin_frame(f->st, v, &f->frame, sc, ss, &e->err);
+        if (ps != VF_OK)
+            return ps;
+        if (first)
+            errs0 = ss->load_errors;
+        if (ss->fallback == 0 && ss->missing == 0)
+            return VF_OK;
+        stream_end_frame(f->st);
+        if (ss->load_errors > errs0)
+            return err_set(&e->err, VF_ERR_IO, "complete frame: a tile failed to load: %s",
+                           ss->last_error);
+        if (ss->requested == 0 && ss->loading == 0)
+            return err_set(&e->err, VF_ERR_BUSY,
+                           "complete frame: %u of %u wanted tiles cannot be loaded at once "
+                           "(%u ring slots); give the engine more memory",
+                           ss->missing + ss->fallback, ss->needed, stream_slot_count(f->st));
+        stream_drain(f->st);
+    }
+}
+
 static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget_ms,
-                           vf_frame_stats *st)
+                           vf_frame_stats *st, int complete)
 {
     fly_state *f = e->fly;
     if (!f || !f->have_cam)
@@ -627,10 +658,10 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
         f->bud.budget_ms = budget_ms;
         f->bud.step = step;
     }
-    if (f->resident && f->bud.frames == 0)
+    if (f->resident && f->bud.frames == 0 && !complete)
         f->bud.step = calibrated_step(f, fb->width, fb->height, budget_ms);
     uint64_t t0 = plat_now_ns();
-    int step = f->bud.step;
+    int step = complete ? 0 : f->bud.step;
     budget_knobs k = budget_knobs_at(step);
     render_opts o;
     render_opts_preset(&o, f->quality);
@@ -659,8 +690,14 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
     } else {
         stream_view v = {.cam = f->cam, .w = rw, .h = rh, .lod_bias = k.lod_bias};
         memcpy(v.vel, f->vel, sizeof v.vel);
-        arena_rewind(&f->frame, 0);
-        vf_status ps = stream_begin_frame(f->st, &v, &f->frame, &sc, &ss, &e->err);
+        vf_status ps;
+        if (complete) {
+            memset(v.vel, 0, sizeof v.vel); /* no look-ahead: the loads this frame waits for */
+            ps = plan_complete(e, f, &v, &sc, &ss);
+        } else {
+            arena_rewind(&f->frame, 0);
+            ps = stream_begin_frame(f->st, &v, &f->frame, &sc, &ss, &e->err);
+        }
         if (ps != VF_OK)
             return ps;
         if (f->coherent) {
@@ -703,10 +740,11 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
      * the other chunks only fill the slack it leaves, so they must not push
      * quality down. Misses count the whole time. */
     double own = (double)(plat_now_ns() - t0) / 1e6;
-    if (f->loaders == 0)
+    if (f->loaders == 0 && !complete)
         own += run_slices(f, t0, budget_ms);
     double ms = (double)(plat_now_ns() - t0) / 1e6;
-    budget_update_split(&f->bud, own, ms);
+    if (!complete)
+        budget_update_split(&f->bud, own, ms);
     if (st) {
         memset(st, 0, sizeof *st);
         st->ms = ms;
@@ -743,9 +781,17 @@ vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_
     if (!e)
         return VF_ERR_INVALID;
     if (!e->fly || !e->fly->st)
-        return frame_run(e, fb, budget_ms, st);
+        return frame_run(e, fb, budget_ms, st, 0);
     stream_frame_gate(e->fly->st, 1);
-    vf_status s = frame_run(e, fb, budget_ms, st);
+    vf_status s = frame_run(e, fb, budget_ms, st, 0);
     stream_frame_gate(e->fly->st, 0);
     return s;
+}
+
+vf_status vf_engine_frame_complete(vf_engine *e, const vf_framebuffer *fb, vf_frame_stats *st)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    /* the loader gate stays open: the loads this frame waits for run at once */
+    return frame_run(e, fb, 1e9, st, 1);
 }

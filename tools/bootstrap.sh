@@ -20,6 +20,9 @@ have_pc libpng || need="$need libpng-dev"
 [ -n "$(ls /usr/lib/llvm-*/lib/clang/*/lib/linux/libclang_rt.fuzzer-x86_64.a 2>/dev/null)" ] ||
     need="$need libclang-rt-14-dev"
 have_cmd Xvfb || need="$need xvfb"
+# Open MPI for `mpirun -np N vfly movie|pack` (optional at build; docs/scale-out.md)
+have_pc ompi-c || need="$need libopenmpi-dev"
+have_cmd mpirun || need="$need openmpi-bin"
 
 if [ -z "$need" ]; then
     [ $quiet -eq 1 ] || echo "bootstrap: everything is installed"

@@ -26,11 +26,13 @@ int cmd_voxelize(int argc, char **argv);
 int cmd_render(int argc, char **argv);
 int cmd_pack(int argc, char **argv);
 int cmd_fly(int argc, char **argv);
+int cmd_movie(int argc, char **argv);
 
 const cli_command cli_commands[] = {
     {"version", cmd_version, "print the version"},
     {"pack", cmd_pack, "build a streamable terrain pack (.vfp): tiles at every LOD + index"},
     {"fly", cmd_fly, "fixed-rate flythrough: streaming, frame budget, window or --dump"},
+    {"movie", cmd_movie, "offline movie: every frame complete (Y4M or PNG frames; mpirun splits frames)"},
     {"info", cmd_info, "describe a terrain file: size, type, statistics, georeference"},
     {"probe", cmd_probe, "print samples at COL ROW points of a terrain file"},
     {"format", cmd_format, "split terrain into elev/r/g/b SGI RGB components"},

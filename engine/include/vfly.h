@@ -191,6 +191,16 @@ typedef struct vf_frame_stats {
 vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_ms,
                           vf_frame_stats *st);
 
+/* Renders one complete frame into fb for offline output (vfly movie): every
+ * tile the view wants is loaded to its level before drawing (the call waits
+ * for the loads; no look-ahead), at the quality preset's full settings (no
+ * budget ladder, full resolution) and without a coarser fallback. The image
+ * depends only on the pack, the camera, the size and the quality: not on
+ * the thread count, the loaders or the frames before. VF_ERR_IO when a
+ * wanted tile fails to load; VF_ERR_BUSY when the ring cannot hold the
+ * view's tiles at once (give the engine more memory). Allocates nothing. */
+vf_status vf_engine_frame_complete(vf_engine *e, const vf_framebuffer *fb, vf_frame_stats *st);
+
 #ifdef __cplusplus
 }
 #endif
