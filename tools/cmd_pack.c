@@ -2,8 +2,10 @@
  *
  * One input, or a mosaic of georeferenced cells with the same post spacing
  * (DTED/HGT cells side by side; shared edge posts are taken once). The pack
- * is written to FILE.vfp.tmp with positioned writes and renamed into place
- * when complete, so an interrupted build never leaves a pack behind. */
+ * is written to FILE.vfp.tmp.PID with positioned writes and renamed into
+ * place when complete, so an interrupted build never leaves a pack behind.
+ * The tiles are shared over --threads (packer_build_split) and, under
+ * mpirun, over the ranks, which write their tiles with MPI-IO. */
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
@@ -15,7 +17,9 @@
 #include "arena.h"
 #include "cli.h"
 #include "load.h"
+#include "mpi_job.h"
 #include "packer.h"
+#include "plat.h"
 
 int cmd_pack(int argc, char **argv);
 
@@ -24,23 +28,6 @@ int cmd_pack(int argc, char **argv);
 #define USAGE                                                                                      \
     "usage: vfly pack INPUT... [--color FILE] [--tile N] [--splat SIGMA] [--threads N] "           \
     "--out FILE.vfp"
-
-static vf_status fd_write(void *user, uint64_t off, const void *buf, size_t len, vf_err *e)
-{
-    int fd = *(int *)user;
-    const uint8_t *p = buf;
-    while (len) {
-        ssize_t n = pwrite(fd, p, len, (off_t)off);
-        if (n < 0 && errno == EINTR)
-            continue;
-        if (n <= 0)
-            return err_set(e, VF_ERR_IO, "write failed: %s", n < 0 ? strerror(errno) : "disk full");
-        p += n;
-        len -= (size_t)n;
-        off += (uint64_t)n;
-    }
-    return VF_OK;
-}
 
 /* Places georeferenced cells into one raster (posts on a common lattice). */
 static int mosaic(raster *in, int n, const char **names, arena *a, raster *out)
@@ -97,6 +84,7 @@ int cmd_pack(int argc, char **argv)
     const char *names[MAX_INPUTS], *out = NULL, *color = NULL;
     int n = 0;
     uint32_t tile = 128;
+    int threads = plat_cpu_count(); /* threads in all, the caller included */
     double sigma = PACK_DEFAULT_SIGMA;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--out") && i + 1 < argc) {
@@ -115,8 +103,10 @@ int cmd_pack(int argc, char **argv)
                 return cli_fail("pack: --splat expects a sigma in 0..%g voxels, got '%s'",
                                 PACK_MAX_SIGMA, argv[i]);
         } else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
-            if (cli_parse_threads(argv[++i]) < 0)
-                return 2; /* packing is single threaded; accepted for the contract */
+            int t = cli_parse_threads(argv[++i]);
+            if (t < 0)
+                return 2;
+            threads = t == 1024 ? plat_cpu_count() : (t < 1 ? 1 : t);
         } else if (argv[i][0] == '-' && argv[i][1]) {
             cli_fail("pack: unknown option '%s'", argv[i]);
             return 2;
@@ -132,9 +122,12 @@ int cmd_pack(int argc, char **argv)
     }
     if (color && n > 1)
         return cli_fail("pack: --color goes with a single input");
+    mpi_job job; /* under mpirun: the ranks share the tiles (tools/mpi_job.h) */
+    if (mpi_job_begin(&job, "pack"))
+        return 1;
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "pack"))
-        return 1;
+        return mpi_job_fail(&job, NULL, 1);
     raster in[MAX_INPUTS], elev, col;
     memset(&elev, 0, sizeof elev);
     vf_err e;
@@ -159,26 +152,35 @@ int cmd_pack(int argc, char **argv)
         if (packer_raster_prepare(&src, &pi, &elev, color ? &col : NULL, &a, &e) != VF_OK)
             rc = cli_fail("%s: %s", names[0], e.msg);
     }
-    char tmp[4200];
-    snprintf(tmp, sizeof tmp, "%s.tmp", out);
-    int fd = -1;
+    mpi_out mo;
+    int opened = 0;
     if (!rc) {
-        fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-        if (fd < 0)
-            rc = cli_fail("%s: %s", out, strerror(errno));
+        if (mpi_out_open(&job, &mo, out, &e) != VF_OK)
+            rc = cli_fail_err(&e);
+        else
+            opened = 1;
     }
     if (!rc) {
-        vf_status s = packer_build(&pi, packer_raster_tile, &src, fd_write, &fd, &a, 1, &e);
-        if (s == VF_OK && fsync(fd) != 0)
-            s = err_set(&e, VF_ERR_IO, "fsync: %s", strerror(errno));
-        if (close(fd) != 0 && s == VF_OK)
-            s = err_set(&e, VF_ERR_IO, "close: %s", strerror(errno));
-        if (s == VF_OK && rename(tmp, out) != 0)
-            s = err_set(&e, VF_ERR_IO, "rename: %s", strerror(errno));
+        packer_split sp = {.threads = threads, .rank = job.rank, .ranks = job.size,
+                           .combine = job.size > 1 ? mpi_job_minmax : NULL, .user = &job};
+        vf_status s = packer_build_split(&pi, packer_raster_tile, &src, mpi_out_write_at, &mo,
+                                         &a, 1, &sp, &e);
         if (s != VF_OK) {
-            unlink(tmp);
             rc = cli_fail("%s: %s", out, e.msg);
+        } else {
+            opened = 0;
+            if (mpi_out_close(&mo, 1, &e) != VF_OK)
+                rc = cli_fail_err(&e);
         }
+    }
+    if (rc && opened && !job.active)
+        mpi_out_close(&mo, 0, &e); /* removes the temporary file */
+    if (rc) /* under mpirun: removes it and ends every rank */
+        mpi_job_fail(&job, opened ? mo.tmp : NULL, rc);
+    if (job.rank != 0) { /* rank 0 reports */
+        cli_arena_release(&a);
+        mpi_job_end(&job);
+        return rc;
     }
     if (!rc)
         printf("pack: %s\nwidth: %u\nheight: %u\ntile: %u\nlevels: %u\ntiles: %u\n"
@@ -187,5 +189,6 @@ int cmd_pack(int argc, char **argv)
                (unsigned long long)pi.file_bytes, pi.hmin, pi.hmax, pi.splat_sigma, pi.apron,
                (unsigned long long)pi.max_volume_bytes);
     cli_arena_release(&a);
+    mpi_job_end(&job);
     return rc;
 }

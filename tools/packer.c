@@ -1,98 +1,261 @@
 /* packer — pack building: levels, per-tile measure + encode, header last.
  *
- * Tiles are written in index order as they are produced, so memory stays at
- * one tile (plus the levels of a raster source); the header and index are
- * written at the end, when the height range and the largest tile are known.
+ * Tiles are written as they are produced, each at its fixed offset, so
+ * memory stays at one tile per thread (plus the levels of a raster source);
+ * each block's index entries follow its tiles and the header is written at
+ * the end, when the height range and the largest tile are known.
  * A reader that finds a bad header CRC (e.g. an interrupted build) refuses
  * the file. */
 #include "packer.h"
 
 #include <math.h>
+#include <stdatomic.h>
 #include <stdio.h>
 #include <string.h>
 #include <unistd.h>
 
+#include "pool.h"
 #include "stream.h"
+
+/* Tiles are dealt in blocks of PACK_BLOCK consecutive ids: block b to rank
+ * b % ranks, and a rank's blocks to its threads through the pool's job
+ * counter. Every tile's record and index entry go to fixed offsets, and the
+ * pack-wide values (height range, largest tile) are minima and maxima, so
+ * the bytes do not depend on who computed what. */
+#define PACK_BLOCK 16
+
+typedef struct pk_worker {
+    float *h;
+    uint8_t *rgb, *rec, *idx;
+    arena *scratch;
+    arena own;
+    double lo, hi;
+    size_t max_bytes, max_scratch;
+    vf_status s;
+    vf_err e;
+} pk_worker;
+
+typedef struct pk_job {
+    pack_info *pi;
+    packer_tile_fn src;
+    void *src_user;
+    packer_write_fn out;
+    void *out_user;
+    pack_entry *ent;
+    pk_worker *w;
+    uint32_t rank, ranks, blocks;
+    _Atomic int failed;
+    _Atomic uint32_t done;
+    uint32_t local_tiles;
+    int tty, last_pct;
+} pk_job;
+
+static void tile_of(const pack_info *pi, uint32_t id, unsigned *l, uint32_t *tx, uint32_t *ty)
+{
+    unsigned k = 0;
+    while (k + 1 < pi->levels && id >= pi->first[k + 1])
+        k++;
+    uint32_t i = id - pi->first[k];
+    *l = k;
+    *tx = i % pi->tx[k];
+    *ty = i / pi->tx[k];
+}
+
+/* Block k of this rank: tile ids [*a, *b). */
+static void block_range(const pk_job *j, uint32_t k, uint32_t *a, uint32_t *b)
+{
+    uint64_t g = (uint64_t)j->rank + (uint64_t)k * j->ranks;
+    uint64_t lo = g * PACK_BLOCK, hi = lo + PACK_BLOCK;
+    *a = (uint32_t)lo;
+    *b = (uint32_t)(hi < j->pi->tile_count ? hi : j->pi->tile_count);
+}
+
+static void range_job(void *ctx, uint32_t k, uint32_t worker)
+{
+    pk_job *j = ctx;
+    pk_worker *w = &j->w[worker];
+    size_t n = (size_t)j->pi->side * j->pi->side;
+    uint32_t a, b;
+    block_range(j, k, &a, &b);
+    for (uint32_t id = a; id < b; id++) {
+        unsigned l;
+        uint32_t tx, ty;
+        tile_of(j->pi, id, &l, &tx, &ty);
+        j->src(j->src_user, j->pi, l, tx, ty, w->h, w->rgb);
+        for (size_t i = 0; i < n; i++)
+            if (!isnan(w->h[i])) {
+                w->lo = w->h[i] < w->lo ? w->h[i] : w->lo;
+                w->hi = w->h[i] > w->hi ? w->h[i] : w->hi;
+            }
+    }
+}
+
+static void tile_job(void *ctx, uint32_t k, uint32_t worker)
+{
+    pk_job *j = ctx;
+    pk_worker *w = &j->w[worker];
+    const pack_info *pi = j->pi;
+    if (atomic_load(&j->failed))
+        return;
+    uint32_t a, b;
+    block_range(j, k, &a, &b);
+    for (uint32_t id = a; id < b && w->s == VF_OK; id++) {
+        unsigned l;
+        uint32_t tx, ty;
+        tile_of(pi, id, &l, &tx, &ty);
+        j->src(j->src_user, pi, l, tx, ty, w->h, w->rgb);
+        pack_entry *en = &j->ent[id];
+        pack_encode_tile(pi, w->h, w->rgb, w->rec, en);
+        en->offset = pi->data_offset + (uint64_t)id * pi->record_bytes;
+        if (!(en->flags & PACK_TILE_VOID)) {
+            /* measure on the decoded (quantised) posts, as loaded */
+            pack_decode_tile(pi, en, w->rec, pi->record_bytes, w->h, w->rgb, NULL);
+            volume v;
+            size_t bytes = 0, scr = 0;
+            arena_mark mm = arena_get_mark(w->scratch);
+            w->s = stream_model_tile(pi, l, tx, ty, w->h, w->rgb, w->scratch, NULL, &v, NULL,
+                                     &bytes, &scr, &w->e);
+            arena_rewind(w->scratch, mm);
+            w->max_bytes = bytes > w->max_bytes ? bytes : w->max_bytes;
+            w->max_scratch = scr > w->max_scratch ? scr : w->max_scratch;
+        }
+        if (w->s == VF_OK)
+            w->s = j->out(j->out_user, en->offset, w->rec, pi->record_bytes, &w->e);
+        uint32_t done = atomic_fetch_add(&j->done, 1) + 1;
+        if (j->tty && worker == 0) {
+            int pct = (int)(100.0 * done / j->local_tiles);
+            if (pct != j->last_pct) {
+                fprintf(stderr, "\rpack: %3d%% (%u/%u tiles)", pct, done, j->local_tiles);
+                j->last_pct = pct;
+            }
+        }
+    }
+    if (w->s == VF_OK) { /* the block's index entries, one write */
+        for (uint32_t id = a; id < b; id++)
+            pack_write_entry(&j->ent[id], w->idx + (size_t)(id - a) * PACK_ENTRY_BYTES);
+        w->s = j->out(j->out_user, pi->index_offset + (uint64_t)a * PACK_ENTRY_BYTES, w->idx,
+                      (size_t)(b - a) * PACK_ENTRY_BYTES, &w->e);
+    }
+    if (w->s != VF_OK)
+        atomic_store(&j->failed, 1);
+}
 
 vf_status packer_build(pack_info *pi, packer_tile_fn src, void *src_user, packer_write_fn out,
                        void *out_user, arena *a, int progress, vf_err *e)
 {
+    packer_split one = {.threads = 1, .rank = 0, .ranks = 1};
+    return packer_build_split(pi, src, src_user, out, out_user, a, progress, &one, e);
+}
+
+vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
+                             packer_write_fn out, void *out_user, arena *a, int progress,
+                             const packer_split *sp, vf_err *e)
+{
     arena_mark m = arena_get_mark(a);
+    int threads = sp && sp->threads > 1 ? sp->threads : 1;
+    uint32_t ranks = sp && sp->ranks > 1 ? (uint32_t)sp->ranks : 1;
+    uint32_t rank = sp && sp->rank > 0 ? (uint32_t)sp->rank : 0;
+    if (rank >= ranks)
+        return err_set(e, VF_ERR_INVALID, "pack: rank %u of %u", rank, ranks);
     size_t n = (size_t)pi->side * pi->side;
-    pack_entry *ent = arena_push_array(a, pi->tile_count, sizeof *ent, 64);
-    float *h = arena_push_array(a, n, sizeof(float), 64);
-    uint8_t *rgb = arena_push_array(a, n, 3, 64);
-    uint8_t *rec = arena_push(a, pi->record_bytes, 64);
-    uint8_t *idx = arena_push_array(a, pi->tile_count, PACK_ENTRY_BYTES, 64);
-    if (!ent || !h || !rgb || !rec || !idx) {
+    uint32_t blocks = (pi->tile_count + PACK_BLOCK - 1) / PACK_BLOCK;
+    pk_job j = {.pi = pi, .src = src, .src_user = src_user, .out = out, .out_user = out_user,
+                .rank = rank, .ranks = ranks, .last_pct = -1};
+    j.blocks = blocks > rank ? (blocks - rank + ranks - 1) / ranks : 0;
+    for (uint32_t k = 0; k < j.blocks; k++) {
+        uint32_t b0, b1;
+        block_range(&j, k, &b0, &b1);
+        j.local_tiles += b1 - b0;
+    }
+    j.ent = arena_push_array(a, pi->tile_count, sizeof *j.ent, 64);
+    j.w = arena_push_zero(a, (size_t)threads * sizeof *j.w, 64);
+    if (!j.ent || !j.w) {
         arena_rewind(a, m);
         return err_set(e, VF_ERR_NOMEM, "pack: %s", a->error);
     }
-    /* pass 1: the height range, for the pack-wide quantisation lattice */
-    double lo = INFINITY, hi = -INFINITY;
-    for (unsigned l = 0; l < pi->levels; l++)
-        for (uint32_t ty = 0; ty < pi->ty[l]; ty++)
-            for (uint32_t tx = 0; tx < pi->tx[l]; tx++) {
-                src(src_user, pi, l, tx, ty, h, rgb);
-                for (size_t i = 0; i < n; i++)
-                    if (!isnan(h[i])) {
-                        lo = h[i] < lo ? h[i] : lo;
-                        hi = h[i] > hi ? h[i] : hi;
-                    }
-            }
-    if (lo > hi)
-        lo = hi = 0;
-    if (!isfinite(lo) || !isfinite(hi) || fabs(lo) > 1e6 || fabs(hi) > 1e6) {
+    pool *p = NULL;
+    vf_status s = threads > 1 ? pool_create(a, threads - 1, &p, e) : VF_OK;
+    if (s != VF_OK) {
         arena_rewind(a, m);
-        return err_set(e, VF_ERR_RANGE, "pack: heights %g..%g m", lo, hi);
+        return s;
     }
-    pack_set_range(pi, lo, hi);
-    size_t max_bytes = 0, max_scratch = 0;
-    int tty = progress && isatty(2);
-    int last_pct = -1;
-    vf_status s = VF_OK;
-    uint32_t done = 0;
-    for (unsigned l = 0; l < pi->levels && s == VF_OK; l++)
-        for (uint32_t ty = 0; ty < pi->ty[l] && s == VF_OK; ty++)
-            for (uint32_t tx = 0; tx < pi->tx[l] && s == VF_OK; tx++) {
-                uint32_t id = pack_tile_id(pi, l, tx, ty);
-                src(src_user, pi, l, tx, ty, h, rgb);
-                pack_entry *en = &ent[id];
-                pack_encode_tile(pi, h, rgb, rec, en);
-                en->offset = pi->data_offset + (uint64_t)id * pi->record_bytes;
-                if (!(en->flags & PACK_TILE_VOID)) {
-                    /* measure on the decoded (quantised) posts, as loaded */
-                    pack_decode_tile(pi, en, rec, pi->record_bytes, h, rgb, NULL);
-                    volume v;
-                    size_t bytes = 0, scr = 0;
-                    arena_mark mm = arena_get_mark(a);
-                    s = stream_model_tile(pi, l, tx, ty, h, rgb, a, NULL, &v, NULL, &bytes, &scr,
-                                          e);
-                    arena_rewind(a, mm);
-                    max_bytes = bytes > max_bytes ? bytes : max_bytes;
-                    max_scratch = scr > max_scratch ? scr : max_scratch;
-                }
-                if (s == VF_OK)
-                    s = out(out_user, en->offset, rec, pi->record_bytes, e);
-                done++;
-                int pct = (int)(100.0 * done / pi->tile_count);
-                if (tty && pct != last_pct) {
-                    fprintf(stderr, "\rpack: %3d%% (%u/%u tiles)", pct, done, pi->tile_count);
-                    last_pct = pct;
-                }
-            }
-    if (tty)
-        fputc('\n', stderr);
+    for (int t = 0; t < threads && s == VF_OK; t++) {
+        pk_worker *w = &j.w[t];
+        w->h = arena_push_array(a, n, sizeof(float), 64);
+        w->rgb = arena_push_array(a, n, 3, 64);
+        w->rec = arena_push(a, pi->record_bytes, 64);
+        w->idx = arena_push(a, PACK_BLOCK * PACK_ENTRY_BYTES, 64);
+        w->lo = INFINITY;
+        w->hi = -INFINITY;
+        if (!w->h || !w->rgb || !w->rec || !w->idx)
+            s = err_set(e, VF_ERR_NOMEM, "pack: %s", a->error);
+    }
+    /* the measure's scratch: the rest of the arena, shared out; each part
+     * starts 64-aligned at offset 0, so the measured scratch (which counts
+     * alignment padding) is the same for any thread count */
+    for (int t = 0; t < threads && s == VF_OK; t++) {
+        size_t share = (arena_free_bytes(a) / (size_t)(threads - t)) & ~(size_t)63;
+        s = arena_sub(a, &j.w[t].own, share > 128 ? share - 128 : 0, "pack worker", e);
+        j.w[t].scratch = &j.w[t].own;
+    }
+    if (s != VF_OK) {
+        if (p)
+            pool_destroy(p);
+        arena_rewind(a, m);
+        return s;
+    }
+    /* pass 1: the height range, for the pack-wide quantisation lattice */
+    if (p)
+        pool_run(p, range_job, &j, j.blocks);
+    else
+        for (uint32_t k = 0; k < j.blocks; k++)
+            range_job(&j, k, 0);
+    double lohi[2] = {INFINITY, -INFINITY};
+    for (int t = 0; t < threads; t++) {
+        lohi[0] = j.w[t].lo < lohi[0] ? j.w[t].lo : lohi[0];
+        lohi[1] = j.w[t].hi > lohi[1] ? j.w[t].hi : lohi[1];
+    }
+    if (sp && sp->combine)
+        s = sp->combine(sp->user, lohi, 1, 2, e);
+    double lo = lohi[0], hi = lohi[1];
+    if (s == VF_OK && lo > hi)
+        lo = hi = 0;
+    if (s == VF_OK && (!isfinite(lo) || !isfinite(hi) || fabs(lo) > 1e6 || fabs(hi) > 1e6))
+        s = err_set(e, VF_ERR_RANGE, "pack: heights %g..%g m", lo, hi);
     if (s == VF_OK) {
+        pack_set_range(pi, lo, hi);
+        j.tty = progress && isatty(2) && rank == 0;
+        if (p)
+            pool_run(p, tile_job, &j, j.blocks);
+        else
+            for (uint32_t k = 0; k < j.blocks; k++)
+                tile_job(&j, k, 0);
+        if (j.tty)
+            fputc('\n', stderr);
+        for (int t = 0; t < threads && s == VF_OK; t++)
+            if (j.w[t].s != VF_OK) {
+                *e = j.w[t].e;
+                s = j.w[t].s;
+            }
+    }
+    if (p)
+        pool_destroy(p);
+    double mx[2] = {0, 0};
+    for (int t = 0; t < threads; t++) {
+        mx[0] = (double)j.w[t].max_bytes > mx[0] ? (double)j.w[t].max_bytes : mx[0];
+        mx[1] = (double)j.w[t].max_scratch > mx[1] ? (double)j.w[t].max_scratch : mx[1];
+    }
+    if (s == VF_OK && sp && sp->combine)
+        s = sp->combine(sp->user, mx, 0, 2, e);
+    if (s == VF_OK) {
+        size_t max_bytes = (size_t)mx[0];
         pi->max_volume_bytes = max_bytes ? max_bytes : 4096;
-        pi->max_scratch_bytes = max_scratch;
-        uint8_t hdr[PACK_HEADER_BYTES];
-        pack_write_header(pi, hdr);
-        for (uint32_t i = 0; i < pi->tile_count; i++)
-            pack_write_entry(&ent[i], idx + (size_t)i * PACK_ENTRY_BYTES);
-        s = out(out_user, pi->index_offset, idx, (size_t)pi->tile_count * PACK_ENTRY_BYTES, e);
-        if (s == VF_OK)
+        pi->max_scratch_bytes = (size_t)mx[1];
+        if (rank == 0) { /* the header last: a pack without it is refused */
+            uint8_t hdr[PACK_HEADER_BYTES];
+            pack_write_header(pi, hdr);
             s = out(out_user, 0, hdr, sizeof hdr, e);
+        }
     }
     arena_rewind(a, m);
     return s;

@@ -26,6 +26,24 @@ typedef vf_status (*packer_write_fn)(void *user, uint64_t offset, const void *bu
 vf_status packer_build(pack_info *pi, packer_tile_fn src, void *src_user, packer_write_fn out,
                        void *out_user, arena *a, int progress, vf_err *e);
 
+/* The work split of packer_build_split: tiles dealt in blocks of 16 ids,
+ * block b to rank b % ranks, a rank's blocks over `threads` threads in all
+ * (the caller included; the source must then be thread safe: it is called
+ * from every thread, as `out` is). combine (ranks > 1: mpi_job_minmax)
+ * reduces v[0..n) over the ranks, the first nmin by minimum and the rest
+ * by maximum; every rank writes its tiles' records and index entries, rank
+ * 0 the header. The bytes do not depend on threads or ranks. */
+typedef struct packer_split {
+    int threads;
+    int rank, ranks;
+    vf_status (*combine)(void *user, double *v, int nmin, int n, vf_err *e);
+    void *user;
+} packer_split;
+
+vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
+                             packer_write_fn out, void *out_user, arena *a, int progress,
+                             const packer_split *sp, vf_err *e);
+
 /* A source over a raster: every level is built in a (kept until done). */
 typedef struct packer_raster_src {
     const float *lev_h[PACK_MAX_LEVELS];
