@@ -629,14 +629,15 @@ static vf_status plan_complete(vf_engine *e, fly_state *f, const stream_view *v,
         if (ss->fallback == 0 && ss->missing == 0)
             return VF_OK;
         stream_end_frame(f->st);
-        if (ss->load_errors > errs0)
+        int stuck = ss->requested == 0 && ss->loading == 0;
+        if (ss->load_errors > errs0 || (stuck && ss->load_errors > 0))
             return err_set(&e->err, VF_ERR_IO, "complete frame: a tile failed to load: %s",
                            ss->last_error);
-        if (ss->requested == 0 && ss->loading == 0)
+        if (stuck)
             return err_set(&e->err, VF_ERR_BUSY,
-                           "complete frame: %u of %u wanted tiles cannot be loaded at once "
-                           "(%u ring slots); give the engine more memory",
-                           ss->missing + ss->fallback, ss->needed, stream_slot_count(f->st));
+                           "complete frame: the view's %u tiles do not fit the ring at once "
+                           "(%u slots); give the engine more memory",
+                           ss->needed, stream_slot_count(f->st));
         stream_drain(f->st);
     }
 }
