@@ -49,6 +49,72 @@ static packer_mem build_synth(pack_info *pi, uint32_t w, uint32_t h, uint32_t ti
     return m;
 }
 
+/* A stand-in for mpi_job_minmax in one process: the ranks' partial values
+ * must lie inside the whole pack's, which it returns. */
+typedef struct fake_combine {
+    const pack_info *ref;
+    int calls;
+} fake_combine;
+
+static vf_status fake_minmax(void *user, double *v, int nmin, int n, vf_err *e)
+{
+    (void)e;
+    fake_combine *f = user;
+    ck_assert_int_eq(n, 2);
+    if (nmin == 1) { /* the height range */
+        ck_assert(v[0] >= f->ref->hmin && v[1] <= f->ref->hmax);
+        v[0] = f->ref->hmin;
+        v[1] = f->ref->hmax;
+    } else { /* the largest tile and scratch */
+        ck_assert(v[0] <= (double)f->ref->max_volume_bytes &&
+                  v[1] <= (double)f->ref->max_scratch_bytes);
+        v[0] = (double)f->ref->max_volume_bytes;
+        v[1] = (double)f->ref->max_scratch_bytes;
+    }
+    f->calls++;
+    return VF_OK;
+}
+
+/* The same bytes at 1, 2 and 3 threads, and when 3 "ranks" (the MPI split,
+ * run one after another into one buffer) each write their share. */
+START_TEST(threads_and_ranks_same_bytes)
+{
+    vf_err e;
+    pack_info ref;
+    packer_mem one = build_synth(&ref, 300, 200, 32);
+    uint8_t *keep = malloc(one.size);
+    ck_assert_ptr_nonnull(keep);
+    memcpy(keep, one.buf, one.size);
+    for (int t = 2; t <= 3; t++) {
+        pack_info pi;
+        ck_assert_int_eq(pack_plan(&pi, 300, 200, 32, 1, 10, 12, PACK_DEFAULT_SIGMA, &e), VF_OK);
+        arena a;
+        arena_init(&a, mem, MEM, "t");
+        packer_mem m = {arena_push_zero(&a, pi.file_bytes, 64), pi.file_bytes};
+        packer_split sp = {.threads = t, .ranks = 1};
+        ck_assert_int_eq(packer_build_split(&pi, synth, NULL, packer_mem_write, &m, &a, 0, &sp, &e),
+                         VF_OK);
+        ck_assert_msg(m.size == one.size && !memcmp(m.buf, keep, m.size), "%d threads differ", t);
+    }
+    pack_info pi;
+    ck_assert_int_eq(pack_plan(&pi, 300, 200, 32, 1, 10, 12, PACK_DEFAULT_SIGMA, &e), VF_OK);
+    arena a;
+    arena_init(&a, mem, MEM, "t");
+    packer_mem m = {arena_push_zero(&a, pi.file_bytes, 64), pi.file_bytes};
+    for (int r = 0; r < 3; r++) {
+        pack_info pr = pi;
+        fake_combine fc = {&ref, 0};
+        packer_split sp = {.threads = 2, .rank = r, .ranks = 3, .combine = fake_minmax,
+                           .user = &fc};
+        ck_assert_int_eq(packer_build_split(&pr, synth, NULL, packer_mem_write, &m, &a, 0, &sp, &e),
+                         VF_OK);
+        ck_assert_int_eq(fc.calls, 2);
+    }
+    ck_assert_msg(m.size == one.size && !memcmp(m.buf, keep, m.size), "3 ranks differ");
+    free(keep);
+}
+END_TEST
+
 START_TEST(plan_levels)
 {
     pack_info pi;
@@ -230,6 +296,7 @@ int main(void)
     TCase *tc = tcase_create("core");
     tcase_set_timeout(tc, 60);
     tcase_add_test(tc, plan_levels);
+    tcase_add_test(tc, threads_and_ranks_same_bytes);
     tcase_add_test(tc, crc32_known_value);
     tcase_add_test(tc, round_trip);
     tcase_add_test(tc, reader_rejects_damage);
