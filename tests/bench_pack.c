@@ -4,12 +4,18 @@
  * default, or with VF_BENCH_PACK_TERRAIN=steep the steep 16-bit terrain of
  * issue 16 (2000 + 800 sin(37x) cos(23y) + 300 sin(211x + 97y) m, x, y in
  * [0, 1) across the grid, 1 m posts; its coarse tiles are tall columns and
- * cost ~100x more). The pack goes to a sink that hashes every
+ * cost several times more). The pack goes to a sink that hashes every
  * write with its offset (order-independent), so the bytes of the thread
  * counts are compared without a 200 MB file. Repetitions are interleaved
  * (1 thread, 2 threads, then again) and the table gives medians.
  *
  *   VF_BENCH_PACK_SIDES=2048,8192 (default)   VF_BENCH_PACK_REPS=3
+ *
+ * Besides wall time, each run records the process CPU time and each
+ * thread's CPU time in the per-tile work (packer_split.thread_cpu_s): on a
+ * host shared with other jobs the wall ratio measures the scheduler, while
+ * the busiest thread's CPU time is the build's critical path with a core
+ * per thread (its ratio is the speed-up a dedicated machine would see).
  *
  * Writes out/bench/pack.md and out/bench/pack.csv. */
 #include <math.h>
@@ -131,15 +137,15 @@ int main(void)
     fprintf(md, "%s terrain (tests/bench_pack.c), 128-post tiles, median of %d interleaved runs\n\n",
             is_steep ? "steep" : "rolling", reps);
     fprintf(md, "| posts | tiles | 1 thread s | 2 threads s | speed-up | Mposts/s (2 thr) | "
-                "CPU ms/tile | CPU s 1 / 2 thr | bytes equal |\n"
-                "|---|---|---|---|---|---|---|---|---|\n");
+                "CPU ms/tile | CPU s 1 / 2 thr | busiest thread CPU s 1 / 2 thr | bytes equal |\n"
+                "|---|---|---|---|---|---|---|---|---|---|\n");
     fprintf(csv, "side,tiles,threads,rep,seconds,cpu_seconds\n");
     int bad = 0;
     for (char *tok = strtok(sides_buf, ","); tok; tok = strtok(NULL, ",")) {
         uint32_t side = (uint32_t)atoi(tok);
         if (side < 16 || side > 65536)
             continue;
-        double t[2][15], cpu[2][15];
+        double t[2][15], cpu[2][15], crit[2][15];
         uint64_t sum[2] = {0, 0};
         pack_info pi;
         for (int r = 0; r < reps; r++)
@@ -152,7 +158,8 @@ int main(void)
                 arena a;
                 arena_init(&a, mem, cap, "bench_pack");
                 hash_sink hs = {0, 0};
-                packer_split sp = {.threads = k + 1, .ranks = 1};
+                double tcpu[2] = {0, 0};
+                packer_split sp = {.threads = k + 1, .ranks = 1, .thread_cpu_s = tcpu};
                 double c0 = cpu_s();
                 uint64_t t0 = plat_now_ns();
                 if (packer_build_split(&pi, src, NULL, hash_write, &hs, &a, 0, &sp, &e) !=
@@ -162,6 +169,7 @@ int main(void)
                 }
                 t[k][r] = (double)(plat_now_ns() - t0) / 1e9;
                 cpu[k][r] = cpu_s() - c0;
+                crit[k][r] = tcpu[0] > tcpu[1] ? tcpu[0] : tcpu[1];
                 uint64_t h = atomic_load(&hs.sum) ^ atomic_load(&hs.bytes);
                 if (r == 0)
                     sum[k] = h;
@@ -169,14 +177,19 @@ int main(void)
                     bad = 1;
                 fprintf(csv, "%u,%u,%d,%d,%.4f,%.4f\n", side, pi.tile_count, k + 1, r, t[k][r],
                         cpu[k][r]);
-                printf("  %u^2  %d thread%s  run %d: %.3f s (cpu %.3f s: %.2f cores)\n", side,
-                       k + 1, k ? "s" : " ", r, t[k][r], cpu[k][r], cpu[k][r] / t[k][r]);
+                printf("  %u^2  %d thread%s  run %d: %.3f s (cpu %.3f s: %.2f cores; busiest "
+                       "thread %.3f s)\n",
+                       side, k + 1, k ? "s" : " ", r, t[k][r], cpu[k][r], cpu[k][r] / t[k][r],
+                       crit[k][r]);
                 fflush(stdout);
             }
         qsort(t[0], (size_t)reps, sizeof(double), cmp_d);
         qsort(t[1], (size_t)reps, sizeof(double), cmp_d);
         qsort(cpu[0], (size_t)reps, sizeof(double), cmp_d);
         qsort(cpu[1], (size_t)reps, sizeof(double), cmp_d);
+        qsort(crit[0], (size_t)reps, sizeof(double), cmp_d);
+        qsort(crit[1], (size_t)reps, sizeof(double), cmp_d);
+        double k1 = crit[0][reps / 2], k2 = crit[1][reps / 2];
         double m1 = t[0][reps / 2], m2 = t[1][reps / 2];
         double c1 = cpu[0][reps / 2], c2 = cpu[1][reps / 2];
         int same = sum[0] == sum[1];
@@ -185,9 +198,13 @@ int main(void)
                "bytes %s\n",
                side, m1, t[0][0], t[0][reps - 1], m2, t[1][0], t[1][reps - 1], m1 / m2,
                same ? "equal" : "DIFFER");
-        fprintf(md, "| %u^2 | %u | %.2f | %.2f | %.2fx | %.2f | %.2f | %.2f / %.2f | %s |\n",
+        printf("%u^2: busiest thread's CPU %.3f s (1 thread) / %.3f s (2 threads): %.2fx with a "
+               "core per thread\n",
+               side, k1, k2, k1 / k2);
+        fprintf(md, "| %u^2 | %u | %.2f | %.2f | %.2fx | %.2f | %.2f | %.2f / %.2f | %.2f / %.2f = "
+                    "%.2fx | %s |\n",
                 side, pi.tile_count, m1, m2, m1 / m2, (double)side * side / m2 / 1e6,
-                1e3 * c1 / pi.tile_count, c1, c2, same ? "yes" : "NO");
+                1e3 * c1 / pi.tile_count, c1, c2, k1, k2, k1 / k2, same ? "yes" : "NO");
     }
     fclose(md);
     fclose(csv);

@@ -33,7 +33,9 @@ static int movie(const char *out, const char *threads, const char *resident, con
     argv[n++] = "movie";
     if (input)
         argv[n++] = (char *)input;
-    char *rest[] = {"--size", "160x90", "--frames", "12", "--quality", "balanced", "--threads",
+    /* under TSan, fewer frames (the suite's time; the same paths run) */
+    char *rest[] = {"--size", "160x90", "--frames", test_under_tsan() ? "3" : "12", "--quality",
+                    "balanced", "--threads",
                     (char *)threads, "--resident", (char *)resident, "--out", (char *)out};
     for (size_t i = 0; i < sizeof rest / sizeof rest[0]; i++)
         argv[n++] = rest[i];
@@ -109,7 +111,7 @@ START_TEST(movie_bytes_identical)
         d[k] = test_read_file(out[k], &n[k]);
         ck_assert_ptr_nonnull(d[k]);
     }
-    check_y4m(d[0], n[0], 12);
+    check_y4m(d[0], n[0], test_under_tsan() ? 3 : 12);
     for (int k = 1; k < 3; k++) {
         ck_assert_uint_eq(n[k], n[0]);
         ck_assert_msg(!memcmp(d[k], d[0], n[0]), "resident %s: run %d (threads %s) differs", res,

@@ -12,6 +12,7 @@
 #include <stdatomic.h>
 #include <stdio.h>
 #include <string.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "pool.h"
@@ -22,7 +23,7 @@
  * counter. Every tile's record and index entry go to fixed offsets, and the
  * pack-wide values (height range, largest tile) are minima and maxima, so
  * the bytes do not depend on who computed what. */
-#define PACK_BLOCK 16
+#define PACK_BLOCK 8
 
 typedef struct pk_worker {
     float *h;
@@ -30,6 +31,7 @@ typedef struct pk_worker {
     arena *scratch;
     arena own;
     double lo, hi;
+    double cpu_s; /* this worker's thread CPU time in the jobs */
     size_t max_bytes, max_scratch;
     vf_status s;
     vf_err e;
@@ -49,6 +51,14 @@ typedef struct pk_job {
     uint32_t local_tiles;
     int tty, last_pct;
 } pk_job;
+
+static double thread_cpu_s(void)
+{
+    struct timespec ts;
+    if (clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts) != 0)
+        return 0;
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static void tile_of(const pack_info *pi, uint32_t id, unsigned *l, uint32_t *tx, uint32_t *ty)
 {
@@ -74,6 +84,7 @@ static void range_job(void *ctx, uint32_t k, uint32_t worker)
 {
     pk_job *j = ctx;
     pk_worker *w = &j->w[worker];
+    double c0 = thread_cpu_s();
     size_t n = (size_t)j->pi->side * j->pi->side;
     uint32_t a, b;
     block_range(j, k, &a, &b);
@@ -88,6 +99,7 @@ static void range_job(void *ctx, uint32_t k, uint32_t worker)
                 w->hi = w->h[i] > w->hi ? w->h[i] : w->hi;
             }
     }
+    w->cpu_s += thread_cpu_s() - c0;
 }
 
 static void tile_job(void *ctx, uint32_t k, uint32_t worker)
@@ -97,6 +109,7 @@ static void tile_job(void *ctx, uint32_t k, uint32_t worker)
     const pack_info *pi = j->pi;
     if (atomic_load(&j->failed))
         return;
+    double c0 = thread_cpu_s();
     uint32_t a, b;
     block_range(j, k, &a, &b);
     for (uint32_t id = a; id < b && w->s == VF_OK; id++) {
@@ -138,6 +151,7 @@ static void tile_job(void *ctx, uint32_t k, uint32_t worker)
     }
     if (w->s != VF_OK)
         atomic_store(&j->failed, 1);
+    w->cpu_s += thread_cpu_s() - c0;
 }
 
 vf_status packer_build(pack_info *pi, packer_tile_fn src, void *src_user, packer_write_fn out,
@@ -240,6 +254,9 @@ vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
     }
     if (p)
         pool_destroy(p);
+    if (sp && sp->thread_cpu_s)
+        for (int t = 0; t < threads; t++)
+            sp->thread_cpu_s[t] = j.w[t].cpu_s;
     double mx[2] = {0, 0};
     for (int t = 0; t < threads; t++) {
         mx[0] = (double)j.w[t].max_bytes > mx[0] ? (double)j.w[t].max_bytes : mx[0];

@@ -26,7 +26,7 @@ typedef vf_status (*packer_write_fn)(void *user, uint64_t offset, const void *bu
 vf_status packer_build(pack_info *pi, packer_tile_fn src, void *src_user, packer_write_fn out,
                        void *out_user, arena *a, int progress, vf_err *e);
 
-/* The work split of packer_build_split: tiles dealt in blocks of 16 ids,
+/* The work split of packer_build_split: tiles dealt in blocks of 8 ids,
  * block b to rank b % ranks, a rank's blocks over `threads` threads in all
  * (the caller included; the source must then be thread safe: it is called
  * from every thread, as `out` is). combine (ranks > 1: mpi_job_minmax)
@@ -38,6 +38,8 @@ typedef struct packer_split {
     int rank, ranks;
     vf_status (*combine)(void *user, double *v, int nmin, int n, vf_err *e);
     void *user;
+    double *thread_cpu_s; /* NULL, or `threads` entries: each thread's CPU seconds in the
+                             per-tile work (benchmarks: the critical path on a shared host) */
 } packer_split;
 
 vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
