@@ -10,7 +10,9 @@
  * (coherent: struct copies into the per-frame arena; the loaders built the
  * maps into the slots) -> render -> bilinear upscale -> unpin -> inline
  * load chunks in the frame's slack (loaders = 0, run_slices) -> budget
- * update.
+ * update. vf_engine_frame_complete (offline movies) plans until every wanted
+ * tile is resident, waiting for the loads between plans, and renders at
+ * ladder step 0 (plan_complete).
  *
  * Resident mode (vf_pack_desc.resident, default auto): when the pack's
  * finest level fits the ring next to the pinned top level and is at most

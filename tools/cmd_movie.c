@@ -341,7 +341,8 @@ int cmd_movie(int argc, char **argv)
         printf("threads: %d\n", o.threads);
         printf("path: %s\n", ti.resident ? "resident-sweep" : "streamed");
         printf("render_s: %.3f\n", wall_s);
-        printf("frame_ms: %.3f\n", frames > 0 ? 1e3 * own_s / (double)(f1 - f0 ? f1 - f0 : 1) : 0);
+        long mine = f1 - f0 > 0 ? f1 - f0 : 1; /* rank 0's frames */
+        printf("frame_ms: %.3f\n", 1e3 * own_s / (double)mine);
         printf("slowest_ms: %.3f\n", slowest);
     }
 done:
