@@ -41,6 +41,17 @@ ALL_CFLAGS += -DVF_HAVE_GDAL $(patsubst -I%,-isystem %,$(shell pkg-config --cfla
 LDLIBS  += $(shell pkg-config --libs gdal)
 endif
 
+# Open MPI (optional): tools/mpi_job.c is compiled with it (VF_HAVE_MPI) where
+# `pkg-config ompi-c` or `mpicc` is found; MPI=0 builds without. The binary
+# only initialises MPI under mpirun (docs/scale-out.md).
+MPI ?= $(shell (pkg-config --exists ompi-c || command -v mpicc) >/dev/null 2>&1 && echo 1 || echo 0)
+ifeq ($(MPI),1)
+MPI_CFLAGS := $(shell pkg-config --cflags ompi-c 2>/dev/null || mpicc --showme:compile 2>/dev/null)
+MPI_LIBS   := $(shell pkg-config --libs ompi-c 2>/dev/null || mpicc --showme:link 2>/dev/null)
+$(BUILD)/obj/tools/mpi_job.o: PKG_CFLAGS += $(patsubst -I%,-isystem %,$(MPI_CFLAGS)) -DVF_HAVE_MPI
+LDLIBS  += $(MPI_LIBS)
+endif
+
 ENGINE_SRC   := $(wildcard engine/*.c)
 PLATFORM_SRC := $(wildcard platform/*.c)
 TOOL_SRC     := $(wildcard tools/*.c)

@@ -36,6 +36,10 @@ void plat_file_unmap(plat_file *f);
  * FIFO) is written in place. */
 vf_status plat_write_atomic(const char *path, const void *buf, size_t len, vf_err *e);
 
+/* Removes PATH.tmp.PID files beside path whose writer process no longer
+ * runs (a killed plat_write_atomic, pack or movie); a live writer's stay. */
+void plat_remove_stale_tmp(const char *path);
+
 /* Positioned read of len bytes at offset (short reads are VF_ERR_IO). */
 vf_status plat_read_at(int fd, uint64_t offset, void *buf, size_t len, vf_err *e);
 

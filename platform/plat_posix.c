@@ -119,7 +119,7 @@ static int write_fd_all(int fd, const uint8_t *p, size_t left)
 
 /* Removes PATH.tmp.PID files left by writers that were killed (their PID
  * no longer runs), so a rerun to the same output cleans up after them. */
-static void remove_stale_tmp(const char *path)
+void plat_remove_stale_tmp(const char *path)
 {
     char dir[PATH_MAX];
     const char *slash = strrchr(path, '/');
@@ -178,7 +178,7 @@ vf_status plat_write_atomic(const char *path, const void *buf, size_t len, vf_er
             return err_set(e, VF_ERR_IO, "%s: %s", is_stdout ? "stdout" : path, strerror(en));
         return VF_OK;
     }
-    remove_stale_tmp(path);
+    plat_remove_stale_tmp(path);
     char tmp[PATH_MAX];
     int n = snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid());
     if (n < 0 || (size_t)n >= sizeof tmp)

@@ -580,7 +580,7 @@ START_TEST(stale_temporaries_are_removed)
     unlink(live);
     char pack[128], ptmp[160];
     snprintf(pack, sizeof pack, "%s/t.vfp", dir);
-    snprintf(ptmp, sizeof ptmp, "%s.tmp", pack);
+    snprintf(ptmp, sizeof ptmp, "%s.tmp.%ld", pack, (long)dead); /* a killed pack's */
     f = fopen(ptmp, "w");
     ck_assert_ptr_nonnull(f);
     fputs("half a pack", f);

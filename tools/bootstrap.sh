@@ -21,18 +21,21 @@ have_pc libpng || need="$need libpng-dev"
     need="$need libclang-rt-14-dev"
 have_cmd Xvfb || need="$need xvfb"
 # Optional: GDAL input (GeoTIFF, COG, VRT, ...) and the GDAL tools that
-# tests/test_gdal.c runs. Installed as root; without them vfly builds with
-# its native readers only.
+# tests/test_gdal.c runs; Open MPI for `mpirun -np N vfly movie|pack`
+# (docs/scale-out.md). Installed as root; without them vfly builds with its
+# native readers and without MPI.
 opt=""
 have_pc gdal || opt="$opt libgdal-dev"
 have_cmd gdal_translate || opt="$opt gdal-bin"
+have_pc ompi-c || opt="$opt libopenmpi-dev"
+have_cmd mpirun || opt="$opt openmpi-bin"
 
 if [ -z "$need$opt" ]; then
     [ $quiet -eq 1 ] || echo "bootstrap: everything is installed"
     exit 0
 fi
 if [ -z "$need" ] && ! { [ "$(id -u)" = "0" ] && have_cmd apt-get; }; then
-    [ $quiet -eq 1 ] || echo "bootstrap: optional, for GDAL input: sudo apt-get install$opt"
+    [ $quiet -eq 1 ] || echo "bootstrap: optional, for GDAL input and MPI: sudo apt-get install$opt"
     exit 0
 fi
 need="$need$opt"

@@ -29,11 +29,13 @@ int cmd_voxelize(int argc, char **argv);
 int cmd_render(int argc, char **argv);
 int cmd_pack(int argc, char **argv);
 int cmd_fly(int argc, char **argv);
+int cmd_movie(int argc, char **argv);
 
 const cli_command cli_commands[] = {
     {"version", cmd_version, "print the version"},
     {"pack", cmd_pack, "build a streamable terrain pack (.vfp): tiles at every LOD + index"},
     {"fly", cmd_fly, "fixed-rate flythrough: streaming, frame budget, window or --dump"},
+    {"movie", cmd_movie, "offline movie: every frame complete (Y4M or PNG frames; mpirun splits frames)"},
     {"info", cmd_info, "describe a terrain file: size, type, statistics, georeference"},
     {"probe", cmd_probe, "print samples at COL ROW points of a terrain file"},
     {"format", cmd_format, "split terrain into elev/r/g/b SGI RGB components"},
@@ -270,6 +272,12 @@ const char *cli_find_resource(const char *rel, char *buf, size_t cap)
     if (snprintf(buf, cap, "%s", rel) < (int)cap && readable(buf))
         return buf;
     return NULL;
+}
+
+const char *cli_bundled(const char *rel, char *buf)
+{
+    const char *p = cli_find_resource(rel, buf, PATH_MAX);
+    return p ? p : rel;
 }
 
 size_t cli_arena_default_bytes(void)

@@ -91,6 +91,10 @@ int cli_parse_vec3(const char *s, double out[3]);
  * and returns buf, or NULL when no candidate is readable. */
 const char *cli_find_resource(const char *rel, char *buf, size_t cap);
 
+/* The bundled file rel (an "assets/..." path) wherever it is installed, in
+ * buf (PATH_MAX bytes); rel itself when none is found, so the error names it. */
+const char *cli_bundled(const char *rel, char *buf);
+
 /* Starts a tool arena of `bytes` (reserved lazily by the platform: pages
  * are only committed when touched, so generous sizes cost nothing).
  * Returns 0, or prints "vfly: cannot reserve ..." and returns 1. */

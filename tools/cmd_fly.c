@@ -244,14 +244,6 @@ static int parse(int argc, char **argv, opts *o)
     return 0;
 }
 
-/* The bundled file rel (an "assets/..." path) wherever it is installed;
- * rel itself when none is found, so the error names it. */
-static const char *bundled(const char *rel, char buf[PATH_MAX])
-{
-    const char *p = cli_find_resource(rel, buf, PATH_MAX);
-    return p ? p : rel;
-}
-
 /* Free-flight camera for the window once the user takes over. */
 typedef struct freecam {
     double eye[3], yaw, pitch, roll;
@@ -282,8 +274,8 @@ int cmd_fly(int argc, char **argv)
     /* the bundled terrain and path: beside the executable, in the install
      * prefix or in the working directory (cli_find_resource) */
     char def_elev[PATH_MAX], def_color[PATH_MAX], def_path[PATH_MAX];
-    const char *input = o.input ? o.input : bundled(DEFAULT_ELEV, def_elev);
-    const char *color = o.color ? o.color : (o.input ? NULL : bundled(DEFAULT_COLOR, def_color));
+    const char *input = o.input ? o.input : cli_bundled(DEFAULT_ELEV, def_elev);
+    const char *color = o.color ? o.color : (o.input ? NULL : cli_bundled(DEFAULT_COLOR, def_color));
     fd_src fsrc = {-1};
     packer_mem msrc = {0};
     vf_pack_desc pd = {.loaders = o.loaders, .loader_priority = o.loader_prio,
@@ -334,7 +326,7 @@ int cmd_fly(int argc, char **argv)
     vf_terrain_info ti;
     vf_engine_terrain(eng, &ti);
     /* the camera path */
-    const char *path_name = o.path ? o.path : bundled(DEFAULT_PATH, def_path);
+    const char *path_name = o.path ? o.path : cli_bundled(DEFAULT_PATH, def_path);
     plat_file pf;
     path cp;
     if (plat_file_map(path_name, &pf, &e) != VF_OK) {

@@ -5,8 +5,11 @@
  * input is not a native format, every input goes through GDAL instead (one
  * in-memory VRT for several) and is read by windows per tile
  * (tools/source.c), never decoded whole. The pack
- * is written to FILE.vfp.tmp with positioned writes and renamed into place
- * when complete, so an interrupted build never leaves a pack behind. */
+ * is written to FILE.vfp.tmp.PID with positioned writes and renamed into
+ * place when complete, so an interrupted build never leaves a pack behind
+ * (a device such as /dev/null is written in place). The tiles are shared
+ * over --threads (packer_build_split) and, under mpirun, over the ranks,
+ * which write their tiles with MPI-IO. */
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
@@ -20,6 +23,7 @@
 #include "cli.h"
 #include "georef.h"
 #include "load.h"
+#include "mpi_job.h"
 #include "packer.h"
 #include "source.h"
 
@@ -30,23 +34,6 @@ int cmd_pack(int argc, char **argv);
 #define USAGE                                                                                      \
     "usage: vfly pack INPUT... [--color FILE (default: none)] [--tile N (default: 128)] "          \
     "[--splat SIGMA (default: 1)] [--threads N (default: every CPU)] --out FILE.vfp"
-
-static vf_status fd_write(void *user, uint64_t off, const void *buf, size_t len, vf_err *e)
-{
-    int fd = *(int *)user;
-    const uint8_t *p = buf;
-    while (len) {
-        ssize_t n = pwrite(fd, p, len, (off_t)off);
-        if (n < 0 && errno == EINTR)
-            continue;
-        if (n <= 0)
-            return err_set(e, VF_ERR_IO, "write failed: %s", n < 0 ? strerror(errno) : "disk full");
-        p += n;
-        len -= (size_t)n;
-        off += (uint64_t)n;
-    }
-    return VF_OK;
-}
 
 /* Places georeferenced cells into one raster (posts on a common lattice). */
 static int mosaic(raster *in, int n, const char **names, arena *a, raster *out)
@@ -104,6 +91,7 @@ int cmd_pack(int argc, char **argv)
     int n = 0;
     uint32_t tile = 128;
     double sigma = PACK_DEFAULT_SIGMA;
+    int workers = cli_default_workers(); /* threads in all = workers + the caller */
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--out") && i + 1 < argc) {
             out = argv[++i];
@@ -124,7 +112,6 @@ int cmd_pack(int argc, char **argv)
                                        "pack: --splat expects a sigma in 0..%g voxels, got '%s'",
                                        PACK_MAX_SIGMA, argv[i]);
         } else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
-            int workers; /* packing is single threaded; accepted for the contract */
             if (cli_threads_opt("pack", USAGE, argv[++i], &workers))
                 return 2;
         } else if (argv[i][0] == '-' && argv[i][1]) {
@@ -155,9 +142,12 @@ int cmd_pack(int argc, char **argv)
         gdal |= !load_is_native(names[i], NULL);
     if (color && n > 1 && !gdal)
         return cli_usage_error(USAGE, "pack: --color goes with a single input");
+    mpi_job job; /* under mpirun: the ranks share the tiles (tools/mpi_job.h) */
+    if (mpi_job_begin(&job, "pack"))
+        return 1;
     arena a;
     if (cli_arena_init(&a, cli_arena_default_bytes(), "pack"))
-        return 1;
+        return mpi_job_fail(&job, NULL, 1);
     raster in[MAX_INPUTS], elev, col;
     memset(&elev, 0, sizeof elev);
     vf_err e;
@@ -190,39 +180,42 @@ int cmd_pack(int argc, char **argv)
         if (!gdal && packer_raster_prepare(&src, &pi, &elev, color ? &col : NULL, &a, &e) != VF_OK)
             rc = cli_fail("%s: %s", names[0], e.msg);
     }
-    char tmp[4200];
-    snprintf(tmp, sizeof tmp, "%s.tmp", out);
-    int fd = -1;
-    /* a device (/dev/null) is written in place: there is no file to replace */
-    struct stat ost;
-    int in_place = stat(out, &ost) == 0 && S_ISCHR(ost.st_mode);
-    if (!rc && in_place) {
-        fd = open(out, O_WRONLY | O_CLOEXEC);
-        if (fd < 0)
-            rc = cli_fail("%s: %s", out, strerror(errno));
-        snprintf(tmp, sizeof tmp, "%s", out);
-    } else if (!rc) {
-        fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-        if (fd < 0)
-            rc = cli_fail("%s: %s", out, strerror(errno));
+    mpi_out mo;
+    int opened = 0;
+    if (!rc) {
+        if (mpi_out_open(&job, &mo, out, &e) != VF_OK)
+            rc = cli_fail_err(&e);
+        else
+            opened = 1;
     }
     if (!rc) {
-        vf_status s = gdal ? packer_build(&pi, source_tile, &gsrc, fd_write, &fd, &a, 1, &e)
-                           : packer_build(&pi, packer_raster_tile, &src, fd_write, &fd, &a, 1, &e);
+        packer_split sp = {.threads = workers + 1, .rank = job.rank, .ranks = job.size,
+                           .combine = job.size > 1 ? mpi_job_minmax : NULL, .user = &job};
+        vf_status s = gdal ? packer_build_split(&pi, source_tile, &gsrc, mpi_out_write_at, &mo,
+                                                &a, 1, &sp, &e)
+                           : packer_build_split(&pi, packer_raster_tile, &src, mpi_out_write_at,
+                                                &mo, &a, 1, &sp, &e);
         int src_bad = gdal && source_status(&gsrc, &e) != VF_OK; /* "INPUT: reason" */
         if (src_bad)
             s = e.code;
-        if (s == VF_OK && !in_place && fsync(fd) != 0)
-            s = err_set(&e, VF_ERR_IO, "fsync: %s", strerror(errno));
-        if (close(fd) != 0 && s == VF_OK)
-            s = err_set(&e, VF_ERR_IO, "close: %s", strerror(errno));
-        if (s == VF_OK && !in_place && rename(tmp, out) != 0)
-            s = err_set(&e, VF_ERR_IO, "rename: %s", strerror(errno));
         if (s != VF_OK) {
-            if (!in_place)
-                unlink(tmp);
             rc = src_bad ? cli_fail_err(&e) : cli_fail("%s: %s", out, e.msg);
+        } else {
+            opened = 0;
+            if (mpi_out_close(&mo, 1, &e) != VF_OK)
+                rc = cli_fail_err(&e);
         }
+    }
+    if (rc && opened && !job.active)
+        mpi_out_close(&mo, 0, &e); /* removes the temporary file */
+    if (rc) /* under mpirun: removes it and ends every rank */
+        mpi_job_fail(&job, opened ? mo.tmp : NULL, rc);
+    if (job.rank != 0) { /* rank 0 reports */
+        if (gdal)
+            source_close(&gsrc);
+        cli_arena_release(&a);
+        mpi_job_end(&job);
+        return rc;
     }
     if (!rc)
         printf("pack: %s\nwidth: %u\nheight: %u\ntile: %u\nlevels: %u\ntiles: %u\n"
@@ -233,5 +226,6 @@ int cmd_pack(int argc, char **argv)
     if (gdal)
         source_close(&gsrc);
     cli_arena_release(&a);
+    mpi_job_end(&job);
     return rc;
 }
