@@ -16,6 +16,7 @@ struct vf_engine {
     pool *pool;
     vf_err err;   /* last failure, read by vf_engine_error */
     struct fly_state *fly; /* streamed terrain + frame loop (frame.c); NULL until a pack */
+    struct media_set *media; /* media volumes + instances (media.c); NULL until the first */
 };
 
 /* frame.c: stops the loaders of a loaded pack (called by vf_engine_destroy). */
@@ -27,6 +28,16 @@ void frame_shutdown(vf_engine *e);
  * xmap holds fb->width entries, hrows pool_width(p) * 2 * fb->width * 3. */
 void frame_upscale(const uint8_t *lo, int lw, int lh, const vf_framebuffer *fb, uint32_t *xmap,
                    uint16_t *hrows, pool *p);
+
+/* frame.c, for tests: the resident level's scene (NULL when not resident)
+ * and the camera set last (cam may be NULL). */
+struct scene;
+struct camera;
+const struct scene *frame_resident_scene(const vf_engine *e, struct camera *cam);
+
+/* media.c, for tests: the live media instances (slot order); returns the count. */
+struct scene_inst;
+int media_instances(const vf_engine *e, const struct scene_inst *const **out);
 
 /* Worker threads for threads = -1: one per online core, minus the caller. */
 int engine_default_threads(void);

@@ -38,6 +38,7 @@
 #include "render.h"
 #include "render_sweep.h"
 #include "stream.h"
+#include "media.h"
 
 typedef struct fly_state {
     pack_info pi;
@@ -70,6 +71,11 @@ typedef struct fly_state {
     char why[160];         /* why resident mode was refused ("" when not tried or on) */
     double calib_ms;       /* load-time sweep time of a full max_w x max_h frame (worst view) */
     float sweep_costs[BUDGET_STEPS]; /* the sweep ladder's costs (bud.cost when resident) */
+    /* media (media.c): the ladder's first MEDIA_STEPS steps coarsen the media
+     * samples before any terrain knob (media_ladder) */
+    const float *terrain_cost;       /* bud.cost without media */
+    float media_costs[BUDGET_STEPS]; /* bud.cost while media are live */
+    double media_ms_full, terrain_ms_full; /* smoothed, scaled to step 0 */
 } fly_state;
 
 /* Arena bytes set aside (before the ring is sized) for resident mode
@@ -353,15 +359,16 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
     uint32_t need = (pi->levels > 1 ? top : 0) + n0 + 4;
     size_t reserve = (size_t)posts0 * RESIDENT_BYTES_PER_POST +
                      (size_t)n0 * RESIDENT_BYTES_PER_TILE + (64u << 10);
-    uint32_t slots = ring_slots(f, d, &sd, arena_free_bytes(a), (int)pool_width(e->pool),
+    size_t media_res = media_attach_bytes(e, 4097, f->max_w, f->max_h); /* media.c's scratch, after the ring */
+    size_t left0 = arena_free_bytes(a) > media_res ? arena_free_bytes(a) - media_res : 0;
+    uint32_t slots = ring_slots(f, d, &sd, left0, (int)pool_width(e->pool),
                                 cand || f->sweep_tiles, cand ? reserve : 0, cand ? need : 0);
     if (cand && slots < need) {
         snprintf(f->why, sizeof f->why, "%u ring slots fit, the finest level needs %u", slots,
                  need);
         cand = 0;
         sd.sweep_tiles = f->sweep_tiles = tile_grids;
-        slots = ring_slots(f, d, &sd, arena_free_bytes(a), (int)pool_width(e->pool),
-                           f->sweep_tiles, 0, 0);
+        slots = ring_slots(f, d, &sd, left0, (int)pool_width(e->pool), f->sweep_tiles, 0, 0);
     }
     sd.slots = slots;
     render_desc rd = {.max_w = f->max_w,
@@ -371,6 +378,8 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                       .sweep = cand || f->sweep_tiles};
     arena_mark frame_mem = arena_get_mark(a);
     s = render_ctx_create(a, &rd, &f->rc, er);
+    if (s == VF_OK)
+        s = media_attach(e, a, rd.max_instances, f->max_w, f->max_h, er);
     if (s != VF_OK)
         goto fail;
     f->low = arena_push(a, (size_t)f->max_w * f->max_h * 3, 64);
@@ -409,6 +418,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         sweep_cost(f->sweep_costs);
         f->bud.cost = f->sweep_costs;
     }
+    f->terrain_cost = f->bud.cost;
     /* the loads this call waited for are done: from here loaders yield to frames */
     stream_loaders_to_background(f->st);
     e->fly = f;
@@ -416,6 +426,15 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
 fail:
     arena_rewind(a, m0);
     return s;
+}
+
+const scene *frame_resident_scene(const vf_engine *e, camera *cam)
+{
+    if (!e || !e->fly || !e->fly->resident)
+        return NULL;
+    if (cam)
+        *cam = e->fly->cam;
+    return &e->fly->rscene;
 }
 
 vf_status vf_engine_terrain(const vf_engine *e, vf_terrain_info *o)
@@ -610,6 +629,58 @@ static double run_slices(fly_state *f, uint64_t t0, double budget_ms)
     }
 }
 
+/* Media on the budget ladder: while media are live, step 1 doubles the
+ * media sample spacing and step 2 also their ray spacing
+ * (render_opts.media_res; media levels 1, 2) at full terrain quality, and step s > MEDIA_STEPS is the terrain ladder's step
+ * s - MEDIA_STEPS with the media at level MEDIA_STEPS (the terrain ladder's
+ * last MEDIA_STEPS steps are then out of reach). The controller's cost
+ * model (bud.cost, media_costs) splits a frame into its terrain part (the
+ * terrain ladder's costs) and its media part, res^2 x (level 1: MEDIA_FIXED
+ * + (1 - MEDIA_FIXED) / 2, the terrain depth under the media not shrinking
+ * with the sample spacing; level 2: a quarter of that), each smoothed from the measured media pass and
+ * scaled back to step 0. */
+#define MEDIA_STEPS 2
+#define MEDIA_FIXED 0.3
+#define MEDIA_EMA 0.1
+
+static double terrain_res(const fly_state *f, int ts)
+{
+    ts = ts < 0 ? 0 : (ts >= BUDGET_STEPS ? BUDGET_STEPS - 1 : ts);
+    return f->resident || f->sweep_tiles ? sweep_ladder[ts].res_scale
+                                         : budget_knobs_at(ts).res_scale;
+}
+
+static double media_part(const fly_state *f, int ts, int level)
+{
+    double r = terrain_res(f, ts);
+    double c = level >= 1 ? MEDIA_FIXED + (1.0 - MEDIA_FIXED) / 2 : 1.0;
+    return r * r * (level >= 2 ? c / 4 : c);
+}
+
+static void media_costs_update(fly_state *f, int ts, int level, double own_ms, double media_ms)
+{
+    budget tb = f->bud;
+    tb.cost = f->terrain_cost;
+    if (own_ms > 0 && media_ms >= 0 && media_ms <= own_ms) {
+        double mf = media_ms / media_part(f, ts, level);
+        double tf = (own_ms - media_ms) / budget_step_cost(&tb, ts);
+        if (f->terrain_ms_full > 0) {
+            f->media_ms_full += MEDIA_EMA * (mf - f->media_ms_full);
+            f->terrain_ms_full += MEDIA_EMA * (tf - f->terrain_ms_full);
+        } else {
+            f->media_ms_full = mf;
+            f->terrain_ms_full = tf;
+        }
+    }
+    double M = f->media_ms_full, T = f->terrain_ms_full;
+    for (int s = 0; s < BUDGET_STEPS; s++) {
+        int lv = s < MEDIA_STEPS ? s : MEDIA_STEPS, t = s - lv;
+        double c = T + M > 0 ? (T * budget_step_cost(&tb, t) + M * media_part(f, t, lv)) / (T + M)
+                             : budget_step_cost(&tb, t);
+        f->media_costs[s] = (float)c;
+    }
+}
+
 static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget_ms,
                            vf_frame_stats *st)
 {
@@ -627,18 +698,24 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
         f->bud.budget_ms = budget_ms;
         f->bud.step = step;
     }
+    const int mlive = media_live(e) > 0;
+    if (mlive && !(f->terrain_ms_full > 0))
+        media_costs_update(f, 0, 0, 0, 0);
+    f->bud.cost = mlive ? f->media_costs : f->terrain_cost;
     if (f->resident && f->bud.frames == 0)
         f->bud.step = calibrated_step(f, fb->width, fb->height, budget_ms);
     uint64_t t0 = plat_now_ns();
     int step = f->bud.step;
-    budget_knobs k = budget_knobs_at(step);
+    const int mlevel = mlive ? (step < MEDIA_STEPS ? step : MEDIA_STEPS) : 0;
+    const int tstep = step - mlevel; /* the terrain ladder's step */
+    budget_knobs k = budget_knobs_at(tstep);
     render_opts o;
     render_opts_preset(&o, f->quality);
     o.step *= k.step_scale;
     if (f->resident || f->sweep_tiles) {
         /* swept frames: the sweep's own ladder (wider lines first, at full
          * resolution, where no upscale is paid) */
-        int si = step < 0 ? 0 : (step >= BUDGET_STEPS ? BUDGET_STEPS - 1 : step);
+        int si = tstep < 0 ? 0 : (tstep >= BUDGET_STEPS ? BUDGET_STEPS - 1 : tstep);
         const sweep_step *ss = &sweep_ladder[si];
         k.res_scale = ss->res_scale;
         float sp = (o.sweep_spacing > 0.0f ? o.sweep_spacing : 1.0f) * ss->spacing;
@@ -688,6 +765,13 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
     int direct = rw == fb->width && rh == fb->height;
     vf_status s = render_frame(f->rc, e->pool, drawn, &f->cam, &o, direct ? fb->rgb : f->low, rw,
                                rh, direct ? fb->stride : (size_t)rw * 3, &rs, &e->err);
+    /* media over the terrain, at the frame's resolution, before the upscale */
+    int media_drawn = 0;
+    float media_step = o.media_step * (float)(mlevel >= 1 ? 2 : 1);
+    int media_res = (o.media_res > 1 ? o.media_res : 1) * (mlevel >= 2 ? 2 : 1);
+    uint64_t tm = plat_now_ns();
+    if (s == VF_OK && mlive)
+        s = media_frame(e, f->rc, media_step, media_res, &media_drawn, &e->err);
     uint64_t tr1 = plat_now_ns();
     if (s == VF_OK && !direct)
         upscale(f, e->pool, rw, rh, fb);
@@ -706,6 +790,9 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
     if (f->loaders == 0)
         own += run_slices(f, t0, budget_ms);
     double ms = (double)(plat_now_ns() - t0) / 1e6;
+    double media_ms = (double)(tr1 - tm) / 1e6;
+    if (mlive)
+        media_costs_update(f, tstep, mlevel, own, media_ms);
     budget_update_split(&f->bud, own, ms);
     if (st) {
         memset(st, 0, sizeof *st);
@@ -730,6 +817,9 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
         st->arena_high = e->root.high;
         memcpy(st->last_error, ss.last_error, sizeof st->last_error);
         st->swept = rs.swept;
+        st->media = media_drawn;
+        st->media_ms = mlive ? media_ms : 0;
+        st->media_step = mlive ? media_step : 0;
     }
     return VF_OK;
 }

@@ -37,6 +37,7 @@ void render_opts_preset(render_opts *o, vf_quality q)
         o->refine = 1;
         o->normal = RENDER_NORMAL_CENTRAL;
         o->media_step = 2.0f;
+        o->media_res = 4;
         /* the sweep: lines 2.5 px apart, refined at tolerance 12: 3.2x fewer
          * instructions per 1280x720 bench frame than every 1 px line walked,
          * for -2.1 dB (2 px / 8: 2.7x, -1.4 dB; docs/rendering.md) */
@@ -49,6 +50,7 @@ void render_opts_preset(render_opts *o, vf_quality q)
         o->refine = 2;
         o->normal = RENDER_NORMAL_CENTRAL;
         o->media_step = 1.0f;
+        o->media_res = 4;
         /* the sweep: lines 1.5 px apart, refined at tolerance 8. On the
          * 1280x720 bench (bench_render's trade table, one run): 9.5 ms and
          * 38.6 dB against 17.7 ms / 39.5 dB for every 1 px line walked and
@@ -63,6 +65,7 @@ void render_opts_preset(render_opts *o, vf_quality q)
         o->refine = 4;
         o->normal = RENDER_NORMAL_CENTRAL;
         o->media_step = 0.5f;
+        o->media_res = 2;
         /* the sweep: every line walked, silhouettes re-cast (TERR1 / TERR2
          * 384x216: 43.5 / 32.0 dB against 37.8 / 30.4 without) */
         o->sweep_recast = 2;
@@ -339,6 +342,7 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
     }
     f->nvis = nv;
     rc->valid = 1;
+    rc->cam = *c;
     const render_sweep_set *set = o->sweep_set && o->sweep_set->count > 0 ? o->sweep_set : NULL;
     if ((set || (o->sweep && render_sweep_matches(o->sweep, s, o->threshold))) &&
         o->ssaa == 1 && rc->swbuf) {

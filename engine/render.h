@@ -36,6 +36,9 @@ typedef struct render_opts {
     int skip;             /* 1: empty-space skipping over the max-height pyramid */
     int ssaa;             /* N: N x N samples per pixel, 1..8 */
     float media_step;     /* media sample spacing, voxels, > 0 */
+    int media_res;        /* the fast path's media pass (render_media.h): a ray every
+                             media_res pixels across and down, blended (0, 1 = every
+                             pixel); the volume path ignores it */
     float threshold;      /* surface density, in (0, 255) */
     int packets;          /* 1: scanline packets bound where rays may start (with skip);
                              the image is bit-identical either way, only faster */

@@ -696,8 +696,8 @@ float render_iso_local(const scene_inst *si, float thr, float x, float y)
 
 /* Front-to-back emission/absorption through the media instances in list,
  * up to t_end; returns transmittance, adds emitted light into acc. */
-static float composite_media(const rframe *f, const int *list, int n, const float dw[3], float t0,
-                             float t_end, float acc[3], uint64_t *steps)
+float render_composite_media(const rframe *f, const int *list, int n, const float dw[3],
+                             float t0, float t_end, float acc[3], uint64_t *steps)
 {
     float T = 1.0f;
     for (int k = 0; k < n && T > 1.0f / 256.0f; k++) {
@@ -1017,7 +1017,7 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
                 }
                 if (media) {
                     float acc[3] = {0, 0, 0};
-                    float T = composite_media(f, list, n, d, ptn[r], t, acc, &steps);
+                    float T = render_composite_media(f, list, n, d, ptn[r], t, acc, &steps);
                     if (T < 1.0f)
                         for (int i = 0; i < 3; i++)
                             c[i] = acc[i] + T * c[i];

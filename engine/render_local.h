@@ -92,6 +92,7 @@ struct render_ctx {
     uint64_t *row_steps; /* max_h */
     uint64_t *row_miss;  /* max_h */
     int valid;         /* a frame has been set up */
+    camera cam;        /* its camera (the media pass, render_media.c) */
     uint32_t *swbuf;   /* sweep samples (render_desc.sweep), swcap entries */
     size_t swcap;
     uint32_t *swline;  /* per worker swline_n entries: one row's samples in line order */
@@ -185,6 +186,15 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker);
  * the instance index and voxel-space point of the hit. */
 float render_cast_opaque(const rframe *f, const int *list, int n, const float d[3], float t0,
                          float t1, int *hit_inst, float hit_p[3], uint64_t *steps);
+
+/* Front-to-back emission/absorption along unit world direction dw through
+ * the media instances f->vis[list[0..n)] (each in list order, skipping
+ * non-media), from t0 up to t_end (world metres), stopping once the
+ * transmittance is below 1/256: returns the transmittance and adds the
+ * emitted light (linear RGB) into acc. The volume path's media model
+ * (render_cast.c), shared by the fast path's media pass (render_media.c). */
+float render_composite_media(const rframe *f, const int *list, int n, const float dw[3],
+                             float t0, float t_end, float acc[3], uint64_t *steps);
 
 /* The lit colour (linear RGB, no fog) of terrain/object instance si at
  * voxel-space point p under unit sun direction sun: the volume path's

@@ -559,6 +559,16 @@ vf_status scene_parse(const char *text, size_t len, arena *a, scene_file *out, v
             out->has_sun = 1;
             out->sun_az = az;
             out->sun_el = el;
+        } else if (tok_is(tk[0], "flight")) {
+            /* the terrain `vfly fly` streams for this scene (render ignores it) */
+            if (nt < 2 || nt > 3)
+                return err_set(e, VF_ERR_FORMAT,
+                               "line %d: flight wants TERRAIN [COLOR] (a DEM or a .vfp pack)",
+                               line);
+            out->flight = dup_tok(a, tk[1]);
+            out->flight_color = nt == 3 ? dup_tok(a, tk[2]) : NULL;
+            if (!out->flight || (nt == 3 && !out->flight_color))
+                return err_set(e, VF_ERR_NOMEM, "line %d: %s", line, a->error);
         } else if (tok_is(tk[0], "fog")) {
             double f;
             if (nt != 2 || parse_nums(tk[1], &f, 1) || f < 0)

@@ -140,6 +140,9 @@ typedef struct scene_file {
     int has_sun;
     double sun_az, sun_el;
     double fog;
+    const char *flight;       /* `flight TERRAIN [COLOR]`: what `vfly fly` streams under
+                                 the scene's media (as written; NULL when absent) */
+    const char *flight_color;
 } scene_file;
 
 /* Parses a scene file held in [text, text + len) (need not be

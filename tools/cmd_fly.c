@@ -24,6 +24,7 @@
 #include "alloc_count.h"
 #include "arena.h"
 #include "cli.h"
+#include "fly_media.h"
 #include "load.h"
 #include "packer.h"
 #include "path.h"
@@ -40,6 +41,8 @@ int cmd_fly(int argc, char **argv);
 #define DEFAULT_ELEV "assets/jacksboro_elev_403x344_s16le.raw"
 #define DEFAULT_COLOR "assets/jacksboro_color_403x344_rgb_planar.raw"
 #define DEFAULT_PATH "assets/default.path"
+/* the default flight's scene: the bundled terrain (its `flight` line) and clouds on the path */
+#define DEFAULT_SCENE "assets/clouds/flight.scene"
 
 #define USAGE                                                                                      \
     "usage: vfly fly [INPUT] [--color FILE] [--path FILE] [--size WxH] [--fps HZ] [--frames N] "   \
@@ -47,7 +50,7 @@ int cmd_fly(int argc, char **argv);
     "[--stats FILE.csv] [--png FILE] [--arena-mb MB] [--threads N] [--loaders N] "                 \
     "[--quality fast|balanced|high|reference] [--tile N] [--fov DEG] [--coherent on|off] "         \
     "[--resident auto|off] [--tile-sweep on|off] [--loader-priority background|normal] "           \
-    "[--loader-gate on|off] [--pin on|off]"
+    "[--loader-gate on|off] [--pin on|off] [--media FILE.slc@X,Y,Z[,SCALE]]..."
 
 typedef struct fd_src {
     int fd;
@@ -92,6 +95,8 @@ typedef struct opts {
     vf_quality quality;
 } opts;
 
+static fly_media fly_med; /* --media and a scene INPUT's media (fly_media.h) */
+
 /* *out = va for the word a, vb for b; -1 (*out untouched) for anything else. */
 static int two_way(const char *v, const char *a, int va, const char *b, int vb, int *out)
 {
@@ -107,6 +112,7 @@ static int two_way(const char *v, const char *a, int va, const char *b, int vb, 
 static int parse(int argc, char **argv, opts *o)
 {
     memset(o, 0, sizeof *o);
+    memset(&fly_med, 0, sizeof fly_med);
     o->w = 1280;
     o->h = 720;
     o->fps = 60;
@@ -209,6 +215,9 @@ static int parse(int argc, char **argv, opts *o)
             o->stats = v;
         } else if (!strcmp(a, "--png")) {
             o->png = v;
+        } else if (!strcmp(a, "--media")) {
+            if (fly_media_arg(&fly_med, v))
+                return 2;
         } else {
             return cli_fail("fly: unknown option '%s'", a) + 1;
         }
@@ -238,6 +247,16 @@ int cmd_fly(int argc, char **argv)
     err_clear(&e);
     const char *input = o.input ? o.input : DEFAULT_ELEV;
     const char *color = o.color ? o.color : (o.input ? NULL : DEFAULT_COLOR);
+    /* a scene (the default flight's, or INPUT): its `flight` terrain, its media */
+    const char *scene_in = o.input ? o.input : DEFAULT_SCENE;
+    if ((o.input || !o.color) && fly_media_is_scene(scene_in)) {
+        if (fly_media_scene(&fly_med, scene_in, &ta)) {
+            cli_arena_release(&ta);
+            return 1;
+        }
+        input = fly_med.terrain;
+        color = o.color ? o.color : fly_med.color;
+    }
     fd_src fsrc = {-1};
     packer_mem msrc = {0};
     vf_pack_desc pd = {.loaders = o.loaders, .loader_priority = o.loader_prio,
@@ -272,7 +291,8 @@ int cmd_fly(int argc, char **argv)
     void *mem = plat_mem_reserve(mem_bytes);
     vf_engine *eng = NULL;
     vf_config cfg = {.memory = mem, .memory_size = mem_bytes, .threads = o.threads,
-                     .quality = o.quality, .pin_threads = o.pin};
+                     .quality = o.quality, .pin_threads = o.pin,
+                     .max_media = fly_med.count > 16 ? fly_med.count : 0};
     vf_status s = mem ? vf_engine_create(&cfg, &eng) : VF_ERR_NOMEM;
     if (s != VF_OK) {
         rc = cli_fail("fly: cannot create the engine: %s", vf_status_str(s));
@@ -280,8 +300,16 @@ int cmd_fly(int argc, char **argv)
     }
     if (o.pin) /* the worker took CPU slots 1.., this thread renders on slot 0 */
         plat_thread_pin_self(0);
+    if (fly_media_volumes(&fly_med, eng, &ta)) {
+        rc = 1;
+        goto done;
+    }
     if (vf_engine_load_pack(eng, &pd) != VF_OK) {
         rc = cli_fail("%s: %s", input, vf_engine_error(eng));
+        goto done;
+    }
+    if (fly_media_add(&fly_med, eng)) {
+        rc = 1;
         goto done;
     }
     vf_terrain_info ti;
@@ -468,6 +496,7 @@ int cmd_fly(int argc, char **argv)
         if (!ti.resident && ti.resident_why[0])
             printf("resident_refused: %s\n", ti.resident_why);
         printf("swept_frames: %llu\n", (unsigned long long)swept_frames);
+        printf("media: %d\n", st.media);
         if (keep && save_image(o.png, keep, o.w, o.h, 3, &e) != VF_OK)
             rc = cli_fail_err(&e);
     }

@@ -62,6 +62,8 @@ typedef struct vf_config {
                            thread that calls vf_engine_frame, which the host pins
                            itself (docs/embedding.md); 0 = default: the OS places
                            the workers. Best effort: a refused pin is not an error */
+    int max_media;      /* media volumes and media instances (vf_engine_media_*), each;
+                           0 = 16 */
 } vf_config;
 
 typedef struct vf_engine vf_engine;
@@ -182,6 +184,9 @@ typedef struct vf_frame_stats {
     char last_error[160];   /* last tile load failure, "" when none */
     int swept;              /* 1: rendered by the terrain line sweep (resident mode),
                                0: by the per-pixel ray path */
+    int media;              /* media instances drawn (with pixels in the frame) */
+    double media_ms;        /* of render_ms: the media pass */
+    float media_step;       /* media sample spacing used, voxels (the budget's media knob) */
 } vf_frame_stats;
 
 /* Renders one frame into fb within budget_ms (> 0; the controller trades
@@ -190,6 +195,46 @@ typedef struct vf_frame_stats {
  * be NULL. Call from the engine's thread. */
 vf_status vf_engine_frame(vf_engine *e, const vf_framebuffer *fb, double budget_ms,
                           vf_frame_stats *st);
+
+/* ---- media: clouds, smoke, fog volumes in the flight (engine/media.c) --- */
+
+/* A density grid: nx * ny * nz bytes, x fastest, then y, then z (an SLC
+ * file's order), density 0..255. */
+typedef struct vf_media_grid {
+    const uint8_t *density;
+    int nx, ny, nz;
+    double spacing[3]; /* metres per voxel; 0 = 1 */
+} vf_media_grid;
+
+/* Registers a grid as a media volume: copies it into the arena and builds
+ * its bounds; *volume is its number (0, 1, ...) for vf_media_desc. Call
+ * before vf_engine_load_pack (the tile ring takes the arena left after it);
+ * at most vf_config.max_media volumes. Allocates from the arena: setup
+ * only, not between frames. */
+vf_status vf_engine_media_volume(vf_engine *e, const vf_media_grid *g, int *volume);
+
+/* A placed media instance: volume-space point p (voxels) is at
+ * world = translate + R * (scale * spacing * p), R = Rz Ry Rx. */
+typedef struct vf_media_desc {
+    int volume;          /* from vf_engine_media_volume */
+    double translate[3]; /* world position of the volume's minimum corner, metres */
+    double scale[3];     /* multiplies the spacing; 0 = 1 */
+    double rotate[3];    /* degrees about X, then Y, then Z */
+    float albedo[3];     /* all 0 = 1, 1, 1 */
+    float sigma;         /* extinction per metre at density 255; 0 = 0.01 */
+} vf_media_desc;
+
+typedef uint32_t vf_media_id; /* never 0 for a live instance */
+
+/* Adds, moves and removes media instances between frames (at most
+ * vf_config.max_media at once). They allocate nothing: the table is fixed.
+ * A frame composites every live instance over the terrain (front to back,
+ * up to the terrain's depth; vf_frame_stats.media counts those drawn).
+ * VF_ERR_NOMEM when the table is full, VF_ERR_NOT_FOUND for a stale or
+ * unknown id, VF_ERR_INVALID for a bad desc or before vf_engine_load_pack. */
+vf_status vf_engine_media_add(vf_engine *e, const vf_media_desc *d, vf_media_id *id);
+vf_status vf_engine_media_move(vf_engine *e, vf_media_id id, const double translate[3]);
+vf_status vf_engine_media_remove(vf_engine *e, vf_media_id id);
 
 #ifdef __cplusplus
 }

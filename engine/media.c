@@ -1,0 +1,292 @@
+/* media — the embedding API's media volumes and instances (vfly.h,
+ * "media") and their frame hook (media_frame, called by frame.c).
+ *
+ * The first media call carves, from the engine arena, a fixed table of
+ * vf_config.max_media volumes (each copied to an RGBA volume with its
+ * empty-space pyramid, built once as a scene instance: the "prototype") and
+ * as many instance slots. vf_engine_load_pack adds the renderer's media
+ * scratch (media_attach) once it knows the frame's instance capacity.
+ * Adding an instance copies its volume's prototype and recomputes the
+ * placement (the scene's transform: translate + R * scale * spacing);
+ * moving shifts the translation and the world box; removing frees the slot
+ * (its generation counts up, so stale ids are refused). None of them
+ * allocates. The live instances are kept as a list of pointers in slot
+ * order (what render_media_run takes). */
+#include <math.h>
+#include <string.h>
+
+#include "engine_internal.h"
+#include "fmt_slc.h"
+#include "media.h"
+#include "render_media.h"
+#include "scene.h"
+
+#define MEDIA_DEFAULT_CAP 16
+#define MEDIA_SLOT_BITS 16
+
+typedef struct media_set {
+    int cap;
+    int nvol;
+    volume *vols;        /* cap */
+    scene protos;        /* cap instances: volume k's prototype is protos.inst[k] */
+    scene_inst *inst;    /* cap slots */
+    uint16_t *gen;       /* cap: claims of each slot */
+    uint8_t *used;       /* cap */
+    const scene_inst **live; /* cap: the live instances in slot order */
+    int nlive;
+    render_media *rm;    /* media_attach's */
+} media_set;
+
+static vf_status media_init(vf_engine *e)
+{
+    if (e->media)
+        return VF_OK;
+    arena *a = &e->root;
+    arena_mark m = arena_get_mark(a);
+    int cap = e->cfg.max_media > 0 ? e->cfg.max_media : MEDIA_DEFAULT_CAP;
+    if (cap > (1 << MEDIA_SLOT_BITS) - 1)
+        return err_set(&e->err, VF_ERR_INVALID, "media: max_media %d (at most %d)", cap,
+                       (1 << MEDIA_SLOT_BITS) - 1);
+    media_set *ms = arena_push_zero(a, sizeof *ms, 64);
+    vf_status s = ms ? VF_OK : VF_ERR_NOMEM;
+    if (s == VF_OK) {
+        ms->vols = arena_push_zero(a, (size_t)cap * sizeof(volume), 64);
+        ms->inst = arena_push_zero(a, (size_t)cap * sizeof(scene_inst), 64);
+        ms->gen = arena_push_zero(a, (size_t)cap * sizeof(uint16_t), 64);
+        ms->used = arena_push_zero(a, (size_t)cap, 64);
+        ms->live = arena_push_zero(a, (size_t)cap * sizeof(*ms->live), 64);
+        if (!ms->vols || !ms->inst || !ms->gen || !ms->used || !ms->live)
+            s = VF_ERR_NOMEM;
+    }
+    if (s == VF_OK)
+        s = scene_init(&ms->protos, a, cap, &e->err);
+    if (s != VF_OK) {
+        arena_rewind(a, m);
+        return err_set(&e->err, VF_ERR_NOMEM, "media: table for %d: %s", cap, a->error);
+    }
+    ms->cap = cap;
+    e->media = ms;
+    return VF_OK;
+}
+
+vf_status vf_engine_media_volume(vf_engine *e, const vf_media_grid *g, int *volume_out)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!g || !g->density || !volume_out || g->nx < 1 || g->ny < 1 || g->nz < 1 ||
+        g->nx > VOLUME_MAX_SIDE || g->ny > VOLUME_MAX_SIDE || g->nz > VOLUME_MAX_SIDE)
+        return err_set(&e->err, VF_ERR_INVALID, "media volume: a density grid of 1..%d a side",
+                       VOLUME_MAX_SIDE);
+    for (int i = 0; i < 3; i++)
+        if (!isfinite(g->spacing[i]) || g->spacing[i] < 0)
+            return err_set(&e->err, VF_ERR_INVALID, "media volume: spacing must be >= 0");
+    vf_status s = media_init(e);
+    if (s != VF_OK)
+        return s;
+    media_set *ms = e->media;
+    if (ms->nvol >= ms->cap)
+        return err_set(&e->err, VF_ERR_NOMEM, "media volume: all %d volumes are used", ms->cap);
+    arena *a = &e->root;
+    arena_mark m = arena_get_mark(a);
+    vol8 v8 = {.nx = g->nx, .ny = g->ny, .nz = g->nz, .channels = 1,
+               .data = (uint8_t *)(uintptr_t)g->density};
+    for (int i = 0; i < 3; i++)
+        v8.spacing[i] = (float)g->spacing[i];
+    volume *v = &ms->vols[ms->nvol];
+    s = scene_volume_from_slc(a, &v8, NULL, v, &e->err);
+    if (s == VF_OK) {
+        scene_inst_desc d = {.name = "media", .kind = SCENE_MEDIA, .vol = v, .surface_accel = -1};
+        s = scene_add(&ms->protos, &d, &e->err);
+    }
+    if (s != VF_OK) {
+        arena_rewind(a, m);
+        return s;
+    }
+    *volume_out = ms->nvol++;
+    return VF_OK;
+}
+
+static void media_relist(media_set *ms)
+{
+    ms->nlive = 0;
+    for (int k = 0; k < ms->cap; k++)
+        if (ms->used[k])
+            ms->live[ms->nlive++] = &ms->inst[k];
+}
+
+static void mat_mul(const double a[9], const double b[9], double out[9])
+{
+    double r[9];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            r[i * 3 + j] = a[i * 3] * b[j] + a[i * 3 + 1] * b[3 + j] + a[i * 3 + 2] * b[6 + j];
+    memcpy(out, r, sizeof r);
+}
+
+/* The world box of in from its transform and translation. */
+static void media_box(scene_inst *in)
+{
+    const volume *v = in->vol;
+    for (int i = 0; i < 3; i++) {
+        in->lo[i] = INFINITY;
+        in->hi[i] = -INFINITY;
+    }
+    for (int c = 0; c < 8; c++) {
+        double p[3] = {(c & 1) ? v->nx : 0, (c & 2) ? v->ny : 0, (c & 4) ? v->nz : 0};
+        for (int i = 0; i < 3; i++) {
+            double w = in->translate[i] + in->to_world[i * 3] * p[0] +
+                       in->to_world[i * 3 + 1] * p[1] + in->to_world[i * 3 + 2] * p[2];
+            in->lo[i] = fmin(in->lo[i], w);
+            in->hi[i] = fmax(in->hi[i], w);
+        }
+    }
+}
+
+/* in = the prototype placed as d says (scene_add's transform). */
+static vf_status media_place(const media_set *ms, const vf_media_desc *d, scene_inst *in,
+                             vf_err *e)
+{
+    const scene_inst *pr = &ms->protos.inst[d->volume];
+    const volume *v = pr->vol;
+    double sc[3];
+    int ok = 1;
+    for (int i = 0; i < 3; i++) {
+        sc[i] = (d->scale[i] == 0 ? 1.0 : d->scale[i]) * (double)v->spacing[i];
+        ok &= isfinite(sc[i]) && sc[i] > 0 && isfinite(d->translate[i]) &&
+              isfinite(d->rotate[i]) && isfinite(d->albedo[i]) && d->albedo[i] >= 0;
+    }
+    if (!ok || !isfinite(d->sigma) || d->sigma < 0)
+        return err_set(e, VF_ERR_INVALID,
+                       "media: translate, scale, rotate, albedo and sigma must be finite "
+                       "(scale > 0, albedo and sigma >= 0)");
+    *in = *pr;
+    memcpy(in->translate, d->translate, sizeof in->translate);
+    const double PI = 3.14159265358979323846;
+    double rx = d->rotate[0] * PI / 180.0, ry = d->rotate[1] * PI / 180.0,
+           rz = d->rotate[2] * PI / 180.0;
+    double Rx[9] = {1, 0, 0, 0, cos(rx), -sin(rx), 0, sin(rx), cos(rx)};
+    double Ry[9] = {cos(ry), 0, sin(ry), 0, 1, 0, -sin(ry), 0, cos(ry)};
+    double Rz[9] = {cos(rz), -sin(rz), 0, sin(rz), cos(rz), 0, 0, 0, 1};
+    double R[9];
+    mat_mul(Ry, Rx, R);
+    mat_mul(Rz, R, R);
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            in->to_world[i * 3 + j] = R[i * 3 + j] * sc[j];
+            in->to_local[j * 3 + i] = R[i * 3 + j] / sc[j];
+        }
+    media_box(in);
+    int alb0 = d->albedo[0] == 0 && d->albedo[1] == 0 && d->albedo[2] == 0;
+    for (int i = 0; i < 3; i++)
+        in->albedo[i] = alb0 ? 1.0f : d->albedo[i];
+    in->sigma = d->sigma == 0 ? SCENE_DEFAULT_SIGMA : d->sigma;
+    return VF_OK;
+}
+
+static int media_slot(const media_set *ms, vf_media_id id)
+{
+    int k = (int)(id & ((1u << MEDIA_SLOT_BITS) - 1)) - 1;
+    if (!ms || k < 0 || k >= ms->cap || !ms->used[k] || ms->gen[k] != (id >> MEDIA_SLOT_BITS))
+        return -1;
+    return k;
+}
+
+vf_status vf_engine_media_add(vf_engine *e, const vf_media_desc *d, vf_media_id *id)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    media_set *ms = e->media;
+    if (!d || !id)
+        return err_set(&e->err, VF_ERR_INVALID, "media add: a desc and an id are required");
+    if (!ms || !ms->rm)
+        return err_set(&e->err, VF_ERR_INVALID,
+                       "media add: register volumes (vf_engine_media_volume) before "
+                       "vf_engine_load_pack");
+    if (d->volume < 0 || d->volume >= ms->nvol)
+        return err_set(&e->err, VF_ERR_INVALID, "media add: no volume %d (%d registered)",
+                       d->volume, ms->nvol);
+    int k = 0;
+    while (k < ms->cap && ms->used[k])
+        k++;
+    if (k == ms->cap)
+        return err_set(&e->err, VF_ERR_NOMEM, "media add: all %d instances are used", ms->cap);
+    vf_status s = media_place(ms, d, &ms->inst[k], &e->err);
+    if (s != VF_OK)
+        return s;
+    ms->used[k] = 1;
+    ms->gen[k]++;
+    *id = (vf_media_id)ms->gen[k] << MEDIA_SLOT_BITS | (vf_media_id)(k + 1);
+    media_relist(ms);
+    return VF_OK;
+}
+
+vf_status vf_engine_media_move(vf_engine *e, vf_media_id id, const double translate[3])
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    int k = media_slot(e->media, id);
+    if (k < 0)
+        return err_set(&e->err, VF_ERR_NOT_FOUND, "media move: no instance %#x", (unsigned)id);
+    if (!translate || !isfinite(translate[0]) || !isfinite(translate[1]) ||
+        !isfinite(translate[2]))
+        return err_set(&e->err, VF_ERR_INVALID, "media move: translate must be finite");
+    scene_inst *in = &e->media->inst[k];
+    memcpy(in->translate, translate, sizeof in->translate);
+    media_box(in);
+    return VF_OK;
+}
+
+vf_status vf_engine_media_remove(vf_engine *e, vf_media_id id)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    int k = media_slot(e->media, id);
+    if (k < 0)
+        return err_set(&e->err, VF_ERR_NOT_FOUND, "media remove: no instance %#x", (unsigned)id);
+    e->media->used[k] = 0;
+    media_relist(e->media);
+    return VF_OK;
+}
+
+vf_status media_attach(vf_engine *e, arena *a, int max_instances, int max_w, int max_h,
+                       vf_err *er)
+{
+    media_set *ms = e->media;
+    if (!ms || ms->rm)
+        return VF_OK;
+    return render_media_create(a, ms->cap, max_instances, (int)pool_width(e->pool), max_w, max_h,
+                               &ms->rm, er);
+}
+
+size_t media_attach_bytes(const vf_engine *e, int max_instances, int max_w, int max_h)
+{
+    const media_set *ms = e->media;
+    return ms && !ms->rm ? render_media_bytes(ms->cap, max_instances, (int)pool_width(e->pool),
+                                              max_w, max_h)
+                         : 0;
+}
+
+int media_instances(const vf_engine *e, const scene_inst *const **out)
+{
+    *out = e->media ? e->media->live : NULL;
+    return e->media ? e->media->nlive : 0;
+}
+
+int media_live(const vf_engine *e)
+{
+    return e->media ? e->media->nlive : 0;
+}
+
+vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res,
+                      int *drawn, vf_err *er)
+{
+    *drawn = 0;
+    media_set *ms = e->media;
+    if (!ms || !ms->rm || ms->nlive == 0)
+        return VF_OK;
+    render_media_stats st;
+    vf_status s = render_media_run(ms->rm, rc, e->pool, ms->live, ms->nlive, media_step, res,
+                                   &st, er);
+    *drawn = st.drawn;
+    return s;
+}

@@ -1,0 +1,32 @@
+/* media — the engine's media volumes and instances (vfly.h, "media"): the
+ * table behind vf_engine_media_* and the frame hook frame.c calls.
+ * Internal to the engine. */
+#ifndef VF_MEDIA_H
+#define VF_MEDIA_H
+
+#include <stddef.h>
+
+#include "arena.h"
+#include "err.h"
+#include "vfly.h"
+
+struct render_ctx;
+
+/* vf_engine_load_pack: carves the renderer's media scratch for frames of
+ * up to max_instances instances (a no-op without registered volumes). */
+vf_status media_attach(vf_engine *e, arena *a, int max_instances, int max_w, int max_h,
+                       vf_err *er);
+
+/* The bytes media_attach will take (0 without registered volumes). */
+size_t media_attach_bytes(const vf_engine *e, int max_instances, int max_w, int max_h);
+
+/* Live media instances. */
+int media_live(const vf_engine *e);
+
+/* After render_frame on rc: composites the live instances over its image,
+ * samples media_step voxels apart, rays every res pixels
+ * (render_media_run); *drawn = instances with pixels. */
+vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res,
+                      int *drawn, vf_err *er);
+
+#endif

@@ -1,0 +1,450 @@
+/* render_media — the media pass over a rendered frame (render_media.h).
+ *
+ * Invariants: the pass reads rc->f (the last render_frame's set-up) and
+ * writes only pixels of its rows; a pixel's result depends only on the
+ * scene, the camera, the options and its coordinates (rays are built with
+ * render_cast.c's arithmetic). The media list is sorted by distance from
+ * the eye to the box (stable), as render_frame sorts its instances, so
+ * overlapping media composite in the volume path's order. */
+#include "render_media.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "render_local.h"
+
+struct render_media {
+    int cap, tcap, workers;
+    rinst *mi;      /* cap: this frame's media, camera-relative, by distance */
+    int (*rect)[4]; /* cap: x0, y0, x1, y1 (inclusive) of each */
+    int *tlist;     /* tcap: the frame's opaque instances (indices into rc->f.vis) */
+    int *wlist;     /* workers x cap: a row's media */
+    uint64_t *wsteps, *wpix; /* workers x 8 */
+    void *grid;     /* gcap media_samples: the reduced-resolution pass */
+    size_t gcap;
+    /* the running pass */
+    const rframe *f;
+    rframe mf; /* f with vis = mi: what render_composite_media reads */
+    int nt, res, gw, gx0, gx1, gy0, x0, x1, y0;
+};
+
+/* Grid positions for n pixels at spacing R (0, R, 2R, ..., n - 1). */
+static size_t grid_n(int n, int R)
+{
+    return (size_t)((n - 1 + R - 1) / R + 1);
+}
+
+size_t render_media_bytes(int max_media, int max_instances, int workers, int max_w, int max_h)
+{
+    if (max_media < 1 || max_instances < 0 || workers < 1 || max_media > (1 << 16) ||
+        max_instances > (1 << 22) || workers > 1024 || max_w < 1 || max_h < 1 ||
+        max_w > 65536 || max_h > 65536)
+        return 0;
+    size_t m = (size_t)max_media;
+    return 9 * 64 + sizeof(render_media) +
+           grid_n(max_w, 2) * grid_n(max_h, 2) * 6 * sizeof(float) + m * sizeof(rinst) + m * 4 * sizeof(int) +
+           (size_t)(max_instances + 1) * sizeof(int) + (size_t)workers * m * sizeof(int) +
+           2 * (size_t)workers * 8 * sizeof(uint64_t);
+}
+
+vf_status render_media_create(arena *a, int max_media, int max_instances, int workers,
+                              int max_w, int max_h, render_media **out, vf_err *e)
+{
+    *out = NULL;
+    if (!render_media_bytes(max_media, max_instances, workers, max_w, max_h))
+        return err_set(e, VF_ERR_RANGE, "media: %d media, %d instances, %d workers", max_media,
+                       max_instances, workers);
+    arena_mark m = arena_get_mark(a);
+    render_media *rm = arena_push_zero(a, sizeof *rm, 64);
+    size_t cap = (size_t)max_media;
+    if (rm) {
+        rm->mi = arena_push_array(a, cap, sizeof(rinst), 64);
+        rm->rect = arena_push_array(a, cap, 4 * sizeof(int), 64);
+        rm->tlist = arena_push_array(a, (size_t)max_instances + 1, sizeof(int), 64);
+        rm->wlist = arena_push_array(a, (size_t)workers * cap, sizeof(int), 64);
+        rm->wsteps = arena_push_array(a, (size_t)workers * 8, sizeof(uint64_t), 64);
+        rm->wpix = arena_push_array(a, (size_t)workers * 8, sizeof(uint64_t), 64);
+        rm->gcap = grid_n(max_w, 2) * grid_n(max_h, 2);
+        rm->grid = arena_push_array(a, rm->gcap, 6 * sizeof(float), 64);
+    }
+    if (!rm || !rm->mi || !rm->rect || !rm->tlist || !rm->wlist || !rm->wsteps || !rm->wpix ||
+        !rm->grid) {
+        arena_rewind(a, m);
+        return err_set(e, VF_ERR_NOMEM, "media: %s", a->error);
+    }
+    rm->cap = max_media;
+    rm->tcap = max_instances + 1;
+    rm->workers = workers;
+    *out = rm;
+    return VF_OK;
+}
+
+static inline uint8_t to_u8(float v)
+{
+    v = v < 0.0f ? 0.0f : (v > 1.0f ? 1.0f : v);
+    return (uint8_t)(v * 255.0f + 0.5f);
+}
+
+/* The camera-relative set-up of media instance si (what render.c's
+ * prep_inst computes for it; the pyramid is not used by media). */
+static void prep_media(rinst *ri, const scene_inst *si, const double eye[3], const double fwd[3])
+{
+    memset(ri, 0, sizeof *ri);
+    render_inst_voxels(ri, si);
+    ri->ac = &si->accel;
+    double o[3], dd = 0, zlo = 0, zhi = 0;
+    scene_to_local(si, eye, o);
+    for (int i = 0; i < 3; i++) {
+        double lo = si->lo[i] - eye[i], hi = si->hi[i] - eye[i];
+        ri->o[i] = (float)o[i];
+        ri->box_lo[i] = (float)lo;
+        ri->box_hi[i] = (float)hi;
+        double q = lo > 0 ? lo : (hi < 0 ? hi : 0);
+        dd += q * q;
+        zlo += fwd[i] * (fwd[i] > 0 ? lo : hi);
+        zhi += fwd[i] * (fwd[i] > 0 ? hi : lo);
+    }
+    ri->mindist = (float)sqrt(dd);
+    ri->ext[0] = (float)si->vol->nx;
+    ri->ext[1] = (float)si->vol->ny;
+    ri->ext[2] = (float)si->vol->nz;
+    ri->sigma = si->sigma;
+    memcpy(ri->albedo, si->albedo, sizeof ri->albedo);
+    ri->zbox_lo = (float)zlo;
+    ri->zbox_hi = (float)zhi;
+}
+
+/* The pixel rectangle of si's box in a w x h frame of camera c; 0 when it
+ * is outside the frame or the near..far depth range. The whole frame when
+ * a corner is at or behind the near plane (the eye inside or beside it). */
+static int screen_rect(const scene_inst *si, const camera *c, int w, int h, int r[4])
+{
+    double tx = tan(c->fov_y * 0.5) * (double)w / (double)h, ty = tan(c->fov_y * 0.5);
+    double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
+    double zmin = INFINITY, zmax = -INFINITY;
+    int near = 0;
+    for (int k = 0; k < 8; k++) {
+        double p[3] = {(k & 1) ? si->hi[0] : si->lo[0], (k & 2) ? si->hi[1] : si->lo[1],
+                       (k & 4) ? si->hi[2] : si->lo[2]};
+        double q[3] = {p[0] - c->eye[0], p[1] - c->eye[1], p[2] - c->eye[2]};
+        double z = q[0] * c->fwd[0] + q[1] * c->fwd[1] + q[2] * c->fwd[2];
+        double xr = q[0] * c->right[0] + q[1] * c->right[1] + q[2] * c->right[2];
+        double yu = q[0] * c->up[0] + q[1] * c->up[1] + q[2] * c->up[2];
+        zmin = z < zmin ? z : zmin;
+        zmax = z > zmax ? z : zmax;
+        if (z <= c->near_m) {
+            near = 1;
+            continue;
+        }
+        double sx = (xr / z / tx + 1.0) * 0.5 * w, sy = (1.0 - yu / z / ty) * 0.5 * h;
+        x0 = sx < x0 ? sx : x0;
+        x1 = sx > x1 ? sx : x1;
+        y0 = sy < y0 ? sy : y0;
+        y1 = sy > y1 ? sy : y1;
+    }
+    if (zmax < c->near_m || zmin > c->far_m)
+        return 0;
+    if (near) {
+        r[0] = 0, r[1] = 0, r[2] = w - 1, r[3] = h - 1;
+        return 1;
+    }
+    /* one pixel of margin for the projection's rounding */
+    double a = floor(x0) - 1, b = floor(x1) + 1, cy = floor(y0) - 1, d = floor(y1) + 1;
+    if (b < 0 || a > w - 1 || d < 0 || cy > h - 1)
+        return 0;
+    r[0] = a < 0 ? 0 : (int)a;
+    r[1] = cy < 0 ? 0 : (int)cy;
+    r[2] = b > w - 1 ? w - 1 : (int)b;
+    r[3] = d > h - 1 ? h - 1 : (int)d;
+    return 1;
+}
+
+/* Farthest exit (world metres along unit d from the eye) of the ray from
+ * the eye-relative box [lo, hi] within [t0, t1]; -1 when it misses. */
+static inline float box_exit(const float lo[3], const float hi[3], const float d[3], float t0,
+                             float t1)
+{
+    float a = t0, b = t1;
+    for (int i = 0; i < 3; i++) {
+        if (d[i] == 0.0f) {
+            if (lo[i] > 0.0f || hi[i] < 0.0f)
+                return -1.0f;
+            continue;
+        }
+        float inv = 1.0f / d[i];
+        float ta = lo[i] * inv, tb = hi[i] * inv;
+        if (ta > tb) {
+            float t = ta;
+            ta = tb;
+            tb = t;
+        }
+        /* widened a little: this only decides which rays are composited */
+        ta -= 1e-4f * fabsf(ta) + 1e-3f;
+        tb += 1e-4f * fabsf(tb) + 1e-3f;
+        a = ta > a ? ta : a;
+        b = tb < b ? tb : b;
+    }
+    return a <= b ? b : -1.0f;
+}
+
+/* One pixel's ray through the media: the emitted light and transmittance
+ * up to the terrain, the terrain depth (t_end: the far plane when none
+ * before the media's exit) and the farthest media exit (tout; -1 and T = 1
+ * when the ray meets no media box). */
+typedef struct media_sample {
+    float acc[3], T, tend, tout;
+} media_sample;
+
+static void media_ray(const render_media *rm, int x, int row, int *wl, media_sample *ms,
+                      uint64_t *steps)
+{
+    const rframe *f = rm->f;
+    const rframe *mf = &rm->mf;
+    ms->acc[0] = ms->acc[1] = ms->acc[2] = 0.0f;
+    ms->T = 1.0f;
+    ms->tout = -1.0f;
+    /* the primary ray, as render_cast_row builds it (ssaa 1) */
+    float px = (float)x + 0.5f, py = (float)row + 0.5f;
+    float u = (2.0f * px / (float)f->w - 1.0f) * f->tx;
+    float v = (1.0f - 2.0f * py / (float)f->h) * f->ty;
+    float d[3];
+    for (int i = 0; i < 3; i++)
+        d[i] = f->fwd[i] + u * f->right[i] + v * f->up[i];
+    float il = 1.0f / sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    d[0] *= il;
+    d[1] *= il;
+    d[2] *= il;
+    float cs = d[0] * f->fwd[0] + d[1] * f->fwd[1] + d[2] * f->fwd[2];
+    float tn = f->near_m / cs, tf = f->far_m / cs;
+    ms->tend = tf;
+    float tmax = -1.0f;
+    int nw = 0;
+    for (int q = 0; q < mf->nvis; q++) {
+        const rinst *ri = &mf->vis[q];
+        const int *r = rm->rect[q];
+        if (x < r[0] || x > r[2] || row < r[1] || row > r[3])
+            continue;
+        float te = box_exit(ri->box_lo, ri->box_hi, d, tn, tf);
+        if (te < 0.0f)
+            continue;
+        tmax = te > tmax ? te : tmax;
+        wl[nw++] = q;
+    }
+    if (!(tmax > tn))
+        return;
+    ms->tout = tmax;
+    float tend = tmax < tf ? tmax : tf;
+    if (rm->nt > 0) {
+        int hi;
+        float hp[3];
+        float th = render_cast_opaque(f, rm->tlist, rm->nt, d, tn, tend, &hi, hp, steps);
+        if (th < INFINITY)
+            ms->tend = th;
+    }
+    ms->T = render_composite_media(mf, wl, nw, d, tn, ms->tend, ms->acc, steps);
+}
+
+static inline void media_apply(uint8_t *o, const float acc[3], float T)
+{
+    if (T < 1.0f || acc[0] > 0.0f || acc[1] > 0.0f || acc[2] > 0.0f)
+        for (int i = 0; i < 3; i++)
+            o[i] = to_u8(acc[i] + T * ((float)o[i] * (1.0f / 255.0f)));
+}
+
+/* Grid sample positions along an axis of n pixels at spacing R: k * R,
+ * the last one clamped to n - 1. */
+static inline int grid_pos(int k, int R, int n)
+{
+    int p = k * R;
+    return p < n - 1 ? p : n - 1;
+}
+
+/* Pass 1 (res > 1): one row of grid samples (each a media_ray). */
+static void media_grid_row(void *ctx, uint32_t job, uint32_t worker)
+{
+    render_media *rm = ctx;
+    int gy = rm->gy0 + (int)job;
+    int y = grid_pos(gy, rm->res, rm->f->h);
+    int *wl = rm->wlist + (size_t)worker * (size_t)rm->cap;
+    uint64_t steps = 0;
+    media_sample *g = (media_sample *)rm->grid + (size_t)gy * (size_t)rm->gw;
+    for (int gx = rm->gx0; gx <= rm->gx1; gx++)
+        media_ray(rm, grid_pos(gx, rm->res, rm->f->w), y, wl, &g[gx], &steps);
+    rm->wsteps[(size_t)worker * 8] += steps;
+}
+
+/* Whether the four grid samples around a pixel may be blended: none meets
+ * media, or the terrain cuts no sample's media (every depth beyond every
+ * exit), or the depths of those it cuts agree within MEDIA_DEPTH_TOL. */
+#define MEDIA_DEPTH_TOL 0.04f
+static inline int blendable(const media_sample *const s[4])
+{
+    float cut_lo = INFINITY, cut_hi = 0.0f;
+    int any = 0, cut = 0;
+    for (int i = 0; i < 4; i++) {
+        if (s[i]->tout < 0.0f)
+            continue;
+        any = 1;
+        for (int j = 0; j < 4; j++)
+            if (s[j]->tout >= 0.0f && s[i]->tend < s[j]->tout) {
+                cut = 1;
+                break;
+            }
+        cut_lo = s[i]->tend < cut_lo ? s[i]->tend : cut_lo;
+        cut_hi = s[i]->tend > cut_hi ? s[i]->tend : cut_hi;
+    }
+    if (!any || !cut)
+        return 1;
+    return cut_hi <= cut_lo * (1.0f + MEDIA_DEPTH_TOL);
+}
+
+/* Pass 2: pixel rows. res 1: every pixel's own ray; res > 1: the bilinear
+ * blend of the grid around it where blendable, else its own ray. */
+static void media_row(void *ctx, uint32_t job, uint32_t worker)
+{
+    render_media *rm = ctx;
+    const rframe *f = rm->f;
+    int row = rm->y0 + (int)job;
+    int *wl = rm->wlist + (size_t)worker * (size_t)rm->cap;
+    uint64_t steps = 0, pix = 0;
+    uint8_t *out = f->rgb + (size_t)row * f->stride;
+    const int R = rm->res;
+    int gy0 = row / R, gy1 = gy0 + 1;
+    int ya = grid_pos(gy0, R, f->h), yb = grid_pos(gy1, R, f->h);
+    float wy = yb > ya ? (float)(row - ya) / (float)(yb - ya) : 0.0f;
+    if (yb <= ya)
+        gy1 = gy0;
+    const media_sample *G = (const media_sample *)rm->grid;
+    for (int x = rm->x0; x <= rm->x1; x++) {
+        media_sample m;
+        if (R > 1) {
+            int gx0 = x / R, gx1 = gx0 + 1;
+            int xa = grid_pos(gx0, R, f->w), xb = grid_pos(gx1, R, f->w);
+            float wx = xb > xa ? (float)(x - xa) / (float)(xb - xa) : 0.0f;
+            if (xb <= xa)
+                gx1 = gx0;
+            const media_sample *s[4] = {
+                &G[(size_t)gy0 * rm->gw + (size_t)gx0], &G[(size_t)gy0 * rm->gw + (size_t)gx1],
+                &G[(size_t)gy1 * rm->gw + (size_t)gx0], &G[(size_t)gy1 * rm->gw + (size_t)gx1]};
+            if (s[0]->tout < 0.0f && s[1]->tout < 0.0f && s[2]->tout < 0.0f &&
+                s[3]->tout < 0.0f)
+                continue;
+            if (blendable(s)) {
+                float w4[4] = {(1 - wx) * (1 - wy), wx * (1 - wy), (1 - wx) * wy, wx * wy};
+                float acc[3] = {0, 0, 0}, T = 0;
+                for (int q = 0; q < 4; q++) {
+                    for (int i = 0; i < 3; i++)
+                        acc[i] += w4[q] * s[q]->acc[i];
+                    T += w4[q] * s[q]->T;
+                }
+                media_apply(out + 3 * x, acc, T);
+                continue;
+            }
+        }
+        media_ray(rm, x, row, wl, &m, &steps);
+        if (m.tout < 0.0f)
+            continue;
+        pix++;
+        media_apply(out + 3 * x, m.acc, m.T);
+    }
+    rm->wsteps[(size_t)worker * 8] += steps;
+    rm->wpix[(size_t)worker * 8] += pix;
+}
+
+vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
+                           const scene_inst *const *media, int n, float media_step, int res,
+                           render_media_stats *st, vf_err *e)
+{
+    if (st)
+        memset(st, 0, sizeof *st);
+    if (!rm || !rc || !rc->valid)
+        return err_set(e, VF_ERR_INVALID, "media: no rendered frame to composite over");
+    if (n < 0 || n > rm->cap || rc->f.nvis > rm->tcap)
+        return err_set(e, VF_ERR_INVALID, "media: %d media (room for %d), %d instances (%d)", n,
+                       rm->cap, rc->f.nvis, rm->tcap);
+    if (!(media_step >= 0.001f && media_step <= 64.0f))
+        return err_set(e, VF_ERR_INVALID, "media: step %g voxels (want 0.001..64)",
+                       (double)media_step);
+    if (p && pool_width(p) > (uint32_t)rm->workers)
+        return err_set(e, VF_ERR_INVALID, "media: pool has %u workers, scratch for %d",
+                       pool_width(p), rm->workers);
+    const rframe *f = &rc->f;
+    const camera c = rc->cam;
+    const double *eye = c.eye, *fwd = c.fwd;
+    if (res < 1 || res > 16)
+        return err_set(e, VF_ERR_INVALID, "media: resolution divisor %d (want 1..16)", res);
+    if (res > 1 && grid_n(f->w, res) * grid_n(f->h, res) > rm->gcap)
+        res = 1; /* frame larger than create's: full resolution */
+    int nm = 0, y0 = f->h, y1 = -1, x0 = f->w, x1 = -1;
+    for (int k = 0; k < n; k++) {
+        const scene_inst *si = media[k];
+        if (!si || si->kind != SCENE_MEDIA || !si->vol)
+            continue;
+        int r[4];
+        if (!screen_rect(si, &c, f->w, f->h, r))
+            continue;
+        prep_media(&rm->mi[nm], si, eye, fwd);
+        memcpy(rm->rect[nm], r, sizeof r);
+        /* insertion by distance (stable), rectangles alongside */
+        int j = nm++;
+        while (j > 0 && rm->mi[j - 1].mindist > rm->mi[j].mindist) {
+            rinst t = rm->mi[j - 1];
+            rm->mi[j - 1] = rm->mi[j];
+            rm->mi[j] = t;
+            int tr[4];
+            memcpy(tr, rm->rect[j - 1], sizeof tr);
+            memcpy(rm->rect[j - 1], rm->rect[j], sizeof tr);
+            memcpy(rm->rect[j], tr, sizeof tr);
+            j--;
+        }
+        x0 = r[0] < x0 ? r[0] : x0;
+        x1 = r[2] > x1 ? r[2] : x1;
+        y0 = r[1] < y0 ? r[1] : y0;
+        y1 = r[3] > y1 ? r[3] : y1;
+    }
+    if (st)
+        st->drawn = nm;
+    if (nm == 0)
+        return VF_OK;
+    rm->nt = 0;
+    for (int k = 0; k < f->nvis; k++)
+        if (f->vis[k].kind != SCENE_MEDIA)
+            rm->tlist[rm->nt++] = k;
+    rm->f = f;
+    rm->mf = *f;
+    rm->mf.vis = rm->mi;
+    rm->mf.nvis = nm;
+    rm->mf.o.media_step = media_step;
+    rm->y0 = y0;
+    rm->x0 = x0;
+    rm->x1 = x1;
+    rm->res = res;
+    for (int w = 0; w < rm->workers; w++)
+        rm->wsteps[(size_t)w * 8] = rm->wpix[(size_t)w * 8] = 0;
+    if (res > 1) {
+        rm->gw = (int)grid_n(f->w, res);
+        int gh = (int)grid_n(f->h, res);
+        rm->gx0 = x0 / res;
+        rm->gx1 = (x1 + res - 1) / res < rm->gw - 1 ? (x1 + res - 1) / res : rm->gw - 1;
+        rm->gy0 = y0 / res;
+        int gy1 = (y1 + res - 1) / res < gh - 1 ? (y1 + res - 1) / res : gh - 1;
+        uint32_t grows = (uint32_t)(gy1 - rm->gy0 + 1);
+        if (p)
+            pool_run(p, media_grid_row, rm, grows);
+        else
+            for (uint32_t r = 0; r < grows; r++)
+                media_grid_row(rm, r, 0);
+    }
+    uint32_t rows = (uint32_t)(y1 - y0 + 1);
+    if (p)
+        pool_run(p, media_row, rm, rows);
+    else
+        for (uint32_t r = 0; r < rows; r++)
+            media_row(rm, r, 0);
+    if (st)
+        for (int w = 0; w < rm->workers; w++) {
+            st->steps += rm->wsteps[(size_t)w * 8];
+            st->pixels += rm->wpix[(size_t)w * 8];
+        }
+    return VF_OK;
+}

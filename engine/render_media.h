@@ -1,0 +1,69 @@
+/* render_media — media volumes (clouds, smoke, fog banks) composited over a
+ * frame that a terrain path (the line sweep, the surface maps or the volume
+ * ray path) has already drawn.
+ *
+ * render_media_run runs right after render_frame on the same render_ctx:
+ * it reuses that frame's camera set-up and visible terrain instances. Per
+ * media instance it finds the screen rectangle of its world box (the whole
+ * frame when the eye is inside or beside it); only the pixels of those
+ * rectangles are touched. For such a pixel it
+ *  - builds the primary ray exactly as render_cast.c does (same float
+ *    operations, so the same direction and near/far distances),
+ *  - skips it when the ray meets no media box between the near and far
+ *    planes,
+ *  - finds the terrain's depth along it only up to the farthest media exit
+ *    (render_cast_opaque over the frame's terrain instances: the surface
+ *    maps where the frame has them, else the volume),
+ *  - composites the media front to back up to that depth with the volume
+ *    path's own model (render_composite_media: emission/absorption, the
+ *    scene's sun, early termination below 1/256 transmittance, media in
+ *    order of distance), over the pixel already drawn:
+ *      out = emitted + transmittance * pixel.
+ * Row jobs on the pool (one per pixel row of the rectangles' union) each
+ * write only their own row, so the image does not depend on the thread
+ * count. Nothing is allocated per frame (render_media_create carves the
+ * scratch once). */
+#ifndef VF_RENDER_MEDIA_H
+#define VF_RENDER_MEDIA_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "arena.h"
+#include "err.h"
+#include "pool.h"
+#include "render.h"
+#include "scene.h"
+
+typedef struct render_media render_media;
+
+typedef struct render_media_stats {
+    int drawn;       /* media instances with pixels in the frame */
+    uint64_t pixels; /* pixels whose ray met a media box */
+    uint64_t steps;  /* terrain traversal + media samples */
+} render_media_stats;
+
+/* Arena bytes render_media_create takes (0 on overflow). */
+size_t render_media_bytes(int max_media, int max_instances, int workers, int max_w, int max_h);
+
+/* Scratch for up to max_media media instances over frames of up to
+ * max_w x max_h (the reduced-resolution grid for res >= 2) of render
+ * contexts with at most max_instances instances and workers workers. */
+vf_status render_media_create(arena *a, int max_media, int max_instances, int workers,
+                              int max_w, int max_h, render_media **out, vf_err *e);
+
+/* Composites media[0..n) (SCENE_MEDIA instances) over the frame rc last
+ * rendered (render_frame; its image in place), media samples media_step
+ * voxels apart (render_opts.media_step). res 1: every pixel's own ray;
+ * res R > 1: rays on a grid every R pixels (clamped to the last row and
+ * column), a pixel the bilinear blend of the emitted light and
+ * transmittance of the four around it, except where the terrain cuts their
+ * media at depths more than MEDIA_DEPTH_TOL (4 %) apart (a silhouette
+ * through the media): such a pixel casts its own ray. VF_ERR_INVALID when rc has no
+ * frame, n exceeds max_media or the frame more instances than
+ * max_instances. st may be NULL. Call from p's owner thread. */
+vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
+                           const scene_inst *const *media, int n, float media_step, int res,
+                           render_media_stats *st, vf_err *e);
+
+#endif

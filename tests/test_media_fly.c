@@ -1,0 +1,399 @@
+/* Suite: media_fly — media volumes in the flythrough (vfly.h "media",
+ * engine/media.c, engine/render_media.c): the swept terrain with media
+ * composited over it against the volume path's `reference` render of the
+ * same scene (terrain + media), for a camera inside a medium, media
+ * crossing the terrain, overlapping media and media beyond the far plane;
+ * add / move / remove between frames with nothing allocated; the same
+ * bytes for any thread count; `vfly fly --media` errors. */
+#include <check.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "arena.h"
+#include "camera.h"
+#include "engine_internal.h"
+#include "fly_rig.h"
+#include "pack.h"
+#include "packer.h"
+#include "render.h"
+#include "render_media.h"
+#include "scene.h"
+#include "testutil.h"
+#include "vfly.h"
+
+int cmd_fly(int argc, char **argv);
+
+#define W 128
+#define H 72
+#define BLOB 32
+
+static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
+{
+    vf_err e;
+    return packer_mem_read(user, off, buf, len, &e);
+}
+
+/* A soft blob of density (up to 230 in the middle, 0 outside a sphere). */
+static uint8_t blob[BLOB * BLOB * BLOB];
+static void make_blob(void)
+{
+    for (int z = 0; z < BLOB; z++)
+        for (int y = 0; y < BLOB; y++)
+            for (int x = 0; x < BLOB; x++) {
+                double dx = (x + 0.5) / BLOB - 0.5, dy = (y + 0.5) / BLOB - 0.5,
+                       dz = (z + 0.5) / BLOB - 0.5;
+                double r2 = (dx * dx + dy * dy + dz * dz) / 0.25;
+                double v = r2 < 1 ? 230 * (1 - r2) * (1 - r2) : 0;
+                blob[(z * BLOB + y) * BLOB + x] = (uint8_t)(v + 0.5);
+            }
+}
+
+typedef struct rig {
+    packer_mem pack;
+    void *mem;
+    vf_engine *e;
+    int vol;
+} rig;
+
+/* An engine over the generated 256^2 pack (2.56 km of 10 m posts, heights
+ * 200-400 m), resident, with the blob registered (15 m voxels: 480 m). */
+static void rig_open(rig *r, int threads)
+{
+    pack_info pi;
+    r->pack = fly_rig_pack(256, 64, 0, &pi);
+    r->e = fly_rig_engine(&r->mem, 96u << 20, threads, VF_QUALITY_BALANCED);
+    make_blob();
+    vf_media_grid g = {.density = blob, .nx = BLOB, .ny = BLOB, .nz = BLOB,
+                       .spacing = {15, 15, 15}};
+    ck_assert_int_eq(vf_engine_media_volume(r->e, &g, &r->vol), VF_OK);
+    vf_pack_desc pd = {.read = mem_read, .user = &r->pack, .max_width = W, .max_height = H};
+    ck_assert_msg(vf_engine_load_pack(r->e, &pd) == VF_OK, "%s", vf_engine_error(r->e));
+    vf_terrain_info ti;
+    ck_assert_int_eq(vf_engine_terrain(r->e, &ti), VF_OK);
+    ck_assert_msg(ti.resident, "not resident: %s", ti.resident_why);
+}
+
+static void rig_close(rig *r)
+{
+    vf_engine_destroy(r->e);
+    free(r->mem);
+    free(r->pack.buf);
+}
+
+static const double EYE[3] = {700, 600, 560}, FWD[3] = {1, 0.8, -0.35}, UP[3] = {0, 0, 1};
+
+static void frame(rig *r, uint8_t *rgb, vf_frame_stats *st)
+{
+    ck_assert_int_eq(vf_engine_set_camera(r->e, EYE, FWD, UP, 60, NULL), VF_OK);
+    vf_framebuffer fb = {rgb, W, H, (size_t)W * 3};
+    ck_assert_msg(vf_engine_frame(r->e, &fb, 1000, st) == VF_OK, "%s", vf_engine_error(r->e));
+    ck_assert_int_eq(st->quality_step, 0);
+}
+
+/* The volume path's `reference` render of the resident terrain plus the
+ * engine's live media, from the engine's camera. */
+static void reference(rig *r, uint8_t *rgb)
+{
+    camera cam;
+    const scene *ts = frame_resident_scene(r->e, &cam);
+    ck_assert_ptr_nonnull(ts);
+    const scene_inst *const *mi;
+    int nm = media_instances(r->e, &mi);
+    static unsigned char mem[8u << 20];
+    arena a;
+    arena_init(&a, mem, sizeof mem, "ref");
+    scene s = *ts;
+    s.cap = s.count = ts->count + nm;
+    s.inst = arena_push_array(&a, (size_t)s.cap, sizeof(scene_inst), 64);
+    ck_assert_ptr_nonnull(s.inst);
+    memcpy(s.inst, ts->inst, (size_t)ts->count * sizeof(scene_inst));
+    for (int k = 0; k < nm; k++)
+        s.inst[ts->count + k] = *mi[k];
+    render_desc rd = {.max_w = W, .max_h = H, .max_instances = s.count, .workers = 1};
+    render_ctx *rc;
+    vf_err e;
+    ck_assert_int_eq(render_ctx_create(&a, &rd, &rc, &e), VF_OK);
+    render_opts o;
+    render_opts_preset(&o, VF_QUALITY_REFERENCE);
+    ck_assert_int_eq(render_frame(rc, NULL, &s, &cam, &o, rgb, W, H, (size_t)W * 3, NULL, &e),
+                     VF_OK);
+}
+
+static double psnr(const uint8_t *a, const uint8_t *b)
+{
+    return render_psnr(a, b, W, H, (size_t)W * 3);
+}
+
+static vf_media_id add(rig *r, double x, double y, double z)
+{
+    vf_media_desc d = {.volume = r->vol, .translate = {x, y, z}, .sigma = 0.02f};
+    vf_media_id id = 0;
+    ck_assert_msg(vf_engine_media_add(r->e, &d, &id) == VF_OK, "%s", vf_engine_error(r->e));
+    ck_assert_uint_ne(id, 0);
+    return id;
+}
+
+/* Media case: the frame with media against the reference with media must
+ * be close, and closer by a margin than the frame without media (so the
+ * media are there and matter). */
+static void check_case(const char *name, rig *r, const uint8_t *bare, int drawn)
+{
+    static uint8_t fly[W * H * 3], ref[W * H * 3];
+    vf_frame_stats st;
+    frame(r, fly, &st);
+    ck_assert_int_eq(st.media, drawn);
+    reference(r, ref);
+    double with = psnr(fly, ref), without = psnr(bare, ref), change = psnr(fly, bare);
+    fprintf(stderr, "media_fly: %-22s %.2f dB vs reference (without media %.2f dB; media change "
+                    "the frame by %.2f dB)\n",
+            name, with, without, change);
+    ck_assert_msg(with >= 30.0, "%s: %.2f dB", name, with);
+    ck_assert_msg(with >= without + 3.0, "%s: %.2f dB with, %.2f without", name, with, without);
+    ck_assert_msg(change < 35.0, "%s: media change nothing (%.2f dB)", name, change);
+}
+
+START_TEST(media_against_reference)
+{
+    rig r;
+    rig_open(&r, 1);
+    static uint8_t bare[W * H * 3];
+    vf_frame_stats st;
+    frame(&r, bare, &st);
+    ck_assert_int_eq(st.media, 0);
+    /* the camera inside a medium */
+    vf_media_id a = add(&r, EYE[0] - 240, EYE[1] - 240, EYE[2] - 240);
+    check_case("camera inside", &r, bare, 1);
+    ck_assert_int_eq(vf_engine_media_remove(r.e, a), VF_OK);
+    /* a medium crossing the terrain, ahead of the camera (ground at 200-400 m) */
+    vf_media_id b = add(&r, 1150, 950, 80);
+    check_case("crossing the terrain", &r, bare, 1);
+    ck_assert_int_eq(vf_engine_media_remove(r.e, b), VF_OK);
+    /* two overlapping media above the ground */
+    add(&r, 1100, 900, 330);
+    add(&r, 1300, 1050, 380);
+    check_case("overlapping", &r, bare, 2);
+    rig_close(&r);
+}
+END_TEST
+
+/* Media wholly beyond the far plane draw nothing: the frame is the terrain
+ * alone, byte for byte (the media pass at the render level, far = 900 m). */
+START_TEST(media_beyond_the_far_plane)
+{
+    rig r;
+    rig_open(&r, 0);
+    add(&r, 1500, 1300, 350); /* ~1.1 km ahead */
+    camera cam;
+    const scene *ts = frame_resident_scene(r.e, NULL);
+    ck_assert_ptr_nonnull(ts);
+    double look[3] = {EYE[0] + FWD[0], EYE[1] + FWD[1], EYE[2] + FWD[2]};
+    vf_err e;
+    ck_assert_int_eq(camera_look_at(&cam, EYE, look, UP, 60, &e), VF_OK);
+    static unsigned char mem[4u << 20];
+    arena a;
+    arena_init(&a, mem, sizeof mem, "far");
+    render_desc rd = {.max_w = W, .max_h = H, .max_instances = ts->count, .workers = 1};
+    render_ctx *rc;
+    render_media *rm;
+    ck_assert_int_eq(render_ctx_create(&a, &rd, &rc, &e), VF_OK);
+    ck_assert_int_eq(render_media_create(&a, 4, ts->count, 1, W, H, &rm, &e), VF_OK);
+    render_opts o;
+    render_opts_preset(&o, VF_QUALITY_BALANCED);
+    const scene_inst *const *mi;
+    ck_assert_int_eq(media_instances(r.e, &mi), 1);
+    static uint8_t img[2][W * H * 3];
+    double fars[2] = {900, 5000};
+    int drawn[2];
+    for (int k = 0; k < 2; k++) {
+        ck_assert_int_eq(camera_set_range(&cam, 0.5, fars[k], &e), VF_OK);
+        static uint8_t bare[W * H * 3];
+        ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, bare, W, H, W * 3, NULL, &e),
+                         VF_OK);
+        memcpy(img[k], bare, sizeof bare);
+        render_media_stats ms;
+        ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, 1, o.media_step, 1, &ms, &e), VF_OK);
+        drawn[k] = ms.drawn;
+        if (k == 0)
+            ck_assert_int_eq(memcmp(img[0], bare, sizeof bare), 0);
+        else
+            ck_assert_int_ne(memcmp(img[1], bare, sizeof bare), 0);
+        memcpy(img[k], bare, sizeof bare);
+    }
+    ck_assert_int_eq(drawn[0], 0);
+    ck_assert_int_eq(drawn[1], 1);
+    rig_close(&r);
+}
+END_TEST
+
+/* Between frames: add, move, remove allocate nothing; a move changes the
+ * frame, a removal gives the bare frame back byte for byte; stale ids and
+ * a full table are refused. */
+START_TEST(add_move_remove_allocate_nothing)
+{
+    rig r;
+    rig_open(&r, 1);
+    static uint8_t bare[W * H * 3], img[W * H * 3], prev[W * H * 3];
+    vf_frame_stats st;
+    frame(&r, bare, &st);
+    /* nothing from Check inside the counted loop: results are kept, then asserted */
+    int bad = 0, media[12];
+    uint64_t a0 = test_alloc_count();
+    vf_media_desc dk = {.volume = r.vol, .translate = {1100, 900, 330}, .sigma = 0.02f};
+    vf_media_desc dm = dk;
+    vf_media_id keep = 0, id = 0;
+    bad += vf_engine_media_add(r.e, &dk, &keep) != VF_OK;
+    int changed = 0;
+    vf_framebuffer fb = {img, W, H, (size_t)W * 3};
+    for (int f = 0; f < 12; f++) {
+        dm.translate[0] = 1000 + 20 * f;
+        dm.translate[1] = 1000;
+        dm.translate[2] = 300;
+        bad += vf_engine_media_add(r.e, &dm, &id) != VF_OK;
+        double t[3] = {1100 + 15 * f, 900, 330};
+        bad += vf_engine_media_move(r.e, keep, t) != VF_OK;
+        bad += vf_engine_set_camera(r.e, EYE, FWD, UP, 60, NULL) != VF_OK;
+        bad += vf_engine_frame(r.e, &fb, 1000, &st) != VF_OK;
+        media[f] = st.media;
+        if (f > 0)
+            changed += memcmp(img, prev, sizeof img) != 0;
+        memcpy(prev, img, sizeof img);
+        bad += vf_engine_media_remove(r.e, id) != VF_OK;
+        bad += vf_engine_media_remove(r.e, id) != VF_ERR_NOT_FOUND;
+        bad += vf_engine_media_move(r.e, id, t) != VF_ERR_NOT_FOUND;
+    }
+    bad += vf_engine_media_remove(r.e, keep) != VF_OK;
+    bad += vf_engine_set_camera(r.e, EYE, FWD, UP, 60, NULL) != VF_OK;
+    bad += vf_engine_frame(r.e, &fb, 1000, &st) != VF_OK;
+    uint64_t a1 = test_alloc_count();
+    ck_assert_int_eq(bad, 0);
+    for (int f = 0; f < 12; f++)
+        ck_assert_int_eq(media[f], 2);
+    ck_assert_uint_eq(a1 - a0, 0);
+    ck_assert_int_eq(changed, 11);
+    ck_assert_int_eq(st.media, 0);
+    ck_assert_int_eq(memcmp(img, bare, sizeof img), 0);
+    /* the table holds max_media (16) instances */
+    vf_media_desc d = {.volume = r.vol, .translate = {0, 0, 2000}};
+    for (int k = 0; k < 16; k++)
+        ck_assert_int_eq(vf_engine_media_add(r.e, &d, &id), VF_OK);
+    ck_assert_int_eq(vf_engine_media_add(r.e, &d, &id), VF_ERR_NOMEM);
+    d.volume = 7;
+    ck_assert_int_eq(vf_engine_media_add(r.e, &d, &id), VF_ERR_INVALID);
+    rig_close(&r);
+}
+END_TEST
+
+/* The same bytes on 1 and 2 threads (media crossing the terrain and over it). */
+START_TEST(media_frames_do_not_depend_on_threads)
+{
+    static uint8_t img[2][4][W * H * 3];
+    for (int t = 0; t < 2; t++) {
+        rig r;
+        rig_open(&r, t);
+        add(&r, 1150, 950, 80);
+        add(&r, 1100, 900, 330);
+        for (int f = 0; f < 4; f++) {
+            double eye[3] = {EYE[0] + 40 * f, EYE[1] + 30 * f, EYE[2]};
+            ck_assert_int_eq(vf_engine_set_camera(r.e, eye, FWD, UP, 60, NULL), VF_OK);
+            vf_framebuffer fb = {img[t][f], W, H, (size_t)W * 3};
+            vf_frame_stats st;
+            ck_assert_int_eq(vf_engine_frame(r.e, &fb, 1000, &st), VF_OK);
+            ck_assert_int_eq(st.media, 2);
+        }
+        rig_close(&r);
+    }
+    ck_assert_int_eq(memcmp(img[0], img[1], sizeof img[0]), 0);
+}
+END_TEST
+
+/* Registering: bad grids are refused; adding before a pack is refused. */
+START_TEST(media_api_refuses_bad_input)
+{
+    void *mem;
+    vf_engine *e = fly_rig_engine(&mem, 16u << 20, 0, VF_QUALITY_FAST);
+    make_blob();
+    int v;
+    vf_media_grid g = {.density = blob, .nx = BLOB, .ny = BLOB, .nz = 0};
+    ck_assert_int_eq(vf_engine_media_volume(e, &g, &v), VF_ERR_INVALID);
+    g.nz = BLOB;
+    g.spacing[1] = NAN;
+    ck_assert_int_eq(vf_engine_media_volume(e, &g, &v), VF_ERR_INVALID);
+    g.spacing[1] = 0;
+    ck_assert_int_eq(vf_engine_media_volume(e, &g, &v), VF_OK);
+    ck_assert_int_eq(v, 0);
+    vf_media_desc d = {.volume = 0};
+    vf_media_id id;
+    ck_assert_int_eq(vf_engine_media_add(e, &d, &id), VF_ERR_INVALID); /* no pack yet */
+    ck_assert_ptr_nonnull(strstr(vf_engine_error(e), "before vf_engine_load_pack"));
+    vf_engine_destroy(e);
+    free(mem);
+}
+END_TEST
+
+/* vfly fly --media: a bad argument is a usage error (exit 2), a missing
+ * file a runtime error (exit 1, `vfly: FILE: ...`); a good one draws. */
+START_TEST(fly_media_option)
+{
+    static const char *bad[] = {"cloud.slc", "cloud.slc@1,2", "cloud.slc@1,2,x",
+                                "cloud.slc@1,2,3,0", "@1,2,3", "cloud.slc@1,2,3,4,5"};
+    for (size_t k = 0; k < sizeof bad / sizeof *bad; k++) {
+        char *argv[] = {"fly", "--frames", "1", "--size", "64x36", "--media", (char *)bad[k],
+                        NULL};
+        char msg[4096];
+        int rc = test_run_captured(cmd_fly, 7, argv, 1, msg, sizeof msg);
+        ck_assert_msg(rc == 2, "%s: exit %d", bad[k], rc);
+        ck_assert_msg(strstr(msg, "vfly: fly: --media expects FILE.slc@X,Y,Z[,SCALE]"),
+                      "%s: %s", bad[k], msg);
+    }
+    {
+        char *argv[] = {"fly", "--frames", "1", "--size", "64x36", "--media",
+                        "/nonexistent/cloud.slc@1,2,3", NULL};
+        char msg[4096];
+        int rc = test_run_captured(cmd_fly, 7, argv, 1, msg, sizeof msg);
+        ck_assert_int_eq(rc, 1);
+        ck_assert_msg(strstr(msg, "vfly: /nonexistent/cloud.slc: "), "%s", msg);
+    }
+    {
+        /* a scene INPUT (terrain from its `flight` line) plus one more cloud
+         * right in front of the path's first pose */
+        char *argv[] = {"fly", "assets/clouds/flight.scene", "--frames", "2", "--size",
+                        "96x54", "--threads", "1", "--media",
+                        "assets/clouds/cloud.slc@5000,3500,1000,800", NULL};
+        char out[8192];
+        int rc = test_run_captured(cmd_fly, 10, argv, 0, out, sizeof out);
+        ck_assert_msg(rc == 0, "exit %d: %s", rc, out);
+        int media = -1;
+        const char *m = strstr(out, "\nmedia: ");
+        ck_assert_msg(m && sscanf(m, "\nmedia: %d", &media) == 1, "%s", out);
+        ck_assert_int_ge(media, 1);
+        ck_assert_ptr_nonnull(strstr(out, "allocs_in_loop: 0"));
+    }
+}
+END_TEST
+
+static Suite *suite(void)
+{
+    Suite *s = suite_create("media_fly");
+    TCase *t = tcase_create("media");
+    tcase_set_timeout(t, 120);
+    tcase_add_test(t, media_against_reference);
+    tcase_add_test(t, media_beyond_the_far_plane);
+    tcase_add_test(t, add_move_remove_allocate_nothing);
+    tcase_add_test(t, media_frames_do_not_depend_on_threads);
+    tcase_add_test(t, media_api_refuses_bad_input);
+    tcase_add_test(t, fly_media_option);
+    suite_add_tcase(s, t);
+    return s;
+}
+
+int main(void)
+{
+    SRunner *r = srunner_create(suite());
+    srunner_run_all(r, CK_NORMAL);
+    int failed = srunner_ntests_failed(r);
+    srunner_free(r);
+    return failed ? 1 : 0;
+}

@@ -1,0 +1,48 @@
+/* fly_media — `vfly fly`'s media: the --media FILE.slc@X,Y,Z[,SCALE]
+ * arguments and scene-file inputs (terrain from the scene's `flight` line,
+ * media from its `kind=media` instances), loaded into an engine through
+ * the embedding API (vf_engine_media_volume before the pack, then
+ * vf_engine_media_add). */
+#ifndef VF_FLY_MEDIA_H
+#define VF_FLY_MEDIA_H
+
+#include "arena.h"
+#include "vfly.h"
+
+#define FLY_MEDIA_MAX 64
+
+typedef struct fly_media_item {
+    const char *slc; /* path to load */
+    char arg[512];   /* --media's file name (its copy) */
+    vf_media_desc d; /* d.volume filled by fly_media_volumes */
+} fly_media_item;
+
+typedef struct fly_media {
+    fly_media_item item[FLY_MEDIA_MAX];
+    int count;
+    const char *terrain, *color; /* a scene's `flight` line (paths joined); NULL else */
+    int from_scene;
+} fly_media;
+
+/* Parses one --media value into m. Returns 0, or prints the `vfly: fly:
+ * --media ...` line and returns 2 (a usage error). */
+int fly_media_arg(fly_media *m, const char *spec);
+
+/* 1 when the file at path starts like a scene file (`vfly-scene`). */
+int fly_media_is_scene(const char *path);
+
+/* Reads a scene file: its media instances into m, its `flight` terrain
+ * into m->terrain / m->color. Returns 0, or prints `vfly: FILE: ...` and
+ * returns 1. Strings come from a. */
+int fly_media_scene(fly_media *m, const char *path, arena *a);
+
+/* Loads each item's SLC (into a) and registers the volumes with e (a file
+ * named twice loads once). Returns 0, or prints `vfly: FILE: ...` and
+ * returns 1. Before vf_engine_load_pack. */
+int fly_media_volumes(fly_media *m, vf_engine *e, arena *a);
+
+/* Adds every item to e (after vf_engine_load_pack). Returns 0, or prints
+ * and returns 1. */
+int fly_media_add(const fly_media *m, vf_engine *e);
+
+#endif
