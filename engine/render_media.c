@@ -22,6 +22,8 @@ struct render_media {
     uint64_t *wsteps, *wpix; /* workers x 8 */
     void *grid;     /* gcap media_samples: the reduced-resolution pass */
     size_t gcap;
+    void *vrow;     /* workers x vcap media_samples: a pixel row's vertical blends */
+    size_t vcap;
     /* the running pass */
     const rframe *f;
     rframe mf; /* f with vis = mi: what render_composite_media reads */
@@ -42,7 +44,8 @@ size_t render_media_bytes(int max_media, int max_instances, int workers, int max
         return 0;
     size_t m = (size_t)max_media;
     return 9 * 64 + sizeof(render_media) +
-           grid_n(max_w, 2) * grid_n(max_h, 2) * 6 * sizeof(float) + m * sizeof(rinst) + m * 4 * sizeof(int) +
+           grid_n(max_w, 2) * grid_n(max_h, 2) * 6 * sizeof(float) +
+           (size_t)workers * (grid_n(max_w, 2) + 1) * 6 * sizeof(float) + m * sizeof(rinst) + m * 4 * sizeof(int) +
            (size_t)(max_instances + 1) * sizeof(int) + (size_t)workers * m * sizeof(int) +
            2 * (size_t)workers * 8 * sizeof(uint64_t);
 }
@@ -66,9 +69,11 @@ vf_status render_media_create(arena *a, int max_media, int max_instances, int wo
         rm->wpix = arena_push_array(a, (size_t)workers * 8, sizeof(uint64_t), 64);
         rm->gcap = grid_n(max_w, 2) * grid_n(max_h, 2);
         rm->grid = arena_push_array(a, rm->gcap, 6 * sizeof(float), 64);
+        rm->vcap = grid_n(max_w, 2) + 1;
+        rm->vrow = arena_push_array(a, (size_t)workers * rm->vcap, 6 * sizeof(float), 64);
     }
     if (!rm || !rm->mi || !rm->rect || !rm->tlist || !rm->wlist || !rm->wsteps || !rm->wpix ||
-        !rm->grid) {
+        !rm->grid || !rm->vrow) {
         arena_rewind(a, m);
         return err_set(e, VF_ERR_NOMEM, "media: %s", a->error);
     }
@@ -273,18 +278,27 @@ static void media_grid_row(void *ctx, uint32_t job, uint32_t worker)
     rm->wsteps[(size_t)worker * 8] += steps;
 }
 
-/* Whether the four grid samples around a pixel may be blended: none meets
- * media, or the terrain cuts no sample's media (every depth beyond every
- * exit), or the depths of those it cuts agree within MEDIA_DEPTH_TOL. */
+/* Whether the four grid samples around a cell's pixels may be blended:
+ * the terrain cuts no sample's media (every depth beyond every exit), or
+ * the depths of the samples it cuts agree within MEDIA_DEPTH_TOL, or the
+ * four results agree within MEDIA_BLEND_TOL (transmittance and each
+ * channel of the light): the depth varies smoothly across the cell. Else
+ * (a silhouette through the media) each pixel casts its own ray. */
 #define MEDIA_DEPTH_TOL 0.04f
+#define MEDIA_BLEND_TOL 0.04f
 static inline int blendable(const media_sample *const s[4])
 {
     float cut_lo = INFINITY, cut_hi = 0.0f;
-    int any = 0, cut = 0;
+    float lo[4] = {INFINITY, INFINITY, INFINITY, INFINITY}, hi[4] = {0, 0, 0, 0};
+    int cut = 0;
     for (int i = 0; i < 4; i++) {
+        const float v[4] = {s[i]->T, s[i]->acc[0], s[i]->acc[1], s[i]->acc[2]};
+        for (int c = 0; c < 4; c++) {
+            lo[c] = v[c] < lo[c] ? v[c] : lo[c];
+            hi[c] = v[c] > hi[c] ? v[c] : hi[c];
+        }
         if (s[i]->tout < 0.0f)
             continue;
-        any = 1;
         for (int j = 0; j < 4; j++)
             if (s[j]->tout >= 0.0f && s[i]->tend < s[j]->tout) {
                 cut = 1;
@@ -293,13 +307,18 @@ static inline int blendable(const media_sample *const s[4])
         cut_lo = s[i]->tend < cut_lo ? s[i]->tend : cut_lo;
         cut_hi = s[i]->tend > cut_hi ? s[i]->tend : cut_hi;
     }
-    if (!any || !cut)
+    if (!cut || cut_hi <= cut_lo * (1.0f + MEDIA_DEPTH_TOL))
         return 1;
-    return cut_hi <= cut_lo * (1.0f + MEDIA_DEPTH_TOL);
+    for (int c = 0; c < 4; c++)
+        if (hi[c] - lo[c] > MEDIA_BLEND_TOL)
+            return 0;
+    return 1;
 }
 
-/* Pass 2: pixel rows. res 1: every pixel's own ray; res > 1: the bilinear
- * blend of the grid around it where blendable, else its own ray. */
+/* Pass 2: pixel rows. res 1: every pixel's own ray; res > 1: per grid
+ * cell of the row, the bilinear blend of the four samples around it where
+ * blendable (the two vertical blends once per grid column), else each
+ * pixel's own ray; cells with no media skipped. */
 static void media_row(void *ctx, uint32_t job, uint32_t worker)
 {
     render_media *rm = ctx;
@@ -309,43 +328,66 @@ static void media_row(void *ctx, uint32_t job, uint32_t worker)
     uint64_t steps = 0, pix = 0;
     uint8_t *out = f->rgb + (size_t)row * f->stride;
     const int R = rm->res;
+    media_sample m;
+    if (R == 1) {
+        for (int x = rm->x0; x <= rm->x1; x++) {
+            media_ray(rm, x, row, wl, &m, &steps);
+            if (m.tout < 0.0f)
+                continue;
+            pix++;
+            media_apply(out + 3 * x, m.acc, m.T);
+        }
+        rm->wsteps[(size_t)worker * 8] += steps;
+        rm->wpix[(size_t)worker * 8] += pix;
+        return;
+    }
     int gy0 = row / R, gy1 = gy0 + 1;
     int ya = grid_pos(gy0, R, f->h), yb = grid_pos(gy1, R, f->h);
     float wy = yb > ya ? (float)(row - ya) / (float)(yb - ya) : 0.0f;
     if (yb <= ya)
         gy1 = gy0;
-    const media_sample *G = (const media_sample *)rm->grid;
-    for (int x = rm->x0; x <= rm->x1; x++) {
-        media_sample m;
-        if (R > 1) {
-            int gx0 = x / R, gx1 = gx0 + 1;
-            int xa = grid_pos(gx0, R, f->w), xb = grid_pos(gx1, R, f->w);
-            float wx = xb > xa ? (float)(x - xa) / (float)(xb - xa) : 0.0f;
-            if (xb <= xa)
-                gx1 = gx0;
-            const media_sample *s[4] = {
-                &G[(size_t)gy0 * rm->gw + (size_t)gx0], &G[(size_t)gy0 * rm->gw + (size_t)gx1],
-                &G[(size_t)gy1 * rm->gw + (size_t)gx0], &G[(size_t)gy1 * rm->gw + (size_t)gx1]};
-            if (s[0]->tout < 0.0f && s[1]->tout < 0.0f && s[2]->tout < 0.0f &&
-                s[3]->tout < 0.0f)
-                continue;
-            if (blendable(s)) {
-                float w4[4] = {(1 - wx) * (1 - wy), wx * (1 - wy), (1 - wx) * wy, wx * wy};
-                float acc[3] = {0, 0, 0}, T = 0;
-                for (int q = 0; q < 4; q++) {
-                    for (int i = 0; i < 3; i++)
-                        acc[i] += w4[q] * s[q]->acc[i];
-                    T += w4[q] * s[q]->T;
-                }
-                media_apply(out + 3 * x, acc, T);
-                continue;
-            }
-        }
-        media_ray(rm, x, row, wl, &m, &steps);
-        if (m.tout < 0.0f)
+    const media_sample *G0 = (const media_sample *)rm->grid + (size_t)gy0 * (size_t)rm->gw;
+    const media_sample *G1 = (const media_sample *)rm->grid + (size_t)gy1 * (size_t)rm->gw;
+    media_sample *V = (media_sample *)rm->vrow + (size_t)worker * rm->vcap;
+    /* cells gx = c0..c1: pixels [pos(gx), pos(gx + 1)), the last column its own */
+    int c0 = rm->x0 / R, c1 = c0;
+    while (c1 + 1 < rm->gw && grid_pos(c1 + 1, R, f->w) <= rm->x1)
+        c1++;
+    for (int gx = c0; gx <= c1 + 1 && gx < rm->gw; gx++) {
+        const media_sample *a = &G0[gx], *b = &G1[gx];
+        media_sample *v = &V[gx];
+        for (int i = 0; i < 3; i++)
+            v->acc[i] = a->acc[i] + (b->acc[i] - a->acc[i]) * wy;
+        v->T = a->T + (b->T - a->T) * wy;
+    }
+    for (int gx = c0; gx <= c1; gx++) {
+        int gxb = gx + 1 < rm->gw ? gx + 1 : gx;
+        int xa = grid_pos(gx, R, f->w), xb = grid_pos(gxb, R, f->w);
+        int px0 = xa > rm->x0 ? xa : rm->x0;
+        int px1 = gxb > gx ? xb - 1 : xa;
+        px1 = px1 < rm->x1 ? px1 : rm->x1;
+        const media_sample *s[4] = {&G0[gx], &G0[gxb], &G1[gx], &G1[gxb]};
+        if (s[0]->tout < 0.0f && s[1]->tout < 0.0f && s[2]->tout < 0.0f && s[3]->tout < 0.0f)
             continue;
-        pix++;
-        media_apply(out + 3 * x, m.acc, m.T);
+        if (blendable(s)) {
+            const media_sample *va = &V[gx], *vb = &V[gxb];
+            float inv = xb > xa ? 1.0f / (float)(xb - xa) : 0.0f;
+            for (int x = px0; x <= px1; x++) {
+                float wx = (float)(x - xa) * inv;
+                float acc[3];
+                for (int i = 0; i < 3; i++)
+                    acc[i] = va->acc[i] + (vb->acc[i] - va->acc[i]) * wx;
+                media_apply(out + 3 * x, acc, va->T + (vb->T - va->T) * wx);
+            }
+            continue;
+        }
+        for (int x = px0; x <= px1; x++) {
+            media_ray(rm, x, row, wl, &m, &steps);
+            if (m.tout < 0.0f)
+                continue;
+            pix++;
+            media_apply(out + 3 * x, m.acc, m.T);
+        }
     }
     rm->wsteps[(size_t)worker * 8] += steps;
     rm->wpix[(size_t)worker * 8] += pix;

@@ -1,0 +1,259 @@
+/* bench_media — the cost and accuracy of media in the flythrough.
+ *
+ * The bundled terrain (resident, line sweep) flown at 1280x720, `balanced`,
+ * 2 threads (the caller + 1 worker), with the clouds of
+ * assets/clouds/flight.scene (three on the path, three above it) and
+ * without them, over the same poses: N_POSES poses spread over the whole
+ * assets/default.path loop.
+ *  - full quality (a 1 s budget: every frame at ladder step 0): median
+ *    frame time of each flight, their ratio (target <= 1.5);
+ *  - the 60 Hz budget (16.67 ms): median, p99, missed frames, mean ladder
+ *    step, each flight;
+ *  - accuracy: at N_REF poses with clouds drawn, PSNR of the full-quality
+ *    frame against the volume path's `reference` render of the same scene
+ *    (terrain + clouds) from the same camera (target >= 35 dB), and the
+ *    same for the flight without clouds against the reference without them.
+ * Repetitions alternate the two flights (REPS); medians of each
+ * repetition are printed. Writes out/bench/media.md and out/bench/media.csv.
+ * VF_BENCH_QUICK=1: fewer poses and one reference frame. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "arena.h"
+#include "camera.h"
+#include "engine_internal.h"
+#include "fly_media.h"
+#include "load.h"
+#include "packer.h"
+#include "path.h"
+#include "plat.h"
+#include "render.h"
+#include "scene.h"
+#include "vfly.h"
+
+#define W 1280
+#define H 720
+#define REPS 3
+
+static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
+{
+    vf_err e;
+    return packer_mem_read(user, off, buf, len, &e);
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+static double quant(double *v, int n, double q)
+{
+    qsort(v, (size_t)n, sizeof *v, cmp_double);
+    return v[(int)((n - 1) * q)];
+}
+
+typedef struct flight {
+    vf_engine *e;
+    void *mem;
+    size_t bytes;
+} flight;
+
+static int open_flight(flight *f, packer_mem *pm, fly_media *fm, arena *a)
+{
+    f->bytes = (size_t)512 << 20;
+    f->mem = plat_mem_reserve(f->bytes);
+    vf_config cfg = {.memory = f->mem, .memory_size = f->bytes, .threads = 1,
+                     .quality = VF_QUALITY_BALANCED};
+    if (!f->mem || vf_engine_create(&cfg, &f->e) != VF_OK)
+        return 1;
+    if (fm && fly_media_volumes(fm, f->e, a))
+        return 1;
+    vf_pack_desc pd = {.read = mem_read, .user = pm, .max_width = W, .max_height = H,
+                       .loaders = 0};
+    if (vf_engine_load_pack(f->e, &pd) != VF_OK) {
+        fprintf(stderr, "bench_media: %s\n", vf_engine_error(f->e));
+        return 1;
+    }
+    if (fm && fly_media_add(fm, f->e))
+        return 1;
+    return 0;
+}
+
+static void close_flight(flight *f)
+{
+    vf_engine_destroy(f->e);
+    plat_mem_release(f->mem, f->bytes);
+}
+
+/* Flies the poses; ms[i] each frame's time; returns missed frames (and the
+ * mean ladder step in *step, media drawn in the last frame's *media). */
+static int fly(flight *f, const path *p, int n, double budget, uint8_t *fb, uint8_t *keep,
+               const int *keep_at, int nkeep, double *ms, double *step, double *mmed)
+{
+    vf_framebuffer b = {fb, W, H, (size_t)W * 3};
+    int missed = 0, k = 0;
+    double steps = 0;
+    double *mm = malloc(sizeof(double) * (size_t)n);
+    for (int i = 0; i < n; i++) {
+        path_pose q;
+        path_at_time(p, p->duration * i / n, &q);
+        vf_frame_stats st;
+        if (vf_engine_set_camera(f->e, q.eye, q.fwd, q.up, 60, NULL) != VF_OK ||
+            vf_engine_frame(f->e, &b, budget, &st) != VF_OK) {
+            fprintf(stderr, "bench_media: %s\n", vf_engine_error(f->e));
+            exit(1);
+        }
+        ms[i] = st.ms;
+        mm[i] = st.media_ms;
+        missed += st.missed;
+        steps += st.quality_step;
+        if (keep && k < nkeep && keep_at[k] == i)
+            memcpy(keep + (size_t)k++ * W * H * 3, fb, (size_t)W * H * 3);
+    }
+    *step = steps / n;
+    *mmed = quant(mm, n, 0.5);
+    free(mm);
+    return missed;
+}
+
+/* The reference render (volume path) of flight f's terrain + live media
+ * at pose q. */
+static void reference(flight *f, const path_pose *q, uint8_t *rgb, arena *a)
+{
+    vf_framebuffer b = {rgb, W, H, (size_t)W * 3};
+    vf_frame_stats st;
+    vf_engine_set_camera(f->e, q->eye, q->fwd, q->up, 60, NULL);
+    vf_engine_frame(f->e, &b, 1000, &st); /* sets the camera state */
+    camera cam;
+    const scene *ts = frame_resident_scene(f->e, &cam);
+    const scene_inst *const *mi;
+    int nm = media_instances(f->e, &mi);
+    arena_mark m = arena_get_mark(a);
+    scene s = *ts;
+    s.cap = s.count = ts->count + nm;
+    s.inst = arena_push_array(a, (size_t)s.cap, sizeof(scene_inst), 64);
+    memcpy(s.inst, ts->inst, (size_t)ts->count * sizeof(scene_inst));
+    for (int k = 0; k < nm; k++)
+        s.inst[ts->count + k] = *mi[k];
+    render_desc rd = {.max_w = W, .max_h = H, .max_instances = s.count, .workers = 2};
+    render_ctx *rc;
+    vf_err e;
+    render_opts o;
+    render_opts_preset(&o, VF_QUALITY_REFERENCE);
+    if (render_ctx_create(a, &rd, &rc, &e) != VF_OK ||
+        render_frame(rc, f->e->pool, &s, &cam, &o, rgb, W, H, (size_t)W * 3, NULL, &e) != VF_OK) {
+        fprintf(stderr, "bench_media: reference: %s\n", e.msg);
+        exit(1);
+    }
+    arena_rewind(a, m);
+}
+
+int main(void)
+{
+    int quick = getenv("VF_BENCH_QUICK") && atoi(getenv("VF_BENCH_QUICK"));
+    int n = quick ? 60 : 240, nref = quick ? 1 : 4;
+    size_t ab = (size_t)1 << 30;
+    void *amem = plat_mem_reserve(ab);
+    arena a;
+    arena_init(&a, amem, ab, "bench");
+    raster el, co;
+    vf_err e;
+    packer_mem pm;
+    static fly_media fm;
+    if (load_raster("assets/jacksboro_elev_403x344_s16le.raw", NULL, &a, &el, &e) != VF_OK ||
+        load_raster("assets/jacksboro_color_403x344_rgb_planar.raw", NULL, &a, &co, &e) != VF_OK ||
+        packer_build_mem(&el, &co, 64, &a, &pm, &e) != VF_OK) {
+        fprintf(stderr, "bench_media: %s\n", e.msg);
+        return 1;
+    }
+    if (fly_media_scene(&fm, "assets/clouds/flight.scene", &a))
+        return 1;
+    flight bare, cloudy;
+    if (open_flight(&bare, &pm, NULL, &a) || open_flight(&cloudy, &pm, &fm, &a))
+        return 1;
+    vf_terrain_info ti;
+    vf_engine_terrain(bare.e, &ti);
+    plat_file pf;
+    path p;
+    if (plat_file_map("assets/default.path", &pf, &e) != VF_OK ||
+        path_parse(&a, (const char *)pf.data, pf.size, &p, &e) != VF_OK ||
+        path_resolve(&a, &p, ti.width_m, ti.height_m, ti.hmax, &e) != VF_OK) {
+        fprintf(stderr, "bench_media: path: %s\n", e.msg);
+        return 1;
+    }
+    plat_file_unmap(&pf);
+    /* reference poses: frames of the cloudy flight with clouds covering most pixels */
+    int keep_at[8];
+    for (int k = 0; k < nref; k++)
+        keep_at[k] = (int)((double)n * (0.06 + 0.23 * k));
+    uint8_t *fb = malloc((size_t)W * H * 3);
+    uint8_t *kc = malloc((size_t)W * H * 3 * (size_t)nref),
+            *kb = malloc((size_t)W * H * 3 * (size_t)nref), *ref = malloc((size_t)W * H * 3);
+    double *ms = malloc(sizeof(double) * (size_t)n);
+    double full[2][REPS], b60[2][REPS], p99[2][REPS], stp[2][REPS], mmed[REPS], dummy;
+    int miss[2][REPS];
+    for (int r = 0; r < REPS; r++)
+        for (int c = 0; c < 2; c++) {
+            flight *f = c ? &cloudy : &bare;
+            fly(f, &p, n, 1000, fb, r == 0 ? (c ? kc : kb) : NULL, keep_at, nref, ms, &dummy,
+                c ? &mmed[r] : &dummy);
+            full[c][r] = quant(ms, n, 0.5);
+            miss[c][r] = fly(f, &p, n, 1000.0 / 60, fb, NULL, NULL, 0, ms, &stp[c][r], &dummy);
+            b60[c][r] = quant(ms, n, 0.5);
+            p99[c][r] = quant(ms, n, 0.99);
+            fprintf(stderr, "bench_media: rep %d %s: full quality median %.2f ms; 60 Hz median "
+                            "%.2f p99 %.2f missed %d mean step %.2f\n",
+                    r, c ? "clouds" : "bare", full[c][r], b60[c][r], p99[c][r], miss[c][r],
+                    stp[c][r]);
+        }
+    double pc[8], pb[8];
+    for (int k = 0; k < nref; k++) {
+        path_pose q;
+        path_at_time(&p, p.duration * keep_at[k] / n, &q);
+        reference(&cloudy, &q, ref, &a);
+        pc[k] = render_psnr(kc + (size_t)k * W * H * 3, ref, W, H, (size_t)W * 3);
+        reference(&bare, &q, ref, &a);
+        pb[k] = render_psnr(kb + (size_t)k * W * H * 3, ref, W, H, (size_t)W * 3);
+        fprintf(stderr, "bench_media: pose %d (frame %d): clouds %.2f dB, bare %.2f dB\n", k,
+                keep_at[k], pc[k], pb[k]);
+    }
+    mkdir("out", 0755);
+    mkdir("out/bench", 0755);
+    FILE *md = fopen("out/bench/media.md", "w"), *csv = fopen("out/bench/media.csv", "w");
+    if (!md || !csv)
+        return 1;
+    fprintf(md, "# bench_media: %dx%d balanced, 2 threads, %d poses over assets/default.path\n\n",
+            W, H, n);
+    fprintf(md, "| rep | full-quality median, bare ms | with clouds ms | ratio | media pass ms "
+                "| 60 Hz median bare / clouds ms | p99 bare / clouds ms | missed bare / "
+                "clouds | mean step bare / clouds |\n|---|---|---|---|---|---|---|---|---|\n");
+    fprintf(csv, "rep,full_bare_ms,full_clouds_ms,ratio,media_ms,b60_bare_ms,b60_clouds_ms,"
+                 "p99_bare_ms,p99_clouds_ms,missed_bare,missed_clouds,step_bare,step_clouds\n");
+    for (int r = 0; r < REPS; r++) {
+        fprintf(md, "| %d | %.2f | %.2f | %.2f | %.2f | %.2f / %.2f | %.2f / %.2f | %d / %d | "
+                    "%.2f / %.2f |\n",
+                r, full[0][r], full[1][r], full[1][r] / full[0][r], mmed[r], b60[0][r],
+                b60[1][r], p99[0][r], p99[1][r], miss[0][r], miss[1][r], stp[0][r], stp[1][r]);
+        fprintf(csv, "%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%d,%d,%.3f,%.3f\n", r,
+                full[0][r], full[1][r], full[1][r] / full[0][r], mmed[r], b60[0][r], b60[1][r],
+                p99[0][r], p99[1][r], miss[0][r], miss[1][r], stp[0][r], stp[1][r]);
+    }
+    fprintf(md, "\n| pose | PSNR with clouds vs reference dB | without clouds dB |\n|---|---|---|\n");
+    for (int k = 0; k < nref; k++)
+        fprintf(md, "| %d | %.2f | %.2f |\n", keep_at[k], pc[k], pb[k]);
+    fclose(md);
+    fclose(csv);
+    FILE *in = fopen("out/bench/media.md", "r");
+    char line[512];
+    while (in && fgets(line, sizeof line, in))
+        fputs(line, stdout);
+    if (in)
+        fclose(in);
+    close_flight(&bare);
+    close_flight(&cloudy);
+    return 0;
+}
