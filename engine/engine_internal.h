@@ -17,6 +17,7 @@ struct vf_engine {
     vf_err err;   /* last failure, read by vf_engine_error */
     struct fly_state *fly; /* streamed terrain + frame loop (frame.c); NULL until a pack */
     struct media_set *media; /* media volumes + instances (media.c); NULL until the first */
+    vf_fog fog;              /* height fog (vf_engine_set_fog; density 0 = off) */
 };
 
 /* frame.c: stops the loaders of a loaded pack (called by vf_engine_destroy). */

@@ -760,6 +760,7 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
         }
         drawn = &sc;
     }
+    media_scene_fog(e, f->resident ? &f->rscene : &sc); /* the height fog */
     render_stats rs = {0};
     uint64_t tr = plat_now_ns();
     int direct = rw == fb->width && rh == fb->height;

@@ -290,3 +290,30 @@ vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int
     *drawn = st.drawn;
     return s;
 }
+
+vf_status vf_engine_set_fog(vf_engine *e, const vf_fog *fog)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!fog || fog->density == 0) {
+        memset(&e->fog, 0, sizeof e->fog);
+        return VF_OK;
+    }
+    int ok = isfinite(fog->density) && fog->density > 0 && isfinite(fog->scale) &&
+             fog->scale > 0 && isfinite(fog->base);
+    for (int i = 0; i < 3; i++)
+        ok &= isfinite(fog->rgb[i]) && fog->rgb[i] >= 0 && fog->rgb[i] <= 1;
+    if (!ok)
+        return err_set(&e->err, VF_ERR_INVALID,
+                       "fog: density >= 0, scale > 0, base finite, colour in 0..1");
+    e->fog = *fog;
+    return VF_OK;
+}
+
+void media_scene_fog(const vf_engine *e, scene *s)
+{
+    s->hfog.density = e->fog.density;
+    s->hfog.scale = e->fog.scale;
+    s->hfog.base = e->fog.base;
+    memcpy(s->hfog.rgb, e->fog.rgb, sizeof s->hfog.rgb);
+}

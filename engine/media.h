@@ -20,6 +20,10 @@ vf_status media_attach(vf_engine *e, arena *a, int max_instances, int max_w, int
 /* The bytes media_attach will take (0 without registered volumes). */
 size_t media_attach_bytes(const vf_engine *e, int max_instances, int max_w, int max_h);
 
+/* Copies the engine's height fog (vf_engine_set_fog) into s. */
+struct scene;
+void media_scene_fog(const vf_engine *e, struct scene *s);
+
 /* Live media instances. */
 int media_live(const vf_engine *e);
 

@@ -301,6 +301,16 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
     f->near_m = (float)c->near_m;
     f->far_m = (float)c->far_m;
     f->fog = (float)s->fog;
+    f->hf_a = 0.0f;
+    if (s->hfog.density > 0 && s->hfog.scale > 0) {
+        double a = s->hfog.density * exp(-(c->eye[2] - s->hfog.base) / s->hfog.scale);
+        f->hf_a = (float)(a < 1e30 ? a : 1e30);
+        f->hf_b = (float)(1.0 / s->hfog.scale);
+        int z = s->hfog.rgb[0] == 0 && s->hfog.rgb[1] == 0 && s->hfog.rgb[2] == 0;
+        f->hf_rgb[0] = z ? SKY_HORIZON_R : s->hfog.rgb[0];
+        f->hf_rgb[1] = z ? SKY_HORIZON_G : s->hfog.rgb[1];
+        f->hf_rgb[2] = z ? SKY_HORIZON_B : s->hfog.rgb[2];
+    }
     /* Frustum side planes (inward normals) through the eye. */
     double corner[4][3], pl[4][3];
     for (int k = 0; k < 4; k++) {

@@ -1015,6 +1015,13 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
                     sky(d, c);
                     miss++;
                 }
+                if (f->hf_a > 0.0f) { /* height fog, then the media in front */
+                    float tau = phit[r] >= 0 ? render_hfog_tau(f->hf_a, f->hf_b, t, d[2] * t)
+                                             : render_hfog_sky_tau(f->hf_a, f->hf_b, d[2]);
+                    float T = expf(-tau);
+                    for (int i = 0; i < 3; i++)
+                        c[i] = c[i] * T + f->hf_rgb[i] * (1.0f - T);
+                }
                 if (media) {
                     float acc[3] = {0, 0, 0};
                     float T = render_composite_media(f, list, n, d, ptn[r], t, acc, &steps);

@@ -42,9 +42,29 @@ typedef struct rframe {
     float near_m, far_m;
     float sun[3];
     float fog;
+    float hf_a, hf_b;  /* height fog: density at the eye, 1 / scale (hf_a 0 = off) */
+    float hf_rgb[3];   /* its colour */
     rinst *vis;
     int nvis;
 } rframe;
+
+/* Height fog (scene_hfog) optical depth along a segment from the eye of
+ * world length t whose height changes by dzt: a t (1 - e^-x) / x with
+ * x = b dzt (a the density at the eye, 1/b the scale height). */
+static inline float render_hfog_tau(float a, float b, float t, float dzt)
+{
+    float x = b * dzt;
+    if (x < -80.0f)
+        return INFINITY;
+    float g = fabsf(x) < 1e-4f ? 1.0f - 0.5f * x : -expm1f(-x) / x;
+    return a * t * g;
+}
+
+/* The same to infinity along a unit direction rising by dz (the sky). */
+static inline float render_hfog_sky_tau(float a, float b, float dz)
+{
+    return dz > 0.0f ? a / (b * dz) : INFINITY;
+}
 
 /* One region of a sweep frame (render_sweep.c): region coordinates (u, v)
  * put V at (vu, vv) with the region's pixels at v > vv, |u - vu| <= v - vv;
@@ -59,6 +79,8 @@ typedef struct sweep_region {
 
 #define SWEEP_FOG_STEPS 256 /* fog table steps per unit of optical depth */
 #define SWEEP_FOG_LUT (16 * SWEEP_FOG_STEPS)
+#define SWEEP_HFOG_LUT 4096 /* height fog: g(x) = (1 - e^-x) / x for x in [-16, 16] */
+#define SWEEP_SKY_FOG_LUT 1024 /* = RENDER_SWEEP_SKY_LUT */
 
 typedef struct sweep_frame {
     const struct render_sweep *sw; /* the grid (with set: the first tile's, for the sky) */
@@ -82,6 +104,11 @@ typedef struct sweep_frame {
     uint64_t *wsteps; /* per worker, 8 apart */
     uint32_t horizon; /* the fog colour, RGB8 */
     uint16_t fog_lut[SWEEP_FOG_LUT + 1]; /* exp(-depth) in 1/256 */
+    int hf_on;        /* height fog (rframe.hf_a > 0) */
+    uint32_t hf_rgb;  /* its colour, RGB8 */
+    float hf_a, hf_b; /* rframe's */
+    float hf_g[SWEEP_HFOG_LUT + 1];
+    uint32_t skyf[SWEEP_SKY_FOG_LUT + 1]; /* the grid's sky table with the height fog */
 } sweep_frame;
 
 struct render_ctx {

@@ -633,11 +633,29 @@ static inline int first_root(double A, double B, double C, double len, double *o
 /* Sky colour for a ray whose unit direction has height component z: the
  * table holds render_sky at k = sqrt(z) in steps of 1/SKY_LUT (colour
  * error < 0.1 of an 8-bit step). */
-static inline uint32_t sky_rgb(const render_sweep *sw, double z)
+static inline uint32_t sky_rgb(const sweep_frame *sf, double z)
 {
     float k = z > 0.0 ? sqrtf((float)z) : 0.0f;
     int i = (int)(k * (float)RENDER_SWEEP_SKY_LUT + 0.5f);
-    return sw->sky[i > RENDER_SWEEP_SKY_LUT ? RENDER_SWEEP_SKY_LUT : i];
+    i = i > RENDER_SWEEP_SKY_LUT ? RENDER_SWEEP_SKY_LUT : i;
+    return sf->hf_on ? sf->skyf[i] : sf->sw->sky[i]; /* skyf: with the height fog */
+}
+
+/* Height fog (render_local.h, render_hfog_tau) over hit colour c at
+ * horizontal run sh (metres) and elevation slope: g from the table, the
+ * transmittance from the fog table. */
+static inline uint32_t hit_hfog(const sweep_frame *sf, uint32_t c, double sh, double slope)
+{
+    double x = (double)sf->hf_b * slope * sh, g;
+    if (x >= 16.0)
+        g = 1.0 / x;
+    else if (x <= -16.0)
+        return sf->hf_rgb;
+    else
+        g = sf->hf_g[(int)((x + 16.0) * (SWEEP_HFOG_LUT / 32.0) + 0.5)];
+    double tau = (double)sf->hf_a * sh * sqrt(1.0 + slope * slope) * g * SWEEP_FOG_STEPS;
+    int fi = tau < (double)SWEEP_FOG_LUT ? (int)tau : SWEEP_FOG_LUT;
+    return blend(sf->hf_rgb, c, sf->fog_lut[fi]);
 }
 
 /* Colour of a hit at fractions (fx, fy) of cell (I, J): the bilinear blend
@@ -1038,7 +1056,7 @@ walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez
                     sh = INFINITY;
             }
             if (sh > far_m * dxy) {
-                LW_OUT(lw->vi) = sky_rgb(sf->sw, slope / sqrt(1.0 + slope * slope)) | SKY_CODE;
+                LW_OUT(lw->vi) = sky_rgb(sf, slope / sqrt(1.0 + slope * slope)) | SKY_CODE;
                 lw->skies++;
             } else {
                 uint32_t c;
@@ -1054,6 +1072,8 @@ walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez
                     int fi = x < (double)SWEEP_FOG_LUT ? (int)x : SWEEP_FOG_LUT;
                     c = blend(sf->horizon, c, sf->fog_lut[fi]);
                 }
+                if (sf->hf_on)
+                    c = hit_hfog(sf, c, sh, slope);
                 LW_OUT(lw->vi) = lw->codes ? c | depth_code(sh / dxy) : c;
             }
             lw->vi += lw->step;
@@ -1195,7 +1215,7 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
             continue;
         }
         LW_SETUP_RAY();
-        LW_OUT(lw->vi) = sky_rgb(sf->sw, lw->slope / sqrt(1.0 + lw->slope * lw->slope)) | SKY_CODE;
+        LW_OUT(lw->vi) = sky_rgb(sf, lw->slope / sqrt(1.0 + lw->slope * lw->slope)) | SKY_CODE;
         lw->skies++;
     }
     rc->wsteps[(size_t)worker * 8] += lw->cells;
@@ -1495,13 +1515,29 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
     sf->ez = c->eye[2] - sw->gz0;
     for (int w = 0; w < rc->d.workers; w++)
         rc->wsteps[(size_t)w * 8] = rc->wsteps[(size_t)w * 8 + 1] = 0;
-    if (f->fog > 0.0f) { /* transmittance exp(-x) in 1/256, x in 1/SWEEP_FOG_STEPS */
+    sf->hf_on = f->hf_a > 0.0f;
+    if (f->fog > 0.0f || sf->hf_on) { /* transmittance exp(-x) in 1/256, x in 1/SWEEP_FOG_STEPS */
         const float hz[3] = {SKY_HORIZON_R, SKY_HORIZON_G, SKY_HORIZON_B};
         sf->horizon = pack_rgb(hz);
         for (int i = 0; i <= SWEEP_FOG_LUT; i++)
             sf->fog_lut[i] =
                 (uint16_t)(expf(-((float)i + 0.5f) / (float)SWEEP_FOG_STEPS) * 256.0f + 0.5f);
         sf->fog_lut[SWEEP_FOG_LUT] = 0;
+    }
+    if (sf->hf_on) { /* height fog: its g table and the sky table with it */
+        sf->hf_rgb = pack_rgb(f->hf_rgb);
+        sf->hf_a = f->hf_a;
+        sf->hf_b = f->hf_b;
+        for (int i = 0; i <= SWEEP_HFOG_LUT; i++) {
+            float x = (float)i * (32.0f / SWEEP_HFOG_LUT) - 16.0f;
+            sf->hf_g[i] = fabsf(x) < 1e-4f ? 1.0f - 0.5f * x : -expm1f(-x) / x;
+        }
+        const render_sweep *ssw = sf->sw;
+        for (int i = 0; i <= SWEEP_SKY_FOG_LUT; i++) {
+            float k = (float)i / SWEEP_SKY_FOG_LUT;
+            float T = expf(-render_hfog_sky_tau(f->hf_a, f->hf_b, k * k));
+            sf->skyf[i] = blend(sf->hf_rgb, ssw->sky[i], (uint32_t)(T * 256.0f + 0.5f));
+        }
     }
     for (int id = 0; id < 4; id++) {
         if (!region_setup(sf, f, id, cap, spacing))

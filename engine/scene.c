@@ -559,6 +559,24 @@ vf_status scene_parse(const char *text, size_t len, arena *a, scene_file *out, v
             out->has_sun = 1;
             out->sun_az = az;
             out->sun_el = el;
+        } else if (tok_is(tk[0], "heightfog")) {
+            double v[3] = {0, 1, 0}, c[3] = {0, 0, 0};
+            int bad = nt < 3 || nt > 5;
+            for (int i = 0; !bad && i + 1 < nt && i < 3; i++)
+                bad = parse_nums(tk[i + 1], &v[i], 1);
+            if (!bad && nt == 5)
+                bad = parse_nums(tk[4], c, 3) || c[0] < 0 || c[0] > 1 || c[1] < 0 || c[1] > 1 ||
+                      c[2] < 0 || c[2] > 1;
+            if (bad || v[0] < 0 || !(v[1] > 0))
+                return err_set(e, VF_ERR_FORMAT,
+                               "line %d: heightfog wants DENSITY_PER_METRE (>= 0) SCALE_M (> 0) "
+                               "[BASE_M [R,G,B in 0..1]]",
+                               line);
+            out->hfog.density = v[0];
+            out->hfog.scale = v[1];
+            out->hfog.base = v[2];
+            for (int i = 0; i < 3; i++)
+                out->hfog.rgb[i] = (float)c[i];
         } else if (tok_is(tk[0], "flight")) {
             /* the terrain `vfly fly` streams for this scene (render ignores it) */
             if (nt < 2 || nt > 3)

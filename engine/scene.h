@@ -77,6 +77,14 @@ typedef struct scene_inst {
     scene_accel accel;
 } scene_inst;
 
+/* Analytic height fog: extinction density * exp(-(z - base) / scale) per
+ * metre at height z, towards colour rgb (all 0 = the sky's horizon
+ * colour). density 0 = off. */
+typedef struct scene_hfog {
+    double density, scale, base;
+    float rgb[3];
+} scene_hfog;
+
 typedef struct scene {
     arena *a;
     scene_inst *inst;
@@ -84,6 +92,7 @@ typedef struct scene {
     double sun_az, sun_el; /* degrees: azimuth clockwise from north, elevation */
     double sun_dir[3];     /* unit vector towards the sun */
     double fog;            /* aerial perspective extinction per metre (0 = none) */
+    scene_hfog hfog;       /* height fog (density 0 = none) */
 } scene;
 
 /* Starts an empty scene with room for cap instances, sun at the default,
@@ -143,6 +152,7 @@ typedef struct scene_file {
     const char *flight;       /* `flight TERRAIN [COLOR]`: what `vfly fly` streams under
                                  the scene's media (as written; NULL when absent) */
     const char *flight_color;
+    scene_hfog hfog; /* `heightfog DENSITY SCALE_M [BASE_M [R,G,B]]` (density 0: none) */
 } scene_file;
 
 /* Parses a scene file held in [text, text + len) (need not be

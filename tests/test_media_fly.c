@@ -179,6 +179,45 @@ START_TEST(media_against_reference)
 }
 END_TEST
 
+/* Height fog: the swept frame with fog against the volume path's
+ * reference with the same fog (and media), closer than the frame without
+ * fog; bad fog values refused; clearing it gives the fog-free frame back. */
+START_TEST(height_fog_against_reference)
+{
+    rig r;
+    rig_open(&r, 1);
+    static uint8_t bare[W * H * 3], fly[W * H * 3], ref[W * H * 3];
+    vf_frame_stats st;
+    frame(&r, bare, &st);
+    vf_fog fog = {.density = 2e-3, .scale = 150, .base = 200, .rgb = {0.8f, 0.8f, 0.85f}};
+    ck_assert_int_eq(vf_engine_set_fog(r.e, &fog), VF_OK);
+    frame(&r, fly, &st);
+    reference(&r, ref);
+    double with = psnr(fly, ref), without = psnr(bare, ref);
+    fprintf(stderr, "media_fly: height fog             %.2f dB vs reference (without fog %.2f dB)\n",
+            with, without);
+    ck_assert_msg(with >= 30.0 && with >= without + 3.0, "%.2f / %.2f dB", with, without);
+    /* with a medium in front too */
+    add(&r, 1100, 900, 330);
+    check_case("fog and a medium", &r, bare, 1);
+    vf_fog bad = fog;
+    bad.scale = 0;
+    ck_assert_int_eq(vf_engine_set_fog(r.e, &bad), VF_ERR_INVALID);
+    bad = fog;
+    bad.rgb[1] = 2;
+    ck_assert_int_eq(vf_engine_set_fog(r.e, &bad), VF_ERR_INVALID);
+    bad.density = NAN;
+    ck_assert_int_eq(vf_engine_set_fog(r.e, &bad), VF_ERR_INVALID);
+    const scene_inst *const *mi;
+    ck_assert_int_eq(media_instances(r.e, &mi), 1);
+    ck_assert_int_eq(vf_engine_media_remove(r.e, 1u << 16 | 1u), VF_OK);
+    ck_assert_int_eq(vf_engine_set_fog(r.e, NULL), VF_OK);
+    frame(&r, fly, &st);
+    ck_assert_int_eq(memcmp(fly, bare, sizeof fly), 0);
+    rig_close(&r);
+}
+END_TEST
+
 /* Media wholly beyond the far plane draw nothing: the frame is the terrain
  * alone, byte for byte (the media pass at the render level, far = 900 m). */
 START_TEST(media_beyond_the_far_plane)
@@ -381,6 +420,7 @@ static Suite *suite(void)
     tcase_set_timeout(t, 120);
     tcase_add_test(t, media_against_reference);
     tcase_add_test(t, media_beyond_the_far_plane);
+    tcase_add_test(t, height_fog_against_reference);
     tcase_add_test(t, add_move_remove_allocate_nothing);
     tcase_add_test(t, media_frames_do_not_depend_on_threads);
     tcase_add_test(t, media_api_refuses_bad_input);

@@ -91,6 +91,7 @@ static int load_scene_file(const char *path, const plat_file *f, arena *a, scene
         return cli_fail("%s: %s", path, e.msg);
     scene_set_sun(s, sf.sun_az, sf.sun_el);
     s->fog = sf.fog;
+    s->hfog = sf.hfog;
     for (int i = 0; i < sf.count; i++) {
         const scene_item *it = &sf.items[i];
         char p[4096];

@@ -105,6 +105,10 @@ int fly_media_scene(fly_media *m, const char *path, arena *a)
         return cli_fail("%s: fly needs a 'flight TERRAIN [COLOR]' line (a DEM or .vfp pack)",
                         path);
     m->from_scene = 1;
+    m->fog.density = sf.hfog.density;
+    m->fog.scale = sf.hfog.scale;
+    m->fog.base = sf.hfog.base;
+    memcpy(m->fog.rgb, sf.hfog.rgb, sizeof m->fog.rgb);
     m->terrain = join_dir(a, path, sf.flight);
     m->color = sf.flight_color ? join_dir(a, path, sf.flight_color) : NULL;
     if (!m->terrain || (sf.flight_color && !m->color))
@@ -162,6 +166,8 @@ int fly_media_volumes(fly_media *m, vf_engine *eng, arena *a)
 
 int fly_media_add(const fly_media *m, vf_engine *eng)
 {
+    if (vf_engine_set_fog(eng, &m->fog) != VF_OK)
+        return cli_fail("fly: %s", vf_engine_error(eng));
     for (int i = 0; i < m->count; i++) {
         vf_media_id id;
         if (vf_engine_media_add(eng, &m->item[i].d, &id) != VF_OK)

@@ -22,6 +22,7 @@ typedef struct fly_media {
     int count;
     const char *terrain, *color; /* a scene's `flight` line (paths joined); NULL else */
     int from_scene;
+    vf_fog fog; /* a scene's `heightfog` line (density 0: none) */
 } fly_media;
 
 /* Parses one --media value into m. Returns 0, or prints the `vfly: fly:
@@ -41,8 +42,8 @@ int fly_media_scene(fly_media *m, const char *path, arena *a);
  * returns 1. Before vf_engine_load_pack. */
 int fly_media_volumes(fly_media *m, vf_engine *e, arena *a);
 
-/* Adds every item to e (after vf_engine_load_pack). Returns 0, or prints
- * and returns 1. */
+/* Adds every item to e (after vf_engine_load_pack) and sets the scene's
+ * height fog. Returns 0, or prints and returns 1. */
 int fly_media_add(const fly_media *m, vf_engine *e);
 
 #endif

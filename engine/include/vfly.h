@@ -226,6 +226,22 @@ typedef struct vf_media_desc {
 
 typedef uint32_t vf_media_id; /* never 0 for a live instance */
 
+/* Analytic height fog, on every path and preset: extinction
+ * density * exp(-(z - base) / scale) per metre at height z (metres), towards
+ * colour rgb. The terrain and the sky are fogged (the sky fully at and below
+ * the horizon, so it stays continuous where the terrain ends); media are
+ * composited in front. */
+typedef struct vf_fog {
+    double density; /* per metre at height base; 0 = off */
+    double scale;   /* metres over which the density falls by e; > 0 */
+    double base;    /* metres */
+    float rgb[3];   /* 0..1; all 0 = the sky's horizon colour */
+} vf_fog;
+
+/* Sets (or with NULL or density 0 clears) the height fog of the next
+ * frames. VF_ERR_INVALID for a negative or non-finite value. */
+vf_status vf_engine_set_fog(vf_engine *e, const vf_fog *fog);
+
 /* Adds, moves and removes media instances between frames (at most
  * vf_config.max_media at once). They allocate nothing: the table is fixed.
  * A frame composites every live instance over the terrain (front to back,
