@@ -1,21 +1,23 @@
-/* bench_media — the cost and accuracy of media in the flythrough.
+/* bench_media — the cost and accuracy of media and height fog in the
+ * flythrough.
  *
  * The bundled terrain (resident, line sweep) flown at 1280x720, `balanced`,
- * 2 threads (the caller + 1 worker), with the clouds of
- * assets/clouds/flight.scene (three on the path, three above it) and
- * without them, over the same poses: N_POSES poses spread over the whole
- * assets/default.path loop.
+ * 2 threads (the caller + 1 worker), over N poses spread over the whole
+ * assets/default.path loop, three ways: the terrain alone; with the height
+ * fog of assets/clouds/flight.scene; with that fog and its six clouds
+ * (three on the path, three above it).
  *  - full quality (a 1 s budget: every frame at ladder step 0): median
- *    frame time of each flight, their ratio (target <= 1.5);
+ *    frame time of each flight; the fog's cost (fog / terrain, target
+ *    <= +5 %) and the clouds' (fog + clouds / fog, target <= 1.5);
  *  - the 60 Hz budget (16.67 ms): median, p99, missed frames, mean ladder
- *    step, each flight;
- *  - accuracy: at N_REF poses with clouds drawn, PSNR of the full-quality
- *    frame against the volume path's `reference` render of the same scene
- *    (terrain + clouds) from the same camera (target >= 35 dB), and the
- *    same for the flight without clouds against the reference without them.
- * Repetitions alternate the two flights (REPS); medians of each
- * repetition are printed. Writes out/bench/media.md and out/bench/media.csv.
- * VF_BENCH_QUICK=1: fewer poses and one reference frame. */
+ *    step of each flight (each pose jumps 1/N of the loop from the last, so
+ *    the controller sees a new view every frame);
+ *  - accuracy: at 4 poses, PSNR of the full-quality frames (fog + clouds,
+ *    fog only) against the volume path's `reference` render of the same
+ *    scene from the same camera (target >= 35 dB).
+ * Repetitions (REPS) alternate the flights; each repetition's medians are
+ * printed. Writes out/bench/media.md and out/bench/media.csv.
+ * VF_BENCH_QUICK=1: 60 poses and one reference pose. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -62,7 +64,7 @@ typedef struct flight {
     size_t bytes;
 } flight;
 
-static int open_flight(flight *f, packer_mem *pm, fly_media *fm, arena *a)
+static int open_flight(flight *f, packer_mem *pm, fly_media *fm, const vf_fog *fog, arena *a)
 {
     f->bytes = (size_t)512 << 20;
     f->mem = plat_mem_reserve(f->bytes);
@@ -79,6 +81,8 @@ static int open_flight(flight *f, packer_mem *pm, fly_media *fm, arena *a)
         return 1;
     }
     if (fm && fly_media_add(fm, f->e))
+        return 1;
+    if (fog && vf_engine_set_fog(f->e, fog) != VF_OK)
         return 1;
     return 0;
 }
@@ -155,7 +159,7 @@ static void reference(flight *f, const path_pose *q, uint8_t *rgb, arena *a)
 int main(void)
 {
     int quick = getenv("VF_BENCH_QUICK") && atoi(getenv("VF_BENCH_QUICK"));
-    int n = quick ? 60 : 240, nref = quick ? 1 : 4;
+    int n = quick ? 60 : 160, nref = quick ? 1 : 4;
     size_t ab = (size_t)1 << 30;
     void *amem = plat_mem_reserve(ab);
     arena a;
@@ -172,8 +176,9 @@ int main(void)
     }
     if (fly_media_scene(&fm, "assets/clouds/flight.scene", &a))
         return 1;
-    flight bare, cloudy;
-    if (open_flight(&bare, &pm, NULL, &a) || open_flight(&cloudy, &pm, &fm, &a))
+    flight bare, foggy, cloudy;
+    if (open_flight(&bare, &pm, NULL, NULL, &a) || open_flight(&foggy, &pm, NULL, &fm.fog, &a) ||
+        open_flight(&cloudy, &pm, &fm, NULL, &a))
         return 1;
     vf_terrain_info ti;
     vf_engine_terrain(bare.e, &ti);
@@ -194,20 +199,21 @@ int main(void)
     uint8_t *kc = malloc((size_t)W * H * 3 * (size_t)nref),
             *kb = malloc((size_t)W * H * 3 * (size_t)nref), *ref = malloc((size_t)W * H * 3);
     double *ms = malloc(sizeof(double) * (size_t)n);
-    double full[2][REPS], b60[2][REPS], p99[2][REPS], stp[2][REPS], mmed[REPS], dummy;
-    int miss[2][REPS];
+    /* c = 0: terrain alone, 1: with the scene's height fog, 2: fog and clouds */
+    double full[3][REPS], b60[3][REPS], p99[3][REPS], stp[3][REPS], mmed[REPS], dummy;
+    int miss[3][REPS];
     for (int r = 0; r < REPS; r++)
-        for (int c = 0; c < 2; c++) {
-            flight *f = c ? &cloudy : &bare;
-            fly(f, &p, n, 1000, fb, r == 0 ? (c ? kc : kb) : NULL, keep_at, nref, ms, &dummy,
-                c ? &mmed[r] : &dummy);
+        for (int c = 0; c < 3; c++) {
+            flight *f = c == 2 ? &cloudy : c ? &foggy : &bare;
+            fly(f, &p, n, 1000, fb, r == 0 && c ? (c == 2 ? kc : kb) : NULL, keep_at, nref, ms,
+                &dummy, c == 2 ? &mmed[r] : &dummy);
             full[c][r] = quant(ms, n, 0.5);
             miss[c][r] = fly(f, &p, n, 1000.0 / 60, fb, NULL, NULL, 0, ms, &stp[c][r], &dummy);
             b60[c][r] = quant(ms, n, 0.5);
             p99[c][r] = quant(ms, n, 0.99);
             fprintf(stderr, "bench_media: rep %d %s: full quality median %.2f ms; 60 Hz median "
                             "%.2f p99 %.2f missed %d mean step %.2f\n",
-                    r, c ? "clouds" : "bare", full[c][r], b60[c][r], p99[c][r], miss[c][r],
+                    r, c == 2 ? "fog+clouds" : c ? "fog" : "bare", full[c][r], b60[c][r], p99[c][r], miss[c][r],
                     stp[c][r]);
         }
     double pc[8], pb[8];
@@ -216,7 +222,7 @@ int main(void)
         path_at_time(&p, p.duration * keep_at[k] / n, &q);
         reference(&cloudy, &q, ref, &a);
         pc[k] = render_psnr(kc + (size_t)k * W * H * 3, ref, W, H, (size_t)W * 3);
-        reference(&bare, &q, ref, &a);
+        reference(&foggy, &q, ref, &a);
         pb[k] = render_psnr(kb + (size_t)k * W * H * 3, ref, W, H, (size_t)W * 3);
         fprintf(stderr, "bench_media: pose %d (frame %d): clouds %.2f dB, bare %.2f dB\n", k,
                 keep_at[k], pc[k], pb[k]);
@@ -228,21 +234,31 @@ int main(void)
         return 1;
     fprintf(md, "# bench_media: %dx%d balanced, 2 threads, %d poses over assets/default.path\n\n",
             W, H, n);
-    fprintf(md, "| rep | full-quality median, bare ms | with clouds ms | ratio | media pass ms "
-                "| 60 Hz median bare / clouds ms | p99 bare / clouds ms | missed bare / "
-                "clouds | mean step bare / clouds |\n|---|---|---|---|---|---|---|---|---|\n");
-    fprintf(csv, "rep,full_bare_ms,full_clouds_ms,ratio,media_ms,b60_bare_ms,b60_clouds_ms,"
-                 "p99_bare_ms,p99_clouds_ms,missed_bare,missed_clouds,step_bare,step_clouds\n");
+    fprintf(md, "Full quality (1 s budget, step 0): median frame ms.\n\n| rep | terrain | + fog "
+                "| fog cost | + fog + clouds | clouds / fog-only | media pass ms |\n"
+                "|---|---|---|---|---|---|---|\n");
+    fprintf(csv, "rep,full_bare_ms,full_fog_ms,full_clouds_ms,media_ms,b60_bare_ms,b60_fog_ms,"
+                 "b60_clouds_ms,p99_bare_ms,p99_fog_ms,p99_clouds_ms,missed_bare,missed_fog,"
+                 "missed_clouds,step_bare,step_fog,step_clouds\n");
     for (int r = 0; r < REPS; r++) {
-        fprintf(md, "| %d | %.2f | %.2f | %.2f | %.2f | %.2f / %.2f | %.2f / %.2f | %d / %d | "
-                    "%.2f / %.2f |\n",
-                r, full[0][r], full[1][r], full[1][r] / full[0][r], mmed[r], b60[0][r],
-                b60[1][r], p99[0][r], p99[1][r], miss[0][r], miss[1][r], stp[0][r], stp[1][r]);
-        fprintf(csv, "%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%d,%d,%.3f,%.3f\n", r,
-                full[0][r], full[1][r], full[1][r] / full[0][r], mmed[r], b60[0][r], b60[1][r],
-                p99[0][r], p99[1][r], miss[0][r], miss[1][r], stp[0][r], stp[1][r]);
+        fprintf(md, "| %d | %.2f | %.2f | %+.1f %% | %.2f | %.2f | %.2f |\n", r, full[0][r],
+                full[1][r], 100.0 * (full[1][r] / full[0][r] - 1), full[2][r],
+                full[2][r] / full[1][r], mmed[r]);
+        fprintf(csv, "%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%d,%d,%d,%.3f,%.3f,%.3f\n",
+                r, full[0][r], full[1][r], full[2][r], mmed[r], b60[0][r], b60[1][r], b60[2][r],
+                p99[0][r], p99[1][r], p99[2][r], miss[0][r], miss[1][r], miss[2][r], stp[0][r],
+                stp[1][r], stp[2][r]);
     }
-    fprintf(md, "\n| pose | PSNR with clouds vs reference dB | without clouds dB |\n|---|---|---|\n");
+    fprintf(md, "\n60 Hz budget: median / p99 ms, missed of %d, mean ladder step.\n\n| rep | "
+                "terrain | + fog | + fog + clouds |\n|---|---|---|---|\n", n);
+    for (int r = 0; r < REPS; r++) {
+        fprintf(md, "| %d |", r);
+        for (int c = 0; c < 3; c++)
+            fprintf(md, " %.2f / %.2f, %d, %.2f |", b60[c][r], p99[c][r], miss[c][r], stp[c][r]);
+        fprintf(md, "\n");
+    }
+    fprintf(md, "\n| pose | PSNR fog + clouds vs reference dB | fog only vs reference dB |\n"
+                "|---|---|---|\n");
     for (int k = 0; k < nref; k++)
         fprintf(md, "| %d | %.2f | %.2f |\n", keep_at[k], pc[k], pb[k]);
     fclose(md);
@@ -254,6 +270,7 @@ int main(void)
     if (in)
         fclose(in);
     close_flight(&bare);
+    close_flight(&foggy);
     close_flight(&cloudy);
     return 0;
 }
