@@ -713,10 +713,22 @@ float render_composite_media(const rframe *f, const int *list, int n, const floa
         float dlen = sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
         float dt = f->o.media_step / dlen;
         float light = AMBIENT + DIFFUSE * (f->sun[2] > 0.0f ? f->sun[2] : 0.0f);
+        /* the pyramid's level 0 (dual cells of the max column tops): a sample
+         * at or above its cell's top + 0.5 has zero trilinear density, so it is
+         * skipped without the 8 fetches (the result is the same) */
+        const uint16_t *m0 = ri->ac && ri->ac->levels > 0 ? ri->ac->m[0] : NULL;
+        const int aw = m0 ? ri->ac->w[0] : 0, ah = m0 ? ri->ac->h[0] : 0;
         for (float t = ta + 0.5f * dt; t < tb && T > 1.0f / 256.0f; t += dt) {
-            float dn = density(ri, RENDER_TRILINEAR, ri->o[0] + d[0] * t, ri->o[1] + d[1] * t,
-                               ri->o[2] + d[2] * t);
+            float px = ri->o[0] + d[0] * t, py = ri->o[1] + d[1] * t, pz = ri->o[2] + d[2] * t;
             (*steps)++;
+            if (m0) {
+                int cx = render_ifloor(px + 0.5f), cy = render_ifloor(py + 0.5f);
+                cx = cx < 0 ? 0 : (cx >= aw ? aw - 1 : cx);
+                cy = cy < 0 ? 0 : (cy >= ah ? ah - 1 : cy);
+                if (pz >= (float)m0[(size_t)cy * (size_t)aw + (size_t)cx] + 0.5f)
+                    continue;
+            }
+            float dn = density(ri, RENDER_TRILINEAR, px, py, pz);
             if (dn <= 0.0f)
                 continue;
             float seg = (t + dt > tb ? tb - t + 0.5f * dt : dt);
