@@ -60,7 +60,7 @@ typedef struct rig {
 
 /* An engine over the generated 256^2 pack (2.56 km of 10 m posts, heights
  * 200-400 m), resident, with the blob registered (15 m voxels: 480 m). */
-static void rig_open(rig *r, int threads)
+static void rig_open_mode(rig *r, int threads, int resident, int tile_sweep)
 {
     pack_info pi;
     r->pack = fly_rig_pack(256, 64, 0, &pi);
@@ -69,11 +69,18 @@ static void rig_open(rig *r, int threads)
     vf_media_grid g = {.density = blob, .nx = BLOB, .ny = BLOB, .nz = BLOB,
                        .spacing = {15, 15, 15}};
     ck_assert_int_eq(vf_engine_media_volume(r->e, &g, &r->vol), VF_OK);
-    vf_pack_desc pd = {.read = mem_read, .user = &r->pack, .max_width = W, .max_height = H};
+    vf_pack_desc pd = {.read = mem_read, .user = &r->pack, .max_width = W, .max_height = H,
+                       .resident = resident, .tile_sweep = tile_sweep};
     ck_assert_msg(vf_engine_load_pack(r->e, &pd) == VF_OK, "%s", vf_engine_error(r->e));
     vf_terrain_info ti;
     ck_assert_int_eq(vf_engine_terrain(r->e, &ti), VF_OK);
-    ck_assert_msg(ti.resident, "not resident: %s", ti.resident_why);
+    ck_assert_msg(ti.resident == (resident >= 0), "resident %d: %s", ti.resident,
+                  ti.resident_why);
+}
+
+static void rig_open(rig *r, int threads)
+{
+    rig_open_mode(r, threads, 0, 0);
 }
 
 static void rig_close(rig *r)
@@ -348,6 +355,43 @@ START_TEST(media_frames_do_not_depend_on_threads)
 }
 END_TEST
 
+/* The streamed paths (the tiles' own sweep grids, and the per-ray surface
+ * maps): media drawn, the same bytes on 1 and 2 threads, close to the
+ * resident flight's frames (inline loads, so the flights are
+ * deterministic once the tiles are in). */
+START_TEST(media_on_streamed_paths)
+{
+    static uint8_t res[W * H * 3], img[2][2][W * H * 3];
+    {
+        rig r;
+        rig_open(&r, 1);
+        add(&r, 1150, 950, 80);
+        vf_frame_stats st;
+        frame(&r, res, &st);
+        rig_close(&r);
+    }
+    for (int m = 0; m < 2; m++)
+        for (int t = 0; t < 2; t++) {
+            rig r;
+            rig_open_mode(&r, t, -1, m ? -1 : 0);
+            add(&r, 1150, 950, 80);
+            vf_frame_stats st;
+            for (int f = 0; f < 30; f++) /* until the view's tiles are in */
+                frame(&r, img[m][t], &st);
+            ck_assert_int_eq(st.media, 1);
+            ck_assert_int_eq(st.swept, !m);
+            rig_close(&r);
+        }
+    for (int m = 0; m < 2; m++) {
+        ck_assert_int_eq(memcmp(img[m][0], img[m][1], sizeof img[m][0]), 0);
+        double p = psnr(img[m][0], res);
+        fprintf(stderr, "media_fly: streamed %s vs resident: %.2f dB\n",
+                m ? "ray path" : "tile sweep", p);
+        ck_assert_msg(p >= 28.0, "%.2f dB", p);
+    }
+}
+END_TEST
+
 /* Registering: bad grids are refused; adding before a pack is refused. */
 START_TEST(media_api_refuses_bad_input)
 {
@@ -423,6 +467,7 @@ static Suite *suite(void)
     tcase_add_test(t, height_fog_against_reference);
     tcase_add_test(t, add_move_remove_allocate_nothing);
     tcase_add_test(t, media_frames_do_not_depend_on_threads);
+    tcase_add_test(t, media_on_streamed_paths);
     tcase_add_test(t, media_api_refuses_bad_input);
     tcase_add_test(t, fly_media_option);
     suite_add_tcase(s, t);
