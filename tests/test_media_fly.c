@@ -392,6 +392,41 @@ START_TEST(media_on_streamed_paths)
 }
 END_TEST
 
+/* The ladder with media live: its first two steps coarsen only the media
+ * (step 1: twice the sample spacing, step 2 also the ray grid) at full
+ * resolution and the terrain's full quality; later steps are the terrain
+ * ladder's. Driven down by a tiny budget, then back up one step at a time
+ * by a generous one: every step is seen. */
+START_TEST(budget_degrades_media_first)
+{
+    rig r;
+    rig_open(&r, 0);
+    add(&r, 1100, 900, 330);
+    static uint8_t img[W * H * 3];
+    vf_framebuffer fb = {img, W, H, (size_t)W * 3};
+    render_opts o;
+    render_opts_preset(&o, VF_QUALITY_BALANCED);
+    int seen[16] = {0};
+    for (int f = 0; f < 700; f++) {
+        vf_frame_stats st;
+        ck_assert_int_eq(vf_engine_set_camera(r.e, EYE, FWD, UP, 60, NULL), VF_OK);
+        ck_assert_int_eq(vf_engine_frame(r.e, &fb, f < 20 ? 1e-3 : 1000, &st), VF_OK);
+        int s = st.quality_step;
+        ck_assert(s >= 0 && s < 10);
+        seen[s] = 1;
+        ck_assert_int_eq(st.media, 1);
+        ck_assert_float_eq(st.media_step, o.media_step * (s >= 1 ? 2.0f : 1.0f));
+        if (s <= 2)
+            ck_assert_float_eq(st.res_scale, 1.0f);
+    }
+    int n = 0;
+    for (int s = 0; s < 10; s++)
+        n += seen[s];
+    ck_assert_msg(seen[0] && seen[1] && seen[2] && n >= 6, "%d steps seen", n);
+    rig_close(&r);
+}
+END_TEST
+
 /* Registering: bad grids are refused; adding before a pack is refused. */
 START_TEST(media_api_refuses_bad_input)
 {
@@ -468,6 +503,7 @@ static Suite *suite(void)
     tcase_add_test(t, add_move_remove_allocate_nothing);
     tcase_add_test(t, media_frames_do_not_depend_on_threads);
     tcase_add_test(t, media_on_streamed_paths);
+    tcase_add_test(t, budget_degrades_media_first);
     tcase_add_test(t, media_api_refuses_bad_input);
     tcase_add_test(t, fly_media_option);
     suite_add_tcase(s, t);
