@@ -696,8 +696,8 @@ float render_iso_local(const scene_inst *si, float thr, float x, float y)
 
 /* Front-to-back emission/absorption through the media instances in list,
  * up to t_end; returns transmittance, adds emitted light into acc. */
-static float composite_media(const rframe *f, const int *list, int n, const float dw[3], float t0,
-                             float t_end, float acc[3], uint64_t *steps)
+float render_composite_media(const rframe *f, const int *list, int n, const float dw[3],
+                             float t0, float t_end, float acc[3], uint64_t *steps)
 {
     float T = 1.0f;
     for (int k = 0; k < n && T > 1.0f / 256.0f; k++) {
@@ -713,10 +713,22 @@ static float composite_media(const rframe *f, const int *list, int n, const floa
         float dlen = sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
         float dt = f->o.media_step / dlen;
         float light = AMBIENT + DIFFUSE * (f->sun[2] > 0.0f ? f->sun[2] : 0.0f);
+        /* the pyramid's level 0 (dual cells of the max column tops): a sample
+         * at or above its cell's top + 0.5 has zero trilinear density, so it is
+         * skipped without the 8 fetches (the result is the same) */
+        const uint16_t *m0 = ri->ac && ri->ac->levels > 0 ? ri->ac->m[0] : NULL;
+        const int aw = m0 ? ri->ac->w[0] : 0, ah = m0 ? ri->ac->h[0] : 0;
         for (float t = ta + 0.5f * dt; t < tb && T > 1.0f / 256.0f; t += dt) {
-            float dn = density(ri, RENDER_TRILINEAR, ri->o[0] + d[0] * t, ri->o[1] + d[1] * t,
-                               ri->o[2] + d[2] * t);
+            float px = ri->o[0] + d[0] * t, py = ri->o[1] + d[1] * t, pz = ri->o[2] + d[2] * t;
             (*steps)++;
+            if (m0) {
+                int cx = render_ifloor(px + 0.5f), cy = render_ifloor(py + 0.5f);
+                cx = cx < 0 ? 0 : (cx >= aw ? aw - 1 : cx);
+                cy = cy < 0 ? 0 : (cy >= ah ? ah - 1 : cy);
+                if (pz >= (float)m0[(size_t)cy * (size_t)aw + (size_t)cx] + 0.5f)
+                    continue;
+            }
+            float dn = density(ri, RENDER_TRILINEAR, px, py, pz);
             if (dn <= 0.0f)
                 continue;
             float seg = (t + dt > tb ? tb - t + 0.5f * dt : dt);
@@ -1015,9 +1027,16 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
                     sky(d, c);
                     miss++;
                 }
+                if (f->hf_a > 0.0f) { /* height fog, then the media in front */
+                    float tau = phit[r] >= 0 ? render_hfog_tau(f->hf_a, f->hf_b, t, d[2] * t)
+                                             : render_hfog_sky_tau(f->hf_a, f->hf_b, d[2]);
+                    float T = expf(-tau);
+                    for (int i = 0; i < 3; i++)
+                        c[i] = c[i] * T + f->hf_rgb[i] * (1.0f - T);
+                }
                 if (media) {
                     float acc[3] = {0, 0, 0};
-                    float T = composite_media(f, list, n, d, ptn[r], t, acc, &steps);
+                    float T = render_composite_media(f, list, n, d, ptn[r], t, acc, &steps);
                     if (T < 1.0f)
                         for (int i = 0; i < 3; i++)
                             c[i] = acc[i] + T * c[i];

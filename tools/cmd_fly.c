@@ -25,6 +25,7 @@
 #include "alloc_count.h"
 #include "arena.h"
 #include "cli.h"
+#include "fly_media.h"
 #include "georef.h"
 #include "load.h"
 #include "packer.h"
@@ -42,9 +43,11 @@ int cmd_fly(int argc, char **argv);
 #define DEFAULT_ELEV "assets/jacksboro_elev_403x344_s16le.raw"
 #define DEFAULT_COLOR "assets/jacksboro_color_403x344_rgb_planar.raw"
 #define DEFAULT_PATH "assets/default.path"
+/* the default flight's scene: the bundled terrain (its `flight` line) and clouds on the path */
+#define DEFAULT_SCENE "assets/clouds/flight.scene"
 
 #define USAGE                                                                                      \
-    "usage: vfly fly [INPUT (default: the bundled Jacksboro terrain)] [--color FILE] "             \
+    "usage: vfly fly [INPUT (default: the bundled terrain and clouds)] [--color FILE] "             \
     "[--path FILE (default: the bundled default.path)] [--size WxH (default: 1280x720)] "          \
     "[--fps HZ (default: 60)] [--frames N (default: the whole path)] "                             \
     "[--budget-ms MS (default: 1000/HZ)] [--window] [--vsync] "                                    \
@@ -54,7 +57,8 @@ int cmd_fly(int argc, char **argv);
     "[--quality fast|balanced|high|reference (default: balanced)] [--tile N (default: 64)] "       \
     "[--fov DEG (default: 60)] [--coherent on|off] [--resident auto|off (default: auto)] "         \
     "[--tile-sweep on|off (default: on)] [--loader-priority background|normal (default: "          \
-    "background)] [--loader-gate on|off (default: on)] [--pin on|off (default: off)]"
+    "background)] [--loader-gate on|off (default: on)] [--pin on|off (default: off)] "             \
+    "[--media FILE.slc@X,Y,Z[,SCALE] (repeatable; default: none)]"
 
 typedef struct fd_src {
     int fd;
@@ -100,6 +104,8 @@ typedef struct opts {
     vf_quality quality;
 } opts;
 
+static fly_media fly_med; /* --media and a scene INPUT's media (fly_media.h) */
+
 /* *out = va for the word a, vb for b; -1 (*out untouched) for anything else. */
 static int two_way(const char *v, const char *a, int va, const char *b, int vb, int *out)
 {
@@ -115,6 +121,7 @@ static int two_way(const char *v, const char *a, int va, const char *b, int vb, 
 static int parse(int argc, char **argv, opts *o)
 {
     memset(o, 0, sizeof *o);
+    memset(&fly_med, 0, sizeof fly_med);
     o->w = 1280;
     o->h = 720;
     o->fps = 60;
@@ -224,6 +231,11 @@ static int parse(int argc, char **argv, opts *o)
             o->stats = v;
         } else if (!strcmp(a, "--png")) {
             o->png = v;
+        } else if (!strcmp(a, "--media")) {
+            if (fly_media_arg(&fly_med, v)) {
+                fputs(USAGE "\n", stderr); /* after its "vfly: ..." line */
+                return 2;
+            }
         } else {
             return cli_usage_error(USAGE, "fly: unknown option '%s'", a);
         }
@@ -271,11 +283,22 @@ int cmd_fly(int argc, char **argv)
     }
     vf_err e;
     err_clear(&e);
-    /* the bundled terrain and path: beside the executable, in the install
-     * prefix or in the working directory (cli_find_resource) */
-    char def_elev[PATH_MAX], def_color[PATH_MAX], def_path[PATH_MAX];
+    /* the bundled terrain, path and scene: beside the executable, in the
+     * install prefix or in the working directory (cli_find_resource) */
+    char def_elev[PATH_MAX], def_color[PATH_MAX], def_path[PATH_MAX], def_scene[PATH_MAX];
     const char *input = o.input ? o.input : cli_bundled(DEFAULT_ELEV, def_elev);
     const char *color = o.color ? o.color : (o.input ? NULL : cli_bundled(DEFAULT_COLOR, def_color));
+    /* a scene (the default flight's, or INPUT): its `flight` terrain, its media */
+    const char *scene_in = o.input ? o.input : cli_bundled(DEFAULT_SCENE, def_scene);
+    if ((o.input || !o.color) && fly_media_is_scene(scene_in)) {
+        if (fly_media_scene(&fly_med, scene_in, &ta)) {
+            cli_arena_release(&ta);
+            plat_mem_release(mem, mem_bytes);
+            return 1;
+        }
+        input = fly_med.terrain;
+        color = o.color ? o.color : fly_med.color;
+    }
     fd_src fsrc = {-1};
     packer_mem msrc = {0};
     vf_pack_desc pd = {.loaders = o.loaders, .loader_priority = o.loader_prio,
@@ -311,7 +334,8 @@ int cmd_fly(int argc, char **argv)
     }
     vf_engine *eng = NULL;
     vf_config cfg = {.memory = mem, .memory_size = mem_bytes, .threads = o.threads,
-                     .quality = o.quality, .pin_threads = o.pin};
+                     .quality = o.quality, .pin_threads = o.pin,
+                     .max_media = fly_med.count > 16 ? fly_med.count : 0};
     vf_status s = mem ? vf_engine_create(&cfg, &eng) : VF_ERR_NOMEM;
     if (s != VF_OK) {
         rc = cli_fail("fly: cannot create the engine: %s", vf_status_str(s));
@@ -319,8 +343,16 @@ int cmd_fly(int argc, char **argv)
     }
     if (o.pin) /* the worker took CPU slots 1.., this thread renders on slot 0 */
         plat_thread_pin_self(0);
+    if (fly_media_volumes(&fly_med, eng, &ta)) {
+        rc = 1;
+        goto done;
+    }
     if (vf_engine_load_pack(eng, &pd) != VF_OK) {
         rc = cli_fail("%s: %s", input, vf_engine_error(eng));
+        goto done;
+    }
+    if (fly_media_add(&fly_med, eng)) {
+        rc = 1;
         goto done;
     }
     vf_terrain_info ti;
@@ -511,6 +543,7 @@ int cmd_fly(int argc, char **argv)
         if (!ti.resident && ti.resident_why[0])
             fprintf(rep, "resident_refused: %s\n", ti.resident_why);
         fprintf(rep, "swept_frames: %llu\n", (unsigned long long)swept_frames);
+        fprintf(rep, "media: %d\n", st.media);
         if (keep && save_image_as(o.png, "png", keep, o.w, o.h, 3, &e) != VF_OK)
             rc = cli_fail_err(&e);
     }
