@@ -554,19 +554,6 @@ int main(void)
             return 1;
         arena_rewind(&a, mk);
     }
-    for (int k = 0; k < 2; k++) {
-        int side = k ? bigside : 1024;
-        char nm[32];
-        snprintf(nm, sizeof nm, "fbm_%d", side);
-        if (!pick(nm) || (k && !big))
-            continue;
-        arena_mark mk = arena_get_mark(&a);
-        raster r;
-        if (gen_raster(&a, S.p2, &r, side, side, 0) ||
-            run_terrain(&S, &a, nm, "fBm 8 octaves, 0-255 m", &r, 1, 1))
-            return 1;
-        arena_rewind(&a, mk);
-    }
     if (pick("dted2_1201x3601")) {
         arena_mark mk = arena_get_mark(&a);
         raster f, r;
@@ -578,16 +565,6 @@ int main(void)
         double lat = 40.5 * M_PI / 180; /* 3" x 1" */
         if (run_terrain(&S, &a, "dted2_1201x3601", "fractal fixture x3, 3\" x 1\"", &r,
                         3 * M_PER_ARCSEC * cos(lat), M_PER_ARCSEC))
-            return 1;
-        arena_rewind(&a, mk);
-    }
-    if (pick("steep") && big) {
-        arena_mark mk = arena_get_mark(&a);
-        raster r;
-        char d[96];
-        snprintf(d, sizeof d, "steep 16-bit sines, %d^2", bigside);
-        if (gen_raster(&a, S.p2, &r, bigside, bigside, 1) ||
-            run_terrain(&S, &a, "steep", d, &r, 1, 1))
             return 1;
         arena_rewind(&a, mk);
     }
@@ -607,6 +584,29 @@ int main(void)
         for (int i = 0; i < r.width * r.height; i++)
             r.data[i] = k ? h6[i] : 5;
         if (run_terrain(&S, &a, nm, k ? "3x2 posts, 0-5 m" : "one post, 5 m", &r, 10, 10))
+            return 1;
+        arena_rewind(&a, mk);
+    }
+    for (int k = 0; k < 2; k++) {
+        int side = k ? bigside : 1024;
+        char nm[32];
+        snprintf(nm, sizeof nm, "fbm_%d", side);
+        if (!pick(nm) || (k && !big))
+            continue;
+        arena_mark mk = arena_get_mark(&a);
+        raster r;
+        if (gen_raster(&a, S.p2, &r, side, side, 0) ||
+            run_terrain(&S, &a, nm, "fBm 8 octaves, 0-255 m", &r, 1, 1))
+            return 1;
+        arena_rewind(&a, mk);
+    }
+    if (pick("steep") && big) {
+        arena_mark mk = arena_get_mark(&a);
+        raster r;
+        char d[96];
+        snprintf(d, sizeof d, "steep 16-bit sines, %d^2", bigside);
+        if (gen_raster(&a, S.p2, &r, bigside, bigside, 1) ||
+            run_terrain(&S, &a, "steep", d, &r, 1, 1))
             return 1;
         arena_rewind(&a, mk);
     }
