@@ -34,7 +34,9 @@
  * reference frame. Build times (voxelize, surface map, sweep grid) and the
  * arena bytes per terrain too.
  *
- * Writes out/bench/terrain.md and terrain.csv. VF_BENCH_TERRAIN=a,b runs
+ * Writes out/bench/terrain.md and terrain.csv, and the DTED level 2 terrain
+ * as out/bench/dted2_fractal_1201x3601_s16le.raw (+ .hdr, ENVI) for timing
+ * `vfly render`'s first frame on it. VF_BENCH_TERRAIN=a,b runs
  * only the named terrains; VF_BENCH_TERRAIN_SSAA=N changes the reference's
  * N (default 4: 16 samples a pixel; a reference frame then takes 1-3 minutes
  * on 2 cores; 2 is 4x cheaper); VF_BENCH_TERRAIN_SKIP_BIG=1 skips the big
@@ -485,6 +487,38 @@ static int dted2_raster(arena *a, const raster *f, raster *out)
     return 0;
 }
 
+/* Writes r (integer heights) as an ENVI raw file, s16 little-endian, rows
+ * north first, with a header that gives its 3" x 1" spacing at 40-41 N:
+ * the input for timing `vfly render`'s first frame on 4.3 M posts. */
+static int write_dted2_raw(arena *a, const raster *r, const char *path)
+{
+    vf_err e;
+    arena_mark mk = arena_get_mark(a);
+    size_t n = (size_t)r->width * r->height;
+    uint8_t *b = arena_push(a, 2 * n, 64);
+    if (!b)
+        return -1;
+    for (size_t i = 0; i < n; i++) {
+        int v = (int)lrintf(r->data[i]);
+        b[2 * i] = (uint8_t)(v & 255);
+        b[2 * i + 1] = (uint8_t)((v >> 8) & 255);
+    }
+    char hp[256], hdr[512];
+    snprintf(hp, sizeof hp, "%s.hdr", path);
+    int hn = snprintf(hdr, sizeof hdr,
+                      "ENVI\nsamples = %d\nlines   = %d\nbands   = 1\nheader offset = 0\n"
+                      "file type = ENVI Standard\ndata type = 2\ninterleave = bsq\n"
+                      "byte order = 0\nmap info = {Geographic Lat/Lon, 1, 1, -105.0, 41.0, "
+                      "0.000833333333333333, 0.000277777777777778,WGS-84}\n",
+                      r->width, r->height);
+    int bad = plat_write_atomic(path, b, 2 * n, &e) != VF_OK ||
+              plat_write_atomic(hp, hdr, (size_t)hn, &e) != VF_OK;
+    if (bad)
+        fprintf(stderr, "bench_terrain: %s\n", e.msg);
+    arena_rewind(a, mk);
+    return bad ? -1 : 0;
+}
+
 int main(void)
 {
     size_t bytes = (size_t)20 << 30;
@@ -558,7 +592,8 @@ int main(void)
         arena_mark mk = arena_get_mark(&a);
         raster f, r;
         if (load_raster(test_data_path("dted/N40W105_fractal_l1.dt1"), NULL, &a, &f, &e) ||
-            dted2_raster(&a, &f, &r)) {
+            dted2_raster(&a, &f, &r) ||
+            write_dted2_raw(&a, &r, "out/bench/dted2_fractal_1201x3601_s16le.raw")) {
             fprintf(stderr, "bench_terrain: dted2: %s\n", e.msg);
             return 1;
         }
