@@ -31,6 +31,7 @@
 #include <time.h>
 
 #include "camera.h"
+#include "column_rig.h"
 #include "load.h"
 #include "plat.h"
 #include "pool.h"
@@ -143,53 +144,6 @@ static void naive_row(void *cv, uint32_t row, uint32_t worker)
                 break;
             }
         }
-    }
-}
-
-/* ---- Comanche-style column renderer ------------------------------------ */
-
-typedef struct column_ctx {
-    const terrain *t;
-    double eye[3], yaw, pitch, fov;
-    int w, h;
-    uint8_t *img;
-    double far_m;
-} column_ctx;
-
-static void column_job(void *cv, uint32_t xcol, uint32_t worker)
-{
-    (void)worker;
-    column_ctx *c = cv;
-    const terrain *t = c->t;
-    const int side = t->side;
-    double tx = tan(c->fov * 0.5) * c->w / c->h;
-    double sxn = (2.0 * (xcol + 0.5) / c->w - 1.0) * tx;
-    double fx = sin(c->yaw), fy = cos(c->yaw), rx = cos(c->yaw), ry = -sin(c->yaw);
-    double dx = fx + sxn * rx, dy = fy + sxn * ry; /* per metre of depth */
-    double focal = (c->h * 0.5) / tan(c->fov * 0.5);
-    double horizon = c->h * 0.5 + tan(c->pitch) * focal;
-    int ybuf = c->h; /* lowest drawn row + 1 (rows grow downwards) */
-    double step = 0.5 * t->sx;
-    for (double z = 1.0; z < c->far_m && ybuf > 0; z += step, step *= 1.004) {
-        double px = c->eye[0] + dx * z, py = c->eye[1] + dy * z;
-        int I = (int)(px / t->sx), J = (int)(py / t->sy);
-        if (px < 0 || py < 0 || I >= side || J >= side)
-            continue;
-        size_t at = (size_t)J * side + I;
-        double ys = (c->eye[2] - t->hgt[at]) / z * focal + horizon;
-        int y = ys < 0 ? 0 : (int)ys;
-        if (y >= ybuf)
-            continue;
-        uint32_t col = t->col[at];
-        for (int r = y; r < ybuf; r++) {
-            uint8_t *o = c->img + ((size_t)r * c->w + xcol) * 3;
-            o[0] = col & 255, o[1] = (col >> 8) & 255, o[2] = (col >> 16) & 255;
-        }
-        ybuf = y;
-    }
-    for (int r = 0; r < ybuf; r++) {
-        uint8_t *o = c->img + ((size_t)r * c->w + xcol) * 3;
-        o[0] = 180, o[1] = 200, o[2] = 230;
     }
 }
 
@@ -311,9 +265,10 @@ static void measure_column(pool *p, const terrain *t, const view *views, int fra
     int n = 0;
     for (int f = 0; f < frames; f++)
         for (int r = 0; r < reps; r++) {
-            column_ctx cc = {.t = t, .yaw = views[f].yaw * M_PI / 180,
+            colmap cm = {t->hgt, t->col, t->side, t->side, t->sx, t->sy};
+            column_ctx cc = {.t = &cm, .yaw = views[f].yaw * M_PI / 180,
                              .pitch = views[f].pitch * M_PI / 180, .fov = M_PI / 3,
-                             .w = w, .h = h, .img = img, .far_m = far_m};
+                             .w = w, .h = h, .img = img, .far_m = far_m, .step_m = 0.5 * t->sx};
             memcpy(cc.eye, views[f].eye, sizeof cc.eye);
             uint64_t a0 = plat_now_ns();
             pool_run(p, column_job, &cc, (uint32_t)w);

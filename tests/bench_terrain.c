@@ -47,6 +47,7 @@
 #include <string.h>
 
 #include "camera.h"
+#include "column_rig.h"
 #include "load.h"
 #include "plat.h"
 #include "pool.h"
@@ -156,58 +157,6 @@ static int gen_raster(arena *a, pool *p, raster *r, int w, int h, int kind)
             r->data[i] = (r->data[i] - lo) * s;
     }
     return 0;
-}
-
-/* ---- the column renderer (bench_render.c's, over any post grid) ---------- */
-
-typedef struct colmap {
-    const float *hgt;    /* posts, row J from the south */
-    const uint32_t *col; /* top-voxel colours */
-    int w, h;
-    double sx, sy;
-} colmap;
-
-typedef struct column_ctx {
-    const colmap *t;
-    double eye[3], yaw, pitch, fov; /* radians; fov vertical */
-    uint8_t *img;
-    double far_m;
-} column_ctx;
-
-static void column_job(void *cv, uint32_t xcol, uint32_t worker)
-{
-    (void)worker;
-    column_ctx *c = cv;
-    const colmap *t = c->t;
-    double tx = tan(c->fov * 0.5) * W / H;
-    double sxn = (2.0 * (xcol + 0.5) / W - 1.0) * tx;
-    double fx = sin(c->yaw), fy = cos(c->yaw), rx = cos(c->yaw), ry = -sin(c->yaw);
-    double dx = fx + sxn * rx, dy = fy + sxn * ry; /* per metre of depth */
-    double focal = (H * 0.5) / tan(c->fov * 0.5);
-    double horizon = H * 0.5 + tan(c->pitch) * focal;
-    int ybuf = H;
-    double step = 0.5 * fmin(t->sx, t->sy);
-    for (double z = 1.0; z < c->far_m && ybuf > 0; z += step, step *= 1.004) {
-        double px = c->eye[0] + dx * z, py = c->eye[1] + dy * z;
-        int I = (int)(px / t->sx), J = (int)(py / t->sy);
-        if (px < 0 || py < 0 || I >= t->w || J >= t->h)
-            continue;
-        size_t at = (size_t)J * t->w + I;
-        double ys = (c->eye[2] - t->hgt[at]) / z * focal + horizon;
-        int y = ys < 0 ? 0 : (int)ys;
-        if (y >= ybuf)
-            continue;
-        uint32_t col = t->col[at];
-        for (int r = y; r < ybuf; r++) {
-            uint8_t *o = c->img + ((size_t)r * W + xcol) * 3;
-            o[0] = col & 255, o[1] = (col >> 8) & 255, o[2] = (col >> 16) & 255;
-        }
-        ybuf = y;
-    }
-    for (int r = 0; r < ybuf; r++) {
-        uint8_t *o = c->img + ((size_t)r * W + xcol) * 3;
-        o[0] = 180, o[1] = 200, o[2] = 230;
-    }
 }
 
 /* ---- SSIM ------------------------------------------------------------------ */
@@ -414,7 +363,8 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
         R.ref_ms = ms_since(t0);
         column_ctx cc = {.t = &cm, .yaw = atan2(cam.fwd[0], cam.fwd[1]),
                          .pitch = asin(fmax(-1, fmin(1, cam.fwd[2]))), .fov = cam.fov_y,
-                         .img = S->img, .far_m = far_m};
+                         .w = W, .h = H, .img = S->img, .far_m = far_m,
+                         .step_m = 0.5 * fmin(cm.sx, cm.sy)};
         memcpy(cc.eye, cam.eye, sizeof cc.eye);
         for (int r = 0; r < S->reps; r++)
             for (int k = 0; k < 3; k++) {
