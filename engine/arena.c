@@ -40,6 +40,12 @@ void arena_init(arena *a, void *mem, size_t size, const char *name)
     a->cap = size - skip;
 }
 
+/* Debug builds poison at most this much of a push or a rewind: its first
+ * bytes, where a read of memory never written (or already freed) shows.
+ * Tools reserve multi-GiB arenas lazily and carve sub-arenas of all that is
+ * free; filling those whole would commit every page. */
+#define POISON_MAX ((size_t)1 << 20)
+
 /* arena_push without the poison fill. */
 static void *push_raw(arena *a, size_t size, size_t align)
 {
@@ -74,7 +80,7 @@ void *arena_push(arena *a, size_t size, size_t align)
     void *p = push_raw(a, size, align);
 #ifdef VF_POISON
     if (p)
-        memset(p, 0xCD, size);
+        memset(p, 0xCD, size < POISON_MAX ? size : POISON_MAX);
 #endif
     return p;
 }
@@ -127,7 +133,7 @@ void arena_rewind(arena *a, arena_mark m)
     if (m > a->used)
         return; /* a mark from the future: ignore rather than corrupt */
 #ifdef VF_POISON
-    memset(a->base + m, 0xDD, a->used - m);
+    memset(a->base + m, 0xDD, a->used - m < POISON_MAX ? a->used - m : POISON_MAX);
 #endif
     a->used = m;
 }

@@ -42,7 +42,8 @@ typedef struct arena {
 void arena_init(arena *a, void *mem, size_t size, const char *name);
 
 /* size bytes aligned to align (a power of two, <= 4096); NULL when the arena
- * cannot hold them. Debug builds (VF_POISON) fill new memory with 0xCD. */
+ * cannot hold them. Debug builds (VF_POISON) fill new memory with 0xCD
+ * (its first MiB: a lazily reserved arena stays uncommitted). */
 void *arena_push(arena *a, size_t size, size_t align);
 
 /* As arena_push, but the bytes keep what they held, in debug builds too:
@@ -61,7 +62,8 @@ vf_status arena_sub(arena *a, arena *child, size_t size, const char *name, vf_er
 
 typedef size_t arena_mark;
 static inline arena_mark arena_get_mark(const arena *a) { return a->used; }
-/* Frees everything pushed since m. Debug builds poison it with 0xDD. */
+/* Frees everything pushed since m. Debug builds poison it with 0xDD (its
+ * first MiB). */
 void arena_rewind(arena *a, arena_mark m);
 
 static inline size_t arena_free_bytes(const arena *a) { return a->cap - a->used; }
