@@ -77,6 +77,14 @@ static void assert_clean_failure(const run_out *r, const char *what, long n, con
     ck_assert_msg(!out || !exists(out), "%s, fault %ld: %s written after a failure", what, n, out);
 }
 
+/* A loop over every N must have met failures that end the run (a path
+ * whose every fault is recovered from would test nothing); TSan's loop
+ * takes every 7th N and may step over the few of a short path. */
+static void assert_some_failed(long failed, const char *what)
+{
+    ck_assert_msg(failed > 0 || test_under_tsan(), "%s: no fault ended the run", what);
+}
+
 typedef enum { FAULT_ARENA, FAULT_FILE } fault_kind;
 
 /* The loop over N for one command line; returns how many N failed. `out`
@@ -144,8 +152,8 @@ START_TEST(voxelize_fails_cleanly_at_every_request)
     int argc = (int)(sizeof args / sizeof *args);
     long a = fault_loop(FAULT_ARENA, cmd_voxelize, argc, args, "voxelize/arena", NULL);
     long f = fault_loop(FAULT_FILE, cmd_voxelize, argc, args, "voxelize/file", NULL);
-    ck_assert_int_gt(a, 0);
-    ck_assert_int_gt(f, 0);
+    assert_some_failed(a, "voxelize/arena");
+    assert_some_failed(f, "voxelize/file");
     ck_assert(exists(scene));
 }
 END_TEST
@@ -163,9 +171,9 @@ START_TEST(render_fails_cleanly_at_every_request)
         int argc = (int)(sizeof args / sizeof *args);
         char what[64];
         snprintf(what, sizeof what, "render %s/arena", paths[p]);
-        ck_assert_int_gt(fault_loop(FAULT_ARENA, cmd_render, argc, args, what, out), 0);
+        assert_some_failed(fault_loop(FAULT_ARENA, cmd_render, argc, args, what, out), what);
         snprintf(what, sizeof what, "render %s/file", paths[p]);
-        ck_assert_int_gt(fault_loop(FAULT_FILE, cmd_render, argc, args, what, out), 0);
+        assert_some_failed(fault_loop(FAULT_FILE, cmd_render, argc, args, what, out), what);
     }
 }
 END_TEST
@@ -177,8 +185,9 @@ START_TEST(pack_fails_cleanly_at_every_request)
     const char *args[] = {"pack",    volcano_elev(), "--color", volcano_color(), "--tile",
                           "32",      "--threads",    "1",       "--out",         out};
     int argc = (int)(sizeof args / sizeof *args);
-    ck_assert_int_gt(fault_loop(FAULT_ARENA, cmd_pack, argc, args, "pack/arena", out), 0);
-    ck_assert_int_gt(fault_loop(FAULT_FILE, cmd_pack, argc, args, "pack/file", out), 0);
+    assert_some_failed(fault_loop(FAULT_ARENA, cmd_pack, argc, args, "pack/arena", out),
+                       "pack/arena");
+    assert_some_failed(fault_loop(FAULT_FILE, cmd_pack, argc, args, "pack/file", out), "pack/file");
 }
 END_TEST
 
@@ -250,7 +259,7 @@ START_TEST(pack_load_fails_cleanly_at_every_request)
         ck_assert_msg(n < MAX_N, "kind %d: still failing at %ld", kind, n);
         printf("pack load/%s: faults 1..%ld, %ld failed cleanly\n", kind ? "read" : "arena", n - 1,
                failed);
-        ck_assert_int_gt(failed, 0);
+        assert_some_failed(failed, kind ? "pack load/read" : "pack load/arena");
     }
     free(px);
     free(m.buf);
