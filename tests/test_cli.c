@@ -609,7 +609,8 @@ START_TEST(commands_run_under_1gb_address_space)
 #endif
     char dir[] = "/tmp/vfly_cli_as_XXXXXX";
     ck_assert_ptr_nonnull(mkdtemp(dir));
-    char o1[128], o2[128], o3[128], o4[128], o5[128];
+    char o1[128], o2[128], o3[128], o4[128], o5[128], o6[128];
+    snprintf(o6, sizeof o6, "%s/m.y4m", dir);
     snprintf(o1, sizeof o1, "%s/r.png", dir);
     snprintf(o2, sizeof o2, "%s/p.vfp", dir);
     snprintf(o3, sizeof o3, "%s/v", dir);
@@ -627,6 +628,8 @@ START_TEST(commands_run_under_1gb_address_space)
         {"format", "--elev", hgt, "--out", o4, NULL},
         {"voxelize-grid", "@data/ugrid/blob_density_v51_binary.vtk", "--dims", "64x64x64",
          "--out", o5, NULL},
+        {"render", "@data/hgt/N36W085.hgt", "--size", "64x36", "--out", o1, NULL},
+        {"movie", "--frames", "2", "--size", "64x36", "--arena-mb", "512", "--out", o6, NULL},
     };
     for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
         pid_t pid = fork();
@@ -645,6 +648,164 @@ START_TEST(commands_run_under_1gb_address_space)
         ck_assert_msg(WIFEXITED(status) && WEXITSTATUS(status) == 0,
                       "vfly %s under ulimit -v 1000000: status %d", cases[k][0], status);
     }
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    ck_assert_int_eq(system(cmd), 0);
+}
+END_TEST
+
+/* Runs argv in a child under a 1 GB address-space limit with env NAME=VALUE
+ * set (when name is not NULL); its stderr in err. Returns the exit status. */
+static int run_limited(const char *const *argv, const char *name, const char *value, char *err,
+                       size_t cap)
+{
+    char ef[] = "/tmp/vfly_cli_err_XXXXXX";
+    int fd = mkstemp(ef);
+    ck_assert_int_ge(fd, 0);
+    pid_t pid = fork();
+    if (pid == 0) {
+        struct rlimit rl = {1000000ull * 1024, 1000000ull * 1024};
+        if (setrlimit(RLIMIT_AS, &rl) != 0)
+            _exit(4);
+        if (name)
+            setenv(name, value, 1);
+        int devnull = open("/dev/null", O_WRONLY);
+        dup2(devnull, 1);
+        dup2(fd, 2);
+        const char *args[16];
+        int argc = resolve_args(argv, args);
+        _exit(cli_find_command(args[0])->fn(argc, (char **)args));
+    }
+    int status = 0;
+    ck_assert_int_eq(waitpid(pid, &status, 0), pid);
+    ssize_t n = pread(fd, err, cap - 1, 0);
+    err[n > 0 ? n : 0] = 0;
+    close(fd);
+    unlink(ef);
+    ck_assert_msg(WIFEXITED(status), "%s: killed (status %d)", argv[0], status);
+    return WEXITSTATUS(status);
+}
+
+/* A command plans its memory from its input: the plan grows with the
+ * input's posts (its size on disk, or its header's width x height), the
+ * output image and the pack tiles; it does not depend on anything else. */
+START_TEST(memory_plan_follows_the_input)
+{
+    char sm[2048], big[2048], png[2048]; /* test_data_path's buffer is reused */
+    snprintf(sm, sizeof sm, "%s", test_data_path("raw/jacksboro_elev_403x344_s16le.raw"));
+    snprintf(big, sizeof big, "%s", test_data_path("hgt/N36W085.hgt"));
+    snprintf(png, sizeof png, "%s", test_data_path("png16/fractal_elev_u16_gdal.png"));
+    const char *small = sm;
+    ck_assert_uint_eq(cli_input_posts(small), 403u * 344 * 2);
+    ck_assert_uint_eq(cli_input_posts(big), 1201u * 1201 * 2);
+    ck_assert_uint_eq(cli_input_posts("/nonexistent/x.raw"), 0);
+    struct stat st;
+    ck_assert_int_eq(stat(png, &st), 0);
+    ck_assert_uint_ge(cli_input_posts(png), 1201u * 1201);
+    /* a compressed image counts its header's width x height x bands */
+    char dir[] = "/tmp/vfly_cli_plan_XXXXXX", img[128];
+    ck_assert_ptr_nonnull(mkdtemp(dir));
+    snprintf(img, sizeof img, "%s/r.png", dir);
+    const char *ra[] = {"render", "@data/raw/jacksboro_elev_403x344_s16le.raw", "--size",
+                        "256x256", "--out", img, NULL};
+    run_out r;
+    run_cmd(ra, &r);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    ck_assert_int_eq(stat(img, &st), 0);
+    ck_assert_uint_lt((size_t)st.st_size, 256u * 256 * 3);
+    ck_assert_uint_eq(cli_input_posts(img), 256u * 256 * 3);
+    unlink(img);
+    rmdir(dir);
+    size_t ps = cli_arena_plan(&small, 1, CLI_ARENA_PER_POST, 0);
+    size_t pb = cli_arena_plan((const char *const[]){big}, 1, CLI_ARENA_PER_POST, 0);
+    ck_assert_uint_eq(ps, CLI_ARENA_BASE + 403u * 344 * 2 * CLI_ARENA_PER_POST);
+    ck_assert_uint_gt(pb, ps);
+    ck_assert_uint_eq(cli_arena_plan(NULL, 0, CLI_ARENA_PER_POST, 123), CLI_ARENA_BASE + 123);
+    ck_assert_uint_gt(cli_pack_scratch_bytes(1024, 2), cli_pack_scratch_bytes(128, 2));
+    ck_assert_uint_eq(cli_pack_scratch_bytes(128, 4), 4 * cli_pack_scratch_bytes(128, 1));
+
+    /* the command reserves its plan: VF_ARENA_REPORT shows it */
+    char err[4096], want[128];
+    const char *info_small[] = {"info", "@data/raw/jacksboro_elev_403x344_s16le.raw", NULL};
+    const char *info_big[] = {"info", "@data/hgt/N36W085.hgt", NULL};
+    ck_assert_int_eq(run_limited(info_small, "VF_ARENA_REPORT", "1", err, sizeof err), 0);
+    snprintf(want, sizeof want, "memory: info planned %zu MiB", (ps + (1u << 20) - 1) >> 20);
+    ck_assert_msg(strstr(err, want), "wanted '%s' in: %s", want, err);
+    ck_assert_int_eq(run_limited(info_big, "VF_ARENA_REPORT", "1", err, sizeof err), 0);
+    snprintf(want, sizeof want, "memory: info planned %zu MiB", (pb + (1u << 20) - 1) >> 20);
+    ck_assert_msg(strstr(err, want), "wanted '%s' in: %s", want, err);
+    /* $VF_TOOL_ARENA_MB replaces the plan */
+    const char *pr[] = {"probe", "@data/raw/jacksboro_elev_403x344_s16le.raw", "0", "0", NULL};
+    setenv("VF_ARENA_REPORT", "1", 1);
+    ck_assert_int_eq(run_limited(pr, "VF_TOOL_ARENA_MB", "7", err, sizeof err), 0);
+    unsetenv("VF_ARENA_REPORT");
+    ck_assert_msg(strstr(err, "memory: probe planned 7 MiB"), "%s", err);
+}
+END_TEST
+
+/* An input or an output that needs more memory than the process can have
+ * fails with exit 1 and one line naming what the command needs in all: a
+ * raw DEM of 8000x8000 posts (a sparse file with an ENVI header), an image
+ * of 16384x16384 pixels, or an arena made too small for the job. */
+START_TEST(commands_say_how_much_memory_they_need)
+{
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+    return;
+#endif
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+    return;
+#endif
+#endif
+    char dir[] = "/tmp/vfly_cli_need_XXXXXX";
+    ck_assert_ptr_nonnull(mkdtemp(dir));
+    char raw[128], hdr[160], png[160], vfp[160];
+    snprintf(raw, sizeof raw, "%s/big.raw", dir);
+    snprintf(hdr, sizeof hdr, "%s/big.raw.hdr", dir);
+    snprintf(png, sizeof png, "%s/r.png", dir);
+    snprintf(vfp, sizeof vfp, "%s/p.vfp", dir);
+    int fd = open(raw, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    ck_assert_int_ge(fd, 0);
+    ck_assert_int_eq(ftruncate(fd, (off_t)8000 * 8000 * 2), 0);
+    close(fd);
+    FILE *h = fopen(hdr, "w");
+    ck_assert_ptr_nonnull(h);
+    fputs("ENVI\nsamples = 8000\nlines = 8000\nbands = 1\nheader offset = 0\n"
+          "data type = 2\nbyte order = 0\ninterleave = bsq\n", h);
+    fclose(h);
+    const char *bigp = raw;
+    char err[4096], want[160];
+    const char *cases[][8] = {
+        {"info", raw, NULL},
+        {"render", raw, "--size", "64x36", "--out", png, NULL},
+        {"pack", raw, "--out", vfp, NULL},
+    };
+    const size_t per[] = {CLI_ARENA_PER_POST, CLI_ARENA_VOXEL_POST, 0};
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        ck_assert_int_eq(run_limited(cases[k], NULL, NULL, err, sizeof err), 1);
+        ck_assert_msg(count_lines(err) == 1, "%s: %s", cases[k][0], err);
+        if (per[k]) {
+            size_t need = cli_arena_plan(&bigp, 1, per[k],
+                                         k == 1 ? (size_t)64 * 36 * CLI_ARENA_PER_PIXEL : 0);
+            snprintf(want, sizeof want, "vfly: %s: needs %zu MiB of memory, could reserve ",
+                     cases[k][0], (need + (1u << 20) - 1) >> 20);
+        } else {
+            snprintf(want, sizeof want, "vfly: %s: needs ", cases[k][0]);
+        }
+        ck_assert_msg(strstr(err, want) == err, "%s: wanted '%s', got %s", cases[k][0], want,
+                      err);
+    }
+    const char *huge[] = {"render", "@data/raw/jacksboro_elev_403x344_s16le.raw", "--size",
+                          "16384x16384", "--out", png, NULL};
+    ck_assert_int_eq(run_limited(huge, NULL, NULL, err, sizeof err), 1);
+    ck_assert_msg(count_lines(err) == 1 && strstr(err, "vfly: render: needs ") == err, "%s", err);
+    ck_assert_int_eq(access(png, F_OK), -1);
+    /* out of arena mid-way: the line says what the command had in all */
+    const char *pk[] = {"pack", "@data/hgt/N36W085.hgt", "--out", vfp, NULL};
+    ck_assert_int_eq(run_limited(pk, "VF_TOOL_ARENA_MB", "8", err, sizeof err), 1);
+    ck_assert_msg(count_lines(err) == 1 && strstr(err, "pack needs more than its 8 MiB of memory"),
+                  "%s", err);
+    ck_assert_int_eq(access(vfp, F_OK), -1);
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
     ck_assert_int_eq(system(cmd), 0);
@@ -704,6 +865,8 @@ int main(void)
     tcase_add_test(tc, fly_runs_from_any_directory);
     tcase_add_test(tc, stale_temporaries_are_removed);
     tcase_add_test(tc, commands_run_under_1gb_address_space);
+    tcase_add_test(tc, memory_plan_follows_the_input);
+    tcase_add_test(tc, commands_say_how_much_memory_they_need);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);

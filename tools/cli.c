@@ -4,6 +4,8 @@
 
 #include "arena.h"
 #include "fmt_raw.h"
+#include "gdal_in.h"
+#include "load.h"
 #include "pack.h"
 #include "plat.h"
 
@@ -15,6 +17,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 /* Subcommands: add one line per tools/cmd_NAME.c. */
@@ -128,14 +131,24 @@ int cli_parse_tile(const char *cmd, const char *s, unsigned *out)
     return 0;
 }
 
+/* The command's tool arena and what it planned, for cli_fail's note. */
+static const struct arena *tool_cur;
+static size_t tool_planned;
+
 int cli_fail(const char *fmt, ...)
 {
     va_list ap;
     va_start(ap, fmt);
-    fputs("vfly: ", stderr);
-    vfprintf(stderr, fmt, ap);
-    fputc('\n', stderr);
+    char msg[1024];
+    vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
+    /* An arena ran out mid-way: say what the command had in all. */
+    if (tool_cur && strstr(msg, " free of ") && !strstr(msg, "injected"))
+        fprintf(stderr, "vfly: %s (%s needs more than its %zu MiB of memory; "
+                "VF_TOOL_ARENA_MB=N gives it N MiB)\n", msg, tool_cur->name,
+                tool_planned >> 20);
+    else
+        fprintf(stderr, "vfly: %s\n", msg);
     return 1;
 }
 
@@ -280,7 +293,7 @@ const char *cli_bundled(const char *rel, char *buf)
     return p ? p : rel;
 }
 
-size_t cli_arena_default_bytes(void)
+static size_t env_arena_bytes(void)
 {
     const char *mb = getenv("VF_TOOL_ARENA_MB");
     if (mb && *mb) {
@@ -288,7 +301,62 @@ size_t cli_arena_default_bytes(void)
         if (v > 0)
             return (size_t)v << 20;
     }
-    return (size_t)16 << 30;
+    return 0;
+}
+
+static size_t add_sat(size_t a, size_t b) { return a > SIZE_MAX - b ? SIZE_MAX : a + b; }
+static size_t mul_sat(size_t a, size_t b) { return b && a > SIZE_MAX / b ? SIZE_MAX : a * b; }
+
+size_t cli_input_posts(const char *path)
+{
+    struct stat st;
+    if (!path || stat(path, &st) != 0 || !S_ISREG(st.st_mode))
+        return 0;
+    size_t posts = (size_t)st.st_size; /* at least a byte per post on disk */
+    /* A compressed raster's posts come from its header: PNG's IHDR... */
+    unsigned char h[26];
+    FILE *f = fopen(path, "rb");
+    if (f) {
+        size_t n = fread(h, 1, sizeof h, f);
+        fclose(f);
+        if (n >= 8 && memcmp(h, PACK_MAGIC, 8) == 0)
+            return 0; /* a pack is streamed by tiles, in the engine's own arena */
+        if (n == sizeof h && memcmp(h, "\x89PNG\r\n\x1a\n", 8) == 0) {
+            size_t w = ((size_t)h[16] << 24) | ((size_t)h[17] << 16) | ((size_t)h[18] << 8) | h[19];
+            size_t ht = ((size_t)h[20] << 24) | ((size_t)h[21] << 16) | ((size_t)h[22] << 8) | h[23];
+            static const unsigned char bands[7] = {1, 0, 3, 1, 2, 0, 4}; /* by colour type */
+            size_t p = mul_sat(mul_sat(w, ht), h[25] < 7 && bands[h[25]] ? bands[h[25]] : 4);
+            return p > posts ? p : posts;
+        }
+    }
+    /* ...anything else GDAL reads (GeoTIFF, COG, VRT), from GDAL's header. */
+    if (gdal_available() && !load_is_native(path, NULL)) {
+        gdal_ds *ds = NULL;
+        vf_err e;
+        err_clear(&e);
+        if (gdal_open(&path, 1, &ds, &e) == VF_OK) {
+            const gdal_desc *d = gdal_describe(ds);
+            size_t p = mul_sat(mul_sat((size_t)d->width, (size_t)d->height),
+                               (size_t)(d->channels > 0 ? d->channels : 1));
+            gdal_close(ds);
+            return p > posts ? p : posts;
+        }
+    }
+    return posts;
+}
+
+size_t cli_arena_plan(const char *const *paths, int n, size_t per_post, size_t extra)
+{
+    size_t posts = 0;
+    for (int i = 0; i < n; i++)
+        posts = add_sat(posts, cli_input_posts(paths[i]));
+    return add_sat(add_sat(CLI_ARENA_BASE, mul_sat(posts, per_post)), extra);
+}
+
+size_t cli_pack_scratch_bytes(unsigned tile, int threads)
+{
+    size_t side = (size_t)tile + 16; /* the tile and its apron */
+    return mul_sat(mul_sat(side * side, CLI_ARENA_PACK_PER_POST), threads > 0 ? (size_t)threads : 1);
 }
 
 static struct arena_fault *tool_fault;
@@ -297,27 +365,43 @@ void cli_arena_fault(struct arena_fault *f) { tool_fault = f; }
 int cli_arena_init(struct arena *a, size_t bytes, const char *name)
 {
     /* The reservation is address space only (pages are committed when
-     * touched). Under an address-space limit (ulimit -v, containers, batch
-     * schedulers) the default does not fit: halve it down to 64 MiB, and
-     * the command's own arena checks then say what does not fit. */
+     * touched), sized by the command's plan for its input; $VF_TOOL_ARENA_MB
+     * replaces the plan. */
+    size_t env = env_arena_bytes();
+    if (env)
+        bytes = env;
+    bytes = (bytes + ((size_t)1 << 20) - 1) & ~(((size_t)1 << 20) - 1);
     void *mem = plat_mem_reserve(bytes);
-    size_t floor_bytes = (size_t)64 << 20;
-    while (!mem && bytes / 2 >= floor_bytes) {
-        bytes /= 2;
-        mem = plat_mem_reserve(bytes);
-    }
     if (!mem) {
+        /* Say what could be had: the largest power-of-two share of the
+         * request that can be reserved now. */
+        size_t got = bytes / 2;
+        void *m = NULL;
+        while (got >= ((size_t)1 << 20) && !(m = plat_mem_reserve(got)))
+            got /= 2;
+        if (m)
+            plat_mem_release(m, got);
+        else
+            got = 0;
         arena_init(a, NULL, 0, name);
-        return cli_fail("%s: cannot reserve %zu MiB of address space (ulimit -v?)", name,
-                        bytes >> 20);
+        return cli_fail("%s: needs %zu MiB of memory, could reserve %zu MiB (ulimit -v?%s)",
+                        name, bytes >> 20, got >> 20,
+                        env ? " VF_TOOL_ARENA_MB sets it" : "");
     }
     arena_init(a, mem, bytes, name);
     a->fault = tool_fault;
+    tool_cur = a;
+    tool_planned = bytes;
     return 0;
 }
 
 void cli_arena_release(struct arena *a)
 {
+    if (getenv("VF_ARENA_REPORT") && a->base)
+        fprintf(stderr, "memory: %s planned %zu MiB, used %zu KiB\n", a->name, a->cap >> 20,
+                (a->high + 1023) >> 10);
+    if (tool_cur == a)
+        tool_cur = NULL;
     /* base was aligned up from the mapping by < 64 bytes; recover it. */
     if (a->base) {
         uintptr_t base = (uintptr_t)a->base & ~(uintptr_t)4095u;

@@ -108,7 +108,33 @@ struct arena_fault;
 void cli_arena_fault(struct arena_fault *f);
 void cli_arena_release(struct arena *a);
 
-/* The default tool arena size: $VF_TOOL_ARENA_MB or 16 GiB of address space. */
-size_t cli_arena_default_bytes(void);
+/* Tool arena sizing. A command plans its arena from its input before it
+ * reserves it: CLI_ARENA_BASE, plus per_post bytes for each post of its
+ * inputs (cli_input_posts; CLI_ARENA_PER_POST to read them, more when it
+ * voxelizes them), plus what its own output needs (extra: an image's
+ * pixels, a volume, a pack's tile scratch). $VF_TOOL_ARENA_MB replaces the
+ * plan. When the plan cannot be reserved, cli_arena_init prints "vfly:
+ * NAME: needs N MiB of memory, could reserve M MiB"; when an arena runs out
+ * mid-way, cli_fail adds what the command had in all. With
+ * $VF_ARENA_REPORT set, cli_arena_release prints "memory: NAME planned N
+ * MiB, used K KiB" on stderr. */
+#define CLI_ARENA_BASE ((size_t)64 << 20)
+#define CLI_ARENA_PER_POST ((size_t)64)   /* read and convert a raster */
+#define CLI_ARENA_VOXEL_POST ((size_t)160) /* ... and voxelize it (render, voxelize) */
+#define CLI_ARENA_PER_PIXEL ((size_t)64)  /* an output image's pixel: buffers, sweep */
+#define CLI_ARENA_PACK_PER_POST ((size_t)128) /* a pack worker's scratch per tile post */
+
+/* An upper bound on the posts (samples, all bands) of the raster at path:
+ * its size on disk, or its header's width x height x bands when larger
+ * (PNG, or anything GDAL reads); 0 when path is not a readable file or is
+ * a pack (streamed by tiles in the engine's arena, never read whole). */
+size_t cli_input_posts(const char *path);
+
+/* The plan for a command reading the n rasters paths (NULL entries and
+ * missing files count nothing) at per_post bytes a post, plus extra. */
+size_t cli_arena_plan(const char *const *paths, int n, size_t per_post, size_t extra);
+
+/* The pack builder's scratch for threads workers on tiles of side tile. */
+size_t cli_pack_scratch_bytes(unsigned tile, int threads);
 
 #endif

@@ -53,6 +53,10 @@
 #include "vtk.h"
 #include "vtm.h"
 
+/* The tool arena for bench's fixed suite (its inputs are its own cases):
+ * the full suite measured 291 MiB at its peak (VF_ARENA_REPORT=1). */
+#define BENCH_ARENA_BYTES ((size_t)512 << 20)
+
 int cmd_bench(int argc, char **argv);
 
 enum { MAX_THREADS = 64, MAX_REPEAT = 101, MAX_RESULTS = 64 };
@@ -941,7 +945,7 @@ int cmd_bench(int argc, char **argv)
             b.threads[b.nthreads++] = t;
 
     arena a;
-    if (cli_arena_init(&a, cli_arena_default_bytes(), "bench"))
+    if (cli_arena_init(&a, cli_arena_plan(NULL, 0, 0, BENCH_ARENA_BYTES), "bench"))
         return 1;
     b.a = &a;
     size_t cap = (size_t)1 << 20;

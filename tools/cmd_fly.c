@@ -270,24 +270,31 @@ int cmd_fly(int argc, char **argv)
     if (rc)
         return rc;
     /* the engine's block first: under an address-space limit the tool
-     * arena then takes what is left (cli_arena_init halves its request) */
+     * arena then takes what its plan for the input says (cli_arena_plan) */
     size_t mem_bytes = (size_t)o.arena_mb << 20;
     void *mem = plat_mem_reserve(mem_bytes);
     if (!mem)
-        return cli_fail("fly: cannot reserve the engine's %d MiB (--arena-mb) of address space",
+        return cli_fail("fly: needs %d MiB of memory for the engine (--arena-mb), could not "
+                        "reserve it (ulimit -v?)",
                         o.arena_mb);
-    arena ta;
-    if (cli_arena_init(&ta, cli_arena_default_bytes(), "fly")) {
-        plat_mem_release(mem, mem_bytes);
-        return 1;
-    }
-    vf_err e;
-    err_clear(&e);
     /* the bundled terrain, path and scene: beside the executable, in the
      * install prefix or in the working directory (cli_find_resource) */
     char def_elev[PATH_MAX], def_color[PATH_MAX], def_path[PATH_MAX], def_scene[PATH_MAX];
     const char *input = o.input ? o.input : cli_bundled(DEFAULT_ELEV, def_elev);
     const char *color = o.color ? o.color : (o.input ? NULL : cli_bundled(DEFAULT_COLOR, def_color));
+    /* the tool arena: the terrain's and colour's posts (read whole, then
+     * packed in memory) and the frame's pixels (cli_arena_plan) */
+    arena ta;
+    if (cli_arena_init(&ta,
+                       cli_arena_plan((const char *const[]){input, color}, color ? 2 : 1, CLI_ARENA_PER_POST,
+                                      (size_t)o.w * (size_t)o.h * CLI_ARENA_PER_PIXEL +
+                                          cli_pack_scratch_bytes((unsigned)o.tile, o.threads + 1)),
+                       "fly")) {
+        plat_mem_release(mem, mem_bytes);
+        return 1;
+    }
+    vf_err e;
+    err_clear(&e);
     /* a scene (the default flight's, or INPUT): its `flight` terrain, its media */
     const char *scene_in = o.input ? o.input : cli_bundled(DEFAULT_SCENE, def_scene);
     if ((o.input || !o.color) && fly_media_is_scene(scene_in)) {

@@ -80,7 +80,8 @@ int cmd_format(int argc, char **argv)
         return cli_usage_error(USAGE, "format: --out DIR is required");
 
     arena ar;
-    if (cli_arena_init(&ar, cli_arena_default_bytes(), "format"))
+    if (cli_arena_init(&ar, cli_arena_plan((const char *const[]){elev, color}, color ? 2 : 1, CLI_ARENA_PER_POST, 0),
+                       "format"))
         return 1;
     int rc = 1;
     vf_err e;

@@ -50,7 +50,7 @@ int cmd_info(int argc, char **argv)
     if (!path)
         return cli_usage_error(USAGE, "info: no FILE given");
     arena a;
-    if (cli_arena_init(&a, cli_arena_default_bytes(), "info"))
+    if (cli_arena_init(&a, cli_arena_plan(&path, 1, CLI_ARENA_PER_POST, 0), "info"))
         return 1;
     load_result res;
     vf_err e;

@@ -193,16 +193,20 @@ int cmd_movie(int argc, char **argv)
     mpi_job job;
     if (mpi_job_begin(&job, "movie"))
         return 1;
-    arena ta;
-    if (cli_arena_init(&ta, cli_arena_default_bytes(), "movie"))
-        return mpi_job_fail(&job, NULL, 1);
-    vf_err e;
-    err_clear(&e);
     /* the bundled files wherever vfly is installed (cli_find_resource) */
     char def_elev[PATH_MAX], def_color[PATH_MAX], def_path[PATH_MAX];
     const char *input = o.input ? o.input : cli_bundled(DEFAULT_ELEV, def_elev);
     const char *color =
         o.color ? o.color : (o.input ? NULL : cli_bundled(DEFAULT_COLOR, def_color));
+    arena ta;
+    if (cli_arena_init(&ta,
+                       cli_arena_plan((const char *const[]){input, color}, color ? 2 : 1, CLI_ARENA_PER_POST,
+                                      (size_t)o.w * (size_t)o.h * CLI_ARENA_PER_PIXEL +
+                                          cli_pack_scratch_bytes((unsigned)o.tile, o.threads)),
+                       "movie"))
+        return mpi_job_fail(&job, NULL, 1);
+    vf_err e;
+    err_clear(&e);
     const char *path_name = o.path ? o.path : cli_bundled(DEFAULT_PATH, def_path);
     int pfd = -1;
     packer_mem msrc = {0};
@@ -240,6 +244,12 @@ int cmd_movie(int argc, char **argv)
     vf_config cfg = {.memory = mem, .memory_size = mem_bytes, .threads = o.threads - 1,
                      .quality = o.quality};
     vf_status s = mem ? vf_engine_create(&cfg, &eng) : VF_ERR_NOMEM;
+    if (!mem) {
+        rc = cli_fail("movie: needs %d MiB of memory for the engine (--arena-mb), could not "
+                      "reserve it (ulimit -v?)",
+                      o.arena_mb);
+        goto done;
+    }
     if (s != VF_OK) {
         rc = cli_fail("movie: cannot create the engine: %s", vf_status_str(s));
         goto done;

@@ -146,7 +146,10 @@ int cmd_pack(int argc, char **argv)
     if (mpi_job_begin(&job, "pack"))
         return 1;
     arena a;
-    if (cli_arena_init(&a, cli_arena_default_bytes(), "pack"))
+    if (cli_arena_init(&a, cli_arena_plan(names, n, CLI_ARENA_PER_POST,
+                                      cli_input_posts(color) * CLI_ARENA_PER_POST +
+                                          cli_pack_scratch_bytes(tile, workers + 1)),
+                       "pack"))
         return mpi_job_fail(&job, NULL, 1);
     raster in[MAX_INPUTS], elev, col;
     memset(&elev, 0, sizeof elev);

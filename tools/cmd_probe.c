@@ -63,7 +63,7 @@ int cmd_probe(int argc, char **argv)
     if (np == 0)
         return cli_usage_error(USAGE, "probe: no COL ROW given");
     arena a;
-    if (cli_arena_init(&a, cli_arena_default_bytes(), "probe"))
+    if (cli_arena_init(&a, cli_arena_plan(&path, 1, CLI_ARENA_PER_POST, 0), "probe"))
         return 1;
     load_result res;
     vf_err e;

@@ -361,7 +361,10 @@ int cmd_render(int argc, char **argv)
                                    interp);
     }
     arena a;
-    if (cli_arena_init(&a, cli_arena_default_bytes(), "render"))
+    if (cli_arena_init(&a,
+                       cli_arena_plan((const char *const[]){input, color}, color ? 2 : 1, CLI_ARENA_VOXEL_POST,
+                                      (size_t)w * (size_t)h * CLI_ARENA_PER_PIXEL),
+                       "render"))
         return 1;
     int rc = 1;
     vf_err e;

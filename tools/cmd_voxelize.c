@@ -137,7 +137,10 @@ int cmd_voxelize(int argc, char **argv)
         return cli_usage_error(USAGE, "voxelize: --out DIR is required");
 
     arena a;
-    if (cli_arena_init(&a, cli_arena_default_bytes(), "voxelize"))
+    if (cli_arena_init(&a,
+                       cli_arena_plan((const char *const[]){elev_path, color_path},
+                                      color_path ? 2 : 1, CLI_ARENA_VOXEL_POST, 0),
+                       "voxelize"))
         return 1;
     int rc = 1;
     vf_err e;

@@ -223,7 +223,10 @@ int cmd_voxelize_grid(int argc, char **argv)
         return cli_usage_error(USAGE, "voxelize-grid: --scene-base needs --scene");
 
     arena a;
-    if (cli_arena_init(&a, cli_arena_default_bytes(), "voxelize-grid"))
+    if (cli_arena_init(&a,
+                       cli_arena_plan(&in, 1, CLI_ARENA_PER_POST,
+                                      (size_t)d.dims[0] * (size_t)d.dims[1] * (size_t)d.dims[2] * 8),
+                       "voxelize-grid"))
         return 1;
     int rc = 1;
     vf_err e;
