@@ -131,8 +131,10 @@ int cli_parse_tile(const char *cmd, const char *s, unsigned *out)
     return 0;
 }
 
-/* The command's tool arena and what it planned, for cli_fail's note. */
+/* The last tool arena started and not released (its name, a static
+ * string) and what it planned, for cli_fail's note. */
 static const struct arena *tool_cur;
+static const char *tool_name;
 static size_t tool_planned;
 
 int cli_fail(const char *fmt, ...)
@@ -145,7 +147,7 @@ int cli_fail(const char *fmt, ...)
     /* An arena ran out mid-way: say what the command had in all. */
     if (tool_cur && strstr(msg, " free of ") && !strstr(msg, "injected"))
         fprintf(stderr, "vfly: %s (%s needs more than its %zu MiB of memory; "
-                "VF_TOOL_ARENA_MB=N gives it N MiB)\n", msg, tool_cur->name,
+                "VF_TOOL_ARENA_MB=N gives it N MiB)\n", msg, tool_name,
                 tool_planned >> 20);
     else
         fprintf(stderr, "vfly: %s\n", msg);
@@ -391,6 +393,7 @@ int cli_arena_init(struct arena *a, size_t bytes, const char *name)
     arena_init(a, mem, bytes, name);
     a->fault = tool_fault;
     tool_cur = a;
+    tool_name = a->name;
     tool_planned = bytes;
     return 0;
 }

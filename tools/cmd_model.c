@@ -719,7 +719,9 @@ int cmd_model(int argc, char **argv)
         return cli_usage_error(USAGE, "model: no FILE.csv given");
 
     arena a;
-    if (cli_arena_init(&a, cli_arena_plan(&path, 1, CLI_ARENA_PER_POST, 0), "model"))
+    /* the CSV's bytes, and --plot's two 64 MiB text buffers (plot_files) */
+    if (cli_arena_init(&a, cli_arena_plan(&path, 1, CLI_ARENA_PER_POST, (size_t)128 << 20),
+                       "model"))
         return 1;
     vf_err e;
     err_clear(&e);
