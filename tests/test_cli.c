@@ -654,8 +654,21 @@ START_TEST(commands_run_under_1gb_address_space)
 }
 END_TEST
 
-/* Runs argv in a child under a 1 GB address-space limit with env NAME=VALUE
- * set (when name is not NULL); its stderr in err. Returns the exit status. */
+/* 1 in sanitizer builds, whose shadow memory needs terabytes of address space. */
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define CLI_SANITIZED 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define CLI_SANITIZED 1
+#endif
+#endif
+#ifndef CLI_SANITIZED
+#define CLI_SANITIZED 0
+#endif
+
+/* Runs argv in a child under a 1 GB address-space limit (none in sanitizer
+ * builds) with env NAME=VALUE set (when name is not NULL); its stderr in
+ * err. Returns the exit status. */
 static int run_limited(const char *const *argv, const char *name, const char *value, char *err,
                        size_t cap)
 {
@@ -665,7 +678,7 @@ static int run_limited(const char *const *argv, const char *name, const char *va
     pid_t pid = fork();
     if (pid == 0) {
         struct rlimit rl = {1000000ull * 1024, 1000000ull * 1024};
-        if (setrlimit(RLIMIT_AS, &rl) != 0)
+        if (!CLI_SANITIZED && setrlimit(RLIMIT_AS, &rl) != 0)
             _exit(4);
         if (name)
             setenv(name, value, 1);
