@@ -114,15 +114,6 @@ static void media_relist(media_set *ms)
             ms->live[ms->nlive++] = &ms->inst[k];
 }
 
-static void mat_mul(const double a[9], const double b[9], double out[9])
-{
-    double r[9];
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++)
-            r[i * 3 + j] = a[i * 3] * b[j] + a[i * 3 + 1] * b[3 + j] + a[i * 3 + 2] * b[6 + j];
-    memcpy(out, r, sizeof r);
-}
-
 /* The world box of in from its transform and translation. */
 static void media_box(scene_inst *in)
 {
@@ -161,20 +152,7 @@ static vf_status media_place(const media_set *ms, const vf_media_desc *d, scene_
                        "(scale > 0, albedo and sigma >= 0)");
     *in = *pr;
     memcpy(in->translate, d->translate, sizeof in->translate);
-    const double PI = 3.14159265358979323846;
-    double rx = d->rotate[0] * PI / 180.0, ry = d->rotate[1] * PI / 180.0,
-           rz = d->rotate[2] * PI / 180.0;
-    double Rx[9] = {1, 0, 0, 0, cos(rx), -sin(rx), 0, sin(rx), cos(rx)};
-    double Ry[9] = {cos(ry), 0, sin(ry), 0, 1, 0, -sin(ry), 0, cos(ry)};
-    double Rz[9] = {cos(rz), -sin(rz), 0, sin(rz), cos(rz), 0, 0, 0, 1};
-    double R[9];
-    mat_mul(Ry, Rx, R);
-    mat_mul(Rz, R, R);
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            in->to_world[i * 3 + j] = R[i * 3 + j] * sc[j];
-            in->to_local[j * 3 + i] = R[i * 3 + j] / sc[j];
-        }
+    scene_frame(d->rotate, sc, in->to_world, in->to_local);
     media_box(in);
     int alb0 = d->albedo[0] == 0 && d->albedo[1] == 0 && d->albedo[2] == 0;
     for (int i = 0; i < 3; i++)

@@ -173,6 +173,24 @@ static void mat_mul(const double a[9], const double b[9], double out[9])
     memcpy(out, r, sizeof r);
 }
 
+void scene_frame(const double rotate_deg[3], const double sc[3], double to_world[9],
+                 double to_local[9])
+{
+    double rx = rotate_deg[0] * PI / 180.0, ry = rotate_deg[1] * PI / 180.0,
+           rz = rotate_deg[2] * PI / 180.0;
+    double Rx[9] = {1, 0, 0, 0, cos(rx), -sin(rx), 0, sin(rx), cos(rx)};
+    double Ry[9] = {cos(ry), 0, sin(ry), 0, 1, 0, -sin(ry), 0, cos(ry)};
+    double Rz[9] = {cos(rz), -sin(rz), 0, sin(rz), cos(rz), 0, 0, 0, 1};
+    double R[9];
+    mat_mul(Ry, Rx, R);
+    mat_mul(Rz, R, R);
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            to_world[i * 3 + j] = R[i * 3 + j] * sc[j];
+            to_local[j * 3 + i] = R[i * 3 + j] / sc[j]; /* (R S)^-1 = S^-1 R^T */
+        }
+}
+
 static int finite_pos3(const double v[3])
 {
     return isfinite(v[0]) && isfinite(v[1]) && isfinite(v[2]) && v[0] > 0 && v[1] > 0 && v[2] > 0;
@@ -212,19 +230,7 @@ vf_status scene_add(scene *s, const scene_inst_desc *d, vf_err *e)
     in->kind = d->kind;
     in->vol = v;
     memcpy(in->translate, tr, sizeof in->translate);
-    double rx = d->rotate[0] * PI / 180.0, ry = d->rotate[1] * PI / 180.0,
-           rz = d->rotate[2] * PI / 180.0;
-    double Rx[9] = {1, 0, 0, 0, cos(rx), -sin(rx), 0, sin(rx), cos(rx)};
-    double Ry[9] = {cos(ry), 0, sin(ry), 0, 1, 0, -sin(ry), 0, cos(ry)};
-    double Rz[9] = {cos(rz), -sin(rz), 0, sin(rz), cos(rz), 0, 0, 0, 1};
-    double R[9];
-    mat_mul(Ry, Rx, R);
-    mat_mul(Rz, R, R);
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            in->to_world[i * 3 + j] = R[i * 3 + j] * sc[j];
-            in->to_local[j * 3 + i] = R[i * 3 + j] / sc[j]; /* (R S)^-1 = S^-1 R^T */
-        }
+    scene_frame(d->rotate, sc, in->to_world, in->to_local);
     for (int i = 0; i < 3; i++) {
         in->lo[i] = INFINITY;
         in->hi[i] = -INFINITY;

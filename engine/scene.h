@@ -105,6 +105,12 @@ vf_status scene_init(scene *s, arena *a, int cap, vf_err *e);
  * VF_ERR_INVALID for a missing volume or a non-finite / non-positive value. */
 vf_status scene_add(scene *s, const scene_inst_desc *d, vf_err *e);
 
+/* An instance's frame: to_world = R * diag(sc) with R = Rz Ry Rx of
+ * rotate_deg (degrees), and its inverse to_local = diag(1/sc) R^T (both
+ * row-major 3x3). Shared by scene instances and media instances. */
+void scene_frame(const double rotate_deg[3], const double sc[3], double to_world[9],
+                 double to_local[9]);
+
 /* Rebuilds instance idx's pyramid after its volume's voxels changed (a
  * streamed tile refilled in place); the volume must keep its nx, ny.
  * Allocates nothing. */
