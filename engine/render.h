@@ -20,10 +20,18 @@
 #include "camera.h"
 #include "pool.h"
 #include "scene.h"
+#include "shade.h"
 #include "vfly.h"
 
-typedef enum render_interp { RENDER_NEAREST = 0, RENDER_TRILINEAR } render_interp;
-typedef enum render_normal { RENDER_NORMAL_CELL = 0, RENDER_NORMAL_CENTRAL } render_normal;
+/* The values shade.c takes (SHADE_*). */
+typedef enum render_interp {
+    RENDER_NEAREST = SHADE_NEAREST,
+    RENDER_TRILINEAR = SHADE_TRILINEAR
+} render_interp;
+typedef enum render_normal {
+    RENDER_NORMAL_CELL = SHADE_NORMAL_CELL,
+    RENDER_NORMAL_CENTRAL = SHADE_NORMAL_CENTRAL
+} render_normal;
 
 /* Every speed/accuracy knob. render_opts_preset fills a consistent set. */
 typedef struct render_opts {

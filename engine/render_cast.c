@@ -33,133 +33,15 @@
 
 /* ---- voxel access ------------------------------------------------------ */
 
-static inline uint32_t fetch(const volume *v, int terrain, int i, int j, int k)
-{
-    if (terrain) {
-        i = i < 0 ? 0 : (i >= v->nx ? v->nx - 1 : i);
-        j = j < 0 ? 0 : (j >= v->ny ? v->ny - 1 : j);
-    } else if (i < 0 || j < 0 || k < 0 || i >= v->nx || j >= v->ny) {
-        return 0;
-    }
-    if (k >= v->nz)
-        return 0;
-    size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
-    if (v->sparse) {
-        int lo = v->col_lo[c], n = v->col_n[c];
-        const uint32_t *col = v->vox + v->col_off[c];
-        if (k >= lo + n)
-            return 0;
-        if (k >= lo && k >= 0)
-            return col[k - lo];
-        return n ? (col[0] | 0xFF000000u) : 0xFF000000u;
-    }
-    const uint32_t *col = v->vox + c * (size_t)v->nz;
-    return k < 0 ? (col[0] | 0xFF000000u) : col[k];
-}
-
-
-/* The 8 voxels around p (cell-centred: voxel k's sample sits at k + 0.5)
- * and the fractional position inside that cell. */
-typedef struct cell8 {
-    uint32_t c[8]; /* index bit 0: +i, bit 1: +j, bit 2: +k */
-    float fx, fy, fz;
-} cell8;
-
-static inline void gather(const volume *v, int terrain, float x, float y, float z, cell8 *g)
-{
-    float u = x - 0.5f, w = y - 0.5f, s = z - 0.5f;
-    int i = render_ifloor(u), j = render_ifloor(w), k = render_ifloor(s);
-    g->fx = u - (float)i;
-    g->fy = w - (float)j;
-    g->fz = s - (float)k;
-    if (!v->sparse && i >= 0 && j >= 0 && k >= 0 && i + 1 < v->nx && j + 1 < v->ny &&
-        k + 1 < v->nz) {
-        size_t si = (size_t)v->nz, sj = (size_t)v->nx * (size_t)v->nz;
-        const uint32_t *p = v->vox + (size_t)j * sj + (size_t)i * si + (size_t)k;
-        g->c[0] = p[0];
-        g->c[1] = p[si];
-        g->c[2] = p[sj];
-        g->c[3] = p[sj + si];
-        g->c[4] = p[1];
-        g->c[5] = p[si + 1];
-        g->c[6] = p[sj + 1];
-        g->c[7] = p[sj + si + 1];
-        return;
-    }
-    for (int n = 0; n < 8; n++)
-        g->c[n] = fetch(v, terrain, i + (n & 1), j + ((n >> 1) & 1), k + ((n >> 2) & 1));
-}
-
-/* gather for a pure trilinear blend (tri_alpha) only: at a voxel centre in
- * x and y (fx = fy = 0: the sweep's posts and their central differences,
- * render_iso_local) the blend reads one column, so off the dense fast path
- * only its two voxels are fetched and copied to the corners of zero weight
- * (lerp(a, b, 0) = a exactly: the same value, 2 fetches instead of 8). Not
- * for the cell-gradient normal, which reads the differences across x, y. */
-static inline void gather_blend(const volume *v, int terrain, float x, float y, float z,
-                                cell8 *g)
-{
-    float u = x - 0.5f, w = y - 0.5f;
-    int i = render_ifloor(u), j = render_ifloor(w);
-    if ((v->sparse || i < 0 || j < 0 || i + 1 >= v->nx || j + 1 >= v->ny) && u == (float)i &&
-        w == (float)j) {
-        float s = z - 0.5f;
-        int k = render_ifloor(s);
-        g->fx = 0.0f;
-        g->fy = 0.0f;
-        g->fz = s - (float)k;
-        g->c[0] = g->c[1] = g->c[2] = g->c[3] = fetch(v, terrain, i, j, k);
-        g->c[4] = g->c[5] = g->c[6] = g->c[7] = fetch(v, terrain, i, j, k + 1);
-        return;
-    }
-    gather(v, terrain, x, y, z, g);
-}
-
-static inline float lerp(float a, float b, float t) { return a + (b - a) * t; }
 /* fminf/fmaxf are libm calls on the x86-64 baseline; no NaNs reach these. */
 static inline float minf(float a, float b) { return a < b ? a : b; }
 static inline float maxf(float a, float b) { return a > b ? a : b; }
 
-static inline float tri_alpha(const cell8 *g)
-{
-    float a[8];
-    for (int n = 0; n < 8; n++)
-        a[n] = (float)(g->c[n] >> 24);
-    float x0 = lerp(a[0], a[1], g->fx), x1 = lerp(a[2], a[3], g->fx);
-    float x2 = lerp(a[4], a[5], g->fx), x3 = lerp(a[6], a[7], g->fx);
-    return lerp(lerp(x0, x1, g->fy), lerp(x2, x3, g->fy), g->fz);
-}
-
-#define A8(p) ((float)((p) >> 24))
-
-/* Density at voxel-space point (x, y, z). The dense interior (all 8
- * neighbours inside the volume) is read directly; everything else goes
- * through fetch() with the edge rules. Same value either way. */
+/* Density at voxel-space point (x, y, z) of the instance (shade.h). */
 static inline __attribute__((always_inline)) float density(const rinst *ri, int interp, float x,
                                                              float y, float z)
 {
-    if (interp == RENDER_NEAREST) {
-        int i = render_ifloor(x), j = render_ifloor(y), k = render_ifloor(z);
-        if (ri->dense && (unsigned)i < (unsigned)ri->nx && (unsigned)j < (unsigned)ri->ny &&
-            (unsigned)k < (unsigned)ri->nz)
-            return A8(ri->vox[(size_t)j * ri->sj + (size_t)i * (size_t)ri->nz + (size_t)k]);
-        return A8(fetch(ri->v, ri->terrain, i, j, k));
-    }
-    float u = x - 0.5f, w = y - 0.5f, s = z - 0.5f;
-    int i = render_ifloor(u), j = render_ifloor(w), k = render_ifloor(s);
-    if (ri->dense && (unsigned)i < (unsigned)(ri->nx - 1) && (unsigned)j < (unsigned)(ri->ny - 1) &&
-        (unsigned)k < (unsigned)(ri->nz - 1)) {
-        float fx = u - (float)i, fy = w - (float)j, fz = s - (float)k;
-        size_t si = (size_t)ri->nz, sj = ri->sj;
-        const uint32_t *p = ri->vox + (size_t)j * sj + (size_t)i * si + (size_t)k;
-        float x0 = lerp(A8(p[0]), A8(p[si]), fx), x1 = lerp(A8(p[sj]), A8(p[sj + si]), fx);
-        float x2 = lerp(A8(p[1]), A8(p[si + 1]), fx);
-        float x3 = lerp(A8(p[sj + 1]), A8(p[sj + si + 1]), fx);
-        return lerp(lerp(x0, x1, fy), lerp(x2, x3, fy), fz);
-    }
-    cell8 g;
-    gather_blend(ri->v, ri->terrain, x, y, z, &g);
-    return tri_alpha(&g);
+    return shade_density(&ri->sv, interp, x, y, z);
 }
 
 /* ---- opaque traversal -------------------------------------------------- */
@@ -501,135 +383,10 @@ float render_cast_opaque(const rframe *f, const int *list, int n, const float d[
 
 static inline void sky(const float d[3], float c[3]) { render_sky(d, c); }
 
-/* Density-weighted trilinear colour and the local gradient at p. */
-static void surface(const rframe *f, const rinst *ri, const float p[3], float col[3], float g[3])
-{
-    const volume *v = ri->v;
-    cell8 c8;
-    if (f->o.interp == RENDER_TRILINEAR && f->o.normal == RENDER_NORMAL_CENTRAL && ri->dense) {
-        /* The common case in one pass over the 2x2x2 block and its 24
-         * face neighbours (same arithmetic as the general path below). */
-        float u = p[0] - 0.5f, vv = p[1] - 0.5f, s = p[2] - 0.5f;
-        int i = render_ifloor(u), j = render_ifloor(vv), k = render_ifloor(s);
-        if (i >= 1 && j >= 1 && k >= 1 && i + 2 < ri->nx && j + 2 < ri->ny && k + 2 < ri->nz) {
-            float fx = u - (float)i, fy = vv - (float)j, fz = s - (float)k;
-            size_t si = (size_t)ri->nz, sj = ri->sj;
-            const uint32_t *q0 = ri->vox + (size_t)j * sj + (size_t)i * si + (size_t)k;
-            const size_t off[8] = {0, si, sj, sj + si, 1, si + 1, sj + 1, sj + si + 1};
-            float sr = 0, sg = 0, sb = 0, sw = 0, g0 = 0, g1 = 0, g2 = 0;
-            float gx = 1.0f - fx, gy = 1.0f - fy, gz = 1.0f - fz;
-            const float wt[8] = {gx * gy * gz, fx * gy * gz, gx * fy * gz, fx * fy * gz,
-                                 gx * gy * fz, fx * gy * fz, gx * fy * fz, fx * fy * fz};
-            for (int n = 0; n < 8; n++) {
-                float wn = wt[n];
-                const uint32_t *q = q0 + off[n];
-                uint32_t c = q[0];
-                float wa = wn * A8(c);
-                sr += wa * (float)(c & 255);
-                sg += wa * (float)((c >> 8) & 255);
-                sb += wa * (float)((c >> 16) & 255);
-                sw += wa;
-                g0 += wn * (float)((int)(q[si] >> 24) - (int)(q[-(ptrdiff_t)si] >> 24));
-                g1 += wn * (float)((int)(q[sj] >> 24) - (int)(q[-(ptrdiff_t)sj] >> 24));
-                g2 += wn * (float)((int)(q[1] >> 24) - (int)(q[-1] >> 24));
-            }
-            float inv = sw > 0.0f ? 1.0f / (255.0f * sw) : 0.0f;
-            col[0] = sr * inv;
-            col[1] = sg * inv;
-            col[2] = sb * inv;
-            g[0] = g0;
-            g[1] = g1;
-            g[2] = g2;
-            return;
-        }
-    }
-    if (f->o.interp == RENDER_NEAREST) {
-        uint32_t vx =
-            fetch(v, ri->terrain, (int)floorf(p[0]), (int)floorf(p[1]), (int)floorf(p[2]));
-        col[0] = (float)(vx & 255) / 255.0f;
-        col[1] = (float)((vx >> 8) & 255) / 255.0f;
-        col[2] = (float)((vx >> 16) & 255) / 255.0f;
-    }
-    gather(v, ri->terrain, p[0], p[1], p[2], &c8);
-    float w[8], a[8];
-    for (int n = 0; n < 8; n++) {
-        float wx = (n & 1) ? c8.fx : 1.0f - c8.fx;
-        float wy = (n & 2) ? c8.fy : 1.0f - c8.fy;
-        float wz = (n & 4) ? c8.fz : 1.0f - c8.fz;
-        a[n] = (float)(c8.c[n] >> 24);
-        w[n] = wx * wy * wz;
-    }
-    if (f->o.interp != RENDER_NEAREST) {
-        float sr = 0, sg = 0, sb = 0, sw = 0;
-        for (int n = 0; n < 8; n++) {
-            float wa = w[n] * a[n];
-            sr += wa * (float)(c8.c[n] & 255);
-            sg += wa * (float)((c8.c[n] >> 8) & 255);
-            sb += wa * (float)((c8.c[n] >> 16) & 255);
-            sw += wa;
-        }
-        float inv = sw > 0.0f ? 1.0f / (255.0f * sw) : 0.0f;
-        col[0] = sr * inv;
-        col[1] = sg * inv;
-        col[2] = sb * inv;
-    }
-    if (f->o.normal == RENDER_NORMAL_CENTRAL) {
-        /* f(p + e) - f(p - e) for a whole-voxel offset e keeps the cell
-         * fractions, so it is the trilinear blend (weights w) of the voxel
-         * central differences: 32 reads instead of 6 x 8. */
-        float u = p[0] - 0.5f, vv = p[1] - 0.5f, s = p[2] - 0.5f;
-        int i = render_ifloor(u), j = render_ifloor(vv), k = render_ifloor(s);
-        if (ri->dense && i >= 1 && j >= 1 && k >= 1 && i + 2 < ri->nx && j + 2 < ri->ny &&
-            k + 2 < ri->nz) {
-            size_t si = (size_t)ri->nz, sj = ri->sj;
-            const uint32_t *q0 = ri->vox + (size_t)j * sj + (size_t)i * si + (size_t)k;
-            g[0] = g[1] = g[2] = 0.0f;
-            const size_t off[8] = {0, si, sj, sj + si, 1, si + 1, sj + 1, sj + si + 1};
-            for (int n = 0; n < 8; n++) {
-                const uint32_t *q = q0 + off[n];
-                /* integer differences: one conversion each, exact */
-                g[0] += w[n] * (float)((int)(q[si] >> 24) - (int)(q[-(ptrdiff_t)si] >> 24));
-                g[1] += w[n] * (float)((int)(q[sj] >> 24) - (int)(q[-(ptrdiff_t)sj] >> 24));
-                g[2] += w[n] * (float)((int)(q[1] >> 24) - (int)(q[-1] >> 24));
-            }
-            return;
-        }
-        const int in = RENDER_TRILINEAR;
-        g[0] = density(ri, in, p[0] + 1, p[1], p[2]) - density(ri, in, p[0] - 1, p[1], p[2]);
-        g[1] = density(ri, in, p[0], p[1] + 1, p[2]) - density(ri, in, p[0], p[1] - 1, p[2]);
-        g[2] = density(ri, in, p[0], p[1], p[2] + 1) - density(ri, in, p[0], p[1], p[2] - 1);
-    } else {
-        /* d/dx of the trilinear form inside the cell. */
-        float fx = c8.fx, fy = c8.fy, fz = c8.fz;
-        g[0] = ((a[1] - a[0]) * (1 - fy) + (a[3] - a[2]) * fy) * (1 - fz) +
-               ((a[5] - a[4]) * (1 - fy) + (a[7] - a[6]) * fy) * fz;
-        g[1] = ((a[2] - a[0]) * (1 - fx) + (a[3] - a[1]) * fx) * (1 - fz) +
-               ((a[6] - a[4]) * (1 - fx) + (a[7] - a[5]) * fx) * fz;
-        g[2] = ((a[4] - a[0]) * (1 - fx) + (a[5] - a[1]) * fx) * (1 - fy) +
-               ((a[6] - a[2]) * (1 - fx) + (a[7] - a[3]) * fx) * fy;
-    }
-}
-
 static void shade_hit(const rframe *f, const rinst *ri, const float p[3], const float d[3],
                       float t, float c[3])
 {
-    float col[3] = {0, 0, 0}, g[3] = {0, 0, 0};
-    surface(f, ri, p, col, g);
-    /* Outward normal in world: -(to_local^T grad). */
-    float n[3];
-    for (int i = 0; i < 3; i++)
-        n[i] = -(ri->m[i] * g[0] + ri->m[3 + i] * g[1] + ri->m[6 + i] * g[2]);
-    float nl = sqrtf(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-    float lam;
-    if (nl > 1e-12f) {
-        float nd = (n[0] * f->sun[0] + n[1] * f->sun[1] + n[2] * f->sun[2]) / nl;
-        lam = nd > 0.0f ? nd : 0.0f;
-    } else {
-        lam = 0.0f; /* inside uniform solid (camera in the ground): ambient only */
-    }
-    float k = AMBIENT + DIFFUSE * lam;
-    for (int i = 0; i < 3; i++)
-        c[i] = col[i] * k;
+    shade_lit(&ri->sv, ri->m, (int)f->o.interp, (int)f->o.normal, f->sun, p, c);
     if (f->fog > 0.0f) {
         float fo = expf(-f->fog * t);
         float hz[3];
@@ -638,60 +395,6 @@ static void shade_hit(const rframe *f, const rinst *ri, const float p[3], const 
         for (int i = 0; i < 3; i++)
             c[i] = c[i] * fo + hz[i] * (1.0f - fo);
     }
-}
-
-/* A frame-independent rinst of si (voxel access only; no eye). */
-static int local_inst(const scene_inst *si, rinst *ri)
-{
-    if (!si || !si->vol || si->vol->nx < 1 || si->vol->ny < 1 || si->vol->nz < 1)
-        return 0;
-    memset(ri, 0, sizeof *ri);
-    render_inst_voxels(ri, si);
-    return 1;
-}
-
-vf_status render_shade_local(const scene_inst *si, const float sun[3], const float p[3],
-                             float c[3])
-{
-    rinst ri;
-    if (!local_inst(si, &ri))
-        return VF_ERR_INVALID;
-    rframe f;
-    memset(&f, 0, sizeof f);
-    f.o.interp = RENDER_TRILINEAR;
-    f.o.normal = RENDER_NORMAL_CENTRAL;
-    memcpy(f.sun, sun, sizeof f.sun);
-    const float d[3] = {0.0f, 0.0f, -1.0f};
-    shade_hit(&f, &ri, p, d, 0.0f, c); /* f.fog = 0: no fog */
-    return VF_OK;
-}
-
-float render_iso_local(const scene_inst *si, float thr, float x, float y)
-{
-    rinst ri;
-    if (!local_inst(si, &ri))
-        return 0.0f;
-    const volume *v = si->vol;
-    /* highest voxel with any density among the (clamped) columns the
-     * trilinear blend at (x, y) reads */
-    int i0 = render_ifloor(x - 0.5f), j0 = render_ifloor(y - 0.5f), kt = 0;
-    for (int q = 0; q < 4; q++) {
-        int i = i0 + (q & 1), j = j0 + (q >> 1);
-        i = i < 0 ? 0 : (i >= v->nx ? v->nx - 1 : i);
-        j = j < 0 ? 0 : (j >= v->ny ? v->ny - 1 : j);
-        int t = (int)v->top[(size_t)j * (size_t)v->nx + (size_t)i];
-        kt = t > kt ? t : kt;
-    }
-    /* at fixed (x, y) trilinear density is linear in z between voxel
-     * centres: the first centre from the top above thr brackets the crossing */
-    float above = 0.0f;
-    for (int k = kt; k >= 0; k--) {
-        float a = density(&ri, RENDER_TRILINEAR, x, y, (float)k + 0.5f);
-        if (a > thr)
-            return (float)k + 0.5f + (a - thr) / (a - above);
-        above = a;
-    }
-    return -0.5f + (255.0f - thr) / (255.0f - above); /* solid below the volume */
 }
 
 /* Front-to-back emission/absorption through the media instances in list,

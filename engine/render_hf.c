@@ -2,14 +2,8 @@
  * al., "Maximum mipmaps for fast, accurate, and scalable dynamic height
  * field rendering", 2008), for render_opts.coherent.
  *
- * Build: per column c, scan down from top[c] for the first voxel k whose
- * density exceeds the threshold; the density at the column centre is linear
- * between voxel centres k + 0.5 and k + 1.5, so the crossing is
- * z_s = k + 0.5 + (a_k - thr) / (a_k - a_{k+1}). A column with no such
- * voxel crosses just below k = 0 (the ground continues solid below, 255).
- * Level 0 of the max-mip holds, per dual cell, the largest of its four
- * (clamped) corner heights — a bilinear patch never exceeds its corners —
- * and level l the max of 2x2 cells of level l - 1.
+ * The map (z_s per column, the max-mip of the bilinear patches) is built
+ * by terrain_map.c.
  *
  * Cast: clip to the box x in [0, nx], y in [0, ny], z in [-1, top of the
  * pyramid]; walk the pyramid as render_cast.c walks scene_accel (descend on
@@ -18,198 +12,17 @@
  * first root in the cell is the hit. Everything is float, camera-relative
  * (o is the eye in voxel units, computed in double by the front end).
  *
- * Memory: the maps come from the arena given to render_hf_build; casting
- * reads them only (any number of threads). */
+ * Memory: none; casting reads the maps only (any number of threads). */
 #include "render_hf.h"
 
 #include "render_local.h"
 
 #include <math.h>
-#include <string.h>
 
 
 static inline int clampi(int v, int lo, int hi)
 {
     return v < lo ? lo : (v > hi ? hi : v);
-}
-
-static int is_mapped(const scene_inst *si)
-{
-    return si->kind == SCENE_TERRAIN;
-}
-
-static size_t inst_bytes(int nx, int ny)
-{
-    size_t b = (size_t)nx * (size_t)ny * sizeof(float) + 64;
-    int w = nx + 1, h = ny + 1;
-    for (int l = 0; l < SCENE_ACCEL_LEVELS; l++) {
-        b += (size_t)w * (size_t)h * sizeof(float) + 64;
-        if (w == 1 && h == 1)
-            break;
-        w = (w + 1) / 2;
-        h = (h + 1) / 2;
-    }
-    return b;
-}
-
-size_t render_hf_bytes(const scene *s)
-{
-    size_t b = 2 * 64 + sizeof(render_hf) + (size_t)s->count * sizeof(render_hf_inst);
-    for (int k = 0; k < s->count; k++)
-        if (is_mapped(&s->inst[k]))
-            b += inst_bytes(s->inst[k].vol->nx, s->inst[k].vol->ny);
-    return b;
-}
-
-/* z_s of every column and the max-mip above them. */
-static void fill(render_hf_inst *h)
-{
-    const volume *v = h->si->vol;
-    const float thr = h->thr;
-    for (int j = 0; j < h->ny; j++)
-        for (int i = 0; i < h->nx; i++) {
-            size_t c = (size_t)j * (size_t)h->nx + (size_t)i;
-            int k = (int)v->top[c] - 1;
-            float above = 0.0f; /* density of voxel k + 1 */
-            float a = 255.0f;
-            for (; k >= 0; k--) {
-                a = (float)vox_density(volume_get(v, i, j, k));
-                if (a > thr)
-                    break;
-                above = a;
-            }
-            if (k < 0)
-                a = 255.0f; /* solid below the volume */
-            h->zs[c] = (float)k + 0.5f + (a - thr) / (a - above);
-        }
-    /* level 0: dual cell (u, w) has corners columns u-1, u and w-1, w */
-    float *m0 = h->mx[0];
-    for (int w = 0; w <= h->ny; w++) {
-        int j0 = clampi(w - 1, 0, h->ny - 1), j1 = clampi(w, 0, h->ny - 1);
-        const float *r0 = h->zs + (size_t)j0 * (size_t)h->nx;
-        const float *r1 = h->zs + (size_t)j1 * (size_t)h->nx;
-        for (int u = 0; u <= h->nx; u++) {
-            int i0 = clampi(u - 1, 0, h->nx - 1), i1 = clampi(u, 0, h->nx - 1);
-            float z = r0[i0];
-            z = r0[i1] > z ? r0[i1] : z;
-            z = r1[i0] > z ? r1[i0] : z;
-            z = r1[i1] > z ? r1[i1] : z;
-            m0[(size_t)w * (size_t)(h->nx + 1) + (size_t)u] = z;
-        }
-    }
-    for (int l = 1; l < h->levels; l++)
-        render_max2x2(h->mx[l - 1], h->w[l - 1], h->h[l - 1], h->mx[l], h->w[l], h->h[l]);
-}
-
-size_t render_hf_inst_bytes(int nx, int ny)
-{
-    if (nx < 1 || ny < 1 || (size_t)nx > SIZE_MAX / 16 / (size_t)ny)
-        return 0;
-    return inst_bytes(nx, ny);
-}
-
-/* Allocates h's map for si (zs + the max-mip levels) from a and fills it;
- * NULL-free result or VF_ERR_NOMEM (the caller rewinds). */
-static vf_status alloc_fill(arena *a, const scene_inst *si, float thr, render_hf_inst *h)
-{
-    memset(h, 0, sizeof *h);
-    h->nx = si->vol->nx;
-    h->ny = si->vol->ny;
-    h->thr = thr;
-    h->zs = arena_push_array(a, (size_t)h->nx * (size_t)h->ny, sizeof(float), 64);
-    if (!h->zs)
-        return VF_ERR_NOMEM;
-    h->levels = render_pyramid_alloc(a, h->nx + 1, h->ny + 1, SCENE_ACCEL_LEVELS, h->w, h->h,
-                                     h->mx);
-    if (!h->levels)
-        return VF_ERR_NOMEM;
-    h->si = si;
-    fill(h);
-    return VF_OK;
-}
-
-vf_status render_hf_build(arena *a, const scene *s, float thr, render_hf **out, vf_err *e)
-{
-    *out = NULL;
-    if (!(thr > 0.0f && thr < 255.0f))
-        return err_set(e, VF_ERR_INVALID, "render_hf: threshold %g (want 0 < t < 255)", thr);
-    arena_mark mk = arena_get_mark(a);
-    render_hf *hf = arena_push_zero(a, sizeof *hf, 64);
-    render_hf_inst *in =
-        hf && s->count ? arena_push_array(a, (size_t)s->count, sizeof *in, 64) : NULL;
-    if (!hf || (s->count && !in))
-        goto nomem;
-    hf->s = s;
-    hf->count = s->count;
-    hf->inst = in;
-    for (int k = 0; k < s->count; k++) {
-        render_hf_inst *h = &in[k];
-        memset(h, 0, sizeof *h);
-        const scene_inst *si = &s->inst[k];
-        if (is_mapped(si) && alloc_fill(a, si, thr, h) != VF_OK)
-            goto nomem;
-    }
-    *out = hf;
-    return VF_OK;
-nomem:
-    arena_rewind(a, mk);
-    return err_set(e, VF_ERR_NOMEM, "render_hf: surface map: %s", a->error);
-}
-
-vf_status render_hf_build_inst(arena *a, const scene_inst *si, float thr, render_hf_inst *out,
-                               vf_err *e)
-{
-    memset(out, 0, sizeof *out);
-    if (!(thr > 0.0f && thr < 255.0f))
-        return err_set(e, VF_ERR_INVALID, "render_hf: threshold %g (want 0 < t < 255)", thr);
-    if (!si || !si->vol || !is_mapped(si))
-        return err_set(e, VF_ERR_INVALID, "render_hf: not a terrain instance");
-    arena_mark mk = arena_get_mark(a);
-    if (alloc_fill(a, si, thr, out) != VF_OK) {
-        arena_rewind(a, mk);
-        memset(out, 0, sizeof *out);
-        return err_set(e, VF_ERR_NOMEM, "render_hf: surface map: %s", a->error);
-    }
-    return VF_OK;
-}
-
-void render_hf_view(render_hf *hf, const scene *s, render_hf_inst *inst,
-                    const render_hf_inst *const *maps)
-{
-    hf->s = s;
-    hf->count = s->count;
-    hf->inst = inst;
-    for (int k = 0; k < s->count; k++) {
-        if (maps[k] && maps[k]->si && maps[k]->nx == s->inst[k].vol->nx &&
-            maps[k]->ny == s->inst[k].vol->ny) {
-            inst[k] = *maps[k];
-            inst[k].si = &s->inst[k];
-        } else {
-            memset(&inst[k], 0, sizeof inst[k]);
-        }
-    }
-}
-
-vf_status render_hf_refresh(render_hf *hf, int idx, vf_err *e)
-{
-    if (!hf || idx < 0 || idx >= hf->count)
-        return err_set(e, VF_ERR_INVALID, "render_hf: no instance %d", idx);
-    render_hf_inst *h = &hf->inst[idx];
-    if (!h->si)
-        return VF_OK;
-    if (h->si->vol->nx != h->nx || h->si->vol->ny != h->ny)
-        return err_set(e, VF_ERR_INVALID, "render_hf: instance %d changed size", idx);
-    fill(h);
-    return VF_OK;
-}
-
-const render_hf_inst *render_hf_find(const render_hf *hf, const scene_inst *si, float thr)
-{
-    if (!hf || !si || si < hf->s->inst || si >= hf->s->inst + hf->count)
-        return NULL;
-    const render_hf_inst *h = &hf->inst[si - hf->s->inst];
-    return h->si == si && h->thr == thr && si->vol->nx == h->nx && si->vol->ny == h->ny ? h
-                                                                                         : NULL;
 }
 
 /* First s in [0, S] with C + B s + A s^2 <= 0, given C > 0; -1 if none. */

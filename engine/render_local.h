@@ -6,14 +6,14 @@
 #include <math.h>
 
 #include "render.h"
+#include "shade.h"
 
 /* One visible instance, prepared camera-relative for this frame. */
 typedef struct rinst {
     const scene_inst *si;
-    const volume *v;
+    shade_vox sv;      /* voxel access (shade.h) */
     const scene_accel *ac;
     int kind;
-    int terrain;       /* edge mode: 1 = columns continue beyond x/y and below k = 0 */
     float o[3];        /* the eye in voxel units (computed in double) */
     float m[9];        /* world direction -> voxel direction (to_local) */
     float box_lo[3];   /* world box minus the eye */
@@ -23,11 +23,6 @@ typedef struct rinst {
     float hmax;        /* top of the pyramid + 0.5: nothing above */
     float sigma;
     float albedo[3];
-    /* Direct voxel access for dense volumes (the hot path skips fetch()). */
-    int dense;
-    const uint32_t *vox;
-    int nx, ny, nz;
-    size_t sj; /* nx * nz: voxels between rows j and j + 1 */
     float zbox_lo, zbox_hi; /* depth range (along the view) of the box */
     const struct render_hf_inst *hf; /* render_opts.coherent's map of it, or NULL */
 } rinst;
@@ -132,77 +127,10 @@ struct render_ctx {
 static inline void render_inst_voxels(rinst *ri, const scene_inst *si)
 {
     ri->si = si;
-    ri->v = si->vol;
     ri->kind = si->kind;
-    ri->terrain = si->kind == SCENE_TERRAIN;
     for (int i = 0; i < 9; i++)
         ri->m[i] = (float)si->to_local[i];
-    ri->dense = !si->vol->sparse;
-    ri->vox = si->vol->vox;
-    ri->nx = si->vol->nx;
-    ri->ny = si->vol->ny;
-    ri->nz = si->vol->nz;
-    ri->sj = (size_t)si->vol->nx * (size_t)si->vol->nz;
-}
-
-/* One level of a float max pyramid: dst (dw x dh) cell = the max of the
- * (up to) 2x2 cells of src (sw x sh) below it. */
-static inline void render_max2x2(const float *src, int sw, int sh, float *dst, int dw, int dh)
-{
-    for (int y = 0; y < dh; y++)
-        for (int x = 0; x < dw; x++) {
-            float m = -INFINITY;
-            for (int q = 0; q < 4; q++) {
-                int xx = 2 * x + (q & 1), yy = 2 * y + (q >> 1);
-                if (xx < sw && yy < sh) {
-                    float v = src[(size_t)yy * (size_t)sw + (size_t)xx];
-                    m = v > m ? v : m;
-                }
-            }
-            dst[(size_t)y * (size_t)dw + (size_t)x] = m;
-        }
-}
-
-/* Carves the levels of a float max pyramid over a w x h level 0 from a:
- * each level half the one below (rounded up) until 1 x 1, at most maxl;
- * fills ws, hs, mx. Returns the level count, 0 when a push failed. */
-static inline int render_pyramid_alloc(arena *a, int w, int h, int maxl, int *ws, int *hs,
-                                       float **mx)
-{
-    int l = 0;
-    while (l < maxl) {
-        ws[l] = w;
-        hs[l] = h;
-        mx[l] = arena_push_array(a, (size_t)w * (size_t)h, sizeof(float), 64);
-        if (!mx[l])
-            return 0;
-        l++;
-        if (w == 1 && h == 1)
-            break;
-        w = (w + 1) / 2;
-        h = (h + 1) / 2;
-    }
-    return l;
-}
-
-/* Sky and lighting constants shared by the ray and sweep back ends. */
-#define SKY_ZENITH_R 0.24f
-#define SKY_ZENITH_G 0.42f
-#define SKY_ZENITH_B 0.78f
-#define SKY_HORIZON_R 0.72f
-#define SKY_HORIZON_G 0.80f
-#define SKY_HORIZON_B 0.90f
-#define AMBIENT 0.35f
-#define DIFFUSE 0.75f
-
-/* Sky colour (linear 0..1) seen along unit direction d. */
-static inline void render_sky(const float d[3], float c[3])
-{
-    float z = d[2] > 0.0f ? d[2] : 0.0f;
-    float k = sqrtf(z);
-    c[0] = SKY_HORIZON_R + (SKY_ZENITH_R - SKY_HORIZON_R) * k;
-    c[1] = SKY_HORIZON_G + (SKY_ZENITH_G - SKY_HORIZON_G) * k;
-    c[2] = SKY_HORIZON_B + (SKY_ZENITH_B - SKY_HORIZON_B) * k;
+    shade_vox_of(&ri->sv, si);
 }
 
 /* Pool job: renders scanline `row` of rc->f (ctx is the render_ctx). */
@@ -223,13 +151,6 @@ float render_cast_opaque(const rframe *f, const int *list, int n, const float d[
 float render_composite_media(const rframe *f, const int *list, int n, const float dw[3],
                              float t0, float t_end, float acc[3], uint64_t *steps);
 
-/* The lit colour (linear RGB, no fog) of terrain/object instance si at
- * voxel-space point p under unit sun direction sun: the volume path's
- * shading (density-weighted trilinear colour, central-difference normal,
- * Lambert + ambient). VF_ERR_INVALID for an empty instance. */
-vf_status render_shade_local(const scene_inst *si, const float sun[3], const float p[3],
-                             float c[3]);
-
 /* Renders rc->f (set up by render_frame) with the line sweep of sw (or,
  * with set non-NULL, the set's tiles; sw is then ignored), lines
  * at most spacing (>= 1) pixels apart on a row, refined with tolerance tol
@@ -239,20 +160,6 @@ vf_status render_shade_local(const scene_inst *si, const float sun[3], const flo
 void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw,
                       const struct render_sweep_set *set, const camera *c, double spacing,
                       int tol, int recast, uint64_t *steps, uint64_t *miss);
-
-/* Height (voxel units) where the trilinear density of terrain instance si
- * along the vertical through voxel-space (x, y) first exceeds thr from
- * above (the volume path's iso surface there; linear in z between voxel
- * centres, so exact); below the volume it is solid. */
-float render_iso_local(const scene_inst *si, float thr, float x, float y);
-
-/* floorf without a libm call (the x86-64 baseline has no roundss); |x| is
- * far below 2^31 here: sample points lie inside (or 1 voxel around) a box. */
-static inline int render_ifloor(float x)
-{
-    int i = (int)x;
-    return i - (x < (float)i);
-}
 
 /* One step of a max-pyramid walk in the xy plane, shared by the volume and
  * the heightfield casters. The ray is (ox + dx t, oy + dy t) in pyramid-grid

@@ -1,0 +1,694 @@
+/* terrain_map — builds the surface maps and the sweep grids (terrain_map.h).
+ *
+ * Surface map build: per column c, scan down from top[c] for the first
+ * voxel k whose density exceeds the threshold; the density at the column
+ * centre is linear between voxel centres k + 0.5 and k + 1.5, so the
+ * crossing is z_s = k + 0.5 + (a_k - thr) / (a_k - a_{k+1}). A column with
+ * no such voxel crosses just below k = 0 (the ground continues solid below,
+ * 255). Level 0 of the max-mip holds, per dual cell, the largest of its
+ * four (clamped) corner heights — a bilinear patch never exceeds its
+ * corners — and level l the max of 2x2 cells of level l - 1.
+ *
+ * Sweep grid build: the grid's layout (post lattice, border, max-mip
+ * levels, per column the instance that covers it), then the posts (the
+ * iso height and lit colour of each, shade.h: nearly all the build's time,
+ * pool jobs or, for a streamed tile, bounded steps of rows), then the
+ * border copies, the max-mip and the sky table.
+ *
+ * Invariants: everything is carved from the arena the caller passes (a
+ * scene's arena, or a streamed tile's ring slot); a failed build rewinds
+ * it. The result depends only on the volumes, the threshold and the sun:
+ * not on the pool, its width or the row steps. Nothing here knows a
+ * render frame: the shading is shade.c's, the same as the volume path's.
+ * The maps are read-only once built. */
+#include "terrain_map.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "shade.h"
+
+static inline int clampi(int v, int lo, int hi)
+{
+    return v < lo ? lo : (v > hi ? hi : v);
+}
+
+/* One level of a float max pyramid: dst (dw x dh) cell = the max of the
+ * (up to) 2x2 cells of src (sw x sh) below it. */
+static inline void render_max2x2(const float *src, int sw, int sh, float *dst, int dw, int dh)
+{
+    for (int y = 0; y < dh; y++)
+        for (int x = 0; x < dw; x++) {
+            float m = -INFINITY;
+            for (int q = 0; q < 4; q++) {
+                int xx = 2 * x + (q & 1), yy = 2 * y + (q >> 1);
+                if (xx < sw && yy < sh) {
+                    float v = src[(size_t)yy * (size_t)sw + (size_t)xx];
+                    m = v > m ? v : m;
+                }
+            }
+            dst[(size_t)y * (size_t)dw + (size_t)x] = m;
+        }
+}
+
+/* Carves the levels of a float max pyramid over a w x h level 0 from a:
+ * each level half the one below (rounded up) until 1 x 1, at most maxl;
+ * fills ws, hs, mx. Returns the level count, 0 when a push failed. */
+static inline int render_pyramid_alloc(arena *a, int w, int h, int maxl, int *ws, int *hs,
+                                       float **mx)
+{
+    int l = 0;
+    while (l < maxl) {
+        ws[l] = w;
+        hs[l] = h;
+        mx[l] = arena_push_array(a, (size_t)w * (size_t)h, sizeof(float), 64);
+        if (!mx[l])
+            return 0;
+        l++;
+        if (w == 1 && h == 1)
+            break;
+        w = (w + 1) / 2;
+        h = (h + 1) / 2;
+    }
+    return l;
+}
+
+/* ---- the surface map ---------------------------------------------------- */
+
+static int is_mapped(const scene_inst *si)
+{
+    return si->kind == SCENE_TERRAIN;
+}
+
+static size_t inst_bytes(int nx, int ny)
+{
+    size_t b = (size_t)nx * (size_t)ny * sizeof(float) + 64;
+    int w = nx + 1, h = ny + 1;
+    for (int l = 0; l < SCENE_ACCEL_LEVELS; l++) {
+        b += (size_t)w * (size_t)h * sizeof(float) + 64;
+        if (w == 1 && h == 1)
+            break;
+        w = (w + 1) / 2;
+        h = (h + 1) / 2;
+    }
+    return b;
+}
+
+size_t render_hf_bytes(const scene *s)
+{
+    size_t b = 2 * 64 + sizeof(render_hf) + (size_t)s->count * sizeof(render_hf_inst);
+    for (int k = 0; k < s->count; k++)
+        if (is_mapped(&s->inst[k]))
+            b += inst_bytes(s->inst[k].vol->nx, s->inst[k].vol->ny);
+    return b;
+}
+
+/* z_s of every column and the max-mip above them. */
+static void fill(render_hf_inst *h)
+{
+    const volume *v = h->si->vol;
+    const float thr = h->thr;
+    for (int j = 0; j < h->ny; j++)
+        for (int i = 0; i < h->nx; i++) {
+            size_t c = (size_t)j * (size_t)h->nx + (size_t)i;
+            int k = (int)v->top[c] - 1;
+            float above = 0.0f; /* density of voxel k + 1 */
+            float a = 255.0f;
+            for (; k >= 0; k--) {
+                a = (float)vox_density(volume_get(v, i, j, k));
+                if (a > thr)
+                    break;
+                above = a;
+            }
+            if (k < 0)
+                a = 255.0f; /* solid below the volume */
+            h->zs[c] = (float)k + 0.5f + (a - thr) / (a - above);
+        }
+    /* level 0: dual cell (u, w) has corners columns u-1, u and w-1, w */
+    float *m0 = h->mx[0];
+    for (int w = 0; w <= h->ny; w++) {
+        int j0 = clampi(w - 1, 0, h->ny - 1), j1 = clampi(w, 0, h->ny - 1);
+        const float *r0 = h->zs + (size_t)j0 * (size_t)h->nx;
+        const float *r1 = h->zs + (size_t)j1 * (size_t)h->nx;
+        for (int u = 0; u <= h->nx; u++) {
+            int i0 = clampi(u - 1, 0, h->nx - 1), i1 = clampi(u, 0, h->nx - 1);
+            float z = r0[i0];
+            z = r0[i1] > z ? r0[i1] : z;
+            z = r1[i0] > z ? r1[i0] : z;
+            z = r1[i1] > z ? r1[i1] : z;
+            m0[(size_t)w * (size_t)(h->nx + 1) + (size_t)u] = z;
+        }
+    }
+    for (int l = 1; l < h->levels; l++)
+        render_max2x2(h->mx[l - 1], h->w[l - 1], h->h[l - 1], h->mx[l], h->w[l], h->h[l]);
+}
+
+size_t render_hf_inst_bytes(int nx, int ny)
+{
+    if (nx < 1 || ny < 1 || (size_t)nx > SIZE_MAX / 16 / (size_t)ny)
+        return 0;
+    return inst_bytes(nx, ny);
+}
+
+/* Allocates h's map for si (zs + the max-mip levels) from a and fills it;
+ * NULL-free result or VF_ERR_NOMEM (the caller rewinds). */
+static vf_status alloc_fill(arena *a, const scene_inst *si, float thr, render_hf_inst *h)
+{
+    memset(h, 0, sizeof *h);
+    h->nx = si->vol->nx;
+    h->ny = si->vol->ny;
+    h->thr = thr;
+    h->zs = arena_push_array(a, (size_t)h->nx * (size_t)h->ny, sizeof(float), 64);
+    if (!h->zs)
+        return VF_ERR_NOMEM;
+    h->levels = render_pyramid_alloc(a, h->nx + 1, h->ny + 1, SCENE_ACCEL_LEVELS, h->w, h->h,
+                                     h->mx);
+    if (!h->levels)
+        return VF_ERR_NOMEM;
+    h->si = si;
+    fill(h);
+    return VF_OK;
+}
+
+vf_status render_hf_build(arena *a, const scene *s, float thr, render_hf **out, vf_err *e)
+{
+    *out = NULL;
+    if (!(thr > 0.0f && thr < 255.0f))
+        return err_set(e, VF_ERR_INVALID, "render_hf: threshold %g (want 0 < t < 255)", thr);
+    arena_mark mk = arena_get_mark(a);
+    render_hf *hf = arena_push_zero(a, sizeof *hf, 64);
+    render_hf_inst *in =
+        hf && s->count ? arena_push_array(a, (size_t)s->count, sizeof *in, 64) : NULL;
+    if (!hf || (s->count && !in))
+        goto nomem;
+    hf->s = s;
+    hf->count = s->count;
+    hf->inst = in;
+    for (int k = 0; k < s->count; k++) {
+        render_hf_inst *h = &in[k];
+        memset(h, 0, sizeof *h);
+        const scene_inst *si = &s->inst[k];
+        if (is_mapped(si) && alloc_fill(a, si, thr, h) != VF_OK)
+            goto nomem;
+    }
+    *out = hf;
+    return VF_OK;
+nomem:
+    arena_rewind(a, mk);
+    return err_set(e, VF_ERR_NOMEM, "render_hf: surface map: %s", a->error);
+}
+
+vf_status render_hf_build_inst(arena *a, const scene_inst *si, float thr, render_hf_inst *out,
+                               vf_err *e)
+{
+    memset(out, 0, sizeof *out);
+    if (!(thr > 0.0f && thr < 255.0f))
+        return err_set(e, VF_ERR_INVALID, "render_hf: threshold %g (want 0 < t < 255)", thr);
+    if (!si || !si->vol || !is_mapped(si))
+        return err_set(e, VF_ERR_INVALID, "render_hf: not a terrain instance");
+    arena_mark mk = arena_get_mark(a);
+    if (alloc_fill(a, si, thr, out) != VF_OK) {
+        arena_rewind(a, mk);
+        memset(out, 0, sizeof *out);
+        return err_set(e, VF_ERR_NOMEM, "render_hf: surface map: %s", a->error);
+    }
+    return VF_OK;
+}
+
+void render_hf_view(render_hf *hf, const scene *s, render_hf_inst *inst,
+                    const render_hf_inst *const *maps)
+{
+    hf->s = s;
+    hf->count = s->count;
+    hf->inst = inst;
+    for (int k = 0; k < s->count; k++) {
+        if (maps[k] && maps[k]->si && maps[k]->nx == s->inst[k].vol->nx &&
+            maps[k]->ny == s->inst[k].vol->ny) {
+            inst[k] = *maps[k];
+            inst[k].si = &s->inst[k];
+        } else {
+            memset(&inst[k], 0, sizeof inst[k]);
+        }
+    }
+}
+
+vf_status render_hf_refresh(render_hf *hf, int idx, vf_err *e)
+{
+    if (!hf || idx < 0 || idx >= hf->count)
+        return err_set(e, VF_ERR_INVALID, "render_hf: no instance %d", idx);
+    render_hf_inst *h = &hf->inst[idx];
+    if (!h->si)
+        return VF_OK;
+    if (h->si->vol->nx != h->nx || h->si->vol->ny != h->ny)
+        return err_set(e, VF_ERR_INVALID, "render_hf: instance %d changed size", idx);
+    fill(h);
+    return VF_OK;
+}
+
+const render_hf_inst *render_hf_find(const render_hf *hf, const scene_inst *si, float thr)
+{
+    if (!hf || !si || si < hf->s->inst || si >= hf->s->inst + hf->count)
+        return NULL;
+    const render_hf_inst *h = &hf->inst[si - hf->s->inst];
+    return h->si == si && h->thr == thr && si->vol->nx == h->nx && si->vol->ny == h->ny ? h
+                                                                                         : NULL;
+}
+
+/* ---- the grid ----------------------------------------------------------- */
+
+typedef render_sweep_geom grid_geom;
+
+/* Column offset of translate t on the lattice gx0 + i sx, or -1. */
+static long lattice_index(double t, double g0, double sp)
+{
+    double q = (t - g0) / sp;
+    double r = floor(q + 0.5);
+    if (fabs(q - r) > 1e-3 || r < 0 || r > (double)(1 << 20))
+        return -1;
+    return (long)r;
+}
+
+static vf_status grid_extent(const scene *s, grid_geom *g, vf_err *e)
+{
+    memset(g, 0, sizeof *g);
+    int terr = 0;
+    for (int k = 0; k < s->count; k++) {
+        const scene_inst *si = &s->inst[k];
+        if (si->kind != SCENE_TERRAIN)
+            return err_set(e, VF_ERR_UNSUPPORTED,
+                           "sweep: instance '%s' is not terrain (the ray path renders it)",
+                           si->name);
+        const double *m = si->to_world;
+        double sc = fabs(m[0]) + fabs(m[4]) + fabs(m[8]);
+        if (!(m[0] > 0 && m[4] > 0 && m[8] > 0) || fabs(m[1]) + fabs(m[2]) + fabs(m[3]) +
+                                                           fabs(m[5]) + fabs(m[6]) +
+                                                           fabs(m[7]) > 1e-12 * sc)
+            return err_set(e, VF_ERR_UNSUPPORTED, "sweep: terrain instance '%s' is rotated",
+                           si->name);
+        if (!terr) {
+            g->sx = m[0];
+            g->sy = m[4];
+            g->gx0 = si->translate[0];
+            g->gy0 = si->translate[1];
+            g->gz0 = si->translate[2];
+        } else if (fabs(m[0] - g->sx) > 1e-9 * g->sx || fabs(m[4] - g->sy) > 1e-9 * g->sy) {
+            return err_set(e, VF_ERR_UNSUPPORTED,
+                           "sweep: terrain instance '%s' has another column spacing", si->name);
+        }
+        g->gx0 = si->translate[0] < g->gx0 ? si->translate[0] : g->gx0;
+        g->gy0 = si->translate[1] < g->gy0 ? si->translate[1] : g->gy0;
+        g->gz0 = si->translate[2] < g->gz0 ? si->translate[2] : g->gz0;
+        terr++;
+    }
+    if (!terr)
+        return err_set(e, VF_ERR_UNSUPPORTED, "sweep: the scene has no terrain");
+    for (int k = 0; k < s->count; k++) {
+        const scene_inst *si = &s->inst[k];
+        long i0 = lattice_index(si->translate[0], g->gx0, g->sx);
+        long j0 = lattice_index(si->translate[1], g->gy0, g->sy);
+        if (i0 < 0 || j0 < 0)
+            return err_set(e, VF_ERR_UNSUPPORTED,
+                           "sweep: terrain instance '%s' is off the column lattice", si->name);
+        long ex = i0 + si->vol->nx, ey = j0 + si->vol->ny;
+        if (ex > 65536 || ey > 65536)
+            return err_set(e, VF_ERR_UNSUPPORTED, "sweep: terrain grid over 65536 columns");
+        g->nx = ex > g->nx ? (int)ex : g->nx;
+        g->ny = ey > g->ny ? (int)ey : g->ny;
+    }
+    return VF_OK;
+}
+
+/* Bytes of a grid over ncx x ncy columns with sub posts a column; tile:
+ * a streamed tile's grid (no bottom / side face tables). */
+static size_t grid_bytes(int ncx, int ncy, int sub, int tile)
+{
+    int nx = sub * (ncx - 1) + 1, ny = sub * (ncy - 1) + 1;
+    size_t bw = (size_t)nx + 2, bh = (size_t)ny + 2;
+    size_t b = 9 * 64 + sizeof(render_sweep) + bw * bh * (sizeof(float) + sizeof(uint32_t)) +
+               (size_t)ncx * (size_t)ncy * sizeof(int32_t) + /* cover (scratch) */
+               (tile ? 0
+                     : (size_t)ncx * (size_t)ncy * sizeof(uint32_t) + /* side */
+                           2 * ((size_t)ncx + (size_t)ncy) * sizeof(int32_t) + 4 * 64);
+    int w = nx + 1, h = ny + 1;
+    for (int l = 0; l < RENDER_SWEEP_LEVELS; l++) {
+        b += (size_t)w * (size_t)h * sizeof(float) + 64;
+        if (w == 1 && h == 1)
+            break;
+        w = (w + 1) / 2;
+        h = (h + 1) / 2;
+    }
+    return b;
+}
+
+size_t render_sweep_bytes(const scene *s)
+{
+    grid_geom g;
+    vf_err e;
+    if (!s || grid_extent(s, &g, &e) != VF_OK)
+        return 0;
+    return grid_bytes(g.nx, g.ny, RENDER_SWEEP_SUB, 0);
+}
+
+size_t render_sweep_tile_bytes(int nx, int ny)
+{
+    if (nx < 1 || ny < 1 || nx > 65536 || ny > 65536)
+        return 0;
+    return grid_bytes(nx, ny, RENDER_SWEEP_TILE_SUB, 1);
+}
+
+/* Copies the outer ring of the bh x bw array from its neighbours. */
+#define BORDER(arr, bw, bh)                                                                    \
+    do {                                                                                       \
+        for (int x_ = 1; x_ < (bw) - 1; x_++) {                                                \
+            (arr)[x_] = (arr)[(size_t)(bw) + x_];                                              \
+            (arr)[(size_t)((bh) - 1) * (bw) + x_] = (arr)[(size_t)((bh) - 2) * (bw) + x_];     \
+        }                                                                                      \
+        for (int y_ = 0; y_ < (bh); y_++) {                                                    \
+            (arr)[(size_t)y_ * (bw)] = (arr)[(size_t)y_ * (bw) + 1];                           \
+            (arr)[(size_t)y_ * (bw) + (bw) - 1] = (arr)[(size_t)y_ * (bw) + (bw) - 2];         \
+        }                                                                                      \
+    } while (0)
+
+typedef struct post_build {
+    render_sweep *sw;
+    const scene *s;
+    const grid_geom *g;
+    const int32_t *cover;  /* instance of each column; NULL: `one` (a tile's grid) */
+    const scene_inst *one;
+} post_build;
+
+typedef struct side_build {
+    render_sweep *sw;
+    const scene *s;
+    const render_hf *hf;
+    const grid_geom *g;
+    const int32_t *cover;
+} side_build;
+
+/* Pool job: column row j's bottom-face shade (sw->side): the volume path's
+ * shade deep inside each column's solid, 8 voxels below its surface. */
+static void side_row(void *ctx, uint32_t j, uint32_t worker)
+{
+    (void)worker;
+    const side_build *b = ctx;
+    for (int i = 0; i < b->g->nx; i++) {
+        size_t at = (size_t)j * (size_t)b->g->nx + (size_t)i;
+        int k = b->cover[at];
+        const scene_inst *si = &b->s->inst[k];
+        const render_hf_inst *hi = &b->hf->inst[k];
+        int li = i - (int)lattice_index(si->translate[0], b->g->gx0, b->g->sx);
+        int lj = (int)j - (int)lattice_index(si->translate[1], b->g->gy0, b->g->sy);
+        float zs = hi->zs[(size_t)lj * (size_t)hi->nx + (size_t)li] - 8.0f;
+        const float pt[3] = {(float)li + 0.5f, (float)lj + 0.5f, zs > 0.5f ? zs : 0.5f};
+        float c[3];
+        render_shade_local(si, b->sw->sun, pt, c);
+        b->sw->side[at] = shade_pack_rgb(c);
+    }
+}
+
+/* Pool job: post row q — the iso-surface height of the volume path over
+ * each post (exact: trilinear density is linear in z at fixed x, y) and the
+ * volume path's lit colour there. Posts sit RENDER_SWEEP_SUB per column
+ * spacing, through the column centres; a post on a column boundary belongs
+ * to the column (and tile) on its +x / +y side. */
+static void post_row(void *ctx, uint32_t q, uint32_t worker)
+{
+    (void)worker;
+    const post_build *pb = ctx;
+    render_sweep *sw = pb->sw;
+    const grid_geom *g = pb->g;
+    const int S = sw->sub;
+    int cj = clampi((2 * (int)q + S) / (2 * S), 0, g->ny - 1);
+    double wy = g->gy0 + (0.5 + (double)q / S) * g->sy;
+    for (int pp = 0; pp < sw->nx; pp++) {
+        int ci = clampi((2 * pp + S) / (2 * S), 0, g->nx - 1);
+        const scene_inst *si =
+            pb->cover ? &pb->s->inst[pb->cover[(size_t)cj * (size_t)g->nx + (size_t)ci]] : pb->one;
+        double wx = g->gx0 + (0.5 + (double)pp / S) * g->sx;
+        float lx = (float)((wx - si->translate[0]) / si->to_world[0]);
+        float ly = (float)((wy - si->translate[1]) / si->to_world[4]);
+        float lz = render_iso_local(si, sw->thr, lx, ly);
+        size_t at = (size_t)(q + 1) * (size_t)sw->bw + (size_t)pp + 1;
+        sw->z[at] = (float)(si->translate[2] - g->gz0 + (double)lz * si->to_world[8]);
+        const float pt[3] = {lx, ly, lz};
+        float c[3];
+        render_shade_local(si, sw->sun, pt, c);
+        sw->lit[at] = shade_pack_rgb(c);
+    }
+}
+
+static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, int tile,
+                       render_sweep **out, vf_err *e);
+
+vf_status render_sweep_build(arena *a, const scene *s, const render_hf *hf, render_sweep **out,
+                             vf_err *e)
+{
+    return build(a, s, hf, NULL, 0, out, e);
+}
+
+vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf, pool *p,
+                                  render_sweep **out, vf_err *e)
+{
+    return build(a, s, hf, p, 0, out, e);
+}
+
+vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const render_hf_inst *hi,
+                                  const double sun_dir[3], render_sweep **out, vf_err *e)
+{
+    *out = NULL;
+    render_sweep_tile_build b;
+    vf_status st = render_sweep_tile_begin(a, si, hi, sun_dir, &b, e);
+    if (st != VF_OK)
+        return st;
+    render_sweep_tile_rows(&b, b.sw->ny);
+    *out = render_sweep_tile_end(&b);
+    return VF_OK;
+}
+
+/* The grid's layout in a (everything but the posts and the max-mip), its
+ * column geometry *gp, and the instance of each column (*cover_out, in
+ * scratch after *scratch_out: the caller rewinds it after the posts). */
+static vf_status layout(arena *a, const scene *s, const render_hf *hf, int tile, grid_geom *gp,
+                        render_sweep **out, int32_t **cover_out, arena_mark *scratch_out,
+                        vf_err *e)
+{
+    *out = NULL;
+    if (!s || !hf || hf->s != s || hf->count != s->count)
+        return err_set(e, VF_ERR_INVALID, "sweep: surface maps missing or for another scene");
+    vf_status st = grid_extent(s, gp, e);
+    if (st != VF_OK)
+        return st;
+    grid_geom g = *gp;
+    arena_mark mk = arena_get_mark(a);
+    render_sweep *sw = arena_push_zero(a, sizeof *sw, 64);
+    const int S = tile ? RENDER_SWEEP_TILE_SUB : RENDER_SWEEP_SUB;
+    int np_x = S * (g.nx - 1) + 1, np_y = S * (g.ny - 1) + 1; /* posts */
+    int bw = np_x + 2, bh = np_y + 2;
+    float *z = sw ? arena_push_array(a, (size_t)bw * (size_t)bh, sizeof(float), 64) : NULL;
+    uint32_t *lit = z ? arena_push_array(a, (size_t)bw * (size_t)bh, sizeof(uint32_t), 64) : NULL;
+    uint32_t *side = lit && !tile ? arena_push_array(a, (size_t)g.nx * (size_t)g.ny,
+                                                     sizeof(uint32_t), 64)
+                                  : NULL;
+    for (int fc = 0; fc < 4 && side; fc++) {
+        int n = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? g.nx : g.ny;
+        sw->face_inst[fc] = arena_push_array(a, (size_t)n, sizeof(int32_t), 64);
+        if (!sw->face_inst[fc])
+            side = NULL;
+    }
+    if (!lit || (!tile && !side))
+        goto nomem;
+    sw->sub = S;
+    sw->side = side;
+    sw->cols_x = g.nx;
+    sw->cols_y = g.ny;
+    sw->s = s;
+    sw->count = s->count;
+    sw->gx0 = g.gx0;
+    sw->gy0 = g.gy0;
+    sw->gz0 = g.gz0;
+    sw->sx = g.sx / S;
+    sw->sy = g.sy / S;
+    sw->nx = np_x;
+    sw->ny = np_y;
+    /* grid units: post p at p + 1 (after the border), the tiles' outer box
+     * edges half a column (S / 2 posts) beyond the first and last posts */
+    sw->c0 = 1.0 - 0.5 * S;
+    sw->cx1 = (double)np_x + 0.5 * S;
+    sw->cy1 = (double)np_y + 0.5 * S;
+    sw->bw = bw;
+    sw->bh = bh;
+    sw->z = z;
+    sw->lit = lit;
+    for (int i = 0; i < 3; i++)
+        sw->sun[i] = (float)s->sun_dir[i];
+    sw->levels = render_pyramid_alloc(a, np_x + 1, np_y + 1, RENDER_SWEEP_LEVELS, sw->w, sw->h,
+                                      sw->mx);
+    if (!sw->levels)
+        goto nomem;
+    *scratch_out = arena_get_mark(a);
+    int32_t *cover = arena_push_array(a, (size_t)g.nx * (size_t)g.ny, sizeof(int32_t), 64);
+    if (!cover)
+        goto nomem;
+    for (size_t c = 0; c < (size_t)g.nx * (size_t)g.ny; c++)
+        cover[c] = -1;
+    float thr = -1.0f;
+    for (int k = 0; k < s->count; k++) {
+        const scene_inst *si = &s->inst[k];
+        const render_hf_inst *hi = &hf->inst[k];
+        if (hi->si != si || !hi->zs || hi->nx != si->vol->nx || hi->ny != si->vol->ny) {
+            arena_rewind(a, mk);
+            return err_set(e, VF_ERR_INVALID, "sweep: no surface map for instance '%s'",
+                           si->name);
+        }
+        if (thr < 0.0f)
+            thr = hi->thr;
+        int i0 = (int)lattice_index(si->translate[0], g.gx0, g.sx);
+        int j0 = (int)lattice_index(si->translate[1], g.gy0, g.sy);
+        for (int lj = 0; lj < hi->ny; lj++)
+            for (int li = 0; li < hi->nx; li++)
+                cover[(size_t)(j0 + lj) * (size_t)g.nx + (size_t)(i0 + li)] = k;
+    }
+    for (int j = 0; j < g.ny; j++)
+        for (int i = 0; i < g.nx; i++)
+            if (cover[(size_t)j * (size_t)g.nx + (size_t)i] < 0) {
+                arena_rewind(a, mk);
+                return err_set(e, VF_ERR_UNSUPPORTED,
+                               "sweep: the terrain tiles leave a hole at column (%d, %d)", i, j);
+            }
+    sw->thr = thr;
+    /* side faces: the instance of each boundary column */
+    for (int fc = 0; fc < 4 && side; fc++) {
+        int n = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? g.nx : g.ny;
+        for (int c = 0; c < n; c++) {
+            int ci = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N ? c : (fc == SWEEP_FACE_W ? 0 : g.nx - 1);
+            int cj = fc == SWEEP_FACE_W || fc == SWEEP_FACE_E ? c : (fc == SWEEP_FACE_S ? 0 : g.ny - 1);
+            sw->face_inst[fc][c] = cover[(size_t)cj * (size_t)g.nx + (size_t)ci];
+        }
+    }
+    *cover_out = cover;
+    *out = sw;
+    return VF_OK;
+nomem:
+    arena_rewind(a, mk);
+    return err_set(e, VF_ERR_NOMEM, "sweep: grid: %s", a->error);
+}
+
+/* After the posts: the border copies, the max-mip and the sky table. */
+static void finish(render_sweep *sw)
+{
+    int np_x = sw->nx, np_y = sw->ny, bw = sw->bw, bh = sw->bh;
+    float *z = sw->z;
+    uint32_t *lit = sw->lit;
+    BORDER(z, bw, bh);
+    BORDER(lit, bw, bh);
+    float *m0 = sw->mx[0];
+    for (int J = 0; J <= np_y; J++) {
+        const float *r0 = z + (size_t)J * (size_t)bw, *r1 = r0 + bw;
+        for (int I = 0; I <= np_x; I++) {
+            float m = r0[I];
+            m = r0[I + 1] > m ? r0[I + 1] : m;
+            m = r1[I] > m ? r1[I] : m;
+            m = r1[I + 1] > m ? r1[I + 1] : m;
+            m0[(size_t)J * (size_t)(np_x + 1) + (size_t)I] = m;
+        }
+    }
+    for (int q = 1; q < sw->levels; q++)
+        render_max2x2(sw->mx[q - 1], sw->w[q - 1], sw->h[q - 1], sw->mx[q], sw->w[q], sw->h[q]);
+    sw->zmax = sw->mx[sw->levels - 1][0];
+    for (int i = 0; i <= RENDER_SWEEP_SKY_LUT; i++) {
+        float k = (float)i / (float)RENDER_SWEEP_SKY_LUT;
+        const float d[3] = {0.0f, 0.0f, k * k};
+        float c[3];
+        render_sky(d, c);
+        sw->sky[i] = shade_pack_rgb(c);
+    }
+}
+
+static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, int tile,
+                       render_sweep **out, vf_err *e)
+{
+    *out = NULL;
+    grid_geom g;
+    render_sweep *sw;
+    int32_t *cover;
+    arena_mark scratch;
+    vf_status st = layout(a, s, hf, tile, &g, &sw, &cover, &scratch, e);
+    if (st != VF_OK)
+        return st;
+    side_build sb = {sw, s, hf, &g, cover};
+    if (!sw->side)
+        ; /* a tile's grid: no bottom or side faces */
+    else if (p)
+        pool_run(p, side_row, &sb, (uint32_t)g.ny);
+    else
+        for (int j = 0; j < g.ny; j++)
+            side_row(&sb, (uint32_t)j, 0);
+    post_build pb = {sw, s, &g, cover, NULL};
+    if (p)
+        pool_run(p, post_row, &pb, (uint32_t)sw->ny);
+    else
+        for (int q = 0; q < sw->ny; q++)
+            post_row(&pb, (uint32_t)q, 0);
+    arena_rewind(a, scratch);
+    finish(sw);
+    *out = sw;
+    return VF_OK;
+}
+
+vf_status render_sweep_tile_begin(arena *a, const scene_inst *si, const render_hf_inst *hi,
+                                  const double sun_dir[3], render_sweep_tile_build *b,
+                                  vf_err *e)
+{
+    memset(b, 0, sizeof *b);
+    if (!si || !hi || hi->si != si)
+        return err_set(e, VF_ERR_INVALID, "sweep tile: no surface map for the instance");
+    /* a one-instance scene and map set on the stack, for the layout only */
+    scene ts;
+    memset(&ts, 0, sizeof ts);
+    ts.inst = (scene_inst *)si;
+    ts.count = ts.cap = 1;
+    memcpy(ts.sun_dir, sun_dir, sizeof ts.sun_dir);
+    render_hf th = {.s = &ts, .count = 1, .inst = (render_hf_inst *)hi};
+    render_sweep *sw;
+    int32_t *cover;
+    arena_mark scratch;
+    vf_status st = layout(a, &ts, &th, 1, &b->g, &sw, &cover, &scratch, e);
+    if (st != VF_OK)
+        return st;
+    arena_rewind(a, scratch); /* one instance covers every column */
+    sw->s = NULL; /* the stack scene is gone: tiles are drawn through sets */
+    sw->count = 0;
+    b->sw = sw;
+    b->si = si;
+    return VF_OK;
+}
+
+int render_sweep_tile_rows(render_sweep_tile_build *b, int rows)
+{
+    if (!b->sw)
+        return 0;
+    post_build pb = {b->sw, NULL, &b->g, NULL, b->si};
+    for (; rows > 0 && b->row < b->sw->ny; rows--, b->row++)
+        post_row(&pb, (uint32_t)b->row, 0);
+    return b->sw->ny - b->row;
+}
+
+render_sweep *render_sweep_tile_end(render_sweep_tile_build *b)
+{
+    render_sweep *sw = b->sw;
+    if (!sw || b->row < sw->ny)
+        return NULL;
+    finish(sw);
+    b->sw = NULL;
+    return sw;
+}
+
+int render_sweep_matches(const render_sweep *sw, const scene *s, float thr)
+{
+    if (!sw || sw->s != s || sw->count != s->count || sw->thr != thr)
+        return 0;
+    for (int i = 0; i < 3; i++)
+        if (sw->sun[i] != (float)s->sun_dir[i])
+            return 0;
+    return 1;
+}
