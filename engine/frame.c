@@ -56,7 +56,7 @@ typedef struct fly_state {
     int max_w, max_h;
     int loaders;
     int coherent; /* 1: render through the tiles' surface maps */
-    int sweep_tiles; /* 1: streamed tiles carry sweep grids; their frames are swept */
+    int tile_sweep;  /* 1: streamed tiles carry sweep grids; their frames are swept */
     uint32_t max_loads;
     camera cam;
     double vel[3];
@@ -125,7 +125,7 @@ void frame_shutdown(vf_engine *e)
 static uint32_t ring_slots(const fly_state *f, const vf_pack_desc *d, stream_desc *sd,
                            size_t left, int workers, int sweep, size_t reserve, uint32_t want)
 {
-    size_t slot_bytes = stream_slot_bytes(&f->pi, sd->sweep_tiles);
+    size_t slot_bytes = stream_slot_bytes(&f->pi, sd->tile_sweep);
     left = left > reserve ? left - reserve : 0;
     uint32_t slots = 0;
     if (d->ring_bytes) {
@@ -142,7 +142,7 @@ static uint32_t ring_slots(const fly_state *f, const vf_pack_desc *d, stream_des
                            (size_t)f->max_w * f->max_h * 3 + (size_t)f->max_w * 4 + 64 +
                            (size_t)(g + 1) * sizeof(scene_inst) +
                            stream_frame_hf_bytes(g + 1) +
-                           (sd->sweep_tiles ? stream_frame_sweep_bytes(&f->pi, g + 1) : 0) +
+                           (sd->tile_sweep ? stream_frame_sweep_bytes(&f->pi, g + 1) : 0) +
                            (64u << 10);
             guess = left > fixed ? (left - fixed) / (slot_bytes + 256) : 0;
         }
@@ -357,27 +357,27 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
     /* Streamed frames are swept through the tiles' own grids (built by the
      * loaders) when the maps are on and resident mode is not a candidate. */
     const int tile_grids = f->coherent && d->tile_sweep >= 0;
-    sd.sweep_tiles = f->sweep_tiles = tile_grids && !cand;
+    sd.tile_sweep = f->tile_sweep = tile_grids && !cand;
     uint32_t need = (pi->levels > 1 ? top : 0) + n0 + 4;
     size_t reserve = (size_t)posts0 * RESIDENT_BYTES_PER_POST +
                      (size_t)n0 * RESIDENT_BYTES_PER_TILE + (64u << 10);
     size_t media_res = media_attach_bytes(e, 4097, f->max_w, f->max_h); /* media.c's scratch, after the ring */
     size_t left0 = arena_free_bytes(a) > media_res ? arena_free_bytes(a) - media_res : 0;
     uint32_t slots = ring_slots(f, d, &sd, left0, (int)pool_width(e->pool),
-                                cand || f->sweep_tiles, cand ? reserve : 0, cand ? need : 0);
+                                cand || f->tile_sweep, cand ? reserve : 0, cand ? need : 0);
     if (cand && slots < need) {
         snprintf(f->why, sizeof f->why, "%u ring slots fit, the finest level needs %u", slots,
                  need);
         cand = 0;
-        sd.sweep_tiles = f->sweep_tiles = tile_grids;
-        slots = ring_slots(f, d, &sd, left0, (int)pool_width(e->pool), f->sweep_tiles, 0, 0);
+        sd.tile_sweep = f->tile_sweep = tile_grids;
+        slots = ring_slots(f, d, &sd, left0, (int)pool_width(e->pool), f->tile_sweep, 0, 0);
     }
     sd.slots = slots;
     render_desc rd = {.max_w = f->max_w,
                       .max_h = f->max_h,
                       .max_instances = (int)(slots ? slots : 1),
                       .workers = (int)pool_width(e->pool),
-                      .sweep = cand || f->sweep_tiles};
+                      .sweep = cand || f->tile_sweep};
     arena_mark frame_mem = arena_get_mark(a);
     s = render_ctx_create(a, &rd, &f->rc, er);
     if (s == VF_OK)
@@ -394,7 +394,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
     }
     size_t frame_bytes =
         (size_t)(slots + 1) * sizeof(scene_inst) + stream_frame_hf_bytes(slots + 1) +
-        (f->sweep_tiles ? stream_frame_sweep_bytes(&f->pi, slots + 1) : 0) + 4096;
+        (f->tile_sweep ? stream_frame_sweep_bytes(&f->pi, slots + 1) : 0) + 4096;
     s = arena_sub(a, &f->frame, frame_bytes, "frame", er);
     /* what every frame writes (the render context with the sweep's sample
      * buffer, the low-resolution frame, the frame arena): committed now,
@@ -416,7 +416,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
     if (f->resident)
         resident_calibrate(f, e->pool);
     budget_init(&f->bud, 1000.0 / 60);
-    if (f->resident || f->sweep_tiles) { /* swept frames walk the sweep's own ladder */
+    if (f->resident || f->tile_sweep) { /* swept frames walk the sweep's own ladder */
         sweep_cost(f->sweep_costs);
         f->bud.cost = f->sweep_costs;
     }
@@ -453,7 +453,7 @@ vf_status vf_engine_terrain(const vf_engine *e, vf_terrain_info *o)
     o->tiles = pi->tile_count;
     o->tile_posts = pi->tile;
     o->slots = stream_slot_count(e->fly->st);
-    o->slot_bytes = stream_slot_bytes(pi, e->fly->sweep_tiles);
+    o->slot_bytes = stream_slot_bytes(pi, e->fly->tile_sweep);
     o->resident = e->fly->resident;
     snprintf(o->resident_why, sizeof o->resident_why, "%s", e->fly->why);
     return VF_OK;
@@ -680,7 +680,7 @@ static vf_status plan_complete(vf_engine *e, fly_state *f, const stream_view *v,
 static double terrain_res(const fly_state *f, int ts)
 {
     ts = ts < 0 ? 0 : (ts >= BUDGET_STEPS ? BUDGET_STEPS - 1 : ts);
-    return f->resident || f->sweep_tiles ? sweep_ladder[ts].res_scale
+    return f->resident || f->tile_sweep ? sweep_ladder[ts].res_scale
                                          : budget_knobs_at(ts).res_scale;
 }
 
@@ -746,7 +746,7 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
     render_opts o;
     render_opts_preset(&o, f->quality);
     o.step *= k.step_scale;
-    if (f->resident || f->sweep_tiles) {
+    if (f->resident || f->tile_sweep) {
         /* swept frames: the sweep's own ladder (wider lines first, at full
          * resolution, where no upscale is paid) */
         int si = tstep < 0 ? 0 : (tstep >= BUDGET_STEPS ? BUDGET_STEPS - 1 : tstep);
@@ -789,7 +789,7 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
             }
             o.coherent = hf;
         }
-        if (f->sweep_tiles) {
+        if (f->tile_sweep) {
             render_sweep_set *set = NULL;
             ps = stream_frame_sweep(f->st, &f->frame, &sc, &set, &e->err);
             if (ps != VF_OK) {

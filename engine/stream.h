@@ -51,8 +51,9 @@
 #include "arena.h"
 #include "camera.h"
 #include "pack.h"
-#include "render_hf.h"
 #include "scene.h"
+#include "terrain_map.h"
+#include "tile_model.h"
 #include "tile_ring.h"
 #include "volume.h"
 #include "vtm.h"
@@ -86,16 +87,16 @@ typedef struct stream_desc {
     float hf_threshold;    /* > 0: the loader also builds each tile's terrain surface map
                               (render_hf) for this density threshold, into the slot;
                               0 = no maps (stream_frame_hf gives NULL) */
-    int sweep_tiles;       /* 1 (needs hf_threshold): the loader also builds each tile's
+    int tile_sweep;        /* 1 (needs hf_threshold): the loader also builds each tile's
                               line-sweep grid (render_sweep_build_tile, the frames'
                               default sun) into the slot, for stream_frame_sweep */
 } stream_desc;
 
 /* Arena bytes of one ring slot for this pack: header, the largest tile's
  * volume + pyramid (pi->max_volume_bytes), its surface map
- * (render_hf_inst_bytes of a full tile) and with sweep_tiles its sweep grid
+ * (render_hf_inst_bytes of a full tile) and with tile_sweep its sweep grid
  * (render_sweep_tile_bytes), built or not. */
-size_t stream_slot_bytes(const pack_info *pi, int sweep_tiles);
+size_t stream_slot_bytes(const pack_info *pi, int tile_sweep);
 
 /* Arena bytes stream_create takes besides the ring (lists, loaders). */
 size_t stream_fixed_bytes(const stream_desc *d);
@@ -156,7 +157,6 @@ size_t stream_frame_sweep_bytes(const pack_info *pi, uint32_t n);
  * stream_begin_frame filled sc. *out = NULL (VF_OK) when the stream builds
  * no grids or a drawn tile has none (the frame then takes the ray path).
  * Allocates only stream_frame_sweep_bytes from frame. */
-struct render_sweep_set;
 vf_status stream_frame_sweep(stream *s, arena *frame, const scene *sc,
                              struct render_sweep_set **out, vf_err *e);
 
@@ -247,25 +247,8 @@ uint32_t stream_last_evicted(const stream *s, uint64_t *keys, uint32_t cap);
 tile_ring *stream_ring(stream *s);
 uint32_t stream_slot_count(const stream *s);
 
-/* Decode + voxelize one tile's record (side*side posts, as pack_decode_tile
- * returns them) into `out` (a slot-sized arena), using `scratch`
- * temporarily: the record's window is voxelized and the tile's own columns
- * are cropped out, so its voxels equal the untiled level's. With out
- * NULL it only measures: *bytes gets the arena bytes the tile needs and
- * *scratch_need the scratch it used. The pack writer uses this to record
- * max_volume_bytes. vol/inst receive the volume and its scene instance. */
-vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty,
-                            const float *h, const uint8_t *rgb, arena *scratch, arena *out,
-                            volume *vol, scene_inst *inst, size_t *bytes, size_t *scratch_need,
-                            vf_err *e);
-
-/* The vtm parameters a streamed tile of `level` is modelled with (thin
- * sheet, the pack's splat sigma and dz, the level's spacing; one tile). The
- * untiled level voxelized with these gives the same voxels (tests). */
-void stream_tile_params(const pack_info *pi, unsigned level, vtm_params *prm);
-
-/* Scratch bytes stream_model_tile needs for this pack's tiles. */
-size_t stream_model_scratch_bytes(const pack_info *pi);
+/* Modelling one tile (stream_model_tile, stream_tile_params,
+ * stream_model_scratch_bytes): tile_model.h. */
 
 /* The level a tile at distance d (metres) wants for this view. */
 int stream_want_level(const pack_info *pi, const stream_view *v, double d, double lod_px);

@@ -702,7 +702,7 @@ START_TEST(slot_surface_maps_equal_a_fresh_build)
     ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_ERR_INVALID);
     /* sweep grids need the maps */
     d.hf_threshold = 0;
-    d.sweep_tiles = 1;
+    d.tile_sweep = 1;
     ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_ERR_INVALID);
     ck_assert(strstr(e.msg, "surface maps") != NULL);
     /* with them: the frame's set holds every drawn tile's grid, and the
@@ -819,7 +819,7 @@ START_TEST(sliced_load_is_byte_identical)
     stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 96, .loaders = 1,
                      .loader_priority = 1, /* the reference pass drains it: see above */
                      .max_requests = 512, .lookahead_s = -1, .hf_threshold = 127.5f,
-                     .slice_rows = 4, .sweep_tiles = 1}; /* the slot's sweep grid too */
+                     .slice_rows = 4, .tile_sweep = 1}; /* the slot's sweep grid too */
     stream_view v = view_at(2560, -800, 1200, 0, -25);
     arena_mark m = arena_get_mark(&a);
     size_t sb = stream_slot_bytes(&pi, 1), region = arena_free_bytes(&a);

@@ -16,7 +16,7 @@
 #include <unistd.h>
 
 #include "pool.h"
-#include "stream.h"
+#include "tile_model.h"
 
 /* Tiles are dealt in blocks of PACK_BLOCK consecutive ids: block b to rank
  * b % ranks, and a rank's blocks to its threads through the pool's job
