@@ -174,16 +174,22 @@ void stream_destroy(stream *s)
     pthread_mutex_destroy(&s->mu);
 }
 
-vf_status stream_prime(stream *s, vf_err *e)
+/* A fresh plan of every non-void tile of `level` (stream_prime,
+ * stream_pin_level). */
+static void need_level(stream *s, unsigned level)
 {
     const pack_info *pi = s->pi;
-    unsigned L = pi->levels - 1;
     s->nneeds = 0;
     s->nreq = s->nevicted = 0;
-    for (uint32_t ty = 0; ty < pi->ty[L]; ty++)
-        for (uint32_t tx = 0; tx < pi->tx[L]; tx++)
-            if (!(s->index[pack_tile_id(pi, L, tx, ty)].flags & PACK_TILE_VOID))
-                stream_add_need(s, 0, L, tx, ty);
+    for (uint32_t ty = 0; ty < pi->ty[level]; ty++)
+        for (uint32_t tx = 0; tx < pi->tx[level]; tx++)
+            if (!(s->index[pack_tile_id(pi, level, tx, ty)].flags & PACK_TILE_VOID))
+                stream_add_need(s, 0, level, tx, ty);
+}
+
+vf_status stream_prime(stream *s, vf_err *e)
+{
+    need_level(s, s->pi->levels - 1);
     for (uint32_t i = 0; i < s->nneeds; i++)
         stream_request_tile(s, &s->needs[i]);
     stream_drain(s);
@@ -307,12 +313,7 @@ vf_status stream_pin_level(stream *s, arena *a, unsigned level, scene *sc, rende
     tile_ref *pins = arena_push_array(a, n ? n : 1, sizeof *pins, 64);
     if (!pins)
         return err_set(e, VF_ERR_NOMEM, "stream: pin level: %s", a->error);
-    s->nneeds = 0;
-    s->nreq = s->nevicted = 0;
-    for (uint32_t ty = 0; ty < pi->ty[level]; ty++)
-        for (uint32_t tx = 0; tx < pi->tx[level]; tx++)
-            if (!(s->index[pack_tile_id(pi, level, tx, ty)].flags & PACK_TILE_VOID))
-                stream_add_need(s, 0, level, tx, ty);
+    need_level(s, level);
     /* pin what is already resident first, so the claims below cannot evict it */
     uint32_t np = 0;
     vf_status st = VF_OK;

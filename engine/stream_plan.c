@@ -326,7 +326,7 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
         sc->inst[sc->count++] = hd->inst;
     }
     if (st) {
-        memset(st, 0, sizeof *st);
+        stream_counts(s, st); /* the totals; the rest is this frame's */
         st->needed = s->nwanted;
         st->ancestors = s->nancestors;
         st->drawn = s->ndrawn;
@@ -335,13 +335,6 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
         st->missing = s->missing;
         st->requested = s->nreq;
         st->evicted = s->nevicted;
-        uint32_t pinned;
-        tile_ring_counts(s->ring, &st->resident, &st->loading, &pinned);
-        st->loads = atomic_load_explicit(&s->loads, memory_order_relaxed);
-        st->load_errors = atomic_load_explicit(&s->errors, memory_order_relaxed);
-        pthread_mutex_lock(&s->mu);
-        memcpy(st->last_error, s->last_error, sizeof st->last_error);
-        pthread_mutex_unlock(&s->mu);
     }
     return VF_OK;
 }
