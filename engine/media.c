@@ -20,6 +20,7 @@
 #include "media.h"
 #include "render_media.h"
 #include "scene.h"
+#include "scene_load.h"
 
 #define MEDIA_DEFAULT_CAP 16
 #define MEDIA_SLOT_BITS 16

@@ -1,5 +1,5 @@
-/* scene — the flat scene graph (volume instances with placement) and the
- * plain-text scene file parser.
+/* scene — the flat scene graph (volume instances with placement). The
+ * plain-text scene file is scene_parse.h; volumes from SLC/TEX scene_load.h.
  *
  * An instance is a volume placed in the world: voxel-space point p (voxel
  * units, voxel (i,j,k) spans [i,i+1) x [j,j+1) x [k,k+1)) maps to
@@ -9,11 +9,7 @@
  * conservative empty-space pyramid for the renderer (scene_accel, built at
  * scene_add from the volume's top[]; see render_cast.c).
  *
- * Scene file (docs/formats.md, "Scene file"): parsed from a memory buffer
- * by scene_parse into a scene_file (paths as written, relative to the
- * file's folder); the tools load the volumes and call scene_add.
- *
- * Memory: everything comes from the arena given to scene_init / scene_parse.
+ * Memory: everything comes from the arena given to scene_init.
  * Not thread safe while being modified; read-only during rendering. */
 #ifndef VF_SCENE_H
 #define VF_SCENE_H
@@ -124,48 +120,5 @@ int scene_bounds(const scene *s, double lo[3], double hi[3]);
 
 /* Transforms a world point to instance voxel space (double, exact). */
 void scene_to_local(const scene_inst *in, const double world[3], double out[3]);
-
-/* Builds a dense volume from an SLC density volume (slc, channels 1) and an
- * optional TEX colour volume (tex, channels 3, same size; NULL = grey),
- * with spacing from the SLC, origin 0, and its pyramid. Allocates from a.
- * VF_ERR_INVALID when the sizes disagree. (vol8 is fmt_slc.h's.) */
-struct vol8;
-vf_status scene_volume_from_slc(arena *a, const struct vol8 *slc, const struct vol8 *tex,
-                                volume *out, vf_err *e);
-
-/* ---- scene file -------------------------------------------------------- */
-
-typedef struct scene_item {
-    char name[SCENE_NAME_MAX];
-    scene_kind kind;
-    const char *slc; /* as written (NUL-terminated copy in the arena) */
-    const char *tex; /* NULL when absent */
-    int has_translate;
-    double translate[3];
-    double rotate[3];
-    double scale[3];
-    float albedo[3];
-    float sigma;
-    int line; /* 1-based line number in the file */
-} scene_item;
-
-typedef struct scene_file {
-    scene_item *items;
-    int count;
-    int has_sun;
-    double sun_az, sun_el;
-    double fog;
-    const char *flight;       /* `flight TERRAIN [COLOR]`: what `vfly fly` streams under
-                                 the scene's media (as written; NULL when absent) */
-    const char *flight_color;
-    scene_hfog hfog; /* `heightfog DENSITY SCALE_M [BASE_M [R,G,B]]` (density 0: none) */
-} scene_file;
-
-/* Parses a scene file held in [text, text + len) (need not be
- * NUL-terminated). Errors are VF_ERR_FORMAT with "line N: what" in e. */
-vf_status scene_parse(const char *text, size_t len, arena *a, scene_file *out, vf_err *e);
-
-/* The kind's name in the file ("terrain", "object", "media"). */
-const char *scene_kind_name(scene_kind k);
 
 #endif

@@ -8,6 +8,8 @@
 
 #include "fmt_slc.h"
 #include "scene.h"
+#include "scene_load.h"
+#include "scene_parse.h"
 #include "testutil.h"
 #include "volume.h"
 

@@ -24,6 +24,8 @@
 #include "render_sweep.h"
 #include "save.h"
 #include "scene.h"
+#include "scene_load.h"
+#include "scene_parse.h"
 #include "vtm.h"
 
 int cmd_render(int argc, char **argv);

@@ -10,6 +10,7 @@
 #include "plat.h"
 #include "save.h"
 #include "scene.h"
+#include "scene_parse.h"
 
 #define MEDIA_USAGE "--media expects FILE.slc@X,Y,Z[,SCALE] (metres; SCALE > 0)"
 
