@@ -1,5 +1,5 @@
-/* fmt — content detection, dispatch to the readers, and the shared raster
- * helpers (allocation under the size limits, statistics).
+/* fmt — content detection, dispatch to the readers, and statistics (the
+ * raster allocation the readers share is fmt_bytes.c).
  *
  * Detection looks at magic numbers only (the extension is never trusted),
  * so a renamed file is still read correctly. Memory: rasters come from the
@@ -27,21 +27,6 @@ const char *fmt_kind_name(fmt_kind k)
     if ((unsigned)k >= FMT_KIND_COUNT)
         return "unknown";
     return kind_names[k];
-}
-
-const char *fmt_type_name(vf_type t)
-{
-    switch (t) {
-    case VF_TYPE_U8:
-        return "u8";
-    case VF_TYPE_U16:
-        return "u16";
-    case VF_TYPE_S16:
-        return "s16";
-    case VF_TYPE_F32:
-        return "f32";
-    }
-    return "?";
 }
 
 static int is_space(uint8_t c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r'; }
@@ -110,28 +95,6 @@ vf_status fmt_decode(fmt_kind k, const uint8_t *buf, size_t len, const fmt_hint 
         break;
     }
     return err_set(e, VF_ERR_FORMAT, "unrecognised format (no known signature)");
-}
-
-vf_status fmt_raster_alloc(arena *a, int w, int h, int ch, vf_type t, raster *out, vf_err *e)
-{
-    memset(out, 0, sizeof *out);
-    if (w < 1 || h < 1 || w > FMT_MAX_SIDE || h > FMT_MAX_SIDE)
-        return err_set(e, VF_ERR_RANGE, "size %dx%d outside 1..%d", w, h, FMT_MAX_SIDE);
-    if (ch < 1 || ch > 4)
-        return err_set(e, VF_ERR_RANGE, "%d channels (1 to 4 supported)", ch);
-    size_t n = (size_t)w * (size_t)h * (size_t)ch;
-    if (n > FMT_MAX_SAMPLES)
-        return err_set(e, VF_ERR_RANGE, "%dx%dx%d samples exceed the limit of %zu", w, h, ch,
-                       FMT_MAX_SAMPLES);
-    float *d = arena_push_array(a, n, sizeof(float), 64);
-    if (!d)
-        return err_set(e, VF_ERR_NOMEM, "%dx%dx%d raster: %s", w, h, ch, a->error);
-    out->width = w;
-    out->height = h;
-    out->channels = ch;
-    out->type = t;
-    out->data = d;
-    return VF_OK;
 }
 
 void fmt_stats_compute(const raster *r, fmt_stats *s)

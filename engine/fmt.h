@@ -1,6 +1,7 @@
-/* fmt — terrain file formats: content detection, dispatch and the helpers
- * every reader shares (raster allocation with size limits, statistics,
- * big/little-endian loads).
+/* fmt — terrain file formats: content detection, dispatch and statistics.
+ * The helpers every reader shares (raster allocation with size limits,
+ * big-endian loads and stores) are fmt_bytes.h, which the readers include
+ * instead of this header, so no reader depends on the dispatcher.
  *
  * Readers parse from a memory buffer with an explicit length; they never
  * touch files (the platform layer maps them) and allocate only from the
@@ -17,6 +18,7 @@
 
 #include "arena.h"
 #include "err.h"
+#include "fmt_bytes.h"
 #include "raster.h"
 
 typedef enum fmt_kind {
@@ -33,17 +35,9 @@ typedef enum fmt_kind {
     FMT_KIND_COUNT
 } fmt_kind;
 
-/* Largest accepted width or height, and largest width*height*channels of a
- * decoded raster (2^28 samples = 1 GiB of floats). */
-#define FMT_MAX_SIDE 65535
-#define FMT_MAX_SAMPLES ((size_t)1 << 28)
-
 /* The `vfly info` name of a kind: "dted", "sgi", "raw", "hgt", "png",
  * "pgm", "ppm", "slc", "tex"; "unknown" otherwise. */
 const char *fmt_kind_name(fmt_kind k);
-
-/* "u8", "u16", "s16", "f32". */
-const char *fmt_type_name(vf_type t);
 
 /* Detects a format from content alone: magic numbers, and for SRTM HGT the
  * exact size (1201^2 or 3601^2 16-bit posts). Raw files have no signature:
@@ -64,11 +58,6 @@ typedef struct fmt_hint {
 vf_status fmt_decode(fmt_kind k, const uint8_t *buf, size_t len, const fmt_hint *hint, arena *a,
                      raster *out, vf_err *e);
 
-/* Allocates out->data for w x h x ch samples after checking the limits
- * above; sets the size fields, type, voids = 0 and an invalid georeference.
- * VF_ERR_RANGE for nonsense sizes, VF_ERR_NOMEM when the arena is short. */
-vf_status fmt_raster_alloc(arena *a, int w, int h, int ch, vf_type t, raster *out, vf_err *e);
-
 /* Statistics over every non-void sample of every channel, in a fixed order
  * (deterministic). With no valid sample min = max = mean = NaN. */
 typedef struct fmt_stats {
@@ -76,35 +65,5 @@ typedef struct fmt_stats {
     size_t valid, voids;
 } fmt_stats;
 void fmt_stats_compute(const raster *r, fmt_stats *s);
-
-static inline uint16_t fmt_be16(const uint8_t *p) { return (uint16_t)(p[0] << 8 | p[1]); }
-static inline uint32_t fmt_be32(const uint8_t *p)
-{
-    return (uint32_t)p[0] << 24 | (uint32_t)p[1] << 16 | (uint32_t)p[2] << 8 | p[3];
-}
-static inline void fmt_put_be16(uint8_t *p, unsigned v)
-{
-    p[0] = (uint8_t)(v >> 8);
-    p[1] = (uint8_t)v;
-}
-static inline void fmt_put_be32(uint8_t *p, uint32_t v)
-{
-    p[0] = (uint8_t)(v >> 24);
-    p[1] = (uint8_t)(v >> 16);
-    p[2] = (uint8_t)(v >> 8);
-    p[3] = (uint8_t)v;
-}
-
-/* Rounds a sample to an integer in [lo, hi]; NaN becomes lo. Writers use it. */
-static inline long fmt_clamp_round(float v, long lo, long hi)
-{
-    if (!(v == v))
-        return lo;
-    if (v <= (float)lo)
-        return lo;
-    if (v >= (float)hi)
-        return hi;
-    return (long)(v < 0 ? v - 0.5f : v + 0.5f);
-}
 
 #endif

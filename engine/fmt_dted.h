@@ -8,7 +8,7 @@
 #ifndef VF_FMT_DTED_H
 #define VF_FMT_DTED_H
 
-#include "fmt.h"
+#include "fmt_bytes.h"
 
 #define DTED_UHL_SIZE 80
 #define DTED_DSI_SIZE 648

@@ -5,7 +5,7 @@
 #ifndef VF_FMT_HGT_H
 #define VF_FMT_HGT_H
 
-#include "fmt.h"
+#include "fmt_bytes.h"
 
 #define HGT_VOID (-32768)
 

@@ -3,7 +3,7 @@
 #ifndef VF_FMT_PNM_H
 #define VF_FMT_PNM_H
 
-#include "fmt.h"
+#include "fmt_bytes.h"
 
 /* Decodes a P5 or P6 image: type u8 (maxval <= 255) or u16, samples as
  * stored (not rescaled to maxval; values above maxval are an error),

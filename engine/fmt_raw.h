@@ -6,7 +6,7 @@
 #ifndef VF_FMT_RAW_H
 #define VF_FMT_RAW_H
 
-#include "fmt.h"
+#include "fmt_bytes.h"
 
 typedef enum fmt_interleave { RAW_BSQ = 0, RAW_BIL, RAW_BIP } fmt_interleave;
 

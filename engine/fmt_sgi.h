@@ -8,7 +8,7 @@
 #ifndef VF_FMT_SGI_H
 #define VF_FMT_SGI_H
 
-#include "fmt.h"
+#include "fmt_bytes.h"
 
 #define SGI_MAGIC 474
 #define SGI_HEADER 512

@@ -13,7 +13,7 @@
 #ifndef VF_FMT_SLC_H
 #define VF_FMT_SLC_H
 
-#include "fmt.h"
+#include "fmt_bytes.h"
 
 typedef struct vol8 {
     int nx, ny, nz, channels;
