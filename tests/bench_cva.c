@@ -19,12 +19,7 @@
 #include "cva.h"
 #include "plat.h"
 #include "pool.h"
-
-static int cmp_d(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
-}
+#include "testutil.h"
 
 /* Hex corner (VTK order) -> offset (di, dj, dk). */
 static const int corner[8][3] = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0},
@@ -169,7 +164,7 @@ int main(void)
                 }
                 pool_destroy(p);
                 arena_rewind(&a, pm);
-                qsort(t, (size_t)reps, sizeof t[0], cmp_d);
+                qsort(t, (size_t)reps, sizeof t[0], test_cmp_double);
                 double med = t[reps / 2];
                 int procs = threads[ti] + 1;
                 char cs[64];

@@ -52,6 +52,7 @@
 #include "plat.h"
 #include "plat_thread.h"
 #include "pool.h"
+#include "testutil.h"
 #include "vfly.h"
 
 typedef struct run_result {
@@ -105,38 +106,6 @@ static int timed(int i, int resident_only)
     return run_wanted(i) && (!resident_only || i < NRES || i == FLOOR);
 }
 
-static int cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
-}
-
-static void synth(void *user, const pack_info *p, unsigned l, uint32_t tx, uint32_t ty, float *h,
-                  uint8_t *rgb)
-{
-    (void)user;
-    uint32_t S = p->side;
-    for (uint32_t r = 0; r < S; r++)
-        for (uint32_t c = 0; c < S; c++) {
-            int64_t i, js;
-            int in = pack_rec_post(p, l, tx, ty, r, c, &i, &js);
-            size_t o = (size_t)r * S + c;
-            if (!in) {
-                h[o] = NAN;
-                memset(rgb + 3 * o, 0, 3);
-                continue;
-            }
-            double x = ((double)i + 0.5) * (1 << l) * 10, y = ((double)js + 0.5) * (1 << l) * 10;
-            double z = 400 + 300 * sin(x * 1.1e-4) * cos(y * 0.9e-4) +
-                       120 * sin(x * 7e-4 + 1) * sin(y * 6e-4) + 30 * cos(x * 3e-3) * sin(y * 2.7e-3);
-            h[o] = (float)z;
-            double g = (z - 100) / 700;
-            rgb[3 * o] = (uint8_t)(70 + 120 * g);
-            rgb[3 * o + 1] = (uint8_t)(110 + 60 * g);
-            rgb[3 * o + 2] = (uint8_t)(50 + 90 * g);
-        }
-}
-
 static vf_status fd_write(void *user, uint64_t off, const void *buf, size_t len, vf_err *e)
 {
     if (pwrite(*(int *)user, buf, len, (off_t)off) != (ssize_t)len)
@@ -172,7 +141,7 @@ static void next_tick(uint64_t *tick, uint64_t dt_ns)
 /* Sorts the frame times t and fills out's distribution. */
 static void distribution(double *t, int frames, run_result *out)
 {
-    qsort(t, (size_t)frames, sizeof *t, cmp);
+    qsort(t, (size_t)frames, sizeof *t, test_cmp_double);
     out->frames = frames;
     out->median = t[frames / 2];
     out->p99 = t[(int)((frames - 1) * 0.99)];
@@ -355,12 +324,6 @@ static int run_floor(const char *name, int w, int h, int frames, double target_m
     return 0;
 }
 
-static double median_of(double *v, int n)
-{
-    qsort(v, (size_t)n, sizeof *v, cmp);
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
 /* the spike study: where the loads run, and at which priority */
 static const struct {
     const char *what;
@@ -426,7 +389,7 @@ int main(void)
             char tmp[300];
             snprintf(tmp, sizeof tmp, "%s.tmp", name);
             int wfd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC, 0644);
-            if (wfd < 0 || packer_build(&pi, synth, NULL, fd_write, &wfd, &a, 1, &e) != VF_OK ||
+            if (wfd < 0 || packer_build(&pi, test_rolling_tile, NULL, fd_write, &wfd, &a, 1, &e) != VF_OK ||
                 close(wfd) != 0 || rename(tmp, name) != 0) {
                 fprintf(stderr, "bench_fly: %s: %s\n", name, e.msg);
                 return 1;
@@ -530,14 +493,14 @@ int main(void)
         }
         char relc[16] = "";
         if (nrel)
-            snprintf(relc, sizeof relc, "%.2f", median_of(rel, nrel));
-        fprintf(md, "| %s | %.2f | %.2f | %.2f | %s | %.2f | %s |", labels[i], median_of(med, n),
-                median_of(p99, n), mx, missed, median_of(ratio, n), relc);
+            snprintf(relc, sizeof relc, "%.2f", test_median(rel, nrel));
+        fprintf(md, "| %s | %.2f | %.2f | %.2f | %s | %.2f | %s |", labels[i], test_median(med, n),
+                test_median(p99, n), mx, missed, test_median(ratio, n), relc);
         if (i == FLOOR) /* no engine: no step, tiles or arena */
             fprintf(md, " | | | | | |\n");
         else
-            fprintf(md, " %.0f | %.0f | %.0f | %.0f | %u | %.1f / %.0f |\n", median_of(step, n),
-                    median_of(swept, n), median_of(fb, n), median_of(loaded, n), r0->slots,
+            fprintf(md, " %.0f | %.0f | %.0f | %.0f | %u | %.1f / %.0f |\n", test_median(step, n),
+                    test_median(swept, n), test_median(fb, n), test_median(loaded, n), r0->slots,
                     r0->arena_high / 1048576.0, r0->mem / 1048576.0);
     }
     fclose(md);

@@ -34,6 +34,7 @@
 #include "plat.h"
 #include "render.h"
 #include "scene.h"
+#include "testutil.h"
 #include "vfly.h"
 
 #define W 1280
@@ -46,15 +47,9 @@ static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
     return packer_mem_read(user, off, buf, len, &e);
 }
 
-static int cmp_double(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
-}
-
 static double quant(double *v, int n, double q)
 {
-    qsort(v, (size_t)n, sizeof *v, cmp_double);
+    qsort(v, (size_t)n, sizeof *v, test_cmp_double);
     return v[(int)((n - 1) * q)];
 }
 

@@ -29,6 +29,7 @@
 #include "pack.h"
 #include "packer.h"
 #include "plat.h"
+#include "testutil.h"
 
 typedef struct hash_sink {
     _Atomic uint64_t sum;
@@ -69,44 +70,12 @@ static void steep(void *user, const pack_info *p, unsigned l, uint32_t tx, uint3
         }
 }
 
-/* Rolling terrain (as bench_fly's): 10 m posts, 100..700 m. */
-static void rolling(void *user, const pack_info *p, unsigned l, uint32_t tx, uint32_t ty, float *h,
-                    uint8_t *rgb)
-{
-    (void)user;
-    uint32_t S = p->side;
-    for (uint32_t r = 0; r < S; r++)
-        for (uint32_t c = 0; c < S; c++) {
-            int64_t i, js;
-            size_t o = (size_t)r * S + c;
-            if (!pack_rec_post(p, l, tx, ty, r, c, &i, &js)) {
-                h[o] = NAN;
-                memset(rgb + 3 * o, 0, 3);
-                continue;
-            }
-            double x = ((double)i + 0.5) * (1 << l) * 10, y = ((double)js + 0.5) * (1 << l) * 10;
-            double z = 400 + 300 * sin(x * 1.1e-4) * cos(y * 0.9e-4) +
-                       120 * sin(x * 7e-4 + 1) * sin(y * 6e-4) + 30 * cos(x * 3e-3) * sin(y * 2.7e-3);
-            h[o] = (float)z;
-            double g = (z - 100) / 700;
-            rgb[3 * o] = (uint8_t)(70 + 120 * g);
-            rgb[3 * o + 1] = (uint8_t)(110 + 60 * g);
-            rgb[3 * o + 2] = (uint8_t)(50 + 90 * g);
-        }
-}
-
 static double cpu_s(void)
 {
     struct rusage ru;
     getrusage(RUSAGE_SELF, &ru);
     return (double)ru.ru_utime.tv_sec + (double)ru.ru_stime.tv_sec +
            1e-6 * (double)(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
-}
-
-static int cmp_d(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
 }
 
 int main(void)
@@ -118,7 +87,7 @@ int main(void)
     int reps = reps_env ? atoi(reps_env) : 3;
     const char *ter = getenv("VF_BENCH_PACK_TERRAIN");
     int is_steep = ter && !strcmp(ter, "steep");
-    packer_tile_fn src = is_steep ? steep : rolling;
+    packer_tile_fn src = is_steep ? steep : test_rolling_tile;
     double spacing = is_steep ? 1 : 10;
     reps = reps < 1 ? 1 : reps > 15 ? 15 : reps;
     FILE *md = fopen("out/bench/pack.md", "w"), *csv = fopen("out/bench/pack.csv", "w");
@@ -183,12 +152,12 @@ int main(void)
                        crit[k][r]);
                 fflush(stdout);
             }
-        qsort(t[0], (size_t)reps, sizeof(double), cmp_d);
-        qsort(t[1], (size_t)reps, sizeof(double), cmp_d);
-        qsort(cpu[0], (size_t)reps, sizeof(double), cmp_d);
-        qsort(cpu[1], (size_t)reps, sizeof(double), cmp_d);
-        qsort(crit[0], (size_t)reps, sizeof(double), cmp_d);
-        qsort(crit[1], (size_t)reps, sizeof(double), cmp_d);
+        qsort(t[0], (size_t)reps, sizeof(double), test_cmp_double);
+        qsort(t[1], (size_t)reps, sizeof(double), test_cmp_double);
+        qsort(cpu[0], (size_t)reps, sizeof(double), test_cmp_double);
+        qsort(cpu[1], (size_t)reps, sizeof(double), test_cmp_double);
+        qsort(crit[0], (size_t)reps, sizeof(double), test_cmp_double);
+        qsort(crit[1], (size_t)reps, sizeof(double), test_cmp_double);
         double k1 = crit[0][reps / 2], k2 = crit[1][reps / 2];
         double m1 = t[0][reps / 2], m2 = t[1][reps / 2];
         double c1 = cpu[0][reps / 2], c2 = cpu[1][reps / 2];

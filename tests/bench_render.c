@@ -47,12 +47,6 @@
 #define SIDE4 4096 /* the mirrored 4x4 tiling of the 1024^2 crop */
 #define TILES4 16
 
-static int cmp_d(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
-}
-
 typedef struct terrain {
     vtm_plan plan;
     vtm_result res;
@@ -64,19 +58,6 @@ typedef struct terrain {
 } terrain;
 
 static terrain T, T4; /* 1024^2, 4096^2 */
-
-/* The 1-minute load average (the machine is shared: numbers are read with it). */
-static double load_avg(void)
-{
-    double l = -1;
-    FILE *f = fopen("/proc/loadavg", "r");
-    if (f) {
-        if (fscanf(f, "%lf", &l) != 1)
-            l = -1;
-        fclose(f);
-    }
-    return l;
-}
 
 /* Medians kept for the target summary: [size][preset][threads - 1]. */
 static double med_vtr[2][4][2], psnr_vtr[2][4], med_col[2][2], med_naive = -1;
@@ -226,7 +207,7 @@ static void measure(render_ctx *rc, pool *p, const scene *s, const camera *cams,
                 se += isinf(ps) ? 0 : pow(10.0, -ps / 10.0);
             }
         }
-    qsort(times, (size_t)n, sizeof times[0], cmp_d);
+    qsort(times, (size_t)n, sizeof times[0], test_cmp_double);
     *med = times[n / 2];
     *p99 = times[(int)ceil(0.99 * n) - 1];
     *psnr = se == 0 ? INFINITY : -10.0 * log10(se / frames);
@@ -274,7 +255,7 @@ static void measure_column(pool *p, const terrain *t, const view *views, int fra
             pool_run(p, column_job, &cc, (uint32_t)w);
             times[n++] = (double)(plat_now_ns() - a0) / 1e6;
         }
-    qsort(times, (size_t)n, sizeof times[0], cmp_d);
+    qsort(times, (size_t)n, sizeof times[0], test_cmp_double);
     *med = times[n / 2];
     *p99 = times[(int)ceil(0.99 * n) - 1];
 }
@@ -336,7 +317,7 @@ static int bench_4k(arena *a, pool *p1, pool *p2, const raster *crop, FILE *md, 
 {
     vf_err e;
     size_t used0 = a->used;
-    double load0 = load_avg();
+    double load0 = test_load_avg();
     uint64_t sec0 = plat_now_ns();
     /* post (c, r) of the big raster (row 0 north) is crop post (m(c), m(r)):
      * m(u) = u mod 1024, reflected (1023 - it) in odd copies. */
@@ -446,7 +427,7 @@ static int bench_4k(arena *a, pool *p1, pool *p2, const raster *crop, FILE *md, 
         camera cams[MAX_FRAMES];
         view views[MAX_FRAMES];
         path_refs(rc, p2, t, &t->s, frames, far_m, w, h, cams, views, ref, times);
-        qsort(times, (size_t)frames, sizeof times[0], cmp_d);
+        qsort(times, (size_t)frames, sizeof times[0], test_cmp_double);
         printf("4096 reference %4dx%-4d 2 thr: median %8.2f ms (the reference frames, one "
                "render each)\n", w, h, times[frames / 2]);
         fprintf(md, "| vtr reference (the reference frames, 1 render each) | %dx%d | 2 | %.2f | "
@@ -490,7 +471,7 @@ static int bench_4k(arena *a, pool *p1, pool *p2, const raster *crop, FILE *md, 
     double sec_s = ms_since(sec0) / 1e3;
     fprintf(md, "\nArena bytes taken by this section: %.2f GB (raster, tiles, maps, render "
                 "state); the section took %.0f s. Load average at the end of this section: "
-                "%.2f.\n", (a->used - used0) / 1e9, sec_s, load_avg());
+                "%.2f.\n", (a->used - used0) / 1e9, sec_s, test_load_avg());
     printf("4096: arena bytes for this section %.2f GB, %.0f s\n", (a->used - used0) / 1e9,
            sec_s);
     return 0;
@@ -567,7 +548,7 @@ int main(void)
                 "and roll vary), %d renders each. %d cores.\n\n",
             SIDE, SIDE, T.sx, T.sy, T.plan.dz, T.res.count, frames, reps, plat_cpu_count());
     fprintf(md, "Load average at start: %.2f (other jobs share the cores; wall-clock times "
-                "are pessimistic when it exceeds the core count).\n\n", load_avg());
+                "are pessimistic when it exceeds the core count).\n\n", test_load_avg());
     fprintf(md, "| renderer | size | threads | median ms | p99 ms | fps | PSNR vs reference dB | "
                 "steps/ray |\n|---|---|---|---|---|---|---|---|\n");
     fprintf(csv, "renderer,width,height,threads,median_ms,p99_ms,psnr_db,steps_per_ray,terrain\n");
@@ -703,7 +684,7 @@ int main(void)
                 pool_run(p2, naive_row, &nc, (uint32_t)h);
                 times[n++] = (double)(plat_now_ns() - a0) / 1e6;
             }
-            qsort(times, (size_t)n, sizeof times[0], cmp_d);
+            qsort(times, (size_t)n, sizeof times[0], test_cmp_double);
             med_naive = times[n / 2];
             printf("%-10s %4dx%-4d 2 thr: median %8.2f ms\n", "naive", w, h, times[n / 2]);
             fprintf(md, "| naive fixed-step marcher | %dx%d | 2 | %.2f | %.2f | %.2f | - | - |\n",
@@ -821,7 +802,7 @@ int main(void)
     } else if (bench_4k(&a, p1, p2, &crop, md, csv, frames, reps, nsizes, ref, img)) {
         return 1;
     }
-    fprintf(md, "\nLoad average at end: %.2f.\n", load_avg());
+    fprintf(md, "\nLoad average at end: %.2f.\n", test_load_avg());
     fclose(md);
     fclose(csv);
     pool_destroy(p1);

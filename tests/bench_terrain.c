@@ -63,25 +63,7 @@
 #define MAX_REPS 15
 #define M_PER_ARCSEC (2.0 * M_PI * 6371008.8 / 1296000.0) /* as vtm.c */
 
-static int cmp_d(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
-}
-
 static double ms_since(uint64_t t0) { return (double)(plat_now_ns() - t0) / 1e6; }
-
-static double load_avg(void)
-{
-    double l = -1;
-    FILE *f = fopen("/proc/loadavg", "r");
-    if (f) {
-        if (fscanf(f, "%lf", &l) != 1)
-            l = -1;
-        fclose(f);
-    }
-    return l;
-}
 
 /* ---- generated terrains --------------------------------------------------- */
 
@@ -231,7 +213,7 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
     vf_err e;
     err_clear(&e);
     arena_mark mk = arena_get_mark(a);
-    double load0 = load_avg();
+    double load0 = test_load_avg();
     vtm_params vp;
     memset(&vp, 0, sizeof vp);
     vp.tiles_x = (elev->width + 255) / 256;
@@ -390,7 +372,7 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
                 }
             }
         for (int k = 0; k < 3; k++) {
-            qsort(S->times[k], (size_t)S->reps, sizeof(double), cmp_d);
+            qsort(S->times[k], (size_t)S->reps, sizeof(double), test_cmp_double);
             R.ms[k] = S->times[k][S->reps / 2];
         }
         const char *vn = vi ? "default" : "low";
@@ -513,7 +495,7 @@ int main(void)
                   "truth: `reference --ssaa %d`. Load average at start: %.2f.\n\n"
                   "| terrain | what | posts | post m | voxelize ms | surface map ms | "
                   "sweep grid ms | MB | load |\n|---|---|---|---|---|---|---|---|---|\n",
-            S.reps, S.ssaa, load_avg());
+            S.reps, S.ssaa, test_load_avg());
     fprintf(S.csv, "terrain,view,width,height,balanced_ms,balanced_x_column,balanced_psnr,"
                    "balanced_ssim,fast_ms,fast_x_column,fast_psnr,fast_ssim,column_ms,"
                    "column_psnr,column_ssim,balanced_swept,fast_swept,reference_ms\n");
@@ -606,7 +588,7 @@ int main(void)
         for (int i = 0; i < nrows[vi]; i++)
             fputs(rows_md[vi][i], S.md);
     }
-    fprintf(S.md, "\nLoad average at end: %.2f; the suite took %.0f s.\n", load_avg(),
+    fprintf(S.md, "\nLoad average at end: %.2f; the suite took %.0f s.\n", test_load_avg(),
             ms_since(t_all) / 1e3);
     fclose(S.md);
     fclose(S.csv);

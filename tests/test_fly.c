@@ -64,19 +64,10 @@ static vf_status faulty_read(void *user, uint64_t off, void *buf, size_t len)
     return packer_mem_read(f->m, off, buf, len, &e);
 }
 
-/* The build folder of this run (tools/run_tests.sh sets VF_BUILD; "build"
- * when a suite is run by hand): scratch files go there, and the example
- * binaries the Makefile built with the suites. */
-static const char *build_dir(void)
-{
-    const char *b = getenv("VF_BUILD");
-    return b && *b ? b : "build";
-}
-
 START_TEST(y4m_dump_decodes)
 {
     char out[512];
-    snprintf(out, sizeof out, "%s/test_fly.y4m", build_dir());
+    snprintf(out, sizeof out, "%s/test_fly.y4m", test_build_dir());
     char *argv[] = {"fly", "--frames", "5", "--size", "96x54", "--dump", out,
                     "--threads", "1", NULL};
     ck_assert_int_eq(cmd_fly(9, argv), 0);
@@ -119,7 +110,7 @@ START_TEST(pin_and_gate_options)
 {
     char out[2][512];
     for (int k = 0; k < 2; k++) {
-        snprintf(out[k], sizeof out[k], "%s/test_fly_pin%d.y4m", build_dir(), k);
+        snprintf(out[k], sizeof out[k], "%s/test_fly_pin%d.y4m", test_build_dir(), k);
         char *argv[] = {"fly", "--frames", "4", "--size", "96x54", "--dump", out[k],
                         "--threads", "1", "--loaders", "0", "--budget-ms", "1000",
                         "--pin", k ? "on" : "off", NULL};
@@ -469,9 +460,9 @@ END_TEST
 START_TEST(pack_command_and_sim_loop)
 {
     char out[512], badp[512], sim[512], cmd[1200];
-    snprintf(out, sizeof out, "%s/test_fly.vfp", build_dir());
-    snprintf(badp, sizeof badp, "%s/bad.vfp", build_dir());
-    snprintf(sim, sizeof sim, "%s/examples/sim_loop", build_dir());
+    snprintf(out, sizeof out, "%s/test_fly.vfp", test_build_dir());
+    snprintf(badp, sizeof badp, "%s/bad.vfp", test_build_dir());
+    snprintf(sim, sizeof sim, "%s/examples/sim_loop", test_build_dir());
     char *argv[] = {"pack", "assets/jacksboro_elev_403x344_s16le.raw", "--color",
                     "assets/jacksboro_color_403x344_rgb_planar.raw", "--tile", "64", "--out",
                     out, NULL};

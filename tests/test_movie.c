@@ -18,12 +18,6 @@
 int cmd_movie(int argc, char **argv);
 int cmd_pack(int argc, char **argv);
 
-static const char *build_dir(void)
-{
-    const char *b = getenv("VF_BUILD");
-    return b && *b ? b : "build";
-}
-
 /* Runs `vfly movie` in-process with the given options and --out out. */
 static int movie(const char *out, const char *threads, const char *resident, const char *input,
                  char *err, size_t cap)
@@ -49,22 +43,6 @@ static int movie(const char *out, const char *threads, const char *resident, con
         err[k] = 0;
     }
     return rc;
-}
-
-/* No file in dir whose name starts with prefix. */
-static int no_file_like(const char *dir, const char *prefix)
-{
-    DIR *d = opendir(dir);
-    if (!d)
-        return 1;
-    struct dirent *de;
-    int none = 1;
-    size_t n = strlen(prefix);
-    while ((de = readdir(d)))
-        if (!strncmp(de->d_name, prefix, n))
-            none = 0;
-    closedir(d);
-    return none;
 }
 
 static void check_y4m(const uint8_t *d, size_t n, int frames)
@@ -106,7 +84,7 @@ START_TEST(movie_bytes_identical)
     size_t n[3];
     char err[512];
     for (int k = 0; k < 3; k++) {
-        snprintf(out[k], sizeof out[k], "%s/test_movie_%d_%d.y4m", build_dir(), _i, k);
+        snprintf(out[k], sizeof out[k], "%s/test_movie_%d_%d.y4m", test_build_dir(), _i, k);
         ck_assert_msg(movie(out[k], thr[k], res, NULL, err, sizeof err) == 0, "%s", err);
         d[k] = test_read_file(out[k], &n[k]);
         ck_assert_ptr_nonnull(d[k]);
@@ -128,7 +106,7 @@ END_TEST
 START_TEST(movie_png_frames)
 {
     char dir[512], f[600];
-    snprintf(dir, sizeof dir, "%s/test_movie_frames/", build_dir());
+    snprintf(dir, sizeof dir, "%s/test_movie_frames/", test_build_dir());
     char *argv[] = {"movie", "--size", "64x36", "--frames", "3", "--threads", "1",
                     "--out", dir, NULL};
     char so[4096], se[4096];
@@ -187,7 +165,7 @@ END_TEST
 START_TEST(movie_unwritable_out)
 {
     char file[512], out[600];
-    snprintf(file, sizeof file, "%s/test_movie_notadir", build_dir());
+    snprintf(file, sizeof file, "%s/test_movie_notadir", test_build_dir());
     FILE *f = fopen(file, "w");
     ck_assert_ptr_nonnull(f);
     fputs("x", f);
@@ -206,45 +184,21 @@ END_TEST
 START_TEST(movie_failure_leaves_nothing)
 {
     char dir[512], in[600], pk[600], out[600];
-    snprintf(dir, sizeof dir, "%s/test_movie_fail", build_dir());
+    snprintf(dir, sizeof dir, "%s/test_movie_fail", test_build_dir());
     mkdir(dir, 0755);
     snprintf(in, sizeof in, "%s/in.pgm", dir);
     snprintf(pk, sizeof pk, "%s/in.vfp", dir);
     snprintf(out, sizeof out, "%s/bad.y4m", dir);
     unlink(out);
-    /* 256^2 16-bit PGM of rolling hills (1 m posts, ~40 m of relief) */
-    FILE *f = fopen(in, "wb");
-    ck_assert_ptr_nonnull(f);
-    fprintf(f, "P5\n256 256\n65535\n");
-    for (int y = 0; y < 256; y++)
-        for (int x = 0; x < 256; x++) {
-            unsigned v = (unsigned)(1000 + 20 * sin(x / 17.0) * cos(y / 23.0) + x / 10.0);
-            fputc((int)(v >> 8), f);
-            fputc((int)(v & 255), f);
-        }
-    fclose(f);
+    ck_assert_int_eq(test_write_hills_pgm(in, 0), 0);
     char *pa[] = {"pack", in, "--tile", "32", "--threads", "1", "--out", pk, NULL};
     char so[4096], se[4096];
     ck_assert_msg(test_run_split(cmd_pack, 8, pa, so, se, sizeof so) == 0, "%s", se);
-    /* corrupt every record but the coarsest level's */
-    size_t n;
-    uint8_t *d = test_read_file(pk, &n);
-    ck_assert_ptr_nonnull(d);
-    pack_info pi;
-    vf_err e;
-    ck_assert_int_eq(pack_read_header(d, n, n, &pi, &e), VF_OK);
-    uint64_t end = pi.data_offset + (uint64_t)pi.first[pi.levels - 1] * pi.record_bytes;
-    for (uint64_t o = pi.data_offset; o < end; o += 7)
-        d[o] ^= 0x5a;
-    f = fopen(pk, "wb");
-    ck_assert_ptr_nonnull(f);
-    ck_assert_uint_eq(fwrite(d, 1, n, f), n);
-    fclose(f);
-    free(d);
+    ck_assert_int_eq(test_corrupt_fine_levels(pk), 0); /* all but the coarsest level */
     char err[512];
     ck_assert_int_eq(movie(out, "1", "auto", pk, err, sizeof err), 1);
     ck_assert_msg(!strncmp(err, "vfly: ", 6) && strstr(err, "failed to load"), "'%s'", err);
-    ck_assert(no_file_like(dir, "bad.y4m"));
+    ck_assert(test_no_file_like(dir, "bad.y4m"));
     unlink(in);
     unlink(pk);
     rmdir(dir);

@@ -24,12 +24,6 @@
 
 int cmd_movie(int argc, char **argv);
 
-static const char *build_dir(void)
-{
-    const char *b = getenv("VF_BUILD");
-    return b && *b ? b : "build";
-}
-
 static int have_mpirun(void)
 {
     return system("command -v mpirun >/dev/null 2>&1") == 0;
@@ -56,49 +50,9 @@ static void prefix(char *buf, size_t cap, int np)
     const char *env = "ASAN_OPTIONS=detect_leaks=0 OMPI_MCA_rmaps_base_oversubscribe=1";
     if (np > 0)
         snprintf(buf, cap, "%s mpirun --allow-run-as-root --oversubscribe -np %d %s/vfly", env,
-                 np, build_dir());
+                 np, test_build_dir());
     else
-        snprintf(buf, cap, "%s %s/vfly", env, build_dir());
-}
-
-static int same_file(const char *a, const char *b)
-{
-    size_t na, nb;
-    uint8_t *da = test_read_file(a, &na), *db = test_read_file(b, &nb);
-    int same = da && db && na == nb && !memcmp(da, db, na);
-    free(da);
-    free(db);
-    return same;
-}
-
-static int no_file_like(const char *dir, const char *prefix_)
-{
-    DIR *d = opendir(dir);
-    if (!d)
-        return 1;
-    struct dirent *de;
-    int none = 1;
-    while ((de = readdir(d)))
-        if (!strncmp(de->d_name, prefix_, strlen(prefix_)))
-            none = 0;
-    closedir(d);
-    return none;
-}
-
-/* A 256^2 16-bit PGM of rolling hills. */
-static void write_pgm(const char *path)
-{
-    FILE *f = fopen(path, "wb");
-    ck_assert_ptr_nonnull(f);
-    fprintf(f, "P5\n256 256\n65535\n");
-    for (int y = 0; y < 256; y++)
-        for (int x = 0; x < 256; x++) {
-            unsigned v = (unsigned)(1000 + 20 * sin(x / 17.0) * cos(y / 23.0) + x / 10.0 +
-                                    3 * sin(x / 3.0 + y / 5.0));
-            fputc((int)(v >> 8), f);
-            fputc((int)(v & 255), f);
-        }
-    fclose(f);
+        snprintf(buf, cap, "%s %s/vfly", env, test_build_dir());
 }
 
 /* A movie at 2 and 3 ranks equals the one-process movie (streamed, and the
@@ -120,18 +74,18 @@ START_TEST(mpi_movie_bytes)
     }
     const char *res = _i ? "auto" : "off";
     char one[512], many[512], cmd[2048], pre[512];
-    snprintf(one, sizeof one, "%s/test_mpi_movie1_%d.y4m", build_dir(), _i);
+    snprintf(one, sizeof one, "%s/test_mpi_movie1_%d.y4m", test_build_dir(), _i);
     const char *opts = "movie --size 160x90 --frames 12 --quality balanced --threads 1";
     prefix(pre, sizeof pre, 0);
     snprintf(cmd, sizeof cmd, "%s %s --resident %s --out %s >/dev/null", pre, opts, res, one);
     ck_assert_int_eq(run(cmd), 0);
     for (int np = _i ? 3 : 2; np <= 3; np++) { /* resident: 3 ranks only (time) */
-        snprintf(many, sizeof many, "%s/test_mpi_movie%d_%d.y4m", build_dir(), np, _i);
+        snprintf(many, sizeof many, "%s/test_mpi_movie%d_%d.y4m", test_build_dir(), np, _i);
         prefix(pre, sizeof pre, np);
         snprintf(cmd, sizeof cmd, "%s %s --resident %s --out %s >/dev/null", pre, opts, res,
                  many);
         ck_assert_int_eq(run(cmd), 0);
-        ck_assert_msg(same_file(one, many), "movie at %d ranks (resident %s) differs", np, res);
+        ck_assert_msg(test_same_file(one, many), "movie at %d ranks (resident %s) differs", np, res);
         unlink(many);
     }
     unlink(one);
@@ -144,20 +98,20 @@ START_TEST(mpi_pack_bytes)
     if (!mpi_ready())
         return;
     char in[512], one[512], many[512], cmd[2048], pre[512];
-    snprintf(in, sizeof in, "%s/test_mpi_in.pgm", build_dir());
-    snprintf(one, sizeof one, "%s/test_mpi_pack1.vfp", build_dir());
-    write_pgm(in);
+    snprintf(in, sizeof in, "%s/test_mpi_in.pgm", test_build_dir());
+    snprintf(one, sizeof one, "%s/test_mpi_pack1.vfp", test_build_dir());
+    ck_assert_int_eq(test_write_hills_pgm(in, 3), 0);
     prefix(pre, sizeof pre, 0);
     snprintf(cmd, sizeof cmd, "%s pack %s --tile 32 --threads 1 --out %s >/dev/null", pre, in,
              one);
     ck_assert_int_eq(run(cmd), 0);
     for (int np = 2; np <= 3; np++) {
-        snprintf(many, sizeof many, "%s/test_mpi_pack%d.vfp", build_dir(), np);
+        snprintf(many, sizeof many, "%s/test_mpi_pack%d.vfp", test_build_dir(), np);
         prefix(pre, sizeof pre, np);
         snprintf(cmd, sizeof cmd, "%s pack %s --tile 32 --threads 1 --out %s >/dev/null", pre,
                  in, many);
         ck_assert_int_eq(run(cmd), 0);
-        ck_assert_msg(same_file(one, many), "pack at %d ranks differs", np);
+        ck_assert_msg(test_same_file(one, many), "pack at %d ranks differs", np);
         unlink(many);
     }
     unlink(one);
@@ -173,32 +127,19 @@ START_TEST(mpi_failure_leaves_nothing)
     if (!mpi_ready())
         return;
     char dir[512], in[600], pk[600], out[600], log[600], cmd[3000], pre[512];
-    snprintf(dir, sizeof dir, "%s/test_mpi_fail", build_dir());
+    snprintf(dir, sizeof dir, "%s/test_mpi_fail", test_build_dir());
     mkdir(dir, 0755);
     snprintf(in, sizeof in, "%s/in.pgm", dir);
     snprintf(pk, sizeof pk, "%s/in.vfp", dir);
     snprintf(out, sizeof out, "%s/bad.y4m", dir);
     snprintf(log, sizeof log, "%s/err.txt", dir);
     unlink(out);
-    write_pgm(in);
+    ck_assert_int_eq(test_write_hills_pgm(in, 3), 0);
     prefix(pre, sizeof pre, 0);
     snprintf(cmd, sizeof cmd, "%s pack %s --tile 32 --threads 1 --out %s >/dev/null", pre, in,
              pk);
     ck_assert_int_eq(run(cmd), 0);
-    size_t n;
-    uint8_t *d = test_read_file(pk, &n);
-    ck_assert_ptr_nonnull(d);
-    pack_info pi;
-    vf_err e;
-    ck_assert_int_eq(pack_read_header(d, n, n, &pi, &e), VF_OK);
-    uint64_t end = pi.data_offset + (uint64_t)pi.first[pi.levels - 1] * pi.record_bytes;
-    for (uint64_t o = pi.data_offset; o < end; o += 7)
-        d[o] ^= 0x5a;
-    FILE *f = fopen(pk, "wb");
-    ck_assert_ptr_nonnull(f);
-    ck_assert_uint_eq(fwrite(d, 1, n, f), n);
-    fclose(f);
-    free(d);
+    ck_assert_int_eq(test_corrupt_fine_levels(pk), 0);
     prefix(pre, sizeof pre, 2);
     snprintf(cmd, sizeof cmd,
              "%s movie %s --size 160x90 --frames 4 --threads 1 --out %s >/dev/null 2>%s", pre,
@@ -211,7 +152,7 @@ START_TEST(mpi_failure_leaves_nothing)
     txt[ln] = 0;
     ck_assert_msg(strstr(txt, "vfly: movie: frame ") != NULL, "stderr: %.400s", txt);
     free(txt);
-    ck_assert(no_file_like(dir, "bad.y4m"));
+    ck_assert(test_no_file_like(dir, "bad.y4m"));
     unlink(in);
     unlink(pk);
     unlink(log);

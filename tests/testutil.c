@@ -1,6 +1,8 @@
 /* testutil — allocation counter (link-time wrap) and fixture helpers. */
 #include "testutil.h"
 
+#include <dirent.h>
+#include <math.h>
 #include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -207,3 +209,122 @@ int test_run_split(int (*cmd)(int, char **), int argc, char **argv, char *out, c
 }
 
 uint64_t test_hang_deadline(void) { return plat_now_ns() + 60000000000ull; }
+
+const char *test_build_dir(void)
+{
+    const char *b = getenv("VF_BUILD");
+    return b && *b ? b : "build";
+}
+
+int test_no_file_like(const char *dir, const char *prefix)
+{
+    DIR *d = opendir(dir);
+    if (!d)
+        return 1;
+    struct dirent *de;
+    int none = 1;
+    size_t n = strlen(prefix);
+    while ((de = readdir(d)))
+        if (!strncmp(de->d_name, prefix, n))
+            none = 0;
+    closedir(d);
+    return none;
+}
+
+int test_same_file(const char *a, const char *b)
+{
+    size_t na, nb;
+    uint8_t *da = test_read_file(a, &na), *db = test_read_file(b, &nb);
+    int same = da && db && na == nb && !memcmp(da, db, na);
+    free(da);
+    free(db);
+    return same;
+}
+
+int test_write_hills_pgm(const char *path, double ripple)
+{
+    FILE *f = fopen(path, "wb");
+    if (!f)
+        return -1;
+    fprintf(f, "P5\n256 256\n65535\n");
+    for (int y = 0; y < 256; y++)
+        for (int x = 0; x < 256; x++) {
+            unsigned v = (unsigned)(1000 + 20 * sin(x / 17.0) * cos(y / 23.0) + x / 10.0 +
+                                    ripple * sin(x / 3.0 + y / 5.0));
+            fputc((int)(v >> 8), f);
+            fputc((int)(v & 255), f);
+        }
+    return fclose(f) ? -1 : 0;
+}
+
+int test_corrupt_fine_levels(const char *path)
+{
+    size_t n;
+    uint8_t *d = test_read_file(path, &n);
+    if (!d)
+        return -1;
+    pack_info pi;
+    vf_err e;
+    if (pack_read_header(d, n, n, &pi, &e) != VF_OK) {
+        free(d);
+        return -1;
+    }
+    uint64_t end = pi.data_offset + (uint64_t)pi.first[pi.levels - 1] * pi.record_bytes;
+    for (uint64_t o = pi.data_offset; o < end; o += 7)
+        d[o] ^= 0x5a;
+    FILE *f = fopen(path, "wb");
+    int bad = !f || fwrite(d, 1, n, f) != n;
+    if (f && fclose(f))
+        bad = 1;
+    free(d);
+    return bad ? -1 : 0;
+}
+
+void test_rolling_tile(void *user, const pack_info *p, unsigned l, uint32_t tx, uint32_t ty,
+                       float *h, uint8_t *rgb)
+{
+    (void)user;
+    uint32_t S = p->side;
+    for (uint32_t r = 0; r < S; r++)
+        for (uint32_t c = 0; c < S; c++) {
+            int64_t i, js;
+            size_t o = (size_t)r * S + c;
+            if (!pack_rec_post(p, l, tx, ty, r, c, &i, &js)) {
+                h[o] = NAN;
+                memset(rgb + 3 * o, 0, 3);
+                continue;
+            }
+            double x = ((double)i + 0.5) * (1 << l) * 10, y = ((double)js + 0.5) * (1 << l) * 10;
+            double z = 400 + 300 * sin(x * 1.1e-4) * cos(y * 0.9e-4) +
+                       120 * sin(x * 7e-4 + 1) * sin(y * 6e-4) + 30 * cos(x * 3e-3) * sin(y * 2.7e-3);
+            h[o] = (float)z;
+            double g = (z - 100) / 700;
+            rgb[3 * o] = (uint8_t)(70 + 120 * g);
+            rgb[3 * o + 1] = (uint8_t)(110 + 60 * g);
+            rgb[3 * o + 2] = (uint8_t)(50 + 90 * g);
+        }
+}
+
+int test_cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+double test_median(double *v, int n)
+{
+    qsort(v, (size_t)n, sizeof *v, test_cmp_double);
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+double test_load_avg(void)
+{
+    double l = -1;
+    FILE *f = fopen("/proc/loadavg", "r");
+    if (f) {
+        if (fscanf(f, "%lf", &l) != 1)
+            l = -1;
+        fclose(f);
+    }
+    return l;
+}

@@ -1,4 +1,6 @@
-/* testutil — shared test helpers: allocation counting and fixture paths.
+/* testutil — shared test helpers: allocation counting, fixture paths,
+ * in-process commands, test inputs (a hills PGM, a corrupted pack, a
+ * rolling pack source) and the benchmarks' statistics.
  *
  * Test binaries are linked with --wrap=malloc/calloc/realloc/free, so every
  * heap allocation made by code under test is counted here. A suite asserts
@@ -9,6 +11,8 @@
 
 #include <stddef.h>
 #include <stdint.h>
+
+#include "pack.h"
 
 /* Heap allocations (malloc + calloc + realloc) since the process started. */
 uint64_t test_alloc_count(void);
@@ -46,5 +50,40 @@ int test_run_captured(int (*cmd)(int, char **), int argc, char **argv, int with_
  * terminated, at most cap - 1 bytes). */
 int test_run_split(int (*cmd)(int, char **), int argc, char **argv, char *out, char *err,
                    size_t cap);
+
+/* The build folder of this run: $VF_BUILD (tools/run_tests.sh exports it),
+ * else "build". */
+const char *test_build_dir(void);
+
+/* 1 when no file in dir has a name starting with prefix (or dir is absent). */
+int test_no_file_like(const char *dir, const char *prefix);
+
+/* 1 when both files exist with the same bytes. */
+int test_same_file(const char *a, const char *b);
+
+/* Writes a 256^2 16-bit PGM of rolling hills (1 m posts, ~40 m of relief),
+ * plus ripple metres of short waves, to path. 0, or -1 when it cannot. */
+int test_write_hills_pgm(const char *path, double ripple);
+
+/* Corrupts every tile record of the pack at path but the coarsest level's
+ * (every 7th byte XOR 0x5a), in place. 0, or -1 when the pack cannot be
+ * read, parsed or written back. */
+int test_corrupt_fine_levels(const char *path);
+
+/* Rolling terrain as a pack tile source (packer_build's callback): 10 m
+ * posts, 100..700 m, colour by height; user is unused. */
+void test_rolling_tile(void *user, const pack_info *p, unsigned l, uint32_t tx, uint32_t ty,
+                       float *h, uint8_t *rgb);
+
+/* qsort's comparison of doubles, ascending. */
+int test_cmp_double(const void *a, const void *b);
+
+/* Sorts v[0..n) and returns its median (the mean of the middle two for
+ * even n). */
+double test_median(double *v, int n);
+
+/* The 1-minute load average (/proc/loadavg), or -1. Benchmarks print it:
+ * the machine is shared, and their figures are read with it. */
+double test_load_avg(void);
 
 #endif

@@ -136,6 +136,8 @@ static int parse(int argc, char **argv, opts *o)
     o->tile = 64;
     o->quality = VF_QUALITY_BALANCED;
     o->dump_kind = -1;
+    const cli_flight_opts fl = {.fps = &o->fps, .fov = &o->fov, .arena_mb = &o->arena_mb,
+                                .tile = &o->tile, .path = &o->path, .color = &o->color};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(a, "--window")) {
@@ -156,13 +158,15 @@ static int parse(int argc, char **argv, opts *o)
             return cli_usage_error(USAGE, "fly: %s needs a value", a);
         i++;
         char *end = NULL;
+        int fr = cli_flight_opt("fly", USAGE, a, v, &fl);
+        if (fr != 1) {
+            if (fr)
+                return fr;
+            continue;
+        }
         if (!strcmp(a, "--size")) {
             if (cli_parse_size(v, 8192, &o->w, &o->h))
                 return cli_usage_error(USAGE, "fly: --size expects WxH, each 1..8192, got '%s'", v);
-        } else if (!strcmp(a, "--fps")) {
-            o->fps = strtod(v, &end);
-            if (*end || !(o->fps >= 1 && o->fps <= 1000))
-                return cli_usage_error(USAGE, "fly: --fps expects 1..1000, got '%s'", v);
         } else if (!strcmp(a, "--budget-ms")) {
             o->budget_ms = strtod(v, &end);
             if (*end || !(o->budget_ms > 0 && o->budget_ms < 1e6))
@@ -173,10 +177,6 @@ static int parse(int argc, char **argv, opts *o)
             if (*end || o->frames < 1)
                 return cli_usage_error(USAGE, "fly: --frames expects a positive count, got '%s'",
                                        v);
-        } else if (!strcmp(a, "--arena-mb")) {
-            o->arena_mb = (int)strtol(v, &end, 10);
-            if (*end || o->arena_mb < 8 || o->arena_mb > 1 << 20)
-                return cli_usage_error(USAGE, "fly: --arena-mb expects 8 or more, got '%s'", v);
         } else if (!strcmp(a, "--loaders")) {
             o->loaders = (int)strtol(v, &end, 10);
             if (*end || o->loaders < 0 || o->loaders > 16)
@@ -199,17 +199,6 @@ static int parse(int argc, char **argv, opts *o)
         } else if (!strcmp(a, "--pin")) {
             if (two_way(v, "on", 1, "off", 0, &o->pin))
                 return cli_usage_error(USAGE, "fly: --pin expects on|off, got '%s'", v);
-        } else if (!strcmp(a, "--tile")) {
-            unsigned t;
-            if (cli_parse_tile("fly", v, &t)) {
-                fputs(USAGE "\n", stderr); /* after its "vfly: ..." line */
-                return 2;
-            }
-            o->tile = (int)t;
-        } else if (!strcmp(a, "--fov")) {
-            o->fov = strtod(v, &end);
-            if (*end || !(o->fov >= 1 && o->fov <= 170))
-                return cli_usage_error(USAGE, "fly: --fov expects degrees in 1..170, got '%s'", v);
         } else if (!strcmp(a, "--threads")) {
             if (cli_threads_opt("fly", USAGE, v, &o->threads))
                 return 2;
@@ -217,10 +206,6 @@ static int parse(int argc, char **argv, opts *o)
             if (render_quality_parse(v, &o->quality))
                 return cli_usage_error(USAGE,
                                        "fly: --quality expects fast|balanced|high|reference");
-        } else if (!strcmp(a, "--path")) {
-            o->path = v;
-        } else if (!strcmp(a, "--color")) {
-            o->color = v;
         } else if (!strcmp(a, "--dump")) {
             o->dump = v;
         } else if (!strcmp(a, "--format")) {

@@ -74,6 +74,8 @@ static int parse(int argc, char **argv, mopts *o)
     o->fov = 60;
     o->tile = 64;
     o->quality = VF_QUALITY_HIGH;
+    const cli_flight_opts fl = {.fps = &o->fps, .fov = &o->fov, .arena_mb = &o->arena_mb,
+                                .tile = &o->tile, .path = &o->path, .color = &o->color};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (a[0] != '-') {
@@ -86,33 +88,20 @@ static int parse(int argc, char **argv, mopts *o)
             return cli_usage_error(USAGE, "movie: %s needs a value", a);
         i++;
         char *end = NULL;
+        int fr = cli_flight_opt("movie", USAGE, a, v, &fl);
+        if (fr != 1) {
+            if (fr)
+                return fr;
+            continue;
+        }
         if (!strcmp(a, "--size")) {
             if (cli_parse_size(v, 8192, &o->w, &o->h))
                 return cli_usage_error(USAGE, "movie: --size expects WxH (1..8192), got '%s'", v);
-        } else if (!strcmp(a, "--fps")) {
-            o->fps = strtod(v, &end);
-            if (*end || !(o->fps >= 1 && o->fps <= 1000))
-                return cli_usage_error(USAGE, "movie: --fps expects 1..1000, got '%s'", v);
         } else if (!strcmp(a, "--frames")) {
             long n = strtol(v, &end, 10);
             if (*end || n < 1 || n > 100000000)
                 return cli_usage_error(USAGE, "movie: --frames expects a positive count, got '%s'", v);
             o->frames = (int)n;
-        } else if (!strcmp(a, "--arena-mb")) {
-            o->arena_mb = (int)strtol(v, &end, 10);
-            if (*end || o->arena_mb < 8 || o->arena_mb > 1 << 20)
-                return cli_usage_error(USAGE, "movie: --arena-mb expects 8 or more, got '%s'", v);
-        } else if (!strcmp(a, "--tile")) {
-            unsigned t;
-            if (cli_parse_tile("movie", v, &t)) {
-                fputs(USAGE "\n", stderr); /* after its "vfly: ..." line */
-                return 2;
-            }
-            o->tile = (int)t;
-        } else if (!strcmp(a, "--fov")) {
-            o->fov = strtod(v, &end);
-            if (*end || !(o->fov >= 1 && o->fov <= 170))
-                return cli_usage_error(USAGE, "movie: --fov expects degrees in 1..170, got '%s'", v);
         } else if (!strcmp(a, "--threads")) {
             int workers;
             if (cli_threads_opt("movie", USAGE, v, &workers))
@@ -129,10 +118,6 @@ static int parse(int argc, char **argv, mopts *o)
                 o->resident = -1;
             else
                 return cli_usage_error(USAGE, "movie: --resident expects auto|off, got '%s'", v);
-        } else if (!strcmp(a, "--path")) {
-            o->path = v;
-        } else if (!strcmp(a, "--color")) {
-            o->color = v;
         } else if (!strcmp(a, "--out")) {
             o->out = v;
         } else {
