@@ -21,7 +21,7 @@
 #include "fmt_slc.h"
 #include "load.h"
 #include "plat.h"
-#include "plat_png.h"
+#include "png_raster.h"
 #include "save.h"
 #include "testutil.h"
 
@@ -120,9 +120,9 @@ START_TEST(png_every_depth_and_channel_count)
             uint8_t *buf;
             size_t len;
             vf_err e;
-            ck_assert_int_eq(plat_png_encode(&r, bits, &A, &buf, &len, &e), VF_OK);
+            ck_assert_int_eq(png_raster_encode(&r, bits, &A, &buf, &len, &e), VF_OK);
             ck_assert_int_eq(fmt_detect(buf, len), FMT_PNG);
-            ck_assert_int_eq(plat_png_decode(buf, len, &A, &back, &e), VF_OK);
+            ck_assert_int_eq(png_raster_decode(buf, len, &A, &back, &e), VF_OK);
             ck_assert_int_eq(back.type, bits == 8 ? VF_TYPE_U8 : VF_TYPE_U16);
             same(&r, &back, "png");
             arena_rewind(&A, m);
@@ -583,14 +583,14 @@ START_TEST(absurd_headers_are_refused_before_allocating)
     random_raster(&small, 4, 4, 1, VF_TYPE_U8, 255, 1);
     uint8_t *png;
     size_t plen;
-    ck_assert_int_eq(plat_png_encode(&small, 8, &A, &png, &plen, &e), VF_OK);
+    ck_assert_int_eq(png_raster_encode(&small, 8, &A, &png, &plen, &e), VF_OK);
     fmt_put_be32(png + 16, 0x7fffffff);
     fmt_put_be32(png + 20, 0x7fffffff);
     fmt_put_be32(png + 29, crc32_of(png + 12, 17));
-    REFUSED(plat_png_decode(png, plen, &A, &r, &e));
+    REFUSED(png_raster_decode(png, plen, &A, &r, &e));
     fmt_put_be32(png + 16, 0);
     fmt_put_be32(png + 29, crc32_of(png + 12, 17));
-    REFUSED(plat_png_decode(png, plen, &A, &r, &e));
+    REFUSED(png_raster_decode(png, plen, &A, &r, &e));
 }
 END_TEST
 

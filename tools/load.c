@@ -1,5 +1,6 @@
 /* load — the file side of the readers: mapping, sidecars, detection,
- * dispatch (engine readers from memory; PNG through platform/plat_png). */
+ * dispatch (engine readers from memory; PNG through tools/png_raster and
+ * platform/plat_png). */
 #include "load.h"
 
 #include <math.h>
@@ -10,7 +11,7 @@
 #include "gdal_in.h"
 #include "georef.h"
 #include "plat.h"
-#include "plat_png.h"
+#include "png_raster.h"
 
 /* Prefixes e->msg with "path: " unless it already starts with it. */
 static vf_status with_path(const char *path, vf_status st, vf_err *e)
@@ -119,7 +120,7 @@ vf_status load_mem(const uint8_t *buf, size_t len, const char *name,
     fmt_kind k = raw ? FMT_RAW : fmt_detect(buf, len);
     out->kind = k;
     if (k == FMT_PNG)
-        return plat_png_decode(buf, len, a, &out->r, e);
+        return png_raster_decode(buf, len, a, &out->r, e);
     if (k == FMT_SLC || k == FMT_TEX) {
         out->is_volume = 1;
         return fmt_slc_read(buf, len, a, &out->v, e);

@@ -1,4 +1,4 @@
-/* save — encoders (engine fmt_*, platform plat_png) into a scratch arena
+/* save — encoders (engine fmt_*, platform plat_png via png_raster) into a scratch arena
  * sized for the job, then one atomic write. */
 #include "save.h"
 
@@ -10,7 +10,7 @@
 #include "fmt_pnm.h"
 #include "fmt_sgi.h"
 #include "plat.h"
-#include "plat_png.h"
+#include "png_raster.h"
 
 /* A lazily committed scratch arena for one encode: pages are touched only
  * as the encoder writes, so the generous bound costs nothing. */
@@ -56,7 +56,7 @@ static vf_status encode(const char *path, const raster *r, const save_opts *o, a
         return err_set(e, VF_ERR_INVALID, "%s: %d bits (8 or 16)", path, bits);
     vf_status st;
     if (!strcasecmp(x, "png")) {
-        st = plat_png_encode(r, bits, a, buf, len, e);
+        st = png_raster_encode(r, bits, a, buf, len, e);
     } else if (!strcasecmp(x, "ppm") || !strcasecmp(x, "pgm")) {
         if ((x[1] == 'p' || x[1] == 'P') && r->channels != 3)
             return err_set(e, VF_ERR_INVALID, "%s: PPM needs 3 channels, not %d", path,
