@@ -53,7 +53,7 @@ LDLIBS  += $(MPI_LIBS)
 endif
 
 ENGINE_SRC   := $(wildcard engine/*.c)
-PLATFORM_SRC := $(wildcard platform/*.c)
+PLATFORM_SRC := $(filter-out platform/plat_null.c,$(wildcard platform/*.c))
 TOOL_SRC     := $(wildcard tools/*.c)
 TEST_SRC     := $(wildcard tests/test_*.c)
 BENCH_SRC    := $(wildcard tests/bench_*.c)
@@ -106,7 +106,15 @@ $(BUILD)/examples/%: tools/examples/%.c $(BUILD)/libvfly.a
 $(BUILD)/tests/%: $(BUILD)/obj/tests/%.o $(TESTLIB_OBJ) $(CLI_OBJ) $(BUILD)/libvfly.a
 	@mkdir -p $(dir $@)
 	@echo "  LD    $@"
-	@$(CC) $(SAN_LD) $(WRAP) -o $@ $< $(TESTLIB_OBJ) $(CLI_OBJ) $(BUILD)/libvfly.a $(CHECK_LIBS) $(PKG_LIBS) $(LDLIBS)
+	@$(CC) $(SAN_LD) $(WRAP) -o $@ $< $(NULL_PLAT_OBJ) $(TESTLIB_OBJ) $(CLI_OBJ) $(BUILD)/libvfly.a $(CHECK_LIBS) $(PKG_LIBS) $(LDLIBS)
+
+# Suites on the null platform (platform/plat_null.c: a clock the suite steps,
+# files from memory, no window; not in libvfly.a), linked ahead of the library
+# in place of the host's clock, files, threads and window, so their timings
+# cannot depend on the host's speed or load.
+NULL_PLAT_TESTS := $(BUILD)/tests/test_budget
+$(NULL_PLAT_TESTS): $(BUILD)/obj/platform/plat_null.o
+$(NULL_PLAT_TESTS): NULL_PLAT_OBJ := $(BUILD)/obj/platform/plat_null.o
 
 tests: $(TESTS) $(BUILD)/vfly $(EXAMPLES)
 
@@ -185,8 +193,11 @@ FUZZERS := $(patsubst tests/%.c,build/fuzz/%,$(FUZZ_SRC))
 build/fuzz/%: tests/%.c $(ENGINE_SRC) $(PLATFORM_SRC)
 	@mkdir -p $(dir $@)
 	clang -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -g -O1 \
-	    -fsanitize=fuzzer,address,undefined -Iengine -Iengine/include -Iplatform \
-	    $(PKG_CFLAGS) -o $@ $< $(ENGINE_SRC) $(PLATFORM_SRC) $(PKG_LIBS) $(LDLIBS)
+	    -fsanitize=fuzzer,address,undefined -Iengine -Iengine/include -Iplatform -Itools \
+	    $(PKG_CFLAGS) -o $@ $< $(ENGINE_SRC) $(PLATFORM_SRC) $(FUZZ_EXTRA) $(PKG_LIBS) $(LDLIBS)
+# the PNG target decodes into rasters through the tools' glue
+build/fuzz/fuzz_png: tools/png_raster.c
+build/fuzz/fuzz_png: FUZZ_EXTRA := tools/png_raster.c
 fuzz: bootstrap-quiet $(FUZZERS)
 	@sh tools/run_fuzz.sh $(FUZZ_SECONDS) $(FUZZERS)
 

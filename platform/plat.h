@@ -271,4 +271,32 @@ typedef const uint8_t *(*plat_png_row_fn)(void *user, int y);
 vf_status plat_png_encode(const plat_png_info *info, plat_png_row_fn row, void *user, uint8_t *out,
                           size_t cap, size_t *out_len, vf_err *e);
 
+/* ---- the null platform's controls (plat_null.c only) --------------------- */
+/* Defined only by plat_null.c: a suite linked with it (Makefile
+ * NULL_PLAT_TESTS) drives its clock and files with these. */
+
+#define PLAT_NULL_FILES 32 /* memory files at once */
+
+/* Sets the clock to now_ns; from then on every plat_now_ns() read returns
+ * the clock and advances it by tick_ns (0: it moves only when stepped). */
+void plat_null_clock(uint64_t now_ns, uint64_t tick_ns);
+
+/* Advances the clock by ns. */
+void plat_null_clock_step(uint64_t ns);
+
+/* Registers len bytes at data (not copied: they must outlive their use) as
+ * the file path, replacing any file of that name. VF_ERR_NOMEM when the
+ * table is full, VF_ERR_INVALID for a name of 256 bytes or more. */
+vf_status plat_null_file_add(const char *path, const void *data, size_t len);
+
+/* The bytes of memory file path (added, or written by plat_write_atomic),
+ * NULL when there is none. */
+const uint8_t *plat_null_file_get(const char *path, size_t *len);
+
+/* A descriptor of memory file path for plat_read_at; -1 when absent. */
+int plat_null_file_fd(const char *path);
+
+/* Drops every memory file, sets the clock to 0 (tick 0), disarms faults. */
+void plat_null_reset(void);
+
 #endif

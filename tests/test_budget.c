@@ -1,9 +1,17 @@
 /* Suite: budget — the controller holds a budget on a synthetic cost model,
- * restores quality with headroom, does not oscillate, counts every miss. */
+ * restores quality with headroom, does not oscillate, counts every miss;
+ * and the engine's frames follow it on the platform's clock alone.
+ *
+ * This suite is linked with the null platform (platform/plat_null.c,
+ * Makefile NULL_PLAT_TESTS): its clock is the one the test sets and steps,
+ * so no result here depends on the host's speed or load. */
 #include <check.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "budget.h"
+#include "fly_rig.h"
+#include "plat.h"
 #include "testutil.h"
 
 /* A frame's cost at a step: base ms scaled by the knobs (rays ~ res^2,
@@ -198,6 +206,93 @@ START_TEST(every_miss_counted)
 }
 END_TEST
 
+/* The pack of the engine tests, read through the null platform's files. */
+static vf_status null_read(void *user, uint64_t off, void *buf, size_t len)
+{
+    vf_err e;
+    return plat_read_at(*(const int *)user, off, buf, len, &e);
+}
+
+#define FW 96
+#define FH 64
+#define FRAMES 50
+#define PHASE_A 10 /* frames at the first budget */
+
+typedef struct flight_log {
+    double ms[FRAMES];
+    int step[FRAMES];
+    uint64_t missed;
+} flight_log;
+
+/* FRAMES streamed frames (inline loads, jobs inline) over the rig's pack
+ * with the null clock advancing tick_ns at every read: the first PHASE_A at
+ * budget_a ms, the rest at budget_b. */
+static void fly(uint64_t tick_ns, double budget_a, double budget_b, flight_log *log)
+{
+    static packer_mem m;
+    static pack_info pi;
+    if (!m.buf)
+        m = fly_rig_pack(256, 32, 0, &pi);
+    plat_null_reset();
+    ck_assert_int_eq(plat_null_file_add("mem/rig.vfp", m.buf, (size_t)m.size), VF_OK);
+    int fd = plat_null_file_fd("mem/rig.vfp");
+    ck_assert_int_ge(fd, 0);
+    plat_null_clock(1000000000ull, tick_ns);
+    void *mem;
+    vf_engine *e = fly_rig_engine(&mem, 32u << 20, 0, VF_QUALITY_FAST);
+    vf_pack_desc pd = {.read = null_read, .user = &fd, .loaders = 0, .max_width = FW,
+                       .max_height = FH, .resident = -1};
+    ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
+    static uint8_t px[FW * FH * 3];
+    vf_framebuffer fb = {px, FW, FH, FW * 3};
+    vf_frame_stats st;
+    for (int f = 0; f < FRAMES; f++) {
+        double eye[3] = {800 + 20.0 * f, 600, 450}, fwd[3] = {0.2, 1, -0.4}, up[3] = {0, 0, 1};
+        ck_assert_int_eq(vf_engine_set_camera(e, eye, fwd, up, 60, NULL), VF_OK);
+        ck_assert_int_eq(vf_engine_frame(e, &fb, f < PHASE_A ? budget_a : budget_b, &st),
+                         VF_OK);
+        log->ms[f] = st.ms;
+        log->step[f] = st.quality_step;
+    }
+    log->missed = st.frames_missed;
+    vf_engine_destroy(e);
+    free(mem);
+}
+
+/* On a clock that stands still, frames take no time: a budget of 1 us is
+ * met by every frame at full quality (on the host's clock every one of
+ * them would miss). On a clock that moves 2 ms at every read, frames take
+ * whole multiples of 2 ms: a 1 us budget is missed by every frame and
+ * sends the ladder down, a generous one then restores it (a step per 30
+ * good frames); two flights give the same times and steps to the bit. */
+START_TEST(engine_frames_follow_the_platform_clock)
+{
+    static flight_log still, a, b;
+    fly(0, 1e-3, 1e-3, &still);
+    for (int f = 0; f < FRAMES; f++) {
+        ck_assert_double_eq(still.ms[f], 0.0);
+        ck_assert_int_eq(still.step[f], 0);
+    }
+    ck_assert_uint_eq(still.missed, 0);
+    fly(2000000, 1e-3, 1e6, &a);
+    fly(2000000, 1e-3, 1e6, &b);
+    ck_assert_mem_eq(a.ms, b.ms, sizeof a.ms);
+    ck_assert_mem_eq(a.step, b.step, sizeof a.step);
+    ck_assert_uint_eq(a.missed, PHASE_A);
+    int deepest = 0;
+    for (int f = 0; f < FRAMES; f++) {
+        double q = a.ms[f] / 2.0;
+        ck_assert_msg(q >= 1 && q == (double)(long)q, "frame %d: %g ms", f, a.ms[f]);
+        if (f < PHASE_A && a.step[f] > deepest)
+            deepest = a.step[f];
+    }
+    ck_assert_msg(deepest >= BUDGET_STEPS / 2, "ladder reached step %d", deepest);
+    ck_assert_msg(a.step[FRAMES - 1] < deepest, "step %d after %d good frames (from %d)",
+                  a.step[FRAMES - 1], FRAMES - PHASE_A, deepest);
+    plat_null_reset();
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("budget");
@@ -212,6 +307,10 @@ int main(void)
     tcase_add_test(tc, every_miss_counted);
     tcase_add_test(tc, elastic_work_does_not_degrade);
     suite_add_tcase(s, tc);
+    TCase *te = tcase_create("engine");
+    tcase_set_timeout(te, 60);
+    tcase_add_test(te, engine_frames_follow_the_platform_clock);
+    suite_add_tcase(s, te);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);
     int failed = srunner_ntests_failed(r);
