@@ -170,16 +170,12 @@ static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int
     arena pa;
     arena_init(&pa, pmem, sizeof pmem, "path");
     size_t n;
-    plat_file pf;
     vf_err err;
     path p;
-    if (plat_file_map("assets/default.path", &pf, &err) != VF_OK ||
-        path_parse(&pa, (const char *)pf.data, pf.size, &p, &err) != VF_OK ||
-        path_resolve(&pa, &p, ti.width_m, ti.height_m, ti.hmax, &err) != VF_OK) {
+    if (test_default_path(&pa, ti.width_m, ti.height_m, ti.hmax, &p, &err) != VF_OK) {
         fprintf(stderr, "bench_fly: path: %s\n", err.msg);
         return 1;
     }
-    plat_file_unmap(&pf);
     (void)n;
     uint8_t *px = malloc((size_t)w * h * 3);
     double *t = malloc(sizeof(double) * (size_t)frames);
@@ -505,11 +501,6 @@ int main(void)
     }
     fclose(md);
     fclose(csv);
-    FILE *in = fopen("out/bench/fly.md", "r");
-    char line[1024];
-    while (in && fgets(line, sizeof line, in))
-        fputs(line, stdout);
-    if (in)
-        fclose(in);
+    test_print_file("out/bench/fly.md");
     return 0;
 }

@@ -177,15 +177,11 @@ int main(void)
         return 1;
     vf_terrain_info ti;
     vf_engine_terrain(bare.e, &ti);
-    plat_file pf;
     path p;
-    if (plat_file_map("assets/default.path", &pf, &e) != VF_OK ||
-        path_parse(&a, (const char *)pf.data, pf.size, &p, &e) != VF_OK ||
-        path_resolve(&a, &p, ti.width_m, ti.height_m, ti.hmax, &e) != VF_OK) {
+    if (test_default_path(&a, ti.width_m, ti.height_m, ti.hmax, &p, &e) != VF_OK) {
         fprintf(stderr, "bench_media: path: %s\n", e.msg);
         return 1;
     }
-    plat_file_unmap(&pf);
     /* reference poses: frames of the cloudy flight with clouds covering most pixels */
     int keep_at[8];
     for (int k = 0; k < nref; k++)
@@ -258,12 +254,7 @@ int main(void)
         fprintf(md, "| %d | %.2f | %.2f |\n", keep_at[k], pc[k], pb[k]);
     fclose(md);
     fclose(csv);
-    FILE *in = fopen("out/bench/media.md", "r");
-    char line[512];
-    while (in && fgets(line, sizeof line, in))
-        fputs(line, stdout);
-    if (in)
-        fclose(in);
+    test_print_file("out/bench/media.md");
     close_flight(&bare);
     close_flight(&foggy);
     close_flight(&cloudy);

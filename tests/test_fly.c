@@ -88,12 +88,8 @@ START_TEST(y4m_dump_decodes)
     for (int f = 0; f < 5; f++) {
         const uint8_t *fr = d + hdr + (size_t)f * frame;
         ck_assert_int_eq(memcmp(fr, "FRAME\n", 6), 0);
-        double sum = 0, sum2 = 0;
-        for (int i = 0; i < 96 * 54; i++) {
-            sum += fr[6 + i];
-            sum2 += (double)fr[6 + i] * fr[6 + i];
-        }
-        double mean = sum / (96 * 54), var = sum2 / (96 * 54) - mean * mean;
+        double mean, var;
+        test_luma_stats(fr + 6, 96 * 54, &mean, &var);
         ck_assert_msg(mean > 40 && mean < 235, "frame %d luma mean %g", f, mean);
         ck_assert_msg(var > 20, "frame %d is flat (variance %g)", f, var);
     }

@@ -60,12 +60,8 @@ static void check_y4m(const uint8_t *d, size_t n, int frames)
     for (int f = 0; f < frames; f++) {
         const uint8_t *fr = d + hdr + (size_t)f * rec;
         ck_assert_int_eq(memcmp(fr, "FRAME\n", 6), 0);
-        double sum = 0, sum2 = 0;
-        for (int i = 0; i < 160 * 90; i++) {
-            sum += fr[6 + i];
-            sum2 += (double)fr[6 + i] * fr[6 + i];
-        }
-        double mean = sum / (160 * 90), var = sum2 / (160 * 90) - mean * mean;
+        double mean, var;
+        test_luma_stats(fr + 6, 160 * 90, &mean, &var);
         ck_assert_msg(mean > 30 && mean < 235 && var > 20, "frame %d: mean %g var %g", f, mean,
                       var);
     }
@@ -219,11 +215,4 @@ static Suite *suite(void)
     return s;
 }
 
-int main(void)
-{
-    SRunner *sr = srunner_create(suite());
-    srunner_run_all(sr, CK_NORMAL);
-    int failed = srunner_ntests_failed(sr);
-    srunner_free(sr);
-    return failed ? 1 : 0;
-}
+int main(void) { return test_run_suite(suite()); }

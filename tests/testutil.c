@@ -1,6 +1,7 @@
 /* testutil — allocation counter (link-time wrap) and fixture helpers. */
 #include "testutil.h"
 
+#include <check.h>
 #include <dirent.h>
 #include <math.h>
 #include <stdatomic.h>
@@ -9,6 +10,7 @@
 #include <string.h>
 #include <unistd.h>
 
+#include "path.h"
 #include "plat.h"
 
 static _Atomic uint64_t alloc_count;
@@ -105,9 +107,9 @@ const char *test_data_path(const char *rel)
     return buf;
 }
 
-uint8_t *test_read_file(const char *path, size_t *len)
+uint8_t *test_read_file(const char *fname, size_t *len)
 {
-    FILE *f = fopen(path, "rb");
+    FILE *f = fopen(fname, "rb");
     if (!f)
         return NULL;
     fseek(f, 0, SEEK_END);
@@ -241,9 +243,9 @@ int test_same_file(const char *a, const char *b)
     return same;
 }
 
-int test_write_hills_pgm(const char *path, double ripple)
+int test_write_hills_pgm(const char *fname, double ripple)
 {
-    FILE *f = fopen(path, "wb");
+    FILE *f = fopen(fname, "wb");
     if (!f)
         return -1;
     fprintf(f, "P5\n256 256\n65535\n");
@@ -257,10 +259,10 @@ int test_write_hills_pgm(const char *path, double ripple)
     return fclose(f) ? -1 : 0;
 }
 
-int test_corrupt_fine_levels(const char *path)
+int test_corrupt_fine_levels(const char *fname)
 {
     size_t n;
-    uint8_t *d = test_read_file(path, &n);
+    uint8_t *d = test_read_file(fname, &n);
     if (!d)
         return -1;
     pack_info pi;
@@ -272,7 +274,7 @@ int test_corrupt_fine_levels(const char *path)
     uint64_t end = pi.data_offset + (uint64_t)pi.first[pi.levels - 1] * pi.record_bytes;
     for (uint64_t o = pi.data_offset; o < end; o += 7)
         d[o] ^= 0x5a;
-    FILE *f = fopen(path, "wb");
+    FILE *f = fopen(fname, "wb");
     int bad = !f || fwrite(d, 1, n, f) != n;
     if (f && fclose(f))
         bad = 1;
@@ -327,4 +329,48 @@ double test_load_avg(void)
         fclose(f);
     }
     return l;
+}
+
+vf_status test_default_path(arena *a, double width_m, double height_m, double hmax,
+                            struct path *p, vf_err *e)
+{
+    plat_file pf;
+    vf_status s = plat_file_map("assets/default.path", &pf, e);
+    if (s != VF_OK)
+        return s;
+    s = path_parse(a, (const char *)pf.data, pf.size, p, e);
+    if (s == VF_OK)
+        s = path_resolve(a, p, width_m, height_m, hmax, e);
+    plat_file_unmap(&pf);
+    return s;
+}
+
+int test_run_suite(struct Suite *s)
+{
+    SRunner *sr = srunner_create(s);
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed ? 1 : 0;
+}
+
+void test_print_file(const char *fname)
+{
+    FILE *in = fopen(fname, "r");
+    char line[1024];
+    while (in && fgets(line, sizeof line, in))
+        fputs(line, stdout);
+    if (in)
+        fclose(in);
+}
+
+void test_luma_stats(const uint8_t *y, size_t n, double *mean, double *var)
+{
+    double sum = 0, sum2 = 0;
+    for (size_t i = 0; i < n; i++) {
+        sum += y[i];
+        sum2 += (double)y[i] * y[i];
+    }
+    *mean = sum / (double)n;
+    *var = sum2 / (double)n - *mean * *mean;
 }

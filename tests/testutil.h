@@ -12,6 +12,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "arena.h"
 #include "pack.h"
 
 /* Heap allocations (malloc + calloc + realloc) since the process started. */
@@ -85,5 +86,25 @@ double test_median(double *v, int n);
 /* The 1-minute load average (/proc/loadavg), or -1. Benchmarks print it:
  * the machine is shared, and their figures are read with it. */
 double test_load_avg(void);
+
+/* The bundled flight, assets/default.path (from the working directory: the
+ * benchmarks run from the checkout), parsed and resolved over a terrain of
+ * width_m x height_m up to hmax metres; memory from a. */
+struct path; /* path.h's (not included here: its typedef would shadow names) */
+vf_status test_default_path(arena *a, double width_m, double height_m, double hmax,
+                            struct path *p, vf_err *e);
+
+/* The mean and variance of the n luma bytes of a Y4M frame (its Y plane,
+ * after "FRAME\n"). */
+void test_luma_stats(const uint8_t *y, size_t n, double *mean, double *var);
+
+/* Copies a text file (a benchmark's Markdown table) to stdout; nothing
+ * when it cannot be read. */
+void test_print_file(const char *fname);
+
+/* Runs a Check suite (CK_NORMAL) and frees it: 0 when every test passed,
+ * else 1 (a suite's exit status). */
+struct Suite;
+int test_run_suite(struct Suite *s);
 
 #endif

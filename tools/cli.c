@@ -131,39 +131,6 @@ int cli_parse_tile(const char *cmd, const char *s, unsigned *out)
     return 0;
 }
 
-int cli_flight_opt(const char *cmd, const char *usage, const char *a, const char *v,
-                   const cli_flight_opts *o)
-{
-    char *end = NULL;
-    if (!strcmp(a, "--fps")) {
-        *o->fps = strtod(v, &end);
-        if (*end || !(*o->fps >= 1 && *o->fps <= 1000))
-            return cli_usage_error(usage, "%s: --fps expects 1..1000, got '%s'", cmd, v);
-    } else if (!strcmp(a, "--arena-mb")) {
-        *o->arena_mb = (int)strtol(v, &end, 10);
-        if (*end || *o->arena_mb < 8 || *o->arena_mb > 1 << 20)
-            return cli_usage_error(usage, "%s: --arena-mb expects 8 or more, got '%s'", cmd, v);
-    } else if (!strcmp(a, "--tile")) {
-        unsigned t;
-        if (cli_parse_tile(cmd, v, &t)) {
-            fprintf(stderr, "%s\n", usage); /* after its "vfly: ..." line */
-            return 2;
-        }
-        *o->tile = (int)t;
-    } else if (!strcmp(a, "--fov")) {
-        *o->fov = strtod(v, &end);
-        if (*end || !(*o->fov >= 1 && *o->fov <= 170))
-            return cli_usage_error(usage, "%s: --fov expects degrees in 1..170, got '%s'", cmd, v);
-    } else if (!strcmp(a, "--path")) {
-        *o->path = v;
-    } else if (!strcmp(a, "--color")) {
-        *o->color = v;
-    } else {
-        return 1;
-    }
-    return 0;
-}
-
 /* The last tool arena started and not released (its name, a static
  * string) and what it planned, for cli_fail's note. */
 static const struct arena *tool_cur;

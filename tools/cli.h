@@ -77,20 +77,6 @@ int cli_raw_opt(const char *cmd, const char *usage, const char *opt, const char 
  * "vfly: CMD: --tile expects ..." and returns 2 (a usage error). */
 int cli_parse_tile(const char *cmd, const char *s, unsigned *out);
 
-/* The options `vfly fly` and `vfly movie` share, checked alike with the
- * same messages ("vfly: CMD: --fps expects ..."): --fps, --arena-mb,
- * --tile, --fov, --path, --color. Each field points at the command's own
- * variable. cli_flight_opt parses option a with its value v: 0 when a is
- * one of them, 2 after a usage error (printed, then usage), 1 when a is
- * none of them (nothing is touched). */
-typedef struct cli_flight_opts {
-    double *fps, *fov;
-    int *arena_mb, *tile;
-    const char **path, **color;
-} cli_flight_opts;
-int cli_flight_opt(const char *cmd, const char *usage, const char *a, const char *v,
-                   const cli_flight_opts *o);
-
 /* Parses "WxH" (both in [1, max]); returns 0 on success. */
 int cli_parse_size(const char *s, int max, int *w, int *h);
 

@@ -25,6 +25,7 @@
 #include "alloc_count.h"
 #include "arena.h"
 #include "cli.h"
+#include "flight_args.h"
 #include "fly_media.h"
 #include "georef.h"
 #include "load.h"
@@ -136,8 +137,9 @@ static int parse(int argc, char **argv, opts *o)
     o->tile = 64;
     o->quality = VF_QUALITY_BALANCED;
     o->dump_kind = -1;
-    const cli_flight_opts fl = {.fps = &o->fps, .fov = &o->fov, .arena_mb = &o->arena_mb,
-                                .tile = &o->tile, .path = &o->path, .color = &o->color};
+    const flight_opts fl = {.input = &o->input, .fps = &o->fps, .fov = &o->fov,
+                                .arena_mb = &o->arena_mb, .tile = &o->tile, .path = &o->path,
+                                .color = &o->color};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(a, "--window")) {
@@ -148,22 +150,13 @@ static int parse(int argc, char **argv, opts *o)
             o->vsync = 1;
             continue;
         }
-        if (a[0] != '-') {
-            if (o->input)
-                return cli_usage_error(USAGE, "fly: more than one INPUT ('%s')", a);
-            o->input = a;
-            continue;
-        }
-        if (!v)
-            return cli_usage_error(USAGE, "fly: %s needs a value", a);
-        i++;
-        char *end = NULL;
-        int fr = cli_flight_opt("fly", USAGE, a, v, &fl);
+        int fr = flight_arg("fly", USAGE, argc, argv, &i, &fl);
         if (fr != 1) {
             if (fr)
                 return fr;
             continue;
         }
+        char *end = NULL;
         if (!strcmp(a, "--size")) {
             if (cli_parse_size(v, 8192, &o->w, &o->h))
                 return cli_usage_error(USAGE, "fly: --size expects WxH, each 1..8192, got '%s'", v);
@@ -351,18 +344,9 @@ int cmd_fly(int argc, char **argv)
     vf_engine_terrain(eng, &ti);
     /* the camera path */
     const char *path_name = o.path ? o.path : cli_bundled(DEFAULT_PATH, def_path);
-    plat_file pf;
     path cp;
-    if (plat_file_map(path_name, &pf, &e) != VF_OK) {
-        rc = cli_fail_err(&e);
-        goto done;
-    }
-    s = path_parse(&ta, (const char *)pf.data, pf.size, &cp, &e);
-    plat_file_unmap(&pf);
-    if (s == VF_OK)
-        s = path_resolve(&ta, &cp, ti.width_m, ti.height_m, ti.hmax, &e);
-    if (s != VF_OK) {
-        rc = cli_fail("%s: %s", path_name, e.msg);
+    if (flight_path_load(path_name, &ta, ti.width_m, ti.height_m, ti.hmax, &cp)) {
+        rc = 1;
         goto done;
     }
     int frames = o.frames;

@@ -25,6 +25,7 @@
 
 #include "arena.h"
 #include "cli.h"
+#include "flight_args.h"
 #include "load.h"
 #include "mpi_job.h"
 #include "packer.h"
@@ -74,26 +75,18 @@ static int parse(int argc, char **argv, mopts *o)
     o->fov = 60;
     o->tile = 64;
     o->quality = VF_QUALITY_HIGH;
-    const cli_flight_opts fl = {.fps = &o->fps, .fov = &o->fov, .arena_mb = &o->arena_mb,
-                                .tile = &o->tile, .path = &o->path, .color = &o->color};
+    const flight_opts fl = {.input = &o->input, .fps = &o->fps, .fov = &o->fov,
+                                .arena_mb = &o->arena_mb, .tile = &o->tile, .path = &o->path,
+                                .color = &o->color};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (a[0] != '-') {
-            if (o->input)
-                return cli_usage_error(USAGE, "movie: more than one INPUT ('%s')", a);
-            o->input = a;
-            continue;
-        }
-        if (!v)
-            return cli_usage_error(USAGE, "movie: %s needs a value", a);
-        i++;
-        char *end = NULL;
-        int fr = cli_flight_opt("movie", USAGE, a, v, &fl);
+        int fr = flight_arg("movie", USAGE, argc, argv, &i, &fl);
         if (fr != 1) {
             if (fr)
                 return fr;
             continue;
         }
+        char *end = NULL;
         if (!strcmp(a, "--size")) {
             if (cli_parse_size(v, 8192, &o->w, &o->h))
                 return cli_usage_error(USAGE, "movie: --size expects WxH (1..8192), got '%s'", v);
@@ -245,18 +238,9 @@ int cmd_movie(int argc, char **argv)
     }
     vf_terrain_info ti;
     vf_engine_terrain(eng, &ti);
-    plat_file pf;
     path cp;
-    if (plat_file_map(path_name, &pf, &e) != VF_OK) {
-        rc = cli_fail_err(&e);
-        goto done;
-    }
-    s = path_parse(&ta, (const char *)pf.data, pf.size, &cp, &e);
-    plat_file_unmap(&pf);
-    if (s == VF_OK)
-        s = path_resolve(&ta, &cp, ti.width_m, ti.height_m, ti.hmax, &e);
-    if (s != VF_OK) {
-        rc = cli_fail("%s: %s", path_name, e.msg);
+    if (flight_path_load(path_name, &ta, ti.width_m, ti.height_m, ti.hmax, &cp)) {
+        rc = 1;
         goto done;
     }
     long frames = o.frames;
