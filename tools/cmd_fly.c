@@ -25,6 +25,7 @@
 #include "alloc_count.h"
 #include "arena.h"
 #include "cli.h"
+#include "flight_args.h"
 #include "fly_media.h"
 #include "georef.h"
 #include "load.h"
@@ -136,6 +137,9 @@ static int parse(int argc, char **argv, opts *o)
     o->tile = 64;
     o->quality = VF_QUALITY_BALANCED;
     o->dump_kind = -1;
+    const flight_opts fl = {.input = &o->input, .fps = &o->fps, .fov = &o->fov,
+                                .arena_mb = &o->arena_mb, .tile = &o->tile, .path = &o->path,
+                                .color = &o->color};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(a, "--window")) {
@@ -146,23 +150,16 @@ static int parse(int argc, char **argv, opts *o)
             o->vsync = 1;
             continue;
         }
-        if (a[0] != '-') {
-            if (o->input)
-                return cli_usage_error(USAGE, "fly: more than one INPUT ('%s')", a);
-            o->input = a;
+        int fr = flight_arg("fly", USAGE, argc, argv, &i, &fl);
+        if (fr != 1) {
+            if (fr)
+                return fr;
             continue;
         }
-        if (!v)
-            return cli_usage_error(USAGE, "fly: %s needs a value", a);
-        i++;
         char *end = NULL;
         if (!strcmp(a, "--size")) {
             if (cli_parse_size(v, 8192, &o->w, &o->h))
                 return cli_usage_error(USAGE, "fly: --size expects WxH, each 1..8192, got '%s'", v);
-        } else if (!strcmp(a, "--fps")) {
-            o->fps = strtod(v, &end);
-            if (*end || !(o->fps >= 1 && o->fps <= 1000))
-                return cli_usage_error(USAGE, "fly: --fps expects 1..1000, got '%s'", v);
         } else if (!strcmp(a, "--budget-ms")) {
             o->budget_ms = strtod(v, &end);
             if (*end || !(o->budget_ms > 0 && o->budget_ms < 1e6))
@@ -173,10 +170,6 @@ static int parse(int argc, char **argv, opts *o)
             if (*end || o->frames < 1)
                 return cli_usage_error(USAGE, "fly: --frames expects a positive count, got '%s'",
                                        v);
-        } else if (!strcmp(a, "--arena-mb")) {
-            o->arena_mb = (int)strtol(v, &end, 10);
-            if (*end || o->arena_mb < 8 || o->arena_mb > 1 << 20)
-                return cli_usage_error(USAGE, "fly: --arena-mb expects 8 or more, got '%s'", v);
         } else if (!strcmp(a, "--loaders")) {
             o->loaders = (int)strtol(v, &end, 10);
             if (*end || o->loaders < 0 || o->loaders > 16)
@@ -199,17 +192,6 @@ static int parse(int argc, char **argv, opts *o)
         } else if (!strcmp(a, "--pin")) {
             if (two_way(v, "on", 1, "off", 0, &o->pin))
                 return cli_usage_error(USAGE, "fly: --pin expects on|off, got '%s'", v);
-        } else if (!strcmp(a, "--tile")) {
-            unsigned t;
-            if (cli_parse_tile("fly", v, &t)) {
-                fputs(USAGE "\n", stderr); /* after its "vfly: ..." line */
-                return 2;
-            }
-            o->tile = (int)t;
-        } else if (!strcmp(a, "--fov")) {
-            o->fov = strtod(v, &end);
-            if (*end || !(o->fov >= 1 && o->fov <= 170))
-                return cli_usage_error(USAGE, "fly: --fov expects degrees in 1..170, got '%s'", v);
         } else if (!strcmp(a, "--threads")) {
             if (cli_threads_opt("fly", USAGE, v, &o->threads))
                 return 2;
@@ -217,10 +199,6 @@ static int parse(int argc, char **argv, opts *o)
             if (render_quality_parse(v, &o->quality))
                 return cli_usage_error(USAGE,
                                        "fly: --quality expects fast|balanced|high|reference");
-        } else if (!strcmp(a, "--path")) {
-            o->path = v;
-        } else if (!strcmp(a, "--color")) {
-            o->color = v;
         } else if (!strcmp(a, "--dump")) {
             o->dump = v;
         } else if (!strcmp(a, "--format")) {
@@ -366,18 +344,9 @@ int cmd_fly(int argc, char **argv)
     vf_engine_terrain(eng, &ti);
     /* the camera path */
     const char *path_name = o.path ? o.path : cli_bundled(DEFAULT_PATH, def_path);
-    plat_file pf;
     path cp;
-    if (plat_file_map(path_name, &pf, &e) != VF_OK) {
-        rc = cli_fail_err(&e);
-        goto done;
-    }
-    s = path_parse(&ta, (const char *)pf.data, pf.size, &cp, &e);
-    plat_file_unmap(&pf);
-    if (s == VF_OK)
-        s = path_resolve(&ta, &cp, ti.width_m, ti.height_m, ti.hmax, &e);
-    if (s != VF_OK) {
-        rc = cli_fail("%s: %s", path_name, e.msg);
+    if (flight_path_load(path_name, &ta, ti.width_m, ti.height_m, ti.hmax, &cp)) {
+        rc = 1;
         goto done;
     }
     int frames = o.frames;
