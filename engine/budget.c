@@ -6,6 +6,7 @@
  * and the LOD bias follow. The last steps trade resolution only. */
 #include "budget.h"
 
+#include <math.h>
 #include <string.h>
 
 static const budget_knobs ladder[BUDGET_STEPS] = {
@@ -126,4 +127,18 @@ int budget_update_split(budget *b, double ms, double total_ms)
         b->restored_at = (int)b->frames;
     }
     return b->step;
+}
+
+/* The sweep ladder (budget.h): the line spacing and the refinement
+ * tolerance go first, at full resolution, where no upscale is paid. */
+const sweep_step sweep_ladder[BUDGET_STEPS] = {
+    {1.00f, 1.0f, 0},  {1.00f, 1.5f, 0},  {1.00f, 2.0f, 0},  {1.00f, 2.5f, 12}, {0.85f, 2.0f, 12},
+    {0.75f, 2.0f, 12}, {0.65f, 2.0f, 12}, {0.50f, 2.0f, 16}, {0.33f, 2.0f, 16}, {0.20f, 2.0f, 16},
+};
+
+void sweep_cost(float cost[BUDGET_STEPS])
+{
+    for (int s = 0; s < BUDGET_STEPS; s++)
+        cost[s] = sweep_ladder[s].res_scale * sweep_ladder[s].res_scale *
+                  powf(sweep_ladder[s].spacing, -0.7f);
 }

@@ -82,4 +82,21 @@ budget_knobs budget_knobs_at(int step);
  * res_scale^2 of budget_knobs_at. */
 double budget_step_cost(const budget *b, int step);
 
+/* The budget ladder of swept frames (resident mode and streamed tiles with
+ * their own sweep grids; frame.c): the sweep's line spacing (times the
+ * preset's) and refinement tolerance (at least) first, at full resolution,
+ * then resolution as on the ladder above. Its cost model (sweep_cost, the
+ * controller's jumps and the cold-start calibration): res^2 x
+ * spacing^-0.7, fitted to 2 px lines costing 0.61 of 1 px on the bench
+ * terrain (callgrind instructions per 1280x720 frame, every line walked);
+ * the tolerance's saving is left out (conservative). */
+typedef struct sweep_step {
+    float res_scale, spacing;
+    int tol;
+} sweep_step;
+extern const sweep_step sweep_ladder[BUDGET_STEPS];
+
+/* The sweep ladder's relative costs (for budget.cost). */
+void sweep_cost(float cost[BUDGET_STEPS]);
+
 #endif

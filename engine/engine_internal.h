@@ -23,13 +23,6 @@ struct vf_engine {
 /* frame.c: stops the loaders of a loaded pack (called by vf_engine_destroy). */
 void frame_shutdown(vf_engine *e);
 
-/* frame.c: bilinear upscale of the lw x lh RGB8 image lo (rows lw * 3 bytes)
- * into fb (pixel centres aligned, edges clamped; per channel the exact
- * (sum of the four taps x 8-bit weights + 2^15) >> 16), on p (NULL: inline).
- * xmap holds fb->width entries, hrows pool_width(p) * 2 * fb->width * 3. */
-void frame_upscale(const uint8_t *lo, int lw, int lh, const vf_framebuffer *fb, uint32_t *xmap,
-                   uint16_t *hrows, pool *p);
-
 /* frame.c, for tests: the resident level's scene (NULL when not resident)
  * and the camera set last (cam may be NULL). */
 struct scene;

@@ -12,14 +12,16 @@
  * load chunks in the frame's slack (loaders = 0, run_slices) -> budget
  * update. vf_engine_frame_complete (offline movies) plans until every wanted
  * tile is resident, waiting for the loads between plans, and renders at
- * ladder step 0 (plan_complete).
+ * ladder step 0 (plan_complete). The upscale is upscale.c, the swept
+ * frames' ladder budget.c (sweep_ladder), resident mode's setup and
+ * calibration resident.c.
  *
  * Resident mode (vf_pack_desc.resident, default auto): when the pack's
  * finest level fits the ring next to the pinned top level and is at most
  * VF_RESIDENT_MAX_POSTS posts, load_pack also loads every level-0 tile
  * (blocking, like the top level), pins them for the engine's life,
  * assembles one static scene of them and builds their line-sweep grid
- * (render_sweep_build) once from the engine arena; every frame then
+ * (resident_setup) once from the engine arena; every frame then
  * renders that scene with render_opts.sweep (no planning, no loads; the
  * budget's resolution scale still applies). Anything that refuses (ring
  * too small, a tile that fails to load, the sweep's VF_ERR_UNSUPPORTED,
@@ -28,9 +30,6 @@
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
-#if defined(__SSE2__)
-#include <emmintrin.h>
-#endif
 
 #include "budget.h"
 #include "camera.h"
@@ -39,7 +38,9 @@
 #include "plat.h"
 #include "render.h"
 #include "render_sweep.h"
+#include "resident.h"
 #include "stream.h"
+#include "upscale.h"
 #include "media.h"
 
 typedef struct fly_state {
@@ -79,16 +80,6 @@ typedef struct fly_state {
     float media_costs[BUDGET_STEPS]; /* bud.cost while media are live */
     double media_ms_full, terrain_ms_full; /* smoothed, scaled to step 0 */
 } fly_state;
-
-/* Arena bytes set aside (before the ring is sized) for resident mode
- * besides the renderer's sweep buffer: the sweep grid per level-0 post
- * (render_sweep.c: heights, lit colours, the max-mip and the build's
- * scratch on a lattice of RENDER_SWEEP_SUB^2 points a post, ~14 bytes a
- * point: 56 a post at SUB 2; 128 leaves room), and per tile its scene
- * instance, map view and pin. A grid that still does not fit is
- * VF_ERR_NOMEM at the build: the streamed path then runs. */
-#define RESIDENT_BYTES_PER_POST 128
-#define RESIDENT_BYTES_PER_TILE 1024
 
 /* Inline loads (loaders = 0) use the frame's slack: chunks run after the
  * frame while the frame + the next chunk's expected cost stays under
@@ -171,111 +162,11 @@ static uint32_t ring_slots(const fly_state *f, const vf_pack_desc *d, stream_des
     return slots;
 }
 
-/* Resident mode's calibration (at load): one untimed frame touches the
- * sweep's sample buffer (its first-touch page faults would land in the
- * first frame), then CALIB_VIEWS frames at max_w x max_h from the middle of
- * each terrain edge, above the highest point by 3 % of the longer side,
- * looking across and 14 degrees down (the bundled path's attitude); the
- * slowest sets calib_ms. The first frame starts at the finest ladder step
- * predicted (the sweep ladder's cost model, sweep_cost) to fit
- * CALIB_TARGET x its budget, instead of missing its way down from step 0. */
-#define CALIB_VIEWS 4
-#define CALIB_TARGET 0.7
-
-static void resident_calibrate(fly_state *f, pool *p)
-{
-    const pack_info *pi = &f->pi;
-    double wm = pi->width * pi->spacing_x, hm = pi->height * pi->spacing_y;
-    double z = pi->hmax + 0.03 * (wm > hm ? wm : hm), dz = -tan(14 * M_PI / 180);
-    render_opts o;
-    render_opts_preset(&o, f->quality);
-    o.coherent = f->rhf;
-    o.sweep = f->rsweep;
-    double worst = 0;
-    for (int v = -1; v < CALIB_VIEWS; v++) {
-        int k = v < 0 ? 0 : v;
-        double ex = k == 0 ? 0.5 : k == 1 ? 0.98 : k == 2 ? 0.5 : 0.02;
-        double ey = k == 0 ? 0.02 : k == 1 ? 0.5 : k == 2 ? 0.98 : 0.5;
-        double eye[3] = {ex * wm, ey * hm, z};
-        double look[3] = {eye[0] + (0.5 - ex), eye[1] + (0.5 - ey), z + dz * 0.5};
-        double up[3] = {0, 0, 1};
-        camera c;
-        vf_err ce;
-        if (camera_look_at(&c, eye, look, up, 60, &ce) != VF_OK)
-            continue;
-        render_stats rs;
-        uint64_t t0 = plat_now_ns();
-        if (render_frame(f->rc, p, &f->rscene, &c, &o, f->low, f->max_w, f->max_h,
-                         (size_t)f->max_w * 3, &rs, &ce) != VF_OK)
-            continue;
-        double ms = (double)(plat_now_ns() - t0) / 1e6;
-        if (v >= 0 && ms > worst)
-            worst = ms;
-    }
-    f->calib_ms = worst;
-}
-
-/* The budget ladder of swept (resident) frames: the sweep's line spacing
- * (times the preset's) and refinement tolerance (at least) first, at full
- * resolution, then resolution as on budget.h's ladder. Its cost model
- * (sweep_cost, the controller's jumps and the cold-start calibration):
- * res^2 x spacing^-0.7, fitted to 2 px lines costing 0.61 of 1 px on the
- * bench terrain (callgrind instructions per 1280x720 frame, every line
- * walked); the tolerance's saving is left out (conservative). */
-typedef struct sweep_step {
-    float res_scale, spacing;
-    int tol;
-} sweep_step;
-static const sweep_step sweep_ladder[BUDGET_STEPS] = {
-    {1.00f, 1.0f, 0},  {1.00f, 1.5f, 0},  {1.00f, 2.0f, 0},  {1.00f, 2.5f, 12}, {0.85f, 2.0f, 12},
-    {0.75f, 2.0f, 12}, {0.65f, 2.0f, 12}, {0.50f, 2.0f, 16}, {0.33f, 2.0f, 16}, {0.20f, 2.0f, 16},
-};
-
-static void sweep_cost(float cost[BUDGET_STEPS])
-{
-    for (int s = 0; s < BUDGET_STEPS; s++)
-        cost[s] = sweep_ladder[s].res_scale * sweep_ladder[s].res_scale *
-                  powf(sweep_ladder[s].spacing, -0.7f);
-}
-
 /* The finest step predicted to render a w x h frame in CALIB_TARGET x
- * budget_ms from the calibration (0 without one). */
+ * budget_ms from the calibration (resident.c; 0 without one). */
 static int calibrated_step(const fly_state *f, int w, int h, double budget_ms)
 {
-    if (!(f->calib_ms > 0))
-        return 0;
-    double full = f->calib_ms * ((double)w * h) / ((double)f->max_w * f->max_h);
-    int s = 0;
-    while (s < BUDGET_STEPS - 1 && full * budget_step_cost(&f->bud, s) > CALIB_TARGET * budget_ms)
-        s++;
-    return s;
-}
-
-/* Resident mode: pins the finest level, builds its sweep grid. On any
- * refusal the arena is rewound, nothing stays pinned and f->why says why:
- * the streamed path renders the frames. */
-static void resident_setup(fly_state *f, arena *a)
-{
-    arena_mark m = arena_get_mark(a);
-    vf_err re;
-    err_clear(&re);
-    render_hf *hf = NULL;
-    vf_status s = stream_pin_level(f->st, a, 0, &f->rscene, &hf, &re);
-    if (s == VF_OK && !hf)
-        s = err_set(&re, VF_ERR_UNSUPPORTED, "no surface maps");
-    if (s == VF_OK)
-        s = render_sweep_build(a, &f->rscene, hf, &f->rsweep, &re);
-    if (s == VF_OK) {
-        f->rhf = hf;
-        f->resident = 1;
-        f->why[0] = 0;
-        return;
-    }
-    stream_unpin_level(f->st);
-    arena_rewind(a, m);
-    memset(&f->rscene, 0, sizeof f->rscene);
-    f->rsweep = NULL;
-    snprintf(f->why, sizeof f->why, "%s: %.120s", vf_status_str(s), re.msg);
+    return resident_step(f->calib_ms, &f->bud, w, h, f->max_w, f->max_h, budget_ms);
 }
 
 vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
@@ -412,9 +303,10 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         goto fail;
     }
     if (cand)
-        resident_setup(f, a);
+        f->resident = resident_setup(f->st, a, &f->rscene, &f->rhf, &f->rsweep, f->why);
     if (f->resident)
-        resident_calibrate(f, e->pool);
+        f->calib_ms = resident_calibrate(&f->pi, f->quality, f->rc, e->pool, &f->rscene, f->rhf,
+                                         f->rsweep, f->low, f->max_w, f->max_h);
     budget_init(&f->bud, 1000.0 / 60);
     if (f->resident || f->sweep_tiles) { /* swept frames walk the sweep's own ladder */
         sweep_cost(f->sweep_costs);
@@ -476,124 +368,6 @@ vf_status vf_engine_set_camera(vf_engine *e, const double eye[3], const double f
     for (int i = 0; i < 3; i++)
         e->fly->vel[i] = vel && isfinite(vel[i]) ? vel[i] : 0;
     return VF_OK;
-}
-
-/* Bilinear upscale of a lw x lh image into the frame buffer (pixel centres
- * aligned, edges clamped), on the pool in bands of rows. A source column
- * map (f->xmap, carved at load: byte offset << 8 | 8-bit weight of the next
- * column) is filled once per frame; a band expands each source row it needs
- * once, across (h = a (256 - wx) + b wx, exact in 16 bits, two rows kept per
- * worker), then each output row is the rounded vertical blend
- * (h0 (256 - wy) + h1 wy + 2^15) >> 16 of its two rows. Each output byte
- * depends only on the source image, so the result does not depend on the
- * thread count. */
-#define UPSCALE_BANDS 32
-typedef struct upscale_job {
-    const uint8_t *lo;
-    int lw, lh;
-    const vf_framebuffer *fb;
-    const uint32_t *xmap;
-    uint16_t *hrows;
-} upscale_job;
-
-/* Source sample and 8-bit weight of the next one for output coordinate o of
- * n, from a source of m: centre (o + 0.5) m / n - 0.5, clamped. */
-static inline void up_coord(int o, int n, int m, int *s0, uint32_t *w)
-{
-    int64_t q = ((2 * (int64_t)o + 1) * m * 256) / (2 * (int64_t)n) - 128; /* 1/256 units */
-    if (q < 0)
-        q = 0;
-    int i = (int)(q >> 8);
-    *w = (uint32_t)(q & 255);
-    if (i >= m - 1) {
-        i = m - 1;
-        *w = 0;
-    }
-    *s0 = i;
-}
-
-/* Source row sy expanded across to the output width. */
-static void up_across(const upscale_job *u, int sy, uint16_t *h)
-{
-    const uint8_t *src = u->lo + (size_t)sy * (size_t)u->lw * 3;
-    for (int x = 0; x < u->fb->width; x++, h += 3) {
-        uint32_t m = u->xmap[x], wx = m & 255u, nx = wx ? 3u : 0u;
-        const uint8_t *a = src + (m >> 8);
-        for (int c = 0; c < 3; c++)
-            h[c] = (uint16_t)(a[c] * (256u - wx) + a[c + nx] * wx);
-    }
-}
-
-static void upscale_band(void *ctx, uint32_t band, uint32_t worker)
-{
-    const upscale_job *u = ctx;
-    const vf_framebuffer *fb = u->fb;
-    const size_t n = (size_t)fb->width * 3;
-    uint16_t *buf[2] = {u->hrows + (size_t)worker * 2 * n, u->hrows + ((size_t)worker * 2 + 1) * n};
-    int tag[2] = {-1, -1}; /* the source row each buffer holds */
-    int y0 = (int)((int64_t)fb->height * band / UPSCALE_BANDS);
-    int y1 = (int)((int64_t)fb->height * (band + 1) / UPSCALE_BANDS);
-    for (int y = y0; y < y1; y++) {
-        int sy;
-        uint32_t wy;
-        up_coord(y, fb->height, u->lh, &sy, &wy);
-        int s1 = wy ? sy + 1 : sy;
-        int i0 = tag[0] == sy ? 0 : (tag[1] == sy ? 1 : -1);
-        if (i0 < 0) {
-            i0 = tag[0] == s1 ? 1 : 0;
-            up_across(u, sy, buf[i0]);
-            tag[i0] = sy;
-        }
-        int i1 = s1 == sy ? i0 : (tag[0] == s1 ? 0 : (tag[1] == s1 ? 1 : -1));
-        if (i1 < 0) {
-            i1 = 1 - i0;
-            up_across(u, s1, buf[i1]);
-            tag[i1] = s1;
-        }
-        const uint16_t *h0 = buf[i0], *h1 = buf[i1];
-        uint8_t *dst = fb->rgb + (size_t)y * fb->stride;
-        size_t i = 0;
-#if defined(__SSE2__)
-        const __m128i w0 = _mm_set1_epi16((short)(256u - wy)), w1 = _mm_set1_epi16((short)wy);
-        const __m128i rnd = _mm_set1_epi32(32768);
-        for (; i + 16 <= n; i += 16) {
-            __m128i r[2];
-            for (int k = 0; k < 2; k++) {
-                __m128i a = _mm_loadu_si128((const __m128i *)(const void *)(h0 + i + 8 * k));
-                __m128i b = _mm_loadu_si128((const __m128i *)(const void *)(h1 + i + 8 * k));
-                __m128i al = _mm_mullo_epi16(a, w0), ah = _mm_mulhi_epu16(a, w0);
-                __m128i bl = _mm_mullo_epi16(b, w1), bh = _mm_mulhi_epu16(b, w1);
-                __m128i lo = _mm_add_epi32(_mm_add_epi32(_mm_unpacklo_epi16(al, ah),
-                                                         _mm_unpacklo_epi16(bl, bh)),
-                                           rnd);
-                __m128i hi = _mm_add_epi32(_mm_add_epi32(_mm_unpackhi_epi16(al, ah),
-                                                         _mm_unpackhi_epi16(bl, bh)),
-                                           rnd);
-                r[k] = _mm_packs_epi32(_mm_srli_epi32(lo, 16), _mm_srli_epi32(hi, 16));
-            }
-            _mm_storeu_si128((__m128i *)(void *)(dst + i), _mm_packus_epi16(r[0], r[1]));
-        }
-#endif
-        for (; i < n; i++)
-            dst[i] = (uint8_t)((h0[i] * (256u - wy) + h1[i] * wy + 32768u) >> 16);
-    }
-}
-
-void frame_upscale(const uint8_t *lo, int lw, int lh, const vf_framebuffer *fb, uint32_t *xmap,
-                   uint16_t *hrows, pool *p)
-{
-    for (int x = 0; x < fb->width; x++) {
-        int sx;
-        uint32_t wx;
-        up_coord(x, fb->width, lw, &sx, &wx);
-        xmap[x] = (3u * (uint32_t)sx) << 8 | wx;
-    }
-    upscale_job u = {lo, lw, lh, fb, xmap, hrows};
-    if (p)
-        pool_run(p, upscale_band, &u, UPSCALE_BANDS);
-    else
-        for (uint32_t b = 0; b < UPSCALE_BANDS; b++)
-            upscale_band(&u, b, 0);
 }
 
 static void upscale(fly_state *f, pool *p, int lw, int lh, const vf_framebuffer *fb)

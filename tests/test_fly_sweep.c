@@ -19,6 +19,7 @@
 #include "pack.h"
 #include "packer.h"
 #include "testutil.h"
+#include "upscale.h"
 #include "vfly.h"
 
 #define W 160
