@@ -189,7 +189,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
     f->loaders = d->loaders;
     f->max_loads = d->max_loads ? d->max_loads : 8;
     f->quality = e->cfg.quality;
-    f->coherent = d->coherent >= 0;
+    f->coherent = !(d->flags & VF_PACK_VOLUME_PATH);
     vf_err *er = &e->err;
     uint8_t hdr[PACK_HEADER_BYTES];
     vf_status s = read_tramp(f, 0, hdr, sizeof hdr, er);
@@ -222,8 +222,8 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                       .read = read_tramp,
                       .read_user = f,
                       .loaders = d->loaders,
-                      .loader_priority = d->loader_priority,
-                      .loader_gate = d->loader_gate,
+                      .loader_priority = (d->flags & VF_PACK_LOADERS_NORMAL) != 0,
+                      .loader_gate = d->flags & VF_PACK_NO_LOADER_GATE ? -1 : 0,
                       .max_requests = f->max_loads,
                       .lod_px = d->lod_px};
     if (f->coherent) {
@@ -240,14 +240,14 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         n0 += !(f->index[pack_tile_id(pi, 0, i % pi->tx[0], i / pi->tx[0])].flags &
                 PACK_TILE_VOID);
     uint64_t posts0 = (uint64_t)pi->width * pi->height;
-    int cand = d->resident >= 0 && f->coherent && posts0 <= VF_RESIDENT_MAX_POSTS;
-    if (d->resident >= 0 && !cand)
+    int cand = !(d->flags & VF_PACK_NO_RESIDENT) && f->coherent && posts0 <= VF_RESIDENT_MAX_POSTS;
+    if (!(d->flags & VF_PACK_NO_RESIDENT) && !cand)
         snprintf(f->why, sizeof f->why, "%s",
                  f->coherent ? "the finest level is over VF_RESIDENT_MAX_POSTS posts"
                              : "surface maps are off");
     /* Streamed frames are swept through the tiles' own grids (built by the
      * loaders) when the maps are on and resident mode is not a candidate. */
-    const int tile_grids = f->coherent && d->tile_sweep >= 0;
+    const int tile_grids = f->coherent && !(d->flags & VF_PACK_NO_TILE_SWEEP);
     sd.sweep_tiles = f->sweep_tiles = tile_grids && !cand;
     uint32_t need = (pi->levels > 1 ? top : 0) + n0 + 4;
     size_t reserve = (size_t)posts0 * RESIDENT_BYTES_PER_POST +

@@ -455,16 +455,18 @@ int main(void)
             }
             if (i < NRES) {
                 vf_pack_desc pd = {.read = mem_read, .user = &pm, .loaders = 1, .max_width = w,
-                                   .max_height = h, .resident = i == 0 ? 0 : -1};
+                                   .max_height = h,
+                                   .flags = i == 0 ? 0u : VF_PACK_NO_RESIDENT};
                 if (run(i, labels[i], &pd, w, h, frames, 1, (size_t)1 << 30, r))
                     return 1;
                 continue;
             }
             int c = i - NRES;
             vf_pack_desc ps = {.read = fd_read, .user = &fd, .loaders = cases[c].loaders,
-                               .loader_priority = cases[c].prio, .max_loads = cases[c].max_loads,
-                               .max_width = w, .max_height = h,
-                               .tile_sweep = cases[c].tile_sweep, .loader_gate = cases[c].gate};
+                               .max_loads = cases[c].max_loads, .max_width = w, .max_height = h,
+                               .flags = (cases[c].prio ? VF_PACK_LOADERS_NORMAL : 0u) |
+                                        (cases[c].tile_sweep < 0 ? VF_PACK_NO_TILE_SWEEP : 0u) |
+                                        (cases[c].gate < 0 ? VF_PACK_NO_LOADER_GATE : 0u)};
             size_t mb = cases[c].fifty ? (size_t)sb.st_size / 50 : (size_t)1 << 30;
             posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED); /* cold cache where the OS allows */
             if (run(i, labels[i], &ps, w, h, frames, 0, mb, r)) {

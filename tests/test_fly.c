@@ -355,7 +355,7 @@ START_TEST(load_waits_at_normal_priority_then_loaders_yield)
     void *mem;
     vf_engine *e = fly_rig_engine(&mem, 32u << 20, 1, VF_QUALITY_FAST);
     vf_pack_desc pd = {.read = probe_read, .user = &pr, .loaders = 1, .max_width = 96,
-                       .max_height = 64, .resident = -1};
+                       .max_height = 64, .flags = VF_PACK_NO_RESIDENT};
     ck_assert_int_eq(vf_engine_load_pack(e, &pd), VF_OK);
     atomic_store(&pr.phase, 1);
     unsigned normal0 = atomic_load(&pr.normal[0]), low0 = atomic_load(&pr.low[0]);
@@ -405,7 +405,7 @@ START_TEST(first_frame_takes_no_page_faults)
     vf_engine *e = fly_rig_engine(&mem, 96u << 20, 0, VF_QUALITY_BALANCED);
     enum { W = 640, H = 360 };
     vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 1, .max_width = W,
-                       .max_height = H, .resident = -1}; /* streamed frames, swept */
+                       .max_height = H, .flags = VF_PACK_NO_RESIDENT}; /* streamed frames, swept */
     ck_assert_int_eq(vf_engine_load_pack(e, &pd), VF_OK);
     uint8_t *px = malloc((size_t)W * H * 3);
     ck_assert_ptr_nonnull(px);
@@ -564,7 +564,7 @@ START_TEST(window_under_xvfb_shows_terrain)
 END_TEST
 
 /* One flight of `frames` frames (loaders = 0: deterministic) at 160x90 over
- * m, coherent = vf_pack_desc.coherent; the frames go to out (frames * 160 *
+ * m, coherent < 0 = VF_PACK_VOLUME_PATH; the frames go to out (frames * 160 *
  * 90 * 3). Returns the allocations counted during the loop. */
 static uint64_t fly_frames(packer_mem *m, int coherent, int threads, int frames, uint8_t *out,
                            size_t *slot_bytes)
@@ -573,8 +573,9 @@ static uint64_t fly_frames(packer_mem *m, int coherent, int threads, int frames,
     vf_engine *e = fly_rig_engine(&mem, 24u << 20, threads, VF_QUALITY_FAST);
     faulty src = {m, 0, 0, 0};
     vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 0, .max_width = 160,
-                       .max_height = 90, .max_loads = 4, .coherent = coherent,
-                       .tile_sweep = -1}; /* the per-ray map path, not the tiles' sweep */
+                       .max_height = 90, .max_loads = 4,
+                       .flags = (coherent < 0 ? VF_PACK_VOLUME_PATH : 0u) |
+                                VF_PACK_NO_TILE_SWEEP}; /* the per-ray map path, not the tiles' sweep */
     ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
     vf_terrain_info ti;
     ck_assert_int_eq(vf_engine_terrain(e, &ti), VF_OK);

@@ -56,10 +56,10 @@ static void pose(int f, int n, double side_m, double eye[3], double fwd[3])
 
 /* Flies `frames` frames (loaders = 0, a budget of 1 s: full quality, the
  * paths are compared, not the ladder) at fw x fh (<= W x H) over m into
- * out (frames * fw * fh * 3, may be NULL); resident = vf_pack_desc.resident.
+ * out (frames * fw * fh * 3, may be NULL); resident < 0 = VF_PACK_NO_RESIDENT.
  * A first pass over the same poses warms the streamed path's tiles; the
  * second is measured. */
-static int tile_sweep; /* vf_pack_desc.tile_sweep of the next fly() */
+static int tile_sweep; /* < 0: VF_PACK_NO_TILE_SWEEP for the next fly() */
 
 static void fly(packer_mem *m, int resident, int threads, size_t arena_bytes, int frames, int fw,
                 int fh, uint8_t *out, flight *r)
@@ -67,8 +67,9 @@ static void fly(packer_mem *m, int resident, int threads, size_t arena_bytes, in
     void *mem;
     vf_engine *e = fly_rig_engine(&mem, arena_bytes, threads, VF_QUALITY_BALANCED);
     vf_pack_desc pd = {.read = mem_read, .user = m, .loaders = 0, .max_width = W,
-                       .max_height = H, .max_loads = 8, .resident = resident,
-                       .tile_sweep = tile_sweep};
+                       .max_height = H, .max_loads = 8,
+                       .flags = (resident < 0 ? VF_PACK_NO_RESIDENT : 0u) |
+                                (tile_sweep < 0 ? VF_PACK_NO_TILE_SWEEP : 0u)};
     ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
     vf_terrain_info ti;
     ck_assert_int_eq(vf_engine_terrain(e, &ti), VF_OK);

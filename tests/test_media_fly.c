@@ -70,7 +70,8 @@ static void rig_open_mode(rig *r, int threads, int resident, int tile_sweep)
                        .spacing = {15, 15, 15}};
     ck_assert_int_eq(vf_engine_media_volume(r->e, &g, &r->vol), VF_OK);
     vf_pack_desc pd = {.read = mem_read, .user = &r->pack, .max_width = W, .max_height = H,
-                       .resident = resident, .tile_sweep = tile_sweep};
+                       .flags = (resident < 0 ? VF_PACK_NO_RESIDENT : 0u) |
+                                (tile_sweep < 0 ? VF_PACK_NO_TILE_SWEEP : 0u)};
     ck_assert_msg(vf_engine_load_pack(r->e, &pd) == VF_OK, "%s", vf_engine_error(r->e));
     vf_terrain_info ti;
     ck_assert_int_eq(vf_engine_terrain(r->e, &ti), VF_OK);

@@ -97,9 +97,9 @@ typedef struct opts {
     const char *input, *color, *path, *dump, *stats, *png;
     int w, h, frames, window, vsync, loaders, threads, arena_mb, tile, loader_prio, pin, gate;
     int dump_kind; /* plat_dump_kind: from --format, else from the --dump name */
-    int coherent; /* vf_pack_desc.coherent: 0 default, 1 on, -1 off */
-    int resident; /* vf_pack_desc.resident: 0 auto, -1 off */
-    int tile_sweep; /* vf_pack_desc.tile_sweep: 0 default (on), -1 off */
+    int coherent; /* --coherent: 0 default, 1 on, -1 off (VF_PACK_VOLUME_PATH) */
+    int resident; /* --resident: 0 auto, -1 off (VF_PACK_NO_RESIDENT) */
+    int tile_sweep; /* --tile-sweep: 0 default (on), -1 off (VF_PACK_NO_TILE_SWEEP) */
     double fps, budget_ms, fov;
     vf_quality quality;
 } opts;
@@ -308,11 +308,12 @@ int cmd_fly(int argc, char **argv)
     }
     fd_src fsrc = {-1};
     packer_mem msrc = {0};
-    vf_pack_desc pd = {.loaders = o.loaders, .loader_priority = o.loader_prio,
-                       .loader_gate = o.gate,
-                       .max_width = o.w, .max_height = o.h, .coherent = o.coherent,
-                       .resident = o.resident,
-                       .tile_sweep = o.tile_sweep};
+    vf_pack_desc pd = {.loaders = o.loaders, .max_width = o.w, .max_height = o.h,
+                       .flags = (o.loader_prio ? VF_PACK_LOADERS_NORMAL : 0u) |
+                                (o.gate < 0 ? VF_PACK_NO_LOADER_GATE : 0u) |
+                                (o.coherent < 0 ? VF_PACK_VOLUME_PATH : 0u) |
+                                (o.resident < 0 ? VF_PACK_NO_RESIDENT : 0u) |
+                                (o.tile_sweep < 0 ? VF_PACK_NO_TILE_SWEEP : 0u)};
     if (is_pack(input)) {
         fsrc.fd = open(input, O_RDONLY | O_CLOEXEC);
         if (fsrc.fd < 0) {

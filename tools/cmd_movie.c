@@ -215,8 +215,9 @@ int cmd_movie(int argc, char **argv)
     vf_engine *eng = NULL;
     mpi_out out = {.fd = -1};
     int out_open = 0;
-    vf_pack_desc pd = {.loaders = o.threads, .loader_priority = 1, .loader_gate = -1,
-                       .max_width = o.w, .max_height = o.h, .resident = o.resident};
+    vf_pack_desc pd = {.loaders = o.threads, .max_width = o.w, .max_height = o.h,
+                       .flags = VF_PACK_LOADERS_NORMAL | VF_PACK_NO_LOADER_GATE |
+                                (o.resident < 0 ? VF_PACK_NO_RESIDENT : 0u)};
     if (is_pack(input)) {
         pfd = open(input, O_RDONLY | O_CLOEXEC);
         if (pfd < 0) {

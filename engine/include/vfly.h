@@ -105,31 +105,41 @@ typedef struct vf_pack_desc {
                              renderer and the streamer's fixed state */
     uint32_t max_loads;   /* ring slots claimed per frame; 0 = 8 */
     double lod_px;        /* on-screen post size asking for a finer level; 0 = 2 */
-    int loader_priority;  /* 0 = loader threads run at background priority once
-                             vf_engine_load_pack has returned (they take the gaps
-                             the render workers leave; the loads it waits for run
-                             at normal priority; see docs/streaming.md), 1 = normal
-                             priority throughout */
-    int loader_gate;      /* 0 = default: while vf_engine_frame renders, loader threads
-                             finish the chunk of a load they are in (2 ms at most,
-                             docs/streaming.md) and wait (reads go on), so a frame has
-                             the cores; each frame's end lets every loader start 4
-                             chunks (~2 ms) in all, even when frames come back to back;
-                             -1 = off (loaders run through frames) */
-    int coherent;         /* terrain surface-map fast path (render_hf, maps built by the
-                             loaders into the ring slots): 0 = default (on), 1 = on,
-                             -1 = off (every tile through the volume path) */
-    int resident;         /* resident mode (docs/streaming.md): 0 = auto (default): a pack
-                             whose finest level fits the ring and the size cap
-                             (VF_RESIDENT_MAX_POSTS) has that level loaded and pinned by
-                             vf_engine_load_pack and every frame rendered by the terrain
-                             line sweep; -1 = never (always the streamed path) */
-    int tile_sweep;       /* streamed frames (not resident) with the surface maps on:
-                             0 = default: the loaders also build each tile's line-sweep
-                             grid into its slot and frames are swept through the drawn
-                             tiles, whatever their levels (docs/streaming.md); -1 = off
-                             (the per-ray surface-map path) */
+    uint32_t flags;       /* VF_PACK_* below, or-ed; 0 = every default */
 } vf_pack_desc;
+
+/* vf_pack_desc.flags. Each flag turns a default off; 0 is the default set:
+ * surface maps on, resident mode when the pack fits, streamed frames swept
+ * through the tiles' own grids, the loader gate on, loaders at background
+ * priority once vf_engine_load_pack has returned. */
+typedef enum vf_pack_flag {
+    /* Every tile through the volume path: no terrain surface maps (the
+     * render_hf fast path, built by the loaders into the ring slots), so
+     * no resident mode and no tile sweep either. */
+    VF_PACK_VOLUME_PATH = 1u << 0,
+    /* Never resident mode (docs/streaming.md): by default a pack whose
+     * finest level fits the ring and the size cap (VF_RESIDENT_MAX_POSTS)
+     * has that level loaded and pinned by vf_engine_load_pack and every
+     * frame rendered by the terrain line sweep; with this flag frames
+     * always take the streamed path. */
+    VF_PACK_NO_RESIDENT = 1u << 1,
+    /* Streamed frames (not resident) with the surface maps on take the
+     * per-ray surface-map path. By default the loaders also build each
+     * tile's line-sweep grid into its slot and frames are swept through the
+     * drawn tiles, whatever their levels (docs/streaming.md). */
+    VF_PACK_NO_TILE_SWEEP = 1u << 2,
+    /* Loader threads run through frames. By default, while vf_engine_frame
+     * renders, loader threads finish the chunk of a load they are in (2 ms
+     * at most, docs/streaming.md) and wait (reads go on), so a frame has the
+     * cores; each frame's end lets every loader start 4 chunks (~2 ms) in
+     * all, even when frames come back to back. */
+    VF_PACK_NO_LOADER_GATE = 1u << 3,
+    /* Loader threads at normal priority throughout. By default they run at
+     * background priority once vf_engine_load_pack has returned (they take
+     * the gaps the render workers leave; the loads it waits for run at
+     * normal priority; see docs/streaming.md). */
+    VF_PACK_LOADERS_NORMAL = 1u << 4
+} vf_pack_flag;
 
 /* Resident mode's size cap: posts of the pack's finest level (2048^2). */
 #define VF_RESIDENT_MAX_POSTS ((uint64_t)1 << 22)
