@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "camera.h"
+#include "offline.h"
 #include "plat.h"
 
 /* Resident mode: pins the finest level, builds its sweep grid. On any
@@ -23,7 +24,7 @@ int resident_setup(stream *st, arena *a, scene *rscene, render_hf **rhf, render_
     if (s == VF_OK && !hf)
         s = err_set(&re, VF_ERR_UNSUPPORTED, "no surface maps");
     if (s == VF_OK)
-        s = render_sweep_build(a, rscene, hf, rsweep, &re);
+        s = render_paths_build(a, NULL, rscene, 0, hf, 1, &hf, rsweep, &re);
     if (s == VF_OK) {
         *rhf = hf;
         why[0] = 0;

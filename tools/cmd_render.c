@@ -13,18 +13,13 @@
 #include <string.h>
 
 #include "arena.h"
-#include "camera.h"
 #include "cli.h"
 #include "georef.h"
 #include "load.h"
 #include "plat.h"
-#include "pool.h"
-#include "render.h"
-#include "render_hf.h"
-#include "render_sweep.h"
 #include "save.h"
-#include "scene.h"
-#include "vtm.h"
+#include "tool_engine.h"
+#include "vfly.h"
 
 int cmd_render(int argc, char **argv);
 
@@ -79,63 +74,9 @@ static int is_scene_file(const plat_file *f)
     return f->size - i >= 10 && memcmp(f->data + i, "vfly-scene", 10) == 0;
 }
 
-/* Folder of path + rel (rel as written in the scene file). */
-static void join_dir(char *out, size_t cap, const char *path, const char *rel)
-{
-    const char *slash = strrchr(path, '/');
-    if (rel[0] == '/' || !slash)
-        snprintf(out, cap, "%s", rel);
-    else
-        snprintf(out, cap, "%.*s/%s", (int)(slash - path), path, rel);
-}
-
-static int load_scene_file(const char *path, const plat_file *f, arena *a, scene *s)
-{
-    vf_err e;
-    err_clear(&e);
-    scene_file sf;
-    if (scene_parse((const char *)f->data, f->size, a, &sf, &e) != VF_OK)
-        return cli_fail("%s: %s", path, e.msg);
-    if (sf.count == 0)
-        return cli_fail("%s: the scene has no instances", path);
-    if (scene_init(s, a, sf.count, &e) != VF_OK)
-        return cli_fail("%s: %s", path, e.msg);
-    scene_set_sun(s, sf.sun_az, sf.sun_el);
-    s->fog = sf.fog;
-    s->hfog = sf.hfog;
-    for (int i = 0; i < sf.count; i++) {
-        const scene_item *it = &sf.items[i];
-        char p[4096];
-        vol8 slc, tex;
-        join_dir(p, sizeof p, path, it->slc);
-        if (load_vol8(p, a, &slc, &e) != VF_OK)
-            return cli_fail_err(&e);
-        if (slc.channels != 1)
-            return cli_fail("%s: line %d: slc= names a colour (TEX) volume", path, it->line);
-        if (it->tex) {
-            join_dir(p, sizeof p, path, it->tex);
-            if (load_vol8(p, a, &tex, &e) != VF_OK)
-                return cli_fail_err(&e);
-        }
-        volume *v = arena_push_zero(a, sizeof *v, 64);
-        if (!v)
-            return cli_fail("%s: %s", path, a->error);
-        if (scene_volume_from_slc(a, &slc, it->tex ? &tex : NULL, v, &e) != VF_OK)
-            return cli_fail("%s: line %d: %s", path, it->line, e.msg);
-        scene_inst_desc d = {.name = it->name, .kind = it->kind, .vol = v,
-                             .translate = it->has_translate ? it->translate : NULL,
-                             .sigma = it->sigma};
-        memcpy(d.rotate, it->rotate, sizeof d.rotate);
-        memcpy(d.scale, it->scale, sizeof d.scale);
-        memcpy(d.albedo, it->albedo, sizeof d.albedo);
-        if (scene_add(s, &d, &e) != VF_OK)
-            return cli_fail("%s: line %d: %s", path, it->line, e.msg);
-    }
-    return 0;
-}
-
-static int load_terrain(const char *path, const char *color, double splat, double zscale, arena *a,
-                        pool *p, scene *s)
+/* The terrain file (and its colour) into the tool arena, for the voxelizer. */
+static int load_terrain(const char *path, const char *color, arena *a, raster **elev_out,
+                        raster **col_out)
 {
     vf_err e;
     err_clear(&e);
@@ -149,27 +90,8 @@ static int load_terrain(const char *path, const char *color, double splat, doubl
         return cli_fail("%s: elevation must have 1 channel, not %d", path, elev->channels);
     if (color && load_color(color, NULL, elev, a, col, &e) != VF_OK)
         return cli_fail_err(&e);
-    vtm_params vp;
-    memset(&vp, 0, sizeof vp);
-    vp.tiles_x = (elev->width + 255) / 256;
-    vp.tiles_y = (elev->height + 255) / 256;
-    vp.splat_sigma = splat;
-    vp.zscale = zscale;
-    vtm_plan *plan = arena_push_zero(a, sizeof *plan, 64);
-    vtm_result *res = arena_push_zero(a, sizeof *res, 64);
-    if (!plan || !res)
-        return cli_fail("%s: %s", path, a->error);
-    if (vtm_plan_init(plan, elev, col, &vp, &e) != VF_OK)
-        return cli_fail("%s: %s", path, e.msg);
-    if (vtm_voxelize(plan, a, p, res, &e) != VF_OK)
-        return cli_fail("%s: %s", path, e.msg);
-    if (scene_init(s, a, res->count, &e) != VF_OK)
-        return cli_fail("%s: %s", path, e.msg);
-    for (int i = 0; i < res->count; i++) {
-        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &res->vols[i]};
-        if (scene_add(s, &d, &e) != VF_OK)
-            return cli_fail("%s: %s", path, e.msg);
-    }
+    *elev_out = elev;
+    *col_out = col;
     return 0;
 }
 
@@ -187,7 +109,7 @@ int cmd_render(int argc, char **argv)
     const char *interp = NULL, *format = NULL;
     int w = 0, h = 0, have_eye = 0, have_look = 0, have_up = 0, threads = cli_default_workers(),
         repeat = 1;
-    double eye[3], look[3], up[3] = {0, 0, 1}, fov = CAMERA_DEFAULT_FOV_DEG;
+    double eye[3], look[3], up[3] = {0, 0, 1}, fov = 60; /* vf_render_desc's default */
     double ssaa = 0, step = 0, refine = -1, fog = -1, sun[3], spacing = 0, tol = -1;
     double recast = -1;
     double splat = RENDER_DEFAULT_SPLAT, zscale = 0;
@@ -313,19 +235,37 @@ int cmd_render(int argc, char **argv)
         return cli_usage_error(USAGE, "render: --eye and --look go together");
     (void)have_up;
     vf_quality q;
-    if (render_quality_parse(quality, &q))
+    if (vf_quality_parse(quality, &q))
         return cli_usage_error(
             USAGE, "--quality: expected fast, balanced, high or reference, got '%s'", quality);
-    render_opts o;
-    render_opts_preset(&o, q);
-    if (ssaa > 0)
-        o.ssaa = (int)ssaa;
-    if (spacing > 0)
-        o.sweep_spacing = (float)spacing;
-    if (tol >= 0)
-        o.sweep_tol = (int)tol;
-    if (recast >= 0)
-        o.sweep_recast = (int)recast;
+    vf_render_desc rd = {.quality = q, .width = w, .height = h, .fov_deg = fov,
+                         .ssaa = (int)ssaa, .sweep_spacing = (float)spacing,
+                         .step = (float)step, .up = up};
+    if (tol >= 0) {
+        rd.sweep_tol = (int)tol;
+        rd.flags |= VF_RENDER_SWEEP_TOL;
+    }
+    if (recast >= 0) {
+        rd.sweep_recast = (int)recast;
+        rd.flags |= VF_RENDER_SWEEP_RECAST;
+    }
+    if (refine >= 0) {
+        rd.refine = (int)refine;
+        rd.flags |= VF_RENDER_REFINE;
+    }
+    if (have_sun) {
+        rd.sun_az = sun[0];
+        rd.sun_el = sun[1];
+        rd.flags |= VF_RENDER_SUN;
+    }
+    if (fog >= 0) {
+        rd.fog = fog;
+        rd.flags |= VF_RENDER_FOG;
+    }
+    if (have_eye) {
+        rd.eye = eye;
+        rd.look = look;
+    }
     /* Path: auto takes the terrain line sweep for `fast` and `balanced`
      * when the scene is terrain tiles only, else the volume ray path (and
      * for `high`, `reference` and --ssaa). At 1280x720 the sweep is ~25x
@@ -333,29 +273,26 @@ int cmd_render(int argc, char **argv)
      * dB against reference on the bench flight and 40-47 dB (balanced) on
      * the default views of the six DEMs in tests/data; the volume
      * path's trilinear staircase on relief exaggerated 10x (--zscale 10) is
-     * where they part most (23-29 dB there): docs/rendering.md. */
-    int coherent = 0, sweep = 0, auto_path = 0;
+     * where they part most (23-29 dB there): docs/rendering.md. The rule
+     * is the engine's (vf_engine_view). */
     if (!path)
         return cli_usage_error(USAGE, "--path: expected auto, volume, coherent or sweep");
     if (!strcmp(path, "auto"))
-        auto_path = coherent = sweep =
-            (q == VF_QUALITY_FAST || q == VF_QUALITY_BALANCED) && o.ssaa == 1;
+        rd.path = VF_PATH_AUTO;
     else if (!strcmp(path, "coherent"))
-        coherent = 1;
+        rd.path = VF_PATH_COHERENT;
     else if (!strcmp(path, "sweep"))
-        coherent = sweep = 1;
-    else if (strcmp(path, "volume"))
+        rd.path = VF_PATH_SWEEP;
+    else if (!strcmp(path, "volume"))
+        rd.path = VF_PATH_VOLUME;
+    else
         return cli_usage_error(USAGE, "--path: expected auto, volume, coherent or sweep, got '%s'",
                                path);
-    if (step > 0)
-        o.step = (float)step;
-    if (refine >= 0)
-        o.refine = (int)refine;
     if (interp) {
         if (!strcmp(interp, "nearest"))
-            o.interp = RENDER_NEAREST;
+            rd.interp = VF_INTERP_NEAREST;
         else if (!strcmp(interp, "trilinear"))
-            o.interp = RENDER_TRILINEAR;
+            rd.interp = VF_INTERP_TRILINEAR;
         else
             return cli_usage_error(USAGE, "--interp: expected nearest or trilinear, got '%s'",
                                    interp);
@@ -369,9 +306,11 @@ int cmd_render(int argc, char **argv)
     int rc = 1;
     vf_err e;
     err_clear(&e);
-    pool *p = NULL;
-    if (pool_create(&a, threads, &p, &e) != VF_OK) {
-        cli_fail_err(&e);
+    vf_engine *eng = NULL;
+    uint8_t *img = arena_push(&a, (size_t)w * h * 3, 64);
+    double *times = arena_push_array(&a, (size_t)repeat, sizeof(double), 64);
+    if (!img || !times) {
+        cli_fail("render: %s", a.error);
         goto done;
     }
     plat_file f;
@@ -379,106 +318,60 @@ int cmd_render(int argc, char **argv)
         cli_fail_err(&e);
         goto done;
     }
-    scene s;
     int scn = is_scene_file(&f);
-    int bad = scn ? load_scene_file(input, &f, &a, &s) : 0;
-    plat_file_unmap(&f);
     if (!scn)
-        bad = load_terrain(input, color, splat, zscale, &a, p, &s);
-    if (bad)
+        plat_file_unmap(&f);
+    raster *elev = NULL, *col = NULL;
+    if (!scn && load_terrain(input, color, &a, &elev, &col)) {
         goto done;
+    }
+    if (tool_engine_open(&a, threads, "render", &eng)) {
+        if (scn)
+            plat_file_unmap(&f);
+        goto done;
+    }
+    vf_scene *s = NULL;
+    if (scn) {
+        plat_file vf;
+        vf_file_io io = tool_file_io(&vf);
+        vf_status ss = vf_engine_scene_file(eng, input, (const char *)f.data, f.size, &io, &s);
+        plat_file_unmap(&f);
+        if (ss != VF_OK) {
+            cli_fail("%s", vf_engine_error(eng));
+            goto done;
+        }
+    } else {
+        vf_raster er = tool_raster(elev), cr = col ? tool_raster(col) : er;
+        vf_voxelize_desc vd = {.elev = &er, .color = col ? &cr : NULL,
+                               .tiles_x = (elev->width + 255) / 256,
+                               .tiles_y = (elev->height + 255) / 256,
+                               .splat_sigma = splat, .zscale = zscale};
+        vf_voxelizer *vz;
+        if (vf_engine_voxelizer(eng, &vd, &vz, NULL) != VF_OK ||
+            vf_voxelizer_scene(eng, vz, &s) != VF_OK) {
+            cli_fail("%s: %s", input, vf_engine_error(eng));
+            goto done;
+        }
+    }
     if (scn && color) {
         cli_fail("%s: --color applies to terrain files, not scene files", input);
         goto done;
     }
-    if (have_sun)
-        scene_set_sun(&s, sun[0], sun[1]);
-    if (fog >= 0)
-        s.fog = fog;
-    camera cam;
-    if (!have_eye) {
-        double lo[3], hi[3];
-        scene_bounds(&s, lo, hi);
-        double ex = hi[0] - lo[0], ey = hi[1] - lo[1], ez = hi[2] - lo[2];
-        double span = ex > ey ? ex : ey;
-        eye[0] = lo[0] + 0.5 * ex;
-        eye[1] = lo[1] - 0.02 * ey;
-        eye[2] = hi[2] + 0.12 * span;
-        look[0] = eye[0];
-        look[1] = lo[1] + 0.6 * ey;
-        look[2] = lo[2] + 0.3 * ez;
-    }
-    if (camera_look_at(&cam, eye, look, up, fov, &e) != VF_OK) {
-        cli_fail("render: %s", e.msg);
+    rd.scene = s;
+    vf_view *view;
+    vf_view_info vi;
+    if (vf_engine_view(eng, &rd, &view, &vi) != VF_OK) {
+        cli_fail("render: %s", vf_engine_error(eng));
         goto done;
     }
-    {
-        double lo[3], hi[3];
-        scene_bounds(&s, lo, hi);
-        double far_m = 0;
-        for (int c = 0; c < 8; c++) {
-            double d2 = 0;
-            for (int i = 0; i < 3; i++) {
-                double q2 = ((c >> i) & 1 ? hi[i] : lo[i]) - eye[i];
-                d2 += q2 * q2;
-            }
-            far_m = fmax(far_m, sqrt(d2));
-        }
-        camera_set_range(&cam, CAMERA_DEFAULT_NEAR, fmax(far_m * 1.01, 1.0), &e);
-    }
-    double map_ms = 0;
-    if (coherent) {
-        /* the terrain surface map (and sweep grid), once, before any frame */
-        render_hf *hf;
-        uint64_t t0 = plat_now_ns();
-        arena_mark mk = arena_get_mark(&a);
-        if (render_hf_build(&a, &s, o.threshold, &hf, &e) != VF_OK) {
-            cli_fail("render: %s", e.msg);
-            goto done;
-        }
-        o.coherent = hf;
-        if (sweep) {
-            render_sweep *sw;
-            vf_status sst = render_sweep_build_pool(&a, &s, hf, p, &sw, &e);
-            if (sst == VF_ERR_UNSUPPORTED && auto_path) {
-                arena_rewind(&a, mk); /* not terrain tiles only: the volume path */
-                o.coherent = NULL;
-            } else if (sst == VF_ERR_UNSUPPORTED) {
-                fprintf(stderr, "vfly: render: %s; using the coherent ray path\n", e.msg);
-            } else if (sst != VF_OK) {
-                cli_fail("render: %s", e.msg);
-                goto done;
-            } else {
-                o.sweep = sw;
-            }
-        }
-        map_ms = (double)(plat_now_ns() - t0) / 1e6;
-    }
-    render_desc rd = {.max_w = w, .max_h = h, .max_instances = s.count,
-                      .workers = (int)pool_width(p), .sweep = o.sweep != NULL};
-    render_ctx *rctx;
-    uint8_t *img = arena_push(&a, (size_t)w * h * 3, 64);
-    double *times = arena_push_array(&a, (size_t)repeat, sizeof(double), 64);
-    if (!img || !times) {
-        cli_fail("render: %s", a.error);
-        goto done;
-    }
-    vf_status cst = render_ctx_create(&a, &rd, &rctx, &e);
-    if (cst == VF_ERR_NOMEM && auto_path && rd.sweep) {
-        /* the sweep's sample buffer does not fit: the volume path needs none */
-        rd.sweep = 0;
-        o.sweep = NULL;
-        cst = render_ctx_create(&a, &rd, &rctx, &e);
-    }
-    if (cst != VF_OK) {
-        cli_fail("render: %s", e.msg);
-        goto done;
-    }
-    render_stats st;
+    if (vi.note[0])
+        fprintf(stderr, "vfly: render: %s; using the coherent ray path\n", vi.note);
+    vf_framebuffer fb = {img, w, h, (size_t)w * 3};
+    vf_render_stats st;
     for (int r = 0; r < repeat; r++) {
         uint64_t t0 = plat_now_ns();
-        if (render_frame(rctx, p, &s, &cam, &o, img, w, h, (size_t)w * 3, &st, &e) != VF_OK) {
-            cli_fail("render: %s", e.msg);
+        if (vf_engine_render(eng, view, &rd, &fb, &st) != VF_OK) {
+            cli_fail("render: %s", vf_engine_error(eng));
             goto done;
         }
         times[r] = (double)(plat_now_ns() - t0) / 1e6;
@@ -490,24 +383,26 @@ int cmd_render(int argc, char **argv)
     }
     /* the report goes to stderr when the image goes to stdout */
     FILE *rep = !strcmp(out, "-") ? stderr : stdout;
-    fprintf(rep, "quality: %s\n", render_quality_name(q));
+    fprintf(rep, "quality: %s\n", vf_quality_name(q));
     fprintf(rep, "size: %dx%d\n", w, h);
     fprintf(rep, "threads: %d\n", threads + 1);
-    fprintf(rep, "instances: %d\n", s.count);
+    fprintf(rep, "instances: %d\n", st.instances);
     fprintf(rep, "visible: %d\n", st.visible);
     fprintf(rep, "ms: %.3f\n", times[repeat / 2]);
     fprintf(rep, "rays: %llu\n", (unsigned long long)st.rays);
     fprintf(rep, "sky_rays: %llu\n", (unsigned long long)st.misses);
     fprintf(rep, "steps_per_ray: %.2f\n", (double)st.steps / (double)st.rays);
-    fprintf(rep, "path: %s\n", st.swept ? "sweep" : (o.coherent ? "coherent" : "volume"));
-    if (o.coherent)
-        fprintf(rep, "map_ms: %.3f\n", map_ms);
-    fprintf(rep, "eye: %.3f,%.3f,%.3f\n", eye[0], eye[1], eye[2]);
-    fprintf(rep, "look: %.3f,%.3f,%.3f\n", look[0], look[1], look[2]);
+    fprintf(rep, "path: %s\n", st.path == VF_PATH_SWEEP      ? "sweep"
+                               : st.path == VF_PATH_COHERENT ? "coherent"
+                                                             : "volume");
+    if (vi.path != VF_PATH_VOLUME)
+        fprintf(rep, "map_ms: %.3f\n", vi.map_ms);
+    fprintf(rep, "eye: %.3f,%.3f,%.3f\n", st.eye[0], st.eye[1], st.eye[2]);
+    fprintf(rep, "look: %.3f,%.3f,%.3f\n", st.look[0], st.look[1], st.look[2]);
     rc = 0;
 done:
-    if (p)
-        pool_destroy(p);
+    if (eng)
+        tool_engine_close(eng);
     cli_arena_release(&a);
     return rc;
 }

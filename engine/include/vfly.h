@@ -48,6 +48,11 @@ typedef enum vf_quality {
     VF_QUALITY_COUNT
 } vf_quality;
 
+/* "fast", "balanced", "high", "reference" (static; "?" out of range). */
+const char *vf_quality_name(vf_quality q);
+/* Parses a preset name into *q; 0 on success, -1 for an unknown name. */
+int vf_quality_parse(const char *name, vf_quality *q);
+
 /* Engine configuration. Zero every field you do not set: zero means the
  * documented default. */
 typedef struct vf_config {
@@ -271,6 +276,209 @@ vf_status vf_engine_set_fog(vf_engine *e, const vf_fog *fog);
 vf_status vf_engine_media_add(vf_engine *e, const vf_media_desc *d, vf_media_id *id);
 vf_status vf_engine_media_move(vf_engine *e, vf_media_id id, const double translate[3]);
 vf_status vf_engine_media_remove(vf_engine *e, vf_media_id id);
+
+/* ---- offline: voxelize terrain, render still frames (engine/offline.c) ---
+ *
+ * What `vfly voxelize`, `vfly render` and `vfly bench` use, and any host
+ * that turns a terrain into volumes or renders one frame of it without
+ * streaming a pack: a voxelizer over the caller's rasters, scenes of the
+ * resulting tiles (or of a scene file's volumes), a prepared view of a
+ * scene (the terrain surface maps and line-sweep grid its path needs, the
+ * renderer's context) and frames of it. Everything lives in the engine's
+ * arena; vf_engine_mark / vf_engine_rewind release what a loop made
+ * (voxelized tiles, dense planes). vf_engine_render allocates nothing. */
+
+/* Bookmarks the arena; vf_engine_rewind(e, m) frees everything the
+ * offline calls took since (the scenes, views and tiles made after m are
+ * then gone). Not with a pack or media loaded (the rewind is ignored). */
+size_t vf_engine_mark(const vf_engine *e);
+void vf_engine_rewind(vf_engine *e, size_t mark);
+
+/* A caller's grid of samples: width x height x channels floats, channels
+ * interleaved, row 0 the north row, NaN a void; optionally georeferenced
+ * (then the voxelizer takes the post spacing from it). */
+typedef struct vf_raster {
+    const float *data;
+    int width, height, channels;
+    int georef;     /* 1: the fields below hold the georeference */
+    int geographic; /* 1: bounds in degrees and dx, dy in arc seconds; 0: map units */
+    double west, south, east, north, dx, dy;
+} vf_raster;
+
+typedef enum vf_lod_filter {
+    VF_LOD_BOX = 0,  /* mean of the 2^k x 2^k block of posts (default) */
+    VF_LOD_GAUSS,    /* Gaussian (sigma 2^k / 2) over a 2^(k+1)+1 window */
+    VF_LOD_DECIMATE  /* the block's south-west post */
+} vf_lod_filter;
+
+#define VF_VOXELIZE_MAX_LOD 12
+#define VF_VOXELIZE_MAX_RADIUS 8
+
+/* Volume texture modeling (docs/modeling.md). Zero means the default. */
+typedef struct vf_voxelize_desc {
+    const vf_raster *elev;       /* 1 channel, metres; required */
+    const vf_raster *color;      /* NULL, 1 (grey) or >= 3 channels (RGB first), 0..255 */
+    int tiles_x, tiles_y;        /* tiles across and up; 0 = 1 */
+    int lod;                     /* level k: resolution / 2^k; 0..VF_VOXELIZE_MAX_LOD */
+    vf_lod_filter lod_filter;
+    double splat_sigma;          /* Gaussian sigma in voxels; 0 = hard fill (no splat) */
+    int splat_radius;            /* footprint half-width in voxels; 0 = ceil(2 sigma) */
+    int thin;                    /* 1: sparse thin sheet instead of dense columns */
+    double zscale;               /* metres per voxel vertically; 0 = the post spacing */
+    double exaggeration;         /* heights are multiplied by this; 0 = 1 */
+    double spacing_x, spacing_y; /* metres per post; 0 = from the georeference, else 1 */
+} vf_voxelize_desc;
+
+typedef struct vf_voxelizer vf_voxelizer;
+
+/* The voxelized grid of a voxelizer. */
+typedef struct vf_voxelize_info {
+    int tiles_x, tiles_y;
+    int width, height;  /* posts of the level grid */
+    double spacing[3];  /* metres per voxel: x, y, z */
+} vf_voxelize_info;
+
+/* Checks d and plans the terrain (one scan of the heights); the rasters
+ * must outlive the voxelizer. VF_ERR_INVALID / VF_ERR_RANGE with a reason. */
+vf_status vf_engine_voxelizer(vf_engine *e, const vf_voxelize_desc *d, vf_voxelizer **out,
+                              vf_voxelize_info *info);
+
+struct vf_volume; /* a voxel tile in the arena (internal) */
+
+/* One voxel tile: voxel (i, j, k) covers x in [origin[0] + i sx, + sx), ... */
+typedef struct vf_voxel_tile {
+    int tx, ty;          /* tile index; ty = 0 is the southern row */
+    int nx, ny, nz;
+    double origin[3];    /* world position of voxel (0, 0, 0)'s minimum corner */
+    double spacing[3];   /* metres per voxel */
+    size_t stored;       /* voxels held (all of them when dense) */
+    int dense;           /* 1: voxels holds every voxel, column (i, j) at
+                            (j nx + i) nz, k upwards; 0: a thin sheet */
+    const uint32_t *voxels; /* the stored voxels, RGBA8 (R low byte), density in alpha */
+    const struct vf_volume *volume;
+} vf_voxel_tile;
+
+/* Voxelizes tile (tx, ty) into the arena (it stays until a rewind) on the
+ * engine's pool. The result does not depend on the thread count. */
+vf_status vf_voxelizer_tile(vf_engine *e, const vf_voxelizer *v, int tx, int ty,
+                            vf_voxel_tile *out);
+
+/* The tile as dense planes, from the arena: density nx * ny * nz bytes and
+ * rgb 3 x as many, slice-major (x fastest, then y, then z: an SLC / TEX
+ * file's order). A thin sheet's hidden voxels come out solid. */
+vf_status vf_engine_tile_planes(vf_engine *e, const vf_voxel_tile *t, uint8_t **density,
+                                uint8_t **rgb);
+
+typedef struct vf_scene vf_scene;
+
+/* Voxelizes every tile and places them as the terrain instances of a new
+ * scene (default sun, no fog). On failure the arena is rewound. */
+vf_status vf_voxelizer_scene(vf_engine *e, const vf_voxelizer *v, vf_scene **out);
+
+/* Instance count of a scene, and tile i of a terrain scene (VF_ERR_RANGE
+ * past the end). */
+int vf_scene_count(const vf_scene *s);
+vf_status vf_scene_tile(const vf_scene *s, int i, vf_voxel_tile *out);
+
+/* Reads a named file of a scene: the bytes stay valid until close. msg
+ * (256 bytes) says what failed; it is the error's whole message. */
+typedef struct vf_file_io {
+    vf_status (*open)(void *user, const char *path, const uint8_t **data, size_t *size,
+                      char *msg);
+    void (*close)(void *user, const uint8_t *data, size_t size);
+    void *user;
+} vf_file_io;
+
+/* A scene file (`vfly-scene 1`, docs/formats.md) held in text[0, len):
+ * its SLC / TEX volumes are read through io, named relative to path's
+ * folder, and copied into the arena. Errors name path and the line. */
+vf_status vf_engine_scene_file(vf_engine *e, const char *path, const char *text, size_t len,
+                               const vf_file_io *io, vf_scene **out);
+
+/* The terrain path of a frame. AUTO: the line sweep for the fast and
+ * balanced presets without supersampling when the scene is terrain tiles
+ * only, else the volume path. */
+typedef enum vf_path {
+    VF_PATH_AUTO = 0,
+    VF_PATH_VOLUME,   /* ray casting the volumes */
+    VF_PATH_COHERENT, /* rays against the terrain surface maps (render_hf) */
+    VF_PATH_SWEEP     /* the terrain line sweep (docs/rendering.md) */
+} vf_path;
+
+typedef enum vf_interp {
+    VF_INTERP_PRESET = 0, /* the quality preset's */
+    VF_INTERP_NEAREST,
+    VF_INTERP_TRILINEAR
+} vf_interp;
+
+/* vf_render_desc.flags: each marks a field as given (else the preset's or
+ * the scene's) or turns a default off. */
+typedef enum vf_render_flag {
+    VF_RENDER_REFINE = 1u << 0,       /* refine holds the refinement steps */
+    VF_RENDER_SWEEP_TOL = 1u << 1,    /* sweep_tol holds the sweep's tolerance */
+    VF_RENDER_SWEEP_RECAST = 1u << 2, /* sweep_recast holds the silhouette re-cast */
+    VF_RENDER_SUN = 1u << 3,          /* sun_az, sun_el replace the scene's sun */
+    VF_RENDER_FOG = 1u << 4,          /* fog replaces the scene's fog */
+    VF_RENDER_NO_SKIP = 1u << 5,      /* no empty-space skipping */
+    VF_RENDER_CENTRAL_NORMALS = 1u << 6, /* central differences instead of cell gradients */
+    VF_RENDER_FULL_RANGE = 1u << 7    /* the camera's default far plane instead of one
+                                         fitted to the scene's bounds */
+} vf_render_flag;
+
+/* One frame of a scene. Zero means the default: the quality preset's
+ * knobs, the scene's sun and fog, a view from the south looking north. */
+typedef struct vf_render_desc {
+    vf_scene *scene;     /* required */
+    vf_path path;
+    vf_quality quality;
+    int width, height;   /* frame size (vf_engine_view: the largest it will render) */
+    const double *eye, *look; /* world metres; both NULL = from the south of the scene's
+                                 bounds, 12 % of its span above, looking north */
+    const double *up;    /* NULL = 0, 0, 1 */
+    double fov_deg;      /* vertical; 0 = 60 */
+    int ssaa;            /* N x N samples per pixel, 1..8; 0 = the preset's */
+    float step;          /* ray step, voxels; 0 = the preset's */
+    vf_interp interp;
+    int refine;          /* with VF_RENDER_REFINE: 0..64 */
+    float sweep_spacing; /* line sweep: pixels between lines, 1..4; 0 = the preset's */
+    int sweep_tol;       /* with VF_RENDER_SWEEP_TOL: 0..255 */
+    int sweep_recast;    /* with VF_RENDER_SWEEP_RECAST: 0..255 */
+    double sun_az, sun_el; /* with VF_RENDER_SUN: degrees */
+    double fog;          /* with VF_RENDER_FOG: extinction per metre */
+    uint32_t flags;      /* VF_RENDER_* */
+} vf_render_desc;
+
+typedef struct vf_view vf_view;
+
+typedef struct vf_view_info {
+    vf_path path;    /* the path prepared: AUTO and SWEEP resolved (VOLUME when the
+                        scene is not terrain tiles only, or the sweep's buffer does
+                        not fit; COHERENT when an asked sweep is unsupported) */
+    double map_ms;   /* building the surface maps and sweep grid */
+    char note[160];  /* why an asked sweep fell back to the coherent path ("" else) */
+} vf_view_info;
+
+/* Prepares frames of d->scene up to d->width x d->height: applies d's sun
+ * and fog to the scene, builds the surface maps and the line-sweep grid
+ * d->path needs (the one pipeline `vfly render`, `vfly bench` and the
+ * flythrough's resident mode share) and the renderer's context. */
+vf_status vf_engine_view(vf_engine *e, const vf_render_desc *d, vf_view **out,
+                         vf_view_info *info);
+
+typedef struct vf_render_stats {
+    vf_path path;       /* the path the frame took */
+    int instances, visible;
+    uint64_t rays, steps, misses; /* primary samples, traversal steps, sky samples */
+    double eye[3], look[3];       /* the camera used */
+} vf_render_stats;
+
+/* Renders one frame of the view's scene with d's knobs and camera into fb
+ * (at most the view's size). d->path picks among what the view prepared
+ * (AUTO: the view's own path; VOLUME is always there). d's sun and fog are
+ * the view's (vf_engine_view applied them). Allocates nothing; the image
+ * does not depend on the thread count. st may be NULL. */
+vf_status vf_engine_render(vf_engine *e, vf_view *v, const vf_render_desc *d,
+                           const vf_framebuffer *fb, vf_render_stats *st);
 
 #ifdef __cplusplus
 }

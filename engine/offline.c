@@ -1,0 +1,547 @@
+/* offline — vfly.h's offline calls: a voxelizer over the caller's rasters
+ * (vtm), scenes of its tiles or of a scene file's volumes, a prepared view
+ * (the terrain maps its path needs + the renderer's context) and still
+ * frames of it. Every object lives in the engine's arena; frames allocate
+ * nothing. The path rules are `vfly render`'s (docs/rendering.md): AUTO
+ * takes the line sweep for the fast and balanced presets without
+ * supersampling when the scene is terrain tiles only, else the volume path;
+ * an asked sweep the scene does not support runs on the coherent path. */
+#include "offline.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "camera.h"
+#include "engine_internal.h"
+#include "fmt_slc.h"
+#include "plat.h"
+#include "raster.h"
+#include "render.h"
+#include "volume.h"
+#include "vtm.h"
+
+struct vf_voxelizer {
+    raster elev, color;
+    vtm_plan plan;
+};
+
+struct vf_scene {
+    scene s;
+};
+
+struct vf_view {
+    vf_scene *sc;
+    render_ctx *rc;
+    render_hf *hf;     /* NULL: the volume path only */
+    render_sweep *sw;  /* NULL: no sweep */
+    vf_path path;      /* the resolved path */
+    vf_quality quality;
+    int max_w, max_h;
+};
+
+vf_status render_paths_build(arena *a, pool *p, const scene *s, float thr, render_hf *have_hf,
+                             int sweep, render_hf **hf, render_sweep **sw, vf_err *e)
+{
+    *sw = NULL;
+    *hf = have_hf;
+    if (!have_hf) {
+        vf_status st = render_hf_build(a, s, thr, hf, e);
+        if (st != VF_OK) {
+            *hf = NULL;
+            return st;
+        }
+    }
+    if (!sweep)
+        return VF_OK;
+    return p ? render_sweep_build_pool(a, s, *hf, p, sw, e) : render_sweep_build(a, s, *hf, sw, e);
+}
+
+const char *vf_quality_name(vf_quality q) { return render_quality_name(q); }
+int vf_quality_parse(const char *name, vf_quality *q) { return render_quality_parse(name, q); }
+
+size_t vf_engine_mark(const vf_engine *e) { return e ? arena_get_mark(&e->root) : 0; }
+
+void vf_engine_rewind(vf_engine *e, size_t mark)
+{
+    if (!e || e->fly || e->media || mark > arena_get_mark(&e->root))
+        return;
+    arena_rewind(&e->root, mark);
+}
+
+static void raster_of(const vf_raster *in, int channels_min, raster *out)
+{
+    memset(out, 0, sizeof *out);
+    (void)channels_min;
+    out->width = in->width;
+    out->height = in->height;
+    out->channels = in->channels;
+    out->type = VF_TYPE_F32;
+    out->data = (float *)(uintptr_t)in->data; /* the plan only reads it */
+    out->g.valid = in->georef != 0;
+    out->g.geographic = in->geographic != 0;
+    out->g.west = in->west;
+    out->g.south = in->south;
+    out->g.east = in->east;
+    out->g.north = in->north;
+    out->g.dx = in->dx;
+    out->g.dy = in->dy;
+}
+
+vf_status vf_engine_voxelizer(vf_engine *e, const vf_voxelize_desc *d, vf_voxelizer **out,
+                              vf_voxelize_info *info)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!d || !d->elev || !out)
+        return err_set(&e->err, VF_ERR_INVALID, "voxelize: an elevation raster is required");
+    arena_mark m = arena_get_mark(&e->root);
+    vf_voxelizer *v = arena_push_zero(&e->root, sizeof *v, 64);
+    if (!v)
+        return err_set(&e->err, VF_ERR_NOMEM, "voxelize: %s", e->root.error);
+    raster_of(d->elev, 1, &v->elev);
+    if (d->color)
+        raster_of(d->color, 1, &v->color);
+    vtm_params p;
+    memset(&p, 0, sizeof p);
+    p.tiles_x = d->tiles_x;
+    p.tiles_y = d->tiles_y;
+    p.lod = d->lod;
+    p.lod_filter = d->lod_filter == VF_LOD_GAUSS      ? VTM_LOD_GAUSS
+                   : d->lod_filter == VF_LOD_DECIMATE ? VTM_LOD_DECIMATE
+                                                      : VTM_LOD_BOX;
+    p.splat_sigma = d->splat_sigma;
+    p.splat_radius = d->splat_radius;
+    p.thin = d->thin;
+    p.zscale = d->zscale;
+    p.exaggeration = d->exaggeration;
+    p.spacing_x = d->spacing_x;
+    p.spacing_y = d->spacing_y;
+    vf_status s = vtm_plan_init(&v->plan, &v->elev, d->color ? &v->color : NULL, &p, &e->err);
+    if (s != VF_OK) {
+        arena_rewind(&e->root, m);
+        return s;
+    }
+    if (info) {
+        info->tiles_x = v->plan.tiles_x;
+        info->tiles_y = v->plan.tiles_y;
+        info->width = v->plan.w;
+        info->height = v->plan.h;
+        info->spacing[0] = v->plan.sx;
+        info->spacing[1] = v->plan.sy;
+        info->spacing[2] = v->plan.dz;
+    }
+    *out = v;
+    return VF_OK;
+}
+
+static void tile_of(const volume *v, vf_voxel_tile *o)
+{
+    o->nx = v->nx;
+    o->ny = v->ny;
+    o->nz = v->nz;
+    for (int i = 0; i < 3; i++) {
+        o->origin[i] = v->origin[i];
+        o->spacing[i] = v->spacing[i];
+    }
+    o->stored = volume_stored_voxels(v);
+    o->dense = !v->sparse;
+    o->voxels = v->vox;
+    o->volume = (const struct vf_volume *)(const void *)v;
+}
+
+vf_status vf_voxelizer_tile(vf_engine *e, const vf_voxelizer *vz, int tx, int ty,
+                            vf_voxel_tile *out)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!vz || !out)
+        return err_set(&e->err, VF_ERR_INVALID, "voxelize: no voxelizer");
+    arena *a = &e->root;
+    arena_mark m = arena_get_mark(a);
+    volume *v = arena_push_zero(a, sizeof *v, 64);
+    if (!v)
+        return err_set(&e->err, VF_ERR_NOMEM, "voxelize: %s", a->error);
+    vtm_tile t;
+    vf_status s = vtm_tile_measure(&vz->plan, tx, ty, a, e->pool, &t, &e->err);
+    if (s == VF_OK)
+        s = vtm_voxelize_tile(&vz->plan, &t, a, e->pool, v, &e->err);
+    if (s != VF_OK) {
+        arena_rewind(a, m);
+        return s;
+    }
+    memset(out, 0, sizeof *out);
+    tile_of(v, out);
+    out->tx = tx;
+    out->ty = ty;
+    out->stored = t.stored;
+    memcpy(out->origin, t.origin, sizeof out->origin);
+    return VF_OK;
+}
+
+vf_status vf_engine_tile_planes(vf_engine *e, const vf_voxel_tile *t, uint8_t **density,
+                                uint8_t **rgb)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!t || !t->volume || !density || !rgb)
+        return err_set(&e->err, VF_ERR_INVALID, "tile planes: no tile");
+    const volume *v = (const volume *)(const void *)t->volume;
+    size_t nvox = (size_t)v->nx * v->ny * v->nz;
+    arena_mark m = arena_get_mark(&e->root);
+    uint8_t *slc = arena_push(&e->root, nvox, 64);
+    uint8_t *tex = arena_push_array(&e->root, nvox, 3, 64);
+    if (!slc || !tex) {
+        arena_rewind(&e->root, m);
+        return err_set(&e->err, VF_ERR_NOMEM, "voxelize: tile %d,%d: %s", t->tx, t->ty,
+                       e->root.error);
+    }
+    /* Dense SLC + TEX planes of a tile (slice-major, x fastest) from its columns. */
+    size_t nx = (size_t)v->nx, ny = (size_t)v->ny;
+    for (int j = 0; j < v->ny; j++)
+        for (int i = 0; i < v->nx; i++)
+            for (int k = 0; k < v->nz; k++) {
+                uint32_t x = volume_get(v, i, j, k);
+                size_t at = ((size_t)k * ny + (size_t)j) * nx + (size_t)i;
+                slc[at] = (uint8_t)(x >> 24);
+                tex[at * 3] = (uint8_t)x;
+                tex[at * 3 + 1] = (uint8_t)(x >> 8);
+                tex[at * 3 + 2] = (uint8_t)(x >> 16);
+            }
+    *density = slc;
+    *rgb = tex;
+    return VF_OK;
+}
+
+vf_status vf_voxelizer_scene(vf_engine *e, const vf_voxelizer *vz, vf_scene **out)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!vz || !out)
+        return err_set(&e->err, VF_ERR_INVALID, "voxelize: no voxelizer");
+    arena *a = &e->root;
+    arena_mark m = arena_get_mark(a);
+    vf_scene *sc = arena_push_zero(a, sizeof *sc, 64);
+    vtm_result *res = arena_push_zero(a, sizeof *res, 64);
+    if (!sc || !res) {
+        arena_rewind(a, m);
+        return err_set(&e->err, VF_ERR_NOMEM, "voxelize: %s", a->error);
+    }
+    vf_status s = vtm_voxelize(&vz->plan, a, e->pool, res, &e->err);
+    if (s == VF_OK)
+        s = scene_init(&sc->s, a, res->count, &e->err);
+    for (int i = 0; s == VF_OK && i < res->count; i++) {
+        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &res->vols[i]};
+        s = scene_add(&sc->s, &d, &e->err);
+    }
+    if (s != VF_OK) {
+        arena_rewind(a, m);
+        return s;
+    }
+    *out = sc;
+    return VF_OK;
+}
+
+int vf_scene_count(const vf_scene *s) { return s ? s->s.count : 0; }
+
+vf_status vf_scene_tile(const vf_scene *s, int i, vf_voxel_tile *out)
+{
+    if (!s || !out)
+        return VF_ERR_INVALID;
+    if (i < 0 || i >= s->s.count)
+        return VF_ERR_RANGE;
+    memset(out, 0, sizeof *out);
+    tile_of(s->s.inst[i].vol, out);
+    return VF_OK;
+}
+
+/* Folder of path + rel (rel as written in the scene file). */
+static void join_dir(char *out, size_t cap, const char *path, const char *rel)
+{
+    const char *slash = strrchr(path, '/');
+    if (rel[0] == '/' || !slash)
+        snprintf(out, cap, "%s", rel);
+    else
+        snprintf(out, cap, "%.*s/%s", (int)(slash - path), path, rel);
+}
+
+/* One SLC / TEX file of a scene through io, parsed into the arena. */
+static vf_status scene_vol(vf_engine *e, const vf_file_io *io, const char *p, vol8 *out)
+{
+    const uint8_t *data = NULL;
+    size_t size = 0;
+    char msg[256] = "";
+    vf_status s = io->open(io->user, p, &data, &size, msg);
+    if (s != VF_OK)
+        return err_set(&e->err, s, "%s", msg[0] ? msg : vf_status_str(s));
+    s = fmt_slc_read(data, size, &e->root, out, &e->err);
+    if (io->close)
+        io->close(io->user, data, size);
+    if (s != VF_OK) {
+        char tmp[VF_ERR_MSG];
+        memcpy(tmp, e->err.msg, sizeof tmp);
+        tmp[sizeof tmp - 1] = 0;
+        return err_set(&e->err, s, "%s: %s", p, tmp);
+    }
+    return VF_OK;
+}
+
+vf_status vf_engine_scene_file(vf_engine *e, const char *path, const char *text, size_t len,
+                               const vf_file_io *io, vf_scene **out)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!path || !text || !io || !io->open || !out)
+        return err_set(&e->err, VF_ERR_INVALID, "scene file: path, text and io are required");
+    arena *a = &e->root;
+    arena_mark m = arena_get_mark(a);
+    vf_err *er = &e->err;
+    vf_status s = VF_OK;
+    scene_file sf;
+    vf_scene *sc = arena_push_zero(a, sizeof *sc, 64);
+    if (!sc) {
+        s = err_set(er, VF_ERR_NOMEM, "%s: %s", path, a->error);
+        goto fail;
+    }
+    if ((s = scene_parse(text, len, a, &sf, er)) != VF_OK) {
+        char tmp[VF_ERR_MSG];
+        memcpy(tmp, er->msg, sizeof tmp);
+        tmp[sizeof tmp - 1] = 0;
+        s = err_set(er, s, "%s: %s", path, tmp);
+        goto fail;
+    }
+    if (sf.count == 0) {
+        s = err_set(er, VF_ERR_FORMAT, "%s: the scene has no instances", path);
+        goto fail;
+    }
+    if ((s = scene_init(&sc->s, a, sf.count, er)) != VF_OK) {
+        char tmp[VF_ERR_MSG];
+        memcpy(tmp, er->msg, sizeof tmp);
+        tmp[sizeof tmp - 1] = 0;
+        s = err_set(er, s, "%s: %s", path, tmp);
+        goto fail;
+    }
+    scene_set_sun(&sc->s, sf.sun_az, sf.sun_el);
+    sc->s.fog = sf.fog;
+    sc->s.hfog = sf.hfog;
+    for (int i = 0; i < sf.count; i++) {
+        const scene_item *it = &sf.items[i];
+        char p[4096];
+        vol8 slc, tex;
+        join_dir(p, sizeof p, path, it->slc);
+        if ((s = scene_vol(e, io, p, &slc)) != VF_OK)
+            goto fail;
+        if (slc.channels != 1) {
+            s = err_set(er, VF_ERR_FORMAT, "%s: line %d: slc= names a colour (TEX) volume", path,
+                        it->line);
+            goto fail;
+        }
+        if (it->tex) {
+            join_dir(p, sizeof p, path, it->tex);
+            if ((s = scene_vol(e, io, p, &tex)) != VF_OK)
+                goto fail;
+        }
+        volume *v = arena_push_zero(a, sizeof *v, 64);
+        if (!v) {
+            s = err_set(er, VF_ERR_NOMEM, "%s: %s", path, a->error);
+            goto fail;
+        }
+        char tmp[VF_ERR_MSG];
+        if ((s = scene_volume_from_slc(a, &slc, it->tex ? &tex : NULL, v, er)) != VF_OK) {
+            memcpy(tmp, er->msg, sizeof tmp);
+            tmp[sizeof tmp - 1] = 0;
+            s = err_set(er, s, "%s: line %d: %s", path, it->line, tmp);
+            goto fail;
+        }
+        scene_inst_desc d = {.name = it->name, .kind = it->kind, .vol = v,
+                             .translate = it->has_translate ? it->translate : NULL,
+                             .sigma = it->sigma};
+        memcpy(d.rotate, it->rotate, sizeof d.rotate);
+        memcpy(d.scale, it->scale, sizeof d.scale);
+        memcpy(d.albedo, it->albedo, sizeof d.albedo);
+        if ((s = scene_add(&sc->s, &d, er)) != VF_OK) {
+            memcpy(tmp, er->msg, sizeof tmp);
+            tmp[sizeof tmp - 1] = 0;
+            s = err_set(er, s, "%s: line %d: %s", path, it->line, tmp);
+            goto fail;
+        }
+    }
+    *out = sc;
+    return VF_OK;
+fail:
+    arena_rewind(a, m);
+    return s;
+}
+
+/* d's knobs over the preset of d->quality. */
+static void opts_of(const vf_render_desc *d, render_opts *o)
+{
+    render_opts_preset(o, d->quality);
+    if (d->ssaa > 0)
+        o->ssaa = d->ssaa;
+    if (d->sweep_spacing > 0)
+        o->sweep_spacing = d->sweep_spacing;
+    if (d->flags & VF_RENDER_SWEEP_TOL)
+        o->sweep_tol = d->sweep_tol;
+    if (d->flags & VF_RENDER_SWEEP_RECAST)
+        o->sweep_recast = d->sweep_recast;
+    if (d->step > 0)
+        o->step = d->step;
+    if (d->flags & VF_RENDER_REFINE)
+        o->refine = d->refine;
+    if (d->interp == VF_INTERP_NEAREST)
+        o->interp = RENDER_NEAREST;
+    else if (d->interp == VF_INTERP_TRILINEAR)
+        o->interp = RENDER_TRILINEAR;
+    if (d->flags & VF_RENDER_NO_SKIP)
+        o->skip = 0;
+    if (d->flags & VF_RENDER_CENTRAL_NORMALS)
+        o->normal = RENDER_NORMAL_CENTRAL;
+}
+
+vf_status vf_engine_view(vf_engine *e, const vf_render_desc *d, vf_view **out,
+                         vf_view_info *info)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!d || !d->scene || !out || d->width < 1 || d->height < 1 ||
+        (unsigned)d->quality >= VF_QUALITY_COUNT || (unsigned)d->path > VF_PATH_SWEEP)
+        return err_set(&e->err, VF_ERR_INVALID, "render: a scene, a size and a quality");
+    arena *a = &e->root;
+    arena_mark m0 = arena_get_mark(a);
+    scene *s = &d->scene->s;
+    if (d->flags & VF_RENDER_SUN)
+        scene_set_sun(s, d->sun_az, d->sun_el);
+    if (d->flags & VF_RENDER_FOG)
+        s->fog = d->fog;
+    render_opts o;
+    opts_of(d, &o);
+    vf_view *v = arena_push_zero(a, sizeof *v, 64);
+    if (!v)
+        return err_set(&e->err, VF_ERR_NOMEM, "render: %s", a->error);
+    v->sc = d->scene;
+    v->quality = d->quality;
+    v->max_w = d->width;
+    v->max_h = d->height;
+    vf_view_info vi;
+    memset(&vi, 0, sizeof vi);
+    int coherent = 0, sweep = 0, auto_path = 0;
+    if (d->path == VF_PATH_AUTO)
+        auto_path = coherent = sweep =
+            (d->quality == VF_QUALITY_FAST || d->quality == VF_QUALITY_BALANCED) && o.ssaa == 1;
+    else if (d->path == VF_PATH_COHERENT)
+        coherent = 1;
+    else if (d->path == VF_PATH_SWEEP)
+        coherent = sweep = 1;
+    vf_status st;
+    if (coherent) {
+        /* the terrain surface map (and sweep grid), once, before any frame */
+        uint64_t t0 = plat_now_ns();
+        arena_mark mk = arena_get_mark(a);
+        st = render_paths_build(a, e->pool, s, o.threshold, NULL, sweep, &v->hf, &v->sw,
+                                &e->err);
+        if (st == VF_ERR_UNSUPPORTED && sweep && v->hf && auto_path) {
+            arena_rewind(a, mk); /* not terrain tiles only: the volume path */
+            v->hf = NULL;
+        } else if (st == VF_ERR_UNSUPPORTED && sweep && v->hf) {
+            snprintf(vi.note, sizeof vi.note, "%.150s", e->err.msg);
+        } else if (st != VF_OK) {
+            arena_rewind(a, m0);
+            return st;
+        }
+        vi.map_ms = (double)(plat_now_ns() - t0) / 1e6;
+    }
+    render_desc rd = {.max_w = d->width, .max_h = d->height, .max_instances = s->count,
+                      .workers = (int)pool_width(e->pool), .sweep = v->sw != NULL};
+    st = render_ctx_create(a, &rd, &v->rc, &e->err);
+    if (st == VF_ERR_NOMEM && auto_path && rd.sweep) {
+        /* the sweep's sample buffer does not fit: the volume path needs none */
+        rd.sweep = 0;
+        v->sw = NULL;
+        st = render_ctx_create(a, &rd, &v->rc, &e->err);
+    }
+    if (st != VF_OK) {
+        arena_rewind(a, m0);
+        return st;
+    }
+    v->path = v->sw ? VF_PATH_SWEEP : v->hf ? VF_PATH_COHERENT : VF_PATH_VOLUME;
+    vi.path = v->path;
+    if (info)
+        *info = vi;
+    *out = v;
+    return VF_OK;
+}
+
+vf_status vf_engine_render(vf_engine *e, vf_view *v, const vf_render_desc *d,
+                           const vf_framebuffer *fb, vf_render_stats *st)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!v || !d || !fb || !fb->rgb || fb->width < 1 || fb->height < 1 ||
+        fb->width > v->max_w || fb->height > v->max_h || fb->stride < (size_t)fb->width * 3 ||
+        (unsigned)d->quality >= VF_QUALITY_COUNT || (unsigned)d->path > VF_PATH_SWEEP)
+        return err_set(&e->err, VF_ERR_INVALID, "render: frame %dx%d (view %dx%d)",
+                       fb ? fb->width : 0, fb ? fb->height : 0, v ? v->max_w : 0,
+                       v ? v->max_h : 0);
+    const scene *s = &v->sc->s;
+    render_opts o;
+    opts_of(d, &o);
+    vf_path path = d->path == VF_PATH_AUTO ? v->path : d->path;
+    if (path != VF_PATH_VOLUME)
+        o.coherent = v->hf;
+    if (path == VF_PATH_SWEEP)
+        o.sweep = v->sw;
+    double eye[3], look[3], up[3] = {0, 0, 1};
+    if (d->up)
+        memcpy(up, d->up, sizeof up);
+    double lo[3], hi[3];
+    scene_bounds(s, lo, hi);
+    if (d->eye && d->look) {
+        memcpy(eye, d->eye, sizeof eye);
+        memcpy(look, d->look, sizeof look);
+    } else {
+        double ex = hi[0] - lo[0], ey = hi[1] - lo[1], ez = hi[2] - lo[2];
+        double span = ex > ey ? ex : ey;
+        eye[0] = lo[0] + 0.5 * ex;
+        eye[1] = lo[1] - 0.02 * ey;
+        eye[2] = hi[2] + 0.12 * span;
+        look[0] = eye[0];
+        look[1] = lo[1] + 0.6 * ey;
+        look[2] = lo[2] + 0.3 * ez;
+    }
+    camera cam;
+    vf_status cs = camera_look_at(&cam, eye, look, up,
+                                  d->fov_deg > 0 ? d->fov_deg : CAMERA_DEFAULT_FOV_DEG, &e->err);
+    if (cs != VF_OK)
+        return cs;
+    if (!(d->flags & VF_RENDER_FULL_RANGE)) {
+        double far_m = 0;
+        for (int c = 0; c < 8; c++) {
+            double d2 = 0;
+            for (int i = 0; i < 3; i++) {
+                double q2 = ((c >> i) & 1 ? hi[i] : lo[i]) - eye[i];
+                d2 += q2 * q2;
+            }
+            far_m = fmax(far_m, sqrt(d2));
+        }
+        vf_err re;
+        camera_set_range(&cam, CAMERA_DEFAULT_NEAR, fmax(far_m * 1.01, 1.0), &re);
+    }
+    render_stats rs;
+    vf_status r = render_frame(v->rc, e->pool, s, &cam, &o, fb->rgb, fb->width, fb->height,
+                               fb->stride, &rs, &e->err);
+    if (r != VF_OK)
+        return r;
+    if (st) {
+        memset(st, 0, sizeof *st);
+        st->path = rs.swept ? VF_PATH_SWEEP : (o.coherent ? VF_PATH_COHERENT : VF_PATH_VOLUME);
+        st->instances = s->count;
+        st->visible = rs.visible;
+        st->rays = rs.rays;
+        st->steps = rs.steps;
+        st->misses = rs.misses;
+        memcpy(st->eye, eye, sizeof eye);
+        memcpy(st->look, look, sizeof look);
+    }
+    return VF_OK;
+}
