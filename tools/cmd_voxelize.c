@@ -16,9 +16,9 @@
 #include "georef.h"
 #include "load.h"
 #include "plat.h"
-#include "pool.h"
 #include "save.h"
-#include "vtm.h"
+#include "tool_engine.h"
+#include "vfly.h"
 
 int cmd_voxelize(int argc, char **argv);
 
@@ -54,28 +54,12 @@ static int parse_double(const char *s, double *out)
     return 0;
 }
 
-/* Dense SLC + TEX planes of a tile (slice-major, x fastest) from its columns. */
-static void tile_to_vol8(const volume *v, uint8_t *slc, uint8_t *tex)
-{
-    size_t nx = (size_t)v->nx, ny = (size_t)v->ny;
-    for (int j = 0; j < v->ny; j++)
-        for (int i = 0; i < v->nx; i++)
-            for (int k = 0; k < v->nz; k++) {
-                uint32_t x = volume_get(v, i, j, k);
-                size_t at = ((size_t)k * ny + (size_t)j) * nx + (size_t)i;
-                slc[at] = (uint8_t)(x >> 24);
-                tex[at * 3] = (uint8_t)x;
-                tex[at * 3 + 1] = (uint8_t)(x >> 8);
-                tex[at * 3 + 2] = (uint8_t)(x >> 16);
-            }
-}
-
 int cmd_voxelize(int argc, char **argv)
 {
     if (cli_help(argc, argv, USAGE))
         return 0;
     const char *elev_path = NULL, *color_path = NULL, *out = NULL;
-    vtm_params prm;
+    vf_voxelize_desc prm;
     memset(&prm, 0, sizeof prm);
     int threads = cli_default_workers(); /* workers besides the caller */
     for (int i = 1; i < argc; i++) {
@@ -96,22 +80,22 @@ int cmd_voxelize(int argc, char **argv)
         else if (!strcmp(o, "--out"))
             out = v;
         else if (!strcmp(o, "--tiles"))
-            bad = cli_parse_size(v, VOLUME_MAX_SIDE, &prm.tiles_x, &prm.tiles_y);
+            bad = cli_parse_size(v, VF_VOXELIZE_MAX_TILES, &prm.tiles_x, &prm.tiles_y);
         else if (!strcmp(o, "--lod"))
-            bad = parse_int(v, 0, VTM_MAX_LOD, &prm.lod);
+            bad = parse_int(v, 0, VF_VOXELIZE_MAX_LOD, &prm.lod);
         else if (!strcmp(o, "--lod-filter")) {
             if (!strcmp(v, "box"))
-                prm.lod_filter = VTM_LOD_BOX;
+                prm.lod_filter = VF_LOD_BOX;
             else if (!strcmp(v, "gauss"))
-                prm.lod_filter = VTM_LOD_GAUSS;
+                prm.lod_filter = VF_LOD_GAUSS;
             else if (!strcmp(v, "decimate"))
-                prm.lod_filter = VTM_LOD_DECIMATE;
+                prm.lod_filter = VF_LOD_DECIMATE;
             else
                 bad = 1;
         } else if (!strcmp(o, "--splat"))
             bad = parse_double(v, &prm.splat_sigma) || prm.splat_sigma < 0;
         else if (!strcmp(o, "--splat-radius"))
-            bad = parse_int(v, 1, VTM_MAX_RADIUS, &prm.splat_radius);
+            bad = parse_int(v, 1, VF_VOXELIZE_MAX_RADIUS, &prm.splat_radius);
         else if (!strcmp(o, "--zscale"))
             bad = parse_double(v, &prm.zscale) || !(prm.zscale > 0);
         else if (!strcmp(o, "--exaggeration"))
@@ -145,7 +129,7 @@ int cmd_voxelize(int argc, char **argv)
     int rc = 1;
     vf_err e;
     err_clear(&e);
-    pool *workers = NULL;
+    vf_engine *eng = NULL;
     raster elev, color;
     if (load_raster(elev_path, NULL, &a, &elev, &e)) {
         cli_fail_err(&e);
@@ -159,61 +143,68 @@ int cmd_voxelize(int argc, char **argv)
         cli_fail_err(&e);
         goto done;
     }
-    vtm_plan plan;
-    if (vtm_plan_init(&plan, &elev, color_path ? &color : NULL, &prm, &e)) {
-        cli_fail("%s: %s", elev_path, e.msg);
-        goto done;
-    }
-    if (pool_create(&a, threads, &workers, &e) || plat_mkdir_p(out, &e)) {
-        cli_fail_err(&e);
-        goto done;
-    }
-    size_t scene_cap = 4096 + (size_t)plan.tiles_x * plan.tiles_y * 256;
-    char *scene = arena_push(&a, scene_cap, 1);
-    char *path = arena_push(&a, 4096 + strlen(out), 1);
+    /* the scene text and the file names first: the engine takes the rest */
+    char *scene = NULL, *path = NULL;
+    size_t scene_cap = 4096 + (size_t)(prm.tiles_x > 0 ? prm.tiles_x : 1) *
+                                  (size_t)(prm.tiles_y > 0 ? prm.tiles_y : 1) * 256;
+    scene = arena_push(&a, scene_cap, 1);
+    path = arena_push(&a, 4096 + strlen(out), 1);
     if (!scene || !path) {
         cli_fail("voxelize: %s", a.error);
         goto done;
     }
-    size_t sn =
-        (size_t)snprintf(scene, scene_cap,
-                         "vfly-scene 1\n# written by vfly voxelize from %s\n"
-                         "# %d x %d tiles, lod %d, %.6g x %.6g x %.6g m per voxel\n",
-                         elev_path, plan.tiles_x, plan.tiles_y, prm.lod, plan.sx, plan.sy, plan.dz);
+    size_t base = arena_get_mark(&a), high0 = a.high;
+    if (tool_engine_open(&a, threads, "voxelize", &eng))
+        goto done;
+    vf_raster er = tool_raster(&elev), cr = color_path ? tool_raster(&color) : er;
+    prm.elev = &er;
+    prm.color = color_path ? &cr : NULL;
+    vf_voxelizer *vz;
+    vf_voxelize_info plan;
+    if (vf_engine_voxelizer(eng, &prm, &vz, &plan)) {
+        cli_fail("%s: %s", elev_path, vf_engine_error(eng));
+        goto done;
+    }
+    if (plat_mkdir_p(out, &e)) {
+        cli_fail_err(&e);
+        goto done;
+    }
+    size_t sn = (size_t)snprintf(scene, scene_cap,
+                                 "vfly-scene 1\n# written by vfly voxelize from %s\n"
+                                 "# %d x %d tiles, lod %d, %.6g x %.6g x %.6g m per voxel\n",
+                                 elev_path, plan.tiles_x, plan.tiles_y, prm.lod, plan.spacing[0],
+                                 plan.spacing[1], plan.spacing[2]);
     int count = plan.tiles_x * plan.tiles_y, tty = isatty(2);
-    size_t voxels = 0, stored = 0, peak = 0, file_bytes = 0;
+    size_t voxels = 0, stored = 0, peak = high0, file_bytes = 0;
     uint64_t t0 = plat_now_ns(), model_ns = 0;
     for (int ty = 0; ty < plan.tiles_y; ty++)
         for (int tx = 0; tx < plan.tiles_x; tx++) {
             int n = ty * plan.tiles_x + tx;
             if (tty)
                 fprintf(stderr, "\rvoxelize: tile %d/%d", n + 1, count);
-            arena_mark m = arena_get_mark(&a);
-            vtm_tile t;
-            volume v;
+            size_t m = vf_engine_mark(eng);
+            vf_voxel_tile t;
             uint64_t m0 = plat_now_ns();
-            if (vtm_tile_measure(&plan, tx, ty, &a, workers, &t, &e) ||
-                vtm_voxelize_tile(&plan, &t, &a, workers, &v, &e)) {
+            if (vf_voxelizer_tile(eng, vz, tx, ty, &t)) {
                 if (tty)
                     fputc('\n', stderr);
-                cli_fail("%s: %s", elev_path, e.msg);
+                cli_fail("%s: %s", elev_path, vf_engine_error(eng));
                 goto done;
             }
             model_ns += plat_now_ns() - m0;
             size_t nvox = (size_t)t.nx * t.ny * t.nz;
             voxels += nvox;
             stored += t.stored;
-            uint8_t *slc = arena_push(&a, nvox, 64);
-            uint8_t *tex = arena_push_array(&a, nvox, 3, 64);
-            if (!slc || !tex) {
+            uint8_t *slc, *tex;
+            if (vf_engine_tile_planes(eng, &t, &slc, &tex)) {
                 if (tty)
                     fputc('\n', stderr);
-                cli_fail("voxelize: tile %d,%d: %s", tx, ty, a.error);
+                cli_fail("%s", vf_engine_error(eng));
                 goto done;
             }
-            tile_to_vol8(&v, slc, tex);
             vol8 sv = {.nx = t.nx, .ny = t.ny, .nz = t.nz, .channels = 1, .data = slc};
-            memcpy(sv.spacing, v.spacing, sizeof sv.spacing);
+            for (int i = 0; i < 3; i++)
+                sv.spacing[i] = (float)t.spacing[i];
             vol8 tv = sv;
             tv.channels = 3;
             tv.data = tex;
@@ -243,9 +234,9 @@ int cmd_voxelize(int argc, char **argv)
                 goto done;
             }
             sn += (size_t)w;
-            size_t used = a.high;
+            size_t used = base + vf_engine_arena_high(eng);
             peak = used > peak ? used : peak;
-            arena_rewind(&a, m);
+            vf_engine_rewind(eng, m);
         }
     if (tty)
         fputc('\n', stderr);
@@ -257,8 +248,8 @@ int cmd_voxelize(int argc, char **argv)
     double secs = (double)(plat_now_ns() - t0) * 1e-9;
     printf("scene: %s\n", path);
     printf("tiles: %d\n", count);
-    printf("grid: %dx%d\n", plan.w, plan.h);
-    printf("spacing: %.6g,%.6g,%.6g\n", plan.sx, plan.sy, plan.dz);
+    printf("grid: %dx%d\n", plan.width, plan.height);
+    printf("spacing: %.6g,%.6g,%.6g\n", plan.spacing[0], plan.spacing[1], plan.spacing[2]);
     printf("voxels: %zu\n", voxels);
     printf("stored_voxels: %zu\n", stored);
     printf("model_ms: %.3f\n", (double)model_ns * 1e-6);
@@ -268,8 +259,8 @@ int cmd_voxelize(int argc, char **argv)
     printf("file_voxel_bytes: %zu\n", file_bytes);
     rc = 0;
 done:
-    if (workers)
-        pool_destroy(workers);
+    if (eng)
+        tool_engine_close(eng);
     cli_arena_release(&a);
     return rc;
 }

@@ -313,6 +313,7 @@ typedef enum vf_lod_filter {
 
 #define VF_VOXELIZE_MAX_LOD 12
 #define VF_VOXELIZE_MAX_RADIUS 8
+#define VF_VOXELIZE_MAX_TILES 32768 /* tiles_x, tiles_y */
 
 /* Volume texture modeling (docs/modeling.md). Zero means the default. */
 typedef struct vf_voxelize_desc {
