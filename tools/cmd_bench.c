@@ -39,19 +39,14 @@
 #include <time.h>
 
 #include "arena.h"
-#include "camera.h"
 #include "cli.h"
 #include "cva.h"
 #include "plat.h"
 #include "pool.h"
 #include "raster.h"
-#include "render.h"
-#include "render_hf.h"
-#include "render_sweep.h"
-#include "scene.h"
-#include "volume.h"
+#include "tool_engine.h"
+#include "vfly.h"
 #include "vtk.h"
-#include "vtm.h"
 
 /* The tool arena for bench's fixed suite (its inputs are its own cases):
  * the full suite measured 291 MiB at its peak (VF_ARENA_REPORT=1). */
@@ -140,20 +135,37 @@ static int make_terrain(arena *a, int size, uint32_t seed, raster *r)
     return 0;
 }
 
-static void vtm_bench_params(vtm_params *p)
-{
-    memset(p, 0, sizeof *p);
-    p->spacing_x = p->spacing_y = 30.0;
-    p->zscale = 10.0;
-    p->splat_sigma = 1.0;
-}
-
 static uint64_t fnv(uint64_t h, const void *data, size_t n)
 {
     const unsigned char *s = data;
     for (size_t i = 0; i < n; i++)
         h = (h ^ s[i]) * 1099511628211ull;
     return h;
+}
+
+static void vtm_bench_params(vf_voxelize_desc *p, const vf_raster *elev)
+{
+    memset(p, 0, sizeof *p);
+    p->elev = elev;
+    p->spacing_x = p->spacing_y = 30.0;
+    p->zscale = 10.0;
+    p->splat_sigma = 1.0;
+}
+
+/* An engine with threads - 1 workers in the rest of the bench arena (the
+ * caller rewinds b->a past it after tool_engine_close). */
+static int bench_engine(bench *b, int threads, vf_engine **e)
+{
+    return tool_engine_open(b->a, threads - 1, "bench", e);
+}
+
+/* The stored voxels of a scene's first tile, hashed. */
+static uint64_t scene_hash(const vf_scene *sc)
+{
+    vf_voxel_tile t;
+    if (vf_scene_tile(sc, 0, &t) != VF_OK)
+        return 0;
+    return fnv(1469598103934665603ull, t.voxels, t.stored * sizeof *t.voxels);
 }
 
 /* ---- timing ------------------------------------------------------------------ */
@@ -220,40 +232,41 @@ static int bench_vtm(bench *b)
                 return cli_fail("bench: out of memory for a %d² terrain", sizes[s]);
             char cas[48];
             snprintf(cas, sizeof cas, "TERR%u-%d", seed, sizes[s]);
-            vtm_params prm;
-            vtm_bench_params(&prm);
-            vtm_plan plan;
-            vf_err e;
-            if (vtm_plan_init(&plan, &r, NULL, &prm, &e))
-                return cli_fail("bench: %s: %s", cas, e.msg);
+            vf_raster er = tool_raster(&r);
+            vf_voxelize_desc prm;
+            vtm_bench_params(&prm, &er);
             uint64_t first = 0;
             for (int ti = 0; ti < b->nthreads; ti++) {
                 arena_mark m1 = arena_get_mark(b->a);
-                pool *p;
-                if (pool_create(b->a, b->threads[ti] - 1, &p, &e))
-                    return cli_fail_err(&e);
+                vf_engine *e;
+                if (bench_engine(b, b->threads[ti], &e))
+                    return 1;
+                vf_voxelizer *vz;
+                if (vf_engine_voxelizer(e, &prm, &vz, NULL)) {
+                    cli_fail("bench: %s: %s", cas, vf_engine_error(e));
+                    tool_engine_close(e);
+                    return 1;
+                }
                 double t[MAX_REPEAT];
                 uint64_t h = 0;
                 for (int rep = -1; rep < b->repeat; rep++) {
-                    arena_mark m2 = arena_get_mark(b->a);
-                    vtm_result res;
+                    size_t m2 = vf_engine_mark(e);
+                    vf_scene *sc;
                     uint64_t t0 = plat_now_ns();
-                    vf_status st = vtm_voxelize(&plan, b->a, p, &res, &e);
+                    vf_status st = vf_voxelizer_scene(e, vz, &sc);
                     double dt = seconds_since(t0);
                     if (st) {
-                        pool_destroy(p);
-                        return cli_fail("bench: %s: %s", cas, e.msg);
+                        cli_fail("bench: %s: %s", cas, vf_engine_error(e));
+                        tool_engine_close(e);
+                        return 1;
                     }
-                    if (rep < 0) {
-                        const volume *v = &res.vols[0];
-                        h = fnv(1469598103934665603ull, v->vox,
-                                volume_stored_voxels(v) * sizeof *v->vox);
-                    } else {
+                    if (rep < 0)
+                        h = scene_hash(sc);
+                    else
                         t[rep] = dt;
-                    }
-                    arena_rewind(b->a, m2);
+                    vf_engine_rewind(e, m2);
                 }
-                pool_destroy(p);
+                tool_engine_close(e);
                 arena_rewind(b->a, m1);
                 if (same_output("VTM", cas, ti, &first, h, b->threads[ti]))
                     return 1;
@@ -268,6 +281,26 @@ static int bench_vtm(bench *b)
 
 /* ---- VTR ------------------------------------------------------------------------ */
 
+/* The bench's fixed view: from just south of the terrain (a square of
+ * tsize 30 m posts), 900 m up, looking north across it; the camera's
+ * default range (as the tables were measured). */
+static void bench_view(vf_render_desc *d, vf_scene *sc, int tsize, double eye[3], double look[3])
+{
+    double wx = tsize * 30.0, wy = tsize * 30.0;
+    eye[0] = 0.5 * wx;
+    eye[1] = -0.05 * wy;
+    eye[2] = 900.0;
+    look[0] = 0.5 * wx;
+    look[1] = 0.6 * wy;
+    look[2] = 0.0;
+    memset(d, 0, sizeof *d);
+    d->scene = sc;
+    d->eye = eye;
+    d->look = look;
+    d->fov_deg = 60.0;
+    d->flags = VF_RENDER_FULL_RANGE;
+}
+
 static int bench_vtr(bench *b)
 {
     static const int full[3] = {256, 512, 1024}, quick[3] = {128, 256, 512};
@@ -276,74 +309,68 @@ static int bench_vtr(bench *b)
     for (uint32_t seed = 1; seed <= 2; seed++) {
         arena_mark m0 = arena_get_mark(b->a);
         raster r;
-        vf_err e;
         if (make_terrain(b->a, tsize, seed, &r))
             return cli_fail("bench: out of memory for the VTR terrain");
-        vtm_params prm;
-        vtm_bench_params(&prm);
-        vtm_plan plan;
-        vtm_result vr;
-        scene sc;
-        if (vtm_plan_init(&plan, &r, NULL, &prm, &e) || vtm_voxelize(&plan, b->a, NULL, &vr, &e) ||
-            scene_init(&sc, b->a, 4, &e))
-            return cli_fail("bench: VTR scene %u: %s", seed, e.msg);
-        scene_inst_desc d = {.name = "terrain", .kind = SCENE_TERRAIN, .vol = &vr.vols[0]};
-        if (scene_add(&sc, &d, &e))
-            return cli_fail("bench: VTR scene %u: %s", seed, e.msg);
-        /* A fixed view: from just south of the terrain, 900 m up, looking north across it. */
-        double wx = tsize * 30.0, wy = tsize * 30.0;
-        double eye[3] = {0.5 * wx, -0.05 * wy, 900.0}, look[3] = {0.5 * wx, 0.6 * wy, 0.0};
-        double up[3] = {0, 0, 1};
-        camera cam;
-        if (camera_look_at(&cam, eye, look, up, 60.0, &e))
-            return cli_fail("bench: camera: %s", e.msg);
-        render_opts o;
-        render_opts_preset(&o, VF_QUALITY_BALANCED);
+        vf_raster er = tool_raster(&r);
+        vf_voxelize_desc prm;
+        vtm_bench_params(&prm, &er);
         int maxs = sizes[2];
         uint8_t *rgb = arena_push_array(b->a, (size_t)maxs * (size_t)maxs, 3, 64);
         if (!rgb)
             return cli_fail("bench: out of memory for a frame");
-        for (int s = 0; s < 3; s++) {
-            char cas[48];
-            snprintf(cas, sizeof cas, "scene%u-%d", seed, sizes[s]);
-            int w = sizes[s];
-            uint64_t first = 0;
-            for (int ti = 0; ti < b->nthreads; ti++) {
-                arena_mark m1 = arena_get_mark(b->a);
-                pool *p;
-                render_ctx *rc;
-                if (pool_create(b->a, b->threads[ti] - 1, &p, &e))
-                    return cli_fail_err(&e);
-                render_desc rd = {.max_w = maxs, .max_h = maxs, .max_instances = 4,
-                                  .workers = (int)pool_width(p)};
-                if (render_ctx_create(b->a, &rd, &rc, &e)) {
-                    pool_destroy(p);
-                    return cli_fail("bench: %s: %s", cas, e.msg);
-                }
+        uint64_t first[3] = {0};
+        /* one engine (its pool) per thread count, the scene voxelized in it */
+        for (int ti = 0; ti < b->nthreads; ti++) {
+            arena_mark m1 = arena_get_mark(b->a);
+            vf_engine *e;
+            if (bench_engine(b, b->threads[ti], &e))
+                return 1;
+            vf_voxelizer *vz;
+            vf_scene *sc;
+            vf_view *view;
+            vf_render_desc d;
+            double eye[3], look[3];
+            bench_view(&d, NULL, tsize, eye, look);
+            d.quality = VF_QUALITY_BALANCED;
+            d.path = VF_PATH_VOLUME;
+            d.width = d.height = maxs;
+            if (vf_engine_voxelizer(e, &prm, &vz, NULL) || vf_voxelizer_scene(e, vz, &sc) ||
+                (d.scene = sc, vf_engine_view(e, &d, &view, NULL))) {
+                cli_fail("bench: VTR scene %u: %s", seed, vf_engine_error(e));
+                tool_engine_close(e);
+                return 1;
+            }
+            for (int s = 0; s < 3; s++) {
+                char cas[48];
+                snprintf(cas, sizeof cas, "scene%u-%d", seed, sizes[s]);
+                int w = sizes[s];
+                vf_framebuffer fb = {rgb, w, w, (size_t)w * 3};
                 double t[MAX_REPEAT];
                 uint64_t h = 0;
                 for (int rep = -1; rep < b->repeat; rep++) {
                     uint64_t t0 = plat_now_ns();
-                    vf_status st = render_frame(rc, p, &sc, &cam, &o, rgb, w, w, (size_t)w * 3,
-                                                NULL, &e);
+                    vf_status st = vf_engine_render(e, view, &d, &fb, NULL);
                     double dt = seconds_since(t0);
                     if (st) {
-                        pool_destroy(p);
-                        return cli_fail("bench: %s: %s", cas, e.msg);
+                        cli_fail("bench: %s: %s", cas, vf_engine_error(e));
+                        tool_engine_close(e);
+                        return 1;
                     }
                     if (rep < 0)
                         h = fnv(1469598103934665603ull, rgb, (size_t)w * (size_t)w * 3);
                     else
                         t[rep] = dt;
                 }
-                pool_destroy(p);
-                arena_rewind(b->a, m1);
-                if (same_output("VTR", cas, ti, &first, h, b->threads[ti]))
+                if (same_output("VTR", cas, ti, &first[s], h, b->threads[ti])) {
+                    tool_engine_close(e);
                     return 1;
+                }
                 record(b, "VTR", cas, b->threads[ti], t, b->repeat);
                 fprintf(stderr, "  VTR %-12s threads %2d  %.4f s\n", cas, b->threads[ti],
                         b->res[b->nres - 1].median);
             }
+            tool_engine_close(e);
+            arena_rewind(b->a, m1);
         }
         arena_rewind(b->a, m0);
     }
@@ -485,9 +512,8 @@ static double ssim(const uint8_t *a, const uint8_t *b, int w, int h)
 
 typedef struct qrow {
     char name[56];
-    render_opts o;
-    int scale_pct; /* resolution scale, percent */
-    int path;      /* 0 volume, 1 coherent (render_hf), 2 line sweep (render_sweep) */
+    vf_render_desc d; /* quality, path and knobs (the scene and camera are set per scene) */
+    int scale_pct;    /* resolution scale, percent */
 } qrow;
 
 static int quality_rows(qrow *rows, int max)
@@ -498,78 +524,85 @@ static int quality_rows(qrow *rows, int max)
                                 "preset reference"};
     for (int q = 0; q < VF_QUALITY_COUNT; q++) {
         snprintf(rows[n].name, sizeof rows[n].name, "%s", pn[q]);
-        render_opts_preset(&rows[n].o, (vf_quality)q);
+        rows[n].d.quality = (vf_quality)q;
+        rows[n].d.path = VF_PATH_VOLUME;
         rows[n++].scale_pct = 100;
     }
-    render_opts base;
-    render_opts_preset(&base, VF_QUALITY_BALANCED);
+    vf_render_desc base = {.quality = VF_QUALITY_BALANCED, .path = VF_PATH_VOLUME};
     static const float steps[] = {2.0f, 0.5f, 0.25f};
     for (int i = 0; i < 3; i++) {
-        rows[n].o = base;
-        rows[n].o.step = steps[i];
+        rows[n].d = base;
+        rows[n].d.step = steps[i];
         rows[n].scale_pct = 100;
         snprintf(rows[n++].name, sizeof rows[0].name, "balanced, step %g", steps[i]);
     }
-    rows[n].o = base;
-    rows[n].o.interp = RENDER_NEAREST;
+    rows[n].d = base;
+    rows[n].d.interp = VF_INTERP_NEAREST;
     rows[n].scale_pct = 100;
     snprintf(rows[n++].name, sizeof rows[0].name, "balanced, nearest");
     static const int refine[] = {0, 8, 16};
     for (int i = 0; i < 3; i++) {
-        rows[n].o = base;
-        rows[n].o.refine = refine[i];
+        rows[n].d = base;
+        rows[n].d.refine = refine[i];
+        rows[n].d.flags |= VF_RENDER_REFINE;
         rows[n].scale_pct = 100;
         snprintf(rows[n++].name, sizeof rows[0].name, "balanced, refine %d", refine[i]);
     }
-    rows[n].o = base;
-    rows[n].o.normal = RENDER_NORMAL_CENTRAL;
+    rows[n].d = base;
+    rows[n].d.flags |= VF_RENDER_CENTRAL_NORMALS;
     rows[n].scale_pct = 100;
     snprintf(rows[n++].name, sizeof rows[0].name, "balanced, central normals");
-    rows[n].o = base;
-    rows[n].o.skip = 0;
+    rows[n].d = base;
+    rows[n].d.flags |= VF_RENDER_NO_SKIP;
     rows[n].scale_pct = 100;
     snprintf(rows[n++].name, sizeof rows[0].name, "balanced, no skipping");
-    rows[n].o = base;
-    rows[n].o.ssaa = 2;
+    rows[n].d = base;
+    rows[n].d.ssaa = 2;
     rows[n].scale_pct = 100;
     snprintf(rows[n++].name, sizeof rows[0].name, "balanced, ssaa 2");
     static const int scale[] = {50, 75};
     for (int i = 0; i < 2; i++) {
-        rows[n].o = base;
+        rows[n].d = base;
         rows[n].scale_pct = scale[i];
         snprintf(rows[n++].name, sizeof rows[0].name, "balanced, resolution %d%%", scale[i]);
     }
     for (int i = 1; i <= 2; i++) { /* the terrain fast paths (set up per scene) */
-        rows[n].o = base;
+        rows[n].d = base;
         rows[n].scale_pct = 100;
-        rows[n].path = i;
+        rows[n].d.path = i == 1 ? VF_PATH_COHERENT : VF_PATH_SWEEP;
         snprintf(rows[n++].name, sizeof rows[0].name, "balanced, %s path",
                  i == 1 ? "coherent" : "sweep");
     }
     static const float spacing[] = {1.0f, 2.0f, 3.0f};
     for (int i = 0; i < 3; i++) { /* the sweep's line spacing */
-        rows[n].o = base;
-        rows[n].o.sweep_spacing = spacing[i];
-        rows[n].o.sweep_tol = 0; /* every line walked */
+        rows[n].d = base;
+        rows[n].d.sweep_spacing = spacing[i];
+        rows[n].d.sweep_tol = 0; /* every line walked */
+        rows[n].d.flags |= VF_RENDER_SWEEP_TOL;
         rows[n].scale_pct = 100;
-        rows[n].path = 2;
+        rows[n].d.path = VF_PATH_SWEEP;
         snprintf(rows[n++].name, sizeof rows[0].name, "balanced, sweep, lines %g px, tol 0",
                  spacing[i]);
     }
     static const int tol[] = {4, 8, 16};
     for (int i = 0; i < 3; i++) { /* the sweep's refinement tolerance */
-        rows[n].o = base;
-        rows[n].o.sweep_tol = tol[i];
+        rows[n].d = base;
+        rows[n].d.sweep_tol = tol[i];
+        rows[n].d.flags |= VF_RENDER_SWEEP_TOL;
         rows[n].scale_pct = 100;
-        rows[n].path = 2;
+        rows[n].d.path = VF_PATH_SWEEP;
         snprintf(rows[n++].name, sizeof rows[0].name, "balanced, sweep, refine tol %d", tol[i]);
     }
     for (int i = 0; i < 2; i++) { /* silhouette re-cast, refined (balanced) or not */
-        rows[n].o = base;
-        rows[n].o.sweep_recast = 2;
-        rows[n].o.sweep_tol = i ? 0 : base.sweep_tol;
+        rows[n].d = base;
+        rows[n].d.sweep_recast = 2;
+        rows[n].d.flags |= VF_RENDER_SWEEP_RECAST;
+        if (i) {
+            rows[n].d.sweep_tol = 0;
+            rows[n].d.flags |= VF_RENDER_SWEEP_TOL;
+        }
         rows[n].scale_pct = 100;
-        rows[n].path = 2;
+        rows[n].d.path = VF_PATH_SWEEP;
         snprintf(rows[n++].name, sizeof rows[0].name, "balanced, sweep, re-cast 2%s",
                  i ? ", tol 0" : "");
     }
@@ -591,61 +624,70 @@ static int bench_quality(bench *b, sbuf *md, sbuf *csv)
     for (uint32_t seed = 1; seed <= 2; seed++) {
         arena_mark m0 = arena_get_mark(b->a);
         raster r;
-        vf_err e;
         if (make_terrain(b->a, tsize, seed, &r))
             return cli_fail("bench: out of memory");
-        vtm_params prm;
-        vtm_bench_params(&prm);
-        vtm_plan plan;
-        vtm_result vr;
-        scene sc;
-        pool *p;
-        render_ctx *rc;
-        if (vtm_plan_init(&plan, &r, NULL, &prm, &e) || vtm_voxelize(&plan, b->a, NULL, &vr, &e) ||
-            scene_init(&sc, b->a, 4, &e) || pool_create(b->a, threads - 1, &p, &e))
-            return cli_fail("bench: quality scene %u: %s", seed, e.msg);
-        scene_inst_desc d = {.name = "terrain", .kind = SCENE_TERRAIN, .vol = &vr.vols[0]};
-        render_desc rd = {.max_w = QW, .max_h = QH, .max_instances = 4,
-                          .workers = (int)pool_width(p), .sweep = 1};
-        render_hf *hf = NULL;
-        render_sweep *sw = NULL;
-        if (scene_add(&sc, &d, &e) || render_ctx_create(b->a, &rd, &rc, &e) ||
-            render_hf_build(b->a, &sc, rows[0].o.threshold, &hf, &e) ||
-            render_sweep_build_pool(b->a, &sc, hf, p, &sw, &e)) {
-            pool_destroy(p);
-            return cli_fail("bench: quality scene %u: %s", seed, e.msg);
-        }
-        for (int i = 0; i < nrows; i++) {
-            rows[i].o.coherent = rows[i].path ? hf : NULL;
-            rows[i].o.sweep = rows[i].path == 2 ? sw : NULL;
-        }
-        double wx = tsize * 30.0, wy = wx; /* a square terrain, 30 m posts */
-        double eye[3] = {0.5 * wx, -0.05 * wy, 900.0}, look[3] = {0.5 * wx, 0.6 * wy, 0.0};
-        double up[3] = {0, 0, 1};
-        camera cam;
-        camera_look_at(&cam, eye, look, up, 60.0, &e);
         uint8_t *ref = arena_push_array(b->a, QW * QH, 3, 64);
         uint8_t *img = arena_push_array(b->a, QW * QH, 3, 64);
         uint8_t *up_img = arena_push_array(b->a, QW * QH, 3, 64);
+        if (!ref || !img || !up_img)
+            return cli_fail("bench: reference frame: out of memory");
+        vf_raster er = tool_raster(&r);
+        vf_voxelize_desc prm;
+        vtm_bench_params(&prm, &er);
+        vf_engine *e;
+        if (bench_engine(b, threads, &e))
+            return 1;
+        vf_voxelizer *vz;
+        vf_scene *sc;
+        vf_view *view;
+        double eye[3], look[3];
+        vf_render_desc vd;
+        bench_view(&vd, NULL, tsize, eye, look);
+        vd.quality = VF_QUALITY_BALANCED;
+        vd.path = VF_PATH_SWEEP; /* every path's maps, once */
+        vd.width = QW;
+        vd.height = QH;
+        if (vf_engine_voxelizer(e, &prm, &vz, NULL) || vf_voxelizer_scene(e, vz, &sc) ||
+            (vd.scene = sc, vf_engine_view(e, &vd, &view, NULL))) {
+            cli_fail("bench: quality scene %u: %s", seed, vf_engine_error(e));
+            tool_engine_close(e);
+            return 1;
+        }
+        for (int i = 0; i < nrows; i++) {
+            vf_render_desc k = rows[i].d;
+            rows[i].d = vd;
+            rows[i].d.quality = k.quality;
+            rows[i].d.path = k.path;
+            rows[i].d.ssaa = k.ssaa;
+            rows[i].d.step = k.step;
+            rows[i].d.interp = k.interp;
+            rows[i].d.refine = k.refine;
+            rows[i].d.sweep_spacing = k.sweep_spacing;
+            rows[i].d.sweep_tol = k.sweep_tol;
+            rows[i].d.sweep_recast = k.sweep_recast;
+            rows[i].d.flags = vd.flags | k.flags;
+        }
         double ms[MAXROWS], cms[MAXROWS], pv[MAXROWS], sv[MAXROWS];
         /* the reference frame first (row 3 is the reference preset) */
-        if (!ref || !img || !up_img ||
-            render_frame(rc, p, &sc, &cam, &rows[3].o, ref, QW, QH, (size_t)QW * 3, NULL, &e)) {
-            pool_destroy(p);
-            return cli_fail("bench: reference frame: %s", ref ? e.msg : "out of memory");
+        vf_framebuffer rfb = {ref, QW, QH, (size_t)QW * 3};
+        if (vf_engine_render(e, view, &rows[3].d, &rfb, NULL)) {
+            cli_fail("bench: reference frame: %s", vf_engine_error(e));
+            tool_engine_close(e);
+            return 1;
         }
         for (int i = 0; i < nrows; i++) {
             int w = QW * rows[i].scale_pct / 100, h = QH * rows[i].scale_pct / 100;
+            vf_framebuffer fb = {img, w, h, (size_t)w * 3};
             double t[MAX_REPEAT] = {0}, c[MAX_REPEAT] = {0};
             for (int rep = -1; rep < b->repeat; rep++) {
                 uint64_t t0 = plat_now_ns();
                 double c0 = cpu_now();
-                vf_status st = render_frame(rc, p, &sc, &cam, &rows[i].o, img, w, h,
-                                            (size_t)w * 3, NULL, &e);
+                vf_status st = vf_engine_render(e, view, &rows[i].d, &fb, NULL);
                 double dt = seconds_since(t0), dc = cpu_now() - c0;
                 if (st) {
-                    pool_destroy(p);
-                    return cli_fail("bench: %s: %s", rows[i].name, e.msg);
+                    cli_fail("bench: %s: %s", rows[i].name, vf_engine_error(e));
+                    tool_engine_close(e);
+                    return 1;
                 }
                 if (rep >= 0) {
                     t[rep] = dt;
@@ -667,7 +709,7 @@ static int bench_quality(bench *b, sbuf *md, sbuf *csv)
             fprintf(stderr, "  quality scene%u %-28s %8.1f ms %6.2f dB\n", seed, rows[i].name,
                     ms[i], pv[i]);
         }
-        pool_destroy(p);
+        tool_engine_close(e);
         sb_printf(md, "\n#### scene%u\n\n| setting | ms/frame (wall) | CPU ms/frame | PSNR (dB) | "
                       "SSIM | Pareto |\n| --- | ---: | ---: | ---: | ---: | :---: |\n",
                   seed);
@@ -687,18 +729,21 @@ static int bench_quality(bench *b, sbuf *md, sbuf *csv)
     return 0;
 }
 
+/* Density of a stored voxel (RGBA8, density in alpha: vfly.h). */
+static double vox_alpha(uint32_t x) { return (double)(x >> 24); }
+
 /* Height of column (i, j)'s iso-surface at the renderer's threshold: the
- * topmost crossing of density 127.5 between voxel centres. */
-static double column_surface(const volume *v, int i, int j, double dz)
+ * topmost crossing of density 127.5 between voxel centres (a dense tile). */
+static double column_surface(const vf_voxel_tile *v, int i, int j, double dz)
 {
-    const uint32_t *col = v->vox + ((size_t)j * v->nx + i) * v->nz;
+    const uint32_t *col = v->voxels + ((size_t)j * v->nx + i) * v->nz;
     for (int k = v->nz - 1; k > 0; k--) {
-        double hi = vox_density(col[k]), lo = vox_density(col[k - 1]);
+        double hi = vox_alpha(col[k]), lo = vox_alpha(col[k - 1]);
         if (lo >= 127.5 && hi < 127.5)
             return v->origin[2] + (k - 0.5 + (lo - 127.5) / (lo - hi)) * dz;
     }
-    return vox_density(col[v->nz - 1]) >= 127.5 ? v->origin[2] + v->nz * dz
-                                                 : v->origin[2] + 0.5 * dz;
+    return vox_alpha(col[v->nz - 1]) >= 127.5 ? v->origin[2] + v->nz * dz
+                                               : v->origin[2] + 0.5 * dz;
 }
 
 static int bench_accuracy(bench *b, sbuf *md, sbuf *csv)
@@ -716,45 +761,52 @@ static int bench_accuracy(bench *b, sbuf *md, sbuf *csv)
     for (uint32_t seed = 1; seed <= 2; seed++) {
         arena_mark m0 = arena_get_mark(b->a);
         raster r;
-        vf_err e;
-        pool *p;
-        if (make_terrain(b->a, tsize, seed, &r) ||
-            pool_create(b->a, b->threads[b->nthreads - 1] - 1, &p, &e))
+        vf_engine *e;
+        if (make_terrain(b->a, tsize, seed, &r))
             return cli_fail("bench: accuracy: out of memory");
+        if (bench_engine(b, b->threads[b->nthreads - 1], &e))
+            return 1;
+        vf_raster er = tool_raster(&r);
         for (int li = 0; li < 4; li++)
             for (int si = 0; si < 4; si++) {
-                vtm_params prm;
-                vtm_bench_params(&prm);
+                vf_voxelize_desc prm;
+                vtm_bench_params(&prm, &er);
                 prm.lod = lods[li];
                 prm.splat_sigma = sigmas[si];
-                vtm_plan plan;
-                if (vtm_plan_init(&plan, &r, NULL, &prm, &e)) {
-                    pool_destroy(p);
-                    return cli_fail("bench: accuracy: %s", e.msg);
+                size_t mp = vf_engine_mark(e);
+                vf_voxelizer *vz;
+                vf_voxelize_info plan;
+                if (vf_engine_voxelizer(e, &prm, &vz, &plan)) {
+                    cli_fail("bench: accuracy: %s", vf_engine_error(e));
+                    tool_engine_close(e);
+                    return 1;
                 }
+                int f = 1 << lods[li];
                 double t[MAX_REPEAT] = {0}, rms = 0, maxe = 0;
                 size_t voxels = 0;
                 for (int rep = -1; rep < b->repeat; rep++) {
-                    arena_mark m1 = arena_get_mark(b->a);
-                    vtm_result res;
+                    size_t m1 = vf_engine_mark(e);
+                    vf_scene *sc;
                     double c0 = cpu_now();
-                    vf_status st = vtm_voxelize(&plan, b->a, p, &res, &e);
+                    vf_status st = vf_voxelizer_scene(e, vz, &sc);
                     double dt = cpu_now() - c0;
                     if (st) {
-                        pool_destroy(p);
-                        return cli_fail("bench: accuracy: %s", e.msg);
+                        cli_fail("bench: accuracy: %s", vf_engine_error(e));
+                        tool_engine_close(e);
+                        return 1;
                     }
                     if (rep < 0) {
-                        const volume *v = &res.vols[0];
-                        voxels = volume_stored_voxels(v);
+                        vf_voxel_tile v;
+                        vf_scene_tile(sc, 0, &v);
+                        voxels = v.stored;
                         double se = 0;
                         for (int y = 0; y < tsize; y++)
                             for (int x = 0; x < tsize; x++) {
                                 int jj = tsize - 1 - y; /* row 0 is north */
-                                int ci = x / plan.f, cj = jj / plan.f;
-                                if (ci >= v->nx || cj >= v->ny)
+                                int ci = x / f, cj = jj / f;
+                                if (ci >= v.nx || cj >= v.ny)
                                     continue;
-                                double err = column_surface(v, ci, cj, plan.dz) -
+                                double err = column_surface(&v, ci, cj, plan.spacing[2]) -
                                              r.data[(size_t)y * tsize + x];
                                 se += err * err;
                                 maxe = fabs(err) > maxe ? fabs(err) : maxe;
@@ -763,8 +815,9 @@ static int bench_accuracy(bench *b, sbuf *md, sbuf *csv)
                     } else {
                         t[rep] = dt;
                     }
-                    arena_rewind(b->a, m1);
+                    vf_engine_rewind(e, m1);
                 }
+                vf_engine_rewind(e, mp);
                 qsort(t, (size_t)b->repeat, sizeof t[0], cmp_double);
                 double ms = 1e3 * t[b->repeat / 2];
                 sb_printf(md, "| TERR%u | %d | %.1f | %.2f | %zu | %.2f | %.2f |\n", seed, lods[li],
@@ -772,7 +825,7 @@ static int bench_accuracy(bench *b, sbuf *md, sbuf *csv)
                 sb_printf(csv, "TERR%u,lod %d splat %.1f,%d,%.3f,%.4f,%.4f,%zu\n", seed, lods[li],
                           sigmas[si], b->threads[b->nthreads - 1], ms, rms, maxe, voxels);
             }
-        pool_destroy(p);
+        tool_engine_close(e);
         arena_rewind(b->a, m0);
     }
     return 0;
