@@ -332,7 +332,7 @@ int cmd_render(int argc, char **argv)
     }
     vf_scene *s = NULL;
     if (scn) {
-        plat_file vf;
+        plat_file vf = {0};
         vf_file_io io = tool_file_io(&vf);
         vf_status ss = vf_engine_scene_file(eng, input, (const char *)f.data, f.size, &io, &s);
         plat_file_unmap(&f);
