@@ -69,10 +69,9 @@ void vf_engine_rewind(vf_engine *e, size_t mark)
     arena_rewind(&e->root, mark);
 }
 
-static void raster_of(const vf_raster *in, int channels_min, raster *out)
+static void raster_of(const vf_raster *in, raster *out)
 {
     memset(out, 0, sizeof *out);
-    (void)channels_min;
     out->width = in->width;
     out->height = in->height;
     out->channels = in->channels;
@@ -99,9 +98,9 @@ vf_status vf_engine_voxelizer(vf_engine *e, const vf_voxelize_desc *d, vf_voxeli
     vf_voxelizer *v = arena_push_zero(&e->root, sizeof *v, 64);
     if (!v)
         return err_set(&e->err, VF_ERR_NOMEM, "voxelize: %s", e->root.error);
-    raster_of(d->elev, 1, &v->elev);
+    raster_of(d->elev, &v->elev);
     if (d->color)
-        raster_of(d->color, 1, &v->color);
+        raster_of(d->color, &v->color);
     vtm_params p;
     memset(&p, 0, sizeof p);
     p.tiles_x = d->tiles_x;
