@@ -241,7 +241,7 @@ static void fly(uint64_t tick_ns, double budget_a, double budget_b, flight_log *
     void *mem;
     vf_engine *e = fly_rig_engine(&mem, 32u << 20, 0, VF_QUALITY_FAST);
     vf_pack_desc pd = {.read = null_read, .user = &fd, .loaders = 0, .max_width = FW,
-                       .max_height = FH, .resident = -1};
+                       .max_height = FH, .flags = VF_PACK_NO_RESIDENT};
     ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
     static uint8_t px[FW * FH * 3];
     vf_framebuffer fb = {px, FW, FH, FW * 3};
