@@ -23,6 +23,7 @@
  * subtracts the eye in double), so far-away cameras lose no precision.
  * Reads the frame state only; writes only its own row; per-job scratch
  * (the packet's rays, < 16 KB) is on the stack. */
+#include "maxpyr.h"
 #include "render_local.h"
 #include "render_hf.h"
 
@@ -383,12 +384,13 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
     const float hoff = bound_off(o);
     uint16_t *const *sp = surface_pyr(o, ac);
     const float soff = o->interp == RENDER_NEAREST ? 0.01f : 0.51f;
+    const maxpyr_ray r = {ox, oy, oz, dx, dy, dz, idx, idy, eps, ax, ay, top};
     float t = ta;
     while (t < tb) {
         (*steps)++;
         int wl = ac->w[l];
-        pyr_step ps = pyr_cell_exit(ox, oy, dx, dy, idx, idy, ax, ay, eps, l, wl, ac->h[l], t, tb);
-        int cx = ps.cx, cy = ps.cy, xexit = ps.xexit;
+        maxpyr_cell ps = maxpyr_cell_at(&r, l, wl, ac->h[l], t, tb);
+        int cx = ps.cx, cy = ps.cy;
         float te = ps.te;
         size_t at = (size_t)cy * (size_t)wl + (size_t)cx;
         float H = (float)ac->m[l][at] + hoff;
@@ -396,20 +398,9 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
             float hs = (float)sp[l][at] + soff;
             H = hs < H ? hs : H;
         }
-        float z0 = oz + dz * t, z1 = oz + dz * te;
-        float zmin = z0 < z1 ? z0 : z1;
-        /* Leaving the parent cell too: carry on one level up. */
-        int c = xexit ? cx : cy;
-        int up = l < top && (c & 1) == (xexit ? ax : ay);
-        if (zmin >= H) {
-            l += up;
-            t = te;
+        /* skip (and climb when leaving the parent too) or descend */
+        if (maxpyr_skip(&r, &ps, H, &l, &t))
             continue;
-        }
-        if (l > 0) {
-            l--;
-            continue;
-        }
         float sa = t, sb = te, tz = -INFINITY;
         if (dz < 0.0f) {
             float tc = (H - oz) * idz;
@@ -449,8 +440,7 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
                 return 1;
             }
         }
-        l += up;
-        t = te;
+        maxpyr_leave(&ps, &l, &t);
     }
     return 0;
 }

@@ -22,16 +22,12 @@
  * reads them only (any number of threads). */
 #include "render_hf.h"
 
+#include "maxpyr.h"
 #include "render_local.h"
 
 #include <math.h>
 #include <string.h>
 
-
-static inline int clampi(int v, int lo, int hi)
-{
-    return v < lo ? lo : (v > hi ? hi : v);
-}
 
 static int is_mapped(const scene_inst *si)
 {
@@ -83,22 +79,8 @@ static void fill(render_hf_inst *h)
             h->zs[c] = (float)k + 0.5f + (a - thr) / (a - above);
         }
     /* level 0: dual cell (u, w) has corners columns u-1, u and w-1, w */
-    float *m0 = h->mx[0];
-    for (int w = 0; w <= h->ny; w++) {
-        int j0 = clampi(w - 1, 0, h->ny - 1), j1 = clampi(w, 0, h->ny - 1);
-        const float *r0 = h->zs + (size_t)j0 * (size_t)h->nx;
-        const float *r1 = h->zs + (size_t)j1 * (size_t)h->nx;
-        for (int u = 0; u <= h->nx; u++) {
-            int i0 = clampi(u - 1, 0, h->nx - 1), i1 = clampi(u, 0, h->nx - 1);
-            float z = r0[i0];
-            z = r0[i1] > z ? r0[i1] : z;
-            z = r1[i0] > z ? r1[i0] : z;
-            z = r1[i1] > z ? r1[i1] : z;
-            m0[(size_t)w * (size_t)(h->nx + 1) + (size_t)u] = z;
-        }
-    }
-    for (int l = 1; l < h->levels; l++)
-        render_max2x2(h->mx[l - 1], h->w[l - 1], h->h[l - 1], h->mx[l], h->w[l], h->h[l]);
+    maxpyr_corners_f32(h->zs, h->nx, h->ny, h->mx[0]);
+    maxpyr_build_f32(h->mx, h->w, h->h, h->levels);
 }
 
 size_t render_hf_inst_bytes(int nx, int ny)
@@ -119,8 +101,8 @@ static vf_status alloc_fill(arena *a, const scene_inst *si, float thr, render_hf
     h->zs = arena_push_array(a, (size_t)h->nx * (size_t)h->ny, sizeof(float), 64);
     if (!h->zs)
         return VF_ERR_NOMEM;
-    h->levels = render_pyramid_alloc(a, h->nx + 1, h->ny + 1, SCENE_ACCEL_LEVELS, h->w, h->h,
-                                     h->mx);
+    h->levels = maxpyr_alloc_f32(a, h->nx + 1, h->ny + 1, SCENE_ACCEL_LEVELS, 0, 0, h->w, h->h,
+                                 h->mx);
     if (!h->levels)
         return VF_ERR_NOMEM;
     h->si = si;
@@ -263,29 +245,18 @@ int render_hf_cast(const render_hf_inst *h, const float o[3], const float d[3], 
     const int ax = dx > 0.0f, ay = dy > 0.0f;
     const float eps = 1e-4f / (fabsf(dx) + fabsf(dy) + 1e-20f);
     const int nx = h->nx, ny = h->ny;
+    const maxpyr_ray r = {ox, oy, oz, dx, dy, dz, idx, idy, eps, ax, ay, top};
     int l = l0 < top ? (l0 < 0 ? 0 : l0) : top;
     float t = ta;
     while (t < tb) {
         (*steps)++;
-        int wl = h->w[l];
-        pyr_step ps = pyr_cell_exit(ox, oy, dx, dy, idx, idy, ax, ay, eps, l, wl, h->h[l], t, tb);
-        int cx = ps.cx, cy = ps.cy, xexit = ps.xexit;
+        maxpyr_cell ps = maxpyr_cell_at(&r, l, h->w[l], h->h[l], t, tb);
+        int cx = ps.cx, cy = ps.cy;
         float te = ps.te;
-        float px = ox + dx * t, py = oy + dy * t;
-        float H = h->mx[l][(size_t)cy * (size_t)wl + (size_t)cx] + 1e-3f;
-        float z0 = oz + dz * t, z1 = oz + dz * te;
-        float zmin = z0 < z1 ? z0 : z1;
-        int c = xexit ? cx : cy;
-        int up = l < top && (c & 1) == (xexit ? ax : ay);
-        if (zmin >= H) {
-            l += up;
-            t = te;
+        float H = h->mx[l][(size_t)cy * (size_t)h->w[l] + (size_t)cx] + 1e-3f;
+        if (maxpyr_skip(&r, &ps, H, &l, &t))
             continue;
-        }
-        if (l > 0) {
-            l--;
-            continue;
-        }
+        float px = ox + dx * t, py = oy + dy * t, z0 = oz + dz * t;
         /* the bilinear patch of dual cell (cx, cy) over s in [0, te - t] */
         int i0 = clampi(cx - 1, 0, nx - 1), i1 = clampi(cx, 0, nx - 1);
         int j0 = clampi(cy - 1, 0, ny - 1), j1 = clampi(cy, 0, ny - 1);
@@ -305,8 +276,7 @@ int render_hf_cast(const render_hf_inst *h, const float o[3], const float d[3], 
             *t_hit = t + s;
             return 1;
         }
-        l += up;
-        t = te;
+        maxpyr_leave(&ps, &l, &t);
     }
     return 0;
 }

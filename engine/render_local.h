@@ -6,6 +6,7 @@
 #include <math.h>
 
 #include "render.h"
+#include "vmath.h"
 
 /* One visible instance, prepared camera-relative for this frame. */
 typedef struct rinst {
@@ -145,46 +146,6 @@ static inline void render_inst_voxels(rinst *ri, const scene_inst *si)
     ri->sj = (size_t)si->vol->nx * (size_t)si->vol->nz;
 }
 
-/* One level of a float max pyramid: dst (dw x dh) cell = the max of the
- * (up to) 2x2 cells of src (sw x sh) below it. */
-static inline void render_max2x2(const float *src, int sw, int sh, float *dst, int dw, int dh)
-{
-    for (int y = 0; y < dh; y++)
-        for (int x = 0; x < dw; x++) {
-            float m = -INFINITY;
-            for (int q = 0; q < 4; q++) {
-                int xx = 2 * x + (q & 1), yy = 2 * y + (q >> 1);
-                if (xx < sw && yy < sh) {
-                    float v = src[(size_t)yy * (size_t)sw + (size_t)xx];
-                    m = v > m ? v : m;
-                }
-            }
-            dst[(size_t)y * (size_t)dw + (size_t)x] = m;
-        }
-}
-
-/* Carves the levels of a float max pyramid over a w x h level 0 from a:
- * each level half the one below (rounded up) until 1 x 1, at most maxl;
- * fills ws, hs, mx. Returns the level count, 0 when a push failed. */
-static inline int render_pyramid_alloc(arena *a, int w, int h, int maxl, int *ws, int *hs,
-                                       float **mx)
-{
-    int l = 0;
-    while (l < maxl) {
-        ws[l] = w;
-        hs[l] = h;
-        mx[l] = arena_push_array(a, (size_t)w * (size_t)h, sizeof(float), 64);
-        if (!mx[l])
-            return 0;
-        l++;
-        if (w == 1 && h == 1)
-            break;
-        w = (w + 1) / 2;
-        h = (h + 1) / 2;
-    }
-    return l;
-}
-
 /* Sky and lighting constants shared by the ray and sweep back ends. */
 #define SKY_ZENITH_R 0.24f
 #define SKY_ZENITH_G 0.42f
@@ -246,52 +207,11 @@ void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw,
  * centres, so exact); below the volume it is solid. */
 float render_iso_local(const scene_inst *si, float thr, float x, float y);
 
-/* floorf without a libm call (the x86-64 baseline has no roundss); |x| is
- * far below 2^31 here: sample points lie inside (or 1 voxel around) a box. */
+/* floorf without a libm call (vmath.h); |x| is far below 2^31 here: sample
+ * points lie inside (or 1 voxel around) a box. */
 static inline int render_ifloor(float x)
 {
-    int i = (int)x;
-    return i - (x < (float)i);
-}
-
-/* One step of a max-pyramid walk in the xy plane, shared by the volume and
- * the heightfield casters. The ray is (ox + dx t, oy + dy t) in pyramid-grid
- * units; idx, idy are 1/dx, 1/dy (INFINITY where 0); ax, ay are 1 when the
- * ray leaves cells through their + edge; eps is the minimum sideways
- * progress. Returns the level-l cell under the ray at t, clamped to the
- * wl x hl grid, and te, where the ray leaves it: at least a minimum step
- * past t (so rounding cannot stall), at most tb. */
-typedef struct pyr_step {
-    int cx, cy, xexit;
-    float te;
-} pyr_step;
-
-static inline pyr_step pyr_cell_exit(float ox, float oy, float dx, float dy, float idx, float idy,
-                                     int ax, int ay, float eps, int l, int wl, int hl, float t,
-                                     float tb)
-{
-    pyr_step s;
-    float px = ox + dx * t, py = oy + dy * t;
-    int ix = render_ifloor(px), iy = render_ifloor(py);
-    ix = ix < 0 ? 0 : ix;
-    iy = iy < 0 ? 0 : iy;
-    int cx = ix >> l, cy = iy >> l;
-    cx = cx >= wl ? wl - 1 : cx;
-    cy = cy >= hl ? hl - 1 : cy;
-    float tx = dx != 0.0f ? ((float)((cx + ax) << l) - ox) * idx : INFINITY;
-    float ty = dy != 0.0f ? ((float)((cy + ay) << l) - oy) * idy : INFINITY;
-    s.xexit = tx <= ty;
-    float te = s.xexit ? tx : ty;
-    float minstep = t * 2.5e-7f;
-    minstep = minstep > eps ? minstep : eps;
-    if (te < t + minstep)
-        te = t + minstep;
-    if (te > tb)
-        te = tb;
-    s.cx = cx;
-    s.cy = cy;
-    s.te = te;
-    return s;
+    return vm_ifloor(x);
 }
 
 #endif

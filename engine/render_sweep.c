@@ -28,6 +28,7 @@
  * centre and blends their samples (8-bit fixed-point weights). */
 #include "render_sweep.h"
 
+#include "maxpyr.h"
 #include "render_local.h"
 
 #include <math.h>
@@ -49,11 +50,6 @@
 static inline size_t sample_at(unsigned k, unsigned v, unsigned hv)
 {
     return ((size_t)(k / SWEEP_GROUP) * hv + v) * SWEEP_GROUP + (k % SWEEP_GROUP);
-}
-
-static inline int clampi(int v, int lo, int hi)
-{
-    return v < lo ? lo : (v > hi ? hi : v);
 }
 
 /* ---- the grid ----------------------------------------------------------- */
@@ -342,8 +338,8 @@ static vf_status layout(arena *a, const scene *s, const render_hf *hf, int tile,
     sw->lit = lit;
     for (int i = 0; i < 3; i++)
         sw->sun[i] = (float)s->sun_dir[i];
-    sw->levels = render_pyramid_alloc(a, np_x + 1, np_y + 1, RENDER_SWEEP_LEVELS, sw->w, sw->h,
-                                      sw->mx);
+    sw->levels = maxpyr_alloc_f32(a, np_x + 1, np_y + 1, RENDER_SWEEP_LEVELS, 0, 0, sw->w, sw->h,
+                                  sw->mx);
     if (!sw->levels)
         goto nomem;
     *scratch_out = arena_get_mark(a);
@@ -413,8 +409,7 @@ static void finish(render_sweep *sw)
             m0[(size_t)J * (size_t)(np_x + 1) + (size_t)I] = m;
         }
     }
-    for (int q = 1; q < sw->levels; q++)
-        render_max2x2(sw->mx[q - 1], sw->w[q - 1], sw->h[q - 1], sw->mx[q], sw->w[q], sw->h[q]);
+    maxpyr_build_f32(sw->mx, sw->w, sw->h, sw->levels);
     sw->zmax = sw->mx[sw->levels - 1][0];
     for (int i = 0; i <= RENDER_SWEEP_SKY_LUT; i++) {
         float k = (float)i / (float)RENDER_SWEEP_SKY_LUT;

@@ -11,6 +11,7 @@
 #include "scene.h"
 
 #include "fmt_slc.h"
+#include "maxpyr.h"
 
 #include <errno.h>
 #include <math.h>
@@ -74,28 +75,6 @@ static uint16_t surface_top(const volume *v, int i, int j)
 /* accel.s from the volume: level 0 is the max of the 2x2 columns each dual
  * cell touches (edge columns replicated, as for m[]), computed row by row
  * with the column to the left carried along; levels above take 2x2 maxima. */
-/* Levels 1.. of a pyramid from level 0: each entry the max of the 2x2
- * block below it (both the density and the surface pyramid). */
-static void accel_reduce(const scene_accel *ac, uint16_t *const *lv)
-{
-    for (int l = 1; l < ac->levels; l++) {
-        const uint16_t *src = lv[l - 1];
-        uint16_t *dst = lv[l];
-        int sw = ac->w[l - 1], sh = ac->h[l - 1];
-        for (int y = 0; y < ac->h[l]; y++)
-            for (int x = 0; x < ac->w[l]; x++) {
-                uint16_t mx = 0;
-                for (int dy = 0; dy < 2; dy++)
-                    for (int dx = 0; dx < 2; dx++) {
-                        int sx = 2 * x + dx, sy = 2 * y + dy;
-                        if (sx < sw && sy < sh && src[(size_t)sy * sw + sx] > mx)
-                            mx = src[(size_t)sy * sw + sx];
-                    }
-                dst[(size_t)y * ac->w[l] + x] = mx;
-            }
-    }
-}
-
 static void surface_fill(scene_accel *ac, const volume *v)
 {
     int nx = v->nx, ny = v->ny;
@@ -113,7 +92,7 @@ static void surface_fill(scene_accel *ac, const volume *v)
             prev = cur;
         }
     }
-    accel_reduce(ac, ac->s);
+    maxpyr_build_u16(ac->s, ac->w, ac->h, ac->levels);
 }
 
 static void accel_fill(scene_accel *ac, const volume *v)
@@ -121,46 +100,20 @@ static void accel_fill(scene_accel *ac, const volume *v)
     int nx = v->nx, ny = v->ny;
     if (ac->s[0])
         surface_fill(ac, v);
-    uint16_t *m0 = ac->m[0];
-    for (int y = 0; y <= ny; y++) {
-        int j0 = y - 1 < 0 ? 0 : y - 1, j1 = y > ny - 1 ? ny - 1 : y;
-        for (int x = 0; x <= nx; x++) {
-            int i0 = x - 1 < 0 ? 0 : x - 1, i1 = x > nx - 1 ? nx - 1 : x;
-            uint16_t a = v->top[(size_t)j0 * nx + i0], b = v->top[(size_t)j0 * nx + i1];
-            uint16_t c = v->top[(size_t)j1 * nx + i0], d = v->top[(size_t)j1 * nx + i1];
-            uint16_t mx = a > b ? a : b;
-            mx = c > mx ? c : mx;
-            mx = d > mx ? d : mx;
-            m0[(size_t)y * (nx + 1) + x] = mx;
-        }
-    }
-    accel_reduce(ac, ac->m);
+    maxpyr_corners_u16(v->top, nx, ny, ac->m[0]);
+    maxpyr_build_u16(ac->m, ac->w, ac->h, ac->levels);
 }
 
 static vf_status accel_alloc(arena *a, scene_accel *ac, int nx, int ny, int surface, vf_err *e)
 {
-    int w = nx + 1, h = ny + 1, l = 0;
-    for (;;) {
-        if (l >= SCENE_ACCEL_LEVELS)
-            return err_set(e, VF_ERR_RANGE, "scene: volume %dx%d too wide for the pyramid", nx,
-                           ny);
-        ac->w[l] = w;
-        ac->h[l] = h;
-        ac->m[l] = arena_push_array(a, (size_t)w * (size_t)h, sizeof(uint16_t), 64);
-        if (!ac->m[l])
-            return err_set(e, VF_ERR_NOMEM, "scene: pyramid: %s", a->error);
-        if (surface) {
-            ac->s[l] = arena_push_array(a, (size_t)w * (size_t)h, sizeof(uint16_t), 64);
-            if (!ac->s[l])
-                return err_set(e, VF_ERR_NOMEM, "scene: surface pyramid: %s", a->error);
-        }
-        l++;
-        if (w == 1 && h == 1)
-            break;
-        w = (w + 1) / 2;
-        h = (h + 1) / 2;
-    }
-    ac->levels = l;
+    int w = nx + 1, h = ny + 1;
+    ac->levels = maxpyr_shape(w, h, SCENE_ACCEL_LEVELS, ac->w, ac->h);
+    if (ac->w[ac->levels - 1] != 1 || ac->h[ac->levels - 1] != 1)
+        return err_set(e, VF_ERR_RANGE, "scene: volume %dx%d too wide for the pyramid", nx, ny);
+    if (!maxpyr_alloc_u16(a, w, h, SCENE_ACCEL_LEVELS, 0, 0, ac->w, ac->h, ac->m))
+        return err_set(e, VF_ERR_NOMEM, "scene: pyramid: %s", a->error);
+    if (surface && !maxpyr_alloc_u16(a, w, h, SCENE_ACCEL_LEVELS, 0, 0, ac->w, ac->h, ac->s))
+        return err_set(e, VF_ERR_NOMEM, "scene: surface pyramid: %s", a->error);
     return VF_OK;
 }
 

@@ -7,6 +7,8 @@
  * handed to the create function; the volume never frees anything. */
 #include "volume.h"
 
+#include "maxpyr.h"
+
 #include <string.h>
 
 #define VOL_ALIGN 64
@@ -16,28 +18,14 @@ static size_t round_up64(size_t n)
     return (n + (VOL_ALIGN - 1)) & ~(size_t)(VOL_ALIGN - 1);
 }
 
-/* Number of pyramid levels for an nx x ny grid: halve (rounding up) until 1x1. */
-static int pyramid_levels(int nx, int ny)
-{
-    int l = 1;
-    while (nx > 1 || ny > 1) {
-        nx = (nx + 1) / 2;
-        ny = (ny + 1) / 2;
-        l++;
-    }
-    return l;
-}
-
 /* Bytes of pyramid levels 1.. (level 0 is top[] itself), each 64-aligned. */
 static size_t pyramid_bytes(int nx, int ny)
 {
+    int w[VOLUME_MAX_LEVELS], h[VOLUME_MAX_LEVELS];
+    int n = maxpyr_shape(nx, ny, VOLUME_MAX_LEVELS, w, h);
     size_t total = 0;
-    int w = nx, h = ny;
-    while (w > 1 || h > 1) {
-        w = (w + 1) / 2;
-        h = (h + 1) / 2;
-        total += round_up64((size_t)w * (size_t)h * sizeof(uint16_t));
-    }
+    for (int l = 1; l < n; l++)
+        total += round_up64((size_t)w[l] * (size_t)h[l] * sizeof(uint16_t));
     return total;
 }
 
@@ -87,18 +75,11 @@ static vf_status alloc_accel(arena *a, volume *v, vf_err *e)
     v->top = arena_push_zero(a, cols * sizeof(uint16_t), VOL_ALIGN);
     if (!v->top)
         return err_set(e, VF_ERR_NOMEM, "volume %dx%dx%d: %s", v->nx, v->ny, v->nz, a->error);
-    v->levels = pyramid_levels(v->nx, v->ny);
     v->maxmip[0] = v->top;
-    v->mip_w[0] = v->nx;
-    v->mip_h[0] = v->ny;
-    for (int l = 1; l < v->levels; l++) {
-        v->mip_w[l] = (v->mip_w[l - 1] + 1) / 2;
-        v->mip_h[l] = (v->mip_h[l - 1] + 1) / 2;
-        v->maxmip[l] = arena_push_zero(
-            a, (size_t)v->mip_w[l] * (size_t)v->mip_h[l] * sizeof(uint16_t), VOL_ALIGN);
-        if (!v->maxmip[l])
-            return err_set(e, VF_ERR_NOMEM, "volume pyramid: %s", a->error);
-    }
+    v->levels = maxpyr_alloc_u16(a, v->nx, v->ny, VOLUME_MAX_LEVELS, 1, 1, v->mip_w, v->mip_h,
+                                 v->maxmip);
+    if (!v->levels)
+        return err_set(e, VF_ERR_NOMEM, "volume pyramid: %s", a->error);
     return VF_OK;
 }
 
@@ -209,28 +190,12 @@ void volume_build_accel(volume *v)
 
 void volume_build_pyramid_rows(volume *v, int l, int y0, int y1)
 {
-    const uint16_t *src = v->maxmip[l - 1];
-    uint16_t *dst = v->maxmip[l];
-    int sw = v->mip_w[l - 1], sh = v->mip_h[l - 1], dw = v->mip_w[l], pairs = sw / 2;
-    for (int y = y0; y < y1; y++) {
-        /* an odd last row or column pairs with itself */
-        const uint16_t *a = src + (size_t)(2 * y) * (size_t)sw;
-        const uint16_t *b = 2 * y + 1 < sh ? a + sw : a;
-        uint16_t *d = dst + (size_t)y * (size_t)dw;
-        for (int x = 0; x < pairs; x++) {
-            uint16_t m = a[2 * x] > a[2 * x + 1] ? a[2 * x] : a[2 * x + 1];
-            uint16_t n = b[2 * x] > b[2 * x + 1] ? b[2 * x] : b[2 * x + 1];
-            d[x] = m > n ? m : n;
-        }
-        if (pairs < dw)
-            d[pairs] = a[2 * pairs] > b[2 * pairs] ? a[2 * pairs] : b[2 * pairs];
-    }
+    maxpyr_reduce_u16(v->maxmip[l - 1], v->mip_w[l - 1], v->mip_h[l - 1], v->maxmip[l], y0, y1);
 }
 
 void volume_build_pyramid(volume *v)
 {
-    for (int l = 1; l < v->levels; l++)
-        volume_build_pyramid_rows(v, l, 0, v->mip_h[l]);
+    maxpyr_build_u16(v->maxmip, v->mip_w, v->mip_h, v->levels);
 }
 
 uint32_t volume_get(const volume *v, int i, int j, int k)
