@@ -5,6 +5,8 @@
  * included), and exact far from the origin. No memory is owned. */
 #include "camera.h"
 
+#include "vmath.h"
+
 #include <math.h>
 #include <string.h>
 
@@ -13,13 +15,6 @@ static const double PI = 3.14159265358979323846;
 static double dot3(const double a[3], const double b[3])
 {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-static void cross3(const double a[3], const double b[3], double out[3])
-{
-    double r[3] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                   a[0] * b[1] - a[1] * b[0]};
-    memcpy(out, r, sizeof r);
 }
 
 static double norm3(double v[3])

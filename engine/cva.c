@@ -20,6 +20,8 @@
  * per-job statistics are pushed on the arena and rewound before returning. */
 #include "cva.h"
 
+#include "vmath.h"
+
 #include <math.h>
 #include <string.h>
 
@@ -66,12 +68,6 @@ static void sub3(const double *a, const double *b, double *o)
     o[0] = a[0] - b[0];
     o[1] = a[1] - b[1];
     o[2] = a[2] - b[2];
-}
-static void cross3(const double *a, const double *b, double *o)
-{
-    o[0] = a[1] * b[2] - a[2] * b[1];
-    o[1] = a[2] * b[0] - a[0] * b[2];
-    o[2] = a[0] * b[1] - a[1] * b[0];
 }
 static double dot3(const double *a, const double *b)
 {

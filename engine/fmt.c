@@ -6,6 +6,8 @@
  * caller's arena; nothing here allocates otherwise. */
 #include "fmt.h"
 
+#include "util.h"
+
 #include <math.h>
 #include <string.h>
 
@@ -43,8 +45,6 @@ const char *fmt_type_name(vf_type t)
     }
     return "?";
 }
-
-static int is_space(uint8_t c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r'; }
 
 /* "MAGIC" as the first token of an ASCII header (leading blanks allowed). */
 static int ascii_magic(const uint8_t *buf, size_t len, const char *magic)

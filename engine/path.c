@@ -16,14 +16,14 @@
  * read-only, so evaluation is thread safe. */
 #include "path.h"
 
+#include "util.h"
+
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #define PI 3.14159265358979323846
 #define DEG (PI / 180.0)
-
-static int is_space(char c) { return c == ' ' || c == '\t' || c == '\r'; }
 
 /* Parses up to max doubles from s; returns the count, -1 on garbage. */
 static int parse_numbers(const char *s, double *out, int max)

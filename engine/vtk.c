@@ -14,6 +14,8 @@
  * the caller's arena; nothing else is allocated. */
 #include "vtk.h"
 
+#include "util.h"
+
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -39,11 +41,6 @@ typedef struct vr {
     int binary;
     vf_err *e;
 } vr;
-
-static int is_space(int c)
-{
-    return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\f' || c == '\v';
-}
 
 static int lower(int c) { return c >= 'A' && c <= 'Z' ? c + 32 : c; }
 
