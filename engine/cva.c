@@ -301,22 +301,32 @@ static void grid_frame(const vtk_grid *g, const cva_desc *d, double org[3], doub
     }
 }
 
+/* The xy bounding box of cell c: b = {xmin, xmax, ymin, ymax}. */
+static void cell_xy_box(const vtk_grid *g, uint32_t c, double b[4])
+{
+    const uint32_t *v = g->conn + g->offsets[c];
+    int n = vtk_cell_npts(g->types[c]);
+    b[0] = INFINITY;
+    b[1] = -INFINITY;
+    b[2] = INFINITY;
+    b[3] = -INFINITY;
+    for (int i = 0; i < n; i++) {
+        const double *p = g->pts + 3 * (size_t)v[i];
+        b[0] = fmin(b[0], p[0]);
+        b[1] = fmax(b[1], p[0]);
+        b[2] = fmin(b[2], p[1]);
+        b[3] = fmax(b[3], p[1]);
+    }
+}
+
 /* Largest column footprint (columns) of any cell: sizes the depth buffers. */
 static size_t max_footprint(const vtk_grid *g, const cva_desc *d, const double *xc,
                             const double *yc, const double org[3], const double step[3])
 {
     size_t best = 1;
     for (uint32_t c = 0; c < g->ncells; c++) {
-        const uint32_t *v = g->conn + g->offsets[c];
-        int n = vtk_cell_npts(g->types[c]);
-        double b[4] = {INFINITY, -INFINITY, INFINITY, -INFINITY};
-        for (int i = 0; i < n; i++) {
-            const double *p = g->pts + 3 * (size_t)v[i];
-            b[0] = fmin(b[0], p[0]);
-            b[1] = fmax(b[1], p[0]);
-            b[2] = fmin(b[2], p[1]);
-            b[3] = fmax(b[3], p[1]);
-        }
+        double b[4];
+        cell_xy_box(g, c, b);
         int i0 = first_at(xc, d->dims[0], org[0] + 0.5 * step[0], step[0], b[0], 0);
         int i1 = first_at(xc, d->dims[0], org[0] + 0.5 * step[0], step[0], b[1], 1);
         int j0 = first_at(yc, d->dims[1], org[1] + 0.5 * step[1], step[1], b[2], 0);
@@ -339,16 +349,8 @@ size_t cva_scratch_bytes(const vtk_grid *g, const cva_desc *d, uint32_t workers)
     /* the footprint needs the centres; a conservative bound avoids them */
     size_t foot = 1;
     for (uint32_t c = 0; c < g->ncells; c++) {
-        const uint32_t *v = g->conn + g->offsets[c];
-        int n = vtk_cell_npts(g->types[c]);
-        double b[4] = {INFINITY, -INFINITY, INFINITY, -INFINITY};
-        for (int i = 0; i < n; i++) {
-            const double *p = g->pts + 3 * (size_t)v[i];
-            b[0] = fmin(b[0], p[0]);
-            b[1] = fmax(b[1], p[0]);
-            b[2] = fmin(b[2], p[1]);
-            b[3] = fmax(b[3], p[1]);
-        }
+        double b[4];
+        cell_xy_box(g, c, b);
         double wx = fmin((b[1] - b[0]) / step[0] + 2, d->dims[0]);
         double wy = fmin((b[3] - b[2]) / step[1] + 2, d->dims[1]);
         size_t f = (size_t)wx * (size_t)wy;

@@ -114,25 +114,6 @@ static void media_relist(media_set *ms)
             ms->live[ms->nlive++] = &ms->inst[k];
 }
 
-/* The world box of in from its transform and translation. */
-static void media_box(scene_inst *in)
-{
-    const volume *v = in->vol;
-    for (int i = 0; i < 3; i++) {
-        in->lo[i] = INFINITY;
-        in->hi[i] = -INFINITY;
-    }
-    for (int c = 0; c < 8; c++) {
-        double p[3] = {(c & 1) ? v->nx : 0, (c & 2) ? v->ny : 0, (c & 4) ? v->nz : 0};
-        for (int i = 0; i < 3; i++) {
-            double w = in->translate[i] + in->to_world[i * 3] * p[0] +
-                       in->to_world[i * 3 + 1] * p[1] + in->to_world[i * 3 + 2] * p[2];
-            in->lo[i] = fmin(in->lo[i], w);
-            in->hi[i] = fmax(in->hi[i], w);
-        }
-    }
-}
-
 /* in = the prototype placed as d says (scene_add's transform). */
 static vf_status media_place(const media_set *ms, const vf_media_desc *d, scene_inst *in,
                              vf_err *e)
@@ -151,13 +132,7 @@ static vf_status media_place(const media_set *ms, const vf_media_desc *d, scene_
                        "media: translate, scale, rotate, albedo and sigma must be finite "
                        "(scale > 0, albedo and sigma >= 0)");
     *in = *pr;
-    memcpy(in->translate, d->translate, sizeof in->translate);
-    scene_frame(d->rotate, sc, in->to_world, in->to_local);
-    media_box(in);
-    int alb0 = d->albedo[0] == 0 && d->albedo[1] == 0 && d->albedo[2] == 0;
-    for (int i = 0; i < 3; i++)
-        in->albedo[i] = alb0 ? 1.0f : d->albedo[i];
-    in->sigma = d->sigma == 0 ? SCENE_DEFAULT_SIGMA : d->sigma;
+    scene_inst_place(in, d->translate, d->rotate, sc, d->albedo, d->sigma);
     return VF_OK;
 }
 
@@ -210,7 +185,7 @@ vf_status vf_engine_media_move(vf_engine *e, vf_media_id id, const double transl
         return err_set(&e->err, VF_ERR_INVALID, "media move: translate must be finite");
     scene_inst *in = &e->media->inst[k];
     memcpy(in->translate, translate, sizeof in->translate);
-    media_box(in);
+    scene_inst_box(in);
     return VF_OK;
 }
 

@@ -65,11 +65,7 @@ vf_status path_parse(arena *a, const char *text, size_t len, path *out, vf_err *
     size_t pos = 0;
     while (pos < len) {
         char line[512];
-        size_t start = pos;
-        while (pos < len && text[pos] != '\n')
-            pos++;
-        size_t ll = pos - start;
-        pos++; /* skip '\n' */
+        size_t ll, start = text_line(text, len, &pos, &ll);
         line_no++;
         if (ll >= sizeof line)
             return err_set(e, VF_ERR_FORMAT, "line %d: longer than %zu characters", line_no,

@@ -20,6 +20,38 @@
 static const char *const quality_names[VF_QUALITY_COUNT] = {"fast", "balanced", "high",
                                                             "reference"};
 
+/* What each quality sets beyond the common options (trilinear density,
+ * central-difference normals); a zero is the option's off / default. */
+typedef struct quality_preset {
+    float step;          /* ray step, voxels */
+    int refine;          /* false-position steps after a hit */
+    float media_step;    /* media sample spacing, voxels */
+    int media_res;       /* the fast path's media pass: a ray every N pixels */
+    float sweep_spacing; /* the sweep: the most pixels between two lines */
+    int sweep_tol;       /* the sweep: refinement tolerance */
+    int sweep_recast;    /* the sweep: silhouette re-cast depth codes */
+} quality_preset;
+
+static const quality_preset presets[VF_QUALITY_COUNT] = {
+    /* fast: trilinear + central differences + 1 false-position step: 47 dB
+     * on the bench for ~5% less than balanced; nearest costs 14% less at
+     * 31 dB, the cell gradient 9% less at 27 dB (docs/rendering.md). The
+     * sweep: lines 2.5 px apart, refined at tolerance 12: 3.2x fewer
+     * instructions per 1280x720 bench frame than every 1 px line walked,
+     * for -2.1 dB (2 px / 8: 2.7x, -1.4 dB; docs/rendering.md) */
+    [VF_QUALITY_FAST] = {1.0f, 1, 2.0f, 4, 2.5f, 12, 0},
+    /* balanced: the sweep's lines 1.5 px apart, refined at tolerance 8. On
+     * the 1280x720 bench (bench_render's trade table, one run): 9.5 ms and
+     * 38.6 dB against 17.7 ms / 39.5 dB for every 1 px line walked and
+     * 12.8 ms / 39.1 dB for 1 px refined; 1.7x the column renderer's time
+     * where 1 px refined is 2.3x (docs/rendering.md) */
+    [VF_QUALITY_BALANCED] = {0.5f, 2, 1.0f, 4, 1.5f, 8, 0},
+    /* high: the sweep walks every line and re-casts silhouettes (TERR1 /
+     * TERR2 384x216: 43.5 / 32.0 dB against 37.8 / 30.4 without) */
+    [VF_QUALITY_HIGH] = {0.25f, 4, 0.5f, 2, 0.0f, 0, 2},
+    [VF_QUALITY_REFERENCE] = {0.05f, 24, 0.1f, 0, 0.0f, 0, 2},
+};
+
 void render_opts_preset(render_opts *o, vf_quality q)
 {
     memset(o, 0, sizeof *o);
@@ -27,58 +59,17 @@ void render_opts_preset(render_opts *o, vf_quality q)
     o->packets = 1;
     o->ssaa = 1;
     o->threshold = 127.5f;
-    switch (q) {
-    case VF_QUALITY_FAST:
-        /* trilinear + central differences + 1 false-position step: 47 dB on
-         * the bench for ~5% less than balanced; nearest costs 14% less at
-         * 31 dB, the cell gradient 9% less at 27 dB (docs/rendering.md) */
-        o->step = 1.0f;
-        o->interp = RENDER_TRILINEAR;
-        o->refine = 1;
-        o->normal = RENDER_NORMAL_CENTRAL;
-        o->media_step = 2.0f;
-        o->media_res = 4;
-        /* the sweep: lines 2.5 px apart, refined at tolerance 12: 3.2x fewer
-         * instructions per 1280x720 bench frame than every 1 px line walked,
-         * for -2.1 dB (2 px / 8: 2.7x, -1.4 dB; docs/rendering.md) */
-        o->sweep_spacing = 2.5f;
-        o->sweep_tol = 12;
-        break;
-    case VF_QUALITY_BALANCED:
-        o->step = 0.5f;
-        o->interp = RENDER_TRILINEAR;
-        o->refine = 2;
-        o->normal = RENDER_NORMAL_CENTRAL;
-        o->media_step = 1.0f;
-        o->media_res = 4;
-        /* the sweep: lines 1.5 px apart, refined at tolerance 8. On the
-         * 1280x720 bench (bench_render's trade table, one run): 9.5 ms and
-         * 38.6 dB against 17.7 ms / 39.5 dB for every 1 px line walked and
-         * 12.8 ms / 39.1 dB for 1 px refined; 1.7x the column renderer's
-         * time where 1 px refined is 2.3x (docs/rendering.md) */
-        o->sweep_spacing = 1.5f;
-        o->sweep_tol = 8;
-        break;
-    case VF_QUALITY_HIGH:
-        o->step = 0.25f;
-        o->interp = RENDER_TRILINEAR;
-        o->refine = 4;
-        o->normal = RENDER_NORMAL_CENTRAL;
-        o->media_step = 0.5f;
-        o->media_res = 2;
-        /* the sweep: every line walked, silhouettes re-cast (TERR1 / TERR2
-         * 384x216: 43.5 / 32.0 dB against 37.8 / 30.4 without) */
-        o->sweep_recast = 2;
-        break;
-    default:
-        o->step = 0.05f;
-        o->interp = RENDER_TRILINEAR;
-        o->refine = 24;
-        o->normal = RENDER_NORMAL_CENTRAL;
-        o->media_step = 0.1f;
-        o->sweep_recast = 2;
-        break;
-    }
+    o->interp = RENDER_TRILINEAR;
+    o->normal = RENDER_NORMAL_CENTRAL;
+    /* any other q: reference */
+    const quality_preset *p = &presets[(unsigned)q < VF_QUALITY_COUNT ? q : VF_QUALITY_REFERENCE];
+    o->step = p->step;
+    o->refine = p->refine;
+    o->media_step = p->media_step;
+    o->media_res = p->media_res;
+    o->sweep_spacing = p->sweep_spacing;
+    o->sweep_tol = p->sweep_tol;
+    o->sweep_recast = p->sweep_recast;
 }
 
 const char *render_quality_name(vf_quality q)
@@ -163,12 +154,19 @@ vf_status render_ctx_create(arena *a, const render_desc *in, render_ctx **out, v
                        d.max_w, d.max_h, d.max_instances, d.workers);
     arena_mark m = arena_get_mark(a);
     render_ctx *rc = arena_push_zero(a, sizeof *rc, 64);
-    rinst *vis = rc ? arena_push_array(a, (size_t)d.max_instances, sizeof *vis, 64) : NULL;
-    int *rl = vis ? arena_push_array(a, (size_t)d.workers * (size_t)d.max_instances, sizeof(int), 64)
-                  : NULL;
-    uint64_t *rs = rl ? arena_push_array(a, (size_t)d.max_h, sizeof(uint64_t), 64) : NULL;
-    uint64_t *rm = rs ? arena_push_array(a, (size_t)d.max_h, sizeof(uint64_t), 64) : NULL;
-    if (rm && d.sweep) {
+    if (rc) {
+        rc->d = d;
+        rc->vis = arena_push_array(a, (size_t)d.max_instances, sizeof *rc->vis, 64);
+        rc->rowlist = rc->vis ? arena_push_array(a, (size_t)d.workers * (size_t)d.max_instances,
+                                                 sizeof(int), 64)
+                              : NULL;
+        rc->row_steps =
+            rc->rowlist ? arena_push_array(a, (size_t)d.max_h, sizeof(uint64_t), 64) : NULL;
+        rc->row_miss =
+            rc->row_steps ? arena_push_array(a, (size_t)d.max_h, sizeof(uint64_t), 64) : NULL;
+    }
+    int ok = rc && rc->row_miss;
+    if (ok && d.sweep) {
         size_t sb = render_sweep_buffer_bytes(d.max_w, d.max_h);
         rc->swbuf = arena_push(a, sb, 64);
         rc->swcap = sb / sizeof(uint32_t);
@@ -178,18 +176,12 @@ vf_status render_ctx_create(arena *a, const render_desc *in, render_ctx **out, v
         rc->swline = rc->wsteps ? arena_push_array(a, (size_t)d.workers * rc->swline_n,
                                                    sizeof(uint32_t), 64)
                                 : NULL;
-        if (!rc->swline)
-            rm = NULL;
+        ok = rc->swline != NULL;
     }
-    if (!rm) {
+    if (!ok) {
         arena_rewind(a, m);
         return err_set(e, VF_ERR_NOMEM, "render context: %s", a->error);
     }
-    rc->d = d;
-    rc->vis = vis;
-    rc->rowlist = rl;
-    rc->row_steps = rs;
-    rc->row_miss = rm;
     *out = rc;
     return VF_OK;
 }
@@ -219,9 +211,7 @@ static vf_status check_camera(const camera *c, vf_err *e)
 /* Inward plane through the eye containing a and b (double). */
 static void dplane(const double a[3], const double b[3], const double in[3], double n[3])
 {
-    n[0] = a[1] * b[2] - a[2] * b[1];
-    n[1] = a[2] * b[0] - a[0] * b[2];
-    n[2] = a[0] * b[1] - a[1] * b[0];
+    cross3(a, b, n);
     if (n[0] * in[0] + n[1] * in[1] + n[2] * in[2] < 0)
         for (int i = 0; i < 3; i++)
             n[i] = -n[i];

@@ -44,18 +44,7 @@ static inline uint32_t fetch(const volume *v, int terrain, int i, int j, int k)
     }
     if (k >= v->nz)
         return 0;
-    size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
-    if (v->sparse) {
-        int lo = v->col_lo[c], n = v->col_n[c];
-        const uint32_t *col = v->vox + v->col_off[c];
-        if (k >= lo + n)
-            return 0;
-        if (k >= lo && k >= 0)
-            return col[k - lo];
-        return n ? (col[0] | 0xFF000000u) : 0xFF000000u;
-    }
-    const uint32_t *col = v->vox + c * (size_t)v->nz;
-    return k < 0 ? (col[0] | 0xFF000000u) : col[k];
+    return volume_column_voxel(v, (size_t)j * (size_t)v->nx + (size_t)i, k);
 }
 
 
@@ -169,26 +158,8 @@ static inline __attribute__((always_inline)) float density(const rinst *ri, int 
 static inline int clip_box(const float o[3], const float d[3], const float ext[3], float *t0,
                            float *t1)
 {
-    float a = *t0, b = *t1;
-    for (int i = 0; i < 3; i++) {
-        if (d[i] == 0.0f) {
-            if (o[i] < 0.0f || o[i] > ext[i])
-                return 0;
-            continue;
-        }
-        float inv = 1.0f / d[i];
-        float ta = (0.0f - o[i]) * inv, tb = (ext[i] - o[i]) * inv;
-        if (ta > tb) {
-            float tmp = ta;
-            ta = tb;
-            tb = tmp;
-        }
-        a = ta > a ? ta : a;
-        b = tb < b ? tb : b;
-    }
-    *t0 = a;
-    *t1 = b;
-    return a <= b;
+    static const float zero[3] = {0.0f, 0.0f, 0.0f};
+    return render_clip_box(o, d, zero, ext, t0, t1);
 }
 
 /* Refines a threshold crossing between lo (below) and hi (above, density

@@ -220,23 +220,7 @@ int render_hf_cast(const render_hf_inst *h, const float o[3], const float d[3], 
     const float lo[3] = {0.0f, 0.0f, -1.0f};
     const float hi[3] = {(float)h->nx, (float)h->ny, h->mx[top][0] + 1e-3f};
     float ta = t0, tb = t1;
-    for (int i = 0; i < 3; i++) {
-        if (d[i] == 0.0f) {
-            if (o[i] < lo[i] || o[i] > hi[i])
-                return 0;
-            continue;
-        }
-        float inv = 1.0f / d[i];
-        float a = (lo[i] - o[i]) * inv, b = (hi[i] - o[i]) * inv;
-        if (a > b) {
-            float tmp = a;
-            a = b;
-            b = tmp;
-        }
-        ta = a > ta ? a : ta;
-        tb = b < tb ? b : tb;
-    }
-    if (!(ta <= tb))
+    if (!render_clip_box(o, d, lo, hi, &ta, &tb))
         return 0;
     const float dx = d[0], dy = d[1], dz = d[2];
     const float ox = o[0] + 0.5f, oy = o[1] + 0.5f, oz = o[2];

@@ -12,6 +12,7 @@
 
 #include "fmt_slc.h"
 #include "maxpyr.h"
+#include "util.h"
 
 #include <errno.h>
 #include <math.h>
@@ -117,6 +118,36 @@ static vf_status accel_alloc(arena *a, scene_accel *ac, int nx, int ny, int surf
     return VF_OK;
 }
 
+void scene_inst_box(scene_inst *in)
+{
+    const volume *v = in->vol;
+    for (int i = 0; i < 3; i++) {
+        in->lo[i] = INFINITY;
+        in->hi[i] = -INFINITY;
+    }
+    for (int c = 0; c < 8; c++) {
+        double p[3] = {(c & 1) ? v->nx : 0, (c & 2) ? v->ny : 0, (c & 4) ? v->nz : 0};
+        for (int i = 0; i < 3; i++) {
+            double w = in->translate[i] + in->to_world[i * 3] * p[0] +
+                       in->to_world[i * 3 + 1] * p[1] + in->to_world[i * 3 + 2] * p[2];
+            in->lo[i] = fmin(in->lo[i], w);
+            in->hi[i] = fmax(in->hi[i], w);
+        }
+    }
+}
+
+void scene_inst_place(scene_inst *in, const double translate[3], const double rotate[3],
+                      const double sc[3], const float albedo[3], float sigma)
+{
+    memcpy(in->translate, translate, sizeof in->translate);
+    scene_frame(rotate, sc, in->to_world, in->to_local);
+    scene_inst_box(in);
+    int alb0 = albedo[0] == 0 && albedo[1] == 0 && albedo[2] == 0;
+    for (int i = 0; i < 3; i++)
+        in->albedo[i] = alb0 ? 1.0f : albedo[i];
+    in->sigma = sigma == 0 ? SCENE_DEFAULT_SIGMA : sigma;
+}
+
 static void mat_mul(const double a[9], const double b[9], double out[9])
 {
     double r[9];
@@ -182,25 +213,7 @@ vf_status scene_add(scene *s, const scene_inst_desc *d, vf_err *e)
         snprintf(in->name, sizeof in->name, "%s", d->name);
     in->kind = d->kind;
     in->vol = v;
-    memcpy(in->translate, tr, sizeof in->translate);
-    scene_frame(d->rotate, sc, in->to_world, in->to_local);
-    for (int i = 0; i < 3; i++) {
-        in->lo[i] = INFINITY;
-        in->hi[i] = -INFINITY;
-    }
-    for (int c = 0; c < 8; c++) {
-        double p[3] = {(c & 1) ? v->nx : 0, (c & 2) ? v->ny : 0, (c & 4) ? v->nz : 0};
-        for (int i = 0; i < 3; i++) {
-            double w = tr[i] + in->to_world[i * 3] * p[0] + in->to_world[i * 3 + 1] * p[1] +
-                       in->to_world[i * 3 + 2] * p[2];
-            in->lo[i] = fmin(in->lo[i], w);
-            in->hi[i] = fmax(in->hi[i], w);
-        }
-    }
-    int alb0 = d->albedo[0] == 0 && d->albedo[1] == 0 && d->albedo[2] == 0;
-    for (int i = 0; i < 3; i++)
-        in->albedo[i] = alb0 ? 1.0f : d->albedo[i];
-    in->sigma = d->sigma == 0 ? SCENE_DEFAULT_SIGMA : d->sigma;
+    scene_inst_place(in, tr, d->rotate, sc, d->albedo, d->sigma);
     accel_fill(&in->accel, v);
     s->count++;
     return VF_OK;
@@ -467,11 +480,7 @@ vf_status scene_parse(const char *text, size_t len, arena *a, scene_file *out, v
     size_t pos = 0;
     scene_item *items = NULL;
     while (pos < len) {
-        size_t st = pos;
-        while (pos < len && text[pos] != '\n')
-            pos++;
-        size_t n = pos - st;
-        pos++; /* past '\n' */
+        size_t n, st = text_line(text, len, &pos, &n);
         line++;
         const char *hash = memchr(text + st, '#', n);
         if (hash)

@@ -111,6 +111,17 @@ vf_status scene_add(scene *s, const scene_inst_desc *d, vf_err *e);
 void scene_frame(const double rotate_deg[3], const double sc[3], double to_world[9],
                  double to_local[9]);
 
+/* Places in (its vol set) at translate (world min corner) with rotate
+ * (degrees) and scale sc: its frame (scene_frame), its world box lo/hi,
+ * albedo (all 0 = 1, 1, 1) and sigma (0 = SCENE_DEFAULT_SIGMA). What
+ * scene_add does for every instance and media placement for a copy. */
+void scene_inst_place(scene_inst *in, const double translate[3], const double rotate[3],
+                      const double sc[3], const float albedo[3], float sigma);
+
+/* in->lo, in->hi: the world box of in's volume under its to_world and
+ * translate (after a move). */
+void scene_inst_box(scene_inst *in);
+
 /* Rebuilds instance idx's pyramid after its volume's voxels changed (a
  * streamed tile refilled in place); the volume must keep its nx, ny.
  * Allocates nothing. */

@@ -202,19 +202,5 @@ uint32_t volume_get(const volume *v, int i, int j, int k)
 {
     if (i < 0 || j < 0 || i >= v->nx || j >= v->ny || k >= v->nz)
         return 0;
-    size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
-    if (v->sparse) {
-        int lo = v->col_lo[c], n = v->col_n[c];
-        const uint32_t *col = v->vox + v->col_off[c];
-        if (k >= lo + n)
-            return 0;
-        if (k >= lo && k >= 0)
-            return col[k - lo];
-        /* hidden solid part: the colour of the lowest stored voxel, opaque */
-        return n ? (col[0] | 0xFF000000u) : 0xFF000000u;
-    }
-    const uint32_t *col = v->vox + c * (size_t)v->nz;
-    if (k < 0)
-        return col[0] | 0xFF000000u;
-    return col[k];
+    return volume_column_voxel(v, (size_t)j * (size_t)v->nx + (size_t)i, k);
 }

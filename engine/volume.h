@@ -110,4 +110,23 @@ size_t volume_stored_voxels(const volume *v);
  * except below k = 0 of a column, which is solid (the ground continues). */
 uint32_t volume_get(const volume *v, int i, int j, int k);
 
+/* Voxel k (k < nz; k < 0 is the solid ground below) of column c (in range):
+ * what volume_get returns there, for callers that checked or clamped the
+ * column themselves. A sparse column's hidden solid part below col_lo has
+ * the colour of its lowest stored voxel, opaque. */
+static inline uint32_t volume_column_voxel(const volume *v, size_t c, int k)
+{
+    if (v->sparse) {
+        int lo = v->col_lo[c], n = v->col_n[c];
+        const uint32_t *col = v->vox + v->col_off[c];
+        if (k >= lo + n)
+            return 0;
+        if (k >= lo && k >= 0)
+            return col[k - lo];
+        return n ? (col[0] | 0xFF000000u) : 0xFF000000u;
+    }
+    const uint32_t *col = v->vox + c * (size_t)v->nz;
+    return k < 0 ? (col[0] | 0xFF000000u) : col[k];
+}
+
 #endif
