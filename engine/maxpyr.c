@@ -25,6 +25,16 @@ int maxpyr_shape(int w, int h, int maxl, int *ws, int *hs)
     return l;
 }
 
+size_t maxpyr_bytes(int w, int h, int maxl, size_t esize)
+{
+    int ws[MAXPYR_MAX_LEVELS], hs[MAXPYR_MAX_LEVELS];
+    int n = maxpyr_shape(w, h, maxl < MAXPYR_MAX_LEVELS ? maxl : MAXPYR_MAX_LEVELS, ws, hs);
+    size_t b = 0;
+    for (int l = 0; l < n; l++)
+        b += (size_t)ws[l] * (size_t)hs[l] * esize + 64;
+    return b;
+}
+
 #define MAXPYR_ALLOC(T, SUF)                                                                    \
     int maxpyr_alloc_##SUF(arena *a, int w, int h, int maxl, int from, int zero, int *ws,      \
                            int *hs, T **lv)                                                     \

@@ -44,6 +44,13 @@
  * until 1 x 1) into ws, hs; stops after maxl levels. Returns the count. */
 int maxpyr_shape(int w, int h, int maxl, int *ws, int *hs);
 
+/* The most levels maxpyr_bytes counts (a 2^31-wide level 0 has 32). */
+#define MAXPYR_MAX_LEVELS 32
+
+/* Arena bytes of the pyramid of maxpyr_shape(w, h, maxl) with esize-byte
+ * cells, each level pushed 64-aligned (its size + 64 of alignment slack). */
+size_t maxpyr_bytes(int w, int h, int maxl, size_t esize);
+
 /* Pushes levels from..n-1 of the pyramid of maxpyr_shape(w, h, maxl) from
  * a, 64-aligned (zeroed when zero), into lv, and fills ws, hs for every
  * level (level 0 .. from-1 are the caller's). Returns the level count, 0

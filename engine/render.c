@@ -54,22 +54,14 @@ static const quality_preset presets[VF_QUALITY_COUNT] = {
 
 void render_opts_preset(render_opts *o, vf_quality q)
 {
-    memset(o, 0, sizeof *o);
-    o->skip = 1;
-    o->packets = 1;
-    o->ssaa = 1;
-    o->threshold = 127.5f;
-    o->interp = RENDER_TRILINEAR;
-    o->normal = RENDER_NORMAL_CENTRAL;
     /* any other q: reference */
     const quality_preset *p = &presets[(unsigned)q < VF_QUALITY_COUNT ? q : VF_QUALITY_REFERENCE];
-    o->step = p->step;
-    o->refine = p->refine;
-    o->media_step = p->media_step;
-    o->media_res = p->media_res;
-    o->sweep_spacing = p->sweep_spacing;
-    o->sweep_tol = p->sweep_tol;
-    o->sweep_recast = p->sweep_recast;
+    *o = (render_opts){.skip = 1, .packets = 1, .ssaa = 1, .threshold = 127.5f,
+                       .interp = RENDER_TRILINEAR, .normal = RENDER_NORMAL_CENTRAL,
+                       .step = p->step, .refine = p->refine,
+                       .media_step = p->media_step, .media_res = p->media_res,
+                       .sweep_spacing = p->sweep_spacing, .sweep_tol = p->sweep_tol,
+                       .sweep_recast = p->sweep_recast};
 }
 
 const char *render_quality_name(vf_quality q)

@@ -37,14 +37,7 @@ static int is_mapped(const scene_inst *si)
 static size_t inst_bytes(int nx, int ny)
 {
     size_t b = (size_t)nx * (size_t)ny * sizeof(float) + 64;
-    int w = nx + 1, h = ny + 1;
-    for (int l = 0; l < SCENE_ACCEL_LEVELS; l++) {
-        b += (size_t)w * (size_t)h * sizeof(float) + 64;
-        if (w == 1 && h == 1)
-            break;
-        w = (w + 1) / 2;
-        h = (h + 1) / 2;
-    }
+    b += maxpyr_bytes(nx + 1, ny + 1, SCENE_ACCEL_LEVELS, sizeof(float));
     return b;
 }
 

@@ -127,14 +127,7 @@ static size_t grid_bytes(int ncx, int ncy, int sub, int tile)
                (tile ? 0
                      : (size_t)ncx * (size_t)ncy * sizeof(uint32_t) + /* side */
                            2 * ((size_t)ncx + (size_t)ncy) * sizeof(int32_t) + 4 * 64);
-    int w = nx + 1, h = ny + 1;
-    for (int l = 0; l < RENDER_SWEEP_LEVELS; l++) {
-        b += (size_t)w * (size_t)h * sizeof(float) + 64;
-        if (w == 1 && h == 1)
-            break;
-        w = (w + 1) / 2;
-        h = (h + 1) / 2;
-    }
+    b += maxpyr_bytes(nx + 1, ny + 1, RENDER_SWEEP_LEVELS, sizeof(float));
     return b;
 }
 

@@ -492,6 +492,18 @@ VTM_AVX2_FN static void dense_prep_avx2(const tile_ctx *t, int j, rows3 gr, int 
         hb[l] = ifloor(g[l] + 0.5) - t->z0;
 }
 
+/* The hard fills' software pipeline: the colours and heights of columns
+ * i0 + 8 .. i0 + 15 into slot c ^ 1 (while slot c is stored); returns the
+ * columns at i0 (at most 8). */
+VTM_AVX2_FN static inline int dense_next_avx2(const tile_ctx *t, int j, rows3 gr, int i0,
+                                              int ramp, uint32_t rgb[2][8], int hb[2][8], int c)
+{
+    int nx = t->nx;
+    if (i0 + 8 < nx)
+        dense_prep_avx2(t, j, gr, i0 + 8, ramp, rgb[c ^ 1], hb[c ^ 1]);
+    return nx - i0 < 8 ? nx - i0 : 8;
+}
+
 /* fill_row_dense_hard with four-post ramps and 32-byte stores (the ramp of
  * a colour raster and the last posts of a row go through row_colours). */
 VTM_AVX2_FN static void fill_row_dense_hard_avx2(const tile_ctx *t, int j, rows3 gr)
@@ -512,9 +524,7 @@ VTM_AVX2_FN static void fill_row_dense_hard_avx2(const tile_ctx *t, int j, rows3
     int hb[2][8];
     dense_prep_avx2(t, j, gr, 0, ramp, rgb[0], hb[0]);
     for (int i0 = 0, c = 0; i0 < nx; i0 += 8, c ^= 1) {
-        int n = nx - i0 < 8 ? nx - i0 : 8;
-        if (i0 + 8 < nx)
-            dense_prep_avx2(t, j, gr, i0 + 8, ramp, rgb[c ^ 1], hb[c ^ 1]);
+        int n = dense_next_avx2(t, j, gr, i0, ramp, rgb, hb, c);
         for (int l = 0; l < n; l++, col += nz) {
             int i = i0 + l, b = hb[c][l];
             uint32_t solid = rgb[c][l] | 0xFF000000u;
@@ -571,9 +581,7 @@ VTM_AVX2_FN static void fill_row_thin_hard_avx2(const tile_ctx *t, int j)
     int hb[2][8];
     dense_prep_avx2(t, j, gr, 0, ramp, rgb[0], hb[0]);
     for (int i0 = 0, c = 0; i0 < nx; i0 += 8, c ^= 1) {
-        int n = nx - i0 < 8 ? nx - i0 : 8;
-        if (i0 + 8 < nx)
-            dense_prep_avx2(t, j, gr, i0 + 8, ramp, rgb[c ^ 1], hb[c ^ 1]);
+        int n = dense_next_avx2(t, j, gr, i0, ramp, rgb, hb, c);
         for (int l = 0; l < n; l++) {
             size_t cidx = cbase + (size_t)(i0 + l);
             int b = hb[c][l], k0 = v->col_lo[cidx], k1 = k0 + v->col_n[cidx];
