@@ -27,6 +27,13 @@
  *         maxpyr_leave(&c, &l, &t);
  *     }
  *
+ * Two other traversals read these pyramids and do not use this walk: the
+ * line sweep's (render_sweep.c) steps a ground line in double through
+ * fixed levels 6 and 3 of the sweep grid, and render_cast.c's packet start
+ * bounds a whole packet's footprint at one level; each is its own
+ * arithmetic (folding them into this float per-ray walk would change the
+ * cells they test and so the bytes).
+ *
  * Memory: levels come from the arena handed to maxpyr_alloc_*; building
  * and walking allocate nothing and only read (walk) or write the levels
  * given, so distinct rows or pyramids may be built from several threads. */
