@@ -85,6 +85,14 @@ void maxpyr_build_f32(float *const *lv, const int *ws, const int *hs, int levels
 void maxpyr_corners_u16(const uint16_t *src, int nx, int ny, uint16_t *dst);
 void maxpyr_corners_f32(const float *src, int nx, int ny, float *dst);
 
+/* The walk's steps are inlined early (before scalar replacement), so the
+ * ray and cell structs stay in registers in the casters' loops. */
+#if defined(__GNUC__) || defined(__clang__)
+#define MAXPYR_INLINE static inline __attribute__((always_inline))
+#else
+#define MAXPYR_INLINE static inline
+#endif
+
 /* A ray in pyramid-grid units: (ox + dx t, oy + dy t, oz + dz t); idx, idy
  * are 1/dx, 1/dy (INFINITY where 0); ax, ay are 1 when the ray leaves cells
  * through their + edge; eps is the minimum sideways progress; top is the
@@ -103,7 +111,7 @@ typedef struct maxpyr_cell {
     float te;
 } maxpyr_cell;
 
-static inline maxpyr_cell maxpyr_cell_at(const maxpyr_ray *r, int l, int wl, int hl, float t,
+MAXPYR_INLINE maxpyr_cell maxpyr_cell_at(const maxpyr_ray *r, int l, int wl, int hl, float t,
                                          float tb)
 {
     maxpyr_cell s;
@@ -137,7 +145,7 @@ static inline maxpyr_cell maxpyr_cell_at(const maxpyr_ray *r, int l, int wl, int
  * H over the cell, skips it (and climbs when c.up) and returns 1; when it
  * dips below H above level 0, descends a level and returns 1; otherwise
  * (a level-0 cell the ray dips into) returns 0 for the caller's test. */
-static inline int maxpyr_skip(const maxpyr_ray *r, const maxpyr_cell *c, float H, int *l,
+MAXPYR_INLINE int maxpyr_skip(const maxpyr_ray *r, const maxpyr_cell *c, float H, int *l,
                               float *t)
 {
     float z0 = r->oz + r->dz * *t, z1 = r->oz + r->dz * c->te;
@@ -155,7 +163,7 @@ static inline int maxpyr_skip(const maxpyr_ray *r, const maxpyr_cell *c, float H
 }
 
 /* After a level-0 test without a hit: on to the next cell. */
-static inline void maxpyr_leave(const maxpyr_cell *c, int *l, float *t)
+MAXPYR_INLINE void maxpyr_leave(const maxpyr_cell *c, int *l, float *t)
 {
     *l += c->up;
     *t = c->te;
