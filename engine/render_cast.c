@@ -158,8 +158,7 @@ static inline __attribute__((always_inline)) float density(const rinst *ri, int 
 static inline int clip_box(const float o[3], const float d[3], const float ext[3], float *t0,
                            float *t1)
 {
-    static const float zero[3] = {0.0f, 0.0f, 0.0f};
-    return render_clip_box(o, d, zero, ext, t0, t1);
+    return render_clip_box(o, d, NULL, ext, t0, t1);
 }
 
 /* Refines a threshold crossing between lo (below) and hi (above, density

@@ -207,20 +207,24 @@ void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw,
  * centres, so exact); below the volume it is solid. */
 float render_iso_local(const scene_inst *si, float thr, float x, float y);
 
-/* Clips the ray o + t d to the box [lo, hi] within [*t0, *t1] (narrowed
- * in place); returns 0 when it misses. */
-static inline int render_clip_box(const float o[3], const float d[3], const float lo[3],
-                                  const float hi[3], float *t0, float *t1)
+/* Clips the ray o + t d to the box [lo, hi] (lo NULL: 0, 0, 0) within
+ * [*t0, *t1] (narrowed in place); returns 0 when it misses. Always
+ * inlined, so a NULL lo folds to the constant (the per-ray clips of the
+ * volume and media casters). */
+static inline __attribute__((always_inline)) int render_clip_box(const float o[3], const float d[3],
+                                                                 const float lo[3], const float hi[3],
+                                                                 float *t0, float *t1)
 {
     float a = *t0, b = *t1;
     for (int i = 0; i < 3; i++) {
+        float l = lo ? lo[i] : 0.0f;
         if (d[i] == 0.0f) {
-            if (o[i] < lo[i] || o[i] > hi[i])
+            if (o[i] < l || o[i] > hi[i])
                 return 0;
             continue;
         }
         float inv = 1.0f / d[i];
-        float ta = (lo[i] - o[i]) * inv, tb = (hi[i] - o[i]) * inv;
+        float ta = (l - o[i]) * inv, tb = (hi[i] - o[i]) * inv;
         if (ta > tb) {
             float tmp = ta;
             ta = tb;
