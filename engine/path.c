@@ -16,14 +16,14 @@
  * read-only, so evaluation is thread safe. */
 #include "path.h"
 
+#include "util.h"
+
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #define PI 3.14159265358979323846
 #define DEG (PI / 180.0)
-
-static int is_space(char c) { return c == ' ' || c == '\t' || c == '\r'; }
 
 /* Parses up to max doubles from s; returns the count, -1 on garbage. */
 static int parse_numbers(const char *s, double *out, int max)
@@ -65,11 +65,7 @@ vf_status path_parse(arena *a, const char *text, size_t len, path *out, vf_err *
     size_t pos = 0;
     while (pos < len) {
         char line[512];
-        size_t start = pos;
-        while (pos < len && text[pos] != '\n')
-            pos++;
-        size_t ll = pos - start;
-        pos++; /* skip '\n' */
+        size_t ll, start = text_line(text, len, &pos, &ll);
         line_no++;
         if (ll >= sizeof line)
             return err_set(e, VF_ERR_FORMAT, "line %d: longer than %zu characters", line_no,

@@ -15,15 +15,12 @@
  * Memory: none; casting reads the maps only (any number of threads). */
 #include "render_hf.h"
 
+#include "maxpyr.h"
 #include "render_local.h"
 
 #include <math.h>
 
 
-static inline int clampi(int v, int lo, int hi)
-{
-    return v < lo ? lo : (v > hi ? hi : v);
-}
 
 /* First s in [0, S] with C + B s + A s^2 <= 0, given C > 0; -1 if none. */
 static inline float first_root(float A, float B, float C, float S)
@@ -51,23 +48,7 @@ int render_hf_cast(const render_hf_inst *h, const float o[3], const float d[3], 
     const float lo[3] = {0.0f, 0.0f, -1.0f};
     const float hi[3] = {(float)h->nx, (float)h->ny, h->mx[top][0] + 1e-3f};
     float ta = t0, tb = t1;
-    for (int i = 0; i < 3; i++) {
-        if (d[i] == 0.0f) {
-            if (o[i] < lo[i] || o[i] > hi[i])
-                return 0;
-            continue;
-        }
-        float inv = 1.0f / d[i];
-        float a = (lo[i] - o[i]) * inv, b = (hi[i] - o[i]) * inv;
-        if (a > b) {
-            float tmp = a;
-            a = b;
-            b = tmp;
-        }
-        ta = a > ta ? a : ta;
-        tb = b < tb ? b : tb;
-    }
-    if (!(ta <= tb))
+    if (!render_clip_box(o, d, lo, hi, &ta, &tb))
         return 0;
     const float dx = d[0], dy = d[1], dz = d[2];
     const float ox = o[0] + 0.5f, oy = o[1] + 0.5f, oz = o[2];
@@ -76,29 +57,18 @@ int render_hf_cast(const render_hf_inst *h, const float o[3], const float d[3], 
     const int ax = dx > 0.0f, ay = dy > 0.0f;
     const float eps = 1e-4f / (fabsf(dx) + fabsf(dy) + 1e-20f);
     const int nx = h->nx, ny = h->ny;
+    const maxpyr_ray r = {ox, oy, oz, dx, dy, dz, idx, idy, eps, ax, ay, top};
     int l = l0 < top ? (l0 < 0 ? 0 : l0) : top;
     float t = ta;
     while (t < tb) {
         (*steps)++;
-        int wl = h->w[l];
-        pyr_step ps = pyr_cell_exit(ox, oy, dx, dy, idx, idy, ax, ay, eps, l, wl, h->h[l], t, tb);
-        int cx = ps.cx, cy = ps.cy, xexit = ps.xexit;
+        maxpyr_cell ps = maxpyr_cell_at(&r, l, h->w[l], h->h[l], t, tb);
+        int cx = ps.cx, cy = ps.cy;
         float te = ps.te;
-        float px = ox + dx * t, py = oy + dy * t;
-        float H = h->mx[l][(size_t)cy * (size_t)wl + (size_t)cx] + 1e-3f;
-        float z0 = oz + dz * t, z1 = oz + dz * te;
-        float zmin = z0 < z1 ? z0 : z1;
-        int c = xexit ? cx : cy;
-        int up = l < top && (c & 1) == (xexit ? ax : ay);
-        if (zmin >= H) {
-            l += up;
-            t = te;
+        float H = h->mx[l][(size_t)cy * (size_t)h->w[l] + (size_t)cx] + 1e-3f;
+        if (maxpyr_skip(&r, &ps, H, &l, &t))
             continue;
-        }
-        if (l > 0) {
-            l--;
-            continue;
-        }
+        float px = ox + dx * t, py = oy + dy * t, z0 = oz + dz * t;
         /* the bilinear patch of dual cell (cx, cy) over s in [0, te - t] */
         int i0 = clampi(cx - 1, 0, nx - 1), i1 = clampi(cx, 0, nx - 1);
         int j0 = clampi(cy - 1, 0, ny - 1), j1 = clampi(cy, 0, ny - 1);
@@ -118,8 +88,7 @@ int render_hf_cast(const render_hf_inst *h, const float o[3], const float d[3], 
             *t_hit = t + s;
             return 1;
         }
-        l += up;
-        t = te;
+        maxpyr_leave(&ps, &l, &t);
     }
     return 0;
 }

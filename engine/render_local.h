@@ -7,6 +7,7 @@
 
 #include "render.h"
 #include "shade.h"
+#include "vmath.h"
 
 /* One visible instance, prepared camera-relative for this frame. */
 typedef struct rinst {
@@ -161,44 +162,36 @@ void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw,
                       const struct render_sweep_set *set, const camera *c, double spacing,
                       int tol, int recast, uint64_t *steps, uint64_t *miss);
 
-/* One step of a max-pyramid walk in the xy plane, shared by the volume and
- * the heightfield casters. The ray is (ox + dx t, oy + dy t) in pyramid-grid
- * units; idx, idy are 1/dx, 1/dy (INFINITY where 0); ax, ay are 1 when the
- * ray leaves cells through their + edge; eps is the minimum sideways
- * progress. Returns the level-l cell under the ray at t, clamped to the
- * wl x hl grid, and te, where the ray leaves it: at least a minimum step
- * past t (so rounding cannot stall), at most tb. */
-typedef struct pyr_step {
-    int cx, cy, xexit;
-    float te;
-} pyr_step;
-
-static inline pyr_step pyr_cell_exit(float ox, float oy, float dx, float dy, float idx, float idy,
-                                     int ax, int ay, float eps, int l, int wl, int hl, float t,
-                                     float tb)
+/* Clips the ray o + t d to the box [lo, hi] (lo NULL: 0, 0, 0) within
+ * [*t0, *t1] (narrowed in place); returns 0 when it misses. Always
+ * inlined, so a NULL lo folds to the constant (the per-ray clips of the
+ * volume and media casters). */
+static inline __attribute__((always_inline)) int render_clip_box(const float o[3], const float d[3],
+                                                                 const float lo[3], const float hi[3],
+                                                                 float *t0, float *t1)
 {
-    pyr_step s;
-    float px = ox + dx * t, py = oy + dy * t;
-    int ix = render_ifloor(px), iy = render_ifloor(py);
-    ix = ix < 0 ? 0 : ix;
-    iy = iy < 0 ? 0 : iy;
-    int cx = ix >> l, cy = iy >> l;
-    cx = cx >= wl ? wl - 1 : cx;
-    cy = cy >= hl ? hl - 1 : cy;
-    float tx = dx != 0.0f ? ((float)((cx + ax) << l) - ox) * idx : INFINITY;
-    float ty = dy != 0.0f ? ((float)((cy + ay) << l) - oy) * idy : INFINITY;
-    s.xexit = tx <= ty;
-    float te = s.xexit ? tx : ty;
-    float minstep = t * 2.5e-7f;
-    minstep = minstep > eps ? minstep : eps;
-    if (te < t + minstep)
-        te = t + minstep;
-    if (te > tb)
-        te = tb;
-    s.cx = cx;
-    s.cy = cy;
-    s.te = te;
-    return s;
+    float a = *t0, b = *t1;
+    for (int i = 0; i < 3; i++) {
+        float l = lo ? lo[i] : 0.0f;
+        if (d[i] == 0.0f) {
+            if (o[i] < l || o[i] > hi[i])
+                return 0;
+            continue;
+        }
+        float inv = 1.0f / d[i];
+        float ta = (l - o[i]) * inv, tb = (hi[i] - o[i]) * inv;
+        if (ta > tb) {
+            float tmp = ta;
+            ta = tb;
+            tb = tmp;
+        }
+        a = ta > a ? ta : a;
+        b = tb < b ? tb : b;
+    }
+    *t0 = a;
+    *t1 = b;
+    return a <= b;
 }
+
 
 #endif

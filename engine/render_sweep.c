@@ -28,6 +28,7 @@
  * centre and blends their samples (8-bit fixed-point weights). */
 #include "render_sweep.h"
 
+#include "maxpyr.h"
 #include "render_local.h"
 
 #include <math.h>
@@ -51,10 +52,6 @@ static inline size_t sample_at(unsigned k, unsigned v, unsigned hv)
     return ((size_t)(k / SWEEP_GROUP) * hv + v) * SWEEP_GROUP + (k % SWEEP_GROUP);
 }
 
-static inline int clampi(int v, int lo, int hi)
-{
-    return v < lo ? lo : (v > hi ? hi : v);
-}
 
 /* a + (b - a) wb / 256 per 8-bit channel of 0x00BBGGRR, rounded. */
 static inline uint32_t blend(uint32_t a, uint32_t b, uint32_t wb)

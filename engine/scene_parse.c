@@ -7,6 +7,8 @@
  * them. */
 #include "scene_parse.h"
 
+#include "util.h"
+
 #include <errno.h>
 #include <math.h>
 #include <stdlib.h>
@@ -207,11 +209,7 @@ vf_status scene_parse(const char *text, size_t len, arena *a, scene_file *out, v
     size_t pos = 0;
     scene_item *items = NULL;
     while (pos < len) {
-        size_t st = pos;
-        while (pos < len && text[pos] != '\n')
-            pos++;
-        size_t n = pos - st;
-        pos++; /* past '\n' */
+        size_t n, st = text_line(text, len, &pos, &n);
         line++;
         const char *hash = memchr(text + st, '#', n);
         if (hash)

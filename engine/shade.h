@@ -22,6 +22,7 @@
 #include <stdint.h>
 
 #include "err.h"
+#include "vmath.h"
 #include "scene.h"
 #include "volume.h"
 
@@ -63,11 +64,7 @@ static inline uint32_t shade_pack_rgb(const float c[3])
 
 /* floorf without a libm call (the x86-64 baseline has no roundss); |x| is
  * far below 2^31 here: sample points lie inside (or 1 voxel around) a box. */
-static inline int render_ifloor(float x)
-{
-    int i = (int)x;
-    return i - (x < (float)i);
-}
+static inline int render_ifloor(float x) { return vm_ifloor(x); }
 
 /* The voxel access of one instance's volume (the hot path reads a dense
  * volume directly and skips shade_fetch). */
@@ -103,18 +100,7 @@ static inline uint32_t shade_fetch(const volume *v, int terrain, int i, int j, i
     }
     if (k >= v->nz)
         return 0;
-    size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
-    if (v->sparse) {
-        int lo = v->col_lo[c], n = v->col_n[c];
-        const uint32_t *col = v->vox + v->col_off[c];
-        if (k >= lo + n)
-            return 0;
-        if (k >= lo && k >= 0)
-            return col[k - lo];
-        return n ? (col[0] | 0xFF000000u) : 0xFF000000u;
-    }
-    const uint32_t *col = v->vox + c * (size_t)v->nz;
-    return k < 0 ? (col[0] | 0xFF000000u) : col[k];
+    return volume_column_voxel(v, (size_t)j * (size_t)v->nx + (size_t)i, k);
 }
 
 

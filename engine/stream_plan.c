@@ -16,18 +16,12 @@
  * The order of needs is total (priority, then level, then key), so the
  * plan does not depend on timing, only on what is resident. */
 #include "stream_internal.h"
+#include "vmath.h"
 
 #include <math.h>
 #include <string.h>
 
 /* ---- view geometry ------------------------------------------------------ */
-
-static void cross3(const double a[3], const double b[3], double o[3])
-{
-    o[0] = a[1] * b[2] - a[2] * b[1];
-    o[1] = a[2] * b[0] - a[0] * b[2];
-    o[2] = a[0] * b[1] - a[1] * b[0];
-}
 
 static void build_frustum(stream *s, const stream_view *v)
 {

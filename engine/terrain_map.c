@@ -26,52 +26,9 @@
 #include <math.h>
 #include <string.h>
 
+#include "maxpyr.h"
 #include "shade.h"
-
-static inline int clampi(int v, int lo, int hi)
-{
-    return v < lo ? lo : (v > hi ? hi : v);
-}
-
-/* One level of a float max pyramid: dst (dw x dh) cell = the max of the
- * (up to) 2x2 cells of src (sw x sh) below it. */
-static inline void render_max2x2(const float *src, int sw, int sh, float *dst, int dw, int dh)
-{
-    for (int y = 0; y < dh; y++)
-        for (int x = 0; x < dw; x++) {
-            float m = -INFINITY;
-            for (int q = 0; q < 4; q++) {
-                int xx = 2 * x + (q & 1), yy = 2 * y + (q >> 1);
-                if (xx < sw && yy < sh) {
-                    float v = src[(size_t)yy * (size_t)sw + (size_t)xx];
-                    m = v > m ? v : m;
-                }
-            }
-            dst[(size_t)y * (size_t)dw + (size_t)x] = m;
-        }
-}
-
-/* Carves the levels of a float max pyramid over a w x h level 0 from a:
- * each level half the one below (rounded up) until 1 x 1, at most maxl;
- * fills ws, hs, mx. Returns the level count, 0 when a push failed. */
-static inline int render_pyramid_alloc(arena *a, int w, int h, int maxl, int *ws, int *hs,
-                                       float **mx)
-{
-    int l = 0;
-    while (l < maxl) {
-        ws[l] = w;
-        hs[l] = h;
-        mx[l] = arena_push_array(a, (size_t)w * (size_t)h, sizeof(float), 64);
-        if (!mx[l])
-            return 0;
-        l++;
-        if (w == 1 && h == 1)
-            break;
-        w = (w + 1) / 2;
-        h = (h + 1) / 2;
-    }
-    return l;
-}
+#include "vmath.h"
 
 /* ---- the surface map ---------------------------------------------------- */
 
@@ -83,14 +40,7 @@ static int is_mapped(const scene_inst *si)
 static size_t inst_bytes(int nx, int ny)
 {
     size_t b = (size_t)nx * (size_t)ny * sizeof(float) + 64;
-    int w = nx + 1, h = ny + 1;
-    for (int l = 0; l < SCENE_ACCEL_LEVELS; l++) {
-        b += (size_t)w * (size_t)h * sizeof(float) + 64;
-        if (w == 1 && h == 1)
-            break;
-        w = (w + 1) / 2;
-        h = (h + 1) / 2;
-    }
+    b += maxpyr_bytes(nx + 1, ny + 1, SCENE_ACCEL_LEVELS, sizeof(float));
     return b;
 }
 
@@ -125,22 +75,8 @@ static void fill(render_hf_inst *h)
             h->zs[c] = (float)k + 0.5f + (a - thr) / (a - above);
         }
     /* level 0: dual cell (u, w) has corners columns u-1, u and w-1, w */
-    float *m0 = h->mx[0];
-    for (int w = 0; w <= h->ny; w++) {
-        int j0 = clampi(w - 1, 0, h->ny - 1), j1 = clampi(w, 0, h->ny - 1);
-        const float *r0 = h->zs + (size_t)j0 * (size_t)h->nx;
-        const float *r1 = h->zs + (size_t)j1 * (size_t)h->nx;
-        for (int u = 0; u <= h->nx; u++) {
-            int i0 = clampi(u - 1, 0, h->nx - 1), i1 = clampi(u, 0, h->nx - 1);
-            float z = r0[i0];
-            z = r0[i1] > z ? r0[i1] : z;
-            z = r1[i0] > z ? r1[i0] : z;
-            z = r1[i1] > z ? r1[i1] : z;
-            m0[(size_t)w * (size_t)(h->nx + 1) + (size_t)u] = z;
-        }
-    }
-    for (int l = 1; l < h->levels; l++)
-        render_max2x2(h->mx[l - 1], h->w[l - 1], h->h[l - 1], h->mx[l], h->w[l], h->h[l]);
+    maxpyr_corners_f32(h->zs, h->nx, h->ny, h->mx[0]);
+    maxpyr_build_f32(h->mx, h->w, h->h, h->levels);
 }
 
 size_t render_hf_inst_bytes(int nx, int ny)
@@ -161,8 +97,8 @@ static vf_status alloc_fill(arena *a, const scene_inst *si, float thr, render_hf
     h->zs = arena_push_array(a, (size_t)h->nx * (size_t)h->ny, sizeof(float), 64);
     if (!h->zs)
         return VF_ERR_NOMEM;
-    h->levels = render_pyramid_alloc(a, h->nx + 1, h->ny + 1, SCENE_ACCEL_LEVELS, h->w, h->h,
-                                     h->mx);
+    h->levels = maxpyr_alloc_f32(a, h->nx + 1, h->ny + 1, SCENE_ACCEL_LEVELS, 0, 0, h->w, h->h,
+                                 h->mx);
     if (!h->levels)
         return VF_ERR_NOMEM;
     h->si = si;
@@ -329,14 +265,7 @@ static size_t grid_bytes(int ncx, int ncy, int sub, int tile)
                (tile ? 0
                      : (size_t)ncx * (size_t)ncy * sizeof(uint32_t) + /* side */
                            2 * ((size_t)ncx + (size_t)ncy) * sizeof(int32_t) + 4 * 64);
-    int w = nx + 1, h = ny + 1;
-    for (int l = 0; l < RENDER_SWEEP_LEVELS; l++) {
-        b += (size_t)w * (size_t)h * sizeof(float) + 64;
-        if (w == 1 && h == 1)
-            break;
-        w = (w + 1) / 2;
-        h = (h + 1) / 2;
-    }
+    b += maxpyr_bytes(nx + 1, ny + 1, RENDER_SWEEP_LEVELS, sizeof(float));
     return b;
 }
 
@@ -521,8 +450,8 @@ static vf_status layout(arena *a, const scene *s, const render_hf *hf, int tile,
     sw->lit = lit;
     for (int i = 0; i < 3; i++)
         sw->sun[i] = (float)s->sun_dir[i];
-    sw->levels = render_pyramid_alloc(a, np_x + 1, np_y + 1, RENDER_SWEEP_LEVELS, sw->w, sw->h,
-                                      sw->mx);
+    sw->levels = maxpyr_alloc_f32(a, np_x + 1, np_y + 1, RENDER_SWEEP_LEVELS, 0, 0, sw->w, sw->h,
+                                  sw->mx);
     if (!sw->levels)
         goto nomem;
     *scratch_out = arena_get_mark(a);
@@ -592,8 +521,7 @@ static void finish(render_sweep *sw)
             m0[(size_t)J * (size_t)(np_x + 1) + (size_t)I] = m;
         }
     }
-    for (int q = 1; q < sw->levels; q++)
-        render_max2x2(sw->mx[q - 1], sw->w[q - 1], sw->h[q - 1], sw->mx[q], sw->w[q], sw->h[q]);
+    maxpyr_build_f32(sw->mx, sw->w, sw->h, sw->levels);
     sw->zmax = sw->mx[sw->levels - 1][0];
     for (int i = 0; i <= RENDER_SWEEP_SKY_LUT; i++) {
         float k = (float)i / (float)RENDER_SWEEP_SKY_LUT;
