@@ -4,6 +4,7 @@
  * engine needs no memory beyond it. Later modules (scene, streaming, frame)
  * hang their state off this struct, each carving a named sub-arena at start. */
 #include "engine_internal.h"
+#include "media.h"
 
 #include <string.h>
 
@@ -44,6 +45,7 @@ void vf_engine_destroy(vf_engine *e)
     if (!e)
         return;
     frame_shutdown(e);
+    media_shutdown(e);
     pool_destroy(e->pool);
 }
 

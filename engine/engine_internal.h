@@ -18,6 +18,7 @@ struct vf_engine {
     struct fly_state *fly; /* streamed terrain + frame loop (frame.c); NULL until a pack */
     struct media_set *media; /* media volumes + instances (media.c); NULL until the first */
     vf_fog fog;              /* height fog (vf_engine_set_fog; density 0 = off) */
+    double media_time;       /* media sequences' clock, s (vf_engine_set_time) */
 };
 
 /* frame.c: stops the loaders of a loaded pack (called by vf_engine_destroy). */

@@ -18,6 +18,7 @@
 #include "engine_internal.h"
 #include "fmt_slc.h"
 #include "media.h"
+#include "media_seq.h"
 #include "render_media.h"
 #include "scene.h"
 
@@ -35,6 +36,8 @@ typedef struct media_set {
     const scene_inst **live; /* cap: the live instances in slot order */
     int nlive;
     render_media *rm;    /* media_attach's */
+    media_seq **seq;     /* cap: volume k's sequence (media_seq.c), NULL for a grid */
+    int *inst_vol;       /* cap: slot k's volume */
 } media_set;
 
 static vf_status media_init(vf_engine *e)
@@ -55,7 +58,10 @@ static vf_status media_init(vf_engine *e)
         ms->gen = arena_push_zero(a, (size_t)cap * sizeof(uint16_t), 64);
         ms->used = arena_push_zero(a, (size_t)cap, 64);
         ms->live = arena_push_zero(a, (size_t)cap * sizeof(*ms->live), 64);
-        if (!ms->vols || !ms->inst || !ms->gen || !ms->used || !ms->live)
+        ms->seq = arena_push_zero(a, (size_t)cap * sizeof(*ms->seq), 64);
+        ms->inst_vol = arena_push_zero(a, (size_t)cap * sizeof(*ms->inst_vol), 64);
+        if (!ms->vols || !ms->inst || !ms->gen || !ms->used || !ms->live || !ms->seq ||
+            !ms->inst_vol)
             s = VF_ERR_NOMEM;
     }
     if (s == VF_OK)
@@ -192,6 +198,7 @@ vf_status vf_engine_media_add(vf_engine *e, const vf_media_desc *d, vf_media_id 
     if (s != VF_OK)
         return s;
     ms->used[k] = 1;
+    ms->inst_vol[k] = d->volume;
     ms->gen[k]++;
     *id = (vf_media_id)ms->gen[k] << MEDIA_SLOT_BITS | (vf_media_id)(k + 1);
     media_relist(ms);
@@ -262,9 +269,12 @@ vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int
     media_set *ms = e->media;
     if (!ms || !ms->rm || ms->nlive == 0)
         return VF_OK;
+    vf_status s = media_seq_bind(e, er); /* sequences: this frame's voxels */
+    if (s != VF_OK)
+        return s;
     render_media_stats st;
-    vf_status s = render_media_run(ms->rm, rc, e->pool, ms->live, ms->nlive, media_step, res,
-                                   &st, er);
+    s = render_media_run(ms->rm, rc, e->pool, ms->live, ms->nlive, media_step, res, &st, er);
+    media_seq_unbind(e);
     *drawn = st.drawn;
     return s;
 }
@@ -294,4 +304,107 @@ void media_scene_fog(const vf_engine *e, scene *s)
     s->hfog.scale = e->fog.scale;
     s->hfog.base = e->fog.base;
     memcpy(s->hfog.rgb, e->fog.rgb, sizeof s->hfog.rgb);
+}
+
+/* ---- media sequences (media_seq.c) ------------------------------------- */
+
+vf_status vf_engine_media_sequence(vf_engine *e, const vf_media_seq_desc *d, int *volume_out)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!volume_out)
+        return err_set(&e->err, VF_ERR_INVALID, "media sequence: a volume out is required");
+    if (e->media && e->media->rm)
+        return err_set(&e->err, VF_ERR_INVALID,
+                       "media sequence: register sequences before vf_engine_load_pack");
+    vf_status s = media_init(e);
+    if (s != VF_OK)
+        return s;
+    media_set *ms = e->media;
+    if (ms->nvol >= ms->cap)
+        return err_set(&e->err, VF_ERR_NOMEM, "media sequence: all %d volumes are used",
+                       ms->cap);
+    arena *a = &e->root;
+    arena_mark m = arena_get_mark(a);
+    media_seq *q = NULL;
+    const volume *shape = NULL;
+    s = media_seq_open(a, d, &q, &shape, &e->err);
+    if (s == VF_OK) {
+        scene_inst_desc sd = {.name = "media", .kind = SCENE_MEDIA, .vol = shape,
+                              .surface_accel = -1};
+        s = scene_add(&ms->protos, &sd, &e->err);
+        if (s != VF_OK)
+            media_seq_close(q);
+    }
+    if (s != VF_OK) {
+        arena_rewind(a, m);
+        return s;
+    }
+    ms->seq[ms->nvol] = q;
+    *volume_out = ms->nvol++;
+    return VF_OK;
+}
+
+vf_status vf_engine_set_time(vf_engine *e, double t_s)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!isfinite(t_s) || t_s < 0)
+        return err_set(&e->err, VF_ERR_INVALID, "set time: seconds must be finite and >= 0");
+    e->media_time = t_s;
+    return VF_OK;
+}
+
+vf_status vf_engine_media_seq_stats(const vf_engine *e, int vol, vf_media_seq_stats *out)
+{
+    if (!e || !out)
+        return VF_ERR_INVALID;
+    const media_set *ms = e->media;
+    if (!ms || vol < 0 || vol >= ms->nvol || !ms->seq[vol])
+        return VF_ERR_NOT_FOUND;
+    media_seq_stats(ms->seq[vol], out);
+    return VF_OK;
+}
+
+/* Pins each sequence with a live instance at the engine's time and points
+ * those instances at its frame's voxels and pyramid. */
+vf_status media_seq_bind(vf_engine *e, vf_err *er)
+{
+    media_set *ms = e->media;
+    for (int v = 0; v < ms->nvol; v++) {
+        if (!ms->seq[v])
+            continue;
+        const volume *vol = NULL;
+        const scene_accel *acc = NULL;
+        for (int k = 0; k < ms->cap; k++) {
+            if (!ms->used[k] || ms->inst_vol[k] != v)
+                continue;
+            if (!vol) {
+                vf_status s = media_seq_acquire(ms->seq[v], e->media_time, &vol, &acc, er);
+                if (s != VF_OK) {
+                    media_seq_unbind(e);
+                    return s;
+                }
+            }
+            ms->inst[k].vol = vol;
+            ms->inst[k].accel = *acc;
+        }
+    }
+    return VF_OK;
+}
+
+void media_seq_unbind(vf_engine *e)
+{
+    media_set *ms = e->media;
+    for (int v = 0; ms && v < ms->nvol; v++)
+        if (ms->seq[v])
+            media_seq_release(ms->seq[v]);
+}
+
+void media_shutdown(vf_engine *e)
+{
+    media_set *ms = e->media;
+    for (int v = 0; ms && v < ms->nvol; v++)
+        if (ms->seq[v])
+            media_seq_close(ms->seq[v]);
 }

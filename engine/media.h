@@ -33,4 +33,13 @@ int media_live(const vf_engine *e);
 vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res,
                       int *drawn, vf_err *er);
 
+/* Media sequences (media.c over media_seq.c): media_frame pins each
+ * sequence's frame of the engine's time (vf_engine_set_time) and points
+ * its instances at it (bind), and unpins after the pass (unbind). */
+vf_status media_seq_bind(vf_engine *e, vf_err *er);
+void media_seq_unbind(vf_engine *e);
+
+/* vf_engine_destroy: stops the sequences' loader threads. */
+void media_shutdown(vf_engine *e);
+
 #endif

@@ -28,6 +28,7 @@ int cmd_format(int argc, char **argv);
 int cmd_model(int argc, char **argv);
 int cmd_bench(int argc, char **argv);
 int cmd_voxelize_grid(int argc, char **argv);
+int cmd_media_pack(int argc, char **argv);
 int cmd_voxelize(int argc, char **argv);
 int cmd_render(int argc, char **argv);
 int cmd_pack(int argc, char **argv);
@@ -46,6 +47,7 @@ const cli_command cli_commands[] = {
     {"bench", cmd_bench, "re-measure the report's Tables 2.1-2.3 (VTM, VTR, CVA vs threads)"},
     {"voxelize", cmd_voxelize, "voxelize terrain (+ colour) into SLC/TEX tiles and a scene (vtm)"},
     {"voxelize-grid", cmd_voxelize_grid, "voxelize a VTK unstructured grid into an SLC (cva)"},
+    {"media-pack", cmd_media_pack, "voxelize a sequence of VTK grids once into a media pack (.vmp)"},
     {"render", cmd_render, "render one frame of a terrain or scene file (vtr)"},
     {NULL, NULL, NULL},
 };

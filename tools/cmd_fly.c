@@ -58,7 +58,8 @@ int cmd_fly(int argc, char **argv);
     "[--fov DEG (default: 60)] [--coherent on|off] [--resident auto|off (default: auto)] "         \
     "[--tile-sweep on|off (default: on)] [--loader-priority background|normal (default: "          \
     "background)] [--loader-gate on|off (default: on)] [--pin on|off (default: off)] "             \
-    "[--media FILE.slc@X,Y,Z[,SCALE] (repeatable; default: none)]"
+    "[--media FILE.slc@X,Y,Z[,SCALE] or FILE.vmp@X,Y,Z[,SCALE][:RATE[:loop|once]] (repeatable; "  \
+    "default: none; RATE default 30)]"
 
 typedef struct fd_src {
     int fd;
@@ -364,6 +365,10 @@ int cmd_fly(int argc, char **argv)
     }
     vf_terrain_info ti;
     vf_engine_terrain(eng, &ti);
+    int seq_vol = -1; /* the first media sequence (media_frame, media_seq:) */
+    for (int i = 0; i < fly_med.count && seq_vol < 0; i++)
+        if (fly_med.item[i].fd >= 0)
+            seq_vol = fly_med.item[i].d.volume;
     /* the camera path */
     const char *path_name = o.path ? o.path : cli_bundled(DEFAULT_PATH, def_path);
     plat_file pf;
@@ -417,7 +422,7 @@ int cmd_fly(int argc, char **argv)
         setvbuf(csv, csv_buf, _IOFBF, sizeof csv_buf); /* no lazy buffer malloc in the loop */
         fputs("frame,t_s,ms,render_ms,missed,quality_step,res_scale,tiles_drawn,tiles_needed,"
               "tiles_fallback,fallback_depth,tiles_missing,tiles_requested,tiles_resident,"
-              "tiles_loaded,load_errors,rays\n",
+              "tiles_loaded,load_errors,rays,media_frame\n",
               csv);
     }
     plat_window *win = NULL;
@@ -473,7 +478,8 @@ int cmd_fly(int argc, char **argv)
         double vel[3];
         for (int c = 0; c < 3; c++)
             vel[c] = (q.eye[c] - p.eye[c]) / dt;
-        if (vf_engine_set_camera(eng, p.eye, p.fwd, p.up, o.fov, vel) != VF_OK ||
+        if (vf_engine_set_time(eng, t) != VF_OK || /* media sequences follow the frame clock */
+            vf_engine_set_camera(eng, p.eye, p.fwd, p.up, o.fov, vel) != VF_OK ||
             vf_engine_frame(eng, &fb, o.budget_ms, &st) != VF_OK) {
             rc = cli_fail("fly: frame %d: %s", n, vf_engine_error(eng));
             break;
@@ -486,13 +492,16 @@ int cmd_fly(int argc, char **argv)
         swept_frames += st.swept != 0;
         if (keep && n == frames / 2)
             memcpy(keep, fbmem, fb_bytes);
+        vf_media_seq_stats sq = {.shown = -1};
+        if (seq_vol >= 0)
+            vf_engine_media_seq_stats(eng, seq_vol, &sq);
         if (csv)
-            fprintf(csv, "%d,%.4f,%.3f,%.3f,%d,%d,%.3f,%u,%u,%u,%u,%u,%u,%u,%llu,%llu,%llu\n", n,
+            fprintf(csv, "%d,%.4f,%.3f,%.3f,%d,%d,%.3f,%u,%u,%u,%u,%u,%u,%u,%llu,%llu,%llu,%d\n", n,
                     t, st.ms, st.render_ms, st.missed, st.quality_step, (double)st.res_scale,
                     st.tiles_drawn, st.tiles_needed, st.tiles_fallback, st.fallback_depth,
                     st.tiles_missing,
                     st.tiles_requested, st.tiles_resident, (unsigned long long)st.tiles_loaded,
-                    (unsigned long long)st.load_errors, (unsigned long long)st.rays);
+                    (unsigned long long)st.load_errors, (unsigned long long)st.rays, sq.shown);
         if (o.dump && plat_dump_frame(&dump, fbmem, &e) != VF_OK) {
             rc = cli_fail_err(&e);
             break;
@@ -551,6 +560,11 @@ int cmd_fly(int argc, char **argv)
             fprintf(rep, "resident_refused: %s\n", ti.resident_why);
         fprintf(rep, "swept_frames: %llu\n", (unsigned long long)swept_frames);
         fprintf(rep, "media: %d\n", st.media);
+        vf_media_seq_stats sq;
+        if (seq_vol >= 0 && vf_engine_media_seq_stats(eng, seq_vol, &sq) == VF_OK)
+            fprintf(rep, "media_seq: frames %u, shown %d, loads %llu, inline %llu, slots %d\n",
+                    sq.frames, sq.shown, (unsigned long long)sq.loads,
+                    (unsigned long long)sq.loads_inline, sq.slots);
         if (keep && save_image_as(o.png, "png", keep, o.w, o.h, 3, &e) != VF_OK)
             rc = cli_fail_err(&e);
     }
@@ -563,6 +577,7 @@ done_dump:
         rc = cli_fail_err(&e);
 done:
     vf_engine_destroy(eng);
+    fly_media_close(&fly_med);
     if (mem)
         plat_mem_release(mem, mem_bytes);
     if (fsrc.fd >= 0)

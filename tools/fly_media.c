@@ -5,13 +5,18 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <fcntl.h>
+#include <unistd.h>
 
 #include "cli.h"
 #include "plat.h"
 #include "save.h"
 #include "scene.h"
+#include "vmp.h"
 
-#define MEDIA_USAGE "--media expects FILE.slc@X,Y,Z[,SCALE] (metres; SCALE > 0)"
+#define MEDIA_USAGE                                                                                \
+    "--media expects FILE.slc@X,Y,Z[,SCALE] or FILE.vmp@X,Y,Z[,SCALE][:RATE[:loop|once]] "          \
+    "(metres; SCALE > 0; RATE frames/s > 0)"
 
 int fly_media_arg(fly_media *m, const char *spec)
 {
@@ -20,9 +25,9 @@ int fly_media_arg(fly_media *m, const char *spec)
         return cli_fail("fly: %s, got '%s'", MEDIA_USAGE, spec) + 1;
     if (m->count >= FLY_MEDIA_MAX)
         return cli_fail("fly: more than %d media", FLY_MEDIA_MAX) + 1;
-    double v[4] = {0, 0, 0, 1};
+    double v[4] = {0, 0, 0, 1}, rate = 0;
     const char *p = at + 1;
-    int n = 0;
+    int n = 0, has_rate = 0, once = 0;
     for (;;) {
         char *end = NULL;
         v[n] = strtod(p, &end);
@@ -31,6 +36,18 @@ int fly_media_arg(fly_media *m, const char *spec)
         n++;
         if (*end == 0)
             break;
+        if (*end == ':') { /* :RATE[:loop|once] */
+            p = end + 1;
+            rate = strtod(p, &end);
+            if (end == p || !isfinite(rate) || !(rate > 0) || rate > 1e6)
+                return cli_fail("fly: %s, got '%s'", MEDIA_USAGE, spec) + 1;
+            has_rate = 1;
+            if (*end == ':' && !strcmp(end + 1, "once"))
+                once = 1;
+            else if (*end && !(*end == ':' && !strcmp(end + 1, "loop")))
+                return cli_fail("fly: %s, got '%s'", MEDIA_USAGE, spec) + 1;
+            break;
+        }
         if (*end != ',' || n == 4)
             return cli_fail("fly: %s, got '%s'", MEDIA_USAGE, spec) + 1;
         p = end + 1;
@@ -44,6 +61,10 @@ int fly_media_arg(fly_media *m, const char *spec)
     memcpy(it->arg, spec, (size_t)(at - spec));
     it->arg[at - spec] = 0;
     it->slc = it->arg;
+    it->rate = rate;
+    it->once = once;
+    it->has_rate = has_rate;
+    it->fd = -1;
     for (int i = 0; i < 3; i++) {
         it->d.translate[i] = v[i];
         it->d.scale[i] = v[3];
@@ -123,6 +144,7 @@ int fly_media_scene(fly_media *m, const char *path, arena *a)
             return cli_fail("%s: line %d: fly places media by translate=X,Y,Z", path, it->line);
         fly_media_item *mi = &m->item[m->count++];
         memset(mi, 0, sizeof *mi);
+        mi->fd = -1;
         mi->slc = join_dir(a, path, it->slc);
         if (!mi->slc)
             return cli_fail("%s: %s", path, a->error);
@@ -133,6 +155,43 @@ int fly_media_scene(fly_media *m, const char *path, arena *a)
         mi->d.sigma = it->sigma;
     }
     return 0;
+}
+
+static vf_status fd_read(void *user, uint64_t off, void *buf, size_t len)
+{
+    vf_err e;
+    return plat_read_at(*(const int *)user, off, buf, len, &e);
+}
+
+/* 1 when it->slc is a media pack, registered as a sequence with eng; 0
+ * when it is not one; -1 after printing the error. */
+static int fly_media_pack(fly_media_item *it, vf_engine *eng)
+{
+    int fd = open(it->slc, O_RDONLY | O_CLOEXEC);
+    if (fd < 0)
+        return 0; /* load_vol8 names the error */
+    char mg[8];
+    if (read(fd, mg, 8) != 8 || memcmp(mg, VMP_MAGIC, 8) != 0) {
+        close(fd);
+        return 0;
+    }
+    it->fd = fd;
+    vf_media_seq_desc sd = {.read = fd_read, .user = &it->fd, .rate = it->rate,
+                            .once = it->once, .verify = 1};
+    if (vf_engine_media_sequence(eng, &sd, &it->d.volume) != VF_OK) {
+        cli_fail("%s: %s", it->slc, vf_engine_error(eng));
+        return -1;
+    }
+    return 1;
+}
+
+void fly_media_close(fly_media *m)
+{
+    for (int i = 0; i < m->count; i++)
+        if (m->item[i].fd >= 0) {
+            close(m->item[i].fd);
+            m->item[i].fd = -1;
+        }
 }
 
 int fly_media_volumes(fly_media *m, vf_engine *eng, arena *a)
@@ -148,6 +207,15 @@ int fly_media_volumes(fly_media *m, vf_engine *eng, arena *a)
         }
         vf_err e;
         err_clear(&e);
+        int is_pack = fly_media_pack(it, eng);
+        if (is_pack < 0)
+            return 1;
+        if (is_pack)
+            continue;
+        if (it->has_rate)
+            return cli_fail("%s: :RATE is for media packs (.vmp, written by vfly media-pack); "
+                            "this is not one",
+                            it->slc);
         arena_mark mk = arena_get_mark(a);
         vol8 v;
         if (load_vol8(it->slc, a, &v, &e) != VF_OK)

@@ -262,6 +262,59 @@ vf_status vf_engine_media_add(vf_engine *e, const vf_media_desc *d, vf_media_id 
 vf_status vf_engine_media_move(vf_engine *e, vf_media_id id, const double translate[3]);
 vf_status vf_engine_media_remove(vf_engine *e, vf_media_id id);
 
+
+/* ---- media sequences: time-varying media from a media pack (.vmp) ------
+ * (engine/media_seq.c; docs/embedding.md, docs/formats.md "Media pack")
+ * A sequence is a media volume whose density changes with time: the
+ * frames of a simulation voxelized once by `vfly media-pack`. Its frames
+ * stream through a small ring of frame slots carved at registration: a
+ * loader thread reads the next frames ahead of the clock with positioned
+ * reads (d->read), and a frame whose slot is not ready when it is due is
+ * read inside vf_engine_frame, so the frame drawn is always the one the
+ * clock asks for. Nothing is allocated after registration. */
+
+typedef struct vf_media_seq_desc {
+    vf_read_fn read;  /* required: the pack's bytes (called from the loader thread
+                         and from vf_engine_frame: must be thread safe) */
+    void *user;
+    double rate;      /* sequence frames per second of the clock (vf_engine_set_time);
+                         0 = 30 */
+    int once;         /* 0 = loop: frame floor(t * rate) mod frames; 1 = play once:
+                         the last frame stays after the end */
+    int slots;        /* frame slots in the ring, 2..64; 0 = 4 */
+    int loader;       /* 0 = a loader thread reads ahead; -1 = none: each frame is
+                         read inside vf_engine_frame when it is first shown */
+    int verify;       /* 1 = read every frame at registration and check its CRC (a
+                         corrupt pack fails here); 0 = each frame's CRC is checked
+                         when it is loaded (a corrupt frame fails that frame) */
+} vf_media_seq_desc;
+
+/* Registers a media pack as a media volume (*volume, for vf_media_desc like
+ * vf_engine_media_volume's): validates its header and index (VF_ERR_FORMAT
+ * with the reason; VF_ERR_IO when it is shorter than its header says),
+ * carves the ring of frame slots and starts the loader. Setup only: before
+ * vf_engine_load_pack. Instances of it show the frame of the clock. */
+vf_status vf_engine_media_sequence(vf_engine *e, const vf_media_seq_desc *d, int *volume);
+
+/* The clock of the next frames, seconds (>= 0, finite): sequence frames
+ * follow it (frame floor(t * rate + 1e-7)). Default 0 (each sequence's
+ * frame 0). The host advances it by its frame clock (vfly fly: frame n at
+ * n / fps). Allocates nothing. */
+vf_status vf_engine_set_time(vf_engine *e, double t_s);
+
+typedef struct vf_media_seq_stats {
+    uint32_t frames;       /* in the pack */
+    int nx, ny, nz;        /* voxels of a frame */
+    int slots;             /* frame slots */
+    int shown;             /* frame drawn by the last vf_engine_frame (-1: none yet) */
+    uint64_t loads;        /* frames read and built so far (both kinds) */
+    uint64_t loads_inline; /* of those, read inside vf_engine_frame (the loader was
+                              not ahead; every load with loader = -1) */
+} vf_media_seq_stats;
+
+/* Statistics of the sequence registered as media volume `volume`. */
+vf_status vf_engine_media_seq_stats(const vf_engine *e, int vol, vf_media_seq_stats *out);
+
 #ifdef __cplusplus
 }
 #endif
