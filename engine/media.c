@@ -333,6 +333,8 @@ vf_status vf_engine_media_sequence(vf_engine *e, const vf_media_seq_desc *d, int
         scene_inst_desc sd = {.name = "media", .kind = SCENE_MEDIA, .vol = shape,
                               .surface_accel = -1};
         s = scene_add(&ms->protos, &sd, &e->err);
+        if (s == VF_OK)
+            s = media_seq_start(q, &e->err); /* after the prototype read slot 0 */
         if (s != VF_OK)
             media_seq_close(q);
     }

@@ -245,15 +245,18 @@ vf_status media_seq_open(arena *a, const vf_media_seq_desc *d, media_seq **out,
         return err_set(e, VF_ERR_SYSTEM, "media sequence: condition variable");
     }
     q->locks_made = 1;
-    if (d->loader == 0) {
-        if (pthread_create(&q->th, NULL, loader_main, q) != 0) {
-            media_seq_close(q);
-            return err_set(e, VF_ERR_SYSTEM, "media sequence: cannot start the loader thread");
-        }
-        q->have_thread = 1;
-    }
     *shape = &q->slot[0].vol;
     *out = q;
+    return VF_OK;
+}
+
+vf_status media_seq_start(media_seq *q, vf_err *e)
+{
+    if (q->d.loader != 0 || q->have_thread)
+        return VF_OK;
+    if (pthread_create(&q->th, NULL, loader_main, q) != 0)
+        return err_set(e, VF_ERR_SYSTEM, "media sequence: cannot start the loader thread");
+    q->have_thread = 1;
     return VF_OK;
 }
 

@@ -34,11 +34,16 @@
 typedef struct media_seq media_seq;
 
 /* Opens the pack d describes (header, index, truncation; every frame's CRC
- * with d->verify), carves the slots from a and starts the loader.
+ * with d->verify) and carves the slots from a (media_seq_start starts the
+ * loader).
  * *shape = a volume of the pack's dims and spacing (slot 0's: for the
  * instance placement only). */
 vf_status media_seq_open(arena *a, const vf_media_seq_desc *d, media_seq **out,
                          const volume **shape, vf_err *e);
+
+/* Starts the loader thread (d->loader 0; a no-op else), once the caller
+ * has read the shape: from here on the loader writes the slots. */
+vf_status media_seq_start(media_seq *q, vf_err *e);
 
 /* The frame of sequence time t (seconds): floor(t * rate + 1e-7) mod frames
  * (loop) or clamped to the last (once). */

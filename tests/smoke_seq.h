@@ -27,10 +27,10 @@ static inline double smoke_density(double x, double y, double z, double s)
     return (puff > stalk ? puff : stalk) * (1 - 0.5 * s);
 }
 
-/* Writes frame f of n to path (with_scalar 0: no POINT_DATA). 0, or -1. */
-static inline int smoke_write_frame(const char *path, int f, int n, int with_scalar)
+/* Writes frame f of n to fname (with_scalar 0: no POINT_DATA). 0, or -1. */
+static inline int smoke_write_frame(const char *fname, int f, int n, int with_scalar)
 {
-    FILE *fp = fopen(path, "w");
+    FILE *fp = fopen(fname, "w");
     if (!fp)
         return -1;
     double s = n > 1 ? (double)f / (n - 1) : 0;
@@ -72,10 +72,10 @@ static inline int smoke_write_frame(const char *path, int f, int n, int with_sca
 /* Writes frames 0..n-1 as dir/smoke_%03d.vtk. 0, or -1. */
 static inline int smoke_write_sequence(const char *dir, int n)
 {
-    char path[1024];
+    char fname[1024];
     for (int f = 0; f < n; f++) {
-        snprintf(path, sizeof path, "%s/smoke_%03d.vtk", dir, f);
-        if (smoke_write_frame(path, f, n, 1))
+        snprintf(fname, sizeof fname, "%s/smoke_%03d.vtk", dir, f);
+        if (smoke_write_frame(fname, f, n, 1))
             return -1;
     }
     return 0;

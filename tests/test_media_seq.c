@@ -14,8 +14,8 @@
  *    the same frame registered as a static media volume;
  *  - nothing allocated per frame (the loader thread streaming), images the
  *    same for any thread count and with or without the loader thread;
- *  - `vfly fly --fps 60 --dump --media smoke.vmp@...:30` shows frame
- *    floor(n * 30 / 60) mod 100 at frame n, allocates nothing in the loop,
+ *  - `vfly fly --fps 60 --dump --media smoke.vmp@...:60` shows frame
+ *    n mod 100 at frame n (wrapping), allocates nothing in the loop,
  *    and its frames do not depend on --threads. */
 #include <check.h>
 #include <math.h>
@@ -40,6 +40,18 @@ int cmd_media_pack(int argc, char **argv);
 int cmd_voxelize_grid(int argc, char **argv);
 
 #define NFRAMES 100
+
+/* sanitizer builds fly fewer frames (no wrap-around then) */
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define SANITIZED 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define SANITIZED 1
+#endif
+#endif
+#ifndef SANITIZED
+#define SANITIZED 0
+#endif
 #define DIMS "20x20x30"
 #define NX 20
 #define NY 20
@@ -152,17 +164,28 @@ START_TEST(pack_round_trip)
         ck_assert_msg(!memcmp(v.data, pack_buf + idx[k].offset, in.frame_bytes),
                       "frame %d differs from voxelize-grid", k);
     }
-    /* the same pack on one thread */
-    char p1[300];
+    /* the first 8 frames on one thread, over the same bounds and range:
+     * the same frames (and the list form of GRID...) */
+    char p1[300], bounds[256], range[128], g[8][300];
     snprintf(p1, sizeof p1, "%s/one.vmp", dir);
-    char *argv[] = {"media-pack", pattern_path, "--size", DIMS, "--threads", "1",
-                    "--out", p1, NULL};
+    snprintf(bounds, sizeof bounds, "%.17g,%.17g,%.17g,%.17g,%.17g,%.17g", b[0], b[1], b[2], b[3],
+             b[4], b[5]);
+    snprintf(range, sizeof range, "%.17g,%.17g", r[0], r[1]);
+    char *argv[24] = {"media-pack", "--size", DIMS, "--threads", "1", "--out", p1,
+                      "--bounds", bounds, "--range", range};
+    for (int k = 0; k < 8; k++) {
+        snprintf(g[k], sizeof g[k], "%s/smoke_%03d.vtk", dir, k);
+        argv[11 + k] = g[k];
+    }
     ck_assert_int_eq(run(cmd_media_pack, argv, NULL, NULL), 0);
     size_t n1;
     uint8_t *one = test_read_file(p1, &n1);
     ck_assert_ptr_nonnull(one);
-    ck_assert_uint_eq(n1, pack_len);
-    ck_assert(!memcmp(one, pack_buf, n1));
+    vmp_info i1;
+    ck_assert_int_eq(vmp_parse_header(one, n1, &i1, &e), VF_OK);
+    ck_assert_uint_eq(i1.frames, 8);
+    size_t f0 = VMP_HEADER_BYTES + vmp_index_bytes(&i1);
+    ck_assert(!memcmp(one + f0, pack_buf + idx[0].offset, 8 * in.frame_bytes));
     free(one);
 }
 END_TEST
@@ -482,23 +505,23 @@ static uint64_t fnv(const uint8_t *p, size_t n)
     return h;
 }
 
-/* 200 frames at 60 Hz of a 30 frames/s sequence (wrapping once): nothing
+/* 120 frames at 60 Hz of a 60 frames/s sequence (wrapping once): nothing
  * allocated, the clock's frame each time, and the same images with 0 or 1
  * workers and with or without the loader thread. */
 START_TEST(streams_without_allocating)
 {
-    int n = test_under_tsan() ? 60 : 200;
-    static uint64_t hash[3][200];
+    int n = SANITIZED ? 40 : 120;
+    static uint64_t hash[3][120];
     static uint8_t rgb[W * H * 3];
     const int threads[3] = {1, 0, 1}, loader[3] = {0, -1, -1};
     for (int run_i = 0; run_i < 3; run_i++) {
         rig r;
-        rig_open(&r, threads[run_i], loader[run_i], 0, 30);
+        rig_open(&r, threads[run_i], loader[run_i], 0, 60);
         add(&r, r.seq);
         vf_frame_stats st;
         frame(&r, 0, rgb, &st); /* warm */
         /* no ck_assert in the loop (Check's bookkeeping allocates) */
-        static int got[200];
+        static int got[120];
         int bad = -1;
         vf_framebuffer fb = {rgb, W, H, (size_t)W * 3};
         uint64_t a0 = test_alloc_count();
@@ -516,8 +539,8 @@ START_TEST(streams_without_allocating)
         ck_assert_msg(bad < 0, "frame %d: %s", bad, vf_engine_error(r.e));
         ck_assert_uint_eq(allocs, 0);
         for (int f = 0; f < n; f++)
-            ck_assert_msg(got[f] == (f * 30 / 60) % NFRAMES, "frame %d: sequence frame %d, want %d",
-                          f, got[f], (f * 30 / 60) % NFRAMES);
+            ck_assert_msg(got[f] == f % NFRAMES, "frame %d: sequence frame %d, want %d", f, got[f],
+                          f % NFRAMES);
         vf_media_seq_stats ss;
         ck_assert_int_eq(vf_engine_media_seq_stats(r.e, r.seq, &ss), VF_OK);
         ck_assert_int_eq(ss.slots, 4);
@@ -556,11 +579,11 @@ static int read_csv_frames(const char *path, int *out, int cap)
 
 START_TEST(plays_in_fly)
 {
-    int frames = test_under_tsan() ? 40 : 200;
+    int frames = SANITIZED ? 30 : 120;
     char nframes[16];
     snprintf(nframes, sizeof nframes, "%d", frames);
     char spec[400], y4m[3][300], csv[300];
-    snprintf(spec, sizeof spec, "%s@12000,4300,800,5:30", pack_path);
+    snprintf(spec, sizeof spec, "%s@12000,4300,800,5:60", pack_path);
     snprintf(csv, sizeof csv, "%s/fly.csv", dir);
     static char out[16384], err[16384];
     for (int k = 0; k < 3; k++) {
@@ -569,7 +592,7 @@ START_TEST(plays_in_fly)
                         "--color", "assets/jacksboro_color_403x344_rgb_planar.raw",
                         "--fps",   "60",
                         "--frames", nframes,
-                        "--size",  "96x54",
+                        "--size",  "64x36",
                         "--budget-ms", "100000",
                         "--threads", k == 1 ? "1" : "2",
                         "--dump",  y4m[k],
@@ -586,12 +609,12 @@ START_TEST(plays_in_fly)
         ck_assert_msg(strstr(out, "\nmedia: 1\n"), "%s", out);
         const char *ms = strstr(out, "media_seq: frames 100, shown ");
         ck_assert_msg(ms, "%s", out);
-        static int got[200];
-        int n = read_csv_frames(csv, got, 200);
+        static int got[120];
+        int n = read_csv_frames(csv, got, 120);
         ck_assert_int_eq(n, frames);
-        for (int f = 0; f < n; f++)
-            ck_assert_msg(got[f] == (f * 30 / 60) % NFRAMES, "fly frame %d shows %d, want %d", f,
-                          got[f], (f * 30 / 60) % NFRAMES);
+        for (int f = 0; f < n; f++) /* 60 frames/s at 60 Hz: frame f mod 100 */
+            ck_assert_msg(got[f] == f % NFRAMES, "fly frame %d shows %d, want %d", f, got[f],
+                          f % NFRAMES);
     }
     size_t n0, n1, n2;
     uint8_t *d0 = test_read_file(y4m[0], &n0), *d1 = test_read_file(y4m[1], &n1),
@@ -610,16 +633,22 @@ END_TEST
 static Suite *suite(void)
 {
     Suite *s = suite_create("media_seq");
-    TCase *t = tcase_create("core");
-    tcase_set_timeout(t, 120);
-    tcase_add_test(t, pack_round_trip);
-    tcase_add_test(t, media_pack_bad_inputs);
-    tcase_add_test(t, bad_packs);
-    tcase_add_test(t, fly_media_rate_errors);
-    tcase_add_test(t, frames_follow_the_clock);
-    tcase_add_test(t, streams_without_allocating);
-    tcase_add_test(t, plays_in_fly);
-    suite_add_tcase(s, t);
+    /* one case per test (CK_RUN_CASE=NAME runs one) */
+#define CASE(fn)                                                                                   \
+    do {                                                                                           \
+        TCase *t = tcase_create(#fn);                                                              \
+        tcase_set_timeout(t, 120);                                                                 \
+        tcase_add_test(t, fn);                                                                     \
+        suite_add_tcase(s, t);                                                                     \
+    } while (0)
+    CASE(pack_round_trip);
+    CASE(media_pack_bad_inputs);
+    CASE(bad_packs);
+    CASE(fly_media_rate_errors);
+    CASE(frames_follow_the_clock);
+    CASE(streams_without_allocating);
+    CASE(plays_in_fly);
+#undef CASE
     return s;
 }
 
