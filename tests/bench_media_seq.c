@@ -2,14 +2,17 @@
  *
  * The sequence: tests/smoke_seq.h's plume (100 VTK unstructured grids of
  * 768 hexahedra, written at bench time), packed by `vfly media-pack --size
- * 40x40x60` (96 000 voxels a frame, 9.6 MB). The flight: the bundled
+ * 40x40x60 --tf 0.05,0.97` (96 000 voxels a frame, 9.6 MB; the density
+ * below 0.05 empty, so the media pass skips the air around the plume). The flight: the bundled
  * terrain (resident, line sweep), 1280x720 `balanced`, 2 threads (the
  * caller + 1 worker), along assets/default.path at 60 Hz paced to the wall
  * clock (each frame starts on its tick, as `vfly fly --window` runs), the
  * engine clock at n / 60 s, the sequence at 30 frames/s looping (so a new
  * frame every other tick, streamed by the loader thread through 4 slots).
- * Two flights alternate, REPS times: the terrain alone, and with the smoke
- * (placed on the path: 2 km wide, 3 km tall). Per flight: median and p99
+ * Three flights alternate, REPS times: with the smoke (placed on the path:
+ * 2 km wide, 3 km tall), with frame 50 of the pack as a static media volume
+ * at the same place (the media pass's own cost, without streaming), and the
+ * terrain alone. Per flight: median and p99
  * frame ms, missed frames (over the 16.67 ms budget), missed frames the
  * terrain-only flight of that repetition did not miss at the same frame,
  * frames with the smoke drawn, the media pass's median, sequence frames
@@ -32,6 +35,7 @@
 #include "smoke_seq.h"
 #include "testutil.h"
 #include "vfly.h"
+#include "vmp.h"
 
 int cmd_media_pack(int argc, char **argv);
 
@@ -66,7 +70,10 @@ typedef struct flight {
     int seq;
 } flight;
 
-static int open_flight(flight *f, packer_mem *pm, const char *spec, arena *a)
+/* spec: --media's value (the sequence), or NULL; grid: a static media
+ * volume instead (placed as spec would place it), or NULL. */
+static int open_flight(flight *f, packer_mem *pm, const char *spec, const vf_media_grid *grid,
+                       arena *a)
 {
     memset(&f->fm, 0, sizeof f->fm);
     f->seq = -1;
@@ -80,10 +87,18 @@ static int open_flight(flight *f, packer_mem *pm, const char *spec, arena *a)
         return 1;
     if (spec)
         f->seq = f->fm.item[0].d.volume;
+    int gvol = -1;
+    if (grid && vf_engine_media_volume(f->e, grid, &gvol) != VF_OK)
+        return 1;
     vf_pack_desc pd = {.read = mem_read, .user = pm, .max_width = W, .max_height = H};
     if (vf_engine_load_pack(f->e, &pd) != VF_OK) {
         fprintf(stderr, "bench_media_seq: %s\n", vf_engine_error(f->e));
         return 1;
+    }
+    if (grid) {
+        vf_media_desc d = {.volume = gvol, .translate = {12000, 4300, 800}, .scale = {5, 5, 5}};
+        vf_media_id id;
+        return vf_engine_media_add(f->e, &d, &id) != VF_OK;
     }
     return spec && fly_media_add(&f->fm, f->e);
 }
@@ -157,9 +172,10 @@ int main(void)
     snprintf(vmp, sizeof vmp, "%s/smoke.vmp", dir);
     snprintf(spec, sizeof spec, "%s@12000,4300,800,5:30", vmp);
     static char out[16384], err[16384];
-    char *pargv[] = {"media-pack", pattern, "--size", "40x40x60", "--out", vmp, NULL};
+    char *pargv[] = {"media-pack", pattern, "--size", "40x40x60", "--tf", "0.05,0.97", "--out",
+                     vmp, NULL};
     uint64_t tp = plat_now_ns();
-    if (test_run_split(cmd_media_pack, 6, pargv, out, err, sizeof out) != 0) {
+    if (test_run_split(cmd_media_pack, 8, pargv, out, err, sizeof out) != 0) {
         fprintf(stderr, "bench_media_seq: media-pack: %s\n", err);
         return 1;
     }
@@ -177,9 +193,21 @@ int main(void)
         fprintf(stderr, "bench_media_seq: %s\n", e.msg);
         return 1;
     }
-    static flight bare, smoke;
-    if (open_flight(&bare, &pm, NULL, &a) || open_flight(&smoke, &pm, spec, &a))
+    /* frame 50 of the pack as a static volume: the media pass's own cost */
+    size_t vn;
+    uint8_t *vb = test_read_file(vmp, &vn);
+    vmp_info vi;
+    if (!vb || vmp_parse_header(vb, vn, &vi, &e) != VF_OK)
         return 1;
+    vf_media_grid g50 = {.density = vb + VMP_HEADER_BYTES + vmp_index_bytes(&vi) +
+                                    50 * vi.frame_bytes,
+                         .nx = vi.nx, .ny = vi.ny, .nz = vi.nz,
+                         .spacing = {vi.spacing[0], vi.spacing[1], vi.spacing[2]}};
+    static flight bare, smoke, still;
+    if (open_flight(&bare, &pm, NULL, NULL, &a) || open_flight(&smoke, &pm, spec, NULL, &a) ||
+        open_flight(&still, &pm, NULL, &g50, &a))
+        return 1;
+    free(vb);
     vf_terrain_info ti;
     vf_engine_terrain(bare.e, &ti);
     plat_file pf;
@@ -196,43 +224,49 @@ int main(void)
     uint8_t *mb = malloc((size_t)n), *mw = malloc((size_t)n);
     if (!fb || !ms || !mms || !mb || !mw)
         return 1;
-    result rb[REPS], rs[REPS];
+    result rb[REPS], rs[REPS], rf[REPS];
     int extra[REPS];
     for (int r = 0; r < REPS; r++) {
-        fly(&bare, &p, n, fb, ms, mms, mb, &rb[r]);
         fly(&smoke, &p, n, fb, ms, mms, mw, &rs[r]);
+        fly(&still, &p, n, fb, ms, mms, mb, &rf[r]);
+        fly(&bare, &p, n, fb, ms, mms, mb, &rb[r]);
         extra[r] = 0;
         for (int i = 0; i < n; i++)
             extra[r] += mw[i] && !mb[i];
         fprintf(stderr,
                 "bench_media_seq: rep %d: terrain median %.2f p99 %.2f missed %d | smoke median "
                 "%.2f p99 %.2f missed %d (%d not missed without) drawn %d media %.2f ms loads "
-                "%llu inline %llu allocs %llu\n",
+                "%llu inline %llu allocs %llu | frame 50 alone median %.2f p99 %.2f missed %d "
+                "media %.2f ms\n",
                 r, rb[r].med, rb[r].p99, rb[r].missed, rs[r].med, rs[r].p99, rs[r].missed,
                 extra[r], rs[r].drawn, rs[r].media_med, (unsigned long long)rs[r].loads,
-                (unsigned long long)rs[r].inline_loads, (unsigned long long)rs[r].allocs);
+                (unsigned long long)rs[r].inline_loads, (unsigned long long)rs[r].allocs,
+                rf[r].med, rf[r].p99, rf[r].missed, rf[r].media_med);
     }
     mkdir("out", 0755);
     mkdir("out/bench", 0755);
     FILE *md = fopen("out/bench/media_seq.md", "w"), *csv = fopen("out/bench/media_seq.csv", "w");
     if (!md || !csv)
         return 1;
-    fprintf(md, "# bench_media_seq: a 100-frame smoke sequence (40x40x60, 30 frames/s, looping) "
+    fprintf(md, "# bench_media_seq: a 100-frame smoke sequence (40x40x60, --tf 0.05,0.97, 30 "
+                "frames/s, looping) "
                 "in a %dx%d balanced 60 Hz flight, 2 threads, %d frames\n\n",
             W, H, n);
     fprintf(md, "media-pack of the 100 grids: %.2f s (every CPU).\n\n", pack_s);
     fprintf(md, "| rep | terrain median / p99 ms | missed | + smoke median / p99 ms | ratio | "
                 "missed | missed only with smoke | smoke drawn | media pass ms | loads / inline "
-                "| allocs in loop |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+                "| allocs in loop | frame 50 alone: median / p99 ms, missed, media pass ms |\n"
+                "|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     fprintf(csv, "rep,bare_med_ms,bare_p99_ms,bare_missed,smoke_med_ms,smoke_p99_ms,smoke_missed,"
                  "smoke_extra_missed,smoke_drawn,media_med_ms,loads,inline_loads,allocs\n");
     for (int r = 0; r < REPS; r++) {
         fprintf(md, "| %d | %.2f / %.2f | %d | %.2f / %.2f | %.2f | %d | %d | %d | %.2f | %llu / "
-                    "%llu | %llu |\n",
+                    "%llu | %llu | %.2f / %.2f, %d, %.2f |\n",
                 r, rb[r].med, rb[r].p99, rb[r].missed, rs[r].med, rs[r].p99,
                 rs[r].med / rb[r].med, rs[r].missed, extra[r], rs[r].drawn, rs[r].media_med,
                 (unsigned long long)rs[r].loads, (unsigned long long)rs[r].inline_loads,
-                (unsigned long long)(rs[r].allocs + rb[r].allocs));
+                (unsigned long long)(rs[r].allocs + rb[r].allocs), rf[r].med, rf[r].p99,
+                rf[r].missed, rf[r].media_med);
         fprintf(csv, "%d,%.3f,%.3f,%d,%.3f,%.3f,%d,%d,%d,%.3f,%llu,%llu,%llu\n", r, rb[r].med,
                 rb[r].p99, rb[r].missed, rs[r].med, rs[r].p99, rs[r].missed, extra[r],
                 rs[r].drawn, rs[r].media_med, (unsigned long long)rs[r].loads,
@@ -249,6 +283,7 @@ int main(void)
         fclose(in);
     close_flight(&bare);
     close_flight(&smoke);
+    close_flight(&still);
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
     if (system(cmd) != 0)

@@ -187,6 +187,31 @@ START_TEST(pack_round_trip)
     size_t f0 = VMP_HEADER_BYTES + vmp_index_bytes(&i1);
     ck_assert(!memcmp(one + f0, pack_buf + idx[0].offset, 8 * in.frame_bytes));
     free(one);
+    /* --tf: the frames are voxelize-grid --media's densities */
+    argv[11] = "--tf";
+    argv[12] = "0.1,0.9,1.5";
+    argv[13] = g[5];
+    argv[14] = NULL;
+    ck_assert_int_eq(run(cmd_media_pack, argv, NULL, NULL), 0);
+    one = test_read_file(p1, &n1);
+    ck_assert_ptr_nonnull(one);
+    char slc[300], med[300];
+    snprintf(slc, sizeof slc, "%s/t.slc", dir);
+    snprintf(med, sizeof med, "%s/t_media.slc", dir);
+    char *vg[] = {"voxelize-grid", g[5], "--dims", DIMS, "--bounds", bounds, "--range", range,
+                  "--out", slc, "--media", med, "--tf", "0.1,0.9,1.5", NULL};
+    ck_assert_int_eq(run(cmd_voxelize_grid, vg, NULL, NULL), 0);
+    static unsigned char mem[4u << 20];
+    arena a;
+    arena_init(&a, mem, sizeof mem, "slc");
+    vol8 v;
+    ck_assert_int_eq(load_vol8(med, &a, &v, &e), VF_OK);
+    ck_assert(!memcmp(one + VMP_HEADER_BYTES + VMP_INDEX_ENTRY, v.data, in.frame_bytes)); /* 1 frame */
+    size_t zeros = 0;
+    for (size_t i = 0; i < in.frame_bytes; i++)
+        zeros += v.data[i] == 0;
+    ck_assert_uint_gt(zeros, in.frame_bytes / 4); /* the air around the plume is empty */
+    free(one);
 }
 END_TEST
 

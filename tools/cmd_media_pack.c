@@ -35,7 +35,8 @@ int cmd_media_pack(int argc, char **argv);
     "usage: vfly media-pack GRID... (files, or one pattern GRID_%03d.vtk) --size N|XxYxZ "          \
     "--out FILE.vmp [--bounds X0,X1,Y0,Y1,Z0,Z1 (default: the union of the grids' boxes)] "       \
     "[--range LO,HI (default: the union of their scalar ranges)] [--scalar NAME (default: the "    \
-    "first)] [--threads N (default: every CPU)]"
+    "first)] [--tf LO,HI[,GAMMA] (default: none: the codes are the density)] [--threads N "        \
+    "(default: every CPU)]"
 
 #define MAX_NAME 4096
 
@@ -190,6 +191,8 @@ int cmd_media_pack(int argc, char **argv)
     int ng = 0, have_size = 0, threads = cli_default_workers();
     cva_desc d;
     memset(&d, 0, sizeof d);
+    cva_tf tf = {.gamma = 1, .rgb_lo = {255, 255, 255}, .rgb_hi = {255, 255, 255}};
+    int have_tf = 0;
     char *gl[256];
     for (int i = 1; i < argc; i++) {
         const char *o = argv[i];
@@ -224,6 +227,16 @@ int cmd_media_pack(int argc, char **argv)
             if (parse_list(v, d.range, 2) || !(d.range[1] > d.range[0]))
                 return cli_usage_error(USAGE, "media-pack: --range: expected LO,HI with HI > LO");
             d.have_range = 1;
+        } else if (!strcmp(o, "--tf")) {
+            double t[3] = {0, 0, 1};
+            if ((parse_list(v, t, 3) && parse_list(v, t, 2)) || !(t[1] > t[0]) || !(t[2] > 0))
+                return cli_usage_error(USAGE,
+                                       "media-pack: --tf: expected LO,HI[,GAMMA] with HI > LO, "
+                                       "GAMMA > 0");
+            tf.lo = t[0];
+            tf.hi = t[1];
+            tf.gamma = t[2];
+            have_tf = 1;
         } else if (!strcmp(o, "--threads")) {
             if (cli_threads_opt("media-pack", USAGE, v, &threads))
                 return 2;
@@ -327,6 +340,7 @@ int cmd_media_pack(int argc, char **argv)
     vmp_info info = {.frames = fr.n, .nx = d.dims[0], .ny = d.dims[1], .nz = d.dims[2],
                      .file_bytes = total, .frame_bytes = fb};
     uint64_t at = VMP_HEADER_BYTES + (uint64_t)fr.n * VMP_INDEX_ENTRY, inside = 0;
+    uint32_t lut[256];
     for (uint32_t k = 0; k < fr.n; k++) {
         arena_mark m = arena_get_mark(&a);
         vtk_grid g;
@@ -343,7 +357,11 @@ int cmd_media_pack(int argc, char **argv)
             memcpy(info.origin, vo.origin, sizeof info.origin);
             memcpy(info.spacing, vo.spacing, sizeof info.spacing);
             memcpy(info.range, vo.range, sizeof info.range);
+            if (have_tf)
+                cva_tf_lut(&tf, vo.range, lut);
         }
+        if (have_tf) /* the codes through the transfer function: voxelize-grid --media */
+            cva_apply_lut(vo.slc, fb, lut, vo.slc, NULL);
         for (size_t i = 0; i < fb; i++)
             inside += vo.slc[i] != 0;
         idx[k].offset = at;
