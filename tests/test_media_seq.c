@@ -655,6 +655,30 @@ START_TEST(plays_in_fly)
 }
 END_TEST
 
+/* A scene's `kind=media slc=FILE.vmp` instance plays the pack (30 frames/s,
+ * looping) in `vfly fly SCENE`. */
+START_TEST(scene_with_a_media_pack)
+{
+    char scn[300], cwd[1024];
+    ck_assert_ptr_nonnull(getcwd(cwd, sizeof cwd));
+    snprintf(scn, sizeof scn, "%s/fly.scene", dir);
+    FILE *f = fopen(scn, "w");
+    ck_assert_ptr_nonnull(f);
+    fprintf(f, "vfly-scene 1\nflight %s/assets/jacksboro_elev_403x344_s16le.raw "
+               "%s/assets/jacksboro_color_403x344_rgb_planar.raw\n"
+               "instance smoke kind=media slc=smoke.vmp translate=12000,4300,800 scale=5,5,5\n",
+            cwd, cwd);
+    ck_assert_int_eq(fclose(f), 0);
+    char *argv[] = {"fly", scn, "--frames", "30", "--size", "64x36", "--budget-ms", "100000",
+                    NULL};
+    static char out[16384], err[16384];
+    ck_assert_msg(run(cmd_fly, argv, out, err) == 0, "%s", err);
+    /* frame 29 at 60 Hz: t = 29/60 s, sequence frame floor(29 / 60 * 30) = 14 */
+    ck_assert_msg(strstr(out, "media_seq: frames 100, shown 14, "), "%s", out);
+    ck_assert_msg(strstr(out, "\nmedia: 1\n"), "%s", out);
+}
+END_TEST
+
 static Suite *suite(void)
 {
     Suite *s = suite_create("media_seq");
@@ -673,6 +697,7 @@ static Suite *suite(void)
     CASE(frames_follow_the_clock);
     CASE(streams_without_allocating);
     CASE(plays_in_fly);
+    CASE(scene_with_a_media_pack);
 #undef CASE
     return s;
 }
