@@ -11,7 +11,13 @@
  * moving shifts the translation and the world box; removing frees the slot
  * (its generation counts up, so stale ids are refused). None of them
  * allocates. The live instances are kept as a list of pointers in slot
- * order (what render_media_run takes). */
+ * order (what render_media_run takes).
+ *
+ * A media sequence (vf_engine_media_sequence, media_seq.c) is a volume
+ * whose voxels change with the engine's clock: media_frame pins the
+ * clock's frame of each sequence and points that sequence's instances at
+ * its slot's voxels and pyramid for the pass (media_seq_bind), and unpins
+ * after it. */
 #include <math.h>
 #include <string.h>
 
