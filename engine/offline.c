@@ -136,6 +136,28 @@ vf_status vf_engine_voxelizer(vf_engine *e, const vf_voxelize_desc *d, vf_voxeli
     return VF_OK;
 }
 
+vf_status vf_voxelizer_bytes(vf_engine *e, const vf_voxelizer *vz, size_t *bytes)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!vz || !bytes)
+        return err_set(&e->err, VF_ERR_INVALID, "voxelize: no voxelizer");
+    /* What vf_voxelizer_scene keeps (every tile's volume and its header)
+     * plus the largest tile's scratch, measured tile by tile. */
+    size_t sum = 4096, scratch = vtm_measure_bytes(&vz->plan, e->pool);
+    for (int ty = 0; ty < vz->plan.tiles_y; ty++)
+        for (int tx = 0; tx < vz->plan.tiles_x; tx++) {
+            vtm_tile t;
+            vf_status s = vtm_tile_measure(&vz->plan, tx, ty, &e->root, e->pool, &t, &e->err);
+            if (s != VF_OK)
+                return s;
+            sum += t.volume_bytes + sizeof(volume) + 2 * 64;
+            scratch = t.scratch_bytes > scratch ? t.scratch_bytes : scratch;
+        }
+    *bytes = sum + scratch;
+    return VF_OK;
+}
+
 static void tile_of(const volume *v, vf_voxel_tile *o)
 {
     o->nx = v->nx;

@@ -756,6 +756,57 @@ START_TEST(memory_plan_follows_the_input)
 }
 END_TEST
 
+/* A plan from the posts alone is too small for tall terrain (columns as
+ * deep as the height range): `vfly render` measures the tiles and plans
+ * again, so a 128x128 DEM with 1.5 km of relief on 1 m posts (a ~99 MB
+ * volume) renders without $VF_TOOL_ARENA_MB, and its second plan covers
+ * the volume. A fixed $VF_TOOL_ARENA_MB is kept, and too small fails. */
+START_TEST(render_plans_again_for_tall_terrain)
+{
+    char dir[] = "/tmp/vfly_cli_tall_XXXXXX";
+    ck_assert_ptr_nonnull(mkdtemp(dir));
+    char raw[128], hdr[160], png[160];
+    snprintf(raw, sizeof raw, "%s/tall.raw", dir);
+    snprintf(hdr, sizeof hdr, "%s/tall.raw.hdr", dir);
+    snprintf(png, sizeof png, "%s/r.png", dir);
+    enum { N = 128 };
+    static int16_t z[N * N];
+    for (int j = 0; j < N; j++)
+        for (int i = 0; i < N; i++)
+            z[j * N + i] = (int16_t)(750 + 750 * sin(i * 0.07) * cos(j * 0.05));
+    FILE *f = fopen(raw, "wb");
+    ck_assert_ptr_nonnull(f);
+    ck_assert_uint_eq(fwrite(z, sizeof z, 1, f), 1);
+    fclose(f);
+    f = fopen(hdr, "w");
+    ck_assert_ptr_nonnull(f);
+    fputs("ENVI\nsamples = 128\nlines = 128\nbands = 1\nheader offset = 0\n"
+          "data type = 2\nbyte order = 0\ninterleave = bsq\n", f);
+    fclose(f);
+    const char *ra[] = {"render", raw, "--size", "64x36", "--threads", "1", "--out", png, NULL};
+    const char *rp = raw;
+    size_t first = cli_arena_plan(&rp, 1, CLI_ARENA_VOXEL_POST, (size_t)64 * 36 * CLI_ARENA_PER_PIXEL);
+    char err[4096];
+    ck_assert_int_eq(run_limited(ra, "VF_ARENA_REPORT", "1", err, sizeof err), 0);
+    ck_assert_int_eq(access(png, F_OK), 0);
+    /* two reports: the first plan, then the measured one, above the volume */
+    const char *second = strstr(err, "memory: render planned ");
+    ck_assert_ptr_nonnull(second);
+    unsigned long mb1 = strtoul(second + 23, NULL, 10);
+    ck_assert_uint_eq(mb1, (first + (1u << 20) - 1) >> 20);
+    second = strstr(second + 1, "memory: render planned ");
+    ck_assert_msg(second != NULL, "no second plan: %s", err);
+    ck_assert_uint_gt(strtoul(second + 23, NULL, 10), 94);
+    unlink(png);
+    ck_assert_int_eq(run_limited(ra, "VF_TOOL_ARENA_MB", "48", err, sizeof err), 1);
+    ck_assert_msg(count_lines(err) == 1 && strstr(err, "needs"), "%s", err);
+    ck_assert_int_eq(access(png, F_OK), -1);
+    unlink(raw);
+    unlink(hdr);
+    rmdir(dir);
+}
+END_TEST
+
 /* An input or an output that needs more memory than the process can have
  * fails with exit 1 and one line naming what the command needs in all: a
  * raw DEM of 8000x8000 posts (a sparse file with an ENVI header), an image
@@ -879,6 +930,7 @@ int main(void)
     tcase_add_test(tc, stale_temporaries_are_removed);
     tcase_add_test(tc, commands_run_under_1gb_address_space);
     tcase_add_test(tc, memory_plan_follows_the_input);
+    tcase_add_test(tc, render_plans_again_for_tall_terrain);
     tcase_add_test(tc, commands_say_how_much_memory_they_need);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);

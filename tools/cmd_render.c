@@ -298,10 +298,11 @@ int cmd_render(int argc, char **argv)
                                    interp);
     }
     arena a;
-    if (cli_arena_init(&a,
-                       cli_arena_plan((const char *const[]){input, color}, color ? 2 : 1, CLI_ARENA_VOXEL_POST,
-                                      (size_t)w * (size_t)h * CLI_ARENA_PER_PIXEL),
-                       "render"))
+    size_t plan = cli_arena_plan((const char *const[]){input, color}, color ? 2 : 1,
+                                 CLI_ARENA_VOXEL_POST, (size_t)w * (size_t)h * CLI_ARENA_PER_PIXEL);
+    int replanned = 0;
+replan:
+    if (cli_arena_init(&a, plan, "render"))
         return 1;
     int rc = 1;
     vf_err e;
@@ -325,6 +326,7 @@ int cmd_render(int argc, char **argv)
     if (!scn && load_terrain(input, color, &a, &elev, &col)) {
         goto done;
     }
+    size_t eng_cap = arena_free_bytes(&a);
     if (tool_engine_open(&a, threads, "render", &eng)) {
         if (scn)
             plat_file_unmap(&f);
@@ -347,8 +349,25 @@ int cmd_render(int argc, char **argv)
                                .tiles_y = (elev->height + 255) / 256,
                                .splat_sigma = splat, .zscale = zscale};
         vf_voxelizer *vz;
-        if (vf_engine_voxelizer(eng, &vd, &vz, NULL) != VF_OK ||
-            vf_voxelizer_scene(eng, vz, &s) != VF_OK) {
+        if (vf_engine_voxelizer(eng, &vd, &vz, NULL) != VF_OK) {
+            cli_fail("%s: %s", input, vf_engine_error(eng));
+            goto done;
+        }
+        /* The plan counted posts; tall or steep terrain needs columns as
+         * deep as its height range: measure the tiles and plan again once
+         * when the volumes would not fit (unless $VF_TOOL_ARENA_MB says). */
+        size_t need, used = vf_engine_arena_used(eng);
+        const char *fixed = getenv("VF_TOOL_ARENA_MB");
+        if (!replanned && !(fixed && *fixed) && vf_voxelizer_bytes(eng, vz, &need) == VF_OK &&
+            used + need > eng_cap) {
+            plan = a.cap + (used + need - eng_cap) + ((size_t)64 << 20);
+            replanned = 1;
+            tool_engine_close(eng);
+            eng = NULL;
+            cli_arena_release(&a);
+            goto replan;
+        }
+        if (vf_voxelizer_scene(eng, vz, &s) != VF_OK) {
             cli_fail("%s: %s", input, vf_engine_error(eng));
             goto done;
         }

@@ -359,6 +359,13 @@ typedef struct vf_voxel_tile {
     const struct vf_volume *volume;
 } vf_voxel_tile;
 
+/* Arena bytes vf_voxelizer_scene will need for v (every tile's volume and
+ * the largest tile's scratch), measured tile by tile (one scan of the
+ * heights; nothing stays allocated): a host sizes its memory from this
+ * before voxelizing steep or tall terrain, whose columns grow with the
+ * height range. */
+vf_status vf_voxelizer_bytes(vf_engine *e, const vf_voxelizer *v, size_t *bytes);
+
 /* Voxelizes tile (tx, ty) into the arena (it stays until a rewind) on the
  * engine's pool. The result does not depend on the thread count. */
 vf_status vf_voxelizer_tile(vf_engine *e, const vf_voxelizer *v, int tx, int ty,
