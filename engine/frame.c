@@ -169,6 +169,10 @@ static int calibrated_step(const fly_state *f, int w, int h, double budget_ms)
     return resident_step(f->calib_ms, &f->bud, w, h, f->max_w, f->max_h, budget_ms);
 }
 
+/* Loads a pack: validates its header and index, sizes the ring and the
+ * render scratch from the pack and d, starts the streamer and decides
+ * resident mode. One function of ~150 lines because every step's sizes
+ * feed the next and a failure at any step rewinds the same arena mark. */
 vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
 {
     if (!e)

@@ -480,7 +480,9 @@ typedef struct line_walk {
  * point. (ex, ey): the eye in sw's grid units, ez its height above sw's
  * gz0. faces: a line entering the grid from outside sees its side faces.
  * Returns the ground distance where the line leaves the grid (s_from when
- * it misses it). */
+ * it misses it). Long (~165 lines) because it is the sweep's inner loop:
+ * kept in one always-inlined body so the walk's state stays in registers
+ * across the level skips, the face tests and the ray hand-over. */
 static inline __attribute__((always_inline)) double
 walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez, double s_from,
           int faces)
@@ -813,6 +815,11 @@ static inline void line_pair(const uint32_t *lr, const uint32_t *row, size_t gst
     *b = row[(k1 / SWEEP_GROUP) * gstride + k1 % SWEEP_GROUP];
 }
 
+/* Pool job: one row of lines of the sweep (vi), walked, refined and
+ * resolved into its pixels. Long (~210 lines) because its phases (walk the
+ * lines, refine between them, re-cast silhouettes, write the columns) share
+ * the row's scratch buffers and counters; split, each would take and
+ * return the same dozen locals. */
 static void row_job(void *ctx, uint32_t vi, uint32_t worker)
 {
     const sweep_job *jb = ctx;
