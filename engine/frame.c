@@ -7,7 +7,7 @@
  * frame), and the streamer (loader scratch + the tile ring, which takes
  * what is left unless ring_bytes says otherwise). vf_engine_frame then
  * allocates nothing: plan (stream) -> the drawn tiles' surface maps
- * (coherent: struct copies into the per-frame arena; the loaders built the
+ * (surface path: struct copies into the per-frame arena; the loaders built the
  * maps into the slots) -> render -> bilinear upscale -> unpin -> inline
  * load chunks in the frame's slack (loaders = 0, run_slices) -> budget
  * update. vf_engine_frame_complete (offline movies) plans until every wanted
@@ -56,7 +56,7 @@ typedef struct fly_state {
     uint16_t *hrows; /* per worker 2 x max_w x 3: horizontally upscaled source rows */
     int max_w, max_h;
     int loaders;
-    int coherent; /* 1: render through the tiles' surface maps */
+    int surface; /* 1: render through the tiles' surface maps */
     int tile_sweep;  /* 1: streamed tiles carry sweep grids; their frames are swept */
     uint32_t max_loads;
     camera cam;
@@ -69,7 +69,7 @@ typedef struct fly_state {
     /* resident mode */
     int resident;          /* 1: frames render rscene through rsweep */
     scene rscene;          /* the pinned level-0 tiles' instances */
-    render_hf *rhf;        /* their surface maps */
+    surface_map *rhf;      /* their surface maps */
     render_sweep *rsweep;  /* their line-sweep grid */
     char why[160];         /* why resident mode was refused ("" when not tried or on) */
     double calib_ms;       /* load-time sweep time of a full max_w x max_h frame (worst view) */
@@ -193,7 +193,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
     f->loaders = d->loaders;
     f->max_loads = d->max_loads ? d->max_loads : 8;
     f->quality = e->cfg.quality;
-    f->coherent = !(d->flags & VF_PACK_VOLUME_PATH);
+    f->surface = !(d->flags & VF_PACK_VOLUME_PATH);
     vf_err *er = &e->err;
     uint8_t hdr[PACK_HEADER_BYTES];
     vf_status s = read_tramp(f, 0, hdr, sizeof hdr, er);
@@ -230,7 +230,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                       .loader_gate = d->flags & VF_PACK_NO_LOADER_GATE ? -1 : 0,
                       .max_requests = f->max_loads,
                       .lod_px = d->lod_px};
-    if (f->coherent) {
+    if (f->surface) {
         render_opts po;
         render_opts_preset(&po, f->quality);
         sd.hf_threshold = po.threshold; /* the maps must match the frames' threshold */
@@ -244,14 +244,14 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         n0 += !(f->index[pack_tile_id(pi, 0, i % pi->tx[0], i / pi->tx[0])].flags &
                 PACK_TILE_VOID);
     uint64_t posts0 = (uint64_t)pi->width * pi->height;
-    int cand = !(d->flags & VF_PACK_NO_RESIDENT) && f->coherent && posts0 <= VF_RESIDENT_MAX_POSTS;
+    int cand = !(d->flags & VF_PACK_NO_RESIDENT) && f->surface && posts0 <= VF_RESIDENT_MAX_POSTS;
     if (!(d->flags & VF_PACK_NO_RESIDENT) && !cand)
         snprintf(f->why, sizeof f->why, "%s",
-                 f->coherent ? "the finest level is over VF_RESIDENT_MAX_POSTS posts"
+                 f->surface ? "the finest level is over VF_RESIDENT_MAX_POSTS posts"
                              : "surface maps are off");
     /* Streamed frames are swept through the tiles' own grids (built by the
      * loaders) when the maps are on and resident mode is not a candidate. */
-    const int tile_grids = f->coherent && !(d->flags & VF_PACK_NO_TILE_SWEEP);
+    const int tile_grids = f->surface && !(d->flags & VF_PACK_NO_TILE_SWEEP);
     sd.tile_sweep = f->tile_sweep = tile_grids && !cand;
     uint32_t need = (pi->levels > 1 ? top : 0) + n0 + 4;
     size_t reserve = (size_t)posts0 * RESIDENT_BYTES_PER_POST +
@@ -543,7 +543,7 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
     stream_stats ss;
     if (f->resident) {
         /* the static scene of the pinned finest level, swept */
-        o.coherent = f->rhf;
+        o.surface = f->rhf;
         o.sweep = f->rsweep;
     } else {
         stream_view v = {.cam = f->cam, .w = rw, .h = rh, .lod_bias = k.lod_bias};
@@ -558,14 +558,14 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
         }
         if (ps != VF_OK)
             return ps;
-        if (f->coherent) {
-            render_hf *hf = NULL;
+        if (f->surface) {
+            surface_map *hf = NULL;
             ps = stream_frame_hf(f->st, &f->frame, &sc, &hf, &e->err);
             if (ps != VF_OK) {
                 stream_end_frame(f->st);
                 return ps;
             }
-            o.coherent = hf;
+            o.surface = hf;
         }
         if (f->tile_sweep) {
             render_sweep_set *set = NULL;

@@ -6,7 +6,7 @@
  * (up to) 2 x 2 cells below it, until 1 x 1. Four pyramids use it: the
  * volume's maxmip (uint16 column tops, volume.c), scene_accel's m and s
  * (uint16 on the dual grid, scene.c), the surface map (float heights,
- * render_hf.c) and the sweep grid (float post heights, render_sweep.c).
+ * render_surface.c) and the sweep grid (float post heights, render_sweep.c).
  * Level 0 is each owner's own (column tops, dual-cell corner maxima of
  * tops or heights, bordered post heights); maxpyr_corners_* builds the
  * dual-grid one from column values for the two that share it.

@@ -5,7 +5,7 @@
  * nothing. The path rules are `vfly render`'s (docs/rendering.md): AUTO
  * takes the line sweep for the fast and balanced presets without
  * supersampling when the scene is terrain tiles only, else the volume path;
- * an asked sweep the scene does not support runs on the coherent path. */
+ * an asked sweep the scene does not support runs on the surface path. */
 #include "offline.h"
 
 #include <math.h>
@@ -35,20 +35,20 @@ struct vf_scene {
 struct vf_view {
     vf_scene *sc;
     render_ctx *rc;
-    render_hf *hf;     /* NULL: the volume path only */
+    surface_map *hf;   /* NULL: the volume path only */
     render_sweep *sw;  /* NULL: no sweep */
     vf_path path;      /* the resolved path */
     vf_quality quality;
     int max_w, max_h;
 };
 
-vf_status render_paths_build(arena *a, pool *p, const scene *s, float thr, render_hf *have_hf,
-                             int sweep, render_hf **hf, render_sweep **sw, vf_err *e)
+vf_status render_paths_build(arena *a, pool *p, const scene *s, float thr, surface_map *have_hf,
+                             int sweep, surface_map **hf, render_sweep **sw, vf_err *e)
 {
     *sw = NULL;
     *hf = have_hf;
     if (!have_hf) {
-        vf_status st = render_hf_build(a, s, thr, hf, e);
+        vf_status st = surface_map_build(a, s, thr, hf, e);
         if (st != VF_OK) {
             *hf = NULL;
             return st;
@@ -448,16 +448,16 @@ vf_status vf_engine_view(vf_engine *e, const vf_render_desc *d, vf_view **out,
     v->max_h = d->height;
     vf_view_info vi;
     memset(&vi, 0, sizeof vi);
-    int coherent = 0, sweep = 0, auto_path = 0;
+    int surface = 0, sweep = 0, auto_path = 0;
     if (d->path == VF_PATH_AUTO)
-        auto_path = coherent = sweep =
+        auto_path = surface = sweep =
             (d->quality == VF_QUALITY_FAST || d->quality == VF_QUALITY_BALANCED) && o.ssaa == 1;
-    else if (d->path == VF_PATH_COHERENT)
-        coherent = 1;
+    else if (d->path == VF_PATH_SURFACE)
+        surface = 1;
     else if (d->path == VF_PATH_SWEEP)
-        coherent = sweep = 1;
+        surface = sweep = 1;
     vf_status st;
-    if (coherent) {
+    if (surface) {
         /* the terrain surface map (and sweep grid), once, before any frame */
         uint64_t t0 = plat_now_ns();
         arena_mark mk = arena_get_mark(a);
@@ -487,7 +487,7 @@ vf_status vf_engine_view(vf_engine *e, const vf_render_desc *d, vf_view **out,
         arena_rewind(a, m0);
         return st;
     }
-    v->path = v->sw ? VF_PATH_SWEEP : v->hf ? VF_PATH_COHERENT : VF_PATH_VOLUME;
+    v->path = v->sw ? VF_PATH_SWEEP : v->hf ? VF_PATH_SURFACE : VF_PATH_VOLUME;
     vi.path = v->path;
     if (info)
         *info = vi;
@@ -511,7 +511,7 @@ vf_status vf_engine_render(vf_engine *e, vf_view *v, const vf_render_desc *d,
     opts_of(d, &o);
     vf_path path = d->path == VF_PATH_AUTO ? v->path : d->path;
     if (path != VF_PATH_VOLUME)
-        o.coherent = v->hf;
+        o.surface = v->hf;
     if (path == VF_PATH_SWEEP)
         o.sweep = v->sw;
     double eye[3], look[3], up[3] = {0, 0, 1};
@@ -557,7 +557,7 @@ vf_status vf_engine_render(vf_engine *e, vf_view *v, const vf_render_desc *d,
         return r;
     if (st) {
         memset(st, 0, sizeof *st);
-        st->path = rs.swept ? VF_PATH_SWEEP : (o.coherent ? VF_PATH_COHERENT : VF_PATH_VOLUME);
+        st->path = rs.swept ? VF_PATH_SWEEP : (o.surface ? VF_PATH_SURFACE : VF_PATH_VOLUME);
         st->instances = s->count;
         st->visible = rs.visible;
         st->rays = rs.rays;

@@ -16,7 +16,7 @@
  * NULL: the same grid). Returns the sweep's status as is, so the caller
  * chooses what a VF_ERR_UNSUPPORTED sweep means (its message in e); *sw
  * is NULL unless the sweep was built. Nothing is rewound here. */
-vf_status render_paths_build(arena *a, pool *p, const scene *s, float thr, render_hf *have_hf,
-                             int sweep, render_hf **hf, render_sweep **sw, vf_err *e);
+vf_status render_paths_build(arena *a, pool *p, const scene *s, float thr, surface_map *have_hf,
+                             int sweep, surface_map **hf, render_sweep **sw, vf_err *e);
 
 #endif

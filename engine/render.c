@@ -11,7 +11,7 @@
  * Memory: render_ctx_create carves every array once; render_frame writes
  * into them and allocates nothing. */
 #include "render_local.h"
-#include "render_hf.h"
+#include "render_surface.h"
 #include "render_sweep.h"
 
 #include <math.h>
@@ -322,7 +322,7 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
         if (out)
             continue;
         prep_inst(&rc->vis[nv], si, c, lo, hi);
-        rc->vis[nv].hf = render_hf_find(o->coherent, si, o->threshold);
+        rc->vis[nv].hf = surface_map_find(o->surface, si, o->threshold);
         /* insertion by distance (stable: ties keep scene order) */
         int j = nv++;
         while (j > 0 && rc->vis[j - 1].mindist > rc->vis[j].mindist) {

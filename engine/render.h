@@ -50,7 +50,7 @@ typedef struct render_opts {
     float threshold;      /* surface density, in (0, 255) */
     int packets;          /* 1: scanline packets bound where rays may start (with skip);
                              the image is bit-identical either way, only faster */
-    const struct render_hf *coherent; /* terrain fast path (render_hf.h): terrain instances
+    const struct surface_map *surface; /* the surface path (render_surface.h): terrain instances
                              it maps for this threshold are cast against their 2.5D
                              surface map instead of the volume; NULL (default) = off */
     const struct render_sweep *sweep; /* terrain line sweep (render_sweep.h): used when it

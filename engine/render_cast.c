@@ -25,7 +25,7 @@
  * (the packet's rays, < 16 KB) is on the stack. */
 #include "maxpyr.h"
 #include "render_local.h"
-#include "render_hf.h"
+#include "render_surface.h"
 
 #include <math.h>
 #include <stddef.h>
@@ -308,7 +308,7 @@ static int cast_inst(const rinst *ri, const render_opts *o, const float dw[3], f
     return 0;
 }
 
-/* cast_inst, or the instance's surface map when render_opts.coherent has one. */
+/* cast_inst, or the instance's surface map when render_opts.surface has one. */
 static int cast_any(const rinst *ri, const render_opts *o, const float dw[3], float t0, float t1,
                     float tmin, int l0, float *t_hit, uint64_t *steps)
 {
@@ -316,7 +316,7 @@ static int cast_any(const rinst *ri, const render_opts *o, const float dw[3], fl
         float d[3];
         for (int i = 0; i < 3; i++)
             d[i] = ri->m[i * 3] * dw[0] + ri->m[i * 3 + 1] * dw[1] + ri->m[i * 3 + 2] * dw[2];
-        return render_hf_cast(ri->hf, ri->o, d, t0, t1, l0, t_hit, steps);
+        return render_surface_cast(ri->hf, ri->o, d, t0, t1, l0, t_hit, steps);
     }
     return cast_inst(ri, o, dw, t0, t1, tmin, l0, t_hit, steps);
 }
@@ -702,8 +702,8 @@ void render_cast_row(void *ctx, uint32_t row, uint32_t worker)
                     miss++;
                 }
                 if (f->hf_a > 0.0f) { /* height fog, then the media in front */
-                    float tau = phit[r] >= 0 ? render_hfog_tau(f->hf_a, f->hf_b, t, d[2] * t)
-                                             : render_hfog_sky_tau(f->hf_a, f->hf_b, d[2]);
+                    float tau = phit[r] >= 0 ? render_fog_tau(f->hf_a, f->hf_b, t, d[2] * t)
+                                             : render_fog_sky_tau(f->hf_a, f->hf_b, d[2]);
                     float T = expf(-tau);
                     for (int i = 0; i < 3; i++)
                         c[i] = c[i] * T + f->hf_rgb[i] * (1.0f - T);

@@ -25,7 +25,7 @@ typedef struct rinst {
     float sigma;
     float albedo[3];
     float zbox_lo, zbox_hi; /* depth range (along the view) of the box */
-    const struct render_hf_inst *hf; /* render_opts.coherent's map of it, or NULL */
+    const struct surface_map_inst *hf; /* render_opts.surface's map of it, or NULL */
 } rinst;
 
 typedef struct rframe {
@@ -47,7 +47,7 @@ typedef struct rframe {
 /* Height fog (scene_hfog) optical depth along a segment from the eye of
  * world length t whose height changes by dzt: a t (1 - e^-x) / x with
  * x = b dzt (a the density at the eye, 1/b the scale height). */
-static inline float render_hfog_tau(float a, float b, float t, float dzt)
+static inline float render_fog_tau(float a, float b, float t, float dzt)
 {
     float x = b * dzt;
     if (x < -80.0f)
@@ -57,7 +57,7 @@ static inline float render_hfog_tau(float a, float b, float t, float dzt)
 }
 
 /* The same to infinity along a unit direction rising by dz (the sky). */
-static inline float render_hfog_sky_tau(float a, float b, float dz)
+static inline float render_fog_sky_tau(float a, float b, float dz)
 {
     return dz > 0.0f ? a / (b * dz) : INFINITY;
 }

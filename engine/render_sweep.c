@@ -189,7 +189,7 @@ static inline uint32_t sky_rgb(const sweep_frame *sf, double z)
     return sf->hf_on ? sf->skyf[i] : sf->sw->sky[i]; /* skyf: with the height fog */
 }
 
-/* Height fog (render_local.h, render_hfog_tau) over hit colour c at
+/* Height fog (render_local.h, render_fog_tau) over hit colour c at
  * horizontal run sh (metres) and elevation slope: g from the table, the
  * transmittance from the fog table. */
 static inline uint32_t hit_hfog(const sweep_frame *sf, uint32_t c, double sh, double slope)
@@ -1090,7 +1090,7 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
         const render_sweep *ssw = sf->sw;
         for (int i = 0; i <= SWEEP_SKY_FOG_LUT; i++) {
             float k = (float)i / SWEEP_SKY_FOG_LUT;
-            float T = expf(-render_hfog_sky_tau(f->hf_a, f->hf_b, k * k));
+            float T = expf(-render_fog_sky_tau(f->hf_a, f->hf_b, k * k));
             sf->skyf[i] = blend(sf->hf_rgb, ssw->sky[i], (uint32_t)(T * 256.0f + 0.5f));
         }
     }

@@ -46,7 +46,7 @@
 #include "arena.h"
 #include "err.h"
 #include "pool.h"
-#include "render_hf.h"
+#include "render_surface.h"
 #include "scene.h"
 #include "terrain_map.h"
 

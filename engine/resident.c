@@ -13,13 +13,13 @@
 /* Resident mode: pins the finest level, builds its sweep grid. On any
  * refusal the arena is rewound, nothing stays pinned and why says why:
  * the streamed path renders the frames. */
-int resident_setup(stream *st, arena *a, scene *rscene, render_hf **rhf, render_sweep **rsweep,
+int resident_setup(stream *st, arena *a, scene *rscene, surface_map **rhf, render_sweep **rsweep,
                    char why[160])
 {
     arena_mark m = arena_get_mark(a);
     vf_err re;
     err_clear(&re);
-    render_hf *hf = NULL;
+    surface_map *hf = NULL;
     vf_status s = stream_pin_level(st, a, 0, rscene, &hf, &re);
     if (s == VF_OK && !hf)
         s = err_set(&re, VF_ERR_UNSUPPORTED, "no surface maps");
@@ -51,14 +51,14 @@ int resident_setup(stream *st, arena *a, scene *rscene, render_hf **rhf, render_
 #define CALIB_TARGET 0.7
 
 double resident_calibrate(const pack_info *pi, vf_quality q, render_ctx *rc, pool *p,
-                          const scene *rscene, const render_hf *rhf, const render_sweep *rsweep,
+                          const scene *rscene, const surface_map *rhf, const render_sweep *rsweep,
                           uint8_t *low, int max_w, int max_h)
 {
     double wm = pi->width * pi->spacing_x, hm = pi->height * pi->spacing_y;
     double z = pi->hmax + 0.03 * (wm > hm ? wm : hm), dz = -tan(14 * M_PI / 180);
     render_opts o;
     render_opts_preset(&o, q);
-    o.coherent = rhf;
+    o.surface = rhf;
     o.sweep = rsweep;
     double worst = 0;
     for (int v = -1; v < CALIB_VIEWS; v++) {

@@ -39,14 +39,14 @@
  * resident mode is on (why set to ""); on any refusal 0: a is rewound,
  * nothing stays pinned, *rscene and *rsweep are cleared and why (160
  * bytes) says why; the streamed path then renders the frames. */
-int resident_setup(stream *st, arena *a, scene *rscene, render_hf **rhf, render_sweep **rsweep,
+int resident_setup(stream *st, arena *a, scene *rscene, surface_map **rhf, render_sweep **rsweep,
                    char why[160]);
 
 /* The load-time calibration: the slowest of a few max_w x max_h views of
  * the resident scene (see resident.c), in ms, rendered into low (max_w x
  * max_h x 3 bytes) through rc on p at quality q's preset. */
 double resident_calibrate(const pack_info *pi, vf_quality q, render_ctx *rc, pool *p,
-                          const scene *rscene, const render_hf *rhf, const render_sweep *rsweep,
+                          const scene *rscene, const surface_map *rhf, const render_sweep *rsweep,
                           uint8_t *low, int max_w, int max_h);
 
 /* The finest ladder step of b predicted to render a w x h frame in

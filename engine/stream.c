@@ -23,7 +23,7 @@
 size_t stream_slot_bytes(const pack_info *pi, int tile_sweep)
 {
     return HDR_BYTES + pi->max_volume_bytes + 4096 +
-           render_hf_inst_bytes((int)pi->tile, (int)pi->tile) + 256 +
+           surface_map_inst_bytes((int)pi->tile, (int)pi->tile) + 256 +
            (tile_sweep ? render_sweep_tile_bytes((int)pi->tile, (int)pi->tile) + 128 : 0);
 }
 
@@ -210,10 +210,10 @@ vf_status stream_prime(stream *s, vf_err *e)
 
 size_t stream_frame_hf_bytes(uint32_t n)
 {
-    return sizeof(render_hf) + (size_t)n * (sizeof(render_hf_inst) + sizeof(void *)) + 3 * 64;
+    return sizeof(surface_map) + (size_t)n * (sizeof(surface_map_inst) + sizeof(void *)) + 3 * 64;
 }
 
-vf_status stream_frame_hf(stream *s, arena *frame, const scene *sc, render_hf **out, vf_err *e)
+vf_status stream_frame_hf(stream *s, arena *frame, const scene *sc, surface_map **out, vf_err *e)
 {
     *out = NULL;
     if (s->hf_thr <= 0)
@@ -221,16 +221,16 @@ vf_status stream_frame_hf(stream *s, arena *frame, const scene *sc, render_hf **
     if ((uint32_t)sc->count != s->ndrawn)
         return err_set(e, VF_ERR_INVALID, "stream: surface maps: scene is not this frame's");
     uint32_t n = s->ndrawn;
-    render_hf *hf = arena_push_zero(frame, sizeof *hf, 64);
-    render_hf_inst *in = arena_push_array(frame, n ? n : 1, sizeof *in, 64);
-    const render_hf_inst **maps = arena_push_array(frame, n ? n : 1, sizeof *maps, 64);
+    surface_map *hf = arena_push_zero(frame, sizeof *hf, 64);
+    surface_map_inst *in = arena_push_array(frame, n ? n : 1, sizeof *in, 64);
+    const surface_map_inst **maps = arena_push_array(frame, n ? n : 1, sizeof *maps, 64);
     if (!hf || !in || !maps)
         return err_set(e, VF_ERR_NOMEM, "stream: surface maps: %s", frame->error);
     for (uint32_t i = 0; i < n; i++) {
         const slot_hdr *hd = s->drawn[i].data;
         maps[i] = hd->hf.si ? &hd->hf : NULL;
     }
-    render_hf_view(hf, sc, in, maps);
+    surface_map_view(hf, sc, in, maps);
     *out = hf;
     return VF_OK;
 }
@@ -297,7 +297,7 @@ vf_status stream_frame_sweep(stream *s, arena *frame, const scene *sc, render_sw
     return VF_OK;
 }
 
-vf_status stream_pin_level(stream *s, arena *a, unsigned level, scene *sc, render_hf **hf,
+vf_status stream_pin_level(stream *s, arena *a, unsigned level, scene *sc, surface_map **hf,
                            vf_err *e)
 {
     const pack_info *pi = s->pi;
@@ -348,9 +348,9 @@ vf_status stream_pin_level(stream *s, arena *a, unsigned level, scene *sc, rende
         sc->inst[sc->count++] = hd->inst;
     }
     if (st == VF_OK && s->hf_thr > 0) {
-        render_hf *h = arena_push_zero(a, sizeof *h, 64);
-        render_hf_inst *in = arena_push_array(a, np ? np : 1, sizeof *in, 64);
-        const render_hf_inst **maps = arena_push_array(a, np ? np : 1, sizeof *maps, 64);
+        surface_map *h = arena_push_zero(a, sizeof *h, 64);
+        surface_map_inst *in = arena_push_array(a, np ? np : 1, sizeof *in, 64);
+        const surface_map_inst **maps = arena_push_array(a, np ? np : 1, sizeof *maps, 64);
         if (!h || !in || !maps) {
             st = err_set(e, VF_ERR_NOMEM, "stream: pin level: %s", a->error);
         } else {
@@ -358,7 +358,7 @@ vf_status stream_pin_level(stream *s, arena *a, unsigned level, scene *sc, rende
                 const slot_hdr *hd = pins[i].data;
                 maps[i] = hd->hf.si ? &hd->hf : NULL;
             }
-            render_hf_view(h, sc, in, maps);
+            surface_map_view(h, sc, in, maps);
             *hf = h;
         }
     }

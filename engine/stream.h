@@ -85,7 +85,7 @@ typedef struct stream_desc {
                               post rows); 0 = 2048 / side, at least 8: chunks of about
                               0.5 ms for a 128-post tile (docs/streaming.md) */
     float hf_threshold;    /* > 0: the loader also builds each tile's terrain surface map
-                              (render_hf) for this density threshold, into the slot;
+                              (surface_map) for this density threshold, into the slot;
                               0 = no maps (stream_frame_hf gives NULL) */
     int tile_sweep;        /* 1 (needs hf_threshold): the loader also builds each tile's
                               line-sweep grid (render_sweep_build_tile, the frames'
@@ -94,7 +94,7 @@ typedef struct stream_desc {
 
 /* Arena bytes of one ring slot for this pack: header, the largest tile's
  * volume + pyramid (pi->max_volume_bytes), its surface map
- * (render_hf_inst_bytes of a full tile) and with tile_sweep its sweep grid
+ * (surface_map_inst_bytes of a full tile) and with tile_sweep its sweep grid
  * (render_sweep_tile_bytes), built or not. */
 size_t stream_slot_bytes(const pack_info *pi, int tile_sweep);
 
@@ -142,12 +142,12 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
 /* Bytes stream_frame_hf takes from the frame arena for n drawn tiles. */
 size_t stream_frame_hf_bytes(uint32_t n);
 
-/* The surface maps of the frame's drawn tiles, for render_opts.coherent:
+/* The surface maps of the frame's drawn tiles, for render_opts.surface:
  * after stream_begin_frame filled sc (unchanged since), assembles a
- * render_hf over sc from `frame` (render_hf_view; the maps stay in the
+ * surface_map over sc from `frame` (surface_map_view; the maps stay in the
  * slots, built by the loaders). *out = NULL when the stream builds no maps.
  * Allocates only stream_frame_hf_bytes(sc->count) from frame. */
-vf_status stream_frame_hf(stream *s, arena *frame, const scene *sc, render_hf **out, vf_err *e);
+vf_status stream_frame_hf(stream *s, arena *frame, const scene *sc, surface_map **out, vf_err *e);
 
 /* Bytes stream_frame_sweep takes from the frame arena for n drawn tiles. */
 size_t stream_frame_sweep_bytes(const pack_info *pi, uint32_t n);
@@ -173,11 +173,11 @@ void stream_frame_gate(stream *s, int closed);
  * loader threads do the reads, or the calling thread with loaders = 0),
  * and pins them for the stream's life (or stream_unpin_level). sc gets a
  * scene of their instances (scene_init from a, default sun, no fog) and
- * *hf (from a) their surface maps (render_hf_view; NULL when the stream
+ * *hf (from a) their surface maps (surface_map_view; NULL when the stream
  * builds no maps). VF_ERR_BUSY when the ring cannot hold them besides the
  * pinned top, VF_ERR_IO when a tile fails to load; on any error nothing
  * stays pinned. Owner thread, before the first frame; once per stream. */
-vf_status stream_pin_level(stream *s, arena *a, unsigned level, scene *sc, render_hf **hf,
+vf_status stream_pin_level(stream *s, arena *a, unsigned level, scene *sc, surface_map **hf,
                            vf_err *e);
 
 /* Releases the tiles stream_pin_level pinned (they stay resident until

@@ -32,7 +32,7 @@
 typedef struct slot_hdr {
     volume vol;
     scene_inst inst;
-    render_hf_inst hf; /* hf.si == &inst when the tile has its surface map */
+    surface_map_inst hf; /* hf.si == &inst when the tile has its surface map */
     render_sweep *sw;  /* the tile's own sweep grid (stream_desc.tile_sweep), or NULL */
     uint64_t key;
 } slot_hdr;

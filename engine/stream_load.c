@@ -174,7 +174,7 @@ static vf_status job_measure(loader *ld, vf_err *e)
         double kept = (double)j->wd.nx * j->wd.ny / ((double)j->wd.ww * j->wd.wh);
         size_t cols = (size_t)j->wd.nx * (size_t)j->wd.ny;
         size_t est = volume_sparse_bytes(j->wd.nx, j->wd.ny, (size_t)(j->est * kept)) +
-                     render_hf_inst_bytes(j->wd.nx, j->wd.ny) + cols * 8 + 8192;
+                     surface_map_inst_bytes(j->wd.nx, j->wd.ny) + cols * 8 + 8192;
         j->touch = est < j->out.cap ? est : j->out.cap;
     }
     return VF_OK;
@@ -317,7 +317,7 @@ static int job_map(stream *s, loader *ld)
     slot_hdr *hd = j->rq.ref.data;
     if (s->hf_thr > 0) {
         vf_err he;
-        if (render_hf_build_inst(&j->out, &hd->inst, s->hf_thr, &hd->hf, &he) != VF_OK)
+        if (surface_map_build_inst(&j->out, &hd->inst, s->hf_thr, &hd->hf, &he) != VF_OK)
             memset(&hd->hf, 0, sizeof hd->hf);
     }
     vf_err se; /* hd->sw is NULL since FINISH */

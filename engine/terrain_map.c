@@ -44,9 +44,9 @@ static size_t inst_bytes(int nx, int ny)
     return b;
 }
 
-size_t render_hf_bytes(const scene *s)
+size_t surface_map_bytes(const scene *s)
 {
-    size_t b = 2 * 64 + sizeof(render_hf) + (size_t)s->count * sizeof(render_hf_inst);
+    size_t b = 2 * 64 + sizeof(surface_map) + (size_t)s->count * sizeof(surface_map_inst);
     for (int k = 0; k < s->count; k++)
         if (is_mapped(&s->inst[k]))
             b += inst_bytes(s->inst[k].vol->nx, s->inst[k].vol->ny);
@@ -54,7 +54,7 @@ size_t render_hf_bytes(const scene *s)
 }
 
 /* z_s of every column and the max-mip above them. */
-static void fill(render_hf_inst *h)
+static void fill(surface_map_inst *h)
 {
     const volume *v = h->si->vol;
     const float thr = h->thr;
@@ -79,7 +79,7 @@ static void fill(render_hf_inst *h)
     maxpyr_build_f32(h->mx, h->w, h->h, h->levels);
 }
 
-size_t render_hf_inst_bytes(int nx, int ny)
+size_t surface_map_inst_bytes(int nx, int ny)
 {
     if (nx < 1 || ny < 1 || (size_t)nx > SIZE_MAX / 16 / (size_t)ny)
         return 0;
@@ -88,7 +88,7 @@ size_t render_hf_inst_bytes(int nx, int ny)
 
 /* Allocates h's map for si (zs + the max-mip levels) from a and fills it;
  * NULL-free result or VF_ERR_NOMEM (the caller rewinds). */
-static vf_status alloc_fill(arena *a, const scene_inst *si, float thr, render_hf_inst *h)
+static vf_status alloc_fill(arena *a, const scene_inst *si, float thr, surface_map_inst *h)
 {
     memset(h, 0, sizeof *h);
     h->nx = si->vol->nx;
@@ -106,14 +106,14 @@ static vf_status alloc_fill(arena *a, const scene_inst *si, float thr, render_hf
     return VF_OK;
 }
 
-vf_status render_hf_build(arena *a, const scene *s, float thr, render_hf **out, vf_err *e)
+vf_status surface_map_build(arena *a, const scene *s, float thr, surface_map **out, vf_err *e)
 {
     *out = NULL;
     if (!(thr > 0.0f && thr < 255.0f))
-        return err_set(e, VF_ERR_INVALID, "render_hf: threshold %g (want 0 < t < 255)", thr);
+        return err_set(e, VF_ERR_INVALID, "surface_map: threshold %g (want 0 < t < 255)", thr);
     arena_mark mk = arena_get_mark(a);
-    render_hf *hf = arena_push_zero(a, sizeof *hf, 64);
-    render_hf_inst *in =
+    surface_map *hf = arena_push_zero(a, sizeof *hf, 64);
+    surface_map_inst *in =
         hf && s->count ? arena_push_array(a, (size_t)s->count, sizeof *in, 64) : NULL;
     if (!hf || (s->count && !in))
         goto nomem;
@@ -121,7 +121,7 @@ vf_status render_hf_build(arena *a, const scene *s, float thr, render_hf **out, 
     hf->count = s->count;
     hf->inst = in;
     for (int k = 0; k < s->count; k++) {
-        render_hf_inst *h = &in[k];
+        surface_map_inst *h = &in[k];
         memset(h, 0, sizeof *h);
         const scene_inst *si = &s->inst[k];
         if (is_mapped(si) && alloc_fill(a, si, thr, h) != VF_OK)
@@ -131,28 +131,28 @@ vf_status render_hf_build(arena *a, const scene *s, float thr, render_hf **out, 
     return VF_OK;
 nomem:
     arena_rewind(a, mk);
-    return err_set(e, VF_ERR_NOMEM, "render_hf: surface map: %s", a->error);
+    return err_set(e, VF_ERR_NOMEM, "surface_map: surface map: %s", a->error);
 }
 
-vf_status render_hf_build_inst(arena *a, const scene_inst *si, float thr, render_hf_inst *out,
+vf_status surface_map_build_inst(arena *a, const scene_inst *si, float thr, surface_map_inst *out,
                                vf_err *e)
 {
     memset(out, 0, sizeof *out);
     if (!(thr > 0.0f && thr < 255.0f))
-        return err_set(e, VF_ERR_INVALID, "render_hf: threshold %g (want 0 < t < 255)", thr);
+        return err_set(e, VF_ERR_INVALID, "surface_map: threshold %g (want 0 < t < 255)", thr);
     if (!si || !si->vol || !is_mapped(si))
-        return err_set(e, VF_ERR_INVALID, "render_hf: not a terrain instance");
+        return err_set(e, VF_ERR_INVALID, "surface_map: not a terrain instance");
     arena_mark mk = arena_get_mark(a);
     if (alloc_fill(a, si, thr, out) != VF_OK) {
         arena_rewind(a, mk);
         memset(out, 0, sizeof *out);
-        return err_set(e, VF_ERR_NOMEM, "render_hf: surface map: %s", a->error);
+        return err_set(e, VF_ERR_NOMEM, "surface_map: surface map: %s", a->error);
     }
     return VF_OK;
 }
 
-void render_hf_view(render_hf *hf, const scene *s, render_hf_inst *inst,
-                    const render_hf_inst *const *maps)
+void surface_map_view(surface_map *hf, const scene *s, surface_map_inst *inst,
+                    const surface_map_inst *const *maps)
 {
     hf->s = s;
     hf->count = s->count;
@@ -168,24 +168,24 @@ void render_hf_view(render_hf *hf, const scene *s, render_hf_inst *inst,
     }
 }
 
-vf_status render_hf_refresh(render_hf *hf, int idx, vf_err *e)
+vf_status surface_map_refresh(surface_map *hf, int idx, vf_err *e)
 {
     if (!hf || idx < 0 || idx >= hf->count)
-        return err_set(e, VF_ERR_INVALID, "render_hf: no instance %d", idx);
-    render_hf_inst *h = &hf->inst[idx];
+        return err_set(e, VF_ERR_INVALID, "surface_map: no instance %d", idx);
+    surface_map_inst *h = &hf->inst[idx];
     if (!h->si)
         return VF_OK;
     if (h->si->vol->nx != h->nx || h->si->vol->ny != h->ny)
-        return err_set(e, VF_ERR_INVALID, "render_hf: instance %d changed size", idx);
+        return err_set(e, VF_ERR_INVALID, "surface_map: instance %d changed size", idx);
     fill(h);
     return VF_OK;
 }
 
-const render_hf_inst *render_hf_find(const render_hf *hf, const scene_inst *si, float thr)
+const surface_map_inst *surface_map_find(const surface_map *hf, const scene_inst *si, float thr)
 {
     if (!hf || !si || si < hf->s->inst || si >= hf->s->inst + hf->count)
         return NULL;
-    const render_hf_inst *h = &hf->inst[si - hf->s->inst];
+    const surface_map_inst *h = &hf->inst[si - hf->s->inst];
     return h->si == si && h->thr == thr && si->vol->nx == h->nx && si->vol->ny == h->ny ? h
                                                                                          : NULL;
 }
@@ -309,7 +309,7 @@ typedef struct post_build {
 typedef struct side_build {
     render_sweep *sw;
     const scene *s;
-    const render_hf *hf;
+    const surface_map *hf;
     const grid_geom *g;
     const int32_t *cover;
 } side_build;
@@ -324,7 +324,7 @@ static void side_row(void *ctx, uint32_t j, uint32_t worker)
         size_t at = (size_t)j * (size_t)b->g->nx + (size_t)i;
         int k = b->cover[at];
         const scene_inst *si = &b->s->inst[k];
-        const render_hf_inst *hi = &b->hf->inst[k];
+        const surface_map_inst *hi = &b->hf->inst[k];
         int li = i - (int)lattice_index(si->translate[0], b->g->gx0, b->g->sx);
         int lj = (int)j - (int)lattice_index(si->translate[1], b->g->gy0, b->g->sy);
         float zs = hi->zs[(size_t)lj * (size_t)hi->nx + (size_t)li] - 8.0f;
@@ -366,22 +366,22 @@ static void post_row(void *ctx, uint32_t q, uint32_t worker)
     }
 }
 
-static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, int tile,
+static vf_status build(arena *a, const scene *s, const surface_map *hf, pool *p, int tile,
                        render_sweep **out, vf_err *e);
 
-vf_status render_sweep_build(arena *a, const scene *s, const render_hf *hf, render_sweep **out,
+vf_status render_sweep_build(arena *a, const scene *s, const surface_map *hf, render_sweep **out,
                              vf_err *e)
 {
     return build(a, s, hf, NULL, 0, out, e);
 }
 
-vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf, pool *p,
+vf_status render_sweep_build_pool(arena *a, const scene *s, const surface_map *hf, pool *p,
                                   render_sweep **out, vf_err *e)
 {
     return build(a, s, hf, p, 0, out, e);
 }
 
-vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const render_hf_inst *hi,
+vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const surface_map_inst *hi,
                                   const double sun_dir[3], render_sweep **out, vf_err *e)
 {
     *out = NULL;
@@ -397,7 +397,7 @@ vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const render_h
 /* The grid's layout in a (everything but the posts and the max-mip), its
  * column geometry *gp, and the instance of each column (*cover_out, in
  * scratch after *scratch_out: the caller rewinds it after the posts). */
-static vf_status layout(arena *a, const scene *s, const render_hf *hf, int tile, grid_geom *gp,
+static vf_status layout(arena *a, const scene *s, const surface_map *hf, int tile, grid_geom *gp,
                         render_sweep **out, int32_t **cover_out, arena_mark *scratch_out,
                         vf_err *e)
 {
@@ -463,7 +463,7 @@ static vf_status layout(arena *a, const scene *s, const render_hf *hf, int tile,
     float thr = -1.0f;
     for (int k = 0; k < s->count; k++) {
         const scene_inst *si = &s->inst[k];
-        const render_hf_inst *hi = &hf->inst[k];
+        const surface_map_inst *hi = &hf->inst[k];
         if (hi->si != si || !hi->zs || hi->nx != si->vol->nx || hi->ny != si->vol->ny) {
             arena_rewind(a, mk);
             return err_set(e, VF_ERR_INVALID, "sweep: no surface map for instance '%s'",
@@ -532,7 +532,7 @@ static void finish(render_sweep *sw)
     }
 }
 
-static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, int tile,
+static vf_status build(arena *a, const scene *s, const surface_map *hf, pool *p, int tile,
                        render_sweep **out, vf_err *e)
 {
     *out = NULL;
@@ -563,7 +563,7 @@ static vf_status build(arena *a, const scene *s, const render_hf *hf, pool *p, i
     return VF_OK;
 }
 
-vf_status render_sweep_tile_begin(arena *a, const scene_inst *si, const render_hf_inst *hi,
+vf_status render_sweep_tile_begin(arena *a, const scene_inst *si, const surface_map_inst *hi,
                                   const double sun_dir[3], render_sweep_tile_build *b,
                                   vf_err *e)
 {
@@ -576,7 +576,7 @@ vf_status render_sweep_tile_begin(arena *a, const scene_inst *si, const render_h
     ts.inst = (scene_inst *)si;
     ts.count = ts.cap = 1;
     memcpy(ts.sun_dir, sun_dir, sizeof ts.sun_dir);
-    render_hf th = {.s = &ts, .count = 1, .inst = (render_hf_inst *)hi};
+    surface_map th = {.s = &ts, .count = 1, .inst = (surface_map_inst *)hi};
     render_sweep *sw;
     int32_t *cover;
     arena_mark scratch;

@@ -1,12 +1,12 @@
 /* terrain_map — the terrain maps built from voxelized terrain once (at
  * load time, never per frame) and read by the renderer's fast paths: the
- * surface map (render_hf, render_opts.coherent) and the sweep grid
+ * surface map (struct surface_map, render_opts.surface) and the sweep grid
  * (render_sweep, render_opts.sweep and, per streamed tile,
  * render_opts.sweep_set). Below the renderer: it builds from scene
  * instances and their volumes and shades through shade.h, so the loaders
  * (stream_load.c) can build a tile's maps without reaching up into the
- * renderer. The casts over them stay with the renderer (render_hf.c's
- * render_hf_cast, render_sweep.c's frame sweep).
+ * renderer. The casts over them stay with the renderer (render_surface.c's
+ * render_surface_cast, render_sweep.c's frame sweep).
  *
  * Surface map, per terrain instance: a 2.5D map z_s — per column the
  * height where the trilinear density along the column centre falls
@@ -16,7 +16,7 @@
  * [u - 0.5, u + 0.5), corners are the centres of columns u - 1 and u,
  * clamped at the edges, as terrain columns continue beyond x/y). The map
  * describes the volume at build time: after scene_refresh of an instance,
- * call render_hf_refresh for it.
+ * call surface_map_refresh for it.
  *
  * Sweep grid, per scene (render_sweep_build) or per streamed tile
  * (render_sweep_build_tile, in steps for the loaders): one grid over the
@@ -42,9 +42,9 @@
 #include "pool.h"
 #include "scene.h"
 
-/* ---- the surface map (render_hf) ---------------------------------------- */
+/* ---- the surface map (struct surface_map) --------------------------------- */
 
-typedef struct render_hf_inst {
+typedef struct surface_map_inst {
     const scene_inst *si; /* NULL: not a terrain instance (no map) */
     int nx, ny;
     float thr;            /* the threshold z_s was built for */
@@ -52,49 +52,49 @@ typedef struct render_hf_inst {
     int levels;
     int w[SCENE_ACCEL_LEVELS], h[SCENE_ACCEL_LEVELS];
     float *mx[SCENE_ACCEL_LEVELS]; /* max of the bilinear patches below each cell */
-} render_hf_inst;
+} surface_map_inst;
 
-typedef struct render_hf {
+typedef struct surface_map {
     const scene *s;
     int count; /* s->count at build time */
-    render_hf_inst *inst;
-} render_hf;
+    surface_map_inst *inst;
+} surface_map;
 
-/* Arena bytes render_hf_build takes for s (0 on overflow). */
-size_t render_hf_bytes(const scene *s);
+/* Arena bytes surface_map_build takes for s (0 on overflow). */
+size_t surface_map_bytes(const scene *s);
 
 /* Builds the surface maps of every terrain instance of s for density
  * threshold thr (render_opts.threshold) from a. Serial; allocates only from
  * a; VF_ERR_NOMEM (a rewound) when it does not fit, VF_ERR_INVALID for a
  * threshold outside (0, 255). */
-vf_status render_hf_build(arena *a, const scene *s, float thr, render_hf **out, vf_err *e);
+vf_status surface_map_build(arena *a, const scene *s, float thr, surface_map **out, vf_err *e);
 
-/* Arena bytes render_hf_build_inst takes for an nx x ny volume (0 when
+/* Arena bytes surface_map_build_inst takes for an nx x ny volume (0 when
  * the size is invalid or overflows). */
-size_t render_hf_inst_bytes(int nx, int ny);
+size_t surface_map_inst_bytes(int nx, int ny);
 
 /* Builds the surface map of one terrain instance si (its volume) for
  * threshold thr into *out, its arrays from a (e.g. a streamed tile's ring
  * slot, at load time). *out->si = si. VF_ERR_INVALID for a threshold
  * outside (0, 255) or a non-terrain instance, VF_ERR_NOMEM (a rewound). */
-vf_status render_hf_build_inst(arena *a, const scene_inst *si, float thr, render_hf_inst *out,
+vf_status surface_map_build_inst(arena *a, const scene_inst *si, float thr, surface_map_inst *out,
                                vf_err *e);
 
 /* Assembles hf over scene s from prebuilt per-instance maps (maps[k] for
  * s->inst[k], NULL = none): inst (s->count entries, caller memory, e.g. a
  * per-frame arena) gets struct copies rebound to s's instances, so
- * render_hf_find matches them; the map arrays stay shared (read-only). A
+ * surface_map_find matches them; the map arrays stay shared (read-only). A
  * map whose nx/ny differ from the instance's volume is dropped. */
-void render_hf_view(render_hf *hf, const scene *s, render_hf_inst *inst,
-                    const render_hf_inst *const *maps);
+void surface_map_view(surface_map *hf, const scene *s, surface_map_inst *inst,
+                    const surface_map_inst *const *maps);
 
 /* Recomputes instance idx's map from its volume (after scene_refresh; the
  * volume keeps its nx, ny). Allocates nothing. */
-vf_status render_hf_refresh(render_hf *hf, int idx, vf_err *e);
+vf_status surface_map_refresh(surface_map *hf, int idx, vf_err *e);
 
 /* The map of scene instance si when hf has one for threshold thr, else
  * NULL (the renderer then uses the volume path for it). hf may be NULL. */
-const render_hf_inst *render_hf_find(const render_hf *hf, const scene_inst *si, float thr);
+const surface_map_inst *surface_map_find(const surface_map *hf, const scene_inst *si, float thr);
 
 /* ---- the sweep grid (render_sweep) -------------------------------------- */
 
@@ -155,14 +155,14 @@ size_t render_sweep_bytes(const scene *s);
  * differently spaced tile, or tiles that leave a hole in their rectangle;
  * VF_ERR_INVALID when hf is missing or for another scene; VF_ERR_NOMEM
  * (a rewound). Serial. */
-vf_status render_sweep_build(arena *a, const scene *s, const render_hf *hf,
+vf_status render_sweep_build(arena *a, const scene *s, const surface_map *hf,
                              render_sweep **out, vf_err *e);
 
 /* The same, with the posts (most of the build: the volume path's iso height
  * and shading at RENDER_SWEEP_SUB^2 posts per column) filled by pool jobs on
  * p (NULL: inline). The result does not depend on p. Call from p's owner
  * thread. */
-vf_status render_sweep_build_pool(arena *a, const scene *s, const render_hf *hf, struct pool *p,
+vf_status render_sweep_build_pool(arena *a, const scene *s, const surface_map *hf, struct pool *p,
                                   render_sweep **out, vf_err *e);
 
 /* Streamed terrain: each tile gets its own grid when it is loaded
@@ -183,7 +183,7 @@ size_t render_sweep_tile_bytes(int nx, int ny);
  * stream slot holds them) for the sun direction sun_dir (unit, towards the
  * sun), from a. VF_ERR_INVALID when hi is not si's map, VF_ERR_NOMEM (a
  * rewound); VF_ERR_UNSUPPORTED as render_sweep_build. Serial. */
-vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const render_hf_inst *hi,
+vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const surface_map_inst *hi,
                                   const double sun_dir[3], render_sweep **out, vf_err *e);
 
 /* The same in steps, so a stream loader can bound each chunk of its work
@@ -204,7 +204,7 @@ typedef struct render_sweep_tile_build {
     render_sweep_geom g;
     int row; /* post rows filled */
 } render_sweep_tile_build;
-vf_status render_sweep_tile_begin(arena *a, const scene_inst *si, const render_hf_inst *hi,
+vf_status render_sweep_tile_begin(arena *a, const scene_inst *si, const surface_map_inst *hi,
                                   const double sun_dir[3], render_sweep_tile_build *b,
                                   vf_err *e);
 int render_sweep_tile_rows(render_sweep_tile_build *b, int rows);

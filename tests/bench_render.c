@@ -18,7 +18,7 @@
  * into 16x16 tiles (256^2 posts each, the 1024^2 terrain's tile size). The
  * flight path is the 1024^2 one scaled to the 4x larger extent (same height
  * above ground, angles and frame count). Rows: fast, balanced and high
- * against `reference`, the --coherent and --sweep paths and the column
+ * against `reference`, the surface and sweep paths and the column
  * renderer, at 1 and 2 threads. VF_BENCH_SKIP_4K=1 skips it.
  *
  * CSV columns: renderer, width, height, threads, median_ms, p99_ms, psnr_db,
@@ -36,7 +36,7 @@
 #include "plat.h"
 #include "pool.h"
 #include "render.h"
-#include "render_hf.h"
+#include "render_surface.h"
 #include "render_sweep.h"
 #include "scene.h"
 #include "testutil.h"
@@ -61,7 +61,7 @@ static terrain T, T4; /* 1024^2, 4096^2 */
 
 /* Medians kept for the target summary: [size][preset][threads - 1]. */
 static double med_vtr[2][4][2], psnr_vtr[2][4], med_col[2][2], med_naive = -1;
-static double med_coh[2][2], psnr_coh[2]; /* balanced + render_opts.coherent */
+static double med_coh[2][2], psnr_coh[2]; /* balanced + render_opts.surface */
 static double med_swp[2][2], psnr_swp[2]; /* balanced + render_opts.sweep */
 static double med_fsw[2][2], psnr_fsw[2]; /* fast + render_opts.sweep */
 
@@ -264,7 +264,7 @@ static void measure_column(pool *p, const terrain *t, const view *views, int fra
  * setting's median and PSNR against reference, and its time as a multiple
  * of the column renderer's, measured before and after the grid (their
  * mean), so the ratios come from one stretch of the run. */
-static void knob_trade(render_ctx *rc, pool *p2, const render_hf *hf, const render_sweep *sw, const camera *cams,
+static void knob_trade(render_ctx *rc, pool *p2, const surface_map *hf, const render_sweep *sw, const camera *cams,
                        const view *views, int frames, const uint8_t *ref, uint8_t *img, int w,
                        int h, double far_m, double *times, FILE *md, FILE *csv)
 {
@@ -281,7 +281,7 @@ static void knob_trade(render_ctx *rc, pool *p2, const render_hf *hf, const rend
     for (int i = 0; i < nk; i++) {
         render_opts o;
         render_opts_preset(&o, VF_QUALITY_BALANCED);
-        o.coherent = hf;
+        o.surface = hf;
         o.sweep = sw;
         o.sweep_spacing = k[i].spacing;
         o.sweep_tol = k[i].tol;
@@ -375,9 +375,9 @@ static int bench_4k(arena *a, pool *p1, pool *p2, const raster *crop, FILE *md, 
         fprintf(stderr, "bench_render: 4096: %s\n", e.msg);
         return 1;
     }
-    render_hf *hf;
+    surface_map *hf;
     t0 = plat_now_ns();
-    if (render_hf_build(a, &t->s, 127.5f, &hf, &e)) {
+    if (surface_map_build(a, &t->s, 127.5f, &hf, &e)) {
         fprintf(stderr, "bench_render: 4096: %s\n", e.msg);
         return 1;
     }
@@ -395,8 +395,8 @@ static int bench_4k(arena *a, pool *p1, pool *p2, const raster *crop, FILE *md, 
     printf("terrain %dx%d posts (mirrored 4x4 tiling of the %d^2 crop), %d tiles, voxelized "
            "in %.0f ms (%zu bytes); far %.0f m\n", SIDE4, SIDE4, SIDE, t->res.count, vox_ms,
            t->res.bytes, far_m);
-    printf("4096: surface map (render_hf) built in %.1f ms, %zu bytes\n", hf_ms,
-           render_hf_bytes(&t->s));
+    printf("4096: surface map (surface_map) built in %.1f ms, %zu bytes\n", hf_ms,
+           surface_map_bytes(&t->s));
     if (sw)
         printf("4096: sweep grid (render_sweep) built in %.1f ms, %zu bytes\n", sw_ms,
                render_sweep_bytes(&t->s));
@@ -406,9 +406,9 @@ static int bench_4k(arena *a, pool *p1, pool *p2, const raster *crop, FILE *md, 
                 "(odd columns of copies reflected east-west, odd rows north-south: neighbouring "
                 "copies meet at equal posts, no seam), same post spacing and dz, %d vtm tiles "
                 "of %dx%d posts, voxelized in %.0f ms (%.0f MB of tiles). Surface map "
-                "(render_hf) built in %.0f ms (%.1f MB)", SIDE, SIDE, t->res.count,
+                "(surface_map) built in %.0f ms (%.1f MB)", SIDE, SIDE, t->res.count,
             SIDE4 / TILES4, SIDE4 / TILES4, vox_ms, t->res.bytes / 1e6, hf_ms,
-            render_hf_bytes(&t->s) / 1e6);
+            surface_map_bytes(&t->s) / 1e6);
     if (sw)
         fprintf(md, ", sweep grid (render_sweep, on 2 threads) in %.0f ms (%.1f MB)", sw_ms,
                 render_sweep_bytes(&t->s) / 1e6);
@@ -433,20 +433,20 @@ static int bench_4k(arena *a, pool *p1, pool *p2, const raster *crop, FILE *md, 
         fprintf(md, "| vtr reference (the reference frames, 1 render each) | %dx%d | 2 | %.2f | "
                     "%.2f | %.2f | - | - |\n", w, h, times[frames / 2], times[frames - 1],
                 1000.0 / times[frames / 2]);
-        for (int pk = 0; pk < 5; pk++) /* fast, balanced, high, --coherent, --sweep */
+        for (int pk = 0; pk < 5; pk++) /* fast, balanced, high, surface, sweep */
             for (int th = 1; th <= 2; th++) {
                 if (pk == 4 && !sw)
                     continue;
                 render_opts o;
                 render_opts_preset(&o, pk < 3 ? qs[pk] : VF_QUALITY_BALANCED);
-                o.coherent = pk >= 3 ? hf : NULL;
+                o.surface = pk >= 3 ? hf : NULL;
                 o.sweep = pk == 4 ? sw : NULL;
                 double med, p99, psnr, spr;
                 measure(rc, th == 1 ? p1 : p2, &t->s, cams, frames, reps, &o, ref, img, w, h,
                         times, &med, &p99, &psnr, &spr);
                 char nm[48], cn[48]; /* md name, CSV name (as the 1024^2 rows') */
                 const char *q = pk < 3 ? render_quality_name(qs[pk]) : "balanced";
-                const char *x = pk == 4 ? "sweep" : "coherent";
+                const char *x = pk == 4 ? "sweep" : "surface";
                 snprintf(nm, sizeof nm, pk < 3 ? "vtr %s" : "vtr %s --%s", q, x);
                 snprintf(cn, sizeof cn, pk < 3 ? "vtr_%s" : "vtr_%s_%s", q, x);
                 printf("4096 %-22s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
@@ -561,14 +561,14 @@ int main(void)
         fprintf(stderr, "bench_render: %s\n", e.msg);
         return 1;
     }
-    render_hf *hf;
+    surface_map *hf;
     uint64_t h0 = plat_now_ns();
-    if (render_hf_build(&a, &T.s, 127.5f, &hf, &e)) {
+    if (surface_map_build(&a, &T.s, 127.5f, &hf, &e)) {
         fprintf(stderr, "bench_render: %s\n", e.msg);
         return 1;
     }
-    printf("surface map (render_hf) built in %.1f ms, %zu bytes\n",
-           (double)(plat_now_ns() - h0) / 1e6, render_hf_bytes(&T.s));
+    printf("surface map (surface_map) built in %.1f ms, %zu bytes\n",
+           (double)(plat_now_ns() - h0) / 1e6, surface_map_bytes(&T.s));
     render_sweep *sw;
     h0 = plat_now_ns();
     if (render_sweep_build_pool(&a, &T.s, hf, p2, &sw, &e)) {
@@ -583,7 +583,7 @@ int main(void)
         int n = atoi(getenv("VF_BENCH_SWEEP_ONLY"));
         render_opts o;
         render_opts_preset(&o, VF_QUALITY_BALANCED);
-        o.coherent = hf;
+        o.surface = hf;
         o.sweep = sw;
         uint64_t a0 = plat_now_ns();
         struct timespec c0, c1;
@@ -641,18 +641,18 @@ int main(void)
                         spr, SIDE);
                 fflush(stdout);
             }
-        /* the terrain fast paths (render_hf, render_sweep) with balanced's
+        /* the terrain fast paths (surface_map, render_sweep) with balanced's
          * knobs, and the sweep with fast's (2 px lines, refined) */
         for (int pk = 0; pk < 3; pk++)
             for (int th = 1; th <= 2; th++) {
                 render_opts o;
                 render_opts_preset(&o, pk == 2 ? VF_QUALITY_FAST : VF_QUALITY_BALANCED);
-                o.coherent = hf;
+                o.surface = hf;
                 o.sweep = pk ? sw : NULL;
                 double psnr, med, p99, spr;
                 measure(rc, th == 1 ? p1 : p2, &T.s, cams, frames, reps, &o, ref, img, w, h, times,
                         &med, &p99, &psnr, &spr);
-                const char *nm = pk ? "sweep" : "coherent", *pre = pk == 2 ? "fast" : "balanced";
+                const char *nm = pk ? "sweep" : "surface", *pre = pk == 2 ? "fast" : "balanced";
                 (pk == 2 ? med_fsw : pk ? med_swp : med_coh)[si][th - 1] = med;
                 (pk == 2 ? psnr_fsw : pk ? psnr_swp : psnr_coh)[si] = psnr;
                 printf("%-8s %-8s %4dx%-4d %d thr: median %8.2f ms  p99 %8.2f  PSNR %6.2f dB  "
@@ -721,8 +721,8 @@ int main(void)
                 return 1;
             }
         }
-        render_hf *shf; /* the fast path's surface map of the splatted tiles */
-        if (render_hf_build(&a, &s_on, 127.5f, &shf, &e)) {
+        surface_map *shf; /* the fast path's surface map of the splatted tiles */
+        if (surface_map_build(&a, &s_on, 127.5f, &shf, &e)) {
             fprintf(stderr, "bench_render: %s\n", e.msg);
             return 1;
         }
@@ -733,10 +733,10 @@ int main(void)
                     "| preset | surface pyramid | median ms | p99 ms | PSNR vs reference dB | "
                     "steps/ray |\n|---|---|---|---|---|---|\n", w, h);
         for (int q = VF_QUALITY_FAST; q <= VF_QUALITY_BALANCED; q++)
-            for (int on = 0; on <= 2; on++) { /* 2: surface pyramid + coherent */
+            for (int on = 0; on <= 2; on++) { /* 2: surface pyramid + the surface path */
                 render_opts o;
                 render_opts_preset(&o, (vf_quality)q);
-                o.coherent = on == 2 ? shf : NULL;
+                o.surface = on == 2 ? shf : NULL;
                 double med, p99, psnr, spr;
                 measure(rc, p2, on ? &s_on : &s_off, cams, frames, reps, &o, ref, img, w, h,
                         times, &med, &p99, &psnr, &spr);
@@ -747,11 +747,11 @@ int main(void)
                        spr);
                 fprintf(md, "| %s | %s | %.2f | %.2f | %.2f | %.1f |\n",
                         render_quality_name((vf_quality)q),
-                        on == 2 ? "yes, --coherent" : (on ? "yes" : "no"), med, p99, psnr,
+                        on == 2 ? "yes, --path surface" : (on ? "yes" : "no"), med, p99, psnr,
                         spr);
                 fprintf(csv, "vtr_%s_splat%s,%d,%d,2,%.3f,%.3f,%.3f,%.2f,%d\n",
                         render_quality_name((vf_quality)q),
-                        on == 2 ? "_surface_coherent" : (on ? "_surface" : ""), w, h, med, p99,
+                        on == 2 ? "_surface_path" : (on ? "_surface" : ""), w, h, med, p99,
                         psnr, spr, SIDE);
                 fflush(stdout);
             }
@@ -776,11 +776,11 @@ int main(void)
     fprintf(md, "| balanced, volume path within 2x of the column renderer | %.1fx its time | %s |\n",
             bal / med_col[big][1], bal <= 2 * med_col[big][1] ? "yes" : "no");
     double coh = med_coh[big][1];
-    fprintf(md, "| balanced --coherent >= 60 frames/s | %.1f frames/s | %s |\n", 1000.0 / coh,
+    fprintf(md, "| balanced --path surface >= 60 frames/s | %.1f frames/s | %s |\n", 1000.0 / coh,
             1000.0 / coh >= 60 ? "yes" : "no");
-    fprintf(md, "| balanced --coherent PSNR >= 35 dB | %.2f dB | %s |\n", psnr_coh[big],
+    fprintf(md, "| balanced --path surface PSNR >= 35 dB | %.2f dB | %s |\n", psnr_coh[big],
             psnr_coh[big] >= 35 ? "yes" : "no");
-    fprintf(md, "| balanced --coherent within 2x of the column renderer | %.1fx its time | %s |\n",
+    fprintf(md, "| balanced --path surface within 2x of the column renderer | %.1fx its time | %s |\n",
             coh / med_col[big][1], coh <= 2 * med_col[big][1] ? "yes" : "no");
     double swp = med_swp[big][1];
     fprintf(md, "| balanced --sweep (`vfly render`'s and `vfly fly`'s path for terrain) >= 60 frames/s | "

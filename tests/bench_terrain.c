@@ -52,7 +52,7 @@
 #include "plat.h"
 #include "pool.h"
 #include "render.h"
-#include "render_hf.h"
+#include "render_surface.h"
 #include "render_sweep.h"
 #include "scene.h"
 #include "testutil.h"
@@ -240,8 +240,8 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
     }
     double vox_ms = ms_since(t0);
     t0 = plat_now_ns();
-    render_hf *hf;
-    if (render_hf_build(a, &s, 127.5f, &hf, &e)) {
+    surface_map *hf;
+    if (surface_map_build(a, &s, 127.5f, &hf, &e)) {
         fprintf(stderr, "bench_terrain: %s: %s\n", name, e.msg);
         return 1;
     }
@@ -356,7 +356,7 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
                 } else {
                     render_opts o;
                     render_opts_preset(&o, k ? VF_QUALITY_FAST : VF_QUALITY_BALANCED);
-                    o.coherent = hf;
+                    o.surface = hf;
                     o.sweep = sw;
                     render_stats st;
                     if (render_frame(rc, S->p2, &s, &cam, &o, S->img, W, H, W * 3, &st, &e)) {

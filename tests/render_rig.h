@@ -1,5 +1,5 @@
 /* render_rig — terrain fixtures shared by the render suites (test_render,
- * test_render_hf, test_render_sweep): a smooth bumpy heightfield cut into
+ * test_render_surface, test_render_sweep): a smooth bumpy heightfield cut into
  * dense hard-filled tiles; a real DEM crop; and the checks two of them run alike over their
  * own rigs: bit-identical frames for 0..N threads, no allocation per frame
  * (rig_check_no_alloc; rig_run_no_alloc for a suite's own views).
@@ -82,14 +82,14 @@ typedef struct rig_target {
     pool *p;
     uint8_t *img;
     int w, h;
-    const struct render_hf *coherent; /* render_opts.coherent (NULL: the volume path) */
+    const struct surface_map *surface; /* render_opts.surface (NULL: the volume path) */
 } rig_target;
 
 /* The preset q with t's surface maps. */
 static inline void rig_target_opts(const rig_target *t, vf_quality q, render_opts *o)
 {
     render_opts_preset(o, q);
-    o->coherent = t->coherent;
+    o->surface = t->surface;
 }
 
 /* Builds a suite's scene from scratch (its arena rewound) on a new pool of

@@ -164,6 +164,11 @@ START_TEST(every_command_help)
             if (f)
                 ck_assert_msg(!strcmp(r.out, first.out), "%s: a different text: %s", how, r.out);
         }
+        /* the path is "surface"; its old spelling "coherent" is accepted but not shown */
+        ck_assert_msg(!strstr(first.out, "coherent"), "vfly %s --help: %s", c->name, first.out);
+        if (!strcmp(c->name, "render") || !strcmp(c->name, "fly"))
+            ck_assert_msg(strstr(first.out, "surface") != NULL, "vfly %s --help: %s", c->name,
+                          first.out);
     }
 }
 END_TEST
@@ -332,6 +337,8 @@ START_TEST(usage_errors_table)
         {"--frames", {"fly", "--frames", "0", NULL}},
         {"--quality", {"fly", "--quality", "bogus", NULL}},
         {"--threads", {"fly", "--threads", "0", NULL}},
+        {"--surface expects on|off", {"fly", "--surface", "maybe", NULL}},
+        {"--coherent expects on|off", {"fly", "--coherent", "maybe", NULL}}, /* old spelling */
         {"--format", {"fly", "--dump", "-", "--format", "gif", NULL}},
         {"unknown frame format", {"fly", "--dump", "/dev/null", NULL}},
         {"PNG", {"fly", "--dump", "-", "--format", "png", NULL}},

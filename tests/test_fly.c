@@ -4,7 +4,7 @@
  * the allocation count constant; a fault-injected pack keeps flying and
  * reports the error; two engines in one process; the example simulator
  * loop runs N ticks; the SDL window under Xvfb shows the terrain; the
- * coherent (surface map) flight stays within 40 dB of the volume path. */
+ * surface path flight stays within 40 dB of the volume path. */
 #define _GNU_SOURCE /* SCHED_IDLE */
 #include <check.h>
 #include <math.h>
@@ -551,9 +551,9 @@ START_TEST(window_under_xvfb_shows_terrain)
 END_TEST
 
 /* One flight of `frames` frames (loaders = 0: deterministic) at 160x90 over
- * m, coherent < 0 = VF_PACK_VOLUME_PATH; the frames go to out (frames * 160 *
+ * m, surface < 0 = VF_PACK_VOLUME_PATH; the frames go to out (frames * 160 *
  * 90 * 3). Returns the allocations counted during the loop. */
-static uint64_t fly_frames(packer_mem *m, int coherent, int threads, int frames, uint8_t *out,
+static uint64_t fly_frames(packer_mem *m, int surface, int threads, int frames, uint8_t *out,
                            size_t *slot_bytes)
 {
     void *mem;
@@ -561,7 +561,7 @@ static uint64_t fly_frames(packer_mem *m, int coherent, int threads, int frames,
     faulty src = {m, 0, 0, 0};
     vf_pack_desc pd = {.read = faulty_read, .user = &src, .loaders = 0, .max_width = 160,
                        .max_height = 90, .max_loads = 4,
-                       .flags = (coherent < 0 ? VF_PACK_VOLUME_PATH : 0u) |
+                       .flags = (surface < 0 ? VF_PACK_VOLUME_PATH : 0u) |
                                 VF_PACK_NO_TILE_SWEEP}; /* the per-ray map path, not the tiles' sweep */
     ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
     vf_terrain_info ti;
@@ -591,7 +591,7 @@ static uint64_t fly_frames(packer_mem *m, int coherent, int threads, int frames,
  * volume path: allocation-free, bit-identical for 1 and 2 threads, the
  * images within 40 dB PSNR of the volume path per frame (worst frame
  * measured 43.6 dB here), and really different from it (the maps are used). */
-START_TEST(coherent_flight_matches_volume_path)
+START_TEST(surface_flight_matches_volume_path)
 {
     pack_info pi;
     packer_mem m = fly_rig_pack(512, 32, 0, &pi);
@@ -615,9 +615,9 @@ START_TEST(coherent_flight_matches_volume_path)
         double psnr = se > 0 ? 10 * log10(255.0 * 255.0 / (se / (double)fb)) : 99;
         worst = psnr < worst ? psnr : worst;
     }
-    ck_assert_msg(worst >= 40, "coherent vs volume path: worst frame %.2f dB", worst);
-    ck_assert_msg(differ > 0, "coherent frames are identical to the volume path's");
-    fprintf(stderr, "coherent vs volume path: worst frame %.2f dB, %zu bytes differ\n", worst,
+    ck_assert_msg(worst >= 40, "surface vs volume path: worst frame %.2f dB", worst);
+    ck_assert_msg(differ > 0, "surface path frames are identical to the volume path's");
+    fprintf(stderr, "surface vs volume path: worst frame %.2f dB, %zu bytes differ\n", worst,
             differ);
     free(on);
     free(on2);
@@ -636,7 +636,7 @@ int main(void)
     tcase_add_test(tc, pin_and_gate_options);
     tcase_add_test(tc, flight_over_pack_larger_than_arena);
     tcase_add_test(tc, flight_over_pack_fifty_times_the_arena);
-    tcase_add_test(tc, coherent_flight_matches_volume_path);
+    tcase_add_test(tc, surface_flight_matches_volume_path);
     tcase_add_test(tc, fault_injected_pack_keeps_flying);
     tcase_add_test(tc, load_waits_at_normal_priority_then_loaders_yield);
     tcase_add_test(tc, first_frame_takes_no_page_faults);

@@ -86,9 +86,9 @@ static vf_path frame(int threads, vf_path p, vf_quality q, uint8_t *out, uint64_
 START_TEST(every_path_renders_the_same_for_any_thread_count)
 {
     make_terrain();
-    static const vf_path paths[4] = {VF_PATH_AUTO, VF_PATH_VOLUME, VF_PATH_COHERENT,
+    static const vf_path paths[4] = {VF_PATH_AUTO, VF_PATH_VOLUME, VF_PATH_SURFACE,
                                      VF_PATH_SWEEP};
-    static const vf_path taken[4] = {VF_PATH_SWEEP, VF_PATH_VOLUME, VF_PATH_COHERENT,
+    static const vf_path taken[4] = {VF_PATH_SWEEP, VF_PATH_VOLUME, VF_PATH_SURFACE,
                                      VF_PATH_SWEEP};
     static uint8_t a[FW * FH * 3], b[FW * FH * 3], vol[FW * FH * 3];
     for (int i = 0; i < 4; i++) {

@@ -19,7 +19,7 @@
 #include "load.h"
 #include "pool.h"
 #include "render.h"
-#include "render_hf.h"
+#include "render_surface.h"
 #include "render_sweep.h"
 #include "scene.h"
 #include "render_rig.h"
@@ -45,7 +45,7 @@ typedef struct rig {
     pool *p;
     uint8_t *img;
     int w, h;
-    render_hf *hf;
+    surface_map *hf;
     render_sweep *sw;
 } rig;
 
@@ -76,7 +76,7 @@ static void rig_done(rig *r)
 static void rig_build(rig *r)
 {
     vf_err e;
-    ck_assert_msg(render_hf_build(&A, &r->s, 127.5f, &r->hf, &e) == VF_OK, "%s", e.msg);
+    ck_assert_msg(surface_map_build(&A, &r->s, 127.5f, &r->hf, &e) == VF_OK, "%s", e.msg);
     size_t need = render_sweep_bytes(&r->s), used = A.used;
     ck_assert_uint_gt(need, 0);
     ck_assert_msg(render_sweep_build(&A, &r->s, r->hf, &r->sw, &e) == VF_OK, "%s", e.msg);
@@ -88,7 +88,7 @@ static void rig_build(rig *r)
 static void opts_sweep(const rig *r, render_opts *o, int sweep)
 {
     render_opts_preset(o, VF_QUALITY_BALANCED);
-    o->coherent = r->hf;
+    o->surface = r->hf;
     o->sweep = sweep ? r->sw : NULL;
 }
 
@@ -654,11 +654,11 @@ END_TEST
 
 /* ---- 7. errors and fallbacks -------------------------------------------- */
 
-/* render_hf + render_sweep_build on r's scene; returns the status, e holds
+/* surface_map + render_sweep_build on r's scene; returns the status, e holds
  * the message. */
 static vf_status try_build(rig *r, render_sweep **sw, vf_err *e)
 {
-    ck_assert_msg(render_hf_build(&A, &r->s, 127.5f, &r->hf, e) == VF_OK, "%s", e->msg);
+    ck_assert_msg(surface_map_build(&A, &r->s, 127.5f, &r->hf, e) == VF_OK, "%s", e->msg);
     size_t used = A.used;
     vf_status st = render_sweep_build(&A, &r->s, r->hf, sw, e);
     if (st != VF_OK) {
@@ -771,8 +771,8 @@ START_TEST(build_refusals)
         rig_init(&other, 8, 8, -1, 1);
         add(&r, &t0, NULL);
         add(&other, &t1, NULL);
-        render_hf *ohf;
-        ck_assert_int_eq(render_hf_build(&A, &other.s, 127.5f, &ohf, &e), VF_OK);
+        surface_map *ohf;
+        ck_assert_int_eq(surface_map_build(&A, &other.s, 127.5f, &ohf, &e), VF_OK);
         render_sweep *sw = (render_sweep *)&e;
         ck_assert_int_eq(render_sweep_build(&A, &r.s, NULL, &sw, &e), VF_ERR_INVALID);
         ck_assert_ptr_null(sw);
@@ -782,8 +782,8 @@ START_TEST(build_refusals)
         ck_assert_ptr_null(sw);
         ck_assert_int_eq(render_sweep_build(&A, NULL, ohf, &sw, &e), VF_ERR_INVALID);
         /* a map built before an instance was added is stale */
-        render_hf *stale;
-        ck_assert_int_eq(render_hf_build(&A, &r.s, 127.5f, &stale, &e), VF_OK);
+        surface_map *stale;
+        ck_assert_int_eq(surface_map_build(&A, &r.s, 127.5f, &stale, &e), VF_OK);
         double b[3] = {64, 0, 0};
         add(&r, &t1, b);
         ck_assert_int_eq(render_sweep_build(&A, &r.s, stale, &sw, &e), VF_ERR_INVALID);
@@ -798,8 +798,8 @@ START_TEST(build_refusals)
         rig r;
         rig_init(&r, 8, 8, -1, 1);
         add(&r, &t0, NULL);
-        render_hf *hf;
-        ck_assert_int_eq(render_hf_build(&A, &r.s, 127.5f, &hf, &e), VF_OK);
+        surface_map *hf;
+        ck_assert_int_eq(surface_map_build(&A, &r.s, 127.5f, &hf, &e), VF_OK);
         static unsigned char small[4096];
         arena tiny;
         arena_init(&tiny, small, sizeof small, "tiny");
@@ -836,8 +836,8 @@ START_TEST(fallbacks_to_ray_path)
     memcpy(swp, r.img, n);
     ck_assert_msg(memcmp(ray, swp, n) != 0, "the sweep frame equals the ray path's");
     double ps = render_psnr(ray, swp, W, H, (size_t)W * 3);
-    printf("bumpy tiles: sweep %.2f dB vs the coherent ray path\n", ps);
-    ck_assert_msg(ps >= 35.0, "sweep vs coherent ray path: %.2f dB", ps); /* measured 38.5 */
+    printf("bumpy tiles: sweep %.2f dB vs the surface path\n", ps);
+    ck_assert_msg(ps >= 35.0, "sweep vs the surface path: %.2f dB", ps); /* measured 38.5 */
     /* from outside the footprint: the block's side faces (ambient shade of
      * the solid) and the sky under its base, as the ray path draws them.
      * Measured 29.5 dB (21.4 before the sweep drew side faces, 27.0 with one
@@ -940,10 +940,11 @@ START_TEST(render_command_paths)
         {"balanced", "auto", "path: sweep"},  /* balanced on terrain, */
         {"high", "auto", "path: volume"},     /* the volume path above them */
         {"balanced", "sweep", "path: sweep"},
-        {"balanced", "coherent", "path: coherent"},
+        {"balanced", "surface", "path: surface"},
+        {"balanced", "coherent", "path: surface"}, /* the old spelling, still accepted */
         {"fast", "volume", "path: volume"},
     };
-    for (int i = 0; i < 6; i++) {
+    for (int i = 0; i < 7; i++) {
         char *argv[] = {"render", "assets/jacksboro_elev_403x344_s16le.raw", "--color",
                         "assets/jacksboro_color_403x344_rgb_planar.raw", "--size", "64x36",
                         "--quality", (char *)cases[i].quality, "--path", (char *)cases[i].path,

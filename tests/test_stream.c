@@ -645,7 +645,7 @@ START_TEST(without_the_apron_a_tile_differs)
 END_TEST
 
 /* The loaders build each tile's surface map into its slot (hf_threshold):
- * the frame's maps equal a fresh render_hf_build over the frame's scene,
+ * the frame's maps equal a fresh surface_map_build over the frame's scene,
  * bit for bit; without a threshold there are no maps; a bad one is refused. */
 START_TEST(slot_surface_maps_equal_a_fresh_build)
 {
@@ -663,13 +663,13 @@ START_TEST(slot_surface_maps_equal_a_fresh_build)
     stream_drain(s);
     ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
     ck_assert_int_gt(sc.count, 4);
-    render_hf *hf, *ref;
+    surface_map *hf, *ref;
     ck_assert_int_eq(stream_frame_hf(s, &a, &sc, &hf, &e), VF_OK);
     ck_assert_ptr_nonnull(hf);
-    ck_assert_int_eq(render_hf_build(&a, &sc, 127.5f, &ref, &e), VF_OK);
+    ck_assert_int_eq(surface_map_build(&a, &sc, 127.5f, &ref, &e), VF_OK);
     for (int k = 0; k < sc.count; k++) {
-        const render_hf_inst *h = render_hf_find(hf, &sc.inst[k], 127.5f);
-        const render_hf_inst *r = render_hf_find(ref, &sc.inst[k], 127.5f);
+        const surface_map_inst *h = surface_map_find(hf, &sc.inst[k], 127.5f);
+        const surface_map_inst *r = surface_map_find(ref, &sc.inst[k], 127.5f);
         ck_assert_ptr_nonnull(h);
         ck_assert_ptr_nonnull(r);
         ck_assert_int_eq(h->nx, r->nx);
@@ -682,9 +682,9 @@ START_TEST(slot_surface_maps_equal_a_fresh_build)
         ck_assert_float_ge(h->zs[0], -1.0f);
         ck_assert_float_le(h->zs[0], (float)sc.inst[k].vol->nz);
     }
-    ck_assert_ptr_null(render_hf_find(hf, &sc.inst[0], 100.0f));
+    ck_assert_ptr_null(surface_map_find(hf, &sc.inst[0], 100.0f));
     /* the slot has room for the voxels and a full tile's map */
-    size_t map = render_hf_inst_bytes((int)pi.tile, (int)pi.tile);
+    size_t map = surface_map_inst_bytes((int)pi.tile, (int)pi.tile);
     ck_assert_uint_gt(map, 0);
     ck_assert_uint_ge(stream_slot_bytes(&pi, 0), (size_t)pi.max_volume_bytes + map);
     stream_end_frame(s);

@@ -24,7 +24,7 @@
 #include "camera.h"
 #include "pool.h"
 #include "render.h"
-#include "render_hf.h"
+#include "render_surface.h"
 #include "render_rig.h"
 #include "render_sweep.h"
 #include "scene.h"
@@ -43,7 +43,7 @@ static void setup(void) { rig_arena(&A, MEM_BYTES); }
 typedef struct spacing_rig {
     scene s;
     render_ctx *rc;
-    render_hf *hf;
+    surface_map *hf;
     render_sweep *sw;
     volume v[4];
 } spacing_rig;
@@ -61,7 +61,7 @@ static void rig_make(spacing_rig *r)
     }
     render_desc rd = {.max_w = W, .max_h = H, .max_instances = 4, .workers = 4, .sweep = 1};
     ck_assert_msg(render_ctx_create(&A, &rd, &r->rc, &e) == VF_OK, "%s", e.msg);
-    ck_assert_msg(render_hf_build(&A, &r->s, 127.5f, &r->hf, &e) == VF_OK, "%s", e.msg);
+    ck_assert_msg(surface_map_build(&A, &r->s, 127.5f, &r->hf, &e) == VF_OK, "%s", e.msg);
     ck_assert_msg(render_sweep_build_pool(&A, &r->s, r->hf, NULL, &r->sw, &e) == VF_OK, "%s",
                   e.msg);
 }
@@ -83,7 +83,7 @@ static render_stats render_rc(spacing_rig *r, pool *p, const camera *c, float sp
 {
     render_opts o;
     render_opts_preset(&o, VF_QUALITY_BALANCED);
-    o.coherent = r->hf;
+    o.surface = r->hf;
     o.sweep = r->sw;
     o.sweep_spacing = spacing;
     o.sweep_tol = tol;
@@ -289,7 +289,7 @@ START_TEST(spacing_bad_values)
     view_cam(0, &c);
     render_opts base;
     render_opts_preset(&base, VF_QUALITY_BALANCED);
-    base.coherent = r.hf;
+    base.surface = r.hf;
     base.sweep = r.sw;
     static const float bad[] = {0.5f, -1.0f, 4.5f, 100.0f, NAN, INFINITY};
     for (int i = 0; i < 6; i++) {

@@ -569,9 +569,9 @@ static int quality_rows(qrow *rows, int max)
     for (int i = 1; i <= 2; i++) { /* the terrain fast paths (set up per scene) */
         rows[n].d = base;
         rows[n].scale_pct = 100;
-        rows[n].d.path = i == 1 ? VF_PATH_COHERENT : VF_PATH_SWEEP;
+        rows[n].d.path = i == 1 ? VF_PATH_SURFACE : VF_PATH_SWEEP;
         snprintf(rows[n++].name, sizeof rows[0].name, "balanced, %s path",
-                 i == 1 ? "coherent" : "sweep");
+                 i == 1 ? "surface" : "sweep");
     }
     static const float spacing[] = {1.0f, 2.0f, 3.0f};
     for (int i = 0; i < 3; i++) { /* the sweep's line spacing */

@@ -56,7 +56,7 @@ int cmd_fly(int argc, char **argv);
     "from the --dump name)] [--stats FILE.csv] [--png FILE] [--arena-mb MB (default: 512)] "       \
     "[--threads N (default: every CPU)] [--loaders N (default: one per CPU, up to 4)] "            \
     "[--quality fast|balanced|high|reference (default: balanced)] [--tile N (default: 64)] "       \
-    "[--fov DEG (default: 60)] [--coherent on|off] [--resident auto|off (default: auto)] "         \
+    "[--fov DEG (default: 60)] [--surface on|off] [--resident auto|off (default: auto)] "          \
     "[--tile-sweep on|off (default: on)] [--loader-priority background|normal (default: "          \
     "background)] [--loader-gate on|off (default: on)] [--pin on|off (default: off)] "             \
     "[--media FILE.slc@X,Y,Z[,SCALE] or FILE.vmp@X,Y,Z[,SCALE][:RATE[:loop|once]] (repeatable; "  \
@@ -99,7 +99,7 @@ typedef struct opts {
     const char *input, *color, *path, *dump, *stats, *png;
     int w, h, frames, window, vsync, loaders, threads, arena_mb, tile, loader_prio, pin, gate;
     int dump_kind; /* plat_dump_kind: from --format, else from the --dump name */
-    int coherent; /* --coherent: 0 default, 1 on, -1 off (VF_PACK_VOLUME_PATH) */
+    int surface; /* --surface: 0 default, 1 on, -1 off (VF_PACK_VOLUME_PATH) */
     int resident; /* --resident: 0 auto, -1 off (VF_PACK_NO_RESIDENT) */
     int tile_sweep; /* --tile-sweep: 0 default (on), -1 off (VF_PACK_NO_TILE_SWEEP) */
     double fps, budget_ms, fov;
@@ -178,9 +178,9 @@ static int parse(int argc, char **argv, opts *o)
         } else if (!strcmp(a, "--loader-priority")) {
             if (two_way(v, "background", 0, "normal", 1, &o->loader_prio))
                 return cli_usage_error(USAGE, "fly: --loader-priority expects background|normal");
-        } else if (!strcmp(a, "--coherent")) {
-            if (two_way(v, "on", 1, "off", -1, &o->coherent))
-                return cli_usage_error(USAGE, "fly: --coherent expects on|off, got '%s'", v);
+        } else if (!strcmp(a, "--surface") || !strcmp(a, "--coherent")) { /* old spelling */
+            if (two_way(v, "on", 1, "off", -1, &o->surface))
+                return cli_usage_error(USAGE, "fly: %s expects on|off, got '%s'", a, v);
         } else if (!strcmp(a, "--resident")) {
             if (two_way(v, "auto", 0, "off", -1, &o->resident))
                 return cli_usage_error(USAGE, "fly: --resident expects auto|off, got '%s'", v);
@@ -290,7 +290,7 @@ int cmd_fly(int argc, char **argv)
     vf_pack_desc pd = {.loaders = o.loaders, .max_width = o.w, .max_height = o.h,
                        .flags = (o.loader_prio ? VF_PACK_LOADERS_NORMAL : 0u) |
                                 (o.gate < 0 ? VF_PACK_NO_LOADER_GATE : 0u) |
-                                (o.coherent < 0 ? VF_PACK_VOLUME_PATH : 0u) |
+                                (o.surface < 0 ? VF_PACK_VOLUME_PATH : 0u) |
                                 (o.resident < 0 ? VF_PACK_NO_RESIDENT : 0u) |
                                 (o.tile_sweep < 0 ? VF_PACK_NO_TILE_SWEEP : 0u)};
     if (is_pack(input)) {

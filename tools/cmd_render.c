@@ -30,7 +30,7 @@ int cmd_render(int argc, char **argv);
     "(default: balanced)] [--ssaa N] [--step VOXELS] [--interp nearest|trilinear] [--refine N] "   \
     "(defaults: the preset's) [--sun AZ,EL] [--fog PER_M] (default: the scene's) "                 \
     "[--threads N (default: every CPU)] [--splat SIGMA (default: 1)] [--zscale M (default: the "   \
-    "post spacing)] [--repeat N (default: 1)] [--path auto|volume|coherent|sweep (default: "       \
+    "post spacing)] [--repeat N (default: 1)] [--path auto|volume|surface|sweep (default: "        \
     "auto)] [--sweep-spacing PX] [--sweep-tol N] [--sweep-recast N] (defaults: the preset's) "     \
     "--out FILE.png|FILE.ppm|- [--format png|ppm (default: from the --out name)]"
 
@@ -127,8 +127,9 @@ int cmd_render(int argc, char **argv)
             quality = v;
         else if (!strcmp(a, "--interp"))
             interp = v;
-        else if (!strcmp(a, "--coherent")) { /* = --path coherent */
-            path = "coherent";
+        else if (!strcmp(a, "--surface") || !strcmp(a, "--coherent")) {
+            /* = --path surface; --coherent is its old spelling, still accepted */
+            path = "surface";
             two = 0;
         } else if (!strcmp(a, "--sweep")) { /* = --path sweep */
             path = "sweep";
@@ -276,17 +277,17 @@ int cmd_render(int argc, char **argv)
      * where they part most (23-29 dB there): docs/rendering.md. The rule
      * is the engine's (vf_engine_view). */
     if (!path)
-        return cli_usage_error(USAGE, "--path: expected auto, volume, coherent or sweep");
+        return cli_usage_error(USAGE, "--path: expected auto, volume, surface or sweep");
     if (!strcmp(path, "auto"))
         rd.path = VF_PATH_AUTO;
-    else if (!strcmp(path, "coherent"))
-        rd.path = VF_PATH_COHERENT;
+    else if (!strcmp(path, "surface") || !strcmp(path, "coherent")) /* coherent: old spelling */
+        rd.path = VF_PATH_SURFACE;
     else if (!strcmp(path, "sweep"))
         rd.path = VF_PATH_SWEEP;
     else if (!strcmp(path, "volume"))
         rd.path = VF_PATH_VOLUME;
     else
-        return cli_usage_error(USAGE, "--path: expected auto, volume, coherent or sweep, got '%s'",
+        return cli_usage_error(USAGE, "--path: expected auto, volume, surface or sweep, got '%s'",
                                path);
     if (interp) {
         if (!strcmp(interp, "nearest"))
@@ -384,7 +385,7 @@ replan:
         goto done;
     }
     if (vi.note[0])
-        fprintf(stderr, "vfly: render: %s; using the coherent ray path\n", vi.note);
+        fprintf(stderr, "vfly: render: %s; using the surface path\n", vi.note);
     vf_framebuffer fb = {img, w, h, (size_t)w * 3};
     vf_render_stats st;
     for (int r = 0; r < repeat; r++) {
@@ -411,9 +412,9 @@ replan:
     fprintf(rep, "rays: %llu\n", (unsigned long long)st.rays);
     fprintf(rep, "sky_rays: %llu\n", (unsigned long long)st.misses);
     fprintf(rep, "steps_per_ray: %.2f\n", (double)st.steps / (double)st.rays);
-    fprintf(rep, "path: %s\n", st.path == VF_PATH_SWEEP      ? "sweep"
-                               : st.path == VF_PATH_COHERENT ? "coherent"
-                                                             : "volume");
+    fprintf(rep, "path: %s\n", st.path == VF_PATH_SWEEP     ? "sweep"
+                               : st.path == VF_PATH_SURFACE ? "surface"
+                                                            : "volume");
     if (vi.path != VF_PATH_VOLUME)
         fprintf(rep, "map_ms: %.3f\n", vi.map_ms);
     fprintf(rep, "eye: %.3f,%.3f,%.3f\n", st.eye[0], st.eye[1], st.eye[2]);

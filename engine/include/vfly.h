@@ -119,7 +119,7 @@ typedef struct vf_pack_desc {
  * priority once vf_engine_load_pack has returned. */
 typedef enum vf_pack_flag {
     /* Every tile through the volume path: no terrain surface maps (the
-     * render_hf fast path, built by the loaders into the ring slots), so
+     * surface path's maps, built by the loaders into the ring slots), so
      * no resident mode and no tile sweep either. */
     VF_PACK_VOLUME_PATH = 1u << 0,
     /* Never resident mode (docs/streaming.md): by default a pack whose
@@ -409,7 +409,7 @@ vf_status vf_engine_scene_file(vf_engine *e, const char *path, const char *text,
 typedef enum vf_path {
     VF_PATH_AUTO = 0,
     VF_PATH_VOLUME,   /* ray casting the volumes */
-    VF_PATH_COHERENT, /* rays against the terrain surface maps (render_hf) */
+    VF_PATH_SURFACE, /* rays against the terrain surface maps (surface_map) */
     VF_PATH_SWEEP     /* the terrain line sweep (docs/rendering.md) */
 } vf_path;
 
@@ -461,9 +461,9 @@ typedef struct vf_view vf_view;
 typedef struct vf_view_info {
     vf_path path;    /* the path prepared: AUTO and SWEEP resolved (VOLUME when the
                         scene is not terrain tiles only, or the sweep's buffer does
-                        not fit; COHERENT when an asked sweep is unsupported) */
+                        not fit; SURFACE when an asked sweep is unsupported) */
     double map_ms;   /* building the surface maps and sweep grid */
-    char note[160];  /* why an asked sweep fell back to the coherent path ("" else) */
+    char note[160];  /* why an asked sweep fell back to the surface path ("" else) */
 } vf_view_info;
 
 /* Prepares frames of d->scene up to d->width x d->height: applies d's sun

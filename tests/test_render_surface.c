@@ -1,4 +1,4 @@
-/* Suite: render_hf — the terrain heightfield fast path (render_opts.coherent):
+/* Suite: render_surface — the surface path over the surface maps (render_opts.surface):
  * exact surface heights, flat and tilted plane hit distances through
  * render_pick, no holes at grazing angles and tile borders, bit-identical
  * frames for 0..3 threads, no allocation per frame, refresh and threshold
@@ -14,7 +14,7 @@
 #include "load.h"
 #include "pool.h"
 #include "render.h"
-#include "render_hf.h"
+#include "render_surface.h"
 #include "scene.h"
 #include "render_rig.h"
 #include "testutil.h"
@@ -32,7 +32,7 @@ typedef struct rig {
     pool *p;
     uint8_t *img;
     int w, h;
-    render_hf *hf;
+    surface_map *hf;
 } rig;
 
 static void rig_init(rig *r, int w, int h, int threads)
@@ -53,14 +53,14 @@ static void rig_init(rig *r, int w, int h, int threads)
 static void rig_map(rig *r)
 {
     vf_err e;
-    ck_assert_msg(render_hf_build(&A, &r->s, 127.5f, &r->hf, &e) == VF_OK, "%s", e.msg);
+    ck_assert_msg(surface_map_build(&A, &r->s, 127.5f, &r->hf, &e) == VF_OK, "%s", e.msg);
 }
 
-static void rig_render(rig *r, const camera *c, vf_quality q, int coherent)
+static void rig_render(rig *r, const camera *c, vf_quality q, int surface)
 {
     render_opts o;
     render_opts_preset(&o, q);
-    o.coherent = coherent ? r->hf : NULL;
+    o.surface = surface ? r->hf : NULL;
     vf_err e;
     ck_assert_msg(render_frame(r->rc, r->p, &r->s, c, &o, r->img, r->w, r->h, (size_t)r->w * 3,
                                NULL, &e) == VF_OK,
@@ -103,10 +103,10 @@ START_TEST(surface_heights)
     volume_build_accel(&v);
     add(&r, &v, NULL);
     rig_map(&r);
-    const render_hf_inst *h = render_hf_find(r.hf, &r.s.inst[0], 127.5f);
+    const surface_map_inst *h = surface_map_find(r.hf, &r.s.inst[0], 127.5f);
     ck_assert_ptr_nonnull(h);
-    ck_assert_ptr_null(render_hf_find(r.hf, &r.s.inst[0], 100.0f));
-    ck_assert_ptr_null(render_hf_find(NULL, &r.s.inst[0], 127.5f));
+    ck_assert_ptr_null(surface_map_find(r.hf, &r.s.inst[0], 100.0f));
+    ck_assert_ptr_null(surface_map_find(NULL, &r.s.inst[0], 127.5f));
     /* 255 at centre 4.5, 0 at 5.5: 4.5 + 127.5 / 255 = 5.0 */
     ck_assert_float_eq_tol(h->zs[0], 5.0f, 1e-6f);
     /* 200 at 5.5, 0 at 6.5: 5.5 + 72.5 / 200 */
@@ -124,10 +124,10 @@ START_TEST(surface_heights)
     volume_build_accel(&v);
     vf_err e;
     ck_assert_int_eq(scene_refresh(&r.s, 0, &e), VF_OK);
-    ck_assert_int_eq(render_hf_refresh(r.hf, 0, &e), VF_OK);
+    ck_assert_int_eq(surface_map_refresh(r.hf, 0, &e), VF_OK);
     ck_assert_float_eq_tol(h->zs[3 * 8 + 2], 3.0f, 1e-6f);
     ck_assert_float_eq_tol(h->mx[h->levels - 1][0], 3.0f, 1e-6f);
-    ck_assert_int_ne(render_hf_refresh(r.hf, 5, &e), VF_OK);
+    ck_assert_int_ne(surface_map_refresh(r.hf, 5, &e), VF_OK);
 }
 END_TEST
 
@@ -272,7 +272,7 @@ END_TEST
 static rig_target target(rig *r)
 {
     return (rig_target){.s = &r->s, .rc = r->rc, .p = r->p, .img = r->img, .w = r->w, .h = r->h,
-                        .coherent = r->hf};
+                        .surface = r->hf};
 }
 
 /* The determinism scene: 4 x 4 bumpy tiles, mapped, with fog at 120 x 80. */
@@ -353,11 +353,11 @@ START_TEST(volcano_psnr)
     rig_render(&r, &c, VF_QUALITY_BALANCED, 0);
     memcpy(vol, r.img, n);
     rig_render(&r, &c, VF_QUALITY_BALANCED, 1);
-    ck_assert_msg(memcmp(vol, r.img, n) != 0, "coherent frame equals the volume path's");
+    ck_assert_msg(memcmp(vol, r.img, n) != 0, "surface path frame equals the volume path's");
     for (int q = 0; q < VF_QUALITY_REFERENCE; q++) {
         rig_render(&r, &c, (vf_quality)q, 1);
         double ps = render_psnr(ref, r.img, W, H, (size_t)W * 3);
-        printf("volcano coherent %s: %.2f dB vs reference\n", render_quality_name((vf_quality)q),
+        printf("volcano surface path %s: %.2f dB vs reference\n", render_quality_name((vf_quality)q),
                ps);
         ck_assert_msg(ps >= 35.0, "%s: %.2f dB", render_quality_name((vf_quality)q), ps);
     }
@@ -367,7 +367,7 @@ END_TEST
 
 int main(void)
 {
-    Suite *s = suite_create("render_hf");
+    Suite *s = suite_create("render_surface");
     TCase *tc = tcase_create("core");
     tcase_set_timeout(tc, 120);
     tcase_add_checked_fixture(tc, setup, NULL);

@@ -1,6 +1,6 @@
-/* render_hf — ray vs the bilinear terrain surface over a max-mip (Tevs et
+/* render_surface — ray vs the bilinear terrain surface over a max-mip (Tevs et
  * al., "Maximum mipmaps for fast, accurate, and scalable dynamic height
- * field rendering", 2008), for render_opts.coherent.
+ * field rendering", 2008), for render_opts.surface.
  *
  * The map (z_s per column, the max-mip of the bilinear patches) is built
  * by terrain_map.c.
@@ -13,7 +13,7 @@
  * (o is the eye in voxel units, computed in double by the front end).
  *
  * Memory: none; casting reads the maps only (any number of threads). */
-#include "render_hf.h"
+#include "render_surface.h"
 
 #include "maxpyr.h"
 #include "render_local.h"
@@ -41,7 +41,7 @@ static inline float first_root(float A, float B, float C, float S)
     return r >= 0.0f && r <= S ? r : -1.0f;
 }
 
-int render_hf_cast(const render_hf_inst *h, const float o[3], const float d[3], float t0,
+int render_surface_cast(const surface_map_inst *h, const float o[3], const float d[3], float t0,
                    float t1, int l0, float *t_hit, uint64_t *steps)
 {
     const int top = h->levels - 1;

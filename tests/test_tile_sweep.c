@@ -1,4 +1,4 @@
-/* Suite: sweep_tiles — the line sweep through per-tile grids
+/* Suite: tile_sweep — the line sweep through per-tile grids
  * (render_sweep_build_tile + render_sweep_set, the streamed path's
  * renderer): on a cropped real DEM cut into 4x4 tiles, the set's frame
  * against the `reference` volume path and against the one scene-wide grid;
@@ -17,7 +17,7 @@
 #include "load.h"
 #include "pool.h"
 #include "render.h"
-#include "render_hf.h"
+#include "render_surface.h"
 #include "render_rig.h"
 #include "render_sweep.h"
 #include "scene.h"
@@ -37,7 +37,7 @@ static void setup(void) { rig_arena(&A, MEM_BYTES); }
 
 typedef struct fix {
     scene s0, s1;                  /* level-0 tiles (16), level-1 tiles (4) */
-    render_hf *hf0, *hf1;
+    surface_map *hf0, *hf1;
     render_sweep *whole;           /* the scene-wide grid of s0 */
     render_sweep *g0[T0 * T0], *g1[4]; /* per-tile grids */
     int32_t cell[T0 * T0];
@@ -50,7 +50,7 @@ typedef struct fix {
 } fix;
 
 /* Level lod of the crop as vtm tiles (dense, no splat, a common dz). */
-static void voxelize(const raster *crop, int lod, int tiles, scene *s, render_hf **hf, pool *p)
+static void voxelize(const raster *crop, int lod, int tiles, scene *s, surface_map **hf, pool *p)
 {
     vf_err e;
     vtm_params vp;
@@ -67,7 +67,7 @@ static void voxelize(const raster *crop, int lod, int tiles, scene *s, render_hf
         scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &res.vols[i], .surface_accel = 1};
         ck_assert_msg(scene_add(s, &d, &e) == VF_OK, "%s", e.msg);
     }
-    ck_assert_msg(render_hf_build(&A, s, 127.5f, hf, &e) == VF_OK, "%s", e.msg);
+    ck_assert_msg(surface_map_build(&A, s, 127.5f, hf, &e) == VF_OK, "%s", e.msg);
 }
 
 /* The tile index (tx, ty) of instance k of s, tiles tw x th metres. */
@@ -185,7 +185,7 @@ static render_stats frame(fix *f, pool *p, const camera *c, int kind)
     if (kind < 2) {
         o.sweep_spacing = 1.0f; /* geometry, not the preset's line spacing */
         o.sweep_tol = 0;
-        o.coherent = f->hf0;
+        o.surface = f->hf0;
     }
     if (kind == 0)
         o.sweep_set = &f->set;
@@ -376,7 +376,7 @@ START_TEST(no_allocation_per_frame)
     frame(&f, f.p[2], &c, 0);
     render_opts o;
     render_opts_preset(&o, VF_QUALITY_BALANCED);
-    o.coherent = f.hf0;
+    o.surface = f.hf0;
     o.sweep_set = &f.set;
     rig_target t = {.s = &f.s0, .rc = f.rc, .p = NULL, .img = f.img, .w = W, .h = H};
     pool_cycle cy = {&f, c};
@@ -415,8 +415,8 @@ START_TEST(sparse_copy_builds_the_same_grid)
         ck_assert_int_eq(scene_init(&ss, &A, 1, &e), VF_OK);
         scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &sv, .surface_accel = 1};
         ck_assert_msg(scene_add(&ss, &d, &e) == VF_OK, "%s", e.msg);
-        render_hf *shf;
-        ck_assert_int_eq(render_hf_build(&A, &ss, 127.5f, &shf, &e), VF_OK);
+        surface_map *shf;
+        ck_assert_int_eq(surface_map_build(&A, &ss, 127.5f, &shf, &e), VF_OK);
         render_sweep *sg;
         ck_assert_msg(render_sweep_build_tile(&A, &ss.inst[0], &shf->inst[0], f.s0.sun_dir, &sg,
                                               &e) == VF_OK,
@@ -443,7 +443,7 @@ START_TEST(stepped_build_equals_the_whole)
     fix_make(&f);
     vf_err e;
     const scene_inst *si = &f.s1.inst[1];
-    const render_hf_inst *hi = &f.hf1->inst[1];
+    const surface_map_inst *hi = &f.hf1->inst[1];
     const render_sweep *ref = f.g1[1];
     static const int steps[] = {1, 3, 7, 1000};
     for (size_t n = 0; n < sizeof steps / sizeof steps[0]; n++) {
@@ -513,7 +513,7 @@ END_TEST
 int main(void)
 {
     setvbuf(stdout, NULL, _IONBF, 0); /* a failing check's child exits without a flush */
-    Suite *s = suite_create("sweep_tiles");
+    Suite *s = suite_create("tile_sweep");
     TCase *tc = tcase_create("core");
     tcase_set_timeout(tc, 240);
     tcase_add_checked_fixture(tc, setup, NULL);
