@@ -195,11 +195,19 @@ static inline int render_pyramid_alloc(arena *a, int w, int h, int maxl, int *ws
 #define AMBIENT 0.35f
 #define DIFFUSE 0.75f
 
-/* Sky colour (linear 0..1) seen along unit direction d. */
+/* Sky colour (linear 0..1) seen along unit direction d: the horizon
+ * colour at and below the horizon (what a ray sees past the terrain's far
+ * edge), rising towards the zenith colour by k = z^2 / (z + E)^1.5
+ * (normalised to 1 at the zenith): ~sqrt(z) well above the horizon, but
+ * with zero slope at z = 0, so the sky joins the haze below it without a
+ * line (SKY_HORIZON_E: the height of that band). */
+#define SKY_HORIZON_E 0.02f
 static inline void render_sky(const float d[3], float c[3])
 {
     float z = d[2] > 0.0f ? d[2] : 0.0f;
-    float k = sqrtf(z);
+    float q = z + SKY_HORIZON_E;
+    /* (1 + E)^1.5 / (z + E)^1.5 = n / (q sqrt q), n = (1 + E)^1.5 */
+    float k = z * z * (1.0301495f / (q * sqrtf(q)));
     c[0] = SKY_HORIZON_R + (SKY_ZENITH_R - SKY_HORIZON_R) * k;
     c[1] = SKY_HORIZON_G + (SKY_ZENITH_G - SKY_HORIZON_G) * k;
     c[2] = SKY_HORIZON_B + (SKY_ZENITH_B - SKY_HORIZON_B) * k;

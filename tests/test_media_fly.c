@@ -492,6 +492,81 @@ START_TEST(fly_media_option)
 }
 END_TEST
 
+/* The sky across the horizon without fog: looking level out over the
+ * terrain's far edge (the ground beyond the bottom of the frame, so every
+ * row below the horizon sees past the edge), a sky column must change
+ * smoothly from the haze below the horizon to the sky above it: from row
+ * to row its colour changes by at most 2 levels, and that change itself
+ * by at most 1 level between neighbouring rows (a hard line at the
+ * horizon, the flat haze meeting a steep sky gradient, is a jump of 3 or
+ * more). On the swept frame and the volume path's reference. A frame
+ * 8 x 720 (60 degrees tall): the rows of a 1280 x 720 view. */
+#define SKY_W 8
+#define SKY_H 720
+static void sky_check(const char *name, const uint8_t *rgb)
+{
+    int worst_d = 0, worst_dd = 0, at = 0;
+    for (int c = 0; c < 3; c++)
+        for (int x = 0; x < SKY_W; x++) {
+            int prev = 0;
+            for (int y = SKY_H / 2 - 60; y < SKY_H / 2 + 60; y++) {
+                int a = rgb[((size_t)y * SKY_W + x) * 3 + c];
+                int b = rgb[((size_t)(y + 1) * SKY_W + x) * 3 + c];
+                int d = b - a;
+                if (abs(d) > worst_d)
+                    worst_d = abs(d), at = y;
+                if (y > SKY_H / 2 - 60 && abs(d - prev) > worst_dd)
+                    worst_dd = abs(d - prev), at = y;
+                prev = d;
+            }
+        }
+    fprintf(stderr, "media_fly: sky across the horizon (%s): largest row step %d, largest "
+                    "change of step %d (row %d)\n",
+            name, worst_d, worst_dd, at);
+    ck_assert_msg(worst_d <= 2 && worst_dd <= 1, "%s: a line at the horizon (row %d: step %d, "
+                  "change of step %d)", name, at, worst_d, worst_dd);
+}
+
+START_TEST(sky_continuous_across_the_horizon)
+{
+    pack_info pi;
+    packer_mem pm = fly_rig_pack(256, 64, 0, &pi);
+    void *mem;
+    vf_engine *e = fly_rig_engine(&mem, 64u << 20, 1, VF_QUALITY_BALANCED);
+    vf_pack_desc pd = {.read = mem_read, .user = &pm, .max_width = SKY_W, .max_height = SKY_H};
+    ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
+    /* 600 m from the east edge, 1.5 km up (ground 200-400 m): the edge is
+     * 60 degrees below the horizon, out of the frame */
+    const double eye[3] = {1960, 1280, 1500}, fwd[3] = {1, 0, 0}, up[3] = {0, 0, 1};
+    static uint8_t img[SKY_W * SKY_H * 3], ref[SKY_W * SKY_H * 3];
+    ck_assert_int_eq(vf_engine_set_camera(e, eye, fwd, up, 60, NULL), VF_OK);
+    vf_framebuffer fb = {img, SKY_W, SKY_H, (size_t)SKY_W * 3};
+    vf_frame_stats st;
+    ck_assert_msg(vf_engine_frame(e, &fb, 1000, &st) == VF_OK, "%s", vf_engine_error(e));
+    ck_assert_int_eq(st.swept, 1);
+    sky_check("swept", img);
+    camera cam;
+    const scene *ts = frame_resident_scene(e, &cam);
+    ck_assert_ptr_nonnull(ts);
+    static unsigned char amem[4u << 20];
+    arena a;
+    arena_init(&a, amem, sizeof amem, "ref");
+    render_desc rd = {.max_w = SKY_W, .max_h = SKY_H, .max_instances = ts->count, .workers = 1};
+    render_ctx *rc;
+    vf_err er;
+    ck_assert_int_eq(render_ctx_create(&a, &rd, &rc, &er), VF_OK);
+    render_opts o;
+    render_opts_preset(&o, VF_QUALITY_REFERENCE);
+    ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, ref, SKY_W, SKY_H, (size_t)SKY_W * 3,
+                                  NULL, &er),
+                     VF_OK);
+    sky_check("reference", ref);
+    vf_engine_destroy(e);
+    free(mem);
+    free(pm.buf);
+}
+END_TEST
+
 static Suite *suite(void)
 {
     Suite *s = suite_create("media_fly");
@@ -506,6 +581,7 @@ static Suite *suite(void)
     tcase_add_test(t, budget_degrades_media_first);
     tcase_add_test(t, media_api_refuses_bad_input);
     tcase_add_test(t, fly_media_option);
+    tcase_add_test(t, sky_continuous_across_the_horizon);
     suite_add_tcase(s, t);
     return s;
 }
