@@ -732,7 +732,11 @@ float render_composite_media(const rframe *f, const int *list, int n, const floa
             if (dn <= 0.0f)
                 continue;
             float seg = (t + dt > tb ? tb - t + 0.5f * dt : dt);
-            float alpha = 1.0f - expf(-ri->sigma * (dn / 255.0f) * seg);
+            /* 1 - e^-x: its series to x^4 below 1/4 (error < 1e-5 of x), no expf */
+            float x = ri->sigma * (dn / 255.0f) * seg;
+            float alpha = x < 0.25f ? x * (1.0f - 0.5f * x * (1.0f - (1.0f / 3.0f) * x *
+                                                                     (1.0f - 0.25f * x)))
+                                    : 1.0f - expf(-x);
             for (int i = 0; i < 3; i++)
                 acc[i] += T * alpha * ri->albedo[i] * light;
             T *= 1.0f - alpha;

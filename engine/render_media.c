@@ -28,6 +28,7 @@ struct render_media {
     const rframe *f;
     rframe mf; /* f with vis = mi: what render_composite_media reads */
     int nt, res, gw, gx0, gx1, gy0, x0, x1, y0;
+    int lvl, phase; /* pass 1's level and phase (media_grid_row) */
 };
 
 /* Grid positions for n pixels at spacing R (0, R, 2R, ..., n - 1). */
@@ -264,17 +265,139 @@ static inline int grid_pos(int k, int R, int n)
     return p < n - 1 ? p : n - 1;
 }
 
-/* Pass 1 (res > 1): one row of grid samples (each a media_ray). */
+/* Pass 1 (res > 1) runs coarse to fine: a grid sample's level is the
+ * largest l <= MEDIA_LEVELS with its index a multiple of 2^l (the last
+ * index of an axis, at the frame's edge, is of the top level), the lower
+ * of its two axes'. The top level's samples are rays; a sample of level l
+ * lies midway between two (or, level l on both axes, four) samples of
+ * higher levels, and takes their blend where coarse_ok says they agree,
+ * else its own ray. In smooth media (most of a cloud) most rays are saved;
+ * where the terrain cuts the media, at a medium's edges and where its
+ * light varies faster, every grid sample is a ray. */
+#define MEDIA_LEVELS 2
+static inline int axis_level(int g, int n)
+{
+    if (g == n - 1)
+        return MEDIA_LEVELS;
+    int l = 0;
+    while (l < MEDIA_LEVELS && (g & (1 << l)) == 0)
+        l++;
+    return l;
+}
+
+/* Whether a grid sample may be blended from its n coarse neighbours: all
+ * inside a media box; the terrain cuts none of their media, or their
+ * depths agree within MEDIA_DEPTH_TOL; transmittance and light each agree
+ * within MEDIA_COARSE_TOL. */
+#define MEDIA_DEPTH_TOL 0.04f
+#define MEDIA_COARSE_TOL 0.04f
+static int coarse_ok(const media_sample *const *s, int n)
+{
+    float tlo = INFINITY, thi = 0.0f, ohi = 0.0f;
+    float lo[4] = {INFINITY, INFINITY, INFINITY, INFINITY}, hi[4] = {0, 0, 0, 0};
+    for (int i = 0; i < n; i++) {
+        if (s[i]->tout < 0.0f)
+            return 0;
+        const float v[4] = {s[i]->T, s[i]->acc[0], s[i]->acc[1], s[i]->acc[2]};
+        for (int c = 0; c < 4; c++) {
+            lo[c] = v[c] < lo[c] ? v[c] : lo[c];
+            hi[c] = v[c] > hi[c] ? v[c] : hi[c];
+        }
+        tlo = s[i]->tend < tlo ? s[i]->tend : tlo;
+        thi = s[i]->tend > thi ? s[i]->tend : thi;
+        ohi = s[i]->tout > ohi ? s[i]->tout : ohi;
+    }
+    for (int c = 0; c < 4; c++)
+        if (hi[c] - lo[c] > MEDIA_COARSE_TOL)
+            return 0;
+    /* cut: some terrain depth before some media exit */
+    return !(tlo < ohi) || thi <= tlo * (1.0f + MEDIA_DEPTH_TOL);
+}
+
+/* Grid sample *o as the blend of the n coarse samples s with weights w (or
+ * its own ray at pixel x, y when they do not agree). */
+static void fill_sample(const render_media *rm, const media_sample *const *s, const float *w,
+                        int n, int x, int y, int *wl, media_sample *o, uint64_t *steps)
+{
+    if (!coarse_ok(s, n)) {
+        media_ray(rm, x, y, wl, o, steps);
+        return;
+    }
+    memset(o, 0, sizeof *o);
+    for (int i = 0; i < n; i++) {
+        for (int c = 0; c < 3; c++)
+            o->acc[c] += w[i] * s[i]->acc[c];
+        o->T += w[i] * s[i]->T;
+        o->tend += w[i] * s[i]->tend;
+        o->tout = s[i]->tout > o->tout ? s[i]->tout : o->tout;
+    }
+}
+
+/* The weight of the far neighbour b of grid index g between a and b. */
+static inline float mid_w(int a, int g, int b, int R, int n)
+{
+    int pa = grid_pos(a, R, n), pb = grid_pos(b, R, n);
+    return (float)(grid_pos(g, R, n) - pa) / (float)(pb - pa);
+}
+
+/* Pass 1, level rm->lvl (job: a grid row gy): phase 0, on a row of a
+ * higher level, the samples of this level along it from their left and
+ * right neighbours (at the top level: the row's top-level samples, rays,
+ * first); phase 1, on a row of this level, its samples of this level or
+ * higher along x from the rows above and below, the others from the four
+ * diagonal neighbours. */
 static void media_grid_row(void *ctx, uint32_t job, uint32_t worker)
 {
     render_media *rm = ctx;
+    const int R = rm->res, fw = rm->f->w, fh = rm->f->h, L = rm->lvl, h = 1 << L;
     int gy = rm->gy0 + (int)job;
-    int y = grid_pos(gy, rm->res, rm->f->h);
+    int gh = (int)grid_n(fh, R);
+    int ly = axis_level(gy, gh);
     int *wl = rm->wlist + (size_t)worker * (size_t)rm->cap;
     uint64_t steps = 0;
     media_sample *g = (media_sample *)rm->grid + (size_t)gy * (size_t)rm->gw;
-    for (int gx = rm->gx0; gx <= rm->gx1; gx++)
-        media_ray(rm, grid_pos(gx, rm->res, rm->f->w), y, wl, &g[gx], &steps);
+    int y = grid_pos(gy, R, fh);
+    if (rm->phase == 0) {
+        if (ly <= L)
+            return;
+        if (L == MEDIA_LEVELS - 1)
+            for (int gx = rm->gx0; gx <= rm->gx1; gx++)
+                if (axis_level(gx, rm->gw) == MEDIA_LEVELS)
+                    media_ray(rm, grid_pos(gx, R, fw), y, wl, &g[gx], &steps);
+        for (int gx = rm->gx0; gx <= rm->gx1; gx++) {
+            if (axis_level(gx, rm->gw) != L)
+                continue;
+            int a = gx - h, b = gx + h < rm->gw - 1 ? gx + h : rm->gw - 1;
+            float bw = mid_w(a, gx, b, R, fw);
+            const media_sample *s[2] = {&g[a], &g[b]};
+            const float w[2] = {1.0f - bw, bw};
+            fill_sample(rm, s, w, 2, grid_pos(gx, R, fw), y, wl, &g[gx], &steps);
+        }
+    } else {
+        if (ly != L)
+            return;
+        int a = gy - h, b = gy + h < gh - 1 ? gy + h : gh - 1;
+        const media_sample *ga = (const media_sample *)rm->grid + (size_t)a * (size_t)rm->gw;
+        const media_sample *gb = (const media_sample *)rm->grid + (size_t)b * (size_t)rm->gw;
+        float by = mid_w(a, gy, b, R, fh);
+        for (int gx = rm->gx0; gx <= rm->gx1; gx++) {
+            int lx = axis_level(gx, rm->gw), x = grid_pos(gx, R, fw);
+            if (lx < L)
+                continue;
+            if (lx > L) {
+                const media_sample *s[2] = {&ga[gx], &gb[gx]};
+                const float w[2] = {1.0f - by, by};
+                fill_sample(rm, s, w, 2, x, y, wl, &g[gx], &steps);
+            } else {
+                int c = gx - h, d = gx + h < rm->gw - 1 ? gx + h : rm->gw - 1;
+                float bx = mid_w(c, gx, d, R, fw);
+                const media_sample *s[4] = {&ga[c], &ga[d], &gb[c], &gb[d]};
+                const float w[4] = {(1.0f - bx) * (1.0f - by), bx * (1.0f - by),
+                                    (1.0f - bx) * by, bx * by};
+                fill_sample(rm, s, w, 4, x, y, wl, &g[gx], &steps);
+            }
+        }
+    }
     rm->wsteps[(size_t)worker * 8] += steps;
 }
 
@@ -284,7 +407,6 @@ static void media_grid_row(void *ctx, uint32_t job, uint32_t worker)
  * four results agree within MEDIA_BLEND_TOL (transmittance and each
  * channel of the light): the depth varies smoothly across the cell. Else
  * (a silhouette through the media) each pixel casts its own ray. */
-#define MEDIA_DEPTH_TOL 0.04f
 #define MEDIA_BLEND_TOL 0.04f
 static inline int blendable(const media_sample *const s[4])
 {
@@ -368,6 +490,12 @@ static void media_row(void *ctx, uint32_t job, uint32_t worker)
         px1 = px1 < rm->x1 ? px1 : rm->x1;
         const media_sample *s[4] = {&G0[gx], &G0[gxb], &G1[gx], &G1[gxb]};
         if (s[0]->tout < 0.0f && s[1]->tout < 0.0f && s[2]->tout < 0.0f && s[3]->tout < 0.0f)
+            continue;
+        int clear = 1; /* four clear samples: blendable, and their blend changes nothing */
+        for (int i = 0; i < 4 && clear; i++)
+            clear = s[i]->T == 1.0f && s[i]->acc[0] == 0.0f && s[i]->acc[1] == 0.0f &&
+                    s[i]->acc[2] == 0.0f;
+        if (clear)
             continue;
         if (blendable(s)) {
             const media_sample *va = &V[gx], *vb = &V[gxb];
@@ -470,12 +598,25 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
         rm->gx1 = (x1 + res - 1) / res < rm->gw - 1 ? (x1 + res - 1) / res : rm->gw - 1;
         rm->gy0 = y0 / res;
         int gy1 = (y1 + res - 1) / res < gh - 1 ? (y1 + res - 1) / res : gh - 1;
+        /* from and to top-level samples, so every other one has its neighbours */
+        const int top = 1 << MEDIA_LEVELS;
+        rm->gx0 &= ~(top - 1);
+        rm->gy0 &= ~(top - 1);
+        while (axis_level(rm->gx1, rm->gw) < MEDIA_LEVELS)
+            rm->gx1++;
+        while (axis_level(gy1, gh) < MEDIA_LEVELS)
+            gy1++;
         uint32_t grows = (uint32_t)(gy1 - rm->gy0 + 1);
-        if (p)
-            pool_run(p, media_grid_row, rm, grows);
-        else
-            for (uint32_t r = 0; r < grows; r++)
-                media_grid_row(rm, r, 0);
+        for (int l = MEDIA_LEVELS - 1; l >= 0; l--)
+            for (int ph = 0; ph < 2; ph++) {
+                rm->lvl = l;
+                rm->phase = ph;
+                if (p)
+                    pool_run(p, media_grid_row, rm, grows);
+                else
+                    for (uint32_t r = 0; r < grows; r++)
+                        media_grid_row(rm, r, 0);
+            }
     }
     uint32_t rows = (uint32_t)(y1 - y0 + 1);
     if (p)

@@ -93,10 +93,30 @@ static void close_flight(flight *f)
     plat_mem_release(f->mem, f->bytes);
 }
 
+/* One full-quality frame of flight f at pose i of n; returns its ms (and
+ * the media pass's in *mms). */
+static double one(flight *f, const path *p, int i, int n, uint8_t *fb, double *mms)
+{
+    vf_framebuffer b = {fb, W, H, (size_t)W * 3};
+    path_pose q;
+    path_at_time(p, p->duration * i / n, &q);
+    vf_frame_stats st;
+    if (vf_engine_set_camera(f->e, q.eye, q.fwd, q.up, 60, NULL) != VF_OK ||
+        vf_engine_frame(f->e, &b, 1000, &st) != VF_OK) {
+        fprintf(stderr, "bench_media: %s\n", vf_engine_error(f->e));
+        exit(1);
+    }
+    if (st.quality_step != 0)
+        fprintf(stderr, "bench_media: warning: ladder step %d at full quality\n", st.quality_step);
+    *mms = st.media_ms;
+    return st.ms;
+}
+
 /* Flies the poses; ms[i] each frame's time; returns missed frames (and the
  * mean ladder step in *step, media drawn in the last frame's *media). */
 static int fly(flight *f, const path *p, int n, double budget, uint8_t *fb, uint8_t *keep,
-               const int *keep_at, int nkeep, double *ms, double *step, double *mmed)
+               const int *keep_at, int nkeep, double *ms, double *step, double *mmed,
+               unsigned char *missed_at)
 {
     vf_framebuffer b = {fb, W, H, (size_t)W * 3};
     int missed = 0, k = 0;
@@ -114,6 +134,8 @@ static int fly(flight *f, const path *p, int n, double budget, uint8_t *fb, uint
         ms[i] = st.ms;
         mm[i] = st.media_ms;
         missed += st.missed;
+        if (missed_at)
+            missed_at[i] = (unsigned char)st.missed;
         steps += st.quality_step;
         if (keep && k < nkeep && keep_at[k] == i)
             memcpy(keep + (size_t)k++ * W * H * 3, fb, (size_t)W * H * 3);
@@ -202,13 +224,52 @@ int main(void)
     /* c = 0: terrain alone, 1: with the scene's height fog, 2: fog and clouds */
     double full[3][REPS], b60[3][REPS], p99[3][REPS], stp[3][REPS], mmed[REPS], dummy;
     int miss[3][REPS];
+    /* full quality: each pose rendered by the three flights in turn (the
+     * same machine load for the three; the order rotating, so none always
+     * meets the caches another warmed), REPS times over the loop */
+    double *fq[3], *fmm = malloc(sizeof(double) * (size_t)n * REPS);
+    for (int c = 0; c < 3; c++)
+        fq[c] = malloc(sizeof(double) * (size_t)n * REPS);
     for (int r = 0; r < REPS; r++)
+        for (int i = 0; i < n; i++)
+            for (int cc = 0; cc < 3; cc++) {
+                int c = (cc + i + r) % 3; /* the order rotates: none always first */
+                flight *f = c == 2 ? &cloudy : c ? &foggy : &bare;
+                double mm;
+                fq[c][r * n + i] = one(f, &p, i, n, fb, &mm);
+                if (c == 2)
+                    fmm[r * n + i] = mm;
+                int k = 0;
+                while (k < nref && keep_at[k] != i)
+                    k++;
+                if (r == 0 && c && k < nref)
+                    memcpy((c == 2 ? kc : kb) + (size_t)k * W * H * 3, fb, (size_t)W * H * 3);
+            }
+    for (int r = 0; r < REPS; r++) {
+        for (int c = 0; c < 3; c++) {
+            memcpy(ms, fq[c] + (size_t)r * n, sizeof(double) * (size_t)n);
+            full[c][r] = quant(ms, n, 0.5);
+        }
+        memcpy(ms, fmm + (size_t)r * n, sizeof(double) * (size_t)n);
+        mmed[r] = quant(ms, n, 0.5);
+    }
+    double all[3];
+    for (int c = 0; c < 3; c++)
+        all[c] = quant(fq[c], n * REPS, 0.5);
+    double allm = quant(fmm, n * REPS, 0.5);
+    fprintf(stderr, "bench_media: full quality, all reps: terrain %.2f ms, fog %.2f (%+.1f %%), "
+                    "fog + clouds %.2f (x%.2f of fog), media pass %.2f\n",
+            all[0], all[1], 100.0 * (all[1] / all[0] - 1), all[2], all[2] / all[1], allm);
+    /* missed with clouds where the terrain-only flight (same rep) made it */
+    unsigned char *mat[3];
+    int extra[REPS];
+    for (int c = 0; c < 3; c++)
+        mat[c] = calloc((size_t)n, 1);
+    for (int r = 0; r < REPS; r++) {
         for (int c = 0; c < 3; c++) {
             flight *f = c == 2 ? &cloudy : c ? &foggy : &bare;
-            fly(f, &p, n, 1000, fb, r == 0 && c ? (c == 2 ? kc : kb) : NULL, keep_at, nref, ms,
-                &dummy, c == 2 ? &mmed[r] : &dummy);
-            full[c][r] = quant(ms, n, 0.5);
-            miss[c][r] = fly(f, &p, n, 1000.0 / 60, fb, NULL, NULL, 0, ms, &stp[c][r], &dummy);
+            miss[c][r] = fly(f, &p, n, 1000.0 / 60, fb, NULL, NULL, 0, ms, &stp[c][r], &dummy,
+                             mat[c]);
             b60[c][r] = quant(ms, n, 0.5);
             p99[c][r] = quant(ms, n, 0.99);
             fprintf(stderr, "bench_media: rep %d %s: full quality median %.2f ms; 60 Hz median "
@@ -216,6 +277,10 @@ int main(void)
                     r, c == 2 ? "fog+clouds" : c ? "fog" : "bare", full[c][r], b60[c][r], p99[c][r], miss[c][r],
                     stp[c][r]);
         }
+        extra[r] = 0;
+        for (int i = 0; i < n; i++)
+            extra[r] += mat[2][i] && !mat[0][i];
+    }
     double pc[8], pb[8];
     for (int k = 0; k < nref; k++) {
         path_pose q;
@@ -234,7 +299,8 @@ int main(void)
         return 1;
     fprintf(md, "# bench_media: %dx%d balanced, 2 threads, %d poses over assets/default.path\n\n",
             W, H, n);
-    fprintf(md, "Full quality (1 s budget, step 0): median frame ms.\n\n| rep | terrain | + fog "
+    fprintf(md, "Full quality (1 s budget, step 0; each pose by the three flights in turn): "
+                "median frame ms.\n\n| rep | terrain | + fog "
                 "| fog cost | + fog + clouds | clouds / fog-only | media pass ms |\n"
                 "|---|---|---|---|---|---|---|\n");
     fprintf(csv, "rep,full_bare_ms,full_fog_ms,full_clouds_ms,media_ms,b60_bare_ms,b60_fog_ms,"
@@ -249,13 +315,16 @@ int main(void)
                 p99[0][r], p99[1][r], p99[2][r], miss[0][r], miss[1][r], miss[2][r], stp[0][r],
                 stp[1][r], stp[2][r]);
     }
-    fprintf(md, "\n60 Hz budget: median / p99 ms, missed of %d, mean ladder step.\n\n| rep | "
-                "terrain | + fog | + fog + clouds |\n|---|---|---|---|\n", n);
+    fprintf(md, "| all | %.2f | %.2f | %+.1f %% | %.2f | %.2f | %.2f |\n", all[0], all[1],
+            100.0 * (all[1] / all[0] - 1), all[2], all[2] / all[1], allm);
+    fprintf(md, "\n60 Hz budget: median / p99 ms, missed of %d, mean ladder step; missed with "
+                "clouds where the terrain alone made it.\n\n| rep | terrain | + fog | + fog + "
+                "clouds | clouds-only misses |\n|---|---|---|---|---|\n", n);
     for (int r = 0; r < REPS; r++) {
         fprintf(md, "| %d |", r);
         for (int c = 0; c < 3; c++)
             fprintf(md, " %.2f / %.2f, %d, %.2f |", b60[c][r], p99[c][r], miss[c][r], stp[c][r]);
-        fprintf(md, "\n");
+        fprintf(md, " %d |\n", extra[r]);
     }
     fprintf(md, "\n| pose | PSNR fog + clouds vs reference dB | fog only vs reference dB |\n"
                 "|---|---|---|\n");
