@@ -49,7 +49,10 @@ void render_opts_preset(render_opts *o, vf_quality q)
         o->interp = RENDER_TRILINEAR;
         o->refine = 2;
         o->normal = RENDER_NORMAL_CENTRAL;
-        o->media_step = 1.0f;
+        /* media every 2 voxels: bench_media's clouds at 51.4 dB against
+         * `reference` as at 1 voxel (the trilinear field is smooth along a
+         * ray), for half the samples */
+        o->media_step = 2.0f;
         o->media_res = 4;
         /* the sweep: lines 1.5 px apart, refined at tolerance 8. On the
          * 1280x720 bench (bench_render's trade table, one run): 9.5 ms and
