@@ -28,11 +28,13 @@ typedef struct media_set {
     int cap;
     int nvol;
     volume *vols;        /* cap */
+    uint8_t **dens;      /* cap: volume k's density, a byte a voxel (dense volumes; else NULL) */
     scene protos;        /* cap instances: volume k's prototype is protos.inst[k] */
     scene_inst *inst;    /* cap slots */
     uint16_t *gen;       /* cap: claims of each slot */
     uint8_t *used;       /* cap */
     const scene_inst **live; /* cap: the live instances in slot order */
+    const uint8_t **live8;   /* cap: their volumes' dens */
     int nlive;
     render_media *rm;    /* media_attach's */
 } media_set;
@@ -55,7 +57,10 @@ static vf_status media_init(vf_engine *e)
         ms->gen = arena_push_zero(a, (size_t)cap * sizeof(uint16_t), 64);
         ms->used = arena_push_zero(a, (size_t)cap, 64);
         ms->live = arena_push_zero(a, (size_t)cap * sizeof(*ms->live), 64);
-        if (!ms->vols || !ms->inst || !ms->gen || !ms->used || !ms->live)
+        ms->dens = arena_push_zero(a, (size_t)cap * sizeof(*ms->dens), 64);
+        ms->live8 = arena_push_zero(a, (size_t)cap * sizeof(*ms->live8), 64);
+        if (!ms->vols || !ms->inst || !ms->gen || !ms->used || !ms->live || !ms->dens ||
+            !ms->live8)
             s = VF_ERR_NOMEM;
     }
     if (s == VF_OK)
@@ -94,6 +99,16 @@ vf_status vf_engine_media_volume(vf_engine *e, const vf_media_grid *g, int *volu
         v8.spacing[i] = (float)g->spacing[i];
     volume *v = &ms->vols[ms->nvol];
     s = scene_volume_from_slc(a, &v8, NULL, v, &e->err);
+    if (s == VF_OK && !v->sparse) {
+        /* the march reads density only: a byte a voxel (a quarter of vox's cache lines) */
+        size_t nv = (size_t)v->nx * (size_t)v->ny * (size_t)v->nz;
+        uint8_t *d8 = arena_push_array(a, nv, 1, 64);
+        if (!d8)
+            s = err_set(&e->err, VF_ERR_NOMEM, "media volume: %s", a->error);
+        for (size_t i = 0; d8 && i < nv; i++)
+            d8[i] = (uint8_t)(v->vox[i] >> 24);
+        ms->dens[ms->nvol] = d8;
+    }
     if (s == VF_OK) {
         scene_inst_desc d = {.name = "media", .kind = SCENE_MEDIA, .vol = v, .surface_accel = -1};
         s = scene_add(&ms->protos, &d, &e->err);
@@ -110,8 +125,10 @@ static void media_relist(media_set *ms)
 {
     ms->nlive = 0;
     for (int k = 0; k < ms->cap; k++)
-        if (ms->used[k])
+        if (ms->used[k]) {
+            ms->live8[ms->nlive] = ms->dens[ms->inst[k].vol - ms->vols];
             ms->live[ms->nlive++] = &ms->inst[k];
+        }
 }
 
 /* The world box of in from its transform and translation. */
@@ -263,8 +280,8 @@ vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int
     if (!ms || !ms->rm || ms->nlive == 0)
         return VF_OK;
     render_media_stats st;
-    vf_status s = render_media_run(ms->rm, rc, e->pool, ms->live, ms->nlive, media_step, res,
-                                   &st, er);
+    vf_status s = render_media_run(ms->rm, rc, e->pool, ms->live, ms->live8, ms->nlive,
+                                   media_step, res, &st, er);
     *drawn = st.drawn;
     return s;
 }

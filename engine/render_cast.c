@@ -694,6 +694,25 @@ float render_iso_local(const scene_inst *si, float thr, float x, float y)
     return -0.5f + (255.0f - thr) / (255.0f - above); /* solid below the volume */
 }
 
+/* density() at trilinear for a medium with a byte of density per voxel
+ * (ri->dens8, vox's layout): the same value from a quarter of the bytes. */
+static inline float density8(const rinst *ri, float x, float y, float z)
+{
+    float u = x - 0.5f, w = y - 0.5f, s = z - 0.5f;
+    int i = render_ifloor(u), j = render_ifloor(w), k = render_ifloor(s);
+    if ((unsigned)i < (unsigned)(ri->nx - 1) && (unsigned)j < (unsigned)(ri->ny - 1) &&
+        (unsigned)k < (unsigned)(ri->nz - 1)) {
+        float fx = u - (float)i, fy = w - (float)j, fz = s - (float)k;
+        size_t si = (size_t)ri->nz, sj = ri->sj;
+        const uint8_t *p = ri->dens8 + (size_t)j * sj + (size_t)i * si + (size_t)k;
+        float x0 = lerp((float)p[0], (float)p[si], fx), x1 = lerp((float)p[sj], (float)p[sj + si], fx);
+        float x2 = lerp((float)p[1], (float)p[si + 1], fx);
+        float x3 = lerp((float)p[sj + 1], (float)p[sj + si + 1], fx);
+        return lerp(lerp(x0, x1, fy), lerp(x2, x3, fy), fz);
+    }
+    return density(ri, RENDER_TRILINEAR, x, y, z);
+}
+
 /* Front-to-back emission/absorption through the media instances in list,
  * up to t_end; returns transmittance, adds emitted light into acc. */
 float render_composite_media(const rframe *f, const int *list, int n, const float dw[3],
@@ -728,7 +747,7 @@ float render_composite_media(const rframe *f, const int *list, int n, const floa
                 if (pz >= (float)m0[(size_t)cy * (size_t)aw + (size_t)cx] + 0.5f)
                     continue;
             }
-            float dn = density(ri, RENDER_TRILINEAR, px, py, pz);
+            float dn = ri->dens8 ? density8(ri, px, py, pz) : density(ri, RENDER_TRILINEAR, px, py, pz);
             if (dn <= 0.0f)
                 continue;
             float seg = (t + dt > tb ? tb - t + 0.5f * dt : dt);

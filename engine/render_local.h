@@ -28,6 +28,7 @@ typedef struct rinst {
     const uint32_t *vox;
     int nx, ny, nz;
     size_t sj; /* nx * nz: voxels between rows j and j + 1 */
+    const uint8_t *dens8; /* media: each voxel's density (vox's top byte), vox's layout; or NULL */
     float zbox_lo, zbox_hi; /* depth range (along the view) of the box */
     const struct render_hf_inst *hf; /* render_opts.coherent's map of it, or NULL */
 } rinst;

@@ -522,8 +522,8 @@ static void media_row(void *ctx, uint32_t job, uint32_t worker)
 }
 
 vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
-                           const scene_inst *const *media, int n, float media_step, int res,
-                           render_media_stats *st, vf_err *e)
+                           const scene_inst *const *media, const uint8_t *const *dens8, int n,
+                           float media_step, int res, render_media_stats *st, vf_err *e)
 {
     if (st)
         memset(st, 0, sizeof *st);
@@ -554,6 +554,8 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
         if (!screen_rect(si, &c, f->w, f->h, r))
             continue;
         prep_media(&rm->mi[nm], si, eye, fwd);
+        if (dens8 && rm->mi[nm].dense)
+            rm->mi[nm].dens8 = dens8[k];
         memcpy(rm->rect[nm], r, sizeof r);
         /* insertion by distance (stable), rectangles alongside */
         int j = nm++;

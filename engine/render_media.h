@@ -19,9 +19,12 @@
  *    scene's sun, early termination below 1/256 transmittance, media in
  *    order of distance), over the pixel already drawn:
  *      out = emitted + transmittance * pixel.
- * Row jobs on the pool (one per pixel row of the rectangles' union) each
- * write only their own row, so the image does not depend on the thread
- * count. Nothing is allocated per frame (render_media_create carves the
+ * At res > 1 the rays run on a grid every res pixels, filled coarse to
+ * fine (render_media.c: a sample between coarser ones that agree is their
+ * blend), then blended per pixel where the depth allows. Row jobs on the
+ * pool (one per grid row, then one per pixel row of the rectangles' union)
+ * each write only their own row, so the image does not depend on the
+ * thread count. Nothing is allocated per frame (render_media_create carves the
  * scratch once). */
 #ifndef VF_RENDER_MEDIA_H
 #define VF_RENDER_MEDIA_H
@@ -59,11 +62,14 @@ vf_status render_media_create(arena *a, int max_media, int max_instances, int wo
  * column), a pixel the bilinear blend of the emitted light and
  * transmittance of the four around it, except where the terrain cuts their
  * media at depths more than MEDIA_DEPTH_TOL (4 %) apart (a silhouette
- * through the media): such a pixel casts its own ray. VF_ERR_INVALID when rc has no
+ * through the media): such a pixel casts its own ray. dens8 (may be NULL,
+ * or hold NULLs): per medium its density, a byte a voxel in its volume's
+ * layout (vox's top byte), which the march reads instead of vox (the same
+ * values, a quarter of the memory traffic). VF_ERR_INVALID when rc has no
  * frame, n exceeds max_media or the frame more instances than
  * max_instances. st may be NULL. Call from p's owner thread. */
 vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
-                           const scene_inst *const *media, int n, float media_step, int res,
-                           render_media_stats *st, vf_err *e);
+                           const scene_inst *const *media, const uint8_t *const *dens8, int n,
+                           float media_step, int res, render_media_stats *st, vf_err *e);
 
 #endif

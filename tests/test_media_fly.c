@@ -260,7 +260,7 @@ START_TEST(media_beyond_the_far_plane)
                          VF_OK);
         memcpy(img[k], bare, sizeof bare);
         render_media_stats ms;
-        ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, 1, o.media_step, 1, &ms, &e), VF_OK);
+        ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, 1, o.media_step, 1, &ms, &e), VF_OK);
         drawn[k] = ms.drawn;
         if (k == 0)
             ck_assert_int_eq(memcmp(img[0], bare, sizeof bare), 0);
