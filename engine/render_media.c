@@ -500,12 +500,21 @@ static void media_row(void *ctx, uint32_t job, uint32_t worker)
         if (blendable(s)) {
             const media_sample *va = &V[gx], *vb = &V[gxb];
             float inv = xb > xa ? 1.0f / (float)(xb - xa) : 0.0f;
+            /* in 0..255 and branch-free (max/min): emitted + T x pixel */
+            float a255[3], d255[3], dT = (vb->T - va->T) * inv;
+            for (int i = 0; i < 3; i++) {
+                a255[i] = va->acc[i] * 255.0f;
+                d255[i] = (vb->acc[i] - va->acc[i]) * 255.0f * inv;
+            }
             for (int x = px0; x <= px1; x++) {
-                float wx = (float)(x - xa) * inv;
-                float acc[3];
-                for (int i = 0; i < 3; i++)
-                    acc[i] = va->acc[i] + (vb->acc[i] - va->acc[i]) * wx;
-                media_apply(out + 3 * x, acc, va->T + (vb->T - va->T) * wx);
+                float wx = (float)(x - xa), T = va->T + dT * wx;
+                uint8_t *o = out + 3 * x;
+                for (int i = 0; i < 3; i++) {
+                    float v = a255[i] + d255[i] * wx + T * (float)o[i];
+                    v = v > 0.0f ? v : 0.0f;
+                    v = v < 255.0f ? v : 255.0f;
+                    o[i] = (uint8_t)(v + 0.5f);
+                }
             }
             continue;
         }
