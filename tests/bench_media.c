@@ -6,17 +6,20 @@
  * assets/default.path loop, three ways: the terrain alone; with the height
  * fog of assets/clouds/flight.scene; with that fog and its six clouds
  * (three on the path, three above it).
- *  - full quality (a 1 s budget: every frame at ladder step 0): median
- *    frame time of each flight; the fog's cost (fog / terrain, target
- *    <= +5 %) and the clouds' (fog + clouds / fog, target <= 1.5);
+ *  - full quality (a 1 s budget: every frame at ladder step 0; a warning
+ *    if not): each pose rendered by the three flights in turn (the order
+ *    rotating), REPS passes over the loop: median frame time of each flight
+ *    per pass and over all; the fog's cost (fog / terrain, target <= +5 %)
+ *    and the clouds' (fog + clouds / fog, target <= 1.5);
  *  - the 60 Hz budget (16.67 ms): median, p99, missed frames, mean ladder
  *    step of each flight (each pose jumps 1/N of the loop from the last, so
- *    the controller sees a new view every frame);
+ *    the controller sees a new view every frame), and the frames the cloudy
+ *    flight missed that the terrain alone made (target 0);
  *  - accuracy: at 4 poses, PSNR of the full-quality frames (fog + clouds,
  *    fog only) against the volume path's `reference` render of the same
  *    scene from the same camera (target >= 35 dB).
- * Repetitions (REPS) alternate the flights; each repetition's medians are
- * printed. Writes out/bench/media.md and out/bench/media.csv.
+ * At 60 Hz the repetitions (REPS) alternate the flights; each
+ * repetition's medians are printed. Writes out/bench/media.md and out/bench/media.csv.
  * VF_BENCH_QUICK=1: 60 poses and one reference pose. */
 #include <math.h>
 #include <stdio.h>
