@@ -28,7 +28,7 @@ struct render_media {
     const rframe *f;
     rframe mf; /* f with vis = mi: what render_composite_media reads */
     int nt, res, gw, gx0, gx1, gy0, x0, x1, y0;
-    int lvl, phase; /* pass 1's level and phase (media_grid_row) */
+    int lvl; /* pass 1's run (media_grid_row) */
 };
 
 /* Grid positions for n pixels at spacing R (0, R, 2R, ..., n - 1). */
@@ -340,30 +340,26 @@ static inline float mid_w(int a, int g, int b, int R, int n)
     return (float)(grid_pos(g, R, n) - pa) / (float)(pb - pa);
 }
 
-/* Pass 1, level rm->lvl (job: a grid row gy): phase 0, on a row of a
- * higher level, the samples of this level along it from their left and
+/* Pass 1 on grid row gy (its level ly) at level L, phase 0: on a row of a
+ * higher level, the samples of level L along it from their left and
  * right neighbours (at the top level: the row's top-level samples, rays,
- * first); phase 1, on a row of this level, its samples of this level or
- * higher along x from the rows above and below, the others from the four
+ * first). Phase 1: on a row of level L, its samples of level L or higher
+ * along x from the rows above and below, the others from the four
  * diagonal neighbours. */
-static void media_grid_row(void *ctx, uint32_t job, uint32_t worker)
+static void grid_phase(const render_media *rm, int gy, int ly, int L, int phase, int *wl,
+                       uint64_t *steps)
 {
-    render_media *rm = ctx;
-    const int R = rm->res, fw = rm->f->w, fh = rm->f->h, L = rm->lvl, h = 1 << L;
-    int gy = rm->gy0 + (int)job;
+    const int R = rm->res, fw = rm->f->w, fh = rm->f->h, h = 1 << L;
     int gh = (int)grid_n(fh, R);
-    int ly = axis_level(gy, gh);
-    int *wl = rm->wlist + (size_t)worker * (size_t)rm->cap;
-    uint64_t steps = 0;
     media_sample *g = (media_sample *)rm->grid + (size_t)gy * (size_t)rm->gw;
     int y = grid_pos(gy, R, fh);
-    if (rm->phase == 0) {
+    if (phase == 0) {
         if (ly <= L)
             return;
         if (L == MEDIA_LEVELS - 1)
             for (int gx = rm->gx0; gx <= rm->gx1; gx++)
                 if (axis_level(gx, rm->gw) == MEDIA_LEVELS)
-                    media_ray(rm, grid_pos(gx, R, fw), y, wl, &g[gx], &steps);
+                    media_ray(rm, grid_pos(gx, R, fw), y, wl, &g[gx], steps);
         for (int gx = rm->gx0; gx <= rm->gx1; gx++) {
             if (axis_level(gx, rm->gw) != L)
                 continue;
@@ -371,32 +367,53 @@ static void media_grid_row(void *ctx, uint32_t job, uint32_t worker)
             float bw = mid_w(a, gx, b, R, fw);
             const media_sample *s[2] = {&g[a], &g[b]};
             const float w[2] = {1.0f - bw, bw};
-            fill_sample(rm, s, w, 2, grid_pos(gx, R, fw), y, wl, &g[gx], &steps);
+            fill_sample(rm, s, w, 2, grid_pos(gx, R, fw), y, wl, &g[gx], steps);
         }
+        return;
+    }
+    if (ly != L)
+        return;
+    int a = gy - h, b = gy + h < gh - 1 ? gy + h : gh - 1;
+    const media_sample *ga = (const media_sample *)rm->grid + (size_t)a * (size_t)rm->gw;
+    const media_sample *gb = (const media_sample *)rm->grid + (size_t)b * (size_t)rm->gw;
+    float by = mid_w(a, gy, b, R, fh);
+    for (int gx = rm->gx0; gx <= rm->gx1; gx++) {
+        int lx = axis_level(gx, rm->gw), x = grid_pos(gx, R, fw);
+        if (lx < L)
+            continue;
+        if (lx > L) {
+            const media_sample *s[2] = {&ga[gx], &gb[gx]};
+            const float w[2] = {1.0f - by, by};
+            fill_sample(rm, s, w, 2, x, y, wl, &g[gx], steps);
+        } else {
+            int c = gx - h, d = gx + h < rm->gw - 1 ? gx + h : rm->gw - 1;
+            float bx = mid_w(c, gx, d, R, fw);
+            const media_sample *s[4] = {&ga[c], &ga[d], &gb[c], &gb[d]};
+            const float w[4] = {(1.0f - bx) * (1.0f - by), bx * (1.0f - by), (1.0f - bx) * by,
+                                bx * by};
+            fill_sample(rm, s, w, 4, x, y, wl, &g[gx], steps);
+        }
+    }
+}
+
+/* Pass 1's pool runs (job: a grid row): rm->lvl = MEDIA_LEVELS, phase 0 at
+ * the top level; then for L = MEDIA_LEVELS - 1 down to 0, phase 1 at L and
+ * after it, on the same row, phase 0 at L - 1 (which reads only the row's
+ * own samples of level >= L, done by then). */
+static void media_grid_row(void *ctx, uint32_t job, uint32_t worker)
+{
+    render_media *rm = ctx;
+    int gy = rm->gy0 + (int)job;
+    int ly = axis_level(gy, (int)grid_n(rm->f->h, rm->res));
+    int *wl = rm->wlist + (size_t)worker * (size_t)rm->cap;
+    uint64_t steps = 0;
+    int L = rm->lvl;
+    if (L == MEDIA_LEVELS) {
+        grid_phase(rm, gy, ly, MEDIA_LEVELS - 1, 0, wl, &steps);
     } else {
-        if (ly != L)
-            return;
-        int a = gy - h, b = gy + h < gh - 1 ? gy + h : gh - 1;
-        const media_sample *ga = (const media_sample *)rm->grid + (size_t)a * (size_t)rm->gw;
-        const media_sample *gb = (const media_sample *)rm->grid + (size_t)b * (size_t)rm->gw;
-        float by = mid_w(a, gy, b, R, fh);
-        for (int gx = rm->gx0; gx <= rm->gx1; gx++) {
-            int lx = axis_level(gx, rm->gw), x = grid_pos(gx, R, fw);
-            if (lx < L)
-                continue;
-            if (lx > L) {
-                const media_sample *s[2] = {&ga[gx], &gb[gx]};
-                const float w[2] = {1.0f - by, by};
-                fill_sample(rm, s, w, 2, x, y, wl, &g[gx], &steps);
-            } else {
-                int c = gx - h, d = gx + h < rm->gw - 1 ? gx + h : rm->gw - 1;
-                float bx = mid_w(c, gx, d, R, fw);
-                const media_sample *s[4] = {&ga[c], &ga[d], &gb[c], &gb[d]};
-                const float w[4] = {(1.0f - bx) * (1.0f - by), bx * (1.0f - by),
-                                    (1.0f - bx) * by, bx * by};
-                fill_sample(rm, s, w, 4, x, y, wl, &g[gx], &steps);
-            }
-        }
+        grid_phase(rm, gy, ly, L, 1, wl, &steps);
+        if (L > 0)
+            grid_phase(rm, gy, ly, L - 1, 0, wl, &steps);
     }
     rm->wsteps[(size_t)worker * 8] += steps;
 }
@@ -618,16 +635,14 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
         while (axis_level(gy1, gh) < MEDIA_LEVELS)
             gy1++;
         uint32_t grows = (uint32_t)(gy1 - rm->gy0 + 1);
-        for (int l = MEDIA_LEVELS - 1; l >= 0; l--)
-            for (int ph = 0; ph < 2; ph++) {
-                rm->lvl = l;
-                rm->phase = ph;
-                if (p)
-                    pool_run(p, media_grid_row, rm, grows);
-                else
-                    for (uint32_t r = 0; r < grows; r++)
-                        media_grid_row(rm, r, 0);
-            }
+        for (int l = MEDIA_LEVELS; l >= 0; l--) {
+            rm->lvl = l;
+            if (p)
+                pool_run(p, media_grid_row, rm, grows);
+            else
+                for (uint32_t r = 0; r < grows; r++)
+                    media_grid_row(rm, r, 0);
+        }
     }
     uint32_t rows = (uint32_t)(y1 - y0 + 1);
     if (p)
