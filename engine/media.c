@@ -138,7 +138,7 @@ static void media_relist(media_set *ms)
     ms->nlive = 0;
     for (int k = 0; k < ms->cap; k++)
         if (ms->used[k]) {
-            ms->live8[ms->nlive] = ms->dens[ms->inst[k].vol - ms->vols];
+            ms->live8[ms->nlive] = ms->dens[ms->inst_vol[k]];
             ms->live[ms->nlive++] = &ms->inst[k];
         }
 }
