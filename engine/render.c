@@ -45,7 +45,10 @@ static const quality_preset presets[VF_QUALITY_COUNT] = {
      * 38.6 dB against 17.7 ms / 39.5 dB for every 1 px line walked and
      * 12.8 ms / 39.1 dB for 1 px refined; 1.7x the column renderer's time
      * where 1 px refined is 2.3x (docs/rendering.md) */
-    [VF_QUALITY_BALANCED] = {0.5f, 2, 1.0f, 4, 1.5f, 8, 0},
+    /* media every 2 voxels: bench_media's clouds at 51.4 dB against
+     * `reference` as at 1 voxel (the trilinear field is smooth along a ray),
+     * for half the samples */
+    [VF_QUALITY_BALANCED] = {0.5f, 2, 2.0f, 4, 1.5f, 8, 0},
     /* high: the sweep walks every line and re-casts silhouettes (TERR1 /
      * TERR2 384x216: 43.5 / 32.0 dB against 37.8 / 30.4 without) */
     [VF_QUALITY_HIGH] = {0.25f, 4, 0.5f, 2, 0.0f, 0, 2},
