@@ -53,10 +53,18 @@ static uint16_t surface_top(const volume *v, int i, int j)
                 return (uint16_t)(k + 1);
         return 0;
     }
-    for (int k = (int)v->top[c] - 1; k >= 0; k--)
-        if (vox_density(volume_get(v, i, j, k)) >= 128)
+    /* volume_get's column walked directly: 0 above the stored run, the run
+     * itself, density 255 below it (so the first k under the run answers) */
+    int lo = v->col_lo[c], n = v->col_n[c], k = (int)v->top[c] - 1;
+    const uint32_t *col = v->vox + v->col_off[c];
+    if (k > v->nz - 1)
+        k = v->nz - 1;
+    if (k > lo + n - 1)
+        k = lo + n - 1;
+    for (; k >= lo && k >= 0; k--)
+        if (vox_density(col[k - lo]) >= 128)
             return (uint16_t)(k + 1);
-    return 0;
+    return k >= 0 ? (uint16_t)(k + 1) : 0;
 }
 
 /* accel.s from the volume: level 0 is the max of the 2x2 columns each dual

@@ -490,6 +490,82 @@ VTM_AVX2_FN static void row_ranges_hard_avx2(const tile_ctx *t, const double *g0
 }
 #endif
 
+#ifdef VTM_AVX2
+/* The R > 0 window passes of vtm_row_ranges, 4 posts (then 4 columns) at a
+ * time: floor and ceil are exact and the bounds fit an int32, so post_lo and
+ * post_hi, and their minima and maxima, are the scalar loop's. */
+VTM_AVX2_FN static void row_ranges_splat_avx2(const tile_ctx *t, const double *g0, int *vminR,
+                                              int *vminR1, int *vmaxR, int *lo, int *blo,
+                                              int *bhi)
+{
+    int R = t->R, gw = t->gw, nx = t->nx, gx = 0, i = 0;
+    __m128i vR = _mm_set1_epi32(R);
+    for (; gx + 4 <= gw; gx += 4) {
+        const double *g = g0 + gx;
+        __m128i mn1 = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_floor_pd(_mm256_loadu_pd(g))), vR);
+        __m128i mn = _mm_set1_epi32(1 << 30), mx = _mm_set1_epi32(-(1 << 30));
+        for (int d = 1; d <= 2 * R + 1; d++) {
+            __m256d hv = _mm256_loadu_pd(g + (size_t)d * (size_t)gw);
+            __m128i l = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_floor_pd(hv)), vR);
+            __m128i h = _mm_add_epi32(_mm256_cvttpd_epi32(_mm256_ceil_pd(hv)), vR);
+            mn = _mm_min_epi32(mn, l);
+            mx = _mm_max_epi32(mx, h);
+        }
+        __m128i l = _mm_sub_epi32(
+            _mm256_cvttpd_epi32(_mm256_floor_pd(_mm256_loadu_pd(g + (size_t)(2 * R + 2) * (size_t)gw))),
+            vR);
+        mn1 = _mm_min_epi32(mn, mn1);
+        _mm_storeu_si128((__m128i *)(void *)(vminR + gx), mn);
+        _mm_storeu_si128((__m128i *)(void *)(vminR1 + gx), _mm_min_epi32(l, mn1));
+        _mm_storeu_si128((__m128i *)(void *)(vmaxR + gx), mx);
+    }
+    for (; gx < gw; gx++) {
+        const double *g = g0 + gx;
+        int mn1 = post_lo(g[0], R), mn = 1 << 30, mx = -(1 << 30);
+        for (int d = 1; d <= 2 * R + 1; d++) {
+            double hv = g[(size_t)d * (size_t)gw];
+            int l = post_lo(hv, R), h = post_hi(hv, R);
+            mn = l < mn ? l : mn;
+            mx = h > mx ? h : mx;
+        }
+        int l = post_lo(g[(size_t)(2 * R + 2) * (size_t)gw], R);
+        mn1 = mn < mn1 ? mn : mn1;
+        vminR[gx] = mn;
+        vminR1[gx] = l < mn1 ? l : mn1;
+        vmaxR[gx] = mx;
+    }
+#define VTM_LD(p) _mm_loadu_si128((const __m128i *)(const void *)(p))
+    __m128i one = _mm_set1_epi32(1);
+    for (; i + 4 <= nx; i += 4) { /* reads grid columns up to i + 3 + 2R + 2 < gw */
+        __m128i mn = _mm_set1_epi32(1 << 30), mx = _mm_set1_epi32(-(1 << 30));
+        for (int d = 1; d <= 2 * R + 1; d++) {
+            mn = _mm_min_epi32(mn, VTM_LD(vminR + i + d));
+            mx = _mm_max_epi32(mx, VTM_LD(vmaxR + i + d));
+        }
+        __m128i mn1 = _mm_min_epi32(VTM_LD(vminR1 + i), VTM_LD(vminR1 + i + 2 * R + 2));
+        for (int d = 1; d <= 2 * R + 1; d++)
+            mn1 = _mm_min_epi32(mn1, VTM_LD(vminR1 + i + d));
+        _mm_storeu_si128((__m128i *)(void *)(blo + i), mn);
+        _mm_storeu_si128((__m128i *)(void *)(bhi + i), mx);
+        _mm_storeu_si128((__m128i *)(void *)(lo + i), _mm_min_epi32(_mm_sub_epi32(mn, one), mn1));
+    }
+#undef VTM_LD
+    for (; i < nx; i++) {
+        int mn = 1 << 30, mx = -(1 << 30);
+        for (int d = 1; d <= 2 * R + 1; d++) {
+            mn = vminR[i + d] < mn ? vminR[i + d] : mn;
+            mx = vmaxR[i + d] > mx ? vmaxR[i + d] : mx;
+        }
+        int mn1 = vminR1[i] < vminR1[i + 2 * R + 2] ? vminR1[i] : vminR1[i + 2 * R + 2];
+        for (int d = 1; d <= 2 * R + 1; d++)
+            mn1 = vminR1[i + d] < mn1 ? vminR1[i + d] : mn1;
+        blo[i] = mn;
+        bhi[i] = mx;
+        lo[i] = mn - 1 < mn1 ? mn - 1 : mn1;
+    }
+}
+#endif
+
 /* Column ranges of tile row j, global voxel indices: lo[i] (thin floor, not
  * yet edge-adjusted), blo[i], bhi[i]. Separable window min/max. */
 void vtm_row_ranges(const tile_ctx *t, int j, uint32_t worker, int **lo_out, int **blo_out,
@@ -504,6 +580,8 @@ void vtm_row_ranges(const tile_ctx *t, int j, uint32_t worker, int **lo_out, int
 #ifdef VTM_AVX2
     if (R == 0 && t->avx2) {
         row_ranges_hard_avx2(t, g0, vminR, vminR1, lo, blo, bhi);
+    } else if (t->avx2) {
+        row_ranges_splat_avx2(t, g0, vminR, vminR1, vmaxR, lo, blo, bhi);
     } else
 #endif
         if (R == 0) {
