@@ -383,6 +383,19 @@ VTM_INLINE void splat_sum(const tile_ctx *t, const splat_rows *sr, int i, int bl
     }
 }
 
+/* q8 without branches (the band's clamps flip within a column): maxsd and
+ * minsd with the constant first return it exactly when the ternaries do. */
+static inline unsigned q8_band(double v)
+{
+#ifdef VTM_SSE2
+    __m128d x = _mm_max_sd(_mm_setzero_pd(), _mm_set_sd(v));
+    x = _mm_min_sd(_mm_set_sd(255.0), x);
+    return (unsigned)_mm_cvttsd_si32(_mm_add_sd(x, _mm_set_sd(0.5)));
+#else
+    return q8(v);
+#endif
+}
+
 /* Splat densities of column (i, j), global k in [blo, bhi), written as voxels
  * into col (indexed by global k - z0). Returns 1 + the highest local k with
  * density > 0, or b0 when the band is empty throughout. */
@@ -412,7 +425,7 @@ static int splat_band(const tile_ctx *t, const splat_rows *sr, int i, int blo, i
     double full = 1.0;
     for (int k = 0; k < n; k++) {
         full -= drop[k];
-        unsigned q = q8(255.0 * (full + extra[k]));
+        unsigned q = q8_band(255.0 * (full + extra[k]));
         col[b0 + k] = q ? rgb | ((uint32_t)q << 24) : 0;
         top = q ? b0 + k + 1 : top;
     }
