@@ -73,17 +73,27 @@ static uint16_t surface_top(const volume *v, int i, int j)
 static void surface_fill(scene_accel *ac, const volume *v)
 {
     int nx = v->nx, ny = v->ny;
+    size_t w = (size_t)nx + 1;
     uint16_t *s0 = ac->s[0];
+    /* each column's surface_top once, column (i, j) parked at s0 row j + 1;
+     * output row y then reads rows y (in place: each entry before it is
+     * overwritten) and y + 1 (overwritten by the next row only) */
+    for (int j = 0; j < ny; j++)
+        for (int i = 0; i < nx; i++)
+            s0[(size_t)(j + 1) * w + (size_t)i] = surface_top(v, i, j);
     for (int y = 0; y <= ny; y++) {
         int j0 = y - 1 < 0 ? 0 : y - 1, j1 = y > ny - 1 ? ny - 1 : y;
+        const uint16_t *ra = s0 + (size_t)(j0 + 1) * w, *rb = s0 + (size_t)(j1 + 1) * w;
         uint16_t prev = 0;
         for (int x = 0; x <= nx; x++) {
-            int i1 = x > nx - 1 ? nx - 1 : x;
-            uint16_t a = surface_top(v, i1, j0), b = surface_top(v, i1, j1);
-            uint16_t cur = a > b ? a : b;
+            uint16_t cur = prev; /* x = nx: column nx - 1 again, read before x - 1 wrote */
+            if (x < nx) {
+                uint16_t a = ra[x], b = rb[x];
+                cur = a > b ? a : b;
+            }
             if (x == 0)
                 prev = cur;
-            s0[(size_t)y * (nx + 1) + x] = cur > prev ? cur : prev;
+            s0[(size_t)y * w + (size_t)x] = cur > prev ? cur : prev;
             prev = cur;
         }
     }
