@@ -421,14 +421,44 @@ static int splat_band(const tile_ctx *t, const splat_rows *sr, int i, int blo, i
         splat_sum(t, sr, i, blo, drop, extra, R);
         break;
     }
-    int b0 = blo - t->z0, top = b0;
+    int b0 = blo - t->z0, top = b0, k = 0;
     double full = 1.0;
-    for (int k = 0; k < n; k++) {
+#ifdef VTM_SSE2
+    /* the occupancy's running difference is a serial chain: a tight loop of
+     * its own (drop[k] becomes full + extra[k]), then the quantization four
+     * voxels at a time, off the chain (same operations per voxel) */
+    for (int kk = 0; kk < n; kk++) {
+        full -= drop[kk];
+        drop[kk] = full + extra[kk];
+    }
+    __m128d c255 = _mm_set1_pd(255.0), half = _mm_set1_pd(0.5), zero = _mm_setzero_pd();
+    __m128i vrgb = _mm_set1_epi32((int)rgb), izero = _mm_setzero_si128();
+    for (; k + 4 <= n; k += 4) {
+        __m128d x0 = _mm_mul_pd(c255, _mm_loadu_pd(drop + k));
+        __m128d x1 = _mm_mul_pd(c255, _mm_loadu_pd(drop + k + 2));
+        x0 = _mm_add_pd(_mm_min_pd(c255, _mm_max_pd(zero, x0)), half);
+        x1 = _mm_add_pd(_mm_min_pd(c255, _mm_max_pd(zero, x1)), half);
+        __m128i q = _mm_unpacklo_epi64(_mm_cvttpd_epi32(x0), _mm_cvttpd_epi32(x1));
+        __m128i z = _mm_cmpeq_epi32(q, izero);
+        __m128i vox = _mm_andnot_si128(z, _mm_or_si128(_mm_slli_epi32(q, 24), vrgb));
+        _mm_storeu_si128((__m128i *)(void *)(col + b0 + k), vox);
+        int nz = ~_mm_movemask_ps(_mm_castsi128_ps(z)) & 15; /* lanes with q > 0 */
+        int hi = nz & 8 ? 4 : nz & 4 ? 3 : nz & 2 ? 2 : 1;
+        top = nz ? b0 + k + hi : top;
+    }
+    for (; k < n; k++) {
+        unsigned q = q8_band(255.0 * drop[k]);
+        col[b0 + k] = q ? rgb | ((uint32_t)q << 24) : 0;
+        top = q ? b0 + k + 1 : top;
+    }
+#else
+    for (; k < n; k++) {
         full -= drop[k];
         unsigned q = q8_band(255.0 * (full + extra[k]));
         col[b0 + k] = q ? rgb | ((uint32_t)q << 24) : 0;
         top = q ? b0 + k + 1 : top;
     }
+#endif
     return top;
 }
 
