@@ -24,7 +24,7 @@ size_t stream_model_scratch_bytes(const pack_info *pi)
  * voxel of the kept columns). Values are copied unchanged, so the crop holds
  * exactly the window's voxels there. */
 static vf_status crop_sheet(const volume *w, int z0, double dz, int ci, int cj, int nx, int ny,
-                            arena *out, volume *v, vf_err *e)
+                            int values, arena *out, volume *v, vf_err *e)
 {
     int zlo = 1 << 30, zhi = -(1 << 30);
     size_t stored = 0;
@@ -52,11 +52,14 @@ static vf_status crop_sheet(const volume *w, int z0, double dz, int ci, int cj, 
             v->col_off[d] = (uint32_t)off;
             v->col_lo[d] = (uint16_t)(w->col_lo[c] - zlo);
             v->col_n[d] = (uint16_t)n;
-            memcpy(v->vox + off, w->vox + w->col_off[c], (size_t)n * sizeof(uint32_t));
+            if (values) { /* else (a layout) vox stays unwritten, top zero */
+                memcpy(v->vox + off, w->vox + w->col_off[c], (size_t)n * sizeof(uint32_t));
+                v->top[d] = (uint16_t)(w->top[c] ? w->top[c] - zlo : 0);
+            }
             off += (size_t)n;
-            v->top[d] = (uint16_t)(w->top[c] ? w->top[c] - zlo : 0);
         }
-    volume_build_pyramid(v);
+    if (values)
+        volume_build_pyramid(v);
     v->origin[0] = w->origin[0] + ci * (double)w->spacing[0];
     v->origin[1] = w->origin[1] + cj * (double)w->spacing[1];
     /* from the global voxel index (w's k = 0 is z0), as the sliced loads do */
@@ -142,8 +145,13 @@ vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, ui
         arena_rewind(scratch, sm);
         return s;
     }
+    /* measuring (out NULL): the arena bytes depend on the column layout
+     * only, so the voxel values, the pyramids and the surface map are not
+     * computed (top stays 0: the scene's accel is all zero) */
+    int values = out != NULL;
     volume wv;
-    s = vtm_voxelize_tile(&plan, &t, scratch, NULL, &wv, e);
+    s = values ? vtm_voxelize_tile(&plan, &t, scratch, NULL, &wv, e)
+               : vtm_layout_tile(&plan, &t, scratch, NULL, &wv, e);
     if (s != VF_OK) {
         arena_rewind(scratch, sm);
         return s;
@@ -157,8 +165,8 @@ vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, ui
     size_t high0 = dst->high;
     dst->high = dst->used; /* measure this tile's own peak */
     volume v;
-    s = crop_sheet(&wv, t.z0, plan.dz, (int)(tx * T - wx0), (int)(ty * T - wy0), nx, ny, dst,
-                   &v, e);
+    s = crop_sheet(&wv, t.z0, plan.dz, (int)(tx * T - wx0), (int)(ty * T - wy0), nx, ny, values,
+                   dst, &v, e);
     if (s == VF_OK) {
         v.origin[0] += (double)wx0 * pi->spacing_x * f;
         v.origin[1] += (double)wy0 * pi->spacing_y * f;

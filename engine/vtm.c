@@ -511,9 +511,8 @@ VTM_AVX2_FN static void row_ranges_splat_avx2(const tile_ctx *t, const double *g
             mn = _mm_min_epi32(mn, l);
             mx = _mm_max_epi32(mx, h);
         }
-        __m128i l = _mm_sub_epi32(
-            _mm256_cvttpd_epi32(_mm256_floor_pd(_mm256_loadu_pd(g + (size_t)(2 * R + 2) * (size_t)gw))),
-            vR);
+        __m256d hl = _mm256_loadu_pd(g + (size_t)(2 * R + 2) * (size_t)gw);
+        __m128i l = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_floor_pd(hl)), vR);
         mn1 = _mm_min_epi32(mn, mn1);
         _mm_storeu_si128((__m128i *)(void *)(vminR + gx), mn);
         _mm_storeu_si128((__m128i *)(void *)(vminR1 + gx), _mm_min_epi32(l, mn1));
@@ -840,8 +839,10 @@ static void build_pyramid(volume *v, pool *workers)
         volume_build_pyramid_rows(v, l, 0, v->mip_h[l]);
 }
 
-vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, pool *workers,
-                            volume *out, vf_err *e)
+/* vtm_voxelize_tile (fill 1) or vtm_layout_tile (fill 0: the same
+ * allocations and column layout, no voxel values). */
+static vf_status voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, pool *workers,
+                               int fill, volume *out, vf_err *e)
 {
     memset(out, 0, sizeof *out);
     tile_ctx t;
@@ -923,10 +924,12 @@ vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, 
             return s;
         }
     }
-    int band = t.R ? FILL_BAND : dense_hard ? DENSE_BAND : 1;
-    uint32_t jobs = (uint32_t)((t.ny + band - 1) / band);
-    run(workers, vtm_fill_job, &t, jobs);
-    build_pyramid(out, workers);
+    if (fill) {
+        int band = t.R ? FILL_BAND : dense_hard ? DENSE_BAND : 1;
+        uint32_t jobs = (uint32_t)((t.ny + band - 1) / band);
+        run(workers, vtm_fill_job, &t, jobs);
+        build_pyramid(out, workers);
+    }
     arena_rewind(a, m1);
     out->origin[0] = tile->origin[0];
     out->origin[1] = tile->origin[1];
@@ -935,6 +938,18 @@ vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, 
     out->spacing[1] = (float)pl->sy;
     out->spacing[2] = (float)pl->dz;
     return VF_OK;
+}
+
+vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, pool *workers,
+                            volume *out, vf_err *e)
+{
+    return voxelize_tile(pl, tile, a, workers, 1, out, e);
+}
+
+vf_status vtm_layout_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, pool *workers,
+                          volume *out, vf_err *e)
+{
+    return voxelize_tile(pl, tile, a, workers, 0, out, e);
 }
 
 vf_status vtm_voxelize(const vtm_plan *pl, arena *a, pool *workers, vtm_result *out, vf_err *e)

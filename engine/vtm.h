@@ -110,6 +110,13 @@ vf_status vtm_tile_measure(const vtm_plan *plan, int tx, int ty, arena *scratch,
 vf_status vtm_voxelize_tile(const vtm_plan *plan, const vtm_tile *t, arena *a, pool *workers,
                             volume *out, vf_err *e);
 
+/* vtm_voxelize_tile's allocations and column layout (thin sheets: col_lo,
+ * col_n, col_off; origin, spacing) without the voxel values: vox is left
+ * unwritten, top and the pyramid zero. For measuring a tile's bytes (the
+ * arena use equals vtm_voxelize_tile's) at a fraction of the cost. */
+vf_status vtm_layout_tile(const vtm_plan *plan, const vtm_tile *t, arena *a, pool *workers,
+                          volume *out, vf_err *e);
+
 /* All tiles of a terrain, index ty * tiles_x + tx. */
 typedef struct vtm_result {
     int count;
