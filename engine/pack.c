@@ -62,18 +62,37 @@ static float getf32(const uint8_t *p)
     return f;
 }
 
+/* Eight bytes a step (slicing): t[k][b] is the CRC register after byte b
+ * followed by k zero bytes, so the eight lookups of a step XOR to what eight
+ * byte steps give. The same value as one byte at a time. */
 uint32_t pack_crc32(const uint8_t *p, size_t n)
 {
-    uint32_t table[256];
+    uint32_t t[8][256];
     for (uint32_t i = 0; i < 256; i++) {
         uint32_t c = i;
         for (int k = 0; k < 8; k++)
             c = c & 1 ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-        table[i] = c;
+        t[0][i] = c;
     }
     uint32_t c = 0xFFFFFFFFu;
-    for (size_t i = 0; i < n; i++)
-        c = table[(c ^ p[i]) & 0xFF] ^ (c >> 8);
+    size_t i = 0;
+    if (n >= 4096) { /* the other tables cost about 2 KB of byte steps */
+        for (int k = 1; k < 8; k++)
+            for (uint32_t b = 0; b < 256; b++)
+                t[k][b] = (t[k - 1][b] >> 8) ^ t[0][t[k - 1][b] & 0xFF];
+        for (; i + 8 <= n; i += 8) {
+            const uint8_t *q = p + i;
+            uint32_t lo = c ^ ((uint32_t)q[0] | (uint32_t)q[1] << 8 | (uint32_t)q[2] << 16 |
+                               (uint32_t)q[3] << 24);
+            uint32_t hi = (uint32_t)q[4] | (uint32_t)q[5] << 8 | (uint32_t)q[6] << 16 |
+                          (uint32_t)q[7] << 24;
+            c = t[7][lo & 0xFF] ^ t[6][(lo >> 8) & 0xFF] ^ t[5][(lo >> 16) & 0xFF] ^
+                t[4][lo >> 24] ^ t[3][hi & 0xFF] ^ t[2][(hi >> 8) & 0xFF] ^
+                t[1][(hi >> 16) & 0xFF] ^ t[0][hi >> 24];
+        }
+    }
+    for (; i < n; i++)
+        c = t[0][(c ^ p[i]) & 0xFF] ^ (c >> 8);
     return c ^ 0xFFFFFFFFu;
 }
 
