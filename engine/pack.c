@@ -229,12 +229,14 @@ void pack_encode_tile(const pack_info *pi, const float *h, const uint8_t *rgb, u
     float lo = INFINITY, hi = -INFINITY;
     int own = 0; /* valid posts of the tile itself (not the apron) */
     uint32_t a = pi->apron, T = pi->tile;
-    for (size_t i = 0; i < n; i++)
-        if (!isnan(h[i])) {
-            lo = h[i] < lo ? h[i] : lo;
-            hi = h[i] > hi ? h[i] : hi;
-            uint32_t r = (uint32_t)(i / pi->side), c = (uint32_t)(i % pi->side);
-            own |= r >= a && r < a + T && c >= a && c < a + T;
+    for (uint32_t r = 0; r < pi->side; r++)
+        for (uint32_t c = 0; c < pi->side; c++) {
+            size_t i = (size_t)r * pi->side + c;
+            if (!isnan(h[i])) {
+                lo = h[i] < lo ? h[i] : lo;
+                hi = h[i] > hi ? h[i] : hi;
+                own |= r >= a && r < a + T && c >= a && c < a + T;
+            }
         }
     en->flags = own ? 0 : PACK_TILE_VOID;
     if (lo > hi)
@@ -243,8 +245,10 @@ void pack_encode_tile(const pack_info *pi, const float *h, const uint8_t *rgb, u
     for (size_t i = 0; i < n; i++) {
         uint32_t q = PACK_VOID_Q;
         if (!isnan(h[i])) {
-            double v = floor(((double)h[i] - pi->hmin) * inv + 0.5);
-            q = (uint32_t)(v < 0 ? 0 : v > 65534 ? 65534 : v);
+            /* floor(y) clamped to 0 .. 65534: floor(y) < 0 iff y < 0, > 65534
+             * iff y >= 65535, and in between it is y truncated */
+            double y = ((double)h[i] - pi->hmin) * inv + 0.5;
+            q = y < 0 ? 0 : y >= 65535 ? 65534 : (uint32_t)y;
         }
         out[2 * i] = (uint8_t)q;
         out[2 * i + 1] = (uint8_t)(q >> 8);
@@ -390,26 +394,46 @@ void pack_extract_tile(const pack_info *pi, unsigned level, uint32_t tx, uint32_
                        const float *elev, const float *color, int color_ch, float *h, uint8_t *rgb)
 {
     uint32_t S = pi->side, lh = pi->lh[level], lw = pi->lw[level];
-    for (uint32_t r = 0; r < S; r++)
-        for (uint32_t c = 0; c < S; c++) {
-            int64_t i, js;
-            size_t o = (size_t)r * S + c;
-            if (!pack_rec_post(pi, level, tx, ty, r, c, &i, &js)) {
-                h[o] = NAN;
-                if (rgb)
-                    memset(rgb + 3 * o, 0, 3);
-                continue;
-            }
-            size_t row = lh - 1 - (size_t)js; /* raster row, north first */
-            size_t src = row * lw + (size_t)i;
-            h[o] = elev[src];
-            if (rgb)
-                for (int k = 0; k < 3; k++) {
-                    float v = color ? color[src * (size_t)color_ch +
-                                            (size_t)(color_ch >= 3 ? k : 0)]
-                                    : 160.0f;
-                    v = isnan(v) ? 0 : v < 0 ? 0 : v > 255 ? 255 : v;
-                    rgb[3 * o + (size_t)k] = (uint8_t)(v + 0.5f);
-                }
+    /* pack_rec_post row by row: a record row is one raster row (or none),
+     * its valid posts one run of columns [c0, c1) */
+    int64_t i0 = (int64_t)tx * pi->tile - pi->apron;
+    uint32_t c0 = i0 < 0 ? (uint32_t)(-i0) : 0;
+    int64_t ce = (int64_t)lw - i0;
+    uint32_t c1 = ce < 0 ? 0 : ce > (int64_t)S ? S : (uint32_t)ce;
+    c0 = c0 > c1 ? c1 : c0;
+    for (uint32_t r = 0; r < S; r++) {
+        int64_t js = (int64_t)ty * pi->tile - pi->apron + (pi->side - 1 - r);
+        size_t o0 = (size_t)r * S;
+        uint32_t a = c0, b = c1;
+        if (js < 0 || js >= (int64_t)lh)
+            a = b = S; /* the whole row is void */
+        for (uint32_t c = 0; c < S; c++)
+            if (c < a || c >= b)
+                h[o0 + c] = NAN;
+        if (rgb) {
+            memset(rgb + 3 * o0, 0, 3 * (size_t)(a < S ? a : S));
+            if (b < S)
+                memset(rgb + 3 * (o0 + b), 0, 3 * (size_t)(S - b));
         }
+        if (a >= b)
+            continue;
+        size_t src0 = (lh - 1 - (size_t)js) * lw + (size_t)(i0 + a); /* raster row, north first */
+        for (uint32_t c = a; c < b; c++)
+            h[o0 + c] = elev[src0 + (c - a)];
+        if (!rgb)
+            continue;
+        uint8_t *out = rgb + 3 * (o0 + a);
+        if (!color) { /* 160 clamps and rounds to 160 */
+            memset(out, 160, 3 * (size_t)(b - a));
+            continue;
+        }
+        size_t ch = (size_t)color_ch;
+        const float *src = color + src0 * ch;
+        for (uint32_t c = a; c < b; c++, src += ch, out += 3)
+            for (int k = 0; k < 3; k++) {
+                float v = src[color_ch >= 3 ? k : 0];
+                v = isnan(v) ? 0 : v < 0 ? 0 : v > 255 ? 255 : v;
+                out[k] = (uint8_t)(v + 0.5f);
+            }
+    }
 }
