@@ -65,7 +65,8 @@ static void fill(render_hf_inst *h)
             float above = 0.0f; /* density of voxel k + 1 */
             float a = 255.0f;
             for (; k >= 0; k--) {
-                a = (float)vox_density(volume_get(v, i, j, k));
+                /* volume_get without its column bounds (i, j are inside) */
+                a = (float)vox_density(k >= v->nz ? 0 : volume_column_voxel(v, c, k));
                 if (a > thr)
                     break;
                 above = a;
