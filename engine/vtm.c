@@ -448,6 +448,51 @@ static inline int post_hi(double hv, int R)
     return R ? iceil(hv) + R : ifloor(hv + 0.5);
 }
 
+/* The R > 0 window passes of vtm_row_ranges from grid column gx (then tile
+ * column i) on: the scalar loops, also the SIMD version's tails. Vertical:
+ * each grid column's post bounds over rows d = 1 .. 2R + 1 (and the wider
+ * floor window with rows 0 and 2R + 2). */
+static inline void splat_rows_from(const double *g0, int gx, int gw, int R, int *vminR,
+                                   int *vminR1, int *vmaxR)
+{
+    for (; gx < gw; gx++) {
+        const double *g = g0 + gx;
+        int mn1 = post_lo(g[0], R), mn = 1 << 30, mx = -(1 << 30);
+        for (int d = 1; d <= 2 * R + 1; d++) {
+            double hv = g[(size_t)d * (size_t)gw];
+            int l = post_lo(hv, R), h = post_hi(hv, R);
+            mn = l < mn ? l : mn;
+            mx = h > mx ? h : mx;
+        }
+        int l = post_lo(g[(size_t)(2 * R + 2) * (size_t)gw], R);
+        mn1 = mn < mn1 ? mn : mn1;
+        vminR[gx] = mn;
+        vminR1[gx] = l < mn1 ? l : mn1;
+        vmaxR[gx] = mx;
+    }
+}
+
+/* Horizontal: the window of tile column i is grid columns i .. i + 2R + 2. */
+static inline void splat_cols_from(int i, int nx, int R, const int *vminR, const int *vminR1,
+                                   const int *vmaxR, int *lo, int *blo, int *bhi)
+{
+    for (; i < nx; i++) {
+        int mn = 1 << 30, mx = -(1 << 30);
+        for (int d = 1; d <= 2 * R + 1; d++) {
+            mn = vminR[i + d] < mn ? vminR[i + d] : mn;
+            mx = vmaxR[i + d] > mx ? vmaxR[i + d] : mx;
+        }
+        int mn1 = vminR1[i] < vminR1[i + 2 * R + 2] ? vminR1[i] : vminR1[i + 2 * R + 2];
+        for (int d = 1; d <= 2 * R + 1; d++)
+            mn1 = vminR1[i + d] < mn1 ? vminR1[i + d] : mn1;
+        blo[i] = mn;
+        bhi[i] = mx;
+        /* hidden iff the voxel above (own column) and the 4 lateral neighbours
+         * are surely 255: own blo - 1, neighbours' blo (within the wider window) */
+        lo[i] = mn - 1 < mn1 ? mn - 1 : mn1;
+    }
+}
+
 #ifdef VTM_AVX2
 /* The R = 0 window passes of vtm_row_ranges, 4 posts at a time: floor is exact
  * and H = floor(hv + 0.5) fits an int32, so the bounds are the same. */
@@ -518,21 +563,7 @@ VTM_AVX2_FN static void row_ranges_splat_avx2(const tile_ctx *t, const double *g
         _mm_storeu_si128((__m128i *)(void *)(vminR1 + gx), _mm_min_epi32(l, mn1));
         _mm_storeu_si128((__m128i *)(void *)(vmaxR + gx), mx);
     }
-    for (; gx < gw; gx++) {
-        const double *g = g0 + gx;
-        int mn1 = post_lo(g[0], R), mn = 1 << 30, mx = -(1 << 30);
-        for (int d = 1; d <= 2 * R + 1; d++) {
-            double hv = g[(size_t)d * (size_t)gw];
-            int l = post_lo(hv, R), h = post_hi(hv, R);
-            mn = l < mn ? l : mn;
-            mx = h > mx ? h : mx;
-        }
-        int l = post_lo(g[(size_t)(2 * R + 2) * (size_t)gw], R);
-        mn1 = mn < mn1 ? mn : mn1;
-        vminR[gx] = mn;
-        vminR1[gx] = l < mn1 ? l : mn1;
-        vmaxR[gx] = mx;
-    }
+    splat_rows_from(g0, gx, gw, R, vminR, vminR1, vmaxR);
 #define VTM_LD(p) _mm_loadu_si128((const __m128i *)(const void *)(p))
     __m128i one = _mm_set1_epi32(1);
     for (; i + 4 <= nx; i += 4) { /* reads grid columns up to i + 3 + 2R + 2 < gw */
@@ -549,19 +580,7 @@ VTM_AVX2_FN static void row_ranges_splat_avx2(const tile_ctx *t, const double *g
         _mm_storeu_si128((__m128i *)(void *)(lo + i), _mm_min_epi32(_mm_sub_epi32(mn, one), mn1));
     }
 #undef VTM_LD
-    for (; i < nx; i++) {
-        int mn = 1 << 30, mx = -(1 << 30);
-        for (int d = 1; d <= 2 * R + 1; d++) {
-            mn = vminR[i + d] < mn ? vminR[i + d] : mn;
-            mx = vmaxR[i + d] > mx ? vmaxR[i + d] : mx;
-        }
-        int mn1 = vminR1[i] < vminR1[i + 2 * R + 2] ? vminR1[i] : vminR1[i + 2 * R + 2];
-        for (int d = 1; d <= 2 * R + 1; d++)
-            mn1 = vminR1[i + d] < mn1 ? vminR1[i + d] : mn1;
-        blo[i] = mn;
-        bhi[i] = mx;
-        lo[i] = mn - 1 < mn1 ? mn - 1 : mn1;
-    }
+    splat_cols_from(i, nx, R, vminR, vminR1, vmaxR, lo, blo, bhi);
 }
 #endif
 
@@ -599,37 +618,8 @@ void vtm_row_ranges(const tile_ctx *t, int j, uint32_t worker, int **lo_out, int
             lo[i] = h - 1 < m ? h - 1 : m;
         }
     } else {
-        for (int gx = 0; gx < gw; gx++) {
-            const double *g = g0 + gx;
-            int mn1 = post_lo(g[0], R), mn = 1 << 30, mx = -(1 << 30);
-            for (int d = 1; d <= 2 * R + 1; d++) {
-                double hv = g[(size_t)d * (size_t)gw];
-                int l = post_lo(hv, R), h = post_hi(hv, R);
-                mn = l < mn ? l : mn;
-                mx = h > mx ? h : mx;
-            }
-            int l = post_lo(g[(size_t)(2 * R + 2) * (size_t)gw], R);
-            mn1 = mn < mn1 ? mn : mn1;
-            vminR[gx] = mn;
-            vminR1[gx] = l < mn1 ? l : mn1;
-            vmaxR[gx] = mx;
-        }
-        for (int i = 0; i < t->nx; i++) {
-            /* window of column i: grid columns i .. i + 2R + 2 */
-            int mn = 1 << 30, mx = -(1 << 30);
-            for (int d = 1; d <= 2 * R + 1; d++) {
-                mn = vminR[i + d] < mn ? vminR[i + d] : mn;
-                mx = vmaxR[i + d] > mx ? vmaxR[i + d] : mx;
-            }
-            int mn1 = vminR1[i] < vminR1[i + 2 * R + 2] ? vminR1[i] : vminR1[i + 2 * R + 2];
-            for (int d = 1; d <= 2 * R + 1; d++)
-                mn1 = vminR1[i + d] < mn1 ? vminR1[i + d] : mn1;
-            blo[i] = mn;
-            bhi[i] = mx;
-            /* hidden iff the voxel above (own column) and the 4 lateral neighbours
-             * are surely 255: own blo - 1, neighbours' blo (within the wider window) */
-            lo[i] = mn - 1 < mn1 ? mn - 1 : mn1;
-        }
+        splat_rows_from(g0, 0, gw, R, vminR, vminR1, vmaxR);
+        splat_cols_from(0, t->nx, R, vminR, vminR1, vmaxR, lo, blo, bhi);
     }
     *lo_out = lo;
     *blo_out = blo;
