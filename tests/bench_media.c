@@ -50,12 +50,6 @@ static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
     return packer_mem_read(user, off, buf, len, &e);
 }
 
-static double quant(double *v, int n, double q)
-{
-    qsort(v, (size_t)n, sizeof *v, test_cmp_double);
-    return v[(int)((n - 1) * q)];
-}
-
 typedef struct flight {
     vf_engine *e;
     void *mem;
@@ -139,7 +133,7 @@ static int fly(flight *f, const path *p, int n, double budget, uint8_t *fb, uint
             memcpy(keep + (size_t)k++ * W * H * 3, fb, (size_t)W * H * 3);
     }
     *step = steps / n;
-    *mmed = quant(mm, n, 0.5);
+    *mmed = test_quantile(mm, n, 0.5);
     free(mm);
     return missed;
 }
@@ -242,15 +236,15 @@ int main(void)
     for (int r = 0; r < REPS; r++) {
         for (int c = 0; c < 3; c++) {
             memcpy(ms, fq[c] + (size_t)r * n, sizeof(double) * (size_t)n);
-            full[c][r] = quant(ms, n, 0.5);
+            full[c][r] = test_quantile(ms, n, 0.5);
         }
         memcpy(ms, fmm + (size_t)r * n, sizeof(double) * (size_t)n);
-        mmed[r] = quant(ms, n, 0.5);
+        mmed[r] = test_quantile(ms, n, 0.5);
     }
     double all[3];
     for (int c = 0; c < 3; c++)
-        all[c] = quant(fq[c], n * REPS, 0.5);
-    double allm = quant(fmm, n * REPS, 0.5);
+        all[c] = test_quantile(fq[c], n * REPS, 0.5);
+    double allm = test_quantile(fmm, n * REPS, 0.5);
     fprintf(stderr, "bench_media: full quality, all reps: terrain %.2f ms, fog %.2f (%+.1f %%), "
                     "fog + clouds %.2f (x%.2f of fog), media pass %.2f\n",
             all[0], all[1], 100.0 * (all[1] / all[0] - 1), all[2], all[2] / all[1], allm);
@@ -264,8 +258,8 @@ int main(void)
             flight *f = c == 2 ? &cloudy : c ? &foggy : &bare;
             miss[c][r] = fly(f, &p, n, 1000.0 / 60, fb, NULL, NULL, 0, ms, &stp[c][r], &dummy,
                              mat[c]);
-            b60[c][r] = quant(ms, n, 0.5);
-            p99[c][r] = quant(ms, n, 0.99);
+            b60[c][r] = test_quantile(ms, n, 0.5);
+            p99[c][r] = test_quantile(ms, n, 0.99);
             fprintf(stderr, "bench_media: rep %d %s: full quality median %.2f ms; 60 Hz median "
                             "%.2f p99 %.2f missed %d mean step %.2f\n",
                     r, c == 2 ? "fog+clouds" : c ? "fog" : "bare", full[c][r], b60[c][r], p99[c][r], miss[c][r],

@@ -50,18 +50,6 @@ static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
     return packer_mem_read(user, off, buf, len, &e);
 }
 
-static int cmp_double(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
-}
-
-static double quant(double *v, int n, double q)
-{
-    qsort(v, (size_t)n, sizeof *v, cmp_double);
-    return v[(int)((n - 1) * q)];
-}
-
 typedef struct flight {
     vf_engine *e;
     void *mem;
@@ -153,9 +141,9 @@ static void fly(flight *f, const path *p, int n, uint8_t *fb, double *ms, double
         vf_engine_media_seq_stats(f->e, f->seq, &s1);
     r->loads = s1.loads - s0.loads;
     r->inline_loads = s1.loads_inline - s0.loads_inline;
-    r->med = quant(ms, n, 0.5);
-    r->p99 = quant(ms, n, 0.99);
-    r->media_med = nm ? quant(mms, nm, 0.5) : 0;
+    r->med = test_quantile(ms, n, 0.5);
+    r->p99 = test_quantile(ms, n, 0.99);
+    r->media_med = nm ? test_quantile(mms, nm, 0.5) : 0;
 }
 
 int main(void)

@@ -319,6 +319,12 @@ double test_median(double *v, int n)
     return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
+double test_quantile(double *v, int n, double q)
+{
+    qsort(v, (size_t)n, sizeof *v, test_cmp_double);
+    return v[(int)((n - 1) * q)];
+}
+
 double test_load_avg(void)
 {
     double l = -1;

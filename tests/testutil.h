@@ -83,6 +83,10 @@ int test_cmp_double(const void *a, const void *b);
  * even n). */
 double test_median(double *v, int n);
 
+/* Sorts v[0..n) and returns the element at rank (n - 1) q (q in 0..1,
+ * rounded down): 0.5 the lower median, 0.99 the 99th percentile. */
+double test_quantile(double *v, int n, double q);
+
 /* The 1-minute load average (/proc/loadavg), or -1. Benchmarks print it:
  * the machine is shared, and their figures are read with it. */
 double test_load_avg(void);
