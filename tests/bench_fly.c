@@ -70,12 +70,6 @@ static vf_status fd_read(void *user, uint64_t off, void *buf, size_t len)
     vf_err e;
     return plat_read_at(*(int *)user, off, buf, len, &e);
 }
-static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
-{
-    vf_err e;
-    return packer_mem_read(user, off, buf, len, &e);
-}
-
 /* VF_BENCH_RUNS: a comma list of run indices; unset or empty: every run */
 static int run_wanted(int i)
 {
@@ -413,7 +407,7 @@ int main(void)
                 continue;
             }
             if (i < NRES) {
-                vf_pack_desc pd = {.read = mem_read, .user = &pm, .loaders = 1, .max_width = w,
+                vf_pack_desc pd = {.read = packer_mem_reader, .user = &pm, .loaders = 1, .max_width = w,
                                    .max_height = h,
                                    .flags = i == 0 ? 0u : VF_PACK_NO_RESIDENT};
                 if (run(i, labels[i], &pd, w, h, frames, 1, (size_t)1 << 30, r))

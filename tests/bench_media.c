@@ -44,12 +44,6 @@
 #define H 720
 #define REPS 3
 
-static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
-{
-    vf_err e;
-    return packer_mem_read(user, off, buf, len, &e);
-}
-
 typedef struct flight {
     vf_engine *e;
     void *mem;
@@ -66,7 +60,7 @@ static int open_flight(flight *f, packer_mem *pm, fly_media *fm, const vf_fog *f
         return 1;
     if (fm && fly_media_volumes(fm, f->e, a))
         return 1;
-    vf_pack_desc pd = {.read = mem_read, .user = pm, .max_width = W, .max_height = H,
+    vf_pack_desc pd = {.read = packer_mem_reader, .user = pm, .max_width = W, .max_height = H,
                        .loaders = 0};
     if (vf_engine_load_pack(f->e, &pd) != VF_OK) {
         fprintf(stderr, "bench_media: %s\n", vf_engine_error(f->e));

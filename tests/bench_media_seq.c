@@ -44,12 +44,6 @@ int cmd_media_pack(int argc, char **argv);
 #define REPS 3
 #define FPS 60.0
 
-static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
-{
-    vf_err e;
-    return packer_mem_read(user, off, buf, len, &e);
-}
-
 typedef struct flight {
     vf_engine *e;
     void *mem;
@@ -78,7 +72,7 @@ static int open_flight(flight *f, packer_mem *pm, const char *spec, const vf_med
     int gvol = -1;
     if (grid && vf_engine_media_volume(f->e, grid, &gvol) != VF_OK)
         return 1;
-    vf_pack_desc pd = {.read = mem_read, .user = pm, .max_width = W, .max_height = H};
+    vf_pack_desc pd = {.read = packer_mem_reader, .user = pm, .max_width = W, .max_height = H};
     if (vf_engine_load_pack(f->e, &pd) != VF_OK) {
         fprintf(stderr, "bench_media_seq: %s\n", vf_engine_error(f->e));
         return 1;

@@ -25,12 +25,6 @@
 #define W 160
 #define H 90
 
-static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
-{
-    vf_err e;
-    return packer_mem_read(user, off, buf, len, &e);
-}
-
 typedef struct flight {
     int resident;     /* vf_terrain_info.resident */
     char why[160];
@@ -66,7 +60,7 @@ static void fly(packer_mem *m, int resident, int threads, size_t arena_bytes, in
 {
     void *mem;
     vf_engine *e = fly_rig_engine(&mem, arena_bytes, threads, VF_QUALITY_BALANCED);
-    vf_pack_desc pd = {.read = mem_read, .user = m, .loaders = 0, .max_width = W,
+    vf_pack_desc pd = {.read = packer_mem_reader, .user = m, .loaders = 0, .max_width = W,
                        .max_height = H, .max_loads = 8,
                        .flags = (resident < 0 ? VF_PACK_NO_RESIDENT : 0u) |
                                 (tile_sweep < 0 ? VF_PACK_NO_TILE_SWEEP : 0u)};
@@ -228,7 +222,7 @@ START_TEST(reduced_frames_upscale_bilinearly)
     size_t bytes = 48u << 20;
     void *mem;
     vf_engine *e = fly_rig_engine(&mem, bytes, 1, VF_QUALITY_BALANCED);
-    vf_pack_desc pd = {.read = mem_read, .user = &m, .loaders = 0, .max_width = W,
+    vf_pack_desc pd = {.read = packer_mem_reader, .user = &m, .loaders = 0, .max_width = W,
                        .max_height = H, .max_loads = 8};
     ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
     vf_terrain_info ti;

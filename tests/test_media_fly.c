@@ -30,12 +30,6 @@ int cmd_fly(int argc, char **argv);
 #define H 72
 #define BLOB 32
 
-static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
-{
-    vf_err e;
-    return packer_mem_read(user, off, buf, len, &e);
-}
-
 /* A soft blob of density (up to 230 in the middle, 0 outside a sphere). */
 static uint8_t blob[BLOB * BLOB * BLOB];
 static void make_blob(void)
@@ -69,7 +63,7 @@ static void rig_open_mode(rig *r, int threads, int resident, int tile_sweep)
     vf_media_grid g = {.density = blob, .nx = BLOB, .ny = BLOB, .nz = BLOB,
                        .spacing = {15, 15, 15}};
     ck_assert_int_eq(vf_engine_media_volume(r->e, &g, &r->vol), VF_OK);
-    vf_pack_desc pd = {.read = mem_read, .user = &r->pack, .max_width = W, .max_height = H,
+    vf_pack_desc pd = {.read = packer_mem_reader, .user = &r->pack, .max_width = W, .max_height = H,
                        .flags = (resident < 0 ? VF_PACK_NO_RESIDENT : 0u) |
                                 (tile_sweep < 0 ? VF_PACK_NO_TILE_SWEEP : 0u)};
     ck_assert_msg(vf_engine_load_pack(r->e, &pd) == VF_OK, "%s", vf_engine_error(r->e));
@@ -534,7 +528,7 @@ START_TEST(sky_continuous_across_the_horizon)
     packer_mem pm = fly_rig_pack(256, 64, 0, &pi);
     void *mem;
     vf_engine *e = fly_rig_engine(&mem, 64u << 20, 1, VF_QUALITY_BALANCED);
-    vf_pack_desc pd = {.read = mem_read, .user = &pm, .max_width = SKY_W, .max_height = SKY_H};
+    vf_pack_desc pd = {.read = packer_mem_reader, .user = &pm, .max_width = SKY_W, .max_height = SKY_H};
     ck_assert_msg(vf_engine_load_pack(e, &pd) == VF_OK, "%s", vf_engine_error(e));
     /* 600 m from the east edge, 1.5 km up (ground 200-400 m): the edge is
      * 60 degrees below the horizon, out of the frame */

@@ -72,12 +72,6 @@ static vf_status fd_read(void *user, uint64_t off, void *buf, size_t len)
     return plat_read_at(((fd_src *)user)->fd, off, buf, len, &e);
 }
 
-static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
-{
-    vf_err e;
-    return packer_mem_read(user, off, buf, len, &e);
-}
-
 static int is_pack(const char *fname)
 {
     int fd = open(fname, O_RDONLY | O_CLOEXEC);
@@ -316,7 +310,7 @@ int cmd_fly(int argc, char **argv)
             plat_mem_release(mem, mem_bytes);
             return cli_fail("%s: %s", input, e.msg);
         }
-        pd.read = mem_read;
+        pd.read = packer_mem_reader;
         pd.user = &msrc;
     }
     vf_engine *eng = NULL;

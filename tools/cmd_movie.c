@@ -126,12 +126,6 @@ static int parse(int argc, char **argv, mopts *o)
     return 0;
 }
 
-static vf_status mem_read(void *user, uint64_t off, void *buf, size_t len)
-{
-    vf_err e;
-    return packer_mem_read(user, off, buf, len, &e);
-}
-
 static vf_status fd_read(void *user, uint64_t off, void *buf, size_t len)
 {
     vf_err e;
@@ -216,7 +210,7 @@ int cmd_movie(int argc, char **argv)
             rc = cli_fail("%s: %s", input, e.msg);
             goto done;
         }
-        pd.read = mem_read;
+        pd.read = packer_mem_reader;
         pd.user = &msrc;
     }
     mem = plat_mem_reserve(mem_bytes);

@@ -349,6 +349,12 @@ vf_status packer_mem_read(void *user, uint64_t offset, void *buf, size_t len, vf
     return VF_OK;
 }
 
+vf_status packer_mem_reader(void *user, uint64_t offset, void *buf, size_t len)
+{
+    vf_err e;
+    return packer_mem_read(user, offset, buf, len, &e);
+}
+
 void packer_spacing(const raster *r, double *sx, double *sy)
 {
     *sx = *sy = 1.0;

@@ -65,6 +65,9 @@ typedef struct packer_mem {
 } packer_mem;
 vf_status packer_mem_write(void *user, uint64_t offset, const void *buf, size_t len, vf_err *e);
 vf_status packer_mem_read(void *user, uint64_t offset, void *buf, size_t len, vf_err *e);
+/* packer_mem_read as a vf_read_fn (vf_pack_desc.read over a packer_mem in
+ * user): the status without the message. */
+vf_status packer_mem_reader(void *user, uint64_t offset, void *buf, size_t len);
 
 /* Metres per post of a georeferenced raster (geographic: arc seconds at the
  * grid's mid latitude on a sphere of radius 6371008.8 m); 1 m for none. */
