@@ -11,7 +11,9 @@
  *   168 u64 file bytes      176 u32 record bytes 180 u32 apron
  *   184 f64 splat sigma     192..251 zero       252 u32 CRC-32 of bytes 0..251
  * Version 2 added the apron, the splat sigma and the pack-wide height
- * lattice (qstep is derived from hmin/hmax, not stored).
+ * lattice (qstep is derived from hmin/hmax, not stored). Version 3: level
+ * l is voxelized with voxels dz * 2^l high (dz stays level 0's), so the
+ * max volume bytes of a version-2 pack would not size its tiles.
  * The reader recomputes the plan from width/height/tile and refuses a
  * header whose stored counts or offsets disagree: every later offset check
  * can then trust the level tables. */
@@ -269,6 +271,11 @@ vf_status pack_read_header(const uint8_t *b, size_t len, uint64_t file_bytes, pa
                        PACK_HEADER_BYTES);
     if (memcmp(b, PACK_MAGIC, 8) != 0)
         return err_set(e, VF_ERR_FORMAT, "not a vfly pack (bad magic)");
+    if (get32(b + 8) < PACK_VERSION)
+        return err_set(e, VF_ERR_UNSUPPORTED,
+                       "pack version %u is older than this vfly's %d (whose levels are "
+                       "voxelized differently): rebuild it with vfly pack",
+                       get32(b + 8), PACK_VERSION);
     if (get32(b + 8) != PACK_VERSION)
         return err_set(e, VF_ERR_UNSUPPORTED, "pack version %u (this vfly reads %d)",
                        get32(b + 8), PACK_VERSION);

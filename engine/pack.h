@@ -19,7 +19,10 @@
  *            read up to radius + 2 posts around a column).
  * Levels: level l has w_l = ceil(width / 2^l) x h_l posts, each the mean of
  * the valid posts of its 2x2 block one level down (box filter); its post
- * spacing is spacing * 2^l. Levels continue until one tile holds the level.
+ * spacing is spacing * 2^l, and its tiles are voxelized with voxels
+ * dz * 2^l high (isotropic levels, since version 3: a coarse tile of steep
+ * terrain has columns as short in voxels as a fine one, so its voxels are
+ * bounded by its posts). Levels continue until one tile holds the level.
  * Tiles of level l are numbered after every tile of the finer levels, ty
  * (counted from the SOUTH, as vtm does) major, tx minor. Tile (tx, ty) holds
  * level posts [tx*T, tx*T+T) x rows-from-south [ty*T, ty*T+T); posts beyond
@@ -38,7 +41,7 @@
 #include "raster.h"
 
 #define PACK_MAGIC "VFLYPAK1"
-#define PACK_VERSION 2
+#define PACK_VERSION 3
 #define PACK_HEADER_BYTES 256
 #define PACK_ENTRY_BYTES 32
 #define PACK_MAX_LEVELS 16
@@ -58,7 +61,7 @@ typedef struct pack_info {
     double splat_sigma;     /* vtm splat the tiles are modelled with (0 = none) */
     double qstep;           /* metres per height quantum (hmin + q * qstep) */
     double spacing_x, spacing_y; /* metres per post at level 0 */
-    double dz;              /* metres per voxel vertically, all levels */
+    double dz;              /* metres per voxel vertically at level 0; level l: dz * 2^l */
     double hmin, hmax;      /* valid heights over the whole terrain */
     uint64_t max_volume_bytes;  /* largest voxelized tile (volume part) */
     uint64_t max_scratch_bytes; /* largest voxelizer scratch */

@@ -94,7 +94,7 @@ static void tile_box(const stream *s, unsigned level, uint32_t tx, uint32_t ty, 
     hi[0] = lo[0] + nx * pi->spacing_x * f;
     hi[1] = lo[1] + ny * pi->spacing_y * f;
     /* the splat reaches radius voxels past the heights (apron = radius + 2) */
-    double m = ((double)pi->apron - 1) * pi->dz;
+    double m = ((double)pi->apron - 1) * stream_level_dz(pi, level);
     lo[2] = (double)en->hmin - m;
     hi[2] = (double)en->hmax + m;
 }

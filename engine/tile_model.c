@@ -191,13 +191,22 @@ vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, ui
     return s;
 }
 
+double stream_level_dz(const pack_info *pi, unsigned level)
+{
+    return ldexp(pi->dz, (int)level);
+}
+
 void stream_tile_params(const pack_info *pi, unsigned level, vtm_params *prm)
 {
     double f = ldexp(1.0, (int)level);
     memset(prm, 0, sizeof *prm);
     prm->tiles_x = prm->tiles_y = 1;
     prm->thin = 1;
-    prm->zscale = pi->dz;
+    /* isotropic levels: level l's voxels are 2^l level-0 voxels in every
+     * axis, so a column spans as many voxels at every level as the slope in
+     * posts asks for, and a tile's bytes are bounded by its posts (a coarse
+     * tile of steep terrain is no taller in voxels than a fine one) */
+    prm->zscale = stream_level_dz(pi, level);
     prm->splat_sigma = pi->splat_sigma;
     prm->spacing_x = pi->spacing_x * f;
     prm->spacing_y = pi->spacing_y * f;

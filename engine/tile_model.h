@@ -53,8 +53,13 @@ vf_status stream_model_tile(const pack_info *pi, unsigned level, uint32_t tx, ui
                             volume *vol, scene_inst *inst, size_t *bytes, size_t *scratch_need,
                             vf_err *e);
 
+/* Metres per voxel vertically at `level`: the pack's (level 0) dz * 2^level,
+ * as the level's post spacing is spacing * 2^level (isotropic levels). */
+double stream_level_dz(const pack_info *pi, unsigned level);
+
 /* The vtm parameters a streamed tile of `level` is modelled with (thin
- * sheet, the pack's splat sigma and dz, the level's spacing; one tile). The
+ * sheet, the pack's splat sigma, the level's spacing and vertical size
+ * stream_level_dz; one tile). The
  * untiled level voxelized with these gives the same voxels (tests). */
 void stream_tile_params(const pack_info *pi, unsigned level, vtm_params *prm);
 

@@ -146,7 +146,12 @@ START_TEST(first_frame_falls_back_then_refines)
     /* instances sit where their tiles are */
     for (int i = 0; i < sc.count; i++) {
         ck_assert(sc.inst[i].lo[0] >= -1e-6 && sc.inst[i].hi[0] <= 5120 + 1e-6);
-        ck_assert(sc.inst[i].lo[2] >= 100 && sc.inst[i].hi[2] <= 300);
+        /* heights 140..260 m; the splat reaches a few of the level's voxels
+         * past them, dz * 2^l high (the level from the tile's width: no
+         * tile of this 512^2 grid is cut) */
+        double wl = (sc.inst[i].hi[0] - sc.inst[i].lo[0]) / (pi.tile * pi.spacing_x);
+        double mz = (pi.apron + 1) * pi.dz * wl;
+        ck_assert(sc.inst[i].lo[2] >= 140 - mz && sc.inst[i].hi[2] <= 260 + mz);
     }
     stream_end_frame(s);
     arena_rewind(&a, m);
