@@ -259,18 +259,18 @@ int test_write_hills_pgm(const char *fname, double ripple)
     return fclose(f) ? -1 : 0;
 }
 
-int test_write_steep_pgm(const char *fname, int side)
+int test_write_steep_pgm(const char *fname, int side, int grid)
 {
     FILE *f = fopen(fname, "wb");
-    if (!f || side < 1)
+    if (!f || side < 1 || grid < side)
         return f ? (fclose(f), -1) : -1;
     fprintf(f, "P5\n%d %d\n65535\n", side, side);
     uint8_t *row = malloc((size_t)side * 2);
     int bad = !row;
     for (int r = 0; r < side && !bad; r++) {
-        double y = ((double)(side - 1 - r) + 0.5) / side; /* row 0 north */
+        double y = ((double)(side - 1 - r) + 0.5) / grid; /* row 0 north */
         for (int i = 0; i < side; i++) {
-            double x = ((double)i + 0.5) / side;
+            double x = ((double)i + 0.5) / grid;
             double z = 2000 + 800 * sin(37 * x) * cos(23 * y) + 300 * sin(211 * x + 97 * y);
             unsigned v = (unsigned)lround(z);
             row[2 * i] = (uint8_t)(v >> 8);

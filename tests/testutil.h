@@ -66,10 +66,12 @@ int test_same_file(const char *a, const char *b);
  * plus ripple metres of short waves, to path. 0, or -1 when it cannot. */
 int test_write_hills_pgm(const char *path, double ripple);
 
-/* Writes issue 16's steep terrain as a side^2 16-bit PGM (1 m posts):
- * 2000 + 800 sin(37x) cos(23y) + 300 sin(211x + 97y) m, rounded to metres,
- * x, y = (post + 0.5) / side from the west and the south. 0, or -1. */
-int test_write_steep_pgm(const char *path, int side);
+/* Writes issue 16's steep terrain as a 16-bit PGM (1 m posts): the south-
+ * west side^2 posts of its grid^2 version (grid >= side; grid = side is the
+ * whole terrain), 2000 + 800 sin(37x) cos(23y) + 300 sin(211x + 97y) m
+ * rounded to metres, x, y = (post + 0.5) / grid from the west and the
+ * south. 0, or -1. */
+int test_write_steep_pgm(const char *path, int side, int grid);
 
 /* Corrupts every tile record of the pack at path but the coarsest level's
  * (every 7th byte XOR 0x5a), in place. 0, or -1 when the pack cannot be

@@ -7,9 +7,14 @@
  * (tools/source.c), never decoded whole. The pack
  * is written to FILE.vfp.tmp.PID with positioned writes and renamed into
  * place when complete, so an interrupted build never leaves a pack behind
- * (a device such as /dev/null is written in place). The tiles are shared
- * over --threads (packer_build_split) and, under mpirun, over the ranks,
- * which write their tiles with MPI-IO. */
+ * (a device such as /dev/null is written in place). Every stage after the
+ * read (the input is mapped, not copied) runs on --threads: the colour and
+ * the level pyramid by row bands (packer_raster_prepare_mt, which also
+ * yields the height range, so no pass over the tiles is needed for it),
+ * then the tiles (packer_build_split), each worker writing its own tiles'
+ * records and index entries at their offsets as it finishes them; under
+ * mpirun the ranks share the tiles and write with MPI-IO. The bytes do not
+ * depend on --threads or the ranks. */
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
@@ -178,9 +183,11 @@ int cmd_pack(int argc, char **argv)
                          sy, sigma, &e) != VF_OK)
         rc = cli_fail("%s: %s", names[0], e.msg);
     packer_raster_src src;
+    double range[2] = {0, 0};
     if (!rc) {
         pi.g = elev.g;
-        if (!gdal && packer_raster_prepare(&src, &pi, &elev, color ? &col : NULL, &a, &e) != VF_OK)
+        if (!gdal && packer_raster_prepare_mt(&src, &pi, &elev, color ? &col : NULL, &a,
+                                              workers + 1, range, &e) != VF_OK)
             rc = cli_fail("%s: %s", names[0], e.msg);
     }
     mpi_out mo;
@@ -193,7 +200,8 @@ int cmd_pack(int argc, char **argv)
     }
     if (!rc) {
         packer_split sp = {.threads = workers + 1, .rank = job.rank, .ranks = job.size,
-                           .combine = job.size > 1 ? mpi_job_minmax : NULL, .user = &job};
+                           .combine = job.size > 1 ? mpi_job_minmax : NULL, .user = &job,
+                           .range_known = !gdal, .range = {range[0], range[1]}};
         vf_status s = gdal ? packer_build_split(&pi, source_tile, &gsrc, mpi_out_write_at, &mo,
                                                 &a, 1, &sp, &e)
                            : packer_build_split(&pi, packer_raster_tile, &src, mpi_out_write_at,

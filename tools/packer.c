@@ -218,16 +218,22 @@ vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
         arena_rewind(a, m);
         return s;
     }
-    /* pass 1: the height range, for the pack-wide quantisation lattice */
-    if (p)
-        pool_run(p, range_job, &j, j.blocks);
-    else
-        for (uint32_t k = 0; k < j.blocks; k++)
-            range_job(&j, k, 0);
+    /* pass 1: the height range, for the pack-wide quantisation lattice
+     * (unless the source knows it: the same minimum and maximum) */
     double lohi[2] = {INFINITY, -INFINITY};
-    for (int t = 0; t < threads; t++) {
-        lohi[0] = j.w[t].lo < lohi[0] ? j.w[t].lo : lohi[0];
-        lohi[1] = j.w[t].hi > lohi[1] ? j.w[t].hi : lohi[1];
+    if (sp && sp->range_known) {
+        lohi[0] = sp->range[0];
+        lohi[1] = sp->range[1];
+    } else {
+        if (p)
+            pool_run(p, range_job, &j, j.blocks);
+        else
+            for (uint32_t k = 0; k < j.blocks; k++)
+                range_job(&j, k, 0);
+        for (int t = 0; t < threads; t++) {
+            lohi[0] = j.w[t].lo < lohi[0] ? j.w[t].lo : lohi[0];
+            lohi[1] = j.w[t].hi > lohi[1] ? j.w[t].hi : lohi[1];
+        }
     }
     if (sp && sp->combine)
         s = sp->combine(sp->user, lohi, 1, 2, e);
@@ -278,33 +284,89 @@ vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
     return s;
 }
 
-vf_status packer_raster_prepare(packer_raster_src *src, const pack_info *pi, const raster *elev,
-                                const raster *color, arena *a, vf_err *e)
+/* The levels of a raster source, by row bands on a pool: the colour on
+ * the elevation's posts (band jobs over level-0 rows), then each level
+ * from the one below (band jobs over its rows; output row j reads input
+ * rows 2j and 2j + 1 only, so a band's rows are computed exactly as
+ * pack_downsample computes them for the whole grid), and the minimum and
+ * maximum valid height of every level (per worker, reduced after: exact,
+ * so the range does not depend on the split). */
+#define PREP_BAND 64 /* output rows per job */
+
+typedef struct prep_job {
+    packer_raster_src *src;
+    const pack_info *pi;
+    const raster *elev, *color;
+    float *c0;       /* level-0 colour being filled */
+    unsigned level;  /* the level being built (0: colour + level-0 range) */
+    double *lo, *hi; /* per worker */
+} prep_job;
+
+static void prep_range(prep_job *j, uint32_t worker, const float *h, size_t n)
+{
+    double lo = j->lo[worker], hi = j->hi[worker];
+    for (size_t i = 0; i < n; i++)
+        if (!isnan(h[i])) {
+            lo = h[i] < lo ? h[i] : lo;
+            hi = h[i] > hi ? h[i] : hi;
+        }
+    j->lo[worker] = lo;
+    j->hi[worker] = hi;
+}
+
+static void prep_band(void *ctx, uint32_t band, uint32_t worker)
+{
+    prep_job *j = ctx;
+    const pack_info *pi = j->pi;
+    unsigned l = j->level;
+    uint32_t w = pi->lw[l], h = pi->lh[l];
+    uint32_t r0 = band * PREP_BAND, r1 = r0 + PREP_BAND < h ? r0 + PREP_BAND : h;
+    if (l == 0) {
+        const raster *el = j->elev, *co = j->color;
+        if (co) { /* colour on the elevation's posts (nearest), 3 channels, 0..255 */
+            double k = co->type == VF_TYPE_U16 ? 1.0 / 257 : 1.0;
+            for (uint32_t y = r0; y < r1; y++) {
+                int cy = (int)(((double)y + 0.5) * co->height / el->height);
+                for (uint32_t x = 0; x < w; x++) {
+                    int cx = (int)(((double)x + 0.5) * co->width / el->width);
+                    for (int ch = 0; ch < 3; ch++) {
+                        int sc = co->channels >= 3 ? ch : 0;
+                        j->c0[((size_t)y * w + x) * 3 + (size_t)ch] =
+                            (float)(raster_at(co, cx, cy, sc) * k);
+                    }
+                }
+            }
+        }
+    } else {
+        uint32_t pw = pi->lw[l - 1], ph = pi->lh[l - 1];
+        uint32_t in0 = 2 * r0, in1 = 2 * r1 < ph ? 2 * r1 : ph;
+        float *lh = (float *)j->src->lev_h[l], *lc = (float *)j->src->lev_c[l];
+        pack_downsample(j->src->lev_h[l - 1] + (size_t)in0 * pw, (int)pw, (int)(in1 - in0), 1,
+                        lh + (size_t)r0 * w);
+        if (lc)
+            pack_downsample(j->src->lev_c[l - 1] + (size_t)in0 * pw * 3, (int)pw,
+                            (int)(in1 - in0), 3, lc + (size_t)r0 * w * 3);
+    }
+    prep_range(j, worker, j->src->lev_h[l] + (size_t)r0 * w, (size_t)(r1 - r0) * w);
+}
+
+vf_status packer_raster_prepare_mt(packer_raster_src *src, const pack_info *pi,
+                                   const raster *elev, const raster *color, arena *a,
+                                   int threads, double range[2], vf_err *e)
 {
     memset(src, 0, sizeof *src);
     if (elev->channels != 1)
         return err_set(e, VF_ERR_INVALID, "pack: elevation has %d channels, need 1",
                        elev->channels);
+    threads = threads > 1 ? threads : 1;
     size_t n0 = (size_t)elev->width * (size_t)elev->height;
     src->lev_h[0] = elev->data;
+    float *c0 = NULL;
     if (color) {
-        /* colour on the elevation's posts (nearest), 3 channels, 0..255 */
-        float *c = arena_push_array(a, n0 * 3, sizeof(float), 64);
-        if (!c)
+        c0 = arena_push_array(a, n0 * 3, sizeof(float), 64);
+        if (!c0)
             return err_set(e, VF_ERR_NOMEM, "pack: colour: %s", a->error);
-        double k = color->type == VF_TYPE_U16 ? 1.0 / 257 : 1.0;
-        for (int y = 0; y < elev->height; y++) {
-            int cy = (int)(((double)y + 0.5) * color->height / elev->height);
-            for (int x = 0; x < elev->width; x++) {
-                int cx = (int)(((double)x + 0.5) * color->width / elev->width);
-                for (int ch = 0; ch < 3; ch++) {
-                    int sc = color->channels >= 3 ? ch : 0;
-                    c[((size_t)y * (size_t)elev->width + (size_t)x) * 3 + (size_t)ch] =
-                        (float)(raster_at(color, cx, cy, sc) * k);
-                }
-            }
-        }
-        src->lev_c[0] = c;
+        src->lev_c[0] = c0;
         src->color_ch = 3;
     }
     for (unsigned l = 1; l < pi->levels; l++) {
@@ -313,13 +375,52 @@ vf_status packer_raster_prepare(packer_raster_src *src, const pack_info *pi, con
         float *lc = color ? arena_push_array(a, n * 3, sizeof(float), 64) : NULL;
         if (!lh || (color && !lc))
             return err_set(e, VF_ERR_NOMEM, "pack: level %u: %s", l, a->error);
-        pack_downsample(src->lev_h[l - 1], (int)pi->lw[l - 1], (int)pi->lh[l - 1], 1, lh);
-        if (lc)
-            pack_downsample(src->lev_c[l - 1], (int)pi->lw[l - 1], (int)pi->lh[l - 1], 3, lc);
         src->lev_h[l] = lh;
         src->lev_c[l] = lc;
     }
+    /* the pool and the per-worker ranges live above the levels, freed after */
+    arena_mark m = arena_get_mark(a);
+    prep_job j = {.src = src, .pi = pi, .elev = elev, .color = color, .c0 = c0};
+    j.lo = arena_push_array(a, (size_t)threads, sizeof(double), 64);
+    j.hi = arena_push_array(a, (size_t)threads, sizeof(double), 64);
+    if (!j.lo || !j.hi)
+        return err_set(e, VF_ERR_NOMEM, "pack: %s", a->error);
+    for (int t = 0; t < threads; t++) {
+        j.lo[t] = INFINITY;
+        j.hi[t] = -INFINITY;
+    }
+    pool *p = NULL;
+    if (threads > 1 && pool_create(a, threads - 1, &p, e) != VF_OK) {
+        arena_rewind(a, m);
+        return e->code;
+    }
+    for (unsigned l = 0; l < pi->levels; l++) {
+        j.level = l;
+        uint32_t bands = (pi->lh[l] + PREP_BAND - 1) / PREP_BAND;
+        if (p)
+            pool_run(p, prep_band, &j, bands);
+        else
+            for (uint32_t b = 0; b < bands; b++)
+                prep_band(&j, b, 0);
+    }
+    if (p)
+        pool_destroy(p);
+    if (range) {
+        range[0] = INFINITY;
+        range[1] = -INFINITY;
+        for (int t = 0; t < threads; t++) {
+            range[0] = j.lo[t] < range[0] ? j.lo[t] : range[0];
+            range[1] = j.hi[t] > range[1] ? j.hi[t] : range[1];
+        }
+    }
+    arena_rewind(a, m);
     return VF_OK;
+}
+
+vf_status packer_raster_prepare(packer_raster_src *src, const pack_info *pi, const raster *elev,
+                                const raster *color, arena *a, vf_err *e)
+{
+    return packer_raster_prepare_mt(src, pi, elev, color, a, 1, NULL, e);
 }
 
 void packer_raster_tile(void *user, const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty,
@@ -388,9 +489,11 @@ vf_status packer_build_mem(const raster *elev, const raster *color, uint32_t til
         return err_set(e, VF_ERR_NOMEM, "pack: %s", a->error);
     arena_mark m = arena_get_mark(a);
     packer_raster_src src;
-    s = packer_raster_prepare(&src, &pi, elev, color, a, e);
+    packer_split one = {.threads = 1, .ranks = 1, .range_known = 1};
+    s = packer_raster_prepare_mt(&src, &pi, elev, color, a, 1, one.range, e);
     if (s == VF_OK)
-        s = packer_build(&pi, packer_raster_tile, &src, packer_mem_write, out, a, 0, e);
+        s = packer_build_split(&pi, packer_raster_tile, &src, packer_mem_write, out, a, 0, &one,
+                               e);
     arena_rewind(a, m);
     return s;
 }

@@ -40,6 +40,10 @@ typedef struct packer_split {
     void *user;
     double *thread_cpu_s; /* NULL, or `threads` entries: each thread's CPU seconds in the
                              per-tile work (benchmarks: the critical path on a shared host) */
+    int range_known;      /* 1: range[0..1] is the minimum and maximum valid height of every
+                             record (packer_raster_prepare_mt's), so the pass that reads every
+                             tile for it is skipped */
+    double range[2];
 } packer_split;
 
 vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
@@ -55,6 +59,14 @@ typedef struct packer_raster_src {
 
 vf_status packer_raster_prepare(packer_raster_src *src, const pack_info *pi, const raster *elev,
                                 const raster *color, arena *a, vf_err *e);
+/* The same on `threads` threads in all (the caller included; a pool for the
+ * call): level l by row bands once level l - 1 is built, with the same
+ * values for any thread count. range (or NULL) gets the minimum and maximum
+ * valid height over every level, which is every record's: what
+ * packer_split.range takes. */
+vf_status packer_raster_prepare_mt(packer_raster_src *src, const pack_info *pi,
+                                   const raster *elev, const raster *color, arena *a,
+                                   int threads, double range[2], vf_err *e);
 void packer_raster_tile(void *user, const pack_info *pi, unsigned level, uint32_t tx, uint32_t ty,
                         float *h, uint8_t *rgb);
 
