@@ -154,7 +154,7 @@ static int bench_cli(int side, int reps, FILE *md, FILE *csv)
     printf("vfly pack of the steep %d^2 PGM16 (1 m posts), load %.1f\n", side, test_load_avg());
     for (int r = 0; r < reps; r++)
         for (int k = 0; k < 2; k++) {
-            char th[8];
+            char th[16];
             snprintf(th, sizeof th, "%d", k + 1);
             snprintf(out[k], sizeof out[k], "out/bench/pack_steep_t%d.vfp", k + 1);
             char *argv[] = {"pack", pgm, "--threads", th, "--out", out[k], NULL};

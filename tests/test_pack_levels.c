@@ -192,7 +192,7 @@ START_TEST(pack_bytes_do_not_depend_on_threads)
     ck_assert_int_eq(fclose(f), 0);
     static char out[1 << 16], err[1 << 16];
     for (int t = 0; t < 3; t++) {
-        char name[32], th[8];
+        char name[32], th[16];
         snprintf(name, sizeof name, "t%d.vfp", t + 1);
         snprintf(th, sizeof th, "%d", t + 1);
         tpath(o[t], sizeof o[t], name);
