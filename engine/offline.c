@@ -30,6 +30,8 @@ struct vf_voxelizer {
 
 struct vf_scene {
     scene s;
+    int hollow; /* vf_engine_view_voxelizer's sweep-only scene: its volumes keep
+                   no voxels but the outer faces' (only that view renders it) */
 };
 
 struct vf_view {
@@ -38,6 +40,7 @@ struct vf_view {
     surface_map *hf;   /* NULL: the volume path only */
     render_sweep *sw;  /* NULL: no sweep */
     vf_path path;      /* the resolved path */
+    int sweep_only;    /* vf_engine_view_voxelizer's streamed build: no voxels kept */
     vf_quality quality;
     int max_w, max_h;
 };
@@ -273,6 +276,8 @@ vf_status vf_scene_tile(const vf_scene *s, int i, vf_voxel_tile *out)
         return VF_ERR_INVALID;
     if (i < 0 || i >= s->s.count)
         return VF_ERR_RANGE;
+    if (s->hollow)
+        return VF_ERR_UNSUPPORTED;
     memset(out, 0, sizeof *out);
     tile_of(s->s.inst[i].vol, out);
     return VF_OK;
@@ -430,6 +435,9 @@ vf_status vf_engine_view(vf_engine *e, const vf_render_desc *d, vf_view **out,
     if (!d || !d->scene || !out || d->width < 1 || d->height < 1 ||
         (unsigned)d->quality >= VF_QUALITY_COUNT || (unsigned)d->path > VF_PATH_SWEEP)
         return err_set(&e->err, VF_ERR_INVALID, "render: a scene, a size and a quality");
+    if (d->scene->hollow)
+        return err_set(&e->err, VF_ERR_INVALID,
+                       "render: the scene was built for its own line-sweep view only");
     arena *a = &e->root;
     arena_mark m0 = arena_get_mark(a);
     scene *s = &d->scene->s;
@@ -510,6 +518,11 @@ vf_status vf_engine_render(vf_engine *e, vf_view *v, const vf_render_desc *d,
     render_opts o;
     opts_of(d, &o);
     vf_path path = d->path == VF_PATH_AUTO ? v->path : d->path;
+    if (v->sweep_only &&
+        (path != VF_PATH_SWEEP || o.ssaa != 1 || !render_sweep_matches(v->sw, s, o.threshold)))
+        return err_set(&e->err, VF_ERR_INVALID,
+                       "render: the view keeps no voxels: the line sweep at its threshold, "
+                       "without --ssaa, only");
     if (path != VF_PATH_VOLUME)
         o.surface = v->hf;
     if (path == VF_PATH_SWEEP)
@@ -566,5 +579,215 @@ vf_status vf_engine_render(vf_engine *e, vf_view *v, const vf_render_desc *d,
         memcpy(st->eye, eye, sizeof eye);
         memcpy(st->look, look, sizeof look);
     }
+    return VF_OK;
+}
+
+/* ---- the sweep-only view of a voxelizer (vf_engine_view_voxelizer) ------ */
+
+/* Whether d's view takes the line sweep (vf_engine_view's rule). */
+static int takes_sweep(const vf_render_desc *d, const render_opts *o)
+{
+    if (o->ssaa != 1)
+        return 0;
+    if (d->path == VF_PATH_SWEEP)
+        return 1;
+    return d->path == VF_PATH_AUTO &&
+           (d->quality == VF_QUALITY_FAST || d->quality == VF_QUALITY_BALANCED);
+}
+
+/* The voxels the sweep's face shading reads of tile t (render_shade_local
+ * on the terrain's outer faces: the two outermost column rows or columns on
+ * each side on the boundary), copied from its full volume v into f, a thin
+ * sheet of v's size whose other columns are empty (never read). */
+static vf_status face_volume(arena *a, const volume *v, int s_side, int n_side, int w_side,
+                             int e_side, volume *f, vf_err *e)
+{
+    *f = *v;
+    f->sparse = 1;
+    size_t nc = (size_t)v->nx * (size_t)v->ny;
+    f->col_off = arena_push_array(a, nc, sizeof(uint32_t), 64);
+    f->col_lo = f->col_off ? arena_push_zero(a, nc * sizeof(uint16_t), 64) : NULL;
+    f->col_n = f->col_lo ? arena_push_zero(a, nc * sizeof(uint16_t), 64) : NULL;
+    if (!f->col_n)
+        return err_set(e, VF_ERR_NOMEM, "sweep: face voxels: %s", a->error);
+    size_t stored = 0;
+    for (int j = 0; j < v->ny; j++)
+        for (int i = 0; i < v->nx; i++) {
+            size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
+            int keep = (s_side && j < 2) || (n_side && j >= v->ny - 2) || (w_side && i < 2) ||
+                       (e_side && i >= v->nx - 2);
+            f->col_off[c] = (uint32_t)stored;
+            if (keep) {
+                f->col_n[c] = (uint16_t)v->nz;
+                stored += (size_t)v->nz;
+            }
+        }
+    if (stored > UINT32_MAX)
+        return err_set(e, VF_ERR_NOMEM, "sweep: face voxels: too many");
+    f->vox = arena_push_array(a, stored ? stored : 1, sizeof(uint32_t), 64);
+    if (!f->vox)
+        return err_set(e, VF_ERR_NOMEM, "sweep: face voxels: %s", a->error);
+    f->top = NULL; /* filled in by the caller (the tile's) */
+    f->levels = 0;
+    return VF_OK;
+}
+
+static void face_copy(const volume *v, volume *f)
+{
+    for (size_t c = 0; c < (size_t)v->nx * (size_t)v->ny; c++)
+        for (int k = 0; k < f->col_n[c]; k++)
+            f->vox[f->col_off[c] + (size_t)k] = volume_column_voxel(v, c, k);
+}
+
+vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const vf_render_desc *d,
+                                   vf_scene **scene_out, vf_view **out, vf_view_info *info)
+{
+    if (!e)
+        return VF_ERR_INVALID;
+    if (!vz || !d || !scene_out || !out || d->width < 1 || d->height < 1 ||
+        (unsigned)d->quality >= VF_QUALITY_COUNT || (unsigned)d->path > VF_PATH_SWEEP)
+        return err_set(&e->err, VF_ERR_INVALID, "render: a voxelizer, a size and a quality");
+    *scene_out = NULL;
+    *out = NULL;
+    render_opts o;
+    opts_of(d, &o);
+    arena *a = &e->root;
+    arena_mark m0 = arena_get_mark(a);
+    vf_render_desc dd = *d;
+    if (!takes_sweep(d, &o)) {
+    whole:;
+        vf_scene *sc;
+        vf_status st = vf_voxelizer_scene(e, vz, &sc);
+        if (st != VF_OK)
+            return st;
+        dd.scene = sc;
+        st = vf_engine_view(e, &dd, out, info);
+        if (st != VF_OK) {
+            arena_rewind(a, m0);
+            return st;
+        }
+        *scene_out = sc;
+        return VF_OK;
+    }
+    uint64_t t0 = plat_now_ns();
+    const vtm_plan *pl = &vz->plan;
+    int count = pl->tiles_x * pl->tiles_y;
+    vf_err *er = &e->err;
+    vf_scene *sc = arena_push_zero(a, sizeof *sc, 64);
+    vtm_tile *tiles = arena_push_array(a, (size_t)count, sizeof *tiles, 64);
+    volume *hdr = arena_push_array(a, (size_t)count, sizeof *hdr, 64);
+    if (!sc || !tiles || !hdr) {
+        arena_rewind(a, m0);
+        return err_set(er, VF_ERR_NOMEM, "voxelize: %s", a->error);
+    }
+    vf_status st = scene_init(&sc->s, a, count, er);
+    size_t maxc = 1;
+    for (int n = 0; st == VF_OK && n < count; n++) {
+        st = vtm_tile_measure(pl, n % pl->tiles_x, n / pl->tiles_x, a, e->pool, &tiles[n], er);
+        size_t c = (size_t)tiles[n].nx * (size_t)tiles[n].ny;
+        maxc = c > maxc ? c : maxc;
+    }
+    /* headers: each tile's placement and size (scene_add reads top[] for the
+     * pyramid: zeros until the tile's voxels refresh it) */
+    uint16_t *zero_top = st == VF_OK ? arena_push_zero(a, maxc * sizeof(uint16_t), 64) : NULL;
+    if (st == VF_OK && !zero_top)
+        st = err_set(er, VF_ERR_NOMEM, "voxelize: %s", a->error);
+    for (int n = 0; st == VF_OK && n < count; n++) {
+        const vtm_tile *t = &tiles[n];
+        volume *h = &hdr[n];
+        memset(h, 0, sizeof *h);
+        h->nx = t->nx;
+        h->ny = t->ny;
+        h->nz = t->nz;
+        memcpy(h->origin, t->origin, sizeof h->origin);
+        h->spacing[0] = (float)pl->sx;
+        h->spacing[1] = (float)pl->sy;
+        h->spacing[2] = (float)pl->dz;
+        h->sparse = t->sparse;
+        h->top = zero_top;
+        scene_inst_desc sd = {.kind = SCENE_TERRAIN, .vol = h, .surface_accel = -1};
+        st = scene_add(&sc->s, &sd, er);
+    }
+    if (st == VF_OK) {
+        if (d->flags & VF_RENDER_SUN)
+            scene_set_sun(&sc->s, d->sun_az, d->sun_el);
+        if (d->flags & VF_RENDER_FOG)
+            sc->s.fog = d->fog;
+    }
+    render_sweep_stream b;
+    if (st == VF_OK) {
+        st = render_sweep_stream_begin(a, &sc->s, o.threshold, &b, er);
+        if (st == VF_ERR_UNSUPPORTED) { /* not expected of vtm's tiles: the whole scene */
+            arena_rewind(a, m0);
+            goto whole;
+        }
+    }
+    /* face voxels of the tiles on the outer boundary */
+    volume *face = st == VF_OK ? arena_push_zero(a, (size_t)count * sizeof *face, 64) : NULL;
+    if (st == VF_OK && !face)
+        st = err_set(er, VF_ERR_NOMEM, "voxelize: %s", a->error);
+    for (int n = 0; st == VF_OK && n < count; n++) {
+        int tx = n % pl->tiles_x, ty = n / pl->tiles_x;
+        if (tx > 0 && ty > 0 && tx < pl->tiles_x - 1 && ty < pl->tiles_y - 1)
+            continue;
+        st = face_volume(a, &hdr[n], ty == 0, ty == pl->tiles_y - 1, tx == 0,
+                         tx == pl->tiles_x - 1, &face[n], er);
+        face[n].top = zero_top;
+    }
+    /* one tile at a time: voxels, pyramid, surface map, the grid's posts of
+     * its columns, its face voxels; then the voxels go */
+    for (int n = 0; st == VF_OK && n < count; n++) {
+        arena_mark mk = arena_get_mark(a);
+        scene_inst *in = &sc->s.inst[n];
+        volume *v = arena_push_zero(a, sizeof *v, 64);
+        if (!v) {
+            st = err_set(er, VF_ERR_NOMEM, "voxelize: %s", a->error);
+            break;
+        }
+        st = vtm_voxelize_tile(pl, &tiles[n], a, e->pool, v, er);
+        surface_map_inst hi;
+        if (st == VF_OK) {
+            in->vol = v;
+            st = scene_refresh(&sc->s, n, er);
+        }
+        if (st == VF_OK)
+            st = surface_map_build_inst(a, in, o.threshold, &hi, er);
+        if (st == VF_OK)
+            st = render_sweep_stream_inst(&b, n, &hi, e->pool, er);
+        if (st == VF_OK && face[n].col_n)
+            face_copy(v, &face[n]);
+        in->vol = face[n].col_n ? &face[n] : &hdr[n];
+        arena_rewind(a, mk);
+    }
+    render_sweep *sw = st == VF_OK ? render_sweep_stream_end(&b) : NULL;
+    if (st == VF_OK && !sw)
+        st = err_set(er, VF_ERR_INVALID, "sweep: a tile was not filled");
+    vf_view *v = st == VF_OK ? arena_push_zero(a, sizeof *v, 64) : NULL;
+    if (st == VF_OK && !v)
+        st = err_set(er, VF_ERR_NOMEM, "render: %s", a->error);
+    if (st == VF_OK) {
+        sc->hollow = 1;
+        v->sc = sc;
+        v->sw = sw;
+        v->sweep_only = 1;
+        v->path = VF_PATH_SWEEP;
+        v->quality = d->quality;
+        v->max_w = d->width;
+        v->max_h = d->height;
+        render_desc rd = {.max_w = d->width, .max_h = d->height, .max_instances = count,
+                          .workers = (int)pool_width(e->pool), .sweep = 1};
+        st = render_ctx_create(a, &rd, &v->rc, er);
+    }
+    if (st != VF_OK) {
+        arena_rewind(a, m0);
+        return st;
+    }
+    if (info) {
+        memset(info, 0, sizeof *info);
+        info->path = VF_PATH_SWEEP;
+        info->map_ms = (double)(plat_now_ns() - t0) / 1e6;
+    }
+    *scene_out = sc;
+    *out = v;
     return VF_OK;
 }

@@ -303,8 +303,10 @@ typedef struct post_build {
     render_sweep *sw;
     const scene *s;
     const grid_geom *g;
-    const int32_t *cover;  /* instance of each column; NULL: `one` (a tile's grid) */
+    const int32_t *cover;  /* instance of each column; NULL: `one` (a tile's grid, or
+                              one instance's posts of a streamed build) */
     const scene_inst *one;
+    int p0, p1, q0;        /* posts [p0, p1) of post row q0 + the job's index */
 } post_build;
 
 typedef struct side_build {
@@ -313,6 +315,8 @@ typedef struct side_build {
     const surface_map *hf;
     const grid_geom *g;
     const int32_t *cover;
+    const surface_map_inst *one_hi; /* a streamed build: this instance's map only, */
+    int k, i0, i1, j0;              /* instance k, columns [i0, i1) of row j0 + the index */
 } side_build;
 
 /* Pool job: column row j's bottom-face shade (sw->side): the volume path's
@@ -321,11 +325,12 @@ static void side_row(void *ctx, uint32_t j, uint32_t worker)
 {
     (void)worker;
     const side_build *b = ctx;
-    for (int i = 0; i < b->g->nx; i++) {
+    j += (uint32_t)b->j0;
+    for (int i = b->i0; i < b->i1; i++) {
         size_t at = (size_t)j * (size_t)b->g->nx + (size_t)i;
-        int k = b->cover[at];
+        int k = b->one_hi ? b->k : b->cover[at];
         const scene_inst *si = &b->s->inst[k];
-        const surface_map_inst *hi = &b->hf->inst[k];
+        const surface_map_inst *hi = b->one_hi ? b->one_hi : &b->hf->inst[k];
         int li = i - (int)lattice_index(si->translate[0], b->g->gx0, b->g->sx);
         int lj = (int)j - (int)lattice_index(si->translate[1], b->g->gy0, b->g->sy);
         float zs = hi->zs[(size_t)lj * (size_t)hi->nx + (size_t)li] - 8.0f;
@@ -348,9 +353,10 @@ static void post_row(void *ctx, uint32_t q, uint32_t worker)
     render_sweep *sw = pb->sw;
     const grid_geom *g = pb->g;
     const int S = sw->sub;
+    q += (uint32_t)pb->q0;
     int cj = clampi((2 * (int)q + S) / (2 * S), 0, g->ny - 1);
     double wy = g->gy0 + (0.5 + (double)q / S) * g->sy;
-    for (int pp = 0; pp < sw->nx; pp++) {
+    for (int pp = pb->p0; pp < pb->p1; pp++) {
         int ci = clampi((2 * pp + S) / (2 * S), 0, g->nx - 1);
         const scene_inst *si =
             pb->cover ? &pb->s->inst[pb->cover[(size_t)cj * (size_t)g->nx + (size_t)ci]] : pb->one;
@@ -395,6 +401,10 @@ vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const surface_
     return VF_OK;
 }
 
+static vf_status layout_thr(arena *a, const scene *s, const surface_map *hf, float thr_in,
+                            int tile, grid_geom *gp, render_sweep **out, int32_t **cover_out,
+                            arena_mark *scratch_out, vf_err *e);
+
 /* The grid's layout in a (everything but the posts and the max-mip), its
  * column geometry *gp, and the instance of each column (*cover_out, in
  * scratch after *scratch_out: the caller rewinds it after the posts). */
@@ -402,8 +412,17 @@ static vf_status layout(arena *a, const scene *s, const surface_map *hf, int til
                         render_sweep **out, int32_t **cover_out, arena_mark *scratch_out,
                         vf_err *e)
 {
+    return layout_thr(a, s, hf, -1.0f, tile, gp, out, cover_out, scratch_out, e);
+}
+
+/* layout, or with hf NULL (a streamed build, render_sweep_stream_begin:
+ * the maps come one instance at a time) for threshold thr_in. */
+static vf_status layout_thr(arena *a, const scene *s, const surface_map *hf, float thr_in,
+                            int tile, grid_geom *gp, render_sweep **out, int32_t **cover_out,
+                            arena_mark *scratch_out, vf_err *e)
+{
     *out = NULL;
-    if (!s || !hf || hf->s != s || hf->count != s->count)
+    if (!s || (hf ? hf->s != s || hf->count != s->count : !(thr_in > 0.0f && thr_in < 255.0f)))
         return err_set(e, VF_ERR_INVALID, "sweep: surface maps missing or for another scene");
     vf_status st = grid_extent(s, gp, e);
     if (st != VF_OK)
@@ -461,21 +480,21 @@ static vf_status layout(arena *a, const scene *s, const surface_map *hf, int til
         goto nomem;
     for (size_t c = 0; c < (size_t)g.nx * (size_t)g.ny; c++)
         cover[c] = -1;
-    float thr = -1.0f;
+    float thr = thr_in;
     for (int k = 0; k < s->count; k++) {
         const scene_inst *si = &s->inst[k];
-        const surface_map_inst *hi = &hf->inst[k];
-        if (hi->si != si || !hi->zs || hi->nx != si->vol->nx || hi->ny != si->vol->ny) {
+        const surface_map_inst *hi = hf ? &hf->inst[k] : NULL;
+        if (hi && (hi->si != si || !hi->zs || hi->nx != si->vol->nx || hi->ny != si->vol->ny)) {
             arena_rewind(a, mk);
             return err_set(e, VF_ERR_INVALID, "sweep: no surface map for instance '%s'",
                            si->name);
         }
-        if (thr < 0.0f)
+        if (thr < 0.0f && hi)
             thr = hi->thr;
         int i0 = (int)lattice_index(si->translate[0], g.gx0, g.sx);
         int j0 = (int)lattice_index(si->translate[1], g.gy0, g.sy);
-        for (int lj = 0; lj < hi->ny; lj++)
-            for (int li = 0; li < hi->nx; li++)
+        for (int lj = 0; lj < si->vol->ny; lj++)
+            for (int li = 0; li < si->vol->nx; li++)
                 cover[(size_t)(j0 + lj) * (size_t)g.nx + (size_t)(i0 + li)] = k;
     }
     for (int j = 0; j < g.ny; j++)
@@ -544,7 +563,7 @@ static vf_status build(arena *a, const scene *s, const surface_map *hf, pool *p,
     vf_status st = layout(a, s, hf, tile, &g, &sw, &cover, &scratch, e);
     if (st != VF_OK)
         return st;
-    side_build sb = {sw, s, hf, &g, cover};
+    side_build sb = {sw, s, hf, &g, cover, NULL, 0, 0, g.nx, 0};
     if (!sw->side)
         ; /* a tile's grid: no bottom or side faces */
     else if (p)
@@ -552,7 +571,7 @@ static vf_status build(arena *a, const scene *s, const surface_map *hf, pool *p,
     else
         for (int j = 0; j < g.ny; j++)
             side_row(&sb, (uint32_t)j, 0);
-    post_build pb = {sw, s, &g, cover, NULL};
+    post_build pb = {sw, s, &g, cover, NULL, 0, sw->nx, 0};
     if (p)
         pool_run(p, post_row, &pb, (uint32_t)sw->ny);
     else
@@ -596,7 +615,7 @@ int render_sweep_tile_rows(render_sweep_tile_build *b, int rows)
 {
     if (!b->sw)
         return 0;
-    post_build pb = {b->sw, NULL, &b->g, NULL, b->si};
+    post_build pb = {b->sw, NULL, &b->g, NULL, b->si, 0, b->sw->nx, 0};
     for (; rows > 0 && b->row < b->sw->ny; rows--, b->row++)
         post_row(&pb, (uint32_t)b->row, 0);
     return b->sw->ny - b->row;
@@ -606,6 +625,76 @@ render_sweep *render_sweep_tile_end(render_sweep_tile_build *b)
 {
     render_sweep *sw = b->sw;
     if (!sw || b->row < sw->ny)
+        return NULL;
+    finish(sw);
+    b->sw = NULL;
+    return sw;
+}
+
+vf_status render_sweep_stream_begin(arena *a, const scene *s, float thr, render_sweep_stream *b,
+                                    vf_err *e)
+{
+    memset(b, 0, sizeof *b);
+    render_sweep *sw;
+    int32_t *cover;
+    arena_mark scratch;
+    vf_status st = layout_thr(a, s, NULL, thr, 0, &b->g, &sw, &cover, &scratch, e);
+    if (st != VF_OK)
+        return st;
+    arena_rewind(a, scratch); /* the face instances are set; the posts go by instance */
+    b->sw = sw;
+    b->s = s;
+    return VF_OK;
+}
+
+/* First post index in [0, n) whose column (post p: column
+ * clamp((2p + S) / 2S, 0, cols - 1), as post_row) is at least c. */
+static int first_post(int n, int S, int cols, int c)
+{
+    int p = 0;
+    while (p < n && clampi((2 * p + S) / (2 * S), 0, cols - 1) < c)
+        p++;
+    return p;
+}
+
+vf_status render_sweep_stream_inst(render_sweep_stream *b, int k, const surface_map_inst *hi,
+                                   pool *p, vf_err *e)
+{
+    if (!b->sw || k < 0 || k >= b->s->count)
+        return err_set(e, VF_ERR_INVALID, "sweep: no streamed build or no instance %d", k);
+    const scene_inst *si = &b->s->inst[k];
+    render_sweep *sw = b->sw;
+    const grid_geom *g = &b->g;
+    if (!hi || hi->si != si || !hi->zs || hi->thr != sw->thr || hi->nx != si->vol->nx ||
+        hi->ny != si->vol->ny || !si->vol->top)
+        return err_set(e, VF_ERR_INVALID, "sweep: no voxels or surface map for instance '%s'",
+                       si->name);
+    int i0 = (int)lattice_index(si->translate[0], g->gx0, g->sx);
+    int j0 = (int)lattice_index(si->translate[1], g->gy0, g->sy);
+    int i1 = i0 + si->vol->nx, j1 = j0 + si->vol->ny;
+    side_build sb = {sw, b->s, NULL, g, NULL, hi, k, i0, i1, j0};
+    if (p)
+        pool_run(p, side_row, &sb, (uint32_t)(j1 - j0));
+    else
+        for (int j = 0; j < j1 - j0; j++)
+            side_row(&sb, (uint32_t)j, 0);
+    const int S = sw->sub;
+    int p0 = first_post(sw->nx, S, g->nx, i0), p1 = first_post(sw->nx, S, g->nx, i1);
+    int q0 = first_post(sw->ny, S, g->ny, j0), q1 = first_post(sw->ny, S, g->ny, j1);
+    post_build pb = {sw, NULL, g, NULL, si, p0, p1, q0};
+    if (p)
+        pool_run(p, post_row, &pb, (uint32_t)(q1 - q0));
+    else
+        for (int q = 0; q < q1 - q0; q++)
+            post_row(&pb, (uint32_t)q, 0);
+    b->filled++;
+    return VF_OK;
+}
+
+render_sweep *render_sweep_stream_end(render_sweep_stream *b)
+{
+    render_sweep *sw = b->sw;
+    if (!sw || b->filled != b->s->count)
         return NULL;
     finish(sw);
     b->sw = NULL;

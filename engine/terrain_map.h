@@ -210,6 +210,33 @@ vf_status render_sweep_tile_begin(arena *a, const scene_inst *si, const surface_
 int render_sweep_tile_rows(render_sweep_tile_build *b, int rows);
 struct render_sweep *render_sweep_tile_end(render_sweep_tile_build *b);
 
+/* The scene's grid (render_sweep_build's, the same values) built one
+ * instance at a time, so that no more than one instance's voxels need
+ * exist at once (offline.c's sweep-only view of a voxelizer): begin lays
+ * the grid out over s for threshold thr and s's sun (each instance needs
+ * only its placement and its volume's nx, ny; cheap); then, once for each
+ * instance k in any order, render_sweep_stream_inst fills the posts and
+ * bottom-face shades of k's columns while s->inst[k].vol holds its voxels
+ * (any volume with them: the pointer may change between calls) and hi is
+ * its surface map for thr (e.g. in scratch; only its zs is read), on pool
+ * p (NULL: inline); end, once every instance is filled, makes the max-mip
+ * and returns the grid (NULL before). The grid equals
+ * render_sweep_build's for any order and pool. Face shading at render
+ * time (render_shade_local) still reads the volumes of the instances on
+ * the terrain's outer boundary: their outermost two column rows (or
+ * columns) on each boundary side. */
+typedef struct render_sweep_stream {
+    struct render_sweep *sw; /* the grid being built; NULL once ended */
+    const scene *s;
+    render_sweep_geom g;
+    int filled; /* instances filled */
+} render_sweep_stream;
+vf_status render_sweep_stream_begin(arena *a, const scene *s, float thr, render_sweep_stream *b,
+                                    vf_err *e);
+vf_status render_sweep_stream_inst(render_sweep_stream *b, int k, const surface_map_inst *hi,
+                                   struct pool *p, vf_err *e);
+struct render_sweep *render_sweep_stream_end(render_sweep_stream *b);
+
 /* A frame's tiles (render_opts.sweep_set). Grids' footprints must not
  * overlap, and each must lie on the lookup cells (a tile of level L covers
  * 2^L x 2^L cells of the finest tile size). */

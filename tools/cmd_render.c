@@ -334,6 +334,8 @@ replan:
         goto done;
     }
     vf_scene *s = NULL;
+    vf_view *view = NULL;
+    vf_view_info vi;
     if (scn) {
         plat_file vf = {0};
         vf_file_io io = tool_file_io(&vf);
@@ -368,7 +370,9 @@ replan:
             cli_arena_release(&a);
             goto replan;
         }
-        if (vf_voxelizer_scene(eng, vz, &s) != VF_OK) {
+        /* the sweep's grid tile by tile as the tiles are voxelized, keeping
+         * no volumes; any other path voxelizes the whole scene first */
+        if (vf_engine_view_voxelizer(eng, vz, &rd, &s, &view, &vi) != VF_OK) {
             cli_fail("%s: %s", input, vf_engine_error(eng));
             goto done;
         }
@@ -378,9 +382,7 @@ replan:
         goto done;
     }
     rd.scene = s;
-    vf_view *view;
-    vf_view_info vi;
-    if (vf_engine_view(eng, &rd, &view, &vi) != VF_OK) {
+    if (scn && vf_engine_view(eng, &rd, &view, &vi) != VF_OK) {
         cli_fail("render: %s", vf_engine_error(eng));
         goto done;
     }

@@ -473,6 +473,21 @@ typedef struct vf_view_info {
 vf_status vf_engine_view(vf_engine *e, const vf_render_desc *d, vf_view **out,
                          vf_view_info *info);
 
+/* Voxelizes v and prepares a view of it in one call (d->scene is ignored;
+ * *scene gets the scene). When d takes the line sweep (AUTO with fast or
+ * balanced, or SWEEP, without supersampling) the sweep grid is built tile
+ * by tile as each tile is voxelized, and only the voxels the sweep's side
+ * faces shade from stay (those of the outermost two column rows or
+ * columns): the same grid and images as vf_voxelizer_scene +
+ * vf_engine_view, without every tile's volume resident at once. Such a
+ * scene serves this view only (vf_engine_view and vf_scene_tile refuse it)
+ * and the view renders the sweep only (other paths, --ssaa or another
+ * threshold: VF_ERR_INVALID); info->map_ms then counts the voxelizing
+ * too. Otherwise it is vf_voxelizer_scene + vf_engine_view. On failure the
+ * arena is rewound. */
+vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *v, const vf_render_desc *d,
+                                   vf_scene **scene, vf_view **out, vf_view_info *info);
+
 typedef struct vf_render_stats {
     vf_path path;       /* the path the frame took */
     int instances, visible;
