@@ -734,8 +734,8 @@ vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const v
                          tx == pl->tiles_x - 1, &face[n], er);
         face[n].top = zero_top;
     }
-    /* one tile at a time: voxels, pyramid, surface map, the grid's posts of
-     * its columns, its face voxels; then the voxels go */
+    /* one tile at a time: voxels, pyramid, the grid's posts and bottom
+     * faces of its columns, its face voxels; then the voxels go */
     for (int n = 0; st == VF_OK && n < count; n++) {
         arena_mark mk = arena_get_mark(a);
         scene_inst *in = &sc->s.inst[n];
@@ -745,15 +745,12 @@ vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const v
             break;
         }
         st = vtm_voxelize_tile(pl, &tiles[n], a, e->pool, v, er);
-        surface_map_inst hi;
         if (st == VF_OK) {
             in->vol = v;
             st = scene_refresh(&sc->s, n, er);
         }
         if (st == VF_OK)
-            st = surface_map_build_inst(a, in, o.threshold, &hi, er);
-        if (st == VF_OK)
-            st = render_sweep_stream_inst(&b, n, &hi, e->pool, er);
+            st = render_sweep_stream_inst(&b, n, e->pool, er);
         if (st == VF_OK && face[n].col_n)
             face_copy(v, &face[n]);
         in->vol = face[n].col_n ? &face[n] : &hdr[n];

@@ -33,6 +33,11 @@ static void surface(const shade_vox *ri, int interp, int normal, const float p[3
                                  gx * gy * fz, fx * gy * fz, gx * fy * fz, fx * fy * fz};
             for (int n = 0; n < 8; n++) {
                 float wn = wt[n];
+                /* a corner of weight 0 adds +-0 to sums that are never -0:
+                 * skipping it changes no bit (the sweep's posts at column
+                 * centres have 2 or 4 such corners of 8) */
+                if (wn == 0.0f)
+                    continue;
                 const uint32_t *q = q0 + off[n];
                 uint32_t c = q[0];
                 float wa = wn * SHADE_A8(c);

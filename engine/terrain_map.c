@@ -307,6 +307,7 @@ typedef struct post_build {
                               one instance's posts of a streamed build) */
     const scene_inst *one;
     int p0, p1, q0;        /* posts [p0, p1) of post row q0 + the job's index */
+    const int32_t *kthr;   /* with `one`: its columns' kthr (iso_at), or NULL */
 } post_build;
 
 typedef struct side_build {
@@ -346,6 +347,80 @@ static void side_row(void *ctx, uint32_t j, uint32_t worker)
  * volume path's lit colour there. Posts sit RENDER_SWEEP_SUB per column
  * spacing, through the column centres; a post on a column boundary belongs
  * to the column (and tile) on its +x / +y side. */
+/* render_iso_local over a prepared voxel access (the same arithmetic, so
+ * the same value), optionally told kthr: per column of the volume the
+ * highest voxel denser than thr (-1: none). Above the largest kthr of the
+ * four columns the blend reads, every density it blends is <= thr and so
+ * is the blend (a lerp never exceeds its ends, in floats too): the scan
+ * from the top would pass those voxels without stopping, so it starts
+ * just above them instead, with the same density of the voxel above. */
+static float iso_at(const shade_vox *ri, const int32_t *kthr, float thr, float x, float y)
+{
+    const volume *v = ri->v;
+    int i0 = render_ifloor(x - 0.5f), j0 = render_ifloor(y - 0.5f), kt = 0, ks = -1;
+    for (int q = 0; q < 4; q++) {
+        int i = i0 + (q & 1), j = j0 + (q >> 1);
+        i = i < 0 ? 0 : (i >= v->nx ? v->nx - 1 : i);
+        j = j < 0 ? 0 : (j >= v->ny ? v->ny - 1 : j);
+        size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
+        int t = (int)v->top[c];
+        kt = t > kt ? t : kt;
+        if (kthr)
+            ks = kthr[c] > ks ? kthr[c] : ks;
+    }
+    float above = 0.0f;
+    int k = kt;
+    if (kthr && ks + 1 < kt) {
+        k = ks + 1;
+        above = shade_density(ri, SHADE_TRILINEAR, x, y, (float)k + 0.5f);
+        k--;
+    }
+    for (; k >= 0; k--) {
+        float a = shade_density(ri, SHADE_TRILINEAR, x, y, (float)k + 0.5f);
+        if (a > thr)
+            return (float)k + 0.5f + (a - thr) / (a - above);
+        above = a;
+    }
+    return -0.5f + (255.0f - thr) / (255.0f - above); /* solid below the volume */
+}
+
+/* Pool job (a streamed build's instance): kthr of column row j (iso_at). */
+typedef struct kthr_build {
+    const volume *v;
+    float thr;
+    int32_t *kthr;
+    float *zs; /* the same column's z_s, as surface_map's fill */
+} kthr_build;
+static void kthr_row(void *ctx, uint32_t j, uint32_t worker)
+{
+    (void)worker;
+    const kthr_build *b = ctx;
+    const volume *v = b->v;
+    const float thr = b->thr;
+    for (int i = 0; i < v->nx; i++) {
+        size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
+        int k = (int)v->top[c] - 1;
+        float above = 0.0f, a = 255.0f; /* fill's scan, the same values */
+        for (; k >= 0; k--) {
+            a = (float)vox_density(k >= v->nz ? 0 : volume_column_voxel(v, c, k));
+            if (a > thr)
+                break;
+            above = a;
+        }
+        if (k < 0)
+            a = 255.0f;
+        b->kthr[c] = k;
+        b->zs[c] = (float)k + 0.5f + (a - thr) / (a - above);
+    }
+}
+
+/* Pool job: post row q — the iso-surface height of the volume path over
+ * each post (exact: trilinear density is linear in z at fixed x, y) and the
+ * volume path's lit colour there (render_iso_local and render_shade_local,
+ * their arithmetic over a voxel access prepared once per instance).
+ * Posts sit RENDER_SWEEP_SUB per column spacing, through the column
+ * centres; a post on a column boundary belongs to the column (and tile) on
+ * its +x / +y side. */
 static void post_row(void *ctx, uint32_t q, uint32_t worker)
 {
     (void)worker;
@@ -356,19 +431,34 @@ static void post_row(void *ctx, uint32_t q, uint32_t worker)
     q += (uint32_t)pb->q0;
     int cj = clampi((2 * (int)q + S) / (2 * S), 0, g->ny - 1);
     double wy = g->gy0 + (0.5 + (double)q / S) * g->sy;
+    const scene_inst *cur = NULL;
+    shade_vox sv;
+    float m[9];
+    int ok = 0;
     for (int pp = pb->p0; pp < pb->p1; pp++) {
         int ci = clampi((2 * pp + S) / (2 * S), 0, g->nx - 1);
         const scene_inst *si =
             pb->cover ? &pb->s->inst[pb->cover[(size_t)cj * (size_t)g->nx + (size_t)ci]] : pb->one;
+        if (si != cur) {
+            cur = si;
+            const volume *v = si->vol;
+            ok = v && v->nx >= 1 && v->ny >= 1 && v->nz >= 1;
+            memset(&sv, 0, sizeof sv);
+            if (ok)
+                shade_vox_of(&sv, si);
+            for (int i = 0; i < 9; i++)
+                m[i] = (float)si->to_local[i];
+        }
         double wx = g->gx0 + (0.5 + (double)pp / S) * g->sx;
         float lx = (float)((wx - si->translate[0]) / si->to_world[0]);
         float ly = (float)((wy - si->translate[1]) / si->to_world[4]);
-        float lz = render_iso_local(si, sw->thr, lx, ly);
+        float lz = ok ? iso_at(&sv, pb->one ? pb->kthr : NULL, sw->thr, lx, ly) : 0.0f;
         size_t at = (size_t)(q + 1) * (size_t)sw->bw + (size_t)pp + 1;
         sw->z[at] = (float)(si->translate[2] - g->gz0 + (double)lz * si->to_world[8]);
         const float pt[3] = {lx, ly, lz};
-        float c[3];
-        render_shade_local(si, sw->sun, pt, c);
+        float c[3] = {0.0f, 0.0f, 0.0f};
+        if (ok)
+            shade_lit(&sv, m, SHADE_TRILINEAR, SHADE_NORMAL_CENTRAL, sw->sun, pt, c);
         sw->lit[at] = shade_pack_rgb(c);
     }
 }
@@ -571,7 +661,7 @@ static vf_status build(arena *a, const scene *s, const surface_map *hf, pool *p,
     else
         for (int j = 0; j < g.ny; j++)
             side_row(&sb, (uint32_t)j, 0);
-    post_build pb = {sw, s, &g, cover, NULL, 0, sw->nx, 0};
+    post_build pb = {sw, s, &g, cover, NULL, 0, sw->nx, 0, NULL};
     if (p)
         pool_run(p, post_row, &pb, (uint32_t)sw->ny);
     else
@@ -615,7 +705,7 @@ int render_sweep_tile_rows(render_sweep_tile_build *b, int rows)
 {
     if (!b->sw)
         return 0;
-    post_build pb = {b->sw, NULL, &b->g, NULL, b->si, 0, b->sw->nx, 0};
+    post_build pb = {b->sw, NULL, &b->g, NULL, b->si, 0, b->sw->nx, 0, NULL};
     for (; rows > 0 && b->row < b->sw->ny; rows--, b->row++)
         post_row(&pb, (uint32_t)b->row, 0);
     return b->sw->ny - b->row;
@@ -644,6 +734,7 @@ vf_status render_sweep_stream_begin(arena *a, const scene *s, float thr, render_
     arena_rewind(a, scratch); /* the face instances are set; the posts go by instance */
     b->sw = sw;
     b->s = s;
+    b->a = a;
     return VF_OK;
 }
 
@@ -657,22 +748,39 @@ static int first_post(int n, int S, int cols, int c)
     return p;
 }
 
-vf_status render_sweep_stream_inst(render_sweep_stream *b, int k, const surface_map_inst *hi,
-                                   pool *p, vf_err *e)
+vf_status render_sweep_stream_inst(render_sweep_stream *b, int k, pool *p, vf_err *e)
 {
     if (!b->sw || k < 0 || k >= b->s->count)
         return err_set(e, VF_ERR_INVALID, "sweep: no streamed build or no instance %d", k);
     const scene_inst *si = &b->s->inst[k];
     render_sweep *sw = b->sw;
     const grid_geom *g = &b->g;
-    if (!hi || hi->si != si || !hi->zs || hi->thr != sw->thr || hi->nx != si->vol->nx ||
-        hi->ny != si->vol->ny || !si->vol->top)
-        return err_set(e, VF_ERR_INVALID, "sweep: no voxels or surface map for instance '%s'",
-                       si->name);
+    const volume *v = si->vol;
+    if (!v || !v->top)
+        return err_set(e, VF_ERR_INVALID, "sweep: no voxels for instance '%s'", si->name);
+    /* scratch above the grid's arena (rewound after the posts): per column
+     * kthr (iso_at) and, from it, the surface map's column heights z_s
+     * (surface_map's fill: its scan stops at kthr) for the bottom faces */
+    arena *a = b->a;
+    arena_mark mk = arena_get_mark(a);
+    size_t nc = (size_t)v->nx * (size_t)v->ny;
+    int32_t *kthr = arena_push_array(a, nc, sizeof(int32_t), 64);
+    float *zs = kthr ? arena_push_array(a, nc, sizeof(float), 64) : NULL;
+    if (!zs) {
+        arena_rewind(a, mk);
+        return err_set(e, VF_ERR_NOMEM, "sweep: instance '%s': %s", si->name, a->error);
+    }
+    kthr_build kb = {v, sw->thr, kthr, zs};
+    if (p)
+        pool_run(p, kthr_row, &kb, (uint32_t)v->ny);
+    else
+        for (int j = 0; j < v->ny; j++)
+            kthr_row(&kb, (uint32_t)j, 0);
+    surface_map_inst hi = {.si = si, .nx = v->nx, .ny = v->ny, .thr = sw->thr, .zs = zs};
     int i0 = (int)lattice_index(si->translate[0], g->gx0, g->sx);
     int j0 = (int)lattice_index(si->translate[1], g->gy0, g->sy);
-    int i1 = i0 + si->vol->nx, j1 = j0 + si->vol->ny;
-    side_build sb = {sw, b->s, NULL, g, NULL, hi, k, i0, i1, j0};
+    int i1 = i0 + v->nx, j1 = j0 + v->ny;
+    side_build sb = {sw, b->s, NULL, g, NULL, &hi, k, i0, i1, j0};
     if (p)
         pool_run(p, side_row, &sb, (uint32_t)(j1 - j0));
     else
@@ -681,12 +789,13 @@ vf_status render_sweep_stream_inst(render_sweep_stream *b, int k, const surface_
     const int S = sw->sub;
     int p0 = first_post(sw->nx, S, g->nx, i0), p1 = first_post(sw->nx, S, g->nx, i1);
     int q0 = first_post(sw->ny, S, g->ny, j0), q1 = first_post(sw->ny, S, g->ny, j1);
-    post_build pb = {sw, NULL, g, NULL, si, p0, p1, q0};
+    post_build pb = {sw, NULL, g, NULL, si, p0, p1, q0, kthr};
     if (p)
         pool_run(p, post_row, &pb, (uint32_t)(q1 - q0));
     else
         for (int q = 0; q < q1 - q0; q++)
             post_row(&pb, (uint32_t)q, 0);
+    arena_rewind(a, mk);
     b->filled++;
     return VF_OK;
 }

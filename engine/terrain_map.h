@@ -217,9 +217,9 @@ struct render_sweep *render_sweep_tile_end(render_sweep_tile_build *b);
  * only its placement and its volume's nx, ny; cheap); then, once for each
  * instance k in any order, render_sweep_stream_inst fills the posts and
  * bottom-face shades of k's columns while s->inst[k].vol holds its voxels
- * (any volume with them: the pointer may change between calls) and hi is
- * its surface map for thr (e.g. in scratch; only its zs is read), on pool
- * p (NULL: inline); end, once every instance is filled, makes the max-mip
+ * (any volume with them: the pointer may change between calls), on pool p
+ * (NULL: inline), with scratch from the top of begin's arena (rewound;
+ * VF_ERR_NOMEM); end, once every instance is filled, makes the max-mip
  * and returns the grid (NULL before). The grid equals
  * render_sweep_build's for any order and pool. Face shading at render
  * time (render_shade_local) still reads the volumes of the instances on
@@ -230,11 +230,11 @@ typedef struct render_sweep_stream {
     const scene *s;
     render_sweep_geom g;
     int filled; /* instances filled */
+    arena *a;   /* begin's: each instance's scratch comes from its top */
 } render_sweep_stream;
 vf_status render_sweep_stream_begin(arena *a, const scene *s, float thr, render_sweep_stream *b,
                                     vf_err *e);
-vf_status render_sweep_stream_inst(render_sweep_stream *b, int k, const surface_map_inst *hi,
-                                   struct pool *p, vf_err *e);
+vf_status render_sweep_stream_inst(render_sweep_stream *b, int k, struct pool *p, vf_err *e);
 struct render_sweep *render_sweep_stream_end(render_sweep_stream *b);
 
 /* A frame's tiles (render_opts.sweep_set). Grids' footprints must not
