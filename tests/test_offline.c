@@ -1,6 +1,6 @@
 /* Suite: offline — vfly.h's offline calls on a generated terrain: the
  * voxelizer (whole scenes and tile by tile, dense planes), views on every
- * path, frames that do not depend on the thread count and allocate
+ * path, the sweep-only view of a voxelizer (the same image, less memory), frames that do not depend on the thread count and allocate
  * nothing, marks and rewinds, and the errors of bad input. */
 #include <check.h>
 #include <math.h>
@@ -109,6 +109,142 @@ START_TEST(every_path_renders_the_same_for_any_thread_count)
 }
 END_TEST
 
+/* One frame of the generated terrain (3 x 3 tiles: every kind of outer
+ * face and an inner tile) from eye/look (NULL: the default view) through
+ * the whole scene (stream 0: vf_voxelizer_scene + vf_engine_view) or the
+ * sweep-only view of the voxelizer (stream 1); returns the arena bytes the
+ * view holds, *path the path taken. */
+static size_t view_frame(int threads, int stream, vf_path p, vf_quality q, const double *eye,
+                         const double *look, uint8_t *out, vf_path *path, uint64_t *allocs)
+{
+    void *mem;
+    vf_engine *e = engine(&mem, threads);
+    vf_raster er = elev_r();
+    vf_raster cr = {.data = colour, .width = TW, .height = TH, .channels = 3};
+    vf_voxelize_desc vd = {.elev = &er, .color = &cr, .tiles_x = 3, .tiles_y = 3,
+                           .spacing_x = 30, .spacing_y = 30, .zscale = 10, .splat_sigma = 1};
+    vf_voxelizer *vz;
+    ck_assert_msg(vf_engine_voxelizer(e, &vd, &vz, NULL) == VF_OK, "%s", vf_engine_error(e));
+    size_t used0 = vf_engine_arena_used(e);
+    vf_render_desc rd = {.path = p, .quality = q, .width = FW, .height = FH, .eye = eye,
+                         .look = look};
+    vf_view *v;
+    vf_view_info info;
+    vf_scene *sc;
+    if (stream) {
+        ck_assert_msg(vf_engine_view_voxelizer(e, vz, &rd, &sc, &v, &info) == VF_OK, "%s",
+                      vf_engine_error(e));
+    } else {
+        ck_assert_msg(vf_voxelizer_scene(e, vz, &sc) == VF_OK, "%s", vf_engine_error(e));
+        rd.scene = sc;
+        ck_assert_msg(vf_engine_view(e, &rd, &v, &info) == VF_OK, "%s", vf_engine_error(e));
+    }
+    size_t held = vf_engine_arena_used(e) - used0;
+    ck_assert_int_eq(vf_scene_count(sc), 9);
+    rd.scene = sc;
+    vf_framebuffer fb = {out, FW, FH, FW * 3};
+    vf_render_stats st;
+    int bad = 0;
+    uint64_t a0 = test_alloc_count();
+    for (int i = 0; i < 3; i++)
+        bad |= vf_engine_render(e, v, &rd, &fb, &st) != VF_OK;
+    *allocs = test_alloc_count() - a0;
+    ck_assert_msg(!bad, "%s", vf_engine_error(e));
+    int ground = 0; /* the terrain fills much of the frame: pixels unlike the top left's sky */
+    for (int k = 0; k < FW * FH; k++)
+        ground += memcmp(out + 3 * k, out, 3) != 0;
+    ck_assert_int_gt(ground, FW * FH / 4);
+    ck_assert_int_eq(st.path, info.path);
+    *path = st.path;
+    vf_engine_destroy(e);
+    free(mem);
+    return held;
+}
+
+/* The sweep-only view builds the grid tile by tile and keeps no volumes
+ * but the outer faces' voxels: the same image as the whole scene's view,
+ * for any thread count and view (side faces S, W from the default view,
+ * N, E from the north-east), in less memory; other presets fall back to
+ * the whole scene. */
+START_TEST(voxelizer_view_streams_the_sweep_with_the_same_image)
+{
+    make_terrain();
+    static uint8_t a[FW * FH * 3], b[FW * FH * 3];
+    const double ne_eye[3] = {TW * 30 + 300, TH * 30 + 300, 1200}, ne_look[3] = {1440, 1200, 200};
+    const double sw_eye[3] = {-300, -300, 1200}, sw_look[3] = {1440, 1200, 200};
+    const double *eyes[3] = {NULL, ne_eye, sw_eye}, *looks[3] = {NULL, ne_look, sw_look};
+    static const struct {
+        vf_path p;
+        vf_quality q;
+    } cases[4] = {{VF_PATH_AUTO, VF_QUALITY_BALANCED}, {VF_PATH_AUTO, VF_QUALITY_FAST},
+                  {VF_PATH_SWEEP, VF_QUALITY_REFERENCE}, {VF_PATH_AUTO, VF_QUALITY_HIGH}};
+    for (int c = 0; c < 4; c++)
+        for (int v = 0; v < 3; v++)
+            for (int t = 0; t < 3; t += 2) {
+                vf_path pa, pb;
+                uint64_t na, nb;
+                size_t whole = view_frame(t, 0, cases[c].p, cases[c].q, eyes[v], looks[v], a,
+                                          &pa, &na);
+                size_t part = view_frame(t, 1, cases[c].p, cases[c].q, eyes[v], looks[v], b,
+                                         &pb, &nb);
+                ck_assert_int_eq(pa, pb);
+                ck_assert_int_eq(pa, c == 3 ? VF_PATH_VOLUME : VF_PATH_SWEEP);
+                ck_assert_msg(!memcmp(a, b, sizeof a), "case %d view %d threads %d: images differ",
+                              c, v, t);
+                ck_assert_uint_eq(na, 0);
+                ck_assert_uint_eq(nb, 0);
+                if (c == 3)
+                    ck_assert_uint_eq(part, whole);
+                else /* no volumes: the grid, the pyramids, the outer faces' voxels */
+                    ck_assert_msg(part < whole * 3 / 4, "held %zu of %zu bytes", part, whole);
+            }
+}
+END_TEST
+
+/* The sweep-only view and its scene refuse what they cannot draw. */
+START_TEST(voxelizer_view_refuses_other_paths)
+{
+    make_terrain();
+    void *mem;
+    vf_engine *e = engine(&mem, 2);
+    vf_raster er = elev_r();
+    vf_voxelize_desc vd = {.elev = &er, .tiles_x = 2, .tiles_y = 2};
+    vf_voxelizer *vz;
+    ck_assert_int_eq(vf_engine_voxelizer(e, &vd, &vz, NULL), VF_OK);
+    vf_render_desc rd = {.width = 16, .height = 16};
+    vf_view *v;
+    vf_scene *sc;
+    size_t used = vf_engine_arena_used(e);
+    ck_assert_int_eq(vf_engine_view_voxelizer(e, NULL, &rd, &sc, &v, NULL), VF_ERR_INVALID);
+    rd.width = 0;
+    ck_assert_int_eq(vf_engine_view_voxelizer(e, vz, &rd, &sc, &v, NULL), VF_ERR_INVALID);
+    ck_assert_uint_eq(vf_engine_arena_used(e), used);
+    rd.width = 16;
+    ck_assert_int_eq(vf_engine_view_voxelizer(e, vz, &rd, &sc, &v, NULL), VF_OK);
+    static uint8_t px[16 * 16 * 3];
+    vf_framebuffer fb = {px, 16, 16, 16 * 3};
+    rd.scene = sc;
+    ck_assert_int_eq(vf_engine_render(e, v, &rd, &fb, NULL), VF_OK);
+    rd.path = VF_PATH_VOLUME;
+    ck_assert_int_eq(vf_engine_render(e, v, &rd, &fb, NULL), VF_ERR_INVALID);
+    ck_assert_ptr_nonnull(strstr(vf_engine_error(e), "no voxels"));
+    rd.path = VF_PATH_SURFACE;
+    ck_assert_int_eq(vf_engine_render(e, v, &rd, &fb, NULL), VF_ERR_INVALID);
+    rd.path = VF_PATH_AUTO;
+    rd.ssaa = 2;
+    ck_assert_int_eq(vf_engine_render(e, v, &rd, &fb, NULL), VF_ERR_INVALID);
+    rd.ssaa = 0;
+    ck_assert_int_eq(vf_engine_render(e, v, &rd, &fb, NULL), VF_OK);
+    vf_voxel_tile t;
+    ck_assert_int_eq(vf_scene_tile(sc, 0, &t), VF_ERR_UNSUPPORTED);
+    vf_view *v2;
+    ck_assert_int_eq(vf_engine_view(e, &rd, &v2, NULL), VF_ERR_INVALID);
+    ck_assert_str_ne(vf_engine_error(e), "");
+    vf_engine_destroy(e);
+    free(mem);
+}
+END_TEST
+
 START_TEST(tiles_planes_and_rewinds)
 {
     make_terrain();
@@ -199,6 +335,8 @@ int main(void)
     TCase *tc = tcase_create("core");
     tcase_set_timeout(tc, 60);
     tcase_add_test(tc, every_path_renders_the_same_for_any_thread_count);
+    tcase_add_test(tc, voxelizer_view_streams_the_sweep_with_the_same_image);
+    tcase_add_test(tc, voxelizer_view_refuses_other_paths);
     tcase_add_test(tc, tiles_planes_and_rewinds);
     tcase_add_test(tc, bad_input_is_refused_with_a_message);
     suite_add_tcase(s, tc);

@@ -513,6 +513,61 @@ END_TEST
 
 /* ---- 4. determinism ----------------------------------------------------- */
 
+/* The streamed build (render_sweep_stream_*: one instance at a time, any
+ * order, any pool) fills the grid render_sweep_build fills, bit for bit. */
+START_TEST(stream_build_equals_whole_build)
+{
+    rig r;
+    rig_init(&r, 64, 48, -1, 1);
+    volume vols[9];
+    make_tiles(&r, 3, 24, vols, 0);
+    rig_build(&r);
+    const render_sweep *w = r.sw;
+    vf_err e;
+    pool *p2;
+    ck_assert_int_eq(pool_create(&A, 1, &p2, &e), VF_OK);
+    for (int run = 0; run < 2; run++) {
+        arena_mark mk = arena_get_mark(&A);
+        render_sweep_stream b;
+        ck_assert_msg(render_sweep_stream_begin(&A, &r.s, 127.5f, &b, &e) == VF_OK, "%s", e.msg);
+        ck_assert_ptr_null(render_sweep_stream_end(&b)); /* nothing filled yet */
+        for (int n = 0; n < 9; n++) {
+            int k = run ? 8 - n : n; /* both orders */
+            ck_assert_msg(render_sweep_stream_inst(&b, k, run ? p2 : NULL, &e) == VF_OK, "%s",
+                          e.msg);
+        }
+        render_sweep *g = render_sweep_stream_end(&b);
+        ck_assert_ptr_nonnull(g);
+        ck_assert_int_eq(g->bw, w->bw);
+        ck_assert_int_eq(g->bh, w->bh);
+        size_t np = (size_t)w->bw * (size_t)w->bh;
+        ck_assert(!memcmp(g->z, w->z, np * sizeof *w->z));
+        ck_assert(!memcmp(g->lit, w->lit, np * sizeof *w->lit));
+        ck_assert(!memcmp(g->side, w->side,
+                          (size_t)w->cols_x * (size_t)w->cols_y * sizeof *w->side));
+        for (int f = 0; f < 4; f++)
+            ck_assert(!memcmp(g->face_inst[f], w->face_inst[f],
+                              (size_t)(f < 2 ? w->cols_x : w->cols_y) * sizeof(int32_t)));
+        ck_assert_int_eq(g->levels, w->levels);
+        for (int l = 0; l < w->levels; l++)
+            ck_assert(!memcmp(g->mx[l], w->mx[l], (size_t)w->w[l] * w->h[l] * sizeof(float)));
+        ck_assert(g->zmax == w->zmax);
+        ck_assert_int_eq(render_sweep_matches(g, &r.s, 127.5f), 1);
+        arena_rewind(&A, mk);
+    }
+    /* refusals: a bad threshold, an instance out of range */
+    render_sweep_stream b;
+    ck_assert_int_eq(render_sweep_stream_begin(&A, &r.s, 0.0f, &b, &e), VF_ERR_INVALID);
+    arena_mark mk = arena_get_mark(&A);
+    ck_assert_int_eq(render_sweep_stream_begin(&A, &r.s, 127.5f, &b, &e), VF_OK);
+    ck_assert_int_eq(render_sweep_stream_inst(&b, 9, NULL, &e), VF_ERR_INVALID);
+    ck_assert_int_eq(render_sweep_stream_inst(&b, -1, NULL, &e), VF_ERR_INVALID);
+    arena_rewind(&A, mk);
+    pool_destroy(p2);
+    rig_done(&r);
+}
+END_TEST
+
 START_TEST(thread_count_determinism)
 {
     const int W = 143, H = 97;
@@ -977,6 +1032,7 @@ int main(void)
     tcase_add_test(tc, dem_psnr_vs_reference);
     tcase_add_test(tc, flat_plane_analytic);
     tcase_add_test(tc, nadir_no_sky);
+    tcase_add_test(tc, stream_build_equals_whole_build);
     tcase_add_test(tc, thread_count_determinism);
     tcase_add_test(tc, far_camera);
     tcase_add_test(tc, no_allocation_per_frame);
