@@ -3,7 +3,9 @@
  * A terrain file (any format load_raster reads, optional --color) is
  * voxelized by vtm into tiles of at most 256 x 256 columns; a scene file
  * (`vfly-scene 1`, docs/formats.md) names SLC/TEX volumes relative to its
- * folder. The frame is rendered --repeat times and `ms:` reports the median
+ * folder. On the line sweep a terrain file's grid is built tile by tile as
+ * the tiles are voxelized, no volume staying (vf_engine_view_voxelizer).
+ * The frame is rendered --repeat times and `ms:` reports the median
  * (rendering only: no loading, no voxelization). Everything lives in one
  * tool arena; rendering itself allocates nothing. */
 #include <errno.h>
