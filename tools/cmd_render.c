@@ -3,7 +3,9 @@
  * A terrain file (any format load_raster reads, optional --color) is
  * voxelized by vtm into tiles of at most 256 x 256 columns; a scene file
  * (`vfly-scene 1`, docs/formats.md) names SLC/TEX volumes relative to its
- * folder. The frame is rendered --repeat times and `ms:` reports the median
+ * folder. On the line sweep a terrain file's grid is built tile by tile as
+ * the tiles are voxelized, no volume staying (vf_engine_view_voxelizer).
+ * The frame is rendered --repeat times and `ms:` reports the median
  * (rendering only: no loading, no voxelization). Everything lives in one
  * tool arena; rendering itself allocates nothing. */
 #include <errno.h>
@@ -334,6 +336,8 @@ replan:
         goto done;
     }
     vf_scene *s = NULL;
+    vf_view *view = NULL;
+    vf_view_info vi;
     if (scn) {
         plat_file vf = {0};
         vf_file_io io = tool_file_io(&vf);
@@ -368,7 +372,9 @@ replan:
             cli_arena_release(&a);
             goto replan;
         }
-        if (vf_voxelizer_scene(eng, vz, &s) != VF_OK) {
+        /* the sweep's grid tile by tile as the tiles are voxelized, keeping
+         * no volumes; any other path voxelizes the whole scene first */
+        if (vf_engine_view_voxelizer(eng, vz, &rd, &s, &view, &vi) != VF_OK) {
             cli_fail("%s: %s", input, vf_engine_error(eng));
             goto done;
         }
@@ -378,9 +384,7 @@ replan:
         goto done;
     }
     rd.scene = s;
-    vf_view *view;
-    vf_view_info vi;
-    if (vf_engine_view(eng, &rd, &view, &vi) != VF_OK) {
+    if (scn && vf_engine_view(eng, &rd, &view, &vi) != VF_OK) {
         cli_fail("render: %s", vf_engine_error(eng));
         goto done;
     }
