@@ -45,13 +45,16 @@ void budget_init(budget *b, double budget_ms)
     b->up_hold = 30;
     b->last_restored = -1;
     b->jitter = 1.0;
-    for (int i = 0; i < BUDGET_STEPS; i++)
+    for (int i = 0; i < BUDGET_MAX_STEPS; i++)
         b->hold_mul[i] = 1;
 }
 
 double budget_step_cost(const budget *b, int step)
 {
-    step = step < 0 ? 0 : step >= BUDGET_STEPS ? BUDGET_STEPS - 1 : step;
+    /* a host's table may run past BUDGET_STEPS (max_step says how far) */
+    int top = b->cost && b->max_step > BUDGET_STEPS - 1 ? b->max_step : BUDGET_STEPS - 1;
+    top = top >= BUDGET_MAX_STEPS ? BUDGET_MAX_STEPS - 1 : top;
+    step = step < 0 ? 0 : step > top ? top : step;
     if (b->cost)
         return b->cost[step];
     return (double)ladder[step].res_scale * ladder[step].res_scale;

@@ -37,6 +37,9 @@
 #include <stdint.h>
 
 #define BUDGET_STEPS 10
+/* Room for a host ladder longer than BUDGET_STEPS (max_step + 1 steps with
+ * its own cost table: frame.c's ladder with media live). */
+#define BUDGET_MAX_STEPS 16
 
 typedef struct budget_knobs {
     float res_scale;  /* render at this fraction of the output size (then upscale) */
@@ -49,18 +52,19 @@ typedef struct budget {
     double budget_ms;
     double ema_ms;       /* smoothed frame time */
     double jitter;       /* learnt spike factor (>= 1), see above */
-    const float *cost;   /* BUDGET_STEPS relative costs of a host's own ladder (step 0 =
+    const float *cost;   /* max_step + 1 relative costs of a host's own ladder (step 0 =
                             1), for the jump; NULL (budget_init): res_scale^2 of the
                             ladder below */
     double prev_ms;      /* the last frame's time */
     int step;            /* current ladder step, 0 = best */
-    int max_step;        /* BUDGET_STEPS - 1 unless capped */
+    int max_step;        /* BUDGET_STEPS - 1 unless capped; up to BUDGET_MAX_STEPS - 1
+                            with a host's cost table of that many steps */
     int down_hold, up_hold;
     int since_change;    /* frames since the last change */
     int good_run;        /* consecutive frames with headroom */
     int last_restored;   /* the step a restore went to (-1 = none) */
     int restored_at;     /* frame count at that restore */
-    int hold_mul[BUDGET_STEPS]; /* learned restore delay per step */
+    int hold_mul[BUDGET_MAX_STEPS]; /* learned restore delay per step */
     uint64_t frames, missed, changes;
 } budget;
 
@@ -78,7 +82,8 @@ int budget_update_split(budget *b, double frame_ms, double total_ms);
 /* The knobs of a ladder step (clamped to the ladder). */
 budget_knobs budget_knobs_at(int step);
 
-/* The predicted cost of a step (clamped) relative to step 0: b->cost's, or
+/* The predicted cost of a step (clamped to the ladder: BUDGET_STEPS, or a
+ * host table's max_step + 1 steps) relative to step 0: b->cost's, or
  * res_scale^2 of budget_knobs_at. */
 double budget_step_cost(const budget *b, int step);
 

@@ -77,7 +77,8 @@ typedef struct fly_state {
     /* media (media.c): the ladder's first MEDIA_STEPS steps coarsen the media
      * samples before any terrain knob (media_ladder) */
     const float *terrain_cost;       /* bud.cost without media */
-    float media_costs[BUDGET_STEPS]; /* bud.cost while media are live */
+    float media_costs[BUDGET_MAX_STEPS]; /* bud.cost while media are live */
+    int media_on;                    /* the ladder in use is the media one */
     double media_ms_full, terrain_ms_full; /* smoothed, scaled to step 0 */
 } fly_state;
 
@@ -443,15 +444,23 @@ static vf_status plan_complete(vf_engine *e, fly_state *f, const stream_view *v,
 
 /* Media on the budget ladder: while media are live, step 1 doubles the
  * media sample spacing and step 2 also their ray spacing
- * (render_opts.media_res; media levels 1, 2) at full terrain quality, and step s > MEDIA_STEPS is the terrain ladder's step
- * s - MEDIA_STEPS with the media at level MEDIA_STEPS (the terrain ladder's
- * last MEDIA_STEPS steps are then out of reach). The controller's cost
+ * (render_opts.media_res; media levels 1, 2) at full terrain quality, and
+ * step s > MEDIA_STEPS is the terrain ladder's step s - MEDIA_STEPS with
+ * the media at level MEDIA_STEPS: the ladder is MEDIA_STEPS steps longer
+ * (bud.max_step), so every terrain step stays in reach. When media become
+ * live at a terrain step above 0 the step moves MEDIA_STEPS down (the
+ * terrain keeps its step, the media start at their coarsest level and are
+ * given quality back as the frames allow; at step 0 both ladders agree);
+ * when the last one goes, the step is the terrain's.
+ * The controller's cost
  * model (bud.cost, media_costs) splits a frame into its terrain part (the
  * terrain ladder's costs) and its media part, res^2 x (level 1: MEDIA_FIXED
  * + (1 - MEDIA_FIXED) / 2, the terrain depth under the media not shrinking
  * with the sample spacing; level 2: a quarter of that), each smoothed from the measured media pass and
  * scaled back to step 0. */
 #define MEDIA_STEPS 2
+#define MEDIA_LADDER (BUDGET_STEPS + MEDIA_STEPS)
+_Static_assert(MEDIA_LADDER <= BUDGET_MAX_STEPS, "the media ladder fits the budget");
 #define MEDIA_FIXED 0.3
 #define MEDIA_EMA 0.1
 
@@ -473,6 +482,7 @@ static void media_costs_update(fly_state *f, int ts, int level, double own_ms, d
 {
     budget tb = f->bud;
     tb.cost = f->terrain_cost;
+    tb.max_step = BUDGET_STEPS - 1;
     if (own_ms > 0 && media_ms >= 0 && media_ms <= own_ms) {
         double mf = media_ms / media_part(f, ts, level);
         double tf = (own_ms - media_ms) / budget_step_cost(&tb, ts);
@@ -485,7 +495,7 @@ static void media_costs_update(fly_state *f, int ts, int level, double own_ms, d
         }
     }
     double M = f->media_ms_full, T = f->terrain_ms_full;
-    for (int s = 0; s < BUDGET_STEPS; s++) {
+    for (int s = 0; s < MEDIA_LADDER; s++) {
         int lv = s < MEDIA_STEPS ? s : MEDIA_STEPS, t = s - lv;
         double c = T + M > 0 ? (T * budget_step_cost(&tb, t) + M * media_part(f, t, lv)) / (T + M)
                              : budget_step_cost(&tb, t);
@@ -513,8 +523,17 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
     const int mlive = media_live(e) > 0;
     if (mlive && !(f->terrain_ms_full > 0))
         media_costs_update(f, 0, 0, 0, 0);
+    if (mlive != f->media_on) { /* the other ladder, at the same terrain step */
+        int st0 = f->bud.step;
+        int on = st0 > 0 ? st0 + MEDIA_STEPS : 0;
+        f->bud.step = mlive ? on : st0 - (st0 < MEDIA_STEPS ? st0 : MEDIA_STEPS);
+        f->bud.max_step = mlive ? MEDIA_LADDER - 1 : BUDGET_STEPS - 1;
+        f->bud.step = f->bud.step > f->bud.max_step ? f->bud.max_step : f->bud.step;
+        f->bud.last_restored = -1;
+        f->media_on = mlive;
+    }
     f->bud.cost = mlive ? f->media_costs : f->terrain_cost;
-    if (f->resident && f->bud.frames == 0 && !complete)
+    if (f->resident && f->bud.frames == 0 && !complete) /* bud.cost: the ladder in use */
         f->bud.step = calibrated_step(f, fb->width, fb->height, budget_ms);
     uint64_t t0 = plat_now_ns();
     int step = complete ? 0 : f->bud.step;

@@ -99,8 +99,10 @@ typedef struct result {
 } result;
 
 /* Flies n ticks at 60 Hz; missed_at[i] = 1 when frame i missed. */
+static FILE *trace; /* VF_BENCH_TRACE=FILE: one line a frame */
+
 static void fly(flight *f, const path *p, int n, uint8_t *fb, double *ms, double *mms,
-                uint8_t *missed_at, result *r)
+                uint8_t *missed_at, result *r, const char *name, int rep)
 {
     vf_framebuffer b = {fb, W, H, (size_t)W * 3};
     memset(r, 0, sizeof *r);
@@ -128,6 +130,10 @@ static void fly(flight *f, const path *p, int n, uint8_t *fb, double *ms, double
             r->drawn++;
             mms[nm++] = st.media_ms;
         }
+        if (trace)
+            fprintf(trace, "%d,%s,%d,%.3f,%.3f,%.3f,%d,%.1f,%d,%d\n", rep, name, i, st.ms,
+                    st.render_ms, st.media_ms, st.quality_step, (double)st.media_step,
+                    st.media, st.missed);
         plat_sleep_until(t0 + (uint64_t)((i + 1) * 1e9 / FPS));
     }
     r->allocs = test_alloc_count() - a0;
@@ -206,12 +212,15 @@ int main(void)
     uint8_t *mb = malloc((size_t)n), *mw = malloc((size_t)n);
     if (!fb || !ms || !mms || !mb || !mw)
         return 1;
+    const char *tp_ = getenv("VF_BENCH_TRACE");
+    if (tp_ && *tp_ && (trace = fopen(tp_, "w")) != NULL)
+        fprintf(trace, "rep,flight,frame,ms,render_ms,media_ms,step,media_step,media,missed\n");
     result rb[REPS], rs[REPS], rf[REPS];
     int extra[REPS];
     for (int r = 0; r < REPS; r++) {
-        fly(&smoke, &p, n, fb, ms, mms, mw, &rs[r]);
-        fly(&still, &p, n, fb, ms, mms, mb, &rf[r]);
-        fly(&bare, &p, n, fb, ms, mms, mb, &rb[r]);
+        fly(&smoke, &p, n, fb, ms, mms, mw, &rs[r], "smoke", r);
+        fly(&still, &p, n, fb, ms, mms, mb, &rf[r], "still", r);
+        fly(&bare, &p, n, fb, ms, mms, mb, &rb[r], "bare", r);
         extra[r] = 0;
         for (int i = 0; i < n; i++)
             extra[r] += mw[i] && !mb[i];
@@ -257,6 +266,8 @@ int main(void)
     }
     fclose(md);
     fclose(csv);
+    if (trace)
+        fclose(trace);
     FILE *in = fopen("out/bench/media_seq.md", "r");
     char line[1024];
     while (in && fgets(line, sizeof line, in))

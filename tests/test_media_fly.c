@@ -390,7 +390,7 @@ END_TEST
 /* The ladder with media live: its first two steps coarsen only the media
  * (step 1: twice the sample spacing, step 2 also the ray grid) at full
  * resolution and the terrain's full quality; later steps are the terrain
- * ladder's. Driven down by a tiny budget, then back up one step at a time
+ * ladder's, all ten (the ladder has twelve steps). Driven down by a tiny budget, then back up one step at a time
  * by a generous one: every step is seen. */
 START_TEST(budget_degrades_media_first)
 {
@@ -407,7 +407,7 @@ START_TEST(budget_degrades_media_first)
         ck_assert_int_eq(vf_engine_set_camera(r.e, EYE, FWD, UP, 60, NULL), VF_OK);
         ck_assert_int_eq(vf_engine_frame(r.e, &fb, f < 20 ? 1e-3 : 1000, &st), VF_OK);
         int s = st.quality_step;
-        ck_assert(s >= 0 && s < 10);
+        ck_assert(s >= 0 && s < 12);
         seen[s] = 1;
         ck_assert_int_eq(st.media, 1);
         ck_assert_float_eq(st.media_step, o.media_step * (s >= 1 ? 2.0f : 1.0f));
@@ -415,9 +415,11 @@ START_TEST(budget_degrades_media_first)
             ck_assert_float_eq(st.res_scale, 1.0f);
     }
     int n = 0;
-    for (int s = 0; s < 10; s++)
+    for (int s = 0; s < 12; s++)
         n += seen[s];
     ck_assert_msg(seen[0] && seen[1] && seen[2] && n >= 6, "%d steps seen", n);
+    /* the ladder is two steps longer: the terrain's coarsest step stays in reach */
+    ck_assert_msg(seen[11], "the media ladder's last step (11) not reached");
     rig_close(&r);
 }
 END_TEST
