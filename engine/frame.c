@@ -80,6 +80,8 @@ typedef struct fly_state {
     float media_costs[BUDGET_MAX_STEPS]; /* bud.cost while media are live */
     int media_on;                    /* the ladder in use is the media one */
     double media_ms_full, terrain_ms_full; /* smoothed, scaled to step 0 */
+    double media_cover_ms; /* the guard's media pass ms per unit of cover at step 0 */
+    double post_ms;        /* smoothed: the frame's own work after the media pass */
 } fly_state;
 
 /* Inline loads (loaders = 0) use the frame's slack: chunks run after the
@@ -459,6 +461,12 @@ static vf_status plan_complete(vf_engine *e, fly_state *f, const stream_view *v,
  * with the sample spacing; level 2: a quarter of that), each smoothed from the measured media pass and
  * scaled back to step 0. */
 #define MEDIA_STEPS 2
+#define MEDIA_GUARD_EMA 0.25
+/* The flight's media samples are this many times the preset's
+ * render_opts.media_step apart (balanced: 4 voxels instead of 2): measured
+ * 51.39 dB against the reference for 51.41 at the preset's spacing
+ * (bench_media), for half the samples. */
+#define MEDIA_FLIGHT_STEP 2.0f
 #define MEDIA_LADDER (BUDGET_STEPS + MEDIA_STEPS)
 _Static_assert(MEDIA_LADDER <= BUDGET_MAX_STEPS, "the media ladder fits the budget");
 #define MEDIA_FIXED 0.3
@@ -474,8 +482,42 @@ static double terrain_res(const fly_state *f, int ts)
 static double media_part(const fly_state *f, int ts, int level)
 {
     double r = terrain_res(f, ts);
-    double c = level >= 1 ? MEDIA_FIXED + (1.0 - MEDIA_FIXED) / 2 : 1.0;
-    return r * r * (level >= 2 ? c / 4 : c);
+    double c = level >= 3   ? (MEDIA_FIXED + (1.0 - MEDIA_FIXED) / 4) / 16
+               : level >= 1 ? MEDIA_FIXED + (1.0 - MEDIA_FIXED) / 2
+                            : 1.0;
+    return r * r * (level == 2 ? c / 4 : c);
+}
+
+/* The media knobs of a level: the sample spacing's and the ray grid's
+ * multipliers (levels 0..MEDIA_STEPS on the ladder, MEDIA_GUARD_LEVEL the
+ * guard's alone). */
+static void media_level(int level, float *step_mul, int *res_mul)
+{
+    *step_mul = level >= 3 ? 4.0f : (level >= 1 ? 2.0f : 1.0f);
+    *res_mul = level >= 3 ? 4 : (level >= 2 ? 2 : 1);
+}
+
+/* The media guard (per frame, beside the controller): when the frame so far
+ * (at_ms) + the media pass expected at `level` (media_cover_ms x this frame's
+ * cover x media_part) + the work after it (post_ms) would pass
+ * MEDIA_GUARD x budget, this frame's media go one level coarser, down to
+ * MEDIA_GUARD_LEVEL (sample spacing x4, rays every 4th grid point): a
+ * medium that suddenly fills the view (the camera flying into a plume) is
+ * paid for by the media, not by a missed frame, before the controller's
+ * smoothed time can react. Never on complete frames; a guard level is
+ * reported in vf_frame_stats.media_step. */
+#define MEDIA_GUARD 0.9
+#define MEDIA_GUARD_LEVEL 3
+static int media_guard(const fly_state *f, int ts, int level, double cover, double at_ms,
+                       double budget_ms)
+{
+    if (!(f->media_cover_ms > 0) || !(cover > 0))
+        return level;
+    while (level < MEDIA_GUARD_LEVEL &&
+           at_ms + f->post_ms + f->media_cover_ms * cover * media_part(f, ts, level) >
+               MEDIA_GUARD * budget_ms)
+        level++;
+    return level;
 }
 
 static void media_costs_update(fly_state *f, int ts, int level, double own_ms, double media_ms)
@@ -605,9 +647,16 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
                                rh, direct ? fb->stride : (size_t)rw * 3, &rs, &e->err);
     /* media over the terrain, at the frame's resolution, before the upscale */
     int media_drawn = 0;
-    float media_step = o.media_step * (float)(mlevel >= 1 ? 2 : 1);
-    int media_res = (o.media_res > 1 ? o.media_res : 1) * (mlevel >= 2 ? 2 : 1);
     uint64_t tm = plat_now_ns();
+    double cover = mlive ? media_cover(e, f->rc) : 0.0;
+    const int glevel = mlive && !complete && s == VF_OK
+                           ? media_guard(f, tstep, mlevel, cover, (double)(tm - t0) / 1e6, budget_ms)
+                           : mlevel;
+    float step_mul;
+    int res_mul;
+    media_level(glevel, &step_mul, &res_mul);
+    float media_step = o.media_step * MEDIA_FLIGHT_STEP * step_mul;
+    int media_res = (o.media_res > 1 ? o.media_res : 1) * res_mul;
     if (s == VF_OK && mlive)
         s = media_frame(e, f->rc, media_step, media_res, &media_drawn, &e->err);
     uint64_t tr1 = plat_now_ns();
@@ -629,8 +678,18 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
         own += run_slices(f, t0, budget_ms);
     double ms = (double)(plat_now_ns() - t0) / 1e6;
     double media_ms = (double)(tr1 - tm) / 1e6;
-    if (mlive && !complete)
-        media_costs_update(f, tstep, mlevel, own, media_ms);
+    if (mlive && !complete) {
+        media_costs_update(f, tstep, glevel, own, media_ms);
+        double post = own - (double)(tr1 - t0) / 1e6; /* upscale, unpin, the first chunk */
+        post = post > 0 ? post : 0;
+        f->post_ms = f->post_ms > 0 ? f->post_ms + MEDIA_GUARD_EMA * (post - f->post_ms) : post;
+        if (cover > 0 && media_drawn) {
+            double c = media_ms / (cover * media_part(f, tstep, glevel));
+            f->media_cover_ms = f->media_cover_ms > 0
+                                    ? f->media_cover_ms + MEDIA_GUARD_EMA * (c - f->media_cover_ms)
+                                    : c;
+        }
+    }
     if (!complete)
         budget_update_split(&f->bud, own, ms);
     if (st) {

@@ -390,7 +390,8 @@ END_TEST
 /* The ladder with media live: its first two steps coarsen only the media
  * (step 1: twice the sample spacing, step 2 also the ray grid) at full
  * resolution and the terrain's full quality; later steps are the terrain
- * ladder's, all ten (the ladder has twelve steps). Driven down by a tiny budget, then back up one step at a time
+ * ladder's, all ten (the ladder has twelve steps). Over a budget the frame
+ * cannot keep, the per-frame guard coarsens the media further. Driven down by a tiny budget, then back up one step at a time
  * by a generous one: every step is seen. */
 START_TEST(budget_degrades_media_first)
 {
@@ -410,7 +411,14 @@ START_TEST(budget_degrades_media_first)
         ck_assert(s >= 0 && s < 12);
         seen[s] = 1;
         ck_assert_int_eq(st.media, 1);
-        ck_assert_float_eq(st.media_step, o.media_step * (s >= 1 ? 2.0f : 1.0f));
+        /* the flight's spacing is twice the preset's; from the second frame
+         * over the tiny budget the guard takes the media to its own level
+         * (spacing x4) whatever the step */
+        float want = 2.0f * o.media_step * (s >= 1 ? 2.0f : 1.0f);
+        if (f >= 1 && f < 20)
+            want = 2.0f * o.media_step * 4.0f;
+        ck_assert_msg(st.media_step == want, "frame %d step %d: media step %g, want %g", f, s,
+                      (double)st.media_step, (double)want);
         if (s <= 2)
             ck_assert_float_eq(st.res_scale, 1.0f);
     }
