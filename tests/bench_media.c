@@ -17,7 +17,9 @@
  *    flight missed that the terrain alone made (target 0);
  *  - accuracy: at 4 poses, PSNR of the full-quality frames (fog + clouds,
  *    fog only) against the volume path's `reference` render of the same
- *    scene from the same camera (target >= 35 dB).
+ *    scene from the same camera (target >= 35 dB); and at the same poses
+ *    the PSNR each media level of the ladder and the guard costs (the media
+ *    pass at that level over one terrain frame).
  * At 60 Hz the repetitions (REPS) alternate the flights; each
  * repetition's medians are printed. Writes out/bench/media.md and out/bench/media.csv.
  * VF_BENCH_QUICK=1: 60 poses and one reference pose. */
@@ -36,6 +38,7 @@
 #include "path.h"
 #include "plat.h"
 #include "render.h"
+#include "render_media.h"
 #include "scene.h"
 #include "testutil.h"
 #include "vfly.h"
@@ -164,6 +167,54 @@ static void reference(flight *f, const path_pose *q, uint8_t *rgb, arena *a)
     arena_rewind(a, m);
 }
 
+/* The media levels the flight uses (frame.c): sample spacing and ray grid
+ * as multiples of the `balanced` preset's media_step and media_res. Level
+ * "preset" is the preset's own spacing; 0-2 the ladder's, "guard" the
+ * per-frame guard's. */
+#define NLEV 5
+static const char *const lev_name[NLEV] = {"preset", "0", "1", "2", "guard"};
+static const float lev_step[NLEV] = {1, 2, 4, 4, 8};
+static const int lev_res[NLEV] = {1, 1, 1, 2, 4};
+
+/* PSNR against ref (the reference render at the pose cloudy last drew) of
+ * the cloudy flight's media at each level over the same terrain frame (the
+ * volume path at `balanced`, 53 dB from its reference, so the media's
+ * error shows), with the media pass's time. */
+static void media_levels(flight *cloudy, const uint8_t *ref, arena *a, double *db, double *mms)
+{
+    camera cam;
+    const scene *ts = frame_resident_scene(cloudy->e, &cam);
+    const scene_inst *const *mi;
+    int nm = media_instances(cloudy->e, &mi);
+    arena_mark m = arena_get_mark(a);
+    render_desc rd = {.max_w = W, .max_h = H, .max_instances = ts->count, .workers = 2};
+    render_ctx *rc;
+    render_media *rm;
+    vf_err e;
+    render_opts o;
+    render_opts_preset(&o, VF_QUALITY_BALANCED);
+    uint8_t *bare = arena_push(a, (size_t)W * H * 3, 64), *img = arena_push(a, (size_t)W * H * 3, 64);
+    if (!bare || !img || render_ctx_create(a, &rd, &rc, &e) != VF_OK ||
+        render_media_create(a, nm, ts->count, 2, W, H, &rm, &e) != VF_OK ||
+        render_frame(rc, cloudy->e->pool, ts, &cam, &o, img, W, H, (size_t)W * 3, NULL, &e) != VF_OK) {
+        fprintf(stderr, "bench_media: media levels: %s\n", e.msg);
+        exit(1);
+    }
+    memcpy(bare, img, (size_t)W * H * 3);
+    for (int l = 0; l < NLEV; l++) {
+        memcpy(img, bare, (size_t)W * H * 3);
+        uint64_t t0 = plat_now_ns();
+        if (render_media_run(rm, rc, cloudy->e->pool, mi, NULL, nm, o.media_step * lev_step[l],
+                             o.media_res * lev_res[l], NULL, &e) != VF_OK) {
+            fprintf(stderr, "bench_media: media levels: %s\n", e.msg);
+            exit(1);
+        }
+        mms[l] = (double)(plat_now_ns() - t0) / 1e6;
+        db[l] = render_psnr(img, ref, W, H, (size_t)W * 3);
+    }
+    arena_rewind(a, m);
+}
+
 int main(void)
 {
     int quick = getenv("VF_BENCH_QUICK") && atoi(getenv("VF_BENCH_QUICK"));
@@ -263,12 +314,17 @@ int main(void)
         for (int i = 0; i < n; i++)
             extra[r] += mat[2][i] && !mat[0][i];
     }
-    double pc[8], pb[8];
+    double pc[8], pb[8], lev_db[8][NLEV], lev_ms[8][NLEV];
     for (int k = 0; k < nref; k++) {
         path_pose q;
         path_at_time(&p, p.duration * keep_at[k] / n, &q);
         reference(&cloudy, &q, ref, &a);
         pc[k] = render_psnr(kc + (size_t)k * W * H * 3, ref, W, H, (size_t)W * 3);
+        media_levels(&cloudy, ref, &a, lev_db[k], lev_ms[k]);
+        fprintf(stderr, "bench_media: pose %d media levels:", k);
+        for (int l = 0; l < NLEV; l++)
+            fprintf(stderr, " %s %.2f dB %.2f ms;", lev_name[l], lev_db[k][l], lev_ms[k][l]);
+        fprintf(stderr, "\n");
         reference(&foggy, &q, ref, &a);
         pb[k] = render_psnr(kb + (size_t)k * W * H * 3, ref, W, H, (size_t)W * 3);
         fprintf(stderr, "bench_media: pose %d (frame %d): clouds %.2f dB, bare %.2f dB\n", k,
@@ -312,6 +368,21 @@ int main(void)
                 "|---|---|---|\n");
     for (int k = 0; k < nref; k++)
         fprintf(md, "| %d | %.2f | %.2f |\n", keep_at[k], pc[k], pb[k]);
+    fprintf(md, "\nMedia levels (frame.c) over the same `balanced` volume-path terrain frame: "
+                "PSNR vs reference dB / media pass ms (sample spacing x, ray grid x of the "
+                "preset's).\n\n| pose |");
+    for (int l = 0; l < NLEV; l++)
+        fprintf(md, " %s (x%g, x%d) |", lev_name[l], (double)lev_step[l], lev_res[l]);
+    fprintf(md, "\n|---|");
+    for (int l = 0; l < NLEV; l++)
+        fprintf(md, "---|");
+    fprintf(md, "\n");
+    for (int k = 0; k < nref; k++) {
+        fprintf(md, "| %d |", keep_at[k]);
+        for (int l = 0; l < NLEV; l++)
+            fprintf(md, " %.2f / %.2f |", lev_db[k][l], lev_ms[k][l]);
+        fprintf(md, "\n");
+    }
     fclose(md);
     fclose(csv);
     test_print_file("out/bench/media.md");

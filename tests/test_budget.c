@@ -172,6 +172,30 @@ START_TEST(host_costs_guide_the_jump)
 }
 END_TEST
 
+/* A host ladder longer than BUDGET_STEPS (frame.c's with media live: 12
+ * steps): with max_step raised and a cost table that long, a hopeless
+ * budget walks to its last step, and the cost clamps there. */
+START_TEST(host_ladder_longer_than_the_default)
+{
+    float cost[BUDGET_MAX_STEPS];
+    for (int s = 0; s < BUDGET_MAX_STEPS; s++)
+        cost[s] = 1.0f / (float)(1 << (s < 12 ? s : 11));
+    budget b;
+    budget_init(&b, 16.0);
+    b.cost = cost;
+    b.max_step = 11;
+    int step = 0;
+    for (int i = 0; i < 200; i++)
+        step = budget_update(&b, 100.0);
+    ck_assert_int_eq(step, 11);
+    ck_assert(budget_step_cost(&b, 99) == cost[11]);
+    ck_assert(budget_step_cost(&b, 10) == cost[10]);
+    /* the default ladder still clamps at BUDGET_STEPS - 1 */
+    b.cost = NULL;
+    ck_assert(budget_step_cost(&b, 11) == budget_step_cost(&b, BUDGET_STEPS - 1));
+}
+END_TEST
+
 /* Elastic work in the slack (inline loads) does not push quality down:
  * steering by the frame's own 5 ms while the whole frame takes 13 ms keeps
  * step 0; a whole frame over the budget is a miss all the same. The same
@@ -306,6 +330,7 @@ int main(void)
     tcase_add_test(tc, host_costs_guide_the_jump);
     tcase_add_test(tc, every_miss_counted);
     tcase_add_test(tc, elastic_work_does_not_degrade);
+    tcase_add_test(tc, host_ladder_longer_than_the_default);
     suite_add_tcase(s, tc);
     TCase *te = tcase_create("engine");
     tcase_set_timeout(te, 60);

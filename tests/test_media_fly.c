@@ -257,6 +257,12 @@ START_TEST(media_beyond_the_far_plane)
         render_media_stats ms;
         ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, 1, o.media_step, 1, &ms, &e), VF_OK);
         drawn[k] = ms.drawn;
+        /* the guard's cover: none beyond the far plane, a part of the frame in view */
+        double cv = render_media_cover(rc, mi, 1);
+        if (k == 0)
+            ck_assert(cv == 0.0);
+        else
+            ck_assert_msg(cv > 0.0 && cv < 1.0, "cover %g", cv);
         if (k == 0)
             ck_assert_int_eq(memcmp(img[0], bare, sizeof bare), 0);
         else
