@@ -179,8 +179,9 @@ static const int lev_res[NLEV] = {1, 1, 1, 2, 4};
 /* PSNR against ref (the reference render at the pose cloudy last drew) of
  * the cloudy flight's media at each level over the same terrain frame (the
  * volume path at `balanced`, 53 dB from its reference, so the media's
- * error shows), with the media pass's time. */
-static void media_levels(flight *cloudy, const uint8_t *ref, arena *a, double *db, double *mms)
+ * error shows). Not timed: the terrain depth under the media comes from
+ * the volume here, not from the surface maps as in the flight. */
+static void media_levels(flight *cloudy, const uint8_t *ref, arena *a, double *db)
 {
     camera cam;
     const scene *ts = frame_resident_scene(cloudy->e, &cam);
@@ -203,13 +204,11 @@ static void media_levels(flight *cloudy, const uint8_t *ref, arena *a, double *d
     memcpy(bare, img, (size_t)W * H * 3);
     for (int l = 0; l < NLEV; l++) {
         memcpy(img, bare, (size_t)W * H * 3);
-        uint64_t t0 = plat_now_ns();
         if (render_media_run(rm, rc, cloudy->e->pool, mi, NULL, nm, o.media_step * lev_step[l],
                              o.media_res * lev_res[l], NULL, &e) != VF_OK) {
             fprintf(stderr, "bench_media: media levels: %s\n", e.msg);
             exit(1);
         }
-        mms[l] = (double)(plat_now_ns() - t0) / 1e6;
         db[l] = render_psnr(img, ref, W, H, (size_t)W * 3);
     }
     arena_rewind(a, m);
@@ -314,16 +313,16 @@ int main(void)
         for (int i = 0; i < n; i++)
             extra[r] += mat[2][i] && !mat[0][i];
     }
-    double pc[8], pb[8], lev_db[8][NLEV], lev_ms[8][NLEV];
+    double pc[8], pb[8], lev_db[8][NLEV];
     for (int k = 0; k < nref; k++) {
         path_pose q;
         path_at_time(&p, p.duration * keep_at[k] / n, &q);
         reference(&cloudy, &q, ref, &a);
         pc[k] = render_psnr(kc + (size_t)k * W * H * 3, ref, W, H, (size_t)W * 3);
-        media_levels(&cloudy, ref, &a, lev_db[k], lev_ms[k]);
+        media_levels(&cloudy, ref, &a, lev_db[k]);
         fprintf(stderr, "bench_media: pose %d media levels:", k);
         for (int l = 0; l < NLEV; l++)
-            fprintf(stderr, " %s %.2f dB %.2f ms;", lev_name[l], lev_db[k][l], lev_ms[k][l]);
+            fprintf(stderr, " %s %.2f dB;", lev_name[l], lev_db[k][l]);
         fprintf(stderr, "\n");
         reference(&foggy, &q, ref, &a);
         pb[k] = render_psnr(kb + (size_t)k * W * H * 3, ref, W, H, (size_t)W * 3);
@@ -369,8 +368,8 @@ int main(void)
     for (int k = 0; k < nref; k++)
         fprintf(md, "| %d | %.2f | %.2f |\n", keep_at[k], pc[k], pb[k]);
     fprintf(md, "\nMedia levels (frame.c) over the same `balanced` volume-path terrain frame: "
-                "PSNR vs reference dB / media pass ms (sample spacing x, ray grid x of the "
-                "preset's).\n\n| pose |");
+                "PSNR vs reference dB (sample spacing x, ray grid x of the preset's).\n\n"
+                "| pose |");
     for (int l = 0; l < NLEV; l++)
         fprintf(md, " %s (x%g, x%d) |", lev_name[l], (double)lev_step[l], lev_res[l]);
     fprintf(md, "\n|---|");
@@ -380,7 +379,7 @@ int main(void)
     for (int k = 0; k < nref; k++) {
         fprintf(md, "| %d |", keep_at[k]);
         for (int l = 0; l < NLEV; l++)
-            fprintf(md, " %.2f / %.2f |", lev_db[k][l], lev_ms[k][l]);
+            fprintf(md, " %.2f |", lev_db[k][l]);
         fprintf(md, "\n");
     }
     fclose(md);
