@@ -18,7 +18,9 @@
  * frames with the smoke drawn, the media pass's median, sequence frames
  * loaded and those read inside a frame (the loader was not ahead), and
  * heap allocations in the loop (tests/testutil.h's counter).
- * Writes out/bench/media_seq.md and .csv. VF_BENCH_QUICK=1: 240 frames. */
+ * Writes out/bench/media_seq.md and .csv. VF_BENCH_QUICK=1: 240 frames.
+ * VF_BENCH_TRACE=FILE: also one CSV line a frame (flight, frame, ms, render
+ * and media pass ms, ladder step, media spacing, media drawn, missed). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
