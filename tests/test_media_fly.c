@@ -257,6 +257,12 @@ START_TEST(media_beyond_the_far_plane)
         render_media_stats ms;
         ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, 1, o.media_step, 1, &ms, &e), VF_OK);
         drawn[k] = ms.drawn;
+        /* the guard's cover: none beyond the far plane, a part of the frame in view */
+        double cv = render_media_cover(rc, mi, 1);
+        if (k == 0)
+            ck_assert(cv == 0.0);
+        else
+            ck_assert_msg(cv > 0.0 && cv < 1.0, "cover %g", cv);
         if (k == 0)
             ck_assert_int_eq(memcmp(img[0], bare, sizeof bare), 0);
         else
@@ -390,7 +396,8 @@ END_TEST
 /* The ladder with media live: its first two steps coarsen only the media
  * (step 1: twice the sample spacing, step 2 also the ray grid) at full
  * resolution and the terrain's full quality; later steps are the terrain
- * ladder's. Driven down by a tiny budget, then back up one step at a time
+ * ladder's, all ten (the ladder has twelve steps). Over a budget the frame
+ * cannot keep, the per-frame guard coarsens the media further. Driven down by a tiny budget, then back up one step at a time
  * by a generous one: every step is seen. */
 START_TEST(budget_degrades_media_first)
 {
@@ -407,17 +414,26 @@ START_TEST(budget_degrades_media_first)
         ck_assert_int_eq(vf_engine_set_camera(r.e, EYE, FWD, UP, 60, NULL), VF_OK);
         ck_assert_int_eq(vf_engine_frame(r.e, &fb, f < 20 ? 1e-3 : 1000, &st), VF_OK);
         int s = st.quality_step;
-        ck_assert(s >= 0 && s < 10);
+        ck_assert(s >= 0 && s < 12);
         seen[s] = 1;
         ck_assert_int_eq(st.media, 1);
-        ck_assert_float_eq(st.media_step, o.media_step * (s >= 1 ? 2.0f : 1.0f));
+        /* the flight's spacing is twice the preset's; from the second frame
+         * over the tiny budget the guard takes the media to its own level
+         * (spacing x4) whatever the step */
+        float want = 2.0f * o.media_step * (s >= 1 ? 2.0f : 1.0f);
+        if (f >= 1 && f < 20)
+            want = 2.0f * o.media_step * 4.0f;
+        ck_assert_msg(st.media_step == want, "frame %d step %d: media step %g, want %g", f, s,
+                      (double)st.media_step, (double)want);
         if (s <= 2)
             ck_assert_float_eq(st.res_scale, 1.0f);
     }
     int n = 0;
-    for (int s = 0; s < 10; s++)
+    for (int s = 0; s < 12; s++)
         n += seen[s];
     ck_assert_msg(seen[0] && seen[1] && seen[2] && n >= 6, "%d steps seen", n);
+    /* the ladder is two steps longer: the terrain's coarsest step stays in reach */
+    ck_assert_msg(seen[11], "the media ladder's last step (11) not reached");
     rig_close(&r);
 }
 END_TEST
