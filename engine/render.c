@@ -30,6 +30,7 @@ typedef struct quality_preset {
     float sweep_spacing; /* the sweep: the most pixels between two lines */
     int sweep_tol;       /* the sweep: refinement tolerance */
     int sweep_recast;    /* the sweep: silhouette re-cast depth codes */
+    float sweep_lod;     /* the sweep: level per footprint tolerance (0: level 0) */
 } quality_preset;
 
 static const quality_preset presets[VF_QUALITY_COUNT] = {
@@ -39,7 +40,7 @@ static const quality_preset presets[VF_QUALITY_COUNT] = {
      * sweep: lines 2.5 px apart, refined at tolerance 12: 3.2x fewer
      * instructions per 1280x720 bench frame than every 1 px line walked,
      * for -2.1 dB (2 px / 8: 2.7x, -1.4 dB; docs/rendering.md) */
-    [VF_QUALITY_FAST] = {1.0f, 1, 2.0f, 4, 2.5f, 12, 0},
+    [VF_QUALITY_FAST] = {1.0f, 1, 2.0f, 4, 2.5f, 12, 0, 1.0f},
     /* balanced: the sweep's lines 1.5 px apart, refined at tolerance 8. On
      * the 1280x720 bench (bench_render's trade table, one run): 9.5 ms and
      * 38.6 dB against 17.7 ms / 39.5 dB for every 1 px line walked and
@@ -48,7 +49,7 @@ static const quality_preset presets[VF_QUALITY_COUNT] = {
     /* media every 2 voxels: bench_media's clouds at 51.4 dB against
      * `reference` as at 1 voxel (the trilinear field is smooth along a ray),
      * for half the samples */
-    [VF_QUALITY_BALANCED] = {0.5f, 2, 2.0f, 4, 1.5f, 8, 0},
+    [VF_QUALITY_BALANCED] = {0.5f, 2, 2.0f, 4, 1.5f, 8, 0, 1.0f},
     /* high: the sweep walks every line and re-casts silhouettes (TERR1 /
      * TERR2 384x216: 43.5 / 32.0 dB against 37.8 / 30.4 without) */
     [VF_QUALITY_HIGH] = {0.25f, 4, 0.5f, 2, 0.0f, 0, 2},
@@ -64,7 +65,7 @@ void render_opts_preset(render_opts *o, vf_quality q)
                        .step = p->step, .refine = p->refine,
                        .media_step = p->media_step, .media_res = p->media_res,
                        .sweep_spacing = p->sweep_spacing, .sweep_tol = p->sweep_tol,
-                       .sweep_recast = p->sweep_recast};
+                       .sweep_recast = p->sweep_recast, .sweep_lod = p->sweep_lod};
 }
 
 const char *render_quality_name(vf_quality q)
@@ -106,6 +107,9 @@ vf_status render_opts_check(const render_opts *o, vf_err *e)
     if (o->sweep_tol < 0 || o->sweep_tol > 255)
         return err_set(e, VF_ERR_INVALID, "render: sweep tolerance %d (want 0..255)",
                        o->sweep_tol);
+    if (!(o->sweep_lod >= 0.0f && o->sweep_lod <= 64.0f))
+        return err_set(e, VF_ERR_INVALID, "render: sweep level tolerance %g (want 0..64)",
+                       o->sweep_lod);
     if (!(o->sweep_spacing == 0.0f || (o->sweep_spacing >= 1.0f && o->sweep_spacing <= 4.0f)))
         return err_set(e, VF_ERR_INVALID, "render: sweep spacing %g pixels (want 1..4, or 0)",
                        o->sweep_spacing);
@@ -344,7 +348,7 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
         uint64_t steps = 0, miss = 0;
         render_sweep_run(rc, p, o->sweep, set, c,
                          o->sweep_spacing > 0.0f ? o->sweep_spacing : 1.0, o->sweep_tol,
-                         o->sweep_recast, &steps, &miss);
+                         o->sweep_recast, o->sweep_lod, &steps, &miss);
         if (st) {
             st->steps = steps;
             st->misses = miss;

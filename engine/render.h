@@ -72,6 +72,11 @@ typedef struct render_opts {
                              two lines hit N or more depth codes apart (1/16 octave of
                              view depth each), or sky beside terrain, walks its own ray
                              instead of blending them */
+    float sweep_lod;      /* line sweep level per footprint (sweep_lod.h): 0 = level 0
+                             everywhere; t > 0 = a line's ground walk moves to level l
+                             (posts 2^l apart, prefiltered) where 2^l post spacings are
+                             at most t footprints (ground distance x the angle of a pixel
+                             x the line spacing), 0..64 */
 } render_opts;
 
 /* The knobs of a quality preset (VF_QUALITY_* from vfly.h); see

@@ -106,6 +106,10 @@ typedef struct sweep_frame {
     float hf_a, hf_b; /* rframe's */
     float hf_g[SWEEP_HFOG_LUT + 1];
     uint32_t skyf[SWEEP_SKY_FOG_LUT + 1]; /* the grid's sky table with the height fog */
+    int lod_n;        /* levels above 0 the walk may use (0: level 0 only) */
+    double lod_s[18]; /* level l from ground distance lod_s[l] (metres from the eye) on;
+                         lod_s[lod_n + 1] = infinity */
+    double lod_ex[18], lod_ey[18]; /* the eye in level l's grid units */
 } sweep_frame;
 
 struct render_ctx {
@@ -157,11 +161,13 @@ float render_composite_media(const rframe *f, const int *list, int n, const floa
  * with set non-NULL, the set's tiles; sw is then ignored), lines
  * at most spacing (>= 1) pixels apart on a row, refined with tolerance tol
  * (render_opts.sweep_tol; 0 = every line walked), silhouette pixels
- * re-cast at recast depth codes (render_opts.sweep_recast; 0 = off); adds
+ * re-cast at recast depth codes (render_opts.sweep_recast; 0 = off), far
+ * ground walked on sw's prefiltered levels at tolerance lod
+ * (render_opts.sweep_lod; 0 = level 0; sets ignore it); adds
  * cells walked and sky samples to *steps and *miss. */
 void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw,
                       const struct render_sweep_set *set, const camera *c, double spacing,
-                      int tol, int recast, uint64_t *steps, uint64_t *miss);
+                      int tol, int recast, double lod, uint64_t *steps, uint64_t *miss);
 
 /* Clips the ray o + t d to the box [lo, hi] (lo NULL: 0, 0, 0) within
  * [*t0, *t1] (narrowed in place); returns 0 when it misses. Always

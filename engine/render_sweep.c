@@ -30,6 +30,7 @@
 
 #include "maxpyr.h"
 #include "render_local.h"
+#include "sweep_lod.h"
 
 #include <math.h>
 #include <string.h>
@@ -485,7 +486,7 @@ typedef struct line_walk {
  * across the level skips, the face tests and the ray hand-over. */
 static inline __attribute__((always_inline)) double
 walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez, double s_from,
-          int faces)
+          double s_to, int faces)
 {
     const sweep_frame *sf = lw->sf;
     const double gdx = lw->hx / sw->sx, gdy = lw->hy / sw->sy; /* cells per ground metre */
@@ -495,6 +496,9 @@ walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez
     double s0 = s_from, s1;
     int entry;
     if (!clip_ground(oc, dc, lo, hi, &s0, &s1, &entry))
+        return s_from;
+    s1 = s1 < s_to ? s1 : s_to; /* a level's part of the line (INFINITY: all of it) */
+    if (s0 > s1)
         return s_from;
     /* the side face the ground line enters through (s0 > s_from) */
     int face = !faces || entry < 0 ? -1
@@ -610,11 +614,14 @@ walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez
                 lw->skies++;
             } else {
                 uint32_t c;
-                if (side == 1)
-                    c = face_rgb(sw, face, ex + gdx * sh, ey + gdy * sh, ez + slope * sh);
-                else if (side == 2)
-                    c = side_rgb(sw, ex + gdx * sh, ey + gdy * sh);
-                else
+                if (side) { /* the faces are level 0's: its grid units */
+                    const render_sweep *g0 = sw->lod_level ? sw->lod_base : sw;
+                    double k = (double)(1 << sw->lod_level);
+                    double bx = (ex + gdx * sh - sw->c0) * k + g0->c0;
+                    double by = (ey + gdy * sh - sw->c0) * k + g0->c0;
+                    c = side == 1 ? face_rgb(g0, face, bx, by, ez + slope * sh)
+                                  : side_rgb(g0, bx, by);
+                } else
                     c = hit_rgb(sw->lit, bw, I, J, ex + gdx * sh - (double)I,
                                 ey + gdy * sh - (double)J);
                 if (fogk > 0.0) { /* towards the horizon colour with distance */
@@ -682,7 +689,8 @@ static void walk_set(line_walk *lw, const render_sweep_set *st, const double eye
         if (t >= 0) {
             const render_sweep *sw = st->grid[t];
             double se = walk_grid(lw, sw, (eye[0] - sw->gx0) / sw->sx + sw->c0,
-                                  (eye[1] - sw->gy0) / sw->sy + sw->c0, eye[2] - sw->gz0, s, 0);
+                                  (eye[1] - sw->gy0) / sw->sy + sw->c0, eye[2] - sw->gz0, s,
+                                  INFINITY, 0);
             cell_exit = se > cell_exit ? se : cell_exit;
         }
         s = cell_exit > s ? cell_exit : nextafter(s, INFINITY);
@@ -756,8 +764,12 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
         LW_SETUP_RAY();
         if (sf->set)
             walk_set(lw, sf->set, sf->eye);
-        else
-            walk_grid(lw, sf->sw, sf->ex, sf->ey, sf->ez, 0.0, 1);
+        else if (!sf->lod_n)
+            walk_grid(lw, sf->sw, sf->ex, sf->ey, sf->ez, 0.0, INFINITY, 1);
+        else /* level l over [lod_s[l], lod_s[l + 1]), the pending ray carried across */
+            for (int l = 0; l <= sf->lod_n && lw->vi != lw->vend; l++)
+                walk_grid(lw, l ? &sf->sw->lod[l - 1] : sf->sw, sf->lod_ex[l], sf->lod_ey[l],
+                          sf->ez, sf->lod_s[l], sf->lod_s[l + 1], 1);
     }
     for (; lw->vi != lw->vend; lw->vi += lw->step) {
         if (LW_SMOOTH(lw->vi)) {
@@ -1034,7 +1046,7 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
 
 void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
                       const render_sweep_set *set, const camera *c, double spacing, int tol,
-                      int recast, uint64_t *steps, uint64_t *miss)
+                      int recast, double lod, uint64_t *steps, uint64_t *miss)
 {
     rframe *f = &rc->f;
     sweep_frame *sf = &rc->sf;
@@ -1068,6 +1080,29 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
     sf->ex = (c->eye[0] - sw->gx0) / sw->sx + sw->c0;
     sf->ey = (c->eye[1] - sw->gy0) / sw->sy + sw->c0;
     sf->ez = c->eye[2] - sw->gz0;
+    /* Level per footprint: a pixel subtends ~2 tx / w radians (at the
+     * centre) and lines are up to `spacing` pixels apart, so the footprint
+     * at ground distance s is s 2 tx spacing / w; level l (posts 2^l
+     * level-0 spacings apart) from where 2^l spacings <= lod footprints. */
+    _Static_assert(SWEEP_LOD_MAX + 2 <= (int)(sizeof sf->lod_s / sizeof sf->lod_s[0]),
+                   "sweep_frame's level tables");
+    sf->lod_n = !set && lod > 0.0 ? sw->lod_n : 0;
+    sf->lod_s[0] = 0.0;
+    sf->lod_ex[0] = sf->ex;
+    sf->lod_ey[0] = sf->ey;
+    if (sf->lod_n) {
+        double ang = 2.0 * (double)(f->tx / (float)f->w > f->ty / (float)f->h ? f->tx / (float)f->w
+                                                                               : f->ty / (float)f->h) *
+                     spacing;
+        double p0 = sw->sx > sw->sy ? sw->sx : sw->sy;
+        for (int l = 1; l <= sf->lod_n; l++) {
+            const render_sweep *g = &sw->lod[l - 1];
+            sf->lod_s[l] = ldexp(p0, l) / (lod * ang);
+            sf->lod_ex[l] = ldexp(sf->ex - sw->c0, -l) + g->c0;
+            sf->lod_ey[l] = ldexp(sf->ey - sw->c0, -l) + g->c0;
+        }
+    }
+    sf->lod_s[sf->lod_n + 1] = INFINITY;
     for (int w = 0; w < rc->d.workers; w++)
         rc->wsteps[(size_t)w * 8] = rc->wsteps[(size_t)w * 8 + 1] = 0;
     sf->hf_on = f->hf_a > 0.0f;

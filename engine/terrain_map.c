@@ -27,6 +27,7 @@
 #include <string.h>
 
 #include "maxpyr.h"
+#include "sweep_lod.h"
 #include "shade.h"
 #include "vmath.h"
 
@@ -276,7 +277,8 @@ size_t render_sweep_bytes(const scene *s)
     vf_err e;
     if (!s || grid_extent(s, &g, &e) != VF_OK)
         return 0;
-    return grid_bytes(g.nx, g.ny, RENDER_SWEEP_SUB, 0);
+    size_t lod = sweep_lod_bytes(RENDER_SWEEP_SUB * (g.nx - 1) + 1, RENDER_SWEEP_SUB * (g.ny - 1) + 1);
+    return lod ? grid_bytes(g.nx, g.ny, RENDER_SWEEP_SUB, 0) + lod : 0; /* + the levels */
 }
 
 size_t render_sweep_tile_bytes(int nx, int ny)
@@ -540,7 +542,7 @@ static vf_status build(arena *a, const scene *s, const surface_map *hf, pool *p,
     grid_geom g;
     render_sweep *sw;
     int32_t *cover;
-    arena_mark scratch;
+    arena_mark scratch, mk0 = arena_get_mark(a);
     vf_status st = layout(a, s, hf, tile, &g, &sw, &cover, &scratch, e);
     if (st != VF_OK)
         return st;
@@ -560,6 +562,10 @@ static vf_status build(arena *a, const scene *s, const surface_map *hf, pool *p,
             post_row(&pb, (uint32_t)q, 0);
     arena_rewind(a, scratch);
     finish(sw);
+    if (!tile && (st = sweep_lod_build(a, sw, p, e)) != VF_OK) { /* the prefiltered levels */
+        arena_rewind(a, mk0);
+        return st;
+    }
     *out = sw;
     return VF_OK;
 }

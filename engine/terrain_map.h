@@ -141,6 +141,13 @@ typedef struct render_sweep {
                                        their 4 posts; level l: max of 2x2 */
     float zmax;         /* highest surface point */
     uint32_t sky[RENDER_SWEEP_SKY_LUT + 1]; /* sky colour by sqrt of the ray's height */
+    /* Prefiltered levels (sweep_lod.h), for the walk's level per footprint
+     * (render_opts.sweep_lod): lod_n grids, lod[l - 1] with posts 2^l
+     * apart; 0 / NULL for a tile's grid and on the levels themselves. */
+    int lod_n;
+    struct render_sweep *lod;
+    int lod_level;                      /* this grid's level (0: the built grid) */
+    const struct render_sweep *lod_base; /* the level-0 grid (face and bottom shades) */
 } render_sweep;
 
 /* Arena bytes render_sweep_build may take for s (0 on overflow). */

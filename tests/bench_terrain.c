@@ -141,6 +141,17 @@ static int gen_raster(arena *a, pool *p, raster *r, int w, int h, int kind)
     return 0;
 }
 
+/* A W x H RGB8 frame as a binary PPM (VF_BENCH_TERRAIN_DUMP). */
+static void dump_ppm(const char *path, const uint8_t *rgb)
+{
+    FILE *f = fopen(path, "wb");
+    if (!f)
+        return;
+    fprintf(f, "P6\n%d %d\n255\n", W, H);
+    fwrite(rgb, 1, (size_t)W * H * 3, f);
+    fclose(f);
+}
+
 /* ---- SSIM ------------------------------------------------------------------ */
 
 /* Mean SSIM of the luma of two W x H RGB8 frames over 8x8 windows every 4 px. */
@@ -169,11 +180,16 @@ static double ssim(const uint8_t *a, const uint8_t *b)
 
 /* ---- one terrain ------------------------------------------------------------- */
 
+/* Renders per view: balanced, fast, the column renderer, then balanced and
+ * fast at level 0 everywhere (render_opts.sweep_lod = 0: the walk before
+ * the level per footprint), for the before/after in one run. */
+#define NK 5
 typedef struct result {
-    double ms[3];   /* balanced, fast, column */
-    double psnr[3]; /* balanced, fast, column */
-    double ssim[3];
-    int swept[2];
+    double ms[NK];
+    double psnr[NK];
+    double ssim[NK];
+    int swept[NK];
+    uint64_t cells[NK]; /* sweep cells walked (render_stats.steps) */
     double ref_ms;
 } result;
 
@@ -182,12 +198,15 @@ typedef struct suite {
     int reps, ssaa;
     FILE *md, *csv;
     uint8_t *ref, *img;
-    double times[3][MAX_REPS];
+    double times[NK][MAX_REPS];
+    float lod[2]; /* VF_BENCH_TERRAIN_LOD=b,f: balanced's and fast's sweep_lod (< 0: preset) */
 } suite;
 
 #define NT 13
 static char rows_md[2][NT][512]; /* per view: the table rows */
 static int nrows[2];
+static char rows_lod[2][NT][512]; /* per view: level 0 against level per footprint */
+static int nlod[2];
 
 static int pick(const char *name)
 {
@@ -349,29 +368,42 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
                          .step_m = 0.5 * fmin(cm.sx, cm.sy)};
         memcpy(cc.eye, cam.eye, sizeof cc.eye);
         for (int r = 0; r < S->reps; r++)
-            for (int k = 0; k < 3; k++) {
+            for (int k = 0; k < NK; k++) {
                 t0 = plat_now_ns();
                 if (k == 2) {
                     pool_run(S->p2, column_job, &cc, W);
                 } else {
                     render_opts o;
-                    render_opts_preset(&o, k ? VF_QUALITY_FAST : VF_QUALITY_BALANCED);
+                    render_opts_preset(&o, k == 1 || k == 4 ? VF_QUALITY_FAST
+                                                            : VF_QUALITY_BALANCED);
                     o.surface = hf;
                     o.sweep = sw;
+                    if (k > 2)
+                        o.sweep_lod = 0.0f;
+                    else if (S->lod[k] >= 0.0f)
+                        o.sweep_lod = S->lod[k];
                     render_stats st;
                     if (render_frame(rc, S->p2, &s, &cam, &o, S->img, W, H, W * 3, &st, &e)) {
                         fprintf(stderr, "bench_terrain: %s: %s\n", name, e.msg);
                         return 1;
                     }
                     R.swept[k] = st.swept;
+                    R.cells[k] = st.steps;
                 }
                 S->times[k][r] = ms_since(t0);
+                if (r == 0 && getenv("VF_BENCH_TERRAIN_DUMP")) { /* a look at the frames */
+                    char fn[256];
+                    snprintf(fn, sizeof fn, "out/bench/%s_%d_%d.ppm", name, vi, k);
+                    dump_ppm(fn, S->img);
+                    snprintf(fn, sizeof fn, "out/bench/%s_%d_ref.ppm", name, vi);
+                    dump_ppm(fn, S->ref);
+                }
                 if (r == 0) {
                     R.psnr[k] = render_psnr(S->ref, S->img, W, H, W * 3);
                     R.ssim[k] = ssim(S->ref, S->img);
                 }
             }
-        for (int k = 0; k < 3; k++) {
+        for (int k = 0; k < NK; k++) {
             qsort(S->times[k], (size_t)S->reps, sizeof(double), test_cmp_double);
             R.ms[k] = S->times[k][S->reps / 2];
         }
@@ -381,7 +413,18 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
                S->ssaa, R.ref_ms, R.ms[0], R.ms[0] / R.ms[2], R.psnr[0], R.ssim[0],
                R.swept[0] ? "sweep" : "ray", R.ms[1], R.ms[1] / R.ms[2], R.psnr[1], R.ssim[1],
                R.swept[1] ? "sweep" : "ray", R.ms[2], R.psnr[2]);
+        printf("%s %-7s level 0: balanced %6.2f ms %5.2fx %5.2f dB %.3f | fast %6.2f ms %5.2fx "
+               "%5.2f dB %.3f | cells walked balanced %.2f M (level 0: %.2f M), fast %.2f M "
+               "(%.2f M)\n", name, vn, R.ms[3], R.ms[3] / R.ms[2], R.psnr[3], R.ssim[3], R.ms[4],
+               R.ms[4] / R.ms[2], R.psnr[4], R.ssim[4], R.cells[0] / 1e6, R.cells[3] / 1e6,
+               R.cells[1] / 1e6, R.cells[4] / 1e6);
         fflush(stdout);
+        if (nlod[vi] < NT)
+            snprintf(rows_lod[vi][nlod[vi]++], sizeof rows_lod[0][0],
+                     "| %s | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f "
+                     "| %.2f | %.2f |\n", name, R.ms[3], R.ms[3] / R.ms[2], R.psnr[3], R.ms[0],
+                     R.ms[0] / R.ms[2], R.psnr[0], R.ms[4], R.ms[4] / R.ms[2], R.psnr[4], R.ms[1],
+                     R.ms[1] / R.ms[2], R.psnr[1]);
         if (nrows[vi] < NT)
             snprintf(rows_md[vi][nrows[vi]++], sizeof rows_md[0][0],
                      "| %s | %.2f | %.2f | %.2f | %.3f | %.2f | %.2f | %.2f | %.3f | %.2f | %.2f | "
@@ -474,6 +517,10 @@ int main(void)
     v = getenv("VF_BENCH_TERRAIN_SSAA");
     S.ssaa = v ? atoi(v) : 4;
     S.ssaa = S.ssaa < 1 ? 1 : (S.ssaa > 8 ? 8 : S.ssaa);
+    S.lod[0] = S.lod[1] = -1.0f;
+    v = getenv("VF_BENCH_TERRAIN_LOD");
+    if (v && sscanf(v, "%f,%f", &S.lod[0], &S.lod[1]) < 2)
+        S.lod[1] = S.lod[0];
     int big = !getenv("VF_BENCH_TERRAIN_SKIP_BIG");
     v = getenv("VF_BENCH_BIG_SIDE");
     int bigside = v ? atoi(v) : 4096;
@@ -587,6 +634,15 @@ int main(void)
                       "|---|---|---|---|---|---|---|---|---|---|---|---|\n", vname[vi]);
         for (int i = 0; i < nrows[vi]; i++)
             fputs(rows_md[vi][i], S.md);
+    }
+    for (int vi = 0; vi < 2; vi++) {
+        fprintf(S.md, "\n## %s: level 0 (`sweep_lod` 0) against level per footprint\n\n"
+                      "| terrain | balanced L0 ms | x column | PSNR dB | balanced ms | x column | "
+                      "PSNR dB | fast L0 ms | x column | PSNR dB | fast ms | x column | PSNR dB |\n"
+                      "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+                vi ? "Default view" : "Low flight");
+        for (int i = 0; i < nlod[vi]; i++)
+            fputs(rows_lod[vi][i], S.md);
     }
     fprintf(S.md, "\nLoad average at end: %.2f; the suite took %.0f s.\n", test_load_avg(),
             ms_since(t_all) / 1e3);
