@@ -49,7 +49,7 @@ static void lod_row(void *ctx, uint32_t q, uint32_t worker)
     uint32_t *lo = d->lit + (size_t)(q + 1) * (size_t)d->bw + 1;
     for (int p = 0; p < d->nx; p++) {
         int c0 = 2 * p, c1 = c0 + 1 < s->nx ? c0 + 1 : c0;
-SWEEP_LOD_HMODE == 0 ? mean : SWEEP_LOD_HMODE == 1 ? mxv : 0.5f * (mean + mxv);
+        zo[p] = ((za[c0] + za[c1]) + (zb[c0] + zb[c1])) * 0.25f;
         uint32_t a = la[c0], b = la[c1], c = lb[c0], e = lb[c1];
         uint32_t rb = ((a & 0xFF00FFu) + (b & 0xFF00FFu) + (c & 0xFF00FFu) + (e & 0xFF00FFu) +
                        0x20002u) >> 2;
