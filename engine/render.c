@@ -49,7 +49,11 @@ static const quality_preset presets[VF_QUALITY_COUNT] = {
     /* media every 2 voxels: bench_media's clouds at 51.4 dB against
      * `reference` as at 1 voxel (the trilinear field is smooth along a ray),
      * for half the samples */
-    [VF_QUALITY_BALANCED] = {0.5f, 2, 2.0f, 4, 1.5f, 8, 0, 1.0f},
+    /* the sweep's level per footprint (sweep_lod.h): balanced at 0.5, where
+     * bench_terrain's fBm is as close to the anti-aliased truth as at level
+     * 0 or closer (+0.1-0.2 dB at 2048^2) for 1.3x fewer cells; fast at 1:
+     * 2.4x fewer cells for -0.4 to -1 dB (docs/rendering.md) */
+    [VF_QUALITY_BALANCED] = {0.5f, 2, 2.0f, 4, 1.5f, 8, 0, 0.5f},
     /* high: the sweep walks every line and re-casts silhouettes (TERR1 /
      * TERR2 384x216: 43.5 / 32.0 dB against 37.8 / 30.4 without) */
     [VF_QUALITY_HIGH] = {0.25f, 4, 0.5f, 2, 0.0f, 0, 2},

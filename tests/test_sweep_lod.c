@@ -290,27 +290,17 @@ START_TEST(far_view_closer_to_truth)
         double p0 = render_psnr(truth, r.img, W, H, (size_t)W * 3);
         render_stats s1 = frame(&r, r.p, &c, qq, -1, NULL); /* the preset's levels */
         double p1 = render_psnr(truth, r.img, W, H, (size_t)W * 3);
-        if (getenv("VF_TEST_DUMP")) {
-            FILE *f = fopen(q ? "/tmp/lod_fast.ppm" : "/tmp/lod_bal.ppm", "wb");
-            fprintf(f, "P6\n%d %d\n255\n", W, H);
-            fwrite(r.img, 1, n, f);
-            fclose(f);
-            frame(&r, r.p, &c, qq, 0, NULL);
-            f = fopen(q ? "/tmp/l0_fast.ppm" : "/tmp/l0_bal.ppm", "wb");
-            fprintf(f, "P6\n%d %d\n255\n", W, H);
-            fwrite(r.img, 1, n, f);
-            fclose(f);
-            f = fopen("/tmp/lod_truth.ppm", "wb");
-            fprintf(f, "P6\n%d %d\n255\n", W, H);
-            fwrite(truth, 1, n, f);
-            fclose(f);
-        }
-        printf("sweep_lod far view (%s): level 0 %.2f dB, %llu cells; levels %.2f dB, %llu "
-               "cells\n", q ? "fast" : "balanced", p0, (unsigned long long)s0.steps, p1,
-               (unsigned long long)s1.steps);
-        ck_assert_msg(p1 > p0 + 0.5, "%s: %.2f dB with the levels, %.2f without",
-                      q ? "fast" : "balanced", p1, p0);
-        ck_assert_uint_lt(s1.steps * 2, s0.steps);
+        render_stats s2 = frame(&r, r.p, &c, qq, 1.0, NULL); /* tolerance 1 */
+        double p2 = render_psnr(truth, r.img, W, H, (size_t)W * 3);
+        printf("sweep_lod far view (%s): level 0 %.2f dB, %llu cells; the preset's levels "
+               "%.2f dB, %llu cells; tolerance 1 %.2f dB, %llu cells\n", q ? "fast" : "balanced",
+               p0, (unsigned long long)s0.steps, p1, (unsigned long long)s1.steps, p2,
+               (unsigned long long)s2.steps);
+        fflush(stdout);
+        ck_assert_msg(p1 > p0 + 0.5 && p2 > p0 + 0.5, "%s: %.2f / %.2f dB with the levels, %.2f "
+                      "without", q ? "fast" : "balanced", p1, p2, p0);
+        ck_assert_uint_lt(s1.steps, s0.steps);
+        ck_assert_uint_lt(s2.steps * 2, s0.steps);
     }
     pool_destroy(r.p);
 }
