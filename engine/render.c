@@ -56,8 +56,8 @@ static const quality_preset presets[VF_QUALITY_COUNT] = {
     [VF_QUALITY_BALANCED] = {0.5f, 2, 2.0f, 4, 1.5f, 8, 0, 0.5f},
     /* high: the sweep walks every line and re-casts silhouettes (TERR1 /
      * TERR2 384x216: 43.5 / 32.0 dB against 37.8 / 30.4 without) */
-    [VF_QUALITY_HIGH] = {0.25f, 4, 0.5f, 2, 0.0f, 0, 2},
-    [VF_QUALITY_REFERENCE] = {0.05f, 24, 0.1f, 0, 0.0f, 0, 2},
+    [VF_QUALITY_HIGH] = {0.25f, 4, 0.5f, 2, 0.0f, 0, 2, 0.0f},
+    [VF_QUALITY_REFERENCE] = {0.05f, 24, 0.1f, 0, 0.0f, 0, 2, 0.0f},
 };
 
 void render_opts_preset(render_opts *o, vf_quality q)
