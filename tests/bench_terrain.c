@@ -40,7 +40,10 @@
  * only the named terrains; VF_BENCH_TERRAIN_SSAA=N changes the reference's
  * N (default 4: 16 samples a pixel; a reference frame then takes 1-3 minutes
  * on 2 cores; 2 is 4x cheaper); VF_BENCH_TERRAIN_SKIP_BIG=1 skips the big
- * grids. */
+ * grids. Each view also renders balanced and fast at level 0 (sweep_lod 0, the
+ * walk without the prefiltered levels) beside the presets' levels, with the
+ * cells walked; VF_BENCH_TERRAIN_LOD=B[,F] sets balanced's and fast's
+ * sweep_lod, VF_BENCH_TERRAIN_DUMP=1 writes every frame to out/bench/. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
