@@ -1091,9 +1091,8 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
     sf->lod_ex[0] = sf->ex;
     sf->lod_ey[0] = sf->ey;
     if (sf->lod_n) {
-        double ang = 2.0 * (double)(f->tx / (float)f->w > f->ty / (float)f->h ? f->tx / (float)f->w
-                                                                               : f->ty / (float)f->h) *
-                     spacing;
+        double ax = (double)f->tx / f->w, ay = (double)f->ty / f->h;
+        double ang = 2.0 * (ax > ay ? ax : ay) * spacing; /* radians a line spacing */
         double p0 = sw->sx > sw->sy ? sw->sx : sw->sy;
         for (int l = 1; l <= sf->lod_n; l++) {
             const render_sweep *g = &sw->lod[l - 1];

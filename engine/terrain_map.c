@@ -277,8 +277,9 @@ size_t render_sweep_bytes(const scene *s)
     vf_err e;
     if (!s || grid_extent(s, &g, &e) != VF_OK)
         return 0;
-    size_t lod = sweep_lod_bytes(RENDER_SWEEP_SUB * (g.nx - 1) + 1, RENDER_SWEEP_SUB * (g.ny - 1) + 1);
-    return lod ? grid_bytes(g.nx, g.ny, RENDER_SWEEP_SUB, 0) + lod : 0; /* + the levels */
+    size_t lod = sweep_lod_bytes(RENDER_SWEEP_SUB * (g.nx - 1) + 1,
+                                 RENDER_SWEEP_SUB * (g.ny - 1) + 1); /* the levels */
+    return lod ? grid_bytes(g.nx, g.ny, RENDER_SWEEP_SUB, 0) + lod : 0;
 }
 
 size_t render_sweep_tile_bytes(int nx, int ny)
