@@ -756,9 +756,9 @@ vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const v
         in->vol = face[n].col_n ? &face[n] : &hdr[n];
         arena_rewind(a, mk);
     }
-    render_sweep *sw = st == VF_OK ? render_sweep_stream_end(&b) : NULL;
-    if (st == VF_OK && !sw)
-        st = err_set(er, VF_ERR_INVALID, "sweep: a tile was not filled");
+    render_sweep *sw = NULL;
+    if (st == VF_OK)
+        st = render_sweep_stream_end(&b, e->pool, &sw, er);
     vf_view *v = st == VF_OK ? arena_push_zero(a, sizeof *v, 64) : NULL;
     if (st == VF_OK && !v)
         st = err_set(er, VF_ERR_NOMEM, "render: %s", a->error);

@@ -807,14 +807,20 @@ vf_status render_sweep_stream_inst(render_sweep_stream *b, int k, pool *p, vf_er
     return VF_OK;
 }
 
-render_sweep *render_sweep_stream_end(render_sweep_stream *b)
+vf_status render_sweep_stream_end(render_sweep_stream *b, pool *p, render_sweep **out, vf_err *e)
 {
+    *out = NULL;
     render_sweep *sw = b->sw;
     if (!sw || b->filled != b->s->count)
-        return NULL;
+        return err_set(e, VF_ERR_INVALID, "sweep: %d of %d instances filled", b->filled,
+                       b->s ? b->s->count : 0);
     finish(sw);
+    vf_status st = sweep_lod_build(b->a, sw, p, e); /* the prefiltered levels, as build() */
+    if (st != VF_OK)
+        return st;
     b->sw = NULL;
-    return sw;
+    *out = sw;
+    return VF_OK;
 }
 
 int render_sweep_matches(const render_sweep *sw, const scene *s, float thr)

@@ -227,7 +227,9 @@ struct render_sweep *render_sweep_tile_end(render_sweep_tile_build *b);
  * (any volume with them: the pointer may change between calls), on pool p
  * (NULL: inline), with scratch from the top of begin's arena (rewound;
  * VF_ERR_NOMEM); end, once every instance is filled, makes the max-mip
- * and returns the grid (NULL before). The grid equals
+ * and the prefiltered levels (sweep_lod.h, on p, from begin's arena) and
+ * sets *out to the grid (VF_ERR_INVALID before, VF_ERR_NOMEM when the
+ * levels do not fit). The grid equals
  * render_sweep_build's for any order and pool. Face shading at render
  * time (render_shade_local) still reads the volumes of the instances on
  * the terrain's outer boundary: their outermost two column rows (or
@@ -242,7 +244,8 @@ typedef struct render_sweep_stream {
 vf_status render_sweep_stream_begin(arena *a, const scene *s, float thr, render_sweep_stream *b,
                                     vf_err *e);
 vf_status render_sweep_stream_inst(render_sweep_stream *b, int k, struct pool *p, vf_err *e);
-struct render_sweep *render_sweep_stream_end(render_sweep_stream *b);
+vf_status render_sweep_stream_end(render_sweep_stream *b, struct pool *p, struct render_sweep **out,
+                                  vf_err *e);
 
 /* A frame's tiles (render_opts.sweep_set). Grids' footprints must not
  * overlap, and each must lie on the lookup cells (a tile of level L covers

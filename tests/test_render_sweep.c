@@ -530,13 +530,15 @@ START_TEST(stream_build_equals_whole_build)
         arena_mark mk = arena_get_mark(&A);
         render_sweep_stream b;
         ck_assert_msg(render_sweep_stream_begin(&A, &r.s, 127.5f, &b, &e) == VF_OK, "%s", e.msg);
-        ck_assert_ptr_null(render_sweep_stream_end(&b)); /* nothing filled yet */
+        render_sweep *g = NULL;
+        ck_assert_int_eq(render_sweep_stream_end(&b, NULL, &g, &e), VF_ERR_INVALID);
+        ck_assert_ptr_null(g); /* nothing filled yet */
         for (int n = 0; n < 9; n++) {
             int k = run ? 8 - n : n; /* both orders */
             ck_assert_msg(render_sweep_stream_inst(&b, k, run ? p2 : NULL, &e) == VF_OK, "%s",
                           e.msg);
         }
-        render_sweep *g = render_sweep_stream_end(&b);
+        ck_assert_msg(render_sweep_stream_end(&b, run ? p2 : NULL, &g, &e) == VF_OK, "%s", e.msg);
         ck_assert_ptr_nonnull(g);
         ck_assert_int_eq(g->bw, w->bw);
         ck_assert_int_eq(g->bh, w->bh);
@@ -552,6 +554,15 @@ START_TEST(stream_build_equals_whole_build)
         for (int l = 0; l < w->levels; l++)
             ck_assert(!memcmp(g->mx[l], w->mx[l], (size_t)w->w[l] * w->h[l] * sizeof(float)));
         ck_assert(g->zmax == w->zmax);
+        ck_assert_int_eq(g->lod_n, w->lod_n); /* the prefiltered levels too */
+        for (int l = 0; l < w->lod_n; l++) {
+            const render_sweep *gl = &g->lod[l], *wl = &w->lod[l];
+            size_t nl = (size_t)wl->bw * (size_t)wl->bh;
+            ck_assert_int_eq(gl->bw, wl->bw);
+            ck_assert_int_eq(gl->bh, wl->bh);
+            ck_assert(!memcmp(gl->z, wl->z, nl * sizeof *wl->z));
+            ck_assert(!memcmp(gl->lit, wl->lit, nl * sizeof *wl->lit));
+        }
         ck_assert_int_eq(render_sweep_matches(g, &r.s, 127.5f), 1);
         arena_rewind(&A, mk);
     }
