@@ -162,6 +162,7 @@ vf_status pack_plan(pack_info *pi, uint32_t width, uint32_t height, uint32_t til
     pi->index_offset = PACK_HEADER_BYTES;
     pi->data_offset = pi->index_offset + count * PACK_ENTRY_BYTES;
     pi->file_bytes = pi->data_offset + count * pi->record_bytes;
+    pi->data_end = pi->file_bytes;
     pi->dz = sx < sy ? sx : sy;
     return VF_OK;
 }
@@ -208,6 +209,14 @@ void pack_write_header(const pack_info *pi, uint8_t *o)
     put32(o + 176, pi->record_bytes);
     put32(o + 180, pi->apron);
     putf64(o + 184, pi->splat_sigma);
+    put32(o + 192, pi->ready);
+    put32(o + 196, pi->ready_layout);
+    putf64(o + 200, pi->ready_thr);
+    putf64(o + 208, pi->ready_sun[0]);
+    putf64(o + 216, pi->ready_sun[1]);
+    putf64(o + 224, pi->ready_sun[2]);
+    put64(o + 232, pi->ready_total);
+    put32(o + 240, pi->ready_max);
     put32(o + 252, pack_crc32(o, 252));
 }
 
@@ -220,6 +229,24 @@ void pack_write_entry(const pack_entry *en, uint8_t *o)
     putf32(o + 20, en->hmax);
     put32(o + 24, en->flags);
     put32(o + 28, 0);
+    put64(o + 32, en->ready_offset);
+    put32(o + 40, en->ready_bytes);
+    put32(o + 44, en->ready_crc);
+}
+
+void pack_set_ready(pack_info *pi, uint64_t total, uint32_t largest)
+{
+    if (total == 0) {
+        pi->ready = 0;
+        pi->ready_layout = pi->ready_max = 0;
+        pi->ready_thr = 0;
+        pi->ready_sun[0] = pi->ready_sun[1] = pi->ready_sun[2] = 0;
+    } else {
+        pi->ready = PACK_READY;
+        pi->ready_max = largest;
+    }
+    pi->ready_total = total;
+    pi->file_bytes = pi->data_end + total;
 }
 
 void pack_encode_tile(const pack_info *pi, const float *h, const uint8_t *rgb, uint8_t *out,
@@ -270,7 +297,9 @@ vf_status pack_read_header(const uint8_t *b, size_t len, uint64_t file_bytes, pa
     if (memcmp(b, PACK_MAGIC, 8) != 0)
         return err_set(e, VF_ERR_FORMAT, "not a vfly pack (bad magic)");
     if (get32(b + 8) != PACK_VERSION)
-        return err_set(e, VF_ERR_UNSUPPORTED, "pack version %u (this vfly reads %d)",
+        return err_set(e, VF_ERR_UNSUPPORTED,
+                       "pack version %u; this vfly reads version %d only (rebuild it with "
+                       "`vfly pack`)",
                        get32(b + 8), PACK_VERSION);
     if (get32(b + 12) != PACK_HEADER_BYTES)
         return err_set(e, VF_ERR_FORMAT, "pack header size %u", get32(b + 12));
@@ -283,6 +312,29 @@ vf_status pack_read_header(const uint8_t *b, size_t len, uint64_t file_bytes, pa
     if (pack_plan(pi, get32(b + 16), get32(b + 20), get32(b + 24), (int)flags, getf64(b + 40),
                   getf64(b + 48), getf64(b + 184), &pe) != VF_OK)
         return err_set(e, VF_ERR_FORMAT, "pack header: %s", pe.msg);
+    pi->ready = get32(b + 192);
+    pi->ready_layout = get32(b + 196);
+    pi->ready_thr = getf64(b + 200);
+    for (int k = 0; k < 3; k++)
+        pi->ready_sun[k] = getf64(b + 208 + 8 * k);
+    pi->ready_total = get64(b + 232);
+    pi->ready_max = get32(b + 240);
+    if (pi->ready > PACK_READY || get32(b + 244) || get32(b + 248))
+        return err_set(e, VF_ERR_FORMAT, "pack header: ready flags 0x%x", pi->ready);
+    if (pi->ready) {
+        double sl = 0;
+        for (int k = 0; k < 3; k++)
+            sl += pi->ready_sun[k] * pi->ready_sun[k];
+        if (pi->ready_total == 0 || pi->ready_total > ((uint64_t)1 << 46) ||
+            pi->ready_max < PACK_READY_MIN || pi->ready_max > pi->ready_total ||
+            !(pi->ready_thr > 0 && pi->ready_thr < 255) || !(fabs(sl - 1) < 1e-6))
+            return err_set(e, VF_ERR_FORMAT,
+                           "pack header: ready records (%llu bytes, largest %u, threshold %g)",
+                           (unsigned long long)pi->ready_total, pi->ready_max, pi->ready_thr);
+    } else if (pi->ready_total || pi->ready_max || pi->ready_layout || pi->ready_thr != 0) {
+        return err_set(e, VF_ERR_FORMAT, "pack header: ready fields without ready records");
+    }
+    pi->file_bytes = pi->data_end + pi->ready_total;
     if (get32(b + 28) != pi->levels || get32(b + 32) != pi->tile_count ||
         get64(b + 152) != pi->index_offset || get64(b + 160) != pi->data_offset ||
         get64(b + 168) != pi->file_bytes || get32(b + 176) != pi->record_bytes ||
@@ -333,8 +385,22 @@ vf_status pack_read_index(const pack_info *pi, const uint8_t *b, size_t len, pac
         en->hmin = getf32(p + 16);
         en->hmax = getf32(p + 20);
         en->flags = get32(p + 24);
+        en->ready_offset = get64(p + 32);
+        en->ready_bytes = get32(p + 40);
+        en->ready_crc = get32(p + 44);
+        if (get32(p + 28) != 0)
+            return err_set(e, VF_ERR_FORMAT, "pack index: tile %u reserved field 0x%x", i,
+                           get32(p + 28));
+        if (en->ready_bytes == 0 ? en->ready_offset != 0 || en->ready_crc != 0
+                                 : !pi->ready || en->ready_bytes < PACK_READY_MIN ||
+                                       en->ready_bytes > pi->ready_max ||
+                                       en->ready_offset < pi->data_end ||
+                                       en->ready_offset > pi->file_bytes - en->ready_bytes)
+            return err_set(e, VF_ERR_FORMAT,
+                           "pack index: tile %u ready record at %llu+%u outside the ready data",
+                           i, (unsigned long long)en->ready_offset, en->ready_bytes);
         if (en->bytes != pi->record_bytes || en->offset < pi->data_offset ||
-            en->offset > pi->file_bytes - en->bytes)
+            en->offset > pi->data_end - en->bytes)
             return err_set(e, VF_ERR_FORMAT, "pack index: tile %u at %llu+%u outside the data",
                            i, (unsigned long long)en->offset, en->bytes);
         if (!isfinite(en->hmin) || !isfinite(en->hmax) || en->hmin > en->hmax ||

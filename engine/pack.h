@@ -9,7 +9,9 @@
  *            it ends with a CRC-32 of the bytes before it)
  *   index    tile_count entries of PACK_ENTRY_BYTES:
  *              u64 offset, u32 bytes, u32 crc32, f32 hmin, f32 hmax,
- *              u32 flags (bit 0: every post void), u32 reserved (0)
+ *              u32 flags (bit 0: every post void), u32 reserved (0),
+ *              u64 ready_offset, u32 ready_bytes, u32 ready_crc32
+ *              (the tile's ready-to-draw record; all 0 when it has none)
  *   tiles    records, each record_bytes long: side*side u16 heights, then
  *            (with colour) side*side*3 u8 RGB; rows north first. side is
  *            tile + 2 * apron: a record holds its tile's posts plus an apron
@@ -17,6 +19,16 @@
  *            so a streamed tile is voxelized exactly like the same region of
  *            the untiled level (the splat, thin sheet and void rule of vtm
  *            read up to radius + 2 posts around a column).
+ *   ready    (version 3, header flag PACK_READY) after the tile records:
+ *            per non-void tile one ready-to-draw record, variable length,
+ *            in tile order: the ring slot the loader would build from the
+ *            tile record (volume, scene instance, surface map, sweep grid;
+ *            stream_ready.h), pointers stored as offsets, then a trailer.
+ *            A load is one positioned read into the slot, a CRC check, a
+ *            validation of every offset and length and the pointer fix-up.
+ *            The records hold the maps for one density threshold and sun
+ *            and one engine struct layout (header fields); a stream whose
+ *            settings differ loads the tile record instead.
  * Levels: level l has w_l = ceil(width / 2^l) x h_l posts, each the mean of
  * the valid posts of its 2x2 block one level down (box filter); its post
  * spacing is spacing * 2^l. Levels continue until one tile holds the level.
@@ -38,9 +50,9 @@
 #include "raster.h"
 
 #define PACK_MAGIC "VFLYPAK1"
-#define PACK_VERSION 2
+#define PACK_VERSION 3
 #define PACK_HEADER_BYTES 256
-#define PACK_ENTRY_BYTES 32
+#define PACK_ENTRY_BYTES 48
 #define PACK_MAX_LEVELS 16
 #define PACK_MIN_TILE 8
 #define PACK_MAX_TILE 1024
@@ -64,6 +76,15 @@ typedef struct pack_info {
     uint64_t max_scratch_bytes; /* largest voxelizer scratch */
     geo g;
     uint64_t index_offset, data_offset, file_bytes;
+    /* ready-to-draw records (version 3; PACK_READY): file_bytes is the end
+     * of the tile records (data_end) plus ready_total */
+    uint32_t ready;          /* PACK_READY when the pack has them */
+    uint32_t ready_layout;   /* stream_ready_layout() of the build that wrote them */
+    uint32_t ready_max;      /* largest ready record, bytes */
+    double ready_thr;        /* surface-map density threshold they were built for */
+    double ready_sun[3];     /* unit vector towards the sun their lit colours use */
+    uint64_t data_end;       /* end of the tile records = first ready record */
+    uint64_t ready_total;    /* bytes of all ready records */
     /* derived, per level */
     uint32_t lw[PACK_MAX_LEVELS], lh[PACK_MAX_LEVELS]; /* level grid */
     uint32_t tx[PACK_MAX_LEVELS], ty[PACK_MAX_LEVELS]; /* tiles across, up */
@@ -76,9 +97,14 @@ typedef struct pack_entry {
     uint32_t crc;
     float hmin, hmax;
     uint32_t flags;
+    uint64_t ready_offset; /* ready-to-draw record (0 bytes: none) */
+    uint32_t ready_bytes;
+    uint32_t ready_crc;
 } pack_entry;
 
 #define PACK_TILE_VOID 1u
+#define PACK_READY 1u          /* header flag: the pack has ready-to-draw records */
+#define PACK_READY_MIN 64u     /* a ready record is at least its trailer */
 
 #define PACK_DEFAULT_SIGMA 1.0 /* as `vfly render` */
 #define PACK_MAX_SIGMA 4.0
@@ -162,5 +188,10 @@ void pack_extract_tile(const pack_info *pi, unsigned level, uint32_t tx, uint32_
 
 /* CRC-32 (IEEE, as zlib's crc32). */
 uint32_t pack_crc32(const uint8_t *p, size_t n);
+
+/* Sets the ready-record fields of the header from the records written
+ * (total bytes, largest record); pi->ready_thr, ready_sun and ready_layout
+ * are the caller's. total 0 clears them (a pack without ready records). */
+void pack_set_ready(pack_info *pi, uint64_t total, uint32_t largest);
 
 #endif

@@ -16,6 +16,7 @@
  * for any loader count. The owner thread calls everything but
  * stream_chunks_run; see stream_internal.h for who owns what. */
 #include "stream_internal.h"
+#include "stream_ready.h"
 
 #include <math.h>
 #include <string.h>
@@ -91,6 +92,13 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
         scene_set_sun(&sun, SCENE_DEFAULT_SUN_AZ, SCENE_DEFAULT_SUN_EL);
         memcpy(s->sun_dir, sun.sun_dir, sizeof s->sun_dir);
     }
+    s->slot_bytes = slot_bytes;
+    /* ready-to-draw records hold the slot this stream's loaders would build:
+     * the same maps (threshold, sun, grids), struct layout and slot size */
+    s->ready = !d->no_ready && pi->ready == PACK_READY && s->tile_sweep &&
+               (double)s->hf_thr == pi->ready_thr && pi->ready_sun[0] == s->sun_dir[0] &&
+               pi->ready_sun[1] == s->sun_dir[1] && pi->ready_sun[2] == s->sun_dir[2] &&
+               pi->ready_layout == stream_ready_layout() && pi->ready_max <= slot_bytes;
     s->failed = arena_push_zero(a, pi->tile_count, 64);
     s->stamp = arena_push_zero(a, (size_t)pi->tile_count * sizeof(uint32_t), 64);
     s->needs = arena_push_array(a, PLAN_CAP, sizeof(need), 64);

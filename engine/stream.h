@@ -90,6 +90,8 @@ typedef struct stream_desc {
     int tile_sweep;        /* 1 (needs hf_threshold): the loader also builds each tile's
                               line-sweep grid (render_sweep_build_tile, the frames'
                               default sun) into the slot, for stream_frame_sweep */
+    int no_ready;          /* 1: build every tile from its tile record, even when the
+                              pack has ready-to-draw records that match (stream_ready) */
 } stream_desc;
 
 /* Arena bytes of one ring slot for this pack: header, the largest tile's
@@ -219,6 +221,11 @@ stream_chunk stream_next_chunk(stream *s);
 
 /* Chunks the last completed inline load took (tests). */
 uint32_t stream_last_load_chunks(const stream *s);
+
+/* 1 when this stream loads tiles from the pack's ready-to-draw records
+ * (stream_ready.h; the pack has them, for this stream's threshold, sun,
+ * grids and struct layout, and stream_desc.no_ready is 0). */
+int stream_uses_ready(const stream *s);
 
 /* Chunks a loader thread may start per opening of the loader gate, even
  * while it is closed again (stream_frame_gate). */

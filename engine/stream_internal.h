@@ -149,6 +149,8 @@ struct stream {
     _Atomic uint64_t chunks; /* chunks run by every load (stream_chunks_run) */
     int tile_sweep;      /* loaders build each tile's sweep grid (stream_desc.tile_sweep) */
     double sun_dir[3];    /* the sun those grids are lit by: the frames' scenes' default */
+    size_t slot_bytes;    /* of each ring slot */
+    int ready;            /* tiles with a ready-to-draw record load it (stream_ready.h) */
 };
 
 /* stream_plan.c: appends a need (level, tx, ty) at priority pri (lower

@@ -18,6 +18,7 @@
 #include <string.h>
 
 #include "plat_thread.h"
+#include "stream_ready.h"
 
 /* ---- loaders ------------------------------------------------------------ */
 
@@ -148,8 +149,8 @@ static vf_status job_read(stream *s, loader *ld, vf_err *e)
     j->stored = 0;
     j->z0w = INT32_MAX;
     j->est = 0;
-    arena_init(&j->out, (unsigned char *)j->rq.ref.data + HDR_BYTES,
-               tile_ring_slot_bytes(s->ring) - HDR_BYTES, "slot");
+    arena_init(&j->out, (unsigned char *)j->rq.ref.data + HDR_BYTES, s->slot_bytes - HDR_BYTES,
+               "slot");
     /* The bands stage the voxels at the slot's start: the sparse volume FINISH
      * carves there first puts its voxel array at that very place (volume.c:
      * voxels, then the column tables), so no copy. The slot holds the
@@ -289,6 +290,9 @@ static vf_status job_finish(stream *s, loader *ld, vf_err *e)
         return st;
     hd->inst = tmp.inst[0];
     hd->inst.vol = &hd->vol;
+    /* the builder's copy in the arena is never read: cleared, so the slot
+     * holds no pointer but the ones stream_ready relocates */
+    memset(tmp.inst, 0, sizeof *tmp.inst);
     hd->key = j->rq.ref.key;
     memset(&hd->hf, 0, sizeof hd->hf);
     hd->sw = NULL;
@@ -309,8 +313,8 @@ static void job_publish(stream *s, loader *ld)
 /* The MAP chunk: the tile's surface map after its voxels (the slot is
  * sized for it; a tile without one is drawn through the volume path), then
  * its sweep grid's layout, whose posts the GRID chunks fill (a tile without
- * a grid keeps the frame on the ray path). Returns 1 when the load is
- * published here (no grid to build). */
+ * a grid keeps the frame on the ray path). Returns 1 when the slot is
+ * complete (no grid to build). */
 static int job_map(stream *s, loader *ld)
 {
     job *j = &ld->jb;
@@ -324,8 +328,40 @@ static int job_map(stream *s, loader *ld)
     if (s->tile_sweep && hd->hf.si &&
         render_sweep_tile_begin(&j->out, &hd->inst, &hd->hf, s->sun_dir, &j->grid, &se) == VF_OK)
         return 0;
-    job_publish(s, ld);
     return 1;
+}
+
+/* 1 when tile id is loaded from its ready-to-draw record. */
+static int job_is_ready(const stream *s, uint32_t id)
+{
+    return s->ready && s->index[id].ready_bytes != 0;
+}
+
+/* A ready-to-draw load: the record (read into the slot, unless a loader
+ * thread already did), its CRC, then stream_ready_decode's validation and
+ * pointer fix-up. The slot then equals the one the chunks would build. */
+static vf_status job_ready(stream *s, loader *ld, vf_err *e)
+{
+    job *j = &ld->jb;
+    const pack_entry *en = &s->index[j->rq.id];
+    uint8_t *slot = j->rq.ref.data;
+    if (en->ready_bytes > s->slot_bytes)
+        return err_set(e, VF_ERR_FORMAT, "ready record of %u bytes, slots hold %zu",
+                       en->ready_bytes, s->slot_bytes);
+    vf_status st =
+        j->fetched ? VF_OK : s->read(s->user, en->ready_offset, slot, en->ready_bytes, e);
+    if (st != VF_OK)
+        return st;
+    if (pack_crc32(slot, en->ready_bytes) != en->ready_crc)
+        return err_set(e, VF_ERR_FORMAT, "ready record at %llu: checksum mismatch",
+                       (unsigned long long)en->ready_offset);
+    int nx, ny;
+    pack_tile_extent(s->pi, j->rq.level, j->rq.tx, j->rq.ty, &nx, &ny);
+    st = stream_ready_decode(slot, s->slot_bytes, en->ready_bytes, nx, ny, s->hf_thr, e);
+    if (st != VF_OK)
+        return st;
+    ((slot_hdr *)(void *)slot)->key = j->rq.ref.key;
+    return VF_OK;
 }
 
 static void job_begin(loader *ld, int fetched)
@@ -371,6 +407,14 @@ static int job_step(stream *s, loader *ld)
     atomic_fetch_add_explicit(&s->chunks, 1, memory_order_relaxed);
     switch (j->next) {
     case STREAM_CHUNK_READ:
+        if (job_is_ready(s, j->rq.id)) {
+            st = job_ready(s, ld, &e);
+            if (st == VF_OK) {
+                job_publish(s, ld);
+                return 1;
+            }
+            break;
+        }
         st = job_read(s, ld, &e);
         j->next = STREAM_CHUNK_MEASURE;
         break;
@@ -391,8 +435,10 @@ static int job_step(stream *s, loader *ld)
         j->next = STREAM_CHUNK_MAP;
         break;
     case STREAM_CHUNK_MAP:
-        if (job_map(s, ld))
+        if (job_map(s, ld)) {
+            job_publish(s, ld);
             return 1;
+        }
         j->next = STREAM_CHUNK_GRID;
         break;
     case STREAM_CHUNK_GRID:
@@ -443,6 +489,8 @@ uint32_t stream_slice(stream *s, uint32_t chunks, uint32_t *loads_done)
 
 uint32_t stream_last_load_chunks(const stream *s) { return s->last_chunks; }
 
+int stream_uses_ready(const stream *s) { return s->ready; }
+
 uint64_t stream_chunks_run(const stream *s)
 {
     return atomic_load_explicit(&s->chunks, memory_order_relaxed);
@@ -480,7 +528,13 @@ void *stream_loader_main(void *arg)
         const pack_entry *en = &s->index[j->rq.id];
         vf_err e;
         err_clear(&e);
-        vf_status st = s->read(s->user, en->offset, ld->buf, en->bytes, &e);
+        vf_status st = job_is_ready(s, j->rq.id)
+                           ? (en->ready_bytes > s->slot_bytes
+                                  ? err_set(&e, VF_ERR_FORMAT, "ready record of %u bytes",
+                                            en->ready_bytes)
+                                  : s->read(s->user, en->ready_offset, j->rq.ref.data,
+                                            en->ready_bytes, &e))
+                           : s->read(s->user, en->offset, ld->buf, en->bytes, &e);
         job_begin(ld, 1);
         if (st != VF_OK)
             job_fail(s, ld, st, &e);
@@ -589,4 +643,112 @@ void stream_drain(stream *s)
     while (s->qlen || s->busy)
         pthread_cond_wait(&s->idle, &s->mu);
     pthread_mutex_unlock(&s->mu);
+}
+
+/* ---- ready-to-draw records for the packer ------------------------------- *
+ *
+ * A builder is a loader without a stream around it: the same job steps
+ * (READ .. GRID) run on one tile into the builder's slot buffer, then
+ * stream_ready_encode makes the slot a record. A stream that loads the
+ * record gets the slot these steps would have built (tests/test_stream.c:
+ * ready_slot_is_byte_identical). */
+
+struct stream_builder {
+    stream s;
+    loader ld;
+    pack_entry en;
+    uint8_t *slot;
+    size_t cap;
+};
+
+size_t stream_builder_bytes(const pack_info *pi)
+{
+    size_t n = (size_t)pi->side * pi->side;
+    return sizeof(stream_builder) + 64 + pi->record_bytes + n * 4 + n * 3 +
+           stream_model_scratch_bytes(pi) + 4 * 64 + (size_t)pi->tile * pi->tile * 14 + 4 * 64 +
+           stream_ready_cap(stream_slot_bytes(pi, 1)) + 64;
+}
+
+vf_status stream_builder_create(arena *a, const pack_info *pi, float thr, const double sun[3],
+                                stream_builder **out, vf_err *e)
+{
+    *out = NULL;
+    if (!(thr > 0 && thr < 255))
+        return err_set(e, VF_ERR_INVALID, "ready records: threshold %g", (double)thr);
+    stream_builder *b = arena_push_zero(a, sizeof *b, 64);
+    if (!b)
+        return err_set(e, VF_ERR_NOMEM, "ready records: %s", a->error);
+    stream *s = &b->s;
+    s->pi = pi;
+    s->index = &b->en;
+    s->hf_thr = thr;
+    s->tile_sweep = 1;
+    s->nloaders = 1; /* not the inline loader: no stream statistics */
+    memcpy(s->sun_dir, sun, sizeof s->sun_dir);
+    s->slot_bytes = stream_slot_bytes(pi, 1);
+    /* stream_create's default slicing (the slot does not depend on it) */
+    s->slice_rows = 2048 / pi->side < 8 ? 8 : 2048 / pi->side;
+    s->slice_rows = s->slice_rows > pi->side ? pi->side : s->slice_rows;
+    if (s->slice_rows * STREAM_MAX_BANDS < pi->side)
+        s->slice_rows = (pi->side + STREAM_MAX_BANDS - 1) / STREAM_MAX_BANDS;
+    atomic_init(&s->chunks, 0);
+    vf_status st = stream_loader_init(s, a, &b->ld, e);
+    if (st == VF_OK)
+        st = stream_staging_init(s, a, &b->ld.jb, e);
+    if (st != VF_OK)
+        return st;
+    b->cap = stream_ready_cap(s->slot_bytes);
+    b->slot = arena_push(a, b->cap, 64);
+    if (!b->slot)
+        return err_set(e, VF_ERR_NOMEM, "ready records: slot: %s", a->error);
+    *out = b;
+    return VF_OK;
+}
+
+vf_status stream_builder_record(stream_builder *b, unsigned level, uint32_t tx, uint32_t ty,
+                                const pack_entry *en, const uint8_t *rec, const uint8_t **rec_out,
+                                uint32_t *bytes, vf_err *e)
+{
+    stream *s = &b->s;
+    loader *ld = &b->ld;
+    job *j = &ld->jb;
+    *rec_out = NULL;
+    *bytes = 0;
+    b->en = *en;
+    b->en.ready_bytes = 0; /* build from the tile record */
+    memset(b->slot, 0, b->cap);
+    memset(&j->rq, 0, sizeof j->rq);
+    j->rq.ref.data = b->slot;
+    j->rq.level = level;
+    j->rq.tx = tx;
+    j->rq.ty = ty;
+    memcpy(ld->buf, rec, en->bytes); /* as a loader thread fetches it */
+    job_begin(ld, 1);
+    vf_status st = en->bytes == s->pi->record_bytes
+                       ? job_read(s, ld, e)
+                       : err_set(e, VF_ERR_INVALID, "ready records: a %u-byte tile record",
+                                 en->bytes);
+    while (st == VF_OK && j->band < j->nbands)
+        st = job_measure(ld, e);
+    j->band = 0;
+    while (st == VF_OK && j->band < j->nbands)
+        st = job_band(ld, e);
+    if (st == VF_OK)
+        st = job_finish(s, ld, e);
+    if (st == VF_OK && !job_map(s, ld)) {
+        while (render_sweep_tile_rows(&j->grid, (int)s->slice_rows) > 0)
+            ;
+        ((slot_hdr *)(void *)b->slot)->sw = render_sweep_tile_end(&j->grid);
+    }
+    if (st == VF_OK) {
+        size_t n = stream_ready_encode(b->slot, HDR_BYTES + j->out.used, b->cap, j->stored);
+        if (n == 0)
+            st = err_set(e, VF_ERR_RANGE, "ready record of tile %u/%u/%u does not fit", level, tx,
+                         ty);
+        *bytes = (uint32_t)n;
+        *rec_out = b->slot;
+    }
+    arena_rewind(&ld->scratch, j->mark);
+    j->next = STREAM_CHUNK_NONE;
+    return st;
 }

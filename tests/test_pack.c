@@ -133,7 +133,7 @@ START_TEST(plan_levels)
     ck_assert_uint_eq(pi.side, 72);
     ck_assert_uint_eq(pi.record_bytes, 72 * 72 * 5);
     ck_assert_uint_eq(pi.file_bytes,
-                      256 + (uint64_t)pi.tile_count * (32 + pi.record_bytes));
+                      256 + (uint64_t)pi.tile_count * (PACK_ENTRY_BYTES + pi.record_bytes));
     int nx, ny;
     pack_tile_extent(&pi, 0, 15, 4, &nx, &ny);
     ck_assert_int_eq(nx, 1000 - 15 * 64);

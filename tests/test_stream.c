@@ -886,6 +886,161 @@ START_TEST(sliced_load_is_byte_identical)
 }
 END_TEST
 
+/* ---- ready-to-draw records ----------------------------------------------- */
+
+static vf_status rd_mem(void *user, uint64_t off, void *buf, size_t len, vf_err *e)
+{
+    return packer_mem_read(user, off, buf, len, e);
+}
+
+/* The setup's terrain packed with ready-to-draw records on `threads` threads. */
+static void build_ready(packer_mem *out, pack_info *rpi, pack_entry **rix, int threads)
+{
+    vf_err e;
+    ck_assert_int_eq(pack_plan(rpi, 512, 512, 32, 1, 10, 10, PACK_DEFAULT_SIGMA, &e), VF_OK);
+    out->size = 48u << 20; /* capacity; the file is shorter */
+    out->buf = arena_push(&a, out->size, 64);
+    ck_assert_ptr_nonnull(out->buf);
+    packer_split sp = {.threads = threads, .ready = 1};
+    vf_status st = packer_build_split(rpi, synth, NULL, packer_mem_write, out, &a, 0, &sp, &e);
+    ck_assert_msg(st == VF_OK, "%s", e.msg);
+    out->size = rpi->file_bytes;
+    ck_assert_int_eq(pack_read_header(out->buf, out->size, out->size, rpi, &e), VF_OK);
+    ck_assert_uint_eq(rpi->ready, PACK_READY);
+    *rix = arena_push_array(&a, rpi->tile_count, sizeof **rix, 64);
+    st = pack_read_index(rpi, out->buf + rpi->index_offset, out->size - rpi->index_offset, *rix,
+                         &e);
+    ck_assert_msg(st == VF_OK, "%s", e.msg);
+}
+
+/* A slot loaded from its ready-to-draw record equals, byte for byte, the
+ * slot the loader's chunks build from the tile record (same ring place);
+ * the records do not depend on the packer's thread count (every pointer
+ * was relocated: two workers build at different addresses); a ready load
+ * is one chunk. */
+START_TEST(ready_slot_is_byte_identical)
+{
+    arena_mark m = arena_get_mark(&a);
+    packer_mem p1, p2;
+    pack_info r1, r2;
+    pack_entry *x1, *x2;
+    build_ready(&p2, &r2, &x2, 2);
+    build_ready(&p1, &r1, &x1, 1);
+    ck_assert_uint_eq(p1.size, p2.size);
+    ck_assert(memcmp(p1.buf, p2.buf, p1.size) == 0);
+    ck_assert_uint_gt(r1.ready_total, 0);
+    ck_assert_uint_eq(r1.file_bytes, r1.data_end + r1.ready_total);
+    uint32_t nready = 0;
+    for (uint32_t i = 0; i < r1.tile_count; i++)
+        nready += x1[i].ready_bytes != 0;
+    ck_assert_uint_eq(nready, r1.tile_count); /* no void tile in this terrain */
+    stream_desc d = {.pi = &r1, .index = x1, .read = rd_mem, .read_user = &p1, .slots = 96,
+                     .loaders = 0, .max_requests = 512, .lookahead_s = -1,
+                     .hf_threshold = 127.5f, .tile_sweep = 1};
+    stream_view v = view_at(2560, -800, 1200, 0, -25);
+    size_t sb = stream_slot_bytes(&r1, 1);
+    uint8_t *ref = arena_push(&a, (size_t)96 * sb, 64);
+    uint64_t keys[96];
+    arena_mark m2 = arena_get_mark(&a);
+    size_t region = arena_free_bytes(&a);
+    uint32_t nres = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        arena_rewind(&a, m2);
+        memset(a.base + m2, 0, region);
+        d.no_ready = pass == 0;
+        stream *s;
+        vf_err e;
+        ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+        ck_assert_int_eq(stream_uses_ready(s), pass == 1);
+        ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+        scene sc;
+        stream_stats st;
+        arena fr;
+        ck_assert_int_eq(arena_sub(&a, &fr, 1 << 20, "frame", &e), VF_OK);
+        ck_assert_int_eq(stream_begin_frame(s, &v, &fr, &sc, &st, &e), VF_OK);
+        stream_end_frame(s);
+        ck_assert_int_gt(st.requested, 8);
+        uint32_t loads, chunks = slice_until_idle(s, 1, &loads);
+        ck_assert_uint_eq(loads, st.requested);
+        if (pass == 1)
+            ck_assert_uint_eq(chunks, loads); /* read, check, fix up: one chunk */
+        else
+            ck_assert_uint_gt(chunks, 5 * loads);
+        stream_stats cs;
+        stream_counts(s, &cs);
+        ck_assert_uint_eq(cs.load_errors, 0);
+        uint64_t got[96];
+        uint32_t n = stream_last_requests(s, got, 96);
+        if (pass == 0) {
+            nres = n;
+            memcpy(keys, got, n * sizeof *keys);
+        } else {
+            ck_assert_uint_eq(n, nres);
+        }
+        for (uint32_t k = 0; k < n; k++) {
+            tile_ref r;
+            ck_assert_uint_eq(got[k], keys[k]);
+            ck_assert(tile_ring_acquire(stream_ring(s), got[k], &r));
+            uint32_t id = pack_tile_id(&r1, tile_key_level(got[k]), tile_key_x(got[k]),
+                                       tile_key_y(got[k]));
+            const uint8_t *t = p1.buf + x1[id].ready_offset + x1[id].ready_bytes - 64;
+            size_t image = (size_t)t[8] | (size_t)t[9] << 8 | (size_t)t[10] << 16 |
+                           (size_t)t[11] << 24;
+            ck_assert_uint_gt(image, 4096);
+            if (pass == 0)
+                memcpy(ref + (size_t)k * sb, r.data, sb);
+            else
+                ck_assert_msg(memcmp(ref + (size_t)k * sb, r.data, image) == 0,
+                              "tile %u/%u/%u: the ready slot differs", tile_key_level(got[k]),
+                              tile_key_x(got[k]), tile_key_y(got[k]));
+            tile_ring_release(stream_ring(s), &r);
+        }
+        if (pass == 1)
+            model_matches_slots(s, &v);
+        stream_destroy(s);
+    }
+    ck_assert_uint_gt(nres, 8);
+    arena_rewind(&a, m);
+}
+END_TEST
+
+/* A ready record whose CRC does not match fails its tile with a message
+ * (the coarser level stays drawn); other tiles still load. */
+START_TEST(ready_record_crc_is_checked)
+{
+    arena_mark m = arena_get_mark(&a);
+    packer_mem p1;
+    pack_info r1;
+    pack_entry *x1;
+    build_ready(&p1, &r1, &x1, 1);
+    uint32_t bad = pack_tile_id(&r1, r1.levels - 2, 0, 0);
+    p1.buf[x1[bad].ready_offset + 100] ^= 1;
+    stream_desc d = {.pi = &r1, .index = x1, .read = rd_mem, .read_user = &p1, .slots = 96,
+                     .loaders = 0, .max_requests = 512, .lookahead_s = -1,
+                     .hf_threshold = 127.5f, .tile_sweep = 1};
+    stream *s;
+    vf_err e;
+    ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+    ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+    stream_view v = view_at(2560, -800, 1200, 0, -25);
+    scene sc;
+    stream_stats st;
+    arena fr;
+    ck_assert_int_eq(arena_sub(&a, &fr, 1 << 20, "frame", &e), VF_OK);
+    ck_assert_int_eq(stream_begin_frame(s, &v, &fr, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    uint32_t loads;
+    slice_until_idle(s, 1, &loads);
+    stream_stats cs;
+    stream_counts(s, &cs);
+    ck_assert_uint_eq(cs.load_errors, 1);
+    ck_assert_msg(strstr(cs.last_error, "ready record") && strstr(cs.last_error, "checksum"),
+                  "%s", cs.last_error);
+    stream_destroy(s);
+    arena_rewind(&a, m);
+}
+END_TEST
+
 /* A load in progress is never drawn (the coarser level stands in), each
  * stream_slice call runs at most its quota of chunks, a full tile takes
  * read + tile/slice_rows bands + finish + map, and a flight that slices two
@@ -981,6 +1136,8 @@ int main(void)
     tcase_add_test(tc, slot_surface_maps_equal_a_fresh_build);
     tcase_add_test(tc, sliced_load_is_byte_identical);
     tcase_add_test(tc, slices_respect_the_quota_and_allocate_nothing);
+    tcase_add_test(tc, ready_slot_is_byte_identical);
+    tcase_add_test(tc, ready_record_crc_is_checked);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);

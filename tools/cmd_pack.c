@@ -192,7 +192,7 @@ int cmd_pack(int argc, char **argv)
             opened = 1;
     }
     if (!rc) {
-        packer_split sp = {.threads = workers + 1, .rank = job.rank, .ranks = job.size,
+        packer_split sp = {.threads = workers + 1, .rank = job.rank, .ranks = job.size, .ready = 1,
                            .combine = job.size > 1 ? mpi_job_minmax : NULL, .user = &job};
         vf_status s = gdal ? packer_build_split(&pi, source_tile, &gsrc, mpi_out_write_at, &mo,
                                                 &a, 1, &sp, &e)

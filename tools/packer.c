@@ -16,6 +16,9 @@
 #include <unistd.h>
 
 #include "pool.h"
+#include "render.h"
+#include "stream.h"
+#include "stream_ready.h"
 #include "tile_model.h"
 
 /* Tiles are dealt in blocks of PACK_BLOCK consecutive ids: block b to rank
@@ -154,6 +157,143 @@ static void tile_job(void *ctx, uint32_t k, uint32_t worker)
     w->cpu_s += thread_cpu_s() - c0;
 }
 
+/* ---- ready-to-draw records (after the tile records) --------------------- *
+ *
+ * Built in rounds of READY_ROUND tiles per thread on the pool: each job
+ * regenerates its tile's record, builds the slot with the worker's
+ * stream_builder (the loader's own steps) and keeps the ready record in the
+ * job's buffer; the caller then appends the round's records in tile order,
+ * so offsets (and the file) do not depend on the thread count. */
+#define READY_ROUND 2
+
+typedef struct rd_job {
+    pk_job *j;
+    stream_builder **b; /* per worker */
+    uint8_t **buf;      /* per job of a round */
+    uint32_t *len, *crc;
+    uint32_t first;
+    size_t cap;
+} rd_job;
+
+static void ready_job(void *ctx, uint32_t k, uint32_t worker)
+{
+    rd_job *r = ctx;
+    pk_job *j = r->j;
+    pk_worker *w = &j->w[worker];
+    const pack_info *pi = j->pi;
+    uint32_t id = r->first + k;
+    r->len[k] = 0;
+    if (atomic_load(&j->failed) || w->s != VF_OK || (j->ent[id].flags & PACK_TILE_VOID))
+        return;
+    double c0 = thread_cpu_s();
+    unsigned l;
+    uint32_t tx, ty;
+    tile_of(pi, id, &l, &tx, &ty);
+    j->src(j->src_user, pi, l, tx, ty, w->h, w->rgb);
+    pack_entry en;
+    pack_encode_tile(pi, w->h, w->rgb, w->rec, &en);
+    const uint8_t *rec;
+    uint32_t n;
+    w->s = stream_builder_record(r->b[worker], l, tx, ty, &en, w->rec, &rec, &n, &w->e);
+    if (w->s == VF_OK && n > r->cap)
+        w->s = err_set(&w->e, VF_ERR_RANGE, "pack: ready record of %u bytes", n);
+    if (w->s == VF_OK) {
+        memcpy(r->buf[k], rec, n);
+        r->len[k] = n;
+        r->crc[k] = pack_crc32(rec, n);
+    } else {
+        atomic_store(&j->failed, 1);
+    }
+    w->cpu_s += thread_cpu_s() - c0;
+}
+
+static vf_status ready_pass(pk_job *j, pool *p, int threads, vf_err *e)
+{
+    pack_info *pi = j->pi;
+    render_opts po;
+    render_opts_preset(&po, VF_QUALITY_BALANCED); /* every preset's threshold */
+    pi->ready_thr = po.threshold;
+    stream_default_sun(pi->ready_sun);
+    pi->ready_layout = stream_ready_layout();
+    uint32_t per = READY_ROUND * (uint32_t)threads;
+    rd_job r = {.j = j};
+    r.cap = stream_ready_cap(stream_slot_bytes(pi, 1));
+    for (int t = 0; t < threads; t++)
+        arena_rewind(j->w[t].scratch, 0);
+    r.b = arena_push_zero(j->w[0].scratch, (size_t)threads * sizeof *r.b, 64);
+    r.buf = arena_push_zero(j->w[0].scratch, per * sizeof *r.buf, 64);
+    r.len = arena_push_zero(j->w[0].scratch, per * sizeof *r.len, 64);
+    r.crc = arena_push_zero(j->w[0].scratch, per * sizeof *r.crc, 64);
+    if (!r.b || !r.buf || !r.len || !r.crc)
+        return err_set(e, VF_ERR_NOMEM, "pack: ready records: %s", j->w[0].scratch->error);
+    for (int t = 0; t < threads; t++) {
+        arena *wa = j->w[t].scratch;
+        vf_status s = stream_builder_create(wa, pi, (float)pi->ready_thr, pi->ready_sun, &r.b[t], e);
+        if (s != VF_OK)
+            return s;
+        for (uint32_t k = 0; k < READY_ROUND; k++) {
+            uint8_t *bf = arena_push(wa, r.cap, 64);
+            if (!bf)
+                return err_set(e, VF_ERR_NOMEM, "pack: ready records: %s", wa->error);
+            r.buf[(uint32_t)t * READY_ROUND + k] = bf;
+        }
+    }
+    uint64_t off = pi->data_end;
+    uint32_t largest = 0;
+    int tty = j->tty;
+    int last = -1;
+    for (uint32_t first = 0; first < pi->tile_count; first += per) {
+        uint32_t n = pi->tile_count - first < per ? pi->tile_count - first : per;
+        r.first = first;
+        if (p)
+            pool_run(p, ready_job, &r, n);
+        else
+            for (uint32_t k = 0; k < n; k++)
+                ready_job(&r, k, 0);
+        for (int t = 0; t < threads; t++)
+            if (j->w[t].s != VF_OK) {
+                *e = j->w[t].e;
+                return j->w[t].s;
+            }
+        for (uint32_t k = 0; k < n; k++) {
+            pack_entry *en = &j->ent[first + k];
+            en->ready_offset = en->ready_bytes = en->ready_crc = 0;
+            if (!r.len[k])
+                continue;
+            vf_status s = j->out(j->out_user, off, r.buf[k], r.len[k], e);
+            if (s != VF_OK)
+                return s;
+            en->ready_offset = off;
+            en->ready_bytes = r.len[k];
+            en->ready_crc = r.crc[k];
+            off += r.len[k];
+            largest = r.len[k] > largest ? r.len[k] : largest;
+        }
+        int pct = (int)(100.0 * (first + n) / pi->tile_count);
+        if (tty && pct != last) {
+            fprintf(stderr, "\rpack: ready records %3d%%", pct);
+            last = pct;
+        }
+    }
+    if (tty)
+        fputc('\n', stderr);
+    pack_set_ready(pi, off - pi->data_end, largest);
+    if (!pi->ready)
+        return VF_OK;
+    /* the index again, now with the ready records, a block at a time */
+    uint8_t *idx = j->w[0].idx;
+    for (uint32_t a = 0; a < pi->tile_count; a += PACK_BLOCK) {
+        uint32_t b = a + PACK_BLOCK < pi->tile_count ? a + PACK_BLOCK : pi->tile_count;
+        for (uint32_t id = a; id < b; id++)
+            pack_write_entry(&j->ent[id], idx + (size_t)(id - a) * PACK_ENTRY_BYTES);
+        vf_status s = j->out(j->out_user, pi->index_offset + (uint64_t)a * PACK_ENTRY_BYTES, idx,
+                             (size_t)(b - a) * PACK_ENTRY_BYTES, e);
+        if (s != VF_OK)
+            return s;
+    }
+    return VF_OK;
+}
+
 vf_status packer_build(pack_info *pi, packer_tile_fn src, void *src_user, packer_write_fn out,
                        void *out_user, arena *a, int progress, vf_err *e)
 {
@@ -251,6 +391,23 @@ vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
                 *e = j.w[t].e;
                 s = j.w[t].s;
             }
+    }
+    double mx0 = 0, mx1 = 0; /* one rank: the slot sizes, for the ready records */
+    for (int t = 0; t < threads; t++) {
+        mx0 = (double)j.w[t].max_bytes > mx0 ? (double)j.w[t].max_bytes : mx0;
+        mx1 = (double)j.w[t].max_scratch > mx1 ? (double)j.w[t].max_scratch : mx1;
+    }
+    if (s == VF_OK && sp && sp->ready && ranks == 1) {
+        pi->max_volume_bytes = mx0 ? (size_t)mx0 : 4096;
+        pi->max_scratch_bytes = (size_t)mx1;
+        s = ready_pass(&j, p, threads, e);
+        if (s != VF_OK)
+            for (int t = 0; t < threads; t++)
+                if (j.w[t].s != VF_OK) { /* a worker's own error says more */
+                    *e = j.w[t].e;
+                    s = j.w[t].s;
+                    break;
+                }
     }
     if (p)
         pool_destroy(p);

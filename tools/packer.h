@@ -40,6 +40,9 @@ typedef struct packer_split {
     void *user;
     double *thread_cpu_s; /* NULL, or `threads` entries: each thread's CPU seconds in the
                              per-tile work (benchmarks: the critical path on a shared host) */
+    int ready;            /* 1: also write each tile's ready-to-draw record (the ring slot a
+                             stream loader would build, stream_ready.h) for the default
+                             threshold and sun; one rank only (ranks > 1: none) */
 } packer_split;
 
 vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
