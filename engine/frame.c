@@ -229,7 +229,8 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                       .loader_priority = (d->flags & VF_PACK_LOADERS_NORMAL) != 0,
                       .loader_gate = d->flags & VF_PACK_NO_LOADER_GATE ? -1 : 0,
                       .max_requests = f->max_loads,
-                      .lod_px = d->lod_px};
+                      .lod_px = d->lod_px,
+                      .no_ready = (d->flags & VF_PACK_NO_READY) != 0};
     if (f->surface) {
         render_opts po;
         render_opts_preset(&po, f->quality);

@@ -284,6 +284,8 @@ void pack_encode_tile(const pack_info *pi, const float *h, const uint8_t *rgb, u
         memcpy(out + 2 * n, rgb, n * 3);
     en->bytes = pi->record_bytes;
     en->crc = pack_crc32(out, pi->record_bytes);
+    en->ready_offset = 0; /* the packer's ready pass sets them */
+    en->ready_bytes = en->ready_crc = 0;
     en->hmin = lo;
     en->hmax = hi;
 }

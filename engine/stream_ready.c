@@ -274,6 +274,8 @@ static vf_status dec_volume(dec *d, volume *v, size_t stored, int nx, int ny)
             dec_null(d, &v->maxmip[l], "volume pyramid level");
     if (d->st != VF_OK)
         return d->st;
+    if ((size_t)v->col_off[cols - 1] + v->col_n[cols - 1] != stored) /* volume_stored_voxels */
+        return dec_fail(d, "stored voxels disagree with the columns"), d->st;
     for (size_t c = 0; c < cols; c++)
         if ((size_t)v->col_off[c] + v->col_n[c] > stored || v->col_lo[c] + v->col_n[c] > v->nz ||
             v->top[c] > v->nz)

@@ -91,7 +91,7 @@ static int run_wanted(int i)
 }
 
 /* runs 0 and 1: resident; 2..8: the cases below; 9: the machine floor */
-enum { NRES = 2, NCASE = 7, FLOOR = NRES + NCASE, NRUN = FLOOR + 1, MAXREP = 15 };
+enum { NRES = 2, NCASE = 8, FLOOR = NRES + NCASE, NRUN = FLOOR + 1, MAXREP = 15 };
 
 /* Run i is timed: VF_BENCH_RUNS names it, and VF_BENCH_RESIDENT_ONLY does
  * not leave it out (it keeps the resident runs and the floor). */
@@ -117,7 +117,7 @@ static int pack_is_current(const char *name)
     close(fd);
     pack_info pi;
     vf_err e;
-    return ok && pack_read_header(hdr, sizeof hdr, 0, &pi, &e) == VF_OK;
+    return ok && pack_read_header(hdr, sizeof hdr, 0, &pi, &e) == VF_OK && pi.ready;
 }
 
 /* A fixed-rate loop's wait: until the next tick, or on at once when late
@@ -319,15 +319,17 @@ static const struct {
     const char *what;
     int loaders, prio;
     uint32_t max_loads;
-    int fifty, tile_sweep, gate;
+    int fifty, tile_sweep, gate, no_ready;
 } cases[NCASE] = {
-    {"1 loader thread, normal priority", 1, 1, 8, 0, 0, 0},
-    {"1 loader thread, background priority, gated (the engine's defaults)", 1, 0, 8, 0, 0, 0},
-    {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1, 0},
-    {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0, 0},
-    {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0, 0},
-    {"the default with the loader gate off (loads run through frames)", 1, 0, 8, 0, 0, -1},
-    {"2 loader threads, background, gated (vfly fly's default on 2 CPUs)", 2, 0, 8, 0, 0, 0},
+    {"1 loader thread, normal priority", 1, 1, 8, 0, 0, 0, 0},
+    {"1 loader thread, background priority, gated (the engine's defaults)", 1, 0, 8, 0, 0, 0, 0},
+    {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1, 0, 0},
+    {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0, 0, 0},
+    {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0, 0, 0},
+    {"the default with the loader gate off (loads run through frames)", 1, 0, 8, 0, 0, -1, 0},
+    {"2 loader threads, background, gated (vfly fly's default on 2 CPUs)", 2, 0, 8, 0, 0, 0, 0},
+    {"the engine's defaults, ready-to-draw records off (the loader voxelizes)", 1, 0, 8, 0, 0, 0,
+     1},
 };
 
 int main(void)
@@ -379,11 +381,23 @@ int main(void)
             char tmp[300];
             snprintf(tmp, sizeof tmp, "%s.tmp", name);
             int wfd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC, 0644);
-            if (wfd < 0 || packer_build(&pi, test_rolling_tile, NULL, fd_write, &wfd, &a, 1, &e) != VF_OK ||
+            /* with the ready-to-draw records (as vfly pack writes it), on 2 threads */
+            double ready_s = 0;
+            uint64_t g0 = plat_now_ns();
+            packer_split sp = {.threads = 2, .ready = 1, .ready_s = &ready_s};
+            if (wfd < 0 ||
+                packer_build_split(&pi, test_rolling_tile, NULL, fd_write, &wfd, &a, 1, &sp, &e) !=
+                    VF_OK ||
                 close(wfd) != 0 || rename(tmp, name) != 0) {
                 fprintf(stderr, "bench_fly: %s: %s\n", name, e.msg);
                 return 1;
             }
+            double all_s = (double)(plat_now_ns() - g0) / 1e9;
+            fprintf(stderr,
+                    "bench_fly: packed in %.1f s: tile records %.1f s, ready records %.1f s; "
+                    "%.2f GB tile records + %.2f GB ready records (%u tiles, largest %u B)\n",
+                    all_s, all_s - ready_s, ready_s, pi.data_end / 1e9, pi.ready_total / 1e9,
+                    pi.tile_count, pi.ready_max);
         }
         fd = open(name, O_RDONLY);
         if (fd < 0 || fstat(fd, &sb) != 0)
@@ -419,7 +433,8 @@ int main(void)
                                .max_loads = cases[c].max_loads, .max_width = w, .max_height = h,
                                .flags = (cases[c].prio ? VF_PACK_LOADERS_NORMAL : 0u) |
                                         (cases[c].tile_sweep < 0 ? VF_PACK_NO_TILE_SWEEP : 0u) |
-                                        (cases[c].gate < 0 ? VF_PACK_NO_LOADER_GATE : 0u)};
+                                        (cases[c].gate < 0 ? VF_PACK_NO_LOADER_GATE : 0u) |
+                                        (cases[c].no_ready ? VF_PACK_NO_READY : 0u)};
             size_t mb = cases[c].fifty ? (size_t)sb.st_size / 50 : (size_t)1 << 30;
             posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED); /* cold cache where the OS allows */
             if (run(i, labels[i], &ps, w, h, frames, 0, mb, r)) {
@@ -443,8 +458,8 @@ int main(void)
                 "repetition's own ratio, then the median; \"÷ resident's\" divides it by the resident flight's "
                 "ratio in the same repetition (what streaming adds to the machine's own tail). Fallback frames: a drawn tile stands in for "
                 "finer ones, or a wanted tile is missing.\n\n", reps, frames);
-    fprintf(md, "| run | median ms | p99 ms | max ms | missed | p99/median | ÷ resident's | final step | swept frames | fallback frames | tiles loaded | ring slots | arena MB (high / block) |\n");
-    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+    fprintf(md, "| run | median ms | p99 ms | max ms | missed | p99/median | ÷ resident's | final step | swept frames | fallback frames | tiles loaded | tiles/s loaded | ring slots | arena MB (high / block) |\n");
+    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
     fprintf(csv, "run,rep,frames,median_ms,p99_ms,max_ms,missed,final_step,swept_frames,tiles_loaded,load_errors,arena_bytes\n");
     for (int i = 0; i < NRUN; i++) {
         if (!timed(i, resident_only))
@@ -480,7 +495,7 @@ int main(void)
         }
         const run_result *r0 = &res[i][0];
         if (!n) {
-            fprintf(md, "| %s | | | | | | | | | | | | |\n", labels[i]);
+            fprintf(md, "| %s | | | | | | | | | | | | | |\n", labels[i]);
             continue;
         }
         char relc[16] = "";
@@ -489,11 +504,12 @@ int main(void)
         fprintf(md, "| %s | %.2f | %.2f | %.2f | %s | %.2f | %s |", labels[i], test_median(med, n),
                 test_median(p99, n), mx, missed, test_median(ratio, n), relc);
         if (i == FLOOR) /* no engine: no step, tiles or arena */
-            fprintf(md, " | | | | | |\n");
+            fprintf(md, " | | | | | | |\n");
         else
-            fprintf(md, " %.0f | %.0f | %.0f | %.0f | %u | %.1f / %.0f |\n", test_median(step, n),
-                    test_median(swept, n), test_median(fb, n), test_median(loaded, n), r0->slots,
-                    r0->arena_high / 1048576.0, r0->mem / 1048576.0);
+            fprintf(md, " %.0f | %.0f | %.0f | %.0f | %.1f | %u | %.1f / %.0f |\n",
+                    test_median(step, n), test_median(swept, n), test_median(fb, n),
+                    test_median(loaded, n), test_median(loaded, n) / (r0->frames / 60.0),
+                    r0->slots, r0->arena_high / 1048576.0, r0->mem / 1048576.0);
     }
     fclose(md);
     fclose(csv);

@@ -23,6 +23,7 @@
 #include <unistd.h>
 
 #include "cli.h"
+#include "pack.h"
 #include "testutil.h"
 
 typedef struct run_out {
@@ -596,6 +597,25 @@ START_TEST(stale_temporaries_are_removed)
     run_cmd(pk, &r);
     ck_assert_msg(r.rc == 0, "%s", r.err);
     ck_assert_msg(access(ptmp, F_OK) != 0, "%s survived the rerun", ptmp);
+    { /* the same pack as an older version (2): refused with a clear line */
+        uint8_t hdr[PACK_HEADER_BYTES];
+        FILE *pf = fopen(pack, "r+b");
+        ck_assert_ptr_nonnull(pf);
+        ck_assert_uint_eq(fread(hdr, 1, sizeof hdr, pf), sizeof hdr);
+        hdr[8] = 2;
+        uint32_t c = pack_crc32(hdr, 252);
+        for (int k = 0; k < 4; k++)
+            hdr[252 + k] = (uint8_t)(c >> (8 * k));
+        ck_assert_int_eq(fseek(pf, 0, SEEK_SET), 0);
+        ck_assert_uint_eq(fwrite(hdr, 1, sizeof hdr, pf), sizeof hdr);
+        fclose(pf);
+        const char *fl[] = {"fly", pack, "--frames", "1", "--size", "64x36", NULL};
+        run_cmd(fl, &r);
+        ck_assert_int_eq(r.rc, 1);
+        char want[200];
+        snprintf(want, sizeof want, "vfly: %s: pack version 2; this vfly reads version 3", pack);
+        ck_assert_msg(strstr(r.err, want), "%s", r.err);
+    }
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
     ck_assert_int_eq(system(cmd), 0);
 }

@@ -9,6 +9,9 @@
 #include "load.h"
 #include "pack.h"
 #include "packer.h"
+#include "stream.h"
+#include "stream_internal.h"
+#include "stream_ready.h"
 #include "testutil.h"
 
 static unsigned char *mem;
@@ -74,6 +77,259 @@ static vf_status fake_minmax(void *user, double *v, int nmin, int n, vf_err *e)
     f->calls++;
     return VF_OK;
 }
+
+
+/* ---- version 3: ready-to-draw records ----------------------------------- */
+
+/* A 160 x 96 pack with ready records (tiles of 32, edge tiles cut). */
+static packer_mem build_ready(arena *a, pack_info *pi, pack_entry **ix)
+{
+    vf_err e;
+    arena_init(a, mem, MEM, "t");
+    ck_assert_int_eq(pack_plan(pi, 160, 96, 32, 1, 10, 12, PACK_DEFAULT_SIGMA, &e), VF_OK);
+    packer_mem m = {arena_push(a, 32u << 20, 64), 32u << 20};
+    ck_assert_ptr_nonnull(m.buf);
+    packer_split sp = {.threads = 2, .ready = 1};
+    vf_status st = packer_build_split(pi, synth, NULL, packer_mem_write, &m, a, 0, &sp, &e);
+    ck_assert_msg(st == VF_OK, "%s", e.msg);
+    m.size = pi->file_bytes;
+    pack_info rd;
+    ck_assert_int_eq(pack_read_header(m.buf, m.size, m.size, &rd, &e), VF_OK);
+    ck_assert_uint_eq(rd.ready, PACK_READY);
+    ck_assert_uint_eq(rd.ready_total, pi->ready_total);
+    ck_assert_uint_eq(rd.ready_layout, stream_ready_layout());
+    ck_assert(rd.ready_thr == 127.5);
+    *pi = rd;
+    *ix = arena_push_array(a, pi->tile_count, sizeof **ix, 64);
+    st = pack_read_index(pi, m.buf + pi->index_offset, m.size - pi->index_offset, *ix, &e);
+    ck_assert_msg(st == VF_OK, "%s", e.msg);
+    return m;
+}
+
+/* Every tile's ready record decodes into a slot of its tile's size that
+ * holds a volume, an instance on it, a surface map and a sweep grid, all
+ * inside the slot; and the records lie back to back after the tile data. */
+START_TEST(ready_round_trip)
+{
+    arena a;
+    pack_info pi;
+    pack_entry *ix;
+    packer_mem m = build_ready(&a, &pi, &ix);
+    size_t sb = stream_slot_bytes(&pi, 1);
+    uint8_t *slot = arena_push(&a, sb, 64);
+    ck_assert_ptr_nonnull(slot);
+    uint64_t at = pi.data_end;
+    vf_err e;
+    for (uint32_t id = 0; id < pi.tile_count; id++) {
+        const pack_entry *en = &ix[id];
+        ck_assert_uint_eq(en->ready_offset, at);
+        at += en->ready_bytes;
+        ck_assert_uint_le(en->ready_bytes, pi.ready_max);
+        ck_assert_uint_eq(pack_crc32(m.buf + en->ready_offset, en->ready_bytes), en->ready_crc);
+        unsigned l = 0;
+        while (l + 1 < pi.levels && id >= pi.first[l + 1])
+            l++;
+        uint32_t tx = (id - pi.first[l]) % pi.tx[l], ty = (id - pi.first[l]) / pi.tx[l];
+        int nx, ny;
+        pack_tile_extent(&pi, l, tx, ty, &nx, &ny);
+        memcpy(slot, m.buf + en->ready_offset, en->ready_bytes);
+        vf_status st = stream_ready_decode(slot, sb, en->ready_bytes, nx, ny, 127.5f, &e);
+        ck_assert_msg(st == VF_OK, "tile %u: %s", id, e.msg);
+        const slot_hdr *hd = (const slot_hdr *)(const void *)slot;
+        ck_assert_int_eq(hd->vol.nx, nx);
+        ck_assert_int_eq(hd->vol.ny, ny);
+        ck_assert_ptr_eq(hd->inst.vol, &hd->vol);
+        ck_assert_ptr_eq(hd->hf.si, &hd->inst);
+        ck_assert_ptr_nonnull(hd->sw);
+        const uint8_t *lo = slot + HDR_BYTES, *hi = slot + en->ready_bytes;
+        ck_assert((const uint8_t *)hd->vol.vox >= lo && (const uint8_t *)hd->vol.vox < hi);
+        ck_assert((const uint8_t *)hd->sw->z >= lo && (const uint8_t *)hd->sw->z < hi);
+        ck_assert((const uint8_t *)hd->hf.zs >= lo && (const uint8_t *)hd->hf.zs < hi);
+        ck_assert_int_eq(hd->sw->cols_x, nx);
+        ck_assert_float_eq(hd->hf.thr, 127.5f);
+        /* the decoded volume's origin: the tile's SW corner on the level grid */
+        double f = ldexp(1.0, (int)l);
+        ck_assert_double_eq_tol(hd->vol.origin[0], tx * 32.0 * 10 * f, 1e-9);
+        ck_assert_double_eq_tol(hd->vol.origin[1], ty * 32.0 * 12 * f, 1e-9);
+    }
+    ck_assert_uint_eq(at, pi.file_bytes);
+}
+END_TEST
+
+static uint64_t rng_state = 88172645463325252ull;
+static uint64_t rng(void)
+{
+    rng_state ^= rng_state << 13;
+    rng_state ^= rng_state >> 7;
+    rng_state ^= rng_state << 17;
+    return rng_state;
+}
+
+/* Hostile records: every pointer-sized word of the slot header, the sweep
+ * grid's struct and the trailer set to nasty values, random bytes of the
+ * column tables flipped, wrong lengths: each decode returns OK or
+ * VF_ERR_FORMAT and never reads outside the record (ASan checks that in
+ * the sanitizer build); the pointer and offset mutations are rejected. */
+START_TEST(ready_rejects_hostile_records)
+{
+    arena a;
+    pack_info pi;
+    pack_entry *ix;
+    packer_mem m = build_ready(&a, &pi, &ix);
+    size_t sb = stream_slot_bytes(&pi, 1);
+    const pack_entry *en = &ix[0];
+    size_t n = en->ready_bytes;
+    /* the slot exactly as long as the record: a read past it is out of bounds */
+    uint8_t *slot = malloc(sb);
+    uint8_t *rec = malloc(n);
+    ck_assert_ptr_nonnull(slot);
+    ck_assert_ptr_nonnull(rec);
+    memcpy(rec, m.buf + en->ready_offset, n);
+    vf_err e;
+    memcpy(slot, rec, n);
+    ck_assert_int_eq(stream_ready_decode(slot, sb, n, 32, 32, 127.5f, &e), VF_OK);
+    uint32_t sw_off = (uint32_t)((const uint8_t *)((slot_hdr *)(void *)slot)->sw - slot);
+    const uint64_t nasty[] = {0, 1, 2, 63, 64, 65, 4096, 4097, 0x7fffffffull, 0xffffffffull,
+                              (uint64_t)n, (uint64_t)n + 1, (uint64_t)n - 1, 1ull << 40,
+                              ~0ull, 0x8000000000000000ull};
+    const size_t nn = sizeof nasty / sizeof nasty[0];
+    uint32_t rejected = 0, tried = 0;
+    /* the pointer fields: slot header words and the sweep struct's words */
+    size_t spans[2][2] = {{0, sizeof(slot_hdr)}, {sw_off, sw_off + sizeof(render_sweep)}};
+    for (int sp = 0; sp < 2; sp++)
+        for (size_t w = spans[sp][0]; w + 8 <= spans[sp][1]; w += 8)
+            for (size_t k = 0; k < nn; k++) {
+                memcpy(slot, rec, n);
+                uint64_t old;
+                memcpy(&old, slot + w, 8);
+                if (old == nasty[k])
+                    continue;
+                memcpy(slot + w, &nasty[k], 8);
+                vf_status st = stream_ready_decode(slot, sb, n, 32, 32, 127.5f, &e);
+                ck_assert(st == VF_OK || st == VF_ERR_FORMAT);
+                tried++;
+                rejected += st == VF_ERR_FORMAT;
+            }
+    ck_assert_uint_gt(tried, 1000);
+    ck_assert_uint_gt(rejected, tried / 10); /* many words are values: any finite one passes */
+    /* each pointer field of the volume, moved by one element or out of the record */
+    const size_t vptr[] = {offsetof(slot_hdr, vol) + offsetof(volume, vox),
+                           offsetof(slot_hdr, vol) + offsetof(volume, col_off),
+                           offsetof(slot_hdr, vol) + offsetof(volume, col_n),
+                           offsetof(slot_hdr, vol) + offsetof(volume, top),
+                           offsetof(slot_hdr, hf) + offsetof(surface_map_inst, zs),
+                           offsetof(slot_hdr, sw)};
+    for (size_t k = 0; k < sizeof vptr / sizeof vptr[0]; k++) {
+        memcpy(slot, rec, n);
+        uint64_t v;
+        memcpy(&v, slot + vptr[k], 8);
+        v = (uint64_t)n - 8; /* an array that would run past the record */
+        memcpy(slot + vptr[k], &v, 8);
+        ck_assert_int_eq(stream_ready_decode(slot, sb, n, 32, 32, 127.5f, &e), VF_ERR_FORMAT);
+        ck_assert_ptr_nonnull(strstr(e.msg, "ready record"));
+    }
+    /* the trailer's fields */
+    for (size_t b = n - STREAM_READY_TRAILER; b < n; b++) {
+        memcpy(slot, rec, n);
+        slot[b] ^= 0x41;
+        ck_assert_int_eq(stream_ready_decode(slot, sb, n, 32, 32, 127.5f, &e), VF_ERR_FORMAT);
+    }
+    /* random bytes anywhere (the column tables and pyramids among them) */
+    for (int it = 0; it < 3000; it++) {
+        memcpy(slot, rec, n);
+        for (int q = 0; q < 4; q++)
+            slot[rng() % (n - STREAM_READY_TRAILER)] = (uint8_t)rng();
+        vf_status st = stream_ready_decode(slot, sb, n, 32, 32, 127.5f, &e);
+        ck_assert(st == VF_OK || st == VF_ERR_FORMAT);
+    }
+    /* lengths and the caller's expectations */
+    memcpy(slot, rec, n);
+    ck_assert_int_eq(stream_ready_decode(slot, sb, n - 64, 32, 32, 127.5f, &e), VF_ERR_FORMAT);
+    memcpy(slot, rec, n);
+    ck_assert_int_eq(stream_ready_decode(slot, n - 64, n, 32, 32, 127.5f, &e), VF_ERR_FORMAT);
+    memcpy(slot, rec, n);
+    ck_assert_int_eq(stream_ready_decode(slot, sb, n, 31, 32, 127.5f, &e), VF_ERR_FORMAT);
+    memcpy(slot, rec, n);
+    ck_assert_int_eq(stream_ready_decode(slot, sb, n, 32, 32, 100.0f, &e), VF_ERR_FORMAT);
+    free(rec);
+    free(slot);
+}
+END_TEST
+
+/* The index's ready fields and the header's are bounds-checked; a pack of
+ * an older version is refused with the version in the message. */
+START_TEST(ready_index_and_version_checked)
+{
+    arena a;
+    pack_info pi;
+    pack_entry *ix;
+    packer_mem m = build_ready(&a, &pi, &ix);
+    vf_err e;
+    pack_info rd;
+    uint8_t *en0 = m.buf + pi.index_offset;
+    size_t ilen = m.size - pi.index_offset;
+    const struct {
+        size_t at;
+        uint64_t v;
+        int width;
+    } bad[] = {
+        {32, 0, 8},                       /* before the ready data */
+        {32, 1ull << 50, 8},              /* past the end */
+        {40, PACK_READY_MIN - 1, 4},      /* shorter than a trailer */
+        {40, 0xffffffffu, 4},             /* longer than the largest */
+        {28, 1, 4},                       /* reserved */
+    };
+    for (size_t k = 0; k < sizeof bad / sizeof bad[0]; k++) {
+        uint8_t save[8];
+        memcpy(save, en0 + bad[k].at, 8);
+        for (int b = 0; b < bad[k].width; b++)
+            en0[bad[k].at + b] = (uint8_t)(bad[k].v >> (8 * b));
+        ck_assert_int_eq(pack_read_index(&pi, en0, ilen, ix, &e), VF_ERR_FORMAT);
+        memcpy(en0 + bad[k].at, save, 8);
+    }
+    /* the last record's end past the file */
+    {
+        uint8_t *last = en0 + (size_t)(pi.tile_count - 1) * PACK_ENTRY_BYTES;
+        uint8_t save[4];
+        memcpy(save, last + 40, 4);
+        uint32_t b = ix[pi.tile_count - 1].ready_bytes + 64;
+        for (int k = 0; k < 4; k++)
+            last[40 + k] = (uint8_t)(b >> (8 * k));
+        ck_assert_int_eq(pack_read_index(&pi, en0, ilen, ix, &e), VF_ERR_FORMAT);
+        memcpy(last + 40, save, 4);
+    }
+    ck_assert_int_eq(pack_read_index(&pi, en0, ilen, ix, &e), VF_OK);
+    /* header: ready total that disagrees with the file, a bad threshold, version 2 */
+    uint8_t h[PACK_HEADER_BYTES];
+    const struct {
+        size_t at;
+        uint8_t v;
+    } hb[] = {{232, 0x40}, {207, 0x80}, {192, 2}, {8, 2}};
+    for (size_t k = 0; k < sizeof hb / sizeof hb[0]; k++) {
+        memcpy(h, m.buf, sizeof h);
+        h[hb[k].at] ^= hb[k].v;
+        uint32_t c = pack_crc32(h, 252);
+        for (int b = 0; b < 4; b++)
+            h[252 + b] = (uint8_t)(c >> (8 * b));
+        vf_status st = pack_read_header(h, sizeof h, m.size, &rd, &e);
+        if (hb[k].at == 8) {
+            ck_assert_int_eq(st, VF_ERR_UNSUPPORTED);
+            ck_assert_msg(strstr(e.msg, "pack version 1; this vfly reads version 3"), "%s",
+                          e.msg);
+        } else {
+            ck_assert_int_eq(st, VF_ERR_FORMAT);
+        }
+    }
+    /* a version-2 header (the field set to 2): the message names both versions */
+    memcpy(h, m.buf, sizeof h);
+    h[8] = 2;
+    uint32_t c = pack_crc32(h, 252);
+    for (int b = 0; b < 4; b++)
+        h[252 + b] = (uint8_t)(c >> (8 * b));
+    ck_assert_int_eq(pack_read_header(h, sizeof h, m.size, &rd, &e), VF_ERR_UNSUPPORTED);
+    ck_assert_msg(strstr(e.msg, "pack version 2; this vfly reads version 3 only"), "%s", e.msg);
+}
+END_TEST
 
 /* The same bytes at 1, 2 and 3 threads, and when 3 "ranks" (the MPI split,
  * run one after another into one buffer) each write their share. */
@@ -301,6 +557,9 @@ int main(void)
     tcase_add_test(tc, round_trip);
     tcase_add_test(tc, reader_rejects_damage);
     tcase_add_test(tc, volcano_fixture_pack);
+    tcase_add_test(tc, ready_round_trip);
+    tcase_add_test(tc, ready_rejects_hostile_records);
+    tcase_add_test(tc, ready_index_and_version_checked);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);

@@ -400,7 +400,12 @@ vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
     if (s == VF_OK && sp && sp->ready && ranks == 1) {
         pi->max_volume_bytes = mx0 ? (size_t)mx0 : 4096;
         pi->max_scratch_bytes = (size_t)mx1;
+        struct timespec r0, r1;
+        clock_gettime(CLOCK_MONOTONIC, &r0);
         s = ready_pass(&j, p, threads, e);
+        clock_gettime(CLOCK_MONOTONIC, &r1);
+        if (sp->ready_s)
+            *sp->ready_s = (double)(r1.tv_sec - r0.tv_sec) + 1e-9 * (double)(r1.tv_nsec - r0.tv_nsec);
         if (s != VF_OK)
             for (int t = 0; t < threads; t++)
                 if (j.w[t].s != VF_OK) { /* a worker's own error says more */

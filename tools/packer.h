@@ -43,6 +43,7 @@ typedef struct packer_split {
     int ready;            /* 1: also write each tile's ready-to-draw record (the ring slot a
                              stream loader would build, stream_ready.h) for the default
                              threshold and sun; one rank only (ranks > 1: none) */
+    double *ready_s;      /* NULL, or: wall seconds the ready records took */
 } packer_split;
 
 vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,

@@ -143,7 +143,11 @@ typedef enum vf_pack_flag {
      * background priority once vf_engine_load_pack has returned (they take
      * the gaps the render workers leave; the loads it waits for run at
      * normal priority; see docs/streaming.md). */
-    VF_PACK_LOADERS_NORMAL = 1u << 4
+    VF_PACK_LOADERS_NORMAL = 1u << 4,
+    /* Build every tile from its height record even when the pack has
+     * ready-to-draw records (version 3, `vfly pack`): the loaders voxelize
+     * and build the maps as for a pack without them (benchmarks). */
+    VF_PACK_NO_READY = 1u << 5
 } vf_pack_flag;
 
 /* Resident mode's size cap: posts of the pack's finest level (2048^2). */
