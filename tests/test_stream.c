@@ -950,7 +950,7 @@ START_TEST(ready_slot_is_byte_identical)
         nready += x1[i].ready_bytes != 0;
     ck_assert_uint_eq(nready, r1.tile_count); /* no void tile in this terrain */
     stream_desc d = {.pi = &r1, .index = x1, .read = rd_mem, .read_user = &p1, .slots = 96,
-                     .loaders = 0, .max_requests = 512, .lookahead_s = -1,
+                     .loaders = 0, .loader_priority = 1, .max_requests = 512, .lookahead_s = -1,
                      .hf_threshold = 127.5f, .tile_sweep = 1};
     stream_view v = view_at(2560, -800, 1200, 0, -25);
     size_t sb = stream_slot_bytes(&r1, 1);
@@ -959,14 +959,15 @@ START_TEST(ready_slot_is_byte_identical)
     arena_mark m2 = arena_get_mark(&a);
     size_t region = arena_free_bytes(&a);
     uint32_t nres = 0;
-    for (int pass = 0; pass < 2; pass++) {
+    for (int pass = 0; pass < 3; pass++) { /* chunks; ready inline; ready on a loader thread */
         arena_rewind(&a, m2);
         memset(a.base + m2, 0, region);
         d.no_ready = pass == 0;
+        d.loaders = pass == 2 ? 1 : 0;
         stream *s;
         vf_err e;
         ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
-        ck_assert_int_eq(stream_uses_ready(s), pass == 1);
+        ck_assert_int_eq(stream_uses_ready(s), pass > 0);
         ck_assert_int_eq(stream_prime(s, &e), VF_OK);
         scene sc;
         stream_stats st;
@@ -975,9 +976,17 @@ START_TEST(ready_slot_is_byte_identical)
         ck_assert_int_eq(stream_begin_frame(s, &v, &fr, &sc, &st, &e), VF_OK);
         stream_end_frame(s);
         ck_assert_int_gt(st.requested, 8);
-        uint32_t loads, chunks = slice_until_idle(s, 1, &loads);
+        uint32_t loads, chunks;
+        if (pass == 2) {
+            uint64_t c0 = stream_chunks_run(s);
+            stream_drain(s);
+            chunks = (uint32_t)(stream_chunks_run(s) - c0);
+            loads = st.requested;
+        } else {
+            chunks = slice_until_idle(s, 1, &loads);
+        }
         ck_assert_uint_eq(loads, st.requested);
-        if (pass == 1)
+        if (pass > 0)
             ck_assert_uint_eq(chunks, loads); /* read, check, fix up: one chunk */
         else
             ck_assert_uint_gt(chunks, 5 * loads);
@@ -1010,7 +1019,7 @@ START_TEST(ready_slot_is_byte_identical)
                               tile_key_x(got[k]), tile_key_y(got[k]));
             tile_ring_release(stream_ring(s), &r);
         }
-        if (pass == 1)
+        if (pass > 0)
             model_matches_slots(s, &v);
         stream_destroy(s);
     }
