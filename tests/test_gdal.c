@@ -315,7 +315,9 @@ static void assert_same_file(const char *a, const char *b)
 }
 
 /* The same tiles and index, and headers that agree but for the last bits
- * of the georeference (ENVI's and GeoTIFF's decimal spacings). */
+ * of the georeference (ENVI's and GeoTIFF's decimal spacings). The ready
+ * records hold the tiles' metre coordinates, so those last bits reach
+ * them: they must have the same sizes, not the same bytes. */
 static void assert_same_pack(const char *a, const char *b)
 {
     size_t la, lb;
@@ -325,8 +327,15 @@ static void assert_same_pack(const char *a, const char *b)
     vf_err e;
     ck_assert_int_eq(pack_read_header(x, la, la, &pa, &e), VF_OK);
     ck_assert_int_eq(pack_read_header(y, lb, lb, &pb, &e), VF_OK);
-    ck_assert_msg(!memcmp(x + PACK_HEADER_BYTES, y + PACK_HEADER_BYTES, la - PACK_HEADER_BYTES),
+    ck_assert_uint_eq(pa.data_end, pb.data_end);
+    ck_assert_msg(!memcmp(x + pa.data_offset, y + pa.data_offset, pa.data_end - pa.data_offset),
                   "%s and %s: tiles differ", a, b);
+    for (uint32_t i = 0; i < pa.tile_count; i++) { /* the entries but the ready CRC */
+        const uint8_t *ea = x + pa.index_offset + (size_t)i * PACK_ENTRY_BYTES;
+        const uint8_t *eb = y + pa.index_offset + (size_t)i * PACK_ENTRY_BYTES;
+        ck_assert_msg(!memcmp(ea, eb, PACK_ENTRY_BYTES - 4), "%s and %s: index entry %u differs",
+                      a, b, i);
+    }
     ck_assert(pa.width == pb.width && pa.height == pb.height && pa.levels == pb.levels &&
               pa.has_color == pb.has_color && pa.hmin == pb.hmin && pa.hmax == pb.hmax);
     ck_assert(fabs(pa.spacing_x - pb.spacing_x) < 1e-9 * pa.spacing_x);

@@ -183,7 +183,7 @@ static void ready_job(void *ctx, uint32_t k, uint32_t worker)
     const pack_info *pi = j->pi;
     uint32_t id = r->first + k;
     r->len[k] = 0;
-    if (atomic_load(&j->failed) || w->s != VF_OK || (j->ent[id].flags & PACK_TILE_VOID))
+    if (atomic_load(&j->failed) || w->s != VF_OK)
         return;
     double c0 = thread_cpu_s();
     unsigned l;
@@ -192,6 +192,12 @@ static void ready_job(void *ctx, uint32_t k, uint32_t worker)
     j->src(j->src_user, pi, l, tx, ty, w->h, w->rgb);
     pack_entry en;
     pack_encode_tile(pi, w->h, w->rgb, w->rec, &en);
+    en.offset = pi->data_offset + (uint64_t)id * pi->record_bytes;
+    j->ent[id] = en; /* as its rank wrote it (rank 0 rewrites the whole index) */
+    if (en.flags & PACK_TILE_VOID) {
+        w->cpu_s += thread_cpu_s() - c0;
+        return;
+    }
     const uint8_t *rec;
     uint32_t n;
     w->s = stream_builder_record(r->b[worker], l, tx, ty, &en, w->rec, &rec, &n, &w->e);
@@ -392,14 +398,22 @@ vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
                 s = j.w[t].s;
             }
     }
-    double mx0 = 0, mx1 = 0; /* one rank: the slot sizes, for the ready records */
+    double mx[2] = {0, 0};
     for (int t = 0; t < threads; t++) {
-        mx0 = (double)j.w[t].max_bytes > mx0 ? (double)j.w[t].max_bytes : mx0;
-        mx1 = (double)j.w[t].max_scratch > mx1 ? (double)j.w[t].max_scratch : mx1;
+        mx[0] = (double)j.w[t].max_bytes > mx[0] ? (double)j.w[t].max_bytes : mx[0];
+        mx[1] = (double)j.w[t].max_scratch > mx[1] ? (double)j.w[t].max_scratch : mx[1];
     }
-    if (s == VF_OK && sp && sp->ready && ranks == 1) {
-        pi->max_volume_bytes = mx0 ? (size_t)mx0 : 4096;
-        pi->max_scratch_bytes = (size_t)mx1;
+    if (s == VF_OK && sp && sp->combine)
+        s = sp->combine(sp->user, mx, 0, 2, e);
+    if (s == VF_OK) {
+        size_t max_bytes = (size_t)mx[0];
+        pi->max_volume_bytes = max_bytes ? max_bytes : 4096;
+        pi->max_scratch_bytes = (size_t)mx[1];
+    }
+    /* the ready records: rank 0 builds every tile's once all ranks wrote
+     * their tiles (the combine above waits for them), so the pack is the
+     * same bytes for any rank count */
+    if (s == VF_OK && sp && sp->ready && rank == 0) {
         struct timespec r0, r1;
         clock_gettime(CLOCK_MONOTONIC, &r0);
         s = ready_pass(&j, p, threads, e);
@@ -419,22 +433,10 @@ vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
     if (sp && sp->thread_cpu_s)
         for (int t = 0; t < threads; t++)
             sp->thread_cpu_s[t] = j.w[t].cpu_s;
-    double mx[2] = {0, 0};
-    for (int t = 0; t < threads; t++) {
-        mx[0] = (double)j.w[t].max_bytes > mx[0] ? (double)j.w[t].max_bytes : mx[0];
-        mx[1] = (double)j.w[t].max_scratch > mx[1] ? (double)j.w[t].max_scratch : mx[1];
-    }
-    if (s == VF_OK && sp && sp->combine)
-        s = sp->combine(sp->user, mx, 0, 2, e);
-    if (s == VF_OK) {
-        size_t max_bytes = (size_t)mx[0];
-        pi->max_volume_bytes = max_bytes ? max_bytes : 4096;
-        pi->max_scratch_bytes = (size_t)mx[1];
-        if (rank == 0) { /* the header last: a pack without it is refused */
-            uint8_t hdr[PACK_HEADER_BYTES];
-            pack_write_header(pi, hdr);
-            s = out(out_user, 0, hdr, sizeof hdr, e);
-        }
+    if (s == VF_OK && rank == 0) { /* the header last: a pack without it is refused */
+        uint8_t hdr[PACK_HEADER_BYTES];
+        pack_write_header(pi, hdr);
+        s = out(out_user, 0, hdr, sizeof hdr, e);
     }
     arena_rewind(a, m);
     return s;

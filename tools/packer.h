@@ -42,7 +42,8 @@ typedef struct packer_split {
                              per-tile work (benchmarks: the critical path on a shared host) */
     int ready;            /* 1: also write each tile's ready-to-draw record (the ring slot a
                              stream loader would build, stream_ready.h) for the default
-                             threshold and sun; one rank only (ranks > 1: none) */
+                             threshold and sun; with ranks, rank 0 builds them all after the
+                             tiles (the same bytes for any rank count) */
     double *ready_s;      /* NULL, or: wall seconds the ready records took */
 } packer_split;
 
