@@ -23,6 +23,7 @@
 #include <unistd.h>
 
 #include "cli.h"
+#include "pack.h"
 #include "testutil.h"
 
 typedef struct run_out {
@@ -596,6 +597,54 @@ START_TEST(stale_temporaries_are_removed)
     run_cmd(pk, &r);
     ck_assert_msg(r.rc == 0, "%s", r.err);
     ck_assert_msg(access(ptmp, F_OK) != 0, "%s survived the rerun", ptmp);
+    { /* ready-to-draw records only with --ready (header bytes 192..195: the ready flag);
+         a ready pack flies */
+        char rpack[160], f1[160], f2[160];
+        snprintf(rpack, sizeof rpack, "%s/r.vfp", dir);
+        snprintf(f1, sizeof f1, "%s/f1.y4m", dir);
+        snprintf(f2, sizeof f2, "%s/f2.y4m", dir);
+        const char *rk[] = {"pack", VOLCANO, "--tile", "32", "--ready", "--out", rpack, NULL};
+        run_cmd(rk, &r);
+        ck_assert_msg(r.rc == 0, "%s", r.err);
+        const char *names[2] = {pack, rpack};
+        for (int k = 0; k < 2; k++) {
+            uint8_t hb[PACK_HEADER_BYTES];
+            FILE *pf = fopen(names[k], "rb");
+            ck_assert_ptr_nonnull(pf);
+            ck_assert_uint_eq(fread(hb, 1, sizeof hb, pf), sizeof hb);
+            fclose(pf);
+            ck_assert_uint_eq(hb[192], k); /* 0 plain, 1 ready */
+        }
+        const char *fa[] = {"fly", pack, "--frames", "3", "--size", "64x36", "--dump", f1, NULL};
+        const char *fb[] = {"fly", rpack, "--frames", "3", "--size", "64x36", "--dump", f2, NULL};
+        run_cmd(fa, &r);
+        ck_assert_msg(r.rc == 0, "%s", r.err);
+        run_cmd(fb, &r);
+        ck_assert_msg(r.rc == 0, "%s", r.err);
+        const char *bad[] = {"pack", VOLCANO, "--ready", "1", "--out", rpack, NULL};
+        run_cmd(bad, &r); /* "1" is a second input, not a value: it does not exist */
+        ck_assert_int_eq(r.rc, 1);
+        ck_assert_msg(strstr(r.err, "vfly: "), "%s", r.err);
+    }
+    { /* the same pack as an older version (2): refused with a clear line */
+        uint8_t hdr[PACK_HEADER_BYTES];
+        FILE *pf = fopen(pack, "r+b");
+        ck_assert_ptr_nonnull(pf);
+        ck_assert_uint_eq(fread(hdr, 1, sizeof hdr, pf), sizeof hdr);
+        hdr[8] = 2;
+        uint32_t c = pack_crc32(hdr, 252);
+        for (int k = 0; k < 4; k++)
+            hdr[252 + k] = (uint8_t)(c >> (8 * k));
+        ck_assert_int_eq(fseek(pf, 0, SEEK_SET), 0);
+        ck_assert_uint_eq(fwrite(hdr, 1, sizeof hdr, pf), sizeof hdr);
+        fclose(pf);
+        const char *fl[] = {"fly", pack, "--frames", "1", "--size", "64x36", NULL};
+        run_cmd(fl, &r);
+        ck_assert_int_eq(r.rc, 1);
+        char want[200];
+        snprintf(want, sizeof want, "vfly: %s: pack version 2; this vfly reads version 3", pack);
+        ck_assert_msg(strstr(r.err, want), "%s", r.err);
+    }
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
     ck_assert_int_eq(system(cmd), 0);
 }

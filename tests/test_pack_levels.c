@@ -165,9 +165,9 @@ START_TEST(steep_terrain_packs_and_flies_small)
     int rc = test_run_split(cmd_fly, 16, fly, out, err, sizeof out);
     ck_assert_int_eq(rc, 1);
     char want[700];
-    snprintf(want, sizeof want, "vfly: %s: pack version 2 is older than this vfly's 3", old);
+    snprintf(want, sizeof want, "vfly: %s: pack version 2; this vfly reads version 3 only", old);
     ck_assert_msg(strncmp(err, want, strlen(want)) == 0, "got: %s", err);
-    ck_assert_msg(strstr(err, "rebuild it with vfly pack\n") && !strchr(strchr(err, '\n') + 1, '\n'),
+    ck_assert_msg(strstr(err, "rebuild it with `vfly pack`\n") && !strchr(strchr(err, '\n') + 1, '\n'),
                   "not one line: %s", err);
     remove(pgm);
     remove(vfp);

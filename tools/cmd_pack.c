@@ -38,7 +38,8 @@ int cmd_pack(int argc, char **argv);
 
 #define USAGE                                                                                      \
     "usage: vfly pack INPUT... [--color FILE (default: none)] [--tile N (default: 128)] "          \
-    "[--splat SIGMA (default: 1)] [--threads N (default: every CPU)] --out FILE.vfp"
+    "[--splat SIGMA (default: 1)] [--ready (default: off)] [--threads N (default: every CPU)] "     \
+    "--out FILE.vfp"
 
 /* Places georeferenced cells into one raster (posts on a common lattice). */
 static int mosaic(raster *in, int n, const char **names, arena *a, raster *out)
@@ -97,6 +98,7 @@ int cmd_pack(int argc, char **argv)
     uint32_t tile = 128;
     double sigma = PACK_DEFAULT_SIGMA;
     int workers = cli_default_workers(); /* threads in all = workers + the caller */
+    int ready = 0; /* --ready: also the tiles' ready-to-draw records (docs/streaming.md) */
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--out") && i + 1 < argc) {
             out = argv[++i];
@@ -119,6 +121,8 @@ int cmd_pack(int argc, char **argv)
         } else if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
             if (cli_threads_opt("pack", USAGE, argv[++i], &workers))
                 return 2;
+        } else if (!strcmp(argv[i], "--ready")) {
+            ready = 1;
         } else if (argv[i][0] == '-' && argv[i][1]) {
             int known = !strcmp(argv[i], "--out") || !strcmp(argv[i], "--color") ||
                         !strcmp(argv[i], "--tile") || !strcmp(argv[i], "--splat") ||
@@ -200,8 +204,8 @@ int cmd_pack(int argc, char **argv)
     }
     if (!rc) {
         packer_split sp = {.threads = workers + 1, .rank = job.rank, .ranks = job.size,
-                           .combine = job.size > 1 ? mpi_job_minmax : NULL, .user = &job,
-                           .range_known = !gdal, .range = {range[0], range[1]}};
+                           .ready = ready, .combine = job.size > 1 ? mpi_job_minmax : NULL,
+                           .user = &job, .range_known = !gdal, .range = {range[0], range[1]}};
         vf_status s = gdal ? packer_build_split(&pi, source_tile, &gsrc, mpi_out_write_at, &mo,
                                                 &a, 1, &sp, &e)
                            : packer_build_split(&pi, packer_raster_tile, &src, mpi_out_write_at,

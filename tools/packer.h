@@ -44,6 +44,11 @@ typedef struct packer_split {
                              record (packer_raster_prepare_mt's), so the pass that reads every
                              tile for it is skipped */
     double range[2];
+    int ready;            /* 1: also write each tile's ready-to-draw record (the ring slot a
+                             stream loader would build, stream_ready.h) for the default
+                             threshold and sun; with ranks, rank 0 builds them all after the
+                             tiles (the same bytes for any rank count) */
+    double *ready_s;      /* NULL, or: wall seconds the ready records took */
 } packer_split;
 
 vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
