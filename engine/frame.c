@@ -311,7 +311,8 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
         goto fail;
     }
     if (cand)
-        f->resident = resident_setup(f->st, a, &f->rscene, &f->rhf, &f->rsweep, f->why);
+        f->resident = resident_setup(f->st, a, f->max_w, f->max_h, &f->rscene, &f->rhf, &f->rsweep,
+                                     f->why);
     if (f->resident)
         f->calib_ms = resident_calibrate(&f->pi, f->quality, f->rc, e->pool, &f->rscene, f->rhf,
                                          f->rsweep, f->low, f->max_w, f->max_h);

@@ -46,7 +46,7 @@ struct vf_view {
 };
 
 vf_status render_paths_build(arena *a, pool *p, const scene *s, float thr, surface_map *have_hf,
-                             int sweep, surface_map **hf, render_sweep **sw, vf_err *e)
+                             int sweep, int sub, surface_map **hf, render_sweep **sw, vf_err *e)
 {
     *sw = NULL;
     *hf = have_hf;
@@ -59,7 +59,7 @@ vf_status render_paths_build(arena *a, pool *p, const scene *s, float thr, surfa
     }
     if (!sweep)
         return VF_OK;
-    return p ? render_sweep_build_pool(a, s, *hf, p, sw, e) : render_sweep_build(a, s, *hf, sw, e);
+    return render_sweep_build_sub(a, s, *hf, p, sub ? sub : RENDER_SWEEP_SUB, sw, e);
 }
 
 const char *vf_quality_name(vf_quality q) { return render_quality_name(q); }
@@ -469,7 +469,9 @@ vf_status vf_engine_view(vf_engine *e, const vf_render_desc *d, vf_view **out,
         /* the terrain surface map (and sweep grid), once, before any frame */
         uint64_t t0 = plat_now_ns();
         arena_mark mk = arena_get_mark(a);
-        st = render_paths_build(a, e->pool, s, o.threshold, NULL, sweep, &v->hf, &v->sw,
+        /* posts a column from the frame's pixels (render_sweep_sub_for) */
+        st = render_paths_build(a, e->pool, s, o.threshold, NULL, sweep,
+                                render_sweep_sub_for(s, d->width, d->height), &v->hf, &v->sw,
                                 &e->err);
         if (st == VF_ERR_UNSUPPORTED && sweep && v->hf && auto_path) {
             arena_rewind(a, mk); /* not terrain tiles only: the volume path */
@@ -716,7 +718,8 @@ vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const v
     }
     render_sweep_stream b;
     if (st == VF_OK) {
-        st = render_sweep_stream_begin(a, &sc->s, o.threshold, &b, er);
+        st = render_sweep_stream_begin(a, &sc->s, o.threshold,
+                                       render_sweep_sub_for(&sc->s, d->width, d->height), &b, er);
         if (st == VF_ERR_UNSUPPORTED) { /* not expected of vtm's tiles: the whole scene */
             arena_rewind(a, m0);
             goto whole;

@@ -13,8 +13,8 @@
 /* Resident mode: pins the finest level, builds its sweep grid. On any
  * refusal the arena is rewound, nothing stays pinned and why says why:
  * the streamed path renders the frames. */
-int resident_setup(stream *st, arena *a, scene *rscene, surface_map **rhf, render_sweep **rsweep,
-                   char why[160])
+int resident_setup(stream *st, arena *a, int max_w, int max_h, scene *rscene, surface_map **rhf,
+                   render_sweep **rsweep, char why[160])
 {
     arena_mark m = arena_get_mark(a);
     vf_err re;
@@ -24,7 +24,8 @@ int resident_setup(stream *st, arena *a, scene *rscene, surface_map **rhf, rende
     if (s == VF_OK && !hf)
         s = err_set(&re, VF_ERR_UNSUPPORTED, "no surface maps");
     if (s == VF_OK)
-        s = render_paths_build(a, NULL, rscene, 0, hf, 1, &hf, rsweep, &re);
+        s = render_paths_build(a, NULL, rscene, 0, hf, 1,
+                               render_sweep_sub_for(rscene, max_w, max_h), &hf, rsweep, &re);
     if (s == VF_OK) {
         *rhf = hf;
         why[0] = 0;

@@ -35,12 +35,13 @@
 #define RESIDENT_BYTES_PER_TILE 1024
 
 /* Pins the finest level of st (its scene into *rscene, its surface maps
- * into *rhf) and builds its sweep grid (*rsweep) from a. Returns 1 when
+ * into *rhf) and builds its sweep grid (*rsweep) from a, with the posts a
+ * column render_sweep_sub_for gives frames of max_w x max_h. Returns 1 when
  * resident mode is on (why set to ""); on any refusal 0: a is rewound,
  * nothing stays pinned, *rscene and *rsweep are cleared and why (160
  * bytes) says why; the streamed path then renders the frames. */
-int resident_setup(stream *st, arena *a, scene *rscene, surface_map **rhf, render_sweep **rsweep,
-                   char why[160]);
+int resident_setup(stream *st, arena *a, int max_w, int max_h, scene *rscene, surface_map **rhf,
+                   render_sweep **rsweep, char why[160]);
 
 /* The load-time calibration: the slowest of a few max_w x max_h views of
  * the resident scene (see resident.c), in ms, rendered into low (max_w x

@@ -271,15 +271,26 @@ static size_t grid_bytes(int ncx, int ncy, int sub, int tile)
     return b;
 }
 
-size_t render_sweep_bytes(const scene *s)
+size_t render_sweep_bytes(const scene *s) { return render_sweep_bytes_sub(s, RENDER_SWEEP_SUB); }
+
+size_t render_sweep_bytes_sub(const scene *s, int sub)
 {
     grid_geom g;
     vf_err e;
-    if (!s || grid_extent(s, &g, &e) != VF_OK)
+    if (!s || sub < 1 || sub > RENDER_SWEEP_MAX_SUB || grid_extent(s, &g, &e) != VF_OK)
         return 0;
-    size_t lod = sweep_lod_bytes(RENDER_SWEEP_SUB * (g.nx - 1) + 1,
-                                 RENDER_SWEEP_SUB * (g.ny - 1) + 1); /* the levels */
-    return lod ? grid_bytes(g.nx, g.ny, RENDER_SWEEP_SUB, 0) + lod : 0;
+    size_t lod = sweep_lod_bytes(sub * (g.nx - 1) + 1, sub * (g.ny - 1) + 1); /* the levels */
+    return lod ? grid_bytes(g.nx, g.ny, sub, 0) + lod : 0;
+}
+
+int render_sweep_sub_for(const scene *s, int max_w, int max_h)
+{
+    grid_geom g;
+    vf_err e;
+    if (!s || grid_extent(s, &g, &e) != VF_OK || max_w < 1 || max_h < 1)
+        return RENDER_SWEEP_SUB;
+    double cols = (double)g.nx * (double)g.ny, px = (double)max_w * (double)max_h;
+    return cols > px ? 1 : RENDER_SWEEP_SUB;
 }
 
 size_t render_sweep_tile_bytes(int nx, int ny)
@@ -467,18 +478,29 @@ static void post_row(void *ctx, uint32_t q, uint32_t worker)
 }
 
 static vf_status build(arena *a, const scene *s, const surface_map *hf, pool *p, int tile,
-                       render_sweep **out, vf_err *e);
+                       int sub, render_sweep **out, vf_err *e);
 
 vf_status render_sweep_build(arena *a, const scene *s, const surface_map *hf, render_sweep **out,
                              vf_err *e)
 {
-    return build(a, s, hf, NULL, 0, out, e);
+    return build(a, s, hf, NULL, 0, RENDER_SWEEP_SUB, out, e);
 }
 
 vf_status render_sweep_build_pool(arena *a, const scene *s, const surface_map *hf, pool *p,
                                   render_sweep **out, vf_err *e)
 {
-    return build(a, s, hf, p, 0, out, e);
+    return build(a, s, hf, p, 0, RENDER_SWEEP_SUB, out, e);
+}
+
+vf_status render_sweep_build_sub(arena *a, const scene *s, const surface_map *hf, pool *p, int sub,
+                                 render_sweep **out, vf_err *e)
+{
+    if (sub < 1 || sub > RENDER_SWEEP_MAX_SUB) {
+        *out = NULL;
+        return err_set(e, VF_ERR_INVALID, "sweep: %d posts a column (1..%d)", sub,
+                       RENDER_SWEEP_MAX_SUB);
+    }
+    return build(a, s, hf, p, 0, sub, out, e);
 }
 
 vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const surface_map_inst *hi,
@@ -495,24 +517,24 @@ vf_status render_sweep_build_tile(arena *a, const scene_inst *si, const surface_
 }
 
 static vf_status layout_thr(arena *a, const scene *s, const surface_map *hf, float thr_in,
-                            int tile, grid_geom *gp, render_sweep **out, int32_t **cover_out,
-                            arena_mark *scratch_out, vf_err *e);
+                            int tile, int sub, grid_geom *gp, render_sweep **out,
+                            int32_t **cover_out, arena_mark *scratch_out, vf_err *e);
 
 /* The grid's layout in a (everything but the posts and the max-mip), its
  * column geometry *gp, and the instance of each column (*cover_out, in
  * scratch after *scratch_out: the caller rewinds it after the posts). */
-static vf_status layout(arena *a, const scene *s, const surface_map *hf, int tile, grid_geom *gp,
-                        render_sweep **out, int32_t **cover_out, arena_mark *scratch_out,
-                        vf_err *e)
+static vf_status layout(arena *a, const scene *s, const surface_map *hf, int tile, int sub,
+                        grid_geom *gp, render_sweep **out, int32_t **cover_out,
+                        arena_mark *scratch_out, vf_err *e)
 {
-    return layout_thr(a, s, hf, -1.0f, tile, gp, out, cover_out, scratch_out, e);
+    return layout_thr(a, s, hf, -1.0f, tile, sub, gp, out, cover_out, scratch_out, e);
 }
 
 /* layout, or with hf NULL (a streamed build, render_sweep_stream_begin:
  * the maps come one instance at a time) for threshold thr_in. */
 static vf_status layout_thr(arena *a, const scene *s, const surface_map *hf, float thr_in,
-                            int tile, grid_geom *gp, render_sweep **out, int32_t **cover_out,
-                            arena_mark *scratch_out, vf_err *e)
+                            int tile, int sub, grid_geom *gp, render_sweep **out,
+                            int32_t **cover_out, arena_mark *scratch_out, vf_err *e)
 {
     *out = NULL;
     if (!s || (hf ? hf->s != s || hf->count != s->count : !(thr_in > 0.0f && thr_in < 255.0f)))
@@ -523,7 +545,7 @@ static vf_status layout_thr(arena *a, const scene *s, const surface_map *hf, flo
     grid_geom g = *gp;
     arena_mark mk = arena_get_mark(a);
     render_sweep *sw = arena_push_zero(a, sizeof *sw, 64);
-    const int S = tile ? RENDER_SWEEP_TILE_SUB : RENDER_SWEEP_SUB;
+    const int S = tile ? RENDER_SWEEP_TILE_SUB : sub;
     int np_x = S * (g.nx - 1) + 1, np_y = S * (g.ny - 1) + 1; /* posts */
     int bw = np_x + 2, bh = np_y + 2;
     float *z = sw ? arena_push_array(a, (size_t)bw * (size_t)bh, sizeof(float), 64) : NULL;
@@ -646,14 +668,14 @@ static void finish(render_sweep *sw)
 }
 
 static vf_status build(arena *a, const scene *s, const surface_map *hf, pool *p, int tile,
-                       render_sweep **out, vf_err *e)
+                       int sub, render_sweep **out, vf_err *e)
 {
     *out = NULL;
     grid_geom g;
     render_sweep *sw;
     int32_t *cover;
     arena_mark scratch, mk0 = arena_get_mark(a);
-    vf_status st = layout(a, s, hf, tile, &g, &sw, &cover, &scratch, e);
+    vf_status st = layout(a, s, hf, tile, sub, &g, &sw, &cover, &scratch, e);
     if (st != VF_OK)
         return st;
     side_build sb = {sw, s, hf, &g, cover, NULL, 0, 0, g.nx, 0};
@@ -697,7 +719,7 @@ vf_status render_sweep_tile_begin(arena *a, const scene_inst *si, const surface_
     render_sweep *sw;
     int32_t *cover;
     arena_mark scratch;
-    vf_status st = layout(a, &ts, &th, 1, &b->g, &sw, &cover, &scratch, e);
+    vf_status st = layout(a, &ts, &th, 1, RENDER_SWEEP_TILE_SUB, &b->g, &sw, &cover, &scratch, e);
     if (st != VF_OK)
         return st;
     arena_rewind(a, scratch); /* one instance covers every column */
@@ -728,14 +750,17 @@ render_sweep *render_sweep_tile_end(render_sweep_tile_build *b)
     return sw;
 }
 
-vf_status render_sweep_stream_begin(arena *a, const scene *s, float thr, render_sweep_stream *b,
-                                    vf_err *e)
+vf_status render_sweep_stream_begin(arena *a, const scene *s, float thr, int sub,
+                                    render_sweep_stream *b, vf_err *e)
 {
     memset(b, 0, sizeof *b);
+    if (sub < 1 || sub > RENDER_SWEEP_MAX_SUB)
+        return err_set(e, VF_ERR_INVALID, "sweep: %d posts a column (1..%d)", sub,
+                       RENDER_SWEEP_MAX_SUB);
     render_sweep *sw;
     int32_t *cover;
     arena_mark scratch;
-    vf_status st = layout_thr(a, s, NULL, thr, 0, &b->g, &sw, &cover, &scratch, e);
+    vf_status st = layout_thr(a, s, NULL, thr, 0, sub, &b->g, &sw, &cover, &scratch, e);
     if (st != VF_OK)
         return st;
     arena_rewind(a, scratch); /* the face instances are set; the posts go by instance */

@@ -107,6 +107,7 @@ const surface_map_inst *surface_map_find(const surface_map *hf, const scene_inst
 #ifndef RENDER_SWEEP_SUB
 #define RENDER_SWEEP_SUB 2
 #endif
+#define RENDER_SWEEP_MAX_SUB 4
 /* Posts per column of a streamed tile's own grid (render_sweep_build_tile):
  * 1 keeps the slot small (a 128^2 tile's grid ~0.23 MB, 2 would be ~0.9 MB). */
 #ifndef RENDER_SWEEP_TILE_SUB
@@ -150,8 +151,21 @@ typedef struct render_sweep {
     const struct render_sweep *lod_base; /* the level-0 grid (face and bottom shades) */
 } render_sweep;
 
-/* Arena bytes render_sweep_build may take for s (0 on overflow). */
+/* Arena bytes render_sweep_build may take for s (0 on overflow);
+ * render_sweep_bytes_sub for sub posts a column spacing (1..
+ * RENDER_SWEEP_MAX_SUB; 0 when out of range). */
 size_t render_sweep_bytes(const scene *s);
+size_t render_sweep_bytes_sub(const scene *s, int sub);
+
+/* Posts per column spacing for frames of at most max_w x max_h pixels
+ * over s's terrain: RENDER_SWEEP_SUB while the terrain has no more columns
+ * than a frame has pixels, else 1. Sub-column posts resolve the iso-surface
+ * between column centres, which shows only where a column spans several
+ * pixels; once the columns outnumber the pixels they cost 4x the posts
+ * (build time and memory) for no measured gain: 1201² and 1201x3601 DEMs
+ * at 1280x720, default and close low views, 0.00-0.11 dB against
+ * `reference --ssaa 2` (docs/performance.md). */
+int render_sweep_sub_for(const scene *s, int max_w, int max_h);
 
 /* Builds the sweep grid of s's terrain, from a, for the threshold of hf
  * (the scene's surface maps: the sweep takes their threshold, their column
@@ -171,6 +185,10 @@ vf_status render_sweep_build(arena *a, const scene *s, const surface_map *hf,
  * thread. */
 vf_status render_sweep_build_pool(arena *a, const scene *s, const surface_map *hf, struct pool *p,
                                   render_sweep **out, vf_err *e);
+/* The same with sub posts a column spacing (render_sweep_build_pool's is
+ * RENDER_SWEEP_SUB); VF_ERR_INVALID outside 1..RENDER_SWEEP_MAX_SUB. */
+vf_status render_sweep_build_sub(arena *a, const scene *s, const surface_map *hf, struct pool *p,
+                                 int sub, render_sweep **out, vf_err *e);
 
 /* Streamed terrain: each tile gets its own grid when it is loaded
  * (render_sweep_build_tile: posts at its column centres, no bottom or
@@ -220,7 +238,8 @@ struct render_sweep *render_sweep_tile_end(render_sweep_tile_build *b);
 /* The scene's grid (render_sweep_build's, the same values) built one
  * instance at a time, so that no more than one instance's voxels need
  * exist at once (offline.c's sweep-only view of a voxelizer): begin lays
- * the grid out over s for threshold thr and s's sun (each instance needs
+ * the grid out over s for threshold thr, sub posts a column spacing
+ * (render_sweep_build_sub's) and s's sun (each instance needs
  * only its placement and its volume's nx, ny; cheap); then, once for each
  * instance k in any order, render_sweep_stream_inst fills the posts and
  * bottom-face shades of k's columns while s->inst[k].vol holds its voxels
@@ -241,8 +260,8 @@ typedef struct render_sweep_stream {
     int filled; /* instances filled */
     arena *a;   /* begin's: each instance's scratch comes from its top */
 } render_sweep_stream;
-vf_status render_sweep_stream_begin(arena *a, const scene *s, float thr, render_sweep_stream *b,
-                                    vf_err *e);
+vf_status render_sweep_stream_begin(arena *a, const scene *s, float thr, int sub,
+                                    render_sweep_stream *b, vf_err *e);
 vf_status render_sweep_stream_inst(render_sweep_stream *b, int k, struct pool *p, vf_err *e);
 vf_status render_sweep_stream_end(render_sweep_stream *b, struct pool *p, struct render_sweep **out,
                                   vf_err *e);

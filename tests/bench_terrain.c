@@ -43,7 +43,9 @@
  * grids. Each view also renders balanced and fast at level 0 (sweep_lod 0, the
  * walk without the prefiltered levels) beside the presets' levels, with the
  * cells walked; VF_BENCH_TERRAIN_LOD=B[,F] sets balanced's and fast's
- * sweep_lod, VF_BENCH_TERRAIN_DUMP=1 writes every frame to out/bench/. */
+ * sweep_lod, VF_BENCH_TERRAIN_DUMP=1 writes every frame to out/bench/,
+ * VF_BENCH_TERRAIN_SUB=N builds the sweep grid with N posts a column
+ * (default: render_sweep_sub_for the frame, as vfly render). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -270,7 +272,10 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
     double hf_ms = ms_since(t0);
     t0 = plat_now_ns();
     render_sweep *sw = NULL;
-    if (render_sweep_build_pool(a, &s, hf, S->p2, &sw, &e)) {
+    /* posts a column as vfly render picks them for a W x H frame */
+    const char *fs = getenv("VF_BENCH_TERRAIN_SUB");
+    int sub = fs && *fs ? atoi(fs) : render_sweep_sub_for(&s, W, H);
+    if (render_sweep_build_sub(a, &s, hf, S->p2, sub, &sw, &e)) {
         printf("%s: sweep refused (%s): the volume path renders\n", name, e.msg);
         sw = NULL;
     }

@@ -522,23 +522,36 @@ START_TEST(stream_build_equals_whole_build)
     volume vols[9];
     make_tiles(&r, 3, 24, vols, 0);
     rig_build(&r);
-    const render_sweep *w = r.sw;
     vf_err e;
     pool *p2;
     ck_assert_int_eq(pool_create(&A, 1, &p2, &e), VF_OK);
-    for (int run = 0; run < 2; run++) {
+    /* runs 0, 1: the rig's grid (RENDER_SWEEP_SUB posts a column); 2, 3: one post a column */
+    for (int run = 0; run < 4; run++) {
         arena_mark mk = arena_get_mark(&A);
+        const int sub = run < 2 ? RENDER_SWEEP_SUB : 1;
+        const render_sweep *w = r.sw;
+        if (sub != RENDER_SWEEP_SUB) {
+            render_sweep *w1;
+            ck_assert_msg(render_sweep_build_sub(&A, &r.s, r.hf, run & 1 ? p2 : NULL, sub, &w1,
+                                                 &e) == VF_OK,
+                          "%s", e.msg);
+            ck_assert_int_eq(w1->sub, 1);
+            ck_assert_int_eq(w1->nx, w1->cols_x);
+            w = w1;
+        }
         render_sweep_stream b;
-        ck_assert_msg(render_sweep_stream_begin(&A, &r.s, 127.5f, &b, &e) == VF_OK, "%s", e.msg);
+        ck_assert_msg(render_sweep_stream_begin(&A, &r.s, 127.5f, sub, &b, &e) == VF_OK, "%s",
+                      e.msg);
         render_sweep *g = NULL;
         ck_assert_int_eq(render_sweep_stream_end(&b, NULL, &g, &e), VF_ERR_INVALID);
         ck_assert_ptr_null(g); /* nothing filled yet */
         for (int n = 0; n < 9; n++) {
-            int k = run ? 8 - n : n; /* both orders */
-            ck_assert_msg(render_sweep_stream_inst(&b, k, run ? p2 : NULL, &e) == VF_OK, "%s",
+            int k = run & 1 ? 8 - n : n; /* both orders */
+            ck_assert_msg(render_sweep_stream_inst(&b, k, run & 1 ? p2 : NULL, &e) == VF_OK, "%s",
                           e.msg);
         }
-        ck_assert_msg(render_sweep_stream_end(&b, run ? p2 : NULL, &g, &e) == VF_OK, "%s", e.msg);
+        ck_assert_msg(render_sweep_stream_end(&b, run & 1 ? p2 : NULL, &g, &e) == VF_OK, "%s",
+                      e.msg);
         ck_assert_ptr_nonnull(g);
         ck_assert_int_eq(g->bw, w->bw);
         ck_assert_int_eq(g->bh, w->bh);
@@ -568,9 +581,21 @@ START_TEST(stream_build_equals_whole_build)
     }
     /* refusals: a bad threshold, an instance out of range */
     render_sweep_stream b;
-    ck_assert_int_eq(render_sweep_stream_begin(&A, &r.s, 0.0f, &b, &e), VF_ERR_INVALID);
+    ck_assert_int_eq(render_sweep_stream_begin(&A, &r.s, 0.0f, 2, &b, &e), VF_ERR_INVALID);
+    ck_assert_int_eq(render_sweep_stream_begin(&A, &r.s, 127.5f, 0, &b, &e), VF_ERR_INVALID);
+    ck_assert_int_eq(render_sweep_stream_begin(&A, &r.s, 127.5f, RENDER_SWEEP_MAX_SUB + 1, &b, &e),
+                     VF_ERR_INVALID);
+    render_sweep *bad;
+    ck_assert_int_eq(render_sweep_build_sub(&A, &r.s, r.hf, NULL, 0, &bad, &e), VF_ERR_INVALID);
+    ck_assert_ptr_null(bad);
+    ck_assert_uint_eq(render_sweep_bytes_sub(&r.s, 0), 0);
+    ck_assert_uint_lt(render_sweep_bytes_sub(&r.s, 1), render_sweep_bytes_sub(&r.s, 2));
+    /* posts a column from the frame: 3 x 24 = 72 columns a side (5184) */
+    ck_assert_int_eq(render_sweep_sub_for(&r.s, 72, 72), RENDER_SWEEP_SUB);
+    ck_assert_int_eq(render_sweep_sub_for(&r.s, 72, 71), 1);
+    ck_assert_int_eq(render_sweep_sub_for(&r.s, 0, 0), RENDER_SWEEP_SUB);
     arena_mark mk = arena_get_mark(&A);
-    ck_assert_int_eq(render_sweep_stream_begin(&A, &r.s, 127.5f, &b, &e), VF_OK);
+    ck_assert_int_eq(render_sweep_stream_begin(&A, &r.s, 127.5f, 2, &b, &e), VF_OK);
     ck_assert_int_eq(render_sweep_stream_inst(&b, 9, NULL, &e), VF_ERR_INVALID);
     ck_assert_int_eq(render_sweep_stream_inst(&b, -1, NULL, &e), VF_ERR_INVALID);
     arena_rewind(&A, mk);
