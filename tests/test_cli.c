@@ -621,6 +621,32 @@ START_TEST(stale_temporaries_are_removed)
         ck_assert_msg(r.rc == 0, "%s", r.err);
         run_cmd(fb, &r);
         ck_assert_msg(r.rc == 0, "%s", r.err);
+        /* vfly info reads a pack's header */
+        const char *ia[] = {"info", pack, NULL}, *ib[] = {"info", rpack, NULL};
+        run_cmd(ia, &r);
+        ck_assert_msg(r.rc == 0, "%s", r.err);
+        ck_assert_msg(strstr(r.out, "format: vfp\n") && strstr(r.out, "version: 3\n") &&
+                          strstr(r.out, "tile: 32\n") && strstr(r.out, "ready: no\n") &&
+                          strstr(r.out, "levels: "),
+                      "%s", r.out);
+        run_cmd(ib, &r);
+        ck_assert_msg(r.rc == 0 && strstr(r.out, "ready: yes\n"), "%s%s", r.out, r.err);
+        char cut[160];
+        snprintf(cut, sizeof cut, "%s/cut.vfp", dir);
+        FILE *pf = fopen(pack, "rb"), *cf = fopen(cut, "wb");
+        ck_assert(pf && cf);
+        uint8_t part[400];
+        ck_assert_uint_eq(fread(part, 1, sizeof part, pf), sizeof part);
+        ck_assert_uint_eq(fwrite(part, 1, sizeof part, cf), sizeof part);
+        fclose(pf);
+        fclose(cf);
+        const char *ic[] = {"info", cut, NULL};
+        run_cmd(ic, &r); /* truncated: one line naming the file */
+        ck_assert_int_eq(r.rc, 1);
+        char wantc[200];
+        snprintf(wantc, sizeof wantc, "vfly: %s: ", cut);
+        ck_assert_msg(!strncmp(r.err, wantc, strlen(wantc)) && !strchr(r.err, '\n')[1], "%s",
+                      r.err);
         const char *bad[] = {"pack", VOLCANO, "--ready", "1", "--out", rpack, NULL};
         run_cmd(bad, &r); /* "1" is a second input, not a value: it does not exist */
         ck_assert_int_eq(r.rc, 1);

@@ -2,13 +2,18 @@
  * (format, width, height, channels, type, min, max, mean, voids; west,
  * south, east, north, dx, dy when georeferenced; depth and dz for
  * volumes). Integers print without a fraction; other values with up to 15
- * significant digits (mean) or 9 (samples, which are floats). */
+ * significant digits (mean) or 9 (samples, which are floats). A terrain
+ * pack (.vfp) prints its validated header instead: level 0's size, tiles,
+ * levels, height range, spacing, voxel height, ready records and bytes
+ * (no mean or voids: those would read every tile). */
 #include <stdio.h>
 #include <string.h>
 
 #include "arena.h"
 #include "cli.h"
 #include "load.h"
+#include "pack.h"
+#include "plat.h"
 
 int cmd_info(int argc, char **argv);
 
@@ -20,6 +25,44 @@ static void key(const char *k, double v, int digits)
 {
     char b[64];
     printf("%s: %s\n", k, load_num(b, sizeof b, v, digits));
+}
+
+/* 1 when f is a terrain pack (its magic), else 0. */
+static int is_pack(const plat_file *f)
+{
+    return f->size >= 8 && !memcmp(f->data, PACK_MAGIC, 8);
+}
+
+/* The pack's header lines; 1 (the message printed) when it is malformed. */
+static int pack_lines(const char *path, const plat_file *f)
+{
+    pack_info pi;
+    vf_err e;
+    err_clear(&e);
+    if (pack_read_header(f->data, f->size, f->size, &pi, &e) != VF_OK)
+        return cli_fail("%s: %s", path, e.msg);
+    printf("format: vfp\nversion: %d\nwidth: %u\nheight: %u\nchannels: 1\ntype: u16\ncolor: %s\n",
+           PACK_VERSION, pi.width, pi.height, pi.has_color ? "yes" : "no");
+    key("min", pi.hmin, 9);
+    key("max", pi.hmax, 9);
+    printf("tile: %u\napron: %u\nlevels: %u\ntiles: %u\n", pi.tile, pi.apron, pi.levels,
+           pi.tile_count);
+    key("spacing_x", pi.spacing_x, 15);
+    key("spacing_y", pi.spacing_y, 15);
+    key("dz", pi.dz, 15);
+    key("splat", pi.splat_sigma, 9);
+    printf("slot_bytes: %llu\nready: %s\nbytes: %llu\n",
+           (unsigned long long)pi.max_volume_bytes, pi.ready ? "yes" : "no",
+           (unsigned long long)pi.file_bytes);
+    if (pi.g.valid) {
+        key("west", pi.g.west, 15);
+        key("south", pi.g.south, 15);
+        key("east", pi.g.east, 15);
+        key("north", pi.g.north, 15);
+        key("dx", pi.g.dx, 15);
+        key("dy", pi.g.dy, 15);
+    }
+    return 0;
 }
 
 int cmd_info(int argc, char **argv)
@@ -49,6 +92,16 @@ int cmd_info(int argc, char **argv)
     }
     if (!path)
         return cli_usage_error(USAGE, "info: no FILE given");
+    if (!opt.raw_spec) { /* a terrain pack: its header, without loading the tiles */
+        plat_file f;
+        vf_err fe;
+        if (plat_file_map(path, &f, &fe) == VF_OK) {
+            int pack = is_pack(&f), rc = pack ? pack_lines(path, &f) : 0;
+            plat_file_unmap(&f);
+            if (pack)
+                return rc;
+        }
+    }
     arena a;
     if (cli_arena_init(&a, cli_arena_plan(&path, 1, CLI_ARENA_PER_POST, 0), "info"))
         return 1;
