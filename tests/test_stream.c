@@ -978,12 +978,14 @@ START_TEST(ready_slot_is_byte_identical)
         stream_stats st;
         arena fr;
         ck_assert_int_eq(arena_sub(&a, &fr, 1 << 20, "frame", &e), VF_OK);
+        /* counted before the frame queues its loads: a loader thread may run
+         * the first chunk before begin_frame returns */
+        uint64_t c0 = stream_chunks_run(s);
         ck_assert_int_eq(stream_begin_frame(s, &v, &fr, &sc, &st, &e), VF_OK);
         stream_end_frame(s);
         ck_assert_int_gt(st.requested, 8);
         uint32_t loads, chunks;
         if (pass == 2) {
-            uint64_t c0 = stream_chunks_run(s);
             stream_drain(s);
             chunks = (uint32_t)(stream_chunks_run(s) - c0);
             loads = st.requested;
