@@ -58,20 +58,6 @@ static void lod_row(void *ctx, uint32_t q, uint32_t worker)
     }
 }
 
-/* Copies the outer ring of the bh x bw array from its neighbours (as the
- * level-0 grid's border). */
-#define LOD_BORDER(arr, bw, bh)                                                                \
-    do {                                                                                       \
-        for (int x_ = 1; x_ < (bw) - 1; x_++) {                                                \
-            (arr)[x_] = (arr)[(size_t)(bw) + x_];                                              \
-            (arr)[(size_t)((bh) - 1) * (bw) + x_] = (arr)[(size_t)((bh) - 2) * (bw) + x_];     \
-        }                                                                                      \
-        for (int y_ = 0; y_ < (bh); y_++) {                                                    \
-            (arr)[(size_t)y_ * (bw)] = (arr)[(size_t)y_ * (bw) + 1];                           \
-            (arr)[(size_t)y_ * (bw) + (bw) - 1] = (arr)[(size_t)y_ * (bw) + (bw) - 2];         \
-        }                                                                                      \
-    } while (0)
-
 vf_status sweep_lod_build(arena *a, render_sweep *sw, struct pool *p, vf_err *e)
 {
     arena_mark mk = arena_get_mark(a);
@@ -121,8 +107,8 @@ vf_status sweep_lod_build(arena *a, render_sweep *sw, struct pool *p, vf_err *e)
         else
             for (int q = 0; q < d->ny; q++)
                 lod_row(&j, (uint32_t)q, 0);
-        LOD_BORDER(d->z, d->bw, d->bh);
-        LOD_BORDER(d->lit, d->bw, d->bh);
+        SWEEP_BORDER(d->z, d->bw, d->bh);
+        SWEEP_BORDER(d->lit, d->bw, d->bh);
         float *m0 = d->mx[0];
         for (int J = 0; J <= d->ny; J++) {
             const float *r0 = d->z + (size_t)J * (size_t)d->bw, *r1 = r0 + d->bw;

@@ -300,19 +300,6 @@ size_t render_sweep_tile_bytes(int nx, int ny)
     return grid_bytes(nx, ny, RENDER_SWEEP_TILE_SUB, 1);
 }
 
-/* Copies the outer ring of the bh x bw array from its neighbours. */
-#define BORDER(arr, bw, bh)                                                                    \
-    do {                                                                                       \
-        for (int x_ = 1; x_ < (bw) - 1; x_++) {                                                \
-            (arr)[x_] = (arr)[(size_t)(bw) + x_];                                              \
-            (arr)[(size_t)((bh) - 1) * (bw) + x_] = (arr)[(size_t)((bh) - 2) * (bw) + x_];     \
-        }                                                                                      \
-        for (int y_ = 0; y_ < (bh); y_++) {                                                    \
-            (arr)[(size_t)y_ * (bw)] = (arr)[(size_t)y_ * (bw) + 1];                           \
-            (arr)[(size_t)y_ * (bw) + (bw) - 1] = (arr)[(size_t)y_ * (bw) + (bw) - 2];         \
-        }                                                                                      \
-    } while (0)
-
 typedef struct post_build {
     render_sweep *sw;
     const scene *s;
@@ -643,8 +630,8 @@ static void finish(render_sweep *sw)
     int np_x = sw->nx, np_y = sw->ny, bw = sw->bw, bh = sw->bh;
     float *z = sw->z;
     uint32_t *lit = sw->lit;
-    BORDER(z, bw, bh);
-    BORDER(lit, bw, bh);
+    SWEEP_BORDER(z, bw, bh);
+    SWEEP_BORDER(lit, bw, bh);
     float *m0 = sw->mx[0];
     for (int J = 0; J <= np_y; J++) {
         const float *r0 = z + (size_t)J * (size_t)bw, *r1 = r0 + bw;

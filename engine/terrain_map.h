@@ -115,6 +115,20 @@ const surface_map_inst *surface_map_find(const surface_map *hf, const scene_inst
 #endif
 enum { SWEEP_FACE_S = 0, SWEEP_FACE_N, SWEEP_FACE_W, SWEEP_FACE_E };
 
+/* Copies the outer ring of a bh x bw post array from its neighbours (the
+ * clamped border of a sweep grid and of each of its prefiltered levels). */
+#define SWEEP_BORDER(arr, bw, bh)                                                                  \
+    do {                                                                                           \
+        for (int x_ = 1; x_ < (bw) - 1; x_++) {                                                    \
+            (arr)[x_] = (arr)[(size_t)(bw) + x_];                                                  \
+            (arr)[(size_t)((bh) - 1) * (bw) + x_] = (arr)[(size_t)((bh) - 2) * (bw) + x_];         \
+        }                                                                                          \
+        for (int y_ = 0; y_ < (bh); y_++) {                                                        \
+            (arr)[(size_t)y_ * (bw)] = (arr)[(size_t)y_ * (bw) + 1];                               \
+            (arr)[(size_t)y_ * (bw) + (bw) - 1] = (arr)[(size_t)y_ * (bw) + (bw) - 2];             \
+        }                                                                                          \
+    } while (0)
+
 typedef struct render_sweep {
     const scene *s;     /* NULL for a tile's grid (drawn through a render_sweep_set) */
     int count;          /* s->count at build time */
