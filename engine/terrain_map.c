@@ -54,27 +54,37 @@ size_t surface_map_bytes(const scene *s)
     return b;
 }
 
+/* Column c's surface height z_s for threshold thr (voxel units): down from
+ * its top, the first voxel k denser than thr (*kthr_out, -1 when none: the
+ * column is solid below the volume) and the linear crossing between it and
+ * the voxel above. */
+static inline float column_zs(const volume *v, size_t c, float thr, int *kthr_out)
+{
+    int k = (int)v->top[c] - 1;
+    float above = 0.0f; /* density of voxel k + 1 */
+    float a = 255.0f;
+    for (; k >= 0; k--) {
+        /* volume_get without its column bounds (c is inside) */
+        a = (float)vox_density(k >= v->nz ? 0 : volume_column_voxel(v, c, k));
+        if (a > thr)
+            break;
+        above = a;
+    }
+    if (k < 0)
+        a = 255.0f; /* solid below the volume */
+    *kthr_out = k;
+    return (float)k + 0.5f + (a - thr) / (a - above);
+}
+
 /* z_s of every column and the max-mip above them. */
 static void fill(surface_map_inst *h)
 {
     const volume *v = h->si->vol;
-    const float thr = h->thr;
     for (int j = 0; j < h->ny; j++)
         for (int i = 0; i < h->nx; i++) {
             size_t c = (size_t)j * (size_t)h->nx + (size_t)i;
-            int k = (int)v->top[c] - 1;
-            float above = 0.0f; /* density of voxel k + 1 */
-            float a = 255.0f;
-            for (; k >= 0; k--) {
-                /* volume_get without its column bounds (i, j are inside) */
-                a = (float)vox_density(k >= v->nz ? 0 : volume_column_voxel(v, c, k));
-                if (a > thr)
-                    break;
-                above = a;
-            }
-            if (k < 0)
-                a = 255.0f; /* solid below the volume */
-            h->zs[c] = (float)k + 0.5f + (a - thr) / (a - above);
+            int k;
+            h->zs[c] = column_zs(v, c, h->thr, &k);
         }
     /* level 0: dual cell (u, w) has corners columns u-1, u and w-1, w */
     maxpyr_corners_f32(h->zs, h->nx, h->ny, h->mx[0]);
@@ -397,21 +407,11 @@ static void kthr_row(void *ctx, uint32_t j, uint32_t worker)
     (void)worker;
     const kthr_build *b = ctx;
     const volume *v = b->v;
-    const float thr = b->thr;
     for (int i = 0; i < v->nx; i++) {
         size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
-        int k = (int)v->top[c] - 1;
-        float above = 0.0f, a = 255.0f; /* fill's scan, the same values */
-        for (; k >= 0; k--) {
-            a = (float)vox_density(k >= v->nz ? 0 : volume_column_voxel(v, c, k));
-            if (a > thr)
-                break;
-            above = a;
-        }
-        if (k < 0)
-            a = 255.0f;
+        int k;
+        b->zs[c] = column_zs(v, c, b->thr, &k); /* fill's scan, the same values */
         b->kthr[c] = k;
-        b->zs[c] = (float)k + 0.5f + (a - thr) / (a - above);
     }
 }
 
