@@ -40,6 +40,10 @@ uint64_t plat_now_ns(void);
 /* Sleeps until plat_now_ns() reaches t_ns (returns at once when it has). */
 void plat_sleep_until(uint64_t t_ns);
 
+/* CPU seconds the calling thread has used (0 where the clock is missing;
+ * the null platform counts none). For benchmarks' per-thread figures. */
+double plat_thread_cpu_s(void);
+
 /* ---- files ---------------------------------------------------------------- */
 
 /* A read-only view of a whole file. */

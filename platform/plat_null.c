@@ -41,6 +41,8 @@ void plat_null_clock_step(uint64_t ns) { atomic_fetch_add(&clock_now, ns); }
 
 uint64_t plat_now_ns(void) { return atomic_fetch_add(&clock_now, atomic_load(&clock_tick)); }
 
+double plat_thread_cpu_s(void) { return 0; }
+
 void plat_sleep_until(uint64_t t_ns)
 {
     uint64_t now = atomic_load(&clock_now);

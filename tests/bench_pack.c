@@ -89,14 +89,6 @@ static double cpu_s(void)
            1e-6 * (double)(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
 }
 
-static double thread_cpu(void)
-{
-    struct timespec ts;
-    if (clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts) != 0)
-        return 0;
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 /* The command's stages through the API at `threads`, timed by CPU: the
  * read (serial: this thread's CPU), the levels (every thread's CPU), the
  * tiles (each thread's CPU: the busiest), into the hashing sink. Returns
@@ -115,11 +107,11 @@ static double stage_path(const char *pgm, int threads, double *rd, double *lev, 
     vf_err e;
     pack_info pi;
     packer_raster_src src;
-    double range[2], tcpu[2] = {0, 0}, c0 = thread_cpu(), path = -1;
+    double range[2], tcpu[2] = {0, 0}, c0 = plat_thread_cpu_s(), path = -1;
     if (load_raster(pgm, NULL, &a, &el, &e) == VF_OK &&
         pack_plan(&pi, (uint32_t)el.width, (uint32_t)el.height, 128, 0, 1, 1, PACK_DEFAULT_SIGMA,
                   &e) == VF_OK) {
-        *rd = thread_cpu() - c0;
+        *rd = plat_thread_cpu_s() - c0;
         double p0 = cpu_s();
         if (packer_raster_prepare_mt(&src, &pi, &el, NULL, &a, threads, range, &e) == VF_OK) {
             *lev = cpu_s() - p0;

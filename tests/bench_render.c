@@ -586,8 +586,7 @@ int main(void)
         o.surface = hf;
         o.sweep = sw;
         uint64_t a0 = plat_now_ns();
-        struct timespec c0, c1;
-        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
+        double c0 = plat_thread_cpu_s();
         for (int r = 0; r < n; r++) {
             camera cam;
             path_camera(&T, r % frames, frames, far_m, NULL, &cam);
@@ -598,10 +597,8 @@ int main(void)
                 printf("frame %d: cells %.2f M, sky samples %.2f M\n", r, st.steps / 1e6,
                        st.misses / 1e6);
         }
-        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
         printf("sweep only: %.2f ms/frame wall, %.2f ms cpu (1 thread)\n",
-               (double)(plat_now_ns() - a0) / 1e6 / n,
-               ((double)(c1.tv_sec - c0.tv_sec) * 1e3 + (double)(c1.tv_nsec - c0.tv_nsec) / 1e6) / n);
+               (double)(plat_now_ns() - a0) / 1e6 / n, (plat_thread_cpu_s() - c0) * 1e3 / n);
         return 0;
     }
     double times[MAX_FRAMES * 4];

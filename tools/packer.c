@@ -12,9 +12,9 @@
 #include <stdatomic.h>
 #include <stdio.h>
 #include <string.h>
-#include <time.h>
 #include <unistd.h>
 
+#include "plat.h"
 #include "pool.h"
 #include "render.h"
 #include "stream.h"
@@ -55,14 +55,6 @@ typedef struct pk_job {
     int tty, last_pct;
 } pk_job;
 
-static double thread_cpu_s(void)
-{
-    struct timespec ts;
-    if (clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts) != 0)
-        return 0;
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 static void tile_of(const pack_info *pi, uint32_t id, unsigned *l, uint32_t *tx, uint32_t *ty)
 {
     unsigned k = 0;
@@ -87,7 +79,7 @@ static void range_job(void *ctx, uint32_t k, uint32_t worker)
 {
     pk_job *j = ctx;
     pk_worker *w = &j->w[worker];
-    double c0 = thread_cpu_s();
+    double c0 = plat_thread_cpu_s();
     size_t n = (size_t)j->pi->side * j->pi->side;
     uint32_t a, b;
     block_range(j, k, &a, &b);
@@ -102,7 +94,7 @@ static void range_job(void *ctx, uint32_t k, uint32_t worker)
                 w->hi = w->h[i] > w->hi ? w->h[i] : w->hi;
             }
     }
-    w->cpu_s += thread_cpu_s() - c0;
+    w->cpu_s += plat_thread_cpu_s() - c0;
 }
 
 static void tile_job(void *ctx, uint32_t k, uint32_t worker)
@@ -112,7 +104,7 @@ static void tile_job(void *ctx, uint32_t k, uint32_t worker)
     const pack_info *pi = j->pi;
     if (atomic_load(&j->failed))
         return;
-    double c0 = thread_cpu_s();
+    double c0 = plat_thread_cpu_s();
     uint32_t a, b;
     block_range(j, k, &a, &b);
     for (uint32_t id = a; id < b && w->s == VF_OK; id++) {
@@ -154,7 +146,7 @@ static void tile_job(void *ctx, uint32_t k, uint32_t worker)
     }
     if (w->s != VF_OK)
         atomic_store(&j->failed, 1);
-    w->cpu_s += thread_cpu_s() - c0;
+    w->cpu_s += plat_thread_cpu_s() - c0;
 }
 
 /* ---- ready-to-draw records (after the tile records) --------------------- *
@@ -185,7 +177,7 @@ static void ready_job(void *ctx, uint32_t k, uint32_t worker)
     r->len[k] = 0;
     if (atomic_load(&j->failed) || w->s != VF_OK)
         return;
-    double c0 = thread_cpu_s();
+    double c0 = plat_thread_cpu_s();
     unsigned l;
     uint32_t tx, ty;
     tile_of(pi, id, &l, &tx, &ty);
@@ -195,7 +187,7 @@ static void ready_job(void *ctx, uint32_t k, uint32_t worker)
     en.offset = pi->data_offset + (uint64_t)id * pi->record_bytes;
     j->ent[id] = en; /* as its rank wrote it (rank 0 rewrites the whole index) */
     if (en.flags & PACK_TILE_VOID) {
-        w->cpu_s += thread_cpu_s() - c0;
+        w->cpu_s += plat_thread_cpu_s() - c0;
         return;
     }
     const uint8_t *rec;
@@ -210,7 +202,7 @@ static void ready_job(void *ctx, uint32_t k, uint32_t worker)
     } else {
         atomic_store(&j->failed, 1);
     }
-    w->cpu_s += thread_cpu_s() - c0;
+    w->cpu_s += plat_thread_cpu_s() - c0;
 }
 
 static vf_status ready_pass(pk_job *j, pool *p, int threads, vf_err *e)
@@ -420,12 +412,10 @@ vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
      * their tiles (the combine above waits for them), so the pack is the
      * same bytes for any rank count */
     if (s == VF_OK && sp && sp->ready && rank == 0) {
-        struct timespec r0, r1;
-        clock_gettime(CLOCK_MONOTONIC, &r0);
+        uint64_t r0 = plat_now_ns();
         s = ready_pass(&j, p, threads, e);
-        clock_gettime(CLOCK_MONOTONIC, &r1);
         if (sp->ready_s)
-            *sp->ready_s = (double)(r1.tv_sec - r0.tv_sec) + 1e-9 * (double)(r1.tv_nsec - r0.tv_nsec);
+            *sp->ready_s = (double)(plat_now_ns() - r0) * 1e-9;
         if (s != VF_OK)
             for (int t = 0; t < threads; t++)
                 if (j.w[t].s != VF_OK) { /* a worker's own error says more */
