@@ -59,7 +59,7 @@ vf_status render_paths_build(arena *a, pool *p, const scene *s, float thr, surfa
     }
     if (!sweep)
         return VF_OK;
-    return render_sweep_build_sub(a, s, *hf, p, sub ? sub : RENDER_SWEEP_SUB, sw, e);
+    return render_sweep_build_sub(a, s, *hf, p, sub, sw, e);
 }
 
 const char *vf_quality_name(vf_quality q) { return render_quality_name(q); }

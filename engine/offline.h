@@ -12,8 +12,9 @@
 
 /* The terrain maps of scene s for threshold thr: its surface maps (*hf;
  * built here unless have_hf, the loaders' maps, is given) and, when sweep
- * is 1, its line-sweep grid (*sw, with sub posts a column spacing, 0 =
- * RENDER_SWEEP_SUB; on p's jobs, or serially when p is NULL: the same grid). Returns the sweep's status as is, so the caller
+ * is 1, its line-sweep grid (*sw, with sub posts a column spacing, as
+ * render_sweep_sub_for gives them; on p's jobs, or serially when p is NULL:
+ * the same grid). Returns the sweep's status as is, so the caller
  * chooses what a VF_ERR_UNSUPPORTED sweep means (its message in e); *sw
  * is NULL unless the sweep was built. Nothing is rewound here. */
 vf_status render_paths_build(arena *a, pool *p, const scene *s, float thr, surface_map *have_hf,
