@@ -92,26 +92,28 @@ START_TEST(mpi_movie_bytes)
 }
 END_TEST
 
-/* A 256^2 pack at 2 and 3 ranks equals the one-process pack. */
+/* A 256^2 pack at 2 and 3 ranks equals the one-process pack; with ready
+ * records (_i 1) too, which the ranks split between them. */
 START_TEST(mpi_pack_bytes)
 {
     if (!mpi_ready())
         return;
+    const char *ready = _i ? " --ready" : "";
     char in[512], one[512], many[512], cmd[2048], pre[512];
     snprintf(in, sizeof in, "%s/test_mpi_in.pgm", test_build_dir());
     snprintf(one, sizeof one, "%s/test_mpi_pack1.vfp", test_build_dir());
     ck_assert_int_eq(test_write_hills_pgm(in, 3), 0);
     prefix(pre, sizeof pre, 0);
-    snprintf(cmd, sizeof cmd, "%s pack %s --tile 32 --threads 1 --out %s >/dev/null", pre, in,
-             one);
+    snprintf(cmd, sizeof cmd, "%s pack %s --tile 32 --threads 1%s --out %s >/dev/null", pre, in,
+             ready, one);
     ck_assert_int_eq(run(cmd), 0);
     for (int np = 2; np <= 3; np++) {
         snprintf(many, sizeof many, "%s/test_mpi_pack%d.vfp", test_build_dir(), np);
         prefix(pre, sizeof pre, np);
-        snprintf(cmd, sizeof cmd, "%s pack %s --tile 32 --threads 1 --out %s >/dev/null", pre,
-                 in, many);
+        snprintf(cmd, sizeof cmd, "%s pack %s --tile 32 --threads 1%s --out %s >/dev/null", pre,
+                 in, ready, many);
         ck_assert_int_eq(run(cmd), 0);
-        ck_assert_msg(test_same_file(one, many), "pack at %d ranks differs", np);
+        ck_assert_msg(test_same_file(one, many), "pack%s at %d ranks differs", ready, np);
         unlink(many);
     }
     unlink(one);
@@ -166,7 +168,7 @@ static Suite *suite(void)
     TCase *tc = tcase_create("mpi");
     tcase_set_timeout(tc, 120);
     tcase_add_loop_test(tc, mpi_movie_bytes, 0, 2);
-    tcase_add_test(tc, mpi_pack_bytes);
+    tcase_add_loop_test(tc, mpi_pack_bytes, 0, 2);
     tcase_add_test(tc, mpi_failure_leaves_nothing);
     suite_add_tcase(s, tc);
     return s;

@@ -3,6 +3,7 @@
  * and a pack of the real volcano DEM read back post for post. */
 #include <check.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -253,6 +254,110 @@ START_TEST(ready_rejects_hostile_records)
     ck_assert_int_eq(stream_ready_decode(slot, sb, n, 32, 32, 100.0f, &e), VF_ERR_FORMAT);
     free(rec);
     free(slot);
+}
+END_TEST
+
+/* MPI's all-reduce for ranks that are threads of this process: every rank
+ * calls it the same number of times; the result is the element-wise min of
+ * the first nmin values and max of the rest over the ranks. Rounds
+ * alternate between two buffers, so a fast rank's next round cannot
+ * overwrite a round a slow rank is still reading. */
+#define WORLD_CAP 1024
+typedef struct fake_world {
+    pthread_mutex_t mu;
+    pthread_cond_t cv;
+    int ranks, arrived, calls;
+    unsigned gen;
+    double buf[2][WORLD_CAP];
+} fake_world;
+
+static vf_status world_minmax(void *user, double *v, int nmin, int n, vf_err *e)
+{
+    fake_world *w = user;
+    if (n > WORLD_CAP)
+        return err_set(e, VF_ERR_RANGE, "fake world: %d values", n);
+    pthread_mutex_lock(&w->mu);
+    unsigned g = w->gen;
+    double *b = w->buf[g & 1];
+    for (int i = 0; i < n; i++)
+        if (w->arrived == 0)
+            b[i] = v[i];
+        else
+            b[i] = i < nmin ? (v[i] < b[i] ? v[i] : b[i]) : (v[i] > b[i] ? v[i] : b[i]);
+    if (++w->arrived == w->ranks) {
+        w->arrived = 0;
+        w->gen++;
+        w->calls++;
+        pthread_cond_broadcast(&w->cv);
+    } else {
+        while (w->gen == g)
+            pthread_cond_wait(&w->cv, &w->mu);
+    }
+    memcpy(v, b, (size_t)n * sizeof *v);
+    pthread_mutex_unlock(&w->mu);
+    return VF_OK;
+}
+
+typedef struct rank_run {
+    fake_world *world;
+    pack_info pi;
+    packer_mem *out;
+    unsigned char *mem;
+    size_t mem_bytes;
+    int rank, threads;
+    vf_status st;
+    vf_err e;
+} rank_run;
+
+static void *rank_main(void *arg)
+{
+    rank_run *r = arg;
+    arena a;
+    arena_init(&a, r->mem, r->mem_bytes, "rank");
+    packer_split sp = {.threads = r->threads, .rank = r->rank, .ranks = r->world->ranks,
+                       .combine = world_minmax, .user = r->world, .ready = 1};
+    r->st = packer_build_split(&r->pi, synth, NULL, packer_mem_write, r->out, &a, 0, &sp, &r->e);
+    return NULL;
+}
+
+/* The ready records split over 3 ranks (threads standing in for MPI
+ * processes, with 2, 1 and 2 threads: the round follows the widest) are the
+ * same bytes as one process's: offsets in tile order whoever built a
+ * record. */
+START_TEST(ready_split_over_ranks_same_bytes)
+{
+    arena a;
+    pack_info pi;
+    pack_entry *ix;
+    packer_mem one = build_ready(&a, &pi, &ix);
+    uint64_t bytes = pi.file_bytes;
+    uint8_t *keep = malloc(bytes);
+    ck_assert_ptr_nonnull(keep);
+    memcpy(keep, one.buf, bytes);
+    vf_err e;
+    pack_info plan;
+    ck_assert_int_eq(pack_plan(&plan, 160, 96, 32, 1, 10, 12, PACK_DEFAULT_SIGMA, &e), VF_OK);
+    size_t cap = 32u << 20, share = (MEM - cap) / 3 & ~(size_t)63;
+    packer_mem out = {mem, cap};
+    memset(mem, 0, cap);
+    fake_world w = {.mu = PTHREAD_MUTEX_INITIALIZER, .cv = PTHREAD_COND_INITIALIZER, .ranks = 3};
+    rank_run rr[3];
+    pthread_t th[3];
+    static const int threads[3] = {2, 1, 2};
+    for (int r = 0; r < 3; r++) {
+        rr[r] = (rank_run){.world = &w, .pi = plan, .out = &out, .mem = mem + cap + r * share,
+                           .mem_bytes = share, .rank = r, .threads = threads[r]};
+        ck_assert_int_eq(pthread_create(&th[r], NULL, rank_main, &rr[r]), 0);
+    }
+    for (int r = 0; r < 3; r++) {
+        pthread_join(th[r], NULL);
+        ck_assert_msg(rr[r].st == VF_OK, "rank %d: %s", r, rr[r].e.msg);
+        ck_assert_uint_eq(rr[r].pi.file_bytes, bytes);
+        ck_assert_uint_eq(rr[r].pi.ready_total, pi.ready_total);
+    }
+    ck_assert_int_gt(w.calls, 3); /* range, sizes, the widest rank, the rounds */
+    ck_assert_msg(!memcmp(out.buf, keep, bytes), "3 ranks' ready pack differs");
+    free(keep);
 }
 END_TEST
 
@@ -558,6 +663,7 @@ int main(void)
     tcase_add_test(tc, reader_rejects_damage);
     tcase_add_test(tc, volcano_fixture_pack);
     tcase_add_test(tc, ready_round_trip);
+    tcase_add_test(tc, ready_split_over_ranks_same_bytes);
     tcase_add_test(tc, ready_rejects_hostile_records);
     tcase_add_test(tc, ready_index_and_version_checked);
     suite_add_tcase(s, tc);

@@ -151,21 +151,33 @@ static void tile_job(void *ctx, uint32_t k, uint32_t worker)
 
 /* ---- ready-to-draw records (after the tile records) --------------------- *
  *
- * Built in rounds of READY_ROUND tiles per thread on the pool: each job
- * regenerates its tile's record, builds the slot with the worker's
- * stream_builder (the loader's own steps) and keeps the ready record in the
- * job's buffer; the caller then appends the round's records in tile order,
- * so offsets (and the file) do not depend on the thread count. */
+ * Built in rounds. A round is READY_ROUND tiles per thread of the widest
+ * rank, on every rank: rank r takes the round's tiles first + k * ranks + r
+ * (interleaved, so neighbouring tiles, which cost alike, go to different
+ * ranks). Each job regenerates its tile's record, builds the slot with the
+ * worker's stream_builder (the loader's own steps) and keeps the ready
+ * record in the job's buffer. Then the ranks exchange the round's record
+ * lengths and CRCs (one all-reduce by maximum: each tile's is set by one
+ * rank, zero elsewhere), every rank places the round's records in tile
+ * order after the previous round's and writes its own records and index
+ * entries at those offsets. So offsets (and the file) depend on neither
+ * the thread nor the rank count. */
 #define READY_ROUND 2
 
 typedef struct rd_job {
     pk_job *j;
     stream_builder **b; /* per worker */
-    uint8_t **buf;      /* per job of a round */
+    uint8_t **buf;      /* per job of a round (this rank's share) */
     uint32_t *len, *crc;
-    uint32_t first;
+    uint32_t first;     /* the round's first tile */
     size_t cap;
 } rd_job;
+
+/* Tile of this rank's job k in the round starting at first. */
+static uint32_t ready_tile(const pk_job *j, uint32_t first, uint32_t k)
+{
+    return first + k * j->ranks + j->rank;
+}
 
 static void ready_job(void *ctx, uint32_t k, uint32_t worker)
 {
@@ -173,7 +185,7 @@ static void ready_job(void *ctx, uint32_t k, uint32_t worker)
     pk_job *j = r->j;
     pk_worker *w = &j->w[worker];
     const pack_info *pi = j->pi;
-    uint32_t id = r->first + k;
+    uint32_t id = ready_tile(j, r->first, k);
     r->len[k] = 0;
     if (atomic_load(&j->failed) || w->s != VF_OK)
         return;
@@ -185,7 +197,7 @@ static void ready_job(void *ctx, uint32_t k, uint32_t worker)
     pack_entry en;
     pack_encode_tile(pi, w->h, w->rgb, w->rec, &en);
     en.offset = pi->data_offset + (uint64_t)id * pi->record_bytes;
-    j->ent[id] = en; /* as its rank wrote it (rank 0 rewrites the whole index) */
+    j->ent[id] = en; /* as its block's rank wrote it; this rank rewrites the entry */
     if (en.flags & PACK_TILE_VOID) {
         w->cpu_s += plat_thread_cpu_s() - c0;
         return;
@@ -205,7 +217,7 @@ static void ready_job(void *ctx, uint32_t k, uint32_t worker)
     w->cpu_s += plat_thread_cpu_s() - c0;
 }
 
-static vf_status ready_pass(pk_job *j, pool *p, int threads, vf_err *e)
+static vf_status ready_pass(pk_job *j, pool *p, int threads, const packer_split *sp, vf_err *e)
 {
     pack_info *pi = j->pi;
     render_opts po;
@@ -213,35 +225,47 @@ static vf_status ready_pass(pk_job *j, pool *p, int threads, vf_err *e)
     pi->ready_thr = po.threshold;
     stream_default_sun(pi->ready_sun);
     pi->ready_layout = stream_ready_layout();
-    uint32_t per = READY_ROUND * (uint32_t)threads;
+    /* the round: READY_ROUND jobs per thread of the widest rank, per rank */
+    double widest = threads;
+    if (j->ranks > 1) {
+        vf_status s = sp->combine(sp->user, &widest, 0, 1, e);
+        if (s != VF_OK)
+            return s;
+    }
+    uint32_t per = READY_ROUND * (uint32_t)widest; /* this rank's jobs a round */
+    uint32_t round = per * j->ranks;                /* tiles a round */
     rd_job r = {.j = j};
     r.cap = stream_ready_cap(stream_slot_bytes(pi, 1));
     for (int t = 0; t < threads; t++)
         arena_rewind(j->w[t].scratch, 0);
-    r.b = arena_push_zero(j->w[0].scratch, (size_t)threads * sizeof *r.b, 64);
-    r.buf = arena_push_zero(j->w[0].scratch, per * sizeof *r.buf, 64);
-    r.len = arena_push_zero(j->w[0].scratch, per * sizeof *r.len, 64);
-    r.crc = arena_push_zero(j->w[0].scratch, per * sizeof *r.crc, 64);
-    if (!r.b || !r.buf || !r.len || !r.crc)
-        return err_set(e, VF_ERR_NOMEM, "pack: ready records: %s", j->w[0].scratch->error);
+    arena *a0 = j->w[0].scratch;
+    r.b = arena_push_zero(a0, (size_t)threads * sizeof *r.b, 64);
+    r.buf = arena_push_zero(a0, per * sizeof *r.buf, 64);
+    r.len = arena_push_zero(a0, per * sizeof *r.len, 64);
+    r.crc = arena_push_zero(a0, per * sizeof *r.crc, 64);
+    double *all = arena_push_zero(a0, 2 * (size_t)round * sizeof *all, 64); /* len, crc */
+    if (!r.b || !r.buf || !r.len || !r.crc || !all)
+        return err_set(e, VF_ERR_NOMEM, "pack: ready records: %s", a0->error);
     for (int t = 0; t < threads; t++) {
-        arena *wa = j->w[t].scratch;
-        vf_status s = stream_builder_create(wa, pi, (float)pi->ready_thr, pi->ready_sun, &r.b[t], e);
+        vf_status s = stream_builder_create(j->w[t].scratch, pi, (float)pi->ready_thr,
+                                            pi->ready_sun, &r.b[t], e);
         if (s != VF_OK)
             return s;
-        for (uint32_t k = 0; k < READY_ROUND; k++) {
-            uint8_t *bf = arena_push(wa, r.cap, 64);
-            if (!bf)
-                return err_set(e, VF_ERR_NOMEM, "pack: ready records: %s", wa->error);
-            r.buf[(uint32_t)t * READY_ROUND + k] = bf;
-        }
+    }
+    for (uint32_t k = 0; k < per; k++) { /* the buffers, spread over the workers' arenas */
+        arena *wa = j->w[k % (uint32_t)threads].scratch;
+        r.buf[k] = arena_push(wa, r.cap, 64);
+        if (!r.buf[k])
+            return err_set(e, VF_ERR_NOMEM, "pack: ready records: %s", wa->error);
     }
     uint64_t off = pi->data_end;
     uint32_t largest = 0;
     int tty = j->tty;
     int last = -1;
-    for (uint32_t first = 0; first < pi->tile_count; first += per) {
-        uint32_t n = pi->tile_count - first < per ? pi->tile_count - first : per;
+    for (uint32_t first = 0; first < pi->tile_count; first += round) {
+        uint32_t n = 0; /* this rank's jobs in the round */
+        while (n < per && ready_tile(j, first, n) < pi->tile_count)
+            n++;
         r.first = first;
         if (p)
             pool_run(p, ready_job, &r, n);
@@ -253,21 +277,45 @@ static vf_status ready_pass(pk_job *j, pool *p, int threads, vf_err *e)
                 *e = j->w[t].e;
                 return j->w[t].s;
             }
+        memset(all, 0, 2 * (size_t)round * sizeof *all);
         for (uint32_t k = 0; k < n; k++) {
-            pack_entry *en = &j->ent[first + k];
-            en->ready_offset = en->ready_bytes = en->ready_crc = 0;
-            if (!r.len[k])
-                continue;
-            vf_status s = j->out(j->out_user, off, r.buf[k], r.len[k], e);
+            uint32_t i = ready_tile(j, first, k) - first;
+            all[i] = r.len[k];
+            all[round + i] = r.crc[k];
+        }
+        if (j->ranks > 1) {
+            vf_status s = sp->combine(sp->user, all, 0, 2 * (int)round, e);
             if (s != VF_OK)
                 return s;
-            en->ready_offset = off;
-            en->ready_bytes = r.len[k];
-            en->ready_crc = r.crc[k];
-            off += r.len[k];
-            largest = r.len[k] > largest ? r.len[k] : largest;
         }
-        int pct = (int)(100.0 * (first + n) / pi->tile_count);
+        uint32_t m = pi->tile_count - first < round ? pi->tile_count - first : round;
+        uint32_t k = 0; /* this rank's next job */
+        for (uint32_t i = 0; i < m; i++) {
+            uint32_t len = (uint32_t)all[i];
+            int mine = i % j->ranks == j->rank;
+            if (mine) {
+                pack_entry *en = &j->ent[first + i];
+                en->ready_offset = len ? off : 0;
+                en->ready_bytes = len;
+                en->ready_crc = len ? (uint32_t)all[round + i] : 0;
+                if (len) {
+                    vf_status s = j->out(j->out_user, off, r.buf[k], len, e);
+                    if (s != VF_OK)
+                        return s;
+                }
+                uint8_t ent[PACK_ENTRY_BYTES];
+                pack_write_entry(en, ent);
+                vf_status s = j->out(j->out_user,
+                                     pi->index_offset + (uint64_t)(first + i) * PACK_ENTRY_BYTES,
+                                     ent, sizeof ent, e);
+                if (s != VF_OK)
+                    return s;
+                k++;
+            }
+            off += len;
+            largest = len > largest ? len : largest;
+        }
+        int pct = (int)(100.0 * (first + m) / pi->tile_count);
         if (tty && pct != last) {
             fprintf(stderr, "\rpack: ready records %3d%%", pct);
             last = pct;
@@ -276,19 +324,6 @@ static vf_status ready_pass(pk_job *j, pool *p, int threads, vf_err *e)
     if (tty)
         fputc('\n', stderr);
     pack_set_ready(pi, off - pi->data_end, largest);
-    if (!pi->ready)
-        return VF_OK;
-    /* the index again, now with the ready records, a block at a time */
-    uint8_t *idx = j->w[0].idx;
-    for (uint32_t a = 0; a < pi->tile_count; a += PACK_BLOCK) {
-        uint32_t b = a + PACK_BLOCK < pi->tile_count ? a + PACK_BLOCK : pi->tile_count;
-        for (uint32_t id = a; id < b; id++)
-            pack_write_entry(&j->ent[id], idx + (size_t)(id - a) * PACK_ENTRY_BYTES);
-        vf_status s = j->out(j->out_user, pi->index_offset + (uint64_t)a * PACK_ENTRY_BYTES, idx,
-                             (size_t)(b - a) * PACK_ENTRY_BYTES, e);
-        if (s != VF_OK)
-            return s;
-    }
     return VF_OK;
 }
 
@@ -408,12 +443,11 @@ vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
         pi->max_volume_bytes = max_bytes ? max_bytes : 4096;
         pi->max_scratch_bytes = (size_t)mx[1];
     }
-    /* the ready records: rank 0 builds every tile's once all ranks wrote
-     * their tiles (the combine above waits for them), so the pack is the
-     * same bytes for any rank count */
-    if (s == VF_OK && sp && sp->ready && rank == 0) {
+    /* the ready records, on every rank once all ranks wrote their tiles
+     * (the combine above waits for them) */
+    if (s == VF_OK && sp && sp->ready) {
         uint64_t r0 = plat_now_ns();
-        s = ready_pass(&j, p, threads, e);
+        s = ready_pass(&j, p, threads, sp, e);
         if (sp->ready_s)
             *sp->ready_s = (double)(plat_now_ns() - r0) * 1e-9;
         if (s != VF_OK)

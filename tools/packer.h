@@ -46,8 +46,9 @@ typedef struct packer_split {
     double range[2];
     int ready;            /* 1: also write each tile's ready-to-draw record (the ring slot a
                              stream loader would build, stream_ready.h) for the default
-                             threshold and sun; with ranks, rank 0 builds them all after the
-                             tiles (the same bytes for any rank count) */
+                             threshold and sun; with ranks, the ranks split each round of
+                             records and exchange their lengths through combine (the same
+                             bytes for any rank count) */
     double *ready_s;      /* NULL, or: wall seconds the ready records took */
 } packer_split;
 

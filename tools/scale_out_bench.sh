@@ -1,6 +1,6 @@
 #!/bin/sh
 # Re-measures docs/scale-out.md's rank table: `vfly pack` of a generated
-# 2048^2 terrain and `vfly movie` (1280x720 `reference`, 48 frames of the
+# 2048^2 terrain (without and with `--ready` records) and `vfly movie` (1280x720 `reference`, 48 frames of the
 # bundled flight, streamed) at 1, 2 and 3 MPI ranks of 1 thread each and at
 # 1 rank of 2 threads, interleaved REPS times. Each rank's CPU time is taken
 # apart (/usr/bin/time per rank), so a shared machine still gives the
@@ -30,8 +30,12 @@ for r in $(seq 1 "$reps"); do
     for cfg in "1 1" "2 1" "3 1" "1 2"; do
         set -- $cfg
         np=$1; th=$2
-        for job in pack movie; do
-            if [ $job = pack ]; then args="pack $d/t.pgm --out $d/t$np.vfp"; else args="$movie --out $d/m$np.y4m"; fi
+        for job in pack pack_ready movie; do
+            case $job in
+            pack) args="pack $d/t.pgm --out $d/t$np.vfp" ;;
+            pack_ready) args="pack $d/t.pgm --ready --out $d/r$np.vfp" ;;
+            *) args="$movie --out $d/m$np.y4m" ;;
+            esac
             rm -f "$d"/cpu.*
             cmd="/usr/bin/time -f '%U %S' -o $d/cpu.\${OMPI_COMM_WORLD_RANK:-0} $b/vfly $args --threads $th"
             t0=$(date +%s.%N)
@@ -45,4 +49,5 @@ for r in $(seq 1 "$reps"); do
     done
 done
 cmp -s "$d/t1.vfp" "$d/t2.vfp" && cmp -s "$d/t1.vfp" "$d/t3.vfp" && echo "# pack bytes equal at 1-3 ranks" || echo "# PACK BYTES DIFFER"
+cmp -s "$d/r1.vfp" "$d/r2.vfp" && cmp -s "$d/r1.vfp" "$d/r3.vfp" && echo "# ready pack bytes equal at 1-3 ranks" || echo "# READY PACK BYTES DIFFER"
 cmp -s "$d/m1.y4m" "$d/m2.y4m" && cmp -s "$d/m1.y4m" "$d/m3.y4m" && echo "# movie bytes equal at 1-3 ranks" || echo "# MOVIE BYTES DIFFER"
