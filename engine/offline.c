@@ -16,6 +16,7 @@
 #include "engine_internal.h"
 #include "fmt_slc.h"
 #include "plat.h"
+#include "posts_closed.h"
 #include "raster.h"
 #include "scene_load.h"
 #include "scene_parse.h"
@@ -737,9 +738,43 @@ vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const v
                          tx == pl->tiles_x - 1, &face[n], er);
         face[n].top = zero_top;
     }
+    /* closed form (the default; dense tiles): the posts straight from the
+     * heights (posts_closed.h), and of each boundary tile only the strips
+     * of columns its face voxels come from are voxelized */
+    int closed = !(d->flags & VF_RENDER_POSTS_VOXEL) && !pl->p.thin;
+    for (int n = 0; closed && st == VF_OK && n < count; n++) {
+        if (!face[n].col_n)
+            continue;
+        const vtm_tile *t = &tiles[n];
+        int tx = n % pl->tiles_x, ty = n / pl->tiles_x;
+        int sx2 = t->nx < 2 ? t->nx : 2, sy2 = t->ny < 2 ? t->ny : 2;
+        const int strip[4][5] = {{ty == 0, 0, 0, t->nx, sy2},
+                                 {ty == pl->tiles_y - 1, 0, t->ny - sy2, t->nx, sy2},
+                                 {tx == 0, 0, 0, sx2, t->ny},
+                                 {tx == pl->tiles_x - 1, t->nx - sx2, 0, sx2, t->ny}};
+        for (int f = 0; st == VF_OK && f < 4; f++) {
+            if (!strip[f][0])
+                continue;
+            arena_mark mk = arena_get_mark(a);
+            volume sv;
+            st = vtm_voxelize_rect(pl, t, strip[f][1], strip[f][2], strip[f][3], strip[f][4], a,
+                                   e->pool, &sv, er);
+            for (int j = 0; st == VF_OK && j < strip[f][4]; j++)
+                for (int i = 0; i < strip[f][3]; i++) {
+                    size_t c = (size_t)(strip[f][2] + j) * (size_t)t->nx + (size_t)(strip[f][1] + i);
+                    uint32_t *dst = face[n].vox + face[n].col_off[c];
+                    for (int k = 0; k < face[n].col_n[c]; k++)
+                        dst[k] = volume_get(&sv, i, j, k);
+                }
+            arena_rewind(a, mk);
+        }
+        sc->s.inst[n].vol = &face[n];
+    }
+    if (closed && st == VF_OK)
+        st = posts_closed_fill(&b, pl, POSTS_CLOSED_ROUGH, e->pool, er);
     /* one tile at a time: voxels, pyramid, the grid's posts and bottom
      * faces of its columns, its face voxels; then the voxels go */
-    for (int n = 0; st == VF_OK && n < count; n++) {
+    for (int n = 0; !closed && st == VF_OK && n < count; n++) {
         arena_mark mk = arena_get_mark(a);
         scene_inst *in = &sc->s.inst[n];
         volume *v = arena_push_zero(a, sizeof *v, 64);

@@ -832,7 +832,7 @@ static void build_pyramid(volume *v, pool *workers)
 /* vtm_voxelize_tile (fill 1) or vtm_layout_tile (fill 0: the same
  * allocations and column layout, no voxel values). */
 static vf_status voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, pool *workers,
-                               int fill, volume *out, vf_err *e)
+                               int fill, const int *rect, volume *out, vf_err *e)
 {
     memset(out, 0, sizeof *out);
     tile_ctx t;
@@ -841,15 +841,29 @@ static vf_status voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *
         tile->nz < 1 || (tile->sparse != 0) != (pl->p.thin != 0))
         return err_set(e, VF_ERR_INVALID, "vtm: tile %d,%d was not measured with this plan",
                        tile->tx, tile->ty);
+    size_t vbytes = tile->volume_bytes;
+    if (rect) { /* vtm_voxelize_rect: a dense sub-rectangle on the tile's z range */
+        if (tile->sparse || rect[0] < 0 || rect[1] < 0 || rect[2] < 1 || rect[3] < 1 ||
+            rect[0] + rect[2] > t.nx || rect[1] + rect[3] > t.ny)
+            return err_set(e, VF_ERR_INVALID, "vtm: tile %d,%d: no dense rectangle %d,%d %dx%d",
+                           tile->tx, tile->ty, rect[0], rect[1], rect[2], rect[3]);
+        t.col0 += rect[0];
+        t.j0 += rect[1];
+        t.nx = rect[2];
+        t.ny = rect[3];
+        t.gw = t.nx + 2 * t.A;
+        t.gh = t.ny + 2 * t.A;
+        vbytes = volume_dense_bytes(t.nx, t.ny, tile->nz);
+    }
     t.z0 = tile->z0;
     t.nz = tile->nz;
     uint32_t width = width_of(workers);
     int thin = tile->sparse != 0;
     size_t scratch = fill_scratch_bytes(t.nx, t.ny, t.R, t.nz, thin, width);
-    if (tile->volume_bytes + scratch > arena_free_bytes(a))
+    if (vbytes + scratch > arena_free_bytes(a))
         return err_set(e, VF_ERR_NOMEM,
                        "vtm: tile %d,%d needs %zu bytes (%dx%dx%d voxels), arena %s has %zu free",
-                       tile->tx, tile->ty, tile->volume_bytes + scratch, t.nx, t.ny, t.nz, a->name,
+                       tile->tx, tile->ty, vbytes + scratch, t.nx, t.ny, t.nz, a->name,
                        arena_free_bytes(a));
     arena_mark m0 = arena_get_mark(a);
     vf_status s = thin ? volume_create_sparse(a, t.nx, t.ny, t.nz, tile->stored, out, e)
@@ -921,8 +935,8 @@ static vf_status voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *
         build_pyramid(out, workers);
     }
     arena_rewind(a, m1);
-    out->origin[0] = tile->origin[0];
-    out->origin[1] = tile->origin[1];
+    out->origin[0] = rect ? t.col0 * pl->sx : tile->origin[0];
+    out->origin[1] = rect ? t.j0 * pl->sy : tile->origin[1];
     out->origin[2] = tile->origin[2];
     out->spacing[0] = (float)pl->sx;
     out->spacing[1] = (float)pl->sy;
@@ -933,13 +947,44 @@ static vf_status voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *
 vf_status vtm_voxelize_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, pool *workers,
                             volume *out, vf_err *e)
 {
-    return voxelize_tile(pl, tile, a, workers, 1, out, e);
+    return voxelize_tile(pl, tile, a, workers, 1, NULL, out, e);
+}
+
+vf_status vtm_voxelize_rect(const vtm_plan *pl, const vtm_tile *tile, int i0, int j0, int nx,
+                            int ny, arena *a, pool *workers, volume *out, vf_err *e)
+{
+    const int rect[4] = {i0, j0, nx, ny};
+    return voxelize_tile(pl, tile, a, workers, 1, rect, out, e);
+}
+
+void vtm_hv_row(const vtm_plan *pl, int J, int I0, int n, double *row)
+{
+    tile_ctx t;
+    memset(&t, 0, sizeof t);
+    t.pl = pl;
+    t.dz = divisor_of(pl->dz);
+    J = clampi(J, 0, pl->h - 1);
+    const float *src = level_row(pl, J);
+    /* posts beyond the terrain's edge repeat the edge post (vtm_grid_row's rule) */
+    int g0 = I0 < 0 ? -I0 : 0, g1 = pl->w - I0 < n ? pl->w - I0 : n;
+    if (g1 <= g0) { /* the whole span beyond one edge */
+        double h;
+        grid_span(&t, src, I0 < 0 ? 0 : pl->w - 1, J, 1, &h);
+        for (int k = 0; k < n; k++)
+            row[k] = h;
+        return;
+    }
+    grid_span(&t, src, I0 + g0, J, g1 - g0, row + g0);
+    for (int k = 0; k < g0; k++)
+        row[k] = row[g0];
+    for (int k = g1; k < n; k++)
+        row[k] = row[g1 - 1];
 }
 
 vf_status vtm_layout_tile(const vtm_plan *pl, const vtm_tile *tile, arena *a, pool *workers,
                           volume *out, vf_err *e)
 {
-    return voxelize_tile(pl, tile, a, workers, 0, out, e);
+    return voxelize_tile(pl, tile, a, workers, 0, NULL, out, e);
 }
 
 vf_status vtm_voxelize(const vtm_plan *pl, arena *a, pool *workers, vtm_result *out, vf_err *e)

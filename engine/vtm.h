@@ -117,6 +117,27 @@ vf_status vtm_voxelize_tile(const vtm_plan *plan, const vtm_tile *t, arena *a, p
 vf_status vtm_layout_tile(const vtm_plan *plan, const vtm_tile *t, arena *a, pool *workers,
                           volume *out, vf_err *e);
 
+/* vtm_voxelize_tile for the columns [i0, i0 + nx) x [j0, j0 + ny) of a
+ * measured dense tile only, on the tile's z range (z0, nz): each voxel
+ * equals the whole tile's (a thin strip along a tile's edge costs its
+ * columns, not the tile's). VF_ERR_INVALID for a thin tile or a
+ * rectangle outside it. */
+vf_status vtm_voxelize_rect(const vtm_plan *plan, const vtm_tile *t, int i0, int j0, int nx,
+                            int ny, arena *a, pool *workers, volume *out, vf_err *e);
+
+/* For closed-form readers of the terrain (posts_closed.c): hv = h *
+ * exaggeration / dz, voxel units, voids filled, of level posts I0 .. I0 +
+ * n - 1 of level row J (J clamped, posts beyond the edges repeat the edge
+ * post): the grid every tile's columns are filled from. */
+void vtm_hv_row(const vtm_plan *plan, int J, int I0, int n, double *row);
+
+/* The colours (alpha 0) vtm gives level posts I0 .. I0 + n - 1 of row J,
+ * from the hv rows (vtm_hv_row) of J (c, readable at c[-1 .. n + 1]),
+ * J + 1 (nr) and J - 1 (sr) (both readable at [0 .. n]); out has n + 1
+ * entries (the last is scratch). The voxels' colours bit for bit. */
+void vtm_post_colours(const vtm_plan *plan, int J, int I0, int n, const double *c,
+                      const double *nr, const double *sr, uint32_t *out);
+
 /* All tiles of a terrain, index ty * tiles_x + tx. */
 typedef struct vtm_result {
     int count;

@@ -753,3 +753,15 @@ void vtm_fill_job(void *c, uint32_t jj, uint32_t worker)
     }
 }
 
+
+void vtm_post_colours(const vtm_plan *pl, int J, int I0, int n, const double *c, const double *nr,
+                      const double *sr, uint32_t *out)
+{
+    tile_ctx t;
+    memset(&t, 0, sizeof t);
+    t.pl = pl;
+    t.col0 = I0;
+    t.j0 = J;
+    vtm_colour_init(&t);
+    row_colours(&t, 0, 0, n, (rows3){c, nr, sr}, out);
+}

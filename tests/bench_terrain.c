@@ -55,6 +55,7 @@
 #include "column_rig.h"
 #include "load.h"
 #include "plat.h"
+#include "posts_closed.h"
 #include "pool.h"
 #include "render.h"
 #include "render_surface.h"
@@ -280,6 +281,24 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
         sw = NULL;
     }
     double sw_ms = ms_since(t0);
+    /* VF_BENCH_TERRAIN_POSTS=1: a second grid beside it, its posts in closed
+     * form from the heights (posts_closed.h; VF_BENCH_TERRAIN_ROUGH sets its
+     * `rough`), balanced and fast drawn over it too against the same reference */
+    render_sweep *swc = NULL;
+    double swc_ms = 0;
+    if (getenv("VF_BENCH_TERRAIN_POSTS") && sw) {
+        const char *rv = getenv("VF_BENCH_TERRAIN_ROUGH");
+        render_sweep_stream b;
+        t0 = plat_now_ns();
+        if (render_sweep_stream_begin(a, &s, 127.5f, sub, &b, &e) ||
+            posts_closed_fill(&b, &plan, rv ? atof(rv) : POSTS_CLOSED_ROUGH, S->p2, &e) ||
+            render_sweep_stream_end(&b, S->p2, &swc, &e)) {
+            printf("%s: closed-form posts refused (%s)\n", name, e.msg);
+            swc = NULL;
+        }
+        swc_ms = ms_since(t0);
+        printf("%s: closed-form posts' grid %.0f ms (voxel posts' %.0f ms)\n", name, swc_ms, sw_ms);
+    }
     /* the column renderer's map: heights and top-voxel colours per post */
     colmap cm = {.w = plan.w, .h = plan.h, .sx = plan.sx, .sy = plan.sy};
     float *hg = arena_push_array(a, (size_t)cm.w * cm.h, sizeof(float), 64);
@@ -409,6 +428,22 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
                 if (r == 0) {
                     R.psnr[k] = render_psnr(S->ref, S->img, W, H, W * 3);
                     R.ssim[k] = ssim(S->ref, S->img);
+                }
+                if (r == 0 && swc && k < 2) { /* VF_BENCH_TERRAIN_POSTS */
+                    render_opts o;
+                    render_opts_preset(&o, k == 1 ? VF_QUALITY_FAST : VF_QUALITY_BALANCED);
+                    o.surface = hf;
+                    o.sweep = swc;
+                    if (S->lod[k] >= 0.0f)
+                        o.sweep_lod = S->lod[k];
+                    if (render_frame(rc, S->p2, &s, &cam, &o, S->img, W, H, W * 3, NULL, &e)) {
+                        fprintf(stderr, "bench_terrain: %s: %s\n", name, e.msg);
+                        return 1;
+                    }
+                    printf("%s %s %s: closed-form posts %.2f dB, voxel posts %.2f dB (%+.2f)\n",
+                           name, vi ? "default" : "low", k ? "fast" : "balanced",
+                           render_psnr(S->ref, S->img, W, H, W * 3), R.psnr[k],
+                           render_psnr(S->ref, S->img, W, H, W * 3) - R.psnr[k]);
                 }
             }
         for (int k = 0; k < NK; k++) {

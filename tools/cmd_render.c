@@ -33,7 +33,7 @@ int cmd_render(int argc, char **argv);
     "(defaults: the preset's) [--sun AZ,EL] [--fog PER_M] (default: the scene's) "                 \
     "[--threads N (default: every CPU)] [--splat SIGMA (default: 1)] [--zscale M (default: the "   \
     "post spacing)] [--repeat N (default: 1)] [--path auto|volume|surface|sweep (default: "        \
-    "auto)] [--sweep-spacing PX] [--sweep-tol N] [--sweep-recast N] (defaults: the preset's) "     \
+    "auto)] [--posts closed|voxel (default: closed)] [--sweep-spacing PX] [--sweep-tol N] [--sweep-recast N] (defaults: the preset's) "     \
     "--out FILE.png|FILE.ppm|- [--format png|ppm (default: from the --out name)]"
 
 /* Terrain inputs are voxelized with the report's Gaussian splat by default:
@@ -116,7 +116,7 @@ int cmd_render(int argc, char **argv)
     double recast = -1;
     double splat = RENDER_DEFAULT_SPLAT, zscale = 0;
     int have_sun = 0;
-    const char *path = "auto";
+    const char *path = "auto", *posts = "closed";
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -138,6 +138,8 @@ int cmd_render(int argc, char **argv)
             two = 0;
         } else if (!strcmp(a, "--path"))
             path = v;
+        else if (!strcmp(a, "--posts"))
+            posts = v;
         else if (!strcmp(a, "--size")) {
             if (!v || cli_parse_size(v, 16384, &w, &h))
                 return cli_usage_error(USAGE, "--size: expected WxH (1..16384), got '%s'",
@@ -244,6 +246,13 @@ int cmd_render(int argc, char **argv)
     vf_render_desc rd = {.quality = q, .width = w, .height = h, .fov_deg = fov,
                          .ssaa = (int)ssaa, .sweep_spacing = (float)spacing,
                          .step = (float)step, .up = up};
+    /* the sweep grid's posts of a terrain input: closed form from the
+     * heights (default) or from every tile's voxels */
+    if (!posts || (strcmp(posts, "closed") && strcmp(posts, "voxel")))
+        return cli_usage_error(USAGE, "--posts: expected closed or voxel, got '%s'",
+                               posts ? posts : "");
+    if (!strcmp(posts, "voxel"))
+        rd.flags |= VF_RENDER_POSTS_VOXEL;
     if (tol >= 0) {
         rd.sweep_tol = (int)tol;
         rd.flags |= VF_RENDER_SWEEP_TOL;

@@ -433,8 +433,11 @@ typedef enum vf_render_flag {
     VF_RENDER_FOG = 1u << 4,          /* fog replaces the scene's fog */
     VF_RENDER_NO_SKIP = 1u << 5,      /* no empty-space skipping */
     VF_RENDER_CENTRAL_NORMALS = 1u << 6, /* central differences instead of cell gradients */
-    VF_RENDER_FULL_RANGE = 1u << 7    /* the camera's default far plane instead of one
+    VF_RENDER_FULL_RANGE = 1u << 7,   /* the camera's default far plane instead of one
                                          fitted to the scene's bounds */
+    VF_RENDER_POSTS_VOXEL = 1u << 8   /* vf_engine_view_voxelizer: the sweep grid's posts
+                                         from every tile's voxels instead of in closed
+                                         form from the heights (docs/rendering.md) */
 } vf_render_flag;
 
 /* One frame of a scene. Zero means the default: the quality preset's

@@ -1,0 +1,443 @@
+/* posts_closed — the sweep grid's posts from the heights in closed form
+ * (posts_closed.h). One pool pass over bands of rows (the
+ * heights, their Gaussian blur, each column's iso height, colour, shades
+ * and post), a second for posts off the column centres (sub > 1); arena
+ * scratch only. */
+#include "posts_closed.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "shade.h"
+#include "util.h"
+
+/* floor for |x| far below 2^31, without a libm call */
+static inline int ifloor_d(double x)
+{
+    int i = (int)x;
+    return i - (x < (double)i);
+}
+
+#define CB 16 /* column rows per pass-3 job */
+#define QRES 256 /* qd's table: samples a voxel */
+#define QT_N ((2 * VTM_MAX_RADIUS + 3) * QRES)
+
+typedef struct closed_ctx {
+    const vtm_plan *pl;
+    render_sweep *sw;
+    int w, h, R, A;     /* level grid, splat radius, hv apron */
+    size_t hvs;         /* hv row stride (doubles) */
+    double *hv;         /* per worker: CB + 2R + 2 hv rows, posts I in [-A, w + A) */
+    uint32_t *wcol;     /* per worker: w + 1 colours of one row */
+    float *hb;          /* per worker: CB + 2R + 2 rows of hv's horizontal blur */
+    float *hsw;         /* per worker: CB + 2 rows of the blurred height hs */
+    float *hs;          /* h x w: hs, voxel units (sub > 1 only) */
+    uint32_t *col;      /* h x w: vtm's post colours (sub > 1 only) */
+    float *iso;         /* h x w: each column's iso height (voxel units) (sub > 1 only) */
+    int *tlo_x, *thi_x, *tlo_y, *thi_y; /* per column / row: its tile's [lo, hi] */
+    double g[2 * VTM_MAX_RADIUS + 1];
+    double pk[2 * VTM_MAX_RADIUS + 4]; /* P at knots m = -R-1 .. R+2 */
+    float qt[QT_N + 1]; /* qd at t = -R - 1 + i / QRES, i in [0, qn] */
+    int qn;
+    double rough;
+    float thr;
+    float sun[3];
+    double isx, isy, idz; /* to_local's diagonal */
+    double gz0m;          /* the grid's gz0, metres */
+} closed_ctx;
+
+/* vtm's vertical profile P(t) (the density of a flat column of height hv at
+ * voxel k, t = hv - k), quantized as the voxels are. pk holds P at the
+ * knots -R - 1 .. R + 2 (0 at the first two, 1 at the last two), so the
+ * saturated ends need no branch. */
+static inline float qd(const closed_ctx *c, double t)
+{
+    int R = c->R;
+    if (R == 0)
+        return t >= 0.5 ? 255.0f : 0.0f; /* hard fill: k < floor(hv + 0.5) */
+    int m = ifloor_d(t);
+    double f = t - m;
+    m = m < -R - 1 ? -R - 1 : (m > R + 1 ? R + 1 : m);
+    const double *q = c->pk + (m + R + 1);
+    return (float)(int)(255.0 * (q[0] + f * (q[1] - q[0])) + 0.5);
+}
+
+/* qd from a table at 1/QRES voxel (nearest sample: differs from qd only
+ * within 1/(2 QRES) of one of its steps, by one level). */
+static inline float qdt(const closed_ctx *c, double t)
+{
+    double u = (t + c->R + 1) * QRES + 0.5;
+    if (u <= 0.0)
+        return c->qt[0];
+    if (u >= (double)c->qn)
+        return c->qt[c->qn];
+    return c->qt[(int)u];
+}
+
+/* P(t) unquantized (for sums). */
+static inline double pr(const closed_ctx *c, double t)
+{
+    int R = c->R;
+    if (t <= -R)
+        return 0.0;
+    if (t >= R + 1)
+        return 1.0;
+    int m = ifloor_d(t);
+    return c->pk[m + R + 1] + (t - m) * (c->pk[m + R + 2] - c->pk[m + R + 1]);
+}
+
+/* The exact splat's quantized density of voxel k of the column at rows[R]
+ * [I] (rows: the 2R + 1 hv rows around it, each at post 0). */
+static inline float dex(const closed_ctx *c, const double *const *rows, int I, int k)
+{
+    int R = c->R, nw = 2 * R + 1;
+    double s = 0;
+    for (int v = 0; v < nw; v++) {
+        const double *row = rows[v] + I - R;
+        for (int u = 0; u < nw; u++)
+            s += c->g[u] * c->g[v] * pr(c, row[u] - k);
+    }
+    return (float)(int)(255.0 * s + 0.5);
+}
+
+/* The volume path's top-down scan (terrain_map.c's iso_at) over a column's
+ * non-increasing densities: the highest k denser than thr, interpolated
+ * to the voxel above. dens(k) is the model's (rows NULL) or the exact one. */
+static double iso_scan(const closed_ctx *c, double hm, const double *const *rows, int I)
+{
+    float thr = c->thr;
+#define DENS(kk) (!rows ? qd(c, hm - (kk)) : dex(c, rows, I, (kk)))
+    int k = ifloor_d(hm - 0.5);
+    float a = DENS(k), above;
+    if (a <= thr) {
+        do {
+            above = a;
+            k--;
+            a = DENS(k);
+        } while (a <= thr && k > -(1 << 29));
+    } else {
+        for (;;) {
+            above = DENS(k + 1);
+            if (above <= thr)
+                break;
+            k++;
+            a = above;
+        }
+    }
+#undef DENS
+    return (double)((float)k + 0.5f) + (double)((a - thr) / (a - above));
+}
+
+/* The model's density at height k + 0.5 + f (voxel units) over a column
+ * of height hm: the volume path's blend of the quantized voxel centres
+ * k and k + 1 (its phase matters: ~0.4 dB on rough terrain against a
+ * smooth profile). */
+static inline float fzk(const closed_ctx *c, double hm, int k, float f)
+{
+    return (1.0f - f) * qdt(c, hm - k) + f * qdt(c, hm - k - 1);
+}
+
+static inline float hs_at(const closed_ctx *c, int I, int J)
+{
+    return c->hs[(size_t)J * (size_t)c->w + (size_t)I];
+}
+
+/* The lit colour of a point at height z over model column height hm, its
+ * neighbours' heights hw, he, hso, hn one column away (or their blends),
+ * of colour rgb (0..1): shade_lit's arithmetic over the model's
+ * densities (central differences of the trilinear blend). */
+static uint32_t lit_of(const closed_ctx *c, double z, double hm, double hw, double he, double hso,
+                       double hn, const float rgb[3])
+{
+    float g0, g1, g2;
+    double top = z + 1.5 + c->R; /* every density below this depth is 255 */
+    if (hm - 1.0 >= top && hw >= top && he >= top && hso >= top && hn >= top) {
+        g0 = g1 = g2 = 0.0f; /* inside uniform solid */
+    } else {
+        double s = z - 0.5;
+        int k = ifloor_d(s);
+        float f = (float)(s - k);
+        g0 = fzk(c, he, k, f) - fzk(c, hw, k, f);
+        g1 = fzk(c, hn, k, f) - fzk(c, hso, k, f);
+        g2 = fzk(c, hm, k + 1, f) - fzk(c, hm, k - 1, f);
+    }
+    float n[3] = {-(float)(c->isx * g0), -(float)(c->isy * g1), -(float)(c->idz * g2)};
+    float nl = sqrtf(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    float lam = 0.0f;
+    if (nl > 1e-12f) {
+        float nd = (n[0] * c->sun[0] + n[1] * c->sun[1] + n[2] * c->sun[2]) / nl;
+        lam = nd > 0.0f ? nd : 0.0f;
+    }
+    float k = AMBIENT + DIFFUSE * lam, o[3];
+    for (int i = 0; i < 3; i++)
+        o[i] = rgb[i] * k;
+    return shade_pack_rgb(o);
+}
+
+static inline void rgb_of(uint32_t x, float o[3])
+{
+    o[0] = (float)(x & 255) / 255.0f;
+    o[1] = (float)((x >> 8) & 255) / 255.0f;
+    o[2] = (float)((x >> 16) & 255) / 255.0f;
+}
+
+/* The one pass: column rows [CB jb, CB jb + CB) in the worker's buffers:
+ * their hv rows and R + 1 more on each side (each computed once), their
+ * horizontal blurs, the vertical blurs hs of the band and one row on each
+ * side; then per column its colour, iso height, bottom-face shade and,
+ * with one post a column (sub 1), its post (else the iso offsets,
+ * colours and hs rows go to pass 2). */
+static void col_row(closed_ctx *c, int J, const double *const *rows, const float *hsr,
+                    const float *hss, const float *hsn, uint32_t worker);
+static void col_band(void *ctx, uint32_t jb, uint32_t worker)
+{
+    closed_ctx *c = ctx;
+    int R = c->R, w = c->w, J0 = (int)jb * CB, J1 = J0 + CB < c->h ? J0 + CB : c->h;
+    int nr = J1 - J0 + 2 * R + 2, rmax = CB + 2 * R + 2;
+    double *buf = c->hv + (size_t)worker * (size_t)rmax * c->hvs;
+    float *hb = c->hb + (size_t)worker * (size_t)rmax * (size_t)w;
+    float *hsb = c->hsw + (size_t)worker * (size_t)(CB + 2) * (size_t)w;
+    for (int v = 0; v < nr; v++) { /* hv row J0 - R - 1 + v and its blur */
+        double *row = buf + (size_t)v * c->hvs;
+        vtm_hv_row(c->pl, J0 - R - 1 + v, -c->A, w + 2 * c->A, row);
+        row[w + 2 * c->A] = row[w + 2 * c->A - 1]; /* padding the colours read */
+        row[w + 2 * c->A + 1] = row[w + 2 * c->A - 1];
+        const double *r = row + c->A - R;
+        float *o = hb + (size_t)v * (size_t)w;
+        for (int I = 0; I < w; I++) {
+            double sum = 0;
+            for (int u = 0; u <= 2 * R; u++)
+                sum += c->g[u] * r[I + u];
+            o[I] = (float)sum;
+        }
+    }
+    for (int y = 0; y < J1 - J0 + 2; y++) { /* hs row J0 - 1 + y: hb rows y .. y + 2R */
+        float *o = hsb + (size_t)y * (size_t)w;
+        for (int I = 0; I < w; I++) {
+            double sum = 0;
+            for (int v = 0; v <= 2 * R; v++)
+                sum += c->g[v] * hb[(size_t)(y + v) * (size_t)w + (size_t)I];
+            o[I] = (float)sum;
+        }
+    }
+    if (c->hs) /* pass 2 reads the band's hs */
+        memcpy(c->hs + (size_t)J0 * (size_t)w, hsb + w, (size_t)(J1 - J0) * (size_t)w * sizeof(float));
+    const double *rows[2 * VTM_MAX_RADIUS + 3];
+    for (int J = J0; J < J1; J++) {
+        for (int v = 0; v < 2 * R + 3; v++)
+            rows[v] = buf + (size_t)(J - J0 + v) * c->hvs + (size_t)c->A;
+        int jlo = c->tlo_y[J], jhi = c->thi_y[J], y = J - J0 + 1;
+        /* neighbour rows clamped to the tile, as its volume clamps them */
+        col_row(c, J, rows, hsb + (size_t)y * (size_t)w,
+                hsb + (size_t)(J > jlo ? y - 1 : y) * (size_t)w,
+                hsb + (size_t)(J < jhi ? y + 1 : y) * (size_t)w, worker);
+    }
+}
+
+/* Column row J of col_band: rows[v] = hv row J - R - 1 + v at post 0;
+ * hsr, hss, hsn: hs of rows J and (clamped to the tile) J - 1, J + 1. */
+static void col_row(closed_ctx *c, int J, const double *const *rows, const float *hsr,
+                    const float *hss, const float *hsn, uint32_t worker)
+{
+    render_sweep *sw = c->sw;
+    int w = c->w, R = c->R;
+    const double *rc = rows[R + 1];
+    uint32_t *col = c->wcol + (size_t)worker * ((size_t)w + 2);
+    /* vtm_post_colours writes n + 1 entries */
+    vtm_post_colours(c->pl, J, 0, w, rc, rows[R + 2], rows[R], col);
+    int S = sw->sub;
+    for (int I = 0; I < w; I++) {
+        double hm = hsr[I];
+        double z = iso_scan(c, hm, NULL, 0), zi = z;
+        if (c->rough >= 0 && R > 0) {
+            /* the window's height range decides the exact splat */
+            double lo = INFINITY, hi = -INFINITY;
+            for (int v = 1; v <= 2 * R + 1; v++) {
+                const double *r = rows[v] + I - R;
+                for (int u = 0; u <= 2 * R; u++) {
+                    lo = r[u] < lo ? r[u] : lo;
+                    hi = r[u] > hi ? r[u] : hi;
+                }
+            }
+            if (hi - lo > c->rough)
+                zi = iso_scan(c, z, rows + 1, I);
+        }
+        int ilo = c->tlo_x[I], ihi = c->thi_x[I];
+        double hw = hsr[I > ilo ? I - 1 : ilo], he = hsr[I < ihi ? I + 1 : ihi];
+        float rgb[3];
+        rgb_of(col[I], rgb);
+        size_t cc = (size_t)J * (size_t)w + (size_t)I;
+        if (sw->side) { /* the volume path's shade 8 voxels below the surface */
+            double top = z - 6.5 + R; /* every density below this depth is 255 */
+            if (hm - 1.0 >= top && hw >= top && he >= top && hss[I] >= top && hsn[I] >= top) {
+                float o[3] = {rgb[0] * AMBIENT, rgb[1] * AMBIENT, rgb[2] * AMBIENT};
+                sw->side[cc] = shade_pack_rgb(o); /* inside uniform solid: ambient */
+            } else {
+                sw->side[cc] = lit_of(c, z - 8.0, hm, hw, he, hss[I], hsn[I], rgb);
+            }
+        }
+        if (S == 1) {
+            size_t at = (size_t)(J + 1) * (size_t)sw->bw + (size_t)I + 1;
+            sw->z[at] = (float)(zi * c->pl->dz - c->gz0m);
+            /* the gradient at the model's own iso (the exact one may sit
+             * where the model's profile is flat) */
+            sw->lit[at] = lit_of(c, z, hm, hw, he, hss[I], hsn[I], rgb);
+        } else {
+            c->iso[cc] = (float)(zi - z); /* the exact splat's offset from the model */
+            c->col[cc] = col[I];
+        }
+    }
+}
+
+/* Pass 2 (sub > 1): post row q. A post belongs to the column (and tile) on
+ * its +x / +y side (post_row's rule); the four columns around it, clamped
+ * to that tile as its volume is, blend bilinearly (heights, the exact
+ * offsets, colours). */
+static void post_row_closed(void *ctx, uint32_t q, uint32_t worker)
+{
+    (void)worker;
+    closed_ctx *c = ctx;
+    render_sweep *sw = c->sw;
+    int S = sw->sub, w = c->w, h = c->h;
+    int cj = clampi((2 * (int)q + S) / (2 * S), 0, h - 1);
+    int jlo = c->tlo_y[cj], jhi = c->thi_y[cj];
+    int j0 = (int)q / S;
+    float fy = (float)((int)q - j0 * S) / (float)S;
+    int ja = clampi(j0, jlo, jhi), jb = clampi(j0 + 1, jlo, jhi);
+    int js = clampi(j0 - 1, jlo, jhi), jn = clampi(j0 + 2, jlo, jhi);
+    for (int pp = 0; pp < sw->nx; pp++) {
+        int ci = clampi((2 * pp + S) / (2 * S), 0, w - 1);
+        int ilo = c->tlo_x[ci], ihi = c->thi_x[ci];
+        int i0 = pp / S;
+        float fx = (float)(pp - i0 * S) / (float)S;
+        int ia = clampi(i0, ilo, ihi), ib = clampi(i0 + 1, ilo, ihi);
+        int iw = clampi(i0 - 1, ilo, ihi), ie = clampi(i0 + 2, ilo, ihi);
+        float wx[2] = {1.0f - fx, fx}, wy[2] = {1.0f - fy, fy};
+#define BL(I0_, I1_, J0_, J1_)                                                                     \
+    (wy[0] * (wx[0] * hs_at(c, I0_, J0_) + wx[1] * hs_at(c, I1_, J0_)) +                         \
+     wy[1] * (wx[0] * hs_at(c, I0_, J1_) + wx[1] * hs_at(c, I1_, J1_)))
+        double hm = BL(ia, ib, ja, jb), hw = BL(iw, ia, ja, jb), he = BL(ib, ie, ja, jb);
+        double hso = BL(ia, ib, js, ja), hn = BL(ia, ib, jb, jn);
+#undef BL
+        double off = 0;
+        const int ci4[4] = {ia, ib, ia, ib}, cj4[4] = {ja, ja, jb, jb};
+        float rgb[3] = {0, 0, 0};
+        for (int n = 0; n < 4; n++) {
+            float wn = wx[n & 1] * wy[n >> 1];
+            if (wn == 0.0f)
+                continue;
+            size_t cc = (size_t)cj4[n] * (size_t)w + (size_t)ci4[n];
+            off += wn * (double)c->iso[cc];
+            float t[3];
+            rgb_of(c->col[cc], t);
+            for (int i = 0; i < 3; i++)
+                rgb[i] += wn * t[i];
+        }
+        double zm = iso_scan(c, hm, NULL, 0);
+        size_t at = (size_t)(q + 1) * (size_t)sw->bw + (size_t)pp + 1;
+        sw->z[at] = (float)((zm + off) * c->pl->dz - c->gz0m);
+        sw->lit[at] = lit_of(c, zm, hm, hw, he, hso, hn, rgb);
+    }
+}
+
+static void tile_ranges(int n, int tiles, int *lo, int *hi)
+{
+    for (int t = 0; t < tiles; t++) {
+        int a = (int)((long long)n * t / tiles), b = (int)((long long)n * (t + 1) / tiles);
+        for (int i = a; i < b; i++) {
+            lo[i] = a;
+            hi[i] = b - 1;
+        }
+    }
+}
+
+static void run(pool *p, pool_job_fn fn, void *ctx, uint32_t count)
+{
+    if (p) {
+        pool_run(p, fn, ctx, count);
+        return;
+    }
+    for (uint32_t i = 0; i < count; i++)
+        fn(ctx, i, 0);
+}
+
+vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, double rough, pool *p,
+                            vf_err *e)
+{
+    render_sweep *sw = b ? b->sw : NULL;
+    if (!sw || !pl)
+        return err_set(e, VF_ERR_INVALID, "sweep: no streamed build to fill");
+    int w = pl->w, h = pl->h, S = sw->sub;
+    double csx = sw->sx * S, csy = sw->sy * S;
+    /* (the instances' spacings are the plan's as floats) */
+    if (sw->cols_x != w || sw->cols_y != h || fabs(sw->gx0) > 1e-6 * csx ||
+        fabs(sw->gy0) > 1e-6 * csy || fabs(csx - pl->sx) > 1e-6 * pl->sx ||
+        fabs(csy - pl->sy) > 1e-6 * pl->sy)
+        return err_set(e, VF_ERR_UNSUPPORTED,
+                       "sweep: the grid (%dx%d columns, %g x %g m) is not the terrain's level "
+                       "grid (%dx%d, %g x %g m)",
+                       sw->cols_x, sw->cols_y, csx, csy, w, h, pl->sx, pl->sy);
+    arena *a = b->a;
+    arena_mark mk = arena_get_mark(a);
+    closed_ctx c;
+    memset(&c, 0, sizeof c);
+    c.pl = pl;
+    c.sw = sw;
+    c.w = w;
+    c.h = h;
+    c.R = pl->radius;
+    c.A = c.R + 2;
+    c.hvs = (size_t)w + 2 * (size_t)c.A + 2;
+    c.rough = rough;
+    c.thr = sw->thr;
+    for (int i = 0; i < 3; i++)
+        c.sun[i] = sw->sun[i];
+    c.isx = 1.0 / pl->sx;
+    c.isy = 1.0 / pl->sy;
+    c.idz = 1.0 / pl->dz;
+    c.gz0m = sw->gz0;
+    for (int i = 0; i <= 2 * c.R; i++)
+        c.g[i] = pl->g[i];
+    for (int m = -c.R - 1; m <= c.R + 1; m++) { /* vtm's knots: P(m) = sum_{w >= 1-m} g(w) */
+        double s = 0;
+        for (int v = -c.R; v <= c.R; v++)
+            s += (m + v >= 1) ? pl->g[v + c.R] : 0;
+        c.pk[m + c.R + 1] = s;
+    }
+    c.pk[2 * c.R + 3] = 1.0;
+    c.qn = (2 * c.R + 3) * QRES;
+    for (int i = 0; i <= c.qn; i++)
+        c.qt[i] = qd(&c, (double)i / QRES - c.R - 1);
+    size_t cols = (size_t)w * (size_t)h, sub_cols = sw->sub > 1 ? cols : 1;
+    uint32_t width = p ? pool_width(p) : 1;
+    size_t rmax = CB + 2 * (size_t)c.R + 2;
+    c.hv = arena_push_array(a, (size_t)width * rmax * c.hvs, sizeof(double), 64);
+    c.wcol = c.hv ? arena_push_array(a, (size_t)width * ((size_t)w + 2), sizeof(uint32_t), 64)
+                  : NULL;
+    c.hb = c.wcol ? arena_push_array(a, (size_t)width * rmax * (size_t)w, sizeof(float), 64) : NULL;
+    c.hsw = c.hb ? arena_push_array(a, (size_t)width * (CB + 2) * (size_t)w, sizeof(float), 64)
+                 : NULL;
+    c.hs = c.hsw ? arena_push_array(a, sub_cols, sizeof(float), 64) : NULL;
+    if (sw->sub == 1)
+        c.hs = NULL; /* (its one-entry push stays until the rewind) */
+    else if (!c.hs)
+        c.hsw = NULL;
+    c.iso = c.hsw ? arena_push_array(a, sub_cols, sizeof(float), 64) : NULL;
+    c.col = c.iso ? arena_push_array(a, sub_cols, sizeof(uint32_t), 64) : NULL;
+    c.tlo_x = c.col ? arena_push_array(a, 2 * ((size_t)w + (size_t)h), sizeof(int), 64) : NULL;
+    if (!c.tlo_x) {
+        arena_rewind(a, mk);
+        return err_set(e, VF_ERR_NOMEM, "sweep: closed-form posts: %s", a->error);
+    }
+    c.thi_x = c.tlo_x + w;
+    c.tlo_y = c.thi_x + w;
+    c.thi_y = c.tlo_y + h;
+    tile_ranges(w, pl->tiles_x, c.tlo_x, c.thi_x);
+    tile_ranges(h, pl->tiles_y, c.tlo_y, c.thi_y);
+    run(p, col_band, &c, (uint32_t)((h + CB - 1) / CB));
+    if (sw->sub > 1)
+        run(p, post_row_closed, &c, (uint32_t)sw->ny);
+    arena_rewind(a, mk);
+    b->filled = b->s->count;
+    return VF_OK;
+}

@@ -1,0 +1,43 @@
+/* posts_closed — the sweep grid's posts straight from a terrain's heights,
+ * without voxelizing it (offline.c's sweep-only view of a voxelizer,
+ * `vfly render --posts closed`, the default).
+ *
+ * vtm's splat (docs/modeling.md) makes each voxel's density the partial
+ * occupancy of the columns around it filtered by a Gaussian g of radius R
+ * in x, y and z: D(I, J, k) = sum_uv g(u) g(v) P(hv(I+u, J+v) - k), P the
+ * vertical profile of one column (piecewise linear, integer knots). Where
+ * the window's heights lie within P's ramp, sum and P commute, and the
+ * column is the profile of a flat column at the filtered height hs = g * g
+ * * hv: the iso height is that flat column's (found by the volume path's
+ * own scan over its quantized densities), the normal is the volume path's
+ * central-difference gradient of that model density, and the colour is
+ * vtm's colour of the post (vtm_post_colours, bit for bit). On rough
+ * windows (height range over `rough` voxels) the iso is the exact splat's
+ * instead (the 25 columns' P summed at the voxels next to the crossing).
+ * Posts off the column centres (sub > 1) blend the four columns' models
+ * bilinearly. Accuracy against the volume path: docs/performance.md. */
+#ifndef VF_POSTS_CLOSED_H
+#define VF_POSTS_CLOSED_H
+
+#include "arena.h"
+#include "err.h"
+#include "pool.h"
+#include "terrain_map.h"
+#include "vtm.h"
+
+/* Window height range (voxels) above which a post's iso is the exact
+ * splat's (posts_closed_fill's `rough`; < 0: never, 0: always). */
+#define POSTS_CLOSED_ROUGH (-1.0)
+
+/* Fills every post height and lit colour and every bottom-face shade of
+ * the streamed build b (render_sweep_stream_begin over the tiles of plan
+ * pl, placed as vtm places them) from pl's heights, on pool p (NULL:
+ * inline; the result does not depend on p), with scratch from the top of
+ * b's arena (rewound). Afterwards render_sweep_stream_end makes the grid
+ * (the face voxels of the boundary tiles must be in place for rendering,
+ * as for the voxel-filled build). VF_ERR_UNSUPPORTED when b's grid is not
+ * pl's level grid; VF_ERR_NOMEM (nothing kept). */
+vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, double rough, pool *p,
+                            vf_err *e);
+
+#endif
