@@ -770,8 +770,17 @@ vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const v
         }
         sc->s.inst[n].vol = &face[n];
     }
-    if (closed && st == VF_OK)
-        st = posts_closed_fill(&b, pl, POSTS_CLOSED_ROUGH, e->pool, er);
+    if (closed && st == VF_OK) {
+        arena_mark mk = arena_get_mark(a);
+        int *z0 = arena_push_array(a, (size_t)count, sizeof(int), 64);
+        if (!z0)
+            st = err_set(er, VF_ERR_NOMEM, "voxelize: %s", a->error);
+        for (int n = 0; z0 && n < count; n++)
+            z0[n] = tiles[n].z0;
+        if (st == VF_OK)
+            st = posts_closed_fill(&b, pl, z0, POSTS_CLOSED_ROUGH, e->pool, er);
+        arena_rewind(a, mk);
+    }
     /* one tile at a time: voxels, pyramid, the grid's posts and bottom
      * faces of its columns, its face voxels; then the voxels go */
     for (int n = 0; !closed && st == VF_OK && n < count; n++) {

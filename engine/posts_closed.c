@@ -35,6 +35,8 @@ typedef struct closed_ctx {
     uint32_t *col;      /* h x w: vtm's post colours (sub > 1 only) */
     float *iso;         /* h x w: each column's iso height (voxel units) (sub > 1 only) */
     int *tlo_x, *thi_x, *tlo_y, *thi_y; /* per column / row: its tile's [lo, hi] */
+    int *tix, *tiy;                    /* per column / row: its tile's index */
+    const int *tile_z0;                /* per tile: its lowest voxel (NULL: unbounded) */
     double g[2 * VTM_MAX_RADIUS + 1];
     double pk[2 * VTM_MAX_RADIUS + 4]; /* P at knots m = -R-1 .. R+2 */
     float qt[QT_N + 1]; /* qd at t = -R - 1 + i / QRES, i in [0, qn] */
@@ -267,13 +269,20 @@ static void col_row(closed_ctx *c, int J, const double *const *rows, const float
         float rgb[3];
         rgb_of(col[I], rgb);
         size_t cc = (size_t)J * (size_t)w + (size_t)I;
-        if (sw->side) { /* the volume path's shade 8 voxels below the surface */
-            double top = z - 6.5 + R; /* every density below this depth is 255 */
+        if (sw->side) {
+            /* the volume path's shade 8 voxels below the surface, no lower
+             * than the tile's lowest voxel centre (terrain_map.c's side_row) */
+            double zb = zi - 8.0;
+            if (c->tile_z0) {
+                double lo = c->tile_z0[c->tiy[J] * c->pl->tiles_x + c->tix[I]] + 0.5;
+                zb = zb > lo ? zb : lo;
+            }
+            double top = zb + 1.5 + R; /* every density below this depth is 255 */
             if (hm - 1.0 >= top && hw >= top && he >= top && hss[I] >= top && hsn[I] >= top) {
                 float o[3] = {rgb[0] * AMBIENT, rgb[1] * AMBIENT, rgb[2] * AMBIENT};
                 sw->side[cc] = shade_pack_rgb(o); /* inside uniform solid: ambient */
             } else {
-                sw->side[cc] = lit_of(c, z - 8.0, hm, hw, he, hss[I], hsn[I], rgb);
+                sw->side[cc] = lit_of(c, zb, hm, hw, he, hss[I], hsn[I], rgb);
             }
         }
         if (S == 1) {
@@ -340,13 +349,14 @@ static void post_row_closed(void *ctx, uint32_t q, uint32_t worker)
     }
 }
 
-static void tile_ranges(int n, int tiles, int *lo, int *hi)
+static void tile_ranges(int n, int tiles, int *lo, int *hi, int *idx)
 {
-    for (int t = 0; t < tiles; t++) {
+    for (int t = 0; t < tiles; t++) { /* vtm's tile spans */
         int a = (int)((long long)n * t / tiles), b = (int)((long long)n * (t + 1) / tiles);
         for (int i = a; i < b; i++) {
             lo[i] = a;
             hi[i] = b - 1;
+            idx[i] = t;
         }
     }
 }
@@ -361,8 +371,8 @@ static void run(pool *p, pool_job_fn fn, void *ctx, uint32_t count)
         fn(ctx, i, 0);
 }
 
-vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, double rough, pool *p,
-                            vf_err *e)
+vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const int *tile_z0,
+                            double rough, pool *p, vf_err *e)
 {
     render_sweep *sw = b ? b->sw : NULL;
     if (!sw || !pl)
@@ -424,7 +434,7 @@ vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, double r
         c.hsw = NULL;
     c.iso = c.hsw ? arena_push_array(a, sub_cols, sizeof(float), 64) : NULL;
     c.col = c.iso ? arena_push_array(a, sub_cols, sizeof(uint32_t), 64) : NULL;
-    c.tlo_x = c.col ? arena_push_array(a, 2 * ((size_t)w + (size_t)h), sizeof(int), 64) : NULL;
+    c.tlo_x = c.col ? arena_push_array(a, 3 * ((size_t)w + (size_t)h), sizeof(int), 64) : NULL;
     if (!c.tlo_x) {
         arena_rewind(a, mk);
         return err_set(e, VF_ERR_NOMEM, "sweep: closed-form posts: %s", a->error);
@@ -432,8 +442,11 @@ vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, double r
     c.thi_x = c.tlo_x + w;
     c.tlo_y = c.thi_x + w;
     c.thi_y = c.tlo_y + h;
-    tile_ranges(w, pl->tiles_x, c.tlo_x, c.thi_x);
-    tile_ranges(h, pl->tiles_y, c.tlo_y, c.thi_y);
+    c.tix = c.thi_y + h;
+    c.tiy = c.tix + w;
+    c.tile_z0 = tile_z0;
+    tile_ranges(w, pl->tiles_x, c.tlo_x, c.thi_x, c.tix);
+    tile_ranges(h, pl->tiles_y, c.tlo_y, c.thi_y, c.tiy);
     run(p, col_band, &c, (uint32_t)((h + CB - 1) / CB));
     if (sw->sub > 1)
         run(p, post_row_closed, &c, (uint32_t)sw->ny);

@@ -31,13 +31,16 @@
 
 /* Fills every post height and lit colour and every bottom-face shade of
  * the streamed build b (render_sweep_stream_begin over the tiles of plan
- * pl, placed as vtm places them) from pl's heights, on pool p (NULL:
+ * pl, placed as vtm places them) from pl's heights (tile_z0: each tile's
+ * z0, vtm_tile_measure's, index ty * tiles_x + tx: the bottom faces' shade
+ * points stay inside the tile as the voxel-filled build's do; NULL: not
+ * bounded), on pool p (NULL:
  * inline; the result does not depend on p), with scratch from the top of
  * b's arena (rewound). Afterwards render_sweep_stream_end makes the grid
  * (the face voxels of the boundary tiles must be in place for rendering,
  * as for the voxel-filled build). VF_ERR_UNSUPPORTED when b's grid is not
  * pl's level grid; VF_ERR_NOMEM (nothing kept). */
-vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, double rough, pool *p,
-                            vf_err *e);
+vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const int *tile_z0,
+                            double rough, pool *p, vf_err *e);
 
 #endif

@@ -289,9 +289,12 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
     if (getenv("VF_BENCH_TERRAIN_POSTS") && sw) {
         const char *rv = getenv("VF_BENCH_TERRAIN_ROUGH");
         render_sweep_stream b;
+        int *z0 = arena_push_array(a, (size_t)res.count, sizeof(int), 64);
+        for (int i = 0; z0 && i < res.count; i++)
+            z0[i] = res.tiles[i].z0;
         t0 = plat_now_ns();
-        if (render_sweep_stream_begin(a, &s, 127.5f, sub, &b, &e) ||
-            posts_closed_fill(&b, &plan, rv ? atof(rv) : POSTS_CLOSED_ROUGH, S->p2, &e) ||
+        if (!z0 || render_sweep_stream_begin(a, &s, 127.5f, sub, &b, &e) ||
+            posts_closed_fill(&b, &plan, z0, rv ? atof(rv) : POSTS_CLOSED_ROUGH, S->p2, &e) ||
             render_sweep_stream_end(&b, S->p2, &swc, &e)) {
             printf("%s: closed-form posts refused (%s)\n", name, e.msg);
             swc = NULL;

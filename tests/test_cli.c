@@ -284,6 +284,8 @@ START_TEST(usage_errors_table)
         {"--fog", {"render", VOLCANO, "--size", "8x8", "--fog", "-1", "--out", "x.png", NULL}},
         {"--path",
          {"render", VOLCANO, "--size", "8x8", "--path", "zigzag", "--out", "x.png", NULL}},
+        {"--posts",
+         {"render", VOLCANO, "--size", "8x8", "--posts", "cubic", "--out", "x.png", NULL}},
         {"--interp",
          {"render", VOLCANO, "--size", "8x8", "--interp", "cubic", "--out", "x.png", NULL}},
         {"--format", {"render", VOLCANO, "--size", "8x8", "--format", "gif", "--out", "-", NULL}},
@@ -865,7 +867,8 @@ START_TEST(render_plans_again_for_tall_terrain)
     fputs("ENVI\nsamples = 128\nlines = 128\nbands = 1\nheader offset = 0\n"
           "data type = 2\nbyte order = 0\ninterleave = bsq\n", f);
     fclose(f);
-    const char *ra[] = {"render", raw, "--size", "64x36", "--threads", "1", "--out", png, NULL};
+    const char *ra[] = {"render", raw,   "--size", "64x36",  "--threads", "1",
+                        "--posts", "voxel", "--out", png,     NULL};
     const char *rp = raw;
     size_t first = cli_arena_plan(&rp, 1, CLI_ARENA_VOXEL_POST, (size_t)64 * 36 * CLI_ARENA_PER_PIXEL);
     char err[4096];
@@ -883,6 +886,12 @@ START_TEST(render_plans_again_for_tall_terrain)
     ck_assert_int_eq(run_limited(ra, "VF_TOOL_ARENA_MB", "48", err, sizeof err), 1);
     ck_assert_msg(count_lines(err) == 1 && strstr(err, "needs"), "%s", err);
     ck_assert_int_eq(access(png, F_OK), -1);
+    /* the closed-form posts (the default) keep no volume: 48 MB do */
+    ra[6] = "--posts";
+    ra[7] = "closed";
+    ck_assert_msg(run_limited(ra, "VF_TOOL_ARENA_MB", "48", err, sizeof err) == 0, "%s", err);
+    ck_assert_int_eq(access(png, F_OK), 0);
+    unlink(png);
     unlink(raw);
     unlink(hdr);
     rmdir(dir);

@@ -4,6 +4,7 @@
  * nothing, marks and rewinds, and the errors of bad input. */
 #include <check.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -112,8 +113,9 @@ END_TEST
 /* One frame of the generated terrain (3 x 3 tiles: every kind of outer
  * face and an inner tile) from eye/look (NULL: the default view) through
  * the whole scene (stream 0: vf_voxelizer_scene + vf_engine_view) or the
- * sweep-only view of the voxelizer (stream 1); returns the arena bytes the
- * view holds, *path the path taken. */
+ * sweep-only view of the voxelizer, its posts from the voxels (stream 1:
+ * VF_RENDER_POSTS_VOXEL) or in closed form (stream 2, the default);
+ * returns the arena bytes the view holds, *path the path taken. */
 static size_t view_frame(int threads, int stream, vf_path p, vf_quality q, const double *eye,
                          const double *look, uint8_t *out, vf_path *path, uint64_t *allocs)
 {
@@ -127,7 +129,7 @@ static size_t view_frame(int threads, int stream, vf_path p, vf_quality q, const
     ck_assert_msg(vf_engine_voxelizer(e, &vd, &vz, NULL) == VF_OK, "%s", vf_engine_error(e));
     size_t used0 = vf_engine_arena_used(e);
     vf_render_desc rd = {.path = p, .quality = q, .width = FW, .height = FH, .eye = eye,
-                         .look = look};
+                         .look = look, .flags = stream == 1 ? VF_RENDER_POSTS_VOXEL : 0};
     vf_view *v;
     vf_view_info info;
     vf_scene *sc;
@@ -198,6 +200,52 @@ START_TEST(voxelizer_view_streams_the_sweep_with_the_same_image)
                 else /* no volumes: the grid, the pyramids, the outer faces' voxels */
                     ck_assert_msg(part < whole * 3 / 4, "held %zu of %zu bytes", part, whole);
             }
+}
+END_TEST
+
+/* The closed-form posts (the default of the sweep-only view): close to
+ * the voxel posts' image (PSNR over 40 dB on this terrain; measured
+ * 42.7-55.2), the same bytes for any thread count, holding no more arena
+ * than the voxel posts' view (the scratch of either is rewound); the
+ * presets that do not sweep render the whole scene as before. */
+START_TEST(voxelizer_view_closed_posts)
+{
+    make_terrain();
+    static uint8_t a[FW * FH * 3], b[FW * FH * 3], c1[FW * FH * 3];
+    const double ne_eye[3] = {TW * 30 + 300, TH * 30 + 300, 1200}, ne_look[3] = {1440, 1200, 200};
+    const double *eyes[2] = {NULL, ne_eye}, *looks[2] = {NULL, ne_look};
+    for (int q = 0; q < 2; q++)
+        for (int v = 0; v < 2; v++) {
+            vf_quality qq = q ? VF_QUALITY_FAST : VF_QUALITY_BALANCED;
+            vf_path pa, pb, pc;
+            uint64_t na, nb, nc;
+            size_t vox = view_frame(1, 1, VF_PATH_AUTO, qq, eyes[v], looks[v], a, &pa, &na);
+            size_t cl = view_frame(1, 2, VF_PATH_AUTO, qq, eyes[v], looks[v], b, &pb, &nb);
+            view_frame(3, 2, VF_PATH_AUTO, qq, eyes[v], looks[v], c1, &pc, &nc);
+            ck_assert_int_eq(pb, VF_PATH_SWEEP);
+            ck_assert_int_eq(pa, pb);
+            ck_assert_int_eq(pc, pb);
+            ck_assert_msg(!memcmp(b, c1, sizeof b), "quality %d view %d: threads change it", q, v);
+            ck_assert_uint_eq(nb, 0);
+            double se = 0;
+            for (size_t k = 0; k < sizeof a; k++)
+                se += ((double)a[k] - b[k]) * ((double)a[k] - b[k]);
+            double psnr = se > 0 ? 10 * log10(255.0 * 255.0 * (double)sizeof a / se) : 99;
+            if (getenv("VF_TEST_VERBOSE"))
+                printf("closed vs voxel posts q %d v %d: %.2f dB, %zu vs %zu bytes\n", q, v, psnr, cl, vox);
+            ck_assert_msg(psnr > 40, "quality %d view %d: closed vs voxel posts %.2f dB", q, v,
+                          psnr);
+            ck_assert_msg(memcmp(a, b, sizeof a) != 0, "the closed form is not the voxel posts");
+            ck_assert_uint_le(cl, vox);
+        }
+    /* the volume path still voxelizes every tile (the same bytes either way) */
+    vf_path pv;
+    uint64_t nv;
+    view_frame(1, 0, VF_PATH_AUTO, VF_QUALITY_HIGH, NULL, NULL, a, &pv, &nv);
+    ck_assert_int_eq(pv, VF_PATH_VOLUME);
+    view_frame(1, 2, VF_PATH_AUTO, VF_QUALITY_HIGH, NULL, NULL, b, &pv, &nv);
+    ck_assert_int_eq(pv, VF_PATH_VOLUME);
+    ck_assert(!memcmp(a, b, sizeof a));
 }
 END_TEST
 
@@ -336,6 +384,7 @@ int main(void)
     tcase_set_timeout(tc, 60);
     tcase_add_test(tc, every_path_renders_the_same_for_any_thread_count);
     tcase_add_test(tc, voxelizer_view_streams_the_sweep_with_the_same_image);
+    tcase_add_test(tc, voxelizer_view_closed_posts);
     tcase_add_test(tc, voxelizer_view_refuses_other_paths);
     tcase_add_test(tc, tiles_planes_and_rewinds);
     tcase_add_test(tc, bad_input_is_refused_with_a_message);

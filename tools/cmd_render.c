@@ -372,7 +372,13 @@ replan:
          * when the volumes would not fit (unless $VF_TOOL_ARENA_MB says). */
         size_t need, used = vf_engine_arena_used(eng);
         const char *fixed = getenv("VF_TOOL_ARENA_MB");
-        if (!replanned && !(fixed && *fixed) && vf_voxelizer_bytes(eng, vz, &need) == VF_OK &&
+        /* (the sweep's closed-form posts keep no tile's volume: no replan) */
+        int closed = !(rd.flags & VF_RENDER_POSTS_VOXEL) && (int)ssaa <= 1 &&
+                     (rd.path == VF_PATH_SWEEP ||
+                      (rd.path == VF_PATH_AUTO &&
+                       (q == VF_QUALITY_FAST || q == VF_QUALITY_BALANCED)));
+        if (!replanned && !closed && !(fixed && *fixed) &&
+            vf_voxelizer_bytes(eng, vz, &need) == VF_OK &&
             used + need > eng_cap) {
             plan = a.cap + (used + need - eng_cap) + ((size_t)64 << 20);
             replanned = 1;
