@@ -18,7 +18,7 @@ static inline int ifloor_d(double x)
     return i - (x < (double)i);
 }
 
-#define CB 16 /* column rows per pass-3 job */
+#define CB 32 /* column rows per job of the pass */
 #define QRES 256 /* qd's table: samples a voxel */
 #define QT_N ((2 * VTM_MAX_RADIUS + 3) * QRES)
 
@@ -40,6 +40,7 @@ typedef struct closed_ctx {
     double g[2 * VTM_MAX_RADIUS + 1];
     double pk[2 * VTM_MAX_RADIUS + 4]; /* P at knots m = -R-1 .. R+2 */
     float qt[QT_N + 1]; /* qd at t = -R - 1 + i / QRES, i in [0, qn] */
+    float qp[2 * (QT_N + QRES + 1)]; /* qt[i], qt[i - QRES] (clamped) for i in [0, qn + QRES] */
     int qn;
     double rough;
     float thr;
@@ -108,7 +109,7 @@ static inline float dex(const closed_ctx *c, const double *const *rows, int I, i
 static double iso_scan(const closed_ctx *c, double hm, const double *const *rows, int I)
 {
     float thr = c->thr;
-#define DENS(kk) (!rows ? qd(c, hm - (kk)) : dex(c, rows, I, (kk)))
+#define DENS(kk) (!rows ? qdt(c, hm - (kk)) : dex(c, rows, I, (kk)))
     int k = ifloor_d(hm - 0.5);
     float a = DENS(k), above;
     if (a <= thr) {
@@ -159,9 +160,26 @@ static uint32_t lit_of(const closed_ctx *c, double z, double hm, double hw, doub
         double s = z - 0.5;
         int k = ifloor_d(s);
         float f = (float)(s - k);
-        g0 = fzk(c, he, k, f) - fzk(c, hw, k, f);
-        g1 = fzk(c, hn, k, f) - fzk(c, hso, k, f);
-        g2 = fzk(c, hm, k + 1, f) - fzk(c, hm, k - 1, f);
+        /* fzk's 12 table reads as 6 pairs (qp: qd at t and t - 1 side by
+         * side), the index arithmetic in one loop */
+        const double o = c->R + 1 - k, q = QRES, qn = c->qn + QRES;
+        const double t[6] = {he, hw, hn, hso, hm - 1, hm + 1};
+        int ix[6];
+        for (int i = 0; i < 6; i++) {
+            double u = (t[i] + o) * q + 0.5;
+            u = u > 0.0 ? u : 0.0;
+            u = u < qn ? u : qn;
+            ix[i] = 2 * (int)u;
+        }
+        float d[12];
+        for (int i = 0; i < 6; i++) {
+            d[2 * i] = c->qp[ix[i]];
+            d[2 * i + 1] = c->qp[ix[i] + 1];
+        }
+        float f1 = 1.0f - f;
+        g0 = (f1 * d[0] + f * d[1]) - (f1 * d[2] + f * d[3]);
+        g1 = (f1 * d[4] + f * d[5]) - (f1 * d[6] + f * d[7]);
+        g2 = (f1 * d[8] + f * d[9]) - (f1 * d[10] + f * d[11]);
     }
     float n[3] = {-(float)(c->isx * g0), -(float)(c->isy * g1), -(float)(c->idz * g2)};
     float nl = sqrtf(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
@@ -199,26 +217,30 @@ static void col_band(void *ctx, uint32_t jb, uint32_t worker)
     double *buf = c->hv + (size_t)worker * (size_t)rmax * c->hvs;
     float *hb = c->hb + (size_t)worker * (size_t)rmax * (size_t)w;
     float *hsb = c->hsw + (size_t)worker * (size_t)(CB + 2) * (size_t)w;
+    double gg[2 * VTM_MAX_RADIUS + 1];
+    for (int u = 0; u <= 2 * R; u++)
+        gg[u] = c->g[u];
     for (int v = 0; v < nr; v++) { /* hv row J0 - R - 1 + v and its blur */
         double *row = buf + (size_t)v * c->hvs;
         vtm_hv_row(c->pl, J0 - R - 1 + v, -c->A, w + 2 * c->A, row);
         row[w + 2 * c->A] = row[w + 2 * c->A - 1]; /* padding the colours read */
         row[w + 2 * c->A + 1] = row[w + 2 * c->A - 1];
-        const double *r = row + c->A - R;
-        float *o = hb + (size_t)v * (size_t)w;
+        const double *restrict r = row + c->A - R;
+        float *restrict o = hb + (size_t)v * (size_t)w;
         for (int I = 0; I < w; I++) {
             double sum = 0;
             for (int u = 0; u <= 2 * R; u++)
-                sum += c->g[u] * r[I + u];
+                sum += gg[u] * r[I + u];
             o[I] = (float)sum;
         }
     }
     for (int y = 0; y < J1 - J0 + 2; y++) { /* hs row J0 - 1 + y: hb rows y .. y + 2R */
-        float *o = hsb + (size_t)y * (size_t)w;
+        float *restrict o = hsb + (size_t)y * (size_t)w;
+        const float *restrict h0 = hb + (size_t)y * (size_t)w;
         for (int I = 0; I < w; I++) {
             double sum = 0;
             for (int v = 0; v <= 2 * R; v++)
-                sum += c->g[v] * hb[(size_t)(y + v) * (size_t)w + (size_t)I];
+                sum += gg[v] * (double)h0[(size_t)v * (size_t)w + (size_t)I];
             o[I] = (float)sum;
         }
     }
@@ -418,6 +440,10 @@ vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const in
     c.qn = (2 * c.R + 3) * QRES;
     for (int i = 0; i <= c.qn; i++)
         c.qt[i] = qd(&c, (double)i / QRES - c.R - 1);
+    for (int i = 0; i <= c.qn + QRES; i++) {
+        c.qp[2 * i] = c.qt[i < c.qn ? i : c.qn];
+        c.qp[2 * i + 1] = c.qt[i - QRES > 0 ? (i - QRES < c.qn ? i - QRES : c.qn) : 0];
+    }
     size_t cols = (size_t)w * (size_t)h, sub_cols = sw->sub > 1 ? cols : 1;
     uint32_t width = p ? pool_width(p) : 1;
     size_t rmax = CB + 2 * (size_t)c.R + 2;
