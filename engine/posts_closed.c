@@ -34,6 +34,7 @@ typedef struct closed_ctx {
     float *hs;          /* h x w: hs, voxel units (sub > 1 only) */
     uint32_t *col;      /* h x w: vtm's post colours (sub > 1 only) */
     float *iso;         /* h x w: each column's iso height (voxel units) (sub > 1 only) */
+    uint8_t *rgh;       /* h x w: 1 where the column took the exact splat (sub > 1 only) */
     int *tlo_x, *thi_x, *tlo_y, *thi_y; /* per column / row: its tile's [lo, hi] */
     int *tix, *tiy;                    /* per column / row: its tile's index */
     const int *tile_z0;                /* per tile: its lowest voxel (NULL: unbounded) */
@@ -69,6 +70,8 @@ static inline float qd(const closed_ctx *c, double t)
  * within 1/(2 QRES) of one of its steps, by one level). */
 static inline float qdt(const closed_ctx *c, double t)
 {
+    if (c->R == 0)
+        return qd(c, t); /* one step 0 -> 255: no table */
     double u = (t + c->R + 1) * QRES + 0.5;
     if (u <= 0.0)
         return c->qt[0];
@@ -131,24 +134,35 @@ static double iso_scan(const closed_ctx *c, double hm, const double *const *rows
     return (double)((float)k + 0.5f) + (double)((a - thr) / (a - above));
 }
 
-/* The model's density at height k + 0.5 + f (voxel units) over a column
- * of height hm: the volume path's blend of the quantized voxel centres
- * k and k + 1 (its phase matters: ~0.4 dB on rough terrain against a
- * smooth profile). */
-static inline float fzk(const closed_ctx *c, double hm, int k, float f)
-{
-    return (1.0f - f) * qdt(c, hm - k) + f * qdt(c, hm - k - 1);
-}
-
 static inline float hs_at(const closed_ctx *c, int I, int J)
 {
     return c->hs[(size_t)J * (size_t)c->w + (size_t)I];
 }
 
+/* shade_lit's lighting of a density gradient g (voxel axes) and colour rgb. */
+static uint32_t shade_grad(const closed_ctx *c, float g0, float g1, float g2, const float rgb[3])
+{
+    float n[3] = {-(float)(c->isx * g0), -(float)(c->isy * g1), -(float)(c->idz * g2)};
+    float nl = sqrtf(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    float lam = 0.0f;
+    if (nl > 1e-12f) {
+        float nd = (n[0] * c->sun[0] + n[1] * c->sun[1] + n[2] * c->sun[2]) / nl;
+        lam = nd > 0.0f ? nd : 0.0f;
+    }
+    float k = AMBIENT + DIFFUSE * lam, o[3];
+    for (int i = 0; i < 3; i++)
+        o[i] = rgb[i] * k;
+    return shade_pack_rgb(o);
+}
+
 /* The lit colour of a point at height z over model column height hm, its
  * neighbours' heights hw, he, hso, hn one column away (or their blends),
  * of colour rgb (0..1): shade_lit's arithmetic over the model's
- * densities (central differences of the trilinear blend). */
+ * densities (central differences of the trilinear blend): the density at
+ * height k + 0.5 + f over a column of model height h is the volume path's
+ * blend of the quantized voxel centres k and k + 1, (1 - f) qd(h - k) +
+ * f qd(h - k - 1) (its phase and quantization matter: ~0.4 dB on rough
+ * terrain against a smooth profile). */
 static uint32_t lit_of(const closed_ctx *c, double z, double hm, double hw, double he, double hso,
                        double hn, const float rgb[3])
 {
@@ -160,7 +174,7 @@ static uint32_t lit_of(const closed_ctx *c, double z, double hm, double hw, doub
         double s = z - 0.5;
         int k = ifloor_d(s);
         float f = (float)(s - k);
-        /* fzk's 12 table reads as 6 pairs (qp: qd at t and t - 1 side by
+        /* the 12 density reads as 6 pairs (qp: qd at t and t - 1 side by
          * side), the index arithmetic in one loop */
         const double o = c->R + 1 - k, q = QRES, qn = c->qn + QRES;
         const double t[6] = {he, hw, hn, hso, hm - 1, hm + 1};
@@ -176,22 +190,39 @@ static uint32_t lit_of(const closed_ctx *c, double z, double hm, double hw, doub
             d[2 * i] = c->qp[ix[i]];
             d[2 * i + 1] = c->qp[ix[i] + 1];
         }
+        for (int i = 0; c->R == 0 && i < 6; i++) { /* hard fill: exact steps */
+            d[2 * i] = qd(c, t[i] - k);
+            d[2 * i + 1] = qd(c, t[i] - k - 1);
+        }
         float f1 = 1.0f - f;
         g0 = (f1 * d[0] + f * d[1]) - (f1 * d[2] + f * d[3]);
         g1 = (f1 * d[4] + f * d[5]) - (f1 * d[6] + f * d[7]);
         g2 = (f1 * d[8] + f * d[9]) - (f1 * d[10] + f * d[11]);
     }
-    float n[3] = {-(float)(c->isx * g0), -(float)(c->isy * g1), -(float)(c->idz * g2)};
-    float nl = sqrtf(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-    float lam = 0.0f;
-    if (nl > 1e-12f) {
-        float nd = (n[0] * c->sun[0] + n[1] * c->sun[1] + n[2] * c->sun[2]) / nl;
-        lam = nd > 0.0f ? nd : 0.0f;
-    }
-    float k = AMBIENT + DIFFUSE * lam, o[3];
-    for (int i = 0; i < 3; i++)
-        o[i] = rgb[i] * k;
-    return shade_pack_rgb(o);
+    return shade_grad(c, g0, g1, g2, rgb);
+}
+
+/* The exact splat's density at height z over the column at rows[R][I]
+ * (rows: its 2R + 1 hv rows): the volume path's blend of two voxel centres. */
+static inline float dex_at(const closed_ctx *c, const double *const *rows, int I, double z)
+{
+    double s = z - 0.5;
+    int k = ifloor_d(s);
+    float f = (float)(s - k);
+    return (1.0f - f) * dex(c, rows, I, k) + f * dex(c, rows, I, k + 1);
+}
+
+/* lit_of over the exact splat's densities (rough windows): rows[v] = hv row
+ * J - R - 1 + v, the neighbours clamped to the tile [ilo, ihi] x [jlo, jhi]. */
+static uint32_t lit_exact(const closed_ctx *c, const double *const *rows, int I, int J, int ilo,
+                          int ihi, int jlo, int jhi, double z, const float rgb[3])
+{
+    const double *const *rc = rows + 1;
+    const double *const *rs = J > jlo ? rows : rc, *const *rn = J < jhi ? rows + 2 : rc;
+    float g0 = dex_at(c, rc, I < ihi ? I + 1 : ihi, z) - dex_at(c, rc, I > ilo ? I - 1 : ilo, z);
+    float g1 = dex_at(c, rn, I, z) - dex_at(c, rs, I, z);
+    float g2 = dex_at(c, rc, I, z + 1) - dex_at(c, rc, I, z - 1);
+    return shade_grad(c, g0, g1, g2, rgb);
 }
 
 static inline void rgb_of(uint32_t x, float o[3])
@@ -273,6 +304,7 @@ static void col_row(closed_ctx *c, int J, const double *const *rows, const float
     for (int I = 0; I < w; I++) {
         double hm = hsr[I];
         double z = iso_scan(c, hm, NULL, 0), zi = z;
+        int exact = 0;
         if (c->rough >= 0 && R > 0) {
             /* the window's height range decides the exact splat */
             double lo = INFINITY, hi = -INFINITY;
@@ -283,7 +315,8 @@ static void col_row(closed_ctx *c, int J, const double *const *rows, const float
                     hi = r[u] > hi ? r[u] : hi;
                 }
             }
-            if (hi - lo > c->rough)
+            exact = hi - lo > c->rough;
+            if (exact)
                 zi = iso_scan(c, z, rows + 1, I);
         }
         int ilo = c->tlo_x[I], ihi = c->thi_x[I];
@@ -312,12 +345,41 @@ static void col_row(closed_ctx *c, int J, const double *const *rows, const float
             sw->z[at] = (float)(zi * c->pl->dz - c->gz0m);
             /* the gradient at the model's own iso (the exact one may sit
              * where the model's profile is flat) */
-            sw->lit[at] = lit_of(c, z, hm, hw, he, hss[I], hsn[I], rgb);
+            sw->lit[at] = exact ? lit_exact(c, rows, I, J, ilo, ihi, c->tlo_y[J], c->thi_y[J], zi,
+                                            rgb)
+                                : lit_of(c, z, hm, hw, he, hss[I], hsn[I], rgb);
         } else {
             c->iso[cc] = (float)(zi - z); /* the exact splat's offset from the model */
+            c->rgh[cc] = (uint8_t)exact;
             c->col[cc] = col[I];
         }
     }
+}
+
+/* The volume path's density at voxel k of a point between columns: the
+ * bilinear blend (weights wx over columns I0, I1, wy over the rows whose
+ * windows are r0, r1) of the exact splat's columns; bz at height z. */
+static float bl_dens(const closed_ctx *c, const double *const *r0, const double *const *r1,
+                     int I0, int I1, const float wx[2], const float wy[2], int k)
+{
+    float a = 0.0f, b = 0.0f;
+    if (wy[0] != 0.0f)
+        a = (wx[0] != 0.0f ? wx[0] * dex(c, r0, I0, k) : 0.0f) +
+            (wx[1] != 0.0f ? wx[1] * dex(c, r0, I1, k) : 0.0f);
+    if (wy[1] != 0.0f)
+        b = (wx[0] != 0.0f ? wx[0] * dex(c, r1, I0, k) : 0.0f) +
+            (wx[1] != 0.0f ? wx[1] * dex(c, r1, I1, k) : 0.0f);
+    return wy[0] * a + wy[1] * b;
+}
+
+static float bz(const closed_ctx *c, const double *const *r0, const double *const *r1, int I0,
+                int I1, const float wx[2], const float wy[2], double z)
+{
+    double s = z - 0.5;
+    int k = ifloor_d(s);
+    float f = (float)(s - k);
+    return (1.0f - f) * bl_dens(c, r0, r1, I0, I1, wx, wy, k) +
+           f * bl_dens(c, r0, r1, I0, I1, wx, wy, k + 1);
 }
 
 /* Pass 2 (sub > 1): post row q. A post belongs to the column (and tile) on
@@ -326,8 +388,9 @@ static void col_row(closed_ctx *c, int J, const double *const *rows, const float
  * offsets, colours). */
 static void post_row_closed(void *ctx, uint32_t q, uint32_t worker)
 {
-    (void)worker;
     closed_ctx *c = ctx;
+    double *buf = c->hv + (size_t)worker * (CB + 2 * (size_t)c->R + 2) * c->hvs;
+    int have = 0; /* buf holds this row's hv rows */
     render_sweep *sw = c->sw;
     int S = sw->sub, w = c->w, h = c->h;
     int cj = clampi((2 * (int)q + S) / (2 * S), 0, h - 1);
@@ -366,8 +429,52 @@ static void post_row_closed(void *ctx, uint32_t q, uint32_t worker)
         }
         double zm = iso_scan(c, hm, NULL, 0);
         size_t at = (size_t)(q + 1) * (size_t)sw->bw + (size_t)pp + 1;
-        sw->z[at] = (float)((zm + off) * c->pl->dz - c->gz0m);
-        sw->lit[at] = lit_of(c, zm, hm, hw, he, hso, hn, rgb);
+        int rough = 0;
+        for (int n = 0; n < 4; n++)
+            rough |= c->rgh[(size_t)cj4[n] * (size_t)w + (size_t)ci4[n]];
+        if (!rough) {
+            sw->z[at] = (float)((zm + off) * c->pl->dz - c->gz0m);
+            sw->lit[at] = lit_of(c, zm, hm, hw, he, hso, hn, rgb);
+            continue;
+        }
+        /* a rough corner: the volume path's own iso and gradient over the
+         * exact splat's blended columns (hv rows j0 - 1 - R .. j0 + 2 + R) */
+        if (!have) {
+            for (int v = 0; v < 2 * c->R + 4; v++)
+                vtm_hv_row(c->pl, j0 - 1 - c->R + v, -c->A, w + 2 * c->A,
+                           buf + (size_t)v * c->hvs);
+            have = 1;
+        }
+        const double *win[4][2 * VTM_MAX_RADIUS + 1]; /* rows js, ja, jb, jn's windows */
+        const int jr[4] = {js, ja, jb, jn};
+        for (int r = 0; r < 4; r++)
+            for (int v = 0; v <= 2 * c->R; v++)
+                win[r][v] = buf + (size_t)(jr[r] - (j0 - 1) + v) * c->hvs + (size_t)c->A;
+        float thr = c->thr;
+        int k = ifloor_d(zm + off - 0.5);
+        float a = bl_dens(c, win[1], win[2], ia, ib, wx, wy, k), above;
+        if (a <= thr) {
+            do {
+                above = a;
+                k--;
+                a = bl_dens(c, win[1], win[2], ia, ib, wx, wy, k);
+            } while (a <= thr);
+        } else {
+            for (;;) {
+                above = bl_dens(c, win[1], win[2], ia, ib, wx, wy, k + 1);
+                if (above <= thr)
+                    break;
+                k++;
+                a = above;
+            }
+        }
+        double z = (double)((float)k + 0.5f) + (double)((a - thr) / (a - above));
+        float g0 = bz(c, win[1], win[2], ib, ie, wx, wy, z) - bz(c, win[1], win[2], iw, ia, wx, wy, z);
+        float g1 = bz(c, win[2], win[3], ia, ib, wx, wy, z) - bz(c, win[0], win[1], ia, ib, wx, wy, z);
+        float g2 = bz(c, win[1], win[2], ia, ib, wx, wy, z + 1) -
+                   bz(c, win[1], win[2], ia, ib, wx, wy, z - 1);
+        sw->z[at] = (float)(z * c->pl->dz - c->gz0m);
+        sw->lit[at] = shade_grad(c, g0, g1, g2, rgb);
     }
 }
 
@@ -460,7 +567,8 @@ vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const in
         c.hsw = NULL;
     c.iso = c.hsw ? arena_push_array(a, sub_cols, sizeof(float), 64) : NULL;
     c.col = c.iso ? arena_push_array(a, sub_cols, sizeof(uint32_t), 64) : NULL;
-    c.tlo_x = c.col ? arena_push_array(a, 3 * ((size_t)w + (size_t)h), sizeof(int), 64) : NULL;
+    c.rgh = c.col ? arena_push_array(a, sub_cols, 1, 64) : NULL;
+    c.tlo_x = c.rgh ? arena_push_array(a, 3 * ((size_t)w + (size_t)h), sizeof(int), 64) : NULL;
     if (!c.tlo_x) {
         arena_rewind(a, mk);
         return err_set(e, VF_ERR_NOMEM, "sweep: closed-form posts: %s", a->error);

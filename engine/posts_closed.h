@@ -27,7 +27,9 @@
 
 /* Window height range (voxels) above which a post's iso is the exact
  * splat's (posts_closed_fill's `rough`; < 0: never, 0: always). */
-#define POSTS_CLOSED_ROUGH (-1.0)
+#ifndef POSTS_CLOSED_ROUGH
+#define POSTS_CLOSED_ROUGH 6.0
+#endif
 
 /* Fills every post height and lit colour and every bottom-face shade of
  * the streamed build b (render_sweep_stream_begin over the tiles of plan

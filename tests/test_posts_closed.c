@@ -27,7 +27,7 @@ static void setup(void) { rig_arena(&A, MEM_BYTES); }
 
 enum { W = 72, H = 60, SP = 10 }; /* posts, metres a post (= dz: cubic voxels) */
 
-enum field { PLANE, TILT, HILL };
+enum field { PLANE, TILT, HILL, STEEP };
 #define HILL_S 6.0   /* hill sigma, posts */
 #define HILL_A 150.0 /* hill height, metres */
 
@@ -39,6 +39,8 @@ static double field_h(enum field f, double I, double J)
         return 123.4;
     case TILT:
         return 200.0 + 0.3 * I * SP + 0.2 * J * SP;
+    case STEEP: /* 3 voxels a post east, 0.5 north */
+        return 200.0 + 3.0 * I * SP + 0.5 * J * SP;
     default: {
         double dx = I - W / 2.0, dy = J - H / 2.0;
         return 100.0 + HILL_A * exp(-(dx * dx + dy * dy) / (2 * HILL_S * HILL_S));
@@ -71,6 +73,9 @@ static float elev_px[W * H], col_px[W * H];
 /* f voxelized (2 x 2 tiles, splat sigma 1, a grey colour raster) into a
  * scene, its voxel-posts grid and its closed-form grid, sub posts a column,
  * the closed form on a pool of `threads` (0: inline). */
+static double splat = 1.0;  /* build's vtm splat sigma */
+static double rough = -1.0; /* build's posts_closed `rough` (-1: the model everywhere) */
+
 static void build(grids *g, enum field f, int sub, int threads)
 {
     for (int r = 0; r < H; r++)
@@ -81,7 +86,7 @@ static void build(grids *g, enum field f, int sub, int threads)
     memset(g, 0, sizeof *g);
     g->elev = (raster){.width = W, .height = H, .channels = 1, .type = VF_TYPE_F32, .data = elev_px};
     g->col = (raster){.width = W, .height = H, .channels = 1, .type = VF_TYPE_F32, .data = col_px};
-    vtm_params vp = {.tiles_x = 2, .tiles_y = 2, .splat_sigma = 1.0, .spacing_x = SP,
+    vtm_params vp = {.tiles_x = 2, .tiles_y = 2, .splat_sigma = splat, .spacing_x = SP,
                      .spacing_y = SP};
     vf_err e;
     err_clear(&e);
@@ -105,7 +110,7 @@ static void build(grids *g, enum field f, int sub, int threads)
         ck_assert_int_eq(pool_create(&A, threads, &p, &e), VF_OK);
     render_sweep_stream b;
     ck_assert_int_eq(render_sweep_stream_begin(&A, &g->s, 127.5f, sub, &b, &e), VF_OK);
-    ck_assert_msg(posts_closed_fill(&b, &g->plan, g->z0, POSTS_CLOSED_ROUGH, p, &e) == VF_OK, "%s",
+    ck_assert_msg(posts_closed_fill(&b, &g->plan, g->z0, rough, p, &e) == VF_OK, "%s",
                   e.msg);
     ck_assert_msg(render_sweep_stream_end(&b, p, &g->closed, &e) == VF_OK, "%s", e.msg);
     if (p)
@@ -262,6 +267,55 @@ START_TEST(exact_splat_option)
 }
 END_TEST
 
+/* Without the splat (hard fill: the iso steps at whole voxels) the model
+ * is each column's own step: the voxel posts' heights, lit within 2. */
+START_TEST(hard_fill_matches_voxels)
+{
+    splat = 0.0;
+    for (int f = TILT; f <= HILL; f++) {
+        arena_mark mk = arena_get_mark(&A);
+        grids g;
+        build(&g, (enum field)f, 1, 0);
+        diffs d = compare(&g, (enum field)f, 3);
+        if (getenv("VF_TEST_VERBOSE"))
+            printf("hard fill field %d: vox %.4f lit_vox %d\n", f, d.vox, d.lit_vox);
+        ck_assert_msg(d.vox <= 0.01, "field %d: %.4f voxels from the voxel posts", f, d.vox);
+        ck_assert_msg(d.lit_vox <= 2, "field %d: lit %d levels from the voxel posts", f, d.lit_vox);
+        arena_rewind(&A, mk);
+    }
+    splat = 1.0;
+}
+END_TEST
+
+/* A steep slope (3 voxels a post): the model's iso and normal fail there
+ * (the window's columns leave P's ramp); the default `rough`
+ * (POSTS_CLOSED_ROUGH) takes the exact splat and gives the voxel posts
+ * (measured: model lit 34 levels off; exact 0.029 voxel, lit 1). */
+START_TEST(steep_slope_takes_the_exact_splat)
+{
+    for (int sub = 1; sub <= 2; sub++) {
+        arena_mark mk = arena_get_mark(&A);
+        grids g;
+        build(&g, STEEP, sub, 0);
+        diffs m = compare(&g, STEEP, 3);
+        arena_rewind(&A, mk);
+        rough = POSTS_CLOSED_ROUGH;
+        build(&g, STEEP, sub, 2);
+        diffs d = compare(&g, STEEP, 3);
+        rough = -1.0;
+        if (getenv("VF_TEST_VERBOSE"))
+            printf("steep sub %d: model vox %.4f lit %d; default vox %.4f lit %d\n", sub, m.vox,
+                   m.lit_vox, d.vox, d.lit_vox);
+        ck_assert_msg(m.lit_vox > 8, "sub %d: the model's lit is off by %d only", sub, m.lit_vox);
+        /* (vtm sums the splat in another order: a density level apart at
+         * times, 1/18 voxel on this slope's spread-out profile) */
+        ck_assert_msg(d.vox <= 0.06, "sub %d: %.4f voxels from the voxel posts", sub, d.vox);
+        ck_assert_msg(d.lit_vox <= 2, "sub %d: lit %d levels from the voxel posts", sub, d.lit_vox);
+        arena_rewind(&A, mk);
+    }
+}
+END_TEST
+
 START_TEST(bad_input_refused)
 {
     arena_mark mk = arena_get_mark(&A);
@@ -305,6 +359,8 @@ int main(void)
     tcase_add_test(tc, analytic_fields_match_formula_and_voxels);
     tcase_add_test(tc, same_bytes_for_any_pool_width);
     tcase_add_test(tc, exact_splat_option);
+    tcase_add_test(tc, hard_fill_matches_voxels);
+    tcase_add_test(tc, steep_slope_takes_the_exact_splat);
     tcase_add_test(tc, bad_input_refused);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);
