@@ -66,6 +66,39 @@ static inline float qd(const closed_ctx *c, double t)
     return (float)(int)(255.0 * (q[0] + f * (q[1] - q[0])) + 0.5);
 }
 
+/* The density vtm's splat gives voxel k of a column whose (2R + 1)^2
+ * window is flat at hv, t = hv - k, with vtm's own arithmetic
+ * (vtm_fill.c's splat_band: the neighbours' weights dropped below their
+ * bands, their weighted profiles added, in the order v, u), so that the
+ * table agrees with the voxels even where 255 D sits on a rounding edge
+ * (hv - k = 0.5 exactly: a 5 m post at 10 m voxels). */
+static float qd_vtm(const closed_ctx *c, double t)
+{
+    int R = c->R, nw = 2 * R + 1;
+    if (R == 0)
+        return qd(c, t);
+    int m = ifloor_d(t);
+    double fr = t - m;
+    if (m >= R + 1)
+        return 255.0f; /* below the band: every neighbour solid */
+    double p = 0.0;
+    if (m >= -R - 1) {
+        double p0 = c->pk[m + R + 1], p1 = c->pk[m + R + 2];
+        p = p0 + fr * (p1 - p0);
+    }
+    double drop = 0.0, extra = 0.0;
+    for (int v = 0; v < nw; v++)
+        for (int u = 0; u < nw; u++) {
+            double wt = c->g[u] * c->g[v];
+            drop += wt;
+            extra = extra + wt * p;
+        }
+    double x = 255.0 * ((1.0 - drop) + extra);
+    x = x > 0.0 ? x : 0.0;
+    x = x < 255.0 ? x : 255.0;
+    return (float)(int)(x + 0.5);
+}
+
 /* qd from a table at 1/QRES voxel (nearest sample: differs from qd only
  * within 1/(2 QRES) of one of its steps, by one level). */
 static inline float qdt(const closed_ctx *c, double t)
@@ -546,7 +579,7 @@ vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const in
     c.pk[2 * c.R + 3] = 1.0;
     c.qn = (2 * c.R + 3) * QRES;
     for (int i = 0; i <= c.qn; i++)
-        c.qt[i] = qd(&c, (double)i / QRES - c.R - 1);
+        c.qt[i] = qd_vtm(&c, (double)i / QRES - c.R - 1);
     for (int i = 0; i <= c.qn + QRES; i++) {
         c.qp[2 * i] = c.qt[i < c.qn ? i : c.qn];
         c.qp[2 * i + 1] = c.qt[i - QRES > 0 ? (i - QRES < c.qn ? i - QRES : c.qn) : 0];
