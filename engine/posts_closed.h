@@ -13,9 +13,11 @@
  * central-difference gradient of that model density, and the colour is
  * vtm's colour of the post (vtm_post_colours, bit for bit). On rough
  * windows (height range over `rough` voxels) the iso is the exact splat's
- * instead (the 25 columns' P summed at the voxels next to the crossing).
- * Posts off the column centres (sub > 1) blend the four columns' models
- * bilinearly. Accuracy against the volume path: docs/performance.md. */
+ * and its normal instead (the 25 columns' P summed at the voxels next to
+ * the crossing and at the neighbouring columns). Posts off the column
+ * centres (sub > 1) blend the four columns' models bilinearly, or, next
+ * to a rough column, the exact columns' densities as the volume path
+ * does. Accuracy against the volume path: docs/performance.md. */
 #ifndef VF_POSTS_CLOSED_H
 #define VF_POSTS_CLOSED_H
 
@@ -25,8 +27,8 @@
 #include "terrain_map.h"
 #include "vtm.h"
 
-/* Window height range (voxels) above which a post's iso is the exact
- * splat's (posts_closed_fill's `rough`; < 0: never, 0: always). */
+/* Window height range (voxels) above which a post's iso and normal are
+ * the exact splat's (posts_closed_fill's `rough`; < 0: never, 0: always). */
 #ifndef POSTS_CLOSED_ROUGH
 #define POSTS_CLOSED_ROUGH 6.0
 #endif
