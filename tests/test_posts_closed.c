@@ -4,8 +4,8 @@
  * path's own iso height and shading), on analytic height fields: a level
  * plane, a tilted plane, a Gaussian hill (its splatted iso follows the
  * hill blurred by the splat's Gaussian: sigma^2 added to the hill's);
- * one and two posts a column; the same bytes for any pool width; bad input
- * refused. Tolerances (measured, then about 2x margin, stated per check):
+ * one and two posts a column; a steep slope and the hard fill; the same
+ * bytes for any pool width; vtm_voxelize_rect's strips; bad input refused. Tolerances (measured, then about 2x margin, stated per check):
  * heights in voxels (dz), lit colours in 8-bit levels. */
 #include <check.h>
 #include <math.h>
@@ -19,6 +19,7 @@
 #include "scene.h"
 #include "terrain_map.h"
 #include "testutil.h"
+#include "volume.h"
 #include "vtm.h"
 
 #define MEM_BYTES ((size_t)192 << 20)
@@ -316,6 +317,42 @@ START_TEST(steep_slope_takes_the_exact_splat)
 }
 END_TEST
 
+/* vtm_voxelize_rect: a strip of a dense tile's columns on the tile's own z
+ * range holds the whole tile's voxels; rectangles outside the tile are
+ * refused. */
+START_TEST(voxelize_rect_equals_the_tile)
+{
+    arena_mark mk = arena_get_mark(&A);
+    grids g;
+    build(&g, HILL, 1, 0);
+    vf_err e;
+    vtm_tile t;
+    ck_assert_int_eq(vtm_tile_measure(&g.plan, 1, 0, &A, NULL, &t, &e), VF_OK);
+    volume whole, strip;
+    ck_assert_int_eq(vtm_voxelize_tile(&g.plan, &t, &A, NULL, &whole, &e), VF_OK);
+    const int rect[3][4] = {{0, 0, t.nx, 2}, {t.nx - 2, 0, 2, t.ny}, {3, 4, 5, 6}};
+    for (int r = 0; r < 3; r++) {
+        arena_mark m2 = arena_get_mark(&A);
+        ck_assert_int_eq(vtm_voxelize_rect(&g.plan, &t, rect[r][0], rect[r][1], rect[r][2],
+                                           rect[r][3], &A, NULL, &strip, &e),
+                         VF_OK);
+        ck_assert_int_eq(strip.nz, whole.nz);
+        ck_assert(fabs(strip.origin[0] - (whole.origin[0] + rect[r][0] * g.plan.sx)) < 1e-9);
+        for (int j = 0; j < rect[r][3]; j++)
+            for (int i = 0; i < rect[r][2]; i++)
+                for (int k = 0; k < whole.nz; k++)
+                    ck_assert_uint_eq(volume_get(&strip, i, j, k),
+                                      volume_get(&whole, rect[r][0] + i, rect[r][1] + j, k));
+        arena_rewind(&A, m2);
+    }
+    ck_assert_int_eq(vtm_voxelize_rect(&g.plan, &t, t.nx - 1, 0, 2, 1, &A, NULL, &strip, &e),
+                     VF_ERR_INVALID);
+    ck_assert_int_eq(vtm_voxelize_rect(&g.plan, &t, 0, 0, 0, 1, &A, NULL, &strip, &e),
+                     VF_ERR_INVALID);
+    arena_rewind(&A, mk);
+}
+END_TEST
+
 START_TEST(bad_input_refused)
 {
     arena_mark mk = arena_get_mark(&A);
@@ -361,6 +398,7 @@ int main(void)
     tcase_add_test(tc, exact_splat_option);
     tcase_add_test(tc, hard_fill_matches_voxels);
     tcase_add_test(tc, steep_slope_takes_the_exact_splat);
+    tcase_add_test(tc, voxelize_rect_equals_the_tile);
     tcase_add_test(tc, bad_input_refused);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);
