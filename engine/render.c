@@ -31,6 +31,7 @@ typedef struct quality_preset {
     int sweep_tol;       /* the sweep: refinement tolerance */
     int sweep_recast;    /* the sweep: silhouette re-cast depth codes */
     float sweep_lod;     /* the sweep: level per footprint tolerance (0: level 0) */
+    int sweep_vsub;      /* the sweep: rays a pixel row (vertical anti-aliasing; 0: one) */
 } quality_preset;
 
 static const quality_preset presets[VF_QUALITY_COUNT] = {
@@ -40,7 +41,7 @@ static const quality_preset presets[VF_QUALITY_COUNT] = {
      * sweep: lines 2.5 px apart, refined at tolerance 12: 3.2x fewer
      * instructions per 1280x720 bench frame than every 1 px line walked,
      * for -2.1 dB (2 px / 8: 2.7x, -1.4 dB; docs/rendering.md) */
-    [VF_QUALITY_FAST] = {1.0f, 1, 2.0f, 4, 2.5f, 12, 0, 1.0f},
+    [VF_QUALITY_FAST] = {1.0f, 1, 2.0f, 4, 2.5f, 12, 0, 1.0f, 0},
     /* balanced: the sweep's lines 1.5 px apart, refined at tolerance 8. On
      * the 1280x720 bench (bench_render's trade table, one run): 9.5 ms and
      * 38.6 dB against 17.7 ms / 39.5 dB for every 1 px line walked and
@@ -53,11 +54,14 @@ static const quality_preset presets[VF_QUALITY_COUNT] = {
      * bench_terrain's fBm is as close to the anti-aliased truth as at level
      * 0 or closer (+0.1-0.2 dB at 2048^2) for 1.3x fewer cells; fast at 1:
      * 2.4x fewer cells for -0.4 to -1 dB (docs/rendering.md) */
-    [VF_QUALITY_BALANCED] = {0.5f, 2, 2.0f, 4, 1.5f, 8, 0, 0.5f},
+    /* and 2 rays a pixel row where a row spans a cell or more (sweep_vsub):
+     * +1.1-1.2 dB on bench_terrain's fBm 4096^2 against the anti-aliased
+     * truth, as much as 4 rays (docs/rendering.md, "Vertical anti-aliasing") */
+    [VF_QUALITY_BALANCED] = {0.5f, 2, 2.0f, 4, 1.5f, 8, 0, 0.5f, 2},
     /* high: the sweep walks every line and re-casts silhouettes (TERR1 /
      * TERR2 384x216: 43.5 / 32.0 dB against 37.8 / 30.4 without) */
-    [VF_QUALITY_HIGH] = {0.25f, 4, 0.5f, 2, 0.0f, 0, 2, 0.0f},
-    [VF_QUALITY_REFERENCE] = {0.05f, 24, 0.1f, 0, 0.0f, 0, 2, 0.0f},
+    [VF_QUALITY_HIGH] = {0.25f, 4, 0.5f, 2, 0.0f, 0, 2, 0.0f, 0},
+    [VF_QUALITY_REFERENCE] = {0.05f, 24, 0.1f, 0, 0.0f, 0, 2, 0.0f, 0},
 };
 
 void render_opts_preset(render_opts *o, vf_quality q)
@@ -69,7 +73,8 @@ void render_opts_preset(render_opts *o, vf_quality q)
                        .step = p->step, .refine = p->refine,
                        .media_step = p->media_step, .media_res = p->media_res,
                        .sweep_spacing = p->sweep_spacing, .sweep_tol = p->sweep_tol,
-                       .sweep_recast = p->sweep_recast, .sweep_lod = p->sweep_lod};
+                       .sweep_recast = p->sweep_recast, .sweep_lod = p->sweep_lod,
+                       .sweep_vsub = p->sweep_vsub};
 }
 
 const char *render_quality_name(vf_quality q)
@@ -114,6 +119,9 @@ vf_status render_opts_check(const render_opts *o, vf_err *e)
     if (!(o->sweep_lod >= 0.0f && o->sweep_lod <= 64.0f))
         return err_set(e, VF_ERR_INVALID, "render: sweep level tolerance %g (want 0..64)",
                        o->sweep_lod);
+    if (o->sweep_vsub < 0 || o->sweep_vsub > 4)
+        return err_set(e, VF_ERR_INVALID, "render: sweep rays a row %d (want 0..4)",
+                       o->sweep_vsub);
     if (!(o->sweep_spacing == 0.0f || (o->sweep_spacing >= 1.0f && o->sweep_spacing <= 4.0f)))
         return err_set(e, VF_ERR_INVALID, "render: sweep spacing %g pixels (want 1..4, or 0)",
                        o->sweep_spacing);
@@ -352,7 +360,7 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
         uint64_t steps = 0, miss = 0;
         render_sweep_run(rc, p, o->sweep, set, c,
                          o->sweep_spacing > 0.0f ? o->sweep_spacing : 1.0, o->sweep_tol,
-                         o->sweep_recast, o->sweep_lod, &steps, &miss);
+                         o->sweep_recast, o->sweep_lod, o->sweep_vsub, &steps, &miss);
         if (st) {
             st->steps = steps;
             st->misses = miss;

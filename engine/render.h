@@ -77,6 +77,9 @@ typedef struct render_opts {
                              (posts 2^l apart, prefiltered) where 2^l post spacings are
                              at most t footprints (ground distance x the angle of a pixel
                              x the line spacing), 0..64 */
+    int sweep_vsub;       /* line sweep vertical anti-aliasing: rays a pixel row on each
+                             line, spread over the row's height, their mean (0 or 1 = one
+                             ray through the row's centre), 0..4 */
 } render_opts;
 
 /* The knobs of a quality preset (VF_QUALITY_* from vfly.h); see

@@ -110,6 +110,7 @@ typedef struct sweep_frame {
     double lod_s[18]; /* level l from ground distance lod_s[l] (metres from the eye) on;
                          lod_s[lod_n + 1] = infinity */
     double lod_ex[18], lod_ey[18]; /* the eye in level l's grid units */
+    int vsub;         /* rays a pixel row on each line (render_opts.sweep_vsub), 1..4 */
 } sweep_frame;
 
 struct render_ctx {
@@ -163,11 +164,13 @@ float render_composite_media(const rframe *f, const int *list, int n, const floa
  * (render_opts.sweep_tol; 0 = every line walked), silhouette pixels
  * re-cast at recast depth codes (render_opts.sweep_recast; 0 = off), far
  * ground walked on sw's prefiltered levels at tolerance lod
- * (render_opts.sweep_lod; 0 = level 0; sets ignore it); adds
+ * (render_opts.sweep_lod; 0 = level 0; sets ignore it), vsub rays a pixel
+ * row on each line, their mean (render_opts.sweep_vsub; <= 1: one); adds
  * cells walked and sky samples to *steps and *miss. */
 void render_sweep_run(render_ctx *rc, pool *p, const struct render_sweep *sw,
                       const struct render_sweep_set *set, const camera *c, double spacing,
-                      int tol, int recast, double lod, uint64_t *steps, uint64_t *miss);
+                      int tol, int recast, double lod, int vsub, uint64_t *steps,
+                      uint64_t *miss);
 
 /* Clips the ray o + t d to the box [lo, hi] (lo NULL: 0, 0, 0) within
  * [*t0, *t1] (narrowed in place); returns 0 when it misses. Always

@@ -459,7 +459,42 @@ typedef struct line_walk {
     int vi, vend, step;      /* the pending ray, the end, the direction */
     double slope, dxy;       /* the pending ray's elevation slope, horizontal run */
     uint64_t cells, skies;
+    int vj, vk, vsub;        /* vertical sub-rays: the pending one of the row's vk (1 or
+                                vsub) */
+    double voff[5];          /* sub-ray j's offset in its row, in increasing elevation, at
+                                vsub rays a row; voff[4]: the centre (vk = 1) */
+    uint32_t acc, code0;     /* the row's sub-samples so far: channel sums, first code */
+    double s_row;            /* ground distance of the last hit of the row before */
 } line_walk;
+
+/* Rows whose ground span (between their hits and the row before's) is under
+ * this many cells of the grid walked take one ray: their point sample is
+ * the bilinear surface's own colour within the pixel, the mean of the
+ * sub-rays would add nothing. */
+#ifndef SWEEP_VSUB_SPAN
+#define SWEEP_VSUB_SPAN 1.0
+#endif
+
+/* Vertical sub-rays (render_opts.sweep_vsub): adds sample *c to the row's
+ * sum; 0 while the row has sub-rays left (vj then is the next), else 1 with
+ * the row's sample in *c: the rounded mean of its vk colours, the first
+ * sub-ray's depth code (the 10-bit channel sums hold 4 x 255). */
+static inline int sub_push(line_walk *lw, uint32_t *c)
+{
+    uint32_t x = *c;
+    if (lw->vj == 0) {
+        lw->acc = 0;
+        lw->code0 = x & 0xFF000000u;
+    }
+    lw->acc += (x & 0xFFu) | (x & 0xFF00u) << 2 | (x & 0xFF0000u) << 4;
+    if (++lw->vj < lw->vk)
+        return 0;
+    uint32_t k = (uint32_t)lw->vk, h = k / 2, a = lw->acc;
+    *c = ((a & 0x3FFu) + h) / k | (((a >> 10) & 0x3FFu) + h) / k << 8 |
+         (((a >> 20) & 0x3FFu) + h) / k << 16 | lw->code0;
+    lw->vj = 0;
+    return 1;
+}
 
 #define LW_OUT(v) lw->out[(size_t)((v) - lw->vbase) * lw->ostride]
 #define LW_SMOOTH(v)                                                                           \
@@ -468,7 +503,7 @@ typedef struct line_walk {
                  &lw->mean))
 #define LW_SETUP_RAY()                                                                         \
     do {                                                                                       \
-        double vc_ = (double)lw->vi + 0.5;                                                     \
+        double vc_ = (double)lw->vi + lw->voff[lw->vk > 1 ? lw->vj : 4];                       \
         double dxy_ = lw->pA + vc_ * lw->pB;                                                   \
         double dz_ = lw->zA + vc_ * lw->zB, lim_ = 1e-9 * (fabs(dz_) + 1e-300);                \
         lw->dxy = dxy_ > lim_ ? dxy_ : lim_; /* straight up or down: a vanishing sideways run */ \
@@ -609,11 +644,11 @@ walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez
                 if (!(sh < s1))
                     sh = INFINITY;
             }
+            uint32_t c;
             if (sh > far_m * dxy) {
-                LW_OUT(lw->vi) = sky_rgb(sf, slope / sqrt(1.0 + slope * slope)) | SKY_CODE;
+                c = sky_rgb(sf, slope / sqrt(1.0 + slope * slope)) | SKY_CODE;
                 lw->skies++;
             } else {
-                uint32_t c;
                 if (side) { /* the faces are level 0's: its grid units */
                     const render_sweep *g0 = sw->lod_level ? sw->lod_base : sw;
                     double k = (double)(1 << sw->lod_level);
@@ -631,8 +666,18 @@ walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez
                 }
                 if (sf->hf_on)
                     c = hit_hfog(sf, c, sh, slope);
-                LW_OUT(lw->vi) = lw->codes ? c | depth_code(sh / dxy) : c;
+                c = lw->codes ? c | depth_code(sh / dxy) : c;
             }
+            if (lw->vk > 1 && !sub_push(lw, &c)) {
+                LW_SETUP_RAY(); /* the row's next sub-ray, from this cell */
+                continue;
+            }
+            if (lw->vsub > 1) { /* the next row's rays, from this row's span */
+                double span = (sh - lw->s_row) * (fabs(gdx) + fabs(gdy));
+                lw->vk = span >= SWEEP_VSUB_SPAN ? lw->vsub : 1;
+                lw->s_row = sh;
+            }
+            LW_OUT(lw->vi) = c;
             lw->vi += lw->step;
             while (lw->vi != lw->vend && LW_SMOOTH(lw->vi)) {
                 LW_OUT(lw->vi) = lw->mean;
@@ -756,6 +801,13 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
     lw->cells = lw->skies = 0;
     lw->slope = 0.0;
     lw->dxy = 1.0;
+    lw->vsub = lw->vk = sf->vsub > 1 ? sf->vsub : 1; /* the first row: no span known */
+    lw->vj = 0;
+    lw->acc = lw->code0 = 0;
+    lw->s_row = 0.0;
+    for (int j = 0; j < lw->vk; j++) /* rows are walked in increasing elevation */
+        lw->voff[j] = sf->nadir ? (j + 0.5) / lw->vk : 1.0 - (j + 0.5) / lw->vk;
+    lw->voff[4] = 0.5;
     while (lw->vi != lw->vend && LW_SMOOTH(lw->vi)) {
         LW_OUT(lw->vi) = lw->mean;
         lw->vi += lw->step;
@@ -772,13 +824,19 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
                           sf->ez, sf->lod_s[l], sf->lod_s[l + 1], 1);
     }
     for (; lw->vi != lw->vend; lw->vi += lw->step) {
-        if (LW_SMOOTH(lw->vi)) {
+        if (lw->vj == 0 && LW_SMOOTH(lw->vi)) {
             LW_OUT(lw->vi) = lw->mean;
             continue;
         }
-        LW_SETUP_RAY();
-        LW_OUT(lw->vi) = sky_rgb(sf, lw->slope / sqrt(1.0 + lw->slope * lw->slope)) | SKY_CODE;
-        lw->skies++;
+        uint32_t c;
+        if (lw->vj == 0)
+            lw->vk = 1; /* a whole row of sky: its centre (the sky is smooth) */
+        do { /* the row's (remaining) sub-rays see sky */
+            LW_SETUP_RAY();
+            c = sky_rgb(sf, lw->slope / sqrt(1.0 + lw->slope * lw->slope)) | SKY_CODE;
+            lw->skies++;
+        } while (lw->vk > 1 && !sub_push(lw, &c));
+        LW_OUT(lw->vi) = c;
     }
     rc->wsteps[(size_t)worker * 8] += lw->cells;
     rc->wsteps[(size_t)worker * 8 + 1] += lw->skies;
@@ -1046,7 +1104,7 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
 
 void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
                       const render_sweep_set *set, const camera *c, double spacing, int tol,
-                      int recast, double lod, uint64_t *steps, uint64_t *miss)
+                      int recast, double lod, int vsub, uint64_t *steps, uint64_t *miss)
 {
     rframe *f = &rc->f;
     sweep_frame *sf = &rc->sf;
@@ -1069,6 +1127,7 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
     sf->nrows = (int32_t)nr;
     sf->tol = tol > 0 ? (uint32_t)tol : 0u;
     sf->recast = recast > 0 ? (uint32_t)recast : 0u;
+    sf->vsub = vsub > 1 ? (vsub < 4 ? vsub : 4) : 1;
     sf->wsteps = rc->wsteps;
     double zf = c->fwd[2];
     if (fabs(zf) < 1e-12)

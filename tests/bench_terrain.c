@@ -157,6 +157,20 @@ static void dump_ppm(const char *path, const uint8_t *rgb)
     fclose(f);
 }
 
+/* Reads a W x H binary PPM written by dump_ppm into rgb (the cached truth of
+ * VF_BENCH_TERRAIN_REF_DIR); non-zero when absent or of another size. */
+static int read_ppm(const char *path, uint8_t *rgb)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return -1;
+    int w = 0, h = 0, m = 0;
+    int ok = fscanf(f, "P6 %d %d %d", &w, &h, &m) == 3 && w == W && h == H && m == 255 &&
+             fgetc(f) == '\n' && fread(rgb, 1, (size_t)W * H * 3, f) == (size_t)W * H * 3;
+    fclose(f);
+    return ok ? 0 : -1;
+}
+
 /* ---- SSIM ------------------------------------------------------------------ */
 
 /* Mean SSIM of the luma of two W x H RGB8 frames over 8x8 windows every 4 px. */
@@ -198,6 +212,13 @@ typedef struct result {
     double ref_ms;
 } result;
 
+/* Sweep knobs set over a preset's (< 0: the preset's; for the level-0 pair
+ * lod < 0 is 0): "spacing,tol,lod,vsub". */
+typedef struct knobs {
+    float spacing, lod;
+    int tol, vsub;
+} knobs;
+
 typedef struct suite {
     pool *p2;
     int reps, ssaa;
@@ -205,6 +226,8 @@ typedef struct suite {
     uint8_t *ref, *img;
     double times[NK][MAX_REPS];
     float lod[2]; /* VF_BENCH_TERRAIN_LOD=b,f: balanced's and fast's sweep_lod (< 0: preset) */
+    knobs ov[4]; /* VF_BENCH_TERRAIN_KNOBS_{B,F,B0,F0}: balanced, fast, and their level-0
+                    pair's sweep knobs */
 } suite;
 
 #define NT 13
@@ -365,11 +388,33 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
         result R;
         memset(&R, 0, sizeof R);
         t0 = plat_now_ns();
-        if (render_frame(rc, S->p2, &s, &cam, &ro, S->ref, W, H, W * 3, NULL, &e)) {
-            fprintf(stderr, "bench_terrain: %s: %s\n", name, e.msg);
-            return 1;
+        char refp[512] = "";
+        const char *rdir = getenv("VF_BENCH_TERRAIN_REF_DIR");
+        if (rdir && *rdir)
+            snprintf(refp, sizeof refp, "%s/%s_%d_ssaa%d.ppm", rdir, name, vi, S->ssaa);
+        if (!refp[0] || read_ppm(refp, S->ref)) {
+            if (render_frame(rc, S->p2, &s, &cam, &ro, S->ref, W, H, W * 3, NULL, &e)) {
+                fprintf(stderr, "bench_terrain: %s: %s\n", name, e.msg);
+                return 1;
+            }
+            if (refp[0])
+                dump_ppm(refp, S->ref);
         }
         R.ref_ms = ms_since(t0);
+        if (getenv("VF_BENCH_TERRAIN_AA1")) { /* the point-sampling floor: one ray a pixel */
+            ro.ssaa = 1;
+            if (render_frame(rc, S->p2, &s, &cam, &ro, S->img, W, H, W * 3, NULL, &e)) {
+                fprintf(stderr, "bench_terrain: %s: %s\n", name, e.msg);
+                return 1;
+            }
+            printf("%s %-7s reference x1 against x%d: %.2f dB\n", name, vi ? "default" : "low",
+                   S->ssaa, render_psnr(S->ref, S->img, W, H, W * 3));
+            if (getenv("VF_BENCH_TERRAIN_DUMP")) {
+                char fn[256];
+                snprintf(fn, sizeof fn, "out/bench/%s_%d_ref1.ppm", name, vi);
+                dump_ppm(fn, S->img);
+            }
+        }
         column_ctx cc = {.t = &cm, .yaw = atan2(cam.fwd[0], cam.fwd[1]),
                          .pitch = asin(fmax(-1, fmin(1, cam.fwd[2]))), .fov = cam.fov_y,
                          .w = W, .h = H, .img = S->img, .far_m = far_m,
@@ -390,6 +435,15 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
                         o.sweep_lod = 0.0f;
                     else if (S->lod[k] >= 0.0f)
                         o.sweep_lod = S->lod[k];
+                    const knobs *kn = &S->ov[k > 2 ? k - 1 : k];
+                    if (kn->spacing >= 0)
+                        o.sweep_spacing = kn->spacing;
+                    if (kn->tol >= 0)
+                        o.sweep_tol = kn->tol;
+                    if (kn->lod >= 0)
+                        o.sweep_lod = kn->lod;
+                    if (kn->vsub >= 0)
+                        o.sweep_vsub = kn->vsub;
                     render_stats st;
                     if (render_frame(rc, S->p2, &s, &cam, &o, S->img, W, H, W * 3, &st, &e)) {
                         fprintf(stderr, "bench_terrain: %s: %s\n", name, e.msg);
@@ -526,6 +580,16 @@ int main(void)
     S.ssaa = v ? atoi(v) : 4;
     S.ssaa = S.ssaa < 1 ? 1 : (S.ssaa > 8 ? 8 : S.ssaa);
     S.lod[0] = S.lod[1] = -1.0f;
+    static const char *kenv[4] = {"VF_BENCH_TERRAIN_KNOBS_B", "VF_BENCH_TERRAIN_KNOBS_F",
+                                  "VF_BENCH_TERRAIN_KNOBS_B0", "VF_BENCH_TERRAIN_KNOBS_F0"};
+    for (int i = 0; i < 4; i++) {
+        knobs *kn = &S.ov[i];
+        kn->spacing = kn->lod = -1.0f;
+        kn->tol = kn->vsub = -1;
+        v = getenv(kenv[i]);
+        if (v)
+            sscanf(v, "%f,%d,%f,%d", &kn->spacing, &kn->tol, &kn->lod, &kn->vsub);
+    }
     v = getenv("VF_BENCH_TERRAIN_LOD");
     if (v && sscanf(v, "%f,%f", &S.lod[0], &S.lod[1]) < 2)
         S.lod[1] = S.lod[0];

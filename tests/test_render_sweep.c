@@ -90,6 +90,7 @@ static void opts_sweep(const rig *r, render_opts *o, int sweep)
     render_opts_preset(o, VF_QUALITY_BALANCED);
     o->surface = r->hf;
     o->sweep = sweep ? r->sw : NULL;
+    o->sweep_vsub = 1; /* one ray a row, as the point-sampled frames it is held to */
 }
 
 /* Renders w x h (<= the rig's max) into r->img with stride w * 3. */

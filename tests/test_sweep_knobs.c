@@ -88,6 +88,7 @@ static render_stats render_rc(spacing_rig *r, pool *p, const camera *c, float sp
     o.sweep_spacing = spacing;
     o.sweep_tol = tol;
     o.sweep_recast = recast;
+    o.sweep_vsub = 1; /* one ray a row: the knobs under test alone */
     render_stats st;
     vf_err e;
     ck_assert_msg(render_frame(r->rc, p, &r->s, c, &o, img, W, H, (size_t)W * 3, &st, &e) ==
@@ -256,6 +257,7 @@ START_TEST(spacing_presets)
     ck_assert(o.sweep_spacing == 1.5f);
     ck_assert_int_eq(o.sweep_tol, 8);
     ck_assert_int_eq(o.sweep_recast, 0);
+    ck_assert_int_eq(o.sweep_vsub, 2);
     for (int q = VF_QUALITY_HIGH; q <= VF_QUALITY_REFERENCE; q++) {
         render_opts_preset(&o, (vf_quality)q);
         ck_assert(o.sweep_spacing == 0.0f);

@@ -36,6 +36,7 @@ typedef struct rig {
     int w, h;
     surface_map *hf;
     render_sweep *sw;
+    int vsub; /* frame(): sweep_vsub when > 0, else the preset's */
 } rig;
 
 static uint32_t hash2(uint32_t x, uint32_t y)
@@ -106,6 +107,8 @@ static render_stats frame(rig *r, pool *p, const camera *c, vf_quality q, double
     o.sweep = sw ? sw : r->sw;
     if (lod >= 0)
         o.sweep_lod = (float)lod;
+    if (r->vsub > 0)
+        o.sweep_vsub = r->vsub;
     vf_err e;
     render_stats st;
     memset(&st, 0, sizeof st);
@@ -246,8 +249,9 @@ START_TEST(threads_same_bytes)
     for (int vi = 0; vi < 3; vi++) {
         camera c;
         far_view(&c, side, 30 + 20 * vi);
-        for (int q = 0; q < 2; q++) {
-            vf_quality qq = q ? VF_QUALITY_FAST : VF_QUALITY_BALANCED;
+        for (int q = 0; q < 4; q++) { /* each preset, and with 4 rays a row (sweep_vsub) */
+            vf_quality qq = q & 1 ? VF_QUALITY_FAST : VF_QUALITY_BALANCED;
+            r.vsub = q >= 2 ? 4 : -1;
             render_stats s0 = frame(&r, NULL, &c, qq, 2.0, NULL);
             memcpy(ref, r.img, n);
             pool *ps[2] = {p1, p3};
@@ -306,7 +310,133 @@ START_TEST(far_view_closer_to_truth)
 }
 END_TEST
 
-/* ---- 5. nothing allocated per frame -------------------------------------- */
+/* ---- 5. vertical sub-rays (render_opts.sweep_vsub) ------------------------ */
+
+/* The far view of the rough grid: each preset with 1, 2 and 4 rays a pixel
+ * row on each line against the supersampled truth. */
+START_TEST(vsub_far_view_closer_to_truth)
+{
+    const int W = 128, H = 72, side = 256;
+    rig r;
+    rig_make(&r, W, H, 1, side);
+    size_t n = (size_t)W * H * 3;
+    uint8_t *truth = arena_push(&A, n, 64);
+    ck_assert_ptr_nonnull(truth);
+    camera c;
+    far_view(&c, side, 55);
+    render_opts o;
+    render_opts_preset(&o, VF_QUALITY_REFERENCE);
+    o.ssaa = 4;
+    vf_err e;
+    ck_assert_msg(render_frame(r.rc, r.p, &r.s, &c, &o, truth, W, H, (size_t)W * 3, NULL, &e) ==
+                      VF_OK,
+                  "%s", e.msg);
+    for (int q = 0; q < 2; q++) {
+        vf_quality qq = q ? VF_QUALITY_FAST : VF_QUALITY_BALANCED;
+        double p[5];
+        for (int k = 1; k <= 4; k++) {
+            render_opts_preset(&o, qq);
+            o.surface = r.hf;
+            o.sweep = r.sw;
+            o.sweep_vsub = k;
+            ck_assert_msg(render_frame(r.rc, r.p, &r.s, &c, &o, r.img, W, H, (size_t)W * 3,
+                                       NULL, &e) == VF_OK, "%s", e.msg);
+            p[k] = render_psnr(truth, r.img, W, H, (size_t)W * 3);
+        }
+        printf("sweep_vsub far view (%s): 1 ray a row %.2f dB, 2 %.2f, 3 %.2f, 4 %.2f\n",
+               q ? "fast" : "balanced", p[1], p[2], p[3], p[4]);
+        fflush(stdout);
+        ck_assert_msg(p[2] > p[1] + (q ? 0.2 : 1.0) && p[4] > p[1] + (q ? 0.5 : 2.0),
+                      "%s: %.2f / %.2f / %.2f dB", q ? "fast" : "balanced", p[1], p[2], p[4]);
+    }
+    pool_destroy(r.p);
+}
+END_TEST
+
+/* A known edge: a flat plateau's far edge against the sky, seen level from
+ * south of it. The pixel row that the edge crosses is covered by the
+ * plateau below the edge's image row y_e = h/2 (1 - (ztop - zeye) / (D ty))
+ * (D: the forward distance to the edge); with 4 rays a row, at row
+ * fractions 1/8, 3/8, 5/8, 7/8, n of them hit the plateau, and the pixel is
+ * the mean n/4 of the plateau's colour and (4 - n)/4 of the sky's (taken
+ * from the rows below and above it at 1 ray a row). */
+START_TEST(vsub_edge_coverage)
+{
+    const int W = 48, H = 48, side = 128, nz = 16;
+    vf_err e;
+    rig r;
+    memset(&r, 0, sizeof r);
+    ck_assert_int_eq(scene_init(&r.s, &A, 4, &e), VF_OK);
+    render_desc d = {.max_w = W, .max_h = H, .max_instances = 4, .workers = 4, .sweep = 1};
+    ck_assert_int_eq(render_ctx_create(&A, &d, &r.rc, &e), VF_OK);
+    r.w = W;
+    r.h = H;
+    r.img = arena_push(&A, (size_t)W * H * 3, 64);
+    uint8_t *one = arena_push(&A, (size_t)W * H * 3, 64);
+    volume *v = arena_push_zero(&A, sizeof *v, 64);
+    ck_assert_ptr_nonnull(one);
+    ck_assert_int_eq(volume_create_dense(&A, side, side, nz, v, &e), VF_OK);
+    for (size_t c = 0; c < (size_t)side * side; c++)
+        for (int k = 0; k < nz; k++)
+            v->vox[c * nz + k] = vox_pack(200, 120, 60, k < 8 ? 255 : 0);
+    v->spacing[0] = v->spacing[1] = v->spacing[2] = 1;
+    volume_build_accel(v);
+    scene_inst_desc sd = {.kind = SCENE_TERRAIN, .vol = v};
+    ck_assert_int_eq(scene_add(&r.s, &sd, &e), VF_OK);
+    ck_assert_int_eq(surface_map_build(&A, &r.s, 127.5f, &r.hf, &e), VF_OK);
+    ck_assert_int_eq(render_sweep_build(&A, &r.s, r.hf, &r.sw, &e), VF_OK);
+    const render_sweep *sw = r.sw;
+    double ztop = sw->z[(size_t)(sw->bh / 2) * sw->bw + sw->bw / 2] + sw->gz0;
+    double yedge = sw->gy0 + (sw->cy1 - sw->c0) * sw->sy, yeye = -10;
+    int mixed = 0;
+    for (int t = 0; t < 12; t++) {
+        double zeye = ztop + 3 + 0.37 * t;
+        double eye[3] = {0.5 * side, yeye, zeye};
+        camera c;
+        ck_assert_int_eq(camera_from_angles(&c, eye, 0, 0, 0, 30, &e), VF_OK);
+        ck_assert_int_eq(camera_set_range(&c, 0.5, 4.0 * side, &e), VF_OK);
+        double ty = tan(15 * M_PI / 180);
+        double ye = 0.5 * H * (1 - (ztop - zeye) / ((yedge - yeye) * ty));
+        int row = (int)floor(ye), n = 0;
+        for (int j = 0; j < 4; j++)
+            n += row + (j + 0.5) / 4 > ye;
+        render_opts o;
+        render_opts_preset(&o, VF_QUALITY_BALANCED);
+        o.surface = r.hf;
+        o.sweep = r.sw;
+        o.sweep_lod = 0;
+        o.sweep_tol = 0;
+        o.sweep_spacing = 1;
+        ck_assert_int_eq(render_frame(r.rc, NULL, &r.s, &c, &o, one, W, H, (size_t)W * 3, NULL, &e),
+                         VF_OK);
+        o.sweep_vsub = 4;
+        ck_assert_int_eq(render_frame(r.rc, NULL, &r.s, &c, &o, r.img, W, H, (size_t)W * 3, NULL,
+                                      &e), VF_OK);
+        for (int x = W / 2 - 4; x < W / 2 + 4; x++) {
+            const uint8_t *sky = one + ((size_t)(row - 1) * W + x) * 3;
+            const uint8_t *top = one + ((size_t)(row + 1) * W + x) * 3;
+            const uint8_t *got = r.img + ((size_t)row * W + x) * 3;
+            for (int ch = 0; ch < 3; ch++) {
+                double want = (n * top[ch] + (4 - n) * sky[ch]) / 4.0;
+                ck_assert_msg(fabs(got[ch] - want) <= 3.0, "eye %.2f m: row %d (edge at %.3f, "
+                              "%d of 4 rays on the plateau), x %d channel %d: %d, want %.1f",
+                              zeye, row, ye, n, x, ch, got[ch], want);
+            }
+            /* rows wholly on one side are the 1-ray frame's */
+            for (int ch = 0; ch < 3; ch++) {
+                ck_assert_int_le(abs(r.img[((size_t)(row - 2) * W + x) * 3 + ch] -
+                                     one[((size_t)(row - 2) * W + x) * 3 + ch]), 1);
+                ck_assert_int_le(abs(r.img[((size_t)(row + 2) * W + x) * 3 + ch] -
+                                     one[((size_t)(row + 2) * W + x) * 3 + ch]), 1);
+            }
+        }
+        mixed += n > 0 && n < 4;
+    }
+    ck_assert_int_ge(mixed, 6); /* the edge crossed rows at several fractions */
+}
+END_TEST
+
+/* ---- 6. nothing allocated per frame -------------------------------------- */
 
 static int lod_frame(void *user, int i, camera *c, pool **p, int *w, int *h)
 {
@@ -328,6 +458,7 @@ START_TEST(no_allocation_per_frame)
     o.surface = r.hf;
     o.sweep = r.sw;
     ck_assert(o.sweep_lod > 0);
+    o.sweep_vsub = 4;
     rig_target t = {.s = &r.s, .rc = r.rc, .p = r.p, .img = r.img, .w = r.w, .h = r.h};
     rig_alloc_run run = rig_run_no_alloc(&t, &A, &o, 16, lod_frame, NULL);
     ck_assert_int_eq(run.bad, 0);
@@ -351,6 +482,14 @@ START_TEST(bad_tolerance)
     ck_assert_int_eq(render_opts_check(&o, &e), VF_ERR_INVALID);
     o.sweep_lod = 65;
     ck_assert_int_eq(render_opts_check(&o, &e), VF_ERR_INVALID);
+    render_opts_preset(&o, VF_QUALITY_BALANCED);
+    o.sweep_vsub = 5;
+    ck_assert_int_eq(render_opts_check(&o, &e), VF_ERR_INVALID);
+    ck_assert_ptr_nonnull(strstr(e.msg, "rays a row"));
+    o.sweep_vsub = -1;
+    ck_assert_int_eq(render_opts_check(&o, &e), VF_ERR_INVALID);
+    o.sweep_vsub = 4;
+    ck_assert_int_eq(render_opts_check(&o, &e), VF_OK);
 }
 END_TEST
 
@@ -364,6 +503,8 @@ int main(void)
     tcase_add_test(tc, tolerance_zero_is_level_zero);
     tcase_add_test(tc, threads_same_bytes);
     tcase_add_test(tc, far_view_closer_to_truth);
+    tcase_add_test(tc, vsub_far_view_closer_to_truth);
+    tcase_add_test(tc, vsub_edge_coverage);
     tcase_add_test(tc, no_allocation_per_frame);
     tcase_add_test(tc, bad_tolerance);
     suite_add_tcase(s, tc);
