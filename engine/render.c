@@ -54,9 +54,12 @@ static const quality_preset presets[VF_QUALITY_COUNT] = {
      * bench_terrain's fBm is as close to the anti-aliased truth as at level
      * 0 or closer (+0.1-0.2 dB at 2048^2) for 1.3x fewer cells; fast at 1:
      * 2.4x fewer cells for -0.4 to -1 dB (docs/rendering.md) */
-    /* and 2 rays a pixel row where a row spans a cell or more (sweep_vsub):
-     * +1.1-1.2 dB on bench_terrain's fBm 4096^2 against the anti-aliased
-     * truth, as much as 4 rays (docs/rendering.md, "Vertical anti-aliasing") */
+    /* and 2 rays a pixel row where the row before spanned 4 cells or more
+     * (sweep_vsub, vertical anti-aliasing): against the anti-aliased truth
+     * on bench_terrain +0.5 dB on fBm 4096^2, +1.2-1.7 on the fractal DTED,
+     * +2.6-2.7 on the DTED level 2 size, +0.8-4.3 on the other DEMs, for
+     * 1.16-1.17x the instructions of a frame (docs/rendering.md, "Vertical
+     * anti-aliasing") */
     [VF_QUALITY_BALANCED] = {0.5f, 2, 2.0f, 4, 1.5f, 8, 0, 0.5f, 2},
     /* high: the sweep walks every line and re-casts silhouettes (TERR1 /
      * TERR2 384x216: 43.5 / 32.0 dB against 37.8 / 30.4 without) */

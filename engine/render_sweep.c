@@ -467,12 +467,15 @@ typedef struct line_walk {
     double s_row;            /* ground distance of the last hit of the row before */
 } line_walk;
 
-/* Rows whose ground span (between their hits and the row before's) is under
- * this many cells of the grid walked take one ray: their point sample is
- * the bilinear surface's own colour within the pixel, the mean of the
- * sub-rays would add nothing. */
+/* Rows after a row whose ground span (between its hit and the row before's)
+ * is under this many cells of the grid walked take one ray: there a pixel
+ * row covers a few bilinear patches at most, and the mean of its sub-rays
+ * adds little. 4 kept bench_terrain's gains on rough terrain (fBm, the
+ * DTED fixtures) at 1.16-1.17x a frame's instructions; 1 (sub-rays almost
+ * everywhere) took 1.31x for +0.1-0.9 dB more there, +1-7 dB more on the
+ * 121^2 DEMs' far views (docs/rendering.md). */
 #ifndef SWEEP_VSUB_SPAN
-#define SWEEP_VSUB_SPAN 1.0
+#define SWEEP_VSUB_SPAN 4.0
 #endif
 
 /* Vertical sub-rays (render_opts.sweep_vsub): adds sample *c to the row's
