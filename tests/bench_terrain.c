@@ -45,7 +45,13 @@
  * cells walked; VF_BENCH_TERRAIN_LOD=B[,F] sets balanced's and fast's
  * sweep_lod, VF_BENCH_TERRAIN_DUMP=1 writes every frame to out/bench/,
  * VF_BENCH_TERRAIN_SUB=N builds the sweep grid with N posts a column
- * (default: render_sweep_sub_for the frame, as vfly render). */
+ * (default: render_sweep_sub_for the frame, as vfly render).
+ * VF_BENCH_TERRAIN_REF_DIR=DIR reads each view's truth from
+ * DIR/NAME_VIEW_ssaaN.ppm when there (else renders and writes it);
+ * VF_BENCH_TERRAIN_AA1=1 also prints `reference --ssaa 1` against the truth
+ * (the one-ray-a-pixel floor); VF_BENCH_TERRAIN_KNOBS_{B,F,B0,F0} =
+ * "spacing,tol,lod,vsub" set the sweep knobs of balanced, fast and their
+ * level-0 pair over the presets' (-1 keeps one). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
