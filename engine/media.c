@@ -24,6 +24,7 @@
 #include "engine_internal.h"
 #include "fmt_slc.h"
 #include "media.h"
+#include "media_occ.h"
 #include "media_seq.h"
 #include "render_media.h"
 #include "scene.h"
@@ -43,10 +44,14 @@ typedef struct media_set {
     uint8_t *used;       /* cap */
     const scene_inst **live; /* cap: the live instances in slot order */
     const uint8_t **live8;   /* cap: their volumes' dens */
+    media_occ *occ;          /* cap: volume k's empty-space grid (grids; sequences: per slot) */
+    const media_occ **occv;  /* cap: volume k's grid this frame (sequences: the pinned frame's) */
+    const media_occ **liveo; /* cap: the live instances' grids (media_frame) */
     int nlive;
     render_media *rm;    /* media_attach's */
     media_seq **seq;     /* cap: volume k's sequence (media_seq.c), NULL for a grid */
     int *inst_vol;       /* cap: slot k's volume */
+    int no_grids;        /* media_use_grids(e, 0) */
 } media_set;
 
 static vf_status media_init(vf_engine *e)
@@ -71,8 +76,11 @@ static vf_status media_init(vf_engine *e)
         ms->inst_vol = arena_push_zero(a, (size_t)cap * sizeof(*ms->inst_vol), 64);
         ms->dens = arena_push_zero(a, (size_t)cap * sizeof(*ms->dens), 64);
         ms->live8 = arena_push_zero(a, (size_t)cap * sizeof(*ms->live8), 64);
+        ms->occ = arena_push_zero(a, (size_t)cap * sizeof(*ms->occ), 64);
+        ms->occv = arena_push_zero(a, (size_t)cap * sizeof(*ms->occv), 64);
+        ms->liveo = arena_push_zero(a, (size_t)cap * sizeof(*ms->liveo), 64);
         if (!ms->vols || !ms->inst || !ms->gen || !ms->used || !ms->live || !ms->seq ||
-            !ms->inst_vol || !ms->dens || !ms->live8)
+            !ms->inst_vol || !ms->dens || !ms->live8 || !ms->occ || !ms->occv || !ms->liveo)
             s = VF_ERR_NOMEM;
     }
     if (s == VF_OK)
@@ -120,6 +128,14 @@ vf_status vf_engine_media_volume(vf_engine *e, const vf_media_grid *g, int *volu
         for (size_t i = 0; d8 && i < nv; i++)
             d8[i] = (uint8_t)(v->vox[i] >> 24);
         ms->dens[ms->nvol] = d8;
+    }
+    if (s == VF_OK) {
+        /* the empty-space grid the march skips with (media_occ.h) */
+        s = media_occ_create(a, v->nx, v->ny, v->nz, &ms->occ[ms->nvol], &e->err);
+        if (s == VF_OK) {
+            media_occ_build(&ms->occ[ms->nvol], v);
+            ms->occv[ms->nvol] = &ms->occ[ms->nvol];
+        }
     }
     if (s == VF_OK) {
         scene_inst_desc d = {.name = "media", .kind = SCENE_MEDIA, .vol = v, .surface_accel = -1};
@@ -276,12 +292,22 @@ vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int
     vf_status s = media_seq_bind(e, er); /* sequences: this frame's voxels */
     if (s != VF_OK)
         return s;
+    int n = 0;
+    for (int k = 0; k < ms->cap; k++)
+        if (ms->used[k])
+            ms->liveo[n++] = ms->occv[ms->inst_vol[k]];
     render_media_stats st;
-    s = render_media_run(ms->rm, rc, e->pool, ms->live, ms->live8, ms->nlive, media_step, res,
-                         &st, er);
+    s = render_media_run(ms->rm, rc, e->pool, ms->live, ms->live8, ms->no_grids ? NULL : ms->liveo, ms->nlive,
+                         media_step, res, &st, er);
     media_seq_unbind(e);
     *drawn = st.drawn;
     return s;
+}
+
+void media_use_grids(vf_engine *e, int on)
+{
+    if (e->media)
+        e->media->no_grids = !on;
 }
 
 vf_status vf_engine_set_fog(vf_engine *e, const vf_fog *fog)
@@ -383,11 +409,12 @@ vf_status media_seq_bind(vf_engine *e, vf_err *er)
             continue;
         const volume *vol = NULL;
         const scene_accel *acc = NULL;
+        const media_occ *oc = NULL;
         for (int k = 0; k < ms->cap; k++) {
             if (!ms->used[k] || ms->inst_vol[k] != v)
                 continue;
             if (!vol) {
-                vf_status s = media_seq_acquire(ms->seq[v], e->media_time, &vol, &acc, er);
+                vf_status s = media_seq_acquire(ms->seq[v], e->media_time, &vol, &acc, &oc, er);
                 if (s != VF_OK) {
                     media_seq_unbind(e);
                     return s;
@@ -395,6 +422,7 @@ vf_status media_seq_bind(vf_engine *e, vf_err *er)
             }
             ms->inst[k].vol = vol;
             ms->inst[k].accel = *acc;
+            ms->occv[v] = oc;
         }
     }
     return VF_OK;
@@ -404,8 +432,10 @@ void media_seq_unbind(vf_engine *e)
 {
     media_set *ms = e->media;
     for (int v = 0; ms && v < ms->nvol; v++)
-        if (ms->seq[v])
+        if (ms->seq[v]) {
             media_seq_release(ms->seq[v]);
+            ms->occv[v] = NULL;
+        }
 }
 
 void media_shutdown(vf_engine *e)

@@ -43,6 +43,11 @@ vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int
 vf_status media_seq_bind(vf_engine *e, vf_err *er);
 void media_seq_unbind(vf_engine *e);
 
+/* Whether media_frame's march uses the media's empty-space grids
+ * (media_occ.h; on by default: the same image, fewer samples). Off only to
+ * measure them (bench_media). */
+void media_use_grids(vf_engine *e, int on);
+
 /* vf_engine_destroy: stops the sequences' loader threads. */
 void media_shutdown(vf_engine *e);
 

@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "cva.h"
+#include "media_occ.h"
 #include "vmp.h"
 
 #define SEQ_DEFAULT_SLOTS 4
@@ -16,6 +17,7 @@ enum { SLOT_FREE = 0, SLOT_LOADING, SLOT_READY };
 
 typedef struct seq_slot {
     volume vol;
+    media_occ occ; /* the frame's empty-space grid */
     int state, frame, pins;
     uint64_t used; /* stamp of the last pin or publish (LRU) */
 } seq_slot;
@@ -107,6 +109,7 @@ static vf_status load_frame(media_seq *q, int k, int f, uint8_t *stage, vf_err *
     if (s != VF_OK)
         return s;
     cva_fill_volume(stage, q->lut, &q->slot[k].vol);
+    media_occ_build(&q->slot[k].occ, &q->slot[k].vol);
     return scene_refresh(&q->ss, k, e);
 }
 
@@ -233,6 +236,9 @@ vf_status media_seq_open(arena *a, const vf_media_seq_desc *d, media_seq **out,
         for (int i = 0; i < 3; i++)
             sl->vol.spacing[i] = (float)in->spacing[i];
         volume_build_accel(&sl->vol);
+        if ((s = media_occ_create(a, in->nx, in->ny, in->nz, &sl->occ, e)) != VF_OK)
+            return s;
+        media_occ_build(&sl->occ, &sl->vol);
         scene_inst_desc sd = {.name = "media", .kind = SCENE_MEDIA, .vol = &sl->vol,
                               .surface_accel = -1};
         if ((s = scene_add(&q->ss, &sd, e)) != VF_OK)
@@ -261,7 +267,7 @@ vf_status media_seq_start(media_seq *q, vf_err *e)
 }
 
 vf_status media_seq_acquire(media_seq *q, double t, const volume **vol, const scene_accel **acc,
-                            vf_err *e)
+                            const media_occ **occ, vf_err *e)
 {
     int f = media_seq_frame_at(q, t);
     pthread_mutex_lock(&q->mu);
@@ -302,6 +308,8 @@ vf_status media_seq_acquire(media_seq *q, double t, const volume **vol, const sc
         q->shown = f;
         *vol = &q->slot[q->pinned].vol;
         *acc = &q->ss.inst[q->pinned].accel;
+        if (occ)
+            *occ = &q->slot[q->pinned].occ;
     }
     pthread_mutex_unlock(&q->mu);
     return s;

@@ -50,11 +50,14 @@ vf_status media_seq_start(media_seq *q, vf_err *e);
 int media_seq_frame_at(const media_seq *q, double t);
 
 /* Pins the slot holding the frame of time t (loading it first when no
- * slot does) and returns its volume and pyramid. One pin at a time:
- * media_seq_release ends it. VF_ERR_FORMAT / VF_ERR_IO when that frame
- * cannot be read (the message names the frame). Frame thread only. */
+ * slot does) and returns its volume, pyramid and empty-space grid
+ * (media_occ.h, built with the frame's voxels by whoever loaded it; occ
+ * may be NULL). One pin at a time: media_seq_release ends it.
+ * VF_ERR_FORMAT / VF_ERR_IO when that frame cannot be read (the message
+ * names the frame). Frame thread only. */
+struct media_occ;
 vf_status media_seq_acquire(media_seq *q, double t, const volume **vol, const scene_accel **acc,
-                            vf_err *e);
+                            const struct media_occ **occ, vf_err *e);
 void media_seq_release(media_seq *q);
 
 void media_seq_stats(media_seq *q, vf_media_seq_stats *out);

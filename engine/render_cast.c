@@ -24,6 +24,7 @@
  * Reads the frame state only; writes only its own row; per-job scratch
  * (the packet's rays, < 16 KB) is on the stack. */
 #include "maxpyr.h"
+#include "media_occ.h"
 #include "render_local.h"
 #include "render_surface.h"
 
@@ -411,8 +412,43 @@ float render_composite_media(const rframe *f, const int *list, int n, const floa
          * skipped without the 8 fetches (the result is the same) */
         const uint16_t *m0 = ri->ac && ri->ac->levels > 0 ? ri->ac->m[0] : NULL;
         const int aw = m0 ? ri->ac->w[0] : 0, ah = m0 ? ri->ac->h[0] : 0;
-        for (float t = ta + 0.5f * dt; t < tb && T > 1.0f / 256.0f; t += dt) {
+        /* the empty-space grid (media_occ.h): the march runs over the occupied
+         * extent only and jumps the bricks that read zero, on the same sample
+         * lattice (t advanced by the same additions), so the same result */
+        const media_occ *oc = ri->occ;
+        float t = ta + 0.5f * dt, tstop = tb, tknown = -INFINITY, inv[3] = {0, 0, 0};
+        if (oc) {
+            float oa = ta, ob = tb;
+            if (!render_clip_box(ri->o, d, oc->lo, oc->hi, &oa, &ob))
+                continue;
+            tstop = ob;
+            while (t < oa)
+                t += dt;
+            for (int i = 0; i < 3; i++)
+                inv[i] = d[i] != 0.0f ? 1.0f / d[i] : 0.0f;
+        }
+        for (; t < tstop && T > 1.0f / 256.0f; t += dt) {
             float px = ri->o[0] + d[0] * t, py = ri->o[1] + d[1] * t, pz = ri->o[2] + d[2] * t;
+            if (oc && !(t < tknown)) {
+                /* a new brick: where the ray leaves it */
+                const float p[3] = {px, py, pz};
+                int b[3];
+                float te = INFINITY;
+                for (int i = 0; i < 3; i++) {
+                    b[i] = render_ifloor(p[i] * (1.0f / (float)MEDIA_OCC_B));
+                    if (d[i] == 0.0f)
+                        continue;
+                    float edge = (float)((b[i] + (d[i] > 0.0f)) * MEDIA_OCC_B);
+                    float ti = (edge - ri->o[i]) * inv[i];
+                    te = ti < te ? ti : te;
+                }
+                if (media_occ_at(oc, b[0], b[1], b[2]) == 0) {
+                    while (t + dt < te) /* the samples before the exit: density 0 */
+                        t += dt;
+                    continue;
+                }
+                tknown = te;
+            }
             (*steps)++;
             if (m0) {
                 int cx = render_ifloor(px + 0.5f), cy = render_ifloor(py + 0.5f);

@@ -25,6 +25,7 @@ typedef struct rinst {
     float sigma;
     float albedo[3];
     const uint8_t *dens8; /* media: each voxel's density (vox's top byte), vox's layout; or NULL */
+    const struct media_occ *occ; /* media: its empty-space grid (media_occ.h), or NULL */
     float zbox_lo, zbox_hi; /* depth range (along the view) of the box */
     const struct surface_map_inst *hf; /* render_opts.surface's map of it, or NULL */
 } rinst;

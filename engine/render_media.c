@@ -548,8 +548,9 @@ static void media_row(void *ctx, uint32_t job, uint32_t worker)
 }
 
 vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
-                           const scene_inst *const *media, const uint8_t *const *dens8, int n,
-                           float media_step, int res, render_media_stats *st, vf_err *e)
+                           const scene_inst *const *media, const uint8_t *const *dens8,
+                           const struct media_occ *const *occ, int n, float media_step, int res,
+                           render_media_stats *st, vf_err *e)
 {
     if (st)
         memset(st, 0, sizeof *st);
@@ -582,6 +583,9 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
         prep_media(&rm->mi[nm], si, eye, fwd);
         if (dens8 && rm->mi[nm].sv.dense)
             rm->mi[nm].dens8 = dens8[k];
+        if (occ && occ[k] && occ[k]->nx == si->vol->nx && occ[k]->ny == si->vol->ny &&
+            occ[k]->nz == si->vol->nz)
+            rm->mi[nm].occ = occ[k];
         memcpy(rm->rect[nm], r, sizeof r);
         /* insertion by distance (stable), rectangles alongside */
         int j = nm++;

@@ -34,6 +34,7 @@
 
 #include "arena.h"
 #include "err.h"
+#include "media_occ.h"
 #include "pool.h"
 #include "render.h"
 #include "scene.h"
@@ -65,12 +66,15 @@ vf_status render_media_create(arena *a, int max_media, int max_instances, int wo
  * through the media): such a pixel casts its own ray. dens8 (may be NULL,
  * or hold NULLs): per medium its density, a byte a voxel in its volume's
  * layout (vox's top byte), which the march reads instead of vox (the same
- * values, a quarter of the memory traffic). VF_ERR_INVALID when rc has no
+ * values, a quarter of the memory traffic). occ (may be NULL, or hold
+ * NULLs): per medium its empty-space grid (media_occ.h), which the march
+ * uses to skip samples that read zero (the same image). VF_ERR_INVALID when rc has no
  * frame, n exceeds max_media or the frame more instances than
  * max_instances. st may be NULL. Call from p's owner thread. */
 vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
-                           const scene_inst *const *media, const uint8_t *const *dens8, int n,
-                           float media_step, int res, render_media_stats *st, vf_err *e);
+                           const scene_inst *const *media, const uint8_t *const *dens8,
+                           const struct media_occ *const *occ, int n, float media_step, int res,
+                           render_media_stats *st, vf_err *e);
 
 /* The fraction (0..1) of rc's last frame that the media pass over
  * media[0..n) would visit: the area of the union of their screen

@@ -34,6 +34,7 @@
 #include "engine_internal.h"
 #include "fly_media.h"
 #include "load.h"
+#include "media.h"
 #include "packer.h"
 #include "path.h"
 #include "plat.h"
@@ -204,7 +205,7 @@ static void media_levels(flight *cloudy, const uint8_t *ref, arena *a, double *d
     memcpy(bare, img, (size_t)W * H * 3);
     for (int l = 0; l < NLEV; l++) {
         memcpy(img, bare, (size_t)W * H * 3);
-        if (render_media_run(rm, rc, cloudy->e->pool, mi, NULL, nm, o.media_step * lev_step[l],
+        if (render_media_run(rm, rc, cloudy->e->pool, mi, NULL, NULL, nm, o.media_step * lev_step[l],
                              o.media_res * lev_res[l], NULL, &e) != VF_OK) {
             fprintf(stderr, "bench_media: media levels: %s\n", e.msg);
             exit(1);
@@ -289,6 +290,30 @@ int main(void)
     for (int c = 0; c < 3; c++)
         all[c] = test_quantile(fq[c], n * REPS, 0.5);
     double allm = test_quantile(fmm, n * REPS, 0.5);
+    /* the empty-space grids (media_occ.h): each pose by the cloudy flight
+     * with and without them in turn (the order alternating), same images */
+    double *gm[2], *gf[2], *gr = malloc(sizeof(double) * (size_t)n);
+    for (int g = 0; g < 2; g++) {
+        gm[g] = malloc(sizeof(double) * (size_t)n);
+        gf[g] = malloc(sizeof(double) * (size_t)n);
+    }
+    for (int i = 0; i < n; i++)
+        for (int gg = 0; gg < 2; gg++) {
+            int g = (gg + i) % 2; /* 0: with the grids, 1: without */
+            media_use_grids(cloudy.e, !g);
+            gf[g][i] = one(&cloudy, &p, i, n, fb, &gm[g][i]);
+        }
+    media_use_grids(cloudy.e, 1);
+    for (int i = 0; i < n; i++)
+        gr[i] = gm[1][i] > 0 ? gm[0][i] / gm[1][i] : 1.0;
+    double grid_ratio = test_quantile(gr, n, 0.5), grid_m[2], grid_f[2];
+    for (int g = 0; g < 2; g++) {
+        grid_m[g] = test_quantile(gm[g], n, 0.5);
+        grid_f[g] = test_quantile(gf[g], n, 0.5);
+    }
+    fprintf(stderr, "bench_media: empty-space grids: media pass %.2f ms with, %.2f without "
+                    "(median of the poses' ratios %.3f); frame %.2f / %.2f ms\n",
+            grid_m[0], grid_m[1], grid_ratio, grid_f[0], grid_f[1]);
     fprintf(stderr, "bench_media: full quality, all reps: terrain %.2f ms, fog %.2f (%+.1f %%), "
                     "fog + clouds %.2f (x%.2f of fog), media pass %.2f\n",
             all[0], all[1], 100.0 * (all[1] / all[0] - 1), all[2], all[2] / all[1], allm);
@@ -354,6 +379,10 @@ int main(void)
     }
     fprintf(md, "| all | %.2f | %.2f | %+.1f %% | %.2f | %.2f | %.2f |\n", all[0], all[1],
             100.0 * (all[1] / all[0] - 1), all[2], all[2] / all[1], allm);
+    fprintf(md, "\nEmpty-space grids (each pose by the cloudy flight with and without them, "
+                "alternating): media pass %.2f ms with, %.2f without, median per-pose ratio "
+                "%.3f; frame %.2f / %.2f ms.\n",
+            grid_m[0], grid_m[1], grid_ratio, grid_f[0], grid_f[1]);
     fprintf(md, "\n60 Hz budget: median / p99 ms, missed of %d, mean ladder step; missed with "
                 "clouds where the terrain alone made it.\n\n| rep | terrain | + fog | + fog + "
                 "clouds | clouds-only misses |\n|---|---|---|---|---|\n", n);

@@ -19,6 +19,7 @@
 #include "pack.h"
 #include "packer.h"
 #include "render.h"
+#include "media_occ.h"
 #include "render_media.h"
 #include "scene.h"
 #include "testutil.h"
@@ -255,7 +256,7 @@ START_TEST(media_beyond_the_far_plane)
                          VF_OK);
         memcpy(img[k], bare, sizeof bare);
         render_media_stats ms;
-        ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, 1, o.media_step, 1, &ms, &e), VF_OK);
+        ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, NULL, 1, o.media_step, 1, &ms, &e), VF_OK);
         drawn[k] = ms.drawn;
         /* the guard's cover: none beyond the far plane, a part of the frame in view */
         double cv = render_media_cover(rc, mi, 1);
@@ -578,6 +579,139 @@ START_TEST(sky_continuous_across_the_horizon)
 }
 END_TEST
 
+/* The empty-space grid (media_occ.h) on a known medium: two puffs at the
+ * ends of a 64x32x32 box with nothing between. Every sample whose brick
+ * (or anything within 1.4 voxels of it) reads zero, and every sample
+ * outside the occupied extent, has all 8 trilinear voxels zero; the media
+ * pass with the grid skips samples (fewer steps) and gives the same bytes
+ * as without it, at full and at reduced resolution. */
+#define PX 64
+#define PY 32
+#define PZ 32
+static uint8_t puffs[PX * PY * PZ];
+static uint32_t occ_vox(const volume *v, int i, int j, int k)
+{
+    return k < 0 ? 0 : vox_density(volume_get(v, i, j, k)); /* media: 0 below, as shade_fetch */
+}
+static int occ_zero_at(const volume *v, float x, float y, float z)
+{
+    int i = (int)floorf(x - 0.5f), j = (int)floorf(y - 0.5f), k = (int)floorf(z - 0.5f);
+    for (int c = 0; c < 8; c++)
+        if (occ_vox(v, i + (c & 1), j + (c >> 1 & 1), k + (c >> 2 & 1)))
+            return 0;
+    return 1;
+}
+START_TEST(empty_space_grid_skips_and_keeps_the_image)
+{
+    for (int z = 0; z < PZ; z++)
+        for (int y = 0; y < PY; y++)
+            for (int x = 0; x < PX; x++) {
+                double r2a = ((x - 9.5) * (x - 9.5) + (y - 15.5) * (y - 15.5) +
+                              (z - 15.5) * (z - 15.5)) / 49.0;
+                double r2b = ((x - 53.5) * (x - 53.5) + (y - 15.5) * (y - 15.5) +
+                              (z - 12.5) * (z - 12.5)) / 64.0;
+                double v = r2a < 1 ? 240 * (1 - r2a) : (r2b < 1 ? 200 * (1 - r2b) : 0);
+                puffs[(z * PY + y) * PX + x] = (uint8_t)(v + 0.5);
+            }
+    rig r;
+    pack_info pi;
+    r.pack = fly_rig_pack(256, 64, 0, &pi);
+    r.e = fly_rig_engine(&r.mem, 96u << 20, 0, VF_QUALITY_BALANCED);
+    vf_media_grid g = {.density = puffs, .nx = PX, .ny = PY, .nz = PZ, .spacing = {10, 10, 10}};
+    ck_assert_int_eq(vf_engine_media_volume(r.e, &g, &r.vol), VF_OK);
+    vf_pack_desc pd = {.read = packer_mem_reader, .user = &r.pack, .max_width = W, .max_height = H};
+    ck_assert_msg(vf_engine_load_pack(r.e, &pd) == VF_OK, "%s", vf_engine_error(r.e));
+    vf_media_desc md = {.volume = r.vol, .translate = {900, 800, 450}, .sigma = 0.02f};
+    vf_media_id id;
+    ck_assert_int_eq(vf_engine_media_add(r.e, &md, &id), VF_OK);
+    const scene_inst *const *mi;
+    ck_assert_int_eq(media_instances(r.e, &mi), 1);
+    const volume *v = mi[0]->vol;
+    static unsigned char mem[4u << 20];
+    arena a;
+    arena_init(&a, mem, sizeof mem, "occ");
+    media_occ oc;
+    vf_err e;
+    ck_assert_int_eq(media_occ_create(&a, v->nx, v->ny, v->nz, &oc, &e), VF_OK);
+    media_occ_build(&oc, v);
+    ck_assert_int_eq(oc.bw * oc.bh * oc.bd, 8 * 4 * 4);
+    ck_assert_msg(oc.empty >= 16, "%llu empty bricks", (unsigned long long)oc.empty);
+    /* the middle of the gap is empty, the puffs' centres are not */
+    ck_assert_int_eq(media_occ_at(&oc, 4, 2, 2), 0);
+    ck_assert_int_ne(media_occ_at(&oc, 1, 1, 1), 0);
+    ck_assert_int_ne(media_occ_at(&oc, 6, 1, 1), 0);
+    /* the bound: every point near an empty brick or outside the extent reads zero */
+    int checked = 0;
+    for (float z = 0.0f; z <= PZ; z += 0.35f)
+        for (float y = 0.0f; y <= PY; y += 0.35f)
+            for (float x = 0.0f; x <= PX; x += 0.35f) {
+                const float p[3] = {x, y, z};
+                int outside = 0;
+                for (int c = 0; c < 3; c++)
+                    outside |= p[c] < oc.lo[c] || p[c] > oc.hi[c];
+                int empty_near = 0;
+                for (int c = 0; c < 8 && !empty_near; c++) {
+                    const float q[3] = {x + ((c & 1) ? 1.4f : -1.4f),
+                                        y + ((c & 2) ? 1.4f : -1.4f),
+                                        z + ((c & 4) ? 1.4f : -1.4f)};
+                    /* p within 1.4 voxels of the brick holding q, every axis */
+                    empty_near = media_occ_at(&oc, (int)floorf(q[0] / MEDIA_OCC_B),
+                                              (int)floorf(q[1] / MEDIA_OCC_B),
+                                              (int)floorf(q[2] / MEDIA_OCC_B)) == 0;
+                }
+                if (outside || empty_near || media_occ_at(&oc, (int)(x / MEDIA_OCC_B),
+                                                          (int)(y / MEDIA_OCC_B),
+                                                          (int)(z / MEDIA_OCC_B)) == 0) {
+                    ck_assert_msg(occ_zero_at(v, x, y, z), "density at %g %g %g", (double)x,
+                                  (double)y, (double)z);
+                    checked++;
+                }
+            }
+    ck_assert_int_gt(checked, 10000);
+    /* the pass: along the box's long axis, through both puffs and the gap */
+    camera cam;
+    const scene *ts = frame_resident_scene(r.e, NULL);
+    ck_assert_ptr_nonnull(ts);
+    const double eye[3] = {760, 940, 640}, look[3] = {1400, 960, 600};
+    ck_assert_int_eq(camera_look_at(&cam, eye, look, UP, 60, &e), VF_OK);
+    render_desc rd = {.max_w = W, .max_h = H, .max_instances = ts->count, .workers = 1};
+    render_ctx *rc;
+    render_media *rm;
+    ck_assert_int_eq(render_ctx_create(&a, &rd, &rc, &e), VF_OK);
+    ck_assert_int_eq(render_media_create(&a, 4, ts->count, 1, W, H, &rm, &e), VF_OK);
+    render_opts o;
+    render_opts_preset(&o, VF_QUALITY_BALANCED);
+    static uint8_t buf[W * H * 3], bare[W * H * 3], img[2][W * H * 3];
+    ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, buf, W, H, W * 3, NULL, &e), VF_OK);
+    memcpy(bare, buf, sizeof buf);
+    const media_occ *ol[1] = {&oc};
+    const int res[2] = {1, 4};
+    const float step[2] = {0.5f, 2.0f};
+    for (int c = 0; c < 2; c++) {
+        render_media_stats st[2];
+        for (int k = 0; k < 2; k++) {
+            memcpy(buf, bare, sizeof bare); /* the pass composites over rc's frame: buf */
+            ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, k ? ol : NULL, 1, step[c],
+                                              res[c], &st[k], &e),
+                             VF_OK);
+            memcpy(img[k], buf, sizeof buf);
+            ck_assert_int_eq(st[k].drawn, 1);
+        }
+        fprintf(stderr, "media_fly: empty-space grid at res %d, step %.1f: %llu of %llu steps "
+                        "(%.0f %% skipped), same bytes: %s\n",
+                res[c], (double)step[c], (unsigned long long)st[1].steps,
+                (unsigned long long)st[0].steps,
+                100.0 * (1.0 - (double)st[1].steps / (double)st[0].steps),
+                memcmp(img[0], img[1], sizeof bare) ? "no" : "yes");
+        ck_assert_int_ne(memcmp(img[0], bare, sizeof bare), 0);
+        ck_assert_int_eq(memcmp(img[0], img[1], sizeof bare), 0);
+        ck_assert_msg(st[1].steps * 10 < st[0].steps * 8, "%llu of %llu steps",
+                      (unsigned long long)st[1].steps, (unsigned long long)st[0].steps);
+    }
+    rig_close(&r);
+}
+END_TEST
+
 static Suite *suite(void)
 {
     Suite *s = suite_create("media_fly");
@@ -593,6 +727,7 @@ static Suite *suite(void)
     tcase_add_test(t, media_api_refuses_bad_input);
     tcase_add_test(t, fly_media_option);
     tcase_add_test(t, sky_continuous_across_the_horizon);
+    tcase_add_test(t, empty_space_grid_skips_and_keeps_the_image);
     suite_add_tcase(s, t);
     return s;
 }
