@@ -413,9 +413,12 @@ float render_composite_media(const rframe *f, const int *list, int n, const floa
         const uint16_t *m0 = ri->ac && ri->ac->levels > 0 ? ri->ac->m[0] : NULL;
         const int aw = m0 ? ri->ac->w[0] : 0, ah = m0 ? ri->ac->h[0] : 0;
         /* the empty-space grid (media_occ.h): the march runs over the occupied
-         * extent only and jumps the bricks that read zero, on the same sample
-         * lattice (t advanced by the same additions), so the same result */
+         * extent only and, at spacings of a quarter brick or finer (a brick's
+         * test then saves at least four samples' work), jumps the bricks that
+         * read zero; on the same sample lattice (t advanced by the same
+         * additions), so the same result */
         const media_occ *oc = ri->occ;
+        const int bricks = oc && f->o.media_step <= 0.25f * (float)MEDIA_OCC_B;
         float t = ta + 0.5f * dt, tstop = tb, tknown = -INFINITY, inv[3] = {0, 0, 0};
         if (oc) {
             float oa = ta, ob = tb;
@@ -424,12 +427,12 @@ float render_composite_media(const rframe *f, const int *list, int n, const floa
             tstop = ob;
             while (t < oa)
                 t += dt;
-            for (int i = 0; i < 3; i++)
+            for (int i = 0; bricks && i < 3; i++)
                 inv[i] = d[i] != 0.0f ? 1.0f / d[i] : 0.0f;
         }
         for (; t < tstop && T > 1.0f / 256.0f; t += dt) {
             float px = ri->o[0] + d[0] * t, py = ri->o[1] + d[1] * t, pz = ri->o[2] + d[2] * t;
-            if (oc && !(t < tknown)) {
+            if (bricks && !(t < tknown)) {
                 /* a new brick: where the ray leaves it */
                 const float p[3] = {px, py, pz};
                 int b[3];

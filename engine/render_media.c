@@ -24,11 +24,13 @@ struct render_media {
     size_t gcap;
     void *vrow;     /* workers x vcap media_samples: a pixel row's vertical blends */
     size_t vcap;
+    uint8_t *vcell; /* workers x vcap: a cell row's decisions (media_cells) */
     /* the running pass */
     const rframe *f;
     rframe mf; /* f with vis = mi: what render_composite_media reads */
     int nt, res, gw, gx0, gx1, gy0, x0, x1, y0;
     int lvl; /* pass 1's run (media_grid_row) */
+    int y1;  /* the last pixel row */
 };
 
 /* Grid positions for n pixels at spacing R (0, R, 2R, ..., n - 1). */
@@ -46,7 +48,8 @@ size_t render_media_bytes(int max_media, int max_instances, int workers, int max
     size_t m = (size_t)max_media;
     return 9 * 64 + sizeof(render_media) +
            grid_n(max_w, 2) * grid_n(max_h, 2) * 6 * sizeof(float) +
-           (size_t)workers * (grid_n(max_w, 2) + 1) * 6 * sizeof(float) + m * sizeof(rinst) + m * 4 * sizeof(int) +
+           (size_t)workers * (grid_n(max_w, 2) + 1) * (6 * sizeof(float) + 1) + 64 +
+           m * sizeof(rinst) + m * 4 * sizeof(int) +
            (size_t)(max_instances + 1) * sizeof(int) + (size_t)workers * m * sizeof(int) +
            2 * (size_t)workers * 8 * sizeof(uint64_t);
 }
@@ -72,9 +75,10 @@ vf_status render_media_create(arena *a, int max_media, int max_instances, int wo
         rm->grid = arena_push_array(a, rm->gcap, 6 * sizeof(float), 64);
         rm->vcap = grid_n(max_w, 2) + 1;
         rm->vrow = arena_push_array(a, (size_t)workers * rm->vcap, 6 * sizeof(float), 64);
+        rm->vcell = arena_push_array(a, (size_t)workers * rm->vcap, 1, 64);
     }
     if (!rm || !rm->mi || !rm->rect || !rm->tlist || !rm->wlist || !rm->wsteps || !rm->wpix ||
-        !rm->grid || !rm->vrow) {
+        !rm->grid || !rm->vrow || !rm->vcell) {
         arena_rewind(a, m);
         return err_set(e, VF_ERR_NOMEM, "media: %s", a->error);
     }
@@ -454,10 +458,7 @@ static inline int blendable(const media_sample *const s[4])
     return 1;
 }
 
-/* Pass 2: pixel rows. res 1: every pixel's own ray; res > 1: per grid
- * cell of the row, the bilinear blend of the four samples around it where
- * blendable (the two vertical blends once per grid column), else each
- * pixel's own ray; cells with no media skipped. */
+/* Pass 2 at res 1: a pixel row, every pixel's own ray. */
 static void media_row(void *ctx, uint32_t job, uint32_t worker)
 {
     render_media *rm = ctx;
@@ -466,81 +467,117 @@ static void media_row(void *ctx, uint32_t job, uint32_t worker)
     int *wl = rm->wlist + (size_t)worker * (size_t)rm->cap;
     uint64_t steps = 0, pix = 0;
     uint8_t *out = f->rgb + (size_t)row * f->stride;
-    const int R = rm->res;
     media_sample m;
-    if (R == 1) {
-        for (int x = rm->x0; x <= rm->x1; x++) {
-            media_ray(rm, x, row, wl, &m, &steps);
-            if (m.tout < 0.0f)
-                continue;
-            pix++;
-            media_apply(out + 3 * x, m.acc, m.T);
-        }
-        rm->wsteps[(size_t)worker * 8] += steps;
-        rm->wpix[(size_t)worker * 8] += pix;
-        return;
+    for (int x = rm->x0; x <= rm->x1; x++) {
+        media_ray(rm, x, row, wl, &m, &steps);
+        if (m.tout < 0.0f)
+            continue;
+        pix++;
+        media_apply(out + 3 * x, m.acc, m.T);
     }
-    int gy0 = row / R, gy1 = gy0 + 1;
+    rm->wsteps[(size_t)worker * 8] += steps;
+    rm->wpix[(size_t)worker * 8] += pix;
+}
+
+/* A grid cell's treatment in pass 2: nothing (no sample meets media, or
+ * all four are clear: transmittance 1, no light), the bilinear blend of
+ * its four samples, or each pixel's own ray. */
+enum { CELL_SKIP = 0, CELL_BLEND, CELL_RAYS };
+
+static inline uint8_t cell_kind(const media_sample *const s[4])
+{
+    if (s[0]->tout < 0.0f && s[1]->tout < 0.0f && s[2]->tout < 0.0f && s[3]->tout < 0.0f)
+        return CELL_SKIP;
+    int clear = 1;
+    for (int i = 0; i < 4 && clear; i++)
+        clear = s[i]->T == 1.0f && s[i]->acc[0] == 0.0f && s[i]->acc[1] == 0.0f &&
+                s[i]->acc[2] == 0.0f;
+    if (clear)
+        return CELL_SKIP;
+    return blendable(s) ? CELL_BLEND : CELL_RAYS;
+}
+
+/* Pass 2 at res R > 1 (job: a row of grid cells, its R pixel rows): per
+ * cell its treatment (cell_kind, once for the R rows), then per pixel row
+ * the two vertical blends of each grid column and, per cell, the bilinear
+ * blend of its four samples or each pixel's own ray. */
+static void media_cells(void *ctx, uint32_t job, uint32_t worker)
+{
+    render_media *rm = ctx;
+    const rframe *f = rm->f;
+    const int R = rm->res;
+    int gy0 = rm->y0 / R + (int)job, gy1 = gy0 + 1;
+    int r0 = gy0 * R > rm->y0 ? gy0 * R : rm->y0, r1 = gy0 * R + R - 1;
+    r1 = r1 < rm->y1 ? r1 : rm->y1;
+    int *wl = rm->wlist + (size_t)worker * (size_t)rm->cap;
+    uint64_t steps = 0, pix = 0;
     int ya = grid_pos(gy0, R, f->h), yb = grid_pos(gy1, R, f->h);
-    float wy = yb > ya ? (float)(row - ya) / (float)(yb - ya) : 0.0f;
     if (yb <= ya)
         gy1 = gy0;
     const media_sample *G0 = (const media_sample *)rm->grid + (size_t)gy0 * (size_t)rm->gw;
     const media_sample *G1 = (const media_sample *)rm->grid + (size_t)gy1 * (size_t)rm->gw;
     media_sample *V = (media_sample *)rm->vrow + (size_t)worker * rm->vcap;
+    uint8_t *K = rm->vcell + (size_t)worker * rm->vcap;
     /* cells gx = c0..c1: pixels [pos(gx), pos(gx + 1)), the last column its own */
     int c0 = rm->x0 / R, c1 = c0;
     while (c1 + 1 < rm->gw && grid_pos(c1 + 1, R, f->w) <= rm->x1)
         c1++;
-    for (int gx = c0; gx <= c1 + 1 && gx < rm->gw; gx++) {
-        const media_sample *a = &G0[gx], *b = &G1[gx];
-        media_sample *v = &V[gx];
-        for (int i = 0; i < 3; i++)
-            v->acc[i] = a->acc[i] + (b->acc[i] - a->acc[i]) * wy;
-        v->T = a->T + (b->T - a->T) * wy;
-    }
+    int any = 0;
     for (int gx = c0; gx <= c1; gx++) {
         int gxb = gx + 1 < rm->gw ? gx + 1 : gx;
-        int xa = grid_pos(gx, R, f->w), xb = grid_pos(gxb, R, f->w);
-        int px0 = xa > rm->x0 ? xa : rm->x0;
-        int px1 = gxb > gx ? xb - 1 : xa;
-        px1 = px1 < rm->x1 ? px1 : rm->x1;
         const media_sample *s[4] = {&G0[gx], &G0[gxb], &G1[gx], &G1[gxb]};
-        if (s[0]->tout < 0.0f && s[1]->tout < 0.0f && s[2]->tout < 0.0f && s[3]->tout < 0.0f)
-            continue;
-        int clear = 1; /* four clear samples: blendable, and their blend changes nothing */
-        for (int i = 0; i < 4 && clear; i++)
-            clear = s[i]->T == 1.0f && s[i]->acc[0] == 0.0f && s[i]->acc[1] == 0.0f &&
-                    s[i]->acc[2] == 0.0f;
-        if (clear)
-            continue;
-        if (blendable(s)) {
-            const media_sample *va = &V[gx], *vb = &V[gxb];
-            float inv = xb > xa ? 1.0f / (float)(xb - xa) : 0.0f;
-            /* in 0..255 and branch-free (max/min): emitted + T x pixel */
-            float a255[3], d255[3], dT = (vb->T - va->T) * inv;
-            for (int i = 0; i < 3; i++) {
-                a255[i] = va->acc[i] * 255.0f;
-                d255[i] = (vb->acc[i] - va->acc[i]) * 255.0f * inv;
+        K[gx] = cell_kind(s);
+        any |= K[gx];
+    }
+    if (!any)
+        return;
+    media_sample m;
+    for (int row = r0; row <= r1; row++) {
+        uint8_t *out = f->rgb + (size_t)row * f->stride;
+        float wy = yb > ya ? (float)(row - ya) / (float)(yb - ya) : 0.0f;
+        for (int gx = c0; gx <= c1 + 1 && gx < rm->gw; gx++) {
+            const media_sample *a = &G0[gx], *b = &G1[gx];
+            media_sample *v = &V[gx];
+            for (int i = 0; i < 3; i++)
+                v->acc[i] = a->acc[i] + (b->acc[i] - a->acc[i]) * wy;
+            v->T = a->T + (b->T - a->T) * wy;
+        }
+        for (int gx = c0; gx <= c1; gx++) {
+            if (K[gx] == CELL_SKIP)
+                continue;
+            int gxb = gx + 1 < rm->gw ? gx + 1 : gx;
+            int xa = grid_pos(gx, R, f->w), xb = grid_pos(gxb, R, f->w);
+            int px0 = xa > rm->x0 ? xa : rm->x0;
+            int px1 = gxb > gx ? xb - 1 : xa;
+            px1 = px1 < rm->x1 ? px1 : rm->x1;
+            if (K[gx] == CELL_BLEND) {
+                const media_sample *va = &V[gx], *vb = &V[gxb];
+                float inv = xb > xa ? 1.0f / (float)(xb - xa) : 0.0f;
+                /* in 0..255 and branch-free (max/min): emitted + T x pixel */
+                float a255[3], d255[3], dT = (vb->T - va->T) * inv;
+                for (int i = 0; i < 3; i++) {
+                    a255[i] = va->acc[i] * 255.0f;
+                    d255[i] = (vb->acc[i] - va->acc[i]) * 255.0f * inv;
+                }
+                for (int x = px0; x <= px1; x++) {
+                    float wx = (float)(x - xa), T = va->T + dT * wx;
+                    uint8_t *o = out + 3 * x;
+                    for (int i = 0; i < 3; i++) {
+                        float v = a255[i] + d255[i] * wx + T * (float)o[i];
+                        v = v > 0.0f ? v : 0.0f;
+                        v = v < 255.0f ? v : 255.0f;
+                        o[i] = (uint8_t)(v + 0.5f);
+                    }
+                }
+                continue;
             }
             for (int x = px0; x <= px1; x++) {
-                float wx = (float)(x - xa), T = va->T + dT * wx;
-                uint8_t *o = out + 3 * x;
-                for (int i = 0; i < 3; i++) {
-                    float v = a255[i] + d255[i] * wx + T * (float)o[i];
-                    v = v > 0.0f ? v : 0.0f;
-                    v = v < 255.0f ? v : 255.0f;
-                    o[i] = (uint8_t)(v + 0.5f);
-                }
+                media_ray(rm, x, row, wl, &m, &steps);
+                if (m.tout < 0.0f)
+                    continue;
+                pix++;
+                media_apply(out + 3 * x, m.acc, m.T);
             }
-            continue;
-        }
-        for (int x = px0; x <= px1; x++) {
-            media_ray(rm, x, row, wl, &m, &steps);
-            if (m.tout < 0.0f)
-                continue;
-            pix++;
-            media_apply(out + 3 * x, m.acc, m.T);
         }
     }
     rm->wsteps[(size_t)worker * 8] += steps;
@@ -648,12 +685,15 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
                     media_grid_row(rm, r, 0);
         }
     }
-    uint32_t rows = (uint32_t)(y1 - y0 + 1);
+    rm->y1 = y1;
+    /* pass 2: pixel rows (res 1) or rows of grid cells (res > 1) */
+    pool_job_fn fn = res > 1 ? media_cells : media_row;
+    uint32_t rows = res > 1 ? (uint32_t)(y1 / res - y0 / res + 1) : (uint32_t)(y1 - y0 + 1);
     if (p)
-        pool_run(p, media_row, rm, rows);
+        pool_run(p, fn, rm, rows);
     else
         for (uint32_t r = 0; r < rows; r++)
-            media_row(rm, r, 0);
+            fn(rm, r, 0);
     if (st)
         for (int w = 0; w < rm->workers; w++) {
             st->steps += rm->wsteps[(size_t)w * 8];

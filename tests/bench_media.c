@@ -22,7 +22,8 @@
  *    pass at that level over one terrain frame).
  * At 60 Hz the repetitions (REPS) alternate the flights; each
  * repetition's medians are printed. Writes out/bench/media.md and out/bench/media.csv.
- * VF_BENCH_QUICK=1: 60 poses and one reference pose. */
+ * VF_BENCH_QUICK=1: 60 poses and one reference pose. VF_BENCH_MEDIA_GRIDS=1: only
+ * the empty-space grids' A/B (each pose with and without them, alternating). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -254,6 +255,32 @@ int main(void)
     uint8_t *kc = malloc((size_t)W * H * 3 * (size_t)nref),
             *kb = malloc((size_t)W * H * 3 * (size_t)nref), *ref = malloc((size_t)W * H * 3);
     double *ms = malloc(sizeof(double) * (size_t)n);
+    /* the empty-space grids (media_occ.h): each pose by the cloudy flight
+     * with and without them in turn (the order alternating), same images */
+    double *gm[2], *gf[2], *gr = malloc(sizeof(double) * (size_t)n);
+    for (int g = 0; g < 2; g++) {
+        gm[g] = malloc(sizeof(double) * (size_t)n);
+        gf[g] = malloc(sizeof(double) * (size_t)n);
+    }
+    for (int i = 0; i < n; i++)
+        for (int gg = 0; gg < 2; gg++) {
+            int g = (gg + i) % 2; /* 0: with the grids, 1: without */
+            media_use_grids(cloudy.e, !g);
+            gf[g][i] = one(&cloudy, &p, i, n, fb, &gm[g][i]);
+        }
+    media_use_grids(cloudy.e, 1);
+    for (int i = 0; i < n; i++)
+        gr[i] = gm[1][i] > 0 ? gm[0][i] / gm[1][i] : 1.0;
+    double grid_ratio = test_quantile(gr, n, 0.5), grid_m[2], grid_f[2];
+    for (int g = 0; g < 2; g++) {
+        grid_m[g] = test_quantile(gm[g], n, 0.5);
+        grid_f[g] = test_quantile(gf[g], n, 0.5);
+    }
+    fprintf(stderr, "bench_media: empty-space grids: media pass %.2f ms with, %.2f without "
+                    "(median of the poses' ratios %.3f); frame %.2f / %.2f ms\n",
+            grid_m[0], grid_m[1], grid_ratio, grid_f[0], grid_f[1]);
+    if (getenv("VF_BENCH_MEDIA_GRIDS") && atoi(getenv("VF_BENCH_MEDIA_GRIDS")))
+        return 0; /* the grids' A/B only */
     /* c = 0: terrain alone, 1: with the scene's height fog, 2: fog and clouds */
     double full[3][REPS], b60[3][REPS], p99[3][REPS], stp[3][REPS], mmed[REPS], dummy;
     int miss[3][REPS];
@@ -290,30 +317,6 @@ int main(void)
     for (int c = 0; c < 3; c++)
         all[c] = test_quantile(fq[c], n * REPS, 0.5);
     double allm = test_quantile(fmm, n * REPS, 0.5);
-    /* the empty-space grids (media_occ.h): each pose by the cloudy flight
-     * with and without them in turn (the order alternating), same images */
-    double *gm[2], *gf[2], *gr = malloc(sizeof(double) * (size_t)n);
-    for (int g = 0; g < 2; g++) {
-        gm[g] = malloc(sizeof(double) * (size_t)n);
-        gf[g] = malloc(sizeof(double) * (size_t)n);
-    }
-    for (int i = 0; i < n; i++)
-        for (int gg = 0; gg < 2; gg++) {
-            int g = (gg + i) % 2; /* 0: with the grids, 1: without */
-            media_use_grids(cloudy.e, !g);
-            gf[g][i] = one(&cloudy, &p, i, n, fb, &gm[g][i]);
-        }
-    media_use_grids(cloudy.e, 1);
-    for (int i = 0; i < n; i++)
-        gr[i] = gm[1][i] > 0 ? gm[0][i] / gm[1][i] : 1.0;
-    double grid_ratio = test_quantile(gr, n, 0.5), grid_m[2], grid_f[2];
-    for (int g = 0; g < 2; g++) {
-        grid_m[g] = test_quantile(gm[g], n, 0.5);
-        grid_f[g] = test_quantile(gf[g], n, 0.5);
-    }
-    fprintf(stderr, "bench_media: empty-space grids: media pass %.2f ms with, %.2f without "
-                    "(median of the poses' ratios %.3f); frame %.2f / %.2f ms\n",
-            grid_m[0], grid_m[1], grid_ratio, grid_f[0], grid_f[1]);
     fprintf(stderr, "bench_media: full quality, all reps: terrain %.2f ms, fog %.2f (%+.1f %%), "
                     "fog + clouds %.2f (x%.2f of fog), media pass %.2f\n",
             all[0], all[1], 100.0 * (all[1] / all[0] - 1), all[2], all[2] / all[1], allm);

@@ -685,9 +685,10 @@ START_TEST(empty_space_grid_skips_and_keeps_the_image)
     ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, buf, W, H, W * 3, NULL, &e), VF_OK);
     memcpy(bare, buf, sizeof buf);
     const media_occ *ol[1] = {&oc};
-    const int res[2] = {1, 4};
-    const float step[2] = {0.5f, 2.0f};
-    for (int c = 0; c < 2; c++) {
+    /* bricks at 0.5 and 2 voxels a sample; at 4 (the flight's `balanced`) the extent only */
+    const int res[3] = {1, 4, 4};
+    const float step[3] = {0.5f, 2.0f, 4.0f};
+    for (int c = 0; c < 3; c++) {
         render_media_stats st[2];
         for (int k = 0; k < 2; k++) {
             memcpy(buf, bare, sizeof bare); /* the pass composites over rc's frame: buf */
@@ -705,8 +706,9 @@ START_TEST(empty_space_grid_skips_and_keeps_the_image)
                 memcmp(img[0], img[1], sizeof bare) ? "no" : "yes");
         ck_assert_int_ne(memcmp(img[0], bare, sizeof bare), 0);
         ck_assert_int_eq(memcmp(img[0], img[1], sizeof bare), 0);
-        ck_assert_msg(st[1].steps * 10 < st[0].steps * 8, "%llu of %llu steps",
-                      (unsigned long long)st[1].steps, (unsigned long long)st[0].steps);
+        ck_assert_msg(c == 2 ? st[1].steps < st[0].steps : st[1].steps * 10 < st[0].steps * 8,
+                      "%llu of %llu steps", (unsigned long long)st[1].steps,
+                      (unsigned long long)st[0].steps);
     }
     rig_close(&r);
 }
