@@ -29,7 +29,7 @@ struct render_media {
     const rframe *f;
     rframe mf; /* f with vis = mi: what render_composite_media reads */
     int nt, res, gw, gx0, gx1, gy0, x0, x1, y0;
-    int lvl; /* pass 1's run (media_grid_row) */
+    int gy1, nblocks; /* the last grid row (top level); run B's blocks */
     int y1;  /* the last pixel row */
 };
 
@@ -400,25 +400,19 @@ static void grid_phase(const render_media *rm, int gy, int ly, int L, int phase,
     }
 }
 
-/* Pass 1's pool runs (job: a grid row): rm->lvl = MEDIA_LEVELS, phase 0 at
- * the top level; then for L = MEDIA_LEVELS - 1 down to 0, phase 1 at L and
- * after it, on the same row, phase 0 at L - 1 (which reads only the row's
- * own samples of level >= L, done by then). */
-static void media_grid_row(void *ctx, uint32_t job, uint32_t worker)
+/* Pass 1, run A (job: a top-level grid row, gy0 + 2^MEDIA_LEVELS job, the
+ * last one gy1): its rays, then its samples of each lower level along it
+ * from their left and right neighbours, coarse to fine (all from the row
+ * itself). */
+static void media_grid_top(void *ctx, uint32_t job, uint32_t worker)
 {
     render_media *rm = ctx;
-    int gy = rm->gy0 + (int)job;
-    int ly = axis_level(gy, (int)grid_n(rm->f->h, rm->res));
+    int gy = rm->gy0 + (int)job * (1 << MEDIA_LEVELS);
+    gy = gy < rm->gy1 ? gy : rm->gy1;
     int *wl = rm->wlist + (size_t)worker * (size_t)rm->cap;
     uint64_t steps = 0;
-    int L = rm->lvl;
-    if (L == MEDIA_LEVELS) {
-        grid_phase(rm, gy, ly, MEDIA_LEVELS - 1, 0, wl, &steps);
-    } else {
-        grid_phase(rm, gy, ly, L, 1, wl, &steps);
-        if (L > 0)
-            grid_phase(rm, gy, ly, L - 1, 0, wl, &steps);
-    }
+    for (int L = MEDIA_LEVELS - 1; L >= 0; L--)
+        grid_phase(rm, gy, MEDIA_LEVELS, L, 0, wl, &steps);
     rm->wsteps[(size_t)worker * 8] += steps;
 }
 
@@ -501,12 +495,11 @@ static inline uint8_t cell_kind(const media_sample *const s[4])
  * cell its treatment (cell_kind, once for the R rows), then per pixel row
  * the two vertical blends of each grid column and, per cell, the bilinear
  * blend of its four samples or each pixel's own ray. */
-static void media_cells(void *ctx, uint32_t job, uint32_t worker)
+static void media_cells(render_media *rm, int gy0, uint32_t worker)
 {
-    render_media *rm = ctx;
     const rframe *f = rm->f;
     const int R = rm->res;
-    int gy0 = rm->y0 / R + (int)job, gy1 = gy0 + 1;
+    int gy1 = gy0 + 1;
     int r0 = gy0 * R > rm->y0 ? gy0 * R : rm->y0, r1 = gy0 * R + R - 1;
     r1 = r1 < rm->y1 ? r1 : rm->y1;
     int *wl = rm->wlist + (size_t)worker * (size_t)rm->cap;
@@ -582,6 +575,36 @@ static void media_cells(void *ctx, uint32_t job, uint32_t worker)
     }
     rm->wsteps[(size_t)worker * 8] += steps;
     rm->wpix[(size_t)worker * 8] += pix;
+}
+
+/* Pass 1 and 2, run B (job: block k, the grid rows from top-level row
+ * gA = gy0 + 2^MEDIA_LEVELS k to the next, gB, run A's): the rows between,
+ * by level, coarse to fine (a row of level L from the rows 2^L above and
+ * below, of higher levels, done by then, and along itself), then the
+ * block's rows of grid cells (rows gA..gB; the last block also the cells
+ * of row gB when pixel rows fall in them). Each job writes only its own
+ * grid rows and pixel rows, and reads run A's rows and its own. */
+static void media_block(void *ctx, uint32_t job, uint32_t worker)
+{
+    render_media *rm = ctx;
+    const int top = 1 << MEDIA_LEVELS, R = rm->res;
+    int gA = rm->gy0 + (int)job * top, gB = gA + top < rm->gy1 ? gA + top : rm->gy1;
+    int gh = (int)grid_n(rm->f->h, R);
+    int *wl = rm->wlist + (size_t)worker * (size_t)rm->cap;
+    uint64_t steps = 0;
+    for (int L = MEDIA_LEVELS - 1; L >= 0; L--)
+        for (int gy = gA + 1; gy < gB; gy++) {
+            if (axis_level(gy, gh) != L)
+                continue;
+            grid_phase(rm, gy, L, L, 1, wl, &steps);
+            for (int l = L - 1; l >= 0; l--)
+                grid_phase(rm, gy, L, l, 0, wl, &steps);
+        }
+    rm->wsteps[(size_t)worker * 8] += steps;
+    int c0 = rm->y0 / R > gA ? rm->y0 / R : gA;
+    int c1 = (int)job == rm->nblocks - 1 || gB - 1 > rm->y1 / R ? rm->y1 / R : gB - 1;
+    for (int gy = c0; gy <= c1; gy++)
+        media_cells(rm, gy, worker);
 }
 
 vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
@@ -660,40 +683,46 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
     rm->res = res;
     for (int w = 0; w < rm->workers; w++)
         rm->wsteps[(size_t)w * 8] = rm->wpix[(size_t)w * 8] = 0;
-    if (res > 1) {
+    rm->y1 = y1;
+    if (res == 1) {
+        /* pixel rows, every pixel's own ray */
+        uint32_t rows = (uint32_t)(y1 - y0 + 1);
+        if (p)
+            pool_run(p, media_row, rm, rows);
+        else
+            for (uint32_t r = 0; r < rows; r++)
+                media_row(rm, r, 0);
+    } else {
         rm->gw = (int)grid_n(f->w, res);
         int gh = (int)grid_n(f->h, res);
+        /* the grid samples the cells of pixels x0..x1, y0..y1 read (a cell's
+         * right and lower samples included), from and to top-level samples,
+         * so every other one has its neighbours */
         rm->gx0 = x0 / res;
-        rm->gx1 = (x1 + res - 1) / res < rm->gw - 1 ? (x1 + res - 1) / res : rm->gw - 1;
+        rm->gx1 = x1 / res + 1 < rm->gw - 1 ? x1 / res + 1 : rm->gw - 1;
         rm->gy0 = y0 / res;
-        int gy1 = (y1 + res - 1) / res < gh - 1 ? (y1 + res - 1) / res : gh - 1;
-        /* from and to top-level samples, so every other one has its neighbours */
+        rm->gy1 = y1 / res + 1 < gh - 1 ? y1 / res + 1 : gh - 1;
         const int top = 1 << MEDIA_LEVELS;
         rm->gx0 &= ~(top - 1);
         rm->gy0 &= ~(top - 1);
         while (axis_level(rm->gx1, rm->gw) < MEDIA_LEVELS)
             rm->gx1++;
-        while (axis_level(gy1, gh) < MEDIA_LEVELS)
-            gy1++;
-        uint32_t grows = (uint32_t)(gy1 - rm->gy0 + 1);
-        for (int l = MEDIA_LEVELS; l >= 0; l--) {
-            rm->lvl = l;
-            if (p)
-                pool_run(p, media_grid_row, rm, grows);
-            else
-                for (uint32_t r = 0; r < grows; r++)
-                    media_grid_row(rm, r, 0);
+        while (axis_level(rm->gy1, gh) < MEDIA_LEVELS)
+            rm->gy1++;
+        /* two pool runs: the top-level rows (run A), then the blocks between
+         * them with their pixel rows (run B) */
+        rm->nblocks = rm->gy1 > rm->gy0 ? (rm->gy1 - rm->gy0 + top - 1) / top : 1;
+        uint32_t tops = (uint32_t)(rm->gy1 > rm->gy0 ? rm->nblocks + 1 : 1);
+        if (p) {
+            pool_run(p, media_grid_top, rm, tops);
+            pool_run(p, media_block, rm, (uint32_t)rm->nblocks);
+        } else {
+            for (uint32_t r = 0; r < tops; r++)
+                media_grid_top(rm, r, 0);
+            for (int b = 0; b < rm->nblocks; b++)
+                media_block(rm, (uint32_t)b, 0);
         }
     }
-    rm->y1 = y1;
-    /* pass 2: pixel rows (res 1) or rows of grid cells (res > 1) */
-    pool_job_fn fn = res > 1 ? media_cells : media_row;
-    uint32_t rows = res > 1 ? (uint32_t)(y1 / res - y0 / res + 1) : (uint32_t)(y1 - y0 + 1);
-    if (p)
-        pool_run(p, fn, rm, rows);
-    else
-        for (uint32_t r = 0; r < rows; r++)
-            fn(rm, r, 0);
     if (st)
         for (int w = 0; w < rm->workers; w++) {
             st->steps += rm->wsteps[(size_t)w * 8];
