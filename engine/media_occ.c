@@ -15,7 +15,8 @@ size_t media_occ_bytes(int nx, int ny, int nz)
 {
     if (nx < 1 || ny < 1 || nz < 1)
         return 0;
-    return (size_t)bricks(nx) * (size_t)bricks(ny) * (size_t)bricks(nz) + 64;
+    size_t bw = (size_t)bricks(nx), bh = (size_t)bricks(ny), bd = (size_t)bricks(nz);
+    return bw * bh * bd + (size_t)nx * (size_t)ny * bd + (size_t)ny * bw * bd + 3 * 64;
 }
 
 vf_status media_occ_create(arena *a, int nx, int ny, int nz, media_occ *o, vf_err *e)
@@ -25,8 +26,11 @@ vf_status media_occ_create(arena *a, int nx, int ny, int nz, media_occ *o, vf_er
         return err_set(e, VF_ERR_INVALID, "media grid: %dx%dx%d voxels", nx, ny, nz);
     o->nx = nx, o->ny = ny, o->nz = nz;
     o->bw = bricks(nx), o->bh = bricks(ny), o->bd = bricks(nz);
-    o->bmax = arena_push(a, (size_t)o->bw * (size_t)o->bh * (size_t)o->bd, 64);
-    if (!o->bmax)
+    size_t bd = (size_t)o->bd;
+    o->bmax = arena_push(a, (size_t)o->bw * (size_t)o->bh * bd, 64);
+    o->zmax = arena_push(a, (size_t)nx * (size_t)ny * bd, 64);
+    o->xmax = arena_push(a, (size_t)ny * (size_t)o->bw * bd, 64);
+    if (!o->bmax || !o->zmax || !o->xmax)
         return err_set(e, VF_ERR_NOMEM, "media grid: %s", a->error);
     return VF_OK;
 }
@@ -41,43 +45,71 @@ static inline void brick_range(int i, int nb, int *b0, int *b1)
     *b1 = hi < nb - 1 ? hi : nb - 1;
 }
 
+/* The padded maximum is separable: per column along z (zmax: column (i, j),
+ * z brick), then along x (xmax: row j, x brick, z brick), then along y. */
 void media_occ_build(media_occ *o, const volume *v)
 {
-    size_t nb = (size_t)o->bw * (size_t)o->bh * (size_t)o->bd;
-    memset(o->bmax, 0, nb);
-    int lo[3] = {v->nx, v->ny, v->nz}, hi[3] = {-1, -1, -1};
-    for (int j = 0; j < v->ny; j++) {
-        int j0, j1;
-        brick_range(j, o->bh, &j0, &j1);
-        for (int i = 0; i < v->nx; i++) {
-            int i0, i1;
-            brick_range(i, o->bw, &i0, &i1);
-            size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
-            for (int k = 0; k < v->nz; k++) {
-                unsigned dn = vox_density(volume_column_voxel(v, c, k));
+    const int bw = o->bw, bh = o->bh, bd = o->bd, nx = v->nx, ny = v->ny, nz = v->nz;
+    memset(o->zmax, 0, (size_t)nx * (size_t)ny * (size_t)bd);
+    int lo[3] = {nx, ny, nz}, hi[3] = {-1, -1, -1};
+    for (int j = 0; j < ny; j++)
+        for (int i = 0; i < nx; i++) {
+            size_t c = (size_t)j * (size_t)nx + (size_t)i;
+            uint8_t *zm = o->zmax + c * (size_t)bd;
+            int k0 = nz, k1 = -1;
+            for (int k = 0; k < nz; k++) {
+                unsigned dn = v->sparse ? vox_density(volume_column_voxel(v, c, k))
+                                        : vox_density(v->vox[c * (size_t)nz + (size_t)k]);
                 if (dn == 0)
                     continue;
-                int ijk[3] = {i, j, k};
-                for (int a = 0; a < 3; a++) {
-                    lo[a] = ijk[a] < lo[a] ? ijk[a] : lo[a];
-                    hi[a] = ijk[a] > hi[a] ? ijk[a] : hi[a];
-                }
-                int k0, k1;
-                brick_range(k, o->bd, &k0, &k1);
-                for (int bj = j0; bj <= j1; bj++)
-                    for (int bi = i0; bi <= i1; bi++)
-                        for (int bk = k0; bk <= k1; bk++) {
-                            uint8_t *m = &o->bmax[((size_t)bj * (size_t)o->bw + (size_t)bi) *
-                                                      (size_t)o->bd + (size_t)bk];
-                            *m = dn > *m ? (uint8_t)dn : *m;
-                        }
+                k0 = k < k0 ? k : k0;
+                k1 = k;
+                int b0, b1;
+                brick_range(k, bd, &b0, &b1);
+                for (int b = b0; b <= b1; b++)
+                    zm[b] = dn > zm[b] ? (uint8_t)dn : zm[b];
+            }
+            if (k1 < 0)
+                continue;
+            lo[0] = i < lo[0] ? i : lo[0];
+            hi[0] = i > hi[0] ? i : hi[0];
+            lo[1] = j < lo[1] ? j : lo[1];
+            hi[1] = j > hi[1] ? j : hi[1];
+            lo[2] = k0 < lo[2] ? k0 : lo[2];
+            hi[2] = k1 > hi[2] ? k1 : hi[2];
+        }
+    /* along x: brick bi takes the columns of its padded range */
+    for (int j = 0; j < ny; j++)
+        for (int bi = 0; bi < bw; bi++) {
+            uint8_t *xm = o->xmax + ((size_t)j * (size_t)bw + (size_t)bi) * (size_t)bd;
+            memset(xm, 0, (size_t)bd);
+            int i0 = bi * MEDIA_OCC_B - OCC_PAD, i1 = bi * MEDIA_OCC_B + MEDIA_OCC_B - 1 + OCC_PAD;
+            i0 = i0 > 0 ? i0 : 0;
+            i1 = i1 < nx - 1 ? i1 : nx - 1;
+            for (int i = i0; i <= i1; i++) {
+                const uint8_t *zm = o->zmax + ((size_t)j * (size_t)nx + (size_t)i) * (size_t)bd;
+                for (int b = 0; b < bd; b++)
+                    xm[b] = zm[b] > xm[b] ? zm[b] : xm[b];
             }
         }
-    }
+    /* along y */
     o->empty = 0;
-    for (size_t b = 0; b < nb; b++)
-        o->empty += o->bmax[b] == 0;
-    const int n[3] = {v->nx, v->ny, v->nz};
+    for (int bj = 0; bj < bh; bj++)
+        for (int bi = 0; bi < bw; bi++) {
+            uint8_t *m = o->bmax + ((size_t)bj * (size_t)bw + (size_t)bi) * (size_t)bd;
+            memset(m, 0, (size_t)bd);
+            int j0 = bj * MEDIA_OCC_B - OCC_PAD, j1 = bj * MEDIA_OCC_B + MEDIA_OCC_B - 1 + OCC_PAD;
+            j0 = j0 > 0 ? j0 : 0;
+            j1 = j1 < ny - 1 ? j1 : ny - 1;
+            for (int j = j0; j <= j1; j++) {
+                const uint8_t *xm = o->xmax + ((size_t)j * (size_t)bw + (size_t)bi) * (size_t)bd;
+                for (int b = 0; b < bd; b++)
+                    m[b] = xm[b] > m[b] ? xm[b] : m[b];
+            }
+            for (int b = 0; b < bd; b++)
+                o->empty += m[b] == 0;
+        }
+    const int n[3] = {nx, ny, nz};
     for (int a = 0; a < 3; a++) {
         if (hi[a] < lo[a]) {
             o->lo[a] = 1.0f, o->hi[a] = 0.0f; /* empty */

@@ -11,8 +11,10 @@
  * before the brick's exit (computed in float, errors far below a voxel)
  * skips only samples of density 0, and the image is the same as without
  * the grid. The extent is the box of nonzero voxels widened the same way.
- * Built once per volume (or per sequence frame), from an arena; never per
- * frame. */
+ * The march uses the bricks only at spacings of a quarter brick or finer
+ * (render_cast.c): coarser, a brick holds too few samples for its test to
+ * pay. Built once per volume (or per sequence frame, by whoever loads it),
+ * from an arena; never per frame. */
 #ifndef VF_MEDIA_OCC_H
 #define VF_MEDIA_OCC_H
 
@@ -32,6 +34,7 @@ typedef struct media_occ {
     float lo[3], hi[3]; /* occupied extent (voxel units); lo > hi when all empty */
     uint8_t *bmax;      /* bw x bh x bd, index (bj * bw + bi) * bd + bk */
     uint64_t empty;     /* bricks whose value is 0 (statistics) */
+    uint8_t *zmax, *xmax; /* the build's scratch (nx x ny x bd, ny x bw x bd) */
 } media_occ;
 
 /* Arena bytes media_occ_create takes for an nx x ny x nz volume. */
@@ -44,7 +47,7 @@ vf_status media_occ_create(arena *a, int nx, int ny, int nz, media_occ *o, vf_er
 /* Fills o from v's densities (v's size must be o's). */
 void media_occ_build(media_occ *o, const volume *v);
 
-/* The brick value at voxel position p, the brick clamped to the grid. */
+/* The value of brick (bi, bj, bk), the index clamped to the grid. */
 static inline uint8_t media_occ_at(const media_occ *o, int bi, int bj, int bk)
 {
     bi = bi < 0 ? 0 : (bi >= o->bw ? o->bw - 1 : bi);
