@@ -546,7 +546,9 @@ static void media_cells(render_media *rm, int gy0, uint32_t worker)
             if (K[gx] == CELL_BLEND) {
                 const media_sample *va = &V[gx], *vb = &V[gxb];
                 float inv = xb > xa ? 1.0f / (float)(xb - xa) : 0.0f;
-                /* in 0..255 and branch-free (max/min): emitted + T x pixel */
+                /* in 0..255: emitted + T x pixel, rounded, then clamped as an
+                 * integer (branch-free; the same bytes as clamping the float
+                 * first: the blend is bounded far inside int's range) */
                 float a255[3], d255[3], dT = (vb->T - va->T) * inv;
                 for (int i = 0; i < 3; i++) {
                     a255[i] = va->acc[i] * 255.0f;
@@ -556,10 +558,9 @@ static void media_cells(render_media *rm, int gy0, uint32_t worker)
                     float wx = (float)(x - xa), T = va->T + dT * wx;
                     uint8_t *o = out + 3 * x;
                     for (int i = 0; i < 3; i++) {
-                        float v = a255[i] + d255[i] * wx + T * (float)o[i];
-                        v = v > 0.0f ? v : 0.0f;
-                        v = v < 255.0f ? v : 255.0f;
-                        o[i] = (uint8_t)(v + 0.5f);
+                        int q = (int)(a255[i] + d255[i] * wx + T * (float)o[i] + 0.5f);
+                        q = q > 0 ? q : 0;
+                        o[i] = (uint8_t)(q < 255 ? q : 255);
                     }
                 }
                 continue;
