@@ -21,10 +21,11 @@
  *      out = emitted + transmittance * pixel.
  * At res > 1 the rays run on a grid every res pixels, filled coarse to
  * fine (render_media.c: a sample between coarser ones that agree is their
- * blend), then blended per pixel where the depth allows. Row jobs on the
- * pool (one per grid row, then one per pixel row of the rectangles' union)
- * each write only their own row, so the image does not depend on the
- * thread count. Nothing is allocated per frame (render_media_create carves the
+ * blend), then blended per pixel where the depth allows. Two pool runs
+ * (the top-level grid rows; then per block between two of them its finer
+ * rows and its pixel rows; at res 1 one run of pixel rows), each job
+ * writing only its own rows, so the image does not depend on the thread
+ * count. Nothing is allocated per frame (render_media_create carves the
  * scratch once). */
 #ifndef VF_RENDER_MEDIA_H
 #define VF_RENDER_MEDIA_H
