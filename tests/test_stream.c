@@ -385,12 +385,40 @@ END_TEST
  * that closes it mid-load shares its cores with the chunk the loader is in,
  * and no more, once the loader has spent its allowance of
  * STREAM_GATE_CHUNKS for the opening; each opening grants it afresh, even
- * when the gate closes again at once (frames back to back). */
+ * when the gate closes again at once (frames back to back).
+ *
+ * While the gate is open a loader runs freely, and the test thread can be
+ * preempted between an opening and the next closing (the loader it woke
+ * takes its core; 28 ms, 58 chunks, seen beside busy loops), so every bound
+ * counts from the chunks seen once the gate is closed again: after an
+ * opening at most STREAM_GATE_CHUNKS start in all, and at least that many
+ * (there is work left). */
 static void wait_chunks(stream *s, uint64_t n)
 {
     uint64_t until = test_hang_deadline();
     while (stream_chunks_run(s) < n && plat_now_ns() < until)
         plat_sleep_until(plat_now_ns() + 100000u);
+}
+
+/* Opens and at once closes the gate (a frame's end and the next frame's
+ * start), then checks that its allowance, and no more, runs: between
+ * `before` + STREAM_GATE_CHUNKS and the chunks seen at the closing +
+ * STREAM_GATE_CHUNKS (a chunk that passed the gate while it was open but
+ * was not counted yet is one of the opening's). Returns the chunks after. */
+static uint64_t one_opening(stream *s, uint64_t before)
+{
+    stream_frame_gate(s, 0);
+    stream_frame_gate(s, 1);
+    uint64_t at_close = stream_chunks_run(s);
+    wait_chunks(s, before + STREAM_GATE_CHUNKS);
+    plat_sleep_until(plat_now_ns() + 100000000u);
+    uint64_t now = stream_chunks_run(s);
+    ck_assert_uint_ge(now, before + STREAM_GATE_CHUNKS);
+    ck_assert_msg(now <= at_close + STREAM_GATE_CHUNKS,
+                  "%llu chunks after an opening closed at %llu (at most %d)",
+                  (unsigned long long)(now - before), (unsigned long long)(at_close - before),
+                  STREAM_GATE_CHUNKS);
+    return now;
 }
 
 START_TEST(closed_gate_stops_loaders_within_a_chunk)
@@ -404,6 +432,9 @@ START_TEST(closed_gate_stops_loaders_within_a_chunk)
     ck_assert_int_eq(stream_prime(s, &e), VF_OK);
     uint64_t primed = loads_of(s), c0 = stream_chunks_run(s);
     ck_assert_uint_gt(c0, 0); /* the prime's loads ran in chunks too */
+    /* an opening while idle, then a frame: its requests wait for its end */
+    stream_frame_gate(s, 0);
+    stream_frame_gate(s, 1);
     stream_view v = view_at(2560, -800, 1200, 0, -25);
     scene sc;
     stream_stats st;
@@ -412,22 +443,26 @@ START_TEST(closed_gate_stops_loaders_within_a_chunk)
     stream_end_frame(s);
     arena_rewind(&a, m);
     ck_assert_uint_gt(st.requested, 8);
-    /* past this opening's allowance, then a long closed frame */
-    wait_chunks(s, c0 + STREAM_GATE_CHUNKS + 2);
+    plat_sleep_until(plat_now_ns() + 200000000u);
+    ck_assert_msg(stream_chunks_run(s) == c0, "%llu chunks started in a closed frame (0)",
+                  (unsigned long long)(stream_chunks_run(s) - c0));
+    /* frames back to back: each opening lets exactly its allowance run */
+    uint64_t after = one_opening(s, c0);
+    after = one_opening(s, after);
+    /* a long open gate, closed mid-load: the chunk in flight at most (loads
+     * of 8 bands take ~27 chunks, so the view's are still running unless the
+     * openings above were stretched by a preemption) */
+    stream_frame_gate(s, 0);
+    wait_chunks(s, after + STREAM_GATE_CHUNKS + 2);
     stream_frame_gate(s, 1);
     uint64_t at = stream_chunks_run(s);
-    /* loads of 8 bands take ~27 chunks: most of the view's are still to run */
-    ck_assert_uint_lt(loads_of(s) - primed, st.requested / 2);
     plat_sleep_until(plat_now_ns() + 200000000u);
-    uint64_t after = stream_chunks_run(s);
+    after = stream_chunks_run(s);
     ck_assert_msg(after - at <= 1, "%llu chunks started in a closed frame (at most 1)",
                   (unsigned long long)(after - at));
-    /* a frame's end and the next frame's start at once: the allowance */
-    stream_frame_gate(s, 0);
-    stream_frame_gate(s, 1);
-    wait_chunks(s, after + STREAM_GATE_CHUNKS);
-    plat_sleep_until(plat_now_ns() + 100000000u);
-    ck_assert_uint_eq(stream_chunks_run(s), after + STREAM_GATE_CHUNKS);
+    if (loads_of(s) - primed == st.requested)
+        fprintf(stderr, "closed_gate_stops_loaders_within_a_chunk: every load ended before "
+                        "the gate closed mid-load (a preempted test thread)\n");
     stream_frame_gate(s, 0);
     stream_drain(s);
     ck_assert_uint_eq(loads_of(s) - primed, st.requested);
