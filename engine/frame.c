@@ -384,6 +384,16 @@ static void upscale(fly_state *f, pool *p, int lw, int lh, const vf_framebuffer 
     frame_upscale(f->low, lw, lh, fb, f->xmap, f->hrows, p);
 }
 
+/* The size a frame of w x h renders (and plans) at, at resolution scale
+ * res (the ladder step's; frame_run, vf_engine_warm). */
+static void plan_size(float res, int w, int h, int *rw, int *rh)
+{
+    *rw = (int)lround(w * (double)res);
+    *rh = (int)lround(h * (double)res);
+    *rw = *rw < 8 ? (w < 8 ? w : 8) : *rw;
+    *rh = *rh < 8 ? (h < 8 ? h : 8) : *rh;
+}
+
 /* Returns the time of the first chunk: it runs when it is expected to fit
  * the budget, or after SLICE_WAIT frames without one (progress when the
  * render fills the budget; such a frame can miss, and is counted); the
@@ -597,10 +607,8 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
         o.sweep_spacing = sp < 4.0f ? sp : 4.0f;
         o.sweep_tol = o.sweep_tol > ss->tol ? o.sweep_tol : ss->tol;
     }
-    int rw = (int)lround(fb->width * (double)k.res_scale);
-    int rh = (int)lround(fb->height * (double)k.res_scale);
-    rw = rw < 8 ? (fb->width < 8 ? fb->width : 8) : rw;
-    rh = rh < 8 ? (fb->height < 8 ? fb->height : 8) : rh;
+    int rw, rh;
+    plan_size(k.res_scale, fb->width, fb->height, &rw, &rh);
     const scene *drawn = &f->rscene;
     scene sc;
     stream_stats ss;
@@ -746,4 +754,56 @@ vf_status vf_engine_frame_complete(vf_engine *e, const vf_framebuffer *fb, vf_fr
         return VF_ERR_INVALID;
     /* the loader gate stays open: the loads this frame waits for run at once */
     return frame_run(e, fb, 1e9, st, 1);
+}
+
+/* Warm start: the plan the next frame makes (the camera set, the ladder's
+ * current step: its resolution scale and LOD bias, as frame_run takes
+ * them), its tiles loaded now (stream_warm: the calling thread loads
+ * beside the loader threads, at its own priority). */
+vf_status vf_engine_warm(vf_engine *e, int width, int height, double timeout_ms,
+                         vf_warm_stats *out)
+{
+    vf_warm_stats w0;
+    vf_warm_stats *w = out ? out : &w0;
+    memset(w, 0, sizeof *w);
+    if (!e)
+        return VF_ERR_INVALID;
+    fly_state *f = e->fly;
+    if (!f)
+        return err_set(&e->err, VF_ERR_INVALID, "warm start: no pack loaded");
+    if (!f->have_cam)
+        return err_set(&e->err, VF_ERR_INVALID, "warm start: no camera (vf_engine_set_camera)");
+    if (width < 1 || height < 1 || width > f->max_w || height > f->max_h)
+        return err_set(&e->err, VF_ERR_INVALID, "warm start: frame %dx%d (1x1 .. %dx%d)", width,
+                       height, f->max_w, f->max_h);
+    if (!(timeout_ms > 0) || !isfinite(timeout_ms))
+        return err_set(&e->err, VF_ERR_INVALID, "warm start: timeout %g ms (> 0)", timeout_ms);
+    uint64_t t0 = plat_now_ns();
+    if (f->resident) { /* every tile is loaded and pinned since vf_engine_load_pack */
+        w->wanted = w->ready = (uint32_t)f->rscene.count;
+        return VF_OK;
+    }
+    int step = f->bud.step;
+    int tstep = step - (f->media_on ? (step < MEDIA_STEPS ? step : MEDIA_STEPS) : 0);
+    budget_knobs k = budget_knobs_at(tstep);
+    if (f->tile_sweep) {
+        int si = tstep < 0 ? 0 : (tstep >= BUDGET_STEPS ? BUDGET_STEPS - 1 : tstep);
+        k.res_scale = sweep_ladder[si].res_scale;
+    }
+    stream_view v = {.cam = f->cam, .lod_bias = k.lod_bias};
+    plan_size(k.res_scale, width, height, &v.w, &v.h);
+    uint64_t span = timeout_ms >= 1e12 ? UINT64_MAX / 2 : (uint64_t)(timeout_ms * 1e6);
+    stream_warm_stats ws;
+    vf_status s = stream_warm(f->st, &v, t0 + span, &ws, &e->err);
+    if (s != VF_OK)
+        return s;
+    w->wanted = ws.wanted;
+    w->resident = ws.resident;
+    w->ready = ws.ready;
+    w->failed = ws.failed;
+    w->skipped = ws.skipped;
+    w->loaded = (uint32_t)ws.loads;
+    w->timed_out = ws.timed_out;
+    w->ms = (double)(plat_now_ns() - t0) / 1e6;
+    return VF_OK;
 }

@@ -37,6 +37,8 @@ size_t stream_fixed_bytes(const stream_desc *d)
     /* the loader's staging: a tile's column tables */
     per_loader += (size_t)pi->tile * pi->tile * 14 + 4 * 64;
     size_t slots = d->slots ? d->slots : 65536;
+    /* with loader threads, the owner's own loader too (stream_warm) */
+    nl += d->loaders > 0;
     return 4096 + (size_t)pi->tile_count * 5 + 128 + PLAN_CAP * sizeof(need) + 64 +
            (size_t)nl * (per_loader + sizeof(loader) + 64) +
            slots * (2 * sizeof(tile_ref) + 3 * sizeof(uint64_t) + sizeof(request)) + 8 * 64;
@@ -132,6 +134,13 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
     vf_status st = tile_ring_create(a, slots, slot_bytes, &s->ring, e);
     for (int i = 0; i < nl && st == VF_OK; i++)
         st = stream_staging_init(s, a, &s->loaders[i].jb, e);
+    if (st == VF_OK && d->loaders > 0) { /* after the ring: it stays where it was */
+        s->helper = arena_push_zero(a, sizeof(loader), 64);
+        st = s->helper ? stream_loader_init(s, a, s->helper, e)
+                       : err_set(e, VF_ERR_NOMEM, "stream: %s", a->error);
+        if (st == VF_OK)
+            st = stream_staging_init(s, a, &s->helper->jb, e);
+    }
     if (st != VF_OK)
         return st;
     if (pthread_mutex_init(&s->mu, NULL) || pthread_cond_init(&s->cv, NULL) ||

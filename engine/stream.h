@@ -235,6 +235,30 @@ int stream_uses_ready(const stream *s);
  * thread; tests, stats). */
 uint64_t stream_chunks_run(const stream *s);
 
+/* What stream_warm did. */
+typedef struct stream_warm_stats {
+    uint32_t wanted;   /* tiles the view draws at their wanted levels (its needs) */
+    uint32_t resident; /* of those, resident when the call began */
+    uint32_t ready;    /* of those, resident when it returned */
+    uint32_t failed;   /* of those, failed to load (now or before; not retried) */
+    uint32_t skipped;  /* of those, not requested: the ring had no slot left */
+    uint64_t loads;    /* loads that ended while the call waited (any tile) */
+    int timed_out;     /* 1: the deadline passed with loads queued or in progress */
+} stream_warm_stats;
+
+/* Warm start: loads the tiles view v's plan draws at their wanted levels
+ * (its needs; no look-ahead, no ancestors), nearest first, and waits for
+ * them, the calling thread loading beside the loader threads (on its own
+ * context, at its own priority: loader threads may be at background
+ * priority; inline, it runs the chunks). Resident needs are pinned while it
+ * runs, so its claims evict only other tiles; claims stop when the ring has
+ * no slot left (skipped). Returns when no load is queued or in progress,
+ * or when plat_now_ns() passes deadline_ns (between loads; what is still
+ * queued stays queued for the frames). Not max_requests-bound. Owner
+ * thread, between frames; allocates nothing. */
+vf_status stream_warm(stream *s, const stream_view *v, uint64_t deadline_ns,
+                      stream_warm_stats *w, vf_err *e);
+
 /* Waits until no request is queued or loading (tests, shutdown). */
 void stream_drain(stream *s);
 

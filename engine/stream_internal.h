@@ -151,6 +151,9 @@ struct stream {
     double sun_dir[3];    /* the sun those grids are lit by: the frames' scenes' default */
     size_t slot_bytes;    /* of each ring slot */
     int ready;            /* tiles with a ready-to-draw record load it (stream_ready.h) */
+    loader *helper;       /* with loader threads: the owner thread's own loader, for
+                             the loads stream_warm waits for (NULL without threads:
+                             the inline loader is the owner's) */
 };
 
 /* stream_plan.c: appends a need (level, tx, ty) at priority pri (lower
@@ -170,5 +173,14 @@ vf_status stream_loader_init(stream *s, arena *a, loader *ld, vf_err *e);
 
 /* stream_load.c: a loader's staging (one tile's column tables) from a. */
 vf_status stream_staging_init(stream *s, arena *a, job *j, vf_err *e);
+
+/* stream_load.c: runs queued loads on the calling (owner) thread, beside
+ * the loader threads (on s->helper), until none is queued or loading, or
+ * plat_now_ns() passes deadline_ns (checked between loads, or between
+ * chunks inline: the load in progress then ends first on a loader thread's
+ * context, and inline it is resumed by the next frames). Opens the loader
+ * gate (no frame renders while the owner waits). Returns 1 when work was
+ * left at the deadline. */
+int stream_help(stream *s, uint64_t deadline_ns);
 
 #endif

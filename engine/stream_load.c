@@ -17,6 +17,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "plat.h"
 #include "plat_thread.h"
 #include "stream_ready.h"
 
@@ -628,6 +629,50 @@ void stream_loaders_to_background(stream *s)
         pthread_cond_broadcast(&s->cv); /* idle loaders lower themselves now */
     }
     pthread_mutex_unlock(&s->mu);
+}
+
+int stream_help(stream *s, uint64_t deadline_ns)
+{
+    if (s->nloaders == 0) { /* the inline loader is this thread's: chunk by chunk */
+        while (stream_next_chunk(s) != STREAM_CHUNK_NONE) {
+            if (plat_now_ns() >= deadline_ns)
+                return 1;
+            stream_slice(s, 1, NULL);
+        }
+        return 0;
+    }
+    loader *ld = s->helper;
+    for (;;) {
+        pthread_mutex_lock(&s->mu);
+        if (s->gate_closed) /* no frame renders while the owner waits */
+            gate_open_locked(s);
+        if (s->qlen == 0 && s->busy == 0) {
+            pthread_mutex_unlock(&s->mu);
+            return 0;
+        }
+        if (plat_now_ns() >= deadline_ns) {
+            pthread_mutex_unlock(&s->mu);
+            return 1;
+        }
+        if (s->qlen == 0) { /* the loader threads have the rest in hand */
+            pthread_mutex_unlock(&s->mu);
+            plat_sleep_until(plat_now_ns() + 200000u);
+            continue;
+        }
+        /* a load on this thread, at its priority: the read, then every
+         * chunk (no gate: the owner is not rendering) */
+        ld->jb.rq = queue_pop_locked(s);
+        s->busy++;
+        pthread_mutex_unlock(&s->mu);
+        job_begin(ld, 0);
+        while (!job_step(s, ld))
+            ;
+        pthread_mutex_lock(&s->mu);
+        s->busy--;
+        if (s->qlen == 0 && s->busy == 0)
+            pthread_cond_broadcast(&s->idle);
+        pthread_mutex_unlock(&s->mu);
+    }
 }
 
 void stream_drain(stream *s)

@@ -334,3 +334,58 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
 }
 
 void stream_end_frame(stream *s) { unemit_to(s, 0); }
+
+/* ---- warm start --------------------------------------------------------- */
+
+vf_status stream_warm(stream *s, const stream_view *v, uint64_t deadline_ns,
+                      stream_warm_stats *w, vf_err *e)
+{
+    const pack_info *pi = s->pi;
+    memset(w, 0, sizeof *w);
+    if (!v || v->w < 1 || v->h < 1 || !(v->cam.fov_y > 0))
+        return err_set(e, VF_ERR_INVALID, "stream: warm start: no view");
+    if (s->ndrawn)
+        return err_set(e, VF_ERR_INVALID, "stream: warm start inside a frame");
+    s->view = v;
+    s->nneeds = 0;
+    s->nreq = s->nevicted = 0;
+    build_frustum(s, v);
+    unsigned L = pi->levels - 1, minlev = UINT32_MAX;
+    for (uint32_t ty = 0; ty < pi->ty[L]; ty++)
+        for (uint32_t tx = 0; tx < pi->tx[L]; tx++)
+            visit(s, v->cam.eye, L, tx, ty, 0, 0, &minlev);
+    sort_needs(s->needs, s->nneeds);
+    uint64_t loads0 = atomic_load_explicit(&s->loads, memory_order_relaxed);
+    /* pin what is resident first: the claims below then evict other tiles */
+    for (uint32_t i = 0; i < s->nneeds; i++) {
+        const need *n = &s->needs[i];
+        if (atomic_load_explicit(&s->failed[n->id], memory_order_relaxed))
+            continue;
+        if (s->ndrawn < s->nslots && emit(s, n->key))
+            w->resident++;
+    }
+    int full = 0;
+    for (uint32_t i = 0; i < s->nneeds; i++) {
+        const need *n = &s->needs[i];
+        if (atomic_load_explicit(&s->failed[n->id], memory_order_relaxed) ||
+            tile_ring_state(s->ring, n->key) != TILE_FREE)
+            continue;
+        if (full || !stream_request_tile(s, n)) {
+            full = 1;
+            w->skipped++;
+        }
+    }
+    w->timed_out = stream_help(s, deadline_ns);
+    unemit_to(s, 0);
+    w->wanted = s->nneeds;
+    for (uint32_t i = 0; i < s->nneeds; i++) {
+        const need *n = &s->needs[i];
+        if (atomic_load_explicit(&s->failed[n->id], memory_order_relaxed))
+            w->failed++;
+        else if (tile_ring_state(s->ring, n->key) == TILE_READY)
+            w->ready++;
+    }
+    w->loads = atomic_load_explicit(&s->loads, memory_order_relaxed) - loads0;
+    s->nneeds = 0;
+    return VF_OK;
+}

@@ -60,6 +60,10 @@ typedef struct run_result {
     int frames;
     double median, p99, max;
     uint64_t missed, loaded, errors, swept, fallback;
+    uint64_t requested;   /* slots the scheduler claimed over the timed frames */
+    uint64_t loaded0;     /* tiles loaded when the timed frames began (after frame 0) */
+    double warm_ms;       /* vf_engine_warm before frame 0 (-1: none) */
+    uint32_t warm_loaded;
     int step;
     size_t arena_high, mem;
     uint32_t slots;
@@ -90,8 +94,8 @@ static int run_wanted(int i)
     return 0;
 }
 
-/* runs 0 and 1: resident; 2..8: the cases below; 9: the machine floor */
-enum { NRES = 2, NCASE = 8, FLOOR = NRES + NCASE, NRUN = FLOOR + 1, MAXREP = 15 };
+/* runs 0 and 1: resident; 2..11: the cases below; 12: the machine floor */
+enum { NRES = 2, NCASE = 10, FLOOR = NRES + NCASE, NRUN = FLOOR + 1, MAXREP = 15 };
 
 /* Run i is timed: VF_BENCH_RUNS names it, and VF_BENCH_RESIDENT_ONLY does
  * not leave it out (it keeps the resident runs and the floor). */
@@ -143,7 +147,7 @@ static void distribution(double *t, int frames, run_result *out)
 }
 
 static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int frames,
-               int warm_lap, size_t mem_bytes, run_result *out)
+               int warm_lap, int warm_start, size_t mem_bytes, run_result *out)
 {
     void *mem = plat_mem_reserve(mem_bytes);
     /* VF_BENCH_PIN=1: the worker on CPU slot 1, this thread on slot 0
@@ -195,11 +199,27 @@ static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int
     /* a fixed-rate loop: each frame starts on its 60 Hz tick (a late frame
      * starts the next at once); the idle rest of a tick is what a loader
      * thread at background priority gets, as in vfly fly's window */
+    out->warm_ms = -1;
+    if (warm_start) { /* the first view's tiles before frame 0 (vfly fly's default) */
+        path_pose a, b;
+        path_at_time(&p, 0, &a);
+        path_at_time(&p, path_frame_time(1, 60), &b);
+        double vel[3] = {(b.eye[0] - a.eye[0]) * 60, (b.eye[1] - a.eye[1]) * 60,
+                         (b.eye[2] - a.eye[2]) * 60};
+        vf_warm_stats ws;
+        if (vf_engine_set_camera(e, a.eye, a.fwd, a.up, 60, vel) != VF_OK ||
+            vf_engine_warm(e, w, h, 30000, &ws) != VF_OK) {
+            fprintf(stderr, "bench_fly: warm start: %s\n", vf_engine_error(e));
+            return 1;
+        }
+        out->warm_ms = ws.ms;
+        out->warm_loaded = ws.loaded;
+    }
     uint64_t tick = plat_now_ns(), dt_ns = 1000000000ull / 60;
     for (int pass = warm_lap ? 0 : 1; pass < 2; pass++) {
         int count = pass == 0 ? lap : frames;
         uint64_t miss0 = st.frames_missed;
-        out->swept = out->fallback = 0;
+        out->swept = out->fallback = out->requested = 0;
         for (int f = 0; f < count; f++) {
             path_pose a, b;
             path_at_time(&p, path_frame_time((unsigned long long)f, 60), &a);
@@ -215,6 +235,9 @@ static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int
                 t[f] = st.ms;
                 out->swept += st.swept != 0;
                 out->fallback += st.tiles_fallback > 0 || st.tiles_missing > 0;
+                out->requested += st.tiles_requested;
+                if (f == 0)
+                    out->loaded0 = st.tiles_loaded;
             }
             next_tick(&tick, dt_ns);
             if (pass == 1 && trace)
@@ -319,17 +342,20 @@ static const struct {
     const char *what;
     int loaders, prio;
     uint32_t max_loads;
-    int fifty, tile_sweep, gate, no_ready;
+    int fifty, tile_sweep, gate, no_ready, warm;
 } cases[NCASE] = {
-    {"1 loader thread, normal priority", 1, 1, 8, 0, 0, 0, 0},
-    {"1 loader thread, background priority, gated (the engine's defaults)", 1, 0, 8, 0, 0, 0, 0},
-    {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1, 0, 0},
-    {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0, 0, 0},
-    {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0, 0, 0},
-    {"the default with the loader gate off (loads run through frames)", 1, 0, 8, 0, 0, -1, 0},
-    {"2 loader threads, background, gated (vfly fly's default on 2 CPUs)", 2, 0, 8, 0, 0, 0, 0},
+    {"1 loader thread, normal priority", 1, 1, 8, 0, 0, 0, 0, 0},
+    {"1 loader thread, background priority, gated (the engine's defaults)", 1, 0, 8, 0, 0, 0, 0, 0},
+    {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1, 0, 0, 0},
+    {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0, 0, 0, 0},
+    {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0, 0, 0, 0},
+    {"the default with the loader gate off (loads run through frames)", 1, 0, 8, 0, 0, -1, 0, 0},
+    {"2 loader threads, background, gated (vfly fly's default on 2 CPUs)", 2, 0, 8, 0, 0, 0, 0, 0},
     {"the engine's defaults, ready-to-draw records off (the loader voxelizes)", 1, 0, 8, 0, 0, 0,
-     1},
+     1, 0},
+    {"the engine's defaults + warm start (vf_engine_warm before frame 0, as vfly fly)", 1, 0, 8,
+     0, 0, 0, 0, 1},
+    {"ready-to-draw records off + warm start", 1, 0, 8, 0, 0, 0, 1, 1},
 };
 
 int main(void)
@@ -424,7 +450,7 @@ int main(void)
                 vf_pack_desc pd = {.read = packer_mem_reader, .user = &pm, .loaders = 1, .max_width = w,
                                    .max_height = h,
                                    .flags = i == 0 ? 0u : VF_PACK_NO_RESIDENT};
-                if (run(i, labels[i], &pd, w, h, frames, 1, (size_t)1 << 30, r))
+                if (run(i, labels[i], &pd, w, h, frames, 1, 0, (size_t)1 << 30, r))
                     return 1;
                 continue;
             }
@@ -437,7 +463,7 @@ int main(void)
                                         (cases[c].no_ready ? VF_PACK_NO_READY : 0u)};
             size_t mb = cases[c].fifty ? (size_t)sb.st_size / 50 : (size_t)1 << 30;
             posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED); /* cold cache where the OS allows */
-            if (run(i, labels[i], &ps, w, h, frames, 0, mb, r)) {
+            if (run(i, labels[i], &ps, w, h, frames, 0, cases[c].warm, mb, r)) {
                 if (!cases[c].fifty)
                     return 1;
                 /* a small pack's 1/50 does not hold the 5 slots a flight needs */
@@ -457,15 +483,18 @@ int main(void)
                 "except max (the largest) and missed (every repetition's count). p99/median is each "
                 "repetition's own ratio, then the median; \"÷ resident's\" divides it by the resident flight's "
                 "ratio in the same repetition (what streaming adds to the machine's own tail). Fallback frames: a drawn tile stands in for "
-                "finer ones, or a wanted tile is missing.\n\n", reps, frames);
-    fprintf(md, "| run | median ms | p99 ms | max ms | missed | p99/median | ÷ resident's | final step | swept frames | fallback frames | tiles loaded | tiles/s loaded | ring slots | arena MB (high / block) |\n");
-    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+                "finer ones, or a wanted tile is missing. Tiles/s loaded: the loads that ended after frame 0, per "
+                "second of flight; tiles/s wanted: the slots the scheduler claimed (its requests) per second; "
+                "warm start: vf_engine_warm's time and loads before frame 0.\n\n", reps, frames);
+    fprintf(md, "| run | median ms | p99 ms | max ms | missed | p99/median | ÷ resident's | final step | swept frames | fallback frames | tiles loaded | tiles/s loaded | tiles/s wanted | warm start | ring slots | arena MB (high / block) |\n");
+    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
     fprintf(csv, "run,rep,frames,median_ms,p99_ms,max_ms,missed,final_step,swept_frames,tiles_loaded,load_errors,arena_bytes\n");
     for (int i = 0; i < NRUN; i++) {
         if (!timed(i, resident_only))
             continue;
         double med[MAXREP], p99[MAXREP], ratio[MAXREP], step[MAXREP], swept[MAXREP],
-            fb[MAXREP], loaded[MAXREP], rel[MAXREP], mx = 0;
+            fb[MAXREP], loaded[MAXREP], rel[MAXREP], rate[MAXREP], want[MAXREP], wms[MAXREP],
+            wn[MAXREP], mx = 0;
         int nrel = 0;
         char missed[128] = "";
         int n = 0;
@@ -487,6 +516,11 @@ int main(void)
             swept[n] = (double)r->swept;
             fb[n] = (double)r->fallback;
             loaded[n] = (double)r->loaded;
+            double secs = r->frames > 1 ? (r->frames - 1) / 60.0 : 1.0 / 60;
+            rate[n] = (double)(r->loaded - r->loaded0) / secs;
+            want[n] = (double)r->requested / (r->frames / 60.0);
+            wms[n] = r->warm_ms;
+            wn[n] = r->warm_loaded;
             mx = r->max > mx ? r->max : mx;
             size_t l = strlen(missed);
             snprintf(missed + l, sizeof missed - l, "%s%llu", n ? "/" : "",
@@ -495,7 +529,7 @@ int main(void)
         }
         const run_result *r0 = &res[i][0];
         if (!n) {
-            fprintf(md, "| %s | | | | | | | | | | | | | |\n", labels[i]);
+            fprintf(md, "| %s | | | | | | | | | | | | | | | |\n", labels[i]);
             continue;
         }
         char relc[16] = "";
@@ -504,12 +538,17 @@ int main(void)
         fprintf(md, "| %s | %.2f | %.2f | %.2f | %s | %.2f | %s |", labels[i], test_median(med, n),
                 test_median(p99, n), mx, missed, test_median(ratio, n), relc);
         if (i == FLOOR) /* no engine: no step, tiles or arena */
-            fprintf(md, " | | | | | | |\n");
-        else
-            fprintf(md, " %.0f | %.0f | %.0f | %.0f | %.1f | %u | %.1f / %.0f |\n",
+            fprintf(md, " | | | | | | | | |\n");
+        else {
+            char warm[64] = "";
+            if (wms[0] >= 0)
+                snprintf(warm, sizeof warm, "%.0f ms, %.0f tiles", test_median(wms, n),
+                         test_median(wn, n));
+            fprintf(md, " %.0f | %.0f | %.0f | %.0f | %.1f | %.1f | %s | %u | %.1f / %.0f |\n",
                     test_median(step, n), test_median(swept, n), test_median(fb, n),
-                    test_median(loaded, n), test_median(loaded, n) / (r0->frames / 60.0),
+                    test_median(loaded, n), test_median(rate, n), test_median(want, n), warm,
                     r0->slots, r0->arena_high / 1048576.0, r0->mem / 1048576.0);
+        }
     }
     fclose(md);
     fclose(csv);

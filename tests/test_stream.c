@@ -15,6 +15,7 @@
 #include "stream.h"
 #include "testutil.h"
 #include "vtm.h"
+#include "fly_rig.h"
 
 #define MEM (192u << 20)
 static unsigned char *mem;
@@ -1181,6 +1182,150 @@ START_TEST(slices_respect_the_quota_and_allocate_nothing)
 }
 END_TEST
 
+
+/* Warm start: the view's tiles loaded before its first frame, the calling
+ * thread loading beside background loaders (or alone, inline); then the
+ * frame's plan draws every wanted tile with no stand-in. A view that needs
+ * more tiles than the ring holds gets what fits (skipped counts the rest)
+ * and returns; a deadline that has passed returns at once. */
+static void warm_then_frame(stream *s, const stream_view *v, stream_warm_stats *w)
+{
+    vf_err e;
+    ck_assert_int_eq(stream_warm(s, v, plat_now_ns() + 60000000000ull, w, &e), VF_OK);
+    ck_assert_int_eq(w->timed_out, 0);
+    ck_assert_uint_eq(w->failed, 0);
+    ck_assert_uint_eq(w->ready + w->skipped, w->wanted);
+}
+
+START_TEST(warm_start_draws_the_first_view_without_fallback)
+{
+    for (int loaders = 0; loaders <= 1; loaders++) {
+        arena_mark m0 = arena_get_mark(&a);
+        /* the engine's defaults: 8 loads outstanding, background loaders */
+        stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 128, .loaders = loaders,
+                         .lookahead_s = -1};
+        stream *s;
+        vf_err e;
+        ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+        ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+        stream_loaders_to_background(s);
+        stream_view v = view_at(2560, -800, 1200, 0, -25);
+        stream_warm_stats w;
+        uint64_t loads0 = loads_of(s);
+        warm_then_frame(s, &v, &w);
+        ck_assert_uint_gt(w.wanted, 8); /* more than one frame's max_requests */
+        ck_assert_uint_eq(w.skipped, 0);
+        ck_assert_uint_eq(w.ready, w.wanted);
+        ck_assert_uint_eq(w.resident, 0);
+        ck_assert_uint_eq(w.loads, loads_of(s) - loads0);
+        ck_assert_uint_eq(w.loads, w.wanted);
+        scene sc;
+        stream_stats st;
+        arena_mark m = arena_get_mark(&a);
+        ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+        ck_assert_uint_eq(st.fallback, 0);
+        ck_assert_uint_eq(st.missing, 0);
+        ck_assert_uint_eq(st.needed, w.wanted);
+        ck_assert_uint_eq(st.requested, 0);
+        stream_end_frame(s);
+        arena_rewind(&a, m);
+        /* again: everything is resident, nothing to load */
+        warm_then_frame(s, &v, &w);
+        ck_assert_uint_eq(w.resident, w.wanted);
+        ck_assert_uint_eq(w.loads, 0);
+        stream_destroy(s);
+        arena_rewind(&a, m0);
+    }
+}
+END_TEST
+
+START_TEST(warm_start_with_a_ring_too_small_returns)
+{
+    uint32_t top = pi.tx[pi.levels - 1] * pi.ty[pi.levels - 1];
+    for (int loaders = 0; loaders <= 1; loaders++) {
+        arena_mark m0 = arena_get_mark(&a);
+        stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = top + 6,
+                         .loaders = loaders, .lookahead_s = -1};
+        stream *s;
+        vf_err e;
+        ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+        ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+        stream_view v = view_at(2560, -800, 1200, 0, -25);
+        stream_warm_stats w;
+        warm_then_frame(s, &v, &w);
+        ck_assert_uint_gt(w.wanted, top + 6);
+        ck_assert_uint_gt(w.skipped, 0);
+        ck_assert_uint_eq(w.ready, 6); /* every slot but the pinned top */
+        /* the frames go on: a plan, then a warm start of a view away */
+        scene sc;
+        stream_stats st;
+        arena_mark m = arena_get_mark(&a);
+        ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+        ck_assert_uint_gt(st.drawn, 0);
+        stream_end_frame(s);
+        arena_rewind(&a, m);
+        /* a deadline already passed: at once, the loads left to the frames */
+        stream_view v2 = view_at(2560, 5900, 1200, 180, -25);
+        ck_assert_int_eq(stream_warm(s, &v2, plat_now_ns(), &w, &e), VF_OK);
+        ck_assert_int_eq(w.timed_out, 1);
+        stream_drain(s);
+        ck_assert_uint_eq(loads_of(s) > 0, 1);
+        /* inside a frame: refused */
+        ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+        ck_assert_int_eq(stream_warm(s, &v, plat_now_ns() + 1000000000ull, &w, &e),
+                         VF_ERR_INVALID);
+        stream_end_frame(s);
+        arena_rewind(&a, m);
+        stream_destroy(s);
+        arena_rewind(&a, m0);
+    }
+}
+END_TEST
+
+/* vf_engine_warm: bad arguments are refused with a message; after it the
+ * first vf_engine_frame draws every wanted tile (no fallback). */
+START_TEST(engine_warm_start_then_a_frame_without_fallback)
+{
+    pack_info rp;
+    packer_mem m = fly_rig_pack(1024, 64, 0, &rp);
+    void *emem;
+    vf_engine *eng = fly_rig_engine(&emem, 96u << 20, 1, VF_QUALITY_BALANCED);
+    vf_warm_stats w;
+    ck_assert_int_eq(vf_engine_warm(eng, 320, 180, 1000, &w), VF_ERR_INVALID); /* no pack */
+    vf_pack_desc pd = {.read = packer_mem_reader, .user = &m, .loaders = 1, .max_width = 320,
+                       .max_height = 180, .flags = VF_PACK_NO_RESIDENT};
+    ck_assert_int_eq(vf_engine_load_pack(eng, &pd), VF_OK);
+    ck_assert_int_eq(vf_engine_warm(eng, 320, 180, 1000, &w), VF_ERR_INVALID); /* no camera */
+    ck_assert_ptr_nonnull(strstr(vf_engine_error(eng), "camera"));
+    double eye[3] = {5120, -1500, 1500}, fwd[3] = {0, 0.9, -0.42}, up[3] = {0, 0, 1};
+    ck_assert_int_eq(vf_engine_set_camera(eng, eye, fwd, up, 60, NULL), VF_OK);
+    ck_assert_int_eq(vf_engine_warm(eng, 640, 180, 1000, &w), VF_ERR_INVALID); /* too wide */
+    ck_assert_int_eq(vf_engine_warm(eng, 0, 180, 1000, &w), VF_ERR_INVALID);
+    ck_assert_int_eq(vf_engine_warm(eng, 320, 180, 0, &w), VF_ERR_INVALID);
+    ck_assert_int_eq(vf_engine_warm(eng, 320, 180, NAN, &w), VF_ERR_INVALID);
+    ck_assert_ptr_nonnull(strstr(vf_engine_error(eng), "timeout"));
+    ck_assert_int_eq(vf_engine_warm(eng, 320, 180, 60000, &w), VF_OK);
+    ck_assert_uint_gt(w.wanted, 4);
+    ck_assert_uint_eq(w.ready, w.wanted);
+    ck_assert_uint_eq(w.loaded, w.wanted);
+    ck_assert_int_eq(w.timed_out, 0);
+    ck_assert(w.ms > 0);
+    uint8_t *px = malloc(320 * 180 * 3);
+    ck_assert_ptr_nonnull(px);
+    vf_framebuffer fb = {px, 320, 180, 320 * 3};
+    vf_frame_stats st;
+    ck_assert_int_eq(vf_engine_frame(eng, &fb, 1000.0, &st), VF_OK);
+    ck_assert_uint_eq(st.tiles_fallback, 0);
+    ck_assert_uint_eq(st.tiles_missing, 0);
+    ck_assert_uint_eq(st.tiles_needed, w.wanted);
+    ck_assert_int_eq(vf_engine_warm(eng, 320, 180, 60000, NULL), VF_OK); /* st may be NULL */
+    vf_engine_destroy(eng);
+    free(emem);
+    free(px);
+    free(m.buf);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("stream");
@@ -1204,6 +1349,9 @@ int main(void)
     tcase_add_test(tc, slices_respect_the_quota_and_allocate_nothing);
     tcase_add_test(tc, ready_slot_is_byte_identical);
     tcase_add_test(tc, ready_record_crc_is_checked);
+    tcase_add_test(tc, warm_start_draws_the_first_view_without_fallback);
+    tcase_add_test(tc, warm_start_with_a_ring_too_small_returns);
+    tcase_add_test(tc, engine_warm_start_then_a_frame_without_fallback);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);

@@ -59,6 +59,7 @@ int cmd_fly(int argc, char **argv);
     "[--fov DEG (default: 60)] [--surface on|off] [--resident auto|off (default: auto)] "          \
     "[--tile-sweep on|off (default: on)] [--loader-priority background|normal (default: "          \
     "background)] [--loader-gate on|off (default: on)] [--pin on|off (default: off)] "             \
+    "[--warm on|off (default: on)] "                                                               \
     "[--media FILE.slc@X,Y,Z[,SCALE] or FILE.vmp@X,Y,Z[,SCALE][:RATE[:loop|once]] (repeatable; "  \
     "default: none; RATE default 30)]"
 
@@ -96,6 +97,7 @@ typedef struct opts {
     int surface; /* --surface: 0 default, 1 on, -1 off (VF_PACK_VOLUME_PATH) */
     int resident; /* --resident: 0 auto, -1 off (VF_PACK_NO_RESIDENT) */
     int tile_sweep; /* --tile-sweep: 0 default (on), -1 off (VF_PACK_NO_TILE_SWEEP) */
+    int no_warm;    /* --warm off: no vf_engine_warm before frame 0 */
     double fps, budget_ms, fov;
     vf_quality quality;
 } opts;
@@ -184,6 +186,9 @@ static int parse(int argc, char **argv, opts *o)
         } else if (!strcmp(a, "--loader-gate")) {
             if (two_way(v, "on", 0, "off", -1, &o->gate))
                 return cli_usage_error(USAGE, "fly: --loader-gate expects on|off, got '%s'", v);
+        } else if (!strcmp(a, "--warm")) {
+            if (two_way(v, "on", 0, "off", 1, &o->no_warm))
+                return cli_usage_error(USAGE, "fly: --warm expects on|off, got '%s'", v);
         } else if (!strcmp(a, "--pin")) {
             if (two_way(v, "on", 1, "off", 0, &o->pin))
                 return cli_usage_error(USAGE, "fly: --pin expects on|off, got '%s'", v);
@@ -389,6 +394,21 @@ int cmd_fly(int argc, char **argv)
               "tiles_loaded,load_errors,rays,media_frame\n",
               csv);
     }
+    /* warm start: the path's first view loaded before frame 0 (at most 10 s) */
+    vf_warm_stats ws = {0};
+    if (!o.no_warm) {
+        path_pose p0, p1;
+        path_at_time(&cp, 0, &p0);
+        path_at_time(&cp, 1.0 / o.fps, &p1);
+        double vel[3];
+        for (int c = 0; c < 3; c++)
+            vel[c] = (p1.eye[c] - p0.eye[c]) * o.fps;
+        if (vf_engine_set_camera(eng, p0.eye, p0.fwd, p0.up, o.fov, vel) != VF_OK ||
+            vf_engine_warm(eng, o.w, o.h, 10000.0, &ws) != VF_OK) {
+            rc = cli_fail("fly: warm start: %s", vf_engine_error(eng));
+            goto done_csv;
+        }
+    }
     plat_window *win = NULL;
     if (o.window && plat_window_open(&win, "vfly", o.w, o.h, o.vsync, &e) != VF_OK) {
         rc = cli_fail_err(&e);
@@ -515,6 +535,13 @@ int cmd_fly(int argc, char **argv)
         if (errors)
             fprintf(rep, "last_load_error: %s\n", st.last_error);
         fprintf(rep, "fallback_frames: %llu\n", (unsigned long long)fallback_frames);
+        if (o.no_warm)
+            fprintf(rep, "warm: off\n");
+        else
+            fprintf(rep, "warm: %.1f ms, %u tiles wanted, %u resident, %u loaded, %u ready, "
+                         "%u skipped, %u failed%s\n",
+                    ws.ms, ws.wanted, ws.resident, ws.loaded, ws.ready, ws.skipped, ws.failed,
+                    ws.timed_out ? ", timed out" : "");
         fprintf(rep, "ring_slots: %u\n", ti.slots);
         fprintf(rep, "slot_bytes: %zu\n", ti.slot_bytes);
         fprintf(rep, "final_quality_step: %d\n", st.quality_step);

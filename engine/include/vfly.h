@@ -559,6 +559,40 @@ typedef struct vf_media_seq_stats {
 /* Statistics of the sequence registered as media volume `volume`. */
 vf_status vf_engine_media_seq_stats(const vf_engine *e, int vol, vf_media_seq_stats *out);
 
+/* ---- warm start: a view's tiles loaded before its first frame ----------
+ * (engine/frame.c, engine/stream_plan.c; docs/embedding.md) */
+
+typedef struct vf_warm_stats {
+    uint32_t wanted;   /* tiles the next frame's plan draws at their wanted levels */
+    uint32_t resident; /* of those, resident when the call began */
+    uint32_t ready;    /* of those, resident when it returned (ready + failed +
+                          skipped = wanted when it did not time out) */
+    uint32_t failed;   /* of those, failed to load (vf_engine_error has no message:
+                          vf_frame_stats.last_error has the load's) */
+    uint32_t skipped;  /* of those, not requested: the ring had no slot left */
+    uint32_t loaded;   /* tiles loaded while the call waited (what it returns) */
+    int timed_out;     /* 1: timeout_ms passed with loads still queued or running
+                          (they stay queued: the frames' loaders finish them) */
+    double ms;         /* the call's time */
+} vf_warm_stats;
+
+/* Warm start (a flight's first view, a host that teleports the camera):
+ * loads the tiles the next vf_engine_frame's plan draws for the camera of
+ * vf_engine_set_camera and a width x height frame (the tiles at their
+ * wanted levels; not the look-ahead's), nearest first, and waits for
+ * them: the calling thread loads beside the loader threads, at its own
+ * priority (they may be at background priority), or runs the loads
+ * itself with loaders = 0. It returns when they are loaded, when the ring
+ * has no slot left for the rest (skipped), or after timeout_ms (> 0; the
+ * load in progress on the calling thread ends first). Then the first frame
+ * draws them with no coarser stand-in when they fit the ring. Resident
+ * mode: nothing to load (wanted = ready = the pinned tiles). Between
+ * frames, from the engine's thread; allocates nothing. VF_ERR_INVALID
+ * without a pack or a camera, for a size outside 1x1 .. max_width x
+ * max_height or a timeout that is not > 0. st may be NULL. */
+vf_status vf_engine_warm(vf_engine *e, int width, int height, double timeout_ms,
+                         vf_warm_stats *st);
+
 #ifdef __cplusplus
 }
 #endif
