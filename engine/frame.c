@@ -440,7 +440,7 @@ static vf_status plan_complete(vf_engine *e, fly_state *f, const stream_view *v,
             return ps;
         if (first)
             errs0 = ss->load_errors;
-        if (ss->fallback == 0 && ss->missing == 0)
+        if (ss->fallback == 0 && ss->missing == 0 && ss->finer == 0) /* every tile its own */
             return VF_OK;
         stream_end_frame(f->st);
         int stuck = ss->requested == 0 && ss->loading == 0;

@@ -118,6 +118,8 @@ typedef struct stream_stats {
     uint32_t drawn;     /* instances in the frame's scene */
     uint32_t fallback;  /* drawn tiles standing in for finer ones (nearest resident ancestor) */
     uint32_t fallback_depth; /* most levels a stand-in is coarser than the tile it covers */
+    uint32_t finer;     /* wanted tiles not resident, drawn by the resident finer tiles
+                           below them (up to 4 levels finer) instead of an ancestor */
     uint32_t ancestors; /* intermediate levels queued because a wanted tile was missing */
     uint32_t missing;   /* wanted tiles neither resident nor covered */
     uint32_t requested; /* slots claimed this frame */

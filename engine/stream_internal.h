@@ -115,6 +115,7 @@ struct stream {
     tile_ref *drawn;
     uint32_t ndrawn;
     uint32_t fallback, missing;
+    uint32_t finer; /* wanted tiles drawn by finer resident ones (cover_finer) */
     uint32_t nwanted, nancestors, fallback_depth;
     uint32_t *stamp;   /* per tile: the frame that last queued it as an ancestor */
     uint32_t frame_no;

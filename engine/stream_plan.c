@@ -163,6 +163,35 @@ static void walk_ancestors(stream *s, const need *n)
     }
 }
 
+/* Finer stand-ins: a wanted tile that is not resident is drawn by the
+ * resident tiles below it that cover its visible part, down to FINER_DEPTH
+ * levels finer, before a coarser ancestor would stand in: after the budget
+ * made the view coarser (a lower resolution, a LOD bias) or a warm start
+ * loaded the finer tiles, what is resident is finer than what is wanted.
+ * Returns 1 with the cover emitted, else 0 with nothing emitted. */
+#define FINER_DEPTH 4
+static int cover_finer(stream *s, const double eye[3], unsigned level, uint32_t tx, uint32_t ty,
+                       int depth)
+{
+    const pack_info *pi = s->pi;
+    uint32_t mark = s->ndrawn;
+    unsigned cl = level - 1;
+    for (uint32_t cy = 2 * ty; cy < 2 * ty + 2 && cy < pi->ty[cl]; cy++)
+        for (uint32_t cx = 2 * tx; cx < 2 * tx + 2 && cx < pi->tx[cl]; cx++) {
+            if (s->index[pack_tile_id(pi, cl, cx, cy)].flags & PACK_TILE_VOID)
+                continue;
+            double lo[3], hi[3];
+            tile_box(s, cl, cx, cy, lo, hi);
+            if (box_culled(s, eye, lo, hi) || emit(s, tile_key(cl, cx, cy)))
+                continue;
+            if (depth > 1 && cl > 0 && cover_finer(s, eye, cl, cx, cy, depth - 1))
+                continue;
+            unemit_to(s, mark);
+            return 0;
+        }
+    return 1;
+}
+
 /* Returns 1 when the node's visible area is covered by drawn tiles.
  * draw = 0: only collect needs (look-ahead). *minlev gets the finest level
  * of a wanted tile that is missing below the node (for fallback_depth). */
@@ -187,6 +216,10 @@ static int visit(stream *s, const double eye[3], unsigned level, uint32_t tx, ui
         s->nwanted++;
         if (emit(s, key))
             return 1;
+        if (level > 0 && cover_finer(s, eye, level, tx, ty, FINER_DEPTH)) {
+            s->finer++; /* still requested; no ancestor needed */
+            return 1;
+        }
         s->missing++;
         *minlev = level < *minlev ? level : *minlev;
         if (s->nneeds && s->needs[s->nneeds - 1].key == key)
@@ -248,7 +281,7 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
     const pack_info *pi = s->pi;
     tile_ring_tick(s->ring);
     s->view = v;
-    s->nneeds = s->ndrawn = s->fallback = s->missing = 0;
+    s->nneeds = s->ndrawn = s->fallback = s->missing = s->finer = 0;
     s->nwanted = s->nancestors = s->fallback_depth = 0;
     s->nreq = s->nevicted = 0;
     if (++s->frame_no == 0) { /* wrapped (after 2^32 frames): stale stamps could match */
@@ -326,6 +359,7 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
         st->drawn = s->ndrawn;
         st->fallback = s->fallback;
         st->fallback_depth = s->fallback_depth;
+        st->finer = s->finer;
         st->missing = s->missing;
         st->requested = s->nreq;
         st->evicted = s->nevicted;

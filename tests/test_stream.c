@@ -1233,6 +1233,18 @@ START_TEST(warm_start_draws_the_first_view_without_fallback)
         warm_then_frame(s, &v, &w);
         ck_assert_uint_eq(w.resident, w.wanted);
         ck_assert_uint_eq(w.loads, 0);
+        /* the budget makes the view coarser (a LOD bias): its wanted tiles are
+         * not resident, their finer tiles are and stand in, not an ancestor */
+        stream_view vc = v;
+        vc.lod_bias = 2;
+        ck_assert_int_eq(stream_begin_frame(s, &vc, &a, &sc, &st, &e), VF_OK);
+        ck_assert_uint_eq(st.fallback, 0);
+        ck_assert_uint_eq(st.missing, 0);
+        ck_assert_uint_gt(st.finer, 0);
+        ck_assert_uint_gt(st.drawn, st.needed);
+        ck_assert_uint_gt(st.requested, 0); /* the wanted tiles are still loaded */
+        stream_end_frame(s);
+        arena_rewind(&a, m);
         stream_destroy(s);
         arena_rewind(&a, m0);
     }
