@@ -802,6 +802,7 @@ vf_status vf_engine_warm(vf_engine *e, int width, int height, double timeout_ms,
     w->ready = ws.ready;
     w->failed = ws.failed;
     w->skipped = ws.skipped;
+    w->ancestors = ws.ancestors;
     w->loaded = (uint32_t)ws.loads;
     w->timed_out = ws.timed_out;
     w->ms = (double)(plat_now_ns() - t0) / 1e6;

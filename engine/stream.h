@@ -244,12 +244,15 @@ typedef struct stream_warm_stats {
     uint32_t ready;    /* of those, resident when it returned */
     uint32_t failed;   /* of those, failed to load (now or before; not retried) */
     uint32_t skipped;  /* of those, not requested: the ring had no slot left */
+    uint32_t ancestors; /* the view's fallback chain: its tiles' ancestors below the
+                           pinned top that were not resident, loaded first */
     uint64_t loads;    /* loads that ended while the call waited (any tile) */
     int timed_out;     /* 1: the deadline passed with loads queued or in progress */
 } stream_warm_stats;
 
 /* Warm start: loads the tiles view v's plan draws at their wanted levels
- * (its needs; no look-ahead, no ancestors), nearest first, and waits for
+ * (its needs; no look-ahead), nearest first, after their fallback chain
+ * (the ancestors below the pinned top, coarsest first), and waits for
  * them, the calling thread loading beside the loader threads (on its own
  * context, at its own priority: loader threads may be at background
  * priority; inline, it runs the chunks). Resident needs are pinned while it

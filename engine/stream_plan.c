@@ -382,13 +382,27 @@ vf_status stream_warm(stream *s, const stream_view *v, uint64_t deadline_ns,
         return err_set(e, VF_ERR_INVALID, "stream: warm start inside a frame");
     s->view = v;
     s->nneeds = 0;
-    s->nreq = s->nevicted = 0;
+    s->nreq = s->nevicted = s->nancestors = 0;
+    if (++s->frame_no == 0) { /* the ancestors' stamps, as stream_begin_frame */
+        memset(s->stamp, 0, (size_t)pi->tile_count * sizeof(uint32_t));
+        s->frame_no = 1;
+    }
     build_frustum(s, v);
     unsigned L = pi->levels - 1, minlev = UINT32_MAX;
     for (uint32_t ty = 0; ty < pi->ty[L]; ty++)
         for (uint32_t tx = 0; tx < pi->tx[L]; tx++)
             visit(s, v->cam.eye, L, tx, ty, 0, 0, &minlev);
     sort_needs(s->needs, s->nneeds);
+    /* the view's fallback chain too (its tiles' ancestors below the pinned
+     * top, coarsest first): one tile that goes missing later (the camera
+     * moved, the budget changed the levels) then falls back one level
+     * where it is, not its whole subtree to the top level */
+    uint32_t nview = s->nneeds;
+    for (uint32_t i = 0; i < nview; i++) {
+        s->needs[i].missing = 1;
+        walk_ancestors(s, &s->needs[i]);
+    }
+    sort_needs(s->needs + nview, s->nneeds - nview);
     uint64_t loads0 = atomic_load_explicit(&s->loads, memory_order_relaxed);
     /* pin what is resident first: the claims below then evict other tiles */
     for (uint32_t i = 0; i < s->nneeds; i++) {
@@ -396,23 +410,26 @@ vf_status stream_warm(stream *s, const stream_view *v, uint64_t deadline_ns,
         if (atomic_load_explicit(&s->failed[n->id], memory_order_relaxed))
             continue;
         if (s->ndrawn < s->nslots && emit(s, n->key))
-            w->resident++;
+            w->resident += i < nview;
     }
+    /* the chain first (it is every subtree's stand-in), then the view's tiles */
     int full = 0;
-    for (uint32_t i = 0; i < s->nneeds; i++) {
+    for (uint32_t k = 0; k < s->nneeds; k++) {
+        uint32_t i = k < s->nneeds - nview ? nview + k : k - (s->nneeds - nview);
         const need *n = &s->needs[i];
         if (atomic_load_explicit(&s->failed[n->id], memory_order_relaxed) ||
             tile_ring_state(s->ring, n->key) != TILE_FREE)
             continue;
         if (full || !stream_request_tile(s, n)) {
             full = 1;
-            w->skipped++;
+            w->skipped += i < nview;
         }
     }
     w->timed_out = stream_help(s, deadline_ns);
     unemit_to(s, 0);
-    w->wanted = s->nneeds;
-    for (uint32_t i = 0; i < s->nneeds; i++) {
+    w->wanted = nview;
+    w->ancestors = s->nneeds - nview;
+    for (uint32_t i = 0; i < nview; i++) {
         const need *n = &s->needs[i];
         if (atomic_load_explicit(&s->failed[n->id], memory_order_relaxed))
             w->failed++;

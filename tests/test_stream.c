@@ -1218,7 +1218,8 @@ START_TEST(warm_start_draws_the_first_view_without_fallback)
         ck_assert_uint_eq(w.ready, w.wanted);
         ck_assert_uint_eq(w.resident, 0);
         ck_assert_uint_eq(w.loads, loads_of(s) - loads0);
-        ck_assert_uint_eq(w.loads, w.wanted);
+        ck_assert_uint_gt(w.ancestors, 0); /* the fallback chain came too */
+        ck_assert_uint_eq(w.loads, w.wanted + w.ancestors);
         scene sc;
         stream_stats st;
         arena_mark m = arena_get_mark(&a);
@@ -1233,16 +1234,14 @@ START_TEST(warm_start_draws_the_first_view_without_fallback)
         warm_then_frame(s, &v, &w);
         ck_assert_uint_eq(w.resident, w.wanted);
         ck_assert_uint_eq(w.loads, 0);
-        /* the budget makes the view coarser (a LOD bias): its wanted tiles are
-         * not resident, their finer tiles are and stand in, not an ancestor */
+        /* the budget makes the view coarser (a LOD bias): its tiles are the
+         * chain's, resident */
         stream_view vc = v;
         vc.lod_bias = 2;
         ck_assert_int_eq(stream_begin_frame(s, &vc, &a, &sc, &st, &e), VF_OK);
         ck_assert_uint_eq(st.fallback, 0);
         ck_assert_uint_eq(st.missing, 0);
-        ck_assert_uint_gt(st.finer, 0);
-        ck_assert_uint_gt(st.drawn, st.needed);
-        ck_assert_uint_gt(st.requested, 0); /* the wanted tiles are still loaded */
+        ck_assert_uint_eq(st.finer, 0);
         stream_end_frame(s);
         arena_rewind(&a, m);
         stream_destroy(s);
@@ -1267,7 +1266,11 @@ START_TEST(warm_start_with_a_ring_too_small_returns)
         warm_then_frame(s, &v, &w);
         ck_assert_uint_gt(w.wanted, top + 6);
         ck_assert_uint_gt(w.skipped, 0);
-        ck_assert_uint_eq(w.ready, 6); /* every slot but the pinned top */
+        stream_stats cs;
+        stream_counts(s, &cs);
+        ck_assert_uint_eq(cs.resident, top + 6); /* every slot full, the chain first */
+        ck_assert_uint_le(w.ready, 6);
+        ck_assert_uint_gt(w.ancestors, 0);
         /* the frames go on: a plan, then a warm start of a view away */
         scene sc;
         stream_stats st;
@@ -1319,7 +1322,7 @@ START_TEST(engine_warm_start_then_a_frame_without_fallback)
     ck_assert_int_eq(vf_engine_warm(eng, 320, 180, 60000, &w), VF_OK);
     ck_assert_uint_gt(w.wanted, 4);
     ck_assert_uint_eq(w.ready, w.wanted);
-    ck_assert_uint_eq(w.loaded, w.wanted);
+    ck_assert_uint_eq(w.loaded, w.wanted + w.ancestors);
     ck_assert_int_eq(w.timed_out, 0);
     ck_assert(w.ms > 0);
     uint8_t *px = malloc(320 * 180 * 3);
@@ -1335,6 +1338,50 @@ START_TEST(engine_warm_start_then_a_frame_without_fallback)
     free(emem);
     free(px);
     free(m.buf);
+}
+END_TEST
+
+
+/* Finer stand-ins: a wanted tile that is not resident (here: its read
+ * fails) is drawn by the resident tiles below it, not by an ancestor. */
+START_TEST(finer_tiles_stand_in_for_a_missing_coarser_one)
+{
+    stream_view v = view_at(2560, -800, 1200, 0, -25), vc = v;
+    vc.lod_bias = 2; /* coarser: the budget's LOD bias */
+    uint64_t key = TILE_KEY_NONE;
+    for (int pass = 0; pass < 2; pass++) {
+        arena_mark m0 = arena_get_mark(&a);
+        stream *s = make(200, -1);
+        stream_warm_stats w;
+        warm_then_frame(s, &v, &w);
+        scene sc;
+        stream_stats st;
+        vf_err e;
+        arena_mark m = arena_get_mark(&a);
+        ck_assert_int_eq(stream_begin_frame(s, &vc, &a, &sc, &st, &e), VF_OK);
+        if (pass == 0) { /* a drawn tile of the coarser view, below the top level */
+            uint64_t keys[256];
+            uint32_t n = stream_last_drawn(s, keys, 256);
+            for (uint32_t i = 0; i < n && key == TILE_KEY_NONE; i++)
+                if (tile_key_level(keys[i]) >= 1 && tile_key_level(keys[i]) + 1 < pi.levels)
+                    key = keys[i];
+            ck_assert(key != TILE_KEY_NONE);
+            ck_assert_uint_eq(st.finer, 0);
+            fail_tile = (int)pack_tile_id(&pi, tile_key_level(key), tile_key_x(key),
+                                          tile_key_y(key));
+        } else { /* that tile failed; its children, resident, stand in */
+            ck_assert_uint_eq(tile_ring_state(stream_ring(s), key), TILE_FREE);
+            ck_assert_uint_ge(st.finer, 1);
+            ck_assert_uint_eq(st.fallback, 0);
+            ck_assert_uint_eq(st.missing, 0);
+            ck_assert_uint_gt(st.drawn, st.needed);
+        }
+        stream_end_frame(s);
+        arena_rewind(&a, m);
+        stream_destroy(s);
+        arena_rewind(&a, m0);
+    }
+    fail_tile = -1;
 }
 END_TEST
 
@@ -1364,6 +1411,7 @@ int main(void)
     tcase_add_test(tc, warm_start_draws_the_first_view_without_fallback);
     tcase_add_test(tc, warm_start_with_a_ring_too_small_returns);
     tcase_add_test(tc, engine_warm_start_then_a_frame_without_fallback);
+    tcase_add_test(tc, finer_tiles_stand_in_for_a_missing_coarser_one);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);

@@ -538,10 +538,10 @@ int cmd_fly(int argc, char **argv)
         if (o.no_warm)
             fprintf(rep, "warm: off\n");
         else
-            fprintf(rep, "warm: %.1f ms, %u tiles wanted, %u resident, %u loaded, %u ready, "
-                         "%u skipped, %u failed%s\n",
-                    ws.ms, ws.wanted, ws.resident, ws.loaded, ws.ready, ws.skipped, ws.failed,
-                    ws.timed_out ? ", timed out" : "");
+            fprintf(rep, "warm: %.1f ms, %u tiles wanted, %u resident, %u ancestors, %u loaded, "
+                         "%u ready, %u skipped, %u failed%s\n",
+                    ws.ms, ws.wanted, ws.resident, ws.ancestors, ws.loaded, ws.ready, ws.skipped,
+                    ws.failed, ws.timed_out ? ", timed out" : "");
         fprintf(rep, "ring_slots: %u\n", ti.slots);
         fprintf(rep, "slot_bytes: %zu\n", ti.slot_bytes);
         fprintf(rep, "final_quality_step: %d\n", st.quality_step);

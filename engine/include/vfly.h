@@ -570,6 +570,9 @@ typedef struct vf_warm_stats {
     uint32_t failed;   /* of those, failed to load (vf_engine_error has no message:
                           vf_frame_stats.last_error has the load's) */
     uint32_t skipped;  /* of those, not requested: the ring had no slot left */
+    uint32_t ancestors; /* coarser tiles of the view's fallback chain (the wanted
+                           tiles' ancestors) that were not resident: loaded first, so
+                           a tile that goes missing later falls back one level there */
     uint32_t loaded;   /* tiles loaded while the call waited (what it returns) */
     int timed_out;     /* 1: timeout_ms passed with loads still queued or running
                           (they stay queued: the frames' loaders finish them) */
@@ -579,7 +582,8 @@ typedef struct vf_warm_stats {
 /* Warm start (a flight's first view, a host that teleports the camera):
  * loads the tiles the next vf_engine_frame's plan draws for the camera of
  * vf_engine_set_camera and a width x height frame (the tiles at their
- * wanted levels; not the look-ahead's), nearest first, and waits for
+ * wanted levels, after their coarser ancestors; not the look-ahead's),
+ * nearest first, and waits for
  * them: the calling thread loads beside the loader threads, at its own
  * priority (they may be at background priority), or runs the loads
  * itself with loaders = 0. It returns when they are loaded, when the ring
