@@ -185,6 +185,7 @@ void stream_destroy(stream *s)
         s->qhead = (s->qhead + 1) % s->qcap;
         s->qlen--;
     }
+    s->qnow = 0;
     pthread_cond_destroy(&s->cv);
     pthread_cond_destroy(&s->idle);
     pthread_cond_destroy(&s->gate_cv);

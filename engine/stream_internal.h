@@ -45,6 +45,7 @@ typedef struct need {
     uint32_t id;
     uint32_t level, tx, ty;
     uint32_t missing; /* a wanted tile not resident: its ancestors get queued */
+    uint32_t later;   /* a look-ahead need: queued behind the view's own */
 } need;
 
 typedef struct request {
@@ -131,6 +132,8 @@ struct stream {
     uint64_t gate_epoch; /* openings so far */
     request *q;
     uint32_t qhead, qlen, qcap;
+    uint32_t qnow;  /* the queue's first qnow requests are views' own (not look-ahead):
+                       a frame's need goes in after them, ahead of older look-ahead */
     uint32_t busy; /* requests popped, not finished */
     int stop;
     int background; /* loaders at the lowest thread priority, once lower_now */

@@ -380,6 +380,7 @@ static request queue_pop_locked(stream *s)
     request rq = s->q[s->qhead];
     s->qhead = (s->qhead + 1) % s->qcap;
     s->qlen--;
+    s->qnow -= s->qnow > 0;
     return rq;
 }
 
@@ -600,7 +601,14 @@ int stream_request_tile(stream *s, const need *n)
     s->req_keys[s->nreq++] = n->key;
     request rq = {.ref = ref, .id = n->id, .level = n->level, .tx = n->tx, .ty = n->ty};
     pthread_mutex_lock(&s->mu);
-    s->q[(s->qhead + s->qlen) % s->qcap] = rq;
+    if (n->later) {
+        s->q[(s->qhead + s->qlen) % s->qcap] = rq;
+    } else { /* after the queued views' own, ahead of the look-ahead's */
+        for (uint32_t k = s->qlen; k > s->qnow; k--)
+            s->q[(s->qhead + k) % s->qcap] = s->q[(s->qhead + k - 1) % s->qcap];
+        s->q[(s->qhead + s->qnow) % s->qcap] = rq;
+        s->qnow++;
+    }
     s->qlen++;
     pthread_cond_signal(&s->cv);
     pthread_mutex_unlock(&s->mu);

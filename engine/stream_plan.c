@@ -113,6 +113,7 @@ void stream_add_need(stream *s, double pri, unsigned level, uint32_t tx, uint32_
     n->tx = tx;
     n->ty = ty;
     n->missing = 0;
+    n->later = 0;
 }
 
 static int emit(stream *s, uint64_t key)
@@ -314,19 +315,28 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
     if (now > nview)
         sort_needs(s->needs, now);
     sort_needs(s->needs + now, s->nneeds - now);
+    for (uint32_t i = now; i < s->nneeds; i++)
+        s->needs[i].later = 1;
     /* Claims this frame: at most max_requests loads outstanding (queued or
      * loading), so the queue never holds stale requests that the loaders
      * would take frames to reach: a fast camera that outruns the loaders
      * then asks for what it needs now, not for where it was seconds ago. */
-    uint32_t room = s->max_requests, out;
+    /* The view's own needs count only the view requests ahead of them (the
+     * queue puts them before older look-ahead ones) and what is loading;
+     * look-ahead claims count everything outstanding. */
+    uint32_t out, out_now;
     if (s->nloaders == 0) {
-        out = s->qlen + (s->loaders[0].jb.next != STREAM_CHUNK_NONE);
+        uint32_t busy = s->loaders[0].jb.next != STREAM_CHUNK_NONE;
+        out = s->qlen + busy;
+        out_now = s->qnow + busy;
     } else {
         pthread_mutex_lock(&s->mu);
         out = s->qlen + s->busy;
+        out_now = s->qnow + s->busy;
         pthread_mutex_unlock(&s->mu);
     }
-    room = out >= room ? 0 : room - out;
+    uint32_t room_la = out >= s->max_requests ? 0 : s->max_requests - out;
+    uint32_t room_now = out_now >= s->max_requests ? 0 : s->max_requests - out_now;
     /* coarse tiles first: they are every subtree's fallback */
     for (uint32_t i = 0; i < s->nneeds && s->nreq < s->max_requests; i++) {
         const need *n = &s->needs[i];
@@ -337,7 +347,7 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
                 tile_ring_release(s->ring, &r);
             continue;
         }
-        if (ts == TILE_LOADING || s->nreq >= room)
+        if (ts == TILE_LOADING || s->nreq >= (i < now ? room_now : room_la))
             continue;
         if (!stream_request_tile(s, n))
             break;

@@ -1385,6 +1385,53 @@ START_TEST(finer_tiles_stand_in_for_a_missing_coarser_one)
 }
 END_TEST
 
+
+/* A view's own needs go into the queue ahead of older look-ahead requests
+ * (and do not wait for their share of max_requests): a tile that came
+ * into view is loaded before the tiles the camera may reach in a second. */
+START_TEST(view_needs_go_ahead_of_older_look_ahead)
+{
+    stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 300, .loaders = 0,
+                     .max_requests = 8, .lookahead_s = 1};
+    stream *s;
+    vf_err e;
+    ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+    ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+    scene sc;
+    stream_stats st;
+    arena_mark m = arena_get_mark(&a);
+    stream_view v1 = view_at(2560, -800, 1200, 0, -25);
+    for (int f = 0; f < 400; f++) { /* v1's own tiles, resident */
+        ck_assert_int_eq(stream_begin_frame(s, &v1, &a, &sc, &st, &e), VF_OK);
+        stream_end_frame(s);
+        arena_rewind(&a, m);
+        if (st.fallback == 0 && st.missing == 0 && st.requested == 0 && st.loading == 0)
+            break;
+        stream_service(s, UINT32_MAX);
+    }
+    ck_assert_uint_eq(st.fallback + st.missing, 0);
+    v1.vel[1] = 3000; /* fast north: look-ahead requests, left queued */
+    ck_assert_int_eq(stream_begin_frame(s, &v1, &a, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    arena_rewind(&a, m);
+    uint64_t la[8], own[8];
+    uint32_t nla = stream_last_requests(s, la, 8);
+    ck_assert_uint_eq(nla, 8); /* max_requests: all look-ahead */
+    stream_view v2 = view_at(500, 5500, 900, 90, -30); /* elsewhere, still */
+    ck_assert_int_eq(stream_begin_frame(s, &v2, &a, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    arena_rewind(&a, m);
+    uint32_t nown = stream_last_requests(s, own, 8);
+    ck_assert_uint_gt(nown, 0); /* beyond the 8 look-ahead loads outstanding */
+    ck_assert_uint_eq(stream_service(s, 1), 1);
+    ck_assert_int_eq(tile_ring_state(stream_ring(s), own[0]), TILE_READY);
+    for (uint32_t i = 0; i < nla; i++)
+        ck_assert_int_eq(tile_ring_state(stream_ring(s), la[i]), TILE_LOADING);
+    stream_drain(s);
+    stream_destroy(s);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("stream");
@@ -1412,6 +1459,7 @@ int main(void)
     tcase_add_test(tc, warm_start_with_a_ring_too_small_returns);
     tcase_add_test(tc, engine_warm_start_then_a_frame_without_fallback);
     tcase_add_test(tc, finer_tiles_stand_in_for_a_missing_coarser_one);
+    tcase_add_test(tc, view_needs_go_ahead_of_older_look_ahead);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);
