@@ -168,6 +168,10 @@ void stream_add_need(stream *s, double pri, unsigned level, uint32_t tx, uint32_
  * full. Owner thread. */
 int stream_request_tile(stream *s, const need *n);
 
+/* stream_load.c: a look-ahead request still queued that the view now needs
+ * moves ahead, behind the view requests queued before it. Owner thread. */
+void stream_promote(stream *s, uint64_t key);
+
 /* stream_load.c: a loader thread's body (arg: its loader). */
 void *stream_loader_main(void *arg);
 

@@ -615,6 +615,22 @@ int stream_request_tile(stream *s, const need *n)
     return 1;
 }
 
+void stream_promote(stream *s, uint64_t key)
+{
+    pthread_mutex_lock(&s->mu);
+    for (uint32_t k = s->qnow; k < s->qlen; k++) {
+        request rq = s->q[(s->qhead + k) % s->qcap];
+        if (rq.ref.key != key)
+            continue;
+        for (; k > s->qnow; k--)
+            s->q[(s->qhead + k) % s->qcap] = s->q[(s->qhead + k - 1) % s->qcap];
+        s->q[(s->qhead + s->qnow) % s->qcap] = rq;
+        s->qnow++;
+        break;
+    }
+    pthread_mutex_unlock(&s->mu);
+}
+
 uint32_t stream_service(stream *s, uint32_t max)
 {
     if (s->nloaders > 0)

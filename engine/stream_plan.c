@@ -347,6 +347,10 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
                 tile_ring_release(s->ring, &r);
             continue;
         }
+        if (ts == TILE_LOADING && i < now) { /* queued as look-ahead: now the view's */
+            stream_promote(s, n->key);
+            continue;
+        }
         if (ts == TILE_LOADING || s->nreq >= (i < now ? room_now : room_la))
             continue;
         if (!stream_request_tile(s, n))

@@ -1427,6 +1427,29 @@ START_TEST(view_needs_go_ahead_of_older_look_ahead)
     ck_assert_int_eq(tile_ring_state(stream_ring(s), own[0]), TILE_READY);
     for (uint32_t i = 0; i < nla; i++)
         ck_assert_int_eq(tile_ring_state(stream_ring(s), la[i]), TILE_LOADING);
+    stream_service(s, UINT32_MAX);
+    /* a look-ahead request still queued moves ahead when a view needs it:
+     * new look-ahead requests, then a camera over the last one's tile */
+    v1.vel[0] = -1500; /* north-west this time */
+    v1.vel[1] = 1500;
+    ck_assert_int_eq(stream_begin_frame(s, &v1, &a, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    arena_rewind(&a, m);
+    nla = stream_last_requests(s, la, 8);
+    ck_assert_uint_gt(nla, 1);
+    int k = -1;
+    for (uint32_t i = 1; i < nla; i++)
+        if (tile_key_level(la[i]) == 0)
+            k = (int)i;
+    ck_assert_int_ge(k, 1);
+    double cx = (tile_key_x(la[k]) + 0.5) * pi.tile * 10, cy = (tile_key_y(la[k]) + 0.5) * pi.tile * 10;
+    stream_view v3 = view_at(cx, cy, 420, 0, -89.5); /* straight down onto it */
+    ck_assert_int_eq(stream_begin_frame(s, &v3, &a, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    arena_rewind(&a, m);
+    ck_assert_uint_eq(stream_service(s, 1), 1);
+    ck_assert_int_eq(tile_ring_state(stream_ring(s), la[k]), TILE_READY);
+    ck_assert_int_eq(tile_ring_state(stream_ring(s), la[0]), TILE_LOADING);
     stream_drain(s);
     stream_destroy(s);
 }
