@@ -14,7 +14,10 @@
  *              the per-ray surface-map path), loads inline after each
  *              frame, the default with an arena of 1/50 of the pack, the
  *              default with the loader gate off (loads run through
- *              frames), and two gated loader threads.
+ *              frames), two gated loader threads, the default with the
+ *              ready-to-draw records off, and the default and that with a
+ *              warm start (vf_engine_warm for the first camera before frame
+ *              0, as vfly fly does).
  * machine floor: no engine; the same two threads (a pool of one worker)
  *              run a fixed amount of work per tick, calibrated to take about
  *              the resident flight's median, a read from a 64 MB table and
