@@ -45,6 +45,7 @@ typedef struct need {
     uint32_t id;
     uint32_t level, tx, ty;
     uint32_t missing; /* a wanted tile not resident: its ancestors get queued */
+    uint32_t later;   /* a look-ahead need: queued behind the view's own */
 } need;
 
 typedef struct request {
@@ -115,6 +116,7 @@ struct stream {
     tile_ref *drawn;
     uint32_t ndrawn;
     uint32_t fallback, missing;
+    uint32_t finer; /* wanted tiles drawn by finer resident ones (cover_finer) */
     uint32_t nwanted, nancestors, fallback_depth;
     uint32_t *stamp;   /* per tile: the frame that last queued it as an ancestor */
     uint32_t frame_no;
@@ -130,6 +132,8 @@ struct stream {
     uint64_t gate_epoch; /* openings so far */
     request *q;
     uint32_t qhead, qlen, qcap;
+    uint32_t qnow;  /* the queue's first qnow requests are views' own (not look-ahead):
+                       a frame's need goes in after them, ahead of older look-ahead */
     uint32_t busy; /* requests popped, not finished */
     int stop;
     int background; /* loaders at the lowest thread priority, once lower_now */
@@ -151,6 +155,9 @@ struct stream {
     double sun_dir[3];    /* the sun those grids are lit by: the frames' scenes' default */
     size_t slot_bytes;    /* of each ring slot */
     int ready;            /* tiles with a ready-to-draw record load it (stream_ready.h) */
+    loader *helper;       /* with loader threads: the owner thread's own loader, for
+                             the loads stream_warm waits for (NULL without threads:
+                             the inline loader is the owner's) */
 };
 
 /* stream_plan.c: appends a need (level, tx, ty) at priority pri (lower
@@ -161,6 +168,10 @@ void stream_add_need(stream *s, double pri, unsigned level, uint32_t tx, uint32_
  * full. Owner thread. */
 int stream_request_tile(stream *s, const need *n);
 
+/* stream_load.c: a look-ahead request still queued that the view now needs
+ * moves ahead, behind the view requests queued before it. Owner thread. */
+void stream_promote(stream *s, uint64_t key);
+
 /* stream_load.c: a loader thread's body (arg: its loader). */
 void *stream_loader_main(void *arg);
 
@@ -170,5 +181,14 @@ vf_status stream_loader_init(stream *s, arena *a, loader *ld, vf_err *e);
 
 /* stream_load.c: a loader's staging (one tile's column tables) from a. */
 vf_status stream_staging_init(stream *s, arena *a, job *j, vf_err *e);
+
+/* stream_load.c: runs queued loads on the calling (owner) thread, beside
+ * the loader threads (on s->helper), until none is queued or loading, or
+ * plat_now_ns() passes deadline_ns (checked between loads, or between
+ * chunks inline: the load in progress then ends first on a loader thread's
+ * context, and inline it is resumed by the next frames). Opens the loader
+ * gate (no frame renders while the owner waits). Returns 1 when work was
+ * left at the deadline. */
+int stream_help(stream *s, uint64_t deadline_ns);
 
 #endif

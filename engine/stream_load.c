@@ -17,6 +17,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "plat.h"
 #include "plat_thread.h"
 #include "stream_ready.h"
 
@@ -379,6 +380,7 @@ static request queue_pop_locked(stream *s)
     request rq = s->q[s->qhead];
     s->qhead = (s->qhead + 1) % s->qcap;
     s->qlen--;
+    s->qnow -= s->qnow > 0;
     return rq;
 }
 
@@ -599,11 +601,34 @@ int stream_request_tile(stream *s, const need *n)
     s->req_keys[s->nreq++] = n->key;
     request rq = {.ref = ref, .id = n->id, .level = n->level, .tx = n->tx, .ty = n->ty};
     pthread_mutex_lock(&s->mu);
-    s->q[(s->qhead + s->qlen) % s->qcap] = rq;
+    if (n->later) {
+        s->q[(s->qhead + s->qlen) % s->qcap] = rq;
+    } else { /* after the queued views' own, ahead of the look-ahead's */
+        for (uint32_t k = s->qlen; k > s->qnow; k--)
+            s->q[(s->qhead + k) % s->qcap] = s->q[(s->qhead + k - 1) % s->qcap];
+        s->q[(s->qhead + s->qnow) % s->qcap] = rq;
+        s->qnow++;
+    }
     s->qlen++;
     pthread_cond_signal(&s->cv);
     pthread_mutex_unlock(&s->mu);
     return 1;
+}
+
+void stream_promote(stream *s, uint64_t key)
+{
+    pthread_mutex_lock(&s->mu);
+    for (uint32_t k = s->qnow; k < s->qlen; k++) {
+        request rq = s->q[(s->qhead + k) % s->qcap];
+        if (rq.ref.key != key)
+            continue;
+        for (; k > s->qnow; k--)
+            s->q[(s->qhead + k) % s->qcap] = s->q[(s->qhead + k - 1) % s->qcap];
+        s->q[(s->qhead + s->qnow) % s->qcap] = rq;
+        s->qnow++;
+        break;
+    }
+    pthread_mutex_unlock(&s->mu);
 }
 
 uint32_t stream_service(stream *s, uint32_t max)
@@ -628,6 +653,50 @@ void stream_loaders_to_background(stream *s)
         pthread_cond_broadcast(&s->cv); /* idle loaders lower themselves now */
     }
     pthread_mutex_unlock(&s->mu);
+}
+
+int stream_help(stream *s, uint64_t deadline_ns)
+{
+    if (s->nloaders == 0) { /* the inline loader is this thread's: chunk by chunk */
+        while (stream_next_chunk(s) != STREAM_CHUNK_NONE) {
+            if (plat_now_ns() >= deadline_ns)
+                return 1;
+            stream_slice(s, 1, NULL);
+        }
+        return 0;
+    }
+    loader *ld = s->helper;
+    for (;;) {
+        pthread_mutex_lock(&s->mu);
+        if (s->gate_closed) /* no frame renders while the owner waits */
+            gate_open_locked(s);
+        if (s->qlen == 0 && s->busy == 0) {
+            pthread_mutex_unlock(&s->mu);
+            return 0;
+        }
+        if (plat_now_ns() >= deadline_ns) {
+            pthread_mutex_unlock(&s->mu);
+            return 1;
+        }
+        if (s->qlen == 0) { /* the loader threads have the rest in hand */
+            pthread_mutex_unlock(&s->mu);
+            plat_sleep_until(plat_now_ns() + 200000u);
+            continue;
+        }
+        /* a load on this thread, at its priority: the read, then every
+         * chunk (no gate: the owner is not rendering) */
+        ld->jb.rq = queue_pop_locked(s);
+        s->busy++;
+        pthread_mutex_unlock(&s->mu);
+        job_begin(ld, 0);
+        while (!job_step(s, ld))
+            ;
+        pthread_mutex_lock(&s->mu);
+        s->busy--;
+        if (s->qlen == 0 && s->busy == 0)
+            pthread_cond_broadcast(&s->idle);
+        pthread_mutex_unlock(&s->mu);
+    }
 }
 
 void stream_drain(stream *s)

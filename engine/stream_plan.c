@@ -113,6 +113,7 @@ void stream_add_need(stream *s, double pri, unsigned level, uint32_t tx, uint32_
     n->tx = tx;
     n->ty = ty;
     n->missing = 0;
+    n->later = 0;
 }
 
 static int emit(stream *s, uint64_t key)
@@ -163,6 +164,35 @@ static void walk_ancestors(stream *s, const need *n)
     }
 }
 
+/* Finer stand-ins: a wanted tile that is not resident is drawn by the
+ * resident tiles below it that cover its visible part, down to FINER_DEPTH
+ * levels finer, before a coarser ancestor would stand in: after the budget
+ * made the view coarser (a lower resolution, a LOD bias) or a warm start
+ * loaded the finer tiles, what is resident is finer than what is wanted.
+ * Returns 1 with the cover emitted, else 0 with nothing emitted. */
+#define FINER_DEPTH 4
+static int cover_finer(stream *s, const double eye[3], unsigned level, uint32_t tx, uint32_t ty,
+                       int depth)
+{
+    const pack_info *pi = s->pi;
+    uint32_t mark = s->ndrawn;
+    unsigned cl = level - 1;
+    for (uint32_t cy = 2 * ty; cy < 2 * ty + 2 && cy < pi->ty[cl]; cy++)
+        for (uint32_t cx = 2 * tx; cx < 2 * tx + 2 && cx < pi->tx[cl]; cx++) {
+            if (s->index[pack_tile_id(pi, cl, cx, cy)].flags & PACK_TILE_VOID)
+                continue;
+            double lo[3], hi[3];
+            tile_box(s, cl, cx, cy, lo, hi);
+            if (box_culled(s, eye, lo, hi) || emit(s, tile_key(cl, cx, cy)))
+                continue;
+            if (depth > 1 && cl > 0 && cover_finer(s, eye, cl, cx, cy, depth - 1))
+                continue;
+            unemit_to(s, mark);
+            return 0;
+        }
+    return 1;
+}
+
 /* Returns 1 when the node's visible area is covered by drawn tiles.
  * draw = 0: only collect needs (look-ahead). *minlev gets the finest level
  * of a wanted tile that is missing below the node (for fallback_depth). */
@@ -187,6 +217,10 @@ static int visit(stream *s, const double eye[3], unsigned level, uint32_t tx, ui
         s->nwanted++;
         if (emit(s, key))
             return 1;
+        if (level > 0 && cover_finer(s, eye, level, tx, ty, FINER_DEPTH)) {
+            s->finer++; /* still requested; no ancestor needed */
+            return 1;
+        }
         s->missing++;
         *minlev = level < *minlev ? level : *minlev;
         if (s->nneeds && s->needs[s->nneeds - 1].key == key)
@@ -248,7 +282,7 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
     const pack_info *pi = s->pi;
     tile_ring_tick(s->ring);
     s->view = v;
-    s->nneeds = s->ndrawn = s->fallback = s->missing = 0;
+    s->nneeds = s->ndrawn = s->fallback = s->missing = s->finer = 0;
     s->nwanted = s->nancestors = s->fallback_depth = 0;
     s->nreq = s->nevicted = 0;
     if (++s->frame_no == 0) { /* wrapped (after 2^32 frames): stale stamps could match */
@@ -281,19 +315,28 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
     if (now > nview)
         sort_needs(s->needs, now);
     sort_needs(s->needs + now, s->nneeds - now);
+    for (uint32_t i = now; i < s->nneeds; i++)
+        s->needs[i].later = 1;
     /* Claims this frame: at most max_requests loads outstanding (queued or
      * loading), so the queue never holds stale requests that the loaders
      * would take frames to reach: a fast camera that outruns the loaders
      * then asks for what it needs now, not for where it was seconds ago. */
-    uint32_t room = s->max_requests, out;
+    /* The view's own needs count only the view requests ahead of them (the
+     * queue puts them before older look-ahead ones) and what is loading;
+     * look-ahead claims count everything outstanding. */
+    uint32_t out, out_now;
     if (s->nloaders == 0) {
-        out = s->qlen + (s->loaders[0].jb.next != STREAM_CHUNK_NONE);
+        uint32_t busy = s->loaders[0].jb.next != STREAM_CHUNK_NONE;
+        out = s->qlen + busy;
+        out_now = s->qnow + busy;
     } else {
         pthread_mutex_lock(&s->mu);
         out = s->qlen + s->busy;
+        out_now = s->qnow + s->busy;
         pthread_mutex_unlock(&s->mu);
     }
-    room = out >= room ? 0 : room - out;
+    uint32_t room_la = out >= s->max_requests ? 0 : s->max_requests - out;
+    uint32_t room_now = out_now >= s->max_requests ? 0 : s->max_requests - out_now;
     /* coarse tiles first: they are every subtree's fallback */
     for (uint32_t i = 0; i < s->nneeds && s->nreq < s->max_requests; i++) {
         const need *n = &s->needs[i];
@@ -304,7 +347,11 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
                 tile_ring_release(s->ring, &r);
             continue;
         }
-        if (ts == TILE_LOADING || s->nreq >= room)
+        if (ts == TILE_LOADING && i < now) { /* queued as look-ahead: now the view's */
+            stream_promote(s, n->key);
+            continue;
+        }
+        if (ts == TILE_LOADING || s->nreq >= (i < now ? room_now : room_la))
             continue;
         if (!stream_request_tile(s, n))
             break;
@@ -326,6 +373,7 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
         st->drawn = s->ndrawn;
         st->fallback = s->fallback;
         st->fallback_depth = s->fallback_depth;
+        st->finer = s->finer;
         st->missing = s->missing;
         st->requested = s->nreq;
         st->evicted = s->nevicted;
@@ -334,3 +382,75 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
 }
 
 void stream_end_frame(stream *s) { unemit_to(s, 0); }
+
+/* ---- warm start --------------------------------------------------------- */
+
+vf_status stream_warm(stream *s, const stream_view *v, uint64_t deadline_ns,
+                      stream_warm_stats *w, vf_err *e)
+{
+    const pack_info *pi = s->pi;
+    memset(w, 0, sizeof *w);
+    if (!v || v->w < 1 || v->h < 1 || !(v->cam.fov_y > 0))
+        return err_set(e, VF_ERR_INVALID, "stream: warm start: no view");
+    if (s->ndrawn)
+        return err_set(e, VF_ERR_INVALID, "stream: warm start inside a frame");
+    s->view = v;
+    s->nneeds = 0;
+    s->nreq = s->nevicted = s->nancestors = 0;
+    if (++s->frame_no == 0) { /* the ancestors' stamps, as stream_begin_frame */
+        memset(s->stamp, 0, (size_t)pi->tile_count * sizeof(uint32_t));
+        s->frame_no = 1;
+    }
+    build_frustum(s, v);
+    unsigned L = pi->levels - 1, minlev = UINT32_MAX;
+    for (uint32_t ty = 0; ty < pi->ty[L]; ty++)
+        for (uint32_t tx = 0; tx < pi->tx[L]; tx++)
+            visit(s, v->cam.eye, L, tx, ty, 0, 0, &minlev);
+    sort_needs(s->needs, s->nneeds);
+    /* the view's fallback chain too (its tiles' ancestors below the pinned
+     * top, coarsest first): one tile that goes missing later (the camera
+     * moved, the budget changed the levels) then falls back one level
+     * where it is, not its whole subtree to the top level */
+    uint32_t nview = s->nneeds;
+    for (uint32_t i = 0; i < nview; i++) {
+        s->needs[i].missing = 1;
+        walk_ancestors(s, &s->needs[i]);
+    }
+    sort_needs(s->needs + nview, s->nneeds - nview);
+    uint64_t loads0 = atomic_load_explicit(&s->loads, memory_order_relaxed);
+    /* pin what is resident first: the claims below then evict other tiles */
+    for (uint32_t i = 0; i < s->nneeds; i++) {
+        const need *n = &s->needs[i];
+        if (atomic_load_explicit(&s->failed[n->id], memory_order_relaxed))
+            continue;
+        if (s->ndrawn < s->nslots && emit(s, n->key))
+            w->resident += i < nview;
+    }
+    /* the chain first (it is every subtree's stand-in), then the view's tiles */
+    int full = 0;
+    for (uint32_t k = 0; k < s->nneeds; k++) {
+        uint32_t i = k < s->nneeds - nview ? nview + k : k - (s->nneeds - nview);
+        const need *n = &s->needs[i];
+        if (atomic_load_explicit(&s->failed[n->id], memory_order_relaxed) ||
+            tile_ring_state(s->ring, n->key) != TILE_FREE)
+            continue;
+        if (full || !stream_request_tile(s, n)) {
+            full = 1;
+            w->skipped += i < nview;
+        }
+    }
+    w->timed_out = stream_help(s, deadline_ns);
+    unemit_to(s, 0);
+    w->wanted = nview;
+    w->ancestors = s->nneeds - nview;
+    for (uint32_t i = 0; i < nview; i++) {
+        const need *n = &s->needs[i];
+        if (atomic_load_explicit(&s->failed[n->id], memory_order_relaxed))
+            w->failed++;
+        else if (tile_ring_state(s->ring, n->key) == TILE_READY)
+            w->ready++;
+    }
+    w->loads = atomic_load_explicit(&s->loads, memory_order_relaxed) - loads0;
+    s->nneeds = 0;
+    return VF_OK;
+}

@@ -15,6 +15,7 @@
 #include "stream.h"
 #include "testutil.h"
 #include "vtm.h"
+#include "fly_rig.h"
 
 #define MEM (192u << 20)
 static unsigned char *mem;
@@ -385,12 +386,40 @@ END_TEST
  * that closes it mid-load shares its cores with the chunk the loader is in,
  * and no more, once the loader has spent its allowance of
  * STREAM_GATE_CHUNKS for the opening; each opening grants it afresh, even
- * when the gate closes again at once (frames back to back). */
+ * when the gate closes again at once (frames back to back).
+ *
+ * While the gate is open a loader runs freely, and the test thread can be
+ * preempted between an opening and the next closing (the loader it woke
+ * takes its core; 28 ms, 58 chunks, seen beside busy loops), so every bound
+ * counts from the chunks seen once the gate is closed again: after an
+ * opening at most STREAM_GATE_CHUNKS start in all, and at least that many
+ * (there is work left). */
 static void wait_chunks(stream *s, uint64_t n)
 {
     uint64_t until = test_hang_deadline();
     while (stream_chunks_run(s) < n && plat_now_ns() < until)
         plat_sleep_until(plat_now_ns() + 100000u);
+}
+
+/* Opens and at once closes the gate (a frame's end and the next frame's
+ * start), then checks that its allowance, and no more, runs: between
+ * `before` + STREAM_GATE_CHUNKS and the chunks seen at the closing +
+ * STREAM_GATE_CHUNKS (a chunk that passed the gate while it was open but
+ * was not counted yet is one of the opening's). Returns the chunks after. */
+static uint64_t one_opening(stream *s, uint64_t before)
+{
+    stream_frame_gate(s, 0);
+    stream_frame_gate(s, 1);
+    uint64_t at_close = stream_chunks_run(s);
+    wait_chunks(s, before + STREAM_GATE_CHUNKS);
+    plat_sleep_until(plat_now_ns() + 100000000u);
+    uint64_t now = stream_chunks_run(s);
+    ck_assert_uint_ge(now, before + STREAM_GATE_CHUNKS);
+    ck_assert_msg(now <= at_close + STREAM_GATE_CHUNKS,
+                  "%llu chunks after an opening closed at %llu (at most %d)",
+                  (unsigned long long)(now - before), (unsigned long long)(at_close - before),
+                  STREAM_GATE_CHUNKS);
+    return now;
 }
 
 START_TEST(closed_gate_stops_loaders_within_a_chunk)
@@ -404,6 +433,9 @@ START_TEST(closed_gate_stops_loaders_within_a_chunk)
     ck_assert_int_eq(stream_prime(s, &e), VF_OK);
     uint64_t primed = loads_of(s), c0 = stream_chunks_run(s);
     ck_assert_uint_gt(c0, 0); /* the prime's loads ran in chunks too */
+    /* an opening while idle, then a frame: its requests wait for its end */
+    stream_frame_gate(s, 0);
+    stream_frame_gate(s, 1);
     stream_view v = view_at(2560, -800, 1200, 0, -25);
     scene sc;
     stream_stats st;
@@ -412,22 +444,26 @@ START_TEST(closed_gate_stops_loaders_within_a_chunk)
     stream_end_frame(s);
     arena_rewind(&a, m);
     ck_assert_uint_gt(st.requested, 8);
-    /* past this opening's allowance, then a long closed frame */
-    wait_chunks(s, c0 + STREAM_GATE_CHUNKS + 2);
+    plat_sleep_until(plat_now_ns() + 200000000u);
+    ck_assert_msg(stream_chunks_run(s) == c0, "%llu chunks started in a closed frame (0)",
+                  (unsigned long long)(stream_chunks_run(s) - c0));
+    /* frames back to back: each opening lets exactly its allowance run */
+    uint64_t after = one_opening(s, c0);
+    after = one_opening(s, after);
+    /* a long open gate, closed mid-load: the chunk in flight at most (loads
+     * of 8 bands take ~27 chunks, so the view's are still running unless the
+     * openings above were stretched by a preemption) */
+    stream_frame_gate(s, 0);
+    wait_chunks(s, after + STREAM_GATE_CHUNKS + 2);
     stream_frame_gate(s, 1);
     uint64_t at = stream_chunks_run(s);
-    /* loads of 8 bands take ~27 chunks: most of the view's are still to run */
-    ck_assert_uint_lt(loads_of(s) - primed, st.requested / 2);
     plat_sleep_until(plat_now_ns() + 200000000u);
-    uint64_t after = stream_chunks_run(s);
+    after = stream_chunks_run(s);
     ck_assert_msg(after - at <= 1, "%llu chunks started in a closed frame (at most 1)",
                   (unsigned long long)(after - at));
-    /* a frame's end and the next frame's start at once: the allowance */
-    stream_frame_gate(s, 0);
-    stream_frame_gate(s, 1);
-    wait_chunks(s, after + STREAM_GATE_CHUNKS);
-    plat_sleep_until(plat_now_ns() + 100000000u);
-    ck_assert_uint_eq(stream_chunks_run(s), after + STREAM_GATE_CHUNKS);
+    if (loads_of(s) - primed == st.requested)
+        fprintf(stderr, "closed_gate_stops_loaders_within_a_chunk: every load ended before "
+                        "the gate closed mid-load (a preempted test thread)\n");
     stream_frame_gate(s, 0);
     stream_drain(s);
     ck_assert_uint_eq(loads_of(s) - primed, st.requested);
@@ -1146,6 +1182,279 @@ START_TEST(slices_respect_the_quota_and_allocate_nothing)
 }
 END_TEST
 
+
+/* Warm start: the view's tiles loaded before its first frame, the calling
+ * thread loading beside background loaders (or alone, inline); then the
+ * frame's plan draws every wanted tile with no stand-in. A view that needs
+ * more tiles than the ring holds gets what fits (skipped counts the rest)
+ * and returns; a deadline that has passed returns at once. */
+static void warm_then_frame(stream *s, const stream_view *v, stream_warm_stats *w)
+{
+    vf_err e;
+    ck_assert_int_eq(stream_warm(s, v, plat_now_ns() + 60000000000ull, w, &e), VF_OK);
+    ck_assert_int_eq(w->timed_out, 0);
+    ck_assert_uint_eq(w->failed, 0);
+    ck_assert_uint_eq(w->ready + w->skipped, w->wanted);
+}
+
+START_TEST(warm_start_draws_the_first_view_without_fallback)
+{
+    for (int loaders = 0; loaders <= 1; loaders++) {
+        arena_mark m0 = arena_get_mark(&a);
+        /* the engine's defaults: 8 loads outstanding, background loaders */
+        stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 128, .loaders = loaders,
+                         .lookahead_s = -1};
+        stream *s;
+        vf_err e;
+        ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+        ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+        stream_loaders_to_background(s);
+        stream_view v = view_at(2560, -800, 1200, 0, -25);
+        stream_warm_stats w;
+        uint64_t loads0 = loads_of(s);
+        warm_then_frame(s, &v, &w);
+        ck_assert_uint_gt(w.wanted, 8); /* more than one frame's max_requests */
+        ck_assert_uint_eq(w.skipped, 0);
+        ck_assert_uint_eq(w.ready, w.wanted);
+        ck_assert_uint_eq(w.resident, 0);
+        ck_assert_uint_eq(w.loads, loads_of(s) - loads0);
+        ck_assert_uint_gt(w.ancestors, 0); /* the fallback chain came too */
+        ck_assert_uint_eq(w.loads, w.wanted + w.ancestors);
+        scene sc;
+        stream_stats st;
+        arena_mark m = arena_get_mark(&a);
+        ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+        ck_assert_uint_eq(st.fallback, 0);
+        ck_assert_uint_eq(st.missing, 0);
+        ck_assert_uint_eq(st.needed, w.wanted);
+        ck_assert_uint_eq(st.requested, 0);
+        stream_end_frame(s);
+        arena_rewind(&a, m);
+        /* again: everything is resident, nothing to load */
+        warm_then_frame(s, &v, &w);
+        ck_assert_uint_eq(w.resident, w.wanted);
+        ck_assert_uint_eq(w.loads, 0);
+        /* the budget makes the view coarser (a LOD bias): its tiles are the
+         * chain's, resident */
+        stream_view vc = v;
+        vc.lod_bias = 2;
+        ck_assert_int_eq(stream_begin_frame(s, &vc, &a, &sc, &st, &e), VF_OK);
+        ck_assert_uint_eq(st.fallback, 0);
+        ck_assert_uint_eq(st.missing, 0);
+        ck_assert_uint_eq(st.finer, 0);
+        stream_end_frame(s);
+        arena_rewind(&a, m);
+        stream_destroy(s);
+        arena_rewind(&a, m0);
+    }
+}
+END_TEST
+
+START_TEST(warm_start_with_a_ring_too_small_returns)
+{
+    uint32_t top = pi.tx[pi.levels - 1] * pi.ty[pi.levels - 1];
+    for (int loaders = 0; loaders <= 1; loaders++) {
+        arena_mark m0 = arena_get_mark(&a);
+        stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = top + 6,
+                         .loaders = loaders, .lookahead_s = -1};
+        stream *s;
+        vf_err e;
+        ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+        ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+        stream_view v = view_at(2560, -800, 1200, 0, -25);
+        stream_warm_stats w;
+        warm_then_frame(s, &v, &w);
+        ck_assert_uint_gt(w.wanted, top + 6);
+        ck_assert_uint_gt(w.skipped, 0);
+        stream_stats cs;
+        stream_counts(s, &cs);
+        ck_assert_uint_eq(cs.resident, top + 6); /* every slot full, the chain first */
+        ck_assert_uint_le(w.ready, 6);
+        ck_assert_uint_gt(w.ancestors, 0);
+        /* the frames go on: a plan, then a warm start of a view away */
+        scene sc;
+        stream_stats st;
+        arena_mark m = arena_get_mark(&a);
+        ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+        ck_assert_uint_gt(st.drawn, 0);
+        stream_end_frame(s);
+        arena_rewind(&a, m);
+        /* a deadline already passed: at once, the loads left to the frames */
+        stream_view v2 = view_at(2560, 5900, 1200, 180, -25);
+        ck_assert_int_eq(stream_warm(s, &v2, plat_now_ns(), &w, &e), VF_OK);
+        ck_assert_int_eq(w.timed_out, 1);
+        stream_drain(s);
+        ck_assert_uint_eq(loads_of(s) > 0, 1);
+        /* inside a frame: refused */
+        ck_assert_int_eq(stream_begin_frame(s, &v, &a, &sc, &st, &e), VF_OK);
+        ck_assert_int_eq(stream_warm(s, &v, plat_now_ns() + 1000000000ull, &w, &e),
+                         VF_ERR_INVALID);
+        stream_end_frame(s);
+        arena_rewind(&a, m);
+        stream_destroy(s);
+        arena_rewind(&a, m0);
+    }
+}
+END_TEST
+
+/* vf_engine_warm: bad arguments are refused with a message; after it the
+ * first vf_engine_frame draws every wanted tile (no fallback). */
+START_TEST(engine_warm_start_then_a_frame_without_fallback)
+{
+    pack_info rp;
+    packer_mem m = fly_rig_pack(1024, 64, 0, &rp);
+    void *emem;
+    vf_engine *eng = fly_rig_engine(&emem, 96u << 20, 1, VF_QUALITY_BALANCED);
+    vf_warm_stats w;
+    ck_assert_int_eq(vf_engine_warm(eng, 320, 180, 1000, &w), VF_ERR_INVALID); /* no pack */
+    vf_pack_desc pd = {.read = packer_mem_reader, .user = &m, .loaders = 1, .max_width = 320,
+                       .max_height = 180, .flags = VF_PACK_NO_RESIDENT};
+    ck_assert_int_eq(vf_engine_load_pack(eng, &pd), VF_OK);
+    ck_assert_int_eq(vf_engine_warm(eng, 320, 180, 1000, &w), VF_ERR_INVALID); /* no camera */
+    ck_assert_ptr_nonnull(strstr(vf_engine_error(eng), "camera"));
+    double eye[3] = {5120, -1500, 1500}, fwd[3] = {0, 0.9, -0.42}, up[3] = {0, 0, 1};
+    ck_assert_int_eq(vf_engine_set_camera(eng, eye, fwd, up, 60, NULL), VF_OK);
+    ck_assert_int_eq(vf_engine_warm(eng, 640, 180, 1000, &w), VF_ERR_INVALID); /* too wide */
+    ck_assert_int_eq(vf_engine_warm(eng, 0, 180, 1000, &w), VF_ERR_INVALID);
+    ck_assert_int_eq(vf_engine_warm(eng, 320, 180, 0, &w), VF_ERR_INVALID);
+    ck_assert_int_eq(vf_engine_warm(eng, 320, 180, NAN, &w), VF_ERR_INVALID);
+    ck_assert_ptr_nonnull(strstr(vf_engine_error(eng), "timeout"));
+    ck_assert_int_eq(vf_engine_warm(eng, 320, 180, 60000, &w), VF_OK);
+    ck_assert_uint_gt(w.wanted, 4);
+    ck_assert_uint_eq(w.ready, w.wanted);
+    ck_assert_uint_eq(w.loaded, w.wanted + w.ancestors);
+    ck_assert_int_eq(w.timed_out, 0);
+    ck_assert(w.ms > 0);
+    uint8_t *px = malloc(320 * 180 * 3);
+    ck_assert_ptr_nonnull(px);
+    vf_framebuffer fb = {px, 320, 180, 320 * 3};
+    vf_frame_stats st;
+    ck_assert_int_eq(vf_engine_frame(eng, &fb, 1000.0, &st), VF_OK);
+    ck_assert_uint_eq(st.tiles_fallback, 0);
+    ck_assert_uint_eq(st.tiles_missing, 0);
+    ck_assert_uint_eq(st.tiles_needed, w.wanted);
+    ck_assert_int_eq(vf_engine_warm(eng, 320, 180, 60000, NULL), VF_OK); /* st may be NULL */
+    vf_engine_destroy(eng);
+    free(emem);
+    free(px);
+    free(m.buf);
+}
+END_TEST
+
+
+/* Finer stand-ins: a wanted tile that is not resident (here: its read
+ * fails) is drawn by the resident tiles below it, not by an ancestor. */
+START_TEST(finer_tiles_stand_in_for_a_missing_coarser_one)
+{
+    stream_view v = view_at(2560, -800, 1200, 0, -25), vc = v;
+    vc.lod_bias = 2; /* coarser: the budget's LOD bias */
+    uint64_t key = TILE_KEY_NONE;
+    for (int pass = 0; pass < 2; pass++) {
+        arena_mark m0 = arena_get_mark(&a);
+        stream *s = make(200, -1);
+        stream_warm_stats w;
+        warm_then_frame(s, &v, &w);
+        scene sc;
+        stream_stats st;
+        vf_err e;
+        arena_mark m = arena_get_mark(&a);
+        ck_assert_int_eq(stream_begin_frame(s, &vc, &a, &sc, &st, &e), VF_OK);
+        if (pass == 0) { /* a drawn tile of the coarser view, below the top level */
+            uint64_t keys[256];
+            uint32_t n = stream_last_drawn(s, keys, 256);
+            for (uint32_t i = 0; i < n && key == TILE_KEY_NONE; i++)
+                if (tile_key_level(keys[i]) >= 1 && tile_key_level(keys[i]) + 1 < pi.levels)
+                    key = keys[i];
+            ck_assert(key != TILE_KEY_NONE);
+            ck_assert_uint_eq(st.finer, 0);
+            fail_tile = (int)pack_tile_id(&pi, tile_key_level(key), tile_key_x(key),
+                                          tile_key_y(key));
+        } else { /* that tile failed; its children, resident, stand in */
+            ck_assert_uint_eq(tile_ring_state(stream_ring(s), key), TILE_FREE);
+            ck_assert_uint_ge(st.finer, 1);
+            ck_assert_uint_eq(st.fallback, 0);
+            ck_assert_uint_eq(st.missing, 0);
+            ck_assert_uint_gt(st.drawn, st.needed);
+        }
+        stream_end_frame(s);
+        arena_rewind(&a, m);
+        stream_destroy(s);
+        arena_rewind(&a, m0);
+    }
+    fail_tile = -1;
+}
+END_TEST
+
+
+/* A view's own needs go into the queue ahead of older look-ahead requests
+ * (and do not wait for their share of max_requests): a tile that came
+ * into view is loaded before the tiles the camera may reach in a second. */
+START_TEST(view_needs_go_ahead_of_older_look_ahead)
+{
+    stream_desc d = {.pi = &pi, .index = ix, .read = rd, .slots = 300, .loaders = 0,
+                     .max_requests = 8, .lookahead_s = 1};
+    stream *s;
+    vf_err e;
+    ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+    ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+    scene sc;
+    stream_stats st;
+    arena_mark m = arena_get_mark(&a);
+    stream_view v1 = view_at(2560, -800, 1200, 0, -25);
+    for (int f = 0; f < 400; f++) { /* v1's own tiles, resident */
+        ck_assert_int_eq(stream_begin_frame(s, &v1, &a, &sc, &st, &e), VF_OK);
+        stream_end_frame(s);
+        arena_rewind(&a, m);
+        if (st.fallback == 0 && st.missing == 0 && st.requested == 0 && st.loading == 0)
+            break;
+        stream_service(s, UINT32_MAX);
+    }
+    ck_assert_uint_eq(st.fallback + st.missing, 0);
+    v1.vel[1] = 3000; /* fast north: look-ahead requests, left queued */
+    ck_assert_int_eq(stream_begin_frame(s, &v1, &a, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    arena_rewind(&a, m);
+    uint64_t la[8], own[8];
+    uint32_t nla = stream_last_requests(s, la, 8);
+    ck_assert_uint_eq(nla, 8); /* max_requests: all look-ahead */
+    stream_view v2 = view_at(500, 5500, 900, 90, -30); /* elsewhere, still */
+    ck_assert_int_eq(stream_begin_frame(s, &v2, &a, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    arena_rewind(&a, m);
+    uint32_t nown = stream_last_requests(s, own, 8);
+    ck_assert_uint_gt(nown, 0); /* beyond the 8 look-ahead loads outstanding */
+    ck_assert_uint_eq(stream_service(s, 1), 1);
+    ck_assert_int_eq(tile_ring_state(stream_ring(s), own[0]), TILE_READY);
+    for (uint32_t i = 0; i < nla; i++)
+        ck_assert_int_eq(tile_ring_state(stream_ring(s), la[i]), TILE_LOADING);
+    stream_service(s, UINT32_MAX);
+    /* a look-ahead request still queued moves ahead when a view needs it:
+     * new look-ahead requests, then a camera over the last one's tile */
+    v1.vel[0] = -1500; /* north-west this time */
+    v1.vel[1] = 1500;
+    ck_assert_int_eq(stream_begin_frame(s, &v1, &a, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    arena_rewind(&a, m);
+    nla = stream_last_requests(s, la, 8);
+    ck_assert_uint_gt(nla, 1);
+    int k = -1;
+    for (uint32_t i = 1; i < nla; i++)
+        if (tile_key_level(la[i]) == 0)
+            k = (int)i;
+    ck_assert_int_ge(k, 1);
+    double cx = (tile_key_x(la[k]) + 0.5) * pi.tile * 10, cy = (tile_key_y(la[k]) + 0.5) * pi.tile * 10;
+    stream_view v3 = view_at(cx, cy, 420, 0, -89.5); /* straight down onto it */
+    ck_assert_int_eq(stream_begin_frame(s, &v3, &a, &sc, &st, &e), VF_OK);
+    stream_end_frame(s);
+    arena_rewind(&a, m);
+    ck_assert_uint_eq(stream_service(s, 1), 1);
+    ck_assert_int_eq(tile_ring_state(stream_ring(s), la[k]), TILE_READY);
+    ck_assert_int_eq(tile_ring_state(stream_ring(s), la[0]), TILE_LOADING);
+    stream_drain(s);
+    stream_destroy(s);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("stream");
@@ -1169,6 +1478,11 @@ int main(void)
     tcase_add_test(tc, slices_respect_the_quota_and_allocate_nothing);
     tcase_add_test(tc, ready_slot_is_byte_identical);
     tcase_add_test(tc, ready_record_crc_is_checked);
+    tcase_add_test(tc, warm_start_draws_the_first_view_without_fallback);
+    tcase_add_test(tc, warm_start_with_a_ring_too_small_returns);
+    tcase_add_test(tc, engine_warm_start_then_a_frame_without_fallback);
+    tcase_add_test(tc, finer_tiles_stand_in_for_a_missing_coarser_one);
+    tcase_add_test(tc, view_needs_go_ahead_of_older_look_ahead);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);
