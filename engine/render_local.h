@@ -92,7 +92,8 @@ typedef struct sweep_frame {
     int32_t *rows;   /* per line: the first and last row it sampled (v0 > v1: none) */
     int32_t nrows;   /* lines rows holds */
     int pass;        /* 0: every line; -n: every n-th line; n > 0: refining the lines
-                        halfway between lines 2n apart (walked before) */
+                        halfway between lines 2n apart, then n apart, ... (each group of
+                        lines on one worker) */
     uint32_t tol;    /* refining: a row whose two neighbour samples differ by less than
                         this on every channel takes their mean instead of a walk */
     uint32_t recast; /* > 0: a pixel whose two lines' depth codes differ by this or

@@ -38,10 +38,12 @@
 #include <emmintrin.h>
 #endif
 
-/* Lines are pool jobs in groups of SWEEP_GROUP; the sample buffer keeps a
- * group's samples of one row together (index (k / G * hv + v) * G + k % G),
- * so a row's pixels read neighbouring lines from one cache line. */
+/* Lines are pool jobs in groups of SWEEP_GROUP. The sample buffer keeps
+ * each line's samples together (index k hv + v), so a walk and its
+ * refinement stream through a few KB; the row jobs take SWEEP_ROWS rows at
+ * a time and transpose them into per-worker rows in line order. */
 #define SWEEP_GROUP 16
+#define SWEEP_ROWS 4
 /* Refinement (render_opts.sweep_tol): the first pass walks every
  * SWEEP_REFINE-th line (a power of two, at most SWEEP_GROUP). */
 #ifndef SWEEP_REFINE
@@ -50,7 +52,7 @@
 
 static inline size_t sample_at(unsigned k, unsigned v, unsigned hv)
 {
-    return ((size_t)(k / SWEEP_GROUP) * hv + v) * SWEEP_GROUP + (k % SWEEP_GROUP);
+    return (size_t)k * hv + v;
 }
 
 
@@ -79,7 +81,8 @@ size_t render_sweep_line_row(int max_w, int max_h)
 {
     if (max_w < 1 || max_h < 1)
         return 0;
-    return (range_lines(max_w, max_h) + 2 * SWEEP_GROUP) / SWEEP_GROUP * SWEEP_GROUP;
+    return (range_lines(max_w, max_h) + 2 * SWEEP_GROUP) / SWEEP_GROUP * SWEEP_GROUP *
+           SWEEP_ROWS;
 }
 
 size_t render_sweep_buffer_bytes(int max_w, int max_h)
@@ -358,7 +361,7 @@ typedef struct refine_rows {
 static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refine_rows *rf,
                       uint32_t *out, int vbase, size_t ostride, uint32_t worker);
 
-static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
+static void line_one(const sweep_job *jb, uint32_t k, int hn, uint32_t worker)
 {
     render_ctx *rc = jb->rc;
     const sweep_frame *sf = &rc->sf;
@@ -398,7 +401,7 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
      * walk. Skipping a ray leaves the walk where it is: the next ray's hit
      * lies no nearer (rays are in order of elevation). */
     refine_rows rf = {1, 0, NULL, NULL};
-    const int hn = sf->pass; /* neighbours k - hn and k + hn */
+    /* hn: neighbours k - hn and k + hn */
     if (hn > 0 && (int)k + hn < r->k && (int)k + hn < sf->nrows) {
         const int32_t *ra = sf->rows + 2 * (size_t)(k - (unsigned)hn), *rb = ra + 4 * hn;
         rf.lo = ra[0] > rb[0] ? ra[0] : rb[0];
@@ -408,7 +411,7 @@ static void line_one(const sweep_job *jb, uint32_t k, uint32_t worker)
         rf.na = sf->buf + sample_at(k - (unsigned)hn, 0, (unsigned)r->hv);
         rf.nb = sf->buf + sample_at(k + (unsigned)hn, 0, (unsigned)r->hv);
     }
-    walk_line(jb, g, v0, v1, &rf, out, 0, SWEEP_GROUP, worker);
+    walk_line(jb, g, v0, v1, &rf, out, 0, 1, worker);
 }
 
 /* Clips the ground line o + s d (s from *s0 on) to the box lo..hi: 1 with
@@ -464,8 +467,7 @@ typedef struct line_walk {
 #define LW_OUT(v) lw->out[(size_t)((v) - lw->vbase) * lw->ostride]
 #define LW_SMOOTH(v)                                                                           \
     ((v) >= lw->rlo && (v) <= lw->rhi &&                                                       \
-     smooth_mean(lw->na[(size_t)(v) * SWEEP_GROUP], lw->nb[(size_t)(v) * SWEEP_GROUP], lw->lim, \
-                 &lw->mean))
+     smooth_mean(lw->na[v], lw->nb[v], lw->lim, &lw->mean))
 #define LW_SETUP_RAY()                                                                         \
     do {                                                                                       \
         double vc_ = (double)lw->vi + 0.5;                                                     \
@@ -474,6 +476,47 @@ typedef struct line_walk {
         lw->dxy = dxy_ > lim_ ? dxy_ : lim_; /* straight up or down: a vanishing sideways run */ \
         lw->slope = dz_ / lw->dxy;                                                             \
     } while (0)
+
+/* Sky samples of the n rows from vi on (in the walk's direction): the
+ * same numbers as LW_SETUP_RAY and sky_rgb, two rows a step (SSE2 lanes
+ * are IEEE double and float like the scalar code, so the bytes agree). */
+static void sky_run(line_walk *lw, int vi, int n)
+{
+    const sweep_frame *sf = lw->sf;
+    const uint32_t *sky = sf->hf_on ? sf->skyf : sf->sw->sky;
+    const int step = lw->step;
+    int j = 0;
+#if defined(__SSE2__)
+    const __m128d pA = _mm_set1_pd(lw->pA), pB = _mm_set1_pd(lw->pB), zA = _mm_set1_pd(lw->zA),
+                  zB = _mm_set1_pd(lw->zB), half = _mm_set1_pd(0.5), one = _mm_set1_pd(1.0),
+                  tiny = _mm_set1_pd(1e-300), eps = _mm_set1_pd(1e-9),
+                  sign = _mm_set1_pd(-0.0);
+    const __m128 lut = _mm_set1_ps((float)RENDER_SWEEP_SKY_LUT), halff = _mm_set1_ps(0.5f),
+                 zerof = _mm_setzero_ps();
+    for (; j + 1 < n; j += 2) {
+        int v = vi + j * step;
+        __m128d vc = _mm_add_pd(_mm_set_pd((double)(v + step), (double)v), half);
+        __m128d dxy = _mm_add_pd(pA, _mm_mul_pd(vc, pB));
+        __m128d dz = _mm_add_pd(zA, _mm_mul_pd(vc, zB));
+        __m128d lim = _mm_mul_pd(eps, _mm_add_pd(_mm_andnot_pd(sign, dz), tiny));
+        dxy = _mm_max_pd(dxy, lim); /* dxy > lim ? dxy : lim */
+        __m128d sl = _mm_div_pd(dz, dxy);
+        __m128d z = _mm_div_pd(sl, _mm_sqrt_pd(_mm_add_pd(one, _mm_mul_pd(sl, sl))));
+        __m128 k = _mm_sqrt_ps(_mm_max_ps(_mm_cvtpd_ps(z), zerof)); /* z > 0 ? sqrtf(z) : 0 */
+        __m128i ii = _mm_cvttps_epi32(_mm_add_ps(_mm_mul_ps(k, lut), halff));
+        int i0 = _mm_cvtsi128_si32(ii), i1 = _mm_cvtsi128_si32(_mm_srli_si128(ii, 4));
+        i0 = i0 > RENDER_SWEEP_SKY_LUT ? RENDER_SWEEP_SKY_LUT : i0;
+        i1 = i1 > RENDER_SWEEP_SKY_LUT ? RENDER_SWEEP_SKY_LUT : i1;
+        LW_OUT(v) = sky[i0] | SKY_CODE;
+        LW_OUT(v + step) = sky[i1] | SKY_CODE;
+    }
+#endif
+    for (; j < n; j++) {
+        lw->vi = vi + j * step;
+        LW_SETUP_RAY();
+        LW_OUT(lw->vi) = sky_rgb(sf, lw->slope / sqrt(1.0 + lw->slope * lw->slope)) | SKY_CODE;
+    }
+}
 
 /* Walks the pending rays of lw through grid sw from ground distance s_from
  * (metres from the eye along the line) to where the line leaves the grid,
@@ -771,14 +814,30 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
                 walk_grid(lw, l ? &sf->sw->lod[l - 1] : sf->sw, sf->lod_ex[l], sf->lod_ey[l],
                           sf->ez, sf->lod_s[l], sf->lod_s[l + 1], 1);
     }
-    for (; lw->vi != lw->vend; lw->vi += lw->step) {
-        if (LW_SMOOTH(lw->vi)) {
-            LW_OUT(lw->vi) = lw->mean;
+    /* the rows left: refined rows' means, sky elsewhere */
+    while (lw->vi != lw->vend) {
+        int vi = lw->vi, step = lw->step;
+        if (vi >= lw->rlo && vi <= lw->rhi) {
+            if (LW_SMOOTH(vi)) {
+                LW_OUT(vi) = lw->mean;
+            } else {
+                LW_SETUP_RAY();
+                LW_OUT(vi) = sky_rgb(sf, lw->slope / sqrt(1.0 + lw->slope * lw->slope)) | SKY_CODE;
+                lw->skies++;
+            }
+            lw->vi += step;
             continue;
         }
-        LW_SETUP_RAY();
-        LW_OUT(lw->vi) = sky_rgb(sf, lw->slope / sqrt(1.0 + lw->slope * lw->slope)) | SKY_CODE;
-        lw->skies++;
+        /* a run of rows outside the refined ones: sky, two at a time */
+        int end = lw->vend;
+        if (step > 0 && vi < lw->rlo && lw->rlo <= lw->rhi)
+            end = lw->rlo < end ? lw->rlo : end;
+        else if (step < 0 && vi > lw->rhi && lw->rlo <= lw->rhi)
+            end = lw->rhi > end ? lw->rhi : end;
+        int n = step > 0 ? end - vi : vi - end;
+        sky_run(lw, vi, n);
+        lw->skies += (uint64_t)n;
+        lw->vi = end;
     }
     rc->wsteps[(size_t)worker * 8] += lw->cells;
     rc->wsteps[(size_t)worker * 8 + 1] += lw->skies;
@@ -792,11 +851,22 @@ static void line_job(void *ctx, uint32_t grp, uint32_t worker)
 {
     const sweep_job *jb = ctx;
     /* pass 0: every line; -n: every n-th line; n > 0: the lines between
-     * those n before and after them */
-    int k1 = (int)(grp + 1) * SWEEP_GROUP, kn = jb->rc->sf.r.k, pass = jb->rc->sf.pass;
-    int inc = pass < 0 ? -pass : (pass > 0 ? 2 * pass : 1);
-    for (int k = (int)grp * SWEEP_GROUP + (pass > 0 ? pass : 0); k < k1 && k < kn; k += inc)
-        line_one(jb, (uint32_t)k, worker);
+     * every 2n-th, refined (n, then n / 2, ... down to 1, within the group:
+     * a line's neighbours are the group's own lines or the next group's
+     * first, walked in the pass before). A group's refinement runs on one
+     * worker while its samples are in that core's cache. */
+    int k0 = (int)grp * SWEEP_GROUP, k1 = k0 + SWEEP_GROUP, kn = jb->rc->sf.r.k;
+    int pass = jb->rc->sf.pass;
+    k1 = k1 < kn ? k1 : kn;
+    if (pass <= 0) {
+        int inc = pass < 0 ? -pass : 1;
+        for (int k = k0; k < k1; k += inc)
+            line_one(jb, (uint32_t)k, 0, worker);
+        return;
+    }
+    for (int h = pass; h >= 1; h /= 2)
+        for (int k = k0 + h; k < k1; k += 2 * h)
+            line_one(jb, (uint32_t)k, h, worker);
 }
 
 /* One line pass (sweep_frame.pass) of the region on p (NULL: inline). */
@@ -813,7 +883,7 @@ static void run_lines(sweep_job *jb, pool *p, int pass)
 }
 
 /* Samples of lines k0 and k0 + 1 on the row: from lr (the row in line
- * order) or from the group-blocked buffer (row, groups gstride apart). */
+ * order) or from the buffer (row: line 0's sample, lines gstride apart). */
 static inline void line_pair(const uint32_t *lr, const uint32_t *row, size_t gstride,
                              unsigned k0, uint32_t *a, uint32_t *b)
 {
@@ -822,9 +892,8 @@ static inline void line_pair(const uint32_t *lr, const uint32_t *row, size_t gst
         *b = lr[k0 + 1];
         return;
     }
-    unsigned k1 = k0 + 1;
-    *a = row[(k0 / SWEEP_GROUP) * gstride + k0 % SWEEP_GROUP];
-    *b = row[(k1 / SWEEP_GROUP) * gstride + k1 % SWEEP_GROUP];
+    *a = row[(size_t)k0 * gstride];
+    *b = row[(size_t)(k0 + 1) * gstride];
 }
 
 /* Pool job: one row of lines of the sweep (vi), walked, refined and
@@ -832,9 +901,8 @@ static inline void line_pair(const uint32_t *lr, const uint32_t *row, size_t gst
  * lines, refine between them, re-cast silhouettes, write the columns) share
  * the row's scratch buffers and counters; split, each would take and
  * return the same dozen locals. */
-static void row_job(void *ctx, uint32_t vi, uint32_t worker)
+static void row_job(const sweep_job *jb, uint32_t vi, uint32_t *lr, uint32_t worker)
 {
-    const sweep_job *jb = ctx;
     render_ctx *rc = jb->rc;
     const rframe *f = &rc->f;
     const sweep_frame *sf = &rc->sf;
@@ -878,8 +946,8 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
         c0 = (r->vu - r->x0) / r->dx * 256.0 + 0.5;
         c1 = 0.0;
     }
-    const uint32_t *row = sf->buf + (size_t)vi * SWEEP_GROUP;
-    const size_t gstride = (size_t)r->hv * SWEEP_GROUP;
+    const uint32_t *row = sf->buf + vi;
+    const size_t gstride = (size_t)r->hv;
     const unsigned kmax = (unsigned)r->k - 2;
     uint8_t *o;
     ptrdiff_t step;
@@ -894,38 +962,21 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
     }
     uint8_t *const o_first = o;
     int ui = u0;
-    /* The row's samples in line order (lr[k]: line k), copied group by group
-     * from the group-blocked buffer for the lines its pixels read; regions
-     * with more lines than the ctx's row holds use the buffer directly. */
-    uint32_t *lr = NULL;
-    if ((size_t)r->k + SWEEP_GROUP <= rc->swline_n) {
-        lr = rc->swline + (size_t)worker * rc->swline_n;
-        unsigned ka = (unsigned)(c0 + (double)u0 * c1) >> 8;
-        unsigned kb = (unsigned)(c0 + (double)u1 * c1) >> 8;
-        /* one line of margin each side: the SSE lanes' kf may round across */
-        ka = ka > kmax ? kmax : ka;
-        ka = ka > 0 ? ka - 1 : 0;
-        kb = kb + 2 > kmax + 1 ? kmax + 1 : kb + 2;
-        for (unsigned g = ka / SWEEP_GROUP; g <= kb / SWEEP_GROUP; g++)
-            memcpy(lr + (size_t)g * SWEEP_GROUP, row + (size_t)g * gstride,
-                   SWEEP_GROUP * sizeof(uint32_t));
-    }
+    /* lr: the row's samples in line order (lr[k]: line k, from row_block),
+     * or NULL: regions with more lines than the ctx's rows hold read the
+     * buffer directly. */
 #if defined(__SSE2__)
     /* four pixels at a time: 16-bit lane blends; rows (regions 0, 1) store
      * 12 bytes as three words */
     const __m128i zero = _mm_setzero_si128(), c256 = _mm_set1_epi16(256),
                   half = _mm_set1_epi16(128);
     const __m128d step2 = _mm_set1_pd(2.0 * c1), lane = _mm_set_pd(c1, 0.0);
-    const ptrdiff_t gnext = (ptrdiff_t)gstride - (SWEEP_GROUP - 1); /* k % G = G - 1 -> k + 1 */
-    const __m128i kmaxv = _mm_set1_epi32((int)kmax), gmask = _mm_set1_epi32(SWEEP_GROUP - 1),
-                  gsv = _mm_set1_epi32((int)gstride), gnextv = _mm_set1_epi32((int)gnext),
-                  one32 = _mm_set1_epi32(1), wmask = _mm_set1_epi32(255);
+    const __m128i kmaxv = _mm_set1_epi32((int)kmax), wmask = _mm_set1_epi32(255);
     for (; ui + 3 <= u1; ui += 4) {
         __m128d ka = _mm_add_pd(_mm_set1_pd(c0 + (double)ui * c1), lane);
         __m128i kv = _mm_unpacklo_epi64(_mm_cvttpd_epi32(ka),
                                         _mm_cvttpd_epi32(_mm_add_pd(ka, step2)));
-        /* k0 = min(kf >> 8, kmax); its slot (k0 / G) gstride + k0 % G and
-         * line k0 + 1's: the next slot, or the next group's first */
+        /* k0 = min(kf >> 8, kmax), and line k0 + 1 */
         __m128i k0v = _mm_srli_epi32(kv, 8);
         __m128i gt = _mm_cmpgt_epi32(k0v, kmaxv);
         k0v = _mm_or_si128(_mm_and_si128(gt, kmaxv), _mm_andnot_si128(gt, k0v));
@@ -941,24 +992,14 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
                 _mm_loadl_epi64((const __m128i *)(const void *)(lr + kk[3]))));
             A = _mm_castps_si128(_mm_shuffle_ps(l01, l23, _MM_SHUFFLE(2, 0, 2, 0)));
             B = _mm_castps_si128(_mm_shuffle_ps(l01, l23, _MM_SHUFFLE(3, 1, 3, 1)));
-        } else { /* (k0 / G) gstride + k0 % G, and the next slot or group */
-            _Static_assert(SWEEP_GROUP == 16, "the shift below is log2 SWEEP_GROUP");
-            __m128i grp = _mm_srli_epi32(k0v, 4), slot = _mm_and_si128(k0v, gmask);
-            __m128i m02 = _mm_mul_epu32(grp, gsv);
-            __m128i m13 = _mm_mul_epu32(_mm_srli_epi64(grp, 32), gsv);
-            __m128i off = _mm_add_epi32(
-                _mm_unpacklo_epi32(_mm_shuffle_epi32(m02, _MM_SHUFFLE(3, 1, 2, 0)),
-                                   _mm_shuffle_epi32(m13, _MM_SHUFFLE(3, 1, 2, 0))),
-                slot);
-            __m128i last = _mm_cmpeq_epi32(slot, gmask);
-            __m128i off1 = _mm_add_epi32(
-                off, _mm_or_si128(_mm_and_si128(last, gnextv), _mm_andnot_si128(last, one32)));
-            uint32_t oa[4], ob[4];
-            _mm_storeu_si128((__m128i *)oa, off);
-            _mm_storeu_si128((__m128i *)ob, off1);
-            A = _mm_set_epi32((int)row[oa[3]], (int)row[oa[2]], (int)row[oa[1]], (int)row[oa[0]]);
-            B = _mm_set_epi32((int)row[ob[3]], (int)row[ob[2]], (int)row[ob[1]],
-                              (int)row[ob[0]]);
+        } else { /* lines gstride apart in the buffer */
+            uint32_t kk[4];
+            _mm_storeu_si128((__m128i *)kk, k0v);
+            const uint32_t *p0 = row + (size_t)kk[0] * gstride, *p1 = row + (size_t)kk[1] * gstride,
+                           *p2 = row + (size_t)kk[2] * gstride, *p3 = row + (size_t)kk[3] * gstride;
+            A = _mm_set_epi32((int)p3[0], (int)p2[0], (int)p1[0], (int)p0[0]);
+            B = _mm_set_epi32((int)p3[gstride], (int)p2[gstride], (int)p1[gstride],
+                              (int)p0[gstride]);
         }
         /* weights kf & 255 as w0 w0 w1 w1 w2 w2 w3 w3 */
         __m128i w4 = _mm_and_si128(kv, wmask);
@@ -1042,6 +1083,48 @@ static void row_job(void *ctx, uint32_t vi, uint32_t worker)
         o[1] = (uint8_t)((c >> 8) & 255);
         o[2] = (uint8_t)((c >> 16) & 255);
     }
+}
+
+/* Pool job: rows SWEEP_ROWS blk .. of the region. Their samples are first
+ * transposed into the worker's rows in line order (4 lines x 4 rows a
+ * step), every line (a row's pixels read lines k0, k0 + 1 <= r.k - 1),
+ * then each row is resolved (row_job). */
+static void row_block(void *ctx, uint32_t blk, uint32_t worker)
+{
+    const sweep_job *jb = ctx;
+    render_ctx *rc = jb->rc;
+    const sweep_frame *sf = &rc->sf;
+    const sweep_region *r = &sf->r;
+    const uint32_t v0 = blk * SWEEP_ROWS;
+    const uint32_t n = (uint32_t)r->hv - v0 < SWEEP_ROWS ? (uint32_t)r->hv - v0 : SWEEP_ROWS;
+    const size_t ln = rc->swline_n / SWEEP_ROWS; /* entries a row */
+    uint32_t *lr = NULL;
+    if ((size_t)r->k + SWEEP_GROUP <= ln) {
+        lr = rc->swline + (size_t)worker * rc->swline_n;
+        const size_t hv = (size_t)r->hv, kn = (size_t)r->k;
+        const uint32_t *b = sf->buf + v0;
+        size_t k = 0;
+#if defined(__SSE2__)
+        _Static_assert(SWEEP_ROWS == 4, "the transpose below is 4 x 4");
+        if (n == SWEEP_ROWS)
+            for (; k + 4 <= kn; k += 4) {
+                __m128 a0 = _mm_loadu_ps((const float *)(const void *)(b + k * hv));
+                __m128 a1 = _mm_loadu_ps((const float *)(const void *)(b + (k + 1) * hv));
+                __m128 a2 = _mm_loadu_ps((const float *)(const void *)(b + (k + 2) * hv));
+                __m128 a3 = _mm_loadu_ps((const float *)(const void *)(b + (k + 3) * hv));
+                _MM_TRANSPOSE4_PS(a0, a1, a2, a3);
+                _mm_storeu_ps((float *)(void *)(lr + k), a0);
+                _mm_storeu_ps((float *)(void *)(lr + ln + k), a1);
+                _mm_storeu_ps((float *)(void *)(lr + 2 * ln + k), a2);
+                _mm_storeu_ps((float *)(void *)(lr + 3 * ln + k), a3);
+            }
+#endif
+        for (; k < kn; k++)
+            for (uint32_t j = 0; j < n; j++)
+                lr[j * ln + k] = b[k * hv + j];
+    }
+    for (uint32_t j = 0; j < n; j++)
+        row_job(jb, v0 + j, lr ? lr + j * ln : NULL, worker);
 }
 
 void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
@@ -1135,16 +1218,17 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
          * between, down to every line; else every line at once */
         if (sf->tol > 0 && sf->r.k <= sf->nrows) {
             run_lines(&jb, p, -SWEEP_REFINE);
-            for (int h = SWEEP_REFINE / 2; h >= 1; h /= 2)
-                run_lines(&jb, p, h);
+            if (SWEEP_REFINE > 1)
+                run_lines(&jb, p, SWEEP_REFINE / 2);
         } else {
             run_lines(&jb, p, 0);
         }
+        uint32_t blocks = (uint32_t)((sf->r.hv + SWEEP_ROWS - 1) / SWEEP_ROWS);
         if (p)
-            pool_run(p, row_job, &jb, (uint32_t)sf->r.hv);
+            pool_run(p, row_block, &jb, blocks);
         else
-            for (int v = 0; v < sf->r.hv; v++)
-                row_job(&jb, (uint32_t)v, 0);
+            for (uint32_t b = 0; b < blocks; b++)
+                row_block(&jb, b, 0);
     }
     for (int w = 0; w < rc->d.workers; w++) {
         *steps += rc->wsteps[(size_t)w * 8];

@@ -50,6 +50,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "camera.h"
 #include "column_rig.h"
@@ -69,6 +70,14 @@
 #define M_PER_ARCSEC (2.0 * M_PI * 6371008.8 / 1296000.0) /* as vtm.c */
 
 static double ms_since(uint64_t t0) { return (double)(plat_now_ns() - t0) / 1e6; }
+
+/* CPU time of the whole process (both render threads), ms. */
+static double proc_cpu_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec / 1e6;
+}
 
 /* ---- generated terrains --------------------------------------------------- */
 
@@ -200,10 +209,10 @@ typedef struct result {
 
 typedef struct suite {
     pool *p2;
-    int reps, ssaa;
+    int reps, ssaa, views; /* views: bit 0 low, bit 1 default */
     FILE *md, *csv;
     uint8_t *ref, *img;
-    double times[NK][MAX_REPS];
+    double times[NK][MAX_REPS], cpu[NK][MAX_REPS];
     float lod[2]; /* VF_BENCH_TERRAIN_LOD=b,f: balanced's and fast's sweep_lod (< 0: preset) */
 } suite;
 
@@ -324,6 +333,8 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
     double lo[3], hi[3];
     scene_bounds(&s, lo, hi);
     for (int vi = 0; vi < 2; vi++) {
+        if (!(S->views >> vi & 1))
+            continue;
         double eye[3], look[3], up[3] = {0, 0, 1};
         camera cam;
         double fov;
@@ -365,7 +376,9 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
         result R;
         memset(&R, 0, sizeof R);
         t0 = plat_now_ns();
-        if (render_frame(rc, S->p2, &s, &cam, &ro, S->ref, W, H, W * 3, NULL, &e)) {
+        if (!S->ssaa)
+            memset(S->ref, 0, (size_t)W * H * 3);
+        else if (render_frame(rc, S->p2, &s, &cam, &ro, S->ref, W, H, W * 3, NULL, &e)) {
             fprintf(stderr, "bench_terrain: %s: %s\n", name, e.msg);
             return 1;
         }
@@ -377,6 +390,7 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
         memcpy(cc.eye, cam.eye, sizeof cc.eye);
         for (int r = 0; r < S->reps; r++)
             for (int k = 0; k < NK; k++) {
+                double c0 = proc_cpu_ms();
                 t0 = plat_now_ns();
                 if (k == 2) {
                     pool_run(S->p2, column_job, &cc, W);
@@ -399,6 +413,7 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
                     R.cells[k] = st.steps;
                 }
                 S->times[k][r] = ms_since(t0);
+                S->cpu[k][r] = proc_cpu_ms() - c0;
                 if (r == 0 && getenv("VF_BENCH_TERRAIN_DUMP")) { /* a look at the frames */
                     char fn[256];
                     snprintf(fn, sizeof fn, "out/bench/%s_%d_%d.ppm", name, vi, k);
@@ -411,10 +426,18 @@ static int run_terrain(suite *S, arena *a, const char *name, const char *desc, c
                     R.ssim[k] = ssim(S->ref, S->img);
                 }
             }
+        double cpu[NK];
         for (int k = 0; k < NK; k++) {
             qsort(S->times[k], (size_t)S->reps, sizeof(double), test_cmp_double);
             R.ms[k] = S->times[k][S->reps / 2];
+            qsort(S->cpu[k], (size_t)S->reps, sizeof(double), test_cmp_double);
+            cpu[k] = S->cpu[k][S->reps / 2];
         }
+        if (getenv("VF_BENCH_TERRAIN_CPU")) /* CPU ms of both threads: steadier under load */
+            printf("%s %-7s cpu ms: balanced %6.2f fast %6.2f column %6.2f balanced L0 %6.2f "
+                   "fast L0 %6.2f; least: %6.2f %6.2f %6.2f %6.2f %6.2f\n", name,
+                   vi ? "default" : "low", cpu[0], cpu[1], cpu[2], cpu[3], cpu[4], S->cpu[0][0],
+                   S->cpu[1][0], S->cpu[2][0], S->cpu[3][0], S->cpu[4][0]);
         const char *vn = vi ? "default" : "low";
         printf("%s %-7s reference x%d %.0f ms | balanced %6.2f ms %5.2fx %5.2f dB %.3f %s | "
                "fast %6.2f ms %5.2fx %5.2f dB %.3f %s | column %6.2f ms %5.2f dB\n", name, vn,
@@ -524,7 +547,9 @@ int main(void)
     S.reps = S.reps < 1 ? 1 : (S.reps > MAX_REPS ? MAX_REPS : S.reps);
     v = getenv("VF_BENCH_TERRAIN_SSAA");
     S.ssaa = v ? atoi(v) : 4;
-    S.ssaa = S.ssaa < 1 ? 1 : (S.ssaa > 8 ? 8 : S.ssaa);
+    S.ssaa = S.ssaa < 0 ? 0 : (S.ssaa > 8 ? 8 : S.ssaa); /* 0: no truth (profiling) */
+    v = getenv("VF_BENCH_TERRAIN_VIEW"); /* low or default: only that view */
+    S.views = !v || !*v ? 3 : (strcmp(v, "low") == 0 ? 1 : (strcmp(v, "default") == 0 ? 2 : 3));
     S.lod[0] = S.lod[1] = -1.0f;
     v = getenv("VF_BENCH_TERRAIN_LOD");
     if (v && sscanf(v, "%f,%f", &S.lod[0], &S.lod[1]) < 2)
