@@ -44,6 +44,9 @@
  * a time and transpose them into per-worker rows in line order. */
 #define SWEEP_GROUP 16
 #define SWEEP_ROWS 4
+#ifndef SWEEP_PREFETCH
+#define SWEEP_PREFETCH 8.0
+#endif
 /* Refinement (render_opts.sweep_tol): the first pass walks every
  * SWEEP_REFINE-th line (a power of two, at most SWEEP_GROUP). */
 #ifndef SWEEP_REFINE
@@ -560,6 +563,8 @@ walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez
     double tmx = gdx != 0.0 ? ((double)(I + ax) - ex) * igx : INFINITY;
     double tmy = gdy != 0.0 ? ((double)(J + ay) - ey) * igy : INFINITY;
     const float *m0 = sw->mx[0];
+    /* ground metres ahead for the prefetch: about SWEEP_PREFETCH cells */
+    const double pf_ds = SWEEP_PREFETCH / (fabs(gdx) + fabs(gdy) + 1e-300);
     int checked[NSKIP];
     for (int q = 0; q < NSKIP; q++)
         checked[q] = -1;
@@ -613,6 +618,23 @@ walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez
         so = so > s ? so : s;
         float cmax = m0[(size_t)J * (size_t)(nx + 1) + (size_t)I];
         lw->cells++;
+#if defined(__SSE2__)
+        { /* the cell SWEEP_PREFETCH cells on along the line: its corner max,
+             heights and colours on their way into the cache (a miss there is
+             most of a cell's cost on big grids) */
+            double sa = so + pf_ds;
+            int Ia = (int)(ex + gdx * sa), Ja = (int)(ey + gdy * sa);
+            if ((unsigned)Ia < (unsigned)nx && (unsigned)Ja < (unsigned)ny) {
+                size_t at = (size_t)Ja * (size_t)bw + (size_t)Ia;
+                _mm_prefetch((const char *)(m0 + (size_t)Ja * (size_t)(nx + 1) + (size_t)Ia),
+                             _MM_HINT_T0);
+                _mm_prefetch((const char *)(sw->z + at), _MM_HINT_T0);
+                _mm_prefetch((const char *)(sw->z + at + bw), _MM_HINT_T0);
+                _mm_prefetch((const char *)(sw->lit + at), _MM_HINT_T0);
+                _mm_prefetch((const char *)(sw->lit + at + bw), _MM_HINT_T0);
+            }
+        }
+#endif
         int open = 0; /* the cell's patch along the line, set up on first use */
         double b0 = 0.0, B0 = 0.0, A = 0.0;
         while (lw->vi != lw->vend) {
