@@ -138,7 +138,7 @@ size_t render_ctx_bytes(const render_desc *in)
     render_desc d;
     fill_desc(in, &d);
     size_t n = (size_t)d.max_instances;
-    size_t b = 4 * 64 + sizeof(render_ctx) + n * sizeof(rinst) +
+    size_t b = 5 * 64 + sizeof(render_ctx) + n * sizeof(rinst) + n * sizeof(render_vorder) +
                (size_t)d.workers * n * sizeof(int) + 2 * (size_t)d.max_h * sizeof(uint64_t);
     if (d.sweep)
         b += 3 * 64 + render_sweep_buffer_bytes(d.max_w, d.max_h) +
@@ -167,8 +167,11 @@ vf_status render_ctx_create(arena *a, const render_desc *in, render_ctx **out, v
             rc->rowlist ? arena_push_array(a, (size_t)d.max_h, sizeof(uint64_t), 64) : NULL;
         rc->row_miss =
             rc->row_steps ? arena_push_array(a, (size_t)d.max_h, sizeof(uint64_t), 64) : NULL;
+        rc->vorder = rc->row_miss ? arena_push_array(a, (size_t)d.max_instances,
+                                                     sizeof *rc->vorder, 64)
+                                  : NULL;
     }
-    int ok = rc && rc->row_miss;
+    int ok = rc && rc->vorder;
     if (ok && d.sweep) {
         size_t sb = render_sweep_buffer_bytes(d.max_w, d.max_h);
         rc->swbuf = arena_push(a, sb, 64);
@@ -229,6 +232,17 @@ static double box_max_dot(const double n[3], const double lo[3], const double hi
     return s;
 }
 
+/* Distance from the eye to the box lo..hi (relative to the eye; 0 inside). */
+static float box_mindist(const double lo[3], const double hi[3])
+{
+    double dd = 0;
+    for (int i = 0; i < 3; i++) {
+        double q = lo[i] > 0 ? lo[i] : (hi[i] < 0 ? hi[i] : 0);
+        dd += q * q;
+    }
+    return (float)sqrt(dd);
+}
+
 static void prep_inst(rinst *ri, const scene_inst *si, const camera *c, const double lo[3],
                       const double hi[3])
 {
@@ -237,15 +251,12 @@ static void prep_inst(rinst *ri, const scene_inst *si, const camera *c, const do
     ri->ac = &si->accel;
     double o[3];
     scene_to_local(si, c->eye, o); /* (eye - translate) in double, then the matrix */
-    double dd = 0;
     for (int i = 0; i < 3; i++) {
         ri->o[i] = (float)o[i];
         ri->box_lo[i] = (float)lo[i];
         ri->box_hi[i] = (float)hi[i];
-        double q = lo[i] > 0 ? lo[i] : (hi[i] < 0 ? hi[i] : 0);
-        dd += q * q;
     }
-    ri->mindist = (float)sqrt(dd);
+    ri->mindist = box_mindist(lo, hi);
     ri->ext[0] = (float)si->vol->nx;
     ri->ext[1] = (float)si->vol->ny;
     ri->ext[2] = (float)si->vol->nz;
@@ -316,6 +327,11 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
     dplane(corner[0], corner[1], c->fwd, pl[2]); /* bottom */
     dplane(corner[2], corner[3], c->fwd, pl[3]); /* top */
     f->vis = rc->vis;
+    /* The visible instances by distance (stable: ties keep scene order),
+     * sorted as (distance, index) pairs, then set up in that order: a
+     * tiled terrain's thousand tiles would otherwise move kilobytes of
+     * rinst per inversion. */
+    render_vorder *vo = rc->vorder;
     int nv = 0;
     for (int k = 0; k < s->count; k++) {
         const scene_inst *si = &s->inst[k];
@@ -332,16 +348,23 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
               box_max_dot(mf, lo, hi) < -c->far_m;
         if (out)
             continue;
-        prep_inst(&rc->vis[nv], si, c, lo, hi);
-        rc->vis[nv].hf = surface_map_find(o->surface, si, o->threshold);
-        /* insertion by distance (stable: ties keep scene order) */
+        render_vorder e1 = {box_mindist(lo, hi), k};
         int j = nv++;
-        while (j > 0 && rc->vis[j - 1].mindist > rc->vis[j].mindist) {
-            rinst tmp = rc->vis[j - 1];
-            rc->vis[j - 1] = rc->vis[j];
-            rc->vis[j] = tmp;
+        while (j > 0 && vo[j - 1].dist > e1.dist) {
+            vo[j] = vo[j - 1];
             j--;
         }
+        vo[j] = e1;
+    }
+    for (int j = 0; j < nv; j++) {
+        const scene_inst *si = &s->inst[vo[j].k];
+        double lo[3], hi[3];
+        for (int i = 0; i < 3; i++) {
+            lo[i] = si->lo[i] - c->eye[i];
+            hi[i] = si->hi[i] - c->eye[i];
+        }
+        prep_inst(&rc->vis[j], si, c, lo, hi);
+        rc->vis[j].hf = surface_map_find(o->surface, si, o->threshold);
     }
     f->nvis = nv;
     rc->valid = 1;

@@ -113,6 +113,11 @@ typedef struct sweep_frame {
     double lod_ex[18], lod_ey[18]; /* the eye in level l's grid units */
 } sweep_frame;
 
+typedef struct render_vorder {
+    float dist; /* the instance's box distance from the eye */
+    int k;      /* its scene index */
+} render_vorder;
+
 struct render_ctx {
     render_desc d;
     rframe f;
@@ -128,6 +133,7 @@ struct render_ctx {
     size_t swline_n;
     uint64_t *wsteps;  /* workers * 8 */
     sweep_frame sf;
+    render_vorder *vorder; /* max_instances: the frame set-up's visible list by distance */
 };
 
 /* The voxel-access part of an rinst for instance si (the rest untouched). */
