@@ -50,8 +50,9 @@
 #include "scene.h"
 #include "terrain_map.h"
 
-/* Entries per worker of the row resample's contiguous line row (a
- * render_ctx with render_desc.sweep holds workers x this many uint32). */
+/* Entries per worker of the row resample's rows in line order (4 rows: the
+ * row jobs take 4 at a time; a render_ctx with render_desc.sweep holds
+ * workers x this many uint32). */
 size_t render_sweep_line_row(int max_w, int max_h);
 
 /* Sample-buffer bytes a render_ctx needs for frames up to max_w x max_h
