@@ -93,7 +93,8 @@ typedef struct sweep_frame {
     int32_t *rows;   /* per line: the first and last row it sampled (v0 > v1: none) */
     int32_t nrows;   /* lines rows holds */
     int pass;        /* 0: every line; -n: every n-th line; n > 0: refining the lines
-                        halfway between lines 2n apart (walked before) */
+                        halfway between lines 2n apart, then n apart, ... (each group of
+                        lines on one worker) */
     uint32_t tol;    /* refining: a row whose two neighbour samples differ by less than
                         this on every channel takes their mean instead of a walk */
     uint32_t recast; /* > 0: a pixel whose two lines' depth codes differ by this or
@@ -114,6 +115,11 @@ typedef struct sweep_frame {
     int vsub;         /* rays a pixel row on each line (render_opts.sweep_vsub), 1..4 */
 } sweep_frame;
 
+typedef struct render_vorder {
+    float dist; /* the instance's box distance from the eye */
+    int k;      /* its scene index */
+} render_vorder;
+
 struct render_ctx {
     render_desc d;
     rframe f;
@@ -129,6 +135,7 @@ struct render_ctx {
     size_t swline_n;
     uint64_t *wsteps;  /* workers * 8 */
     sweep_frame sf;
+    render_vorder *vorder; /* max_instances: the frame set-up's visible list by distance */
 };
 
 /* The voxel-access part of an rinst for instance si (the rest untouched). */
