@@ -763,7 +763,7 @@ vf_status vf_engine_frame_complete(vf_engine *e, const vf_framebuffer *fb, vf_fr
 vf_status vf_engine_warm(vf_engine *e, int width, int height, double timeout_ms,
                          vf_warm_stats *out)
 {
-    vf_warm_stats w0;
+    vf_warm_stats w0 = {0};
     vf_warm_stats *w = out ? out : &w0;
     memset(w, 0, sizeof *w);
     if (!e)

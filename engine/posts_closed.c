@@ -281,7 +281,7 @@ static void col_band(void *ctx, uint32_t jb, uint32_t worker)
     double *buf = c->hv + (size_t)worker * (size_t)rmax * c->hvs;
     float *hb = c->hb + (size_t)worker * (size_t)rmax * (size_t)w;
     float *hsb = c->hsw + (size_t)worker * (size_t)(CB + 2) * (size_t)w;
-    double gg[2 * VTM_MAX_RADIUS + 1];
+    double gg[2 * VTM_MAX_RADIUS + 1] = {0};
     for (int u = 0; u <= 2 * R; u++)
         gg[u] = c->g[u];
     for (int v = 0; v < nr; v++) { /* hv row J0 - R - 1 + v and its blur */
