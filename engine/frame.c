@@ -484,6 +484,26 @@ _Static_assert(MEDIA_LADDER <= BUDGET_MAX_STEPS, "the media ladder fits the budg
 #define MEDIA_FIXED 0.3
 #define MEDIA_EMA 0.1
 
+/* Ladder step `step`'s knobs: media live take the first MEDIA_STEPS
+ * (*mlevel, their level), the terrain the rest (*tstep); swept frames take
+ * the sweep's own ladder step (*ss; NULL otherwise) and its resolution. */
+static budget_knobs step_knobs(const fly_state *f, int step, int mlive, int *mlevel, int *tstep,
+                               const sweep_step **ss)
+{
+    *mlevel = mlive ? (step < MEDIA_STEPS ? step : MEDIA_STEPS) : 0;
+    *tstep = step - *mlevel;
+    budget_knobs k = budget_knobs_at(*tstep);
+    *ss = NULL;
+    if (f->resident || f->tile_sweep) {
+        /* swept frames: the sweep's own ladder (wider lines first, at full
+         * resolution, where no upscale is paid) */
+        int si = *tstep < 0 ? 0 : (*tstep >= BUDGET_STEPS ? BUDGET_STEPS - 1 : *tstep);
+        *ss = &sweep_ladder[si];
+        k.res_scale = (*ss)->res_scale;
+    }
+    return k;
+}
+
 static double terrain_res(const fly_state *f, int ts)
 {
     ts = ts < 0 ? 0 : (ts >= BUDGET_STEPS ? BUDGET_STEPS - 1 : ts);
@@ -591,21 +611,16 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
         f->bud.step = calibrated_step(f, fb->width, fb->height, budget_ms);
     uint64_t t0 = plat_now_ns();
     int step = complete ? 0 : f->bud.step;
-    const int mlevel = mlive ? (step < MEDIA_STEPS ? step : MEDIA_STEPS) : 0;
-    const int tstep = step - mlevel; /* the terrain ladder's step */
-    budget_knobs k = budget_knobs_at(tstep);
+    int mlevel, tstep; /* the media's level, the terrain ladder's step */
+    const sweep_step *sst;
+    budget_knobs k = step_knobs(f, step, mlive, &mlevel, &tstep, &sst);
     render_opts o;
     render_opts_preset(&o, f->quality);
     o.step *= k.step_scale;
-    if (f->resident || f->tile_sweep) {
-        /* swept frames: the sweep's own ladder (wider lines first, at full
-         * resolution, where no upscale is paid) */
-        int si = tstep < 0 ? 0 : (tstep >= BUDGET_STEPS ? BUDGET_STEPS - 1 : tstep);
-        const sweep_step *ss = &sweep_ladder[si];
-        k.res_scale = ss->res_scale;
-        float sp = (o.sweep_spacing > 0.0f ? o.sweep_spacing : 1.0f) * ss->spacing;
+    if (sst) {
+        float sp = (o.sweep_spacing > 0.0f ? o.sweep_spacing : 1.0f) * sst->spacing;
         o.sweep_spacing = sp < 4.0f ? sp : 4.0f;
-        o.sweep_tol = o.sweep_tol > ss->tol ? o.sweep_tol : ss->tol;
+        o.sweep_tol = o.sweep_tol > sst->tol ? o.sweep_tol : sst->tol;
     }
     int rw, rh;
     plan_size(k.res_scale, fb->width, fb->height, &rw, &rh);
@@ -783,13 +798,9 @@ vf_status vf_engine_warm(vf_engine *e, int width, int height, double timeout_ms,
         w->wanted = w->ready = (uint32_t)f->rscene.count;
         return VF_OK;
     }
-    int step = f->bud.step;
-    int tstep = step - (f->media_on ? (step < MEDIA_STEPS ? step : MEDIA_STEPS) : 0);
-    budget_knobs k = budget_knobs_at(tstep);
-    if (f->tile_sweep) {
-        int si = tstep < 0 ? 0 : (tstep >= BUDGET_STEPS ? BUDGET_STEPS - 1 : tstep);
-        k.res_scale = sweep_ladder[si].res_scale;
-    }
+    int mlevel, tstep;
+    const sweep_step *ss;
+    budget_knobs k = step_knobs(f, f->bud.step, f->media_on, &mlevel, &tstep, &ss);
     stream_view v = {.cam = f->cam, .lod_bias = k.lod_bias};
     plan_size(k.res_scale, width, height, &v.w, &v.h);
     uint64_t span = timeout_ms >= 1e12 ? UINT64_MAX / 2 : (uint64_t)(timeout_ms * 1e6);
