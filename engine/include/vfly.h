@@ -108,7 +108,9 @@ typedef struct vf_pack_desc {
     int max_width, max_height; /* largest frame; 0 = 1920 x 1080 */
     size_t ring_bytes;    /* tile ring size; 0 = all the arena left after the
                              renderer and the streamer's fixed state */
-    uint32_t max_loads;   /* ring slots claimed per frame; 0 = 8 */
+    uint32_t max_loads;   /* loads outstanding for the view's own tiles (the look-ahead's
+                             claims count every load, so at most 2 x max_loads in all);
+                             0 = 8 */
     double lod_px;        /* on-screen post size asking for a finer level; 0 = 2 */
     uint32_t flags;       /* VF_PACK_* below, or-ed; 0 = every default */
 } vf_pack_desc;
