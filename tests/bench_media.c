@@ -127,6 +127,10 @@ static int fly(flight *f, const path *p, int n, double budget, uint8_t *fb, uint
         missed += st.missed;
         if (missed_at)
             missed_at[i] = (unsigned char)st.missed;
+        if (st.missed && getenv("VF_BENCH_MEDIA_MISSES")) /* which poses miss, and how */
+            fprintf(stderr, "bench_media: missed: pose %d, %.2f ms (render %.2f, media %.2f), "
+                            "step %d, media %d\n",
+                    i, st.ms, st.render_ms, st.media_ms, st.quality_step, st.media);
         steps += st.quality_step;
         if (keep && k < nkeep && keep_at[k] == i)
             memcpy(keep + (size_t)k++ * W * H * 3, fb, (size_t)W * H * 3);
