@@ -45,6 +45,21 @@ static inline void brick_range(int i, int nb, int *b0, int *b1)
     *b1 = hi < nb - 1 ? hi : nb - 1;
 }
 
+/* The voxels [*v0, *v1] of brick b's padded range along an axis of n voxels. */
+static inline void brick_voxels(int b, int n, int *v0, int *v1)
+{
+    int lo = b * MEDIA_OCC_B - OCC_PAD, hi = b * MEDIA_OCC_B + MEDIA_OCC_B - 1 + OCC_PAD;
+    *v0 = lo > 0 ? lo : 0;
+    *v1 = hi < n - 1 ? hi : n - 1;
+}
+
+/* m[b] = max(m[b], src[b]) for b in [0, n). */
+static inline void max_into(uint8_t *m, const uint8_t *src, int n)
+{
+    for (int b = 0; b < n; b++)
+        m[b] = src[b] > m[b] ? src[b] : m[b];
+}
+
 /* The padded maximum is separable: per column along z (zmax: column (i, j),
  * z brick), then along x (xmax: row j, x brick, z brick), then along y. */
 void media_occ_build(media_occ *o, const volume *v)
@@ -83,14 +98,10 @@ void media_occ_build(media_occ *o, const volume *v)
         for (int bi = 0; bi < bw; bi++) {
             uint8_t *xm = o->xmax + ((size_t)j * (size_t)bw + (size_t)bi) * (size_t)bd;
             memset(xm, 0, (size_t)bd);
-            int i0 = bi * MEDIA_OCC_B - OCC_PAD, i1 = bi * MEDIA_OCC_B + MEDIA_OCC_B - 1 + OCC_PAD;
-            i0 = i0 > 0 ? i0 : 0;
-            i1 = i1 < nx - 1 ? i1 : nx - 1;
-            for (int i = i0; i <= i1; i++) {
-                const uint8_t *zm = o->zmax + ((size_t)j * (size_t)nx + (size_t)i) * (size_t)bd;
-                for (int b = 0; b < bd; b++)
-                    xm[b] = zm[b] > xm[b] ? zm[b] : xm[b];
-            }
+            int i0, i1;
+            brick_voxels(bi, nx, &i0, &i1);
+            for (int i = i0; i <= i1; i++)
+                max_into(xm, o->zmax + ((size_t)j * (size_t)nx + (size_t)i) * (size_t)bd, bd);
         }
     /* along y */
     o->empty = 0;
@@ -98,14 +109,10 @@ void media_occ_build(media_occ *o, const volume *v)
         for (int bi = 0; bi < bw; bi++) {
             uint8_t *m = o->bmax + ((size_t)bj * (size_t)bw + (size_t)bi) * (size_t)bd;
             memset(m, 0, (size_t)bd);
-            int j0 = bj * MEDIA_OCC_B - OCC_PAD, j1 = bj * MEDIA_OCC_B + MEDIA_OCC_B - 1 + OCC_PAD;
-            j0 = j0 > 0 ? j0 : 0;
-            j1 = j1 < ny - 1 ? j1 : ny - 1;
-            for (int j = j0; j <= j1; j++) {
-                const uint8_t *xm = o->xmax + ((size_t)j * (size_t)bw + (size_t)bi) * (size_t)bd;
-                for (int b = 0; b < bd; b++)
-                    m[b] = xm[b] > m[b] ? xm[b] : m[b];
-            }
+            int j0, j1;
+            brick_voxels(bj, ny, &j0, &j1);
+            for (int j = j0; j <= j1; j++)
+                max_into(m, o->xmax + ((size_t)j * (size_t)bw + (size_t)bi) * (size_t)bd, bd);
             for (int b = 0; b < bd; b++)
                 o->empty += m[b] == 0;
         }
