@@ -276,13 +276,15 @@ static void sort_needs(need *a, uint32_t n)
     }
 }
 
-vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scene *sc,
-                             stream_stats *st, vf_err *e)
+/* The view's needs: its tiles from the top level down (draw = 1: the
+ * resident ones drawn, as visit), sorted nearest first, then the
+ * ancestors of the missing ones (all = 1: of every one) after them.
+ * Resets the frame's counters; returns the view's own needs. */
+static uint32_t plan_view(stream *s, const stream_view *v, int draw, int all, unsigned *minlev)
 {
     const pack_info *pi = s->pi;
-    tile_ring_tick(s->ring);
     s->view = v;
-    s->nneeds = s->ndrawn = s->fallback = s->missing = s->finer = 0;
+    s->nneeds = s->fallback = s->missing = s->finer = 0;
     s->nwanted = s->nancestors = s->fallback_depth = 0;
     s->nreq = s->nevicted = 0;
     if (++s->frame_no == 0) { /* wrapped (after 2^32 frames): stale stamps could match */
@@ -291,15 +293,28 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
     }
     build_frustum(s, v);
     unsigned L = pi->levels - 1;
-    unsigned minlev = UINT32_MAX;
     for (uint32_t ty = 0; ty < pi->ty[L]; ty++)
         for (uint32_t tx = 0; tx < pi->tx[L]; tx++)
-            visit(s, v->cam.eye, L, tx, ty, 0, 1, &minlev);
-    /* the missing tiles' ancestors, nearest missing tile first */
+            visit(s, v->cam.eye, L, tx, ty, 0, draw, minlev);
     sort_needs(s->needs, s->nneeds);
     uint32_t nview = s->nneeds;
-    for (uint32_t i = 0; i < nview; i++)
+    for (uint32_t i = 0; i < nview; i++) {
+        if (all)
+            s->needs[i].missing = 1;
         walk_ancestors(s, &s->needs[i]);
+    }
+    return nview;
+}
+
+vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scene *sc,
+                             stream_stats *st, vf_err *e)
+{
+    const pack_info *pi = s->pi;
+    tile_ring_tick(s->ring);
+    s->ndrawn = 0;
+    unsigned L = pi->levels - 1;
+    unsigned minlev = UINT32_MAX;
+    uint32_t nview = plan_view(s, v, 1, 0, &minlev);
     uint32_t now = s->nneeds;
     /* look-ahead: where the camera will be */
     double la = s->lookahead_s;
@@ -388,34 +403,17 @@ void stream_end_frame(stream *s) { unemit_to(s, 0); }
 vf_status stream_warm(stream *s, const stream_view *v, uint64_t deadline_ns,
                       stream_warm_stats *w, vf_err *e)
 {
-    const pack_info *pi = s->pi;
     memset(w, 0, sizeof *w);
     if (!v || v->w < 1 || v->h < 1 || !(v->cam.fov_y > 0))
         return err_set(e, VF_ERR_INVALID, "stream: warm start: no view");
     if (s->ndrawn)
         return err_set(e, VF_ERR_INVALID, "stream: warm start inside a frame");
-    s->view = v;
-    s->nneeds = 0;
-    s->nreq = s->nevicted = s->nancestors = 0;
-    if (++s->frame_no == 0) { /* the ancestors' stamps, as stream_begin_frame */
-        memset(s->stamp, 0, (size_t)pi->tile_count * sizeof(uint32_t));
-        s->frame_no = 1;
-    }
-    build_frustum(s, v);
-    unsigned L = pi->levels - 1, minlev = UINT32_MAX;
-    for (uint32_t ty = 0; ty < pi->ty[L]; ty++)
-        for (uint32_t tx = 0; tx < pi->tx[L]; tx++)
-            visit(s, v->cam.eye, L, tx, ty, 0, 0, &minlev);
-    sort_needs(s->needs, s->nneeds);
     /* the view's fallback chain too (its tiles' ancestors below the pinned
      * top, coarsest first): one tile that goes missing later (the camera
      * moved, the budget changed the levels) then falls back one level
      * where it is, not its whole subtree to the top level */
-    uint32_t nview = s->nneeds;
-    for (uint32_t i = 0; i < nview; i++) {
-        s->needs[i].missing = 1;
-        walk_ancestors(s, &s->needs[i]);
-    }
+    unsigned minlev = UINT32_MAX;
+    uint32_t nview = plan_view(s, v, 0, 1, &minlev);
     sort_needs(s->needs + nview, s->nneeds - nview);
     uint64_t loads0 = atomic_load_explicit(&s->loads, memory_order_relaxed);
     /* pin what is resident first: the claims below then evict other tiles */
