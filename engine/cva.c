@@ -685,11 +685,7 @@ vf_status cva_voxelize(const vtk_grid *g, const cva_desc *d, pool *p, arena *a, 
         for (size_t i = 0; i < total; i++)
             out->value[i] = NAN;
 
-    if (p)
-        pool_run(p, cva_job, &x, jobs);
-    else
-        for (uint32_t j = 0; j < jobs; j++)
-            cva_job(&x, j, 0);
+    pool_run(p, cva_job, &x, jobs);
 
     out->writes = out->tets = 0;
     out->vsum = 0;

@@ -142,7 +142,7 @@ void pool_run(pool *p, pool_job_fn fn, void *ctx, uint32_t count)
 {
     if (count == 0)
         return;
-    if (p->nthreads == 0 || count == 1) {
+    if (!p || p->nthreads == 0 || count == 1) {
         for (uint32_t i = 0; i < count; i++)
             fn(ctx, i, 0);
         return;

@@ -30,7 +30,8 @@ vf_status pool_create(arena *a, int threads, pool **out, vf_err *e);
 int pool_pin(pool *p);
 
 /* Runs count jobs and waits for them. Call from the owner thread only; not
- * reentrant (a job must not call pool_run on the same pool). */
+ * reentrant (a job must not call pool_run on the same pool). p NULL: the
+ * jobs run in order on the calling thread, as worker 0. */
 void pool_run(pool *p, pool_job_fn fn, void *ctx, uint32_t count);
 
 /* Number of distinct `worker` values: threads + 1. */

@@ -523,16 +523,6 @@ static void tile_ranges(int n, int tiles, int *lo, int *hi, int *idx)
     }
 }
 
-static void run(pool *p, pool_job_fn fn, void *ctx, uint32_t count)
-{
-    if (p) {
-        pool_run(p, fn, ctx, count);
-        return;
-    }
-    for (uint32_t i = 0; i < count; i++)
-        fn(ctx, i, 0);
-}
-
 vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const int *tile_z0,
                             double rough, pool *p, vf_err *e)
 {
@@ -614,9 +604,9 @@ vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const in
     c.tile_z0 = tile_z0;
     tile_ranges(w, pl->tiles_x, c.tlo_x, c.thi_x, c.tix);
     tile_ranges(h, pl->tiles_y, c.tlo_y, c.thi_y, c.tiy);
-    run(p, col_band, &c, (uint32_t)((h + CB - 1) / CB));
+    pool_run(p, col_band, &c, (uint32_t)((h + CB - 1) / CB));
     if (sw->sub > 1)
-        run(p, post_row_closed, &c, (uint32_t)sw->ny);
+        pool_run(p, post_row_closed, &c, (uint32_t)sw->ny);
     arena_rewind(a, mk);
     b->filled = b->s->count;
     return VF_OK;

@@ -396,11 +396,7 @@ vf_status render_frame(render_ctx *rc, pool *p, const scene *s, const camera *c,
         }
         return VF_OK;
     }
-    if (p)
-        pool_run(p, render_cast_row, rc, (uint32_t)h);
-    else
-        for (int y = 0; y < h; y++)
-            render_cast_row(rc, (uint32_t)y, 0);
+    pool_run(p, render_cast_row, rc, (uint32_t)h);
     if (st) {
         uint64_t steps = 0, miss = 0;
         for (int y = 0; y < h; y++) {

@@ -688,11 +688,7 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
     if (res == 1) {
         /* pixel rows, every pixel's own ray */
         uint32_t rows = (uint32_t)(y1 - y0 + 1);
-        if (p)
-            pool_run(p, media_row, rm, rows);
-        else
-            for (uint32_t r = 0; r < rows; r++)
-                media_row(rm, r, 0);
+        pool_run(p, media_row, rm, rows);
     } else {
         rm->gw = (int)grid_n(f->w, res);
         int gh = (int)grid_n(f->h, res);

@@ -963,11 +963,7 @@ static void run_lines(sweep_job *jb, pool *p, int pass)
     sweep_frame *sf = &jb->rc->sf;
     uint32_t groups = (uint32_t)((sf->r.k + SWEEP_GROUP - 1) / SWEEP_GROUP);
     sf->pass = pass;
-    if (p)
-        pool_run(p, line_job, jb, groups);
-    else
-        for (uint32_t g = 0; g < groups; g++)
-            line_job(jb, g, 0);
+    pool_run(p, line_job, jb, groups);
 }
 
 /* Samples of lines k0 and k0 + 1 on the row: from lr (the row in line
@@ -1313,11 +1309,7 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
             run_lines(&jb, p, 0);
         }
         uint32_t blocks = (uint32_t)((sf->r.hv + SWEEP_ROWS - 1) / SWEEP_ROWS);
-        if (p)
-            pool_run(p, row_block, &jb, blocks);
-        else
-            for (uint32_t b = 0; b < blocks; b++)
-                row_block(&jb, b, 0);
+        pool_run(p, row_block, &jb, blocks);
     }
     for (int w = 0; w < rc->d.workers; w++) {
         *steps += rc->wsteps[(size_t)w * 8];

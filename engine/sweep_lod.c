@@ -102,11 +102,7 @@ vf_status sweep_lod_build(arena *a, render_sweep *sw, struct pool *p, vf_err *e)
         if (!d->levels)
             goto nomem;
         lod_job j = {src, d};
-        if (p)
-            pool_run(p, lod_row, &j, (uint32_t)d->ny);
-        else
-            for (int q = 0; q < d->ny; q++)
-                lod_row(&j, (uint32_t)q, 0);
+        pool_run(p, lod_row, &j, (uint32_t)d->ny);
         SWEEP_BORDER(d->z, d->bw, d->bh);
         SWEEP_BORDER(d->lit, d->bw, d->bh);
         float *m0 = d->mx[0];

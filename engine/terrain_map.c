@@ -666,19 +666,10 @@ static vf_status build(arena *a, const scene *s, const surface_map *hf, pool *p,
     if (st != VF_OK)
         return st;
     side_build sb = {sw, s, hf, &g, cover, NULL, 0, 0, g.nx, 0};
-    if (!sw->side)
-        ; /* a tile's grid: no bottom or side faces */
-    else if (p)
+    if (sw->side) /* a tile's grid has no bottom or side faces */
         pool_run(p, side_row, &sb, (uint32_t)g.ny);
-    else
-        for (int j = 0; j < g.ny; j++)
-            side_row(&sb, (uint32_t)j, 0);
     post_build pb = {sw, s, &g, cover, NULL, 0, sw->nx, 0, NULL};
-    if (p)
-        pool_run(p, post_row, &pb, (uint32_t)sw->ny);
-    else
-        for (int q = 0; q < sw->ny; q++)
-            post_row(&pb, (uint32_t)q, 0);
+    pool_run(p, post_row, &pb, (uint32_t)sw->ny);
     arena_rewind(a, scratch);
     finish(sw);
     if (!tile && (st = sweep_lod_build(a, sw, p, e)) != VF_OK) { /* the prefiltered levels */
@@ -790,30 +781,18 @@ vf_status render_sweep_stream_inst(render_sweep_stream *b, int k, pool *p, vf_er
         return err_set(e, VF_ERR_NOMEM, "sweep: instance '%s': %s", si->name, a->error);
     }
     kthr_build kb = {v, sw->thr, kthr, zs};
-    if (p)
-        pool_run(p, kthr_row, &kb, (uint32_t)v->ny);
-    else
-        for (int j = 0; j < v->ny; j++)
-            kthr_row(&kb, (uint32_t)j, 0);
+    pool_run(p, kthr_row, &kb, (uint32_t)v->ny);
     surface_map_inst hi = {.si = si, .nx = v->nx, .ny = v->ny, .thr = sw->thr, .zs = zs};
     int i0 = (int)lattice_index(si->translate[0], g->gx0, g->sx);
     int j0 = (int)lattice_index(si->translate[1], g->gy0, g->sy);
     int i1 = i0 + v->nx, j1 = j0 + v->ny;
     side_build sb = {sw, b->s, NULL, g, NULL, &hi, k, i0, i1, j0};
-    if (p)
-        pool_run(p, side_row, &sb, (uint32_t)(j1 - j0));
-    else
-        for (int j = 0; j < j1 - j0; j++)
-            side_row(&sb, (uint32_t)j, 0);
+    pool_run(p, side_row, &sb, (uint32_t)(j1 - j0));
     const int S = sw->sub;
     int p0 = first_post(sw->nx, S, g->nx, i0), p1 = first_post(sw->nx, S, g->nx, i1);
     int q0 = first_post(sw->ny, S, g->ny, j0), q1 = first_post(sw->ny, S, g->ny, j1);
     post_build pb = {sw, NULL, g, NULL, si, p0, p1, q0, kthr};
-    if (p)
-        pool_run(p, post_row, &pb, (uint32_t)(q1 - q0));
-    else
-        for (int q = 0; q < q1 - q0; q++)
-            post_row(&pb, (uint32_t)q, 0);
+    pool_run(p, post_row, &pb, (uint32_t)(q1 - q0));
     arena_rewind(a, mk);
     b->filled++;
     return VF_OK;

@@ -117,9 +117,5 @@ void frame_upscale(const uint8_t *lo, int lw, int lh, const vf_framebuffer *fb, 
         xmap[x] = (3u * (uint32_t)sx) << 8 | wx;
     }
     upscale_job u = {lo, lw, lh, fb, xmap, hrows};
-    if (p)
-        pool_run(p, upscale_band, &u, UPSCALE_BANDS);
-    else
-        for (uint32_t b = 0; b < UPSCALE_BANDS; b++)
-            upscale_band(&u, b, 0);
+    pool_run(p, upscale_band, &u, UPSCALE_BANDS);
 }

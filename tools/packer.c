@@ -267,11 +267,7 @@ static vf_status ready_pass(pk_job *j, pool *p, int threads, const packer_split 
         while (n < per && ready_tile(j, first, n) < pi->tile_count)
             n++;
         r.first = first;
-        if (p)
-            pool_run(p, ready_job, &r, n);
-        else
-            for (uint32_t k = 0; k < n; k++)
-                ready_job(&r, k, 0);
+        pool_run(p, ready_job, &r, n);
         for (int t = 0; t < threads; t++)
             if (j->w[t].s != VF_OK) {
                 *e = j->w[t].e;
@@ -398,11 +394,7 @@ vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
         lohi[0] = sp->range[0];
         lohi[1] = sp->range[1];
     } else {
-        if (p)
-            pool_run(p, range_job, &j, j.blocks);
-        else
-            for (uint32_t k = 0; k < j.blocks; k++)
-                range_job(&j, k, 0);
+        pool_run(p, range_job, &j, j.blocks);
         for (int t = 0; t < threads; t++) {
             lohi[0] = j.w[t].lo < lohi[0] ? j.w[t].lo : lohi[0];
             lohi[1] = j.w[t].hi > lohi[1] ? j.w[t].hi : lohi[1];
@@ -418,11 +410,7 @@ vf_status packer_build_split(pack_info *pi, packer_tile_fn src, void *src_user,
     if (s == VF_OK) {
         pack_set_range(pi, lo, hi);
         j.tty = progress && isatty(2) && rank == 0;
-        if (p)
-            pool_run(p, tile_job, &j, j.blocks);
-        else
-            for (uint32_t k = 0; k < j.blocks; k++)
-                tile_job(&j, k, 0);
+        pool_run(p, tile_job, &j, j.blocks);
         if (j.tty)
             fputc('\n', stderr);
         for (int t = 0; t < threads && s == VF_OK; t++)
@@ -585,11 +573,7 @@ vf_status packer_raster_prepare_mt(packer_raster_src *src, const pack_info *pi,
     for (unsigned l = 0; l < pi->levels; l++) {
         j.level = l;
         uint32_t bands = (pi->lh[l] + PREP_BAND - 1) / PREP_BAND;
-        if (p)
-            pool_run(p, prep_band, &j, bands);
-        else
-            for (uint32_t b = 0; b < bands; b++)
-                prep_band(&j, b, 0);
+        pool_run(p, prep_band, &j, bands);
     }
     if (p)
         pool_destroy(p);
