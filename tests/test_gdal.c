@@ -23,6 +23,11 @@
 #include "source.h"
 #include "testutil.h"
 
+#ifdef VF_HAVE_GDAL
+#include <gdal.h>
+#include <ogr_srs_api.h>
+#endif
+
 #define MEM ((size_t)256 << 20)
 static void *mem;
 static char dir[256];
@@ -569,6 +574,172 @@ START_TEST(damaged_tiff_refused)
 }
 END_TEST
 
+#ifdef VF_HAVE_GDAL
+/* How write_tif states the file. */
+typedef struct tif_spec {
+    int south_up;        /* rows written south first, with a positive y step */
+    double scale, offset; /* band scale and offset (0, 0: none) */
+    const char *unit;    /* band unit type, or NULL */
+    int epsg;            /* CRS; 0 for none */
+    double gt[6];        /* the north-up geotransform of the raster's rows */
+} tif_spec;
+
+/* nat's band 1 as an Int16 GeoTIFF through GDAL's own API, stated as spec
+ * says: raw values (nat - offset) / scale, voids as nodata -32767. */
+static void write_tif(const char *path, const raster *nat, const tif_spec *sp)
+{
+    GDALAllRegister();
+    GDALDriverH drv = GDALGetDriverByName("GTiff");
+    ck_assert_ptr_nonnull(drv);
+    int w = nat->width, h = nat->height;
+    GDALDatasetH ds = GDALCreate(drv, path, w, h, 1, GDT_Int16, NULL);
+    ck_assert_ptr_nonnull(ds);
+    double gt[6];
+    memcpy(gt, sp->gt, sizeof gt);
+    if (sp->south_up) {
+        gt[3] += gt[5] * h;
+        gt[5] = -gt[5];
+    }
+    ck_assert_int_eq(GDALSetGeoTransform(ds, gt), CE_None);
+    if (sp->epsg) {
+        OGRSpatialReferenceH srs = OSRNewSpatialReference(NULL);
+        ck_assert_int_eq(OSRImportFromEPSG(srs, sp->epsg), OGRERR_NONE);
+        ck_assert_int_eq(GDALSetSpatialRef(ds, srs), CE_None);
+        OSRDestroySpatialReference(srs);
+    }
+    GDALRasterBandH b = GDALGetRasterBand(ds, 1);
+    GDALSetRasterNoDataValue(b, -32767);
+    if (sp->scale != 0) {
+        GDALSetRasterScale(b, sp->scale);
+        GDALSetRasterOffset(b, sp->offset);
+    }
+    if (sp->unit)
+        GDALSetRasterUnitType(b, sp->unit);
+    int16_t *row = malloc((size_t)w * sizeof *row);
+    for (int y = 0; y < h; y++) {
+        int src = sp->south_up ? h - 1 - y : y;
+        for (int x = 0; x < w; x++) {
+            float v = nat->data[(size_t)src * (size_t)w + (size_t)x];
+            double raw = sp->scale != 0 ? (v - sp->offset) / sp->scale : v;
+            row[x] = isnan(v) ? -32767 : (int16_t)lround(raw);
+        }
+        ck_assert_int_eq(GDALRasterIO(b, GF_Write, 0, y, w, 1, row, w, 1, GDT_Int16, 0, 0),
+                         CE_None);
+    }
+    free(row);
+    GDALClose(ds);
+}
+
+/* The geotransform of the luxembourg cell (121 posts of 30", voids). */
+static tif_spec lux_spec(void)
+{
+    const double d = 1.0 / 120;
+    return (tif_spec){.epsg = 4326, .gt = {5 - d / 2, d, 0, 50 + d / 2, 0, -d}};
+}
+
+/* A south-up file (positive y step) reads as the north-up one: the same
+ * samples, voids and bounds, and the same rendered frame. */
+START_TEST(south_up_reads_north_first)
+{
+    raster nat = load(test_data_path(LUX), NULL);
+    tif_spec sp = lux_spec();
+    write_tif(tmp("north.tif"), &nat, &sp);
+    sp.south_up = 1;
+    write_tif(tmp("south.tif"), &nat, &sp);
+    raster n = load(tmp("north.tif"), NULL), s = load(tmp("south.tif"), NULL);
+    assert_same_raster(&nat, &n, "north-up GeoTIFF");
+    assert_same_raster(&nat, &s, "south-up GeoTIFF");
+    run_out r;
+    run("render", &r, tmp("north.tif"), "--size", "96x64", "--threads", "2", "--out",
+        tmp("north.ppm"), NULL);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    run("render", &r, tmp("south.tif"), "--size", "96x64", "--threads", "2", "--out",
+        tmp("south.ppm"), NULL);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    assert_same_file(tmp("north.ppm"), tmp("south.ppm"));
+    /* packs read by windows: the same tiles */
+    run("pack", &r, tmp("north.tif"), "--tile", "32", "--out", tmp("north.vfp"), NULL);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    run("pack", &r, tmp("south.tif"), "--tile", "32", "--out", tmp("south.vfp"), NULL);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    assert_same_file(tmp("north.vfp"), tmp("south.vfp"));
+    /* a rotated geotransform is refused with the reason */
+    sp.south_up = 0;
+    sp.gt[2] = sp.gt[1] / 10;
+    write_tif(tmp("rot.tif"), &nat, &sp);
+    run("info", &r, tmp("rot.tif"), NULL);
+    assert_one_line(&r, tmp("rot.tif"), "rotated");
+}
+END_TEST
+
+/* Band scale, offset and a unit in feet give heights in metres; nodata is
+ * the raw stored value. */
+START_TEST(scale_offset_and_feet_in_metres)
+{
+    raster nat = load(test_data_path(LUX), NULL);
+    tif_spec sp = lux_spec();
+    sp.scale = 0.5;
+    sp.offset = -20;
+    write_tif(tmp("scaled.tif"), &nat, &sp);
+    raster g = load(tmp("scaled.tif"), NULL);
+    ck_assert_int_eq(g.type, VF_TYPE_F32);
+    size_t n = (size_t)nat.width * nat.height;
+    ck_assert_uint_eq(g.voids, nat.voids);
+    ck_assert_uint_gt(nat.voids, 0);
+    for (size_t i = 0; i < n; i++) { /* DTED's whole metres, stored as 2 (h + 20) */
+        if (isnan(nat.data[i]))
+            ck_assert(isnan(g.data[i]));
+        else
+            ck_assert_msg(g.data[i] == nat.data[i], "post %zu: %g, want %g", i, g.data[i],
+                          nat.data[i]);
+    }
+    /* the same stored values in US survey feet, then international feet */
+    const char *units[2] = {"US survey foot", "ft"};
+    const double m[2] = {1200.0 / 3937.0, 0.3048};
+    for (int k = 0; k < 2; k++) {
+        sp.scale = 0;
+        sp.unit = units[k];
+        write_tif(tmp("feet.tif"), &nat, &sp);
+        raster f = load(tmp("feet.tif"), NULL);
+        for (size_t i = 0; i < n; i++)
+            if (!isnan(nat.data[i]))
+                ck_assert_msg(fabs(f.data[i] - nat.data[i] * m[k]) < 1e-3, "%s: post %zu: %g",
+                              units[k], i, f.data[i]);
+    }
+    /* metres, and a unit that is not a length, stay as stored */
+    const char *same[3] = {"metre", "m", "DN"};
+    for (int k = 0; k < 3; k++) {
+        sp.unit = same[k];
+        write_tif(tmp("m.tif"), &nat, &sp);
+        raster f = load(tmp("m.tif"), NULL);
+        assert_same_raster(&nat, &f, same[k]);
+    }
+    run_out r;
+    sp.unit = "ft";
+    write_tif(tmp("feet.tif"), &nat, &sp);
+    run("info", &r, tmp("feet.tif"), NULL);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    ck_assert_ptr_nonnull(strstr(r.out, "type: f32\n"));
+}
+END_TEST
+
+/* A projected CRS in US survey feet: bounds and post spacing in metres. */
+START_TEST(feet_crs_in_metres)
+{
+    raster nat = load(test_data_path(LUX), NULL);
+    tif_spec sp = {.epsg = 2227, .gt = {6000000, 40, 0, 2100000, 0, -40}};
+    write_tif(tmp("ca.tif"), &nat, &sp);
+    raster g = load(tmp("ca.tif"), NULL);
+    const double ft = 1200.0 / 3937.0;
+    ck_assert(g.g.valid && !g.g.geographic);
+    ck_assert_msg(fabs(g.g.dx - 40 * ft) < 1e-6 && fabs(g.g.dy - 40 * ft) < 1e-6, "dx %.9g dy %.9g",
+                  g.g.dx, g.g.dy);
+    ck_assert_msg(fabs(g.g.west - 6000020 * ft) < 1e-3, "west %.9g", g.g.west);
+    ck_assert_msg(fabs(g.g.north - 2099980 * ft) < 1e-3, "north %.9g", g.g.north);
+}
+END_TEST
+#endif
+
 /* Without GDAL: a TIFF gets the one line that says why. */
 START_TEST(without_gdal_says_so)
 {
@@ -613,6 +784,11 @@ int main(void)
         tcase_add_test(tc, coarse_levels_from_overviews);
         tcase_add_test(tc, colour_resampled_onto_posts);
         tcase_add_test(tc, damaged_tiff_refused);
+#ifdef VF_HAVE_GDAL
+        tcase_add_test(tc, south_up_reads_north_first);
+        tcase_add_test(tc, scale_offset_and_feet_in_metres);
+        tcase_add_test(tc, feet_crs_in_metres);
+#endif
     }
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);

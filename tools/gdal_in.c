@@ -77,6 +77,8 @@ struct gdal_ds {
     int has_nodata[4];
     double nodata[4];
     int masked; /* band 1's mask is a per-dataset mask or alpha */
+    double mul[4], add[4]; /* value = raw * mul + add: the band's scale, offset and unit, in metres */
+    int flip;              /* a south-up file: row 0 of the raster is the south row */
 };
 
 static pthread_once_t once = PTHREAD_ONCE_INIT;
@@ -129,6 +131,45 @@ static double snap(double v, double scale)
     return fabs(r - v) < 1e-3 / scale ? r : v;
 }
 
+/* Metres per unit of a band's unit name (GDALGetRasterUnitType): 1 for
+ * metres and for names that are not a length (a colour band's "DN"), so
+ * only the lengths named here are converted. */
+static double unit_metres(const char *u)
+{
+    static const struct {
+        const char *name;
+        double m;
+    } units[] = {
+        {"ft", 0.3048},
+        {"foot", 0.3048},
+        {"feet", 0.3048},
+        {"international foot", 0.3048},
+        {"international feet", 0.3048},
+        {"us-ft", 1200.0 / 3937.0},
+        {"ftus", 1200.0 / 3937.0},
+        {"us ft", 1200.0 / 3937.0},
+        {"us_ft", 1200.0 / 3937.0},
+        {"us survey foot", 1200.0 / 3937.0},
+        {"us survey feet", 1200.0 / 3937.0},
+        {"us_survey_foot", 1200.0 / 3937.0},
+        {"foot_us", 1200.0 / 3937.0},
+        {"km", 1000.0},
+        {"dm", 0.1},
+        {"cm", 0.01},
+        {"mm", 0.001},
+    };
+    if (!u)
+        return 1;
+    for (size_t i = 0; i < sizeof units / sizeof units[0]; i++) {
+        const char *a = u, *b = units[i].name;
+        while (*a && *b && (*a >= 'A' && *a <= 'Z' ? *a - 'A' + 'a' : *a) == *b)
+            a++, b++;
+        if (!*a && !*b)
+            return units[i].m;
+    }
+    return 1;
+}
+
 static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
 {
     gdal_desc *d = &ds->d;
@@ -156,25 +197,48 @@ static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
     for (; dn[k] && k + 1 < sizeof d->driver; k++)
         d->driver[k] = (char)(dn[k] >= 'A' && dn[k] <= 'Z' ? dn[k] - 'A' + 'a' : dn[k]);
     d->driver[k] = 0;
-    for (int i = 0; i < bands; i++)
-        ds->nodata[i] = GDALGetRasterNoDataValue(GDALGetRasterBand(ds->h, i + 1),
-                                                 &ds->has_nodata[i]);
+    int scaled = 0;
+    for (int i = 0; i < bands; i++) {
+        GDALRasterBandH b = GDALGetRasterBand(ds->h, i + 1);
+        ds->nodata[i] = GDALGetRasterNoDataValue(b, &ds->has_nodata[i]);
+        /* the values the file states: raw * scale + offset, in its unit */
+        int hs = 0, ho = 0;
+        double sc = GDALGetRasterScale(b, &hs), of = GDALGetRasterOffset(b, &ho);
+        double u = unit_metres(GDALGetRasterUnitType(b));
+        ds->mul[i] = (hs ? sc : 1) * u;
+        ds->add[i] = (ho ? of : 0) * u;
+        if (!isfinite(ds->mul[i]) || ds->mul[i] == 0 || !isfinite(ds->add[i]))
+            return err_set(e, VF_ERR_FORMAT, "%s: band %d has scale %g and offset %g", name,
+                           i + 1, hs ? sc : 1, ho ? of : 0);
+        scaled |= ds->mul[i] != 1 || ds->add[i] != 0;
+    }
+    if (scaled)
+        d->type = VF_TYPE_F32; /* scaled samples are no longer the stored integers */
     int mf = GDALGetMaskFlags(b1);
     ds->masked = !(mf & (GMF_ALL_VALID | GMF_NODATA)) && (mf & (GMF_PER_DATASET | GMF_ALPHA));
 
     double gt[6];
     if (GDALGetGeoTransform(ds->h, gt) != CE_None)
         return VF_OK; /* no georeference */
-    if (gt[2] != 0 || gt[4] != 0 || !(gt[1] > 0) || !(gt[5] < 0))
+    if (gt[2] != 0 || gt[4] != 0 || !(gt[1] > 0) || gt[5] == 0 || !isfinite(gt[5]))
         return err_set(e, VF_ERR_UNSUPPORTED,
-                       "%s: rotated or south-up geotransform (make it north-up first, e.g. "
+                       "%s: rotated or east-to-west geotransform (make it north-up first, e.g. "
                        "gdalwarp)",
                        name);
+    if (gt[5] > 0) { /* south-up: read bottom row first, as if north-up */
+        ds->flip = 1;
+        gt[3] += gt[5] * d->height;
+        gt[5] = -gt[5];
+    }
     OGRSpatialReferenceH srs = GDALGetSpatialRef(ds->h);
     int geographic;
-    if (srs)
+    if (srs) {
         geographic = OSRIsGeographic(srs) != 0;
-    else
+        double lu = geographic ? 1 : OSRGetLinearUnits(srs, NULL); /* metres per map unit */
+        if (lu > 0 && isfinite(lu) && lu != 1)
+            for (int i = 0; i < 6; i++)
+                gt[i] *= i == 2 || i == 4 ? 1 : lu;
+    } else
         geographic = gt[0] >= -180.5 && gt[0] + gt[1] * d->width <= 360.5 && gt[3] <= 90.5 &&
                      gt[3] + gt[5] * d->height >= -90.5 && gt[1] < 0.1 && -gt[5] < 0.1;
     geo *g = &d->g;
@@ -326,6 +390,8 @@ vf_status gdal_read(gdal_ds *ds, int nb, double x0, double y0, double w, double 
     const gdal_desc *d = &ds->d;
     if (nb < 1 || nb > d->channels)
         nb = d->channels;
+    if (ds->flip) /* the same rows counted from the south; flipped back below */
+        y0 = d->height - y0 - h;
     size_t total = (size_t)bw * (size_t)bh * (size_t)nb;
     for (size_t i = 0; i < total; i++)
         out[i] = NAN;
@@ -362,6 +428,19 @@ vf_status gdal_read(gdal_ds *ds, int nb, double x0, double y0, double w, double 
             if (st)
                 return st;
         }
+    for (int b = 0; b < nb; b++)
+        if (ds->mul[b] != 1 || ds->add[b] != 0)
+            for (size_t i = (size_t)b; i < total; i += (size_t)nb)
+                out[i] = (float)(out[i] * ds->mul[b] + ds->add[b]);
+    size_t row = (size_t)bw * (size_t)nb;
+    for (int y = 0; ds->flip && y < bh / 2; y++) {
+        float *p = out + (size_t)y * row, *q = out + (size_t)(bh - 1 - y) * row;
+        for (size_t i = 0; i < row; i++) {
+            float t = p[i];
+            p[i] = q[i];
+            q[i] = t;
+        }
+    }
     return VF_OK;
 }
 

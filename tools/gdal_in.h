@@ -9,14 +9,18 @@
  * here fails with "not a format vfly reads natively; this vfly was built
  * without GDAL", and gdal_available() is 0.
  *
- * Georeference (struct geo): a north-up geotransform is required (rotated
- * or south-up ones are refused); bounds are post (pixel-centre) positions:
- * west = GT0 + GT1/2, north = GT3 + GT5/2. A geographic CRS gives degrees
- * and dx, dy in arc seconds (as DTED); a projected CRS map units. With no
- * CRS (a bare world file) the grid counts as geographic when it lies inside
- * +-180 x +-90 with cells under 0.1 degree, else as projected.
- * Samples are floats; nodata (and a per-dataset or alpha mask) become NaN
- * voids. Thread-safe only under the caller's lock: one dataset, one thread
+ * Georeference (struct geo): an axis-aligned geotransform is required
+ * (rotated or east-to-west ones are refused); a south-up one is read
+ * flipped, so row 0 is always the north row. Bounds are post (pixel-centre)
+ * positions: west = GT0 + GT1/2, north = GT3 + GT5/2. A geographic CRS
+ * gives degrees and dx, dy in arc seconds (as DTED); a projected CRS gives
+ * metres (map units times the CRS's metres per unit). With no CRS (a bare
+ * world file) the grid counts as geographic when it lies inside +-180 x +-90
+ * with cells under 0.1 degree, else as projected in metres.
+ * Samples are floats: raw * scale + offset as the band states them, times
+ * the band's unit in metres where it names a length (ft, US survey foot,
+ * cm, ...); nodata (compared with the raw value) and a per-dataset or alpha
+ * mask become NaN voids. Thread-safe only under the caller's lock: one dataset, one thread
  * at a time. */
 #ifndef VF_GDAL_IN_H
 #define VF_GDAL_IN_H
