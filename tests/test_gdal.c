@@ -574,6 +574,46 @@ START_TEST(damaged_tiff_refused)
 }
 END_TEST
 
+/* An ESRI .hdr (EHdr .bil) is not an ENVI sidecar: GDAL reads the file, the
+ * same posts as the native reader. ENVI samples vfly does not read itself
+ * (Int32, Float64) go to GDAL too; an ENVI type nobody reads is one line. */
+START_TEST(ehdr_and_wide_envi_through_gdal)
+{
+    char lux[1024];
+    snprintf(lux, sizeof lux, "%s", test_data_path(LUX));
+    raster nat = load(lux, NULL);
+    ck_assert_int_eq(sh("gdal_translate -q -of EHdr '%s' '%s'", lux, tmp("e.bil")), 0);
+    char drv[32];
+    raster b = load(tmp("e.bil"), drv);
+    ck_assert_str_eq(drv, "ehdr");
+    assert_same_raster(&nat, &b, "EHdr .bil");
+    const char *types[2] = {"Int32", "Float64"};
+    for (int k = 0; k < 2; k++) {
+        ck_assert_int_eq(sh("gdal_translate -q -of ENVI -ot %s '%s' '%s'", types[k], lux,
+                            tmp("w.raw")),
+                         0);
+        raster w = load(tmp("w.raw"), drv);
+        ck_assert_str_eq(drv, "envi");
+        size_t n = (size_t)nat.width * nat.height;
+        for (size_t i = 0; i < n; i++)
+            ck_assert(nat.data[i] == w.data[i] || (isnan(nat.data[i]) && isnan(w.data[i])));
+    }
+    /* the same pack as the native reader's, through the windowed source */
+    run_out r;
+    run("pack", &r, tmp("e.bil"), "--tile", "32", "--out", tmp("e.vfp"), NULL);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    run("pack", &r, lux, "--tile", "32", "--out", tmp("n.vfp"), NULL);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    assert_same_pack(tmp("n.vfp"), tmp("e.vfp"));
+    ck_assert_int_eq(sh("sed 's/^data type = .*/data type = 99/' '%s' > '%s'", tmp("w.hdr"),
+                        tmp("w2.hdr")) ||
+                         sh("mv '%s' '%s'", tmp("w2.hdr"), tmp("w.hdr")),
+                     0);
+    run("info", &r, tmp("w.raw"), NULL);
+    assert_one_line(&r, tmp("w.raw"), "data_type");
+}
+END_TEST
+
 #ifdef VF_HAVE_GDAL
 /* How write_tif states the file. */
 typedef struct tif_spec {
@@ -784,6 +824,7 @@ int main(void)
         tcase_add_test(tc, coarse_levels_from_overviews);
         tcase_add_test(tc, colour_resampled_onto_posts);
         tcase_add_test(tc, damaged_tiff_refused);
+        tcase_add_test(tc, ehdr_and_wide_envi_through_gdal);
 #ifdef VF_HAVE_GDAL
         tcase_add_test(tc, south_up_reads_north_first);
         tcase_add_test(tc, scale_offset_and_feet_in_metres);

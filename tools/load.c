@@ -27,21 +27,58 @@ static vf_status with_path(const char *path, vf_status st, vf_err *e)
     return err_set(e, st, "%s: %s", path, tmp);
 }
 
-/* Maps the ENVI sidecar of path if there is one; 1 when found. */
+/* 1 when the header text starts (after blanks) with "ENVI": an ENVI
+ * sidecar, not an ESRI .hdr (EHdr's .bil/.bip/.bsq) that GDAL reads. */
+static int is_envi(const plat_file *f)
+{
+    size_t i = 0;
+    while (i < f->size && (f->data[i] == ' ' || f->data[i] == '\t' || f->data[i] == '\r' ||
+                           f->data[i] == '\n'))
+        i++;
+    return f->size - i >= 4 && !memcmp(f->data + i, "ENVI", 4);
+}
+
+/* Maps the ENVI sidecar of path if there is one: PATH.hdr, then
+ * PATH-without-extension.hdr; a .hdr that is not ENVI is passed over.
+ * 1 when found. */
 static int find_sidecar(const char *path, plat_file *f, char *used, size_t cap)
 {
     vf_err ignore;
     snprintf(used, cap, "%s.hdr", path);
-    if (plat_file_map(used, f, &ignore) == VF_OK)
-        return 1;
+    if (plat_file_map(used, f, &ignore) == VF_OK) {
+        if (is_envi(f))
+            return 1;
+        plat_file_unmap(f);
+    }
     const char *slash = strrchr(path, '/');
     const char *dot = strrchr(path, '.');
     if (dot && (!slash || dot > slash)) {
         snprintf(used, cap, "%.*s.hdr", (int)(dot - path), path);
-        if (plat_file_map(used, f, &ignore) == VF_OK)
-            return 1;
+        if (plat_file_map(used, f, &ignore) == VF_OK) {
+            if (is_envi(f))
+                return 1;
+            plat_file_unmap(f);
+        }
     }
     return 0;
+}
+
+/* The layout of path's ENVI sidecar: 1 when one was found and parsed, 0
+ * when there is none, -1 with the error in e (hpath names the header). A
+ * header vfly does not read but GDAL does (VF_ERR_UNSUPPORTED: Int32 or
+ * Float64 samples, more bands) counts as none when GDAL is there, so GDAL
+ * reads the file. */
+static int envi_layout(const char *path, fmt_raw_layout *layout, char *hpath, size_t cap,
+                       vf_err *e)
+{
+    plat_file hf;
+    if (!find_sidecar(path, &hf, hpath, cap))
+        return 0;
+    vf_status st = fmt_raw_parse_envi((const char *)hf.data, hf.size, layout, e);
+    plat_file_unmap(&hf);
+    if (st == VF_ERR_UNSUPPORTED && gdal_available())
+        return 0;
+    return st ? -1 : 1;
 }
 
 vf_status load_any(const char *path, const load_opts *opt, arena *a, load_result *out,
@@ -66,17 +103,13 @@ vf_status load_any(const char *path, const load_opts *opt, arena *a, load_result
     if (!have_layout && !foreign && (k == FMT_UNKNOWN || k == FMT_HGT)) {
         /* raw data has no signature: an ENVI sidecar describes it (a HGT-
          * sized raw file with a header is raw, not HGT) */
-        plat_file hf;
         char hpath[4096];
-        if (find_sidecar(path, &hf, hpath, sizeof hpath)) {
-            st = fmt_raw_parse_envi((const char *)hf.data, hf.size, &layout, e);
-            plat_file_unmap(&hf);
-            if (st) {
-                plat_file_unmap(&f);
-                return with_path(hpath, st, e);
-            }
-            have_layout = 1;
+        int got = envi_layout(path, &layout, hpath, sizeof hpath, e);
+        if (got < 0) {
+            plat_file_unmap(&f);
+            return with_path(hpath, e->code, e);
         }
+        have_layout = got;
     }
     if (!have_layout && k == FMT_UNKNOWN && (gdal_available() || foreign)) {
         plat_file_unmap(&f); /* GDAL reads the file itself, by windows */
@@ -94,7 +127,7 @@ int load_is_native(const char *path, const load_opts *opt)
 {
     if (opt && opt->raw_spec)
         return 1;
-    plat_file f, hf;
+    plat_file f;
     vf_err ignore;
     if (plat_file_map(path, &f, &ignore) != VF_OK)
         return 1; /* load_any names the error */
@@ -106,11 +139,9 @@ int load_is_native(const char *path, const load_opts *opt)
     if (foreign) /* a TIFF beside an ENVI header of its name is still a TIFF */
         return 0;
     char hpath[4096];
-    if (find_sidecar(path, &hf, hpath, sizeof hpath)) {
-        plat_file_unmap(&hf);
-        return 1;
-    }
-    return 0;
+    fmt_raw_layout layout;
+    vf_err e;
+    return envi_layout(path, &layout, hpath, sizeof hpath, &e) != 0; /* errors: load_any's */
 }
 
 vf_status load_mem(const uint8_t *buf, size_t len, const char *name,
