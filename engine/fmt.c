@@ -98,31 +98,45 @@ vf_status fmt_decode(fmt_kind k, const uint8_t *buf, size_t len, const fmt_hint 
     return err_set(e, VF_ERR_FORMAT, "unrecognised format (no known signature)");
 }
 
-void fmt_stats_compute(const raster *r, fmt_stats *s)
+void fmt_stats_start(fmt_stats_sum *a)
 {
-    size_t n = (size_t)r->width * (size_t)r->height * (size_t)r->channels;
-    double mn = INFINITY, mx = -INFINITY, sum = 0;
-    size_t valid = 0, voids = 0;
+    *a = (fmt_stats_sum){.mn = INFINITY, .mx = -INFINITY};
+}
+
+void fmt_stats_add(fmt_stats_sum *a, const float *v, size_t n)
+{
     for (size_t i = 0; i < n; i++) {
-        float v = r->data[i];
-        if (isnan(v)) {
-            voids++;
+        float x = v[i];
+        if (isnan(x)) {
+            a->voids++;
             continue;
         }
-        if (v < mn)
-            mn = v;
-        if (v > mx)
-            mx = v;
-        sum += v;
-        valid++;
+        if (x < a->mn)
+            a->mn = x;
+        if (x > a->mx)
+            a->mx = x;
+        a->sum += x;
+        a->valid++;
     }
-    s->valid = valid;
-    s->voids = voids;
-    if (valid) {
-        s->min = mn;
-        s->max = mx;
-        s->mean = sum / (double)valid;
+}
+
+void fmt_stats_end(const fmt_stats_sum *a, fmt_stats *s)
+{
+    s->valid = a->valid;
+    s->voids = a->voids;
+    if (a->valid) {
+        s->min = a->mn;
+        s->max = a->mx;
+        s->mean = a->sum / (double)a->valid;
     } else {
         s->min = s->max = s->mean = NAN;
     }
+}
+
+void fmt_stats_compute(const raster *r, fmt_stats *s)
+{
+    fmt_stats_sum a;
+    fmt_stats_start(&a);
+    fmt_stats_add(&a, r->data, (size_t)r->width * (size_t)r->height * (size_t)r->channels);
+    fmt_stats_end(&a, s);
 }

@@ -66,4 +66,15 @@ typedef struct fmt_stats {
 } fmt_stats;
 void fmt_stats_compute(const raster *r, fmt_stats *s);
 
+/* The same statistics over samples that arrive in parts (strips of a file
+ * read by windows): start, add each part in raster order, end. Adding the
+ * whole raster at once is fmt_stats_compute. */
+typedef struct fmt_stats_sum {
+    double mn, mx, sum;
+    size_t valid, voids;
+} fmt_stats_sum;
+void fmt_stats_start(fmt_stats_sum *a);
+void fmt_stats_add(fmt_stats_sum *a, const float *v, size_t n);
+void fmt_stats_end(const fmt_stats_sum *a, fmt_stats *s);
+
 #endif

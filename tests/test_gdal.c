@@ -614,6 +614,25 @@ START_TEST(ehdr_and_wide_envi_through_gdal)
 }
 END_TEST
 
+/* vfly info reads a GDAL file by strips: a raster over the load limit
+ * (FMT_MAX_SAMPLES; a sparse GeoTIFF, its tiles unwritten, so zeros) is
+ * described, while a render of it gets one line. */
+START_TEST(info_streams_a_raster_over_the_load_limit)
+{
+    ck_assert_int_eq(sh("gdal_create -of GTiff -outsize 16400 16400 -bands 1 -ot Int16 -co "
+                        "TILED=YES -co SPARSE_OK=YES -a_srs EPSG:4326 -a_ullr 10 50 11 49 '%s'",
+                        tmp("big.tif")),
+                     0);
+    run_out r;
+    run("info", &r, tmp("big.tif"), NULL);
+    ck_assert_msg(r.rc == 0, "%s", r.err);
+    ck_assert_ptr_nonnull(strstr(r.out, "width: 16400\nheight: 16400\nchannels: 1\ntype: s16\n"
+                                        "min: 0\nmax: 0\nmean: 0\nvoids: 0\n"));
+    run("render", &r, tmp("big.tif"), "--size", "32x32", "--out", tmp("big.png"), NULL);
+    assert_one_line(&r, tmp("big.tif"), "exceed the limit");
+}
+END_TEST
+
 #ifdef VF_HAVE_GDAL
 /* How write_tif states the file. */
 typedef struct tif_spec {
@@ -825,6 +844,7 @@ int main(void)
         tcase_add_test(tc, colour_resampled_onto_posts);
         tcase_add_test(tc, damaged_tiff_refused);
         tcase_add_test(tc, ehdr_and_wide_envi_through_gdal);
+        tcase_add_test(tc, info_streams_a_raster_over_the_load_limit);
 #ifdef VF_HAVE_GDAL
         tcase_add_test(tc, south_up_reads_north_first);
         tcase_add_test(tc, scale_offset_and_feet_in_metres);

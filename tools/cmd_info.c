@@ -7,10 +7,12 @@
  * levels, height range, spacing, voxel height, ready records and bytes
  * (no mean or voids: those would read every tile). */
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "arena.h"
 #include "cli.h"
+#include "gdal_in.h"
 #include "load.h"
 #include "pack.h"
 #include "plat.h"
@@ -65,6 +67,64 @@ static int pack_lines(const char *path, const plat_file *f)
     return 0;
 }
 
+/* The raster lines after format: size, type, statistics, georeference. */
+static void raster_lines(int w, int h, int ch, vf_type t, const fmt_stats *s, const geo *g)
+{
+    printf("width: %d\nheight: %d\nchannels: %d\ntype: %s\n", w, h, ch, fmt_type_name(t));
+    key("min", s->min, 9);
+    key("max", s->max, 9);
+    key("mean", s->mean, 15);
+    printf("voids: %zu\n", s->voids);
+    if (g->valid) {
+        key("west", g->west, 15);
+        key("south", g->south, 15);
+        key("east", g->east, 15);
+        key("north", g->north, 15);
+        key("dx", g->dx, 15);
+        key("dy", g->dy, 15);
+    }
+}
+
+/* A file GDAL reads: the lines from strips read by windows, so a raster of
+ * any size is described in bounded memory; the statistics are summed in
+ * raster order, as fmt_stats_compute sums a loaded raster. */
+static int gdal_lines(const char *path)
+{
+    gdal_ds *ds;
+    vf_err e;
+    if (gdal_open(&path, 1, &ds, &e) != VF_OK)
+        return cli_fail_err(&e);
+    const gdal_desc *d = gdal_describe(ds);
+    size_t row = (size_t)d->width * (size_t)d->channels;
+    int strip = (int)(((size_t)1 << 22) / row) + 1;
+    strip = strip > d->height ? d->height : strip;
+    float *buf = malloc(row * (size_t)strip * sizeof *buf);
+    if (!buf) {
+        gdal_close(ds);
+        return cli_fail("%s: out of memory", path);
+    }
+    fmt_stats_sum sum;
+    fmt_stats_start(&sum);
+    vf_status st = VF_OK;
+    for (int y = 0; y < d->height && st == VF_OK; y += strip) {
+        int hh = d->height - y < strip ? d->height - y : strip;
+        st = gdal_read(ds, d->channels, 0, y, d->width, hh, d->width, hh, buf, &e);
+        if (st == VF_OK)
+            fmt_stats_add(&sum, buf, row * (size_t)hh);
+    }
+    free(buf);
+    if (st != VF_OK) {
+        gdal_close(ds);
+        return cli_fail("%s: %s", path, e.msg);
+    }
+    fmt_stats s;
+    fmt_stats_end(&sum, &s);
+    printf("format: %s\n", d->driver);
+    raster_lines(d->width, d->height, d->channels, d->type, &s, &d->g);
+    gdal_close(ds);
+    return 0;
+}
+
 int cmd_info(int argc, char **argv)
 {
     if (cli_help(argc, argv, USAGE))
@@ -101,6 +161,8 @@ int cmd_info(int argc, char **argv)
             if (pack)
                 return rc;
         }
+        if (gdal_available() && !load_is_native(path, NULL))
+            return gdal_lines(path);
     }
     arena a;
     if (cli_arena_init(&a, cli_arena_plan(&path, 1, CLI_ARENA_PER_POST, 0), "info"))
@@ -133,25 +195,15 @@ int cmd_info(int argc, char **argv)
     if (res.is_volume) {
         printf("width: %d\nheight: %d\ndepth: %d\nchannels: %d\ntype: u8\n", res.v.nx, res.v.ny,
                res.v.nz, res.v.channels);
-    } else {
-        printf("width: %d\nheight: %d\nchannels: %d\ntype: %s\n", res.r.width, res.r.height,
-               res.r.channels, fmt_type_name(res.r.type));
-    }
-    key("min", s.min, 9);
-    key("max", s.max, 9);
-    key("mean", s.mean, 15);
-    printf("voids: %zu\n", s.voids);
-    if (res.is_volume) {
+        key("min", s.min, 9);
+        key("max", s.max, 9);
+        key("mean", s.mean, 15);
+        printf("voids: %zu\n", s.voids);
         key("dx", res.v.spacing[0], 9);
         key("dy", res.v.spacing[1], 9);
         key("dz", res.v.spacing[2], 9);
-    } else if (res.r.g.valid) {
-        key("west", res.r.g.west, 15);
-        key("south", res.r.g.south, 15);
-        key("east", res.r.g.east, 15);
-        key("north", res.r.g.north, 15);
-        key("dx", res.r.g.dx, 15);
-        key("dy", res.r.g.dy, 15);
+    } else {
+        raster_lines(res.r.width, res.r.height, res.r.channels, res.r.type, &s, &res.r.g);
     }
     cli_arena_release(&a);
     return 0;
