@@ -18,6 +18,7 @@
  * header whose stored counts or offsets disagree: every later offset check
  * can then trust the level tables. */
 #include "pack.h"
+#include "volume.h"
 
 #include <math.h>
 #include <string.h>
@@ -165,7 +166,7 @@ vf_status pack_plan(pack_info *pi, uint32_t width, uint32_t height, uint32_t til
     pi->data_offset = pi->index_offset + count * PACK_ENTRY_BYTES;
     pi->file_bytes = pi->data_offset + count * pi->record_bytes;
     pi->data_end = pi->file_bytes;
-    pi->dz = sx < sy ? sx : sy;
+    pi->dz = volume_terrain_dz(sx, sy);
     return VF_OK;
 }
 

@@ -38,6 +38,19 @@
 #define VOLUME_MAX_LEVELS 16
 #define VOLUME_MAX_SIDE 32768 /* nx, ny limit: the pyramid then has <= 16 levels */
 
+/* The voxel height for terrain posts sx x sy metres apart: the finer
+ * spacing, but at least 1/VOLUME_DZ_ASPECT of the coarser. Very anisotropic
+ * posts (a geographic grid near a pole: 0.8 x 93 m at 89.5 degrees) would
+ * otherwise get columns a hundred times more voxels tall than their
+ * footprint needs. Posts closer to square than 8:1 (every latitude below
+ * ~82 degrees for square arc-second cells) keep the finer spacing. */
+#define VOLUME_DZ_ASPECT 8.0
+static inline double volume_terrain_dz(double sx, double sy)
+{
+    double lo = sx < sy ? sx : sy, hi = sx < sy ? sy : sx;
+    return lo > hi / VOLUME_DZ_ASPECT ? lo : hi / VOLUME_DZ_ASPECT;
+}
+
 typedef struct volume {
     int nx, ny, nz;
     double origin[3];

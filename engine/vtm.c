@@ -134,7 +134,7 @@ vf_status vtm_plan_init(vtm_plan *plan, const raster *elev, const raster *color,
     plan->sy = sy * plan->f;
     if (!isfinite(p->zscale) || p->zscale < 0)
         return err_set(e, VF_ERR_INVALID, "vtm: zscale %g must be > 0", p->zscale);
-    plan->dz = p->zscale > 0 ? p->zscale : (plan->sx < plan->sy ? plan->sx : plan->sy);
+    plan->dz = p->zscale > 0 ? p->zscale : volume_terrain_dz(plan->sx, plan->sy);
     double exag = p->exaggeration;
     if (!isfinite(exag) || exag < 0)
         return err_set(e, VF_ERR_INVALID, "vtm: exaggeration %g must be > 0", exag);

@@ -5,6 +5,7 @@
  *   - elevations at the limits of s16, u16 and f32;
  *   - straight-down, straight-up and grazing rays hit where geometry says;
  *   - vanishing and huge vertical scales give flat terrain or a clean error;
+ *   - geographic posts near a pole (0.8 x 93 m) get a bounded voxel height;
  *   - 10^6 frames along a looping path: the pose is a function of the frame
  *     number, so frame 10^6 is exactly frame 0 (no accumulated drift). */
 #include <check.h>
@@ -267,6 +268,54 @@ static void flat_world(world *w, double h, double exag)
     ck_assert_int_eq(world_build(w, 1.0, exag, NULL, &e), VF_OK);
 }
 
+/* A geographic grid near the pole: 3" posts at 89.5 N are 0.8 x 92.7 m.
+ * The voxel height is 1/8 of the coarser spacing there (volume_terrain_dz),
+ * so a column of 1000 m of relief is ~86 voxels, not ~1200; at 45 degrees
+ * (1.5:1 posts) it stays the finer spacing. Both voxelize and render. */
+START_TEST(geographic_posts_near_a_pole)
+{
+    const double lat[2] = {89.5, 45.0};
+    for (int k = 0; k < 2; k++) {
+        world w;
+        vf_err e;
+        world_open(&w);
+        raster_new(&w, 48, 48, VF_TYPE_F32);
+        for (int y = 0; y < 48; y++)
+            for (int x = 0; x < 48; x++)
+                w.r.data[y * 48 + x] = (float)(hill(x, y) * 3.0);
+        w.r.g = (geo){.valid = 1, .geographic = 1, .west = 10, .east = 10 + 47 * 3 / 3600.0,
+                      .north = lat[k], .south = lat[k] - 47 * 3 / 3600.0, .dx = 3, .dy = 3};
+        vtm_params p = {.splat_sigma = 1};
+        ck_assert_int_eq(vtm_plan_init(&w.plan, &w.r, NULL, &p, &e), VF_OK);
+        double sx = w.plan.sx, sy = w.plan.sy;
+        ck_assert(sx < sy);
+        if (k == 0) {
+            ck_assert_msg(sx > 0.7 && sx < 0.9 && sy > 92 && sy < 93.5, "%g x %g m", sx, sy);
+            ck_assert_double_eq_tol(w.plan.dz, sy / VOLUME_DZ_ASPECT, 1e-12);
+        } else {
+            ck_assert_double_eq(w.plan.dz, sx);
+        }
+        ck_assert_int_eq(vtm_voxelize(&w.plan, &w.a, NULL, &w.vr, &e), VF_OK);
+        double relief = w.plan.hmax - w.plan.hmin;
+        ck_assert_int_le(w.vr.vols[0].nz, (int)(relief / w.plan.dz) + 16);
+        ck_assert_int_eq(scene_init(&w.s, &w.a, 2, &e), VF_OK);
+        scene_inst_desc d = {.kind = SCENE_TERRAIN, .vol = &w.vr.vols[0]};
+        ck_assert_int_eq(scene_add(&w.s, &d, &e), VF_OK);
+        render_desc rd = {.max_w = 64, .max_h = 64, .max_instances = 2, .workers = 1};
+        ck_assert_int_eq(render_ctx_create(&w.a, &rd, &w.rc, &e), VF_OK);
+        const volume *v = &w.vr.vols[0];
+        double cx = v->origin[0] + 0.5 * v->nx * v->spacing[0];
+        double cy = v->origin[1] + 0.5 * v->ny * v->spacing[1];
+        camera c;
+        double eye[3] = {cx, cy, w.plan.hmax + 2000}, look[3] = {cx, cy + 1, w.plan.hmin};
+        double up[3] = {0, 0, 1};
+        ck_assert_int_eq(camera_look_at(&c, eye, look, up, 60.0, &e), VF_OK);
+        ck_assert(isfinite(pick_centre(&w, &c, VF_QUALITY_BALANCED)));
+        world_close(&w);
+    }
+}
+END_TEST
+
 START_TEST(vertical_and_grazing_rays)
 {
     /* Flat ground at 200 m, 1 m voxels. Tolerance: the hit point's height is
@@ -381,6 +430,7 @@ int main(void)
     tcase_add_test(tc, one_post_terrain);
     tcase_add_test(tc, largest_tile_side);
     tcase_add_test(tc, elevation_type_limits);
+    tcase_add_test(tc, geographic_posts_near_a_pole);
     tcase_add_test(tc, vertical_and_grazing_rays);
     tcase_add_test(tc, vertical_scales);
     tcase_add_test(tc, million_frame_path);
