@@ -731,6 +731,64 @@ START_TEST(south_up_reads_north_first)
 }
 END_TEST
 
+/* A paletted band (a paletted TIFF; a GIF, always paletted) reads as RGB
+ * through its palette, as the native PNG reader expands palettes; the
+ * nodata index is a void. */
+START_TEST(palette_reads_as_rgb)
+{
+    const GDALColorEntry pal[4] = {{10, 20, 30, 255}, {200, 100, 50, 255}, {0, 255, 0, 255},
+                                   {0, 0, 0, 0}};
+    for (int clear = 1; clear >= 0; clear--) {
+        GDALAllRegister();
+        GDALDatasetH ds = GDALCreate(GDALGetDriverByName("GTiff"), tmp("pal.tif"), 40, 30, 1,
+                                     GDT_Byte, NULL);
+        ck_assert_ptr_nonnull(ds);
+        GDALColorTableH ct = GDALCreateColorTable(GPI_RGB);
+        for (int i = 0; i < 3 + clear; i++)
+            GDALSetColorEntry(ct, i, &pal[i]);
+        GDALRasterBandH b = GDALGetRasterBand(ds, 1);
+        ck_assert_int_eq(GDALSetRasterColorTable(b, ct), CE_None);
+        GDALDestroyColorTable(ct);
+        if (clear) /* TIFF palettes hold no alpha: the clear entry is the nodata index */
+            GDALSetRasterNoDataValue(b, 3);
+        uint8_t idx[40 * 30];
+        for (int i = 0; i < 40 * 30; i++)
+            idx[i] = (uint8_t)((i % 40 + i / 40) % (3 + clear));
+        ck_assert_int_eq(GDALRasterIO(b, GF_Write, 0, 0, 40, 30, idx, 40, 30, GDT_Byte, 0, 0),
+                         CE_None);
+        GDALClose(ds);
+        const char *name = tmp("pal.tif");
+        if (!clear) { /* the same picture as a GIF */
+            ck_assert_int_eq(sh("gdal_translate -q -of GIF '%s' '%s'", name, tmp("pal.gif")), 0);
+            name = tmp("pal.gif");
+        }
+        char drv[32];
+        raster r = load(name, drv);
+        ck_assert_str_eq(drv, clear ? "gtiff" : "gif");
+        ck_assert_int_eq(r.channels, 3);
+        ck_assert_int_eq(r.type, VF_TYPE_U8);
+        size_t voids = 0;
+        for (int i = 0; i < 40 * 30; i++) {
+            const GDALColorEntry *c = &pal[idx[i]];
+            const float *v = &r.data[(size_t)i * 3];
+            if (c->c4 == 0) {
+                ck_assert(isnan(v[0]) && isnan(v[1]) && isnan(v[2]));
+                voids += 3;
+                continue;
+            }
+            ck_assert_msg(v[0] == c->c1 && v[1] == c->c2 && v[2] == c->c3,
+                          "%s pixel %d: %g %g %g, index %d", name, i, v[0], v[1], v[2], idx[i]);
+        }
+        ck_assert_uint_eq(r.voids, voids);
+        ck_assert(clear ? voids > 0 : voids == 0);
+        /* a palette is colour: as an elevation it is refused in one line */
+        run_out o;
+        run("render", &o, name, "--size", "32x32", "--out", tmp("pal.png"), NULL);
+        assert_one_line(&o, name, "channel");
+    }
+}
+END_TEST
+
 /* Band scale, offset and a unit in feet give heights in metres; nodata is
  * the raw stored value. */
 START_TEST(scale_offset_and_feet_in_metres)
@@ -849,6 +907,7 @@ int main(void)
         tcase_add_test(tc, south_up_reads_north_first);
         tcase_add_test(tc, scale_offset_and_feet_in_metres);
         tcase_add_test(tc, feet_crs_in_metres);
+        tcase_add_test(tc, palette_reads_as_rgb);
 #endif
     }
     suite_add_tcase(s, tc);

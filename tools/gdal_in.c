@@ -79,6 +79,8 @@ struct gdal_ds {
     int masked; /* band 1's mask is a per-dataset mask or alpha */
     double mul[4], add[4]; /* value = raw * mul + add: the band's scale, offset and unit, in metres */
     int flip;              /* a south-up file: row 0 of the raster is the south row */
+    int pal;               /* band 1 is palette indices, read as RGB through rgb[] */
+    float rgb[256][3];     /* the palette; NaN for entries with alpha 0 (voids) */
 };
 
 static pthread_once_t once = PTHREAD_ONCE_INIT;
@@ -197,6 +199,23 @@ static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
     for (; dn[k] && k + 1 < sizeof d->driver; k++)
         d->driver[k] = (char)(dn[k] >= 'A' && dn[k] <= 'Z' ? dn[k] - 'A' + 'a' : dn[k]);
     d->driver[k] = 0;
+    GDALColorTableH ct = GDALGetRasterColorTable(b1);
+    if (bands == 1 && ct && GDALGetRasterColorInterpretation(b1) == GCI_PaletteIndex &&
+        (t == GDT_Byte || t == GDT_UInt16)) {
+        /* palette indices (GIF, BMP, a paletted TIFF): colour, as the
+         * native PNG reader expands its palettes */
+        ds->pal = 1;
+        d->channels = 3;
+        d->type = VF_TYPE_U8;
+        int n = GDALGetColorEntryCount(ct);
+        for (int i = 0; i < 256; i++) {
+            const GDALColorEntry *c = i < n ? GDALGetColorEntry(ct, i) : NULL;
+            int clear = !c || c->c4 == 0;
+            ds->rgb[i][0] = clear ? NAN : (float)c->c1;
+            ds->rgb[i][1] = clear ? NAN : (float)c->c2;
+            ds->rgb[i][2] = clear ? NAN : (float)c->c3;
+        }
+    }
     int scaled = 0;
     for (int i = 0; i < bands; i++) {
         GDALRasterBandH b = GDALGetRasterBand(ds->h, i + 1);
@@ -212,6 +231,8 @@ static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
                            i + 1, hs ? sc : 1, ho ? of : 0);
         scaled |= ds->mul[i] != 1 || ds->add[i] != 0;
     }
+    if (scaled && ds->pal)
+        return err_set(e, VF_ERR_UNSUPPORTED, "%s: a palette band with a scale or offset", name);
     if (scaled)
         d->type = VF_TYPE_F32; /* scaled samples are no longer the stored integers */
     int mf = GDALGetMaskFlags(b1);
@@ -390,11 +411,14 @@ vf_status gdal_read(gdal_ds *ds, int nb, double x0, double y0, double w, double 
     const gdal_desc *d = &ds->d;
     if (nb < 1 || nb > d->channels)
         nb = d->channels;
+    if (ds->pal && nb != 3)
+        return err_set(e, VF_ERR_INVALID, "GDAL: a palette band reads as its 3 colour channels");
     if (ds->flip) /* the same rows counted from the south; flipped back below */
         y0 = d->height - y0 - h;
     size_t total = (size_t)bw * (size_t)bh * (size_t)nb;
     for (size_t i = 0; i < total; i++)
         out[i] = NAN;
+    int nr = ds->pal ? 1 : nb; /* bands read: a palette's indices land in channel 0 */
     double fx = w / bw, fy = h / bh;
     seg sx[3], sy[3];
     int nx = segments(x0, fx, bw, d->width, sx), ny = segments(y0, fy, bh, d->height, sy);
@@ -408,7 +432,8 @@ vf_status gdal_read(gdal_ds *ds, int nb, double x0, double y0, double w, double 
             GDALRasterIOExtraArg ex;
             INIT_RASTERIO_EXTRA_ARG(ex);
             if (nbw != ix1 - ix0 || nbh != iy1 - iy0) {
-                ex.eResampleAlg = GRIORA_Average;
+                /* indices do not average: the nearest entry, then its colour */
+                ex.eResampleAlg = ds->pal ? GRIORA_NearestNeighbour : GRIORA_Average;
                 ex.bFloatingPointWindowValidity = TRUE;
                 ex.dfXOff = wx0;
                 ex.dfYOff = wy0;
@@ -420,7 +445,7 @@ vf_status gdal_read(gdal_ds *ds, int nb, double x0, double y0, double w, double 
             char msg[200];
             CPLErrorReset();
             if (GDALDatasetRasterIOEx(ds->h, GF_Read, ix0, iy0, ix1 - ix0, iy1 - iy0, dst, nbw,
-                                      nbh, GDT_Float32, nb, NULL, ps, ls, sizeof(float),
+                                      nbh, GDT_Float32, nr, NULL, ps, ls, sizeof(float),
                                       &ex) != CE_None)
                 return err_set(e, VF_ERR_IO, "GDAL: %s", last_msg(msg, sizeof msg));
             vf_status st =
@@ -428,7 +453,13 @@ vf_status gdal_read(gdal_ds *ds, int nb, double x0, double y0, double w, double 
             if (st)
                 return st;
         }
-    for (int b = 0; b < nb; b++)
+    for (size_t i = 0; ds->pal && i < total; i += 3) {
+        float k = out[i];
+        const float *c = k >= 0 && k < 256 ? ds->rgb[(int)k] : NULL; /* NaN: a void */
+        for (int j = 0; j < 3; j++)
+            out[i + (size_t)j] = c ? c[j] : NAN;
+    }
+    for (int b = 0; b < nb && !ds->pal; b++)
         if (ds->mul[b] != 1 || ds->add[b] != 0)
             for (size_t i = (size_t)b; i < total; i += (size_t)nb)
                 out[i] = (float)(out[i] * ds->mul[b] + ds->add[b]);
