@@ -392,6 +392,37 @@ START_TEST(runtime_errors_name_the_file)
 }
 END_TEST
 
+/* A pack given where a raster is read says what it is and which commands
+ * read it, in one line (not "unrecognised format"). */
+START_TEST(packs_are_not_rasters)
+{
+    static const char *const magic[2] = {"VFLYPAK1", "VFLYVMP"}; /* the VMP magic ends in NUL */
+    const char *path = "/tmp/vfly_cli_pack_as_raster.bin";
+    for (int k = 0; k < 2; k++) {
+        FILE *f = fopen(path, "wb");
+        ck_assert_ptr_nonnull(f);
+        char b[64] = {0};
+        memcpy(b, magic[k], strlen(magic[k]));
+        ck_assert_uint_eq(fwrite(b, 1, sizeof b, f), sizeof b);
+        fclose(f);
+        const char *const cases[][8] = {
+            {"render", path, "--size", "8x8", "--out", "/tmp/vfly_cli_never.png", NULL},
+            {"probe", path, "0", "0", NULL},
+            {"voxelize", "--elev", path, "--out", "/tmp/vfly_vox_never", NULL},
+        };
+        for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+            run_out r;
+            run_cmd(cases[c], &r);
+            char how[128];
+            snprintf(how, sizeof how, "vfly %s on a %s pack", cases[c][0], k ? "media" : "terrain");
+            assert_runtime_error(&r, k ? "a media pack, not a raster" : "a terrain pack, not a raster",
+                                 how);
+        }
+    }
+    remove(path);
+}
+END_TEST
+
 /* The "threads: N" line a command prints. */
 static int threads_line(const char *out)
 {
@@ -1014,6 +1045,7 @@ int main(void)
     tcase_add_test(tc, numeric_options_are_checked_whole);
     tcase_add_test(tc, usage_errors_table);
     tcase_add_test(tc, runtime_errors_name_the_file);
+    tcase_add_test(tc, packs_are_not_rasters);
     tcase_add_test(tc, threads_count_the_caller);
     tcase_add_test(tc, outputs_take_format_and_special_files);
     tcase_add_test(tc, format_shifts_heights_below_zero);

@@ -104,7 +104,7 @@ int gdal_available(void) { return 1; }
 static const char *last_msg(char *buf, size_t cap)
 {
     const char *m = CPLGetLastErrorMsg();
-    snprintf(buf, cap, "%s", m && *m ? m : "unknown error");
+    snprintf(buf, cap, "%s", m && *m ? m : "not a format it recognises");
     for (char *p = buf; *p; p++)
         if (*p == '\n' || *p == '\r')
             *p = ' ';

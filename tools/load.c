@@ -10,8 +10,10 @@
 #include "fmt_raw.h"
 #include "gdal_in.h"
 #include "georef.h"
+#include "pack.h"
 #include "plat.h"
 #include "png_raster.h"
+#include "vmp.h"
 
 /* Prefixes e->msg with "path: " unless it already starts with it. */
 static vf_status with_path(const char *path, vf_status st, vf_err *e)
@@ -99,6 +101,17 @@ vf_status load_any(const char *path, const load_opts *opt, arena *a, load_result
     if (st)
         return with_path(path, st, e);
     fmt_kind k = fmt_detect(f.data, f.size);
+    if (k == FMT_UNKNOWN && f.size >= 8 &&
+        (!memcmp(f.data, PACK_MAGIC, 8) || !memcmp(f.data, VMP_MAGIC, 8))) {
+        int terrain = !memcmp(f.data, PACK_MAGIC, 8);
+        plat_file_unmap(&f);
+        return err_set(e, VF_ERR_UNSUPPORTED,
+                       terrain ? "%s: a terrain pack, not a raster: 'vfly fly', 'vfly movie' and "
+                                 "'vfly info' read packs"
+                               : "%s: a media pack, not a raster: 'vfly fly --media' and scenes "
+                                 "read media packs",
+                       path);
+    }
     int foreign = k == FMT_UNKNOWN && gdal_looks_foreign(f.data, f.size);
     if (!have_layout && !foreign && (k == FMT_UNKNOWN || k == FMT_HGT)) {
         /* raw data has no signature: an ENVI sidecar describes it (a HGT-
