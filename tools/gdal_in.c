@@ -482,6 +482,15 @@ vf_status gdal_load(const char *path, arena *a, raster *out, char *driver, vf_er
     if (st)
         return st;
     const gdal_desc *d = &ds->d;
+    size_t samples = (size_t)d->width * (size_t)d->height * (size_t)d->channels;
+    if (samples > FMT_MAX_SAMPLES) {
+        err_set(e, VF_ERR_RANGE,
+                "%dx%dx%d samples exceed the limit of %zu for a raster loaded whole; 'vfly "
+                "pack' reads any size by windows, and 'vfly fly' draws the pack",
+                d->width, d->height, d->channels, (size_t)FMT_MAX_SAMPLES);
+        gdal_close(ds);
+        return VF_ERR_RANGE;
+    }
     st = fmt_raster_alloc(a, d->width, d->height, d->channels, d->type, out, e);
     if (st) {
         gdal_close(ds);
