@@ -30,6 +30,8 @@ typedef struct closed_ctx {
     double *hv;         /* per worker: CB + 2R + 2 hv rows, posts I in [-A, w + A) */
     uint32_t *wcol;     /* per worker: w + 1 colours of one row */
     float *hb;          /* per worker: CB + 2R + 2 rows of hv's horizontal blur */
+    double *hmn, *hmx;  /* per worker: CB + 2R + 2 rows of hv's minimum and maximum over
+                           the 2R + 1 posts around each column (rough >= 0, R > 0) */
     float *hsw;         /* per worker: CB + 2 rows of the blurred height hs */
     float *hs;          /* h x w: hs, voxel units (sub > 1 only) */
     uint32_t *col;      /* h x w: vtm's post colours (sub > 1 only) */
@@ -40,6 +42,8 @@ typedef struct closed_ctx {
     const int *tile_z0;                /* per tile: its lowest voxel (NULL: unbounded) */
     double g[2 * VTM_MAX_RADIUS + 1];
     double pk[2 * VTM_MAX_RADIUS + 4]; /* P at knots m = -R-1 .. R+2 */
+    double ps[2 * (2 * VTM_MAX_RADIUS + 3)]; /* pr's segments m = -R-1 .. R+1: P(m), slope */
+    double w2[(2 * VTM_MAX_RADIUS + 1) * (2 * VTM_MAX_RADIUS + 1)]; /* g(u) g(v) at v (2R + 1) + u */
     float qt[QT_N + 1]; /* qd at t = -R - 1 + i / QRES, i in [0, qn] */
     float qp[2 * (QT_N + QRES + 1)]; /* qt[i], qt[i - QRES] (clamped) for i in [0, qn + QRES] */
     int qn;
@@ -113,16 +117,17 @@ static inline float qdt(const closed_ctx *c, double t)
     return c->qt[(int)u];
 }
 
-/* P(t) unquantized (for sums). */
+/* P(t) unquantized (for sums), without branches: t clamped to the knots
+ * -R - 1 .. R + 1, segment m's start and slope from ps (the two saturated
+ * ends' segments are flat at exactly 0 and 1). */
 static inline double pr(const closed_ctx *c, double t)
 {
-    int R = c->R;
-    if (t <= -R)
-        return 0.0;
-    if (t >= R + 1)
-        return 1.0;
+    double lo = (double)(-c->R - 1), hi = (double)(c->R + 1);
+    t = t < lo ? lo : t;
+    t = t > hi ? hi : t;
     int m = ifloor_d(t);
-    return c->pk[m + R + 1] + (t - m) * (c->pk[m + R + 2] - c->pk[m + R + 1]);
+    const double *q = c->ps + 2 * (m + c->R + 1);
+    return q[0] + (t - m) * q[1];
 }
 
 /* The exact splat's quantized density of voxel k of the column at rows[R]
@@ -139,13 +144,91 @@ static inline float dex(const closed_ctx *c, const double *const *rows, int I, i
     return (float)(int)(255.0 * s + 0.5);
 }
 
+/* The exact splat's P values around one rough column, per voxel k, kept
+ * for the densities of its shading: the (2R + 3)^2 cells of the windows of
+ * the column and its four neighbours, P[y n + x] = pr(rows[y][I - R - 1 +
+ * x] - k) (rows: the 2R + 3 hv rows J - R - 1 .. J + R + 1, n = 2R + 3),
+ * the centre window's first, the rest when a neighbour asks. pc_dex sums
+ * them as dex does (same products, same order): the same densities. */
+#define PC_N (2 * VTM_MAX_RADIUS + 3)
+#define PC_K 8 /* cached k values; beyond them pc_dex falls back to dex */
+typedef struct pr_cache {
+    const double *const *rows;
+    int I, nk;
+    int k[PC_K], have[PC_K]; /* have: 1 the centre window, 2 all five */
+    double P[PC_K][PC_N * PC_N];
+} pr_cache;
+
+static const double *pc_block(pr_cache *pc, const closed_ctx *c, int k, int full)
+{
+    int b = 0;
+    while (b < pc->nk && pc->k[b] != k)
+        b++;
+    if (b == pc->nk) {
+        if (b == PC_K)
+            return NULL;
+        pc->nk++;
+        pc->k[b] = k;
+        pc->have[b] = 0;
+    }
+    int R = c->R, n = 2 * R + 3, x0 = pc->I - R - 1;
+    double *P = pc->P[b];
+    if (pc->have[b] < 1) {
+        for (int y = 1; y <= 2 * R + 1; y++) {
+            const double *row = pc->rows[y] + x0;
+            for (int x = 1; x <= 2 * R + 1; x++)
+                P[y * n + x] = pr(c, row[x] - k);
+        }
+        pc->have[b] = 1;
+    }
+    if (full && pc->have[b] < 2) {
+        for (int x = 1; x <= 2 * R + 1; x++) {
+            P[x] = pr(c, pc->rows[0][x0 + x] - k);
+            P[(n - 1) * n + x] = pr(c, pc->rows[n - 1][x0 + x] - k);
+        }
+        for (int y = 1; y <= 2 * R + 1; y++) {
+            P[y * n] = pr(c, pc->rows[y][x0] - k);
+            P[y * n + n - 1] = pr(c, pc->rows[y][x0 + n - 1] - k);
+        }
+        pc->have[b] = 2;
+    }
+    return P;
+}
+
+/* dex of the column dx, dy (each -1, 0 or 1, not both non-zero) from the
+ * cache's column at voxel k. */
+static float pc_dex(pr_cache *pc, const closed_ctx *c, int k, int dx, int dy)
+{
+    const double *P = pc_block(pc, c, k, dx || dy);
+    if (!P)
+        return dex(c, pc->rows + 1 + dy, pc->I + dx, k);
+    int R = c->R, n = 2 * R + 3, nw = 2 * R + 1;
+    double s = 0;
+    for (int v = 0; v < nw; v++) {
+        const double *row = P + (size_t)(1 + dy + v) * (size_t)n + 1 + dx, *wv = c->w2 + v * nw;
+        for (int u = 0; u < nw; u++)
+            s += wv[u] * row[u];
+    }
+    return (float)(int)(255.0 * s + 0.5);
+}
+
+/* dex_at of the column dx, dy at height z. */
+static inline float pc_dex_at(pr_cache *pc, const closed_ctx *c, int dx, int dy, double z)
+{
+    double s = z - 0.5;
+    int k = ifloor_d(s);
+    float f = (float)(s - k);
+    return (1.0f - f) * pc_dex(pc, c, k, dx, dy) + f * pc_dex(pc, c, k + 1, dx, dy);
+}
+
 /* The volume path's top-down scan (terrain_map.c's iso_at) over a column's
  * non-increasing densities: the highest k denser than thr, interpolated
- * to the voxel above. dens(k) is the model's (rows NULL) or the exact one. */
-static double iso_scan(const closed_ctx *c, double hm, const double *const *rows, int I)
+ * to the voxel above. dens(k) is the model's (pc NULL) or the exact one
+ * (pc's column). */
+static double iso_scan(const closed_ctx *c, double hm, pr_cache *pc)
 {
     float thr = c->thr;
-#define DENS(kk) (!rows ? qdt(c, hm - (kk)) : dex(c, rows, I, (kk)))
+#define DENS(kk) (!pc ? qdt(c, hm - (kk)) : pc_dex(pc, c, (kk), 0, 0))
     int k = ifloor_d(hm - 0.5);
     float a = DENS(k), above;
     if (a <= thr) {
@@ -235,26 +318,15 @@ static uint32_t lit_of(const closed_ctx *c, double z, double hm, double hw, doub
     return shade_grad(c, g0, g1, g2, rgb);
 }
 
-/* The exact splat's density at height z over the column at rows[R][I]
- * (rows: its 2R + 1 hv rows): the volume path's blend of two voxel centres. */
-static inline float dex_at(const closed_ctx *c, const double *const *rows, int I, double z)
+/* lit_of over the exact splat's densities (rough windows) of pc's column
+ * I, J, the neighbours clamped to the tile [ilo, ihi] x [jlo, jhi]. */
+static uint32_t lit_exact(const closed_ctx *c, pr_cache *pc, int I, int J, int ilo, int ihi,
+                          int jlo, int jhi, double z, const float rgb[3])
 {
-    double s = z - 0.5;
-    int k = ifloor_d(s);
-    float f = (float)(s - k);
-    return (1.0f - f) * dex(c, rows, I, k) + f * dex(c, rows, I, k + 1);
-}
-
-/* lit_of over the exact splat's densities (rough windows): rows[v] = hv row
- * J - R - 1 + v, the neighbours clamped to the tile [ilo, ihi] x [jlo, jhi]. */
-static uint32_t lit_exact(const closed_ctx *c, const double *const *rows, int I, int J, int ilo,
-                          int ihi, int jlo, int jhi, double z, const float rgb[3])
-{
-    const double *const *rc = rows + 1;
-    const double *const *rs = J > jlo ? rows : rc, *const *rn = J < jhi ? rows + 2 : rc;
-    float g0 = dex_at(c, rc, I < ihi ? I + 1 : ihi, z) - dex_at(c, rc, I > ilo ? I - 1 : ilo, z);
-    float g1 = dex_at(c, rn, I, z) - dex_at(c, rs, I, z);
-    float g2 = dex_at(c, rc, I, z + 1) - dex_at(c, rc, I, z - 1);
+    int de = I < ihi ? 1 : 0, dw = I > ilo ? -1 : 0, ds = J > jlo ? -1 : 0, dn = J < jhi ? 1 : 0;
+    float g0 = pc_dex_at(pc, c, de, 0, z) - pc_dex_at(pc, c, dw, 0, z);
+    float g1 = pc_dex_at(pc, c, 0, dn, z) - pc_dex_at(pc, c, 0, ds, z);
+    float g2 = pc_dex_at(pc, c, 0, 0, z + 1) - pc_dex_at(pc, c, 0, 0, z - 1);
     return shade_grad(c, g0, g1, g2, rgb);
 }
 
@@ -271,8 +343,9 @@ static inline void rgb_of(uint32_t x, float o[3])
  * side; then per column its colour, iso height, bottom-face shade and,
  * with one post a column (sub 1), its post (else the iso offsets,
  * colours and hs rows go to pass 2). */
-static void col_row(closed_ctx *c, int J, const double *const *rows, const float *hsr,
-                    const float *hss, const float *hsn, uint32_t worker);
+static void col_row(closed_ctx *c, int J, const double *const *rows, const double *mn,
+                    const double *mx, const float *hsr, const float *hss, const float *hsn,
+                    uint32_t worker);
 static void col_band(void *ctx, uint32_t jb, uint32_t worker)
 {
     closed_ctx *c = ctx;
@@ -281,6 +354,8 @@ static void col_band(void *ctx, uint32_t jb, uint32_t worker)
     double *buf = c->hv + (size_t)worker * (size_t)rmax * c->hvs;
     float *hb = c->hb + (size_t)worker * (size_t)rmax * (size_t)w;
     float *hsb = c->hsw + (size_t)worker * (size_t)(CB + 2) * (size_t)w;
+    double *mnb = c->hmn ? c->hmn + (size_t)worker * (size_t)rmax * (size_t)w : NULL;
+    double *mxb = c->hmx ? c->hmx + (size_t)worker * (size_t)rmax * (size_t)w : NULL;
     double gg[2 * VTM_MAX_RADIUS + 1] = {0};
     for (int u = 0; u <= 2 * R; u++)
         gg[u] = c->g[u];
@@ -296,6 +371,18 @@ static void col_band(void *ctx, uint32_t jb, uint32_t worker)
             for (int u = 0; u <= 2 * R; u++)
                 sum += gg[u] * r[I + u];
             o[I] = (float)sum;
+        }
+        if (mnb) { /* the window test's row extremes (NaN skipped, as the test does) */
+            double *restrict mn = mnb + (size_t)v * (size_t)w, *restrict mx = mxb + (size_t)v * (size_t)w;
+            for (int I = 0; I < w; I++) {
+                double lo = INFINITY, hi = -INFINITY;
+                for (int u = 0; u <= 2 * R; u++) {
+                    lo = r[I + u] < lo ? r[I + u] : lo;
+                    hi = r[I + u] > hi ? r[I + u] : hi;
+                }
+                mn[I] = lo;
+                mx[I] = hi;
+            }
         }
     }
     for (int y = 0; y < J1 - J0 + 2; y++) { /* hs row J0 - 1 + y: hb rows y .. y + 2R */
@@ -316,7 +403,8 @@ static void col_band(void *ctx, uint32_t jb, uint32_t worker)
             rows[v] = buf + (size_t)(J - J0 + v) * c->hvs + (size_t)c->A;
         int jlo = c->tlo_y[J], jhi = c->thi_y[J], y = J - J0 + 1;
         /* neighbour rows clamped to the tile, as its volume clamps them */
-        col_row(c, J, rows, hsb + (size_t)y * (size_t)w,
+        size_t mo = (size_t)(J - J0) * (size_t)w; /* hv row J - R - 1's extremes */
+        col_row(c, J, rows, mnb ? mnb + mo : NULL, mxb ? mxb + mo : NULL, hsb + (size_t)y * (size_t)w,
                 hsb + (size_t)(J > jlo ? y - 1 : y) * (size_t)w,
                 hsb + (size_t)(J < jhi ? y + 1 : y) * (size_t)w, worker);
     }
@@ -324,8 +412,9 @@ static void col_band(void *ctx, uint32_t jb, uint32_t worker)
 
 /* Column row J of col_band: rows[v] = hv row J - R - 1 + v at post 0;
  * hsr, hss, hsn: hs of rows J and (clamped to the tile) J - 1, J + 1. */
-static void col_row(closed_ctx *c, int J, const double *const *rows, const float *hsr,
-                    const float *hss, const float *hsn, uint32_t worker)
+static void col_row(closed_ctx *c, int J, const double *const *rows, const double *mn,
+                    const double *mx, const float *hsr, const float *hss, const float *hsn,
+                    uint32_t worker)
 {
     render_sweep *sw = c->sw;
     int w = c->w, R = c->R;
@@ -336,21 +425,24 @@ static void col_row(closed_ctx *c, int J, const double *const *rows, const float
     int S = sw->sub;
     for (int I = 0; I < w; I++) {
         double hm = hsr[I];
-        double z = iso_scan(c, hm, NULL, 0), zi = z;
+        double z = iso_scan(c, hm, NULL), zi = z;
         int exact = 0;
+        pr_cache pc;
         if (c->rough >= 0 && R > 0) {
             /* the window's height range decides the exact splat */
             double lo = INFINITY, hi = -INFINITY;
             for (int v = 1; v <= 2 * R + 1; v++) {
-                const double *r = rows[v] + I - R;
-                for (int u = 0; u <= 2 * R; u++) {
-                    lo = r[u] < lo ? r[u] : lo;
-                    hi = r[u] > hi ? r[u] : hi;
-                }
+                double a = mn[(size_t)v * (size_t)w + (size_t)I], b = mx[(size_t)v * (size_t)w + (size_t)I];
+                lo = a < lo ? a : lo;
+                hi = b > hi ? b : hi;
             }
             exact = hi - lo > c->rough;
-            if (exact)
-                zi = iso_scan(c, z, rows + 1, I);
+            if (exact) {
+                pc.rows = rows;
+                pc.I = I;
+                pc.nk = 0;
+                zi = iso_scan(c, z, &pc);
+            }
         }
         int ilo = c->tlo_x[I], ihi = c->thi_x[I];
         double hw = hsr[I > ilo ? I - 1 : ilo], he = hsr[I < ihi ? I + 1 : ihi];
@@ -378,7 +470,7 @@ static void col_row(closed_ctx *c, int J, const double *const *rows, const float
             sw->z[at] = (float)(zi * c->pl->dz - c->gz0m);
             /* the gradient at the model's own iso (the exact one may sit
              * where the model's profile is flat) */
-            sw->lit[at] = exact ? lit_exact(c, rows, I, J, ilo, ihi, c->tlo_y[J], c->thi_y[J], zi,
+            sw->lit[at] = exact ? lit_exact(c, &pc, I, J, ilo, ihi, c->tlo_y[J], c->thi_y[J], zi,
                                             rgb)
                                 : lit_of(c, z, hm, hw, he, hss[I], hsn[I], rgb);
         } else {
@@ -460,7 +552,7 @@ static void post_row_closed(void *ctx, uint32_t q, uint32_t worker)
             for (int i = 0; i < 3; i++)
                 rgb[i] += wn * t[i];
         }
-        double zm = iso_scan(c, hm, NULL, 0);
+        double zm = iso_scan(c, hm, NULL);
         size_t at = (size_t)(q + 1) * (size_t)sw->bw + (size_t)pp + 1;
         int rough = 0;
         for (int n = 0; n < 4; n++)
@@ -560,6 +652,9 @@ vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const in
     c.gz0m = sw->gz0;
     for (int i = 0; i <= 2 * c.R; i++)
         c.g[i] = pl->g[i];
+    for (int v = 0; v <= 2 * c.R; v++)
+        for (int u = 0; u <= 2 * c.R; u++)
+            c.w2[v * (2 * c.R + 1) + u] = c.g[u] * c.g[v]; /* as dex multiplies */
     for (int m = -c.R - 1; m <= c.R + 1; m++) { /* vtm's knots: P(m) = sum_{w >= 1-m} g(w) */
         double s = 0;
         for (int v = -c.R; v <= c.R; v++)
@@ -567,6 +662,12 @@ vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const in
         c.pk[m + c.R + 1] = s;
     }
     c.pk[2 * c.R + 3] = 1.0;
+    for (int i = 0; i <= 2 * c.R + 1; i++) { /* pr's segments; t >= R + 1 is 1 */
+        c.ps[2 * i] = c.pk[i];
+        c.ps[2 * i + 1] = c.pk[i + 1] - c.pk[i];
+    }
+    c.ps[2 * (2 * c.R + 2)] = 1.0;
+    c.ps[2 * (2 * c.R + 2) + 1] = 0.0;
     c.qn = (2 * c.R + 3) * QRES;
     for (int i = 0; i <= c.qn; i++)
         c.qt[i] = qd_vtm(&c, (double)i / QRES - c.R - 1);
@@ -583,6 +684,12 @@ vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const in
     c.hb = c.wcol ? arena_push_array(a, (size_t)width * rmax * (size_t)w, sizeof(float), 64) : NULL;
     c.hsw = c.hb ? arena_push_array(a, (size_t)width * (CB + 2) * (size_t)w, sizeof(float), 64)
                  : NULL;
+    if (c.hsw && rough >= 0 && c.R > 0) {
+        c.hmn = arena_push_array(a, 2 * (size_t)width * rmax * (size_t)w, sizeof(double), 64);
+        c.hmx = c.hmn ? c.hmn + (size_t)width * rmax * (size_t)w : NULL;
+        if (!c.hmn)
+            c.hsw = NULL;
+    }
     c.hs = c.hsw ? arena_push_array(a, sub_cols, sizeof(float), 64) : NULL;
     if (sw->sub == 1)
         c.hs = NULL; /* (its one-entry push stays until the rewind) */
