@@ -105,19 +105,7 @@ vf_status sweep_lod_build(arena *a, render_sweep *sw, struct pool *p, vf_err *e)
         pool_run(p, lod_row, &j, (uint32_t)d->ny);
         SWEEP_BORDER(d->z, d->bw, d->bh);
         SWEEP_BORDER(d->lit, d->bw, d->bh);
-        float *m0 = d->mx[0];
-        for (int J = 0; J <= d->ny; J++) {
-            const float *r0 = d->z + (size_t)J * (size_t)d->bw, *r1 = r0 + d->bw;
-            for (int I = 0; I <= d->nx; I++) {
-                float m = r0[I];
-                m = r0[I + 1] > m ? r0[I + 1] : m;
-                m = r1[I] > m ? r1[I] : m;
-                m = r1[I + 1] > m ? r1[I + 1] : m;
-                m0[(size_t)J * (size_t)(d->nx + 1) + (size_t)I] = m;
-            }
-        }
-        maxpyr_build_f32(d->mx, d->w, d->h, d->levels);
-        d->zmax = d->mx[d->levels - 1][0];
+        render_sweep_maxmip(d, p); /* its max-mip and zmax, as level 0's */
         src = d;
     }
     sw->lod = lv;

@@ -624,17 +624,29 @@ nomem:
     return err_set(e, VF_ERR_NOMEM, "sweep: grid: %s", a->error);
 }
 
-/* After the posts: the border copies, the max-mip and the sky table. */
-static void finish(render_sweep *sw)
+typedef struct mip_job {
+    render_sweep *sw;
+    int l;
+} mip_job;
+
+#define MIP_ROWS 32 /* max-mip rows a job */
+
+/* Rows [MIP_ROWS job, ...) of level l of the max-mip: level 0 the maximum
+ * of each bilinear patch's four posts, level l > 0 of level l - 1's 2 x 2. */
+static void mip_rows(void *ctx, uint32_t job, uint32_t worker)
 {
-    int np_x = sw->nx, np_y = sw->ny, bw = sw->bw, bh = sw->bh;
-    float *z = sw->z;
-    uint32_t *lit = sw->lit;
-    SWEEP_BORDER(z, bw, bh);
-    SWEEP_BORDER(lit, bw, bh);
+    (void)worker;
+    const mip_job *mj = ctx;
+    render_sweep *sw = mj->sw;
+    int l = mj->l, y0 = (int)job * MIP_ROWS, y1 = y0 + MIP_ROWS < sw->h[l] ? y0 + MIP_ROWS : sw->h[l];
+    if (l > 0) {
+        maxpyr_reduce_f32(sw->mx[l - 1], sw->w[l - 1], sw->h[l - 1], sw->mx[l], y0, y1);
+        return;
+    }
+    int np_x = sw->nx, bw = sw->bw;
     float *m0 = sw->mx[0];
-    for (int J = 0; J <= np_y; J++) {
-        const float *r0 = z + (size_t)J * (size_t)bw, *r1 = r0 + bw;
+    for (int J = y0; J < y1; J++) {
+        const float *r0 = sw->z + (size_t)J * (size_t)bw, *r1 = r0 + bw;
         for (int I = 0; I <= np_x; I++) {
             float m = r0[I];
             m = r0[I + 1] > m ? r0[I + 1] : m;
@@ -643,8 +655,24 @@ static void finish(render_sweep *sw)
             m0[(size_t)J * (size_t)(np_x + 1) + (size_t)I] = m;
         }
     }
-    maxpyr_build_f32(sw->mx, sw->w, sw->h, sw->levels);
+}
+
+void render_sweep_maxmip(render_sweep *sw, pool *p)
+{
+    for (int l = 0; l < sw->levels; l++) {
+        mip_job j = {sw, l};
+        uint32_t jobs = (uint32_t)((sw->h[l] + MIP_ROWS - 1) / MIP_ROWS);
+        pool_run(jobs > 1 ? p : NULL, mip_rows, &j, jobs); /* one job: no hand-off */
+    }
     sw->zmax = sw->mx[sw->levels - 1][0];
+}
+
+/* After the posts: the border copies, the max-mip and the sky table. */
+static void finish(render_sweep *sw, pool *p)
+{
+    SWEEP_BORDER(sw->z, sw->bw, sw->bh);
+    SWEEP_BORDER(sw->lit, sw->bw, sw->bh);
+    render_sweep_maxmip(sw, p);
     for (int i = 0; i <= RENDER_SWEEP_SKY_LUT; i++) {
         float k = (float)i / (float)RENDER_SWEEP_SKY_LUT;
         const float d[3] = {0.0f, 0.0f, k * k};
@@ -671,7 +699,7 @@ static vf_status build(arena *a, const scene *s, const surface_map *hf, pool *p,
     post_build pb = {sw, s, &g, cover, NULL, 0, sw->nx, 0, NULL};
     pool_run(p, post_row, &pb, (uint32_t)sw->ny);
     arena_rewind(a, scratch);
-    finish(sw);
+    finish(sw, p);
     if (!tile && (st = sweep_lod_build(a, sw, p, e)) != VF_OK) { /* the prefiltered levels */
         arena_rewind(a, mk0);
         return st;
@@ -723,7 +751,7 @@ render_sweep *render_sweep_tile_end(render_sweep_tile_build *b)
     render_sweep *sw = b->sw;
     if (!sw || b->row < sw->ny)
         return NULL;
-    finish(sw);
+    finish(sw, NULL);
     b->sw = NULL;
     return sw;
 }
@@ -805,7 +833,7 @@ vf_status render_sweep_stream_end(render_sweep_stream *b, pool *p, render_sweep 
     if (!sw || b->filled != b->s->count)
         return err_set(e, VF_ERR_INVALID, "sweep: %d of %d instances filled", b->filled,
                        b->s ? b->s->count : 0);
-    finish(sw);
+    finish(sw, p);
     vf_status st = sweep_lod_build(b->a, sw, p, e); /* the prefiltered levels, as build() */
     if (st != VF_OK)
         return st;

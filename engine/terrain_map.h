@@ -297,4 +297,8 @@ typedef struct render_sweep_set {
  * count and sun as at build time). */
 int render_sweep_matches(const render_sweep *sw, const scene *s, float thr);
 
+/* sw's max-mip (mx, every level) and zmax from its bordered posts z, rows
+ * by jobs on p (NULL: inline; the result does not depend on p). */
+void render_sweep_maxmip(render_sweep *sw, struct pool *p);
+
 #endif
