@@ -44,6 +44,11 @@ void plat_sleep_until(uint64_t t_ns);
  * the null platform counts none). For benchmarks' per-thread figures. */
 double plat_thread_cpu_s(void);
 
+/* Seconds since this process started (its exec, dynamic linking included;
+ * Linux: /proc/self/stat's start time, kernel ticks of 10 ms at the usual
+ * 100 Hz), or -1 where unknown (the null platform). */
+double plat_process_age_s(void);
+
 /* ---- files ---------------------------------------------------------------- */
 
 /* A read-only view of a whole file. */

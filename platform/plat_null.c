@@ -43,6 +43,8 @@ uint64_t plat_now_ns(void) { return atomic_fetch_add(&clock_now, atomic_load(&cl
 
 double plat_thread_cpu_s(void) { return 0; }
 
+double plat_process_age_s(void) { return -1; }
+
 void plat_sleep_until(uint64_t t_ns)
 {
     uint64_t now = atomic_load(&clock_now);

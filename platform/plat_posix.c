@@ -26,6 +26,34 @@ uint64_t plat_now_ns(void)
     return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
 }
 
+double plat_process_age_s(void)
+{
+    /* field 22 of /proc/self/stat (after the ')' closing the name): the
+     * start in clock ticks after boot, on CLOCK_BOOTTIME's scale */
+    char buf[1024];
+    int fd = open("/proc/self/stat", O_RDONLY | O_CLOEXEC);
+    if (fd < 0)
+        return -1;
+    ssize_t n = read(fd, buf, sizeof buf - 1);
+    close(fd);
+    if (n <= 0)
+        return -1;
+    buf[n] = 0;
+    const char *p = strrchr(buf, ')');
+    for (int f = 2; p && f < 22; f++) /* p at the space before field f + 1 */
+        p = strchr(p + 1, ' ');
+    long tck = sysconf(_SC_CLK_TCK);
+    struct timespec ts;
+    if (!p || tck <= 0 || clock_gettime(CLOCK_BOOTTIME, &ts) != 0)
+        return -1;
+    char *end;
+    unsigned long long start = strtoull(p + 1, &end, 10);
+    if (end == p + 1)
+        return -1;
+    double age = (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec - (double)start / (double)tck;
+    return age >= 0 ? age : -1;
+}
+
 double plat_thread_cpu_s(void)
 {
     struct timespec ts;

@@ -13,6 +13,7 @@
  * killed writer are removed, commands run under a 1 GB address-space limit.
  * Commands run in-process, stdout and stderr captured apart. */
 #include <check.h>
+#include <math.h>
 #include <fcntl.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -24,6 +25,7 @@
 
 #include "cli.h"
 #include "pack.h"
+#include "plat.h"
 #include "testutil.h"
 
 typedef struct run_out {
@@ -442,6 +444,39 @@ START_TEST(threads_count_the_caller)
     run_cmd(auto_, &r);
     ck_assert_int_eq(threads_line(r.out), (int)cpus);
     char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    ck_assert_int_eq(system(cmd), 0);
+}
+END_TEST
+
+/* render's first_frame_ms: is the process's age when its first frame is
+ * complete (here the suite's process: between its age before and after
+ * the command), and the age follows the monotonic clock. */
+START_TEST(render_prints_first_frame_age)
+{
+    char dir[] = "/tmp/vfly_cli_ff_XXXXXX";
+    ck_assert_ptr_nonnull(mkdtemp(dir));
+    char img[300];
+    snprintf(img, sizeof img, "%s/f.ppm", dir);
+    const char *rend[] = {"render", VOLCANO, "--size", "24x16", "--threads", "2",
+                          "--repeat", "3", "--out", img, NULL};
+    double a0 = plat_process_age_s();
+    ck_assert(a0 > 0);
+    run_out r;
+    run_cmd(rend, &r);
+    double a1 = plat_process_age_s();
+    ck_assert_msg(r.rc == 0, "render: %s", r.err);
+    const char *f = strstr(r.out, "first_frame_ms: ");
+    ck_assert_msg(f != NULL, "no first_frame_ms line in %s", r.out);
+    double ms = atof(f + 16);
+    ck_assert_msg(ms >= a0 * 1e3 - 0.5 && ms <= a1 * 1e3 + 0.5, "first_frame_ms %g outside [%g, %g]",
+                  ms, a0 * 1e3, a1 * 1e3);
+    uint64_t t0 = plat_now_ns();
+    double b0 = plat_process_age_s();
+    usleep(30000);
+    double b1 = plat_process_age_s(), dt = (double)(plat_now_ns() - t0) / 1e9;
+    ck_assert_msg(fabs((b1 - b0) - dt) < 0.005, "age moved %g s in %g s", b1 - b0, dt);
+    char cmd[400];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
     ck_assert_int_eq(system(cmd), 0);
 }
@@ -1006,6 +1041,7 @@ int main(void)
     TCase *tc = tcase_create("core");
     tcase_set_timeout(tc, 60);
     tcase_add_test(tc, table_is_reachable);
+    tcase_add_test(tc, render_prints_first_frame_age);
     tcase_add_test(tc, every_command_help);
     tcase_add_test(tc, help_command);
     tcase_add_test(tc, help_lists_commands);

@@ -6,7 +6,9 @@
  * folder. On the line sweep a terrain file's grid is built tile by tile as
  * the tiles are voxelized, no volume staying (vf_engine_view_voxelizer).
  * The frame is rendered --repeat times and `ms:` reports the median
- * (rendering only: no loading, no voxelization). Everything lives in one
+ * (rendering only: no loading, no voxelization); `first_frame_ms:` is
+ * the process's age when the first frame is complete in memory (before
+ * the file write). Everything lives in one
  * tool arena; rendering itself allocates nothing. */
 #include <errno.h>
 #include <math.h>
@@ -407,6 +409,7 @@ replan:
         fprintf(stderr, "vfly: render: %s; using the surface path\n", vi.note);
     vf_framebuffer fb = {img, w, h, (size_t)w * 3};
     vf_render_stats st;
+    double first_s = -1;
     for (int r = 0; r < repeat; r++) {
         uint64_t t0 = plat_now_ns();
         if (vf_engine_render(eng, view, &rd, &fb, &st) != VF_OK) {
@@ -414,6 +417,8 @@ replan:
             goto done;
         }
         times[r] = (double)(plat_now_ns() - t0) / 1e6;
+        if (r == 0) /* the first frame complete in memory, before any file write */
+            first_s = plat_process_age_s();
     }
     qsort(times, (size_t)repeat, sizeof *times, cmp_double);
     if (save_image_as(out, format, img, w, h, 3, &e) != VF_OK) {
@@ -436,6 +441,8 @@ replan:
                                                             : "volume");
     if (vi.path != VF_PATH_VOLUME)
         fprintf(rep, "map_ms: %.3f\n", vi.map_ms);
+    if (first_s >= 0) /* process start (exec, linking, reading) to the first frame */
+        fprintf(rep, "first_frame_ms: %.0f\n", first_s * 1e3);
     fprintf(rep, "eye: %.3f,%.3f,%.3f\n", st.eye[0], st.eye[1], st.eye[2]);
     fprintf(rep, "look: %.3f,%.3f,%.3f\n", st.look[0], st.look[1], st.look[2]);
     rc = 0;
