@@ -642,6 +642,57 @@ static void face_copy(const volume *v, volume *f)
             f->vox[f->col_off[c] + (size_t)k] = volume_column_voxel(v, c, k);
 }
 
+/* The closed form's face voxels: of each boundary tile only the strips of
+ * columns its face voxels come from are voxelized (inline: a job of the
+ * posts' pass), copied into the tile's face volume, which becomes the
+ * instance's volume. */
+typedef struct face_strips {
+    const vtm_plan *pl;
+    const vtm_tile *tiles;
+    volume *face;
+    scene *s;
+    arena *a;
+    vf_status st;
+    vf_err err;
+} face_strips;
+
+static void face_strips_job(void *ctx)
+{
+    face_strips *fs = ctx;
+    const vtm_plan *pl = fs->pl;
+    arena *a = fs->a;
+    int count = pl->tiles_x * pl->tiles_y;
+    for (int n = 0; fs->st == VF_OK && n < count; n++) {
+        volume *fc = &fs->face[n];
+        if (!fc->col_n)
+            continue;
+        const vtm_tile *t = &fs->tiles[n];
+        int tx = n % pl->tiles_x, ty = n / pl->tiles_x;
+        int sx2 = t->nx < 2 ? t->nx : 2, sy2 = t->ny < 2 ? t->ny : 2;
+        const int strip[4][5] = {{ty == 0, 0, 0, t->nx, sy2},
+                                 {ty == pl->tiles_y - 1, 0, t->ny - sy2, t->nx, sy2},
+                                 {tx == 0, 0, 0, sx2, t->ny},
+                                 {tx == pl->tiles_x - 1, t->nx - sx2, 0, sx2, t->ny}};
+        for (int f = 0; fs->st == VF_OK && f < 4; f++) {
+            if (!strip[f][0])
+                continue;
+            arena_mark mk = arena_get_mark(a);
+            volume sv;
+            fs->st = vtm_voxelize_rect(pl, t, strip[f][1], strip[f][2], strip[f][3],
+                                       strip[f][4], a, NULL, &sv, &fs->err);
+            for (int j = 0; fs->st == VF_OK && j < strip[f][4]; j++)
+                for (int i = 0; i < strip[f][3]; i++) {
+                    size_t c = (size_t)(strip[f][2] + j) * (size_t)t->nx + (size_t)(strip[f][1] + i);
+                    uint32_t *dst = fc->vox + fc->col_off[c];
+                    for (int k = 0; k < fc->col_n[c]; k++)
+                        dst[k] = volume_get(&sv, i, j, k);
+                }
+            arena_rewind(a, mk);
+        }
+        fs->s->inst[n].vol = fc;
+    }
+}
+
 vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const vf_render_desc *d,
                                    vf_scene **scene_out, vf_view **out, vf_view_info *info)
 {
@@ -742,43 +793,22 @@ vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const v
      * heights (posts_closed.h), and of each boundary tile only the strips
      * of columns its face voxels come from are voxelized */
     int closed = !(d->flags & VF_RENDER_POSTS_VOXEL) && !pl->p.thin;
-    for (int n = 0; closed && st == VF_OK && n < count; n++) {
-        if (!face[n].col_n)
-            continue;
-        const vtm_tile *t = &tiles[n];
-        int tx = n % pl->tiles_x, ty = n / pl->tiles_x;
-        int sx2 = t->nx < 2 ? t->nx : 2, sy2 = t->ny < 2 ? t->ny : 2;
-        const int strip[4][5] = {{ty == 0, 0, 0, t->nx, sy2},
-                                 {ty == pl->tiles_y - 1, 0, t->ny - sy2, t->nx, sy2},
-                                 {tx == 0, 0, 0, sx2, t->ny},
-                                 {tx == pl->tiles_x - 1, t->nx - sx2, 0, sx2, t->ny}};
-        for (int f = 0; st == VF_OK && f < 4; f++) {
-            if (!strip[f][0])
-                continue;
-            arena_mark mk = arena_get_mark(a);
-            volume sv;
-            st = vtm_voxelize_rect(pl, t, strip[f][1], strip[f][2], strip[f][3], strip[f][4], a,
-                                   e->pool, &sv, er);
-            for (int j = 0; st == VF_OK && j < strip[f][4]; j++)
-                for (int i = 0; i < strip[f][3]; i++) {
-                    size_t c = (size_t)(strip[f][2] + j) * (size_t)t->nx + (size_t)(strip[f][1] + i);
-                    uint32_t *dst = face[n].vox + face[n].col_off[c];
-                    for (int k = 0; k < face[n].col_n[c]; k++)
-                        dst[k] = volume_get(&sv, i, j, k);
-                }
-            arena_rewind(a, mk);
-        }
-        sc->s.inst[n].vol = &face[n];
-    }
     if (closed && st == VF_OK) {
+        /* the face strips are one job of the posts' pass (the pass's other
+         * jobs push nothing: the arena's top is the strips' alone) */
         arena_mark mk = arena_get_mark(a);
         int *z0 = arena_push_array(a, (size_t)count, sizeof(int), 64);
         if (!z0)
             st = err_set(er, VF_ERR_NOMEM, "voxelize: %s", a->error);
         for (int n = 0; z0 && n < count; n++)
             z0[n] = tiles[n].z0;
+        face_strips fs = {pl, tiles, face, &sc->s, a, VF_OK, {0}};
+        err_clear(&fs.err);
         if (st == VF_OK)
-            st = posts_closed_fill(&b, pl, z0, POSTS_CLOSED_ROUGH, e->pool, er);
+            st = posts_closed_fill_with(&b, pl, z0, POSTS_CLOSED_ROUGH, e->pool, face_strips_job,
+                                        &fs, er);
+        if (st == VF_OK && fs.st != VF_OK)
+            st = err_set(er, fs.st, "%s", fs.err.msg);
         arena_rewind(a, mk);
     }
     /* one tile at a time: voxels, pyramid, the grid's posts and bottom

@@ -212,13 +212,29 @@ static float pc_dex(pr_cache *pc, const closed_ctx *c, int k, int dx, int dy)
     return (float)(int)(255.0 * s + 0.5);
 }
 
-/* dex_at of the column dx, dy at height z. */
+/* dex_at of the column dx, dy at height z (its two sums side by side, each
+ * in dex's order). */
 static inline float pc_dex_at(pr_cache *pc, const closed_ctx *c, int dx, int dy, double z)
 {
     double s = z - 0.5;
     int k = ifloor_d(s);
     float f = (float)(s - k);
-    return (1.0f - f) * pc_dex(pc, c, k, dx, dy) + f * pc_dex(pc, c, k + 1, dx, dy);
+    const double *P0 = pc_block(pc, c, k, dx || dy), *P1 = P0 ? pc_block(pc, c, k + 1, dx || dy)
+                                                                : NULL;
+    if (!P1)
+        return (1.0f - f) * pc_dex(pc, c, k, dx, dy) + f * pc_dex(pc, c, k + 1, dx, dy);
+    int R = c->R, n = 2 * R + 3, nw = 2 * R + 1;
+    double s0 = 0, s1 = 0;
+    for (int v = 0; v < nw; v++) {
+        size_t o = (size_t)(1 + dy + v) * (size_t)n + 1 + (size_t)(dx + 1) - 1;
+        const double *r0 = P0 + o, *r1 = P1 + o, *wv = c->w2 + v * nw;
+        for (int u = 0; u < nw; u++) {
+            s0 += wv[u] * r0[u];
+            s1 += wv[u] * r1[u];
+        }
+    }
+    float d0 = (float)(int)(255.0 * s0 + 0.5), d1 = (float)(int)(255.0 * s1 + 0.5);
+    return (1.0f - f) * d0 + f * d1;
 }
 
 /* The volume path's top-down scan (terrain_map.c's iso_at) over a column's
@@ -615,8 +631,31 @@ static void tile_ranges(int n, int tiles, int *lo, int *hi, int *idx)
     }
 }
 
+typedef struct pass_ctx {
+    closed_ctx *c;
+    void (*side)(void *);
+    void *side_ctx;
+} pass_ctx;
+
+/* The pass's jobs: the side job first (when there is one), then the bands. */
+static void pass_job(void *ctx, uint32_t j, uint32_t worker)
+{
+    pass_ctx *pc = ctx;
+    if (pc->side && j == 0)
+        pc->side(pc->side_ctx);
+    else
+        col_band(pc->c, j - (pc->side != NULL), worker);
+}
+
 vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const int *tile_z0,
                             double rough, pool *p, vf_err *e)
+{
+    return posts_closed_fill_with(b, pl, tile_z0, rough, p, NULL, NULL, e);
+}
+
+vf_status posts_closed_fill_with(render_sweep_stream *b, const vtm_plan *pl, const int *tile_z0,
+                                 double rough, pool *p, void (*side)(void *), void *side_ctx,
+                                 vf_err *e)
 {
     render_sweep *sw = b ? b->sw : NULL;
     if (!sw || !pl)
@@ -711,7 +750,8 @@ vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const in
     c.tile_z0 = tile_z0;
     tile_ranges(w, pl->tiles_x, c.tlo_x, c.thi_x, c.tix);
     tile_ranges(h, pl->tiles_y, c.tlo_y, c.thi_y, c.tiy);
-    pool_run(p, col_band, &c, (uint32_t)((h + CB - 1) / CB));
+    pass_ctx pc = {&c, side, side_ctx};
+    pool_run(p, pass_job, &pc, (uint32_t)((h + CB - 1) / CB) + (side != NULL));
     if (sw->sub > 1)
         pool_run(p, post_row_closed, &c, (uint32_t)sw->ny);
     arena_rewind(a, mk);

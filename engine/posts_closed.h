@@ -47,4 +47,11 @@
 vf_status posts_closed_fill(render_sweep_stream *b, const vtm_plan *pl, const int *tile_z0,
                             double rough, pool *p, vf_err *e);
 
+/* posts_closed_fill with one more job in its pass: side(side_ctx) runs
+ * once, on some thread, beside the posts (it must not touch them; it may
+ * push and rewind b's arena above the pass's scratch, the only one to). */
+vf_status posts_closed_fill_with(render_sweep_stream *b, const vtm_plan *pl, const int *tile_z0,
+                                 double rough, pool *p, void (*side)(void *), void *side_ctx,
+                                 vf_err *e);
+
 #endif
