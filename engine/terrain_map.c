@@ -517,6 +517,109 @@ static vf_status layout(arena *a, const scene *s, const surface_map *hf, int til
     return layout_thr(a, s, hf, -1.0f, tile, sub, gp, out, cover_out, scratch_out, e);
 }
 
+/* Instances up to which a streamed build's layout works on their
+ * rectangles rather than on every column (rect_cover). */
+#define RECT_COVER_MAX 1024
+
+/* The sorted distinct values of v[0 .. n) in place (insertion sort: n is
+ * small); returns their count. */
+static int sort_unique(int *v, int n)
+{
+    for (int i = 1; i < n; i++) {
+        int x = v[i], j = i;
+        while (j > 0 && v[j - 1] > x) {
+            v[j] = v[j - 1];
+            j--;
+        }
+        v[j] = x;
+    }
+    int m = 0;
+    for (int i = 0; i < n; i++)
+        if (m == 0 || v[i] != v[m - 1])
+            v[m++] = v[i];
+    return m;
+}
+
+static int find_edge(const int *v, int n, int x) /* index of x in v[0 .. n) (present) */
+{
+    int lo = 0, hi = n - 1;
+    while (lo < hi) {
+        int mid = (lo + hi) / 2;
+        if (v[mid] < x)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+/* What the layout's per-column cover gives a streamed build, from the
+ * instances' rectangles: the first hole (row-major) as the same error, and
+ * the side faces' instances (the last instance over a column, as the
+ * cover's fill order); scratch from a (left for the caller's rewind). The
+ * columns split into cells between the rectangles' edges; each cell is
+ * covered alike. */
+static vf_status rect_cover(arena *a, const scene *s, const grid_geom *g, render_sweep *sw,
+                            vf_err *e)
+{
+    int n = s->count, ne = 2 * n + 2;
+    int *xs = arena_push_array(a, (size_t)ne, sizeof(int), 64);
+    int *ys = xs ? arena_push_array(a, (size_t)ne, sizeof(int), 64) : NULL;
+    int *r = ys ? arena_push_array(a, 4 * (size_t)n, sizeof(int), 64) : NULL;
+    if (!r)
+        return err_set(e, VF_ERR_NOMEM, "sweep: grid: %s", a->error);
+    for (int k = 0; k < n; k++) {
+        const scene_inst *si = &s->inst[k];
+        r[4 * k] = (int)lattice_index(si->translate[0], g->gx0, g->sx);
+        r[4 * k + 1] = (int)lattice_index(si->translate[1], g->gy0, g->sy);
+        r[4 * k + 2] = r[4 * k] + si->vol->nx;
+        r[4 * k + 3] = r[4 * k + 1] + si->vol->ny;
+        xs[2 * k] = r[4 * k];
+        xs[2 * k + 1] = r[4 * k + 2];
+        ys[2 * k] = r[4 * k + 1];
+        ys[2 * k + 1] = r[4 * k + 3];
+    }
+    xs[2 * n] = ys[2 * n] = 0;
+    xs[2 * n + 1] = g->nx;
+    ys[2 * n + 1] = g->ny;
+    int nxe = sort_unique(xs, ne), nye = sort_unique(ys, ne);
+    int cx = nxe - 1, cy = nye - 1; /* cells */
+    int32_t *cell = arena_push_array(a, (size_t)cx * (size_t)cy, sizeof(int32_t), 64);
+    if (!cell)
+        return err_set(e, VF_ERR_NOMEM, "sweep: grid: %s", a->error);
+    for (size_t c = 0; c < (size_t)cx * (size_t)cy; c++)
+        cell[c] = -1;
+    for (int k = 0; k < n; k++) {
+        int a0 = find_edge(xs, nxe, r[4 * k]), a1 = find_edge(xs, nxe, r[4 * k + 2]);
+        int b0 = find_edge(ys, nye, r[4 * k + 1]), b1 = find_edge(ys, nye, r[4 * k + 3]);
+        for (int b = b0; b < b1; b++)
+            for (int q = a0; q < a1; q++)
+                cell[(size_t)b * (size_t)cx + (size_t)q] = k;
+    }
+    for (int b = 0; b < cy; b++)
+        for (int q = 0; q < cx; q++)
+            if (cell[(size_t)b * (size_t)cx + (size_t)q] < 0)
+                return err_set(e, VF_ERR_UNSUPPORTED,
+                               "sweep: the terrain tiles leave a hole at column (%d, %d)", xs[q],
+                               ys[b]);
+    for (int fc = 0; fc < 4; fc++) {
+        int ns = fc == SWEEP_FACE_S || fc == SWEEP_FACE_N;
+        int len = ns ? g->nx : g->ny, q = 0, b = 0;
+        const int *edges = ns ? xs : ys;
+        for (int c = 0; c < len; c++) {
+            int *idx = ns ? &q : &b;
+            while (edges[*idx + 1] <= c)
+                (*idx)++;
+            if (ns)
+                b = fc == SWEEP_FACE_S ? 0 : cy - 1;
+            else
+                q = fc == SWEEP_FACE_W ? 0 : cx - 1;
+            sw->face_inst[fc][c] = cell[(size_t)b * (size_t)cx + (size_t)q];
+        }
+    }
+    return VF_OK;
+}
+
 /* layout, or with hf NULL (a streamed build, render_sweep_stream_begin:
  * the maps come one instance at a time) for threshold thr_in. */
 static vf_status layout_thr(arena *a, const scene *s, const surface_map *hf, float thr_in,
@@ -577,6 +680,23 @@ static vf_status layout_thr(arena *a, const scene *s, const surface_map *hf, flo
     if (!sw->levels)
         goto nomem;
     *scratch_out = arena_get_mark(a);
+    if (!hf && !tile && s->count <= RECT_COVER_MAX) {
+        /* a streamed build: the posts come by instance, so the columns'
+         * instances are only checked for holes and read on the boundary:
+         * from the instances' rectangles (the same answers) */
+        float thr = thr_in;
+        st = rect_cover(a, s, &g, sw, e);
+        if (st == VF_ERR_NOMEM)
+            goto nomem;
+        if (st != VF_OK) {
+            arena_rewind(a, mk);
+            return st;
+        }
+        sw->thr = thr;
+        *cover_out = NULL;
+        *out = sw;
+        return VF_OK;
+    }
     int32_t *cover = arena_push_array(a, (size_t)g.nx * (size_t)g.ny, sizeof(int32_t), 64);
     if (!cover)
         goto nomem;
