@@ -602,29 +602,50 @@ static int takes_sweep(const vf_render_desc *d, const render_opts *o)
  * on the terrain's outer faces: the two outermost column rows or columns on
  * each side on the boundary), copied from its full volume v into f, a thin
  * sheet of v's size whose other columns are empty (never read). */
+static int face_keep(const volume *v, int s_side, int n_side, int w_side, int e_side, int i, int j)
+{
+    return (s_side && j < 2) || (n_side && j >= v->ny - 2) || (w_side && i < 2) ||
+           (e_side && i >= v->nx - 2);
+}
+
+/* face_volume's column tables (col_off, col_lo, col_n) of f. */
+static void face_fill(const volume *v, int s_side, int n_side, int w_side, int e_side, volume *f)
+{
+    size_t stored = 0;
+    for (int j = 0; j < v->ny; j++)
+        for (int i = 0; i < v->nx; i++) {
+            size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
+            int keep = face_keep(v, s_side, n_side, w_side, e_side, i, j);
+            f->col_off[c] = (uint32_t)stored;
+            f->col_lo[c] = 0;
+            f->col_n[c] = keep ? (uint16_t)v->nz : 0;
+            stored += keep ? (size_t)v->nz : 0;
+        }
+}
+
 static vf_status face_volume(arena *a, const volume *v, int s_side, int n_side, int w_side,
-                             int e_side, volume *f, vf_err *e)
+                             int e_side, int fill, volume *f, vf_err *e)
 {
     *f = *v;
     f->sparse = 1;
     size_t nc = (size_t)v->nx * (size_t)v->ny;
     f->col_off = arena_push_array(a, nc, sizeof(uint32_t), 64);
-    f->col_lo = f->col_off ? arena_push_zero(a, nc * sizeof(uint16_t), 64) : NULL;
-    f->col_n = f->col_lo ? arena_push_zero(a, nc * sizeof(uint16_t), 64) : NULL;
+    f->col_lo = f->col_off ? arena_push_array(a, nc, sizeof(uint16_t), 64) : NULL;
+    f->col_n = f->col_lo ? arena_push_array(a, nc, sizeof(uint16_t), 64) : NULL;
     if (!f->col_n)
         return err_set(e, VF_ERR_NOMEM, "sweep: face voxels: %s", a->error);
-    size_t stored = 0;
-    for (int j = 0; j < v->ny; j++)
-        for (int i = 0; i < v->nx; i++) {
-            size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
-            int keep = (s_side && j < 2) || (n_side && j >= v->ny - 2) || (w_side && i < 2) ||
-                       (e_side && i >= v->nx - 2);
-            f->col_off[c] = (uint32_t)stored;
-            if (keep) {
-                f->col_n[c] = (uint16_t)v->nz;
-                stored += (size_t)v->nz;
-            }
+    size_t kept = 0; /* columns kept, row by row (face_fill's count) */
+    for (int j = 0; j < v->ny; j++) {
+        if ((s_side && j < 2) || (n_side && j >= v->ny - 2)) {
+            kept += (size_t)v->nx;
+            continue;
         }
+        for (int i = 0; i < v->nx && i < 2; i++)
+            kept += face_keep(v, s_side, n_side, w_side, e_side, i, j);
+        for (int i = v->nx - 2 > 2 ? v->nx - 2 : 2; i < v->nx; i++)
+            kept += face_keep(v, s_side, n_side, w_side, e_side, i, j);
+    }
+    size_t stored = kept * (size_t)v->nz;
     if (stored > UINT32_MAX)
         return err_set(e, VF_ERR_NOMEM, "sweep: face voxels: too many");
     f->vox = arena_push_array(a, stored ? stored : 1, sizeof(uint32_t), 64);
@@ -632,6 +653,8 @@ static vf_status face_volume(arena *a, const volume *v, int s_side, int n_side, 
         return err_set(e, VF_ERR_NOMEM, "sweep: face voxels: %s", a->error);
     f->top = NULL; /* filled in by the caller (the tile's) */
     f->levels = 0;
+    if (fill)
+        face_fill(v, s_side, n_side, w_side, e_side, f);
     return VF_OK;
 }
 
@@ -668,6 +691,7 @@ static void face_strips_job(void *ctx)
             continue;
         const vtm_tile *t = &fs->tiles[n];
         int tx = n % pl->tiles_x, ty = n / pl->tiles_x;
+        face_fill(fc, ty == 0, ty == pl->tiles_y - 1, tx == 0, tx == pl->tiles_x - 1, fc);
         int sx2 = t->nx < 2 ? t->nx : 2, sy2 = t->ny < 2 ? t->ny : 2;
         const int strip[4][5] = {{ty == 0, 0, 0, t->nx, sy2},
                                  {ty == pl->tiles_y - 1, 0, t->ny - sy2, t->nx, sy2},
@@ -777,6 +801,10 @@ vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const v
             goto whole;
         }
     }
+    /* closed form (the default; dense tiles): the posts straight from the
+     * heights (posts_closed.h), and of each boundary tile only the strips
+     * of columns its face voxels come from are voxelized */
+    int closed = !(d->flags & VF_RENDER_POSTS_VOXEL) && !pl->p.thin;
     /* face voxels of the tiles on the outer boundary */
     volume *face = st == VF_OK ? arena_push_zero(a, (size_t)count * sizeof *face, 64) : NULL;
     if (st == VF_OK && !face)
@@ -785,14 +813,11 @@ vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const v
         int tx = n % pl->tiles_x, ty = n / pl->tiles_x;
         if (tx > 0 && ty > 0 && tx < pl->tiles_x - 1 && ty < pl->tiles_y - 1)
             continue;
+        /* (the closed form fills the column tables in its face job) */
         st = face_volume(a, &hdr[n], ty == 0, ty == pl->tiles_y - 1, tx == 0,
-                         tx == pl->tiles_x - 1, &face[n], er);
+                         tx == pl->tiles_x - 1, !closed, &face[n], er);
         face[n].top = zero_top;
     }
-    /* closed form (the default; dense tiles): the posts straight from the
-     * heights (posts_closed.h), and of each boundary tile only the strips
-     * of columns its face voxels come from are voxelized */
-    int closed = !(d->flags & VF_RENDER_POSTS_VOXEL) && !pl->p.thin;
     if (closed && st == VF_OK) {
         /* the face strips are one job of the posts' pass (the pass's other
          * jobs push nothing: the arena's top is the strips' alone) */
