@@ -10,6 +10,9 @@
 
 #include "shade.h"
 #include "util.h"
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 /* floor for |x| far below 2^31, without a libm call */
 static inline int ifloor_d(double x)
@@ -295,13 +298,12 @@ static uint32_t shade_grad(const closed_ctx *c, float g0, float g1, float g2, co
  * blend of the quantized voxel centres k and k + 1, (1 - f) qd(h - k) +
  * f qd(h - k - 1) (its phase and quantization matter: ~0.4 dB on rough
  * terrain against a smooth profile). */
-static uint32_t lit_of(const closed_ctx *c, double z, double hm, double hw, double he, double hso,
-                       double hn, const float rgb[3])
+static void lit_grad(const closed_ctx *c, double z, double hm, double hw, double he, double hso,
+                     double hn, float g[3])
 {
-    float g0, g1, g2;
     double top = z + 1.5 + c->R; /* every density below this depth is 255 */
     if (hm - 1.0 >= top && hw >= top && he >= top && hso >= top && hn >= top) {
-        g0 = g1 = g2 = 0.0f; /* inside uniform solid */
+        g[0] = g[1] = g[2] = 0.0f; /* inside uniform solid */
     } else {
         double s = z - 0.5;
         int k = ifloor_d(s);
@@ -327,11 +329,87 @@ static uint32_t lit_of(const closed_ctx *c, double z, double hm, double hw, doub
             d[2 * i + 1] = qd(c, t[i] - k - 1);
         }
         float f1 = 1.0f - f;
-        g0 = (f1 * d[0] + f * d[1]) - (f1 * d[2] + f * d[3]);
-        g1 = (f1 * d[4] + f * d[5]) - (f1 * d[6] + f * d[7]);
-        g2 = (f1 * d[8] + f * d[9]) - (f1 * d[10] + f * d[11]);
+        g[0] = (f1 * d[0] + f * d[1]) - (f1 * d[2] + f * d[3]);
+        g[1] = (f1 * d[4] + f * d[5]) - (f1 * d[6] + f * d[7]);
+        g[2] = (f1 * d[8] + f * d[9]) - (f1 * d[10] + f * d[11]);
     }
-    return shade_grad(c, g0, g1, g2, rgb);
+}
+
+static uint32_t lit_of(const closed_ctx *c, double z, double hm, double hw, double he, double hso,
+                       double hn, const float rgb[3])
+{
+    float g[3];
+    lit_grad(c, z, hm, hw, he, hso, hn, g);
+    return shade_grad(c, g[0], g[1], g[2], rgb);
+}
+
+/* lit_of of up to LB columns at once (col_row's posts, R > 0): the
+ * gradients side by side, then shade_grad one by one. */
+#define LB 4
+typedef struct lit_batch {
+    int n;
+    double z[LB], hm[LB], hw[LB], he[LB], hso[LB], hn[LB];
+    float rgb[LB][3];
+    size_t at[LB];
+} lit_batch;
+
+static void lit_batch_run(const closed_ctx *c, lit_batch *b, uint32_t *lit)
+{
+    float g[3][LB];
+#if defined(__SSE2__)
+    if (b->n == LB && c->R > 0) {
+        /* lit_grad's arithmetic lane by lane (the same operations: maxpd /
+         * minpd are its two ternaries, the products and sums in its order) */
+        float D[12][LB], fl[LB];
+        uint32_t solid[LB];
+        const __m128d vq = _mm_set1_pd((double)QRES), vh = _mm_set1_pd(0.5), v0 = _mm_setzero_pd();
+        const __m128d vqn = _mm_set1_pd((double)(c->qn + QRES));
+        for (int l = 0; l < LB; l++) {
+            double z = b->z[l], hm = b->hm[l], hw = b->hw[l], he = b->he[l], hso = b->hso[l],
+                   hn = b->hn[l];
+            double top = z + 1.5 + c->R;
+            solid[l] = hm - 1.0 >= top && hw >= top && he >= top && hso >= top && hn >= top
+                           ? 0xFFFFFFFFu
+                           : 0u;
+            double s = z - 0.5;
+            int k = ifloor_d(s);
+            fl[l] = (float)(s - k);
+            const __m128d vo = _mm_set1_pd((double)(c->R + 1 - k));
+            const __m128d t[3] = {_mm_set_pd(hw, he), _mm_set_pd(hso, hn),
+                                  _mm_set_pd(hm + 1, hm - 1)};
+            for (int i = 0; i < 3; i++) {
+                __m128d u = _mm_add_pd(_mm_mul_pd(_mm_add_pd(t[i], vo), vq), vh);
+                u = _mm_min_pd(_mm_max_pd(u, v0), vqn);
+                __m128i iu = _mm_cvttpd_epi32(u);
+                int i0 = 2 * _mm_cvtsi128_si32(iu), i1 = 2 * _mm_cvtsi128_si32(_mm_srli_si128(iu, 4));
+                D[4 * i][l] = c->qp[i0];
+                D[4 * i + 1][l] = c->qp[i0 + 1];
+                D[4 * i + 2][l] = c->qp[i1];
+                D[4 * i + 3][l] = c->qp[i1 + 1];
+            }
+        }
+        const __m128 f = _mm_loadu_ps(fl), f1 = _mm_sub_ps(_mm_set1_ps(1.0f), f);
+        const __m128 keep = _mm_castsi128_ps(_mm_loadu_si128((const __m128i *)(const void *)solid));
+        for (int a = 0; a < 3; a++) {
+            __m128 p = _mm_add_ps(_mm_mul_ps(f1, _mm_loadu_ps(D[4 * a])),
+                                  _mm_mul_ps(f, _mm_loadu_ps(D[4 * a + 1])));
+            __m128 m = _mm_add_ps(_mm_mul_ps(f1, _mm_loadu_ps(D[4 * a + 2])),
+                                  _mm_mul_ps(f, _mm_loadu_ps(D[4 * a + 3])));
+            _mm_storeu_ps(g[a], _mm_andnot_ps(keep, _mm_sub_ps(p, m)));
+        }
+    } else
+#endif
+    {
+        for (int l = 0; l < b->n; l++) {
+            float gl[3];
+            lit_grad(c, b->z[l], b->hm[l], b->hw[l], b->he[l], b->hso[l], b->hn[l], gl);
+            for (int a = 0; a < 3; a++)
+                g[a][l] = gl[a];
+        }
+    }
+    for (int l = 0; l < b->n; l++)
+        lit[b->at[l]] = shade_grad(c, g[0][l], g[1][l], g[2][l], b->rgb[l]);
+    b->n = 0;
 }
 
 /* lit_of over the exact splat's densities (rough windows) of pc's column
@@ -439,6 +517,8 @@ static void col_row(closed_ctx *c, int J, const double *const *rows, const doubl
     /* vtm_post_colours writes n + 1 entries */
     vtm_post_colours(c->pl, J, 0, w, rc, rows[R + 2], rows[R], col);
     int S = sw->sub;
+    lit_batch lb;
+    lb.n = 0;
     for (int I = 0; I < w; I++) {
         double hm = hsr[I];
         double z = iso_scan(c, hm, NULL), zi = z;
@@ -486,15 +566,28 @@ static void col_row(closed_ctx *c, int J, const double *const *rows, const doubl
             sw->z[at] = (float)(zi * c->pl->dz - c->gz0m);
             /* the gradient at the model's own iso (the exact one may sit
              * where the model's profile is flat) */
-            sw->lit[at] = exact ? lit_exact(c, &pc, I, J, ilo, ihi, c->tlo_y[J], c->thi_y[J], zi,
-                                            rgb)
-                                : lit_of(c, z, hm, hw, he, hss[I], hsn[I], rgb);
+            if (exact) {
+                sw->lit[at] = lit_exact(c, &pc, I, J, ilo, ihi, c->tlo_y[J], c->thi_y[J], zi, rgb);
+            } else { /* lit_of, batched */
+                int l = lb.n++;
+                lb.z[l] = z;
+                lb.hm[l] = hm;
+                lb.hw[l] = hw;
+                lb.he[l] = he;
+                lb.hso[l] = hss[I];
+                lb.hn[l] = hsn[I];
+                memcpy(lb.rgb[l], rgb, sizeof rgb);
+                lb.at[l] = at;
+                if (lb.n == LB)
+                    lit_batch_run(c, &lb, sw->lit);
+            }
         } else {
             c->iso[cc] = (float)(zi - z); /* the exact splat's offset from the model */
             c->rgh[cc] = (uint8_t)exact;
             c->col[cc] = col[I];
         }
     }
+    lit_batch_run(c, &lb, sw->lit); /* the row's last few */
 }
 
 /* The volume path's density at voxel k of a point between columns: the
