@@ -133,6 +133,21 @@ static inline double pr(const closed_ctx *c, double t)
     return q[0] + (t - m) * q[1];
 }
 
+#if defined(__SSE2__)
+/* pr of two values (its operations lane by lane: maxpd / minpd are its
+ * two ternaries). */
+static inline __m128d pr2(const closed_ctx *c, __m128d t)
+{
+    t = _mm_min_pd(_mm_max_pd(t, _mm_set1_pd((double)(-c->R - 1))), _mm_set1_pd((double)(c->R + 1)));
+    __m128i ti = _mm_cvttpd_epi32(t);
+    int lt = _mm_movemask_pd(_mm_cmplt_pd(t, _mm_cvtepi32_pd(ti)));
+    int m0 = _mm_cvtsi128_si32(ti) - (lt & 1), m1 = _mm_cvtsi128_si32(_mm_srli_si128(ti, 4)) - (lt >> 1);
+    const double *q0 = c->ps + 2 * (m0 + c->R + 1), *q1 = c->ps + 2 * (m1 + c->R + 1);
+    __m128d md = _mm_set_pd((double)m1, (double)m0);
+    return _mm_add_pd(_mm_set_pd(q1[0], q0[0]), _mm_mul_pd(_mm_sub_pd(t, md), _mm_set_pd(q1[1], q0[1])));
+}
+#endif
+
 /* The exact splat's quantized density of voxel k of the column at rows[R]
  * [I] (rows: the 2R + 1 hv rows around it, each at post 0). */
 static inline float dex(const closed_ctx *c, const double *const *rows, int I, int k)
@@ -179,7 +194,13 @@ static const double *pc_block(pr_cache *pc, const closed_ctx *c, int k, int full
     if (pc->have[b] < 1) {
         for (int y = 1; y <= 2 * R + 1; y++) {
             const double *row = pc->rows[y] + x0;
-            for (int x = 1; x <= 2 * R + 1; x++)
+            int x = 1;
+#if defined(__SSE2__)
+            for (; x + 1 <= 2 * R + 1; x += 2)
+                _mm_storeu_pd(P + y * n + x,
+                              pr2(c, _mm_sub_pd(_mm_loadu_pd(row + x), _mm_set1_pd((double)k))));
+#endif
+            for (; x <= 2 * R + 1; x++)
                 P[y * n + x] = pr(c, row[x] - k);
         }
         pc->have[b] = 1;
