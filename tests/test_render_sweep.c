@@ -596,6 +596,13 @@ START_TEST(stream_build_equals_whole_build)
     ck_assert_int_eq(render_sweep_sub_for(&r.s, 72, 71), 1);
     ck_assert_int_eq(render_sweep_sub_for(&r.s, 0, 0), RENDER_SWEEP_SUB);
     arena_mark mk = arena_get_mark(&A);
+    /* tiles that leave a hole (the last of the 3 x 3 missing): the first
+     * column of it, row-major, named */
+    scene s8 = r.s;
+    s8.count = 8;
+    ck_assert_int_eq(render_sweep_stream_begin(&A, &s8, 127.5f, 1, &b, &e), VF_ERR_UNSUPPORTED);
+    ck_assert_msg(strstr(e.msg, "hole at column (48, 48)") != NULL, "%s", e.msg);
+    ck_assert_uint_eq(arena_get_mark(&A), mk);
     ck_assert_int_eq(render_sweep_stream_begin(&A, &r.s, 127.5f, 2, &b, &e), VF_OK);
     ck_assert_int_eq(render_sweep_stream_inst(&b, 9, NULL, &e), VF_ERR_INVALID);
     ck_assert_int_eq(render_sweep_stream_inst(&b, -1, NULL, &e), VF_ERR_INVALID);
