@@ -105,6 +105,14 @@ static void accel_fill(scene_accel *ac, const volume *v)
     int nx = v->nx, ny = v->ny;
     if (ac->s[0])
         surface_fill(ac, v);
+    size_t nc = (size_t)nx * (size_t)ny, c = 0;
+    while (c < nc && !v->top[c])
+        c++;
+    if (c == nc) { /* no voxel yet (a streamed build's header): every level is 0 */
+        for (int l = 0; l < ac->levels; l++)
+            memset(ac->m[l], 0, (size_t)ac->w[l] * (size_t)ac->h[l] * sizeof(uint16_t));
+        return;
+    }
     maxpyr_corners_u16(v->top, nx, ny, ac->m[0]);
     maxpyr_build_u16(ac->m, ac->w, ac->h, ac->levels);
 }
