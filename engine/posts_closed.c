@@ -290,6 +290,31 @@ static double iso_scan(const closed_ctx *c, double hm, pr_cache *pc)
     return (double)((float)k + 0.5f) + (double)((a - thr) / (a - above));
 }
 
+/* iso_scan over the model's densities (pc NULL), inlined for the posts'
+ * loop: the same scan, the same result. */
+static inline double iso_model(const closed_ctx *c, double hm)
+{
+    float thr = c->thr;
+    int k = ifloor_d(hm - 0.5);
+    float a = qdt(c, hm - k), above;
+    if (a <= thr) {
+        do {
+            above = a;
+            k--;
+            a = qdt(c, hm - k);
+        } while (a <= thr && k > -(1 << 29));
+    } else {
+        for (;;) {
+            above = qdt(c, hm - (k + 1));
+            if (above <= thr)
+                break;
+            k++;
+            a = above;
+        }
+    }
+    return (double)((float)k + 0.5f) + (double)((a - thr) / (a - above));
+}
+
 static inline float hs_at(const closed_ctx *c, int I, int J)
 {
     return c->hs[(size_t)J * (size_t)c->w + (size_t)I];
@@ -542,7 +567,7 @@ static void col_row(closed_ctx *c, int J, const double *const *rows, const doubl
     lb.n = 0;
     for (int I = 0; I < w; I++) {
         double hm = hsr[I];
-        double z = iso_scan(c, hm, NULL), zi = z;
+        double z = iso_model(c, hm), zi = z;
         int exact = 0;
         pr_cache pc;
         if (c->rough >= 0 && R > 0) {
