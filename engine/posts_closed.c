@@ -506,7 +506,16 @@ static void col_band(void *ctx, uint32_t jb, uint32_t worker)
         row[w + 2 * c->A + 1] = row[w + 2 * c->A - 1];
         const double *restrict r = row + c->A - R;
         float *restrict o = hb + (size_t)v * (size_t)w;
-        for (int I = 0; I < w; I++) {
+        int I = 0;
+#if defined(__SSE2__)
+        for (; I + 1 < w; I += 2) { /* two columns a step, each in the loop's order */
+            __m128d sum = _mm_setzero_pd();
+            for (int u = 0; u <= 2 * R; u++)
+                sum = _mm_add_pd(sum, _mm_mul_pd(_mm_set1_pd(gg[u]), _mm_loadu_pd(r + I + u)));
+            _mm_storel_pi((__m64 *)(void *)(o + I), _mm_cvtpd_ps(sum));
+        }
+#endif
+        for (; I < w; I++) {
             double sum = 0;
             for (int u = 0; u <= 2 * R; u++)
                 sum += gg[u] * r[I + u];
@@ -514,7 +523,21 @@ static void col_band(void *ctx, uint32_t jb, uint32_t worker)
         }
         if (mnb) { /* the window test's row extremes (NaN skipped, as the test does) */
             double *restrict mn = mnb + (size_t)v * (size_t)w, *restrict mx = mxb + (size_t)v * (size_t)w;
-            for (int I = 0; I < w; I++) {
+            I = 0;
+#if defined(__SSE2__)
+            for (; I + 1 < w; I += 2) { /* the ternaries as masks */
+                __m128d lo = _mm_set1_pd(INFINITY), hi = _mm_set1_pd(-INFINITY);
+                for (int u = 0; u <= 2 * R; u++) {
+                    __m128d x = _mm_loadu_pd(r + I + u);
+                    __m128d ml = _mm_cmplt_pd(x, lo), mh = _mm_cmpgt_pd(x, hi);
+                    lo = _mm_or_pd(_mm_and_pd(ml, x), _mm_andnot_pd(ml, lo));
+                    hi = _mm_or_pd(_mm_and_pd(mh, x), _mm_andnot_pd(mh, hi));
+                }
+                _mm_storeu_pd(mn + I, lo);
+                _mm_storeu_pd(mx + I, hi);
+            }
+#endif
+            for (; I < w; I++) {
                 double lo = INFINITY, hi = -INFINITY;
                 for (int u = 0; u <= 2 * R; u++) {
                     lo = r[I + u] < lo ? r[I + u] : lo;
@@ -528,7 +551,19 @@ static void col_band(void *ctx, uint32_t jb, uint32_t worker)
     for (int y = 0; y < J1 - J0 + 2; y++) { /* hs row J0 - 1 + y: hb rows y .. y + 2R */
         float *restrict o = hsb + (size_t)y * (size_t)w;
         const float *restrict h0 = hb + (size_t)y * (size_t)w;
-        for (int I = 0; I < w; I++) {
+        int I = 0;
+#if defined(__SSE2__)
+        for (; I + 1 < w; I += 2) {
+            __m128d sum = _mm_setzero_pd();
+            for (int v = 0; v <= 2 * R; v++) {
+                const float *q = h0 + (size_t)v * (size_t)w + (size_t)I;
+                __m128d x = _mm_cvtps_pd(_mm_castsi128_ps(_mm_loadl_epi64((const __m128i *)(const void *)q)));
+                sum = _mm_add_pd(sum, _mm_mul_pd(_mm_set1_pd(gg[v]), x));
+            }
+            _mm_storel_pi((__m64 *)(void *)(o + I), _mm_cvtpd_ps(sum));
+        }
+#endif
+        for (; I < w; I++) {
             double sum = 0;
             for (int v = 0; v <= 2 * R; v++)
                 sum += gg[v] * (double)h0[(size_t)v * (size_t)w + (size_t)I];
