@@ -602,29 +602,50 @@ static int takes_sweep(const vf_render_desc *d, const render_opts *o)
  * on the terrain's outer faces: the two outermost column rows or columns on
  * each side on the boundary), copied from its full volume v into f, a thin
  * sheet of v's size whose other columns are empty (never read). */
+static int face_keep(const volume *v, int s_side, int n_side, int w_side, int e_side, int i, int j)
+{
+    return (s_side && j < 2) || (n_side && j >= v->ny - 2) || (w_side && i < 2) ||
+           (e_side && i >= v->nx - 2);
+}
+
+/* face_volume's column tables (col_off, col_lo, col_n) of f. */
+static void face_fill(const volume *v, int s_side, int n_side, int w_side, int e_side, volume *f)
+{
+    size_t stored = 0;
+    for (int j = 0; j < v->ny; j++)
+        for (int i = 0; i < v->nx; i++) {
+            size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
+            int keep = face_keep(v, s_side, n_side, w_side, e_side, i, j);
+            f->col_off[c] = (uint32_t)stored;
+            f->col_lo[c] = 0;
+            f->col_n[c] = keep ? (uint16_t)v->nz : 0;
+            stored += keep ? (size_t)v->nz : 0;
+        }
+}
+
 static vf_status face_volume(arena *a, const volume *v, int s_side, int n_side, int w_side,
-                             int e_side, volume *f, vf_err *e)
+                             int e_side, int fill, volume *f, vf_err *e)
 {
     *f = *v;
     f->sparse = 1;
     size_t nc = (size_t)v->nx * (size_t)v->ny;
     f->col_off = arena_push_array(a, nc, sizeof(uint32_t), 64);
-    f->col_lo = f->col_off ? arena_push_zero(a, nc * sizeof(uint16_t), 64) : NULL;
-    f->col_n = f->col_lo ? arena_push_zero(a, nc * sizeof(uint16_t), 64) : NULL;
+    f->col_lo = f->col_off ? arena_push_array(a, nc, sizeof(uint16_t), 64) : NULL;
+    f->col_n = f->col_lo ? arena_push_array(a, nc, sizeof(uint16_t), 64) : NULL;
     if (!f->col_n)
         return err_set(e, VF_ERR_NOMEM, "sweep: face voxels: %s", a->error);
-    size_t stored = 0;
-    for (int j = 0; j < v->ny; j++)
-        for (int i = 0; i < v->nx; i++) {
-            size_t c = (size_t)j * (size_t)v->nx + (size_t)i;
-            int keep = (s_side && j < 2) || (n_side && j >= v->ny - 2) || (w_side && i < 2) ||
-                       (e_side && i >= v->nx - 2);
-            f->col_off[c] = (uint32_t)stored;
-            if (keep) {
-                f->col_n[c] = (uint16_t)v->nz;
-                stored += (size_t)v->nz;
-            }
+    size_t kept = 0; /* columns kept, row by row (face_fill's count) */
+    for (int j = 0; j < v->ny; j++) {
+        if ((s_side && j < 2) || (n_side && j >= v->ny - 2)) {
+            kept += (size_t)v->nx;
+            continue;
         }
+        for (int i = 0; i < v->nx && i < 2; i++)
+            kept += face_keep(v, s_side, n_side, w_side, e_side, i, j);
+        for (int i = v->nx - 2 > 2 ? v->nx - 2 : 2; i < v->nx; i++)
+            kept += face_keep(v, s_side, n_side, w_side, e_side, i, j);
+    }
+    size_t stored = kept * (size_t)v->nz;
     if (stored > UINT32_MAX)
         return err_set(e, VF_ERR_NOMEM, "sweep: face voxels: too many");
     f->vox = arena_push_array(a, stored ? stored : 1, sizeof(uint32_t), 64);
@@ -632,6 +653,8 @@ static vf_status face_volume(arena *a, const volume *v, int s_side, int n_side, 
         return err_set(e, VF_ERR_NOMEM, "sweep: face voxels: %s", a->error);
     f->top = NULL; /* filled in by the caller (the tile's) */
     f->levels = 0;
+    if (fill)
+        face_fill(v, s_side, n_side, w_side, e_side, f);
     return VF_OK;
 }
 
@@ -640,6 +663,58 @@ static void face_copy(const volume *v, volume *f)
     for (size_t c = 0; c < (size_t)v->nx * (size_t)v->ny; c++)
         for (int k = 0; k < f->col_n[c]; k++)
             f->vox[f->col_off[c] + (size_t)k] = volume_column_voxel(v, c, k);
+}
+
+/* The closed form's face voxels: of each boundary tile only the strips of
+ * columns its face voxels come from are voxelized (inline: a job of the
+ * posts' pass), copied into the tile's face volume, which becomes the
+ * instance's volume. */
+typedef struct face_strips {
+    const vtm_plan *pl;
+    const vtm_tile *tiles;
+    volume *face;
+    scene *s;
+    arena *a;
+    vf_status st;
+    vf_err err;
+} face_strips;
+
+static void face_strips_job(void *ctx)
+{
+    face_strips *fs = ctx;
+    const vtm_plan *pl = fs->pl;
+    arena *a = fs->a;
+    int count = pl->tiles_x * pl->tiles_y;
+    for (int n = 0; fs->st == VF_OK && n < count; n++) {
+        volume *fc = &fs->face[n];
+        if (!fc->col_n)
+            continue;
+        const vtm_tile *t = &fs->tiles[n];
+        int tx = n % pl->tiles_x, ty = n / pl->tiles_x;
+        face_fill(fc, ty == 0, ty == pl->tiles_y - 1, tx == 0, tx == pl->tiles_x - 1, fc);
+        int sx2 = t->nx < 2 ? t->nx : 2, sy2 = t->ny < 2 ? t->ny : 2;
+        const int strip[4][5] = {{ty == 0, 0, 0, t->nx, sy2},
+                                 {ty == pl->tiles_y - 1, 0, t->ny - sy2, t->nx, sy2},
+                                 {tx == 0, 0, 0, sx2, t->ny},
+                                 {tx == pl->tiles_x - 1, t->nx - sx2, 0, sx2, t->ny}};
+        for (int f = 0; fs->st == VF_OK && f < 4; f++) {
+            if (!strip[f][0])
+                continue;
+            arena_mark mk = arena_get_mark(a);
+            volume sv;
+            fs->st = vtm_voxelize_rect(pl, t, strip[f][1], strip[f][2], strip[f][3],
+                                       strip[f][4], a, NULL, &sv, &fs->err);
+            for (int j = 0; fs->st == VF_OK && j < strip[f][4]; j++)
+                for (int i = 0; i < strip[f][3]; i++) {
+                    size_t c = (size_t)(strip[f][2] + j) * (size_t)t->nx + (size_t)(strip[f][1] + i);
+                    uint32_t *dst = fc->vox + fc->col_off[c];
+                    for (int k = 0; k < fc->col_n[c]; k++)
+                        dst[k] = volume_get(&sv, i, j, k);
+                }
+            arena_rewind(a, mk);
+        }
+        fs->s->inst[n].vol = fc;
+    }
 }
 
 vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const vf_render_desc *d,
@@ -726,6 +801,10 @@ vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const v
             goto whole;
         }
     }
+    /* closed form (the default; dense tiles): the posts straight from the
+     * heights (posts_closed.h), and of each boundary tile only the strips
+     * of columns its face voxels come from are voxelized */
+    int closed = !(d->flags & VF_RENDER_POSTS_VOXEL) && !pl->p.thin;
     /* face voxels of the tiles on the outer boundary */
     volume *face = st == VF_OK ? arena_push_zero(a, (size_t)count * sizeof *face, 64) : NULL;
     if (st == VF_OK && !face)
@@ -734,51 +813,27 @@ vf_status vf_engine_view_voxelizer(vf_engine *e, const vf_voxelizer *vz, const v
         int tx = n % pl->tiles_x, ty = n / pl->tiles_x;
         if (tx > 0 && ty > 0 && tx < pl->tiles_x - 1 && ty < pl->tiles_y - 1)
             continue;
+        /* (the closed form fills the column tables in its face job) */
         st = face_volume(a, &hdr[n], ty == 0, ty == pl->tiles_y - 1, tx == 0,
-                         tx == pl->tiles_x - 1, &face[n], er);
+                         tx == pl->tiles_x - 1, !closed, &face[n], er);
         face[n].top = zero_top;
     }
-    /* closed form (the default; dense tiles): the posts straight from the
-     * heights (posts_closed.h), and of each boundary tile only the strips
-     * of columns its face voxels come from are voxelized */
-    int closed = !(d->flags & VF_RENDER_POSTS_VOXEL) && !pl->p.thin;
-    for (int n = 0; closed && st == VF_OK && n < count; n++) {
-        if (!face[n].col_n)
-            continue;
-        const vtm_tile *t = &tiles[n];
-        int tx = n % pl->tiles_x, ty = n / pl->tiles_x;
-        int sx2 = t->nx < 2 ? t->nx : 2, sy2 = t->ny < 2 ? t->ny : 2;
-        const int strip[4][5] = {{ty == 0, 0, 0, t->nx, sy2},
-                                 {ty == pl->tiles_y - 1, 0, t->ny - sy2, t->nx, sy2},
-                                 {tx == 0, 0, 0, sx2, t->ny},
-                                 {tx == pl->tiles_x - 1, t->nx - sx2, 0, sx2, t->ny}};
-        for (int f = 0; st == VF_OK && f < 4; f++) {
-            if (!strip[f][0])
-                continue;
-            arena_mark mk = arena_get_mark(a);
-            volume sv;
-            st = vtm_voxelize_rect(pl, t, strip[f][1], strip[f][2], strip[f][3], strip[f][4], a,
-                                   e->pool, &sv, er);
-            for (int j = 0; st == VF_OK && j < strip[f][4]; j++)
-                for (int i = 0; i < strip[f][3]; i++) {
-                    size_t c = (size_t)(strip[f][2] + j) * (size_t)t->nx + (size_t)(strip[f][1] + i);
-                    uint32_t *dst = face[n].vox + face[n].col_off[c];
-                    for (int k = 0; k < face[n].col_n[c]; k++)
-                        dst[k] = volume_get(&sv, i, j, k);
-                }
-            arena_rewind(a, mk);
-        }
-        sc->s.inst[n].vol = &face[n];
-    }
     if (closed && st == VF_OK) {
+        /* the face strips are one job of the posts' pass (the pass's other
+         * jobs push nothing: the arena's top is the strips' alone) */
         arena_mark mk = arena_get_mark(a);
         int *z0 = arena_push_array(a, (size_t)count, sizeof(int), 64);
         if (!z0)
             st = err_set(er, VF_ERR_NOMEM, "voxelize: %s", a->error);
         for (int n = 0; z0 && n < count; n++)
             z0[n] = tiles[n].z0;
+        face_strips fs = {pl, tiles, face, &sc->s, a, VF_OK, {0}};
+        err_clear(&fs.err);
         if (st == VF_OK)
-            st = posts_closed_fill(&b, pl, z0, POSTS_CLOSED_ROUGH, e->pool, er);
+            st = posts_closed_fill_with(&b, pl, z0, POSTS_CLOSED_ROUGH, e->pool, face_strips_job,
+                                        &fs, er);
+        if (st == VF_OK && fs.st != VF_OK)
+            st = err_set(er, fs.st, "%s", fs.err.msg);
         arena_rewind(a, mk);
     }
     /* one tile at a time: voxels, pyramid, the grid's posts and bottom
