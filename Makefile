@@ -36,9 +36,18 @@ LDLIBS  := -pthread -lm
 
 # GDAL input (tools/gdal_in.c) when libgdal is installed; without it vfly
 # reads its native formats only and says so for the others.
+# vfly opens libgdal on first use (dlopen by its soname, read here from the
+# library the linker would take), so commands that read no GDAL file do not
+# pay its ~110 libraries at start-up; test_gdal, which calls GDAL itself to
+# write its files, links it.
 ifeq ($(shell pkg-config --exists gdal 2>/dev/null && echo yes),yes)
+GDAL_LIBS   := $(shell pkg-config --libs gdal)
+GDAL_SONAME := $(shell objdump -p "$$($(CC) -print-file-name=libgdal.so)" 2>/dev/null | \
+                 awk '/SONAME/ {print $$2}')
 ALL_CFLAGS += -DVF_HAVE_GDAL $(patsubst -I%,-isystem %,$(shell pkg-config --cflags gdal))
-LDLIBS  += $(shell pkg-config --libs gdal)
+$(BUILD)/obj/tools/gdal_in.o: ALL_CFLAGS += -DVF_GDAL_SONAME='"$(or $(GDAL_SONAME),libgdal.so)"'
+$(BUILD)/tests/test_gdal: LDLIBS += $(GDAL_LIBS)
+LDLIBS  += -ldl
 endif
 
 # Open MPI (optional): tools/mpi_job.c is compiled with it (VF_HAVE_MPI) where

@@ -63,6 +63,7 @@ vf_status gdal_load(const char *path, arena *a, raster *out, char *driver, vf_er
 
 #else
 
+#include <dlfcn.h>
 #include <pthread.h>
 
 #include <cpl_conv.h>
@@ -85,25 +86,101 @@ struct gdal_ds {
 
 static pthread_once_t once = PTHREAD_ONCE_INIT;
 
+/* libgdal is opened on first use (dlopen), not linked: its ~110 libraries
+ * would cost every vfly command ~50 ms of start-up (0.04-0.05 s of CPU),
+ * GDAL input or not. Each GDAL function vfly calls is a pointer of the
+ * header's own type in api, filled by dlsym. */
+#ifndef VF_GDAL_SONAME
+#define VF_GDAL_SONAME "libgdal.so"
+#endif
+#define GDAL_FNS(X) \
+    X(CPLErrorReset) \
+    X(CPLGetConfigOption) \
+    X(CPLGetLastErrorMsg) \
+    X(CPLSetErrorHandler) \
+    X(GDALAllRegister) \
+    X(GDALBuildVRT) \
+    X(GDALBuildVRTOptionsFree) \
+    X(GDALBuildVRTOptionsNew) \
+    X(GDALClose) \
+    X(GDALDataTypeIsComplex) \
+    X(GDALDatasetRasterIOEx) \
+    X(GDALGetBlockSize) \
+    X(GDALGetColorEntry) \
+    X(GDALGetColorEntryCount) \
+    X(GDALGetDatasetDriver) \
+    X(GDALGetDriverShortName) \
+    X(GDALGetGeoTransform) \
+    X(GDALGetMaskBand) \
+    X(GDALGetMaskFlags) \
+    X(GDALGetOverviewCount) \
+    X(GDALGetRasterBand) \
+    X(GDALGetRasterColorInterpretation) \
+    X(GDALGetRasterColorTable) \
+    X(GDALGetRasterCount) \
+    X(GDALGetRasterDataType) \
+    X(GDALGetRasterNoDataValue) \
+    X(GDALGetRasterOffset) \
+    X(GDALGetRasterScale) \
+    X(GDALGetRasterUnitType) \
+    X(GDALGetRasterXSize) \
+    X(GDALGetRasterYSize) \
+    X(GDALGetSpatialRef) \
+    X(GDALOpenEx) \
+    X(GDALRasterIOEx) \
+    X(GDALSetCacheMax64) \
+    X(OSRGetLinearUnits) \
+    X(OSRIsGeographic) \
+    X(CPLQuietErrorHandler)
+
+static struct gdal_api {
+#define GDAL_FN_PTR(f) __typeof__(&f) f;
+    GDAL_FNS(GDAL_FN_PTR)
+#undef GDAL_FN_PTR
+} api;
+static int loaded;          /* api is filled */
+static char load_err[200];  /* else why not */
+
 #define GDAL_IN_CACHE_MB 96
 
 static void init_gdal(void)
 {
-    CPLSetErrorHandler(CPLQuietErrorHandler); /* messages go through vf_err */
-    GDALAllRegister();
+    void *h = dlopen(VF_GDAL_SONAME, RTLD_NOW | RTLD_LOCAL);
+    if (!h) {
+        snprintf(load_err, sizeof load_err, "%s", dlerror());
+        return;
+    }
+#define GDAL_FN_LOAD(f)                                                                            \
+    {                                                                                              \
+        void *p = dlsym(h, #f);                                                                    \
+        if (!p) {                                                                                  \
+            snprintf(load_err, sizeof load_err, "%s has no %s", VF_GDAL_SONAME, #f);               \
+            return;                                                                                \
+        }                                                                                          \
+        memcpy(&api.f, &p, sizeof p);                                                              \
+    }
+    GDAL_FNS(GDAL_FN_LOAD)
+#undef GDAL_FN_LOAD
+    api.CPLSetErrorHandler(api.CPLQuietErrorHandler); /* messages go through vf_err */
+    api.GDALAllRegister();
     /* GDAL's block cache defaults to 5% of RAM, which holds a whole mid-size
      * file decoded; vfly reads windows, so a bounded cache suffices (the
      * GDAL_CACHEMAX setting still overrides) */
-    if (!CPLGetConfigOption("GDAL_CACHEMAX", NULL))
-        GDALSetCacheMax64((GIntBig)GDAL_IN_CACHE_MB << 20);
+    if (!api.CPLGetConfigOption("GDAL_CACHEMAX", NULL))
+        api.GDALSetCacheMax64((GIntBig)GDAL_IN_CACHE_MB << 20);
+    loaded = 1;
 }
 
-int gdal_available(void) { return 1; }
+int gdal_available(void)
+{
+    pthread_once(&once, init_gdal);
+    return loaded;
+}
 
 /* GDAL's last message, on one line. */
 static const char *last_msg(char *buf, size_t cap)
 {
-    const char *m = CPLGetLastErrorMsg();
+    const char *m = api.CPLGetLastErrorMsg();
     snprintf(buf, cap, "%s", m && *m ? m : "not a format it recognises");
     for (char *p = buf; *p; p++)
         if (*p == '\n' || *p == '\r')
@@ -176,9 +253,9 @@ static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
 {
     gdal_desc *d = &ds->d;
     memset(d, 0, sizeof *d);
-    d->width = GDALGetRasterXSize(ds->h);
-    d->height = GDALGetRasterYSize(ds->h);
-    int bands = GDALGetRasterCount(ds->h);
+    d->width = api.GDALGetRasterXSize(ds->h);
+    d->height = api.GDALGetRasterYSize(ds->h);
+    int bands = api.GDALGetRasterCount(ds->h);
     if (bands < 1)
         return err_set(e, VF_ERR_FORMAT, "%s: no raster bands", name);
     if (bands > 4)
@@ -187,29 +264,29 @@ static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
         return err_set(e, VF_ERR_RANGE, "%s: size %dx%d outside 1..%d", name, d->width, d->height,
                        FMT_MAX_SIDE);
     d->channels = bands;
-    GDALRasterBandH b1 = GDALGetRasterBand(ds->h, 1);
-    GDALDataType t = GDALGetRasterDataType(b1);
-    if (GDALDataTypeIsComplex(t))
+    GDALRasterBandH b1 = api.GDALGetRasterBand(ds->h, 1);
+    GDALDataType t = api.GDALGetRasterDataType(b1);
+    if (api.GDALDataTypeIsComplex(t))
         return err_set(e, VF_ERR_UNSUPPORTED, "%s: complex samples", name);
     d->type = type_of(t);
-    d->overviews = GDALGetOverviewCount(b1);
-    GDALDriverH drv = GDALGetDatasetDriver(ds->h);
-    const char *dn = drv ? GDALGetDriverShortName(drv) : "gdal";
+    d->overviews = api.GDALGetOverviewCount(b1);
+    GDALDriverH drv = api.GDALGetDatasetDriver(ds->h);
+    const char *dn = drv ? api.GDALGetDriverShortName(drv) : "gdal";
     size_t k = 0;
     for (; dn[k] && k + 1 < sizeof d->driver; k++)
         d->driver[k] = (char)(dn[k] >= 'A' && dn[k] <= 'Z' ? dn[k] - 'A' + 'a' : dn[k]);
     d->driver[k] = 0;
-    GDALColorTableH ct = GDALGetRasterColorTable(b1);
-    if (bands == 1 && ct && GDALGetRasterColorInterpretation(b1) == GCI_PaletteIndex &&
+    GDALColorTableH ct = api.GDALGetRasterColorTable(b1);
+    if (bands == 1 && ct && api.GDALGetRasterColorInterpretation(b1) == GCI_PaletteIndex &&
         (t == GDT_Byte || t == GDT_UInt16)) {
         /* palette indices (GIF, BMP, a paletted TIFF): colour, as the
          * native PNG reader expands its palettes */
         ds->pal = 1;
         d->channels = 3;
         d->type = VF_TYPE_U8;
-        int n = GDALGetColorEntryCount(ct);
+        int n = api.GDALGetColorEntryCount(ct);
         for (int i = 0; i < 256; i++) {
-            const GDALColorEntry *c = i < n ? GDALGetColorEntry(ct, i) : NULL;
+            const GDALColorEntry *c = i < n ? api.GDALGetColorEntry(ct, i) : NULL;
             int clear = !c || c->c4 == 0;
             ds->rgb[i][0] = clear ? NAN : (float)c->c1;
             ds->rgb[i][1] = clear ? NAN : (float)c->c2;
@@ -218,12 +295,12 @@ static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
     }
     int scaled = 0;
     for (int i = 0; i < bands; i++) {
-        GDALRasterBandH b = GDALGetRasterBand(ds->h, i + 1);
-        ds->nodata[i] = GDALGetRasterNoDataValue(b, &ds->has_nodata[i]);
+        GDALRasterBandH b = api.GDALGetRasterBand(ds->h, i + 1);
+        ds->nodata[i] = api.GDALGetRasterNoDataValue(b, &ds->has_nodata[i]);
         /* the values the file states: raw * scale + offset, in its unit */
         int hs = 0, ho = 0;
-        double sc = GDALGetRasterScale(b, &hs), of = GDALGetRasterOffset(b, &ho);
-        double u = unit_metres(GDALGetRasterUnitType(b));
+        double sc = api.GDALGetRasterScale(b, &hs), of = api.GDALGetRasterOffset(b, &ho);
+        double u = unit_metres(api.GDALGetRasterUnitType(b));
         ds->mul[i] = (hs ? sc : 1) * u;
         ds->add[i] = (ho ? of : 0) * u;
         if (!isfinite(ds->mul[i]) || ds->mul[i] == 0 || !isfinite(ds->add[i]))
@@ -235,11 +312,11 @@ static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
         return err_set(e, VF_ERR_UNSUPPORTED, "%s: a palette band with a scale or offset", name);
     if (scaled)
         d->type = VF_TYPE_F32; /* scaled samples are no longer the stored integers */
-    int mf = GDALGetMaskFlags(b1);
+    int mf = api.GDALGetMaskFlags(b1);
     ds->masked = !(mf & (GMF_ALL_VALID | GMF_NODATA)) && (mf & (GMF_PER_DATASET | GMF_ALPHA));
 
     double gt[6];
-    if (GDALGetGeoTransform(ds->h, gt) != CE_None)
+    if (api.GDALGetGeoTransform(ds->h, gt) != CE_None)
         return VF_OK; /* no georeference */
     if (gt[2] != 0 || gt[4] != 0 || !(gt[1] > 0) || gt[5] == 0 || !isfinite(gt[5]))
         return err_set(e, VF_ERR_UNSUPPORTED,
@@ -251,11 +328,11 @@ static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
         gt[3] += gt[5] * d->height;
         gt[5] = -gt[5];
     }
-    OGRSpatialReferenceH srs = GDALGetSpatialRef(ds->h);
+    OGRSpatialReferenceH srs = api.GDALGetSpatialRef(ds->h);
     int geographic;
     if (srs) {
-        geographic = OSRIsGeographic(srs) != 0;
-        double lu = geographic ? 1 : OSRGetLinearUnits(srs, NULL); /* metres per map unit */
+        geographic = api.OSRIsGeographic(srs) != 0;
+        double lu = geographic ? 1 : api.OSRGetLinearUnits(srs, NULL); /* metres per map unit */
         if (lu > 0 && isfinite(lu) && lu != 1)
             for (int i = 0; i < 6; i++)
                 gt[i] *= i == 2 || i == 4 ? 1 : lu;
@@ -280,15 +357,17 @@ static vf_status describe(gdal_ds *ds, const char *name, vf_err *e)
 
 vf_status gdal_open(const char *const *paths, int n, gdal_ds **out, vf_err *e)
 {
-    pthread_once(&once, init_gdal);
     *out = NULL;
+    if (!gdal_available())
+        return err_set(e, VF_ERR_UNSUPPORTED, "%s: GDAL could not be loaded (%s)",
+                       n > 0 ? paths[0] : "input", load_err);
     char msg[200];
     gdal_ds *ds = calloc(1, sizeof *ds);
     if (!ds)
         return err_set(e, VF_ERR_NOMEM, "%s: out of memory", paths[0]);
-    CPLErrorReset();
+    api.CPLErrorReset();
     if (n == 1) {
-        ds->h = GDALOpenEx(paths[0], GDAL_OF_RASTER | GDAL_OF_READONLY, NULL, NULL, NULL);
+        ds->h = api.GDALOpenEx(paths[0], GDAL_OF_RASTER | GDAL_OF_READONLY, NULL, NULL, NULL);
         if (!ds->h) {
             free(ds);
             return err_set(e, VF_ERR_FORMAT,
@@ -299,19 +378,19 @@ vf_status gdal_open(const char *const *paths, int n, gdal_ds **out, vf_err *e)
     } else {
         /* every input must open on its own first, for a message naming it */
         for (int i = 0; i < n; i++) {
-            GDALDatasetH t = GDALOpenEx(paths[i], GDAL_OF_RASTER | GDAL_OF_READONLY, NULL, NULL,
+            GDALDatasetH t = api.GDALOpenEx(paths[i], GDAL_OF_RASTER | GDAL_OF_READONLY, NULL, NULL,
                                         NULL);
             if (!t) {
                 free(ds);
                 return err_set(e, VF_ERR_FORMAT, "%s: not a raster GDAL reads (GDAL: %s)",
                                paths[i], last_msg(msg, sizeof msg));
             }
-            GDALClose(t);
+            api.GDALClose(t);
         }
-        GDALBuildVRTOptions *o = GDALBuildVRTOptionsNew(NULL, NULL);
+        GDALBuildVRTOptions *o = api.GDALBuildVRTOptionsNew(NULL, NULL);
         int usage = 0;
-        ds->h = GDALBuildVRT("", n, NULL, paths, o, &usage);
-        GDALBuildVRTOptionsFree(o);
+        ds->h = api.GDALBuildVRT("", n, NULL, paths, o, &usage);
+        api.GDALBuildVRTOptionsFree(o);
         if (!ds->h) {
             free(ds);
             return err_set(e, VF_ERR_FORMAT, "%s: cannot mosaic with the other inputs (GDAL: %s)",
@@ -332,7 +411,7 @@ void gdal_close(gdal_ds *ds)
     if (!ds)
         return;
     if (ds->h)
-        GDALClose(ds->h);
+        api.GDALClose(ds->h);
     free(ds);
 }
 
@@ -358,10 +437,10 @@ static vf_status apply_voids(gdal_ds *ds, int nb, int xo, int yo, int xs, int ys
     unsigned char *m = malloc((size_t)bw * (size_t)bh);
     if (!m)
         return err_set(e, VF_ERR_NOMEM, "mask: out of memory");
-    GDALRasterBandH mb = GDALGetMaskBand(GDALGetRasterBand(ds->h, 1));
+    GDALRasterBandH mb = api.GDALGetMaskBand(api.GDALGetRasterBand(ds->h, 1));
     char msg[200];
-    CPLErrorReset();
-    if (GDALRasterIOEx(mb, GF_Read, xo, yo, xs, ys, m, bw, bh, GDT_Byte, 1, bw, ex) != CE_None) {
+    api.CPLErrorReset();
+    if (api.GDALRasterIOEx(mb, GF_Read, xo, yo, xs, ys, m, bw, bh, GDT_Byte, 1, bw, ex) != CE_None) {
         free(m);
         return err_set(e, VF_ERR_IO, "GDAL: %s", last_msg(msg, sizeof msg));
     }
@@ -443,8 +522,8 @@ vf_status gdal_read(gdal_ds *ds, int nb, double x0, double y0, double w, double 
             float *dst = out + ((size_t)sy[j].b0 * (size_t)bw + (size_t)sx[i].b0) * (size_t)nb;
             GSpacing ps = (GSpacing)sizeof(float) * nb, ls = ps * bw;
             char msg[200];
-            CPLErrorReset();
-            if (GDALDatasetRasterIOEx(ds->h, GF_Read, ix0, iy0, ix1 - ix0, iy1 - iy0, dst, nbw,
+            api.CPLErrorReset();
+            if (api.GDALDatasetRasterIOEx(ds->h, GF_Read, ix0, iy0, ix1 - ix0, iy1 - iy0, dst, nbw,
                                       nbh, GDT_Float32, nr, NULL, ps, ls, sizeof(float),
                                       &ex) != CE_None)
                 return err_set(e, VF_ERR_IO, "GDAL: %s", last_msg(msg, sizeof msg));
@@ -501,7 +580,7 @@ vf_status gdal_load(const char *path, arena *a, raster *out, char *driver, vf_er
         snprintf(driver, 32, "%s", d->driver);
     /* strips of whole block rows, about 4 Mi samples each */
     int bx = 0, by = 0;
-    GDALGetBlockSize(GDALGetRasterBand(ds->h, 1), &bx, &by);
+    api.GDALGetBlockSize(api.GDALGetRasterBand(ds->h, 1), &bx, &by);
     by = by < 1 ? 1 : by;
     size_t row = (size_t)d->width * (size_t)d->channels;
     int strip = by * (int)((((size_t)1 << 22) / row / (size_t)by) + 1);
