@@ -47,6 +47,7 @@ typedef struct fly_state {
     pack_info pi;
     pack_entry *index;
     vf_read_fn read;
+    vf_prefetch_fn prefetch;
     void *user;
     stream *st;
     render_ctx *rc;
@@ -102,6 +103,12 @@ static vf_status read_tramp(void *user, uint64_t off, void *buf, size_t len, vf_
         return err_set(e, s, "pack read of %zu bytes at %llu failed (%s)", len,
                        (unsigned long long)off, vf_status_str(s));
     return VF_OK;
+}
+
+static void prefetch_tramp(void *user, uint64_t off, size_t len)
+{
+    fly_state *f = user;
+    f->prefetch(f->user, off, len);
 }
 
 void frame_shutdown(vf_engine *e)
@@ -190,6 +197,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
     if (!f)
         return err_set(&e->err, VF_ERR_NOMEM, "load pack: %s", a->error);
     f->read = d->read;
+    f->prefetch = d->prefetch;
     f->user = d->user;
     f->max_w = d->max_width > 0 ? d->max_width : 1920;
     f->max_h = d->max_height > 0 ? d->max_height : 1080;
@@ -233,7 +241,8 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                       .loader_gate = d->flags & VF_PACK_NO_LOADER_GATE ? -1 : 0,
                       .max_requests = f->max_loads,
                       .lod_px = d->lod_px,
-                      .no_ready = (d->flags & VF_PACK_NO_READY) != 0};
+                      .no_ready = (d->flags & VF_PACK_NO_READY) != 0,
+                      .prefetch = d->prefetch ? prefetch_tramp : NULL};
     if (f->surface) {
         render_opts po;
         render_opts_preset(&po, f->quality);
@@ -817,5 +826,21 @@ vf_status vf_engine_warm(vf_engine *e, int width, int height, double timeout_ms,
     w->loaded = (uint32_t)ws.loads;
     w->timed_out = ws.timed_out;
     w->ms = (double)(plat_now_ns() - t0) / 1e6;
+    return VF_OK;
+}
+
+vf_status vf_engine_stream_counters(const vf_engine *e, vf_stream_counters *out)
+{
+    if (!e || !out)
+        return VF_ERR_INVALID;
+    memset(out, 0, sizeof *out);
+    if (!e->fly || !e->fly->st)
+        return VF_OK;
+    stream_stats ss;
+    stream_counts(e->fly->st, &ss);
+    out->loaded = ss.loads;
+    out->wanted = ss.wanted;
+    out->wanted_frames = ss.wanted_frames;
+    out->prefetched = ss.prefetched;
     return VF_OK;
 }

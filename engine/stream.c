@@ -39,7 +39,7 @@ size_t stream_fixed_bytes(const stream_desc *d)
     size_t slots = d->slots ? d->slots : 65536;
     /* with loader threads, the owner's own loader too (stream_warm) */
     nl += d->loaders > 0;
-    return 4096 + (size_t)pi->tile_count * 5 + 128 + PLAN_CAP * sizeof(need) + 64 +
+    return 4096 + (size_t)pi->tile_count * 9 + 192 + PLAN_CAP * sizeof(need) + 64 +
            (size_t)nl * (per_loader + sizeof(loader) + 64) +
            slots * (2 * sizeof(tile_ref) + 3 * sizeof(uint64_t) + sizeof(request)) + 8 * 64;
 }
@@ -74,6 +74,7 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
     s->index = d->index;
     s->read = d->read;
     s->user = d->read_user;
+    s->prefetch = d->prefetch;
     s->nslots = slots;
     s->max_requests = d->max_requests ? d->max_requests : 8;
     s->lod_px = d->lod_px > 0 ? d->lod_px : 2;
@@ -103,6 +104,7 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
                pi->ready_layout == stream_ready_layout() && pi->ready_max <= slot_bytes;
     s->failed = arena_push_zero(a, pi->tile_count, 64);
     s->stamp = arena_push_zero(a, (size_t)pi->tile_count * sizeof(uint32_t), 64);
+    s->wseen = arena_push_zero(a, (size_t)pi->tile_count * sizeof(uint32_t), 64);
     s->needs = arena_push_array(a, PLAN_CAP, sizeof(need), 64);
     s->drawn = arena_push_array(a, slots, sizeof(tile_ref), 64);
     s->slot_key = arena_push_array(a, slots, sizeof(uint64_t), 64);
@@ -116,7 +118,7 @@ vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e)
     s->gated = d->loaders > 0 && d->loader_gate >= 0;
     int nl = d->loaders > 0 ? d->loaders : 1;
     s->loaders = arena_push_zero(a, (size_t)nl * sizeof(loader), 64);
-    if (!s->failed || !s->stamp || !s->needs || !s->drawn || !s->slot_key || !s->req_keys || !s->evicted ||
+    if (!s->failed || !s->stamp || !s->wseen || !s->needs || !s->drawn || !s->slot_key || !s->req_keys || !s->evicted ||
         !s->q || !s->loaders || !s->top_pins)
         return err_set(e, VF_ERR_NOMEM, "stream: %s", a->error);
     for (uint32_t i = 0; i < pi->tile_count; i++)
@@ -404,6 +406,9 @@ void stream_counts(stream *s, stream_stats *st)
     tile_ring_counts(s->ring, &st->resident, &st->loading, &pinned);
     st->loads = atomic_load_explicit(&s->loads, memory_order_relaxed);
     st->load_errors = atomic_load_explicit(&s->errors, memory_order_relaxed);
+    st->wanted = s->wanted;
+    st->wanted_frames = s->wanted_frames;
+    st->prefetched = s->prefetched;
     pthread_mutex_lock(&s->mu);
     memcpy(st->last_error, s->last_error, sizeof st->last_error);
     pthread_mutex_unlock(&s->mu);

@@ -64,6 +64,11 @@
 typedef vf_status (*stream_read_fn)(void *user, uint64_t offset, void *buf, size_t len,
                                     vf_err *e);
 
+/* A hint that len bytes at offset will be read soon (the host starts the
+ * read ahead, e.g. posix_fadvise WILLNEED); must not block. Called on the
+ * owner thread when a load is queued. */
+typedef void (*stream_prefetch_fn)(void *user, uint64_t offset, size_t len);
+
 typedef struct stream_desc {
     const pack_info *pi;
     const pack_entry *index; /* pi->tile_count entries; must outlive the stream */
@@ -92,6 +97,10 @@ typedef struct stream_desc {
                               default sun) into the slot, for stream_frame_sweep */
     int no_ready;          /* 1: build every tile from its tile record, even when the
                               pack has ready-to-draw records that match (stream_ready) */
+    stream_prefetch_fn prefetch; /* optional (read_user is its user): each queued load's
+                              bytes are hinted when it is queued, and a gated loader
+                              thread then does the read in its first chunk (in the
+                              frame's slack) instead of at once */
 } stream_desc;
 
 /* Arena bytes of one ring slot for this pack: header, the largest tile's
@@ -127,6 +136,12 @@ typedef struct stream_stats {
     uint32_t resident, loading;
     uint64_t loads, load_errors; /* totals since creation */
     char last_error[160];        /* last load failure, "" when none */
+    /* totals since creation, what the view asked of the loaders: */
+    uint64_t wanted;        /* wanted tiles (at their levels, drawn frames' plans) found
+                               not resident: a tile counts again only after a frame that
+                               did not miss it (it was resident or not wanted) */
+    uint64_t wanted_frames; /* the sum over frames of the wanted tiles not resident */
+    uint64_t prefetched;    /* loads hinted to the host (stream_desc.prefetch) */
 } stream_stats;
 
 vf_status stream_create(arena *a, const stream_desc *d, stream **out, vf_err *e);

@@ -119,7 +119,10 @@ struct stream {
     uint32_t finer; /* wanted tiles drawn by finer resident ones (cover_finer) */
     uint32_t nwanted, nancestors, fallback_depth;
     uint32_t *stamp;   /* per tile: the frame that last queued it as an ancestor */
+    uint32_t *wseen;   /* per tile: the last drawn frame that wanted it and missed it */
     uint32_t frame_no;
+    uint64_t wanted, wanted_frames, prefetched; /* stream_stats' totals */
+    stream_prefetch_fn prefetch;
     uint64_t *req_keys, *evicted;
     uint32_t nreq, nevicted;
     const stream_view *view;

@@ -526,18 +526,23 @@ void *stream_loader_main(void *arg)
         pthread_mutex_unlock(&s->mu);
         /* The positioned read overlaps frames (it keeps the disk busy, not a
          * core); every chunk after it waits for the frame's slack, so a frame
-         * that starts mid-load shares its cores with one chunk at most. */
+         * that starts mid-load shares its cores with one chunk at most.
+         * With a prefetch hint the host's read ahead overlaps the frames
+         * instead, and the read (a copy from the host's cache and the
+         * slot's first-touch faults: CPU) is the first chunk's, gated. */
         const pack_entry *en = &s->index[j->rq.id];
         vf_err e;
         err_clear(&e);
-        vf_status st = job_is_ready(s, j->rq.id)
+        int early = !(s->prefetch && s->gated);
+        vf_status st = !early ? VF_OK
+                     : job_is_ready(s, j->rq.id)
                            ? (en->ready_bytes > s->slot_bytes
                                   ? err_set(&e, VF_ERR_FORMAT, "ready record of %u bytes",
                                             en->ready_bytes)
                                   : s->read(s->user, en->ready_offset, j->rq.ref.data,
                                             en->ready_bytes, &e))
                            : s->read(s->user, en->offset, ld->buf, en->bytes, &e);
-        job_begin(ld, 1);
+        job_begin(ld, early);
         if (st != VF_OK)
             job_fail(s, ld, st, &e);
         else
@@ -612,6 +617,14 @@ int stream_request_tile(stream *s, const need *n)
     s->qlen++;
     pthread_cond_signal(&s->cv);
     pthread_mutex_unlock(&s->mu);
+    if (s->prefetch) { /* the host starts the read now; the loader finds it cached */
+        const pack_entry *en = &s->index[n->id];
+        if (job_is_ready(s, n->id))
+            s->prefetch(s->user, en->ready_offset, en->ready_bytes);
+        else
+            s->prefetch(s->user, en->offset, en->bytes);
+        s->prefetched++;
+    }
     return 1;
 }
 

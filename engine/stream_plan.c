@@ -289,6 +289,7 @@ static uint32_t plan_view(stream *s, const stream_view *v, int draw, int all, un
     s->nreq = s->nevicted = 0;
     if (++s->frame_no == 0) { /* wrapped (after 2^32 frames): stale stamps could match */
         memset(s->stamp, 0, (size_t)pi->tile_count * sizeof(uint32_t));
+        memset(s->wseen, 0, (size_t)pi->tile_count * sizeof(uint32_t));
         s->frame_no = 1;
     }
     build_frustum(s, v);
@@ -316,6 +317,17 @@ vf_status stream_begin_frame(stream *s, const stream_view *v, arena *frame, scen
     unsigned minlev = UINT32_MAX;
     uint32_t nview = plan_view(s, v, 1, 0, &minlev);
     uint32_t now = s->nneeds;
+    /* what the view asks of the loaders: wanted tiles that come into the
+     * view (not wanted by the frame before) not resident, and every frame's
+     * wanted tiles drawn by neither themselves nor finer ones */
+    for (uint32_t i = 0; i < nview; i++) {
+        const need *n = &s->needs[i];
+        int fresh = s->wseen[n->id] == 0 || s->wseen[n->id] + 1 != s->frame_no;
+        s->wseen[n->id] = s->frame_no;
+        s->wanted_frames += n->missing;
+        if (fresh && tile_ring_state(s->ring, n->key) != TILE_READY)
+            s->wanted++;
+    }
     /* look-ahead: where the camera will be */
     double la = s->lookahead_s;
     double speed2 = v->vel[0] * v->vel[0] + v->vel[1] * v->vel[1] + v->vel[2] * v->vel[2];

@@ -64,6 +64,9 @@ typedef struct run_result {
     double median, p99, max;
     uint64_t missed, loaded, errors, swept, fallback;
     uint64_t requested;   /* slots the scheduler claimed over the timed frames */
+    uint64_t fallback_deep; /* fallback frames with a stand-in 2 or more levels coarser */
+    uint64_t wanted;      /* vf_stream_counters.wanted over the timed frames */
+    uint64_t wanted_frames; /* vf_stream_counters.wanted_frames over the timed frames */
     uint64_t loaded0;     /* tiles loaded when the timed frames began (after frame 0) */
     double warm_ms;       /* vf_engine_warm before frame 0 (-1: none) */
     uint32_t warm_loaded;
@@ -76,6 +79,11 @@ static vf_status fd_read(void *user, uint64_t off, void *buf, size_t len)
 {
     vf_err e;
     return plat_read_at(*(int *)user, off, buf, len, &e);
+}
+/* the read-ahead hint (vfly fly's): the kernel starts reading the bytes */
+static void fd_prefetch(void *user, uint64_t off, size_t len)
+{
+    posix_fadvise(*(int *)user, (off_t)off, (off_t)len, POSIX_FADV_WILLNEED);
 }
 /* VF_BENCH_RUNS: a comma list of run indices; unset or empty: every run */
 static int run_wanted(int i)
@@ -97,8 +105,8 @@ static int run_wanted(int i)
     return 0;
 }
 
-/* runs 0 and 1: resident; 2..11: the cases below; 12: the machine floor */
-enum { NRES = 2, NCASE = 10, FLOOR = NRES + NCASE, NRUN = FLOOR + 1, MAXREP = 15 };
+/* runs 0 and 1: resident; 2..14: the cases below; 15: the machine floor */
+enum { NRES = 2, NCASE = 13, FLOOR = NRES + NCASE, NRUN = FLOOR + 1, MAXREP = 15 };
 
 /* Run i is timed: VF_BENCH_RUNS names it, and VF_BENCH_RESIDENT_ONLY does
  * not leave it out (it keeps the resident runs and the floor). */
@@ -222,7 +230,8 @@ static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int
     for (int pass = warm_lap ? 0 : 1; pass < 2; pass++) {
         int count = pass == 0 ? lap : frames;
         uint64_t miss0 = st.frames_missed;
-        out->swept = out->fallback = out->requested = 0;
+        out->swept = out->fallback = out->requested = out->fallback_deep = 0;
+        vf_stream_counters c0 = {0};
         for (int f = 0; f < count; f++) {
             path_pose a, b;
             path_at_time(&p, path_frame_time((unsigned long long)f, 60), &a);
@@ -238,9 +247,13 @@ static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int
                 t[f] = st.ms;
                 out->swept += st.swept != 0;
                 out->fallback += st.tiles_fallback > 0 || st.tiles_missing > 0;
+                out->fallback_deep += st.fallback_depth > 1;
                 out->requested += st.tiles_requested;
-                if (f == 0)
+                if (f == 0) { /* the rates count from here, as tiles/s loaded */
                     out->loaded0 = st.tiles_loaded;
+                    vf_engine_stream_counters(e, &c0);
+                    c0.wanted_frames = 0; /* of every timed frame */
+                }
             }
             next_tick(&tick, dt_ns);
             if (pass == 1 && trace)
@@ -249,8 +262,13 @@ static int run(int run_no, const char *name, vf_pack_desc *pd, int w, int h, int
                         st.tiles_needed, st.tiles_fallback, st.fallback_depth, st.tiles_missing,
                         st.tiles_requested, st.tiles_loading, (unsigned long long)st.tiles_loaded);
         }
-        if (pass == 1)
+        if (pass == 1) {
             out->missed = st.frames_missed - miss0;
+            vf_stream_counters c1;
+            vf_engine_stream_counters(e, &c1);
+            out->wanted = c1.wanted - c0.wanted;
+            out->wanted_frames = c1.wanted_frames - c0.wanted_frames;
+        }
     }
     if (trace)
         fclose(trace);
@@ -345,20 +363,24 @@ static const struct {
     const char *what;
     int loaders, prio;
     uint32_t max_loads;
-    int fifty, tile_sweep, gate, no_ready, warm;
+    int fifty, tile_sweep, gate, no_ready, warm, no_hint;
 } cases[NCASE] = {
-    {"1 loader thread, normal priority", 1, 1, 8, 0, 0, 0, 0, 0},
-    {"1 loader thread, background priority, gated (the engine's defaults)", 1, 0, 8, 0, 0, 0, 0, 0},
-    {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1, 0, 0, 0},
-    {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0, 0, 0, 0},
-    {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0, 0, 0, 0},
-    {"the default with the loader gate off (loads run through frames)", 1, 0, 8, 0, 0, -1, 0, 0},
-    {"2 loader threads, background, gated (vfly fly's default on 2 CPUs)", 2, 0, 8, 0, 0, 0, 0, 0},
+    {"1 loader thread, normal priority", 1, 1, 8, 0, 0, 0, 0, 0, 0},
+    {"1 loader thread, background priority, gated (the engine's defaults)", 1, 0, 8, 0, 0, 0, 0, 0, 0},
+    {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1, 0, 0, 0, 0},
+    {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0, 0, 0, 0, 0},
+    {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0, 0, 0, 0, 0},
+    {"the default with the loader gate off (loads run through frames)", 1, 0, 8, 0, 0, -1, 0, 0, 0},
+    {"2 loader threads, background, gated (vfly fly's default on 2 CPUs)", 2, 0, 8, 0, 0, 0, 0, 0, 0},
     {"the engine's defaults, ready-to-draw records off (the loader voxelizes)", 1, 0, 8, 0, 0, 0,
-     1, 0},
+     1, 0, 0},
     {"the engine's defaults + warm start (vf_engine_warm before frame 0, as vfly fly)", 1, 0, 8,
+     0, 0, 0, 0, 1, 0},
+    {"ready-to-draw records off + warm start", 1, 0, 8, 0, 0, 0, 1, 1, 0},
+    {"the engine's defaults, no read-ahead hint (the loader reads at once, ungated)", 1, 0, 8, 0,
      0, 0, 0, 0, 1},
-    {"ready-to-draw records off + warm start", 1, 0, 8, 0, 0, 0, 1, 1},
+    {"the engine's defaults + warm start, no read-ahead hint", 1, 0, 8, 0, 0, 0, 0, 1, 1},
+    {"1 loader thread, normal priority, gated + warm start", 1, 1, 8, 0, 0, 0, 0, 1, 0},
 };
 
 int main(void)
@@ -458,7 +480,9 @@ int main(void)
                 continue;
             }
             int c = i - NRES;
-            vf_pack_desc ps = {.read = fd_read, .user = &fd, .loaders = cases[c].loaders,
+            vf_pack_desc ps = {.read = fd_read, .user = &fd,
+                               .prefetch = cases[c].no_hint ? NULL : fd_prefetch,
+                               .loaders = cases[c].loaders,
                                .max_loads = cases[c].max_loads, .max_width = w, .max_height = h,
                                .flags = (cases[c].prio ? VF_PACK_LOADERS_NORMAL : 0u) |
                                         (cases[c].tile_sweep < 0 ? VF_PACK_NO_TILE_SWEEP : 0u) |
@@ -487,17 +511,21 @@ int main(void)
                 "repetition's own ratio, then the median; \"÷ resident's\" divides it by the resident flight's "
                 "ratio in the same repetition (what streaming adds to the machine's own tail). Fallback frames: a drawn tile stands in for "
                 "finer ones, or a wanted tile is missing. Tiles/s loaded: the loads that ended after frame 0, per "
-                "second of flight; tiles/s wanted: the slots the scheduler claimed (its requests) per second; "
+                "second of flight; tiles/s wanted: after frame 0, the tiles the plans wanted at their levels that were not "
+                "resident as they came into view (vf_stream_counters.wanted), per second; tiles/s claimed: the slots "
+                "the scheduler claimed (its requests, capped by max_loads outstanding) per second; deep fallback: "
+                "fallback frames with a stand-in 2 or more levels coarser; missed tile-frames: "
+                "the frames' wanted tiles drawn by a stand-in (vf_stream_counters.wanted_frames); "
                 "warm start: vf_engine_warm's time and loads before frame 0.\n\n", reps, frames);
-    fprintf(md, "| run | median ms | p99 ms | max ms | missed | p99/median | ÷ resident's | final step | swept frames | fallback frames | tiles loaded | tiles/s loaded | tiles/s wanted | warm start | ring slots | arena MB (high / block) |\n");
-    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+    fprintf(md, "| run | median ms | p99 ms | max ms | missed | p99/median | ÷ resident's | final step | swept frames | fallback frames | deep fallback | missed tile-frames | tiles loaded | tiles/s loaded | tiles/s wanted | tiles/s claimed | warm start | ring slots | arena MB (high / block) |\n");
+    fprintf(md, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
     fprintf(csv, "run,rep,frames,median_ms,p99_ms,max_ms,missed,final_step,swept_frames,tiles_loaded,load_errors,arena_bytes\n");
     for (int i = 0; i < NRUN; i++) {
         if (!timed(i, resident_only))
             continue;
         double med[MAXREP], p99[MAXREP], ratio[MAXREP], step[MAXREP], swept[MAXREP],
             fb[MAXREP], loaded[MAXREP], rel[MAXREP], rate[MAXREP], want[MAXREP], wms[MAXREP],
-            wn[MAXREP], mx = 0;
+            wn[MAXREP], claim[MAXREP], deep[MAXREP], wfr[MAXREP], mx = 0;
         int nrel = 0;
         char missed[128] = "";
         int n = 0;
@@ -521,7 +549,10 @@ int main(void)
             loaded[n] = (double)r->loaded;
             double secs = r->frames > 1 ? (r->frames - 1) / 60.0 : 1.0 / 60;
             rate[n] = (double)(r->loaded - r->loaded0) / secs;
-            want[n] = (double)r->requested / (r->frames / 60.0);
+            claim[n] = (double)r->requested / (r->frames / 60.0);
+            want[n] = (double)r->wanted / secs;
+            deep[n] = (double)r->fallback_deep;
+            wfr[n] = (double)r->wanted_frames;
             wms[n] = r->warm_ms;
             wn[n] = r->warm_loaded;
             mx = r->max > mx ? r->max : mx;
@@ -532,7 +563,7 @@ int main(void)
         }
         const run_result *r0 = &res[i][0];
         if (!n) {
-            fprintf(md, "| %s | | | | | | | | | | | | | | | |\n", labels[i]);
+            fprintf(md, "| %s | | | | | | | | | | | | | | | | | | |\n", labels[i]);
             continue;
         }
         char relc[16] = "";
@@ -541,15 +572,16 @@ int main(void)
         fprintf(md, "| %s | %.2f | %.2f | %.2f | %s | %.2f | %s |", labels[i], test_median(med, n),
                 test_median(p99, n), mx, missed, test_median(ratio, n), relc);
         if (i == FLOOR) /* no engine: no step, tiles or arena */
-            fprintf(md, " | | | | | | | | |\n");
+            fprintf(md, " | | | | | | | | | | | |\n");
         else {
             char warm[64] = "";
             if (wms[0] >= 0)
                 snprintf(warm, sizeof warm, "%.0f ms, %.0f tiles", test_median(wms, n),
                          test_median(wn, n));
-            fprintf(md, " %.0f | %.0f | %.0f | %.0f | %.1f | %.1f | %s | %u | %.1f / %.0f |\n",
+            fprintf(md, " %.0f | %.0f | %.0f | %.0f | %.0f | %.0f | %.1f | %.1f | %.1f | %s | %u | %.1f / %.0f |\n",
                     test_median(step, n), test_median(swept, n), test_median(fb, n),
-                    test_median(loaded, n), test_median(rate, n), test_median(want, n), warm,
+                    test_median(deep, n), test_median(wfr, n), test_median(loaded, n),
+                    test_median(rate, n), test_median(want, n), test_median(claim, n), warm,
                     r0->slots, r0->arena_high / 1048576.0, r0->mem / 1048576.0);
         }
     }

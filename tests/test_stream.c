@@ -4,6 +4,7 @@
  * fault-injected read that keeps the view at the coarser level. */
 #include <check.h>
 #include <math.h>
+#include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -1455,6 +1456,145 @@ START_TEST(view_needs_go_ahead_of_older_look_ahead)
 }
 END_TEST
 
+/* ---- read-ahead hints and the view's demand ------------------------------ */
+
+typedef struct hint_log {
+    packer_mem *pm;
+    _Atomic unsigned reads; /* loader threads read */
+    unsigned n;             /* hints, from the owner thread */
+    uint64_t off[128];
+    size_t len[128];
+} hint_log;
+
+static vf_status rd_count(void *user, uint64_t off, void *buf, size_t len, vf_err *e)
+{
+    hint_log *h = user;
+    atomic_fetch_add(&h->reads, 1);
+    return packer_mem_read(h->pm, off, buf, len, e);
+}
+
+static void hint(void *user, uint64_t off, size_t len)
+{
+    hint_log *h = user;
+    if (h->n < 128) {
+        h->off[h->n] = off;
+        h->len[h->n] = len;
+    }
+    h->n++;
+}
+
+/* With a prefetch callback every queued load is hinted once, as it is
+ * queued, with its ready record's bytes; a gated loader thread then reads
+ * only in its first chunk (a closed gate: no read at all; without the hint
+ * the read runs at once), and the slots equal those loaded without hints.
+ * The demand counters: the first frame's wanted tiles are all new and not
+ * resident (wanted = missing + finer, wanted_frames = missing); once loaded,
+ * the same view adds nothing. */
+START_TEST(prefetch_hints_each_load_and_reads_in_the_slack)
+{
+    arena_mark m = arena_get_mark(&a);
+    packer_mem p1;
+    pack_info r1;
+    pack_entry *x1;
+    build_ready(&p1, &r1, &x1, 1);
+    stream_view v = view_at(2560, -800, 1200, 0, -25);
+    size_t sb = stream_slot_bytes(&r1, 1);
+    uint8_t *ref = arena_push(&a, (size_t)96 * sb, 64);
+    uint64_t keys[96];
+    uint32_t nref = 0;
+    arena_mark m2 = arena_get_mark(&a);
+    size_t region = arena_free_bytes(&a);
+    for (int pass = 0; pass < 2; pass++) { /* no hint; hints */
+        arena_rewind(&a, m2);
+        memset(a.base + m2, 0, region);
+        static hint_log h;
+        memset(&h, 0, sizeof h);
+        h.pm = &p1;
+        stream_desc d = {.pi = &r1, .index = x1, .read = rd_count, .read_user = &h, .slots = 96,
+                         .loaders = 1, .loader_priority = 1, .max_requests = 512,
+                         .lookahead_s = -1, .hf_threshold = 127.5f, .tile_sweep = 1,
+                         .prefetch = pass ? hint : NULL};
+        stream *s;
+        vf_err e;
+        ck_assert_int_eq(stream_create(&a, &d, &s, &e), VF_OK);
+        ck_assert_int_eq(stream_prime(s, &e), VF_OK);
+        h.n = 0; /* the priming's own hints (its loads are waited for) */
+        stream_stats c0;
+        stream_counts(s, &c0);
+        unsigned reads0 = atomic_load(&h.reads);
+        scene sc;
+        stream_stats st, cs;
+        arena fr;
+        ck_assert_int_eq(arena_sub(&a, &fr, 1 << 20, "frame", &e), VF_OK);
+        stream_frame_gate(s, 0); /* an opening while idle, then a frame: its loads wait */
+        stream_frame_gate(s, 1);
+        ck_assert_int_eq(stream_begin_frame(s, &v, &fr, &sc, &st, &e), VF_OK);
+        stream_end_frame(s);
+        ck_assert_uint_gt(st.requested, 8);
+        ck_assert_uint_lt(st.requested, 96);
+        stream_counts(s, &cs);
+        ck_assert_uint_eq(cs.wanted, st.missing + st.finer);
+        ck_assert_uint_eq(cs.wanted_frames, st.missing);
+        ck_assert_uint_gt(cs.wanted, 8);
+        if (pass) {
+            uint64_t req[96];
+            uint32_t nr = stream_last_requests(s, req, 96);
+            ck_assert_uint_eq(h.n, nr);
+            ck_assert_uint_eq(cs.prefetched - c0.prefetched, nr);
+            for (uint32_t k = 0; k < nr; k++) {
+                uint32_t id = pack_tile_id(&r1, tile_key_level(req[k]), tile_key_x(req[k]),
+                                           tile_key_y(req[k]));
+                ck_assert_uint_eq(h.off[k], x1[id].ready_offset);
+                ck_assert_uint_eq(h.len[k], x1[id].ready_bytes);
+            }
+            plat_sleep_until(plat_now_ns() + 100000000u); /* the gate holds the read too */
+            ck_assert_uint_eq(atomic_load(&h.reads), reads0);
+        } else { /* the read goes on through the closed gate */
+            for (int t = 0; t < 400 && atomic_load(&h.reads) == reads0; t++)
+                plat_sleep_until(plat_now_ns() + 5000000u);
+            ck_assert_uint_gt(atomic_load(&h.reads), reads0);
+            ck_assert_uint_eq(cs.prefetched, 0);
+        }
+        stream_drain(s); /* opens the gate, waits for every load */
+        stream_counts(s, &cs);
+        ck_assert_uint_eq(cs.load_errors, 0);
+        ck_assert_uint_eq(atomic_load(&h.reads) - reads0, st.requested);
+        uint64_t w0 = cs.wanted, f0 = cs.wanted_frames;
+        ck_assert_int_eq(stream_begin_frame(s, &v, &fr, &sc, &st, &e), VF_OK);
+        stream_end_frame(s);
+        ck_assert_uint_eq(st.missing, 0);
+        stream_counts(s, &cs);
+        ck_assert_uint_eq(cs.wanted, w0);
+        ck_assert_uint_eq(cs.wanted_frames, f0);
+        uint64_t got[96];
+        uint32_t n = stream_last_drawn(s, got, 96);
+        if (!pass) {
+            nref = n;
+            memcpy(keys, got, n * sizeof *keys);
+        } else {
+            ck_assert_uint_eq(n, nref);
+        }
+        for (uint32_t k = 0; k < n; k++) {
+            tile_ref r;
+            ck_assert_uint_eq(got[k], keys[k]);
+            ck_assert(tile_ring_acquire(stream_ring(s), got[k], &r));
+            uint32_t id = pack_tile_id(&r1, tile_key_level(got[k]), tile_key_x(got[k]),
+                                       tile_key_y(got[k]));
+            const uint8_t *t = p1.buf + x1[id].ready_offset + x1[id].ready_bytes - 64;
+            size_t image = (size_t)t[8] | (size_t)t[9] << 8 | (size_t)t[10] << 16 |
+                           (size_t)t[11] << 24;
+            if (!pass)
+                memcpy(ref + (size_t)k * sb, r.data, sb);
+            else
+                ck_assert(same_slot(ref + (size_t)k * sb, r.data, image));
+            tile_ring_release(stream_ring(s), &r);
+        }
+        stream_destroy(s);
+    }
+    arena_rewind(&a, m);
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("stream");
@@ -1483,6 +1623,7 @@ int main(void)
     tcase_add_test(tc, engine_warm_start_then_a_frame_without_fallback);
     tcase_add_test(tc, finer_tiles_stand_in_for_a_missing_coarser_one);
     tcase_add_test(tc, view_needs_go_ahead_of_older_look_ahead);
+    tcase_add_test(tc, prefetch_hints_each_load_and_reads_in_the_slack);
     suite_add_tcase(s, tc);
     SRunner *r = srunner_create(s);
     srunner_run_all(r, CK_NORMAL);

@@ -96,6 +96,12 @@ size_t vf_engine_arena_high(const vf_engine *e);
  * thread safe. Returns VF_OK, or VF_ERR_IO for a failed or short read. */
 typedef vf_status (*vf_read_fn)(void *user, uint64_t offset, void *buf, size_t len);
 
+/* Optional: a hint that len bytes at offset of the pack will be read soon
+ * (start reading them ahead, e.g. posix_fadvise POSIX_FADV_WILLNEED on the
+ * file). Called from the engine's thread as a tile load is queued; must
+ * not block. */
+typedef void (*vf_prefetch_fn)(void *user, uint64_t offset, size_t len);
+
 /* How to stream a .vfp pack (docs/streaming.md). Zero means the default. */
 typedef struct vf_pack_desc {
     vf_read_fn read;      /* required */
@@ -113,6 +119,9 @@ typedef struct vf_pack_desc {
                              0 = 8 */
     double lod_px;        /* on-screen post size asking for a finer level; 0 = 2 */
     uint32_t flags;       /* VF_PACK_* below, or-ed; 0 = every default */
+    vf_prefetch_fn prefetch; /* optional (user is its user): each load's bytes are hinted
+                                when the load is queued, so the reads overlap the frames,
+                                and gated loader threads copy them in the frame's slack */
 } vf_pack_desc;
 
 /* vf_pack_desc.flags. Each flag turns a default off; 0 is the default set:
@@ -601,6 +610,24 @@ typedef struct vf_warm_stats {
  * max_height or a timeout that is not > 0. st may be NULL. */
 vf_status vf_engine_warm(vf_engine *e, int width, int height, double timeout_ms,
                          vf_warm_stats *st);
+
+/* ---- streaming counters: what the flight asked of the loaders ----------
+ * (engine/stream_plan.c; docs/streaming.md) */
+
+typedef struct vf_stream_counters {
+    uint64_t loaded;        /* tiles loaded (vf_frame_stats.tiles_loaded) */
+    uint64_t wanted;        /* tiles the frames' plans wanted at their levels that were
+                               not resident as they came into the view (were not wanted
+                               by the frame before): the loads the view demanded */
+    uint64_t wanted_frames; /* sum over frames of the wanted tiles drawn neither by
+                               themselves nor by finer resident ones (a stand-in drew
+                               them, or nothing) */
+    uint64_t prefetched;    /* loads hinted through vf_pack_desc.prefetch */
+} vf_stream_counters;
+
+/* Totals since vf_engine_load_pack (all 0 in resident mode after load, and
+ * without a pack). Allocates nothing. */
+vf_status vf_engine_stream_counters(const vf_engine *e, vf_stream_counters *out);
 
 #ifdef __cplusplus
 }
