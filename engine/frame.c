@@ -237,7 +237,7 @@ vf_status vf_engine_load_pack(vf_engine *e, const vf_pack_desc *d)
                       .read = read_tramp,
                       .read_user = f,
                       .loaders = d->loaders,
-                      .loader_priority = (d->flags & VF_PACK_LOADERS_NORMAL) != 0,
+                      .loader_priority = (d->flags & VF_PACK_LOADERS_BACKGROUND) == 0,
                       .loader_gate = d->flags & VF_PACK_NO_LOADER_GATE ? -1 : 0,
                       .max_requests = f->max_loads,
                       .lod_px = d->lod_px,

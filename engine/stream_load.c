@@ -410,6 +410,20 @@ static int job_step(stream *s, loader *ld)
     switch (j->next) {
     case STREAM_CHUNK_READ:
         if (job_is_ready(s, j->rq.id)) {
+            if (!j->fetched && s->prefetch && s->gated) {
+                /* a gated read (read ahead by the host): the copy and the
+                 * slot's first-touch faults are a chunk of their own, the
+                 * check and fix-up the next, so a frame that starts mid-load
+                 * shares a core with one of them only */
+                const pack_entry *en = &s->index[j->rq.id];
+                st = en->ready_bytes > s->slot_bytes
+                         ? err_set(&e, VF_ERR_FORMAT, "ready record of %u bytes, slots hold %zu",
+                                   en->ready_bytes, s->slot_bytes)
+                         : s->read(s->user, en->ready_offset, j->rq.ref.data, en->ready_bytes,
+                                   &e);
+                j->fetched = st == VF_OK;
+                break;
+            }
             st = job_ready(s, ld, &e);
             if (st == VF_OK) {
                 job_publish(s, ld);

@@ -9,15 +9,17 @@
  *              drawn tiles swept through their own grids);
  *   streaming: a generated SIDE x SIDE pack (default 16384, 10 m posts)
  *              written to out/bench/fly_SIDE.vfp (reused when present),
- *              streamed from the file: one loader thread at normal and at
- *              background priority (and the latter with the tile sweep off:
- *              the per-ray surface-map path), loads inline after each
- *              frame, the default with an arena of 1/50 of the pack, the
- *              default with the loader gate off (loads run through
- *              frames), two gated loader threads, the default with the
- *              ready-to-draw records off, and the default and that with a
- *              warm start (vf_engine_warm for the first camera before frame
- *              0, as vfly fly does).
+ *              streamed from the file with the read-ahead hint
+ *              (posix_fadvise WILLNEED, as vfly fly): one loader thread at
+ *              background and at normal priority (the engine's default; and
+ *              that with the tile sweep off: the per-ray surface-map path),
+ *              loads inline after each frame, the default with an arena of
+ *              1/50 of the pack, the default with the loader gate off (loads
+ *              run through frames), two gated loader threads, the default
+ *              with the ready-to-draw records off, and the default and that
+ *              with a warm start (vf_engine_warm for the first camera before
+ *              frame 0, as vfly fly does); then the default and the warm
+ *              start without the hint, and background priority + warm start.
  * machine floor: no engine; the same two threads (a pool of one worker)
  *              run a fixed amount of work per tick, calibrated to take about
  *              the resident flight's median, a read from a 64 MB table and
@@ -361,12 +363,12 @@ static int run_floor(const char *name, int w, int h, int frames, double target_m
 /* the spike study: where the loads run, and at which priority */
 static const struct {
     const char *what;
-    int loaders, prio;
+    int loaders, bg; /* bg: background priority (VF_PACK_LOADERS_BACKGROUND) */
     uint32_t max_loads;
     int fifty, tile_sweep, gate, no_ready, warm, no_hint;
 } cases[NCASE] = {
-    {"1 loader thread, normal priority", 1, 1, 8, 0, 0, 0, 0, 0, 0},
-    {"1 loader thread, background priority, gated (the engine's defaults)", 1, 0, 8, 0, 0, 0, 0, 0, 0},
+    {"1 loader thread, background priority, gated", 1, 1, 8, 0, 0, 0, 0, 0, 0},
+    {"1 loader thread, normal priority, gated, read-ahead hint (the engine's defaults)", 1, 0, 8, 0, 0, 0, 0, 0, 0},
     {"the same, tile sweep off (per-ray surface maps)", 1, 0, 8, 0, -1, 0, 0, 0, 0},
     {"inline loads sliced into the frame's slack (loaders 0)", 0, 0, 8, 0, 0, 0, 0, 0, 0},
     {"1 loader thread, background, arena = pack / 50", 1, 0, 8, 1, 0, 0, 0, 0, 0},
@@ -380,7 +382,7 @@ static const struct {
     {"the engine's defaults, no read-ahead hint (the loader reads at once, ungated)", 1, 0, 8, 0,
      0, 0, 0, 0, 1},
     {"the engine's defaults + warm start, no read-ahead hint", 1, 0, 8, 0, 0, 0, 0, 1, 1},
-    {"1 loader thread, normal priority, gated + warm start", 1, 1, 8, 0, 0, 0, 0, 1, 0},
+    {"1 loader thread, background priority, gated + warm start", 1, 1, 8, 0, 0, 0, 0, 1, 0},
 };
 
 int main(void)
@@ -484,7 +486,7 @@ int main(void)
                                .prefetch = cases[c].no_hint ? NULL : fd_prefetch,
                                .loaders = cases[c].loaders,
                                .max_loads = cases[c].max_loads, .max_width = w, .max_height = h,
-                               .flags = (cases[c].prio ? VF_PACK_LOADERS_NORMAL : 0u) |
+                               .flags = (cases[c].bg ? VF_PACK_LOADERS_BACKGROUND : 0u) |
                                         (cases[c].tile_sweep < 0 ? VF_PACK_NO_TILE_SWEEP : 0u) |
                                         (cases[c].gate < 0 ? VF_PACK_NO_LOADER_GATE : 0u) |
                                         (cases[c].no_ready ? VF_PACK_NO_READY : 0u)};

@@ -331,7 +331,7 @@ static vf_status probe_read(void *user, uint64_t off, void *buf, size_t len)
 /* The loads vf_engine_load_pack waits for run at normal priority (a
  * waiting caller must not depend on threads that get only idle time: on a
  * busy host that took minutes); the flight's loads run at background
- * priority (loader_priority 0, the default). */
+ * priority (VF_PACK_LOADERS_BACKGROUND). */
 START_TEST(load_waits_at_normal_priority_then_loaders_yield)
 {
     pack_info pi;
@@ -342,7 +342,7 @@ START_TEST(load_waits_at_normal_priority_then_loaders_yield)
     void *mem;
     vf_engine *e = fly_rig_engine(&mem, 32u << 20, 1, VF_QUALITY_FAST);
     vf_pack_desc pd = {.read = probe_read, .user = &pr, .loaders = 1, .max_width = 96,
-                       .max_height = 64, .flags = VF_PACK_NO_RESIDENT};
+                       .max_height = 64, .flags = VF_PACK_NO_RESIDENT | VF_PACK_LOADERS_BACKGROUND};
     ck_assert_int_eq(vf_engine_load_pack(e, &pd), VF_OK);
     atomic_store(&pr.phase, 1);
     unsigned normal0 = atomic_load(&pr.normal[0]), low0 = atomic_load(&pr.low[0]);

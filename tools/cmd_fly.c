@@ -58,7 +58,7 @@ int cmd_fly(int argc, char **argv);
     "[--quality fast|balanced|high|reference (default: balanced)] [--tile N (default: 64)] "       \
     "[--fov DEG (default: 60)] [--surface on|off] [--resident auto|off (default: auto)] "          \
     "[--tile-sweep on|off (default: on)] [--loader-priority background|normal (default: "          \
-    "background)] [--loader-gate on|off (default: on)] [--pin on|off (default: off)] "             \
+    "normal)] [--loader-gate on|off (default: on)] [--pin on|off (default: off)] "             \
     "[--warm on|off (default: on)] "                                                               \
     "[--media FILE.slc@X,Y,Z[,SCALE] or FILE.vmp@X,Y,Z[,SCALE][:RATE[:loop|once]] (repeatable; "  \
     "default: none; RATE default 30)]"
@@ -71,6 +71,13 @@ static vf_status fd_read(void *user, uint64_t off, void *buf, size_t len)
 {
     vf_err e;
     return plat_read_at(((fd_src *)user)->fd, off, buf, len, &e);
+}
+
+/* the engine's read-ahead hint: the kernel starts reading the tile's bytes
+ * as its load is queued (the loader then copies them in the frame's slack) */
+static void fd_prefetch(void *user, uint64_t off, size_t len)
+{
+    (void)posix_fadvise(((fd_src *)user)->fd, (off_t)off, (off_t)len, POSIX_FADV_WILLNEED);
 }
 
 static int is_pack(const char *fname)
@@ -172,7 +179,7 @@ static int parse(int argc, char **argv, opts *o)
             if (*end || o->loaders < 0 || o->loaders > 16)
                 return cli_usage_error(USAGE, "fly: --loaders expects 0..16, got '%s'", v);
         } else if (!strcmp(a, "--loader-priority")) {
-            if (two_way(v, "background", 0, "normal", 1, &o->loader_prio))
+            if (two_way(v, "background", 1, "normal", 0, &o->loader_prio)) /* 1: background */
                 return cli_usage_error(USAGE, "fly: --loader-priority expects background|normal");
         } else if (!strcmp(a, "--surface") || !strcmp(a, "--coherent")) { /* old spelling */
             if (two_way(v, "on", 1, "off", -1, &o->surface))
@@ -287,7 +294,7 @@ int cmd_fly(int argc, char **argv)
     fd_src fsrc = {-1};
     packer_mem msrc = {0};
     vf_pack_desc pd = {.loaders = o.loaders, .max_width = o.w, .max_height = o.h,
-                       .flags = (o.loader_prio ? VF_PACK_LOADERS_NORMAL : 0u) |
+                       .flags = (o.loader_prio ? VF_PACK_LOADERS_BACKGROUND : 0u) |
                                 (o.gate < 0 ? VF_PACK_NO_LOADER_GATE : 0u) |
                                 (o.surface < 0 ? VF_PACK_VOLUME_PATH : 0u) |
                                 (o.resident < 0 ? VF_PACK_NO_RESIDENT : 0u) |
@@ -300,6 +307,7 @@ int cmd_fly(int argc, char **argv)
             return cli_fail("%s: %s", input, strerror(errno));
         }
         pd.read = fd_read;
+        pd.prefetch = fd_prefetch;
         pd.user = &fsrc;
     } else {
         raster elev, col;
@@ -542,6 +550,11 @@ int cmd_fly(int argc, char **argv)
                          "%u ready, %u skipped, %u failed%s\n",
                     ws.ms, ws.wanted, ws.resident, ws.ancestors, ws.loaded, ws.ready, ws.skipped,
                     ws.failed, ws.timed_out ? ", timed out" : "");
+        vf_stream_counters sc;
+        if (vf_engine_stream_counters(eng, &sc) == VF_OK) /* what the view asked of the loaders */
+            fprintf(rep, "tiles_wanted: %llu (missed tile-frames %llu, hinted %llu)\n",
+                    (unsigned long long)sc.wanted, (unsigned long long)sc.wanted_frames,
+                    (unsigned long long)sc.prefetched);
         fprintf(rep, "ring_slots: %u\n", ti.slots);
         fprintf(rep, "slot_bytes: %zu\n", ti.slot_bytes);
         fprintf(rep, "final_quality_step: %d\n", st.quality_step);

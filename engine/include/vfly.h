@@ -126,8 +126,8 @@ typedef struct vf_pack_desc {
 
 /* vf_pack_desc.flags. Each flag turns a default off; 0 is the default set:
  * surface maps on, resident mode when the pack fits, streamed frames swept
- * through the tiles' own grids, the loader gate on, loaders at background
- * priority once vf_engine_load_pack has returned. */
+ * through the tiles' own grids, the loader gate on, loaders at normal
+ * priority. */
 typedef enum vf_pack_flag {
     /* Every tile through the volume path: no terrain surface maps (the
      * surface path's maps, built by the loaders into the ring slots), so
@@ -150,15 +150,21 @@ typedef enum vf_pack_flag {
      * cores; each frame's end lets every loader start 4 chunks (~2 ms) in
      * all, even when frames come back to back. */
     VF_PACK_NO_LOADER_GATE = 1u << 3,
-    /* Loader threads at normal priority throughout. By default they run at
-     * background priority once vf_engine_load_pack has returned (they take
-     * the gaps the render workers leave; the loads it waits for run at
-     * normal priority; see docs/streaming.md). */
+    /* Loader threads at normal priority throughout: the default (the gate
+     * keeps their chunks in the frames' slack); kept for hosts that set it.
+     * VF_PACK_LOADERS_BACKGROUND wins when both are set. */
     VF_PACK_LOADERS_NORMAL = 1u << 4,
     /* Build every tile from its height record even when the pack has
      * ready-to-draw records (version 3, `vfly pack`): the loaders voxelize
      * and build the maps as for a pack without them (benchmarks). */
-    VF_PACK_NO_READY = 1u << 5
+    VF_PACK_NO_READY = 1u << 5,
+    /* Loader threads at background priority once vf_engine_load_pack has
+     * returned (SCHED_IDLE on Linux, else nice 19; the loads it waits for
+     * run at normal priority): they take only the time nothing else in the
+     * system wants, so on a host whose cores are busy (other processes, a
+     * spinning loop) tiles arrive seconds late and the frames draw coarser
+     * stand-ins (docs/streaming.md). */
+    VF_PACK_LOADERS_BACKGROUND = 1u << 6
 } vf_pack_flag;
 
 /* Resident mode's size cap: posts of the pack's finest level (2048^2). */
