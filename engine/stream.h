@@ -30,7 +30,8 @@
  * band of about slice_rows window rows voxelized, the slot's volume +
  * pyramid, the surface map), resumed where they stopped, on one of two
  * kinds of worker. `loaders` threads (their own, not the render pool, so a
- * frame never waits for I/O) do the positioned read at once and then wait
+ * frame never waits for I/O) do the positioned read at once (with a
+ * prefetch hint: in their first chunk) and then wait
  * at the loader gate before every chunk (stream_frame_gate), so a frame
  * that starts mid-load shares its cores with one chunk per loader at most.
  * Or 0: loads run on the owner thread (stream_slice); the frame loop runs

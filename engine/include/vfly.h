@@ -631,8 +631,9 @@ typedef struct vf_stream_counters {
     uint64_t prefetched;    /* loads hinted through vf_pack_desc.prefetch */
 } vf_stream_counters;
 
-/* Totals since vf_engine_load_pack (all 0 in resident mode after load, and
- * without a pack). Allocates nothing. */
+/* Totals since vf_engine_load_pack (loaded counts its own loads too; in
+ * resident mode nothing is wanted after load); all 0 without a pack.
+ * Allocates nothing. */
 vf_status vf_engine_stream_counters(const vf_engine *e, vf_stream_counters *out);
 
 #ifdef __cplusplus
