@@ -96,6 +96,12 @@ size_t vf_engine_arena_high(const vf_engine *e);
  * thread safe. Returns VF_OK, or VF_ERR_IO for a failed or short read. */
 typedef vf_status (*vf_read_fn)(void *user, uint64_t offset, void *buf, size_t len);
 
+/* Optional: a hint that len bytes at offset of the pack will be read soon
+ * (start reading them ahead, e.g. posix_fadvise POSIX_FADV_WILLNEED on the
+ * file). Called from the engine's thread as a tile load is queued; must
+ * not block. */
+typedef void (*vf_prefetch_fn)(void *user, uint64_t offset, size_t len);
+
 /* How to stream a .vfp pack (docs/streaming.md). Zero means the default. */
 typedef struct vf_pack_desc {
     vf_read_fn read;      /* required */
@@ -113,12 +119,15 @@ typedef struct vf_pack_desc {
                              0 = 8 */
     double lod_px;        /* on-screen post size asking for a finer level; 0 = 2 */
     uint32_t flags;       /* VF_PACK_* below, or-ed; 0 = every default */
+    vf_prefetch_fn prefetch; /* optional (user is its user): each load's bytes are hinted
+                                when the load is queued, so the reads overlap the frames,
+                                and gated loader threads copy them in the frame's slack */
 } vf_pack_desc;
 
 /* vf_pack_desc.flags. Each flag turns a default off; 0 is the default set:
  * surface maps on, resident mode when the pack fits, streamed frames swept
- * through the tiles' own grids, the loader gate on, loaders at background
- * priority once vf_engine_load_pack has returned. */
+ * through the tiles' own grids, the loader gate on, loaders at normal
+ * priority. */
 typedef enum vf_pack_flag {
     /* Every tile through the volume path: no terrain surface maps (the
      * surface path's maps, built by the loaders into the ring slots), so
@@ -141,15 +150,21 @@ typedef enum vf_pack_flag {
      * cores; each frame's end lets every loader start 4 chunks (~2 ms) in
      * all, even when frames come back to back. */
     VF_PACK_NO_LOADER_GATE = 1u << 3,
-    /* Loader threads at normal priority throughout. By default they run at
-     * background priority once vf_engine_load_pack has returned (they take
-     * the gaps the render workers leave; the loads it waits for run at
-     * normal priority; see docs/streaming.md). */
+    /* Loader threads at normal priority throughout: the default (the gate
+     * keeps their chunks in the frames' slack); kept for hosts that set it.
+     * VF_PACK_LOADERS_BACKGROUND wins when both are set. */
     VF_PACK_LOADERS_NORMAL = 1u << 4,
     /* Build every tile from its height record even when the pack has
      * ready-to-draw records (version 3, `vfly pack`): the loaders voxelize
      * and build the maps as for a pack without them (benchmarks). */
-    VF_PACK_NO_READY = 1u << 5
+    VF_PACK_NO_READY = 1u << 5,
+    /* Loader threads at background priority once vf_engine_load_pack has
+     * returned (SCHED_IDLE on Linux, else nice 19; the loads it waits for
+     * run at normal priority): they take only the time nothing else in the
+     * system wants, so on a host whose cores are busy (other processes, a
+     * spinning loop) tiles arrive seconds late and the frames draw coarser
+     * stand-ins (docs/streaming.md). */
+    VF_PACK_LOADERS_BACKGROUND = 1u << 6
 } vf_pack_flag;
 
 /* Resident mode's size cap: posts of the pack's finest level (2048^2). */
@@ -601,6 +616,25 @@ typedef struct vf_warm_stats {
  * max_height or a timeout that is not > 0. st may be NULL. */
 vf_status vf_engine_warm(vf_engine *e, int width, int height, double timeout_ms,
                          vf_warm_stats *st);
+
+/* ---- streaming counters: what the flight asked of the loaders ----------
+ * (engine/stream_plan.c; docs/streaming.md) */
+
+typedef struct vf_stream_counters {
+    uint64_t loaded;        /* tiles loaded (vf_frame_stats.tiles_loaded) */
+    uint64_t wanted;        /* tiles the frames' plans wanted at their levels that were
+                               not resident as they came into the view (were not wanted
+                               by the frame before): the loads the view demanded */
+    uint64_t wanted_frames; /* sum over frames of the wanted tiles drawn neither by
+                               themselves nor by finer resident ones (a stand-in drew
+                               them, or nothing) */
+    uint64_t prefetched;    /* loads hinted through vf_pack_desc.prefetch */
+} vf_stream_counters;
+
+/* Totals since vf_engine_load_pack (loaded counts its own loads too; in
+ * resident mode nothing is wanted after load); all 0 without a pack.
+ * Allocates nothing. */
+vf_status vf_engine_stream_counters(const vf_engine *e, vf_stream_counters *out);
 
 #ifdef __cplusplus
 }
