@@ -886,9 +886,11 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
             walk_set(lw, sf->set, sf->eye);
         else if (!sf->lod_n)
             walk_grid(lw, sf->sw, sf->ex, sf->ey, sf->ez, 0.0, INFINITY, 1);
-        else /* level l over [lod_s[l], lod_s[l + 1]), the pending ray carried across */
-            for (int l = 0; l <= sf->lod_n && lw->vi != lw->vend; l++)
-                walk_grid(lw, l ? &sf->sw->lod[l - 1] : sf->sw, sf->lod_ex[l], sf->lod_ey[l],
+        else /* level l over [lod_s[l], lod_s[l + 1]), the pending ray carried across;
+                the levels' colours of the line's azimuth (sweep_lod.h) */
+            for (int l = 0, dir = sweep_lod_dir(lw->hx, lw->hy);
+                 l <= sf->lod_n && lw->vi != lw->vend; l++)
+                walk_grid(lw, sweep_lod_grid(sf->sw, l, dir), sf->lod_ex[l], sf->lod_ey[l],
                           sf->ez, sf->lod_s[l], sf->lod_s[l + 1], 1);
     }
     if (lw->vj != 0 && lw->vi != lw->vend) { /* a row whose sub-rays began: the rest see sky */

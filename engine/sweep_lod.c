@@ -1,6 +1,7 @@
 /* sweep_lod — prefiltered levels of a sweep grid (see sweep_lod.h). */
 #include "sweep_lod.h"
 
+#include <math.h>
 #include <string.h>
 
 #include "maxpyr.h"
@@ -11,26 +12,41 @@ static int half_up(int n) { return (n + 1) / 2; }
 static size_t level_bytes(int nx, int ny)
 {
     size_t bw = (size_t)nx + 2, bh = (size_t)ny + 2;
-    return 2 * 64 + bw * bh * (sizeof(float) + sizeof(uint32_t)) +
+    return (2 + SWEEP_LOD_DIRS) * 64 +
+           bw * bh * (sizeof(float) + (1 + SWEEP_LOD_DIRS) * sizeof(uint32_t)) +
            maxpyr_bytes(nx + 1, ny + 1, RENDER_SWEEP_LEVELS, sizeof(float));
+}
+
+/* Scratch of the directional weights: two levels' posts x SWEEP_LOD_DIRS. */
+static size_t weight_bytes(int nx, int ny)
+{
+    size_t n1 = (size_t)half_up(nx) * (size_t)half_up(ny);
+    size_t n2 = (size_t)half_up(half_up(nx)) * (size_t)half_up(half_up(ny));
+    return 2 * 64 + (n1 + n2) * SWEEP_LOD_DIRS * sizeof(float);
 }
 
 size_t sweep_lod_bytes(int nx, int ny)
 {
     if (nx < 1 || ny < 1 || nx > (1 << 28) || ny > (1 << 28))
         return 0;
-    size_t b = 64 + (size_t)SWEEP_LOD_MAX * sizeof(render_sweep);
+    size_t b = 64 + (size_t)SWEEP_LOD_MAX * (1 + SWEEP_LOD_DIRS) * sizeof(render_sweep);
+    size_t w = weight_bytes(nx, ny);
     for (int l = 1; l <= SWEEP_LOD_MAX && (nx > 1 || ny > 1); l++) {
         nx = half_up(nx);
         ny = half_up(ny);
         b += level_bytes(nx, ny);
     }
-    return b;
+    return b + w;
 }
 
 typedef struct lod_job {
     const render_sweep *src;
     render_sweep *dst;
+    const uint32_t *sdir[SWEEP_LOD_DIRS]; /* src's colour sets (level >= 1), or NULL */
+    uint32_t *ddir[SWEEP_LOD_DIRS];       /* dst's */
+    const float *sw_w;                    /* src's weights (src a level >= 1), or NULL */
+    float *dw;                            /* dst's weights: post x SWEEP_LOD_DIRS */
+    double v[SWEEP_LOD_DIRS][3];          /* towards the viewer of each colour set */
 } lod_job;
 
 /* Post row q of dst (bordered row q + 1) from rows 2q, 2q + 1 of src. */
@@ -41,20 +57,62 @@ static void lod_row(void *ctx, uint32_t q, uint32_t worker)
     const render_sweep *s = j->src;
     render_sweep *d = j->dst;
     int r0 = 2 * (int)q, r1 = r0 + 1 < s->ny ? r0 + 1 : r0;
-    const float *za = s->z + (size_t)(r0 + 1) * (size_t)s->bw + 1;
-    const float *zb = s->z + (size_t)(r1 + 1) * (size_t)s->bw + 1;
-    const uint32_t *la = s->lit + (size_t)(r0 + 1) * (size_t)s->bw + 1;
-    const uint32_t *lb = s->lit + (size_t)(r1 + 1) * (size_t)s->bw + 1;
-    float *zo = d->z + (size_t)(q + 1) * (size_t)d->bw + 1;
-    uint32_t *lo = d->lit + (size_t)(q + 1) * (size_t)d->bw + 1;
+    const size_t ra = (size_t)(r0 + 1) * (size_t)s->bw + 1, rb = (size_t)(r1 + 1) * (size_t)s->bw + 1;
+    const float *za = s->z + ra;
+    const float *zb = s->z + rb;
+    const uint32_t *la = s->lit + ra;
+    const uint32_t *lb = s->lit + rb;
+    const size_t ro = (size_t)(q + 1) * (size_t)d->bw + 1;
+    float *zo = d->z + ro;
+    uint32_t *lo = d->lit + ro;
     for (int p = 0; p < d->nx; p++) {
         int c0 = 2 * p, c1 = c0 + 1 < s->nx ? c0 + 1 : c0;
         zo[p] = ((za[c0] + za[c1]) + (zb[c0] + zb[c1])) * 0.25f;
         uint32_t a = la[c0], b = la[c1], c = lb[c0], e = lb[c1];
-        uint32_t rb = ((a & 0xFF00FFu) + (b & 0xFF00FFu) + (c & 0xFF00FFu) + (e & 0xFF00FFu) +
-                       0x20002u) >> 2;
+        uint32_t rb4 = ((a & 0xFF00FFu) + (b & 0xFF00FFu) + (c & 0xFF00FFu) + (e & 0xFF00FFu) +
+                        0x20002u) >> 2;
         uint32_t g = ((a & 0xFF00u) + (b & 0xFF00u) + (c & 0xFF00u) + (e & 0xFF00u) + 0x200u) >> 2;
-        lo[p] = (rb & 0xFF00FFu) | (g & 0xFF00u);
+        lo[p] = (rb4 & 0xFF00FFu) | (g & 0xFF00u);
+        /* the colour sets: the four children's colours, weighted */
+        const size_t at[4] = {ra + (size_t)c0, ra + (size_t)c1, rb + (size_t)c0, rb + (size_t)c1};
+        const size_t wi[4] = {((size_t)r0 * (size_t)s->nx + (size_t)c0) * SWEEP_LOD_DIRS,
+                              ((size_t)r0 * (size_t)s->nx + (size_t)c1) * SWEEP_LOD_DIRS,
+                              ((size_t)r1 * (size_t)s->nx + (size_t)c0) * SWEEP_LOD_DIRS,
+                              ((size_t)r1 * (size_t)s->nx + (size_t)c1) * SWEEP_LOD_DIRS};
+        double w[4][SWEEP_LOD_DIRS];
+        for (int t = 0; t < 4; t++) {
+            if (j->sw_w) { /* a level's summed weights */
+                for (int k = 0; k < SWEEP_LOD_DIRS; k++)
+                    w[t][k] = j->sw_w[wi[t] + (size_t)k];
+                continue;
+            }
+            /* a level-0 post: its facing towards each viewer */
+            const float *z = s->z + at[t];
+            double gx = (double)(z[1] - z[-1]) / (2.0 * s->sx);
+            double gy = (double)(z[s->bw] - z[-(ptrdiff_t)s->bw]) / (2.0 * s->sy);
+            double il = 1.0 / sqrt(gx * gx + gy * gy + 1.0);
+            for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
+                double nd = (j->v[k][2] - gx * j->v[k][0] - gy * j->v[k][1]) * il;
+                w[t][k] = (nd > 0.0 ? nd : 0.0) + SWEEP_LOD_DIR_EPS;
+            }
+        }
+        float *wo = j->dw + ((size_t)q * (size_t)d->nx + (size_t)p) * SWEEP_LOD_DIRS;
+        for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
+            const uint32_t *src = j->sdir[0] ? j->sdir[k] : s->lit;
+            double acc[3] = {0.0, 0.0, 0.0}, ws = 0.0;
+            for (int t = 0; t < 4; t++) {
+                uint32_t x = src[at[t]];
+                acc[0] += w[t][k] * (double)(x & 255u);
+                acc[1] += w[t][k] * (double)((x >> 8) & 255u);
+                acc[2] += w[t][k] * (double)((x >> 16) & 255u);
+                ws += w[t][k];
+            }
+            double iw = 1.0 / ws;
+            j->ddir[k][ro + (size_t)p] = (uint32_t)(acc[0] * iw + 0.5) |
+                                         (uint32_t)(acc[1] * iw + 0.5) << 8 |
+                                         (uint32_t)(acc[2] * iw + 0.5) << 16;
+            wo[k] = (float)(ws * 0.25);
+        }
     }
 }
 
@@ -72,9 +130,11 @@ vf_status sweep_lod_build(arena *a, render_sweep *sw, struct pool *p, vf_err *e)
     }
     if (n == 0)
         return VF_OK;
-    render_sweep *lv = arena_push_array(a, (size_t)n, sizeof(render_sweep), 64);
+    render_sweep *lv =
+        arena_push_array(a, (size_t)n * (1 + SWEEP_LOD_DIRS), sizeof(render_sweep), 64);
     if (!lv)
         goto nomem;
+    /* every level's arrays first, then the weights' scratch above them */
     const render_sweep *src = sw;
     for (int l = 0; l < n; l++) {
         render_sweep *d = &lv[l];
@@ -101,10 +161,49 @@ vf_status sweep_lod_build(arena *a, render_sweep *sw, struct pool *p, vf_err *e)
                                      d->h, d->mx);
         if (!d->levels)
             goto nomem;
-        lod_job j = {src, d};
+        for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
+            render_sweep *dk = &lv[n + l * SWEEP_LOD_DIRS + k];
+            *dk = *d; /* z, max-mip: level l's (filled below) */
+            dk->lit = arena_push_array(a, np, sizeof(uint32_t), 64);
+            if (!dk->lit)
+                goto nomem;
+        }
+        src = d;
+    }
+    arena_mark ws = arena_get_mark(a);
+    size_t n1 = (size_t)lv[0].nx * (size_t)lv[0].ny * SWEEP_LOD_DIRS;
+    size_t n2 = n > 1 ? (size_t)lv[1].nx * (size_t)lv[1].ny * SWEEP_LOD_DIRS : 1;
+    float *wbuf[2] = {arena_push_array(a, n1, sizeof(float), 64), NULL};
+    wbuf[1] = wbuf[0] ? arena_push_array(a, n2, sizeof(float), 64) : NULL;
+    if (!wbuf[1])
+        goto nomem;
+    lod_job j;
+    memset(&j, 0, sizeof j);
+    const double el = SWEEP_LOD_DIR_EL * (3.14159265358979323846 / 180.0);
+    for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
+        /* line ground directions +x, +y, -x, -y: the viewer looks that way */
+        static const double lx[SWEEP_LOD_DIRS] = {1.0, 0.0, -1.0, 0.0};
+        static const double ly[SWEEP_LOD_DIRS] = {0.0, 1.0, 0.0, -1.0};
+        j.v[k][0] = -lx[k] * cos(el);
+        j.v[k][1] = -ly[k] * cos(el);
+        j.v[k][2] = sin(el);
+    }
+    src = sw;
+    for (int l = 0; l < n; l++) {
+        render_sweep *d = &lv[l];
+        j.src = src;
+        j.dst = d;
+        for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
+            j.sdir[k] = l ? lv[n + (l - 1) * SWEEP_LOD_DIRS + k].lit : NULL;
+            j.ddir[k] = lv[n + l * SWEEP_LOD_DIRS + k].lit;
+        }
+        j.sw_w = l ? wbuf[(l - 1) & 1] : NULL;
+        j.dw = wbuf[l & 1]; /* level l's posts fit the buffer of its parity */
         pool_run(p, lod_row, &j, (uint32_t)d->ny);
         SWEEP_BORDER(d->z, d->bw, d->bh);
         SWEEP_BORDER(d->lit, d->bw, d->bh);
+        for (int k = 0; k < SWEEP_LOD_DIRS; k++)
+            SWEEP_BORDER(j.ddir[k], d->bw, d->bh);
         float *m0 = d->mx[0];
         for (int J = 0; J <= d->ny; J++) {
             const float *r0 = d->z + (size_t)J * (size_t)d->bw, *r1 = r0 + d->bw;
@@ -118,8 +217,11 @@ vf_status sweep_lod_build(arena *a, render_sweep *sw, struct pool *p, vf_err *e)
         }
         maxpyr_build_f32(d->mx, d->w, d->h, d->levels);
         d->zmax = d->mx[d->levels - 1][0];
+        for (int k = 0; k < SWEEP_LOD_DIRS; k++)
+            lv[n + l * SWEEP_LOD_DIRS + k].zmax = d->zmax;
         src = d;
     }
+    arena_rewind(a, ws);
     sw->lod = lv;
     sw->lod_n = n;
     return VF_OK;

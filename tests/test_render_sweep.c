@@ -21,6 +21,7 @@
 #include "render.h"
 #include "render_surface.h"
 #include "render_sweep.h"
+#include "sweep_lod.h"
 #include "scene.h"
 #include "render_rig.h"
 #include "testutil.h"
@@ -576,6 +577,9 @@ START_TEST(stream_build_equals_whole_build)
             ck_assert_int_eq(gl->bh, wl->bh);
             ck_assert(!memcmp(gl->z, wl->z, nl * sizeof *wl->z));
             ck_assert(!memcmp(gl->lit, wl->lit, nl * sizeof *wl->lit));
+            for (int k = 0; k < SWEEP_LOD_DIRS; k++) /* and each view azimuth's colours */
+                ck_assert(!memcmp(sweep_lod_grid(g, l + 1, k)->lit,
+                                  sweep_lod_grid(w, l + 1, k)->lit, nl * sizeof *wl->lit));
         }
         ck_assert_int_eq(render_sweep_matches(g, &r.s, 127.5f), 1);
         arena_rewind(&A, mk);

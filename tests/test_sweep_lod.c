@@ -1,6 +1,8 @@
 /* Suite: sweep_lod — the sweep grid's prefiltered levels and the line
  * sweep's level per footprint (render_opts.sweep_lod): the levels' shapes,
- * posts (means of 2 x 2, exact), borders, max-mips and bytes; a walk at
+ * posts (means of 2 x 2, exact), borders, max-mips and bytes; the colour
+ * sets by view azimuth (weighted means, brighter where the view sees the
+ * bright faces); a walk at
  * tolerance 0 and one whose first switch lies beyond the far plane equal
  * the level-0 walk byte for byte; images independent of the thread count
  * with the levels in use; a far view of a rough grid closer to the
@@ -186,6 +188,82 @@ START_TEST(levels_shape_and_posts)
     ck_assert(src->nx == 1 && src->ny == 1);
     ck_assert_uint_gt(sweep_lod_bytes(sw->nx, sw->ny), 0);
     ck_assert_uint_eq(sweep_lod_bytes(0, 5), 0);
+}
+END_TEST
+
+/* The colour sets by view azimuth (sweep_lod.h): level l's heights and
+ * max-mip shared, colours of their own (RGB8, borders copied); on ground
+ * whose faces towards -y are bright and towards +y dark, a line walking +y
+ * (its viewer south, seeing the faces turned south) reads a level-1 post
+ * brighter than the plain mean and a line walking -y darker; every
+ * level-1 colour is the weighted mean of its four posts as documented. */
+START_TEST(colour_sets_by_view)
+{
+    rig r;
+    rig_make(&r, 32, 18, -1, 100);
+    render_sweep *sw = r.sw;
+    /* level 0: bright where the ground rises northwards (faces south) */
+    for (int j = 0; j < sw->ny; j++)
+        for (int i = 0; i < sw->nx; i++) {
+            size_t at = (size_t)(j + 1) * sw->bw + i + 1;
+            float gy = sw->z[at + sw->bw] - sw->z[at - sw->bw];
+            sw->lit[at] = gy > 0.0f ? 0xC8C8C8u : 0x141414u;
+        }
+    SWEEP_BORDER(sw->lit, sw->bw, sw->bh);
+    vf_err e;
+    ck_assert_int_eq(sweep_lod_build(&A, sw, NULL, &e), VF_OK);
+    ck_assert_int_gt(sw->lod_n, 1);
+    ck_assert(sweep_lod_grid(sw, 0, 2) == sw);
+    ck_assert_int_eq(sweep_lod_dir(1, 0.5), 0);
+    ck_assert_int_eq(sweep_lod_dir(-0.2, 0.5), 1);
+    ck_assert_int_eq(sweep_lod_dir(-1, 0), 2);
+    ck_assert_int_eq(sweep_lod_dir(0.3, -0.5), 3);
+    for (int l = 1; l <= sw->lod_n; l++) {
+        const render_sweep *m = &sw->lod[l - 1];
+        for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
+            const render_sweep *g = sweep_lod_grid(sw, l, k);
+            ck_assert(g->z == m->z && g->mx[0] == m->mx[0] && g->lit != m->lit);
+            ck_assert(g->nx == m->nx && g->ny == m->ny && g->zmax == m->zmax);
+            ck_assert_int_eq(g->lod_level, l);
+            for (int p = 0; p < g->bw * g->bh; p++)
+                ck_assert_uint_eq(g->lit[p] >> 24, 0);
+            for (int p = 0; p < g->bw; p++)
+                ck_assert_uint_eq(g->lit[p], g->lit[(size_t)g->bw + p]);
+        }
+    }
+    const render_sweep *m = &sw->lod[0], *n1 = sweep_lod_grid(sw, 1, 1),
+                       *s1 = sweep_lod_grid(sw, 1, 3);
+    const double el = SWEEP_LOD_DIR_EL * M_PI / 180.0;
+    int mixed = 0;
+    for (int q = 0; q < m->ny; q++)
+        for (int p = 0; p < m->nx; p++) {
+            size_t at = (size_t)(q + 1) * m->bw + p + 1;
+            /* the +y line's colour from the documented weights */
+            double acc = 0, ws = 0;
+            int kinds = 0;
+            for (int t = 0; t < 4; t++) {
+                int x = 2 * p + (t & 1), y = 2 * q + (t >> 1);
+                x = x < sw->nx ? x : sw->nx - 1;
+                y = y < sw->ny ? y : sw->ny - 1;
+                size_t a0 = (size_t)(y + 1) * sw->bw + x + 1;
+                double gx = (sw->z[a0 + 1] - sw->z[a0 - 1]) / (2 * sw->sx);
+                double gy = (sw->z[a0 + sw->bw] - sw->z[a0 - sw->bw]) / (2 * sw->sy);
+                double nd = (sin(el) + gy * cos(el)) / sqrt(gx * gx + gy * gy + 1);
+                double w = (nd > 0 ? nd : 0) + SWEEP_LOD_DIR_EPS;
+                acc += w * (double)(sw->lit[a0] & 255u);
+                ws += w;
+                kinds |= (sw->lit[a0] & 255u) == 0xC8u ? 1 : 2;
+            }
+            int want = (int)(acc / ws + 0.5), got = (int)(n1->lit[at] & 255u);
+            ck_assert_msg(abs(got - want) <= 1, "post %d,%d: %d, want %d", p, q, got, want);
+            if (kinds == 3) { /* (gentle slopes weigh their posts nearly alike) */
+                int mean = (int)(m->lit[at] & 255u), south = (int)(s1->lit[at] & 255u);
+                ck_assert_msg(got >= mean && mean >= south, "post %d,%d: +y %d mean %d -y %d",
+                              p, q, got, mean, south);
+                mixed += got > mean && mean > south;
+            }
+        }
+    ck_assert_int_gt(mixed, 10);
 }
 END_TEST
 
@@ -506,6 +584,7 @@ int main(void)
     tcase_set_timeout(tc, 120);
     tcase_add_checked_fixture(tc, setup, NULL);
     tcase_add_test(tc, levels_shape_and_posts);
+    tcase_add_test(tc, colour_sets_by_view);
     tcase_add_test(tc, tolerance_zero_is_level_zero);
     tcase_add_test(tc, threads_same_bytes);
     tcase_add_test(tc, far_view_closer_to_truth);
