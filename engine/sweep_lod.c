@@ -17,12 +17,14 @@ static size_t level_bytes(int nx, int ny)
            maxpyr_bytes(nx + 1, ny + 1, RENDER_SWEEP_LEVELS, sizeof(float));
 }
 
-/* Scratch of the directional weights: two levels' posts x SWEEP_LOD_DIRS. */
+/* Scratch of the directional weights: two levels' posts x SWEEP_LOD_DIRS
+ * bytes (a post's mean weight in 1/WQ, at least SWEEP_LOD_DIR_EPS). */
+#define WQ 250.0
 static size_t weight_bytes(int nx, int ny)
 {
     size_t n1 = (size_t)half_up(nx) * (size_t)half_up(ny);
     size_t n2 = (size_t)half_up(half_up(nx)) * (size_t)half_up(half_up(ny));
-    return 2 * 64 + (n1 + n2) * SWEEP_LOD_DIRS * sizeof(float);
+    return 2 * 64 + (n1 + n2) * SWEEP_LOD_DIRS;
 }
 
 size_t sweep_lod_bytes(int nx, int ny)
@@ -44,8 +46,8 @@ typedef struct lod_job {
     render_sweep *dst;
     const uint32_t *sdir[SWEEP_LOD_DIRS]; /* src's colour sets (level >= 1), or NULL */
     uint32_t *ddir[SWEEP_LOD_DIRS];       /* dst's */
-    const float *sw_w;                    /* src's weights (src a level >= 1), or NULL */
-    float *dw;                            /* dst's weights: post x SWEEP_LOD_DIRS */
+    const uint8_t *sw_w;                  /* src's weights (src a level >= 1), or NULL */
+    uint8_t *dw;                          /* dst's weights: post x SWEEP_LOD_DIRS */
     double v[SWEEP_LOD_DIRS][3];          /* towards the viewer of each colour set */
 } lod_job;
 
@@ -83,7 +85,7 @@ static void lod_row(void *ctx, uint32_t q, uint32_t worker)
         for (int t = 0; t < 4; t++) {
             if (j->sw_w) { /* a level's summed weights */
                 for (int k = 0; k < SWEEP_LOD_DIRS; k++)
-                    w[t][k] = j->sw_w[wi[t] + (size_t)k];
+                    w[t][k] = (double)j->sw_w[wi[t] + (size_t)k];
                 continue;
             }
             /* a level-0 post: its facing towards each viewer */
@@ -96,7 +98,7 @@ static void lod_row(void *ctx, uint32_t q, uint32_t worker)
                 w[t][k] = (nd > 0.0 ? nd : 0.0) + SWEEP_LOD_DIR_EPS;
             }
         }
-        float *wo = j->dw + ((size_t)q * (size_t)d->nx + (size_t)p) * SWEEP_LOD_DIRS;
+        uint8_t *wo = j->dw + ((size_t)q * (size_t)d->nx + (size_t)p) * SWEEP_LOD_DIRS;
         for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
             const uint32_t *src = j->sdir[0] ? j->sdir[k] : s->lit;
             double acc[3] = {0.0, 0.0, 0.0}, ws = 0.0;
@@ -111,7 +113,8 @@ static void lod_row(void *ctx, uint32_t q, uint32_t worker)
             j->ddir[k][ro + (size_t)p] = (uint32_t)(acc[0] * iw + 0.5) |
                                          (uint32_t)(acc[1] * iw + 0.5) << 8 |
                                          (uint32_t)(acc[2] * iw + 0.5) << 16;
-            wo[k] = (float)(ws * 0.25);
+            double wm = j->sw_w ? ws * 0.25 : ws * (0.25 * WQ); /* the mean, in 1/WQ */
+            wo[k] = (uint8_t)(wm < 255.0 ? wm + 0.5 : 255.0);
         }
     }
 }
@@ -173,8 +176,8 @@ vf_status sweep_lod_build(arena *a, render_sweep *sw, struct pool *p, vf_err *e)
     arena_mark ws = arena_get_mark(a);
     size_t n1 = (size_t)lv[0].nx * (size_t)lv[0].ny * SWEEP_LOD_DIRS;
     size_t n2 = n > 1 ? (size_t)lv[1].nx * (size_t)lv[1].ny * SWEEP_LOD_DIRS : 1;
-    float *wbuf[2] = {arena_push_array(a, n1, sizeof(float), 64), NULL};
-    wbuf[1] = wbuf[0] ? arena_push_array(a, n2, sizeof(float), 64) : NULL;
+    uint8_t *wbuf[2] = {arena_push_array(a, n1, 1, 64), NULL};
+    wbuf[1] = wbuf[0] ? arena_push_array(a, n2, 1, 64) : NULL;
     if (!wbuf[1])
         goto nomem;
     lod_job j;
