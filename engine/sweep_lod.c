@@ -6,6 +6,10 @@
 
 #include "maxpyr.h"
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 /* Posts of the level above an n-post axis. */
 static int half_up(int n) { return (n + 1) / 2; }
 
@@ -48,7 +52,8 @@ typedef struct lod_job {
     uint32_t *ddir[SWEEP_LOD_DIRS];       /* dst's */
     const uint8_t *sw_w;                  /* src's weights (src a level >= 1), or NULL */
     uint8_t *dw;                          /* dst's weights: post x SWEEP_LOD_DIRS */
-    double v[SWEEP_LOD_DIRS][3];          /* towards the viewer of each colour set */
+    float hx, hy;                         /* 1 / (2 sx), 1 / (2 sy) of level 0 */
+    float ce, se;                         /* cos, sin of SWEEP_LOD_DIR_EL */
 } lod_job;
 
 /* Post row q of dst (bordered row q + 1) from rows 2q, 2q + 1 of src. */
@@ -77,45 +82,86 @@ static void lod_row(void *ctx, uint32_t q, uint32_t worker)
         lo[p] = (rb4 & 0xFF00FFu) | (g & 0xFF00u);
         /* the colour sets: the four children's colours, weighted */
         const size_t at[4] = {ra + (size_t)c0, ra + (size_t)c1, rb + (size_t)c0, rb + (size_t)c1};
-        const size_t wi[4] = {((size_t)r0 * (size_t)s->nx + (size_t)c0) * SWEEP_LOD_DIRS,
-                              ((size_t)r0 * (size_t)s->nx + (size_t)c1) * SWEEP_LOD_DIRS,
-                              ((size_t)r1 * (size_t)s->nx + (size_t)c0) * SWEEP_LOD_DIRS,
-                              ((size_t)r1 * (size_t)s->nx + (size_t)c1) * SWEEP_LOD_DIRS};
-        double w[4][SWEEP_LOD_DIRS];
-        for (int t = 0; t < 4; t++) {
-            if (j->sw_w) { /* a level's summed weights */
+        float w[4][SWEEP_LOD_DIRS]; /* child t's weight for each view */
+        if (j->sw_w) { /* a level's mean weights */
+            const size_t wi[4] = {(size_t)r0 * (size_t)s->nx + (size_t)c0,
+                                  (size_t)r0 * (size_t)s->nx + (size_t)c1,
+                                  (size_t)r1 * (size_t)s->nx + (size_t)c0,
+                                  (size_t)r1 * (size_t)s->nx + (size_t)c1};
+            for (int t = 0; t < 4; t++)
                 for (int k = 0; k < SWEEP_LOD_DIRS; k++)
-                    w[t][k] = (double)j->sw_w[wi[t] + (size_t)k];
-                continue;
-            }
-            /* a level-0 post: its facing towards each viewer */
-            const float *z = s->z + at[t];
-            double gx = (double)(z[1] - z[-1]) / (2.0 * s->sx);
-            double gy = (double)(z[s->bw] - z[-(ptrdiff_t)s->bw]) / (2.0 * s->sy);
-            double il = 1.0 / sqrt(gx * gx + gy * gy + 1.0);
-            for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
-                double nd = (j->v[k][2] - gx * j->v[k][0] - gy * j->v[k][1]) * il;
-                w[t][k] = (nd > 0.0 ? nd : 0.0) + SWEEP_LOD_DIR_EPS;
+                    w[t][k] = (float)j->sw_w[wi[t] * SWEEP_LOD_DIRS + (size_t)k];
+        } else { /* level-0 posts: their facing towards each viewer */
+            for (int t = 0; t < 4; t++) {
+                const float *z = s->z + at[t];
+                float gx = (z[1] - z[-1]) * j->hx, gy = (z[s->bw] - z[-(ptrdiff_t)s->bw]) * j->hy;
+                float il = 1.0f / sqrtf(gx * gx + gy * gy + 1.0f);
+                float up = j->se * il, bx = j->ce * gx * il, by = j->ce * gy * il;
+                /* viewers looking +x, +y, -x, -y: facing (up + bx), ... */
+#if defined(__SSE2__) && SWEEP_LOD_DIRS == 4
+                __m128 nd = _mm_add_ps(_mm_set1_ps(up), _mm_setr_ps(bx, by, -bx, -by));
+                _mm_storeu_ps(w[t], _mm_add_ps(_mm_max_ps(nd, _mm_setzero_ps()),
+                                               _mm_set1_ps((float)SWEEP_LOD_DIR_EPS)));
+#else
+                const float nd[SWEEP_LOD_DIRS] = {up + bx, up + by, up - bx, up - by};
+                for (int k = 0; k < SWEEP_LOD_DIRS; k++)
+                    w[t][k] = (nd[k] > 0.0f ? nd[k] : 0.0f) + (float)SWEEP_LOD_DIR_EPS;
+#endif
             }
         }
         uint8_t *wo = j->dw + ((size_t)q * (size_t)d->nx + (size_t)p) * SWEEP_LOD_DIRS;
-        for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
-            const uint32_t *src = j->sdir[0] ? j->sdir[k] : s->lit;
-            double acc[3] = {0.0, 0.0, 0.0}, ws = 0.0;
-            for (int t = 0; t < 4; t++) {
-                uint32_t x = src[at[t]];
-                acc[0] += w[t][k] * (double)(x & 255u);
-                acc[1] += w[t][k] * (double)((x >> 8) & 255u);
-                acc[2] += w[t][k] * (double)((x >> 16) & 255u);
-                ws += w[t][k];
-            }
-            double iw = 1.0 / ws;
-            j->ddir[k][ro + (size_t)p] = (uint32_t)(acc[0] * iw + 0.5) |
-                                         (uint32_t)(acc[1] * iw + 0.5) << 8 |
-                                         (uint32_t)(acc[2] * iw + 0.5) << 16;
-            double wm = j->sw_w ? ws * 0.25 : ws * (0.25 * WQ); /* the mean, in 1/WQ */
-            wo[k] = (uint8_t)(wm < 255.0 ? wm + 0.5 : 255.0);
+        const float wq = j->sw_w ? 0.25f : (float)(0.25 * WQ); /* the mean weight, in 1/WQ */
+#if defined(__SSE2__) && SWEEP_LOD_DIRS == 4
+        /* the four views side by side (the scalar form's operations in
+         * its order: the same bytes) */
+        const __m128i m8 = _mm_set1_epi32(255);
+        __m128 vr = _mm_setzero_ps(), vg = vr, vb = vr, vw = vr;
+        for (int t = 0; t < 4; t++) {
+            __m128i x = j->sdir[0] ? _mm_setr_epi32((int)j->sdir[0][at[t]], (int)j->sdir[1][at[t]],
+                                                    (int)j->sdir[2][at[t]], (int)j->sdir[3][at[t]])
+                                   : _mm_set1_epi32((int)s->lit[at[t]]);
+            __m128 wt = _mm_loadu_ps(w[t]);
+            vr = _mm_add_ps(vr, _mm_mul_ps(wt, _mm_cvtepi32_ps(_mm_and_si128(x, m8))));
+            vg = _mm_add_ps(vg, _mm_mul_ps(wt, _mm_cvtepi32_ps(_mm_and_si128(_mm_srli_epi32(x, 8), m8))));
+            vb = _mm_add_ps(vb, _mm_mul_ps(wt, _mm_cvtepi32_ps(_mm_and_si128(_mm_srli_epi32(x, 16), m8))));
+            vw = _mm_add_ps(vw, wt);
         }
+        const __m128 half = _mm_set1_ps(0.5f);
+        __m128 iw = _mm_div_ps(_mm_set1_ps(1.0f), vw);
+        __m128i R = _mm_cvttps_epi32(_mm_add_ps(_mm_mul_ps(vr, iw), half));
+        __m128i G = _mm_cvttps_epi32(_mm_add_ps(_mm_mul_ps(vg, iw), half));
+        __m128i B = _mm_cvttps_epi32(_mm_add_ps(_mm_mul_ps(vb, iw), half));
+        __m128i o = _mm_or_si128(R, _mm_or_si128(_mm_slli_epi32(G, 8), _mm_slli_epi32(B, 16)));
+        __m128i qw = _mm_cvttps_epi32(
+            _mm_min_ps(_mm_add_ps(_mm_mul_ps(vw, _mm_set1_ps(wq)), half), _mm_set1_ps(255.0f)));
+        uint32_t ov[4], qv[4];
+        _mm_storeu_si128((__m128i *)(void *)ov, o);
+        _mm_storeu_si128((__m128i *)(void *)qv, qw);
+        for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
+            j->ddir[k][ro + (size_t)p] = ov[k];
+            wo[k] = (uint8_t)qv[k];
+        }
+#else
+        float r[SWEEP_LOD_DIRS] = {0}, gg[SWEEP_LOD_DIRS] = {0}, bb[SWEEP_LOD_DIRS] = {0},
+              ws[SWEEP_LOD_DIRS] = {0};
+        for (int t = 0; t < 4; t++) {
+            for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
+                uint32_t x = j->sdir[0] ? j->sdir[k][at[t]] : s->lit[at[t]];
+                r[k] += w[t][k] * (float)(x & 255u);
+                gg[k] += w[t][k] * (float)((x >> 8) & 255u);
+                bb[k] += w[t][k] * (float)((x >> 16) & 255u);
+                ws[k] += w[t][k];
+            }
+        }
+        for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
+            float iw = 1.0f / ws[k];
+            j->ddir[k][ro + (size_t)p] = (uint32_t)(r[k] * iw + 0.5f) |
+                                         (uint32_t)(gg[k] * iw + 0.5f) << 8 |
+                                         (uint32_t)(bb[k] * iw + 0.5f) << 16;
+            float wm = ws[k] * wq + 0.5f;
+            wo[k] = (uint8_t)(wm < 255.0f ? wm : 255.0f);
+        }
+#endif
     }
 }
 
@@ -183,14 +229,10 @@ vf_status sweep_lod_build(arena *a, render_sweep *sw, struct pool *p, vf_err *e)
     lod_job j;
     memset(&j, 0, sizeof j);
     const double el = SWEEP_LOD_DIR_EL * (3.14159265358979323846 / 180.0);
-    for (int k = 0; k < SWEEP_LOD_DIRS; k++) {
-        /* line ground directions +x, +y, -x, -y: the viewer looks that way */
-        static const double lx[SWEEP_LOD_DIRS] = {1.0, 0.0, -1.0, 0.0};
-        static const double ly[SWEEP_LOD_DIRS] = {0.0, 1.0, 0.0, -1.0};
-        j.v[k][0] = -lx[k] * cos(el);
-        j.v[k][1] = -ly[k] * cos(el);
-        j.v[k][2] = sin(el);
-    }
+    j.ce = (float)cos(el);
+    j.se = (float)sin(el);
+    j.hx = (float)(0.5 / sw->sx);
+    j.hy = (float)(0.5 / sw->sy);
     src = sw;
     for (int l = 0; l < n; l++) {
         render_sweep *d = &lv[l];
