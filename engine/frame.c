@@ -42,6 +42,7 @@
 #include "stream.h"
 #include "upscale.h"
 #include "media.h"
+#include "render_media.h"
 
 typedef struct fly_state {
     pack_info pi;
@@ -80,7 +81,7 @@ typedef struct fly_state {
     float media_costs[BUDGET_MAX_STEPS]; /* bud.cost while media are live */
     int media_on;                    /* the ladder in use is the media one */
     double media_ms_full, terrain_ms_full; /* smoothed, scaled to step 0 */
-    double media_cover_ms; /* the guard's media pass ms per unit of cover at step 0 */
+    double media_step_ms;  /* the guard's media pass ms per march step (smoothed) */
     double post_ms;        /* smoothed: the frame's own work after the media pass */
 } fly_state;
 
@@ -529,24 +530,58 @@ static void media_level(int level, float *step_mul, int *res_mul)
     *res_mul = level >= 3 ? 4 : (level >= 2 ? 2 : 1);
 }
 
+/* The guard's march model: the steps (terrain traversal + media samples)
+ * of the pass at `level` from the probe est (render_media_estimate, cast
+ * at the sample spacing of level `from`): MEDIA_GRID_RAYS of the grid's
+ * samples in media are rays, and MEDIA_CUT_RAYS of the area where the
+ * terrain cuts the media casts a ray per pixel (fitted to the pass's steps
+ * over the bundled flight: 0.08-0.21 and 0.48-0.65); a ray's media
+ * samples scale with the spacing; at MEDIA_PICK_LEVEL (depth-aware
+ * upsampling) a cut pixel costs its terrain cast and, for MEDIA_PICK_MISS
+ * of them, its own march. */
+#define MEDIA_GRID_RAYS 0.2
+#define MEDIA_CUT_RAYS 0.65
+#define MEDIA_PICK_MISS 0.3
+#define MEDIA_PICK_LEVEL 4
+static double media_march(const render_media_est *est, int from, int level, int base_res)
+{
+    float sf, sl;
+    int rf, rl;
+    media_level(from, &sf, &rf);
+    media_level(level, &sl, &rl);
+    double ms = est->media_steps * sf / sl, ray = est->terrain_steps + ms;
+    double R = (double)base_res * rl;
+    double cut = level >= MEDIA_PICK_LEVEL ? est->terrain_steps + MEDIA_PICK_MISS * ms : ray;
+    return est->area * (MEDIA_GRID_RAYS * est->hit * ray / (R * R) + MEDIA_CUT_RAYS * est->cut * cut);
+}
+
 /* The media guard (per frame, beside the controller): when the frame so far
- * (at_ms) + the media pass expected at `level` (media_cover_ms x this frame's
- * cover x media_part) + the work after it (post_ms) would pass
+ * (at_ms) + the media pass expected at `level` (media_step_ms x the march
+ * model's steps, media_march) + the work after it (post_ms) would pass
  * MEDIA_GUARD x budget, this frame's media go one level coarser, down to
- * MEDIA_GUARD_LEVEL (sample spacing x4, rays every 4th grid point): a
- * medium that suddenly fills the view (the camera flying into a plume) is
- * paid for by the media, not by a missed frame, before the controller's
- * smoothed time can react. Never on complete frames; a guard level is
- * reported in vf_frame_stats.media_step. */
+ * MEDIA_GUARD_LEVEL (sample spacing x4, rays every 4th grid point), then
+ * MEDIA_PICK_LEVEL (the same with depth-aware upsampling where the terrain
+ * cuts the media): a medium that suddenly fills the view (the camera
+ * flying into a plume) or a silhouette of terrain inside a cloud (every
+ * pixel its own ray) is paid for by the media, not by a missed frame,
+ * before the controller's smoothed time can react. Never on complete
+ * frames; a guard level is reported in vf_frame_stats.media_step. */
 #define MEDIA_GUARD 0.9
 #define MEDIA_GUARD_LEVEL 3
-static int media_guard(const fly_state *f, int ts, int level, double cover, double at_ms,
-                       double budget_ms)
+/* the probe is skipped when the pass at this many steps a pixel of the
+ * frame would fit (the bundled flight's heaviest pass: 4.6) */
+#define MEDIA_MAX_SPP 8.0
+/* a pass of fewer steps moves media_step_ms less, in proportion (there
+ * the pass's fixed set-up dominates); the first pass sets it */
+#define MEDIA_FIT_STEPS 10000
+static int media_guard(const fly_state *f, int level, const render_media_est *est, int base_res,
+                       double at_ms, double budget_ms)
 {
-    if (!(f->media_cover_ms > 0) || !(cover > 0))
+    if (!(f->media_step_ms > 0) || !(est->area > 0))
         return level;
-    while (level < MEDIA_GUARD_LEVEL &&
-           at_ms + f->post_ms + f->media_cover_ms * cover * media_part(f, ts, level) >
+    const int from = level;
+    while (level < MEDIA_PICK_LEVEL &&
+           at_ms + f->post_ms + f->media_step_ms * media_march(est, from, level, base_res) >
                MEDIA_GUARD * budget_ms)
         level++;
     return level;
@@ -673,17 +708,31 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
     /* media over the terrain, at the frame's resolution, before the upscale */
     int media_drawn = 0;
     uint64_t tm = plat_now_ns();
-    double cover = mlive ? media_cover(e, f->rc) : 0.0;
+    const int base_res = o.media_res > 1 ? o.media_res : 1;
+    double at_ms = (double)(tm - t0) / 1e6;
+    render_media_est est = {0};
+    /* the probe (the guard's input) unless even MEDIA_MAX_SPP steps a pixel
+     * of the frame would fit */
+    if (mlive && !complete && s == VF_OK &&
+        !(f->media_step_ms > 0 && at_ms + f->post_ms + f->media_step_ms * MEDIA_MAX_SPP * rw * rh <
+                                      MEDIA_GUARD * budget_ms)) {
+        float sm;
+        int rmul;
+        media_level(mlevel, &sm, &rmul);
+        s = media_estimate(e, f->rc, o.media_step * MEDIA_FLIGHT_STEP * sm, &est, &e->err);
+    }
     const int glevel = mlive && !complete && s == VF_OK
-                           ? media_guard(f, tstep, mlevel, cover, (double)(tm - t0) / 1e6, budget_ms)
+                           ? media_guard(f, mlevel, &est, base_res, at_ms, budget_ms)
                            : mlevel;
     float step_mul;
     int res_mul;
     media_level(glevel, &step_mul, &res_mul);
     float media_step = o.media_step * MEDIA_FLIGHT_STEP * step_mul;
-    int media_res = (o.media_res > 1 ? o.media_res : 1) * res_mul;
+    int media_res = base_res * res_mul;
+    uint64_t media_steps = 0;
     if (s == VF_OK && mlive)
-        s = media_frame(e, f->rc, media_step, media_res, &media_drawn, &e->err);
+        s = media_frame(e, f->rc, media_step, media_res, glevel >= MEDIA_PICK_LEVEL, &media_drawn,
+                        &media_steps, &e->err);
     uint64_t tr1 = plat_now_ns();
     if (s == VF_OK && !direct)
         upscale(f, e->pool, rw, rh, fb);
@@ -708,11 +757,12 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
         double post = own - (double)(tr1 - t0) / 1e6; /* upscale, unpin, the first chunk */
         post = post > 0 ? post : 0;
         f->post_ms = f->post_ms > 0 ? f->post_ms + MEDIA_GUARD_EMA * (post - f->post_ms) : post;
-        if (cover > 0 && media_drawn) {
-            double c = media_ms / (cover * media_part(f, tstep, glevel));
-            f->media_cover_ms = f->media_cover_ms > 0
-                                    ? f->media_cover_ms + MEDIA_GUARD_EMA * (c - f->media_cover_ms)
-                                    : c;
+        if (media_steps > 0) { /* weighed by the pass's steps, up to MEDIA_FIT_STEPS */
+            double c = media_ms / (double)media_steps;
+            double w = (double)media_steps / MEDIA_FIT_STEPS;
+            w = MEDIA_GUARD_EMA * (w < 1.0 ? w : 1.0);
+            f->media_step_ms = f->media_step_ms > 0 ? f->media_step_ms + w * (c - f->media_step_ms)
+                                                    : c;
         }
     }
     if (!complete)

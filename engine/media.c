@@ -52,6 +52,8 @@ typedef struct media_set {
     media_seq **seq;     /* cap: volume k's sequence (media_seq.c), NULL for a grid */
     int *inst_vol;       /* cap: slot k's volume */
     int no_grids;        /* media_use_grids(e, 0) */
+    render_media_est est;     /* the last media_estimate's */
+    render_media_stats last;  /* the last media_frame's pass */
 } media_set;
 
 static vf_status media_init(vf_engine *e)
@@ -282,10 +284,11 @@ double media_cover(const vf_engine *e, const struct render_ctx *rc)
     return ms && ms->nlive > 0 ? render_media_cover(rc, ms->live, ms->nlive) : 0.0;
 }
 
-vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res,
-                      int *drawn, vf_err *er)
+vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res, int pick,
+                      int *drawn, uint64_t *steps, vf_err *er)
 {
     *drawn = 0;
+    *steps = 0;
     media_set *ms = e->media;
     if (!ms || !ms->rm || ms->nlive == 0)
         return VF_OK;
@@ -297,11 +300,43 @@ vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int
         if (ms->used[k])
             ms->liveo[n++] = ms->occv[ms->inst_vol[k]];
     render_media_stats st;
+    render_media_set_pick(ms->rm, pick);
     s = render_media_run(ms->rm, rc, e->pool, ms->live, ms->live8, ms->no_grids ? NULL : ms->liveo, ms->nlive,
                          media_step, res, &st, er);
     media_seq_unbind(e);
     *drawn = st.drawn;
+    *steps = st.steps;
+    ms->last = st;
     return s;
+}
+
+vf_status media_estimate(vf_engine *e, struct render_ctx *rc, float media_step,
+                         render_media_est *est, vf_err *er)
+{
+    memset(est, 0, sizeof *est);
+    media_set *ms = e->media;
+    if (!ms || !ms->rm || ms->nlive == 0)
+        return VF_OK;
+    vf_status s = media_seq_bind(e, er);
+    if (s != VF_OK)
+        return s;
+    int n = 0;
+    for (int k = 0; k < ms->cap; k++)
+        if (ms->used[k])
+            ms->liveo[n++] = ms->occv[ms->inst_vol[k]];
+    s = render_media_estimate(ms->rm, rc, ms->live, ms->live8, ms->no_grids ? NULL : ms->liveo,
+                              ms->nlive, media_step, est, er);
+    media_seq_unbind(e);
+    ms->est = *est;
+    return s;
+}
+
+void media_last(const vf_engine *e, render_media_est *est, render_media_stats *st)
+{
+    static const render_media_est e0;
+    static const render_media_stats s0;
+    *est = e->media ? e->media->est : e0;
+    *st = e->media ? e->media->last : s0;
 }
 
 void media_use_grids(vf_engine *e, int on)

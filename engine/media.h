@@ -5,6 +5,7 @@
 #define VF_MEDIA_H
 
 #include <stddef.h>
+#include <stdint.h>
 
 #include "arena.h"
 #include "err.h"
@@ -32,10 +33,22 @@ int media_live(const vf_engine *e);
 double media_cover(const vf_engine *e, const struct render_ctx *rc);
 
 /* After render_frame on rc: composites the live instances over its image,
- * samples media_step voxels apart, rays every res pixels
- * (render_media_run); *drawn = instances with pixels. */
-vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res,
-                      int *drawn, vf_err *er);
+ * samples media_step voxels apart, rays every res pixels, depth-aware
+ * upsampling with pick (render_media_run, render_media_set_pick); *drawn =
+ * instances with pixels, *steps the pass's steps. */
+vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res, int pick,
+                      int *drawn, uint64_t *steps, vf_err *er);
+
+/* After render_frame on rc: what media_frame's pass at media_step would
+ * march (render_media_estimate over the live instances). */
+struct render_media_est;
+struct render_media_stats;
+vf_status media_estimate(vf_engine *e, struct render_ctx *rc, float media_step,
+                         struct render_media_est *est, vf_err *er);
+
+/* The last media_estimate's estimate and the last media_frame's pass
+ * statistics (zeros before any). */
+void media_last(const vf_engine *e, struct render_media_est *est, struct render_media_stats *st);
 
 /* Media sequences (media.c over media_seq.c): media_frame pins each
  * sequence's frame of the engine's time (vf_engine_set_time) and points

@@ -31,6 +31,7 @@ struct render_media {
     int nt, res, gw, gx0, gx1, gy0, x0, x1, y0;
     int gy1, nblocks; /* the last grid row (top level); run B's blocks */
     int y1;  /* the last pixel row */
+    int pick; /* render_media_set_pick */
 };
 
 /* Grid positions for n pixels at spacing R (0, R, 2R, ..., n - 1). */
@@ -205,8 +206,13 @@ typedef struct media_sample {
     float acc[3], T, tend, tout;
 } media_sample;
 
-static void media_ray(const render_media *rm, int x, int row, int *wl, media_sample *ms,
-                      uint64_t *steps)
+/* A pixel's ray up to its march: the direction d, the near distance *tn,
+ * the media boxes it meets in wl (their count returned; 0: ms is clear,
+ * tout -1), its farthest media exit (ms->tout) and the terrain depth before
+ * it (ms->tend: the far plane when none); ms's light and transmittance
+ * clear. */
+static int media_ray_depth(const render_media *rm, int x, int row, int *wl, media_sample *ms,
+                           float d[3], float *tn_out, uint64_t *tsteps)
 {
     const rframe *f = rm->f;
     const rframe *mf = &rm->mf;
@@ -217,7 +223,6 @@ static void media_ray(const render_media *rm, int x, int row, int *wl, media_sam
     float px = (float)x + 0.5f, py = (float)row + 0.5f;
     float u = (2.0f * px / (float)f->w - 1.0f) * f->tx;
     float v = (1.0f - 2.0f * py / (float)f->h) * f->ty;
-    float d[3];
     for (int i = 0; i < 3; i++)
         d[i] = f->fwd[i] + u * f->right[i] + v * f->up[i];
     float il = 1.0f / sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
@@ -226,6 +231,7 @@ static void media_ray(const render_media *rm, int x, int row, int *wl, media_sam
     d[2] *= il;
     float cs = d[0] * f->fwd[0] + d[1] * f->fwd[1] + d[2] * f->fwd[2];
     float tn = f->near_m / cs, tf = f->far_m / cs;
+    *tn_out = tn;
     ms->tend = tf;
     float tmax = -1.0f;
     int nw = 0;
@@ -241,17 +247,33 @@ static void media_ray(const render_media *rm, int x, int row, int *wl, media_sam
         wl[nw++] = q;
     }
     if (!(tmax > tn))
-        return;
+        return 0;
     ms->tout = tmax;
     float tend = tmax < tf ? tmax : tf;
     if (rm->nt > 0) {
         int hi;
         float hp[3];
-        float th = render_cast_opaque(f, rm->tlist, rm->nt, d, tn, tend, &hi, hp, steps);
+        float th = render_cast_opaque(f, rm->tlist, rm->nt, d, tn, tend, &hi, hp, tsteps);
         if (th < INFINITY)
             ms->tend = th;
     }
-    ms->T = render_composite_media(mf, wl, nw, d, tn, ms->tend, ms->acc, steps);
+    return nw;
+}
+
+static void media_ray2(const render_media *rm, int x, int row, int *wl, media_sample *ms,
+                       uint64_t *tsteps, uint64_t *steps)
+{
+    float d[3], tn;
+    int nw = media_ray_depth(rm, x, row, wl, ms, d, &tn, tsteps);
+    if (nw > 0)
+        ms->T = render_composite_media(&rm->mf, wl, nw, d, tn, ms->tend, ms->acc, steps);
+}
+
+/* media_ray2 with the terrain's steps counted with the media's. */
+static inline void media_ray(const render_media *rm, int x, int row, int *wl, media_sample *ms,
+                             uint64_t *steps)
+{
+    media_ray2(rm, x, row, wl, ms, steps, steps);
 }
 
 static inline void media_apply(uint8_t *o, const float acc[3], float T)
@@ -452,6 +474,27 @@ static inline int blendable(const media_sample *const s[4])
     return 1;
 }
 
+/* Depth-aware upsampling (render_media_set_pick): of a cell's four grid
+ * samples s, the one whose march ends (the terrain depth or the media's
+ * exit, the nearer) nearest to pixel ray m's, when within MEDIA_DEPTH_TOL
+ * of it; NULL (the pixel marches its own ray) else. */
+static const media_sample *depth_pick(const media_sample *const s[4], const media_sample *m)
+{
+    float em = m->tend < m->tout ? m->tend : m->tout, best = MEDIA_DEPTH_TOL * em;
+    const media_sample *c = NULL;
+    for (int i = 0; i < 4; i++) {
+        if (s[i]->tout < 0.0f)
+            continue;
+        float e = s[i]->tend < s[i]->tout ? s[i]->tend : s[i]->tout;
+        float dd = fabsf(e - em);
+        if (dd <= best) {
+            best = dd;
+            c = s[i];
+        }
+    }
+    return c;
+}
+
 /* Pass 2 at res 1: a pixel row, every pixel's own ray. */
 static void media_row(void *ctx, uint32_t job, uint32_t worker)
 {
@@ -565,10 +608,26 @@ static void media_cells(render_media *rm, int gy0, uint32_t worker)
                 }
                 continue;
             }
+            const media_sample *c4[4] = {&G0[gx], &G0[gxb], &G1[gx], &G1[gxb]};
             for (int x = px0; x <= px1; x++) {
-                media_ray(rm, x, row, wl, &m, &steps);
-                if (m.tout < 0.0f)
-                    continue;
+                if (rm->pick) {
+                    float d[3], tn;
+                    int nw = media_ray_depth(rm, x, row, wl, &m, d, &tn, &steps);
+                    if (nw == 0)
+                        continue;
+                    const media_sample *c = depth_pick(c4, &m);
+                    if (c) {
+                        memcpy(m.acc, c->acc, sizeof m.acc);
+                        m.T = c->T;
+                    } else {
+                        m.T = render_composite_media(&rm->mf, wl, nw, d, tn, m.tend, m.acc,
+                                                     &steps);
+                    }
+                } else {
+                    media_ray(rm, x, row, wl, &m, &steps);
+                    if (m.tout < 0.0f)
+                        continue;
+                }
                 pix++;
                 media_apply(out + 3 * x, m.acc, m.T);
             }
@@ -608,13 +667,23 @@ static void media_block(void *ctx, uint32_t job, uint32_t worker)
         media_cells(rm, gy, worker);
 }
 
-vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
-                           const scene_inst *const *media, const uint8_t *const *dens8,
-                           const struct media_occ *const *occ, int n, float media_step, int res,
-                           render_media_stats *st, vf_err *e)
+void render_media_set_pick(render_media *rm, int on)
 {
-    if (st)
-        memset(st, 0, sizeof *st);
+    rm->pick = on != 0;
+}
+
+#define MEDIA_PROBE_X 24
+#define MEDIA_PROBE_Y 14
+
+/* The pass's set-up over rc's frame (shared by render_media_run and
+ * render_media_estimate): checks the arguments, lists the media in view by
+ * distance with their screen rectangles, the frame's opaque instances and
+ * rm->f, mf, x0, x1, y0, y1. *nm_out: the media in view (0: nothing to do). */
+static vf_status media_setup(render_media *rm, render_ctx *rc, const scene_inst *const *media,
+                             const uint8_t *const *dens8, const struct media_occ *const *occ,
+                             int n, float media_step, int *nm_out, vf_err *e)
+{
+    *nm_out = 0;
     if (!rm || !rc || !rc->valid)
         return err_set(e, VF_ERR_INVALID, "media: no rendered frame to composite over");
     if (n < 0 || n > rm->cap || rc->f.nvis > rm->tcap)
@@ -623,16 +692,9 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
     if (!(media_step >= 0.001f && media_step <= 64.0f))
         return err_set(e, VF_ERR_INVALID, "media: step %g voxels (want 0.001..64)",
                        (double)media_step);
-    if (p && pool_width(p) > (uint32_t)rm->workers)
-        return err_set(e, VF_ERR_INVALID, "media: pool has %u workers, scratch for %d",
-                       pool_width(p), rm->workers);
     const rframe *f = &rc->f;
     const camera c = rc->cam;
     const double *eye = c.eye, *fwd = c.fwd;
-    if (res < 1 || res > 16)
-        return err_set(e, VF_ERR_INVALID, "media: resolution divisor %d (want 1..16)", res);
-    if (res > 1 && grid_n(f->w, res) * grid_n(f->h, res) > rm->gcap)
-        res = 1; /* frame larger than create's: full resolution */
     int nm = 0, y0 = f->h, y1 = -1, x0 = f->w, x1 = -1;
     for (int k = 0; k < n; k++) {
         const scene_inst *si = media[k];
@@ -665,8 +727,7 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
         y0 = r[1] < y0 ? r[1] : y0;
         y1 = r[3] > y1 ? r[3] : y1;
     }
-    if (st)
-        st->drawn = nm;
+    *nm_out = nm;
     if (nm == 0)
         return VF_OK;
     rm->nt = 0;
@@ -679,12 +740,39 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
     rm->mf.nvis = nm;
     rm->mf.o.media_step = media_step;
     rm->y0 = y0;
+    rm->y1 = y1;
     rm->x0 = x0;
     rm->x1 = x1;
+    return VF_OK;
+}
+
+vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
+                           const scene_inst *const *media, const uint8_t *const *dens8,
+                           const struct media_occ *const *occ, int n, float media_step, int res,
+                           render_media_stats *st, vf_err *e)
+{
+    if (st)
+        memset(st, 0, sizeof *st);
+    int nm;
+    vf_status s = media_setup(rm, rc, media, dens8, occ, n, media_step, &nm, e);
+    if (s != VF_OK)
+        return s;
+    if (p && pool_width(p) > (uint32_t)rm->workers)
+        return err_set(e, VF_ERR_INVALID, "media: pool has %u workers, scratch for %d",
+                       pool_width(p), rm->workers);
+    if (res < 1 || res > 16)
+        return err_set(e, VF_ERR_INVALID, "media: resolution divisor %d (want 1..16)", res);
+    const rframe *f = &rc->f;
+    if (res > 1 && grid_n(f->w, res) * grid_n(f->h, res) > rm->gcap)
+        res = 1; /* frame larger than create's: full resolution */
+    int y0 = rm->y0, y1 = rm->y1, x0 = rm->x0, x1 = rm->x1;
+    if (st)
+        st->drawn = nm;
+    if (nm == 0)
+        return VF_OK;
     rm->res = res;
     for (int w = 0; w < rm->workers; w++)
         rm->wsteps[(size_t)w * 8] = rm->wpix[(size_t)w * 8] = 0;
-    rm->y1 = y1;
     if (res == 1) {
         /* pixel rows, every pixel's own ray */
         uint32_t rows = (uint32_t)(y1 - y0 + 1);
@@ -725,6 +813,63 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
             st->steps += rm->wsteps[(size_t)w * 8];
             st->pixels += rm->wpix[(size_t)w * 8];
         }
+    return VF_OK;
+}
+
+vf_status render_media_estimate(render_media *rm, render_ctx *rc, const scene_inst *const *media,
+                                const uint8_t *const *dens8,
+                                const struct media_occ *const *occ, int n, float media_step,
+                                render_media_est *est, vf_err *e)
+{
+    memset(est, 0, sizeof *est);
+    int nm;
+    vf_status s = media_setup(rm, rc, media, dens8, occ, n, media_step, &nm, e);
+    if (s != VF_OK || nm == 0)
+        return s;
+    const int rw = rm->x1 - rm->x0 + 1, rh = rm->y1 - rm->y0 + 1;
+    est->area = (double)rw * (double)rh;
+    /* a probe lattice of at most MEDIA_PROBE_X x MEDIA_PROBE_Y rays, the
+     * cells' centres, over the union of the rectangles */
+    const int px = rw < MEDIA_PROBE_X ? rw : MEDIA_PROBE_X;
+    const int py = rh < MEDIA_PROBE_Y ? rh : MEDIA_PROBE_Y;
+    int *wl = rm->wlist; /* worker 0's: the caller */
+    const rframe *f = rm->f;
+    uint64_t tsum = 0, msum = 0, isum = 0;
+    int hit = 0, cut = 0;
+    for (int j = 0; j < py; j++) {
+        int y = rm->y0 + (int)(((double)j + 0.5) * rh / py);
+        for (int i = 0; i < px; i++) {
+            int x = rm->x0 + (int)(((double)i + 0.5) * rw / px);
+            media_sample m;
+            uint64_t ts = 0, ms = 0;
+            media_ray2(rm, x, y, wl, &m, &ts, &ms);
+            if (m.tout < 0.0f)
+                continue;
+            hit++;
+            cut += m.tend < m.tout;
+            /* the terrain instances its cast tried: those nearer than its end
+             * (render_cast_opaque walks them by distance) */
+            float tl = m.tend < m.tout ? m.tend : m.tout;
+            int lo = 0, hi = rm->nt;
+            while (lo < hi) {
+                int mid = (lo + hi) / 2;
+                if (f->vis[rm->tlist[mid]].mindist < tl)
+                    lo = mid + 1;
+                else
+                    hi = mid;
+            }
+            isum += (uint64_t)lo;
+            tsum += ts;
+            msum += ms;
+        }
+    }
+    est->rays = px * py;
+    est->hit = (double)hit / est->rays;
+    est->cut = (double)cut / est->rays;
+    est->terrain_steps = hit ? (double)tsum / hit : 0.0;
+    est->media_steps = hit ? (double)msum / hit : 0.0;
+    est->instances = hit ? (double)isum / hit : 0.0;
+    est->opaque = rm->nt;
     return VF_OK;
 }
 

@@ -77,6 +77,41 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
                            const struct media_occ *const *occ, int n, float media_step, int res,
                            render_media_stats *st, vf_err *e);
 
+/* Depth-aware upsampling for the following render_media_run calls (off
+ * after create): at res > 1, a pixel of a cell that the terrain cuts at
+ * depths too far apart to blend (a silhouette through the media) finds its
+ * terrain depth with its own ray, then takes the light and transmittance
+ * of the cell's grid sample whose march ends nearest that depth (within
+ * MEDIA_DEPTH_TOL, 4 %), marching the media itself only when none is that
+ * near: the march is saved on most of such pixels (frame.c's guard, at
+ * its last level). */
+void render_media_set_pick(render_media *rm, int on);
+
+/* What the media pass over rc's last frame at media_step would march,
+ * estimated from a lattice of at most 24 x 14 probe rays over the union of
+ * the media's screen rectangles (each the pass's own ray: the terrain depth
+ * under the media, then the front-to-back march with its early
+ * termination and empty-space skips), on the calling thread (~1 % of the
+ * pass). */
+typedef struct render_media_est {
+    double area;          /* pixels in the union of the rectangles (0: none in view) */
+    double hit;           /* fraction of the probes that meet a media box */
+    double cut;           /* fraction whose terrain depth is before the media's exit */
+    double terrain_steps; /* mean terrain traversal steps of a probe that meets media */
+    double media_steps;   /* mean media samples of a probe that meets media */
+    double instances;     /* mean terrain instances its terrain cast tries */
+    int opaque;           /* the frame's terrain instances */
+    int rays;             /* probes cast */
+} render_media_est;
+
+/* Fills *est for media[0..n) (render_media_run's arguments, without the
+ * resolution: the estimate is per ray). VF_ERR_INVALID as
+ * render_media_run. */
+vf_status render_media_estimate(render_media *rm, render_ctx *rc, const scene_inst *const *media,
+                                const uint8_t *const *dens8,
+                                const struct media_occ *const *occ, int n, float media_step,
+                                render_media_est *est, vf_err *e);
+
 /* The fraction (0..1) of rc's last frame that the media pass over
  * media[0..n) would visit: the area of the union of their screen
  * rectangles (render_media_run's), from the 8 corners of each box; 0 when

@@ -131,6 +131,15 @@ static int fly(flight *f, const path *p, int n, double budget, uint8_t *fb, uint
             fprintf(stderr, "bench_media: missed: pose %d, %.2f ms (render %.2f, media %.2f), "
                             "step %d, media %d\n",
                     i, st.ms, st.render_ms, st.media_ms, st.quality_step, st.media);
+        if (getenv("VF_BENCH_MEDIA_LOG") && st.media_ms > 0) { /* the pass against its estimate */
+            render_media_est es;
+            render_media_stats ps;
+            media_last(f->e, &es, &ps);
+            fprintf(stderr, "bench_media: log %d %.3f %d %.2f %.0f %.4f %.4f %.2f %.2f %llu %llu %.3f %.3f %.1f %d\n",
+                    i, budget, st.quality_step, (double)st.media_step, es.area, es.hit, es.cut,
+                    es.terrain_steps, es.media_steps, (unsigned long long)ps.steps,
+                    (unsigned long long)ps.pixels, st.media_ms, st.ms, es.instances, es.opaque);
+        }
         steps += st.quality_step;
         if (keep && k < nkeep && keep_at[k] == i)
             memcpy(keep + (size_t)k++ * W * H * 3, fb, (size_t)W * H * 3);
@@ -176,11 +185,11 @@ static void reference(flight *f, const path_pose *q, uint8_t *rgb, arena *a)
 /* The media levels the flight uses (frame.c): sample spacing and ray grid
  * as multiples of the `balanced` preset's media_step and media_res. Level
  * "preset" is the preset's own spacing; 0-2 the ladder's, "guard" the
- * per-frame guard's. */
-#define NLEV 5
-static const char *const lev_name[NLEV] = {"preset", "0", "1", "2", "guard"};
-static const float lev_step[NLEV] = {1, 2, 4, 4, 8};
-static const int lev_res[NLEV] = {1, 1, 1, 2, 4};
+ * per-frame guard's levels (the last with depth-aware upsampling). */
+#define NLEV 6
+static const char *const lev_name[NLEV] = {"preset", "0", "1", "2", "guard", "guard, depth pick"};
+static const float lev_step[NLEV] = {1, 2, 4, 4, 8, 8};
+static const int lev_res[NLEV] = {1, 1, 1, 2, 4, 4};
 
 /* PSNR against ref (the reference render at the pose cloudy last drew) of
  * the cloudy flight's media at each level over the same terrain frame (the
@@ -210,6 +219,7 @@ static void media_levels(flight *cloudy, const uint8_t *ref, arena *a, double *d
     memcpy(bare, img, (size_t)W * H * 3);
     for (int l = 0; l < NLEV; l++) {
         memcpy(img, bare, (size_t)W * H * 3);
+        render_media_set_pick(rm, l == NLEV - 1); /* the guard's last level */
         if (render_media_run(rm, rc, cloudy->e->pool, mi, NULL, NULL, nm, o.media_step * lev_step[l],
                              o.media_res * lev_res[l], NULL, &e) != VF_OK) {
             fprintf(stderr, "bench_media: media levels: %s\n", e.msg);

@@ -714,6 +714,88 @@ START_TEST(empty_space_grid_skips_and_keeps_the_image)
 }
 END_TEST
 
+/* The guard's probe (render_media_estimate) sees a medium the terrain
+ * cuts, and none out of view; depth-aware upsampling (render_media_set_pick)
+ * saves steps where the terrain cuts the medium, stays as close to the
+ * reference, and changes no byte where nothing cuts it. */
+START_TEST(guard_probe_and_depth_pick)
+{
+    rig r;
+    rig_open(&r, 0);
+    static uint8_t bare[W * H * 3], ref[W * H * 3], img[2][W * H * 3];
+    vf_frame_stats st;
+    vf_media_id b = add(&r, 1150, 950, 80); /* crossing the terrain */
+    frame(&r, bare, &st);
+    reference(&r, ref);
+    camera cam;
+    const scene *ts = frame_resident_scene(r.e, &cam);
+    ck_assert_ptr_nonnull(ts);
+    static unsigned char mem[4u << 20];
+    arena a;
+    arena_init(&a, mem, sizeof mem, "pick");
+    render_desc rd = {.max_w = W, .max_h = H, .max_instances = ts->count, .workers = 1};
+    render_ctx *rc;
+    render_media *rm;
+    vf_err e;
+    ck_assert_int_eq(render_ctx_create(&a, &rd, &rc, &e), VF_OK);
+    ck_assert_int_eq(render_media_create(&a, 4, ts->count, 1, W, H, &rm, &e), VF_OK);
+    render_opts o;
+    render_opts_preset(&o, VF_QUALITY_BALANCED);
+    const scene_inst *const *mi;
+    int nm = media_instances(r.e, &mi);
+    ck_assert_int_eq(nm, 1);
+    ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, bare, W, H, W * 3, NULL, &e), VF_OK);
+    render_media_est est;
+    ck_assert_int_eq(render_media_estimate(rm, rc, mi, NULL, NULL, nm, 8.0f, &est, &e), VF_OK);
+    fprintf(stderr, "media_fly: probe: area %.0f px, %d rays, hit %.2f, cut %.2f, %.1f terrain + "
+                    "%.1f media steps a ray\n",
+            est.area, est.rays, est.hit, est.cut, est.terrain_steps, est.media_steps);
+    ck_assert(est.area > 0 && est.area <= W * H);
+    ck_assert(est.rays > 0 && est.rays <= 24 * 14);
+    ck_assert(est.hit > 0 && est.cut > 0 && est.cut <= est.hit);
+    ck_assert(est.terrain_steps > 0 && est.media_steps > 0);
+    ck_assert_int_eq(render_media_estimate(rm, rc, mi, NULL, NULL, nm, 0.0f, &est, &e),
+                     VF_ERR_INVALID);
+    render_media_stats ms[2];
+    for (int k = 0; k < 2; k++) {
+        ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, img[k], W, H, W * 3, NULL, &e),
+                         VF_OK);
+        render_media_set_pick(rm, k);
+        ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, NULL, nm, 8.0f, 4, &ms[k], &e),
+                         VF_OK);
+    }
+    double p0 = psnr(img[0], ref), p1 = psnr(img[1], ref);
+    fprintf(stderr, "media_fly: depth pick: %llu of %llu steps, %.2f dB vs reference (%.2f "
+                    "without)\n",
+            (unsigned long long)ms[1].steps, (unsigned long long)ms[0].steps, p1, p0);
+    ck_assert_int_ne(memcmp(img[0], img[1], sizeof bare), 0);
+    ck_assert(ms[1].steps < ms[0].steps);
+    ck_assert_msg(p1 >= 35.0 && p1 >= p0 - 6.0, "%.2f dB with the pick, %.2f without", p1, p0);
+    /* nothing in view: an empty estimate */
+    camera away = cam;
+    const double back[3] = {EYE[0] - FWD[0], EYE[1] - FWD[1], EYE[2] - FWD[2]};
+    ck_assert_int_eq(camera_look_at(&away, EYE, back, UP, 60, &e), VF_OK);
+    ck_assert_int_eq(render_frame(rc, NULL, ts, &away, &o, img[0], W, H, W * 3, NULL, &e), VF_OK);
+    ck_assert_int_eq(render_media_estimate(rm, rc, mi, NULL, NULL, nm, 8.0f, &est, &e), VF_OK);
+    ck_assert(est.area == 0 && est.rays == 0);
+    /* above the ground (nothing cuts it): the same bytes with and without */
+    ck_assert_int_eq(vf_engine_media_remove(r.e, b), VF_OK);
+    add(&r, 1100, 900, 450); /* the ground is below 400 m */
+    frame(&r, bare, &st);
+    nm = media_instances(r.e, &mi);
+    for (int k = 0; k < 2; k++) {
+        ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, img[k], W, H, W * 3, NULL, &e),
+                         VF_OK);
+        render_media_set_pick(rm, k);
+        ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, NULL, nm, 8.0f, 4, &ms[k], &e),
+                         VF_OK);
+        ck_assert_int_eq(ms[k].drawn, 1);
+    }
+    ck_assert_int_eq(memcmp(img[0], img[1], sizeof bare), 0);
+    rig_close(&r);
+}
+END_TEST
+
 static Suite *suite(void)
 {
     Suite *s = suite_create("media_fly");
@@ -730,6 +812,7 @@ static Suite *suite(void)
     tcase_add_test(t, fly_media_option);
     tcase_add_test(t, sky_continuous_across_the_horizon);
     tcase_add_test(t, empty_space_grid_skips_and_keeps_the_image);
+    tcase_add_test(t, guard_probe_and_depth_pick);
     suite_add_tcase(s, t);
     return s;
 }
