@@ -534,13 +534,15 @@ static void media_level(int level, float *step_mul, int *res_mul)
  * of the pass at `level` from the probe est (render_media_estimate, cast
  * at the sample spacing of level `from`): MEDIA_GRID_RAYS of the grid's
  * samples in media are rays, and MEDIA_CUT_RAYS of the area where the
- * terrain cuts the media casts a ray per pixel (fitted to the pass's steps
- * over the bundled flight: 0.08-0.21 and 0.48-0.65); a ray's media
+ * terrain cuts the media casts a ray per pixel (least squares on the
+ * pass's steps over the bundled flight: 0.08-0.28 and 0.45-0.65, which
+ * under-predicts its heaviest passes, a silhouette of terrain inside a
+ * cloud, by up to 2.2x; these are the upper values); a ray's media
  * samples scale with the spacing; at MEDIA_PICK_LEVEL (depth-aware
  * upsampling) a cut pixel costs its terrain cast and, for MEDIA_PICK_MISS
  * of them, its own march. */
-#define MEDIA_GRID_RAYS 0.2
-#define MEDIA_CUT_RAYS 0.65
+#define MEDIA_GRID_RAYS 0.3
+#define MEDIA_CUT_RAYS 1.0
 #define MEDIA_PICK_MISS 0.3
 #define MEDIA_PICK_LEVEL 4
 static double media_march(const render_media_est *est, int from, int level, int base_res)
