@@ -278,12 +278,6 @@ int media_live(const vf_engine *e)
     return e->media ? e->media->nlive : 0;
 }
 
-double media_cover(const vf_engine *e, const struct render_ctx *rc)
-{
-    const media_set *ms = e->media;
-    return ms && ms->nlive > 0 ? render_media_cover(rc, ms->live, ms->nlive) : 0.0;
-}
-
 vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res, int pick,
                       int *drawn, uint64_t *steps, vf_err *er)
 {

@@ -28,10 +28,6 @@ void media_scene_fog(const vf_engine *e, struct scene *s);
 /* Live media instances. */
 int media_live(const vf_engine *e);
 
-/* The fraction of rc's last frame the live media's screen rectangles cover
- * (render_media_cover; 0 with none). */
-double media_cover(const vf_engine *e, const struct render_ctx *rc);
-
 /* After render_frame on rc: composites the live instances over its image,
  * samples media_step voxels apart, rays every res pixels, depth-aware
  * upsampling with pick (render_media_run, render_media_set_pick); *drawn =

@@ -872,24 +872,3 @@ vf_status render_media_estimate(render_media *rm, render_ctx *rc, const scene_in
     est->opaque = rm->nt;
     return VF_OK;
 }
-
-double render_media_cover(const render_ctx *rc, const scene_inst *const *media, int n)
-{
-    if (!rc || !rc->valid || n < 1)
-        return 0.0;
-    const rframe *f = &rc->f;
-    int x0 = f->w, x1 = -1, y0 = f->h, y1 = -1;
-    for (int k = 0; k < n; k++) {
-        const scene_inst *si = media[k];
-        int r[4];
-        if (!si || si->kind != SCENE_MEDIA || !si->vol || !screen_rect(si, &rc->cam, f->w, f->h, r))
-            continue;
-        x0 = r[0] < x0 ? r[0] : x0;
-        y0 = r[1] < y0 ? r[1] : y0;
-        x1 = r[2] > x1 ? r[2] : x1;
-        y1 = r[3] > y1 ? r[3] : y1;
-    }
-    if (x1 < x0 || y1 < y0)
-        return 0.0;
-    return (double)(x1 - x0 + 1) * (double)(y1 - y0 + 1) / ((double)f->w * (double)f->h);
-}

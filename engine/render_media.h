@@ -112,11 +112,4 @@ vf_status render_media_estimate(render_media *rm, render_ctx *rc, const scene_in
                                 const struct media_occ *const *occ, int n, float media_step,
                                 render_media_est *est, vf_err *e);
 
-/* The fraction (0..1) of rc's last frame that the media pass over
- * media[0..n) would visit: the area of the union of their screen
- * rectangles (render_media_run's), from the 8 corners of each box; 0 when
- * none is in view or rc has no frame. Cheap (no ray); frame.c's budget
- * guard scales the media pass's expected cost by it. */
-double render_media_cover(const render_ctx *rc, const scene_inst *const *media, int n);
-
 #endif

@@ -258,8 +258,11 @@ START_TEST(media_beyond_the_far_plane)
         render_media_stats ms;
         ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, NULL, 1, o.media_step, 1, &ms, &e), VF_OK);
         drawn[k] = ms.drawn;
-        /* the guard's cover: none beyond the far plane, a part of the frame in view */
-        double cv = render_media_cover(rc, mi, 1);
+        /* the guard's probe: nothing beyond the far plane, a part of the frame in view */
+        render_media_est est;
+        ck_assert_int_eq(render_media_estimate(rm, rc, mi, NULL, NULL, 1, o.media_step, &est, &e),
+                         VF_OK);
+        double cv = est.area / (W * H);
         if (k == 0)
             ck_assert(cv == 0.0);
         else
