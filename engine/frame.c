@@ -512,64 +512,71 @@ static double terrain_res(const fly_state *f, int ts)
                                          : budget_knobs_at(ts).res_scale;
 }
 
+/* The media knobs of a level: the sample spacing's and the ray grid's
+ * multipliers. Levels 0..MEDIA_STEPS are the ladder's (x1, x1; x2, x1;
+ * x2, x2); the guard's alone: MEDIA_GUARD_FINE (x4, x1) and
+ * MEDIA_GUARD_COARSE (x4, x4). */
+#define MEDIA_GUARD_FINE 3
+#define MEDIA_GUARD_COARSE 4
+static void media_level(int level, float *step_mul, int *res_mul)
+{
+    *step_mul = level >= MEDIA_GUARD_FINE ? 4.0f : (level >= 1 ? 2.0f : 1.0f);
+    *res_mul = level == MEDIA_GUARD_COARSE ? 4 : (level == 2 ? 2 : 1);
+}
+
+/* The controller's media cost of a level at terrain step ts, relative to
+ * level 0 at step 0: res^2 x (MEDIA_FIXED + (1 - MEDIA_FIXED) / spacing) /
+ * rays^2 (the terrain depth under the media not shrinking with the
+ * spacing). */
 static double media_part(const fly_state *f, int ts, int level)
 {
     double r = terrain_res(f, ts);
-    double c = level >= 3   ? (MEDIA_FIXED + (1.0 - MEDIA_FIXED) / 4) / 16
-               : level >= 1 ? MEDIA_FIXED + (1.0 - MEDIA_FIXED) / 2
-                            : 1.0;
-    return r * r * (level == 2 ? c / 4 : c);
-}
-
-/* The media knobs of a level: the sample spacing's and the ray grid's
- * multipliers (levels 0..MEDIA_STEPS on the ladder, MEDIA_GUARD_LEVEL the
- * guard's alone). */
-static void media_level(int level, float *step_mul, int *res_mul)
-{
-    *step_mul = level >= 3 ? 4.0f : (level >= 1 ? 2.0f : 1.0f);
-    *res_mul = level >= 3 ? 4 : (level >= 2 ? 2 : 1);
+    float sm;
+    int rm;
+    media_level(level, &sm, &rm);
+    return r * r * (MEDIA_FIXED + (1.0 - MEDIA_FIXED) / sm) / ((double)rm * rm);
 }
 
 /* The guard's march model: the steps (terrain traversal + media samples)
  * of the pass at `level` from the probe est (render_media_estimate, cast
- * at the sample spacing of level `from`): MEDIA_GRID_RAYS of the grid's
- * samples in media are rays, and MEDIA_CUT_RAYS of the area where the
- * terrain cuts the media casts a ray per pixel (least squares on the
- * pass's steps over the bundled flight: 0.08-0.28 and 0.45-0.65, which
- * under-predicts its heaviest passes, a silhouette of terrain inside a
- * cloud, by up to 2.2x; these are the upper values); a ray's media
- * samples scale with the spacing; at MEDIA_PICK_LEVEL (depth-aware
- * upsampling) a cut pixel costs its terrain cast and, for MEDIA_PICK_MISS
- * of them, its own march. */
+ * at the sample spacing of level `from`), R the level's ray grid spacing
+ * in pixels:
+ *   area x ray x (MEDIA_GRID_RAYS x hit / R^2 + MEDIA_CUT_RAYS x cut x (R / 4)^1.5)
+ * the grid's rays, and the pixels that cast their own ray because the
+ * terrain cuts the media at depths their grid samples do not share (a
+ * ridge inside a cloud): a coarser grid puts more of them in such cells
+ * (at the bundled flight's pose 92, the same spacing at R 2, 4, 8: 0.25,
+ * 0.62, 2.41 M steps). ray: a probe's mean steps, its media samples scaled
+ * with the spacing. The coefficients at R 4 are the upper values of
+ * least-squares fits to the pass's steps over the bundled flight (0.08-0.28
+ * and 0.45-0.65, which under-predict its heaviest passes by up to 2.2x). */
 #define MEDIA_GRID_RAYS 0.3
 #define MEDIA_CUT_RAYS 1.0
-#define MEDIA_PICK_MISS 0.3
-#define MEDIA_PICK_LEVEL 4
 static double media_march(const render_media_est *est, int from, int level, int base_res)
 {
     float sf, sl;
     int rf, rl;
     media_level(from, &sf, &rf);
     media_level(level, &sl, &rl);
-    double ms = est->media_steps * sf / sl, ray = est->terrain_steps + ms;
-    double R = (double)base_res * rl;
-    double cut = level >= MEDIA_PICK_LEVEL ? est->terrain_steps + MEDIA_PICK_MISS * ms : ray;
-    return est->area * (MEDIA_GRID_RAYS * est->hit * ray / (R * R) + MEDIA_CUT_RAYS * est->cut * cut);
+    double ray = est->terrain_steps + est->media_steps * sf / sl;
+    double R = (double)base_res * rl, q = R / 4.0;
+    return est->area * ray *
+           (MEDIA_GRID_RAYS * est->hit / (R * R) + MEDIA_CUT_RAYS * est->cut * q * sqrt(q));
 }
 
 /* The media guard (per frame, beside the controller): when the frame so far
  * (at_ms) + the media pass expected at `level` (media_step_ms x the march
  * model's steps, media_march) + the work after it (post_ms) would pass
- * MEDIA_GUARD x budget, this frame's media go one level coarser, down to
- * MEDIA_GUARD_LEVEL (sample spacing x4, rays every 4th grid point), then
- * MEDIA_PICK_LEVEL (the same with depth-aware upsampling where the terrain
- * cuts the media): a medium that suddenly fills the view (the camera
- * flying into a plume) or a silhouette of terrain inside a cloud (every
- * pixel its own ray) is paid for by the media, not by a missed frame,
- * before the controller's smoothed time can react. Never on complete
- * frames; a guard level is reported in vf_frame_stats.media_step. */
+ * MEDIA_GUARD x budget, this frame's media take the first coarser level
+ * that fits, of the ladder's, then MEDIA_GUARD_FINE and MEDIA_GUARD_COARSE
+ * (which of those two is cheaper depends on the view: the fine grid where
+ * the terrain cuts the media, the coarse one elsewhere), or, when none
+ * fits, the one predicted cheapest. A medium that suddenly fills the view
+ * (the camera flying into a plume) or a ridge that cuts a cloud is paid
+ * for by the media, not by a missed frame, before the controller's
+ * smoothed time can react. Never on complete frames; a guard level is
+ * reported in vf_frame_stats.media_step. */
 #define MEDIA_GUARD 0.9
-#define MEDIA_GUARD_LEVEL 3
 /* the probe is skipped when the pass at this many steps a pixel of the
  * frame would fit (the bundled flight's heaviest pass: 4.6) */
 #define MEDIA_MAX_SPP 8.0
@@ -582,11 +589,21 @@ static int media_guard(const fly_state *f, int level, const render_media_est *es
     if (!(f->media_step_ms > 0) || !(est->area > 0))
         return level;
     const int from = level;
-    while (level < MEDIA_PICK_LEVEL &&
-           at_ms + f->post_ms + f->media_step_ms * media_march(est, from, level, base_res) >
-               MEDIA_GUARD * budget_ms)
-        level++;
-    return level;
+    const double room = MEDIA_GUARD * budget_ms - at_ms - f->post_ms;
+    double best_ms = f->media_step_ms * media_march(est, from, level, base_res);
+    if (best_ms <= room)
+        return level;
+    int best = level;
+    for (int l = level + 1; l <= MEDIA_GUARD_COARSE; l++) {
+        double ms = f->media_step_ms * media_march(est, from, l, base_res);
+        if (ms <= room)
+            return l;
+        if (ms < best_ms) {
+            best_ms = ms;
+            best = l;
+        }
+    }
+    return best;
 }
 
 static void media_costs_update(fly_state *f, int ts, int level, double own_ms, double media_ms)
@@ -733,8 +750,7 @@ static vf_status frame_run(vf_engine *e, const vf_framebuffer *fb, double budget
     int media_res = base_res * res_mul;
     uint64_t media_steps = 0;
     if (s == VF_OK && mlive)
-        s = media_frame(e, f->rc, media_step, media_res, glevel >= MEDIA_PICK_LEVEL, &media_drawn,
-                        &media_steps, &e->err);
+        s = media_frame(e, f->rc, media_step, media_res, &media_drawn, &media_steps, &e->err);
     uint64_t tr1 = plat_now_ns();
     if (s == VF_OK && !direct)
         upscale(f, e->pool, rw, rh, fb);

@@ -278,8 +278,8 @@ int media_live(const vf_engine *e)
     return e->media ? e->media->nlive : 0;
 }
 
-vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res, int pick,
-                      int *drawn, uint64_t *steps, vf_err *er)
+vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res, int *drawn,
+                      uint64_t *steps, vf_err *er)
 {
     *drawn = 0;
     *steps = 0;
@@ -294,7 +294,6 @@ vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int
         if (ms->used[k])
             ms->liveo[n++] = ms->occv[ms->inst_vol[k]];
     render_media_stats st;
-    render_media_set_pick(ms->rm, pick);
     s = render_media_run(ms->rm, rc, e->pool, ms->live, ms->live8, ms->no_grids ? NULL : ms->liveo, ms->nlive,
                          media_step, res, &st, er);
     media_seq_unbind(e);

@@ -29,11 +29,11 @@ void media_scene_fog(const vf_engine *e, struct scene *s);
 int media_live(const vf_engine *e);
 
 /* After render_frame on rc: composites the live instances over its image,
- * samples media_step voxels apart, rays every res pixels, depth-aware
- * upsampling with pick (render_media_run, render_media_set_pick); *drawn =
- * instances with pixels, *steps the pass's steps. */
-vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res, int pick,
-                      int *drawn, uint64_t *steps, vf_err *er);
+ * samples media_step voxels apart, rays every res pixels
+ * (render_media_run); *drawn = instances with pixels, *steps the pass's
+ * steps. */
+vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res, int *drawn,
+                      uint64_t *steps, vf_err *er);
 
 /* After render_frame on rc: what media_frame's pass at media_step would
  * march (render_media_estimate over the live instances). */

@@ -31,7 +31,6 @@ struct render_media {
     int nt, res, gw, gx0, gx1, gy0, x0, x1, y0;
     int gy1, nblocks; /* the last grid row (top level); run B's blocks */
     int y1;  /* the last pixel row */
-    int pick; /* render_media_set_pick */
 };
 
 /* Grid positions for n pixels at spacing R (0, R, 2R, ..., n - 1). */
@@ -474,27 +473,6 @@ static inline int blendable(const media_sample *const s[4])
     return 1;
 }
 
-/* Depth-aware upsampling (render_media_set_pick): of a cell's four grid
- * samples s, the one whose march ends (the terrain depth or the media's
- * exit, the nearer) nearest to pixel ray m's, when within MEDIA_DEPTH_TOL
- * of it; NULL (the pixel marches its own ray) else. */
-static const media_sample *depth_pick(const media_sample *const s[4], const media_sample *m)
-{
-    float em = m->tend < m->tout ? m->tend : m->tout, best = MEDIA_DEPTH_TOL * em;
-    const media_sample *c = NULL;
-    for (int i = 0; i < 4; i++) {
-        if (s[i]->tout < 0.0f)
-            continue;
-        float e = s[i]->tend < s[i]->tout ? s[i]->tend : s[i]->tout;
-        float dd = fabsf(e - em);
-        if (dd <= best) {
-            best = dd;
-            c = s[i];
-        }
-    }
-    return c;
-}
-
 /* Pass 2 at res 1: a pixel row, every pixel's own ray. */
 static void media_row(void *ctx, uint32_t job, uint32_t worker)
 {
@@ -608,26 +586,10 @@ static void media_cells(render_media *rm, int gy0, uint32_t worker)
                 }
                 continue;
             }
-            const media_sample *c4[4] = {&G0[gx], &G0[gxb], &G1[gx], &G1[gxb]};
             for (int x = px0; x <= px1; x++) {
-                if (rm->pick) {
-                    float d[3], tn;
-                    int nw = media_ray_depth(rm, x, row, wl, &m, d, &tn, &steps);
-                    if (nw == 0)
-                        continue;
-                    const media_sample *c = depth_pick(c4, &m);
-                    if (c) {
-                        memcpy(m.acc, c->acc, sizeof m.acc);
-                        m.T = c->T;
-                    } else {
-                        m.T = render_composite_media(&rm->mf, wl, nw, d, tn, m.tend, m.acc,
-                                                     &steps);
-                    }
-                } else {
-                    media_ray(rm, x, row, wl, &m, &steps);
-                    if (m.tout < 0.0f)
-                        continue;
-                }
+                media_ray(rm, x, row, wl, &m, &steps);
+                if (m.tout < 0.0f)
+                    continue;
                 pix++;
                 media_apply(out + 3 * x, m.acc, m.T);
             }
@@ -665,11 +627,6 @@ static void media_block(void *ctx, uint32_t job, uint32_t worker)
     int c1 = (int)job == rm->nblocks - 1 || gB - 1 > rm->y1 / R ? rm->y1 / R : gB - 1;
     for (int gy = c0; gy <= c1; gy++)
         media_cells(rm, gy, worker);
-}
-
-void render_media_set_pick(render_media *rm, int on)
-{
-    rm->pick = on != 0;
 }
 
 #define MEDIA_PROBE_X 24

@@ -77,16 +77,6 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
                            const struct media_occ *const *occ, int n, float media_step, int res,
                            render_media_stats *st, vf_err *e);
 
-/* Depth-aware upsampling for the following render_media_run calls (off
- * after create): at res > 1, a pixel of a cell that the terrain cuts at
- * depths too far apart to blend (a silhouette through the media) finds its
- * terrain depth with its own ray, then takes the light and transmittance
- * of the cell's grid sample whose march ends nearest that depth (within
- * MEDIA_DEPTH_TOL, 4 %), marching the media itself only when none is that
- * near: the march is saved on most of such pixels (frame.c's guard, at
- * its last level). */
-void render_media_set_pick(render_media *rm, int on);
-
 /* What the media pass over rc's last frame at media_step would march,
  * estimated from a lattice of at most 24 x 14 probe rays over the union of
  * the media's screen rectangles (each the pass's own ray: the terrain depth

@@ -23,7 +23,9 @@
  * At 60 Hz the repetitions (REPS) alternate the flights; each
  * repetition's medians are printed. Writes out/bench/media.md and out/bench/media.csv.
  * VF_BENCH_QUICK=1: 60 poses and one reference pose. VF_BENCH_MEDIA_GRIDS=1: only
- * the empty-space grids' A/B (each pose with and without them, alternating). */
+ * the empty-space grids' A/B (each pose with and without them, alternating).
+ * VF_BENCH_MEDIA_LEVELS_AT=I: only the media levels' PSNR and pass steps at pose I.
+ * VF_BENCH_MEDIA_LOG=1: each 60 Hz frame's probe (render_media_estimate) and pass. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -184,12 +186,13 @@ static void reference(flight *f, const path_pose *q, uint8_t *rgb, arena *a)
 
 /* The media levels the flight uses (frame.c): sample spacing and ray grid
  * as multiples of the `balanced` preset's media_step and media_res. Level
- * "preset" is the preset's own spacing; 0-2 the ladder's, "guard" the
- * per-frame guard's levels (the last with depth-aware upsampling). */
+ * "preset" is the preset's own spacing; 0-2 the ladder's, "guard fine"
+ * and "guard coarse" the per-frame guard's levels. */
 #define NLEV 6
-static const char *const lev_name[NLEV] = {"preset", "0", "1", "2", "guard", "guard, depth pick"};
+static const char *const lev_name[NLEV] = {"preset", "0", "1", "2", "guard fine", "guard coarse"};
 static const float lev_step[NLEV] = {1, 2, 4, 4, 8, 8};
-static const int lev_res[NLEV] = {1, 1, 1, 2, 4, 4};
+static const int lev_res[NLEV] = {1, 1, 1, 2, 1, 4};
+static uint64_t lev_steps[NLEV]; /* the last media_levels' pass steps */
 
 /* PSNR against ref (the reference render at the pose cloudy last drew) of
  * the cloudy flight's media at each level over the same terrain frame (the
@@ -219,13 +222,14 @@ static void media_levels(flight *cloudy, const uint8_t *ref, arena *a, double *d
     memcpy(bare, img, (size_t)W * H * 3);
     for (int l = 0; l < NLEV; l++) {
         memcpy(img, bare, (size_t)W * H * 3);
-        render_media_set_pick(rm, l == NLEV - 1); /* the guard's last level */
+        render_media_stats ms;
         if (render_media_run(rm, rc, cloudy->e->pool, mi, NULL, NULL, nm, o.media_step * lev_step[l],
-                             o.media_res * lev_res[l], NULL, &e) != VF_OK) {
+                             o.media_res * lev_res[l], &ms, &e) != VF_OK) {
             fprintf(stderr, "bench_media: media levels: %s\n", e.msg);
             exit(1);
         }
         db[l] = render_psnr(img, ref, W, H, (size_t)W * 3);
+        lev_steps[l] = ms.steps;
     }
     arena_rewind(a, m);
 }
@@ -269,6 +273,18 @@ int main(void)
     uint8_t *kc = malloc((size_t)W * H * 3 * (size_t)nref),
             *kb = malloc((size_t)W * H * 3 * (size_t)nref), *ref = malloc((size_t)W * H * 3);
     double *ms = malloc(sizeof(double) * (size_t)n);
+    if (getenv("VF_BENCH_MEDIA_LEVELS_AT")) { /* only the media levels at this pose */
+        int at = atoi(getenv("VF_BENCH_MEDIA_LEVELS_AT"));
+        path_pose q;
+        path_at_time(&p, p.duration * at / n, &q);
+        double db[NLEV];
+        reference(&cloudy, &q, ref, &a);
+        media_levels(&cloudy, ref, &a, db);
+        for (int l = 0; l < NLEV; l++)
+            fprintf(stderr, "bench_media: pose %d level %s: %.2f dB, %llu steps\n", at,
+                    lev_name[l], db[l], (unsigned long long)lev_steps[l]);
+        return 0;
+    }
     /* the empty-space grids (media_occ.h): each pose by the cloudy flight
      * with and without them in turn (the order alternating), same images */
     double *gm[2], *gf[2], *gr = malloc(sizeof(double) * (size_t)n);

@@ -718,24 +718,24 @@ START_TEST(empty_space_grid_skips_and_keeps_the_image)
 END_TEST
 
 /* The guard's probe (render_media_estimate) sees a medium the terrain
- * cuts, and none out of view; depth-aware upsampling (render_media_set_pick)
- * saves steps where the terrain cuts the medium, stays as close to the
- * reference, and changes no byte where nothing cuts it. */
-START_TEST(guard_probe_and_depth_pick)
+ * cuts, and none out of view; and what the guard's two levels (frame.c)
+ * stand on: a coarse ray grid saves most of the pass where nothing cuts
+ * the medium, little where the terrain does (there pixels cast their own
+ * rays; at 1280x720 in the bundled flight a coarse grid costs more). */
+START_TEST(guard_probe_and_levels)
 {
     rig r;
     rig_open(&r, 0);
-    static uint8_t bare[W * H * 3], ref[W * H * 3], img[2][W * H * 3];
+    static uint8_t bare[W * H * 3], img[W * H * 3];
     vf_frame_stats st;
     vf_media_id b = add(&r, 1150, 950, 80); /* crossing the terrain */
     frame(&r, bare, &st);
-    reference(&r, ref);
     camera cam;
     const scene *ts = frame_resident_scene(r.e, &cam);
     ck_assert_ptr_nonnull(ts);
     static unsigned char mem[4u << 20];
     arena a;
-    arena_init(&a, mem, sizeof mem, "pick");
+    arena_init(&a, mem, sizeof mem, "guard");
     render_desc rd = {.max_w = W, .max_h = H, .max_instances = ts->count, .workers = 1};
     render_ctx *rc;
     render_media *rm;
@@ -759,42 +759,48 @@ START_TEST(guard_probe_and_depth_pick)
     ck_assert(est.terrain_steps > 0 && est.media_steps > 0);
     ck_assert_int_eq(render_media_estimate(rm, rc, mi, NULL, NULL, nm, 0.0f, &est, &e),
                      VF_ERR_INVALID);
-    render_media_stats ms[2];
-    for (int k = 0; k < 2; k++) {
-        ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, img[k], W, H, W * 3, NULL, &e),
-                         VF_OK);
-        render_media_set_pick(rm, k);
-        ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, NULL, nm, 8.0f, 4, &ms[k], &e),
-                         VF_OK);
+    /* the guard's levels: spacing x4 of the flight's (16 voxels), rays every 2 or 8 pixels */
+    uint64_t steps[2][2];
+    for (int c = 0; c < 2; c++) {
+        if (c == 1) { /* above the ground (below 400 m) */
+            ck_assert_int_eq(vf_engine_media_remove(r.e, b), VF_OK);
+            add(&r, 1100, 900, 450);
+            frame(&r, bare, &st);
+            nm = media_instances(r.e, &mi);
+            ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, bare, W, H, W * 3, NULL, &e),
+                             VF_OK);
+            ck_assert_int_eq(render_media_estimate(rm, rc, mi, NULL, NULL, nm, 8.0f, &est, &e),
+                             VF_OK);
+            ck_assert_msg(est.hit > 0 && est.cut == 0, "hit %.2f cut %.2f", est.hit, est.cut);
+        }
+        for (int k = 0; k < 2; k++) {
+            render_media_stats ms;
+            memcpy(img, bare, sizeof bare);
+            ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, img, W, H, W * 3, NULL, &e),
+                             VF_OK);
+            ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, NULL, nm, 16.0f, k ? 8 : 2,
+                                              &ms, &e),
+                             VF_OK);
+            ck_assert_int_eq(ms.drawn, 1);
+            steps[c][k] = ms.steps;
+        }
+        fprintf(stderr, "media_fly: guard levels, %s: %llu steps with rays every 2 px, %llu every "
+                        "8\n",
+                c ? "above the ground" : "cut by the terrain", (unsigned long long)steps[c][0],
+                (unsigned long long)steps[c][1]);
     }
-    double p0 = psnr(img[0], ref), p1 = psnr(img[1], ref);
-    fprintf(stderr, "media_fly: depth pick: %llu of %llu steps, %.2f dB vs reference (%.2f "
-                    "without)\n",
-            (unsigned long long)ms[1].steps, (unsigned long long)ms[0].steps, p1, p0);
-    ck_assert_int_ne(memcmp(img[0], img[1], sizeof bare), 0);
-    ck_assert(ms[1].steps < ms[0].steps);
-    ck_assert_msg(p1 >= 35.0 && p1 >= p0 - 6.0, "%.2f dB with the pick, %.2f without", p1, p0);
+    /* a coarse grid saves most of the pass above the ground, little where the terrain cuts */
+    double cut_ratio = (double)steps[0][1] / (double)steps[0][0],
+           open_ratio = (double)steps[1][1] / (double)steps[1][0];
+    ck_assert_msg(open_ratio < 0.5 && cut_ratio > 3.0 * open_ratio, "coarse / fine %.2f cut, %.2f not",
+                  cut_ratio, open_ratio);
     /* nothing in view: an empty estimate */
     camera away = cam;
     const double back[3] = {EYE[0] - FWD[0], EYE[1] - FWD[1], EYE[2] - FWD[2]};
     ck_assert_int_eq(camera_look_at(&away, EYE, back, UP, 60, &e), VF_OK);
-    ck_assert_int_eq(render_frame(rc, NULL, ts, &away, &o, img[0], W, H, W * 3, NULL, &e), VF_OK);
+    ck_assert_int_eq(render_frame(rc, NULL, ts, &away, &o, img, W, H, W * 3, NULL, &e), VF_OK);
     ck_assert_int_eq(render_media_estimate(rm, rc, mi, NULL, NULL, nm, 8.0f, &est, &e), VF_OK);
     ck_assert(est.area == 0 && est.rays == 0);
-    /* above the ground (nothing cuts it): the same bytes with and without */
-    ck_assert_int_eq(vf_engine_media_remove(r.e, b), VF_OK);
-    add(&r, 1100, 900, 450); /* the ground is below 400 m */
-    frame(&r, bare, &st);
-    nm = media_instances(r.e, &mi);
-    for (int k = 0; k < 2; k++) {
-        ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, img[k], W, H, W * 3, NULL, &e),
-                         VF_OK);
-        render_media_set_pick(rm, k);
-        ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, NULL, nm, 8.0f, 4, &ms[k], &e),
-                         VF_OK);
-        ck_assert_int_eq(ms[k].drawn, 1);
-    }
-    ck_assert_int_eq(memcmp(img[0], img[1], sizeof bare), 0);
     rig_close(&r);
 }
 END_TEST
@@ -815,7 +821,7 @@ static Suite *suite(void)
     tcase_add_test(t, fly_media_option);
     tcase_add_test(t, sky_continuous_across_the_horizon);
     tcase_add_test(t, empty_space_grid_skips_and_keeps_the_image);
-    tcase_add_test(t, guard_probe_and_depth_pick);
+    tcase_add_test(t, guard_probe_and_levels);
     suite_add_tcase(s, t);
     return s;
 }
