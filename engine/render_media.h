@@ -81,8 +81,7 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
  * estimated from a lattice of at most 24 x 14 probe rays over the union of
  * the media's screen rectangles (each the pass's own ray: the terrain depth
  * under the media, then the front-to-back march with its early
- * termination and empty-space skips), on the calling thread (~1 % of the
- * pass). */
+ * termination and empty-space skips), on the calling thread. */
 typedef struct render_media_est {
     double area;          /* pixels in the union of the rectangles (0: none in view) */
     double hit;           /* fraction of the probes that meet a media box */
