@@ -5,6 +5,7 @@
 #define VF_MEDIA_H
 
 #include <stddef.h>
+#include <stdint.h>
 
 #include "arena.h"
 #include "err.h"
@@ -27,15 +28,23 @@ void media_scene_fog(const vf_engine *e, struct scene *s);
 /* Live media instances. */
 int media_live(const vf_engine *e);
 
-/* The fraction of rc's last frame the live media's screen rectangles cover
- * (render_media_cover; 0 with none). */
-double media_cover(const vf_engine *e, const struct render_ctx *rc);
-
 /* After render_frame on rc: composites the live instances over its image,
  * samples media_step voxels apart, rays every res pixels
- * (render_media_run); *drawn = instances with pixels. */
-vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res,
-                      int *drawn, vf_err *er);
+ * (render_media_run); *drawn = instances with pixels, *steps the pass's
+ * steps. */
+vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res, int *drawn,
+                      uint64_t *steps, vf_err *er);
+
+/* After render_frame on rc: what media_frame's pass at media_step would
+ * march (render_media_estimate over the live instances). */
+struct render_media_est;
+struct render_media_stats;
+vf_status media_estimate(vf_engine *e, struct render_ctx *rc, float media_step,
+                         struct render_media_est *est, vf_err *er);
+
+/* The last media_estimate's estimate and the last media_frame's pass
+ * statistics (zeros before any). */
+void media_last(const vf_engine *e, struct render_media_est *est, struct render_media_stats *st);
 
 /* Media sequences (media.c over media_seq.c): media_frame pins each
  * sequence's frame of the engine's time (vf_engine_set_time) and points

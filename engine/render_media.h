@@ -77,11 +77,28 @@ vf_status render_media_run(render_media *rm, render_ctx *rc, pool *p,
                            const struct media_occ *const *occ, int n, float media_step, int res,
                            render_media_stats *st, vf_err *e);
 
-/* The fraction (0..1) of rc's last frame that the media pass over
- * media[0..n) would visit: the area of the union of their screen
- * rectangles (render_media_run's), from the 8 corners of each box; 0 when
- * none is in view or rc has no frame. Cheap (no ray); frame.c's budget
- * guard scales the media pass's expected cost by it. */
-double render_media_cover(const render_ctx *rc, const scene_inst *const *media, int n);
+/* What the media pass over rc's last frame at media_step would march,
+ * estimated from a lattice of at most 24 x 14 probe rays over the union of
+ * the media's screen rectangles (each the pass's own ray: the terrain depth
+ * under the media, then the front-to-back march with its early
+ * termination and empty-space skips), on the calling thread. */
+typedef struct render_media_est {
+    double area;          /* pixels in the union of the rectangles (0: none in view) */
+    double hit;           /* fraction of the probes that meet a media box */
+    double cut;           /* fraction whose terrain depth is before the media's exit */
+    double terrain_steps; /* mean terrain traversal steps of a probe that meets media */
+    double media_steps;   /* mean media samples of a probe that meets media */
+    double instances;     /* mean terrain instances its terrain cast tries */
+    int opaque;           /* the frame's terrain instances */
+    int rays;             /* probes cast */
+} render_media_est;
+
+/* Fills *est for media[0..n) (render_media_run's arguments, without the
+ * resolution: the estimate is per ray). VF_ERR_INVALID as
+ * render_media_run. */
+vf_status render_media_estimate(render_media *rm, render_ctx *rc, const scene_inst *const *media,
+                                const uint8_t *const *dens8,
+                                const struct media_occ *const *occ, int n, float media_step,
+                                render_media_est *est, vf_err *e);
 
 #endif

@@ -258,8 +258,11 @@ START_TEST(media_beyond_the_far_plane)
         render_media_stats ms;
         ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, NULL, 1, o.media_step, 1, &ms, &e), VF_OK);
         drawn[k] = ms.drawn;
-        /* the guard's cover: none beyond the far plane, a part of the frame in view */
-        double cv = render_media_cover(rc, mi, 1);
+        /* the guard's probe: nothing beyond the far plane, a part of the frame in view */
+        render_media_est est;
+        ck_assert_int_eq(render_media_estimate(rm, rc, mi, NULL, NULL, 1, o.media_step, &est, &e),
+                         VF_OK);
+        double cv = est.area / (W * H);
         if (k == 0)
             ck_assert(cv == 0.0);
         else
@@ -714,6 +717,94 @@ START_TEST(empty_space_grid_skips_and_keeps_the_image)
 }
 END_TEST
 
+/* The guard's probe (render_media_estimate) sees a medium the terrain
+ * cuts, and none out of view; and what the guard's two levels (frame.c)
+ * stand on: a coarse ray grid saves most of the pass where nothing cuts
+ * the medium, little where the terrain does (there pixels cast their own
+ * rays; at 1280x720 in the bundled flight a coarse grid costs more). */
+START_TEST(guard_probe_and_levels)
+{
+    rig r;
+    rig_open(&r, 0);
+    static uint8_t bare[W * H * 3], img[W * H * 3];
+    vf_frame_stats st;
+    vf_media_id b = add(&r, 1150, 950, 80); /* crossing the terrain */
+    frame(&r, bare, &st);
+    camera cam;
+    const scene *ts = frame_resident_scene(r.e, &cam);
+    ck_assert_ptr_nonnull(ts);
+    static unsigned char mem[4u << 20];
+    arena a;
+    arena_init(&a, mem, sizeof mem, "guard");
+    render_desc rd = {.max_w = W, .max_h = H, .max_instances = ts->count, .workers = 1};
+    render_ctx *rc;
+    render_media *rm;
+    vf_err e;
+    ck_assert_int_eq(render_ctx_create(&a, &rd, &rc, &e), VF_OK);
+    ck_assert_int_eq(render_media_create(&a, 4, ts->count, 1, W, H, &rm, &e), VF_OK);
+    render_opts o;
+    render_opts_preset(&o, VF_QUALITY_BALANCED);
+    const scene_inst *const *mi;
+    int nm = media_instances(r.e, &mi);
+    ck_assert_int_eq(nm, 1);
+    ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, bare, W, H, W * 3, NULL, &e), VF_OK);
+    render_media_est est;
+    ck_assert_int_eq(render_media_estimate(rm, rc, mi, NULL, NULL, nm, 8.0f, &est, &e), VF_OK);
+    fprintf(stderr, "media_fly: probe: area %.0f px, %d rays, hit %.2f, cut %.2f, %.1f terrain + "
+                    "%.1f media steps a ray\n",
+            est.area, est.rays, est.hit, est.cut, est.terrain_steps, est.media_steps);
+    ck_assert(est.area > 0 && est.area <= W * H);
+    ck_assert(est.rays > 0 && est.rays <= 24 * 14);
+    ck_assert(est.hit > 0 && est.cut > 0 && est.cut <= est.hit);
+    ck_assert(est.terrain_steps > 0 && est.media_steps > 0);
+    ck_assert_int_eq(render_media_estimate(rm, rc, mi, NULL, NULL, nm, 0.0f, &est, &e),
+                     VF_ERR_INVALID);
+    /* the guard's levels: spacing x4 of the flight's (16 voxels), rays every 2 or 8 pixels */
+    uint64_t steps[2][2];
+    for (int c = 0; c < 2; c++) {
+        if (c == 1) { /* above the ground (below 400 m) */
+            ck_assert_int_eq(vf_engine_media_remove(r.e, b), VF_OK);
+            add(&r, 1100, 900, 450);
+            frame(&r, bare, &st);
+            nm = media_instances(r.e, &mi);
+            ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, bare, W, H, W * 3, NULL, &e),
+                             VF_OK);
+            ck_assert_int_eq(render_media_estimate(rm, rc, mi, NULL, NULL, nm, 8.0f, &est, &e),
+                             VF_OK);
+            ck_assert_msg(est.hit > 0 && est.cut == 0, "hit %.2f cut %.2f", est.hit, est.cut);
+        }
+        for (int k = 0; k < 2; k++) {
+            render_media_stats ms;
+            memcpy(img, bare, sizeof bare);
+            ck_assert_int_eq(render_frame(rc, NULL, ts, &cam, &o, img, W, H, W * 3, NULL, &e),
+                             VF_OK);
+            ck_assert_int_eq(render_media_run(rm, rc, NULL, mi, NULL, NULL, nm, 16.0f, k ? 8 : 2,
+                                              &ms, &e),
+                             VF_OK);
+            ck_assert_int_eq(ms.drawn, 1);
+            steps[c][k] = ms.steps;
+        }
+        fprintf(stderr, "media_fly: guard levels, %s: %llu steps with rays every 2 px, %llu every "
+                        "8\n",
+                c ? "above the ground" : "cut by the terrain", (unsigned long long)steps[c][0],
+                (unsigned long long)steps[c][1]);
+    }
+    /* a coarse grid saves most of the pass above the ground, little where the terrain cuts */
+    double cut_ratio = (double)steps[0][1] / (double)steps[0][0],
+           open_ratio = (double)steps[1][1] / (double)steps[1][0];
+    ck_assert_msg(open_ratio < 0.5 && cut_ratio > 3.0 * open_ratio, "coarse / fine %.2f cut, %.2f not",
+                  cut_ratio, open_ratio);
+    /* nothing in view: an empty estimate */
+    camera away = cam;
+    const double back[3] = {EYE[0] - FWD[0], EYE[1] - FWD[1], EYE[2] - FWD[2]};
+    ck_assert_int_eq(camera_look_at(&away, EYE, back, UP, 60, &e), VF_OK);
+    ck_assert_int_eq(render_frame(rc, NULL, ts, &away, &o, img, W, H, W * 3, NULL, &e), VF_OK);
+    ck_assert_int_eq(render_media_estimate(rm, rc, mi, NULL, NULL, nm, 8.0f, &est, &e), VF_OK);
+    ck_assert(est.area == 0 && est.rays == 0);
+    rig_close(&r);
+}
+END_TEST
+
 static Suite *suite(void)
 {
     Suite *s = suite_create("media_fly");
@@ -730,6 +821,7 @@ static Suite *suite(void)
     tcase_add_test(t, fly_media_option);
     tcase_add_test(t, sky_continuous_across_the_horizon);
     tcase_add_test(t, empty_space_grid_skips_and_keeps_the_image);
+    tcase_add_test(t, guard_probe_and_levels);
     suite_add_tcase(s, t);
     return s;
 }
