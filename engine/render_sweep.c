@@ -506,9 +506,6 @@ static inline int sub_push(line_walk *lw, uint32_t *c)
 }
 
 #define LW_OUT(v) lw->out[(size_t)((v) - lw->vbase) * lw->ostride]
-#define LW_SMOOTH(v)                                                                           \
-    ((v) >= lw->rlo && (v) <= lw->rhi &&                                                       \
-     smooth_mean(lw->na[v], lw->nb[v], lw->lim, &lw->mean))
 #define LW_SETUP_RAY()                                                                         \
     do {                                                                                       \
         double vc_ = (double)lw->vi + lw->voff[lw->vk > 1 ? lw->vj : 4];                       \
@@ -517,6 +514,58 @@ static inline int sub_push(line_walk *lw, uint32_t *c)
         lw->dxy = dxy_ > lim_ ? dxy_ : lim_; /* straight up or down: a vanishing sideways run */ \
         lw->slope = dz_ / lw->dxy;                                                             \
     } while (0)
+
+/* The refined rows from lw->vi on, in the walk's direction, whose two
+ * neighbour samples agree (smooth_mean) take their mean, until a row that
+ * does not, the refined range's end or the walk's end; lw->vi is left at
+ * the first row not taken. Four rows a step where the range allows (the
+ * same per-byte tests and means as smooth_mean, so the same bytes). */
+static inline void smooth_run(line_walk *lw)
+{
+    int vi = lw->vi;
+    const int step = lw->step;
+    if (vi < lw->rlo || vi > lw->rhi || vi == lw->vend)
+        return;
+    /* the last row the run may take */
+    const int last = step > 0 ? (lw->rhi < lw->vend - 1 ? lw->rhi : lw->vend - 1)
+                              : (lw->rlo > lw->vend + 1 ? lw->rlo : lw->vend + 1);
+#if defined(__SSE2__)
+    if (lw->ostride == 1) {
+        const __m128i lim = _mm_set1_epi32((int)lw->lim), zero = _mm_setzero_si128();
+        uint32_t *out = lw->out - lw->vbase;
+        for (;;) {
+            int b = step > 0 ? vi : vi - 3; /* the four rows' lowest */
+            if (step > 0 ? vi + 3 > last : vi - 3 < last)
+                break;
+            __m128i x = _mm_loadu_si128((const __m128i *)(const void *)(lw->na + b));
+            __m128i y = _mm_loadu_si128((const __m128i *)(const void *)(lw->nb + b));
+            __m128i d = _mm_or_si128(_mm_subs_epu8(x, y), _mm_subs_epu8(y, x));
+            __m128i ok = _mm_cmpeq_epi32(_mm_subs_epu8(d, lim), zero);
+            int m = _mm_movemask_ps(_mm_castsi128_ps(ok));
+            __m128i mean = _mm_avg_epu8(x, y);
+            if (m == 15) {
+                _mm_storeu_si128((__m128i *)(void *)(out + b), mean);
+                vi += 4 * step;
+                continue;
+            }
+            uint32_t mv[4];
+            _mm_storeu_si128((__m128i *)(void *)mv, mean);
+            for (int j = step > 0 ? 0 : 3; (m >> j & 1) != 0; j += step) {
+                out[b + j] = mv[j];
+                vi += step;
+            }
+            lw->vi = vi;
+            return;
+        }
+    }
+#endif
+    while ((step > 0 ? vi <= last : vi >= last) &&
+           smooth_mean(lw->na[vi], lw->nb[vi], lw->lim, &lw->mean)) {
+        LW_OUT(vi) = lw->mean;
+        vi += step;
+    }
+    lw->vi = vi;
+}
 
 /* Sky samples of the n rows from vi on (in the walk's direction): the
  * same numbers as LW_SETUP_RAY and sky_rgb, two rows a step (SSE2 lanes
@@ -527,6 +576,9 @@ static void sky_run(line_walk *lw, int vi, int n)
     const uint32_t *sky = sf->hf_on ? sf->skyf : sf->sw->sky;
     const int step = lw->step;
     int j = 0;
+#if defined(__SSE2__)
+    const uint32_t below = sky[0] | SKY_CODE;
+#endif
 #if defined(__SSE2__)
     const __m128d pA = _mm_set1_pd(lw->pA), pB = _mm_set1_pd(lw->pB), zA = _mm_set1_pd(lw->zA),
                   zB = _mm_set1_pd(lw->zB), half = _mm_set1_pd(0.5), one = _mm_set1_pd(1.0),
@@ -539,6 +591,11 @@ static void sky_run(line_walk *lw, int vi, int n)
         __m128d vc = _mm_add_pd(_mm_set_pd((double)(v + step), (double)v), half);
         __m128d dxy = _mm_add_pd(pA, _mm_mul_pd(vc, pB));
         __m128d dz = _mm_add_pd(zA, _mm_mul_pd(vc, zB));
+        if (_mm_movemask_pd(_mm_cmple_pd(dz, _mm_setzero_pd())) == 3) {
+            LW_OUT(v) = below; /* at or below the horizon: sky[0] (z <= 0 below) */
+            LW_OUT(v + step) = below;
+            continue;
+        }
         __m128d lim = _mm_mul_pd(eps, _mm_add_pd(_mm_andnot_pd(sign, dz), tiny));
         dxy = _mm_max_pd(dxy, lim); /* dxy > lim ? dxy : lim */
         __m128d sl = _mm_div_pd(dz, dxy);
@@ -747,10 +804,7 @@ walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez
             }
             LW_OUT(lw->vi) = c;
             lw->vi += lw->step;
-            while (lw->vi != lw->vend && LW_SMOOTH(lw->vi)) {
-                LW_OUT(lw->vi) = lw->mean;
-                lw->vi += lw->step;
-            }
+            smooth_run(lw);
             if (lw->vi == lw->vend)
                 return s1;
             LW_SETUP_RAY(); /* (blocks are re-tried when the walk enters the next one) */
@@ -876,10 +930,7 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
     for (int j = 0; j < lw->vk; j++) /* rows are walked in increasing elevation */
         lw->voff[j] = sf->nadir ? (j + 0.5) / lw->vk : 1.0 - (j + 0.5) / lw->vk;
     lw->voff[4] = 0.5;
-    while (lw->vi != lw->vend && LW_SMOOTH(lw->vi)) {
-        LW_OUT(lw->vi) = lw->mean;
-        lw->vi += lw->step;
-    }
+    smooth_run(lw);
     if (lw->vi != lw->vend) {
         LW_SETUP_RAY();
         if (sf->set)
@@ -906,14 +957,13 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
     while (lw->vi != lw->vend) {
         int vi = lw->vi, step = lw->step;
         if (vi >= lw->rlo && vi <= lw->rhi) {
-            if (LW_SMOOTH(vi)) {
-                LW_OUT(vi) = lw->mean;
-            } else {
+            smooth_run(lw);
+            if (lw->vi == vi) { /* not smooth: its own sky */
                 LW_SETUP_RAY();
                 LW_OUT(vi) = sky_rgb(sf, lw->slope / sqrt(1.0 + lw->slope * lw->slope)) | SKY_CODE;
                 lw->skies++;
+                lw->vi += step;
             }
-            lw->vi += step;
             continue;
         }
         /* a run of rows outside the refined ones: sky, two at a time */
@@ -931,7 +981,6 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
     rc->wsteps[(size_t)worker * 8 + 1] += lw->skies;
 }
 #undef LW_SETUP_RAY
-#undef LW_SMOOTH
 #undef LW_OUT
 #undef OUT
 
