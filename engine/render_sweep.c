@@ -80,20 +80,48 @@ static size_t range_lines(int max_w, int max_h)
     return 3 * (size_t)(max_w > max_h ? max_w : max_h) + 64;
 }
 
+/* A worker's row scratch (render_sweep_line_row): SWEEP_ROWS rows of
+ * samples in line order, lr_entries each, then SWEEP_ROWS rows of pixels
+ * (the column regions' pixels before they are written), px_entries each. */
+static size_t lr_entries(int max_w, int max_h)
+{
+    return (range_lines(max_w, max_h) + 2 * SWEEP_GROUP) / SWEEP_GROUP * SWEEP_GROUP;
+}
+
+static size_t px_entries(int max_w, int max_h)
+{
+    return (size_t)(max_w > max_h ? max_w : max_h) + 4;
+}
+
 size_t render_sweep_line_row(int max_w, int max_h)
 {
     if (max_w < 1 || max_h < 1)
         return 0;
-    return (range_lines(max_w, max_h) + 2 * SWEEP_GROUP) / SWEEP_GROUP * SWEEP_GROUP *
-           SWEEP_ROWS;
+    return (lr_entries(max_w, max_h) + px_entries(max_w, max_h)) * SWEEP_ROWS;
 }
 
+/* The buffer: the samples, then per line its sampled rows (sweep_frame.rows)
+ * and its live rows (line_live), range_lines pairs each. */
 size_t render_sweep_buffer_bytes(int max_w, int max_h)
 {
     if (max_w < 1 || max_h < 1)
         return 0;
     size_t a = region_cap(max_w, max_h), b = region_cap(max_h, max_w);
-    return ((a > b ? a : b) + 2 * range_lines(max_w, max_h)) * sizeof(uint32_t);
+    return ((a > b ? a : b) + 4 * range_lines(max_w, max_h)) * sizeof(uint32_t);
+}
+
+/* Per line k < nrows: the first and last row whose sample is not the sky
+ * at or below the horizon (sky_below; first > last: none). A pixel whose
+ * two lines both hold sky_below at its row is that colour (their blend)
+ * and is never re-cast (equal codes, both sky). */
+static inline int32_t *line_live(const sweep_frame *sf)
+{
+    return sf->rows + 2 * (size_t)sf->nrows;
+}
+
+static inline uint32_t sky_below(const sweep_frame *sf)
+{
+    return (sf->hf_on ? sf->skyf : sf->sw->sky)[0] | 0xFF000000u;
 }
 
 /* ---- frame -------------------------------------------------------------- */
@@ -371,8 +399,9 @@ static void line_one(const sweep_job *jb, uint32_t k, int hn, uint32_t worker)
     const sweep_region *r = &sf->r;
     uint32_t *out = sf->buf + sample_at(k, 0, (unsigned)r->hv);
     int32_t *rows = (int)k < sf->nrows ? sf->rows + 2 * (size_t)k : NULL;
+    int32_t *live = rows ? line_live(sf) + 2 * (size_t)k : NULL;
     if (rows)
-        rows[0] = 1, rows[1] = 0; /* none, until the rows are known */
+        rows[0] = 1, rows[1] = 0, live[0] = 1, live[1] = 0; /* none, until known */
     double pu = r->x0 + (double)k * r->dx;
     double g = (pu - r->vu) / (r->vref - r->vv); /* u = vu + g (v - vv) */
     /* rows whose crossing lies in [-0.5 - dx, wu + 0.5 + dx] (pixels
@@ -415,6 +444,16 @@ static void line_one(const sweep_job *jb, uint32_t k, int hn, uint32_t worker)
         rf.nb = sf->buf + sample_at(k + (unsigned)hn, 0, (unsigned)r->hv);
     }
     walk_line(jb, g, v0, v1, &rf, out, 0, 1, worker);
+    if (live) { /* the live rows: the first and last sample not sky_below */
+        const uint32_t below = sky_below(sf);
+        int a = v0, b = v1;
+        while (a <= b && out[a] == below)
+            a++;
+        while (b >= a && out[b] == below)
+            b--;
+        live[0] = a;
+        live[1] = b;
+    }
 }
 
 /* Clips the ground line o + s d (s from *s0 on) to the box lo..hi: 1 with
@@ -1029,17 +1068,30 @@ static inline void line_pair(const uint32_t *lr, const uint32_t *row, size_t gst
     *b = row[(size_t)(k0 + 1) * gstride];
 }
 
-/* Pool job: one row of lines of the sweep (vi), walked, refined and
- * resolved into its pixels. Long (~210 lines) because its phases (walk the
- * lines, refine between them, re-cast silhouettes, write the columns) share
- * the row's scratch buffers and counters; split, each would take and
- * return the same dozen locals. */
-static void row_job(const sweep_job *jb, uint32_t vi, uint32_t *lr, uint32_t worker)
+/* A row job's inputs beyond the row: its samples in line order (lr, from
+ * row_block; NULL: read the buffer), the lines [klo, khi] outside which
+ * every line holds sky_below on the block's rows (a pixel whose two lines
+ * both lie outside is that colour: no sample is read), and where the
+ * pixels go: the image row (regions 0, 1: scr NULL) or scr[u] as 0x00BBGGRR
+ * (regions 2, 3: row_block writes the columns); *ua > *ub: no pixel. */
+typedef struct row_io {
+    const uint32_t *lr;
+    int klo, khi;
+    uint32_t *scr;
+    int ua, ub;
+} row_io;
+
+/* Pool job: one region row (vi) resolved into its pixels from the lines'
+ * samples, then its re-cast pixels walked. Long (~200 lines) because its
+ * phases (ownership, the resample four pixels at a time, the tail, the
+ * re-cast) share the row's mapping and output locals. */
+static void row_job(const sweep_job *jb, uint32_t vi, row_io *io, uint32_t worker)
 {
     render_ctx *rc = jb->rc;
     const rframe *f = &rc->f;
     const sweep_frame *sf = &rc->sf;
     const sweep_region *r = &sf->r;
+    io->ua = 1, io->ub = 0;
     /* Ownership is decided in pixel coordinates, with the same numbers in
      * every region: pixel centre (x, y), dx = x - Vx, dy = y - Vy; below V
      * (region 0): dy >= 0 and |dx| <= dy; above (1): dy < 0 and |dx| <= -dy;
@@ -1066,6 +1118,7 @@ static void row_job(const sweep_job *jb, uint32_t vi, uint32_t *lr, uint32_t wor
         u1--;
     if (u0 > u1)
         return;
+    io->ua = u0, io->ub = u1;
     double dv = (double)vi + 0.5 - r->vv; /* the same in region coordinates */
     if (dv < 1e-9)
         dv = 0.0; /* the pixel at V: every line passes through it */
@@ -1079,25 +1132,20 @@ static void row_job(const sweep_job *jb, uint32_t vi, uint32_t *lr, uint32_t wor
         c0 = (r->vu - r->x0) / r->dx * 256.0 + 0.5;
         c1 = 0.0;
     }
+    const uint32_t *lr = io->lr;
     const uint32_t *row = sf->buf + vi;
     const size_t gstride = (size_t)r->hv;
     const unsigned kmax = (unsigned)r->k - 2;
-    uint8_t *o;
-    ptrdiff_t step;
-    switch (r->id) {
-    case 0: o = f->rgb + (size_t)vi * f->stride + (size_t)u0 * 3, step = 3; break;
-    case 1: o = f->rgb + (size_t)(f->h - 1 - (int)vi) * f->stride + (size_t)u0 * 3, step = 3; break;
-    case 2: o = f->rgb + (size_t)u0 * f->stride + (size_t)vi * 3, step = (ptrdiff_t)f->stride; break;
-    default:
-        o = f->rgb + (size_t)u0 * f->stride + (size_t)(f->w - 1 - (int)vi) * 3;
-        step = (ptrdiff_t)f->stride;
-        break;
-    }
+    /* pixels whose lines k0, k0 + 1 both lie outside [klo, khi] */
+    const int kl1 = io->klo - 1, kh = io->khi;
+    const uint32_t below = sky_below(sf) & 0xFFFFFFu;
+    uint32_t *scr = io->scr;
+    uint8_t *o = NULL;
+    if (!scr)
+        o = f->rgb + (size_t)(r->id == 0 ? (int)vi : f->h - 1 - (int)vi) * f->stride +
+            (size_t)u0 * 3;
     uint8_t *const o_first = o;
     int ui = u0;
-    /* lr: the row's samples in line order (lr[k]: line k, from row_block),
-     * or NULL: regions with more lines than the ctx's rows hold read the
-     * buffer directly. */
 #if defined(__SSE2__)
     /* four pixels at a time: 16-bit lane blends; rows (regions 0, 1) store
      * 12 bytes as three words */
@@ -1105,6 +1153,9 @@ static void row_job(const sweep_job *jb, uint32_t vi, uint32_t *lr, uint32_t wor
                   half = _mm_set1_epi16(128);
     const __m128d step2 = _mm_set1_pd(2.0 * c1), lane = _mm_set_pd(c1, 0.0);
     const __m128i kmaxv = _mm_set1_epi32((int)kmax), wmask = _mm_set1_epi32(255);
+    const __m128i kl1v = _mm_set1_epi32(kl1), khv = _mm_set1_epi32(kh);
+    const __m128i belowv = _mm_set1_epi32((int)below);
+    const uint32_t bw3[3] = {below | below << 24, below >> 8 | below << 16, below >> 16 | below << 8};
     for (; ui + 3 <= u1; ui += 4) {
         __m128d ka = _mm_add_pd(_mm_set1_pd(c0 + (double)ui * c1), lane);
         __m128i kv = _mm_unpacklo_epi64(_mm_cvttpd_epi32(ka),
@@ -1113,6 +1164,16 @@ static void row_job(const sweep_job *jb, uint32_t vi, uint32_t *lr, uint32_t wor
         __m128i k0v = _mm_srli_epi32(kv, 8);
         __m128i gt = _mm_cmpgt_epi32(k0v, kmaxv);
         k0v = _mm_or_si128(_mm_and_si128(gt, kmaxv), _mm_andnot_si128(gt, k0v));
+        __m128i out4 = _mm_or_si128(_mm_cmplt_epi32(k0v, kl1v), _mm_cmpgt_epi32(k0v, khv));
+        if (_mm_movemask_ps(_mm_castsi128_ps(out4)) == 15) { /* four sky_below pixels */
+            if (scr)
+                _mm_storeu_si128((__m128i *)(void *)(scr + ui), belowv);
+            else {
+                memcpy(o, bw3, 12);
+                o += 12;
+            }
+            continue;
+        }
         __m128i A, B;
         if (lr) { /* lines k0 and k0 + 1 side by side: one 8-byte load a pixel */
             uint32_t kk[4];
@@ -1147,7 +1208,13 @@ static void row_job(const sweep_job *jb, uint32_t vi, uint32_t *lr, uint32_t wor
                           _mm_mullo_epi16(_mm_unpackhi_epi8(B, zero), Whi)),
             half);
         __m128i pv = _mm_packus_epi16(_mm_srli_epi16(lo, 8), _mm_srli_epi16(hi, 8));
-        if (step == 3 && ui + 4 <= u1) {
+        /* the lanes whose lines were not transposed: sky_below */
+        pv = _mm_or_si128(_mm_and_si128(out4, belowv), _mm_andnot_si128(out4, pv));
+        if (scr) {
+            _mm_storeu_si128((__m128i *)(void *)(scr + ui), pv);
+            continue;
+        }
+        if (ui + 4 <= u1) {
             /* p0 | p1 << 24 and p2 | p3 << 24 in the two 64-bit lanes, stored
              * 8 bytes each at o and o + 6: the 2 bytes past the 12 land on
              * pixel ui + 4 of this row, which is written after */
@@ -1162,32 +1229,34 @@ static void row_job(const sweep_job *jb, uint32_t vi, uint32_t *lr, uint32_t wor
         }
         uint32_t px[4];
         _mm_storeu_si128((__m128i *)px, pv);
-        if (step == 3) {
-            uint32_t w3[3] = {(px[0] & 0xFFFFFFu) | (px[1] << 24),
-                              ((px[1] >> 8) & 0xFFFFu) | (px[2] << 16),
-                              ((px[2] >> 16) & 0xFFu) | (px[3] << 8)};
-            memcpy(o, w3, 12);
-            o += 12;
-        } else {
-            for (int j = 0; j < 4; j++, o += step) {
-                o[0] = (uint8_t)(px[j] & 255);
-                o[1] = (uint8_t)((px[j] >> 8) & 255);
-                o[2] = (uint8_t)((px[j] >> 16) & 255);
-            }
-        }
+        uint32_t w3[3] = {(px[0] & 0xFFFFFFu) | (px[1] << 24),
+                          ((px[1] >> 8) & 0xFFFFu) | (px[2] << 16),
+                          ((px[2] >> 16) & 0xFFu) | (px[3] << 8)};
+        memcpy(o, w3, 12);
+        o += 12;
     }
 #endif
-    for (; ui <= u1; ui++, o += step) {
+    for (; ui <= u1; ui++) {
         /* kf >= 1 line by construction (x0 sits 1.5 lines below the lowest) */
         unsigned kf = (unsigned)(c0 + (double)ui * c1);
         unsigned k0 = kf >> 8, wb = kf & 255u;
         k0 = k0 > kmax ? kmax : k0;
-        uint32_t sa, sb;
-        line_pair(lr, row, gstride, k0, &sa, &sb);
-        uint32_t c = blend(sa, sb, wb);
+        uint32_t c;
+        if ((int)k0 < kl1 || (int)k0 > kh) {
+            c = below;
+        } else {
+            uint32_t sa, sb;
+            line_pair(lr, row, gstride, k0, &sa, &sb);
+            c = blend(sa, sb, wb);
+        }
+        if (scr) {
+            scr[ui] = c;
+            continue;
+        }
         o[0] = (uint8_t)(c & 255);
         o[1] = (uint8_t)((c >> 8) & 255);
         o[2] = (uint8_t)((c >> 16) & 255);
+        o += 3;
     }
     /* Re-cast (sf->recast > 0): a pixel between two lines whose hits lie at
      * depths recast or more codes apart (a silhouette), or sky next to
@@ -1197,11 +1266,12 @@ static void row_job(const sweep_job *jb, uint32_t vi, uint32_t *lr, uint32_t wor
     if (!codes || dv <= 0.0)
         return;
     const refine_rows none = {1, 0, NULL, NULL};
-    o = o_first;
-    for (ui = u0; ui <= u1; ui++, o += step) {
+    for (ui = u0; ui <= u1; ui++) {
         unsigned kf = (unsigned)(c0 + (double)ui * c1);
         unsigned k0 = kf >> 8;
         k0 = k0 > kmax ? kmax : k0;
+        if ((int)k0 < kl1 || (int)k0 > kh)
+            continue; /* sky_below on both lines */
         uint32_t ca, cb;
         line_pair(lr, row, gstride, k0, &ca, &cb);
         ca >>= 24;
@@ -1212,31 +1282,55 @@ static void row_job(const sweep_job *jb, uint32_t vi, uint32_t *lr, uint32_t wor
         uint32_t c;
         walk_line(jb, ((double)ui + 0.5 - r->vu) / dv, (int)vi, (int)vi, &none, &c, (int)vi, 0,
                   worker);
+        if (scr) {
+            scr[ui] = c & 0xFFFFFFu;
+            continue;
+        }
+        o = o_first + (size_t)(ui - u0) * 3;
         o[0] = (uint8_t)(c & 255);
         o[1] = (uint8_t)((c >> 8) & 255);
         o[2] = (uint8_t)((c >> 16) & 255);
     }
 }
 
-/* Pool job: rows SWEEP_ROWS blk .. of the region. Their samples are first
- * transposed into the worker's rows in line order (4 lines x 4 rows a
- * step), every line (a row's pixels read lines k0, k0 + 1 <= r.k - 1),
- * then each row is resolved (row_job). */
+/* Pool job: rows SWEEP_ROWS blk .. of the region. Their samples of the
+ * lines [klo - 1, khi + 1] (those that are not sky_below on every row of
+ * the block, and their neighbours) are first transposed into the worker's
+ * rows in line order (4 lines x 4 rows a step), then each row is resolved
+ * (row_job); a column region's rows (image columns) go to the worker's
+ * pixel rows first and are written across, four pixels an image row. */
 static void row_block(void *ctx, uint32_t blk, uint32_t worker)
 {
     const sweep_job *jb = ctx;
     render_ctx *rc = jb->rc;
+    const rframe *f = &rc->f;
     const sweep_frame *sf = &rc->sf;
     const sweep_region *r = &sf->r;
     const uint32_t v0 = blk * SWEEP_ROWS;
     const uint32_t n = (uint32_t)r->hv - v0 < SWEEP_ROWS ? (uint32_t)r->hv - v0 : SWEEP_ROWS;
-    const size_t ln = rc->swline_n / SWEEP_ROWS; /* entries a row */
+    const size_t ln = lr_entries(rc->d.max_w, rc->d.max_h); /* entries a row */
+    uint32_t *const base = rc->swline + (size_t)worker * rc->swline_n;
+    const size_t pn = px_entries(rc->d.max_w, rc->d.max_h);
+    uint32_t *const pix = base + SWEEP_ROWS * ln;
+    /* the lines live on the block's rows */
+    int klo = 0, khi = r->k - 1;
+    if (r->k <= sf->nrows) {
+        const int32_t *live = line_live(sf);
+        const int32_t va = (int32_t)v0, vb = (int32_t)(v0 + n - 1);
+        klo = r->k, khi = -1;
+        for (int k = 0; k < r->k; k++)
+            if (live[2 * k] <= vb && live[2 * k + 1] >= va) {
+                klo = k < klo ? k : klo;
+                khi = k;
+            }
+    }
     uint32_t *lr = NULL;
     if ((size_t)r->k + SWEEP_GROUP <= ln) {
-        lr = rc->swline + (size_t)worker * rc->swline_n;
-        const size_t hv = (size_t)r->hv, kn = (size_t)r->k;
+        lr = base;
+        const size_t hv = (size_t)r->hv;
+        size_t k = klo > 1 ? (size_t)(klo - 1) : 0;
+        const size_t kn = khi + 2 < r->k ? (size_t)(khi + 2) : (size_t)r->k;
         const uint32_t *b = sf->buf + v0;
-        size_t k = 0;
 #if defined(__SSE2__)
         _Static_assert(SWEEP_ROWS == 4, "the transpose below is 4 x 4");
         if (n == SWEEP_ROWS)
@@ -1256,8 +1350,59 @@ static void row_block(void *ctx, uint32_t blk, uint32_t worker)
             for (uint32_t j = 0; j < n; j++)
                 lr[j * ln + k] = b[k * hv + j];
     }
-    for (uint32_t j = 0; j < n; j++)
-        row_job(jb, v0 + j, lr ? lr + j * ln : NULL, worker);
+    const int cols = r->id >= 2;
+    row_io io[SWEEP_ROWS];
+    for (uint32_t j = 0; j < n; j++) {
+        io[j].lr = lr ? lr + j * ln : NULL;
+        io[j].klo = klo;
+        io[j].khi = khi;
+        io[j].scr = cols ? pix + j * pn : NULL;
+        row_job(jb, v0 + j, &io[j], worker);
+    }
+    if (!cols)
+        return;
+    /* image columns x_j = v0 + j (region 2) or w - 1 - v0 - j (region 3),
+     * pixel u of row j at image row u: four pixels side by side where all
+     * four rows have one */
+    int ca = r->wu, cb = -1; /* the rows' common pixels */
+    if (n == SWEEP_ROWS) {
+        ca = io[0].ua, cb = io[0].ub;
+        for (uint32_t j = 1; j < n; j++) {
+            ca = io[j].ua > ca ? io[j].ua : ca;
+            cb = io[j].ub < cb ? io[j].ub : cb;
+        }
+    }
+    for (uint32_t j = 0; j < n; j++) {
+        const uint32_t *pj = pix + j * pn;
+        int x = r->id == 2 ? (int)(v0 + j) : f->w - 1 - (int)(v0 + j);
+        uint8_t *o = f->rgb + (size_t)x * 3;
+        for (int u = io[j].ua; u <= io[j].ub; u++) {
+            if (u == ca && ca <= cb) { /* the common run: written below */
+                u = cb;
+                continue;
+            }
+            uint8_t *q = o + (size_t)u * f->stride;
+            q[0] = (uint8_t)(pj[u] & 255);
+            q[1] = (uint8_t)((pj[u] >> 8) & 255);
+            q[2] = (uint8_t)((pj[u] >> 16) & 255);
+        }
+    }
+    if (ca > cb)
+        return;
+    const uint32_t *p0 = pix, *p1 = pix + pn, *p2 = pix + 2 * pn, *p3 = pix + 3 * pn;
+    if (r->id == 3) { /* x descends with j: the leftmost pixel is row 3's */
+        const uint32_t *t = p0;
+        p0 = p3, p3 = t;
+        t = p1, p1 = p2, p2 = t;
+    }
+    int x0 = r->id == 2 ? (int)v0 : f->w - 1 - (int)(v0 + 3);
+    uint8_t *o = f->rgb + (size_t)ca * f->stride + (size_t)x0 * 3;
+    for (int u = ca; u <= cb; u++, o += f->stride) {
+        uint32_t a = p0[u], b = p1[u], c = p2[u], d = p3[u];
+        uint32_t w3[3] = {(a & 0xFFFFFFu) | (b << 24), ((b >> 8) & 0xFFFFu) | (c << 16),
+                          ((c >> 16) & 0xFFu) | (d << 8)};
+        memcpy(o, w3, 12);
+    }
 }
 
 void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
@@ -1279,7 +1424,7 @@ void render_sweep_run(render_ctx *rc, pool *p, const render_sweep *sw,
     sf->set = set;
     for (int i = 0; i < 3; i++)
         sf->eye[i] = c->eye[i];
-    size_t nr = range_lines(rc->d.max_w, rc->d.max_h), cap = rc->swcap - 2 * nr;
+    size_t nr = range_lines(rc->d.max_w, rc->d.max_h), cap = rc->swcap - 4 * nr; /* the rows and live pairs after the samples */
     sf->buf = rc->swbuf;
     sf->rows = (int32_t *)(rc->swbuf + cap);
     sf->nrows = (int32_t)nr;
