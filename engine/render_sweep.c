@@ -447,6 +447,17 @@ static void line_one(const sweep_job *jb, uint32_t k, int hn, uint32_t worker)
     if (live) { /* the live rows: the first and last sample not sky_below */
         const uint32_t below = sky_below(sf);
         int a = v0, b = v1;
+#if defined(__SSE2__)
+        const __m128i bv = _mm_set1_epi32((int)below);
+        while (a + 3 <= b &&
+               _mm_movemask_epi8(_mm_cmpeq_epi32(
+                   _mm_loadu_si128((const __m128i *)(const void *)(out + a)), bv)) == 0xFFFF)
+            a += 4;
+        while (b - 3 >= a &&
+               _mm_movemask_epi8(_mm_cmpeq_epi32(
+                   _mm_loadu_si128((const __m128i *)(const void *)(out + b - 3)), bv)) == 0xFFFF)
+            b -= 4;
+#endif
         while (a <= b && out[a] == below)
             a++;
         while (b >= a && out[b] == below)
@@ -1318,7 +1329,27 @@ static void row_block(void *ctx, uint32_t blk, uint32_t worker)
         const int32_t *live = line_live(sf);
         const int32_t va = (int32_t)v0, vb = (int32_t)(v0 + n - 1);
         klo = r->k, khi = -1;
-        for (int k = 0; k < r->k; k++)
+        int k = 0;
+#if defined(__SSE2__)
+        /* four lines a step: live[2k] <= vb and live[2k + 1] >= va */
+        const __m128i vbv = _mm_set1_epi32(vb), vav = _mm_set1_epi32(va);
+        for (; k + 4 <= r->k; k += 4) {
+            __m128 p = _mm_loadu_ps((const float *)(const void *)(live + 2 * k));
+            __m128 q = _mm_loadu_ps((const float *)(const void *)(live + 2 * k + 4));
+            __m128i lo = _mm_castps_si128(_mm_shuffle_ps(p, q, _MM_SHUFFLE(2, 0, 2, 0)));
+            __m128i hi = _mm_castps_si128(_mm_shuffle_ps(p, q, _MM_SHUFFLE(3, 1, 3, 1)));
+            int m = _mm_movemask_ps(_mm_castsi128_ps(_mm_andnot_si128(
+                _mm_or_si128(_mm_cmpgt_epi32(lo, vbv), _mm_cmplt_epi32(hi, vav)),
+                _mm_set1_epi32(-1))));
+            if (m) {
+                int first = m & 1 ? 0 : m & 2 ? 1 : m & 4 ? 2 : 3;
+                int last = m & 8 ? 3 : m & 4 ? 2 : m & 2 ? 1 : 0;
+                klo = klo < r->k ? klo : k + first;
+                khi = k + last;
+            }
+        }
+#endif
+        for (; k < r->k; k++)
             if (live[2 * k] <= vb && live[2 * k + 1] >= va) {
                 klo = k < klo ? k : klo;
                 khi = k;
