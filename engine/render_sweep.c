@@ -1157,6 +1157,20 @@ static void row_job(const sweep_job *jb, uint32_t vi, row_io *io, uint32_t worke
             (size_t)u0 * 3;
     uint8_t *const o_first = o;
     int ui = u0;
+    if (io->klo > io->khi) { /* no line is live on the row: every pixel is sky_below */
+        if (scr) {
+            for (; ui <= u1; ui++)
+                scr[ui] = below;
+            return;
+        }
+        const uint32_t bw3[3] = {below | below << 24, below >> 8 | below << 16,
+                                 below >> 16 | below << 8};
+        for (; ui + 3 <= u1; ui += 4, o += 12)
+            memcpy(o, bw3, 12);
+        for (; ui <= u1; ui++, o += 3)
+            memcpy(o, bw3, 3);
+        return;
+    }
 #if defined(__SSE2__)
     /* four pixels at a time: 16-bit lane blends; rows (regions 0, 1) store
      * 12 bytes as three words */
