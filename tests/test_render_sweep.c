@@ -415,6 +415,12 @@ START_TEST(flat_plane_analytic)
         {1024, 1024, 500, 0, -90, 0, 60},  {1024, 1024, 900, 30, -90, 45, 60},
         {-300, -300, 120, 45, -3, 90, 60}, {2200, 1024, 80, 270, -15, 180, 45},
         {1024, 1024, 30, 10, 0, 0, 70},
+        /* outside the footprint, steeply down: V in the frame, the plane in
+         * part of it, the rest sky at or below the horizon (the rows and
+         * pixels the sweep writes without a walk or a blend), all four
+         * regions, and a roll that makes rows of the column regions */
+        {-600, 1024, 900, 90, -75, 0, 60}, {-600, 1024, 900, 90, -75, 90, 60},
+        {1024, -500, 1500, 0, -80, 30, 60}, {2600, 2600, 700, 225, -70, 0, 60},
     };
     const int nv = (int)(sizeof views / sizeof views[0]);
     for (int vi = 0; vi < nv; vi++) {
