@@ -32,6 +32,7 @@
 #include "render_local.h"
 #include "sweep_lod.h"
 
+#include <limits.h>
 #include <math.h>
 #include <string.h>
 #if defined(__SSE2__)
@@ -384,6 +385,7 @@ static inline uint32_t depth_code(double depth)
 typedef struct refine_rows {
     int lo, hi;
     const uint32_t *na, *nb;
+    int ulo, uhi; /* rows outside: both neighbours hold sky_below there */
 } refine_rows;
 
 /* Output of a walk: sample v goes to out[(v - vbase) * ostride]. */
@@ -432,7 +434,7 @@ static void line_one(const sweep_job *jb, uint32_t k, int hn, uint32_t worker)
      * samples agree within the tolerance take their mean instead of a
      * walk. Skipping a ray leaves the walk where it is: the next ray's hit
      * lies no nearer (rays are in order of elevation). */
-    refine_rows rf = {1, 0, NULL, NULL};
+    refine_rows rf = {1, 0, NULL, NULL, INT_MIN, INT_MAX};
     /* hn: neighbours k - hn and k + hn */
     if (hn > 0 && (int)k + hn < r->k && (int)k + hn < sf->nrows) {
         const int32_t *ra = sf->rows + 2 * (size_t)(k - (unsigned)hn), *rb = ra + 4 * hn;
@@ -442,6 +444,16 @@ static void line_one(const sweep_job *jb, uint32_t k, int hn, uint32_t worker)
         rf.hi = rf.hi < v1 ? rf.hi : v1;
         rf.na = sf->buf + sample_at(k - (unsigned)hn, 0, (unsigned)r->hv);
         rf.nb = sf->buf + sample_at(k + (unsigned)hn, 0, (unsigned)r->hv);
+        /* the hull of the neighbours' live rows (empty: INT_MAX, INT_MIN) */
+        const int32_t *la = line_live(sf) + 2 * (size_t)(k - (unsigned)hn), *lb = la + 4 * hn;
+        rf.ulo = INT_MAX, rf.uhi = INT_MIN;
+        for (int q = 0; q < 2; q++) {
+            const int32_t *l = q ? lb : la;
+            if (l[0] <= l[1]) {
+                rf.ulo = l[0] < rf.ulo ? l[0] : rf.ulo;
+                rf.uhi = l[1] > rf.uhi ? l[1] : rf.uhi;
+            }
+        }
     }
     walk_line(jb, g, v0, v1, &rf, out, 0, 1, worker);
     if (live) { /* the live rows: the first and last sample not sky_below */
@@ -505,7 +517,8 @@ typedef struct line_walk {
     const sweep_frame *sf;
     int rlo, rhi;            /* refined rows (refine_rows) */
     const uint32_t *na, *nb;
-    uint32_t lim, codes, mean;
+    int ulo, uhi;            /* the hull of the neighbours' live rows (line_live) */
+    uint32_t lim, codes, mean, below;
     uint32_t *out;
     int vbase;
     size_t ostride;
@@ -565,6 +578,19 @@ static inline int sub_push(line_walk *lw, uint32_t *c)
         lw->slope = dz_ / lw->dxy;                                                             \
     } while (0)
 
+/* p[0 .. n - 1] = x, four at a time. */
+static inline void fill_u32(uint32_t *p, uint32_t x, size_t n)
+{
+    size_t i = 0;
+#if defined(__SSE2__)
+    const __m128i xv = _mm_set1_epi32((int)x);
+    for (; i + 4 <= n; i += 4)
+        _mm_storeu_si128((__m128i *)(void *)(p + i), xv);
+#endif
+    for (; i < n; i++)
+        p[i] = x;
+}
+
 /* The refined rows from lw->vi on, in the walk's direction, whose two
  * neighbour samples agree (smooth_mean) take their mean, until a row that
  * does not, the refined range's end or the walk's end; lw->vi is left at
@@ -579,13 +605,30 @@ static inline void smooth_run(line_walk *lw)
     /* the last row the run may take */
     const int last = step > 0 ? (lw->rhi < lw->vend - 1 ? lw->rhi : lw->vend - 1)
                               : (lw->rlo > lw->vend + 1 ? lw->rlo : lw->vend + 1);
+    uint32_t *out = lw->out - lw->vbase; /* refined walks write ostride 1 */
+    for (;;) {
+        /* rows outside both neighbours' live rows: both hold sky_below, which
+         * is their mean (and within any tolerance) */
+        if (vi < lw->ulo || vi > lw->uhi) {
+            int stop = last;
+            if (step > 0 && vi < lw->ulo)
+                stop = lw->ulo - 1 < last ? lw->ulo - 1 : last;
+            else if (step < 0 && vi > lw->uhi)
+                stop = lw->uhi + 1 > last ? lw->uhi + 1 : last;
+            fill_u32(out + (step > 0 ? vi : stop), lw->below,
+                     (size_t)(step > 0 ? stop - vi : vi - stop) + 1);
+            vi = stop + step;
+            if (step > 0 ? vi > last : vi < last)
+                break;
+        }
+        /* the live part: row by row tests, to its end or the run's */
+        const int seg = step > 0 ? (lw->uhi < last ? lw->uhi : last)
+                                 : (lw->ulo > last ? lw->ulo : last);
 #if defined(__SSE2__)
-    if (lw->ostride == 1) {
         const __m128i lim = _mm_set1_epi32((int)lw->lim), zero = _mm_setzero_si128();
-        uint32_t *out = lw->out - lw->vbase;
         for (;;) {
             int b = step > 0 ? vi : vi - 3; /* the four rows' lowest */
-            if (step > 0 ? vi + 3 > last : vi - 3 < last)
+            if (step > 0 ? vi + 3 > seg : vi - 3 < seg)
                 break;
             __m128i x = _mm_loadu_si128((const __m128i *)(const void *)(lw->na + b));
             __m128i y = _mm_loadu_si128((const __m128i *)(const void *)(lw->nb + b));
@@ -607,12 +650,16 @@ static inline void smooth_run(line_walk *lw)
             lw->vi = vi;
             return;
         }
-    }
 #endif
-    while ((step > 0 ? vi <= last : vi >= last) &&
-           smooth_mean(lw->na[vi], lw->nb[vi], lw->lim, &lw->mean)) {
-        LW_OUT(vi) = lw->mean;
-        vi += step;
+        while ((step > 0 ? vi <= seg : vi >= seg) &&
+               smooth_mean(lw->na[vi], lw->nb[vi], lw->lim, &lw->mean)) {
+            out[vi] = lw->mean;
+            vi += step;
+        }
+        if (step > 0 ? vi <= seg : vi >= seg)
+            break; /* a row that is not smooth */
+        if (step > 0 ? vi > last : vi < last)
+            break;
     }
     lw->vi = vi;
 }
@@ -930,6 +977,9 @@ static void walk_line(const sweep_job *jb, double g, int v0, int v1, const refin
     lw->rhi = rf->hi;
     lw->na = rf->na;
     lw->nb = rf->nb;
+    lw->ulo = rf->ulo;
+    lw->uhi = rf->uhi;
+    lw->below = sky_below(sf);
     lw->codes = sf->recast;
     lw->lim = smooth_lim(sf->tol, lw->codes);
     lw->mean = 0;
@@ -1159,8 +1209,7 @@ static void row_job(const sweep_job *jb, uint32_t vi, row_io *io, uint32_t worke
     int ui = u0;
     if (io->klo > io->khi) { /* no line is live on the row: every pixel is sky_below */
         if (scr) {
-            for (; ui <= u1; ui++)
-                scr[ui] = below;
+            fill_u32(scr + u0, below, (size_t)(u1 - u0) + 1);
             return;
         }
         const uint32_t bw3[3] = {below | below << 24, below >> 8 | below << 16,
@@ -1290,7 +1339,7 @@ static void row_job(const sweep_job *jb, uint32_t vi, row_io *io, uint32_t worke
     const uint32_t codes = sf->recast;
     if (!codes || dv <= 0.0)
         return;
-    const refine_rows none = {1, 0, NULL, NULL};
+    const refine_rows none = {1, 0, NULL, NULL, INT_MIN, INT_MAX};
     for (ui = u0; ui <= u1; ui++) {
         unsigned kf = (unsigned)(c0 + (double)ui * c1);
         unsigned k0 = kf >> 8;

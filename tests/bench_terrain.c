@@ -51,7 +51,9 @@
  * VF_BENCH_TERRAIN_AA1=1 also prints `reference --ssaa 1` against the truth
  * (the one-ray-a-pixel floor); VF_BENCH_TERRAIN_KNOBS_{B,F,B0,F0} =
  * "spacing,tol,lod,vsub" set the sweep knobs of balanced, fast and their
- * level-0 pair over the presets' (-1 keeps one). */
+ * level-0 pair over the presets' (-1 keeps one). VF_BENCH_TERRAIN_THREADS=N
+ * renders on N threads instead of 2 (1: every instruction on the caller, for
+ * callgrind --toggle-collect=render_sweep_run). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -636,7 +638,10 @@ int main(void)
     vf_err e;
     suite S;
     memset(&S, 0, sizeof S);
-    if (pool_create(&a, 1, &S.p2, &e)) {
+    const char *tv = getenv("VF_BENCH_TERRAIN_THREADS"); /* default 2; 1: for callgrind */
+    int threads = tv ? atoi(tv) : 2;
+    threads = threads < 1 ? 1 : (threads > 64 ? 64 : threads);
+    if (pool_create(&a, threads - 1, &S.p2, &e)) {
         fprintf(stderr, "bench_terrain: %s\n", e.msg);
         return 1;
     }
