@@ -278,6 +278,22 @@ int media_live(const vf_engine *e)
     return e->media ? e->media->nlive : 0;
 }
 
+/* Binds this frame's sequence voxels and lists the live instances'
+ * occupancy grids beside ms->live: what the pass and its probe read.
+ * media_seq_unbind ends it. */
+static vf_status live_bind(vf_engine *e, vf_err *er)
+{
+    media_set *ms = e->media;
+    vf_status s = media_seq_bind(e, er);
+    if (s != VF_OK)
+        return s;
+    int n = 0;
+    for (int k = 0; k < ms->cap; k++)
+        if (ms->used[k])
+            ms->liveo[n++] = ms->occv[ms->inst_vol[k]];
+    return VF_OK;
+}
+
 vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int res, int *drawn,
                       uint64_t *steps, vf_err *er)
 {
@@ -286,13 +302,9 @@ vf_status media_frame(vf_engine *e, struct render_ctx *rc, float media_step, int
     media_set *ms = e->media;
     if (!ms || !ms->rm || ms->nlive == 0)
         return VF_OK;
-    vf_status s = media_seq_bind(e, er); /* sequences: this frame's voxels */
+    vf_status s = live_bind(e, er);
     if (s != VF_OK)
         return s;
-    int n = 0;
-    for (int k = 0; k < ms->cap; k++)
-        if (ms->used[k])
-            ms->liveo[n++] = ms->occv[ms->inst_vol[k]];
     render_media_stats st;
     s = render_media_run(ms->rm, rc, e->pool, ms->live, ms->live8, ms->no_grids ? NULL : ms->liveo, ms->nlive,
                          media_step, res, &st, er);
@@ -310,13 +322,9 @@ vf_status media_estimate(vf_engine *e, struct render_ctx *rc, float media_step,
     media_set *ms = e->media;
     if (!ms || !ms->rm || ms->nlive == 0)
         return VF_OK;
-    vf_status s = media_seq_bind(e, er);
+    vf_status s = live_bind(e, er);
     if (s != VF_OK)
         return s;
-    int n = 0;
-    for (int k = 0; k < ms->cap; k++)
-        if (ms->used[k])
-            ms->liveo[n++] = ms->occv[ms->inst_vol[k]];
     s = render_media_estimate(ms->rm, rc, ms->live, ms->live8, ms->no_grids ? NULL : ms->liveo,
                               ms->nlive, media_step, est, er);
     media_seq_unbind(e);
