@@ -210,10 +210,18 @@ build/fuzz/fuzz_png: FUZZ_EXTRA := tools/png_raster.c
 fuzz: bootstrap-quiet $(FUZZERS)
 	@sh tools/run_fuzz.sh $(FUZZ_SECONDS) $(FUZZERS)
 
+# lint also compiles the engine's portable paths: every SIMD block has a
+# scalar twin for targets without SSE2 (aarch64), built here with the SSE
+# macros undefined, so the twins stay warning-free under -Werror.
 lint:
 	cppcheck --quiet --error-exitcode=1 --std=c11 --enable=warning,performance,portability \
 	    --inline-suppr --suppress=missingIncludeSystem -Iengine -Iengine/include -Iplatform \
 	    engine platform tools
+	@for f in $(ENGINE_SRC); do \
+	    $(CC) $(ALL_CFLAGS) -Iengine -Iengine/include -Iplatform -U__SSE__ -U__SSE2__ \
+	        -U__SSE3__ -U__SSSE3__ -U__SSE4_1__ -U__SSE4_2__ -U__AVX__ -U__AVX2__ \
+	        -fsyntax-only $$f || exit 1; \
+	done; echo "  portable engine paths (no SSE macros): clean"
 
 format:
 	clang-format -i engine/*.c engine/*.h engine/include/*.h platform/*.c platform/*.h tools/*.c tools/*.h tests/*.c tests/*.h

@@ -670,10 +670,10 @@ static inline void smooth_run(line_walk *lw)
 static void sky_run(line_walk *lw, int vi, int n)
 {
     const sweep_frame *sf = lw->sf;
-    const uint32_t *sky = sf->hf_on ? sf->skyf : sf->sw->sky;
     const int step = lw->step;
     int j = 0;
 #if defined(__SSE2__)
+    const uint32_t *sky = sf->hf_on ? sf->skyf : sf->sw->sky;
     const uint32_t below = sky[0] | SKY_CODE;
 #endif
 #if defined(__SSE2__)
@@ -810,7 +810,6 @@ walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez
         so = so > s ? so : s;
         float cmax = m0[(size_t)J * (size_t)(nx + 1) + (size_t)I];
         lw->cells++;
-#if defined(__SSE2__)
         { /* the cell SWEEP_PREFETCH cells on along the line: its corner max,
              heights and colours on their way into the cache (a miss there is
              most of a cell's cost on big grids) */
@@ -818,15 +817,13 @@ walk_grid(line_walk *lw, const render_sweep *sw, double ex, double ey, double ez
             int Ia = (int)(ex + gdx * sa), Ja = (int)(ey + gdy * sa);
             if ((unsigned)Ia < (unsigned)nx && (unsigned)Ja < (unsigned)ny) {
                 size_t at = (size_t)Ja * (size_t)bw + (size_t)Ia;
-                _mm_prefetch((const char *)(m0 + (size_t)Ja * (size_t)(nx + 1) + (size_t)Ia),
-                             _MM_HINT_T0);
-                _mm_prefetch((const char *)(sw->z + at), _MM_HINT_T0);
-                _mm_prefetch((const char *)(sw->z + at + bw), _MM_HINT_T0);
-                _mm_prefetch((const char *)(sw->lit + at), _MM_HINT_T0);
-                _mm_prefetch((const char *)(sw->lit + at + bw), _MM_HINT_T0);
+                __builtin_prefetch(m0 + (size_t)Ja * (size_t)(nx + 1) + (size_t)Ia);
+                __builtin_prefetch(sw->z + at);
+                __builtin_prefetch(sw->z + at + bw);
+                __builtin_prefetch(sw->lit + at);
+                __builtin_prefetch(sw->lit + at + bw);
             }
         }
-#endif
         int open = 0; /* the cell's patch along the line, set up on first use */
         double b0 = 0.0, B0 = 0.0, A = 0.0;
         while (lw->vi != lw->vend) {
