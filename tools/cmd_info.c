@@ -85,9 +85,10 @@ static void raster_lines(int w, int h, int ch, vf_type t, const fmt_stats *s, co
     }
 }
 
-/* A file GDAL reads: the lines from strips read by windows, so a raster of
- * any size is described in bounded memory; the statistics are summed in
- * raster order, as fmt_stats_compute sums a loaded raster. */
+/* A file GDAL reads: the lines from strips read by windows (gdal_load's,
+ * gdal_strip_rows), so a raster of any size is described in bounded
+ * memory; the statistics are summed in raster order, as fmt_stats_compute
+ * sums a loaded raster. */
 static int gdal_lines(const char *path)
 {
     gdal_ds *ds;
@@ -96,8 +97,7 @@ static int gdal_lines(const char *path)
         return cli_fail_err(&e);
     const gdal_desc *d = gdal_describe(ds);
     size_t row = (size_t)d->width * (size_t)d->channels;
-    int strip = (int)(((size_t)1 << 22) / row) + 1;
-    strip = strip > d->height ? d->height : strip;
+    int strip = gdal_strip_rows(ds);
     float *buf = malloc(row * (size_t)strip * sizeof *buf);
     if (!buf) {
         gdal_close(ds);

@@ -5,6 +5,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 
 #include "fmt.h"
 
@@ -46,6 +47,12 @@ const gdal_desc *gdal_describe(const gdal_ds *ds)
 {
     (void)ds;
     return NULL;
+}
+
+int gdal_strip_rows(const gdal_ds *ds)
+{
+    (void)ds;
+    return 0;
 }
 
 vf_status gdal_read(gdal_ds *ds, int nbands, double x0, double y0, double w, double h, int bw,
@@ -237,15 +244,9 @@ static double unit_metres(const char *u)
         {"cm", 0.01},
         {"mm", 0.001},
     };
-    if (!u)
-        return 1;
-    for (size_t i = 0; i < sizeof units / sizeof units[0]; i++) {
-        const char *a = u, *b = units[i].name;
-        while (*a && *b && (*a >= 'A' && *a <= 'Z' ? *a - 'A' + 'a' : *a) == *b)
-            a++, b++;
-        if (!*a && !*b)
+    for (size_t i = 0; u && i < sizeof units / sizeof units[0]; i++)
+        if (!strcasecmp(u, units[i].name))
             return units[i].m;
-    }
     return 1;
 }
 
@@ -417,6 +418,18 @@ void gdal_close(gdal_ds *ds)
 
 const gdal_desc *gdal_describe(const gdal_ds *ds) { return &ds->d; }
 
+int gdal_strip_rows(const gdal_ds *ds)
+{
+    int bx = 0, by = 0;
+    api.GDALGetBlockSize(api.GDALGetRasterBand(ds->h, 1), &bx, &by);
+    by = by < 1 ? 1 : by;
+    size_t row = (size_t)ds->d.width * (size_t)ds->d.channels;
+    size_t strip = (size_t)by * ((((size_t)1 << 22) / row / (size_t)by) + 1);
+    if (strip * row > ((size_t)1 << 24)) /* a strip TIFF's one block of the whole image */
+        strip = ((size_t)1 << 24) / row > 0 ? ((size_t)1 << 24) / row : 1;
+    return strip < (size_t)ds->d.height ? (int)strip : ds->d.height;
+}
+
 /* nodata and mask -> NaN over a buffer of bw x bh x nb samples. */
 static vf_status apply_voids(gdal_ds *ds, int nb, int xo, int yo, int xs, int ys, int bw, int bh,
                              GDALRasterIOExtraArg *ex, float *out, int stride, vf_err *e)
@@ -578,12 +591,8 @@ vf_status gdal_load(const char *path, arena *a, raster *out, char *driver, vf_er
     out->g = d->g;
     if (driver)
         snprintf(driver, 32, "%s", d->driver);
-    /* strips of whole block rows, about 4 Mi samples each */
-    int bx = 0, by = 0;
-    api.GDALGetBlockSize(api.GDALGetRasterBand(ds->h, 1), &bx, &by);
-    by = by < 1 ? 1 : by;
     size_t row = (size_t)d->width * (size_t)d->channels;
-    int strip = by * (int)((((size_t)1 << 22) / row / (size_t)by) + 1);
+    int strip = gdal_strip_rows(ds);
     for (int y = 0; y < d->height && st == VF_OK; y += strip) {
         int hh = d->height - y < strip ? d->height - y : strip;
         st = gdal_read(ds, d->channels, 0, y, d->width, hh, d->width, hh,

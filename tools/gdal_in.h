@@ -47,6 +47,10 @@ typedef struct gdal_desc {
 vf_status gdal_open(const char *const *paths, int n, gdal_ds **out, vf_err *e);
 void gdal_close(gdal_ds *ds);
 const gdal_desc *gdal_describe(const gdal_ds *ds);
+/* Rows a whole-raster read takes at a time: whole block rows of about 4 Mi
+ * samples, never over 16 Mi (a file stored as one block of the whole image
+ * is read in parts), at most the raster's height. */
+int gdal_strip_rows(const gdal_ds *ds);
 
 /* Reads bands 1..nb (nb < 1: all) of the window of columns [x0, x0+w)
  * and rows [y0, y0+h) (row 0 north; parts outside the raster are NaN) into

@@ -46,16 +46,12 @@ static int is_envi(const plat_file *f)
 static int find_sidecar(const char *path, plat_file *f, char *used, size_t cap)
 {
     vf_err ignore;
-    snprintf(used, cap, "%s.hdr", path);
-    if (plat_file_map(used, f, &ignore) == VF_OK) {
-        if (is_envi(f))
-            return 1;
-        plat_file_unmap(f);
-    }
     const char *slash = strrchr(path, '/');
     const char *dot = strrchr(path, '.');
-    if (dot && (!slash || dot > slash)) {
-        snprintf(used, cap, "%.*s.hdr", (int)(dot - path), path);
+    int stems = dot && (!slash || dot > slash) ? 2 : 1;
+    for (int k = 0; k < stems; k++) {
+        int n = k ? (int)(dot - path) : (int)strlen(path);
+        snprintf(used, cap, "%.*s.hdr", n, path);
         if (plat_file_map(used, f, &ignore) == VF_OK) {
             if (is_envi(f))
                 return 1;
