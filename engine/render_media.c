@@ -282,6 +282,22 @@ static inline void media_apply(uint8_t *o, const float acc[3], float T)
             o[i] = to_u8(acc[i] + T * ((float)o[i] * (1.0f / 255.0f)));
 }
 
+/* Pixels [x0, x1] of row by their own rays, composited over out (the
+ * row's pixels); steps and pix count the march steps and the pixels that
+ * met media. */
+static inline void rays_span(const render_media *rm, int row, int x0, int x1, int *wl,
+                             uint8_t *out, uint64_t *steps, uint64_t *pix)
+{
+    media_sample m;
+    for (int x = x0; x <= x1; x++) {
+        media_ray(rm, x, row, wl, &m, steps);
+        if (m.tout < 0.0f)
+            continue;
+        (*pix)++;
+        media_apply(out + 3 * x, m.acc, m.T);
+    }
+}
+
 /* Grid sample positions along an axis of n pixels at spacing R: k * R,
  * the last one clamped to n - 1. */
 static inline int grid_pos(int k, int R, int n)
@@ -482,14 +498,7 @@ static void media_row(void *ctx, uint32_t job, uint32_t worker)
     int *wl = rm->wlist + (size_t)worker * (size_t)rm->cap;
     uint64_t steps = 0, pix = 0;
     uint8_t *out = f->rgb + (size_t)row * f->stride;
-    media_sample m;
-    for (int x = rm->x0; x <= rm->x1; x++) {
-        media_ray(rm, x, row, wl, &m, &steps);
-        if (m.tout < 0.0f)
-            continue;
-        pix++;
-        media_apply(out + 3 * x, m.acc, m.T);
-    }
+    rays_span(rm, row, rm->x0, rm->x1, wl, out, &steps, &pix);
     rm->wsteps[(size_t)worker * 8] += steps;
     rm->wpix[(size_t)worker * 8] += pix;
 }
@@ -545,7 +554,6 @@ static void media_cells(render_media *rm, int gy0, uint32_t worker)
     }
     if (!any)
         return;
-    media_sample m;
     for (int row = r0; row <= r1; row++) {
         uint8_t *out = f->rgb + (size_t)row * f->stride;
         float wy = yb > ya ? (float)(row - ya) / (float)(yb - ya) : 0.0f;
@@ -586,13 +594,7 @@ static void media_cells(render_media *rm, int gy0, uint32_t worker)
                 }
                 continue;
             }
-            for (int x = px0; x <= px1; x++) {
-                media_ray(rm, x, row, wl, &m, &steps);
-                if (m.tout < 0.0f)
-                    continue;
-                pix++;
-                media_apply(out + 3 * x, m.acc, m.T);
-            }
+            rays_span(rm, row, px0, px1, wl, out, &steps, &pix);
         }
     }
     rm->wsteps[(size_t)worker * 8] += steps;
