@@ -399,7 +399,8 @@ END_TEST
 START_TEST(packs_are_not_rasters)
 {
     static const char *const magic[2] = {"VFLYPAK1", "VFLYVMP"}; /* the VMP magic ends in NUL */
-    const char *path = "/tmp/vfly_cli_pack_as_raster.bin";
+    char path[64]; /* per process: suites of two checkouts may run at once */
+    snprintf(path, sizeof path, "/tmp/vfly_cli_pack_as_raster_%ld.bin", (long)getpid());
     for (int k = 0; k < 2; k++) {
         FILE *f = fopen(path, "wb");
         ck_assert_ptr_nonnull(f);
